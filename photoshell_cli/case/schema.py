@@ -1,0 +1,513 @@
+"""The case-file schema: one declarative entry per key.
+
+Every key a case file may hold is listed here once, with its type, default,
+unit, description and validator. :mod:`photoshell_cli.case.load` walks this
+table to validate a case and fill in defaults; ``python -m
+photoshell_cli.case.schema --markdown`` renders it as ``docs/cases.md``.
+
+The dotted key names are a public interface: batch scripts address them with
+``--set dotted.key=value``. Keep them stable.
+
+A validator ``check(value, ctx)`` receives the converted value and ``ctx``, the
+resolved case built so far (sections and keys earlier in this table). It
+returns ``None`` when the value is fine, or the rule it breaks, such as
+``"must be > 0"``; the loader appends ``", got <value>"``. A :class:`Full`
+message is used verbatim instead. This module imports nothing heavy.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable
+
+
+class _Marker:
+    def __init__(self, name: str):
+        self.name = name
+
+    def __repr__(self) -> str:
+        return self.name
+
+
+REQUIRED = _Marker("REQUIRED")  #: the key must be given
+ABSENT = _Marker("ABSENT")  #: optional with no default: omitted from the resolved case
+
+
+class Full(str):
+    """A validator message used verbatim (no ``", got <value>"`` appended)."""
+
+
+Check = Callable[[Any, dict], "str | None"]
+
+#: Type names used in the table, and how the docs spell them.
+TYPE_NAMES = {
+    "str": "string",
+    "float": "float",
+    "int": "integer",
+    "bool": "bool",
+    "xy": "[float, float]",
+    "point": "[float, float] or [float, float, float]",
+    "box": "[xmin, ymin, xmax, ymax]",
+    "clamp": "inline table",
+    "springs": "inline table",
+    "keyframes": "array of tables",
+}
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of the case file.
+
+    ``path`` is the dotted key (``"material.thickness"``); for the keys of an
+    inline table or keyframe it is the name inside that table. ``default`` is
+    a value, :data:`REQUIRED`, :data:`ABSENT`, or a callable ``default(ctx)``
+    computing it from the keys resolved before it.
+    """
+
+    path: str
+    type: str
+    default: Any
+    unit: str
+    description: str
+    check: Check | None = None
+    default_doc: str | None = None  # how the docs show a computed default
+    missing: str = ""  # for a required key: what to give, in the "missing" message
+
+    @property
+    def section(self) -> str:
+        return self.path.split(".")[0]
+
+    @property
+    def name(self) -> str:
+        return self.path.split(".")[-1]
+
+
+# ----------------------------------------------------------------- validators
+
+
+def _rule(test: Callable[[Any], bool], text: str) -> Check:
+    return lambda v, ctx: None if test(v) else text
+
+
+def gt(x: float) -> Check:
+    return _rule(lambda v: v > x, f"must be > {x}")
+
+
+def ge(x: float) -> Check:
+    return _rule(lambda v: v >= x, f"must be >= {x}")
+
+
+def one_of(*choices: str) -> Check:
+    allowed = ", ".join(repr(c) for c in choices)
+    return _rule(lambda v: v in choices, f"must be one of {allowed}")
+
+
+SHAPES = ("disc", "rectangle")
+PLANNED_SHAPES = ("spherical_cap", "cylindrical_shell")
+PATTERNS = ("uniform", "azimuthal", "radial")
+LINEAR_SOLVERS = ("auto", "pardiso", "superlu", "cholmod")
+
+
+def _shape(v: str, ctx: dict) -> str | None:
+    if v in SHAPES:
+        return None
+    available = ", ".join(SHAPES)
+    if v in PLANNED_SHAPES:
+        return Full(f"{v!r} is not implemented yet; available: {available}")
+    return f"must be one of {', '.join(repr(s) for s in SHAPES)}"
+
+
+def _thickness(t: float, ctx: dict) -> str | None:
+    if not t > 0:
+        return "must be > 0"
+    if ctx.get("mesh", {}).get("file"):
+        return None  # the size of a mesh file is only known once it is read
+    geometry = ctx.get("geometry", {})
+    if geometry.get("shape") == "rectangle":
+        size = min(geometry["width"], geometry["height"])
+        what = "the shorter rectangle side"
+    else:
+        size = geometry.get("radius", math.inf)
+        what = "the disc radius"
+    if not t < size:
+        return f"must be > 0 and < {what} ({size!r})"
+    return None
+
+
+def _poisson(nu: float, ctx: dict) -> str | None:
+    return None if -1.0 < nu <= 0.5 else "must be in (-1, 0.5]"
+
+
+def _min_step(v: float, ctx: dict) -> str | None:
+    step = ctx["light"]["step"]
+    return None if 0 < v <= step else f"must be > 0 and <= light.step ({step!r})"
+
+
+def _max_step(v: float, ctx: dict) -> str | None:
+    step = ctx["light"]["step"]
+    return None if v >= step else f"must be >= light.step ({step!r})"
+
+
+def _tolerance(v: float, ctx: dict) -> str | None:
+    return None if 0 < v < 1 else "must be in (0, 1)"
+
+
+def _nodes(v: int, ctx: dict) -> str | None:
+    return None if 20 <= v <= 5_000_000 else "must be between 20 and 5000000"
+
+
+def _box(b: list, ctx: dict) -> str | None:
+    xmin, ymin, xmax, ymax = b
+    return None if xmin < xmax and ymin < ymax else "needs xmin < xmax and ymin < ymax"
+
+
+# ---------------------------------------------------------------------- table
+
+#: The sections in file order, with a one-line description each.
+SECTIONS: dict[str, str] = {
+    "geometry": "Planform of the built-in mesh.",
+    "mesh": "The triangle mesh: built in from [geometry], or read from a file.",
+    "material": "Shell thickness and the elastic constants.",
+    "director": (
+        "Liquid-crystal director pattern. The whole section is optional: "
+        "without it the spontaneous curvature is isotropic."
+    ),
+    "boundary": "Which vertices are clamped, and optional soft springs.",
+    "light": "The illumination schedule and the load stepping in schedule time.",
+    "solver": "Newton's method and the adaptive load-step control.",
+    "output": "Where and how often results are written.",
+}
+
+#: Sections that may be left out entirely (and are then absent from the resolved case).
+OPTIONAL_SECTIONS = frozenset({"director"})
+
+KEYS: tuple[Key, ...] = (
+    # geometry
+    Key("geometry.shape", "str", "disc", "",
+        'Planform: "disc" or "rectangle". ("spherical_cap" and '
+        '"cylindrical_shell" are planned and rejected for now.)', _shape),
+    Key("geometry.radius", "float", 1.0, "L", 'Disc radius (> 0); used when shape = "disc".', gt(0)),
+    Key("geometry.width", "float", 2.0, "L",
+        'Rectangle size along x (> 0); used when shape = "rectangle".', gt(0)),
+    Key("geometry.height", "float", 1.3, "L",
+        'Rectangle size along y (> 0); used when shape = "rectangle".', gt(0)),
+    # mesh
+    Key("mesh.nodes", "int", 12417, "",
+        "Target vertex count of the built-in mesh (20 to 5000000). Ignored when `file` is given.",
+        _nodes),
+    Key("mesh.file", "str", "", "",
+        "Path of a mesh file (any format meshio reads). A relative path is relative to the "
+        "case file's folder (to the current directory when given with `--set`). "
+        'Resolved to an absolute path; "" means: build the mesh from [geometry].'),
+    # material
+    Key("material.thickness", "float", 0.003, "L",
+        "Shell thickness t (> 0, and smaller than the geometry size: the disc radius or the "
+        "shorter rectangle side; not checked here when `mesh.file` is given).", _thickness),
+    Key("material.young", "float", 1.0, "energy scale", "Young's modulus Y (> 0).", gt(0)),
+    Key("material.poisson", "float", 0.3, "",
+        "Poisson's ratio nu, in (-1, 0.5]; 0.5 (the incompressible limit) is allowed.", _poisson),
+    # director
+    Key("director.pattern", "str", REQUIRED, "",
+        'Director field: "uniform", "azimuthal" or "radial". Required when [director] is present.',
+        one_of(*PATTERNS), missing="one of 'uniform', 'azimuthal', 'radial'"),
+    Key("director.angle", "float", 0.0, "deg", 'For "uniform": director angle from the x axis.'),
+    Key("director.center", "xy", [0.0, 0.0], "L",
+        'For "azimuthal" and "radial": centre [x, y] of the pattern.'),
+    # boundary
+    Key("boundary.clamp", "clamp", {"nearest": 5, "point": [0.0, 0.0]}, "",
+        "Clamped vertices, in one of three forms (see [Clamp forms](#clamp-forms))."),
+    Key("boundary.springs", "springs", ABSENT, "",
+        "Optional springs 1/2 k |r - R|^2 holding vertices near a point to their rest "
+        "positions R (see [Springs](#springs)).", default_doc="none"),
+    # light
+    Key("light.keyframes", "keyframes", REQUIRED, "",
+        "The illumination schedule: at least one keyframe { time, intensity, psi, theta } "
+        "(see [Keyframes](#keyframes)).",
+        missing="an array of at least one { time, intensity, psi, theta }"),
+    Key("light.step", "float", 0.0025, "schedule time", "Nominal load step (> 0).", gt(0)),
+    Key("light.min_step", "float", 1e-6, "schedule time",
+        "Smallest step before giving up (> 0, <= step).", _min_step),
+    Key("light.max_step", "float", lambda ctx: ctx["light"]["step"], "schedule time",
+        "Largest step the adaptive control may grow to (>= step). Default: equal to `step` "
+        "(the resolved case holds the number).", _max_step, default_doc="= step"),
+    # solver
+    Key("solver.tolerance", "float", 1e-9, "",
+        "Convergence when the relative residual ||g|| / ||f_internal|| is below this "
+        "(0 < tolerance < 1).", _tolerance),
+    Key("solver.max_iterations", "int", 25, "", "Newton iterations per load step (>= 1).", ge(1)),
+    Key("solver.linear", "str", "auto", "",
+        'Sparse factorisation: "auto", "pardiso", "superlu" or "cholmod" (whether it is '
+        "installed is checked by the solver).", one_of(*LINEAR_SOLVERS)),
+    Key("solver.line_search", "bool", True, "", "Backtracking line search in Newton's method."),
+    Key("solver.max_cuts", "int", 10, "",
+        "Halvings of a failed load step before giving up (>= 0).", ge(0)),
+    Key("solver.grow", "float", 1.5, "",
+        "Factor by which the step grows after an easy step (>= 1).", ge(1)),
+    Key("solver.easy_iterations", "int", 4, "",
+        'A step that converges in at most this many iterations is "easy" (>= 0).', ge(0)),
+    # output
+    Key("output.directory", "str", "", "",
+        'Output folder; "" means `results/<case file stem>`. A relative path is relative '
+        "to the current directory."),
+    Key("output.every", "int", 1, "",
+        "Write every k-th completed step to the XDMF (>= 1); the last step is always written.",
+        ge(1)),
+)
+
+# Keys of the inline tables and of one keyframe (``path`` is the name inside the table).
+
+CLAMP_KEYS: tuple[Key, ...] = (
+    Key("nearest", "int", REQUIRED, "", "Clamp this many vertices (>= 1) nearest to `point`.",
+        ge(1), missing="an integer >= 1"),
+    Key("point", "point", [0.0, 0.0], "L", "The point [x, y] or [x, y, z]."),
+    Key("radius", "float", REQUIRED, "L", "Clamp every vertex within this distance (> 0) of `center`.",
+        gt(0)),
+    Key("center", "point", [0.0, 0.0], "L", "The centre [x, y] or [x, y, z]."),
+    Key("box", "box", REQUIRED, "L", "Clamp every vertex inside the box (xmin < xmax, ymin < ymax).",
+        _box),
+)
+
+#: Each clamp form: its distinguishing key first, then the keys it allows.
+CLAMP_FORMS: dict[str, tuple[str, ...]] = {
+    "nearest": ("nearest", "point"),
+    "radius": ("radius", "center"),
+    "box": ("box",),
+}
+
+SPRINGS_KEYS: tuple[Key, ...] = (
+    Key("stiffness", "float", REQUIRED, "energy / L^2", "Spring constant k (>= 0).", ge(0),
+        missing="a number >= 0"),
+    Key("nearest", "int", 4, "",
+        "Number of vertices nearest to `point` that get a spring (>= 1); clamped ones are skipped.",
+        ge(1)),
+    Key("point", "point", [0.0, 0.0], "L", "The point [x, y] or [x, y, z]."),
+)
+
+_KF = "every keyframe needs time, intensity, psi and theta"
+
+KEYFRAME_KEYS: tuple[Key, ...] = (
+    Key("time", "float", REQUIRED, "schedule time", "Strictly increasing from one keyframe to the next.",
+        missing=_KF),
+    Key("intensity", "float", REQUIRED, "", "Non-dimensional light intensity I (>= 0).", ge(0),
+        missing=_KF),
+    Key("psi", "float", REQUIRED, "deg",
+        "Angle of the beam from the vertical; any finite value (psi > 90 is light from below).",
+        missing=_KF),
+    Key("theta", "float", REQUIRED, "deg",
+        "In-plane angle of the beam from the x axis; any finite value (the physics wraps it).",
+        missing=_KF),
+)
+
+#: The keys of each inline table / array-of-tables key, by dotted path.
+SUBKEYS: dict[str, tuple[Key, ...]] = {
+    "boundary.clamp": CLAMP_KEYS,
+    "boundary.springs": SPRINGS_KEYS,
+    "light.keyframes": KEYFRAME_KEYS,
+}
+
+KEYS_BY_PATH: dict[str, Key] = {k.path: k for k in KEYS}
+
+
+def section_keys(section: str) -> tuple[Key, ...]:
+    return tuple(k for k in KEYS if k.section == section)
+
+
+def dotted_keys() -> list[str]:
+    """Every valid dotted key (keyframe keys spelled ``light.keyframes[0].time``)."""
+    out: list[str] = list(SECTIONS)
+    for key in KEYS:
+        out.append(key.path)
+        if key.type == "keyframes":
+            out += [f"{key.path}[0].{sub.name}" for sub in SUBKEYS[key.path]]
+        elif key.path in SUBKEYS:
+            out += [f"{key.path}.{sub.name}" for sub in SUBKEYS[key.path]]
+    return out
+
+
+# ----------------------------------------------------------------------- docs
+
+EXAMPLE_CASE = """\
+[geometry]
+shape = "disc"
+radius = 1.0
+[mesh]
+nodes = 12417
+[material]
+thickness = 0.003
+young = 1.0
+poisson = 0.3
+[boundary]
+clamp = { nearest = 5, point = [0.0, 0.0] }
+[light]
+step = 0.0025
+keyframes = [
+  { time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 },
+  { time = 1.0, intensity = 1.0, psi = 0.0, theta = 0.0 },
+]
+"""
+
+
+def toml_value(v: Any) -> str:
+    """``v`` written as a TOML value (for the docs)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def _default_doc(key: Key) -> str:
+    if key.default_doc is not None:
+        return key.default_doc
+    if key.default is REQUIRED:
+        return "required"
+    return "`" + toml_value(key.default) + "`"
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def _table(keys: tuple[Key, ...], prefix: str = "") -> list[str]:
+    lines = ["| Key | Type | Default | Unit | Description |", "|---|---|---|---|---|"]
+    for key in keys:
+        name = prefix + key.name
+        lines.append(
+            f"| `{name}` | {TYPE_NAMES[key.type]} | {_cell(_default_doc(key))} | "
+            f"{key.unit or '-'} | {_cell(key.description)} |"
+        )
+    return lines
+
+
+def markdown() -> str:
+    """The text of ``docs/cases.md``."""
+    out = [
+        "# Case files",
+        "",
+        "<!-- Generated by `python -m photoshell_cli.case.schema --markdown > docs/cases.md`;"
+        " do not edit by hand. -->",
+        "",
+        "A photoshell run is described by a *case file* in [TOML](https://toml.io). Every key "
+        "except `light.keyframes` has a default, so a case file only needs what differs. "
+        "This is the flat disc of the paper, clamped at its centre and lit from above with "
+        "an intensity ramped from 0 to 1:",
+        "",
+        "```toml",
+        EXAMPLE_CASE.rstrip("\n"),
+        "```",
+        "",
+        "Lengths are in an arbitrary unit L (the thickness, radius and positions share it), "
+        "energies are in units of Young's modulus, and angles are in degrees. The loader "
+        "rejects unknown keys (suggesting the closest valid one), values of the wrong type, "
+        "and out-of-range, NaN or infinite numbers, with a one-line message naming the file, "
+        "the key and the value. Integers are accepted where a float is expected; a float is "
+        "accepted for an integer only if it is integral (`3.0`); `true`/`false` are never "
+        "numbers.",
+        "",
+        "The *resolved* case (every default filled in, `mesh.file` made absolute, "
+        "`light.max_step` given as a number) is what a run records next to its results; it "
+        "loads again to the same case.",
+        "",
+        "## Keys",
+    ]
+    for section, text in SECTIONS.items():
+        out += ["", f"### [{section}]", "", text, ""]
+        out += _table(section_keys(section))
+    out += [
+        "",
+        "## Clamp forms",
+        "",
+        "`boundary.clamp` is an inline table in exactly one of these forms:",
+        "",
+        "```toml",
+        "clamp = { nearest = 5, point = [0.0, 0.0] }   # the 5 vertices nearest to point",
+        "clamp = { radius = 0.25, center = [0.0, 0.0] } # every vertex within 0.25 of center",
+        "clamp = { box = [-0.1, -0.1, 0.1, 0.1] }       # every vertex in [xmin, ymin, xmax, ymax]",
+        "```",
+        "",
+        "The key `nearest`, `radius` or `box` picks the form; keys of another form are errors. "
+        "Without `boundary.clamp` the default is `{ nearest = 5, point = [0.0, 0.0] }`. "
+        "To switch forms with `--set`, set the whole table: "
+        "`--set 'boundary.clamp={ radius = 0.1 }'`.",
+        "",
+    ]
+    out += _table(CLAMP_KEYS, "boundary.clamp.")
+    out += [
+        "",
+        "## Springs",
+        "",
+        "`boundary.springs` adds an energy 1/2 k |r - R|^2 for each of the `nearest` vertices "
+        "nearest to `point` that are not clamped (R is the vertex's rest position), e.g. "
+        "`springs = { stiffness = 3e-4, nearest = 4, point = [0.0, 0.0] }`. Without it there "
+        "are no springs (and the resolved case has no `boundary.springs`).",
+        "",
+    ]
+    out += _table(SPRINGS_KEYS, "boundary.springs.")
+    out += [
+        "",
+        "## Keyframes",
+        "",
+        "`light.keyframes` is an array of at least one table; all four keys are required in "
+        "each, and `time` (schedule time, the clock of `light.step`) must strictly increase "
+        "from one keyframe to the next. A single keyframe is a single static load (one step).",
+        "",
+        "```toml",
+        "[light]",
+        "keyframes = [",
+        "  { time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 },",
+        "  { time = 1.0, intensity = 1.0, psi = 0.0, theta = 0.0 },",
+        "  { time = 2.0, intensity = 1.0, psi = 45.0, theta = 90.0 },",
+        "]",
+        "```",
+        "",
+    ]
+    out += _table(KEYFRAME_KEYS, "light.keyframes[i].")
+    out += [
+        "",
+        "## Overriding keys with `--set`",
+        "",
+        "Batch scripts change keys on the command line without editing the file: "
+        "`--set dotted.key=value`, repeatable, applied in order before validation.",
+        "",
+        "```sh",
+        "photoshell run cases/disc.toml --set material.thickness=0.002 --set geometry.shape=rectangle",
+        "photoshell run cases/disc.toml --set 'light.keyframes[1].intensity=0.5'",
+        "photoshell run cases/disc.toml --set 'boundary.clamp={ radius = 0.1 }'",
+        "photoshell run cases/disc.toml \\",
+        "    --set 'light.keyframes=[{time=0,intensity=0,psi=0,theta=0},{time=1,intensity=2,psi=0,theta=0}]'",
+        "```",
+        "",
+        "- The value is read as a TOML value (`0.5`, `true`, `[0.0, 1.0]`, `{ nearest = 3 }`, "
+        '`"text"`); if it is not valid TOML it is taken as a bare string, so '
+        "`--set geometry.shape=disc` works. For a string key the text is always taken as "
+        'it is unless it is a quoted TOML string, so `--set output.directory=2024-01-01` '
+        "is a folder name, not a date.",
+        "- `name[i]` addresses entry `i` (from 0) of an array, e.g. `light.keyframes[1].time` "
+        "or `boundary.clamp.point[0]`; `i` equal to the array's length appends an entry.",
+        "- A missing table is created, e.g. `--set director.pattern=radial` on a case "
+        "without [director].",
+        "- Unknown keys are errors (with a suggestion), reported against `--set`; so are "
+        "invalid values given with `--set`.",
+        "- A relative `mesh.file` given with `--set` is relative to the current directory.",
+        "",
+    ]
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv == ["--markdown"]:
+        sys.stdout.write(markdown())
+        return 0
+    sys.stderr.write("usage: python -m photoshell_cli.case.schema --markdown > docs/cases.md\n")
+    return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,428 @@
+"""Flat triangle meshes of a disc and of a rectangle.
+
+Both meshes are built from the same, isotropic point layout: concentric rings
+of points about the origin, ring ``k`` at radius ``k*h`` carrying about
+``alpha * 2*pi*k`` equally spaced points, each ring turned by a golden-ratio
+fraction of its own point spacing so that no two rings line up (there is no
+spoke and no preferred direction: the second-moment tensor of the unit edge
+vectors is ``I/2`` to well under 1 %). The points are triangulated by
+:class:`scipy.spatial.Delaunay`.
+
+* :func:`disc` -- the outermost ring lies exactly on the circle; the centre
+  (0, 0, 0) is a vertex surrounded by a hexagon. The Delaunay triangulation
+  of the rings needs no smoothing: its minimum angle is above 40 degrees
+  (Laplacian/ODT smoothing was measured to *lower* it, by breaking the rings).
+* :func:`rectangle` -- the rings are clipped 0.6 h inside the rectangle,
+  the sides are divided into equal segments of length about ``h`` (corners
+  included) and the points within two spacings of the boundary get a few ODT
+  (optimal Delaunay triangulation) smoothing sweeps with re-triangulation.
+
+Both then pass through a local optimiser that moves the free vertices of the
+few triangles with an angle under 40 degrees to the position maximising the
+smallest angle of their star (a move never lowers the mesh's minimum angle;
+the final Delaunay re-triangulation can only raise it further).
+
+Guarantee: every triangle of a mesh returned by :func:`disc` or
+:func:`rectangle` has all its angles >= ``MIN_ANGLE_DEG`` = 30 degrees. This
+is checked on every mesh built (a :class:`~photoshell_cli.errors.MeshError`
+is raised rather than a worse mesh returned); measured minima are 37-44
+degrees (see ``docs/meshes.md`` and ``benchmarks/mesh_quality.py``).
+
+Arrays: vertices ``(n, 3)`` float64 with z = 0, triangles ``(m, 3)`` int64,
+counter-clockwise seen from +z. The output is a deterministic function of the
+arguments (no randomness at all).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+from photoshell_cli.errors import MeshError
+
+__all__ = ["MIN_ANGLE_DEG", "disc", "rectangle"]
+
+#: Smallest triangle angle (degrees) that :func:`disc` and :func:`rectangle` guarantee.
+MIN_ANGLE_DEG = 30.0
+
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+# Points per ring = alpha * 2*pi*k: 1.0 gives isosceles triangles of height h
+# and base h, sqrt(3)/2 equilateral ones; 0.93 sits between and is where the
+# ring Delaunay triangulation has its best minimum angle (43-46 degrees).
+_ALPHA = 0.93
+_ALPHA_RANGE = (0.70, 1.35)
+# Angles below this trigger the local optimiser.
+_OPT_TARGET_DEG = 40.0
+_MAX_NODES = 5_000_000
+
+
+# ----------------------------------------------------------------- validation
+def _positive_length(value, name: str, func: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise MeshError(f"{func}: {name} must be a positive number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v <= 0.0:
+        raise MeshError(f"{func}: {name} must be a positive finite number, got {value!r}")
+    return v
+
+
+def _node_count(value, func: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        if isinstance(value, numbers.Real) and float(value).is_integer():
+            value = int(value)
+        else:
+            raise MeshError(f"{func}: nodes must be an integer, got {value!r}")
+    n = int(value)
+    if n < minimum or n > _MAX_NODES:
+        raise MeshError(
+            f"{func}: nodes must be between {minimum} and {_MAX_NODES}, got {n}"
+        )
+    return n
+
+
+# ------------------------------------------------------------ ring layout
+def _ring_counts(n_rings: int, alpha: float) -> np.ndarray:
+    """Points on rings 1..n_rings (ring 1 is always a hexagon)."""
+    k = np.arange(1, n_rings + 1, dtype=np.float64)
+    counts = np.floor(alpha * 2.0 * math.pi * k + 0.5).astype(np.int64)
+    counts[0] = 6
+    return counts
+
+
+def _ring_points(spacing: float, counts: np.ndarray) -> np.ndarray:
+    """Centre point followed by the rings, ring k at radius k*spacing."""
+    parts = [np.zeros((1, 2))]
+    for k, n in enumerate(counts, start=1):
+        offset = (k * _GOLDEN) % 1.0
+        theta = (2.0 * math.pi / n) * (np.arange(n, dtype=np.float64) + offset)
+        r = k * spacing
+        parts.append(np.column_stack((r * np.cos(theta), r * np.sin(theta))))
+    return np.vstack(parts)
+
+
+# -------------------------------------------------------- triangulation tools
+def _triangulate(points: np.ndarray) -> np.ndarray:
+    """Delaunay triangles, counter-clockwise, zero-area ones removed."""
+    from scipy.spatial import Delaunay
+
+    tri = np.ascontiguousarray(Delaunay(points).simplices, dtype=np.int64)
+    p = points[tri]
+    cross = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (
+        p[:, 1, 1] - p[:, 0, 1]
+    ) * (p[:, 2, 0] - p[:, 0, 0])
+    neg = cross < 0.0
+    tri[neg] = tri[neg][:, [0, 2, 1]]
+    e2 = np.max(
+        [np.sum((p[:, i] - p[:, (i + 1) % 3]) ** 2, axis=1) for i in range(3)], axis=0
+    )
+    keep = np.abs(cross) > 1e-10 * e2  # drops the flat triangles Qhull may leave
+    return tri[keep]
+
+
+def _corner_min_angle(p0, p1, p2):
+    """Smallest angle (degrees) of triangles (p0, p1, p2); -1 if not CCW.
+
+    Arrays broadcast over leading axes, last axis holds (x, y).
+    """
+    e0 = p2 - p1
+    e1 = p0 - p2
+    e2 = p1 - p0
+    cross = e2[..., 0] * (-e1[..., 1]) - e2[..., 1] * (-e1[..., 0])
+    a0 = np.arctan2(cross, -np.sum(e1 * e2, axis=-1))
+    a1 = np.arctan2(cross, -np.sum(e2 * e0, axis=-1))
+    a2 = np.arctan2(cross, -np.sum(e0 * e1, axis=-1))
+    m = np.minimum(np.minimum(a0, a1), a2)
+    return np.where(cross > 0.0, np.degrees(m), -1.0)
+
+
+def _triangle_min_angles(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    p = points[tri]
+    return _corner_min_angle(p[:, 0], p[:, 1], p[:, 2])
+
+
+def _triangulate_subset(points: np.ndarray, subset: np.ndarray) -> np.ndarray:
+    """Delaunay triangles of ``points[subset]`` in global numbering.
+
+    Delaunay triangulations are local: the star of a point lying a few
+    spacings inside the subset is the same as in the triangulation of all
+    points, which is all the smoothing sweeps use.
+    """
+    idx = np.flatnonzero(subset)
+    if len(idx) == len(points):
+        return _triangulate(points)
+    return idx[_triangulate(points[idx])]
+
+
+def _odt_smooth(points, movable, region, clamp, iterations: int) -> np.ndarray:
+    """ODT sweeps: a movable point goes to the area-weighted mean of the
+    circumcentres of its triangles, then the points are re-triangulated.
+
+    Only the points in ``region`` (the movable ones and at least three
+    spacings around them) are triangulated.
+    """
+    p = points.copy()
+    n = len(p)
+    for _ in range(iterations):
+        tri = _triangulate_subset(p, region)
+        a = p[tri]
+        ax, ay = a[:, 0, 0], a[:, 0, 1]
+        bx, by = a[:, 1, 0] - ax, a[:, 1, 1] - ay
+        cx, cy = a[:, 2, 0] - ax, a[:, 2, 1] - ay
+        d = 2.0 * (bx * cy - by * cx)
+        b2 = bx * bx + by * by
+        c2 = cx * cx + cy * cy
+        ccx = ax + (cy * b2 - by * c2) / d
+        ccy = ay + (bx * c2 - cx * b2) / d
+        area = 0.25 * d
+        flat = tri.ravel()
+        w = np.bincount(flat, np.repeat(area, 3), n)
+        qx = np.bincount(flat, np.repeat(area * ccx, 3), n)
+        qy = np.bincount(flat, np.repeat(area * ccy, 3), n)
+        ok = movable & (w > 0.0)
+        q = np.column_stack((qx[ok] / w[ok], qy[ok] / w[ok]))
+        p[ok] = clamp(q)
+    return p
+
+
+_DIRECTIONS = np.column_stack(
+    (np.cos(np.arange(16) * (math.pi / 8.0)), np.sin(np.arange(16) * (math.pi / 8.0)))
+)
+
+
+def _optimise_angles(points, movable, inside, target: float, passes: int = 6):
+    """Raise the minimum angle: move each free vertex of a triangle with an
+    angle below ``target`` to the best position for its star (pattern
+    search, 16 directions, halving step). Returns (points, triangles)."""
+    p = points.copy()
+    n = len(p)
+    tri = _triangulate(p)
+    for _ in range(passes):
+        tmin = _triangle_min_angles(p, tri)
+        bad = np.unique(tri[tmin < target])
+        bad = bad[movable[bad]]
+        if len(bad) == 0:
+            break
+        flat = tri.ravel()
+        order = np.argsort(flat, kind="stable")
+        start = np.searchsorted(flat[order], np.arange(n + 1))
+        for v in bad:
+            star = tri[order[start[v] : start[v + 1]] // 3]
+            k = np.argmax(star == v, axis=1)
+            rows = np.arange(len(star))
+            a = p[star[rows, (k + 1) % 3]]
+            b = p[star[rows, (k + 2) % 3]]
+            x = p[v].copy()
+            best = _corner_min_angle(x[None, :], a, b).min()
+            step = 0.3 * math.sqrt(float(np.mean(np.sum((a - x) ** 2, axis=1))))
+            for _level in range(10):
+                cand = x + step * _DIRECTIONS
+                f = _corner_min_angle(cand[:, None, :], a[None], b[None]).min(axis=1)
+                f[~inside(cand)] = -2.0
+                j = int(np.argmax(f))
+                if f[j] > best:
+                    x = cand[j]
+                    best = f[j]
+                else:
+                    step *= 0.5
+            p[v] = x
+        tri = _triangulate(p)
+    return p, tri
+
+
+def _finish(points2d: np.ndarray, tri: np.ndarray, func: str):
+    """Check the guarantee, renumber nothing (all points are used), add z."""
+    used = np.zeros(len(points2d), dtype=bool)
+    used[tri.ravel()] = True
+    if not used.all():  # pragma: no cover - would be a generator bug
+        raise MeshError(f"{func}: internal error, {int((~used).sum())} points left out")
+    worst = float(_triangle_min_angles(points2d, tri).min())
+    if worst < MIN_ANGLE_DEG:  # pragma: no cover - never seen, see docs/meshes.md
+        raise MeshError(
+            f"{func}: internal error, minimum angle {worst:.2f} deg is below the "
+            f"guaranteed {MIN_ANGLE_DEG} deg; please report the arguments"
+        )
+    vertices = np.zeros((len(points2d), 3), dtype=np.float64)
+    vertices[:, :2] = points2d
+    return vertices, np.ascontiguousarray(tri, dtype=np.int64)
+
+
+# ----------------------------------------------------------------------- disc
+def _disc_layout(nodes: int) -> tuple[int, float]:
+    """(rings, alpha) whose vertex count is nearest ``nodes``, alpha near 0.93."""
+    def count(n_rings, alpha):
+        return 1 + int(_ring_counts(n_rings, alpha).sum())
+
+    n0 = max(1, int(round((-1.0 + math.sqrt(1.0 + 4.0 * (nodes - 1) / (_ALPHA * math.pi))) / 2.0)))
+    best = None
+    for n_rings in range(max(1, n0 - 3), n0 + 4):
+        lo, hi = _ALPHA_RANGE
+        if count(n_rings, hi) < nodes:
+            alpha = hi
+        elif count(n_rings, lo) > nodes:
+            alpha = lo
+        else:  # smallest alpha with count >= nodes, then maybe the one below
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if count(n_rings, mid) >= nodes:
+                    hi = mid
+                else:
+                    lo = mid
+            alpha = hi if abs(count(n_rings, hi) - nodes) <= abs(count(n_rings, lo) - nodes) else lo
+        key = (abs(count(n_rings, alpha) - nodes), abs(math.log(alpha / _ALPHA)))
+        if best is None or key < best[0]:
+            best = (key, n_rings, alpha)
+    return best[1], best[2]
+
+
+def disc(radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Isotropic Delaunay mesh of the disc of ``radius`` centred at the origin.
+
+    Parameters
+    ----------
+    radius : positive float.
+    nodes : wanted number of vertices (>= 7); the mesh has ``nodes`` vertices
+        exactly for nodes >= about 50, within 1 % for nodes >= 20.
+
+    Returns
+    -------
+    vertices : (n, 3) float64, z = 0. Vertex 0 is the centre (0, 0, 0),
+        vertices 1..6 the hexagon around it; the boundary ring is last and
+        lies exactly on the circle.
+    triangles : (m, 3) int64, counter-clockwise seen from +z.
+
+    Every angle is >= ``MIN_ANGLE_DEG`` (30 degrees; 40+ measured). The edge
+    directions are isotropic (concentric rings with golden-ratio rotations,
+    no spokes). Deterministic.
+    """
+    r = _positive_length(radius, "radius", "disc")
+    n = _node_count(nodes, "disc", 7)
+    n_rings, alpha = _disc_layout(n)
+    counts = _ring_counts(n_rings, alpha)
+    h = r / n_rings
+    points = _ring_points(h, counts)
+    # The boundary ring exactly on the circle (cos^2+sin^2 is 1 to rounding).
+    nb = int(counts[-1])
+    movable = np.ones(len(points), dtype=bool)
+    movable[0] = False
+    movable[-nb:] = False
+    limit = r - 0.25 * h
+
+    def inside(c):
+        return np.hypot(c[:, 0], c[:, 1]) < limit
+
+    points, tri = _optimise_angles(points, movable, inside, _OPT_TARGET_DEG)
+    return _finish(points, tri, "disc")
+
+
+# ------------------------------------------------------------------ rectangle
+_CLIP = 0.6  # ring points closer than this many spacings to a side are dropped
+_BAND = 2.0  # points within this many spacings of a side are smoothed
+_ODT_SWEEPS = 5
+
+
+def _rectangle_points(w: float, hgt: float, h: float):
+    """(interior points incl. centre first, boundary points) for spacing h."""
+    n_rings = int(math.ceil(0.5 * math.hypot(w, hgt) / h))
+    pts = _ring_points(h, _ring_counts(n_rings, _ALPHA))
+    dist = np.minimum(0.5 * w - np.abs(pts[:, 0]), 0.5 * hgt - np.abs(pts[:, 1]))
+    keep = dist > _CLIP * h
+    keep[0] = True
+    interior = pts[keep]
+    nx = max(2, int(round(w / h)))
+    ny = max(2, int(round(hgt / h)))
+    xs = np.linspace(-0.5 * w, 0.5 * w, nx + 1)
+    ys = np.linspace(-0.5 * hgt, 0.5 * hgt, ny + 1)
+    xs[[0, -1]] = [-0.5 * w, 0.5 * w]
+    ys[[0, -1]] = [-0.5 * hgt, 0.5 * hgt]
+    boundary = np.vstack(
+        (
+            np.column_stack((xs[:-1], np.full(nx, -0.5 * hgt))),  # bottom, left to right
+            np.column_stack((np.full(ny, 0.5 * w), ys[:-1])),  # right, upwards
+            np.column_stack((xs[:0:-1], np.full(nx, 0.5 * hgt))),  # top, right to left
+            np.column_stack((np.full(ny, -0.5 * w), ys[:0:-1])),  # left, downwards
+        )
+    )
+    return interior, boundary
+
+
+def rectangle(width: float, height: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Isotropic Delaunay mesh of [-width/2, width/2] x [-height/2, height/2].
+
+    Parameters
+    ----------
+    width, height : positive floats.
+    nodes : wanted number of vertices (>= 9); the result is within 1 % of it
+        for nodes >= about 300 (within a few vertices below that). The short
+        side must get at least two edges, so thin strips need enough nodes.
+
+    Returns
+    -------
+    vertices : (n, 3) float64, z = 0. Vertex 0 is the origin; the boundary
+        vertices come last, counter-clockwise from the corner
+        (-width/2, -height/2), and lie exactly on the sides (all four corners
+        are vertices).
+    triangles : (m, 3) int64, counter-clockwise seen from +z.
+
+    Every angle is >= ``MIN_ANGLE_DEG`` (30 degrees; 37+ measured). The edge
+    directions are isotropic away from the sides. Deterministic.
+    """
+    w = _positive_length(width, "width", "rectangle")
+    hgt = _positive_length(height, "height", "rectangle")
+    n = _node_count(nodes, "rectangle", 9)
+
+    def count(h):
+        interior, boundary = _rectangle_points(w, hgt, h)
+        return len(interior) + len(boundary)
+
+    short = min(w, hgt)
+    h_max = 0.5 * short
+    if count(h_max) > n:
+        # Too few nodes for two edges across the short side.
+        raise MeshError(
+            f"rectangle: nodes = {n} is too few for a {w:g} x {hgt:g} rectangle "
+            f"(at least {count(h_max)} needed for two edges across the short side)"
+        )
+    # Spacing for a triangular lattice of the same density, then bisection on
+    # h (the count is a nearly monotone step function of h).
+    h_lo = min(h_max, math.sqrt(2.0 * w * hgt / (math.sqrt(3.0) * n)) * 0.5)
+    while count(h_lo) < n:
+        h_lo *= 0.5
+    h_hi = h_max
+    seen = {h_lo: count(h_lo), h_hi: count(h_hi)}
+    for _ in range(40):
+        mid = 0.5 * (h_lo + h_hi)
+        c = count(mid)
+        seen[mid] = c
+        if c >= n:
+            h_lo = mid
+        else:
+            h_hi = mid
+        if h_hi - h_lo < 1e-12 * h_hi:
+            break
+    h = min(seen, key=lambda s: (abs(seen[s] - n), -s))
+
+    interior, boundary = _rectangle_points(w, hgt, h)
+    points = np.vstack((interior, boundary))
+    ni = len(interior)
+    dist = np.minimum(0.5 * w - np.abs(points[:, 0]), 0.5 * hgt - np.abs(points[:, 1]))
+    fixed = np.zeros(len(points), dtype=bool)
+    fixed[0] = True
+    fixed[ni:] = True
+    margin = 0.25 * h
+
+    def clamp(q):
+        q = q.copy()
+        np.clip(q[:, 0], -0.5 * w + margin, 0.5 * w - margin, out=q[:, 0])
+        np.clip(q[:, 1], -0.5 * hgt + margin, 0.5 * hgt - margin, out=q[:, 1])
+        return q
+
+    def inside(c):
+        return (np.abs(c[:, 0]) < 0.5 * w - margin) & (np.abs(c[:, 1]) < 0.5 * hgt - margin)
+
+    band = (~fixed) & (dist < _BAND * h)
+    region = dist < (_BAND + 3.0) * h
+    points = _odt_smooth(points, band, region, clamp, _ODT_SWEEPS)
+    points, tri = _optimise_angles(points, ~fixed, inside, _OPT_TARGET_DEG)
+    return _finish(points, tri, "rectangle")

@@ -1,0 +1,344 @@
+"""``photoshell run``: a case file in, an XDMF time series and a summary out.
+
+This module ties the library together (case -> mesh -> model -> load
+stepping) and owns the output folder. The solvers never write files; they
+hand every completed step to :class:`RunOutput`, which flushes it at once:
+
+* ``shell.xdmf`` + ``shell.h5``: the deformed shape and fields per written step;
+* ``summary.json``: rewritten after every step (always valid JSON), ``status``
+  ``running`` -> ``complete`` / ``interrupted`` / ``failed``;
+* ``case.toml``: the resolved case; ``state.npz``: the last equilibrium, for
+  ``--resume``; ``.lock`` while a run writes the folder.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import platform
+import signal
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import CaseError, ConvergenceError, OutputError
+
+SUMMARY = "summary.json"
+STATE = "state.npz"
+LOCK = ".lock"
+RESOLVED_CASE = "case.toml"
+
+
+# --------------------------------------------------------------------------- set-up
+def build_mesh(case) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (N, 3) and triangles (F, 3) of a case's mesh."""
+    d = case.data
+    if d["mesh"].get("file"):
+        from .mesh.io import read_mesh
+
+        return read_mesh(d["mesh"]["file"])
+    from .mesh import generate
+
+    g = d["geometry"]
+    if g["shape"] == "disc":
+        return generate.disc(g["radius"], d["mesh"]["nodes"])
+    if g["shape"] == "rectangle":
+        return generate.rectangle(g["width"], g["height"], d["mesh"]["nodes"])
+    raise CaseError(f"unknown shape, got {g['shape']!r}", file=case.source, key="geometry.shape")
+
+
+def build_model(case, vertices, triangles):
+    """The :class:`~photoshell_cli.model.ShellModel` of a case on a mesh."""
+    from .boundary import clamp_mask, spring_vertices
+    from .director import director_field
+    from .model import ShellModel
+
+    d = case.data
+    b = d["boundary"]
+    clamped = clamp_mask(vertices, b["clamp"], case.source)
+    springs = b.get("springs")
+    sv = np.empty(0, np.int64)
+    k = 0.0
+    if springs is not None and springs["stiffness"] > 0.0:
+        sv = spring_vertices(vertices, springs, clamped, case.source)
+        k = float(springs["stiffness"])
+    director = director_field(vertices, triangles, d["director"], case.source) if "director" in d else None
+    m = d["material"]
+    return ShellModel(vertices, triangles, m["thickness"], m["young"], m["poisson"], clamped,
+                      director=director, spring_vertices=sv, spring_stiffness=k)
+
+
+def environment(backend: str) -> dict:
+    """What produced a run: versions of photoshell, Python and the dependencies."""
+    from importlib import metadata
+
+    deps = {}
+    for name in ("numpy", "scipy", "numba", "llvmlite", "meshio", "h5py", "pypardiso", "mkl", "typer", "rich"):
+        try:
+            deps[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return {
+        "photoshell": __version__,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "dependencies": deps,
+        "linear_solver": backend,
+        "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR", ""),
+    }
+
+
+def step_observables(model, u, fields) -> dict:
+    """Per-step scalars of the summary: area-weighted mean principal curvatures etc."""
+    A = model.area
+    k = fields["principal_curvatures"]
+    U = model.displacement(u)
+    return {
+        "mean_principal_curvatures": [float(A @ k[:, 0] / A.sum()), float(A @ k[:, 1] / A.sum())],
+        "max_displacement": float(np.max(np.linalg.norm(U, axis=1))),
+        "mean_m_dot_n": float(A @ fields["m_dot_n"] / A.sum()),
+    }
+
+
+# --------------------------------------------------------------------------- output folder
+class RunOutput:
+    """The output folder of one run: lock, XDMF series, summary, state."""
+
+    def __init__(self, directory: Path, *, overwrite: bool, resume: bool):
+        self.dir = Path(directory)
+        self.resume = resume
+        try:
+            self.dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"{self.dir}: cannot create the output folder ({exc.strerror})") from None
+        if not os.access(self.dir, os.W_OK | os.X_OK):
+            raise OutputError(f"{self.dir}: the output folder is not writable")
+        existing = (self.dir / SUMMARY).exists() or (self.dir / "shell.xdmf").exists()
+        if existing and not (overwrite or resume):
+            raise OutputError(f"{self.dir}: holds a previous result; pass --overwrite to replace it "
+                              "or --resume to continue it")
+        if resume and not (self.dir / STATE).exists():
+            raise OutputError(f"{self.dir}: nothing to resume (no {STATE}); run without --resume")
+        self._lock()
+
+    def _lock(self):
+        path = self.dir / LOCK
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            pid = path.read_text().strip() if path.exists() else "?"
+            alive = False
+            try:
+                os.kill(int(pid), 0)
+                alive = True
+            except (ValueError, ProcessLookupError, PermissionError):
+                alive = False
+            if alive:
+                raise OutputError(f"{self.dir}: another run (pid {pid}) is writing this folder") from None
+            path.unlink(missing_ok=True)  # a stale lock of a killed run
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        self._locked = True
+
+    def release(self):
+        if getattr(self, "_locked", False):
+            (self.dir / LOCK).unlink(missing_ok=True)
+            self._locked = False
+
+    def write_summary(self, summary: dict):
+        from .output.summary import write_json_atomic
+
+        write_json_atomic(self.dir / SUMMARY, summary)
+
+    def write_state(self, u, record, branch):
+        tmp = self.dir / (STATE + ".tmp.npz")
+        np.savez(tmp, u=u, time=record.time, index=record.index, branch=branch)
+        os.replace(tmp, self.dir / STATE)
+
+    def read_state(self):
+        with np.load(self.dir / STATE) as z:
+            return z["u"].copy(), float(z["time"]), int(z["index"]), str(z["branch"])
+
+
+@contextmanager
+def stop_on_signals():
+    """SIGINT / SIGTERM set a flag: the run stops cleanly after the current step."""
+    flag = {"stop": None}
+
+    def handler(signum, frame):
+        if flag["stop"] is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt  # a second Ctrl-C stops at once
+        flag["stop"] = signal.Signals(signum).name
+
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[sig] = signal.signal(sig, handler)
+        except ValueError:  # not in the main thread
+            pass
+    try:
+        yield flag
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+# --------------------------------------------------------------------------- the run
+def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=None) -> dict:
+    """Run a loaded case into ``directory``; returns the final summary.
+
+    ``reporter`` (optional) gets ``start(schedule)``, ``step(record)`` and
+    ``stop()`` calls for a progress display.
+    """
+    import tomli_w
+
+    from .output.xdmf import XdmfTimeSeries
+    from .solvers.continuation import LoadStepper, Schedule, StepControl
+    from .solvers.linear import make_solver
+    from .mesh.quality import mesh_quality
+
+    t_start = time.perf_counter()
+    d = case.data
+    out = RunOutput(directory, overwrite=overwrite, resume=resume)
+    try:
+        if resume and (out.dir / RESOLVED_CASE).exists():
+            import tomllib
+
+            previous = tomllib.loads((out.dir / RESOLVED_CASE).read_text())
+            if _without_output(previous) != _without_output(d):
+                raise OutputError(f"{out.dir}: --resume with a case that differs from the one this folder "
+                                  f"was run with ({RESOLVED_CASE}); use --overwrite to start again")
+        (out.dir / RESOLVED_CASE).write_text(tomli_w.dumps(d))
+
+        vertices, triangles = build_mesh(case)
+        model = build_model(case, vertices, triangles)
+        pattern = model.hessian_matrix(np.ones(len(model.pattern.indices)))
+        try:
+            solver = make_solver(d["solver"]["linear"], pattern)
+        except CaseError as exc:
+            raise CaseError(str(exc).split(": ", 1)[-1], file=case.source, key="solver.linear") from None
+        rows = np.repeat(np.arange(model.n_dofs), np.diff(model.pattern.indptr))
+        diag_idx = np.flatnonzero(model.pattern.indices == rows)
+
+        schedule = Schedule.from_keyframes(d["light"]["keyframes"])
+        s = d["solver"]
+        L = d["light"]
+        control = StepControl(step=L["step"], min_step=L["min_step"], max_step=L["max_step"],
+                              grow=s["grow"], easy_iterations=s["easy_iterations"], max_cuts=s["max_cuts"],
+                              tolerance=s["tolerance"], max_iterations=s["max_iterations"],
+                              line_search=s["line_search"])
+        mesh_size = float(np.ptp(vertices, axis=0).max())
+        stepper = LoadStepper(model, solver, diag_idx, schedule, control, mesh_size=mesh_size)
+
+        summary = {
+            "photoshell_version": __version__,
+            "status": "running",
+            "reason": "",
+            "case_file": str(Path(case.source).resolve()) if case.source != "--set" else case.source,
+            "case": d,
+            "model": {
+                "thickness": model.thickness, "young": model.young, "poisson": model.poisson,
+                "stretching_modulus_mu": model.material.mu, "lame_lambda": model.material.lam,
+                "bending_modulus_c2": model.material.c2,
+                "clamped_vertices": [int(v) for v in np.flatnonzero(model.clamped)],
+                "spring_vertices": [int(v) for v in model.spring_vertices],
+                "spring_stiffness": model.spring_stiffness,
+                "terms": model.terms(),
+                "free_unknowns": model.n_dofs,
+            },
+            "mesh": mesh_quality(vertices, triangles),
+            "solver": {"backend": solver.name, **control.__dict__},
+            "environment": environment(solver.name),
+            "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "steps": [],
+            "bifurcations": [],
+            "wall_time": 0.0,
+        }
+        every = int(d["output"]["every"])
+        fixed = model.clamped.astype(np.int32)
+
+        if resume:
+            u, t, index, branch = out.read_state()
+            old = _read_json(out.dir / SUMMARY)
+            summary["steps"] = [r for r in old.get("steps", []) if r["index"] <= index]
+            summary["wall_time_before_resume"] = float(old.get("wall_time", 0.0))
+            series = XdmfTimeSeries(out.dir, triangles, mode="a")
+            keep = sum(1 for r in summary["steps"] if r.get("written"))
+            series.truncate(keep)
+            stepper.branch = branch
+        else:
+            series = XdmfTimeSeries(out.dir, triangles, mode="w")
+
+        def on_step(rec, u):
+            fields = model.fields(u)
+            entry = rec.as_dict()
+            entry.update(step_observables(model, u, fields))
+            is_last = rec.time >= schedule.end - 1e-12 * max(schedule.end - schedule.start, 1.0)
+            write = rec.index % every == 0 or is_last
+            entry["written"] = bool(write)
+            if write:
+                U = model.displacement(u)
+                cells = dict(fields)
+                if model.director is not None:
+                    cells["director"] = model.director
+                series.write_step(rec.time, model.vertices + U, {"displacement": U, "fixed": fixed}, cells)
+            out.write_state(u, rec, stepper.branch)
+            summary["steps"].append(entry)
+            summary["wall_time"] = time.perf_counter() - t_start
+            out.write_summary(summary)
+            if reporter is not None:
+                reporter.step(rec)
+
+        if reporter is not None:
+            reporter.start(schedule, resume_time=t if resume else None)
+        status = "complete"
+        with stop_on_signals() as flag:
+            try:
+                if not resume:
+                    u = stepper.initial(np.zeros(model.n_dofs), on_step)
+                    t, index = schedule.start, 0
+                    if flag["stop"]:
+                        status = "interrupted"
+                if status != "interrupted":
+                    status = stepper.run(u, t, index, on_step, should_stop=lambda: flag["stop"] is not None)
+            except ConvergenceError as exc:
+                summary["status"] = "failed"
+                summary["reason"] = str(exc)
+                summary["wall_time"] = time.perf_counter() - t_start
+                out.write_summary(summary)
+                raise
+            finally:
+                if reporter is not None:
+                    reporter.stop()
+                series.close()
+        summary["status"] = status
+        summary["reason"] = f"stopped by {flag['stop']} after step {summary['steps'][-1]['index']}" \
+            if status == "interrupted" else ""
+        summary["finished"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        summary["wall_time"] = time.perf_counter() - t_start
+        out.write_summary(summary)
+        return summary
+    finally:
+        out.release()
+
+
+def _without_output(d: dict) -> dict:
+    """The resolved case less what may differ between a run and its resume."""
+    return {k: v for k, v in d.items() if k != "output"} | {"output": {"every": d["output"]["every"]}}
+
+
+def _read_json(path: Path) -> dict:
+    import json
+
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise OutputError(f"{path}: cannot read the previous summary ({exc})") from None

@@ -1,0 +1,258 @@
+"""Quasi-static load stepping along a light schedule.
+
+The light follows keyframes of (time, intensity, psi, theta), interpolated
+linearly. Each load step starts Newton from the previous equilibrium. A step
+whose Newton iteration fails is halved and retried (up to ``max_cuts``
+consecutive halvings, never below ``min_step``); a step that converges in at
+most ``easy_iterations`` iterations lets the next one grow by ``grow`` (up to
+``max_step``). Steps end on every keyframe time and, while the step is not
+larger than the nominal ``step``, on the nominal grid ``t0 + k step``, so
+outputs land on the schedule's own times.
+
+When a converged state is a saddle (the Hessian has negative pivots: the
+symmetric branch has lost stability), the solver does not wait for round-off
+to leave it: it computes the eigenvector of the Hessian's eigenvalue nearest
+zero by shift-invert Lanczos on the factorisation it already has, perturbs the
+state along it (sign fixed so that its largest component is positive) and
+minimises again, landing on the stable branch.
+
+Nothing here writes files: each completed step is handed to ``on_step``.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..errors import ConvergenceError
+from .newton import minimize
+
+#: Times closer than this (relative to the schedule's length) are the same time.
+TIME_EPS = 1e-12
+#: Amplitude of the perturbation along an unstable mode, relative to the mesh size.
+ESCAPE_AMPLITUDE = 1e-3
+#: Attempts to leave a saddle before accepting it as it is.
+ESCAPE_ATTEMPTS = 3
+
+
+@dataclass
+class Schedule:
+    """Keyframes of the light; angles in degrees."""
+
+    times: np.ndarray
+    intensity: np.ndarray
+    psi: np.ndarray
+    theta: np.ndarray
+
+    @classmethod
+    def from_keyframes(cls, keyframes):
+        kf = list(keyframes)
+        return cls(
+            np.array([k["time"] for k in kf], float),
+            np.array([k["intensity"] for k in kf], float),
+            np.array([k["psi"] for k in kf], float),
+            np.array([k["theta"] for k in kf], float),
+        )
+
+    @property
+    def start(self) -> float:
+        return float(self.times[0])
+
+    @property
+    def end(self) -> float:
+        return float(self.times[-1])
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        """Light (intensity, psi, theta) at schedule time ``t``."""
+        if len(self.times) == 1:
+            return float(self.intensity[0]), float(self.psi[0]), float(self.theta[0])
+        return (
+            float(np.interp(t, self.times, self.intensity)),
+            float(np.interp(t, self.times, self.psi)),
+            float(np.interp(t, self.times, self.theta)),
+        )
+
+
+@dataclass
+class StepRecord:
+    """What a completed load step reports (one entry of summary.json ``steps``)."""
+
+    index: int
+    time: float
+    intensity: float
+    psi: float
+    theta: float
+    energy: float
+    stretching_energy: float
+    bending_energy: float
+    spring_energy: float
+    newton_iterations: int
+    residual: float
+    step_cuts: int
+    shifted_iterations: int
+    negative_pivots: int | None
+    stable: bool | None
+    branch: str
+    wall_time: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class StepControl:
+    step: float = 0.0025
+    min_step: float = 1e-6
+    max_step: float = 0.0025
+    grow: float = 1.5
+    easy_iterations: int = 4
+    max_cuts: int = 10
+    tolerance: float = 1e-9
+    max_iterations: int = 25
+    line_search: bool = True
+    predictor: bool = True
+
+
+def lowest_mode(model, hessian_data, solver):
+    """Eigenpair of the Hessian nearest zero (shift-invert Lanczos on ``solver``)."""
+    import scipy.sparse.linalg as sla
+
+    H = model.hessian_matrix(hessian_data)
+    solver.factorize(hessian_data)
+    n = H.shape[0]
+    op = sla.LinearOperator((n, n), matvec=solver.solve, dtype=float)
+    v0 = np.ones(n) / math.sqrt(n)
+    vals, vecs = sla.eigsh(H, k=1, sigma=0.0, OPinv=op, which="LM", v0=v0, tol=1e-8, maxiter=500)
+    v = vecs[:, 0]
+    if v[np.argmax(np.abs(v))] < 0:
+        v = -v
+    return float(vals[0]), v
+
+
+class LoadStepper:
+    """Follows the schedule from a state; see the module docstring."""
+
+    def __init__(self, model, solver, diag_idx, schedule: Schedule, control: StepControl,
+                 *, mesh_size: float = 1.0):
+        self.model = model
+        self.solver = solver
+        self.diag_idx = diag_idx
+        self.schedule = schedule
+        self.control = control
+        self.mesh_size = mesh_size
+        self.branch = "primary"
+
+    def _solve(self, u0, t):
+        c = self.control
+        self.model.set_light(*self.schedule.at(t))
+        return minimize(self.model, u0, self.solver, self.diag_idx, tolerance=c.tolerance,
+                        max_iterations=c.max_iterations, line_search=c.line_search)
+
+    def _escape_saddle(self, result, t):
+        """Perturb along the unstable mode and minimise again; returns a result."""
+        for _ in range(ESCAPE_ATTEMPTS):
+            if not result.converged or not result.negative_pivots:
+                return result
+            try:
+                _, v = lowest_mode(self.model, result.evaluation.hessian_data, self.solver)
+            except Exception:  # ARPACK failures leave the state as it is
+                return result
+            amp = ESCAPE_AMPLITUDE * self.mesh_size / max(float(np.max(np.abs(v))), 1e-300)
+            trial = self._solve(result.u + amp * v, t)
+            if not trial.converged:
+                return result
+            self.branch = "secondary"
+            result = trial
+            # re-check stability where the new state was last factorised
+        return result
+
+    def run(self, u, t, index, on_step, should_stop=lambda: False, progress=None):
+        """Advance from state ``u`` at time ``t`` (step ``index`` done) to the end.
+
+        Returns ``"complete"`` or ``"interrupted"``; raises ConvergenceError.
+        """
+        c = self.control
+        sch = self.schedule
+        span = max(sch.end - sch.start, 1.0)
+        dt = c.step
+        breakpoints = sch.times
+        prev = None
+        while t < sch.end - TIME_EPS * span:
+            if should_stop():
+                return "interrupted"
+            cuts = 0
+            t_wall = _time.perf_counter()
+            while True:
+                t_next = t + dt
+                nxt_kf = breakpoints[breakpoints > t + TIME_EPS * span]
+                if len(nxt_kf):
+                    t_next = min(t_next, float(nxt_kf[0]))
+                if dt <= c.step * (1 + 1e-9):
+                    k = math.floor((t - sch.start) / c.step + 1e-9) + 1
+                    t_next = min(t_next, sch.start + k * c.step)
+                t_next = min(t_next, sch.end)
+                start = u
+                if c.predictor and prev is not None and cuts == 0:
+                    # secant predictor along the path of the last two equilibria
+                    start = u + (t_next - t) / (t - prev[0]) * (u - prev[1])
+                result = self._solve(start, t_next)
+                if not result.converged and start is not u:
+                    result = self._solve(u, t_next)
+                if result.converged:
+                    break
+                cuts += 1
+                dt = 0.5 * (t_next - t)
+                if cuts > c.max_cuts or dt < c.min_step:
+                    I, psi, theta = sch.at(t_next)
+                    raise ConvergenceError(
+                        f"Newton failed at step {index + 1} (time {t_next:.6g}, intensity {I:.6g}, "
+                        f"psi {psi:g}, theta {theta:g}) after {cuts - 1} step cuts: {result.reason}; "
+                        "try a smaller light.step, a larger solver.max_iterations or a finer mesh",
+                        step=index + 1, time=t_next)
+            branch_before = self.branch
+            if result.negative_pivots:
+                result = self._escape_saddle(result, t_next)
+            taken = t_next - t
+            prev = (t, u) if self.branch == branch_before else None
+            t = t_next
+            u = result.u
+            index += 1
+            ev = result.evaluation
+            I, psi, theta = sch.at(t)
+            neg = result.negative_pivots
+            rec = StepRecord(
+                index=index, time=t, intensity=I, psi=psi, theta=theta, energy=ev.energy,
+                stretching_energy=ev.stretching, bending_energy=ev.bending, spring_energy=ev.springs,
+                newton_iterations=result.iterations, residual=result.residual, step_cuts=cuts,
+                shifted_iterations=result.shifted_iterations, negative_pivots=neg,
+                stable=None if neg is None else neg == 0, branch=self.branch,
+                wall_time=_time.perf_counter() - t_wall,
+            )
+            on_step(rec, u)
+            if progress is not None:
+                progress(rec)
+            if result.iterations <= c.easy_iterations and cuts == 0:
+                dt = min(max(taken, dt) * c.grow, c.max_step)
+            else:
+                dt = max(taken, c.min_step)
+        return "complete"
+
+    def initial(self, u0, on_step):
+        """Equilibrium at the schedule's first time (step 0)."""
+        t_wall = _time.perf_counter()
+        result = self._solve(u0, self.schedule.start)
+        if not result.converged:
+            raise ConvergenceError(f"Newton failed at the first keyframe: {result.reason}", step=0,
+                                   time=self.schedule.start)
+        ev = result.evaluation
+        I, psi, theta = self.schedule.at(self.schedule.start)
+        neg = result.negative_pivots
+        rec = StepRecord(0, self.schedule.start, I, psi, theta, ev.energy, ev.stretching, ev.bending,
+                         ev.springs, result.iterations, result.residual, 0, result.shifted_iterations,
+                         neg, None if neg is None else neg == 0, self.branch,
+                         _time.perf_counter() - t_wall)
+        on_step(rec, result.u)
+        return result.u

@@ -1,0 +1,540 @@
+"""Sparse direct solvers for the Newton Hessian (symmetric, possibly indefinite).
+
+The Newton solver is written against :class:`LinearSolver`::
+
+    solver = make_solver("auto", pattern)      # pattern: full symmetric CSR
+    solver.factorize(H.data)                   # numeric factorisation, every iteration
+    dx = solver.solve(-g)
+    pos, neg, zero = solver.inertia() or (None, None, None)
+
+``pattern`` is the *full* symmetric sparsity pattern (both triangles, sorted
+indices, canonical CSR, no explicit duplicates). It is fixed for the life of the
+solver: every ``factorize(data)`` gets a ``data`` array with the same length and
+order as ``pattern.data``, and the values are assumed symmetric (only one
+triangle is actually read by the symmetric backends).
+
+Backends
+--------
+``pardiso``  Intel MKL PARDISO through ``pypardiso`` (driven directly via
+             ctypes; pypardiso's own wrapper re-checks and copies the matrix on
+             every call). Symmetric indefinite (``mtype=-2``), Bunch-Kaufman
+             pivoting; symbolic analysis once, numeric factorisation per call;
+             reports the inertia.
+``superlu``  SciPy's SuperLU (``splu``) in symmetric mode. Always available.
+             SciPy exposes no way to reuse SuperLU's symbolic analysis, so every
+             ``factorize`` redoes the ordering and the symbolic factorisation.
+``cholmod``  CHOLMOD via scikit-sparse, if importable. SPD only: raises
+             :class:`NotPositiveDefinite` when the matrix is not positive
+             definite (useful as a cheap definiteness test, useless as a
+             Newton solver on an indefinite Hessian).
+
+``"auto"`` is ``pardiso`` when pypardiso imports and MKL loads, else
+``superlu``. CHOLMOD is never picked automatically because it cannot factorise
+the indefinite Hessians Newton meets near buckling.
+
+Heavy modules (scipy.sparse.linalg, pypardiso/MKL, sksparse) are imported only
+when a solver is built, never at import of this module.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+
+import numpy as np
+
+from photoshell_cli.errors import CaseError
+
+__all__ = [
+    "LinearSolver",
+    "NotPositiveDefinite",
+    "PardisoSolver",
+    "SuperLUSolver",
+    "CholmodSolver",
+    "available_backends",
+    "make_solver",
+]
+
+# Order of preference for "auto". cholmod is deliberately absent (SPD only).
+_AUTO_ORDER = ("pardiso", "superlu")
+
+
+class NotPositiveDefinite(Exception):
+    """The matrix handed to an SPD-only backend (cholmod) is not positive definite."""
+
+
+class LinearSolver:
+    """Protocol (and base class) of the sparse symmetric direct solvers.
+
+    Subclasses set ``name`` and implement ``_factorize``/``solve``/``inertia``.
+    """
+
+    name: str = "?"
+
+    def __init__(self, pattern):
+        import scipy.sparse as sp
+
+        if not sp.issparse(pattern):
+            raise TypeError("pattern must be a scipy.sparse matrix")
+        pattern = sp.csr_matrix(pattern)
+        n, m = pattern.shape
+        if n != m:
+            raise ValueError(f"pattern must be square, got shape {pattern.shape}")
+        if not pattern.has_canonical_format:
+            raise ValueError("pattern must be canonical CSR (sorted indices, no duplicates)")
+        self.n = int(n)
+        self.nnz = int(pattern.nnz)
+        self.indptr = np.ascontiguousarray(pattern.indptr)
+        self.indices = np.ascontiguousarray(pattern.indices)
+        self.n_factorizations = 0
+
+    # -- interface ---------------------------------------------------------------
+    def factorize(self, data: np.ndarray) -> None:
+        data = np.asarray(data, dtype=np.float64)
+        if data.shape != (self.nnz,):
+            raise ValueError(f"data has shape {data.shape}, the pattern has {self.nnz} entries")
+        self._factorize(data)
+        self.n_factorizations += 1
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def inertia(self) -> tuple[int, int, int] | None:
+        return None
+
+    def close(self) -> None:
+        """Release the factor's memory (the solver may not be used afterwards)."""
+
+    def _factorize(self, data: np.ndarray) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _check_rhs(self, rhs) -> np.ndarray:
+        b = np.asarray(rhs, dtype=np.float64)
+        if b.shape[0] != self.n or b.ndim > 2:
+            raise ValueError(f"rhs has shape {b.shape}, the matrix is {self.n}x{self.n}")
+        return b
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.name} n={self.n} nnz={self.nnz}>"
+
+
+# ----------------------------------------------------------------------------- PARDISO
+class PardisoSolver(LinearSolver):
+    """MKL PARDISO, real symmetric indefinite (mtype = -2).
+
+    * The upper triangle (with every diagonal entry, PARDISO requires them even
+      when zero) is extracted from the full pattern once, in ``__init__``; each
+      ``factorize`` is a single gather ``data[upper_src]`` into a fixed buffer.
+    * Phase 11 (reordering + symbolic factorisation) runs once, at the first
+      ``factorize`` (it needs values because of the scaling/matching below);
+      later calls run phase 22 (numeric) only, and ``solve`` runs phase 33.
+    * iparm (0-based) choices:
+
+      - ``iparm[1] = 2``  METIS nested dissection ordering.
+      - ``iparm[9] = 8``  pivot perturbation 1e-8 (the -2 default): a pivot smaller
+        than 1e-8*||A|| is replaced by sign(pivot)*1e-8*||A||, which keeps the
+        factorisation going on singular matrices; ``iparm[13]`` (exposed as
+        :attr:`n_perturbed_pivots`) counts them. The perturbation keeps the
+        pivot's sign, and the inertia stayed exact in our tests for matrices with
+        an eigenvalue as close as 1e-12*||A|| to zero (with perturbed pivots).
+        PARDISO cannot report zero eigenvalues: ``n_zero`` is always
+        ``n - pos - neg`` = 0, and the zero eigenvalues of an *exactly* singular
+        matrix (e.g. free rigid-body modes) come out as positive or negative
+        by rounding noise; ``n_perturbed_pivots > 0`` flags that case.
+      - ``iparm[10] = 1, iparm[12] = 1``  symmetric scaling and weighted matching
+        (MKL's recommendation for indefinite matrices, helps saddle-point-like
+        blocks with zero diagonal). Both are computed from the values at the
+        *first* factorisation and reused with later values (inertia and solves
+        checked with values that change definiteness). Matching is switched
+        off automatically if MKL's analysis fails with it (seen on
+        block-diagonal [[0, 1], [1, 0]] patterns).
+      - ``iparm[7] = 2``  at most two steps of iterative refinement in ``solve``
+        (only used when pivots were perturbed).
+      - ``iparm[20] = 1``  Bunch-Kaufman 1x1 and 2x2 pivoting (the -2 default);
+        the inertia ``iparm[21]`` (positive) / ``iparm[22]`` (negative) counts
+        the 2x2 blocks correctly.
+      - ``iparm[34] = 1``  zero-based indices: no +1 copies of indptr/indices.
+
+    The number of MKL threads is MKL's global setting (``MKL_NUM_THREADS`` or
+    :func:`set_mkl_threads`); see ``benchmarks/bench_linear.py`` for 1 vs 2.
+    """
+
+    name = "pardiso"
+    MTYPE = -2
+
+    def __init__(self, pattern, *, matching: bool = True, iparm: dict | None = None, msglvl: int = 0):
+        super().__init__(pattern)
+        lib = _mkl_pardiso_function()
+        self._pardiso = lib
+        n, indptr, indices = self.n, self.indptr, self.indices
+
+        # --- upper-triangle gather map (with every diagonal present) -----------
+        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+        upper = indices >= rows
+        has_diag = np.zeros(n, dtype=bool)
+        has_diag[rows[indices == rows]] = True
+        src = np.flatnonzero(upper)
+        counts = np.bincount(rows[src], minlength=n)
+        self._full_diag = bool(has_diag.all())
+        if self._full_diag:
+            u_indices = indices[src]
+            self._src, self._dst = src, None
+        else:
+            # insert the missing diagonals (value 0) in front of their row's upper part
+            counts = counts + (~has_diag)
+            u_rows = np.concatenate([rows[src], np.flatnonzero(~has_diag)])
+            u_cols = np.concatenate([indices[src].astype(np.int64), np.flatnonzero(~has_diag)])
+            order = np.lexsort((u_cols, u_rows))
+            u_indices = u_cols[order]
+            is_orig = order < src.size
+            self._dst = np.flatnonzero(is_orig)
+            self._src = src[order[is_orig]]
+        self._ia = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(counts, out=self._ia[1:])
+        self._ja = np.ascontiguousarray(u_indices, dtype=np.int32)
+        self._a = np.zeros(self._ja.size, dtype=np.float64)
+
+        # --- PARDISO state ---------------------------------------------------------
+        self._pt = np.zeros(64, dtype=np.int64)
+        self._iparm = np.zeros(64, dtype=np.int32)
+        ip = self._iparm
+        ip[0] = 1     # no solver defaults: use the values below
+        ip[1] = 2     # METIS nested dissection
+        ip[7] = 2     # max iterative refinement steps
+        ip[9] = 8     # pivot perturbation eps = 1e-8
+        ip[10] = 1 if matching else 0   # scaling
+        ip[12] = 1 if matching else 0   # weighted matching
+        ip[17] = -1   # report nnz(L) in iparm[17]
+        ip[18] = 0    # no Mflop count (costs time)
+        ip[20] = 1    # Bunch-Kaufman 1x1 + 2x2 pivoting
+        ip[26] = 0    # no matrix checker
+        ip[34] = 1    # zero-based indexing
+        for k, v in (iparm or {}).items():   # expert overrides, 0-based positions
+            ip[int(k)] = int(v)
+        self._msglvl = int(msglvl)
+        self._perm = np.zeros(n, dtype=np.int32)
+        self._analysed = False
+        self._factorized = False
+        self._inertia: tuple[int, int, int] | None = None
+        self._closed = False
+        i32p = ctypes.POINTER(ctypes.c_int32)
+        self._p_ia = self._ia.ctypes.data_as(i32p)
+        self._p_ja = self._ja.ctypes.data_as(i32p)
+        self._p_a = self._a.ctypes.data_as(ctypes.c_void_p)
+
+    def _call(self, phase: int, b: np.ndarray | None = None, x: np.ndarray | None = None, nrhs: int = 1):
+        i32p = ctypes.POINTER(ctypes.c_int32)
+        err = ctypes.c_int32(0)
+        dummy = np.zeros(1)
+        b = dummy if b is None else b
+        x = dummy if x is None else x
+        self._pardiso(
+            self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+            ctypes.byref(ctypes.c_int32(1)),             # maxfct
+            ctypes.byref(ctypes.c_int32(1)),             # mnum
+            ctypes.byref(ctypes.c_int32(self.MTYPE)),
+            ctypes.byref(ctypes.c_int32(phase)),
+            ctypes.byref(ctypes.c_int32(self.n)),
+            self._p_a, self._p_ia, self._p_ja,
+            self._perm.ctypes.data_as(i32p),
+            ctypes.byref(ctypes.c_int32(nrhs)),
+            self._iparm.ctypes.data_as(i32p),
+            ctypes.byref(ctypes.c_int32(self._msglvl)),
+            b.ctypes.data_as(ctypes.c_void_p),
+            x.ctypes.data_as(ctypes.c_void_p),
+            ctypes.byref(err),
+        )
+        if err.value != 0:
+            raise RuntimeError(f"PARDISO phase {phase} failed with error {err.value} "
+                               f"({_PARDISO_ERRORS.get(err.value, 'see the MKL documentation')})")
+
+    def _factorize(self, data):
+        if self._closed:
+            raise RuntimeError("solver was closed")
+        if self._dst is None:
+            np.take(data, self._src, out=self._a)
+        else:
+            self._a[self._dst] = data[self._src]
+        self._factorized = False
+        self._inertia = None
+        if not self._analysed:
+            self._analyse()
+        self._call(22)
+        self._factorized = True
+        pos, neg = int(self._iparm[21]), int(self._iparm[22])
+        self._inertia = (pos, neg, self.n - pos - neg)
+
+    def _analyse(self):
+        try:
+            self._call(11)
+        except RuntimeError:
+            if not self._iparm[12]:
+                raise
+            # MKL's weighted matching fails (error -2) on some degenerate
+            # patterns, e.g. block-diagonal [[0, 1], [1, 0]] blocks: retry without.
+            self._call(-1)
+            self._pt[:] = 0
+            self._iparm[12] = 0
+            self._call(11)
+        self._analysed = True
+
+    def solve(self, rhs):
+        if not self._factorized:
+            raise RuntimeError("factorize() must succeed before solve()")
+        b = self._check_rhs(rhs)
+        nrhs = 1 if b.ndim == 1 else b.shape[1]
+        b = np.asfortranarray(b, dtype=np.float64)   # iparm[5] = 0: b is not overwritten
+        x = np.empty_like(b, order="F")
+        self._call(33, b, x, nrhs)
+        return np.ascontiguousarray(x)
+
+    def inertia(self):
+        return self._inertia
+
+    @property
+    def n_perturbed_pivots(self) -> int:
+        return int(self._iparm[13]) if self._factorized else 0
+
+    @property
+    def nnz_factor(self) -> int:
+        return int(self._iparm[17])
+
+    def close(self):
+        if not self._closed and self._analysed:
+            try:
+                self._call(-1)
+            except Exception:   # pragma: no cover - best effort at teardown
+                pass
+        self._closed = True
+        self._factorized = False
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:   # pragma: no cover
+            pass
+
+
+_PARDISO_ERRORS = {
+    -1: "input inconsistent", -2: "not enough memory", -3: "reordering problem",
+    -4: "zero pivot, numerical factorization or iterative refinement problem",
+    -5: "unclassified (internal) error", -6: "reordering failed",
+    -7: "diagonal matrix is singular", -8: "32-bit integer overflow problem",
+    -9: "not enough memory for OOC", -10: "error opening OOC files",
+    -11: "read/write error with OOC files", -12: "pardiso_64 called from 32-bit library",
+}
+
+
+@functools.lru_cache(maxsize=1)
+def _mkl_library():
+    """The loaded mkl_rt (found the way pypardiso finds it)."""
+    import pypardiso
+
+    return pypardiso.ps.libmkl
+
+
+@functools.lru_cache(maxsize=1)
+def _mkl_pardiso_function():
+    lib = _mkl_library()
+    f = lib.pardiso
+    i32p = ctypes.POINTER(ctypes.c_int32)
+    f.argtypes = [ctypes.POINTER(ctypes.c_int64), i32p, i32p, i32p, i32p, i32p,
+                  ctypes.c_void_p, i32p, i32p, i32p, i32p, i32p, i32p,
+                  ctypes.c_void_p, ctypes.c_void_p, i32p]
+    f.restype = None
+    return f
+
+
+def set_mkl_threads(n: int) -> int:
+    """Set MKL's (process-global) thread count; returns the previous maximum."""
+    lib = _mkl_library()
+    prev = int(lib.MKL_Get_Max_Threads())
+    lib.MKL_Set_Num_Threads(ctypes.c_int(int(n)))
+    return prev
+
+
+def get_mkl_threads() -> int:
+    return int(_mkl_library().MKL_Get_Max_Threads())
+
+
+# ----------------------------------------------------------------------------- SuperLU
+class SuperLUSolver(LinearSolver):
+    """SciPy's SuperLU in symmetric mode.
+
+    ``splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0,
+    options={"SymmetricMode": True})``: a minimum-degree ordering of A+A^T and
+    diagonal pivots (about 2.5x faster than splu's defaults on shell Hessians).
+    SciPy gives no access to SuperLU's ``SamePattern`` reuse, so each
+    ``factorize`` repeats the ordering and symbolic analysis.
+
+    Since the values are symmetric, the CSR arrays of the full pattern *are* the
+    CSC arrays of the same matrix: no conversion per call.
+
+    Inertia: with diagonal pivoting, if ``perm_r == perm_c`` (= p) then
+    P A P^T = L U with L unit lower triangular and U = D L^T, so by Sylvester's
+    law the signs of diag(U) give the inertia. If SuperLU had to pivot off the
+    diagonal (perm_r != perm_c; e.g. an exactly zero diagonal pivot) the inertia
+    is unknown and ``inertia()`` returns None. Computed lazily (it extracts U).
+    """
+
+    name = "superlu"
+
+    def __init__(self, pattern, *, refine: int = 2):
+        super().__init__(pattern)
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as spla
+
+        self._sp, self._spla = sp, spla
+        self.refine = int(refine)
+        self._lu = None
+        self._A = None
+        self._norm_inf = 0.0
+        self._inertia_cache: tuple[int, int, int] | None | bool = False
+
+    def _factorize(self, data):
+        self._lu = None
+        self._inertia_cache = False
+        A = self._sp.csc_matrix((data.copy(), self.indices, self.indptr), shape=(self.n, self.n))
+        try:
+            self._lu = self._spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                       options={"SymmetricMode": True})
+        except RuntimeError as exc:   # "Factor is exactly singular"
+            raise np.linalg.LinAlgError(f"SuperLU: {exc}") from exc
+        self._A = A
+        self._norm_inf = float(np.abs(A).sum(axis=0).max()) if self.nnz else 0.0  # = ||A||_inf (symmetric)
+
+    def solve(self, rhs):
+        """Solve, with up to ``refine`` steps of iterative refinement.
+
+        Diagonal pivoting (``diag_pivot_thresh=0``) is not backward stable on
+        indefinite matrices (element growth: residuals ~1e-10 seen on random
+        indefinite matrices of condition ~5e3); one refinement step (a
+        mat-vec and a triangular solve, ~15% of a solve) restores ~1e-15.
+        Refinement stops once the backward error is at rounding level.
+        """
+        if self._lu is None:
+            raise RuntimeError("factorize() must succeed before solve()")
+        b = self._check_rhs(rhs)
+        x = self._lu.solve(b)
+        if self.refine <= 0:
+            return x
+        eps = np.finfo(np.float64).eps
+        b_norm = np.abs(b).max(axis=0)
+        best_x, best = x, np.inf
+        for step in range(self.refine + 1):
+            r = b - self._A @ x
+            r_norm = np.abs(r).max(axis=0)
+            if np.max(r_norm) >= 0.5 * best:   # stagnation: keep the better iterate
+                break
+            best_x, best = x, np.max(r_norm)
+            # normwise backward error at rounding level (LAPACK-style test)
+            tol = 8 * eps * (self._norm_inf * np.abs(x).max(axis=0) + b_norm)
+            if step == self.refine or np.all(r_norm <= tol):
+                break
+            x = x + self._lu.solve(r)
+        return best_x
+
+    def inertia(self):
+        if self._lu is None:
+            return None
+        if self._inertia_cache is False:
+            lu = self._lu
+            if np.array_equal(lu.perm_r, lu.perm_c):
+                d = lu.U.diagonal()
+                pos = int(np.count_nonzero(d > 0))
+                neg = int(np.count_nonzero(d < 0))
+                self._inertia_cache = (pos, neg, self.n - pos - neg)
+            else:
+                self._inertia_cache = None
+        return self._inertia_cache
+
+    def close(self):
+        self._lu = None
+        self._A = None
+
+
+# ----------------------------------------------------------------------------- CHOLMOD
+class CholmodSolver(LinearSolver):
+    """CHOLMOD (scikit-sparse) supernodal Cholesky, SPD matrices only.
+
+    ``analyze`` (ordering + symbolic factorisation) once at the first
+    ``factorize``; ``cholesky_inplace`` afterwards. A matrix that is not
+    positive definite raises :class:`NotPositiveDefinite`. ``inertia()`` is
+    ``(n, 0, 0)`` after a successful factorisation.
+    """
+
+    name = "cholmod"
+
+    def __init__(self, pattern):
+        super().__init__(pattern)
+        import scipy.sparse as sp
+        from sksparse import cholmod
+
+        self._sp, self._cholmod = sp, cholmod
+        self._factor = None
+        self._ok = False
+
+    def _factorize(self, data):
+        self._ok = False
+        A = self._sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+        try:
+            if self._factor is None:
+                self._factor = self._cholmod.analyze(A, mode="supernodal")
+            self._factor.cholesky_inplace(A)
+        except self._cholmod.CholmodNotPositiveDefiniteError as exc:
+            raise NotPositiveDefinite(str(exc)) from exc
+        self._ok = True
+
+    def solve(self, rhs):
+        if not self._ok:
+            raise RuntimeError("factorize() must succeed before solve()")
+        return self._factor(self._check_rhs(rhs))
+
+    def inertia(self):
+        return (self.n, 0, 0) if self._ok else None
+
+    def close(self):
+        self._factor = None
+        self._ok = False
+
+
+# ----------------------------------------------------------------------------- factory
+_BACKENDS = {"pardiso": PardisoSolver, "superlu": SuperLUSolver, "cholmod": CholmodSolver}
+
+
+@functools.lru_cache(maxsize=None)
+def _backend_works(name: str) -> bool:
+    try:
+        if name == "pardiso":
+            _mkl_pardiso_function()
+        elif name == "superlu":
+            import scipy.sparse.linalg  # noqa: F401
+        elif name == "cholmod":
+            import sksparse.cholmod  # noqa: F401
+        else:
+            return False
+    except Exception:   # ImportError, OSError (MKL not loadable), ...
+        return False
+    return True
+
+
+def available_backends() -> list[str]:
+    """Backends usable in this environment, fastest first."""
+    return [name for name in ("pardiso", "cholmod", "superlu") if _backend_works(name)]
+
+
+def make_solver(name: str, pattern) -> LinearSolver:
+    """Build the solver ``name`` ("pardiso", "superlu", "cholmod" or "auto") for ``pattern``.
+
+    "auto" = pardiso if available, else superlu (never cholmod: SPD only).
+    """
+    key = str(name).lower()
+    if key == "auto":
+        for cand in _AUTO_ORDER:
+            if _backend_works(cand):
+                return _BACKENDS[cand](pattern)
+    elif key in _BACKENDS and _backend_works(key):
+        return _BACKENDS[key](pattern)
+    avail = ", ".join(["auto", *available_backends()])
+    # CaseError prefixes the key itself, giving "solver.linear: 'x' is not available here; ..."
+    raise CaseError(f"{name!r} is not available here; available: {avail}", key="solver.linear")
