@@ -6,7 +6,10 @@
 Columns: nodes requested, vertices produced, min/max angle (degrees), the
 isotropy error max|sum(t t^T)/n - I/2| over unit edge vectors t (0 = no
 preferred direction; the hexagonal/structured-grid value would be 0 / 0.17),
-and the wall time to build.
+the same tensor's radial component minus 1/2 in the local polar frame (a
+radial/tangential bias of the ring layout; '-' when the mesh is too small to
+measure it), and the wall time to build (the first row includes importing
+scipy).
 """
 
 from __future__ import annotations
@@ -33,23 +36,45 @@ def isotropy_error(vertices, triangles) -> float:
     return float(np.abs(t.T @ t / len(t) - 0.5 * np.eye(2)).max())
 
 
+def polar_anisotropy(vertices, triangles, distance_to_boundary) -> float:
+    """M_rr - 1/2 in the local polar frame, edges > 3 spacings from the centre
+    and the boundary: the ring layout's possible local radial/tangential bias."""
+    e = np.unique(np.sort(triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    d = vertices[e[:, 1], :2] - vertices[e[:, 0], :2]
+    length = np.linalg.norm(d, axis=1)
+    h = length.mean()
+    m = 0.5 * (vertices[e[:, 1], :2] + vertices[e[:, 0], :2])
+    sel = (np.hypot(m[:, 0], m[:, 1]) > 3 * h) & (distance_to_boundary(m) > 3 * h)
+    psi = np.arctan2(d[:, 1], d[:, 0]) - np.arctan2(m[:, 1], m[:, 0])
+    if sel.sum() < 1000:  # too few rings away from centre and boundary to mean much
+        return float("nan")
+    return float(0.5 * np.cos(2 * psi[sel]).mean())
+
+
 def row(name, build):
     t0 = time.perf_counter()
     v, t = build()
     dt = time.perf_counter() - t0
     q = mesh_quality(v, t)
-    return q, dt, isotropy_error(v, t)
+    return q, dt, isotropy_error(v, t), v, t
 
 
 def table() -> None:
-    print("| mesh | nodes | vertices | triangles | min angle | max angle | isotropy err | build time |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
-    for name, build in (("disc r=1", lambda n: disc(1.0, n)), ("rectangle 2x1", lambda n: rectangle(2.0, 1.0, n))):
+    print("| mesh | nodes | vertices | triangles | min angle | max angle "
+          "| isotropy err | local M_rr - 1/2 | build time |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    meshes = (
+        ("disc r=1", lambda n: disc(1.0, n), lambda m: 1.0 - np.hypot(m[:, 0], m[:, 1])),
+        ("rectangle 2x1", lambda n: rectangle(2.0, 1.0, n),
+         lambda m: np.minimum(1.0 - np.abs(m[:, 0]), 0.5 - np.abs(m[:, 1]))),
+    )
+    for name, build, dist in meshes:
         for n in NODES:
-            q, dt, iso = row(name, lambda: build(n))
+            q, dt, iso, v, t = row(name, lambda: build(n))
+            loc = polar_anisotropy(v, t, dist)
             print(
                 f"| {name} | {n} | {q['vertices']} | {q['triangles']} | {q['min_angle_deg']:.1f} | "
-                f"{q['max_angle_deg']:.1f} | {iso:.4f} | {dt:.2f} s |"
+                f"{q['max_angle_deg']:.1f} | {iso:.4f} | {'-' if loc != loc else f'{loc:+.4f}'} | {dt:.2f} s |"
             )
 
 
@@ -59,20 +84,24 @@ def sweep() -> None:
     for n in counts:
         v, t = disc(1.0, n)
         q = mesh_quality(v, t)
-        worst.setdefault("disc", []).append((q["min_angle_deg"], n, abs(q["vertices"] - n) / n))
+        worst.setdefault("disc", []).append(
+            (q["min_angle_deg"], n, abs(q["vertices"] - n) / n, q["max_angle_deg"]))
     for w, h in ((1, 1), (1.5, 1), (2, 1), (3, 1), (5, 1), (10, 1), (1, 3)):
         for n in counts[::4]:
             if n < 60 * max(w / h, h / w):
                 continue
             v, t = rectangle(w, h, n)
             q = mesh_quality(v, t)
-            worst.setdefault(f"rect {w}x{h}", []).append((q["min_angle_deg"], n, abs(q["vertices"] - n) / n))
+            worst.setdefault(f"rect {w}x{h}", []).append(
+                (q["min_angle_deg"], n, abs(q["vertices"] - n) / n, q["max_angle_deg"]))
     for key, vals in worst.items():
-        a, n, _ = min(vals)
-        big = [(c, nn) for _, nn, c in vals if nn >= 300]
-        err = max(big)[0] if big else float("nan")
+        a, n, _, _ = min(vals)
+        amax = max(x[3] for x in vals)
+        err_all = max(x[2] for x in vals)
+        err = max((x[2] for x in vals if x[1] >= 300), default=float("nan"))
         print(f"{key:12s}: {len(vals):3d} meshes, min angle {a:.2f} deg (nodes={n}), "
-              f"max count error for nodes>=300: {100 * err:.2f} %")
+              f"max angle {amax:.1f} deg, max count error {100 * err_all:.2f} % "
+              f"({100 * err:.2f} % for nodes >= 300)")
     print(f"guaranteed: {MIN_ANGLE_DEG} deg")
 
 

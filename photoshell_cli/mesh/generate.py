@@ -25,12 +25,14 @@ the final Delaunay re-triangulation can only raise it further).
 Guarantee: every triangle of a mesh returned by :func:`disc` or
 :func:`rectangle` has all its angles >= ``MIN_ANGLE_DEG`` = 30 degrees. This
 is checked on every mesh built (a :class:`~photoshell_cli.errors.MeshError`
-is raised rather than a worse mesh returned); measured minima are 37-44
-degrees (see ``docs/meshes.md`` and ``benchmarks/mesh_quality.py``).
+is raised rather than a worse mesh returned); measured minima are 40 degrees
+(discs) and 36 degrees (rectangles, aspect ratios 1:3 to 10:1) over a dense
+sweep of node counts (see ``docs/meshes.md`` and ``benchmarks/mesh_quality.py``).
 
 Arrays: vertices ``(n, 3)`` float64 with z = 0, triangles ``(m, 3)`` int64,
 counter-clockwise seen from +z. The output is a deterministic function of the
-arguments (no randomness at all).
+arguments (no randomness at all): bit-identical on a given machine and
+numpy/scipy build.
 """
 
 from __future__ import annotations
@@ -48,10 +50,12 @@ __all__ = ["MIN_ANGLE_DEG", "disc", "rectangle"]
 MIN_ANGLE_DEG = 30.0
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-# Points per ring = alpha * 2*pi*k: 1.0 gives isosceles triangles of height h
-# and base h, sqrt(3)/2 equilateral ones; 0.93 sits between and is where the
-# ring Delaunay triangulation has its best minimum angle (43-46 degrees).
-_ALPHA = 0.93
+# Points per ring = alpha * 2*pi*k (ring spacing h, point spacing ~h/alpha).
+# 0.885 is where the Delaunay triangulation of the rings is also *locally*
+# isotropic: the second-moment tensor of the edge directions in the local
+# polar frame has M_rr - 1/2 within +-0.005 (larger alpha favours radial
+# edges, smaller tangential ones). Its minimum angle there is 41 degrees.
+_ALPHA = 0.885
 _ALPHA_RANGE = (0.70, 1.35)
 # Angles below this trigger the local optimiser.
 _OPT_TARGET_DEG = 40.0
@@ -250,7 +254,7 @@ def _finish(points2d: np.ndarray, tri: np.ndarray, func: str):
 
 # ----------------------------------------------------------------------- disc
 def _disc_layout(nodes: int) -> tuple[int, float]:
-    """(rings, alpha) whose vertex count is nearest ``nodes``, alpha near 0.93."""
+    """(rings, alpha) whose vertex count is nearest ``nodes``, alpha nearest _ALPHA."""
     def count(n_rings, alpha):
         return 1 + int(_ring_counts(n_rings, alpha).sum())
 
@@ -283,7 +287,8 @@ def disc(radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
     ----------
     radius : positive float.
     nodes : wanted number of vertices (>= 7); the mesh has ``nodes`` vertices
-        exactly for nodes >= about 50, within 1 % for nodes >= 20.
+        (at most one off) for nodes >= 85; below that the nearest count the
+        ring layout allows (7, 16, 24, 29, ...).
 
     Returns
     -------

@@ -108,6 +108,14 @@ def _list(items, limit: int = 5) -> str:
     return ", ".join(items[:limit]) + more
 
 
+def _which(noun: str, items) -> str:
+    """'triangle 4 is' / 'triangles 4, 7 are'."""
+    items = list(items)
+    if len(items) == 1:
+        return f"{noun} {int(items[0])} is"
+    return f"{noun}s {_list(items)} are"
+
+
 def check_mesh(vertices, triangles, source: str) -> tuple[np.ndarray, np.ndarray]:
     """Validate (and where unambiguous, repair) a triangle mesh.
 
@@ -136,7 +144,7 @@ def check_mesh(vertices, triangles, source: str) -> tuple[np.ndarray, np.ndarray
     v = _as_3d(v)
     if not np.isfinite(v).all():
         bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
-        raise MeshError(f"{source}: vertices {_list(bad)} have non-finite coordinates")
+        raise MeshError(f"{source}: {_which('vertex', bad)} not finite (NaN or inf coordinates)")
     t_in = np.asarray(triangles)
     if t_in.ndim != 2 or (t_in.size and t_in.shape[1] != 3):
         raise MeshError(
@@ -170,7 +178,7 @@ def check_mesh(vertices, triangles, source: str) -> tuple[np.ndarray, np.ndarray
     if repeated.any():
         bad = np.flatnonzero(repeated)
         raise MeshError(
-            f"{source}: triangles {_list(bad)} are degenerate (a vertex repeated, e.g. "
+            f"{source}: {_which('triangle', bad)} degenerate (a vertex repeated, e.g. "
             f"triangle {int(bad[0])} = {tri[bad[0]].tolist()})"
         )
     p = v[tri]
@@ -179,7 +187,7 @@ def check_mesh(vertices, triangles, source: str) -> tuple[np.ndarray, np.ndarray
     flat = twice_area <= _DEGENERATE_RTOL * longest2
     if flat.any():
         raise MeshError(
-            f"{source}: triangles {_list(np.flatnonzero(flat))} are degenerate (zero area)"
+            f"{source}: {_which('triangle', np.flatnonzero(flat))} degenerate (zero area)"
         )
 
     # -- duplicate triangles (same three vertices, either orientation)

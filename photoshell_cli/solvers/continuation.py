@@ -97,6 +97,11 @@ class StepRecord:
     stable: bool | None
     branch: str
     wall_time: float
+    factorizations: int = 0
+    time_assembly: float = 0.0
+    time_factorization: float = 0.0
+    time_solve: float = 0.0
+    time_line_search: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -148,8 +153,30 @@ class LoadStepper:
     def _solve(self, u0, t):
         c = self.control
         self.model.set_light(*self.schedule.at(t))
-        return minimize(self.model, u0, self.solver, self.diag_idx, tolerance=c.tolerance,
-                        max_iterations=c.max_iterations, line_search=c.line_search)
+        result = minimize(self.model, u0, self.solver, self.diag_idx, tolerance=c.tolerance,
+                          max_iterations=c.max_iterations, line_search=c.line_search)
+        acc = self._acc
+        acc["factorizations"] += result.factorizations
+        for k, v in result.timings.items():
+            acc["time_" + k] += v
+        return result
+
+    def _reset_accounts(self):
+        self._acc = {"factorizations": 0, "time_assembly": 0.0, "time_factorization": 0.0,
+                     "time_solve": 0.0, "time_line_search": 0.0}
+
+    def _record(self, index, t, result, cuts, t_wall):
+        ev = result.evaluation
+        I, psi, theta = self.schedule.at(t)
+        neg = result.negative_pivots
+        return StepRecord(
+            index=index, time=t, intensity=I, psi=psi, theta=theta, energy=ev.energy,
+            stretching_energy=ev.stretching, bending_energy=ev.bending, spring_energy=ev.springs,
+            newton_iterations=result.iterations, residual=result.residual, step_cuts=cuts,
+            shifted_iterations=result.shifted_iterations, negative_pivots=neg,
+            stable=None if neg is None else neg == 0, branch=self.branch,
+            wall_time=_time.perf_counter() - t_wall, **self._acc,
+        )
 
     def _escape_saddle(self, result, t):
         """Perturb along the unstable mode and minimise again; returns a result."""
@@ -185,6 +212,7 @@ class LoadStepper:
                 return "interrupted"
             cuts = 0
             t_wall = _time.perf_counter()
+            self._reset_accounts()
             while True:
                 t_next = t + dt
                 nxt_kf = breakpoints[breakpoints > t + TIME_EPS * span]
@@ -220,17 +248,7 @@ class LoadStepper:
             t = t_next
             u = result.u
             index += 1
-            ev = result.evaluation
-            I, psi, theta = sch.at(t)
-            neg = result.negative_pivots
-            rec = StepRecord(
-                index=index, time=t, intensity=I, psi=psi, theta=theta, energy=ev.energy,
-                stretching_energy=ev.stretching, bending_energy=ev.bending, spring_energy=ev.springs,
-                newton_iterations=result.iterations, residual=result.residual, step_cuts=cuts,
-                shifted_iterations=result.shifted_iterations, negative_pivots=neg,
-                stable=None if neg is None else neg == 0, branch=self.branch,
-                wall_time=_time.perf_counter() - t_wall,
-            )
+            rec = self._record(index, t, result, cuts, t_wall)
             on_step(rec, u)
             if progress is not None:
                 progress(rec)
@@ -243,16 +261,11 @@ class LoadStepper:
     def initial(self, u0, on_step):
         """Equilibrium at the schedule's first time (step 0)."""
         t_wall = _time.perf_counter()
+        self._reset_accounts()
         result = self._solve(u0, self.schedule.start)
         if not result.converged:
             raise ConvergenceError(f"Newton failed at the first keyframe: {result.reason}", step=0,
                                    time=self.schedule.start)
-        ev = result.evaluation
-        I, psi, theta = self.schedule.at(self.schedule.start)
-        neg = result.negative_pivots
-        rec = StepRecord(0, self.schedule.start, I, psi, theta, ev.energy, ev.stretching, ev.bending,
-                         ev.springs, result.iterations, result.residual, 0, result.shifted_iterations,
-                         neg, None if neg is None else neg == 0, self.branch,
-                         _time.perf_counter() - t_wall)
+        rec = self._record(0, self.schedule.start, result, 0, t_wall)
         on_step(rec, result.u)
         return result.u

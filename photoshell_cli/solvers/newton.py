@@ -21,6 +21,7 @@ The solver never writes files: it returns a :class:`NewtonResult`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +52,10 @@ class NewtonResult:
     negative_pivots: int | None = None  # of the unshifted Hessian at the last factorised iterate
     evaluation: object = None
     history: list = field(default_factory=list)
+    factorizations: int = 0
+    #: wall time spent in each phase (s): assembly, factorization, solve, line_search
+    timings: dict = field(default_factory=lambda: dict.fromkeys(
+        ("assembly", "factorization", "solve", "line_search"), 0.0))
 
 
 def residual_of(ev) -> float:
@@ -62,10 +67,11 @@ def residual_of(ev) -> float:
     return gn / fn
 
 
-def _factorize_shifted(solver, data, diag_idx):
+def _factorize_shifted(solver, data, diag_idx, counter):
     """Factorise ``H`` (or ``H + tau I``); return (tau, negative pivots of H or None)."""
     neg = None
     try:
+        counter[0] += 1
         solver.factorize(data)
         inertia = solver.inertia()
         if inertia is None:
@@ -81,6 +87,7 @@ def _factorize_shifted(solver, data, diag_idx):
     while tau <= SHIFT_MAX * scale:
         shifted[diag_idx] = data[diag_idx] + tau
         try:
+            counter[0] += 1
             solver.factorize(shifted)
             inertia = solver.inertia()
             if inertia is None or (inertia[1] == 0 and inertia[2] == 0):
@@ -97,60 +104,75 @@ def minimize(model, u0, solver, diag_idx, *, tolerance=1e-9, max_iterations=25, 
     ``solver`` is a :class:`~photoshell_cli.solvers.linear.LinearSolver` on
     the model's pattern; ``diag_idx`` the positions of the diagonal in its CSR data.
     """
-    u = np.array(u0, dtype=float, copy=True)
-    ev = model.evaluate(u, 2)
+    clock = time.perf_counter
+    out = NewtonResult(np.array(u0, dtype=float, copy=True), False, 0, math.inf, math.nan)
+    tm = out.timings
+    counter = [0]
+
+    def evaluate(u, order):
+        t0 = clock()
+        ev = model.evaluate(u, order)
+        tm["assembly"] += clock() - t0
+        return ev
+
+    def finish(converged, reason=""):
+        out.converged = converged
+        out.reason = reason
+        out.residual = res
+        out.energy = ev.energy
+        out.evaluation = ev
+        out.factorizations = counter[0]
+        return out
+
+    u = out.u
+    ev = evaluate(u, 2)
     res = residual_of(ev)
-    history = [(0, ev.energy, res, 0.0, 0.0)]
-    shifted = 0
-    neg = None
+    out.history.append((0, ev.energy, res, 0.0, 0.0))
     if not np.isfinite(ev.energy):
-        return NewtonResult(u, False, 0, res, ev.energy, "the starting state is inverted", evaluation=ev)
+        return finish(False, "the starting state is inverted")
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
-            return NewtonResult(u, True, it - 1, res, ev.energy, "", shifted, neg, ev, history)
+            return finish(True)
         if not (np.all(np.isfinite(ev.gradient)) and np.all(np.isfinite(ev.hessian_data))):
-            return NewtonResult(u, False, it - 1, res, ev.energy, "non-finite gradient or Hessian",
-                                shifted, neg, ev, history)
+            return finish(False, "non-finite gradient or Hessian")
+        t0 = clock()
         try:
-            tau, neg = _factorize_shifted(solver, ev.hessian_data, diag_idx)
+            tau, out.negative_pivots = _factorize_shifted(solver, ev.hessian_data, diag_idx, counter)
         except (FloatingPointError, RuntimeError) as exc:
-            return NewtonResult(u, False, it - 1, res, ev.energy, f"factorisation failed: {exc}",
-                                shifted, neg, ev, history)
-        shifted += tau > 0.0
+            return finish(False, f"factorisation failed: {exc}")
+        finally:
+            tm["factorization"] += clock() - t0
+        out.shifted_iterations += tau > 0.0
+        t0 = clock()
         dx = -solver.solve(ev.gradient)
+        tm["solve"] += clock() - t0
         if not np.all(np.isfinite(dx)):
-            return NewtonResult(u, False, it - 1, res, ev.energy, "the linear solve gave non-finite values",
-                                shifted, neg, ev, history)
+            return finish(False, "the linear solve gave non-finite values")
+        t0 = clock()
         slope = float(ev.gradient @ dx)
         alpha = 1.0
         accepted = False
-        escale = ENERGY_ROUNDOFF * max(abs(ev.energy), float(np.linalg.norm(ev.force_scale)) *
-                                       float(np.max(np.abs(dx))) + 1e-300)
+        escale = ENERGY_ROUNDOFF * max(abs(ev.energy), float(np.linalg.norm(ev.force_scale))
+                                       * float(np.max(np.abs(dx))) + 1e-300)
         for _ in range(MAX_BACKTRACKS if line_search else 1):
             trial = u + alpha * dx
             e_trial = model.energy(trial)
             if np.isfinite(e_trial):
-                if not line_search:
+                if not line_search or e_trial <= ev.energy + ARMIJO_C * alpha * slope:
                     accepted = True
                     break
-                if e_trial <= ev.energy + ARMIJO_C * alpha * slope:
-                    accepted = True
+                if abs(e_trial - ev.energy) <= escale and residual_of(model.evaluate(trial, 1)) < res:
+                    accepted = True  # round-off level: accept what lowers the residual
                     break
-                if abs(e_trial - ev.energy) <= escale:
-                    ev_t = model.evaluate(trial, 1)
-                    if residual_of(ev_t) < res:
-                        accepted = True
-                        break
             alpha *= 0.5
+        tm["line_search"] += clock() - t0
         if not accepted:
-            return NewtonResult(u, False, it - 1, res, ev.energy, "the line search found no decrease",
-                                shifted, neg, ev, history)
-        u = trial
-        ev = model.evaluate(u, 2)
+            return finish(False, "the line search found no decrease")
+        u = out.u = trial
+        out.iterations = it
+        ev = evaluate(u, 2)
         res = residual_of(ev)
-        history.append((it, ev.energy, res, alpha, tau))
+        out.history.append((it, ev.energy, res, alpha, tau))
     if res <= tolerance:
-        return NewtonResult(u, True, max_iterations, res, ev.energy, "", shifted, neg, ev, history)
-    return NewtonResult(u, False, max_iterations, res, ev.energy,
-                        f"no convergence in {max_iterations} iterations (residual {res:.3g})",
-                        shifted, neg, ev, history)
+        return finish(True)
+    return finish(False, f"no convergence in {max_iterations} iterations (residual {res:.3g})")
