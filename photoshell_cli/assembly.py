@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._numba import jit
-from .kernels.bending import bending_element, element_curvatures
+from .kernels.bending import bending_element, bending_work, element_curvatures
 from .kernels.stretching import stretch_element
 
 
@@ -162,6 +162,7 @@ def assemble_bending(X, U, stencil, rest, mat, bbar, Im, pat_free, block, indptr
     g = np.zeros(18)
     H = np.zeros((18, 18))
     x = np.zeros((6, 3))
+    wk = bending_work()
     total = 0.0
     for f in range(stencil.shape[0]):
         for s in range(6):
@@ -171,10 +172,10 @@ def assemble_bending(X, U, stencil, rest, mat, bbar, Im, pat_free, block, indptr
                     x[s, i] = X[v, i] + U[v, i]
         if bbar is not None:
             W = bending_element(x, rest.interior[f], rest.P[f], bbar[f], rest.K0[f],
-                                mat.lam, mat.c2, Im, order, g, H)
+                                mat.lam, mat.c2, Im, order, g, H, wk)
         else:
             W = bending_element(x, rest.interior[f], rest.P[f], None, rest.K0[f],
-                                mat.lam, mat.c2, Im, order, g, H)
+                                mat.lam, mat.c2, Im, order, g, H, wk)
         dens[f] = W
         total += rest.bend_coef[f] * W
         if order >= 1:
@@ -204,22 +205,16 @@ def assemble_springs(U, vertices, stiffness, pat_free, spring_block, indptr, ord
 
 
 @jit
-def curvature_fields(X, U, stencil, rest, bbar, Im, B_out, H_out, Ht_out, s_out):
-    """Per-face second fundamental form ``B``, curvature ``abar^-1 B``, relative
-    curvature ``Ht`` and ``s = I m . n_f``, for output."""
+def curvature_fields(X, U, stencil, rest, B_out):
+    """Per-face second fundamental form ``B`` (F, 2, 2) of the state ``X + U``, for output
+    and for the reference curvature."""
     x = np.zeros((6, 3))
-    B = np.empty((2, 2))
-    Ht = np.empty((2, 2))
+    wk = bending_work()
     for f in range(stencil.shape[0]):
         for s in range(6):
             v = stencil[f, s]
             if v >= 0:
                 for i in range(3):
                     x[s, i] = X[v, i] + U[v, i]
-        if bbar is not None:
-            s_out[f] = element_curvatures(x, rest.interior[f], rest.P[f], bbar[f], rest.K0[f], Im, B, Ht)
-        else:
-            s_out[f] = element_curvatures(x, rest.interior[f], rest.P[f], None, rest.K0[f], Im, B, Ht)
-        B_out[f] = B
-        Ht_out[f] = Ht
-        H_out[f] = rest.P[f] @ B
+        element_curvatures(x, rest.interior[f], rest.P[f], None, rest.K0[f], None, wk)
+        B_out[f] = wk.B

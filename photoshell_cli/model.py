@@ -132,13 +132,9 @@ class ShellModel:
 
     # -- set-up ------------------------------------------------------------------
     def _reference_curvature(self):
-        F = len(self.triangles)
-        B = np.empty((F, 2, 2))
-        Hc = np.empty((F, 2, 2))
-        Ht = np.empty((F, 2, 2))
-        s = np.empty(F)
+        B = np.empty((len(self.triangles), 2, 2))
         assembly.curvature_fields(self.vertices, np.zeros_like(self.vertices), self.stencil,
-                                  self.rest, None, None, B, Hc, Ht, s)
+                                  self.rest, B)
         h = float(np.median(np.sqrt(self.rest.det_abar)) ** 0.5)  # typical edge length
         if np.max(np.abs(B)) <= FLAT_REFERENCE_TOLERANCE * h:
             return None
@@ -215,11 +211,8 @@ class ShellModel:
         U = self.displacement(u_free)
         F = len(self.triangles)
         B = np.empty((F, 2, 2))
-        Hc = np.empty((F, 2, 2))
-        Ht = np.empty((F, 2, 2))
-        s = np.empty(F)
-        assembly.curvature_fields(self.vertices, U, self.stencil, self.rest, self.bbar, self.Im,
-                                  B, Hc, Ht, s)
+        assembly.curvature_fields(self.vertices, U, self.stencil, self.rest, B)
+        Hc = np.einsum("fij,fjk->fik", self.rest.P, B)
         ev_s = np.empty(F)
         ev_b = np.empty(F)
         pat = self.pattern

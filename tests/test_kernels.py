@@ -165,7 +165,7 @@ def test_thin_shell_gradient_without_cancellation(small_disc):
     assert np.all(err <= 1e-6 * abs(exact)), (err, exact)
 
 
-@pytest.mark.parametrize("x", [1e-14, 1e-9, 1e-5, 9.9e-3, 1.01e-2, 0.3, -0.3, -0.9])
+@pytest.mark.parametrize("x", [1e-14, 1e-9, 1e-5, 4.9e-2, 5.1e-2, 0.3, -0.3, -0.9])
 def test_x_minus_log1p(x):
     from decimal import Decimal, getcontext
 

@@ -16,15 +16,21 @@ def _solver(model):
     return make_solver("auto", pattern), np.flatnonzero(model.pattern.indices == rows)
 
 
+def _factor(model):
+    from photoshell_cli.solvers.newton import HessianFactor
+
+    return HessianFactor(*_solver(model))
+
+
 def test_small_intensity_gives_a_bowl(small_disc):
     """Below the critical intensity the minimiser is the bowl H = I Id (MODEL.md)."""
     from photoshell_cli.solvers.newton import minimize
 
     model = make_model(small_disc, thickness=0.03, clamp=5)
-    solver, diag = _solver(model)
+    factor = _factor(model)
     intensity = 0.01
     model.set_light(intensity, 0.0, 0.0)
-    res = minimize(model, np.zeros(model.n_dofs), solver, diag, tolerance=1e-10)
+    res = minimize(model, np.zeros(model.n_dofs), factor, tolerance=1e-10)
     assert res.converged and res.residual <= 1e-10
     f = model.fields(res.u)
     interior = np.all(model.stencil[:, 3:] >= 0, axis=1)
@@ -40,16 +46,18 @@ def test_small_intensity_gives_a_bowl(small_disc):
     U = model.displacement(res.u)
     rim = np.hypot(model.vertices[:, 0], model.vertices[:, 1]) > 0.99
     assert np.all(U[rim, 2] > 0)
-    assert res.negative_pivots == 0
+    # the minimiser is stable: the exact Hessian there is positive definite
+    factor.factorize(model.evaluate(res.u, 2).hessian_data)
+    assert factor.negative_pivots == 0 and factor.tau == 0.0
 
 
 def test_newton_converges_quadratically(small_disc):
     from photoshell_cli.solvers.newton import minimize
 
     model = make_model(small_disc, thickness=0.01, clamp=5)
-    solver, diag = _solver(model)
     model.set_light(0.1, 0.0, 0.0)
-    res = minimize(model, np.zeros(model.n_dofs), solver, diag, tolerance=1e-12, max_iterations=60)
+    res = minimize(model, np.zeros(model.n_dofs), _factor(model), tolerance=1e-12, max_iterations=60,
+                   reuse=False)
     assert res.converged
     r = [h[2] for h in res.history]
     assert r[-1] <= 1e-12
@@ -58,6 +66,21 @@ def test_newton_converges_quadratically(small_disc):
     pairs = [(a, b) for a, b in zip(r, r[1:]) if a < 1e-3 and b > 1e-13]
     assert pairs, r
     assert all(b <= 1000 * a**2 for a, b in pairs), r
+
+
+def test_chord_iterations_reach_the_same_equilibrium(small_disc):
+    """Reusing factorisations changes the path of the iteration, not its limit."""
+    from photoshell_cli.solvers.newton import minimize
+
+    model = make_model(small_disc, thickness=0.01, clamp=5)
+    model.set_light(0.05, 20.0, 0.0)
+    full = minimize(model, np.zeros(model.n_dofs), _factor(model), tolerance=1e-11, reuse=False,
+                    max_iterations=80)
+    chord = minimize(model, np.zeros(model.n_dofs), _factor(model), tolerance=1e-11, reuse=True,
+                     max_iterations=80)
+    assert full.converged and chord.converged
+    assert chord.factorizations < full.factorizations
+    assert np.max(np.abs(chord.u - full.u)) < 1e-8 * np.max(np.abs(full.u))
 
 
 def test_load_stepping_cuts_and_reports(small_disc):

@@ -26,11 +26,55 @@ numba then compiles a specialisation with those terms pruned.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from .._numba import jit
-from .geometry import add_normal_hessian, normalize_hessian_weight, unit_normal
+from .geometry import NormalWork, add_normal_hessian, normal_work, normalize_hessian_weight, unit_normal
+
+
+class BendWork(NamedTuple):
+    """Scratch of :func:`bending_element`, allocated once per assembly."""
+
+    normal: NormalWork
+    nf: np.ndarray     # (3,) face normal
+    dnf: np.ndarray    # (3, 9)
+    nt: np.ndarray     # (3, 3) edge normals
+    ds: np.ndarray     # (3, 3, 18) d(n_f + n_g)/dx per edge
+    dnt: np.ndarray    # (3, 3, 18) d nt / dx per edge
+    snorm: np.ndarray  # (3,) |n_f + n_g|
+    ng: np.ndarray     # (3,)
+    dng: np.ndarray    # (3, 9)
+    B: np.ndarray      # (2, 2)
+    Ht: np.ndarray     # (2, 2)
+    T: np.ndarray      # (4, 2, 2)
+    w: np.ndarray      # (4,)
+    trT: np.ndarray    # (4,)
+    J: np.ndarray      # (4, 18)
+    Q: np.ndarray      # (4, 4)
+    QJ: np.ndarray     # (4, 18)
+    lam: np.ndarray    # (3, 3)
+    mu_f: np.ndarray   # (3,)
+    mu_g: np.ndarray   # (3,)
+    M: np.ndarray      # (3, 3)
+    Mds: np.ndarray    # (3, 18)
+    cols: np.ndarray   # (3, 12) int64: unknowns an edge normal depends on
+
+
+@jit
+def bending_work():
+    cols = np.empty((3, 12), dtype=np.int64)
+    for k in range(3):
+        for c in range(9):
+            cols[k, c] = c
+        for j in range(3):
+            cols[k, 9 + j] = 3 * (3 + k) + j
+    return BendWork(normal_work(), np.zeros(3), np.zeros((3, 9)), np.zeros((3, 3)), np.zeros((3, 3, 18)),
+                    np.zeros((3, 3, 18)), np.zeros(3), np.zeros(3), np.zeros((3, 9)), np.zeros((2, 2)),
+                    np.zeros((2, 2)), np.zeros((4, 2, 2)), np.zeros(4), np.zeros(4), np.zeros((4, 18)),
+                    np.zeros((4, 4)), np.zeros((4, 18)), np.zeros((3, 3)), np.zeros(3), np.zeros(3),
+                    np.zeros((3, 3)), np.zeros((3, 18)), cols)
 
 
 @jit
@@ -57,99 +101,49 @@ def bending_density(Ht, c1, c2):
 
 
 @jit
-def element_curvatures(x, interior, P, bbar, K0, Im, B, Ht):
-    """Second fundamental form ``B`` and relative curvature ``Ht`` (both 2 x 2).
-
-    Returns ``s = I m . n_f`` (0 without light).
-    """
-    nf = np.empty(3)
-    dnf = np.empty((3, 9))
-    unit_normal(x[0], x[1], x[2], nf, dnf)
-    nt = np.empty((3, 3))
-    ng = np.empty(3)
-    dng = np.empty((3, 9))
+def _edge_normals(x, interior, order, wk):
+    """Face normal, edge normals and (order >= 1) their Jacobians into ``wk``."""
+    nf = wk.nf
+    dnf = wk.dnf
+    unit_normal(x[0], x[1], x[2], nf, dnf, order >= 1, wk.normal)
+    nt = wk.nt
+    ds = wk.ds
+    dnt = wk.dnt
+    ng = wk.ng
+    dng = wk.dng
     for k in range(3):
         if interior[k]:
             p = (k + 1) % 3
             q = (k + 2) % 3
-            unit_normal(x[q], x[p], x[3 + k], ng, dng)
-            s = nf + ng
-            sn = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
-            for i in range(3):
-                nt[k, i] = s[i] / sn
-        else:
-            for i in range(3):
-                nt[k, i] = nf[i]
-    e1 = x[1] - x[0]
-    e2 = x[2] - x[0]
-    B[0, 0] = 2.0 * np.dot(e1, nt[1] - nt[0])
-    B[1, 1] = 2.0 * np.dot(e2, nt[2] - nt[0])
-    B[0, 1] = -np.dot(e1 + e2, nt[0])
-    B[1, 0] = B[0, 1]
-    Bt = B.copy()
-    if bbar is not None:
-        Bt -= bbar
-    light = 0.0
-    if Im is not None:
-        light = Im[0] * nf[0] + Im[1] * nf[1] + Im[2] * nf[2]
-    for i in range(2):
-        for j in range(2):
-            Ht[i, j] = P[i, 0] * Bt[0, j] + P[i, 1] * Bt[1, j] + light * K0[i, j]
-    return light
-
-
-@jit
-def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H):
-    """Bending density ``W`` of one element; its gradient and Hessian.
-
-    ``x`` (6, 3) stencil positions; ``interior`` (3,) flags of the edges
-    opposite a, b, c; ``P`` = abar^-1, ``bbar`` (2, 2) or None, ``K0`` (2, 2)
-    unit spontaneous curvature in the reference frame, ``c1 = Y nu / (2 (1 -
-    nu^2))``, ``c2 = Y / (2 (1 + nu))``, ``Im`` = intensity * m (3,) or None.
-    ``order`` 0: value only; 1: also ``g`` (18,); 2: also ``H`` (18, 18).
-    ``g`` and ``H`` are overwritten (not scaled by area or thickness).
-    """
-    xa = x[0]
-    xb = x[1]
-    xc = x[2]
-    e1 = xb - xa
-    e2 = xc - xa
-    nf = np.empty(3)
-    dnf = np.empty((3, 9))
-    unit_normal(xa, xb, xc, nf, dnf)
-    nt = np.empty((3, 3))
-    ds = np.zeros((3, 3, 18))   # d s_k / dx (interior edges) or d n_f / dx (boundary)
-    dnt = np.zeros((3, 3, 18))  # d nt_k / dx
-    snorm = np.zeros(3)
-    ng = np.empty(3)
-    dng = np.empty((3, 9))
-    for k in range(3):
-        for i in range(3):
-            for c in range(9):
-                ds[k, i, c] = dnf[i, c]
-        if interior[k]:
-            p = (k + 1) % 3
-            q = (k + 2) % 3
-            unit_normal(x[q], x[p], x[3 + k], ng, dng)
-            s = nf + ng
-            sn = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
-            snorm[k] = sn
-            for i in range(3):
-                nt[k, i] = s[i] / sn
+            unit_normal(x[q], x[p], x[3 + k], ng, dng, order >= 1, wk.normal)
+            s0 = nf[0] + ng[0]
+            s1 = nf[1] + ng[1]
+            s2 = nf[2] + ng[2]
+            sn = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+            wk.snorm[k] = sn
+            nt[k, 0] = s0 / sn
+            nt[k, 1] = s1 / sn
+            nt[k, 2] = s2 / sn
             if order >= 1:
-                slots = (q, p, 3 + k)
+                dsk = ds[k]
+                dsk[:] = 0.0
+                for i in range(3):
+                    for c in range(9):
+                        dsk[i, c] = dnf[i, c]
                 for m in range(3):
-                    sl = slots[m]
+                    sl = q if m == 0 else (p if m == 1 else 3 + k)
                     for i in range(3):
                         for j in range(3):
-                            ds[k, i, 3 * sl + j] += dng[i, 3 * m + j]
-                for i in range(3):
-                    for c in range(18):
-                        acc = 0.0
-                        for j in range(3):
-                            dv = ((1.0 if i == j else 0.0) - nt[k, i] * nt[k, j]) / sn
-                            acc += dv * ds[k, j, c]
-                        dnt[k, i, c] = acc
+                            dsk[i, 3 * sl + j] += dng[i, 3 * m + j]
+                for cc in range(12):
+                    c = wk.cols[k, cc]
+                    vd = nt[k, 0] * dsk[0, c] + nt[k, 1] * dsk[1, c] + nt[k, 2] * dsk[2, c]
+                    for i in range(3):
+                        dnt[k, i, c] = (dsk[i, c] - nt[k, i] * vd) / sn
+                for c in range(9, 18):
+                    if c < 9 + 3 * k or c >= 12 + 3 * k:
+                        for i in range(3):
+                            dnt[k, i, c] = 0.0
         else:
             for i in range(3):
                 nt[k, i] = nf[i]
@@ -157,68 +151,113 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H):
                 for i in range(3):
                     for c in range(9):
                         dnt[k, i, c] = dnf[i, c]
+                    for c in range(9, 18):
+                        dnt[k, i, c] = 0.0
 
-    B = np.empty((2, 2))
-    B[0, 0] = 2.0 * np.dot(e1, nt[1] - nt[0])
-    B[1, 1] = 2.0 * np.dot(e2, nt[2] - nt[0])
-    B[0, 1] = -np.dot(e1 + e2, nt[0])
-    B[1, 0] = B[0, 1]
+
+@jit
+def _curvature(x, P, bbar, K0, Im, wk):
+    """``B`` (second fundamental form) and ``Ht`` into ``wk`` from its normals; returns ``s``."""
+    nt = wk.nt
+    nf = wk.nf
+    B = wk.B
+    b11 = 0.0
+    b22 = 0.0
+    b12 = 0.0
+    for i in range(3):
+        e1 = x[1, i] - x[0, i]
+        e2 = x[2, i] - x[0, i]
+        b11 += 2.0 * e1 * (nt[1, i] - nt[0, i])
+        b22 += 2.0 * e2 * (nt[2, i] - nt[0, i])
+        b12 -= (e1 + e2) * nt[0, i]
+    B[0, 0] = b11
+    B[1, 1] = b22
+    B[0, 1] = b12
+    B[1, 0] = b12
+    d00 = b11
+    d11 = b22
+    d01 = b12
     if bbar is not None:
-        B -= bbar
+        d00 -= bbar[0, 0]
+        d11 -= bbar[1, 1]
+        d01 -= bbar[0, 1]
     light = 0.0
     if Im is not None:
         light = Im[0] * nf[0] + Im[1] * nf[1] + Im[2] * nf[2]
-    Ht = np.empty((2, 2))
+    Ht = wk.Ht
     for i in range(2):
-        for j in range(2):
-            Ht[i, j] = P[i, 0] * B[0, j] + P[i, 1] * B[1, j] + light * K0[i, j]
+        Ht[i, 0] = P[i, 0] * d00 + P[i, 1] * d01 + light * K0[i, 0]
+        Ht[i, 1] = P[i, 0] * d01 + P[i, 1] * d11 + light * K0[i, 1]
+    return light
+
+
+@jit
+def element_curvatures(x, interior, P, bbar, K0, Im, wk):
+    """Second fundamental form ``wk.B`` and relative curvature ``wk.Ht``; returns ``s = I m . n_f``."""
+    _edge_normals(x, interior, 0, wk)
+    return _curvature(x, P, bbar, K0, Im, wk)
+
+
+@jit
+def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk):
+    """Bending density ``W`` of one element; its gradient and Hessian.
+
+    ``x`` (6, 3) stencil positions; ``interior`` (3,) flags of the edges
+    opposite a, b, c; ``P`` = abar^-1, ``bbar`` (2, 2) or None, ``K0`` (2, 2)
+    unit spontaneous curvature in the reference frame, ``c1 = Y nu / (2 (1 -
+    nu^2))``, ``c2 = Y / (2 (1 + nu))``, ``Im`` = intensity * m (3,) or None.
+    ``order`` 0: value only; 1: also ``g`` (18,); 2: also ``H`` (18, 18).
+    ``g`` and ``H`` are overwritten (not scaled by area or thickness); ``wk``
+    is the scratch from :func:`bending_work`.
+    """
+    _edge_normals(x, interior, order, wk)
+    _curvature(x, P, bbar, K0, Im, wk)
+    Ht = wk.Ht
     W = bending_density(Ht, c1, c2)
     if order == 0:
         return W
+    nt = wk.nt
+    dnt = wk.dnt
+    ds = wk.ds
+    dnf = wk.dnf
 
     # dW/dz and Q = d^2 W / dz^2
     nz = 4 if Im is not None else 3
-    T = np.empty((4, 2, 2))
+    T = wk.T
     curvature_basis(P, K0, T)
     trH = Ht[0, 0] + Ht[1, 1]
-    w = np.zeros(4)
-    trT = np.empty(4)
+    w = wk.w
+    trT = wk.trT
     for m in range(4):
         trT[m] = T[m, 0, 0] + T[m, 1, 1]
+        w[m] = 0.0
     for m in range(nz):
-        tHT = 0.0
-        for i in range(2):
-            for j in range(2):
-                tHT += Ht[i, j] * T[m, j, i]
+        tHT = Ht[0, 0] * T[m, 0, 0] + Ht[0, 1] * T[m, 1, 0] + Ht[1, 0] * T[m, 0, 1] + Ht[1, 1] * T[m, 1, 1]
         w[m] = 2.0 * c1 * trH * trT[m] + 2.0 * c2 * tHT
 
     # J = dz/dx (4, 18)
-    J = np.zeros((4, 18))
-    d_ba = nt[1] - nt[0]
-    d_ca = nt[2] - nt[0]
-    e12 = e1 + e2
+    J = wk.J
+    J[:] = 0.0
     for i in range(3):
+        d_ba = nt[1, i] - nt[0, i]
+        d_ca = nt[2, i] - nt[0, i]
         # b11 = 2 e1.(nt_b - nt_a); e1 = x_b - x_a
-        J[0, 3 + i] += 2.0 * d_ba[i]
-        J[0, i] -= 2.0 * d_ba[i]
+        J[0, 3 + i] += 2.0 * d_ba
+        J[0, i] -= 2.0 * d_ba
         # b22 = 2 e2.(nt_c - nt_a); e2 = x_c - x_a
-        J[2, 6 + i] += 2.0 * d_ca[i]
-        J[2, i] -= 2.0 * d_ca[i]
+        J[2, 6 + i] += 2.0 * d_ca
+        J[2, i] -= 2.0 * d_ca
         # b12 = -(e1 + e2).nt_a
         J[1, 3 + i] -= nt[0, i]
         J[1, 6 + i] -= nt[0, i]
         J[1, i] += 2.0 * nt[0, i]
-    for c in range(18):
-        a0 = 0.0
-        a2 = 0.0
-        a1 = 0.0
-        for i in range(3):
-            a0 += e1[i] * (dnt[1, i, c] - dnt[0, i, c])
-            a2 += e2[i] * (dnt[2, i, c] - dnt[0, i, c])
-            a1 += e12[i] * dnt[0, i, c]
-        J[0, c] += 2.0 * a0
-        J[2, c] += 2.0 * a2
-        J[1, c] -= a1
+    for i in range(3):
+        e1 = x[1, i] - x[0, i]
+        e2 = x[2, i] - x[0, i]
+        for c in range(18):
+            J[0, c] += 2.0 * e1 * (dnt[1, i, c] - dnt[0, i, c])
+            J[2, c] += 2.0 * e2 * (dnt[2, i, c] - dnt[0, i, c])
+            J[1, c] -= (e1 + e2) * dnt[0, i, c]
     if Im is not None:
         for c in range(9):
             J[3, c] = Im[0] * dnf[0, c] + Im[1] * dnf[1, c] + Im[2] * dnf[2, c]
@@ -232,15 +271,13 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H):
         return W
 
     # J^T Q J
-    Q = np.empty((4, 4))
+    Q = wk.Q
     for m in range(4):
         for n in range(4):
-            tTT = 0.0
-            for i in range(2):
-                for j in range(2):
-                    tTT += T[m, i, j] * T[n, j, i]
+            tTT = T[m, 0, 0] * T[n, 0, 0] + T[m, 0, 1] * T[n, 1, 0] + T[m, 1, 0] * T[n, 0, 1] \
+                + T[m, 1, 1] * T[n, 1, 1]
             Q[m, n] = 2.0 * c1 * trT[m] * trT[n] + 2.0 * c2 * tTT
-    QJ = np.zeros((4, 18))
+    QJ = wk.QJ
     for m in range(nz):
         for c in range(18):
             acc = 0.0
@@ -248,11 +285,12 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H):
                 acc += Q[m, n] * J[n, c]
             QJ[m, c] = acc
     for a in range(18):
-        for b in range(18):
+        for b in range(a, 18):
             acc = 0.0
             for m in range(nz):
                 acc += J[m, a] * QJ[m, b]
             H[a, b] = acc
+            H[b, a] = acc
 
     # cross terms e <-> nt: X = de1^T R1 + de2^T R2, H += X + X^T
     for i in range(3):
@@ -267,42 +305,45 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H):
             H[c, 6 + i] += r2
 
     # second derivatives of the edge normals, weighted by lambda_k
-    lam = np.empty((3, 3))
+    lam = wk.lam
     for i in range(3):
-        lam[0, i] = -2.0 * w[0] * e1[i] - 2.0 * w[2] * e2[i] - w[1] * e12[i]
-        lam[1, i] = 2.0 * w[0] * e1[i]
-        lam[2, i] = 2.0 * w[2] * e2[i]
-    mu_f = np.zeros(3)
-    if Im is not None:
-        for i in range(3):
-            mu_f[i] += w[3] * Im[i]
-    M = np.empty((3, 3))
-    Mds = np.empty((3, 18))
-    mu_g = np.empty(3)
+        e1 = x[1, i] - x[0, i]
+        e2 = x[2, i] - x[0, i]
+        lam[0, i] = -2.0 * w[0] * e1 - 2.0 * w[2] * e2 - w[1] * (e1 + e2)
+        lam[1, i] = 2.0 * w[0] * e1
+        lam[2, i] = 2.0 * w[2] * e2
+    mu_f = wk.mu_f
+    mu_g = wk.mu_g
+    for i in range(3):
+        mu_f[i] = w[3] * Im[i] if Im is not None else 0.0
+    M = wk.M
+    Mds = wk.Mds
+    cols = wk.cols
     for k in range(3):
         if interior[k]:
-            normalize_hessian_weight(lam[k], nt[k], snorm[k], M)
+            normalize_hessian_weight(lam[k], nt[k], wk.snorm[k], M)
+            dsk = ds[k]
             for i in range(3):
-                for c in range(18):
-                    acc = 0.0
-                    for j in range(3):
-                        acc += M[i, j] * ds[k, j, c]
-                    Mds[i, c] = acc
-            for a in range(18):
-                for b in range(18):
-                    acc = 0.0
-                    for i in range(3):
-                        acc += ds[k, i, a] * Mds[i, b]
-                    H[a, b] += acc
+                for cc in range(12):
+                    c = cols[k, cc]
+                    Mds[i, c] = M[i, 0] * dsk[0, c] + M[i, 1] * dsk[1, c] + M[i, 2] * dsk[2, c]
+            for aa in range(12):
+                a = cols[k, aa]
+                for bb in range(aa, 12):
+                    b = cols[k, bb]
+                    val = dsk[0, a] * Mds[0, b] + dsk[1, a] * Mds[1, b] + dsk[2, a] * Mds[2, b]
+                    H[a, b] += val
+                    if b != a:
+                        H[b, a] += val
             lv = lam[k, 0] * nt[k, 0] + lam[k, 1] * nt[k, 1] + lam[k, 2] * nt[k, 2]
             for i in range(3):
-                mu_g[i] = (lam[k, i] - lv * nt[k, i]) / snorm[k]
+                mu_g[i] = (lam[k, i] - lv * nt[k, i]) / wk.snorm[k]
                 mu_f[i] += mu_g[i]
             p = (k + 1) % 3
             q = (k + 2) % 3
-            add_normal_hessian(x[q], x[p], x[3 + k], mu_g, H, (q, p, 3 + k))
+            add_normal_hessian(x[q], x[p], x[3 + k], mu_g, H, q, p, 3 + k, wk.normal)
         else:
             for i in range(3):
                 mu_f[i] += lam[k, i]
-    add_normal_hessian(xa, xb, xc, mu_f, H, (0, 1, 2))
+    add_normal_hessian(x[0], x[1], x[2], mu_f, H, 0, 1, 2, wk.normal)
     return W

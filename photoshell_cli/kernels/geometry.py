@@ -1,8 +1,8 @@
 """Geometric building blocks with exact first and second derivatives.
 
-Everything here is a small numba function on fixed-size arrays. The
-derivation of each formula is in ``docs/derivation.md`` (sections named in
-each docstring).
+Everything here is a small numba function on fixed-size arrays that writes
+into caller-provided scratch (no allocation per element). The derivation of
+each formula is in ``docs/derivation.md`` (section "Unit normals").
 
 Conventions: a triangle ``(x0, x1, x2)`` has ``e1 = x1 - x0``, ``e2 = x2 - x0``
 and unnormalised normal ``c = e1 x e2``; its unknowns are ordered
@@ -12,63 +12,83 @@ and unnormalised normal ``c = e1 x e2``; its unknowns are ordered
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from .._numba import jit
 
 
-@jit
-def cross(a, b, out):
-    """``out = a x b`` for 3-vectors."""
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
+class NormalWork(NamedTuple):
+    """Scratch of the unit-normal routines."""
+
+    dc: np.ndarray     # (3, 9) dc/dx
+    M: np.ndarray      # (3, 3)
+    Mdc: np.ndarray    # (3, 9)
+    local: np.ndarray  # (9, 9)
+    nu: np.ndarray     # (3,)
 
 
 @jit
-def add_skew(M, r0, c0, v, scale):
-    """``M[r0:r0+3, c0:c0+3] += scale * [v]_x`` (the cross-product matrix)."""
-    M[r0 + 0, c0 + 1] -= scale * v[2]
-    M[r0 + 0, c0 + 2] += scale * v[1]
-    M[r0 + 1, c0 + 0] += scale * v[2]
-    M[r0 + 1, c0 + 2] -= scale * v[0]
-    M[r0 + 2, c0 + 0] -= scale * v[1]
-    M[r0 + 2, c0 + 1] += scale * v[0]
+def normal_work():
+    return NormalWork(np.zeros((3, 9)), np.zeros((3, 3)), np.zeros((3, 9)), np.zeros((9, 9)), np.zeros(3))
 
 
 @jit
-def unit_normal(x0, x1, x2, n, dn):
-    """Unit normal of triangle ``(x0, x1, x2)`` and its Jacobian.
+def add_skew(M, r0, c0, v0, v1, v2, scale):
+    """``M[r0:r0+3, c0:c0+3] += scale * [v]_x`` (the cross-product matrix of v)."""
+    M[r0 + 0, c0 + 1] -= scale * v2
+    M[r0 + 0, c0 + 2] += scale * v1
+    M[r0 + 1, c0 + 0] += scale * v2
+    M[r0 + 1, c0 + 2] -= scale * v0
+    M[r0 + 2, c0 + 0] -= scale * v1
+    M[r0 + 2, c0 + 1] += scale * v0
+
+
+@jit
+def _cross_jacobian(x0, x1, x2, dc):
+    """``dc = d(e1 x e2)/dx`` (3, 9): dc/dx1 = -[e2]x, dc/dx2 = [e1]x, dc/dx0 = [e2]x - [e1]x."""
+    a0 = x1[0] - x0[0]
+    a1 = x1[1] - x0[1]
+    a2 = x1[2] - x0[2]
+    b0 = x2[0] - x0[0]
+    b1 = x2[1] - x0[1]
+    b2 = x2[2] - x0[2]
+    dc[:] = 0.0
+    add_skew(dc, 0, 3, b0, b1, b2, -1.0)
+    add_skew(dc, 0, 6, a0, a1, a2, 1.0)
+    add_skew(dc, 0, 0, b0 - a0, b1 - a1, b2 - a2, 1.0)
+
+
+@jit
+def unit_normal(x0, x1, x2, n, dn, with_jacobian, work):
+    """Unit normal of triangle ``(x0, x1, x2)``; with ``with_jacobian`` also its Jacobian.
 
     Writes ``n`` (3,) and ``dn`` (3, 9), ``dn[i, 3*v + j] = d n_i / d (x_v)_j``;
-    returns ``|c|`` (twice the triangle's area). docs/derivation.md, "Unit
-    normals".
+    returns ``|c|`` (twice the triangle's area).
     """
-    e1 = x1 - x0
-    e2 = x2 - x0
-    c = np.empty(3)
-    cross(e1, e2, c)
-    norm = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-    for i in range(3):
-        n[i] = c[i] / norm
-    # dn/dc = (I - n n^T) / |c|
-    dndc = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            dndc[i, j] = ((1.0 if i == j else 0.0) - n[i] * n[j]) / norm
-    # dc/dx: dc/dx1 = -[e2]x, dc/dx2 = [e1]x, dc/dx0 = [e2]x - [e1]x
-    dc = np.zeros((3, 9))
-    add_skew(dc, 0, 3, e2, -1.0)
-    add_skew(dc, 0, 6, e1, 1.0)
-    add_skew(dc, 0, 0, e2, 1.0)
-    add_skew(dc, 0, 0, e1, -1.0)
-    for i in range(3):
-        for k in range(9):
-            s = 0.0
-            for j in range(3):
-                s += dndc[i, j] * dc[j, k]
-            dn[i, k] = s
+    a0 = x1[0] - x0[0]
+    a1 = x1[1] - x0[1]
+    a2 = x1[2] - x0[2]
+    b0 = x2[0] - x0[0]
+    b1 = x2[1] - x0[1]
+    b2 = x2[2] - x0[2]
+    c0 = a1 * b2 - a2 * b1
+    c1 = a2 * b0 - a0 * b2
+    c2 = a0 * b1 - a1 * b0
+    norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    n[0] = c0 / norm
+    n[1] = c1 / norm
+    n[2] = c2 / norm
+    if not with_jacobian:
+        return norm
+    dc = work.dc
+    _cross_jacobian(x0, x1, x2, dc)
+    # dn = (I - n n^T) / |c| . dc
+    for k in range(9):
+        nd = n[0] * dc[0, k] + n[1] * dc[1, k] + n[2] * dc[2, k]
+        for i in range(3):
+            dn[i, k] = (dc[i, k] - n[i] * nd) / norm
     return norm
 
 
@@ -88,55 +108,56 @@ def normalize_hessian_weight(mu, v, norm, M):
 
 
 @jit
-def add_normal_hessian(x0, x1, x2, mu, H, slots):
+def add_normal_hessian(x0, x1, x2, mu, H, s0, s1, s2, work):
     """``H += mu . d^2 n / dx^2`` for the unit normal of ``(x0, x1, x2)``.
 
-    ``H`` is a square matrix over a stencil; ``slots`` gives the stencil slot
-    of ``x0, x1, x2`` (unknowns ``3*slot .. 3*slot+2``). docs/derivation.md,
-    "Unit normals".
+    ``H`` is a square matrix over a stencil; ``s0, s1, s2`` are the stencil
+    slots of ``x0, x1, x2`` (unknowns ``3*slot .. 3*slot+2``).
     """
-    e1 = x1 - x0
-    e2 = x2 - x0
-    c = np.empty(3)
-    cross(e1, e2, c)
-    norm = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-    n = c / norm
-    M = np.empty((3, 3))
+    a0 = x1[0] - x0[0]
+    a1 = x1[1] - x0[1]
+    a2 = x1[2] - x0[2]
+    b0 = x2[0] - x0[0]
+    b1 = x2[1] - x0[1]
+    b2 = x2[2] - x0[2]
+    c0 = a1 * b2 - a2 * b1
+    c1 = a2 * b0 - a0 * b2
+    c2 = a0 * b1 - a1 * b0
+    norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    n = work.nu  # reuse as the normal first
+    n[0] = c0 / norm
+    n[1] = c1 / norm
+    n[2] = c2 / norm
+    M = work.M
     normalize_hessian_weight(mu, n, norm, M)
     mn = mu[0] * n[0] + mu[1] * n[1] + mu[2] * n[2]
-    nu = (mu - mn * n) / norm
-    dc = np.zeros((3, 9))
-    add_skew(dc, 0, 3, e2, -1.0)
-    add_skew(dc, 0, 6, e1, 1.0)
-    add_skew(dc, 0, 0, e2, 1.0)
-    add_skew(dc, 0, 0, e1, -1.0)
-    # dc^T M dc
-    Mdc = np.zeros((3, 9))
+    v0 = (mu[0] - mn * n[0]) / norm
+    v1 = (mu[1] - mn * n[1]) / norm
+    v2 = (mu[2] - mn * n[2]) / norm
+    dc = work.dc
+    _cross_jacobian(x0, x1, x2, dc)
+    Mdc = work.Mdc
     for i in range(3):
         for k in range(9):
-            s = 0.0
-            for j in range(3):
-                s += M[i, j] * dc[j, k]
-            Mdc[i, k] = s
-    local = np.zeros((9, 9))
+            Mdc[i, k] = M[i, 0] * dc[0, k] + M[i, 1] * dc[1, k] + M[i, 2] * dc[2, k]
+    local = work.local
     for a in range(9):
-        for b in range(9):
-            s = 0.0
-            for i in range(3):
-                s += dc[i, a] * Mdc[i, b]
-            local[a, b] = s
+        for b in range(a, 9):
+            val = dc[0, a] * Mdc[0, b] + dc[1, a] * Mdc[1, b] + dc[2, a] * Mdc[2, b]
+            local[a, b] = val
+            local[b, a] = val
     # nu . d^2 c: blocks (x1,x2) = -[nu]x, (x2,x1) = [nu]x, (x0,x1) = -[nu]x,
     # (x1,x0) = [nu]x, (x0,x2) = [nu]x, (x2,x0) = -[nu]x
-    add_skew(local, 3, 6, nu, -1.0)
-    add_skew(local, 6, 3, nu, 1.0)
-    add_skew(local, 0, 3, nu, -1.0)
-    add_skew(local, 3, 0, nu, 1.0)
-    add_skew(local, 0, 6, nu, 1.0)
-    add_skew(local, 6, 0, nu, -1.0)
+    add_skew(local, 3, 6, v0, v1, v2, -1.0)
+    add_skew(local, 6, 3, v0, v1, v2, 1.0)
+    add_skew(local, 0, 3, v0, v1, v2, -1.0)
+    add_skew(local, 3, 0, v0, v1, v2, 1.0)
+    add_skew(local, 0, 6, v0, v1, v2, 1.0)
+    add_skew(local, 6, 0, v0, v1, v2, -1.0)
     for p in range(3):
-        sp = slots[p]
+        sp = s0 if p == 0 else (s1 if p == 1 else s2)
         for q in range(3):
-            sq = slots[q]
+            sq = s0 if q == 0 else (s1 if q == 1 else s2)
             for i in range(3):
                 for j in range(3):
                     H[3 * sp + i, 3 * sq + j] += local[3 * p + i, 3 * q + j]

@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import ConvergenceError
-from .newton import minimize
+from .newton import HessianFactor, minimize
 
 #: Times closer than this (relative to the schedule's length) are the same time.
 TIME_EPS = 1e-12
@@ -116,9 +116,11 @@ class StepControl:
     easy_iterations: int = 4
     max_cuts: int = 10
     tolerance: float = 1e-9
-    max_iterations: int = 25
+    max_iterations: int = 30
     line_search: bool = True
     predictor: bool = True
+    reuse_factorization: bool = True
+    check_stability: bool = True
 
 
 def lowest_mode(model, hessian_data, solver):
@@ -149,17 +151,40 @@ class LoadStepper:
         self.control = control
         self.mesh_size = mesh_size
         self.branch = "primary"
+        self.factor = HessianFactor(solver, diag_idx)
+        self._reset_accounts()
 
     def _solve(self, u0, t):
         c = self.control
         self.model.set_light(*self.schedule.at(t))
-        result = minimize(self.model, u0, self.solver, self.diag_idx, tolerance=c.tolerance,
-                          max_iterations=c.max_iterations, line_search=c.line_search)
+        result = minimize(self.model, u0, self.factor, tolerance=c.tolerance,
+                          max_iterations=c.max_iterations, line_search=c.line_search,
+                          reuse=c.reuse_factorization)
         acc = self._acc
         acc["factorizations"] += result.factorizations
         for k, v in result.timings.items():
             acc["time_" + k] += v
         return result
+
+    def _check_stability(self, result):
+        """Factorise the exact Hessian at a converged state: its inertia is the
+        state's stability, and the factorisation starts the next step."""
+        self.negative_pivots = None
+        self.hessian_data = None
+        if not self.control.check_stability:
+            return
+        t0 = _time.perf_counter()
+        full = self.model.evaluate(result.u, 2)
+        self._acc["time_assembly"] += _time.perf_counter() - t0
+        count, sec = self.factor.count, self.factor.seconds
+        try:
+            self.factor.factorize(full.hessian_data)
+        except (FloatingPointError, RuntimeError):
+            self.factor.valid = False
+        self._acc["factorizations"] += self.factor.count - count
+        self._acc["time_factorization"] += self.factor.seconds - sec
+        self.negative_pivots = self.factor.negative_pivots
+        self.hessian_data = full.hessian_data
 
     def _reset_accounts(self):
         self._acc = {"factorizations": 0, "time_assembly": 0.0, "time_factorization": 0.0,
@@ -168,7 +193,7 @@ class LoadStepper:
     def _record(self, index, t, result, cuts, t_wall):
         ev = result.evaluation
         I, psi, theta = self.schedule.at(t)
-        neg = result.negative_pivots
+        neg = self.negative_pivots
         return StepRecord(
             index=index, time=t, intensity=I, psi=psi, theta=theta, energy=ev.energy,
             stretching_energy=ev.stretching, bending_energy=ev.bending, spring_energy=ev.springs,
@@ -181,19 +206,21 @@ class LoadStepper:
     def _escape_saddle(self, result, t):
         """Perturb along the unstable mode and minimise again; returns a result."""
         for _ in range(ESCAPE_ATTEMPTS):
-            if not result.converged or not result.negative_pivots:
+            if not self.negative_pivots or self.hessian_data is None:
                 return result
             try:
-                _, v = lowest_mode(self.model, result.evaluation.hessian_data, self.solver)
+                _, v = lowest_mode(self.model, self.hessian_data, self.solver)
             except Exception:  # ARPACK failures leave the state as it is
                 return result
+            finally:
+                self.factor.valid = False  # lowest_mode replaced the factorisation
             amp = ESCAPE_AMPLITUDE * self.mesh_size / max(float(np.max(np.abs(v))), 1e-300)
             trial = self._solve(result.u + amp * v, t)
             if not trial.converged:
                 return result
             self.branch = "secondary"
             result = trial
-            # re-check stability where the new state was last factorised
+            self._check_stability(result)
         return result
 
     def run(self, u, t, index, on_step, should_stop=lambda: False, progress=None):
@@ -241,7 +268,8 @@ class LoadStepper:
                         "try a smaller light.step, a larger solver.max_iterations or a finer mesh",
                         step=index + 1, time=t_next)
             branch_before = self.branch
-            if result.negative_pivots:
+            self._check_stability(result)
+            if self.negative_pivots:
                 result = self._escape_saddle(result, t_next)
             taken = t_next - t
             prev = (t, u) if self.branch == branch_before else None
@@ -266,6 +294,7 @@ class LoadStepper:
         if not result.converged:
             raise ConvergenceError(f"Newton failed at the first keyframe: {result.reason}", step=0,
                                    time=self.schedule.start)
+        self._check_stability(result)
         rec = self._record(0, self.schedule.start, result, 0, t_wall)
         on_step(rec, result.u)
         return result.u

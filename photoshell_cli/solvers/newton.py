@@ -1,12 +1,20 @@
-"""Newton's method with a shifted Hessian and a backtracking line search.
+"""Newton's method with a shifted Hessian, factorisation reuse and a line search.
 
 Algorithm (Nocedal & Wright, *Numerical Optimization*, 2nd ed., Alg. 3.3 and
-3.1): at each iterate the exact Hessian ``H`` is factorised; if the
-factorisation reports negative (or zero) pivots, ``H + tau I`` is factorised
-instead with ``tau`` grown tenfold from a fraction of the mean diagonal until
-it is positive definite. The step ``dx = -(H + tau I)^-1 g`` is then a descent
-direction, and a backtracking (Armijo) line search on the energy keeps every
-iterate admissible (an inverted triangle has infinite energy).
+3.1, with the chord/"modified Newton" reuse of Kelley, *Solving Nonlinear
+Equations with Newton's Method*, SIAM 2003, sec. 2.3):
+
+* The step is ``dx = -K^-1 g`` with ``K`` a factorised Hessian: the exact one
+  when it is positive definite, else ``H + tau I`` with ``tau`` grown from the
+  last successful shift (or a fraction of the mean |diagonal|) until the
+  factorisation reports no negative pivot. ``dx`` is then a descent direction.
+* The factorisation is reused (a chord step, costing a gradient and a solve
+  instead of a Hessian and a factorisation) while it keeps working: a step that
+  reduces the residual by less than ``slow_ratio`` marks it stale and the next
+  iteration refactorises at the current iterate. A factorisation handed over
+  from the previous load step starts the next one.
+* A backtracking (Armijo) line search on the energy keeps every iterate
+  admissible (an inverted triangle has infinite energy).
 
 Convergence is scale-free: the residual is ``||g|| / ||f||``, ``f`` the sum
 of the magnitudes of every element's contribution to each unknown (the
@@ -36,8 +44,71 @@ MAX_BACKTRACKS = 30
 SHIFT_START = 1e-6
 #: Largest relative shift tried before giving up on a factorisation.
 SHIFT_MAX = 1e6
+#: Factor by which a shift grows until the shifted Hessian is positive definite.
+SHIFT_GROWTH = 10.0
 #: Energy differences below this (relative to the energy scale) are round-off.
 ENERGY_ROUNDOFF = 1e-11
+
+
+class HessianFactor:
+    """A factorised (possibly shifted) Hessian that Newton iterations may reuse.
+
+    ``negative_pivots`` is the count of negative eigenvalues of the *unshifted*
+    Hessian at ``state`` (None if the backend cannot tell), i.e. its stability.
+    """
+
+    def __init__(self, solver, diag_idx):
+        self.solver = solver
+        self.diag_idx = diag_idx
+        self.valid = False
+        self.tau = 0.0
+        self.last_tau = 0.0
+        self.negative_pivots = None
+        self.count = 0
+        self.seconds = 0.0
+
+    def factorize(self, data):
+        """Factorise ``H`` or, if it is not positive definite, ``H + tau I``."""
+        t0 = time.perf_counter()
+        try:
+            self._factorize(data)
+        finally:
+            self.seconds += time.perf_counter() - t0
+        self.valid = True
+
+    def _try(self, data):
+        self.count += 1
+        try:
+            self.solver.factorize(data)
+        except NotPositiveDefinite:
+            return False, None
+        inertia = self.solver.inertia()
+        if inertia is None:
+            return True, None
+        return inertia[1] == 0 and inertia[2] == 0, inertia[1]
+
+    def _factorize(self, data):
+        ok, neg = self._try(data)
+        self.negative_pivots = neg
+        if ok:
+            self.tau = 0.0
+            return
+        idx = self.diag_idx
+        scale = float(np.mean(np.abs(data[idx]))) or 1.0
+        tau = max(SHIFT_START * scale, self.last_tau / SHIFT_GROWTH)
+        shifted = data.copy()
+        while tau <= SHIFT_MAX * scale:
+            shifted[idx] = data[idx] + tau
+            ok, _ = self._try(shifted)
+            if ok:
+                self.tau = self.last_tau = tau
+                return
+            tau *= SHIFT_GROWTH
+        self.valid = False
+        raise FloatingPointError("no shift made the Hessian positive definite")
+
+    def solve(self, rhs):
+        return self.solver.solve(rhs)
 
 
 @dataclass
@@ -49,7 +120,6 @@ class NewtonResult:
     energy: float
     reason: str = ""
     shifted_iterations: int = 0
-    negative_pivots: int | None = None  # of the unshifted Hessian at the last factorised iterate
     evaluation: object = None
     history: list = field(default_factory=list)
     factorizations: int = 0
@@ -67,47 +137,17 @@ def residual_of(ev) -> float:
     return gn / fn
 
 
-def _factorize_shifted(solver, data, diag_idx, counter):
-    """Factorise ``H`` (or ``H + tau I``); return (tau, negative pivots of H or None)."""
-    neg = None
-    try:
-        counter[0] += 1
-        solver.factorize(data)
-        inertia = solver.inertia()
-        if inertia is None:
-            return 0.0, None
-        neg = inertia[1]
-        if inertia[1] == 0 and inertia[2] == 0:
-            return 0.0, 0
-    except NotPositiveDefinite:
-        neg = None
-    scale = float(np.mean(np.abs(data[diag_idx]))) or 1.0
-    tau = SHIFT_START * scale
-    shifted = data.copy()
-    while tau <= SHIFT_MAX * scale:
-        shifted[diag_idx] = data[diag_idx] + tau
-        try:
-            counter[0] += 1
-            solver.factorize(shifted)
-            inertia = solver.inertia()
-            if inertia is None or (inertia[1] == 0 and inertia[2] == 0):
-                return tau, neg
-        except NotPositiveDefinite:
-            pass
-        tau *= 10.0
-    raise FloatingPointError("no shift made the Hessian positive definite")
-
-
-def minimize(model, u0, solver, diag_idx, *, tolerance=1e-9, max_iterations=25, line_search=True):
+def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations=30,
+             line_search=True, reuse=True, slow_ratio=0.25):
     """Minimise ``model``'s energy from ``u0``; returns a :class:`NewtonResult`.
 
-    ``solver`` is a :class:`~photoshell_cli.solvers.linear.LinearSolver` on
-    the model's pattern; ``diag_idx`` the positions of the diagonal in its CSR data.
+    ``factor`` is the :class:`HessianFactor` to use (and reuse when ``reuse``
+    and it is valid); it is left holding the last factorisation.
     """
     clock = time.perf_counter
     out = NewtonResult(np.array(u0, dtype=float, copy=True), False, 0, math.inf, math.nan)
     tm = out.timings
-    counter = [0]
+    count0, sec0 = factor.count, factor.seconds
 
     def evaluate(u, order):
         t0 = clock()
@@ -121,11 +161,14 @@ def minimize(model, u0, solver, diag_idx, *, tolerance=1e-9, max_iterations=25, 
         out.residual = res
         out.energy = ev.energy
         out.evaluation = ev
-        out.factorizations = counter[0]
+        out.factorizations = factor.count - count0
+        tm["factorization"] = factor.seconds - sec0
         return out
 
+    if not reuse:
+        factor.valid = False
     u = out.u
-    ev = evaluate(u, 2)
+    ev = evaluate(u, 1)
     res = residual_of(ev)
     out.history.append((0, ev.energy, res, 0.0, 0.0))
     if not np.isfinite(ev.energy):
@@ -133,23 +176,29 @@ def minimize(model, u0, solver, diag_idx, *, tolerance=1e-9, max_iterations=25, 
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
             return finish(True)
-        if not (np.all(np.isfinite(ev.gradient)) and np.all(np.isfinite(ev.hessian_data))):
-            return finish(False, "non-finite gradient or Hessian")
+        if not np.all(np.isfinite(ev.gradient)):
+            return finish(False, "non-finite gradient")
+        fresh = not (factor.valid and reuse)
+        if fresh:
+            full = evaluate(u, 2)
+            if not np.all(np.isfinite(full.hessian_data)):
+                return finish(False, "non-finite Hessian")
+            try:
+                factor.factorize(full.hessian_data)
+            except (FloatingPointError, RuntimeError) as exc:
+                return finish(False, f"factorisation failed: {exc}")
+            out.shifted_iterations += factor.tau > 0.0
         t0 = clock()
-        try:
-            tau, out.negative_pivots = _factorize_shifted(solver, ev.hessian_data, diag_idx, counter)
-        except (FloatingPointError, RuntimeError) as exc:
-            return finish(False, f"factorisation failed: {exc}")
-        finally:
-            tm["factorization"] += clock() - t0
-        out.shifted_iterations += tau > 0.0
-        t0 = clock()
-        dx = -solver.solve(ev.gradient)
+        dx = -factor.solve(ev.gradient)
         tm["solve"] += clock() - t0
         if not np.all(np.isfinite(dx)):
+            factor.valid = False
             return finish(False, "the linear solve gave non-finite values")
-        t0 = clock()
         slope = float(ev.gradient @ dx)
+        if slope >= 0.0 and not fresh:
+            factor.valid = False  # a stale factorisation gave no descent: refactorise
+            continue
+        t0 = clock()
         alpha = 1.0
         accepted = False
         escale = ENERGY_ROUNDOFF * max(abs(ev.energy), float(np.linalg.norm(ev.force_scale))
@@ -167,12 +216,18 @@ def minimize(model, u0, solver, diag_idx, *, tolerance=1e-9, max_iterations=25, 
             alpha *= 0.5
         tm["line_search"] += clock() - t0
         if not accepted:
+            if not fresh:
+                factor.valid = False
+                continue
             return finish(False, "the line search found no decrease")
         u = out.u = trial
         out.iterations = it
-        ev = evaluate(u, 2)
-        res = residual_of(ev)
-        out.history.append((it, ev.energy, res, alpha, tau))
+        ev_new = evaluate(u, 1)
+        res_new = residual_of(ev_new)
+        if res_new > slow_ratio * res:
+            factor.valid = False  # slow progress: refactorise at the new iterate
+        ev, res = ev_new, res_new
+        out.history.append((it, ev.energy, res, alpha, factor.tau))
     if res <= tolerance:
         return finish(True)
     return finish(False, f"no convergence in {max_iterations} iterations (residual {res:.3g})")
