@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import inspect
 import json
 import os
 import platform
@@ -40,6 +41,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +58,11 @@ TINY_RUN_SET = ["mesh.nodes=200",
                 "light.keyframes=[{time=0.0,intensity=0.0,psi=0.0,theta=0.0},"
                 "{time=0.005,intensity=0.005,psi=0.0,theta=0.0}]"]
 PART_NAMES = ("assemble_stretching", "assemble_bending")
+# Newton benchmark: equilibrium at I0, then one load step to I1. At psi = 30 the
+# disc snaps near I = 0.040 (the stepper needs ~140 s of step cuts there at
+# 12417 nodes), so the default pair stays on the smooth part of the path below it.
+NEWTON_INTENSITIES = "0.03,0.033"
+PREP_STEP = 0.005
 
 
 # ------------------------------------------------------------------ small helpers
@@ -322,43 +329,61 @@ def bench_linear(model, u, backends, repeat):
 
 
 # ------------------------------------------------------------------ 4. Newton / one load step
+def call_minimize(model, u0, solver, diag, opts):
+    """``newton.minimize`` called the way the current code takes it: with a fresh
+    ``HessianFactor`` (newer code) or with ``(solver, diag_idx)`` (older code);
+    of ``opts`` only the keywords it accepts are passed."""
+    from photoshell_cli.solvers import newton
+
+    params = inspect.signature(newton.minimize).parameters
+    args = (newton.HessianFactor(solver, diag),) if "factor" in params else (solver, diag)
+    return newton.minimize(model, u0, *args, **{k: v for k, v in opts.items() if k in params})
+
+
 def bench_newton(case, model, intensities, repeat):
+    from photoshell_cli.solvers import newton
     from photoshell_cli.solvers.continuation import LoadStepper, Schedule, StepControl
     from photoshell_cli.solvers.linear import make_solver
-    from photoshell_cli.solvers.newton import minimize
 
     I0, I1 = intensities
     s = case.data["solver"]
+    opts = {"tolerance": s["tolerance"], "max_iterations": s["max_iterations"],
+            "line_search": s["line_search"], "reuse": s.get("reuse_factorization", True)}
     solver = make_solver(s["linear"], full_pattern(model))
     diag = diagonal_positions(model)
-    # the equilibrium at I0: load stepping from 0 in 10 steps (halved on failure)
+    # the equilibrium at I0: load stepping from 0 in steps of PREP_STEP (halved on failure)
     schedule = Schedule.from_keyframes([{"time": 0.0, "intensity": 0.0, "psi": PSI, "theta": 0.0},
                                         {"time": I0, "intensity": I0, "psi": PSI, "theta": 0.0}])
-    control = StepControl(step=I0 / 10, max_step=I0 / 10, tolerance=s["tolerance"],
+    step = min(PREP_STEP, I0)
+    control = StepControl(step=step, max_step=step, tolerance=s["tolerance"],
                           max_iterations=s["max_iterations"], line_search=s["line_search"])
     stepper = LoadStepper(model, solver, diag, schedule, control)
     last = {}
     t0 = time.perf_counter()
     u = stepper.initial(np.zeros(model.n_dofs), lambda rec, u: None)
     stepper.run(u, 0.0, 0, lambda rec, u: last.update(u=u, rec=rec))
-    prep = {"seconds": time.perf_counter() - t0, "steps": last["rec"].index}
+    prep = {"seconds": time.perf_counter() - t0, "steps": last["rec"].index,
+            "newton_iterations_last_step": last["rec"].newton_iterations}
     u0 = last["u"]
 
     model.set_light(I1, PSI, 0.0)
     results, walls = [], []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        r = minimize(model, u0, solver, diag, tolerance=s["tolerance"],
-                     max_iterations=s["max_iterations"], line_search=s["line_search"])
+        r = call_minimize(model, u0, solver, diag, opts)
         walls.append(time.perf_counter() - t0)
         results.append(r)
     r = results[-1]
     per_iter = [w / max(x.iterations, 1) for w, x in zip(walls, results)]
+    untimed = [w - sum(x.timings.values()) for w, x in zip(walls, results)]
     return {"backend": solver.name, "psi": PSI, "from_intensity": I0, "to_intensity": I1,
+            "minimize_options": opts, "minimize_signature": str(inspect.signature(newton.minimize)),
             "preparation": prep, "converged": all(x.converged for x in results),
             "iterations": r.iterations, "factorizations": r.factorizations,
-            "shifted_iterations": r.shifted_iterations, "negative_pivots": r.negative_pivots,
+            "shifted_iterations": r.shifted_iterations,
+            "curvature_steps": getattr(r, "curvature_steps", None),
             "wall": summarize(walls), "per_iteration": summarize(per_iter),
+            "outside_timings": summarize(untimed),
             "timings": {k: summarize([x.timings[k] for x in results]) for k in r.timings}}
 
 
@@ -462,7 +487,7 @@ def print_report(rep):
               f"{r['factorizations']} factorizations, converged {r['converged']}\n")
         print("| phase | seconds | % |\n|---|---|---|")
         wall = med(r["wall"])
-        for k, v in r["timings"].items():
+        for k, v in [*r["timings"].items(), ("not in timings", r["outside_timings"])]:
             print(f"| {k} | {fmt(med(v))} | {100 * med(v) / wall:.0f} |")
         print(f"| total | {fmt(wall)} | 100 |\n| per Newton iteration | {fmt(med(r['per_iteration']))} | |\n")
     r = rep.get("run")
@@ -488,7 +513,7 @@ def main(argv=None):
     ap.add_argument("--repeat-run", action="store_true", help="run the whole run --repeat times, not once")
     ap.add_argument("--only", default=",".join(STAGES), help="comma list of stages to run")
     ap.add_argument("--backends", default="pardiso,superlu")
-    ap.add_argument("--newton-intensity", default="0.05,0.055", help="I0,I1 of the load-step benchmark")
+    ap.add_argument("--newton-intensity", default=NEWTON_INTENSITIES, help="I0,I1 of the load-step benchmark")
     ap.add_argument("--worker-compile", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker_compile:
@@ -509,7 +534,11 @@ def main(argv=None):
     def stage(name, fn, *a):
         print(f"[{time.strftime('%H:%M:%S')}] {name} ...", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
-        rep[name] = fn(*a)
+        try:
+            rep[name] = fn(*a)
+        except Exception:   # the code under test changes: record, go on with the next stage
+            rep.setdefault("errors", {})[name] = traceback.format_exc()
+            print(rep["errors"][name], file=sys.stderr)
         print(f"    done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 
     if "startup" in stages:
@@ -542,6 +571,8 @@ def main(argv=None):
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(rep, indent=2) + "\n")
     print_report(rep)
+    for name in rep.get("errors", {}):
+        print(f"stage {name} FAILED (traceback in the JSON)")
     print(f"written {out}")
 
 

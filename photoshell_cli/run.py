@@ -234,7 +234,9 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         control = StepControl(step=L["step"], min_step=L["min_step"], max_step=L["max_step"],
                               grow=s["grow"], easy_iterations=s["easy_iterations"], max_cuts=s["max_cuts"],
                               tolerance=s["tolerance"], max_iterations=s["max_iterations"],
-                              line_search=s["line_search"])
+                              line_search=s["line_search"], predictor=s["predictor"],
+                              reuse_factorization=s["reuse_factorization"],
+                              check_stability=s["check_stability"])
         mesh_size = float(np.ptp(vertices, axis=0).max())
         stepper = LoadStepper(model, solver, diag_idx, schedule, control, mesh_size=mesh_size)
 

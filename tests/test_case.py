@@ -37,7 +37,8 @@ RESOLVED_EXAMPLE = {
         "max_step": 0.0025,
     },
     "solver": {
-        "tolerance": 1e-9, "max_iterations": 25, "linear": "auto", "line_search": True,
+        "tolerance": 1e-9, "max_iterations": 30, "linear": "auto", "line_search": True,
+        "reuse_factorization": True, "check_stability": True, "predictor": True,
         "max_cuts": 10, "grow": 1.5, "easy_iterations": 4,
     },
     "output": {"directory": "", "every": 1},

@@ -236,11 +236,20 @@ KEYS: tuple[Key, ...] = (
     Key("solver.tolerance", "float", 1e-9, "",
         "Convergence when the relative residual ||g|| / ||f_internal|| is below this "
         "(0 < tolerance < 1).", _tolerance),
-    Key("solver.max_iterations", "int", 25, "", "Newton iterations per load step (>= 1).", ge(1)),
+    Key("solver.max_iterations", "int", 30, "",
+        "Newton iterations (full or chord) per load step attempt (>= 1).", ge(1)),
     Key("solver.linear", "str", "auto", "",
         'Sparse factorisation: "auto", "pardiso", "superlu" or "cholmod" (whether it is '
         "installed is checked by the solver).", one_of(*LINEAR_SOLVERS)),
     Key("solver.line_search", "bool", True, "", "Backtracking line search in Newton's method."),
+    Key("solver.reuse_factorization", "bool", True, "",
+        "Reuse a Hessian factorisation (chord steps) while it keeps reducing the residual "
+        "fourfold per iteration; false: factorise at every iteration."),
+    Key("solver.check_stability", "bool", True, "",
+        "Factorise the exact Hessian at every converged step: its inertia is the step's "
+        "stability (`negative_pivots`), and an unstable state is left along its critical mode."),
+    Key("solver.predictor", "bool", True, "",
+        "Start each step from the secant extrapolation of the last two equilibria."),
     Key("solver.max_cuts", "int", 10, "",
         "Halvings of a failed load step before giving up (>= 0).", ge(0)),
     Key("solver.grow", "float", 1.5, "",

@@ -4,7 +4,8 @@ The light follows keyframes of (time, intensity, psi, theta), interpolated
 linearly. Each load step starts Newton from the previous equilibrium. A step
 whose Newton iteration fails is halved and retried (up to ``max_cuts``
 consecutive halvings, never below ``min_step``); a step that converges in at
-most ``easy_iterations`` iterations lets the next one grow by ``grow`` (up to
+most ``easy_iterations`` iterations (or in at most three times as many chord
+iterations on a single factorisation) lets the next one grow by ``grow`` (up to
 ``max_step``). Steps end on every keyframe time and, while the step is not
 larger than the nominal ``step``, on the nominal grid ``t0 + k step``, so
 outputs land on the schedule's own times.
@@ -28,7 +29,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import ConvergenceError
-from .newton import HessianFactor, minimize
+from .newton import HessianFactor, lowest_mode, minimize
 
 #: Times closer than this (relative to the schedule's length) are the same time.
 TIME_EPS = 1e-12
@@ -121,22 +122,6 @@ class StepControl:
     predictor: bool = True
     reuse_factorization: bool = True
     check_stability: bool = True
-
-
-def lowest_mode(model, hessian_data, solver):
-    """Eigenpair of the Hessian nearest zero (shift-invert Lanczos on ``solver``)."""
-    import scipy.sparse.linalg as sla
-
-    H = model.hessian_matrix(hessian_data)
-    solver.factorize(hessian_data)
-    n = H.shape[0]
-    op = sla.LinearOperator((n, n), matvec=solver.solve, dtype=float)
-    v0 = np.ones(n) / math.sqrt(n)
-    vals, vecs = sla.eigsh(H, k=1, sigma=0.0, OPinv=op, which="LM", v0=v0, tol=1e-8, maxiter=500)
-    v = vecs[:, 0]
-    if v[np.argmax(np.abs(v))] < 0:
-        v = -v
-    return float(vals[0]), v
 
 
 class LoadStepper:
@@ -280,7 +265,10 @@ class LoadStepper:
             on_step(rec, u)
             if progress is not None:
                 progress(rec)
-            if result.iterations <= c.easy_iterations and cuts == 0:
+            # easy: Newton needed few iterations, or reused one factorisation throughout
+            easy = result.iterations <= c.easy_iterations or (
+                result.factorizations <= 1 and result.iterations <= 3 * c.easy_iterations)
+            if easy and cuts == 0:
                 dt = min(max(taken, dt) * c.grow, c.max_step)
             else:
                 dt = max(taken, c.min_step)

@@ -48,6 +48,10 @@ SHIFT_MAX = 1e6
 SHIFT_GROWTH = 10.0
 #: Energy differences below this (relative to the energy scale) are round-off.
 ENERGY_ROUNDOFF = 1e-11
+#: Negative-curvature steps per call before Newton relies on the shift alone.
+MAX_CURVATURE_STEPS = 6
+#: First trial length of a negative-curvature step, relative to the model's size.
+CURVATURE_STEP_START = 1e-4
 
 
 class HessianFactor:
@@ -123,6 +127,7 @@ class NewtonResult:
     evaluation: object = None
     history: list = field(default_factory=list)
     factorizations: int = 0
+    curvature_steps: int = 0
     #: wall time spent in each phase (s): assembly, factorization, solve, line_search
     timings: dict = field(default_factory=lambda: dict.fromkeys(
         ("assembly", "factorization", "solve", "line_search"), 0.0))
@@ -135,6 +140,52 @@ def residual_of(ev) -> float:
     if fn == 0.0:
         return 0.0 if gn == 0.0 else math.inf
     return gn / fn
+
+
+def lowest_mode(model, hessian_data, solver):
+    """Eigenpair of the Hessian nearest zero: shift-invert Lanczos on ``solver``,
+    which is left holding the factorisation of the unshifted Hessian. The sign
+    of the eigenvector is fixed so that its largest component is positive."""
+    import scipy.sparse.linalg as sla
+
+    H = model.hessian_matrix(hessian_data)
+    solver.factorize(hessian_data)
+    n = H.shape[0]
+    op = sla.LinearOperator((n, n), matvec=solver.solve, dtype=float)
+    v0 = np.ones(n) / math.sqrt(n)
+    vals, vecs = sla.eigsh(H, k=1, sigma=0.0, OPinv=op, which="LM", v0=v0, tol=1e-8, maxiter=500)
+    v = vecs[:, 0]
+    if v[np.argmax(np.abs(v))] < 0:
+        v = -v
+    return float(vals[0]), v
+
+
+def curvature_step(model, u, ev, hessian_data, factor):
+    """Move along a direction of negative curvature (Moré & Sorensen 1979):
+    the Hessian's eigenvector ``v`` of its negative eigenvalue nearest zero,
+    signed downhill (``g . v <= 0``), with the length found by doubling while the
+    energy keeps falling. Returns the new state or None."""
+    factor.count += 1
+    try:
+        lam, v = lowest_mode(model, hessian_data, factor.solver)
+    except Exception:  # ARPACK failed to converge: let the shifted Newton step work
+        return None
+    finally:
+        factor.valid = False  # the solver now holds the unshifted factorisation
+    if lam >= 0.0:
+        return None
+    if float(ev.gradient @ v) > 0.0:
+        v = -v
+    size = float(np.ptp(model.vertices, axis=0).max()) or 1.0
+    s = CURVATURE_STEP_START * size / max(float(np.max(np.abs(v))), 1e-300)
+    best, best_e = None, ev.energy
+    for _ in range(40):
+        e = model.energy(u + s * v)
+        if not (np.isfinite(e) and e < best_e):
+            break
+        best, best_e = s, e
+        s *= 2.0
+    return None if best is None else u + best * v
 
 
 def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations=30,
@@ -188,6 +239,17 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
             except (FloatingPointError, RuntimeError) as exc:
                 return finish(False, f"factorisation failed: {exc}")
             out.shifted_iterations += factor.tau > 0.0
+            if factor.negative_pivots and out.curvature_steps < MAX_CURVATURE_STEPS:
+                t0 = clock()
+                moved = curvature_step(model, u, ev, full.hessian_data, factor)
+                tm["line_search"] += clock() - t0
+                out.curvature_steps += 1
+                if moved is not None:
+                    u = out.u = moved
+                    ev = evaluate(u, 1)
+                    res = residual_of(ev)
+                    out.history.append((it, ev.energy, res, -1.0, factor.tau))
+                    continue
         t0 = clock()
         dx = -factor.solve(ev.gradient)
         tm["solve"] += clock() - t0

@@ -1,0 +1,142 @@
+"""The command line end to end, on coarse cases in a temporary folder."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from photoshell_cli.cli.main import app
+
+runner = CliRunner()
+
+CASE = """
+[geometry]
+shape = "disc"
+radius = 1.0
+[mesh]
+nodes = 200
+[material]
+thickness = 0.01
+[boundary]
+clamp = { nearest = 5, point = [0.0, 0.0] }
+[light]
+step = 0.02
+keyframes = [
+  { time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 },
+  { time = 0.04, intensity = 0.04, psi = 20.0, theta = 0.0 },
+]
+"""
+
+
+@pytest.fixture()
+def case_file(tmp_path):
+    path = tmp_path / "coarse.toml"
+    path.write_text(CASE)
+    return path
+
+
+def _run(*args):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def test_help_does_not_import_numba():
+    code = ("import sys; from photoshell_cli.cli.main import app; "
+            "from typer.testing import CliRunner; r = CliRunner().invoke(app, ['run', '--help']); "
+            "assert r.exit_code == 0, r.output; assert 'numba' not in sys.modules; "
+            "assert 'scipy' not in sys.modules; print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and "ok" in out.stdout, out.stderr
+
+
+def test_run_writes_series_and_summary(case_file, tmp_path):
+    import meshio
+
+    out = tmp_path / "out"
+    res = _run("run", case_file, "-o", out, "-q")
+    assert res.exit_code == 0, res.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "complete"
+    steps = summary["steps"]
+    assert [s["index"] for s in steps] == list(range(len(steps)))
+    assert steps[-1]["time"] == pytest.approx(0.04) and steps[-1]["psi"] == pytest.approx(20.0)
+    tol = summary["case"]["solver"]["tolerance"]
+    assert all(s["residual"] <= tol for s in steps)  # every written state is an equilibrium
+    assert summary["model"]["thickness"] == 0.01 and summary["mesh"]["vertices"] == 200
+    assert summary["bifurcations"] == []
+    assert "numpy" in summary["environment"]["dependencies"]
+    assert (out / "case.toml").exists() and not (out / ".lock").exists()
+    # the XDMF series, read back with meshio from another working directory
+    reader = meshio.xdmf.TimeSeriesReader(str(out / "shell.xdmf"))
+    points, cells = reader.read_points_cells()
+    assert reader.num_steps == len(steps)
+    last = None
+    for k in range(reader.num_steps):
+        t, point_data, cell_data = reader.read_data(k)
+        last = (t, point_data, cell_data)
+    t, point_data, cell_data = last
+    assert t == pytest.approx(0.04)
+    for name in ("mean_curvature", "gaussian_curvature", "m_dot_n", "stretch_energy_density",
+                 "bending_energy_density", "principal_curvatures_1", "principal_curvatures_2"):
+        assert name in cell_data, name
+    assert "director" not in cell_data  # only when the case has one
+    U = point_data["displacement"]
+    assert U.shape == (200, 3) and np.all(np.isfinite(U)) and np.max(np.abs(U[:, 2])) > 0
+    assert point_data["fixed"].sum() == 5
+
+
+def test_set_override_and_director_field(case_file, tmp_path):
+    from photoshell_cli.output.xdmf import read_series
+
+    out = tmp_path / "d"
+    res = _run("run", case_file, "-o", out, "-q", "--set", "mesh.nodes=150",
+               "--set", 'director={pattern="uniform", angle=30.0}')
+    assert res.exit_code == 0, res.output
+    series = read_series(out)
+    d = series[-1]["cell_data"]["director"]
+    assert np.allclose(d[:, :2], [np.cos(np.pi / 6), np.sin(np.pi / 6)])
+    assert len(series[-1]["points"]) == 150
+
+
+def test_existing_result_is_refused(case_file, tmp_path):
+    out = tmp_path / "out"
+    assert _run("run", case_file, "-o", out, "-q").exit_code == 0
+    res = _run("run", case_file, "-o", out, "-q")
+    assert res.exit_code == 5
+    assert "--overwrite" in res.output and "Traceback" not in res.output
+    assert _run("run", case_file, "-o", out, "-q", "--overwrite").exit_code == 0
+
+
+def test_bad_key_is_one_readable_line(case_file, tmp_path):
+    case_file.write_text(CASE.replace("thickness = 0.01", "thicknes = 0.01"))
+    res = _run("run", case_file, "-o", tmp_path / "x", "-q")
+    assert res.exit_code == 2
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "material.thicknes" in lines[0] and "material.thickness" in lines[0]
+    assert str(case_file) in lines[0]
+    assert not (tmp_path / "x" / "summary.json").exists()
+
+
+def test_clamp_selecting_nothing(case_file, tmp_path):
+    res = _run("run", case_file, "-o", tmp_path / "x", "-q",
+               "--set", "boundary.clamp={radius=0.001, center=[0.5, 0.5]}")
+    assert res.exit_code == 2
+    assert "boundary.clamp" in res.output and "selects no vertex" in res.output
+
+
+def test_failure_keeps_what_was_written(case_file, tmp_path):
+    """A schedule Newton cannot follow stops with a message naming the step; the
+    completed steps stay readable and the summary says failed."""
+    out = tmp_path / "f"
+    res = _run("run", case_file, "-o", out, "-q", "--set", "solver.max_iterations=1",
+               "--set", "solver.max_cuts=1", "--set", "light.step=0.04")
+    assert res.exit_code == 4
+    assert "step 1" in res.output and "try" in res.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "step 1" in summary["reason"]
+    assert len(summary["steps"]) == 1  # the initial state
