@@ -232,32 +232,25 @@ class ShellModel:
         normal = np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]])
         normal /= np.linalg.norm(normal, axis=1)[:, None]
         m_dot_n = normal @ self.direction
-        kappa = self._in_orthonormal_frame((self.intensity * m_dot_n)[:, None, None] * self.rest.K0)
+        kappa = self.tensor_xy((self.intensity * m_dot_n)[:, None, None] * self.rest.K0)
         return {
             "mean_curvature": 0.5 * tr,
             "gaussian_curvature": det,
             "principal_curvatures": np.stack([k1, k2], axis=1),
+            "curvature_tensor": self.tensor_xy(Hc),
             "spontaneous_curvature": kappa,
             "m_dot_n": m_dot_n,
             "stretch_energy_density": self.thickness / 4.0 * ev_s,
             "bending_energy_density": self.thickness**3 / 12.0 * ev_b,
         }
 
-    def _in_orthonormal_frame(self, K):
-        """Components (xx, yy, xy) of a reference-frame tensor ``K`` (mixed, ``abar^-1 k``)
-        in an orthonormal frame of each reference triangle (t1 along E1)."""
-        E1, E2 = self.rest.E1, self.rest.E2
-        l1 = np.linalg.norm(E1, axis=1)
-        t1 = E1 / l1[:, None]
-        nrm = np.cross(E1, E2)
-        nrm /= np.linalg.norm(nrm, axis=1)[:, None]
-        t2 = np.cross(nrm, t1)
-        # covariant basis E_i in frame: Fm[f] = [[E1.t1, E2.t1],[E1.t2, E2.t2]]
-        Fm = np.empty((len(E1), 2, 2))
-        Fm[:, 0, 0] = l1
-        Fm[:, 1, 0] = 0.0
-        Fm[:, 0, 1] = np.sum(E2 * t1, axis=1)
-        Fm[:, 1, 1] = np.sum(E2 * t2, axis=1)
-        # tensor in frame: Fm K Fm^-1
-        Kf = np.einsum("fij,fjk,fkl->fil", Fm, K, np.linalg.inv(Fm))
-        return np.stack([Kf[:, 0, 0], Kf[:, 1, 1], 0.5 * (Kf[:, 0, 1] + Kf[:, 1, 0])], axis=1)
+    def tensor_xy(self, K):
+        """Components (xx, yy, xy) in the reference x-y frame of per-face mixed
+        tensors ``K`` (F, 2, 2) given in the covariant basis ``(E1, E2)``.
+
+        The tensor is ``E K abar^-1 E^T`` with ``E = [E1 E2]`` (3 x 2); its x-y
+        block is exact for a flat reference in the x-y plane and the projection
+        onto that plane for a curved one."""
+        E = np.stack([self.rest.E1, self.rest.E2], axis=2)  # (F, 3, 2)
+        T = np.einsum("fai,fij,fjk,fbk->fab", E, K, self.rest.P, E)
+        return np.stack([T[:, 0, 0], T[:, 1, 1], 0.5 * (T[:, 0, 1] + T[:, 1, 0])], axis=1)

@@ -96,12 +96,23 @@ def environment(backend: str) -> dict:
 
 
 def step_observables(model, u, fields) -> dict:
-    """Per-step scalars of the summary: area-weighted mean principal curvatures etc."""
+    """Per-step scalars of the summary.
+
+    ``mean_principal_curvatures`` are the principal values of the area-averaged
+    curvature tensor (in the reference x-y frame), larger first, and
+    ``curvature_direction_deg`` the in-plane direction of the larger one (mod
+    180): a cylinder's axis is perpendicular to it. Averaging the tensor, not
+    the per-triangle principal curvatures, keeps the mid-edge scheme's
+    per-triangle scatter out of the measure (a bowl has equal values)."""
     A = model.area
-    k = fields["principal_curvatures"]
+    c = A @ fields["curvature_tensor"] / A.sum()
+    K = np.array([[c[0], c[2]], [c[2], c[1]]])
+    w, V = np.linalg.eigh(K)
+    direction = float(np.degrees(np.arctan2(V[1, 1], V[0, 1])) % 180.0)
     U = model.displacement(u)
     return {
-        "mean_principal_curvatures": [float(A @ k[:, 0] / A.sum()), float(A @ k[:, 1] / A.sum())],
+        "mean_principal_curvatures": [float(w[1]), float(w[0])],
+        "curvature_direction_deg": direction,
         "max_displacement": float(np.max(np.linalg.norm(U, axis=1))),
         "mean_m_dot_n": float(A @ fields["m_dot_n"] / A.sum()),
     }

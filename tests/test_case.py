@@ -38,7 +38,7 @@ RESOLVED_EXAMPLE = {
     },
     "solver": {
         "tolerance": 1e-9, "max_iterations": 30, "linear": "auto", "line_search": True,
-        "reuse_factorization": True, "check_stability": True, "predictor": True,
+        "reuse_factorization": True, "check_stability": True, "predictor": False,
         "max_cuts": 10, "grow": 1.5, "easy_iterations": 4,
     },
     "output": {"directory": "", "every": 1},

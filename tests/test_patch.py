@@ -85,3 +85,35 @@ def test_uniform_stretch(disc_2000, stretch):
     inner = ~on_boundary
     assert np.max(np.abs(g[inner])) <= 1e-12 * np.max(f)
     assert np.max(np.abs(g[on_boundary])) > 1e-3 * np.max(f)  # the boundary carries the load
+
+
+@pytest.mark.parametrize("axis_deg", [0.0, 35.0, 90.0, 140.0])
+def test_mean_curvature_tensor_finds_the_axis(disc_2000, axis_deg):
+    """The area-averaged curvature tensor of a rolled disc has principal values
+    1/rho and 0, the larger across the axis (what summary.json reports)."""
+    from photoshell_cli.run import step_observables
+
+    X, T = disc_2000
+    model = ShellModel(X, T, 0.01, 1.0, 0.3, np.zeros(len(X), bool))
+    rho = 2.0
+    u = (_cylinder(X, rho, axis_deg) - X).ravel()
+    obs = step_observables(model, u, model.fields(u))
+    k1, k2 = obs["mean_principal_curvatures"]
+    assert abs(k1 * rho - 1) < 0.02 and abs(k2 * rho) < 0.01
+    diff = (obs["curvature_direction_deg"] - (axis_deg + 90.0)) % 180.0
+    assert min(diff, 180.0 - diff) < 1.0
+
+
+def test_mean_curvature_tensor_of_a_bowl(disc_2000):
+    X, T = disc_2000
+    model = ShellModel(X, T, 0.01, 1.0, 0.3, np.zeros(len(X), bool))
+    R = 4.0
+    Z = R - np.sqrt(R**2 - X[:, 0] ** 2 - X[:, 1] ** 2)
+    U = np.zeros_like(X)
+    U[:, 2] = Z
+    from photoshell_cli.run import step_observables
+
+    obs = step_observables(model, U.ravel(), model.fields(U.ravel()))
+    k1, k2 = obs["mean_principal_curvatures"]
+    assert abs(k1 - k2) < 0.01 * k1
+    assert abs(0.5 * (k1 + k2) * R - 1) < 0.03

@@ -248,8 +248,10 @@ KEYS: tuple[Key, ...] = (
     Key("solver.check_stability", "bool", True, "",
         "Factorise the exact Hessian at every converged step: its inertia is the step's "
         "stability (`negative_pivots`), and an unstable state is left along its critical mode."),
-    Key("solver.predictor", "bool", True, "",
-        "Start each step from the secant extrapolation of the last two equilibria."),
+    Key("solver.predictor", "bool", False, "",
+        "Start each step from the secant extrapolation of the last two equilibria (off: "
+        "the first chord iteration on the last step's factorisation is already an Euler "
+        "predictor, and is more accurate where the shape turns)."),
     Key("solver.max_cuts", "int", 10, "",
         "Halvings of a failed load step before giving up (>= 0).", ge(0)),
     Key("solver.grow", "float", 1.5, "",

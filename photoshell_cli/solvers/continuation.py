@@ -119,7 +119,7 @@ class StepControl:
     tolerance: float = 1e-9
     max_iterations: int = 30
     line_search: bool = True
-    predictor: bool = True
+    predictor: bool = False
     reuse_factorization: bool = True
     check_stability: bool = True
 

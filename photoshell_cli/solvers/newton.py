@@ -99,13 +99,14 @@ class HessianFactor:
             return
         idx = self.diag_idx
         scale = float(np.mean(np.abs(data[idx]))) or 1.0
-        tau = max(SHIFT_START * scale, self.last_tau / SHIFT_GROWTH)
+        tau = max(SHIFT_START * scale, self.last_tau)
         shifted = data.copy()
         while tau <= SHIFT_MAX * scale:
             shifted[idx] = data[idx] + tau
             ok, _ = self._try(shifted)
             if ok:
-                self.tau = self.last_tau = tau
+                self.tau = tau
+                self.last_tau = tau / SHIFT_GROWTH  # try a smaller shift first next time
                 return
             tau *= SHIFT_GROWTH
         self.valid = False
@@ -174,6 +175,8 @@ def curvature_step(model, u, ev, hessian_data, factor):
         factor.valid = False  # the solver now holds the unshifted factorisation
     if lam >= 0.0:
         return None
+    # a shift of twice |lambda| makes the next shifted factorisation succeed at once
+    factor.last_tau = max(factor.last_tau, 2.0 * abs(lam))
     if float(ev.gradient @ v) > 0.0:
         v = -v
     size = float(np.ptp(model.vertices, axis=0).max()) or 1.0
