@@ -72,15 +72,6 @@ def summarize(samples):
             "samples": [round(s, 6) for s in samples]}
 
 
-def repeat_timed(fn, repeat):
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return summarize(out)
-
-
 def run_timed(cmd, env=None):
     """Run ``cmd`` (list); return (wall seconds, stdout). Raises with stderr on failure."""
     t0 = time.perf_counter()
@@ -266,23 +257,27 @@ def bench_assembly(model, u, repeat):
         model.evaluate(u, order)
     out = {}
     for order in (0, 1, 2):
+        walls = []
         with PartTimer(PART_NAMES) as parts:
-            total = repeat_timed(lambda: model.evaluate(u, order), repeat)
-        entry = {"evaluate": total}
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                model.evaluate(u, order)
+                walls.append(time.perf_counter() - t0)
+        entry = {"evaluate": summarize(walls)}
+        inside = np.zeros(repeat)
         for name, t in parts.times.items():
-            # one call per evaluate: per-evaluate sums, median over the repeats
-            entry[name] = summarize(per_call_sums(t, repeat)) if t else None
+            if len(t) % repeat:
+                raise RuntimeError(f"{name}: {len(t)} calls in {repeat} evaluations")
+            per_eval = np.reshape(t, (repeat, -1)).sum(axis=1) if t else None
+            entry[name] = None if per_eval is None else summarize(list(per_eval))
+            inside += 0.0 if per_eval is None else per_eval
+        # the rest of evaluate (allocations, displacement, springs), per evaluation
+        entry["other"] = summarize(list(np.array(walls) - inside))
         out[f"order{order}"] = entry
     ev = model.evaluate(u, 2)
     out["state"] = {"energy": ev.energy, "stretching": ev.stretching, "bending": ev.bending,
                     "gradient_norm": float(np.linalg.norm(ev.gradient))}
     return out
-
-
-def per_call_sums(times, repeat):
-    """Group the wrapped calls into ``repeat`` equal groups (calls per evaluate) and sum."""
-    k = len(times) // repeat
-    return [sum(times[i * k:(i + 1) * k]) for i in range(repeat)] if k else times
 
 
 # ------------------------------------------------------------------ 3. linear solves
@@ -373,7 +368,7 @@ def bench_newton(case, model, intensities, repeat):
         r = call_minimize(model, u0, solver, diag, opts)
         walls.append(time.perf_counter() - t0)
         results.append(r)
-    r = results[-1]
+    r = results[sorted(range(repeat), key=walls.__getitem__)[repeat // 2]]   # the median repetition
     per_iter = [w / max(x.iterations, 1) for w, x in zip(walls, results)]
     untimed = [w - sum(x.timings.values()) for w, x in zip(walls, results)]
     return {"backend": solver.name, "psi": PSI, "from_intensity": I0, "to_intensity": I1,
@@ -384,6 +379,7 @@ def bench_newton(case, model, intensities, repeat):
             "curvature_steps": getattr(r, "curvature_steps", None),
             "wall": summarize(walls), "per_iteration": summarize(per_iter),
             "outside_timings": summarize(untimed),
+            "median_repetition": {"wall": walls[results.index(r)], "timings": r.timings},
             "timings": {k: summarize([x.timings[k] for x in results]) for k in r.timings}}
 
 
@@ -394,6 +390,10 @@ STEP_SUMS = ("time_assembly", "time_factorization", "time_solve", "time_line_sea
 
 def bench_run(nodes, repeat):
     cmd = photoshell_cmd() + ["run", str(CASE), "-q", "--set", f"mesh.nodes={nodes}"]
+    # fill the numba cache for the current code first (compile time is stage 1's subject)
+    with tempfile.TemporaryDirectory(prefix="bench_engine_warmup_") as tmp:
+        tiny = [a for s in TINY_RUN_SET for a in ("--set", s)]
+        warmup = run_timed(photoshell_cmd() + ["run", str(CASE), "-q", "-o", tmp, *tiny])[0]
     runs = []
     for _ in range(repeat):
         with tempfile.TemporaryDirectory(prefix="bench_engine_run_") as tmp:
@@ -406,7 +406,8 @@ def bench_run(nodes, repeat):
                      "backend": summary["solver"]["backend"],
                      "free_unknowns": summary["model"]["free_unknowns"]})
     mid = sorted(runs, key=lambda r: r["wall"])[len(runs) // 2]   # the median run
-    return {"command": shlex.join(cmd + ["-o", "<tmp>"]), "wall": summarize([r["wall"] for r in runs]),
+    return {"command": shlex.join(cmd + ["-o", "<tmp>"]), "cache_warmup_seconds": warmup,
+            "wall": summarize([r["wall"] for r in runs]),
             "median_run": mid, "runs": runs}
 
 
@@ -461,23 +462,24 @@ def print_report(rep):
         for order in (0, 1, 2):
             e = r[f"order{order}"]
             tot, st, be = med(e["evaluate"]), med(e["assemble_stretching"]), med(e["assemble_bending"])
-            other = tot - (st or 0) - (be or 0)
             print(f"| {order} | {fmt(1e3 * tot, 1)} | {fmt(st and 1e3 * st, 1)} | {fmt(be and 1e3 * be, 1)} "
-                  f"| {fmt(1e3 * other, 1)} | {tot / base:.1f} |")
+                  f"| {fmt(1e3 * med(e['other']), 1)} | {tot / base:.2f} |")
         print()
     r = rep.get("linear")
     if r:
         print(f"### linear solves, real Hessian (n {r['matrix']['n']}, nnz {r['matrix']['nnz']}) (s)\n")
-        print("| backend | first factorize | numeric factorize | solve | inertia (+,-,0) | rel. residual |")
-        print("|---|---|---|---|---|---|")
+        print("| backend | first factorize (incl. construct) | construct | numeric factorize | solve "
+              "| inertia (+,-,0) | rel. residual |")
+        print("|---|---|---|---|---|---|---|")
         for name, e in r.items():
             if name == "matrix":
                 continue
             if "skipped" in e:
-                print(f"| {name} | {e['skipped']} | | | | |")
+                print(f"| {name} | {e['skipped']} | | | | | |")
                 continue
             inert = ",".join(map(str, e["inertia"])) if e["inertia"] else "n/a"
-            print(f"| {name} | {fmt(med(e['first_factorize']))} | {fmt(med(e['numeric_factorize']))} "
+            print(f"| {name} | {fmt(med(e['first_factorize']))} | {fmt(med(e['construct']))} "
+                  f"| {fmt(med(e['numeric_factorize']))} "
                   f"| {fmt(med(e['solve']), 4)} | {inert} | {e['residual']:.1e} |")
         print()
     r = rep.get("newton")
@@ -485,11 +487,14 @@ def print_report(rep):
         print(f"### one load step: minimize at I = {r['from_intensity']} -> {r['to_intensity']} "
               f"(psi {r['psi']}, {r['backend']}): {r['iterations']} iterations, "
               f"{r['factorizations']} factorizations, converged {r['converged']}\n")
-        print("| phase | seconds | % |\n|---|---|---|")
-        wall = med(r["wall"])
-        for k, v in [*r["timings"].items(), ("not in timings", r["outside_timings"])]:
-            print(f"| {k} | {fmt(med(v))} | {100 * med(v) / wall:.0f} |")
-        print(f"| total | {fmt(wall)} | 100 |\n| per Newton iteration | {fmt(med(r['per_iteration']))} | |\n")
+        print("| phase (the median repetition) | seconds | % |\n|---|---|---|")
+        mr = r["median_repetition"]
+        wall = mr["wall"]
+        rows = [*mr["timings"].items(), ("not in timings", wall - sum(mr["timings"].values()))]
+        for k, v in rows:
+            print(f"| {k} | {fmt(v)} | {100 * v / wall:.0f} |")
+        print(f"| total | {fmt(wall)} | 100 |\n| per Newton iteration (median) "
+              f"| {fmt(med(r['per_iteration']))} | |\n")
     r = rep.get("run")
     if r:
         mr = r["median_run"]

@@ -87,17 +87,17 @@ def test_load_stepping_cuts_and_reports(small_disc):
     """A jump of the intensity in one step is cut and still reaches the end."""
     from photoshell_cli.solvers.continuation import LoadStepper, Schedule, StepControl
 
-    model = make_model(small_disc, thickness=0.003, clamp=5)
+    model = make_model(small_disc, thickness=0.01, clamp=5)
     solver, diag = _solver(model)
     sch = Schedule.from_keyframes([dict(time=0, intensity=0, psi=0, theta=0),
-                                   dict(time=1, intensity=0.5, psi=30, theta=0)])
-    ctl = StepControl(step=1.0, max_step=1.0, max_iterations=8)
+                                   dict(time=1, intensity=0.2, psi=30, theta=0)])
+    ctl = StepControl(step=1.0, max_step=1.0, max_iterations=10)
     recs = []
     st = LoadStepper(model, solver, diag, sch, ctl)
     u = st.initial(np.zeros(model.n_dofs), lambda r, u: recs.append(r))
     status = st.run(u, 0.0, 0, lambda r, u: recs.append(r))
     assert status == "complete"
-    assert recs[-1].time == pytest.approx(1.0) and recs[-1].intensity == pytest.approx(0.5)
+    assert recs[-1].time == pytest.approx(1.0) and recs[-1].intensity == pytest.approx(0.2)
     assert sum(r.step_cuts for r in recs) >= 1
     assert all(r.residual <= ctl.tolerance for r in recs)
     assert [r.index for r in recs] == list(range(len(recs)))

@@ -4,8 +4,8 @@ The light follows keyframes of (time, intensity, psi, theta), interpolated
 linearly. Each load step starts Newton from the previous equilibrium. A step
 whose Newton iteration fails is halved and retried (up to ``max_cuts``
 consecutive halvings, never below ``min_step``); a step that converges in at
-most ``easy_iterations`` iterations (or in at most three times as many chord
-iterations on a single factorisation) lets the next one grow by ``grow`` (up to
+most ``easy_iterations`` iterations, or with at most two factorisations (the
+rest chord iterations), lets the next one grow by ``grow`` (up to
 ``max_step``). Steps end on every keyframe time and, while the step is not
 larger than the nominal ``step``, on the nominal grid ``t0 + k step``, so
 outputs land on the schedule's own times.
@@ -265,9 +265,8 @@ class LoadStepper:
             on_step(rec, u)
             if progress is not None:
                 progress(rec)
-            # easy: Newton needed few iterations, or reused one factorisation throughout
-            easy = result.iterations <= c.easy_iterations or (
-                result.factorizations <= 1 and result.iterations <= 3 * c.easy_iterations)
+            # easy: Newton needed few iterations, or few factorisations (chord steps)
+            easy = result.iterations <= c.easy_iterations or result.factorizations <= 2
             if easy and cuts == 0:
                 dt = min(max(taken, dt) * c.grow, c.max_step)
             else:
