@@ -368,18 +368,21 @@ def bench_newton(case, model, intensities, repeat):
         r = call_minimize(model, u0, solver, diag, opts)
         walls.append(time.perf_counter() - t0)
         results.append(r)
-    r = results[sorted(range(repeat), key=walls.__getitem__)[repeat // 2]]   # the median repetition
+    mid = sorted(range(repeat), key=walls.__getitem__)[repeat // 2]   # the median repetition
+    r = results[mid]
     per_iter = [w / max(x.iterations, 1) for w, x in zip(walls, results)]
     untimed = [w - sum(x.timings.values()) for w, x in zip(walls, results)]
     return {"backend": solver.name, "psi": PSI, "from_intensity": I0, "to_intensity": I1,
             "minimize_options": opts, "minimize_signature": str(inspect.signature(newton.minimize)),
             "preparation": prep, "converged": all(x.converged for x in results),
             "iterations": r.iterations, "factorizations": r.factorizations,
+            "iterations_all": [x.iterations for x in results],
+            "factorizations_all": [x.factorizations for x in results],
             "shifted_iterations": r.shifted_iterations,
             "curvature_steps": getattr(r, "curvature_steps", None),
             "wall": summarize(walls), "per_iteration": summarize(per_iter),
             "outside_timings": summarize(untimed),
-            "median_repetition": {"wall": walls[results.index(r)], "timings": r.timings},
+            "median_repetition": {"wall": walls[mid], "timings": r.timings},
             "timings": {k: summarize([x.timings[k] for x in results]) for k in r.timings}}
 
 
@@ -554,7 +557,7 @@ def main(argv=None):
         rep["model"] = {"vertices": len(model.vertices), "triangles": len(model.triangles),
                         "free_unknowns": model.n_dofs, "hessian_nnz": len(model.pattern.indices),
                         "terms": model.terms(), "build_seconds": time.perf_counter() - t0,
-                        "state": "deformed_state(): bowl 0.05 r^2 + twist 0.02 x y, drawn in -0.002 r^2 x",
+                        "state": "deformed_state(): bowl 0.05 r^2 + twist 0.02 x y, draw-in -0.002 r^2 (x, y)",
                         "light": {"intensity": INTENSITY, "psi": PSI, "theta": 0.0}}
         model.set_light(INTENSITY, PSI, 0.0)
         u = deformed_state(model)

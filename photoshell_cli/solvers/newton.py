@@ -14,7 +14,12 @@ Equations with Newton's Method*, SIAM 2003, sec. 2.3):
   iteration refactorises at the current iterate. A factorisation handed over
   from the previous load step starts the next one.
 * A backtracking (Armijo) line search on the energy keeps every iterate
-  admissible (an inverted triangle has infinite energy).
+  admissible (an inverted triangle has infinite energy). A fresh full Newton
+  step that fails the Armijo test is still taken once (a watchdog step): the
+  step from the new point must then end below the Armijo line of the old one,
+  or the iteration returns there and backtracks. This keeps the fast local
+  convergence that a stiff membrane would otherwise spoil (the Maratos effect:
+  the step is right in its bending part but stretches to second order).
 
 Convergence is scale-free: the residual is ``||g|| / ||f||``, ``f`` the sum
 of the magnitudes of every element's contribution to each unknown (the
@@ -191,6 +196,23 @@ def curvature_step(model, u, ev, hessian_data, factor):
     return None if best is None else u + best * v
 
 
+def _backtrack(model, u, ev, res, dx, slope, alpha, line_search, first_only=False):
+    """Armijo backtracking along ``dx`` from step length ``alpha``; (accepted, alpha)."""
+    escale = ENERGY_ROUNDOFF * max(abs(ev.energy), float(np.linalg.norm(ev.force_scale))
+                                   * float(np.max(np.abs(dx))) + 1e-300)
+    tries = 1 if (first_only or not line_search) else MAX_BACKTRACKS
+    for _ in range(tries):
+        trial = u + alpha * dx
+        e_trial = model.energy(trial)
+        if np.isfinite(e_trial):
+            if not line_search or e_trial <= ev.energy + ARMIJO_C * alpha * slope:
+                return True, alpha
+            if abs(e_trial - ev.energy) <= escale and residual_of(model.evaluate(trial, 1)) < res:
+                return True, alpha  # round-off level: accept what lowers the residual
+        alpha *= 0.5
+    return False, alpha
+
+
 def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations=30,
              line_search=True, reuse=True, slow_ratio=0.25):
     """Minimise ``model``'s energy from ``u0``; returns a :class:`NewtonResult`.
@@ -222,6 +244,7 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
     if not reuse:
         factor.valid = False
     u = out.u
+    watch = None
     ev = evaluate(u, 1)
     res = residual_of(ev)
     out.history.append((0, ev.energy, res, 0.0, 0.0))
@@ -264,21 +287,36 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
             factor.valid = False  # a stale factorisation gave no descent: refactorise
             continue
         t0 = clock()
-        alpha = 1.0
-        accepted = False
-        escale = ENERGY_ROUNDOFF * max(abs(ev.energy), float(np.linalg.norm(ev.force_scale))
-                                       * float(np.max(np.abs(dx))) + 1e-300)
-        for _ in range(MAX_BACKTRACKS if line_search else 1):
-            trial = u + alpha * dx
+        if watch is not None:
+            # at a watchdog point: keep it if the step from it ends below the
+            # Armijo line of the point the watchdog left; else go back there
+            u0, ev0, res0, dx0, slope0 = watch
+            watch = None
+            trial = u + dx
             e_trial = model.energy(trial)
-            if np.isfinite(e_trial):
-                if not line_search or e_trial <= ev.energy + ARMIJO_C * alpha * slope:
-                    accepted = True
-                    break
-                if abs(e_trial - ev.energy) <= escale and residual_of(model.evaluate(trial, 1)) < res:
-                    accepted = True  # round-off level: accept what lowers the residual
-                    break
-            alpha *= 0.5
+            if np.isfinite(e_trial) and e_trial <= ev0.energy + ARMIJO_C * slope0:
+                accepted, alpha = True, 1.0
+            else:
+                u, ev, res, dx, slope = u0, ev0, res0, dx0, slope0
+                accepted, alpha = _backtrack(model, u, ev, res, dx, slope, 0.5, line_search)
+                trial = u + alpha * dx
+        else:
+            accepted, alpha = _backtrack(model, u, ev, res, dx, slope, 1.0, line_search, first_only=True)
+            if not accepted and line_search:
+                trial = u + dx
+                if np.isfinite(model.energy(trial)):
+                    # watchdog (Chamberlain et al. 1982; Nocedal & Wright sec. 15.6):
+                    # the full Newton step of a stiff shell is right in its bending
+                    # part but stretches to second order, so the energy can rise
+                    # (the Maratos effect); accept it for one iteration
+                    watch = (u, ev, res, dx, slope)
+                    accepted, alpha = True, 1.0
+                    factor.valid = False
+            if not accepted:
+                accepted, alpha = _backtrack(model, u, ev, res, dx, slope, 0.5, line_search)
+                trial = u + alpha * dx
+            elif watch is None:
+                trial = u + alpha * dx
         tm["line_search"] += clock() - t0
         if not accepted:
             if not fresh:
@@ -289,7 +327,7 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
         out.iterations = it
         ev_new = evaluate(u, 1)
         res_new = residual_of(ev_new)
-        if res_new > slow_ratio * res:
+        if res_new > slow_ratio * res or watch is not None:
             factor.valid = False  # slow progress: refactorise at the new iterate
         ev, res = ev_new, res_new
         out.history.append((it, ev.energy, res, alpha, factor.tau))
