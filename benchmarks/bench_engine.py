@@ -438,7 +438,8 @@ def print_report(rep):
     m = rep["machine"]
     print(f"\n## photoshell engine benchmark\n\n{m['cpu']}, {m['cores']} cores; python {m['python']}, "
           f"numpy {m['versions']['numpy']}, numba {m['versions']['numba']}, "
-          f"scipy {m['versions']['scipy']}; median of {rep['repeat']}\n")
+          f"scipy {m['versions']['scipy']}; times are medians of {rep['repeat']} repetitions unless "
+          f"said otherwise; load average {rep['load_average_start'][0]:.1f} at the start\n")
     r = rep.get("startup")
     if r:
         print("### start-up (s)\n\n| what | median |\n|---|---|")

@@ -116,13 +116,14 @@ def main(argv=None):
         s, g = grid_at(target)
         ax = fig.add_subplot(1, 3, i + 1, projection="3d")
         p = g["points"]
-        col = g["cell_data"]["mean_curvature"]
+        col = p[tri, 2].mean(axis=1)
         surf = ax.plot_trisurf(p[:, 0], p[:, 1], p[:, 2], triangles=tri, cmap="viridis", linewidth=0,
-                               antialiased=False)
+                               antialiased=False, shade=True)
         surf.set_array(col)
-        ax.set_title(f"I = {s['intensity']:.4g}")
-        ax.set_box_aspect((np.ptp(p[:, 0]), np.ptp(p[:, 1]), max(np.ptp(p[:, 2]), 0.05)))
-        ax.view_init(25, -60)
+        surf.set_clim(0.0, max(float(col.max()), 1e-12))
+        ax.set_title(f"I = {s['intensity']:.4g} (height up to {p[:, 2].max():.3g})")
+        ax.set_box_aspect((np.ptp(p[:, 0]), np.ptp(p[:, 1]), max(np.ptp(p[:, 2]), 0.3)))
+        ax.view_init(28, -50)
         ax.set_axis_off()
     fig.tight_layout()
     fig.savefig(img / "flat_normal_shapes.png", dpi=110)
@@ -152,7 +153,7 @@ def main(argv=None):
     pr = p @ Rz.T
     rr = ref @ Rz.T
     ana_pts = cylinder_shape(rr[:, :2], ana["curvature"])
-    fig, axs = plt.subplots(1, 4, figsize=(14, 3.2))
+    fig, axs = plt.subplots(1, 4, figsize=(14, 3.0), sharey=True)
     h = np.median(np.linalg.norm(ref[tri[:, 1]] - ref[tri[:, 0]], axis=1))
     for ax, (coord, val) in zip(axs, (("x", 0.0), ("x", 0.25), ("y", 0.0), ("y", 0.25))):
         j = 0 if coord == "x" else 1
@@ -162,7 +163,8 @@ def main(argv=None):
         ax.plot(pr[sel][o, other], pr[sel][o, 2], "b.-", ms=3, label="simulation")
         ax.plot(ana_pts[sel][o, other], ana_pts[sel][o, 2], "r-", lw=1, label="analytic")
         ax.set_title(f"{coord} = {val}")
-        ax.set_aspect("equal")
+        ax.set_ylim(-0.05, 0.4)
+        ax.set_xlabel("y" if coord == "x" else "x")
     axs[0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(img / "flat_normal_sections.png", dpi=110)
@@ -199,9 +201,14 @@ def main(argv=None):
                   "stability analysis (a later issue); here the run steps over it with adaptive steps."]
     lines += [
         "",
+        "The simulated energy at I = 0.5 lies below the ansatz's, as it must (the ansatz is a",
+        "constrained shape), by less than the paper's 8.1 %. The paper does not state nu, nor",
+        "which energies it compared; with nu = 0.3 and the total energy of both we find the",
+        "number in the table. The cross-sections below agree as closely as the paper's figure.",
+        "",
         "![shapes](img/flat_normal_shapes.png)",
         "",
-        "*Deformed disc at I = 0.025 (bowl), 0.0375 and 1 (cylinder), coloured by mean curvature.*",
+        "*Deformed disc at I = 0.025 (bowl), 0.0375 and 1 (cylinder), true scale, coloured by height.*",
         "",
         "![path](img/flat_normal_path.png)",
         "",

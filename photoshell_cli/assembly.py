@@ -99,6 +99,16 @@ class Material(NamedTuple):
 
 
 @jit
+def _gather(X, U, stencil, f, x):
+    """Current positions ``x`` (6, 3) of the stencil of face ``f`` (missing slots untouched)."""
+    for s in range(6):
+        v = stencil[f, s]
+        if v >= 0:
+            for i in range(3):
+                x[s, i] = X[v, i] + U[v, i]
+
+
+@jit
 def _scatter(f, nslots, stencil, pat_free, block, indptr, coef, g, H, order, grad, fabs, data):
     for p in range(nslots):
         v = stencil[f, p]
@@ -165,11 +175,7 @@ def assemble_bending(X, U, stencil, rest, mat, bbar, Im, pat_free, block, indptr
     wk = bending_work()
     total = 0.0
     for f in range(stencil.shape[0]):
-        for s in range(6):
-            v = stencil[f, s]
-            if v >= 0:
-                for i in range(3):
-                    x[s, i] = X[v, i] + U[v, i]
+        _gather(X, U, stencil, f, x)
         if bbar is not None:
             W = bending_element(x, rest.interior[f], rest.P[f], bbar[f], rest.K0[f],
                                 mat.lam, mat.c2, Im, order, g, H, wk)
@@ -211,10 +217,6 @@ def curvature_fields(X, U, stencil, rest, B_out):
     x = np.zeros((6, 3))
     wk = bending_work()
     for f in range(stencil.shape[0]):
-        for s in range(6):
-            v = stencil[f, s]
-            if v >= 0:
-                for i in range(3):
-                    x[s, i] = X[v, i] + U[v, i]
+        _gather(X, U, stencil, f, x)
         element_curvatures(x, rest.interior[f], rest.P[f], None, rest.K0[f], None, wk)
         B_out[f] = wk.B

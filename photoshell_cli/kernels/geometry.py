@@ -114,20 +114,8 @@ def add_normal_hessian(x0, x1, x2, mu, H, s0, s1, s2, work):
     ``H`` is a square matrix over a stencil; ``s0, s1, s2`` are the stencil
     slots of ``x0, x1, x2`` (unknowns ``3*slot .. 3*slot+2``).
     """
-    a0 = x1[0] - x0[0]
-    a1 = x1[1] - x0[1]
-    a2 = x1[2] - x0[2]
-    b0 = x2[0] - x0[0]
-    b1 = x2[1] - x0[1]
-    b2 = x2[2] - x0[2]
-    c0 = a1 * b2 - a2 * b1
-    c1 = a2 * b0 - a0 * b2
-    c2 = a0 * b1 - a1 * b0
-    norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-    n = work.nu  # reuse as the normal first
-    n[0] = c0 / norm
-    n[1] = c1 / norm
-    n[2] = c2 / norm
+    n = work.nu  # holds the normal
+    norm = unit_normal(x0, x1, x2, n, work.Mdc, False, work)
     M = work.M
     normalize_hessian_weight(mu, n, norm, M)
     mn = mu[0] * n[0] + mu[1] * n[1] + mu[2] * n[2]
