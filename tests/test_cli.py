@@ -140,3 +140,55 @@ def test_failure_keeps_what_was_written(case_file, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and "step 1" in summary["reason"]
     assert len(summary["steps"]) == 1  # the initial state
+
+
+def test_interrupt_and_resume_match_an_uninterrupted_run(case_file, tmp_path):
+    """SIGTERM after step 2 stops the run cleanly (files valid, status
+    interrupted); --resume continues from the last completed step and ends
+    where an uninterrupted run ends."""
+    import os
+    import signal
+
+    from photoshell_cli.case import load_case
+    from photoshell_cli.output.xdmf import read_series
+    from photoshell_cli.run import run_case
+
+    case_file.write_text(CASE.replace("step = 0.02", "step = 0.005"))
+    case = load_case(case_file)
+
+    class SignalAtStep:
+        def start(self, schedule, resume_time=None):
+            pass
+
+        def step(self, rec):
+            if rec.index == 2:
+                os.kill(os.getpid(), signal.SIGTERM)
+
+        def stop(self):
+            pass
+
+    full = run_case(case, tmp_path / "full")
+    part = run_case(case, tmp_path / "part", reporter=SignalAtStep())
+    assert part["status"] == "interrupted" and "SIGTERM" in part["reason"]
+    assert [s["index"] for s in part["steps"]] == [0, 1, 2]
+    assert len(read_series(tmp_path / "part")) == 3
+    assert not (tmp_path / "part" / ".lock").exists()
+    done = run_case(case, tmp_path / "part", resume=True)
+    assert done["status"] == "complete"
+    assert [s["index"] for s in done["steps"]] == [s["index"] for s in full["steps"]]
+    a, b = read_series(tmp_path / "full"), read_series(tmp_path / "part")
+    assert [g["time"] for g in a] == pytest.approx([g["time"] for g in b])
+    scale = np.max(np.abs(a[-1]["points"] - a[0]["points"]))
+    assert np.max(np.abs(a[-1]["points"] - b[-1]["points"])) < 1e-6 * scale
+
+
+def test_a_second_run_on_a_locked_folder_is_refused(case_file, tmp_path):
+    import os
+
+    out = tmp_path / "locked"
+    out.mkdir()
+    (out / ".lock").write_text(str(os.getpid()))  # a live process holds it
+    res = _run("run", case_file, "-o", out, "-q")
+    assert res.exit_code == 5 and "another run" in res.output
+    (out / ".lock").write_text("999999999")  # a dead one: the stale lock is taken over
+    assert _run("run", case_file, "-o", out, "-q").exit_code == 0
