@@ -120,6 +120,11 @@ def main():
       f"{f(med(t['factorization']))} s, solves {f(med(t['solve']))} s, line search "
       f"{f(med(t['line_search']))} s.")
     if run is not None:
+        meta = run
+        run = run["run"]
+        run["nodes"] = meta["nodes"]
+        run["timestamp"] = meta["timestamp"]
+        run["load_average_start"] = meta["load_average_start"]
         r = run["median_run"]
         s = r["step_sums"]
         tot = r["summary_wall_time"]
