@@ -105,7 +105,7 @@ def main():
         w("| backend | matrix | first | numeric | solve |")
         w("|---|---|---|---|---|")
         for r in lin["results"]:
-            for kind in ("spd", "indefinite"):
+            for kind in ("spd", "indef"):
                 x = r.get(kind)
                 if isinstance(x, dict) and "first_factorize" in x:
                     w(f"| {r['label']} | {kind} | {f(x['first_factorize'])} | {f(x['numeric_factorize'])} | "
