@@ -253,6 +253,7 @@ def _finish(points2d: np.ndarray, tri: np.ndarray, func: str):
 
 
 # ----------------------------------------------------------------------- disc
+_DISC_ODT_SWEEPS = 5  # optimal-Delaunay smoothing sweeps of the disc's interior
 def _disc_layout(nodes: int) -> tuple[int, float]:
     """(rings, alpha) whose vertex count is nearest ``nodes``, alpha nearest _ALPHA."""
     def count(n_rings, alpha):
@@ -317,6 +318,15 @@ def disc(radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
     def inside(c):
         return np.hypot(c[:, 0], c[:, 1]) < limit
 
+    def clamp(q):
+        rq = np.hypot(q[:, 0], q[:, 1])
+        return q * np.minimum(1.0, limit / np.maximum(rq, 1e-300))[:, None]
+
+    # ODT sweeps over the whole interior remove the rings' per-triangle
+    # irregularity, which the mid-edge bending scheme turns into a curvature
+    # scatter of ~9 % and a cylinder-energy error growing with refinement
+    # (2.2 % at 12417 nodes without them, 0.2 % with; docs/meshes.md)
+    points = _odt_smooth(points, movable, np.ones(len(points), dtype=bool), clamp, _DISC_ODT_SWEEPS)
     points, tri = _optimise_angles(points, movable, inside, _OPT_TARGET_DEG)
     return _finish(points, tri, "disc")
 
