@@ -117,3 +117,18 @@ def test_mean_curvature_tensor_of_a_bowl(disc_2000):
     k1, k2 = obs["mean_principal_curvatures"]
     assert abs(k1 - k2) < 0.01 * k1
     assert abs(0.5 * (k1 + k2) * R - 1) < 0.03
+
+
+def test_cylinder_energy_at_the_papers_resolution():
+    """At 12417 nodes the built-in disc keeps the mid-edge scheme's cylinder
+    energy within 0.5 % at every axis angle (docs/meshes.md: without the ODT
+    sweeps of the disc it was 2.2 %, and grew with refinement)."""
+    from photoshell_cli.mesh.generate import disc
+
+    X, T = disc(1.0, 12417)
+    t, nu, rho = 0.01, 0.3, 2.0
+    model = ShellModel(X, T, t, 1.0, nu, np.zeros(len(X), bool))
+    expected = t**3 / (12 * (1 - nu**2)) * model.area.sum() / (2 * rho**2)
+    for axis_deg in (0.0, 30.0, 60.0, 90.0):
+        ev = model.evaluate((_cylinder(X, rho, axis_deg) - X).ravel(), 0)
+        assert abs(ev.bending / expected - 1) < 0.005, axis_deg

@@ -9,9 +9,10 @@ vectors is ``I/2`` to well under 1 %). The points are triangulated by
 :class:`scipy.spatial.Delaunay`.
 
 * :func:`disc` -- the outermost ring lies exactly on the circle; the centre
-  (0, 0, 0) is a vertex surrounded by a hexagon. The Delaunay triangulation
-  of the rings needs no smoothing: its minimum angle is above 40 degrees
-  (Laplacian/ODT smoothing was measured to *lower* it, by breaking the rings).
+  (0, 0, 0) is a vertex surrounded by a hexagon. Five ODT sweeps of the
+  interior take the per-triangle irregularity of the rings out (without them
+  the mid-edge bending scheme overestimates a cylinder's energy by 2 % at
+  12417 nodes, growing with refinement; with them 0.1 %).
 * :func:`rectangle` -- the rings are clipped 0.6 h inside the rectangle,
   the sides are divided into equal segments of length about ``h`` (corners
   included) and the points within two spacings of the boundary get a few ODT
