@@ -255,7 +255,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
             "photoshell_version": __version__,
             "status": "running",
             "reason": "",
-            "case_file": str(Path(case.source).resolve()) if case.source != "--set" else case.source,
+            "case_file": str(Path(case.source).resolve()),
             "case": d,
             "model": {
                 "thickness": model.thickness, "young": model.young, "poisson": model.poisson,
