@@ -38,8 +38,22 @@ def _check_model(model, u, rng, *, hess=True, rtol=1e-4):
         assert 1.8 < observed_order(STEPS, errH) < 2.3, errH
 
 
-def _random_state(model, rng, scale=0.05):
-    return scale * rng.normal(size=model.n_dofs)
+def _random_state(model, rng, scale=0.01):
+    """A large smooth deformation (bowl and twist, rotating the normals by up to
+    ~30 degrees) plus random noise of ``scale`` (about a tenth of an edge), with
+    no folded or collapsed triangle: mid-edge normals are discontinuous where a
+    neighbour folds over (n_f + n_g = 0), which is no state of a shell."""
+    X = model.vertices[model.free_vertices]
+    smooth = np.zeros_like(X)
+    smooth[:, 2] = 0.3 * (X[:, 0] ** 2 + X[:, 1] ** 2) + 0.2 * X[:, 0] * X[:, 1]
+    u = smooth.ravel() + scale * rng.normal(size=model.n_dofs)
+    U = model.displacement(u)
+    r = model.vertices + U
+    T = model.triangles
+    n = np.cross(r[T[:, 1]] - r[T[:, 0]], r[T[:, 2]] - r[T[:, 0]])
+    assert np.min(np.linalg.norm(n, axis=1) / (2 * model.area)) > 0.5
+    assert np.min(n[:, 2]) > 0  # nothing folded over
+    return u
 
 
 def test_stretching_and_bending_with_slanted_light(small_disc):
@@ -78,7 +92,7 @@ def test_no_clamp_all_vertices_free_and_boundary_edges(small_disc):
     rng = np.random.default_rng(3)
     model = make_model(small_disc, clamp=0, springs=2, stiffness=1.0)
     model.set_light(1.0, 120.0, 200.0)  # light from below
-    _check_model(model, _random_state(model, rng, 0.1), rng)
+    _check_model(model, _random_state(model, rng), rng)
 
 
 def test_hessian_is_symmetric(small_disc):
