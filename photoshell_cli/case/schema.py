@@ -257,7 +257,7 @@ KEYS: tuple[Key, ...] = (
     Key("solver.grow", "float", 1.5, "",
         "Factor by which the step grows after an easy step (>= 1).", ge(1)),
     Key("solver.easy_iterations", "int", 4, "",
-        'A step that converges in at most this many iterations, or with at most two '
+        'A step that converges in at most this many iterations, or with at most three '
         'factorisations, is "easy" and lets the next step grow (>= 0).', ge(0)),
     # output
     Key("output.directory", "str", "", "",

@@ -4,7 +4,7 @@ The light follows keyframes of (time, intensity, psi, theta), interpolated
 linearly. Each load step starts Newton from the previous equilibrium. A step
 whose Newton iteration fails is halved and retried (up to ``max_cuts``
 consecutive halvings, never below ``min_step``); a step that converges in at
-most ``easy_iterations`` iterations, or with at most two factorisations (the
+most ``easy_iterations`` iterations, or with at most three factorisations (the
 rest chord iterations), lets the next one grow by ``grow`` (up to
 ``max_step``). Steps end on every keyframe time and, while the step is not
 larger than the nominal ``step``, on the nominal grid ``t0 + k step``, so
@@ -266,7 +266,7 @@ class LoadStepper:
             if progress is not None:
                 progress(rec)
             # easy: Newton needed few iterations, or few factorisations (chord steps)
-            easy = result.iterations <= c.easy_iterations or result.factorizations <= 2
+            easy = result.iterations <= c.easy_iterations or result.factorizations <= 3
             if easy and cuts == 0:
                 dt = min(max(taken, dt) * c.grow, c.max_step)
             else:
