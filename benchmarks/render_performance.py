@@ -146,7 +146,11 @@ def main():
         w("The target of a whole run under 60 s is not met. Per step the run pays one factorisation "
           "for the stability check (the inertia at the converged state, which also starts the next "
           "step's chord iterations) and two or three more inside Newton, because the post-buckling "
-          "cylinder has a soft mode that slows chord iterations.")
+          "cylinder has a soft mode that slows chord iterations. The steps through the buckle are the "
+          "dearest (shifted factorisations, negative-curvature steps, step cuts). Multi-threaded "
+          "PARDISO is not bitwise reproducible, so the adaptive step sequence, and with it the step "
+          "count and the run time, varies between runs of the same case; the end state does not "
+          "(docs/validation.md).")
     (ROOT / "docs" / "performance.md").write_text("\n".join(out) + "\n")
     print("\n".join(out))
 
