@@ -62,7 +62,7 @@ def main():
     w(f"Importing the CLI imports none of numba, scipy, meshio, h5py or numpy "
       f"(`numba_imported_by_cli_main = {str(st['numba_imported_by_cli_main']).lower()}`): `--help` is instant. "
       f"A cold cache ends with {st['evaluate_cold']['numba_cache_after']['index_files']} compiled functions. "
-      "The cache lives in `NUMBA_CACHE_DIR` (default `~/.cache/photoshell/numba`); point it at a shared "
+      "The cache lives in `NUMBA_CACHE_DIR` (default `~/.cache/photoshell/numba/<version>-<source digest>`); point it at a shared "
       "folder on a cluster so that only the first job compiles.")
     w("")
     a = eng["assembly"]

@@ -6,19 +6,41 @@ unless the user already set it: with ``cache=True`` and a read-only install
 (site-packages owned by root, a shared cluster file system) numba otherwise
 fails at import with "no locator available". Numba's cache is safe for many
 processes at once (it writes index files atomically), so one folder on a
-shared file system serves a whole sweep.
+shared file system serves a whole sweep. The default folder is
+``~/.cache/photoshell/numba/<version>-<digest of the kernel sources>`` (see
+:func:`kernel_digest`); a folder the user sets is used as it is, so clear it
+after upgrading photoshell.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from pathlib import Path
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def kernel_digest() -> str:
+    """A digest of every source file that numba compiles.
+
+    Numba keys a cached function by its own file's path and modification time
+    only, so a change in a kernel it calls (``geometry.py`` under
+    ``bending.py``) would leave a stale object in the cache. The default cache
+    folder is therefore one per digest of all kernel sources together.
+    """
+    h = hashlib.sha1()
+    for path in sorted(_PACKAGE.glob("kernels/*.py")) + [_PACKAGE / "assembly.py"]:
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
 
 
 def default_cache_dir() -> Path:
     """The folder photoshell points numba's cache at when the user did not."""
+    from . import __version__
+
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "photoshell" / "numba"
+    return Path(base) / "photoshell" / "numba" / f"{__version__}-{kernel_digest()}"
 
 
 def configure_cache() -> str:

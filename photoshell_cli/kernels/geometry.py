@@ -46,14 +46,16 @@ def add_skew(M, r0, c0, v0, v1, v2, scale):
 
 
 @jit
+def edge_vectors(x0, x1, x2):
+    """``e1 = x1 - x0`` and ``e2 = x2 - x0`` as six scalars."""
+    return (x1[0] - x0[0], x1[1] - x0[1], x1[2] - x0[2],
+            x2[0] - x0[0], x2[1] - x0[1], x2[2] - x0[2])
+
+
+@jit
 def _cross_jacobian(x0, x1, x2, dc):
     """``dc = d(e1 x e2)/dx`` (3, 9): dc/dx1 = -[e2]x, dc/dx2 = [e1]x, dc/dx0 = [e2]x - [e1]x."""
-    a0 = x1[0] - x0[0]
-    a1 = x1[1] - x0[1]
-    a2 = x1[2] - x0[2]
-    b0 = x2[0] - x0[0]
-    b1 = x2[1] - x0[1]
-    b2 = x2[2] - x0[2]
+    a0, a1, a2, b0, b1, b2 = edge_vectors(x0, x1, x2)
     dc[:] = 0.0
     add_skew(dc, 0, 3, b0, b1, b2, -1.0)
     add_skew(dc, 0, 6, a0, a1, a2, 1.0)
@@ -67,12 +69,7 @@ def unit_normal(x0, x1, x2, n, dn, with_jacobian, work):
     Writes ``n`` (3,) and ``dn`` (3, 9), ``dn[i, 3*v + j] = d n_i / d (x_v)_j``;
     returns ``|c|`` (twice the triangle's area).
     """
-    a0 = x1[0] - x0[0]
-    a1 = x1[1] - x0[1]
-    a2 = x1[2] - x0[2]
-    b0 = x2[0] - x0[0]
-    b1 = x2[1] - x0[1]
-    b2 = x2[2] - x0[2]
+    a0, a1, a2, b0, b1, b2 = edge_vectors(x0, x1, x2)
     c0 = a1 * b2 - a2 * b1
     c1 = a2 * b0 - a0 * b2
     c2 = a0 * b1 - a1 * b0
