@@ -39,9 +39,13 @@ def build_mesh(case) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (N, 3) and triangles (F, 3) of a case's mesh."""
     d = case.data
     if d["mesh"].get("file"):
+        from .errors import MeshError
         from .mesh.io import read_mesh
 
-        return read_mesh(d["mesh"]["file"])
+        try:
+            return read_mesh(d["mesh"]["file"])
+        except MeshError as exc:
+            raise MeshError(f"{case.source}: mesh.file: {exc}") from None
     from .mesh import generate
 
     g = d["geometry"]

@@ -192,3 +192,19 @@ def test_a_second_run_on_a_locked_folder_is_refused(case_file, tmp_path):
     assert res.exit_code == 5 and "another run" in res.output
     (out / ".lock").write_text("999999999")  # a dead one: the stale lock is taken over
     assert _run("run", case_file, "-o", out, "-q").exit_code == 0
+
+
+def test_run_on_a_mesh_file(case_file, tmp_path):
+    """A case may name a mesh file (here .vtu, written by photoshell's own writer)."""
+    from photoshell_cli.mesh.generate import disc
+    from photoshell_cli.mesh.io import write_mesh
+
+    X, T = disc(1.0, 150)
+    write_mesh(tmp_path / "disc.vtu", X, T)
+    case_file.write_text(CASE.replace("nodes = 200", 'file = "disc.vtu"'))
+    out = tmp_path / "m"
+    res = _run("run", case_file, "-o", out, "-q")
+    assert res.exit_code == 0, res.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "complete" and summary["mesh"]["vertices"] == 150
+    assert summary["case"]["mesh"]["file"] == str(tmp_path / "disc.vtu")
