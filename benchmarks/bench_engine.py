@@ -145,9 +145,6 @@ def deformed_state(model):
     return U.ravel()
 
 
-def diagonal_positions(model):
-    rows = np.repeat(np.arange(model.n_dofs), np.diff(model.pattern.indptr))
-    return np.flatnonzero(model.pattern.indices == rows)
 
 
 def full_pattern(model):
@@ -325,14 +322,10 @@ def bench_linear(model, u, backends, repeat):
 
 # ------------------------------------------------------------------ 4. Newton / one load step
 def call_minimize(model, u0, solver, diag, opts):
-    """``newton.minimize`` called the way the current code takes it: with a fresh
-    ``HessianFactor`` (newer code) or with ``(solver, diag_idx)`` (older code);
-    of ``opts`` only the keywords it accepts are passed."""
+    """``newton.minimize`` from ``u0`` with a fresh ``HessianFactor``."""
     from photoshell_cli.solvers import newton
 
-    params = inspect.signature(newton.minimize).parameters
-    args = (newton.HessianFactor(solver, diag),) if "factor" in params else (solver, diag)
-    return newton.minimize(model, u0, *args, **{k: v for k, v in opts.items() if k in params})
+    return newton.minimize(model, u0, newton.HessianFactor(solver, diag), **opts)
 
 
 def bench_newton(case, model, intensities, repeat):
@@ -345,7 +338,7 @@ def bench_newton(case, model, intensities, repeat):
     opts = {"tolerance": s["tolerance"], "max_iterations": s["max_iterations"],
             "line_search": s["line_search"], "reuse": s.get("reuse_factorization", True)}
     solver = make_solver(s["linear"], full_pattern(model))
-    diag = diagonal_positions(model)
+    diag = model.pattern.diagonal
     # the equilibrium at I0: load stepping from 0 in steps of PREP_STEP (halved on failure)
     schedule = Schedule.from_keyframes([{"time": 0.0, "intensity": 0.0, "psi": PSI, "theta": 0.0},
                                         {"time": I0, "intensity": I0, "psi": PSI, "theta": 0.0}])

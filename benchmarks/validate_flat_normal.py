@@ -67,7 +67,6 @@ def main(argv=None):
     series = read_series(args.run)
     case = summary["case"]
     t, nu = case["material"]["thickness"], case["material"]["poisson"]
-    steps = {round(s["intensity"], 6): s for s in summary["steps"]}
     by_time = {round(g["time"], 9): g for g in series}
 
     def grid_at(intensity):
@@ -194,7 +193,7 @@ def main(argv=None):
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
     if split is not None:
         a = split["mean_principal_curvatures"]
-        lines += ["", f"The first step whose shape anisotropy (k1 - k2)/(k1 + k2) of the mean principal",
+        lines += ["", "The first step whose shape anisotropy (k1 - k2)/(k1 + k2) of the mean principal",
                   f"curvatures exceeds 10 % after I = 0.02 is at I = {split['intensity']:.4g} "
                   f"(curvatures {a[0]:.4f}, {a[1]:.4f}); the paper shows the cylinder at I = 0.0375 and",
                   "reports the critical intensity 0.0325 (Table 1). The bifurcation is refined by the",

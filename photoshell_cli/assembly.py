@@ -28,6 +28,7 @@ class Pattern(NamedTuple):
     indptr: np.ndarray   # (n_free_dofs + 1,) int64
     indices: np.ndarray  # (nnz,) int32
     spring_block: np.ndarray  # (n_springs,) int32: offset of the diagonal block
+    diagonal: np.ndarray  # (n_free_dofs,) int64: position of each diagonal entry in the CSR data
 
     @property
     def n_dofs(self) -> int:
@@ -76,7 +77,9 @@ def build_pattern(stencil: np.ndarray, free: np.ndarray, spring_vertices: np.nda
         lens = 3 * deg
         idx = np.repeat(starts - 3 * bptr[:-1], lens) + np.arange(3 * bptr[-1])
         indices[idx] = cols3
-    return Pattern(free.astype(np.int64), block, indptr, indices, spring_block)
+    rows = np.repeat(np.arange(3 * n_free), np.diff(indptr))
+    diagonal = np.flatnonzero(indices == rows)
+    return Pattern(free.astype(np.int64), block, indptr, indices, spring_block, diagonal)
 
 
 class Rest(NamedTuple):

@@ -14,11 +14,9 @@ hand every completed step to :class:`RunOutput`, which flushes it at once:
 from __future__ import annotations
 
 import datetime as _dt
-import math
 import os
 import platform
 import signal
-import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -240,8 +238,6 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
             solver = make_solver(d["solver"]["linear"], pattern)
         except CaseError as exc:
             raise CaseError(str(exc).split(": ", 1)[-1], file=case.source, key="solver.linear") from None
-        rows = np.repeat(np.arange(model.n_dofs), np.diff(model.pattern.indptr))
-        diag_idx = np.flatnonzero(model.pattern.indices == rows)
 
         schedule = Schedule.from_keyframes(d["light"]["keyframes"])
         s = d["solver"]
@@ -253,7 +249,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                               reuse_factorization=s["reuse_factorization"],
                               check_stability=s["check_stability"])
         mesh_size = float(np.ptp(vertices, axis=0).max())
-        stepper = LoadStepper(model, solver, diag_idx, schedule, control, mesh_size=mesh_size)
+        stepper = LoadStepper(model, solver, model.pattern.diagonal, schedule, control, mesh_size=mesh_size)
 
         summary = {
             "photoshell_version": __version__,

@@ -12,8 +12,7 @@ def _solver(model):
     from photoshell_cli.solvers.linear import make_solver
 
     pattern = model.hessian_matrix(np.ones(len(model.pattern.indices)))
-    rows = np.repeat(np.arange(model.n_dofs), np.diff(model.pattern.indptr))
-    return make_solver("auto", pattern), np.flatnonzero(model.pattern.indices == rows)
+    return make_solver("auto", pattern), model.pattern.diagonal
 
 
 def _factor(model):
