@@ -244,6 +244,14 @@ class ShellModel:
             "bending_energy_density": self.thickness**3 / 12.0 * ev_b,
         }
 
+    def mean_curvature_tensor(self, u_free: np.ndarray) -> np.ndarray:
+        """Area-averaged curvature tensor (xx, yy, xy) in the reference x-y frame."""
+        U = self.displacement(u_free)
+        B = np.empty((len(self.triangles), 2, 2))
+        assembly.curvature_fields(self.vertices, U, self.stencil, self.rest, B)
+        Hc = np.einsum("fij,fjk->fik", self.rest.P, B)
+        return self.area @ self.tensor_xy(Hc) / self.area.sum()
+
     def tensor_xy(self, K):
         """Components (xx, yy, xy) in the reference x-y frame of per-face mixed
         tensors ``K`` (F, 2, 2) given in the covariant basis ``(E1, E2)``.

@@ -10,12 +10,15 @@ rest chord iterations), lets the next one grow by ``grow`` (up to
 larger than the nominal ``step``, on the nominal grid ``t0 + k step``, so
 outputs land on the schedule's own times.
 
-When a converged state is a saddle (the Hessian has negative pivots: the
-symmetric branch has lost stability), the solver does not wait for round-off
-to leave it: it computes the eigenvector of the Hessian's eigenvalue nearest
-zero by shift-invert Lanczos on the factorisation it already has, perturbs the
-state along it (sign fixed so that its largest component is positive) and
-minimises again, landing on the stable branch.
+After every converged step the exact Hessian is factorised once: its inertia
+is the state's stability and shift-invert Lanczos on the same factorisation
+gives the smallest eigenvalues (:mod:`.stability`). On the primary branch a
+state that lost stability or left the bowl starts the bifurcation analysis
+(:mod:`.bifurcation`): the critical point of the symmetric branch is refined,
+recorded, and the path switches to the branch picked by the critical mode.
+A saddle found later (on the secondary branch) is left along its unstable
+mode (sign fixed so that its largest component is positive) and minimised
+again, landing on a stable branch.
 
 Nothing here writes files: each completed step is handed to ``on_step``.
 """
@@ -29,6 +32,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import ConvergenceError
+from . import stability as st
+from .bifurcation import BifurcationAnalysis, StabilityOptions, shape_of
 from .newton import HessianFactor, lowest_mode, minimize
 
 #: Times closer than this (relative to the schedule's length) are the same time.
@@ -98,7 +103,10 @@ class StepRecord:
     stable: bool | None
     branch: str
     wall_time: float
+    smallest_eigenvalues: list | None = None
+    null_modes: int = 0
     factorizations: int = 0
+    time_stability: float = 0.0
     time_assembly: float = 0.0
     time_factorization: float = 0.0
     time_solve: float = 0.0
@@ -106,6 +114,14 @@ class StepRecord:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+def _crossing(a, b, level):
+    """Intensity at which the anisotropy passes ``level`` between two (intensity,
+    anisotropy) states (linear), or None."""
+    if a is None or b is None or (a[1] - level) * (b[1] - level) > 0 or a[1] == b[1]:
+        return None
+    return float(a[0] + (level - a[1]) * (b[0] - a[0]) / (b[1] - a[1]))
 
 
 @dataclass
@@ -128,7 +144,7 @@ class LoadStepper:
     """Follows the schedule from a state; see the module docstring."""
 
     def __init__(self, model, solver, diag_idx, schedule: Schedule, control: StepControl,
-                 *, mesh_size: float = 1.0):
+                 *, mesh_size: float = 1.0, stability: StabilityOptions | None = None):
         self.model = model
         self.solver = solver
         self.diag_idx = diag_idx
@@ -137,6 +153,13 @@ class LoadStepper:
         self.mesh_size = mesh_size
         self.branch = "primary"
         self.factor = HessianFactor(solver, diag_idx)
+        self.options = stability or StabilityOptions()
+        self.analysis = BifurcationAnalysis(model, solver, schedule, control, self.options,
+                                            mesh_size=mesh_size)
+        #: bifurcation records (summary.json ``bifurcations``), updated in place
+        self.bifurcations: list[dict] = []
+        self.spectrum = None
+        self._last_shape = None
         self._reset_accounts()
 
     def _solve(self, u0, t):
@@ -152,27 +175,45 @@ class LoadStepper:
         return result
 
     def _check_stability(self, result):
-        """Factorise the exact Hessian at a converged state: its inertia is the
-        state's stability, and the factorisation starts the next step."""
+        """Factorise the exact Hessian at a converged state once: its inertia is
+        the state's stability, Lanczos on it gives the smallest eigenvalues, and
+        (when it is positive definite) it starts the next step."""
         self.negative_pivots = None
         self.hessian_data = None
+        self.spectrum = None
         if not self.control.check_stability:
             return
         t0 = _time.perf_counter()
         full = self.model.evaluate(result.u, 2)
-        self._acc["time_assembly"] += _time.perf_counter() - t0
-        count, sec = self.factor.count, self.factor.seconds
-        try:
-            self.factor.factorize(full.hessian_data)
-        except (FloatingPointError, RuntimeError):
-            self.factor.valid = False
-        self._acc["factorizations"] += self.factor.count - count
-        self._acc["time_factorization"] += self.factor.seconds - sec
-        self.negative_pivots = self.factor.negative_pivots
+        t1 = _time.perf_counter()
+        self._acc["time_assembly"] += t1 - t0
         self.hessian_data = full.hessian_data
+        self.factor.valid = False
+        try:
+            spec = st.spectrum(self.model, result.u, full.hessian_data, self.solver,
+                               self.options.eigenvalues, mass=self.analysis.mass)
+        except Exception:  # noqa: BLE001 - ARPACK or the factorisation failed: inertia only
+            spec = None
+            try:
+                self.solver.factorize(full.hessian_data)
+                inertia = self.solver.inertia()
+                spec = st.Spectrum(np.empty(0), None, None if inertia is None else int(inertia[1]))
+            except Exception:  # noqa: BLE001
+                pass
+        self._acc["factorizations"] += 1
+        self._acc["time_stability"] += _time.perf_counter() - t1
+        if spec is None:
+            return
+        self.spectrum = spec
+        self.negative_pivots = spec.negative
+        if spec.negative == 0 and not spec.info.get("shift"):
+            # the solver holds the factorisation of the exact, positive definite Hessian
+            self.factor.valid = True
+            self.factor.tau = 0.0
+            self.factor.negative_pivots = 0
 
     def _reset_accounts(self):
-        self._acc = {"factorizations": 0, "time_assembly": 0.0, "time_factorization": 0.0,
+        self._acc = {"factorizations": 0, "time_stability": 0.0, "time_assembly": 0.0, "time_factorization": 0.0,
                      "time_solve": 0.0, "time_line_search": 0.0}
 
     def _record(self, index, t, result, cuts, t_wall):
@@ -185,6 +226,9 @@ class LoadStepper:
             newton_iterations=result.iterations, residual=result.residual, step_cuts=cuts,
             shifted_iterations=result.shifted_iterations, negative_pivots=neg,
             stable=None if neg is None else neg == 0, branch=self.branch,
+            smallest_eigenvalues=None if self.spectrum is None or not len(self.spectrum.eigenvalues)
+            else [float(x) for x in self.spectrum.eigenvalues],
+            null_modes=0 if self.spectrum is None else self.spectrum.null_modes,
             wall_time=_time.perf_counter() - t_wall, **self._acc,
         )
 
@@ -206,6 +250,75 @@ class LoadStepper:
             self.branch = "secondary"
             result = trial
             self._check_stability(result)
+        return result
+
+    def _minimize_at(self, t, u0):
+        self.factor.valid = False
+        r = self._solve(u0, t)
+        return r if r.converged else None
+
+    def _after_step(self, result, t_prev, t, index):
+        """Stability bookkeeping after a converged step; returns the state to keep."""
+        if self.spectrum is None or not len(self.spectrum.eigenvalues):
+            # no eigenvalues (stability.eigenvalues = 0): inertia only, no analysis
+            if self.negative_pivots:
+                result = self._escape_saddle(result, t)
+            return result
+        an = self.analysis
+        shape = shape_of(self.model, result.u)
+        I_now = an.intensity_of(t)
+        if self.branch == "primary":
+            if not an.triggered(self.spectrum, shape):
+                an.remember(t, result.u, self.spectrum, shape)
+                self._last_shape = (I_now, shape["anisotropy"])
+                return result
+            t0 = _time.perf_counter()
+            rec = an.locate(t)
+            if rec is not None and rec["kind"] == "loss_of_stability":
+                natural = {"curvature_direction_deg": shape["direction"], "anisotropy": shape["anisotropy"]}
+                if self.options.switch == "mode":
+                    switched = an.switch(rec, self._minimize_at)
+                    if switched is not None:
+                        trial = self._minimize_at(t, switched[1].u)
+                        if trial is not None:
+                            result = trial
+                rec["natural"] = natural
+                rec["step"] = index
+                self.bifurcations.append(an.public(rec))
+                self.branch = "secondary"
+            elif rec is not None:  # no crossing on the symmetric branch
+                rec["step"] = index
+                self.bifurcations.append(an.public(rec))
+                self.branch = "secondary"
+            self._acc["time_stability"] += _time.perf_counter() - t0
+            self._check_stability(result)
+            shape = shape_of(self.model, result.u)
+        if self.branch == "secondary" and self.negative_pivots:
+            result = self._escape_saddle(result, t)
+            shape = shape_of(self.model, result.u)
+        last = next((b for b in reversed(self.bifurcations) if b["kind"] == "loss_of_stability"), None)
+        prev = self._last_shape
+        self._last_shape = (an.intensity_of(t), shape["anisotropy"])
+        split = self.options.split
+        if last is not None and "first_split_intensity" not in last and shape["anisotropy"] > split:
+            last.update(first_split_intensity=I_now, first_split_time=t, first_split_step=index,
+                        split_intensity=_crossing(prev, self._last_shape, split))
+        if (self.branch == "secondary" and last is not None and I_now < an.intensity_of(t_prev)
+                and shape["anisotropy"] < split):
+            down = _crossing(prev, self._last_shape, split)
+            up = last.get("split_intensity")
+            self.bifurcations.append({
+                "kind": "return", "intensity": down, "time": t, "step": index,
+                "step_intensity": I_now,
+                "psi": float(self.schedule.at(t)[1]), "theta": float(self.schedule.at(t)[2]),
+                "anisotropy": shape["anisotropy"],
+                "hysteresis": None if up is None or down is None else float(up - down),
+                "note": f"the anisotropy falls below {split:g} on the way down at `intensity` "
+                        "(linear between the two steps); `hysteresis` is the intensity at which it "
+                        "rose above it on the way up minus that",
+            })
+            self.branch = "primary"
+            an.history.clear()
         return result
 
     def run(self, u, t, index, on_step, should_stop=lambda: False, progress=None):
@@ -254,8 +367,7 @@ class LoadStepper:
                         step=index + 1, time=t_next)
             branch_before = self.branch
             self._check_stability(result)
-            if self.negative_pivots:
-                result = self._escape_saddle(result, t_next)
+            result = self._after_step(result, t, t_next, index + 1)
             taken = t_next - t
             prev = (t, u) if self.branch == branch_before else None
             t = t_next
@@ -282,6 +394,7 @@ class LoadStepper:
             raise ConvergenceError(f"Newton failed at the first keyframe: {result.reason}", step=0,
                                    time=self.schedule.start)
         self._check_stability(result)
+        result = self._after_step(result, self.schedule.start, self.schedule.start, 0)
         rec = self._record(0, self.schedule.start, result, 0, t_wall)
         on_step(rec, result.u)
         return result.u

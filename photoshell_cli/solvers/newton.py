@@ -55,6 +55,10 @@ SHIFT_GROWTH = 10.0
 ENERGY_ROUNDOFF = 1e-11
 #: Negative-curvature steps per call before Newton relies on the shift alone.
 MAX_CURVATURE_STEPS = 6
+#: The energy is never negative; below this fraction of the flat sheet's energy
+#: under the same light a state is stress-free (a global minimiser, e.g. a pinned
+#: sheet turned edge-on to the light) and its residual is round-off.
+ZERO_ENERGY = 1e-14
 #: First trial length of a negative-curvature step, relative to the model's size.
 CURVATURE_STEP_START = 1e-4
 
@@ -134,6 +138,7 @@ class NewtonResult:
     history: list = field(default_factory=list)
     factorizations: int = 0
     curvature_steps: int = 0
+    rigid_rotation: float = 0.0  # radians turned about the pin before Newton
     #: wall time spent in each phase (s): assembly, factorization, solve, line_search
     timings: dict = field(default_factory=lambda: dict.fromkeys(
         ("assembly", "factorization", "solve", "line_search"), 0.0))
@@ -214,11 +219,13 @@ def _backtrack(model, u, ev, res, dx, slope, alpha, line_search, first_only=Fals
 
 
 def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations=30,
-             line_search=True, reuse=True, slow_ratio=0.25):
+             line_search=True, reuse=True, slow_ratio=0.25, rigid=True):
     """Minimise ``model``'s energy from ``u0``; returns a :class:`NewtonResult`.
 
     ``factor`` is the :class:`HessianFactor` to use (and reuse when ``reuse``
-    and it is valid); it is left holding the last factorisation.
+    and it is valid); it is left holding the last factorisation. A sheet held
+    at a single vertex is first turned rigidly about it to its best
+    orientation (:mod:`.rigid`) when ``rigid``.
     """
     clock = time.perf_counter
     out = NewtonResult(np.array(u0, dtype=float, copy=True), False, 0, math.inf, math.nan)
@@ -243,16 +250,32 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
 
     if not reuse:
         factor.valid = False
+    pinned = False
+    if rigid:
+        from .rigid import best_rotation, pin_of
+
+        pinned = pin_of(model) is not None
+        if pinned:
+            t0 = clock()
+            out.u, out.rigid_rotation = best_rotation(model, out.u)
+            tm["line_search"] += clock() - t0
+            if out.rigid_rotation:
+                factor.valid = False
     u = out.u
     watch = None
     ev = evaluate(u, 1)
     res = residual_of(ev)
+    e_zero = None
+    if pinned:  # a pinned sheet may turn stress-free: know the energy scale
+        e_zero = ZERO_ENERGY * max(model.energy(np.asarray(u0, float)), model.energy(np.zeros_like(u)))
     out.history.append((0, ev.energy, res, 0.0, 0.0))
     if not np.isfinite(ev.energy):
         return finish(False, "the starting state is inverted")
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
             return finish(True)
+        if e_zero is not None and ev.energy <= e_zero:
+            return finish(True, "stress-free")
         if not np.all(np.isfinite(ev.gradient)):
             return finish(False, "non-finite gradient")
         fresh = not (factor.valid and reuse)
