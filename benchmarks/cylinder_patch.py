@@ -1,11 +1,16 @@
 """The cylinder isometry patch test under mesh refinement (not a timing).
 
     python benchmarks/cylinder_patch.py [--nodes 1000,3000,12417,50000] [--angles 0,30,60,90]
+    python benchmarks/cylinder_patch.py --nodes 12417 --angles 0:180:15
 
 Rolls the built-in disc onto a cylinder of radius rho = 2 (an isometry) with
 its axis at several in-plane angles and compares the discrete bending energy
-with D A / (2 rho^2), D = Y t^3 / (12 (1 - nu^2)). Also reports the scatter of
-the per-triangle principal curvatures on interior triangles (std / 1/rho). The
+with D A / (2 rho^2), D = Y t^3 / (12 (1 - nu^2)). The built-in disc is rolled
+by ``generate.cylindrical_shell`` (the mesh of the cylindrical-shell scenes),
+the hexagonal comparison mesh by the same formula. ``--angles`` is a comma
+list or ``start:stop:step`` (stop excluded); the last column names the angle
+with the largest error. Also reports the scatter of the per-triangle principal
+curvatures on interior triangles (std / 1/rho, at the last angle). The
 paper's mid-edge-average bending is not convergent on every mesh family: the
 scatter does not fall with refinement and the energy error does not vanish.
 """
@@ -50,34 +55,49 @@ def hex_disc(n):
     return X, tri
 
 
+def parse_angles(text):
+    """'0,30,60' or 'start:stop:step' (stop excluded) -> list of degrees."""
+    if ":" in text:
+        start, stop, step = (float(v) for v in text.split(":"))
+        n = math.ceil((stop - start) / step - 1e-9)
+        return [start + i * step for i in range(max(n, 0))]
+    return [float(a) for a in text.split(",")]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", default="1000,3000,12417,50000")
-    ap.add_argument("--angles", default="0,30,60,90")
+    ap.add_argument("--angles", default="0,30,60,90",
+                    help="axis angles in degrees: a comma list or start:stop:step")
     ap.add_argument("--mesh", choices=("builtin", "hex"), default="builtin",
                     help="the built-in disc, or a clipped hexagonal lattice for comparison")
     args = ap.parse_args(argv)
-    from photoshell_cli.mesh.generate import disc
+    from photoshell_cli.mesh.generate import cylindrical_shell, disc
     from photoshell_cli.model import ShellModel
 
     t, nu, rho = 0.01, 0.3, 2.0
-    angles = [float(a) for a in args.angles.split(",")]
+    angles = parse_angles(args.angles)
     print("| nodes | " + " | ".join(f"energy error at {a:g} deg" for a in angles)
-          + " | curvature scatter (std rho) |")
-    print("|---" * (len(angles) + 2) + "|")
+          + " | curvature scatter (std rho) | worst angle |")
+    print("|---" * (len(angles) + 3) + "|")
     for n in (int(v) for v in args.nodes.split(",")):
-        X, T = disc(1.0, n) if args.mesh == "builtin" else hex_disc(n)
+        builtin = args.mesh == "builtin"
+        X, T = disc(1.0, n) if builtin else hex_disc(n)
         model = ShellModel(X, T, t, 1.0, nu, np.zeros(len(X), bool))
         D = t**3 / (12 * (1 - nu**2))
         exact = D * model.area.sum() / (2 * rho**2)
         errs = []
         for a in angles:
-            u = (rolled(X, rho, a) - X).ravel()
+            # Rc = -rho: the edges rise toward +z, like rolled()
+            r = cylindrical_shell(1.0, -rho, a, n)[0] if builtin else rolled(X, rho, a)
+            u = (r - X).ravel()
             errs.append(model.evaluate(u, 0).bending / exact - 1)
         f = model.fields(u)
         interior = np.all(model.stencil[:, 3:] >= 0, axis=1)
         scatter = float(np.std(f["principal_curvatures"][interior, 0]) * rho)
-        print(f"| {len(X)} | " + " | ".join(f"{100 * e:+.2f} %" for e in errs) + f" | {scatter:.3f} |")
+        worst = int(np.argmax(np.abs(errs)))
+        print(f"| {len(X)} | " + " | ".join(f"{100 * e:+.2f} %" for e in errs)
+              + f" | {scatter:.3f} | {angles[worst]:g} deg ({100 * errs[worst]:+.2f} %) |")
 
 
 if __name__ == "__main__":

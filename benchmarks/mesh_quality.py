@@ -2,6 +2,7 @@
 
     python benchmarks/mesh_quality.py            # the table (disc and rectangle)
     python benchmarks/mesh_quality.py --sweep    # + dense sweep behind MIN_ANGLE_DEG
+    python benchmarks/mesh_quality.py --curved   # + spherical cap / cylindrical shell sweep
 
 Columns: nodes requested, vertices produced, min/max angle (degrees), the
 isotropy error max|sum(t t^T)/n - I/2| over unit edge vectors t (0 = no
@@ -23,7 +24,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from photoshell_cli.mesh.generate import MIN_ANGLE_DEG, disc, rectangle  # noqa: E402
+from photoshell_cli.mesh.generate import (  # noqa: E402
+    MIN_ANGLE_DEG,
+    cylindrical_shell,
+    disc,
+    rectangle,
+    spherical_cap,
+)
 from photoshell_cli.mesh.quality import mesh_quality  # noqa: E402
 
 NODES = (100, 300, 1000, 3000, 12417, 50000)
@@ -105,10 +112,73 @@ def sweep() -> None:
     print(f"guaranteed: {MIN_ANGLE_DEG} deg")
 
 
+def _angles(v, t):
+    p = v[t]
+    out = []
+    for i in range(3):
+        a, b = p[:, (i + 1) % 3] - p[:, i], p[:, (i + 2) % 3] - p[:, i]
+        out.append(np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.sum(a * b, axis=1)))
+    return np.degrees(np.stack(out, axis=1))
+
+
+def cap_maps(nodes: int = 12417) -> None:
+    """How three disc-to-sphere maps deform the disc's triangles (rim radius 1):
+    the largest change of a triangle angle, and the rim's stretch ratio
+    (radial / circumferential: 1 = isotropic)."""
+    print("| map | Rc | max angle change | min angle | rim stretch ratio | size rim / centre |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for rc in (10.025, 2.0):
+        phi = np.arcsin(1.0 / rc)
+        maps = {
+            # planar radius, (s -> horizontal distance, height), rim stretch ratio, size ratio
+            "stereographic (used)": (2.0 / (1.0 + np.sqrt(1.0 - 1.0 / rc**2)),
+                                     lambda s: (s / (1 + (s / (2 * rc)) ** 2),
+                                                -2 * rc * (s / (2 * rc)) ** 2 / (1 + (s / (2 * rc)) ** 2)),
+                                     1.0, 1.0 / (1.0 + np.tan(phi / 2) ** 2)),
+            "azimuthal equidistant": (rc * phi, lambda s: (rc * np.sin(s / rc), rc * (np.cos(s / rc) - 1)),
+                                      phi / np.sin(phi), 1.0),
+            "vertical (orthographic)": (1.0, lambda s: (s, -(s * s) / (rc + np.sqrt(rc * rc - s * s))),
+                                        1.0 / np.cos(phi), 1.0),
+        }
+        for name, (q, f, stretch, size) in maps.items():
+            flat, t = disc(q, nodes)
+            s = np.hypot(flat[:, 0], flat[:, 1])
+            h, z = f(s)
+            scale = np.divide(h, s, out=np.ones_like(s), where=s > 0)
+            v = np.column_stack((flat[:, 0] * scale, flat[:, 1] * scale, z))
+            change = np.abs(_angles(v, t) - _angles(flat, t)).max()
+            print(f"| {name} | {rc:g} | {change:.2f} deg | {_angles(v, t).min():.2f} deg | "
+                  f"{stretch:.4f} | {size:.4f} |")
+
+
+def curved_sweep() -> None:
+    counts = sorted(set(np.unique(np.round(np.geomspace(20, 20000, 40)).astype(int))))
+    cases = [(f"cap Rc={rc:g}", (lambda rc: lambda n: spherical_cap(1.0, rc, n))(rc))
+             for rc in (10.025, -10.025, 2.0, 1.1, 1.01)]
+    cases += [(f"cylinder Rc={rc:g} axis={a:g}",
+               (lambda rc, a: lambda n: cylindrical_shell(1.0, rc, a, n))(rc, a))
+              for rc in (10.025, 2.0, 0.5, 0.33) for a in (0.0, 30.0)]
+    for name, build in cases:
+        vals = []
+        for n in counts:
+            v, t = build(n)
+            q = mesh_quality(v, t)
+            vals.append((q["min_angle_deg"], n, q["max_angle_deg"]))
+        a, n, _ = min(vals)
+        big = min(x for x in vals if x[1] >= 300)
+        print(f"{name:28s}: {len(vals)} meshes, min angle {a:.2f} deg (nodes={n}), "
+              f"{big[0]:.2f} deg for nodes >= 300, max angle {max(x[2] for x in vals):.1f} deg")
+    cap_maps()
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sweep", action="store_true", help="also run the dense sweep")
+    ap.add_argument("--curved", action="store_true",
+                    help="also sweep the spherical cap and cylindrical shell, and compare cap maps")
     args = ap.parse_args()
     table()
     if args.sweep:
         sweep()
+    if args.curved:
+        curved_sweep()

@@ -51,6 +51,11 @@ def build_mesh(case) -> tuple[np.ndarray, np.ndarray]:
         return generate.disc(g["radius"], d["mesh"]["nodes"])
     if g["shape"] == "rectangle":
         return generate.rectangle(g["width"], g["height"], d["mesh"]["nodes"])
+    if g["shape"] == "spherical_cap":
+        return generate.spherical_cap(g["radius"], g["curvature_radius"], d["mesh"]["nodes"])
+    if g["shape"] == "cylindrical_shell":
+        return generate.cylindrical_shell(g["radius"], g["curvature_radius"], g["axis"],
+                                          d["mesh"]["nodes"])
     raise CaseError(f"unknown shape, got {g['shape']!r}", file=case.source, key="geometry.shape")
 
 

@@ -23,7 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = schema.EXAMPLE_CASE
 
 RESOLVED_EXAMPLE = {
-    "geometry": {"shape": "disc", "radius": 1.0, "width": 2.0, "height": 1.3},
+    "geometry": {"shape": "disc", "radius": 1.0, "width": 2.0, "height": 1.3,
+                 "curvature_radius": 10.025, "axis": 0.0},
     "mesh": {"nodes": 12417, "file": ""},
     "material": {"thickness": 0.003, "young": 1.0, "poisson": 0.3},
     "boundary": {"clamp": {"nearest": 5, "point": [0.0, 0.0]}},
@@ -153,8 +154,10 @@ def test_resolved_case_round_trips(case_file, tmp_path):
         ("poisson = 0.3", "poisson = 0.51", "material.poisson", "0.51", "(-1, 0.5]"),
         ("radius = 1.0", "radius = 0", "geometry.radius", "0", "must be > 0"),
         ('shape = "disc"', 'shape = "circle"', "geometry.shape", "'circle'", "'disc', 'rectangle'"),
-        ('shape = "disc"', 'shape = "spherical_cap"', "geometry.shape", "'spherical_cap'",
-         "not implemented yet; available: disc, rectangle"),
+        ('shape = "disc"', 'shape = "spherical_cap"\ncurvature_radius = -0.5', "geometry.curvature_radius",
+         "-0.5", "|curvature_radius| > geometry.radius (1.0) for a spherical_cap"),
+        ('shape = "disc"', 'shape = "cylindrical_shell"\ncurvature_radius = 0.0',
+         "geometry.curvature_radius", "0.0", "must be nonzero"),
         ('shape = "disc"', "shape = 3", "geometry.shape", "3", "expected a string"),
         ("nodes = 12417", "nodes = 10", "mesh.nodes", "10", "between 20 and 5000000"),
         ("nodes = 12417", "nodes = 12.5", "mesh.nodes", "12.5", "expected an integer"),
@@ -304,7 +307,7 @@ def test_apply_overrides_copies():
         ("material..thickness=1", "--set: malformed key"),
         ("material.thickness=-1", "--set: material.thickness: must be > 0, got -1"),
         ("light.keyframes[0].psi=nan", "--set: light.keyframes[0].psi: must be a finite number, got nan"),
-        ("geometry.shape=cylindrical_shell", "--set: geometry.shape: 'cylindrical_shell' is not implemented yet"),
+        ("geometry.curvature_radius=0", "--set: geometry.curvature_radius: must be nonzero"),
     ],
 )
 def test_override_errors(case_file, override, expected):

@@ -259,15 +259,217 @@ def test_check_mesh_drops_unreferenced_vertices():
     assert np.array_equal(v2, SQUARE_V) and np.array_equal(t2, SQUARE_T)
 
 
+def test_check_mesh_non_manifold_vertex():
+    # two squares touching only at vertex 2 (a bow tie): every edge is fine
+    v = np.vstack((SQUARE_V[:4], [[2.0, 1, 0], [2, 2, 0], [1, 2, 0]]))
+    t = np.array([[0, 1, 2], [0, 2, 3], [2, 4, 5], [2, 5, 6]])
+    with pytest.raises(
+        MeshError,
+        match=r"^bow\.obj: not vertex-manifold: 2 fans of triangles touch only at vertex 2 "
+              r"\(triangles 0, 1; triangles 2, 3\)$",
+    ):
+        check_mesh(v, t, "bow.obj")
+    # a fan closing around a vertex (interior vertex) is fine
+    ring = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.linspace(0, 2 * np.pi, 7)[:-1]])
+    fan = np.array([[0, 1 + i, 1 + (i + 1) % 6] for i in range(6)])
+    check_mesh(np.vstack(([[0.0, 0, 0]], ring)), fan, "fan.obj")
+
+
+def test_check_mesh_two_cones_tip_to_tip():
+    ring = np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 7)[:-1]])
+    v = np.vstack(([[0.0, 0, 0]], np.c_[ring, np.ones(6)], np.c_[ring, -np.ones(6)]))
+    t = [[0, 1 + i, 1 + (i + 1) % 6] for i in range(6)] + [[0, 7 + (i + 1) % 6, 7 + i] for i in range(6)]
+    with pytest.raises(MeshError, match=r"cones\.stl: not vertex-manifold: 2 fans .* vertex 0"):
+        check_mesh(v, np.array(t), "cones.stl")
+
+
+def test_check_mesh_non_finite_and_non_integer():
+    v = SQUARE_V.copy()
+    v[3, 1] = np.nan
+    with pytest.raises(MeshError, match=r"nan\.vtu: vertex 3 is not finite"):
+        check_mesh(v, SQUARE_T, "nan.vtu")
+    with pytest.raises(MeshError, match=r"frac\.vtu: triangle vertex indices must be integers"):
+        check_mesh(SQUARE_V, SQUARE_T + 0.5, "frac.vtu")
+
+
+@pytest.mark.parametrize("shape", ["cap", "cylinder"])
+def test_check_mesh_orients_curved_shells_to_plus_z(shape):
+    from photoshell_cli.mesh.generate import cylindrical_shell, spherical_cap
+
+    v, t = spherical_cap(1.0, 2.0, 400) if shape == "cap" else cylindrical_shell(1.0, -2.0, 30.0, 400)
+    _, t2 = check_mesh(v, t[:, ::-1], "flipped")  # all flipped: turned back to +z
+    assert np.array_equal(t2, t[:, ::-1][:, [0, 2, 1]])
+    normals = np.cross(v[t2[:, 1]] - v[t2[:, 0]], v[t2[:, 2]] - v[t2[:, 0]])
+    assert (normals[:, 2] > 0).all()
+    bad = t.copy()
+    bad[::7] = bad[::7][:, [0, 2, 1]]  # some flipped: made consistent again
+    assert np.array_equal(check_mesh(v, bad, "some")[1], t)
+
+
+def test_check_mesh_closed_surface_keeps_triangle_0():
+    """An octahedron (closed: no net vector area) keeps triangle 0's orientation."""
+    v = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    t = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                  [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    assert np.array_equal(check_mesh(v, t, "octa")[1], t)
+    assert np.array_equal(check_mesh(v, t[:, ::-1], "octa")[1], t[:, ::-1])
+    q = mesh_quality(v, t)
+    assert q["euler_characteristic"] == 2
+    from photoshell_cli.mesh.quality import boundary_loops
+
+    assert boundary_loops(t) == 0
+
+
+def test_boundary_loops_of_an_annulus():
+    from photoshell_cli.mesh.quality import boundary_loops
+
+    n = 12
+    a = 2 * np.pi * np.arange(n) / n
+    v = np.vstack((np.c_[np.cos(a), np.sin(a), np.zeros(n)], np.c_[2 * np.cos(a), 2 * np.sin(a), np.zeros(n)]))
+    i = np.arange(n)
+    j = (i + 1) % n
+    t = np.vstack((np.c_[i, n + i, n + j], np.c_[i, n + j, j]))
+    assert boundary_loops(t) == 2
+    assert mesh_quality(v, t)["euler_characteristic"] == 0
+    assert boundary_loops(disc(1.0, 100)[1]) == 1
+
+
 # ------------------------------------------------------------------------ I/O
-@pytest.mark.parametrize("ext", ["vtu", "obj"])
-def test_round_trip(tmp_path, ext):
-    v, t = disc(1.0, 300)
-    path = tmp_path / f"disc.{ext}"
+FORMATS = ["msh", "vtu", "obj", "stl", "xdmf"]
+
+
+def _meshes():
+    from photoshell_cli.mesh.generate import cylindrical_shell, spherical_cap
+
+    return {
+        "disc": disc(1.0, 300),
+        "rectangle": rectangle(2.0, 1.0, 300),
+        "cap": spherical_cap(1.0, -2.0, 300),
+        "cylinder": cylindrical_shell(1.0, 10.025, 30.0, 300),
+    }
+
+
+MESHES = _meshes()
+
+
+def _triangle_set(v, t, decimals):
+    """The triangles as sets of rounded corner coordinates, in a canonical order
+    (a reader may renumber vertices: STL stores every triangle's corners)."""
+    p = np.round(v[t], decimals)
+    rolled = [np.roll(p, -k, axis=1) for k in range(3)]  # keep the orientation, pick a start
+    keys = np.stack([r.reshape(len(t), -1) for r in rolled], axis=0)
+    first = np.array([np.lexsort(keys[:, f].T[::-1])[0] for f in range(len(t))])
+    canon = keys[first, np.arange(len(t))]
+    return canon[np.lexsort(canon.T[::-1])]
+
+
+@pytest.mark.parametrize("ext", FORMATS)
+@pytest.mark.parametrize("name", list(MESHES))
+def test_round_trip(tmp_path, ext, name):
+    v, t = MESHES[name]
+    path = tmp_path / f"{name}.{ext}"
     write_mesh(path, v, t, cell_data={"index": np.arange(len(t), dtype=float)})
     v2, t2 = read_mesh(path)
-    assert np.array_equal(t2, t)
-    assert np.allclose(v2, v, rtol=0, atol=1e-12)
+    assert v2.dtype == np.float64 and t2.dtype == np.int64
+    assert len(v2) == len(v) and len(t2) == len(t)
+    if ext == "stl":  # float32 coordinates, vertices renumbered
+        assert np.array_equal(_triangle_set(v2, t2, 5), _triangle_set(v, t, 5))
+    else:
+        assert np.array_equal(t2, t)
+        assert np.allclose(v2, v, rtol=0, atol=1e-12)
+    normals = np.cross(v2[t2[:, 1]] - v2[t2[:, 0]], v2[t2[:, 2]] - v2[t2[:, 0]])
+    assert (normals[:, 2] > 0).all()
+
+
+def _write_raw(path, v, t):
+    """Write arrays as they are (no checks) with meshio."""
+    import meshio
+
+    fmt = "gmsh" if path.suffix == ".msh" else None
+    meshio.Mesh(np.asarray(v, float), [("triangle", np.asarray(t))]).write(path, file_format=fmt)
+
+
+DEFECTS = {
+    "duplicate": (SQUARE_V, np.vstack((SQUARE_T, [[2, 0, 1]])), "triangles 0 and 4 are duplicates"),
+    "non_manifold_edge": (
+        np.vstack((SQUARE_V, [[0.5, 0.5, 1.0]])), np.vstack((SQUARE_T, [[0, 2, 6]])),
+        "edge (0, 2) is shared by 3 triangles (0, 1, 4)"),
+    "non_manifold_vertex": (
+        np.vstack((SQUARE_V[:4], [[2.0, 1, 0], [2, 2, 0], [1, 2, 0]])),
+        np.array([[0, 1, 2], [0, 2, 3], [2, 4, 5], [2, 5, 6]]),
+        "2 fans of triangles touch only at vertex 2"),
+    "two_pieces": (
+        np.vstack((SQUARE_V, [[5.0, 0, 0], [6, 0, 0], [5, 1, 0]])), np.vstack((SQUARE_T, [[6, 7, 8]])),
+        "the mesh is in 2 separate pieces"),
+    "zero_area": (
+        np.vstack((SQUARE_V, [[3.0, 0, 0]])), np.vstack((SQUARE_T, [[1, 4, 6]])),
+        "triangle 4 is degenerate (zero area)"),
+}
+
+
+@pytest.mark.parametrize("ext", ["msh", "vtu", "obj", "xdmf"])
+@pytest.mark.parametrize("defect", list(DEFECTS))
+def test_defective_files_one_precise_line(tmp_path, ext, defect):
+    v, t, text = DEFECTS[defect]
+    path = tmp_path / f"{defect}.{ext}"
+    _write_raw(path, v, t)
+    with pytest.raises(MeshError) as info:
+        read_mesh(path)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith(f"{path}: ") and text in message, message
+
+
+@pytest.mark.parametrize("ext", ["vtu", "msh", "xdmf"])
+def test_unreferenced_points_in_a_file_are_dropped(tmp_path, ext):
+    v = np.vstack((SQUARE_V, [[7.0, 7, 7]]))
+    path = tmp_path / f"extra.{ext}"
+    _write_raw(path, v, SQUARE_T)
+    v2, t2 = read_mesh(path)
+    assert np.array_equal(v2, SQUARE_V) and np.array_equal(t2, SQUARE_T)
+
+
+def test_inconsistent_orientation_in_a_file_is_fixed(tmp_path):
+    v, t = MESHES["cap"]
+    bad = t.copy()
+    bad[::5] = bad[::5][:, [0, 2, 1]]
+    _write_raw(tmp_path / "cap.vtu", v, bad)
+    assert np.array_equal(read_mesh(tmp_path / "cap.vtu")[1], t)
+
+
+def test_non_orientable_file(tmp_path):
+    n = 12
+    u = 2 * np.pi * np.arange(n) / n
+
+    def point(x, s):
+        w = 1 + 0.3 * s * np.cos(x / 2)
+        return [w * np.cos(x), w * np.sin(x), 0.3 * s * np.sin(x / 2)]
+
+    v = np.array([point(x, 1) for x in u] + [point(x, -1) for x in u])
+    top, bot = list(range(n)) + [n], list(range(n, 2 * n)) + [0]
+    t = [[top[i], bot[i], top[i + 1]] for i in range(n)] + [[bot[i], bot[i + 1], top[i + 1]] for i in range(n)]
+    _write_raw(tmp_path / "moebius.msh", v, t)
+    with pytest.raises(MeshError, match=r"moebius\.msh: the mesh is not orientable"):
+        read_mesh(tmp_path / "moebius.msh")
+
+
+def test_quads_are_refused(tmp_path):
+    import meshio
+
+    meshio.Mesh(SQUARE_V, [("quad", np.array([[0, 1, 2, 3]]))]).write(tmp_path / "q.vtu")
+    with pytest.raises(MeshError, match=r"q\.vtu: has quad cells; photoshell needs a surface mesh"):
+        read_mesh(tmp_path / "q.vtu")
+
+
+def test_output_format():
+    from photoshell_cli.mesh.io import output_format
+
+    assert output_format("a.msh") == "gmsh" and output_format("b.VTU") == "vtu"
+    assert output_format("c.xdmf") == "xdmf" and output_format("d.stl") == "stl"
+    with pytest.raises(MeshError, match=r"e\.txt: unknown mesh file extension '\.txt'"):
+        output_format("e.txt")
+    with pytest.raises(MeshError, match=r"noext: unknown mesh file extension '\(none\)'"):
+        output_format("noext")
 
 
 def test_vtu_keeps_cell_data(tmp_path):

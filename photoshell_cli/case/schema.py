@@ -104,8 +104,8 @@ def one_of(*choices: str) -> Check:
     return _rule(lambda v: v in choices, f"must be one of {allowed}")
 
 
-SHAPES = ("disc", "rectangle")
-PLANNED_SHAPES = ("spherical_cap", "cylindrical_shell")
+SHAPES = ("disc", "rectangle", "spherical_cap", "cylindrical_shell")
+PLANNED_SHAPES: tuple[str, ...] = ()
 PATTERNS = ("uniform", "azimuthal", "radial")
 LINEAR_SOLVERS = ("auto", "pardiso", "superlu", "cholmod")
 
@@ -117,6 +117,20 @@ def _shape(v: str, ctx: dict) -> str | None:
     if v in PLANNED_SHAPES:
         return Full(f"{v!r} is not implemented yet; available: {available}")
     return f"must be one of {', '.join(repr(s) for s in SHAPES)}"
+
+
+def _curvature_radius(rc: float, ctx: dict) -> str | None:
+    if rc == 0:
+        return "must be nonzero (its sign says which way the shell bulges)"
+    geometry = ctx.get("geometry", {})
+    radius = geometry.get("radius", 0.0)
+    shape = geometry.get("shape")
+    if shape == "spherical_cap" and not abs(rc) > radius:
+        return f"must satisfy |curvature_radius| > geometry.radius ({radius!r}) for a spherical_cap"
+    if shape == "cylindrical_shell" and not abs(rc) > radius / math.pi:
+        return (f"must satisfy |curvature_radius| > geometry.radius / pi ({radius / math.pi:.6g}) "
+                "for a cylindrical_shell")
+    return None
 
 
 def _thickness(t: float, ctx: dict) -> str | None:
@@ -167,7 +181,7 @@ def _box(b: list, ctx: dict) -> str | None:
 
 #: The sections in file order, with a one-line description each.
 SECTIONS: dict[str, str] = {
-    "geometry": "Planform of the built-in mesh.",
+    "geometry": "Shape of the built-in mesh.",
     "mesh": "The triangle mesh: built in from [geometry], or read from a file.",
     "material": "Shell thickness and the elastic constants.",
     "director": (
@@ -186,13 +200,23 @@ OPTIONAL_SECTIONS = frozenset({"director"})
 KEYS: tuple[Key, ...] = (
     # geometry
     Key("geometry.shape", "str", "disc", "",
-        'Planform: "disc" or "rectangle". ("spherical_cap" and '
-        '"cylindrical_shell" are planned and rejected for now.)', _shape),
-    Key("geometry.radius", "float", 1.0, "L", 'Disc radius (> 0); used when shape = "disc".', gt(0)),
+        'Shape: "disc" or "rectangle" (flat), "spherical_cap" (a disc planform on a sphere) '
+        'or "cylindrical_shell" (a disc rolled onto a cylinder); see docs/meshes.md.', _shape),
+    Key("geometry.radius", "float", 1.0, "L",
+        'Disc radius (> 0); used when shape = "disc", "spherical_cap" (the rim\'s radius seen '
+        'from above) or "cylindrical_shell" (the flat disc\'s radius, kept by the roll).', gt(0)),
     Key("geometry.width", "float", 2.0, "L",
         'Rectangle size along x (> 0); used when shape = "rectangle".', gt(0)),
     Key("geometry.height", "float", 1.3, "L",
         'Rectangle size along y (> 0); used when shape = "rectangle".', gt(0)),
+    Key("geometry.curvature_radius", "float", 10.025, "L",
+        'Signed radius of curvature of "spherical_cap" and "cylindrical_shell" (nonzero): '
+        "> 0 bulges toward +z (the centre is the highest point, toward a lamp above), "
+        "< 0 the other way. A cap needs |curvature_radius| > radius, a cylinder "
+        "|curvature_radius| > radius / pi.", _curvature_radius),
+    Key("geometry.axis", "float", 0.0, "deg",
+        'Direction of the cylinder axis in the x-y plane, from the x axis; used when shape = '
+        '"cylindrical_shell". Any finite value (180 is the same cylinder).'),
     # mesh
     Key("mesh.nodes", "int", 12417, "",
         "Target vertex count of the built-in mesh (20 to 5000000). Ignored when `file` is given.",

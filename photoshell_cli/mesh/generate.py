@@ -1,4 +1,5 @@
-"""Flat triangle meshes of a disc and of a rectangle.
+"""Triangle meshes of a disc and a rectangle (flat), and of a spherical cap
+and a cylindrical shell (the disc mapped onto a sphere or a cylinder).
 
 Both meshes are built from the same, isotropic point layout: concentric rings
 of points about the origin, ring ``k`` at radius ``k*h`` carrying about
@@ -30,10 +31,27 @@ is raised rather than a worse mesh returned); measured minima are 40 degrees
 (discs) and 36 degrees (rectangles, aspect ratios 1:3 to 10:1) over a dense
 sweep of node counts (see ``docs/meshes.md`` and ``benchmarks/mesh_quality.py``).
 
-Arrays: vertices ``(n, 3)`` float64 with z = 0, triangles ``(m, 3)`` int64,
-counter-clockwise seen from +z. The output is a deterministic function of the
-arguments (no randomness at all): bit-identical on a given machine and
-numpy/scipy build.
+The curved shells are the disc mesh mapped onto the surface, so they keep
+its vertex count, numbering (vertex 0 is the centre, now the pole or a point
+on the crest line) and isotropy:
+
+* :func:`spherical_cap` -- inverse stereographic projection of a disc
+  (conformal: triangle angles are kept up to the triangles' own size over the
+  curvature radius); the rim lies at horizontal radius ``radius``.
+* :func:`cylindrical_shell` -- the disc of ``radius`` rolled isometrically
+  onto the cylinder (arc length across the axis preserved), so edge lengths
+  and angles change only by the chord error, ``(h / Rc)^2 / 24``.
+
+The curvature radius is signed: ``Rc > 0`` bulges toward +z (the centre is
+the highest point, the sphere's centre or the cylinder's axis lies at
+``z = -Rc``), ``Rc < 0`` the other way. The centre vertex stays at the origin.
+Every generated mesh passes the same angle check (3D angles for the curved
+ones).
+
+Arrays: vertices ``(n, 3)`` float64 (z = 0 for the flat meshes), triangles
+``(m, 3)`` int64, counter-clockwise seen from +z (every normal has a positive
+z component). The output is a deterministic function of the arguments (no
+randomness at all): bit-identical on a given machine and numpy/scipy build.
 """
 
 from __future__ import annotations
@@ -45,9 +63,9 @@ import numpy as np
 
 from photoshell_cli.errors import MeshError
 
-__all__ = ["MIN_ANGLE_DEG", "disc", "rectangle"]
+__all__ = ["MIN_ANGLE_DEG", "cylindrical_shell", "disc", "rectangle", "spherical_cap"]
 
-#: Smallest triangle angle (degrees) that :func:`disc` and :func:`rectangle` guarantee.
+#: Smallest triangle angle (degrees) every generator guarantees.
 MIN_ANGLE_DEG = 30.0
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
@@ -71,6 +89,21 @@ def _positive_length(value, name: str, func: str) -> float:
     if not math.isfinite(v) or v <= 0.0:
         raise MeshError(f"{func}: {name} must be a positive finite number, got {value!r}")
     return v
+
+
+def _signed_length(value, name: str, func: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise MeshError(f"{func}: {name} must be a nonzero number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v == 0.0:
+        raise MeshError(f"{func}: {name} must be a nonzero finite number, got {value!r}")
+    return v
+
+
+def _angle(value, name: str, func: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise MeshError(f"{func}: {name} must be a finite number (degrees), got {value!r}")
+    return float(value)
 
 
 def _node_count(value, func: str, minimum: int) -> int:
@@ -442,3 +475,138 @@ def rectangle(width: float, height: float, nodes: int) -> tuple[np.ndarray, np.n
     points = _odt_smooth(points, band, region, clamp, _ODT_SWEEPS)
     points, tri = _optimise_angles(points, ~fixed, inside, _OPT_TARGET_DEG)
     return _finish(points, tri, "rectangle")
+
+
+# ------------------------------------------------------------- curved shells
+def _check_angles_3d(vertices: np.ndarray, tri: np.ndarray, func: str) -> None:
+    """The generators' angle guarantee, on the 3D triangles."""
+    p = vertices[tri]
+    worst = 180.0
+    for i in range(3):
+        u = p[:, (i + 1) % 3] - p[:, i]
+        w = p[:, (i + 2) % 3] - p[:, i]
+        a = np.degrees(np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.sum(u * w, axis=1)))
+        worst = min(worst, float(a.min()))
+    if worst < MIN_ANGLE_DEG:  # pragma: no cover - never seen, see docs/meshes.md
+        raise MeshError(
+            f"{func}: internal error, minimum angle {worst:.2f} deg is below the "
+            f"guaranteed {MIN_ANGLE_DEG} deg; please report the arguments"
+        )
+
+
+def spherical_cap(radius: float, curvature_radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Isotropic mesh of a spherical cap whose rim is a circle of horizontal
+    ``radius`` on a sphere of signed radius ``curvature_radius`` (``Rc``).
+
+    The map is the inverse stereographic projection (from the antipode of the
+    pole) of the disc mesh of radius ``q = 2 R / (1 + sqrt(1 - (R/Rc)^2))``:
+    a planar point at distance ``s`` from the centre goes to horizontal
+    distance ``s / (1 + w^2)`` and height ``z = -2 Rc w^2 / (1 + w^2)``,
+    ``w = s / (2 Rc)``. The projection is conformal, so a triangle keeps its
+    angles up to (edge / Rc)^2 terms, whatever the depth; its size shrinks
+    smoothly from the pole to the rim by ``1 - w_rim^2 / (1 + w_rim^2)``
+    (0.25 % for Rc = 10.025 R, 6.7 % for Rc = 2 R). An azimuthal
+    equidistant or a vertical projection would instead stretch the rim
+    triangles in one direction (by 4.7 % and 15 % at Rc = 2 R, changing
+    angles by up to 2.5 and 7.3 degrees; this map: 0.08; docs/meshes.md).
+
+    Parameters
+    ----------
+    radius : positive float, the horizontal radius R of the rim (the
+        planform; the cap's diameter seen from above is 2 R).
+    curvature_radius : nonzero float with ``|Rc| > R`` (a cap shallower than
+        a hemisphere). ``Rc > 0``: the cap bulges toward +z (a dome, rim
+        below the centre); ``Rc < 0``: toward -z (a bowl).
+    nodes : wanted number of vertices, exactly as for :func:`disc`.
+
+    Returns
+    -------
+    vertices : (n, 3) float64. Vertex 0 is the pole (0, 0, 0); the sphere's
+        centre is (0, 0, -Rc); the boundary ring is last and lies on the rim
+        (horizontal radius R, z = -R^2 / (Rc (1 + sqrt(1 - (R/Rc)^2)))).
+    triangles : (m, 3) int64, counter-clockwise seen from +z (normals point
+        away from the sphere's centre for Rc > 0, toward it for Rc < 0).
+
+    Every angle is >= ``MIN_ANGLE_DEG`` (30 degrees; 39 measured for
+    nodes >= 300 down to Rc = 1.01 R). Deterministic; ``spherical_cap(R, -Rc, n)`` is the mirror
+    image of ``spherical_cap(R, Rc, n)`` in the x-y plane.
+    """
+    func = "spherical_cap"
+    r = _positive_length(radius, "radius", func)
+    rc = _signed_length(curvature_radius, "curvature_radius", func)
+    n = _node_count(nodes, func, 7)
+    if not abs(rc) > r:
+        raise MeshError(
+            f"{func}: |curvature_radius| must be > radius (a cap shallower than a hemisphere), "
+            f"got curvature_radius = {curvature_radius!r} with radius = {radius!r}"
+        )
+    q = 2.0 * r / (1.0 + math.sqrt(1.0 - (r / rc) ** 2))
+    v, tri = disc(q, n)
+    w2 = (v[:, 0] ** 2 + v[:, 1] ** 2) / (4.0 * rc * rc)
+    shrink = 1.0 / (1.0 + w2)
+    v[:, 0] *= shrink
+    v[:, 1] *= shrink
+    v[:, 2] = -2.0 * rc * w2 * shrink + 0.0  # (+ 0.0: the pole's z is +0.0, not -0.0)
+    _check_angles_3d(v, tri, func)
+    return v, tri
+
+
+def cylindrical_shell(
+    radius: float, curvature_radius: float, axis_deg: float, nodes: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The disc mesh of ``radius`` rolled onto a cylinder of signed radius
+    ``curvature_radius`` (``Rc``) whose axis lies in the x-y plane at
+    ``axis_deg`` from the x axis.
+
+    The roll is an isometry: a point at distance ``a`` along the axis
+    direction ``t`` and ``s`` across it (direction ``p``, ``t`` turned by
+    +90 degrees) goes to ``a t + Rc sin(s/Rc) p - 2 Rc sin^2(s/(2 Rc)) z``.
+    Arc lengths on the surface equal the flat disc's distances, so the
+    developed shape is exactly the disc (seen from above it is an ellipse of
+    semi-axes R along the axis and |Rc| sin(R/|Rc|) across it), and the
+    triangles keep their shapes up to the chord error (h/Rc)^2 / 24.
+
+    Parameters
+    ----------
+    radius : positive float, the disc's radius R (arc length).
+    curvature_radius : nonzero float with ``|Rc| > R / pi`` (the roll covers
+        less than the whole circumference, so the sheet never meets itself).
+        ``Rc > 0``: bulges toward +z (a ridge: the axis is at z = -Rc below
+        the centre line); ``Rc < 0``: toward -z (a trough).
+    axis_deg : the axis direction in degrees; any finite value (180 degrees
+        gives the same cylinder).
+    nodes : wanted number of vertices, exactly as for :func:`disc`.
+
+    Returns
+    -------
+    vertices : (n, 3) float64, vertex 0 is the centre (0, 0, 0) on the crest
+        line, the boundary ring last.
+    triangles : (m, 3) int64, counter-clockwise seen from +z (every normal
+        has a positive z component when |Rc| > 2 R / pi).
+
+    Every angle is >= ``MIN_ANGLE_DEG`` (30 degrees; 38.6 measured, 39.5 for nodes >= 300).
+    Deterministic.
+    """
+    func = "cylindrical_shell"
+    r = _positive_length(radius, "radius", func)
+    rc = _signed_length(curvature_radius, "curvature_radius", func)
+    axis = _angle(axis_deg, "axis_deg", func)
+    n = _node_count(nodes, func, 7)
+    if not abs(rc) > r / math.pi:
+        raise MeshError(
+            f"{func}: |curvature_radius| must be > radius / pi = {r / math.pi:.6g} (the rolled "
+            f"disc would meet itself), got curvature_radius = {curvature_radius!r} with "
+            f"radius = {radius!r}"
+        )
+    v, tri = disc(r, n)
+    a = math.radians(axis % 360.0)
+    c, s = math.cos(a), math.sin(a)
+    along = c * v[:, 0] + s * v[:, 1]
+    phi = (-s * v[:, 0] + c * v[:, 1]) / rc  # across / Rc
+    across = rc * np.sin(phi)
+    out = np.empty_like(v)
+    out[:, 0] = c * along - s * across
+    out[:, 1] = s * along + c * across
+    out[:, 2] = -2.0 * rc * np.sin(0.5 * phi) ** 2 + 0.0
+    _check_angles_3d(out, tri, func)
+    return out, tri

@@ -13,7 +13,7 @@ import numpy as np
 from photoshell_cli.errors import MeshError, OutputError
 from photoshell_cli.mesh.quality import check_mesh
 
-__all__ = ["read_mesh", "write_mesh"]
+__all__ = ["output_format", "read_mesh", "write_mesh"]
 
 # Cells that may accompany the triangles and are ignored (gmsh physical
 # points and boundary lines, for instance).
@@ -113,6 +113,23 @@ def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     return check_mesh(points, np.concatenate(blocks), source=str(p))
 
 
+def output_format(path) -> str:
+    """The meshio format :func:`write_mesh` uses for ``path`` (from its
+    extension, e.g. ``"vtu"``, ``"gmsh"`` for .msh); :class:`MeshError` naming
+    the path and the extensions allowed if there is none."""
+    import meshio
+
+    p = Path(path)
+    ext = _suffix(p)
+    if not ext:
+        known = ", ".join(sorted(meshio.extension_to_filetypes))
+        raise MeshError(
+            f"{p}: unknown mesh file extension {''.join(p.suffixes) or '(none)'!r} "
+            f"(known: {known})"
+        )
+    return _PREFERRED_FORMAT.get(ext, meshio.extension_to_filetypes[ext][0])
+
+
 def write_mesh(path, vertices, triangles, cell_data=None) -> None:
     """Write a triangle mesh; the format follows the extension (.vtu, .vtk,
     .obj, .stl, .ply, .off, .msh (binary gmsh 4.1), .xdmf, ...).
@@ -126,13 +143,7 @@ def write_mesh(path, vertices, triangles, cell_data=None) -> None:
     import meshio
 
     p = Path(path)
-    ext = _suffix(p)
-    if not ext:
-        known = ", ".join(sorted(meshio.extension_to_filetypes))
-        raise MeshError(
-            f"{p}: unknown mesh file extension {''.join(p.suffixes) or '(none)'!r} "
-            f"(known: {known})"
-        )
+    fmt = output_format(p)
     v = np.asarray(vertices, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] not in (2, 3):
         raise MeshError(f"{p}: vertices must be an (n, 3) array, got shape {v.shape}")
@@ -141,7 +152,8 @@ def write_mesh(path, vertices, triangles, cell_data=None) -> None:
     t = np.asarray(triangles)
     if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
         raise MeshError(f"{p}: triangles must be an (m, 3) integer array, got shape {t.shape}")
-    t = t.astype(np.int64)
+    # (PLY holds 32-bit indices; meshio would print a warning and cast)
+    t = t.astype(np.int32 if fmt == "ply" and len(v) < 2**31 else np.int64)
     data = {}
     for name, values in (cell_data or {}).items():
         arr = np.asarray(values)
@@ -151,11 +163,13 @@ def write_mesh(path, vertices, triangles, cell_data=None) -> None:
                 f"({len(t)}), got shape {arr.shape}"
             )
         data[str(name)] = [arr]
-    fmt = _PREFERRED_FORMAT.get(ext)
     mesh = meshio.Mesh(v, [("triangle", t)], cell_data=data)
     try:
         # (gmsh: meshio's default binary 4.1; its ASCII variant with cell data
         # does not read back)
-        mesh.write(p, file_format=fmt) if fmt else mesh.write(p)
+        if _suffix(p) in _PREFERRED_FORMAT:
+            mesh.write(p, file_format=fmt)
+        else:  # meshio also handles compression (.vol.gz) from the name
+            mesh.write(p)
     except OSError as exc:
         raise OutputError(f"{p}: cannot write mesh ({exc.strerror or exc})") from None

@@ -2,7 +2,8 @@
 
 * :func:`mesh_quality` -- counts, angles, edge lengths, area, boundary length
   and Euler characteristic, as plain Python numbers (JSON-serialisable).
-* :func:`boundary_edges` -- the edges used by exactly one triangle.
+* :func:`boundary_edges` -- the edges used by exactly one triangle;
+  :func:`boundary_loops` -- how many closed loops they form.
 * :func:`check_mesh` -- validates a triangle mesh read from anywhere, repairs
   what can be repaired without guessing (unreferenced vertices, inconsistent
   orientation) and raises :class:`~photoshell_cli.errors.MeshError` naming the
@@ -15,11 +16,14 @@ import numpy as np
 
 from photoshell_cli.errors import MeshError
 
-__all__ = ["boundary_edges", "check_mesh", "mesh_quality"]
+__all__ = ["boundary_edges", "boundary_loops", "check_mesh", "mesh_quality"]
 
 # A triangle is degenerate when twice its area is below this fraction of its
 # longest edge squared (i.e. its smallest height is below ~1e-10 of its size).
 _DEGENERATE_RTOL = 1e-10
+# The mesh is turned over when the z component of its vector area is below
+# -this fraction of its total area (a closed surface's is 0 to rounding).
+_VECTOR_AREA_RTOL = 1e-9
 
 
 # ------------------------------------------------------------------- helpers
@@ -69,6 +73,24 @@ def boundary_edges(triangles) -> np.ndarray:
     directed = _directed_edges(tri)
     _, inverse, counts = _edge_keys(directed)
     return np.ascontiguousarray(directed[counts[inverse] == 1], dtype=np.int64)
+
+
+def boundary_loops(triangles) -> int:
+    """Number of boundary loops (1 for a disc, 0 for a closed surface, 2 for
+    an annulus): connected groups of boundary edges. On a mesh that passed
+    :func:`check_mesh` every boundary vertex has two boundary edges, so each
+    group is one closed loop."""
+    b = boundary_edges(triangles)
+    if len(b) == 0:
+        return 0
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    ids, local = np.unique(b, return_inverse=True)
+    local = local.reshape(-1, 2)
+    graph = coo_matrix((np.ones(len(local)), (local[:, 0], local[:, 1])),
+                       shape=(len(ids), len(ids)))
+    return int(connected_components(graph, directed=False)[0])
 
 
 def mesh_quality(vertices, triangles) -> dict:
@@ -121,14 +143,19 @@ def check_mesh(vertices, triangles, source: str) -> tuple[np.ndarray, np.ndarray
 
     Checks, in order: array shapes, finite coordinates, indices in range,
     no degenerate (repeated corner or zero-area) triangle, no duplicate
-    triangle, edge-manifold (no edge in more than two triangles), one
+    triangle, edge-manifold (no edge in more than two triangles),
+    vertex-manifold (the triangles around each vertex form one fan, joined
+    through edges at that vertex: no two sheets touching at a point), one
     connected piece (through shared edges), orientable.
 
     Repairs: unreferenced vertices are dropped (the others renumbered in
     their original order); an inconsistent orientation is fixed by flipping
     the triangles that disagree with triangle 0 (what a breadth-first walk
-    from triangle 0 would do, done as a graph 2-colouring); a flat mesh (all
-    z equal) is then oriented so its normals point to +z.
+    from triangle 0 would do, done as a graph 2-colouring); the whole mesh is
+    then flipped if its vector area ``sum (e1 x e2) / 2`` points to -z, so a
+    flat mesh, a cap or a cylindrical shell has its normals toward +z (a
+    closed or vertical surface, whose vector area has no z component, keeps
+    triangle 0's orientation).
 
     Returns ``(vertices (n, 3) float64, triangles (m, 3) int64)``; raises
     :class:`MeshError` whose message starts with ``source`` and says what is
@@ -232,6 +259,7 @@ def check_mesh(vertices, triangles, source: str) -> tuple[np.ndarray, np.ndarray
         (np.ones(2 * len(f0)), (np.concatenate((f0, f1)), np.concatenate((f1, f0)))),
         shape=(m, m),
     ).tocsr()
+    _check_vertex_fans(tri, directed, h0, h1, same_dir, len(v), source)
     n_comp, labels = connected_components(adj, directed=False)
     if n_comp > 1:
         sizes = np.bincount(labels)
@@ -260,13 +288,45 @@ def check_mesh(vertices, triangles, source: str) -> tuple[np.ndarray, np.ndarray
         tri = tri.copy()
         tri[flip] = tri[flip][:, [0, 2, 1]]
 
-    # -- flat mesh: normals to +z
-    z = v[:, 2]
-    if np.ptp(z) <= 1e-12 * max(1.0, float(np.ptp(v[:, :2]))):
-        p = v[tri]
-        signed = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (
-            p[:, 1, 1] - p[:, 0, 1]
-        ) * (p[:, 2, 0] - p[:, 0, 0])
-        if signed.sum() < 0.0:
-            tri = tri[:, [0, 2, 1]]
+    # -- normals toward +z on average (flat meshes: every normal)
+    p = v[tri]
+    cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    if cross[:, 2].sum() < -_VECTOR_AREA_RTOL * float(np.linalg.norm(cross, axis=1).sum()):
+        tri = tri[:, [0, 2, 1]]
     return np.ascontiguousarray(v), np.ascontiguousarray(tri, dtype=np.int64)
+
+
+def _check_vertex_fans(tri, directed, h0, h1, same_dir, n_vertices, source) -> None:
+    """Raise unless the triangles around every vertex form a single fan.
+
+    The corners (3f + i: vertex tri[f, i] in triangle f) of two triangles
+    sharing an edge are joined at both ends of the edge; a vertex is manifold
+    iff its corners form one connected group. Two fans sharing only the
+    vertex (a bow tie, two cones tip to tip) make it non-manifold.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    m3 = 3 * len(tri)
+    start0, end0 = h0, 3 * (h0 // 3) + (h0 % 3 + 1) % 3
+    start1, end1 = h1, 3 * (h1 // 3) + (h1 % 3 + 1) % 3
+    a = np.concatenate((start0, end0))
+    b = np.concatenate((np.where(same_dir, start1, end1), np.where(same_dir, end1, start1)))
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(m3, m3)).tocsr()
+    _, group = connected_components(graph, directed=False)
+    corner_vertex = tri.ravel()
+    pairs = np.unique(np.column_stack((corner_vertex, group)), axis=0)
+    fans = np.bincount(pairs[:, 0], minlength=n_vertices)
+    if (fans <= 1).all():
+        return
+    vertex = int(np.flatnonzero(fans > 1)[0])
+    corners = np.flatnonzero(corner_vertex == vertex)
+    groups = np.unique(group[corners])
+    fan_text = "; ".join(
+        f"triangles {_list(corners[group[corners] == g] // 3, 4)}" for g in groups[:2]
+    )
+    more = f"; and {len(groups) - 2} more fans" if len(groups) > 2 else ""
+    raise MeshError(
+        f"{source}: not vertex-manifold: {len(groups)} fans of triangles touch only at "
+        f"vertex {vertex} ({fan_text}{more})"
+    )
