@@ -66,6 +66,7 @@ def build_model(case, vertices, triangles):
     from .model import ShellModel
 
     d = case.data
+    vertices = imperfect(vertices, d.get("stability", {}))
     b = d["boundary"]
     clamped = clamp_mask(vertices, b["clamp"], case.source)
     springs = b.get("springs")
@@ -78,6 +79,21 @@ def build_model(case, vertices, triangles):
     m = d["material"]
     return ShellModel(vertices, triangles, m["thickness"], m["young"], m["poisson"], clamped,
                       director=director, spring_vertices=sv, spring_stiffness=k)
+
+
+def imperfect(vertices, stability: dict) -> np.ndarray:
+    """The reference shape with the case's saddle imperfection ``z += a (x'^2 - y'^2) / R``."""
+    a = float(stability.get("imperfection", 0.0))
+    if a == 0.0:
+        return vertices
+    phi = np.radians(float(stability.get("imperfection_angle", 0.0)))
+    c = 0.5 * (vertices[:, :2].max(axis=0) + vertices[:, :2].min(axis=0))
+    R = 0.5 * float(np.ptp(vertices[:, :2], axis=0).max())
+    x = (vertices[:, 0] - c[0]) * np.cos(phi) + (vertices[:, 1] - c[1]) * np.sin(phi)
+    y = -(vertices[:, 0] - c[0]) * np.sin(phi) + (vertices[:, 1] - c[1]) * np.cos(phi)
+    out = vertices.copy()
+    out[:, 2] += a * (x**2 - y**2) / R
+    return out
 
 
 def environment(backend: str) -> dict:
@@ -111,14 +127,15 @@ def step_observables(model, u, fields) -> dict:
     180): a cylinder's axis is perpendicular to it. Averaging the tensor, not
     the per-triangle principal curvatures, keeps the mid-edge scheme's
     per-triangle scatter out of the measure (a bowl has equal values)."""
+    from .solvers.bifurcation import anisotropy, principal
+
     A = model.area
     c = A @ fields["curvature_tensor"] / A.sum()
-    K = np.array([[c[0], c[2]], [c[2], c[1]]])
-    w, V = np.linalg.eigh(K)
-    direction = float(np.degrees(np.arctan2(V[1, 1], V[0, 1])) % 180.0)
+    k1, k2, direction = principal(c)
     U = model.displacement(u)
     return {
-        "mean_principal_curvatures": [float(w[1]), float(w[0])],
+        "mean_principal_curvatures": [k1, k2],
+        "anisotropy": anisotropy(k1, k2, float(np.ptp(model.vertices, axis=0).max()) or 1.0),
         "curvature_direction_deg": direction,
         "max_displacement": float(np.max(np.linalg.norm(U, axis=1))),
         "mean_m_dot_n": float(A @ fields["m_dot_n"] / A.sum()),
@@ -219,13 +236,19 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
     import tomli_w
 
     from .output.xdmf import XdmfTimeSeries
+    from .solvers.bifurcation import StabilityOptions
     from .solvers.continuation import LoadStepper, Schedule, StepControl
     from .solvers.linear import make_solver
     from .mesh.quality import mesh_quality
 
     t_start = time.perf_counter()
     d = case.data
-    out = RunOutput(directory, overwrite=overwrite, resume=resume)
+    try:
+        out = RunOutput(directory, overwrite=overwrite, resume=resume)
+    except OutputError as exc:
+        if Path(os.path.abspath(directory)) == case.output_directory():
+            raise OutputError(f"{case.source}: output.directory: {exc}") from None
+        raise OutputError(f"--output: {exc}") from None
     try:
         if resume and (out.dir / RESOLVED_CASE).exists():
             import tomllib
@@ -254,7 +277,10 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                               reuse_factorization=s["reuse_factorization"],
                               check_stability=s["check_stability"])
         mesh_size = float(np.ptp(vertices, axis=0).max())
-        stepper = LoadStepper(model, solver, model.pattern.diagonal, schedule, control, mesh_size=mesh_size)
+        stab = StabilityOptions(**{k: d["stability"][k] for k in
+                                   ("eigenvalues", "tolerance", "detect", "split", "sign", "switch", "refine", "stop")})
+        stepper = LoadStepper(model, solver, model.pattern.diagonal, schedule, control, mesh_size=mesh_size,
+                              stability=stab)
 
         summary = {
             "photoshell_version": __version__,
@@ -274,10 +300,11 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
             },
             "mesh": mesh_quality(vertices, triangles),
             "solver": {"backend": solver.name, **control.__dict__},
+            "stability": dict(stab.__dict__),
             "environment": environment(solver.name),
             "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "steps": [],
-            "bifurcations": [],
+            "bifurcations": stepper.bifurcations,
             "wall_time": 0.0,
         }
         every = int(d["output"]["every"])
@@ -288,6 +315,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
             old = _read_json(out.dir / SUMMARY)
             summary["steps"] = [r for r in old.get("steps", []) if r["index"] <= index]
             summary["wall_time_before_resume"] = float(old.get("wall_time", 0.0))
+            stepper.bifurcations[:] = [b for b in old.get("bifurcations", []) if (b.get("step") or 0) <= index]
             series = XdmfTimeSeries(out.dir, triangles, mode="a")
             keep = sum(1 for r in summary["steps"] if r.get("written"))
             series.truncate(keep)
@@ -339,7 +367,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                 series.close()
         summary["status"] = status
         summary["reason"] = f"stopped by {flag['stop']} after step {summary['steps'][-1]['index']}" \
-            if status == "interrupted" else ""
+            if status == "interrupted" else stepper.stopped
         summary["finished"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         summary["wall_time"] = time.perf_counter() - t_start
         out.write_summary(summary)

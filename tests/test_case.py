@@ -42,6 +42,11 @@ RESOLVED_EXAMPLE = {
         "reuse_factorization": True, "check_stability": True, "predictor": False,
         "max_cuts": 10, "grow": 1.5, "easy_iterations": 4,
     },
+    "stability": {
+        "eigenvalues": 4, "tolerance": 1e-5, "detect": 0.02, "split": 0.1, "sign": 1,
+        "switch": "mode", "refine": True, "stop": "never", "imperfection": 0.0,
+        "imperfection_angle": 0.0,
+    },
     "output": {"directory": "", "every": 1},
 }
 
@@ -224,7 +229,7 @@ def test_missing_and_empty_keyframes(case_file):
         ("thickness = 0.003", "thicknes = 0.003", "material.thicknes", "material.thickness"),
         ("[material]", "[materal]", "materal", "material"),
         ("radius = 1.0", "thickness = 1.0", "geometry.thickness", "material.thickness"),
-        ("step = 0.0025", "tolerance = 1e-8", "light.tolerance", "solver.tolerance"),
+        ("step = 0.0025", "tolerance = 1e-8", "light.tolerance", "'solver.tolerance' or 'stability.tolerance'"),
         ("point = [0.0, 0.0] }", "piont = [0.0, 0.0] }", "boundary.clamp.piont", "boundary.clamp.point"),
         ("{ nearest = 5, point = [0.0, 0.0] }", "{ radis = 0.25 }", "boundary.clamp.radis",
          "boundary.clamp.radius"),
@@ -237,7 +242,8 @@ def test_unknown_key_suggestion(case_file, old, new, key, guess):
     message = error_of(path)
     assert message.startswith(f"{path}: {key}: "), message
     if guess:
-        assert f"unknown key; did you mean {guess!r}?" in message
+        quoted = guess if guess.startswith("'") else repr(guess)
+        assert f"unknown key; did you mean {quoted}?" in message
 
 
 def test_unknown_key_without_suggestion(case_file):

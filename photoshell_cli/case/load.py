@@ -104,8 +104,10 @@ def _leaf(key: str) -> str:
 def suggest(bad: str, candidates: Iterable[str]) -> str | None:
     """The valid dotted key ``bad`` most likely meant, or None.
 
-    In order: a key of the same name in another table (if only one has it), a
+    In order: a key of the same name in another table (when several tables
+    have one, all of them: ``'solver.tolerance' or 'stability.tolerance'``), a
     close match among the keys of the same table, a close match among all keys.
+    The result is quoted, ready for "did you mean ...?".
     """
     candidates = list(dict.fromkeys(
         c for c in candidates if c != bad and not bad.startswith((c + ".", c + "["))))
@@ -113,14 +115,14 @@ def suggest(bad: str, candidates: Iterable[str]) -> str | None:
     siblings = [c for c in candidates if _parent(c) == parent]
     elsewhere = [c for c in candidates if _parent(c) != parent]
     same_name = [c for c in elsewhere if _leaf(c) == leaf]
-    if len(same_name) == 1:
-        return same_name[0]
+    if same_name:
+        return " or ".join(repr(c) for c in sorted(same_name))
     by_leaf = {_leaf(c): c for c in siblings}
     close = difflib.get_close_matches(leaf, list(by_leaf), n=1, cutoff=0.6)
     if close:
-        return by_leaf[close[0]]
+        return repr(by_leaf[close[0]])
     close = difflib.get_close_matches(bad, elsewhere, n=1, cutoff=0.7)
-    return close[0] if close else None
+    return repr(close[0]) if close else None
 
 
 def _unknown(path: _Path, allowed: Iterable[str]) -> _Invalid:
@@ -130,7 +132,7 @@ def _unknown(path: _Path, allowed: Iterable[str]) -> _Invalid:
     siblings = [format_key((*path[:-1], name)) for name in allowed]
     guess = suggest(bad, siblings + schema.dotted_keys())
     if guess:
-        return _Invalid(f"unknown key; did you mean {guess!r}?", path)
+        return _Invalid(f"unknown key; did you mean {guess}?", path)
     return _Invalid(f"unknown key; allowed here: {', '.join(allowed) or 'nothing'}", path)
 
 
@@ -405,7 +407,7 @@ def _parse_override(text: Any, source: str) -> tuple[_Path, Any]:
         index = next((p for p in path if isinstance(p, int)), 0)
         candidates = [p.replace("[]", f"[{index}]") for p in _PATTERNS if not p.endswith("[]")]
         guess = suggest(format_key(path), candidates)
-        hint = f"did you mean {guess!r}?" if guess else "see docs/cases.md for the valid keys"
+        hint = f"did you mean {guess}?" if guess else "see docs/cases.md for the valid keys"
         raise CaseError(f"unknown key; {hint}", file=source, key=format_key(path))
     return path, _parse_value(value_text, _PATTERNS[pattern])
 

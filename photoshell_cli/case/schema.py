@@ -168,6 +168,10 @@ def _tolerance(v: float, ctx: dict) -> str | None:
     return None if 0 < v < 1 else "must be in (0, 1)"
 
 
+def _sign(v: int, ctx: dict) -> str | None:
+    return None if v in (1, -1) else "must be 1 or -1"
+
+
 def _nodes(v: int, ctx: dict) -> str | None:
     return None if 20 <= v <= 5_000_000 else "must be between 20 and 5000000"
 
@@ -191,6 +195,9 @@ SECTIONS: dict[str, str] = {
     "boundary": "Which vertices are clamped, and optional soft springs.",
     "light": "The illumination schedule and the load stepping in schedule time.",
     "solver": "Newton's method and the adaptive load-step control.",
+    "stability": ("Smallest eigenvalues along the path, critical points of the symmetric "
+                  "branch and branch switching (docs/stability.md). Used when "
+                  "solver.check_stability is true."),
     "output": "Where and how often results are written.",
 }
 
@@ -283,6 +290,36 @@ KEYS: tuple[Key, ...] = (
     Key("solver.easy_iterations", "int", 4, "",
         'A step that converges in at most this many iterations, or with at most three '
         'factorisations, is "easy" and lets the next step grow (>= 0).', ge(0)),
+    # stability
+    Key("stability.eigenvalues", "int", 4, "",
+        "Smallest eigenvalues of H v = lambda M v (M the lumped mass) computed at every "
+        "converged step by shift-invert Lanczos (>= 0; 0: the inertia only).", ge(0)),
+    Key("stability.tolerance", "float", 1e-5, "",
+        "Width of the intensity bracket to which a critical point is refined (> 0).", gt(0)),
+    Key("stability.detect", "float", 0.02, "",
+        "Start the bifurcation analysis when a step's shape anisotropy (k1 - k2) / (|k1| + |k2|) "
+        "grew by more than this over the last symmetric state, or when it lost stability (> 0).",
+        gt(0)),
+    Key("stability.split", "float", 0.1, "",
+        "Anisotropy above which a state counts as visibly split (the paper's criterion), and "
+        "below which a state on the way down has returned to a bowl (0 < split < 1).", _tolerance),
+    Key("stability.sign", "int", 1, "",
+        "Branch taken at a critical point: +1 the one that curls across a direction in "
+        "[0, 90) degrees, -1 in [90, 180).", _sign),
+    Key("stability.switch", "str", "mode", "",
+        '"mode": leave the critical point along its eigenvector with `sign`; "natural": keep '
+        "the branch the sheet's own imperfection picks.", one_of("mode", "natural")),
+    Key("stability.refine", "bool", True, "",
+        "Refine a critical point to `tolerance` (false: report the bracket of the schedule step)."),
+    Key("stability.stop", "str", "never", "",
+        '"bifurcation": end the run once the first critical point is refined and the path has '
+        'visibly split (for Table 1 sweeps); "never": follow the whole schedule.',
+        one_of("never", "bifurcation")),
+    Key("stability.imperfection", "float", 0.0, "L",
+        "Amplitude of a saddle-shaped imperfection z += a (x'^2 - y'^2) / R of the reference "
+        "shape, x' along `imperfection_angle` (R the planform size; 0: none).", ge(0)),
+    Key("stability.imperfection_angle", "float", 0.0, "deg",
+        "Direction x' of the imperfection in the x-y plane."),
     # output
     Key("output.directory", "str", "", "",
         'Output folder; "" means `results/<case file stem>`. A relative path is relative '

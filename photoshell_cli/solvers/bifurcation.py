@@ -68,6 +68,7 @@ class StabilityOptions:
     sign: int = 1
     switch: str = "mode"
     refine: bool = True
+    stop: str = "never"
 
 
 def principal(c) -> tuple[float, float, float]:

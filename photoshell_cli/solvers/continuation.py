@@ -160,6 +160,7 @@ class LoadStepper:
         self.bifurcations: list[dict] = []
         self.spectrum = None
         self._last_shape = None
+        self.stopped = ""  # why the run ended before the schedule's end, if it did
         self._reset_accounts()
 
     def _solve(self, u0, t):
@@ -377,6 +378,10 @@ class LoadStepper:
             on_step(rec, u)
             if progress is not None:
                 progress(rec)
+            if self.options.stop == "bifurcation" and any(
+                    b["kind"] == "loss_of_stability" and "first_split_intensity" in b for b in self.bifurcations):
+                self.stopped = "stopped after the first bifurcation (stability.stop = \"bifurcation\")"
+                return "complete"
             # easy: Newton needed few iterations, or few factorisations (chord steps)
             easy = result.iterations <= c.easy_iterations or result.factorizations <= 3
             if easy and cuts == 0:
