@@ -118,28 +118,90 @@ def environment(backend: str) -> dict:
     }
 
 
+#: Anisotropy below which a shape counts as isotropic: it has no axis to track the light.
+TRACKING_ANISOTROPY = 0.05
+#: Horizontal part |sin psi| of the light below which it has no in-plane direction.
+VERTICAL_LIGHT = 1e-9
+
+
 def step_observables(model, u, fields) -> dict:
-    """Per-step scalars of the summary.
+    """Per-step scalars of the summary (docs/output.md, docs/scenes.md).
 
     ``mean_principal_curvatures`` are the principal values of the area-averaged
     curvature tensor (in the reference x-y frame), larger first, and
     ``curvature_direction_deg`` the in-plane direction of the larger one (mod
-    180): a cylinder's axis is perpendicular to it. Averaging the tensor, not
-    the per-triangle principal curvatures, keeps the mid-edge scheme's
-    per-triangle scatter out of the measure (a bowl has equal values)."""
+    180). Averaging the tensor, not the per-triangle principal curvatures,
+    keeps the mid-edge scheme's per-triangle scatter out of the measure (a
+    bowl has equal values). ``axis_direction_deg`` is the perpendicular
+    direction, the axis of the cylinder or cone, and ``tracking_error_deg``
+    the signed angle from the light's in-plane direction to it; the tilts and
+    ``rim_height`` are of the deformed sheet (:func:`sheet_orientation`)."""
     from .solvers.bifurcation import anisotropy, principal
 
     A = model.area
     c = A @ fields["curvature_tensor"] / A.sum()
     k1, k2, direction = principal(c)
     U = model.displacement(u)
-    return {
+    aniso = anisotropy(k1, k2, float(np.ptp(model.vertices, axis=0).max()) or 1.0)
+    axis = (direction + 90.0) % 180.0
+    out = {
         "mean_principal_curvatures": [k1, k2],
-        "anisotropy": anisotropy(k1, k2, float(np.ptp(model.vertices, axis=0).max()) or 1.0),
+        "anisotropy": aniso,
         "curvature_direction_deg": direction,
+        "axis_direction_deg": axis,
+        "tracking_error_deg": None,
         "max_displacement": float(np.max(np.linalg.norm(U, axis=1))),
         "mean_m_dot_n": float(A @ fields["m_dot_n"] / A.sum()),
     }
+    orientation = sheet_orientation(model, model.vertices + U, model.direction)
+    theta = orientation.pop("light_theta_deg")
+    if theta is not None and aniso >= TRACKING_ANISOTROPY:
+        out["tracking_error_deg"] = axis_offset_deg(axis, theta)
+    out.update(orientation)
+    return out
+
+
+def axis_offset_deg(axis_deg: float, theta_deg: float) -> float:
+    """Signed angle in (-90, 90] from the direction ``theta`` to the axis ``axis``
+    (both lines, mod 180): positive when the axis lies counter-clockwise of theta."""
+    x = (axis_deg - theta_deg) % 180.0
+    return float(x - 180.0 if x > 90.0 else x)
+
+
+def sheet_orientation(model, positions: np.ndarray, m: np.ndarray) -> dict:
+    """Tilt and rim height of the sheet at ``positions`` (N, 3) under light along ``m``.
+
+    * ``normal_tilt_deg``: angle between +z and the area-weighted mean unit
+      normal ``sum_f A_f n_f / |sum_f A_f n_f|`` of the deformed triangles (the
+      sheet's vector area; it depends only on the boundary curve);
+    * ``normal_tilt_toward_light_deg``: its component in the vertical plane of
+      the light, ``atan2(N . l, N_z)`` with ``l = -(cos theta, sin theta)`` the
+      horizontal direction toward the lamp (light propagates along ``m``, so it
+      comes from ``-m``): positive when the sheet turns to face the lamp, and
+      ``None`` under vertical light;
+    * ``rim_height``: mean z of the boundary vertices minus mean z of the
+      clamped vertices;
+    * ``light_theta_deg``: the in-plane direction of ``m`` (``None`` when vertical).
+    """
+    from .mesh.quality import boundary_edges
+
+    tri = model.triangles
+    r = positions
+    vector_area = 0.5 * np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]]).sum(axis=0)
+    N = vector_area / (np.linalg.norm(vector_area) or 1.0)
+    tilt = float(np.degrees(np.arccos(np.clip(N[2], -1.0, 1.0))))
+    horizontal = np.asarray(m, dtype=float)[:2]
+    toward = None
+    theta = None
+    if np.linalg.norm(horizontal) > VERTICAL_LIGHT:
+        lamp = -horizontal / np.linalg.norm(horizontal)
+        toward = float(np.degrees(np.arctan2(N[:2] @ lamp, N[2])))
+        theta = float(np.degrees(np.arctan2(horizontal[1], horizontal[0])))
+    rim = np.unique(boundary_edges(tri))
+    clamped = np.flatnonzero(model.clamped)
+    rim_height = float(r[rim, 2].mean() - r[clamped, 2].mean()) if len(rim) and len(clamped) else 0.0
+    return {"normal_tilt_deg": tilt, "normal_tilt_toward_light_deg": toward, "rim_height": rim_height,
+            "light_theta_deg": theta}
 
 
 # --------------------------------------------------------------------------- output folder
@@ -323,6 +385,8 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         else:
             series = XdmfTimeSeries(out.dir, triangles, mode="w")
 
+        reported = [len(stepper.bifurcations)]
+
         def on_step(rec, u):
             fields = model.fields(u)
             entry = rec.as_dict()
@@ -342,6 +406,10 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
             out.write_summary(summary)
             if reporter is not None:
                 reporter.step(rec)
+                for b in stepper.bifurcations[reported[0]:]:
+                    if hasattr(reporter, "event"):
+                        reporter.event(describe_bifurcation(b))
+                reported[0] = len(stepper.bifurcations)
 
         if reporter is not None:
             reporter.start(schedule, resume_time=t if resume else None)
@@ -374,6 +442,18 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         return summary
     finally:
         out.release()
+
+
+def describe_bifurcation(b: dict) -> str:
+    """One line for the progress display."""
+    if b["kind"] == "loss_of_stability":
+        return (f"critical point at I = {b['intensity']:.6g} (+- {b['tolerance']:.1g}); smallest eigenvalues "
+                f"{b['critical_eigenvalues'][0]:.3g}, {b['critical_eigenvalues'][1]:.3g}; mode curls across "
+                f"{b['mode_direction_deg']:.1f} deg" if len(b["critical_eigenvalues"]) > 1 else
+                f"critical point at I = {b['intensity']:.6g}")
+    if b["kind"] == "return":
+        return f"back to a bowl at I = {b['intensity']:.6g} (hysteresis {b['hysteresis']})"
+    return f"{b['kind']}: {b.get('note', '')}"
 
 
 def _without_output(d: dict) -> dict:

@@ -39,6 +39,9 @@ class Progress:
                  + ("" if rec.stable in (None, True) else " unstable"),
         )
 
+    def event(self, text):
+        self._bar.console.print(f"[bold]{text}[/bold]")
+
     def stop(self):
         self._bar.stop()
 

@@ -51,8 +51,12 @@ import numpy as np
 
 from . import stability as st
 
-#: Modes whose eigenvalues lie within this relative gap of the critical one are held with it.
-PAIR_GAP = 0.05
+#: Without a slope: modes whose eigenvalues lie within this relative gap of the smallest are held.
+PAIR_GAP = 0.25
+#: Falling modes that extrapolate to zero within this factor of the critical one's distance are held.
+PAIR_REACH = 2.0
+#: Halvings of a follow step of the symmetric branch whose constrained Newton failed.
+FOLLOW_CUTS = 4
 #: Largest number of schedule steps the symmetric branch is followed beyond the anchor.
 MAX_FOLLOW_STEPS = 60
 #: Push along the critical mode, relative to the sheet's size, for branch switching.
@@ -144,21 +148,29 @@ class BifurcationAnalysis:
 
     # -- the analysis --------------------------------------------------------------
     def _critical_modes(self) -> np.ndarray:
-        """Columns of the modes held on the symmetric branch (see module doc)."""
+        """Columns of the modes held on the symmetric branch (see module doc).
+
+        With the previous primary step at hand, each anchor mode's eigenvalue is
+        extrapolated to zero along its slope (modes matched by M-overlap); the
+        mode that gets there first is critical, and every falling mode that
+        gets there within ``PAIR_REACH`` times as far is its partner (the other
+        half of a near-double pair, split by the mesh's imperfection). Without
+        a previous step, the modes within ``PAIR_GAP`` of the smallest are held."""
         a = self.history[-1]
         vals = a.eigenvalues
-        pick = 0
         if len(self.history) == 2 and self.history[0].vectors is not None:
             b = self.history[0]
             dI = a.intensity - b.intensity
-            # match each anchor mode to the previous step's by M-overlap
             ov = np.abs(b.vectors.T @ (self.mass[:, None] * a.vectors))
             prev = b.eigenvalues[np.argmax(ov, axis=0)]
             slope = (vals - prev) / dI if dI != 0.0 else np.zeros_like(vals)
-            reach = np.where(slope * np.sign(dI) < 0.0, vals / np.abs(slope + 1e-300), np.inf)
+            falling = slope * np.sign(dI) < 0.0
+            reach = np.where(falling, vals / np.maximum(np.abs(slope), 1e-300), np.inf)
             if np.isfinite(reach).any():
-                pick = int(np.argmin(reach))
-        lam = vals[pick]
+                first = float(np.min(reach))
+                held = [j for j in range(len(vals)) if reach[j] <= PAIR_REACH * first]
+                return a.vectors[:, held]
+        lam = vals[0]
         held = [j for j in range(len(vals)) if abs(vals[j] - lam) <= PAIR_GAP * abs(lam)]
         return a.vectors[:, held]
 
@@ -190,13 +202,18 @@ class BifurcationAnalysis:
         hi = None
         lo_solved = None
         evaluations = 0
-        t = t_lo
-        for _ in range(MAX_FOLLOW_STEPS):
-            t = min(t + h, sch.end)
-            r = self._solve_constrained(t, u_lo, C, c)
+        cuts = 0
+        for _ in range(MAX_FOLLOW_STEPS + FOLLOW_CUTS):
+            t_try = min(t_lo + h, sch.end)
+            r = self._solve_constrained(t_try, u_lo, C, c)
             evaluations += 1
             if not r.converged:
-                break
+                cuts += 1
+                if cuts > FOLLOW_CUTS:
+                    break
+                h *= 0.5
+                continue
+            t = t_try
             spec = self._spectrum(r.u, r.hessian_data)
             lam = float(spec.eigenvalues[0])
             if lam < 0.0 or spec.negative:

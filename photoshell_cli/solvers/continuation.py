@@ -297,7 +297,8 @@ class LoadStepper:
         if self.branch == "secondary" and self.negative_pivots:
             result = self._escape_saddle(result, t)
             shape = shape_of(self.model, result.u)
-        last = next((b for b in reversed(self.bifurcations) if b["kind"] == "loss_of_stability"), None)
+        last = next((b for b in reversed(self.bifurcations)
+                     if b["kind"] in ("loss_of_stability", "no_crossing")), None)
         prev = self._last_shape
         self._last_shape = (an.intensity_of(t), shape["anisotropy"])
         split = self.options.split
