@@ -380,7 +380,8 @@ class LoadStepper:
             if progress is not None:
                 progress(rec)
             if self.options.stop == "bifurcation" and any(
-                    b["kind"] == "loss_of_stability" and "first_split_intensity" in b for b in self.bifurcations):
+                    b["kind"] in ("loss_of_stability", "no_crossing") and "first_split_intensity" in b
+                    for b in self.bifurcations):
                 self.stopped = "stopped after the first bifurcation (stability.stop = \"bifurcation\")"
                 return "complete"
             # easy: Newton needed few iterations, or few factorisations (chord steps)
