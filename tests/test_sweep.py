@@ -314,6 +314,7 @@ mode = "zip"
     # a complete folder of another case is not taken for this member's result
     res = _run(path, "-o", out, "-q", "--index", "0", "--set", "solver.tolerance=1e-8")
     assert res.exit_code == 1 and "different case" in res.output
+    assert "differs from this member's at solver.tolerance" in res.output
     res = _run(path, "-o", out, "-q", "--index", "0", "--set", "solver.tolerance=1e-8", "--overwrite")
     assert res.exit_code == 0, res.output
 

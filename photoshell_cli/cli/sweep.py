@@ -15,24 +15,31 @@ SweepArg = Annotated[Path, typer.Argument(
     show_default=False)]
 
 
+def _members(n: int) -> str:
+    return f"{n} member" if n == 1 else f"{n} members"
+
+
 def _seconds(v) -> str:
     return "" if v is None else f"{v:.1f}"
 
 
 def _print_table(title: str, rows: list[tuple], headers: tuple[str, ...]) -> None:
-    """A rich table on stdout (at least 120 columns wide when stdout is not a terminal)."""
+    """A title line and a rich table on stdout (at least 120 columns wide when stdout is
+    not a terminal). Cells are plain text, never rich markup."""
     from rich.console import Console
     from rich.table import Table
+    from rich.text import Text
 
     console = Console()
     if not console.is_terminal:
         console = Console(width=max(console.width, 120))
-    table = Table(title=title, title_justify="left", show_edge=False, pad_edge=False)
+    console.print(Text(title), soft_wrap=True)
+    table = Table(show_edge=False, pad_edge=False)
     for h in headers:
-        table.add_column(h, justify="right" if h in _RIGHT else "left", no_wrap=h == "folder",
-                         overflow="fold")
+        table.add_column(Text(h), justify="right" if h in _RIGHT else "left",
+                         no_wrap=h == "folder", overflow="fold")
     for row in rows:
-        table.add_row(*[str(c) for c in row])
+        table.add_row(*[Text(str(c)) for c in row])
     console.print(table)
 
 
@@ -132,7 +139,7 @@ def _collect(sweep) -> None:
               fmt(r["final_intensity"]), fmt(r["final_mean_principal_curvature_1"]),
               fmt(r["final_mean_principal_curvature_2"]), fmt(r["bifurcation_intensity"]))
              for r in rows]
-    _print_table(f"{sweep.source}: {len(rows)} members", table, (
+    _print_table(f"{sweep.source}: {_members(len(rows))}", table, (
         "index", "folder", "status", "wall time (s)", "last I", "k1", "k2", "critical I"))
     typer.echo("collected: " + ", ".join(str(p) for p in written.values()), err=True)
 
@@ -185,7 +192,7 @@ def _run(sweep, members, *, jobs, scheduler, overwrite, quiet, whole) -> None:
     ordered = [results[m.index] for m in members]
     rows = [(r.index, r.folder, r.status, r.action, _seconds(r.wall_time),
              _seconds(r.time_to_first_step)) for r in ordered]
-    _print_table(f"{sweep.source}: {len(ordered)} members in {sweep.directory}", rows,
+    _print_table(f"{sweep.source}: {_members(len(ordered))} in {sweep.directory}", rows,
                  ("index", "folder", "status", "action", "wall time (s)", "first step (s)"))
     stopped = [r for r in ordered if r.status in ("interrupted", "not run")]
     failed = [r for r in ordered if r.status == "failed"]
@@ -198,7 +205,7 @@ def _run(sweep, members, *, jobs, scheduler, overwrite, quiet, whole) -> None:
         typer.echo(f"photoshell: error: {len(failed)} of {len(ordered)} members failed "
                    f"(index {', '.join(str(r.index) for r in failed)})", err=True)
     if stopped:
-        typer.echo(f"photoshell: sweep stopped: {len(stopped)} members interrupted or not run; "
+        typer.echo(f"photoshell: sweep stopped: {_members(len(stopped))} interrupted or not run; "
                    "run the same command again to continue", err=True)
         raise typer.Exit(130)
     if failed:

@@ -96,13 +96,33 @@ def _comparable(data: dict) -> dict:
         "output": {"every": data.get("output", {}).get("every")}}
 
 
-def same_case(directory: Path, case: Case) -> bool:
-    """Whether the folder's ``case.toml`` is ``case`` (output folder aside)."""
+def case_difference(directory: Path, case: Case) -> str | None:
+    """None if the folder's ``case.toml`` is ``case`` (output folder aside), else the
+    first key where they differ (``"case.toml"`` if it cannot be read)."""
     try:
         previous = tomllib.loads((Path(directory) / RESOLVED_CASE).read_text())
     except (OSError, ValueError):
-        return False
-    return _comparable(previous) == _comparable(case.data)
+        return RESOLVED_CASE
+    return _first_difference(_comparable(previous), _comparable(case.data), "")
+
+
+def _first_difference(a, b, key: str) -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for name in list(a) + [n for n in b if n not in a]:
+            where = f"{key}.{name}" if key else name
+            if name not in a or name not in b:
+                return where
+            found = _first_difference(a[name], b[name], where)
+            if found:
+                return found
+        return None
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b)):
+            found = _first_difference(x, y, f"{key}[{i}]")
+            if found:
+                return found
+        return None
+    return None if a == b else (key or "the case")
 
 
 def prior_state(directory: Path, case: Case) -> str:
@@ -114,7 +134,7 @@ def prior_state(directory: Path, case: Case) -> str:
     summary = read_json(directory / SUMMARY)
     status = summary.get("status") if summary else None
     if status == "complete":
-        return "complete" if same_case(directory, case) else "other"
+        return "complete" if case_difference(directory, case) is None else "other"
     if status in ("interrupted", "running") and (directory / STATE).exists():
         record = read_json(directory / MEMBER_FILE)
         died = (status == "running" and record is not None and record.get("status") == "failed"
@@ -176,7 +196,8 @@ def run_member(task: MemberTask, reporter=None) -> MemberResult:
     detail = ""
     if prior == "other":
         result.reason = (f"{directory}: holds a complete result of a different case (its "
-                         f"{RESOLVED_CASE} differs from this member's); rerun with --overwrite")
+                         f"{RESOLVED_CASE} differs from this member's at "
+                         f"{case_difference(directory, task.case)}); rerun with --overwrite")
     else:
         resume = prior == "resumable"
         result.action = "resumed" if resume else "ran"
