@@ -180,9 +180,13 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "table1.json")
     ap.add_argument("--timeout", type=float, default=3 * 3600)
     ap.add_argument("--report", action="store_true", help="Do not run; rebuild the page from --out.")
+    ap.add_argument("--merge", nargs="*", type=Path, default=[],
+                    help="Results of other invocations (their --out) to merge into --out first.")
     args = ap.parse_args(argv)
 
     previous = json.loads(args.out.read_text())["members"] if args.out.exists() else []
+    for extra in args.merge:
+        previous += json.loads(extra.read_text())["members"]
     results = {tuple(r["key"]): r for r in previous}
     if not args.report:
         keys = []
@@ -201,6 +205,8 @@ def main(argv=None):
     members = sorted(results.values(), key=lambda r: (r["key"][0], r["key"][4], r["key"][3], r["key"][1],
                                                        -r["key"][2]))
     machine = json.loads(args.out.read_text())["machine"] if args.out.exists() else machine_name()
+    if args.merge:
+        args.out.write_text(json.dumps({"machine": machine, "members": members}, indent=1))
     write_section(report(members, machine))
     print(f"wrote {args.out} and the Table 1 section of docs/validation.md")
 

@@ -229,3 +229,62 @@ tolerance = 1e-4
     ret = [b for b in s["bifurcations"] if b["kind"] == "return"]
     assert len(ret) == 1 and ret[0]["intensity"] < b["first_split_intensity"]
     assert steps[-1]["branch"] == "primary"
+
+
+def test_sign_minus_one_takes_the_perpendicular_branch(tmp_path):
+    """stability.sign = -1 leaves the critical point along -v: the branch that
+    curls across a direction in [90, 180)."""
+    from typer.testing import CliRunner
+
+    from photoshell_cli.cli.main import app
+
+    case = tmp_path / "bif.toml"
+    case.write_text("""
+[mesh]
+nodes = 1000
+[material]
+thickness = 0.003
+[boundary]
+clamp = { nearest = 5 }
+[light]
+step = 0.005
+keyframes = [
+  { time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 },
+  { time = 0.05, intensity = 0.05, psi = 0.0, theta = 0.0 },
+]
+[stability]
+tolerance = 1e-3
+sign = -1
+stop = "bifurcation"
+""")
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["run", str(case), "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    s = json.loads((out / "summary.json").read_text())
+    b = s["bifurcations"][0]
+    assert b["kind"] == "loss_of_stability"
+    chosen = b["branch_chosen"]
+    assert 90.0 <= chosen["push_direction_deg"] < 180.0  # the push curls across [90, 180)
+    landed = 90.0 <= chosen["curvature_direction_deg"] < 180.0
+    assert chosen["as_requested"] == landed
+    assert s["reason"].startswith("stopped after the first bifurcation")
+    last = s["steps"][-1]
+    assert last["anisotropy"] > 0.1 and last["time"] < 0.05  # stopped once visibly split
+
+
+def test_imperfection_is_a_saddle_of_the_given_amplitude_and_angle():
+    from photoshell_cli.mesh.generate import disc
+    from photoshell_cli.run import imperfect
+
+    X, _ = disc(1.0, 300)
+    assert imperfect(X, {"imperfection": 0.0}) is X
+    Y = imperfect(X, {"imperfection": 1e-3, "imperfection_angle": 30.0})
+    # documented: x' along the angle from the planform's bounding-box centre, R half its larger side
+    lo, hi = X[:, :2].min(axis=0), X[:, :2].max(axis=0)
+    c, R = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo))
+    assert abs(R - 1.0) < 1e-2
+    a = np.radians(30.0)
+    x = (X[:, 0] - c[0]) * np.cos(a) + (X[:, 1] - c[1]) * np.sin(a)
+    y = -(X[:, 0] - c[0]) * np.sin(a) + (X[:, 1] - c[1]) * np.cos(a)
+    np.testing.assert_allclose(Y[:, 2], 1e-3 * (x**2 - y**2) / R, atol=1e-15)
+    np.testing.assert_array_equal(Y[:, :2], X[:, :2])

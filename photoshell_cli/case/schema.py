@@ -106,7 +106,7 @@ def one_of(*choices: str) -> Check:
 
 SHAPES = ("disc", "rectangle", "spherical_cap", "cylindrical_shell")
 PLANNED_SHAPES: tuple[str, ...] = ()
-PATTERNS = ("uniform", "azimuthal", "radial")
+PATTERNS = ("uniform", "azimuthal", "radial", "defect", "file")
 LINEAR_SOLVERS = ("auto", "pardiso", "superlu", "cholmod")
 
 
@@ -181,6 +181,20 @@ def _box(b: list, ctx: dict) -> str | None:
     return None if xmin < xmax and ymin < ymax else "needs xmin < xmax and ymin < ymax"
 
 
+def _charge(v: float, ctx: dict) -> str | None:
+    if v == 0 or not float(2.0 * v).is_integer():
+        return "must be a nonzero multiple of 0.5 (a charge k/2: 0.5, -0.5, 1, ...)"
+    return None
+
+
+def _director_file(v: str, ctx: dict) -> str | None:
+    if not v:
+        return "must name a .npy or .csv file"
+    if not v.lower().endswith((".npy", ".csv")):
+        return "must be a .npy or .csv file"
+    return None
+
+
 # ---------------------------------------------------------------------- table
 
 #: The sections in file order, with a one-line description each.
@@ -241,11 +255,25 @@ KEYS: tuple[Key, ...] = (
         "Poisson's ratio nu, in (-1, 0.5]; 0.5 (the incompressible limit) is allowed.", _poisson),
     # director
     Key("director.pattern", "str", REQUIRED, "",
-        'Director field: "uniform", "azimuthal" or "radial". Required when [director] is present.',
-        one_of(*PATTERNS), missing="one of 'uniform', 'azimuthal', 'radial'"),
-    Key("director.angle", "float", 0.0, "deg", 'For "uniform": director angle from the x axis.'),
+        'Director field: "uniform", "azimuthal" or "radial" (the +1 defects), "defect" (a point '
+        'defect of charge `charge`) or "file" (one director per triangle read from `file`). '
+        "Required when [director] is present.",
+        one_of(*PATTERNS), missing="one of 'uniform', 'azimuthal', 'radial', 'defect', 'file'"),
+    Key("director.angle", "float", 0.0, "deg",
+        'For "uniform": director angle from the x axis. For "defect": the offset in '
+        "`charge * atan2(y - cy, x - cx) + angle`."),
     Key("director.center", "xy", [0.0, 0.0], "L",
-        'For "azimuthal" and "radial": centre [x, y] of the pattern.'),
+        'For "defect", "azimuthal" and "radial": centre [x, y] of the pattern.'),
+    Key("director.charge", "float", ABSENT, "",
+        'For "defect" (required there): the charge k/2, a nonzero multiple of 0.5 (0.5, -0.5, 1, '
+        "...); the director angle is `charge * atan2(y - cy, x - cx) + angle`, so the director "
+        "turns by charge * 360 degrees around the centre.", _charge, default_doc="none"),
+    Key("director.file", "str", ABSENT, "",
+        'For "file" (required there): a .npy or .csv file of one director per triangle in mesh '
+        "order: (F, 2) or (F, 3) vectors (nonzero, not normal to their triangle; normalised "
+        "when read) or (F,) angles in degrees from x. CSV: comma-separated, `#` comments. A "
+        "relative path is relative to the case file's folder. Read and checked (row count, "
+        "finite, nonzero) when the mesh is built.", _director_file, default_doc="none"),
     # boundary
     Key("boundary.clamp", "clamp", {"nearest": 5, "point": [0.0, 0.0]}, "",
         "Clamped vertices, in one of three forms (see [Clamp forms](#clamp-forms))."),
@@ -317,7 +345,8 @@ KEYS: tuple[Key, ...] = (
         one_of("never", "bifurcation")),
     Key("stability.imperfection", "float", 0.0, "L",
         "Amplitude of a saddle-shaped imperfection z += a (x'^2 - y'^2) / R of the reference "
-        "shape, x' along `imperfection_angle` (R the planform size; 0: none).", ge(0)),
+        "shape, x' along `imperfection_angle` from the centre of the planform's bounding box, "
+        "R half its larger side (0: none).", ge(0)),
     Key("stability.imperfection_angle", "float", 0.0, "deg",
         "Direction x' of the imperfection in the x-y plane."),
     # output

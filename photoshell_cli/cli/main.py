@@ -6,7 +6,10 @@ from __future__ import annotations
 import typer
 
 from .. import __version__
+from .mesh import mesh_command
+from .render import render_command
 from .run import run_command
+from .sweep import sweep_command
 
 app = typer.Typer(
     name="photoshell",
@@ -15,7 +18,10 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+app.command("mesh")(mesh_command)
 app.command("run")(run_command)
+app.command("sweep")(sweep_command)
+app.command("render")(render_command)
 
 
 def _version(value: bool):

@@ -284,30 +284,53 @@ class BifurcationAnalysis:
             "evaluations": evaluations,
             "first_crossing_step_eigenvalue": float(lam_hi0),
             "wall_time": time.perf_counter() - clock,
-            "_u": r_hi.u, "_v": v, "_t": float(t_hi),
+            "_u": r_hi.u, "_v": v, "_t": float(t_hi), "_V": s_hi.vectors[:, :max(int(Phi.shape[1]), 1)],
+            "_C": C, "_c": c,
         }
         return rec
 
-    def switch(self, rec, minimize_at):
-        """Push the critical state along the mode with the configured sign and minimise.
+    def switch(self, rec, minimize_at, t_now, u_natural):
+        """Leave the critical point along its mode with the configured sign.
+
+        At the current step ``t_now`` the symmetric branch is solved again
+        (constrained) and pushed along the critical mode ``v`` by the amplitude
+        the sheet's own path has in the critical modes there (the branch's
+        amplitude), with the sign that makes the push curl the sheet across a
+        direction in [0, 90) degrees (``sign = +1``) or [90, 180) (``-1``); the
+        pushed state is minimised. Near a double eigenvalue the cylinder's axis
+        may be almost free: if the requested orientation is not a stable state
+        the minimisation turns it, and ``branch_chosen`` says where it landed.
 
         ``minimize_at(t, u0)`` returns a converged Newton result or None.
         Returns ``(t, result)`` or None."""
-        u, v, t = rec["_u"], rec["_v"], rec["_t"]
-        amp = SWITCH_AMPLITUDE * self.mesh_size / max(float(np.max(np.abs(v))), 1e-300)
-        # the sign: the pushed state must curl across a direction in [0, 90) for +1
+        v, V = rec["_v"], rec["_V"]
+        t = t_now
+        r = self._solve_constrained(t, rec["_u"], rec["_C"], rec["_c"])
+        if r.converged:
+            u_sym = r.u
+        else:  # fall back on the critical state itself
+            u_sym, t = rec["_u"], rec["_t"]
+        d = u_natural - u_sym if t == t_now else np.zeros_like(u_sym)
+        amp = float(np.linalg.norm(V.T @ (self.mass * d)))  # M-norm of the natural path's mode content
+        floor = SWITCH_AMPLITUDE * self.mesh_size / max(float(np.max(np.abs(v))), 1e-300)
+        amp = max(amp, floor)
         self.model.set_light(*self.schedule.at(t))
-        plus = principal(self.model.mean_curvature_tensor(u + amp * v) - self.model.mean_curvature_tensor(u))
+        base = self.model.mean_curvature_tensor(u_sym)
+        plus = principal(self.model.mean_curvature_tensor(u_sym + floor * v) - base)
         s = 1.0 if (plus[2] < 90.0) == (self.options.sign > 0) else -1.0
-        result = minimize_at(t, u + s * amp * v)
-        if result is None:
-            result = minimize_at(t, u + s * 10 * amp * v)
+        pushed = u_sym + s * amp * v
+        push_dir = principal(self.model.mean_curvature_tensor(pushed) - base)[2]
+        result = minimize_at(t, pushed)
         if result is None:
             return None
         shape = shape_of(self.model, result.u)
-        rec["branch_chosen"] = {"sign": self.options.sign, "push": s,
-                                "curvature_direction_deg": shape["direction"],
-                                "anisotropy": shape["anisotropy"]}
+        want = (0.0, 90.0) if self.options.sign > 0 else (90.0, 180.0)
+        rec["branch_chosen"] = {
+            "sign": self.options.sign, "push": s, "push_amplitude": amp,
+            "push_direction_deg": float(push_dir),
+            "curvature_direction_deg": shape["direction"], "anisotropy": shape["anisotropy"],
+            "as_requested": bool(want[0] <= shape["direction"] < want[1]),
+        }
         return t, result
 
     def public(self, rec) -> dict:

@@ -278,9 +278,9 @@ class LoadStepper:
             if rec is not None and rec["kind"] == "loss_of_stability":
                 natural = {"curvature_direction_deg": shape["direction"], "anisotropy": shape["anisotropy"]}
                 if self.options.switch == "mode":
-                    switched = an.switch(rec, self._minimize_at)
+                    switched = an.switch(rec, self._minimize_at, t, result.u)
                     if switched is not None:
-                        trial = self._minimize_at(t, switched[1].u)
+                        trial = switched[1] if switched[0] == t else self._minimize_at(t, switched[1].u)
                         if trial is not None:
                             result = trial
                 rec["natural"] = natural
