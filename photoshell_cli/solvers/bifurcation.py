@@ -197,7 +197,8 @@ class BifurcationAnalysis:
         C = (Phi * self.mass[:, None]).T
         c = C @ anchor.u
         sch = self.schedule
-        h = self.control.step
+        # follow in steps no longer than the schedule's nor than the step that triggered
+        h = min(self.control.step, max(t_now - anchor.time, 1e-12 * max(sch.end - sch.start, 1.0)))
         t_lo, u_lo, lam_lo = anchor.time, anchor.u, float(anchor.eigenvalues[0])
         hi = None
         lo_solved = None
@@ -233,11 +234,13 @@ class BifurcationAnalysis:
         if lo_solved is not None:
             solved[t_lo] = lo_solved
 
+        starts = {anchor.time: anchor.u}  # states on the constrained branch, by time
+
         def lam_of(tt):
             nonlocal evaluations
-            near = min(solved, key=lambda s: abs(s - tt)) if solved else None
-            start = solved[near][0].u if near is not None else u_lo
-            r = self._solve_constrained(tt, start, C, c)
+            starts.update({k: v[0].u for k, v in solved.items()})
+            near = min(starts, key=lambda s: abs(s - tt))
+            r = self._solve_constrained(tt, starts[near], C, c)
             evaluations += 1
             if not r.converged:
                 return None
@@ -252,7 +255,10 @@ class BifurcationAnalysis:
                 intensity_of=self.intensity_of)
         if t_lo not in solved:  # the anchor itself: solve it on the constrained branch
             lam_of(t_lo)
-        r_lo, s_lo = solved[t_lo]
+        if t_lo in solved:
+            s_lo = solved[t_lo][1]
+        else:  # the anchor as the primary path found it
+            s_lo = st.Spectrum(anchor.eigenvalues, anchor.vectors, 0)
         r_hi, s_hi = solved[t_hi]
         l0, l1 = float(s_lo.eigenvalues[0]), float(s_hi.eigenvalues[0])
         t_c = t_lo + (t_hi - t_lo) * (l0 / (l0 - l1) if l0 != l1 else 0.5)
