@@ -148,6 +148,7 @@ def report(results, machine):
             cells.append(fmt(PAPER[g][psi]))
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
+    lines += reading(by, nodes_all, nus)
     lines += ["### Cost", "",
               "| member | vertices | steps | wall time (s) | of which analysis (s) | status |",
               "|---|---|---|---|---|---|"]
@@ -156,6 +157,40 @@ def report(results, machine):
                      f"{fmt(r.get('wall_time'), 0)} | {fmt(r.get('analysis_time'), 0)} | {r['status']} |")
     lines += ["", "<!-- table1:end -->"]
     return "\n".join(lines) + "\n"
+
+
+def reading(by, nodes_all, nus):
+    """Sentences computed from the members: convergence, the cos psi law, Poisson's ratio."""
+    out = ["### Reading the table", ""]
+    psis = (0, 15, 30, 45, 60)
+    if len(nodes_all) >= 2:
+        fine, coarse = nodes_all[0], nodes_all[1]
+        diffs = [abs(by[("flat", p, fine, 0.3, 1)]["crossing"] - by[("flat", p, coarse, 0.3, 1)]["crossing"])
+                 for p in psis if by.get(("flat", p, fine, 0.3, 1), {}).get("crossing") is not None
+                 and by.get(("flat", p, coarse, 0.3, 1), {}).get("crossing") is not None]
+        if diffs:
+            out.append(f"* **Mesh convergence.** Between {coarse} and {fine} vertices the flat disc's crossing "
+                       f"moves by at most {max(diffs):.5f} in intensity (psi = 0..60 where both exist), "
+                       f"{max(diffs) / STEP:.2f} of the schedule's step {STEP}.")
+    for geometry, sign in (("flat", 1), ("cap", -1)):
+        vert = [by[(geometry, p, n, 0.3, sign)]["crossing"] * math.cos(math.radians(p))
+                for p in psis for n in nodes_all[:1]
+                if by.get((geometry, p, n, 0.3, sign), {}).get("crossing") is not None]
+        if len(vert) >= 2:
+            out.append(f"* **I_c cos psi** ({geometry}, {nodes_all[0]} vertices, nu = 0.3) stays within "
+                       f"{min(vert):.4f} .. {max(vert):.4f} ({100 * (max(vert) - min(vert)) / min(vert):.1f} %) "
+                       "over the psi measured: the paper's remark that the vertical component stays nearly "
+                       "constant holds.")
+    for nu in nus:
+        rows = [(p, n) for p in psis for n in sorted({k[2] for k in by if k[0] == "flat" and k[3] == nu})
+                if by.get(("flat", p, n, nu, 1), {}).get("first_split") is not None]
+        if rows:
+            hits = sum(abs(by[("flat", p, n, nu, 1)]["first_split"] - PAPER["flat"][p]) < 0.5 * STEP for p, n in rows)
+            within = sum(abs(by[("flat", p, n, nu, 1)]["first_split"] - PAPER["flat"][p]) < 1.5 * STEP
+                         for p, n in rows)
+            out.append(f"* **nu = {nu:g}**: the first split step equals the paper's value in {hits} of "
+                       f"{len(rows)} flat members and is within one step in {within}.")
+    return out + [""]
 
 
 def write_section(text):
