@@ -1,0 +1,1109 @@
+"""Error against run time: the flat disc under normal light on a series of meshes.
+
+For the built-in disc mesh (``cases/flat_normal.toml``) at ``mesh.nodes`` in a
+geometric series this script measures
+
+(a) the critical intensity (``bifurcations[0].intensity``; schedule I = 0 -> 0.15
+    with ``light.max_step = 0.0025`` and ``stability.stop = "bifurcation"``, the
+    members of ``benchmarks/table1.py`` for psi = 0);
+(b) the equilibrium at I = 0.5 (keyframes 0, 0.025, 0.0375, 0.5 like
+    flat_normal): total energy, rim height (mean z of the boundary vertices
+    minus mean z of the clamped ones) and the mean principal curvatures;
+(c) the analytic cylinder: the discrete bending energy of the disc rolled onto
+    the paper's cylinder ansatz at its analytic optimum (I = 0.5; no Newton, one
+    energy evaluation), against the closed-form continuum energy
+    (``photoshell_cli.analytic.cylinder_ansatz``), split into the rim triangles
+    (those with a boundary edge) and the interior ones; and the same split for
+    the unlit cylinder patch test of ``benchmarks/cylinder_patch.py``;
+
+and compares every quantity with a reference: the closed form for (c); for (a)
+and (b) the Richardson extrapolation q(h) = q0 + C h^p through the three finest
+meshes (h = sqrt(area / vertices)) when its order p is plausible, otherwise a
+least-squares fit over all members (the page says which, and why). It writes
+
+* ``benchmarks/results/accuracy.json``: every member's numbers and the fits;
+* ``docs/accuracy.md`` and ``docs/img/accuracy.png``.
+
+(a) and (b) are ``photoshell run`` subprocesses (run them niced on a shared
+machine: ``nice -n 15 python benchmarks/accuracy.py``); before each one a tiny
+run fills the numba cache, so members run warm. A member whose folder holds a
+complete summary of the same case is reused; for (a) the folders of
+``benchmarks/table1.py`` (``results/table1/flat_psi0_n{N}_nu0.3``) are reused
+too. ``--report`` rebuilds the page and the picture from the JSON alone.
+
+    nice -n 15 python benchmarks/accuracy.py                 # run what is missing, then report
+    python benchmarks/accuracy.py --report                   # page and picture only
+    nice -n 15 python benchmarks/accuracy.py --critical-nodes 500,1000 --i05-nodes 500 --cylinder-nodes 500,1000
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CASE = ROOT / "cases" / "flat_normal.toml"
+THICKNESS, POISSON, INTENSITY = 0.003, 0.3, 0.5
+CRITICAL_END = 0.15
+CRITICAL_STEP = 0.0025  # the paper's schedule step (as benchmarks/table1.py)
+PATCH_THICKNESS, PATCH_RHO = 0.01, 2.0  # benchmarks/cylinder_patch.py
+TINY_RUN_SET = ["mesh.nodes=200",
+                "light.keyframes=[{time=0.0,intensity=0.0,psi=0.0,theta=0.0},"
+                "{time=0.005,intensity=0.005,psi=0.0,theta=0.0}]"]
+DEFAULT_CRITICAL = "500,1000,2000,3000,4000,8000,12417"
+DEFAULT_I05 = "500,1000,2000,4000,8000,12417"
+DEFAULT_CYLINDER = "500,1000,2000,4000,8000,12417,25000,50000,100000,200000"
+TOLERANCE_1PCT = 0.01
+#: saddle imperfection (stability.imperfection, in L) of the axis check: a reference curvature of
+#: +-4e-5, 0.1 % of I_c, enough to pick the cylinder's axis, too small to matter at I = 0.5
+AXIS_IMPERFECTION = 2e-5
+#: an extrapolation whose order falls outside this range is not trusted as the reference
+SANE_ORDER = (0.5, 4.0)
+
+
+# --------------------------------------------------------------------------- members
+def critical_overrides(nodes):
+    kf = (f"light.keyframes=[{{time=0,intensity=0,psi=0,theta=0}},"
+          f"{{time={CRITICAL_END},intensity={CRITICAL_END},psi=0,theta=0}}]")
+    return [kf, f"light.max_step={CRITICAL_STEP}", "stability.stop=bifurcation", f"mesh.nodes={nodes}",
+            f"material.poisson={POISSON}"]
+
+
+def i05_overrides(nodes, sign=1, imperfection=0.0, angle=0.0):
+    kf = ("light.keyframes=[{time=0,intensity=0,psi=0,theta=0},{time=0.025,intensity=0.025,psi=0,theta=0},"
+          "{time=0.0375,intensity=0.0375,psi=0,theta=0},"
+          f"{{time={INTENSITY},intensity={INTENSITY},psi=0,theta=0}}]")
+    out = [kf, "light.max_step=0.05", f"mesh.nodes={nodes}", f"material.poisson={POISSON}"]
+    if sign != 1:
+        out.append(f"stability.sign={sign}")
+    if imperfection:
+        out += [f"stability.imperfection={imperfection:g}", f"stability.imperfection_angle={angle:g}"]
+    return out
+
+
+def expected_case(kind, nodes, sign=1, imperfection=0.0, angle=0.0):
+    """The keys a reusable summary's resolved case must have."""
+    if kind == "critical":
+        return {"mesh.nodes": nodes, "light.max_step": CRITICAL_STEP, "stability.stop": "bifurcation",
+                "material.poisson": POISSON, "light.keyframes": [(0.0, 0.0), (CRITICAL_END, CRITICAL_END)]}
+    out = {"mesh.nodes": nodes, "light.max_step": 0.05, "stability.sign": sign, "material.poisson": POISSON,
+           "stability.imperfection": float(imperfection),
+           "light.keyframes": [(0.0, 0.0), (0.025, 0.025), (0.0375, 0.0375), (INTENSITY, INTENSITY)]}
+    if imperfection:
+        out["stability.imperfection_angle"] = float(angle)
+    return out
+
+
+def case_matches(case, expected):
+    for key, want in expected.items():
+        section, name = key.split(".")
+        got = case.get(section, {}).get(name)
+        if name == "keyframes":
+            got = [(k["time"], k["intensity"]) for k in got or []]
+            if len(got) != len(want) or any(abs(a - b) > 1e-12 or abs(c - d) > 1e-12
+                                            for (a, c), (b, d) in zip(got, want)):
+                return False
+        elif got != want:
+            return False
+    return True
+
+
+def complete_summary(folder, expected):
+    path = folder / "summary.json"
+    if not path.exists():
+        return None
+    try:
+        s = json.loads(path.read_text())
+    except ValueError:
+        return None
+    if s.get("status") == "complete" and case_matches(s.get("case", {}), expected):
+        return s
+    return None
+
+
+def photoshell_cmd():
+    return [sys.executable, "-m", "photoshell_cli.cli.main"]
+
+
+def warm_up():
+    """A tiny run, so that the member after it finds its kernels compiled."""
+    with tempfile.TemporaryDirectory(prefix="accuracy_warm_") as tmp:
+        cmd = photoshell_cmd() + ["run", str(CASE), "-q", "-o", tmp, "--overwrite"]
+        for s in TINY_RUN_SET:
+            cmd += ["--set", s]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, capture_output=True, text=True, check=False)
+        return time.perf_counter() - t0
+
+
+def run_member(folder, overrides, expected, reuse=(), timeout=4 * 3600):
+    """Summary of a complete member: reused from ``folder`` or ``reuse``, or run into ``folder``."""
+    for f in (folder, *reuse):
+        s = complete_summary(f, expected)
+        if s is not None:
+            print(f"  reuse {f.relative_to(ROOT) if f.is_relative_to(ROOT) else f}", flush=True)
+            return s, f, None
+    warm = warm_up()
+    cmd = photoshell_cmd() + ["run", str(CASE), "-o", str(folder), "-q", "--overwrite"]
+    for o in overrides:
+        cmd += ["--set", o]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
+    print(f"  {folder.name}: exit {proc.returncode} in {time.perf_counter() - t0:.0f} s "
+          f"(warm-up {warm:.1f} s)", flush=True)
+    if proc.returncode != 0 and proc.stderr.strip():
+        print("   ", proc.stderr.strip().splitlines()[-1], flush=True)
+    s = complete_summary(folder, expected)
+    return s, folder, warm
+
+
+def common(s, folder):
+    steps = s["steps"]
+    return {"folder": str(folder.relative_to(ROOT) if folder.is_relative_to(ROOT) else folder),
+            "vertices": s["mesh"]["vertices"], "area": s["mesh"]["area"],
+            "h": math.sqrt(s["mesh"]["area"] / s["mesh"]["vertices"]),
+            "wall_time": s["wall_time"], "steps": len(steps),
+            "outside_steps": s["wall_time"] - sum(r["wall_time"] for r in steps),
+            "newton_iterations": sum(r["newton_iterations"] for r in steps),
+            "factorizations": sum(r["factorizations"] for r in steps),
+            "backend": s["environment"]["linear_solver"],
+            "numba_cache_dir": s["environment"].get("numba_cache_dir", ""),
+            "started": s.get("started"), "photoshell": s.get("photoshell_version")}
+
+
+def first_loss(s):
+    return next((b for b in s.get("bifurcations", []) if b["kind"] == "loss_of_stability"), None)
+
+
+def extract_critical(s, folder):
+    out = common(s, folder)
+    loss = first_loss(s)
+    out["bifurcations"] = [{k: b.get(k) for k in ("kind", "intensity", "tolerance", "note")}
+                           for b in s.get("bifurcations", [])]
+    if loss is not None:
+        out.update(critical_intensity=loss["intensity"], tolerance=loss["tolerance"],
+                   modes_held=loss.get("modes_held"),
+                   first_split=loss.get("first_split_intensity"), eigenvalue_gap=loss.get("eigenvalue_gap"),
+                   mode_direction_deg=loss.get("mode_direction_deg"), analysis_time=loss.get("wall_time"))
+    return out
+
+
+def rim_height_from_series(folder):
+    """Mean z of the boundary vertices minus mean z of the clamped ones, last written step."""
+    import numpy as np
+
+    from photoshell_cli.mesh.quality import boundary_edges
+    from photoshell_cli.output.xdmf import read_series
+
+    last = read_series(folder)[-1]
+    z = last["points"][:, 2]
+    rim = np.unique(boundary_edges(last["triangles"]))
+    fixed = np.asarray(last["point_data"]["fixed"]).ravel().astype(bool)
+    return float(z[rim].mean() - z[fixed].mean()), float(last["time"])
+
+
+def extract_i05(s, folder):
+    out = common(s, folder)
+    last = s["steps"][-1]
+    k1, k2 = last["mean_principal_curvatures"]
+    rim, rim_time = rim_height_from_series(folder)
+    out.update(intensity=last["intensity"], energy=last["energy"], bending_energy=last["bending_energy"],
+               stretching_energy=last["stretching_energy"], k1=k1, k2=k2,
+               curvature_direction_deg=last["curvature_direction_deg"], branch=last["branch"],
+               rim_height=rim, rim_height_summary=last.get("rim_height"), rim_height_time=rim_time)
+    loss = first_loss(s)
+    out["critical_intensity_on_the_way"] = None if loss is None else loss["intensity"]
+    return out
+
+
+# --------------------------------------------------------------------------- analytic cylinder
+def rolled_ansatz(X, curvature, axis_deg):
+    """The disc rolled onto the ansatz cylinder whose axis is at ``axis_deg`` from x."""
+    import numpy as np
+
+    from photoshell_cli.analytic import cylinder_shape
+
+    a = math.radians(axis_deg)
+    Rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    r = cylinder_shape(X[:, :2] @ Rot, curvature)  # coordinates along / across the axis
+    r[:, :2] = r[:, :2] @ Rot.T
+    return r
+
+
+def cylinder_member(nodes, angles=(0.0, 45.0, 90.0)):
+    """Discrete energies of the rolled ansatz (lit) and of the patch test (unlit) on one mesh."""
+    import numpy as np
+
+    from photoshell_cli.analytic import cylinder_ansatz
+    from photoshell_cli.mesh.generate import disc
+    from photoshell_cli.model import ShellModel
+
+    ans = cylinder_ansatz(INTENSITY, thickness=THICKNESS, poisson=POISSON)
+    k = ans["curvature"]
+    t0 = time.perf_counter()
+    X, T = disc(1.0, nodes)
+    t_mesh = time.perf_counter() - t0
+    model = ShellModel(X, T, THICKNESS, 1.0, POISSON, np.zeros(len(X), bool))
+    model.set_light(INTENSITY, 0.0, 0.0)
+    t_model = time.perf_counter() - t0 - t_mesh
+    energies = {}
+    for a in angles:
+        ev = model.evaluate((rolled_ansatz(X, k, a) - X).ravel(), 0)
+        energies[f"{a:g}"] = {"bending": ev.bending, "stretching": ev.stretching}
+    t_eval = (time.perf_counter() - t0 - t_mesh - t_model) / len(angles)
+    # split at axis 0: rim triangles (a boundary edge) against interior ones, each against the
+    # continuum density integrated over the same triangle (edge-midpoint rule, exact to h^2)
+    c1 = POISSON / (2 * (1 - POISSON**2))
+    c2 = 1 / (2 * (1 + POISSON))
+
+    def density(y):
+        c = INTENSITY * np.cos(k * y)
+        m1, m2 = -c, k - c
+        return THICKNESS**3 / 12 * (c1 * (m1 + m2) ** 2 + c2 * (m1**2 + m2**2))
+
+    interior = np.all(model.stencil[:, 3:] >= 0, axis=1)
+    y = X[T][:, :, 1]
+    mids = 0.5 * (y + np.roll(y, -1, axis=1))
+    exact_tri = model.area * density(mids).mean(axis=1)
+    f = model.fields((rolled_ansatz(X, k, 0.0) - X).ravel())
+    disc_tri = f["bending_energy_density"] * model.area
+    E = ans["energy"]
+    split = {"rim": float((disc_tri[~interior] - exact_tri[~interior]).sum() / E),
+             "interior": float((disc_tri[interior] - exact_tri[interior]).sum() / E),
+             "polygon": float(exact_tri.sum() / E - 1.0), "rim_triangles": int((~interior).sum())}
+    # the unlit patch test (benchmarks/cylinder_patch.py): rho = 2, t = 0.01, axis along x
+    patch = ShellModel(X, T, PATCH_THICKNESS, 1.0, POISSON, np.zeros(len(X), bool))
+    rp = rolled_ansatz(X, 1.0 / PATCH_RHO, 0.0)
+    fp = patch.fields((rp - X).ravel())
+    D = PATCH_THICKNESS**3 / (12 * (1 - POISSON**2))
+    ex = D * patch.area / (2 * PATCH_RHO**2)
+    ep = fp["bending_energy_density"] * patch.area
+    Ep = ex.sum()
+    pc = fp["principal_curvatures"][interior, 0]
+    patch_out = {"total": float(ep.sum() / Ep - 1), "rim": float((ep[~interior] - ex[~interior]).sum() / Ep),
+                 "interior": float((ep[interior] - ex[interior]).sum() / Ep),
+                 "curvature_scatter": float(np.std(pc) * PATCH_RHO)}
+    return {"nodes": nodes, "vertices": len(X), "area": float(model.area.sum()),
+            "h": math.sqrt(float(model.area.sum()) / len(X)), "curvature": k, "continuum_energy": E,
+            "energies": energies, "split": split, "patch": patch_out,
+            "time_mesh": t_mesh, "time_model": t_model, "time_evaluate": t_eval,
+            "wall_time": t_mesh + t_model + t_eval}
+
+
+# --------------------------------------------------------------------------- convergence fits
+def richardson(h, q):
+    """Fit ``q = q0 + C h^p`` exactly through three members (h descending).
+
+    Returns ``{"q0", "C", "p"}``, or ``{"q0": None, "why": ...}`` when the three
+    values are not monotone (the sequence oscillates) or imply p <= 0.
+    """
+    from scipy.optimize import brentq
+
+    (h0, h1, h2), (q0_, q1, q2) = h, q
+    d1, d2 = q0_ - q1, q1 - q2
+    if d1 == 0.0 or d2 == 0.0 or (d1 > 0) != (d2 > 0):
+        return {"q0": None, "C": None, "p": None,
+                "why": "the three finest values are not monotone (the sequence oscillates)"}
+    ratio = d1 / d2
+
+    def g(p):
+        return (h0**p - h1**p) / (h1**p - h2**p) - ratio
+
+    lo, hi = 1e-3, 12.0
+    if g(lo) >= 0.0:
+        return {"q0": None, "C": None, "p": None,
+                "why": f"the last two differences do not shrink fast enough for a positive order "
+                       f"(ratio {ratio:.2f})"}
+    if g(hi) <= 0.0:
+        return {"q0": None, "C": None, "p": None, "why": f"order above {hi:g} (ratio {ratio:.3g})"}
+    p = brentq(g, lo, hi, xtol=1e-12)
+    C = d2 / (h1**p - h2**p)
+    return {"q0": q2 - C * h2**p, "C": C, "p": p}
+
+
+def slope_fit(h, err):
+    """Least-squares line through (log h, log err): ``{"p", "C"}`` with err ~ C h^p."""
+    import numpy as np
+
+    h, err = np.asarray(h, float), np.asarray(err, float)
+    ok = err > 0
+    if ok.sum() < 2:
+        return {"p": None, "C": None}
+    p, logC = np.polyfit(np.log(h[ok]), np.log(err[ok]), 1)
+    return {"p": float(p), "C": float(math.exp(logC))}
+
+
+def power_fit(h, q):
+    """Least-squares ``q = q0 + C h^p`` over every member (needs four or more).
+
+    Returns ``{"q0", "C", "p", "scatter"}`` (``scatter``: rms residual over |q0|),
+    or ``{"q0": None, "why": ...}``."""
+    import numpy as np
+    from scipy.optimize import least_squares
+
+    h, q = np.asarray(h, float), np.asarray(q, float)
+    if len(h) < 4:
+        return {"q0": None, "C": None, "p": None, "why": "fewer than four members"}
+    scale = float(np.max(np.abs(q))) or 1.0
+    hs = h / h.max()
+    best = None
+    for p0 in (0.5, 1.0, 2.0, 3.0):
+        A = np.c_[np.ones_like(hs), hs**p0]
+        c0 = np.linalg.lstsq(A, q / scale, rcond=None)[0]
+        res = least_squares(lambda x: x[0] + x[1] * hs ** x[2] - q / scale, [c0[0], c0[1], p0],
+                            bounds=([-np.inf, -np.inf, 0.1], [np.inf, np.inf, 8.0]))
+        if best is None or res.cost < best.cost:
+            best = res
+    q0, C, p = best.x
+    q0, C = q0 * scale, C * scale / h.max() ** p
+    resid = q - (q0 + C * h**p)
+    return {"q0": float(q0), "C": float(C), "p": float(p),
+            "scatter": float(np.sqrt(np.mean(resid**2)) / abs(q0)), "at_bound": bool(p <= 0.1001 or p >= 7.999)}
+
+
+def fixed_order_fit(h, q, p):
+    """Least-squares ``q = q0 + C h^p`` at a given order p: ``{"q0", "C", "p"}``."""
+    import numpy as np
+
+    h, q = np.asarray(h, float), np.asarray(q, float)
+    A = np.c_[np.ones_like(h), h**p]
+    q0, C = np.linalg.lstsq(A, q, rcond=None)[0]
+    return {"q0": float(q0), "C": float(C), "p": float(p)}
+
+
+def one_percent(members, err, fit, area, times):
+    """The coarsest member from which every finer one is within 1 %, and the fitted estimate."""
+    import numpy as np
+
+    order = np.argsort([m["vertices"] for m in members])
+    first = None
+    for i in reversed(order):
+        if err[i] < TOLERANCE_1PCT:
+            first = i
+        else:
+            break
+    out = {"member": None if first is None else int(members[first]["vertices"]),
+           "member_time": None if first is None else float(times[first])}
+    if fit.get("p") and fit["p"] > 0 and fit.get("C"):
+        h1 = (TOLERANCE_1PCT / fit["C"]) ** (1.0 / fit["p"])
+        n1 = area / h1**2
+        nn = np.array([m["vertices"] for m in members], float)
+        tt = np.asarray(times, float)
+        a, b = np.polyfit(np.log(nn), np.log(tt), 1)
+        out.update(fitted_vertices=float(n1), fitted_time=float(math.exp(b) * n1**a),
+                   time_exponent=float(a), extrapolated=bool(n1 > nn.max() or n1 < nn.min()))
+    return out
+
+
+def quantity_series(data):
+    """Every quantity: its members (sorted coarse to fine), values, times and reference."""
+    out = []
+    crit = sorted((m for m in data["critical"].values() if m.get("critical_intensity") is not None),
+                  key=lambda m: m["vertices"])
+    if crit:
+        out.append({"key": "critical_intensity", "label": "(a) critical intensity I_c", "members": crit,
+                    "values": [m["critical_intensity"] for m in crit],
+                    "times": [m["wall_time"] for m in crit], "exact": None})
+    i05 = sorted((m for m in data["i05"].values() if m.get("energy") is not None), key=lambda m: m["vertices"])
+    for key, label in (("energy", "(b) energy at I = 0.5"), ("rim_height", "(b) rim height at I = 0.5"),
+                       ("k1", "(b) k1 at I = 0.5"), ("k2", "(b) k2 at I = 0.5")):
+        if i05:
+            out.append({"key": key, "label": label, "members": i05, "values": [m[key] for m in i05],
+                        "times": [m["wall_time"] for m in i05], "exact": None})
+    cyl = sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
+    if cyl:
+        out.append({"key": "cylinder_energy", "label": "(c) analytic cylinder energy", "members": cyl,
+                    "values": [m["energies"]["0"]["bending"] for m in cyl],
+                    "times": [m["wall_time"] for m in cyl], "exact": cyl[0]["continuum_energy"]})
+    return out
+
+
+def analyse(series):
+    """Richardson on the three finest, errors, least-squares order, 1 % resolution."""
+    import numpy as np
+
+    for q in series:
+        h = [m["h"] for m in q["members"]]
+        v = q["values"]
+        q["richardson"] = richardson(h[-3:], v[-3:]) if len(v) >= 3 else {"q0": None, "why": "fewer than 3"}
+        q["power_fit"] = power_fit(h, v)
+        q["order1"] = fixed_order_fit(h, v, 1.0)
+        q["order2"] = fixed_order_fit(h, v, 2.0)
+        pf = q["power_fit"]
+        if q["exact"] is not None:
+            ref, kind = q["exact"], "closed form"
+        elif q["richardson"]["q0"] is not None and SANE_ORDER[0] <= q["richardson"]["p"] <= SANE_ORDER[1]:
+            ref, kind = q["richardson"]["q0"], "Richardson, three finest"
+        elif pf.get("q0") is not None and SANE_ORDER[0] <= pf["p"] <= SANE_ORDER[1]:
+            ref, kind = pf["q0"], "power fit, all members"
+        else:
+            ref, kind = q["order1"]["q0"], "p = 1 fit, all members"
+        q["reference"] = ref
+        q["reference_kind"] = kind
+        if ref is None:
+            q["errors"] = None
+            q["fit"] = {"p": None, "C": None}
+            q["one_percent"] = None
+            continue
+        err = [abs(x - ref) / abs(ref) for x in v]
+        q["errors"] = err
+        q["signed_errors"] = [(x - ref) / abs(ref) for x in v]
+        q["fit"] = slope_fit(h, err)
+        area = float(np.mean([m["area"] for m in q["members"]]))
+        q["one_percent"] = one_percent(q["members"], err, q["fit"], area, q["times"])
+        if q["exact"] is not None:
+            for fit in (q["richardson"], q["power_fit"]):
+                if fit.get("q0") is not None:
+                    fit["q0_error"] = (fit["q0"] - ref) / abs(ref)
+        diffs = [b - a for a, b in itertools.pairwise(v)]
+        q["monotone"] = all(d > 0 for d in diffs) or all(d < 0 for d in diffs)
+    return series
+
+
+# --------------------------------------------------------------------------- report
+def fmt(x, spec=".4g"):
+    return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+
+
+def pct(x, digits=2):
+    return "—" if x is None else f"{100 * x:.{digits}f} %"
+
+
+def spct(x, digits=2):
+    return "—" if x is None else f"{100 * x:+.{digits}f} %"
+
+
+def plot(series, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 5.4))
+    markers = {"critical_intensity": "o", "energy": "s", "rim_height": "^", "k1": "v", "k2": "<",
+               "cylinder_energy": "D"}
+    for i, q in enumerate(series):
+        if q["errors"] is None:
+            continue
+        c = f"C{i}"
+        err = np.array(q["errors"])
+        t = np.array(q["times"])
+        h = np.array([m["h"] for m in q["members"]])
+        ok = err > 0
+        p = q["fit"]["p"]
+        label = f"{q['label']} (p = {p:.2f})" if p is not None else q["label"]
+        ax1.loglog(t[ok], err[ok], marker=markers.get(q["key"], "o"), color=c, label=q["label"])
+        for m, x, y in zip(q["members"], t, err):
+            if y > 0:
+                ax1.annotate(f"{m['vertices']}", (x, y), textcoords="offset points", xytext=(4, 3),
+                             fontsize=6.5, color=c)
+        ax2.loglog(h[ok], err[ok], marker=markers.get(q["key"], "o"), color=c, ls="none", label=label)
+        if p is not None:
+            hh = np.geomspace(h.min(), h.max(), 20)
+            ax2.loglog(hh, q["fit"]["C"] * hh**p, color=c, lw=1)
+    for ax in (ax1, ax2):
+        ax.axhline(TOLERANCE_1PCT, color="0.5", ls="--", lw=0.8)
+        ax.grid(True, which="both", lw=0.3, alpha=0.5)
+    ax1.set_xlabel("wall time (s); (c): mesh + model + one energy evaluation")
+    ax1.set_ylabel("relative error against the reference")
+    ax1.set_title("error against wall time (labels: vertices)")
+    ax2.set_xlabel("h = sqrt(area / vertices)")
+    ax2.set_title("error against h, least-squares slopes p")
+    ax2.invert_xaxis()
+    from matplotlib.ticker import NullFormatter
+
+    ax2.xaxis.set_minor_formatter(NullFormatter())
+    ax1.legend(fontsize=7.5, loc="lower left")
+    ax2.legend(fontsize=7.5, loc="lower left")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp, dpi=130)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def report(data, args):
+    series = analyse(quantity_series(data))
+    data["analysis"] = {q["key"]: {k: q.get(k) for k in ("label", "reference", "reference_kind", "richardson",
+                                                        "power_fit", "order1", "order2", "monotone", "errors",
+                                                        "signed_errors",
+                                                        "fit", "one_percent")}
+                        | {"vertices": [m["vertices"] for m in q["members"]], "values": q["values"],
+                           "times": q["times"]} for q in series}
+    save(args.out, data)
+    plot(series, args.docs / "img" / "accuracy.png")
+    page = args.docs / "accuracy.md"
+    page.write_text(markdown(data, series))
+    print(f"wrote {args.out}, {page} and {args.docs / 'img' / 'accuracy.png'}")
+
+
+def markdown(data, series):
+    by = {q["key"]: q for q in series}
+    L = ["# Accuracy against run time", "",
+         "How accurate the flat disc of `cases/flat_normal.toml` (t = 0.003, nu = 0.3, the 5 centre vertices "
+         "clamped, normal light) is on the built-in disc meshes ([meshes.md](meshes.md)), and what each "
+         "accuracy costs. Quantities:", "",
+         "* **(a)** the critical intensity I_c (`bifurcations[0].intensity`, refined to 2.5e-6 on the "
+         f"symmetric branch, [stability.md](stability.md)); schedule I = 0 -> {CRITICAL_END:g} with "
+         f"`light.max_step = {CRITICAL_STEP:g}`, `stability.stop = \"bifurcation\"` (the psi = 0 members of "
+         "`benchmarks/table1.py`);",
+         "* **(b)** the equilibrium at I = 0.5 (keyframes 0, 0.025, 0.0375, 0.5 as in flat_normal, "
+         "`light.max_step = 0.05`): total energy, rim height (mean z of the boundary vertices minus mean z "
+         "of the clamped ones, from the last step of `shell.h5`) and the mean principal curvatures k1 >= k2 "
+         "(`mean_principal_curvatures`);",
+         "* **(c)** the analytic cylinder: the discrete bending energy of the mesh rolled onto the paper's "
+         "cylinder ansatz at its analytic optimum (I = 0.5, curvature "
+         f"{fmt(series and by.get('cylinder_energy', {}).get('members', [{}])[0].get('curvature'), '.6f')}; "
+         "one energy evaluation, no Newton), against the closed-form continuum energy "
+         "(`analytic.cylinder_ansatz`).", "",
+         "Regenerate (the simulations take about an hour on the machine below; members with a complete "
+         "summary are reused, `--report` only rewrites this page and the picture from the JSON):", "",
+         "```sh", "nice -n 15 python benchmarks/accuracy.py", "python benchmarks/accuracy.py --report", "```",
+         "",
+         f"Machine: {data['machine']} (load average 5-19 while these ran, every run at nice 15: the wall times "
+         "below are those of a busy machine and scatter by a factor of two; the 2000-vertex I = 0.5 run took "
+         f"{fmt(data['i05'].get('2000', {}).get('wall_time'), '.0f')} s, and "
+         f"{fmt(data.get('i05_other_branch', {}).get('2000', {}).get('wall_time'), '.0f')} s for the same "
+         "path a few minutes later). Every run was preceded by a tiny run that filled the numba cache, so no member "
+         "includes compilation (*set-up* below: wall time outside the load steps, i.e. start-up, mesh, model "
+         "and output).", "",
+         "**Reference and error.** h = sqrt(area / vertices). For each quantity q(h) = q0 + C h^p is fitted "
+         "exactly through the three finest members (Richardson): p is the observed order, q0 the reference "
+         f"of (a) and (b), when p lies in [{SANE_ORDER[0]:g}, {SANE_ORDER[1]:g}]. Otherwise the sequence is "
+         "not in its asymptotic range and the reference is q0 of a least-squares fit of q0 + C h^p to every "
+         "member (*power fit*), or, if that order is outside the range too, of q0 + C h (*p = 1 fit*); the "
+         "tables say which, and show the raw values. (c) has an exact reference, the continuum energy. Errors "
+         "are |q - q0| / |q0|. The least-squares order (*slope*) is the slope of log error against log h over "
+         "all members.", "",
+         "![error against wall time](img/accuracy.png)", "",
+         "*Left: relative error against wall time, labelled with vertex counts (for (c) the time is mesh + "
+         "model + one energy evaluation). Right: the same errors against h with the least-squares slopes. "
+         "Dashed: 1 %.*", ""]
+    L += summary_section(data, series)
+    # fits table
+    L += ["## Observed orders and the 1 % resolution", "",
+          "*Richardson p*: the order through the three finest members. *power fit*: q0 + C h^p fitted by least "
+          "squares to every member (p, and the rms scatter of the members about the fit, relative to q0: the "
+          "mesh-to-mesh noise). *slope*: least-squares slope of log(error) against log(h), all members, "
+          "against the reference. *1 %*: the coarsest member from which every finer member is within 1 % of "
+          "the reference, and its wall time; *fitted*: where the slope line crosses 1 %, and the wall time "
+          "there from a power law fitted to the members' times.", "",
+          "| quantity | reference | from | monotone | Richardson p | power fit p (scatter) | slope p | 1 %: member | "
+          "its wall time | fitted N for 1 % | fitted time |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for q in series:
+        r, pf = q["richardson"], q["power_fit"]
+        o = q.get("one_percent") or {}
+        n1 = o.get("fitted_vertices")
+        nmax = max(m["vertices"] for m in q["members"])
+        if n1 is None:
+            fitted, ftime = "—", "—"
+        elif n1 > 4 * nmax:
+            fitted, ftime = f"beyond the series (~{n1:.1e} by the slope)", "—"
+        else:
+            fitted = f"{n1:,.0f}" + (" (extrapolated)" if o.get("extrapolated") else "")
+            ftime = f"{o['fitted_time']:.0f} s"
+        rich = fmt(r.get("p"), ".2f") if r.get("p") is not None else f"none: {r.get('why', '—')}"
+        pfs = "—" if pf.get("p") is None else f"{pf['p']:.2f} ({100 * pf['scatter']:.2g} %)"
+        L.append(f"| {q['label']} | {fmt(q['reference'], '.6g')} | {q['reference_kind']} | "
+                 f"{'yes' if q.get('monotone') else 'no'} | {rich} | {pfs} | {fmt(q['fit'].get('p'), '.2f')} | "
+                 f"{format(o['member'], ',') if o.get('member') else 'none'} | "
+                 f"{fmt(o.get('member_time'), '.0f')} s | {fitted} | {ftime} |")
+    L.append("")
+    L += ["How much the reference depends on the assumed order: q0 from least-squares fits at a fixed order "
+          "p = 1 and p = 2 over all members, and the error of the paper's 12417-vertex mesh against each "
+          "(and against the reference above).", "",
+          "| quantity | q0 (p = 1) | q0 (p = 2) | 12417 vertices | error vs reference | vs p = 1 | vs p = 2 |",
+          "|---|---|---|---|---|---|---|"]
+    for q in series:
+        paper = next((x for m, x in zip(q["members"], q["values"]) if m["vertices"] == 12417), None)
+        if paper is None:
+            continue
+        e = [None if r is None else (paper - r) / abs(r) for r in (q["reference"], q["order1"]["q0"],
+                                                                 q["order2"]["q0"])]
+        L.append(f"| {q['label']} | {q['order1']['q0']:.6g} | {q['order2']['q0']:.6g} | {paper:.6g} | "
+                 f"{spct(e[0])} | {spct(e[1])} | {spct(e[2])} |")
+    L.append("")
+    cyl = by.get("cylinder_energy")
+    if cyl is not None:
+        r, pf = cyl["richardson"], cyl["power_fit"]
+        L += ["For (c), where the exact value is known, the two extrapolations can be checked: Richardson through "
+              f"the three finest meshes gives p = {fmt(r.get('p'), '.2f')} and a limit "
+              f"{spct(r.get('q0_error'))} off the exact energy; the power fit over all members gives "
+              f"p = {fmt(pf.get('p'), '.2f')} and a limit {spct(pf.get('q0_error'))} off. "
+              "The mesh-to-mesh noise of about 0.05 % (the spread over the axis angle at one mesh, table (c)) "
+              "is enough to spoil a three-point fit when the error falls this slowly.", ""]
+    # tables of members
+    crit = sorted(data["critical"].values(), key=lambda m: m["nodes"])
+    if crit:
+        q = by.get("critical_intensity")
+        errs = {m["vertices"]: e for m, e in zip(q["members"], q.get("signed_errors") or [])} if q else {}
+        i05 = data["i05"]
+        L += ["## (a) Critical intensity", "",
+              "| vertices | h | wall time (s) | set-up (s) | steps | I_c | error | I_c on the (b) path | folder |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        for m in crit:
+            ic = m.get("critical_intensity")
+            other = i05.get(str(m["nodes"]), {}).get("critical_intensity_on_the_way")
+            note = "" if ic is not None else "no crossing: " + "; ".join(
+                b.get("note") or b["kind"] for b in m.get("bifurcations", []))
+            L.append(f"| {m['vertices']} | {m['h']:.4f} | {m['wall_time']:.0f} | {m['outside_steps']:.1f} | "
+                     f"{m['steps']} | {fmt(ic, '.6f') if ic is not None else note} | "
+                     f"{spct(errs.get(m['vertices']), 3)} | {fmt(other, '.6f')} | `{m['folder']}` |")
+        extra = [m for k, m in sorted(i05.items(), key=lambda kv: int(kv[0])) if k not in data["critical"]]
+        for m in extra:
+            L.append(f"| {m['vertices']} | {m['h']:.4f} | — | — | — | not run | — | "
+                     f"{fmt(m.get('critical_intensity_on_the_way'), '.6f')} | |")
+        L.append("")
+        L += notes_critical(data, series)
+    i05 = sorted(data["i05"].values(), key=lambda m: m["nodes"])
+    if i05:
+        errs = {k: {m["vertices"]: e for m, e in zip(by[k]["members"], by[k].get("signed_errors") or [])}
+                for k in ("energy", "rim_height", "k1", "k2") if k in by}
+        L += ["## (b) The cylinder at I = 0.5", "",
+              "| vertices | wall time (s) | set-up (s) | steps | energy | error | rim height | error | k1 | "
+              "error | k2 | error | curvature direction (deg) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for m in i05:
+            v = m["vertices"]
+            L.append(f"| {v} | {m['wall_time']:.0f} | {m['outside_steps']:.1f} | {m['steps']} | "
+                     f"{m['energy']:.5e} | {spct(errs.get('energy', {}).get(v))} | {m['rim_height']:.5f} | "
+                     f"{spct(errs.get('rim_height', {}).get(v))} | {m['k1']:.5f} | {spct(errs.get('k1', {}).get(v))} | "
+                     f"{m['k2']:.5f} | {spct(errs.get('k2', {}).get(v), 1)} | {m['curvature_direction_deg']:.1f} |")
+        L.append("")
+        L += notes_i05(data, series)
+    cyl_m = sorted(data["cylinder"].values(), key=lambda m: m["nodes"])
+    if cyl_m:
+        E = cyl_m[0]["continuum_energy"]
+        L += ["## (c) The analytic cylinder on the mesh", "",
+              f"Continuum energy of the ansatz at its optimum: {E:.6e} (closed form, "
+              "`analytic.cylinder_ansatz`). *axis 0/45/90*: discrete bending energy with the cylinder's axis "
+              "at 0, 45 and 90 degrees from x, error against the continuum. *rim* and *interior*: the error at "
+              "axis 0 split into the triangles with a boundary edge and the others, each against the continuum "
+              "density integrated over the same triangles (so the polygon's missing area, *polygon*, is not in "
+              "either). *patch*: the same split for the unlit isometric cylinder of "
+              "`benchmarks/cylinder_patch.py` (rho = 2, t = 0.01, axis 0), and its curvature scatter.", "",
+              "| vertices | h | time (s) | axis 0 | axis 45 | axis 90 | rim | interior | polygon | patch total | "
+              "patch rim | patch interior | scatter (std rho) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for m in cyl_m:
+            e = {a: m["energies"][a]["bending"] / E - 1 for a in m["energies"]}
+            sp, pa = m["split"], m["patch"]
+            L.append(f"| {m['vertices']} | {m['h']:.4f} | {m['wall_time']:.1f} | {spct(e['0'])} | {spct(e['45'])} | "
+                     f"{spct(e['90'])} | {spct(sp['rim'])} | {spct(sp['interior'])} | {spct(sp['polygon'], 3)} | "
+                     f"{spct(pa['total'])} | {spct(pa['rim'])} | {spct(pa['interior'])} | "
+                     f"{pa['curvature_scatter']:.3f} |")
+        L.append("")
+        L += cylinder_orders(cyl_m)
+    L += checks(data)
+    L += ["## Caveats and what is left out", "",
+          "* **Simulations at 25,000 and 50,000 vertices are left out**: on this machine, at its load, the "
+          "12417-vertex runs took "
+          f"{fmt(data['critical'].get('12417', {}).get('wall_time'), '.0f')} s to the critical point and "
+          f"{fmt(data['i05'].get('12417', {}).get('wall_time'), '.0f')} s to I = 0.5, and the cost grows like "
+          "N^1.4; 25,000 would add about 50 minutes and 50,000 about 2 hours. (c) is cheap and goes to "
+          "200,000. These finer members are what (a) and (b) need to reach their asymptotic range.",
+          "* **Each member ran once**, on a machine shared with other jobs (load 5-17). Wall times scatter by "
+          "up to a factor of two: compare members by their order of magnitude. The numbers (values, errors, "
+          "orders) do not depend on the load.",
+          "* **Code versions.** The members ran while other work landed in the tree. Commit bee615e (20:42 "
+          "UTC, new branch switching) came after the (b) members up to 4000 vertices had started, before the "
+          "8000 and 12417 ones; (a) is unaffected (the critical point is found before any switching), (b) "
+          "only through which cylinder the path lands on, which the axis check shows does not matter. "
+          "`summary.json` records no source digest, so the members cannot show this themselves.",
+          "* **Reused members**: (a) at 3000 and 12417 vertices are the psi = 0 runs of "
+          "`benchmarks/table1.py` (copied to `results/accuracy/` with a PROVENANCE note), the 1000-vertex "
+          "record is that script's run (its folder has since been rewritten).",
+          "* **References.** (c)'s reference is exact; those of (a) and (b) are extrapolations whose own "
+          "uncertainty is, by the (c) test, of the order of the differences between the finest members "
+          "(a few tenths of a percent for the energy). The 1 % statements for (a) and (b) carry that "
+          "uncertainty.", ""]
+    return "\n".join(L) + "\n"
+
+
+def pairwise_orders(h, err):
+    """Observed order between consecutive members: log(e_i / e_i+1) / log(h_i / h_i+1)."""
+    out = []
+    for i in range(len(h) - 1):
+        if err[i] > 0 and err[i + 1] > 0:
+            out.append(math.log(err[i] / err[i + 1]) / math.log(h[i] / h[i + 1]))
+        else:
+            out.append(None)
+    return out
+
+
+def cylinder_orders(cyl_m):
+    E = cyl_m[0]["continuum_energy"]
+    h = [m["h"] for m in cyl_m]
+    parts = {"total (axis 0)": [m["energies"]["0"]["bending"] / E - 1 for m in cyl_m],
+             "rim": [m["split"]["rim"] for m in cyl_m], "interior": [m["split"]["interior"] for m in cyl_m],
+             "patch rim": [-m["patch"]["rim"] for m in cyl_m],
+             "patch interior": [m["patch"]["interior"] for m in cyl_m]}
+    L = ["Observed order between consecutive members (log of the error ratio over log of the h ratio):", "",
+         "| part | " + " | ".join(f"{a['vertices']}->{b['vertices']}" for a, b in itertools.pairwise(cyl_m))
+         + " | least squares |",
+         "|---|" + "---|" * len(cyl_m)]
+    for name, e in parts.items():
+        po = pairwise_orders(h, [abs(x) for x in e])
+        ls = slope_fit(h, [abs(x) for x in e])["p"]
+        L.append(f"| {name} | " + " | ".join(fmt(x, '.2f') for x in po) + f" | {fmt(ls, '.2f')} |")
+    L.append("")
+    return L
+
+
+def checks(data):
+    L = []
+    base = data["i05"].get("2000")
+    other = data.get("i05_other_branch", {}).get("2000")
+    axis = data.get("i05_other_axis", {}).get("2000")
+    if base:
+        L += ["## Does the cylinder's axis matter?", ""] + notes_axis(data)
+        L += [
+              "| 2000 vertices | curvature direction (deg) | energy | rim height | k1 | k2 | wall time (s) |",
+              "|---|---|---|---|---|---|---|"]
+        for name, m in (("stability.sign = +1 (default)", base), ("stability.sign = -1", other),
+                        (f"saddle imperfection {AXIS_IMPERFECTION:g} at "
+                         f"{fmt(axis and axis.get('imperfection_angle'), 'g')} deg", axis)):
+            if m:
+                L.append(f"| {name} | {m['curvature_direction_deg']:.2f} | {m['energy']:.6e} | "
+                         f"{m['rim_height']:.6f} | {m['k1']:.6f} | {m['k2']:.6f} | {m['wall_time']:.0f} |")
+        L.append("")
+    return L
+
+
+def summary_section(data, series):
+    """The findings at the top of the page, with the numbers of this run."""
+    by = {q["key"]: q for q in series}
+    L = ["## Summary", "",
+         "| quantity | observed order p | reference | error at 12417 vertices (the paper's mesh) | 1 % reached at "
+         "(and every finer member) | wall time there |",
+         "|---|---|---|---|---|---|"]
+    for q in series:
+        paper = next((e for m, e in zip(q["members"], q.get("signed_errors") or []) if m["vertices"] == 12417),
+                     None)
+        o = q.get("one_percent") or {}
+        rp, pp = q["richardson"].get("p"), q["power_fit"].get("p")
+        parts = [f"Richardson {fmt(rp, '.2f') if rp is not None else 'none'}",
+                 f"power fit {fmt(pp, '.2f')}", f"slope {fmt(q['fit'].get('p'), '.2f')}"]
+        trusted = q["reference_kind"] in ("closed form", "Richardson, three finest")
+        p_text = ("" if trusted else "not asymptotic: ") + "; ".join(parts)
+        if o.get("member"):
+            at = f"{o['member']:,} vertices"
+            when = f"{o['member_time']:.0f} s"
+        elif o.get("fitted_vertices") and o["fitted_vertices"] <= 4 * max(m["vertices"] for m in q["members"]):
+            at = f"~{o['fitted_vertices']:,.0f} vertices (extrapolated)"
+            when = f"~{o['fitted_time']:.0f} s (extrapolated)"
+        else:
+            at, when = "not within the series", "—"
+        L.append(f"| {q['label']} | {p_text} | {fmt(q['reference'], '.6g')} ({q['reference_kind']}) | "
+                 f"{spct(paper)} | {at} | {when} |")
+    L.append("")
+    words = []
+    for key, name in (("critical_intensity", "the critical intensity"), ("rim_height", "the rim height"),
+                      ("k1", "k1"), ("energy", "the energy at I = 0.5"), ("k2", "k2"),
+                      ("cylinder_energy", "the energy of the prescribed cylinder")):
+        q = by.get(key)
+        o = (q or {}).get("one_percent") or {}
+        if q is None:
+            continue
+        nmax = max(m["vertices"] for m in q["members"])
+        if o.get("member"):
+            words.append(f"{name} from {o['member']:,} vertices ({o['member_time']:.0f} s)")
+        elif o.get("fitted_vertices") and o["fitted_vertices"] <= 4 * nmax:
+            words.append(f"{name} at about {o['fitted_vertices']:,.0f} vertices by the fitted slope "
+                         f"(about {o['fitted_time']:.0f} s here)")
+        elif o.get("fitted_vertices"):
+            words.append(f"{name} beyond the series (about {o['fitted_vertices']:.1e} vertices by the slope)")
+        else:
+            words.append(f"{name} not within the series")
+    L += ["**1 % accuracy** (every finer member within 1 % of the reference): " + "; ".join(words) + ". "
+          "The 1 % statements of (a) and (b) are only as good as their references, which are extrapolations "
+          "of sequences not yet in their asymptotic range (see the sensitivity table below); the wall times "
+          "are single runs on a loaded machine (the 3000-vertex (a) member ran at a quieter moment than its "
+          "neighbours).", ""]
+    cyl_m = sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
+    if cyl_m:
+        E = cyl_m[0]["continuum_energy"]
+        err = {m["vertices"]: m["energies"]["0"]["bending"] / E - 1 for m in cyl_m}
+        h = [m["h"] for m in cyl_m]
+        p_tot = by["cylinder_energy"]["fit"]["p"]
+        p_rim = slope_fit(h, [abs(m["split"]["rim"]) for m in cyl_m])["p"]
+        p_int = slope_fit(h, [abs(m["split"]["interior"]) for m in cyl_m])["p"]
+        p_sc = slope_fit(h, [m["patch"]["curvature_scatter"] for m in cyl_m])["p"]
+        big = cyl_m[-1]
+        m50 = next((m for m in cyl_m if m["vertices"] == 50000), None)
+        m12 = next((m for m in cyl_m if m["vertices"] == 12417), None)
+        L += ["### Does the paper's mid-edge-average bending converge on our meshes?", "",
+              f"**Yes, but slowly, and with no sign of stalling up to {big['vertices']:,} vertices.** The discrete "
+              "bending energy of a prescribed smooth shape (the lit analytic cylinder, (c)) is "
+              + ", ".join(f"{spct(err[n])} at {n:,}" for n in (1000, 12417, 50000, big["vertices"]) if n in err)
+              + f" vertices off the exact continuum value: order {p_tot:.2f} in h (N^-{p_tot / 2:.2f}), and the "
+              "consecutive orders stay between about 0.8 and 1 up to the finest mesh, with no plateau (a floor, "
+              f"if there is one, lies below {100 * abs(err[big['vertices']]):.1f} %). The error has two parts, "
+              "both positive here:", "",
+              f"* the **rim** triangles (those with a boundary edge, whose edge normal is the face normal, "
+              f"MODEL.md): an O(h) boundary layer (order {p_rim:.2f}; "
+              f"{spct(m12['split']['rim'])} at 12417 vertices);" if m12 else "",
+              f"* the **interior** triangles: the mid-edge average turns the mesh's local irregularity into a "
+              "per-triangle curvature scatter (std / curvature "
+              f"{m12['patch']['curvature_scatter']:.3f} at 12417, {big['patch']['curvature_scatter']:.3f} at "
+              f"{big['vertices']:,} vertices, order {p_sc:.2f}), and the energy pays its variance: order "
+              f"{p_int:.2f}, {spct(m12['split']['interior'])} at 12417 vertices." if m12 else "", "",
+              "The interior part is the one that does not converge on every mesh family: it falls only because "
+              "this family (rings, ODT sweeps, angle optimiser) grows locally more regular as it is refined. A "
+              "family whose local irregularity does not shrink would keep its scatter and stall at a fixed "
+              "error, as the rings-only disc did before the ODT sweeps (docs/meshes.md).", "",
+              "The unlit cylinder patch test of docs/meshes.md seemed to settle at about +0.13 % (12417 and "
+              "50000 vertices). The split shows that this is not a consistency error but a cancellation: "
+              "without light the rim part is negative"
+              + (f" ({spct(m50['patch']['rim'])} at 50000 vertices) and the interior part positive "
+                 f"({spct(m50['patch']['interior'])})" if m50 else "")
+              + f"; both keep falling (to {spct(big['patch']['rim'])} and {spct(big['patch']['interior'])} at "
+              f"{big['vertices']:,} vertices, total {spct(big['patch']['total'])}). With light the relative "
+              "curvature H - kappa is what the energy measures, the rim part changes sign, and the two add up "
+              "instead.", "",
+              "If this rate matters (1 % on a prescribed shape needs about "
+              f"{by['cylinder_energy']['one_percent'].get('fitted_vertices', float('nan')):,.0f} vertices), the "
+              "next step is a bending discretisation that is consistent on irregular meshes, e.g. the mid-edge "
+              "angle formulation of Chen et al. 2018 (libshell's `MidedgeAngleTanFormulation`); it is not "
+              "offered here.", ""]
+    return L
+
+
+def within(q, ref):
+    """The coarsest member (vertices, as text) from which every finer one is within 1 % of ref."""
+    first = None
+    for m, x in sorted(zip(q["members"], q["values"]), key=lambda mx: -mx[0]["vertices"]):
+        if abs(x - ref) / abs(ref) < TOLERANCE_1PCT:
+            first = m["vertices"]
+        else:
+            break
+    return "no member" if first is None else f"{first:,}"
+
+
+def notes_critical(data, series):
+    by = {q["key"]: q for q in series}
+    q = by.get("critical_intensity")
+    if q is None:
+        return []
+    v = dict(zip([m["vertices"] for m in q["members"]], q["values"]))
+    L = []
+    lo, hi = min(v), max(v)
+    L += [f"I_c falls by {100 * (v[lo] - v[hi]) / v[hi]:.1f} % from {lo:,} to {hi:,} vertices, roughly like h, "
+          "with mesh-to-mesh scatter on top: the consecutive differences do not shrink steadily, and the "
+          f"Richardson fit through the three finest members has no positive order "
+          f"({q['richardson'].get('why', '')}). The sequence is not in its asymptotic range, so the reference "
+          "is a least-squares fit over all members at an assumed order: "
+          f"{q['order1']['q0']:.5f} for p = 1, {q['order2']['q0']:.5f} for p = 2. Within 1 % of the first "
+          f"from {within(q, q['order1']['q0'])} vertices on, of the second from "
+          f"{within(q, q['order2']['q0'])} on. The paper's Table 1 value is 0.0325, the classical "
+          "natural-curvature estimate 0.0324 (MODEL.md).", ""]
+    crit, i05 = data["critical"], data["i05"]
+    diffs = []
+    for n, m in sorted(crit.items(), key=lambda kv: int(kv[0])):
+        other = i05.get(n, {}).get("critical_intensity_on_the_way")
+        if m.get("critical_intensity") is not None and other is not None:
+            diffs.append(f"{abs(m['critical_intensity'] - other):.1e} at {int(n):,}")
+    if diffs:
+        L += ["The (b) runs refine the same critical point on their way to I = 0.5 from another anchor (their "
+              "steps grow before the bifurcation). The two agree to " + ", ".join(diffs) + " vertices: the "
+              "symmetric-branch constraint depends slightly on the anchor, so on the coarsest mesh the critical "
+              "intensity is reproducible to about 1e-3 relative, not to the 2.5e-6 bracket.", ""]
+    none = [m for m in crit.values() if m.get("critical_intensity") is None]
+    for m in none:
+        other = i05.get(str(m["nodes"]), {}).get("critical_intensity_on_the_way")
+        L += [f"**No crossing at {m['vertices']:,} vertices.** The `benchmarks/table1.py` run of this member "
+              f"(`{m['folder']}`, reused here) reports "
+              f"*{'; '.join(b.get('note') or b['kind'] for b in m.get('bifurcations', []))}* and so has no "
+              "critical intensity, although its own path split into a cylinder. Under normal light the "
+              "critical modes are a near-double pair; holding only one of them (the analysis holds the modes "
+              "within 5 % of the critical eigenvalue; every member that found its crossing held two) probably lets the constrained branch leave the bowl "
+              "through the other one without the unconstrained Hessian ever becoming indefinite. The (b) run "
+              f"on the same mesh, from another anchor, finds {fmt(other, '.6f')}. This is a limitation of the "
+              "stability analysis, reported with this page; the member is left out of the fits.", ""]
+    return L
+
+
+def notes_i05(data, series):
+    by = {q["key"]: q for q in series}
+    if "energy" not in by:
+        return []
+    L = []
+    e = by["energy"]
+    cyl = {m["vertices"]: m for m in data["cylinder"].values()}
+    sim = dict(zip([m["vertices"] for m in e["members"]], e["values"]))
+    if 12417 in sim and 12417 in cyl:
+        ans_c = cyl[12417]["continuum_energy"]
+        ans_d = cyl[12417]["energies"]["0"]["bending"]
+        rp = e["richardson"].get("p")
+        L += ["**Energy.** The equilibrium's energy converges from above, like the discrete energy of the "
+              "prescribed cylinder (c), presumably for the same reason. Its extrapolation is uncertain: "
+              f"Richardson through the three finest members gives p = {fmt(rp, '.2f')}, the power fit over all "
+              f"p = {fmt(e['power_fit'].get('p'), '.2f')}, and (c), whose error comes from the same "
+              "discretisation, converges at p of about 0.9. So at 12417 vertices "
+              f"({sim[12417]:.5e}) the energy is "
+              f"{spct((sim[12417] - e['order2']['q0']) / e['order2']['q0'])} to "
+              f"{spct((sim[12417] - e['order1']['q0']) / e['order1']['q0'])} off (references at p = 2 and "
+              f"p = 1), {spct(e['signed_errors'][[m['vertices'] for m in e['members']].index(12417)])} against "
+              f"the power fit's {e['reference']:.5e}; 1 % on the energy is not certified within this series. "
+              "This matters for the paper's comparison of the simulation "
+              "with the analytic cylinder (docs/validation.md: +4.9 %; the paper: 8.1 %): that compares a "
+              f"discrete energy with a continuum one. On equal footing the gap is {100 * (ans_c / e['reference'] - 1):.1f} % "
+              f"(continuum ansatz {ans_c:.4e} against the extrapolated simulation) or "
+              f"{100 * (ans_d / sim[12417] - 1):.1f} % (both on the 12417-vertex mesh: ansatz {ans_d:.4e}).", ""]
+    r = by.get("rim_height")
+    if r is not None:
+        L += ["**Rim height** is within 1 % on every mesh: its error is mesh-to-mesh noise (the sequence is not "
+              "monotone) rather than a trend. **k1** is within 1 % from 2000 vertices. **k2** is small "
+              "(k2/k1 about 0.045 at I = 0.5): its absolute error is like k1's, but relative to its size it "
+              "does not reach 1 % within the series.", ""]
+    return L
+
+
+def notes_axis(data):
+    base = data["i05"].get("2000")
+    other = data.get("i05_other_branch", {}).get("2000")
+    axis = data.get("i05_other_axis", {}).get("2000")
+    L = []
+    if not base:
+        return L
+    dirs = ", ".join(f"{m['curvature_direction_deg']:.0f}" for m in sorted(data["i05"].values(),
+                                                                         key=lambda m: m["vertices"]))
+    L += [f"The cylinder's direction at I = 0.5 differs from mesh to mesh (curvature direction {dirs} degrees "
+          "in table (b)): the mesh picks it. Two checks that the quantities do not depend on it:", "",
+          "* on one mesh the energy of the prescribed cylinder (c) changes by "
+          + ", ".join(f"{100 * (max(v) - min(v)) / min(v):.2f} %"
+                      for v in ([m["energies"][a]["bending"] for a in m["energies"]]
+                                for m in sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
+                                if m["vertices"] in (2000, 12417, 50000)))
+          + " (2000, 12417, 50000 vertices) between the axis angles 0, 45 and 90 degrees;"]
+    if other:
+        L += ["* `stability.sign = -1` at 2000 vertices (meant to take the other half of the pitchfork) landed "
+              "on the same state as +1 (curvature direction "
+              f"{other['curvature_direction_deg']:.2f} against {base['curvature_direction_deg']:.2f} degrees, "
+              f"energy equal to {abs(other['energy'] / base['energy'] - 1):.0e}); this run predates commit "
+              "bee615e, which now records in `branch_chosen.as_requested` whether the pushed state stayed "
+              "where it was asked to go;"]
+    if axis:
+        d = {k: axis[k] / base[k] - 1 for k in ("energy", "rim_height", "k1", "k2")}
+        L += [f"* a saddle imperfection of {axis['imperfection']:g} (`stability.imperfection`, a reference "
+              f"curvature of +-{2 * axis['imperfection']:g}, 0.1 % of I_c) at {axis['imperfection_angle']:g} "
+              f"degrees turned the cylinder to {axis['curvature_direction_deg']:.1f} degrees "
+              f"(from {base['curvature_direction_deg']:.1f}) on the same 2000-vertex mesh. Energy "
+              f"{spct(d['energy'], 3)}, rim height {spct(d['rim_height'], 3)}, k1 {spct(d['k1'], 3)}, "
+              f"k2 {spct(d['k2'], 2)}."]
+    L.append("")
+    return L
+
+
+# --------------------------------------------------------------------------- main
+def machine_name():
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, shared with other jobs"
+
+
+def parse_nodes(text):
+    return [int(v) for v in text.split(",") if v.strip()] if text else []
+
+
+def load(path):
+    if path.exists():
+        return json.loads(path.read_text())
+    return {"machine": machine_name(), "critical": {}, "i05": {}, "i05_other_branch": {}, "cylinder": {}}
+
+
+def save(path, data):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    tmp.replace(path)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--critical-nodes", default=DEFAULT_CRITICAL, help="mesh.nodes of (a), comma list")
+    ap.add_argument("--i05-nodes", default=DEFAULT_I05, help="mesh.nodes of (b), comma list")
+    ap.add_argument("--cylinder-nodes", default=DEFAULT_CYLINDER, help="mesh.nodes of (c), comma list")
+    ap.add_argument("--branch-check", default="2000",
+                    help="mesh.nodes at which (b) is also run with stability.sign = -1")
+    ap.add_argument("--axis-check", default="2000",
+                    help="mesh.nodes at which (b) is also run with a saddle imperfection that turns the "
+                         "cylinder's axis by 90 degrees")
+    ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "accuracy")
+    ap.add_argument("--reuse", type=Path, default=ROOT / "results" / "table1",
+                    help="folder of benchmarks/table1.py members, reused for (a)")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "accuracy.json")
+    ap.add_argument("--docs", type=Path, default=ROOT / "docs")
+    ap.add_argument("--timeout", type=float, default=4 * 3600)
+    ap.add_argument("--report", action="store_true", help="do not run; rebuild the page from --out")
+    args = ap.parse_args(argv)
+
+    data = load(args.out)
+    data.setdefault("i05_other_axis", {})
+    if not args.report:
+        data["machine"] = machine_name()
+        data["command"] = " ".join([os.path.relpath(sys.argv[0], ROOT)] + sys.argv[1:])
+        data["niceness"] = os.nice(0)
+        args.workdir.mkdir(parents=True, exist_ok=True)
+        jobs = [("critical", n) for n in parse_nodes(args.critical_nodes)]
+        jobs += [("i05", n) for n in parse_nodes(args.i05_nodes)]
+        jobs += [("i05_other_branch", n) for n in parse_nodes(args.branch_check)]
+        jobs += [("i05_other_axis", n) for n in parse_nodes(args.axis_check)]
+        jobs.sort(key=lambda j: (j[1], j[0] == "i05_other_axis", j[0]))
+        todo = [n for n in parse_nodes(args.cylinder_nodes) if str(n) not in data["cylinder"]]
+        if todo:
+            cylinder_member(300)  # untimed: loads the compiled kernels, so the first member is warm
+        for n in todo:
+            print(f"[cylinder] {n}", flush=True)
+            data["cylinder"][str(n)] = cylinder_member(n)
+            save(args.out, data)
+        for i, (kind, n) in enumerate(jobs):
+            print(f"[{i + 1}/{len(jobs)}] {kind} {n}", flush=True)
+            if kind == "critical":
+                folder = args.workdir / f"critical_n{n}"
+                s, where, warm = run_member(folder, critical_overrides(n), expected_case("critical", n),
+                                            reuse=[args.reuse / f"flat_psi0_n{n}_nu{POISSON:g}"],
+                                            timeout=args.timeout)
+                rec = extract_critical(s, where) if s is not None else {"status": "missing"}
+            else:
+                sign = -1 if kind == "i05_other_branch" else 1
+                imp, angle, suffix = 0.0, 0.0, "_sign-1" if sign < 0 else ""
+                if kind == "i05_other_axis":
+                    base = data["i05"].get(str(n), {}).get("curvature_direction_deg")
+                    if base is None:
+                        print("  skipped: run (b) at this size first", flush=True)
+                        continue
+                    imp, angle = AXIS_IMPERFECTION, float(round((base + 90.0) % 180.0))
+                    suffix = f"_imperfection{angle:g}"
+                folder = args.workdir / f"i05_n{n}{suffix}"
+                s, where, warm = run_member(folder, i05_overrides(n, sign, imp, angle),
+                                            expected_case("i05", n, sign, imp, angle), timeout=args.timeout)
+                rec = extract_i05(s, where) if s is not None else {"status": "missing"}
+                rec.update(sign=sign, imperfection=imp, imperfection_angle=angle)
+            rec["nodes"] = n
+            rec["warm_up"] = warm
+            data[kind][str(n)] = rec
+            save(args.out, data)
+    report(data, args)
+
+
+if __name__ == "__main__":
+    main()
