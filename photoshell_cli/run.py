@@ -96,6 +96,19 @@ def imperfect(vertices, stability: dict) -> np.ndarray:
     return out
 
 
+def source_digest() -> str:
+    """SHA-1 (12 hex digits) of every Python source of the installed package: which code
+    produced a run, also for an install without git."""
+    import hashlib
+
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha1()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def environment(backend: str) -> dict:
     """What produced a run: versions of photoshell, Python and the dependencies."""
     from importlib import metadata
@@ -108,6 +121,7 @@ def environment(backend: str) -> dict:
             pass
     return {
         "photoshell": __version__,
+        "source_digest": source_digest(),
         "python": platform.python_version(),
         "platform": platform.platform(),
         "machine": platform.machine(),
