@@ -81,6 +81,9 @@ def extract(s):
     loss = next((b for b in s.get("bifurcations", []) if b["kind"] == "loss_of_stability"), None)
     out = {"status": s["status"], "wall_time": s["wall_time"], "steps": len(s["steps"]),
            "backend": s["environment"]["linear_solver"], "vertices": s["mesh"]["vertices"]}
+    other = next((b for b in s.get("bifurcations", []) if b["kind"] == "no_crossing"), None)
+    if loss is None and other is not None:
+        out.update(first_split=other.get("first_split_intensity"), note=other.get("note"))
     if loss is not None:
         out.update(crossing=loss["intensity"], tolerance=loss["tolerance"],
                    first_split=loss.get("first_split_intensity"),
@@ -126,12 +129,23 @@ def report(results, machine):
         for psi in (0, 15, 30, 45, 60):
             cells = [str(psi), fmt(PAPER[geometry][psi])]
             for n in nodes_all:
-                cells.append(fmt(by.get((geometry, psi, n, 0.3, sign), {}).get("crossing")))
+                m = by.get((geometry, psi, n, 0.3, sign), {})
+                none = m.get("status") == "complete" and m.get("crossing") is None
+                cell = fmt(m.get("crossing"))
+                if none:
+                    cell = "no crossing found*" if m.get("first_split") else f"none up to {END[geometry]}"
+                cells.append(cell)
             for n in nodes_all:
                 cells.append(fmt(by.get((geometry, psi, n, 0.3, sign), {}).get("first_split")))
             top = by.get((geometry, psi, nodes_all[0], 0.3, sign), {}).get("crossing")
             cells.append(fmt(None if top is None else top * math.cos(math.radians(psi))))
             lines.append("| " + " | ".join(cells) + " |")
+        if any("no crossing found" in line for line in lines[-6:]):
+            lines.append("")
+            lines.append("\\* The path split, but the symmetric branch, with the one critical mode the analysis "
+                         "held, stayed stable as far as it was followed (summary.json: a `no_crossing` record): "
+                         "under strongly slanted light the near-double pair is split too far for both halves "
+                         "to be held.")
         lines.append("")
     nus = sorted({r["key"][3] for r in results})
     if len(nus) > 1:
