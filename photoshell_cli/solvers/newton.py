@@ -267,7 +267,9 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
     res = residual_of(ev)
     e_zero = None
     if pinned:  # a pinned sheet may turn stress-free: know the energy scale
-        e_zero = ZERO_ENERGY * max(model.energy(np.asarray(u0, float)), model.energy(np.zeros_like(u)))
+        flat = model.evaluate(np.zeros_like(u), 1)
+        e_zero = ZERO_ENERGY * max(model.energy(np.asarray(u0, float)), flat.energy)
+        f_flat = float(np.linalg.norm(flat.force_scale))
     out.history.append((0, ev.energy, res, 0.0, 0.0))
     if not np.isfinite(ev.energy):
         return finish(False, "the starting state is inverted")
@@ -275,7 +277,12 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
         if res <= tolerance:
             return finish(True)
         if e_zero is not None and ev.energy <= e_zero:
-            return finish(True, "stress-free")
+            # every force is round-off here: judge the residual against the flat
+            # sheet's forces under the same light (0 when there is no light)
+            g = float(np.linalg.norm(ev.gradient))
+            res = 0.0 if f_flat == 0.0 else g / f_flat
+            if res <= tolerance:
+                return finish(True, "stress-free")
         if not np.all(np.isfinite(ev.gradient)):
             return finish(False, "non-finite gradient")
         fresh = not (factor.valid and reuse)
