@@ -1,0 +1,501 @@
+"""The paper's scenes: run each case file of cases/, draw it, measure it (docs/scenes.md).
+
+Each scene is a case file or a sweep file of ``cases/``. This script runs them
+with ``photoshell run`` / ``photoshell sweep --index K`` (one process per run or
+sweep member, at ``nice -n 15``), draws them with ``photoshell render``
+(sweeps: one picture per member, tiled into one PNG), and writes, for each
+scene, the block of ``docs/scenes.md`` between its ``scene:NAME`` markers: the
+picture, the exact commands and the table of observables read from the runs'
+``summary.json``. Everything it measured also goes to ``RESULTS/scenes.json``.
+
+    python benchmarks/scenes.py                    # every scene, coarse: mesh.nodes = 3000
+    python benchmarks/scenes.py --jobs 2           # two runs at a time (one MKL thread each)
+    python benchmarks/scenes.py --only flat_angled sunflower_hinge
+    python benchmarks/scenes.py --paper            # the case files as committed (12417 nodes; many hours)
+    python benchmarks/scenes.py --report           # pictures and page from the runs already there
+
+A run whose folder holds a complete summary is not run again (sweeps skip their
+complete members themselves), so the script resumes after an interruption.
+Coarse runs go to ``results/scenes/coarse/NAME``, paper runs to
+``results/scenes/paper/NAME``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import json
+import math
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGE = ROOT / "docs" / "scenes.md"
+IMG = ROOT / "docs" / "img" / "scenes"
+COARSE_NODES = 3000
+#: Largest GIF we commit (bytes); the movie is thinned with --every until it fits.
+GIF_LIMIT = 3_000_000
+NICE = 15
+#: Schedule times of the swivel's turn (cases/swivel_*.toml).
+TURN = (1.0, 2.8)
+
+
+@dataclass
+class Scene:
+    name: str  #: the scene's name (its output folder and page block)
+    sweep: bool = False
+    picture_time: float | None = None  #: the step drawn (None: the last)
+    gif: bool = False  #: also a movie of the run
+    coarse: tuple[str, ...] = ()  #: overrides of the coarse run besides mesh.nodes
+    needs: tuple[str, ...] = ()  #: other scenes its table compares with
+    case: str = ""  #: the case or sweep file's stem in cases/ (default: the name)
+    always: tuple[str, ...] = ()  #: overrides of both the coarse and the paper run (a variant)
+    labels: dict = field(default_factory=dict)
+
+    @property
+    def file(self) -> Path:
+        return ROOT / "cases" / f"{self.case or self.name}.toml"
+
+
+SCENES = [
+    Scene("flat_normal", picture_time=1.0),
+    Scene("flat_angled", picture_time=1.0),
+    Scene("swivel_flat_clamped", picture_time=1.45, gif=True),
+    Scene("flat_theta_sweep", sweep=True),
+    Scene("flat_psi_sweep", sweep=True),
+    Scene("sunflower_hinge", sweep=True),
+    Scene("azimuthal_defect", picture_time=2.0, needs=("flat_normal",)),
+    Scene("rectangle_director", sweep=True),
+    Scene("spherical_cap", picture_time=1.0, needs=("flat_normal", "spherical_cap_bowl")),
+    # the paper does not say which way its cap bulges: the other sign, for the comparison
+    Scene("spherical_cap_bowl", picture_time=1.0, case="spherical_cap",
+          always=("geometry.curvature_radius=-10.025",)),
+    Scene("cylindrical_shell_theta", sweep=True),
+    Scene("cylindrical_shell_psi", sweep=True),
+    Scene("swivel_flat_pinned", picture_time=1.45),
+    Scene("swivel_cap", picture_time=1.45),
+    Scene("swivel_cylinder", picture_time=1.45),
+]
+BY_NAME = {s.name: s for s in SCENES}
+
+
+# ------------------------------------------------------------------ commands
+
+
+def overrides(scene: Scene, paper: bool) -> list[str]:
+    return [*scene.always, *([] if paper else [f"mesh.nodes={COARSE_NODES}", *scene.coarse])]
+
+
+def out_dir(scene: Scene, paper: bool) -> Path:
+    return ROOT / "results" / "scenes" / ("paper" if paper else "coarse") / scene.name
+
+
+def rel(path: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
+def shown_command(scene: Scene, paper: bool) -> str:
+    """The command a reader types (from the repository root) for the scene's run(s)."""
+    verb = "sweep" if scene.sweep else "run"
+    parts = ["photoshell", verb, rel(scene.file), "-o", rel(out_dir(scene, paper))]
+    for o in overrides(scene, paper):
+        parts += ["--set", o]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def members(scene: Scene, paper: bool):
+    """The sweep's members (spec.Member), as ``photoshell sweep`` expands them."""
+    from photoshell_cli.sweep.spec import load_sweep
+
+    return load_sweep(scene.file, sets=overrides(scene, paper), directory=out_dir(scene, paper)).members
+
+
+def tasks(scene: Scene, paper: bool) -> list[tuple[str, list[str], Path]]:
+    """(label, argv, folder) of each process the scene needs."""
+    cli = ["nice", "-n", str(NICE), sys.executable, "-m", "photoshell_cli.cli.main"]
+    sets = [x for o in overrides(scene, paper) for x in ("--set", o)]
+    if not scene.sweep:
+        folder = out_dir(scene, paper)
+        return [(scene.name, [*cli, "run", str(scene.file), "-o", str(folder), "-q", *sets], folder)]
+    out = []
+    for m in members(scene, paper):
+        argv = [*cli, "sweep", str(scene.file), "-o", str(out_dir(scene, paper)), "--index", str(m.index),
+                "-q", *sets]
+        out.append((f"{scene.name}/{m.folder}", argv, Path(m.directory)))
+    return out
+
+
+def read_summary(folder: Path) -> dict | None:
+    try:
+        return json.loads((Path(folder) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def execute(label: str, argv: list[str], folder: Path, env: dict, timeout: float) -> dict:
+    s = read_summary(folder)
+    if s is not None and s.get("status") == "complete":
+        return {"task": label, "status": "complete", "action": "skipped"}
+    if argv[argv.index("-m") + 2] == "run":  # a case: continue or replace what is there
+        state = Path(folder) / "state.npz"
+        argv = argv + (["--resume"] if s is not None and s.get("status") in ("interrupted", "running")
+                       and state.exists() else ["--overwrite"])
+    t0 = time.perf_counter()
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=timeout, env=env)
+    wall = time.perf_counter() - t0
+    tail = (proc.stderr.strip().splitlines() or [""])[-1]
+    print(f"  {label}: exit {proc.returncode} in {wall:.0f} s" + (f"  {tail}" if proc.returncode else ""),
+          flush=True)
+    return {"task": label, "status": "complete" if proc.returncode == 0 else "failed", "action": "ran",
+            "exit": proc.returncode, "wall": wall, "message": tail if proc.returncode else ""}
+
+
+# --------------------------------------------------------------- observables
+
+
+def step_at(summary: dict, t: float | None) -> dict:
+    """The step nearest schedule time ``t`` (the last one for None)."""
+    steps = summary["steps"]
+    if t is None:
+        return steps[-1]
+    return min(steps, key=lambda s: (abs(s["time"] - t), s["time"]))
+
+
+def critical(summary: dict) -> float | None:
+    b = next((b for b in summary.get("bifurcations", []) if b.get("kind") == "loss_of_stability"), None)
+    return None if b is None else b.get("intensity")
+
+
+def row_of(step: dict) -> dict:
+    k1, k2 = step["mean_principal_curvatures"]
+    return {"I": step["intensity"], "psi": step["psi"], "theta": step["theta"], "k1": k1, "k2": k2,
+            "anisotropy": step["anisotropy"], "axis": step.get("axis_direction_deg"),
+            "tracking": step.get("tracking_error_deg"), "tilt": step.get("normal_tilt_deg"),
+            "toward": step.get("normal_tilt_toward_light_deg"), "rim": step.get("rim_height"),
+            "m_dot_n": step["mean_m_dot_n"], "max_u": step["max_displacement"]}
+
+
+def member_label(scene: Scene, m) -> str:
+    if scene.name == "sunflower_hinge":
+        b = m.case.data["boundary"]
+        if b["clamp"].get("nearest", 0) > 1:
+            return "clamped (5 vertices)"
+        k = b.get("springs", {}).get("stiffness", 0.0)
+        return f"pinned, k = {k:g}" if k else "pinned, no springs"
+    return ", ".join(f"{key.split('.')[-1].split(']')[-1]} = {lab}" for key, lab in m.labels.items())
+
+
+def measure(scene: Scene, paper: bool) -> dict:
+    """The scene's table rows (from the runs' summaries) and its summary numbers."""
+    out: dict = {"scene": scene.name, "rows": []}
+    if scene.sweep:
+        for m in members(scene, paper):
+            s = read_summary(m.directory)
+            row = {"member": member_label(scene, m)}
+            if s is None:
+                row["status"] = "not run"
+            else:
+                row.update(row_of(step_at(s, scene.picture_time)), status=s["status"], I_c=critical(s),
+                           vertices=s["mesh"]["vertices"], wall=s["wall_time"])
+                if scene.name == "rectangle_director":
+                    row["director"] = m.case.data["director"]["angle"]
+            out["rows"].append(row)
+        return out
+    s = read_summary(out_dir(scene, paper))
+    if s is None:
+        out["rows"].append({"member": scene.name, "status": "not run"})
+        return out
+    base = {"status": s["status"], "I_c": critical(s), "vertices": s["mesh"]["vertices"], "wall": s["wall_time"]}
+    times = {"flat_angled": (0.025, 0.0375, 1.0), "azimuthal_defect": (1.0, 2.0),
+             "spherical_cap": (0.05, 0.1, 1.0), "spherical_cap_bowl": (0.05, 0.1, 1.0),
+             "flat_normal": (0.025, 0.0375, 1.0)}.get(scene.name)
+    if scene.name.startswith("swivel_"):
+        turn = [st for st in s["steps"] if TURN[0] <= st["time"] <= TURN[1] + 1e-9]
+        if turn:
+            out["turn"] = turn_numbers(turn)
+        times = (1.0, 1.45, 1.9, 2.35, 2.8, s["steps"][-1]["time"])
+    for i, t in enumerate(times or (None,)):
+        row = {"member": f"t = {step_at(s, t)['time']:.4g}", **row_of(step_at(s, t)), **base}
+        if i:
+            row.pop("wall")  # one wall time per run
+        out["rows"].append(row)
+    for other in scene.needs:
+        o = read_summary(out_dir(BY_NAME[other], paper))
+        if o is not None:
+            t = 1.0
+            out["rows"].append({"member": f"{other}, t = {t:g}", **row_of(step_at(o, t)), "status": o["status"],
+                                "I_c": critical(o), "vertices": o["mesh"]["vertices"], "wall": o["wall_time"]})
+    return out
+
+
+def turn_numbers(turn: list[dict]) -> dict:
+    """The swivel's turn (I = 1, theta 0 -> 360) in a few numbers."""
+    def finite(key):
+        return [st[key] for st in turn if isinstance(st.get(key), (int, float))]
+
+    track = finite("tracking_error_deg")
+    k1 = [st["mean_principal_curvatures"][0] for st in turn]
+    return {
+        "steps": len(turn),
+        "tracking_error_deg": [min(track), max(track)] if track else None,
+        "tracked_steps": len(track),
+        "k1": [min(k1), max(k1)],
+        "max_abs_m_dot_n": max(abs(st["mean_m_dot_n"]) for st in turn),
+        "normal_tilt_deg": [min(finite("normal_tilt_deg")), max(finite("normal_tilt_deg"))],
+        "axis_direction_deg": axis_arc(finite("axis_direction_deg")),
+    }
+
+
+def axis_arc(angles: list[float]) -> list[float]:
+    """The shortest arc [lo, hi] (degrees, lines mod 180, lo may be negative) that holds
+    every axis direction: [-0.8, 1.3] for an axis wobbling about x, a width near 180
+    for one that turns all the way round."""
+    a = sorted(x % 180.0 for x in angles)
+    if not a:
+        return [float("nan"), float("nan")]
+    gaps = [(a[(i + 1) % len(a)] - a[i]) % 180.0 for i in range(len(a))]
+    if len(a) == 1:
+        return [a[0], a[0]]
+    k = max(range(len(a)), key=lambda i: gaps[i])  # the arc starts after the widest gap
+    lo = a[(k + 1) % len(a)]
+    hi = a[k]
+    if hi < lo:
+        lo -= 180.0
+    return [lo, hi]
+
+
+# ------------------------------------------------------------------ markdown
+
+
+def fmt(x, digits=3) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    if isinstance(x, str):
+        return x
+    if isinstance(x, int):
+        return str(x)
+    if abs(x) < 1e-12:
+        return "0"
+    if x != 0 and (abs(x) < 10 ** -digits or abs(x) >= 1e5):
+        return f"{x:.{digits}g}"
+    return f"{x:.{digits}f}".rstrip("0").rstrip(".") if "." in f"{x:.{digits}f}" else f"{x:.{digits}f}"
+
+
+COLUMNS = [("member", "run / step"), ("I", "I"), ("I_c", "I_c"), ("k1", "k1"), ("k2", "k2"),
+           ("anisotropy", "anisotropy"), ("axis", "axis (deg)"), ("tracking", "tracking error (deg)"),
+           ("tilt", "normal tilt (deg)"), ("toward", "tilt toward lamp (deg)"), ("rim", "rim height"),
+           ("m_dot_n", "mean m.n")]
+
+
+def table(measured: dict) -> list[str]:
+    rows = measured["rows"]
+    cols = list(COLUMNS)
+    if any("director" in r for r in rows):
+        cols.insert(1, ("director", "director (deg)"))
+    lines = ["| " + " | ".join(h for _, h in cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        if r.get("status") == "not run":
+            lines.append(f"| {r['member']} | " + " | ".join("—" for _ in cols[1:]) + " |")
+            continue
+        cells = [fmt(r.get(k), 2 if k in ("axis", "tracking", "tilt", "toward", "director") else 4)
+                 for k, _ in cols]
+        if r.get("status") not in (None, "complete"):
+            cells[0] += f" ({r['status']})"
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def block(scene: Scene, paper: bool, measured: dict, pictures: list[str]) -> str:
+    res = "paper resolution (the case file as committed)" if paper else (
+        f"coarse: `mesh.nodes = {COARSE_NODES}`; the committed case file is at the paper's resolution")
+    lines = [f"<!-- scene:{scene.name}:begin (generated by benchmarks/scenes.py; do not edit) -->", ""]
+    for p in pictures:
+        lines += [f"![{scene.name}]({p})", ""]
+    lines += [f"Run ({res}):", "", "```sh", shown_command(scene, paper)]
+    for p in pictures:
+        lines.append(render_command_text(scene, paper, p))
+    lines += ["```", ""]
+    lines += table(measured)
+    if "turn" in measured:
+        t = measured["turn"]
+        tr = t["tracking_error_deg"]
+        lines += ["", f"Over the turn (I = 1, theta 0 -> 360, {t['steps']} steps): tracking error "
+                  + (f"{fmt(tr[0], 2)} to {fmt(tr[1], 2)} deg ({t['tracked_steps']} steps with an axis)"
+                     if tr else "undefined (no axis: anisotropy < 0.05 throughout)")
+                  + ("" if not tr else "; the axis turns all the way round"
+                     if t["axis_direction_deg"][1] - t["axis_direction_deg"][0] > 150
+                     else f"; axis within [{fmt(t['axis_direction_deg'][0], 1)}, {fmt(t['axis_direction_deg'][1], 1)}] deg")
+                  + f"; k1 {fmt(t['k1'][0])} to {fmt(t['k1'][1])}; normal tilt "
+                  f"{fmt(t['normal_tilt_deg'][0], 2)} to {fmt(t['normal_tilt_deg'][1], 2)} deg; "
+                  f"max |mean m.n| {fmt(t['max_abs_m_dot_n'])}."]
+    walls = [r.get("wall") for r in measured["rows"] if isinstance(r.get("wall"), float)]
+    verts = sorted({r.get("vertices") for r in measured["rows"] if r.get("vertices")})
+    if walls:
+        lines += ["", f"Vertices: {', '.join(map(str, verts))}; wall time of the runs: "
+                  f"{', '.join(f'{w:.0f}' for w in walls)} s."]
+    lines += ["", f"<!-- scene:{scene.name}:end -->"]
+    return "\n".join(lines) + "\n"
+
+
+RENDER_DPI = {"single": 70, "member": 45, "gif": 45}
+
+
+def render_command_text(scene: Scene, paper: bool, picture: str) -> str:
+    out = rel(out_dir(scene, paper))
+    target = "docs/" + picture
+    if picture.endswith(".gif"):
+        return f"photoshell render {out} -o {target} --every {{every}} --dpi {RENDER_DPI['gif']} --fps 6"
+    if scene.sweep:
+        when = "" if scene.picture_time is None else f" --time {scene.picture_time:g}"
+        return (f"photoshell render {out}/<member>{when} --dpi {RENDER_DPI['member']} -o <member>.png   "
+                f"# each member, tiled into {target}")
+    when = "" if scene.picture_time is None else f" --time {scene.picture_time:g}"
+    return f"photoshell render {out}{when} --dpi {RENDER_DPI['single']} -o {target}"
+
+
+# ------------------------------------------------------------------ pictures
+
+
+def render(argv: list[str]) -> bool:
+    proc = subprocess.run(["nice", "-n", str(NICE), sys.executable, "-m", "photoshell_cli.cli.main",
+                           "render", *argv, "-q"], capture_output=True, text=True)
+    if proc.returncode != 0:
+        print(f"  render {' '.join(argv)}: {proc.stderr.strip()}", flush=True)
+    return proc.returncode == 0
+
+
+def tile(images: list[Path], labels: list[str], target: Path, columns: int = 2) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.image as mpimg
+    import matplotlib.pyplot as plt
+
+    arrays = [mpimg.imread(p) for p in images]
+    h, w = arrays[0].shape[:2]
+    rows = math.ceil(len(arrays) / columns)
+    dpi = 100
+    fig, axes = plt.subplots(rows, columns, figsize=(columns * w / dpi, rows * (h / dpi + 0.3)), dpi=dpi,
+                             squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, a, lab in zip(axes.ravel(), arrays, labels):
+        ax.imshow(a)
+        ax.set_title(lab, fontsize=11)
+    fig.subplots_adjust(left=0, right=1, bottom=0, top=1 - 0.3 / (h / dpi + 0.3) / rows, wspace=0.01,
+                        hspace=0.12)
+    tmp = target.with_name(f".{target.stem}.tmp.png")
+    fig.savefig(tmp, dpi=dpi)
+    plt.close(fig)
+    from PIL import Image  # a matplotlib dependency: 256 colours keep the tile small
+
+    with Image.open(tmp) as im:
+        im.convert("RGB").quantize(colors=256).save(tmp, optimize=True)
+    os.replace(tmp, target)
+
+
+def pictures(scene: Scene, paper: bool) -> list[str]:
+    """Draw the scene; the pictures' paths relative to docs/."""
+    IMG.mkdir(parents=True, exist_ok=True)
+    out = out_dir(scene, paper)
+    when = [] if scene.picture_time is None else ["--time", f"{scene.picture_time:g}"]
+    made = []
+    target = IMG / f"{scene.name}.png"
+    if scene.sweep:
+        images, labels = [], []
+        for m in members(scene, paper):
+            png = Path(m.directory) / "render" / "scene.png"
+            if read_summary(m.directory) and render([m.directory, *when, "--dpi", str(RENDER_DPI["member"]),
+                                                     "-o", str(png)]):
+                images.append(png)
+                labels.append(member_label(scene, m))
+        if images:
+            tile(images, labels, target)
+            made.append(rel(target).removeprefix("docs/"))
+    elif read_summary(out) and render([str(out), *when, "--dpi", str(RENDER_DPI["single"]), "-o", str(target)]):
+        made.append(rel(target).removeprefix("docs/"))
+    if scene.gif and read_summary(out):
+        gif = IMG / f"{scene.name}.gif"
+        written = sum(1 for st in read_summary(out)["steps"] if st.get("written"))
+        every = max(1, written // 40)
+        while True:
+            ok = render([str(out), "-o", str(gif), "--every", str(every), "--dpi", str(RENDER_DPI["gif"]),
+                         "--fps", "6"])
+            if not ok or gif.stat().st_size <= GIF_LIMIT or every > written:
+                break
+            every += max(1, every // 2)
+        if ok:
+            made.append(rel(gif).removeprefix("docs/"))
+            scene.labels["every"] = every
+    return made
+
+
+def write_block(name: str, text: str) -> None:
+    page = PAGE.read_text() if PAGE.exists() else "# Scenes\n"
+    begin = page.find(f"<!-- scene:{name}:begin")
+    end_marker = f"<!-- scene:{name}:end -->"
+    end = page.find(end_marker)
+    if begin >= 0 and end >= 0:
+        page = page[:begin] + text + page[end + len(end_marker) + 1:]
+    else:
+        page = page.rstrip() + "\n\n" + text
+    tmp = PAGE.with_name(".scenes.md.tmp")
+    tmp.write_text(page)
+    os.replace(tmp, PAGE)
+
+
+# ----------------------------------------------------------------------- main
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--paper", action="store_true", help="Run the case files as committed (paper resolution).")
+    ap.add_argument("--only", nargs="+", choices=list(BY_NAME), help="These scenes only.")
+    ap.add_argument("--jobs", type=int, default=1, help="Runs at a time (default 1).")
+    ap.add_argument("--report", action="store_true", help="Run nothing: draw and write the page.")
+    ap.add_argument("--no-pictures", action="store_true", help="Write the tables only.")
+    ap.add_argument("--timeout", type=float, default=12 * 3600, help="Per run, seconds.")
+    args = ap.parse_args(argv)
+
+    chosen = [BY_NAME[n] for n in args.only] if args.only else SCENES
+    wanted = {s.name for s in chosen} | {d for s in chosen for d in s.needs}
+    needed = [s for s in SCENES if s.name in wanted]
+    env = dict(os.environ)
+    threads = str(max(1, (os.cpu_count() or 1) // max(args.jobs, 1)))
+    env.setdefault("MKL_NUM_THREADS", threads)
+    env.setdefault("OMP_NUM_THREADS", threads)
+    ran = []
+    if not args.report:
+        work = [t for s in needed for t in tasks(s, args.paper)]
+        print(f"{len(work)} runs, {args.jobs} at a time", flush=True)
+        with cf.ThreadPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
+            futures = [pool.submit(execute, *t, env, args.timeout) for t in work]
+            for f in cf.as_completed(futures):
+                ran.append(f.result())
+    results = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+                           "python": platform.python_version(), "load_average": os.getloadavg()},
+               "paper_resolution": args.paper, "runs": ran, "scenes": {}}
+    for scene in chosen:
+        measured = measure(scene, args.paper)
+        pics = [] if args.no_pictures else pictures(scene, args.paper)
+        text = block(scene, args.paper, measured, pics).replace("{every}", str(scene.labels.get("every", 1)))
+        write_block(scene.name, text)
+        results["scenes"][scene.name] = measured
+        print(f"{scene.name}: {len(measured['rows'])} rows, pictures {pics}", flush=True)
+    folder = ROOT / "results" / "scenes" / ("paper" if args.paper else "coarse")
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "scenes.json").write_text(json.dumps(results, indent=1))
+    return 0 if all(r["status"] == "complete" for r in ran) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
