@@ -16,8 +16,11 @@ critical point on the *symmetric branch* itself:
    *anchor*).
 2. **Critical modes.** Among the smallest eigenpairs at the anchor, the mode
    whose eigenvalue extrapolates to zero first (slope against the previous
-   primary step), together with every mode within ``PAIR_GAP`` of it (the
-   other half of the near-double pair under normal light), is held: their
+   primary step), together with every falling mode that reaches zero within
+   ``PAIR_REACH`` times as far (the other half of the near-double pair), is
+   held; when that leaves one mode, its nearest neighbour within ``PAIR_GAP``
+   is held with it (under strongly slanted light the two halves fall at
+   different rates). Their
    amplitudes ``Phi^T M u`` are fixed at the anchor's.
 3. **Symmetric branch.** Newton on the constrained problem
    (:func:`.stability.newton_constrained`) follows the branch from the
@@ -169,7 +172,15 @@ class BifurcationAnalysis:
             if np.isfinite(reach).any():
                 first = float(np.min(reach))
                 held = [j for j in range(len(vals)) if reach[j] <= PAIR_REACH * first]
-                return a.vectors[:, held]
+                if len(held) == 1:
+                    # a strong slant (psi = 60) breaks the pair's descent apart, but the
+                    # near-double partner is still the other half of the same bifurcation
+                    k = held[0]
+                    near = [j for j in range(len(vals)) if j != k
+                            and abs(vals[j] - vals[k]) <= PAIR_GAP * abs(vals[k])]
+                    if near:
+                        held.append(min(near, key=lambda j: abs(vals[j] - vals[k])))
+                return a.vectors[:, sorted(held)]
         lam = vals[0]
         held = [j for j in range(len(vals)) if abs(vals[j] - lam) <= PAIR_GAP * abs(lam)]
         return a.vectors[:, held]

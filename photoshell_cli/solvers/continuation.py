@@ -38,6 +38,8 @@ from .newton import HessianFactor, lowest_mode, minimize
 
 #: Times closer than this (relative to the schedule's length) are the same time.
 TIME_EPS = 1e-12
+#: A step ending this close (relative to the schedule's span) before a keyframe ends on it.
+SNAP_EPS = 1e-9
 #: Amplitude of the perturbation along an unstable mode, relative to the mesh size.
 ESCAPE_AMPLITUDE = 1e-3
 #: Attempts to leave a saddle before accepting it as it is.
@@ -344,7 +346,9 @@ class LoadStepper:
                 t_next = t + dt
                 nxt_kf = breakpoints[breakpoints > t + TIME_EPS * span]
                 if len(nxt_kf):
-                    t_next = min(t_next, float(nxt_kf[0]))
+                    kf = float(nxt_kf[0])
+                    # land exactly on a keyframe that round-off in t would just miss
+                    t_next = kf if t_next >= kf - SNAP_EPS * span else t_next
                 if dt <= c.step * (1 + 1e-9):
                     k = math.floor((t - sch.start) / c.step + 1e-9) + 1
                     t_next = min(t_next, sch.start + k * c.step)

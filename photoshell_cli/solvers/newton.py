@@ -55,10 +55,10 @@ SHIFT_GROWTH = 10.0
 ENERGY_ROUNDOFF = 1e-11
 #: Negative-curvature steps per call before Newton relies on the shift alone.
 MAX_CURVATURE_STEPS = 6
-#: The energy is never negative; below this fraction of the flat sheet's energy
-#: under the same light a state is stress-free (a global minimiser, e.g. a pinned
-#: sheet turned edge-on to the light) and its residual is round-off.
-ZERO_ENERGY = 1e-14
+#: Round-off floor of the energy of a stress-free state, in units of the
+#: stretching energy ``Y t A`` of a strain ``eps L / h`` (the strain that round-off
+#: in positions of size ``L`` gives over edges of length ``h``).
+ROUNDOFF_ENERGY = 100.0
 #: First trial length of a negative-curvature step, relative to the model's size.
 CURVATURE_STEP_START = 1e-4
 
@@ -201,6 +201,45 @@ def curvature_step(model, u, ev, hessian_data, factor):
     return None if best is None else u + best * v
 
 
+def roundoff_energy(model) -> float:
+    """The energy a stress-free state of ``model`` shows through round-off alone."""
+    cached = getattr(model, "_roundoff_energy", None)
+    if cached is None:
+        X = model.vertices
+        size = float(np.ptp(X, axis=0).max()) or 1.0
+        h = float(np.median(np.sqrt(model.rest.det_abar))) ** 0.5 or size
+        strain = np.finfo(float).eps * size / h
+        cached = ROUNDOFF_ENERGY * model.young * model.thickness * float(np.sum(model.area)) * strain**2
+        model._roundoff_energy = cached
+    return cached
+
+
+def light_energy_bound(model) -> float:
+    """An upper bound of the reference state's energy under the current light
+    (the bending of ``I K0`` on every face at ``|m . n| = 1``, times 10)."""
+    if model.intensity == 0.0:
+        return 0.0
+    K0 = model.rest.K0
+    k2 = np.einsum("fij,fij->f", K0, K0) + np.einsum("fii->f", K0) ** 2
+    m = model.material
+    coef = model.rest.bend_coef
+    return 10.0 * (m.mu + m.lam + m.c2) * model.intensity**2 * float(np.sum(coef * k2))
+
+
+def stress_free_reference(model):
+    """Energy and force norm of the reference state (``u = 0``) under the model's
+    current light, cached per light. The energy is a sum of non-negative terms,
+    so a state whose energy is below ``tolerance**2`` of this (plus the round-off
+    floor) is a global minimiser to the solver's tolerance, whatever its residual."""
+    key = (model.intensity, *np.asarray(model.direction, float).tolist())
+    cache = getattr(model, "_reference_cache", None)
+    if cache is None or cache[0] != key:
+        ev = model.evaluate(np.zeros(model.n_dofs), 1)
+        cache = (key, float(ev.energy), float(np.linalg.norm(ev.force_scale)))
+        model._reference_cache = cache
+    return cache[1], cache[2]
+
+
 def _backtrack(model, u, ev, res, dx, slope, alpha, line_search, first_only=False):
     """Armijo backtracking along ``dx`` from step length ``alpha``; (accepted, alpha)."""
     escale = ENERGY_ROUNDOFF * max(abs(ev.energy), float(np.linalg.norm(ev.force_scale))
@@ -265,23 +304,24 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
     watch = None
     ev = evaluate(u, 1)
     res = residual_of(ev)
-    e_zero = None
-    if pinned:  # a pinned sheet may turn stress-free: know the energy scale
-        flat = model.evaluate(np.zeros_like(u), 1)
-        e_zero = ZERO_ENERGY * max(model.energy(np.asarray(u0, float)), flat.energy)
-        f_flat = float(np.linalg.norm(flat.force_scale))
+    e_floor = roundoff_energy(model)
     out.history.append((0, ev.energy, res, 0.0, 0.0))
     if not np.isfinite(ev.energy):
         return finish(False, "the starting state is inverted")
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
             return finish(True)
-        if e_zero is not None and ev.energy <= e_zero:
-            # every force is round-off here: judge the residual against the flat
-            # sheet's forces under the same light (0 when there is no light)
-            g = float(np.linalg.norm(ev.gradient))
-            res = 0.0 if f_flat == 0.0 else g / f_flat
-            if res <= tolerance:
+        if ev.energy <= tolerance**2 * light_energy_bound(model) + e_floor:
+            # a (nearly) stress-free state, e.g. a pinned sheet turned edge-on to the
+            # light or a shell back at its rest shape without light: its forces are all
+            # round-off, so its own relative residual means nothing. The energy is a
+            # sum of non-negative terms: below tolerance^2 of the reference state's
+            # (plus the round-off floor) the state is a global minimiser.
+            e_ref, f_ref = stress_free_reference(model)
+            if ev.energy <= tolerance**2 * e_ref + e_floor:
+                # reported as the certificate: sqrt of the energy above round-off
+                # relative to the reference's, a relative strain like the residual
+                res = 0.0 if e_ref == 0.0 else math.sqrt(max(ev.energy - e_floor, 0.0) / e_ref)
                 return finish(True, "stress-free")
         if not np.all(np.isfinite(ev.gradient)):
             return finish(False, "non-finite gradient")
