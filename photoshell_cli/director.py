@@ -24,7 +24,6 @@ its reference triangle's plane, and must not be normal to it.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -41,8 +40,12 @@ _PLUS_ONE = {"radial": (1.0, 0.0), "azimuthal": (1.0, 90.0)}
 
 
 def director_field(vertices: np.ndarray, triangles: np.ndarray, spec: dict, source: str) -> np.ndarray:
-    """(F, 3) unit directors for a ``[director]`` table (``source``: the case file, for
-    messages, and the folder a relative ``file`` is read from)."""
+    """(F, 3) unit directors for a resolved ``[director]`` table (``source``: the case file,
+    for messages).
+
+    :func:`~photoshell_cli.case.load_case` has already checked the keys each pattern needs,
+    made ``file`` absolute and checked that it can be read; the checks below repeat that
+    for a table built by hand, and add those that need the mesh (the file's rows)."""
     pattern = spec.get("pattern")
     F = len(triangles)
     if pattern == "uniform":
@@ -71,15 +74,6 @@ def defect_director(points: np.ndarray, charge: float, center=(0.0, 0.0), angle_
     rel = np.asarray(points, dtype=float)[:, :2] - c[None, :2]
     a = charge * np.arctan2(rel[:, 1], rel[:, 0]) + math.radians(angle_deg)
     return np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)
-
-
-def director_path(spec: dict, source: str) -> Path:
-    """``director.file`` as a path: a relative one is relative to the case file's folder
-    (to the current directory when ``source`` is not a file)."""
-    path = Path(os.path.expanduser(str(spec.get("file", ""))))
-    if not path.is_absolute() and os.path.isfile(source):
-        path = Path(os.path.abspath(source)).parent / path
-    return path
 
 
 def _file_error(message: str, spec: dict, source: str) -> CaseError:
@@ -117,7 +111,7 @@ def file_director(vertices: np.ndarray, triangles: np.ndarray, spec: dict, sourc
     if not spec.get("file"):
         raise CaseError("required when pattern = 'file' (a .npy or .csv of one director per triangle)",
                         file=source, key="director.file")
-    path = director_path(spec, source)
+    path = Path(spec["file"])  # absolute in a loaded case (case/load.py resolves it)
     F = len(triangles)
     if not path.is_file():
         raise _file_error(f"no such file {str(path)!r}", spec, source)

@@ -4,6 +4,8 @@ the per-triangle file with its checks, and the ``director`` cell field of a run.
 from __future__ import annotations
 
 import math
+import os
+import re
 
 import numpy as np
 import pytest
@@ -124,6 +126,66 @@ def test_defect_needs_its_charge(disc_mesh):
         director_field(*disc_mesh, {"pattern": "defect"}, SOURCE)
 
 
+LOADED = '[director]\n{director}\n[light]\nkeyframes = [{{ time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 }}]\n'
+
+
+@pytest.mark.parametrize("director, message", [
+    ('pattern = "defect"', r"director\.charge: required key is missing when director\.pattern = 'defect' "
+                           r"\(the charge k/2: 0\.5, -0\.5, 1, \.\.\.\)$"),
+    ('pattern = "defect"\ncharge = "half"', r"director\.charge: expected a number, got 'half'$"),
+    ('pattern = "defect"\ncharge = 0.5\ncenter = [0.0]', r"director\.center: expected \[x, y\] .*got \[0\.0\]$"),
+    ('pattern = "file"', r"director\.file: required key is missing when director\.pattern = 'file'"),
+    ('pattern = "file"\nfile = 2', r"director\.file: expected a string, got 2$"),
+])
+def test_director_keys_checked_when_loading(tmp_path, director, message):
+    """A mistake in [director] is a CaseError of load_case, before any mesh is built."""
+    from photoshell_cli.case import load_case
+
+    path = tmp_path / "c.toml"
+    path.write_text(LOADED.format(director=director))
+    with pytest.raises(CaseError, match=rf"^{re.escape(str(path))}: {message}") as info:
+        load_case(path)
+    assert "\n" not in str(info.value)
+
+
+def test_director_file_checked_when_loading(tmp_path):
+    """A director file that is not there, or is a folder, fails load_case naming the case
+    file, the key and the value; with another pattern an unused file is not looked for."""
+    from photoshell_cli.case import load_case
+
+    path = tmp_path / "c.toml"
+    path.write_text(LOADED.format(director='pattern = "file"\nfile = "sub/d.npy"'))
+    absent = tmp_path / "sub" / "d.npy"
+    with pytest.raises(CaseError) as info:
+        load_case(path)
+    assert str(info.value) == (f"{path}: director.file: no such file {str(absent)!r} (relative to the "
+                               "case file's folder), got 'sub/d.npy'")
+    absent.mkdir(parents=True)
+    with pytest.raises(CaseError, match=rf"^{re.escape(str(path))}: director\.file: is a folder, not a file"):
+        load_case(path)
+    with pytest.raises(CaseError, match=r"^--set: director\.file: no such file .*\(relative to the current "
+                                        r"directory\), got 'x\.csv'$"):
+        load_case(path, ["director.file=x.csv"])
+    unused = load_case(path, ["director.pattern=uniform"])
+    assert unused.data["director"]["file"] == str(absent)  # resolved, but not needed
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0,
+                    reason="needs POSIX permissions, which root ignores")
+def test_director_file_unreadable(tmp_path):
+    from photoshell_cli.case import load_case
+
+    (tmp_path / "d.npy").write_bytes(b"")
+    (tmp_path / "d.npy").chmod(0o000)
+    path = tmp_path / "c.toml"
+    path.write_text(LOADED.format(director='pattern = "file"\nfile = "d.npy"'))
+    try:
+        with pytest.raises(CaseError, match=r"director\.file: cannot read .*d\.npy.*, got 'd\.npy'$"):
+            load_case(path)
+    finally:
+        (tmp_path / "d.npy").chmod(0o644)
+
+
 def test_charge_is_a_multiple_of_one_half(tmp_path):
     from photoshell_cli.case import load_case
 
@@ -171,14 +233,25 @@ def test_file_vectors_and_angles(small_mesh, tmp_path):
     assert np.allclose(d3, (unit + [0, 0, 0.5]) / np.linalg.norm(unit + [0, 0, 0.5], axis=1)[:, None])
 
 
-def test_file_relative_to_the_case_folder(small_mesh, tmp_path):
+def test_file_relative_to_the_case_folder(small_mesh, tmp_path, monkeypatch):
+    """The loader makes director.file absolute by mesh.file's rule: relative to the case
+    file's folder, or to the current directory when given with --set."""
+    from photoshell_cli.case import load_case
+
     X, T = small_mesh
     (tmp_path / "cases").mkdir()
     np.save(tmp_path / "cases" / "d.npy", np.full(len(T), 45.0))
     case = tmp_path / "cases" / "c.toml"
-    case.write_text("")
-    d = director_field(X, T, {"pattern": "file", "file": "d.npy"}, str(case))
+    case.write_text(LOADED.format(director='pattern = "file"\nfile = "d.npy"'))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    spec = load_case(case).data["director"]
+    assert spec["file"] == str(tmp_path / "cases" / "d.npy")
+    d = director_field(X, T, spec, str(case))
     assert np.allclose(d[:, :2], np.sqrt(0.5))
+    np.save(elsewhere / "e.npy", np.zeros(len(T)))
+    assert load_case(case, ["director.file=e.npy"]).data["director"]["file"] == str(elsewhere / "e.npy")
 
 
 @pytest.mark.parametrize("make, message", [
@@ -199,7 +272,6 @@ def test_file_checks(small_mesh, tmp_path, make, message):
     text = str(info.value)
     assert text.startswith(f"{SOURCE}: director.file: ") and "\n" not in text, text
     assert f"got {str(path)!r}" in text
-    import re
 
     assert re.search(message, text), text
 
@@ -260,6 +332,8 @@ def test_director_written_to_the_series(pattern, tmp_path):
 
     path = tmp_path / "c.toml"
     path.write_text(CASE.format(director=RUN_PATTERNS[pattern]))
+    if pattern == "file":  # the loader wants the file there; its rows are checked with the mesh
+        (tmp_path / "angles.csv").write_text("0.0\n")
     case = load_case(path)
     X, T = build_mesh(case)
     if pattern == "file":
@@ -270,3 +344,42 @@ def test_director_written_to_the_series(pattern, tmp_path):
     cells = read_series(tmp_path / "out")[-1]["cell_data"]
     assert "director" in cells
     assert np.allclose(cells["director"], expected)
+
+
+def test_relative_director_file_runs_from_another_folder(tmp_path, monkeypatch):
+    """A case with a relative director.file runs from another working directory; the
+    resolved case written to the run folder holds the absolute path, so it loads from
+    anywhere (a resume, or a sweep member whose folder is elsewhere)."""
+    import json
+
+    from photoshell_cli.case import load_case
+    from photoshell_cli.cli.main import app
+    from photoshell_cli.mesh.generate import disc
+    from photoshell_cli.sweep.spec import load_sweep
+
+    folder = tmp_path / "case"
+    (folder / "data").mkdir(parents=True)
+    _, T = disc(1.0, 200)  # the case's mesh: [geometry] and [mesh] below
+    np.savetxt(folder / "data" / "angles.csv", np.linspace(0.0, 170.0, len(T)), delimiter=",")
+    path = folder / "c.toml"
+    path.write_text(
+        '[mesh]\nnodes = 200\n[material]\nthickness = 0.01\n'
+        '[director]\npattern = "file"\nfile = "data/angles.csv"\n'
+        "[light]\nstep = 0.01\nkeyframes = [{ time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 },\n"
+        "  { time = 0.02, intensity = 0.02, psi = 0.0, theta = 0.0 }]\n")
+    absolute = str(folder / "data" / "angles.csv")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    res = CliRunner().invoke(app, ["run", str(path), "-o", "out", "-q"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads((elsewhere / "out" / "summary.json").read_text())
+    assert summary["status"] == "complete" and len(summary["steps"]) == 3
+    assert summary["case"]["director"]["file"] == absolute
+    resolved = elsewhere / "out" / "case.toml"
+    monkeypatch.chdir(tmp_path)
+    assert load_case(resolved).data["director"]["file"] == absolute
+    sweep = tmp_path / "sweeps" / "s.toml"
+    sweep.parent.mkdir()
+    sweep.write_text('base = "../case/c.toml"\n[parameters]\n"director.angle" = [0.0, 10.0]\n')
+    assert {m.case.data["director"]["file"] for m in load_sweep(sweep).members} == {absolute}

@@ -2,7 +2,8 @@
 
 The result is a :class:`Case` whose ``data`` is the *resolved* case: a plain
 nested dict of builtins (``tomli_w`` can dump it) holding every default,
-``mesh.file`` absolute (or ``""``) and ``light.max_step`` as a number.
+``mesh.file`` absolute (or ``""``), ``director.file`` absolute (when given) and
+``light.max_step`` as a number.
 
 Bad input of any kind raises :class:`~photoshell_cli.errors.CaseError` with a
 one-line message ``<file>: <dotted.key>: <what is wrong>, got <value>``.
@@ -208,6 +209,13 @@ def _fill(out: dict, table: dict, key: Key, path: _Path, ctx: dict) -> None:
         hint = f" ({key.missing})" if key.missing else ""
         raise _Invalid(f"required key is missing{hint}", path)
     elif key.default is ABSENT:
+        if key.required_when is not None:
+            other, needs = key.required_when
+            if out.get(other) == needs:
+                hint = f" ({key.missing})" if key.missing else ""
+                when = format_key((*path[:-1], other))
+                raise _Invalid(f"required key is missing when {when} = {format_value(needs)}{hint}",
+                               path)
         return
     elif callable(key.default):
         raw, given = key.default(ctx), False
@@ -310,12 +318,47 @@ def _resolve(raw: Any, base_dir: Path, cli_paths: list[_Path]) -> dict:
         out = ctx[section] = {}
         for key in keys:
             _fill(out, given, key, (section, key.name), ctx)
-    mesh_file = ctx["mesh"]["file"]
-    if mesh_file:
-        from_cli = any(p in (("mesh",), ("mesh", "file")) for p in cli_paths)
-        base = Path.cwd() if from_cli else base_dir
-        ctx["mesh"]["file"] = os.path.abspath(base / os.path.expanduser(mesh_file))
+    # One rule for every file a case names: relative to the case file's folder, or to
+    # the current directory when the key came with --set; made absolute here, so the
+    # resolved case (written to the run folder) finds it from anywhere.
+    if ctx["mesh"]["file"]:
+        _absolute(ctx["mesh"], ("mesh", "file"), base_dir, cli_paths)
+        # that the mesh exists is checked when it is read (a MeshError: see mesh/io.py)
+    director = ctx.get("director", {})
+    if director.get("file"):
+        raw = director["file"]
+        _absolute(director, ("director", "file"), base_dir, cli_paths)
+        if director["pattern"] == "file":
+            # Only that the file is there and readable: its rows are checked against the
+            # mesh's triangles (and for finite, nonzero, in-plane directors) when the mesh
+            # is built (photoshell_cli/director.py), as they need the mesh.
+            key = ("director", "file")
+            _readable(director["file"], raw, key, _from_cli(key, cli_paths))
     return ctx
+
+
+def _absolute(table: dict, path: _Path, base_dir: Path, cli_paths: list[_Path]) -> None:
+    """Make the file name at ``path`` (the key ``path[-1]`` of ``table``) absolute."""
+    base = Path.cwd() if _from_cli(path, cli_paths) else base_dir
+    table[path[-1]] = os.path.abspath(base / os.path.expanduser(table[path[-1]]))
+
+
+def _readable(file: str, raw: str, path: _Path, from_cli: bool) -> None:
+    """Raise unless ``file`` (resolved from the value ``raw``) is a file that can be opened."""
+    got = f", got {format_value(raw)}"
+    if not os.path.exists(file):
+        where = ""
+        if not os.path.isabs(os.path.expanduser(raw)):
+            where = " (relative to the current directory)" if from_cli else \
+                " (relative to the case file's folder)"
+        raise _Invalid(f"no such file {file!r}{where}{got}", path)
+    if os.path.isdir(file):
+        raise _Invalid(f"is a folder, not a file: {file!r}{got}", path)
+    try:
+        with open(file, "rb"):
+            pass
+    except OSError as exc:
+        raise _Invalid(f"cannot read {file!r} ({exc.strerror or exc}){got}", path) from None
 
 
 def _from_cli(path: _Path, cli_paths: list[_Path]) -> bool:
@@ -330,8 +373,8 @@ def _case_error(exc: _Invalid, source: str, cli_paths: list[_Path] = ()) -> Case
 def validate(raw: dict, *, source: str = "<case>", base_dir: str | os.PathLike | None = None) -> dict:
     """Validate the raw case ``raw`` and return the resolved case.
 
-    ``source`` names the case in error messages; a relative ``mesh.file`` is
-    resolved against ``base_dir`` (default: the current directory).
+    ``source`` names the case in error messages; a relative ``mesh.file`` or
+    ``director.file`` is resolved against ``base_dir`` (default: the current directory).
     """
     base = Path(base_dir) if base_dir is not None else Path.cwd()
     try:

@@ -74,6 +74,9 @@ class Key:
     check: Check | None = None
     default_doc: str | None = None  # how the docs show a computed default
     missing: str = ""  # for a required key: what to give, in the "missing" message
+    #: For an :data:`ABSENT` key that some values of an earlier key of its section need:
+    #: ``(name, value)``, e.g. ``("pattern", "defect")``: missing when that key has that value.
+    required_when: tuple[str, Any] | None = None
 
     @property
     def section(self) -> str:
@@ -267,13 +270,17 @@ KEYS: tuple[Key, ...] = (
     Key("director.charge", "float", ABSENT, "",
         'For "defect" (required there): the charge k/2, a nonzero multiple of 0.5 (0.5, -0.5, 1, '
         "...); the director angle is `charge * atan2(y - cy, x - cx) + angle`, so the director "
-        "turns by charge * 360 degrees around the centre.", _charge, default_doc="none"),
+        "turns by charge * 360 degrees around the centre.", _charge, default_doc="none",
+        missing="the charge k/2: 0.5, -0.5, 1, ...", required_when=("pattern", "defect")),
     Key("director.file", "str", ABSENT, "",
         'For "file" (required there): a .npy or .csv file of one director per triangle in mesh '
         "order: (F, 2) or (F, 3) vectors (nonzero, not normal to their triangle; normalised "
         "when read) or (F,) angles in degrees from x. CSV: comma-separated, `#` comments. A "
-        "relative path is relative to the case file's folder. Read and checked (row count, "
-        "finite, nonzero) when the mesh is built.", _director_file, default_doc="none"),
+        "relative path is relative to the case file's folder (to the current directory when "
+        "given with `--set`), as for `mesh.file`; resolved to an absolute path. That the file "
+        "exists and can be read is checked when the case is loaded; its contents (row count, "
+        "finite, nonzero, in-plane) when the mesh is built.", _director_file, default_doc="none",
+        missing="a .npy or .csv of one director per triangle", required_when=("pattern", "file")),
     # boundary
     Key("boundary.clamp", "clamp", {"nearest": 5, "point": [0.0, 0.0]}, "",
         "Clamped vertices, in one of three forms (see [Clamp forms](#clamp-forms))."),
@@ -512,7 +519,8 @@ def markdown() -> str:
         "accepted for an integer only if it is integral (`3.0`); `true`/`false` are never "
         "numbers.",
         "",
-        "The *resolved* case (every default filled in, `mesh.file` made absolute, "
+        "The *resolved* case (every default filled in, `mesh.file` and `director.file` made "
+        "absolute, "
         "`light.max_step` given as a number) is what a run records next to its results; it "
         "loads again to the same case.",
         "",
@@ -596,7 +604,8 @@ def markdown() -> str:
         "without [director].",
         "- Unknown keys are errors (with a suggestion), reported against `--set`; so are "
         "invalid values given with `--set`.",
-        "- A relative `mesh.file` given with `--set` is relative to the current directory.",
+        "- A relative `mesh.file` or `director.file` given with `--set` is relative to the "
+        "current directory.",
         "",
     ]
     return "\n".join(out)
