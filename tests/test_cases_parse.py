@@ -19,11 +19,12 @@ from photoshell_cli.cli.main import app
 
 CASES = Path(__file__).resolve().parents[1] / "cases"
 FILES = sorted(CASES.glob("*.toml"))
-#: the scenes docs/scenes.md shows (each must exist, with a comment naming the paper's figure)
+#: the paper's scenes (MODEL.md), each must exist, with a comment naming the paper's figure;
+#: docs/scenes.md shows them (the cap's sweeps only by name: benchmarks/scenes.py does not run them)
 SCENES = ["flat_normal", "flat_angled", "flat_theta_sweep", "flat_psi_sweep", "sunflower_hinge",
-          "azimuthal_defect", "rectangle_director", "spherical_cap", "cylindrical_shell_theta",
-          "cylindrical_shell_psi", "swivel_flat_clamped", "swivel_flat_pinned", "swivel_cap",
-          "swivel_cylinder"]
+          "azimuthal_defect", "rectangle_director", "spherical_cap", "spherical_cap_psi",
+          "spherical_cap_theta", "cylindrical_shell_theta", "cylindrical_shell_psi",
+          "swivel_flat_clamped", "swivel_flat_pinned", "swivel_cap", "swivel_cylinder"]
 COARSE = ["mesh.nodes=200", "light.step=0.01", "light.max_step=0.01"]
 
 
@@ -141,6 +142,12 @@ def test_series_values():
     assert values("flat_psi_sweep", "psi") == [15, 30, 45, 60]  # MODEL.md's psi sweep, at I = 1
     assert values("cylindrical_shell_theta", "theta") == [0, 30, 60, 90]
     assert values("cylindrical_shell_psi", "psi") == [15, 30, 45, 60]
+    assert values("spherical_cap_theta", "theta") == [0, 30, 60, 90]
+    assert values("spherical_cap_theta", "psi") == [30] * 4
+    assert values("spherical_cap_psi", "psi") == [15, 30, 45, 60]
+    for name in ("spherical_cap_theta", "spherical_cap_psi"):  # the bowl, as swivel_cap
+        assert {m.case.data["geometry"]["curvature_radius"]
+                for m in load_sweep(CASES / f"{name}.toml").members} == {-10.025}
     rect = load_sweep(CASES / "rectangle_director.toml").members
     assert [m.case.data["director"]["angle"] for m in rect] == [0, 45, 90, 135]
     assert {m.case.data["mesh"]["nodes"] for m in rect} == {10965}
