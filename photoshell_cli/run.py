@@ -467,6 +467,9 @@ def describe_bifurcation(b: dict) -> str:
                 f"critical point at I = {b['intensity']:.6g}")
     if b["kind"] == "return":
         return f"back to a bowl at I = {b['intensity']:.6g} (hysteresis {b['hysteresis']})"
+    if b["kind"] == "snap":
+        return (f"snap at I = {b['intensity']:.6g} (theta {b['theta']:.4g} deg): largest jump {b['jump']:.3g}, "
+                f"energy {b['energy_before']:.4g} -> {b['energy_after']:.4g}")
     return f"{b['kind']}: {b.get('note', '')}"
 
 

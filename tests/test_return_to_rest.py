@@ -68,3 +68,21 @@ def test_the_light_energy_bound_bounds_the_reference_energy(small_disc):
     m.set_light(0.0, 0.0, 0.0)
     assert stress_free_reference(m)[0] == 0.0 and light_energy_bound(m) == 0.0
     assert np.isfinite(light_energy_bound(m))
+
+
+def test_a_fold_is_snapped_over_and_recorded(tmp_path):
+    """On a coarse mesh (300 vertices, the swivel case's step growth) the clamped cone under psi = 30 reaches a fold near
+    I = 0.43 (its smallest eigenvalue goes to zero; every step cut fails). The
+    stepper snaps over it and records where, how far and with which energies."""
+    kf = "light.keyframes=[{time=0,intensity=0,psi=30,theta=0},{time=0.5,intensity=0.5,psi=30,theta=0}]"
+    s = run("swivel_flat_clamped", ["mesh.nodes=300", kf, "light.step=0.01", "light.max_step=0.05"],
+            tmp_path / "fold")
+    assert s["status"] == "complete" and s["steps"][-1]["intensity"] == 0.5
+    snaps = [b for b in s["bifurcations"] if b["kind"] == "snap"]
+    assert len(snaps) == 1
+    b = snaps[0]
+    assert 0.4 < b["from_intensity"] < b["intensity"] <= 0.5
+    assert b["jump"] > 0.05  # a visible jump, not a creep
+    assert b["energy_after"] < b["energy_before"]  # the old shape under the new light is worse
+    assert abs(b["smallest_eigenvalue_before"]) < 1e-2 * s["steps"][1]["smallest_eigenvalues"][0]
+    assert all(st["residual"] <= 1e-9 for st in s["steps"])

@@ -40,6 +40,12 @@ from .newton import HessianFactor, lowest_mode, minimize
 TIME_EPS = 1e-12
 #: A step ending this close (relative to the schedule's span) before a keyframe ends on it.
 SNAP_EPS = 1e-9
+#: A snap (see ``Stepper._snap``) may take this many times ``solver.max_iterations``.
+SNAP_ITERATIONS = 20
+#: A fold: the smallest eigenvalue has fallen below this fraction of its largest over
+#: the last ``FOLD_MEMORY`` steps (or is negative).
+FOLD_FRACTION = 0.05
+FOLD_MEMORY = 10
 #: Amplitude of the perturbation along an unstable mode, relative to the mesh size.
 ESCAPE_AMPLITUDE = 1e-3
 #: Attempts to leave a saddle before accepting it as it is.
@@ -161,20 +167,55 @@ class LoadStepper:
         #: bifurcation records (summary.json ``bifurcations``), updated in place
         self.bifurcations: list[dict] = []
         self.spectrum = None
+        self._recent_lambda: list[float] = []  # smallest eigenvalue of the last few steps
         self._last_shape = None
         self.stopped = ""  # why the run ended before the schedule's end, if it did
         self._reset_accounts()
 
-    def _solve(self, u0, t):
+    def _solve(self, u0, t, max_iterations=None):
         c = self.control
         self.model.set_light(*self.schedule.at(t))
         result = minimize(self.model, u0, self.factor, tolerance=c.tolerance,
-                          max_iterations=c.max_iterations, line_search=c.line_search,
+                          max_iterations=max_iterations or c.max_iterations, line_search=c.line_search,
                           reuse=c.reuse_factorization)
         acc = self._acc
         acc["factorizations"] += result.factorizations
         for k, v in result.timings.items():
             acc["time_" + k] += v
+        return result
+
+    def _snap(self, u, t, t_next, index):
+        """The path has no equilibrium near ``u`` beyond ``t``: a fold, where the
+        smallest eigenvalue reaches zero (below ``FOLD_FRACTION`` of its largest
+        over the last ``FOLD_MEMORY`` steps; otherwise None) and the sheet snaps (on coarse meshes the
+        cone axis also sticks to the mesh and snaps after a turning light). Every
+        step cut has failed, so minimise from ``u`` at ``t_next`` with
+        ``SNAP_ITERATIONS`` times the Newton budget; the energy only falls, so
+        what it reaches is a state the sheet snaps to. Recorded in
+        ``bifurcations`` as kind ``"snap"``; returns the result or None."""
+        c = self.control
+        recent = self._recent_lambda
+        if len(recent) < 2 or recent[-1] > FOLD_FRACTION * max(recent):
+            return None  # no sign of a fold: the failure is Newton's, report it
+        lam = recent[-1]
+        self.model.set_light(*self.schedule.at(t_next))
+        e_before = float(self.model.energy(u))  # the old shape under the new light
+        clock = _time.perf_counter()
+        result = self._solve(u, t_next, max_iterations=SNAP_ITERATIONS * c.max_iterations)
+        if not result.converged:
+            return None
+        I, psi, theta = self.schedule.at(t_next)
+        jump = float(np.max(np.linalg.norm((result.u - u).reshape(-1, 3), axis=1)))
+        self.bifurcations.append({
+            "kind": "snap", "intensity": float(I), "time": float(t_next), "psi": float(psi),
+            "theta": float(theta), "step": index,
+            "from_time": float(t), "from_intensity": float(self.schedule.at(t)[0]),
+            "smallest_eigenvalue_before": lam,
+            "energy_before": e_before, "energy_after": float(result.energy), "jump": jump,
+            "newton_iterations": int(result.iterations), "wall_time": _time.perf_counter() - clock,
+            "note": "no equilibrium near the last state beyond `from_time` (every step cut failed): "
+                    "minimised from it at `time`; `jump` is the largest vertex displacement",
+        })
         return result
 
     def _check_stability(self, result):
@@ -208,6 +249,9 @@ class LoadStepper:
         if spec is None:
             return
         self.spectrum = spec
+        if len(spec.eigenvalues):
+            self._recent_lambda.append(float(spec.eigenvalues[0]))
+            del self._recent_lambda[:-FOLD_MEMORY]
         self.negative_pivots = spec.negative
         if spec.negative == 0 and not spec.info.get("shift"):
             # the solver holds the factorisation of the exact, positive definite Hessian
@@ -340,6 +384,7 @@ class LoadStepper:
             if should_stop():
                 return "interrupted"
             cuts = 0
+            snapped_step = False
             t_wall = _time.perf_counter()
             self._reset_accounts()
             while True:
@@ -357,6 +402,8 @@ class LoadStepper:
                 if c.predictor and prev is not None and cuts == 0:
                     # secant predictor along the path of the last two equilibria
                     start = u + (t_next - t) / (t - prev[0]) * (u - prev[1])
+                if cuts == 0:
+                    t_first = t_next
                 result = self._solve(start, t_next)
                 if not result.converged and start is not u:
                     result = self._solve(u, t_next)
@@ -365,6 +412,16 @@ class LoadStepper:
                 cuts += 1
                 dt = 0.5 * (t_next - t)
                 if cuts > c.max_cuts or dt < c.min_step:
+                    # snap over the fold at the schedule's step (just past it the
+                    # landscape is too flat for Newton to leave the old state)
+                    ahead = breakpoints[breakpoints > t + TIME_EPS * span]
+                    t_snap = max(t_first, min(t + c.step, float(ahead[0]) if len(ahead) else sch.end))
+                    snapped = self._snap(u, t, t_snap, index + 1)
+                    if snapped is not None:
+                        t_next = t_snap
+                        result = snapped
+                        snapped_step = True
+                        break
                     I, psi, theta = sch.at(t_next)
                     raise ConvergenceError(
                         f"Newton failed at step {index + 1} (time {t_next:.6g}, intensity {I:.6g}, "
@@ -390,7 +447,9 @@ class LoadStepper:
                 return "complete"
             # easy: Newton needed few iterations, or few factorisations (chord steps)
             easy = result.iterations <= c.easy_iterations or result.factorizations <= 3
-            if easy and cuts == 0:
+            if snapped_step:  # after a snap: back to the schedule's step
+                dt = c.step
+            elif easy and cuts == 0:
                 dt = min(max(taken, dt) * c.grow, c.max_step)
             else:
                 dt = max(taken, c.min_step)
