@@ -1,0 +1,638 @@
+"""Stiff and extreme cases through ``photoshell run``: converged or a clean stop, and finite outputs.
+
+    python benchmarks/robustness.py                       # the whole table; writes the JSON and docs/robustness.md
+    python benchmarks/robustness.py --quick               # coarse meshes: a smoke check of a few minutes
+    python benchmarks/robustness.py --only nu_0.5 pinned_k0   # rerun some rows, merged into the JSON
+    python benchmarks/robustness.py --render              # rewrite docs/robustness.md from the JSON only
+    python benchmarks/robustness.py --list                # the rows and what each runs
+
+Every row is a case file written to a scratch folder and run as a subprocess,
+``photoshell run CASE -o OUT -q``, with a timeout, so the exit code and stderr
+are what a user sees. Per row the JSON records the status and exit code, the
+load steps, Newton iterations, step cuts, the most factorisations in one step,
+shifted (non-convex) iterations, saddles and branch switches, the wall time,
+the message of a failure, and whether ``summary.json`` (via
+``find_nonfinite``) and every float dataset of ``shell.h5`` are finite.
+
+A verdict per row: ``converged``; ``clean stop`` (a documented non-zero exit
+with one ``photoshell: error:`` line and a summary that does not claim
+``complete``); ``not supported yet`` (a case the loader refuses, e.g. a
+geometry still being added); or ``BUG: ...`` for a traceback, a timeout (a
+hang), a NaN or Inf written, or a ``complete`` that is not (exit code, last
+time short of the schedule's end, a step's residual above the tolerance).
+
+``--only`` merges the rows it runs into the existing ``--out`` JSON (by label)
+and re-renders the markdown from the merged JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / "robustness.json"
+DEFAULT_DOCS = ROOT / "docs" / "robustness.md"
+QUICK_OUT = ROOT / "benchmarks" / "results" / "robustness_quick.json"
+#: Seconds before a row counts as a hang.
+DEFAULT_TIMEOUT = 20 * 60
+#: Exit codes ``photoshell run`` documents for a failed run.
+EXIT_CODES = {2: "case", 3: "mesh", 4: "convergence", 5: "output", 130: "interrupted"}
+MACHINE_NOTE = "Intel Xeon, 2 cores, shared with other jobs"
+
+# ------------------------------------------------------------------ the rows
+
+#: The light ramp of the paper's scenes: I 0 -> 1, with flat_normal's step
+#: control except a larger max_step (the step grows 1.5x per easy step).
+RAMP_1 = {"step": 0.0025, "max_step": 0.1, "keyframes": [
+    {"time": 0.0, "intensity": 0.0, "psi": 0.0, "theta": 0.0},
+    {"time": 1.0, "intensity": 1.0, "psi": 0.0, "theta": 0.0}]}
+
+
+def ramp(i1=1.0, *, psi=0.0, theta=0.0, step=0.0025, max_step=0.1, **extra):
+    light = {"step": step, "max_step": max_step, "keyframes": [
+        {"time": 0.0, "intensity": 0.0, "psi": psi, "theta": theta},
+        {"time": float(i1), "intensity": float(i1), "psi": psi, "theta": theta}]}
+    light.update(extra)
+    return light
+
+
+def describe(light: dict) -> str:
+    """A short description of a schedule for the table: keyframes as I@time."""
+    kf = light["keyframes"]
+    text = "I " + ", ".join(f"{k['intensity']:g}@{k['time']:g}" for k in kf)
+    psis = sorted({k["psi"] for k in kf})
+    text += f"; psi {psis[0]:g}" if len(psis) == 1 else f"; psi {psis}"
+    return text + f"; step {light['step']:g}, max {light.get('max_step', light['step']):g}"
+
+
+@dataclass
+class Row:
+    label: str
+    group: str
+    what: str
+    nodes: int  # the built-in mesh's mesh.nodes (or the mesh file's size)
+    quick_nodes: int
+    case: dict = field(default_factory=dict)  # sections merged over BASE
+    light: dict = field(default_factory=lambda: dict(RAMP_1))
+    mesh_file: str = ""  # the name of a mesh builder in MESH_BUILDERS
+
+
+BASE = {
+    "geometry": {"shape": "disc", "radius": 1.0},
+    "material": {"thickness": 0.003, "young": 1.0, "poisson": 0.3},
+    "boundary": {"clamp": {"nearest": 5, "point": [0.0, 0.0]}},
+}
+
+PINNED = {"clamp": {"nearest": 1, "point": [0.0, 0.0]}}
+
+
+def _springs(k):
+    return {"boundary": {**PINNED, "springs": {"stiffness": k, "nearest": 4, "point": [0.0, 0.0]}}}
+
+
+SUNFLOWER = ramp(1.0, psi=30.0)
+MESH_RAMP = ramp(0.05, step=0.005, max_step=0.01)
+JUMP = {"step": 1.0, "max_step": 1.0, "keyframes": [
+    {"time": 0.0, "intensity": 0.0, "psi": 0.0, "theta": 0.0},
+    {"time": 1.0, "intensity": 1.0, "psi": 0.0, "theta": 0.0}]}
+UP_AND_DOWN = {"step": 0.0025, "max_step": 0.5, "keyframes": [
+    {"time": 0.0, "intensity": 0.0, "psi": 0.0, "theta": 0.0},
+    {"time": 10.0, "intensity": 10.0, "psi": 0.0, "theta": 0.0},
+    {"time": 10.0025, "intensity": 0.0, "psi": 0.0, "theta": 0.0}]}
+RECTANGLE = {"geometry": {"shape": "rectangle", "width": 2.0, "height": 1.3},
+             "boundary": {"clamp": {"radius": 0.25, "center": [0.0, 0.0]}}}
+
+def thickness_ramp(t: float) -> dict:
+    """The thickness rows' schedule: flat_normal's step control (0.0025, growing
+    to 0.05) on a ramp to 0.25, or to 1 where the buckle (I_c ~ 0.0324 t / 0.003)
+    comes later than 0.125: far past the buckle for every t, at the cost of a
+    few minutes per row at 12417 vertices."""
+    i_c = 0.0324 * t / 0.003
+    return ramp(0.25 if 2 * i_c <= 0.25 else 1.0, max_step=0.05)
+
+
+#: Vertices of the parameter rows (light, material, springs, shells): coarse
+#: enough that the whole table stays well under an hour on 2 shared cores.
+N = 1000
+N_QUICK = 300
+
+ROWS: list[Row] = [
+    Row("intensity_10_then_0", "intensity", "I up to 10, then back to 0 within one nominal step", N, N_QUICK,
+        light=UP_AND_DOWN),
+    Row("intensity_jump_0_to_1", "intensity", "I 0 -> 1 in one step (light.step = max_step = 1)", N, N_QUICK,
+        light=JUMP),
+    Row("psi_89.9", "light angle", "psi = 89.9: grazing light (m.n ~ -0.0017)", N, N_QUICK, light=ramp(psi=89.9)),
+    Row("psi_120", "light angle", "psi = 120: light from below", N, N_QUICK, light=ramp(psi=120.0)),
+    Row("psi_180", "light angle", "psi = 180: light straight from below", N, N_QUICK, light=ramp(psi=180.0)),
+    *[Row(f"nu_{nu:g}", "Poisson's ratio", f"nu = {nu:g}", N, N_QUICK, {"material": {"poisson": nu}})
+      for nu in (0.0, 0.3, 0.49, 0.5)],
+    *[Row(f"pinned_k_{k:g}", "pinned sheet", f"centre clamped, springs k = {k:g} on the 4 nearest vertices, psi = 30",
+          N, N_QUICK, _springs(k), light=SUNFLOWER) for k in (1e-9, 1e-6, 3e-4, 1e-3, 1.0, 1e3)],
+    Row("pinned_k0", "pinned sheet", "centre vertex clamped only, no springs (free rotations), psi = 30", N, N_QUICK,
+        {"boundary": PINNED}, light=SUNFLOWER),
+    Row("angled_clamp5", "pinned sheet", "control: the paper's angled scene, 5 centre vertices clamped, psi = 30",
+        N, N_QUICK, light=SUNFLOWER),
+    *[Row(f"mesh_{n}", "mesh size", f"{n} vertices", n, q, light=MESH_RAMP)
+      for n, q in ((100, 100), (1000, 300), (3000, 1000), (12417, 1000), (50000, 3000))],
+    *[Row(f"thickness_{t:g}", "thickness", f"t = {t:g} (I_c ~ {0.0324 * t / 0.003:.2g})", 12417, 1000,
+          {"material": {"thickness": t}}, light=thickness_ramp(t)) for t in (1e-4, 1e-3, 0.003, 0.01, 0.05)],
+    Row("aspect_20", "triangle shape", "rectangle 2 x 1.3, structured mesh file, triangles of aspect ratio 20, "
+        "clamp radius 0.25", N, N_QUICK, RECTANGLE, mesh_file="rectangle_aspect_20"),
+    Row("aspect_1", "triangle shape", "the same rectangle, built-in mesh (near-equilateral triangles)", N, N_QUICK,
+        RECTANGLE),
+    Row("spherical_cap_R2", "deep shell", "spherical cap, curvature radius 2 (bulging toward the light)", N, N_QUICK,
+        {"geometry": {"shape": "spherical_cap", "radius": 1.0, "curvature_radius": 2.0}}),
+    Row("cylindrical_shell_R2", "deep shell", "cylindrical shell, curvature radius 2, axis x", N, N_QUICK,
+        {"geometry": {"shape": "cylindrical_shell", "radius": 1.0, "curvature_radius": 2.0}}),
+]
+ROWS_BY_LABEL = {r.label: r for r in ROWS}
+
+
+# ----------------------------------------------------------------- mesh files
+def _rectangle_aspect_20(path: Path, nodes: int) -> int:
+    """A 2 x 1.3 rectangle on a structured grid whose cells are 20 times wider
+    than tall, each cut into two right triangles (aspect ratio ~20), written
+    with meshio. Returns the vertex count."""
+    import meshio
+    import numpy as np
+
+    width, height, aspect = 2.0, 1.3, 20.0
+    # (nx + 1)(ny + 1) ~ nodes with (width / nx) = aspect * (height / ny)
+    nx = max(1, round(math.sqrt(nodes * width / (aspect * height))) - 1)
+    ny = max(1, round(aspect * height * nx / width))
+    x = np.linspace(-width / 2, width / 2, nx + 1)
+    y = np.linspace(-height / 2, height / 2, ny + 1)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    points = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+    idx = np.arange(X.size).reshape(nx + 1, ny + 1)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    triangles = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    meshio.write(path, meshio.Mesh(points, [("triangle", triangles)]))
+    return len(points)
+
+
+MESH_BUILDERS = {"rectangle_aspect_20": _rectangle_aspect_20}
+
+
+# ------------------------------------------------------------------ one run
+def _merge(base: dict, over: dict) -> dict:
+    out = json.loads(json.dumps(base))
+    for section, table in over.items():
+        out.setdefault(section, {}).update(table)
+    return out
+
+
+def case_of(row: Row, quick: bool, scratch: Path) -> dict:
+    nodes = row.quick_nodes if quick else row.nodes
+    case = _merge(BASE, row.case)
+    case["light"] = json.loads(json.dumps(row.light))
+    if row.mesh_file:
+        path = scratch / f"{row.mesh_file}.vtu"
+        MESH_BUILDERS[row.mesh_file](path, nodes)
+        case["mesh"] = {"file": str(path)}
+    else:
+        case["mesh"] = {"nodes": nodes}
+    return case
+
+
+def _photoshell() -> list[str]:
+    exe = Path(sys.executable).parent / "photoshell"
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "photoshell_cli.cli.main"]
+
+
+def _h5_nonfinite(path: Path) -> list[str] | None:
+    import h5py
+    import numpy as np
+
+    if not path.exists():
+        return None
+    bad = []
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset) and obj.dtype.kind == "f" and not np.isfinite(obj[()]).all():
+            bad.append(name)
+
+    with h5py.File(path, "r", locking=False) as f:
+        f.visititems(visit)
+    return bad
+
+
+def _solver_story(steps: list[dict], bifurcations=()) -> list[str]:
+    """What the solver did, in a few phrases, from the steps and bifurcations of summary.json."""
+    out = []
+    shifted = sum(s.get("shifted_iterations", 0) for s in steps)
+    if shifted:
+        out.append(f"{shifted} shifted iterations")
+    cut_steps = [s for s in steps if s.get("step_cuts")]
+    if cut_steps:
+        worst = max(cut_steps, key=lambda s: s["step_cuts"])
+        out.append(f"{sum(s['step_cuts'] for s in cut_steps)} step cuts in {len(cut_steps)} steps "
+                   f"(most {worst['step_cuts']} at I = {worst['intensity']:.4g})")
+    switch = next((s for s in steps if s.get("branch") == "secondary"), None)
+    if switch is not None:
+        out.append(f"left a saddle to the secondary branch at I = {switch['intensity']:.4g}")
+    unstable = [s for s in steps if s.get("negative_pivots")]
+    if unstable:
+        out.append(f"{len(unstable)} steps end unstable (up to {max(s['negative_pivots'] for s in unstable)} "
+                   "negative pivots)")
+    nulls = max((s.get("null_modes") or 0 for s in steps), default=0)
+    if nulls:
+        out.append(f"up to {nulls} null modes")
+    snaps = [b for b in bifurcations if b.get("kind") == "snap"]
+    if snaps:
+        where = ", ".join(f"I = {b['intensity']:.4g}" + (f" theta = {b['theta']:.4g}" if b.get("theta") else "")
+                          for b in snaps[:3])
+        out.append(f"{len(snaps)} snap(s) over a fold ({where}{', ...' if len(snaps) > 3 else ''}; "
+                   f"largest jump {max(b['jump'] for b in snaps):.3g})")
+    return out
+
+
+def run_row(row: Row, *, quick: bool, scratch: Path, timeout: float) -> dict:
+    folder = scratch / row.label
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    rec: dict = {"label": row.label, "group": row.group, "what": row.what, "schedule": describe(row.light)}
+    try:
+        case = case_of(row, quick, folder)
+    except Exception as exc:  # a mesh builder failing is the script's problem, not photoshell's
+        rec.update(verdict="BUG: the script could not build the case", message=f"{type(exc).__name__}: {exc}")
+        return rec
+    import tomli_w
+
+    path = folder / "case.toml"
+    path.write_text(tomli_w.dumps(case))
+    out = folder / "out"
+    cmd = [*_photoshell(), "run", str(path), "-o", str(out), "-q"]
+    rec["case"] = case
+    rec["command"] = " ".join(cmd)
+    rec["source_digest"] = _source_digest()
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, cwd=folder)
+    timed_out = False
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        timed_out = True
+        os.killpg(proc.pid, signal.SIGTERM)  # photoshell stops cleanly after the current step
+        try:
+            stdout, stderr = proc.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            stdout, stderr = proc.communicate()
+    wall = time.perf_counter() - t0
+    rec.update(exit_code=proc.returncode, wall_time=round(wall, 2), timed_out=timed_out,
+               stderr=stderr.strip().splitlines()[-20:], stdout=stdout.strip().splitlines()[-5:])
+    summary_path = out / "summary.json"
+    summary = None
+    if summary_path.exists():
+        try:
+            summary = json.loads(summary_path.read_text())
+        except ValueError as exc:
+            rec["summary_error"] = str(exc)
+    _analyse(rec, summary, out, stderr, timed_out, timeout)
+    return rec
+
+
+def _analyse(rec, summary, out, stderr, timed_out, timeout):
+    from photoshell_cli.output.summary import find_nonfinite
+
+    steps = summary.get("steps", []) if summary else []
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    error_lines = [ln for ln in lines if ln.startswith("photoshell: error: ")]
+    rec["status"] = summary.get("status") if summary else None
+    rec["message"] = error_lines[0][len("photoshell: error: "):] if error_lines else ""
+    if summary:
+        rec["vertices"] = summary.get("mesh", {}).get("vertices")
+        rec["free_unknowns"] = summary.get("model", {}).get("free_unknowns")
+        rec["backend"] = summary.get("solver", {}).get("backend")
+        rec["min_angle_deg"] = summary.get("mesh", {}).get("min_angle_deg")
+        rec["steps"] = max(len(steps) - 1, 0)  # load steps after the initial state
+        rec["newton_iterations"] = sum(s.get("newton_iterations", 0) for s in steps)
+        rec["step_cuts"] = sum(s.get("step_cuts", 0) for s in steps)
+        rec["max_factorizations_in_a_step"] = max((s.get("factorizations", 0) for s in steps), default=0)
+        rec["factorizations"] = sum(s.get("factorizations", 0) for s in steps)
+        rec["shifted_iterations"] = sum(s.get("shifted_iterations", 0) for s in steps)
+        rec["solver_story"] = _solver_story(steps, summary.get("bifurcations", []))
+        if steps:
+            last = steps[-1]
+            rec["last_step"] = {k: last.get(k) for k in (
+                "time", "intensity", "psi", "energy", "mean_principal_curvatures", "max_displacement",
+                "mean_m_dot_n", "branch", "stable", "residual")}
+        rec["summary_nonfinite"] = find_nonfinite(summary)
+        rec["reason"] = summary.get("reason", "")
+    rec["h5_nonfinite"] = _h5_nonfinite(out / "shell.h5")
+
+    problems = []
+    if "Traceback" in stderr:
+        problems.append("a traceback on stderr")
+    if rec.get("summary_nonfinite"):
+        problems.append(f"NaN/Inf in summary.json at {rec['summary_nonfinite'][:3]}")
+    if rec.get("h5_nonfinite"):
+        problems.append(f"NaN/Inf in shell.h5 datasets {rec['h5_nonfinite'][:3]}")
+    if "summary_error" in rec:
+        problems.append(f"summary.json unreadable: {rec['summary_error']}")
+    code = rec["exit_code"]
+    if rec["status"] == "complete":
+        end = max(k["time"] for k in rec["case"]["light"]["keyframes"])
+        tol = rec["case"].get("solver", {}).get("tolerance", 1e-9)
+        if code != 0:
+            problems.append(f"summary says complete but the exit code is {code}")
+        if not steps or abs(steps[-1]["time"] - end) > 1e-9 * max(1.0, abs(end)):
+            problems.append("summary says complete but the last step is not at the schedule's end")
+        high = [s for s in steps if s.get("residual", 0.0) > tol]
+        if high:
+            worst = max(high, key=lambda s: s["residual"])
+            problems.append(f"summary says complete but {len(high)} steps end with a residual above the "
+                            f"tolerance {tol:g} (up to {worst['residual']:.3g} at I = {worst['intensity']:.4g}, "
+                            f"energy {worst.get('energy', math.nan):.3g}, {worst.get('newton_iterations')} Newton "
+                            "iterations)")
+    elif code == 0:
+        problems.append(f"exit 0 with status {rec['status']!r}")
+    if code not in (0, None) and not timed_out:
+        if code not in EXIT_CODES:
+            problems.append(f"undocumented exit code {code}")
+        if len(lines) != 1 or not error_lines:
+            problems.append(f"{len(lines)} lines on stderr, expected one 'photoshell: error:' line")
+    if timed_out:
+        end = max(k["intensity"] for k in rec["case"]["light"]["keyframes"])
+        reached = f"reached I = {steps[-1]['intensity']:.4g} of {end:g} in {len(steps) - 1} steps" if steps \
+            else "no step completed"
+        rec["verdict"] = f"TIMEOUT after {timeout:.0f} s ({reached})" + (
+            "; BUG: " + "; ".join(problems) if problems else "")
+    elif problems:
+        rec["verdict"] = "BUG: " + "; ".join(problems)
+    elif code == 0:
+        rec["verdict"] = "converged"
+    elif code == 2 and "geometry" in rec["message"]:
+        rec["verdict"] = "not supported yet"
+    else:
+        rec["verdict"] = f"clean stop ({EXIT_CODES.get(code, code)})"
+
+
+# ------------------------------------------------------------------ machine
+def machine() -> dict:
+    cpu = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    from importlib import metadata
+
+    versions = {}
+    for name in ("numpy", "scipy", "numba", "pypardiso", "mkl", "h5py", "meshio"):
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+            "python": platform.python_version(), "versions": versions, "note": MACHINE_NOTE}
+
+
+def _git() -> dict:
+    def git(*args):
+        try:
+            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=30).stdout.strip()
+        except (OSError, subprocess.TimeoutExpired):
+            return ""
+
+    return {"commit": git("rev-parse", "HEAD"),
+            "modified": [ln[3:] for ln in git("status", "--porcelain").splitlines()
+                         if ln[3:].startswith("photoshell_cli/")]}
+
+
+def _source_digest() -> str:
+    """A digest of photoshell_cli/**/*.py: the code a row ran (others edit it meanwhile)."""
+    import hashlib
+
+    h = hashlib.sha1()
+    for p in sorted((ROOT / "photoshell_cli").rglob("*.py")):
+        h.update(p.relative_to(ROOT).as_posix().encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _load() -> list[float]:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return []
+
+
+# ------------------------------------------------------------------ markdown
+#: What the table showed when it was last run in full, written by hand after
+#: reading it (regenerating the page keeps these; revise them when rows change).
+NOTES: list[str] = []
+
+
+def _fmt_time(s):
+    if s is None:
+        return "-"
+    return f"{s:.0f}" if s >= 10 else f"{s:.1f}"
+
+
+def _vertices(r: dict) -> str:
+    """The vertex count, with the smallest triangle angle when the mesh is far from equilateral."""
+    n = r.get("vertices", "-")
+    angle = r.get("min_angle_deg")
+    return f"{n} (min angle {angle:.1f} deg)" if angle is not None and angle < 20 else str(n)
+
+
+def _cell(text) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def markdown(result: dict) -> str:
+    m = result["machine"]
+    rows = result["rows"]
+    quick = result.get("quick", False)
+    cmd = "python benchmarks/robustness.py" + (" --quick" if quick else "")
+    out = [
+        "# Robustness: stiff and extreme cases",
+        "",
+        f"<!-- Generated by `{cmd}` (rows rerun with `--only LABEL...` are merged in); do not edit by hand. -->",
+        "",
+        "Each row is a case run end to end as a user runs it, `photoshell run CASE -o OUT -q` in a subprocess "
+        f"with a timeout of {result['timeout']:.0f} s, on the flat disc of the paper (radius 1, t = 0.003, "
+        "nu = 0.3, the 5 centre vertices clamped, light straight down) unless the row says otherwise. "
+        "*steps* are the load steps after the initial state; *Newton* the iterations summed over the steps; "
+        "*cuts* the halvings of failed steps; *fact.* the most factorisations in one step; *wall* the "
+        "process's wall time. *finite* checks every number of `summary.json` (`find_nonfinite`) and every "
+        "float dataset of `shell.h5`.",
+        "",
+        f"Regenerate: `{cmd}` (writes `{result['out']}` and this page). Machine: {m['note']} "
+        f"({m['cpu']}, {m['cores']} cores, Python {m['python']}, "
+        + ", ".join(f"{k} {v}" for k, v in m["versions"].items())
+        + f"). Load average {result.get('load_start')} at the start, {result.get('load_end')} at the end; "
+        "timings on this machine scatter by tens of percent.",
+        "",
+        f"Code: commit `{result['git']['commit'][:10]}`"
+        + (f" with uncommitted changes in {', '.join('`' + p + '`' for p in result['git']['modified'])}"
+           if result["git"]["modified"] else "")
+        + f"; run {result['started']} to {result['finished']}"
+        + (f", {sum(r.get('wall_time') or 0 for r in rows) / 60:.0f} min of row wall time." if rows else "."),
+        "",
+    ]
+    digests = {r.get("source_digest") for r in rows if r.get("source_digest")}
+    if len(digests) > 1:
+        out += [f"Other work was committed to `photoshell_cli/` while the table ran: its rows ran on "
+                f"{len(digests)} versions of the sources (each row's `source_digest` is in the JSON).", ""]
+    counts: dict[str, int] = {}
+    for r in rows:
+        key = r.get("verdict", "?").split(":")[0].split(" (")[0]
+        counts[key] = counts.get(key, 0) + 1
+    out += ["**" + ", ".join(f"{n} {k}" for k, n in counts.items()) + f"** out of {len(rows)} rows.", ""]
+    out += ["| case | what | schedule | vertices | verdict | steps | Newton | cuts | fact. | wall (s) | finite | "
+            "what the solver did |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        finite = "-"
+        if "h5_nonfinite" in r:
+            bad = (r.get("summary_nonfinite") or []) + (r.get("h5_nonfinite") or [])
+            finite = "yes" if not bad and (r.get("status") is not None) else ("NO" if bad else "-")
+        story = list(r.get("solver_story", []))
+        if r.get("last_step") and r.get("status") != "complete":
+            story.append(f"last equilibrium at I = {r['last_step']['intensity']:.4g}")
+        elif r.get("last_step"):
+            k1, k2 = r["last_step"].get("mean_principal_curvatures") or (math.nan, math.nan)
+            story.append(f"end: curvatures {k1:.3g}, {k2:.3g}, max displacement "
+                         f"{r['last_step'].get('max_displacement', math.nan):.3g}")
+        out.append("| " + " | ".join(_cell(x) for x in (
+            f"`{r['label']}`", r["what"], r["schedule"], _vertices(r),
+            f"{r.get('verdict', '?')} (exit {r.get('exit_code')})", r.get("steps", "-"),
+            r.get("newton_iterations", "-"), r.get("step_cuts", "-"), r.get("max_factorizations_in_a_step", "-"),
+            _fmt_time(r.get("wall_time")), finite, "; ".join(story) or "-")) + " |")
+    quick_n = N_QUICK
+    stops = [r for r in rows if r.get("exit_code") not in (0, None) or r.get("verdict", "").startswith("BUG")]
+    if stops:
+        out += ["", "## What the user saw when a row did not converge", ""]
+        for r in stops:
+            msg = r.get("message") or (r.get("stderr") or ["(nothing on stderr)"])[-1]
+            out.append(f"- `{r['label']}` (exit {r.get('exit_code')}, {r.get('verdict')}): `{_cell(msg)}`")
+    if NOTES and not quick:
+        out += ["", "## Notes", ""] + NOTES
+    out += [
+        "",
+        "## The rows",
+        "",
+        f"- *thickness*: {'1000 vertices (--quick)' if quick else 'the paper' + chr(39) + 's mesh (12417 vertices)'}, "
+        "flat_normal's step control (0.0025, growing to 0.05) on a ramp I 0 -> 0.25 (0 -> 1 for t = 0.05, "
+        "whose buckle comes later): far past the buckle for every t, while the whole ramp to 1 at 12417 "
+        "vertices takes about 20 min per row on this machine. I_c is the buckling intensity scaled from "
+        "0.0324 at t = 0.003 (I_c ~ t).",
+        f"- Every other row but the mesh-size rows has {quick_n if quick else N} vertices (coarse, to keep "
+        "the table short) and ramps I 0 -> 1 with step 0.0025 growing to 0.1 (the step grows 1.5 times "
+        "after an easy step), unless it says otherwise:",
+        "  - *intensity*: `intensity_10_then_0` ramps I to 10 (time 0 -> 10, max_step 0.5) and drops it "
+        "to 0 within one nominal step; `intensity_jump_0_to_1` asks for I = 1 in a single load step "
+        "(light.step = light.max_step = 1), so everything rests on the step cuts.",
+        "  - *pinned sheet*: the vertex nearest the centre is clamped and springs of stiffness k hold the 4 "
+        "vertices nearest to it (`boundary.springs`), light at psi = 30 (the sunflower scene); "
+        "`pinned_k0` has no springs, so the sheet may turn freely about its clamped vertex; "
+        "`angled_clamp5` is the same light on the usual 5-vertex clamp (the paper's angled scene).",
+        "  - *triangle shape*: a 2 x 1.3 rectangle, clamped within 0.25 of its centre; `aspect_20` is a "
+        "structured mesh of right triangles 20 times longer than tall, written with meshio and read "
+        "through `mesh.file`; `aspect_1` is the built-in rectangle mesh of about the same size.",
+        "  - *deep shell*: `geometry.shape = \"spherical_cap\"` / `\"cylindrical_shell\"` with "
+        "`geometry.curvature_radius = 2` (the paper's shells have 10.025), bulging toward the light.",
+        "- *mesh size*: 100 to 50,000 vertices on a short ramp I 0 -> 0.05 (through the buckle near 0.034), "
+        "step 0.005, max_step 0.01: the point is that each size converges, not the physics at I = 1.",
+        "",
+    ]
+    return "\n".join(out)
+
+
+# ------------------------------------------------------------------ main
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="+", metavar="LABEL", help="run only these rows (merged into --out)")
+    ap.add_argument("--quick", action="store_true", help="coarse meshes (a smoke check)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help=f"the JSON (default {DEFAULT_OUT.relative_to(ROOT)}, with --quick "
+                         f"{QUICK_OUT.relative_to(ROOT)})")
+    ap.add_argument("--docs", type=Path, default=None,
+                    help=f"the markdown (default {DEFAULT_DOCS.relative_to(ROOT)}; none with --quick)")
+    ap.add_argument("--scratch", type=Path, default=None, help="folder for the case files and outputs "
+                    "(default: a temporary folder, removed afterwards)")
+    ap.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per row")
+    ap.add_argument("--render", action="store_true", help="only rewrite the markdown from the JSON")
+    ap.add_argument("--list", action="store_true", help="list the rows")
+    args = ap.parse_args(argv)
+
+    out = args.out or (QUICK_OUT if args.quick else DEFAULT_OUT)
+    docs = args.docs or (None if args.quick else DEFAULT_DOCS)
+    if args.list:
+        for r in ROWS:
+            print(f"{r.label:24s} {r.nodes:6d} ({r.quick_nodes:5d} quick)  {r.what}; {describe(r.light)}")
+        return 0
+    if args.render:
+        result = json.loads(out.read_text())
+        if docs:
+            docs.write_text(markdown(result))
+            print(f"wrote {docs}")
+        return 0
+    unknown = [x for x in args.only or [] if x not in ROWS_BY_LABEL]
+    if unknown:
+        ap.error(f"unknown row(s) {', '.join(unknown)}; see --list")
+    todo = [ROWS_BY_LABEL[x] for x in args.only] if args.only else ROWS
+
+    previous = json.loads(out.read_text()) if args.only and out.exists() else None
+    result = previous or {"benchmark": "robustness", "quick": args.quick, "rows": []}
+    if previous is not None and previous.get("quick", False) != args.quick:
+        ap.error(f"{out} holds a {'quick' if previous.get('quick') else 'full'} table; "
+                 "pass the same --quick setting or another --out")
+    result.update(timeout=args.timeout, out=str(out.relative_to(ROOT) if out.is_relative_to(ROOT) else out),
+                  machine=machine(), git=_git())
+    result.setdefault("started", _dt.datetime.now().isoformat(timespec="seconds"))
+    if previous is None:
+        result["load_start"] = _load()
+    result["command"] = " ".join([Path(sys.executable).name, *sys.argv])
+
+    scratch_ctx = tempfile.TemporaryDirectory(prefix="photoshell-robustness-") if args.scratch is None else None
+    scratch = Path(scratch_ctx.name) if scratch_ctx else args.scratch
+    scratch.mkdir(parents=True, exist_ok=True)
+    order = [r.label for r in ROWS]
+    try:
+        for row in todo:
+            print(f"[{_dt.datetime.now():%H:%M:%S}] {row.label} ...", flush=True)
+            rec = run_row(row, quick=args.quick, scratch=scratch, timeout=args.timeout)
+            rec["run_at"] = _dt.datetime.now().isoformat(timespec="seconds")
+            rec["load"] = _load()
+            print(f"    {rec.get('verdict')} exit {rec.get('exit_code')} in {rec.get('wall_time')} s, "
+                  f"{rec.get('steps')} steps {rec.get('newton_iterations')} Newton {rec.get('step_cuts')} cuts"
+                  + (f": {rec['message']}" if rec.get("message") else ""), flush=True)
+            rows = [r for r in result["rows"] if r["label"] != row.label] + [rec]
+            rows.sort(key=lambda r: order.index(r["label"]) if r["label"] in order else len(order))
+            result["rows"] = rows
+            result["finished"] = _dt.datetime.now().isoformat(timespec="seconds")
+            result["load_end"] = _load()
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps(result, indent=1) + "\n")  # after every row: a partial table survives
+            if docs:
+                docs.write_text(markdown(result))
+    finally:
+        if scratch_ctx:
+            scratch_ctx.cleanup()
+    print(f"wrote {out}" + (f" and {docs}" if docs else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
