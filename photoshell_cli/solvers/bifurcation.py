@@ -18,9 +18,9 @@ critical point on the *symmetric branch* itself:
    whose eigenvalue extrapolates to zero first (slope against the previous
    primary step), together with every falling mode that reaches zero within
    ``PAIR_REACH`` times as far (the other half of the near-double pair), is
-   held; when that leaves one mode, its nearest neighbour within ``PAIR_GAP``
-   is held with it (under strongly slanted light the two halves fall at
-   different rates). Their
+   held; when that leaves one mode, the falling mode that reaches zero next is
+   held with it (under strongly slanted light the two halves of the bowl's
+   double mode fall at different rates). Their
    amplitudes ``Phi^T M u`` are fixed at the anchor's.
 3. **Symmetric branch.** Newton on the constrained problem
    (:func:`.stability.newton_constrained`) follows the branch from the
@@ -173,13 +173,13 @@ class BifurcationAnalysis:
                 first = float(np.min(reach))
                 held = [j for j in range(len(vals)) if reach[j] <= PAIR_REACH * first]
                 if len(held) == 1:
-                    # a strong slant (psi = 60) breaks the pair's descent apart, but the
-                    # near-double partner is still the other half of the same bifurcation
+                    # a strong slant (psi = 60) pulls the pair's descent apart, but the
+                    # bowl's critical mode is double (the axis may point anywhere): the
+                    # next falling mode is still the other half of the same bifurcation
                     k = held[0]
-                    near = [j for j in range(len(vals)) if j != k
-                            and abs(vals[j] - vals[k]) <= PAIR_GAP * abs(vals[k])]
-                    if near:
-                        held.append(min(near, key=lambda j: abs(vals[j] - vals[k])))
+                    others = [j for j in range(len(vals)) if j != k and np.isfinite(reach[j])]
+                    if others:
+                        held.append(min(others, key=lambda j: reach[j]))
                 return a.vectors[:, sorted(held)]
         lam = vals[0]
         held = [j for j in range(len(vals)) if abs(vals[j] - lam) <= PAIR_GAP * abs(lam)]
