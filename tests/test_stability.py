@@ -288,3 +288,31 @@ def test_imperfection_is_a_saddle_of_the_given_amplitude_and_angle():
     y = -(X[:, 0] - c[0]) * np.sin(a) + (X[:, 1] - c[1]) * np.cos(a)
     np.testing.assert_allclose(Y[:, 2], 1e-3 * (x**2 - y**2) / R, atol=1e-15)
     np.testing.assert_array_equal(Y[:, :2], X[:, :2])
+
+
+def _held(before, after, intensities=(0.145, 0.1475)):
+    """Columns _critical_modes holds for two primary states with these smallest
+    eigenvalues (eigenvectors: the unit vectors, unit mass)."""
+    from photoshell_cli.solvers.bifurcation import BifurcationAnalysis, PrimaryState
+
+    n = len(before)
+    an = BifurcationAnalysis.__new__(BifurcationAnalysis)
+    an.mass = np.ones(n)
+    an.history = [PrimaryState(t, t, np.zeros(n), np.asarray(v, float), np.eye(n), 0.0)
+                  for t, v in zip(intensities, (before, after))]
+    Phi = an._critical_modes()
+    return [int(np.argmax(np.abs(Phi[:, j]))) for j in range(Phi.shape[1])]
+
+
+def test_both_halves_of_the_pair_are_held_even_when_slant_pulls_them_apart():
+    """The cap at psi = 60 (3000 vertices), anchor I = 0.1475: the pair falls at
+    rates 3.8e-7 and 2.1e-7 per unit I, 32 % apart; both halves are held (one
+    alone left the symmetric branch stable to I = 0.25: no crossing found)."""
+    assert _held([4.6174e-9, 5.3728e-9, 1.6750e-8, 1.8752e-8],
+                 [3.6608e-9, 4.8511e-9, 1.6700e-8, 1.8795e-8]) == [0, 1]
+
+
+def test_a_near_double_pair_is_held_and_a_rising_mode_is_not():
+    assert _held([2.0e-9, 2.1e-9, 1.0e-8], [1.0e-9, 1.1e-9, 1.1e-8]) == [0, 1]
+    # one falling mode, its neighbour rising: only the falling one
+    assert _held([2.0e-9, 2.1e-9, 1.0e-8], [1.0e-9, 2.3e-9, 1.1e-8]) == [0]
