@@ -142,10 +142,8 @@ def report(results, machine):
             lines.append("| " + " | ".join(cells) + " |")
         if any("no crossing found" in line for line in lines[-6:]):
             lines.append("")
-            lines.append("\\* The path split, but the symmetric branch, with the one critical mode the analysis "
-                         "held, stayed stable as far as it was followed (summary.json: a `no_crossing` record): "
-                         "under strongly slanted light the near-double pair is split too far for both halves "
-                         "to be held.")
+            lines.append("\\* The path split, but the symmetric branch, with the critical modes the analysis "
+                         "held, stayed stable as far as it was followed (summary.json: a `no_crossing` record).")
         lines.append("")
     nus = sorted({r["key"][3] for r in results})
     if len(nus) > 1:
@@ -177,33 +175,42 @@ def reading(by, nodes_all, nus):
     """Sentences computed from the members: convergence, the cos psi law, Poisson's ratio."""
     out = ["### Reading the table", ""]
     psis = (0, 15, 30, 45, 60)
-    if len(nodes_all) >= 2:
-        fine, coarse = nodes_all[0], nodes_all[1]
-        diffs = [abs(by[("flat", p, fine, 0.3, 1)]["crossing"] - by[("flat", p, coarse, 0.3, 1)]["crossing"])
-                 for p in psis if by.get(("flat", p, fine, 0.3, 1), {}).get("crossing") is not None
-                 and by.get(("flat", p, coarse, 0.3, 1), {}).get("crossing") is not None]
-        if diffs:
-            out.append(f"* **Mesh convergence.** Between {coarse} and {fine} vertices the flat disc's crossing "
-                       f"moves by at most {max(diffs):.5f} in intensity (psi = 0..60 where both exist), "
-                       f"{max(diffs) / STEP:.2f} of the schedule's step {STEP}.")
-    for geometry, sign in (("flat", 1), ("cap", -1)):
-        vert = [by[(geometry, p, n, 0.3, sign)]["crossing"] * math.cos(math.radians(p))
-                for p in psis for n in nodes_all[:1]
-                if by.get((geometry, p, n, 0.3, sign), {}).get("crossing") is not None]
+    names = {("flat", 1): "flat disc", ("cap", -1): "cap (bowl)"}
+
+    def crossing(g, p, n, nu, sign):
+        return by.get((g, p, n, nu, sign), {}).get("crossing")
+
+    for (g, sign), name in names.items():
+        for fine, coarse in zip(nodes_all, nodes_all[1:]):
+            diffs = [abs(crossing(g, p, fine, 0.3, sign) - crossing(g, p, coarse, 0.3, sign)) for p in psis
+                     if crossing(g, p, fine, 0.3, sign) is not None and crossing(g, p, coarse, 0.3, sign) is not None]
+            if diffs:
+                out.append(f"* **Mesh convergence, {name}.** Between {coarse} and {fine} vertices the crossing "
+                           f"moves by at most {max(diffs):.5f} in intensity over {len(diffs)} psi, "
+                           f"{max(diffs) / STEP:.2f} of the schedule's step {STEP}.")
+    for (g, sign), name in names.items():
+        vert = [(p, crossing(g, p, nodes_all[0], 0.3, sign) * math.cos(math.radians(p))) for p in psis
+                if crossing(g, p, nodes_all[0], 0.3, sign) is not None]
         if len(vert) >= 2:
-            out.append(f"* **I_c cos psi** ({geometry}, {nodes_all[0]} vertices, nu = 0.3) stays within "
-                       f"{min(vert):.4f} .. {max(vert):.4f} ({100 * (max(vert) - min(vert)) / min(vert):.1f} %) "
-                       "over the psi measured: the paper's remark that the vertical component stays nearly "
-                       "constant holds.")
+            v = [x for _, x in vert]
+            spread = 100 * (max(v) - min(v)) / min(v)
+            verdict = ("the paper's remark that the vertical component stays nearly constant holds" if spread < 2
+                       else f"it rises from {vert[0][1]:.4f} at psi = {vert[0][0]} to {vert[-1][1]:.4f} at "
+                            f"psi = {vert[-1][0]}: nearly constant, but less so than the flat disc's")
+            out.append(f"* **I_c cos psi** ({name}, {nodes_all[0]} vertices, nu = 0.3, psi = "
+                       f"{', '.join(str(p) for p, _ in vert)}) stays within {min(v):.4f} .. {max(v):.4f} "
+                       f"({spread:.1f} %); {verdict}.")
     for nu in nus:
-        rows = [(p, n) for p in psis for n in sorted({k[2] for k in by if k[0] == "flat" and k[3] == nu})
-                if by.get(("flat", p, n, nu, 1), {}).get("first_split") is not None]
-        if rows:
-            hits = sum(abs(by[("flat", p, n, nu, 1)]["first_split"] - PAPER["flat"][p]) < 0.5 * STEP for p, n in rows)
-            within = sum(abs(by[("flat", p, n, nu, 1)]["first_split"] - PAPER["flat"][p]) < 1.5 * STEP
-                         for p, n in rows)
-            out.append(f"* **nu = {nu:g}**: the first split step equals the paper's value in {hits} of "
-                       f"{len(rows)} flat members and is within one step in {within}.")
+        for (g, sign), name in names.items():
+            rows = [(p, n) for p in psis for n in sorted({k[2] for k in by if k[0] == g and k[3] == nu})
+                    if by.get((g, p, n, nu, sign), {}).get("first_split") is not None]
+            if rows:
+                err = [(by[(g, p, n, nu, sign)]["first_split"] - PAPER[g][p]) / STEP for p, n in rows]
+                hits = sum(abs(e) < 0.5 for e in err)
+                within = sum(abs(e) < 1.5 for e in err)
+                out.append(f"* **nu = {nu:g}, {name}**: the first split step equals the paper's value in {hits} "
+                           f"of {len(rows)} members and is within one step in {within}; it is "
+                           f"{min(err):+.0f} to {max(err):+.0f} steps from the paper.")
     return out + [""]
 
 
