@@ -160,6 +160,7 @@ def report(results, machine):
             cells.append(fmt(PAPER[g][psi]))
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
+    lines += classical(by, nodes_all, nus)
     lines += reading(by, nodes_all, nus)
     lines += ["### Cost", "",
               "| member | vertices | steps | wall time (s) | of which analysis (s) | status |",
@@ -169,6 +170,49 @@ def report(results, machine):
                      f"{fmt(r.get('wall_time'), 0)} | {fmt(r.get('analysis_time'), 0)} | {r['status']} |")
     lines += ["", "<!-- table1:end -->"]
     return "\n".join(lines) + "\n"
+
+
+def classical_threshold(nu, thickness=0.003, radius=1.0):
+    """The natural-curvature disc threshold (Mansfield 1962; Seffen & McMahon 2007):
+    kappa R^2 / t = 8 / (1 + nu)^(3/2) for a plate of membrane stiffness Y t; the
+    threshold goes like sqrt(bending / membrane stiffness), and this model's membrane
+    term carries t/4, so the threshold doubles. Under normal light the natural
+    curvature is I (K0 = Id, m.n = -1), so this is an intensity."""
+    return 2.0 * 8.0 * thickness / ((1.0 + nu) ** 1.5 * radius**2)
+
+
+def classical(by, nodes_all, nus):
+    """Our crossings against the classical threshold."""
+    out = ["### Against the classical theory", "",
+           "A free disc with uniform natural curvature kappa leaves the axisymmetric bowl at "
+           "kappa R^2 / t = 8 / (1 + nu)^(3/2) (Mansfield 1962; Seffen & McMahon 2007) for the plate "
+           "energy with membrane stiffness Y t. The threshold scales like the square root of bending over "
+           "membrane stiffness; this model's membrane term carries t/4 (MODEL.md, kept as the paper "
+           "writes it), so here kappa_c R^2 / t = 16 / (1 + nu)^(3/2). Under light the natural "
+           "curvature is I |m.n| (K0 = Id), so the threshold is an intensity, and under slanted light "
+           "it applies to I_c cos psi. `benchmarks/table1.py: classical_threshold`, t = 0.003, R = 1.", "",
+           "| nu | classical I_c | nodes | crossing, psi = 0 | ours / classical | I_c cos psi, psi = 15..60 / classical |",
+           "|---|---|---|---|---|---|"]
+    for nu in nus:
+        ref = classical_threshold(nu)
+        for n in nodes_all:
+            m = by.get(("flat", 0, n, nu, 1), {})
+            if m.get("crossing") is None:
+                continue
+            slanted = [by[("flat", p, n, nu, 1)]["crossing"] * math.cos(math.radians(p)) / ref
+                       for p in (15, 30, 45, 60) if by.get(("flat", p, n, nu, 1), {}).get("crossing")]
+            cell = f"{min(slanted):.3f} .. {max(slanted):.3f}" if slanted else "—"
+            out.append(f"| {nu:g} | {ref:.4f} | {n} | {m['crossing']:.4f} | {m['crossing'] / ref:.3f} | {cell} |")
+    ratios = [by[("flat", 0, n, nu, 1)]["crossing"] / classical_threshold(nu) for nu in nus for n in nodes_all
+              if by.get(("flat", 0, n, nu, 1), {}).get("crossing") is not None]
+    if ratios:
+        out += ["", f"Our crossings lie {100 * (min(ratios) - 1):.1f} to {100 * (max(ratios) - 1):.1f} % above "
+                "the classical threshold, and the gap grows with nu. The mesh is not the reason: the "
+                "crossing changes by well under 1 % between 1000 and 12417 vertices (above, and "
+                "docs/accuracy.md). Not settled here: the theory's free disc against our centre clamp, "
+                "its approximate (polynomial) deflection against the full solution, and its small-strain "
+                "plate against the finite strains of the model.", ""]
+    return out
 
 
 def reading(by, nodes_all, nus):
