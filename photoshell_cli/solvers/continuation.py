@@ -172,12 +172,12 @@ class LoadStepper:
         self.stopped = ""  # why the run ended before the schedule's end, if it did
         self._reset_accounts()
 
-    def _solve(self, u0, t, max_iterations=None):
+    def _solve(self, u0, t, max_iterations=None, **options):
         c = self.control
         self.model.set_light(*self.schedule.at(t))
         result = minimize(self.model, u0, self.factor, tolerance=c.tolerance,
                           max_iterations=max_iterations or c.max_iterations, line_search=c.line_search,
-                          reuse=c.reuse_factorization)
+                          reuse=c.reuse_factorization, **options)
         acc = self._acc
         acc["factorizations"] += result.factorizations
         for k, v in result.timings.items():
@@ -201,7 +201,9 @@ class LoadStepper:
         self.model.set_light(*self.schedule.at(t_next))
         e_before = float(self.model.energy(u))  # the old shape under the new light
         clock = _time.perf_counter()
-        result = self._solve(u, t_next, max_iterations=SNAP_ITERATIONS * c.max_iterations)
+        budget = SNAP_ITERATIONS * c.max_iterations
+        # downhill all the way: a negative-curvature step whenever the Hessian is indefinite
+        result = self._solve(u, t_next, max_iterations=budget, max_curvature_steps=budget)
         if not result.converged:
             return None
         I, psi, theta = self.schedule.at(t_next)

@@ -258,13 +258,15 @@ def _backtrack(model, u, ev, res, dx, slope, alpha, line_search, first_only=Fals
 
 
 def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations=30,
-             line_search=True, reuse=True, slow_ratio=0.25, rigid=True):
+             line_search=True, reuse=True, slow_ratio=0.25, rigid=True,
+             max_curvature_steps=MAX_CURVATURE_STEPS):
     """Minimise ``model``'s energy from ``u0``; returns a :class:`NewtonResult`.
 
     ``factor`` is the :class:`HessianFactor` to use (and reuse when ``reuse``
     and it is valid); it is left holding the last factorisation. A sheet held
     at a single vertex is first turned rigidly about it to its best
-    orientation (:mod:`.rigid`) when ``rigid``.
+    orientation (:mod:`.rigid`) when ``rigid``. At most ``max_curvature_steps``
+    negative-curvature steps are taken (a snap over a fold needs many).
     """
     clock = time.perf_counter
     out = NewtonResult(np.array(u0, dtype=float, copy=True), False, 0, math.inf, math.nan)
@@ -335,7 +337,7 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
             except (FloatingPointError, RuntimeError) as exc:
                 return finish(False, f"factorisation failed: {exc}")
             out.shifted_iterations += factor.tau > 0.0
-            if factor.negative_pivots and out.curvature_steps < MAX_CURVATURE_STEPS:
+            if factor.negative_pivots and out.curvature_steps < max_curvature_steps:
                 t0 = clock()
                 moved = curvature_step(model, u, ev, full.hessian_data, factor)
                 tm["line_search"] += clock() - t0
