@@ -71,18 +71,22 @@ def test_the_light_energy_bound_bounds_the_reference_energy(small_disc):
 
 
 def test_a_fold_is_snapped_over_and_recorded(tmp_path):
-    """On a coarse mesh (300 vertices, the swivel case's step growth) the clamped cone under psi = 30 reaches a fold near
-    I = 0.43 (its smallest eigenvalue goes to zero; every step cut fails). The
-    stepper snaps over it and records where, how far and with which energies."""
-    kf = "light.keyframes=[{time=0,intensity=0,psi=30,theta=0},{time=0.5,intensity=0.5,psi=30,theta=0}]"
-    s = run("swivel_flat_clamped", ["mesh.nodes=300", kf, "light.step=0.01", "light.max_step=0.05"],
-            tmp_path / "fold")
+    """A dome (the cap bulging toward the lamp, 300 vertices) is flattened by the
+    light and snaps through near I = 0.29: its smallest eigenvalue falls to
+    zero, every step cut fails, and before the fold handling the run stopped
+    there. Now the stepper snaps over it, records where from, where to, how far
+    and the energies, and goes on to the end of the schedule."""
+    kf = "light.keyframes=[{time=0,intensity=0,psi=0,theta=0},{time=0.5,intensity=0.5,psi=0,theta=0}]"
+    s = run("spherical_cap", ["mesh.nodes=300", kf, "light.step=0.01", "light.max_step=0.05"], tmp_path / "dome")
     assert s["status"] == "complete" and s["steps"][-1]["intensity"] == 0.5
     snaps = [b for b in s["bifurcations"] if b["kind"] == "snap"]
     assert len(snaps) == 1
     b = snaps[0]
-    assert 0.4 < b["from_intensity"] < b["intensity"] <= 0.5
+    assert 0.25 < b["from_intensity"] < b["intensity"] <= b["from_intensity"] + 0.01 + 1e-12
     assert b["jump"] > 0.05  # a visible jump, not a creep
     assert b["energy_after"] < b["energy_before"]  # the old shape under the new light is worse
-    assert abs(b["smallest_eigenvalue_before"]) < 1e-2 * s["steps"][1]["smallest_eigenvalues"][0]
+    assert b["smallest_eigenvalue_before"] < 0.2 * s["steps"][0]["smallest_eigenvalues"][0]
     assert all(st["residual"] <= 1e-9 for st in s["steps"])
+    # before the fold the dome stays axisymmetric; after it the sheet has curled into a cylinder
+    k1, k2 = s["steps"][-1]["mean_principal_curvatures"]
+    assert abs(k2) < 0.2 * abs(k1)

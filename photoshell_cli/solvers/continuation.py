@@ -167,7 +167,7 @@ class LoadStepper:
         #: bifurcation records (summary.json ``bifurcations``), updated in place
         self.bifurcations: list[dict] = []
         self.spectrum = None
-        self._recent_lambda: list[float] = []  # smallest eigenvalue of the last few steps
+        self._recent_lambda: list[tuple[float, float]] = []  # (time, smallest eigenvalue), last steps
         self._last_shape = None
         self.stopped = ""  # why the run ended before the schedule's end, if it did
         self._reset_accounts()
@@ -184,20 +184,55 @@ class LoadStepper:
             acc["time_" + k] += v
         return result
 
+    def _eigenvalue_reach(self, t, floor):
+        """A limit on the next step: half the schedule time in which the smallest
+        eigenvalues, extrapolated along their slope over the last step (matched
+        by order), would reach zero, but never below ``floor`` (light.step).
+        A growing step must not jump over a critical point or a fold: the
+        analysis of the symmetric branch pairs the modes of two consecutive
+        steps, which fails when the pair has moved far between them."""
+        if self.spectrum is None or not len(self.spectrum.eigenvalues):
+            self._last_spectrum = None
+            return math.inf
+        self._recent_lambda.append((t, float(self.spectrum.eigenvalues[0])))
+        del self._recent_lambda[:-FOLD_MEMORY]
+        now = (t, np.asarray(self.spectrum.eigenvalues, float))
+        last, self._last_spectrum = getattr(self, "_last_spectrum", None), now
+        if last is None or now[0] <= last[0] or len(last[1]) != len(now[1]):
+            return math.inf
+        slope = (now[1] - last[1]) / (now[0] - last[0])
+        falling = (slope < 0.0) & (now[1] > 0.0)
+        if not falling.any():
+            return math.inf
+        reach = float(np.min(now[1][falling] / -slope[falling]))
+        return max(0.5 * reach, floor)
+
+    def _near_fold(self, t) -> bool:
+        """Is the last state (at ``t``) at a fold? Its smallest eigenvalue has
+        fallen below ``FOLD_FRACTION`` of its largest over the last steps, or,
+        falling, would reach zero within one schedule step."""
+        recent = [r for r in self._recent_lambda if r[0] <= t]
+        if len(recent) < 2 or recent[-1][0] != t:
+            return False
+        lam = recent[-1][1]
+        if lam <= FOLD_FRACTION * max(x for _, x in recent):
+            return True
+        (t0, l0), (t1, l1) = recent[-2], recent[-1]
+        return l1 < l0 and l1 / ((l0 - l1) / (t1 - t0)) < self.control.step
+
     def _snap(self, u, t, t_next, index):
         """The path has no equilibrium near ``u`` beyond ``t``: a fold, where the
-        smallest eigenvalue reaches zero (below ``FOLD_FRACTION`` of its largest
-        over the last ``FOLD_MEMORY`` steps; otherwise None) and the sheet snaps (on coarse meshes the
+        smallest eigenvalue reaches zero (:meth:`_near_fold`; otherwise None) and
+        the sheet snaps (on coarse meshes the
         cone axis also sticks to the mesh and snaps after a turning light). Every
         step cut has failed, so minimise from ``u`` at ``t_next`` with
         ``SNAP_ITERATIONS`` times the Newton budget; the energy only falls, so
         what it reaches is a state the sheet snaps to. Recorded in
         ``bifurcations`` as kind ``"snap"``; returns the result or None."""
         c = self.control
-        recent = self._recent_lambda
-        if len(recent) < 2 or recent[-1] > FOLD_FRACTION * max(recent):
+        if not self._near_fold(t):
             return None  # no sign of a fold: the failure is Newton's, report it
-        lam = recent[-1]
+        lam = self._recent_lambda[-1][1]
         self.model.set_light(*self.schedule.at(t_next))
         e_before = float(self.model.energy(u))  # the old shape under the new light
         clock = _time.perf_counter()
@@ -251,9 +286,6 @@ class LoadStepper:
         if spec is None:
             return
         self.spectrum = spec
-        if len(spec.eigenvalues):
-            self._recent_lambda.append(float(spec.eigenvalues[0]))
-            del self._recent_lambda[:-FOLD_MEMORY]
         self.negative_pivots = spec.negative
         if spec.negative == 0 and not spec.info.get("shift"):
             # the solver holds the factorisation of the exact, positive definite Hessian
@@ -455,6 +487,7 @@ class LoadStepper:
                 dt = min(max(taken, dt) * c.grow, c.max_step)
             else:
                 dt = max(taken, c.min_step)
+            dt = min(dt, self._eigenvalue_reach(t, c.step))
         return "complete"
 
     def initial(self, u0, on_step):
