@@ -316,3 +316,28 @@ def test_a_near_double_pair_is_held_and_a_rising_mode_is_not():
     assert _held([2.0e-9, 2.1e-9, 1.0e-8], [1.0e-9, 1.1e-9, 1.1e-8]) == [0, 1]
     # one falling mode, its neighbour rising: only the falling one
     assert _held([2.0e-9, 2.1e-9, 1.0e-8], [1.0e-9, 2.3e-9, 1.1e-8]) == [0]
+
+
+def test_refinement_keeps_a_solved_bracket_when_a_trial_fails():
+    """A trial the constrained Newton cannot solve (lam_of -> None) must not
+    become an end of the bracket: the caller looks the ends' states up (the
+    KeyError of the t = 1e-4 robustness row)."""
+    from photoshell_cli.solvers.stability import refine_critical
+
+    solved = {}
+
+    def lam_of(t):
+        if 0.40 < t < 0.47:
+            return None
+        solved[t] = 0.42 - t
+        return solved[t]
+
+    t_lo, lam_lo, t_hi, lam_hi, n = refine_critical(lam_of, 0.0, 0.42, 1.0, -0.58, tol=1e-6,
+                                                    intensity_of=lambda t: t)
+    assert t_lo in solved or t_lo == 0.0
+    assert t_hi in solved or t_hi == 1.0
+    assert lam_lo > 0.0 > lam_hi and t_lo < 0.42 < t_hi
+    # without failures the bracket closes to the tolerance
+    t_lo, _, t_hi, _, _ = refine_critical(lambda t: 0.42 - t, 0.0, 0.42, 1.0, -0.58, tol=1e-6,
+                                          intensity_of=lambda t: t)
+    assert t_hi - t_lo <= 1e-6 and t_lo < 0.42 <= t_hi

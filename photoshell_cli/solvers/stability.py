@@ -288,7 +288,8 @@ def refine_critical(lam_of, t_lo, lam_lo, t_hi, lam_hi, *, tol, intensity_of, ma
     (or None when the branch cannot be followed there). Illinois regula falsi
     (Dowell & Jarratt 1971), each trial kept a quarter of the target width
     away from the bracket's ends so that the bracket closes from both sides,
-    until the intensity bracket is below ``tol``. Returns
+    until the intensity bracket is below ``tol`` or a trial cannot be solved
+    (then the last bracket is kept, both of its ends solved). Returns
     ``(t_lo, lam_lo, t_hi, lam_hi, evaluations)``; the returned eigenvalues are
     the true ones at the ends."""
     side = 0
@@ -304,9 +305,10 @@ def refine_critical(lam_of, t_lo, lam_lo, t_hi, lam_hi, *, tol, intensity_of, ma
             t = 0.5 * (t_lo + t_hi)
         lam = lam_of(t)
         n += 1
-        if lam is None:  # the branch cannot be followed there: shrink toward the stable side
-            t_hi = t
-            continue
+        if lam is None:
+            # the branch cannot be followed there: keep the last bracket whose ends
+            # were both solved (its width is what the record reports as tolerance)
+            break
         if lam > 0.0:
             t_lo, lam_lo, f_lo = t, lam, lam
             if side == 1:
