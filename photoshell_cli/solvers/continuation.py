@@ -240,6 +240,7 @@ class LoadStepper:
         # downhill all the way: a negative-curvature step whenever the Hessian is indefinite
         result = self._solve(u, t_next, max_iterations=budget, max_curvature_steps=budget)
         if not result.converged:
+            self._failed_snap = (float(self.schedule.at(t)[0]), budget, result.reason)
             return None
         I, psi, theta = self.schedule.at(t_next)
         jump = float(np.max(np.linalg.norm((result.u - u).reshape(-1, 3), axis=1)))
@@ -457,9 +458,13 @@ class LoadStepper:
                         snapped_step = True
                         break
                     I, psi, theta = sch.at(t_next)
+                    failed_snap = getattr(self, "_failed_snap", None)
+                    snap_note = "" if failed_snap is None else (
+                        f"; the state at I = {failed_snap[0]:.6g} is at a fold and a snap over it "
+                        f"({failed_snap[1]} iterations) did not converge either")
                     raise ConvergenceError(
                         f"Newton failed at step {index + 1} (time {t_next:.6g}, intensity {I:.6g}, "
-                        f"psi {psi:g}, theta {theta:g}) after {cuts - 1} step cuts: {result.reason}; "
+                        f"psi {psi:g}, theta {theta:g}) after {cuts - 1} step cuts: {result.reason}{snap_note}; "
                         "try a smaller light.step, a larger solver.max_iterations or a finer mesh",
                         step=index + 1, time=t_next)
             branch_before = self.branch
