@@ -121,8 +121,8 @@ def thickness_ramp(t: float) -> dict:
     comes later than 0.125: far past the buckle for every t, at the cost of a
     few minutes per row at 12417 vertices."""
     i_c = 0.0324 * t / 0.003
-    if t < 5e-4:  # 1e-4: to 0.25 would be 230 times its buckle and take over 20 min
-        return ramp(0.025, max_step=0.05)
+    if t < 5e-4:  # 1e-4: to 0.25 would be 230 times its buckle and take hours at 12417 vertices;
+        return ramp(0.008, max_step=0.05)  # 7.3 times it, as 0.25 is for t = 0.003
     return ramp(0.25 if 2 * i_c <= 0.25 else 1.0, max_step=0.05)
 
 
@@ -539,8 +539,8 @@ def markdown(result: dict) -> str:
         "",
         f"- *thickness*: {'1000 vertices (--quick)' if quick else 'the paper' + chr(39) + 's mesh (12417 vertices)'}, "
         "flat_normal's step control (0.0025, growing to 0.05) on a ramp I 0 -> 0.25 (0 -> 1 for t = 0.05, "
-        "whose buckle comes later; 0 -> 0.025 for t = 1e-4, 23 times its buckle: its ramp to 0.25 had "
-        "reached only I = 0.008 after 12 min, many small steps for so thin a sheet): far past the buckle "
+        "whose buckle comes later; 0 -> 0.008 for t = 1e-4, 7.3 times its buckle as 0.25 is for t = 0.003: "
+        "its ramp to 0.25 had reached only I = 0.008 after 12 min, in many small steps): far past the buckle "
         "for every t, while the whole ramp to 1 at 12417 vertices takes about 20 min per row on this "
         "machine. I_c is the buckling intensity scaled from 0.0324 at t = 0.003 (I_c ~ t).",
         f"- Every other row but the mesh-size rows has {quick_n if quick else N} vertices (coarse, to keep "
