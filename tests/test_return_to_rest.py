@@ -63,10 +63,10 @@ def test_the_light_energy_bound_bounds_the_reference_energy(small_disc):
     m = make_model(small_disc)
     for intensity, psi in [(0.01, 0.0), (0.5, 60.0), (2.0, 30.0)]:
         m.set_light(intensity, psi, 0.0)
-        e_ref, _ = stress_free_reference(m)
+        e_ref = stress_free_reference(m)
         assert 0.0 < e_ref <= light_energy_bound(m)
     m.set_light(0.0, 0.0, 0.0)
-    assert stress_free_reference(m)[0] == 0.0 and light_energy_bound(m) == 0.0
+    assert stress_free_reference(m) == 0.0 and light_energy_bound(m) == 0.0
     assert np.isfinite(light_energy_bound(m))
 
 

@@ -167,7 +167,9 @@ class LoadStepper:
         #: bifurcation records (summary.json ``bifurcations``), updated in place
         self.bifurcations: list[dict] = []
         self.spectrum = None
-        self._recent_lambda: list[tuple[float, float]] = []  # (time, smallest eigenvalue), last steps
+        #: (time, smallest eigenvalues) of the last FOLD_MEMORY steps: step limit and fold test
+        self._spectra: list[tuple[float, np.ndarray]] = []
+        self._failed_snap = None  # (intensity, iterations, reason) of a snap that did not converge
         self._last_shape = None
         self.stopped = ""  # why the run ended before the schedule's end, if it did
         self._reset_accounts()
@@ -192,26 +194,27 @@ class LoadStepper:
         analysis of the symmetric branch pairs the modes of two consecutive
         steps, which fails when the pair has moved far between them."""
         if self.spectrum is None or not len(self.spectrum.eigenvalues):
-            self._last_spectrum = None
+            self._spectra.clear()
             return math.inf
-        self._recent_lambda.append((t, float(self.spectrum.eigenvalues[0])))
-        del self._recent_lambda[:-FOLD_MEMORY]
-        now = (t, np.asarray(self.spectrum.eigenvalues, float))
-        last, self._last_spectrum = getattr(self, "_last_spectrum", None), now
-        if last is None or now[0] <= last[0] or len(last[1]) != len(now[1]):
+        self._spectra.append((t, np.asarray(self.spectrum.eigenvalues, float)))
+        del self._spectra[:-FOLD_MEMORY]
+        if len(self._spectra) < 2:
             return math.inf
-        slope = (now[1] - last[1]) / (now[0] - last[0])
-        falling = (slope < 0.0) & (now[1] > 0.0)
+        (t0, lam0), (t1, lam1) = self._spectra[-2:]
+        if t1 <= t0 or len(lam0) != len(lam1):
+            return math.inf
+        slope = (lam1 - lam0) / (t1 - t0)
+        falling = (slope < 0.0) & (lam1 > 0.0)
         if not falling.any():
             return math.inf
-        reach = float(np.min(now[1][falling] / -slope[falling]))
+        reach = float(np.min(lam1[falling] / -slope[falling]))
         return max(0.5 * reach, floor)
 
     def _near_fold(self, t) -> bool:
         """Is the last state (at ``t``) at a fold? Its smallest eigenvalue has
         fallen below ``FOLD_FRACTION`` of its largest over the last steps, or,
         falling, would reach zero within one schedule step."""
-        recent = [r for r in self._recent_lambda if r[0] <= t]
+        recent = [(tt, float(lam[0])) for tt, lam in self._spectra if tt <= t]
         if len(recent) < 2 or recent[-1][0] != t:
             return False
         lam = recent[-1][1]
@@ -232,7 +235,7 @@ class LoadStepper:
         c = self.control
         if not self._near_fold(t):
             return None  # no sign of a fold: the failure is Newton's, report it
-        lam = self._recent_lambda[-1][1]
+        lam = float(self._spectra[-1][1][0])
         self.model.set_light(*self.schedule.at(t_next))
         e_before = float(self.model.energy(u))  # the old shape under the new light
         clock = _time.perf_counter()
@@ -458,7 +461,7 @@ class LoadStepper:
                         snapped_step = True
                         break
                     I, psi, theta = sch.at(t_next)
-                    failed_snap = getattr(self, "_failed_snap", None)
+                    failed_snap = self._failed_snap
                     snap_note = "" if failed_snap is None else (
                         f"; the state at I = {failed_snap[0]:.6g} is at a fold and a snap over it "
                         f"({failed_snap[1]} iterations) did not converge either")

@@ -226,18 +226,17 @@ def light_energy_bound(model) -> float:
     return 10.0 * (m.mu + m.lam + m.c2) * model.intensity**2 * float(np.sum(coef * k2))
 
 
-def stress_free_reference(model):
-    """Energy and force norm of the reference state (``u = 0``) under the model's
-    current light, cached per light. The energy is a sum of non-negative terms,
-    so a state whose energy is below ``tolerance**2`` of this (plus the round-off
-    floor) is a global minimiser to the solver's tolerance, whatever its residual."""
+def stress_free_reference(model) -> float:
+    """Energy of the reference state (``u = 0``) under the model's current light,
+    cached per light. The energy is a sum of non-negative terms, so a state whose
+    energy is below ``tolerance**2`` of this (plus the round-off floor) is a
+    global minimiser to the solver's tolerance, whatever its residual."""
     key = (model.intensity, *np.asarray(model.direction, float).tolist())
     cache = getattr(model, "_reference_cache", None)
     if cache is None or cache[0] != key:
-        ev = model.evaluate(np.zeros(model.n_dofs), 1)
-        cache = (key, float(ev.energy), float(np.linalg.norm(ev.force_scale)))
+        cache = (key, float(model.energy(np.zeros(model.n_dofs))))
         model._reference_cache = cache
-    return cache[1], cache[2]
+    return cache[1]
 
 
 def _backtrack(model, u, ev, res, dx, slope, alpha, line_search, first_only=False):
@@ -307,19 +306,21 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
     ev = evaluate(u, 1)
     res = residual_of(ev)
     e_floor = roundoff_energy(model)
+    # below this no state can be stress-free to the tolerance (the light is fixed here)
+    e_gate = tolerance**2 * light_energy_bound(model) + e_floor
     out.history.append((0, ev.energy, res, 0.0, 0.0))
     if not np.isfinite(ev.energy):
         return finish(False, "the starting state is inverted")
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
             return finish(True)
-        if ev.energy <= tolerance**2 * light_energy_bound(model) + e_floor:
+        if ev.energy <= e_gate:
             # a (nearly) stress-free state, e.g. a pinned sheet turned edge-on to the
             # light or a shell back at its rest shape without light: its forces are all
             # round-off, so its own relative residual means nothing. The energy is a
             # sum of non-negative terms: below tolerance^2 of the reference state's
             # (plus the round-off floor) the state is a global minimiser.
-            e_ref, f_ref = stress_free_reference(model)
+            e_ref = stress_free_reference(model)
             if ev.energy <= tolerance**2 * e_ref + e_floor:
                 # reported as the certificate: sqrt of the energy above round-off
                 # relative to the reference's, a relative strain like the residual
