@@ -30,7 +30,7 @@ def kernel_digest() -> str:
     folder is therefore one per digest of all kernel sources together.
     """
     h = hashlib.sha1()
-    for path in sorted(_PACKAGE.glob("kernels/*.py")) + [_PACKAGE / "assembly.py"]:
+    for path in sorted(_PACKAGE.glob("kernels/*.py")) + [_PACKAGE / "shell" / "assembly.py"]:
         h.update(path.read_bytes())
     return h.hexdigest()[:12]
 
@@ -61,11 +61,11 @@ configure_cache()
 
 import numba  # noqa: E402  (must follow configure_cache)
 
-def jit(func):
-    """Decorator for every kernel: compiled lazily on first call, cached on disk.
 
-    No eager signatures (one specialisation per argument types, so a term a
-    case does not use, passed as ``None``, is pruned and never compiled), no
-    ``parallel=True`` (it doubled compile time for no gain on 2 cores).
+def jit(func):
+    """Decorator for every serial kernel: compiled lazily on first call, cached on disk.
+
+    No eager signatures: one specialisation per argument types, so a term a
+    case does not use, passed as ``None``, is pruned and never compiled.
     """
     return numba.njit(cache=True, nogil=True, error_model="numpy")(func)

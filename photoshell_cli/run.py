@@ -60,10 +60,10 @@ def build_mesh(case) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_model(case, vertices, triangles):
-    """The :class:`~photoshell_cli.model.ShellModel` of a case on a mesh."""
-    from .boundary import clamp_mask, spring_vertices
-    from .director import director_field
-    from .model import ShellModel
+    """The :class:`~photoshell_cli.shell.model.ShellModel` of a case on a mesh."""
+    from .shell.boundary import clamp_mask, spring_vertices
+    from .shell.director import director_field
+    from .shell.model import ShellModel
 
     d = case.data
     vertices = imperfect(vertices, d.get("stability", {}))
@@ -78,7 +78,27 @@ def build_model(case, vertices, triangles):
     director = director_field(vertices, triangles, d["director"], case.source) if "director" in d else None
     m = d["material"]
     return ShellModel(vertices, triangles, m["thickness"], m["young"], m["poisson"], clamped,
-                      director=director, spring_vertices=sv, spring_stiffness=k)
+                      director=director, spring_vertices=sv, spring_stiffness=k, threads=d["solver"]["threads"])
+
+
+def path_options(case):
+    """The path follower's options from a resolved case (every default is the schema's)."""
+    from .solvers.bifurcation import BifurcationOptions
+    from .solvers.newton import NewtonOptions
+    from .solvers.path import PathOptions
+
+    d = case.data
+    s, L, st = d["solver"], d["light"], d["stability"]
+    newton = NewtonOptions(tolerance=s["tolerance"], max_iterations=s["max_iterations"],
+                           line_search=s["line_search"], reuse=s["reuse"])
+    bif = BifurcationOptions(eigenvalues=st["eigenvalues"], tolerance=st["critical_tolerance"],
+                             detect=st["detect"], split=st["split"], sign=st["sign"], switch=st["switch"],
+                             refine=st["refine"])
+    return PathOptions(step=L["step"], min_step=L["min_step"], max_step=L["max_step"], grow=s["grow"],
+                       easy_iterations=s["easy_iterations"], max_cuts=s["max_cuts"], path=s["path"],
+                       newton=newton, check_stability=s["check_stability"], eigenvalues=st["eigenvalues"],
+                       eigensolver=s["eigensolver"], predictor=s["predictor"],
+                       stop_after_split=st["stop"] == "bifurcation", bifurcation=bif)
 
 
 def imperfect(vertices, stability: dict) -> np.ndarray:
@@ -132,92 +152,6 @@ def environment(backend: str) -> dict:
     }
 
 
-#: Anisotropy below which a shape counts as isotropic: it has no axis to track the light.
-TRACKING_ANISOTROPY = 0.05
-#: Horizontal part |sin psi| of the light below which it has no in-plane direction.
-VERTICAL_LIGHT = 1e-9
-
-
-def step_observables(model, u, fields) -> dict:
-    """Per-step scalars of the summary (docs/output.md, docs/scenes.md).
-
-    ``mean_principal_curvatures`` are the principal values of the area-averaged
-    curvature tensor (in the reference x-y frame), larger first, and
-    ``curvature_direction_deg`` the in-plane direction of the larger one (mod
-    180). Averaging the tensor, not the per-triangle principal curvatures,
-    keeps the mid-edge scheme's per-triangle scatter out of the measure (a
-    bowl has equal values). ``axis_direction_deg`` is the perpendicular
-    direction, the axis of the cylinder or cone, and ``tracking_error_deg``
-    the signed angle from the light's in-plane direction to it; the tilts and
-    ``rim_height`` are of the deformed sheet (:func:`sheet_orientation`)."""
-    from .solvers.bifurcation import anisotropy, principal
-
-    A = model.area
-    c = A @ fields["curvature_tensor"] / A.sum()
-    k1, k2, direction = principal(c)
-    U = model.displacement(u)
-    aniso = anisotropy(k1, k2, float(np.ptp(model.vertices, axis=0).max()) or 1.0)
-    axis = (direction + 90.0) % 180.0
-    out = {
-        "mean_principal_curvatures": [k1, k2],
-        "anisotropy": aniso,
-        "curvature_direction_deg": direction,
-        "axis_direction_deg": axis,
-        "tracking_error_deg": None,
-        "max_displacement": float(np.max(np.linalg.norm(U, axis=1))),
-        "mean_m_dot_n": float(A @ fields["m_dot_n"] / A.sum()),
-    }
-    orientation = sheet_orientation(model, model.vertices + U, model.direction)
-    theta = orientation.pop("light_theta_deg")
-    if theta is not None and aniso >= TRACKING_ANISOTROPY:
-        out["tracking_error_deg"] = axis_offset_deg(axis, theta)
-    out.update(orientation)
-    return out
-
-
-def axis_offset_deg(axis_deg: float, theta_deg: float) -> float:
-    """Signed angle in (-90, 90] from the direction ``theta`` to the axis ``axis``
-    (both lines, mod 180): positive when the axis lies counter-clockwise of theta."""
-    x = (axis_deg - theta_deg) % 180.0
-    return float(x - 180.0 if x > 90.0 else x)
-
-
-def sheet_orientation(model, positions: np.ndarray, m: np.ndarray) -> dict:
-    """Tilt and rim height of the sheet at ``positions`` (N, 3) under light along ``m``.
-
-    * ``normal_tilt_deg``: angle between +z and the area-weighted mean unit
-      normal ``sum_f A_f n_f / |sum_f A_f n_f|`` of the deformed triangles (the
-      sheet's vector area; it depends only on the boundary curve);
-    * ``normal_tilt_toward_light_deg``: its component in the vertical plane of
-      the light, ``atan2(N . l, N_z)`` with ``l = -(cos theta, sin theta)`` the
-      horizontal direction toward the lamp (light propagates along ``m``, so it
-      comes from ``-m``): positive when the sheet turns to face the lamp, and
-      ``None`` under vertical light;
-    * ``rim_height``: mean z of the boundary vertices minus mean z of the
-      clamped vertices;
-    * ``light_theta_deg``: the in-plane direction of ``m`` (``None`` when vertical).
-    """
-    from .mesh.quality import boundary_edges
-
-    tri = model.triangles
-    r = positions
-    vector_area = 0.5 * np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]]).sum(axis=0)
-    N = vector_area / (np.linalg.norm(vector_area) or 1.0)
-    tilt = float(np.degrees(np.arccos(np.clip(N[2], -1.0, 1.0))))
-    horizontal = np.asarray(m, dtype=float)[:2]
-    toward = None
-    theta = None
-    if np.linalg.norm(horizontal) > VERTICAL_LIGHT:
-        lamp = -horizontal / np.linalg.norm(horizontal)
-        toward = float(np.degrees(np.arctan2(N[:2] @ lamp, N[2])))
-        theta = float(np.degrees(np.arctan2(horizontal[1], horizontal[0])))
-    rim = np.unique(boundary_edges(tri))
-    clamped = np.flatnonzero(model.clamped)
-    rim_height = float(r[rim, 2].mean() - r[clamped, 2].mean()) if len(rim) and len(clamped) else 0.0
-    return {"normal_tilt_deg": tilt, "normal_tilt_toward_light_deg": toward, "rim_height": rim_height,
-            "light_theta_deg": theta}
-
-
 # --------------------------------------------------------------------------- output folder
 class RunOutput:
     """The output folder of one run: lock, XDMF series, summary, state."""
@@ -269,14 +203,22 @@ class RunOutput:
 
         write_json_atomic(self.dir / SUMMARY, summary)
 
-    def write_state(self, u, record, branch):
+    def write_state(self, state: dict, index: int):
+        """The follower's state after step ``index`` (everything the next step needs)."""
         tmp = self.dir / (STATE + ".tmp.npz")
-        np.savez(tmp, u=u, time=record.time, index=record.index, branch=branch)
+        np.savez(tmp, index=index, **state)
         os.replace(tmp, self.dir / STATE)
 
-    def read_state(self):
-        with np.load(self.dir / STATE) as z:
-            return z["u"].copy(), float(z["time"]), int(z["index"]), str(z["branch"])
+    def read_state(self) -> tuple[dict, int]:
+        try:
+            with np.load(self.dir / STATE) as z:
+                data = {k: z[k].copy() for k in z.files}
+        except (OSError, ValueError) as exc:
+            raise OutputError(f"{self.dir / STATE}: cannot read the state to resume ({exc})") from None
+        if "meta" not in data:
+            raise OutputError(f"{self.dir / STATE}: written by an older photoshell; it cannot be resumed "
+                              "(run again with --overwrite)")
+        return data, int(data.pop("index"))
 
 
 @contextmanager
@@ -311,11 +253,13 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
     """
     import tomli_w
 
-    from .output.xdmf import XdmfTimeSeries
-    from .solvers.bifurcation import StabilityOptions
-    from .solvers.continuation import LoadStepper, Schedule, StepControl
-    from .solvers.linear import make_solver
     from .mesh.quality import mesh_quality
+    from .output.xdmf import XdmfTimeSeries
+    from .shell.light import Schedule
+    from .shell.observables import ShapeMonitor, step_observables
+    from .shell.problem import ShellProblem
+    from .solvers.linear import BackendError, make_solver
+    from .solvers.path import Follower
 
     t_start = time.perf_counter()
     d = case.data
@@ -337,26 +281,19 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
 
         vertices, triangles = build_mesh(case)
         model = build_model(case, vertices, triangles)
-        pattern = model.hessian_matrix(np.ones(len(model.pattern.indices)))
-        try:
-            solver = make_solver(d["solver"]["linear"], pattern)
-        except CaseError as exc:
-            raise CaseError(str(exc).split(": ", 1)[-1], file=case.source, key="solver.linear") from None
-
         schedule = Schedule.from_keyframes(d["light"]["keyframes"])
-        s = d["solver"]
-        L = d["light"]
-        control = StepControl(step=L["step"], min_step=L["min_step"], max_step=L["max_step"],
-                              grow=s["grow"], easy_iterations=s["easy_iterations"], max_cuts=s["max_cuts"],
-                              tolerance=s["tolerance"], max_iterations=s["max_iterations"],
-                              line_search=s["line_search"], predictor=s["predictor"],
-                              reuse_factorization=s["reuse_factorization"],
-                              check_stability=s["check_stability"])
-        mesh_size = float(np.ptp(vertices, axis=0).max())
-        stab = StabilityOptions(**{k: d["stability"][k] for k in
-                                   ("eigenvalues", "tolerance", "detect", "split", "sign", "switch", "refine", "stop")})
-        stepper = LoadStepper(model, solver, model.pattern.diagonal, schedule, control, mesh_size=mesh_size,
-                              stability=stab)
+        problem = ShellProblem(model, schedule)
+        try:
+            solver = make_solver(d["solver"]["linear"], problem.pattern)
+        except BackendError as exc:
+            raise CaseError(str(exc), file=case.source, key="solver.linear") from None
+        options = path_options(case)
+        follower = Follower(problem, solver, options, start=schedule.start, end=schedule.end,
+                            landings=schedule.times, monitor=ShapeMonitor(model))
+
+        def describe(t):
+            I, psi, theta = schedule.at(t)
+            return {"intensity": I, "psi": psi, "theta": theta}
 
         summary = {
             "photoshell_version": __version__,
@@ -366,45 +303,44 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
             "case": d,
             "model": {
                 "thickness": model.thickness, "young": model.young, "poisson": model.poisson,
-                "stretching_modulus_mu": model.material.mu, "lame_lambda": model.material.lam,
-                "bending_modulus_c2": model.material.c2,
+                "shear_modulus": model.material.shear, "lame_modulus": model.material.lame,
+                "bending_modulus": model.material.bending,
                 "clamped_vertices": [int(v) for v in np.flatnonzero(model.clamped)],
                 "spring_vertices": [int(v) for v in model.spring_vertices],
                 "spring_stiffness": model.spring_stiffness,
                 "terms": model.terms(),
                 "free_unknowns": model.n_dofs,
+                "threads": model.threads,
             },
             "mesh": mesh_quality(vertices, triangles),
-            "solver": {"backend": solver.name, **control.__dict__},
-            "stability": dict(stab.__dict__),
+            "solver": {"backend": solver.name, **_plain(options)},
             "environment": environment(solver.name),
             "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "steps": [],
-            "bifurcations": stepper.bifurcations,
+            "bifurcations": [],
             "wall_time": 0.0,
         }
         every = int(d["output"]["every"])
         fixed = model.clamped.astype(np.int32)
 
         if resume:
-            u, t, index, branch = out.read_state()
+            state, index = out.read_state()
+            u, t = follower.restore(state)
             old = _read_json(out.dir / SUMMARY)
             summary["steps"] = [r for r in old.get("steps", []) if r["index"] <= index]
             summary["wall_time_before_resume"] = float(old.get("wall_time", 0.0))
-            stepper.bifurcations[:] = [b for b in old.get("bifurcations", []) if (b.get("step") or 0) <= index]
             series = XdmfTimeSeries(out.dir, triangles, mode="a")
-            keep = sum(1 for r in summary["steps"] if r.get("written"))
-            series.truncate(keep)
-            stepper.branch = branch
+            series.truncate(sum(1 for r in summary["steps"] if r.get("written")))
         else:
             series = XdmfTimeSeries(out.dir, triangles, mode="w")
-
-        reported = [len(stepper.bifurcations)]
+        reported = [len(follower.events)]
 
         def on_step(rec, u):
-            fields = model.fields(u)
+            light = schedule.light(rec.time)
+            fields = model.fields(u, light)
             entry = rec.as_dict()
-            entry.update(step_observables(model, u, fields))
+            entry.update(describe(rec.time))
+            entry.update(step_observables(model, u, fields, light))
             is_last = rec.time >= schedule.end - 1e-12 * max(schedule.end - schedule.start, 1.0)
             write = rec.index % every == 0 or is_last
             entry["written"] = bool(write)
@@ -414,16 +350,17 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                 if model.director is not None:
                     cells["director"] = model.director
                 series.write_step(rec.time, model.vertices + U, {"displacement": U, "fixed": fixed}, cells)
-            out.write_state(u, rec, stepper.branch)
+            out.write_state(follower.state(), rec.index)
             summary["steps"].append(entry)
+            summary["bifurcations"] = [e.to_dict(describe) for e in follower.events]
             summary["wall_time"] = time.perf_counter() - t_start
             out.write_summary(summary)
             if reporter is not None:
-                reporter.step(rec)
-                for b in stepper.bifurcations[reported[0]:]:
+                reporter.step(entry)
+                for b in summary["bifurcations"][reported[0]:]:
                     if hasattr(reporter, "event"):
                         reporter.event(describe_bifurcation(b))
-                reported[0] = len(stepper.bifurcations)
+                reported[0] = len(summary["bifurcations"])
 
         if reporter is not None:
             reporter.start(schedule, resume_time=t if resume else None)
@@ -431,15 +368,16 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         with stop_on_signals() as flag:
             try:
                 if not resume:
-                    u = stepper.initial(np.zeros(model.n_dofs), on_step)
+                    u = follower.initial(np.zeros(model.n_dofs), on_step)
                     t, index = schedule.start, 0
                     if flag["stop"]:
                         status = "interrupted"
                 if status != "interrupted":
-                    status = stepper.run(u, t, index, on_step, should_stop=lambda: flag["stop"] is not None)
+                    status = follower.run(u, t, index, on_step, should_stop=lambda: flag["stop"] is not None)
             except ConvergenceError as exc:
                 summary["status"] = "failed"
                 summary["reason"] = str(exc)
+                summary["bifurcations"] = [e.to_dict(describe) for e in follower.events]
                 summary["wall_time"] = time.perf_counter() - t_start
                 out.write_summary(summary)
                 raise
@@ -449,7 +387,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                 series.close()
         summary["status"] = status
         summary["reason"] = f"stopped by {flag['stop']} after step {summary['steps'][-1]['index']}" \
-            if status == "interrupted" else stepper.stopped
+            if status == "interrupted" else follower.stopped
         summary["finished"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         summary["wall_time"] = time.perf_counter() - t_start
         out.write_summary(summary)
@@ -458,19 +396,30 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         out.release()
 
 
+def _plain(options) -> dict:
+    """A dataclass of options (nested) as a plain dict for the summary."""
+    from dataclasses import asdict
+
+    return asdict(options)
+
+
 def describe_bifurcation(b: dict) -> str:
     """One line for the progress display."""
-    if b["kind"] == "loss_of_stability":
-        return (f"critical point at I = {b['intensity']:.6g} (+- {b['tolerance']:.1g}); smallest eigenvalues "
-                f"{b['critical_eigenvalues'][0]:.3g}, {b['critical_eigenvalues'][1]:.3g}; mode curls across "
-                f"{b['mode_direction_deg']:.1f} deg" if len(b["critical_eigenvalues"]) > 1 else
-                f"critical point at I = {b['intensity']:.6g}")
-    if b["kind"] == "return":
+    kind = b["kind"]
+    if kind == "loss_of_stability":
+        lam = b["critical_eigenvalues"]
+        return (f"critical point at I = {b['intensity']:.6g} (bracket {b['tolerance']:.1g} in time); smallest "
+                f"eigenvalues {lam[0]:.3g}, {lam[1]:.3g}; mode curls across {b['mode_direction_deg']:.1f} deg"
+                if len(lam) > 1 else f"critical point at I = {b['intensity']:.6g}")
+    if kind == "return":
         return f"back to a bowl at I = {b['intensity']:.6g} (hysteresis {b['hysteresis']})"
-    if b["kind"] == "snap":
-        return (f"snap at I = {b['intensity']:.6g} (theta {b['theta']:.4g} deg): largest jump {b['jump']:.3g}, "
-                f"energy {b['energy_before']:.4g} -> {b['energy_after']:.4g}")
-    return f"{b['kind']}: {b.get('note', '')}"
+    if kind == "fold":
+        return (f"fold at I = {b['intensity']:.6g} (bracket {b['tolerance']:.1g} in time): smallest eigenvalue "
+                f"{b['smallest_eigenvalue']:.3g}")
+    if kind == "snap":
+        return (f"snap at I = {b['intensity']:.6g} (theta {b['theta']:.4g} deg, {b['how']}): largest jump "
+                f"{b['jump']:.3g}, energy {b['energy_before']:.4g} -> {b['energy_after']:.4g}")
+    return f"{kind}: {b.get('note', '')}"
 
 
 def _without_output(d: dict) -> dict:

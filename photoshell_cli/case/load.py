@@ -130,6 +130,8 @@ def _unknown(path: _Path, allowed: Iterable[str]) -> _Invalid:
     """An unknown key at ``path``; ``allowed`` are the names valid in its table."""
     allowed = list(allowed)
     bad = format_key(path)
+    if bad in schema.RENAMED:
+        return _Invalid(f"renamed to {schema.RENAMED[bad]}; see CHANGELOG.md", path)
     siblings = [format_key((*path[:-1], name)) for name in allowed]
     guess = suggest(bad, siblings + schema.dotted_keys())
     if guess:
@@ -446,6 +448,9 @@ def _parse_override(text: Any, source: str) -> tuple[_Path, Any]:
     key_text, value_text = (s.strip() for s in text.split("=", 1))
     path = _parse_key(key_text, source)
     pattern = _pattern(path)
+    if pattern not in _PATTERNS and format_key(path) in schema.RENAMED:
+        raise CaseError(f"renamed to {schema.RENAMED[format_key(path)]}; see CHANGELOG.md", file=source,
+                        key=format_key(path))
     if pattern not in _PATTERNS:
         index = next((p for p in path if isinstance(p, int)), 0)
         candidates = [p.replace("[]", f"[{index}]") for p in _PATTERNS if not p.endswith("[]")]

@@ -308,29 +308,47 @@ KEYS: tuple[Key, ...] = (
         'Sparse factorisation: "auto", "pardiso", "superlu" or "cholmod" (whether it is '
         "installed is checked by the solver).", one_of(*LINEAR_SOLVERS)),
     Key("solver.line_search", "bool", True, "", "Backtracking line search in Newton's method."),
-    Key("solver.reuse_factorization", "bool", True, "",
-        "Reuse a Hessian factorisation (chord steps) while it keeps reducing the residual "
-        "fourfold per iteration; false: factorise at every iteration."),
+    Key("solver.reuse", "str", "exact", "",
+        'When Newton factorises the Hessian: "first" (the first iteration of a step uses the '
+        "factorisation of the last equilibrium, which the stability analysis made anyway, every "
+        'later one its own), "exact" (a fresh factorisation at every iteration) or "chord" (the '
+        "held factorisation while each iteration cuts the residual fourfold; docs/performance.md "
+        "measures all three).", one_of("first", "exact", "chord")),
     Key("solver.check_stability", "bool", True, "",
         "Factorise the exact Hessian at every converged step: its inertia is the step's "
         "stability (`negative_pivots`), and an unstable state is left along its critical mode."),
-    Key("solver.predictor", "bool", False, "",
-        "Start each step from the secant extrapolation of the last two equilibria (off: "
-        "the first chord iteration on the last step's factorisation is already an Euler "
-        "predictor, and is more accurate where the shape turns)."),
+    Key("solver.predictor", "str", "tangent", "",
+        'Start of each step: "tangent" (the Hermite cubic through the last two equilibria and '
+        "their tangents du/dt = -H^-1 dg/dt, which come from the factorisation the stability "
+        'analysis made; the tangent line after a jump) or "none" (the last equilibrium itself).',
+        one_of("tangent", "none")),
+    Key("solver.path", "str", "load", "",
+        'What happens at a fold (a limit point of the load): "load" (a lamp controls the '
+        "intensity: the fold is recorded and the sheet snaps to the stable state at the same light, "
+        'found by following the equilibrium curve round), or "arclength" (every state of the '
+        "equilibrium curve through the fold is a step, marked stable or not; docs/stability.md).",
+        one_of("load", "arclength")),
     Key("solver.max_cuts", "int", 10, "",
         "Halvings of a failed load step before giving up (>= 0).", ge(0)),
     Key("solver.grow", "float", 1.5, "",
         "Factor by which the step grows after an easy step (>= 1).", ge(1)),
     Key("solver.easy_iterations", "int", 4, "",
-        'A step that converges in at most this many iterations, or with at most three '
-        'factorisations, is "easy" and lets the next step grow (>= 0).', ge(0)),
+        'A step that converges in at most this many Newton iterations without a cut is "easy" '
+        "and lets the next step grow (>= 0).", ge(0)),
+    Key("solver.threads", "int", 0, "",
+        "Threads of the assembly (>= 0; 0: one per core). The numbers do not depend on it "
+        "(docs/performance.md). The factorisation's threads are MKL's (`MKL_NUM_THREADS`).", ge(0)),
+    Key("solver.eigensolver", "str", "lobpcg", "",
+        'The smallest eigenpairs at every step: "lobpcg" (block iterations preconditioned by the '
+        "factorisation, started from the last step's vectors) or \"lanczos\" (shift-invert Lanczos "
+        "on the same factorisation).", one_of("lobpcg", "lanczos")),
     # stability
     Key("stability.eigenvalues", "int", 4, "",
         "Smallest eigenvalues of H v = lambda M v (M the lumped mass) computed at every "
         "converged step by shift-invert Lanczos (>= 0; 0: the inertia only).", ge(0)),
-    Key("stability.tolerance", "float", 1e-5, "",
-        "Width of the intensity bracket to which a critical point is refined (> 0).", gt(0)),
+    Key("stability.critical_tolerance", "float", 1e-5, "schedule time",
+        "Width of the bracket to which a critical point or a fold is refined (> 0), in schedule "
+        "time (on a ramp I = time, as in the paper's cases, the intensity bracket).", gt(0)),
     Key("stability.detect", "float", 0.02, "",
         "Start the bifurcation analysis when a step's shape anisotropy (k1 - k2) / (|k1| + |k2|) "
         "grew by more than this over the last symmetric state, or when it lost stability (> 0).",
@@ -417,6 +435,12 @@ SUBKEYS: dict[str, tuple[Key, ...]] = {
 }
 
 KEYS_BY_PATH: dict[str, Key] = {k.path: k for k in KEYS}
+
+#: Keys of earlier versions: the loader names the new key instead of guessing.
+RENAMED: dict[str, str] = {
+    "stability.tolerance": "stability.critical_tolerance (now in schedule time)",
+    "solver.reuse_factorization": "solver.reuse (\"first\", \"exact\" or \"chord\")",
+}
 
 
 def section_keys(section: str) -> tuple[Key, ...]:

@@ -32,11 +32,12 @@ class Progress:
                                         completed=(resume_time or schedule.start) - schedule.start,
                                         info="")
 
-    def step(self, rec):
+    def step(self, entry):
+        """``entry``: the step's summary.json entry."""
         self._bar.update(
-            self._task, completed=rec.time - self._t0, description=f"step {rec.index}",
-            info=f"t={rec.time:.4g} I={rec.intensity:.4g} newton={rec.newton_iterations}"
-                 + ("" if rec.stable in (None, True) else " unstable"),
+            self._task, completed=entry["time"] - self._t0, description=f"step {entry['index']}",
+            info=f"t={entry['time']:.4g} I={entry['intensity']:.4g} newton={entry['newton_iterations']}"
+                 + ("" if entry["stable"] in (None, True) else " unstable"),
         )
 
     def event(self, text):

@@ -43,9 +43,9 @@ import functools
 
 import numpy as np
 
-from photoshell_cli.errors import CaseError
 
 __all__ = [
+    "BackendError",
     "LinearSolver",
     "NotPositiveDefinite",
     "PardisoSolver",
@@ -57,6 +57,10 @@ __all__ = [
 
 # Order of preference for "auto". cholmod is deliberately absent (SPD only).
 _AUTO_ORDER = ("pardiso", "superlu")
+
+
+class BackendError(ValueError):
+    """The requested backend is unknown or not installed here (the message lists the others)."""
 
 
 class NotPositiveDefinite(Exception):
@@ -325,9 +329,20 @@ _PARDISO_ERRORS = {
 }
 
 
+#: MKL's conditional numerical reproducibility branch, unless the user chose one
+#: (``MKL_CBWR``): with it, PARDISO's factorisation is bitwise the same from run to
+#: run on a fixed thread count (without it, two threads disagree in the last bits,
+#: and the adaptive steps of two runs of one case drift apart). docs/performance.md
+#: measures what it costs.
+MKL_REPRODUCIBLE = "AUTO"
+
+
 @functools.lru_cache(maxsize=1)
 def _mkl_library():
-    """The loaded mkl_rt (found the way pypardiso finds it)."""
+    """The loaded mkl_rt (found the way pypardiso finds it), in reproducible mode."""
+    import os
+
+    os.environ.setdefault("MKL_CBWR", MKL_REPRODUCIBLE)  # read by MKL when it loads
     import pypardiso
 
     return pypardiso.ps.libmkl
@@ -536,5 +551,4 @@ def make_solver(name: str, pattern) -> LinearSolver:
     elif key in _BACKENDS and _backend_works(key):
         return _BACKENDS[key](pattern)
     avail = ", ".join(["auto", *available_backends()])
-    # CaseError prefixes the key itself, giving "solver.linear: 'x' is not available here; ..."
-    raise CaseError(f"{name!r} is not available here; available: {avail}", key="solver.linear")
+    raise BackendError(f"{name!r} is not available here; available: {avail}")

@@ -1,18 +1,22 @@
-"""Newton's method with a shifted Hessian, factorisation reuse and a line search.
+"""Newton's method at a fixed load: a held factorisation, a shifted Hessian and a line search.
 
 Algorithm (Nocedal & Wright, *Numerical Optimization*, 2nd ed., Alg. 3.3 and
-3.1, with the chord/"modified Newton" reuse of Kelley, *Solving Nonlinear
-Equations with Newton's Method*, SIAM 2003, sec. 2.3):
+3.1; the chord reuse of Kelley, *Solving Nonlinear Equations with Newton's
+Method*, SIAM 2003, sec. 2.3):
 
 * The step is ``dx = -K^-1 g`` with ``K`` a factorised Hessian: the exact one
   when it is positive definite, else ``H + tau I`` with ``tau`` grown from the
   last successful shift (or a fraction of the mean |diagonal|) until the
   factorisation reports no negative pivot. ``dx`` is then a descent direction.
-* The factorisation is reused (a chord step, costing a gradient and a solve
-  instead of a Hessian and a factorisation) while it keeps working: a step that
-  reduces the residual by less than ``slow_ratio`` marks it stale and the next
-  iteration refactorises at the current iterate. A factorisation handed over
-  from the previous load step starts the next one.
+  When the exact Hessian is indefinite, a step along its most negative
+  eigenvector (Moré & Sorensen 1979) comes first: it leaves a saddle.
+* ``reuse`` chooses when to factorise: ``"exact"`` at every iterate;
+  ``"first"``: the first iteration uses the factorisation the caller holds
+  (the path follower's, of the last equilibrium), every later one its own;
+  ``"chord"``: the held factorisation is kept while each step reduces the
+  residual at least fourfold (``CHORD_RATE``). Where the Hessian is fresh it
+  is assembled with the gradient at the trial point, so a converged state's
+  Hessian is already there for the stability analysis.
 * A backtracking (Armijo) line search on the energy keeps every iterate
   admissible (an inverted triangle has infinite energy). A fresh full Newton
   step that fails the Armijo test is still taken once (a watchdog step): the
@@ -21,14 +25,16 @@ Equations with Newton's Method*, SIAM 2003, sec. 2.3):
   convergence that a stiff membrane would otherwise spoil (the Maratos effect:
   the step is right in its bending part but stretches to second order).
 
-Convergence is scale-free: the residual is ``||g|| / ||f||``, ``f`` the sum
-of the magnitudes of every element's contribution to each unknown (the
-"internal force" scale). Energies of thin shells are ~1e-13, so no absolute
-tolerance would be right for every case. The same energies make the Armijo
-test meaningless once the energy change is at round-off level; a step is then
-accepted when it reduces the residual instead.
+Convergence is scale-free: the residual is ``||g|| / ||f||``
+(:attr:`.problem.Evaluation.residual`). Energies of thin shells are ~1e-13,
+so no absolute tolerance would be right for every problem; the same energies
+make the Armijo test meaningless once the energy change is at round-off
+level, and a step is then accepted when it lowers the residual instead. A
+state whose energy the problem certifies as a global minimum
+(``problem.is_global_minimum``) is converged whatever its residual (its
+forces are all round-off).
 
-The solver never writes files: it returns a :class:`NewtonResult`.
+Nothing here writes files: :func:`minimize` returns a :class:`NewtonResult`.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .linear import NotPositiveDefinite
+from .problem import diagonal_positions
 
 #: Armijo sufficient-decrease constant.
 ARMIJO_C = 1e-4
@@ -53,76 +60,123 @@ SHIFT_MAX = 1e6
 SHIFT_GROWTH = 10.0
 #: Energy differences below this (relative to the energy scale) are round-off.
 ENERGY_ROUNDOFF = 1e-11
-#: Negative-curvature steps per call before Newton relies on the shift alone.
-MAX_CURVATURE_STEPS = 6
-#: Round-off floor of the energy of a stress-free state, in units of the
-#: stretching energy ``Y t A`` of a strain ``eps L / h`` (the strain that round-off
-#: in positions of size ``L`` gives over edges of length ``h``).
-ROUNDOFF_ENERGY = 100.0
-#: First trial length of a negative-curvature step, relative to the model's size.
+#: A held factorisation is kept (``reuse = "chord"``) while each step cuts the residual by this.
+CHORD_RATE = 0.25
+#: First trial length of a negative-curvature step, relative to the problem's size.
 CURVATURE_STEP_START = 1e-4
+#: Doublings of a negative-curvature step while the energy keeps falling.
+CURVATURE_DOUBLINGS = 40
+#: Negative-curvature steps per call of :func:`minimize`, unless the caller says otherwise.
+MAX_CURVATURE_STEPS = 6
+REUSE = ("exact", "first", "chord")
 
 
-class HessianFactor:
-    """A factorised (possibly shifted) Hessian that Newton iterations may reuse.
+class _Clock:
+    """Phase timers; the line search's own time excludes the assemblies inside it."""
 
-    ``negative_pivots`` is the count of negative eigenvalues of the *unshifted*
-    Hessian at ``state`` (None if the backend cannot tell), i.e. its stability.
+    def __init__(self, timings):
+        self.tm = timings
+        self.t0 = 0.0
+        self.a0 = 0.0
+
+    def start(self):
+        self.t0 = time.perf_counter()
+        self.a0 = self.tm["assembly"]
+
+    def stop(self, phase):
+        self.tm[phase] += time.perf_counter() - self.t0 - (self.tm["assembly"] - self.a0)
+#: Consecutive damped steps after which :func:`solve` gives up (it is far from an equilibrium).
+MAX_DAMPED = 2
+#: A full step of :func:`solve` may raise the residual by up to this factor once (a watchdog).
+WATCHDOG_RISE = 1e3
+
+
+class Factor:
+    """A factorised Hessian that Newton iterations and the analysis may reuse.
+
+    ``shift`` is 0 when the factorisation is of the exact Hessian (then
+    ``negative`` is its count of negative eigenvalues, or None when the backend
+    cannot tell), else the diagonal shift ``tau`` that made it positive definite.
+    ``state`` is an opaque key of what it was factorised at (the caller's).
     """
 
-    def __init__(self, solver, diag_idx):
+    def __init__(self, solver, pattern):
         self.solver = solver
-        self.diag_idx = diag_idx
+        self.diagonal = diagonal_positions(pattern)
         self.valid = False
-        self.tau = 0.0
-        self.last_tau = 0.0
-        self.negative_pivots = None
+        self.shift = 0.0
+        self.negative = None
+        self.state = None
+        self._next_shift = 0.0
         self.count = 0
         self.seconds = 0.0
 
-    def factorize(self, data):
-        """Factorise ``H`` or, if it is not positive definite, ``H + tau I``."""
-        t0 = time.perf_counter()
-        try:
-            self._factorize(data)
-        finally:
-            self.seconds += time.perf_counter() - t0
-        self.valid = True
-
     def _try(self, data):
         self.count += 1
+        t0 = time.perf_counter()
         try:
             self.solver.factorize(data)
         except NotPositiveDefinite:
             return False, None
+        except np.linalg.LinAlgError as exc:  # an exactly singular matrix (SuperLU)
+            raise FloatingPointError(str(exc)) from None
+        finally:
+            self.seconds += time.perf_counter() - t0
         inertia = self.solver.inertia()
         if inertia is None:
             return True, None
-        return inertia[1] == 0 and inertia[2] == 0, inertia[1]
+        return inertia[1] == 0 and inertia[2] == 0, int(inertia[1])
 
-    def _factorize(self, data):
+    def exact(self, data, state=None) -> int | None:
+        """Factorise ``H`` itself; returns its negative eigenvalue count (or None)."""
+        self.valid = False
         ok, neg = self._try(data)
-        self.negative_pivots = neg
+        if neg is None and not ok:
+            raise FloatingPointError("the factorisation failed (the backend cannot factorise "
+                                     "an indefinite matrix)")
+        self.valid, self.shift, self.negative, self.state = True, 0.0, neg, state
+        return neg
+
+    def definite(self, data, state=None) -> None:
+        """Factorise ``H``, or ``H + tau I`` with the smallest tried ``tau`` that makes it
+        positive definite. Raises FloatingPointError when no shift does."""
+        self.valid = False
+        ok, neg = self._try(data)
+        self.negative = neg
         if ok:
-            self.tau = 0.0
+            self.valid, self.shift, self.state = True, 0.0, state
             return
-        idx = self.diag_idx
+        idx = self.diagonal
         scale = float(np.mean(np.abs(data[idx]))) or 1.0
-        tau = max(SHIFT_START * scale, self.last_tau)
+        tau = max(SHIFT_START * scale, self._next_shift)
         shifted = data.copy()
         while tau <= SHIFT_MAX * scale:
             shifted[idx] = data[idx] + tau
             ok, _ = self._try(shifted)
             if ok:
-                self.tau = tau
-                self.last_tau = tau / SHIFT_GROWTH  # try a smaller shift first next time
+                self.valid, self.shift, self.state = True, tau, state
+                self._next_shift = tau / SHIFT_GROWTH  # try a smaller shift first next time
                 return
             tau *= SHIFT_GROWTH
-        self.valid = False
         raise FloatingPointError("no shift made the Hessian positive definite")
+
+    def hint_shift(self, tau: float) -> None:
+        """Start the next shifted factorisation at ``tau`` at least."""
+        self._next_shift = max(self._next_shift, tau)
 
     def solve(self, rhs):
         return self.solver.solve(rhs)
+
+
+@dataclass
+class NewtonOptions:
+    """How :func:`minimize` iterates (the case's ``[solver]``; docs/cases.md)."""
+
+    tolerance: float
+    max_iterations: int
+    line_search: bool = True
+    reuse: str = "exact"
+    max_curvature_steps: int = MAX_CURVATURE_STEPS
 
 
 @dataclass
@@ -134,66 +188,63 @@ class NewtonResult:
     energy: float
     reason: str = ""
     shifted_iterations: int = 0
-    evaluation: object = None
+    evaluation: object = None   # at ``u``; holds the Hessian when ``hessian_fresh``
+    hessian_fresh: bool = False
     history: list = field(default_factory=list)
     factorizations: int = 0
     curvature_steps: int = 0
-    rigid_rotation: float = 0.0  # radians turned about the pin before Newton
     #: wall time spent in each phase (s): assembly, factorization, solve, line_search
     timings: dict = field(default_factory=lambda: dict.fromkeys(
         ("assembly", "factorization", "solve", "line_search"), 0.0))
 
 
-def residual_of(ev) -> float:
-    """``||g|| / ||f||`` (0 when no force acts at all)."""
-    gn = float(np.linalg.norm(ev.gradient))
-    fn = float(np.linalg.norm(ev.force_scale))
-    if fn == 0.0:
-        return 0.0 if gn == 0.0 else math.inf
-    return gn / fn
+def _backtrack(energy_at, residual_at, u, ev, res, dx, slope, alpha, line_search, first_only=False):
+    """Armijo backtracking along ``dx`` from step length ``alpha``; (accepted, alpha)."""
+    escale = ENERGY_ROUNDOFF * max(abs(ev.energy), float(np.linalg.norm(ev.force_scale))
+                                   * float(np.max(np.abs(dx))) + 1e-300)
+    tries = 1 if (first_only or not line_search) else MAX_BACKTRACKS
+    for _ in range(tries):
+        trial = u + alpha * dx
+        e_trial = energy_at(trial)
+        if np.isfinite(e_trial):
+            if not line_search or e_trial <= ev.energy + ARMIJO_C * alpha * slope:
+                return True, alpha
+            if abs(e_trial - ev.energy) <= escale and residual_at(trial) < res:
+                return True, alpha  # round-off level: accept what lowers the residual
+        alpha *= 0.5
+    return False, alpha
 
 
-def lowest_mode(model, hessian_data, solver):
-    """Eigenpair of the Hessian nearest zero: shift-invert Lanczos on ``solver``,
-    which is left holding the factorisation of the unshifted Hessian. The sign
-    of the eigenvector is fixed so that its largest component is positive."""
-    import scipy.sparse.linalg as sla
-
-    H = model.hessian_matrix(hessian_data)
-    solver.factorize(hessian_data)
-    n = H.shape[0]
-    op = sla.LinearOperator((n, n), matvec=solver.solve, dtype=float)
-    v0 = np.ones(n) / math.sqrt(n)
-    vals, vecs = sla.eigsh(H, k=1, sigma=0.0, OPinv=op, which="LM", v0=v0, tol=1e-8, maxiter=500)
-    v = vecs[:, 0]
-    if v[np.argmax(np.abs(v))] < 0:
-        v = -v
-    return float(vals[0]), v
-
-
-def curvature_step(model, u, ev, hessian_data, factor):
-    """Move along a direction of negative curvature (Moré & Sorensen 1979):
-    the Hessian's eigenvector ``v`` of its negative eigenvalue nearest zero,
-    signed downhill (``g . v <= 0``), with the length found by doubling while the
-    energy keeps falling. Returns the new state or None."""
-    factor.count += 1
+def lowest_mode(problem, u, t, hessian, factor, eigensolver):
+    """The eigenpair of ``H v = lambda M v`` nearest zero from below, by the
+    analysis's eigensolver on a fresh exact factorisation. None on failure."""
     try:
-        lam, v = lowest_mode(model, hessian_data, factor.solver)
-    except Exception:  # ARPACK failed to converge: let the shifted Newton step work
+        factor.exact(hessian)
+        vals, vecs = eigensolver(hessian, factor, 1)
+    except Exception:  # noqa: BLE001 - no eigenpair: the shifted step works alone
         return None
     finally:
-        factor.valid = False  # the solver now holds the unshifted factorisation
-    if lam >= 0.0:
+        factor.valid = False  # the caller holds no usable factorisation after this
+    return float(vals[0]), vecs[:, 0]
+
+
+def curvature_step(problem, u, t, ev, factor, eigensolver):
+    """Move along a direction of negative curvature (Moré & Sorensen 1979): the
+    eigenvector ``v`` of the most negative eigenvalue, signed downhill
+    (``g . v <= 0``), its length doubled while the energy keeps falling.
+    Returns the new state or None."""
+    mode = lowest_mode(problem, u, t, ev.hessian, factor, eigensolver)
+    if mode is None or mode[0] >= 0.0:
         return None
-    # a shift of twice |lambda| makes the next shifted factorisation succeed at once
-    factor.last_tau = max(factor.last_tau, 2.0 * abs(lam))
+    lam, v = mode
+    # a shift of twice |lambda| M-scaled makes the next shifted factorisation succeed at once
+    factor.hint_shift(2.0 * abs(lam) * float(np.max(problem.mass)))
     if float(ev.gradient @ v) > 0.0:
         v = -v
-    size = float(np.ptp(model.vertices, axis=0).max()) or 1.0
-    s = CURVATURE_STEP_START * size / max(float(np.max(np.abs(v))), 1e-300)
+    s = CURVATURE_STEP_START * problem.size / max(float(np.max(np.abs(v))), 1e-300)
     best, best_e = None, ev.energy
-    for _ in range(40):
-        e = model.energy(u + s * v)
+    for _ in range(CURVATURE_DOUBLINGS):
+        e = problem.evaluate(u + s * v, t, 0).energy
         if not (np.isfinite(e) and e < best_e):
             break
         best, best_e = s, e
@@ -201,154 +252,214 @@ def curvature_step(model, u, ev, hessian_data, factor):
     return None if best is None else u + best * v
 
 
-def roundoff_energy(model) -> float:
-    """The energy a stress-free state of ``model`` shows through round-off alone."""
-    cached = getattr(model, "_roundoff_energy", None)
-    if cached is None:
-        X = model.vertices
-        size = float(np.ptp(X, axis=0).max()) or 1.0
-        h = float(np.median(np.sqrt(model.rest.det_abar))) ** 0.5 or size
-        strain = np.finfo(float).eps * size / h
-        cached = ROUNDOFF_ENERGY * model.young * model.thickness * float(np.sum(model.area)) * strain**2
-        model._roundoff_energy = cached
-    return cached
-
-
-def light_energy_bound(model) -> float:
-    """An upper bound of the reference state's energy under the current light
-    (the bending of ``I K0`` on every face at ``|m . n| = 1``, times 10)."""
-    if model.intensity == 0.0:
-        return 0.0
-    K0 = model.rest.K0
-    k2 = np.einsum("fij,fij->f", K0, K0) + np.einsum("fii->f", K0) ** 2
-    m = model.material
-    coef = model.rest.bend_coef
-    return 10.0 * (m.mu + m.lam + m.c2) * model.intensity**2 * float(np.sum(coef * k2))
-
-
-def stress_free_reference(model) -> float:
-    """Energy of the reference state (``u = 0``) under the model's current light,
-    cached per light. The energy is a sum of non-negative terms, so a state whose
-    energy is below ``tolerance**2`` of this (plus the round-off floor) is a
-    global minimiser to the solver's tolerance, whatever its residual."""
-    key = (model.intensity, *np.asarray(model.direction, float).tolist())
-    cache = getattr(model, "_reference_cache", None)
-    if cache is None or cache[0] != key:
-        cache = (key, float(model.energy(np.zeros(model.n_dofs))))
-        model._reference_cache = cache
-    return cache[1]
-
-
-def _backtrack(model, u, ev, res, dx, slope, alpha, line_search, first_only=False):
-    """Armijo backtracking along ``dx`` from step length ``alpha``; (accepted, alpha)."""
-    escale = ENERGY_ROUNDOFF * max(abs(ev.energy), float(np.linalg.norm(ev.force_scale))
-                                   * float(np.max(np.abs(dx))) + 1e-300)
-    tries = 1 if (first_only or not line_search) else MAX_BACKTRACKS
-    for _ in range(tries):
-        trial = u + alpha * dx
-        e_trial = model.energy(trial)
-        if np.isfinite(e_trial):
-            if not line_search or e_trial <= ev.energy + ARMIJO_C * alpha * slope:
-                return True, alpha
-            if abs(e_trial - ev.energy) <= escale and residual_of(model.evaluate(trial, 1)) < res:
-                return True, alpha  # round-off level: accept what lowers the residual
-        alpha *= 0.5
-    return False, alpha
-
-
-def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations=30,
-             line_search=True, reuse=True, slow_ratio=0.25, rigid=True,
-             max_curvature_steps=MAX_CURVATURE_STEPS):
-    """Minimise ``model``'s energy from ``u0``; returns a :class:`NewtonResult`.
-
-    ``factor`` is the :class:`HessianFactor` to use (and reuse when ``reuse``
-    and it is valid); it is left holding the last factorisation. A sheet held
-    at a single vertex is first turned rigidly about it to its best
-    orientation (:mod:`.rigid`) when ``rigid``. At most ``max_curvature_steps``
-    negative-curvature steps are taken (a snap over a fold needs many).
-    """
+def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterations=None,
+          improve=True) -> NewtonResult:
+    """Newton on the equilibrium ``g(u, t) = 0`` from ``u0``: the exact Hessian at every
+    iterate, whatever its inertia, and the full step unless it fails to lower the
+    residual (then halved). The corrector of the path following: from a good
+    predictor it converges quadratically to the equilibrium next to it, which
+    :func:`minimize` (built to go downhill from anywhere) would reach only after
+    shifted or negative-curvature steps wherever the predictor sits on the wrong
+    side of a soft mode. Its result is an equilibrium, not necessarily a minimum:
+    the caller checks the stability."""
     clock = time.perf_counter
     out = NewtonResult(np.array(u0, dtype=float, copy=True), False, 0, math.inf, math.nan)
     tm = out.timings
+    ls = _Clock(tm)
     count0, sec0 = factor.count, factor.seconds
+    tol = options.tolerance
+    budget = options.max_iterations if max_iterations is None else max_iterations
 
     def evaluate(u, order):
         t0 = clock()
-        ev = model.evaluate(u, order)
+        ev = problem.evaluate(u, t, order)
         tm["assembly"] += clock() - t0
         return ev
 
     def finish(converged, reason=""):
+        import os
+        if os.environ.get("PHOTOSHELL_DEBUG"):
+            print(f"  solve t={t:.5g} conv={converged} it={out.iterations} fac={factor.count - count0} "
+                  "hist=" + " ".join(f"{h[2]:.0e}/{h[3]:g}" for h in out.history))
+        out.converged, out.reason, out.residual = converged, reason, res
+        out.energy, out.evaluation = ev.energy, ev
+        out.hessian_fresh = ev.hessian is not None
+        out.factorizations = factor.count - count0
+        tm["factorization"] = factor.seconds - sec0
+        return out
+
+    if improve:
+        ls.start()
+        moved = problem.improve(out.u, t)
+        ls.stop("line_search")
+        if moved is not out.u:
+            out.u = np.asarray(moved, dtype=float)
+    u = out.u
+    ev = evaluate(u, 2)
+    res = ev.residual
+    out.history.append((0, ev.energy, res, 0.0, 0.0))
+    if not np.isfinite(ev.energy):
+        return finish(False, "the starting state is inverted")
+    damped = 0
+    watch = None
+    for it in range(1, budget + 1):
+        if res <= tol:
+            return finish(True)
+        if problem.is_global_minimum(ev.energy, t, tol):
+            res = 0.0
+            return finish(True, "stress-free")
+        if not (np.all(np.isfinite(ev.gradient)) and np.all(np.isfinite(ev.hessian))):
+            return finish(False, "non-finite gradient or Hessian")
+        try:
+            factor.exact(ev.hessian)
+        except (FloatingPointError, RuntimeError) as exc:
+            return finish(False, f"factorisation failed: {exc}")
+        t0 = clock()
+        dx = -factor.solve(ev.gradient)
+        tm["solve"] += clock() - t0
+        if not np.all(np.isfinite(dx)):
+            return finish(False, "the linear solve gave non-finite values")
+        ls.start()
+        alpha = 1.0
+        trial = evaluate(u + dx, 2)
+        ok = np.isfinite(trial.energy)
+        if watch is not None:
+            # after a watchdog step: keep going only if this step ends below the residual
+            # of the point the watchdog left, else go back there and damp its step
+            if not (ok and trial.residual < watch[2]):
+                u, ev, res, dx = watch
+                alpha, ok = 0.5, False
+            watch = None
+        elif ok and not (trial.residual < res or trial.residual <= tol) and trial.residual < WATCHDOG_RISE * res:
+            # the full step of a stiff shell along a soft mode is right to first order but
+            # stretches the membrane to second order: its residual may rise once, and the
+            # next full step then converges (the Maratos effect, in the residual)
+            watch = (u, ev, res, dx)
+        elif not (ok and (trial.residual < res or trial.residual <= tol)):
+            alpha, ok = 0.5, False
+        if not ok:
+            for _ in range(MAX_BACKTRACKS):
+                trial = evaluate(u + alpha * dx, 2)
+                if np.isfinite(trial.energy) and (trial.residual < res or trial.residual <= tol):
+                    break
+                alpha *= 0.5
+            else:
+                ls.stop("line_search")
+                return finish(False, "no step along the Newton direction lowers the residual")
+        ls.stop("line_search")
+        u = out.u = u + alpha * dx
+        out.iterations = it
+        ev, res = trial, trial.residual
+        out.history.append((it, ev.energy, res, alpha, 0.0))
+        damped = damped + 1 if alpha < 1.0 else 0
+        if damped >= MAX_DAMPED and res > tol:
+            return finish(False, f"the Newton steps stall (damped {damped} times in a row)")
+    if res <= tol and watch is None:
+        return finish(True)
+    return finish(False, f"no convergence in {budget} iterations (residual {res:.3g})")
+
+
+def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensolver=None,
+             improve=True) -> NewtonResult:
+    """Minimise ``problem``'s energy at load ``t`` from ``u0``; returns a :class:`NewtonResult`.
+
+    ``factor`` is used (with ``options.reuse`` "first" or "chord", when it is
+    valid) and is left holding the last factorisation. ``eigensolver(hessian,
+    factor, k)`` gives negative-curvature directions (without it none are
+    taken). ``improve`` lets the problem move the start first
+    (``problem.improve``, e.g. a rigid rotation of a pinned sheet).
+    """
+    clock = time.perf_counter
+    out = NewtonResult(np.array(u0, dtype=float, copy=True), False, 0, math.inf, math.nan)
+    tm = out.timings
+    ls = _Clock(tm)
+    count0, sec0 = factor.count, factor.seconds
+    tol = options.tolerance
+    reuse = options.reuse
+    if reuse not in REUSE:
+        raise ValueError(f"reuse must be one of {REUSE}, got {reuse!r}")
+
+    def evaluate(u, order):
+        t0 = clock()
+        ev = problem.evaluate(u, t, order)
+        tm["assembly"] += clock() - t0
+        return ev
+
+    def energy_at(u):
+        return evaluate(u, 0).energy
+
+    def residual_at(u):
+        return evaluate(u, 1).residual
+
+    def finish(converged, reason=""):
+        import os
+        if os.environ.get("PHOTOSHELL_DEBUG"):
+            print(f"  newton t={t:.5g} conv={converged} it={out.iterations} fac={factor.count - count0} "
+                  f"curv={out.curvature_steps} hist=" + " ".join(f"{h[2]:.0e}/{h[3]:g}/{h[4]:.0e}" for h in out.history))
         out.converged = converged
         out.reason = reason
         out.residual = res
         out.energy = ev.energy
         out.evaluation = ev
+        out.hessian_fresh = ev.hessian is not None
         out.factorizations = factor.count - count0
         tm["factorization"] = factor.seconds - sec0
         return out
 
-    if not reuse:
-        factor.valid = False
-    pinned = False
-    if rigid:
-        from .rigid import best_rotation, pin_of
-
-        pinned = pin_of(model) is not None
-        if pinned:
-            t0 = clock()
-            out.u, out.rigid_rotation = best_rotation(model, out.u)
-            tm["line_search"] += clock() - t0
-            if out.rigid_rotation:
-                factor.valid = False
+    if improve:
+        ls.start()
+        moved = problem.improve(out.u, t)
+        ls.stop("line_search")
+        if moved is not out.u:
+            out.u = np.asarray(moved, dtype=float)
+            factor.valid = False
     u = out.u
+    held = factor.valid and reuse in ("first", "chord")
+    fresh_order = 2 if reuse == "exact" or (reuse == "first") else 1
+    ev = evaluate(u, 2 if not held else 1)
+    res = ev.residual
     watch = None
-    ev = evaluate(u, 1)
-    res = residual_of(ev)
-    e_floor = roundoff_energy(model)
-    # below this no state can be stress-free to the tolerance (the light is fixed here)
-    e_gate = tolerance**2 * light_energy_bound(model) + e_floor
-    out.history.append((0, ev.energy, res, 0.0, 0.0))
+    out.history.append((0, ev.energy, res, 0.0, factor.shift))
     if not np.isfinite(ev.energy):
         return finish(False, "the starting state is inverted")
-    for it in range(1, max_iterations + 1):
-        if res <= tolerance:
+    for it in range(1, options.max_iterations + 1):
+        if res <= tol:
             return finish(True)
-        if ev.energy <= e_gate:
-            # a (nearly) stress-free state, e.g. a pinned sheet turned edge-on to the
-            # light or a shell back at its rest shape without light: its forces are all
-            # round-off, so its own relative residual means nothing. The energy is a
-            # sum of non-negative terms: below tolerance^2 of the reference state's
-            # (plus the round-off floor) the state is a global minimiser.
-            e_ref = stress_free_reference(model)
-            if ev.energy <= tolerance**2 * e_ref + e_floor:
-                # reported as the certificate: sqrt of the energy above round-off
-                # relative to the reference's, a relative strain like the residual
-                res = 0.0 if e_ref == 0.0 else math.sqrt(max(ev.energy - e_floor, 0.0) / e_ref)
-                return finish(True, "stress-free")
+        if problem.is_global_minimum(ev.energy, t, tol):
+            # a (nearly) stress-free state: its forces are all round-off, so its own
+            # relative residual means nothing; the problem certifies the minimum
+            res = 0.0
+            return finish(True, "stress-free")
         if not np.all(np.isfinite(ev.gradient)):
             return finish(False, "non-finite gradient")
-        fresh = not (factor.valid and reuse)
+        fresh = not held
         if fresh:
-            full = evaluate(u, 2)
-            if not np.all(np.isfinite(full.hessian_data)):
+            if ev.hessian is None:
+                ev = evaluate(u, 2)
+            if not np.all(np.isfinite(ev.hessian)):
                 return finish(False, "non-finite Hessian")
             try:
-                factor.factorize(full.hessian_data)
+                factor.definite(ev.hessian)
             except (FloatingPointError, RuntimeError) as exc:
                 return finish(False, f"factorisation failed: {exc}")
-            out.shifted_iterations += factor.tau > 0.0
-            if factor.negative_pivots and out.curvature_steps < max_curvature_steps:
-                t0 = clock()
-                moved = curvature_step(model, u, ev, full.hessian_data, factor)
-                tm["line_search"] += clock() - t0
+            out.shifted_iterations += factor.shift > 0.0
+            if (factor.negative and eigensolver is not None
+                    and out.curvature_steps < options.max_curvature_steps):
+                ls.start()
+                moved = curvature_step(problem, u, t, ev, factor, eigensolver)
+                ls.stop("line_search")
                 out.curvature_steps += 1
                 if moved is not None:
                     u = out.u = moved
-                    ev = evaluate(u, 1)
-                    res = residual_of(ev)
-                    out.history.append((it, ev.energy, res, -1.0, factor.tau))
+                    ev = evaluate(u, 2)
+                    res = ev.residual
+                    held = False
+                    out.history.append((it, ev.energy, res, -1.0, factor.shift))
                     continue
+                try:  # the eigensolver replaced the shifted factorisation
+                    factor.definite(ev.hessian)
+                except (FloatingPointError, RuntimeError) as exc:
+                    return finish(False, f"factorisation failed: {exc}")
         t0 = clock()
         dx = -factor.solve(ev.gradient)
         tm["solve"] += clock() - t0
@@ -357,53 +468,53 @@ def minimize(model, u0, factor: HessianFactor, *, tolerance=1e-9, max_iterations
             return finish(False, "the linear solve gave non-finite values")
         slope = float(ev.gradient @ dx)
         if slope >= 0.0 and not fresh:
-            factor.valid = False  # a stale factorisation gave no descent: refactorise
+            held = False  # a stale factorisation gave no descent: refactorise
             continue
-        t0 = clock()
+        ls.start()
         if watch is not None:
             # at a watchdog point: keep it if the step from it ends below the
             # Armijo line of the point the watchdog left; else go back there
-            u0, ev0, res0, dx0, slope0 = watch
+            u0_, ev0, res0, dx0, slope0 = watch
             watch = None
             trial = u + dx
-            e_trial = model.energy(trial)
+            e_trial = energy_at(trial)
             if np.isfinite(e_trial) and e_trial <= ev0.energy + ARMIJO_C * slope0:
                 accepted, alpha = True, 1.0
             else:
-                u, ev, res, dx, slope = u0, ev0, res0, dx0, slope0
-                accepted, alpha = _backtrack(model, u, ev, res, dx, slope, 0.5, line_search)
+                u, ev, res, dx, slope = u0_, ev0, res0, dx0, slope0
+                accepted, alpha = _backtrack(energy_at, residual_at, u, ev, res, dx, slope, 0.5,
+                                             options.line_search)
                 trial = u + alpha * dx
         else:
-            accepted, alpha = _backtrack(model, u, ev, res, dx, slope, 1.0, line_search, first_only=True)
-            if not accepted and line_search:
-                trial = u + dx
-                if np.isfinite(model.energy(trial)):
-                    # watchdog (Chamberlain et al. 1982; Nocedal & Wright sec. 15.6):
-                    # the full Newton step of a stiff shell is right in its bending
-                    # part but stretches to second order, so the energy can rise
-                    # (the Maratos effect); accept it for one iteration
-                    watch = (u, ev, res, dx, slope)
-                    accepted, alpha = True, 1.0
-                    factor.valid = False
-            if not accepted:
-                accepted, alpha = _backtrack(model, u, ev, res, dx, slope, 0.5, line_search)
+            accepted, alpha = _backtrack(energy_at, residual_at, u, ev, res, dx, slope, 1.0,
+                                         options.line_search, first_only=True)
+            trial = u + alpha * dx
+            if not accepted and options.line_search and np.isfinite(energy_at(u + dx)):
+                # watchdog (Chamberlain et al. 1982; Nocedal & Wright sec. 15.6):
+                # the full Newton step of a stiff shell is right in its bending
+                # part but stretches to second order, so the energy can rise
+                # (the Maratos effect); accept it for one iteration
+                watch = (u, ev, res, dx, slope)
+                accepted, alpha, trial = True, 1.0, u + dx
+            elif not accepted:
+                accepted, alpha = _backtrack(energy_at, residual_at, u, ev, res, dx, slope, 0.5,
+                                             options.line_search)
                 trial = u + alpha * dx
-            elif watch is None:
-                trial = u + alpha * dx
-        tm["line_search"] += clock() - t0
+        ls.stop("line_search")
         if not accepted:
             if not fresh:
-                factor.valid = False
+                held = False
                 continue
             return finish(False, "the line search found no decrease")
         u = out.u = trial
         out.iterations = it
-        ev_new = evaluate(u, 1)
-        res_new = residual_of(ev_new)
-        if res_new > slow_ratio * res or watch is not None:
-            factor.valid = False  # slow progress: refactorise at the new iterate
+        keep = reuse == "chord" and watch is None
+        ev_new = evaluate(u, 1 if keep else fresh_order)
+        res_new = ev_new.residual
+        # the held factorisation stays while it works (chord), else the next iterate gets its own
+        held = keep and res_new <= CHORD_RATE * res
         ev, res = ev_new, res_new
-        out.history.append((it, ev.energy, res, alpha, factor.tau))
-    if res <= tolerance:
+        out.history.append((it, ev.energy, res, alpha, factor.shift))
+    if res <= tol:
         return finish(True)
-    return finish(False, f"no convergence in {max_iterations} iterations (residual {res:.3g})")
+    return finish(False, f"no convergence in {options.max_iterations} iterations (residual {res:.3g})")

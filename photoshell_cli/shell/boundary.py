@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import CaseError
+from ..errors import CaseError
 
 #: Distances equal to within this fraction of the mesh size are ties.
 TIE_TOLERANCE = 1e-9

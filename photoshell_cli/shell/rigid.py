@@ -48,7 +48,7 @@ def rotated(model, u_free, omega, pin) -> np.ndarray:
     return (new - X[model.free_vertices]).ravel()
 
 
-def best_rotation(model, u_free, *, max_iterations=50):
+def best_rotation(model, u_free, light, *, max_iterations=50):
     """The state rotated about the pin to the lowest energy (or ``u_free`` itself).
 
     Returns ``(u, angle)``, ``angle`` the rotation applied in radians."""
@@ -61,7 +61,7 @@ def best_rotation(model, u_free, *, max_iterations=50):
 
     def fun(omega):
         u = rotated(model, u_free, omega, pin)
-        ev = model.evaluate(u, 1)
+        ev = model.evaluate(u, light, 1)
         if not np.isfinite(ev.energy):
             return np.inf, np.zeros(3)
         cur = (X + model.displacement(u))

@@ -1,0 +1,290 @@
+"""The discrete shell: rest data and boundary conditions, evaluated under a light.
+
+:class:`ShellModel` owns everything that is fixed for a run (mesh, rest data,
+sparsity pattern and face colouring) and is immutable: the light is an
+argument of every evaluation, never state. Terms a case does not use are
+not built: without springs the spring kernel is never called (so never
+compiled); a flat reference passes ``bbar=None`` and zero intensity passes
+``Im=None``, which numba compiles as specialisations with those terms
+pruned.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+
+from ..mesh.topology import bending_stencils
+from ..solvers.problem import Evaluation
+from . import assembly
+from .light import DARK, Light
+
+#: A reference second fundamental form below this (relative to 1 / edge length)
+#: is treated as exactly flat, and the reference-curvature term is dropped.
+FLAT_REFERENCE_TOLERANCE = 1e-12
+
+
+def material_constants(young: float, poisson: float) -> assembly.Material:
+    """The three moduli of MODEL.md's energy."""
+    return assembly.Material(
+        shear=young / (4.0 * (1.0 + poisson)),
+        lame=young * poisson / (2.0 * (1.0 - poisson**2)),
+        bending=young / (2.0 * (1.0 + poisson)),
+    )
+
+
+def unit_spontaneous_curvature(E1, E2, P, director):
+    """``K0 = abar^-1 [E_i . kappa0 E_j]`` per face (F, 2, 2).
+
+    ``director`` is ``None`` (isotropic: ``K0 = Id``) or (F, 3) unit vectors in
+    each reference triangle's plane; ``kappa0 = d d - 1/2 dperp dperp``.
+    """
+    n_faces = len(E1)
+    if director is None:
+        return np.broadcast_to(np.eye(2), (n_faces, 2, 2)).copy()
+    normal = np.cross(E1, E2)
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    d = director - np.sum(director * normal, axis=1)[:, None] * normal
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    dperp = np.cross(normal, d)
+    E = np.stack([E1, E2], axis=1)  # (F, 2, 3)
+    Ed = np.einsum("fik,fk->fi", E, d)
+    Ep = np.einsum("fik,fk->fi", E, dperp)
+    M = np.einsum("fi,fj->fij", Ed, Ed) - 0.5 * np.einsum("fi,fj->fij", Ep, Ep)
+    return np.einsum("fij,fjk->fik", P, M)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.flags.writeable = False
+    return a
+
+
+class ShellModel:
+    """A shell on a triangle mesh with its boundary conditions (immutable).
+
+    ``vertices`` (N, 3) reference positions, ``triangles`` (F, 3) int64,
+    ``clamped`` (N,) bool; optional ``director`` (F, 3) and springs of
+    ``spring_stiffness`` on ``spring_vertices``. ``threads`` assemble in
+    parallel (0: one per core); the numbers do not depend on it.
+    """
+
+    __slots__ = ("vertices", "triangles", "thickness", "young", "poisson", "clamped", "director",
+                 "spring_vertices", "spring_stiffness", "stencil", "area", "rest", "material",
+                 "free_vertices", "pattern", "bbar", "threads", "__dict__")
+
+    def __init__(self, vertices, triangles, thickness: float, young: float, poisson: float, clamped,
+                 *, director=None, spring_vertices=(), spring_stiffness: float = 0.0, threads: int = 0):
+        X = _frozen(np.asarray(vertices, dtype=np.float64))
+        tri = _frozen(np.asarray(triangles, dtype=np.int64))
+        set_ = object.__setattr__
+        set_(self, "vertices", X)
+        set_(self, "triangles", tri)
+        set_(self, "thickness", float(thickness))
+        set_(self, "young", float(young))
+        set_(self, "poisson", float(poisson))
+        set_(self, "threads", assembly.thread_count(threads))
+        set_(self, "director", None if director is None else _frozen(np.asarray(director, float)))
+        stencil = bending_stencils(tri)
+        E1 = X[tri[:, 1]] - X[tri[:, 0]]
+        E2 = X[tri[:, 2]] - X[tri[:, 0]]
+        abar = np.empty((len(tri), 2, 2))
+        abar[:, 0, 0] = np.sum(E1 * E1, axis=1)
+        abar[:, 1, 1] = np.sum(E2 * E2, axis=1)
+        abar[:, 0, 1] = abar[:, 1, 0] = np.sum(E1 * E2, axis=1)
+        det_abar = abar[:, 0, 0] * abar[:, 1, 1] - abar[:, 0, 1] ** 2
+        P = np.empty_like(abar)
+        P[:, 0, 0] = abar[:, 1, 1] / det_abar
+        P[:, 1, 1] = abar[:, 0, 0] / det_abar
+        P[:, 0, 1] = P[:, 1, 0] = -abar[:, 0, 1] / det_abar
+        area = 0.5 * np.sqrt(det_abar)
+        t = float(thickness)
+        rest = assembly.Rest(
+            E1=E1, E2=E2, P=P, det_abar=det_abar,
+            K0=unit_spontaneous_curvature(E1, E2, P, self.director),
+            stretch_coef=area * t / 4.0,
+            bend_coef=area * t**3 / 12.0,
+            interior=(stencil[:, 3:] >= 0).astype(np.uint8),
+        )
+        for a in rest:
+            a.flags.writeable = False
+        mask = _frozen(np.asarray(clamped, dtype=bool))
+        free = np.full(len(X), -1, dtype=np.int64)
+        free[~mask] = np.arange(int((~mask).sum()))
+        springs = np.asarray(spring_vertices, dtype=np.int64)
+        if spring_stiffness == 0.0:
+            springs = np.empty(0, np.int64)
+        set_(self, "stencil", _frozen(stencil))
+        set_(self, "area", _frozen(area))
+        set_(self, "rest", rest)
+        set_(self, "material", material_constants(self.young, self.poisson))
+        set_(self, "clamped", mask)
+        set_(self, "free_vertices", _frozen(np.flatnonzero(~mask)))
+        set_(self, "spring_vertices", _frozen(springs))
+        set_(self, "spring_stiffness", float(spring_stiffness))
+        centroids = X[tri].mean(axis=1)
+        set_(self, "pattern", assembly.build_pattern(stencil, free, springs, centroids))
+        set_(self, "bbar", None)
+        B = self._assemble(np.zeros(len(self.free_vertices) * 3), DARK, 0, curvature=True)[1]
+        h = float(np.median(np.sqrt(det_abar)) ** 0.5)  # typical edge length
+        set_(self, "bbar", None if np.max(np.abs(B), initial=0.0) <= FLAT_REFERENCE_TOLERANCE * h
+             else _frozen(B))
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"ShellModel is immutable (tried to set {name!r})")
+
+    # -- description -------------------------------------------------------------
+    def terms(self) -> list[str]:
+        """The energy terms this model assembles."""
+        out = ["stretching", "bending", "light"]
+        if self.bbar is not None:
+            out.append("reference_curvature")
+        if self.director is not None:
+            out.append("director")
+        if len(self.spring_vertices):
+            out.append("springs")
+        return out
+
+    @property
+    def n_dofs(self) -> int:
+        return self.pattern.n_dofs
+
+    @cached_property
+    def size(self) -> float:
+        """The largest extent of the reference shape (the sheet's diameter for a disc)."""
+        return float(np.ptp(self.vertices, axis=0).max()) or 1.0
+
+    @cached_property
+    def edge_length(self) -> float:
+        """A typical edge length (the median of sqrt(2 A) over the faces)."""
+        return float(np.median(np.sqrt(self.rest.det_abar))) ** 0.5 or self.size
+
+    @cached_property
+    def vertex_area(self) -> np.ndarray:
+        """Lumped area per vertex (N,): a third of the area of each triangle around it."""
+        va = np.zeros(len(self.vertices))
+        np.add.at(va, self.triangles.ravel(), np.repeat(self.area / 3.0, 3))
+        return _frozen(va)
+
+    def displacement(self, u_free: np.ndarray) -> np.ndarray:
+        """Full (N, 3) displacement from the free unknowns (clamped vertices: 0)."""
+        U = np.zeros_like(self.vertices)
+        U[self.free_vertices] = u_free.reshape(-1, 3)
+        return U
+
+    def positions(self, u_free: np.ndarray) -> np.ndarray:
+        return self.vertices + self.displacement(u_free)
+
+    # -- evaluation --------------------------------------------------------------
+    def _assemble(self, u_free, light: Light, order: int, *, curvature=False, vector=None,
+                  terms=assembly.ALL_TERMS):
+        U = self.displacement(u_free)
+        n = self.n_dofs
+        F = len(self.triangles)
+        out = assembly.Output(
+            gradient=np.zeros(n if order >= 1 else 0),
+            force_scale=np.zeros(n if order >= 1 else 0),
+            hessian=np.zeros(len(self.pattern.indices) if order >= 2 else 0),
+            stretch_density=np.empty(F),
+            bend_density=np.empty(F),
+            curvature=np.empty((F if curvature else 0, 2, 2)),
+        )
+        Im = light.vector if vector is None else vector
+        assembly.assemble(self.vertices, U, self.stencil, self.rest, self.material, self.bbar, Im,
+                          self.pattern, order, out, self.threads, terms)
+        Es, Eb = assembly.face_energy(self.rest, out)
+        Ek = 0.0
+        if len(self.spring_vertices) and terms == assembly.ALL_TERMS:
+            pat = self.pattern
+            Ek = assembly.assemble_springs(U, self.spring_vertices, self.spring_stiffness, pat.free,
+                                           pat.spring_block, pat.indptr, order, out)
+        return out, (out.curvature if curvature else None), (Es, Eb, Ek)
+
+    def evaluate(self, u_free: np.ndarray, light: Light = DARK, order: int = 2) -> Evaluation:
+        """Energy (and gradient for ``order >= 1``, Hessian data for ``order == 2``)."""
+        out, _, (Es, Eb, Ek) = self._assemble(u_free, light, order)
+        return Evaluation(
+            energy=Es + Eb + Ek,
+            gradient=out.gradient if order >= 1 else None,
+            force_scale=out.force_scale if order >= 1 else None,
+            hessian=out.hessian if order >= 2 else None,
+            parts={"stretching": Es, "bending": Eb, "springs": Ek},
+        )
+
+    def energy(self, u_free: np.ndarray, light: Light = DARK) -> float:
+        return self.evaluate(u_free, light, order=0).energy
+
+    def light_derivative(self, u_free: np.ndarray, light: Light, rate: np.ndarray) -> np.ndarray:
+        """``dg/ds`` of the gradient as ``I m`` moves along ``rate`` (3,): ``d(I m)/ds = rate``.
+
+        The energy is quadratic in ``I m`` (it enters through ``s = I m . n_f``
+        only, and the bending density is quadratic in ``s``), so the gradient is
+        quadratic in it and the central difference over ``+-rate`` is exact
+        (docs/derivation.md, "The load derivative"); only round-off remains. Only
+        the bending term depends on the light, so only it is assembled."""
+        rate = np.asarray(rate, dtype=float)
+        if not np.any(rate):
+            return np.zeros(self.n_dofs)
+        base = light.intensity * light.direction
+        gp = self._assemble(u_free, light, 1, vector=base + rate, terms=assembly.BENDING)[0].gradient
+        gm = self._assemble(u_free, light, 1, vector=base - rate, terms=assembly.BENDING)[0].gradient
+        return 0.5 * (gp - gm)
+
+    def hessian_matrix(self, data: np.ndarray):
+        """The CSR matrix for Hessian ``data`` (scipy imported here only)."""
+        import scipy.sparse as sp
+
+        n = self.n_dofs
+        return sp.csr_matrix((data, self.pattern.indices, self.pattern.indptr), shape=(n, n))
+
+    @cached_property
+    def hessian_pattern(self):
+        """The Hessian's sparsity as a CSR matrix of ones (its ``data`` order is every Hessian's)."""
+        return self.hessian_matrix(np.ones(len(self.pattern.indices)))
+
+    # -- shape -------------------------------------------------------------------
+    def curvature_tensor(self, u_free: np.ndarray) -> np.ndarray:
+        """Per-face curvature ``H = abar^-1 b`` (F, 2, 2) in the covariant basis."""
+        B = self._assemble(u_free, DARK, 0, curvature=True)[1]
+        return np.einsum("fij,fjk->fik", self.rest.P, B)
+
+    def mean_curvature_tensor(self, u_free: np.ndarray) -> np.ndarray:
+        """Area-averaged curvature tensor (xx, yy, xy) in the reference x-y frame."""
+        return self.area @ self.tensor_xy(self.curvature_tensor(u_free)) / self.area.sum()
+
+    def fields(self, u_free: np.ndarray, light: Light = DARK) -> dict[str, np.ndarray]:
+        """Per-face output fields at a state (see docs/output.md)."""
+        out, B, _ = self._assemble(u_free, light, 0, curvature=True)
+        Hc = np.einsum("fij,fjk->fik", self.rest.P, B)
+        # principal curvatures: eigenvalues of abar^-1 b (similar to a symmetric matrix)
+        tr = Hc[:, 0, 0] + Hc[:, 1, 1]
+        det = Hc[:, 0, 0] * Hc[:, 1, 1] - Hc[:, 0, 1] * Hc[:, 1, 0]
+        disc = np.sqrt(np.maximum(0.25 * tr**2 - det, 0.0))
+        r = self.positions(u_free)
+        tri = self.triangles
+        normal = np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]])
+        normal /= np.linalg.norm(normal, axis=1)[:, None]
+        m_dot_n = normal @ light.direction
+        kappa = self.tensor_xy((light.intensity * m_dot_n)[:, None, None] * self.rest.K0)
+        return {
+            "mean_curvature": 0.5 * tr,
+            "gaussian_curvature": det,
+            "principal_curvatures": np.stack([0.5 * tr + disc, 0.5 * tr - disc], axis=1),
+            "curvature_tensor": self.tensor_xy(Hc),
+            "spontaneous_curvature": kappa,
+            "m_dot_n": m_dot_n,
+            "stretch_energy_density": self.thickness / 4.0 * out.stretch_density,
+            "bending_energy_density": self.thickness**3 / 12.0 * out.bend_density,
+        }
+
+    def tensor_xy(self, K):
+        """Components (xx, yy, xy) in the reference x-y frame of per-face mixed
+        tensors ``K`` (F, 2, 2) given in the covariant basis ``(E1, E2)``.
+
+        The tensor is ``E K abar^-1 E^T`` with ``E = [E1 E2]`` (3 x 2); its x-y
+        block is exact for a flat reference in the x-y plane and the projection
+        onto that plane for a curved one."""
+        E = np.stack([self.rest.E1, self.rest.E2], axis=2)  # (F, 3, 2)
+        T = np.einsum("fai,fij,fjk,fbk->fab", E, K, self.rest.P, E)
+        return np.stack([T[:, 0, 0], T[:, 1, 1], 0.5 * (T[:, 0, 1] + T[:, 1, 0])], axis=1)

@@ -1,0 +1,156 @@
+"""Shape observables of a shell state, and the monitor the bifurcation analysis reads.
+
+The solvers know a state only as a vector; what "symmetric" means for a
+shell lives here. A bowl has equal principal values of its area-averaged
+curvature tensor, a cylinder or cone one large and one small:
+:class:`ShapeMonitor` reports the anisotropy ``(k1 - k2) / (|k1| + |k2|)`` as
+the state's asymmetry, and the direction across which a state or a mode
+curls the sheet as its orientation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Curvatures below this (times the sheet's size) count as flat: their anisotropy is 0.
+FLAT_CURVATURE = 1e-9
+#: Anisotropy below which a shape counts as isotropic: it has no axis to track the light.
+TRACKING_ANISOTROPY = 0.05
+#: Horizontal part |sin psi| of the light below which it has no in-plane direction.
+VERTICAL_LIGHT = 1e-9
+#: Length of the finite difference of a mode's orientation, relative to the sheet's size.
+MODE_DIFFERENCE = 1e-4
+
+
+def principal(c) -> tuple[float, float, float]:
+    """Principal values (larger first) and the direction (deg, mod 180) of the
+    larger one, of a tensor given as (xx, yy, xy)."""
+    K = np.array([[c[0], c[2]], [c[2], c[1]]])
+    w, V = np.linalg.eigh(K)
+    direction = float(np.degrees(np.arctan2(V[1, 1], V[0, 1])) % 180.0)
+    return float(w[1]), float(w[0]), direction
+
+
+def anisotropy(k1: float, k2: float, size: float = 1.0) -> float:
+    """``(k1 - k2) / (|k1| + |k2|)``: 0 for a bowl, 1 for a cylinder, 0 when flat
+    (``|k1| + |k2|`` below ``FLAT_CURVATURE / size``)."""
+    s = abs(k1) + abs(k2)
+    return 0.0 if s * size <= FLAT_CURVATURE else float(abs(k1 - k2) / s)
+
+
+def shape_of(model, u) -> dict:
+    """``k1, k2`` (mean principal curvatures), the direction of ``k1`` and the anisotropy."""
+    k1, k2, d = principal(model.mean_curvature_tensor(u))
+    return {"k1": k1, "k2": k2, "direction": d, "anisotropy": anisotropy(k1, k2, model.size)}
+
+
+def mode_orientation(model, u, v) -> tuple[float, float]:
+    """Dominant in-plane direction of the change ``v`` at state ``u``, in degrees
+    (mod 180), and its anisotropy in [0, 1].
+
+    The direction is that of the algebraically larger principal value of the
+    change of the area-averaged curvature tensor along ``+v`` (central
+    difference): the direction across which ``+v`` curls the sheet up (a
+    cylinder's axis is perpendicular to it). A bowl's critical mode is a
+    saddle (anisotropy 1), so ``-v`` curls across the perpendicular direction."""
+    eps = MODE_DIFFERENCE * model.size / max(float(np.max(np.abs(v))), 1e-300)
+    d = (model.mean_curvature_tensor(u + eps * v) - model.mean_curvature_tensor(u - eps * v)) / (2 * eps)
+    K = np.array([[d[0], d[2]], [d[2], d[1]]])
+    w, V = np.linalg.eigh(K)
+    direction = float(np.degrees(np.arctan2(V[1, 1], V[0, 1])) % 180.0)
+    aniso = float(abs(w[1] - w[0]) / max(abs(w[0]) + abs(w[1]), 1e-300))
+    return direction, aniso
+
+
+class ShapeMonitor:
+    """The :class:`~photoshell_cli.solvers.problem.Monitor` of a shell."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def asymmetry(self, u) -> float:
+        return shape_of(self.model, u)["anisotropy"]
+
+    def orientation(self, u, v=None) -> tuple[float, float]:
+        if v is None:
+            s = shape_of(self.model, u)
+            return s["direction"], s["anisotropy"]
+        return mode_orientation(self.model, u, v)
+
+
+def axis_offset_deg(axis_deg: float, theta_deg: float) -> float:
+    """Signed angle in (-90, 90] from the direction ``theta`` to the axis ``axis``
+    (both lines, mod 180): positive when the axis lies counter-clockwise of theta."""
+    x = (axis_deg - theta_deg) % 180.0
+    return float(x - 180.0 if x > 90.0 else x)
+
+
+def sheet_orientation(model, positions: np.ndarray, m: np.ndarray) -> dict:
+    """Tilt and rim height of the sheet at ``positions`` (N, 3) under light along ``m``.
+
+    * ``normal_tilt_deg``: angle between +z and the area-weighted mean unit
+      normal ``sum_f A_f n_f / |sum_f A_f n_f|`` of the deformed triangles (the
+      sheet's vector area; it depends only on the boundary curve);
+    * ``normal_tilt_toward_light_deg``: its component in the vertical plane of
+      the light, ``atan2(N . l, N_z)`` with ``l = -(cos theta, sin theta)`` the
+      horizontal direction toward the lamp (light propagates along ``m``, so it
+      comes from ``-m``): positive when the sheet turns to face the lamp, and
+      ``None`` under vertical light;
+    * ``rim_height``: mean z of the boundary vertices minus mean z of the
+      clamped vertices;
+    * ``light_theta_deg``: the in-plane direction of ``m`` (``None`` when vertical).
+    """
+    from ..mesh.quality import boundary_edges
+
+    tri = model.triangles
+    r = positions
+    vector_area = 0.5 * np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]]).sum(axis=0)
+    N = vector_area / (np.linalg.norm(vector_area) or 1.0)
+    tilt = float(np.degrees(np.arccos(np.clip(N[2], -1.0, 1.0))))
+    horizontal = np.asarray(m, dtype=float)[:2]
+    toward = None
+    theta = None
+    if np.linalg.norm(horizontal) > VERTICAL_LIGHT:
+        lamp = -horizontal / np.linalg.norm(horizontal)
+        toward = float(np.degrees(np.arctan2(N[:2] @ lamp, N[2])))
+        theta = float(np.degrees(np.arctan2(horizontal[1], horizontal[0])))
+    rim = np.unique(boundary_edges(tri))
+    clamped = np.flatnonzero(model.clamped)
+    rim_height = float(r[rim, 2].mean() - r[clamped, 2].mean()) if len(rim) and len(clamped) else 0.0
+    return {"normal_tilt_deg": tilt, "normal_tilt_toward_light_deg": toward, "rim_height": rim_height,
+            "light_theta_deg": theta}
+
+
+def step_observables(model, u, fields, light) -> dict:
+    """Per-step scalars of the summary (docs/output.md, docs/scenes.md).
+
+    ``mean_principal_curvatures`` are the principal values of the area-averaged
+    curvature tensor (in the reference x-y frame), larger first, and
+    ``curvature_direction_deg`` the in-plane direction of the larger one (mod
+    180). Averaging the tensor, not the per-triangle principal curvatures,
+    keeps the mid-edge scheme's per-triangle scatter out of the measure (a
+    bowl has equal values). ``axis_direction_deg`` is the perpendicular
+    direction, the axis of the cylinder or cone, and ``tracking_error_deg``
+    the signed angle from the light's in-plane direction to it; the tilts and
+    ``rim_height`` are of the deformed sheet (:func:`sheet_orientation`)."""
+    A = model.area
+    c = A @ fields["curvature_tensor"] / A.sum()
+    k1, k2, direction = principal(c)
+    U = model.displacement(u)
+    aniso = anisotropy(k1, k2, model.size)
+    axis = (direction + 90.0) % 180.0
+    out = {
+        "mean_principal_curvatures": [k1, k2],
+        "anisotropy": aniso,
+        "curvature_direction_deg": direction,
+        "axis_direction_deg": axis,
+        "tracking_error_deg": None,
+        "max_displacement": float(np.max(np.linalg.norm(U, axis=1))),
+        "mean_m_dot_n": float(A @ fields["m_dot_n"] / A.sum()),
+    }
+    orientation = sheet_orientation(model, model.vertices + U, light.direction)
+    theta = orientation.pop("light_theta_deg")
+    if theta is not None and aniso >= TRACKING_ANISOTROPY:
+        out["tracking_error_deg"] = axis_offset_deg(axis, theta)
+    out.update(orientation)
+    return out

@@ -1,0 +1,118 @@
+"""The shell as a path-following problem: the model under a light schedule.
+
+:class:`ShellProblem` implements :class:`~photoshell_cli.solvers.problem.Problem`
+for a :class:`~.model.ShellModel` whose load parameter is the schedule's time:
+``evaluate(u, t)`` is the model under the light ``schedule.light(t)``, and the
+load derivative ``dg/dt`` is the gradient's derivative as ``I m`` moves at the
+schedule's rate. What else the solvers need of a shell is answered here:
+
+* **metric**: the lumped area (a third of each triangle's reference area per
+  vertex, for each of its three unknowns);
+* **null space**: for a sheet held at a single vertex with no springs, the
+  three rigid rotations about the pin (the solvers test which are free);
+* **global minimum**: the energy is a sum of non-negative terms, so a state
+  whose energy is below ``tolerance^2`` of the reference state's under the
+  same light (plus a round-off floor) is a global minimiser, whatever its
+  residual (a pinned sheet turned edge-on to the light, a shell back at
+  rest without light);
+* **a better start**: a pinned sheet is first turned rigidly about the pin to
+  its best orientation (:mod:`.rigid`).
+
+The caches (the reference energies by load) belong to this object.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+
+from . import rigid
+from .light import Light, Schedule
+
+#: Round-off floor of the energy of a stress-free state, in units of the stretching energy
+#: ``Y t A`` of a strain ``eps L / h`` (the strain round-off in positions of size ``L``
+#: gives over edges of length ``h``).
+ROUNDOFF_ENERGY = 100.0
+#: The cheap bound on the reference energy under light, relative to its bending estimate.
+LIGHT_BOUND_FACTOR = 10.0
+
+
+class ShellProblem:
+    """A :class:`~.model.ShellModel` under a :class:`~.light.Schedule` (see module doc)."""
+
+    def __init__(self, model, schedule: Schedule):
+        self.model = model
+        self.schedule = schedule
+        self.n = model.n_dofs
+        self.pattern = model.hessian_pattern
+        self.size = model.size
+        self._reference: dict[tuple, float] = {}
+
+    @cached_property
+    def mass(self) -> np.ndarray:
+        m = self.model
+        va = m.vertex_area[m.free_vertices]
+        return np.repeat(va, 3)
+
+    def light(self, t: float) -> Light:
+        return self.schedule.light(t)
+
+    def evaluate(self, u, t, order=2):
+        return self.model.evaluate(u, self.light(t), order)
+
+    def load_derivative(self, u, t):
+        return self.model.light_derivative(u, self.light(t), self.schedule.vector_rate(t))
+
+    def null_space(self, u, t):
+        m = self.model
+        pin = rigid.pin_of(m)
+        if pin is None or len(m.spring_vertices):
+            return None
+        X = m.positions(u)
+        r = X[m.free_vertices] - X[pin]
+        out = np.empty((m.n_dofs, 3))
+        for a in range(3):
+            axis = np.zeros(3)
+            axis[a] = 1.0
+            out[:, a] = np.cross(axis, r).ravel()
+        return out
+
+    @cached_property
+    def roundoff_energy(self) -> float:
+        """The energy a stress-free state shows through round-off alone."""
+        m = self.model
+        strain = np.finfo(float).eps * m.size / m.edge_length
+        return ROUNDOFF_ENERGY * m.young * m.thickness * float(np.sum(m.area)) * strain**2
+
+    def light_energy_bound(self, light: Light) -> float:
+        """An upper bound of the reference state's energy under ``light`` (the bending of
+        ``I K0`` on every face at ``|m . n| = 1``, times ``LIGHT_BOUND_FACTOR``)."""
+        if light.intensity == 0.0:
+            return 0.0
+        m = self.model
+        K0 = m.rest.K0
+        k2 = np.einsum("fij,fij->f", K0, K0) + np.einsum("fii->f", K0) ** 2
+        mat = m.material
+        return (LIGHT_BOUND_FACTOR * (mat.shear + mat.lame + mat.bending) * light.intensity**2
+                * float(np.sum(m.rest.bend_coef * k2)))
+
+    def reference_energy(self, light: Light) -> float:
+        """Energy of the reference state (``u = 0``) under ``light`` (cached by light)."""
+        key = (light.intensity, *np.asarray(light.direction, float).tolist())
+        if key not in self._reference:
+            self._reference[key] = float(self.model.energy(np.zeros(self.n), light))
+        return self._reference[key]
+
+    def is_global_minimum(self, energy, t, tolerance) -> bool:
+        light = self.light(t)
+        floor = self.roundoff_energy
+        if energy > tolerance**2 * self.light_energy_bound(light) + floor:
+            return False  # the cheap gate: no state above it can be stress-free to the tolerance
+        return energy <= tolerance**2 * self.reference_energy(light) + floor
+
+    def improve(self, u, t):
+        if rigid.pin_of(self.model) is None:
+            return u
+        moved, angle = rigid.best_rotation(self.model, u, self.light(t))
+        return moved if angle else u

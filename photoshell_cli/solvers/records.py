@@ -1,0 +1,197 @@
+"""What the path following reports: typed records, serialised at the output boundary.
+
+Every record speaks in the load parameter ``t`` of the problem only. The
+output layer turns it into a dict with :meth:`Record.to_dict`, which asks
+``describe(t)`` (the shell: the light ``{"intensity", "psi", "theta"}`` at
+schedule time ``t``) for what each time means. A solver never writes files.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import ClassVar
+
+
+def _clean(x):
+    """JSON-safe: numpy scalars to floats, non-finite floats to None, tuples to lists."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+@dataclass
+class Record:
+    """A bifurcation-type event on the path (summary.json ``bifurcations``)."""
+
+    kind: ClassVar[str] = "record"
+    #: fields holding a load time: ``describe`` of each is added to the dict under
+    #: the same name with ``time`` replaced (``from_time`` -> ``from_intensity``; for
+    #: ``time`` itself every key ``describe`` gives: intensity, psi, theta)
+    time_fields: ClassVar[tuple] = ()
+
+    def to_dict(self, describe) -> dict:
+        out = {"kind": self.kind}
+        for f in fields(self):
+            out[f.name] = getattr(self, f.name)
+        for name in self.time_fields:
+            value = out.get(name)
+            if value is None:
+                continue
+            stem = name[: -len("time")]
+            if isinstance(value, (list, tuple)):
+                if len(value):
+                    out[stem + "intensity"] = [describe(v)["intensity"] for v in value]
+                continue
+            for key, v in describe(value).items():
+                if stem == "" or key == "intensity":
+                    out[stem + key] = v
+        return _clean(out)
+
+
+@dataclass
+class LossOfStability(Record):
+    """The symmetric branch's smallest eigenvalue crosses zero (docs/stability.md)."""
+
+    kind: ClassVar[str] = "loss_of_stability"
+    time: float = math.nan
+    step: int = 0
+    bracket_time: tuple = ()
+    tolerance: float = math.nan             # width of the bracket, in the monitor's load unit
+    tolerance_requested: float = math.nan
+    critical_eigenvalues: list = field(default_factory=list)
+    eigenvalues_below: list = field(default_factory=list)
+    eigenvalues_above: list = field(default_factory=list)
+    eigenvalue_gap: float | None = None
+    negative_above: int | None = None
+    mode_direction_deg: float | None = None
+    mode_anisotropy: float | None = None
+    modes_held: int = 0
+    anchor_time: float = math.nan
+    anchor_asymmetry: float = math.nan
+    constraint_force: float = math.nan
+    evaluations: int = 0
+    first_crossing_step_eigenvalue: float = math.nan
+    wall_time: float = 0.0
+    natural: dict | None = None
+    branch_chosen: dict | None = None
+    first_split_time: float | None = None
+    first_split_step: int | None = None
+    split_time: float | None = None
+    time_fields: ClassVar[tuple] = ("time", "bracket_time", "anchor_time", "first_split_time", "split_time")
+
+
+@dataclass
+class NoCrossing(Record):
+    """The symmetric branch held its critical modes stable as far as it was followed."""
+
+    kind: ClassVar[str] = "no_crossing"
+    step: int = 0
+    followed_to_time: float = math.nan
+    modes_held: int = 0
+    note: str = ""
+    evaluations: int = 0
+    wall_time: float = 0.0
+    first_split_time: float | None = None
+    first_split_step: int | None = None
+    split_time: float | None = None
+    time_fields: ClassVar[tuple] = ("followed_to_time", "first_split_time", "split_time")
+
+    @property
+    def time(self):
+        return None
+
+
+@dataclass
+class Fold(Record):
+    """A limit point: the path turns back in ``t`` (the smallest eigenvalue is zero
+    and the load derivative does not vanish along its mode)."""
+
+    kind: ClassVar[str] = "fold"
+    time: float = math.nan
+    step: int = 0
+    bracket_time: tuple = ()
+    tolerance: float = math.nan
+    smallest_eigenvalue: float = math.nan
+    load_alignment: float = math.nan   # |v . dg/dt| / (||v||_M ||dg/dt||_M^-1): 0 at a symmetric bifurcation
+    energy: float = math.nan
+    evaluations: int = 0
+    wall_time: float = 0.0
+    time_fields: ClassVar[tuple] = ("time", "bracket_time")
+
+
+@dataclass
+class Snap(Record):
+    """A jump at fixed load from an unstable (or vanished) state to a stable one."""
+
+    kind: ClassVar[str] = "snap"
+    time: float = math.nan
+    step: int = 0
+    from_time: float = math.nan
+    energy_before: float = math.nan
+    energy_after: float = math.nan
+    energy_released: float = math.nan
+    jump: float = math.nan             # largest change of a displacement component's 3-vector
+    how: str = ""                      # "arclength": followed the equilibrium curve; "minimisation"
+    path_steps: int = 0
+    turned_at_time: float | None = None  # where the followed curve turned forward again
+    newton_iterations: int = 0
+    smallest_eigenvalue_before: float | None = None
+    wall_time: float = 0.0
+    note: str = ""
+    time_fields: ClassVar[tuple] = ("time", "from_time", "turned_at_time")
+
+
+@dataclass
+class Return(Record):
+    """On the way down, the state is symmetric again (below the split level)."""
+
+    kind: ClassVar[str] = "return"
+    time: float = math.nan
+    step: int = 0
+    step_time: float = math.nan
+    asymmetry: float = math.nan
+    hysteresis: float | None = None
+    note: str = ""
+    time_fields: ClassVar[tuple] = ("time", "step_time")
+
+
+@dataclass
+class StepRecord:
+    """What a completed step of the path reports (one entry of summary.json ``steps``)."""
+
+    index: int
+    time: float
+    energy: float
+    energy_parts: dict
+    newton_iterations: int
+    residual: float
+    step_cuts: int
+    shifted_iterations: int
+    negative_pivots: int | None
+    stable: bool | None
+    branch: str
+    wall_time: float
+    smallest_eigenvalues: list | None = None
+    null_modes: int = 0
+    factorizations: int = 0
+    path: str = "load"             # how the step was corrected: "load" (t fixed) or "arclength"
+    time_stability: float = 0.0
+    time_assembly: float = 0.0
+    time_factorization: float = 0.0
+    time_solve: float = 0.0
+    time_line_search: float = 0.0
+    time_tangent: float = 0.0
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        parts = d.pop("energy_parts")
+        for k, v in parts.items():
+            d[f"{k}_energy" if not k.endswith("energy") else k] = v
+        return _clean(d)

@@ -1,0 +1,78 @@
+"""The solver layer on problems with exact answers (tests/solvers/toys.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from toys import DoublePitchfork, DoubleWell, Monitor, Pitchfork, follow
+
+TOL = 1e-6
+
+
+def test_pitchfork_critical_load_and_branch():
+    f, steps, states = follow(Pitchfork(), [0.0, 0.0], 0.0, 2.0, monitor=Monitor([0]), step=0.03, max_step=0.1,
+                              bifurcation_tolerance=TOL)
+    loss = [e for e in f.events if e.kind == "loss_of_stability"]
+    assert len(loss) == 1
+    assert abs(loss[0].time - 1.0) <= TOL
+    assert loss[0].modes_held == 1
+    for rec, u in zip(steps, states):
+        if rec.branch == "primary":
+            np.testing.assert_allclose(u, [0.0, rec.time], atol=1e-8)
+        else:  # the supercritical branch x^2 = 2 (t - 1), y = 2 t - 1, with sign +1: x > 0
+            np.testing.assert_allclose(u, [np.sqrt(2 * (rec.time - 1)), 2 * rec.time - 1], rtol=1e-7)
+            assert rec.stable
+    assert steps[-1].time == 2.0 and steps[-1].branch == "secondary"
+
+
+def test_fold_located_and_snapped_at_fixed_load():
+    p0 = -1.0
+    toy = DoubleWell()
+    f, steps, states = follow(toy, toy.state(p0), 0.0, 0.6, step=0.05, max_step=0.05,
+                              bifurcation_tolerance=TOL)
+    folds = [e for e in f.events if e.kind == "fold"]
+    snaps = [e for e in f.events if e.kind == "snap"]
+    assert len(folds) == 1 and len(snaps) == 1
+    assert abs(folds[0].time - toy.FOLD_T) <= TOL
+    assert abs(snaps[0].time - toy.FOLD_T) <= TOL and snaps[0].how == "arclength"
+    e_before = toy.energy(toy.state(toy.FOLD_P), toy.FOLD_T)
+    e_after = toy.energy(toy.state(toy.SNAP_P), toy.FOLD_T)
+    assert abs(snaps[0].energy_released - (e_before - e_after)) <= 1e-5 * abs(e_before - e_after)
+    for rec, u in zip(steps, states):   # every written step is a stable equilibrium
+        p = toy.pq(u)[0]
+        assert abs(p**3 - p - rec.time) < 1e-8 and 3 * p * p - 1 > 0 and rec.stable
+    assert steps[-1].time == 0.6 and toy.pq(states[-1])[0] > 1.0
+
+
+def test_arclength_writes_the_whole_curve():
+    toy = DoubleWell()
+    f, steps, states = follow(toy, toy.state(-1.0), 0.0, 0.6, step=0.05, max_step=0.05, path="arclength",
+                              bifurcation_tolerance=TOL)
+    ps = np.array([toy.pq(u)[0] for u in states])
+    ts = np.array([r.time for r in steps])
+    np.testing.assert_allclose(ps**3 - ps, ts, atol=1e-8)
+    assert np.all(np.diff(ps) > 0)   # the curve is followed in one direction through both folds
+    assert ps[0] == -1.0 and abs(ps[-1] ** 3 - ps[-1] - 0.6) < 1e-8 and ps[-1] > 1.0 and ts[-1] == 0.6
+    assert (abs(ps) < -toy.FOLD_P).sum() >= 3   # points on the unstable part between the folds
+    stable = np.array([r.stable for r in steps])
+    np.testing.assert_array_equal(stable, 3 * ps**2 - 1 > 0)
+    assert {r.path for r in steps} == {"load", "arclength"}
+    folds = [e for e in f.events if e.kind == "fold"]
+    assert abs(folds[0].time - toy.FOLD_T) <= TOL
+
+
+def test_double_eigenvalue_critical_point_holds_both_modes():
+    toy = DoublePitchfork(delta=0.5)
+    f, steps, states = follow(toy, [0.0, 0.0, 0.0], 0.0, 1.5, monitor=Monitor([0, 1]), step=0.03, max_step=0.1,
+                              bifurcation_tolerance=TOL)
+    loss = [e for e in f.events if e.kind == "loss_of_stability"]
+    assert len(loss) == 1 and abs(loss[0].time - 1.0) <= TOL
+    assert loss[0].modes_held == 2
+    lam = loss[0].critical_eigenvalues
+    assert abs(lam[0]) < 1e-5 and abs(lam[1]) < 1e-5   # the double eigenvalue 1 - t at t_c
+    x, y, z = states[-1]
+    t = steps[-1].time
+    r2 = 2 * (t - 1)
+    assert min(abs(x), abs(y)) < 1e-7 and abs(max(abs(x), abs(y)) ** 2 - r2) < 1e-7 * r2
+    assert abs(z - (2 * t - 1)) < 1e-7

@@ -1,0 +1,204 @@
+"""Small problems with exact answers, for the solver layer (they speak the problem
+protocol of photoshell_cli.solvers.problem, and know nothing of shells).
+
+* :class:`Pitchfork`: ``E = (y - t)^2/2 + (1 - y) x^2/2 + x^4/4``. Primary branch
+  ``x = 0, y = t``, stable for ``t < 1``; a supercritical pitchfork at ``t_c = 1``
+  onto ``x^2 = 2 (t - 1), y = 2 t - 1`` (stable).
+* :class:`DoubleWell`: ``E = p^4/4 - p^2/2 - t p + q^2/2`` in coordinates ``(p, q)``
+  rotated by 30 degrees from ``(x, y)``. Equilibria ``t = p^3 - p``: two folds at
+  ``p = -+1/sqrt(3)``, ``t = +-2/(3 sqrt(3))``; from the left branch the snap at
+  the fold lands on ``p = 2/sqrt(3)`` (``p^3 - p - t_f = (p + 1/sqrt 3)^2 (p - 2/sqrt 3)``).
+* :class:`DoublePitchfork`: ``E = (z - t)^2/2 + (1 - z) r^2/2 + r^4/4 + delta x^2 y^2``,
+  ``r^2 = x^2 + y^2``: a double eigenvalue ``1 - t`` at ``t_c = 1`` on the primary
+  branch; for ``delta > 0`` the branches along the axes are the stable ones,
+  ``x^2 = 2 (t - 1)`` (or ``y``), ``z = 2 t - 1``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from photoshell_cli.solvers.problem import Evaluation
+
+
+class Toy:
+    """The protocol for a dense toy energy: subclasses give ``n``, ``energy``,
+    ``gradient``, ``hessian`` and ``load_gradient`` (dg/dt)."""
+
+    size = 1.0
+
+    def __init__(self):
+        self.pattern = sp.csr_matrix(np.ones((self.n, self.n)))
+        self.mass = np.ones(self.n)
+
+    def evaluate(self, u, t, order=2):
+        u = np.asarray(u, float)
+        g = self.gradient(u, t) if order >= 1 else None
+        return Evaluation(
+            energy=float(self.energy(u, t)),
+            gradient=g,
+            force_scale=None if g is None else np.abs(g) + 1.0,
+            hessian=None if order < 2 else np.asarray(self.hessian(u, t), float).ravel(),
+        )
+
+    def load_derivative(self, u, t):
+        return self.load_gradient(np.asarray(u, float), t)
+
+    def null_space(self, u, t):
+        return None
+
+    def is_global_minimum(self, energy, t, tolerance):
+        return False
+
+    def improve(self, u, t):
+        return u
+
+
+class Pitchfork(Toy):
+    n = 2
+
+    def energy(self, u, t):
+        x, y = u
+        return 0.5 * (y - t) ** 2 + 0.5 * (1 - y) * x * x + 0.25 * x**4
+
+    def gradient(self, u, t):
+        x, y = u
+        return np.array([(1 - y) * x + x**3, (y - t) - 0.5 * x * x])
+
+    def hessian(self, u, t):
+        x, y = u
+        return np.array([[1 - y + 3 * x * x, -x], [-x, 1.0]])
+
+    def load_gradient(self, u, t):
+        return np.array([0.0, -1.0])
+
+
+class Monitor:
+    """Asymmetry of a toy: the size of its symmetry-breaking coordinates; the
+    orientation of (x, y) as an angle mod 180."""
+
+    def __init__(self, broken=(0,)):
+        self.broken = list(broken)
+
+    def asymmetry(self, u):
+        a = np.linalg.norm(np.asarray(u)[self.broken])
+        return float(a / (1.0 + a))
+
+    def orientation(self, u, v=None):
+        w = np.asarray(u if v is None else v)[self.broken]
+        if len(w) == 1:
+            return (0.0 if w[0] >= 0 else 90.0), 1.0
+        return float(np.degrees(np.arctan2(w[1], w[0])) % 180.0), 1.0
+
+
+ROT = np.radians(30.0)
+R = np.array([[np.cos(ROT), -np.sin(ROT)], [np.sin(ROT), np.cos(ROT)]])  # (x, y) = R (p, q)
+
+
+class DoubleWell(Toy):
+    n = 2
+    FOLD_T = 2.0 / (3.0 * np.sqrt(3.0))
+    FOLD_P = -1.0 / np.sqrt(3.0)
+    SNAP_P = 2.0 / np.sqrt(3.0)
+
+    def pq(self, u):
+        return R.T @ u
+
+    def energy(self, u, t):
+        p, q = self.pq(u)
+        return 0.25 * p**4 - 0.5 * p * p - t * p + 0.5 * q * q
+
+    def gradient(self, u, t):
+        p, q = self.pq(u)
+        return R @ np.array([p**3 - p - t, q])
+
+    def hessian(self, u, t):
+        p, q = self.pq(u)
+        return R @ np.diag([3 * p * p - 1, 1.0]) @ R.T
+
+    def load_gradient(self, u, t):
+        return R @ np.array([-1.0, 0.0])
+
+    def state(self, p):
+        return R @ np.array([p, 0.0])
+
+
+class DoublePitchfork(Toy):
+    n = 3
+
+    def __init__(self, delta=0.5):
+        self.delta = delta
+        super().__init__()
+
+    def energy(self, u, t):
+        x, y, z = u
+        r2 = x * x + y * y
+        return 0.5 * (z - t) ** 2 + 0.5 * (1 - z) * r2 + 0.25 * r2 * r2 + self.delta * x * x * y * y
+
+    def gradient(self, u, t):
+        x, y, z = u
+        r2 = x * x + y * y
+        d = self.delta
+        return np.array([(1 - z) * x + r2 * x + 2 * d * x * y * y,
+                         (1 - z) * y + r2 * y + 2 * d * x * x * y,
+                         (z - t) - 0.5 * r2])
+
+    def hessian(self, u, t):
+        x, y, z = u
+        r2 = x * x + y * y
+        d = self.delta
+        return np.array([[1 - z + r2 + 2 * x * x + 2 * d * y * y, 2 * x * y + 4 * d * x * y, -x],
+                         [2 * x * y + 4 * d * x * y, 1 - z + r2 + 2 * y * y + 2 * d * x * x, -y],
+                         [-x, -y, 1.0]])
+
+    def load_gradient(self, u, t):
+        return np.array([0.0, 0.0, -1.0])
+
+
+def options(**overrides):
+    """Path options from the case schema's defaults (one owner of every default),
+    with ``overrides`` (names of :class:`PathOptions`, ``NewtonOptions`` fields as
+    ``newton_<name>``, ``BifurcationOptions`` fields as ``bifurcation_<name>``)."""
+    import dataclasses
+
+    from photoshell_cli.case.schema import KEYS_BY_PATH
+    from photoshell_cli.solvers.bifurcation import BifurcationOptions
+    from photoshell_cli.solvers.newton import NewtonOptions
+    from photoshell_cli.solvers.path import PathOptions
+
+    d = {k: (v.default(dict(light={"step": KEYS_BY_PATH["light.step"].default})) if callable(v.default)
+             else v.default) for k, v in KEYS_BY_PATH.items()}
+    newton = NewtonOptions(tolerance=d["solver.tolerance"], max_iterations=d["solver.max_iterations"],
+                           line_search=d["solver.line_search"], reuse=d["solver.reuse"])
+    bif = BifurcationOptions(eigenvalues=d["stability.eigenvalues"], tolerance=d["stability.critical_tolerance"],
+                             detect=d["stability.detect"], split=d["stability.split"], sign=d["stability.sign"],
+                             switch=d["stability.switch"], refine=d["stability.refine"])
+    newton = dataclasses.replace(newton, **{k[7:]: v for k, v in overrides.items() if k.startswith("newton_")})
+    bif = dataclasses.replace(bif, **{k[12:]: v for k, v in overrides.items() if k.startswith("bifurcation_")})
+    rest = {k: v for k, v in overrides.items() if not k.startswith(("newton_", "bifurcation_"))}
+    base = PathOptions(step=d["light.step"], min_step=d["light.min_step"], max_step=d["light.step"],
+                       grow=d["solver.grow"], easy_iterations=d["solver.easy_iterations"],
+                       max_cuts=d["solver.max_cuts"], path=d["solver.path"], newton=newton,
+                       check_stability=d["solver.check_stability"], eigenvalues=d["stability.eigenvalues"],
+                       eigensolver=d["solver.eigensolver"], predictor=d["solver.predictor"],
+                       stop_after_split=False, bifurcation=bif)
+    return dataclasses.replace(base, **rest)
+
+
+def follow(problem, u0, start, end, monitor=None, landings=(), **overrides):
+    """Follow ``problem`` from ``u0`` at ``start`` to ``end``; returns (follower, steps, states)."""
+    from photoshell_cli.solvers.linear import make_solver
+    from photoshell_cli.solvers.path import Follower
+
+    f = Follower(problem, make_solver("superlu", problem.pattern), options(**overrides), start=start, end=end,
+                 landings=landings, monitor=monitor)
+    steps, states = [], []
+
+    def on_step(rec, u):
+        steps.append(rec)
+        states.append(np.array(u))
+
+    u = f.initial(np.asarray(u0, float), on_step)
+    f.run(u, start, 0, on_step)
+    return f, steps, states
