@@ -349,7 +349,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                 cells = dict(fields)
                 if model.director is not None:
                     cells["director"] = model.director
-                series.write_step(rec.time, model.vertices + U, {"displacement": U, "fixed": fixed}, cells)
+                series.write_step(rec.path_time, model.vertices + U, {"displacement": U, "fixed": fixed}, cells)
             out.write_state(follower.state(), rec.index)
             summary["steps"].append(entry)
             summary["bifurcations"] = [e.to_dict(describe) for e in follower.events]

@@ -126,9 +126,12 @@ class RunFolder:
             n = int(f.attrs.get("n_steps", 0))
             times = np.array([float(f[_group(i)].attrs["time"]) for i in range(n)])
         for entry in self.steps:
-            if not entry.get("written") or not _is_number(entry.get("time")):
+            # the series' clock is the load travelled along the path (``path_time``): the
+            # schedule's time while that only grows (older runs: ``time``)
+            clock = entry.get("path_time", entry.get("time"))
+            if not entry.get("written") or not _is_number(clock):
                 continue
-            t = float(entry["time"])
+            t = float(clock)
             k = int(np.searchsorted(times, t))
             for i in (k - 1, k):
                 if 0 <= i < n and abs(times[i] - t) <= TIME_MATCH_RTOL * max(1.0, abs(t)):

@@ -167,6 +167,13 @@ class ShellModel:
         np.add.at(va, self.triangles.ravel(), np.repeat(self.area / 3.0, 3))
         return _frozen(va)
 
+    @cached_property
+    def boundary_vertices(self) -> np.ndarray:
+        """The vertices on the mesh's boundary (sorted)."""
+        from ..mesh.quality import boundary_edges
+
+        return _frozen(np.unique(boundary_edges(self.triangles)))
+
     def displacement(self, u_free: np.ndarray) -> np.ndarray:
         """Full (N, 3) displacement from the free unknowns (clamped vertices: 0)."""
         U = np.zeros_like(self.vertices)
@@ -247,7 +254,7 @@ class ShellModel:
     def curvature_tensor(self, u_free: np.ndarray) -> np.ndarray:
         """Per-face curvature ``H = abar^-1 b`` (F, 2, 2) in the covariant basis."""
         B = self._assemble(u_free, DARK, 0, curvature=True)[1]
-        return np.einsum("fij,fjk->fik", self.rest.P, B)
+        return np.matmul(self.rest.P, B)
 
     def mean_curvature_tensor(self, u_free: np.ndarray) -> np.ndarray:
         """Area-averaged curvature tensor (xx, yy, xy) in the reference x-y frame."""
@@ -256,7 +263,7 @@ class ShellModel:
     def fields(self, u_free: np.ndarray, light: Light = DARK) -> dict[str, np.ndarray]:
         """Per-face output fields at a state (see docs/output.md)."""
         out, B, _ = self._assemble(u_free, light, 0, curvature=True)
-        Hc = np.einsum("fij,fjk->fik", self.rest.P, B)
+        Hc = np.matmul(self.rest.P, B)
         # principal curvatures: eigenvalues of abar^-1 b (similar to a symmetric matrix)
         tr = Hc[:, 0, 0] + Hc[:, 1, 1]
         det = Hc[:, 0, 0] * Hc[:, 1, 1] - Hc[:, 0, 1] * Hc[:, 1, 0]
@@ -278,6 +285,14 @@ class ShellModel:
             "bending_energy_density": self.thickness**3 / 12.0 * out.bend_density,
         }
 
+    @cached_property
+    def _xy_frame(self):
+        """``(E_xy, (P E^T)_xy)``: the x-y rows of ``E = [E1 E2]`` (F, 2, 2) and the x-y
+        columns of ``abar^-1 E^T`` (F, 2, 2), for :meth:`tensor_xy`."""
+        E = np.stack([self.rest.E1, self.rest.E2], axis=2)[:, :2, :]  # (F, 2 xy, 2)
+        PEt = np.matmul(self.rest.P, np.transpose(E, (0, 2, 1)))      # (F, 2, 2 xy)
+        return E, PEt
+
     def tensor_xy(self, K):
         """Components (xx, yy, xy) in the reference x-y frame of per-face mixed
         tensors ``K`` (F, 2, 2) given in the covariant basis ``(E1, E2)``.
@@ -285,6 +300,6 @@ class ShellModel:
         The tensor is ``E K abar^-1 E^T`` with ``E = [E1 E2]`` (3 x 2); its x-y
         block is exact for a flat reference in the x-y plane and the projection
         onto that plane for a curved one."""
-        E = np.stack([self.rest.E1, self.rest.E2], axis=2)  # (F, 3, 2)
-        T = np.einsum("fai,fij,fjk,fbk->fab", E, K, self.rest.P, E)
+        E, PEt = self._xy_frame
+        T = np.matmul(np.matmul(E, K), PEt)
         return np.stack([T[:, 0, 0], T[:, 1, 1], 0.5 * (T[:, 0, 1] + T[:, 1, 0])], axis=1)

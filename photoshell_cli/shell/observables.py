@@ -63,13 +63,23 @@ def mode_orientation(model, u, v) -> tuple[float, float]:
 
 
 class ShapeMonitor:
-    """The :class:`~photoshell_cli.solvers.problem.Monitor` of a shell."""
+    """The :class:`~photoshell_cli.solvers.problem.Monitor` of a shell.
+
+    The asymmetry is ``|k1 - k2| / max(|k1| + |k2|, |kbar1| + |kbar2|)``, ``kbar`` the
+    reference shape's mean principal curvatures: the anisotropy of a flat sheet's
+    curvature, and for a curved shell one that stays small while the shell passes
+    through flat on its symmetric branch (a dome flattening under the light), where
+    the plain anisotropy is 0 / 0."""
 
     def __init__(self, model):
         self.model = model
+        k1, k2, _ = principal(model.mean_curvature_tensor(np.zeros(model.n_dofs)))
+        self.reference = abs(k1) + abs(k2)
 
     def asymmetry(self, u) -> float:
-        return shape_of(self.model, u)["anisotropy"]
+        k1, k2, _ = principal(self.model.mean_curvature_tensor(u))
+        s = max(abs(k1) + abs(k2), self.reference)
+        return 0.0 if s * self.model.size <= FLAT_CURVATURE else float(abs(k1 - k2) / s)
 
     def orientation(self, u, v=None) -> tuple[float, float]:
         if v is None:
@@ -100,8 +110,6 @@ def sheet_orientation(model, positions: np.ndarray, m: np.ndarray) -> dict:
       clamped vertices;
     * ``light_theta_deg``: the in-plane direction of ``m`` (``None`` when vertical).
     """
-    from ..mesh.quality import boundary_edges
-
     tri = model.triangles
     r = positions
     vector_area = 0.5 * np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]]).sum(axis=0)
@@ -114,7 +122,7 @@ def sheet_orientation(model, positions: np.ndarray, m: np.ndarray) -> dict:
         lamp = -horizontal / np.linalg.norm(horizontal)
         toward = float(np.degrees(np.arctan2(N[:2] @ lamp, N[2])))
         theta = float(np.degrees(np.arctan2(horizontal[1], horizontal[0])))
-    rim = np.unique(boundary_edges(tri))
+    rim = model.boundary_vertices
     clamped = np.flatnonzero(model.clamped)
     rim_height = float(r[rim, 2].mean() - r[clamped, 2].mean()) if len(rim) and len(clamped) else 0.0
     return {"normal_tilt_deg": tilt, "normal_tilt_toward_light_deg": toward, "rim_height": rim_height,

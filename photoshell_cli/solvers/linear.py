@@ -152,8 +152,10 @@ class PardisoSolver(LinearSolver):
         checked with values that change definiteness). Matching is switched
         off automatically if MKL's analysis fails with it (seen on
         block-diagonal [[0, 1], [1, 0]] patterns).
-      - ``iparm[7] = 2``  at most two steps of iterative refinement in ``solve``
-        (only used when pivots were perturbed).
+      - ``iparm[7] = 0``  no iterative refinement in ``solve``: two steps of it
+        doubled the cost of a solve of the shell's Hessian (12417 vertices) for a
+        residual only 1.6 times smaller; Newton, the tangent and the eigensolver's
+        preconditioner do not need it.
       - ``iparm[20] = 1``  Bunch-Kaufman 1x1 and 2x2 pivoting (the -2 default);
         the inertia ``iparm[21]`` (positive) / ``iparm[22]`` (negative) counts
         the 2x2 blocks correctly.
@@ -204,7 +206,8 @@ class PardisoSolver(LinearSolver):
         ip = self._iparm
         ip[0] = 1     # no solver defaults: use the values below
         ip[1] = 2     # METIS nested dissection
-        ip[7] = 2     # max iterative refinement steps
+        ip[7] = 0     # no iterative refinement (it doubled the cost of a solve for a residual
+                      # 1.6 times smaller; Newton and the eigensolver do not need it)
         ip[9] = 8     # pivot perturbation eps = 1e-8
         ip[10] = 1 if matching else 0   # scaling
         ip[12] = 1 if matching else 0   # weighted matching

@@ -254,9 +254,9 @@ def curvature_step(problem, u, t, ev, factor, eigensolver):
 
 def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterations=None,
           improve=True) -> NewtonResult:
-    """Newton on the equilibrium ``g(u, t) = 0`` from ``u0``: the exact Hessian at every
-    iterate, whatever its inertia, and the full step unless it fails to lower the
-    residual (then halved). The corrector of the path following: from a good
+    """Newton on the equilibrium ``g(u, t) = 0`` from ``u0``: the exact Hessian,
+    whatever its inertia (factorised at every iterate, or as ``options.reuse``
+    says), and the full step unless it fails to lower the residual (then halved). The corrector of the path following: from a good
     predictor it converges quadratically to the equilibrium next to it, which
     :func:`minimize` (built to go downhill from anywhere) would reach only after
     shifted or negative-curvature steps wherever the predictor sits on the wrong
@@ -295,7 +295,12 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
         if moved is not out.u:
             out.u = np.asarray(moved, dtype=float)
     u = out.u
-    ev = evaluate(u, 2)
+    reuse = options.reuse
+    if reuse not in REUSE:
+        raise ValueError(f"reuse must be one of {REUSE}, got {reuse!r}")
+    held = reuse == "first" and factor.valid   # the caller's factorisation serves the first step
+    trial_order = 1 if reuse == "chord" else 2
+    ev = evaluate(u, 1 if held else 2)
     res = ev.residual
     out.history.append((0, ev.energy, res, 0.0, 0.0))
     if not np.isfinite(ev.energy):
@@ -308,12 +313,17 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
         if problem.is_global_minimum(ev.energy, t, tol):
             res = 0.0
             return finish(True, "stress-free")
-        if not (np.all(np.isfinite(ev.gradient)) and np.all(np.isfinite(ev.hessian))):
-            return finish(False, "non-finite gradient or Hessian")
-        try:
-            factor.exact(ev.hessian)
-        except (FloatingPointError, RuntimeError) as exc:
-            return finish(False, f"factorisation failed: {exc}")
+        if not held:
+            if ev.hessian is None:
+                ev = evaluate(u, 2)
+            if not (np.all(np.isfinite(ev.gradient)) and np.all(np.isfinite(ev.hessian))):
+                return finish(False, "non-finite gradient or Hessian")
+            try:
+                factor.exact(ev.hessian)
+            except (FloatingPointError, RuntimeError) as exc:
+                return finish(False, f"factorisation failed: {exc}")
+        elif not np.all(np.isfinite(ev.gradient)):
+            return finish(False, "non-finite gradient")
         t0 = clock()
         dx = -factor.solve(ev.gradient)
         tm["solve"] += clock() - t0
@@ -321,7 +331,7 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
             return finish(False, "the linear solve gave non-finite values")
         ls.start()
         alpha = 1.0
-        trial = evaluate(u + dx, 2)
+        trial = evaluate(u + dx, trial_order)
         ok = np.isfinite(trial.energy)
         if watch is not None:
             # after a watchdog step: keep going only if this step ends below the residual
@@ -339,7 +349,7 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
             alpha, ok = 0.5, False
         if not ok:
             for _ in range(MAX_BACKTRACKS):
-                trial = evaluate(u + alpha * dx, 2)
+                trial = evaluate(u + alpha * dx, trial_order)
                 if np.isfinite(trial.energy) and (trial.residual < res or trial.residual <= tol):
                     break
                 alpha *= 0.5
@@ -349,6 +359,8 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
         ls.stop("line_search")
         u = out.u = u + alpha * dx
         out.iterations = it
+        # a held factorisation stays (chord) while it cuts the residual fourfold per step
+        held = reuse == "chord" and watch is None and trial.residual <= CHORD_RATE * res
         ev, res = trial, trial.residual
         out.history.append((it, ev.energy, res, alpha, 0.0))
         damped = damped + 1 if alpha < 1.0 else 0

@@ -86,17 +86,24 @@ FOLD_ALIGNMENT = 1e-3
 #: A converged corrector that lands farther than this times the predictor's own step from
 #: the predictor has left the branch (only checked where the smallest mode is a fold's).
 JUMP = 1.0
-#: Arclength steps past a fold before the curve is given up (load mode then minimises).
+#: A fold is "near" when a mode the load moves is expected to reach zero within this many steps.
+FOLD_HORIZON = 4.0
+#: Arclength steps of the curve past a fold: written (``path = "arclength"``), and looked along
+#: for a stable state back at the fold's load (``"load"``); then the structure snaps by minimisation.
 MAX_ARCLENGTH_STEPS = 400
+MAX_SNAP_STEPS = 20
+#: A snap by minimisation may take this many times ``solver.max_iterations``.
+SNAP_ITERATIONS = 20
+#: Push off a fold's state along the curve's way, relative to the problem's size, before a snap.
+SNAP_PUSH = 1e-4
+#: Growth of the arclength step by the corrector's iterations (more: ``ARCLENGTH_SHRINK``).
+ARCLENGTH_GROWTH = {0: 2.0, 1: 2.0, 2: 2.0, 3: 1.5, 4: 1.0}
+ARCLENGTH_SHRINK = 0.7
 #: Halvings of an arclength step whose corrector failed.
 ARCLENGTH_CUTS = 8
 #: Iterative-refinement sweeps on the bordered system, and the residual they aim at.
 BORDER_REFINEMENTS = 3
 BORDER_RESIDUAL = 1e-10
-#: Newton iterations an arclength step aims at; its length adapts to it.
-ARCLENGTH_TARGET_ITERATIONS = 3
-#: Iterations of the equilibrium Newton corrector before the minimiser takes over.
-CORRECTOR_ITERATIONS = 8
 #: Secant evaluations of a fold's position.
 MAX_FOLD_EVALUATIONS = 30
 PATHS = ("load", "arclength")
@@ -162,6 +169,9 @@ class Follower:
         self._last_split = None      # (t, asymmetry) of the last step, for split and return
         self._here: _State | None = None
         self._previous: _State | None = None  # the equilibrium before ``_here`` on the same piece
+        self._fold_state: _State | None = None
+        self._path_time = 0.0        # the load travelled along the path (the XDMF's clock)
+        self._last_time = None
         self._reset_accounts()
 
     # -- accounting ----------------------------------------------------------------
@@ -186,17 +196,14 @@ class Follower:
         hits = self.landings[(self.landings > t0 + TIME_EPS * self.span) & (self.landings <= t1)]
         return float(hits[0]) if len(hits) else None
 
-    def _correct(self, t_next):
-        """The equilibrium at ``t_next`` next to the predictor: Newton on ``g = 0``
-        (:func:`.newton.solve`), and a minimisation from the predictor if that fails."""
-        return self._correct_from(self._predict(t_next), t_next)
-
-    def _correct_from(self, start, t_next):
-        if self.options.predictor == "tangent" and self.options.newton.reuse == "exact":
-            r = solve(self.problem, start, t_next, self.factor, self.options.newton,
-                      max_iterations=CORRECTOR_ITERATIONS)
+    def _correct_from(self, start, t_next, *, minimise=True):
+        """The equilibrium at ``t_next`` next to ``start`` (the predictor): Newton on
+        ``g = 0`` (:func:`.newton.solve`), and a minimisation from the predictor if that
+        fails and ``minimise``."""
+        if self.options.predictor == "tangent":
+            r = solve(self.problem, start, t_next, self.factor, self.options.newton)
             self._absorb(r)
-            if r.converged:
+            if r.converged or not minimise:
                 return r
         self.factor.valid = False
         return self._minimize(start, t_next)
@@ -257,14 +264,24 @@ class Follower:
         if spec is None or not len(spec.eigenvalues):
             self._spectra.clear()
             return
-        self._spectra.append((t, np.asarray(spec.eigenvalues, float)))
+        self._spectra.append((t, np.asarray(spec.eigenvalues, float), spec.vectors))
         del self._spectra[:-2]
 
-    def _reach(self) -> float:
+    def _matched(self):
+        """``(t0, lam0, t1, lam1)`` of the last two spectra, the earlier eigenvalues
+        reordered to match the later modes (by M-overlap of the eigenvectors), or None."""
         if len(self._spectra) < 2:
-            return math.inf
-        (t0, l0), (t1, l1) = self._spectra
-        return sp.zero_reach(t0, l0, t1, l1)
+            return None
+        (t0, l0, V0), (t1, l1, V1) = self._spectra
+        if len(l0) != len(l1):
+            return None
+        if V0 is not None and V1 is not None and V0.shape == V1.shape:
+            l0 = l0[sp.mode_matching(V0, V1, self.problem.mass)]
+        return t0, l0, t1, l1
+
+    def _reach(self) -> float:
+        m = self._matched()
+        return math.inf if m is None else sp.zero_reach(*m)
 
     def _step_limit(self) -> float:
         o = self.options
@@ -292,34 +309,37 @@ class Follower:
             t_next = min(t_next, self.start + k * o.step)
         return min(t_next, self.end)
 
-    def _alignment(self, spec, gt) -> float:
-        """|v . dg/dt| / (||v||_M ||dg/dt||_{M^-1}) of the smallest mode: 0 at a symmetric
-        bifurcation, of order 1 at a fold."""
+    def _alignments(self, spec, gt) -> np.ndarray:
+        """|v . dg/dt| / (||v||_M ||dg/dt||_{M^-1}) of each of the smallest modes: 0 at a
+        symmetric bifurcation, of order 1 at a fold."""
         if spec is None or spec.vectors is None or gt is None or not spec.vectors.shape[1]:
-            return math.nan
-        v = spec.vectors[:, 0]
+            return np.zeros(0)
+        V = spec.vectors
         mass = self.problem.mass
-        den = math.sqrt(float(v @ (mass * v))) * math.sqrt(float(gt @ (gt / mass)))
-        return abs(float(v @ gt)) / den if den > 0 else math.nan
-
-    def _fold_like(self) -> bool:
-        """Is the last equilibrium's smallest mode a fold's (the load moves it)?"""
-        here = self._here
-        if here is None or here.spectrum is None:
-            return False
-        return self._alignment(here.spectrum, here.load_derivative) > FOLD_ALIGNMENT
+        den = np.sqrt(np.sum(V * V * mass[:, None], axis=0)) * math.sqrt(float(gt @ (gt / mass)))
+        return np.abs(V.T @ gt) / np.where(den > 0, den, np.inf)
 
     def _fold_reach(self) -> float:
-        """The load beyond the last equilibrium at which a fold is expected: near a fold
-        the smallest eigenvalue goes like ``sqrt(t_fold - t)``, so its square is
-        extrapolated linearly (inf when it does not fall)."""
-        if len(self._spectra) < 2:
+        """The load beyond the last equilibrium at which a fold is expected: the smallest,
+        over the modes the load moves (alignment above ``FOLD_ALIGNMENT``), of the load
+        where the eigenvalue reaches zero, its square extrapolated linearly (near a
+        fold an eigenvalue goes like ``sqrt(t_fold - t)``); inf when none falls."""
+        m = self._matched()
+        here = self._here
+        if m is None or here is None:
             return math.inf
-        (t0, l0), (t1, l1) = self._spectra
-        a, b = float(l0[0]) ** 2 * math.copysign(1.0, l0[0]), float(l1[0]) ** 2 * math.copysign(1.0, l1[0])
-        if t1 == t0 or not 0.0 < b < a:
-            return math.inf
-        return b * abs(t1 - t0) / (a - b)
+        t0, l0, t1, l1 = m
+        align = self._alignments(here.spectrum, here.load_derivative)
+        best = math.inf
+        for j in range(min(len(align), len(l1))):
+            a, b = l0[j] * abs(l0[j]), l1[j] * abs(l1[j])
+            if align[j] > FOLD_ALIGNMENT and t1 != t0 and 0.0 < b < a:
+                best = min(best, b * abs(t1 - t0) / (a - b))
+        return best
+
+    def _fold_like(self) -> bool:
+        """Is a fold near: a mode the load moves falling to zero within a few steps?"""
+        return self._fold_reach() <= FOLD_HORIZON * max(self.dt, self.options.step)
 
     def _fold_ahead(self, dt) -> bool:
         """Is a fold expected within the next step of ``dt``?"""
@@ -327,8 +347,6 @@ class Follower:
 
     def _jumped(self, r, t_next) -> bool:
         """Did the corrector leave the branch (at a fold: it slid to another one)?"""
-        if not self._fold_like():
-            return False
         here = self._here
         start = self._predict(t_next)
         mass = self.problem.mass
@@ -381,7 +399,7 @@ class Follower:
         state = self._settle(r.u, self.start, r)
         state = self._after_step(state, self.start, 0)
         self._here = state
-        on_step(self._record(0, state, 0, wall0), state.u)
+        self._emit(0, state, on_step, wall0)
         return state.u
 
     def run(self, u, t, index, on_step, should_stop=lambda: False) -> str:
@@ -408,16 +426,18 @@ class Follower:
                         return "complete"
                     continue
             cuts = 0
+            near_fold = self._fold_like()
             while True:
                 t_next = self._land(t, dt)
-                r = self._correct(t_next)
-                if r.converged and not self._jumped(r, t_next):
+                # near a fold a minimiser slides off to another branch: Newton only
+                r = self._correct_from(self._predict(t_next), t_next, minimise=not near_fold)
+                if r.converged and not (near_fold and self._jumped(r, t_next)):
                     break
                 if r.converged:
                     r.converged, r.reason = False, "the corrector left the branch (a fold is near)"
                 cuts += 1
                 dt = 0.5 * (t_next - t)
-                if cuts > o.max_cuts or dt < o.min_step:
+                if near_fold or cuts > o.max_cuts or dt < o.min_step:
                     out = self._through_fold(index, on_step, wall0, failed=(t_next, r.reason, cuts - 1))
                     if out is None:
                         raise ConvergenceError(
@@ -441,7 +461,7 @@ class Follower:
             self._here = state
             t = t_next
             index += 1
-            on_step(self._record(index, state, cuts, wall0), state.u)
+            self._emit(index, state, on_step, wall0, cuts)
             if self._stop_now():
                 return "complete"
             easy = r.iterations <= o.easy_iterations and cuts == 0
@@ -554,8 +574,10 @@ class Follower:
                 tu, tt = -tu, -tt
         return tu, tt
 
-    def _arclength_correct(self, u0, t0, tau, w, ds):
-        """Pseudo-arclength corrector from the predictor ``(u0, t0) + ds tau``.
+    def _arclength_correct(self, u0, t0, tau, w, ds, back=None):
+        """Pseudo-arclength corrector from the predictor ``(u0, t0) + ds tau``, or, with
+        ``back = (u_b, t_b, tau_b, h)`` (the point before, its tangent and the arclength
+        between the two), the Hermite cubic through both points and tangents.
 
         Newton on ``g(u, t) = 0`` and ``(M tau_u).(u - u_p) + w^2 tau_t (t - t_p) = 0``:
         the bordered system is solved by block elimination (``H a = -g``,
@@ -569,6 +591,14 @@ class Follower:
         d = w * w * tt
         u = u0 + ds * tu
         t = t0 + ds * tt
+        if back is not None:
+            ub, tb, (bu, bt), h = back
+            sig = 1.0 + ds / h
+            h00, h10 = 2 * sig**3 - 3 * sig**2 + 1, sig**3 - 2 * sig**2 + sig
+            h01, h11 = -2 * sig**3 + 3 * sig**2, sig**3 - sig**2
+            u = h00 * ub + h10 * h * bu + h01 * u0 + h11 * h * tu
+            t = h00 * tb + h10 * h * bt + h01 * t0 + h11 * h * tt
+            # the corrector's plane goes through this predictor, normal to the last tangent
         iterations = 0
         ev = problem.evaluate(u, t, 2)
         res = ev.residual
@@ -578,6 +608,9 @@ class Follower:
             if res <= o.newton.tolerance and iterations > 0:
                 break
             if iterations >= o.newton.max_iterations or not np.isfinite(res):
+                import os
+                if os.environ.get("PHOTOSHELL_DEBUG"):
+                    print(f"  arc FAIL t0={t0:.6g} ds={ds:.3g} hist=" + " ".join(f"{h:.0e}" for h in history))
                 return u, t, _ArcResult(u, ev, iterations, res, False, "no convergence"), False
             try:
                 self.factor.exact(ev.hessian, state=("arc", t))
@@ -619,12 +652,28 @@ class Follower:
             res = ev.residual
             history.append(res)
             iterations += 1
+        import os
+        if os.environ.get("PHOTOSHELL_DEBUG"):
+            print(f"  arc t0={t0:.6g} ds={ds:.3g} -> t={t:.6g} it={iterations} hist=" + " ".join(f"{h:.0e}" for h in history))
         self._acc["time_assembly"] += _time.perf_counter() - t_start
         return u, t, _ArcResult(u, ev, iterations, res, True, ""), True
 
+    def _emit(self, index, state, on_step, wall0, cuts=0, path="load"):
+        """Hand a step to ``on_step`` (with its place along the path) and start new accounts."""
+        rec = self._record(index, state, cuts, wall0, path=path)
+        if self._last_time is None:
+            self._path_time = state.t
+        else:
+            self._path_time += abs(state.t - self._last_time)
+        self._last_time = state.t
+        rec.path_time = self._path_time
+        on_step(rec, state.u)
+        self._reset_accounts()
+        return _time.perf_counter()
+
     def _through_fold(self, index, on_step, wall0, failed=None):
         """Follow the curve with pseudo-arclength from the last equilibrium past a fold
-        (module doc). Returns the new step index, or None when no fold is found."""
+        (module doc). Returns the new step index, or None when nothing could be done."""
         o = self.options
         here = self._here
         if here is None or here.tangent is None:
@@ -636,76 +685,89 @@ class Follower:
         w = math.sqrt(float(z @ (mass * z))) or 1.0      # the load and the shape weigh alike at the start
         tau = self._arc_tangent(z, w)
         ds = math.sqrt(2.0) * w * min(self.dt, o.step) * 0.5
-        points = [(here.u, here.t, here.spectrum, tau, here.result)]
+        emit = o.path == "arclength"
+        budget = MAX_ARCLENGTH_STEPS if emit else MAX_SNAP_STEPS
+        prev = (here.u, here.t, tau)
+        back = None   # (u, t, tau, arclength to prev) of the point before prev, for the predictor
         fold = None
         turned = None
-        evaluations = 0
         emitted = index
-        cuts_total = 0
-        for _ in range(MAX_ARCLENGTH_STEPS):
-            u0, t0, spec0, tau0, _r = points[-1]
+        for _ in range(budget):
+            u0, t0, tau0 = prev
             ok = False
             for _cut in range(ARCLENGTH_CUTS):
-                u1, t1, r1, ok = self._arclength_correct(u0, t0, tau0, w, ds)
-                evaluations += 1
+                u1, t1, r1, ok = self._arclength_correct(u0, t0, tau0, w, ds, back=back)
                 if ok:
                     break
                 ds *= 0.5
-                cuts_total += 1
             if not ok:
                 break
-            landing = self._landing_between(t0, t1) if tau0[1] > 0.0 else None
-            if landing is not None and o.path == "arclength":
+            landing = self._landing_between(t0, t1) if tau0[1] > 0.0 and emit else None
+            if landing is not None:
                 # the curve runs forward across a landing point (a keyframe, the end): land on it
                 lam = (landing - t0) / (t1 - t0)
-                r_l = self._correct_from(u0 + lam * (u1 - u0), landing)
+                r_l = self._correct_from(u0 + lam * (u1 - u0), landing, minimise=False)
                 if r_l.converged:
                     u1, t1, r1 = r_l.u, landing, r_l
             state = self._settle(u1, t1, r1)
             if state.tangent is None:
                 break
             tau1 = self._arc_tangent(state.tangent, w, previous=tau0)
-            points.append((u1, t1, state.spectrum, tau1, r1))
             self._here = state
-            if o.path == "arclength":
-                emitted += 1
-                on_step(self._record(emitted, state, 0, wall0, path="arclength"), state.u)
-                wall0 = _time.perf_counter()
-                self._reset_accounts()
+            self._remember_spectrum(t1, state.spectrum)
             if fold is None and tau1[1] < 0.0 <= tau0[1]:
-                fold = self._locate_fold(points[-2], w, tau0, ds, emitted)
+                fold = self._locate_fold((u0, t0, tau0), w, ds, emitted)
                 self.critical_seen = True
+            if emit:
+                emitted += 1
+                wall0 = self._emit(emitted, state, on_step, wall0, path="arclength")
             stable = state.spectrum is not None and state.spectrum.negative == 0
-            if fold is not None and turned is None and tau1[1] > 0.0 and points[-2][3][1] <= 0.0:
+            if fold is not None and turned is None and tau1[1] > 0.0 >= tau0[1]:
                 turned = t1
-            if fold is not None and turned is not None and stable:
-                if o.path == "arclength":
-                    break  # the curve runs forward and is stable again: load steps resume
-                if t1 >= fold.time - TIME_EPS * self.span:
-                    return self._land_after_snap(points, fold, turned, index, on_step, wall0, clock)
-            if t1 >= self.end - TIME_EPS * self.span or t1 < self.start - self.span:
+            if fold is None and tau1[1] > 0.0 and stable and len(self._spectra) and not self._fold_like():
+                # no fold after all (the load step failed for another reason): load steps resume
+                if emit or failed is None:
+                    self.dt = o.step
+                    return emitted if emitted > index else self._resume_from(state, index, on_step, wall0)
                 break
-            # adapt the arclength to the corrector's effort
-            ds *= min(2.0, max(0.5, ARCLENGTH_TARGET_ITERATIONS / max(r1.iterations, 1)))
+            if fold is not None and turned is not None and stable:
+                if emit:
+                    self.dt = o.step
+                    return emitted  # the curve runs forward and is stable again: load steps resume
+                if t1 >= fold.time - TIME_EPS * self.span:
+                    return self._land_after_snap((u0, t0), (u1, t1), fold, turned, index, on_step, wall0,
+                                                 clock)
+            if t1 >= self.end - TIME_EPS * self.span or t1 <= self.start:
+                break  # the curve leaves the schedule
+            mass_ = self.problem.mass
+            h = math.sqrt(float((u1 - u0) @ (mass_ * (u1 - u0))) + (w * (t1 - t0)) ** 2)
+            back = None if landing is not None or h == 0.0 else (u0, t0, tau0, h)
+            prev = (u1, t1, tau1)
+            grow = ARCLENGTH_GROWTH.get(r1.iterations, ARCLENGTH_SHRINK)
+            ds *= grow
         if fold is None:
             if failed is not None and o.path == "load":
                 return self._snap_by_minimisation(index, on_step, wall0, clock, failed)
-            return None if o.path == "load" else (emitted if emitted > index else None)
-        if o.path == "arclength":
-            self.dt = o.step
-            return emitted
-        return self._snap_by_minimisation(index, on_step, wall0, clock, failed, fold=fold)
+            return emitted if emitted > index else None
+        return self._snap_by_minimisation(emitted, on_step, wall0, clock, failed, fold=fold)
 
-    def _locate_fold(self, before, w, tau0, ds_total, index) -> Fold:
-        """Refine the fold between ``before`` and the next arclength point by secant on
-        the tangent's ``t``-component as a function of the arclength from ``before``."""
+    def _resume_from(self, state, index, on_step, wall0):
+        """An arclength point that is a plain stable equilibrium: make it the next step."""
+        state = self._after_step(state, state.t, index + 1)
+        self._here = state
+        self._emit(index + 1, state, on_step, wall0)
+        return index + 1
+
+    def _locate_fold(self, before, w, ds_total, index) -> Fold:
+        """Refine the fold between ``before`` and the arclength point ``ds_total`` from it
+        (held in ``_here``) by regula falsi on the tangent's ``t``-component as a
+        function of the arclength, until the load bracket is below the tolerance."""
         clock = _time.perf_counter()
-        u0, t0, spec0, tau_b, _ = before
-        lo, f_lo = 0.0, tau_b[1]
+        u0, t0, tau_b = before
         hi_pt = self._here
-        hi, f_hi = ds_total, self._arc_tangent(hi_pt.tangent, w, previous=tau_b)[1]
-        best = (hi_pt.u, hi_pt.t, hi_pt.spectrum, hi_pt.load_derivative)
-        t_lo, t_hi = t0, hi_pt.t
+        lo, f_lo, t_lo = 0.0, tau_b[1], t0
+        hi, f_hi, t_hi = ds_total, self._arc_tangent(hi_pt.tangent, w, previous=tau_b)[1], hi_pt.t
+        best = hi_pt
         n = 0
         while n < MAX_FOLD_EVALUATIONS and abs(t_hi - t_lo) > self.options.bifurcation.tolerance:
             s = lo + f_lo / (f_lo - f_hi) * (hi - lo) if f_lo != f_hi else 0.5 * (lo + hi)
@@ -722,83 +784,95 @@ class Follower:
                 lo, f_lo, t_lo = s, f, t1
             else:
                 hi, f_hi, t_hi = s, f, t1
-            best = (u1, t1, st.spectrum, st.load_derivative)
-        u_f, t_f, spec_f, gt_f = best
-        t_fold = max(t_lo, t_hi) if f_lo != f_hi else t_f
-        # the fold's load: where the tangent's t-component vanishes, linear in s between the ends
-        t_fold = t_lo + (t_hi - t_lo) * 0.5 if abs(t_hi - t_lo) > 0 else t_fold
-        fold = Fold(time=float(max(t_lo, t_hi, t_fold)), step=index, bracket_time=(float(t_lo), float(t_hi)),
+            if abs(f) <= abs(self._arc_tangent(best.tangent, w, previous=tau_b)[1]):
+                best = st
+        # the load is largest at the fold: the higher end of the bracket is nearest to it
+        spec = best.spectrum
+        fold = Fold(time=float(max(t_lo, t_hi)), step=index, bracket_time=(float(min(t_lo, t_hi)), float(max(t_lo, t_hi))),
                     tolerance=float(abs(t_hi - t_lo)),
-                    smallest_eigenvalue=float(spec_f.smallest) if spec_f is not None and spec_f.smallest is not None
-                    else math.nan,
-                    load_alignment=self._alignment(spec_f, gt_f),
-                    energy=float(self.problem.evaluate(u_f, t_f, 0).energy), evaluations=n,
+                    smallest_eigenvalue=math.nan if spec is None or spec.smallest is None else spec.smallest,
+                    load_alignment=float(np.max(self._alignments(spec, best.load_derivative), initial=math.nan)),
+                    energy=float(self.problem.evaluate(best.u, best.t, 0).energy), evaluations=n,
                     wall_time=_time.perf_counter() - clock)
-        fold.time = float(max(t_lo, t_hi))
         self.events.append(fold)
-        self._fold_state = (u_f, t_f)
+        self._fold_state = best
+        self._here = hi_pt  # the arclength point after the fold goes on from where it was
         return fold
 
-    def _land_after_snap(self, points, fold, turned, index, on_step, wall0, clock):
+    def _land_after_snap(self, a, b, fold, turned, index, on_step, wall0, clock):
         """The curve is stable again at or past the fold's load: land on the fold's load."""
-        (ua, ta, *_), (ub, tb, *_rest) = points[-2], points[-1]
+        (ua, ta), (ub, tb) = a, b
         target = fold.time
         lam = (target - ta) / (tb - ta) if tb != ta else 1.0
         lam = min(max(lam, 0.0), 1.0)
-        self.factor.valid = False
-        r = self._minimize(ua + lam * (ub - ua), target)
+        r = self._correct_from(ua + lam * (ub - ua), target)
         if not r.converged:
-            return None
-        u_fold, t_fold = self._fold_state
-        e_before = float(self.problem.evaluate(u_fold, t_fold, 0).energy)
-        jump = float(np.max(np.linalg.norm((r.u - u_fold).reshape(-1, 3), axis=1))) if len(r.u) % 3 == 0 \
-            else float(np.max(np.abs(r.u - u_fold)))
-        snap = Snap(time=float(target), step=index + 1, from_time=float(t_fold), energy_before=e_before,
-                    energy_after=float(r.energy), energy_released=e_before - float(r.energy), jump=jump,
-                    how="arclength", path_steps=len(points) - 1, turned_at_time=float(turned),
-                    newton_iterations=int(r.iterations), wall_time=_time.perf_counter() - clock,
+            return self._snap_by_minimisation(index, on_step, wall0, clock, None, fold=fold)
+        fs = self._fold_state
+        snap = Snap(time=float(target), step=index + 1, from_time=float(fs.t),
+                    energy_before=float(self.problem.evaluate(fs.u, target, 0).energy),
+                    energy_after=float(r.energy), jump=_jump(r.u, fs.u), how="arclength",
+                    path_steps=0, turned_at_time=float(turned), newton_iterations=int(r.iterations),
+                    smallest_eigenvalue_before=fold.smallest_eigenvalue, wall_time=_time.perf_counter() - clock,
                     note="followed the equilibrium curve past the fold until it was stable again at the "
                          "fold's load (`time`); `jump` is the largest change of a vertex's displacement")
+        snap.energy_released = snap.energy_before - snap.energy_after
+        return self._after_snap(snap, r, target, index, on_step, wall0)
+
+    def _after_snap(self, snap, r, target, index, on_step, wall0):
         self.events.append(snap)
+        self.critical_seen = True
+        self.branch = "secondary"  # the snap left the branch the path was on
+        self._spectra.clear()
         state = self._settle(r.u, target, r)
         state = self._after_step(state, target, index + 1)
         self._here = state
-        self.branch = "secondary" if self.branch == "primary" else self.branch
-        on_step(self._record(index + 1, state, 0, wall0), state.u)
+        self._previous = None
+        self._emit(index + 1, state, on_step, wall0)
         self.dt = self.options.step
         return index + 1
 
     def _snap_by_minimisation(self, index, on_step, wall0, clock, failed, fold=None):
-        """The curve could not be followed round: minimise from the last state one
-        schedule step beyond it (energy only falls: a state the structure snaps to)."""
+        """Minimise from the last state on the branch (at a fold: the fold's state, pushed
+        along the way the curve leaves it, just past the fold's load; else one schedule
+        step beyond the last equilibrium): the energy only falls, so what it reaches is
+        a stable state the structure snaps to."""
         o = self.options
-        here = self._here if fold is None else _State(*self._fold_state, None, None, None)
-        t_target = min(here.t + o.step, self.end)
-        self.factor.valid = False
+        if fold is not None:
+            fs = self._fold_state
+            u_from, t_from = fs.u, fs.t
+            t_target = min(fold.time + max(fold.tolerance, TIME_EPS * self.span), self.end)
+            start = fs.u
+            if fs.tangent is not None:  # a small push the way the unstable branch goes
+                mass = self.problem.mass
+                v = fs.tangent / math.sqrt(float(fs.tangent @ (mass * fs.tangent)))
+                if float(v @ fs.load_derivative) > 0.0:  # toward lower energy as the load grows
+                    v = -v
+                start = fs.u + SNAP_PUSH * self.problem.size * v / max(float(np.max(np.abs(v))), 1e-300)
+        else:
+            here = self._here
+            u_from, t_from = here.u, here.t
+            t_target = min(here.t + o.step, self.end)
+            start = here.u
         budget = NewtonOptions(**{**{f.name: getattr(o.newton, f.name) for f in fields(o.newton)},
-                                  "max_iterations": 20 * o.newton.max_iterations,
-                                  "max_curvature_steps": 20 * o.newton.max_iterations})
-        u_before = here.u
-        e_before = float(self.problem.evaluate(u_before, t_target, 0).energy)
-        r = minimize(self.problem, u_before, t_target, self.factor, budget, eigensolver=self.eigensolver)
+                                  "max_iterations": SNAP_ITERATIONS * o.newton.max_iterations,
+                                  "max_curvature_steps": SNAP_ITERATIONS * o.newton.max_iterations})
+        self.factor.valid = False
+        r = minimize(self.problem, start, t_target, self.factor, budget, eigensolver=self.eigensolver)
         self._absorb(r)
         if not r.converged:
             return None
-        jump = float(np.max(np.linalg.norm((r.u - u_before).reshape(-1, 3), axis=1))) if len(r.u) % 3 == 0 \
-            else float(np.max(np.abs(r.u - u_before)))
-        self.events.append(Snap(
-            time=float(t_target), step=index + 1, from_time=float(here.t), energy_before=e_before,
-            energy_after=float(r.energy), energy_released=e_before - float(r.energy), jump=jump,
-            how="minimisation", newton_iterations=int(r.iterations), wall_time=_time.perf_counter() - clock,
-            note="no equilibrium curve could be followed round the fold: minimised from the last state at "
-                 "`time`; `jump` is the largest change of a vertex's displacement"))
-        self.critical_seen = True
-        state = self._settle(r.u, t_target, r)
-        state = self._after_step(state, here.t, index + 1)
-        self._here = state
-        on_step(self._record(index + 1, state, 0, wall0), state.u)
-        self.dt = o.step
-        return index + 1
+        e_before = float(self.problem.evaluate(u_from, t_target, 0).energy)
+        snap = Snap(time=float(t_target), step=index + 1, from_time=float(t_from), energy_before=e_before,
+                    energy_after=float(r.energy), energy_released=e_before - float(r.energy),
+                    jump=_jump(r.u, u_from), how="minimisation", newton_iterations=int(r.iterations),
+                    smallest_eigenvalue_before=None if fold is None else fold.smallest_eigenvalue,
+                    wall_time=_time.perf_counter() - clock,
+                    note=("the equilibrium curve past the fold did not come back to a stable state near its "
+                          "load: minimised from the fold's state just past it" if fold is not None else
+                          "no equilibrium near the last state: minimised from it one schedule step beyond")
+                    + " (`time`); `jump` is the largest change of a vertex's displacement")
+        return self._after_snap(snap, r, t_target, index, on_step, wall0)
 
     # -- resume ----------------------------------------------------------------------
     def state(self) -> dict:
@@ -824,9 +898,12 @@ class Follower:
             out[f"anchor{i}_eigenvalues"] = p.eigenvalues
             if p.vectors is not None:
                 out[f"anchor{i}_vectors"] = p.vectors
-        for i, (tt, lam) in enumerate(self._spectra):
+        for i, (tt, lam, vecs) in enumerate(self._spectra):
             out[f"spectrum{i}"] = np.concatenate([[tt], lam])
+            if vecs is not None and i == 0:
+                out["spectrum0_vectors"] = vecs
         meta = {"branch": self.branch, "critical_seen": self.critical_seen, "dt": self.dt,
+                "path_time": self._path_time, "last_time": self._last_time,
                 "negative": None if spec is None else spec.negative,
                 "null_modes": 0 if spec is None else spec.null_modes, "shift": 0.0 if spec is None else spec.shift,
                 "anchors": [{"time": p.time, "asymmetry": p.asymmetry} for p in hist],
@@ -843,13 +920,16 @@ class Follower:
         meta = json.loads(str(data["meta"]))
         u, t = np.array(data["u"]), float(data["time"])
         self.branch, self.critical_seen, self.dt = meta["branch"], meta["critical_seen"], float(meta["dt"])
+        self._path_time, self._last_time = float(meta["path_time"]), meta["last_time"]
         self._last_split = None if meta["last_split"] is None else tuple(meta["last_split"])
         spec = None
         if "eigenvalues" in data:
             spec = sp.Spectrum(np.array(data["eigenvalues"]),
                                np.array(data["eigenvectors"]) if "eigenvectors" in data else None,
                                meta["negative"], meta["null_modes"], meta["shift"])
-        self._spectra = [(float(data[f"spectrum{i}"][0]), np.array(data[f"spectrum{i}"][1:]))
+        self._spectra = [(float(data[f"spectrum{i}"][0]), np.array(data[f"spectrum{i}"][1:]),
+                          np.array(data["spectrum0_vectors"]) if i == 0 and "spectrum0_vectors" in data
+                          else (None if spec is None else spec.vectors))
                          for i in range(2) if f"spectrum{i}" in data]
         if self.symmetric is not None:
             self.symmetric.history = [
@@ -903,6 +983,14 @@ class _ArcResult:
     @property
     def timings(self):
         return {}
+
+
+def _jump(a, b) -> float:
+    """The largest change of a vertex's displacement (3 unknowns per vertex), or of an unknown."""
+    d = np.asarray(a) - np.asarray(b)
+    if len(d) % 3 == 0:
+        return float(np.max(np.linalg.norm(d.reshape(-1, 3), axis=1)))
+    return float(np.max(np.abs(d)))
 
 
 def _json_default(x):

@@ -182,6 +182,7 @@ class StepRecord:
     null_modes: int = 0
     factorizations: int = 0
     path: str = "load"             # how the step was corrected: "load" (t fixed) or "arclength"
+    path_time: float = 0.0         # the load travelled along the path: ``time`` while it only grows
     time_stability: float = 0.0
     time_assembly: float = 0.0
     time_factorization: float = 0.0

@@ -180,17 +180,19 @@ def _dense(H, mass, k, null, info):
 
 
 def _orthonormal(S, mass):
-    """An M-orthonormal basis of the span of the columns of ``S`` (rank-revealing:
-    directions whose M-Gram eigenvalue is at round-off are dropped). The columns are
-    scaled to unit M-norm first: a preconditioned residual is many orders of magnitude
-    longer than a Ritz vector."""
+    """``(Q, T)``: an M-orthonormal basis ``Q = S T`` of the span of the columns of ``S``
+    (rank-revealing: directions whose M-Gram eigenvalue is at round-off are dropped).
+    The columns are scaled to unit M-norm first: a preconditioned residual is many
+    orders of magnitude longer than a Ritz vector."""
     norms = np.sqrt(np.sum(S * S * mass[:, None], axis=0))
-    S = S / np.where(norms > 0, norms, 1.0)
-    G = S.T @ (mass[:, None] * S)
+    D = 1.0 / np.where(norms > 0, norms, 1.0)
+    Sn = S * D
+    G = Sn.T @ (mass[:, None] * Sn)
     G = 0.5 * (G + G.T)
     w, V = np.linalg.eigh(G)
     keep = w > 1e-12 * w[-1]
-    return S @ (V[:, keep] / np.sqrt(w[keep]))
+    T = D[:, None] * (V[:, keep] / np.sqrt(w[keep]))
+    return S @ T, T
 
 
 def lobpcg(H, mass, inverse, X, k, *, tol, max_iterations=LOBPCG_ITERATIONS):
@@ -200,37 +202,46 @@ def lobpcg(H, mass, inverse, X, k, *, tol, max_iterations=LOBPCG_ITERATIONS):
 
     Each iteration: residuals ``R = H X - M X Lambda``, search directions
     ``W = inverse(R)``, and Rayleigh-Ritz on span{X, W, P} made M-orthonormal
-    (rank-revealing), ``P`` the last update of ``X``. An M-normalised Ritz vector's
+    (rank-revealing), ``P`` the last update of ``X``; ``H X`` is carried along, so two
+    block products (``H W``, ``H P``) per iteration. An M-normalised Ritz vector's
     eigenvalue is within ``||r||_{M^-1}`` of a true one (and within its square over
     the gap); converged when that is below ``tol`` times the largest wanted
     eigenvalue's magnitude for every wanted pair, or at the round-off floor
     ``EIGEN_ROUNDOFF`` times the largest M-scaled diagonal entry of ``H``.
     Returns ``(values, vectors, iterations)`` or None when it did not converge."""
     floor = EIGEN_ROUNDOFF * float(np.max(np.abs(H.diagonal()) / mass))
-    X = _orthonormal(X, mass)
-    P = None
+    X, T = _orthonormal(X, mass)
+    HX = H @ X
+    A = X.T @ HX
+    theta, C = np.linalg.eigh(0.5 * (A + A.T))
+    X, HX = X @ C, HX @ C
+    P = HP = None
+    p = X.shape[1]
     for it in range(max_iterations + 1):
-        HX = H @ X
-        A = X.T @ HX
-        theta, C = np.linalg.eigh(0.5 * (A + A.T))
-        X, HX = X @ C, HX @ C
-        R = HX - (mass[:, None] * X) * theta
+        MX = mass[:, None] * X
+        R = HX - MX * theta
         bound = np.sqrt(np.sum(R * R / mass[:, None], axis=0))  # ||r||_{M^-1}
         if np.all(bound[:k] <= max(tol * float(np.max(np.abs(theta[:k]))), floor)):
             return theta[:k], X[:, :k], it
         if it == max_iterations:
             return None
         W = inverse(R)
+        HW = H @ W
         S = np.hstack([X, W] if P is None else [X, W, P])
-        Q = _orthonormal(S, mass)
-        if Q.shape[1] < X.shape[1]:
+        HS = np.hstack([HX, HW] if P is None else [HX, HW, HP])
+        Q, T = _orthonormal(S, mass)
+        if Q.shape[1] < p:
             return None
-        HQ = H @ Q
+        HQ = HS @ T
         A = Q.T @ HQ
         w, V = np.linalg.eigh(0.5 * (A + A.T))
-        X_new = Q @ V[:, :X.shape[1]]
-        P = X_new - X @ (X.T @ (mass[:, None] * X_new))
-        X = X_new
+        V = V[:, :p]
+        X_new, HX_new = Q @ V, HQ @ V
+        # P: the part of the update outside the old X (M-orthogonal to it); it is small
+        # and made by cancellation, so its product with H is taken afresh
+        P = X_new - X @ (MX.T @ X_new)
+        HP = H @ P
+        X, HX, theta = X_new, HX_new, w[:p]
     return None
 
 

@@ -26,10 +26,14 @@ def test_pitchfork_critical_load_and_branch():
     assert steps[-1].time == 2.0 and steps[-1].branch == "secondary"
 
 
+P0 = -1.324717957244746  # p^3 - p = -1: the left branch at t = -1, where the paths start
+
+
 def test_fold_located_and_snapped_at_fixed_load():
-    p0 = -1.0
     toy = DoubleWell()
-    f, steps, states = follow(toy, toy.state(p0), 0.0, 0.6, step=0.05, max_step=0.05,
+    # the curve past the fold returns to the stable branch beyond the right fold, at
+    # t = -2/(3 sqrt 3): the path's load range must hold it
+    f, steps, states = follow(toy, toy.state(P0), -1.0, 0.6, step=0.05, max_step=0.05,
                               bifurcation_tolerance=TOL)
     folds = [e for e in f.events if e.kind == "fold"]
     snaps = [e for e in f.events if e.kind == "snap"]
@@ -47,13 +51,13 @@ def test_fold_located_and_snapped_at_fixed_load():
 
 def test_arclength_writes_the_whole_curve():
     toy = DoubleWell()
-    f, steps, states = follow(toy, toy.state(-1.0), 0.0, 0.6, step=0.05, max_step=0.05, path="arclength",
+    f, steps, states = follow(toy, toy.state(P0), -1.0, 0.6, step=0.05, max_step=0.05, path="arclength",
                               bifurcation_tolerance=TOL)
     ps = np.array([toy.pq(u)[0] for u in states])
     ts = np.array([r.time for r in steps])
     np.testing.assert_allclose(ps**3 - ps, ts, atol=1e-8)
     assert np.all(np.diff(ps) > 0)   # the curve is followed in one direction through both folds
-    assert ps[0] == -1.0 and abs(ps[-1] ** 3 - ps[-1] - 0.6) < 1e-8 and ps[-1] > 1.0 and ts[-1] == 0.6
+    assert abs(ps[0] - P0) < 1e-12 and abs(ps[-1] ** 3 - ps[-1] - 0.6) < 1e-8 and ps[-1] > 1.0 and ts[-1] == 0.6
     assert (abs(ps) < -toy.FOLD_P).sum() >= 3   # points on the unstable part between the folds
     stable = np.array([r.stable for r in steps])
     np.testing.assert_array_equal(stable, 3 * ps**2 - 1 > 0)
@@ -76,3 +80,17 @@ def test_double_eigenvalue_critical_point_holds_both_modes():
     r2 = 2 * (t - 1)
     assert min(abs(x), abs(y)) < 1e-7 and abs(max(abs(x), abs(y)) ** 2 - r2) < 1e-7 * r2
     assert abs(z - (2 * t - 1)) < 1e-7
+
+
+def test_fold_whose_curve_leaves_the_load_range_snaps_by_minimisation():
+    toy = DoubleWell()
+    # from t = 0 the curve past the fold runs back below the path's start: no stable state
+    # at the fold's load is found along it, so the structure is minimised just past the fold
+    f, steps, states = follow(toy, toy.state(-1.0), 0.0, 0.6, step=0.05, max_step=0.05, bifurcation_tolerance=TOL)
+    folds = [e for e in f.events if e.kind == "fold"]
+    snaps = [e for e in f.events if e.kind == "snap"]
+    assert len(folds) == 1 and abs(folds[0].time - toy.FOLD_T) <= TOL
+    assert len(snaps) == 1 and snaps[0].how == "minimisation" and abs(snaps[0].time - toy.FOLD_T) <= 2 * TOL
+    after = next(u for r, u in zip(steps, states) if r.time == snaps[0].time)
+    p = toy.pq(after)[0]
+    assert abs(p**3 - p - snaps[0].time) < 1e-8 and p > 1.0

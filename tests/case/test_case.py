@@ -19,7 +19,7 @@ from photoshell_cli.case import Case, apply_overrides, load_case, validate
 from photoshell_cli.case import schema
 from photoshell_cli.errors import CaseError
 
-ROOT = Path(__file__).resolve().parents[1]
+from helpers import REPO as ROOT  # noqa: E402
 EXAMPLE = schema.EXAMPLE_CASE
 
 RESOLVED_EXAMPLE = {
@@ -39,11 +39,11 @@ RESOLVED_EXAMPLE = {
     },
     "solver": {
         "tolerance": 1e-9, "max_iterations": 30, "linear": "auto", "line_search": True,
-        "reuse_factorization": True, "check_stability": True, "predictor": False,
-        "max_cuts": 10, "grow": 1.5, "easy_iterations": 4,
+        "reuse": "exact", "check_stability": True, "predictor": "tangent", "path": "load",
+        "max_cuts": 10, "grow": 1.5, "easy_iterations": 4, "threads": 0, "eigensolver": "lobpcg",
     },
     "stability": {
-        "eigenvalues": 4, "tolerance": 1e-5, "detect": 0.02, "split": 0.1, "sign": 1,
+        "eigenvalues": 4, "critical_tolerance": 1e-5, "detect": 0.02, "split": 0.1, "sign": 1,
         "switch": "mode", "refine": True, "stop": "never", "imperfection": 0.0,
         "imperfection_angle": 0.0,
     },
@@ -229,7 +229,7 @@ def test_missing_and_empty_keyframes(case_file):
         ("thickness = 0.003", "thicknes = 0.003", "material.thicknes", "material.thickness"),
         ("[material]", "[materal]", "materal", "material"),
         ("radius = 1.0", "thickness = 1.0", "geometry.thickness", "material.thickness"),
-        ("step = 0.0025", "tolerance = 1e-8", "light.tolerance", "'solver.tolerance' or 'stability.tolerance'"),
+        ("step = 0.0025", "tolerance = 1e-8", "light.tolerance", "'solver.tolerance'"),
         ("point = [0.0, 0.0] }", "piont = [0.0, 0.0] }", "boundary.clamp.piont", "boundary.clamp.point"),
         ("{ nearest = 5, point = [0.0, 0.0] }", "{ radis = 0.25 }", "boundary.clamp.radis",
          "boundary.clamp.radius"),

@@ -18,7 +18,7 @@ from typer.testing import CliRunner
 from photoshell_cli.cli.main import app
 from photoshell_cli.solvers.newton import light_energy_bound, stress_free_reference
 
-from conftest import make_model
+from helpers import make_model
 
 UP_DOWN = ("light.keyframes=[{time=0,intensity=0,psi=30,theta=0},"
            "{time=0.05,intensity=0.05,psi=30,theta=0},{time=0.1,intensity=0,psi=30,theta=0}]")

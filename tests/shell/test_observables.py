@@ -10,9 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from photoshell_cli.run import axis_offset_deg, step_observables
+from photoshell_cli.shell.light import Light
+from photoshell_cli.shell.observables import axis_offset_deg, step_observables
 
-from conftest import make_model
+from helpers import make_model
 
 
 @pytest.fixture(scope="module")
@@ -42,15 +43,15 @@ def line_diff(a, b):
 
 def observe(model, positions, psi=0.0, theta=0.0, intensity=0.1):
     """step_observables of the model placed at ``positions`` (N, 3) under the light."""
-    model.set_light(intensity, psi, theta)
+    light = Light.of(intensity, psi, theta)
     u = (positions - model.vertices)[model.free_vertices].ravel()
-    return step_observables(model, u, model.fields(u))
+    return step_observables(model, u, model.fields(u, light), light)
 
 
 def cylinder(model, axis_deg, curvature):
     """The reference disc rolled isometrically onto a cylinder with its axis at
     ``axis_deg`` through the centre (analytic.cylinder_shape, turned about z)."""
-    from photoshell_cli.analytic import cylinder_shape
+    from photoshell_cli.shell.analytic import cylinder_shape
 
     R = rotation_z(axis_deg)
     local = model.vertices @ R  # reference points in the cylinder's frame (axis = local x)

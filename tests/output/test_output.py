@@ -19,7 +19,7 @@ from photoshell_cli.errors import OutputError
 from photoshell_cli.output.summary import find_nonfinite, write_json_atomic
 from photoshell_cli.output.xdmf import XdmfTimeSeries, read_series
 
-REPO = Path(__file__).resolve().parents[1]
+from helpers import REPO  # noqa: E402
 
 
 def grid_mesh(m: int = 7):

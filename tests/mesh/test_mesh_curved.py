@@ -25,7 +25,7 @@ from photoshell_cli.mesh.quality import (
     check_mesh,
     mesh_quality,
 )
-from photoshell_cli.model import ShellModel
+from photoshell_cli.shell.model import ShellModel
 
 NODES = 1500
 
@@ -158,7 +158,7 @@ def test_model_reference_curvature_of_the_cap(rc):
     assert interior_average(model, f["gaussian_curvature"]) * rc**2 == pytest.approx(1.0, abs=0.01)
     c = interior_average(model, f["curvature_tensor"])  # (xx, yy, xy), projected on x-y
     assert abs(c[0] - c[1]) * abs(rc) < 0.005 and abs(c[2]) * abs(rc) < 0.005  # umbilic
-    ev = model.evaluate(np.zeros(model.n_dofs), 1)
+    ev = model.evaluate(np.zeros(model.n_dofs), order=1)
     assert ev.energy == 0.0 and np.max(np.abs(ev.gradient)) == 0.0
 
 
@@ -259,7 +259,7 @@ AXES = [15.0 * k for k in range(12)]  # 0, 15, ..., 165 (180 is 0 again)
 def _roll_analytic(flat, rho, axis_deg):
     """The disc rolled with photoshell_cli.analytic.cylinder_shape (axis along x)
     in the frame turned by axis_deg."""
-    from photoshell_cli.analytic import cylinder_shape
+    from photoshell_cli.shell.analytic import cylinder_shape
 
     a = math.radians(axis_deg)
     rot = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0, 0, 1.0]])
@@ -281,15 +281,15 @@ def test_cylinder_patch_energy_at_every_axis_angle(disc_2000, axis_deg):
     assert np.max(np.abs(shell - rolled)) < 1e-13
 
     model = flat_model(X, T, t, nu)
-    ev = model.evaluate((rolled - X).ravel(), 0)
+    ev = model.evaluate((rolled - X).ravel(), order=0)
     expected = D * model.area.sum() / (2 * rho**2)
-    assert abs(ev.bending / expected - 1) < 0.02
-    assert ev.stretching < 1e-3 * ev.bending
+    assert abs(ev.parts["bending"] / expected - 1) < 0.02
+    assert ev.parts["stretching"] < 1e-3 * ev.parts["bending"]
 
     curved = flat_model(shell, T, t, nu)
-    ev2 = curved.evaluate((X - shell).ravel(), 0)
+    ev2 = curved.evaluate((X - shell).ravel(), order=0)
     expected2 = D * curved.area.sum() / (2 * rho**2)
-    assert abs(ev2.bending / expected2 - 1) < 0.02
+    assert abs(ev2.parts["bending"] / expected2 - 1) < 0.02
 
 
 def test_patch_errors_agree_across_angles(disc_2000):
@@ -299,6 +299,6 @@ def test_patch_errors_agree_across_angles(disc_2000):
     errors = []
     for a in AXES:
         r = _roll_analytic(X, 2.0, a)
-        errors.append(model.evaluate((r - X).ravel(), 0).bending)
+        errors.append(model.evaluate((r - X).ravel(), order=0).parts["bending"])
     errors = np.array(errors) / np.mean(errors) - 1
     assert np.ptp(errors) < 0.005

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from photoshell_cli.cli.main import app
 
 runner = CliRunner()
-INVALID = Path(__file__).parent / "data" / "invalid"
+from helpers import INVALID  # noqa: E402
 
 CASE = """
 [geometry]

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from photoshell_cli.model import ShellModel
+from photoshell_cli.shell.light import DARK
+from photoshell_cli.shell.model import ShellModel
 
 
 @pytest.fixture(scope="module")
@@ -36,12 +37,12 @@ def test_cylinder_isometry_bending_energy(disc_2000, axis_deg):
     t, nu, rho = 0.01, 0.3, 2.0
     model = ShellModel(X, T, t, 1.0, nu, np.zeros(len(X), bool))
     r = _cylinder(X, rho, axis_deg)
-    ev = model.evaluate((r - X).ravel(), 0)
+    ev = model.evaluate((r - X).ravel(), order=0)
     D = t**3 / (12 * (1 - nu**2))
     expected = D * model.area.sum() / (2 * rho**2)
-    assert abs(ev.bending / expected - 1) < 0.02
+    assert abs(ev.parts["bending"] / expected - 1) < 0.02
     # the map is an isometry up to the chord error: stretching is negligible
-    assert ev.stretching < 1e-3 * ev.bending
+    assert ev.parts["stretching"] < 1e-3 * ev.parts["bending"]
 
 
 def test_cylinder_curvature_field(disc_2000):
@@ -69,13 +70,13 @@ def test_uniform_stretch(disc_2000, stretch):
     t, nu = 0.01, 0.3
     model = ShellModel(X, T, t, 1.0, nu, np.zeros(len(X), bool))
     U = X * np.array([l1 - 1, l2 - 1, 0.0])
-    ev = model.evaluate(U.ravel(), 1)
+    ev = model.evaluate(U.ravel(), order=1)
     mu = 1 / (4 * (1 + nu))
     lam = nu / (2 * (1 - nu**2))
     Ws = mu * (l1**2 + l2**2 - 2 - math.log(l1**2 * l2**2)) + lam * (l1 * l2 - 1) ** 2
     expected = t / 4 * Ws * model.area.sum()
-    assert abs(ev.stretching / expected - 1) < 1e-12
-    assert ev.bending < 1e-25
+    assert abs(ev.parts["stretching"] / expected - 1) < 1e-12
+    assert ev.parts["bending"] < 1e-25
     from photoshell_cli.mesh.quality import boundary_edges
 
     on_boundary = np.zeros(len(X), bool)
@@ -91,13 +92,13 @@ def test_uniform_stretch(disc_2000, stretch):
 def test_mean_curvature_tensor_finds_the_axis(disc_2000, axis_deg):
     """The area-averaged curvature tensor of a rolled disc has principal values
     1/rho and 0, the larger across the axis (what summary.json reports)."""
-    from photoshell_cli.run import step_observables
+    from photoshell_cli.shell.observables import step_observables
 
     X, T = disc_2000
     model = ShellModel(X, T, 0.01, 1.0, 0.3, np.zeros(len(X), bool))
     rho = 2.0
     u = (_cylinder(X, rho, axis_deg) - X).ravel()
-    obs = step_observables(model, u, model.fields(u))
+    obs = step_observables(model, u, model.fields(u), DARK)
     k1, k2 = obs["mean_principal_curvatures"]
     assert abs(k1 * rho - 1) < 0.02 and abs(k2 * rho) < 0.01
     diff = (obs["curvature_direction_deg"] - (axis_deg + 90.0)) % 180.0
@@ -111,9 +112,9 @@ def test_mean_curvature_tensor_of_a_bowl(disc_2000):
     Z = R - np.sqrt(R**2 - X[:, 0] ** 2 - X[:, 1] ** 2)
     U = np.zeros_like(X)
     U[:, 2] = Z
-    from photoshell_cli.run import step_observables
+    from photoshell_cli.shell.observables import step_observables
 
-    obs = step_observables(model, U.ravel(), model.fields(U.ravel()))
+    obs = step_observables(model, U.ravel(), model.fields(U.ravel()), DARK)
     k1, k2 = obs["mean_principal_curvatures"]
     assert abs(k1 - k2) < 0.01 * k1
     assert abs(0.5 * (k1 + k2) * R - 1) < 0.03
@@ -130,5 +131,5 @@ def test_cylinder_energy_at_the_papers_resolution():
     model = ShellModel(X, T, t, 1.0, nu, np.zeros(len(X), bool))
     expected = t**3 / (12 * (1 - nu**2)) * model.area.sum() / (2 * rho**2)
     for axis_deg in (0.0, 30.0, 60.0, 90.0):
-        ev = model.evaluate((_cylinder(X, rho, axis_deg) - X).ravel(), 0)
-        assert abs(ev.bending / expected - 1) < 0.005, axis_deg
+        ev = model.evaluate((_cylinder(X, rho, axis_deg) - X).ravel(), order=0)
+        assert abs(ev.parts["bending"] / expected - 1) < 0.005, axis_deg

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import make_model
+from helpers import make_model
 
 
 def _solver(model):
@@ -46,7 +46,7 @@ def test_small_intensity_gives_a_bowl(small_disc):
     rim = np.hypot(model.vertices[:, 0], model.vertices[:, 1]) > 0.99
     assert np.all(U[rim, 2] > 0)
     # the minimiser is stable: the exact Hessian there is positive definite
-    factor.factorize(model.evaluate(res.u, 2).hessian_data)
+    factor.factorize(model.evaluate(res.u, order=2).hessian)
     assert factor.negative_pivots == 0 and factor.tau == 0.0
 
 

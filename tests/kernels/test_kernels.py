@@ -11,14 +11,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import make_model, observed_order
+from helpers import make_model, observed_order
 
 STEPS = np.array([1e-3, 5e-4, 2.5e-4, 1.25e-4])
 
 
 def _check_model(model, u, rng, *, hess=True, rtol=1e-4):
-    ev = model.evaluate(u, 2)
-    H = model.hessian_matrix(ev.hessian_data)
+    ev = model.evaluate(u, order=2)
+    H = model.hessian_matrix(ev.hessian)
     for _ in range(2):
         v = rng.normal(size=model.n_dofs)
         v /= np.linalg.norm(v)
@@ -31,8 +31,8 @@ def _check_model(model, u, rng, *, hess=True, rtol=1e-4):
         if not hess:
             continue
         Hv = H @ v
-        errH = np.array([np.linalg.norm((model.evaluate(u + h * v, 1).gradient
-                                         - model.evaluate(u - h * v, 1).gradient) / (2 * h) - Hv)
+        errH = np.array([np.linalg.norm((model.evaluate(u + h * v, order=1).gradient
+                                         - model.evaluate(u - h * v, order=1).gradient) / (2 * h) - Hv)
                          for h in STEPS])
         assert errH[-1] <= rtol * np.linalg.norm(Hv), (errH, np.linalg.norm(Hv))
         assert 1.8 < observed_order(STEPS, errH) < 2.3, errH
@@ -99,14 +99,14 @@ def test_hessian_is_symmetric(small_disc):
     rng = np.random.default_rng(4)
     model = make_model(small_disc, springs=3, stiffness=0.1)
     model.set_light(2.0, 30.0, 0.0)
-    H = model.hessian_matrix(model.evaluate(_random_state(model, rng), 2).hessian_data)
+    H = model.hessian_matrix(model.evaluate(_random_state(model, rng), order=2).hessian)
     asym = abs(H - H.T).max()
     assert asym <= 1e-12 * abs(H).max()
 
 
 def test_zero_energy_and_gradient_at_rest(small_disc):
     model = make_model(small_disc)
-    ev = model.evaluate(np.zeros(model.n_dofs), 1)
+    ev = model.evaluate(np.zeros(model.n_dofs), order=1)
     assert ev.energy == 0.0
     assert np.max(np.abs(ev.gradient)) == 0.0
 
@@ -129,7 +129,7 @@ def test_rigid_motion_invariance(small_disc):
     c = np.array([0.2, -0.4, 1.1])
     # rigid motion of the rest state: no light, zero energy and gradient
     U = X @ Q.T + c - X
-    ev = model.evaluate(U.ravel(), 1)
+    ev = model.evaluate(U.ravel(), order=1)
     assert abs(ev.energy) < 1e-20
     assert np.max(np.abs(ev.gradient)) < 1e-14 * np.max(ev.force_scale + 1)
     # a deformed state with light, moved rigidly with its light
@@ -145,7 +145,7 @@ def test_rigid_motion_invariance(small_disc):
 
 def test_relabelling_invariance(small_disc):
     """Permuting the vertices and the corners of each triangle leaves the energy unchanged."""
-    from photoshell_cli.model import ShellModel
+    from photoshell_cli.shell.model import ShellModel
 
     rng = np.random.default_rng(6)
     X, T = small_disc
@@ -170,7 +170,7 @@ def test_thin_shell_gradient_without_cancellation(small_disc):
     rng = np.random.default_rng(7)
     model = make_model(small_disc, thickness=1e-4)
     u = 1e-7 * rng.normal(size=model.n_dofs)
-    ev = model.evaluate(u, 1)
+    ev = model.evaluate(u, order=1)
     v = rng.normal(size=model.n_dofs)
     v /= np.linalg.norm(v)
     steps = np.array([4e-8, 2e-8, 1e-8])

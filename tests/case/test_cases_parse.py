@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 from photoshell_cli.case import load_case
 from photoshell_cli.cli.main import app
 
-CASES = Path(__file__).resolve().parents[1] / "cases"
+from helpers import CASES  # noqa: E402
 FILES = sorted(CASES.glob("*.toml"))
 #: the paper's scenes (MODEL.md), each must exist, with a comment naming the paper's figure;
 #: docs/scenes.md shows them (the cap's sweeps only by name: benchmarks/scenes.py does not run them)
@@ -164,7 +164,7 @@ SWIVELS = sorted(CASES.glob("swivel_*.toml"))
 def test_swivel_schedule(path):
     """I 0 -> 1 at theta = 0, theta 0 -> 360 at I = 1, I 1 -> 0: one full turn,
     the angle interpolated as the numbers are written."""
-    from photoshell_cli.solvers.continuation import Schedule
+    from photoshell_cli.shell.light import Schedule
 
     kf = load_case(path).data["light"]["keyframes"]
     s = Schedule.from_keyframes(kf)
@@ -178,8 +178,8 @@ def test_swivel_schedule(path):
 
 
 def test_schedule_interpolates_angles_as_written():
-    from photoshell_cli.model import light_direction
-    from photoshell_cli.solvers.continuation import Schedule
+    from photoshell_cli.shell.light import light_direction
+    from photoshell_cli.shell.light import Schedule
 
     def frames(*thetas):
         return Schedule.from_keyframes([{"time": float(i), "intensity": 1.0, "psi": 30.0, "theta": th}
@@ -204,13 +204,13 @@ def test_schedule_interpolates_angles_as_written():
 
 def test_theta_360_same_equilibrium(small_disc):
     """The model sees theta = 360 as theta = 0: same energy and gradient."""
-    from conftest import make_model
+    from helpers import make_model
 
     model = make_model(small_disc)
     u = np.random.default_rng(3).normal(scale=1e-3, size=model.n_dofs)
-    model.set_light(0.5, 30.0, 0.0)
-    a = model.evaluate(u, 1)
-    model.set_light(0.5, 30.0, 360.0)
-    b = model.evaluate(u, 1)
+    from photoshell_cli.shell.light import Light
+
+    a = model.evaluate(u, Light.of(0.5, 30.0, 0.0), order=1)
+    b = model.evaluate(u, Light.of(0.5, 30.0, 360.0), order=1)
     assert b.energy == pytest.approx(a.energy, rel=1e-14)
     assert np.allclose(b.gradient, a.gradient, rtol=1e-12, atol=1e-18)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from photoshell_cli.director import defect_director, director_field
+from photoshell_cli.shell.director import defect_director, director_field
 from photoshell_cli.errors import CaseError
 
 SOURCE = "case.toml"

@@ -13,7 +13,7 @@ import scipy.linalg as la
 from photoshell_cli.solvers import stability as st
 from photoshell_cli.solvers.linear import make_solver
 
-from conftest import make_model
+from helpers import make_model
 
 
 def _solver(model):
@@ -37,10 +37,10 @@ def _curled_state(model, intensity, psi=0.0):
 def test_smallest_eigenvalues_match_dense_generalised_problem(small_disc):
     model = make_model(small_disc, thickness=0.01, clamp=5)
     u, solver = _curled_state(model, 0.3)
-    ev = model.evaluate(u, 2)
+    ev = model.evaluate(u, order=2)
     mass = st.lumped_mass(model)
-    spec = st.spectrum(model, u, ev.hessian_data, solver, k=5, mass=mass)
-    H = model.hessian_matrix(ev.hessian_data).toarray()
+    spec = st.spectrum(model, u, ev.hessian, solver, k=5, mass=mass)
+    H = model.hessian_matrix(ev.hessian).toarray()
     dense = la.eigh(H, np.diag(mass), eigvals_only=True)
     np.testing.assert_allclose(spec.eigenvalues, dense[:5], rtol=1e-7, atol=1e-12 * abs(dense).max())
     assert spec.negative == int(np.sum(dense < 0))
@@ -67,13 +67,13 @@ def test_pinned_sheet_null_modes_without_light(small_disc):
     model = make_model(small_disc, thickness=0.01, clamp=1)
     u = np.zeros(model.n_dofs)
     model.set_light(0.0, 0.0, 0.0)
-    ev = model.evaluate(u, 2)
+    ev = model.evaluate(u, order=2)
     mass = st.lumped_mass(model)
-    H = model.hessian_matrix(ev.hessian_data)
+    H = model.hessian_matrix(ev.hessian)
     null = st.null_modes(model, u, H, mass)
     assert null is not None and null.shape[1] == 3  # every rotation about the pin is free
     assert np.max(np.abs(H @ null)) < 1e-8 * np.max(np.abs(H.diagonal()))
-    spec = st.spectrum(model, u, ev.hessian_data, _solver(model), k=3, mass=mass)
+    spec = st.spectrum(model, u, ev.hessian, _solver(model), k=3, mass=mass)
     dense = la.eigh(H.toarray(), np.diag(mass), eigvals_only=True)
     near_zero = np.argsort(np.abs(dense))[:3]
     assert np.max(np.abs(dense[near_zero])) < 1e-9 * dense.max()  # three rigid rotations
@@ -98,8 +98,8 @@ def test_pinned_sheet_turns_edge_on_and_keeps_two_null_modes(small_disc):
         r = minimize(model, u, factor, max_iterations=60)
         assert r.converged
         u = r.u
-    ev = model.evaluate(r.u, 2)
-    H = model.hessian_matrix(ev.hessian_data)
+    ev = model.evaluate(r.u, order=2)
+    H = model.hessian_matrix(ev.hessian)
     null = st.null_modes(model, r.u, H, mass)
     # edge-on to the light (m.n = 0): rotations about m and about the normal are free,
     # the rotation that tilts the sheet toward the light is not
@@ -117,23 +117,23 @@ def test_pinned_sheet_turns_edge_on_and_keeps_two_null_modes(small_disc):
         share = np.sqrt((inside @ (mass * inside)) / (rot @ (mass * rot)))
         expected = 0.0 if abs(axis @ model.direction) < 1e-9 and abs(axis @ normal) < 1e-9 else 1.0
         assert abs(share - expected) < 1e-4  # the sheet is flat to ~1e-6 (one face's normal is used)
-    spec = st.spectrum(model, r.u, ev.hessian_data, _solver(model), k=2, mass=mass)
+    spec = st.spectrum(model, r.u, ev.hessian, _solver(model), k=2, mass=mass)
     assert spec.null_modes == 2 and spec.negative == 0 and spec.eigenvalues[0] > 0
 
 
 def test_no_null_modes_with_a_clamp_of_several_vertices(small_disc):
     model = make_model(small_disc, clamp=5)
     u = np.zeros(model.n_dofs)
-    ev = model.evaluate(u, 2)
-    assert st.null_modes(model, u, model.hessian_matrix(ev.hessian_data), st.lumped_mass(model)) is None
+    ev = model.evaluate(u, order=2)
+    assert st.null_modes(model, u, model.hessian_matrix(ev.hessian), st.lumped_mass(model)) is None
 
 
 def test_constrained_newton_satisfies_kkt(small_disc):
     model = make_model(small_disc, thickness=0.01, clamp=5)
     u, solver = _curled_state(model, 0.2)
     mass = st.lumped_mass(model)
-    ev = model.evaluate(u, 2)
-    spec = st.spectrum(model, u, ev.hessian_data, solver, k=2, mass=mass)
+    ev = model.evaluate(u, order=2)
+    spec = st.spectrum(model, u, ev.hessian, solver, k=2, mass=mass)
     C = (spec.vectors * mass[:, None]).T
     c = C @ u + np.array([1e-3, -2e-3])  # move the held amplitudes off the equilibrium
     model.set_light(0.25, 0.0, 0.0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from photoshell_cli.analytic import cylinder_ansatz, cylinder_energy, cylinder_shape
+from photoshell_cli.shell.analytic import cylinder_ansatz, cylinder_energy, cylinder_shape
 
 
 def test_small_disc_limit():
@@ -27,7 +27,8 @@ def test_discrete_energy_of_the_ansatz():
     model matches the analytic integral: E0 (curvature only) and L (the coupling
     of curvature and light) within 2 %, Q (light only) within 0.5 %."""
     from photoshell_cli.mesh.generate import disc
-    from photoshell_cli.model import ShellModel
+    from photoshell_cli.shell.light import Light
+    from photoshell_cli.shell.model import ShellModel
 
     X, T = disc(1.0, 3000)
     model = ShellModel(X, T, 0.003, 1.0, 0.3, np.zeros(len(X), bool))
@@ -35,8 +36,7 @@ def test_discrete_energy_of_the_ansatz():
     u = (cylinder_shape(X[:, :2], k) - X).ravel()
 
     def discrete(i):
-        model.set_light(i, 0.0, 0.0)
-        return model.evaluate(u, 0).bending
+        return model.evaluate(u, Light.of(i), order=0).parts["bending"]
 
     def exact(i):
         return cylinder_energy(k, i, thickness=0.003, poisson=0.3)
@@ -50,5 +50,4 @@ def test_discrete_energy_of_the_ansatz():
     assert d0 == pytest.approx(a0, rel=0.02)
     assert dL == pytest.approx(aL, rel=0.02)
     assert dQ == pytest.approx(aQ, rel=0.005)
-    model.set_light(0.0, 0.0, 0.0)
-    assert model.evaluate(u, 0).stretching < 1e-3 * d0
+    assert model.evaluate(u, order=0).parts["stretching"] < 1e-3 * d0

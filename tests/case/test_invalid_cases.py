@@ -26,7 +26,7 @@ from typer.testing import CliRunner
 
 from photoshell_cli.cli.main import app
 
-INVALID = Path(__file__).parent / "data" / "invalid"
+from helpers import INVALID  # noqa: E402
 CASES = sorted(INVALID.glob("*.toml"))
 EXPECT = re.compile(r"# expect: exit (\d+), message contains '(.+)'")
 HEADER = re.compile(r"# (args|existing|known bug):(.*)")

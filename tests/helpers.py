@@ -1,0 +1,88 @@
+"""Helpers shared by the tests (importable from any test folder: pyproject.toml puts
+tests/ on the path)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+TESTS = Path(__file__).resolve().parent
+REPO = TESTS.parent
+CASES = REPO / "cases"
+INVALID = TESTS / "data" / "invalid"
+
+#: The small case most tests run: the flat disc of cases/flat_normal.toml, coarse, a short ramp.
+SMALL_CASE = """\
+[geometry]
+shape = "disc"
+[mesh]
+nodes = {nodes}
+[material]
+thickness = 0.01
+[boundary]
+clamp = {{ nearest = 3 }}
+[light]
+step = {step}
+keyframes = [
+  {{ time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 }},
+  {{ time = {end}, intensity = {end}, psi = 0.0, theta = 0.0 }},
+]
+"""
+
+
+def write_small_case(folder, *, nodes=120, step=0.05, end=0.1, extra="", name="small.toml") -> Path:
+    """A small case file in ``folder`` (the flat disc, ``nodes`` vertices, a ramp to ``end``)."""
+    path = Path(folder) / name
+    path.write_text(SMALL_CASE.format(nodes=nodes, step=step, end=end) + extra)
+    return path
+
+
+def make_model(mesh, *, thickness=0.01, poisson=0.3, clamp=3, director=None, springs=0, stiffness=0.0,
+               threads=1):
+    """A :class:`ShellModel` on ``mesh`` clamped at the ``clamp`` vertices nearest the centre."""
+    from photoshell_cli.shell.boundary import nearest
+    from photoshell_cli.shell.model import ShellModel
+
+    X, T = mesh
+    clamped = np.zeros(len(X), bool)
+    if clamp:
+        clamped[nearest(X, [0.0, 0.0], clamp)] = True
+    sv = nearest(X, [0.3, 0.2], springs, exclude=clamped) if springs else np.empty(0, np.int64)
+    return ShellModel(X, T, thickness, 1.0, poisson, clamped, director=director,
+                      spring_vertices=sv, spring_stiffness=stiffness, threads=threads)
+
+
+def light(intensity=0.0, psi=0.0, theta=0.0):
+    from photoshell_cli.shell.light import Light
+
+    return Light.of(intensity, psi, theta)
+
+
+def directional_errors(f, g, u, v, steps):
+    """|central difference of f along v - g(u).v| for each step h."""
+    exact = float(g(u) @ v)
+    return np.array([abs((f(u + h * v) - f(u - h * v)) / (2 * h) - exact) for h in steps]), exact
+
+
+def observed_order(steps, errors):
+    """Slope of log(error) against log(h) (least squares)."""
+    return float(np.polyfit(np.log(steps), np.log(errors), 1)[0])
+
+
+def follower_for(model, keyframes, *, solver="superlu", monitor=True, overrides=()):
+    """A :class:`~photoshell_cli.solvers.path.Follower` of ``model`` under ``keyframes``, with
+    the case schema's defaults for every option (``overrides``: ``"dotted.key=value"``)."""
+    from photoshell_cli.case.load import Case, apply_overrides, validate
+    from photoshell_cli.run import path_options
+    from photoshell_cli.shell.light import Schedule
+    from photoshell_cli.shell.observables import ShapeMonitor
+    from photoshell_cli.shell.problem import ShellProblem
+    from photoshell_cli.solvers.linear import make_solver
+    from photoshell_cli.solvers.path import Follower
+
+    schedule = Schedule.from_keyframes(keyframes)
+    case = Case(validate(apply_overrides({"light": {"keyframes": list(keyframes)}}, overrides)), "<test>")
+    problem = ShellProblem(model, schedule)
+    return Follower(problem, make_solver(solver, problem.pattern), path_options(case), start=schedule.start,
+                    end=schedule.end, landings=schedule.times, monitor=ShapeMonitor(model) if monitor else None)
