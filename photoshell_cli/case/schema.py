@@ -233,11 +233,11 @@ KEYS: tuple[Key, ...] = (
         'Rectangle size along x (> 0); used when shape = "rectangle".', gt(0)),
     Key("geometry.height", "float", 1.3, "L",
         'Rectangle size along y (> 0); used when shape = "rectangle".', gt(0)),
-    Key("geometry.curvature_radius", "float", 10.025, "L",
+    Key("geometry.curvature_radius", "float", -10.025, "L",
         'Signed radius of curvature of "spherical_cap" and "cylindrical_shell" (nonzero): '
-        "> 0 bulges toward +z (the centre is the highest point, toward a lamp above), "
-        "< 0 the other way. A cap needs |curvature_radius| > radius, a cylinder "
-        "|curvature_radius| > radius / pi.", _curvature_radius),
+        "< 0 a bowl or trough (edges up, toward a lamp above: the paper's cap, MODEL.md), "
+        "> 0 a dome or ridge (the centre is the highest point). A cap needs "
+        "|curvature_radius| > radius, a cylinder |curvature_radius| > radius / pi.", _curvature_radius),
     Key("geometry.axis", "float", 0.0, "deg",
         'Direction of the cylinder axis in the x-y plane, from the x axis; used when shape = '
         '"cylindrical_shell". Any finite value (180 is the same cylinder).'),
@@ -254,8 +254,10 @@ KEYS: tuple[Key, ...] = (
         "Shell thickness t (> 0, and smaller than the geometry size: the disc radius or the "
         "shorter rectangle side; not checked here when `mesh.file` is given).", _thickness),
     Key("material.young", "float", 1.0, "energy scale", "Young's modulus Y (> 0).", gt(0)),
-    Key("material.poisson", "float", 0.3, "",
-        "Poisson's ratio nu, in (-1, 0.5]; 0.5 (the incompressible limit) is allowed.", _poisson),
+    Key("material.poisson", "float", 0.4, "",
+        "Poisson's ratio nu, in (-1, 0.5]; 0.5 (the incompressible limit) is allowed. The paper "
+        "does not state it; 0.4 reproduces its Table 1 flat-disc row by its own criterion "
+        "(MODEL.md, docs/validation.md).", _poisson),
     # director
     Key("director.pattern", "str", REQUIRED, "",
         'Director field: "uniform", "azimuthal" or "radial" (the +1 defects), "defect" (a point '
@@ -470,7 +472,7 @@ nodes = 12417
 [material]
 thickness = 0.003
 young = 1.0
-poisson = 0.3
+poisson = 0.4
 [boundary]
 clamp = { nearest = 5, point = [0.0, 0.0] }
 [light]

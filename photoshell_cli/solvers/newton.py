@@ -333,24 +333,31 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
         alpha = 1.0
         trial = evaluate(u + dx, trial_order)
         ok = np.isfinite(trial.energy)
+        # the merit is ||g||: the relative residual's denominator moves with the state
+        # (near a stress-free state both shrink together and their ratio stays put)
+        gnorm = float(np.linalg.norm(ev.gradient))
+
+        def better(e, than):
+            return np.isfinite(e.energy) and (float(np.linalg.norm(e.gradient)) < than or e.residual <= tol)
+
         if watch is not None:
-            # after a watchdog step: keep going only if this step ends below the residual
+            # after a watchdog step: keep going only if this step ends below the force
             # of the point the watchdog left, else go back there and damp its step
-            if not (ok and trial.residual < watch[2]):
-                u, ev, res, dx = watch
+            if not better(trial, watch[4]):
+                u, ev, res, dx, gnorm = watch
                 alpha, ok = 0.5, False
             watch = None
-        elif ok and not (trial.residual < res or trial.residual <= tol) and trial.residual < WATCHDOG_RISE * res:
+        elif ok and not better(trial, gnorm) and float(np.linalg.norm(trial.gradient)) < WATCHDOG_RISE * gnorm:
             # the full step of a stiff shell along a soft mode is right to first order but
-            # stretches the membrane to second order: its residual may rise once, and the
+            # stretches the membrane to second order: its force may rise once, and the
             # next full step then converges (the Maratos effect, in the residual)
-            watch = (u, ev, res, dx)
-        elif not (ok and (trial.residual < res or trial.residual <= tol)):
+            watch = (u, ev, res, dx, gnorm)
+        elif not better(trial, gnorm):
             alpha, ok = 0.5, False
         if not ok:
             for _ in range(MAX_BACKTRACKS):
                 trial = evaluate(u + alpha * dx, trial_order)
-                if np.isfinite(trial.energy) and (trial.residual < res or trial.residual <= tol):
+                if better(trial, gnorm):
                     break
                 alpha *= 0.5
             else:

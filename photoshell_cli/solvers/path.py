@@ -457,7 +457,9 @@ class Follower:
             branch = self.branch
             state = self._after_step(state, t, index + 1)
             # the last two equilibria of one smooth piece of the path make the next predictor
-            self._previous = here if self.branch == branch and state.result is r else None
+            # (not across a landing point: the schedule's rate jumps there, u(t) has a kink)
+            on_landing = bool(np.any(np.abs(self.landings - t_next) <= TIME_EPS * self.span))
+            self._previous = here if self.branch == branch and state.result is r and not on_landing else None
             self._here = state
             t = t_next
             index += 1
@@ -528,14 +530,14 @@ class Follower:
         if last is not None and last.first_split_time is None and asym > split:
             last.first_split_time, last.first_split_step = state.t, index
             last.split_time = _crossing(prev, self._last_split, split)
-        if (self.branch == "secondary" and last is not None and state.t < t_prev and asym < split):
+        if (self.branch == "secondary" and last is not None and prev is not None and prev[1] >= split > asym):
             down = _crossing(prev, self._last_split, split)
             up = last.split_time
             self.events.append(Return(
                 time=down if down is not None else state.t, step=index, step_time=state.t, asymmetry=asym,
                 hysteresis=None if up is None or down is None else float(up - down),
-                note=f"the asymmetry falls below {split:g} on the way down at `time` (linear between the "
-                     "two steps); `hysteresis` is the load at which it rose above it on the way up minus that"))
+                note=f"the asymmetry falls below {split:g} at `time` (linear between the two steps): the "
+                     "state is symmetric again; `hysteresis` is the load at which it rose above it minus that"))
             self.branch = "primary"
             self.symmetric.history.clear()
 

@@ -19,13 +19,18 @@ def test_digest_changes_with_any_kernel_source(monkeypatch, tmp_path):
     it calls must still move the default cache to a new folder."""
     pkg = tmp_path / "pkg"
     shutil.copytree(_numba._PACKAGE / "kernels", pkg / "kernels")
-    shutil.copy(_numba._PACKAGE / "assembly.py", pkg / "assembly.py")
+    (pkg / "shell").mkdir()
+    shutil.copy(_numba._PACKAGE / "shell" / "assembly.py", pkg / "shell" / "assembly.py")
     monkeypatch.setattr(_numba, "_PACKAGE", pkg)
     before = _numba.kernel_digest()
     assert before == _numba.kernel_digest()
     geometry = pkg / "kernels" / "geometry.py"
     geometry.write_text(geometry.read_text() + "\n# changed\n")
     assert _numba.kernel_digest() != before
+    changed = _numba.kernel_digest()
+    driver = pkg / "shell" / "assembly.py"
+    driver.write_text(driver.read_text() + "\n# changed\n")
+    assert _numba.kernel_digest() != changed
 
 
 def test_user_setting_is_kept(monkeypatch, tmp_path):

@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from photoshell_cli.errors import CaseError
 from photoshell_cli.solvers import linear
-from photoshell_cli.solvers.linear import NotPositiveDefinite, available_backends, make_solver
+from photoshell_cli.solvers.linear import BackendError, NotPositiveDefinite, available_backends, make_solver
 
 AVAILABLE = available_backends()
 ALL = ["pardiso", "superlu", "cholmod"]
@@ -100,11 +99,15 @@ def test_solve_indefinite(name, mat):
     s = make_solver(name, A)
     s.factorize(A.data)
     b = rng.standard_normal(A.shape[0])
-    assert residual(A, s.solve(b), b) < 1e-10
+    # PARDISO solves without iterative refinement (it doubled the cost of a solve of the
+    # shell's Hessian and left its residual as it was): a backward error of ~1e-10 on these
+    # random indefinite matrices, 1e-14 with two refinement steps
+    tol = 1e-9 if name == "pardiso" else 1e-10
+    assert residual(A, s.solve(b), b) < tol
     B = rng.standard_normal((A.shape[0], 3))      # several right-hand sides
     X = s.solve(B)
     assert X.shape == B.shape
-    assert np.linalg.norm(A @ X - B) / np.linalg.norm(B) < 1e-10
+    assert np.linalg.norm(A @ X - B) / np.linalg.norm(B) < tol
     if A.shape[0] <= 800:
         assert s.inertia() in (eig_inertia(A), None)
         if name == "pardiso":
@@ -228,18 +231,19 @@ def test_cholmod_not_positive_definite():
 
 
 # ----------------------------------------------------------------------------- factory
-def test_unknown_backend_raises_case_error():
+def test_unknown_backend_raises_backend_error():
+    """The solver layer names the backend and the ones there are; the run names the case
+    key (tests/data/invalid/unknown_linear_solver.toml)."""
     A = lap2d(4, 5)
-    with pytest.raises(CaseError) as ei:
+    with pytest.raises(BackendError) as ei:
         make_solver("nonexistent", A)
     msg = str(ei.value)
-    assert "'nonexistent'" in msg and "solver.linear" in msg and "superlu" in msg
-    assert ei.value.key == "solver.linear"
+    assert "'nonexistent'" in msg and "superlu" in msg and "solver.linear" not in msg
 
 
-def test_unavailable_backend_raises_case_error(monkeypatch):
+def test_unavailable_backend_raises_backend_error(monkeypatch):
     monkeypatch.setattr(linear, "_backend_works", lambda name: name == "superlu")
-    with pytest.raises(CaseError, match="pardiso"):
+    with pytest.raises(BackendError, match="pardiso"):
         make_solver("pardiso", lap2d(4, 5))
     s = make_solver("auto", lap2d(4, 5))
     assert s.name == "superlu"

@@ -1,24 +1,12 @@
-"""Newton and load stepping on small problems with known answers."""
+"""Newton at a fixed load on the shell: the bowl, quadratic convergence, the
+equilibrium corrector, and the factorisation's bookkeeping."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from helpers import make_model
-
-
-def _solver(model):
-    from photoshell_cli.solvers.linear import make_solver
-
-    pattern = model.hessian_matrix(np.ones(len(model.pattern.indices)))
-    return make_solver("auto", pattern), model.pattern.diagonal
-
-
-def _factor(model):
-    from photoshell_cli.solvers.newton import HessianFactor
-
-    return HessianFactor(*_solver(model))
+from shell_fixtures import factor, options, problem
 
 
 def test_small_intensity_gives_a_bowl(small_disc):
@@ -26,16 +14,16 @@ def test_small_intensity_gives_a_bowl(small_disc):
     from photoshell_cli.solvers.newton import minimize
 
     model = make_model(small_disc, thickness=0.03, clamp=5)
-    factor = _factor(model)
     intensity = 0.01
-    model.set_light(intensity, 0.0, 0.0)
-    res = minimize(model, np.zeros(model.n_dofs), factor, tolerance=1e-10)
+    p = problem(model, intensity)
+    f = factor(p)
+    res = minimize(p, np.zeros(model.n_dofs), 0.0, f, options())
     assert res.converged and res.residual <= 1e-10
-    f = model.fields(res.u)
+    fields = model.fields(res.u, p.light(0.0))
     interior = np.all(model.stencil[:, 3:] >= 0, axis=1)
-    k = f["principal_curvatures"][interior]
+    k = fields["principal_curvatures"][interior]
     w = model.area[interior]
-    H = np.average(f["mean_curvature"][interior], weights=w)
+    H = np.average(fields["mean_curvature"][interior], weights=w)
     assert abs(H / intensity - 1) < 0.02
     # per-triangle principal curvatures of the mid-edge scheme scatter by ~6 %
     # on this 300-vertex mesh; their means bracket I closely
@@ -46,25 +34,45 @@ def test_small_intensity_gives_a_bowl(small_disc):
     rim = np.hypot(model.vertices[:, 0], model.vertices[:, 1]) > 0.99
     assert np.all(U[rim, 2] > 0)
     # the minimiser is stable: the exact Hessian there is positive definite
-    factor.factorize(model.evaluate(res.u, order=2).hessian)
-    assert factor.negative_pivots == 0 and factor.tau == 0.0
+    assert f.exact(p.evaluate(res.u, 0.0, 2).hessian) == 0
 
 
-def test_newton_converges_quadratically(small_disc):
-    from photoshell_cli.solvers.newton import minimize
-
-    model = make_model(small_disc, thickness=0.01, clamp=5)
-    model.set_light(0.1, 0.0, 0.0)
-    res = minimize(model, np.zeros(model.n_dofs), _factor(model), tolerance=1e-12, max_iterations=60,
-                   reuse=False)
-    assert res.converged
-    r = [h[2] for h in res.history]
-    assert r[-1] <= 1e-12
+def _quadratic(history):
+    r = [h[2] for h in history]
     # in the asymptotic range (above the round-off floor ~1e-13) each residual is
     # at most a constant times the previous one squared
     pairs = [(a, b) for a, b in zip(r, r[1:]) if a < 1e-3 and b > 1e-13]
-    assert pairs, r
-    assert all(b <= 1000 * a**2 for a, b in pairs), r
+    return r, pairs, all(b <= 1000 * a**2 for a, b in pairs)
+
+
+def test_minimize_converges_quadratically(small_disc):
+    from photoshell_cli.solvers.newton import minimize
+
+    model = make_model(small_disc, thickness=0.01, clamp=5)
+    p = problem(model, 0.1)
+    res = minimize(p, np.zeros(model.n_dofs), 0.0, factor(p), options(tolerance=1e-12))
+    assert res.converged
+    r, pairs, quadratic = _quadratic(res.history)
+    assert r[-1] <= 1e-12 and pairs and quadratic, r
+
+
+def test_equilibrium_newton_from_a_nearby_state_is_quadratic_and_agrees(small_disc):
+    """The corrector (Newton on g = 0, the exact Hessian at every iterate) from a state
+    near the minimiser reaches the minimiser's state, quadratically."""
+    from photoshell_cli.solvers.newton import minimize, solve
+
+    model = make_model(small_disc, thickness=0.01, clamp=5)
+    p = problem(model, 0.1)
+    f = factor(p)
+    ref = minimize(p, np.zeros(model.n_dofs), 0.0, f, options(tolerance=1e-12))
+    start = ref.u * 0.97 + 1e-4 * np.random.default_rng(0).standard_normal(model.n_dofs)
+    res = solve(p, start, 0.0, f, options(tolerance=1e-12))
+    assert res.converged and res.hessian_fresh
+    r, pairs, quadratic = _quadratic(res.history)
+    assert pairs and quadratic, r
+    assert np.max(np.abs(res.u - ref.u)) < 1e-8 * np.max(np.abs(ref.u))
+    # it factorised once per iteration (no shifts, no eigensolver)
+    assert res.factorizations == res.iterations
 
 
 def test_chord_iterations_reach_the_same_equilibrium(small_disc):
@@ -72,45 +80,28 @@ def test_chord_iterations_reach_the_same_equilibrium(small_disc):
     from photoshell_cli.solvers.newton import minimize
 
     model = make_model(small_disc, thickness=0.01, clamp=5)
-    model.set_light(0.05, 20.0, 0.0)
-    full = minimize(model, np.zeros(model.n_dofs), _factor(model), tolerance=1e-11, reuse=False,
-                    max_iterations=80)
-    chord = minimize(model, np.zeros(model.n_dofs), _factor(model), tolerance=1e-11, reuse=True,
-                     max_iterations=80)
+    p = problem(model, 0.05, 20.0)
+    full = minimize(p, np.zeros(model.n_dofs), 0.0, factor(p), options(tolerance=1e-11, max_iterations=80))
+    chord = minimize(p, np.zeros(model.n_dofs), 0.0, factor(p), options(tolerance=1e-11, max_iterations=80,
+                                                                           reuse="chord"))
     assert full.converged and chord.converged
     assert chord.factorizations < full.factorizations
     assert np.max(np.abs(chord.u - full.u)) < 1e-8 * np.max(np.abs(full.u))
 
 
-def test_load_stepping_cuts_and_reports(small_disc):
-    """A jump of the intensity in one step is cut and still reaches the end."""
-    from photoshell_cli.solvers.continuation import LoadStepper, Schedule, StepControl
+def test_shifted_factorisation_of_an_indefinite_hessian():
+    """``Factor.definite`` shifts an indefinite matrix until it is positive definite and
+    reports the unshifted inertia; ``exact`` factorises it as it is."""
+    import scipy.sparse as sp
 
-    model = make_model(small_disc, thickness=0.01, clamp=5)
-    solver, diag = _solver(model)
-    sch = Schedule.from_keyframes([dict(time=0, intensity=0, psi=0, theta=0),
-                                   dict(time=1, intensity=0.2, psi=30, theta=0)])
-    ctl = StepControl(step=1.0, max_step=1.0, max_iterations=10)
-    recs = []
-    st = LoadStepper(model, solver, diag, sch, ctl)
-    u = st.initial(np.zeros(model.n_dofs), lambda r, u: recs.append(r))
-    status = st.run(u, 0.0, 0, lambda r, u: recs.append(r))
-    assert status == "complete"
-    assert recs[-1].time == pytest.approx(1.0) and recs[-1].intensity == pytest.approx(0.2)
-    assert sum(r.step_cuts for r in recs) >= 1
-    assert all(r.residual <= ctl.tolerance for r in recs)
-    assert [r.index for r in recs] == list(range(len(recs)))
+    from photoshell_cli.solvers.linear import make_solver
+    from photoshell_cli.solvers.newton import Factor
 
-
-def test_convergence_error_names_the_step(small_disc):
-    from photoshell_cli.errors import ConvergenceError
-    from photoshell_cli.solvers.continuation import LoadStepper, Schedule, StepControl
-
-    model = make_model(small_disc, thickness=0.003, clamp=5)
-    solver, diag = _solver(model)
-    sch = Schedule.from_keyframes([dict(time=0, intensity=0, psi=0, theta=0),
-                                   dict(time=1, intensity=1.0, psi=0, theta=0)])
-    ctl = StepControl(step=1.0, max_step=1.0, max_iterations=1, max_cuts=2)
-    st = LoadStepper(model, solver, diag, sch, ctl)
-    with pytest.raises(ConvergenceError, match=r"step 1 .*after 2 step cuts"):
-        st.run(np.zeros(model.n_dofs), 0.0, 0, lambda r, u: None)
+    A = sp.csr_matrix(np.diag([4.0, -1.0, 2.0, 3.0]) + 0.1 * np.eye(4, k=1) + 0.1 * np.eye(4, k=-1))
+    f = Factor(make_solver("superlu", A), A)
+    assert f.exact(A.data) == 1 and f.shift == 0.0
+    f.definite(A.data)
+    assert f.negative == 1 and f.shift > 1.0   # the shift beat the negative eigenvalue
+    x = f.solve(np.ones(4))
+    B = A + f.shift * sp.eye(4)
+    np.testing.assert_allclose(B @ x, np.ones(4), atol=1e-12)
