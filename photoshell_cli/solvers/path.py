@@ -319,6 +319,13 @@ class Follower:
         den = np.sqrt(np.sum(V * V * mass[:, None], axis=0)) * math.sqrt(float(gt @ (gt / mass)))
         return np.abs(V.T @ gt) / np.where(den > 0, den, np.inf)
 
+    def _critical_alignment(self, spec, gt) -> float:
+        """The alignment of the mode whose eigenvalue is nearest zero (NaN without one)."""
+        a = self._alignments(spec, gt)
+        if not len(a):
+            return math.nan
+        return float(a[int(np.argmin(np.abs(spec.eigenvalues[:len(a)])))])
+
     def _fold_reach(self) -> float:
         """The load beyond the last equilibrium at which a fold is expected: the smallest,
         over the modes the load moves (alignment above ``FOLD_ALIGNMENT``), of the load
@@ -790,10 +797,13 @@ class Follower:
                 best = st
         # the load is largest at the fold: the higher end of the bracket is nearest to it
         spec = best.spectrum
+        # the eigenvalue nearest zero at the fold (the smallest may be another, far one)
+        lam = math.nan if spec is None or not len(spec.eigenvalues) else \
+            float(spec.eigenvalues[int(np.argmin(np.abs(spec.eigenvalues)))])
         fold = Fold(time=float(max(t_lo, t_hi)), step=index, bracket_time=(float(min(t_lo, t_hi)), float(max(t_lo, t_hi))),
                     tolerance=float(abs(t_hi - t_lo)),
-                    smallest_eigenvalue=math.nan if spec is None or spec.smallest is None else spec.smallest,
-                    load_alignment=float(np.max(self._alignments(spec, best.load_derivative), initial=math.nan)),
+                    smallest_eigenvalue=lam,
+                    load_alignment=self._critical_alignment(spec, best.load_derivative),
                     energy=float(self.problem.evaluate(best.u, best.t, 0).energy), evaluations=n,
                     wall_time=_time.perf_counter() - clock)
         self.events.append(fold)

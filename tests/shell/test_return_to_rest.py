@@ -16,16 +16,17 @@ import pytest
 from typer.testing import CliRunner
 
 from photoshell_cli.cli.main import app
-from photoshell_cli.solvers.newton import light_energy_bound, stress_free_reference
 
-from helpers import make_model
+from helpers import light, make_model
 
 UP_DOWN = ("light.keyframes=[{time=0,intensity=0,psi=30,theta=0},"
            "{time=0.05,intensity=0.05,psi=30,theta=0},{time=0.1,intensity=0,psi=30,theta=0}]")
 
 
 def run(case, sets, out):
-    args = ["run", f"cases/{case}.toml", "-o", str(out), "-q", "--overwrite"]
+    from helpers import CASES
+
+    args = ["run", str(CASES / f"{case}.toml"), "-o", str(out), "-q", "--overwrite"]
     for s in sets:
         args += ["--set", s]
     res = CliRunner().invoke(app, args)
@@ -60,33 +61,51 @@ def test_a_pinned_sheet_stays_edge_on_all_the_way_down(tmp_path):
 
 
 def test_the_light_energy_bound_bounds_the_reference_energy(small_disc):
-    m = make_model(small_disc)
+    from photoshell_cli.shell.light import Schedule
+    from photoshell_cli.shell.problem import ShellProblem
+
+    p = ShellProblem(make_model(small_disc), Schedule.from_keyframes([dict(time=0, intensity=0, psi=0, theta=0)]))
     for intensity, psi in [(0.01, 0.0), (0.5, 60.0), (2.0, 30.0)]:
-        m.set_light(intensity, psi, 0.0)
-        e_ref = stress_free_reference(m)
-        assert 0.0 < e_ref <= light_energy_bound(m)
-    m.set_light(0.0, 0.0, 0.0)
-    assert stress_free_reference(m) == 0.0 and light_energy_bound(m) == 0.0
-    assert np.isfinite(light_energy_bound(m))
+        lit = light(intensity, psi)
+        assert 0.0 < p.reference_energy(lit) <= p.light_energy_bound(lit)
+    assert p.reference_energy(light()) == 0.0 and p.light_energy_bound(light()) == 0.0
+    # a state at the round-off floor of the energy is certified; one well above it is not
+    assert p.is_global_minimum(0.5 * p.roundoff_energy, 0.0, 1e-9)
+    assert not p.is_global_minimum(1e6 * p.roundoff_energy, 0.0, 1e-9)
 
 
-def test_a_fold_is_snapped_over_and_recorded(tmp_path):
-    """A dome (the cap bulging toward the lamp, 300 vertices) is flattened by the
-    light and snaps through near I = 0.29: its smallest eigenvalue falls to
-    zero, every step cut fails, and before the fold handling the run stopped
-    there. Now the stepper snaps over it, records where from, where to, how far
-    and the energies, and goes on to the end of the schedule."""
+@pytest.mark.slow
+@pytest.mark.parametrize("path", ["load", "arclength"])
+def test_the_dome_folds_and_snaps_through(path, tmp_path):
+    """The dome (cases/spherical_dome.toml, 300 vertices) is flattened by the light
+    and reaches a fold near I = 0.27: the fold is located to the tolerance (its
+    smallest eigenvalue is zero, the load moves its mode), and the sheet snaps to a
+    stable state at the fold's light, released energy and jump recorded. With
+    solver.path = "arclength" the curve past the fold is written too, marked unstable."""
     kf = "light.keyframes=[{time=0,intensity=0,psi=0,theta=0},{time=0.5,intensity=0.5,psi=0,theta=0}]"
-    s = run("spherical_cap", ["mesh.nodes=300", kf, "light.step=0.01", "light.max_step=0.05"], tmp_path / "dome")
+    s = run("spherical_dome", ["mesh.nodes=300", kf, "light.step=0.01", f"solver.path={path}"],
+            tmp_path / f"dome_{path}")
     assert s["status"] == "complete" and s["steps"][-1]["intensity"] == 0.5
+    folds = [b for b in s["bifurcations"] if b["kind"] == "fold"]
     snaps = [b for b in s["bifurcations"] if b["kind"] == "snap"]
-    assert len(snaps) == 1
-    b = snaps[0]
-    assert 0.25 < b["from_intensity"] < b["intensity"] <= b["from_intensity"] + 0.01 + 1e-12
-    assert b["jump"] > 0.05  # a visible jump, not a creep
-    assert b["energy_after"] < b["energy_before"]  # the old shape under the new light is worse
-    assert b["smallest_eigenvalue_before"] < 0.2 * s["steps"][0]["smallest_eigenvalues"][0]
+    assert len(folds) == 1 and len(snaps) == 1
+    fold, snap = folds[0], snaps[0]
+    lo, hi = fold["bracket_intensity"]
+    assert 0.2 < fold["intensity"] < 0.35 and lo <= fold["intensity"] <= hi and hi - lo <= 1e-5
+    assert fold["load_alignment"] > 1e-3  # a fold's mode, not a symmetric bifurcation's
+    eig0 = s["steps"][0]["smallest_eigenvalues"][0]
+    assert abs(fold["smallest_eigenvalue"]) < 0.05 * eig0
+    assert abs(snap["intensity"] - fold["intensity"]) <= 1e-5  # at the fold's light
+    assert snap["jump"] > 0.05 and snap["energy_released"] > 0.0
     assert all(st["residual"] <= 1e-9 for st in s["steps"])
-    # before the fold the dome stays axisymmetric; after it the sheet has curled into a cylinder
+    after = [st for st in s["steps"] if st["time"] >= snap["time"]]
+    assert after and all(st["stable"] for st in after)
     k1, k2 = s["steps"][-1]["mean_principal_curvatures"]
-    assert abs(k2) < 0.2 * abs(k1)
+    assert k1 > 0 and abs(k2) < 0.2 * abs(k1)  # snapped through into a cylinder curling toward the light
+    arc = [st for st in s["steps"] if st["path"] == "arclength"]
+    if path == "load":
+        assert not arc and all(st["stable"] for st in s["steps"])
+    else:
+        assert len(arc) > 5 and sum(not st["stable"] for st in arc) > 5
+        clock = [st["path_time"] for st in s["steps"]]
+        assert all(b > a for a, b in zip(clock, clock[1:]))  # the series' clock only grows
