@@ -200,13 +200,24 @@ class Follower:
         """The equilibrium at ``t_next`` next to ``start`` (the predictor): Newton on
         ``g = 0`` (:func:`.newton.solve`), and a minimisation from the predictor if that
         fails and ``minimise``."""
+        here = self._here
+        if here is not None and start is not here.u:
+            moved = self.problem.improve(here.u, t_next)
+            if moved is not here.u:
+                # the problem moved the last equilibrium by a large motion of its own (a pinned
+                # sheet turned rigidly to the light): that, not the tangent, is the start
+                start = moved
         if self.options.predictor == "tangent":
             r = solve(self.problem, start, t_next, self.factor, self.options.newton)
             self._absorb(r)
             if r.converged or not minimise:
                 return r
         self.factor.valid = False
-        return self._minimize(start, t_next)
+        r = self._minimize(start, t_next)
+        if not r.converged and self._here is not None and start is not self._here.u:
+            self.factor.valid = False
+            r = self._minimize(self._here.u, t_next)  # the last equilibrium, not the predictor
+        return r
 
     def _hessian_at(self, result, t):
         if result.hessian_fresh and result.evaluation.hessian is not None:
@@ -258,6 +269,10 @@ class Follower:
         z, gt = (None, None)
         if self.options.predictor == "tangent":
             z, gt = self._tangent(u, t)
+            if z is not None and spec is not None and spec.null is not None:
+                # the null modes (free rigid rotations) cost nothing: the tangent has none of them
+                N = spec.null
+                z = z - N @ (N.T @ (self.problem.mass * z))
         return _State(u, t, result, spec, z, gt)
 
     def _remember_spectrum(self, t, spec):
@@ -368,6 +383,8 @@ class Follower:
         here, prev = self._here, self._previous
         if here.tangent is None or self.options.predictor == "none":
             return here.u
+        if getattr(here.result, "reason", "") == "stress-free":
+            return here.u  # a certified zero-energy state: its tangent carries nothing, start from it
         dt = t_next - here.t
         if prev is None or prev.tangent is None or not prev.t < here.t:
             return here.u + dt * here.tangent
@@ -396,10 +413,23 @@ class Follower:
             null_modes=0 if spec is None else spec.null_modes, path=path, **acc)
 
     # -- the loop ------------------------------------------------------------------
+    def _prime(self):
+        """Factorise the Hessian of the reference state (``u = 0``) at ``start`` first: a
+        sparse solver fixes its ordering and scaling (PARDISO's matching) on the first
+        matrix it sees, so a run and its resume see the same first matrix and take the
+        same steps to the same numbers."""
+        ev = self.problem.evaluate(np.zeros(self.problem.n), self.start, 2)
+        try:
+            self.factor.exact(ev.hessian)
+        except (FloatingPointError, RuntimeError):
+            pass
+        self.factor.valid = False
+
     def initial(self, u0, on_step):
         """The equilibrium at ``start`` (step 0); returns it."""
         wall0 = _time.perf_counter()
         self._reset_accounts()
+        self._prime()
         r = self._minimize(u0, self.start)
         if not r.converged:
             raise ConvergenceError(f"Newton failed at the first keyframe: {r.reason}", step=0, time=self.start)
@@ -688,6 +718,8 @@ class Follower:
         if here is None or here.tangent is None:
             return None
         clock = _time.perf_counter()
+        # is there a sign of a fold at the last equilibrium (an eigenvalue about to reach zero)?
+        evidence = min(self._reach(), self._fold_reach()) <= FOLD_HORIZON * o.step
         self._previous = None
         mass = self.problem.mass
         z = here.tangent
@@ -755,7 +787,9 @@ class Follower:
             grow = ARCLENGTH_GROWTH.get(r1.iterations, ARCLENGTH_SHRINK)
             ds *= grow
         if fold is None:
-            if failed is not None and o.path == "load":
+            if failed is not None and o.path == "load" and evidence:
+                # an eigenvalue was about to reach zero (a fold the curve could not be
+                # followed round): the structure snaps; without that, the failure is Newton's
                 return self._snap_by_minimisation(index, on_step, wall0, clock, failed)
             return emitted if emitted > index else None
         return self._snap_by_minimisation(emitted, on_step, wall0, clock, failed, fold=fold)
@@ -948,6 +982,7 @@ class Follower:
                 PrimaryState(a["time"], np.array(data[f"anchor{i}_u"]), np.array(data[f"anchor{i}_eigenvalues"]),
                              np.array(data[f"anchor{i}_vectors"]) if f"anchor{i}_vectors" in data else None,
                              a["asymmetry"]) for i, a in enumerate(meta["anchors"])]
+        self._prime()
         kinds = {c.kind: c for c in (rec_.LossOfStability, rec_.NoCrossing, Fold, Snap, Return)}
         self.events = []
         for e in meta["events"]:

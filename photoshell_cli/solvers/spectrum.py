@@ -67,6 +67,7 @@ class Spectrum:
     null_modes: int = 0
     shift: float = 0.0                # the delta of H + delta M that was factorised
     info: dict = field(default_factory=dict)
+    null: np.ndarray | None = None    # (n, null_modes) M-orthonormal basis of the null modes
 
     @property
     def smallest(self) -> float | None:
@@ -276,7 +277,7 @@ def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", s
         if negative is None:
             negative = int(np.sum(vals < -shift))
     info["seconds"] = time.perf_counter() - t0
-    return Spectrum(vals, vecs, negative, m, shift, info)
+    return Spectrum(vals, vecs, negative, m, shift, info, null)
 
 
 def eigensolver_for(problem, method="lobpcg"):

@@ -24,9 +24,9 @@ EXAMPLE = schema.EXAMPLE_CASE
 
 RESOLVED_EXAMPLE = {
     "geometry": {"shape": "disc", "radius": 1.0, "width": 2.0, "height": 1.3,
-                 "curvature_radius": 10.025, "axis": 0.0},
+                 "curvature_radius": -10.025, "axis": 0.0},
     "mesh": {"nodes": 12417, "file": ""},
-    "material": {"thickness": 0.003, "young": 1.0, "poisson": 0.3},
+    "material": {"thickness": 0.003, "young": 1.0, "poisson": 0.4},
     "boundary": {"clamp": {"nearest": 5, "point": [0.0, 0.0]}},
     "light": {
         "keyframes": [
@@ -155,8 +155,8 @@ def test_resolved_case_round_trips(case_file, tmp_path):
         ("thickness = 0.003", "thickness = nan", "material.thickness", "nan", "finite"),
         ("young = 1.0", "young = inf", "material.young", "inf", "finite"),
         ("young = 1.0", "young = true", "material.young", "true", "expected a number"),
-        ("poisson = 0.3", "poisson = -1.0", "material.poisson", "-1.0", "(-1, 0.5]"),
-        ("poisson = 0.3", "poisson = 0.51", "material.poisson", "0.51", "(-1, 0.5]"),
+        ("poisson = 0.4", "poisson = -1.0", "material.poisson", "-1.0", "(-1, 0.5]"),
+        ("poisson = 0.4", "poisson = 0.51", "material.poisson", "0.51", "(-1, 0.5]"),
         ("radius = 1.0", "radius = 0", "geometry.radius", "0", "must be > 0"),
         ('shape = "disc"', 'shape = "circle"', "geometry.shape", "'circle'", "'disc', 'rectangle'"),
         ('shape = "disc"', 'shape = "spherical_cap"\ncurvature_radius = -0.5', "geometry.curvature_radius",

@@ -159,8 +159,8 @@ def test_interrupt_and_resume_match_an_uninterrupted_run(case_file, tmp_path):
         def start(self, schedule, resume_time=None):
             pass
 
-        def step(self, rec):
-            if rec.index == 2:
+        def step(self, entry):
+            if entry["index"] == 2:
                 os.kill(os.getpid(), signal.SIGTERM)
 
         def stop(self):
@@ -175,10 +175,14 @@ def test_interrupt_and_resume_match_an_uninterrupted_run(case_file, tmp_path):
     done = run_case(case, tmp_path / "part", resume=True)
     assert done["status"] == "complete"
     assert [s["index"] for s in done["steps"]] == [s["index"] for s in full["steps"]]
+    # the resumed run takes the same steps to the same numbers: the state file holds
+    # everything the next step needs (tangents, the previous equilibrium, the spectra)
     a, b = read_series(tmp_path / "full"), read_series(tmp_path / "part")
-    assert [g["time"] for g in a] == pytest.approx([g["time"] for g in b])
-    scale = np.max(np.abs(a[-1]["points"] - a[0]["points"]))
-    assert np.max(np.abs(a[-1]["points"] - b[-1]["points"])) < 1e-6 * scale
+    assert [g["time"] for g in a] == [g["time"] for g in b]
+    for ga, gb in zip(a, b):
+        np.testing.assert_array_equal(ga["points"], gb["points"])
+    keys = ("time", "energy", "newton_iterations", "residual", "smallest_eigenvalues")
+    assert [{k: s[k] for k in keys} for s in done["steps"]] == [{k: s[k] for k in keys} for s in full["steps"]]
 
 
 def test_a_second_run_on_a_locked_folder_is_refused(case_file, tmp_path):

@@ -288,7 +288,8 @@ SIGKILL_CHILD = textwrap.dedent(
     """
     import importlib.util, os, signal, sys, time
     sys.path.insert(0, sys.argv[1])
-    spec = importlib.util.spec_from_file_location("_t", os.path.join(sys.argv[1], "tests", "test_output.py"))
+    sys.path.insert(0, os.path.join(sys.argv[1], "tests"))
+    spec = importlib.util.spec_from_file_location("_t", os.path.join(sys.argv[1], "tests", "output", "test_output.py"))
     t = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(t)
     grid_mesh, step_data = t.grid_mesh, t.step_data

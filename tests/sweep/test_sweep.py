@@ -295,8 +295,8 @@ mode = "zip"
         def start(self, schedule, resume_time=None):
             pass
 
-        def step(self, rec):
-            if rec.index == 1:
+        def step(self, entry):
+            if entry["index"] == 1:
                 os.kill(os.getpid(), signal.SIGTERM)
 
         def stop(self):
