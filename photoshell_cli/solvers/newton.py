@@ -277,10 +277,6 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
         return ev
 
     def finish(converged, reason=""):
-        import os
-        if os.environ.get("PHOTOSHELL_DEBUG"):
-            print(f"  solve t={t:.5g} conv={converged} it={out.iterations} fac={factor.count - count0} "
-                  "hist=" + " ".join(f"{h[2]:.0e}/{h[3]:g}" for h in out.history))
         out.converged, out.reason, out.residual = converged, reason, res
         out.energy, out.evaluation = ev.energy, ev
         out.hessian_fresh = ev.hessian is not None
@@ -411,10 +407,6 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
         return evaluate(u, 1).residual
 
     def finish(converged, reason=""):
-        import os
-        if os.environ.get("PHOTOSHELL_DEBUG"):
-            print(f"  newton t={t:.5g} conv={converged} it={out.iterations} fac={factor.count - count0} "
-                  f"curv={out.curvature_steps} hist=" + " ".join(f"{h[2]:.0e}/{h[3]:g}/{h[4]:.0e}" for h in out.history))
         out.converged = converged
         out.reason = reason
         out.residual = res

@@ -70,6 +70,7 @@ from . import records as rec_
 from . import spectrum as sp
 from .bifurcation import BifurcationOptions, SymmetricBranch
 from .newton import Factor, NewtonOptions, minimize, solve
+from .problem import hessian_matrix
 from .records import Fold, Return, Snap, StepRecord
 
 #: Times closer than this (relative to the span of the path) are the same time.
@@ -641,15 +642,11 @@ class Follower:
         iterations = 0
         ev = problem.evaluate(u, t, 2)
         res = ev.residual
-        history = [res]
         t_start = _time.perf_counter()
         while True:
             if res <= o.newton.tolerance and iterations > 0:
                 break
             if iterations >= o.newton.max_iterations or not np.isfinite(res):
-                import os
-                if os.environ.get("PHOTOSHELL_DEBUG"):
-                    print(f"  arc FAIL t0={t0:.6g} ds={ds:.3g} hist=" + " ".join(f"{h:.0e}" for h in history))
                 return u, t, _ArcResult(u, ev, iterations, res, False, "no convergence"), False
             try:
                 self.factor.exact(ev.hessian, state=("arc", t))
@@ -669,8 +666,6 @@ class Follower:
                 dtt += step_t
                 # residual of the bordered system [H gt; c^T d] [du; dt] = [-g; 0]
                 if H is None:
-                    from .problem import hessian_matrix
-
                     H = hessian_matrix(problem, ev.hessian)
                 ru = -ev.gradient - (H @ du + gt * dtt)
                 rt = -(float(c @ du) + d * dtt)
@@ -689,11 +684,7 @@ class Follower:
                 return u, t, _ArcResult(u, ev, iterations, res, False, "no damped step lowers the residual"), False
             u, t, ev = u + alpha * du, t + alpha * dtt, ev_t
             res = ev.residual
-            history.append(res)
             iterations += 1
-        import os
-        if os.environ.get("PHOTOSHELL_DEBUG"):
-            print(f"  arc t0={t0:.6g} ds={ds:.3g} -> t={t:.6g} it={iterations} hist=" + " ".join(f"{h:.0e}" for h in history))
         self._acc["time_assembly"] += _time.perf_counter() - t_start
         return u, t, _ArcResult(u, ev, iterations, res, True, ""), True
 

@@ -1,0 +1,251 @@
+"""Benchmark of the path following: the paper's run, and what each choice costs.
+
+Stages (each a fresh ``photoshell run`` process unless said otherwise):
+
+``run``      ``cases/flat_normal.toml`` at nu = 0.3 (the reference of the earlier code:
+             I_c = 0.034126 at 12417 vertices), ``--repeat`` times: wall time, steps,
+             Newton iterations and factorisations per step, where the time goes, the
+             critical intensity and the I = 1 curvatures against the reference, and
+             whether the repeats took the same steps to the same numbers (bitwise).
+             In the same benchmark run, one PARDISO factorisation (analysis plus
+             numeric) of the run's own Hessian (at its last state), timed in a fresh
+             process: the run's wall time is quoted in units of it.
+``default``  ``cases/flat_normal.toml`` as written (nu = 0.4): the README's run time.
+``reuse``    ``solver.reuse`` = exact, chord, first (``--small`` vertices).
+``eigen``    ``solver.eigensolver`` = lobpcg, lanczos (``--small`` vertices).
+``threads``  ``solver.threads`` = 1, 2 (``--small`` vertices), and one assembly of the
+             Hessian at 12417 vertices on 1 and 2 threads (median of 7, bitwise compared).
+``cnr``      one factorisation with MKL's reproducible mode (``MKL_CBWR=AUTO``, the
+             default photoshell sets) and without it (``MKL_CBWR=OFF``): time and
+             whether repeated factorisations give bitwise the same solve.
+
+    python benchmarks/bench_path.py [--only run,default,reuse,eigen,threads,cnr]
+           [--repeat 3] [--small 3000] [--out benchmarks/results/path.json]
+    python benchmarks/bench_path.py --worker-factorize STATE.npz CASE [SET ...]   (internal)
+
+Writes ``benchmarks/results/path.json``; ``python benchmarks/render_performance.py``
+turns it into docs/performance.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+CASE = "cases/flat_normal.toml"
+REFERENCE = {"poisson": 0.3, "critical_intensity": 0.034126, "mean_principal_curvatures_I1": [1.1727238, 0.0295497],
+             "note": "the earlier code (commit aa6e989), cases/flat_normal.toml at nu = 0.3, 12417 vertices"}
+NU03 = "material.poisson=0.3"
+STAGES = ("run", "default", "reuse", "eigen", "threads", "cnr")
+
+
+def _digest_steps(summary) -> list:
+    """What must be the same in two runs of one case: every step's time and numbers."""
+    return [[s["time"], s["energy"], s["newton_iterations"], s["residual"], s["smallest_eigenvalues"]]
+            for s in summary["steps"]]
+
+
+def _run_facts(wall, s) -> dict:
+    tot = C.step_totals(s)
+    n = tot["steps"]
+    loss = C.first(s)
+    last = s["steps"][-1]
+    return {"wall": wall, "summary_wall_time": s["wall_time"], "status": s["status"], "steps": n,
+            "newton_per_step": tot["newton_iterations"] / n, "factorizations_per_step": tot["factorizations"] / n,
+            "totals": tot, "critical_intensity": None if loss is None else loss["intensity"],
+            "critical_tolerance": None if loss is None else loss["tolerance"],
+            "mean_principal_curvatures_last": last["mean_principal_curvatures"], "last_intensity": last["intensity"],
+            "backend": s["solver"]["backend"], "free_unknowns": s["model"]["free_unknowns"],
+            "threads": s["model"].get("threads")}
+
+
+def factorize_worker(state, case, sets):
+    """Child process: the model of ``case``, the Hessian at the state's ``u`` and ``time``;
+    three fresh PARDISO solvers, each timed for its first factorisation (analysis + numeric),
+    and three numeric refactorisations. Prints JSON."""
+    import numpy as np
+
+    from photoshell_cli.case import load_case
+    from photoshell_cli.run import build_mesh, build_model
+    from photoshell_cli.shell.light import Schedule
+    from photoshell_cli.shell.problem import ShellProblem
+    from photoshell_cli.solvers.linear import make_solver
+
+    c = load_case(case, sets)
+    X, T = build_mesh(c)
+    model = build_model(c, X, T)
+    problem = ShellProblem(model, Schedule.from_keyframes(c.data["light"]["keyframes"]))
+    with np.load(state) as z:
+        u, t = z["u"], float(z["time"])
+    ev = problem.evaluate(u, t, 2)
+    first, numeric = [], []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        s = make_solver("auto", problem.pattern)
+        s.factorize(ev.hessian)
+        first.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        s.factorize(ev.hessian)
+        numeric.append(time.perf_counter() - t0)
+    print(json.dumps({"first": C.summarize(first), "numeric": C.summarize(numeric), "backend": s.name,
+                      "n": int(problem.n), "nnz": int(len(ev.hessian))}))
+
+
+def stage_run(args, tmp):
+    runs, digests = [], []
+    for k in range(args.repeat):
+        out = tmp / f"run{k}"
+        wall, s = C.run_photoshell(CASE, out, [NU03])
+        runs.append(_run_facts(wall, s))
+        digests.append(_digest_steps(s))
+        print(f"  run {k}: {wall:.1f} s, {len(s['steps'])} steps", flush=True)
+    p = subprocess.run([sys.executable, __file__, "--worker-factorize", str(tmp / "run0" / "state.npz"), CASE, NU03],
+                       cwd=C.ROOT, capture_output=True, text=True, check=True)
+    fact = json.loads(p.stdout.strip().splitlines()[-1])
+    walls = [r["wall"] for r in runs]
+    return {"command": C.shown(C.photoshell_command() + ["run", CASE, "--set", NU03]), "reference": REFERENCE,
+            "runs": runs, "wall": C.summarize(walls), "factorization": fact,
+            "wall_in_factorizations": statistics.median(walls) / fact["first"]["median"],
+            "reproducible": all(d == digests[0] for d in digests[1:]), "repeats": len(digests)}
+
+
+def stage_default(args, tmp):
+    wall, s = C.run_photoshell(CASE, tmp / "default")
+    return {"command": C.shown(C.photoshell_command() + ["run", CASE]), **_run_facts(wall, s)}
+
+
+def _variants(key, values, args, tmp):
+    out = {}
+    for v in values:
+        wall, s = C.run_photoshell(CASE, tmp / f"{key}_{v}", [NU03, f"mesh.nodes={args.small}", f"{key}={v}"])
+        out[str(v)] = _run_facts(wall, s)
+        print(f"  {key}={v}: {wall:.1f} s", flush=True)
+    return {"command": C.shown(C.photoshell_command() + ["run", CASE, "--set", NU03, "--set",
+                                                         f"mesh.nodes={args.small}", "--set", f"{key}=..."]),
+            "variants": out}
+
+
+def stage_reuse(args, tmp):
+    return _variants("solver.reuse", ("exact", "chord", "first"), args, tmp)
+
+
+def stage_eigen(args, tmp):
+    return _variants("solver.eigensolver", ("lobpcg", "lanczos"), args, tmp)
+
+
+def assembly_worker(threads):
+    """Child process: one order-2 assembly at 12417 vertices on ``threads`` threads (median of 7)."""
+    import numpy as np
+
+    from photoshell_cli.case import load_case
+    from photoshell_cli.run import build_mesh, build_model
+    from photoshell_cli.shell.light import Light
+
+    c = load_case(CASE, [NU03, f"solver.threads={threads}"])
+    X, T = build_mesh(c)
+    model = build_model(c, X, T)
+    Xf = model.vertices[model.free_vertices]
+    r2 = (Xf[:, :2] ** 2).sum(axis=1)
+    u = np.stack([-0.002 * Xf[:, 0] * r2, -0.002 * Xf[:, 1] * r2, 0.05 * r2 + 0.02 * Xf[:, 0] * Xf[:, 1]], 1).ravel()
+    light = Light.of(0.5, 30.0, 0.0)
+    model.evaluate(u, light, 2)
+    ts = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        ev = model.evaluate(u, light, 2)
+        ts.append(time.perf_counter() - t0)
+    digest = __import__("hashlib").sha1(np.concatenate([[ev.energy], ev.gradient, ev.hessian]).tobytes()).hexdigest()
+    print(json.dumps({"order2": C.summarize(ts), "digest": digest}))
+
+
+def stage_threads(args, tmp):
+    out = _variants("solver.threads", (1, 2), args, tmp)
+    asm = {}
+    for th in (1, 2):
+        p = subprocess.run([sys.executable, __file__, "--worker-assembly", str(th)], cwd=C.ROOT, capture_output=True,
+                           text=True, check=True)
+        asm[str(th)] = json.loads(p.stdout.strip().splitlines()[-1])
+    out["assembly_12417"] = asm
+    out["assembly_bitwise_equal"] = asm["1"]["digest"] == asm["2"]["digest"]
+    return out
+
+
+def cnr_worker():
+    """Child process: the Hessian of flat_normal's model at a fixed smooth state, factorised
+    five times by fresh solvers; the solve of each, compared bitwise."""
+    import hashlib
+
+    import numpy as np
+
+    from photoshell_cli.case import load_case
+    from photoshell_cli.run import build_mesh, build_model
+    from photoshell_cli.shell.light import Light
+    from photoshell_cli.solvers.linear import make_solver
+
+    c = load_case(CASE, [NU03])
+    X, T = build_mesh(c)
+    model = build_model(c, X, T)
+    Xf = model.vertices[model.free_vertices]
+    r2 = (Xf[:, :2] ** 2).sum(axis=1)
+    u = np.stack([-0.002 * Xf[:, 0] * r2, -0.002 * Xf[:, 1] * r2, 0.015 * r2 + 0.002 * Xf[:, 0] * Xf[:, 1]], 1).ravel()
+    ev = model.evaluate(u, Light.of(0.03), 2)
+    ts, digests = [], set()
+    for _ in range(5):
+        s = make_solver("pardiso", model.hessian_pattern)
+        s.factorize(ev.hessian)
+        t0 = time.perf_counter()
+        s.factorize(ev.hessian)
+        ts.append(time.perf_counter() - t0)
+        digests.add(hashlib.sha1(s.solve(ev.gradient).tobytes()).hexdigest())
+    print(json.dumps({"numeric": C.summarize(ts), "distinct_solutions": len(digests)}))
+
+
+def stage_cnr(args, tmp):
+    out = {}
+    for mode in ("AUTO", "OFF"):
+        env = dict(os.environ, MKL_CBWR=mode)
+        p = subprocess.run([sys.executable, __file__, "--worker-cnr"], cwd=C.ROOT, capture_output=True, text=True,
+                           env=env, check=True)
+        out[mode] = json.loads(p.stdout.strip().splitlines()[-1])
+    return out
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--worker-factorize"]:
+        return factorize_worker(argv[1], argv[2], argv[3:])
+    if argv[:1] == ["--worker-assembly"]:
+        return assembly_worker(int(argv[1]))
+    if argv[:1] == ["--worker-cnr"]:
+        return cnr_worker()
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--only", default=",".join(STAGES))
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--small", type=int, default=3000)
+    ap.add_argument("--out", type=Path, default=C.RESULTS / "path.json")
+    args = ap.parse_args(argv)
+    stages = [s for s in args.only.split(",") if s]
+    data = json.loads(args.out.read_text()) if args.out.exists() else {}
+    data.update(C.record("path", ["benchmarks/bench_path.py", *argv]))
+    with tempfile.TemporaryDirectory(prefix="bench_path_") as tmp:
+        for name in stages:
+            print(f"{name} ...", flush=True)
+            t0 = time.perf_counter()
+            data[name] = globals()[f"stage_{name}"](args, Path(tmp))
+            data[name]["stage_seconds"] = time.perf_counter() - t0
+            C.save(args.out, data)
+    print(f"wrote {C.shown([args.out])}")
+
+
+if __name__ == "__main__":
+    main()
