@@ -9,7 +9,6 @@ the repository root, with ``photoshell`` on PATH.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import platform
@@ -60,7 +59,7 @@ def machine_line(m: dict) -> str:
 
 def source_digest() -> str:
     """The digest photoshell records in summary.json (``environment.source_digest``)."""
-    from photoshell_cli.run import source_digest as digest
+    from photoshell_cli.output.run_folder import source_digest as digest
 
     return digest()
 

@@ -129,7 +129,8 @@ def machine_info():
 def case_model(nodes, overrides=()):
     """The ShellModel ``photoshell run`` builds for flat_normal.toml at ``nodes`` vertices."""
     from photoshell_cli.case import load_case
-    from photoshell_cli.run import build_mesh, build_model
+    from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.run import build_model
 
     case = load_case(CASE, [f"mesh.nodes={nodes}", *overrides])
     vertices, triangles = build_mesh(case)

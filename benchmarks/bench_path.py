@@ -76,7 +76,8 @@ def factorize_worker(state, case, sets):
     import numpy as np
 
     from photoshell_cli.case import load_case
-    from photoshell_cli.run import build_mesh, build_model
+    from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.run import build_model
     from photoshell_cli.shell.light import Schedule
     from photoshell_cli.shell.problem import ShellProblem
     from photoshell_cli.solvers.linear import make_solver
@@ -148,7 +149,8 @@ def assembly_worker(threads):
     import numpy as np
 
     from photoshell_cli.case import load_case
-    from photoshell_cli.run import build_mesh, build_model
+    from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.run import build_model
     from photoshell_cli.shell.light import Light
 
     c = load_case(CASE, [NU03, f"solver.threads={threads}"])
@@ -188,7 +190,8 @@ def cnr_worker():
     import numpy as np
 
     from photoshell_cli.case import load_case
-    from photoshell_cli.run import build_mesh, build_model
+    from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.run import build_model
     from photoshell_cli.shell.light import Light
     from photoshell_cli.solvers.linear import make_solver
 

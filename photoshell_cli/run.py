@@ -1,21 +1,14 @@
 """``photoshell run``: a case file in, an XDMF time series and a summary out.
 
-This module ties the library together (case -> mesh -> model -> load
-stepping) and owns the output folder. The solvers never write files; they
-hand every completed step to :class:`RunOutput`, which flushes it at once:
-
-* ``shell.xdmf`` + ``shell.h5``: the deformed shape and fields per written step;
-* ``summary.json``: rewritten after every step (always valid JSON), ``status``
-  ``running`` -> ``complete`` / ``interrupted`` / ``failed``;
-* ``case.toml``: the resolved case; ``state.npz``: the last equilibrium, for
-  ``--resume``; ``.lock`` while a run writes the folder.
+The data flow of a run, one layer after the other: the case, its mesh
+(:mod:`.mesh.build`), the model (:mod:`.shell`), the path (:mod:`.solvers`),
+the outputs (:mod:`.output`). The solvers never write files; they hand every
+completed step to a :class:`StepWriter`, which flushes it at once into the run
+folder (:mod:`.output.run_folder` owns its layout, lock, state and summary).
 """
 
 from __future__ import annotations
 
-import datetime as _dt
-import os
-import platform
 import signal
 import time
 from contextlib import contextmanager
@@ -23,42 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
 from .errors import CaseError, ConvergenceError, OutputError
+from .mesh.build import build_mesh
+from .output import run_folder as rf
 
-SUMMARY = "summary.json"
-STATE = "state.npz"
-LOCK = ".lock"
-RESOLVED_CASE = "case.toml"
-
+#: A step this close to the schedule's end (relative to its length) is its last: always written.
+LAST_STEP_RTOL = 1e-12
 
 # --------------------------------------------------------------------------- set-up
-def build_mesh(case) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (N, 3) and triangles (F, 3) of a case's mesh."""
-    d = case.data
-    if d["mesh"].get("file"):
-        from .errors import MeshError
-        from .mesh.io import read_mesh
-
-        try:
-            return read_mesh(d["mesh"]["file"])
-        except MeshError as exc:
-            raise MeshError(f"{case.source}: mesh.file: {exc}") from None
-    from .mesh import generate
-
-    g = d["geometry"]
-    if g["shape"] == "disc":
-        return generate.disc(g["radius"], d["mesh"]["nodes"])
-    if g["shape"] == "rectangle":
-        return generate.rectangle(g["width"], g["height"], d["mesh"]["nodes"])
-    if g["shape"] == "spherical_cap":
-        return generate.spherical_cap(g["radius"], g["curvature_radius"], d["mesh"]["nodes"])
-    if g["shape"] == "cylindrical_shell":
-        return generate.cylindrical_shell(g["radius"], g["curvature_radius"], g["axis"],
-                                          d["mesh"]["nodes"])
-    raise CaseError(f"unknown shape, got {g['shape']!r}", file=case.source, key="geometry.shape")
-
-
 def build_model(case, vertices, triangles):
     """The :class:`~photoshell_cli.shell.model.ShellModel` of a case on a mesh."""
     from .shell.boundary import clamp_mask, spring_vertices
@@ -116,111 +81,6 @@ def imperfect(vertices, stability: dict) -> np.ndarray:
     return out
 
 
-def source_digest() -> str:
-    """SHA-1 (12 hex digits) of every Python source of the installed package: which code
-    produced a run, also for an install without git."""
-    import hashlib
-
-    root = Path(__file__).resolve().parent
-    h = hashlib.sha1()
-    for path in sorted(root.rglob("*.py")):
-        h.update(str(path.relative_to(root)).encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:12]
-
-
-def environment(backend: str) -> dict:
-    """What produced a run: versions of photoshell, Python and the dependencies."""
-    from importlib import metadata
-
-    deps = {}
-    for name in ("numpy", "scipy", "numba", "llvmlite", "meshio", "h5py", "pypardiso", "mkl", "typer", "rich"):
-        try:
-            deps[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            pass
-    return {
-        "photoshell": __version__,
-        "source_digest": source_digest(),
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "machine": platform.machine(),
-        "cpus": os.cpu_count(),
-        "dependencies": deps,
-        "linear_solver": backend,
-        "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR", ""),
-    }
-
-
-# --------------------------------------------------------------------------- output folder
-class RunOutput:
-    """The output folder of one run: lock, XDMF series, summary, state."""
-
-    def __init__(self, directory: Path, *, overwrite: bool, resume: bool):
-        self.dir = Path(directory)
-        self.resume = resume
-        try:
-            self.dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OutputError(f"{self.dir}: cannot create the output folder ({exc.strerror})") from None
-        if not os.access(self.dir, os.W_OK | os.X_OK):
-            raise OutputError(f"{self.dir}: the output folder is not writable")
-        existing = (self.dir / SUMMARY).exists() or (self.dir / "shell.xdmf").exists()
-        if existing and not (overwrite or resume):
-            raise OutputError(f"{self.dir}: holds a previous result; pass --overwrite to replace it "
-                              "or --resume to continue it")
-        if resume and not (self.dir / STATE).exists():
-            raise OutputError(f"{self.dir}: nothing to resume (no {STATE}); run without --resume")
-        self._lock()
-
-    def _lock(self):
-        path = self.dir / LOCK
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            pid = path.read_text().strip() if path.exists() else "?"
-            alive = False
-            try:
-                os.kill(int(pid), 0)
-                alive = True
-            except (ValueError, ProcessLookupError, PermissionError):
-                alive = False
-            if alive:
-                raise OutputError(f"{self.dir}: another run (pid {pid}) is writing this folder") from None
-            path.unlink(missing_ok=True)  # a stale lock of a killed run
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        os.write(fd, str(os.getpid()).encode())
-        os.close(fd)
-        self._locked = True
-
-    def release(self):
-        if getattr(self, "_locked", False):
-            (self.dir / LOCK).unlink(missing_ok=True)
-            self._locked = False
-
-    def write_summary(self, summary: dict):
-        from .output.summary import write_json_atomic
-
-        write_json_atomic(self.dir / SUMMARY, summary)
-
-    def write_state(self, state: dict, index: int):
-        """The follower's state after step ``index`` (everything the next step needs)."""
-        tmp = self.dir / (STATE + ".tmp.npz")
-        np.savez(tmp, index=index, **state)
-        os.replace(tmp, self.dir / STATE)
-
-    def read_state(self) -> tuple[dict, int]:
-        try:
-            with np.load(self.dir / STATE) as z:
-                data = {k: z[k].copy() for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise OutputError(f"{self.dir / STATE}: cannot read the state to resume ({exc})") from None
-        if "meta" not in data:
-            raise OutputError(f"{self.dir / STATE}: written by an older photoshell; it cannot be resumed "
-                              "(run again with --overwrite)")
-        return data, int(data.pop("index"))
-
-
 @contextmanager
 def stop_on_signals():
     """SIGINT / SIGTERM set a flag: the run stops cleanly after the current step."""
@@ -248,152 +108,148 @@ def stop_on_signals():
 def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=None) -> dict:
     """Run a loaded case into ``directory``; returns the final summary.
 
-    ``reporter`` (optional) gets ``start(schedule)``, ``step(record)`` and
-    ``stop()`` calls for a progress display.
+    ``reporter`` (optional) gets ``start(schedule, resume_time)``, ``step(entry)``,
+    ``event(line)`` and ``stop()`` calls for a progress display.
     """
-    import tomli_w
-
     from .mesh.quality import mesh_quality
-    from .output.xdmf import XdmfTimeSeries
     from .shell.light import Schedule
-    from .shell.observables import ShapeMonitor, step_observables
+    from .shell.observables import ShapeMonitor
     from .shell.problem import ShellProblem
-    from .solvers.linear import BackendError, make_solver
     from .solvers.path import Follower
 
     t_start = time.perf_counter()
-    d = case.data
+    folder = open_folder(case, directory, overwrite=overwrite, resume=resume)
     try:
-        out = RunOutput(directory, overwrite=overwrite, resume=resume)
+        folder.write_case(case.data)
+        vertices, triangles = build_mesh(case)
+        model = build_model(case, vertices, triangles)
+        schedule = Schedule.from_keyframes(case.data["light"]["keyframes"])
+        problem = ShellProblem(model, schedule)
+        solver = linear_solver(case, problem.pattern)
+        options = path_options(case)
+        follower = Follower(problem, solver, options, start=schedule.start, end=schedule.end,
+                            landings=schedule.times, monitor=ShapeMonitor(model))
+        summary = rf.new_summary(str(Path(case.source).resolve()), case.data, model.describe(),
+                                 mesh_quality(vertices, triangles), _plain(options), solver.name)
+        writer = StepWriter(folder, model, schedule, follower, summary, case.data["output"]["every"],
+                            reporter, t_start)
+        u, t, index = writer.resume() if resume else (None, schedule.start, 0)
+        with stop_on_signals() as flag, writer:
+            try:
+                if u is None:
+                    u = follower.initial(np.zeros(model.n_dofs), writer.on_step)
+                status = rf.INTERRUPTED if flag["stop"] else \
+                    follower.run(u, t, index, writer.on_step, should_stop=lambda: flag["stop"] is not None)
+            except ConvergenceError as exc:
+                writer.finish(rf.FAILED, str(exc))
+                raise
+        reason = f"stopped by {flag['stop']} after step {summary['steps'][-1]['index']}" \
+            if status == rf.INTERRUPTED else follower.stopped
+        return writer.finish(status, reason)
+    finally:
+        folder.release()
+
+
+def open_folder(case, directory: Path, *, overwrite: bool, resume: bool) -> rf.RunFolder:
+    """The run folder, opened for writing; an error names the key or option that chose it."""
+    import os
+
+    try:
+        return rf.RunFolder(directory, overwrite=overwrite, resume=resume)
     except OutputError as exc:
         if Path(os.path.abspath(directory)) == case.output_directory():
             raise OutputError(f"{case.source}: output.directory: {exc}") from None
         raise OutputError(f"--output: {exc}") from None
+
+
+def linear_solver(case, pattern):
+    """The case's sparse factorisation (``solver.linear``) on the Hessian's pattern."""
+    from .solvers.linear import BackendError, make_solver
+
     try:
-        if resume and (out.dir / RESOLVED_CASE).exists():
-            import tomllib
+        return make_solver(case.data["solver"]["linear"], pattern)
+    except BackendError as exc:
+        raise CaseError(str(exc), file=case.source, key="solver.linear") from None
 
-            previous = tomllib.loads((out.dir / RESOLVED_CASE).read_text())
-            if _without_output(previous) != _without_output(d):
-                raise OutputError(f"{out.dir}: --resume with a case that differs from the one this folder "
-                                  f"was run with ({RESOLVED_CASE}); use --overwrite to start again")
-        (out.dir / RESOLVED_CASE).write_text(tomli_w.dumps(d))
 
-        vertices, triangles = build_mesh(case)
-        model = build_model(case, vertices, triangles)
-        schedule = Schedule.from_keyframes(d["light"]["keyframes"])
-        problem = ShellProblem(model, schedule)
-        try:
-            solver = make_solver(d["solver"]["linear"], problem.pattern)
-        except BackendError as exc:
-            raise CaseError(str(exc), file=case.source, key="solver.linear") from None
-        options = path_options(case)
-        follower = Follower(problem, solver, options, start=schedule.start, end=schedule.end,
-                            landings=schedule.times, monitor=ShapeMonitor(model))
+class StepWriter:
+    """Writes each completed step at once: the series (every ``every``-th step and the
+    last), the state for resume, the summary entry with its observables; and tells the
+    reporter. As a context manager it closes the series (and stops the reporter)."""
 
-        def describe(t):
-            I, psi, theta = schedule.at(t)
-            return {"intensity": I, "psi": psi, "theta": theta}
+    def __init__(self, folder, model, schedule, follower, summary, every, reporter, t_start):
+        self.folder, self.model, self.schedule, self.follower = folder, model, schedule, follower
+        self.summary, self.every, self.reporter, self.t_start = summary, int(every), reporter, t_start
+        self.fixed = model.clamped.astype(np.int32)
+        self.series = None
+        self.reported = 0
+        self.resume_time = None
 
-        summary = {
-            "photoshell_version": __version__,
-            "status": "running",
-            "reason": "",
-            "case_file": str(Path(case.source).resolve()),
-            "case": d,
-            "model": {
-                "thickness": model.thickness, "young": model.young, "poisson": model.poisson,
-                "shear_modulus": model.material.shear, "lame_modulus": model.material.lame,
-                "bending_modulus": model.material.bending,
-                "clamped_vertices": [int(v) for v in np.flatnonzero(model.clamped)],
-                "spring_vertices": [int(v) for v in model.spring_vertices],
-                "spring_stiffness": model.spring_stiffness,
-                "terms": model.terms(),
-                "free_unknowns": model.n_dofs,
-                "threads": model.threads,
-            },
-            "mesh": mesh_quality(vertices, triangles),
-            "solver": {"backend": solver.name, **_plain(options)},
-            "environment": environment(solver.name),
-            "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "steps": [],
-            "bifurcations": [],
-            "wall_time": 0.0,
-        }
-        every = int(d["output"]["every"])
-        fixed = model.clamped.astype(np.int32)
+    def describe(self, t) -> dict:
+        intensity, psi, theta = self.schedule.at(t)
+        return {"intensity": intensity, "psi": psi, "theta": theta}
 
-        if resume:
-            state, index = out.read_state()
-            u, t = follower.restore(state)
-            old = _read_json(out.dir / SUMMARY)
-            summary["steps"] = [r for r in old.get("steps", []) if r["index"] <= index]
-            summary["wall_time_before_resume"] = float(old.get("wall_time", 0.0))
-            series = XdmfTimeSeries(out.dir, triangles, mode="a")
-            series.truncate(sum(1 for r in summary["steps"] if r.get("written")))
-        else:
-            series = XdmfTimeSeries(out.dir, triangles, mode="w")
-        reported = [len(follower.events)]
+    def resume(self):
+        """The state of an interrupted run: ``(u, t, index)``; the summary and series cut to it."""
+        state, index = self.folder.read_state()
+        u, t = self.follower.restore(state)
+        self.resume_time = t
+        old = self.folder.previous_summary()
+        self.summary["steps"] = [r for r in old.get("steps", []) if r["index"] <= index]
+        self.summary["wall_time_before_resume"] = float(old.get("wall_time", 0.0))
+        self.reported = len(self.follower.events)
+        self._open_series().truncate(sum(1 for r in self.summary["steps"] if r.get("written")))
+        return u, t, index
 
-        def on_step(rec, u):
-            light = schedule.light(rec.time)
-            fields = model.fields(u, light)
-            entry = rec.as_dict()
-            entry.update(describe(rec.time))
-            entry.update(step_observables(model, u, fields, light))
-            is_last = rec.time >= schedule.end - 1e-12 * max(schedule.end - schedule.start, 1.0)
-            write = rec.index % every == 0 or is_last
-            entry["written"] = bool(write)
-            if write:
-                U = model.displacement(u)
-                cells = dict(fields)
-                if model.director is not None:
-                    cells["director"] = model.director
-                series.write_step(rec.path_time, model.vertices + U, {"displacement": U, "fixed": fixed}, cells)
-            out.write_state(follower.state(), rec.index)
-            summary["steps"].append(entry)
-            summary["bifurcations"] = [e.to_dict(describe) for e in follower.events]
-            summary["wall_time"] = time.perf_counter() - t_start
-            out.write_summary(summary)
-            if reporter is not None:
-                reporter.step(entry)
-                for b in summary["bifurcations"][reported[0]:]:
-                    if hasattr(reporter, "event"):
-                        reporter.event(describe_bifurcation(b))
-                reported[0] = len(summary["bifurcations"])
+    def _open_series(self):
+        if self.series is None:
+            self.series = self.folder.series(self.model.triangles)
+        return self.series
 
-        if reporter is not None:
-            reporter.start(schedule, resume_time=t if resume else None)
-        status = "complete"
-        with stop_on_signals() as flag:
-            try:
-                if not resume:
-                    u = follower.initial(np.zeros(model.n_dofs), on_step)
-                    t, index = schedule.start, 0
-                    if flag["stop"]:
-                        status = "interrupted"
-                if status != "interrupted":
-                    status = follower.run(u, t, index, on_step, should_stop=lambda: flag["stop"] is not None)
-            except ConvergenceError as exc:
-                summary["status"] = "failed"
-                summary["reason"] = str(exc)
-                summary["bifurcations"] = [e.to_dict(describe) for e in follower.events]
-                summary["wall_time"] = time.perf_counter() - t_start
-                out.write_summary(summary)
-                raise
-            finally:
-                if reporter is not None:
-                    reporter.stop()
-                series.close()
-        summary["status"] = status
-        summary["reason"] = f"stopped by {flag['stop']} after step {summary['steps'][-1]['index']}" \
-            if status == "interrupted" else follower.stopped
-        summary["finished"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-        summary["wall_time"] = time.perf_counter() - t_start
-        out.write_summary(summary)
-        return summary
-    finally:
-        out.release()
+    def __enter__(self):
+        self._open_series()
+        if self.reporter is not None:
+            self.reporter.start(self.schedule, resume_time=self.resume_time)
+        return self
+
+    def __exit__(self, *exc):
+        if self.reporter is not None:
+            self.reporter.stop()
+        self.series.close()
+
+    def on_step(self, rec, u):
+        from .shell.observables import step_observables
+
+        model, light = self.model, self.schedule.light(rec.time)
+        fields = model.fields(u, light)
+        entry = rec.as_dict() | self.describe(rec.time) | step_observables(model, u, fields, light)
+        last = rec.time >= self.schedule.end - LAST_STEP_RTOL * max(self.schedule.end - self.schedule.start, 1.0)
+        entry["written"] = bool(rec.index % self.every == 0 or last)
+        if entry["written"]:
+            U = model.displacement(u)
+            cells = dict(fields) | ({"director": model.director} if model.director is not None else {})
+            self.series.write_step(rec.path_time, model.vertices + U, {"displacement": U, "fixed": self.fixed}, cells)
+        self.folder.write_state(self.follower.state(), rec.index)
+        self.summary["steps"].append(entry)
+        self._write()
+        if self.reporter is not None:
+            self.reporter.step(entry)
+            for b in self.summary["bifurcations"][self.reported:]:
+                if hasattr(self.reporter, "event"):
+                    self.reporter.event(describe_bifurcation(b))
+            self.reported = len(self.summary["bifurcations"])
+
+    def _write(self):
+        self.summary["bifurcations"] = [e.to_dict(self.describe) for e in self.follower.events]
+        self.summary["wall_time"] = time.perf_counter() - self.t_start
+        self.folder.write_summary(self.summary)
+
+    def finish(self, status: str, reason: str) -> dict:
+        self.summary["status"], self.summary["reason"] = status, reason
+        if status != rf.FAILED:
+            self.summary["finished"] = rf.now()
+        self._write()
+        return self.summary
 
 
 def _plain(options) -> dict:
@@ -422,15 +278,3 @@ def describe_bifurcation(b: dict) -> str:
     return f"{kind}: {b.get('note', '')}"
 
 
-def _without_output(d: dict) -> dict:
-    """The resolved case less what may differ between a run and its resume."""
-    return {k: v for k, v in d.items() if k != "output"} | {"output": {"every": d["output"]["every"]}}
-
-
-def _read_json(path: Path) -> dict:
-    import json
-
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise OutputError(f"{path}: cannot read the previous summary ({exc})") from None

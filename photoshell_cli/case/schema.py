@@ -108,7 +108,6 @@ def one_of(*choices: str) -> Check:
 
 
 SHAPES = ("disc", "rectangle", "spherical_cap", "cylindrical_shell")
-PLANNED_SHAPES: tuple[str, ...] = ()
 PATTERNS = ("uniform", "azimuthal", "radial", "defect", "file")
 LINEAR_SOLVERS = ("auto", "pardiso", "superlu", "cholmod")
 
@@ -116,9 +115,6 @@ LINEAR_SOLVERS = ("auto", "pardiso", "superlu", "cholmod")
 def _shape(v: str, ctx: dict) -> str | None:
     if v in SHAPES:
         return None
-    available = ", ".join(SHAPES)
-    if v in PLANNED_SHAPES:
-        return Full(f"{v!r} is not implemented yet; available: {available}")
     return f"must be one of {', '.join(repr(s) for s in SHAPES)}"
 
 

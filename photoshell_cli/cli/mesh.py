@@ -67,7 +67,7 @@ def mesh_command(
     from ..case import load_case
     from ..errors import MeshError, OutputError
     from ..mesh.io import output_format, write_mesh
-    from ..run import build_mesh
+    from ..mesh.build import build_mesh
 
     if output is not None:
         try:

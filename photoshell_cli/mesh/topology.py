@@ -74,7 +74,3 @@ def bending_stencils(triangles: np.ndarray) -> np.ndarray:
         stencil[interior, 3 + i] = tri[other_face[interior], other_slot[interior]]
     return stencil
 
-
-def vertex_faces_count(triangles: np.ndarray, n_vertices: int) -> np.ndarray:
-    """Number of faces around each vertex (0 marks an unreferenced vertex)."""
-    return np.bincount(np.asarray(triangles).ravel(), minlength=n_vertices)

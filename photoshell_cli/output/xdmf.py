@@ -21,8 +21,9 @@ Decisions (see docs/output.md for the evidence):
 * The writer opens ``shell.h5`` with HDF5 file locking off, so that a reader
   keeping the file open (ParaView, meshio's TimeSeriesReader, h5py) never
   makes the next step fail with "unable to lock file", and readers are never
-  locked out either. Two writers are kept apart instead by an exclusive
-  ``flock`` on the output folder, held while the series is open.
+  locked out either. Two writers are kept apart instead by the folder's
+  lock (:class:`~.run_folder.FolderLock`), held while the series is open
+  (``lock=False`` when the caller holds it already, as a run does).
 * Only components that every reader understands are written: scalars
   (``AttributeType="Scalar"``) and 3-vectors (``"Vector"``). ParaView's legacy
   "XDMF Reader" fixes the component count from the attribute type (Vector = 3,
@@ -48,6 +49,7 @@ import numpy as np
 from photoshell_cli.errors import OutputError
 
 from .files import atomic_write_text as _atomic_write_text
+from .run_folder import SERIES, FolderLock, step_group
 
 __all__ = ["XdmfTimeSeries", "read_series", "FORMAT_NAME", "FORMAT_VERSION"]
 
@@ -58,10 +60,6 @@ _FIELD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _FILE_STEM = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 _STEP_GROUP = re.compile(r"^step_(\d{6,})$")
 _INT32 = np.iinfo(np.int32)
-
-
-def _step_group_name(index: int) -> str:
-    return f"step_{index:06d}"
 
 
 def _fsync_path(path: Path, *, directory: bool = False) -> None:
@@ -122,9 +120,10 @@ class XdmfTimeSeries:
         directory: str | os.PathLike[str],
         triangles: Any,
         *,
-        name: str = "shell",
+        name: str = SERIES,
         mode: str = "w",
         fsync: bool = True,
+        lock: bool = True,
     ):
         if mode not in ("w", "a"):
             raise OutputError(f"XdmfTimeSeries: mode must be 'w' or 'a', not {mode!r}")
@@ -141,7 +140,8 @@ class XdmfTimeSeries:
         self._closed = False
         self._steps: list[dict[str, Any]] = []  # index, time, n_points, grid_xml
 
-        self._lock_fd: int | None = None
+        self._lock = FolderLock(self.directory, "another process (or another open XdmfTimeSeries) "
+                                "is writing a time series in this folder")
 
         tri = self._check_triangles(triangles)
         self._triangles = tri
@@ -154,7 +154,8 @@ class XdmfTimeSeries:
                 raise OutputError(f"{self.directory}: cannot create output folder: {exc}") from exc
         elif not self.directory.is_dir():
             raise OutputError(f"{self.directory}: cannot resume the time series: the folder does not exist")
-        self._lock_directory()
+        if lock:
+            self._lock.acquire()
         try:
             if mode == "w":
                 self._create()
@@ -177,40 +178,13 @@ class XdmfTimeSeries:
             raise OutputError(f"{self.h5_path}: triangles contain a negative vertex index")
         return np.ascontiguousarray(tri, dtype=np.int64)
 
-    def _lock_directory(self) -> None:
-        """One writer per folder: an exclusive ``flock`` on the folder while open.
-
-        HDF5's own file locking is switched off for the writer (see
-        :meth:`_open_h5`), so this is what stops two runs writing one series.
-        The kernel drops the lock when the process dies, however it dies.
-        """
-        try:
-            import fcntl
-        except ImportError:  # not POSIX: no guard
-            return
-        try:
-            fd = os.open(self.directory, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-        except OSError:
-            return
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            raise OutputError(
-                f"{self.directory}: another process (or another open XdmfTimeSeries) "
-                "is writing a time series in this folder"
-            ) from None
-        self._lock_fd = fd
-
     def _release_lock(self) -> None:
-        fd, self._lock_fd = self._lock_fd, None
-        if fd is not None:
-            os.close(fd)  # closing the descriptor releases the flock
+        self._lock.release()
 
     def _open_h5(self, mode: str) -> "h5py.File":
         # locking=False: a reader that keeps shell.h5 open (ParaView, a
         # notebook, meshio's TimeSeriesReader) must not make the next step
-        # fail with "unable to lock file"; the folder lock guards writers.
+        # fail with "unable to lock file"; the folder's lock guards writers.
         return h5py.File(self.h5_path, mode, locking=False)
 
     def _create(self) -> None:
@@ -252,8 +226,8 @@ class XdmfTimeSeries:
                     )
                 committed = int(f.attrs.get("n_steps", 0))
                 n = 0
-                while n < committed and _step_group_name(n) in f:
-                    g = f[_step_group_name(n)]
+                while n < committed and step_group(n) in f:
+                    g = f[step_group(n)]
                     if "points" not in g or "time" not in g.attrs:
                         break
                     n += 1
@@ -264,7 +238,7 @@ class XdmfTimeSeries:
                         del f[key]
                 f.attrs["n_steps"] = n
                 for i in range(n):
-                    g = f[_step_group_name(i)]
+                    g = f[step_group(i)]
                     fields = _fields_from_group(g)
                     n_points = int(g["points"].shape[0])
                     self._steps.append(
@@ -369,7 +343,7 @@ class XdmfTimeSeries:
                     seen[key] = fname
                     datasets.append((kind, h5name, arr, attrs))
 
-        group_name = _step_group_name(index)
+        group_name = step_group(index)
         try:
             with self._open_h5("a") as f:
                 if group_name in f:  # leftover of an interrupted write
@@ -491,7 +465,7 @@ class XdmfTimeSeries:
     # ------------------------------------------------------------------- XML
     def _grid_xml(self, index: int, time: float, n_points: int, fields: list[_Field]) -> str:
         h5 = self.h5_path.name
-        group = _step_group_name(index)
+        group = step_group(index)
         grid = ET.Element("Grid", Name=group, GridType="Uniform")
         ET.SubElement(grid, "Time", Value=repr(float(time)))
         topo = ET.SubElement(
@@ -601,7 +575,7 @@ def read_series(directory: str | os.PathLike[str], *, name: str = "shell") -> li
             n = int(f.attrs.get("n_steps", 0))
             steps = []
             for i in range(n):
-                g = f[_step_group_name(i)]
+                g = f[step_group(i)]
                 steps.append(
                     {
                         "step": i,

@@ -21,10 +21,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import OutputError
+from ..output.run_folder import H5, SUMMARY, XDMF, step_group
 
-SUMMARY = "summary.json"
-XDMF = "shell.xdmf"
-H5 = "shell.h5"
 
 #: Relative tolerance when matching a series step's time to a summary step's.
 TIME_MATCH_RTOL = 1e-9
@@ -124,7 +122,7 @@ class RunFolder:
                 raise OutputError(f"{self.h5_path}: not a photoshell time series (no /topology)")
             self._triangles = np.asarray(f["topology"][()], dtype=np.int64)
             n = int(f.attrs.get("n_steps", 0))
-            times = np.array([float(f[_group(i)].attrs["time"]) for i in range(n)])
+            times = np.array([float(f[step_group(i)].attrs["time"]) for i in range(n)])
         for entry in self.steps:
             # the series' clock is the load travelled along the path (``path_time``): the
             # schedule's time while that only grows (older runs: ``time``)
@@ -188,7 +186,7 @@ class RunFolder:
         """Every name ``--field`` accepts for this series (from its last step)."""
         names: list[str] = []
         with self._h5() as f:
-            g = f[_group(self.written[-1].series_index)]
+            g = f[step_group(self.written[-1].series_index)]
             for group in ("cell_data", "point_data"):
                 for name, ds in (g[group].items() if group in g else ()):
                     if ds.dtype.kind not in "fiub":
@@ -211,7 +209,7 @@ class RunFolder:
             raise OutputError(f"{self.dir}: unknown field {name!r}{hint}; available: {', '.join(available)}")
         base, _, comp = name.partition(".")
         with self._h5() as f:
-            g = f[_group(self.written[-1].series_index)]
+            g = f[step_group(self.written[-1].series_index)]
             group = "cell_data" if "cell_data" in g and base in g["cell_data"] else "point_data"
         if base == DIRECTOR and not comp:
             return FieldSpec(name, group, base, "angle")
@@ -224,7 +222,7 @@ class RunFolder:
 
     def read(self, step: WrittenStep, spec: FieldSpec) -> StepData:
         """Deformed points and the per-triangle values of ``spec`` at ``step``."""
-        path = f"{_group(step.series_index)}"
+        path = f"{step_group(step.series_index)}"
         try:
             with self._h5() as f:
                 g = f[path]
@@ -250,10 +248,6 @@ class RunFolder:
 
 
 # ---------------------------------------------------------------------- helpers
-def _group(i: int) -> str:
-    return f"step_{i:06d}"
-
-
 def _is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 

@@ -146,6 +146,20 @@ class ShellModel:
             out.append("springs")
         return out
 
+    def describe(self) -> dict:
+        """The model as summary.json records it (``model``)."""
+        return {
+            "thickness": self.thickness, "young": self.young, "poisson": self.poisson,
+            "shear_modulus": self.material.shear, "lame_modulus": self.material.lame,
+            "bending_modulus": self.material.bending,
+            "clamped_vertices": [int(v) for v in np.flatnonzero(self.clamped)],
+            "spring_vertices": [int(v) for v in self.spring_vertices],
+            "spring_stiffness": self.spring_stiffness,
+            "terms": self.terms(),
+            "free_unknowns": self.n_dofs,
+            "threads": self.threads,
+        }
+
     @property
     def n_dofs(self) -> int:
         return self.pattern.n_dofs

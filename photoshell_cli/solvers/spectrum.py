@@ -166,7 +166,6 @@ def _dense(H, mass, k, null, info):
     import scipy.linalg as la
 
     A = H.toarray() if hasattr(H, "toarray") else np.asarray(H)
-    n = A.shape[0]
     s = 1.0 / np.sqrt(mass)
     B = s[:, None] * A * s[None, :]   # M^-1/2 H M^-1/2
     if null is not None and null.shape[1]:

@@ -34,11 +34,10 @@ from pathlib import Path
 
 from ..case.load import Case
 from ..errors import PhotoshellError
+from ..output.run_folder import RESOLVED_CASE, STATE, SUMMARY
 
+#: The sweep's own record in a member's run folder (beside the run's files).
 MEMBER_FILE = "member.json"
-SUMMARY = "summary.json"  # the run's files (photoshell_cli.run), read here without importing it
-STATE = "state.npz"
-RESOLVED_CASE = "case.toml"
 
 
 @dataclass(frozen=True)

@@ -186,15 +186,41 @@ def test_interrupt_and_resume_match_an_uninterrupted_run(case_file, tmp_path):
 
 
 def test_a_second_run_on_a_locked_folder_is_refused(case_file, tmp_path):
-    import os
+    """The folder's flock: refused while another process holds it; a killed holder
+    leaves nothing stale behind (the kernel drops the lock with the process)."""
+    import subprocess
+    import sys
 
     out = tmp_path / "locked"
     out.mkdir()
-    (out / ".lock").write_text(str(os.getpid()))  # a live process holds it
-    res = _run("run", case_file, "-o", out, "-q")
-    assert res.exit_code == 5 and "another run" in res.output
-    (out / ".lock").write_text("999999999")  # a dead one: the stale lock is taken over
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import fcntl, os, sys, time; fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT); "
+         "fcntl.flock(fd, fcntl.LOCK_EX); print('held', flush=True); time.sleep(600)", str(out / ".lock")],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        res = _run("run", case_file, "-o", out, "-q")
+        assert res.exit_code == 5 and "another run is writing this folder" in res.output
+        assert not (out / "summary.json").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+        holder.stdout.close()
     assert _run("run", case_file, "-o", out, "-q").exit_code == 0
+    assert not (out / ".lock").exists()
+
+
+def test_folder_lock_in_one_process(tmp_path):
+    """Two lock objects of one process exclude each other too (flock is per open file)."""
+    from photoshell_cli.errors import OutputError
+    from photoshell_cli.output.run_folder import FolderLock
+
+    with FolderLock(tmp_path, "busy") as a:
+        assert a.held
+        with pytest.raises(OutputError, match="busy"):
+            FolderLock(tmp_path, "busy").acquire()
+    with FolderLock(tmp_path, "busy") as b:
+        assert b.held
 
 
 def test_run_on_a_mesh_file(case_file, tmp_path):

@@ -5,7 +5,6 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -90,7 +89,7 @@ def test_cylinder_report(case_file):
 def test_mesh_written_and_read_back(case_file, tmp_path, ext):
     from photoshell_cli.case import load_case
     from photoshell_cli.mesh.io import read_mesh
-    from photoshell_cli.run import build_mesh
+    from photoshell_cli.mesh.build import build_mesh
 
     out = tmp_path / f"cap.{ext}"
     res = _run(case_file, "-o", out)

@@ -164,7 +164,6 @@ def test_bending_of_a_sphere_patch_is_its_curvature():
     R = h * np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 0.866], [1.5, 0.866], [-0.5, 0.866], [0.5, -0.866]])
     z = rho - np.sqrt(rho**2 - (R**2).sum(axis=1))
     x = np.column_stack([R, z])
-    E1, E2 = x[1] - x[0], x[2] - x[0]
     X = np.column_stack([R, np.zeros(6)])
     F1, F2 = X[1] - X[0], X[2] - X[0]
     P = np.linalg.inv(np.array([[F1 @ F1, F1 @ F2], [F1 @ F2, F2 @ F2]]))

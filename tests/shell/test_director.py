@@ -328,7 +328,7 @@ def test_director_written_to_the_series(pattern, tmp_path):
     from photoshell_cli.case import load_case
     from photoshell_cli.cli.main import app
     from photoshell_cli.output.xdmf import read_series
-    from photoshell_cli.run import build_mesh
+    from photoshell_cli.mesh.build import build_mesh
 
     path = tmp_path / "c.toml"
     path.write_text(CASE.format(director=RUN_PATTERNS[pattern]))

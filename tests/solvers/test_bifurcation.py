@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pytest
 
-from helpers import make_model
 from shell_fixtures import curled, options
 
 

@@ -1,0 +1,46 @@
+"""A case's mesh: its ``mesh.file``, or the generator of its ``geometry.shape``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import CaseError, MeshError
+from . import generate
+from .io import read_mesh
+
+
+def _disc(g, nodes):
+    return generate.disc(g["radius"], nodes)
+
+
+def _rectangle(g, nodes):
+    return generate.rectangle(g["width"], g["height"], nodes)
+
+
+def _spherical_cap(g, nodes):
+    return generate.spherical_cap(g["radius"], g["curvature_radius"], nodes)
+
+
+def _cylindrical_shell(g, nodes):
+    return generate.cylindrical_shell(g["radius"], g["curvature_radius"], g["axis"], nodes)
+
+
+#: ``geometry.shape`` -> the generator of its mesh from the geometry table and mesh.nodes.
+GENERATORS = {"disc": _disc, "rectangle": _rectangle, "spherical_cap": _spherical_cap,
+              "cylindrical_shell": _cylindrical_shell}
+
+
+def build_mesh(case) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (N, 3) and triangles (F, 3) of a loaded case's mesh."""
+    d = case.data
+    if d["mesh"].get("file"):
+        try:
+            return read_mesh(d["mesh"]["file"])
+        except MeshError as exc:
+            raise MeshError(f"{case.source}: mesh.file: {exc}") from None
+    g = d["geometry"]
+    try:
+        generator = GENERATORS[g["shape"]]
+    except KeyError:
+        raise CaseError(f"unknown shape, got {g['shape']!r}", file=case.source, key="geometry.shape") from None
+    return generator(g, d["mesh"]["nodes"])
