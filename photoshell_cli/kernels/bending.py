@@ -54,7 +54,7 @@ class BendWork(NamedTuple):
     J: np.ndarray      # (4, 18)
     Q: np.ndarray      # (4, 4)
     QJ: np.ndarray     # (4, 18)
-    lam: np.ndarray    # (3, 3)
+    adjoint: np.ndarray    # (3, 3)
     mu_f: np.ndarray   # (3,)
     mu_g: np.ndarray   # (3,)
     M: np.ndarray      # (3, 3)
@@ -304,14 +304,14 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk):
             H[c, i] -= r1 + r2
             H[c, 6 + i] += r2
 
-    # second derivatives of the edge normals, weighted by lambda_k
-    lam = wk.lam
+    # second derivatives of the edge normals, weighted by the adjoint weights
+    adjoint = wk.adjoint
     for i in range(3):
         e1 = x[1, i] - x[0, i]
         e2 = x[2, i] - x[0, i]
-        lam[0, i] = -2.0 * w[0] * e1 - 2.0 * w[2] * e2 - w[1] * (e1 + e2)
-        lam[1, i] = 2.0 * w[0] * e1
-        lam[2, i] = 2.0 * w[2] * e2
+        adjoint[0, i] = -2.0 * w[0] * e1 - 2.0 * w[2] * e2 - w[1] * (e1 + e2)
+        adjoint[1, i] = 2.0 * w[0] * e1
+        adjoint[2, i] = 2.0 * w[2] * e2
     mu_f = wk.mu_f
     mu_g = wk.mu_g
     for i in range(3):
@@ -321,7 +321,7 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk):
     cols = wk.cols
     for k in range(3):
         if interior[k]:
-            normalize_hessian_weight(lam[k], nt[k], wk.snorm[k], M)
+            normalize_hessian_weight(adjoint[k], nt[k], wk.snorm[k], M)
             dsk = ds[k]
             for i in range(3):
                 for cc in range(12):
@@ -335,15 +335,15 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk):
                     H[a, b] += val
                     if b != a:
                         H[b, a] += val
-            lv = lam[k, 0] * nt[k, 0] + lam[k, 1] * nt[k, 1] + lam[k, 2] * nt[k, 2]
+            lv = adjoint[k, 0] * nt[k, 0] + adjoint[k, 1] * nt[k, 1] + adjoint[k, 2] * nt[k, 2]
             for i in range(3):
-                mu_g[i] = (lam[k, i] - lv * nt[k, i]) / wk.snorm[k]
+                mu_g[i] = (adjoint[k, i] - lv * nt[k, i]) / wk.snorm[k]
                 mu_f[i] += mu_g[i]
             p = (k + 1) % 3
             q = (k + 2) % 3
             add_normal_hessian(x[q], x[p], x[3 + k], mu_g, H, q, p, 3 + k, wk.normal)
         else:
             for i in range(3):
-                mu_f[i] += lam[k, i]
+                mu_f[i] += adjoint[k, i]
     add_normal_hessian(x[0], x[1], x[2], mu_f, H, 0, 1, 2, wk.normal)
     return W

@@ -6,13 +6,13 @@ displacements is what keeps thin shells accurate: the strain
 ``delta = a - abar`` is formed from ``E_i . du_j`` products directly, never as
 the difference of two nearly equal first fundamental forms, and
 
-    W = mu (tr g - 2 - ln det g) + lam (sqrt(det g) - 1)^2
-      = mu [ (x - log1p(x)) - det(delta) / det(abar) ] + lam [x / (sqrt(1 + x) + 1)]^2
+    W = mu (tr g - 2 - ln det g) + lame (sqrt(det g) - 1)^2
+      = mu [ (x - log1p(x)) - det(delta) / det(abar) ] + lame [x / (sqrt(1 + x) + 1)]^2
 
 with ``x = det g - 1 = (det a - det abar) / det abar`` evaluated from
 ``delta`` (docs/derivation.md, "Stretching"). ``mu = Y / (4 (1 + nu))``,
-``lam = Y nu / (2 (1 - nu^2))``. Its gradient in ``a``,
-``G = a^-1 [mu delta P + lam (sqrt(J) - 1) sqrt(J) I]`` (``P = abar^-1``), is
+``lame = Y nu / (2 (1 - nu^2))``. Its gradient in ``a``,
+``G = a^-1 [mu delta P + lame (sqrt(J) - 1) sqrt(J) I]`` (``P = abar^-1``), is
 again free of cancellation.
 """
 
@@ -46,7 +46,7 @@ def x_minus_log1p(x):
 
 
 @jit
-def stretch_element(E1, E2, du1, du2, P, det_abar, mu, lam, order, g, H):
+def stretch_element(E1, E2, du1, du2, P, det_abar, mu, lame, order, g, H):
     """Stretching density ``W`` (per reference area) of one triangle.
 
     ``E1, E2`` reference edges (3,), ``du1 = u_b - u_a``, ``du2 = u_c - u_a``,
@@ -70,7 +70,7 @@ def stretch_element(E1, E2, du1, du2, P, det_abar, mu, lam, order, g, H):
     J = 1.0 + x
     sJ = math.sqrt(J)
     sJm1 = x / (sJ + 1.0)
-    W = mu * (x_minus_log1p(x) - det_delta / det_abar) + lam * sJm1 * sJm1
+    W = mu * (x_minus_log1p(x) - det_delta / det_abar) + lame * sJm1 * sJm1
     if order == 0:
         return W
 
@@ -88,7 +88,7 @@ def stretch_element(E1, E2, du1, du2, P, det_abar, mu, lam, order, g, H):
     delta[1, 1] = d22
     delta[0, 1] = d12
     delta[1, 0] = d12
-    phi = lam * sJm1 * sJ
+    phi = lame * sJm1 * sJ
     inner = mu * (delta @ P)
     inner[0, 0] += phi
     inner[1, 1] += phi
@@ -109,9 +109,9 @@ def stretch_element(E1, E2, du1, du2, P, det_abar, mu, lam, order, g, H):
     if order == 1:
         return W
 
-    # C_ijkl = -(phi - mu) ai_ik ai_lj + lam (1 - 1/(2 sqrt J)) J ai_ij ai_kl
+    # C_ijkl = -(phi - mu) ai_ik ai_lj + lame (1 - 1/(2 sqrt J)) J ai_ij ai_kl
     cA = -(phi - mu)
-    cB = lam * (1.0 - 0.5 / sJ) * J
+    cB = lame * (1.0 - 0.5 / sJ) * J
     # A_ij = d a_ij / d e (6,): d a_ij / d e_m = delta_im e_j + delta_jm e_i
     Avec = np.zeros((2, 2, 6))
     for i in range(2):

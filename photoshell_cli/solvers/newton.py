@@ -170,12 +170,13 @@ class Factor:
 
 @dataclass
 class NewtonOptions:
-    """How :func:`minimize` iterates (the case's ``[solver]``; docs/cases.md)."""
+    """How :func:`solve` and :func:`minimize` iterate (the case's ``[solver]``; its
+    defaults are the schema's, docs/cases.md)."""
 
     tolerance: float
     max_iterations: int
-    line_search: bool = True
-    reuse: str = "exact"
+    line_search: bool
+    reuse: str
     max_curvature_steps: int = MAX_CURVATURE_STEPS
 
 

@@ -335,12 +335,19 @@ class Follower:
         den = np.sqrt(np.sum(V * V * mass[:, None], axis=0)) * math.sqrt(float(gt @ (gt / mass)))
         return np.abs(V.T @ gt) / np.where(den > 0, den, np.inf)
 
-    def _critical_alignment(self, spec, gt) -> float:
-        """The alignment of the mode whose eigenvalue is nearest zero (NaN without one)."""
+    def _fold_mode(self, spec, gt) -> tuple[float, float]:
+        """The eigenvalue and load alignment of a fold's mode: of the modes the load moves
+        (alignment above ``FOLD_ALIGNMENT``) the one whose eigenvalue is nearest zero, else
+        the eigenvalue nearest zero (near a fold its eigenvalue goes like the square root of
+        the load's distance to it, and may still exceed a soft mode the load does not move);
+        NaNs without eigenpairs."""
         a = self._alignments(spec, gt)
         if not len(a):
-            return math.nan
-        return float(a[int(np.argmin(np.abs(spec.eigenvalues[:len(a)])))])
+            return math.nan, math.nan
+        vals = np.abs(np.asarray(spec.eigenvalues[:len(a)]))
+        moved = a > FOLD_ALIGNMENT
+        j = int(np.argmin(np.where(moved, vals, np.inf))) if moved.any() else int(np.argmin(vals))
+        return float(spec.eigenvalues[j]), float(a[j])
 
     def _fold_reach(self) -> float:
         """The load beyond the last equilibrium at which a fold is expected: the smallest,
@@ -737,8 +744,8 @@ class Follower:
             landing = self._landing_between(t0, t1) if tau0[1] > 0.0 and emit else None
             if landing is not None:
                 # the curve runs forward across a landing point (a keyframe, the end): land on it
-                lam = (landing - t0) / (t1 - t0)
-                r_l = self._correct_from(u0 + lam * (u1 - u0), landing, minimise=False)
+                frac = (landing - t0) / (t1 - t0)
+                r_l = self._correct_from(u0 + frac * (u1 - u0), landing, minimise=False)
                 if r_l.converged:
                     u1, t1, r1 = r_l.u, landing, r_l
             state = self._settle(u1, t1, r1)
@@ -822,13 +829,12 @@ class Follower:
                 best = st
         # the load is largest at the fold: the higher end of the bracket is nearest to it
         spec = best.spectrum
-        # the eigenvalue nearest zero at the fold (the smallest may be another, far one)
-        lam = math.nan if spec is None or not len(spec.eigenvalues) else \
-            float(spec.eigenvalues[int(np.argmin(np.abs(spec.eigenvalues)))])
+        eigenvalue, alignment = (math.nan, math.nan) if spec is None else \
+            self._fold_mode(spec, best.load_derivative)
         fold = Fold(time=float(max(t_lo, t_hi)), step=index, bracket_time=(float(min(t_lo, t_hi)), float(max(t_lo, t_hi))),
                     tolerance=float(abs(t_hi - t_lo)),
-                    smallest_eigenvalue=lam,
-                    load_alignment=self._critical_alignment(spec, best.load_derivative),
+                    smallest_eigenvalue=eigenvalue,
+                    load_alignment=alignment,
                     energy=float(self.problem.evaluate(best.u, best.t, 0).energy), evaluations=n,
                     wall_time=_time.perf_counter() - clock)
         self.events.append(fold)
@@ -840,9 +846,9 @@ class Follower:
         """The curve is stable again at or past the fold's load: land on the fold's load."""
         (ua, ta), (ub, tb) = a, b
         target = fold.time
-        lam = (target - ta) / (tb - ta) if tb != ta else 1.0
-        lam = min(max(lam, 0.0), 1.0)
-        r = self._correct_from(ua + lam * (ub - ua), target)
+        frac = (target - ta) / (tb - ta) if tb != ta else 1.0
+        frac = min(max(frac, 0.0), 1.0)
+        r = self._correct_from(ua + frac * (ub - ua), target)
         if not r.converged:
             return self._snap_by_minimisation(index, on_step, wall0, clock, None, fold=fold)
         fs = self._fold_state

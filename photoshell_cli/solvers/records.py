@@ -118,7 +118,7 @@ class Fold(Record):
     step: int = 0
     bracket_time: tuple = ()
     tolerance: float = math.nan
-    smallest_eigenvalue: float = math.nan  # the eigenvalue nearest zero there, and its mode's
+    smallest_eigenvalue: float = math.nan  # of the fold's mode: the load-moved mode nearest zero
     load_alignment: float = math.nan   # |v . dg/dt| / (||v||_M ||dg/dt||_M^-1): 0 at a symmetric bifurcation
     energy: float = math.nan
     evaluations: int = 0

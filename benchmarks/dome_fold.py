@@ -1,0 +1,171 @@
+"""The dome through its fold, both ways: the picture and the table of docs/stability.md.
+
+``cases/spherical_dome.toml`` is run twice, with ``solver.path = "load"`` (the
+default: the fold is recorded and the sheet snaps to the stable shape at the
+same light) and with ``solver.path = "arclength"`` (the whole equilibrium curve
+through the fold, each step marked stable or not). The figure draws the
+intensity against the rim height (mean z of the rim minus that of the clamp):
+the arclength curve, stable parts solid and unstable parts dashed, with the
+load path's steps and its snap on top.
+
+    python benchmarks/dome_fold.py [--nodes 12417] [--work results/dome_fold]
+    python benchmarks/dome_fold.py --report            # redraw from the folders already run
+
+Writes ``benchmarks/results/dome_fold.json``, ``docs/img/dome_fold.png`` and the
+``dome-fold`` block of ``docs/stability.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+CASE = "cases/spherical_dome.toml"
+WAYS = {"load": [], "arclength": ["solver.path=arclength"]}
+FIGURE = C.DOCS / "img" / "dome_fold.png"
+PAGE = C.DOCS / "stability.md"
+
+
+def _sets(nodes: int, way: str) -> list[str]:
+    return [f"mesh.nodes={nodes}", *WAYS[way]]
+
+
+def run(args) -> dict:
+    out = {}
+    for way in WAYS:
+        folder = Path(args.work) / way
+        sets = _sets(args.nodes, way)
+        print(f"{way}: photoshell run {CASE} " + " ".join(f"--set {s}" for s in sets), flush=True)
+        wall, _ = C.run_photoshell(CASE, folder, sets)
+        out[way] = {"wall": wall}
+    return out
+
+
+def facts(args) -> dict:
+    """The records and the curve of each way, read from its summary.json."""
+    out = {}
+    for way in WAYS:
+        folder = Path(args.work) / way
+        s = json.loads((folder / "summary.json").read_text())
+        tot = C.step_totals(s)
+        steps = s["steps"]
+        out[way] = {
+            "command": C.shown(["photoshell", "run", CASE, "-o", str(folder)]
+                               + [a for x in _sets(args.nodes, way) for a in ("--set", x)]),
+            "status": s["status"], "wall_time": s["wall_time"], "steps": tot["steps"],
+            "newton_per_step": tot["newton_iterations"] / tot["steps"],
+            "factorizations_per_step": tot["factorizations"] / tot["steps"],
+            "vertices": s["mesh"]["vertices"], "source_digest": s["environment"]["source_digest"],
+            "records": s["bifurcations"],
+            "curve": [[st["intensity"], st["rim_height"], st["stable"], st["index"], st.get("path", "load")]
+                      for st in steps],
+        }
+    return out
+
+
+def draw(data: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.0, 4.6), dpi=120)
+    arc = data["ways"]["arclength"]["curve"]
+    # the arclength curve in runs of equal stability: solid where stable, dashed where not
+    start = 0
+    for i in range(1, len(arc) + 1):
+        if i == len(arc) or arc[i][2] != arc[start][2]:
+            seg = arc[max(start - 1, 0):i]
+            stable = bool(arc[start][2])
+            ax.plot([p[1] for p in seg], [p[0] for p in seg], "-" if stable else "--",
+                    color="tab:blue" if stable else "tab:red", lw=1.8,
+                    label=None if any(l.get_label() == ("stable" if stable else "unstable") for l in ax.lines)
+                    else ("stable" if stable else "unstable"))
+            start = i
+    load = data["ways"]["load"]["curve"]
+    ax.plot([p[1] for p in load], [p[0] for p in load], "o", ms=2.5, color="k", label='path = "load" steps')
+    for r in data["ways"]["load"]["records"]:
+        if r["kind"] == "snap":
+            before = next((p for p in load if p[3] == r["step"] - 1), None)
+            after = next((p for p in load if p[3] == r["step"]), None)
+            if before and after:
+                ax.annotate("", xy=(after[1], after[0]), xytext=(before[1], r["intensity"]),
+                            arrowprops={"arrowstyle": "->", "color": "k", "lw": 1.0})
+                ax.text(0.5 * (before[1] + after[1]), r["intensity"], " snap", va="bottom", fontsize=8)
+        if r["kind"] == "fold":
+            ax.axhline(r["intensity"], color="grey", lw=0.7, ls=":")
+            ax.text(ax.get_xlim()[0], r["intensity"], f" fold I = {r['intensity']:.5f}", va="bottom", fontsize=8)
+    ax.set_xlabel("rim height (mean z of the rim minus z of the clamp)")
+    ax.set_ylabel("intensity I")
+    n = data["ways"]["load"]["vertices"]
+    ax.set_title(f"{Path(CASE).name}, {n} vertices: the fold and the snap-through")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    FIGURE.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(FIGURE)
+    plt.close(fig)
+
+
+def _fmt(x, spec=".5g"):
+    return "-" if x is None else format(x, spec)
+
+
+def report(data: dict) -> str:
+    ways = data["ways"]
+    lines = [f"Measured on {C.machine_line(data['machine'])}; code {ways['load']['source_digest']} "
+             f"(summary.json `environment.source_digest`), at `nice`, the two runs side by side on one "
+             f"thread each. `python benchmarks/dome_fold.py --nodes {data['nodes']}` reruns it.", "",
+             "| way | command | steps | Newton / step | factorisations / step | wall time |",
+             "|---|---|---|---|---|---|"]
+    for way, w in ways.items():
+        lines.append(f"| `{way}` | `{w['command']}` | {w['steps']} | {w['newton_per_step']:.2f} | "
+                     f"{w['factorizations_per_step']:.2f} | {w['wall_time']:.0f} s |")
+    lines += ["", "| way | record | intensity | details |", "|---|---|---|---|"]
+    for way, w in ways.items():
+        for r in w["records"]:
+            if r["kind"] == "fold":
+                detail = (f"bracket {_fmt(r['tolerance'], '.1e')} in time, eigenvalue nearest zero "
+                          f"{_fmt(r['smallest_eigenvalue'], '.2e')}, load alignment {_fmt(r['load_alignment'], '.2f')}")
+            elif r["kind"] == "snap":
+                detail = (f"{r['how']}: from I = {_fmt(r['from_intensity'])}, energy {_fmt(r['energy_before'])} -> "
+                          f"{_fmt(r['energy_after'])} (released {_fmt(r['energy_released'])}), largest jump "
+                          f"{_fmt(r['jump'], '.3g')}, {r['path_steps']} path steps")
+            else:
+                detail = r.get("note", "")
+            lines.append(f"| `{way}` | `{r['kind']}` | {_fmt(r.get('intensity'), '.6g')} | {detail} |")
+    arc = ways["arclength"]["curve"]
+    unstable = [p for p in arc if p[2] is False]
+    if unstable:
+        lines += ["", f"The arclength curve has {len(arc)} points, {len(unstable)} of them unstable, between "
+                      f"I = {min(p[0] for p in unstable):.5g} and {max(p[0] for p in unstable):.5g}."]
+    lines += ["", f"![the dome's fold]({FIGURE.relative_to(C.DOCS)})"]
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--nodes", type=int, default=12417)
+    ap.add_argument("--work", default="results/dome_fold", help="where the two run folders go")
+    ap.add_argument("--report", action="store_true", help="only redraw from the folders already run")
+    ap.add_argument("--out", type=Path, default=C.RESULTS / "dome_fold.json")
+    args = ap.parse_args(argv)
+    data = C.record("dome_fold", ["benchmarks/dome_fold.py", *argv])
+    data["nodes"] = args.nodes
+    if not args.report:
+        data["runs"] = run(args)
+    data["ways"] = facts(args)
+    C.save(args.out, data)
+    draw(data)
+    C.splice(PAGE, "dome-fold", report(data))
+    print(f"wrote {C.shown([args.out])}, {C.shown([FIGURE])} and the dome-fold block of {C.shown([PAGE])}")
+
+
+if __name__ == "__main__":
+    main()
