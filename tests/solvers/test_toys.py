@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from toys import DoublePitchfork, DoubleWell, Monitor, Pitchfork, follow
+from toys import DoublePitchfork, DoubleWell, Monitor, Pitchfork, SpectatorWell, follow
 
 TOL = 1e-6
 
@@ -93,3 +93,16 @@ def test_fold_whose_curve_leaves_the_load_range_snaps_by_minimisation():
     after = next(u for r, u in zip(steps, states) if r.time == snaps[0].time)
     p = toy.pq(after)[0]
     assert abs(p**3 - p - snaps[0].time) < 1e-8 and p > 1.0
+
+
+def test_a_fold_record_names_the_fold_mode_not_a_softer_spectator():
+    """Near a fold its eigenvalue goes like 2 sqrt(3) sqrt(t_fold - t) (p^3 - p = t), above a
+    soft mode the load does not move: the record must give the fold mode's eigenvalue and
+    its load alignment (1: the load pushes exactly along p)."""
+    toy = SpectatorWell()
+    f, _, _ = follow(toy, toy.state(P0), -1.0, 0.6, step=0.05, max_step=0.05, bifurcation_tolerance=TOL)
+    fold = next(e for e in f.events if e.kind == "fold")
+    assert abs(fold.time - toy.FOLD_T) <= TOL
+    assert fold.load_alignment > 0.999
+    assert abs(fold.smallest_eigenvalue) <= 2.0 * np.sqrt(3.0) * np.sqrt(2.0 * TOL)
+    assert abs(fold.smallest_eigenvalue - toy.EPS) > 10 * toy.EPS

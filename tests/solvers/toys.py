@@ -124,6 +124,32 @@ class DoubleWell(Toy):
         return R @ np.array([p, 0.0])
 
 
+class SpectatorWell(DoubleWell):
+    """The double well and a soft third unknown that the load does not move (stiffness
+    ``EPS``): near the fold its eigenvalue is below the fold mode's."""
+
+    n = 3
+    EPS = 1e-7
+
+    def energy(self, u, t):
+        return super().energy(u[:2], t) + 0.5 * self.EPS * u[2] ** 2
+
+    def gradient(self, u, t):
+        return np.append(super().gradient(u[:2], t), self.EPS * u[2])
+
+    def hessian(self, u, t):
+        H = np.zeros((3, 3))
+        H[:2, :2] = super().hessian(u[:2], t)
+        H[2, 2] = self.EPS
+        return H
+
+    def load_gradient(self, u, t):
+        return np.append(super().load_gradient(u[:2], t), 0.0)
+
+    def state(self, p):
+        return np.append(super().state(p), 0.0)
+
+
 class DoublePitchfork(Toy):
     n = 3
 
