@@ -102,6 +102,13 @@ ARCLENGTH_GROWTH = {0: 2.0, 1: 2.0, 2: 2.0, 3: 1.5, 4: 1.0}
 ARCLENGTH_SHRINK = 0.7
 #: Halvings of an arclength step whose corrector failed.
 ARCLENGTH_CUTS = 8
+#: Corrector iterations of one arclength step (at most ``solver.max_iterations``): from the
+#: tangent predictor it converges in a few; one that needs more is cut, not iterated on.
+ARCLENGTH_ITERATIONS = 8
+#: An arclength corrector that converges farther than this times the step from its predictor
+#: has jumped to another branch of the curve (near a fold two branches lie close): the step
+#: is cut. The predictor's own error is of higher order in the step.
+ARCLENGTH_DRIFT = 0.5
 #: Iterative-refinement sweeps on the bordered system, and the residual they aim at.
 BORDER_REFINEMENTS = 3
 BORDER_RESIDUAL = 1e-10
@@ -646,15 +653,19 @@ class Follower:
             u = h00 * ub + h10 * h * bu + h01 * u0 + h11 * h * tu
             t = h00 * tb + h10 * h * bt + h01 * t0 + h11 * h * tt
             # the corrector's plane goes through this predictor, normal to the last tangent
+        u_pred, t_pred = u, t
         iterations = 0
+        budget = min(o.newton.max_iterations, ARCLENGTH_ITERATIONS)
         ev = problem.evaluate(u, t, 2)
         res = ev.residual
         t_start = _time.perf_counter()
         while True:
             if res <= o.newton.tolerance and iterations > 0:
                 break
-            if iterations >= o.newton.max_iterations or not np.isfinite(res):
+            if iterations >= budget or not np.isfinite(res):
                 return u, t, _ArcResult(u, ev, iterations, res, False, "no convergence"), False
+            if ev.hessian is None:
+                ev = problem.evaluate(u, t, 2)
             try:
                 self.factor.exact(ev.hessian, state=("arc", t))
             except (FloatingPointError, RuntimeError) as exc:
@@ -682,8 +693,8 @@ class Follower:
                     break
                 rhs_u, rhs_t = ru, rt
             alpha = 1.0
-            for _ in range(ARCLENGTH_CUTS):
-                ev_t = problem.evaluate(u + alpha * du, t + alpha * dtt, 2)
+            for _ in range(ARCLENGTH_CUTS):  # trials without their Hessian: only the accepted one needs it
+                ev_t = problem.evaluate(u + alpha * du, t + alpha * dtt, 1)
                 if np.isfinite(ev_t.energy) and (ev_t.residual < res or ev_t.residual <= o.newton.tolerance):
                     break
                 alpha *= 0.5
@@ -692,6 +703,12 @@ class Follower:
             u, t, ev = u + alpha * du, t + alpha * dtt, ev_t
             res = ev.residual
             iterations += 1
+        drift = math.sqrt(float((u - u_pred) @ (mass * (u - u_pred))) + (w * (t - t_pred)) ** 2)
+        if drift > ARCLENGTH_DRIFT * abs(ds):
+            # converged, but far from the predictor: on another branch of the curve
+            return u, t, _ArcResult(u, ev, iterations, res, False, "left the curve"), False
+        if ev.hessian is None:  # the converged state's Hessian: its stability and tangent
+            ev = problem.evaluate(u, t, 2)
         self._acc["time_assembly"] += _time.perf_counter() - t_start
         return u, t, _ArcResult(u, ev, iterations, res, True, ""), True
 
@@ -742,8 +759,10 @@ class Follower:
             if not ok:
                 break
             landing = self._landing_between(t0, t1) if tau0[1] > 0.0 and emit else None
+            if landing is None and emit and t1 < self.start < t0:
+                landing = self.start  # the curve runs back out of the schedule: it ends on its start
             if landing is not None:
-                # the curve runs forward across a landing point (a keyframe, the end): land on it
+                # the curve crosses a landing point (a keyframe, the end; the start): land on it
                 frac = (landing - t0) / (t1 - t0)
                 r_l = self._correct_from(u0 + frac * (u1 - u0), landing, minimise=False)
                 if r_l.converged:

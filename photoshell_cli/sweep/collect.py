@@ -3,9 +3,17 @@ when matplotlib is installed, ``collected.png``, in the sweep's output folder.
 
 One row per member (whether it ran or not): its index, folder and varied
 values, its status, wall time and time to first step, the last load step's
-light, curvatures and energy, and the first entry of ``summary["bifurcations"]``
-if the run recorded one. Everything is read from the members' ``summary.json``
-and ``member.json``; nothing is run. Missing or partial files give empty cells.
+light, curvatures, shape observables (axis direction, tracking error, rim
+height, anisotropy) and energy, the first entry of ``summary["bifurcations"]``
+if the run recorded one, and the first critical intensity (``loss_of_stability``).
+Everything is read from the members' ``summary.json`` and ``member.json``;
+nothing is run. Missing or partial files give empty cells.
+
+``collected.png`` draws what a sweep is about against its first varied
+parameter: the last step's axis direction, tracking error, rim height and mean
+principal curvatures, and the critical intensity where it varies between
+members (a theta sweep turns the light after the buckle: its I_c is the same
+for every member and is left out).
 """
 
 from __future__ import annotations
@@ -28,10 +36,24 @@ COLUMNS = (
     "status", "reason", "steps", "wall_time", "time_to_first_step", "first_step_wall_time",
     "final_time", "final_intensity", "final_psi", "final_theta",
     "final_mean_principal_curvature_1", "final_mean_principal_curvature_2",
-    "final_curvature_direction_deg", "final_energy", "final_stable",
-    "bifurcation_intensity", "bifurcation_time", "bifurcation_psi", "bifurcation_theta",
-    "backend",
+    "final_curvature_direction_deg", "final_axis_direction_deg", "final_tracking_error_deg",
+    "final_rim_height", "final_anisotropy", "final_energy", "final_stable",
+    "bifurcation_kind", "bifurcation_intensity", "bifurcation_time", "bifurcation_psi", "bifurcation_theta",
+    "critical_intensity", "backend",
 )
+#: The step observables copied from the last step as ``final_<key>``.
+FINAL_OBSERVABLES = ("curvature_direction_deg", "axis_direction_deg", "tracking_error_deg", "rim_height",
+                     "anisotropy", "energy")
+#: The panels of collected.png: (columns, y label); a panel is drawn when some member has a value.
+PANELS = (
+    (("critical_intensity",), "critical intensity I_c"),
+    (("final_axis_direction_deg",), "axis direction (deg)"),
+    (("final_tracking_error_deg",), "tracking error (deg)"),
+    (("final_rim_height",), "rim height"),
+    (("final_mean_principal_curvature_1", "final_mean_principal_curvature_2"), "mean principal\ncurvatures"),
+)
+#: I_c is drawn only where it varies between members by more than this, relative to its size.
+CRITICAL_VARIES = 1e-3
 #: Columns that describe how a run went rather than its result (they differ between runs).
 TIMING_COLUMNS = ("wall_time", "time_to_first_step", "first_step_wall_time")
 
@@ -86,14 +108,18 @@ def member_row(member: Member, sweep: Sweep) -> dict:
         if isinstance(k, list) and len(k) == 2:
             row["final_mean_principal_curvature_1"] = _number(k[0])
             row["final_mean_principal_curvature_2"] = _number(k[1])
-        row["final_curvature_direction_deg"] = _number(last.get("curvature_direction_deg"))
-        row["final_energy"] = _number(last.get("energy"))
+        for name in FINAL_OBSERVABLES:
+            row[f"final_{name}"] = _number(last.get(name))
         stable = last.get("stable")
         row["final_stable"] = stable if isinstance(stable, bool) else None
     bifurcations = summary.get("bifurcations")
     if isinstance(bifurcations, list) and bifurcations and isinstance(bifurcations[0], dict):
+        row["bifurcation_kind"] = bifurcations[0].get("kind")
         for name in ("intensity", "time", "psi", "theta"):
             row[f"bifurcation_{name}"] = _number(bifurcations[0].get(name))
+        loss = next((b for b in bifurcations if isinstance(b, dict) and b.get("kind") == "loss_of_stability"),
+                    None)
+        row["critical_intensity"] = None if loss is None else _number(loss.get("intensity"))
     return row
 
 
@@ -149,14 +175,31 @@ def write_collected(sweep: Sweep, rows: list[dict]) -> dict[str, Path]:
     return written
 
 
-def plot(sweep: Sweep, rows: list[dict], path: Path) -> bool:
-    """Critical intensity (if any member has a bifurcation) or the last step's mean
-    principal curvatures against the first varied parameter, one line per combination
-    of the others. False if matplotlib is not installed."""
+def panels(rows: list[dict]) -> list[tuple[tuple[str, ...], str]]:
+    """The panels of collected.png these rows have data for (:data:`PANELS`)."""
+    out = []
+    for cols, label in PANELS:
+        values = [r[c] for r in rows for c in cols if r.get(c) is not None]
+        if not values:
+            continue
+        if cols == ("critical_intensity",) and \
+                max(values) - min(values) <= CRITICAL_VARIES * max(abs(v) for v in values):
+            continue  # the same for every member: not what the sweep is about
+        out.append((cols, label))
+    return out
+
+
+def plot(sweep: Sweep, rows: list[dict], path: Path) -> list[str]:
+    """Draw :func:`panels` against the first varied parameter, one line per combination
+    of the others; returns the panels' labels (empty if matplotlib is not installed or
+    no member has anything to draw)."""
     try:
         from matplotlib.figure import Figure
     except ImportError:
-        return False
+        return []
+    chosen = panels(rows)
+    if not chosen:
+        return []
     first, others = sweep.parameters[0], sweep.parameters[1:]
     numeric = all(_number(v) is not None for v in first.values)
 
@@ -164,32 +207,31 @@ def plot(sweep: Sweep, rows: list[dict], path: Path) -> bool:
         return row[first.key] if numeric else first.labels.index(str(row[first.key])) \
             if str(row[first.key]) in first.labels else None
 
-    critical = any(r["bifurcation_intensity"] is not None for r in rows)
-    ys = (("bifurcation_intensity", "critical intensity"),) if critical else (
-        ("final_mean_principal_curvature_1", "k1"), ("final_mean_principal_curvature_2", "k2"))
-    fig = Figure(figsize=(6.4, 4.2), layout="constrained")
-    ax = fig.subplots()
+    fig = Figure(figsize=(6.4, 0.9 + 2.1 * len(chosen)), layout="constrained")
+    axes = fig.subplots(len(chosen), 1, sharex=True, squeeze=False)[:, 0]
     groups: dict[tuple, list[dict]] = {}
     for row in rows:
         groups.setdefault(tuple(str(row[p.key]) for p in others), []).append(row)
-    for group, members in groups.items():
-        name = ", ".join(f"{p.name}={g}" for p, g in zip(others, group))
-        for column, short in ys:
-            pts = sorted((x_of(r), r[column]) for r in members
-                         if r[column] is not None and x_of(r) is not None)
-            if pts:
-                label = ", ".join(s for s in (name, "" if critical else short) if s) or None
-                ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=label)
+    for ax, (cols, ylabel) in zip(axes, chosen):
+        for group, members in groups.items():
+            name = ", ".join(f"{p.name}={g}" for p, g in zip(others, group))
+            for column in cols:
+                pts = sorted((x_of(r), r[column]) for r in members
+                             if r[column] is not None and x_of(r) is not None)
+                if pts:
+                    short = {"final_mean_principal_curvature_1": "k1",
+                             "final_mean_principal_curvature_2": "k2"}.get(column, "")
+                    label = ", ".join(s for s in (name, short) if s) or None
+                    ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=label)
+        ax.set_ylabel(ylabel, fontsize=9)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     if not numeric:
-        ax.set_xticks(range(len(first.labels)), first.labels)
-    ax.set_xlabel(first.key)
-    ax.set_ylabel("critical intensity (first bifurcation)" if critical
-                  else "mean principal curvatures, last step")
+        axes[-1].set_xticks(range(len(first.labels)), first.labels)
+    axes[-1].set_xlabel(first.key)
     complete = sum(1 for r in rows if r["status"] == "complete")
-    ax.set_title(f"{Path(sweep.source).name}: {complete} of {len(rows)} members complete",
-                 fontsize=10)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    axes[0].set_title(f"{Path(sweep.source).name}: last step of each member ({complete} of {len(rows)} "
+                      "complete)", fontsize=10)
     fig.savefig(path, dpi=120)
-    return True
+    return [label for _, label in chosen]

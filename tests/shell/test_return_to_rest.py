@@ -97,6 +97,7 @@ def test_the_dome_folds_and_snaps_through(path, tmp_path):
     assert abs(snap["intensity"] - fold["intensity"]) <= 1e-5  # at the fold's light
     assert snap["jump"] > 0.05 and snap["energy_released"] > 0.0
     assert all(st["residual"] <= 1e-9 for st in s["steps"])
+    assert all(0.0 <= st["time"] <= 0.5 for st in s["steps"])  # every step inside the schedule
     after = [st for st in s["steps"] if st["time"] >= snap["time"]]
     assert after and all(st["stable"] for st in after)
     k1, k2 = s["steps"][-1]["mean_principal_curvatures"]

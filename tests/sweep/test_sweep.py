@@ -391,3 +391,23 @@ def test_collect_reads_summaries_defensively(folder):
     else:
         assert (out / "collected.png").stat().st_size > 1000
     assert not (out / "000_psi=0").exists()  # nothing was run
+
+
+def test_collected_plot_draws_what_the_sweep_varies():
+    """collected.png: the last step's observables always (where a member has them), the
+    critical intensity only where it varies between members (a theta sweep's does not)."""
+    from photoshell_cli.sweep.collect import COLUMNS, panels
+
+    def row(ic, axis):
+        r = dict.fromkeys(COLUMNS)
+        r.update(critical_intensity=ic, final_axis_direction_deg=axis, final_rim_height=0.1,
+                 final_mean_principal_curvature_1=1.1, final_mean_principal_curvature_2=0.02)
+        return r
+
+    same = [row(0.0341256, a) for a in (0.0, 30.0, 60.0)]
+    labels = [label for _, label in panels(same)]
+    assert "critical intensity I_c" not in labels
+    assert {"axis direction (deg)", "rim height", "mean principal\ncurvatures"} <= set(labels)
+    assert "tracking error (deg)" not in labels  # no member has one
+    varied = [row(ic, 0.0) for ic in (0.034, 0.036, 0.041)]
+    assert [label for _, label in panels(varied)][0] == "critical intensity I_c"
