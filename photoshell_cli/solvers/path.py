@@ -6,12 +6,15 @@ purposes at the converged state (``u_k``, ``t_k``):
 * its **inertia** is the state's stability (:mod:`.spectrum`), and the same
   factorisation preconditions the warm-started smallest eigenpairs;
 * one more solve gives the **tangent** ``du/dt = -H^-1 dg/dt``
-  (``problem.load_derivative``): the next step starts from the tangent
-  predictor ``u_k + (t_{k+1} - t_k) du/dt``, which is second-order accurate,
-  so the corrector needs few iterations (Allgower & Georg, *Introduction to
+  (``problem.load_derivative``), from which the next step is predicted, so
+  the corrector needs few iterations (Allgower & Georg, *Introduction to
   Numerical Continuation Methods*, SIAM 2003, ch. 2);
-* the **corrector** (Newton at fixed ``t``, :func:`.newton.minimize`) may take
-  its first iteration on it (``reuse = "first"``).
+* the **corrector** (Newton at fixed ``t`` with the exact Hessian at every
+  iterate, :func:`.newton.solve`; ``reuse = "chord"`` or ``"first"`` keep a
+  factorisation instead) may take its first iteration on it (``"first"``). A
+  corrector that fails falls back to the robust minimiser
+  (:func:`.newton.minimize`), from the predictor and then from the last
+  equilibrium.
 
 **Predictor.** The Hermite cubic through the last two equilibria and their
 tangents (the tangent line after a jump): the membrane of a thin shell
