@@ -8,8 +8,11 @@ intensity against the rim height (mean z of the rim minus that of the clamp):
 the arclength curve, stable parts solid and unstable parts dashed, with the
 load path's steps and its snap on top.
 
-    python benchmarks/dome_fold.py [--nodes 12417] [--work results/dome_fold]
+    python benchmarks/dome_fold.py [--nodes 12417] [--work results/dome_fold] [--jobs 2]
     python benchmarks/dome_fold.py --report            # redraw from the folders already run
+
+``--jobs 2`` runs the two side by side, each on one thread (``solver.threads = 1``,
+``MKL_NUM_THREADS = 1``).
 
 Writes ``benchmarks/results/dome_fold.json``, ``docs/img/dome_fold.png`` and the
 ``dome-fold`` block of ``docs/stability.md``.
@@ -31,19 +34,24 @@ FIGURE = C.DOCS / "img" / "dome_fold.png"
 PAGE = C.DOCS / "stability.md"
 
 
-def _sets(nodes: int, way: str) -> list[str]:
-    return [f"mesh.nodes={nodes}", *WAYS[way]]
+def _sets(args, way: str) -> list[str]:
+    return [f"mesh.nodes={args.nodes}", *WAYS[way], *(["solver.threads=1"] if args.jobs > 1 else [])]
 
 
 def run(args) -> dict:
-    out = {}
-    for way in WAYS:
-        folder = Path(args.work) / way
-        sets = _sets(args.nodes, way)
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    env = dict(os.environ, MKL_NUM_THREADS="1", OMP_NUM_THREADS="1") if args.jobs > 1 else None
+
+    def one(way):
+        sets = _sets(args, way)
         print(f"{way}: photoshell run {CASE} " + " ".join(f"--set {s}" for s in sets), flush=True)
-        wall, _ = C.run_photoshell(CASE, folder, sets)
-        out[way] = {"wall": wall}
-    return out
+        wall, _ = C.run_photoshell(CASE, Path(args.work) / way, sets, env=env)
+        return way, {"wall": wall}
+
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        return dict(pool.map(one, WAYS))
 
 
 def facts(args) -> dict:
@@ -56,7 +64,7 @@ def facts(args) -> dict:
         steps = s["steps"]
         out[way] = {
             "command": C.shown(["photoshell", "run", CASE, "-o", str(folder)]
-                               + [a for x in _sets(args.nodes, way) for a in ("--set", x)]),
+                               + [a for x in _sets(args, way) for a in ("--set", x)]),
             "status": s["status"], "wall_time": s["wall_time"], "steps": tot["steps"],
             "newton_per_step": tot["newton_iterations"] / tot["steps"],
             "factorizations_per_step": tot["factorizations"] / tot["steps"],
@@ -119,8 +127,9 @@ def _fmt(x, spec=".5g"):
 def report(data: dict) -> str:
     ways = data["ways"]
     lines = [f"Measured on {C.machine_line(data['machine'])}; code {ways['load']['source_digest']} "
-             f"(summary.json `environment.source_digest`), at `nice`, the two runs side by side on one "
-             f"thread each. `python benchmarks/dome_fold.py --nodes {data['nodes']}` reruns it.", "",
+             f"(summary.json `environment.source_digest`), at `nice`"
+             + (", the two runs side by side on one thread each" if data["jobs"] > 1 else "")
+             + f". `python benchmarks/dome_fold.py --nodes {data['nodes']} --jobs {data['jobs']}` reruns it.", "",
              "| way | command | steps | Newton / step | factorisations / step | wall time |",
              "|---|---|---|---|---|---|"]
     for way, w in ways.items():
@@ -153,11 +162,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--nodes", type=int, default=12417)
     ap.add_argument("--work", default="results/dome_fold", help="where the two run folders go")
+    ap.add_argument("--jobs", type=int, default=1, help="2: both ways at once, one thread each")
     ap.add_argument("--report", action="store_true", help="only redraw from the folders already run")
     ap.add_argument("--out", type=Path, default=C.RESULTS / "dome_fold.json")
     args = ap.parse_args(argv)
     data = C.record("dome_fold", ["benchmarks/dome_fold.py", *argv])
-    data["nodes"] = args.nodes
+    data["nodes"], data["jobs"] = args.nodes, args.jobs
     if not args.report:
         data["runs"] = run(args)
     data["ways"] = facts(args)
