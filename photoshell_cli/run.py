@@ -9,13 +9,12 @@ folder (:mod:`.output.run_folder` owns its layout, lock, state and summary).
 
 from __future__ import annotations
 
-import signal
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
+from ._signals import stop_flag
 from .errors import CaseError, ConvergenceError, OutputError
 from .mesh.build import build_mesh
 from .output import run_folder as rf
@@ -81,29 +80,6 @@ def imperfect(vertices, stability: dict) -> np.ndarray:
     return out
 
 
-@contextmanager
-def stop_on_signals():
-    """SIGINT / SIGTERM set a flag: the run stops cleanly after the current step."""
-    flag = {"stop": None}
-
-    def handler(signum, frame):
-        if flag["stop"] is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt  # a second Ctrl-C stops at once
-        flag["stop"] = signal.Signals(signum).name
-
-    old = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            old[sig] = signal.signal(sig, handler)
-        except ValueError:  # not in the main thread
-            pass
-    try:
-        yield flag
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
-
-
 # --------------------------------------------------------------------------- the run
 def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=None) -> dict:
     """Run a loaded case into ``directory``; returns the final summary.
@@ -134,7 +110,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         writer = StepWriter(folder, model, schedule, follower, summary, case.data["output"]["every"],
                             reporter, t_start)
         u, t, index = writer.resume() if resume else (None, schedule.start, 0)
-        with stop_on_signals() as flag, writer:
+        with stop_flag() as flag, writer:
             try:
                 if u is None:
                     u = follower.initial(np.zeros(model.n_dofs), writer.on_step)

@@ -17,7 +17,9 @@ message is used verbatim instead. This module imports nothing heavy.
 
 from __future__ import annotations
 
+import json
 import math
+import re
 import sys
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -480,17 +482,33 @@ keyframes = [
 """
 
 
-def toml_value(v: Any) -> str:
-    """``v`` written as a TOML value (for the docs)."""
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def toml_inline(v: Any) -> str:
+    """``v`` as an inline TOML value that ``tomllib`` reads back equal (the docs' defaults,
+    a sweep's ``--set`` text). Keys are bare where TOML allows it."""
     if isinstance(v, bool):
         return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    return repr(v)
+        return "[" + ", ".join(toml_inline(x) for x in v) + "]"
+    if isinstance(v, dict):
+        items = [f"{k if _BARE_KEY.match(str(k)) else toml_inline(str(k))} = {toml_inline(x)}"
+                 for k, x in v.items()]
+        return "{ " + ", ".join(items) + " }" if items else "{}"
+    if hasattr(v, "isoformat"):  # TOML dates and times
+        return v.isoformat()
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")  # pragma: no cover
 
 
 def _default_doc(key: Key) -> str:
@@ -498,7 +516,7 @@ def _default_doc(key: Key) -> str:
         return key.default_doc
     if key.default is REQUIRED:
         return "required"
-    return "`" + toml_value(key.default) + "`"
+    return "`" + toml_inline(key.default) + "`"
 
 
 def _cell(text: str) -> str:

@@ -35,6 +35,17 @@ def _suffix(path: Path) -> str:
     return ""
 
 
+def _known_suffix(p: Path) -> str:
+    """``p``'s mesh extension; :class:`MeshError` naming the path and the known ones if none."""
+    import meshio
+
+    ext = _suffix(p)
+    if not ext:
+        known = ", ".join(sorted(meshio.extension_to_filetypes))
+        raise MeshError(f"{p}: unknown mesh file extension {''.join(p.suffixes) or '(none)'!r} (known: {known})")
+    return ext
+
+
 def _reason(exc: BaseException) -> str:
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
@@ -48,13 +59,7 @@ def _meshio_read(p: Path):
 
     import meshio
 
-    ext = _suffix(p)
-    if not ext:
-        known = ", ".join(sorted(meshio.extension_to_filetypes))
-        raise MeshError(
-            f"{p}: unknown mesh file extension {''.join(p.suffixes) or '(none)'!r} "
-            f"(known: {known})"
-        )
+    ext = _known_suffix(p)
     try:
         from meshio._helpers import reader_map
     except ImportError:  # pragma: no cover - meshio reorganised
@@ -120,13 +125,7 @@ def output_format(path) -> str:
     import meshio
 
     p = Path(path)
-    ext = _suffix(p)
-    if not ext:
-        known = ", ".join(sorted(meshio.extension_to_filetypes))
-        raise MeshError(
-            f"{p}: unknown mesh file extension {''.join(p.suffixes) or '(none)'!r} "
-            f"(known: {known})"
-        )
+    ext = _known_suffix(p)
     return _PREFERRED_FORMAT.get(ext, meshio.extension_to_filetypes[ext][0])
 
 

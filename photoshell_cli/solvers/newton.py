@@ -85,6 +85,44 @@ class _Clock:
 
     def stop(self, phase):
         self.tm[phase] += time.perf_counter() - self.t0 - (self.tm["assembly"] - self.a0)
+
+
+class _Account:
+    """What :func:`solve` and :func:`minimize` both keep: the result being built, its
+    clocks, and the factorisations spent on it."""
+
+    def __init__(self, problem, u0, t, factor):
+        self.problem, self.t, self.factor = problem, t, factor
+        self.out = NewtonResult(np.array(u0, dtype=float, copy=True), False, 0, math.inf, math.nan)
+        self.clock = _Clock(self.out.timings)
+        self.count0, self.sec0 = factor.count, factor.seconds
+
+    def evaluate(self, u, order):
+        t0 = time.perf_counter()
+        ev = self.problem.evaluate(u, self.t, order)
+        self.out.timings["assembly"] += time.perf_counter() - t0
+        return ev
+
+    def improve(self) -> bool:
+        """Let the problem move the start (``problem.improve``); True when it moved."""
+        self.clock.start()
+        moved = self.problem.improve(self.out.u, self.t)
+        self.clock.stop("line_search")
+        if moved is self.out.u:
+            return False
+        self.out.u = np.asarray(moved, dtype=float)
+        return True
+
+    def finish(self, converged, reason, residual, ev) -> NewtonResult:
+        out = self.out
+        out.converged, out.reason, out.residual = converged, reason, residual
+        out.energy, out.evaluation = ev.energy, ev
+        out.hessian_fresh = ev.hessian is not None
+        out.factorizations = self.factor.count - self.count0
+        out.timings["factorization"] = self.factor.seconds - self.sec0
+        return out
+
+
 #: Consecutive damped steps after which :func:`solve` gives up (it is far from an equilibrium).
 MAX_DAMPED = 2
 #: A full step of :func:`solve` may raise the residual by up to this factor once (a watchdog).
@@ -263,34 +301,17 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
     shifted or negative-curvature steps wherever the predictor sits on the wrong
     side of a soft mode. Its result is an equilibrium, not necessarily a minimum:
     the caller checks the stability."""
-    clock = time.perf_counter
-    out = NewtonResult(np.array(u0, dtype=float, copy=True), False, 0, math.inf, math.nan)
+    acc = _Account(problem, u0, t, factor)
+    out, ls, evaluate = acc.out, acc.clock, acc.evaluate
     tm = out.timings
-    ls = _Clock(tm)
-    count0, sec0 = factor.count, factor.seconds
     tol = options.tolerance
     budget = options.max_iterations if max_iterations is None else max_iterations
 
-    def evaluate(u, order):
-        t0 = clock()
-        ev = problem.evaluate(u, t, order)
-        tm["assembly"] += clock() - t0
-        return ev
-
     def finish(converged, reason=""):
-        out.converged, out.reason, out.residual = converged, reason, res
-        out.energy, out.evaluation = ev.energy, ev
-        out.hessian_fresh = ev.hessian is not None
-        out.factorizations = factor.count - count0
-        tm["factorization"] = factor.seconds - sec0
-        return out
+        return acc.finish(converged, reason, res, ev)
 
     if improve:
-        ls.start()
-        moved = problem.improve(out.u, t)
-        ls.stop("line_search")
-        if moved is not out.u:
-            out.u = np.asarray(moved, dtype=float)
+        acc.improve()
     u = out.u
     reuse = options.reuse
     if reuse not in REUSE:
@@ -321,9 +342,9 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
                 return finish(False, f"factorisation failed: {exc}")
         elif not np.all(np.isfinite(ev.gradient)):
             return finish(False, "non-finite gradient")
-        t0 = clock()
+        t0 = time.perf_counter()
         dx = -factor.solve(ev.gradient)
-        tm["solve"] += clock() - t0
+        tm["solve"] += time.perf_counter() - t0
         if not np.all(np.isfinite(dx)):
             return finish(False, "the linear solve gave non-finite values")
         ls.start()
@@ -385,21 +406,13 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
     taken). ``improve`` lets the problem move the start first
     (``problem.improve``, e.g. a rigid rotation of a pinned sheet).
     """
-    clock = time.perf_counter
-    out = NewtonResult(np.array(u0, dtype=float, copy=True), False, 0, math.inf, math.nan)
+    acc = _Account(problem, u0, t, factor)
+    out, ls, evaluate = acc.out, acc.clock, acc.evaluate
     tm = out.timings
-    ls = _Clock(tm)
-    count0, sec0 = factor.count, factor.seconds
     tol = options.tolerance
     reuse = options.reuse
     if reuse not in REUSE:
         raise ValueError(f"reuse must be one of {REUSE}, got {reuse!r}")
-
-    def evaluate(u, order):
-        t0 = clock()
-        ev = problem.evaluate(u, t, order)
-        tm["assembly"] += clock() - t0
-        return ev
 
     def energy_at(u):
         return evaluate(u, 0).energy
@@ -408,23 +421,10 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
         return evaluate(u, 1).residual
 
     def finish(converged, reason=""):
-        out.converged = converged
-        out.reason = reason
-        out.residual = res
-        out.energy = ev.energy
-        out.evaluation = ev
-        out.hessian_fresh = ev.hessian is not None
-        out.factorizations = factor.count - count0
-        tm["factorization"] = factor.seconds - sec0
-        return out
+        return acc.finish(converged, reason, res, ev)
 
-    if improve:
-        ls.start()
-        moved = problem.improve(out.u, t)
-        ls.stop("line_search")
-        if moved is not out.u:
-            out.u = np.asarray(moved, dtype=float)
-            factor.valid = False
+    if improve and acc.improve():
+        factor.valid = False
     u = out.u
     held = factor.valid and reuse in ("first", "chord")
     fresh_order = 2 if reuse == "exact" or (reuse == "first") else 1
@@ -472,9 +472,9 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
                     factor.definite(ev.hessian)
                 except (FloatingPointError, RuntimeError) as exc:
                     return finish(False, f"factorisation failed: {exc}")
-        t0 = clock()
+        t0 = time.perf_counter()
         dx = -factor.solve(ev.gradient)
-        tm["solve"] += clock() - t0
+        tm["solve"] += time.perf_counter() - t0
         if not np.all(np.isfinite(dx)):
             factor.valid = False
             return finish(False, "the linear solve gave non-finite values")

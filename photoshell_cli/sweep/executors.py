@@ -28,9 +28,9 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
-from contextlib import contextmanager
 from pathlib import Path
 
+from .._signals import stop_flag
 from ..errors import PhotoshellError
 from .member import MemberResult, MemberTask, run_member, warm_up
 
@@ -46,30 +46,6 @@ JOBQUEUE = {"slurm": "SLURMCluster", "pbs": "PBSCluster", "sge": "SGECluster",
 
 def _quiet(_: str) -> None:
     pass
-
-
-@contextmanager
-def stop_flag():
-    """SIGINT / SIGTERM set ``flag["stop"]`` (the signal's name); a second SIGINT raises
-    KeyboardInterrupt. Only in the main thread (elsewhere the flag never sets)."""
-    flag: dict = {"stop": None}
-
-    def handler(signum, frame):
-        if flag["stop"] is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        flag["stop"] = signal.Signals(signum).name
-
-    old = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            old[sig] = signal.signal(sig, handler)
-        except ValueError:  # not the main thread
-            pass
-    try:
-        yield flag
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
 
 
 def _not_run(task: MemberTask, reason: str = "not started (the sweep was stopped)") -> MemberResult:

@@ -28,8 +28,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import itertools
-import json
-import math
 import os
 import re
 import tomllib
@@ -39,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from ..case import schema
+from ..case.schema import toml_inline
 from ..case.load import (
     OVERRIDE_SOURCE,
     Case,
@@ -135,30 +134,6 @@ def _covers(outer: _Path, inner: _Path) -> bool:
 
 
 # ---------------------------------------------------------------- TOML values
-
-
-def toml_inline(v: Any) -> str:
-    """``v`` as an inline TOML value that ``tomllib`` reads back equal (for ``--set`` text)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(toml_inline(x) for x in v) + "]"
-    if isinstance(v, dict):
-        items = [f"{toml_inline(str(k))} = {toml_inline(x)}" for k, x in v.items()]
-        return "{ " + ", ".join(items) + " }" if items else "{}"
-    if hasattr(v, "isoformat"):  # TOML dates and times
-        return v.isoformat()
-    raise TypeError(f"cannot write {type(v).__name__} as TOML")  # pragma: no cover
 
 
 def _override(path: _Path, value: Any) -> str:

@@ -414,8 +414,15 @@ override_keys = st.one_of(
     st.sampled_from(schema.dotted_keys() + ["light.keyframes[1]", "light.keyframes[2].time",
                                              "boundary.clamp.point[2]", "director.center[0]"]),
 )
-override_values = st.one_of(st.text(max_size=12), values.map(lambda v: schema.toml_value(v)
-                                                             if v is not None else ""))
+def _override_text(v) -> str:
+    """``v`` as TOML text, or nothing where TOML has no way to write it (a None inside)."""
+    try:
+        return schema.toml_inline(v)
+    except TypeError:
+        return ""
+
+
+override_values = st.one_of(st.text(max_size=12), values.map(_override_text))
 
 
 @settings(max_examples=100, deadline=None)

@@ -23,8 +23,8 @@ from photoshell_cli.sweep.spec import (
     parse_shard,
     parse_values,
     select,
-    toml_inline,
 )
+from photoshell_cli.case.schema import toml_inline
 
 runner = CliRunner()
 
