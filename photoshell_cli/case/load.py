@@ -25,7 +25,7 @@ from typing import Any, Iterable
 from photoshell_cli.errors import CaseError
 
 from . import schema
-from .schema import ABSENT, REQUIRED, Full, Key
+from .schema import ABSENT, REQUIRED, Full, Key, toml_inline
 
 OVERRIDE_SOURCE = "--set"
 
@@ -66,16 +66,10 @@ def format_value(v: Any, limit: int = 60) -> str:
 
 
 def _fmt(v: Any, depth: int) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
+    if isinstance(v, (bool, float)):
+        return toml_inline(v)
     if isinstance(v, str):
         return repr(v[:80])
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
     if isinstance(v, int):
         return str(v) if abs(v) < 10**30 else f"{float(v):g}"
     if v is None:
