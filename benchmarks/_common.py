@@ -23,6 +23,13 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 RESULTS = HERE / "results"
 DOCS = ROOT / "docs"
+#: The case most benchmarks measure.
+FLAT_NORMAL = "cases/flat_normal.toml"
+#: A tiny ``photoshell run`` of FLAT_NORMAL (3 load steps on a 200-vertex disc): fills the numba
+#: cache for the current code before a measured run, and is the end-to-end compile benchmark.
+TINY_RUN_SET = ("mesh.nodes=200",
+                "light.keyframes=[{time=0.0,intensity=0.0,psi=0.0,theta=0.0},"
+                "{time=0.005,intensity=0.005,psi=0.0,theta=0.0}]")
 
 
 # ------------------------------------------------------------------ the machine and the code
@@ -50,8 +57,10 @@ def machine_info() -> dict:
             "python": platform.python_version(), "versions": versions, "thread_env": env}
 
 
-def machine_line(m: dict) -> str:
-    """The machine in one sentence, for a docs page."""
+def machine_line(m: dict | str) -> str:
+    """The machine in one sentence, for a docs page (an older results file's string as it is)."""
+    if isinstance(m, str):
+        return m
     v = m.get("versions", {})
     return (f"{m['cpu']}, {m['cores']} cores ({m['platform']}), Python {m['python']}, numpy {v.get('numpy')}, "
             f"scipy {v.get('scipy')}, numba {v.get('numba')}, MKL {v.get('mkl')} (pypardiso {v.get('pypardiso')})")
@@ -79,9 +88,11 @@ def load_average() -> list[float]:
         return []
 
 
-def record(benchmark: str, argv: list[str]) -> dict:
-    """The header every results file starts with."""
-    return {"benchmark": benchmark, "command": shlex.join(["python", *argv]),
+def record(benchmark: str, argv: list[str] | None = None) -> dict:
+    """The header every results file starts with; ``argv`` (default ``sys.argv``) is the
+    script and its arguments, recorded as run from the repository root."""
+    argv = sys.argv if argv is None else argv
+    return {"benchmark": benchmark, "command": shown(["python", *argv]),
             "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": machine_info(), "git": git_info(),
             "source_digest": source_digest(), "load_average_start": load_average()}
 
@@ -93,9 +104,14 @@ def summarize(samples: list[float]) -> dict:
 
 
 def save(path: Path, data: dict) -> None:
+    """Write ``data`` (with ``load_average_end``) to ``path`` atomically: an interrupted
+    benchmark leaves the previous file, never half of one."""
     data["load_average_end"] = load_average()
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1, default=float) + "\n")
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=1, default=float) + "\n")
+    tmp.replace(path)
 
 
 # ------------------------------------------------------------------ running photoshell
@@ -105,33 +121,94 @@ def photoshell_command() -> list[str]:
     return [str(exe)] if exe.exists() else ["photoshell"]
 
 
-def shown(cmd: list[str]) -> str:
-    """A command as the docs show it: ``photoshell`` by name, paths relative to the repository."""
-    parts = ["photoshell" if Path(c).name == "photoshell" else c for c in map(str, cmd)]
-    out = []
-    for c in parts:
+def rel(path) -> str:
+    """``path`` relative to the repository root when it lies inside it (else as it is)."""
+    p = Path(path)
+    if p.is_absolute():
         try:
-            p = Path(c)
-            if p.is_absolute() and ROOT in p.parents:
-                c = str(p.relative_to(ROOT))
+            return str(p.resolve().relative_to(ROOT))
         except ValueError:
             pass
+    return str(path)
+
+
+def shown(cmd: list) -> str:
+    """A command as the docs show it: ``photoshell`` and ``python`` by name, paths relative to
+    the repository."""
+    out = []
+    for c in map(str, cmd):
+        name = Path(c).name
+        if Path(c).is_absolute() and (name == "photoshell" or name.startswith("python")):
+            c = "photoshell" if name == "photoshell" else "python"
+        elif Path(c).is_absolute():
+            c = rel(c)
         out.append(c)
     return shlex.join(out)
 
 
-def run_photoshell(case: str, out: Path, sets=(), *, env=None, timeout=None, extra=()) -> tuple[float, dict]:
-    """``photoshell run CASE -o OUT -q --overwrite --set ...`` in a fresh process; returns
-    ``(wall seconds, summary)``. Raises RuntimeError with the last of stderr on failure."""
-    cmd = photoshell_command() + ["run", str(case), "-o", str(out), "-q", "--overwrite", *extra]
-    for s in sets:
-        cmd += ["--set", s]
+def photoshell(args, *, env=None, timeout=None, nice: int | None = None) -> tuple[float, subprocess.CompletedProcess]:
+    """``photoshell ARGS`` in a fresh process from the repository root (under ``nice -n NICE``
+    when given): ``(wall seconds, the completed process)``, whatever its exit code."""
+    cmd = (["nice", "-n", str(nice)] if nice else []) + photoshell_command() + [str(a) for a in args]
     t0 = time.perf_counter()
     p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env, timeout=timeout)
-    wall = time.perf_counter() - t0
+    return time.perf_counter() - t0, p
+
+
+def run_args(case, out, sets=(), extra=("--overwrite",)) -> list[str]:
+    """The arguments of ``photoshell run CASE -o OUT -q EXTRA --set S ...``."""
+    return ["run", str(case), "-o", str(out), "-q", *extra, *[x for s in sets for x in ("--set", s)]]
+
+
+def read_summary(folder) -> dict | None:
+    """``folder/summary.json``, or None when there is none (or it is not JSON)."""
+    try:
+        return json.loads((Path(folder) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def complete_summary(folder, accept=None) -> dict | None:
+    """The summary of ``folder`` if its run is complete (and ``accept(summary)`` holds)."""
+    s = read_summary(folder)
+    return s if s is not None and s.get("status") == "complete" and (accept is None or accept(s)) else None
+
+
+def run_photoshell(case, out, sets=(), *, env=None, timeout=None, extra=()) -> tuple[float, dict]:
+    """``photoshell run CASE -o OUT -q --overwrite --set ...`` in a fresh process; returns
+    ``(wall seconds, summary)``. Raises RuntimeError with the last of stderr on failure."""
+    args = run_args(case, out, sets, ("--overwrite", *extra))
+    wall, p = photoshell(args, env=env, timeout=timeout)
     if p.returncode != 0:
-        raise RuntimeError(f"{shown(cmd)} failed ({p.returncode}):\n{p.stderr[-3000:]}")
+        raise RuntimeError(f"{shown(['photoshell', *args])} failed ({p.returncode}):\n{p.stderr[-3000:]}")
     return wall, json.loads((Path(out) / "summary.json").read_text())
+
+
+def warm_up(case=FLAT_NORMAL) -> float:
+    """A tiny run (``TINY_RUN_SET``), so that the run after it finds its kernels compiled; its seconds."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="photoshell_warm_") as tmp:
+        return photoshell(run_args(case, tmp, TINY_RUN_SET))[0]
+
+
+def run_member(case, folder, sets=(), *, reuse=(), accept=None, timeout=None, warm=False, nice=None):
+    """One member of a series: reused when ``folder`` (or a folder of ``reuse``) holds a complete
+    summary that ``accept`` takes, else run into ``folder`` (after a warm-up run when ``warm``).
+    Returns ``(summary or None, the folder it is in, warm-up seconds or None)``; the summary is
+    whatever the run left, complete or not."""
+    for f in (folder, *reuse):
+        s = complete_summary(f, accept)
+        if s is not None:
+            print(f"  reuse {rel(f)}", flush=True)
+            return s, Path(f), None
+    warm_s = warm_up() if warm else None
+    wall, p = photoshell(run_args(case, folder, sets), timeout=timeout, nice=nice)
+    print(f"  {Path(folder).name}: exit {p.returncode} in {wall:.0f} s"
+          + (f" (warm-up {warm_s:.1f} s)" if warm_s is not None else ""), flush=True)
+    if p.returncode != 0 and p.stderr.strip():
+        print("   ", p.stderr.strip().splitlines()[-1], flush=True)
+    return read_summary(folder), Path(folder), warm_s
 
 
 def first(summary: dict, kind: str = "loss_of_stability") -> dict | None:
@@ -150,12 +227,21 @@ def step_totals(summary: dict) -> dict:
 
 
 # ------------------------------------------------------------------ docs pages
-def splice(page: Path, name: str, text: str) -> None:
-    """Put ``text`` between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` in ``page``
-    (appended, with the markers, when the page has none)."""
-    begin, end = f"<!-- {name}:begin (generated; do not edit) -->", f"<!-- {name}:end -->"
-    block = f"{begin}\n{text.rstrip()}\n{end}\n"
+def splice(page: Path, name: str, text: str, source: str | None = None) -> None:
+    """Put ``text`` between ``<!-- NAME:begin ... -->`` and ``<!-- NAME:end -->`` in ``page``
+    (appended, with the markers, when the page has none); ``source`` names the script that
+    generates the block."""
+    by = f"generated by {source}; do not edit" if source else "generated; do not edit"
+    begin, end = f"<!-- {name}:begin ({by}) -->", f"<!-- {name}:end -->"
+    block = f"{begin}\n\n{text.strip()}\n\n{end}\n"
+    page = Path(page)
     old = page.read_text() if page.exists() else ""
     i, j = old.find(f"<!-- {name}:begin"), old.find(end)
-    new = old[:i] + block + old[j + len(end) + 1:] if i >= 0 and j > i else old + ("\n" if old else "") + block
-    page.write_text(new)
+    if i >= 0 and j > i:
+        new = old[:i] + block + old[j + len(end):].removeprefix("\n")
+    else:
+        new = old.rstrip() + ("\n\n" if old.strip() else "") + block
+    page.parent.mkdir(parents=True, exist_ok=True)
+    tmp = page.with_name(f".{page.name}.tmp")
+    tmp.write_text(new)
+    tmp.replace(page)
