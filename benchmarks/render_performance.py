@@ -1,21 +1,34 @@
 """Render docs/performance.md from the benchmark results in benchmarks/results/.
 
-    python benchmarks/bench_engine.py --skip-run              # -> results/engine.json
-    python benchmarks/bench_engine.py --only run --out benchmarks/results/engine_run.json
+    python benchmarks/bench_engine.py                         # -> results/engine.json
     python benchmarks/bench_linear.py                         # -> results/linear.json
+    python benchmarks/bench_path.py                           # -> results/path.json
     python benchmarks/render_performance.py                   # -> docs/performance.md
 
-Every number on the page is read from those JSON files; nothing is typed in.
+Every number on the page is read from those JSON files; nothing is typed in. A
+file or a stage that is missing is written as "not measured".
+
+    python benchmarks/render_performance.py [--results benchmarks/results] [--out docs/performance.md]
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-RES = ROOT / "benchmarks" / "results"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+NOT_MEASURED = "not measured"
+
+
+def missing(command: str) -> list[str]:
+    return [f"Not measured (`{command}`).", ""]
+#: The phases of a run that summary.json times per step (``step_totals`` keys).
+PHASES = ("time_assembly", "time_factorization", "time_solve", "time_line_search", "time_stability",
+          "time_tangent")
 
 
 def med(d):
@@ -23,136 +36,226 @@ def med(d):
 
 
 def f(x, digits=3):
-    return f"{x:.{digits}g}"
+    return "—" if x is None else f"{x:.{digits}g}"
 
 
-def main():
-    eng = json.loads((RES / "engine.json").read_text())
-    run = json.loads((RES / "engine_run.json").read_text()) if (RES / "engine_run.json").exists() else None
-    lin = json.loads((RES / "linear.json").read_text()) if (RES / "linear.json").exists() else None
-    m = eng["machine"]
-    v = m["versions"]
-    out = []
-    w = out.append
-    w("# Performance")
-    w("")
-    w("Measured by the scripts in `benchmarks/` (see benchmarks/README.md for what each stage")
-    w("does); this page is generated from their JSON by `python benchmarks/render_performance.py`.")
-    w("")
-    w(f"Machine: {m['cpu']}, {m['cores']} cores ({m['platform']}), Python {m['python']}, numpy "
-      f"{v.get('numpy')}, scipy {v.get('scipy')}, numba {v.get('numba')}, MKL {v.get('mkl')} "
-      f"(pypardiso {v.get('pypardiso')}). The machine is shared and was busy: load average "
-      f"{eng['load_average_start'][0]:.1f} at the start of the engine benchmark "
-      f"({eng['timestamp']}). Times are medians of {eng['repeat']} repetitions unless stated; "
-      "expect them to scatter by tens of percent.")
-    w("")
-    st = eng["startup"]
-    w("## Start-up")
-    w("")
-    w("| what | median (s) |")
-    w("|---|---|")
-    w(f"| `photoshell --help` (fresh process; bare `python -c pass`: {f(med(st['python_bare_start']))}) | "
-      f"{f(med(st['help_wall']['median'] if isinstance(st['help_wall'], dict) else st['help_wall']))} |")
-    w(f"| first kernel compile: build a model and evaluate energy, gradient, Hessian (empty numba cache) | "
-      f"{f(med(st['evaluate_cold']['wall']))} |")
-    w(f"| the same with the cache filled (warm) | {f(med(st['evaluate_warm']['wall']))} |")
-    w(f"| a tiny `photoshell run` end to end, cold cache | {f(med(st['tiny_run_cold']['wall']))} |")
-    w(f"| the same, warm cache | {f(med(st['tiny_run_warm']['wall']))} |")
-    w("")
-    w(f"Importing the CLI imports none of numba, scipy, meshio, h5py or numpy "
-      f"(`numba_imported_by_cli_main = {str(st['numba_imported_by_cli_main']).lower()}`): `--help` is instant. "
-      f"A cold cache ends with {st['evaluate_cold']['numba_cache_after']['index_files']} compiled functions. "
-      "The cache lives in `NUMBA_CACHE_DIR` (default `~/.cache/photoshell/numba/<version>-<source digest>`); point it at a shared "
-      "folder on a cluster so that only the first job compiles.")
-    w("")
-    a = eng["assembly"]
-    mod = eng["model"]
-    w(f"## Assembly ({mod['vertices']} vertices, {mod['free_unknowns']} free unknowns, "
-      f"Hessian nnz {mod['hessian_nnz']})")
-    w("")
-    w("| order | evaluate (s) | stretching kernel | bending kernel | rest |")
-    w("|---|---|---|---|---|")
+def load(folder: Path, name: str) -> dict:
+    path = folder / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def provenance(name: str, d: dict) -> str:
+    """One line: which file, when, at which commit, on what machine and how busy."""
+    if not d:
+        return f"* `benchmarks/results/{name}.json`: {NOT_MEASURED}."
+    git = d.get("git") or {}
+    commit = (git.get("commit") or "")[:10]
+    dirty = " with uncommitted changes" if git.get("modified") else ""
+    load_avg = d.get("load_average_start")
+    load_txt = f", load average {load_avg[0]:.1f} at the start" if load_avg else ""
+    cmd = f" (`{d['command']}`)" if d.get("command") else ""
+    return (f"* `benchmarks/results/{name}.json`{cmd}: {d.get('timestamp', '?')}"
+            + (f", commit `{commit}`{dirty}" if commit else "") + f"{load_txt}; "
+            + C.machine_line(d.get("machine", "?")) + ".")
+
+
+# ------------------------------------------------------------------ engine.json
+def startup(eng) -> list[str]:
+    st = eng.get("startup")
+    out = ["## Start-up", ""]
+    if not st:
+        return out + missing("python benchmarks/bench_engine.py --only startup")
+    out += ["| what | median (s) |", "|---|---|",
+            f"| `photoshell --help` (fresh process; bare `python -c pass`: {f(med(st['python_bare_start']))}) | "
+            f"{f(med(st['help_wall']))} |",
+            "| first kernel compile: build a model and evaluate energy, gradient, Hessian (empty numba cache) | "
+            f"{f(med(st['evaluate_cold']['wall']))} |",
+            f"| the same with the cache filled (warm) | {f(med(st['evaluate_warm']['wall']))} |",
+            f"| a tiny `photoshell run` end to end, cold cache | {f(med(st['tiny_run_cold']['wall']))} |",
+            f"| the same, warm cache | {f(med(st['tiny_run_warm']['wall']))} |", ""]
+    imported = [m for m, yes in st.get("cli_main_imports", {}).items() if yes]
+    out += [("Importing the CLI imports " + (", ".join(imported) if imported else "none of "
+             + ", ".join(st.get("cli_main_imports", {}))) + ".")
+            + f" A cold cache ends with {st['evaluate_cold']['numba_cache_after']['index_files']} compiled "
+            "functions. The cache lives in `NUMBA_CACHE_DIR` (default "
+            "`~/.cache/photoshell/numba/<version>-<source digest>`); point it at a shared folder on a cluster "
+            "so that only the first job compiles.", ""]
+    return out
+
+
+def assembly(eng) -> list[str]:
+    a, mod = eng.get("assembly"), eng.get("model")
+    if not a or not mod:
+        return ["## Assembly", ""] + missing("python benchmarks/bench_engine.py --only assembly")
+    parts = [k for k in a["order0"] if k not in ("evaluate", "other")]
+    out = [f"## Assembly ({mod['vertices']} vertices, {mod['free_unknowns']} free unknowns, "
+           f"Hessian nnz {mod['hessian_nnz']})", "",
+           "| order | evaluate (s) | " + " | ".join(f"`{p}`" for p in parts) + " | rest |",
+           "|---|---|" + "---|" * len(parts) + "---|"]
     for k, label in (("order0", "energy"), ("order1", "+ gradient"), ("order2", "+ Hessian")):
         r = a[k]
-        w(f"| {label} | {f(med(r['evaluate']))} | {f(med(r['assemble_stretching']))} | "
-          f"{f(med(r['assemble_bending']))} | {f(med(r['other']))} |")
-    w("")
-    w("The kernels scatter straight into a CSR pattern built once per mesh (no COO triplets). "
-      "The target of 0.1 s for a full assembly is not met yet: the 18-unknown bending kernel "
-      "takes about 5 us per element; see the closing notes of the engine issue.")
-    w("")
-    L = eng["linear"]
-    w(f"## Sparse factorisation of the real Hessian (n = {L['matrix']['n']}, nnz = {L['matrix']['nnz']})")
-    w("")
-    w("| backend | first factorisation (analysis + numeric) | numeric refactorisation | solve | inertia (+, -, 0) |")
-    w("|---|---|---|---|---|")
-    for name in ("pardiso", "superlu", "cholmod"):
-        r = L.get(name)
-        if not isinstance(r, dict) or "first_factorize" not in r:
-            continue
-        w(f"| {name} | {f(med(r['first_factorize']))} | {f(med(r['numeric_factorize']))} | "
-          f"{f(med(r['solve']))} | {tuple(r['inertia'])} |")
-    w("")
-    w("PARDISO (symmetric indefinite, the analysis done once per mesh and reused) is the default "
-      "(`solver.linear = \"auto\"`) wherever pypardiso installs; SuperLU (with `MMD_AT_PLUS_A`, no "
-      "pivoting, symmetric mode) is the fallback and cannot reuse its analysis through SciPy. "
-      "Both give the inertia that the stability check needs. CHOLMOD is supported when "
-      "scikit-sparse is installed (positive definite matrices only); it was not installable here.")
-    if lin is not None:
-        w("")
-        w(f"On the synthetic bending-like matrix of `bench_linear.py` ({lin['matrix']['unknowns']} unknowns):")
-        w("")
-        w("| backend | matrix | first | numeric | solve |")
-        w("|---|---|---|---|---|")
-        for r in lin["results"]:
-            for kind in ("spd", "indef"):
-                x = r.get(kind)
-                if isinstance(x, dict) and "first_factorize" in x:
-                    w(f"| {r['label']} | {kind} | {f(x['first_factorize'])} | {f(x['numeric_factorize'])} | "
-                      f"{f(x['solve'])} |")
-    n = eng["newton"]
-    w("")
-    w(f"## One load step (I = {n['from_intensity']} -> {n['to_intensity']}, psi = {n['psi']})")
-    w("")
-    t = n["timings"]
-    w(f"{n['iterations']} Newton iterations with {n['factorizations']} factorisations (the rest reuse one), "
-      f"{f(med(n['wall']))} s: assembly {f(med(t['assembly']))} s, factorisation "
-      f"{f(med(t['factorization']))} s, solves {f(med(t['solve']))} s, line search "
-      f"{f(med(t['line_search']))} s.")
-    if run is not None:
-        meta = run
-        run = run["run"]
-        run["nodes"] = meta["nodes"]
-        run["timestamp"] = meta["timestamp"]
-        run["load_average_start"] = meta["load_average_start"]
-        r = run["median_run"]
-        s = r["step_sums"]
-        tot = r["summary_wall_time"]
-        w("")
-        w(f"## The whole run: `cases/flat_normal.toml` ({run['nodes']} nodes)")
-        w("")
-        w(f"`{run['command']}`, measured {run.get('timestamp', '')} with load average "
-          f"{run['load_average_start'][0]:.1f}: **{f(r['wall'])} s** for {r['steps']} load steps, "
-          f"{s['newton_iterations']} Newton iterations, {s['factorizations']} factorisations, "
-          f"{s['step_cuts']} step cuts, backend {r['backend']}.")
-        w("")
-        w("| where the time goes | s | share |")
-        w("|---|---|---|")
-        for k in ("time_assembly", "time_factorization", "time_solve", "time_line_search"):
-            w(f"| {k[5:].replace('_', ' ')} | {f(s[k])} | {100 * s[k] / tot:.0f} % |")
-        rest = tot - sum(s[k] for k in ("time_assembly", "time_factorization", "time_solve", "time_line_search"))
-        w(f"| output, fields, bookkeeping | {f(rest)} | {100 * rest / tot:.0f} % |")
-        w("")
-        w("The target of a whole run under 60 s is not met. Per step the run pays one factorisation "
-          "for the stability check (the inertia at the converged state, which also starts the next "
-          "step's chord iterations) and two or three more inside Newton, because the post-buckling "
-          "cylinder has a soft mode that slows chord iterations. The steps through the buckle are the "
-          "dearest (shifted factorisations, negative-curvature steps, step cuts). Multi-threaded "
-          "PARDISO is not bitwise reproducible, so the adaptive step sequence, and with it the step "
-          "count and the run time, varies between runs of the same case; the end state does not "
-          "(docs/validation.md).")
-    (ROOT / "docs" / "performance.md").write_text("\n".join(out) + "\n")
-    print("\n".join(out))
+        out.append(f"| {label} | {f(med(r['evaluate']))} | "
+                   + " | ".join(f(med(r[p])) if r.get(p) else "—" for p in parts) + f" | {f(med(r['other']))} |")
+    threads = mod.get("threads")
+    out += ["", "The kernels scatter straight into a CSR pattern built once per mesh (no COO triplets)"
+            + (f"; the assembly ran on {threads} thread(s)." if threads else "."), ""]
+    return out
+
+
+def factorisation(eng, lin) -> list[str]:
+    L = eng.get("linear")
+    out = []
+    if L:
+        out += [f"## Sparse factorisation of the real Hessian (n = {L['matrix']['n']}, nnz = {L['matrix']['nnz']})",
+                "", "| backend | first factorisation (analysis + numeric) | numeric refactorisation | solve | "
+                "inertia (+, -, 0) |", "|---|---|---|---|---|"]
+        for name, r in L.items():
+            if isinstance(r, dict) and "first_factorize" in r:
+                out.append(f"| {name} | {f(med(r['first_factorize']))} | {f(med(r['numeric_factorize']))} | "
+                           f"{f(med(r['solve']))} | {tuple(r['inertia']) if r.get('inertia') else '—'} |")
+            elif isinstance(r, dict) and "skipped" in r:
+                out.append(f"| {name} | {r['skipped']} | | | |")
+        out.append("")
+    else:
+        out += ["## Sparse factorisation of the real Hessian", ""]
+        out += missing("python benchmarks/bench_engine.py --only linear")
+    out += ["PARDISO (symmetric indefinite, the analysis done once per mesh and reused) is the default "
+            "(`solver.linear = \"auto\"`) wherever pypardiso installs; SuperLU (with `MMD_AT_PLUS_A`, no "
+            "pivoting, symmetric mode) is the fallback and cannot reuse its analysis through SciPy. "
+            "Both give the inertia that the stability check needs. CHOLMOD is supported when "
+            "scikit-sparse is installed (positive definite matrices only).", ""]
+    if not lin:
+        return out + ["The synthetic bending-like matrix: " + NOT_MEASURED + " (`python benchmarks/bench_linear.py`).",
+                      ""]
+    out += [f"On the synthetic bending-like matrix of `bench_linear.py` ({lin['matrix']['unknowns']} unknowns):", "",
+            "| backend | matrix | first | numeric | solve |", "|---|---|---|---|---|"]
+    for r in lin["results"]:
+        if "error" in r:
+            out.append(f"| {r['label']} | — | failed | | |")
+        for kind in ("spd", "indef"):
+            x = r.get(kind)
+            if isinstance(x, dict) and "first_factorize" in x:
+                out.append(f"| {r['label']} | {kind} | {f(med(x['first_factorize']))} | "
+                           f"{f(med(x['numeric_factorize']))} | {f(med(x['solve']))} |")
+    return out + [""]
+
+
+# ------------------------------------------------------------------ path.json
+def time_rows(facts) -> list[str]:
+    """Where a run's wall time went, from the step sums of its summary."""
+    tot, wall = facts["totals"], facts["wall"]
+    rows = [(k[5:].replace("_", " "), tot[k]) for k in PHASES if tot.get(k)]
+    rows.append(("rest of the load steps", tot["wall_time"] - sum(t for _, t in rows)))
+    rows.append(("outside the steps (start-up, set-up, output)", wall - tot["wall_time"]))
+    return (["| where the time goes | s | share of the wall time |", "|---|---|---|"]
+            + [f"| {label} | {f(t)} | {100 * t / wall:.0f} % |" for label, t in rows] + [""])
+
+
+def run_line(facts) -> str:
+    ic = facts.get("critical_intensity")
+    return (f"{facts['status']}, {facts['steps']} steps, {facts['newton_per_step']:.2f} Newton iterations and "
+            f"{facts['factorizations_per_step']:.2f} factorisations per step, backend {facts['backend']}, "
+            f"{facts['free_unknowns']} free unknowns; critical intensity "
+            + ("none" if ic is None else f"{ic:.6f} (+-{facts['critical_tolerance']:.1e})"))
+
+
+def paper_run(path) -> list[str]:
+    r = path.get("run")
+    out = ["## The paper's run", ""]
+    if not r:
+        return out + missing("python benchmarks/bench_path.py --only run")
+    ref = r["reference"]
+    runs = r["runs"]
+    mid = sorted(runs, key=lambda x: x["wall"])[len(runs) // 2]
+    fact = r["factorization"]
+    k1, k2 = mid["mean_principal_curvatures_last"]
+    rk1, rk2 = ref["mean_principal_curvatures_I1"]
+    out += [f"`{r['command']}`, {r['repeats']} time(s): **{f(med(r['wall']))} s** (median; "
+            f"{', '.join(f(x['wall']) for x in runs)} s). The median run: {run_line(mid)}.", "",
+            f"The same steps to the same numbers in every repeat (bitwise): **{'yes' if r['reproducible'] else 'no'}**. "
+            f"One {fact['backend']} factorisation of the run's own Hessian (n = {fact['n']}, analysis and numeric) "
+            f"takes {f(med(fact['first']))} s (numeric alone {f(med(fact['numeric']))} s): the run costs "
+            f"**{r['wall_in_factorizations']:.0f} factorisations**.", "",
+            f"Against the reference ({ref['note']}): critical intensity "
+            + ("none" if mid["critical_intensity"] is None
+               else f"{mid['critical_intensity']:.6f} against {ref['critical_intensity']:.6f}")
+            + f"; mean principal curvatures at I = {mid['last_intensity']:g} {k1:.7f}, {k2:.7f} against "
+            f"{rk1:.7f}, {rk2:.7f}.", ""]
+    return out + time_rows(mid)
+
+
+def default_run(path) -> list[str]:
+    r = path.get("default")
+    out = ["## The case as written", ""]
+    if not r:
+        return out + missing("python benchmarks/bench_path.py --only default")
+    return out + [f"`{r['command']}`: **{f(r['wall'])} s**; {run_line(r)}.", ""] + time_rows(r)
+
+
+def variants(path, key, title, what) -> list[str]:
+    r = path.get(key)
+    out = [f"## {title}", ""]
+    if not r or not r.get("variants"):
+        return out + missing(f"python benchmarks/bench_path.py --only {key}")
+    out += [f"`{r['command']}` ({what}):", "",
+            "| value | wall (s) | steps | Newton / step | factorisations / step | critical intensity | status |",
+            "|---|---|---|---|---|---|---|"]
+    for v, x in r["variants"].items():
+        ic = x.get("critical_intensity")
+        out.append(f"| {v} | {f(x['wall'])} | {x['steps']} | {x['newton_per_step']:.2f} | "
+                   f"{x['factorizations_per_step']:.2f} | {'—' if ic is None else f'{ic:.6f}'} | {x['status']} |")
+    out.append("")
+    if key == "threads":
+        asm = r.get("assembly_12417")
+        if asm:
+            out += ["One order-2 assembly at 12417 vertices: "
+                    + ", ".join(f"{f(med(a['order2']))} s on {th} thread(s)" for th, a in asm.items())
+                    + "; bitwise the same: " + ("yes" if r.get("assembly_bitwise_equal") else "no") + ".", ""]
+        else:
+            out += ["One assembly on 1 and 2 threads: " + NOT_MEASURED + ".", ""]
+    return out
+
+
+def cnr(path) -> list[str]:
+    r = path.get("cnr")
+    out = ["## MKL's reproducible mode", ""]
+    if not r:
+        return out + missing("python benchmarks/bench_path.py --only cnr")
+    out += ["Numeric factorisation of flat_normal's Hessian at a fixed state by fresh PARDISO solvers, with "
+            "`MKL_CBWR=AUTO` (MKL's reproducible mode, what photoshell sets) and `MKL_CBWR=OFF`; the solves of "
+            "the repeats compared bitwise.", "",
+            "| MKL_CBWR | numeric factorisation (s) | distinct solutions |", "|---|---|---|"]
+    out += [f"| {mode} | {f(med(x['numeric']))} | {x['distinct_solutions']} |" for mode, x in r.items()
+            if isinstance(x, dict) and "numeric" in x]
+    return out + [""]
+
+
+def page(eng, lin, path) -> str:
+    out = ["# Performance", "",
+           "Measured by the scripts in `benchmarks/` (see benchmarks/README.md for what each stage does); this "
+           "page is generated from their JSON by `python benchmarks/render_performance.py`. Times are medians "
+           "unless stated; on a shared machine expect them to scatter by tens of percent.", "",
+           provenance("engine", eng), provenance("linear", lin), provenance("path", path), ""]
+    out += startup(eng) + assembly(eng) + factorisation(eng, lin)
+    out += paper_run(path) + default_run(path)
+    out += variants(path, "reuse", "Factorisation reuse in Newton (`solver.reuse`)", "each value on the small mesh")
+    out += variants(path, "eigen", "Eigensolver of the stability check (`solver.eigensolver`)",
+                    "each value on the small mesh")
+    out += variants(path, "threads", "Threads (`solver.threads`)", "each value on the small mesh")
+    out += cnr(path)
+    return "\n".join(out).rstrip() + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--results", type=Path, default=C.RESULTS, help="the folder of the JSON files")
+    ap.add_argument("--out", type=Path, default=C.DOCS / "performance.md")
+    args = ap.parse_args(argv)
+    text = page(load(args.results, "engine"), load(args.results, "linear"), load(args.results, "path"))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text)
+    print(text)
+    print(f"wrote {C.rel(args.out)}", file=sys.stderr)
 
 
 if __name__ == "__main__":
