@@ -1,13 +1,14 @@
 """How the spherical cap's critical intensity depends on its radius of curvature.
 
-Our cap of radius of curvature 10.025 (the paper's number) needs about 30 %
-more light than the paper's Table 1 cap. This script runs the bowl-shaped cap
-(``curvature_radius < 0``) at psi = 0 for several radii of curvature, on a
-1000-vertex mesh (the crossing there is within 0.001 of the 12417-vertex one,
-docs/validation.md), and writes the block of docs/validation.md between the
-``cap_radius`` markers and ``benchmarks/results/cap_radius.json``.
+Our cap of radius of curvature 10.025 (the paper's number) needs more light than
+the paper's Table 1 cap (docs/validation.md). This script runs the bowl-shaped cap
+(``curvature_radius < 0``, cases/spherical_cap.toml) at psi = 0 for several radii
+of curvature, and the flat disc on the same mesh (1000 vertices by default; Table 1
+shows how far that is from the 12417-vertex crossing), and writes the block of
+docs/validation.md between the ``cap_radius`` markers and
+``benchmarks/results/cap_radius.json``.
 
-    python benchmarks/cap_radius.py                 # about 2 min on 2 cores
+    python benchmarks/cap_radius.py
     python benchmarks/cap_radius.py --radii 10.025 15 --nodes 3000
     python benchmarks/cap_radius.py --report        # the page block from the JSON only
 """
@@ -17,81 +18,74 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "benchmarks" / "results" / "cap_radius.json"
-PAGE = ROOT / "docs" / "validation.md"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+ROOT = C.ROOT
+OUT = C.RESULTS / "cap_radius.json"
+PAGE = C.DOCS / "validation.md"
 PAPER_CAP, PAPER_FLAT = 0.0575, 0.0325  # Table 1, psi = 0
+#: The paper's radius of curvature of the cap.
+PAPER_RADIUS = 10.025
+SCHEDULE = ["light.max_step=0.0025", "stability.stop=bifurcation"]
+
+
+def ramp(end) -> str:
+    return f"light.keyframes=[{{time=0,intensity=0,psi=0,theta=0}},{{time={end},intensity={end},psi=0,theta=0}}]"
+
+
+def member(case, folder, sets) -> dict:
+    """The summary of a run (reused when complete); raises when the run left none."""
+    s = C.run_member(ROOT / case, folder, sets)[0]
+    if s is None:
+        raise SystemExit(f"{C.rel(folder)}: the run wrote no summary")
+    return s
 
 
 def run(radius, nodes, poisson, workdir: Path) -> dict:
-    folder = workdir / f"cap_R{radius:g}_n{nodes}_nu{poisson:g}"
-    summary = folder / "summary.json"
-    if not (summary.exists() and json.loads(summary.read_text()).get("status") == "complete"):
-        sets = [f"mesh.nodes={nodes}", f"geometry.curvature_radius={-radius}", f"material.poisson={poisson}",
-                "light.keyframes=[{time=0,intensity=0,psi=0,theta=0},{time=0.25,intensity=0.25,psi=0,theta=0}]",
-                "light.max_step=0.0025", "stability.stop=bifurcation"]
-        cmd = [sys.executable, "-m", "photoshell_cli.cli.main", "run", str(ROOT / "cases" / "spherical_cap.toml"),
-               "-o", str(folder), "-q", "--overwrite"]
-        for s in sets:
-            cmd += ["--set", s]
-        subprocess.run(cmd, check=True)
-    s = json.loads(summary.read_text())
-    b = next(b for b in s["bifurcations"] if b["kind"] in ("loss_of_stability", "no_crossing"))
+    sets = [f"mesh.nodes={nodes}", f"geometry.curvature_radius={-radius}", f"material.poisson={poisson}",
+            ramp(0.25), *SCHEDULE]
+    s = member("cases/spherical_cap.toml", workdir / f"cap_R{radius:g}_n{nodes}_nu{poisson:g}", sets)
+    b = C.first(s) or C.first(s, "no_crossing") or {}
     return {"radius": radius, "nodes": nodes, "poisson": poisson, "crossing": b.get("intensity"),
-            "first_split": b.get("first_split_intensity"), "wall_time": s["wall_time"]}
+            "first_split": b.get("first_split_intensity"), "wall_time": s["wall_time"],
+            "source_digest": s["environment"].get("source_digest")}
 
 
 def flat_crossing(nodes, poisson, workdir: Path) -> float:
-    folder = workdir / f"flat_n{nodes}_nu{poisson:g}"
-    summary = folder / "summary.json"
-    if not (summary.exists() and json.loads(summary.read_text()).get("status") == "complete"):
-        cmd = [sys.executable, "-m", "photoshell_cli.cli.main", "run", str(ROOT / "cases" / "flat_normal.toml"),
-               "-o", str(folder), "-q", "--overwrite", "--set", f"mesh.nodes={nodes}",
-               "--set", f"material.poisson={poisson}", "--set",
-               "light.keyframes=[{time=0,intensity=0,psi=0,theta=0},{time=0.1,intensity=0.1,psi=0,theta=0}]",
-               "--set", "light.max_step=0.0025", "--set", "stability.stop=bifurcation"]
-        subprocess.run(cmd, check=True)
-    s = json.loads(summary.read_text())
-    return next(b for b in s["bifurcations"] if b["kind"] == "loss_of_stability")["intensity"]
+    sets = [f"mesh.nodes={nodes}", f"material.poisson={poisson}", ramp(0.1), *SCHEDULE]
+    s = member(C.FLAT_NORMAL, workdir / f"flat_n{nodes}_nu{poisson:g}", sets)
+    return C.first(s)["intensity"]
 
 
 def block(data) -> str:
     rows = data["members"]
     flat = data["flat_crossing"]
-    lines = ["<!-- cap_radius:begin (generated by benchmarks/cap_radius.py; do not edit) -->", "",
-             "#### The cap's radius of curvature", "",
+    lines = ["#### The cap's radius of curvature", "",
              f"`python benchmarks/cap_radius.py`: the bowl at psi = 0, {rows[0]['nodes']} vertices, "
              f"nu = {rows[0]['poisson']:g}; the flat disc's crossing on the same mesh is {flat:.4f}.", "",
              "| radius of curvature | crossing | first split | crossing - flat | paper |", "|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['radius']:g} | {r['crossing']:.4f} | {r['first_split']:.4f} | "
-                     f"{r['crossing'] - flat:.4f} | {PAPER_CAP if abs(r['radius'] - 10.025) < 1e-9 else ''} |")
+                     f"{r['crossing'] - flat:.4f} | {PAPER_CAP if abs(r['radius'] - PAPER_RADIUS) < 1e-9 else ''} |")
     pts = [(math.log(r["radius"]), math.log(r["crossing"] - flat)) for r in rows if r["crossing"] > flat]
     if len(pts) >= 2:
         n = len(pts)
         mx, my = sum(p[0] for p in pts) / n, sum(p[1] for p in pts) / n
         slope = sum((x - mx) * (y - my) for x, y in pts) / sum((x - mx) ** 2 for x, _ in pts)
         match = min(rows, key=lambda r: abs(r["first_split"] - PAPER_CAP))
+        paper = next((r for r in rows if abs(r["radius"] - PAPER_RADIUS) < 1e-9), None)
+        at_paper = "" if paper is None else (
+            f"; at {PAPER_RADIUS:g} the first split is {paper['first_split']:.4f}, "
+            + ("more" if paper["first_split"] > PAPER_CAP else "less") + " light than the paper's")
         lines += ["", f"The cap's extra light over the flat disc falls like (radius of curvature)^{slope:.2f} "
-                  f"(least squares over the rows). The paper's first split {PAPER_CAP} is this mesh's first split "
-                  f"at radius of curvature {match['radius']:g} ({match['first_split']:.4f}); at 10.025 the cap "
-                  "needs more light. Paper: cap minus flat = "
-                  f"{PAPER_CAP - PAPER_FLAT:.4f}."]
-    return "\n".join(lines + ["", "<!-- cap_radius:end -->", ""])
-
-
-def write_block(text):
-    old = PAGE.read_text()
-    b, e = old.find("<!-- cap_radius:begin"), old.find("<!-- cap_radius:end -->")
-    if b >= 0 and e >= 0:
-        new = old[:b] + text + old[e + len("<!-- cap_radius:end -->\n"):]
-    else:
-        new = old.rstrip() + "\n\n" + text
-    PAGE.write_text(new)
+                  f"(least squares over the rows). The paper's first split {PAPER_CAP} is closest to this mesh's "
+                  f"first split at radius of curvature {match['radius']:g} ({match['first_split']:.4f}){at_paper}. "
+                  f"Paper: cap minus flat = {PAPER_CAP - PAPER_FLAT:.4f}."]
+    return "\n".join(lines)
 
 
 def main(argv=None):
@@ -100,17 +94,20 @@ def main(argv=None):
     ap.add_argument("--nodes", type=int, default=1000)
     ap.add_argument("--poisson", type=float, default=0.3)
     ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "cap_radius")
+    ap.add_argument("--out", type=Path, default=OUT, help="the JSON")
+    ap.add_argument("--page", type=Path, default=PAGE, help="the page whose cap_radius block is written")
     ap.add_argument("--report", action="store_true")
     args = ap.parse_args(argv)
     if args.report:
-        data = json.loads(OUT.read_text())
+        data = json.loads(args.out.read_text())
     else:
         args.workdir.mkdir(parents=True, exist_ok=True)
-        data = {"flat_crossing": flat_crossing(args.nodes, args.poisson, args.workdir),
+        data = {**C.record("cap_radius"), "flat_crossing": flat_crossing(args.nodes, args.poisson, args.workdir),
                 "members": [run(r, args.nodes, args.poisson, args.workdir) for r in args.radii]}
-        OUT.write_text(json.dumps(data, indent=1))
-    write_block(block(data))
-    print(block(data))
+        C.save(args.out, data)
+    text = block(data)
+    C.splice(args.page, "cap_radius", text, source="benchmarks/cap_radius.py")
+    print(text)
 
 
 if __name__ == "__main__":
