@@ -7,32 +7,23 @@ Checks (paper section 3.2, Figure "flat_normal", section 3.2.1): a bowl at
 I = 0.025 (equal principal curvatures), a cylinder at I = 1 (one principal
 curvature near the analytic cylinder, the other near zero), the analytic
 cylinder's energy and cross-sections at I = 0.5, and that every written state
-is an equilibrium. Pictures go to docs/img/. Needs matplotlib.
+is an equilibrium. Writes the block of docs/validation.md between the
+``flat_normal`` markers; pictures go to docs/img/. Needs matplotlib.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import sys
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
 
-def machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import os
-
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, Python {platform.python_version()}"
+#: The paper's gap between the simulated energy at I = 0.5 and the analytic cylinder's (section 3.2.1).
+PAPER_ENERGY_GAP = 0.081
 
 
 def axis_frame(points, ref):
@@ -52,7 +43,7 @@ def axis_frame(points, ref):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", type=Path, help="output folder of photoshell run cases/flat_normal.toml")
-    ap.add_argument("--docs", type=Path, default=Path("docs"))
+    ap.add_argument("--docs", type=Path, default=C.DOCS, help="the docs folder (validation.md, img/)")
     args = ap.parse_args(argv)
 
     import matplotlib
@@ -60,10 +51,12 @@ def main(argv=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from photoshell_cli.analytic import cylinder_ansatz, cylinder_shape
     from photoshell_cli.output.xdmf import read_series
+    from photoshell_cli.shell.analytic import cylinder_ansatz, cylinder_shape
 
-    summary = json.loads((args.run / "summary.json").read_text())
+    summary = C.read_summary(args.run)
+    if summary is None:
+        raise SystemExit(f"{args.run}: no summary.json")
     series = read_series(args.run)
     case = summary["case"]
     t, nu = case["material"]["thickness"], case["material"]["poisson"]
@@ -94,7 +87,7 @@ def main(argv=None):
     ana = cylinder_ansatz(0.5, thickness=t, poisson=nu)
     de = (ana["energy"] - s_h["energy"]) / s_h["energy"]
     rows.append(("energy at I = 0.5", f"simulation {s_h['energy']:.4e}, analytic cylinder {ana['energy']:.4e} "
-                 f"({100 * de:+.1f} %)", "the paper: 8.1 % apart"))
+                 f"({100 * de:+.1f} %)", f"the paper: {100 * PAPER_ENERGY_GAP:.1f} % apart"))
     # 4. first visibly split state
     split = next((s for s in summary["steps"] if s["mean_principal_curvatures"][1] > 0
                   and (s["mean_principal_curvatures"][0] - s["mean_principal_curvatures"][1])
@@ -169,12 +162,16 @@ def main(argv=None):
     fig.savefig(img / "flat_normal_sections.png", dpi=110)
     plt.close(fig)
 
+    clamped = len(summary["model"]["clamped_vertices"])
+    top = max(k["intensity"] for k in case["light"]["keyframes"])
+    loss = C.first(summary)
     lines = [
         "# Validation: the flat disc under normal light",
         "",
         "The paper's section 3.2 (Figure \"flat_normal\") and the analytic cylinder of",
-        "section 3.2.1, from one run of `cases/flat_normal.toml` (12417 nodes, t = 0.003,",
-        f"nu = {nu}, 5 centre vertices clamped, normal light I = 0 -> 1).",
+        f"section 3.2.1, from one run of `cases/{Path(summary['case_file']).name}` ({summary['mesh']['vertices']} vertices, "
+        f"t = {t:g},",
+        f"nu = {nu:g}, {clamped} centre vertices clamped, normal light I = 0 -> {top:g}).",
         "",
         "Regenerate:",
         "",
@@ -183,7 +180,8 @@ def main(argv=None):
         "python benchmarks/validate_flat_normal.py results/flat_normal",
         "```",
         "",
-        f"Measured on: {machine()}; photoshell {summary['photoshell_version']}, "
+        f"Measured on: {C.machine_line(C.machine_info())}; photoshell {summary['photoshell_version']} "
+        f"(source digest `{summary['environment'].get('source_digest')}`), "
         f"linear solver {summary['solver']['backend']}; the run took {summary['wall_time']:.0f} s "
         f"for {len(summary['steps'])} steps.",
         "",
@@ -196,14 +194,18 @@ def main(argv=None):
         lines += ["", "The first step whose shape anisotropy (k1 - k2)/(k1 + k2) of the mean principal",
                   f"curvatures exceeds 10 % after I = 0.02 is at I = {split['intensity']:.4g} "
                   f"(curvatures {a[0]:.4f}, {a[1]:.4f}); the paper shows the cylinder at I = 0.0375 and",
-                  "reports the critical intensity 0.0325 (Table 1). The bifurcation is refined by the",
-                  "stability analysis (a later issue); here the run steps over it with adaptive steps."]
+                  "reports the critical intensity 0.0325 (Table 1)."]
+        lines += (["The stability analysis puts the loss of stability of the symmetric branch at",
+                   f"I = {loss['intensity']:.6f} (+-{loss['tolerance']:.1e}; summary.json `bifurcations`)."]
+                  if loss is not None else ["The run recorded no loss of stability (summary.json `bifurcations`)."])
+    gap = ("by less than" if abs(de) < PAPER_ENERGY_GAP else "by more than")
     lines += [
         "",
-        "The simulated energy at I = 0.5 lies below the ansatz's, as it must (the ansatz is a",
-        "constrained shape), by less than the paper's 8.1 %. The paper does not state nu, nor",
-        "which energies it compared; with nu = 0.3 and the total energy of both we find the",
-        "number in the table. The cross-sections below agree as closely as the paper's figure.",
+        f"The simulated energy at I = 0.5 lies {'below' if de > 0 else 'above'} the ansatz's "
+        + ("as it must (the ansatz is a constrained shape), " if de > 0 else "")
+        + f"{gap} the paper's {100 * PAPER_ENERGY_GAP:.1f} %.",
+        "The paper does not state nu, nor which energies it compared; the table compares the total energy",
+        f"of both at nu = {nu:g}.",
         "",
         "![shapes](img/flat_normal_shapes.png)",
         "",
@@ -218,10 +220,10 @@ def main(argv=None):
         "",
         "*Cross-sections at I = 0.5 (reference x = 0, 0.25 and y = 0, 0.25, after rotating the",
         "simulated cylinder's axis onto x), simulation against the analytic cylinder.*",
-        "",
     ]
-    (args.docs / "validation.md").write_text("\n".join(lines))
-    print("\n".join(lines))
+    text = "\n".join(lines)
+    C.splice(args.docs / "validation.md", "flat_normal", text, source="benchmarks/validate_flat_normal.py")
+    print(text)
 
 
 if __name__ == "__main__":
