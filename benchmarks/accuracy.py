@@ -26,7 +26,8 @@ least-squares fit over all members (the page says which, and why). It writes
 
 (a) and (b) are ``photoshell run`` subprocesses (run them niced on a shared
 machine: ``nice -n 15 python benchmarks/accuracy.py``); before each one a tiny
-run fills the numba cache, so members run warm. A member whose folder holds a
+run fills the numba cache, so members run warm. Each member's record keeps the
+source digest its summary.json records (``environment.source_digest``). A member whose folder holds a
 complete summary of the same case is reused; for (a) the folders of
 ``benchmarks/table1.py`` (``results/table1/flat_psi0_n{N}_nu0.3``) are reused
 too. ``--report`` rebuilds the page and the picture from the JSON alone.
@@ -43,22 +44,21 @@ import itertools
 import json
 import math
 import os
-import platform
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-CASE = ROOT / "cases" / "flat_normal.toml"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+ROOT = C.ROOT
+CASE = ROOT / C.FLAT_NORMAL
 THICKNESS, POISSON, INTENSITY = 0.003, 0.3, 0.5
 CRITICAL_END = 0.15
 CRITICAL_STEP = 0.0025  # the paper's schedule step (as benchmarks/table1.py)
 PATCH_THICKNESS, PATCH_RHO = 0.01, 2.0  # benchmarks/cylinder_patch.py
-TINY_RUN_SET = ["mesh.nodes=200",
-                "light.keyframes=[{time=0.0,intensity=0.0,psi=0.0,theta=0.0},"
-                "{time=0.005,intensity=0.005,psi=0.0,theta=0.0}]"]
+PAPER_CRITICAL = 0.0325  # Table 1, flat disc, psi = 0
+PAPER_ENERGY_GAP = 0.081  # section 3.2.1: the simulated energy at I = 0.5 against the analytic cylinder's
 DEFAULT_CRITICAL = "500,1000,2000,3000,4000,8000,12417"
 DEFAULT_I05 = "500,1000,2000,4000,8000,12417"
 DEFAULT_CYLINDER = "500,1000,2000,4000,8000,12417,25000,50000,100000,200000"
@@ -117,76 +117,32 @@ def case_matches(case, expected):
     return True
 
 
-def complete_summary(folder, expected):
-    path = folder / "summary.json"
-    if not path.exists():
-        return None
-    try:
-        s = json.loads(path.read_text())
-    except ValueError:
-        return None
-    if s.get("status") == "complete" and case_matches(s.get("case", {}), expected):
-        return s
-    return None
-
-
-def photoshell_cmd():
-    return [sys.executable, "-m", "photoshell_cli.cli.main"]
-
-
-def warm_up():
-    """A tiny run, so that the member after it finds its kernels compiled."""
-    with tempfile.TemporaryDirectory(prefix="accuracy_warm_") as tmp:
-        cmd = photoshell_cmd() + ["run", str(CASE), "-q", "-o", tmp, "--overwrite"]
-        for s in TINY_RUN_SET:
-            cmd += ["--set", s]
-        t0 = time.perf_counter()
-        subprocess.run(cmd, capture_output=True, text=True, check=False)
-        return time.perf_counter() - t0
-
-
 def run_member(folder, overrides, expected, reuse=(), timeout=4 * 3600):
-    """Summary of a complete member: reused from ``folder`` or ``reuse``, or run into ``folder``."""
-    for f in (folder, *reuse):
-        s = complete_summary(f, expected)
-        if s is not None:
-            print(f"  reuse {f.relative_to(ROOT) if f.is_relative_to(ROOT) else f}", flush=True)
-            return s, f, None
-    warm = warm_up()
-    cmd = photoshell_cmd() + ["run", str(CASE), "-o", str(folder), "-q", "--overwrite"]
-    for o in overrides:
-        cmd += ["--set", o]
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
-    print(f"  {folder.name}: exit {proc.returncode} in {time.perf_counter() - t0:.0f} s "
-          f"(warm-up {warm:.1f} s)", flush=True)
-    if proc.returncode != 0 and proc.stderr.strip():
-        print("   ", proc.stderr.strip().splitlines()[-1], flush=True)
-    s = complete_summary(folder, expected)
-    return s, folder, warm
+    """Summary of a complete member of the expected case: reused from ``folder`` or ``reuse``,
+    or run into ``folder`` after a warm-up run (None if the run did not complete)."""
+    def accept(s):
+        return case_matches(s.get("case", {}), expected)
+
+    s, where, warm = C.run_member(CASE, folder, overrides, reuse=reuse, accept=accept, timeout=timeout, warm=True)
+    complete = s is not None and s.get("status") == "complete" and accept(s)
+    return (s if complete else None), where, warm
 
 
 def common(s, folder):
-    steps = s["steps"]
-    return {"folder": str(folder.relative_to(ROOT) if folder.is_relative_to(ROOT) else folder),
-            "vertices": s["mesh"]["vertices"], "area": s["mesh"]["area"],
+    tot = C.step_totals(s)
+    return {"folder": C.rel(folder), "vertices": s["mesh"]["vertices"], "area": s["mesh"]["area"],
             "h": math.sqrt(s["mesh"]["area"] / s["mesh"]["vertices"]),
-            "wall_time": s["wall_time"], "steps": len(steps),
-            "outside_steps": s["wall_time"] - sum(r["wall_time"] for r in steps),
-            "newton_iterations": sum(r["newton_iterations"] for r in steps),
-            "factorizations": sum(r["factorizations"] for r in steps),
+            "wall_time": s["wall_time"], "steps": tot["steps"],
+            "outside_steps": s["wall_time"] - tot["wall_time"],
+            "newton_iterations": int(tot["newton_iterations"]), "factorizations": int(tot["factorizations"]),
             "backend": s["environment"]["linear_solver"],
-            "numba_cache_dir": s["environment"].get("numba_cache_dir", ""),
+            "source_digest": s["environment"].get("source_digest"),
             "started": s.get("started"), "photoshell": s.get("photoshell_version")}
-
-
-def first_loss(s):
-    return next((b for b in s.get("bifurcations", []) if b["kind"] == "loss_of_stability"), None)
 
 
 def extract_critical(s, folder):
     out = common(s, folder)
-    loss = first_loss(s)
+    loss = C.first(s)
     out["bifurcations"] = [{k: b.get(k) for k in ("kind", "intensity", "tolerance", "note")}
                            for b in s.get("bifurcations", [])]
     if loss is not None:
@@ -220,8 +176,9 @@ def extract_i05(s, folder):
                stretching_energy=last["stretching_energy"], k1=k1, k2=k2,
                curvature_direction_deg=last["curvature_direction_deg"], branch=last["branch"],
                rim_height=rim, rim_height_summary=last.get("rim_height"), rim_height_time=rim_time)
-    loss = first_loss(s)
+    loss = C.first(s)
     out["critical_intensity_on_the_way"] = None if loss is None else loss["intensity"]
+    out["as_requested"] = None if loss is None else (loss.get("branch_chosen") or {}).get("as_requested")
     return out
 
 
@@ -230,7 +187,7 @@ def rolled_ansatz(X, curvature, axis_deg):
     """The disc rolled onto the ansatz cylinder whose axis is at ``axis_deg`` from x."""
     import numpy as np
 
-    from photoshell_cli.analytic import cylinder_shape
+    from photoshell_cli.shell.analytic import cylinder_shape
 
     a = math.radians(axis_deg)
     Rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
@@ -243,9 +200,10 @@ def cylinder_member(nodes, angles=(0.0, 45.0, 90.0)):
     """Discrete energies of the rolled ansatz (lit) and of the patch test (unlit) on one mesh."""
     import numpy as np
 
-    from photoshell_cli.analytic import cylinder_ansatz
     from photoshell_cli.mesh.generate import disc
-    from photoshell_cli.model import ShellModel
+    from photoshell_cli.shell.analytic import cylinder_ansatz
+    from photoshell_cli.shell.light import Light
+    from photoshell_cli.shell.model import ShellModel
 
     ans = cylinder_ansatz(INTENSITY, thickness=THICKNESS, poisson=POISSON)
     k = ans["curvature"]
@@ -253,12 +211,12 @@ def cylinder_member(nodes, angles=(0.0, 45.0, 90.0)):
     X, T = disc(1.0, nodes)
     t_mesh = time.perf_counter() - t0
     model = ShellModel(X, T, THICKNESS, 1.0, POISSON, np.zeros(len(X), bool))
-    model.set_light(INTENSITY, 0.0, 0.0)
+    light = Light.of(INTENSITY, 0.0, 0.0)
     t_model = time.perf_counter() - t0 - t_mesh
     energies = {}
     for a in angles:
-        ev = model.evaluate((rolled_ansatz(X, k, a) - X).ravel(), 0)
-        energies[f"{a:g}"] = {"bending": ev.bending, "stretching": ev.stretching}
+        ev = model.evaluate((rolled_ansatz(X, k, a) - X).ravel(), light, 0)
+        energies[f"{a:g}"] = {"bending": ev.parts["bending"], "stretching": ev.parts["stretching"]}
     t_eval = (time.perf_counter() - t0 - t_mesh - t_model) / len(angles)
     # split at axis 0: rim triangles (a boundary edge) against interior ones, each against the
     # continuum density integrated over the same triangle (edge-midpoint rule, exact to h^2)
@@ -274,7 +232,7 @@ def cylinder_member(nodes, angles=(0.0, 45.0, 90.0)):
     y = X[T][:, :, 1]
     mids = 0.5 * (y + np.roll(y, -1, axis=1))
     exact_tri = model.area * density(mids).mean(axis=1)
-    f = model.fields((rolled_ansatz(X, k, 0.0) - X).ravel())
+    f = model.fields((rolled_ansatz(X, k, 0.0) - X).ravel(), light)
     disc_tri = f["bending_energy_density"] * model.area
     E = ans["energy"]
     split = {"rim": float((disc_tri[~interior] - exact_tri[~interior]).sum() / E),
@@ -541,21 +499,67 @@ def report(data, args):
                                                         "fit", "one_percent")}
                         | {"vertices": [m["vertices"] for m in q["members"]], "values": q["values"],
                            "times": q["times"]} for q in series}
-    save(args.out, data)
+    C.save(args.out, data, measured=not args.report)
     plot(series, args.docs / "img" / "accuracy.png")
     page = args.docs / "accuracy.md"
     page.write_text(markdown(data, series))
-    print(f"wrote {args.out}, {page} and {args.docs / 'img' / 'accuracy.png'}")
+    print(f"wrote {C.rel(args.out)}, {C.rel(page)} and {C.rel(args.docs / 'img' / 'accuracy.png')}")
+
+
+def simulations(data) -> list[dict]:
+    """Every simulated member ((a), (b) and the checks) that has a record."""
+    return [m for kind in ("critical", "i05", "i05_other_branch", "i05_other_axis")
+            for m in data.get(kind, {}).values() if m.get("wall_time") is not None]
+
+
+def duration(seconds: float) -> str:
+    return f"{seconds / 3600:.1f} h" if seconds >= 3600 else f"{seconds / 60:.0f} min"
+
+
+def bracket_text(data) -> str:
+    tol = [m["tolerance"] for m in data["critical"].values() if m.get("tolerance")]
+    return f"refined to {max(tol):.2g} on the symmetric branch" if tol else "refined on the symmetric branch"
+
+
+def conditions_text(data) -> str:
+    """How busy the machine was and at what niceness, as the results record it."""
+    parts = []
+    if data.get("load_average_start"):
+        parts.append(f"load average {data['load_average_start'][0]:.1f} at the start of the last invocation"
+                     + (f", {data['load_average_end'][0]:.1f} at its end" if data.get("load_average_end") else ""))
+    if data.get("niceness") is not None:
+        parts.append(f"niceness {data['niceness']}")
+    return "; ".join(parts)
+
+
+def time_law(members):
+    """``(a, b)`` of wall time ~ exp(b) N^a fitted over simulated members, or None."""
+    import numpy as np
+
+    pts = [(m["vertices"], m["wall_time"]) for m in members if m.get("wall_time")]
+    if len({n for n, _ in pts}) < 2:
+        return None
+    a, b = np.polyfit(np.log([n for n, _ in pts]), np.log([t for _, t in pts]), 1)
+    return float(a), float(b)
+
+
+def axis_noise(cyl_m) -> float | None:
+    """The median spread of (c)'s energy over the axis angles at one mesh, relative to the exact energy."""
+    import statistics
+
+    spreads = [(max(v) - min(v)) / m["continuum_energy"] for m in cyl_m
+               for v in [[e["bending"] for e in m["energies"].values()]] if len(v) > 1]
+    return statistics.median(spreads) if spreads else None
 
 
 def markdown(data, series):
     by = {q["key"]: q for q in series}
     L = ["# Accuracy against run time", "",
-         "How accurate the flat disc of `cases/flat_normal.toml` (t = 0.003, nu = 0.3, the 5 centre vertices "
+         f"How accurate the flat disc of `cases/flat_normal.toml` (t = {THICKNESS:g}, nu = {POISSON:g}, the 5 centre vertices "
          "clamped, normal light) is on the built-in disc meshes ([meshes.md](meshes.md)), and what each "
          "accuracy costs. Quantities:", "",
-         "* **(a)** the critical intensity I_c (`bifurcations[0].intensity`, refined to 2.5e-6 on the "
-         f"symmetric branch, [stability.md](stability.md)); schedule I = 0 -> {CRITICAL_END:g} with "
+         f"* **(a)** the critical intensity I_c (`bifurcations[0].intensity`, {bracket_text(data)}, "
+         f"[stability.md](stability.md)); schedule I = 0 -> {CRITICAL_END:g} with "
          f"`light.max_step = {CRITICAL_STEP:g}`, `stability.stop = \"bifurcation\"` (the psi = 0 members of "
          "`benchmarks/table1.py`);",
          "* **(b)** the equilibrium at I = 0.5 (keyframes 0, 0.025, 0.0375, 0.5 as in flat_normal, "
@@ -566,16 +570,21 @@ def markdown(data, series):
          "cylinder ansatz at its analytic optimum (I = 0.5, curvature "
          f"{fmt(series and by.get('cylinder_energy', {}).get('members', [{}])[0].get('curvature'), '.6f')}; "
          "one energy evaluation, no Newton), against the closed-form continuum energy "
-         "(`analytic.cylinder_ansatz`).", "",
-         "Regenerate (the simulations take about an hour on the machine below; members with a complete "
+         "(`shell.analytic.cylinder_ansatz`).", "",
+         f"Regenerate (the simulations below took {duration(sum(m['wall_time'] for m in simulations(data)))} "
+         "of wall time in all; members with a complete "
          "summary are reused, `--report` only rewrites this page and the picture from the JSON):", "",
          "```sh", "nice -n 15 python benchmarks/accuracy.py", "python benchmarks/accuracy.py --report", "```",
          "",
-         f"Machine: {data['machine']} (load average 5-19 while these ran, every run at nice 15: the wall times "
-         "below are those of a busy machine and scatter by a factor of two; the 2000-vertex I = 0.5 run took "
-         f"{fmt(data['i05'].get('2000', {}).get('wall_time'), '.0f')} s, and "
-         f"{fmt(data.get('i05_other_branch', {}).get('2000', {}).get('wall_time'), '.0f')} s for the same "
-         "path a few minutes later). Every run was preceded by a tiny run that filled the numba cache, so no member "
+         f"Machine: {C.machine_line(data['machine'])}"
+         + (f" ({conditions_text(data)})" if conditions_text(data) else "")
+         + ". Each member ran once; on a shared machine the wall times scatter, so compare members by their "
+         "order of magnitude"
+         + (f" (the same 2000-vertex path to I = 0.5 took {data['i05']['2000']['wall_time']:.0f} s and, with "
+            f"`stability.sign = -1`, {data['i05_other_branch']['2000']['wall_time']:.0f} s)"
+            if data["i05"].get("2000", {}).get("wall_time") and
+            data.get("i05_other_branch", {}).get("2000", {}).get("wall_time") else "")
+         + ". Every run was preceded by a tiny run that filled the numba cache, so no member "
          "includes compilation (*set-up* below: wall time outside the load steps, i.e. start-up, mesh, model "
          "and output).", "",
          "**Reference and error.** h = sqrt(area / vertices). For each quantity q(h) = q0 + C h^p is fitted "
@@ -642,8 +651,9 @@ def markdown(data, series):
               f"the three finest meshes gives p = {fmt(r.get('p'), '.2f')} and a limit "
               f"{spct(r.get('q0_error'))} off the exact energy; the power fit over all members gives "
               f"p = {fmt(pf.get('p'), '.2f')} and a limit {spct(pf.get('q0_error'))} off. "
-              "The mesh-to-mesh noise of about 0.05 % (the spread over the axis angle at one mesh, table (c)) "
-              "is enough to spoil a three-point fit when the error falls this slowly.", ""]
+              + (f"The mesh-to-mesh noise of about {pct(axis_noise(cyl['members']), 2)} (the median spread over "
+                 "the axis angle at one mesh, table (c)) is enough to spoil a three-point fit when the error "
+                 "falls this slowly." if axis_noise(cyl["members"]) is not None else ""), ""]
     # tables of members
     crit = sorted(data["critical"].values(), key=lambda m: m["nodes"])
     if crit:
@@ -688,7 +698,7 @@ def markdown(data, series):
         E = cyl_m[0]["continuum_energy"]
         L += ["## (c) The analytic cylinder on the mesh", "",
               f"Continuum energy of the ansatz at its optimum: {E:.6e} (closed form, "
-              "`analytic.cylinder_ansatz`). *axis 0/45/90*: discrete bending energy with the cylinder's axis "
+              "`shell.analytic.cylinder_ansatz`). *axis 0/45/90*: discrete bending energy with the cylinder's axis "
               "at 0, 45 and 90 degrees from x, error against the continuum. *rim* and *interior*: the error at "
               "axis 0 split into the triangles with a boundary edge and the others, each against the continuum "
               "density integrated over the same triangles (so the polygon's missing area, *polygon*, is not in "
@@ -707,29 +717,47 @@ def markdown(data, series):
         L.append("")
         L += cylinder_orders(cyl_m)
     L += checks(data)
-    L += ["## Caveats and what is left out", "",
-          "* **Simulations at 25,000 and 50,000 vertices are left out**: on this machine, at its load, the "
-          "12417-vertex runs took "
-          f"{fmt(data['critical'].get('12417', {}).get('wall_time'), '.0f')} s to the critical point and "
-          f"{fmt(data['i05'].get('12417', {}).get('wall_time'), '.0f')} s to I = 0.5, and the cost grows like "
-          "N^1.4; 25,000 would add about 50 minutes and 50,000 about 2 hours. (c) is cheap and goes to "
-          "200,000. These finer members are what (a) and (b) need to reach their asymptotic range.",
-          "* **Each member ran once**, on a machine shared with other jobs (load 5-17). Wall times scatter by "
-          "up to a factor of two: compare members by their order of magnitude. The numbers (values, errors, "
-          "orders) do not depend on the load.",
-          "* **Code versions.** The members ran while other work landed in the tree. Commit bee615e (20:42 "
-          "UTC, new branch switching) came after the (b) members up to 4000 vertices had started, before the "
-          "8000 and 12417 ones; (a) is unaffected (the critical point is found before any switching), (b) "
-          "only through which cylinder the path lands on, which the axis check shows does not matter. "
-          "`summary.json` records no source digest, so the members cannot show this themselves.",
-          "* **Reused members**: (a) at 3000 and 12417 vertices are the psi = 0 runs of "
-          "`benchmarks/table1.py` (copied to `results/accuracy/` with a PROVENANCE note), the 1000-vertex "
-          "record is that script's run (its folder has since been rewritten).",
-          "* **References.** (c)'s reference is exact; those of (a) and (b) are extrapolations whose own "
-          "uncertainty is, by the (c) test, of the order of the differences between the finest members "
-          "(a few tenths of a percent for the energy). The 1 % statements for (a) and (b) carry that "
-          "uncertainty.", ""]
+    L += caveats(data)
     return "\n".join(L) + "\n"
+
+
+def caveats(data) -> list[str]:
+    """What the members leave out and how far to trust them, from what the results record."""
+    sims = simulations(data)
+    L = ["## Caveats and what is left out", ""]
+    law = time_law(list(data["i05"].values()))
+    finest = max((m["vertices"] for m in sims), default=None)
+    if law is not None and finest is not None:
+        a, b = law
+        more = [n for n in (25000, 50000, 100000) if n > finest][:2]
+        guess = ", ".join(f"{n:,} vertices about {math.exp(b) * n ** a / 60:.0f} min" for n in more)
+        cheap = (f" (c) is cheap and goes to {max(m['vertices'] for m in data['cylinder'].values()):,} vertices."
+                 if data["cylinder"] else "")
+        L.append(f"* **No simulation beyond {finest:,} vertices.** The wall time of the (b) members grows like "
+                 f"N^{a:.2f}" + (f"; by that law a run to I = 0.5 would take at {guess} on this machine" if guess else "")
+                 + f".{cheap} Finer members are what (a) and (b) need to reach their asymptotic range.")
+    L.append("* **Each member ran once**, on a machine shared with other jobs"
+             + (f" ({conditions_text(data)})" if conditions_text(data) else "")
+             + ": compare wall times by their order of magnitude. The numbers (values, errors, orders) do "
+             "not depend on the load.")
+    digests = sorted({m["source_digest"] for m in sims if m.get("source_digest")})
+    unknown = [m for m in sims if not m.get("source_digest")]
+    if len(digests) > 1 or unknown:
+        L.append("* **Code versions.** The members ran on "
+                 + (f"{len(digests)} versions of `photoshell_cli` (source digests "
+                    + ", ".join(f"`{d}`" for d in digests) + ", each member's in the JSON)" if digests else
+                    "code whose version they do not record")
+                 + (f"; {len(unknown)} member(s) predate the source digest in `summary.json`" if unknown and digests
+                    else "") + ".")
+    reused = sorted((m for m in data["critical"].values() if "table1" in m.get("folder", "")),
+                    key=lambda m: m["vertices"])
+    if reused:
+        L.append("* **Reused members**: the (a) members at " + ", ".join(f"{m['vertices']:,}" for m in reused)
+                 + " vertices are psi = 0 runs of `benchmarks/table1.py` (their folders are in the tables).")
+    L += ["* **References.** (c)'s reference is exact; those of (a) and (b) are extrapolations whose own "
+          "uncertainty is, by the (c) test, of the order of the differences between the finest members. The "
+          "1 % statements for (a) and (b) carry that uncertainty.", ""]
+    return L
 
 
 def pairwise_orders(h, err):
@@ -829,9 +857,8 @@ def summary_section(data, series):
             words.append(f"{name} not within the series")
     L += ["**1 % accuracy** (every finer member within 1 % of the reference): " + "; ".join(words) + ". "
           "The 1 % statements of (a) and (b) are only as good as their references, which are extrapolations "
-          "of sequences not yet in their asymptotic range (see the sensitivity table below); the wall times "
-          "are single runs on a loaded machine (the 3000-vertex (a) member ran at a quieter moment than its "
-          "neighbours).", ""]
+          "of sequences that may not be in their asymptotic range (see the sensitivity table below); the wall "
+          "times are single runs on a shared machine.", ""]
     cyl_m = sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
     if cyl_m:
         E = cyl_m[0]["continuum_energy"]
@@ -844,40 +871,45 @@ def summary_section(data, series):
         big = cyl_m[-1]
         m50 = next((m for m in cyl_m if m["vertices"] == 50000), None)
         m12 = next((m for m in cyl_m if m["vertices"] == 12417), None)
+        po = [x for x in pairwise_orders(h, [abs(err[m["vertices"]]) for m in cyl_m]) if x is not None]
+        falling = all(abs(err[b["vertices"]]) < abs(err[a["vertices"]]) for a, b in itertools.pairwise(cyl_m))
+        verdict = (f"**The error falls at every refinement up to {big['vertices']:,} vertices**" if falling else
+                   f"**The error does not fall at every refinement up to {big['vertices']:,} vertices**")
         L += ["### Does the paper's mid-edge-average bending converge on our meshes?", "",
-              f"**Yes, but slowly, and with no sign of stalling up to {big['vertices']:,} vertices.** The discrete "
-              "bending energy of a prescribed smooth shape (the lit analytic cylinder, (c)) is "
+              verdict + ". The discrete bending energy of a prescribed smooth shape (the lit analytic cylinder, "
+              "(c)) is "
               + ", ".join(f"{spct(err[n])} at {n:,}" for n in (1000, 12417, 50000, big["vertices"]) if n in err)
-              + f" vertices off the exact continuum value: order {p_tot:.2f} in h (N^-{p_tot / 2:.2f}), and the "
-              "consecutive orders stay between about 0.8 and 1 up to the finest mesh, with no plateau (a floor, "
-              f"if there is one, lies below {100 * abs(err[big['vertices']]):.1f} %). The error has two parts, "
-              "both positive here:", "",
-              f"* the **rim** triangles (those with a boundary edge, whose edge normal is the face normal, "
-              f"MODEL.md): an O(h) boundary layer (order {p_rim:.2f}; "
-              f"{spct(m12['split']['rim'])} at 12417 vertices);" if m12 else "",
-              f"* the **interior** triangles: the mid-edge average turns the mesh's local irregularity into a "
-              "per-triangle curvature scatter (std / curvature "
-              f"{m12['patch']['curvature_scatter']:.3f} at 12417, {big['patch']['curvature_scatter']:.3f} at "
-              f"{big['vertices']:,} vertices, order {p_sc:.2f}), and the energy pays its variance: order "
-              f"{p_int:.2f}, {spct(m12['split']['interior'])} at 12417 vertices." if m12 else "", "",
-              "The interior part is the one that does not converge on every mesh family: it falls only because "
-              "this family (rings, ODT sweeps, angle optimiser) grows locally more regular as it is refined. A "
-              "family whose local irregularity does not shrink would keep its scatter and stall at a fixed "
-              "error, as the rings-only disc did before the ODT sweeps (docs/meshes.md).", "",
-              "The unlit cylinder patch test of docs/meshes.md seemed to settle at about +0.13 % (12417 and "
-              "50000 vertices). The split shows that this is not a consistency error but a cancellation: "
-              "without light the rim part is negative"
-              + (f" ({spct(m50['patch']['rim'])} at 50000 vertices) and the interior part positive "
-                 f"({spct(m50['patch']['interior'])})" if m50 else "")
-              + f"; both keep falling (to {spct(big['patch']['rim'])} and {spct(big['patch']['interior'])} at "
-              f"{big['vertices']:,} vertices, total {spct(big['patch']['total'])}). With light the relative "
-              "curvature H - kappa is what the energy measures, the rim part changes sign, and the two add up "
-              "instead.", "",
-              "If this rate matters (1 % on a prescribed shape needs about "
-              f"{by['cylinder_energy']['one_percent'].get('fitted_vertices', float('nan')):,.0f} vertices), the "
-              "next step is a bending discretisation that is consistent on irregular meshes, e.g. the mid-edge "
-              "angle formulation of Chen et al. 2018 (libshell's `MidedgeAngleTanFormulation`); it is not "
-              "offered here.", ""]
+              + f" vertices off the exact continuum value: order {p_tot:.2f} in h (N^-{p_tot / 2:.2f})"
+              + (f", the consecutive orders between {min(po):.2f} and {max(po):.2f}" if po else "")
+              + ". The error at axis 0 splits into two parts:", ""]
+        if m12:
+            L += [f"* the **rim** triangles (those with a boundary edge, whose edge normal is the face normal, "
+                  f"MODEL.md): a boundary layer (order {p_rim:.2f}; {spct(m12['split']['rim'])} at 12417 vertices);",
+                  "* the **interior** triangles: the mid-edge average turns the mesh's local irregularity into a "
+                  f"per-triangle curvature scatter (std / curvature {m12['patch']['curvature_scatter']:.3f} at "
+                  f"12417, {big['patch']['curvature_scatter']:.3f} at {big['vertices']:,} vertices, order "
+                  f"{p_sc:.2f}), and the energy pays its variance: order {p_int:.2f}, "
+                  f"{spct(m12['split']['interior'])} at 12417 vertices.", ""]
+        L += ["The interior part falls only as far as the mesh family grows locally more regular under "
+              "refinement; a family whose local irregularity does not shrink keeps its scatter and stalls at "
+              "a fixed error (docs/meshes.md).", ""]
+        if m12 and m50:
+            pr = [m["patch"]["rim"] for m in (m12, m50, big)]
+            pi = [m["patch"]["interior"] for m in (m12, m50, big)]
+            L += ["The unlit cylinder patch test of docs/meshes.md gives "
+                  f"{spct(m12['patch']['total'])} at 12417 and {spct(m50['patch']['total'])} at 50000 vertices. "
+                  f"Split the same way, its rim part is {spct(pr[1])} and its interior part {spct(pi[1])} at "
+                  f"50000 vertices, {spct(pr[2])} and {spct(pi[2])} at {big['vertices']:,} (total "
+                  f"{spct(big['patch']['total'])})"
+                  + ("; the two parts have opposite signs and partly cancel" if pr[1] * pi[1] < 0 else "")
+                  + (". With light the rim part has the other sign" if pr[1] * m50["split"]["rim"] < 0 else "")
+                  + ".", ""]
+        fitted = by["cylinder_energy"].get("one_percent", {}) or {}
+        if fitted.get("fitted_vertices"):
+            L += ["If this rate matters (1 % on a prescribed shape needs about "
+                  f"{fitted['fitted_vertices']:,.0f} vertices by the slope), the next step is a bending "
+                  "discretisation that is consistent on irregular meshes, e.g. the mid-edge angle formulation of "
+                  "Chen et al. 2018 (libshell's `MidedgeAngleTanFormulation`); it is not offered here.", ""]
     return L
 
 
@@ -893,45 +925,50 @@ def within(q, ref):
 
 
 def notes_critical(data, series):
+    from table1 import classical_threshold
+
     by = {q["key"]: q for q in series}
     q = by.get("critical_intensity")
     if q is None:
         return []
     v = dict(zip([m["vertices"] for m in q["members"]], q["values"]))
-    L = []
     lo, hi = min(v), max(v)
-    L += [f"I_c falls by {100 * (v[lo] - v[hi]) / v[hi]:.1f} % from {lo:,} to {hi:,} vertices, roughly like h, "
-          "with mesh-to-mesh scatter on top: the consecutive differences do not shrink steadily, and the "
-          f"Richardson fit through the three finest members has no positive order "
-          f"({q['richardson'].get('why', '')}). The sequence is not in its asymptotic range, so the reference "
-          "is a least-squares fit over all members at an assumed order: "
-          f"{q['order1']['q0']:.5f} for p = 1, {q['order2']['q0']:.5f} for p = 2. Within 1 % of the first "
-          f"from {within(q, q['order1']['q0'])} vertices on, of the second from "
-          f"{within(q, q['order2']['q0'])} on. The paper's Table 1 value is 0.0325, the classical "
-          "natural-curvature estimate 0.0324 (MODEL.md).", ""]
+    r = q["richardson"]
+    rich = (f"the Richardson fit through the three finest members gives p = {r['p']:.2f}" if r.get("p") is not None
+            else f"the Richardson fit through the three finest members has no usable order ({r.get('why', '')})")
+    slope = q["fit"].get("p")
+    L = [f"I_c changes by {100 * (v[lo] - v[hi]) / v[hi]:+.1f} % from {lo:,} to {hi:,} vertices"
+         + (f" (least-squares order {slope:.2f})" if slope is not None else "") + f"; {rich}. Reference: "
+         f"{q['reference_kind']}. With a least-squares fit at an assumed order it would be "
+         f"{q['order1']['q0']:.5f} for p = 1, {q['order2']['q0']:.5f} for p = 2: within 1 % of the first "
+         f"from {within(q, q['order1']['q0'])} vertices on, of the second from "
+         f"{within(q, q['order2']['q0'])} on. The paper's Table 1 value is {PAPER_CRITICAL}, the classical "
+         f"natural-curvature estimate {classical_threshold(POISSON, THICKNESS):.4f} (benchmarks/table1.py, "
+         "MODEL.md).", ""]
     crit, i05 = data["critical"], data["i05"]
-    diffs = []
+    diffs, rel = [], []
     for n, m in sorted(crit.items(), key=lambda kv: int(kv[0])):
         other = i05.get(n, {}).get("critical_intensity_on_the_way")
         if m.get("critical_intensity") is not None and other is not None:
             diffs.append(f"{abs(m['critical_intensity'] - other):.1e} at {int(n):,}")
+            rel.append(abs(m["critical_intensity"] - other) / m["critical_intensity"])
     if diffs:
         L += ["The (b) runs refine the same critical point on their way to I = 0.5 from another anchor (their "
-              "steps grow before the bifurcation). The two agree to " + ", ".join(diffs) + " vertices: the "
-              "symmetric-branch constraint depends slightly on the anchor, so on the coarsest mesh the critical "
-              "intensity is reproducible to about 1e-3 relative, not to the 2.5e-6 bracket.", ""]
-    none = [m for m in crit.values() if m.get("critical_intensity") is None]
-    for m in none:
+              "steps grow before the bifurcation). The two agree to " + ", ".join(diffs) + " vertices: at worst "
+              f"{max(rel):.1e} relative, against the analysis's bracket ({bracket_text(data)}); the difference "
+              "is the anchor's, through the symmetric-branch constraint.", ""]
+    held = sorted({m["modes_held"] for m in crit.values() if m.get("critical_intensity") is not None
+                   and m.get("modes_held") is not None})
+    for m in (m for m in crit.values() if m.get("critical_intensity") is None):
         other = i05.get(str(m["nodes"]), {}).get("critical_intensity_on_the_way")
-        L += [f"**No crossing at {m['vertices']:,} vertices.** The `benchmarks/table1.py` run of this member "
-              f"(`{m['folder']}`, reused here) reports "
+        L += [f"**No crossing at {m['vertices']:,} vertices.** This member (`{m['folder']}`) reports "
               f"*{'; '.join(b.get('note') or b['kind'] for b in m.get('bifurcations', []))}* and so has no "
-              "critical intensity, although its own path split into a cylinder. Under normal light the "
-              "critical modes are a near-double pair; holding only one of them (the analysis holds the modes "
-              "within 5 % of the critical eigenvalue; every member that found its crossing held two) probably lets the constrained branch leave the bowl "
-              "through the other one without the unconstrained Hessian ever becoming indefinite. The (b) run "
-              f"on the same mesh, from another anchor, finds {fmt(other, '.6f')}. This is a limitation of the "
-              "stability analysis, reported with this page; the member is left out of the fits.", ""]
+              "critical intensity. Under normal light the critical modes are a near-double pair; holding only "
+              "one of them probably lets the constrained branch leave the bowl through the other one without "
+              "the unconstrained Hessian ever becoming indefinite"
+              + (f" (the members that found their crossing held {' or '.join(map(str, held))} modes)" if held else "")
+              + f". The (b) run on the same mesh, from another anchor, finds {fmt(other, '.6f')}. This is a "
+              "limitation of the stability analysis; the member is left out of the fits.", ""]
     return L
 
 
@@ -947,27 +984,40 @@ def notes_i05(data, series):
         ans_c = cyl[12417]["continuum_energy"]
         ans_d = cyl[12417]["energies"]["0"]["bending"]
         rp = e["richardson"].get("p")
-        L += ["**Energy.** The equilibrium's energy converges from above, like the discrete energy of the "
-              "prescribed cylinder (c), presumably for the same reason. Its extrapolation is uncertain: "
+        pc = (by.get("cylinder_energy") or {}).get("fit", {}).get("p")
+        diffs = [b - a for a, b in itertools.pairwise(e["values"])]
+        side = "above" if all(d < 0 for d in diffs) else "below" if all(d > 0 for d in diffs) else None
+        L += ["**Energy.** " + (f"The equilibrium's energy converges from {side}. " if side else "")
+              + "Its extrapolation is uncertain: "
               f"Richardson through the three finest members gives p = {fmt(rp, '.2f')}, the power fit over all "
-              f"p = {fmt(e['power_fit'].get('p'), '.2f')}, and (c), whose error comes from the same "
-              "discretisation, converges at p of about 0.9. So at 12417 vertices "
-              f"({sim[12417]:.5e}) the energy is "
+              f"p = {fmt(e['power_fit'].get('p'), '.2f')}"
+              + (f", and (c), whose error comes from the same discretisation, converges at p = {pc:.2f}" if pc else "")
+              + f". So at 12417 vertices ({sim[12417]:.5e}) the energy is "
               f"{spct((sim[12417] - e['order2']['q0']) / e['order2']['q0'])} to "
               f"{spct((sim[12417] - e['order1']['q0']) / e['order1']['q0'])} off (references at p = 2 and "
               f"p = 1), {spct(e['signed_errors'][[m['vertices'] for m in e['members']].index(12417)])} against "
-              f"the power fit's {e['reference']:.5e}; 1 % on the energy is not certified within this series. "
-              "This matters for the paper's comparison of the simulation "
-              "with the analytic cylinder (docs/validation.md: +4.9 %; the paper: 8.1 %): that compares a "
-              f"discrete energy with a continuum one. On equal footing the gap is {100 * (ans_c / e['reference'] - 1):.1f} % "
+              f"the reference {e['reference']:.5e}. "
+              "This matters for the paper's comparison of the simulation with the analytic cylinder "
+              f"(its gap: {100 * PAPER_ENERGY_GAP:.1f} %): a discrete energy against a continuum one gives "
+              f"{100 * (ans_c / sim[12417] - 1):.1f} % at 12417 vertices (docs/validation.md compares the same "
+              f"way). On equal footing the gap is {100 * (ans_c / e['reference'] - 1):.1f} % "
               f"(continuum ansatz {ans_c:.4e} against the extrapolated simulation) or "
               f"{100 * (ans_d / sim[12417] - 1):.1f} % (both on the 12417-vertex mesh: ansatz {ans_d:.4e}).", ""]
-    r = by.get("rim_height")
-    if r is not None:
-        L += ["**Rim height** is within 1 % on every mesh: its error is mesh-to-mesh noise (the sequence is not "
-              "monotone) rather than a trend. **k1** is within 1 % from 2000 vertices. **k2** is small "
-              "(k2/k1 about 0.045 at I = 0.5): its absolute error is like k1's, but relative to its size it "
-              "does not reach 1 % within the series.", ""]
+    words = []
+    for key, name in (("rim_height", "Rim height"), ("k1", "k1"), ("k2", "k2")):
+        q = by.get(key)
+        if q is None or q.get("errors") is None:
+            continue
+        where = within(q, q["reference"])
+        words.append(f"**{name}** is within 1 % " + ("on every mesh" if where == f"{q['members'][0]['vertices']:,}"
+                                                     else f"from {where} vertices" if where != "no member"
+                                                     else "on no mesh of the series")
+                     + ("" if q.get("monotone") else " (the sequence is not monotone: mesh-to-mesh noise)") + ".")
+    k = by.get("k1"), by.get("k2")
+    if all(k):
+        words.append(f"k2/k1 is {k[1]['values'][-1] / k[0]['values'][-1]:.3f} at I = 0.5 on the finest mesh.")
+    if words:
+        L += [" ".join(words), ""]
     return L
 
 
@@ -980,25 +1030,33 @@ def notes_axis(data):
         return L
     dirs = ", ".join(f"{m['curvature_direction_deg']:.0f}" for m in sorted(data["i05"].values(),
                                                                          key=lambda m: m["vertices"]))
+    cyl = [m for m in sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
+           if m["vertices"] in (2000, 12417, 50000)]
     L += [f"The cylinder's direction at I = 0.5 differs from mesh to mesh (curvature direction {dirs} degrees "
-          "in table (b)): the mesh picks it. Two checks that the quantities do not depend on it:", "",
-          "* on one mesh the energy of the prescribed cylinder (c) changes by "
-          + ", ".join(f"{100 * (max(v) - min(v)) / min(v):.2f} %"
-                      for v in ([m["energies"][a]["bending"] for a in m["energies"]]
-                                for m in sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
-                                if m["vertices"] in (2000, 12417, 50000)))
-          + " (2000, 12417, 50000 vertices) between the axis angles 0, 45 and 90 degrees;"]
+          "in table (b)): the mesh picks it. Checks that the quantities do not depend on it:", ""]
+    if cyl:
+        L += ["* on one mesh the energy of the prescribed cylinder (c) changes by "
+              + ", ".join(f"{100 * (max(v) - min(v)) / min(v):.2f} %"
+                          for v in ([m["energies"][a]["bending"] for a in m["energies"]] for m in cyl))
+              + f" ({', '.join(str(m['vertices']) for m in cyl)} vertices) between the axis angles "
+              + ", ".join(cyl[0]["energies"]) + " degrees;"]
     if other:
+        same = abs(other["energy"] / base["energy"] - 1) < 1e-6
+        asked = other.get("as_requested")
         L += ["* `stability.sign = -1` at 2000 vertices (meant to take the other half of the pitchfork) landed "
-              "on the same state as +1 (curvature direction "
+              + ("on the same state as +1" if same else "on another state than +1") + " (curvature direction "
               f"{other['curvature_direction_deg']:.2f} against {base['curvature_direction_deg']:.2f} degrees, "
-              f"energy equal to {abs(other['energy'] / base['energy'] - 1):.0e}); this run predates commit "
-              "bee615e, which now records in `branch_chosen.as_requested` whether the pushed state stayed "
-              "where it was asked to go;"]
+              f"energies {abs(other['energy'] / base['energy'] - 1):.0e} apart); "
+              + ("its summary does not record whether the pushed state stayed where it was asked to go "
+                 "(`branch_chosen.as_requested`);" if asked is None
+                 else f"`branch_chosen.as_requested` = {str(asked).lower()};")]
     if axis:
         d = {k: axis[k] / base[k] - 1 for k in ("energy", "rim_height", "k1", "k2")}
+        crit = next((m["critical_intensity"] for m in data["critical"].values()
+                     if m["vertices"] == base["vertices"] and m.get("critical_intensity")), None)
+        share = f", {100 * 2 * axis['imperfection'] / crit:.1g} % of I_c" if crit else ""
         L += [f"* a saddle imperfection of {axis['imperfection']:g} (`stability.imperfection`, a reference "
-              f"curvature of +-{2 * axis['imperfection']:g}, 0.1 % of I_c) at {axis['imperfection_angle']:g} "
+              f"curvature of +-{2 * axis['imperfection']:g}{share}) at {axis['imperfection_angle']:g} "
               f"degrees turned the cylinder to {axis['curvature_direction_deg']:.1f} degrees "
               f"(from {base['curvature_direction_deg']:.1f}) on the same 2000-vertex mesh. Energy "
               f"{spct(d['energy'], 3)}, rim height {spct(d['rim_height'], 3)}, k1 {spct(d['k1'], 3)}, "
@@ -1008,18 +1066,6 @@ def notes_axis(data):
 
 
 # --------------------------------------------------------------------------- main
-def machine_name():
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, shared with other jobs"
-
-
 def parse_nodes(text):
     return [int(v) for v in text.split(",") if v.strip()] if text else []
 
@@ -1027,14 +1073,7 @@ def parse_nodes(text):
 def load(path):
     if path.exists():
         return json.loads(path.read_text())
-    return {"machine": machine_name(), "critical": {}, "i05": {}, "i05_other_branch": {}, "cylinder": {}}
-
-
-def save(path, data):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    tmp.replace(path)
+    return {"machine": C.machine_info(), "critical": {}, "i05": {}, "i05_other_branch": {}, "cylinder": {}}
 
 
 def main(argv=None):
@@ -1050,8 +1089,8 @@ def main(argv=None):
     ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "accuracy")
     ap.add_argument("--reuse", type=Path, default=ROOT / "results" / "table1",
                     help="folder of benchmarks/table1.py members, reused for (a)")
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "accuracy.json")
-    ap.add_argument("--docs", type=Path, default=ROOT / "docs")
+    ap.add_argument("--out", type=Path, default=C.RESULTS / "accuracy.json")
+    ap.add_argument("--docs", type=Path, default=C.DOCS, help="the docs folder (accuracy.md, img/)")
     ap.add_argument("--timeout", type=float, default=4 * 3600)
     ap.add_argument("--report", action="store_true", help="do not run; rebuild the page from --out")
     args = ap.parse_args(argv)
@@ -1059,8 +1098,7 @@ def main(argv=None):
     data = load(args.out)
     data.setdefault("i05_other_axis", {})
     if not args.report:
-        data["machine"] = machine_name()
-        data["command"] = " ".join([os.path.relpath(sys.argv[0], ROOT)] + sys.argv[1:])
+        data.update(C.record("accuracy"))
         data["niceness"] = os.nice(0)
         args.workdir.mkdir(parents=True, exist_ok=True)
         jobs = [("critical", n) for n in parse_nodes(args.critical_nodes)]
@@ -1074,7 +1112,7 @@ def main(argv=None):
         for n in todo:
             print(f"[cylinder] {n}", flush=True)
             data["cylinder"][str(n)] = cylinder_member(n)
-            save(args.out, data)
+            C.save(args.out, data)
         for i, (kind, n) in enumerate(jobs):
             print(f"[{i + 1}/{len(jobs)}] {kind} {n}", flush=True)
             if kind == "critical":
@@ -1101,7 +1139,7 @@ def main(argv=None):
             rec["nodes"] = n
             rec["warm_up"] = warm
             data[kind][str(n)] = rec
-            save(args.out, data)
+            C.save(args.out, data)
     report(data, args)
 
 
