@@ -32,7 +32,6 @@ import datetime as _dt
 import json
 import math
 import os
-import platform
 import shutil
 import signal
 import subprocess
@@ -42,15 +41,19 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_OUT = ROOT / "benchmarks" / "results" / "robustness.json"
-DEFAULT_DOCS = ROOT / "docs" / "robustness.md"
-QUICK_OUT = ROOT / "benchmarks" / "results" / "robustness_quick.json"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+ROOT = C.ROOT
+DEFAULT_OUT = C.RESULTS / "robustness.json"
+DEFAULT_DOCS = C.DOCS / "robustness.md"
+QUICK_OUT = C.RESULTS / "robustness_quick.json"
 #: Seconds before a row counts as a hang.
 DEFAULT_TIMEOUT = 20 * 60
 #: Exit codes ``photoshell run`` documents for a failed run.
 EXIT_CODES = {2: "case", 3: "mesh", 4: "convergence", 5: "output", 130: "interrupted"}
-MACHINE_NOTE = "Intel Xeon, 2 cores, shared with other jobs"
+#: The flat disc's critical intensity at t = 0.003 (nu = 0.3), from which the thickness rows scale theirs.
+I_C_0003 = 0.0324
 
 # ------------------------------------------------------------------ the rows
 
@@ -120,12 +123,13 @@ def thickness_ramp(t: float) -> dict:
     to 0.05) on a ramp to 0.25, or to 1 where the buckle (I_c ~ 0.0324 t / 0.003)
     comes later than 0.125: far past the buckle for every t, at the cost of a
     few minutes per row at 12417 vertices."""
-    i_c = 0.0324 * t / 0.003
+    i_c = I_C_0003 * t / 0.003
     if t < 5e-4:  # 1e-4: to 0.25 would be 230 times its buckle and take hours at 12417 vertices;
         return ramp(0.008, max_step=0.05)  # 7.3 times it, as 0.25 is for t = 0.003
     return ramp(0.25 if 2 * i_c <= 0.25 else 1.0, max_step=0.05)
 
 
+THICKNESSES = (1e-4, 1e-3, 0.003, 0.01, 0.05)
 #: Vertices of the parameter rows (light, material, springs, shells): coarse
 #: enough that the whole table stays well under an hour on 2 shared cores.
 N = 1000
@@ -149,8 +153,8 @@ ROWS: list[Row] = [
         N, N_QUICK, light=SUNFLOWER),
     *[Row(f"mesh_{n}", "mesh size", f"{n} vertices", n, q, light=MESH_RAMP)
       for n, q in ((100, 100), (1000, 300), (3000, 1000), (12417, 1000), (50000, 3000))],
-    *[Row(f"thickness_{t:g}", "thickness", f"t = {t:g} (I_c ~ {0.0324 * t / 0.003:.2g})", 12417, 1000,
-          {"material": {"thickness": t}}, light=thickness_ramp(t)) for t in (1e-4, 1e-3, 0.003, 0.01, 0.05)],
+    *[Row(f"thickness_{t:g}", "thickness", f"t = {t:g} (I_c ~ {I_C_0003 * t / 0.003:.2g})", 12417, 1000,
+          {"material": {"thickness": t}}, light=thickness_ramp(t)) for t in THICKNESSES],
     Row("aspect_20", "triangle shape", "rectangle 2 x 1.3, structured mesh file, triangles of aspect ratio 20, "
         "clamp radius 0.25", N, N_QUICK, RECTANGLE, mesh_file="rectangle_aspect_20"),
     Row("aspect_1", "triangle shape", "the same rectangle, built-in mesh (near-equilateral triangles)", N, N_QUICK,
@@ -205,15 +209,10 @@ def case_of(row: Row, quick: bool, scratch: Path) -> dict:
     if row.mesh_file:
         path = scratch / f"{row.mesh_file}.vtu"
         MESH_BUILDERS[row.mesh_file](path, nodes)
-        case["mesh"] = {"file": str(path)}
+        case["mesh"] = {"file": path.name}  # relative to the case file, written next to it
     else:
         case["mesh"] = {"nodes": nodes}
     return case
-
-
-def _photoshell() -> list[str]:
-    exe = Path(sys.executable).parent / "photoshell"
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "photoshell_cli.cli.main"]
 
 
 def _h5_nonfinite(path: Path) -> list[str] | None:
@@ -279,10 +278,11 @@ def run_row(row: Row, *, quick: bool, scratch: Path, timeout: float) -> dict:
     path = folder / "case.toml"
     path.write_text(tomli_w.dumps(case))
     out = folder / "out"
-    cmd = [*_photoshell(), "run", str(path), "-o", str(out), "-q"]
+    args = ["run", path.name, "-o", out.name, "-q"]  # in the row's folder
+    cmd = [*C.photoshell_command(), *args]
     rec["case"] = case
-    rec["command"] = " ".join(cmd)
-    rec["source_digest"] = _source_digest()
+    rec["command"] = C.shown(["photoshell", *args])
+    rec["source_digest"] = C.source_digest()
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True, cwd=folder)
@@ -324,9 +324,10 @@ def _analyse(rec, summary, out, stderr, timed_out, timeout):
         rec["free_unknowns"] = summary.get("model", {}).get("free_unknowns")
         rec["backend"] = summary.get("solver", {}).get("backend")
         rec["min_angle_deg"] = summary.get("mesh", {}).get("min_angle_deg")
+        tot = C.step_totals(summary)
         rec["steps"] = max(len(steps) - 1, 0)  # load steps after the initial state
-        rec["newton_iterations"] = sum(s.get("newton_iterations", 0) for s in steps)
-        rec["step_cuts"] = sum(s.get("step_cuts", 0) for s in steps)
+        rec["newton_iterations"] = int(tot["newton_iterations"])
+        rec["step_cuts"] = int(tot["step_cuts"])
         rec["max_factorizations_in_a_step"] = max((s.get("factorizations", 0) for s in steps), default=0)
         rec["factorizations"] = sum(s.get("factorizations", 0) for s in steps)
         rec["shifted_iterations"] = sum(s.get("shifted_iterations", 0) for s in steps)
@@ -387,58 +388,6 @@ def _analyse(rec, summary, out, stderr, timed_out, timeout):
         rec["verdict"] = f"clean stop ({EXIT_CODES.get(code, code)})"
 
 
-# ------------------------------------------------------------------ machine
-def machine() -> dict:
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    from importlib import metadata
-
-    versions = {}
-    for name in ("numpy", "scipy", "numba", "pypardiso", "mkl", "h5py", "meshio"):
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
-            "python": platform.python_version(), "versions": versions, "note": MACHINE_NOTE}
-
-
-def _git() -> dict:
-    def git(*args):
-        try:
-            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=30).stdout.strip()
-        except (OSError, subprocess.TimeoutExpired):
-            return ""
-
-    return {"commit": git("rev-parse", "HEAD"),
-            "modified": [ln[3:] for ln in git("status", "--porcelain").splitlines()
-                         if ln[3:].startswith("photoshell_cli/")]}
-
-
-def _source_digest() -> str:
-    """A digest of photoshell_cli/**/*.py: the code a row ran (others edit it meanwhile)."""
-    import hashlib
-
-    h = hashlib.sha1()
-    for p in sorted((ROOT / "photoshell_cli").rglob("*.py")):
-        h.update(p.relative_to(ROOT).as_posix().encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:12]
-
-
-def _load() -> list[float]:
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return []
-
-
 # ------------------------------------------------------------------ markdown
 #: What the table showed when it was last run in full, written by hand after
 #: reading it (regenerating the page keeps these; revise them when rows change).
@@ -467,6 +416,9 @@ def markdown(result: dict) -> str:
     rows = result["rows"]
     quick = result.get("quick", False)
     cmd = "python benchmarks/robustness.py" + (" --quick" if quick else "")
+    # `git status --porcelain` lines ("XY path"; older results hold the paths), photoshell_cli's only
+    modified = [ln[3:] if ln[2:3] == " " else ln for ln in result["git"]["modified"]]
+    modified = [p for p in modified if p.startswith("photoshell_cli/")]
     out = [
         "# Robustness: stiff and extreme cases",
         "",
@@ -480,15 +432,13 @@ def markdown(result: dict) -> str:
         "process's wall time. *finite* checks every number of `summary.json` (`find_nonfinite`) and every "
         "float dataset of `shell.h5`.",
         "",
-        f"Regenerate: `{cmd}` (writes `{result['out']}` and this page). Machine: {m['note']} "
-        f"({m['cpu']}, {m['cores']} cores, Python {m['python']}, "
-        + ", ".join(f"{k} {v}" for k, v in m["versions"].items())
-        + f"). Load average {result.get('load_start')} at the start, {result.get('load_end')} at the end; "
-        "timings on this machine scatter by tens of percent.",
+        f"Regenerate: `{cmd}` (writes `{result['out']}` and this page). Machine: {C.machine_line(m)}. "
+        f"Load average {result.get('load_average_start', result.get('load_start'))} at the start, "
+        f"{result.get('load_average_end', result.get('load_end'))} at the end; "
+        "timings on a shared machine scatter by tens of percent.",
         "",
         f"Code: commit `{result['git']['commit'][:10]}`"
-        + (f" with uncommitted changes in {', '.join('`' + p + '`' for p in result['git']['modified'])}"
-           if result["git"]["modified"] else "")
+        + (f" with uncommitted changes in {', '.join('`' + p + '`' for p in modified)}" if modified else "")
         + f"; run {result['started']} to {result['finished']}"
         + (f", {sum(r.get('wall_time') or 0 for r in rows) / 60:.0f} min of row wall time." if rows else "."),
         "",
@@ -538,11 +488,11 @@ def markdown(result: dict) -> str:
         "## The rows",
         "",
         f"- *thickness*: {'1000 vertices (--quick)' if quick else 'the paper' + chr(39) + 's mesh (12417 vertices)'}, "
-        "flat_normal's step control (0.0025, growing to 0.05) on a ramp I 0 -> 0.25 (0 -> 1 for t = 0.05, "
-        "whose buckle comes later; 0 -> 0.008 for t = 1e-4, 7.3 times its buckle as 0.25 is for t = 0.003: "
-        "its ramp to 0.25 had reached only I = 0.008 after 12 min, in many small steps): far past the buckle "
-        "for every t, while the whole ramp to 1 at 12417 vertices takes about 20 min per row on this "
-        "machine. I_c is the buckling intensity scaled from 0.0324 at t = 0.003 (I_c ~ t).",
+        "flat_normal's step control (0.0025, growing to 0.05) on a ramp far past each thickness's buckle: "
+        + ", ".join(f"I 0 -> {thickness_ramp(t)['keyframes'][-1]['intensity']:g} for t = {t:g} "
+                    f"({thickness_ramp(t)['keyframes'][-1]['intensity'] / (I_C_0003 * t / 0.003):.1f} times I_c)"
+                    for t in THICKNESSES)
+        + f". I_c is the buckling intensity scaled from {I_C_0003} at t = 0.003 (I_c ~ t).",
         f"- Every other row but the mesh-size rows has {quick_n if quick else N} vertices (coarse, to keep "
         "the table short) and ramps I 0 -> 1 with step 0.0025 growing to 0.1 (the step grows 1.5 times "
         "after an easy step), unless it says otherwise:",
@@ -604,12 +554,11 @@ def main(argv=None) -> int:
     if previous is not None and previous.get("quick", False) != args.quick:
         ap.error(f"{out} holds a {'quick' if previous.get('quick') else 'full'} table; "
                  "pass the same --quick setting or another --out")
-    result.update(timeout=args.timeout, out=str(out.relative_to(ROOT) if out.is_relative_to(ROOT) else out),
-                  machine=machine(), git=_git())
+    header = C.record("robustness")
+    if previous is not None:  # the table's start is the first invocation's
+        header.pop("load_average_start")
+    result.update(header, timeout=args.timeout, out=C.rel(out))
     result.setdefault("started", _dt.datetime.now().isoformat(timespec="seconds"))
-    if previous is None:
-        result["load_start"] = _load()
-    result["command"] = " ".join([Path(sys.executable).name, *sys.argv])
 
     scratch_ctx = tempfile.TemporaryDirectory(prefix="photoshell-robustness-") if args.scratch is None else None
     scratch = Path(scratch_ctx.name) if scratch_ctx else args.scratch
@@ -620,7 +569,7 @@ def main(argv=None) -> int:
             print(f"[{_dt.datetime.now():%H:%M:%S}] {row.label} ...", flush=True)
             rec = run_row(row, quick=args.quick, scratch=scratch, timeout=args.timeout)
             rec["run_at"] = _dt.datetime.now().isoformat(timespec="seconds")
-            rec["load"] = _load()
+            rec["load"] = C.load_average()
             print(f"    {rec.get('verdict')} exit {rec.get('exit_code')} in {rec.get('wall_time')} s, "
                   f"{rec.get('steps')} steps {rec.get('newton_iterations')} Newton {rec.get('step_cuts')} cuts"
                   + (f": {rec['message']}" if rec.get("message") else ""), flush=True)
@@ -628,15 +577,13 @@ def main(argv=None) -> int:
             rows.sort(key=lambda r: order.index(r["label"]) if r["label"] in order else len(order))
             result["rows"] = rows
             result["finished"] = _dt.datetime.now().isoformat(timespec="seconds")
-            result["load_end"] = _load()
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(result, indent=1) + "\n")  # after every row: a partial table survives
+            C.save(out, result)  # after every row: a partial table survives
             if docs:
                 docs.write_text(markdown(result))
     finally:
         if scratch_ctx:
             scratch_ctx.cleanup()
-    print(f"wrote {out}" + (f" and {docs}" if docs else ""))
+    print(f"wrote {C.rel(out)}" + (f" and {C.rel(docs)}" if docs else ""))
     return 0
 
 
