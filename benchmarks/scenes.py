@@ -13,31 +13,33 @@ picture, the exact commands and the table of observables read from the runs'
     python benchmarks/scenes.py --only flat_angled sunflower_hinge
     python benchmarks/scenes.py --paper            # the case files as committed (12417 nodes; many hours)
     python benchmarks/scenes.py --report           # pictures and page from the runs already there
+    python benchmarks/scenes.py --only flat_normal --nodes 300 --workdir /tmp/sc --page /tmp/scenes.md
 
 A run whose folder holds a complete summary is not run again (sweeps skip their
 complete members themselves), so the script resumes after an interruption.
 Coarse runs go to ``results/scenes/coarse/NAME``, paper runs to
-``results/scenes/paper/NAME``.
+``results/scenes/paper/NAME`` (``--workdir`` moves ``results/scenes``).
 """
 
 from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
-import json
 import math
 import os
-import platform
-import shlex
-import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-PAGE = ROOT / "docs" / "scenes.md"
-IMG = ROOT / "docs" / "img" / "scenes"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+ROOT = C.ROOT
+#: The page, the folder of its pictures, the folder of the runs and the coarse runs' mesh.nodes
+#: (``--page``, ``--workdir``, ``--nodes``).
+PAGE = C.DOCS / "scenes.md"
+IMG = PAGE.parent / "img" / "scenes"
+RUNS = ROOT / "results" / "scenes"
 COARSE_NODES = 3000
 #: Largest GIF we commit (bytes); the movie is thinned with --every until it fits.
 GIF_LIMIT = 3_000_000
@@ -72,10 +74,9 @@ SCENES = [
     Scene("sunflower_hinge", sweep=True),
     Scene("azimuthal_defect", picture_time=2.0, needs=("flat_normal",)),
     Scene("rectangle_director", sweep=True),
-    Scene("spherical_cap", picture_time=1.0, needs=("flat_normal", "spherical_cap_bowl")),
-    # the paper does not say which way its cap bulges: the other sign, for the comparison
-    Scene("spherical_cap_bowl", picture_time=1.0, case="spherical_cap",
-          always=("geometry.curvature_radius=-10.025",)),
+    Scene("spherical_cap", picture_time=1.0, needs=("flat_normal", "spherical_dome")),
+    # the paper does not say which way its cap bulges: the other way up (the dome), for the comparison
+    Scene("spherical_dome", picture_time=1.0),
     Scene("cylindrical_shell_theta", sweep=True),
     Scene("cylindrical_shell_psi", sweep=True),
     Scene("swivel_flat_pinned", picture_time=1.45),
@@ -93,23 +94,14 @@ def overrides(scene: Scene, paper: bool) -> list[str]:
 
 
 def out_dir(scene: Scene, paper: bool) -> Path:
-    return ROOT / "results" / "scenes" / ("paper" if paper else "coarse") / scene.name
-
-
-def rel(path: Path) -> str:
-    try:
-        return str(Path(path).resolve().relative_to(ROOT))
-    except ValueError:
-        return str(path)
+    return RUNS / ("paper" if paper else "coarse") / scene.name
 
 
 def shown_command(scene: Scene, paper: bool) -> str:
     """The command a reader types (from the repository root) for the scene's run(s)."""
     verb = "sweep" if scene.sweep else "run"
-    parts = ["photoshell", verb, rel(scene.file), "-o", rel(out_dir(scene, paper))]
-    for o in overrides(scene, paper):
-        parts += ["--set", o]
-    return " ".join(shlex.quote(p) for p in parts)
+    return C.shown(["photoshell", verb, scene.file, "-o", out_dir(scene, paper),
+                    *[x for o in overrides(scene, paper) for x in ("--set", o)]])
 
 
 def members(scene: Scene, paper: bool):
@@ -120,38 +112,28 @@ def members(scene: Scene, paper: bool):
 
 
 def tasks(scene: Scene, paper: bool) -> list[tuple[str, list[str], Path]]:
-    """(label, argv, folder) of each process the scene needs."""
-    cli = ["nice", "-n", str(NICE), sys.executable, "-m", "photoshell_cli.cli.main"]
-    sets = [x for o in overrides(scene, paper) for x in ("--set", o)]
+    """(label, photoshell arguments, folder) of each process the scene needs."""
+    sets = overrides(scene, paper)
     if not scene.sweep:
         folder = out_dir(scene, paper)
-        return [(scene.name, [*cli, "run", str(scene.file), "-o", str(folder), "-q", *sets], folder)]
+        return [(scene.name, C.run_args(scene.file, folder, sets, extra=()), folder)]
     out = []
     for m in members(scene, paper):
-        argv = [*cli, "sweep", str(scene.file), "-o", str(out_dir(scene, paper)), "--index", str(m.index),
-                "-q", *sets]
-        out.append((f"{scene.name}/{m.folder}", argv, Path(m.directory)))
+        args = ["sweep", str(scene.file), "-o", str(out_dir(scene, paper)), "--index", str(m.index), "-q",
+                *[x for o in sets for x in ("--set", o)]]
+        out.append((f"{scene.name}/{m.folder}", args, Path(m.directory)))
     return out
 
 
-def read_summary(folder: Path) -> dict | None:
-    try:
-        return json.loads((Path(folder) / "summary.json").read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def execute(label: str, argv: list[str], folder: Path, env: dict, timeout: float) -> dict:
-    s = read_summary(folder)
+def execute(label: str, args: list[str], folder: Path, env: dict, timeout: float) -> dict:
+    s = C.read_summary(folder)
     if s is not None and s.get("status") == "complete":
         return {"task": label, "status": "complete", "action": "skipped"}
-    if argv[argv.index("-m") + 2] == "run":  # a case: continue or replace what is there
+    if args[0] == "run":  # a case: continue or replace what is there
         state = Path(folder) / "state.npz"
-        argv = argv + (["--resume"] if s is not None and s.get("status") in ("interrupted", "running")
+        args = args + (["--resume"] if s is not None and s.get("status") in ("interrupted", "running")
                        and state.exists() else ["--overwrite"])
-    t0 = time.perf_counter()
-    proc = subprocess.run(argv, capture_output=True, text=True, timeout=timeout, env=env)
-    wall = time.perf_counter() - t0
+    wall, proc = C.photoshell(args, env=env, timeout=timeout, nice=NICE)
     tail = (proc.stderr.strip().splitlines() or [""])[-1]
     print(f"  {label}: exit {proc.returncode} in {wall:.0f} s" + (f"  {tail}" if proc.returncode else ""),
           flush=True)
@@ -171,7 +153,7 @@ def step_at(summary: dict, t: float | None) -> dict:
 
 
 def critical(summary: dict) -> float | None:
-    b = next((b for b in summary.get("bifurcations", []) if b.get("kind") == "loss_of_stability"), None)
+    b = C.first(summary)
     return None if b is None else b.get("intensity")
 
 
@@ -199,7 +181,7 @@ def measure(scene: Scene, paper: bool) -> dict:
     out: dict = {"scene": scene.name, "rows": []}
     if scene.sweep:
         for m in members(scene, paper):
-            s = read_summary(m.directory)
+            s = C.read_summary(m.directory)
             row = {"member": member_label(scene, m)}
             if s is None:
                 row["status"] = "not run"
@@ -210,13 +192,13 @@ def measure(scene: Scene, paper: bool) -> dict:
                     row["director"] = m.case.data["director"]["angle"]
             out["rows"].append(row)
         return out
-    s = read_summary(out_dir(scene, paper))
+    s = C.read_summary(out_dir(scene, paper))
     if s is None:
         out["rows"].append({"member": scene.name, "status": "not run"})
         return out
     base = {"status": s["status"], "I_c": critical(s), "vertices": s["mesh"]["vertices"], "wall": s["wall_time"]}
     times = {"flat_angled": (0.025, 0.0375, 1.0), "azimuthal_defect": (1.0, 2.0),
-             "spherical_cap": (0.05, 0.1, 1.0), "spherical_cap_bowl": (0.05, 0.1, 1.0),
+             "spherical_cap": (0.05, 0.1, 1.0), "spherical_dome": (0.1, 0.3, 1.0),
              "flat_normal": (0.025, 0.0375, 1.0)}.get(scene.name)
     if scene.name.startswith("swivel_"):
         turn = [st for st in s["steps"] if TURN[0] <= st["time"] <= TURN[1] + 1e-9]
@@ -229,7 +211,7 @@ def measure(scene: Scene, paper: bool) -> dict:
             row.pop("wall")  # one wall time per run
         out["rows"].append(row)
     for other in scene.needs:
-        o = read_summary(out_dir(BY_NAME[other], paper))
+        o = C.read_summary(out_dir(BY_NAME[other], paper))
         if o is not None:
             t = 1.0
             out["rows"].append({"member": f"{other}, t = {t:g}", **row_of(step_at(o, t)), "status": o["status"],
@@ -317,7 +299,7 @@ def table(measured: dict) -> list[str]:
 def block(scene: Scene, paper: bool, measured: dict, pictures: list[str]) -> str:
     res = "paper resolution (the case file as committed)" if paper else (
         f"coarse: `mesh.nodes = {COARSE_NODES}`; the committed case file is at the paper's resolution")
-    lines = [f"<!-- scene:{scene.name}:begin (generated by benchmarks/scenes.py; do not edit) -->", ""]
+    lines = []
     for p in pictures:
         lines += [f"![{scene.name}]({p})", ""]
     lines += [f"Run ({res}):", "", "```sh", shown_command(scene, paper)]
@@ -342,7 +324,6 @@ def block(scene: Scene, paper: bool, measured: dict, pictures: list[str]) -> str
     if walls:
         lines += ["", f"Vertices: {', '.join(map(str, verts))}; wall time of the runs: "
                   f"{', '.join(f'{w:.0f}' for w in walls)} s."]
-    lines += ["", f"<!-- scene:{scene.name}:end -->"]
     return "\n".join(lines) + "\n"
 
 
@@ -350,8 +331,8 @@ RENDER_DPI = {"single": 70, "member": 45, "gif": 45}
 
 
 def render_command_text(scene: Scene, paper: bool, picture: str) -> str:
-    out = rel(out_dir(scene, paper))
-    target = "docs/" + picture
+    out = C.rel(out_dir(scene, paper))
+    target = C.rel(PAGE.parent / picture)
     if picture.endswith(".gif"):
         return f"photoshell render {out} -o {target} --every {{every}} --dpi {RENDER_DPI['gif']} --fps 6"
     if scene.sweep:
@@ -365,12 +346,16 @@ def render_command_text(scene: Scene, paper: bool, picture: str) -> str:
 # ------------------------------------------------------------------ pictures
 
 
-def render(argv: list[str]) -> bool:
-    proc = subprocess.run(["nice", "-n", str(NICE), sys.executable, "-m", "photoshell_cli.cli.main",
-                           "render", *argv, "-q"], capture_output=True, text=True)
+def render(argv: list) -> bool:
+    proc = C.photoshell(["render", *argv, "-q"], nice=NICE)[1]
     if proc.returncode != 0:
-        print(f"  render {' '.join(argv)}: {proc.stderr.strip()}", flush=True)
+        print(f"  render {C.shown(argv)}: {proc.stderr.strip()}", flush=True)
     return proc.returncode == 0
+
+
+def on_page(path: Path) -> str:
+    """A picture's path as the page links it (relative to the page's folder)."""
+    return Path(path).relative_to(PAGE.parent).as_posix()
 
 
 def tile(images: list[Path], labels: list[str], target: Path, columns: int = 2) -> None:
@@ -414,18 +399,18 @@ def pictures(scene: Scene, paper: bool) -> list[str]:
         images, labels = [], []
         for m in members(scene, paper):
             png = Path(m.directory) / "render" / "scene.png"
-            if read_summary(m.directory) and render([m.directory, *when, "--dpi", str(RENDER_DPI["member"]),
+            if C.read_summary(m.directory) and render([m.directory, *when, "--dpi", str(RENDER_DPI["member"]),
                                                      "-o", str(png)]):
                 images.append(png)
                 labels.append(member_label(scene, m))
         if images:
             tile(images, labels, target)
-            made.append(rel(target).removeprefix("docs/"))
-    elif read_summary(out) and render([str(out), *when, "--dpi", str(RENDER_DPI["single"]), "-o", str(target)]):
-        made.append(rel(target).removeprefix("docs/"))
-    if scene.gif and read_summary(out):
+            made.append(on_page(target))
+    elif C.read_summary(out) and render([str(out), *when, "--dpi", str(RENDER_DPI["single"]), "-o", str(target)]):
+        made.append(on_page(target))
+    if scene.gif and C.read_summary(out):
         gif = IMG / f"{scene.name}.gif"
-        written = sum(1 for st in read_summary(out)["steps"] if st.get("written"))
+        written = sum(1 for st in C.read_summary(out)["steps"] if st.get("written"))
         every = max(1, written // 40)
         while True:
             ok = render([str(out), "-o", str(gif), "--every", str(every), "--dpi", str(RENDER_DPI["gif"]),
@@ -434,29 +419,16 @@ def pictures(scene: Scene, paper: bool) -> list[str]:
                 break
             every += max(1, every // 2)
         if ok:
-            made.append(rel(gif).removeprefix("docs/"))
+            made.append(on_page(gif))
             scene.labels["every"] = every
     return made
-
-
-def write_block(name: str, text: str) -> None:
-    page = PAGE.read_text() if PAGE.exists() else "# Scenes\n"
-    begin = page.find(f"<!-- scene:{name}:begin")
-    end_marker = f"<!-- scene:{name}:end -->"
-    end = page.find(end_marker)
-    if begin >= 0 and end >= 0:
-        page = page[:begin] + text + page[end + len(end_marker) + 1:]
-    else:
-        page = page.rstrip() + "\n\n" + text
-    tmp = PAGE.with_name(".scenes.md.tmp")
-    tmp.write_text(page)
-    os.replace(tmp, PAGE)
 
 
 # ----------------------------------------------------------------------- main
 
 
 def main(argv=None) -> int:
+    global PAGE, IMG, RUNS, COARSE_NODES
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--paper", action="store_true", help="Run the case files as committed (paper resolution).")
     ap.add_argument("--only", nargs="+", choices=list(BY_NAME), help="These scenes only.")
@@ -464,7 +436,12 @@ def main(argv=None) -> int:
     ap.add_argument("--report", action="store_true", help="Run nothing: draw and write the page.")
     ap.add_argument("--no-pictures", action="store_true", help="Write the tables only.")
     ap.add_argument("--timeout", type=float, default=12 * 3600, help="Per run, seconds.")
+    ap.add_argument("--nodes", type=int, default=COARSE_NODES, help="mesh.nodes of the coarse runs.")
+    ap.add_argument("--workdir", type=Path, default=RUNS, help="Folder of the runs (coarse/ and paper/).")
+    ap.add_argument("--page", type=Path, default=PAGE, help="The page (its pictures go to img/scenes/ beside it).")
     args = ap.parse_args(argv)
+    PAGE, RUNS, COARSE_NODES = args.page.resolve(), args.workdir.resolve(), args.nodes
+    IMG = PAGE.parent / "img" / "scenes"
 
     chosen = [BY_NAME[n] for n in args.only] if args.only else SCENES
     wanted = {s.name for s in chosen} | {d for s in chosen for d in s.needs}
@@ -481,19 +458,15 @@ def main(argv=None) -> int:
             futures = [pool.submit(execute, *t, env, args.timeout) for t in work]
             for f in cf.as_completed(futures):
                 ran.append(f.result())
-    results = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
-                           "python": platform.python_version(), "load_average": os.getloadavg()},
-               "paper_resolution": args.paper, "runs": ran, "scenes": {}}
+    results = {**C.record("scenes"), "paper_resolution": args.paper, "runs": ran, "scenes": {}}
     for scene in chosen:
         measured = measure(scene, args.paper)
         pics = [] if args.no_pictures else pictures(scene, args.paper)
         text = block(scene, args.paper, measured, pics).replace("{every}", str(scene.labels.get("every", 1)))
-        write_block(scene.name, text)
+        C.splice(PAGE, f"scene:{scene.name}", text, source="benchmarks/scenes.py")
         results["scenes"][scene.name] = measured
         print(f"{scene.name}: {len(measured['rows'])} rows, pictures {pics}", flush=True)
-    folder = ROOT / "results" / "scenes" / ("paper" if args.paper else "coarse")
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "scenes.json").write_text(json.dumps(results, indent=1))
+    C.save(RUNS / ("paper" if args.paper else "coarse") / "scenes.json", results)
     return 0 if all(r["status"] == "complete" for r in ran) else 1
 
 
