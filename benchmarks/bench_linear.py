@@ -20,7 +20,8 @@ MKL_NUM_THREADS in the subprocess and MKL_Set_Num_Threads) and without
 weighted matching. Writes ``benchmarks/results/linear.json`` and prints a
 markdown table.
 
-    python benchmarks/bench_linear.py [--nodes 12417] [--repeat 5]
+    python benchmarks/bench_linear.py [--nodes 12417] [--repeat 5] [--backends pardiso,cholmod,superlu]
+           [--out benchmarks/results/linear.json]
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import statistics
 import subprocess
@@ -39,9 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
 
 
 # ------------------------------------------------------------------ test matrix
@@ -177,34 +176,11 @@ def worker(args):
 
 
 # ------------------------------------------------------------------ driver
-def machine_info():
-    cpu = "?"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import scipy
-
-    try:
-        from importlib.metadata import version
-
-        mkl = version("mkl")
-        pyp = version("pypardiso")
-    except Exception:
-        mkl = pyp = None
-    return dict(platform=platform.platform(), python=platform.python_version(), cpu=cpu,
-                nproc=os.cpu_count(), numpy=np.__version__, scipy=scipy.__version__,
-                mkl=mkl, pypardiso=pyp)
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=12417)
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--out", default=str(HERE / "results" / "linear.json"))
+    ap.add_argument("--out", type=Path, default=C.RESULTS / "linear.json")
     ap.add_argument("--backends", default=None, help="comma list (default: all available)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--backend", help=argparse.SUPPRESS)
@@ -229,6 +205,7 @@ def main(argv=None):
         else:
             configs.append((b, 1, False))
 
+    header = C.record("linear")
     with tempfile.TemporaryDirectory() as tmp:
         prob = Path(tmp) / "problem.npz"
         t0 = time.perf_counter()
@@ -246,7 +223,7 @@ def main(argv=None):
             if nomatch:
                 cmd.append("--nomatching")
             print(f"running {label} ...", file=sys.stderr)
-            p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+            p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=C.ROOT)
             if p.returncode != 0:
                 print(p.stderr, file=sys.stderr)
                 results.append(dict(label=label, backend=backend, threads=threads, error=p.stderr[-2000:]))
@@ -255,15 +232,11 @@ def main(argv=None):
             results.append(dict(label=label, backend=backend, threads=threads,
                                 matching=not nomatch if backend == "pardiso" else None, **r))
 
-    report = dict(benchmark="linear", machine=machine_info(), matrix=info,
-                  repeat=args.repeat, timestamp=time.strftime("%Y-%m-%dT%H:%M:%S"),
-                  results=results)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=2) + "\n")
+    report = {**header, "matrix": info, "repeat": args.repeat, "results": results}
+    C.save(args.out, report)
 
     print(f"\n{info['unknowns']} unknowns, nnz {info['nnz']}; median of {args.repeat}; "
-          f"{report['machine']['cpu']}, nproc {report['machine']['nproc']}\n")
+          f"{C.machine_line(report['machine'])}\n")
     print("| backend | matrix | first factorize (s) | numeric factorize (s) | solve (s) "
           "| rel. residual | inertia (+,-,0) | nnz(factor) | peak RSS - baseline (MB) |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -277,7 +250,7 @@ def main(argv=None):
             print(f"| {r['label']} | {kind} | {k['first_factorize']:.3f} | {k['numeric_factorize']:.3f} "
                   f"| {k['solve']:.4f} | {k['residual']:.1e} | {inert} | {k.get('nnz_factor', '')} "
                   f"| {r['peak_rss_mb'] - r['baseline_rss_mb']:.0f} |")
-    print(f"\nwritten {out}")
+    print(f"\nwritten {C.rel(args.out)}")
 
 
 if __name__ == "__main__":
