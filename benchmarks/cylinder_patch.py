@@ -73,7 +73,8 @@ def main(argv=None):
                     help="the built-in disc, or a clipped hexagonal lattice for comparison")
     args = ap.parse_args(argv)
     from photoshell_cli.mesh.generate import cylindrical_shell, disc
-    from photoshell_cli.model import ShellModel
+    from photoshell_cli.shell.light import DARK
+    from photoshell_cli.shell.model import ShellModel
 
     t, nu, rho = 0.01, 0.3, 2.0
     angles = parse_angles(args.angles)
@@ -91,7 +92,7 @@ def main(argv=None):
             # Rc = -rho: the edges rise toward +z, like rolled()
             r = cylindrical_shell(1.0, -rho, a, n)[0] if builtin else rolled(X, rho, a)
             u = (r - X).ravel()
-            errs.append(model.evaluate(u, 0).bending / exact - 1)
+            errs.append(model.evaluate(u, DARK, 0).parts["bending"] / exact - 1)
         f = model.fields(u)
         interior = np.all(model.stencil[:, 3:] >= 0, axis=1)
         scatter = float(np.std(f["principal_curvatures"][interior, 0]) * rho)

@@ -3,6 +3,7 @@
     python benchmarks/mesh_quality.py            # the table (disc and rectangle)
     python benchmarks/mesh_quality.py --sweep    # + dense sweep behind MIN_ANGLE_DEG
     python benchmarks/mesh_quality.py --curved   # + spherical cap / cylindrical shell sweep
+    python benchmarks/mesh_quality.py --nodes 100 300   # the table at these sizes only
 
 Columns: nodes requested, vertices produced, min/max angle (degrees), the
 isotropy error max|sum(t t^T)/n - I/2| over unit edge vectors t (0 = no
@@ -10,7 +11,7 @@ preferred direction; the hexagonal/structured-grid value would be 0 / 0.17),
 the same tensor's radial component minus 1/2 in the local polar frame (a
 radial/tangential bias of the ring layout; '-' when the mesh is too small to
 measure it), and the wall time to build (the first row includes importing
-scipy).
+scipy); the machine they were measured on is printed under the table.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
 from photoshell_cli.mesh.generate import (  # noqa: E402
     MIN_ANGLE_DEG,
     cylindrical_shell,
@@ -66,7 +67,7 @@ def row(name, build):
     return q, dt, isotropy_error(v, t), v, t
 
 
-def table() -> None:
+def table(nodes=NODES) -> None:
     print("| mesh | nodes | vertices | triangles | min angle | max angle "
           "| isotropy err | local M_rr - 1/2 | build time |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
@@ -76,13 +77,14 @@ def table() -> None:
          lambda m: np.minimum(1.0 - np.abs(m[:, 0]), 0.5 - np.abs(m[:, 1]))),
     )
     for name, build, dist in meshes:
-        for n in NODES:
+        for n in nodes:
             q, dt, iso, v, t = row(name, lambda: build(n))
             loc = polar_anisotropy(v, t, dist)
             print(
                 f"| {name} | {n} | {q['vertices']} | {q['triangles']} | {q['min_angle_deg']:.1f} | "
                 f"{q['max_angle_deg']:.1f} | {iso:.4f} | {'-' if loc != loc else f'{loc:+.4f}'} | {dt:.2f} s |"
             )
+    print(f"\nBuild times on {C.machine_line(C.machine_info())}.")
 
 
 def sweep() -> None:
@@ -176,8 +178,9 @@ if __name__ == "__main__":
     ap.add_argument("--sweep", action="store_true", help="also run the dense sweep")
     ap.add_argument("--curved", action="store_true",
                     help="also sweep the spherical cap and cylindrical shell, and compare cap maps")
+    ap.add_argument("--nodes", nargs="+", type=int, default=list(NODES), help="mesh.nodes of the table's rows")
     args = ap.parse_args()
-    table()
+    table(args.nodes)
     if args.sweep:
         sweep()
     if args.curved:
