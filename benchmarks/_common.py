@@ -58,12 +58,15 @@ def machine_info() -> dict:
 
 
 def machine_line(m: dict | str) -> str:
-    """The machine in one sentence, for a docs page (an older results file's string as it is)."""
+    """The machine in one sentence, for a docs page (an older results file's string as it is,
+    its flat dict of versions too)."""
     if isinstance(m, str):
         return m
-    v = m.get("versions", {})
-    return (f"{m['cpu']}, {m['cores']} cores ({m['platform']}), Python {m['python']}, numpy {v.get('numpy')}, "
-            f"scipy {v.get('scipy')}, numba {v.get('numba')}, MKL {v.get('mkl')} (pypardiso {v.get('pypardiso')})")
+    v = m.get("versions") or m
+    libs = [f"{name} {v[key]}" for name, key in (("numpy", "numpy"), ("scipy", "scipy"), ("numba", "numba"),
+                                                 ("MKL", "mkl"), ("pypardiso", "pypardiso")) if v.get(key)]
+    return (f"{m.get('cpu', '?')}, {m.get('cores', m.get('nproc', '?'))} cores ({m.get('platform', '?')}), "
+            f"Python {m.get('python', '?')}" + "".join(f", {x}" for x in libs))
 
 
 def source_digest() -> str:
@@ -103,10 +106,12 @@ def summarize(samples: list[float]) -> dict:
             "samples": [round(s, 6) for s in samples]}
 
 
-def save(path: Path, data: dict) -> None:
-    """Write ``data`` (with ``load_average_end``) to ``path`` atomically: an interrupted
-    benchmark leaves the previous file, never half of one."""
-    data["load_average_end"] = load_average()
+def save(path: Path, data: dict, *, measured: bool = True) -> None:
+    """Write ``data`` to ``path`` atomically: an interrupted benchmark leaves the previous file,
+    never half of one. ``measured``: it was just measured (sets ``load_average_end``); False for a
+    file only re-analysed."""
+    if measured:
+        data["load_average_end"] = load_average()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
