@@ -13,7 +13,7 @@ picture, the exact commands and the table of observables read from the runs'
     python benchmarks/scenes.py --only flat_angled sunflower_hinge
     python benchmarks/scenes.py --paper            # the case files as committed (12417 nodes; many hours)
     python benchmarks/scenes.py --report           # pictures and page from the runs already there
-    python benchmarks/scenes.py --only flat_normal --nodes 300 --workdir /tmp/sc --page /tmp/scenes.md
+    python benchmarks/scenes.py --only flat_normal --nodes 300 --workdir results/smoke --page results/smoke/scenes.md
 
 A run whose folder holds a complete summary is not run again (sweeps skip their
 complete members themselves), so the script resumes after an interruption.

@@ -16,7 +16,8 @@ page from what is there.
     python benchmarks/table1.py                              # everything (hours)
     python benchmarks/table1.py --nodes 3000 --psi 0 30      # a subset
     python benchmarks/table1.py --report                     # the page only
-    python benchmarks/table1.py --nodes 300 --psi 0 --geometry flat --out /tmp/t1.json --page /tmp/v.md
+    python benchmarks/table1.py --nodes 300 --psi 0 --geometry flat --workdir results/smoke \
+           --out results/smoke/table1.json --page results/smoke/validation.md   # a smoke test
 """
 
 from __future__ import annotations
