@@ -122,6 +122,7 @@ def _rss_mb() -> float:
 
 def worker(args):
     import scipy.sparse as sp
+
     from photoshell_cli.solvers import linear
 
     z = np.load(args.problem)

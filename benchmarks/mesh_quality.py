@@ -25,6 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
+
 from photoshell_cli.mesh.generate import (  # noqa: E402
     MIN_ANGLE_DEG,
     cylindrical_shell,
