@@ -173,7 +173,7 @@ def main(argv=None):
     data["ways"] = facts(args)
     C.save(args.out, data)
     draw(data)
-    C.splice(PAGE, "dome-fold", report(data))
+    C.splice(PAGE, "dome-fold", report(data), "benchmarks/dome_fold.py")
     print(f"wrote {C.shown([args.out])}, {C.shown([FIGURE])} and the dome-fold block of {C.shown([PAGE])}")
 
 
