@@ -230,14 +230,83 @@ def cnr(path) -> list[str]:
     return out + [""]
 
 
+#: The path-following issue's targets for ``cases/flat_normal.toml`` on this 2-core machine.
+TARGET_WALL = 60.0
+TARGET_FACTORIZATIONS = 120.0
+TARGET_NEWTON, TARGET_FACT_PER_STEP = 3.0, 2.0
+TARGET_IC, TARGET_K = 1e-5, 1e-4
+#: For the many-core estimate: the assembly is coloured (it scales with the cores); MKL's
+#: PARDISO on a matrix of this size speeds up by at most this much, whatever the cores
+#: (an assumption, not measured here: this machine has 2).
+PARDISO_CEILING = 4.0
+
+
+def _yes(ok) -> str:
+    return "—" if ok is None else ("met" if ok else "**not met**")
+
+
+def targets(path) -> list[str]:
+    """The targets against what the run and default stages measured."""
+    run, default = path.get("run"), path.get("default")
+    out = ["## Targets", ""]
+    if not run and not default:
+        return out + missing("python benchmarks/bench_path.py --only run,default")
+    rows = ["| target | measured | |", "|---|---|---|"]
+    if default:
+        rows.append(f"| `cases/flat_normal.toml` as written in at most {TARGET_WALL:.0f} s | {f(default['wall'])} s "
+                    f"| {_yes(default['wall'] <= TARGET_WALL)} |")
+    if run:
+        mid = sorted(run["runs"], key=lambda x: x["wall"])[len(run["runs"]) // 2]
+        ref = run["reference"]
+        rows.append(f"| at most {TARGET_FACTORIZATIONS:.0f} factorisations of its own Hessian (nu = 0.3) | "
+                    f"{run['wall_in_factorizations']:.0f} | {_yes(run['wall_in_factorizations'] <= TARGET_FACTORIZATIONS)} |")
+        rows.append(f"| Newton iterations per step about {TARGET_NEWTON:g} | {mid['newton_per_step']:.2f} | "
+                    f"{_yes(mid['newton_per_step'] <= TARGET_NEWTON + 0.5)} |")
+        rows.append(f"| factorisations per step {TARGET_FACT_PER_STEP:g} or fewer | {mid['factorizations_per_step']:.2f} | "
+                    f"{_yes(mid['factorizations_per_step'] <= TARGET_FACT_PER_STEP)} |")
+        ic = mid["critical_intensity"]
+        if ic is not None:
+            rows.append(f"| I_c within {TARGET_IC:g} of {ref['critical_intensity']} | {ic:.7f} | "
+                        f"{_yes(abs(ic - ref['critical_intensity']) <= TARGET_IC)} |")
+        dk = max(abs(a - b) for a, b in zip(mid["mean_principal_curvatures_last"], ref["mean_principal_curvatures_I1"]))
+        rows.append(f"| I = 1 mean principal curvatures within {TARGET_K:g} | largest difference {dk:.1e} | "
+                    f"{_yes(dk <= TARGET_K)} |")
+        rows.append(f"| the same steps to the same numbers in repeated runs | {run['repeats']} runs: "
+                    f"{'bitwise equal' if run['reproducible'] else 'different'} | {_yes(run['reproducible'])} |")
+    out += rows + [""]
+    if run:
+        out += many_cores(sorted(run["runs"], key=lambda x: x["wall"])[len(run["runs"]) // 2])
+    return out
+
+
+def many_cores(facts) -> list[str]:
+    """An estimate for more cores from the run's own time shares (module constants say how)."""
+    tot, wall = facts["totals"], facts["wall"]
+    threads = facts.get("threads") or 2
+    asm = tot.get("time_assembly", 0.0)
+    linear = tot.get("time_factorization", 0.0) + tot.get("time_solve", 0.0) + tot.get("time_stability", 0.0) \
+        + tot.get("time_tangent", 0.0)
+    rest = wall - asm - linear
+    est = {}
+    for cores in (16,):
+        gain = min(PARDISO_CEILING, cores) / min(PARDISO_CEILING, threads)
+        est[cores] = asm * threads / cores + linear / gain + rest
+    return [f"**On more cores** (an estimate, not a measurement): of the median run's {f(wall)} s on {threads} "
+            f"threads, {f(asm)} s were assembly, which is coloured and scales with the cores, {f(linear)} s "
+            f"factorisations, solves and the eigensolver, which lean on PARDISO (taken to gain at most "
+            f"{PARDISO_CEILING:g} times over one thread, whatever the cores), and {f(rest)} s the rest "
+            f"(Python, output, set-up), which does not scale. On 16 cores that gives about "
+            f"{f(est[16], 2)} s.", ""]
+
+
 def page(eng, lin, path) -> str:
     out = ["# Performance", "",
            "Measured by the scripts in `benchmarks/` (see benchmarks/README.md for what each stage does); this "
            "page is generated from their JSON by `python benchmarks/render_performance.py`. Times are medians "
            "unless stated; on a shared machine expect them to scatter by tens of percent.", "",
            provenance("engine", eng), provenance("linear", lin), provenance("path", path), ""]
+    out += targets(path) + paper_run(path) + default_run(path)
     out += startup(eng) + assembly(eng) + factorisation(eng, lin)
-    out += paper_run(path) + default_run(path)
     out += variants(path, "reuse", "Factorisation reuse in Newton (`solver.reuse`)", "each value on the small mesh")
     out += variants(path, "eigen", "Eigensolver of the stability check (`solver.eigensolver`)",
                     "each value on the small mesh")
