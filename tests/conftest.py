@@ -14,3 +14,14 @@ def small_disc():
     from photoshell_cli.mesh.generate import disc
 
     return disc(1.0, 300)
+
+
+@pytest.fixture
+def small_case(tmp_path):
+    """Write the small case (helpers.small_case_text's keywords) into ``tmp_path``; returns its path."""
+    from helpers import write_small_case
+
+    def write(name="small.toml", **kw):
+        return write_small_case(tmp_path, name, **kw)
+
+    return write

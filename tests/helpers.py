@@ -12,29 +12,37 @@ REPO = TESTS.parent
 CASES = REPO / "cases"
 INVALID = TESTS / "data" / "invalid"
 
-#: The small case most tests run: the flat disc of cases/flat_normal.toml, coarse, a short ramp.
+#: The small case the tests run: the flat disc of cases/flat_normal.toml, coarse, a short ramp.
 SMALL_CASE = """\
 [geometry]
 shape = "disc"
+radius = 1.0
 [mesh]
 nodes = {nodes}
 [material]
 thickness = 0.01
 [boundary]
-clamp = {{ nearest = 3 }}
+clamp = {{ nearest = {clamp}, point = [0.0, 0.0] }}
 [light]
 step = {step}
 keyframes = [
-  {{ time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 }},
-  {{ time = {end}, intensity = {end}, psi = 0.0, theta = 0.0 }},
+  {{ time = 0.0, intensity = 0.0, psi = {psi!r}, theta = {theta!r} }},
+  {{ time = {end!r}, intensity = {end!r}, psi = {psi!r}, theta = {theta!r} }},
 ]
 """
 
 
-def write_small_case(folder, *, nodes=120, step=0.05, end=0.1, extra="", name="small.toml") -> Path:
-    """A small case file in ``folder`` (the flat disc, ``nodes`` vertices, a ramp to ``end``)."""
+def small_case_text(*, nodes=200, step=0.02, end=0.04, psi=0.0, theta=0.0, clamp=5, extra="") -> str:
+    """The text of the small case; ``extra`` is appended (it continues the ``[light]``
+    table until it opens another)."""
+    return SMALL_CASE.format(nodes=nodes, step=step, end=float(end), psi=float(psi), theta=float(theta),
+                             clamp=clamp) + extra
+
+
+def write_small_case(folder, name="small.toml", **kw) -> Path:
+    """The small case (:func:`small_case_text`'s keywords) written to ``folder/name``."""
     path = Path(folder) / name
-    path.write_text(SMALL_CASE.format(nodes=nodes, step=step, end=end) + extra)
+    path.write_text(small_case_text(**kw))
     return path
 
 

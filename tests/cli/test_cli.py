@@ -8,29 +8,14 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import small_case_text
 from typer.testing import CliRunner
 
 from photoshell_cli.cli.main import app
 
 runner = CliRunner()
 
-CASE = """
-[geometry]
-shape = "disc"
-radius = 1.0
-[mesh]
-nodes = 200
-[material]
-thickness = 0.01
-[boundary]
-clamp = { nearest = 5, point = [0.0, 0.0] }
-[light]
-step = 0.02
-keyframes = [
-  { time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 },
-  { time = 0.04, intensity = 0.04, psi = 20.0, theta = 0.0 },
-]
-"""
+CASE = small_case_text(psi=20.0)
 
 
 @pytest.fixture()

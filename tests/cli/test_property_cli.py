@@ -297,6 +297,7 @@ def test_the_base_case_runs(compiled):
     assert compiled == "complete"
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(mutated_cases())

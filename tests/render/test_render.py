@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import small_case_text
 from typer.testing import CliRunner
 
 from photoshell_cli.cli.main import app
@@ -20,29 +21,14 @@ runner = CliRunner()
 
 # A coarse disc under oblique light with a director; output.every = 2 leaves
 # step 1 out of the series (steps 0 and 2, the last, are written).
-CASE = """
-[geometry]
-shape = "disc"
-radius = 1.0
-[mesh]
-nodes = 200
-[material]
-thickness = 0.01
-[boundary]
-clamp = { nearest = 5, point = [0.0, 0.0] }
+CASE = small_case_text(psi=30.0, theta=45.0, extra="""\
+max_step = 0.02
 [director]
 pattern = "uniform"
 angle = 30.0
-[light]
-step = 0.02
-max_step = 0.02
-keyframes = [
-  { time = 0.0, intensity = 0.0, psi = 30.0, theta = 45.0 },
-  { time = 0.04, intensity = 0.04, psi = 30.0, theta = 45.0 },
-]
 [output]
 every = 2
-"""
+""")
 
 
 def _run(*args):

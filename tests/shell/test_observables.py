@@ -189,24 +189,12 @@ def test_rim_height_of_a_cylinder(disc_mesh):
 # ---------------------------------------------------------------- in a run
 
 
-def test_keys_of_a_run(tmp_path):
+def test_keys_of_a_run(small_case, tmp_path):
     from typer.testing import CliRunner
 
     from photoshell_cli.cli.main import app
 
-    case = tmp_path / "c.toml"
-    case.write_text("""
-[mesh]
-nodes = 200
-[material]
-thickness = 0.01
-[light]
-step = 0.02
-keyframes = [
-  { time = 0.0, intensity = 0.0, psi = 30.0, theta = 45.0 },
-  { time = 0.04, intensity = 0.04, psi = 30.0, theta = 45.0 },
-]
-""")
+    case = small_case("c.toml", psi=30.0, theta=45.0)
     res = CliRunner().invoke(app, ["run", str(case), "-o", str(tmp_path / "out"), "-q"])
     assert res.exit_code == 0, res.output
     steps = json.loads((tmp_path / "out" / "summary.json").read_text())["steps"]

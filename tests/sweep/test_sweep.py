@@ -14,8 +14,10 @@ import sys
 import tomllib
 
 import pytest
+from helpers import small_case_text
 from typer.testing import CliRunner
 
+from photoshell_cli.case.schema import toml_inline
 from photoshell_cli.cli.main import app
 from photoshell_cli.errors import CaseError
 from photoshell_cli.sweep.spec import (
@@ -24,24 +26,10 @@ from photoshell_cli.sweep.spec import (
     parse_values,
     select,
 )
-from photoshell_cli.case.schema import toml_inline
 
 runner = CliRunner()
 
-CASE = """
-[mesh]
-nodes = 200
-[material]
-thickness = 0.01
-[boundary]
-clamp = { nearest = 5, point = [0.0, 0.0] }
-[light]
-step = 0.02
-keyframes = [
-  { time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 },
-  { time = 0.04, intensity = 0.04, psi = 0.0, theta = 0.0 },
-]
-"""
+CASE = small_case_text()
 
 NOWHERE = "{ radius = 0.001, center = [0.5, 0.5] }"  # valid, but selects no vertex: fails in run_case
 
@@ -332,6 +320,7 @@ def test_local_pool_runs_members_in_parallel_and_warm(folder):
     assert float(rows[1]["final_psi"]) == 30.0
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_runs_two_members(folder):
     pytest.importorskip("distributed")
     path = sweep_file(folder, '[parameters]\n"light.keyframes[*].psi" = [0, 30]\n')
