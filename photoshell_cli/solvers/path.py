@@ -53,6 +53,12 @@ refined by secant on that component to the critical tolerance and recorded
   ``stable`` or not, and load stepping resumes where the curve is stable and
   runs forward again.
 
+The curve is followed until it is stable again, leaves the schedule, turns
+forward at a second limit point more unstable than it was past the first (it
+leads away from the stable states), or after ``MAX_ARCLENGTH_STEPS``; then,
+unless it came back stable, the structure snaps by minimisation from the
+fold's state at the fold's load.
+
 **Critical points** of a symmetric branch are found by :mod:`.bifurcation`
 when a ``monitor`` is given. Nothing here writes files: every step is handed
 to ``on_step`` as a :class:`.records.StepRecord`, and every event is a typed
@@ -750,6 +756,7 @@ class Follower:
         back = None   # (u, t, tau, arclength to prev) of the point before prev, for the predictor
         fold = None
         turned = None
+        unstable_index = None   # negative eigenvalues of the curve just past the fold
         emitted = index
         for _ in range(budget):
             u0, t0, tau0 = prev
@@ -782,9 +789,17 @@ class Follower:
             if emit:
                 emitted += 1
                 wall0 = self._emit(emitted, state, on_step, wall0, path="arclength")
-            stable = state.spectrum is not None and state.spectrum.negative == 0
+            negative = None if state.spectrum is None else state.spectrum.negative
+            stable = negative == 0
             if fold is not None and turned is None and tau1[1] > 0.0 >= tau0[1]:
                 turned = t1
+            if fold is not None and negative is not None and unstable_index is None and not stable:
+                unstable_index = negative
+            if turned is not None and negative is not None and unstable_index is not None \
+                    and negative > unstable_index:
+                # turned forward again at a second limit point, and more unstable than past the
+                # first: the curve leads away from the stable states; the structure snaps
+                break
             if fold is None and tau1[1] > 0.0 and stable and len(self._spectra) and not self._fold_like():
                 # no fold after all (the load step failed for another reason): load steps resume
                 if emit or failed is None:
