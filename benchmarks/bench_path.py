@@ -15,6 +15,10 @@ Stages (each a fresh ``photoshell run`` process unless said otherwise):
 ``eigen``    ``solver.eigensolver`` = lobpcg, lanczos (``--small`` vertices).
 ``threads``  ``solver.threads`` = 1, 2 (``--small`` vertices), and one assembly of the
              Hessian at 12417 vertices on 1 and 2 threads (median of 7, bitwise compared).
+``table1``   the paper's Table 1, both rows (``cases/table1_flat.toml`` and
+             ``cases/table1_cap.toml``, 12417 vertices, 5 members each) with
+             ``photoshell sweep ... --jobs 2``: the wall time of each sweep, and each
+             member's critical intensity.
 ``cnr``      one factorisation with MKL's reproducible mode (``MKL_CBWR=AUTO``, the
              default photoshell sets) and without it (``MKL_CBWR=OFF``): time and
              whether repeated factorisations give bitwise the same solve.
@@ -46,7 +50,7 @@ CASE = "cases/flat_normal.toml"
 REFERENCE = {"poisson": 0.3, "critical_intensity": 0.034126, "mean_principal_curvatures_I1": [1.1727238, 0.0295497],
              "note": "the earlier code (commit aa6e989), cases/flat_normal.toml at nu = 0.3, 12417 vertices"}
 NU03 = "material.poisson=0.3"
-STAGES = ("run", "default", "reuse", "eigen", "threads", "cnr")
+STAGES = ("run", "default", "reuse", "eigen", "threads", "cnr", "table1")
 
 
 def _digest_steps(summary) -> list:
@@ -220,6 +224,31 @@ def stage_cnr(args, tmp):
         p = subprocess.run([sys.executable, __file__, "--worker-cnr"], cwd=C.ROOT, capture_output=True, text=True,
                            env=env, check=True)
         out[mode] = json.loads(p.stdout.strip().splitlines()[-1])
+    return out
+
+
+TABLE1 = ("cases/table1_flat.toml", "cases/table1_cap.toml")
+
+
+def stage_table1(args, tmp):
+    """Both rows of Table 1 as a user sweeps them: ``photoshell sweep ROW --jobs 2``."""
+    out = {}
+    for sweep in TABLE1:
+        folder = tmp / Path(sweep).stem
+        argv = ["sweep", sweep, "--jobs", "2", "-o", str(folder)]
+        wall, p = C.photoshell(argv)
+        if p.returncode != 0:
+            raise RuntimeError(f"{C.shown(['photoshell', *argv])} failed ({p.returncode}):\n{p.stderr[-3000:]}")
+        members = []
+        for d in sorted(x for x in folder.iterdir() if (x / "summary.json").is_file()):
+            s = json.loads((d / "summary.json").read_text())
+            loss = C.first(s)
+            members.append({"member": d.name, "status": s["status"], "wall_time": s["wall_time"],
+                            "critical_intensity": None if loss is None else loss["intensity"]})
+        out[Path(sweep).stem] = {"command": C.shown(["photoshell", "sweep", sweep, "--jobs", "2"]), "wall": wall,
+                                 "members": members}
+        print(f"  {sweep}: {wall:.0f} s", flush=True)
+    out["wall_total"] = sum(v["wall"] for v in out.values() if isinstance(v, dict))
     return out
 
 

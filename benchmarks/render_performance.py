@@ -273,10 +273,30 @@ def targets(path) -> list[str]:
                     f"{_yes(dk <= TARGET_K)} |")
         rows.append(f"| the same steps to the same numbers in repeated runs | {run['repeats']} runs: "
                     f"{'bitwise equal' if run['reproducible'] else 'different'} | {_yes(run['reproducible'])} |")
+    t1 = path.get("table1")
+    if t1:
+        rows.append(f"| Table 1, both rows at 12417 vertices with `--jobs 2`, under 15 min | "
+                    f"{t1['wall_total'] / 60:.1f} min | {_yes(t1['wall_total'] <= 900.0)} |")
     out += rows + [""]
+    if t1:
+        out += table1(t1)
     if run:
         out += many_cores(sorted(run["runs"], key=lambda x: x["wall"])[len(run["runs"]) // 2])
     return out
+
+
+def _member(m) -> str:
+    ic = m["critical_intensity"]
+    return f"{m['member']}: {'—' if ic is None else f'{ic:.5f}'} ({m['wall_time']:.0f} s)"
+
+
+def table1(t1) -> list[str]:
+    """The two Table 1 sweeps: wall time and each member's critical intensity."""
+    out = ["| sweep | wall | members: critical intensity (wall time of the run) |", "|---|---|---|"]
+    for r in t1.values():
+        if isinstance(r, dict):
+            out.append(f"| `{r['command']}` | {r['wall'] / 60:.1f} min | {', '.join(map(_member, r['members']))} |")
+    return out + [""]
 
 
 def many_cores(facts) -> list[str]:
