@@ -83,28 +83,45 @@ def draw(data: dict) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.0, 4.6), dpi=120)
-    arc = data["ways"]["arclength"]["curve"]
-    # the arclength curve in runs of equal stability: solid where stable, dashed where not
-    start = 0
-    for i in range(1, len(arc) + 1):
-        if i == len(arc) or arc[i][2] != arc[start][2]:
-            seg = arc[max(start - 1, 0):i]
-            stable = bool(arc[start][2])
-            ax.plot([p[1] for p in seg], [p[0] for p in seg], "-" if stable else "--",
-                    color="tab:blue" if stable else "tab:red", lw=1.8,
-                    label=None if any(l.get_label() == ("stable" if stable else "unstable") for l in ax.lines)
-                    else ("stable" if stable else "unstable"))
-            start = i
+    labelled = set()
+
+    def line(points, stable):
+        label = "stable" if stable else "unstable"
+        ax.plot([p[1] for p in points], [p[0] for p in points], "-" if stable else "--",
+                color="tab:blue" if stable else "tab:red", lw=1.8, label=None if label in labelled else label)
+        labelled.add(label)
+
+    arc = data["ways"]["arclength"]
+    jumps = {r["step"] for r in arc["records"] if r["kind"] == "snap"}
+    # the arclength curve in pieces of equal stability, solid where stable and dashed where
+    # not; a snap is a jump, not a piece of the curve
+    piece = [arc["curve"][0]]
+    for p in arc["curve"][1:]:
+        if p[3] in jumps:
+            line(piece, bool(piece[-1][2]))
+            piece = [p]
+        elif bool(p[2]) != bool(piece[-1][2]):
+            line(piece + [p], bool(piece[-1][2]))
+            piece = [p]
+        else:
+            piece.append(p)
+    line(piece, bool(piece[-1][2]))
     load = data["ways"]["load"]["curve"]
     ax.plot([p[1] for p in load], [p[0] for p in load], "o", ms=2.5, color="k", label='path = "load" steps')
-    for r in data["ways"]["load"]["records"]:
-        if r["kind"] == "snap":
-            before = next((p for p in load if p[3] == r["step"] - 1), None)
-            after = next((p for p in load if p[3] == r["step"]), None)
+    for way in ("load", "arclength"):
+        curve = data["ways"][way]["curve"]
+        for r in data["ways"][way]["records"]:
+            if r["kind"] != "snap":
+                continue
+            before = [p for p in curve if p[3] < r["step"]]
+            after = next((p for p in curve if p[3] == r["step"]), None)
             if before and after:
-                ax.annotate("", xy=(after[1], after[0]), xytext=(before[1], r["intensity"]),
+                top = max(before, key=lambda p: p[0])  # the last state before the fold
+                ax.annotate("", xy=(after[1], after[0]), xytext=(top[1], r["intensity"]),
                             arrowprops={"arrowstyle": "->", "color": "k", "lw": 1.0})
-                ax.text(0.5 * (before[1] + after[1]), r["intensity"], " snap", va="bottom", fontsize=8)
+                if way == "load":
+                    ax.text(0.5 * (top[1] + after[1]), r["intensity"], " snap", va="bottom", fontsize=8)
+    for r in data["ways"]["load"]["records"]:
         if r["kind"] == "fold":
             ax.axhline(r["intensity"], color="grey", lw=0.7, ls=":")
             ax.text(ax.get_xlim()[0], r["intensity"], f" fold I = {r['intensity']:.5f}", va="bottom", fontsize=8)
@@ -139,7 +156,7 @@ def report(data: dict) -> str:
     for way, w in ways.items():
         for r in w["records"]:
             if r["kind"] == "fold":
-                detail = (f"bracket {_fmt(r['tolerance'], '.1e')} in time, eigenvalue nearest zero "
+                detail = (f"bracket {_fmt(r['tolerance'], '.1e')} in time, eigenvalue of the fold's mode "
                           f"{_fmt(r['smallest_eigenvalue'], '.2e')}, load alignment {_fmt(r['load_alignment'], '.2f')}")
             elif r["kind"] == "snap":
                 detail = (f"{r['how']}: from I = {_fmt(r['from_intensity'])}, energy {_fmt(r['energy_before'])} -> "

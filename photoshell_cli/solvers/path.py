@@ -499,7 +499,14 @@ class Follower:
                 cuts += 1
                 dt = 0.5 * (t_next - t)
                 if near_fold or cuts > o.max_cuts or dt < o.min_step:
+                    held = (self._here, self._previous)
                     out = self._through_fold(index, on_step, wall0, failed=(t_next, r.reason, cuts - 1))
+                    if out is None and near_fold and cuts <= o.max_cuts and dt >= o.min_step:
+                        # no fold after all: back to the last equilibrium, and cut the step as
+                        # any failed step is cut (the minimiser allowed again)
+                        self._here, self._previous = held
+                        near_fold = False
+                        continue
                     if out is None:
                         raise ConvergenceError(
                             f"Newton failed at step {index + 1} (load {t_next:.6g}) after {cuts - 1} step cuts: "
