@@ -145,7 +145,9 @@ def time_rows(facts) -> list[str]:
     """Where a run's wall time went, from the step sums of its summary."""
     tot, wall = facts["totals"], facts["wall"]
     rows = [(k[5:].replace("_", " "), tot[k]) for k in PHASES if tot.get(k)]
-    rows.append(("rest of the load steps", tot["wall_time"] - sum(t for _, t in rows)))
+    rest = tot["wall_time"] - sum(t for _, t in rows)
+    rows.append(("rest of the load steps" if rest >= 0 else
+                 "rest of the load steps (negative: the tangent's own assembly is under assembly too)", rest))
     rows.append(("outside the steps (start-up, set-up, output)", wall - tot["wall_time"]))
     return (["| where the time goes | s | share of the wall time |", "|---|---|---|"]
             + [f"| {label} | {f(t)} | {100 * t / wall:.0f} % |" for label, t in rows] + [""])
