@@ -123,10 +123,6 @@ class LinearSolver:
 
 
 # ----------------------------------------------------------------------------- PARDISO
-#: Iterative-refinement steps of a PARDISO solve whose factorisation perturbed pivots.
-REFINE_PERTURBED = 2
-
-
 class PardisoSolver(LinearSolver):
     """MKL PARDISO, real symmetric indefinite (mtype = -2).
 
@@ -159,10 +155,7 @@ class PardisoSolver(LinearSolver):
       - ``iparm[7] = 0``  no iterative refinement in ``solve``: two steps of it
         doubled the cost of a solve of the shell's Hessian (12417 vertices) for a
         residual only 1.6 times smaller; Newton, the tangent and the eigensolver's
-        preconditioner do not need it. Unless PARDISO perturbed pivots
-        (``iparm[13] > 0``, near-singular matrices: a sheet on very soft springs):
-        then the factors are of a nearby matrix, and without refinement Newton
-        stalls just above its tolerance; ``REFINE_PERTURBED`` steps are taken.
+        preconditioner do not need it.
       - ``iparm[20] = 1``  Bunch-Kaufman 1x1 and 2x2 pivoting (the -2 default);
         the inertia ``iparm[21]`` (positive) / ``iparm[22]`` (negative) counts
         the 2x2 blocks correctly.
@@ -214,7 +207,7 @@ class PardisoSolver(LinearSolver):
         ip[0] = 1     # no solver defaults: use the values below
         ip[1] = 2     # METIS nested dissection
         ip[7] = 0     # no iterative refinement (it doubled the cost of a solve for a residual
-                      # 1.6 times smaller), unless pivots were perturbed (``solve``)
+                      # 1.6 times smaller; Newton and the eigensolver do not need it)
         ip[9] = 8     # pivot perturbation eps = 1e-8
         ip[10] = 1 if matching else 0   # scaling
         ip[12] = 1 if matching else 0   # weighted matching
@@ -299,9 +292,6 @@ class PardisoSolver(LinearSolver):
         nrhs = 1 if b.ndim == 1 else b.shape[1]
         b = np.asfortranarray(b, dtype=np.float64)   # iparm[5] = 0: b is not overwritten
         x = np.empty_like(b, order="F")
-        # a factorisation with perturbed pivots (iparm[13] > 0) is of a nearby matrix: its solves
-        # are refined; exact ones need no refinement (it would double the cost of a solve)
-        self._iparm[7] = REFINE_PERTURBED if self._iparm[13] > 0 else 0
         self._call(33, b, x, nrhs)
         return np.ascontiguousarray(x)
 
