@@ -93,9 +93,6 @@ class Schedule:
     def light(self, t: float) -> Light:
         return Light.of(*self.at(t))
 
-    def intensity_at(self, t: float) -> float:
-        return self.at(t)[0]
-
     def _segment(self, t: float, ahead: bool) -> int | None:
         """Index ``k`` of the segment ``[times[k], times[k+1]]`` holding ``t`` (the one
         starting at ``t`` when ``t`` is a keyframe and ``ahead``), or None outside."""

@@ -123,7 +123,6 @@ BORDER_REFINEMENTS = 3
 BORDER_RESIDUAL = 1e-10
 #: Secant evaluations of a fold's position.
 MAX_FOLD_EVALUATIONS = 30
-PATHS = ("load", "arclength")
 
 
 @dataclass(frozen=True)
@@ -499,12 +498,13 @@ class Follower:
                 cuts += 1
                 dt = 0.5 * (t_next - t)
                 if near_fold or cuts > o.max_cuts or dt < o.min_step:
-                    held = (self._here, self._previous)
+                    held = (self._here, self._previous, list(self._spectra))
                     out = self._through_fold(index, on_step, wall0, failed=(t_next, r.reason, cuts - 1))
                     if out is None and near_fold and cuts <= o.max_cuts and dt >= o.min_step:
-                        # no fold after all: back to the last equilibrium, and cut the step as
-                        # any failed step is cut (the minimiser allowed again)
-                        self._here, self._previous = held
+                        # no fold after all: back to the last equilibrium (and the spectra the
+                        # step limit reads), and cut the step as any failed step is cut (the
+                        # minimiser allowed again)
+                        self._here, self._previous, self._spectra = held
                         near_fold = False
                         continue
                     if out is None:
