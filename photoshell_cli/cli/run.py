@@ -60,6 +60,7 @@ def run_command(
     """Run a case along its light schedule; write shell.xdmf/.h5 and summary.json."""
     from ..case import load_case
     from ..errors import OutputError
+    from ..output.run_folder import INTERRUPTED
     from ..run import run_case
 
     if overwrite and resume:
@@ -74,6 +75,6 @@ def run_command(
         k1, k2 = last["mean_principal_curvatures"]
         msg += f"\n  last step: t={last['time']:.4g} I={last['intensity']:.4g} mean principal curvatures {k1:.4g}, {k2:.4g}"
     typer.echo(msg, err=quiet is False)
-    if summary["status"] == "interrupted":
+    if summary["status"] == INTERRUPTED:
         typer.echo(f"photoshell: {summary['reason']}; continue with --resume", err=True)
         raise typer.Exit(130)

@@ -108,6 +108,7 @@ def sweep_command(
 
 
 def _list(sweep, members, shard_of) -> None:
+    from ..output.run_folder import COMPLETE
     from ..sweep.collect import member_row
     from ..sweep.member import prior_state
 
@@ -116,7 +117,7 @@ def _list(sweep, members, shard_of) -> None:
     for m in members:
         row = member_row(m, sweep)
         status = "" if row["status"] == "not run" else row["status"]
-        if status == "complete" and prior_state(Path(m.directory), m.case) == "other":
+        if status == COMPLETE and prior_state(Path(m.directory), m.case) == "other":
             status = "complete (another case)"
         rows.append((m.index, m.folder, *[row[k] for k in keys], status))
     what = f"shard {shard_of[0]} of {shard_of[1]} (index % {shard_of[1]} == {shard_of[0]}): " \
@@ -145,13 +146,14 @@ def _collect(sweep) -> None:
 
 
 def _run(sweep, members, *, jobs, scheduler, overwrite, quiet, whole) -> None:
+    from ..output.run_folder import COMPLETE, FAILED, INTERRUPTED
     from ..sweep import executors
     from ..sweep.member import MemberTask, prior_state, skipped_result
 
     tasks, results = [], {}
     for m in members:  # complete members are skipped here, without a worker
         task = MemberTask.of(m, overwrite)
-        if not overwrite and prior_state(Path(m.directory), m.case) == "complete":
+        if not overwrite and prior_state(Path(m.directory), m.case) == COMPLETE:
             results[m.index] = skipped_result(task)
         else:
             tasks.append(task)
@@ -163,7 +165,7 @@ def _run(sweep, members, *, jobs, scheduler, overwrite, quiet, whole) -> None:
 
     def on_result(res) -> None:
         done[0] += 1
-        if res.status == "failed":
+        if res.status == FAILED:
             typer.echo(f"photoshell: member {res.index} {res.folder} failed: {res.reason}", err=True)
         elif res.status == "not run":
             log(f"[{done[0]}/{total}] member {res.index} {res.folder}: not run")
@@ -194,8 +196,8 @@ def _run(sweep, members, *, jobs, scheduler, overwrite, quiet, whole) -> None:
              _seconds(r.time_to_first_step)) for r in ordered]
     _print_table(f"{sweep.source}: {_members(len(ordered))} in {sweep.directory}", rows,
                  ("index", "folder", "status", "action", "wall time (s)", "first step (s)"))
-    stopped = [r for r in ordered if r.status in ("interrupted", "not run")]
-    failed = [r for r in ordered if r.status == "failed"]
+    stopped = [r for r in ordered if r.status in (INTERRUPTED, "not run")]
+    failed = [r for r in ordered if r.status == FAILED]
     if whole and not stopped:
         from ..sweep.collect import collect, write_collected
 

@@ -79,6 +79,12 @@ _ALPHA_RANGE = (0.70, 1.35)
 # Angles below this trigger the local optimiser.
 _OPT_TARGET_DEG = 40.0
 _MAX_NODES = 5_000_000
+#: A triangle whose doubled area is below this fraction of its longest edge squared
+#: is flat (Qhull may leave such slivers on the boundary) and is dropped.
+_FLAT_TRIANGLE = 1e-10
+#: The bisection for a spacing that gives the asked node count stops at this
+#: relative bracket width.
+_SPACING_RTOL = 1e-12
 
 
 # ----------------------------------------------------------------- validation
@@ -155,7 +161,7 @@ def _triangulate(points: np.ndarray) -> np.ndarray:
     e2 = np.max(
         [np.sum((p[:, i] - p[:, (i + 1) % 3]) ** 2, axis=1) for i in range(3)], axis=0
     )
-    keep = np.abs(cross) > 1e-10 * e2  # drops the flat triangles Qhull may leave
+    keep = np.abs(cross) > _FLAT_TRIANGLE * e2
     return tri[keep]
 
 
@@ -448,7 +454,7 @@ def rectangle(width: float, height: float, nodes: int) -> tuple[np.ndarray, np.n
             h_lo = mid
         else:
             h_hi = mid
-        if h_hi - h_lo < 1e-12 * h_hi:
+        if h_hi - h_lo < _SPACING_RTOL * h_hi:
             break
     h = min(seen, key=lambda s: (abs(seen[s] - n), -s))
 

@@ -37,6 +37,7 @@ Decisions (see docs/output.md for the evidence):
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 from pathlib import Path
@@ -187,19 +188,34 @@ class XdmfTimeSeries:
         # fail with "unable to lock file"; the folder's lock guards writers.
         return h5py.File(self.h5_path, mode, locking=False)
 
-    def _create(self) -> None:
-        self._remove_stale_temporaries()
+    @contextlib.contextmanager
+    def _h5(self, mode: str, failure: str):
+        """Open shell.h5, yield it, then make it durable; an OSError becomes
+        ``OutputError("<where>: <failure>: <reason>")``."""
         try:
-            with self._open_h5("w") as f:
-                f.attrs["format"] = FORMAT_NAME
-                f.attrs["format_version"] = FORMAT_VERSION
-                f.attrs["n_steps"] = 0
-                f.create_dataset("topology", data=self._triangles)
+            with self._open_h5(mode) as f:
+                yield f
                 f.flush()
             if self._fsync:
                 _fsync_path(self.h5_path)
         except OSError as exc:
-            raise OutputError(f"{self.h5_path}: cannot create HDF5 file: {exc}") from exc
+            raise OutputError(f"{self.h5_path}: {failure}: {exc}") from exc
+
+    @staticmethod
+    def _drop_steps_from(f, n: int) -> None:
+        """Delete the step groups with index ``n`` or more."""
+        for key in list(f.keys()):
+            m = _STEP_GROUP.match(key)
+            if m and int(m.group(1)) >= n:
+                del f[key]
+
+    def _create(self) -> None:
+        self._remove_stale_temporaries()
+        with self._h5("w", "cannot create HDF5 file") as f:
+            f.attrs["format"] = FORMAT_NAME
+            f.attrs["format_version"] = FORMAT_VERSION
+            f.attrs["n_steps"] = 0
+            f.create_dataset("topology", data=self._triangles)
         self._write_xdmf()
 
     def _reopen(self) -> None:
@@ -207,54 +223,45 @@ class XdmfTimeSeries:
             if not p.is_file():
                 raise OutputError(f"{p}: cannot resume the time series: the file does not exist")
         self._remove_stale_temporaries()
-        try:
-            with self._open_h5("a") as f:
-                if f.attrs.get("format") != FORMAT_NAME or "topology" not in f:
-                    raise OutputError(
-                        f"{self.h5_path}: not a photoshell time series (no '{FORMAT_NAME}' format tag or /topology)"
-                    )
-                version = int(f.attrs.get("format_version", -1))
-                if version != FORMAT_VERSION:
-                    raise OutputError(
-                        f"{self.h5_path}: format version {version} is not supported (expected {FORMAT_VERSION})"
-                    )
-                stored = f["topology"][()]
-                if stored.shape != self._triangles.shape or not np.array_equal(stored, self._triangles):
-                    raise OutputError(
-                        f"{self.h5_path}: cannot resume: the stored triangles ({stored.shape[0]}) "
-                        f"differ from the mesh given ({self._triangles.shape[0]})"
-                    )
-                committed = int(f.attrs.get("n_steps", 0))
-                n = 0
-                while n < committed and step_group(n) in f:
-                    g = f[step_group(n)]
-                    if "points" not in g or "time" not in g.attrs:
-                        break
-                    n += 1
-                # Groups past the commit record are leftovers of an interrupted step.
-                for key in list(f.keys()):
-                    m = _STEP_GROUP.match(key)
-                    if m and int(m.group(1)) >= n:
-                        del f[key]
-                f.attrs["n_steps"] = n
-                for i in range(n):
-                    g = f[step_group(i)]
-                    fields = _fields_from_group(g)
-                    n_points = int(g["points"].shape[0])
-                    self._steps.append(
-                        {
-                            "index": i,
-                            "time": float(g.attrs["time"]),
-                            "n_points": n_points,
-                            "grid_xml": self._grid_xml(i, float(g.attrs["time"]), n_points, fields),
-                        }
-                    )
-                    self._n_points = n_points
-                f.flush()
-            if self._fsync:
-                _fsync_path(self.h5_path)
-        except OSError as exc:
-            raise OutputError(f"{self.h5_path}: cannot reopen the time series: {exc}") from exc
+        with self._h5("a", "cannot reopen the time series") as f:
+            if f.attrs.get("format") != FORMAT_NAME or "topology" not in f:
+                raise OutputError(
+                    f"{self.h5_path}: not a photoshell time series (no '{FORMAT_NAME}' format tag or /topology)"
+                )
+            version = int(f.attrs.get("format_version", -1))
+            if version != FORMAT_VERSION:
+                raise OutputError(
+                    f"{self.h5_path}: format version {version} is not supported (expected {FORMAT_VERSION})"
+                )
+            stored = f["topology"][()]
+            if stored.shape != self._triangles.shape or not np.array_equal(stored, self._triangles):
+                raise OutputError(
+                    f"{self.h5_path}: cannot resume: the stored triangles ({stored.shape[0]}) "
+                    f"differ from the mesh given ({self._triangles.shape[0]})"
+                )
+            committed = int(f.attrs.get("n_steps", 0))
+            n = 0
+            while n < committed and step_group(n) in f:
+                g = f[step_group(n)]
+                if "points" not in g or "time" not in g.attrs:
+                    break
+                n += 1
+            # Groups past the commit record are leftovers of an interrupted step.
+            self._drop_steps_from(f, n)
+            f.attrs["n_steps"] = n
+            for i in range(n):
+                g = f[step_group(i)]
+                fields = _fields_from_group(g)
+                n_points = int(g["points"].shape[0])
+                self._steps.append(
+                    {
+                        "index": i,
+                        "time": float(g.attrs["time"]),
+                        "n_points": n_points,
+                        "grid_xml": self._grid_xml(i, float(g.attrs["time"]), n_points, fields),
+                    }
+                )
+                self._n_points = n_points
         self._write_xdmf()
 
     def _remove_stale_temporaries(self) -> None:
@@ -447,18 +454,9 @@ class XdmfTimeSeries:
         except BaseException:
             self._steps = kept + dropped
             raise
-        try:
-            with self._open_h5("a") as f:
-                f.attrs["n_steps"] = n
-                for key in list(f.keys()):
-                    m = _STEP_GROUP.match(key)
-                    if m and int(m.group(1)) >= n:
-                        del f[key]
-                f.flush()
-            if self._fsync:
-                _fsync_path(self.h5_path)
-        except OSError as exc:
-            raise OutputError(f"{self.h5_path}: cannot truncate to {n} steps: {exc}") from exc
+        with self._h5("a", f"cannot truncate to {n} steps") as f:
+            f.attrs["n_steps"] = n
+            self._drop_steps_from(f, n)
         if n == 0:
             self._n_points = None
 

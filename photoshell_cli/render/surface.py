@@ -30,6 +30,8 @@ COLOUR_PERCENTILES = (1.0, 99.0)
 #: Isometric camera: elevation arctan(1/sqrt 2), azimuth -45 degrees.
 ISO_ELEVATION_DEG = math.degrees(math.atan(1.0 / math.sqrt(2.0)))
 ISO_AZIMUTH_DEG = -45.0
+#: Directors shorter than this in the plane of the picture (seen end-on) are not drawn.
+END_ON_DIRECTOR = 1e-12
 #: Direction the isometric view is shaded from, and how dark a face turned away gets.
 SHADE_FROM = np.array([-1.0, -2.0, 3.0]) / math.sqrt(14.0)
 SHADE_AMBIENT = 0.55
@@ -273,7 +275,7 @@ def _director_segments(points, triangles, director) -> np.ndarray:
     _, first = np.unique(bins[:, 0] * (DIRECTOR_GRID + 2) + bins[:, 1], return_index=True)
     d = director[first, :2]
     norm = np.linalg.norm(d, axis=1)
-    keep = norm > 1e-12
+    keep = norm > END_ON_DIRECTOR
     d = 0.4 * cell * d[keep] / norm[keep, None]
     mid = c[first[keep], :2]
     return np.stack([mid - d, mid + d], axis=1)

@@ -14,6 +14,8 @@ from ..errors import CaseError
 
 #: Distances equal to within this fraction of the mesh size are ties.
 TIE_TOLERANCE = 1e-9
+#: A vertex this far (relative) outside a clamp radius is still inside it.
+RADIUS_SLACK = 1e-12
 
 
 def _point(p) -> np.ndarray:
@@ -44,7 +46,7 @@ def clamp_mask(vertices: np.ndarray, clamp: dict, source: str) -> np.ndarray:
         c = _point(clamp.get("center", [0.0, 0.0]))
         r = float(clamp["radius"])
         d = np.linalg.norm(vertices - c[None, :], axis=1)
-        mask = d <= r * (1.0 + 1e-12)
+        mask = d <= r * (1.0 + RADIUS_SLACK)
         form = f"radius = {r:g}"
     elif "box" in clamp:
         x0, y0, x1, y1 = (float(v) for v in clamp["box"])

@@ -20,6 +20,8 @@ import numpy as np
 
 #: Rotation angles below this (radians) are not worth applying.
 MIN_ANGLE = 1e-10
+#: Gradient tolerance of the three-parameter rotation search (energy relative to its start).
+ROTATION_GTOL = 1e-10
 
 
 def pin_of(model) -> int | None:
@@ -74,7 +76,7 @@ def best_rotation(model, u_free, light, *, max_iterations=50):
         return u_free, 0.0
     scale = abs(e0) or 1.0
     res = scipy_minimize(lambda w: tuple(v / scale for v in fun(w)), np.zeros(3), jac=True,
-                         method="BFGS", options={"maxiter": max_iterations, "gtol": 1e-10})
+                         method="BFGS", options={"maxiter": max_iterations, "gtol": ROTATION_GTOL})
     angle = float(np.linalg.norm(res.x))
     if not np.isfinite(res.fun) or res.fun >= 1.0 or angle < MIN_ANGLE:
         return u_free, 0.0

@@ -61,6 +61,8 @@ MAX_FOLLOW_STEPS = 60
 SWITCH_AMPLITUDE = 1e-3
 #: The held amplitudes are met when ``|C u - c|`` is below this, relative to ``1 + |c|``.
 CONSTRAINT_TOLERANCE = 1e-10
+#: The shortest first step of a critical-point search (intensity units).
+MIN_SEARCH_STEP = 1e-12
 #: Halvings of a constrained Newton step whose residual did not fall.
 CONSTRAINED_BACKTRACKS = 12
 #: Evaluations of the eigenvalue before the refinement stops where it is.
@@ -277,7 +279,7 @@ class SymmetricBranch:
         c = C @ anchor.u
         end_sign = math.copysign(1.0, t_now - anchor.time) if t_now != anchor.time else 1.0
         # follow in steps no longer than the schedule's nor than the step that triggered
-        h = end_sign * min(self.step, max(abs(t_now - anchor.time), 1e-12))
+        h = end_sign * min(self.step, max(abs(t_now - anchor.time), MIN_SEARCH_STEP))
         t_lo, u_lo, lam_lo = anchor.time, anchor.u, float(anchor.eigenvalues[0])
         vec_lo = anchor.vectors
         hi = None

@@ -86,6 +86,8 @@ from .records import Fold, Return, Snap, StepRecord
 TIME_EPS = 1e-12
 #: A step ending this close (relative to the span) before a landing point ends on it.
 LANDING_EPS = 1e-9
+#: A time this close (in schedule steps) to a grid point of ``light.step`` is on it.
+GRID_EPS = 1e-9
 #: Amplitude of the perturbation along an unstable mode, relative to the problem's size.
 ESCAPE_AMPLITUDE = 1e-3
 #: Attempts to leave a saddle before accepting it as it is.
@@ -335,8 +337,8 @@ class Follower:
             kf = float(ahead[0])
             if t_next >= kf - LANDING_EPS * self.span:
                 t_next = kf
-        if dt <= o.step * (1 + 1e-9):
-            k = math.floor((t - self.start) / o.step + 1e-9) + 1
+        if dt <= o.step * (1 + GRID_EPS):
+            k = math.floor((t - self.start) / o.step + GRID_EPS) + 1
             t_next = min(t_next, self.start + k * o.step)
         return min(t_next, self.end)
 

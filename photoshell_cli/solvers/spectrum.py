@@ -42,6 +42,9 @@ from .problem import hessian_matrix
 NULL_TOLERANCE = 1e-13
 #: Shift, relative to the mean M-scaled diagonal, of the inertia count when null modes exist.
 NULL_SHIFT = 1e-9
+#: Directions of a Gram matrix below this fraction of its largest eigenvalue are
+#: linearly dependent and dropped from the Rayleigh-Ritz basis.
+GRAM_DROP = 1e-12
 #: Eigenpairs are computed until each eigenvalue is certainly within this fraction of the
 #: largest wanted one's magnitude; its actual error is about the square of that over the
 #: relative gap (a few 1e-9 here: tests/ compare with dense eigensolvers to 1e-7).
@@ -190,7 +193,7 @@ def _orthonormal(S, mass):
     G = Sn.T @ (mass[:, None] * Sn)
     G = 0.5 * (G + G.T)
     w, V = np.linalg.eigh(G)
-    keep = w > 1e-12 * w[-1]
+    keep = w > GRAM_DROP * w[-1]
     T = D[:, None] * (V[:, keep] / np.sqrt(w[keep]))
     return S @ T, T
 

@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from ..output.run_folder import COMPLETE
 from .member import MEMBER_FILE, SUMMARY, read_json, run_wall_time
 from .spec import Member, Sweep
 
@@ -230,7 +231,7 @@ def plot(sweep: Sweep, rows: list[dict], path: Path) -> list[str]:
     if not numeric:
         axes[-1].set_xticks(range(len(first.labels)), first.labels)
     axes[-1].set_xlabel(first.key)
-    complete = sum(1 for r in rows if r["status"] == "complete")
+    complete = sum(1 for r in rows if r["status"] == COMPLETE)
     axes[0].set_title(f"{Path(sweep.source).name}: last step of each member ({complete} of {len(rows)} "
                       "complete)", fontsize=10)
     fig.savefig(path, dpi=120)

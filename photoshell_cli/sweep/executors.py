@@ -32,6 +32,7 @@ from pathlib import Path
 
 from .._signals import stop_flag
 from ..errors import PhotoshellError
+from ..output.run_folder import FAILED, INTERRUPTED
 from .member import MemberResult, MemberTask, run_member, warm_up
 
 OnResult = Callable[[MemberResult], None]
@@ -53,7 +54,7 @@ def _not_run(task: MemberTask, reason: str = "not started (the sweep was stopped
 
 
 def _failed(task: MemberTask, reason: str) -> MemberResult:
-    return MemberResult(task.index, task.folder, "failed", "ran", reason)
+    return MemberResult(task.index, task.folder, FAILED, "ran", reason)
 
 
 def warm_cases(tasks: Sequence[MemberTask]) -> list:
@@ -90,7 +91,7 @@ def run_serial(tasks: Sequence[MemberTask], on_result: OnResult = _quiet,
             res = run_member(task, reporter)
             results[task.index] = res
             on_result(res)
-            if res.status == "interrupted":
+            if res.status == INTERRUPTED:
                 break
     return [results.get(t.index) or _not_run(t) for t in tasks]
 

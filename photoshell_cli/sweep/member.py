@@ -34,7 +34,7 @@ from pathlib import Path
 
 from ..case.load import Case
 from ..errors import PhotoshellError
-from ..output.run_folder import RESOLVED_CASE, STATE, SUMMARY
+from ..output.run_folder import COMPLETE, FAILED, INTERRUPTED, RESOLVED_CASE, RUNNING, STATE, SUMMARY
 
 #: The sweep's own record in a member's run folder (beside the run's files).
 MEMBER_FILE = "member.json"
@@ -132,11 +132,11 @@ def prior_state(directory: Path, case: Case) -> str:
     directory = Path(directory)
     summary = read_json(directory / SUMMARY)
     status = summary.get("status") if summary else None
-    if status == "complete":
-        return "complete" if case_difference(directory, case) is None else "other"
-    if status in ("interrupted", "running") and (directory / STATE).exists():
+    if status == COMPLETE:
+        return COMPLETE if case_difference(directory, case) is None else "other"
+    if status in (INTERRUPTED, RUNNING) and (directory / STATE).exists():
         record = read_json(directory / MEMBER_FILE)
-        died = (status == "running" and record is not None and record.get("status") == "failed"
+        died = (status == RUNNING and record is not None and record.get("status") == FAILED
                 and _mtime(directory / MEMBER_FILE) >= _mtime(directory / SUMMARY))
         return "fresh" if died else "resumable"
     return "fresh"
@@ -153,7 +153,7 @@ def skipped_result(task: MemberTask) -> MemberResult:
     """The result of a member found complete (no run)."""
     summary = read_json(Path(task.directory) / SUMMARY) or {}
     record = read_json(Path(task.directory) / MEMBER_FILE) or {}
-    return MemberResult(task.index, task.folder, "complete", "skipped", "",
+    return MemberResult(task.index, task.folder, COMPLETE, "skipped", "",
                         run_wall_time(summary), record.get("time_to_first_step"))
 
 
@@ -188,9 +188,9 @@ def run_member(task: MemberTask, reporter=None) -> MemberResult:
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     directory = Path(task.directory)
     prior = "fresh" if task.overwrite else prior_state(directory, task.case)
-    if prior == "complete":
+    if prior == COMPLETE:
         return skipped_result(task)
-    result = MemberResult(task.index, task.folder, "failed", "ran", host=socket.gethostname(),
+    result = MemberResult(task.index, task.folder, FAILED, "ran", host=socket.gethostname(),
                           pid=os.getpid())
     detail = ""
     if prior == "other":
