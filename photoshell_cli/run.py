@@ -204,7 +204,8 @@ class StepWriter:
         if entry["written"]:
             U = model.displacement(u)
             cells = dict(fields) | ({"director": model.director} if model.director is not None else {})
-            self.series.write_step(rec.path_time, model.vertices + U, {"displacement": U, "fixed": self.fixed}, cells)
+            points = {"displacement": U, "fixed": self.fixed} | model.vertex_fields(fields)
+            self.series.write_step(rec.path_time, model.vertices + U, points, cells)
         self.folder.write_state(self.follower.state(), rec.index)
         self.summary["steps"].append(entry)
         self._write()

@@ -1,23 +1,24 @@
 """Triangle meshes of a disc and a rectangle (flat), and of a spherical cap
 and a cylindrical shell (the disc mapped onto a sphere or a cylinder).
 
-Both meshes are built from the same, isotropic point layout: concentric rings
-of points about the origin, ring ``k`` at radius ``k*h`` carrying about
-``alpha * 2*pi*k`` equally spaced points, each ring turned by a golden-ratio
-fraction of its own point spacing so that no two rings line up (there is no
-spoke and no preferred direction: the second-moment tensor of the unit edge
-vectors is ``I/2`` to well under 1 %). The points are triangulated by
+Both flat meshes are a regular triangular lattice (equilateral triangles, one
+edge direction along x, a vertex at the origin) in the interior, and a
+smoothed band along the boundary. The lattice has no seam: on it the paper's
+mid-edge bending scheme gives a uniformly bent sheet the same curvature on
+every triangle, where the concentric-ring layout of photoshell 0.1 left a
+radial seam wherever two rings' point counts changed (docs/meshes.md). Its
+second-moment tensor of unit edge vectors is exactly I/2 (no preferred
+direction to second order). The points are triangulated by
 :class:`scipy.spatial.Delaunay`.
 
-* :func:`disc` -- the outermost ring lies exactly on the circle; the centre
-  (0, 0, 0) is a vertex surrounded by a hexagon. Five ODT sweeps of the
-  interior take the per-triangle irregularity of the rings out (without them
-  the mid-edge bending scheme overestimates a cylinder's energy by 2 % at
-  12417 nodes, growing with refinement; with them 0.1 %).
-* :func:`rectangle` -- the rings are clipped 0.6 h inside the rectangle,
-  the sides are divided into equal segments of length about ``h`` (corners
-  included) and the points within two spacings of the boundary get a few ODT
-  (optimal Delaunay triangulation) smoothing sweeps with re-triangulation.
+* :func:`disc` -- the lattice points more than 0.4 h inside the circle, then
+  the boundary: equally spaced points exactly on the circle, as many as make
+  the vertex count exact. The points within 2.5 spacings of the circle get
+  five ODT (optimal Delaunay triangulation) sweeps with re-triangulation.
+* :func:`rectangle` -- the lattice (its rows up to 5 % closer or further apart,
+  to hit the vertex count) clipped 0.6 h inside the rectangle, the sides
+  divided into equal segments of length about ``h`` (corners included), and
+  the points within two spacings of the boundary smoothed the same way.
 
 Both then pass through a local optimiser that moves the free vertices of the
 few triangles with an angle under 40 degrees to the position maximising the
@@ -27,9 +28,8 @@ the final Delaunay re-triangulation can only raise it further).
 Guarantee: every triangle of a mesh returned by :func:`disc` or
 :func:`rectangle` has all its angles >= ``MIN_ANGLE_DEG`` = 30 degrees. This
 is checked on every mesh built (a :class:`~photoshell_cli.errors.MeshError`
-is raised rather than a worse mesh returned); measured minima are 40 degrees
-(discs) and 36 degrees (rectangles, aspect ratios 1:3 to 10:1) over a dense
-sweep of node counts (see ``docs/meshes.md`` and ``benchmarks/mesh_quality.py``).
+is raised rather than a worse mesh returned); the measured minima over a dense
+sweep of node counts are in ``docs/meshes.md`` (``benchmarks/mesh_quality.py``).
 
 The curved shells are the disc mesh mapped onto the surface, so they keep
 its vertex count, numbering (vertex 0 is the centre, now the pole or a point
@@ -68,23 +68,12 @@ __all__ = ["MIN_ANGLE_DEG", "cylindrical_shell", "disc", "rectangle", "spherical
 #: Smallest triangle angle (degrees) every generator guarantees.
 MIN_ANGLE_DEG = 30.0
 
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-# Points per ring = alpha * 2*pi*k (ring spacing h, point spacing ~h/alpha).
-# 0.885 is where the Delaunay triangulation of the rings is also *locally*
-# isotropic: the second-moment tensor of the edge directions in the local
-# polar frame has M_rr - 1/2 within +-0.005 (larger alpha favours radial
-# edges, smaller tangential ones). Its minimum angle there is 41 degrees.
-_ALPHA = 0.885
-_ALPHA_RANGE = (0.70, 1.35)
 # Angles below this trigger the local optimiser.
 _OPT_TARGET_DEG = 40.0
 _MAX_NODES = 5_000_000
 #: A triangle whose doubled area is below this fraction of its longest edge squared
 #: is flat (Qhull may leave such slivers on the boundary) and is dropped.
 _FLAT_TRIANGLE = 1e-10
-#: The bisection for a spacing that gives the asked node count stops at this
-#: relative bracket width.
-_SPACING_RTOL = 1e-12
 
 
 # ----------------------------------------------------------------- validation
@@ -127,23 +116,25 @@ def _node_count(value, func: str, minimum: int) -> int:
 
 
 # ------------------------------------------------------------ ring layout
-def _ring_counts(n_rings: int, alpha: float) -> np.ndarray:
-    """Points on rings 1..n_rings (ring 1 is always a hexagon)."""
-    k = np.arange(1, n_rings + 1, dtype=np.float64)
-    counts = np.floor(alpha * 2.0 * math.pi * k + 0.5).astype(np.int64)
-    counts[0] = 6
-    return counts
-
-
-def _ring_points(spacing: float, counts: np.ndarray) -> np.ndarray:
-    """Centre point followed by the rings, ring k at radius k*spacing."""
-    parts = [np.zeros((1, 2))]
-    for k, n in enumerate(counts, start=1):
-        offset = (k * _GOLDEN) % 1.0
-        theta = (2.0 * math.pi / n) * (np.arange(n, dtype=np.float64) + offset)
-        r = k * spacing
-        parts.append(np.column_stack((r * np.cos(theta), r * np.sin(theta))))
-    return np.vstack(parts)
+def _lattice_points(spacing: float, half_width: float, half_height: float,
+                    stretch: float = 1.0, ordered: bool = True) -> np.ndarray:
+    """The triangular lattice of ``spacing`` (one edge direction along x, a
+    point at the origin; rows ``stretch`` times sqrt(3)/2 spacing apart) in
+    the box |x| <= half_width, |y| <= half_height, nearest the origin first
+    (ties by angle, so the order is deterministic; in no order unless
+    ``ordered``)."""
+    row = spacing * stretch * math.sqrt(3.0) / 2.0
+    rows = np.arange(-int(half_height / row) - 1, int(half_height / row) + 2)
+    cols = np.arange(-int(half_width / spacing) - int(rows.max()) - 2, int(half_width / spacing) + int(rows.max()) + 3)
+    j, i = np.meshgrid(rows, cols, indexing="ij")
+    x = spacing * (i + 0.5 * j).ravel()
+    y = row * j.ravel()
+    keep = (np.abs(x) <= half_width) & (np.abs(y) <= half_height)
+    x, y = x[keep], y[keep]
+    if not ordered:
+        return np.column_stack((x, y))
+    order = np.lexsort((np.arctan2(y, x), np.round(np.hypot(x, y) / spacing, 9)))
+    return np.column_stack((x[order], y[order]))
 
 
 # -------------------------------------------------------- triangulation tools
@@ -293,31 +284,44 @@ def _finish(points2d: np.ndarray, tri: np.ndarray, func: str):
 
 
 # ----------------------------------------------------------------------- disc
-_DISC_ODT_SWEEPS = 5  # optimal-Delaunay smoothing sweeps of the disc's interior
-def _disc_layout(nodes: int) -> tuple[int, float]:
-    """(rings, alpha) whose vertex count is nearest ``nodes``, alpha nearest _ALPHA."""
-    def count(n_rings, alpha):
-        return 1 + int(_ring_counts(n_rings, alpha).sum())
+#: Lattice points closer than this many spacings to the circle are dropped.
+_DISC_CLIP = 0.4
+#: Points within this many spacings of the circle are smoothed (ODT sweeps).
+_DISC_BAND = 2.5
+_DISC_ODT_SWEEPS = 5
+#: Relative spacings tried around the nominal one when matching the node count.
+_RECTANGLE_SPACINGS = np.exp(np.linspace(-0.15, 0.15, 31))
+#: Row spacings tried, relative to the equilateral lattice's.
+_RECTANGLE_STRETCHES = np.exp(np.linspace(-0.05, 0.05, 21))
+#: A stretched interior costs this many times a boundary spacing change of the
+#: same fraction: it is anisotropic everywhere, the boundary only along the sides.
+_STRETCH_WEIGHT = 5.0
+#: A rectangle's vertex count may miss ``nodes`` by this fraction.
+_RECTANGLE_COUNT_RTOL = 0.005
+#: Relative spacings tried around the nominal one when matching the node count.
+_DISC_SPACINGS = np.exp(np.linspace(-0.12, 0.12, 97))
 
-    n0 = max(1, int(round((-1.0 + math.sqrt(1.0 + 4.0 * (nodes - 1) / (_ALPHA * math.pi))) / 2.0)))
+
+def _disc_interior(r: float, h: float) -> np.ndarray:
+    """Lattice points strictly inside the clipped circle, centre first."""
+    p = _lattice_points(h, r, r)
+    return p[np.hypot(p[:, 0], p[:, 1]) < r - _DISC_CLIP * h]
+
+
+def _disc_layout(r: float, nodes: int) -> tuple[float, int]:
+    """(spacing h, boundary count) with interior + boundary = ``nodes`` exactly
+    where possible, the boundary spacing 2 pi r / count nearest h."""
+    h0 = r * math.sqrt(math.pi / (nodes * math.sqrt(3.0) / 2.0))
     best = None
-    for n_rings in range(max(1, n0 - 3), n0 + 4):
-        lo, hi = _ALPHA_RANGE
-        if count(n_rings, hi) < nodes:
-            alpha = hi
-        elif count(n_rings, lo) > nodes:
-            alpha = lo
-        else:  # smallest alpha with count >= nodes, then maybe the one below
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                if count(n_rings, mid) >= nodes:
-                    hi = mid
-                else:
-                    lo = mid
-            alpha = hi if abs(count(n_rings, hi) - nodes) <= abs(count(n_rings, lo) - nodes) else lo
-        key = (abs(count(n_rings, alpha) - nodes), abs(math.log(alpha / _ALPHA)))
+    for h in h0 * _DISC_SPACINGS:
+        nb = nodes - len(_disc_interior(r, h))
+        if nb < 6:
+            continue
+        key = abs(math.log(nb * h / (2.0 * math.pi * r)))
         if best is None or key < best[0]:
-            best = (key, n_rings, alpha)
+            best = (key, float(h), nb)
+    if best is None:  # a handful of nodes: the centre and a polygon
+        return r, max(6, nodes - 1)
     return best[1], best[2]
 
 
@@ -327,9 +331,8 @@ def disc(radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     radius : positive float.
-    nodes : wanted number of vertices (>= 7); the mesh has ``nodes`` vertices
-        (at most one off) for nodes >= 85; below that the nearest count the
-        ring layout allows (7, 16, 24, 29, ...).
+    nodes : wanted number of vertices (>= 7); the mesh has exactly ``nodes``
+        vertices (the boundary's point count absorbs the difference).
 
     Returns
     -------
@@ -338,21 +341,24 @@ def disc(radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
         lies exactly on the circle.
     triangles : (m, 3) int64, counter-clockwise seen from +z.
 
-    Every angle is >= ``MIN_ANGLE_DEG`` (30 degrees; 40+ measured). The edge
-    directions are isotropic (concentric rings with golden-ratio rotations,
-    no spokes). Deterministic.
+    The interior is a regular triangular lattice (equilateral triangles, no
+    seam: the mid-edge bending scheme is exact on it for any uniform
+    curvature); only the band within ``_DISC_BAND`` spacings of the circle is
+    smoothed and optimised. Every angle is >= ``MIN_ANGLE_DEG``.
+    Deterministic.
     """
     r = _positive_length(radius, "radius", "disc")
     n = _node_count(nodes, "disc", 7)
-    n_rings, alpha = _disc_layout(n)
-    counts = _ring_counts(n_rings, alpha)
-    h = r / n_rings
-    points = _ring_points(h, counts)
+    h, nb = _disc_layout(r, n)
+    interior = _disc_interior(r, h)
+    theta = (2.0 * math.pi / nb) * np.arange(nb, dtype=np.float64)
+    points = np.vstack((interior, np.column_stack((r * np.cos(theta), r * np.sin(theta)))))
     # The boundary ring exactly on the circle (cos^2+sin^2 is 1 to rounding).
-    nb = int(counts[-1])
-    movable = np.ones(len(points), dtype=bool)
+    depth = r - np.hypot(points[:, 0], points[:, 1])
+    movable = depth < _DISC_BAND * h
     movable[0] = False
     movable[-nb:] = False
+    region = depth < (_DISC_BAND + 3.0) * h
     limit = r - 0.25 * h
 
     def inside(c):
@@ -362,31 +368,31 @@ def disc(radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
         rq = np.hypot(q[:, 0], q[:, 1])
         return q * np.minimum(1.0, limit / np.maximum(rq, 1e-300))[:, None]
 
-    # ODT sweeps over the whole interior remove the rings' per-triangle
-    # irregularity, which the mid-edge bending scheme turns into a curvature
-    # scatter of ~9 % and a cylinder-energy error growing with refinement
-    # (2.2 % at 12417 nodes without them, 0.2 % with; docs/meshes.md)
-    points = _odt_smooth(points, movable, np.ones(len(points), dtype=bool), clamp, _DISC_ODT_SWEEPS)
+    points = _odt_smooth(points, movable, region, clamp, _DISC_ODT_SWEEPS)
     points, tri = _optimise_angles(points, movable, inside, _OPT_TARGET_DEG)
     return _finish(points, tri, "disc")
 
 
 # ------------------------------------------------------------------ rectangle
-_CLIP = 0.6  # ring points closer than this many spacings to a side are dropped
+_CLIP = 0.6  # lattice points closer than this many spacings to a side are dropped
 _BAND = 2.0  # points within this many spacings of a side are smoothed
 _ODT_SWEEPS = 5
 
 
-def _rectangle_points(w: float, hgt: float, h: float):
-    """(interior points incl. centre first, boundary points) for spacing h."""
-    n_rings = int(math.ceil(0.5 * math.hypot(w, hgt) / h))
-    pts = _ring_points(h, _ring_counts(n_rings, _ALPHA))
+def _rectangle_points(w: float, hgt: float, h: float, extra: int = 0, stretch: float = 1.0,
+                      ordered: bool = True):
+    """(interior points incl. centre first, boundary points) for spacing h;
+    ``extra`` boundary points (about; even counts) are added or taken, shared
+    between the sides by their lengths."""
+    pts = _lattice_points(h, 0.5 * w, 0.5 * hgt, stretch, ordered)
     dist = np.minimum(0.5 * w - np.abs(pts[:, 0]), 0.5 * hgt - np.abs(pts[:, 1]))
     keep = dist > _CLIP * h
-    keep[0] = True
+    keep |= ~pts.any(axis=1)  # the origin (a lattice point) always
     interior = pts[keep]
-    nx = max(2, int(round(w / h)))
-    ny = max(2, int(round(hgt / h)))
+    ex = int(round(0.5 * extra * w / (w + hgt)))
+    ey = int(round(0.5 * extra)) - ex
+    nx = max(2, int(round(w / h)) + ex)
+    ny = max(2, int(round(hgt / h)) + ey)
     xs = np.linspace(-0.5 * w, 0.5 * w, nx + 1)
     ys = np.linspace(-0.5 * hgt, 0.5 * hgt, ny + 1)
     xs[[0, -1]] = [-0.5 * w, 0.5 * w]
@@ -439,26 +445,25 @@ def rectangle(width: float, height: float, nodes: int) -> tuple[np.ndarray, np.n
             f"rectangle: nodes = {n} is too few for a {w:g} x {hgt:g} rectangle "
             f"(at least {count(h_max)} needed for two edges across the short side)"
         )
-    # Spacing for a triangular lattice of the same density, then bisection on
-    # h (the count is a nearly monotone step function of h).
-    h_lo = min(h_max, math.sqrt(2.0 * w * hgt / (math.sqrt(3.0) * n)) * 0.5)
-    while count(h_lo) < n:
-        h_lo *= 0.5
-    h_hi = h_max
-    seen = {h_lo: count(h_lo), h_hi: count(h_hi)}
-    for _ in range(40):
-        mid = 0.5 * (h_lo + h_hi)
-        c = count(mid)
-        seen[mid] = c
-        if c >= n:
-            h_lo = mid
-        else:
-            h_hi = mid
-        if h_hi - h_lo < _SPACING_RTOL * h_hi:
-            break
-    h = min(seen, key=lambda s: (abs(seen[s] - n), -s))
+    # Spacings around the lattice's for this density, and rows up to 5 % closer
+    # or further apart: the lattice's count moves in whole rows and columns,
+    # and the sides take up the rest (their spacing within 15 % of the
+    # lattice's). Of the layouts within 0.5 % of n (or else the nearest), the
+    # least distorted wins: a stretched lattice has a preferred direction.
+    def layout(h, stretch):
+        interior, boundary = _rectangle_points(w, hgt, h, 0, stretch, ordered=False)
+        nb = len(boundary)
+        extra = int(np.clip(n - len(interior) - nb, -0.15 * nb, 0.15 * nb))
+        interior, boundary = _rectangle_points(w, hgt, h, extra, stretch, ordered=False)
+        miss = abs(len(interior) + len(boundary) - n)
+        key = (max(miss - _RECTANGLE_COUNT_RTOL * n, 0.0),
+               _STRETCH_WEIGHT * abs(math.log(stretch)) + abs(extra) / nb, miss)
+        return key, h, stretch, extra
 
-    interior, boundary = _rectangle_points(w, hgt, h)
+    h0 = min(h_max, math.sqrt(2.0 * w * hgt / (math.sqrt(3.0) * n)))
+    candidates = [(h, st) for h in h0 * _RECTANGLE_SPACINGS if h <= h_max for st in _RECTANGLE_STRETCHES]
+    _, h, stretch, extra = min((layout(h, st) for h, st in candidates), key=lambda c: c[0])
+    interior, boundary = _rectangle_points(w, hgt, h, extra, stretch)
     points = np.vstack((interior, boundary))
     ni = len(interior)
     dist = np.minimum(0.5 * w - np.abs(points[:, 0]), 0.5 * hgt - np.abs(points[:, 1]))

@@ -299,6 +299,26 @@ class ShellModel:
             "bending_energy_density": self.thickness**3 / 12.0 * out.bend_density,
         }
 
+    #: The per-face fields :meth:`vertex_fields` averages onto the vertices.
+    VERTEX_FIELDS = ("mean_curvature", "gaussian_curvature", "curvature_tensor")
+
+    def vertex_fields(self, fields: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Smooth vertex versions of the curvature fields of :meth:`fields`: at each
+        vertex, the reference-area-weighted mean over the triangles around it."""
+        w, tri = self._vertex_weights, self.triangles
+        out = {}
+        for name in self.VERTEX_FIELDS:
+            f = np.asarray(fields[name])
+            cols = f.reshape(len(tri), -1)
+            avg = np.stack([np.bincount(tri.ravel(), np.repeat(self.area * c, 3), len(w)) / w
+                            for c in cols.T], axis=1)
+            out[name] = avg.reshape((len(w),) + f.shape[1:])
+        return out
+
+    @cached_property
+    def _vertex_weights(self) -> np.ndarray:
+        return np.bincount(self.triangles.ravel(), np.repeat(self.area, 3), len(self.vertices))
+
     @cached_property
     def _xy_frame(self):
         """``(E_xy, (P E^T)_xy)``: the x-y rows of ``E = [E1 E2]`` (F, 2, 2) and the x-y

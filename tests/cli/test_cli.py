@@ -72,6 +72,15 @@ def test_run_writes_series_and_summary(case_file, tmp_path):
     U = point_data["displacement"]
     assert U.shape == (200, 3) and np.all(np.isfinite(U)) and np.max(np.abs(U[:, 2])) > 0
     assert point_data["fixed"].sum() == 5
+    # vertex curvature: the reference-area-weighted mean of the cells around each vertex
+    tri = cells[0].data
+    area = 0.5 * np.linalg.norm(np.cross(points[tri[:, 1]] - points[tri[:, 0]],
+                                         points[tri[:, 2]] - points[tri[:, 0]]), axis=1)
+    H = cell_data["mean_curvature"][0]
+    v = 17
+    around = np.flatnonzero((tri == v).any(axis=1))
+    assert point_data["mean_curvature"].shape == (200,)
+    assert point_data["mean_curvature"][v] == pytest.approx(np.average(H[around], weights=area[around]), rel=1e-12)
 
 
 def test_set_override_and_director_field(case_file, tmp_path):

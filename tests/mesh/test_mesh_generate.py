@@ -42,10 +42,23 @@ def square_1000():
 
 
 # --------------------------------------------------------------------- disc
-@pytest.mark.parametrize("nodes", [20, 100, 300, 1000, 3000])
-def test_disc_vertex_count_within_1_percent(nodes):
+def test_disc_interior_is_an_equilateral_lattice():
+    """No seam: every triangle further than 4 spacings from the rim is
+    equilateral with the same edge length (the lattice), a third of the
+    mesh's triangles or more at 3000 nodes."""
+    v, t = disc(1.0, 3000)
+    p = v[t]
+    lengths = np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2)
+    h = np.median(lengths)
+    deep = np.hypot(*p.mean(axis=1)[:, :2].T) < 1.0 - 4.0 * h
+    assert deep.sum() > len(t) / 3
+    assert np.abs(lengths[deep] / h - 1.0).max() < 1e-12
+
+
+@pytest.mark.parametrize("nodes", [7, 8, 13, 20, 100, 300, 1000, 3000, 12417])
+def test_disc_vertex_count_exact(nodes):
     v, t = disc(1.0, nodes)
-    assert abs(len(v) - nodes) <= 0.01 * nodes
+    assert len(v) == nodes
     assert v.shape == (len(v), 3) and v.dtype == np.float64
     assert t.shape == (len(t), 3) and t.dtype == np.int64
 

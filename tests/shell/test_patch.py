@@ -133,3 +133,45 @@ def test_cylinder_energy_at_the_papers_resolution():
     for axis_deg in (0.0, 30.0, 60.0, 90.0):
         ev = model.evaluate((_cylinder(X, rho, axis_deg) - X).ravel(), order=0)
         assert abs(ev.parts["bending"] / expected - 1) < 0.005, axis_deg
+
+
+def _neighbour_departure(T, field):
+    """Each triangle with three neighbours: field minus its neighbours' mean."""
+    e = np.sort(T[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    key = e[:, 0] * (T.max() + 1) + e[:, 1]
+    order = np.argsort(key, kind="stable")
+    same = np.flatnonzero(key[order][1:] == key[order][:-1])
+    a, b = order[same] // 3, order[same + 1] // 3
+    count = np.bincount(np.concatenate((a, b)), minlength=len(T))
+    total = np.bincount(a, field[b], len(T)) + np.bincount(b, field[a], len(T))
+    inner = count == 3
+    return (field - total / np.maximum(count, 1))[inner], inner
+
+
+@pytest.mark.parametrize("axis_deg", [0, 20, 45, 90])
+def test_cylinder_curvature_field_has_no_seams(disc_2000, axis_deg):
+    """On the built-in disc, the paper's scheme gives a rolled disc the same
+    mean curvature on every triangle away from the rim, 1/(2 rho) to the chord
+    error: the field has no seam (the ring meshes gave 18 % rms scatter)."""
+    X, T = disc_2000
+    rho = 2.0
+    model = ShellModel(X, T, 0.01, 1.0, 0.4, np.zeros(len(X), bool))
+    H = model.fields((_cylinder(X, rho, axis_deg) - X).ravel())["mean_curvature"]
+    c = X[T].mean(axis=1)
+    deep = np.hypot(c[:, 0], c[:, 1]) < 0.8
+    assert np.abs(H[deep] * 2 * rho - 1.0).max() < 1e-3
+    d, inner = _neighbour_departure(T, H)
+    assert np.abs(d[deep[inner]]).max() < 1e-9 / rho
+
+
+def test_vertex_curvature_of_a_rolled_disc(disc_2000):
+    """The vertex mean curvature (area-weighted cell average) of the rolled disc
+    is 1/(2 rho) at every vertex away from the rim, to the chord error."""
+    X, T = disc_2000
+    rho = 2.0
+    model = ShellModel(X, T, 0.01, 1.0, 0.4, np.zeros(len(X), bool))
+    fields = model.fields((_cylinder(X, rho, 30.0) - X).ravel())
+    Hv = model.vertex_fields(fields)["mean_curvature"]
+    deep = np.hypot(X[:, 0], X[:, 1]) < 0.8
+    assert Hv.shape == (len(X),)
+    assert np.abs(Hv[deep] * 2 * rho - 1.0).max() < 1e-3
