@@ -42,7 +42,8 @@ def build_model(case, vertices, triangles):
     director = director_field(vertices, triangles, d["director"], case.source) if "director" in d else None
     m = d["material"]
     return ShellModel(vertices, triangles, m["thickness"], m["young"], m["poisson"], clamped,
-                      director=director, spring_vertices=sv, spring_stiffness=k, threads=d["solver"]["threads"])
+                      director=director, spring_vertices=sv, spring_stiffness=k, threads=d["solver"]["threads"],
+                      bending=d["model"]["bending"])
 
 
 def path_options(case):

@@ -111,6 +111,9 @@ def one_of(*choices: str) -> Check:
 
 SHAPES = ("disc", "rectangle", "spherical_cap", "cylindrical_shell")
 PATTERNS = ("uniform", "azimuthal", "radial", "defect", "file")
+#: The bending discretisations (``model.bending``): the paper's mid-edge average, and
+#: mid-edge angles (one extra unknown per edge; docs/accuracy.md).
+BENDING_SCHEMES = ("midedge_average", "midedge_angle")
 LINEAR_SOLVERS = ("auto", "pardiso", "superlu", "cholmod")
 
 
@@ -203,6 +206,7 @@ SECTIONS: dict[str, str] = {
     "geometry": "Shape of the built-in mesh.",
     "mesh": "The triangle mesh: built in from [geometry], or read from a file.",
     "material": "Shell thickness and the elastic constants.",
+    "model": "Discretisation choices of the energy (the paper's are the defaults).",
     "director": (
         "Liquid-crystal director pattern. The whole section is optional: "
         "without it the spontaneous curvature is isotropic."
@@ -256,6 +260,12 @@ KEYS: tuple[Key, ...] = (
         "Poisson's ratio nu, in (-1, 0.5]; 0.5 (the incompressible limit) is allowed. The paper "
         "does not state it; 0.4 reproduces its Table 1 flat-disc row by its own criterion "
         "(MODEL.md, docs/validation.md).", _poisson),
+    # model
+    Key("model.bending", "str", BENDING_SCHEMES[0], "",
+        '"midedge_average": the paper\'s bending scheme (each edge normal the average of its two '
+        'faces\' normals; its error depends on the mesh\'s irregularity). "midedge_angle": each '
+        "edge normal turned about its edge by an extra unknown angle, found with the positions "
+        "(consistent on irregular meshes; docs/accuracy.md).", one_of(*BENDING_SCHEMES)),
     # director
     Key("director.pattern", "str", REQUIRED, "",
         'Director field: "uniform", "azimuthal" or "radial" (the +1 defects), "defect" (a point '

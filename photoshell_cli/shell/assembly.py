@@ -32,6 +32,7 @@ import numpy as np
 
 from .._numba import jit
 from ..kernels.bending import bending_element, bending_work
+from ..kernels.midedge_angle import ANGLE0, N_ELEMENT, angle_element, angle_work
 from ..kernels.stretching import stretch_element
 
 
@@ -47,6 +48,10 @@ class Pattern(NamedTuple):
     face_order: np.ndarray     # (n_faces,) int64: the faces, chunk after chunk (see colour_faces)
     chunk_starts: np.ndarray   # (n_chunks + 1,) int64: chunk k is face_order[chunk_starts[k]:...[k+1]]
     colour_starts: np.ndarray  # (n_colours + 1,) int64: colour c is chunks colour_starts[c]..[c+1]-1
+    edge: np.ndarray       # (n_faces, 3) int64: unknown of the angle of the edge opposite a/b/c
+                           # (mid-edge angle bending), or (0, 3) for the paper's scheme
+    edge_sign: np.ndarray  # (n_faces, 3) float64: +1 where the face runs along the edge's
+                           # direction (lower vertex index to higher), else -1; or (0, 3)
 
     @property
     def n_dofs(self) -> int:
@@ -135,8 +140,12 @@ def colour_faces(stencil: np.ndarray, centroids: np.ndarray) -> tuple[np.ndarray
 
 
 def build_pattern(stencil: np.ndarray, free: np.ndarray, spring_vertices: np.ndarray,
-                  centroids: np.ndarray) -> Pattern:
-    """Compute the CSR pattern coupling the free vertices of every stencil."""
+                  centroids: np.ndarray, face_edges: np.ndarray | None = None) -> Pattern:
+    """Compute the CSR pattern coupling the free vertices of every stencil; with
+    ``face_edges`` (F, 3) (the edge opposite each corner, :func:`~..mesh.topology.unique_edges`)
+    also one angle unknown per edge, numbered after the vertex unknowns (mid-edge angle
+    bending). A vertex row lists its vertex columns first, so the vertex blocks sit where
+    they sit without angles."""
     n_free = int(free.max()) + 1 if free.size and free.max() >= 0 else 0
     st = np.asarray(stencil, dtype=np.int64)
     fv = np.where(st >= 0, free[np.maximum(st, 0)], -1)  # (F, 6) free index per slot
@@ -177,11 +186,41 @@ def build_pattern(stencil: np.ndarray, free: np.ndarray, spring_vertices: np.nda
         lens = 3 * deg
         idx = np.repeat(starts - 3 * bptr[:-1], lens) + np.arange(3 * bptr[-1])
         indices[idx] = cols3
-    rows = np.repeat(np.arange(3 * n_free), np.diff(indptr))
+    edge = np.empty((0, 3), np.int64)
+    edge_sign = np.empty((0, 3), np.float64)
+    if face_edges is not None:
+        indptr, indices, edge, edge_sign = _angle_pattern(st, fv, np.asarray(face_edges, np.int64),
+                                                          3 * n_free, sv)
+    rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
     diagonal = np.flatnonzero(indices == rows)
     face_order, chunk_starts, colour_starts = colour_faces(st, centroids)
     return Pattern(free.astype(np.int64), block, indptr, indices, spring_block, diagonal, face_order,
-                   chunk_starts, colour_starts)
+                   chunk_starts, colour_starts, edge, edge_sign)
+
+
+def _angle_pattern(st, fv, face_edges, n_vertex_dofs, sv):
+    """``(indptr, indices, edge, edge_sign)`` of the CSR pattern over the vertex unknowns and
+    one angle per edge: every pair of unknowns of a 21-unknown element, the springs' and the
+    full diagonal."""
+    n_edges = int(face_edges.max()) + 1
+    n = n_vertex_dofs + n_edges
+    dof = np.full((len(st), N_ELEMENT), -1, dtype=np.int64)
+    vd = np.where(fv[:, :, None] >= 0, 3 * fv[:, :, None] + np.arange(3), -1)
+    dof[:, :ANGLE0] = vd.reshape(len(st), ANGLE0)
+    edge = n_vertex_dofs + face_edges
+    dof[:, ANGLE0:] = edge
+    r = np.repeat(dof, N_ELEMENT, axis=1).ravel()
+    c = np.tile(dof, (1, N_ELEMENT)).ravel()
+    ok = (r >= 0) & (c >= 0)
+    key = np.unique(np.concatenate([r[ok] * n + c[ok], np.arange(n) * (n + 1)]))
+    rows = key // n
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    indices = (key % n).astype(np.int32)
+    p = st[:, [1, 2, 0]]
+    q = st[:, [2, 0, 1]]
+    edge_sign = np.where(p < q, 1.0, -1.0)
+    return indptr, indices, edge, edge_sign
 
 
 class Rest(NamedTuple):
@@ -242,6 +281,65 @@ def _scatter(f, nslots, stencil, pat_free, block, indptr, coef, g, H, order, out
                     data[base + j] += coef * H[3 * p + i, 3 * q + j]
 
 
+@jit
+def _find(indices, lo, hi, col):
+    """Position of ``col`` in the sorted ``indices[lo:hi]`` (it is there)."""
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if indices[mid] <= col:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@jit
+def _scatter_angle(f, stencil, pat, coef, g, H, order, out, dof):
+    """Scatter a 21-unknown element: vertex pairs through the blocks, pairs with an
+    angle by a search in the row."""
+    grad = out.gradient
+    fabs = out.force_scale
+    data = out.hessian
+    for a in range(N_ELEMENT):
+        if a < ANGLE0:
+            v = stencil[f, a // 3]
+            dof[a] = -1 if v < 0 or pat.free[v] < 0 else 3 * pat.free[v] + a % 3
+        else:
+            dof[a] = pat.edge[f, a - ANGLE0]
+    for a in range(N_ELEMENT):
+        ra = dof[a]
+        if ra < 0:
+            continue
+        val = coef * g[a]
+        grad[ra] += val
+        fabs[ra] += abs(val)
+    if order < 2:
+        return
+    indptr = pat.indptr
+    indices = pat.indices
+    for p in range(6):
+        for q in range(6):
+            k = pat.block[f, p, q]
+            if k < 0:
+                continue
+            for i in range(3):
+                ra = dof[3 * p + i]
+                base = indptr[ra] + 3 * k
+                for j in range(3):
+                    data[base + j] += coef * H[3 * p + i, 3 * q + j]
+    for a in range(N_ELEMENT):
+        ra = dof[a]
+        if ra < 0:
+            continue
+        lo = indptr[ra]
+        hi = indptr[ra + 1]
+        for b in range(ANGLE0 if a < ANGLE0 else 0, N_ELEMENT):
+            rb = dof[b]
+            if rb < 0:
+                continue
+            data[_find(indices, lo, hi, rb)] += coef * H[a, b]
+
+
 #: Which energy terms an assembly evaluates (bit flags).
 STRETCHING = 1
 BENDING = 2
@@ -249,9 +347,11 @@ ALL_TERMS = STRETCHING | BENDING
 
 
 @jit
-def _face(f, X, U, stencil, rest, mat, bbar, Im, pat, order, terms, out, wk, x, du1, du2, g9, H9, g18, H18):
+def _face(f, X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms, out, wk, x, du1, du2, g9, H9,
+          g18, H18, awk, th3, g21, H21, dof):
     """Stretching and bending of face ``f``: densities into ``out``, and (order >= 1)
-    the gradient and Hessian scattered. ``terms`` selects them (bit flags)."""
+    the gradient and Hessian scattered. ``terms`` selects them (bit flags); ``theta``
+    (n_edges,) are the edge angles of mid-edge angle bending, or None (the paper's)."""
     if terms & STRETCHING:
         a = stencil[f, 0]
         b = stencil[f, 1]
@@ -273,6 +373,9 @@ def _face(f, X, U, stencil, rest, mat, bbar, Im, pat, order, terms, out, wk, x, 
         if v >= 0:
             for i in range(3):
                 x[s, i] = X[v, i] + U[v, i]
+    if theta is not None:
+        _face_angle(f, x, theta, stencil, rest, mat, bbar, Im, pat, order, out, awk, th3, g21, H21, dof)
+        return
     if bbar is not None:
         W = bending_element(x, rest.interior[f], rest.P[f], bbar[f], rest.K0[f],
                             mat.lame, mat.bending, Im, order, g18, H18, wk)
@@ -289,7 +392,28 @@ def _face(f, X, U, stencil, rest, mat, bbar, Im, pat, order, terms, out, wk, x, 
 
 
 @jit
-def assemble_faces(X, U, stencil, rest, mat, bbar, Im, pat, order, terms, out, lo, hi):
+def _face_angle(f, x, theta, stencil, rest, mat, bbar, Im, pat, order, out, awk, th3, g21, H21, dof):
+    """The bending of face ``f`` under mid-edge angles (its stretching is done)."""
+    first_angle = pat.indptr.shape[0] - 1 - theta.shape[0]  # the angles are the last unknowns
+    for k in range(3):
+        th3[k] = theta[pat.edge[f, k] - first_angle]
+    if bbar is not None:
+        W = angle_element(x, th3, pat.edge_sign[f], rest.interior[f], rest.P[f], bbar[f], rest.K0[f],
+                          mat.lame, mat.bending, Im, order, g21, H21, awk)
+    else:
+        W = angle_element(x, th3, pat.edge_sign[f], rest.interior[f], rest.P[f], None, rest.K0[f],
+                          mat.lame, mat.bending, Im, order, g21, H21, awk)
+    out.bend_density[f] = W
+    if out.curvature.shape[0]:
+        for i in range(2):
+            for j in range(2):
+                out.curvature[f, i, j] = awk.B[i, j]
+    if order >= 1:
+        _scatter_angle(f, stencil, pat, rest.bend_coef[f], g21, H21, order, out, dof)
+
+
+@jit
+def assemble_faces(X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms, out, lo, hi):
     """Stretching and bending of the faces of chunks ``lo`` to ``hi - 1`` (serial).
 
     ``bbar`` (F, 2, 2) reference second fundamental form or None (flat);
@@ -305,25 +429,31 @@ def assemble_faces(X, U, stencil, rest, mat, bbar, Im, pat, order, terms, out, l
     H9 = np.zeros((9, 9))
     g18 = np.zeros(18)
     H18 = np.zeros((18, 18))
+    awk = angle_work()
+    th3 = np.zeros(3)
+    g21 = np.zeros(N_ELEMENT)
+    H21 = np.zeros((N_ELEMENT, N_ELEMENT))
+    dof = np.zeros(N_ELEMENT, dtype=np.int64)
     for idx in range(pat.chunk_starts[lo], pat.chunk_starts[hi]):
-        _face(pat.face_order[idx], X, U, stencil, rest, mat, bbar, Im, pat, order, terms, out,
-              wk, x, du1, du2, g9, H9, g18, H18)
+        _face(pat.face_order[idx], X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms, out,
+              wk, x, du1, du2, g9, H9, g18, H18, awk, th3, g21, H21, dof)
 
 
 def assemble(X, U, stencil, rest, mat, bbar, Im, pat, order, out, threads: int = 1,
-             terms: int = ALL_TERMS) -> None:
+             terms: int = ALL_TERMS, theta=None) -> None:
     """Every face, colour after colour; the chunks of a colour split among ``threads``
-    threads (module doc: the result does not depend on ``threads``)."""
+    threads (module doc: the result does not depend on ``threads``). ``theta``: the
+    edge angles of mid-edge angle bending (None: the paper's scheme)."""
     starts = pat.colour_starts
     if threads <= 1:
-        assemble_faces(X, U, stencil, rest, mat, bbar, Im, pat, order, terms, out, 0, int(starts[-1]))
+        assemble_faces(X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms, out, 0, int(starts[-1]))
         return
     pool = _pool(threads)
     for c in range(len(starts) - 1):
         lo, n = int(starts[c]), int(starts[c + 1] - starts[c])
         chunks = min(n, threads)
         bounds = [lo + (k * n) // chunks for k in range(chunks + 1)]
-        jobs = [pool.submit(assemble_faces, X, U, stencil, rest, mat, bbar, Im, pat, order, terms, out,
+        jobs = [pool.submit(assemble_faces, X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms, out,
                             bounds[k], bounds[k + 1]) for k in range(chunks)]
         for job in jobs:
             job.result()

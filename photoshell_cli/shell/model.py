@@ -15,7 +15,8 @@ from functools import cached_property
 
 import numpy as np
 
-from ..mesh.topology import bending_stencils
+from ..case.schema import BENDING_SCHEMES
+from ..mesh.topology import bending_stencils, unique_edges
 from ..solvers.problem import Evaluation
 from . import assembly
 from .light import DARK, Light
@@ -23,6 +24,7 @@ from .light import DARK, Light
 #: A reference second fundamental form below this (relative to 1 / edge length)
 #: is treated as exactly flat, and the reference-curvature term is dropped.
 FLAT_REFERENCE_TOLERANCE = 1e-12
+MIDEDGE_AVERAGE, MIDEDGE_ANGLE = BENDING_SCHEMES
 
 
 def material_constants(young: float, poisson: float) -> assembly.Material:
@@ -72,10 +74,11 @@ class ShellModel:
 
     __slots__ = ("vertices", "triangles", "thickness", "young", "poisson", "clamped", "director",
                  "spring_vertices", "spring_stiffness", "stencil", "area", "rest", "material",
-                 "free_vertices", "pattern", "bbar", "threads", "__dict__")
+                 "free_vertices", "pattern", "bbar", "threads", "bending", "__dict__")
 
     def __init__(self, vertices, triangles, thickness: float, young: float, poisson: float, clamped,
-                 *, director=None, spring_vertices=(), spring_stiffness: float = 0.0, threads: int = 0):
+                 *, director=None, spring_vertices=(), spring_stiffness: float = 0.0, threads: int = 0,
+                 bending: str = MIDEDGE_AVERAGE):
         X = _frozen(np.asarray(vertices, dtype=np.float64))
         tri = _frozen(np.asarray(triangles, dtype=np.int64))
         set_ = object.__setattr__
@@ -86,6 +89,9 @@ class ShellModel:
         set_(self, "poisson", float(poisson))
         set_(self, "threads", assembly.thread_count(threads))
         set_(self, "director", None if director is None else _frozen(np.asarray(director, float)))
+        if bending not in BENDING_SCHEMES:
+            raise ValueError(f"bending must be one of {BENDING_SCHEMES}, not {bending!r}")
+        set_(self, "bending", bending)
         stencil = bending_stencils(tri)
         E1 = X[tri[:, 1]] - X[tri[:, 0]]
         E2 = X[tri[:, 2]] - X[tri[:, 0]]
@@ -124,9 +130,10 @@ class ShellModel:
         set_(self, "spring_vertices", _frozen(springs))
         set_(self, "spring_stiffness", float(spring_stiffness))
         centroids = X[tri].mean(axis=1)
-        set_(self, "pattern", assembly.build_pattern(stencil, free, springs, centroids))
+        face_edges = unique_edges(tri)[1] if bending == MIDEDGE_ANGLE else None
+        set_(self, "pattern", assembly.build_pattern(stencil, free, springs, centroids, face_edges))
         set_(self, "bbar", None)
-        B = self._assemble(np.zeros(len(self.free_vertices) * 3), DARK, 0, curvature=True)[1]
+        B = self._assemble(np.zeros(self.n_dofs), DARK, 0, curvature=True)[1]
         h = float(np.median(np.sqrt(det_abar)) ** 0.5)  # typical edge length
         set_(self, "bbar", None if np.max(np.abs(B), initial=0.0) <= FLAT_REFERENCE_TOLERANCE * h
              else _frozen(B))
@@ -156,6 +163,7 @@ class ShellModel:
             "spring_vertices": [int(v) for v in self.spring_vertices],
             "spring_stiffness": self.spring_stiffness,
             "terms": self.terms(),
+            "bending": self.bending,
             "free_unknowns": self.n_dofs,
             "threads": self.threads,
         }
@@ -182,17 +190,37 @@ class ShellModel:
         return _frozen(va)
 
     @cached_property
+    def edge_inertia(self) -> np.ndarray:
+        """Rotary inertia of each edge angle (mid-edge angle bending; empty otherwise):
+        ``t^2 / 12`` times a third of the reference areas of the faces on the edge."""
+        if self.bending != MIDEDGE_ANGLE:
+            return _frozen(np.empty(0))
+        edge = self.pattern.edge - self.n_position_dofs
+        w = np.bincount(edge.ravel(), np.repeat(self.area / 3.0, 3), self.n_dofs - self.n_position_dofs)
+        return _frozen(self.thickness**2 / 12.0 * w)
+
+    @cached_property
     def boundary_vertices(self) -> np.ndarray:
         """The vertices on the mesh's boundary (sorted)."""
         from ..mesh.quality import boundary_edges
 
         return _frozen(np.unique(boundary_edges(self.triangles)))
 
+    @property
+    def n_position_dofs(self) -> int:
+        """The unknowns that are vertex coordinates (the first ones); the rest are edge
+        angles (mid-edge angle bending)."""
+        return 3 * len(self.free_vertices)
+
     def displacement(self, u_free: np.ndarray) -> np.ndarray:
         """Full (N, 3) displacement from the free unknowns (clamped vertices: 0)."""
         U = np.zeros_like(self.vertices)
-        U[self.free_vertices] = u_free.reshape(-1, 3)
+        U[self.free_vertices] = u_free[:self.n_position_dofs].reshape(-1, 3)
         return U
+
+    def edge_angles(self, u_free: np.ndarray):
+        """The edge angles in ``u_free`` (mid-edge angle bending), or None."""
+        return u_free[self.n_position_dofs:] if self.bending == MIDEDGE_ANGLE else None
 
     def positions(self, u_free: np.ndarray) -> np.ndarray:
         return self.vertices + self.displacement(u_free)
@@ -212,8 +240,11 @@ class ShellModel:
             curvature=np.empty((F if curvature else 0, 2, 2)),
         )
         Im = light.vector if vector is None else vector
+        theta = self.edge_angles(u_free)
+        if theta is not None:
+            theta = np.ascontiguousarray(theta, dtype=np.float64)
         assembly.assemble(self.vertices, U, self.stencil, self.rest, self.material, self.bbar, Im,
-                          self.pattern, order, out, self.threads, terms)
+                          self.pattern, order, out, self.threads, terms, theta)
         Es, Eb = assembly.face_energy(self.rest, out)
         Ek = 0.0
         if len(self.spring_vertices) and terms == assembly.ALL_TERMS:

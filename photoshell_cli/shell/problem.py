@@ -7,7 +7,11 @@ load derivative ``dg/dt`` is the gradient's derivative as ``I m`` moves at the
 schedule's rate. What else the solvers need of a shell is answered here:
 
 * **metric**: the lumped area (a third of each triangle's reference area per
-  vertex, for each of its three unknowns);
+  vertex, for each of its three unknowns); an edge angle (mid-edge angle bending)
+  carries the rotary inertia of its area, ``t^2/12`` times a third of its
+  faces' areas (a Mindlin plate's), so its modes lie far above the bending
+  modes and the smallest eigenpairs are those of the positions with the
+  angles relaxed (docs/stability.md);
 * **null space**: for a sheet held at a single vertex with no springs, the
   three rigid rotations about the pin (the solvers test which are free);
 * **global minimum**: the energy is a sum of non-negative terms, so a state
@@ -53,7 +57,7 @@ class ShellProblem:
     def mass(self) -> np.ndarray:
         m = self.model
         va = m.vertex_area[m.free_vertices]
-        return np.repeat(va, 3)
+        return np.concatenate([np.repeat(va, 3), m.edge_inertia])
 
     def light(self, t: float) -> Light:
         return self.schedule.light(t)
@@ -71,11 +75,11 @@ class ShellProblem:
             return None
         X = m.positions(u)
         r = X[m.free_vertices] - X[pin]
-        out = np.empty((m.n_dofs, 3))
+        out = np.zeros((m.n_dofs, 3))  # edge angles do not move in a rigid rotation
         for a in range(3):
             axis = np.zeros(3)
             axis[a] = 1.0
-            out[:, a] = np.cross(axis, r).ravel()
+            out[:m.n_position_dofs, a] = np.cross(axis, r).ravel()
         return out
 
     @cached_property

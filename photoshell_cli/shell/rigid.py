@@ -47,7 +47,8 @@ def rotated(model, u_free, omega, pin) -> np.ndarray:
     p = cur[pin]
     R = rotation_matrix(omega)
     new = p + (cur[model.free_vertices] - p) @ R.T
-    return (new - X[model.free_vertices]).ravel()
+    # edge angles are measured from the faces' own normals: a rigid motion keeps them
+    return np.concatenate([(new - X[model.free_vertices]).ravel(), u_free[model.n_position_dofs:]])
 
 
 def best_rotation(model, u_free, light, *, max_iterations=50):
@@ -68,7 +69,7 @@ def best_rotation(model, u_free, light, *, max_iterations=50):
             return np.inf, np.zeros(3)
         cur = (X + model.displacement(u))
         r = cur[model.free_vertices] - cur[pin]
-        g = ev.gradient.reshape(-1, 3)
+        g = ev.gradient[:model.n_position_dofs].reshape(-1, 3)
         return ev.energy, np.sum(np.cross(r, g), axis=0)  # sum_i r_i x g_i = dE/domega
 
     e0, g0 = fun(np.zeros(3))

@@ -27,6 +27,7 @@ RESOLVED_EXAMPLE = {
                  "curvature_radius": -10.025, "axis": 0.0},
     "mesh": {"nodes": 12417, "file": ""},
     "material": {"thickness": 0.003, "young": 1.0, "poisson": 0.4},
+    "model": {"bending": "midedge_average"},
     "boundary": {"clamp": {"nearest": 5, "point": [0.0, 0.0]}},
     "light": {
         "keyframes": [
