@@ -135,10 +135,12 @@ def test_failure_keeps_what_was_written(case_file, tmp_path):
     assert len(summary["steps"]) == 1  # the initial state
 
 
-def test_interrupt_and_resume_match_an_uninterrupted_run(case_file, tmp_path):
+@pytest.mark.parametrize("bending", ["midedge_average", "midedge_angle"])
+def test_interrupt_and_resume_match_an_uninterrupted_run(case_file, tmp_path, bending):
     """SIGTERM after step 2 stops the run cleanly (files valid, status
     interrupted); --resume continues from the last completed step and ends
-    where an uninterrupted run ends."""
+    where an uninterrupted run ends (with mid-edge angles too: the state holds
+    the edge angles)."""
     import os
     import signal
 
@@ -147,7 +149,7 @@ def test_interrupt_and_resume_match_an_uninterrupted_run(case_file, tmp_path):
     from photoshell_cli.run import run_case
 
     case_file.write_text(CASE.replace("step = 0.02", "step = 0.005"))
-    case = load_case(case_file)
+    case = load_case(case_file, [f"model.bending={bending}"])
 
     class SignalAtStep:
         def start(self, schedule, resume_time=None):
