@@ -1,0 +1,288 @@
+"""The two bending schemes side by side: the paper's mid-edge average and mid-edge angles
+(``model.bending``), on the built-in (lattice) discs and on a jittered family whose
+irregularity does not shrink with refinement. Writes the "bending schemes" section of
+docs/accuracy.md, its picture and ``benchmarks/results/bending_schemes.json``.
+
+    nice -n 15 python benchmarks/bending_schemes.py                 # every member (about an hour)
+    python benchmarks/bending_schemes.py --nodes 1000 3000           # a subset
+    python benchmarks/bending_schemes.py --report                    # the page from the JSON
+
+Per scheme, family and vertex count:
+
+* **(a)** the critical intensity (the psi = 0 member of Table 1: I ramped at 0.0025 to the
+  first critical point, refined on the symmetric branch);
+* **(b)** flat_normal's equilibrium at I = 0.5: energy, k1, k2, rim height, and the
+  roughness of the per-triangle ``mean_curvature`` as shell.h5 holds it (each triangle
+  with three neighbours against its neighbours' mean: rms and 99th percentile, relative
+  to the field's mean);
+* **(c)** the analytic cylinder (the paper's ansatz at I = 0.5, rolled onto the mesh;
+  edge angles relaxed with the positions held), split into rim and interior triangles as
+  in benchmarks/accuracy.py.
+
+The reference of (a) and (b) is the finest member of mid-edge angles on the lattice
+(``--reference``), run like the others; (c)'s is the closed form. Every run is a
+``photoshell run`` of cases/flat_normal.toml with ``--set`` overrides (shown on the page).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+import accuracy as A  # noqa: E402
+
+from photoshell_cli.case.schema import BENDING_SCHEMES, KEYS_BY_PATH  # noqa: E402
+
+ROOT = C.ROOT
+NU = KEYS_BY_PATH["material.poisson"].default
+FAMILIES = ("lattice", "jittered")
+#: Interior vertices of the jittered family move by up to this many spacings (uniform, seed 0).
+JITTER = 0.3
+NODES = (1000, 3000, 12417)
+REFERENCE_NODES = 25000
+WORK = ROOT / "results" / "bending_schemes"
+OUT = C.RESULTS / "bending_schemes.json"
+PAGE = C.DOCS / "accuracy.md"
+PICTURE = C.DOCS / "img" / "bending_schemes.png"
+SECTION = "bending_schemes"
+
+
+def jittered_mesh(nodes: int) -> Path:
+    """The built-in disc of ``nodes`` vertices with its interior vertices moved by up to
+    JITTER spacings, written once as a .vtu under WORK."""
+    import numpy as np
+
+    from photoshell_cli.mesh.generate import disc
+    from photoshell_cli.mesh.io import write_mesh
+    from photoshell_cli.mesh.quality import boundary_edges
+
+    path = WORK / "meshes" / f"jittered_{nodes}.vtu"
+    if not path.exists():
+        v, t = disc(1.0, nodes)
+        h = math.sqrt(2.0 * math.pi / (math.sqrt(3.0) * nodes))
+        inner = np.ones(len(v), bool)
+        inner[np.unique(boundary_edges(t))] = False
+        inner[0] = False  # the centre stays: the clamp's nearest vertices are the lattice's
+        rng = np.random.default_rng(0)
+        v[inner, :2] += JITTER * h * rng.uniform(-1.0, 1.0, (int(inner.sum()), 2))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_mesh(path, v, t)
+    return path
+
+
+def mesh_sets(family: str, nodes: int) -> list[str]:
+    return [f"mesh.nodes={nodes}"] if family == "lattice" else [f"mesh.file={C.rel(jittered_mesh(nodes))}"]
+
+
+def overrides(kind: str, scheme: str, family: str, nodes: int) -> list[str]:
+    base = A.critical_overrides(nodes) if kind == "critical" else A.i05_overrides(nodes)
+    base = [s for s in base if not s.startswith(("mesh.nodes=", "material.poisson="))]
+    return [*base, *mesh_sets(family, nodes), f"material.poisson={NU}", f"model.bending={scheme}"]
+
+
+def roughness(folder, intensity: float) -> dict:
+    """rms and 99th percentile of (H_f - mean of its neighbours' H) / |mean H| over the
+    triangles with three neighbours, at the written step of ``intensity``."""
+    import numpy as np
+
+    from photoshell_cli.output.xdmf import read_series
+
+    step = min(read_series(folder), key=lambda g: abs(g["time"] - intensity))
+    T = step["triangles"]
+    H = np.asarray(step["cell_data"]["mean_curvature"]).ravel()
+    e = np.sort(T[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    key = e[:, 0] * (T.max() + 1) + e[:, 1]
+    order = np.argsort(key, kind="stable")
+    same = np.flatnonzero(key[order][1:] == key[order][:-1])
+    a, b = order[same] // 3, order[same + 1] // 3
+    count = np.bincount(np.concatenate((a, b)), minlength=len(T))
+    mean_nb = (np.bincount(a, H[b], len(T)) + np.bincount(b, H[a], len(T))) / np.maximum(count, 1)
+    inner = count == 3
+    d = (H - mean_nb)[inner]
+    scale = abs(float(H[inner].mean()))
+    return {"rms": float(np.sqrt(np.mean(d * d)) / scale), "p99": float(np.percentile(np.abs(d), 99) / scale),
+            "time": float(step["time"])}
+
+
+def cylinder(scheme: str, family: str, nodes: int) -> dict:
+    """(c): the lit ansatz cylinder's bending energy on the mesh (angles relaxed), split."""
+    import numpy as np
+    import scipy.sparse.linalg as spla
+
+    from photoshell_cli.mesh.generate import disc
+    from photoshell_cli.mesh.io import read_mesh
+    from photoshell_cli.shell.analytic import cylinder_ansatz
+    from photoshell_cli.shell.light import Light
+    from photoshell_cli.shell.model import ShellModel
+
+    t0 = time.perf_counter()
+    if family == "lattice":
+        X, T = disc(1.0, nodes)
+    else:
+        X, T = read_mesh(jittered_mesh(nodes))
+    ans = cylinder_ansatz(A.INTENSITY, thickness=A.THICKNESS, poisson=NU)
+    m = ShellModel(X, T, A.THICKNESS, 1.0, NU, np.zeros(len(X), bool), bending=scheme)
+    light = Light.of(A.INTENSITY, 0.0, 0.0)
+    u = np.zeros(m.n_dofs)
+    u[:m.n_position_dofs] = (A.rolled_ansatz(X, ans["curvature"], 0.0) - X).ravel()
+    k = m.n_position_dofs
+    for _ in range(10 if k < m.n_dofs else 0):  # Newton on the angles, positions held
+        ev = m.evaluate(u, light)
+        if np.linalg.norm(ev.gradient[k:]) <= 1e-12 * np.abs(ev.gradient).max():
+            break
+        H = m.hessian_matrix(ev.hessian).tocsc()
+        u[k:] -= spla.spsolve(H[k:, k:], ev.gradient[k:])
+    wall = time.perf_counter() - t0
+    k_ = ans["curvature"]
+    c1, c2 = NU / (2 * (1 - NU**2)), 1 / (2 * (1 + NU))
+
+    def density(y):
+        c = A.INTENSITY * np.cos(k_ * y)
+        m1, m2 = -c, k_ - c
+        return A.THICKNESS**3 / 12 * (c1 * (m1 + m2) ** 2 + c2 * (m1**2 + m2**2))
+
+    interior = np.all(m.stencil[:, 3:] >= 0, axis=1)
+    y = X[T][:, :, 1]
+    exact = m.area * density(0.5 * (y + np.roll(y, -1, axis=1))).mean(axis=1)
+    got = m.fields(u, light)["bending_energy_density"] * m.area
+    E = ans["energy"]
+    return {"total": float(got.sum() / E - 1.0), "rim": float((got[~interior] - exact[~interior]).sum() / E),
+            "interior": float((got[interior] - exact[interior]).sum() / E), "wall_time": wall,
+            "h": math.sqrt(float(m.area.sum()) / len(X))}
+
+
+def member(kind, scheme, family, nodes):
+    folder = WORK / f"{kind}_{scheme}_{family}_{nodes}"
+    sets = overrides(kind, scheme, family, nodes)
+    s, where, _ = C.run_member(ROOT / C.FLAT_NORMAL, folder, sets, warm=True, nice=15,
+                               accept=lambda s: s.get("case", {}).get("model", {}).get("bending") == scheme)
+    if s is None or s.get("status") != "complete":
+        return {"status": "missing" if s is None else s.get("status"), "command": C.shown(
+            ["photoshell", "run", C.FLAT_NORMAL, "-o", folder, *[x for o in sets for x in ("--set", o)]])}
+    out = (A.extract_critical if kind == "critical" else A.extract_i05)(s, where)
+    if kind == "i05":
+        out["roughness"] = roughness(where, A.INTENSITY)
+    out["status"] = "complete"
+    out["command"] = C.shown(["photoshell", "run", C.FLAT_NORMAL, "-o", folder,
+                              *[x for o in sets for x in ("--set", o)]])
+    return out
+
+
+QUANTITIES = (("critical", "critical_intensity", "(a) I_c"), ("i05", "energy", "(b) energy"),
+              ("i05", "k1", "(b) k1"), ("i05", "k2", "(b) k2"), ("i05", "rim_height", "(b) rim height"))
+
+
+def report(data) -> str:
+    rows = data["members"]
+    ref = {q: rows.get(f"{kind}|{BENDING_SCHEMES[1]}|lattice|{data['reference_nodes']}", {}).get(q)
+           for kind, q, _ in QUANTITIES}
+    digests = sorted({r.get("source_digest") for r in rows.values() if r.get("source_digest")})
+    lines = [f"Machine: {C.machine_line(data['machine'])}; every run at nice 15 while other jobs ran "
+             "(the wall times are of a busy 2-core machine). Code: source digest "
+             + ", ".join(f"`{d}`" for d in digests) + ". Regenerate: `nice -n 15 python "
+             "benchmarks/bending_schemes.py` (reuses complete members; `--report` rewrites only this "
+             "section). nu = " + f"{NU:g}" + "; the jittered family moves every interior vertex of the "
+             f"built-in disc but the centre by up to {JITTER:g} spacings (uniform, seed 0).", "",
+             f"Reference of (a) and (b): mid-edge angles on the {data['reference_nodes']}-vertex lattice disc. "
+             "Errors are relative to it; (c) is against the closed form.", "",
+             "| scheme | family | vertices | (a) I_c | (b) energy | (b) k1 | (b) k2 | (b) rim height | "
+             "roughness rms / p99 | (c) total / rim / interior | wall (a) + (b) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for scheme in BENDING_SCHEMES:
+        for family in FAMILIES:
+            for n in data["nodes"] + ([data["reference_nodes"]] if family == "lattice" else []):
+                a = rows.get(f"critical|{scheme}|{family}|{n}", {})
+                b = rows.get(f"i05|{scheme}|{family}|{n}", {})
+                c = rows.get(f"cylinder|{scheme}|{family}|{n}", {})
+                if not (a or b or c):
+                    continue
+
+                def err(r, q):
+                    v = r.get(q)
+                    if v is None or ref.get(q) in (None, 0):
+                        return "—"
+                    return f"{v:.5g} ({100 * (v / ref[q] - 1):+.2f} %)"
+
+                rough = b.get("roughness")
+                cells = [scheme, family, str(n), err(a, "critical_intensity"), err(b, "energy"), err(b, "k1"),
+                         err(b, "k2"), err(b, "rim_height"),
+                         "—" if not rough else f"{100 * rough['rms']:.1f} % / {100 * rough['p99']:.1f} %",
+                         "—" if not c else f"{100 * c['total']:+.2f} / {100 * c['rim']:+.2f} / "
+                                           f"{100 * c['interior']:+.3f} %",
+                         "—" if not (a.get("wall_time") and b.get("wall_time"))
+                         else f"{a['wall_time']:.0f} + {b['wall_time']:.0f} s"]
+                lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", f"![error against wall time](img/{PICTURE.name})", "",
+              "*Error of each (b) quantity against the wall time of its run, both schemes, both mesh "
+              "families (labels: vertices).*", "", "Commands of the members:", "", "```sh"]
+    lines += [r["command"] for r in rows.values() if r.get("command")]
+    lines += ["```"]
+    return "\n".join(lines)
+
+
+def plot(data, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = data["members"]
+    qs = [q for q in QUANTITIES if q[0] == "i05"]
+    fig, axes = plt.subplots(1, len(qs), figsize=(4.2 * len(qs), 3.8), squeeze=False)
+    for ax, (kind, q, label) in zip(axes[0], qs):
+        ref = rows.get(f"{kind}|{BENDING_SCHEMES[1]}|lattice|{data['reference_nodes']}", {}).get(q)
+        for scheme, colour in zip(BENDING_SCHEMES, ("C0", "C3")):
+            for family, style in zip(FAMILIES, ("-o", "--s")):
+                pts = [(rows[k]["wall_time"], abs(rows[k][q] / ref - 1), n) for n in data["nodes"]
+                       if (k := f"{kind}|{scheme}|{family}|{n}") in rows and rows[k].get(q) is not None and ref]
+                if not pts:
+                    continue
+                w, e, n = zip(*pts)
+                ax.loglog(w, e, style, color=colour, label=f"{scheme}, {family}")
+                for wi, ei, ni in pts:
+                    ax.annotate(str(ni), (wi, ei), fontsize=6)
+        ax.axhline(0.01, color="grey", lw=0.8, ls=":")
+        ax.set_title(label)
+        ax.set_xlabel("wall time (s)")
+        ax.set_ylabel("relative error")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--nodes", nargs="+", type=int, default=list(NODES))
+    ap.add_argument("--reference", type=int, default=REFERENCE_NODES, help="vertices of the reference member")
+    ap.add_argument("--schemes", nargs="+", default=list(BENDING_SCHEMES), choices=BENDING_SCHEMES)
+    ap.add_argument("--families", nargs="+", default=list(FAMILIES), choices=FAMILIES)
+    ap.add_argument("--report", action="store_true", help="Do not run; rewrite the page from the JSON.")
+    args = ap.parse_args(argv)
+    import json
+
+    saved = json.loads(OUT.read_text()) if OUT.exists() else {}
+    data = saved if args.report else {**saved, **C.record("bending_schemes")}
+    data.setdefault("members", {})
+    data["nodes"], data["reference_nodes"] = sorted(args.nodes), args.reference
+    if not args.report:
+        jobs = [(k, s, f, n) for s in args.schemes for f in args.families for n in sorted(args.nodes)
+                for k in ("cylinder", "critical", "i05")]
+        jobs += [(k, BENDING_SCHEMES[1], "lattice", args.reference) for k in ("critical", "i05")]
+        for i, (kind, scheme, family, n) in enumerate(jobs):
+            print(f"[{i + 1}/{len(jobs)}] {kind} {scheme} {family} {n}", flush=True)
+            r = cylinder(scheme, family, n) if kind == "cylinder" else member(kind, scheme, family, n)
+            data["members"][f"{kind}|{scheme}|{family}|{n}"] = r
+            C.save(OUT, data)
+    C.splice(PAGE, SECTION, report(data), "benchmarks/bending_schemes.py")
+    plot(data, PICTURE)
+    print(f"wrote {C.rel(OUT)}, {C.rel(PAGE)} and {C.rel(PICTURE)}")
+
+
+if __name__ == "__main__":
+    main()
