@@ -90,20 +90,12 @@ def roughness(folder, intensity: float) -> dict:
     triangles with three neighbours, at the written step of ``intensity``."""
     import numpy as np
 
+    from photoshell_cli.mesh.quality import neighbour_departure
     from photoshell_cli.output.xdmf import read_series
 
     step = min(read_series(folder), key=lambda g: abs(g["time"] - intensity))
-    T = step["triangles"]
     H = np.asarray(step["cell_data"]["mean_curvature"]).ravel()
-    e = np.sort(T[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    key = e[:, 0] * (T.max() + 1) + e[:, 1]
-    order = np.argsort(key, kind="stable")
-    same = np.flatnonzero(key[order][1:] == key[order][:-1])
-    a, b = order[same] // 3, order[same + 1] // 3
-    count = np.bincount(np.concatenate((a, b)), minlength=len(T))
-    mean_nb = (np.bincount(a, H[b], len(T)) + np.bincount(b, H[a], len(T))) / np.maximum(count, 1)
-    inner = count == 3
-    d = (H - mean_nb)[inner]
+    d, inner = neighbour_departure(step["triangles"], H)
     scale = abs(float(H[inner].mean()))
     return {"rms": float(np.sqrt(np.mean(d * d)) / scale), "p99": float(np.percentile(np.abs(d), 99) / scale),
             "time": float(step["time"])}

@@ -156,11 +156,9 @@ def _edge_normals(x, interior, order, wk):
 
 
 @jit
-def _curvature(x, P, bbar, K0, Im, wk):
-    """``B`` (second fundamental form) and ``Ht`` into ``wk`` from its normals; returns ``s``."""
-    nt = wk.nt
-    nf = wk.nf
-    B = wk.B
+def curvature_from_normals(x, nt, nf, P, bbar, K0, Im, B, Ht):
+    """``B`` (second fundamental form, from the edge normals ``nt`` (3, 3)) and ``Ht`` of the
+    element ``x``; returns ``s = I m . n_f`` (0 without light). Shared by both schemes."""
     b11 = 0.0
     b22 = 0.0
     b12 = 0.0
@@ -184,11 +182,111 @@ def _curvature(x, P, bbar, K0, Im, wk):
     light = 0.0
     if Im is not None:
         light = Im[0] * nf[0] + Im[1] * nf[1] + Im[2] * nf[2]
-    Ht = wk.Ht
     for i in range(2):
         Ht[i, 0] = P[i, 0] * d00 + P[i, 1] * d01 + light * K0[i, 0]
         Ht[i, 1] = P[i, 0] * d01 + P[i, 1] * d11 + light * K0[i, 1]
     return light
+
+
+@jit
+def _curvature(x, P, bbar, K0, Im, wk):
+    """``B`` and ``Ht`` into ``wk`` from its normals; returns ``s``."""
+    return curvature_from_normals(x, wk.nt, wk.nf, P, bbar, K0, Im, wk.B, wk.Ht)
+
+
+@jit
+def curvature_gradient(x, nt, dnt, dnf, P, K0, Im, c1, c2, Ht, T, w, trT, J, g, n):
+    """The first derivatives shared by both schemes, over ``n`` element unknowns: the
+    weights ``w = dW/dz`` (z = b11, b12, b22, s), ``J = dz/dx`` (4, n) from the edge
+    normals' Jacobians ``dnt`` (3, 3, n) and the face normal's ``dnf`` (3, >= 9), and the
+    gradient ``g`` (n,). Returns the number of z components in use (3 or 4)."""
+    nz = 4 if Im is not None else 3
+    curvature_basis(P, K0, T)
+    trH = Ht[0, 0] + Ht[1, 1]
+    for m in range(4):
+        trT[m] = T[m, 0, 0] + T[m, 1, 1]
+        w[m] = 0.0
+    for m in range(nz):
+        tHT = Ht[0, 0] * T[m, 0, 0] + Ht[0, 1] * T[m, 1, 0] + Ht[1, 0] * T[m, 0, 1] + Ht[1, 1] * T[m, 1, 1]
+        w[m] = 2.0 * c1 * trH * trT[m] + 2.0 * c2 * tHT
+
+    # J = dz/dx (4, n)
+    J[:] = 0.0
+    for i in range(3):
+        d_ba = nt[1, i] - nt[0, i]
+        d_ca = nt[2, i] - nt[0, i]
+        # b11 = 2 e1.(nt_b - nt_a); e1 = x_b - x_a
+        J[0, 3 + i] += 2.0 * d_ba
+        J[0, i] -= 2.0 * d_ba
+        # b22 = 2 e2.(nt_c - nt_a); e2 = x_c - x_a
+        J[2, 6 + i] += 2.0 * d_ca
+        J[2, i] -= 2.0 * d_ca
+        # b12 = -(e1 + e2).nt_a
+        J[1, 3 + i] -= nt[0, i]
+        J[1, 6 + i] -= nt[0, i]
+        J[1, i] += 2.0 * nt[0, i]
+    for i in range(3):
+        e1 = x[1, i] - x[0, i]
+        e2 = x[2, i] - x[0, i]
+        for c in range(n):
+            J[0, c] += 2.0 * e1 * (dnt[1, i, c] - dnt[0, i, c])
+            J[2, c] += 2.0 * e2 * (dnt[2, i, c] - dnt[0, i, c])
+            J[1, c] -= (e1 + e2) * dnt[0, i, c]
+    if Im is not None:
+        for c in range(9):
+            J[3, c] = Im[0] * dnf[0, c] + Im[1] * dnf[1, c] + Im[2] * dnf[2, c]
+
+    for c in range(n):
+        acc = 0.0
+        for m in range(nz):
+            acc += w[m] * J[m, c]
+        g[c] = acc
+    return nz
+
+
+@jit
+def curvature_hessian(x, dnt, c1, c2, T, trT, w, J, Q, QJ, nz, H, n, adjoint):
+    """The second derivatives shared by both schemes, over ``n`` element unknowns:
+    ``H = J^T Q J`` plus the cross terms between the edge vectors and the edge normals
+    (``b`` is bilinear in them); and the adjoint weights ``adjoint[k] = dW/d nt_k`` (3, 3)
+    that each scheme pushes through its normals' second derivatives."""
+    for m in range(4):
+        for k in range(4):
+            tTT = T[m, 0, 0] * T[k, 0, 0] + T[m, 0, 1] * T[k, 1, 0] + T[m, 1, 0] * T[k, 0, 1] \
+                + T[m, 1, 1] * T[k, 1, 1]
+            Q[m, k] = 2.0 * c1 * trT[m] * trT[k] + 2.0 * c2 * tTT
+    for m in range(nz):
+        for c in range(n):
+            acc = 0.0
+            for k in range(nz):
+                acc += Q[m, k] * J[k, c]
+            QJ[m, c] = acc
+    for a in range(n):
+        for b in range(a, n):
+            acc = 0.0
+            for m in range(nz):
+                acc += J[m, a] * QJ[m, b]
+            H[a, b] = acc
+            H[b, a] = acc
+
+    # cross terms e <-> nt: X = de1^T R1 + de2^T R2, H += X + X^T
+    for i in range(3):
+        for c in range(n):
+            r1 = 2.0 * w[0] * (dnt[1, i, c] - dnt[0, i, c]) - w[1] * dnt[0, i, c]
+            r2 = 2.0 * w[2] * (dnt[2, i, c] - dnt[0, i, c]) - w[1] * dnt[0, i, c]
+            H[3 + i, c] += r1
+            H[i, c] -= r1 + r2
+            H[6 + i, c] += r2
+            H[c, 3 + i] += r1
+            H[c, i] -= r1 + r2
+            H[c, 6 + i] += r2
+
+    for i in range(3):
+        e1 = x[1, i] - x[0, i]
+        e2 = x[2, i] - x[0, i]
+        adjoint[0, i] = -2.0 * w[0] * e1 - 2.0 * w[2] * e2 - w[1] * (e1 + e2)
+        adjoint[1, i] = 2.0 * w[0] * e1
+        adjoint[2, i] = 2.0 * w[2] * e2
 
 
 @jit
@@ -219,99 +317,14 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk):
     nt = wk.nt
     dnt = wk.dnt
     ds = wk.ds
-    dnf = wk.dnf
-
-    # dW/dz and Q = d^2 W / dz^2
-    nz = 4 if Im is not None else 3
-    T = wk.T
-    curvature_basis(P, K0, T)
-    trH = Ht[0, 0] + Ht[1, 1]
     w = wk.w
-    trT = wk.trT
-    for m in range(4):
-        trT[m] = T[m, 0, 0] + T[m, 1, 1]
-        w[m] = 0.0
-    for m in range(nz):
-        tHT = Ht[0, 0] * T[m, 0, 0] + Ht[0, 1] * T[m, 1, 0] + Ht[1, 0] * T[m, 0, 1] + Ht[1, 1] * T[m, 1, 1]
-        w[m] = 2.0 * c1 * trH * trT[m] + 2.0 * c2 * tHT
-
-    # J = dz/dx (4, 18)
-    J = wk.J
-    J[:] = 0.0
-    for i in range(3):
-        d_ba = nt[1, i] - nt[0, i]
-        d_ca = nt[2, i] - nt[0, i]
-        # b11 = 2 e1.(nt_b - nt_a); e1 = x_b - x_a
-        J[0, 3 + i] += 2.0 * d_ba
-        J[0, i] -= 2.0 * d_ba
-        # b22 = 2 e2.(nt_c - nt_a); e2 = x_c - x_a
-        J[2, 6 + i] += 2.0 * d_ca
-        J[2, i] -= 2.0 * d_ca
-        # b12 = -(e1 + e2).nt_a
-        J[1, 3 + i] -= nt[0, i]
-        J[1, 6 + i] -= nt[0, i]
-        J[1, i] += 2.0 * nt[0, i]
-    for i in range(3):
-        e1 = x[1, i] - x[0, i]
-        e2 = x[2, i] - x[0, i]
-        for c in range(18):
-            J[0, c] += 2.0 * e1 * (dnt[1, i, c] - dnt[0, i, c])
-            J[2, c] += 2.0 * e2 * (dnt[2, i, c] - dnt[0, i, c])
-            J[1, c] -= (e1 + e2) * dnt[0, i, c]
-    if Im is not None:
-        for c in range(9):
-            J[3, c] = Im[0] * dnf[0, c] + Im[1] * dnf[1, c] + Im[2] * dnf[2, c]
-
-    for c in range(18):
-        acc = 0.0
-        for m in range(nz):
-            acc += w[m] * J[m, c]
-        g[c] = acc
+    nz = curvature_gradient(x, nt, dnt, wk.dnf, P, K0, Im, c1, c2, Ht, wk.T, w, wk.trT, wk.J, g, 18)
     if order == 1:
         return W
-
-    # J^T Q J
-    Q = wk.Q
-    for m in range(4):
-        for n in range(4):
-            tTT = T[m, 0, 0] * T[n, 0, 0] + T[m, 0, 1] * T[n, 1, 0] + T[m, 1, 0] * T[n, 0, 1] \
-                + T[m, 1, 1] * T[n, 1, 1]
-            Q[m, n] = 2.0 * c1 * trT[m] * trT[n] + 2.0 * c2 * tTT
-    QJ = wk.QJ
-    for m in range(nz):
-        for c in range(18):
-            acc = 0.0
-            for n in range(nz):
-                acc += Q[m, n] * J[n, c]
-            QJ[m, c] = acc
-    for a in range(18):
-        for b in range(a, 18):
-            acc = 0.0
-            for m in range(nz):
-                acc += J[m, a] * QJ[m, b]
-            H[a, b] = acc
-            H[b, a] = acc
-
-    # cross terms e <-> nt: X = de1^T R1 + de2^T R2, H += X + X^T
-    for i in range(3):
-        for c in range(18):
-            r1 = 2.0 * w[0] * (dnt[1, i, c] - dnt[0, i, c]) - w[1] * dnt[0, i, c]
-            r2 = 2.0 * w[2] * (dnt[2, i, c] - dnt[0, i, c]) - w[1] * dnt[0, i, c]
-            H[3 + i, c] += r1
-            H[i, c] -= r1 + r2
-            H[6 + i, c] += r2
-            H[c, 3 + i] += r1
-            H[c, i] -= r1 + r2
-            H[c, 6 + i] += r2
+    adjoint = wk.adjoint
+    curvature_hessian(x, dnt, c1, c2, wk.T, wk.trT, w, wk.J, wk.Q, wk.QJ, nz, H, 18, adjoint)
 
     # second derivatives of the edge normals, weighted by the adjoint weights
-    adjoint = wk.adjoint
-    for i in range(3):
-        e1 = x[1, i] - x[0, i]
-        e2 = x[2, i] - x[0, i]
-        adjoint[0, i] = -2.0 * w[0] * e1 - 2.0 * w[2] * e2 - w[1] * (e1 + e2)
-        adjoint[1, i] = 2.0 * w[0] * e1
-        adjoint[2, i] = 2.0 * w[2] * e2
     mu_f = wk.mu_f
     mu_g = wk.mu_g
     for i in range(3):

@@ -39,7 +39,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._numba import jit
-from .bending import bending_density, curvature_basis
+from .bending import bending_density, curvature_from_normals, curvature_gradient, curvature_hessian
 from .geometry import NormalWork, add_normal_hessian, normal_work, normalize_hessian_weight, unit_normal
 
 #: Unknowns of one element: 18 positions and 3 edge angles.
@@ -205,37 +205,7 @@ def _normals(x, theta, sigma, interior, order, wk):
 @jit
 def _curvature(x, P, bbar, K0, Im, wk):
     """``B`` and ``Ht`` into ``wk`` from the tan-scaled normals; returns ``s = I m . n_f``."""
-    nt = wk.nt
-    nf = wk.nf
-    B = wk.B
-    b11 = 0.0
-    b22 = 0.0
-    b12 = 0.0
-    for i in range(3):
-        e1 = x[1, i] - x[0, i]
-        e2 = x[2, i] - x[0, i]
-        b11 += 2.0 * e1 * (nt[1, i] - nt[0, i])
-        b22 += 2.0 * e2 * (nt[2, i] - nt[0, i])
-        b12 -= (e1 + e2) * nt[0, i]
-    B[0, 0] = b11
-    B[1, 1] = b22
-    B[0, 1] = b12
-    B[1, 0] = b12
-    d00 = b11
-    d11 = b22
-    d01 = b12
-    if bbar is not None:
-        d00 -= bbar[0, 0]
-        d11 -= bbar[1, 1]
-        d01 -= bbar[0, 1]
-    light = 0.0
-    if Im is not None:
-        light = Im[0] * nf[0] + Im[1] * nf[1] + Im[2] * nf[2]
-    Ht = wk.Ht
-    for i in range(2):
-        Ht[i, 0] = P[i, 0] * d00 + P[i, 1] * d01 + light * K0[i, 0]
-        Ht[i, 1] = P[i, 0] * d01 + P[i, 1] * d11 + light * K0[i, 1]
-    return light
+    return curvature_from_normals(x, wk.nt, wk.nf, P, bbar, K0, Im, wk.B, wk.Ht)
 
 
 @jit
@@ -274,94 +244,18 @@ def angle_element(x, theta, sigma, interior, P, bbar, K0, c1, c2, Im, order, g, 
     W = bending_density(Ht, c1, c2)
     if order == 0:
         return W
-    nt, dnt, Nf = wk.nt, wk.dnt, wk.Nf
-    nz = 4 if Im is not None else 3
-    T = wk.T
-    curvature_basis(P, K0, T)
-    trH = Ht[0, 0] + Ht[1, 1]
-    w, trT = wk.w, wk.trT
-    for m in range(4):
-        trT[m] = T[m, 0, 0] + T[m, 1, 1]
-        w[m] = 0.0
-    for m in range(nz):
-        tHT = Ht[0, 0] * T[m, 0, 0] + Ht[0, 1] * T[m, 1, 0] + Ht[1, 0] * T[m, 0, 1] + Ht[1, 1] * T[m, 1, 1]
-        w[m] = 2.0 * c1 * trH * trT[m] + 2.0 * c2 * tHT
-
-    J = wk.J
-    J[:] = 0.0
-    for i in range(3):
-        d_ba = nt[1, i] - nt[0, i]
-        d_ca = nt[2, i] - nt[0, i]
-        J[0, 3 + i] += 2.0 * d_ba
-        J[0, i] -= 2.0 * d_ba
-        J[2, 6 + i] += 2.0 * d_ca
-        J[2, i] -= 2.0 * d_ca
-        J[1, 3 + i] -= nt[0, i]
-        J[1, 6 + i] -= nt[0, i]
-        J[1, i] += 2.0 * nt[0, i]
-    for i in range(3):
-        e1 = x[1, i] - x[0, i]
-        e2 = x[2, i] - x[0, i]
-        for c in range(N_ELEMENT):
-            J[0, c] += 2.0 * e1 * (dnt[1, i, c] - dnt[0, i, c])
-            J[2, c] += 2.0 * e2 * (dnt[2, i, c] - dnt[0, i, c])
-            J[1, c] -= (e1 + e2) * dnt[0, i, c]
-    if Im is not None:
-        for c in range(9):
-            J[3, c] = Im[0] * Nf[0, c] + Im[1] * Nf[1, c] + Im[2] * Nf[2, c]
-    for c in range(N_ELEMENT):
-        acc = 0.0
-        for m in range(nz):
-            acc += w[m] * J[m, c]
-        g[c] = acc
+    dnt = wk.dnt
+    w = wk.w
+    nz = curvature_gradient(x, wk.nt, dnt, wk.Nf, P, K0, Im, c1, c2, Ht, wk.T, w, wk.trT, wk.J, g, N_ELEMENT)
     if order == 1:
         return W
-
-    # J^T Q J
-    Q, QJ = wk.Q, wk.QJ
-    for m in range(4):
-        for n in range(4):
-            tTT = T[m, 0, 0] * T[n, 0, 0] + T[m, 0, 1] * T[n, 1, 0] + T[m, 1, 0] * T[n, 0, 1] \
-                + T[m, 1, 1] * T[n, 1, 1]
-            Q[m, n] = 2.0 * c1 * trT[m] * trT[n] + 2.0 * c2 * tTT
-    for m in range(nz):
-        for c in range(N_ELEMENT):
-            acc = 0.0
-            for n in range(nz):
-                acc += Q[m, n] * J[n, c]
-            QJ[m, c] = acc
-    for a in range(N_ELEMENT):
-        for b in range(a, N_ELEMENT):
-            acc = 0.0
-            for m in range(nz):
-                acc += J[m, a] * QJ[m, b]
-            H[a, b] = acc
-            H[b, a] = acc
-
-    # cross terms e <-> nt
-    for i in range(3):
-        for c in range(N_ELEMENT):
-            r1 = 2.0 * w[0] * (dnt[1, i, c] - dnt[0, i, c]) - w[1] * dnt[0, i, c]
-            r2 = 2.0 * w[2] * (dnt[2, i, c] - dnt[0, i, c]) - w[1] * dnt[0, i, c]
-            H[3 + i, c] += r1
-            H[i, c] -= r1 + r2
-            H[6 + i, c] += r2
-            H[c, 3 + i] += r1
-            H[c, i] -= r1 + r2
-            H[c, 6 + i] += r2
-
-    # adjoint weights on each nt_k
     adjoint = wk.adjoint
-    for i in range(3):
-        e1 = x[1, i] - x[0, i]
-        e2 = x[2, i] - x[0, i]
-        adjoint[0, i] = -2.0 * w[0] * e1 - 2.0 * w[2] * e2 - w[1] * (e1 + e2)
-        adjoint[1, i] = 2.0 * w[0] * e1
-        adjoint[2, i] = 2.0 * w[2] * e2
+    curvature_hessian(x, dnt, c1, c2, wk.T, wk.trT, w, wk.J, wk.Q, wk.QJ, nz, H, N_ELEMENT, adjoint)
+
+    # the adjoint weights on each nt_k through its second derivatives
     mu_f = wk.mu_f
     for i in range(3):
         mu_f[i] = w[3] * Im[i] if Im is not None else 0.0
-    M = wk.M
     for k in range(3):
         _add_tan_normal_hessian(x, sigma, interior, k, adjoint[k], H, wk)
     add_normal_hessian(x[0], x[1], x[2], mu_f, H, 0, 1, 2, wk.normal)

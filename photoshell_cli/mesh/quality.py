@@ -93,6 +93,23 @@ def boundary_loops(triangles) -> int:
     return int(connected_components(graph, directed=False)[0])
 
 
+def neighbour_departure(triangles, values) -> tuple[np.ndarray, np.ndarray]:
+    """``(departure, inner)``: for each triangle with three edge neighbours (``inner``,
+    (F,) bool), its value minus the mean of its neighbours' (the local roughness of a
+    per-triangle field; docs/accuracy.md)."""
+    T = np.asarray(triangles, dtype=np.int64)
+    f = np.asarray(values, dtype=float)
+    e = np.sort(T[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    key = e[:, 0] * (int(T.max()) + 1) + e[:, 1]
+    order = np.argsort(key, kind="stable")
+    same = np.flatnonzero(key[order][1:] == key[order][:-1])
+    a, b = order[same] // 3, order[same + 1] // 3
+    count = np.bincount(np.concatenate((a, b)), minlength=len(T))
+    total = np.bincount(a, f[b], len(T)) + np.bincount(b, f[a], len(T))
+    inner = count == 3
+    return (f - total / np.maximum(count, 1))[inner], inner
+
+
 def mesh_quality(vertices, triangles) -> dict:
     """Quality figures of a triangle mesh, as plain Python ints and floats.
 

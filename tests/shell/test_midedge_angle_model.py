@@ -16,7 +16,7 @@ from photoshell_cli.shell.light import Light
 from photoshell_cli.shell.model import ShellModel
 
 from helpers import observed_order
-from test_patch import _cylinder, _neighbour_departure
+from test_patch import _cylinder
 
 
 def _model(v, t, clamped=None, **kw):

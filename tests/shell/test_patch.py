@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from photoshell_cli.shell.light import DARK
+from photoshell_cli.mesh.quality import neighbour_departure
 from photoshell_cli.shell.model import ShellModel
 
 
@@ -135,19 +136,6 @@ def test_cylinder_energy_at_the_papers_resolution():
         assert abs(ev.parts["bending"] / expected - 1) < 0.005, axis_deg
 
 
-def _neighbour_departure(T, field):
-    """Each triangle with three neighbours: field minus its neighbours' mean."""
-    e = np.sort(T[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    key = e[:, 0] * (T.max() + 1) + e[:, 1]
-    order = np.argsort(key, kind="stable")
-    same = np.flatnonzero(key[order][1:] == key[order][:-1])
-    a, b = order[same] // 3, order[same + 1] // 3
-    count = np.bincount(np.concatenate((a, b)), minlength=len(T))
-    total = np.bincount(a, field[b], len(T)) + np.bincount(b, field[a], len(T))
-    inner = count == 3
-    return (field - total / np.maximum(count, 1))[inner], inner
-
-
 @pytest.mark.parametrize("axis_deg", [0, 20, 45, 90])
 def test_cylinder_curvature_field_has_no_seams(disc_2000, axis_deg):
     """On the built-in disc, the paper's scheme gives a rolled disc the same
@@ -160,7 +148,7 @@ def test_cylinder_curvature_field_has_no_seams(disc_2000, axis_deg):
     c = X[T].mean(axis=1)
     deep = np.hypot(c[:, 0], c[:, 1]) < 0.8
     assert np.abs(H[deep] * 2 * rho - 1.0).max() < 1e-3
-    d, inner = _neighbour_departure(T, H)
+    d, inner = neighbour_departure(T, H)
     assert np.abs(d[deep[inner]]).max() < 1e-9 / rho
 
 
