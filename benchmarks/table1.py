@@ -32,6 +32,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
+from photoshell_cli.case.schema import KEYS_BY_PATH  # noqa: E402
+
 ROOT = C.ROOT
 PAPER = {
     "flat": {0: 0.0325, 15: 0.0375, 30: 0.0375, 45: 0.0450, 60: 0.0625},
@@ -40,6 +42,8 @@ PAPER = {
 END = {"flat": 0.15, "cap": 0.25}
 BASE = {"flat": "cases/flat_normal.toml", "cap": "cases/spherical_cap.toml"}
 STEP = 0.0025  # the paper's schedule step
+#: The main table's Poisson's ratio: the schema's default (MODEL.md); the others go to a side table.
+MAIN_NU = KEYS_BY_PATH["material.poisson"].default
 
 
 def member_name(geometry, psi, nodes, poisson, sign):
@@ -106,30 +110,33 @@ def report(results, machine):
     by = {tuple(r["key"]): r for r in results}
     nodes_all = sorted({r["key"][2] for r in results}, reverse=True)
     for geometry, sign in (("flat", 1), ("cap", 1), ("cap", -1)):
-        rows = [r for r in results if r["key"][0] == geometry and r["key"][4] == sign and r["key"][3] == 0.3]
+        rows = [r for r in results if r["key"][0] == geometry and r["key"][4] == sign and r["key"][3] == MAIN_NU]
         if not rows:
             continue
         title = {"flat": "Flat disc", "cap": "Spherical cap"}[geometry]
         if geometry == "cap":
             title += " bulging toward the lamp (curvature_radius = +10.025)" if sign > 0 else \
                 " bulging away from the lamp (curvature_radius = -10.025)"
-        lines += [f"### {title}, nu = 0.3", "",
+        lines += [f"### {title}, nu = {MAIN_NU:g}", "",
                   "| psi | paper | " + " | ".join(f"crossing ({n})" for n in nodes_all) + " | "
-                  + " | ".join(f"split ({n})" for n in nodes_all) + f" | I_c cos psi ({nodes_all[0]}) |",
-                  "|---|---|" + "---|" * (2 * len(nodes_all) + 1)]
+                  + " | ".join(f"split ({n})" for n in nodes_all) + f" | I_c cos psi ({nodes_all[0]}) |"
+                  + f" split - paper, steps ({nodes_all[0]}) |",
+                  "|---|---|" + "---|" * (2 * len(nodes_all) + 2)]
         for psi in (0, 15, 30, 45, 60):
             cells = [str(psi), fmt(PAPER[geometry][psi])]
             for n in nodes_all:
-                m = by.get((geometry, psi, n, 0.3, sign), {})
+                m = by.get((geometry, psi, n, MAIN_NU, sign), {})
                 none = m.get("status") == "complete" and m.get("crossing") is None
                 cell = fmt(m.get("crossing"))
                 if none:
                     cell = "no crossing found*" if m.get("first_split") else f"none up to {END[geometry]}"
                 cells.append(cell)
             for n in nodes_all:
-                cells.append(fmt(by.get((geometry, psi, n, 0.3, sign), {}).get("first_split")))
-            top = by.get((geometry, psi, nodes_all[0], 0.3, sign), {}).get("crossing")
+                cells.append(fmt(by.get((geometry, psi, n, MAIN_NU, sign), {}).get("first_split")))
+            top = by.get((geometry, psi, nodes_all[0], MAIN_NU, sign), {}).get("crossing")
             cells.append(fmt(None if top is None else top * math.cos(math.radians(psi))))
+            split = by.get((geometry, psi, nodes_all[0], MAIN_NU, sign), {}).get("first_split")
+            cells.append("—" if split is None else f"{(split - PAPER[geometry][psi]) / STEP:+.0f}")
             lines.append("| " + " | ".join(cells) + " |")
         if any("no crossing found" in line for line in lines[-6:]):
             lines.append("")
@@ -143,7 +150,7 @@ def report(results, machine):
                   + " | ".join(f"split nu={nu:g}" for nu in nus) + " | paper |",
                   "|---|---|---|" + "---|" * (2 * len(nus) + 1)]
         keys = sorted({(r["key"][0], r["key"][1], r["key"][2], r["key"][4]) for r in results
-                       if r["key"][3] != 0.3})
+                       if r["key"][3] != MAIN_NU})
         for g, psi, n, sign in keys:
             cells = [g + ("" if g == "flat" else (" up" if sign > 0 else " down")), str(psi), str(n)]
             cells += [fmt(by.get((g, psi, n, nu, sign), {}).get("crossing")) for nu in nus]
@@ -199,9 +206,9 @@ def classical(by, nodes_all, nus):
         r = [x for _, x in ratios]
         per_nu = [max(x for v, x in ratios if v == nu) for nu in nus if any(v == nu for v, _ in ratios)]
         grows = len(per_nu) > 1 and all(b > a for a, b in itertools.pairwise(per_nu))
-        psi0 = [by[("flat", 0, n, 0.3, 1)]["crossing"] for n in nodes_all
-                if by.get(("flat", 0, n, 0.3, 1), {}).get("crossing") is not None]
-        mesh = (f" The mesh does not explain it: the psi = 0 crossing at nu = 0.3 changes by "
+        psi0 = [by[("flat", 0, n, MAIN_NU, 1)]["crossing"] for n in nodes_all
+                if by.get(("flat", 0, n, MAIN_NU, 1), {}).get("crossing") is not None]
+        mesh = (f" The mesh does not explain it: the psi = 0 crossing at nu = {MAIN_NU:g} changes by "
                 f"{100 * (max(psi0) - min(psi0)) / min(psi0):.2f} % over {len(psi0)} meshes (above, and "
                 "docs/accuracy.md)." if len(psi0) > 1 else "")
         out += ["", f"Our crossings lie {100 * (min(r) - 1):.1f} to {100 * (max(r) - 1):.1f} % above "
@@ -223,22 +230,22 @@ def reading(by, nodes_all, nus):
 
     for (g, sign), name in names.items():
         for fine, coarse in zip(nodes_all, nodes_all[1:]):
-            diffs = [abs(crossing(g, p, fine, 0.3, sign) - crossing(g, p, coarse, 0.3, sign)) for p in psis
-                     if crossing(g, p, fine, 0.3, sign) is not None and crossing(g, p, coarse, 0.3, sign) is not None]
+            diffs = [abs(crossing(g, p, fine, MAIN_NU, sign) - crossing(g, p, coarse, MAIN_NU, sign)) for p in psis
+                     if crossing(g, p, fine, MAIN_NU, sign) is not None and crossing(g, p, coarse, MAIN_NU, sign) is not None]
             if diffs:
                 out.append(f"* **Mesh convergence, {name}.** Between {coarse} and {fine} vertices the crossing "
                            f"moves by at most {max(diffs):.5f} in intensity over {len(diffs)} psi, "
                            f"{max(diffs) / STEP:.2f} of the schedule's step {STEP}.")
     for (g, sign), name in names.items():
-        vert = [(p, crossing(g, p, nodes_all[0], 0.3, sign) * math.cos(math.radians(p))) for p in psis
-                if crossing(g, p, nodes_all[0], 0.3, sign) is not None]
+        vert = [(p, crossing(g, p, nodes_all[0], MAIN_NU, sign) * math.cos(math.radians(p))) for p in psis
+                if crossing(g, p, nodes_all[0], MAIN_NU, sign) is not None]
         if len(vert) >= 2:
             v = [x for _, x in vert]
             spread = 100 * (max(v) - min(v)) / min(v)
             verdict = ("the paper's remark that the vertical component stays nearly constant holds" if spread < 2
                        else f"it rises from {vert[0][1]:.4f} at psi = {vert[0][0]} to {vert[-1][1]:.4f} at "
                             f"psi = {vert[-1][0]}: nearly constant, but less so than the flat disc's")
-            out.append(f"* **I_c cos psi** ({name}, {nodes_all[0]} vertices, nu = 0.3, psi = "
+            out.append(f"* **I_c cos psi** ({name}, {nodes_all[0]} vertices, nu = {MAIN_NU:g}, psi = "
                        f"{', '.join(str(p) for p, _ in vert)}) stays within {min(v):.4f} .. {max(v):.4f} "
                        f"({spread:.1f} %); {verdict}.")
     for nu in nus:
@@ -260,7 +267,7 @@ def main(argv=None):
     ap.add_argument("--geometry", nargs="+", default=["flat", "cap"], choices=["flat", "cap"])
     ap.add_argument("--psi", nargs="+", type=float, default=[0, 15, 30, 45, 60])
     ap.add_argument("--nodes", nargs="+", type=int, default=[12417, 6000, 3000])
-    ap.add_argument("--poisson", nargs="+", type=float, default=[0.3])
+    ap.add_argument("--poisson", nargs="+", type=float, default=[MAIN_NU, 0.3, 0.5])
     ap.add_argument("--cap-sign", nargs="+", type=int, default=[1, -1], choices=[1, -1])
     ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "table1")
     ap.add_argument("--out", type=Path, default=C.RESULTS / "table1.json")
