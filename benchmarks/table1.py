@@ -44,11 +44,15 @@ BASE = {"flat": "cases/flat_normal.toml", "cap": "cases/spherical_cap.toml"}
 STEP = 0.0025  # the paper's schedule step
 #: The main table's Poisson's ratio: the schema's default (MODEL.md); the others go to a side table.
 MAIN_NU = KEYS_BY_PATH["material.poisson"].default
+#: The bending scheme of the members (``--bending``; the schema's default, the paper's, unless asked).
+BENDING = {"scheme": KEYS_BY_PATH["model.bending"].default} if "model.bending" in KEYS_BY_PATH else {"scheme": None}
 
 
 def member_name(geometry, psi, nodes, poisson, sign):
     s = f"{geometry}_psi{psi:g}_n{nodes}_nu{poisson:g}"
-    return s + ("_down" if geometry == "cap" and sign < 0 else "")
+    s += "_down" if geometry == "cap" and sign < 0 else ""
+    default = KEYS_BY_PATH["model.bending"].default if "model.bending" in KEYS_BY_PATH else None
+    return s + ("" if BENDING["scheme"] == default else f"_{BENDING['scheme']}")
 
 
 def overrides(geometry, psi, nodes, poisson, sign):
@@ -59,6 +63,8 @@ def overrides(geometry, psi, nodes, poisson, sign):
            f"material.poisson={poisson}"]
     if geometry == "cap":
         out.append(f"geometry.curvature_radius={sign * 10.025}")
+    if BENDING["scheme"] is not None:
+        out.append(f"model.bending={BENDING['scheme']}")
     return out
 
 
@@ -94,8 +100,11 @@ def report(results, machine):
     tolerances = [r["tolerance"] for r in results if r.get("tolerance")]
     refined = f", I_c refined to {max(tolerances):.2g} on the symmetric branch" if tolerances else ""
     digests = sorted({r["source_digest"] for r in results if r.get("source_digest")})
-    lines = ["## Table 1: critical intensities", "",
-             "Regenerate: `python benchmarks/table1.py` (runs every missing member, then writes this "
+    scheme = "" if BENDING["scheme"] in (None, "midedge_average") else f" ({BENDING['scheme']} bending)"
+    lines = [f"## Table 1: critical intensities{scheme}", "",
+             "Regenerate: `python benchmarks/table1.py"
+             + ("" if not scheme else f" --bending {BENDING['scheme']}")
+             + "` (runs every missing member, then writes this "
              "section; `--report` only rewrites it). Members: `cases/table1_flat.toml` and "
              "`cases/table1_cap.toml` (each runnable with `photoshell sweep`), intensity ramped from 0 "
              f"at the paper's step {STEP}{refined} (docs/stability.md).", "",
@@ -277,7 +286,10 @@ def main(argv=None):
     ap.add_argument("--report", action="store_true", help="Do not run; rebuild the page from --out.")
     ap.add_argument("--merge", nargs="*", type=Path, default=[],
                     help="Results of other invocations (their --out) to merge into --out first.")
+    ap.add_argument("--bending", default=BENDING["scheme"],
+                    help="model.bending of every member (its own page section and member folders)")
     args = ap.parse_args(argv)
+    BENDING["scheme"] = args.bending
 
     saved = json.loads(args.out.read_text()) if args.out.exists() else {}
     previous = list(saved.get("members", []))
@@ -302,7 +314,8 @@ def main(argv=None):
     machine = data.get("machine") or C.machine_info()
     if args.merge:
         C.save(args.out, {**data, "members": members})
-    C.splice(args.page, "table1", report(members, machine), source="benchmarks/table1.py")
+    C.splice(args.page, "table1" if args.bending in (None, "midedge_average") else f"table1_{args.bending}",
+             report(members, machine), source="benchmarks/table1.py")
     print(f"wrote {C.rel(args.out)} and the Table 1 section of {C.rel(args.page)}")
 
 
