@@ -95,15 +95,15 @@ def fmt(x, digits=4):
     return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
-def report(results, machine):
+def report(results, machine, command=None):
     """The markdown section of docs/validation.md."""
     tolerances = [r["tolerance"] for r in results if r.get("tolerance")]
     refined = f", I_c refined to {max(tolerances):.2g} on the symmetric branch" if tolerances else ""
     digests = sorted({r["source_digest"] for r in results if r.get("source_digest")})
     scheme = "" if BENDING["scheme"] in (None, "midedge_average") else f" ({BENDING['scheme']} bending)"
     lines = [f"## Table 1: critical intensities{scheme}", "",
-             "Regenerate: `python benchmarks/table1.py"
-             + ("" if not scheme else f" --bending {BENDING['scheme']}")
+             "Regenerate: `" + (command or "python benchmarks/table1.py"
+                                + ("" if not scheme else f" --bending {BENDING['scheme']}"))
              + "` (runs every missing member, then writes this "
              "section; `--report` only rewrites it). Members: `cases/table1_flat.toml` and "
              "`cases/table1_cap.toml` (each runnable with `photoshell sweep`), intensity ramped from 0 "
@@ -315,7 +315,7 @@ def main(argv=None):
     if args.merge:
         C.save(args.out, {**data, "members": members})
     C.splice(args.page, "table1" if args.bending in (None, "midedge_average") else f"table1_{args.bending}",
-             report(members, machine), source="benchmarks/table1.py")
+             report(members, machine, data.get("command")), source="benchmarks/table1.py")
     print(f"wrote {C.rel(args.out)} and the Table 1 section of {C.rel(args.page)}")
 
 
