@@ -77,6 +77,8 @@ SCENES = [
     Scene("spherical_cap", picture_time=1.0, needs=("flat_normal", "spherical_dome")),
     # the paper does not say which way its cap bulges: the other way up (the dome), for the comparison
     Scene("spherical_dome", picture_time=1.0),
+    Scene("spherical_cap_psi", sweep=True),
+    Scene("spherical_cap_theta", sweep=True),
     Scene("cylindrical_shell_theta", sweep=True),
     Scene("cylindrical_shell_psi", sweep=True),
     Scene("swivel_flat_pinned", picture_time=1.45),
