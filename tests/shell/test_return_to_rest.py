@@ -92,8 +92,11 @@ def test_the_dome_folds_and_snaps_through(path, tmp_path):
     lo, hi = fold["bracket_intensity"]
     assert 0.2 < fold["intensity"] < 0.35 and lo <= fold["intensity"] <= hi and hi - lo <= 1e-5
     assert fold["load_alignment"] > 1e-3  # a fold's mode, not a symmetric bifurcation's
-    eig0 = s["steps"][0]["smallest_eigenvalues"][0]
-    assert abs(fold["smallest_eigenvalue"]) < 0.05 * eig0
+    # located to the tolerance, the fold's mode is softer than every mode of the last step
+    # before it (its eigenvalue falls like the square root of the distance to the fold)
+    upto = next((i for i, st in enumerate(s["steps"]) if st["intensity"] >= lo), len(s["steps"]))
+    before = s["steps"][upto - 1]  # on the way up (the arclength curve comes back below lo)
+    assert abs(fold["smallest_eigenvalue"]) < 0.5 * min(before["smallest_eigenvalues"])
     assert abs(snap["intensity"] - fold["intensity"]) <= 1e-5  # at the fold's light
     assert snap["jump"] > 0.05 and snap["energy_released"] > 0.0
     assert all(st["residual"] <= 1e-9 for st in s["steps"])

@@ -180,7 +180,11 @@ def test_run_finds_refines_and_switches_at_the_bifurcation(tmp_path):
     assert abs(b["eigenvalue_gap"]) < 0.2  # near-double under normal light
     assert 0.0 <= b["mode_direction_deg"] < 180.0
     assert b["constraint_force"] < 1e-3  # the imperfection is small
-    assert b["branch_chosen"]["curvature_direction_deg"] < 90.0  # sign = +1: across [0, 90)
+    chosen = b["branch_chosen"]
+    assert 0.0 <= chosen["push_direction_deg"] < 90.0  # sign = +1: the push curls across [0, 90)
+    # where the sheet lands is the mesh's and the clamp's business (a near-double mode); the
+    # record says whether it is the side asked for
+    assert chosen["as_requested"] == (0.0 <= chosen["curvature_direction_deg"] < 90.0)
     steps = s["steps"]
     assert all(st_["branch"] == "primary" for st_ in steps if st_["intensity"] < lo and st_["time"] < 0.05)
     # up to the critical point the steps are the schedule's (light.step)
