@@ -45,14 +45,13 @@ STEP = 0.0025  # the paper's schedule step
 #: The main table's Poisson's ratio: the schema's default (MODEL.md); the others go to a side table.
 MAIN_NU = KEYS_BY_PATH["material.poisson"].default
 #: The bending scheme of the members (``--bending``; the schema's default, the paper's, unless asked).
-BENDING = {"scheme": KEYS_BY_PATH["model.bending"].default} if "model.bending" in KEYS_BY_PATH else {"scheme": None}
+BENDING = {"scheme": KEYS_BY_PATH["model.bending"].default}
 
 
 def member_name(geometry, psi, nodes, poisson, sign):
     s = f"{geometry}_psi{psi:g}_n{nodes}_nu{poisson:g}"
     s += "_down" if geometry == "cap" and sign < 0 else ""
-    default = KEYS_BY_PATH["model.bending"].default if "model.bending" in KEYS_BY_PATH else None
-    return s + ("" if BENDING["scheme"] == default else f"_{BENDING['scheme']}")
+    return s + ("" if BENDING["scheme"] == KEYS_BY_PATH["model.bending"].default else f"_{BENDING['scheme']}")
 
 
 def overrides(geometry, psi, nodes, poisson, sign):
@@ -63,7 +62,7 @@ def overrides(geometry, psi, nodes, poisson, sign):
            f"material.poisson={poisson}"]
     if geometry == "cap":
         out.append(f"geometry.curvature_radius={sign * 10.025}")
-    if BENDING["scheme"] is not None:
+    if BENDING["scheme"] != KEYS_BY_PATH["model.bending"].default:
         out.append(f"model.bending={BENDING['scheme']}")
     return out
 
@@ -100,7 +99,7 @@ def report(results, machine, command=None):
     tolerances = [r["tolerance"] for r in results if r.get("tolerance")]
     refined = f", I_c refined to {max(tolerances):.2g} on the symmetric branch" if tolerances else ""
     digests = sorted({r["source_digest"] for r in results if r.get("source_digest")})
-    scheme = "" if BENDING["scheme"] in (None, "midedge_average") else f" ({BENDING['scheme']} bending)"
+    scheme = "" if BENDING["scheme"] == KEYS_BY_PATH["model.bending"].default else f" ({BENDING['scheme']} bending)"
     lines = [f"## Table 1: critical intensities{scheme}", "",
              "Regenerate: `" + (command or "python benchmarks/table1.py"
                                 + ("" if not scheme else f" --bending {BENDING['scheme']}"))
@@ -314,7 +313,7 @@ def main(argv=None):
     machine = data.get("machine") or C.machine_info()
     if args.merge:
         C.save(args.out, {**data, "members": members})
-    C.splice(args.page, "table1" if args.bending in (None, "midedge_average") else f"table1_{args.bending}",
+    C.splice(args.page, "table1" if args.bending == KEYS_BY_PATH["model.bending"].default else f"table1_{args.bending}",
              report(members, machine, data.get("command")), source="benchmarks/table1.py")
     print(f"wrote {C.rel(args.out)} and the Table 1 section of {C.rel(args.page)}")
 
