@@ -19,8 +19,9 @@ Per scheme, family and vertex count:
   edge angles relaxed with the positions held), split into rim and interior triangles as
   in benchmarks/accuracy.py.
 
-The reference of (a) and (b) is the finest member of mid-edge angles on the lattice
-(``--reference``), run like the others; (c)'s is the closed form. Every run is a
+A consistent scheme gives the same (a) and (b) on both mesh families at the same vertex
+count, up to its discretisation error: the page reports their difference (``--reference``
+adds a finer lattice member of mid-edge angles); (c)'s reference is the closed form. Every run is a
 ``photoshell run`` of cases/flat_normal.toml with ``--set`` overrides (shown on the page).
 """
 
@@ -179,50 +180,58 @@ QUANTITIES = (("critical", "critical_intensity", "(a) I_c"), ("i05", "energy", "
 
 def report(data) -> str:
     rows = data["members"]
-    ref = {q: rows.get(f"{kind}|{BENDING_SCHEMES[1]}|lattice|{data['reference_nodes']}", {}).get(q)
-           for kind, q, _ in QUANTITIES}
     digests = sorted({r.get("source_digest") for r in rows.values() if r.get("source_digest")})
+    present = sorted({int(k.split("|")[3]) for k in rows})
     lines = [f"Machine: {C.machine_line(data['machine'])}; every run at nice 15 while other jobs ran "
              "(the wall times are of a busy 2-core machine). Code: source digest "
              + ", ".join(f"`{d}`" for d in digests) + ". Regenerate: `nice -n 15 python "
              "benchmarks/bending_schemes.py` (reuses complete members; `--report` rewrites only this "
              "section). nu = " + f"{NU:g}" + "; the jittered family moves every interior vertex of the "
              f"built-in disc but the centre by up to {JITTER:g} spacings (uniform, seed 0).", "",
-             f"Reference of (a) and (b): mid-edge angles on the {data['reference_nodes']}-vertex lattice disc. "
-             "Errors are relative to it; (c) is against the closed form.", "",
-             "| scheme | family | vertices | (a) I_c | (b) energy | (b) k1 | (b) k2 | (b) rim height | "
-             "roughness rms / p99 | (c) total / rim / interior | wall (a) + (b) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "A consistent scheme gives the same answer on both mesh families at the same vertex count, "
+             "up to its discretisation error; *jittered - lattice* is that difference, relative to the "
+             "lattice's value. (c) is against its closed form.", "",
+             "| scheme | vertices | quantity | lattice | jittered | jittered - lattice |",
+             "|---|---|---|---|---|---|"]
     for scheme in BENDING_SCHEMES:
-        for family in FAMILIES:
-            for n in data["nodes"] + ([data["reference_nodes"]] if family == "lattice" else []):
-                a = rows.get(f"critical|{scheme}|{family}|{n}", {})
-                b = rows.get(f"i05|{scheme}|{family}|{n}", {})
-                c = rows.get(f"cylinder|{scheme}|{family}|{n}", {})
-                if not (a or b or c):
+        for n in present:
+            for kind, q, label in QUANTITIES:
+                a = rows.get(f"{kind}|{scheme}|lattice|{n}", {}).get(q)
+                b = rows.get(f"{kind}|{scheme}|jittered|{n}", {}).get(q)
+                if a is None and b is None:
                     continue
-
-                def err(r, q):
-                    v = r.get(q)
-                    if v is None or ref.get(q) in (None, 0):
-                        return "—"
-                    return f"{v:.5g} ({100 * (v / ref[q] - 1):+.2f} %)"
-
-                rough = b.get("roughness")
-                cells = [scheme, family, str(n), err(a, "critical_intensity"), err(b, "energy"), err(b, "k1"),
-                         err(b, "k2"), err(b, "rim_height"),
-                         "—" if not rough else f"{100 * rough['rms']:.1f} % / {100 * rough['p99']:.1f} %",
-                         "—" if not c else f"{100 * c['total']:+.2f} / {100 * c['rim']:+.2f} / "
-                                           f"{100 * c['interior']:+.3f} %",
-                         "—" if not (a.get("wall_time") and b.get("wall_time"))
-                         else f"{a['wall_time']:.0f} + {b['wall_time']:.0f} s"]
-                lines.append("| " + " | ".join(cells) + " |")
+                diff = "—" if a is None or b is None or a == 0 else f"{100 * (b / a - 1):+.2f} %"
+                lines.append(f"| {scheme} | {n} | {label} | {fmt(a)} | {fmt(b)} | {diff} |")
+            for fam in FAMILIES:
+                r = rows.get(f"i05|{scheme}|{fam}|{n}", {}).get("roughness")
+                if r:
+                    lines.append(f"| {scheme} | {n} | roughness of mean_curvature at I = 0.5 (rms / p99), {fam} | "
+                                 f"{100 * r['rms']:.1f} % / {100 * r['p99']:.1f} % | | |")
+            for fam in FAMILIES:
+                c = rows.get(f"cylinder|{scheme}|{fam}|{n}")
+                if c:
+                    lines.append(f"| {scheme} | {n} | (c) cylinder energy error (total / rim / interior), {fam} | "
+                                 f"{100 * c['total']:+.2f} / {100 * c['rim']:+.2f} / {100 * c['interior']:+.3f} % | | |")
+            walls = [f"{fam} {rows[k]['wall_time']:.0f} + {rows[k2]['wall_time']:.0f} s" for fam in FAMILIES
+                     if (k := f"critical|{scheme}|{fam}|{n}") in rows and (k2 := f"i05|{scheme}|{fam}|{n}") in rows
+                     and rows[k].get("wall_time") and rows[k2].get("wall_time")]
+            if walls:
+                lines.append(f"| {scheme} | {n} | wall time (a) + (b) | " + " | ".join(walls) + " | |")
+    failed = [(k, r) for k, r in rows.items() if r.get("status") not in (None, "complete") and "command" in r]
+    if failed:
+        lines += ["", "Members that did not complete: "
+                  + "; ".join(f"{k.replace('|', ' ')} ({r['status']})" for k, r in failed) + "."]
     lines += ["", f"![error against wall time](img/{PICTURE.name})", "",
-              "*Error of each (b) quantity against the wall time of its run, both schemes, both mesh "
-              "families (labels: vertices).*", "", "Commands of the members:", "", "```sh"]
+              "*Each (b) quantity on the jittered family against the lattice's at the same vertex count, "
+              "against the wall time of the jittered run (labels: vertices).*", "", "Commands of the members:",
+              "", "```sh"]
     lines += [r["command"] for r in rows.values() if r.get("command")]
     lines += ["```"]
     return "\n".join(lines)
+
+
+def fmt(x):
+    return "—" if x is None else f"{x:.5g}"
 
 
 def plot(data, path):
@@ -232,24 +241,26 @@ def plot(data, path):
     import matplotlib.pyplot as plt
 
     rows = data["members"]
+    present = sorted({int(k.split("|")[3]) for k in rows})
     qs = [q for q in QUANTITIES if q[0] == "i05"]
     fig, axes = plt.subplots(1, len(qs), figsize=(4.2 * len(qs), 3.8), squeeze=False)
     for ax, (kind, q, label) in zip(axes[0], qs):
-        ref = rows.get(f"{kind}|{BENDING_SCHEMES[1]}|lattice|{data['reference_nodes']}", {}).get(q)
         for scheme, colour in zip(BENDING_SCHEMES, ("C0", "C3")):
-            for family, style in zip(FAMILIES, ("-o", "--s")):
-                pts = [(rows[k]["wall_time"], abs(rows[k][q] / ref - 1), n) for n in data["nodes"]
-                       if (k := f"{kind}|{scheme}|{family}|{n}") in rows and rows[k].get(q) is not None and ref]
-                if not pts:
-                    continue
+            pts = []
+            for n in present:
+                a = rows.get(f"{kind}|{scheme}|lattice|{n}", {})
+                b = rows.get(f"{kind}|{scheme}|jittered|{n}", {})
+                if a.get(q) and b.get(q) is not None and b.get("wall_time"):
+                    pts.append((b["wall_time"], max(abs(b[q] / a[q] - 1), 1e-6), n))
+            if pts:
                 w, e, n = zip(*pts)
-                ax.loglog(w, e, style, color=colour, label=f"{scheme}, {family}")
+                ax.loglog(w, e, "-o", color=colour, label=scheme)
                 for wi, ei, ni in pts:
                     ax.annotate(str(ni), (wi, ei), fontsize=6)
         ax.axhline(0.01, color="grey", lw=0.8, ls=":")
         ax.set_title(label)
-        ax.set_xlabel("wall time (s)")
-        ax.set_ylabel("relative error")
+        ax.set_xlabel("wall time of the jittered run (s)")
+        ax.set_ylabel("|jittered / lattice - 1|")
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -269,7 +280,8 @@ def main(argv=None):
     saved = json.loads(OUT.read_text()) if OUT.exists() else {}
     data = saved if args.report else {**saved, **C.record("bending_schemes")}
     data.setdefault("members", {})
-    data["nodes"], data["reference_nodes"] = sorted(args.nodes), args.reference
+    if not args.report or "reference_nodes" not in data:
+        data["reference_nodes"] = args.reference
     if not args.report:
         jobs = [(k, s, f, n) for s in args.schemes for f in args.families for n in sorted(args.nodes)
                 for k in ("cylinder", "critical", "i05")]
