@@ -144,7 +144,7 @@ def report(results, machine, command=None):
             top = by.get((geometry, psi, nodes_all[0], MAIN_NU, sign), {}).get("crossing")
             cells.append(fmt(None if top is None else top * math.cos(math.radians(psi))))
             split = by.get((geometry, psi, nodes_all[0], MAIN_NU, sign), {}).get("first_split")
-            cells.append("—" if split is None else f"{(split - PAPER[geometry][psi]) / STEP:+.0f}")
+            cells.append("—" if split is None else f"{int(round((split - PAPER[geometry][psi]) / STEP)):+d}")
             lines.append("| " + " | ".join(cells) + " |")
         if any("no crossing found" in line for line in lines[-6:]):
             lines.append("")
