@@ -196,6 +196,26 @@ def rolled_ansatz(X, curvature, axis_deg):
     return r
 
 
+def ansatz_triangle_energies(model, X, T, curvature, poisson):
+    """``(energies, interior)``: the continuum bending energy of the lit ansatz cylinder (axis
+    along x, I = INTENSITY) integrated over each triangle (edge-midpoint rule, exact to h^2),
+    and which triangles have no boundary edge."""
+    import numpy as np
+
+    c1 = poisson / (2 * (1 - poisson**2))
+    c2 = 1 / (2 * (1 + poisson))
+
+    def density(y):
+        c = INTENSITY * np.cos(curvature * y)
+        m1, m2 = -c, curvature - c
+        return THICKNESS**3 / 12 * (c1 * (m1 + m2) ** 2 + c2 * (m1**2 + m2**2))
+
+    interior = np.all(model.stencil[:, 3:] >= 0, axis=1)
+    y = X[T][:, :, 1]
+    mids = 0.5 * (y + np.roll(y, -1, axis=1))
+    return model.area * density(mids).mean(axis=1), interior
+
+
 def cylinder_member(nodes, angles=(0.0, 45.0, 90.0)):
     """Discrete energies of the rolled ansatz (lit) and of the patch test (unlit) on one mesh."""
     import numpy as np
@@ -218,20 +238,8 @@ def cylinder_member(nodes, angles=(0.0, 45.0, 90.0)):
         ev = model.evaluate((rolled_ansatz(X, k, a) - X).ravel(), light, 0)
         energies[f"{a:g}"] = {"bending": ev.parts["bending"], "stretching": ev.parts["stretching"]}
     t_eval = (time.perf_counter() - t0 - t_mesh - t_model) / len(angles)
-    # split at axis 0: rim triangles (a boundary edge) against interior ones, each against the
-    # continuum density integrated over the same triangle (edge-midpoint rule, exact to h^2)
-    c1 = POISSON / (2 * (1 - POISSON**2))
-    c2 = 1 / (2 * (1 + POISSON))
-
-    def density(y):
-        c = INTENSITY * np.cos(k * y)
-        m1, m2 = -c, k - c
-        return THICKNESS**3 / 12 * (c1 * (m1 + m2) ** 2 + c2 * (m1**2 + m2**2))
-
-    interior = np.all(model.stencil[:, 3:] >= 0, axis=1)
-    y = X[T][:, :, 1]
-    mids = 0.5 * (y + np.roll(y, -1, axis=1))
-    exact_tri = model.area * density(mids).mean(axis=1)
+    # split at axis 0: rim triangles (a boundary edge) against interior ones
+    exact_tri, interior = ansatz_triangle_energies(model, X, T, k, POISSON)
     f = model.fields((rolled_ansatz(X, k, 0.0) - X).ravel(), light)
     disc_tri = f["bending_energy_density"] * model.area
     E = ans["energy"]

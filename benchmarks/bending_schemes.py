@@ -131,17 +131,7 @@ def cylinder(scheme: str, family: str, nodes: int) -> dict:
         H = m.hessian_matrix(ev.hessian).tocsc()
         u[k:] -= spla.spsolve(H[k:, k:], ev.gradient[k:])
     wall = time.perf_counter() - t0
-    k_ = ans["curvature"]
-    c1, c2 = NU / (2 * (1 - NU**2)), 1 / (2 * (1 + NU))
-
-    def density(y):
-        c = A.INTENSITY * np.cos(k_ * y)
-        m1, m2 = -c, k_ - c
-        return A.THICKNESS**3 / 12 * (c1 * (m1 + m2) ** 2 + c2 * (m1**2 + m2**2))
-
-    interior = np.all(m.stencil[:, 3:] >= 0, axis=1)
-    y = X[T][:, :, 1]
-    exact = m.area * density(0.5 * (y + np.roll(y, -1, axis=1))).mean(axis=1)
+    exact, interior = A.ansatz_triangle_energies(m, X, T, ans["curvature"], NU)
     got = m.fields(u, light)["bending_energy_density"] * m.area
     E = ans["energy"]
     return {"total": float(got.sum() / E - 1.0), "rim": float((got[~interior] - exact[~interior]).sum() / E),

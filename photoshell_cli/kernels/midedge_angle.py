@@ -81,8 +81,6 @@ class AngleWork(NamedTuple):
     mu_f: np.ndarray   # (3,)
     mu_g: np.ndarray   # (3,)
     M: np.ndarray      # (3, 3)
-    A: np.ndarray      # (3, 21) scratch rows
-    C: np.ndarray      # (3, 21) scratch rows
 
 
 @jit
@@ -91,8 +89,7 @@ def angle_work():
     return AngleWork(normal_work(), z(3), z((3, 9)), z(3), z((3, 9)), z((3, 3)), z((3, 3, 21)),
                      z((3, 3, 21)), z(3), z((3, 3)), z((3, 3, 21)), z(3), z((3, 3)), z((3, 3, 21)),
                      z(3), z((3, 3)), z((3, 3, 21)), z((3, 21)), z((2, 2)), z((2, 2)), z((4, 2, 2)),
-                     z(4), z(4), z((4, 21)), z((4, 4)), z((4, 21)), z((3, 3)), z(3), z(3), z((3, 3)),
-                     z((3, 21)), z((3, 21)))
+                     z(4), z(4), z((4, 21)), z((4, 4)), z((4, 21)), z((3, 3)), z(3), z(3), z((3, 3)))
 
 
 @jit

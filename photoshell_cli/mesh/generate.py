@@ -302,9 +302,10 @@ _RECTANGLE_COUNT_RTOL = 0.005
 _DISC_SPACINGS = np.exp(np.linspace(-0.12, 0.12, 97))
 
 
-def _disc_interior(r: float, h: float) -> np.ndarray:
-    """Lattice points strictly inside the clipped circle, centre first."""
-    p = _lattice_points(h, r, r)
+def _disc_interior(r: float, h: float, ordered: bool = True) -> np.ndarray:
+    """Lattice points strictly inside the clipped circle, centre first (in no order
+    unless ``ordered``)."""
+    p = _lattice_points(h, r, r, ordered=ordered)
     return p[np.hypot(p[:, 0], p[:, 1]) < r - _DISC_CLIP * h]
 
 
@@ -314,7 +315,7 @@ def _disc_layout(r: float, nodes: int) -> tuple[float, int]:
     h0 = r * math.sqrt(math.pi / (nodes * math.sqrt(3.0) / 2.0))
     best = None
     for h in h0 * _DISC_SPACINGS:
-        nb = nodes - len(_disc_interior(r, h))
+        nb = nodes - len(_disc_interior(r, h, ordered=False))
         if nb < 6:
             continue
         key = abs(math.log(nb * h / (2.0 * math.pi * r)))
@@ -379,25 +380,34 @@ _BAND = 2.0  # points within this many spacings of a side are smoothed
 _ODT_SWEEPS = 5
 
 
-def _rectangle_points(w: float, hgt: float, h: float, extra: int = 0, stretch: float = 1.0,
-                      ordered: bool = True):
-    """(interior points incl. centre first, boundary points) for spacing h;
-    ``extra`` boundary points (about; even counts) are added or taken, shared
-    between the sides by their lengths."""
+def _rectangle_interior(w: float, hgt: float, h: float, stretch: float = 1.0,
+                        ordered: bool = True) -> np.ndarray:
+    """The lattice points of spacing h more than ``_CLIP`` spacings inside the
+    rectangle, the centre first (in no order unless ``ordered``)."""
     pts = _lattice_points(h, 0.5 * w, 0.5 * hgt, stretch, ordered)
     dist = np.minimum(0.5 * w - np.abs(pts[:, 0]), 0.5 * hgt - np.abs(pts[:, 1]))
     keep = dist > _CLIP * h
     keep |= ~pts.any(axis=1)  # the origin (a lattice point) always
-    interior = pts[keep]
+    return pts[keep]
+
+
+def _rectangle_sides(w: float, hgt: float, h: float, extra: int = 0) -> tuple[int, int]:
+    """Segments ``(nx, ny)`` of the horizontal and vertical sides for spacing h, with
+    ``extra`` boundary points (about; even counts) added or taken, shared between the
+    sides by their lengths; the boundary has ``2 (nx + ny)`` points."""
     ex = int(round(0.5 * extra * w / (w + hgt)))
     ey = int(round(0.5 * extra)) - ex
-    nx = max(2, int(round(w / h)) + ex)
-    ny = max(2, int(round(hgt / h)) + ey)
+    return max(2, int(round(w / h)) + ex), max(2, int(round(hgt / h)) + ey)
+
+
+def _rectangle_boundary(w: float, hgt: float, nx: int, ny: int) -> np.ndarray:
+    """Boundary points, counter-clockwise from the corner (-w/2, -hgt/2), every side
+    divided into equal segments (``nx`` along x, ``ny`` along y)."""
     xs = np.linspace(-0.5 * w, 0.5 * w, nx + 1)
     ys = np.linspace(-0.5 * hgt, 0.5 * hgt, ny + 1)
     xs[[0, -1]] = [-0.5 * w, 0.5 * w]
     ys[[0, -1]] = [-0.5 * hgt, 0.5 * hgt]
-    boundary = np.vstack(
+    return np.vstack(
         (
             np.column_stack((xs[:-1], np.full(nx, -0.5 * hgt))),  # bottom, left to right
             np.column_stack((np.full(ny, 0.5 * w), ys[:-1])),  # right, upwards
@@ -405,7 +415,6 @@ def _rectangle_points(w: float, hgt: float, h: float, extra: int = 0, stretch: f
             np.column_stack((np.full(ny, -0.5 * w), ys[:0:-1])),  # left, downwards
         )
     )
-    return interior, boundary
 
 
 def rectangle(width: float, height: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -434,8 +443,7 @@ def rectangle(width: float, height: float, nodes: int) -> tuple[np.ndarray, np.n
     n = _node_count(nodes, "rectangle", 9)
 
     def count(h):
-        interior, boundary = _rectangle_points(w, hgt, h)
-        return len(interior) + len(boundary)
+        return len(_rectangle_interior(w, hgt, h, ordered=False)) + 2 * sum(_rectangle_sides(w, hgt, h))
 
     short = min(w, hgt)
     h_max = 0.5 * short
@@ -451,11 +459,10 @@ def rectangle(width: float, height: float, nodes: int) -> tuple[np.ndarray, np.n
     # lattice's). Of the layouts within 0.5 % of n (or else the nearest), the
     # least distorted wins: a stretched lattice has a preferred direction.
     def layout(h, stretch):
-        interior, boundary = _rectangle_points(w, hgt, h, 0, stretch, ordered=False)
-        nb = len(boundary)
-        extra = int(np.clip(n - len(interior) - nb, -0.15 * nb, 0.15 * nb))
-        interior, boundary = _rectangle_points(w, hgt, h, extra, stretch, ordered=False)
-        miss = abs(len(interior) + len(boundary) - n)
+        ni = len(_rectangle_interior(w, hgt, h, stretch, ordered=False))
+        nb = 2 * sum(_rectangle_sides(w, hgt, h))
+        extra = int(np.clip(n - ni - nb, -0.15 * nb, 0.15 * nb))
+        miss = abs(ni + 2 * sum(_rectangle_sides(w, hgt, h, extra)) - n)
         key = (max(miss - _RECTANGLE_COUNT_RTOL * n, 0.0),
                _STRETCH_WEIGHT * abs(math.log(stretch)) + abs(extra) / nb, miss)
         return key, h, stretch, extra
@@ -463,7 +470,8 @@ def rectangle(width: float, height: float, nodes: int) -> tuple[np.ndarray, np.n
     h0 = min(h_max, math.sqrt(2.0 * w * hgt / (math.sqrt(3.0) * n)))
     candidates = [(h, st) for h in h0 * _RECTANGLE_SPACINGS if h <= h_max for st in _RECTANGLE_STRETCHES]
     _, h, stretch, extra = min((layout(h, st) for h, st in candidates), key=lambda c: c[0])
-    interior, boundary = _rectangle_points(w, hgt, h, extra, stretch)
+    interior = _rectangle_interior(w, hgt, h, stretch)
+    boundary = _rectangle_boundary(w, hgt, *_rectangle_sides(w, hgt, h, extra))
     points = np.vstack((interior, boundary))
     ni = len(interior)
     dist = np.minimum(0.5 * w - np.abs(points[:, 0]), 0.5 * hgt - np.abs(points[:, 1]))

@@ -189,8 +189,7 @@ def build_pattern(stencil: np.ndarray, free: np.ndarray, spring_vertices: np.nda
     edge = np.empty((0, 3), np.int64)
     edge_sign = np.empty((0, 3), np.float64)
     if face_edges is not None:
-        indptr, indices, edge, edge_sign = _angle_pattern(st, fv, np.asarray(face_edges, np.int64),
-                                                          3 * n_free, sv)
+        indptr, indices, edge, edge_sign = _angle_pattern(st, fv, np.asarray(face_edges, np.int64), 3 * n_free)
     rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
     diagonal = np.flatnonzero(indices == rows)
     face_order, chunk_starts, colour_starts = colour_faces(st, centroids)
@@ -198,10 +197,10 @@ def build_pattern(stencil: np.ndarray, free: np.ndarray, spring_vertices: np.nda
                    chunk_starts, colour_starts, edge, edge_sign)
 
 
-def _angle_pattern(st, fv, face_edges, n_vertex_dofs, sv):
+def _angle_pattern(st, fv, face_edges, n_vertex_dofs):
     """``(indptr, indices, edge, edge_sign)`` of the CSR pattern over the vertex unknowns and
-    one angle per edge: every pair of unknowns of a 21-unknown element, the springs' and the
-    full diagonal."""
+    one angle per edge: every pair of unknowns of a 21-unknown element and the full
+    diagonal (which holds the springs' entries)."""
     n_edges = int(face_edges.max()) + 1
     n = n_vertex_dofs + n_edges
     dof = np.full((len(st), N_ELEMENT), -1, dtype=np.int64)
@@ -347,6 +346,16 @@ ALL_TERMS = STRETCHING | BENDING
 
 
 @jit
+def _store_bending(f, W, B, out):
+    """Face ``f``'s bending density, and its second fundamental form when asked for."""
+    out.bend_density[f] = W
+    if out.curvature.shape[0]:
+        for i in range(2):
+            for j in range(2):
+                out.curvature[f, i, j] = B[i, j]
+
+
+@jit
 def _face(f, X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms, out, wk, x, du1, du2, g9, H9,
           g18, H18, awk, th3, g21, H21, dof):
     """Stretching and bending of face ``f``: densities into ``out``, and (order >= 1)
@@ -382,11 +391,7 @@ def _face(f, X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms, out, 
     else:
         W = bending_element(x, rest.interior[f], rest.P[f], None, rest.K0[f],
                             mat.lame, mat.bending, Im, order, g18, H18, wk)
-    out.bend_density[f] = W
-    if out.curvature.shape[0]:
-        for i in range(2):
-            for j in range(2):
-                out.curvature[f, i, j] = wk.B[i, j]
+    _store_bending(f, W, wk.B, out)
     if order >= 1:
         _scatter(f, 6, stencil, pat.free, pat.block, pat.indptr, rest.bend_coef[f], g18, H18, order, out)
 
@@ -403,11 +408,7 @@ def _face_angle(f, x, theta, stencil, rest, mat, bbar, Im, pat, order, out, awk,
     else:
         W = angle_element(x, th3, pat.edge_sign[f], rest.interior[f], rest.P[f], None, rest.K0[f],
                           mat.lame, mat.bending, Im, order, g21, H21, awk)
-    out.bend_density[f] = W
-    if out.curvature.shape[0]:
-        for i in range(2):
-            for j in range(2):
-                out.curvature[f, i, j] = awk.B[i, j]
+    _store_bending(f, W, awk.B, out)
     if order >= 1:
         _scatter_angle(f, stencil, pat, rest.bend_coef[f], g21, H21, order, out, dof)
 
