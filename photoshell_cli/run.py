@@ -88,27 +88,26 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
     ``reporter`` (optional) gets ``start(schedule, resume_time)``, ``step(entry)``,
     ``event(line)`` and ``stop()`` calls for a progress display.
     """
+    from .case.load import Case
+    from .case.units import describe as describe_units
+    from .case.units import model_data
     from .mesh.quality import mesh_quality
     from .shell.light import Schedule
-    from .shell.observables import ShapeMonitor
-    from .shell.problem import ShellProblem
-    from .solvers.path import Follower
 
     t_start = time.perf_counter()
     folder = open_folder(case, directory, overwrite=overwrite, resume=resume)
     try:
         folder.write_case(case.data)
+        given = case
+        case = Case(model_data(case.data), case.source)  # lengths and intensities in the model's units
         vertices, triangles = build_mesh(case)
         model = build_model(case, vertices, triangles)
         schedule = Schedule.from_keyframes(case.data["light"]["keyframes"])
-        problem = ShellProblem(model, schedule)
-        solver = linear_solver(case, problem.pattern)
-        options = path_options(case)
-        follower = Follower(problem, solver, options, start=schedule.start, end=schedule.end,
-                            landings=schedule.times, monitor=ShapeMonitor(model))
-        summary = rf.new_summary(str(Path(case.source).resolve()), case.data, model.describe(),
+        problem, follower, solver, options = path_follower(case, model, schedule)
+        summary = rf.new_summary(str(Path(case.source).resolve()), given.data,
+                                 model.describe() | describe_units(given.data) | describe_kinetics(case),
                                  mesh_quality(vertices, triangles), _plain(options), solver.name)
-        writer = StepWriter(folder, model, schedule, follower, summary, case.data["output"]["every"],
+        writer = StepWriter(folder, model, problem, follower, summary, case.data["output"]["every"],
                             reporter, t_start)
         u, t, index = writer.resume() if resume else (None, schedule.start, 0)
         with stop_flag() as flag, writer:
@@ -125,6 +124,38 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         return writer.finish(status, reason)
     finally:
         folder.release()
+
+
+def path_follower(case, model, schedule):
+    """``(problem, follower, solver, options)``: the static model's path follower, or the
+    time integrator of a case with ``[light.kinetics]``."""
+    L = case.data["light"]
+    options = path_options(case)
+    kinetics = L.get("kinetics")
+    if kinetics is None:
+        from .shell.observables import ShapeMonitor
+        from .shell.problem import ShellProblem
+        from .solvers.path import Follower
+
+        problem = ShellProblem(model, schedule)
+        solver = linear_solver(case, problem.pattern)
+        follower = Follower(problem, solver, options, start=schedule.start, end=schedule.end,
+                            landings=schedule.times, monitor=ShapeMonitor(model))
+        return problem, follower, solver, options
+    from .shell.kinetics import KineticShellProblem
+    from .solvers.kinetic import Integrator
+
+    problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"])
+    solver = linear_solver(case, problem.pattern)
+    follower = Integrator(problem, solver, options, start=schedule.start, end=schedule.end, landings=schedule.times)
+    return problem, follower, solver, options
+
+
+def describe_kinetics(case) -> dict:
+    """summary.json ``model.kinetics`` (empty for a static case)."""
+    L = case.data["light"]
+    k = L.get("kinetics")
+    return {} if k is None else {"kinetics": {"tau": k["tau"], "law": k["law"], "shadows": L["shadows"]}}
 
 
 def open_folder(case, directory: Path, *, overwrite: bool, resume: bool) -> rf.RunFolder:
@@ -154,8 +185,9 @@ class StepWriter:
     last), the state for resume, the summary entry with its observables; and tells the
     reporter. As a context manager it closes the series (and stops the reporter)."""
 
-    def __init__(self, folder, model, schedule, follower, summary, every, reporter, t_start):
-        self.folder, self.model, self.schedule, self.follower = folder, model, schedule, follower
+    def __init__(self, folder, model, problem, follower, summary, every, reporter, t_start):
+        self.folder, self.model, self.problem, self.follower = folder, model, problem, follower
+        self.schedule = problem.schedule
         self.summary, self.every, self.reporter, self.t_start = summary, int(every), reporter, t_start
         self.fixed = model.clamped.astype(np.int32)
         self.series = None
@@ -197,14 +229,16 @@ class StepWriter:
     def on_step(self, rec, u):
         from .shell.observables import step_observables
 
-        model, light = self.model, self.schedule.light(rec.time)
+        history = getattr(self.follower, "history", None)
+        model, light = self.model, self.problem.output_light(rec.time, history)
         fields = model.fields(u, light)
         entry = rec.as_dict() | self.describe(rec.time) | step_observables(model, u, fields, light)
         last = rec.time >= self.schedule.end - LAST_STEP_RTOL * max(self.schedule.end - self.schedule.start, 1.0)
         entry["written"] = bool(rec.index % self.every == 0 or last)
         if entry["written"]:
             U = model.displacement(u)
-            cells = dict(fields) | ({"director": model.director} if model.director is not None else {})
+            cells = dict(fields) | ({"director": model.director} if model.director is not None else {}) \
+                | self.problem.cell_fields(history)
             points = {"displacement": U, "fixed": self.fixed} | model.vertex_fields(fields)
             self.series.write_step(rec.path_time, model.vertices + U, points, cells)
         self.folder.write_state(self.follower.state(), rec.index)

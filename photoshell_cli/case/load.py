@@ -250,6 +250,8 @@ def _convert(key: Key, v: Any, path: _Path, ctx: dict) -> Any:
         return _keys(_table(v, path, "an inline table"), path, schema.SPRINGS_KEYS, ctx)
     if t == "keyframes":
         return _keyframes(v, path, ctx)
+    if t == "kinetics":
+        return _keys(_table(v, path, "a table { tau, law }"), path, schema.KINETICS_KEYS, ctx)
     raise AssertionError(f"unknown schema type {t!r}")  # pragma: no cover
 
 

@@ -55,6 +55,7 @@ TYPE_NAMES = {
     "clamp": "inline table",
     "springs": "inline table",
     "keyframes": "array of tables",
+    "kinetics": "table",
 }
 
 
@@ -115,6 +116,19 @@ PATTERNS = ("uniform", "azimuthal", "radial", "defect", "file")
 #: mid-edge angles (one extra unknown per edge; docs/accuracy.md).
 BENDING_SCHEMES = ("midedge_average", "midedge_angle")
 LINEAR_SOLVERS = ("auto", "pardiso", "superlu", "cholmod")
+#: ``light.intensity_unit``: the paper's non-dimensional I, or watts per square metre.
+INTENSITY_UNITS = ("nondimensional", "W/m2")
+#: ``light.kinetics.law``: photo-stationary relaxation, or the paper's pure accumulation.
+KINETIC_LAWS = ("relax", "accumulate")
+#: The paper's material (its appendix, from Korner et al. 2020): photocompliance (m^2/W)
+#: and penetration depth (m).
+PAPER_PHOTOCOMPLIANCE, PAPER_PENETRATION_DEPTH = 5.4e-5, 0.56e-6
+#: The nominal load step of a static run (``light.step``'s default), in schedule time.
+LOAD_STEP = 0.0025
+#: The time step of a kinetic run (``light.step``'s default there), in units of ``tau``.
+KINETIC_STEP = 0.1
+#: The smallest step's default (``light.min_step``), in schedule time.
+MIN_STEP = 1e-6
 
 
 def _shape(v: str, ctx: dict) -> str | None:
@@ -156,6 +170,27 @@ def _thickness(t: float, ctx: dict) -> str | None:
 
 def _poisson(nu: float, ctx: dict) -> str | None:
     return None if -1.0 < nu <= 0.5 else "must be in (-1, 0.5]"
+
+
+def _step_default(ctx: dict) -> float:
+    kinetics = ctx["light"].get("kinetics")
+    return LOAD_STEP if kinetics is None else KINETIC_STEP * kinetics["tau"]
+
+
+def _intensity_unit(v: str, ctx: dict) -> str | None:
+    if v not in INTENSITY_UNITS:
+        return f"must be one of {', '.join(repr(u) for u in INTENSITY_UNITS)}"
+    if v == "W/m2" and "units" not in ctx:
+        return Full('"W/m2" needs [units] length (the thickness in metres gives the '
+                    'photo-curvature per intensity), got "W/m2"')
+    return None
+
+
+def _shadows(v: bool, ctx: dict) -> str | None:
+    if v and ctx["light"].get("kinetics") is None:
+        return Full("true needs [light.kinetics] (a shadow is evaluated on the state at the start "
+                    "of each time step), got true")
+    return None
 
 
 def _min_step(v: float, ctx: dict) -> str | None:
@@ -203,6 +238,8 @@ def _director_file(v: str, ctx: dict) -> str | None:
 
 #: The sections in file order, with a one-line description each.
 SECTIONS: dict[str, str] = {
+    "units": ("Physical units. The whole section is optional: without it every length is in an "
+              "arbitrary unit L and the intensity is the paper's non-dimensional I."),
     "geometry": "Shape of the built-in mesh.",
     "mesh": "The triangle mesh: built in from [geometry], or read from a file.",
     "material": "Shell thickness and the elastic constants.",
@@ -221,9 +258,17 @@ SECTIONS: dict[str, str] = {
 }
 
 #: Sections that may be left out entirely (and are then absent from the resolved case).
-OPTIONAL_SECTIONS = frozenset({"director"})
+OPTIONAL_SECTIONS = frozenset({"units", "director"})
 
 KEYS: tuple[Key, ...] = (
+    # units
+    Key("units.length", "float", REQUIRED, "m",
+        "Metres per length unit (> 0). With it every length of the case (geometry, thickness, "
+        "clamp and spring points and radii, director centre, imperfection, and a mesh file's "
+        "coordinates) is in metres, and is divided by it: the model works in units of "
+        "`length` (give the sheet's size, e.g. 0.01 for the paper's 1 cm disc). `material.young` "
+        "may then be in Pa and spring stiffnesses in N/m; energies are reported in J / length^3. "
+        "Required when [units] is present.", gt(0), missing="metres per length unit, e.g. 0.01"),
     # geometry
     Key("geometry.shape", "str", "disc", "",
         'Shape: "disc" or "rectangle" (flat), "spherical_cap" (a disc planform on a sphere) '
@@ -260,6 +305,14 @@ KEYS: tuple[Key, ...] = (
         "Poisson's ratio nu, in (-1, 0.5]; 0.5 (the incompressible limit) is allowed. The paper "
         "does not state it; 0.4 reproduces its Table 1 flat-disc row by its own criterion "
         "(MODEL.md, docs/validation.md).", _poisson),
+    Key("material.photocompliance", "float", PAPER_PHOTOCOMPLIANCE, "m^2/W",
+        "Photocompliance c_p (> 0; the paper's value, from Korner et al. 2020). With [units] "
+        "it gives alpha = (12 c_p / t^3) |integral_{-t/2}^{t/2} exp(-(t/2 - z)/d) z dz| "
+        "(the paper's appendix, evaluated exactly for any d / t), the photo-curvature per "
+        "intensity, which summary.json records.", gt(0)),
+    Key("material.penetration_depth", "float", PAPER_PENETRATION_DEPTH, "m",
+        "Penetration depth d of the light (> 0; the paper's value). Used with [units] "
+        "(see `photocompliance`).", gt(0)),
     # model
     Key("model.bending", "str", BENDING_SCHEMES[0], "",
         '"midedge_average": the paper\'s bending scheme (each edge normal the average of its two '
@@ -302,9 +355,26 @@ KEYS: tuple[Key, ...] = (
         "The illumination schedule: at least one keyframe { time, intensity, psi, theta } "
         "(see [Keyframes](#keyframes)).",
         missing="an array of at least one { time, intensity, psi, theta }"),
-    Key("light.step", "float", 0.0025, "schedule time", "Nominal load step (> 0).", gt(0)),
-    Key("light.min_step", "float", 1e-6, "schedule time",
-        "Smallest step before giving up (> 0, <= step).", _min_step),
+    Key("light.intensity_unit", "str", INTENSITY_UNITS[0], "",
+        '"nondimensional": keyframe intensities are the paper\'s I; "W/m2": they are in watts per '
+        "square metre, converted by I = alpha L I_phys (alpha from the material, L = "
+        "`units.length`; the paper's 1 cm disc: 1 = 515 W/m^2). \"W/m2\" needs [units].",
+        _intensity_unit),
+    Key("light.kinetics", "kinetics", ABSENT, "",
+        "Photo-kinetics (MODEL.md): each element's photo-curvature is a state that follows the "
+        "light with relaxation time `tau`; keyframe times and the steps are then in seconds "
+        "(see [Kinetics](#kinetics)). Without it the model is static (the paper's).",
+        default_doc="none"),
+    Key("light.shadows", "bool", False, "",
+        "Self-shadowing: an element whose centroid another part of the sheet hides from the lamp "
+        "gets no light, evaluated on the state at the start of each time step. Needs "
+        "[light.kinetics].", _shadows),
+    Key("light.step", "float", _step_default, "schedule time",
+        "Nominal load step (> 0). Default 0.0025; in a kinetic run 0.1 tau (seconds).", gt(0),
+        default_doc="0.0025 (0.1 tau with kinetics)"),
+    Key("light.min_step", "float", lambda ctx: min(MIN_STEP, ctx["light"]["step"]), "schedule time",
+        "Smallest step before giving up (> 0, <= step).", _min_step,
+        default_doc="1e-6 (`step` if smaller)"),
     Key("light.max_step", "float", lambda ctx: ctx["light"]["step"], "schedule time",
         "Largest step the adaptive control may grow to (>= step). Default: equal to `step` "
         "(the resolved case holds the number).", _max_step, default_doc="= step"),
@@ -422,10 +492,20 @@ SPRINGS_KEYS: tuple[Key, ...] = (
     Key("point", "point", [0.0, 0.0], "L", "The point [x, y] or [x, y, z]."),
 )
 
+KINETICS_KEYS: tuple[Key, ...] = (
+    Key("tau", "float", REQUIRED, "s", "Relaxation time of the photo-curvature (> 0).", gt(0),
+        missing="the relaxation time in seconds, > 0"),
+    Key("law", "str", KINETIC_LAWS[0], "",
+        '"relax": tau dkappa/dt = kappa_eq - kappa (photo-stationary relaxation, Korner et al. '
+        '2020); "accumulate": tau dkappa/dt = kappa_eq (the paper\'s equation as written, no '
+        "relaxation). kappa_eq = I (m . n) kappa0 on a lit element.", one_of(*KINETIC_LAWS)),
+)
+
 _KF = "every keyframe needs time, intensity, psi and theta"
 
 KEYFRAME_KEYS: tuple[Key, ...] = (
-    Key("time", "float", REQUIRED, "schedule time", "Strictly increasing from one keyframe to the next.",
+    Key("time", "float", REQUIRED, "schedule time",
+        "Strictly increasing from one keyframe to the next; seconds in a kinetic run.",
         missing=_KF),
     Key("intensity", "float", REQUIRED, "", "Non-dimensional light intensity I (>= 0).", ge(0),
         missing=_KF),
@@ -442,6 +522,7 @@ SUBKEYS: dict[str, tuple[Key, ...]] = {
     "boundary.clamp": CLAMP_KEYS,
     "boundary.springs": SPRINGS_KEYS,
     "light.keyframes": KEYFRAME_KEYS,
+    "light.kinetics": KINETICS_KEYS,
 }
 
 KEYS_BY_PATH: dict[str, Key] = {k.path: k for k in KEYS}
@@ -628,6 +709,27 @@ def markdown() -> str:
         "",
     ]
     out += _table(KEYFRAME_KEYS, "light.keyframes[i].")
+    out += [
+        "",
+        "## Kinetics",
+        "",
+        "`[light.kinetics]` makes each element's photo-curvature `kappa` a state that lags the "
+        "light (MODEL.md, \"Photo-kinetics\"; docs/kinetics.md). Keyframe times, `light.step`, "
+        "`min_step` and `max_step` are then in seconds. Each time step is one backward-Euler "
+        "minimisation: `kappa_new = (kappa_old + (dt/tau) kappa_eq) / (1 + dt/tau)` for "
+        "\"relax\", `kappa_old + (dt/tau) kappa_eq` for \"accumulate\", with `kappa_eq = I v "
+        "(m . n) kappa0` at the new state (`v` = 0 for a shadowed element with "
+        "`light.shadows`). `kappa` starts at 0, is written to the XDMF as the cell field "
+        "`photo_curvature` (the factor of kappa0) and to `state.npz`.",
+        "",
+        "```toml",
+        "[light.kinetics]",
+        "tau = 1.0          # seconds",
+        "law = \"relax\"",
+        "```",
+        "",
+    ]
+    out += _table(KINETICS_KEYS, "light.kinetics.")
     out += [
         "",
         "## Overriding keys with `--set`",

@@ -6,6 +6,7 @@ import numpy as np
 
 from ..errors import CaseError, MeshError
 from . import generate
+from ..case.units import mesh_scale
 from .io import read_mesh
 
 
@@ -35,9 +36,11 @@ def build_mesh(case) -> tuple[np.ndarray, np.ndarray]:
     d = case.data
     if d["mesh"].get("file"):
         try:
-            return read_mesh(d["mesh"]["file"])
+            vertices, triangles = read_mesh(d["mesh"]["file"])
         except MeshError as exc:
             raise MeshError(f"{case.source}: mesh.file: {exc}") from None
+        scale = mesh_scale(d)
+        return (vertices * scale if scale != 1.0 else vertices), triangles
     g = d["geometry"]
     try:
         generator = GENERATORS[g["shape"]]

@@ -35,10 +35,16 @@ def direction_derivatives(psi_deg: float, theta_deg: float) -> tuple[np.ndarray,
 
 
 class Light(NamedTuple):
-    """The light of one evaluation: intensity ``I`` and unit propagation direction ``m``."""
+    """The light of one evaluation: intensity ``I`` and unit propagation direction ``m``.
+
+    A kinetic time step (:mod:`.kinetics`) adds two per-face arrays: the face's
+    spontaneous curvature is then ``(offset + weight I (m . n_f)) K0`` instead of
+    ``I (m . n_f) K0``. Both None (the static model) cost nothing."""
 
     intensity: float
     direction: np.ndarray
+    weight: np.ndarray | None = None
+    offset: np.ndarray | None = None
 
     @classmethod
     def of(cls, intensity: float, psi_deg: float = 0.0, theta_deg: float = 0.0) -> "Light":

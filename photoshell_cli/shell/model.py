@@ -57,6 +57,15 @@ def unit_spontaneous_curvature(E1, E2, P, director):
     return np.einsum("fij,fjk->fik", P, M)
 
 
+def _photo_factor(m_dot_n: np.ndarray, light: Light) -> np.ndarray:
+    c = light.intensity * m_dot_n
+    if light.weight is not None:
+        c = c * light.weight
+    if light.offset is not None:
+        c = c + light.offset
+    return c
+
+
 def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a)
     a.flags.writeable = False
@@ -243,15 +252,51 @@ class ShellModel:
         theta = self.edge_angles(u_free)
         if theta is not None:
             theta = np.ascontiguousarray(theta, dtype=np.float64)
-        assembly.assemble(self.vertices, U, self.stencil, self.rest, self.material, self.bbar, Im,
+        rest, bbar = self._photo_rest(light)
+        assembly.assemble(self.vertices, U, self.stencil, rest, self.material, bbar, Im,
                           self.pattern, order, out, self.threads, terms, theta)
-        Es, Eb = assembly.face_energy(self.rest, out)
+        Es, Eb = assembly.face_energy(rest, out)
         Ek = 0.0
         if len(self.spring_vertices) and terms == assembly.ALL_TERMS:
             pat = self.pattern
             Ek = assembly.assemble_springs(U, self.spring_vertices, self.spring_stiffness, pat.free,
                                            pat.spring_block, pat.indptr, order, out)
         return out, (out.curvature if curvature else None), (Es, Eb, Ek)
+
+    def _photo_rest(self, light: Light):
+        """``(rest, bbar)`` under ``light``: the model's own for a static light; for a
+        kinetic step's light (per-face ``weight`` and ``offset``) ``K0`` scaled by the
+        weight and the offset ``c K0`` folded into the reference curvature,
+        ``P (b - bbar) + c K0 = P (b - (bbar - c abar K0))``."""
+        rest, bbar = self.rest, self.bbar
+        if light.weight is not None:
+            rest = rest._replace(K0=_frozen(rest.K0 * np.asarray(light.weight, float)[:, None, None]))
+        if light.offset is not None:
+            shift = np.asarray(light.offset, float)[:, None, None] * self._abar_K0
+            bbar = _frozen(-shift if bbar is None else bbar - shift)
+        return rest, bbar
+
+    @cached_property
+    def _abar_K0(self) -> np.ndarray:
+        """``abar K0 = [E_i . kappa0 E_j]`` per face (F, 2, 2)."""
+        E1, E2 = self.rest.E1, self.rest.E2
+        abar = np.empty((len(E1), 2, 2))
+        abar[:, 0, 0] = np.sum(E1 * E1, axis=1)
+        abar[:, 1, 1] = np.sum(E2 * E2, axis=1)
+        abar[:, 0, 1] = abar[:, 1, 0] = np.sum(E1 * E2, axis=1)
+        return _frozen(np.matmul(abar, self.rest.K0))
+
+    def photo_factor(self, u_free: np.ndarray, light: Light) -> np.ndarray:
+        """The factor ``c`` of each face's spontaneous curvature ``c K0`` under ``light``
+        (F,): ``I (m . n_f)``, or ``offset + weight I (m . n_f)`` for a kinetic step."""
+        return _photo_factor(self.face_normals(u_free) @ light.direction, light)
+
+    def face_normals(self, u_free: np.ndarray) -> np.ndarray:
+        """Unit normals ``n_f`` (F, 3) of the current faces."""
+        r = self.positions(u_free)
+        tri = self.triangles
+        normal = np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]])
+        return normal / np.linalg.norm(normal, axis=1)[:, None]
 
     def evaluate(self, u_free: np.ndarray, light: Light = DARK, order: int = 2) -> Evaluation:
         """Energy (and gradient for ``order >= 1``, Hessian data for ``order == 2``)."""
@@ -313,12 +358,8 @@ class ShellModel:
         tr = Hc[:, 0, 0] + Hc[:, 1, 1]
         det = Hc[:, 0, 0] * Hc[:, 1, 1] - Hc[:, 0, 1] * Hc[:, 1, 0]
         disc = np.sqrt(np.maximum(0.25 * tr**2 - det, 0.0))
-        r = self.positions(u_free)
-        tri = self.triangles
-        normal = np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]])
-        normal /= np.linalg.norm(normal, axis=1)[:, None]
-        m_dot_n = normal @ light.direction
-        kappa = self.tensor_xy((light.intensity * m_dot_n)[:, None, None] * self.rest.K0)
+        m_dot_n = self.face_normals(u_free) @ light.direction
+        kappa = self.tensor_xy(_photo_factor(m_dot_n, light)[:, None, None] * self.rest.K0)
         return {
             "mean_curvature": 0.5 * tr,
             "gaussian_curvature": det,

@@ -115,6 +115,15 @@ class ShellProblem:
             return False  # the cheap gate: no state above it can be stress-free to the tolerance
         return energy <= tolerance**2 * self.reference_energy(light) + floor
 
+    # -- what the output needs (the kinetic problem's have a history) ----------------
+    def output_light(self, t: float, history=None) -> Light:
+        """The light of a written state at ``t``."""
+        return self.light(t)
+
+    def cell_fields(self, history=None) -> dict:
+        """Per-face fields of the problem's own state (none for the static model)."""
+        return {}
+
     def improve(self, u, t):
         if rigid.pin_of(self.model) is None:
             return u

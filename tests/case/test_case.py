@@ -26,7 +26,8 @@ RESOLVED_EXAMPLE = {
     "geometry": {"shape": "disc", "radius": 1.0, "width": 2.0, "height": 1.3,
                  "curvature_radius": -10.025, "axis": 0.0},
     "mesh": {"nodes": 12417, "file": ""},
-    "material": {"thickness": 0.003, "young": 1.0, "poisson": 0.4},
+    "material": {"thickness": 0.003, "young": 1.0, "poisson": 0.4, "photocompliance": 5.4e-5,
+                 "penetration_depth": 0.56e-6},
     "model": {"bending": "midedge_average"},
     "boundary": {"clamp": {"nearest": 5, "point": [0.0, 0.0]}},
     "light": {
@@ -34,6 +35,8 @@ RESOLVED_EXAMPLE = {
             {"time": 0.0, "intensity": 0.0, "psi": 0.0, "theta": 0.0},
             {"time": 1.0, "intensity": 1.0, "psi": 0.0, "theta": 0.0},
         ],
+        "intensity_unit": "nondimensional",
+        "shadows": False,
         "step": 0.0025,
         "min_step": 1e-6,
         "max_step": 0.0025,
@@ -249,7 +252,7 @@ def test_unknown_key_suggestion(case_file, old, new, key, guess):
 
 def test_unknown_key_without_suggestion(case_file):
     message = error_of(case_file(EXAMPLE.replace("[light]", "[light]\nzzzzzz = 1", 1)))
-    assert "light.zzzzzz: unknown key; allowed here: keyframes, step, min_step, max_step" in message
+    assert "light.zzzzzz: unknown key; allowed here: keyframes, intensity_unit, kinetics, shadows, step, min_step, max_step" in message
 
 
 def test_malformed_toml(case_file):

@@ -1,0 +1,126 @@
+"""Photo-kinetics: the shell whose photo-curvature lags the light (MODEL.md).
+
+Each face's spontaneous curvature is ``kappa = c K0`` with a scalar state
+``c`` per face (``kappa`` starts at 0, and every update adds multiples of the
+same ``K0``, so one number per face holds it). The rate law, with ``s = I v
+(m . n_f)`` (``v`` the face's visibility):
+
+* ``"relax"``:      ``tau dc/dt = s - c``;
+* ``"accumulate"``: ``tau dc/dt = s`` (the paper's equation as written).
+
+A time step from ``t0`` to ``t1`` is backward Euler with ``h = (t1 - t0) / tau``:
+``c1 = A c0 + B s(r1)`` with ``(A, B) = (1 / (1 + h), h / (1 + h))`` or ``(1, h)``.
+Substituted into the energy, the step is a minimisation over ``r1`` of the
+model under a light whose per-face ``offset`` is ``A c0`` and ``weight`` is
+``B v`` (:class:`~.light.Light`): the same kernels, the same exact
+derivatives, the ``m . n_f`` dependence scaled by ``B``. ``tau -> 0`` gives
+``A -> 0``, ``B -> 1``: the static model. Shadows (``v``) are evaluated on
+the state at the start of the step (lagged, so the step's energy stays
+smooth) along the light's direction there.
+
+:class:`KineticShellProblem` is the history protocol the time integrator
+(:mod:`..solvers.kinetic`) knows: ``initial_history()``, ``step(history, u0,
+t0)`` (a :class:`~..solvers.problem.Problem` whose load parameter is the
+step's end time) and ``advance(step, u1, t1)``. The history is a (2, F)
+array: row 0 the state ``c``, row 1 the visibility the step that made it used.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..case.schema import KINETIC_LAWS
+from .light import Light, Schedule
+from .problem import LIGHT_BOUND_FACTOR, ShellProblem
+
+RELAX, ACCUMULATE = KINETIC_LAWS
+
+
+def euler_coefficients(h: float, law: str) -> tuple[float, float]:
+    """``(A, B)`` of the backward-Euler step ``c1 = A c0 + B s`` over ``h = dt / tau``."""
+    if law == RELAX:
+        return 1.0 / (1.0 + h), h / (1.0 + h)
+    if law == ACCUMULATE:
+        return 1.0, h
+    raise ValueError(f"law must be one of {KINETIC_LAWS}, not {law!r}")
+
+
+class StepProblem(ShellProblem):
+    """The minimisation of one backward-Euler step from ``(history, t0)``: its load
+    parameter ``t`` is the step's end time (any ``t >= t0``)."""
+
+    def __init__(self, model, schedule: Schedule, tau: float, law: str, history: np.ndarray, t0: float):
+        super().__init__(model, schedule)
+        self.tau, self.law, self.t0 = float(tau), law, float(t0)
+        self.history = history
+
+    def light(self, t: float) -> Light:
+        I, psi, theta = self.schedule.at(t)
+        A, B = euler_coefficients(max(t - self.t0, 0.0) / self.tau, self.law)
+        base = Light.of(I, psi, theta)
+        return Light(base.intensity, base.direction, weight=B * self.history[1], offset=A * self.history[0])
+
+    def load_derivative(self, u, t):
+        raise NotImplementedError("a kinetic step has no load tangent (the history changes with the step)")
+
+    def light_energy_bound(self, light: Light) -> float:
+        m = self.model
+        K0 = m.rest.K0
+        k2 = np.einsum("fij,fij->f", K0, K0) + np.einsum("fii->f", K0) ** 2
+        c = np.abs(light.offset) + np.abs(light.weight) * light.intensity
+        mat = m.material
+        return float(LIGHT_BOUND_FACTOR * (mat.shear + mat.lame + mat.bending) * np.sum(m.rest.bend_coef * k2 * c**2))
+
+    def reference_energy(self, light: Light) -> float:
+        return float(self.model.energy(np.zeros(self.n), light))  # the offset makes every light new
+
+
+class KineticShellProblem:
+    """A :class:`~.model.ShellModel` under a schedule in seconds, with photo-kinetics of
+    relaxation time ``tau`` (s) and ``law``, and optional shadows (module doc)."""
+
+    def __init__(self, model, schedule: Schedule, tau: float, law: str = RELAX, shadows: bool = False):
+        euler_coefficients(0.0, law)  # checks the law
+        if not tau > 0.0:
+            raise ValueError(f"tau must be > 0, got {tau!r}")
+        self.model, self.schedule = model, schedule
+        self.tau, self.law, self.shadows = float(tau), law, bool(shadows)
+        base = ShellProblem(model, schedule)
+        self.n, self.pattern, self.size, self.mass = base.n, base.pattern, base.size, base.mass
+
+    def initial_history(self) -> np.ndarray:
+        F = len(self.model.triangles)
+        return np.stack([np.zeros(F), np.ones(F)])
+
+    def visibility(self, u: np.ndarray, t: float) -> np.ndarray:
+        """1 on the faces the light at ``t`` reaches in state ``u``, 0 on the hidden ones
+        (a face must lie a thickness upstream of a centroid to hide it)."""
+        from ..kernels.shadow import hidden_faces
+
+        m = self.model
+        return 1.0 - hidden_faces(m.positions(u), m.triangles, self.schedule.light(t).direction,
+                                  m.thickness).astype(float)
+
+    def step(self, history: np.ndarray, u0: np.ndarray, t0: float) -> StepProblem:
+        """The problem of the step from the state ``u0`` with ``history`` at ``t0``."""
+        h = history
+        if self.shadows:
+            h = np.stack([history[0], self.visibility(u0, t0)])
+        return StepProblem(self.model, self.schedule, self.tau, self.law, h, t0)
+
+    def advance(self, step: StepProblem, u1: np.ndarray, t1: float) -> np.ndarray:
+        """The history at ``t1`` after the step ``step`` ended in the state ``u1``."""
+        c1 = self.model.photo_factor(u1, step.light(t1))
+        return np.stack([c1, step.history[1]])
+
+    # -- what the output needs -------------------------------------------------------
+    def output_light(self, t: float, history: np.ndarray) -> Light:
+        """The light of a written state: its spontaneous curvature is ``c K0`` exactly."""
+        base = self.schedule.light(t)
+        return Light(base.intensity, base.direction, weight=np.zeros(len(history[0])), offset=history[0])
+
+    def cell_fields(self, history: np.ndarray) -> dict:
+        out = {"photo_curvature": np.array(history[0])}
+        if self.shadows:
+            out["lit"] = np.array(history[1])
+        return out

@@ -1,0 +1,271 @@
+"""Time integration of a problem with a history: one minimisation per time step.
+
+A problem with a history (photo-kinetics: a state that lags the load) offers,
+besides ``n``, ``pattern``, ``mass`` and ``size`` (:mod:`.problem`),
+
+``initial_history()``       the history at the start (opaque to this module: an array);
+``step(history, u0, t0)``   the :class:`~.problem.Problem` of the time step that starts
+                            from the state ``u0`` with ``history`` at ``t0``; its load
+                            parameter is the step's end time ``t1 > t0`` (backward
+                            Euler: the step's energy is minimised over ``u1``);
+``advance(step, u1, t1)``   the history at ``t1`` once the step ended in ``u1``.
+
+:class:`Integrator` walks the schedule with the path follower's step control
+(:class:`~.path.PathOptions`: the step starts at ``step``, grows by ``grow``
+after an easy step up to ``max_step``, is halved when the step fails, down
+to ``min_step``; it lands on every landing point). Each step is Newton's
+corrector (:func:`.newton.solve`) from a predictor, the secant through the
+last two states (they are smooth in time, except across a landing point,
+where the last state is the start), and :func:`.newton.minimize` when that
+fails. At the converged state the factorised exact Hessian gives its
+stability as in the path following; an unstable state (the step's energy
+has a saddle there) is left along its unstable mode to the minimum below it
+and recorded as a :class:`~.records.Snap`. No critical point is refined: in
+time the state moves on by itself.
+"""
+
+from __future__ import annotations
+
+import json
+import time as _time
+from dataclasses import fields
+
+import numpy as np
+
+from ..errors import ConvergenceError
+from . import records as rec_
+from . import spectrum as sp
+from .newton import Factor, minimize, solve
+from .path import ESCAPE_AMPLITUDE, ESCAPE_ATTEMPTS, LANDING_EPS, TIME_EPS, PathOptions, _json_default
+from .records import Snap, StepRecord
+
+
+class Integrator:
+    """Integrates a problem with a history from ``start`` to ``end`` (module doc).
+
+    Its interface is the path follower's (``initial``, ``run``, ``state``,
+    ``restore``, ``events``, ``stopped``), plus ``history``: the history of the
+    last completed step."""
+
+    def __init__(self, problem, solver, options: PathOptions, *, start: float, end: float, landings=()):
+        self.problem = problem
+        self.options = options
+        self.start, self.end = float(start), float(end)
+        self.span = max(abs(self.end - self.start), 1e-300)
+        self.landings = np.unique(np.asarray(list(landings) + [self.end], dtype=float))
+        self.factor = Factor(solver, problem.pattern)
+        self.eigensolver = sp.eigensolver_for(problem, options.eigensolver)
+        self.events: list[rec_.Record] = []
+        self.stopped = ""
+        self.branch = "primary"
+        self.history = problem.initial_history()
+        self.dt = options.step
+        self._here = None          # (u, t) of the last completed step
+        self._previous = None      # (u, t) of the one before, on the same smooth piece
+        self._vectors = None       # the last step's eigenvectors (the next analysis starts from them)
+        self._result = None
+        self._reset_accounts()
+
+    # -- accounting ----------------------------------------------------------------
+    def _reset_accounts(self):
+        self._acc = dict.fromkeys(("time_stability", "time_assembly", "time_factorization", "time_solve",
+                                   "time_line_search"), 0.0)
+        self._count0 = self.factor.count
+
+    def _absorb(self, result):
+        for k, v in result.timings.items():
+            self._acc["time_" + k] += v
+
+    # -- pieces --------------------------------------------------------------------
+    def _prime(self):
+        """Factorise the step Hessian of the reference state first, as the path follower
+        does: a run and its resume then see the same first matrix (PARDISO's ordering)."""
+        step = self.problem.step(self.problem.initial_history(), np.zeros(self.problem.n), self.start)
+        ev = step.evaluate(np.zeros(self.problem.n), self.start, 2)
+        try:
+            self.factor.exact(ev.hessian)
+        except (FloatingPointError, RuntimeError):
+            pass
+        self.factor.valid = False
+
+    def _land(self, t, dt) -> float:
+        """``t + dt``, or the first landing point up to a little beyond it."""
+        t_next = t + dt
+        hits = self.landings[(self.landings > t + TIME_EPS * self.span)
+                             & (self.landings <= t_next + LANDING_EPS * self.span + 0.25 * dt)]
+        return float(hits[0]) if len(hits) else min(t_next, self.end)
+
+    def _predict(self, t_next) -> np.ndarray:
+        u, t = self._here
+        if self._previous is None:
+            return u
+        u0, t0 = self._previous
+        return u + (u - u0) * ((t_next - t) / (t - t0))
+
+    def _minimize(self, step, u0, t):
+        self.factor.valid = False
+        r = minimize(step, u0, t, self.factor, self.options.newton, eigensolver=self.eigensolver)
+        self._absorb(r)
+        return r
+
+    def _correct(self, step, start, t_next):
+        self.factor.valid = False
+        r = solve(step, start, t_next, self.factor, self.options.newton)
+        self._absorb(r)
+        if r.converged:
+            return r
+        r = self._minimize(step, start, t_next)
+        if not r.converged and start is not self._here[0]:
+            r = self._minimize(step, self._here[0], t_next)
+        return r
+
+    def _analyse(self, step, r, t):
+        o = self.options
+        if not o.check_stability:
+            return None
+        t0 = _time.perf_counter()
+        ev = r.evaluation if r.hessian_fresh and r.evaluation.hessian is not None else step.evaluate(r.u, t, 2)
+        try:
+            spec = sp.analyse(step, r.u, t, ev.hessian, self.factor, o.eigenvalues, start=self._vectors,
+                              method=o.eigensolver, state=("state", t))
+        except Exception:  # noqa: BLE001 - an eigensolver or factorisation failure: inertia only
+            spec = None
+            try:
+                spec = sp.Spectrum(np.empty(0), None, self.factor.exact(ev.hessian, state=("state", t)))
+            except (FloatingPointError, RuntimeError):
+                self.factor.valid = False
+        self._acc["time_stability"] += _time.perf_counter() - t0
+        return spec
+
+    def _escape(self, step, r, t, spec, index, wall0):
+        """Leave an unstable state along its unstable mode (recorded as a snap)."""
+        for _ in range(ESCAPE_ATTEMPTS):
+            if spec is None or not spec.negative or spec.vectors is None or not spec.vectors.shape[1]:
+                break
+            v = spec.vectors[:, 0]
+            amp = ESCAPE_AMPLITUDE * self.problem.size / max(float(np.max(np.abs(v))), 1e-300)
+            trial = self._minimize(step, r.u + amp * v, t)
+            if not trial.converged:
+                break
+            jump = float(np.max(np.linalg.norm((trial.u - r.u)[:3 * (len(r.u) // 3)].reshape(-1, 3), axis=1),
+                                initial=0.0))
+            self.events.append(Snap(
+                time=t, step=index, from_time=t, energy_before=float(r.energy), energy_after=float(trial.energy),
+                energy_released=float(r.energy - trial.energy), jump=jump, how="minimisation",
+                newton_iterations=int(trial.iterations), smallest_eigenvalue_before=spec.smallest,
+                wall_time=_time.perf_counter() - wall0,
+                note="the time step's equilibrium was unstable: left along its unstable mode to the minimum below"))
+            self.branch = "secondary"
+            r = trial
+            spec = self._analyse(step, r, t)
+        return r, spec
+
+    def _record(self, index, r, t, spec, cuts, wall0) -> StepRecord:
+        ev = r.evaluation
+        neg = None if spec is None else spec.negative
+        return StepRecord(
+            index=index, time=t, energy=float(ev.energy), energy_parts=dict(ev.parts),
+            newton_iterations=int(r.iterations), residual=float(r.residual), step_cuts=cuts,
+            shifted_iterations=int(getattr(r, "shifted_iterations", 0)), negative_pivots=neg,
+            stable=None if neg is None else neg == 0, branch=self.branch, wall_time=_time.perf_counter() - wall0,
+            smallest_eigenvalues=None if spec is None or not len(spec.eigenvalues)
+            else [float(x) for x in spec.eigenvalues],
+            null_modes=0 if spec is None else spec.null_modes, factorizations=self.factor.count - self._count0,
+            path="time", path_time=t, **self._acc)
+
+    def _complete(self, step, r, t, spec, index, cuts, wall0, on_step):
+        """Commit a converged step: the history, the record, the next start."""
+        events = len(self.events)
+        r, spec = self._escape(step, r, t, spec, index, wall0)
+        snapped = len(self.events) > events
+        self.history = self.problem.advance(step, r.u, t)
+        self._vectors = None if spec is None else spec.vectors
+        self._result = r
+        on_landing = bool(np.any(np.abs(self.landings - t) <= TIME_EPS * self.span))
+        # the secant through the last two states predicts the next, unless the schedule's rate
+        # jumps here (a landing point) or the state jumped (a snap)
+        self._previous = None if on_landing or snapped or self._here is None else self._here
+        self._here = (r.u, t)
+        on_step(self._record(index, r, t, spec, cuts, wall0), r.u)
+        self._reset_accounts()
+        return r
+
+    # -- the loop ------------------------------------------------------------------
+    def initial(self, u0, on_step):
+        """The state at ``start`` (step 0: the history's own, no time has passed)."""
+        wall0 = _time.perf_counter()
+        self._reset_accounts()
+        self._prime()
+        step = self.problem.step(self.history, u0, self.start)
+        r = self._minimize(step, u0, self.start)
+        if not r.converged:
+            raise ConvergenceError(f"Newton failed at the start: {r.reason}", step=0, time=self.start)
+        spec = self._analyse(step, r, self.start)
+        return self._complete(step, r, self.start, spec, 0, 0, wall0, on_step).u
+
+    def run(self, u, t, index, on_step, should_stop=lambda: False) -> str:
+        """Advance from the state ``u`` at ``t`` (step ``index`` done) to ``end``.
+
+        Returns ``"complete"`` or ``"interrupted"``; raises ConvergenceError."""
+        o = self.options
+        if self._here is None:
+            self._here = (u, t)
+        while t < self.end - TIME_EPS * self.span:
+            if should_stop():
+                return "interrupted"
+            wall0 = _time.perf_counter()
+            self._reset_accounts()
+            step = self.problem.step(self.history, u, t)
+            dt, cuts = self.dt, 0
+            while True:
+                t_next = self._land(t, dt)
+                r = self._correct(step, self._predict(t_next), t_next)
+                if r.converged:
+                    break
+                cuts += 1
+                dt = 0.5 * (t_next - t)
+                if cuts > o.max_cuts or dt < o.min_step:
+                    raise ConvergenceError(
+                        f"Newton failed at step {index + 1} (time {t_next:.6g}) after {cuts - 1} step cuts: "
+                        f"{r.reason}; try a smaller light.step or a larger solver.max_iterations",
+                        step=index + 1, time=t_next)
+            taken = t_next - t
+            spec = self._analyse(step, r, t_next)
+            index += 1
+            r = self._complete(step, r, t_next, spec, index, cuts, wall0, on_step)
+            u, t = r.u, t_next
+            easy = r.iterations <= o.easy_iterations and cuts == 0
+            self.dt = min(max(taken, dt) * o.grow, o.max_step) if easy else max(min(taken, dt), o.min_step)
+        return "complete"
+
+    # -- resume ----------------------------------------------------------------------
+    def state(self) -> dict:
+        """Everything the next step needs (for state.npz)."""
+        u, t = self._here
+        out = {"u": u, "time": t, "history": self.history}
+        if self._previous is not None:
+            out["previous_u"], out["previous_time"] = self._previous
+        if self._vectors is not None:
+            out["eigenvectors"] = self._vectors
+        meta = {"branch": self.branch, "dt": self.dt,
+                "events": [{"kind": e.kind, **{f.name: getattr(e, f.name) for f in fields(e)}} for e in self.events],
+                "result": {"iterations": int(self._result.iterations), "residual": float(self._result.residual)}}
+        out["meta"] = np.array(json.dumps(meta, default=_json_default))
+        return out
+
+    def restore(self, data) -> tuple[np.ndarray, float]:
+        """Take up a :meth:`state` again; returns ``(u, t)``."""
+        meta = json.loads(str(data["meta"]))
+        u, t = np.array(data["u"]), float(data["time"])
+        self.history = np.array(data["history"])
+        self.branch, self.dt = meta["branch"], float(meta["dt"])
+        self._here = (u, t)
+        self._previous = (np.array(data["previous_u"]), float(data["previous_time"])) if "previous_u" in data else None
+        self._vectors = np.array(data["eigenvectors"]) if "eigenvectors" in data else None
+        self.events = []
+        for e in meta["events"]:
+            e.pop("kind")
+            self.events.append(Snap(**e))
+        self._prime()
+        return u, t
+
