@@ -188,13 +188,13 @@ def options(**overrides):
     ``newton_<name>``, ``BifurcationOptions`` fields as ``bifurcation_<name>``)."""
     import dataclasses
 
-    from photoshell_cli.case.schema import KEYS_BY_PATH
+    from photoshell_cli.case.load import validate
     from photoshell_cli.solvers.bifurcation import BifurcationOptions
     from photoshell_cli.solvers.newton import NewtonOptions
     from photoshell_cli.solvers.path import PathOptions
 
-    d = {k: (v.default(dict(light={"step": KEYS_BY_PATH["light.step"].default})) if callable(v.default)
-             else v.default) for k, v in KEYS_BY_PATH.items()}
+    resolved = validate({"light": {"keyframes": [{"time": 0.0, "intensity": 0.0, "psi": 0.0, "theta": 0.0}]}})
+    d = {f"{section}.{k}": v for section, table in resolved.items() for k, v in table.items()}
     newton = NewtonOptions(tolerance=d["solver.tolerance"], max_iterations=d["solver.max_iterations"],
                            line_search=d["solver.line_search"], reuse=d["solver.reuse"])
     bif = BifurcationOptions(eigenvalues=d["stability.eigenvalues"], tolerance=d["stability.critical_tolerance"],
