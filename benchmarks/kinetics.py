@@ -1,0 +1,430 @@
+"""The four photo-kinetics scenes of docs/kinetics.md: run them, plot them, write the page.
+
+1. ``cases/kinetics_step.toml``: the step response of the clamped disc, against the
+   linear response ``1 - exp(-t/tau)`` (and backward Euler's own ``1 - (1 + h)^-n``);
+   the static rim height at the same intensity (``cases/flat_normal.toml`` at one
+   keyframe) is the scale.
+2. ``cases/kinetics_tracking_sweep.toml``: the sunflower's steady lag behind a turning
+   lamp against omega tau (the mean of ``tracking_error_deg`` over the last 2 s of the
+   turn), beside a first-order lag ``atan(omega tau)``.
+3. ``cases/kinetics_shadow.toml``: a strip that curls under strong light and shades
+   itself: tip height, lit fraction and mean m . n against time.
+4. ``cases/kinetics_swivel.toml``: the paper's swivel in metres, W/m^2 and seconds, as a
+   movie (``photoshell render --movie``).
+
+Each run is a ``photoshell`` subprocess at ``nice -n 10``; a folder under
+``results/kinetics/`` that holds a complete run of the same source digest is reused
+(``--rerun`` runs everything again). ``--report`` rebuilds the page and the plots from
+the folders alone. It writes ``benchmarks/results/kinetics.json``,
+``docs/kinetics.md`` and ``docs/img/kinetics_*.png`` / ``.gif``.
+
+    python benchmarks/kinetics.py            # run what is missing, then report
+    python benchmarks/kinetics.py --report   # plots and page only
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+ROOT = C.ROOT
+OUT = ROOT / "results" / "kinetics"
+IMG = C.DOCS / "img"
+PAGE = C.DOCS / "kinetics.md"
+NICE = 10
+STEP_CASE = "cases/kinetics_step.toml"
+TRACK_SWEEP = "cases/kinetics_tracking_sweep.toml"
+SHADOW_CASE = "cases/kinetics_shadow.toml"
+SWIVEL_CASE = "cases/kinetics_swivel.toml"
+#: the static reference of the step response: the same disc at the step's intensity
+STATIC_SETS = ("mesh.nodes=3000", "light.keyframes=[{time=0.0,intensity=1e-4,psi=0.0,theta=0.0}]")
+TURN_START, TURN_TIME, LAG_WINDOW = 6.0, 6.0, 2.0   # s (kinetics_tracking.toml)
+
+
+def _fresh(folder, rerun):
+    s = C.complete_summary(folder)
+    if s is None or rerun:
+        return None
+    if s["environment"].get("source_digest") != C.source_digest():
+        return None
+    return s
+
+
+def run(case, folder, sets=(), rerun=False):
+    s = _fresh(folder, rerun)
+    if s is not None:
+        print(f"  reuse {C.rel(folder)}", flush=True)
+        return s
+    wall, p = C.photoshell(C.run_args(case, folder, sets), nice=NICE)
+    print(f"  {C.rel(folder)}: exit {p.returncode} in {wall:.0f} s", flush=True)
+    if p.returncode != 0:
+        print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
+    return C.read_summary(folder)
+
+
+def sweep_members(folder):
+    """The member folders of a sweep (those with a summary)."""
+    return sorted(p.parent for p in Path(folder).glob("*/summary.json"))
+
+
+def run_sweep(sweep, folder, rerun=False):
+    members = sweep_members(folder)
+    if members and not rerun and all(_fresh(m, False) is not None for m in members):
+        print(f"  reuse {C.rel(folder)}", flush=True)
+    else:
+        args = ["sweep", sweep, "-o", folder, "--jobs", "1", "-q"]
+        wall, p = C.photoshell(args, nice=NICE)
+        print(f"  {C.rel(folder)}: exit {p.returncode} in {wall:.0f} s", flush=True)
+        if p.returncode != 0:
+            print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
+    return [C.read_summary(m) for m in sweep_members(folder)]
+
+
+def render(args):
+    wall, p = C.photoshell(["render", *map(str, args)], nice=NICE)
+    if p.returncode != 0:
+        print("   render failed:", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
+    return C.shown(["photoshell", "render", *map(str, args)])
+
+
+# --------------------------------------------------------------------------- analysis
+def series(s, key):
+    return np.array([st["time"] for st in s["steps"]]), np.array([st.get(key) for st in s["steps"]], float)
+
+
+def step_response(s, static):
+    t, rim = series(s, "rim_height")
+    tau = s["case"]["light"]["kinetics"]["tau"]
+    dt = s["case"]["light"]["step"]
+    kf = s["case"]["light"]["keyframes"]
+    t_off = kf[1]["time"]
+    r0 = static["steps"][-1]["rim_height"]
+    exact = np.where(t <= t_off, 1 - np.exp(-t / tau), (1 - np.exp(-t_off / tau)) * np.exp(-(t - t_off) / tau))
+    # backward Euler's own solution of the linear law on the steps taken
+    be = np.zeros_like(t)
+    for i in range(1, len(t)):
+        h = (t[i] - t[i - 1]) / tau
+        drive = 1.0 if t[i] <= t_off + 1e-12 else 0.0
+        be[i] = (be[i - 1] + h * drive) / (1 + h)
+    ratio = rim / r0
+    on = t <= t_off
+    return {"t": t.tolist(), "ratio": ratio.tolist(), "exact": exact.tolist(), "backward_euler": be.tolist(),
+            "rim_static": r0, "tau": tau, "dt": dt, "t_off": t_off,
+            "max_error_vs_exact": float(np.max(np.abs(ratio - exact))),
+            "max_error_vs_backward_euler": float(np.max(np.abs(ratio - be))),
+            "ratio_at_tau": float(np.interp(tau, t, ratio)), "ratio_at_off": float(ratio[on][-1]),
+            "wall_time": s["wall_time"], "steps": len(t), "vertices": s["mesh"]["vertices"]}
+
+
+def tracking_lag(s):
+    kf = s["case"]["light"]["keyframes"]
+    tau = s["case"]["light"]["kinetics"]["tau"]
+    omega = math.radians(kf[3]["theta"] - kf[2]["theta"]) / (kf[3]["time"] - kf[2]["time"])
+    t, err = series(s, "tracking_error_deg")
+    _, axis = series(s, "axis_direction_deg")
+    _, theta = series(s, "theta")
+    _, tilt = series(s, "normal_tilt_toward_light_deg")
+    _, aniso = series(s, "anisotropy")
+    w = (t >= kf[3]["time"] - LAG_WINDOW - 1e-9) & np.isfinite(err)
+    return {"omega": omega, "omega_tau": omega * tau, "lag_deg": float(-np.mean(err[w])),
+            "lag_spread_deg": float(np.ptp(err[w])) if w.any() else None,
+            "tilt_toward_light_deg": float(np.mean(tilt[w])), "anisotropy": float(np.mean(aniso[w])),
+            "first_order_lag_deg": math.degrees(math.atan(omega * tau)), "steps": len(t),
+            "wall_time": s["wall_time"], "vertices": s["mesh"]["vertices"], "status": s["status"],
+            "t": t.tolist(), "theta": theta.tolist(), "axis": axis.tolist(), "error": err.tolist()}
+
+
+def shadow_series(s, folder):
+    from photoshell_cli.output.xdmf import read_series
+
+    t, mdn = series(s, "mean_m_dot_n")
+    lit, tip = [], []
+    for g in read_series(folder):
+        X, T = g["points"], g["triangles"]
+        A = 0.5 * np.linalg.norm(np.cross(X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]), axis=1)
+        lit.append(float(np.sum(A * g["cell_data"]["lit"]) / np.sum(A)))
+        tip.append(float(X[:, 2].max()))
+    written = [st["time"] for st in s["steps"] if st.get("written")]
+    late = np.asarray(written) >= 0.5 * written[-1]
+    tip_late = np.asarray(tip)[late]
+    return {"t": written, "lit_fraction": lit, "tip_height": tip, "mean_m_dot_n_t": t.tolist(),
+            "mean_m_dot_n": mdn.tolist(), "min_lit_fraction": min(lit), "final_lit_fraction": lit[-1],
+            "min_lit_time": written[int(np.argmin(lit))],
+            "late_tip_range": float(np.ptp(tip_late)), "final_tip_height": tip[-1],
+            "wall_time": s["wall_time"], "steps": len(s["steps"]), "vertices": s["mesh"]["vertices"],
+            "snaps": sum(1 for b in s["bifurcations"] if b["kind"] == "snap")}
+
+
+# --------------------------------------------------------------------------- plots
+def plots(res):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    IMG.mkdir(parents=True, exist_ok=True)
+    st = res["step"]
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    ax.plot(st["t"], st["exact"], "k-", lw=1, label="linear response 1 - exp(-t/tau), then decay")
+    ax.plot(st["t"], st["backward_euler"], "C1--", lw=1, label=f"backward Euler, dt = {st['dt'] / st['tau']:g} tau")
+    ax.plot(st["t"], st["ratio"], "C0.", ms=3, label="photoshell: rim height / static rim height")
+    ax.set_xlabel("t (s), tau = %g s" % st["tau"])
+    ax.set_ylabel("rim height / static")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(IMG / "kinetics_step.png", dpi=120)
+    plt.close(fig)
+
+    tr = sorted(res["tracking"], key=lambda r: r["omega_tau"])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.6, 3.6))
+    x = np.array([r["omega_tau"] for r in tr])
+    a1.semilogx(x, [r["lag_deg"] for r in tr], "C0o-", label="photoshell: cone axis behind the lamp")
+    xs = np.logspace(-1.2, 1.2, 100)
+    a1.semilogx(xs, np.degrees(np.arctan(xs)), "k--", lw=1, label="first-order lag atan(omega tau)")
+    a1.set_xlabel("omega tau")
+    a1.set_ylabel("steady lag (deg)")
+    a1.legend(fontsize=8)
+    for r in tr:
+        t = np.array(r["t"])
+        w = t >= TURN_START
+        a2.plot(t[w] - TURN_START, -np.array(r["error"])[w], lw=1, label=f"omega tau = {r['omega_tau']:g}")
+    a2.set_xlabel("time since the lamp started turning (s)")
+    a2.set_ylabel("lag (deg)")
+    a2.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(IMG / "kinetics_tracking.png", dpi=120)
+    plt.close(fig)
+
+    sh = res["shadow"]
+    fig, a1 = plt.subplots(figsize=(6.4, 3.6))
+    a1.plot(sh["t"], sh["tip_height"], "C0-", label="tip height (highest z)")
+    a1.set_xlabel("t (s)")
+    a1.set_ylabel("height")
+    a3 = a1.twinx()
+    a3.plot(sh["t"], sh["lit_fraction"], "C1-", label="lit fraction (by area)")
+    a3.plot(sh["mean_m_dot_n_t"], -np.array(sh["mean_m_dot_n"]), "C2:", label="-mean m . n")
+    a3.set_ylim(0, 1.05)
+    h1, l1 = a1.get_legend_handles_labels()
+    h2, l2 = a3.get_legend_handles_labels()
+    a1.legend(h1 + h2, l1 + l2, fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(IMG / "kinetics_shadow.png", dpi=120)
+    plt.close(fig)
+
+    sw = res["swivel"]
+    fig, ax = plt.subplots(figsize=(6.4, 3.2))
+    ax.plot(sw["t"], sw["theta"], "k-", lw=1, label="lamp theta")
+    ax.plot(sw["t"], sw["axis_unwrapped"], "C0.", ms=3, label="cone axis direction (unwrapped, mod 180 fixed)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("deg")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(IMG / "kinetics_swivel.png", dpi=120)
+    plt.close(fig)
+
+
+def unwrap_axis(theta, axis):
+    """The axis direction (mod 180) continued next to the lamp's theta."""
+    out = []
+    for th, a in zip(theta, axis):
+        if a is None or not math.isfinite(a):
+            out.append(math.nan)
+            continue
+        k = round((th - a) / 180.0)
+        out.append(a + 180.0 * k)
+    return out
+
+
+# --------------------------------------------------------------------------- page
+def page(res, commands):
+    st, sh, sw = res["step"], res["shadow"], res["swivel"]
+    tr = sorted(res["tracking"], key=lambda r: r["omega_tau"])
+    rows = "\n".join(f"| {r['omega_tau']:g} | {r['lag_deg']:.1f} | {r['first_order_lag_deg']:.1f} | "
+                     f"{r['lag_spread_deg']:.1f} | {r['tilt_toward_light_deg']:.1f} | {r['anisotropy']:.3f} | "
+                     f"{r['steps']} | {r['wall_time']:.0f} |" for r in tr)
+    compute = st["wall_time"] + res["static_wall_time"] + sum(r["wall_time"] for r in tr) + sh["wall_time"] \
+        + sw["wall_time"]
+    text = f"""# Photo-kinetics: the light's effect in time
+
+The paper writes the photo-curvature as a rate law, `tau dkappa/dt = alpha I (m.n) kappa0`, and
+then studies only its fixed-time limit. With `[light.kinetics]` photoshell follows the law in
+time (MODEL.md, "Photo-kinetics"): each element's photo-curvature `kappa = c kappa0` is a state,
+each time step is one backward-Euler minimisation with exact derivatives, and `light.shadows`
+switches off the light on elements that the sheet itself hides from the lamp. The keys are in
+[cases.md](cases.md#kinetics); the XDMF gains the cell fields `photo_curvature` (c) and `lit`
+([output.md](output.md)).
+
+```toml
+[light.kinetics]
+tau = 1.0          # seconds; keyframe times and light.step are seconds too
+law = "relax"      # tau dc/dt = I v (m.n) - c; "accumulate": tau dc/dt = I v (m.n) (the paper's)
+```
+
+Regenerate every number and picture on this page (about {compute / 60:.0f} minutes of compute here):
+
+```sh
+python benchmarks/kinetics.py            # runs what is missing (nice 10), then writes this page
+python benchmarks/kinetics.py --report   # the page and the plots from the run folders only
+```
+
+Machine: {C.machine_line(res['machine'])}; shared with other jobs while these ran. Source digest
+{res['source_digest']} (every run's `environment.source_digest`). Wall times are whole-process
+figures of single runs on a busy machine.
+
+## 1. Step response
+
+`{STEP_CASE}`: the clamped disc ({st['vertices']} vertices), light straight down at I = 1e-4
+switched on at t = 0 and off at t = {st['t_off']:g} s, tau = {st['tau']:g} s, dt = {st['dt']:g} s.
+At this intensity the disc is linear (kappa R^2 / t = 0.03), so the rim height is the static
+rim height ({st['rim_static']:.4g} at I = 1e-4: `photoshell run {C.FLAT_NORMAL} --set {STATIC_SETS[0]} --set
+'{STATIC_SETS[1]}'`) times the photo-curvature's response.
+
+![step response](img/kinetics_step.png)
+
+* rim height / static at t = tau: **{st['ratio_at_tau']:.4f}**; the linear response 1 - 1/e = 0.6321;
+  backward Euler's own value on these steps, 1 - (1 + dt/tau)^-(tau/dt), is {1 - (1 + st['dt'] / st['tau']) ** (-round(st['tau'] / st['dt'])):.4f}.
+* largest difference from backward Euler's solution of the linear law: {st['max_error_vs_backward_euler']:.1e}
+  (the disc's geometric nonlinearity); from the exact linear response: {st['max_error_vs_exact']:.3f}, backward
+  Euler's first-order error, which falls like dt (`tests/shell/test_kinetics.py::test_step_response_backward_euler_error_falls_like_dt`
+  measures the order: 1.0).
+* {st['steps']} steps, {st['wall_time']:.0f} s. Plot of the run itself: `photoshell render results/kinetics/step --path --versus time`.
+
+## 2. Tracking lag
+
+`{TRACK_SWEEP}` (base `cases/kinetics_tracking.toml`): the clamped sunflower ({tr[0]['vertices']} vertices,
+psi = 30, I = 1). The light comes on over 1 s, is held until t = {TURN_START:g} s, then the lamp turns in
+theta at omega for {TURN_TIME:g} s; tau = 1 s. The lag is the mean over the last {LAG_WINDOW:g} s of the turn
+of `-tracking_error_deg` (the cone axis's angle behind the light's in-plane direction; the axis is a line,
+so the lag is read mod 180 degrees); *spread* is its range over that window, *tilt* the sheet's mean
+normal toward the lamp (`normal_tilt_toward_light_deg`), *anisotropy* (k1 - k2) / (|k1| + |k2|).
+
+![tracking lag](img/kinetics_tracking.png)
+
+| omega tau | lag (deg) | atan(omega tau) (deg) | spread (deg) | tilt (deg) | anisotropy | steps | wall (s) |
+|---|---|---|---|---|---|---|---|
+{rows}
+
+A first-order lag, `atan(omega tau)`, is what a linear shape driven through the relaxation law would
+show. The cone is not linear: it is a buckled state whose axis is set by the whole photo-curvature
+field, so the measured lag is compared with, not fitted to, that curve.
+
+## 3. Shadows under constant light
+
+`{SHADOW_CASE}`: a strip 2 x 0.4 ({sh['vertices']} vertices, director along x, clamped over its first 0.1)
+under constant light I = 3 from straight above, tau = 1 s, shadows on. The strip curls up toward the lamp;
+while its free end hangs over the strip it shades it.
+
+![shadow time series](img/kinetics_shadow.png)
+
+![the strip at the most shaded moment, coloured by lit](img/kinetics_shadow_lit.png)
+
+* the lit fraction falls to **{sh['min_lit_fraction']:.3f}** at t = {sh['min_lit_time']:.2f} s and ends at
+  {sh['final_lit_fraction']:.3f}; the tip height ends at {sh['final_tip_height']:.3f} and varies by
+  {sh['late_tip_range']:.1e} over the second half of the run.
+* **What the model does:** it {'settles' if sh['late_tip_range'] < 1e-3 else 'keeps moving'}. The shade is
+  transient: past the vertical a face is lit from behind (m . n > 0), which curls it back, so the strip's end
+  stops near the vertical, where it no longer hangs over the strip. No oscillation appears in this
+  configuration; none was forced.
+* {sh['steps']} steps, {sh['wall_time']:.0f} s, {sh['snaps']} snaps.
+
+## 4. The paper's swivel in seconds and watts
+
+`{SWIVEL_CASE}`: the paper's movie S2 written in physical units: the 1 cm disc (`[units] length = 0.01`,
+every length in metres), 30 um thick, Y = 1.5 MPa, the paper's c_p and d, light in W/m^2
+(`light.intensity_unit = "W/m2"`; summary.json records alpha = {sw['alpha']:.4f} m/W and the intensity scale
+{sw['intensity_scale']:.1f} W/m^2, the paper's 0.194 and 515). 515 W/m^2 over 2 s, held to 5 s, one turn of
+the lamp in 20 s (omega tau = {2 * math.pi / 20:.2f}), off over 2 s, relaxing to 32 s; tau = 1 s.
+
+![swivel movie](img/kinetics_swivel.gif)
+
+![the cone axis against the lamp](img/kinetics_swivel.png)
+
+* during the turn the axis trails the lamp by {sw['mean_lag_deg']:.1f} degrees on average (range
+  {sw['lag_min_deg']:.1f} to {sw['lag_max_deg']:.1f}); at t = 32 s, 5 tau after the light went off, the
+  largest displacement is {sw['final_max_displacement']:.2e} model lengths ({sw['final_max_displacement'] * 1e4:.2f} um).
+* {sw['steps']} steps, {sw['wall_time']:.0f} s.
+
+## Commands behind the pictures
+
+```sh
+{chr(10).join(commands)}
+```
+"""
+    PAGE.write_text(text)
+
+
+def swivel_summary(s):
+    t, theta = series(s, "theta")
+    _, axis = series(s, "axis_direction_deg")
+    _, err = series(s, "tracking_error_deg")
+    _, maxd = series(s, "max_displacement")
+    kf = s["case"]["light"]["keyframes"]
+    w = (t > kf[2]["time"] + 2.0) & (t <= kf[3]["time"]) & np.isfinite(err)
+    return {"t": t.tolist(), "theta": theta.tolist(), "axis_unwrapped": unwrap_axis(theta, axis),
+            "mean_lag_deg": float(-np.mean(err[w])), "lag_min_deg": float(np.min(-err[w])),
+            "lag_max_deg": float(np.max(-err[w])), "final_max_displacement": float(maxd[-1]),
+            "alpha": s["model"]["alpha"], "intensity_scale": s["model"]["intensity_scale"],
+            "wall_time": s["wall_time"], "steps": len(t), "vertices": s["mesh"]["vertices"]}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--report", action="store_true", help="plots and page from the run folders only")
+    ap.add_argument("--rerun", action="store_true", help="run every scene again")
+    ap.add_argument("--only", default="step,static,tracking,shadow,swivel", help="scenes to run")
+    a = ap.parse_args(argv)
+    only = set(a.only.split(","))
+    folders = {"step": OUT / "step", "static": OUT / "step_static", "tracking": OUT / "tracking",
+               "shadow": OUT / "shadow", "swivel": OUT / "swivel"}
+    if not a.report:
+        C.warm_up()
+        if "static" in only:
+            run(C.FLAT_NORMAL, folders["static"], STATIC_SETS, a.rerun)
+        if "step" in only:
+            run(STEP_CASE, folders["step"], (), a.rerun)
+        if "shadow" in only:
+            run(SHADOW_CASE, folders["shadow"], (), a.rerun)
+        if "swivel" in only:
+            run(SWIVEL_CASE, folders["swivel"], (), a.rerun)
+        if "tracking" in only:
+            run_sweep(TRACK_SWEEP, folders["tracking"], a.rerun)
+    s = {k: C.read_summary(f) for k, f in folders.items() if k != "tracking"}
+    res = C.record("kinetics", argv=[sys.argv[0], *(argv if argv is not None else sys.argv[1:])])
+    res["step"] = step_response(s["step"], s["static"])
+    res["static_wall_time"] = s["static"]["wall_time"]
+    res["tracking"] = [tracking_lag(m) for m in (C.read_summary(f) for f in sweep_members(folders["tracking"]))
+                       if m is not None and m["status"] == "complete"]
+    res["shadow"] = shadow_series(s["shadow"], folders["shadow"])
+    res["swivel"] = swivel_summary(s["swivel"])
+    res["source_digest"] = s["step"]["environment"].get("source_digest")
+    plots(res)
+    commands = [f"photoshell run {STEP_CASE} -o results/kinetics/step",
+                f"photoshell sweep {TRACK_SWEEP} -o results/kinetics/tracking --jobs 1",
+                f"photoshell run {SHADOW_CASE} -o results/kinetics/shadow",
+                f"photoshell run {SWIVEL_CASE} -o results/kinetics/swivel"]
+    commands.append(render([folders["shadow"], "--time", res["shadow"]["min_lit_time"], "--field", "lit",
+                            "-o", IMG / "kinetics_shadow_lit.png"]))
+    commands.append(render([folders["swivel"], "--movie", "--every", 8, "--fps", 8,
+                            "-o", IMG / "kinetics_swivel.gif"]))
+    page(res, commands)
+    for k in ("step", "shadow", "swivel"):
+        for key in ("t", "ratio", "exact", "backward_euler", "lit_fraction", "tip_height", "mean_m_dot_n",
+                    "mean_m_dot_n_t", "theta", "axis_unwrapped"):
+            res[k].pop(key, None)
+    for r in res["tracking"]:
+        for key in ("t", "theta", "axis", "error"):
+            r.pop(key)
+    C.save(C.RESULTS / "kinetics.json", res, measured=not a.report)
+    print(f"wrote {C.rel(PAGE)}")
+
+
+if __name__ == "__main__":
+    main()
