@@ -74,11 +74,15 @@ def mesh_command(
             output_format(output)  # before the (possibly long) build
         except MeshError as exc:
             raise OutputError(f"--output: {exc}") from None
+    from ..case.load import Case
+    from ..case.units import mesh_scale, model_data
+
     loaded = load_case(case, list(set_ or []))
-    vertices, triangles = build_mesh(loaded)
+    vertices, triangles = build_mesh(Case(model_data(loaded.data), loaded.source))
     rows = [("mesh", describe(loaded))] + quality_lines(vertices, triangles)
     if output is not None:
-        write_mesh(output, vertices, triangles)
+        # in the case's own length unit (metres with [units]), so the case reads it back as it is
+        write_mesh(output, vertices / mesh_scale(loaded.data), triangles)
         rows.append(("written", str(output)))
     width = max(len(label) for label, _ in rows)
     typer.echo("\n".join(f"{label:<{width}}  {value}" for label, value in rows))
