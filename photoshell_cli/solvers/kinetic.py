@@ -140,7 +140,7 @@ class Integrator:
     def _escape(self, step, r, t, spec, index, wall0):
         """Leave an unstable state along its unstable mode (recorded as a snap)."""
         for _ in range(ESCAPE_ATTEMPTS):
-            if spec is None or not spec.negative or spec.vectors is None or not spec.vectors.shape[1]:
+            if spec is None or not spec.unstable or spec.vectors is None or not spec.vectors.shape[1]:
                 break
             v = spec.vectors[:, 0]
             amp = ESCAPE_AMPLITUDE * self.problem.size / max(float(np.max(np.abs(v))), 1e-300)
@@ -167,10 +167,12 @@ class Integrator:
             index=index, time=t, energy=float(ev.energy), energy_parts=dict(ev.parts),
             newton_iterations=int(r.iterations), residual=float(r.residual), step_cuts=cuts,
             shifted_iterations=int(getattr(r, "shifted_iterations", 0)), negative_pivots=neg,
-            stable=None if neg is None else neg == 0, branch=self.branch, wall_time=_time.perf_counter() - wall0,
+            stable=None if neg is None else spec.unstable == 0, branch=self.branch,
+            wall_time=_time.perf_counter() - wall0,
             smallest_eigenvalues=None if spec is None or not len(spec.eigenvalues)
             else [float(x) for x in spec.eigenvalues],
-            null_modes=0 if spec is None else spec.null_modes, factorizations=self.factor.count - self._count0,
+            null_modes=0 if spec is None else spec.null_modes, neutral_modes=0 if spec is None else spec.neutral,
+            factorizations=self.factor.count - self._count0,
             path="time", path_time=t, **self._acc)
 
     def _complete(self, step, r, t, spec, index, cuts, wall0, on_step):

@@ -431,11 +431,12 @@ class Follower:
             index=index, time=state.t, energy=float(ev.energy), energy_parts=dict(ev.parts),
             newton_iterations=int(r.iterations), residual=float(r.residual), step_cuts=cuts,
             shifted_iterations=int(getattr(r, "shifted_iterations", 0)), negative_pivots=neg,
-            stable=None if neg is None else neg == 0, branch=self.branch,
+            stable=None if neg is None else spec.unstable == 0, branch=self.branch,
             wall_time=_time.perf_counter() - wall0,
             smallest_eigenvalues=None if spec is None or not len(spec.eigenvalues)
             else [float(x) for x in spec.eigenvalues],
-            null_modes=0 if spec is None else spec.null_modes, path=path, **acc)
+            null_modes=0 if spec is None else spec.null_modes, neutral_modes=0 if spec is None else spec.neutral,
+            path=path, **acc)
 
     # -- the loop ------------------------------------------------------------------
     def _prime(self):
@@ -553,8 +554,8 @@ class Follower:
         spec = state.spectrum
         self._remember_spectrum(state.t, spec)
         if spec is None or not len(spec.eigenvalues) or self.symmetric is None:
-            if spec is not None and spec.negative and self.branch != "primary" or (
-                    spec is not None and spec.negative and self.symmetric is None):
+            if spec is not None and spec.unstable and self.branch != "primary" or (
+                    spec is not None and spec.unstable and self.symmetric is None):
                 state = self._escape_saddle(state)
             return state
         sym = self.symmetric
@@ -585,7 +586,7 @@ class Follower:
             self._acc["time_stability"] += _time.perf_counter() - t0
             spec = state.spectrum
             asym = self.monitor.asymmetry(state.u)
-        if self.branch == "secondary" and spec is not None and spec.negative:
+        if self.branch == "secondary" and spec is not None and spec.unstable:
             state = self._escape_saddle(state)
             asym = self.monitor.asymmetry(state.u)
         self._split_and_return(state, t_prev, index, asym)
@@ -620,7 +621,7 @@ class Follower:
         """Perturb along the unstable mode and minimise again."""
         for _ in range(ESCAPE_ATTEMPTS):
             spec = state.spectrum
-            if spec is None or not spec.negative or spec.vectors is None or not spec.vectors.shape[1]:
+            if spec is None or not spec.unstable or spec.vectors is None or not spec.vectors.shape[1]:
                 return state
             v = spec.vectors[:, 0]
             amp = ESCAPE_AMPLITUDE * self.problem.size / max(float(np.max(np.abs(v))), 1e-300)

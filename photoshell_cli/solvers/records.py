@@ -180,6 +180,7 @@ class StepRecord:
     wall_time: float
     smallest_eigenvalues: list | None = None
     null_modes: int = 0
+    neutral_modes: int = 0         # negative eigenvalues within spectrum.NEUTRAL of zero (not unstable)
     factorizations: int = 0
     path: str = "load"             # how the step was corrected: "load" (t fixed) or "arclength"
     path_time: float = 0.0         # the load travelled along the path: ``time`` while it only grows

@@ -51,6 +51,11 @@ GRAM_DROP = 1e-12
 EIGEN_TOLERANCE = 1e-4
 #: Round-off floor of that bound, relative to the largest M-scaled diagonal entry of H.
 EIGEN_ROUNDOFF = 1e-13
+#: A negative eigenvalue above ``-NEUTRAL`` times the smallest positive one computed is a
+#: *neutral* mode: the state is unstable along it by less than a thousandth of its softest
+#: stable mode (a buckled cylinder's orientation on a nearly isotropic disc). It stays in the
+#: inertia (``negative``), but the path does not leave the state along it (``unstable``).
+NEUTRAL = 1e-3
 #: LOBPCG iterations before it hands over to Lanczos.
 LOBPCG_ITERATIONS = 30
 #: Extra vectors in the LOBPCG block (they speed up the convergence of the wanted ones).
@@ -75,6 +80,23 @@ class Spectrum:
     @property
     def smallest(self) -> float | None:
         return float(self.eigenvalues[0]) if len(self.eigenvalues) else None
+
+    @property
+    def neutral(self) -> int:
+        """How many of the negative eigenvalues are neutral (``NEUTRAL``): 0 unless every
+        negative eigenvalue the inertia counts was computed, with a positive one above them."""
+        vals = np.asarray(self.eigenvalues, float)
+        if not self.negative or not len(vals):
+            return 0
+        neg, pos = vals[vals < 0.0], vals[vals > 0.0]
+        if len(neg) != self.negative or not len(pos):
+            return 0
+        return int(np.sum(-neg <= NEUTRAL * pos[0]))
+
+    @property
+    def unstable(self) -> int | None:
+        """The negative eigenvalues that are not neutral (None when the inertia is unknown)."""
+        return None if self.negative is None else self.negative - self.neutral
 
 
 def null_modes(problem, u, t, H) -> np.ndarray | None:

@@ -185,3 +185,26 @@ def test_mesh_help_is_light():
             "assert not {'numba', 'scipy', 'meshio'} & set(sys.modules); print('ok')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert out.returncode == 0 and "ok" in out.stdout, out.stderr
+
+
+def test_a_units_case_writes_and_reads_its_mesh_in_metres(tmp_path):
+    """With [units] length = 0.01 the written mesh is in metres (a 1 cm disc: radius 0.01),
+    and the case reads it back to the same model vertices as its built-in mesh."""
+    from photoshell_cli.case import load_case
+    from photoshell_cli.case.load import Case
+    from photoshell_cli.case.units import model_data
+    from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.mesh.io import read_mesh
+
+    case = tmp_path / "si.toml"
+    case.write_text("[units]\nlength = 0.01\n[geometry]\nradius = 0.01\n[mesh]\nnodes = 150\n"
+                    "[material]\nthickness = 3e-5\n[light]\n"
+                    "keyframes = [{ time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 }]\n")
+    out = tmp_path / "disc.vtu"
+    assert _run(case, "-o", out).exit_code == 0
+    X, _ = read_mesh(out)
+    assert np.hypot(X[:, 0], X[:, 1]).max() == pytest.approx(0.01, rel=1e-12)
+    built = build_mesh(Case(model_data(load_case(case).data), str(case)))[0]
+    again = build_mesh(Case(model_data(load_case(case, [f"mesh.file={out}"]).data), str(case)))[0]
+    assert np.hypot(built[:, 0], built[:, 1]).max() == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_allclose(again, built, rtol=0, atol=1e-12)

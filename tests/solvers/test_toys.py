@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from toys import DoublePitchfork, DoubleWell, Monitor, Pitchfork, SpectatorWell, follow
+from toys import DoublePitchfork, DoubleWell, Monitor, Pitchfork, ShallowWell, SpectatorWell, follow
 
 TOL = 1e-6
 
@@ -106,3 +106,24 @@ def test_a_fold_record_names_the_fold_mode_not_a_softer_spectator():
     assert fold.load_alignment > 0.999
     assert abs(fold.smallest_eigenvalue) <= 2.0 * np.sqrt(3.0) * np.sqrt(2.0 * TOL)
     assert abs(fold.smallest_eigenvalue - toy.EPS) > 10 * toy.EPS
+
+
+def test_a_neutral_mode_is_recorded_and_not_escaped():
+    """x = 0 is unstable by 1e-9 along x, against 1 along y: below spectrum.NEUTRAL of the
+    softest stable mode, so the path stays there (negative_pivots 1, neutral_modes 1,
+    stable) instead of leaving along it."""
+    f, steps, states = follow(ShallowWell(1e-9), [0.0, 0.0], 0.0, 0.2, step=0.1, eigenvalues=2)
+    for rec, u in zip(steps, states):
+        np.testing.assert_allclose(u, [0.0, rec.time], atol=1e-12)
+        assert rec.negative_pivots == 1 and rec.neutral_modes == 1 and rec.stable
+        assert rec.smallest_eigenvalues[0] == -1e-9
+
+
+def test_an_unstable_mode_above_the_neutral_band_is_left():
+    """The same well unstable by 0.01 (1e-2 of the stable mode): the path leaves x = 0 for
+    the minimum x = +-0.1, where the eigenvalue is 2 a = 0.02."""
+    f, steps, states = follow(ShallowWell(0.01), [0.0, 0.0], 0.0, 0.2, step=0.1, eigenvalues=2)
+    for rec, u in zip(steps, states):
+        np.testing.assert_allclose(abs(u[0]), 0.1, rtol=1e-6)
+        assert rec.negative_pivots == 0 and rec.neutral_modes == 0 and rec.stable
+        assert abs(rec.smallest_eigenvalues[0] - 0.02) < 1e-6

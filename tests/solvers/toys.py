@@ -8,6 +8,9 @@ protocol of photoshell_cli.solvers.problem, and know nothing of shells).
   rotated by 30 degrees from ``(x, y)``. Equilibria ``t = p^3 - p``: two folds at
   ``p = -+1/sqrt(3)``, ``t = +-2/(3 sqrt(3))``; from the left branch the snap at
   the fold lands on ``p = 2/sqrt(3)`` (``p^3 - p - t_f = (p + 1/sqrt 3)^2 (p - 2/sqrt 3)``).
+* :class:`ShallowWell`: ``E = -a x^2/2 + x^4/4 + (y - t)^2/2``: the state ``x = 0, y = t`` is
+  an equilibrium for every ``t``, unstable by ``-a`` along ``x``; the minima are
+  ``x = +-sqrt(a)``, where the eigenvalue is ``2 a``.
 * :class:`DoublePitchfork`: ``E = (z - t)^2/2 + (1 - z) r^2/2 + r^4/4 + delta x^2 y^2``,
   ``r^2 = x^2 + y^2``: a double eigenvalue ``1 - t`` at ``t_c = 1`` on the primary
   branch; for ``delta > 0`` the branches along the axes are the stable ones,
@@ -148,6 +151,29 @@ class SpectatorWell(DoubleWell):
 
     def state(self, p):
         return np.append(super().state(p), 0.0)
+
+
+class ShallowWell(Toy):
+    n = 2
+
+    def __init__(self, a):
+        self.a = float(a)
+        super().__init__()
+
+    def energy(self, u, t):
+        x, y = u
+        return -self.a * x**2 / 2 + x**4 / 4 + (y - t) ** 2 / 2
+
+    def gradient(self, u, t):
+        x, y = u
+        return np.array([-self.a * x + x**3, y - t])
+
+    def hessian(self, u, t):
+        x, _ = u
+        return np.array([[-self.a + 3 * x**2, 0.0], [0.0, 1.0]])
+
+    def load_gradient(self, u, t):
+        return np.array([0.0, -1.0])
 
 
 class DoublePitchfork(Toy):
