@@ -25,7 +25,6 @@ the folders alone. It writes ``benchmarks/results/kinetics.json``,
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -89,7 +88,7 @@ def run_sweep(sweep, folder, rerun=False):
 
 
 def render(args):
-    wall, p = C.photoshell(["render", *map(str, args)], nice=NICE)
+    _, p = C.photoshell(["render", *map(str, args)], nice=NICE)
     if p.returncode != 0:
         print("   render failed:", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
     return C.shown(["photoshell", "render", *map(str, args)])

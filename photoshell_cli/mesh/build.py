@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..case.units import mesh_scale
 from ..errors import CaseError, MeshError
 from . import generate
-from ..case.units import mesh_scale
 from .io import read_mesh
 
 

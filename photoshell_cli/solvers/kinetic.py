@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import json
 import time as _time
-from dataclasses import fields
 
 import numpy as np
 
@@ -36,7 +35,14 @@ from ..errors import ConvergenceError
 from . import records as rec_
 from . import spectrum as sp
 from .newton import Factor, minimize, solve
-from .path import ESCAPE_AMPLITUDE, ESCAPE_ATTEMPTS, LANDING_EPS, TIME_EPS, PathOptions, _json_default
+from .path import (
+    ESCAPE_AMPLITUDE,
+    ESCAPE_ATTEMPTS,
+    LANDING_EPS,
+    TIME_EPS,
+    PathOptions,
+    _json_default,
+)
 from .records import Snap, StepRecord
 
 
@@ -161,19 +167,10 @@ class Integrator:
         return r, spec
 
     def _record(self, index, r, t, spec, cuts, wall0) -> StepRecord:
-        ev = r.evaluation
-        neg = None if spec is None else spec.negative
-        return StepRecord(
-            index=index, time=t, energy=float(ev.energy), energy_parts=dict(ev.parts),
-            newton_iterations=int(r.iterations), residual=float(r.residual), step_cuts=cuts,
-            shifted_iterations=int(getattr(r, "shifted_iterations", 0)), negative_pivots=neg,
-            stable=None if neg is None else spec.unstable == 0, branch=self.branch,
-            wall_time=_time.perf_counter() - wall0,
-            smallest_eigenvalues=None if spec is None or not len(spec.eigenvalues)
-            else [float(x) for x in spec.eigenvalues],
-            null_modes=0 if spec is None else spec.null_modes, neutral_modes=0 if spec is None else spec.neutral,
-            factorizations=self.factor.count - self._count0,
-            path="time", path_time=t, **self._acc)
+        return rec_.step_record(index, t, r, spec, cuts=cuts, branch=self.branch,
+                                wall_time=_time.perf_counter() - wall0,
+                                factorizations=self.factor.count - self._count0, path="time", path_time=t,
+                                **self._acc)
 
     def _complete(self, step, r, t, spec, index, cuts, wall0, on_step):
         """Commit a converged step: the history, the record, the next start."""
@@ -250,7 +247,7 @@ class Integrator:
         if self._vectors is not None:
             out["eigenvectors"] = self._vectors
         meta = {"branch": self.branch, "dt": self.dt,
-                "events": [{"kind": e.kind, **{f.name: getattr(e, f.name) for f in fields(e)}} for e in self.events],
+                "events": rec_.dump_events(self.events),
                 "result": {"iterations": int(self._result.iterations), "residual": float(self._result.residual)}}
         out["meta"] = np.array(json.dumps(meta, default=_json_default))
         return out
@@ -264,10 +261,7 @@ class Integrator:
         self._here = (u, t)
         self._previous = (np.array(data["previous_u"]), float(data["previous_time"])) if "previous_u" in data else None
         self._vectors = np.array(data["eigenvectors"]) if "eigenvectors" in data else None
-        self.events = []
-        for e in meta["events"]:
-            e.pop("kind")
-            self.events.append(Snap(**e))
+        self.events = rec_.load_events(meta["events"])
         self._prime()
         return u, t
 

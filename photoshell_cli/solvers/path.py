@@ -421,22 +421,9 @@ class Follower:
 
     # -- the record of a step ------------------------------------------------------
     def _record(self, index, state: _State, cuts, wall0, path="load") -> StepRecord:
-        r = state.result
-        ev = r.evaluation
-        spec = state.spectrum
-        neg = None if spec is None else spec.negative
         self._acc["factorizations"] = self.factor.count - self._count0
-        acc = dict(self._acc)
-        return StepRecord(
-            index=index, time=state.t, energy=float(ev.energy), energy_parts=dict(ev.parts),
-            newton_iterations=int(r.iterations), residual=float(r.residual), step_cuts=cuts,
-            shifted_iterations=int(getattr(r, "shifted_iterations", 0)), negative_pivots=neg,
-            stable=None if neg is None else spec.unstable == 0, branch=self.branch,
-            wall_time=_time.perf_counter() - wall0,
-            smallest_eigenvalues=None if spec is None or not len(spec.eigenvalues)
-            else [float(x) for x in spec.eigenvalues],
-            null_modes=0 if spec is None else spec.null_modes, neutral_modes=0 if spec is None else spec.neutral,
-            path=path, **acc)
+        return rec_.step_record(index, state.t, state.result, state.spectrum, cuts=cuts, branch=self.branch,
+                                wall_time=_time.perf_counter() - wall0, path=path, **self._acc)
 
     # -- the loop ------------------------------------------------------------------
     def _prime(self):
@@ -998,7 +985,7 @@ class Follower:
                 "null_modes": 0 if spec is None else spec.null_modes, "shift": 0.0 if spec is None else spec.shift,
                 "anchors": [{"time": p.time, "asymmetry": p.asymmetry} for p in hist],
                 "last_split": self._last_split,
-                "events": [{"kind": e.kind, **{f.name: getattr(e, f.name) for f in fields(e)}} for e in self.events],
+                "events": rec_.dump_events(self.events),
                 "result": {"iterations": int(h.result.iterations), "residual": float(h.result.residual)}}
         out["meta"] = np.array(json.dumps(meta, default=_json_default))
         return out
@@ -1027,14 +1014,7 @@ class Follower:
                              np.array(data[f"anchor{i}_vectors"]) if f"anchor{i}_vectors" in data else None,
                              a["asymmetry"]) for i, a in enumerate(meta["anchors"])]
         self._prime()
-        kinds = {c.kind: c for c in (rec_.LossOfStability, rec_.NoCrossing, Fold, Snap, Return)}
-        self.events = []
-        for e in meta["events"]:
-            cls = kinds[e.pop("kind")]
-            for f in fields(cls):
-                if isinstance(e.get(f.name), list) and f.name.endswith("time"):
-                    e[f.name] = tuple(e[f.name])
-            self.events.append(cls(**e))
+        self.events = rec_.load_events(meta["events"])
         ev = self.problem.evaluate(u, t, 2)
         result = _ArcResult(u, ev, meta["result"]["iterations"], meta["result"]["residual"], True, "")
         # the held factorisation for the first corrector iteration: the same matrix as before

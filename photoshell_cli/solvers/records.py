@@ -197,3 +197,44 @@ class StepRecord:
         for k, v in parts.items():
             d[f"{k}_energy" if not k.endswith("energy") else k] = v
         return _clean(d)
+
+
+def step_record(index, time, result, spectrum, *, cuts, branch, wall_time, factorizations, path="load",
+                path_time=0.0, **accounts) -> StepRecord:
+    """The record of a converged step: ``result`` the corrector's (its ``evaluation`` at the
+    state), ``spectrum`` the state's :class:`~.spectrum.Spectrum` or None."""
+    ev = result.evaluation
+    neg = None if spectrum is None else spectrum.negative
+    return StepRecord(
+        index=index, time=time, energy=float(ev.energy), energy_parts=dict(ev.parts),
+        newton_iterations=int(result.iterations), residual=float(result.residual), step_cuts=cuts,
+        shifted_iterations=int(getattr(result, "shifted_iterations", 0)), negative_pivots=neg,
+        stable=None if neg is None else spectrum.unstable == 0, branch=branch, wall_time=wall_time,
+        smallest_eigenvalues=None if spectrum is None or not len(spectrum.eigenvalues)
+        else [float(x) for x in spectrum.eigenvalues],
+        null_modes=0 if spectrum is None else spectrum.null_modes,
+        neutral_modes=0 if spectrum is None else spectrum.neutral,
+        factorizations=factorizations, path=path, path_time=path_time, **accounts)
+
+
+#: Every event record by its ``kind`` (what a state file's events are read back as).
+KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Snap, Return)}
+
+
+def dump_events(events) -> list[dict]:
+    """Events as plain dicts (with their ``kind``) for a state file."""
+    return [{"kind": e.kind, **{f.name: getattr(e, f.name) for f in fields(e)}} for e in events]
+
+
+def load_events(items) -> list[Record]:
+    """The records of :func:`dump_events` again (JSON's lists back to tuples where a field
+    holds times)."""
+    out = []
+    for item in items:
+        e = dict(item)
+        cls = KINDS[e.pop("kind")]
+        for f in fields(cls):
+            if isinstance(e.get(f.name), list) and f.name.endswith("time"):
+                e[f.name] = tuple(e[f.name])
+        out.append(cls(**e))
+    return out

@@ -11,7 +11,11 @@ from helpers import directional_errors, make_model, observed_order, small_case_t
 
 from photoshell_cli.case.units import photo_alpha
 from photoshell_cli.mesh.generate import disc
-from photoshell_cli.shell.kinetics import KineticShellProblem, StepProblem, euler_coefficients
+from photoshell_cli.shell.kinetics import (
+    KineticShellProblem,
+    StepProblem,
+    euler_coefficients,
+)
 from photoshell_cli.shell.light import Light, Schedule
 
 PAPER = dict(photocompliance=5.4e-5, depth=0.56e-6, thickness=30e-6)
