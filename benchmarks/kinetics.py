@@ -46,6 +46,9 @@ SWIVEL_CASE = "cases/kinetics_swivel.toml"
 #: the static reference of the step response: the same disc at the step's intensity
 STATIC_SETS = ("mesh.nodes=3000", "light.keyframes=[{time=0.0,intensity=1e-4,psi=0.0,theta=0.0}]")
 TURN_START, TURN_TIME, LAG_WINDOW = 6.0, 6.0, 2.0   # s (kinetics_tracking.toml)
+#: the second shadow configuration: the same strip lit at psi = 60 from behind its clamp
+SHADOW_PSI60_SETS = ("light.keyframes=[{time=0.0,intensity=3.0,psi=60.0,theta=0.0},"
+                     "{time=20.0,intensity=3.0,psi=60.0,theta=0.0}]",)
 
 
 def _fresh(folder, rerun):
@@ -202,18 +205,16 @@ def plots(res):
     fig.savefig(IMG / "kinetics_tracking.png", dpi=120)
     plt.close(fig)
 
-    sh = res["shadow"]
-    fig, a1 = plt.subplots(figsize=(6.4, 3.6))
-    a1.plot(sh["t"], sh["tip_height"], "C0-", label="tip height (highest z)")
-    a1.set_xlabel("t (s)")
-    a1.set_ylabel("height")
-    a3 = a1.twinx()
-    a3.plot(sh["t"], sh["lit_fraction"], "C1-", label="lit fraction (by area)")
-    a3.plot(sh["mean_m_dot_n_t"], -np.array(sh["mean_m_dot_n"]), "C2:", label="-mean m . n")
-    a3.set_ylim(0, 1.05)
-    h1, l1 = a1.get_legend_handles_labels()
-    h2, l2 = a3.get_legend_handles_labels()
-    a1.legend(h1 + h2, l1 + l2, fontsize=8, loc="lower right")
+    fig, axes = plt.subplots(1, 2, figsize=(10.4, 3.6), sharey=True)
+    for a1, key, title in zip(axes, ("shadow", "shadow_psi60"), ("light from above (psi = 0)",
+                                                                "light at psi = 60 from behind the clamp")):
+        sh = res[key]
+        a1.plot(sh["t"], sh["tip_height"], "C0-", label="tip height (highest z)")
+        a1.plot(sh["t"], sh["lit_fraction"], "C1-", label="lit fraction (by area)")
+        a1.plot(sh["mean_m_dot_n_t"], -np.array(sh["mean_m_dot_n"]), "C2:", label="-mean m . n")
+        a1.set_xlabel("t (s)")
+        a1.set_title(title, fontsize=9)
+    axes[0].legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     fig.savefig(IMG / "kinetics_shadow.png", dpi=120)
     plt.close(fig)
@@ -245,12 +246,19 @@ def unwrap_axis(theta, axis):
 # --------------------------------------------------------------------------- page
 def page(res, commands):
     st, sh, sw = res["step"], res["shadow"], res["swivel"]
+    shadow_rows = "\n".join(
+        f"| {name} | {r['min_lit_fraction']:.3f} | {r['min_lit_time']:.2f} | {r['final_lit_fraction']:.3f} | "
+        f"{r['final_tip_height']:.3f} | {r['late_tip_range']:.1e} | {r['steps']} | {r['wall_time']:.0f} |"
+        for name, r in (("from above", res["shadow"]), ("psi = 60, behind the clamp", res["shadow_psi60"])))
+    settles = all(res[k]["late_tip_range"] < 1e-3 for k in ("shadow", "shadow_psi60"))
+    verdict = "settles (the tip moves by less than 1e-3 over the second half)" if settles else \
+        "keeps moving (see the tip range)"
     tr = sorted(res["tracking"], key=lambda r: r["omega_tau"])
     rows = "\n".join(f"| {r['omega_tau']:g} | {r['lag_deg']:.1f} | {r['first_order_lag_deg']:.1f} | "
                      f"{r['lag_spread_deg']:.1f} | {r['tilt_toward_light_deg']:.1f} | {r['anisotropy']:.3f} | "
                      f"{r['steps']} | {r['wall_time']:.0f} |" for r in tr)
     compute = st["wall_time"] + res["static_wall_time"] + sum(r["wall_time"] for r in tr) + sh["wall_time"] \
-        + sw["wall_time"]
+        + res["shadow_psi60"]["wall_time"] + sw["wall_time"]
     text = f"""# Photo-kinetics: the light's effect in time
 
 The paper writes the photo-curvature as a rate law, `tau dkappa/dt = alpha I (m.n) kappa0`, and
@@ -318,21 +326,23 @@ field, so the measured lag is compared with, not fitted to, that curve.
 ## 3. Shadows under constant light
 
 `{SHADOW_CASE}`: a strip 2 x 0.4 ({sh['vertices']} vertices, director along x, clamped over its first 0.1)
-under constant light I = 3 from straight above, tau = 1 s, shadows on. The strip curls up toward the lamp;
-while its free end hangs over the strip it shades it.
+under constant light I = 3, tau = 1 s, shadows on: from straight above (the case file), and at psi = 60
+from behind the clamp (`--set '{SHADOW_PSI60_SETS[0]}'`), where the curl can hang back over the clamp.
+The strip curls up toward the lamp; while part of it hangs over the rest it shades it.
 
 ![shadow time series](img/kinetics_shadow.png)
 
-![the strip at the most shaded moment, coloured by lit](img/kinetics_shadow_lit.png)
+![the strip at its most shaded moment (light from above), coloured by lit](img/kinetics_shadow_lit.png)
 
-* the lit fraction falls to **{sh['min_lit_fraction']:.3f}** at t = {sh['min_lit_time']:.2f} s and ends at
-  {sh['final_lit_fraction']:.3f}; the tip height ends at {sh['final_tip_height']:.3f} and varies by
-  {sh['late_tip_range']:.1e} over the second half of the run.
-* **What the model does:** it {'settles' if sh['late_tip_range'] < 1e-3 else 'keeps moving'}. The shade is
-  transient: past the vertical a face is lit from behind (m . n > 0), which curls it back, so the strip's end
-  stops near the vertical, where it no longer hangs over the strip. No oscillation appears in this
-  configuration; none was forced.
-* {sh['steps']} steps, {sh['wall_time']:.0f} s, {sh['snaps']} snaps.
+| light | smallest lit fraction | at t (s) | final lit fraction | final tip height | tip range, second half | steps | wall (s) |
+|---|---|---|---|---|---|---|---|
+{shadow_rows}
+
+**What the model does:** in both it {verdict}. The shade is transient: a face
+curled past facing the lamp is lit from behind (m . n > 0), which drives it to curl back, so the curl
+stops where it no longer hangs over much of the strip, and the shaded faces are lit again. No
+oscillation appears in these configurations, and none was forced: the back-lit reversal of the model's
+`kappa = I (m . n) kappa0` is a negative feedback that acts before the lagged shade can.
 
 ## 4. The paper's swivel in seconds and watts
 
@@ -382,7 +392,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     only = set(a.only.split(","))
     folders = {"step": OUT / "step", "static": OUT / "step_static", "tracking": OUT / "tracking",
-               "shadow": OUT / "shadow", "swivel": OUT / "swivel"}
+               "shadow": OUT / "shadow", "shadow_psi60": OUT / "shadow_psi60", "swivel": OUT / "swivel"}
     if not a.report:
         C.warm_up()
         if "static" in only:
@@ -391,6 +401,7 @@ def main(argv=None):
             run(STEP_CASE, folders["step"], (), a.rerun)
         if "shadow" in only:
             run(SHADOW_CASE, folders["shadow"], (), a.rerun)
+            run(SHADOW_CASE, folders["shadow_psi60"], SHADOW_PSI60_SETS, a.rerun)
         if "swivel" in only:
             run(SWIVEL_CASE, folders["swivel"], (), a.rerun)
         if "tracking" in only:
@@ -402,19 +413,22 @@ def main(argv=None):
     res["tracking"] = [tracking_lag(m) for m in (C.read_summary(f) for f in sweep_members(folders["tracking"]))
                        if m is not None and m["status"] == "complete"]
     res["shadow"] = shadow_series(s["shadow"], folders["shadow"])
+    res["shadow_psi60"] = shadow_series(s["shadow_psi60"], folders["shadow_psi60"])
     res["swivel"] = swivel_summary(s["swivel"])
     res["source_digest"] = s["step"]["environment"].get("source_digest")
     plots(res)
     commands = [f"photoshell run {STEP_CASE} -o results/kinetics/step",
                 f"photoshell sweep {TRACK_SWEEP} -o results/kinetics/tracking --jobs 1",
                 f"photoshell run {SHADOW_CASE} -o results/kinetics/shadow",
+                C.shown(["photoshell", "run", SHADOW_CASE, "-o", "results/kinetics/shadow_psi60", "--set",
+                         SHADOW_PSI60_SETS[0]]),
                 f"photoshell run {SWIVEL_CASE} -o results/kinetics/swivel"]
     commands.append(render([folders["shadow"], "--time", res["shadow"]["min_lit_time"], "--field", "lit",
                             "-o", IMG / "kinetics_shadow_lit.png"]))
     commands.append(render([folders["swivel"], "--movie", "--every", 8, "--fps", 8,
                             "-o", IMG / "kinetics_swivel.gif"]))
     page(res, commands)
-    for k in ("step", "shadow", "swivel"):
+    for k in ("step", "shadow", "shadow_psi60", "swivel"):
         for key in ("t", "ratio", "exact", "backward_euler", "lit_fraction", "tip_height", "mean_m_dot_n",
                     "mean_m_dot_n_t", "theta", "axis_unwrapped"):
             res[k].pop(key, None)
