@@ -645,7 +645,7 @@ def markdown() -> str:
         "Lengths are in an arbitrary unit L (the thickness, radius and positions share it), "
         "energies are in units of Young's modulus, and angles are in degrees; with `[units] "
         "length` every length is in metres instead (see [units]), and with "
-        '`light.intensity_unit = "W/m2"` intensities are in W/m^2. The loader "
+        '`light.intensity_unit = "W/m2"` intensities are in W/m^2. The loader '
         "rejects unknown keys (suggesting the closest valid one), values of the wrong type, "
         "and out-of-range, NaN or infinite numbers, with a one-line message naming the file, "
         "the key and the value. Integers are accepted where a float is expected; a float is "
