@@ -26,6 +26,14 @@ SCENES = ["flat_normal", "flat_angled", "flat_theta_sweep", "flat_psi_sweep", "s
           "spherical_cap_theta", "cylindrical_shell_theta", "cylindrical_shell_psi",
           "swivel_flat_clamped", "swivel_flat_pinned", "swivel_cap", "swivel_cylinder"]
 COARSE = ["mesh.nodes=200", "light.step=0.01", "light.max_step=0.01"]
+#: beyond the paper (docs/kinetics.md): run at a resolution their header states, not the paper's
+BEYOND = "kinetics_"
+
+
+def resolution_ok(path: Path, nodes: int) -> bool:
+    if path.stem.startswith(BEYOND):
+        return f"{nodes} vertices" in path.read_text() or f"nodes = {nodes}" in path.read_text()
+    return nodes in (10965, 12417)
 
 
 def is_sweep(path: Path) -> bool:
@@ -67,10 +75,10 @@ def test_loads(path):
         sweep = load_sweep(path)
         assert len(sweep.members) >= 2
         for m in sweep.members:  # every member is a full, validated case at the paper's resolution
-            assert m.case.data["mesh"]["nodes"] in (10965, 12417), m.folder
+            assert resolution_ok(Path(sweep.base), m.case.data["mesh"]["nodes"]), m.folder
     else:
         case = load_case(path)
-        assert case.data["mesh"]["nodes"] in (10965, 12417)
+        assert resolution_ok(path, case.data["mesh"]["nodes"])
         assert case.data["solver"]["check_stability"] is True
 
 
@@ -83,7 +91,8 @@ def test_case_runs_coarse(path, tmp_path):
     summary = run(path, coarse(case.data["light"]["keyframes"][0]), tmp_path / "out")
     assert abs(summary["mesh"]["vertices"] - 200) <= 5  # the generators land within a few vertices
     last = summary["steps"][-1]
-    assert last["intensity"] == pytest.approx(0.02)
+    scale = summary["model"].get("intensity_scale", 1.0) if case.data["light"]["intensity_unit"] == "W/m2" else 1.0
+    assert last["intensity"] == pytest.approx(0.02 / scale)
     assert "axis_direction_deg" in last and "rim_height" in last
 
 
