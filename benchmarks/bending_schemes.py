@@ -45,6 +45,8 @@ FAMILIES = ("lattice", "jittered")
 #: Interior vertices of the jittered family move by up to this many spacings (uniform, seed 0).
 JITTER = 0.3
 NODES = (1000, 3000, 12417)
+#: (c) is one energy evaluation (and a Newton on the angles): it goes further
+CYLINDER_NODES = (1000, 3000, 12417, 50000)
 REFERENCE_NODES = 25000
 WORK = ROOT / "results" / "bending_schemes"
 OUT = C.RESULTS / "bending_schemes.json"
@@ -102,8 +104,36 @@ def roughness(folder, intensity: float) -> dict:
             "time": float(step["time"])}
 
 
+def exact_angles(model, r, X, curvature):
+    """The edge angles that turn each edge's bisector (face normal on the rim) into the
+    normal of the ansatz cylinder (axis x) at the edge's midpoint: the mesh's exact
+    rendering of the smooth surface, normals included."""
+    import numpy as np
+
+    from photoshell_cli.mesh.topology import unique_edges
+
+    T = model.triangles
+    edges, face_edges = unique_edges(T)
+    nf = np.cross(r[T[:, 1]] - r[T[:, 0]], r[T[:, 2]] - r[T[:, 0]])
+    nf /= np.linalg.norm(nf, axis=1)[:, None]
+    acc = np.zeros((len(edges), 3))
+    np.add.at(acc, face_edges.ravel(), np.repeat(nf, 3, axis=0))
+    nb = acc / np.linalg.norm(acc, axis=1)[:, None]
+    te = r[edges[:, 1]] - r[edges[:, 0]]  # the kernel turns about the edge from its lower vertex
+    te /= np.linalg.norm(te, axis=1)[:, None]
+    y = 0.5 * (X[edges[:, 0], 1] + X[edges[:, 1], 1])
+    N = np.stack([np.zeros_like(y), -np.sin(curvature * y), np.cos(curvature * y)], axis=1)
+    theta = np.arctan2(np.sum(np.cross(te, nb) * N, axis=1), np.sum(nb * N, axis=1))
+    dof = np.empty(len(edges), np.int64)
+    dof[face_edges.ravel()] = model.pattern.edge.ravel()
+    return dof, theta
+
+
 def cylinder(scheme: str, family: str, nodes: int) -> dict:
-    """(c): the lit ansatz cylinder's bending energy on the mesh (angles relaxed), split."""
+    """(c): the lit ansatz cylinder's bending energy on the mesh, split into rim and interior
+    triangles. For mid-edge angles twice: the angles relaxed with the positions held (the
+    rim's angles then make a moment-free edge, which the ansatz is not: an O(h) layer), and
+    the angles of the ansatz's own normals (``exact``)."""
     import numpy as np
     import scipy.sparse.linalg as spla
 
@@ -122,21 +152,32 @@ def cylinder(scheme: str, family: str, nodes: int) -> dict:
     m = ShellModel(X, T, A.THICKNESS, 1.0, NU, np.zeros(len(X), bool), bending=scheme)
     light = Light.of(A.INTENSITY, 0.0, 0.0)
     u = np.zeros(m.n_dofs)
-    u[:m.n_position_dofs] = (A.rolled_ansatz(X, ans["curvature"], 0.0) - X).ravel()
+    r = A.rolled_ansatz(X, ans["curvature"], 0.0)
+    u[:m.n_position_dofs] = (r - X).ravel()
+    exact, interior = A.ansatz_triangle_energies(m, X, T, ans["curvature"], NU)
+    E = ans["energy"]
+
+    def split(v):
+        got = m.fields(v, light)["bending_energy_density"] * m.area
+        return {"total": float(got.sum() / E - 1.0), "rim": float((got[~interior] - exact[~interior]).sum() / E),
+                "interior": float((got[interior] - exact[interior]).sum() / E)}
+
+    out = {}
     k = m.n_position_dofs
+    if k < m.n_dofs:
+        dof, theta = exact_angles(m, r, X, ans["curvature"])
+        v = u.copy()
+        v[dof] = theta
+        out["exact"] = split(v)
     for _ in range(10 if k < m.n_dofs else 0):  # Newton on the angles, positions held
         ev = m.evaluate(u, light)
         if np.linalg.norm(ev.gradient[k:]) <= 1e-12 * np.abs(ev.gradient).max():
             break
         H = m.hessian_matrix(ev.hessian).tocsc()
         u[k:] -= spla.spsolve(H[k:, k:], ev.gradient[k:])
-    wall = time.perf_counter() - t0
-    exact, interior = A.ansatz_triangle_energies(m, X, T, ans["curvature"], NU)
-    got = m.fields(u, light)["bending_energy_density"] * m.area
-    E = ans["energy"]
-    return {"total": float(got.sum() / E - 1.0), "rim": float((got[~interior] - exact[~interior]).sum() / E),
-            "interior": float((got[interior] - exact[interior]).sum() / E), "wall_time": wall,
-            "h": math.sqrt(float(m.area.sum()) / len(X))}
+    out.update(split(u))
+    out.update(wall_time=time.perf_counter() - t0, h=math.sqrt(float(m.area.sum()) / len(X)))
+    return out
 
 
 def member(kind, scheme, family, nodes):
@@ -194,11 +235,16 @@ def report(data) -> str:
                 if c:
                     lines.append(f"| {scheme} | {n} | (c) cylinder energy error (total / rim / interior), {fam} | "
                                  f"{100 * c['total']:+.2f} / {100 * c['rim']:+.2f} / {100 * c['interior']:+.3f} % | | |")
+                if c and c.get("exact"):
+                    e = c["exact"]
+                    lines.append(f"| {scheme} | {n} | (c) with the ansatz's normals (total / rim / interior), {fam} | "
+                                 f"{100 * e['total']:+.4f} / {100 * e['rim']:+.4f} / {100 * e['interior']:+.4f} % | | |")
             walls = [f"{fam} {rows[k]['wall_time']:.0f} + {rows[k2]['wall_time']:.0f} s" for fam in FAMILIES
                      if (k := f"critical|{scheme}|{fam}|{n}") in rows and (k2 := f"i05|{scheme}|{fam}|{n}") in rows
                      and rows[k].get("wall_time") and rows[k2].get("wall_time")]
             if walls:
                 lines.append(f"| {scheme} | {n} | wall time (a) + (b) | " + " | ".join(walls) + " | |")
+    lines += ["", *cylinder_orders(rows)]
     failed = [(k, r) for k, r in rows.items() if r.get("status") not in (None, "complete") and "command" in r]
     if failed:
         lines += ["", "Members that did not complete: "
@@ -210,6 +256,37 @@ def report(data) -> str:
     lines += [r["command"] for r in rows.values() if r.get("command")]
     lines += ["```"]
     return "\n".join(lines)
+
+
+def cylinder_orders(rows) -> list[str]:
+    """(c)'s observed order between consecutive members, log(error ratio) / log(h ratio)."""
+    out = ["**(c), observed orders** between consecutive vertex counts (of |total|, |rim|, |interior|). "
+           "*relaxed*: the angles minimise the energy with the positions held, so the rim's angles make "
+           "a moment-free edge, which the ansatz is not; *ansatz normals*: every edge normal is the "
+           "cylinder's own normal at the edge's midpoint (`exact_angles`), the mesh's rendering of the "
+           "smooth surface with its normals.", "",
+           "| scheme | family | variant | vertices | order total | order rim | order interior |",
+           "|---|---|---|---|---|---|---|"]
+    for scheme in BENDING_SCHEMES:
+        for fam in FAMILIES:
+            for variant in ("relaxed", "exact"):
+                seq = []
+                for key, c in rows.items():
+                    kind, s_, f_, n = key.split("|")
+                    if kind != "cylinder" or s_ != scheme or f_ != fam:
+                        continue
+                    v = c if variant == "relaxed" else c.get("exact")
+                    if v:
+                        seq.append((int(n), c["h"], v))
+                seq.sort()
+                for (n0, h0, a), (n1, h1, b) in zip(seq, seq[1:]):
+                    orders = [math.log(abs(a[q] / b[q])) / math.log(h0 / h1) if a[q] and b[q] else math.nan
+                              for q in ("total", "rim", "interior")]
+                    name = ("no angles" if scheme == BENDING_SCHEMES[0] else
+                            "relaxed" if variant == "relaxed" else "ansatz normals")
+                    out.append(f"| {scheme} | {fam} | {name} | {n0} -> {n1} | "
+                               + " | ".join(f"{o:.2f}" for o in orders) + " |")
+    return out
 
 
 def fmt(x):
@@ -266,7 +343,8 @@ def main(argv=None):
         data["reference_nodes"] = args.reference
     if not args.report:
         jobs = [(k, s, f, n) for s in args.schemes for f in args.families for n in sorted(args.nodes)
-                for k in ("cylinder", "critical", "i05")]
+                for k in ("critical", "i05")]
+        jobs += [("cylinder", s, f, n) for s in args.schemes for f in args.families for n in CYLINDER_NODES]
         jobs += [(k, BENDING_SCHEMES[1], "lattice", args.reference) for k in ("critical", "i05")]
         for i, (kind, scheme, family, n) in enumerate(jobs):
             print(f"[{i + 1}/{len(jobs)}] {kind} {scheme} {family} {n}", flush=True)
