@@ -47,6 +47,7 @@ import numpy as np
 
 from .linear import NotPositiveDefinite
 from .problem import diagonal_positions
+from .spectrum import neutral_mask
 
 #: Armijo sufficient-decrease constant.
 ARMIJO_C = 1e-4
@@ -121,6 +122,34 @@ class _Account:
         out.factorizations = self.factor.count - self.count0
         out.timings["factorization"] = self.factor.seconds - self.sec0
         return out
+
+
+#: :func:`minimize` that stops within this factor of the tolerance checks whether only neutral
+#: modes hold the residual (:func:`neutral_residual`), from this many smallest eigenpairs.
+NEUTRAL_STALL, NEUTRAL_MODES = 100.0, 4
+#: Iterations in a row that each cut the residual by less than ``1 - SLOW_RATE`` make a stall.
+SLOW_RATE, SLOW_ITERATIONS = 0.9, 3
+
+
+def neutral_residual(problem, ev, factor, eigensolver) -> tuple[float, int]:
+    """``(residual, modes)``: the relative residual of ``ev`` with its components along the
+    neutral modes among the smallest eigenpairs removed, and how many there are.
+
+    With ``V`` the neutral eigenvectors (M-orthonormal), ``g = M V V^T g + g_rest`` and
+    ``V^T g_rest = 0``: ``g_rest`` is the force the other modes still feel. Newton (shifted
+    where the neutral eigenvalue is negative) moves along a neutral mode by ``g_v / lambda``
+    per iteration with ``lambda`` at round-off of the stiffness, so it cannot converge
+    there; a state whose ``g_rest`` is below the tolerance is an equilibrium in every
+    direction that costs energy."""
+    factor.definite(ev.hessian)
+    vals, vecs = eigensolver(ev.hessian, factor, NEUTRAL_MODES)
+    mask = neutral_mask(vals)
+    if vecs is None or not mask.any():
+        return ev.residual, 0
+    V = vecs[:, mask]
+    g = ev.gradient - (problem.mass[:, None] * V) @ (V.T @ ev.gradient)
+    scale = float(np.linalg.norm(ev.force_scale))
+    return (float(np.linalg.norm(g)) / scale if scale > 0.0 else math.inf), int(mask.sum())
 
 
 #: Consecutive damped steps after which :func:`solve` gives up (it is far from an equilibrium).
@@ -431,6 +460,7 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
     ev = evaluate(u, 2 if not held else 1)
     res = ev.residual
     watch = None
+    slow = 0
     out.history.append((0, ev.energy, res, 0.0, factor.shift))
     if not np.isfinite(ev.energy):
         return finish(False, "the starting state is inverted")
@@ -525,8 +555,33 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
         res_new = ev_new.residual
         # the held factorisation stays while it works (chord), else the next iterate gets its own
         held = keep and res_new <= CHORD_RATE * res
+        slow = slow + 1 if res_new > SLOW_RATE * res else 0
         ev, res = ev_new, res_new
         out.history.append((it, ev.energy, res, alpha, factor.shift))
+        if slow >= SLOW_ITERATIONS and res > tol:
+            ev, reason = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
+            if reason:
+                return finish(True, reason)
+            slow = -math.inf  # checked once: iterate on
     if res <= tol:
         return finish(True)
+    ev, reason = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
+    if reason:
+        return finish(True, reason)
     return finish(False, f"no convergence in {options.max_iterations} iterations (residual {res:.3g})")
+
+
+def _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate):
+    """``(ev, reason)``: a reason when a stalled minimisation just above the tolerance is
+    converged in every direction but neutral modes (:func:`neutral_residual`), else ``""``."""
+    if eigensolver is None or res > NEUTRAL_STALL * tol or not np.all(np.isfinite(ev.gradient)):
+        return ev, ""
+    if ev.hessian is None:
+        ev = evaluate(u, 2)
+    try:
+        rest, modes = neutral_residual(problem, ev, factor, eigensolver)
+    except (FloatingPointError, RuntimeError):
+        return ev, ""
+    if modes and rest <= tol:
+        return ev, f"converged but for {modes} neutral mode(s): residual {rest:.3g} without them, {res:.3g} with them"
+    return ev, ""

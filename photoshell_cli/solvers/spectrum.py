@@ -51,11 +51,23 @@ GRAM_DROP = 1e-12
 EIGEN_TOLERANCE = 1e-4
 #: Round-off floor of that bound, relative to the largest M-scaled diagonal entry of H.
 EIGEN_ROUNDOFF = 1e-13
-#: A negative eigenvalue above ``-NEUTRAL`` times the smallest positive one computed is a
-#: *neutral* mode: the state is unstable along it by less than a thousandth of its softest
-#: stable mode (a buckled cylinder's orientation on a nearly isotropic disc). It stays in the
-#: inertia (``negative``), but the path does not leave the state along it (``unstable``).
+#: An eigenvalue within ``NEUTRAL`` times the largest magnitude among the computed smallest
+#: ones of zero belongs to a *neutral* mode: the state is unstable (or stable) along it by
+#: less than a thousandth of the stiffness of the other soft modes (a buckled cylinder's
+#: orientation on a nearly isotropic disc). A negative one stays in the inertia
+#: (``negative``), but the path does not leave the state along it (``unstable``); Newton
+#: counts a state converged when only such modes hold its residual (:func:`.newton.minimize`).
 NEUTRAL = 1e-3
+
+
+def neutral_mask(eigenvalues) -> np.ndarray:
+    """Which of the computed smallest eigenvalues are neutral (``NEUTRAL``); none of fewer than two."""
+    vals = np.asarray(eigenvalues, float)
+    if len(vals) < 2:
+        return np.zeros(len(vals), bool)
+    return np.abs(vals) <= NEUTRAL * float(np.max(np.abs(vals)))
+
+
 #: LOBPCG iterations before it hands over to Lanczos.
 LOBPCG_ITERATIONS = 30
 #: Extra vectors in the LOBPCG block (they speed up the convergence of the wanted ones).
@@ -83,15 +95,12 @@ class Spectrum:
 
     @property
     def neutral(self) -> int:
-        """How many of the negative eigenvalues are neutral (``NEUTRAL``): 0 unless every
-        negative eigenvalue the inertia counts was computed, with a positive one above them."""
+        """How many of the negative eigenvalues are neutral (``neutral_mask``): 0 unless every
+        negative eigenvalue the inertia counts was computed."""
         vals = np.asarray(self.eigenvalues, float)
-        if not self.negative or not len(vals):
+        if not self.negative or not len(vals) or int(np.sum(vals < 0.0)) != self.negative:
             return 0
-        neg, pos = vals[vals < 0.0], vals[vals > 0.0]
-        if len(neg) != self.negative or not len(pos):
-            return 0
-        return int(np.sum(-neg <= NEUTRAL * pos[0]))
+        return int(np.sum(neutral_mask(vals) & (vals < 0.0)))
 
     @property
     def unstable(self) -> int | None:
