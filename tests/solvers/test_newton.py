@@ -105,3 +105,28 @@ def test_shifted_factorisation_of_an_indefinite_hessian():
     x = f.solve(np.ones(4))
     B = A + f.shift * sp.eye(4)
     np.testing.assert_allclose(B @ x, np.ones(4), atol=1e-12)
+
+
+def test_neutral_residual_removes_only_neutral_components():
+    """A force eps along x at x = 0 of E = -a x^2/2 + x^4/4 + eps x + (y - t)^2/2 + y eps: with
+    a = 1e-9 (against 1 along y) x is a neutral mode and only the y force remains; with a = 0.1
+    nothing is neutral and the residual is the whole force."""
+    from toys import ShallowWell
+
+    from photoshell_cli.solvers.linear import make_solver
+    from photoshell_cli.solvers.newton import Factor, neutral_residual
+    from photoshell_cli.solvers.spectrum import eigensolver_for
+
+    class Forced(ShallowWell):
+        def gradient(self, u, t):
+            return super().gradient(u, t) + np.array([1e-6, 1e-8])
+
+    for a, expect_modes in ((1e-9, 1), (0.1, 0)):
+        p = Forced(a)
+        ev = p.evaluate(np.array([0.0, 0.5]), 0.5, 2)
+        f = Factor(make_solver("superlu", p.pattern), p.pattern)
+        rest, modes = neutral_residual(p, ev, f, eigensolver_for(p))
+        assert modes == expect_modes
+        scale = np.linalg.norm(ev.force_scale)
+        expected = 1e-8 / scale if modes else np.linalg.norm([1e-6, 1e-8]) / scale
+        assert abs(rest - expected) <= 1e-6 * expected
