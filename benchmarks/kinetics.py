@@ -4,9 +4,10 @@
    linear response ``1 - exp(-t/tau)`` (and backward Euler's own ``1 - (1 + h)^-n``);
    the static rim height at the same intensity (``cases/flat_normal.toml`` at one
    keyframe) is the scale.
-2. ``cases/kinetics_tracking_sweep.toml``: the sunflower's steady lag behind a turning
-   lamp against omega tau (the mean of ``tracking_error_deg`` over the last 2 s of the
-   turn), beside a first-order lag ``atan(omega tau)``.
+2. ``cases/kinetics_tracking_sweep.toml`` and ``kinetics_tracking_slow_sweep.toml``: the
+   sunflower's cone axis behind a lamp turning at omega tau = 0.01 ... 10: how far the
+   axis turns while the lamp turns, its lag, and the time constant of a first-order
+   follower fitted to the slow members.
 3. ``cases/kinetics_shadow.toml``: a strip that curls under strong light and shades
    itself: tip height, lit fraction and mean m . n against time.
 4. ``cases/kinetics_swivel.toml``: the paper's swivel in metres, W/m^2 and seconds, as a
@@ -41,11 +42,14 @@ PAGE = C.DOCS / "kinetics.md"
 NICE = 10
 STEP_CASE = "cases/kinetics_step.toml"
 TRACK_SWEEP = "cases/kinetics_tracking_sweep.toml"
+TRACK_SLOW_SWEEP = "cases/kinetics_tracking_slow_sweep.toml"
 SHADOW_CASE = "cases/kinetics_shadow.toml"
 SWIVEL_CASE = "cases/kinetics_swivel.toml"
 #: the static reference of the step response: the same disc at the step's intensity
 STATIC_SETS = ("mesh.nodes=3000", "light.keyframes=[{time=0.0,intensity=1e-4,psi=0.0,theta=0.0}]")
-TURN_START, TURN_TIME, LAG_WINDOW = 6.0, 6.0, 2.0   # s (kinetics_tracking.toml)
+TURN_START = 6.0   # s: the lamp starts turning (kinetics_tracking.toml)
+#: members whose lamp turns at most this (omega tau) are fitted by a first-order follower
+FIT_OMEGA_TAU = 0.1
 #: the second shadow configuration: the same strip lit at psi = 60 from behind its clamp
 SHADOW_PSI60_SETS = ("light.keyframes=[{time=0.0,intensity=3.0,psi=60.0,theta=0.0},"
                      "{time=20.0,intensity=3.0,psi=60.0,theta=0.0}]",)
@@ -127,21 +131,49 @@ def step_response(s, static):
 
 
 def tracking_lag(s):
+    """The cone axis against the lamp: the axis's turn since the lamp started (unwrapped: the
+    axis is a line, mod 180 degrees), the lamp's, and the lag between them."""
     kf = s["case"]["light"]["keyframes"]
     tau = s["case"]["light"]["kinetics"]["tau"]
-    omega = math.radians(kf[3]["theta"] - kf[2]["theta"]) / (kf[3]["time"] - kf[2]["time"])
-    t, err = series(s, "tracking_error_deg")
-    _, axis = series(s, "axis_direction_deg")
-    _, theta = series(s, "theta")
-    _, tilt = series(s, "normal_tilt_toward_light_deg")
-    _, aniso = series(s, "anisotropy")
-    w = (t >= kf[3]["time"] - LAG_WINDOW - 1e-9) & np.isfinite(err)
-    return {"omega": omega, "omega_tau": omega * tau, "lag_deg": float(-np.mean(err[w])),
-            "lag_spread_deg": float(np.ptp(err[w])) if w.any() else None,
-            "tilt_toward_light_deg": float(np.mean(tilt[w])), "anisotropy": float(np.mean(aniso[w])),
-            "first_order_lag_deg": math.degrees(math.atan(omega * tau)), "steps": len(t),
-            "wall_time": s["wall_time"], "vertices": s["mesh"]["vertices"], "status": s["status"],
-            "t": t.tolist(), "theta": theta.tolist(), "axis": axis.tolist(), "error": err.tolist()}
+    t0, t1 = kf[2]["time"], kf[3]["time"]
+    omega = math.radians(kf[3]["theta"] - kf[2]["theta"]) / (t1 - t0)
+    t, axis = series(s, "axis_direction_deg")
+    w = (t >= t0 - 1e-9) & np.isfinite(axis)
+    tt = t[w]
+    turned = np.degrees(np.unwrap(np.radians(2.0 * axis[w]))) / 2.0
+    turned = turned - turned[0]
+    lamp = np.degrees(omega) * (tt - t0)
+    return {"omega": omega, "omega_tau": omega * tau, "tau": tau, "turn_time": t1 - t0,
+            "lamp_turn_deg": float(lamp[-1]), "axis_turn_deg": float(turned[-1]),
+            "following": float(turned[-1] / lamp[-1]), "final_lag_deg": float(lamp[-1] - turned[-1]),
+            "axis_range_deg": float(np.ptp(turned)), "offset_deg": float(axis[w][0]),
+            "steps": len(t), "wall_time": s["wall_time"], "vertices": s["mesh"]["vertices"], "status": s["status"],
+            "t": (tt - t0).tolist(), "axis_turn": turned.tolist(), "lamp": lamp.tolist()}
+
+
+def first_order_fit(members):
+    """The time constant T of ``dpsi/dt = (theta - psi) / T`` (psi the axis's turn, theta the
+    lamp's, both 0 when the lamp starts) fitted to the slow members by least squares:
+    ``psi = omega (t - T (1 - exp(-t/T)))``."""
+    from scipy.optimize import minimize_scalar
+
+    slow = [m for m in members if m["omega_tau"] <= FIT_OMEGA_TAU + 1e-12]
+    if not slow:
+        return None
+
+    def model(m, T):
+        t = np.array(m["t"])
+        return np.degrees(m["omega"]) * (t - T * (1 - np.exp(-t / T)))
+
+    def cost(T):
+        return sum(float(np.sum((np.array(m["axis_turn"]) - model(m, T)) ** 2)) for m in slow)
+
+    best = minimize_scalar(cost, bounds=(0.01, 1000.0), method="bounded", options={"xatol": 1e-4})
+    T = float(best.x)
+    rms = math.sqrt(best.fun / sum(len(m["t"]) for m in slow))
+    for m in slow:
+        m["fit_final_lag_deg"] = float(m["lamp_turn_deg"] - model(m, T)[-1])
+    return {"T": T, "T_over_tau": T / slow[0]["tau"], "rms_deg": rms, "members": [m["omega_tau"] for m in slow]}
 
 
 def shadow_series(s, folder):
@@ -186,21 +218,26 @@ def plots(res):
     plt.close(fig)
 
     tr = sorted(res["tracking"], key=lambda r: r["omega_tau"])
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.6, 3.6))
+    fit = res["tracking_fit"]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10.4, 3.8))
+    for i, r in enumerate(tr):
+        c = f"C{i}"
+        a1.plot(r["t"], r["lamp"], "--", color=c, lw=0.8)
+        a1.plot(r["t"], r["axis_turn"], "-", color=c, lw=1.2, label=f"omega tau = {r['omega_tau']:g}")
+        if fit and r["omega_tau"] <= FIT_OMEGA_TAU + 1e-12:
+            t = np.array(r["t"])
+            T = fit["T"]
+            a1.plot(t, np.degrees(r["omega"]) * (t - T * (1 - np.exp(-t / T))), ":", color="k", lw=0.8)
+    a1.set_ylim(-30, 230)
+    a1.set_xlabel("time since the lamp started turning (s)")
+    a1.set_ylabel("turn (deg): lamp dashed, cone axis solid")
+    a1.legend(fontsize=7)
     x = np.array([r["omega_tau"] for r in tr])
-    a1.semilogx(x, [r["lag_deg"] for r in tr], "C0o-", label="photoshell: cone axis behind the lamp")
-    xs = np.logspace(-1.2, 1.2, 100)
-    a1.semilogx(xs, np.degrees(np.arctan(xs)), "k--", lw=1, label="first-order lag atan(omega tau)")
-    a1.set_xlabel("omega tau")
-    a1.set_ylabel("steady lag (deg)")
-    a1.legend(fontsize=8)
-    for r in tr:
-        t = np.array(r["t"])
-        w = t >= TURN_START
-        a2.plot(t[w] - TURN_START, -np.array(r["error"])[w], lw=1, label=f"omega tau = {r['omega_tau']:g}")
-    a2.set_xlabel("time since the lamp started turning (s)")
-    a2.set_ylabel("lag (deg)")
-    a2.legend(fontsize=7)
+    a2.semilogx(x, [r["following"] for r in tr], "C0o-", label="axis turn / lamp turn")
+    a2.axhline(0.0, color="grey", lw=0.5)
+    a2.set_xlabel("omega tau")
+    a2.set_ylabel("fraction of the lamp's turn the axis made")
+    a2.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(IMG / "kinetics_tracking.png", dpi=120)
     plt.close(fig)
@@ -222,7 +259,7 @@ def plots(res):
     sw = res["swivel"]
     fig, ax = plt.subplots(figsize=(6.4, 3.2))
     ax.plot(sw["t"], sw["theta"], "k-", lw=1, label="lamp theta")
-    ax.plot(sw["t"], sw["axis_unwrapped"], "C0.", ms=3, label="cone axis direction (unwrapped, mod 180 fixed)")
+    ax.plot(sw["t"], sw["axis_unwrapped"], "C0.", ms=3, label="cone axis direction (mod 180, the branch nearest the lamp)")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("deg")
     ax.legend(fontsize=8)
@@ -254,9 +291,19 @@ def page(res, commands):
     verdict = "settles (the tip moves by less than 1e-3 over the second half)" if settles else \
         "keeps moving (see the tip range)"
     tr = sorted(res["tracking"], key=lambda r: r["omega_tau"])
-    rows = "\n".join(f"| {r['omega_tau']:g} | {r['lag_deg']:.1f} | {r['first_order_lag_deg']:.1f} | "
-                     f"{r['lag_spread_deg']:.1f} | {r['tilt_toward_light_deg']:.1f} | {r['anisotropy']:.3f} | "
+    rows = "\n".join(f"| {r['omega_tau']:g} | {r['lamp_turn_deg']:.1f} | {r['axis_turn_deg']:.1f} | "
+                     f"{r['following']:.3f} | {r['final_lag_deg']:.1f} | {r['axis_range_deg']:.1f} | "
                      f"{r['steps']} | {r['wall_time']:.0f} |" for r in tr)
+    fit = res["tracking_fit"]
+    stuck = [r["omega_tau"] for r in tr if r["following"] < 0.1]
+    stuck_above = min(stuck) if stuck else math.inf
+    fit_caption = "; dotted: the first-order follower fitted to the slow members" if fit else ""
+    fit_text = "" if not fit else (
+        f"A first-order follower `dpsi/dt = (theta - psi) / T`, fitted to the members with omega tau <= "
+        f"{FIT_OMEGA_TAU:g}, gives **T = {fit['T']:.1f} s = {fit['T_over_tau']:.1f} tau** (rms misfit "
+        f"{fit['rms_deg']:.1f} degrees): the cone follows with a time constant an order of magnitude longer than "
+        f"the photo-curvature's own, so its steady lag is about atan(omega T) and it loses the lamp once omega T "
+        f"nears 1.")
     compute = st["wall_time"] + res["static_wall_time"] + sum(r["wall_time"] for r in tr) + sh["wall_time"] \
         + res["shadow_psi60"]["wall_time"] + sw["wall_time"]
     text = f"""# Photo-kinetics: the light's effect in time
@@ -304,24 +351,38 @@ rim height ({st['rim_static']:.4g} at I = 1e-4: `photoshell run {C.FLAT_NORMAL} 
   measures the order: 1.0).
 * {st['steps']} steps, {st['wall_time']:.0f} s. Plot of the run itself: `photoshell render results/kinetics/step --path --versus time`.
 
-## 2. Tracking lag
+## 2. Tracking a turning lamp
 
-`{TRACK_SWEEP}` (base `cases/kinetics_tracking.toml`): the clamped sunflower ({tr[0]['vertices']} vertices,
-psi = 30, I = 1). The light comes on over 1 s, is held until t = {TURN_START:g} s, then the lamp turns in
-theta at omega for {TURN_TIME:g} s; tau = 1 s. The lag is the mean over the last {LAG_WINDOW:g} s of the turn
-of `-tracking_error_deg` (the cone axis's angle behind the light's in-plane direction; the axis is a line,
-so the lag is read mod 180 degrees); *spread* is its range over that window, *tilt* the sheet's mean
-normal toward the lamp (`normal_tilt_toward_light_deg`), *anisotropy* (k1 - k2) / (|k1| + |k2|).
+`{TRACK_SWEEP}` and `{TRACK_SLOW_SWEEP}` (base `cases/kinetics_tracking.toml`): the clamped
+sunflower ({tr[0]['vertices']} vertices, psi = 30, I = 1, tau = 1 s). The light comes on over 1 s and is
+held until t = {TURN_START:g} s (the cone forms and settles, its axis {tr[0]['offset_deg']:.1f} degrees from the
+light's in-plane direction on this mesh); then the lamp turns in theta at omega, for 36 s in the slow
+members and 6 s in the others. The axis's turn is `axis_direction_deg` unwrapped since the lamp started (the
+axis is a line, so mod 180 degrees).
 
-![tracking lag](img/kinetics_tracking.png)
+![tracking](img/kinetics_tracking.png)
 
-| omega tau | lag (deg) | atan(omega tau) (deg) | spread (deg) | tilt (deg) | anisotropy | steps | wall (s) |
+*Left: the lamp's turn (dashed) and the cone axis's (solid){fit_caption}. Right: the fraction of the lamp's
+turn the axis made by the end.*
+
+| omega tau | lamp turn (deg) | axis turn (deg) | fraction | lag at the end (deg) | axis range (deg) | steps | wall (s) |
 |---|---|---|---|---|---|---|---|
 {rows}
 
-A first-order lag, `atan(omega tau)`, is what a linear shape driven through the relaxation law would
-show. The cone is not linear: it is a buckled state whose axis is set by the whole photo-curvature
-field, so the measured lag is compared with, not fitted to, that curve.
+**What the model does.** The cone follows a slowly turning lamp, with a lag, and does not follow a fast
+one at all: above omega tau of about {stuck_above:g} its axis only wobbles about where it formed while the lamp
+goes round. {fit_text}
+
+The reason is in the law. In the static model (the paper's) the photo-curvature is `I (m.n) kappa0` of
+the current shape and its dependence on the normals is part of the energy: turning the cone toward the
+lamp lowers it at once, which is what makes the static sunflower follow its lamp at every step
+(docs/scenes.md). With kinetics the photo-curvature is a state: a step's energy feels that dependence only
+through backward Euler's weight `B = (dt/tau) / (1 + dt/tau)` (0.09 at dt = 0.1 tau, 0 in the limit
+dt -> 0), and the cone's orientation moves only as the curvature field re-forms around the new light
+direction. The in-plane light enters `m . n` through the sheet's tilt, a pattern with one lobe, while a
+cone's orientation is set by a two-lobed pattern of curvature, so the re-forming turns the cone slowly.
+The paper's sunflower tracks because its response is instantaneous; a material with a photo-response time
+tau tracks only lamps slower than the fitted time constant.
 
 ## 3. Shadows under constant light
 
@@ -356,9 +417,11 @@ the lamp in 20 s (omega tau = {2 * math.pi / 20:.2f}), off over 2 s, relaxing to
 
 ![the cone axis against the lamp](img/kinetics_swivel.png)
 
-* during the turn the axis trails the lamp by {sw['mean_lag_deg']:.1f} degrees on average (range
-  {sw['lag_min_deg']:.1f} to {sw['lag_max_deg']:.1f}); at t = 32 s, 5 tau after the light went off, the
-  largest displacement is {sw['final_max_displacement']:.2e} model lengths ({sw['final_max_displacement'] * 1e4:.2f} um).
+* while the lamp turns {sw['lamp_turn_deg']:.0f} degrees, the cone's axis turns {sw['axis_turn_deg']:.1f} degrees
+  net and stays within a range of {sw['axis_range_deg']:.1f} degrees: at omega tau = 0.31 it does not follow
+  the lamp (section 2), where the paper's static swivel follows it at every step. At t = 32 s, 5 tau after the
+  light went off, the largest displacement is {sw['final_max_displacement']:.2e} model lengths
+  ({sw['final_max_displacement'] * 1e4:.2f} um at L = 1 cm).
 * {sw['steps']} steps, {sw['wall_time']:.0f} s.
 
 ## Commands behind the pictures
@@ -373,13 +436,13 @@ the lamp in 20 s (omega tau = {2 * math.pi / 20:.2f}), off over 2 s, relaxing to
 def swivel_summary(s):
     t, theta = series(s, "theta")
     _, axis = series(s, "axis_direction_deg")
-    _, err = series(s, "tracking_error_deg")
     _, maxd = series(s, "max_displacement")
     kf = s["case"]["light"]["keyframes"]
-    w = (t > kf[2]["time"] + 2.0) & (t <= kf[3]["time"]) & np.isfinite(err)
+    w = (t >= kf[2]["time"] - 1e-9) & (t <= kf[3]["time"] + 1e-9) & np.isfinite(axis)
+    turned = np.degrees(np.unwrap(np.radians(2.0 * axis[w]))) / 2.0
     return {"t": t.tolist(), "theta": theta.tolist(), "axis_unwrapped": unwrap_axis(theta, axis),
-            "mean_lag_deg": float(-np.mean(err[w])), "lag_min_deg": float(np.min(-err[w])),
-            "lag_max_deg": float(np.max(-err[w])), "final_max_displacement": float(maxd[-1]),
+            "lamp_turn_deg": float(theta[w][-1] - theta[w][0]), "axis_turn_deg": float(turned[-1] - turned[0]),
+            "axis_range_deg": float(np.ptp(turned)), "final_max_displacement": float(maxd[-1]),
             "alpha": s["model"]["alpha"], "intensity_scale": s["model"]["intensity_scale"],
             "wall_time": s["wall_time"], "steps": len(t), "vertices": s["mesh"]["vertices"]}
 
@@ -392,6 +455,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     only = set(a.only.split(","))
     folders = {"step": OUT / "step", "static": OUT / "step_static", "tracking": OUT / "tracking",
+               "tracking_slow": OUT / "tracking_slow",
                "shadow": OUT / "shadow", "shadow_psi60": OUT / "shadow_psi60", "swivel": OUT / "swivel"}
     if not a.report:
         C.warm_up()
@@ -406,12 +470,14 @@ def main(argv=None):
             run(SWIVEL_CASE, folders["swivel"], (), a.rerun)
         if "tracking" in only:
             run_sweep(TRACK_SWEEP, folders["tracking"], a.rerun)
-    s = {k: C.read_summary(f) for k, f in folders.items() if k != "tracking"}
+            run_sweep(TRACK_SLOW_SWEEP, folders["tracking_slow"], a.rerun)
+    s = {k: C.read_summary(f) for k, f in folders.items() if not k.startswith("tracking")}
     res = C.record("kinetics", argv=[sys.argv[0], *(argv if argv is not None else sys.argv[1:])])
     res["step"] = step_response(s["step"], s["static"])
     res["static_wall_time"] = s["static"]["wall_time"]
-    res["tracking"] = [tracking_lag(m) for m in (C.read_summary(f) for f in sweep_members(folders["tracking"]))
-                       if m is not None and m["status"] == "complete"]
+    members = [C.read_summary(f) for k in ("tracking", "tracking_slow") for f in sweep_members(folders[k])]
+    res["tracking"] = [tracking_lag(m) for m in members if m is not None and m["status"] == "complete"]
+    res["tracking_fit"] = first_order_fit(res["tracking"])
     res["shadow"] = shadow_series(s["shadow"], folders["shadow"])
     res["shadow_psi60"] = shadow_series(s["shadow_psi60"], folders["shadow_psi60"])
     res["swivel"] = swivel_summary(s["swivel"])
@@ -419,21 +485,23 @@ def main(argv=None):
     plots(res)
     commands = [f"photoshell run {STEP_CASE} -o results/kinetics/step",
                 f"photoshell sweep {TRACK_SWEEP} -o results/kinetics/tracking --jobs 1",
+                f"photoshell sweep {TRACK_SLOW_SWEEP} -o results/kinetics/tracking_slow --jobs 1",
                 f"photoshell run {SHADOW_CASE} -o results/kinetics/shadow",
                 C.shown(["photoshell", "run", SHADOW_CASE, "-o", "results/kinetics/shadow_psi60", "--set",
                          SHADOW_PSI60_SETS[0]]),
                 f"photoshell run {SWIVEL_CASE} -o results/kinetics/swivel"]
-    commands.append(render([folders["shadow"], "--time", res["shadow"]["min_lit_time"], "--field", "lit",
-                            "-o", IMG / "kinetics_shadow_lit.png"]))
-    commands.append(render([folders["swivel"], "--movie", "--every", 8, "--fps", 8,
-                            "-o", IMG / "kinetics_swivel.gif"]))
+    here = {k: f.relative_to(ROOT) for k, f in folders.items()}  # as the docs show them (cwd = ROOT)
+    commands.append(render([here["shadow"], "--time", f"{res['shadow']['min_lit_time']:.4g}", "--field", "lit",
+                            "-o", IMG.relative_to(ROOT) / "kinetics_shadow_lit.png"]))
+    commands.append(render([here["swivel"], "--movie", "--every", 8, "--fps", 8,
+                            "-o", IMG.relative_to(ROOT) / "kinetics_swivel.gif"]))
     page(res, commands)
     for k in ("step", "shadow", "shadow_psi60", "swivel"):
         for key in ("t", "ratio", "exact", "backward_euler", "lit_fraction", "tip_height", "mean_m_dot_n",
                     "mean_m_dot_n_t", "theta", "axis_unwrapped"):
             res[k].pop(key, None)
     for r in res["tracking"]:
-        for key in ("t", "theta", "axis", "error"):
+        for key in ("t", "axis_turn", "lamp"):
             r.pop(key)
     C.save(C.RESULTS / "kinetics.json", res, measured=not a.report)
     print(f"wrote {C.rel(PAGE)}")
