@@ -3,7 +3,8 @@
 irregularity does not shrink with refinement. Writes the "bending schemes" section of
 docs/accuracy.md, its picture and ``benchmarks/results/bending_schemes.json``.
 
-    nice -n 15 python benchmarks/bending_schemes.py                 # every member (about an hour)
+    nice -n 15 python benchmarks/bending_schemes.py                 # every member (hours)
+    python benchmarks/bending_schemes.py --kinds cylinder            # (c) only (minutes)
     python benchmarks/bending_schemes.py --nodes 1000 3000           # a subset
     python benchmarks/bending_schemes.py --report                    # the page from the JSON
 
@@ -332,6 +333,8 @@ def main(argv=None):
     ap.add_argument("--reference", type=int, default=REFERENCE_NODES, help="vertices of the reference member")
     ap.add_argument("--schemes", nargs="+", default=list(BENDING_SCHEMES), choices=BENDING_SCHEMES)
     ap.add_argument("--families", nargs="+", default=list(FAMILIES), choices=FAMILIES)
+    ap.add_argument("--kinds", nargs="+", default=["critical", "i05", "cylinder"],
+                    choices=["critical", "i05", "cylinder"], help="which members to (re)compute")
     ap.add_argument("--report", action="store_true", help="Do not run; rewrite the page from the JSON.")
     args = ap.parse_args(argv)
     import json
@@ -342,10 +345,12 @@ def main(argv=None):
     if not args.report or "reference_nodes" not in data:
         data["reference_nodes"] = args.reference
     if not args.report:
-        jobs = [(k, s, f, n) for s in args.schemes for f in args.families for n in sorted(args.nodes)
-                for k in ("critical", "i05")]
-        jobs += [("cylinder", s, f, n) for s in args.schemes for f in args.families for n in CYLINDER_NODES]
-        jobs += [(k, BENDING_SCHEMES[1], "lattice", args.reference) for k in ("critical", "i05")]
+        runs = [k for k in ("critical", "i05") if k in args.kinds]
+        jobs = [(k, s, f, n) for s in args.schemes for f in args.families for n in sorted(args.nodes) for k in runs]
+        if "cylinder" in args.kinds:
+            jobs += [("cylinder", s, f, n) for s in args.schemes for f in args.families for n in CYLINDER_NODES]
+        if args.reference not in args.nodes:
+            jobs += [(k, BENDING_SCHEMES[1], "lattice", args.reference) for k in runs]
         for i, (kind, scheme, family, n) in enumerate(jobs):
             print(f"[{i + 1}/{len(jobs)}] {kind} {scheme} {family} {n}", flush=True)
             r = cylinder(scheme, family, n) if kind == "cylinder" else member(kind, scheme, family, n)
