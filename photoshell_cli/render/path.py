@@ -48,11 +48,15 @@ def _columns(steps: list[dict], key: str) -> np.ndarray:
 
 
 def choose_versus(steps: list[dict], versus: str) -> str:
-    """``intensity`` when it is given and never decreases (so it labels the states), else ``time``."""
+    """``intensity`` when it is given and never decreases (so it labels the states), else
+    ``time``; always ``time`` for a kinetic run (its steps' ``path`` is ``time``: the state
+    moves at constant light)."""
     if versus not in VERSUS:
         raise OutputError(f"--versus must be one of {', '.join(VERSUS)}, got {versus!r}")
     if versus != "auto":
         return versus
+    if any(s.get("path") == "time" for s in steps):
+        return "time"
     intensity = _column(steps, "intensity")
     if np.all(np.isfinite(intensity)) and np.all(np.diff(intensity) >= 0) and np.ptp(intensity) > 0:
         return "intensity"

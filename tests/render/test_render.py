@@ -250,6 +250,8 @@ def test_choose_versus():
     assert choose_versus(back, "auto") == "time"
     assert choose_versus([{"time": 0.0}, {"time": 1.0}], "auto") == "time"
     assert choose_versus(ramp, "time") == "time"
+    kinetic = [dict(r, path="time") for r in ramp]  # a kinetic run: the state moves at constant light
+    assert choose_versus(kinetic, "auto") == "time"
 
 
 # --------------------------------------------------------------------------- pieces
