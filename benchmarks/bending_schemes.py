@@ -245,7 +245,7 @@ def report(data) -> str:
                      and rows[k].get("wall_time") and rows[k2].get("wall_time")]
             if walls:
                 lines.append(f"| {scheme} | {n} | wall time (a) + (b) | " + " | ".join(walls) + " | |")
-    lines += ["", *cylinder_orders(rows)]
+    lines += ["", *against_reference(rows), *cylinder_orders(rows)]
     failed = [(k, r) for k, r in rows.items() if r.get("status") not in (None, "complete") and "command" in r]
     if failed:
         lines += ["", "Members that did not complete: "
@@ -257,6 +257,50 @@ def report(data) -> str:
     lines += [r["command"] for r in rows.values() if r.get("command")]
     lines += ["```"]
     return "\n".join(lines)
+
+
+def against_reference(rows) -> list[str]:
+    """(b) of both schemes on the lattice against the paper's scheme's extrapolated limit
+    (``benchmarks/results/accuracy.json``, docs/accuracy.md), and what 1 % costs each."""
+    import json
+
+    path = C.RESULTS / "accuracy.json"
+    if not path.exists():
+        return []
+    acc = json.loads(path.read_text())
+    members = acc.get("i05", {})
+    if not members or any(abs(float(m.get("poisson", -1)) - NU) > 1e-12 for m in members.values()):
+        return ["(b) against a reference: benchmarks/results/accuracy.json is not at nu = " f"{NU:g}; not shown."]
+    out = ["**(b) against the continuum.** Each (b) quantity on the lattice against the reference of "
+           "[the main series](#summary) (the paper's scheme extrapolated to h -> 0 from members up to "
+           f"{max(int(n) for n in members):,} vertices; *how* says which fit). *1 % at*: the smallest member "
+           "within 1 % and its wall time; for the paper's scheme also the main series' fitted estimate when "
+           "no member is.", "",
+           "| quantity | reference (how) | scheme | vertices: error (wall s) | 1 % at |", "|---|---|---|---|---|"]
+    for kind, q, label in QUANTITIES:
+        if kind != "i05":
+            continue
+        a = acc.get("analysis", {}).get(q)
+        if not a or a.get("reference") is None:
+            continue
+        ref = float(a["reference"])
+        for scheme in BENDING_SCHEMES:
+            pts = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
+                         if k.startswith(f"i05|{scheme}|lattice|") and r.get(q) is not None)
+            if scheme == BENDING_SCHEMES[0]:  # the main series has more members of the paper's scheme
+                pts = sorted((int(n), m) for n, m in members.items() if m.get(q) is not None)
+            cells = [f"{n}: {100 * (r[q] / ref - 1):+.2f} % ({r['wall_time']:.0f})" for n, r in pts]
+            hit = next(((n, r) for n, r in pts if abs(r[q] / ref - 1) <= 0.01), None)
+            if hit is not None:
+                at = f"{hit[0]} vertices, {hit[1]['wall_time']:.0f} s"
+            elif scheme == BENDING_SCHEMES[0] and (a.get("one_percent") or {}).get("fitted_vertices"):
+                o = a["one_percent"]
+                at = f"about {o['fitted_vertices']:,.0f} vertices, {o['fitted_time']:,.0f} s (fitted)"
+            else:
+                at = "not in this series"
+            out.append(f"| {label} | {ref:.6g} ({a.get('reference_kind', '')}) | {scheme} | " + "; ".join(cells)
+                       + f" | {at} |")
+    return out + [""]
 
 
 def cylinder_orders(rows) -> list[str]:
