@@ -116,7 +116,7 @@ class Integrator:
 
     def _correct(self, step, start, t_next):
         self.factor.valid = False
-        r = solve(step, start, t_next, self.factor, self.options.newton)
+        r = solve(step, start, t_next, self.factor, self.options.newton, eigensolver=self.eigensolver)
         self._absorb(r)
         if r.converged:
             return r

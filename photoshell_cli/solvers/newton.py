@@ -321,7 +321,7 @@ def curvature_step(problem, u, t, ev, factor, eigensolver):
 
 
 def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterations=None,
-          improve=True) -> NewtonResult:
+          improve=True, eigensolver=None) -> NewtonResult:
     """Newton on the equilibrium ``g(u, t) = 0`` from ``u0``: the exact Hessian,
     whatever its inertia (factorised at every iterate, or as ``options.reuse``
     says), and the full step unless it fails to lower the residual (then halved). The corrector of the path following: from a good
@@ -329,7 +329,9 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
     :func:`minimize` (built to go downhill from anywhere) would reach only after
     shifted or negative-curvature steps wherever the predictor sits on the wrong
     side of a soft mode. Its result is an equilibrium, not necessarily a minimum:
-    the caller checks the stability."""
+    the caller checks the stability. With ``eigensolver``, a stall just above the
+    tolerance is converged when only neutral modes hold the residual
+    (:func:`neutral_residual`), as in :func:`minimize`."""
     acc = _Account(problem, u0, t, factor)
     out, ls, evaluate = acc.out, acc.clock, acc.evaluate
     tm = out.timings
@@ -409,6 +411,9 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
                 alpha *= 0.5
             else:
                 ls.stop("line_search")
+                ev, reason = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
+                if reason:
+                    return finish(True, reason)
                 return finish(False, "no step along the Newton direction lowers the residual")
         ls.stop("line_search")
         u = out.u = u + alpha * dx
@@ -419,9 +424,16 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
         out.history.append((it, ev.energy, res, alpha, 0.0))
         damped = damped + 1 if alpha < 1.0 else 0
         if damped >= MAX_DAMPED and res > tol:
+            ev, reason = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
+            if reason:
+                return finish(True, reason)
             return finish(False, f"the Newton steps stall (damped {damped} times in a row)")
     if res <= tol and watch is None:
         return finish(True)
+    if watch is None:
+        ev, reason = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
+        if reason:
+            return finish(True, reason)
     return finish(False, f"no convergence in {budget} iterations (residual {res:.3g})")
 
 

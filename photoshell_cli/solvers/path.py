@@ -226,7 +226,7 @@ class Follower:
                 # sheet turned rigidly to the light): that, not the tangent, is the start
                 start = moved
         if self.options.predictor == "tangent":
-            r = solve(self.problem, start, t_next, self.factor, self.options.newton)
+            r = solve(self.problem, start, t_next, self.factor, self.options.newton, eigensolver=self.eigensolver)
             self._absorb(r)
             if r.converged or not minimise:
                 return r
