@@ -49,7 +49,7 @@ SWIVEL_CASE = "cases/kinetics_swivel.toml"
 STATIC_SETS = ("mesh.nodes=3000", "light.keyframes=[{time=0.0,intensity=1e-4,psi=0.0,theta=0.0}]")
 TURN_START = 6.0   # s: the lamp starts turning (kinetics_tracking.toml)
 #: members whose lamp turns at most this (omega tau) are fitted by a first-order follower
-FIT_OMEGA_TAU = 0.1
+FIT_OMEGA_TAU = 0.03
 #: the second shadow configuration: the same strip lit at psi = 60 from behind its clamp
 SHADOW_PSI60_SETS = ("light.keyframes=[{time=0.0,intensity=3.0,psi=60.0,theta=0.0},"
                      "{time=20.0,intensity=3.0,psi=60.0,theta=0.0}]",)
