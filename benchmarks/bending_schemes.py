@@ -83,9 +83,18 @@ def mesh_sets(family: str, nodes: int) -> list[str]:
     return [f"mesh.nodes={nodes}"] if family == "lattice" else [f"mesh.file={C.rel(jittered_mesh(nodes))}"]
 
 
+#: Members whose perfect lattice leaves the buckled cylinder's orientation neutral, so that Newton
+#: stalls along it (docs/stability.md, "Neutral modes"): they carry accuracy.py's saddle
+#: imperfection, which changes every (b) quantity by less than 0.01 % (measured at 3000 vertices:
+#: energy -0.009 %, k2 -0.008 %, k1 and the rim height below 0.003 %).
+IMPERFECT = {("i05", BENDING_SCHEMES[1], "lattice", 12417)}
+
+
 def overrides(kind: str, scheme: str, family: str, nodes: int) -> list[str]:
     base = A.critical_overrides(nodes) if kind == "critical" else A.i05_overrides(nodes)
     base = [s for s in base if not s.startswith(("mesh.nodes=", "material.poisson="))]
+    if (kind, scheme, family, nodes) in IMPERFECT:
+        base += [f"stability.imperfection={A.AXIS_IMPERFECTION:g}", "stability.imperfection_angle=0"]
     return [*base, *mesh_sets(family, nodes), f"material.poisson={NU}", f"model.bending={scheme}"]
 
 
