@@ -130,10 +130,12 @@ def rel(path) -> str:
     """``path`` relative to the repository root when it lies inside it (else as it is)."""
     p = Path(path)
     if p.is_absolute():
-        try:
-            return str(p.resolve().relative_to(ROOT))
-        except ValueError:
-            pass
+        # as written first (a results folder may be a symbolic link to elsewhere), then resolved
+        for q in (Path(os.path.abspath(p)), p.resolve()):
+            try:
+                return str(q.relative_to(ROOT))
+            except ValueError:
+                pass
     return str(path)
 
 
