@@ -1,7 +1,9 @@
 """Error against run time: the flat disc under normal light on a series of meshes.
 
 For the built-in disc mesh (``cases/flat_normal.toml``) at ``mesh.nodes`` in a
-geometric series this script measures
+geometric series (default (a) 1000 ... 50000, (b) 1000 ... 50000, (c) 500 ... 200000
+vertices), at the case schema's default Poisson ratio and bending scheme, this script
+measures
 
 (a) the critical intensity (``bifurcations[0].intensity``; schedule I = 0 -> 0.15
     with ``light.max_step = 0.0025`` and ``stability.stop = "bifurcation"``, the
@@ -24,22 +26,29 @@ least-squares fit over all members (the page says which, and why). It writes
 * ``benchmarks/results/accuracy.json``: every member's numbers and the fits;
 * ``docs/accuracy.md`` and ``docs/img/accuracy.png``.
 
-(a) and (b) are ``photoshell run`` subprocesses (run them niced on a shared
-machine: ``nice -n 15 python benchmarks/accuracy.py``); before each one a tiny
-run fills the numba cache, so members run warm. Each member's record keeps the
-source digest its summary.json records (``environment.source_digest``). A member whose folder holds a
-complete summary of the same case is reused; for (a) the folders of
-``benchmarks/table1.py`` (``results/table1/flat_psi0_n{N}_nu0.3``) are reused
-too. ``--report`` rebuilds the page and the picture from the JSON alone.
+(a) and (b) are ``photoshell run`` subprocesses into ``results/accuracy_lattice/``
+(run them niced on a shared machine: ``nice -n 19 python benchmarks/accuracy.py
+--threads 1``); before each one a tiny run fills the numba cache, so members run
+warm. Each member's record keeps the source digest its summary.json records
+(``environment.source_digest``). A member whose folder holds a complete summary is
+reused when its resolved case has the member's keys (schedule, ``mesh.nodes``,
+``material.poisson``, ``model.bending``), its model the series' Poisson ratio and
+scheme, and its mesh today's disc at that ``mesh.nodes`` (vertices, triangles and
+area: photoshell 0.1's ring meshes had the same vertex counts); for (a) the folders of
+``benchmarks/table1.py`` (``results/table1/flat_psi0_n{N}_nu{nu}``) are reused on the
+same terms. Records of the JSON from another Poisson ratio, scheme or mesh are dropped
+when it is loaded. ``--report`` rebuilds the page and the picture from the JSON alone;
+the page's sections after "Caveats" (``benchmarks/bending_schemes.py``'s) are kept.
 
-    nice -n 15 python benchmarks/accuracy.py                 # run what is missing, then report
+    nice -n 19 python benchmarks/accuracy.py --threads 1     # run what is missing, then report
     python benchmarks/accuracy.py --report                   # page and picture only
-    nice -n 15 python benchmarks/accuracy.py --critical-nodes 500,1000 --i05-nodes 500 --cylinder-nodes 500,1000
+    nice -n 19 python benchmarks/accuracy.py --critical-nodes 500,1000 --i05-nodes 500 --cylinder-nodes 500,1000
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import itertools
 import json
 import math
@@ -51,16 +60,22 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
+from photoshell_cli.case.schema import KEYS_BY_PATH
+
 ROOT = C.ROOT
 CASE = ROOT / C.FLAT_NORMAL
-THICKNESS, POISSON, INTENSITY = 0.003, 0.3, 0.5
+#: Poisson's ratio of the series: the case schema's default (what flat_normal runs with)
+POISSON = KEYS_BY_PATH["material.poisson"].default
+#: the bending scheme of the series: the schema's default (the paper's)
+BENDING = KEYS_BY_PATH["model.bending"].default
+THICKNESS, INTENSITY, RADIUS = 0.003, 0.5, 1.0
 CRITICAL_END = 0.15
 CRITICAL_STEP = 0.0025  # the paper's schedule step (as benchmarks/table1.py)
 PATCH_THICKNESS, PATCH_RHO = 0.01, 2.0  # benchmarks/cylinder_patch.py
 PAPER_CRITICAL = 0.0325  # Table 1, flat disc, psi = 0
 PAPER_ENERGY_GAP = 0.081  # section 3.2.1: the simulated energy at I = 0.5 against the analytic cylinder's
-DEFAULT_CRITICAL = "500,1000,2000,3000,4000,8000,12417"
-DEFAULT_I05 = "500,1000,2000,4000,8000,12417"
+DEFAULT_CRITICAL = "1000,2000,3000,6000,12417,25000,50000"
+DEFAULT_I05 = "1000,2000,4000,8000,12417,25000,50000"
 DEFAULT_CYLINDER = "500,1000,2000,4000,8000,12417,25000,50000,100000,200000"
 TOLERANCE_1PCT = 0.01
 #: saddle imperfection (stability.imperfection, in L) of the axis check: a reference curvature of
@@ -68,6 +83,9 @@ TOLERANCE_1PCT = 0.01
 AXIS_IMPERFECTION = 2e-5
 #: an extrapolation whose order falls outside this range is not trusted as the reference
 SANE_ORDER = (0.5, 4.0)
+#: ... and the sequence is taken to be in its asymptotic range when that order is also within this
+#: fraction of the order through the three members before the finest (the triples one member coarser)
+SETTLED = 0.25
 
 
 # --------------------------------------------------------------------------- members
@@ -94,8 +112,10 @@ def expected_case(kind, nodes, sign=1, imperfection=0.0, angle=0.0):
     """The keys a reusable summary's resolved case must have."""
     if kind == "critical":
         return {"mesh.nodes": nodes, "light.max_step": CRITICAL_STEP, "stability.stop": "bifurcation",
-                "material.poisson": POISSON, "light.keyframes": [(0.0, 0.0), (CRITICAL_END, CRITICAL_END)]}
+                "material.poisson": POISSON, "model.bending": BENDING, "mesh.file": "",
+                "light.keyframes": [(0.0, 0.0), (CRITICAL_END, CRITICAL_END)]}
     out = {"mesh.nodes": nodes, "light.max_step": 0.05, "stability.sign": sign, "material.poisson": POISSON,
+           "model.bending": BENDING, "mesh.file": "",
            "stability.imperfection": float(imperfection),
            "light.keyframes": [(0.0, 0.0), (0.025, 0.025), (0.0375, 0.0375), (INTENSITY, INTENSITY)]}
     if imperfection:
@@ -117,11 +137,57 @@ def case_matches(case, expected):
     return True
 
 
+@functools.cache
+def mesh_fingerprint(nodes):
+    """Vertices, triangles and area of today's built-in disc at ``mesh.nodes = nodes``: what a
+    reused summary's or record's mesh must have (the generator has changed before: photoshell
+    0.1's concentric rings gave the same vertex counts on other triangles)."""
+    import numpy as np
+
+    from photoshell_cli.mesh.generate import disc
+
+    X, T = disc(RADIUS, nodes)
+    e1, e2 = X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]
+    area = 0.5 * float(np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum())
+    return {"vertices": len(X), "triangles": len(T), "area": area}
+
+
+def mesh_matches(mesh, nodes):
+    """Whether ``mesh`` (a summary's ``mesh`` or a member record) is today's disc at ``nodes``."""
+    want = mesh_fingerprint(int(nodes))
+    return (mesh.get("vertices") == want["vertices"] and mesh.get("triangles") == want["triangles"]
+            and mesh.get("area") is not None and abs(mesh["area"] / want["area"] - 1) < 1e-9)
+
+
+def summary_matches(s, expected):
+    """A summary is reusable when its resolved case has the expected keys, its model the series'
+    Poisson ratio and bending scheme, and its mesh is today's disc at ``mesh.nodes``."""
+    model = s.get("model", {})
+    return (case_matches(s.get("case", {}), expected) and model.get("poisson") == POISSON
+            and model.get("bending", BENDING) == BENDING and mesh_matches(s.get("mesh", {}), expected["mesh.nodes"]))
+
+
+def stale_records(data, check_mesh=True):
+    """Drop the member records of another Poisson ratio, scheme or mesh generator (an older
+    results file: its records carry no ``poisson`` or ``triangles``); returns what was dropped."""
+    dropped = []
+    for kind in ("critical", "i05", "i05_other_branch", "i05_other_axis", "cylinder"):
+        for n, rec in list(data.get(kind, {}).items()):
+            ok = (rec.get("poisson") == POISSON and rec.get("bending", BENDING) == BENDING
+                  and rec.get("triangles") is not None)
+            if ok and check_mesh and rec.get("vertices") is not None:
+                ok = mesh_matches(rec, rec.get("nodes", n))
+            if not ok:
+                dropped.append(f"{kind} {n}")
+                del data[kind][n]
+    return dropped
+
+
 def run_member(folder, overrides, expected, reuse=(), timeout=4 * 3600):
     """Summary of a complete member of the expected case: reused from ``folder`` or ``reuse``,
     or run into ``folder`` after a warm-up run (None if the run did not complete)."""
     def accept(s):
-        return case_matches(s.get("case", {}), expected)
+        return summary_matches(s, expected)
 
     s, where, warm = C.run_member(CASE, folder, overrides, reuse=reuse, accept=accept, timeout=timeout, warm=True)
     complete = s is not None and s.get("status") == "complete" and accept(s)
@@ -130,7 +196,9 @@ def run_member(folder, overrides, expected, reuse=(), timeout=4 * 3600):
 
 def common(s, folder):
     tot = C.step_totals(s)
-    return {"folder": C.rel(folder), "vertices": s["mesh"]["vertices"], "area": s["mesh"]["area"],
+    return {"folder": C.rel(folder), "vertices": s["mesh"]["vertices"], "triangles": s["mesh"].get("triangles"),
+            "area": s["mesh"]["area"], "poisson": s.get("model", {}).get("poisson"),
+            "bending": s.get("model", {}).get("bending"), "threads": s.get("model", {}).get("threads"),
             "h": math.sqrt(s["mesh"]["area"] / s["mesh"]["vertices"]),
             "wall_time": s["wall_time"], "steps": tot["steps"],
             "outside_steps": s["wall_time"] - tot["wall_time"],
@@ -216,8 +284,9 @@ def ansatz_triangle_energies(model, X, T, curvature, poisson):
     return model.area * density(mids).mean(axis=1), interior
 
 
-def cylinder_member(nodes, angles=(0.0, 45.0, 90.0)):
-    """Discrete energies of the rolled ansatz (lit) and of the patch test (unlit) on one mesh."""
+def cylinder_member(nodes, angles=(0.0, 45.0, 90.0), threads=0):
+    """Discrete energies of the rolled ansatz (lit) and of the patch test (unlit) on one mesh
+    (``threads``: of the assembly, 0 one per core)."""
     import numpy as np
 
     from photoshell_cli.mesh.generate import disc
@@ -228,9 +297,9 @@ def cylinder_member(nodes, angles=(0.0, 45.0, 90.0)):
     ans = cylinder_ansatz(INTENSITY, thickness=THICKNESS, poisson=POISSON)
     k = ans["curvature"]
     t0 = time.perf_counter()
-    X, T = disc(1.0, nodes)
+    X, T = disc(RADIUS, nodes)
     t_mesh = time.perf_counter() - t0
-    model = ShellModel(X, T, THICKNESS, 1.0, POISSON, np.zeros(len(X), bool))
+    model = ShellModel(X, T, THICKNESS, 1.0, POISSON, np.zeros(len(X), bool), threads=threads)
     light = Light.of(INTENSITY, 0.0, 0.0)
     t_model = time.perf_counter() - t0 - t_mesh
     energies = {}
@@ -247,7 +316,7 @@ def cylinder_member(nodes, angles=(0.0, 45.0, 90.0)):
              "interior": float((disc_tri[interior] - exact_tri[interior]).sum() / E),
              "polygon": float(exact_tri.sum() / E - 1.0), "rim_triangles": int((~interior).sum())}
     # the unlit patch test (benchmarks/cylinder_patch.py): rho = 2, t = 0.01, axis along x
-    patch = ShellModel(X, T, PATCH_THICKNESS, 1.0, POISSON, np.zeros(len(X), bool))
+    patch = ShellModel(X, T, PATCH_THICKNESS, 1.0, POISSON, np.zeros(len(X), bool), threads=threads)
     rp = rolled_ansatz(X, 1.0 / PATCH_RHO, 0.0)
     fp = patch.fields((rp - X).ravel())
     D = PATCH_THICKNESS**3 / (12 * (1 - POISSON**2))
@@ -258,7 +327,8 @@ def cylinder_member(nodes, angles=(0.0, 45.0, 90.0)):
     patch_out = {"total": float(ep.sum() / Ep - 1), "rim": float((ep[~interior] - ex[~interior]).sum() / Ep),
                  "interior": float((ep[interior] - ex[interior]).sum() / Ep),
                  "curvature_scatter": float(np.std(pc) * PATCH_RHO)}
-    return {"nodes": nodes, "vertices": len(X), "area": float(model.area.sum()),
+    return {"nodes": nodes, "vertices": len(X), "triangles": len(T), "poisson": POISSON, "bending": BENDING,
+            "source_digest": C.source_digest(), "threads": model.threads, "area": float(model.area.sum()),
             "h": math.sqrt(float(model.area.sum()) / len(X)), "curvature": k, "continuum_energy": E,
             "energies": energies, "split": split, "patch": patch_out,
             "time_mesh": t_mesh, "time_model": t_model, "time_evaluate": t_eval,
@@ -510,8 +580,33 @@ def report(data, args):
     C.save(args.out, data, measured=not args.report)
     plot(series, args.docs / "img" / "accuracy.png")
     page = args.docs / "accuracy.md"
-    page.write_text(markdown(data, series))
+    new = markdown(data, series)
+    tail = kept_tail(page)
+    tmp = page.with_name(f".{page.name}.tmp")
+    tmp.write_text(new.rstrip("\n") + "\n\n" + tail if tail else new)
+    tmp.replace(page)
     print(f"wrote {C.rel(args.out)}, {C.rel(page)} and {C.rel(args.docs / 'img' / 'accuracy.png')}")
+
+
+#: The last section this script writes; the page's sections after it are written by others
+#: (``benchmarks/bending_schemes.py``: "The two bending schemes") and are kept as they are.
+LAST_HEADING = "## Caveats and what is left out"
+
+
+def kept_tail(page: Path) -> str:
+    """What follows this script's part of ``page``: from the first ``## `` heading after
+    LAST_HEADING to the end (other scripts' sections, their prose and their generated blocks).
+    A page without LAST_HEADING keeps its generated blocks (``<!-- NAME:begin`` ... ``:end -->``)."""
+    if not page.exists():
+        return ""
+    old = page.read_text()
+    i = old.find("\n" + LAST_HEADING + "\n")
+    if i >= 0:
+        j = old.find("\n## ", i + len(LAST_HEADING) + 2)
+        return "" if j < 0 else old[j + 1:]
+    import re
+
+    return "".join(m.group(0) for m in re.finditer(r"<!-- (\w+):begin.*?<!-- \1:end -->\n?", old, flags=re.DOTALL))
 
 
 def simulations(data) -> list[dict]:
@@ -560,9 +655,127 @@ def axis_noise(cyl_m) -> float | None:
     return statistics.median(spreads) if spreads else None
 
 
+def richardson_used(q) -> bool:
+    """Whether a quantity's reference is exact or the Richardson fit through the three finest
+    members (its order in SANE_ORDER)."""
+    return q["reference_kind"] in ("closed form", "Richardson, three finest")
+
+
+def settled(q) -> bool:
+    """Whether the Richardson order has settled: the three finest members' order within SETTLED
+    (relative) of the order through the three members before the finest."""
+    tri = [p for _, p in triple_orders(q)]
+    return (len(tri) >= 2 and tri[-1] is not None and tri[-2] is not None
+            and abs(tri[-1] - tri[-2]) <= SETTLED * abs(tri[-1]))
+
+
+def asymptotic(q) -> bool:
+    """Whether a quantity's reference comes from its asymptotic range: exact, or a Richardson fit
+    whose order is plausible (SANE_ORDER) and has settled (``settled``)."""
+    return q["reference_kind"] == "closed form" or (richardson_used(q) and settled(q))
+
+
+def simulated_series(data) -> list[dict]:
+    """The analysed quantities of (a) and (b)."""
+    return [q for q in analyse(quantity_series(data)) if q["key"] != "cylinder_energy"]
+
+
+def triple_orders(q) -> list[tuple[str, float | None]]:
+    """The Richardson order through each three consecutive members, coarse to fine: where the
+    order settles, the sequence is in its asymptotic range."""
+    h, v = [m["h"] for m in q["members"]], q["values"]
+    out = []
+    for i in range(len(v) - 2):
+        r = richardson(h[i:i + 3], v[i:i + 3])
+        out.append(("/".join(str(m["vertices"]) for m in q["members"][i:i + 3]), r.get("p")))
+    return out
+
+
+def regenerate_command(data) -> str:
+    cmd = data.get("command") or "python benchmarks/accuracy.py"
+    nice = data.get("niceness")
+    return (f"nice -n {nice} " if nice else "nice -n 19 ") + cmd
+
+
+def compute_seconds(data) -> dict:
+    """The page's compute: the members' wall times summed per part (warm-up runs not counted)."""
+    part = {kind: sum(m["wall_time"] for m in data.get(kind, {}).values() if m.get("wall_time"))
+            for kind in ("critical", "i05", "i05_other_branch", "i05_other_axis", "cylinder")}
+    part["failed"] = sum(f.get("wall_time") or 0.0 for f in data.get("failed", {}).values())
+    part["total"] = sum(part.values())
+    return part
+
+
+def banner(data, series) -> list[str]:
+    """The block quote at the top: code version, machine, compute, and whether the references
+    of (a) and (b) are in their asymptotic range."""
+    sims = simulations(data)
+    digests = sorted({m["source_digest"] for m in sims if m.get("source_digest")}
+                     | {m["source_digest"] for m in data["cylinder"].values() if m.get("source_digest")})
+    code = (f"source digest `{digests[0]}`" if len(digests) == 1 else
+            "source digests " + ", ".join(f"`{d}`" for d in digests) if digests else "an unrecorded code version")
+    m = data.get("machine") or {}
+    cpu = m.get("cpu", "?") if isinstance(m, dict) else str(m)
+    cores = m.get("cores", "?") if isinstance(m, dict) else "?"
+    threads = data.get("threads") or 0
+    env = (m.get("thread_env") or {}) if isinstance(m, dict) else {}
+    how = (f"at niceness {data['niceness']}" if data.get("niceness") is not None else "")
+    how += (f", on {threads} thread{'s' if threads > 1 else ''} (`solver.threads = {threads}`"
+            + (", " + ", ".join(f"{k}={v}" for k, v in sorted(env.items())) if env else "") + ")"
+            if threads else "")
+    t = compute_seconds(data)
+    nmax = max((m["vertices"] for m in sims), default=0)
+    words = []
+    for q in simulated_series(data):
+        r = q["richardson"]
+        tri = triple_orders(q)
+        orders = ", ".join(fmt(p, ".2f") if p is not None else "none" for _, p in tri)
+        through = "/".join(str(x["vertices"]) for x in q["members"][-3:])
+        if asymptotic(q):
+            words.append(f"{q['label']}: **asymptotic**, Richardson p = {r['p']:.2f} through {through} "
+                         f"(the orders through consecutive triples, coarse to fine: {orders}), used as the reference")
+        elif richardson_used(q):
+            words.append(f"{q['label']}: **not shown to be asymptotic**: Richardson p = {r['p']:.2f} through "
+                         f"{through} is used as the reference, but the order has not settled (consecutive "
+                         f"triples: {orders})")
+        else:
+            why = (f"p = {r['p']:.2f} outside [{SANE_ORDER[0]:g}, {SANE_ORDER[1]:g}]" if r.get("p") is not None
+                   else (r.get("why") or "no usable order"))
+            words.append(f"{q['label']}: **not asymptotic** (Richardson through {through}: {why}; consecutive "
+                         f"triples: {orders}); reference from the {q['reference_kind']}")
+    n_ok = sum(asymptotic(q) for q in simulated_series(data))
+    n_all = len(simulated_series(data))
+    verdict = ("all of them from the asymptotic range" if n_ok == n_all else
+               "none of them shown to come from the asymptotic range" if n_ok == 0 else
+               f"{n_ok} of the {n_all} from the asymptotic range, the others not shown to be")
+    verdict += (f" (the rule: a Richardson order in [{SANE_ORDER[0]:g}, {SANE_ORDER[1]:g}] through the three "
+                f"finest members, within {100 * SETTLED:.0f} % of the order through the triple one member "
+                "coarser)")
+    kept = ""
+    bs = C.RESULTS / "bending_schemes.json"
+    if bs.exists():
+        d = json.loads(bs.read_text()).get("source_digest")
+        kept = (" The last section, \"The two bending schemes\", is written by `benchmarks/bending_schemes.py` "
+                f"(source digest `{d}`, `benchmarks/results/bending_schemes.json`) and is kept as it is when this "
+                "script rewrites the page.")
+    return ["> **One code version.** The series from \"Summary\" to \"Caveats\" was measured on "
+            f"`photoshell_cli` {code} (every member's `summary.json`, `environment.source_digest`), on the "
+            f"built-in lattice disc meshes ([meshes.md](meshes.md)) up to {nmax:,} vertices, at nu = {POISSON:g} "
+            f"(the case schema's default) with the paper's bending scheme (`model.bending = \"{BENDING}\"`). "
+            f"Machine: {cpu}, {cores} cores shared with another user's jobs; every member ran once {how}. "
+            + (f"{data['conditions']} " if data.get("conditions") else "") +
+            f"Compute: {duration(t['total'])} ({t['total']:,.0f} s), the sum of the members' wall times: "
+            f"(a) {t['critical']:,.0f} s, (b) {t['i05']:,.0f} s, the two 2000-vertex checks "
+            f"{t['i05_other_branch'] + t['i05_other_axis']:,.0f} s, (c) {t['cylinder']:,.0f} s"
+            + (f", members that did not complete {t['failed']:,.0f} s" if t["failed"] else "")
+            + "; the warm-up runs before each member are not counted.",
+            ">",
+            f"> **References of (a) and (b):** {verdict}. " + "; ".join(words) + "." + kept, ""]
+
+
 def markdown(data, series):
     by = {q["key"]: q for q in series}
-    L = ["# Accuracy against run time", "",
+    L = ["# Accuracy against run time", ""] + banner(data, series) + [
          f"How accurate the flat disc of `cases/flat_normal.toml` (t = {THICKNESS:g}, nu = {POISSON:g}, the 5 centre vertices "
          "clamped, normal light) is on the built-in disc meshes ([meshes.md](meshes.md)), and what each "
          "accuracy costs. Quantities:", "",
@@ -582,7 +795,7 @@ def markdown(data, series):
          f"Regenerate (the simulations below took {duration(sum(m['wall_time'] for m in simulations(data)))} "
          "of wall time in all; members with a complete "
          "summary are reused, `--report` only rewrites this page and the picture from the JSON):", "",
-         "```sh", "nice -n 15 python benchmarks/accuracy.py", "python benchmarks/accuracy.py --report", "```",
+         "```sh", regenerate_command(data), "python benchmarks/accuracy.py --report", "```",
          "",
          f"Machine: {C.machine_line(data['machine'])}"
          + (f" ({conditions_text(data)})" if conditions_text(data) else "")
@@ -597,7 +810,10 @@ def markdown(data, series):
          "and output).", "",
          "**Reference and error.** h = sqrt(area / vertices). For each quantity q(h) = q0 + C h^p is fitted "
          "exactly through the three finest members (Richardson): p is the observed order, q0 the reference "
-         f"of (a) and (b), when p lies in [{SANE_ORDER[0]:g}, {SANE_ORDER[1]:g}]. Otherwise the sequence is "
+         f"of (a) and (b), when p lies in [{SANE_ORDER[0]:g}, {SANE_ORDER[1]:g}]; the sequence is taken to be "
+         f"in its asymptotic range only when that order is also within {100 * SETTLED:.0f} % of the order "
+         "through the three members before the finest (*order not settled* otherwise: the reference is then "
+         "Richardson's all the same, but not a certified one). Otherwise the sequence is "
          "not in its asymptotic range and the reference is q0 of a least-squares fit of q0 + C h^p to every "
          "member (*power fit*), or, if that order is outside the range too, of q0 + C h (*p = 1 fit*); the "
          "tables say which, and show the raw values. (c) has an exact reference, the continuum energy. Errors "
@@ -638,6 +854,20 @@ def markdown(data, series):
                  f"{format(o['member'], ',') if o.get('member') else 'none'} | "
                  f"{fmt(o.get('member_time'), '.0f')} s | {fitted} | {ftime} |")
     L.append("")
+    sims = [q for q in series if q["key"] != "cylinder_energy" and len(q["members"]) >= 3]
+    if sims:
+        L += [("Is a sequence in its asymptotic range? The Richardson order through each three consecutive "
+               "members (their vertex counts in the column head): where it settles, the three-point fit can be "
+               "trusted; *none*: the three values are not monotone or imply no positive order."), ""]
+        groups = {}
+        for q in sims:
+            groups.setdefault(tuple(m["vertices"] for m in q["members"]), []).append(q)
+        for qs in groups.values():
+            heads = [name for name, _ in triple_orders(qs[0])]
+            L += ["| quantity | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
+            L += [f"| {q['label']} | " + " | ".join(fmt(p, ".2f") if p is not None else "none"
+                                                   for _, p in triple_orders(q)) + " |" for q in qs]
+            L.append("")
     L += ["How much the reference depends on the assumed order: q0 from least-squares fits at a fixed order "
           "p = 1 and p = 2 over all members, and the error of the paper's 12417-vertex mesh against each "
           "(and against the reference above).", "",
@@ -671,7 +901,13 @@ def markdown(data, series):
         L += ["## (a) Critical intensity", "",
               "| vertices | h | wall time (s) | set-up (s) | steps | I_c | error | I_c on the (b) path | folder |",
               "|---|---|---|---|---|---|---|---|---|"]
-        for m in crit:
+        rows = sorted([("a", m) for m in crit] + [("b", m) for k, m in i05.items() if k not in data["critical"]],
+                      key=lambda r: r[1]["vertices"])
+        for which, m in rows:
+            if which == "b":  # a (b) mesh without an (a) member: its I_c from the (b) path only
+                L.append(f"| {m['vertices']} | {m['h']:.4f} | — | — | — | not run | — | "
+                         f"{fmt(m.get('critical_intensity_on_the_way'), '.6f')} | |")
+                continue
             ic = m.get("critical_intensity")
             other = i05.get(str(m["nodes"]), {}).get("critical_intensity_on_the_way")
             note = "" if ic is not None else "no crossing: " + "; ".join(
@@ -679,10 +915,6 @@ def markdown(data, series):
             L.append(f"| {m['vertices']} | {m['h']:.4f} | {m['wall_time']:.0f} | {m['outside_steps']:.1f} | "
                      f"{m['steps']} | {fmt(ic, '.6f') if ic is not None else note} | "
                      f"{spct(errs.get(m['vertices']), 3)} | {fmt(other, '.6f')} | `{m['folder']}` |")
-        extra = [m for k, m in sorted(i05.items(), key=lambda kv: int(kv[0])) if k not in data["critical"]]
-        for m in extra:
-            L.append(f"| {m['vertices']} | {m['h']:.4f} | — | — | — | not run | — | "
-                     f"{fmt(m.get('critical_intensity_on_the_way'), '.6f')} | |")
         L.append("")
         L += notes_critical(data, series)
     i05 = sorted(data["i05"].values(), key=lambda m: m["nodes"])
@@ -729,6 +961,19 @@ def markdown(data, series):
     return "\n".join(L) + "\n"
 
 
+def noise_text(data) -> str:
+    """Mesh-to-mesh noise, from (c): how far the consecutive orders of its rim part scatter."""
+    cyl_m = sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
+    po = [x for x in pairwise_orders([m["h"] for m in cyl_m], [abs(m["split"]["rim"]) for m in cyl_m])
+          if x is not None]
+    if len(po) < 3:
+        return ""
+    return (f" A likely reason: the mesh-to-mesh noise of the disc family. On the prescribed cylinder (c), whose "
+            f"reference is exact, the rim part's order between consecutive members ranges from {min(po):.2f} to "
+            f"{max(po):.2f} (its boundary triangles change from one vertex count to the next), and a "
+            "three-point fit through noisy members gives a noisy order.")
+
+
 def caveats(data) -> list[str]:
     """What the members leave out and how far to trust them, from what the results record."""
     sims = simulations(data)
@@ -743,11 +988,20 @@ def caveats(data) -> list[str]:
                  if data["cylinder"] else "")
         L.append(f"* **No simulation beyond {finest:,} vertices.** The wall time of the (b) members grows like "
                  f"N^{a:.2f}" + (f"; by that law a run to I = 0.5 would take at {guess} on this machine" if guess else "")
-                 + f".{cheap} Finer members are what (a) and (b) need to reach their asymptotic range.")
+                 + f".{cheap} "
+                 + ("Finer members would test that the references of (a) and (b) stay where they are."
+                    if all(asymptotic(q) for q in simulated_series(data)) else
+                    "None of the references of (a) and (b) is shown to be asymptotic (their orders through "
+                    "consecutive triples of members have not settled, see the banner): they are extrapolations, "
+                    "uncertain by about the spread of the p = 1 and p = 2 fits in the sensitivity table."
+                    if not any(asymptotic(q) for q in simulated_series(data)) else
+                    "Finer members are what the quantities of (a) and (b) not shown to be asymptotic need.")
+                 + noise_text(data))
     L.append("* **Each member ran once**, on a machine shared with other jobs"
              + (f" ({conditions_text(data)})" if conditions_text(data) else "")
-             + ": compare wall times by their order of magnitude. The numbers (values, errors, orders) do "
-             "not depend on the load.")
+             + ": compare wall times by their order of magnitude"
+             + (" (the banner says how busy it was)" if data.get("conditions") else "")
+             + ". The numbers (values, errors, orders) do not depend on the load.")
     digests = sorted({m["source_digest"] for m in sims if m.get("source_digest")})
     unknown = [m for m in sims if not m.get("source_digest")]
     if len(digests) > 1 or unknown:
@@ -762,6 +1016,12 @@ def caveats(data) -> list[str]:
     if reused:
         L.append("* **Reused members**: the (a) members at " + ", ".join(f"{m['vertices']:,}" for m in reused)
                  + " vertices are psi = 0 runs of `benchmarks/table1.py` (their folders are in the tables).")
+    failed = data.get("failed") or {}
+    if failed:
+        L.append("* **Members that did not complete** (left out of the tables and fits): "
+                 + "; ".join(f"{k} (`{f['folder']}`: {f['status']}" + (f", {f['reason']}" if f.get("reason") else "")
+                             + (f", {f['wall_time']:.0f} s" if f.get("wall_time") else "") + ")"
+                             for k, f in sorted(failed.items())) + ".")
     L += ["* **References.** (c)'s reference is exact; those of (a) and (b) are extrapolations whose own "
           "uncertainty is, by the (c) test, of the order of the differences between the finest members. The "
           "1 % statements for (a) and (b) carry that uncertainty.", ""]
@@ -832,8 +1092,8 @@ def summary_section(data, series):
         rp, pp = q["richardson"].get("p"), q["power_fit"].get("p")
         parts = [f"Richardson {fmt(rp, '.2f') if rp is not None else 'none'}",
                  f"power fit {fmt(pp, '.2f')}", f"slope {fmt(q['fit'].get('p'), '.2f')}"]
-        trusted = q["reference_kind"] in ("closed form", "Richardson, three finest")
-        p_text = ("" if trusted else "not asymptotic: ") + "; ".join(parts)
+        p_text = ("" if asymptotic(q) else "Richardson used, order not settled: " if richardson_used(q)
+                  else "not asymptotic: ") + "; ".join(parts)
         if o.get("member"):
             at = f"{o['member']:,} vertices"
             when = f"{o['member_time']:.0f} s"
@@ -915,9 +1175,9 @@ def summary_section(data, series):
         fitted = by["cylinder_energy"].get("one_percent", {}) or {}
         if fitted.get("fitted_vertices"):
             L += ["If this rate matters (1 % on a prescribed shape needs about "
-                  f"{fitted['fitted_vertices']:,.0f} vertices by the slope), the next step is a bending "
-                  "discretisation that is consistent on irregular meshes, e.g. the mid-edge angle formulation of "
-                  "Chen et al. 2018 (libshell's `MidedgeAngleTanFormulation`); it is not offered here.", ""]
+                  f"{fitted['fitted_vertices']:,.0f} vertices by the slope), the answer is a bending "
+                  "discretisation that is consistent on irregular meshes: `model.bending = \"midedge_angle\"` "
+                  "(the mid-edge angle formulation of Chen et al. 2018), measured in the last section.", ""]
     return L
 
 
@@ -997,7 +1257,8 @@ def notes_i05(data, series):
         side = "above" if all(d < 0 for d in diffs) else "below" if all(d > 0 for d in diffs) else None
         L += ["**Energy.** " + (f"The equilibrium's energy converges from {side}. " if side else "")
               + "Its extrapolation is uncertain: "
-              f"Richardson through the three finest members gives p = {fmt(rp, '.2f')}, the power fit over all "
+              "Richardson through the three finest members gives "
+              + (f"p = {rp:.2f}" if rp is not None else "no usable order") + ", the power fit over all "
               f"p = {fmt(e['power_fit'].get('p'), '.2f')}"
               + (f", and (c), whose error comes from the same discretisation, converges at p = {pc:.2f}" if pc else "")
               + f". So at 12417 vertices ({sim[12417]:.5e}) the energy is "
@@ -1063,10 +1324,16 @@ def notes_axis(data):
         crit = next((m["critical_intensity"] for m in data["critical"].values()
                      if m["vertices"] == base["vertices"] and m.get("critical_intensity")), None)
         share = f", {100 * 2 * axis['imperfection'] / crit:.1g} % of I_c" if crit else ""
+        turn = abs((axis["curvature_direction_deg"] - base["curvature_direction_deg"] + 90.0) % 180.0 - 90.0)
+        did = (f"degrees turned the cylinder to {axis['curvature_direction_deg']:.1f} degrees "
+               f"(from {base['curvature_direction_deg']:.1f}) on the same 2000-vertex mesh" if turn >= 20.0 else
+               f"degrees did **not** turn the cylinder: it stayed at {axis['curvature_direction_deg']:.1f} degrees "
+               f"(from {base['curvature_direction_deg']:.1f}: {turn:.1f} degrees apart) on the same 2000-vertex mesh, "
+               "whose own preference this imperfection does not overcome; so this check does not test the "
+               "axis here, and the differences below are the imperfection's alone")
         L += [f"* a saddle imperfection of {axis['imperfection']:g} (`stability.imperfection`, a reference "
               f"curvature of +-{2 * axis['imperfection']:g}{share}) at {axis['imperfection_angle']:g} "
-              f"degrees turned the cylinder to {axis['curvature_direction_deg']:.1f} degrees "
-              f"(from {base['curvature_direction_deg']:.1f}) on the same 2000-vertex mesh. Energy "
+              f"{did}. Energy "
               f"{spct(d['energy'], 3)}, rim height {spct(d['rim_height'], 3)}, k1 {spct(d['k1'], 3)}, "
               f"k2 {spct(d['k2'], 2)}."]
     L.append("")
@@ -1094,20 +1361,36 @@ def main(argv=None):
     ap.add_argument("--axis-check", default="2000",
                     help="mesh.nodes at which (b) is also run with a saddle imperfection that turns the "
                          "cylinder's axis by 90 degrees")
-    ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "accuracy")
+    ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "accuracy_lattice",
+                    help="the member folders (an earlier results/accuracy/ holds photoshell 0.1's ring-mesh series)")
     ap.add_argument("--reuse", type=Path, default=ROOT / "results" / "table1",
                     help="folder of benchmarks/table1.py members, reused for (a)")
     ap.add_argument("--out", type=Path, default=C.RESULTS / "accuracy.json")
     ap.add_argument("--docs", type=Path, default=C.DOCS, help="the docs folder (accuracy.md, img/)")
     ap.add_argument("--timeout", type=float, default=4 * 3600)
+    ap.add_argument("--threads", type=int, default=0,
+                    help="solver.threads of the members and the assembly threads of (c) (0: photoshell's "
+                         "default, one per core); the numbers do not depend on it")
     ap.add_argument("--report", action="store_true", help="do not run; rebuild the page from --out")
+    ap.add_argument("--conditions", default=None,
+                    help="a sentence on the machine's conditions while the series ran (e.g. other users' load), "
+                         "kept in the JSON and shown on the page; '' removes it")
     args = ap.parse_args(argv)
 
     data = load(args.out)
     data.setdefault("i05_other_axis", {})
+    data.setdefault("failed", {})
+    if args.conditions is not None:
+        data["conditions"] = args.conditions
+    dropped = stale_records(data, check_mesh=not args.report)
+    if dropped:
+        print(f"dropped {len(dropped)} record(s) of another Poisson ratio, scheme or mesh: "
+              + ", ".join(dropped), flush=True)
     if not args.report:
         data.update(C.record("accuracy"))
         data["niceness"] = os.nice(0)
+        data["threads"] = args.threads
+        sets = [f"solver.threads={args.threads}"] if args.threads else []
         args.workdir.mkdir(parents=True, exist_ok=True)
         jobs = [("critical", n) for n in parse_nodes(args.critical_nodes)]
         jobs += [("i05", n) for n in parse_nodes(args.i05_nodes)]
@@ -1116,19 +1399,19 @@ def main(argv=None):
         jobs.sort(key=lambda j: (j[1], j[0] == "i05_other_axis", j[0]))
         todo = [n for n in parse_nodes(args.cylinder_nodes) if str(n) not in data["cylinder"]]
         if todo:
-            cylinder_member(300)  # untimed: loads the compiled kernels, so the first member is warm
+            cylinder_member(300, threads=args.threads)  # untimed: loads the compiled kernels (warm members)
         for n in todo:
             print(f"[cylinder] {n}", flush=True)
-            data["cylinder"][str(n)] = cylinder_member(n)
+            data["cylinder"][str(n)] = cylinder_member(n, threads=args.threads)
             C.save(args.out, data)
         for i, (kind, n) in enumerate(jobs):
             print(f"[{i + 1}/{len(jobs)}] {kind} {n}", flush=True)
             if kind == "critical":
                 folder = args.workdir / f"critical_n{n}"
-                s, where, warm = run_member(folder, critical_overrides(n), expected_case("critical", n),
+                s, where, warm = run_member(folder, critical_overrides(n) + sets, expected_case("critical", n),
                                             reuse=[args.reuse / f"flat_psi0_n{n}_nu{POISSON:g}"],
                                             timeout=args.timeout)
-                rec = extract_critical(s, where) if s is not None else {"status": "missing"}
+                rec = extract_critical(s, where) if s is not None else None
             else:
                 sign = -1 if kind == "i05_other_branch" else 1
                 imp, angle, suffix = 0.0, 0.0, "_sign-1" if sign < 0 else ""
@@ -1140,13 +1423,25 @@ def main(argv=None):
                     imp, angle = AXIS_IMPERFECTION, float(round((base + 90.0) % 180.0))
                     suffix = f"_imperfection{angle:g}"
                 folder = args.workdir / f"i05_n{n}{suffix}"
-                s, where, warm = run_member(folder, i05_overrides(n, sign, imp, angle),
+                s, where, warm = run_member(folder, i05_overrides(n, sign, imp, angle) + sets,
                                             expected_case("i05", n, sign, imp, angle), timeout=args.timeout)
-                rec = extract_i05(s, where) if s is not None else {"status": "missing"}
-                rec.update(sign=sign, imperfection=imp, imperfection_angle=angle)
-            rec["nodes"] = n
-            rec["warm_up"] = warm
-            data[kind][str(n)] = rec
+                rec = extract_i05(s, where) if s is not None else None
+                if rec is not None:
+                    rec.update(sign=sign, imperfection=imp, imperfection_angle=angle)
+            if rec is None:  # not complete: kept apart, so that the tables and fits leave it out
+                left = C.read_summary(where) or {}
+                data[kind].pop(str(n), None)
+                data["failed"][f"{kind} {n}"] = {"kind": kind, "nodes": n, "folder": C.rel(where),
+                                                 "status": left.get("status", "no summary"),
+                                                 "reason": left.get("reason", ""),
+                                                 "wall_time": left.get("wall_time")}
+            else:
+                rec["nodes"] = n
+                rec["warm_up"] = warm
+                if warm is not None:  # run now, not reused: how busy the machine was at its end
+                    rec["load_average_end"] = C.load_average()
+                data[kind][str(n)] = rec
+                data["failed"].pop(f"{kind} {n}", None)
             C.save(args.out, data)
     report(data, args)
 
