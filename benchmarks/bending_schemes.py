@@ -309,7 +309,44 @@ def against_reference(rows) -> list[str]:
                 at = "not in this series"
             out.append(f"| {label} | {ref:.6g} ({a.get('reference_kind', '')}) | {scheme} | " + "; ".join(cells)
                        + f" | {at} |")
+    out += ["", "The main series' references are not shown to be asymptotic (docs/accuracy.md, above): the "
+            "paper's scheme's k2 at 50,000 vertices already lies above its fitted reference and is still "
+            "rising, so *1 % at* against it is not a certified accuracy. Mid-edge angles' own limit, "
+            "Richardson through its three lattice members (1000, 3000, 12417), for comparison:", "",
+            "| quantity | angles' own limit (order) | angles at 12417 | paper's scheme at its finest |",
+            "|---|---|---|---|"]
+    for kind, q, label in QUANTITIES:
+        if kind != "i05":
+            continue
+        pts = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
+                     if k.startswith(f"i05|{BENDING_SCHEMES[1]}|lattice|") and r.get(q) is not None)
+        lim = richardson([(r["h"], r[q]) for _, r in pts[-3:]]) if len(pts) >= 3 else None
+        finest = max(((int(n), m) for n, m in members.items() if m.get(q) is not None), default=None)
+        if lim is None or finest is None:
+            continue
+        q0, p_ = lim
+        out.append(f"| {label} | {q0:.6g} ({p_:.2f}) | {100 * (pts[-1][1][q] / q0 - 1):+.2f} % | "
+                   f"{finest[0]}: {100 * (finest[1][q] / q0 - 1):+.2f} % |")
     return out + [""]
+
+
+def richardson(points):
+    """``(q0, p)`` of ``q = q0 + C h^p`` through three ``(h, q)`` points, or None."""
+    from scipy.optimize import brentq
+
+    (h1, a), (h2, b), (h3, c) = sorted(points, reverse=True)
+    d1, d2 = a - b, b - c
+    if d2 == 0.0 or d1 / d2 <= 0.0:
+        return None
+
+    def f(p):
+        return (h1**p - h2**p) / (h2**p - h3**p) - d1 / d2
+
+    try:
+        p = brentq(f, 0.05, 8.0)
+    except ValueError:
+        return None
+    return c - d2 / (h2**p - h3**p) * h3**p, p
 
 
 def cylinder_orders(rows) -> list[str]:
