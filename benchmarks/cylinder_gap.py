@@ -75,18 +75,20 @@ def discrete_ansatz(nodes, thickness, poisson, bending="midedge_average"):
 
 
 def extrapolated(poisson):
-    """The I = 0.5 energy's reference from benchmarks/results/accuracy.json, if that series
-    is at ``poisson`` (None otherwise)."""
+    """The I = 0.5 energy's reference from benchmarks/results/accuracy.json (docs/accuracy.md's
+    main series), if its members are at ``poisson`` (None otherwise)."""
     path = C.RESULTS / "accuracy.json"
     if not path.exists():
         return None
     d = json.loads(path.read_text())
-    if abs(float(d.get("poisson", 0.3)) - poisson) > 1e-12:
+    members = d.get("i05", {})
+    if not members or any(abs(float(m.get("poisson", -1.0)) - poisson) > 1e-12 for m in members.values()):
         return None
-    fit = (d.get("fits") or {}).get("energy") or (d.get("i05_fits") or {}).get("energy")
-    if not fit or fit.get("reference") is None:
+    fit = d.get("analysis", {}).get("energy") or {}
+    if fit.get("reference") is None:
         return None
-    return {"energy": float(fit["reference"]), "how": fit.get("how", ""), "source": C.rel(path)}
+    return {"energy": float(fit["reference"]), "how": fit.get("reference_kind", ""), "source": C.rel(path),
+            "finest": max(int(n) for n in members)}
 
 
 def main(argv=None):
@@ -120,15 +122,17 @@ def main(argv=None):
          "the discrete ansatz's own best curvature")
     if ext is not None:
         pair("simulation extrapolated / ansatz, continuum", ext["energy"], d["continuum"],
-             f"both continuum ({ext['how']}, {ext['source']})")
+             f"both continuum ({ext['how']} to {ext['finest']:,} vertices, {ext['source']}; not shown to be "
+             "asymptotic, docs/accuracy.md)")
     angle = None
     if a.angle_run is not None:
         sa = C.read_summary(a.angle_run)
         if sa is not None and sa.get("status") == "complete":
             angle = step_at(sa, INTENSITY)
+            imp = sa["case"]["stability"].get("imperfection", 0.0)
             pair(f"simulation with mid-edge angles ({sa['mesh']['vertices']}) / ansatz, continuum", angle["energy"],
-                 d["continuum"], "the consistent scheme: its energy is within 0.1 % of its limit here "
-                 "(docs/accuracy.md)")
+                 d["continuum"], "the consistent scheme, about 0.2 % above its own limit here (docs/accuracy.md)"
+                 + (f"; saddle imperfection {imp:g}, which moves it by 0.01 %" if imp else ""))
     nearest = min(rows, key=lambda r: abs(r["gap"] - PAPER_GAP))
     out = C.record("cylinder_gap") | {"poisson": nu, "thickness": t, "run": C.rel(a.run),
                                       "run_digest": s["environment"].get("source_digest"), "discrete_ansatz": d,
