@@ -12,44 +12,37 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from toys import options
+from toys import Toy, options
 
 from photoshell_cli.solvers.linear import make_solver
-from photoshell_cli.solvers.problem import Evaluation
 
 
-class Step:
+class Step(Toy):
     """The minimisation of one step from ``c0`` at ``t0`` (load parameter: the end time)."""
 
-    size = 1.0
+    n = 2
 
     def __init__(self, c0, t0, tau):
         self.c0, self.t0, self.tau = c0, t0, tau
-        self.n = 2
-        self.pattern = sp.csr_matrix(np.ones((2, 2)))
-        self.mass = np.ones(2)
+        super().__init__()
 
     def c1(self, t):
         h = (t - self.t0) / self.tau
         return (self.c0 + h) / (1 + h)
 
-    def evaluate(self, u, t, order=2):
+    def energy(self, u, t):
         x, y = u
         c = self.c1(t)
-        g = np.array([x**3 - c * x, y - c])
-        H = np.array([[3 * x**2 - c, 0.0], [0.0, 1.0]])
-        return Evaluation(energy=x**4 / 4 - c * x**2 / 2 + (y - c) ** 2 / 2, gradient=g if order else None,
-                          force_scale=np.abs(g) + 1.0 if order else None,
-                          hessian=H.ravel() if order >= 2 else None)
+        return x**4 / 4 - c * x**2 / 2 + (y - c) ** 2 / 2
 
-    def null_space(self, u, t):
-        return None
+    def gradient(self, u, t):
+        x, y = u
+        c = self.c1(t)
+        return np.array([x**3 - c * x, y - c])
 
-    def is_global_minimum(self, energy, t, tolerance):
-        return False
-
-    def improve(self, u, t):
-        return u
+    def hessian(self, u, t):
+        x, _ = u
+        return np.array([[3 * x**2 - self.c1(t), 0.0], [0.0, 1.0]])
 
 
 class Relaxing:
