@@ -233,11 +233,22 @@ def plots(res):
     a1.set_ylabel("turn (deg): lamp dashed, cone axis solid")
     a1.legend(fontsize=7)
     x = np.array([r["omega_tau"] for r in tr])
-    a2.semilogx(x, [r["following"] for r in tr], "C0o-", label="axis turn / lamp turn")
+    a2.semilogx(x, [r["following"] for r in tr], "C0o-", label="axis turn / lamp turn (left)")
     a2.axhline(0.0, color="grey", lw=0.5)
     a2.set_xlabel("omega tau")
     a2.set_ylabel("fraction of the lamp's turn the axis made")
-    a2.legend(fontsize=8)
+    a3 = a2.twinx()
+    a3.semilogx(x, np.minimum([r["final_lag_deg"] for r in tr], 180.0), "C3s:",
+                label="lag at the end, 180 = lost (right)")
+    if fit:
+        xs = np.logspace(-2.2, 1.2, 100)
+        a3.semilogx(xs, np.degrees(np.arctan(xs * fit["T_over_tau"])), "k--", lw=0.8,
+                    label="steady lag atan(omega T) of the fitted follower")
+    a3.set_ylim(0, 180)
+    a3.set_ylabel("lag (deg)")
+    h1, l1 = a2.get_legend_handles_labels()
+    h2, l2 = a3.get_legend_handles_labels()
+    a2.legend(h1 + h2, l1 + l2, fontsize=7, loc="center right")
     fig.tight_layout()
     fig.savefig(IMG / "kinetics_tracking.png", dpi=120)
     plt.close(fig)
@@ -363,7 +374,8 @@ axis is a line, so mod 180 degrees).
 ![tracking](img/kinetics_tracking.png)
 
 *Left: the lamp's turn (dashed) and the cone axis's (solid){fit_caption}. Right: the fraction of the lamp's
-turn the axis made by the end.*
+turn the axis made by the end, and the lag at the end (the slow members' have not quite settled; beyond
+omega tau = 0.1 the lag is the lamp's whole turn) beside the fitted follower's steady lag.*
 
 | omega tau | lamp turn (deg) | axis turn (deg) | fraction | lag at the end (deg) | axis range (deg) | steps | wall (s) |
 |---|---|---|---|---|---|---|---|
