@@ -132,6 +132,7 @@ def path_follower(case, model, schedule):
     L = case.data["light"]
     options = path_options(case)
     kinetics = L.get("kinetics")
+    span = {"start": schedule.start, "end": schedule.end, "landings": schedule.times}
     if kinetics is None:
         from .shell.observables import ShapeMonitor
         from .shell.problem import ShellProblem
@@ -139,16 +140,13 @@ def path_follower(case, model, schedule):
 
         problem = ShellProblem(model, schedule)
         solver = linear_solver(case, problem.pattern)
-        follower = Follower(problem, solver, options, start=schedule.start, end=schedule.end,
-                            landings=schedule.times, monitor=ShapeMonitor(model))
-        return problem, follower, solver, options
+        return problem, Follower(problem, solver, options, monitor=ShapeMonitor(model), **span), solver, options
     from .shell.kinetics import KineticShellProblem
     from .solvers.kinetic import Integrator
 
     problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"])
     solver = linear_solver(case, problem.pattern)
-    follower = Integrator(problem, solver, options, start=schedule.start, end=schedule.end, landings=schedule.times)
-    return problem, follower, solver, options
+    return problem, Integrator(problem, solver, options, **span), solver, options
 
 
 def describe_kinetics(case) -> dict:

@@ -61,6 +61,27 @@ def make_model(mesh, *, thickness=0.01, poisson=0.3, clamp=3, director=None, spr
                       spring_vertices=sv, spring_stiffness=stiffness, threads=threads)
 
 
+class SigtermAtStep:
+    """A progress reporter that sends this process SIGTERM once step ``index`` is reported,
+    as Ctrl-C or a cluster's scheduler would stop a run."""
+
+    def __init__(self, index):
+        self.index = index
+
+    def start(self, schedule, resume_time=None):
+        pass
+
+    def step(self, entry):
+        import os
+        import signal
+
+        if entry["index"] == self.index:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    def stop(self):
+        pass
+
+
 def light(intensity=0.0, psi=0.0, theta=0.0):
     from photoshell_cli.shell.light import Light
 

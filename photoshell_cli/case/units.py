@@ -83,11 +83,14 @@ def model_data(data: dict) -> dict:
     return out
 
 
+def _alpha(data: dict) -> float:
+    m = data["material"]
+    return photo_alpha(m["photocompliance"], m["penetration_depth"], m["thickness"])
+
+
 def intensity_scale(data: dict) -> float:
     """``I_bar = 1 / (alpha L)`` (W/m^2): the physical intensity of ``I = 1``."""
-    m, L = data["material"], float(data["units"]["length"])
-    alpha = photo_alpha(m["photocompliance"], m["penetration_depth"], m["thickness"])
-    return 1.0 / (alpha * L)
+    return 1.0 / (_alpha(data) * float(data["units"]["length"]))
 
 
 def mesh_scale(data: dict) -> float:
@@ -102,8 +105,5 @@ def describe(data: dict) -> dict:
     units = data.get("units")
     if units is None:
         return {}
-    m = data["material"]
-    alpha = photo_alpha(m["photocompliance"], m["penetration_depth"], m["thickness"])
-    return {"length_unit": float(units["length"]), "alpha": alpha,
-            "intensity_scale": 1.0 / (alpha * float(units["length"])),
+    return {"length_unit": float(units["length"]), "alpha": _alpha(data), "intensity_scale": intensity_scale(data),
             "intensity_unit": data["light"]["intensity_unit"]}

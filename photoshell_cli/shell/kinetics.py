@@ -31,7 +31,7 @@ import numpy as np
 
 from ..case.schema import KINETIC_LAWS
 from .light import Light, Schedule
-from .problem import LIGHT_BOUND_FACTOR, ShellProblem
+from .problem import ShellProblem
 
 RELAX, ACCUMULATE = KINETIC_LAWS
 
@@ -62,14 +62,6 @@ class StepProblem(ShellProblem):
 
     def load_derivative(self, u, t):
         raise NotImplementedError("a kinetic step has no load tangent (the history changes with the step)")
-
-    def light_energy_bound(self, light: Light) -> float:
-        m = self.model
-        K0 = m.rest.K0
-        k2 = np.einsum("fij,fij->f", K0, K0) + np.einsum("fii->f", K0) ** 2
-        c = np.abs(light.offset) + np.abs(light.weight) * light.intensity
-        mat = m.material
-        return float(LIGHT_BOUND_FACTOR * (mat.shear + mat.lame + mat.bending) * np.sum(m.rest.bend_coef * k2 * c**2))
 
     def reference_energy(self, light: Light) -> float:
         return float(self.model.energy(np.zeros(self.n), light))  # the offset makes every light new

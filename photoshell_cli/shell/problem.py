@@ -89,17 +89,27 @@ class ShellProblem:
         strain = np.finfo(float).eps * m.size / m.edge_length
         return ROUNDOFF_ENERGY * m.young * m.thickness * float(np.sum(m.area)) * strain**2
 
+    @cached_property
+    def _light_weights(self) -> np.ndarray:
+        """Per face, the bending energy of a unit spontaneous curvature ``K0`` over the
+        moduli: ``bend_coef (K0 : K0 + tr(K0)^2)``."""
+        K0 = self.model.rest.K0
+        return self.model.rest.bend_coef * (np.einsum("fij,fij->f", K0, K0) + np.einsum("fii->f", K0) ** 2)
+
     def light_energy_bound(self, light: Light) -> float:
         """An upper bound of the reference state's energy under ``light`` (the bending of
-        ``I K0`` on every face at ``|m . n| = 1``, times ``LIGHT_BOUND_FACTOR``)."""
-        if light.intensity == 0.0:
-            return 0.0
-        m = self.model
-        K0 = m.rest.K0
-        k2 = np.einsum("fij,fij->f", K0, K0) + np.einsum("fii->f", K0) ** 2
-        mat = m.material
-        return (LIGHT_BOUND_FACTOR * (mat.shear + mat.lame + mat.bending) * light.intensity**2
-                * float(np.sum(m.rest.bend_coef * k2)))
+        the largest spontaneous curvature the light can give each face, ``I K0`` at
+        ``|m . n| = 1``, or ``(|offset| + |weight| I) K0`` for a kinetic step, times
+        ``LIGHT_BOUND_FACTOR``)."""
+        mat = self.model.material
+        scale = LIGHT_BOUND_FACTOR * (mat.shear + mat.lame + mat.bending)
+        if light.weight is None and light.offset is None:
+            if light.intensity == 0.0:
+                return 0.0
+            return scale * light.intensity**2 * float(np.sum(self._light_weights))
+        c = light.intensity * (1.0 if light.weight is None else np.abs(light.weight))
+        c = c + (0.0 if light.offset is None else np.abs(light.offset))
+        return scale * float(np.sum(self._light_weights * c**2))
 
     def reference_energy(self, light: Light) -> float:
         """Energy of the reference state (``u = 0``) under ``light`` (cached by light)."""

@@ -36,12 +36,13 @@ from . import records as rec_
 from . import spectrum as sp
 from .newton import Factor, minimize, solve
 from .path import (
-    ESCAPE_AMPLITUDE,
     ESCAPE_ATTEMPTS,
     LANDING_EPS,
     TIME_EPS,
     PathOptions,
     _json_default,
+    _jump,
+    escape_start,
 )
 from .records import Snap, StepRecord
 
@@ -131,15 +132,8 @@ class Integrator:
             return None
         t0 = _time.perf_counter()
         ev = r.evaluation if r.hessian_fresh and r.evaluation.hessian is not None else step.evaluate(r.u, t, 2)
-        try:
-            spec = sp.analyse(step, r.u, t, ev.hessian, self.factor, o.eigenvalues, start=self._vectors,
-                              method=o.eigensolver, state=("state", t))
-        except Exception:  # noqa: BLE001 - an eigensolver or factorisation failure: inertia only
-            spec = None
-            try:
-                spec = sp.Spectrum(np.empty(0), None, self.factor.exact(ev.hessian, state=("state", t)))
-            except (FloatingPointError, RuntimeError):
-                self.factor.valid = False
+        spec = sp.analyse_or_inertia(step, r.u, t, ev.hessian, self.factor, o.eigenvalues, start=self._vectors,
+                                     method=o.eigensolver, state=("state", t))
         self._acc["time_stability"] += _time.perf_counter() - t0
         return spec
 
@@ -148,16 +142,12 @@ class Integrator:
         for _ in range(ESCAPE_ATTEMPTS):
             if spec is None or not spec.unstable or spec.vectors is None or not spec.vectors.shape[1]:
                 break
-            v = spec.vectors[:, 0]
-            amp = ESCAPE_AMPLITUDE * self.problem.size / max(float(np.max(np.abs(v))), 1e-300)
-            trial = self._minimize(step, r.u + amp * v, t)
+            trial = self._minimize(step, escape_start(self.problem, r.u, spec), t)
             if not trial.converged:
                 break
-            jump = float(np.max(np.linalg.norm((trial.u - r.u)[:3 * (len(r.u) // 3)].reshape(-1, 3), axis=1),
-                                initial=0.0))
             self.events.append(Snap(
                 time=t, step=index, from_time=t, energy_before=float(r.energy), energy_after=float(trial.energy),
-                energy_released=float(r.energy - trial.energy), jump=jump, how="minimisation",
+                energy_released=float(r.energy - trial.energy), jump=_jump(trial.u, r.u), how="minimisation",
                 newton_iterations=int(trial.iterations), smallest_eigenvalue_before=spec.smallest,
                 wall_time=_time.perf_counter() - wall0,
                 note="the time step's equilibrium was unstable: left along its unstable mode to the minimum below"))

@@ -124,8 +124,8 @@ class _Account:
         return out
 
 
-#: :func:`minimize` that stops within this factor of the tolerance checks whether only neutral
-#: modes hold the residual (:func:`neutral_residual`), from this many smallest eigenpairs.
+#: :func:`solve` or :func:`minimize` stalling within this factor of the tolerance checks whether only
+#: neutral modes hold the residual (:func:`neutral_residual`), from this many smallest eigenpairs.
 NEUTRAL_STALL, NEUTRAL_MODES = 100.0, 4
 #: Iterations in a row that each cut the residual by less than ``1 - SLOW_RATE`` make a stall.
 SLOW_RATE, SLOW_ITERATIONS = 0.9, 3
@@ -341,6 +341,12 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
     def finish(converged, reason=""):
         return acc.finish(converged, reason, res, ev)
 
+    def give_up(reason):
+        """Fail with ``reason``, unless only neutral modes hold the residual."""
+        nonlocal ev
+        ev, neutral = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
+        return finish(True, neutral) if neutral else finish(False, reason)
+
     if improve:
         acc.improve()
     u = out.u
@@ -411,10 +417,7 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
                 alpha *= 0.5
             else:
                 ls.stop("line_search")
-                ev, reason = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
-                if reason:
-                    return finish(True, reason)
-                return finish(False, "no step along the Newton direction lowers the residual")
+                return give_up("no step along the Newton direction lowers the residual")
         ls.stop("line_search")
         u = out.u = u + alpha * dx
         out.iterations = it
@@ -424,17 +427,11 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
         out.history.append((it, ev.energy, res, alpha, 0.0))
         damped = damped + 1 if alpha < 1.0 else 0
         if damped >= MAX_DAMPED and res > tol:
-            ev, reason = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
-            if reason:
-                return finish(True, reason)
-            return finish(False, f"the Newton steps stall (damped {damped} times in a row)")
+            return give_up(f"the Newton steps stall (damped {damped} times in a row)")
     if res <= tol and watch is None:
         return finish(True)
-    if watch is None:
-        ev, reason = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
-        if reason:
-            return finish(True, reason)
-    return finish(False, f"no convergence in {budget} iterations (residual {res:.3g})")
+    reason = f"no convergence in {budget} iterations (residual {res:.3g})"
+    return give_up(reason) if watch is None else finish(False, reason)
 
 
 def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensolver=None,
@@ -463,6 +460,12 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
 
     def finish(converged, reason=""):
         return acc.finish(converged, reason, res, ev)
+
+    def neutral():
+        """A reason when only neutral modes hold the residual, else ``""``."""
+        nonlocal ev
+        ev, why = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
+        return why
 
     if improve and acc.improve():
         factor.valid = False
@@ -571,15 +574,13 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
         ev, res = ev_new, res_new
         out.history.append((it, ev.energy, res, alpha, factor.shift))
         if slow >= SLOW_ITERATIONS and res > tol:
-            ev, reason = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
-            if reason:
-                return finish(True, reason)
+            if why := neutral():
+                return finish(True, why)
             slow = -math.inf  # checked once: iterate on
     if res <= tol:
         return finish(True)
-    ev, reason = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
-    if reason:
-        return finish(True, reason)
+    if why := neutral():
+        return finish(True, why)
     return finish(False, f"no convergence in {options.max_iterations} iterations (residual {res:.3g})")
 
 

@@ -252,16 +252,8 @@ class Follower:
         t0 = _time.perf_counter()
         start = None if self._here is None or self._here.spectrum is None else self._here.spectrum.vectors
         k = o.eigenvalues if o.check_stability else 0
-        try:
-            spec = sp.analyse(self.problem, u, t, ev.hessian, self.factor, k, start=start, method=o.eigensolver,
-                              state=("state", t))
-        except Exception:  # noqa: BLE001 - an eigensolver or factorisation failure: inertia only
-            spec = None
-            try:
-                neg = self.factor.exact(ev.hessian, state=("state", t))
-                spec = sp.Spectrum(np.empty(0), None, neg)
-            except (FloatingPointError, RuntimeError):
-                self.factor.valid = False
+        spec = sp.analyse_or_inertia(self.problem, u, t, ev.hessian, self.factor, k, start=start,
+                                     method=o.eigensolver, state=("state", t))
         self._acc["time_stability"] += _time.perf_counter() - t0
         return spec
 
@@ -541,8 +533,7 @@ class Follower:
         spec = state.spectrum
         self._remember_spectrum(state.t, spec)
         if spec is None or not len(spec.eigenvalues) or self.symmetric is None:
-            if spec is not None and spec.unstable and self.branch != "primary" or (
-                    spec is not None and spec.unstable and self.symmetric is None):
+            if spec is not None and spec.unstable and (self.branch != "primary" or self.symmetric is None):
                 state = self._escape_saddle(state)
             return state
         sym = self.symmetric
@@ -610,10 +601,8 @@ class Follower:
             spec = state.spectrum
             if spec is None or not spec.unstable or spec.vectors is None or not spec.vectors.shape[1]:
                 return state
-            v = spec.vectors[:, 0]
-            amp = ESCAPE_AMPLITUDE * self.problem.size / max(float(np.max(np.abs(v))), 1e-300)
             self.factor.valid = False
-            trial = self._minimize(state.u + amp * v, state.t)
+            trial = self._minimize(escape_start(self.problem, state.u, spec), state.t)
             if not trial.converged:
                 return state
             self.branch = "secondary"
@@ -1054,6 +1043,13 @@ class _ArcResult:
     @property
     def timings(self):
         return {}
+
+
+def escape_start(problem, u, spectrum) -> np.ndarray:
+    """``u`` moved along the spectrum's lowest mode by ``ESCAPE_AMPLITUDE`` of the problem's
+    size (in the largest component): where a minimisation that leaves an unstable state starts."""
+    v = spectrum.vectors[:, 0]
+    return u + ESCAPE_AMPLITUDE * problem.size / max(float(np.max(np.abs(v))), 1e-300) * v
 
 
 def _jump(a, b) -> float:

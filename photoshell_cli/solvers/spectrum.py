@@ -313,6 +313,20 @@ def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", s
     return Spectrum(vals, vecs, negative, m, shift, info, null)
 
 
+def analyse_or_inertia(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg",
+                       state=None) -> Spectrum | None:
+    """:func:`analyse`, or the inertia alone when the eigensolver fails, or None when the
+    factorisation fails too (``factor`` is then left invalid)."""
+    try:
+        return analyse(problem, u, t, hessian, factor, k, start=start, method=method, state=state)
+    except Exception:  # noqa: BLE001 - an eigensolver or factorisation failure: inertia only
+        try:
+            return Spectrum(np.empty(0), None, factor.exact(hessian, state=state))
+        except (FloatingPointError, RuntimeError):
+            factor.valid = False
+            return None
+
+
 def eigensolver_for(problem, method="lobpcg"):
     """``solve(hessian, factor, k) -> (vals, vecs)`` for :func:`.newton.minimize`'s
     negative-curvature steps: the same eigenproblem, on the factorisation the

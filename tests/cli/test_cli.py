@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import small_case_text
+from helpers import SigtermAtStep, small_case_text
 from typer.testing import CliRunner
 
 from photoshell_cli.cli.main import app
@@ -141,9 +141,6 @@ def test_interrupt_and_resume_match_an_uninterrupted_run(case_file, tmp_path, be
     interrupted); --resume continues from the last completed step and ends
     where an uninterrupted run ends (with mid-edge angles too: the state holds
     the edge angles)."""
-    import os
-    import signal
-
     from photoshell_cli.case import load_case
     from photoshell_cli.output.xdmf import read_series
     from photoshell_cli.run import run_case
@@ -151,19 +148,9 @@ def test_interrupt_and_resume_match_an_uninterrupted_run(case_file, tmp_path, be
     case_file.write_text(CASE.replace("step = 0.02", "step = 0.005"))
     case = load_case(case_file, [f"model.bending={bending}"])
 
-    class SignalAtStep:
-        def start(self, schedule, resume_time=None):
-            pass
-
-        def step(self, entry):
-            if entry["index"] == 2:
-                os.kill(os.getpid(), signal.SIGTERM)
-
-        def stop(self):
-            pass
 
     full = run_case(case, tmp_path / "full")
-    part = run_case(case, tmp_path / "part", reporter=SignalAtStep())
+    part = run_case(case, tmp_path / "part", reporter=SigtermAtStep(2))
     assert part["status"] == "interrupted" and "SIGTERM" in part["reason"]
     assert [s["index"] for s in part["steps"]] == [0, 1, 2]
     assert len(read_series(tmp_path / "part")) == 3

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import directional_errors, make_model, observed_order, small_case_text
+from helpers import SigtermAtStep, directional_errors, make_model, observed_order, small_case_text
 
 from photoshell_cli.case.units import photo_alpha
 from photoshell_cli.mesh.generate import disc
@@ -283,9 +283,6 @@ def test_step_response_backward_euler_error_falls_like_dt(tmp_path):
 def test_a_kinetic_run_resumes_to_the_same_numbers(tmp_path):
     """SIGTERM after step 3 of a kinetic run with shadows (both rows of the history in
     state.npz); --resume ends where an uninterrupted run ends, bitwise."""
-    import os
-    import signal
-
     from photoshell_cli.case import load_case
     from photoshell_cli.output.xdmf import read_series
     from photoshell_cli.run import run_case
@@ -296,19 +293,9 @@ def test_a_kinetic_run_resumes_to_the_same_numbers(tmp_path):
                     + "shadows = true\n" + KINETIC.format(tau=0.5, law="relax"))
     case = load_case(path)
 
-    class SignalAtStep:
-        def start(self, schedule, resume_time=None):
-            pass
-
-        def step(self, entry):
-            if entry["index"] == 3:
-                os.kill(os.getpid(), signal.SIGTERM)
-
-        def stop(self):
-            pass
 
     full = run_case(case, tmp_path / "full")
-    part = run_case(case, tmp_path / "part", reporter=SignalAtStep())
+    part = run_case(case, tmp_path / "part", reporter=SigtermAtStep(3))
     assert part["status"] == "interrupted" and [s["index"] for s in part["steps"]] == [0, 1, 2, 3]
     done = run_case(case, tmp_path / "part", resume=True)
     assert done["status"] == full["status"] == "complete"

@@ -8,13 +8,12 @@ from __future__ import annotations
 import csv
 import json
 import os
-import signal
 import subprocess
 import sys
 import tomllib
 
 import pytest
-from helpers import small_case_text
+from helpers import SigtermAtStep, small_case_text
 from typer.testing import CliRunner
 
 from photoshell_cli.case.schema import toml_inline
@@ -279,19 +278,9 @@ mode = "zip"
     # an interrupted member is continued with resume=True
     from photoshell_cli.sweep.member import MemberTask, run_member
 
-    class StopAtStep1:
-        def start(self, schedule, resume_time=None):
-            pass
-
-        def step(self, entry):
-            if entry["index"] == 1:
-                os.kill(os.getpid(), signal.SIGTERM)
-
-        def stop(self):
-            pass
 
     member = load_sweep(path, directory=out).members[2]
-    stopped = run_member(MemberTask.of(member, overwrite=True), StopAtStep1())
+    stopped = run_member(MemberTask.of(member, overwrite=True), SigtermAtStep(1))
     assert stopped.status == "interrupted" and _summary(out / member.folder)["status"] == "interrupted"
     res = _run(path, "-o", out, "-q", "--index", "2")
     assert res.exit_code == 0, res.output
