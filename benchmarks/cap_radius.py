@@ -4,13 +4,14 @@ Our cap of radius of curvature 10.025 (the paper's number) needs more light than
 the paper's Table 1 cap (docs/validation.md). This script runs the bowl-shaped cap
 (``curvature_radius < 0``, cases/spherical_cap.toml) at psi = 0 for several radii
 of curvature, and the flat disc on the same mesh (1000 vertices by default; Table 1
-shows how far that is from the 12417-vertex crossing), and writes the block of
+shows how far that is from the 12417-vertex crossing), on one or more built-in
+meshes (``--nodes``) at the schema's default Poisson's ratio, and writes the block of
 docs/validation.md between the ``cap_radius`` markers and
 ``benchmarks/results/cap_radius.json``.
 
-    python benchmarks/cap_radius.py
-    python benchmarks/cap_radius.py --radii 10.025 15 --nodes 3000
-    python benchmarks/cap_radius.py --report        # the page block from the JSON only
+    python benchmarks/cap_radius.py                  # 1000 and 3000 vertices, nu = the default
+    python benchmarks/cap_radius.py --radii 10.025 15 --nodes 3000 --poisson 0.3
+    python benchmarks/cap_radius.py --report         # the page block from the JSON only
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
+
+from photoshell_cli.case.schema import KEYS_BY_PATH  # noqa: E402
 
 ROOT = C.ROOT
 OUT = C.RESULTS / "cap_radius.json"
@@ -58,41 +61,78 @@ def run(radius, nodes, poisson, workdir: Path) -> dict:
 def flat_crossing(nodes, poisson, workdir: Path) -> float:
     sets = [f"mesh.nodes={nodes}", f"material.poisson={poisson}", ramp(0.1), *SCHEDULE]
     s = member(C.FLAT_NORMAL, workdir / f"flat_n{nodes}_nu{poisson:g}", sets)
-    return C.first(s)["intensity"]
+    return C.first(s)["intensity"], s["wall_time"]
 
 
 def block(data) -> str:
-    rows = data["members"]
-    flat = data["flat_crossing"]
+    every = data["members"]
+    flats = data["flat_crossing"]
+    if not isinstance(flats, dict):  # an older results file: one mesh
+        flats = {str(every[0]["nodes"]): flats}
+    sizes = sorted(int(n) for n in flats)
+    digests = sorted({r["source_digest"] for r in every if r.get("source_digest")})
+    wall = sum(r.get("wall_time", 0.0) for r in every) + sum(data.get("flat_wall_time", {}).values())
     lines = ["#### The cap's radius of curvature", "",
-             f"`python benchmarks/cap_radius.py`: the bowl at psi = 0, {rows[0]['nodes']} vertices, "
-             f"nu = {rows[0]['poisson']:g}; the flat disc's crossing on the same mesh is {flat:.4f}.", "",
-             "| radius of curvature | crossing | first split | crossing - flat | paper |", "|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['radius']:g} | {r['crossing']:.4f} | {r['first_split']:.4f} | "
+             f"`{data.get('command', 'python benchmarks/cap_radius.py')}`: the bowl at psi = 0, "
+             f"nu = {every[0]['poisson']:g}, on the built-in disc of " + " and ".join(map(str, sizes))
+             + " vertices, ramped at the paper's step 0.0025 and refined to the crossing. Machine: "
+             + (C.machine_line(data["machine"]) if "machine" in data else "not recorded")
+             + (f"; code: source digest {', '.join(f'`{d}`' for d in digests)}" if digests else "")
+             + (f"; {wall:.0f} s of run wall time" if wall else "") + ".", "",
+             "| radius of curvature | vertices | crossing | first split | crossing - flat | paper |",
+             "|---|---|---|---|---|---|"]
+    for n in sizes:
+        lines.append(f"| flat disc | {n} | {flats[str(n)]:.4f} | | | {PAPER_FLAT} |")
+    for r in sorted(every, key=lambda r: (r["radius"], r["nodes"])):
+        flat = flats[str(r["nodes"])]
+        lines.append(f"| {r['radius']:g} | {r['nodes']} | {r['crossing']:.4f} | {r['first_split']:.4f} | "
                      f"{r['crossing'] - flat:.4f} | {PAPER_CAP if abs(r['radius'] - PAPER_RADIUS) < 1e-9 else ''} |")
+    finest = max(sizes)
+    rows = [r for r in every if r["nodes"] == finest]
+    flat = flats[str(finest)]
+    if len(sizes) > 1:
+        coarse = {r["radius"]: r for r in every if r["nodes"] == min(sizes)}
+        moves = [abs(r["crossing"] - coarse[r["radius"]]["crossing"]) for r in rows if r["radius"] in coarse]
+        if moves:
+            lines += ["", f"From {min(sizes)} to {finest} vertices the crossings move by at most "
+                      f"{max(moves):.5f} ({max(moves) / 0.0025:.2f} of the schedule's step): the mesh does not "
+                      "explain the cap's gap to the paper."]
     pts = [(math.log(r["radius"]), math.log(r["crossing"] - flat)) for r in rows if r["crossing"] > flat]
     if len(pts) >= 2:
         n = len(pts)
         mx, my = sum(p[0] for p in pts) / n, sum(p[1] for p in pts) / n
         slope = sum((x - mx) * (y - my) for x, y in pts) / sum((x - mx) ** 2 for x, _ in pts)
-        match = min(rows, key=lambda r: abs(r["first_split"] - PAPER_CAP))
         paper = next((r for r in rows if abs(r["radius"] - PAPER_RADIUS) < 1e-9), None)
         at_paper = "" if paper is None else (
-            f"; at {PAPER_RADIUS:g} the first split is {paper['first_split']:.4f}, "
-            + ("more" if paper["first_split"] > PAPER_CAP else "less") + " light than the paper's")
-        lines += ["", f"The cap's extra light over the flat disc falls like (radius of curvature)^{slope:.2f} "
-                  f"(least squares over the rows). The paper's first split {PAPER_CAP} is closest to this mesh's "
-                  f"first split at radius of curvature {match['radius']:g} ({match['first_split']:.4f}){at_paper}. "
-                  f"Paper: cap minus flat = {PAPER_CAP - PAPER_FLAT:.4f}."]
+            f" At {PAPER_RADIUS:g} the crossing is {paper['crossing']:.4f} and the first split "
+            f"{paper['first_split']:.4f}, {(paper['first_split'] - PAPER_CAP) / 0.0025:+.0f} schedule steps from the "
+            f"paper's {PAPER_CAP}; the cap's extra light over the flat disc is {paper['crossing'] - flat:.4f} "
+            f"against the paper's {PAPER_CAP - PAPER_FLAT:.4f}.")
+        matched = radius_at(rows, flat, PAPER_CAP - PAPER_FLAT)
+        lines += ["", f"At {finest} vertices the cap's extra light over the flat disc falls like "
+                  f"(radius of curvature)^{slope:.2f} (least squares over the rows).{at_paper}"
+                  + ("" if matched is None else
+                     f" The paper's extra light {PAPER_CAP - PAPER_FLAT:.4f} is this model's at a radius of curvature "
+                     f"of about {matched:.1f} (log-log interpolation between the neighbouring rows).")]
     return "\n".join(lines)
+
+
+def radius_at(rows, flat, extra):
+    """The radius of curvature at which the cap's extra light over the flat disc is ``extra``,
+    interpolated linearly in log-log between the two rows that bracket it; None outside them."""
+    pts = sorted((r["radius"], r["crossing"] - flat) for r in rows if r["crossing"] > flat)
+    for (r0, e0), (r1, e1) in zip(pts, pts[1:]):
+        if (e0 - extra) * (e1 - extra) <= 0.0 and e0 != e1:
+            w = math.log(extra / e0) / math.log(e1 / e0)
+            return math.exp(math.log(r0) + w * math.log(r1 / r0))
+    return None
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--radii", nargs="+", type=float, default=[7.5, 10.025, 12.5, 15.0, 20.0])
-    ap.add_argument("--nodes", type=int, default=1000)
-    ap.add_argument("--poisson", type=float, default=0.3)
+    ap.add_argument("--nodes", nargs="+", type=int, default=[1000, 3000])
+    ap.add_argument("--poisson", type=float, default=KEYS_BY_PATH["material.poisson"].default)
     ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "cap_radius")
     ap.add_argument("--out", type=Path, default=OUT, help="the JSON")
     ap.add_argument("--page", type=Path, default=PAGE, help="the page whose cap_radius block is written")
@@ -102,8 +142,11 @@ def main(argv=None):
         data = json.loads(args.out.read_text())
     else:
         args.workdir.mkdir(parents=True, exist_ok=True)
-        data = {**C.record("cap_radius"), "flat_crossing": flat_crossing(args.nodes, args.poisson, args.workdir),
-                "members": [run(r, args.nodes, args.poisson, args.workdir) for r in args.radii]}
+        data = {**C.record("cap_radius"), "flat_crossing": {}, "flat_wall_time": {}, "members": []}
+        for n in args.nodes:
+            data["flat_crossing"][str(n)], data["flat_wall_time"][str(n)] = flat_crossing(n, args.poisson, args.workdir)
+            data["members"] += [run(r, n, args.poisson, args.workdir) for r in args.radii]
+            C.save(args.out, data)
         C.save(args.out, data)
     text = block(data)
     C.splice(args.page, "cap_radius", text, source="benchmarks/cap_radius.py")

@@ -215,6 +215,20 @@ def _nodes(v: int, ctx: dict) -> str | None:
     return None if 20 <= v <= 5_000_000 else "must be between 20 and 5000000"
 
 
+#: The smallest ``mesh.rim_grading`` (the rim's radial spacing relative to the centre's).
+MIN_RIM_GRADING = 0.1
+
+
+def _rim_grading(v: float, ctx: dict) -> str | None:
+    if not MIN_RIM_GRADING <= v <= 1.0:
+        return f"must be between {MIN_RIM_GRADING:g} and 1"
+    if v != 1.0 and ctx["mesh"].get("file"):
+        return "grades the built-in mesh; it cannot apply to mesh.file"
+    if v != 1.0 and ctx["geometry"]["shape"] == "rectangle":
+        return "applies to the disc-based shapes (disc, spherical_cap, cylindrical_shell), not to a rectangle"
+    return None
+
+
 def _box(b: list, ctx: dict) -> str | None:
     xmin, ymin, xmax, ymax = b
     return None if xmin < xmax and ymin < ymax else "needs xmin < xmax and ymin < ymax"
@@ -296,6 +310,11 @@ KEYS: tuple[Key, ...] = (
         "Path of a mesh file (any format meshio reads). A relative path is relative to the "
         "case file's folder (to the current directory when given with `--set`). "
         'Resolved to an absolute path; "" means: build the mesh from [geometry].'),
+    Key("mesh.rim_grading", "float", 1.0, "",
+        "Radial spacing of the built-in mesh at the free rim relative to its centre's (0.1 to 1; "
+        "1: the uniform lattice). Below 1 the rim's edge layer (width about sqrt(thickness / "
+        "curvature)) is resolved with fewer vertices; the disc-based shapes only (disc, "
+        "spherical_cap, cylindrical_shell), not with `file` (docs/meshes.md).", _rim_grading),
     # material
     Key("material.thickness", "float", 0.003, "L",
         "Shell thickness t (> 0, and smaller than the geometry size: the disc radius or the "

@@ -10,23 +10,23 @@ from . import generate
 from .io import read_mesh
 
 
-def _disc(g, nodes):
-    return generate.disc(g["radius"], nodes)
+def _disc(g, m):
+    return generate.disc(g["radius"], m["nodes"], m["rim_grading"])
 
 
-def _rectangle(g, nodes):
-    return generate.rectangle(g["width"], g["height"], nodes)
+def _rectangle(g, m):
+    return generate.rectangle(g["width"], g["height"], m["nodes"])
 
 
-def _spherical_cap(g, nodes):
-    return generate.spherical_cap(g["radius"], g["curvature_radius"], nodes)
+def _spherical_cap(g, m):
+    return generate.spherical_cap(g["radius"], g["curvature_radius"], m["nodes"], m["rim_grading"])
 
 
-def _cylindrical_shell(g, nodes):
-    return generate.cylindrical_shell(g["radius"], g["curvature_radius"], g["axis"], nodes)
+def _cylindrical_shell(g, m):
+    return generate.cylindrical_shell(g["radius"], g["curvature_radius"], g["axis"], m["nodes"], m["rim_grading"])
 
 
-#: ``geometry.shape`` -> the generator of its mesh from the geometry table and mesh.nodes.
+#: ``geometry.shape`` -> the generator of its mesh from the geometry and mesh tables.
 GENERATORS = {"disc": _disc, "rectangle": _rectangle, "spherical_cap": _spherical_cap,
               "cylindrical_shell": _cylindrical_shell}
 
@@ -46,4 +46,4 @@ def build_mesh(case) -> tuple[np.ndarray, np.ndarray]:
         generator = GENERATORS[g["shape"]]
     except KeyError:
         raise CaseError(f"unknown shape, got {g['shape']!r}", file=case.source, key="geometry.shape") from None
-    return generator(g, d["mesh"]["nodes"])
+    return generator(g, d["mesh"])

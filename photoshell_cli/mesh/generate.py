@@ -31,6 +31,15 @@ is checked on every mesh built (a :class:`~photoshell_cli.errors.MeshError`
 is raised rather than a worse mesh returned); the measured minima over a dense
 sweep of node counts are in ``docs/meshes.md`` (``benchmarks/mesh_quality.py``).
 
+**Rim grading** (``rim_grading = q < 1``, the disc and the shells made from it): the
+finished disc is mapped radially by ``r = F(rho) = (1 + a) rho - a rho^(m + 1)`` (``m`` =
+``RIM_GRADING_POWER``, ``a = (1 - q) / (m + q)``), so that the radial spacing at the rim
+is ``q`` times the centre's and the tangential one ``1 / (1 + a)`` times. A free edge's
+boundary layer (width about ``sqrt(t / kappa)``) is then resolved with fewer vertices.
+``F`` is increasing, so every triangle keeps its orientation; the rim's triangles are
+flattened radially, so the 30-degree guarantee holds only for ``q = 1`` (measured minima in
+docs/meshes.md). The lattice's symmetry and the absence of seams are kept (a smooth map).
+
 The curved shells are the disc mesh mapped onto the surface, so they keep
 its vertex count, numbering (vertex 0 is the centre, now the pole or a point
 on the crest line) and isotropy:
@@ -61,12 +70,15 @@ import numbers
 
 import numpy as np
 
+from photoshell_cli.case.schema import MIN_RIM_GRADING
 from photoshell_cli.errors import MeshError
 
 __all__ = ["MIN_ANGLE_DEG", "cylindrical_shell", "disc", "rectangle", "spherical_cap"]
 
-#: Smallest triangle angle (degrees) every generator guarantees.
+#: Smallest triangle angle (degrees) every generator guarantees (ungraded: ``rim_grading = 1``).
 MIN_ANGLE_DEG = 30.0
+#: The power ``m`` of the rim grading's radial map (its compression acts in the outer third).
+RIM_GRADING_POWER = 4.0
 
 # Angles below this trigger the local optimiser.
 _OPT_TARGET_DEG = 40.0
@@ -326,7 +338,35 @@ def _disc_layout(r: float, nodes: int) -> tuple[float, int]:
     return best[1], best[2]
 
 
-def disc(radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
+def _rim_grading(value, func: str) -> float:
+    try:
+        q = float(value)
+    except (TypeError, ValueError):
+        q = math.nan
+    if not MIN_RIM_GRADING <= q <= 1.0:
+        raise MeshError(f"{func}: rim_grading must be between {MIN_RIM_GRADING:g} and 1, got {value!r}")
+    return q
+
+
+def grade_radially(vertices: np.ndarray, radius: float, rim_grading: float) -> np.ndarray:
+    """The disc's vertices moved radially by the rim grading's map (module docstring):
+    the centre and the rim stay, the radial spacing at the rim becomes ``rim_grading`` times
+    the centre's. ``rim_grading = 1`` returns the vertices unchanged."""
+    q = _rim_grading(rim_grading, "grade_radially")
+    if q == 1.0:
+        return vertices
+    m = RIM_GRADING_POWER
+    a = (1.0 - q) / (m + q)
+    rho = np.hypot(vertices[:, 0], vertices[:, 1]) / radius
+    scale = (1.0 + a) - a * rho**m  # F(rho) / rho
+    out = vertices.copy()
+    out[:, :2] *= scale[:, None]
+    on_rim = np.abs(rho - 1.0) <= 1e-12
+    out[on_rim, :2] = vertices[on_rim, :2]  # exactly where they were: on the circle
+    return out
+
+
+def disc(radius: float, nodes: int, rim_grading: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Isotropic Delaunay mesh of the disc of ``radius`` centred at the origin.
 
     Parameters
@@ -334,6 +374,8 @@ def disc(radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
     radius : positive float.
     nodes : wanted number of vertices (>= 7); the mesh has exactly ``nodes``
         vertices (the boundary's point count absorbs the difference).
+    rim_grading : the radial spacing at the rim relative to the centre's, in
+        [0.1, 1] (module docstring); 1 (the default) is the uniform lattice.
 
     Returns
     -------
@@ -350,6 +392,7 @@ def disc(radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
     """
     r = _positive_length(radius, "radius", "disc")
     n = _node_count(nodes, "disc", 7)
+    q = _rim_grading(rim_grading, "disc")
     h, nb = _disc_layout(r, n)
     interior = _disc_interior(r, h)
     theta = (2.0 * math.pi / nb) * np.arange(nb, dtype=np.float64)
@@ -371,7 +414,8 @@ def disc(radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
 
     points = _odt_smooth(points, movable, region, clamp, _DISC_ODT_SWEEPS)
     points, tri = _optimise_angles(points, movable, inside, _OPT_TARGET_DEG)
-    return _finish(points, tri, "disc")
+    vertices, tri = _finish(points, tri, "disc")
+    return grade_radially(vertices, r, q), tri
 
 
 # ------------------------------------------------------------------ rectangle
@@ -497,8 +541,17 @@ def rectangle(width: float, height: float, nodes: int) -> tuple[np.ndarray, np.n
 
 
 # ------------------------------------------------------------- curved shells
-def _check_angles_3d(vertices: np.ndarray, tri: np.ndarray, func: str) -> None:
-    """The generators' angle guarantee, on the 3D triangles."""
+def _angle_floor(flat: np.ndarray, tri: np.ndarray, rim_grading: float) -> float:
+    """The angle a curved shell mapped from the disc ``flat`` must keep: the guarantee, or for a
+    graded disc (which has none) its own minimum less a degree (the maps are conformal up to
+    the triangles' size over the curvature radius)."""
+    if rim_grading == 1.0:
+        return MIN_ANGLE_DEG
+    return min(MIN_ANGLE_DEG, float(_triangle_min_angles(flat[:, :2], tri).min()) - 1.0)
+
+
+def _check_angles_3d(vertices: np.ndarray, tri: np.ndarray, func: str, floor: float = MIN_ANGLE_DEG) -> None:
+    """The generators' angle guarantee (``floor``), on the 3D triangles."""
     p = vertices[tri]
     worst = 180.0
     for i in range(3):
@@ -506,14 +559,15 @@ def _check_angles_3d(vertices: np.ndarray, tri: np.ndarray, func: str) -> None:
         w = p[:, (i + 2) % 3] - p[:, i]
         a = np.degrees(np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.sum(u * w, axis=1)))
         worst = min(worst, float(a.min()))
-    if worst < MIN_ANGLE_DEG:  # pragma: no cover - never seen, see docs/meshes.md
+    if worst < floor:  # pragma: no cover - never seen, see docs/meshes.md
         raise MeshError(
             f"{func}: internal error, minimum angle {worst:.2f} deg is below the "
-            f"guaranteed {MIN_ANGLE_DEG} deg; please report the arguments"
+            f"guaranteed {floor:.4g} deg; please report the arguments"
         )
 
 
-def spherical_cap(radius: float, curvature_radius: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
+def spherical_cap(radius: float, curvature_radius: float, nodes: int,
+                  rim_grading: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Isotropic mesh of a spherical cap whose rim is a circle of horizontal
     ``radius`` on a sphere of signed radius ``curvature_radius`` (``Rc``).
 
@@ -560,18 +614,19 @@ def spherical_cap(radius: float, curvature_radius: float, nodes: int) -> tuple[n
             f"got curvature_radius = {curvature_radius!r} with radius = {radius!r}"
         )
     q = 2.0 * r / (1.0 + math.sqrt(1.0 - (r / rc) ** 2))
-    v, tri = disc(q, n)
+    v, tri = disc(q, n, rim_grading)
+    floor = _angle_floor(v, tri, rim_grading)
     w2 = (v[:, 0] ** 2 + v[:, 1] ** 2) / (4.0 * rc * rc)
     shrink = 1.0 / (1.0 + w2)
     v[:, 0] *= shrink
     v[:, 1] *= shrink
     v[:, 2] = -2.0 * rc * w2 * shrink + 0.0  # (+ 0.0: the pole's z is +0.0, not -0.0)
-    _check_angles_3d(v, tri, func)
+    _check_angles_3d(v, tri, func, floor)
     return v, tri
 
 
 def cylindrical_shell(
-    radius: float, curvature_radius: float, axis_deg: float, nodes: int
+    radius: float, curvature_radius: float, axis_deg: float, nodes: int, rim_grading: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """The disc mesh of ``radius`` rolled onto a cylinder of signed radius
     ``curvature_radius`` (``Rc``) whose axis lies in the x-y plane at
@@ -617,7 +672,8 @@ def cylindrical_shell(
             f"disc would meet itself), got curvature_radius = {curvature_radius!r} with "
             f"radius = {radius!r}"
         )
-    v, tri = disc(r, n)
+    v, tri = disc(r, n, rim_grading)
+    floor = _angle_floor(v, tri, rim_grading)
     a = math.radians(axis % 360.0)
     c, s = math.cos(a), math.sin(a)
     along = c * v[:, 0] + s * v[:, 1]
@@ -627,5 +683,5 @@ def cylindrical_shell(
     out[:, 0] = c * along - s * across
     out[:, 1] = s * along + c * across
     out[:, 2] = -2.0 * rc * np.sin(0.5 * phi) ** 2 + 0.0
-    _check_angles_3d(out, tri, func)
+    _check_angles_3d(out, tri, func, floor)
     return out, tri

@@ -77,11 +77,13 @@ class Integrator:
     def _reset_accounts(self):
         self._acc = dict.fromkeys(("time_stability", "time_assembly", "time_factorization", "time_solve",
                                    "time_line_search"), 0.0)
+        self._acc["valley_walks"] = 0
         self._count0 = self.factor.count
 
     def _absorb(self, result):
         for k, v in result.timings.items():
             self._acc["time_" + k] += v
+        self._acc["valley_walks"] += getattr(result, "valley_walks", 0)
 
     # -- pieces --------------------------------------------------------------------
     def _prime(self):

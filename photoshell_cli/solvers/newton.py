@@ -46,8 +46,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .linear import NotPositiveDefinite
-from .problem import diagonal_positions
-from .spectrum import neutral_mask
+from .problem import diagonal_positions, hessian_matrix
+from .spectrum import NEUTRAL as NEUTRAL_SHIFT, neutral_mask
 
 #: Armijo sufficient-decrease constant.
 ARMIJO_C = 1e-4
@@ -141,8 +141,17 @@ def neutral_residual(problem, ev, factor, eigensolver) -> tuple[float, int]:
     per iteration with ``lambda`` at round-off of the stiffness, so it cannot converge
     there; a state whose ``g_rest`` is below the tolerance is an equilibrium in every
     direction that costs energy."""
+    return _rest(problem, ev, _smallest(ev, factor, eigensolver))
+
+
+def _smallest(ev, factor, eigensolver):
+    """The smallest ``NEUTRAL_MODES`` eigenpairs at ``ev``, on a fresh factorisation."""
     factor.definite(ev.hessian)
-    vals, vecs = eigensolver(ev.hessian, factor, NEUTRAL_MODES)
+    return eigensolver(ev.hessian, factor, NEUTRAL_MODES)
+
+
+def _rest(problem, ev, spectrum) -> tuple[float, int]:
+    vals, vecs = spectrum
     mask = neutral_mask(vals)
     if vecs is None or not mask.any():
         return ev.residual, 0
@@ -150,6 +159,121 @@ def neutral_residual(problem, ev, factor, eigensolver) -> tuple[float, int]:
     g = ev.gradient - (problem.mass[:, None] * V) @ (V.T @ ev.gradient)
     scale = float(np.linalg.norm(ev.force_scale))
     return (float(np.linalg.norm(g)) / scale if scale > 0.0 else math.inf), int(mask.sum())
+
+
+#: A minimisation whose residual makes no new low in ``SLOW_ITERATIONS`` looks for a neutral
+#: valley to walk along (:func:`valley_walk`) at most ``VALLEY_WALKS`` times; a walk corrects at most
+#: ``VALLEY_TRIALS`` points, each by at most ``VALLEY_CORRECTIONS`` Newton iterations.
+VALLEY_WALKS, VALLEY_TRIALS, VALLEY_CORRECTIONS = 8, 24, 8
+#: Times a walk halves its step where the valley bends away before it stops there.
+VALLEY_HALVINGS = 2
+#: A walk's first step moves no point by more than this times ``problem.size``.
+VALLEY_FIRST = 0.01
+
+
+def valley_walk(problem, u, ev, factor, spectrum, tol, evaluate):
+    """Travel down a neutral valley: ``(u, ev)`` of a lower state along it, or None.
+
+    ``spectrum`` is ``(vals, vecs)``, the smallest eigenpairs at ``u``. A neutral mode
+    (:func:`.spectrum.neutral_mask`) costs almost nothing to first and second order, so
+    Newton, shifted or not, moves along it by ``g_v / lambda`` with ``lambda`` at the
+    round-off of the stiffness and crawls (a buckled cone turning to a lamp on a nearly
+    isotropic disc). A straight line along it leaves the valley, which is curved, at once.
+    So the walk follows the valley: ``d`` is the neutral part of the force, downhill and
+    M-normalised; each trial point ``w(s)`` minimises the energy on the hyperplane
+    ``d . M (w - u) = s`` (Newton on the hyperplane, its bordered system solved on the
+    Hessian shifted past the neutral band, until the projected gradient ``g - M d (d . g)``
+    is below the tolerance), and ``s`` doubles
+    while the energy falls and the force along the valley, ``f(s) = d . g(w(s)) = dE/ds``,
+    keeps its sign. When ``f`` changes sign a secant step on it lands near the valley's
+    lowest point. The caller walks again from there (with a fresh ``d``) if the valley
+    turns further. Needs every computed non-neutral eigenvalue positive (a clearly
+    unstable mode is :func:`curvature_step`'s)."""
+    vals, vecs = spectrum
+    if vecs is None:
+        return None
+    vals = np.asarray(vals, float)
+    mask = neutral_mask(vals)
+    if not mask.any() or mask.all() or np.any(vals[~mask] <= 0.0):
+        return None
+    M = problem.mass
+    V = vecs[:, mask]
+    g = ev.gradient
+    d = -(V @ (V.T @ g))
+    scale = float(np.linalg.norm(ev.force_scale))
+    if not float(np.linalg.norm(M * d)) > tol * scale:
+        return None  # no force along the valley
+    d /= math.sqrt(float(d @ (M * d)))
+    tau = max(0.0, -float(vals[mask].min())) + NEUTRAL_SHIFT * float(vals[~mask].min())
+    diag = factor.diagonal
+
+    def projected(e):
+        return e.gradient - (M * d) * float(d @ e.gradient)
+
+    def correct(w):
+        """The energy's minimum on ``w``'s hyperplane, from ``w``; None when Newton fails."""
+        e = evaluate(w, 2)
+        for _ in range(VALLEY_CORRECTIONS + 1):
+            if not (np.isfinite(e.energy) and np.all(np.isfinite(e.gradient))):
+                return None
+            gr = projected(e)
+            norm = float(np.linalg.norm(gr))
+            if norm <= tol * scale:
+                return w, e
+            if e.hessian is None:
+                e = evaluate(w, 2)
+            data = e.hessian.copy()
+            data[diag] += tau * M
+            try:
+                factor.exact(data)
+            except (FloatingPointError, RuntimeError):
+                return None
+            # Newton on the hyperplane: [[K, M d], [d^T M, 0]] [dx, mu] = [-g, 0], by elimination
+            a, b = factor.solve(e.gradient), factor.solve(M * d)
+            dx = -a + b * (float(d @ (M * a)) / float(d @ (M * b)))
+            for _ in range(MAX_BACKTRACKS // 3):
+                trial = evaluate(w + dx, 1)
+                if np.isfinite(trial.energy) and float(np.linalg.norm(projected(trial))) < norm:
+                    break
+                dx *= 0.5
+            else:
+                return None
+            w = w + dx
+            e = trial
+        return None
+
+    roundoff = ENERGY_ROUNDOFF * max(abs(ev.energy), 1e-300)
+    f0 = float(d @ g)
+    lam = float(d @ (hessian_matrix(problem, ev.hessian) @ d)) if ev.hessian is not None else 0.0
+    reach = max(float(np.max(np.abs(d))), 1e-300)
+    first = VALLEY_FIRST * problem.size / reach
+    s = min(-f0 / lam, first) if lam > 0.0 else first
+    last = (0.0, u, ev, f0)
+    best = None
+    halvings = 0
+    for _ in range(VALLEY_TRIALS):
+        s0, w0, e0, f_prev = last
+        got = correct(w0 + (s - s0) * d)
+        if got is None or got[1].energy > e0.energy + roundoff:
+            if best is None:
+                s *= 0.25  # not even the first step holds: a shorter one
+                continue
+            if halvings == VALLEY_HALVINGS:
+                break
+            halvings += 1
+            s = s0 + 0.5 * (s - s0)  # the valley bends away from d here: a shorter step on
+            continue
+        f = float(d @ got[1].gradient)
+        last = best = (s, got[0], got[1], f)
+        if f >= 0.0:  # past the valley's lowest point along d: a secant step on f
+            s_star = s0 - f_prev * (s - s0) / (f - f_prev) if f > f_prev else s
+            got = correct(w0 + (s_star - s0) * d)
+            if got is not None and got[1].energy <= best[2].energy + roundoff:
+                best = (s_star, got[0], got[1], float(d @ got[1].gradient))
+            break
+        s = s0 + 2.0 * (s - s0) if halvings else 2.0 * s
+    factor.valid = False  # the factorisation is of a shifted Hessian at another state
+    return None if best is None else (best[1], best[2])
 
 
 #: Consecutive damped steps after which :func:`solve` gives up (it is far from an equilibrium).
@@ -261,6 +385,8 @@ class NewtonResult:
     history: list = field(default_factory=list)
     factorizations: int = 0
     curvature_steps: int = 0
+    #: walks along a neutral valley (:func:`valley_walk`)
+    valley_walks: int = 0
     #: wall time spent in each phase (s): assembly, factorization, solve, line_search
     timings: dict = field(default_factory=lambda: dict.fromkeys(
         ("assembly", "factorization", "solve", "line_search"), 0.0))
@@ -344,7 +470,7 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
     def give_up(reason):
         """Fail with ``reason``, unless only neutral modes hold the residual."""
         nonlocal ev
-        ev, neutral = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
+        ev, neutral, _ = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
         return finish(True, neutral) if neutral else finish(False, reason)
 
     if improve:
@@ -461,11 +587,20 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
     def finish(converged, reason=""):
         return acc.finish(converged, reason, res, ev)
 
-    def neutral():
-        """A reason when only neutral modes hold the residual, else ``""``."""
+    def neutral(walk=False):
+        """A reason when only neutral modes hold the residual, else ``""``; with ``walk``,
+        and the state (and its evaluation) a :func:`valley_walk` reached, or None."""
         nonlocal ev
-        ev, why = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
-        return why
+        next_shift = factor._next_shift
+        ev, why, spectrum = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate, walk)
+        walked = None
+        if walk and not why and spectrum is not None:
+            ls.start()
+            walked = valley_walk(problem, u, ev, factor, spectrum, tol, evaluate)
+            ls.stop("line_search")
+            if walked is None and res > NEUTRAL_STALL * tol:
+                factor._next_shift = next_shift  # nothing happened: the next shift as it was
+        return why, walked
 
     if improve and acc.improve():
         factor.valid = False
@@ -475,7 +610,9 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
     ev = evaluate(u, 2 if not held else 1)
     res = ev.residual
     watch = None
-    slow = 0
+    slow = stuck = 0
+    best_res = res
+    looks = 0 if eigensolver is not None else VALLEY_WALKS  # for a valley to walk along
     out.history.append((0, ev.energy, res, 0.0, factor.shift))
     if not np.isfinite(ev.energy):
         return finish(False, "the starting state is inverted")
@@ -571,30 +708,50 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
         # the held factorisation stays while it works (chord), else the next iterate gets its own
         held = keep and res_new <= CHORD_RATE * res
         slow = slow + 1 if res_new > SLOW_RATE * res else 0
+        # iterations since the residual last reached a new low (by SLOW_RATE): a walk's trigger
+        stuck, best_res = (0, res_new) if res_new <= SLOW_RATE * best_res else (stuck + 1, best_res)
         ev, res = ev_new, res_new
         out.history.append((it, ev.energy, res, alpha, factor.shift))
         if slow >= SLOW_ITERATIONS and res > tol:
-            if why := neutral():
+            if why := neutral()[0]:
                 return finish(True, why)
             slow = -math.inf  # checked once: iterate on
+        if stuck >= SLOW_ITERATIONS and res > NEUTRAL_STALL * tol and looks < VALLEY_WALKS:
+            held, stuck = False, 0  # the eigensolver takes the factorisation
+            looks += 1
+            walked = neutral(walk=True)[1]
+            if walked is None:
+                continue
+            u = out.u = walked[0]
+            ev = walked[1]
+            res = best_res = ev.residual
+            slow = stuck = 0
+            out.valley_walks += 1
+            out.history.append((it, ev.energy, res, -2.0, factor.shift))
     if res <= tol:
         return finish(True)
-    if why := neutral():
+    if (why := neutral()[0]):
         return finish(True, why)
     return finish(False, f"no convergence in {options.max_iterations} iterations (residual {res:.3g})")
 
 
-def _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate):
-    """``(ev, reason)``: a reason when a stalled minimisation just above the tolerance is
-    converged in every direction but neutral modes (:func:`neutral_residual`), else ``""``."""
-    if eigensolver is None or res > NEUTRAL_STALL * tol or not np.all(np.isfinite(ev.gradient)):
-        return ev, ""
+def _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate, walk=False):
+    """``(ev, reason, spectrum)``: a reason when a stalled minimisation just above the
+    tolerance is converged in every direction but neutral modes (:func:`neutral_residual`),
+    else ``""``; and the smallest eigenpairs when they were computed (also further from the
+    tolerance when ``walk``, for :func:`valley_walk`), else None."""
+    near = res <= NEUTRAL_STALL * tol
+    if eigensolver is None or not (near or walk) or not np.all(np.isfinite(ev.gradient)):
+        return ev, "", None
     if ev.hessian is None:
         ev = evaluate(u, 2)
     try:
-        rest, modes = neutral_residual(problem, ev, factor, eigensolver)
+        spectrum = _smallest(ev, factor, eigensolver)
     except (FloatingPointError, RuntimeError):
-        return ev, ""
-    if modes and rest <= tol:
-        return ev, f"converged but for {modes} neutral mode(s): residual {rest:.3g} without them, {res:.3g} with them"
-    return ev, ""
+        return ev, "", None
+    if near:
+        rest, modes = _rest(problem, ev, spectrum)
+        if modes and rest <= tol:
+            return ev, (f"converged but for {modes} neutral mode(s): residual {rest:.3g} without them, "
+                        f"{res:.3g} with them"), spectrum
+    return ev, "", spectrum

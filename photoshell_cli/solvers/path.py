@@ -196,12 +196,13 @@ class Follower:
     def _reset_accounts(self):
         self._acc = dict.fromkeys(("factorizations", "time_stability", "time_assembly", "time_factorization",
                                    "time_solve", "time_line_search", "time_tangent"), 0.0)
-        self._acc["factorizations"] = 0
+        self._acc["factorizations"] = self._acc["valley_walks"] = 0
         self._count0 = self.factor.count
 
     def _absorb(self, result):
         for k, v in result.timings.items():
             self._acc["time_" + k] += v
+        self._acc["valley_walks"] += getattr(result, "valley_walks", 0)
 
     # -- pieces --------------------------------------------------------------------
     def _minimize(self, u0, t, **kw):

@@ -182,6 +182,7 @@ class StepRecord:
     null_modes: int = 0
     neutral_modes: int = 0         # negative eigenvalues within spectrum.NEUTRAL of zero (not unstable)
     factorizations: int = 0
+    valley_walks: int = 0          # walks along a neutral valley (newton.valley_walk) in the step
     path: str = "load"             # how the step was corrected: "load" (t fixed) or "arclength"
     path_time: float = 0.0         # the load travelled along the path: ``time`` while it only grows
     time_stability: float = 0.0

@@ -25,7 +25,7 @@ EXAMPLE = schema.EXAMPLE_CASE
 RESOLVED_EXAMPLE = {
     "geometry": {"shape": "disc", "radius": 1.0, "width": 2.0, "height": 1.3,
                  "curvature_radius": -10.025, "axis": 0.0},
-    "mesh": {"nodes": 12417, "file": ""},
+    "mesh": {"nodes": 12417, "file": "", "rim_grading": 1.0},
     "material": {"thickness": 0.003, "young": 1.0, "poisson": 0.4, "photocompliance": 5.4e-5,
                  "penetration_depth": 0.56e-6},
     "model": {"bending": "midedge_average"},

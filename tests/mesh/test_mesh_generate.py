@@ -121,6 +121,40 @@ def test_structured_grid_fails_isotropy_check():
     assert np.max(np.abs(edge_second_moment(v, t) - 0.5 * np.eye(2))) > 0.1
 
 
+@pytest.mark.parametrize("q", [0.25, 0.4, 0.7])
+def test_graded_disc_spacing_at_the_rim_and_centre(q):
+    """The rim grading moves the uniform disc's vertices radially and nothing else: the same
+    triangles, the centre and the rim's vertices where they were (on the circle), every
+    triangle still counter-clockwise. Against the uniform disc, the radial spacing is
+    stretched by 1 + a at the centre and by q (1 + a) at the rim, a = (1 - q) / (4 + q)
+    (F'(0) and F'(1) of r = (1 + a) rho - a rho^5): their ratio is q."""
+    v0, t0 = disc(1.0, 3000)
+    v, t = disc(1.0, 3000, q)
+    assert np.array_equal(t, t0)
+    rho, r = np.hypot(v0[:, 0], v0[:, 1]), np.hypot(v[:, 0], v[:, 1])
+    rim = np.unique(boundary_edges(t))
+    assert np.array_equal(v[rim], v0[rim]) and np.array_equal(v[0], v0[0])
+    assert np.all(signed_areas(v, t) > 0.0)
+    a = (1.0 - q) / (4.0 + q)
+    inner = np.ones(len(v), bool)
+    inner[rim] = False
+    np.testing.assert_allclose(r[inner], (1.0 + a) * rho[inner] - a * rho[inner] ** 5, rtol=0, atol=1e-14)
+    assert np.all(np.diff(r[np.argsort(rho)]) >= -1e-15)  # the map keeps the radial order
+
+
+def test_rim_grading_one_is_the_uniform_disc_and_the_shells_follow():
+    from photoshell_cli.mesh.generate import cylindrical_shell, spherical_cap
+
+    a, b = disc(1.0, 1000), disc(1.0, 1000, 1.0)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    for flat, graded in ((spherical_cap(1.0, -10.0, 1000), spherical_cap(1.0, -10.0, 1000, 0.4)),
+                         (cylindrical_shell(1.0, 1.5, 30.0, 1000), cylindrical_shell(1.0, 1.5, 30.0, 1000, 0.4))):
+        assert np.array_equal(flat[1], graded[1])
+        rim = np.unique(boundary_edges(flat[1]))
+        np.testing.assert_allclose(graded[0][rim], flat[0][rim], atol=1e-14)
+        assert not np.allclose(graded[0], flat[0])
+
+
 # ---------------------------------------------------------------- rectangle
 @pytest.mark.parametrize("w,h,nodes", [(1.0, 1.0, 300), (2.0, 1.0, 1000), (1.0, 3.0, 2000)])
 def test_rectangle_count_angles_boundary(w, h, nodes):
@@ -158,6 +192,9 @@ def test_rectangle_deterministic_and_isotropic(square_1000):
         (lambda: disc(1.0, 10.5), "nodes"),
         (lambda: rectangle(1.0, 0.0, 100), "height"),
         (lambda: rectangle(100.0, 1.0, 50), "too few"),
+        (lambda: disc(1.0, 100, 0.05), "rim_grading"),
+        (lambda: disc(1.0, 100, 1.5), "rim_grading"),
+        (lambda: disc(1.0, 100, float("nan")), "rim_grading"),
     ],
 )
 def test_generator_rejects_bad_arguments(call, word):

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from toys import DoublePitchfork, DoubleWell, Monitor, Pitchfork, ShallowWell, SpectatorWell, follow
+from toys import (DoublePitchfork, DoubleWell, Monitor, Pitchfork, ShallowWell, SpectatorWell, TiltedHat, follow,
+                  options)
 
 TOL = 1e-6
 
@@ -127,3 +129,43 @@ def test_an_unstable_mode_above_the_neutral_band_is_left():
         np.testing.assert_allclose(abs(u[0]), 0.1, rtol=1e-6)
         assert rec.negative_pivots == 0 and rec.neutral_modes == 0 and rec.stable
         assert abs(rec.smallest_eigenvalues[0] - 0.02) < 1e-6
+
+
+@pytest.mark.parametrize("turn", [1.5, 2.5])
+def test_a_minimisation_walks_along_a_neutral_valley(turn, monkeypatch):
+    """The tilted hat's minimum at the lamp's angle 0, with the lamp turned to ``turn``
+    (rad): the valley's stiffness (1e-7 against 1 and 2 across it, neutral) is positive at
+    1.5 and negative at 2.5. The minimiser reaches the exact minimum (angle ``turn``, radius
+    rho) by walking along the valley; without the walk it crawls and stops short."""
+    from photoshell_cli.solvers import newton
+    from photoshell_cli.solvers.linear import make_solver
+    from photoshell_cli.solvers.spectrum import eigensolver_for
+
+    toy = TiltedHat(eps=1e-7)
+
+    def run():
+        f = newton.Factor(make_solver("superlu", toy.pattern), toy.pattern)
+        return newton.minimize(toy, toy.state(0.0), turn, f, options().newton, eigensolver=eigensolver_for(toy))
+
+    r = run()
+    assert r.converged and r.valley_walks >= 1
+    np.testing.assert_allclose(r.u, toy.state(turn), atol=1e-6)
+    assert abs(np.arctan2(r.u[1], r.u[0]) - turn) < 1e-6
+    monkeypatch.setattr(newton, "VALLEY_WALKS", 0)
+    crawled = run()
+    assert not crawled.converged and abs(np.arctan2(crawled.u[1], crawled.u[0]) - turn) > 0.1
+
+
+def test_a_valley_walk_needs_a_force_along_the_valley():
+    """On the valley's floor with the lamp at the state's own angle there is nothing to walk
+    for: no walk, and the state is the minimum."""
+    from photoshell_cli.solvers import newton
+    from photoshell_cli.solvers.linear import make_solver
+    from photoshell_cli.solvers.spectrum import eigensolver_for
+
+    toy = TiltedHat(eps=1e-7)
+    u = toy.state(0.7)
+    ev = toy.evaluate(u, 0.7, 2)
+    f = newton.Factor(make_solver("superlu", toy.pattern), toy.pattern)
+    spectrum = eigensolver_for(toy)(ev.hessian, f, 3)
+    assert newton.valley_walk(toy, u, ev, f, spectrum, 1e-9, lambda w, o: toy.evaluate(w, 0.7, o)) is None

@@ -15,6 +15,11 @@ protocol of photoshell_cli.solvers.problem, and know nothing of shells).
   ``r^2 = x^2 + y^2``: a double eigenvalue ``1 - t`` at ``t_c = 1`` on the primary
   branch; for ``delta > 0`` the branches along the axes are the stable ones,
   ``x^2 = 2 (t - 1)`` (or ``y``), ``z = 2 t - 1``.
+* :class:`TiltedHat`: ``E = k (x^2 + y^2 - 1)^2 / 4 - eps (x cos t + y sin t) + z^2 / 2``: a
+  circular valley tilted toward the angle ``t``. Its one minimum is at the angle ``t`` and
+  the radius ``rho > 1`` of ``k rho (rho^2 - 1) = eps``; along the valley the stiffness is
+  ``eps cos(phi - t) / rho``, a neutral mode for ``eps << k`` (a buckled cone's orientation
+  on a nearly isotropic disc, the lamp's azimuth ``t``).
 """
 
 from __future__ import annotations
@@ -254,3 +259,44 @@ def follow(problem, u0, start, end, monitor=None, landings=(), **overrides):
     u = f.initial(np.asarray(u0, float), on_step)
     f.run(u, start, 0, on_step)
     return f, steps, states
+
+
+class TiltedHat(Toy):
+    n = 3
+
+    def __init__(self, k=1.0, eps=1e-7):
+        self.k, self.eps = float(k), float(eps)
+        super().__init__()
+
+    def radius(self) -> float:
+        """The valley's radius at the minimum: the real root above 1 of k r^3 - k r - eps."""
+        roots = np.roots([self.k, 0.0, -self.k, -self.eps])
+        return float(max(r.real for r in roots if abs(r.imag) < 1e-12))
+
+    def state(self, phi):
+        rho = self.radius()
+        return np.array([rho * np.cos(phi), rho * np.sin(phi), 0.0])
+
+    def evaluate(self, u, t, order=2):
+        ev = super().evaluate(u, t, order)
+        if ev.gradient is not None:  # forces on the scale of the tilt, not of 1
+            ev.force_scale = np.abs(ev.gradient) + self.eps
+        return ev
+
+    def energy(self, u, t):
+        x, y, z = u
+        return self.k / 4 * (x * x + y * y - 1) ** 2 - self.eps * (x * np.cos(t) + y * np.sin(t)) + z * z / 2
+
+    def gradient(self, u, t):
+        x, y, z = u
+        a = self.k * (x * x + y * y - 1)
+        return np.array([a * x - self.eps * np.cos(t), a * y - self.eps * np.sin(t), z])
+
+    def hessian(self, u, t):
+        x, y, _ = u
+        k, a = self.k, self.k * (x * x + y * y - 1)
+        return np.array([[a + 2 * k * x * x, 2 * k * x * y, 0.0], [2 * k * x * y, a + 2 * k * y * y, 0.0],
+                         [0.0, 0.0, 1.0]])
+
+    def load_gradient(self, u, t):
+        return np.array([self.eps * np.sin(t), -self.eps * np.cos(t), 0.0])
