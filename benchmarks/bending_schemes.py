@@ -43,6 +43,8 @@ from photoshell_cli.case.schema import BENDING_SCHEMES, KEYS_BY_PATH  # noqa: E4
 ROOT = C.ROOT
 NU = KEYS_BY_PATH["material.poisson"].default
 FAMILIES = ("lattice", "jittered")
+#: The rim-graded lattice (``mesh.rim_grading``): its (b) members resolve the free edge's layer.
+GRADED, RIM_GRADING = "graded", 0.4
 #: Interior vertices of the jittered family move by up to this many spacings (uniform, seed 0).
 JITTER = 0.3
 NODES = (1000, 3000, 12417)
@@ -80,6 +82,8 @@ def jittered_mesh(nodes: int) -> Path:
 
 
 def mesh_sets(family: str, nodes: int) -> list[str]:
+    if family == GRADED:
+        return [f"mesh.nodes={nodes}", f"mesh.rim_grading={RIM_GRADING:g}"]
     return [f"mesh.nodes={nodes}"] if family == "lattice" else [f"mesh.file={C.rel(jittered_mesh(nodes))}"]
 
 
@@ -87,7 +91,8 @@ def mesh_sets(family: str, nodes: int) -> list[str]:
 #: stalls along it (docs/stability.md, "Neutral modes"): they carry accuracy.py's saddle
 #: imperfection, which changes every (b) quantity by less than 0.01 % (measured at 3000 vertices:
 #: energy -0.009 %, k2 -0.008 %, k1 and the rim height below 0.003 %).
-IMPERFECT = {("i05", BENDING_SCHEMES[1], "lattice", 12417)}
+IMPERFECT = {("i05", BENDING_SCHEMES[1], "lattice", n) for n in (12417, 25000, 50000)} | {
+    ("i05", BENDING_SCHEMES[1], GRADED, 12417)}
 
 
 def overrides(kind: str, scheme: str, family: str, nodes: int) -> list[str]:
@@ -311,22 +316,55 @@ def against_reference(rows) -> list[str]:
                        + f" | {at} |")
     out += ["", "The main series' references are not shown to be asymptotic (docs/accuracy.md, above): the "
             "paper's scheme's k2 at 50,000 vertices already lies above its fitted reference and is still "
-            "rising, so *1 % at* against it is not a certified accuracy. Mid-edge angles' own limit, "
-            "Richardson through its three lattice members (1000, 3000, 12417), for comparison:", "",
-            "| quantity | angles' own limit (order) | angles at 12417 | paper's scheme at its finest |",
-            "|---|---|---|---|"]
+            "rising, so *1 % at* against it is not a certified accuracy.", ""]
+    return out + own_limits(rows, members)
+
+
+def own_limit(rows, q):
+    """Mid-edge angles' own limit of ``q``: Richardson through its three finest lattice
+    members, ``(q0, p, [(vertices, value)])``, or None."""
+    pts = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
+                 if k.startswith(f"i05|{BENDING_SCHEMES[1]}|lattice|") and r.get(q) is not None)
+    if len(pts) < 3:
+        return None
+    lim = richardson([(r["h"], r[q]) for _, r in pts[-3:]])
+    return None if lim is None else (*lim, [(n, r[q]) for n, r in pts])
+
+
+def own_limits(rows, members) -> list[str]:
+    """(b) against mid-edge angles' own limit: the Richardson order of every three consecutive
+    lattice members (settled when the last two agree), each member's error, and the
+    rim-graded lattice's members of both schemes."""
+    out = ["**(b) against mid-edge angles' own limit**, Richardson through its three finest lattice members "
+           "(*orders*: the order through each three consecutive members, coarsest first; the limit is "
+           "asymptotic where they agree). *graded*: the lattice with `mesh.rim_grading = "
+           f"{RIM_GRADING:g}` (docs/meshes.md), which resolves the free rim's edge layer.", "",
+           "| quantity | angles' own limit | orders | angles on the lattice: error (wall s) | "
+           "angles, graded: error (wall s) | paper's scheme, graded | paper's scheme at its finest |",
+           "|---|---|---|---|---|---|---|"]
     for kind, q, label in QUANTITIES:
         if kind != "i05":
             continue
-        pts = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
-                     if k.startswith(f"i05|{BENDING_SCHEMES[1]}|lattice|") and r.get(q) is not None)
-        lim = richardson([(r["h"], r[q]) for _, r in pts[-3:]]) if len(pts) >= 3 else None
-        finest = max(((int(n), m) for n, m in members.items() if m.get(q) is not None), default=None)
-        if lim is None or finest is None:
+        got = own_limit(rows, q)
+        if got is None:
             continue
-        q0, p_ = lim
-        out.append(f"| {label} | {q0:.6g} ({p_:.2f}) | {100 * (pts[-1][1][q] / q0 - 1):+.2f} % | "
-                   f"{finest[0]}: {100 * (finest[1][q] / q0 - 1):+.2f} % |")
+        q0, _, seq = got
+        lattice = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
+                         if k.startswith(f"i05|{BENDING_SCHEMES[1]}|lattice|") and r.get(q) is not None)
+        orders = []
+        for i in range(len(lattice) - 2):
+            lim = richardson([(r["h"], r[q]) for _, r in lattice[i:i + 3]])
+            orders.append("—" if lim is None else f"{lim[1]:.2f}")
+
+        def cells(scheme, family):
+            pts = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
+                         if k.startswith(f"i05|{scheme}|{family}|") and r.get(q) is not None)
+            return "; ".join(f"{n}: {100 * (r[q] / q0 - 1):+.2f} % ({r['wall_time']:.0f})" for n, r in pts) or "—"
+
+        finest = max(((int(n), m) for n, m in members.items() if m.get(q) is not None), default=None)
+        paper = "—" if finest is None else f"{finest[0]}: {100 * (finest[1][q] / q0 - 1):+.2f} %"
+        out.append(f"| {label} | {q0:.6g} | {', '.join(orders)} | {cells(BENDING_SCHEMES[1], 'lattice')} | "
+                   f"{cells(BENDING_SCHEMES[1], GRADED)} | {cells(BENDING_SCHEMES[0], GRADED)} | {paper} |")
     return out + [""]
 
 
@@ -422,7 +460,8 @@ def main(argv=None):
     ap.add_argument("--nodes", nargs="+", type=int, default=list(NODES))
     ap.add_argument("--reference", type=int, default=REFERENCE_NODES, help="vertices of the reference member")
     ap.add_argument("--schemes", nargs="+", default=list(BENDING_SCHEMES), choices=BENDING_SCHEMES)
-    ap.add_argument("--families", nargs="+", default=list(FAMILIES), choices=FAMILIES)
+    ap.add_argument("--families", nargs="+", default=list(FAMILIES), choices=(*FAMILIES, GRADED),
+                    help=f"mesh families ({GRADED}: the lattice with mesh.rim_grading = {RIM_GRADING:g}, (b) only)")
     ap.add_argument("--kinds", nargs="+", default=["critical", "i05", "cylinder"],
                     choices=["critical", "i05", "cylinder"], help="which members to (re)compute")
     ap.add_argument("--report", action="store_true", help="Do not run; rewrite the page from the JSON.")
@@ -436,9 +475,11 @@ def main(argv=None):
         data["reference_nodes"] = args.reference
     if not args.report:
         runs = [k for k in ("critical", "i05") if k in args.kinds]
-        jobs = [(k, s, f, n) for s in args.schemes for f in args.families for n in sorted(args.nodes) for k in runs]
+        jobs = [(k, s, f, n) for s in args.schemes for f in args.families for n in sorted(args.nodes) for k in runs
+                if f != GRADED or k == "i05"]
         if "cylinder" in args.kinds:
-            jobs += [("cylinder", s, f, n) for s in args.schemes for f in args.families for n in CYLINDER_NODES]
+            jobs += [("cylinder", s, f, n) for s in args.schemes for f in args.families if f != GRADED
+                     for n in CYLINDER_NODES]
         if args.reference not in args.nodes:
             jobs += [(k, BENDING_SCHEMES[1], "lattice", args.reference) for k in runs]
         for i, (kind, scheme, family, n) in enumerate(jobs):

@@ -4,6 +4,7 @@
     python benchmarks/mesh_quality.py --sweep    # + dense sweep behind MIN_ANGLE_DEG
     python benchmarks/mesh_quality.py --curved   # + spherical cap / cylindrical shell sweep
     python benchmarks/mesh_quality.py --nodes 100 300   # the table at these sizes only
+    python benchmarks/mesh_quality.py --grading  # + the rim-graded disc (mesh.rim_grading)
 
 Columns: nodes requested, vertices produced, min/max angle (degrees), the
 isotropy error max|sum(t t^T)/n - I/2| over unit edge vectors t (0 = no
@@ -174,14 +175,41 @@ def curved_sweep() -> None:
     cap_maps()
 
 
+def radial_spacing(v, t, band) -> float:
+    """Mean radial extent of the radial-ish edges (within 30 degrees of radial) whose midpoints
+    lie at a radius in ``band``."""
+    e = np.unique(np.sort(t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    d = v[e[:, 1], :2] - v[e[:, 0], :2]
+    m = 0.5 * (v[e[:, 1], :2] + v[e[:, 0], :2])
+    r = np.hypot(m[:, 0], m[:, 1])
+    radial = np.abs(np.sum(d * m, axis=1)) / np.maximum(r, 1e-300)
+    sel = (r >= band[0]) & (r < band[1]) & (radial > np.cos(np.radians(30.0)) * np.linalg.norm(d, axis=1))
+    return float(radial[sel].mean())
+
+
+def grading(nodes=(1000, 3000, 12417, 50000), grades=(1.0, 0.7, 0.4, 0.25)) -> None:
+    """The rim-graded disc: its angles and the radial spacing at the rim against the centre's."""
+    print("| rim_grading | nodes | min angle | max angle | radial spacing, outer 3 % / inner 10 % |")
+    print("|---:|---:|---:|---:|---:|")
+    for q in grades:
+        for n in nodes:
+            v, t = disc(1.0, n, q)
+            m = mesh_quality(v, t)
+            ratio = radial_spacing(v, t, (0.97, 1.01)) / radial_spacing(v, t, (0.0, 0.1))
+            print(f"| {q:g} | {n} | {m['min_angle_deg']:.1f} | {m['max_angle_deg']:.1f} | {ratio:.3f} |")
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sweep", action="store_true", help="also run the dense sweep")
     ap.add_argument("--curved", action="store_true",
                     help="also sweep the spherical cap and cylindrical shell, and compare cap maps")
     ap.add_argument("--nodes", nargs="+", type=int, default=list(NODES), help="mesh.nodes of the table's rows")
+    ap.add_argument("--grading", action="store_true", help="also tabulate the rim-graded disc")
     args = ap.parse_args()
     table(args.nodes)
+    if args.grading:
+        grading()
     if args.sweep:
         sweep()
     if args.curved:

@@ -55,7 +55,7 @@ def path_options(case):
     d = case.data
     s, L, st = d["solver"], d["light"], d["stability"]
     newton = NewtonOptions(tolerance=s["tolerance"], max_iterations=s["max_iterations"],
-                           line_search=s["line_search"], reuse=s["reuse"])
+                           line_search=s["line_search"], reuse=s["reuse"], valley_walks=s["valley_walks"])
     bif = BifurcationOptions(eigenvalues=st["eigenvalues"], tolerance=st["critical_tolerance"],
                              detect=st["detect"], split=st["split"], sign=st["sign"], switch=st["switch"],
                              refine=st["refine"])

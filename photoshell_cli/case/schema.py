@@ -216,7 +216,7 @@ def _nodes(v: int, ctx: dict) -> str | None:
 
 
 #: The smallest ``mesh.rim_grading`` (the rim's radial spacing relative to the centre's).
-MIN_RIM_GRADING = 0.1
+MIN_RIM_GRADING = 0.25
 
 
 def _rim_grading(v: float, ctx: dict) -> str | None:
@@ -311,7 +311,7 @@ KEYS: tuple[Key, ...] = (
         "case file's folder (to the current directory when given with `--set`). "
         'Resolved to an absolute path; "" means: build the mesh from [geometry].'),
     Key("mesh.rim_grading", "float", 1.0, "",
-        "Radial spacing of the built-in mesh at the free rim relative to its centre's (0.1 to 1; "
+        "Radial spacing of the built-in mesh at the free rim relative to its centre's (0.25 to 1; "
         "1: the uniform lattice). Below 1 the rim's edge layer (width about sqrt(thickness / "
         "curvature)) is resolved with fewer vertices; the disc-based shapes only (disc, "
         "spherical_cap, cylindrical_shell), not with `file` (docs/meshes.md).", _rim_grading),
@@ -403,6 +403,11 @@ KEYS: tuple[Key, ...] = (
         "(0 < tolerance < 1).", _tolerance),
     Key("solver.max_iterations", "int", 30, "",
         "Newton iterations (full or chord) per load step attempt (>= 1).", ge(1)),
+    Key("solver.valley_walks", "int", 8, "",
+        "Walks along a neutral valley per minimisation (>= 0; 0: none): a minimisation whose "
+        "residual stops falling while a neutral mode (a buckled cone's orientation on a nearly "
+        "isotropic sheet) carries a force follows the valley down instead of crawling along it "
+        "(docs/stability.md, \"Neutral modes\").", ge(0)),
     Key("solver.linear", "str", "auto", "",
         'Sparse factorisation: "auto", "pardiso", "superlu" or "cholmod" (whether it is '
         "installed is checked by the solver).", one_of(*LINEAR_SOLVERS)),

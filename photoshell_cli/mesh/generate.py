@@ -375,7 +375,7 @@ def disc(radius: float, nodes: int, rim_grading: float = 1.0) -> tuple[np.ndarra
     nodes : wanted number of vertices (>= 7); the mesh has exactly ``nodes``
         vertices (the boundary's point count absorbs the difference).
     rim_grading : the radial spacing at the rim relative to the centre's, in
-        [0.1, 1] (module docstring); 1 (the default) is the uniform lattice.
+        [0.25, 1] (module docstring); 1 (the default) is the uniform lattice.
 
     Returns
     -------

@@ -162,9 +162,11 @@ def _rest(problem, ev, spectrum) -> tuple[float, int]:
 
 
 #: A minimisation whose residual makes no new low in ``SLOW_ITERATIONS`` looks for a neutral
-#: valley to walk along (:func:`valley_walk`) at most ``VALLEY_WALKS`` times; a walk corrects at most
-#: ``VALLEY_TRIALS`` points, each by at most ``VALLEY_CORRECTIONS`` Newton iterations.
-VALLEY_WALKS, VALLEY_TRIALS, VALLEY_CORRECTIONS = 8, 24, 8
+#: valley to walk along (:func:`valley_walk`) at most ``options.valley_walks`` times; a walk
+#: corrects at most ``VALLEY_TRIALS`` points, each by at most ``VALLEY_CORRECTIONS`` Newton iterations.
+VALLEY_TRIALS, VALLEY_CORRECTIONS = 24, 12
+#: A walk's correction keeps its factorisation while each step cuts the projected gradient by this.
+CHORD_HALVING = 0.5
 #: Times a walk halves its step where the valley bends away before it stops there.
 VALLEY_HALVINGS = 2
 #: A walk's first step moves no point by more than this times ``problem.size``.
@@ -211,25 +213,30 @@ def valley_walk(problem, u, ev, factor, spectrum, tol, evaluate):
         return e.gradient - (M * d) * float(d @ e.gradient)
 
     def correct(w):
-        """The energy's minimum on ``w``'s hyperplane, from ``w``; None when Newton fails."""
+        """The energy's minimum on ``w``'s hyperplane, from ``w``; None when Newton fails. The
+        shifted Hessian is factorised at ``w`` and kept while each step halves the projected
+        gradient (a chord iteration), else factorised again where the iteration is."""
         e = evaluate(w, 2)
+        fresh = True
+        b = None
         for _ in range(VALLEY_CORRECTIONS + 1):
             if not (np.isfinite(e.energy) and np.all(np.isfinite(e.gradient))):
                 return None
-            gr = projected(e)
-            norm = float(np.linalg.norm(gr))
+            norm = float(np.linalg.norm(projected(e)))
             if norm <= tol * scale:
                 return w, e
-            if e.hessian is None:
-                e = evaluate(w, 2)
-            data = e.hessian.copy()
-            data[diag] += tau * M
-            try:
-                factor.exact(data)
-            except (FloatingPointError, RuntimeError):
-                return None
+            if fresh:
+                if e.hessian is None:
+                    e = evaluate(w, 2)
+                data = e.hessian.copy()
+                data[diag] += tau * M
+                try:
+                    factor.exact(data)
+                except (FloatingPointError, RuntimeError):
+                    return None
+                b = factor.solve(M * d)
             # Newton on the hyperplane: [[K, M d], [d^T M, 0]] [dx, mu] = [-g, 0], by elimination
-            a, b = factor.solve(e.gradient), factor.solve(M * d)
+            a = factor.solve(e.gradient)
             dx = -a + b * (float(d @ (M * a)) / float(d @ (M * b)))
             for _ in range(MAX_BACKTRACKS // 3):
                 trial = evaluate(w + dx, 1)
@@ -237,8 +244,12 @@ def valley_walk(problem, u, ev, factor, spectrum, tol, evaluate):
                     break
                 dx *= 0.5
             else:
-                return None
+                if fresh:
+                    return None
+                fresh = True  # the held factorisation gave no descent: a fresh one here
+                continue
             w = w + dx
+            fresh = float(np.linalg.norm(projected(trial))) > CHORD_HALVING * norm
             e = trial
         return None
 
@@ -368,6 +379,7 @@ class NewtonOptions:
     max_iterations: int
     line_search: bool
     reuse: str
+    valley_walks: int
     max_curvature_steps: int = MAX_CURVATURE_STEPS
 
 
@@ -612,7 +624,7 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
     watch = None
     slow = stuck = 0
     best_res = res
-    looks = 0 if eigensolver is not None else VALLEY_WALKS  # for a valley to walk along
+    looks = 0 if eigensolver is not None else options.valley_walks  # for a valley to walk along
     out.history.append((0, ev.energy, res, 0.0, factor.shift))
     if not np.isfinite(ev.energy):
         return finish(False, "the starting state is inverted")
@@ -716,7 +728,7 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
             if why := neutral()[0]:
                 return finish(True, why)
             slow = -math.inf  # checked once: iterate on
-        if stuck >= SLOW_ITERATIONS and res > NEUTRAL_STALL * tol and looks < VALLEY_WALKS:
+        if stuck >= SLOW_ITERATIONS and res > NEUTRAL_STALL * tol and looks < options.valley_walks:
             held, stuck = False, 0  # the eigensolver takes the factorisation
             looks += 1
             walked = neutral(walk=True)[1]

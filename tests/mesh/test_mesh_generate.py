@@ -192,7 +192,7 @@ def test_rectangle_deterministic_and_isotropic(square_1000):
         (lambda: disc(1.0, 10.5), "nodes"),
         (lambda: rectangle(1.0, 0.0, 100), "height"),
         (lambda: rectangle(100.0, 1.0, 50), "too few"),
-        (lambda: disc(1.0, 100, 0.05), "rim_grading"),
+        (lambda: disc(1.0, 100, 0.2), "rim_grading"),
         (lambda: disc(1.0, 100, 1.5), "rim_grading"),
         (lambda: disc(1.0, 100, float("nan")), "rim_grading"),
     ],

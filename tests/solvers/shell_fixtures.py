@@ -31,7 +31,7 @@ def factor(problem_, backend="superlu"):
 def options(**kw):
     from photoshell_cli.solvers.newton import NewtonOptions
 
-    base = dict(tolerance=1e-10, max_iterations=60, line_search=True, reuse="exact")
+    base = dict(tolerance=1e-10, max_iterations=60, line_search=True, reuse="exact", valley_walks=8)
     base.update(kw)
     return NewtonOptions(**base)
 

@@ -132,7 +132,7 @@ def test_an_unstable_mode_above_the_neutral_band_is_left():
 
 
 @pytest.mark.parametrize("turn", [1.5, 2.5])
-def test_a_minimisation_walks_along_a_neutral_valley(turn, monkeypatch):
+def test_a_minimisation_walks_along_a_neutral_valley(turn):
     """The tilted hat's minimum at the lamp's angle 0, with the lamp turned to ``turn``
     (rad): the valley's stiffness (1e-7 against 1 and 2 across it, neutral) is positive at
     1.5 and negative at 2.5. The minimiser reaches the exact minimum (angle ``turn``, radius
@@ -143,16 +143,15 @@ def test_a_minimisation_walks_along_a_neutral_valley(turn, monkeypatch):
 
     toy = TiltedHat(eps=1e-7)
 
-    def run():
+    def run(**kw):
         f = newton.Factor(make_solver("superlu", toy.pattern), toy.pattern)
-        return newton.minimize(toy, toy.state(0.0), turn, f, options().newton, eigensolver=eigensolver_for(toy))
+        return newton.minimize(toy, toy.state(0.0), turn, f, options(**kw).newton, eigensolver=eigensolver_for(toy))
 
     r = run()
     assert r.converged and r.valley_walks >= 1
     np.testing.assert_allclose(r.u, toy.state(turn), atol=1e-6)
     assert abs(np.arctan2(r.u[1], r.u[0]) - turn) < 1e-6
-    monkeypatch.setattr(newton, "VALLEY_WALKS", 0)
-    crawled = run()
+    crawled = run(newton_valley_walks=0)
     assert not crawled.converged and abs(np.arctan2(crawled.u[1], crawled.u[0]) - turn) > 0.1
 
 

@@ -227,7 +227,8 @@ def options(**overrides):
     resolved = validate({"light": {"keyframes": [{"time": 0.0, "intensity": 0.0, "psi": 0.0, "theta": 0.0}]}})
     d = {f"{section}.{k}": v for section, table in resolved.items() for k, v in table.items()}
     newton = NewtonOptions(tolerance=d["solver.tolerance"], max_iterations=d["solver.max_iterations"],
-                           line_search=d["solver.line_search"], reuse=d["solver.reuse"])
+                           line_search=d["solver.line_search"], reuse=d["solver.reuse"],
+                           valley_walks=d["solver.valley_walks"])
     bif = BifurcationOptions(eigenvalues=d["stability.eigenvalues"], tolerance=d["stability.critical_tolerance"],
                              detect=d["stability.detect"], split=d["stability.split"], sign=d["stability.sign"],
                              switch=d["stability.switch"], refine=d["stability.refine"])
