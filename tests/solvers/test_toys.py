@@ -168,3 +168,18 @@ def test_a_valley_walk_needs_a_force_along_the_valley():
     f = newton.Factor(make_solver("superlu", toy.pattern), toy.pattern)
     spectrum = eigensolver_for(toy)(ev.hessian, f, 3)
     assert newton.valley_walk(toy, u, ev, f, spectrum, 1e-9, lambda w, o: toy.evaluate(w, 0.7, o)) is None
+
+
+def test_the_path_turns_with_the_lamp_in_one_step_by_walking():
+    """The tilted hat's lamp turned by 2.5 rad in one load step: the corrector's
+    minimisation walks along the valley (the step's record counts the walks) and lands on
+    the exact minimum at the lamp's angle. Without walks the step is cut into several."""
+    toy = TiltedHat(eps=1e-7)
+    kw = dict(step=2.5, max_step=2.5, min_step=1e-3, newton_tolerance=1e-6)
+    _, steps, states = follow(toy, toy.state(0.0), 0.0, 2.5, **kw)
+    assert [round(r.time, 12) for r in steps] == [0.0, 2.5]
+    assert steps[-1].valley_walks >= 1 and steps[-1].stable
+    np.testing.assert_allclose(states[-1], toy.state(2.5), atol=1e-6)
+    _, crawled, states = follow(toy, toy.state(0.0), 0.0, 2.5, newton_valley_walks=0, **kw)
+    assert len(crawled) > 3 and all(r.valley_walks == 0 for r in crawled)
+    np.testing.assert_allclose(states[-1], toy.state(2.5), atol=1e-6)
