@@ -259,7 +259,7 @@ def report(data) -> str:
                      and rows[k].get("wall_time") and rows[k2].get("wall_time")]
             if walls:
                 lines.append(f"| {scheme} | {n} | wall time (a) + (b) | " + " | ".join(walls) + " | |")
-    lines += ["", *against_reference(rows), *cylinder_orders(rows)]
+    lines += ["", *against_reference(rows), *profile_lines(data.get("k2_profile", {})), *cylinder_orders(rows)]
     failed = [(k, r) for k, r in rows.items() if r.get("status") not in (None, "complete") and "command" in r]
     if failed:
         lines += ["", "Members that did not complete: "
@@ -322,13 +322,16 @@ def against_reference(rows) -> list[str]:
 
 def own_limit(rows, q):
     """Mid-edge angles' own limit of ``q``: Richardson through its three finest lattice
-    members, ``(q0, p, [(vertices, value)])``, or None."""
+    members, ``(q0, p, [(vertices, value)])`` (the finest member and ``p = nan`` when their
+    changes are not monotone), or None with fewer than three members."""
     pts = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
                  if k.startswith(f"i05|{BENDING_SCHEMES[1]}|lattice|") and r.get(q) is not None)
     if len(pts) < 3:
         return None
     lim = richardson([(r["h"], r[q]) for _, r in pts[-3:]])
-    return None if lim is None else (*lim, [(n, r[q]) for n, r in pts])
+    if lim is None:  # the last changes are not monotone (converged to round-off): the finest member
+        lim = (pts[-1][1][q], math.nan)
+    return (*lim, [(n, r[q]) for n, r in pts])
 
 
 def own_limits(rows, members) -> list[str]:
@@ -348,7 +351,7 @@ def own_limits(rows, members) -> list[str]:
         got = own_limit(rows, q)
         if got is None:
             continue
-        q0, _, seq = got
+        q0, p_, seq = got
         lattice = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
                          if k.startswith(f"i05|{BENDING_SCHEMES[1]}|lattice|") and r.get(q) is not None)
         orders = []
@@ -363,8 +366,24 @@ def own_limits(rows, members) -> list[str]:
 
         finest = max(((int(n), m) for n, m in members.items() if m.get(q) is not None), default=None)
         paper = "—" if finest is None else f"{finest[0]}: {100 * (finest[1][q] / q0 - 1):+.2f} %"
-        out.append(f"| {label} | {q0:.6g} | {', '.join(orders)} | {cells(BENDING_SCHEMES[1], 'lattice')} | "
+        how = "" if p_ == p_ else " (finest member: its last changes are not monotone)"
+        out.append(f"| {label} | {q0:.6g}{how} | {', '.join(orders)} | {cells(BENDING_SCHEMES[1], 'lattice')} | "
                    f"{cells(BENDING_SCHEMES[1], GRADED)} | {cells(BENDING_SCHEMES[0], GRADED)} | {paper} |")
+    out += ["", "**Every (b) quantity within 1 % of that limit**: the smallest member where all four are, "
+            "and its wall time (the paper's scheme on the lattice from the main series).", "",
+            "| scheme | mesh | every (b) quantity within 1 % at |", "|---|---|---|"]
+    limits = {q: own_limit(rows, q) for kind, q, _ in QUANTITIES if kind == "i05"}
+    if all(limits.values()):
+        series = {(BENDING_SCHEMES[1], "lattice"): None, (BENDING_SCHEMES[1], GRADED): None,
+                  (BENDING_SCHEMES[0], "lattice"): members, (BENDING_SCHEMES[0], GRADED): None}
+        for (scheme, family), source in series.items():
+            pts = (sorted((int(n), m) for n, m in source.items()) if source is not None else
+                   sorted((int(k.split("|")[3]), r) for k, r in rows.items() if k.startswith(f"i05|{scheme}|{family}|")))
+            hit = next(((n, r) for n, r in pts if all(r.get(q) is not None and abs(r[q] / lim[0] - 1) <= 0.01
+                                                        for q, lim in limits.items())), None)
+            largest = f"not up to {pts[-1][0]:,} vertices" if pts else "no members"
+            out.append(f"| {scheme} | {family} | " + (largest if hit is None else
+                       f"{hit[0]:,} vertices, {hit[1]['wall_time']:.0f} s") + " |")
     return out + [""]
 
 
@@ -418,6 +437,58 @@ def cylinder_orders(rows) -> list[str]:
     return out
 
 
+#: Radii (of the reference disc) that bin the k2 profile.
+PROFILE_EDGES = (0.0, 0.5, 0.8, 0.9, 0.95, 1.0)
+
+
+def k2_profile(nodes=(3000, 12417, 25000, 50000), scheme=BENDING_SCHEMES[1]) -> dict:
+    """Where k2 lives: each lattice (b) member's area-weighted per-triangle curvature tensor
+    (shell.h5 at I = 0.5) projected on the direction of the mean tensor's smaller principal
+    value, summed by reference radius bands (each band's share of the mean k2)."""
+    import numpy as np
+
+    from photoshell_cli.output.xdmf import read_series
+
+    out = {}
+    for n in nodes:
+        folder = WORK / f"i05_{scheme}_lattice_{n}"
+        if not (folder / "summary.json").exists():
+            continue
+        step = min(read_series(folder), key=lambda g: abs(g["time"] - A.INTENSITY))
+        X, T = np.asarray(step["points"]), np.asarray(step["triangles"])
+        c = np.asarray(step["cell_data"]["curvature_tensor"])
+        area = 0.5 * np.linalg.norm(np.cross(X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]), axis=1)
+        mean = (c * area[:, None]).sum(0) / area.sum()
+        w, V = np.linalg.eigh(np.array([[mean[0], mean[2]], [mean[2], mean[1]]]))
+        e = V[:, 0]
+        along = c[:, 0] * e[0] ** 2 + c[:, 1] * e[1] ** 2 + 2.0 * c[:, 2] * e[0] * e[1]
+        r = np.hypot(*X[T].mean(axis=1)[:, :2].T)
+        edges = np.array(PROFILE_EDGES)
+        edges[-1] += 1e-9
+        bands = [float((along * area)[(r >= lo) & (r < hi)].sum() / area.sum()) for lo, hi in zip(edges, edges[1:])]
+        out[str(n)] = {"k2": float(w[0]), "bands": bands}
+    return out
+
+
+def profile_lines(profile) -> list[str]:
+    if len(profile) < 1:
+        return []
+    names = [f"{lo:g} - {hi:g}" for lo, hi in zip(PROFILE_EDGES, PROFILE_EDGES[1:])]
+    lines = ["**Where k2 lives** (`--k2-profile`): mid-edge angles on the lattice at I = 0.5, each band's "
+             "contribution to the mean k2 (the area-weighted per-triangle curvature along the k2 direction, "
+             "over the whole area), by reference radius.", "",
+             "| vertices | k2 | " + " | ".join(f"r {b}" for b in names) + " |", "|---|---|" + "---|" * len(names)]
+    for n, p in sorted(profile.items(), key=lambda kv: int(kv[0])):
+        lines.append(f"| {n} | {p['k2']:.6f} | " + " | ".join(f"{x:+.6f}" for x in p["bands"]) + " |")
+    seq = sorted(profile.items(), key=lambda kv: int(kv[0]))
+    for (n0, a), (n1, b) in zip(seq, seq[1:]):
+        d = [y - x for x, y in zip(a["bands"], b["bands"])]
+        outer = sum(x for x, lo in zip(d, PROFILE_EDGES) if lo >= 0.8)
+        lines += ["", f"From {n0} to {n1} vertices k2 rises by {b['k2'] - a['k2']:.6f}; the bands beyond r = 0.8 "
+                  f"give {outer:+.6f} of it, the rest {sum(d) - outer:+.6f}."]
+    return lines + [""]
+
+
 def fmt(x):
     return "—" if x is None else f"{x:.5g}"
 
@@ -465,15 +536,20 @@ def main(argv=None):
     ap.add_argument("--kinds", nargs="+", default=["critical", "i05", "cylinder"],
                     choices=["critical", "i05", "cylinder"], help="which members to (re)compute")
     ap.add_argument("--report", action="store_true", help="Do not run; rewrite the page from the JSON.")
+    ap.add_argument("--k2-profile", action="store_true",
+                    help="Run nothing: measure where k2 lives in the lattice members' shell.h5, then the page.")
     args = ap.parse_args(argv)
     import json
 
     saved = json.loads(OUT.read_text()) if OUT.exists() else {}
-    data = saved if args.report else {**saved, **C.record("bending_schemes")}
+    data = saved if (args.report or args.k2_profile) else {**saved, **C.record("bending_schemes")}
     data.setdefault("members", {})
     if not args.report or "reference_nodes" not in data:
         data["reference_nodes"] = args.reference
-    if not args.report:
+    if args.k2_profile:
+        data["k2_profile"] = k2_profile()
+        C.save(OUT, data)
+    elif not args.report:
         runs = [k for k in ("critical", "i05") if k in args.kinds]
         jobs = [(k, s, f, n) for s in args.schemes for f in args.families for n in sorted(args.nodes) for k in runs
                 if f != GRADED or k == "i05"]
