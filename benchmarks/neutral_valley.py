@@ -4,8 +4,7 @@ docs/stability.md "Neutral modes".
 A buckled cone or cylinder whose orientation is nearly free (a neutral mode: its eigenvalue
 within ``spectrum.NEUTRAL`` of zero against the next soft mode's) must sometimes turn a long
 way at one load. Newton then crawls along the valley. Each scene below is run twice on one
-code version, with ``solver.valley_walks = 0`` (no walks: how photoshell behaved before) and
-with the default:
+code version, with ``solver.valley_walks = 0`` (the default: no walks) and with 8:
 
 * ``cap_psi30``: the spherical cap (the bowl) under light at psi = 30 degrees, 3000
   vertices (the psi = 30 member of cases/spherical_cap_psi.toml, coarse);
@@ -29,13 +28,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
-from photoshell_cli.case.schema import KEYS_BY_PATH  # noqa: E402
-
 ROOT = C.ROOT
 OUT = C.RESULTS / "neutral_valley.json"
 PAGE = C.DOCS / "stability.md"
 WORK = ROOT / "results" / "neutral_valley"
-DEFAULT_WALKS = KEYS_BY_PATH["solver.valley_walks"].default
+#: The walks of the "with" run (the schema's default is none).
+WALKS = 8
 
 #: name -> (sweep file, member index, --set overrides, what it is)
 SCENES = {
@@ -90,12 +88,12 @@ def block(data) -> str:
     digests = sorted({m.get("source_digest") for m in data["members"].values() if m.get("source_digest")})
     lines = [f"`python benchmarks/neutral_valley.py`. Machine: {C.machine_line(data['machine'])}; code: source "
              "digest " + ", ".join(f"`{d}`" for d in digests) + ". Each scene twice on that code, without "
-             f"walks (`solver.valley_walks = 0`) and with the default ({DEFAULT_WALKS}).", "",
+             f"walks (`solver.valley_walks = 0`, the default) and with `solver.valley_walks = {WALKS}`.", "",
              "| scene | walks | status | last I | steps | factorisations | costliest step: I, factorisations, "
              "walks, s | walks in all | axis (deg) | tracking error (deg) | wall (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, (_, _, _, what) in SCENES.items():
-        for walks in (0, DEFAULT_WALKS):
+        for walks in (0, WALKS):
             m = data["members"].get(f"{name}|{walks}", {"status": "missing"})
             if m["status"] == "missing":
                 lines.append(f"| {what} | {walks} | not run | | | | | | | | |")
@@ -127,7 +125,7 @@ def main(argv=None) -> int:
         data.update(C.record("neutral_valley"))
         data.setdefault("members", {})
         for name in names:
-            for walks in (0, DEFAULT_WALKS):
+            for walks in (0, WALKS):
                 run(name, walks, args.nice)
                 data["members"][f"{name}|{walks}"] = facts(name, walks)
                 C.save(OUT, data)

@@ -44,6 +44,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
+from photoshell_cli.solvers.newton import NEUTRAL_STALL  # noqa: E402
+
 ROOT = C.ROOT
 DEFAULT_OUT = C.RESULTS / "robustness.json"
 DEFAULT_DOCS = C.DOCS / "robustness.md"
@@ -253,6 +255,12 @@ def _solver_story(steps: list[dict], bifurcations=()) -> list[str]:
     nulls = max((s.get("null_modes") or 0 for s in steps), default=0)
     if nulls:
         out.append(f"up to {nulls} null modes")
+    neutral = [s for s in steps if s.get("neutral_modes")]
+    if neutral:
+        out.append(f"{len(neutral)} steps with a neutral mode")
+    walks = sum(s.get("valley_walks", 0) for s in steps)
+    if walks:
+        out.append(f"{walks} walks along a neutral valley")
     snaps = [b for b in bifurcations if b.get("kind") == "snap"]
     if snaps:
         where = ", ".join(f"I = {b['intensity']:.4g}" + (f" theta = {b['theta']:.4g}" if b.get("theta") else "")
@@ -358,7 +366,12 @@ def _analyse(rec, summary, out, stderr, timed_out, timeout):
             problems.append(f"summary says complete but the exit code is {code}")
         if not steps or abs(steps[-1]["time"] - end) > 1e-9 * max(1.0, abs(end)):
             problems.append("summary says complete but the last step is not at the schedule's end")
-        high = [s for s in steps if s.get("residual", 0.0) > tol]
+        # a step above the tolerance is right when only neutral modes hold the rest of its residual
+        # (newton.neutral_residual: accepted within NEUTRAL_STALL times the tolerance)
+        neutral = [s for s in steps if tol < s.get("residual", 0.0) <= NEUTRAL_STALL * tol
+                   and s.get("neutral_modes", 0) > 0]
+        rec["neutral_converged_steps"] = len(neutral)
+        high = [s for s in steps if s.get("residual", 0.0) > tol and s not in neutral]
         if high:
             worst = max(high, key=lambda s: s["residual"])
             problems.append(f"summary says complete but {len(high)} steps end with a residual above the "

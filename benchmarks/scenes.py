@@ -189,7 +189,7 @@ def measure(scene: Scene, paper: bool) -> dict:
                 row["status"] = "not run"
             else:
                 row.update(row_of(step_at(s, scene.picture_time)), status=s["status"], I_c=critical(s),
-                           vertices=s["mesh"]["vertices"], wall=s["wall_time"])
+                           vertices=s["mesh"]["vertices"], wall=s["wall_time"], digest=digest_of(s))
                 if scene.name == "rectangle_director":
                     row["director"] = m.case.data["director"]["angle"]
             out["rows"].append(row)
@@ -198,7 +198,8 @@ def measure(scene: Scene, paper: bool) -> dict:
     if s is None:
         out["rows"].append({"member": scene.name, "status": "not run"})
         return out
-    base = {"status": s["status"], "I_c": critical(s), "vertices": s["mesh"]["vertices"], "wall": s["wall_time"]}
+    base = {"status": s["status"], "I_c": critical(s), "vertices": s["mesh"]["vertices"], "wall": s["wall_time"],
+            "digest": digest_of(s)}
     times = {"flat_angled": (0.025, 0.0375, 1.0), "azimuthal_defect": (1.0, 2.0),
              "spherical_cap": (0.05, 0.1, 1.0), "spherical_dome": (0.1, 0.3, 1.0),
              "flat_normal": (0.025, 0.0375, 1.0)}.get(scene.name)
@@ -217,8 +218,14 @@ def measure(scene: Scene, paper: bool) -> dict:
         if o is not None:
             t = 1.0
             out["rows"].append({"member": f"{other}, t = {t:g}", **row_of(step_at(o, t)), "status": o["status"],
-                                "I_c": critical(o), "vertices": o["mesh"]["vertices"], "wall": o["wall_time"]})
+                                "I_c": critical(o), "vertices": o["mesh"]["vertices"], "wall": o["wall_time"],
+                                "digest": digest_of(o)})
     return out
+
+
+def digest_of(summary: dict) -> str | None:
+    """The source digest of the code that wrote ``summary`` (None for an older summary)."""
+    return summary.get("environment", {}).get("source_digest")
 
 
 def turn_numbers(turn: list[dict]) -> dict:
@@ -323,9 +330,11 @@ def block(scene: Scene, paper: bool, measured: dict, pictures: list[str]) -> str
                   f"max |mean m.n| {fmt(t['max_abs_m_dot_n'])}."]
     walls = [r.get("wall") for r in measured["rows"] if isinstance(r.get("wall"), float)]
     verts = sorted({r.get("vertices") for r in measured["rows"] if r.get("vertices")})
+    digests = sorted({r["digest"] for r in measured["rows"] if r.get("digest")})
     if walls:
         lines += ["", f"Vertices: {', '.join(map(str, verts))}; wall time of the runs: "
-                  f"{', '.join(f'{w:.0f}' for w in walls)} s."]
+                  f"{', '.join(f'{w:.0f}' for w in walls)} s"
+                  + (f"; code: source digest {', '.join(f'`{d}`' for d in digests)}" if digests else "") + "."]
     return "\n".join(lines) + "\n"
 
 

@@ -147,7 +147,7 @@ def test_a_minimisation_walks_along_a_neutral_valley(turn):
         f = newton.Factor(make_solver("superlu", toy.pattern), toy.pattern)
         return newton.minimize(toy, toy.state(0.0), turn, f, options(**kw).newton, eigensolver=eigensolver_for(toy))
 
-    r = run()
+    r = run(newton_valley_walks=8)
     assert r.converged and r.valley_walks >= 1
     np.testing.assert_allclose(r.u, toy.state(turn), atol=1e-6)
     assert abs(np.arctan2(r.u[1], r.u[0]) - turn) < 1e-6
@@ -176,7 +176,7 @@ def test_the_path_turns_with_the_lamp_in_one_step_by_walking():
     the exact minimum at the lamp's angle. Without walks the step is cut into several."""
     toy = TiltedHat(eps=1e-7)
     kw = dict(step=2.5, max_step=2.5, min_step=1e-3, newton_tolerance=1e-6)
-    _, steps, states = follow(toy, toy.state(0.0), 0.0, 2.5, **kw)
+    _, steps, states = follow(toy, toy.state(0.0), 0.0, 2.5, newton_valley_walks=8, **kw)
     assert [round(r.time, 12) for r in steps] == [0.0, 2.5]
     assert steps[-1].valley_walks >= 1 and steps[-1].stable
     np.testing.assert_allclose(states[-1], toy.state(2.5), atol=1e-6)
