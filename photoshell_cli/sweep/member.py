@@ -95,13 +95,34 @@ def _comparable(data: dict) -> dict:
         "output": {"every": data.get("output", {}).get("every")}}
 
 
+def _with_new_defaults(previous: dict, current: dict) -> dict:
+    """``previous`` (a resolved case an older photoshell wrote) with the keys it lacks and
+    ``current`` holds at their schema default filled in: a key added to the schema since,
+    left at its default, does not make the old result another case."""
+    from ..case.schema import KEYS_BY_PATH
+
+    out = copy.deepcopy(previous)
+    for section, table in current.items():
+        if not isinstance(table, dict):
+            continue
+        for name, value in table.items():
+            key = KEYS_BY_PATH.get(f"{section}.{name}")
+            if key is None or callable(key.default) or name in out.get(section, {}):
+                continue
+            if value == key.default and isinstance(out.setdefault(section, {}), dict):
+                out[section][name] = value
+    return out
+
+
 def case_difference(directory: Path, case: Case) -> str | None:
-    """None if the folder's ``case.toml`` is ``case`` (output folder aside), else the
-    first key where they differ (``"case.toml"`` if it cannot be read)."""
+    """None if the folder's ``case.toml`` is ``case`` (output folder aside, and keys added to
+    the schema since it was written left at their defaults), else the first key where they
+    differ (``"case.toml"`` if it cannot be read)."""
     try:
         previous = tomllib.loads((Path(directory) / RESOLVED_CASE).read_text())
     except (OSError, ValueError):
         return RESOLVED_CASE
+    previous = _with_new_defaults(previous, case.data)
     return _first_difference(_comparable(previous), _comparable(case.data), "")
 
 

@@ -295,6 +295,20 @@ mode = "zip"
     res = _run(path, "-o", out, "-q", "--index", "0", "--set", "solver.tolerance=1e-8", "--overwrite")
     assert res.exit_code == 0, res.output
 
+    # a complete folder written before a key joined the schema is this member's result while
+    # the new key is at its default, and another case's when it is not
+    import tomli_w
+
+    case_toml = out / "000_psi=0_clamp=center" / "case.toml"
+    old = tomllib.loads(case_toml.read_text())
+    del old["mesh"]["rim_grading"], old["solver"]["valley_walks"]
+    case_toml.write_text(tomli_w.dumps(old))
+    res = _run(path, "-o", out, "-q", "--index", "0", "--set", "solver.tolerance=1e-8")
+    assert res.exit_code == 0 and "skipped" in res.output, res.output
+    res = _run(path, "-o", out, "-q", "--index", "0", "--set", "solver.tolerance=1e-8",
+               "--set", "solver.valley_walks=2")
+    assert res.exit_code == 1 and "differs from this member's at solver.valley_walks" in res.output
+
 
 def test_local_pool_runs_members_in_parallel_and_warm(folder):
     path = sweep_file(folder, '[parameters]\n"light.keyframes[*].psi" = [0, 30]\n')
