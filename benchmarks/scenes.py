@@ -451,7 +451,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workdir", type=Path, default=RUNS, help="Folder of the runs (coarse/ and paper/).")
     ap.add_argument("--page", type=Path, default=PAGE, help="The page (its pictures go to img/scenes/ beside it).")
     args = ap.parse_args(argv)
-    PAGE, RUNS, COARSE_NODES = args.page.resolve(), args.workdir.resolve(), args.nodes
+    # absolute without following links: a results folder may be a link to elsewhere (C.rel)
+    PAGE, RUNS, COARSE_NODES = Path(os.path.abspath(args.page)), Path(os.path.abspath(args.workdir)), args.nodes
     IMG = PAGE.parent / "img" / "scenes"
 
     chosen = [BY_NAME[n] for n in args.only] if args.only else SCENES
