@@ -299,8 +299,7 @@ def against_reference(rows) -> list[str]:
             continue
         ref = float(a["reference"])
         for scheme in BENDING_SCHEMES:
-            pts = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
-                         if k.startswith(f"i05|{scheme}|lattice|") and r.get(q) is not None)
+            pts = series(rows, scheme, "lattice", q)
             if scheme == BENDING_SCHEMES[0]:  # the main series has more members of the paper's scheme
                 pts = sorted((int(n), m) for n, m in members.items() if m.get(q) is not None)
             cells = [f"{n}: {100 * (r[q] / ref - 1):+.2f} % ({r['wall_time']:.0f})" for n, r in pts]
@@ -320,18 +319,24 @@ def against_reference(rows) -> list[str]:
     return out + own_limits(rows, members)
 
 
+def series(rows, scheme, family, q=None, kind="i05"):
+    """``[(vertices, member)]`` of one kind, scheme and family, coarsest first (those with a
+    value of ``q`` when given)."""
+    return sorted((int(k.split("|")[3]), r) for k, r in rows.items()
+                  if k.startswith(f"{kind}|{scheme}|{family}|") and (q is None or r.get(q) is not None))
+
+
 def own_limit(rows, q):
     """Mid-edge angles' own limit of ``q``: Richardson through its three finest lattice
-    members, ``(q0, p, [(vertices, value)])`` (the finest member and ``p = nan`` when their
+    members, ``(q0, p, [(vertices, member)])`` (the finest member and ``p = nan`` when their
     changes are not monotone), or None with fewer than three members."""
-    pts = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
-                 if k.startswith(f"i05|{BENDING_SCHEMES[1]}|lattice|") and r.get(q) is not None)
+    pts = series(rows, BENDING_SCHEMES[1], "lattice", q)
     if len(pts) < 3:
         return None
     lim = richardson([(r["h"], r[q]) for _, r in pts[-3:]])
     if lim is None:  # the last changes are not monotone (converged to round-off): the finest member
         lim = (pts[-1][1][q], math.nan)
-    return (*lim, [(n, r[q]) for n, r in pts])
+    return (*lim, pts)
 
 
 def own_limits(rows, members) -> list[str]:
@@ -351,17 +356,14 @@ def own_limits(rows, members) -> list[str]:
         got = own_limit(rows, q)
         if got is None:
             continue
-        q0, p_, seq = got
-        lattice = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
-                         if k.startswith(f"i05|{BENDING_SCHEMES[1]}|lattice|") and r.get(q) is not None)
+        q0, p_, lattice = got
         orders = []
         for i in range(len(lattice) - 2):
             lim = richardson([(r["h"], r[q]) for _, r in lattice[i:i + 3]])
             orders.append("—" if lim is None else f"{lim[1]:.2f}")
 
         def cells(scheme, family):
-            pts = sorted((int(k.split("|")[3]), r) for k, r in rows.items()
-                         if k.startswith(f"i05|{scheme}|{family}|") and r.get(q) is not None)
+            pts = series(rows, scheme, family, q)
             return "; ".join(f"{n}: {100 * (r[q] / q0 - 1):+.2f} % ({r['wall_time']:.0f})" for n, r in pts) or "—"
 
         finest = max(((int(n), m) for n, m in members.items() if m.get(q) is not None), default=None)
@@ -374,11 +376,11 @@ def own_limits(rows, members) -> list[str]:
             "| scheme | mesh | every (b) quantity within 1 % at |", "|---|---|---|"]
     limits = {q: own_limit(rows, q) for kind, q, _ in QUANTITIES if kind == "i05"}
     if all(limits.values()):
-        series = {(BENDING_SCHEMES[1], "lattice"): None, (BENDING_SCHEMES[1], GRADED): None,
-                  (BENDING_SCHEMES[0], "lattice"): members, (BENDING_SCHEMES[0], GRADED): None}
-        for (scheme, family), source in series.items():
+        sources = {(BENDING_SCHEMES[1], "lattice"): None, (BENDING_SCHEMES[1], GRADED): None,
+                   (BENDING_SCHEMES[0], "lattice"): members, (BENDING_SCHEMES[0], GRADED): None}
+        for (scheme, family), source in sources.items():
             pts = (sorted((int(n), m) for n, m in source.items()) if source is not None else
-                   sorted((int(k.split("|")[3]), r) for k, r in rows.items() if k.startswith(f"i05|{scheme}|{family}|")))
+                   series(rows, scheme, family))
             hit = next(((n, r) for n, r in pts if all(r.get(q) is not None and abs(r[q] / lim[0] - 1) <= 0.01
                                                         for q, lim in limits.items())), None)
             largest = f"not up to {pts[-1][0]:,} vertices" if pts else "no members"

@@ -67,8 +67,6 @@ def flat_crossing(nodes, poisson, workdir: Path) -> float:
 def block(data) -> str:
     every = data["members"]
     flats = data["flat_crossing"]
-    if not isinstance(flats, dict):  # an older results file: one mesh
-        flats = {str(every[0]["nodes"]): flats}
     sizes = sorted(int(n) for n in flats)
     digests = sorted({r["source_digest"] for r in every if r.get("source_digest")})
     wall = sum(r.get("wall_time", 0.0) for r in every) + sum(data.get("flat_wall_time", {}).values())

@@ -348,11 +348,10 @@ def _rim_grading(value, func: str) -> float:
     return q
 
 
-def grade_radially(vertices: np.ndarray, radius: float, rim_grading: float) -> np.ndarray:
+def _grade_radially(vertices: np.ndarray, radius: float, q: float) -> np.ndarray:
     """The disc's vertices moved radially by the rim grading's map (module docstring):
-    the centre and the rim stay, the radial spacing at the rim becomes ``rim_grading`` times
-    the centre's. ``rim_grading = 1`` returns the vertices unchanged."""
-    q = _rim_grading(rim_grading, "grade_radially")
+    the centre and the rim stay, the radial spacing at the rim becomes ``q`` times the
+    centre's. ``q = 1`` returns the vertices unchanged."""
     if q == 1.0:
         return vertices
     m = RIM_GRADING_POWER
@@ -415,7 +414,7 @@ def disc(radius: float, nodes: int, rim_grading: float = 1.0) -> tuple[np.ndarra
     points = _odt_smooth(points, movable, region, clamp, _DISC_ODT_SWEEPS)
     points, tri = _optimise_angles(points, movable, inside, _OPT_TARGET_DEG)
     vertices, tri = _finish(points, tri, "disc")
-    return grade_radially(vertices, r, q), tri
+    return _grade_radially(vertices, r, q), tri
 
 
 # ------------------------------------------------------------------ rectangle

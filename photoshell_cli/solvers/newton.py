@@ -141,17 +141,7 @@ def neutral_residual(problem, ev, factor, eigensolver) -> tuple[float, int]:
     per iteration with ``lambda`` at round-off of the stiffness, so it cannot converge
     there; a state whose ``g_rest`` is below the tolerance is an equilibrium in every
     direction that costs energy."""
-    return _rest(problem, ev, _smallest(ev, factor, eigensolver))
-
-
-def _smallest(ev, factor, eigensolver):
-    """The smallest ``NEUTRAL_MODES`` eigenpairs at ``ev``, on a fresh factorisation."""
-    factor.definite(ev.hessian)
-    return eigensolver(ev.hessian, factor, NEUTRAL_MODES)
-
-
-def _rest(problem, ev, spectrum) -> tuple[float, int]:
-    vals, vecs = spectrum
+    vals, vecs = _smallest(ev, factor, eigensolver)
     mask = neutral_mask(vals)
     if vecs is None or not mask.any():
         return ev.residual, 0
@@ -159,6 +149,12 @@ def _rest(problem, ev, spectrum) -> tuple[float, int]:
     g = ev.gradient - (problem.mass[:, None] * V) @ (V.T @ ev.gradient)
     scale = float(np.linalg.norm(ev.force_scale))
     return (float(np.linalg.norm(g)) / scale if scale > 0.0 else math.inf), int(mask.sum())
+
+
+def _smallest(ev, factor, eigensolver):
+    """The smallest ``NEUTRAL_MODES`` eigenpairs at ``ev``, on a fresh factorisation."""
+    factor.definite(ev.hessian)
+    return eigensolver(ev.hessian, factor, NEUTRAL_MODES)
 
 
 #: A minimisation whose residual makes no new low in ``SLOW_ITERATIONS`` looks for a neutral
@@ -255,7 +251,7 @@ def valley_walk(problem, u, ev, factor, spectrum, tol, evaluate):
 
     roundoff = ENERGY_ROUNDOFF * max(abs(ev.energy), 1e-300)
     f0 = float(d @ g)
-    lam = float(d @ (hessian_matrix(problem, ev.hessian) @ d)) if ev.hessian is not None else 0.0
+    lam = float(d @ (hessian_matrix(problem, ev.hessian) @ d))
     reach = max(float(np.max(np.abs(d))), 1e-300)
     first = VALLEY_FIRST * problem.size / reach
     s = min(-f0 / lam, first) if lam > 0.0 else first
@@ -482,7 +478,7 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
     def give_up(reason):
         """Fail with ``reason``, unless only neutral modes hold the residual."""
         nonlocal ev
-        ev, neutral, _ = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
+        ev, neutral = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
         return finish(True, neutral) if neutral else finish(False, reason)
 
     if improve:
@@ -599,20 +595,29 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
     def finish(converged, reason=""):
         return acc.finish(converged, reason, res, ev)
 
-    def neutral(walk=False):
-        """A reason when only neutral modes hold the residual, else ``""``; with ``walk``,
-        and the state (and its evaluation) a :func:`valley_walk` reached, or None."""
+    def neutral():
+        """A reason when only neutral modes hold the residual, else ``""``."""
         nonlocal ev
+        ev, why = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
+        return why
+
+    def walk():
+        """The state (and its evaluation) a :func:`valley_walk` from ``u`` reaches, or None."""
+        nonlocal ev
+        if not np.all(np.isfinite(ev.gradient)):
+            return None
+        if ev.hessian is None:
+            ev = evaluate(u, 2)
         next_shift = factor._next_shift
-        ev, why, spectrum = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate, walk)
-        walked = None
-        if walk and not why and spectrum is not None:
-            ls.start()
-            walked = valley_walk(problem, u, ev, factor, spectrum, tol, evaluate)
-            ls.stop("line_search")
-            if walked is None and res > NEUTRAL_STALL * tol:
-                factor._next_shift = next_shift  # nothing happened: the next shift as it was
-        return why, walked
+        ls.start()
+        try:
+            walked = valley_walk(problem, u, ev, factor, _smallest(ev, factor, eigensolver), tol, evaluate)
+        except (FloatingPointError, RuntimeError):
+            walked = None
+        ls.stop("line_search")
+        if walked is None:
+            factor._next_shift = next_shift  # nothing happened: the next shift as it was
+        return walked
 
     if improve and acc.improve():
         factor.valid = False
@@ -725,13 +730,13 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
         ev, res = ev_new, res_new
         out.history.append((it, ev.energy, res, alpha, factor.shift))
         if slow >= SLOW_ITERATIONS and res > tol:
-            if why := neutral()[0]:
+            if why := neutral():
                 return finish(True, why)
             slow = -math.inf  # checked once: iterate on
         if stuck >= SLOW_ITERATIONS and res > NEUTRAL_STALL * tol and looks < options.valley_walks:
             held, stuck = False, 0  # the eigensolver takes the factorisation
             looks += 1
-            walked = neutral(walk=True)[1]
+            walked = walk()
             if walked is None:
                 continue
             u = out.u = walked[0]
@@ -742,28 +747,22 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
             out.history.append((it, ev.energy, res, -2.0, factor.shift))
     if res <= tol:
         return finish(True)
-    if (why := neutral()[0]):
+    if why := neutral():
         return finish(True, why)
     return finish(False, f"no convergence in {options.max_iterations} iterations (residual {res:.3g})")
 
 
-def _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate, walk=False):
-    """``(ev, reason, spectrum)``: a reason when a stalled minimisation just above the
-    tolerance is converged in every direction but neutral modes (:func:`neutral_residual`),
-    else ``""``; and the smallest eigenpairs when they were computed (also further from the
-    tolerance when ``walk``, for :func:`valley_walk`), else None."""
-    near = res <= NEUTRAL_STALL * tol
-    if eigensolver is None or not (near or walk) or not np.all(np.isfinite(ev.gradient)):
-        return ev, "", None
+def _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate):
+    """``(ev, reason)``: a reason when a stalled minimisation just above the tolerance is
+    converged in every direction but neutral modes (:func:`neutral_residual`), else ``""``."""
+    if eigensolver is None or res > NEUTRAL_STALL * tol or not np.all(np.isfinite(ev.gradient)):
+        return ev, ""
     if ev.hessian is None:
         ev = evaluate(u, 2)
     try:
-        spectrum = _smallest(ev, factor, eigensolver)
+        rest, modes = neutral_residual(problem, ev, factor, eigensolver)
     except (FloatingPointError, RuntimeError):
-        return ev, "", None
-    if near:
-        rest, modes = _rest(problem, ev, spectrum)
-        if modes and rest <= tol:
-            return ev, (f"converged but for {modes} neutral mode(s): residual {rest:.3g} without them, "
-                        f"{res:.3g} with them"), spectrum
-    return ev, "", spectrum
+        return ev, ""
+    if modes and rest <= tol:
+        return ev, f"converged but for {modes} neutral mode(s): residual {rest:.3g} without them, {res:.3g} with them"
+    return ev, ""
