@@ -141,13 +141,19 @@ def factorisation(eng, lin) -> list[str]:
 
 
 # ------------------------------------------------------------------ path.json
+#: A step's ``time_stability`` holds the eigenpairs and inertia, and at a critical point its whole
+#: refinement and branch switch, whose minimisations also add to ``time_assembly``,
+#: ``time_factorization`` and ``time_solve`` (solvers/path.py).
+STABILITY_LABEL = "stability (with the critical point's refinement)"
 def time_rows(facts) -> list[str]:
     """Where a run's wall time went, from the step sums of its summary."""
     tot, wall = facts["totals"], facts["wall"]
-    rows = [(k[5:].replace("_", " "), tot[k]) for k in PHASES if tot.get(k)]
+    rows = [(STABILITY_LABEL if k == "time_stability" else k[5:].replace("_", " "), tot[k])
+            for k in PHASES if tot.get(k)]
     rest = tot["wall_time"] - sum(t for _, t in rows)
     rows.append(("rest of the load steps" if rest >= 0 else
-                 "rest of the load steps (negative: the tangent's own assembly is under assembly too)", rest))
+                 "rest of the load steps: negative, since the refinement's assembly, factorisations and solves "
+                 "are counted twice (in stability and in their own rows)", rest))
     rows.append(("outside the steps (start-up, set-up, output)", wall - tot["wall_time"]))
     return (["| where the time goes | s | share of the wall time |", "|---|---|---|"]
             + [f"| {label} | {f(t)} | {100 * t / wall:.0f} % |" for label, t in rows] + [""])
@@ -305,19 +311,20 @@ def many_cores(facts) -> list[str]:
     """An estimate for more cores from the run's own time shares (module constants say how)."""
     tot, wall = facts["totals"], facts["wall"]
     threads = facts.get("threads") or 2
+    # disjoint by construction (time_stability overlaps the other accounts, STABILITY_LABEL): the rest is
+    # the line search and what lies outside the steps, the PARDISO-bound part whatever else is left
     asm = tot.get("time_assembly", 0.0)
-    linear = tot.get("time_factorization", 0.0) + tot.get("time_solve", 0.0) + tot.get("time_stability", 0.0) \
-        + tot.get("time_tangent", 0.0)
-    rest = wall - asm - linear
+    rest = tot.get("time_line_search", 0.0) + (wall - tot["wall_time"])
+    linear = wall - asm - rest
     est = {}
     for cores in (16,):
         gain = min(PARDISO_CEILING, cores) / min(PARDISO_CEILING, threads)
         est[cores] = asm * threads / cores + linear / gain + rest
     return [f"**On more cores** (an estimate, not a measurement): of the median run's {f(wall)} s on {threads} "
             f"threads, {f(asm)} s were assembly, which is coloured and scales with the cores, {f(linear)} s "
-            f"factorisations, solves and the eigensolver, which lean on PARDISO (taken to gain at most "
-            f"{PARDISO_CEILING:g} times over one thread, whatever the cores), and {f(rest)} s the rest "
-            f"(Python, output, set-up), which does not scale. On 16 cores that gives about "
+            f"the rest of the steps (factorisations, solves and the eigensolver), which lean on PARDISO (taken to gain at most "
+            f"{PARDISO_CEILING:g} times over one thread, whatever the cores), and {f(rest)} s the line search "
+            f"and what lies outside the steps (Python, output, set-up), which does not scale. On 16 cores that gives about "
             f"{f(est[16], 2)} s.", ""]
 
 

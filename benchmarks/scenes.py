@@ -306,7 +306,7 @@ def table(measured: dict) -> list[str]:
 
 
 def block(scene: Scene, paper: bool, measured: dict, pictures: list[str]) -> str:
-    res = "paper resolution (the case file as committed)" if paper else (
+    res = "at the paper's resolution: the case file as committed" if paper else (
         f"coarse: `mesh.nodes = {COARSE_NODES}`; the committed case file is at the paper's resolution")
     lines = []
     for p in pictures:
