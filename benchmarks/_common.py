@@ -153,13 +153,25 @@ def shown(cmd: list) -> str:
     return shlex.join(out)
 
 
-def photoshell(args, *, env=None, timeout=None, nice: int | None = None) -> tuple[float, subprocess.CompletedProcess]:
+def photoshell(args, *, env=None, timeout=None, nice: int | None = None,
+               stop_after: float | None = None) -> tuple[float, subprocess.CompletedProcess]:
     """``photoshell ARGS`` in a fresh process from the repository root (under ``nice -n NICE``
-    when given): ``(wall seconds, the completed process)``, whatever its exit code."""
+    when given): ``(wall seconds, the completed process)``, whatever its exit code. ``timeout``
+    kills the process; ``stop_after`` (seconds) asks it to stop instead (SIGTERM: the run ends
+    after the step it is in, its folder marked interrupted and resumable)."""
     cmd = (["nice", "-n", str(nice)] if nice else []) + photoshell_command() + [str(a) for a in args]
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env, timeout=timeout)
-    return time.perf_counter() - t0, p
+    if stop_after is None:
+        p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env, timeout=timeout)
+        return time.perf_counter() - t0, p
+    with subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          env=env) as proc:
+        try:
+            out, err = proc.communicate(timeout=stop_after)
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+            out, err = proc.communicate(timeout=timeout)
+    return time.perf_counter() - t0, subprocess.CompletedProcess(cmd, proc.returncode, out, err)
 
 
 def run_args(case, out, sets=(), extra=("--overwrite",)) -> list[str]:

@@ -4,14 +4,20 @@ docs/stability.md "Neutral modes".
 A buckled cone or cylinder whose orientation is nearly free (a neutral mode: its eigenvalue
 within ``spectrum.NEUTRAL`` of zero against the next soft mode's) must sometimes turn a long
 way at one load. Newton then crawls along the valley. Each scene below is run twice on one
-code version, with ``solver.valley_walks = 0`` (the default: no walks) and with 8:
+code version, with ``solver.valley_walks = 0`` (no walks) and with 8 (the default):
 
+* ``flat_angled``: the paper's tilted lamp, cases/flat_angled.toml as committed (psi = 30,
+  12417 vertices); ``flat_angled_n3000`` the same at 3000 vertices;
 * ``cap_psi30``: the spherical cap (the bowl) under light at psi = 30 degrees, 3000
   vertices (the psi = 30 member of cases/spherical_cap_psi.toml, coarse);
 * ``flat_theta90``: the flat disc whose lamp turns from theta = 0 to 90 degrees at I = 1,
   1000 vertices (the theta = 90 member of cases/flat_theta_sweep.toml, coarse).
 
-    nice -n 10 python benchmarks/neutral_valley.py          # every run (about 30 min here)
+A run still going after ``--limit`` seconds (default 1200) is stopped (SIGTERM: it ends after
+the step it is in, marked interrupted) and its row says how far it got.
+
+    nice -n 10 python benchmarks/neutral_valley.py          # every run (about 1.5 h here)
+    python benchmarks/neutral_valley.py --only flat_angled  # one scene
     python benchmarks/neutral_valley.py --report            # the page block from the JSON
 
 Writes ``benchmarks/results/neutral_valley.json`` and the ``neutral_valley`` block of
@@ -32,11 +38,16 @@ ROOT = C.ROOT
 OUT = C.RESULTS / "neutral_valley.json"
 PAGE = C.DOCS / "stability.md"
 WORK = ROOT / "results" / "neutral_valley"
-#: The walks of the "with" run (the schema's default is none).
+#: The walks of the "with" run (the schema's default).
 WALKS = 8
+#: Seconds after which a run is stopped (``--limit``).
+LIMIT = 1200.0
 
-#: name -> (sweep file, member index, --set overrides, what it is)
+#: name -> (case or sweep file, sweep member index or None for a case, --set overrides, what it is)
 SCENES = {
+    "flat_angled": ("cases/flat_angled.toml", None, [], "flat disc, tilted lamp (psi = 30), 12417 vertices"),
+    "flat_angled_n3000": ("cases/flat_angled.toml", None, ["mesh.nodes=3000"],
+                          "flat disc, tilted lamp (psi = 30), 3000 vertices"),
     "cap_psi30": ("cases/spherical_cap_psi.toml", 1, ["mesh.nodes=3000"],
                   "spherical cap (bowl), psi = 30, 3000 vertices"),
     "flat_theta90": ("cases/flat_theta_sweep.toml", 3, ["mesh.nodes=1000"],
@@ -48,20 +59,28 @@ def member_folder(name: str, walks: int) -> Path:
     return WORK / f"{name}_walks{walks}"
 
 
-def run(name: str, walks: int, nice: int) -> None:
-    sweep, index, sets, _ = SCENES[name]
-    folder = member_folder(name, walks)
-    args = ["sweep", sweep, "-o", folder, "--index", str(index), "-q", "--overwrite",
-            *[x for s in (*sets, f"solver.valley_walks={walks}") for x in ("--set", s)]]
+def arguments(name: str, walks: int, folder) -> list:
+    """The photoshell arguments of a member (``run`` for a case, ``sweep --index`` for a sweep)."""
+    file, index, sets, _ = SCENES[name]
+    overrides = [x for s in (*sets, f"solver.valley_walks={walks}") for x in ("--set", s)]
+    if index is None:
+        return ["run", file, "-o", folder, *overrides]
+    return ["sweep", file, "-o", folder, "--index", str(index), *overrides]
+
+
+def run(name: str, walks: int, nice: int, limit: float) -> None:
+    args = [*arguments(name, walks, member_folder(name, walks)), "-q", "--overwrite"]
     print("photoshell " + " ".join(map(str, args)), flush=True)
-    wall, p = C.photoshell(args, nice=nice)
+    wall, p = C.photoshell(args, nice=nice, stop_after=limit)
     print(f"  exit {p.returncode} in {wall:.0f} s", flush=True)
 
 
-def facts(name: str, walks: int) -> dict:
-    sweep, index, sets, _ = SCENES[name]
+def facts(name: str, walks: int, limit: float | None = None) -> dict:
     top = member_folder(name, walks)
-    runs = sorted(p for p in top.iterdir() if p.is_dir() and (p / "summary.json").exists()) if top.exists() else []
+    if SCENES[name][1] is None:
+        runs = [top] if (top / "summary.json").exists() else []
+    else:
+        runs = sorted(p for p in top.iterdir() if p.is_dir() and (p / "summary.json").exists()) if top.exists() else []
     if not runs:
         return {"status": "missing"}
     s = C.read_summary(runs[0])
@@ -69,6 +88,7 @@ def facts(name: str, walks: int) -> dict:
     last = st[-1] if st else {}
     worst = max(st, key=lambda x: x.get("factorizations", 0)) if st else {}
     return {"status": s.get("status"), "reason": s.get("reason") or s.get("error") or "",
+            "limit": limit,
             "steps": len(st), "last_intensity": last.get("intensity"), "last_theta": last.get("theta"),
             "factorizations": sum(x.get("factorizations", 0) for x in st),
             "worst_step": {"intensity": worst.get("intensity"), "factorizations": worst.get("factorizations"),
@@ -76,8 +96,7 @@ def facts(name: str, walks: int) -> dict:
             "valley_walks": sum(x.get("valley_walks", 0) for x in st),
             "axis_deg": last.get("axis_direction_deg"), "tracking_error_deg": last.get("tracking_error_deg"),
             "wall_time": s.get("wall_time"), "source_digest": s.get("environment", {}).get("source_digest"),
-            "command": C.shown(["photoshell", "sweep", sweep, "-o", C.rel(top), "--index", str(index),
-                                *[x for o in (*sets, f"solver.valley_walks={walks}") for x in ("--set", o)]])}
+            "command": C.shown(["photoshell", *arguments(name, walks, C.rel(top))])}
 
 
 def fmt(x, spec=".4g"):
@@ -88,7 +107,8 @@ def block(data) -> str:
     digests = sorted({m.get("source_digest") for m in data["members"].values() if m.get("source_digest")})
     lines = [f"`python benchmarks/neutral_valley.py`. Machine: {C.machine_line(data['machine'])}; code: source "
              "digest " + ", ".join(f"`{d}`" for d in digests) + ". Each scene twice on that code, without "
-             f"walks (`solver.valley_walks = 0`, the default) and with `solver.valley_walks = {WALKS}`.", "",
+             f"walks (`solver.valley_walks = 0`) and with `solver.valley_walks = {WALKS}` (the default). A run "
+             "still going after its limit was stopped there (status interrupted).", "",
              "| scene | walks | status | last I | steps | factorisations | costliest step: I, factorisations, "
              "walks, s | walks in all | axis (deg) | tracking error (deg) | wall (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -107,7 +127,9 @@ def block(data) -> str:
     failed = [(k, m) for k, m in data["members"].items() if m.get("status") not in ("complete", "missing")]
     if failed:
         lines += ["", "Why the runs that stopped stopped (`reason` of their summary.json):", ""]
-        lines += [f"* {k.replace('|', ', walks ')}: {m['reason']}" for k, m in failed]
+        lines += [f"* {k.replace('|', ', walks ')}: {m['reason']}"
+                  + (f" (the limit: {m['limit']:.0f} s)" if m.get("status") == "interrupted" and m.get("limit") else "")
+                  for k, m in failed]
     lines += ["", "Commands:", "", "```sh", *[m["command"] for m in data["members"].values() if m.get("command")],
               "```"]
     return "\n".join(lines)
@@ -118,6 +140,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="+", choices=list(SCENES), help="these scenes only")
     ap.add_argument("--nice", type=int, default=0, help="run each member under nice -n NICE")
     ap.add_argument("--report", action="store_true", help="Do not run; rewrite the page block from the JSON.")
+    ap.add_argument("--limit", type=float, default=LIMIT, help="stop a run after this many seconds (SIGTERM)")
     args = ap.parse_args(argv)
     names = args.only or list(SCENES)
     data = json.loads(OUT.read_text()) if OUT.exists() else {}
@@ -126,8 +149,8 @@ def main(argv=None) -> int:
         data.setdefault("members", {})
         for name in names:
             for walks in (0, WALKS):
-                run(name, walks, args.nice)
-                data["members"][f"{name}|{walks}"] = facts(name, walks)
+                run(name, walks, args.nice, args.limit)
+                data["members"][f"{name}|{walks}"] = facts(name, walks, args.limit)
                 C.save(OUT, data)
     C.splice(PAGE, "neutral_valley", block(data), "benchmarks/neutral_valley.py")
     print(block(data))

@@ -403,13 +403,14 @@ KEYS: tuple[Key, ...] = (
         "(0 < tolerance < 1).", _tolerance),
     Key("solver.max_iterations", "int", 30, "",
         "Newton iterations (full or chord) per load step attempt (>= 1).", ge(1)),
-    Key("solver.valley_walks", "int", 0, "",
-        "Walks along a neutral valley per minimisation (>= 0; 0, the default: none). With walks, a "
-        "minimisation whose residual stops falling more than 100 times above the tolerance while "
-        "a neutral mode (a buckled cone's orientation on a nearly isotropic sheet) carries a force "
-        "follows the valley down instead of crawling along it. Experimental: on the shell scenes "
-        "measured so far it costs factorisations without changing the path (docs/stability.md, "
-        "\"Neutral modes\"); 8 is a sensible number to try.", ge(0)),
+    Key("solver.valley_walks", "int", 8, "",
+        "Walks along a neutral valley per minimisation (>= 0; 0: none). A minimisation whose "
+        "residual stops falling more than 100 times above the tolerance while a neutral mode (a "
+        "buckled cone's orientation on a nearly isotropic sheet) carries a force follows the valley "
+        "down instead of crawling along it. A minimisation that never stalls so is unchanged by "
+        "them. On the paper's tilted lamp at 12417 vertices they turn a crawl of hours into one "
+        "step; where the valley is easy they cost factorisations (docs/stability.md, \"Neutral "
+        "modes\").", ge(0)),
     Key("solver.linear", "str", "auto", "",
         'Sparse factorisation: "auto", "pardiso", "superlu" or "cholmod" (whether it is '
         "installed is checked by the solver).", one_of(*LINEAR_SOLVERS)),

@@ -42,7 +42,7 @@ RESOLVED_EXAMPLE = {
         "max_step": 0.0025,
     },
     "solver": {
-        "tolerance": 1e-9, "max_iterations": 30, "valley_walks": 0, "linear": "auto", "line_search": True,
+        "tolerance": 1e-9, "max_iterations": 30, "valley_walks": 8, "linear": "auto", "line_search": True,
         "reuse": "exact", "check_stability": True, "predictor": "tangent", "path": "load",
         "max_cuts": 10, "grow": 1.5, "easy_iterations": 4, "threads": 0, "eigensolver": "lobpcg",
     },
