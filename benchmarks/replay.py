@@ -19,7 +19,7 @@ first place they differ.
     python benchmarks/replay.py --plan                                # the members of docs/provenance.md
     python benchmarks/replay.py --plan --report                       # its page block from the results file
 
-Each rerun is ``photoshell run FOLDER/case.toml -o WORKDIR/NAME --overwrite -q``
+Each rerun is ``photoshell run FOLDER/case.toml -o WORKDIR/NAME_tTHREADS --overwrite -q``
 (``--nice``, default 10), so the folder's resolved case, with every key the
 earlier code knew and the current defaults for keys added since, is what runs.
 Results: ``benchmarks/results/replay.json`` (``--out``).
@@ -44,6 +44,9 @@ ROOT = C.ROOT
 OUT = C.RESULTS / "replay.json"
 WORK = ROOT / "results" / "replay"
 PAGE = C.DOCS / "provenance.md"
+#: Counts of the work done, not of the path taken: when only these differ, the two runs visited the
+#: same states (to rounding) with more or fewer factorisations or iterations.
+EFFORT = {"factorizations", "newton_iterations", "shifted_iterations", "evaluations"}
 #: Keys that measure the machine or the clock, not the model (never compared).
 CLOCK_KEYS = {"wall_time", "started", "finished", "environment", "evaluation_seconds"}
 
@@ -119,6 +122,17 @@ def _walk(a, b, path, out, scale=None):
             out["diffs"].append((path, a, b, _relative(a, b, scale), _category(path, a, b)))
 
 
+def _key(path: str) -> str:
+    """The last key of a difference's path (``steps[13].factorizations`` -> ``factorizations``)."""
+    return path.rsplit(".", 1)[-1].split("[", 1)[0]
+
+
+def _numbers(summary: dict, key: str) -> list:
+    """Every value of ``key`` in the summary's steps and bifurcation records."""
+    return [r[key] for part in ("steps", "bifurcations") for r in summary.get(part) or []
+            if isinstance(r.get(key), (int, float))]
+
+
 def _relative(a, b, scale=None) -> float | None:
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
         scale = max(abs(a), abs(b), scale or 0.0)
@@ -161,10 +175,15 @@ def compare(old: Path, new: Path) -> dict:
         if d[3] is not None:
             worst[d[4]] = max(worst.get(d[4], 0.0), d[3])
     discrete = [d for d in diffs if d[4] == "discrete"]
-    first = (discrete or diffs or [None])[0]
-    verdict = "bitwise" if not diffs else "different path" if discrete else "same path"
+    path = [d for d in discrete if _key(d[0]) not in EFFORT]
+    first = (path or discrete or diffs or [None])[0]
+    verdict = ("bitwise" if not diffs else "different path" if path else "same path, other work" if discrete
+               else "same path")
+    effort = {k: [sum(_numbers(sa, k)), sum(_numbers(sb, k))] for k in sorted({_key(d[0]) for d in discrete})
+              if k in EFFORT}
     return {"reproduced": not diffs, "verdict": verdict, "values": out["values"], "state_arrays": arrays,
-            "differences": len(diffs), "discrete_differences": len(discrete), "max_relative_difference": worst,
+            "differences": len(diffs), "discrete_differences": len(path), "effort": effort,
+            "max_relative_difference": worst,
             "first_difference": None if first is None else [str(v) for v in first[:3]],
             "digest_old": (sa.get("environment") or {}).get("source_digest"),
             "digest_new": (sb.get("environment") or {}).get("source_digest"),
@@ -172,30 +191,37 @@ def compare(old: Path, new: Path) -> dict:
             "vertices": (sa.get("mesh") or {}).get("vertices")}
 
 
-def replay(folder: Path, work: Path, nice: int, timeout: float, threads: list[int]) -> dict:
-    """Rerun ``folder``'s resolved case into ``work/<name>`` on the current code and compare, at
-    each thread count of ``threads`` in turn until one reproduces it bitwise (PARDISO's and the
-    eigensolver's rounding depend on the thread count, which summary.json does not record)."""
+RANK = {"bitwise": 0, "same path": 1, "same path, other work": 2, "different path": 3}
+
+
+def replay(folder: Path, work: Path, nice: int, timeout: float, threads: list[int], sets=()) -> dict:
+    """Rerun ``folder``'s resolved case on the current code and compare, at each thread count of
+    ``threads`` in turn (into ``work/<name>_t<threads>``) until one reproduces it bitwise: PARDISO's
+    and the eigensolver's rounding depend on the thread count, which summary.json does not record.
+    The row kept is the closest rerun."""
     case = folder / "case.toml"
     if not case.exists():
         return {"folder": C.rel(folder), "reproduced": False, "error": "no case.toml"}
-    target = work / folder.name
-    args = C.run_args(case, target)
-    tried, row = [], {}
+    tried, rows = [], []
     for n in threads:
+        target = work / f"{folder.name}_t{n}"
+        args = C.run_args(case, target, sets)
         env = {**os.environ, "MKL_NUM_THREADS": str(n), "OMP_NUM_THREADS": str(n)}
         wall, p = C.photoshell(args, nice=nice, timeout=timeout, env=env)
-        row = {"folder": C.rel(folder), "command": C.shown(["photoshell", *args]), "threads": n,
-               "wall_time": round(wall, 1), "exit_code": p.returncode}
+        row = {"folder": C.rel(folder), "rerun": C.rel(target), "command": C.shown(["photoshell", *args]),
+               "threads": n, "wall_time": round(wall, 1), "exit_code": p.returncode}
         if p.returncode != 0:
             last = p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"exit code {p.returncode}"
             row.update(reproduced=False, error=f"the rerun failed: {last}")
             tried.append({"threads": n, "wall_time": row["wall_time"], "verdict": "failed"})
+            rows.append(row)
             break
         row.update(compare(folder, target))
         tried.append({k: row.get(k) for k in ("threads", "wall_time", "verdict", "max_relative_difference")})
+        rows.append(row)
         if row.get("reproduced"):
             break
+    row = min(rows, key=lambda r: (RANK.get(r.get("verdict"), 9), r.get("differences", 0)))
     row["tried"] = tried
     row["rerun_wall_time"] = round(sum(t["wall_time"] for t in tried), 1)
     return row
@@ -212,6 +238,12 @@ def describe(row: dict) -> str:
     if row["verdict"] == "same path":
         return (f"the same path; {row['differences']} of {row['values']} values differ in rounding "
                 f"(largest relative: {sizes or 'none'})")
+    if row["verdict"] == "same path, other work":
+        work = ", ".join(f"{k.replace('_', ' ')} {a} -> {b}" for k, (a, b) in row.get("effort", {}).items())
+        if not sizes:
+            return f"every value bitwise the same but the work: {work} ({row['steps'][0]} steps)"
+        return (f"the same path with other work ({work}); {row['differences']} of {row['values']} values "
+                f"differ, the rest in rounding (largest relative: {sizes or 'none'})")
     return (f"a different path: {row['discrete_differences']} counts or flags differ, first at {where[0]}: "
             f"{where[1]} -> {where[2]} (largest relative: {sizes or 'none'})")
 
@@ -222,14 +254,18 @@ def block(data: dict) -> str:
     lines = [f"Generated by `{data['command']}` on {data['timestamp'][:10]}. Machine: "
              f"{C.machine_line(data['machine'])}. Current code: source digest `{data['source_digest']}`; "
              f"threads tried in turn: {', '.join(map(str, data.get('threads', [])))}; "
-             f"{sum(r.get('rerun_wall_time', 0) for r in rows):.0f} s of rerun wall time.", "",
+             + "".join(f"every rerun with `--set {x}`; " for x in data.get("sets", []))
+             + f"{sum(r.get('rerun_wall_time', 0) for r in rows):.0f} s of rerun wall time.", "",
              "| page | member | vertices | written by | threads | rerun (s) | result |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r.get('page', '')} | `{r['folder']}` | {r.get('vertices') or ''} | "
                      f"`{r.get('digest_old') or '?'}` | {r.get('threads', '')} | {r.get('rerun_wall_time', '')} | "
                      f"{describe(r)} |")
     same = sum(1 for r in rows if r.get("reproduced"))
-    lines += ["", f"{same} of {len(rows)} members reproduced bitwise."]
+    work = sum(1 for r in rows if r.get("verdict") == "same path, other work" and not any(
+        k in (r.get("max_relative_difference") or {}) for k in ("state", "value", "eigen", "residual")))
+    lines += ["", f"{same} of {len(rows)} members reproduced bitwise"
+              + (f", {work} more with every value bitwise the same but the work done" if work else "") + "."]
     return "\n".join(lines)
 
 
@@ -244,6 +280,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--page", type=Path, default=PAGE)
     ap.add_argument("--nice", type=int, default=10)
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="Override a key of every rerun (e.g. a default that changed since: the rerun then "
+                         "shows whether the new value changes the run).")
     ap.add_argument("--timeout", type=float, default=6 * 3600, help="Per rerun, seconds.")
     ap.add_argument("--threads", type=int, nargs="+", default=sorted({os.cpu_count() or 1, 1}, reverse=True),
                     help="MKL_NUM_THREADS and OMP_NUM_THREADS of the reruns, tried in turn until one reproduces "
@@ -259,6 +298,10 @@ def main(argv=None) -> int:
         return 0 if row["reproduced"] else 1
     if args.report:
         data = json.loads(Path(args.out).read_text())
+        for row in data["rows"]:  # compared again (by this script's rules) where both folders are still there
+            old, new = ROOT / row["folder"], ROOT / row.get("rerun", "-")
+            if "error" not in row and (old / "summary.json").exists() and (new / "summary.json").exists():
+                row.update(compare(old, new))
         C.splice(args.page, "replay", block(data), source="benchmarks/replay.py")
         print(f"wrote the replay block of {C.rel(args.page)}")
         return 0
@@ -266,14 +309,14 @@ def main(argv=None) -> int:
     todo += [("", f.resolve() if not f.is_absolute() else f) for f in args.folders]
     if not todo:
         ap.error("give run folders, or --plan")
-    data = {**C.record("replay"), "threads": args.threads, "rows": []}
+    data = {**C.record("replay"), "threads": args.threads, "sets": args.sets, "rows": []}
     for page, folder in todo:
         if not (folder / "summary.json").exists():
             row = {"page": page, "folder": C.rel(folder), "reproduced": False, "error": "no summary.json"}
         else:
             t0 = time.perf_counter()
             print(f"{C.rel(folder)} ...", flush=True)
-            row = {"page": page, **replay(folder, args.workdir, args.nice, args.timeout, args.threads)}
+            row = {"page": page, **replay(folder, args.workdir, args.nice, args.timeout, args.threads, args.sets)}
             row.setdefault("rerun_wall_time", round(time.perf_counter() - t0, 1))
         print(f"  {describe(row)}", flush=True)
         data["rows"].append(row)
