@@ -203,6 +203,9 @@ def replay(folder: Path, work: Path, nice: int, timeout: float, threads: list[in
     if not case.exists():
         return {"folder": C.rel(folder), "reproduced": False, "error": "no case.toml"}
     tried, rows = [], []
+    recorded = ((C.read_summary(folder) or {}).get("environment") or {}).get("thread_env", {}).get("MKL_NUM_THREADS")
+    if recorded and recorded.isdigit():  # the run says its thread count (photoshell since 2026-12-17)
+        threads = [int(recorded)] + [n for n in threads if n != int(recorded)]
     for n in threads:
         target = work / f"{folder.name}_t{n}"
         args = C.run_args(case, target, sets)

@@ -408,9 +408,9 @@ KEYS: tuple[Key, ...] = (
         "residual stops falling more than 100 times above the tolerance while a neutral mode (a "
         "buckled cone's orientation on a nearly isotropic sheet) carries a force follows the valley "
         "down instead of crawling along it. A minimisation that never stalls so is unchanged by "
-        "them. On the paper's tilted lamp at 12417 vertices they turn a crawl of hours into one "
-        "step; where the valley is easy they cost factorisations (docs/stability.md, \"Neutral "
-        "modes\").", ge(0)),
+        "them. On the paper's tilted lamp at 12417 vertices they turn a crawl into one step; "
+        "where the valley is easy, or there is none, they cost factorisations (docs/stability.md, "
+        "\"Neutral modes\").", ge(0)),
     Key("solver.linear", "str", "auto", "",
         'Sparse factorisation: "auto", "pardiso", "superlu" or "cholmod" (whether it is '
         "installed is checked by the solver).", one_of(*LINEAR_SOLVERS)),

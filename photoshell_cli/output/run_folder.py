@@ -231,6 +231,10 @@ def source_digest() -> str:
     return h.hexdigest()[:12]
 
 
+#: The environment variables that set the thread counts of MKL (PARDISO), OpenMP and numba.
+THREAD_ENV = ("MKL_NUM_THREADS", "OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "MKL_CBWR")
+
+
 def environment(backend: str) -> dict:
     """What produced a run: versions of photoshell, Python and the dependencies."""
     from importlib import metadata
@@ -251,4 +255,6 @@ def environment(backend: str) -> dict:
         "dependencies": deps,
         "linear_solver": backend,
         "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR", ""),
+        # PARDISO's and the eigensolver's rounding depend on the thread count (docs/provenance.md)
+        "thread_env": {k: os.environ[k] for k in THREAD_ENV if k in os.environ},
     }

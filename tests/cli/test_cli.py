@@ -38,8 +38,11 @@ def test_help_does_not_import_numba():
     assert out.returncode == 0 and "ok" in out.stdout, out.stderr
 
 
-def test_run_writes_series_and_summary(case_file, tmp_path):
+def test_run_writes_series_and_summary(case_file, tmp_path, monkeypatch):
     import meshio
+
+    monkeypatch.setenv("MKL_NUM_THREADS", "1")
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
 
     out = tmp_path / "out"
     res = _run("run", case_file, "-o", out, "-q")
@@ -54,6 +57,9 @@ def test_run_writes_series_and_summary(case_file, tmp_path):
     assert summary["model"]["thickness"] == 0.01 and summary["mesh"]["vertices"] == 200
     assert summary["bifurcations"] == []
     assert "numpy" in summary["environment"]["dependencies"]
+    # the thread settings that change the rounding are recorded (those set, and only those)
+    assert summary["environment"]["thread_env"]["MKL_NUM_THREADS"] == "1"
+    assert "OMP_NUM_THREADS" not in summary["environment"]["thread_env"]
     assert (out / "case.toml").exists() and not (out / ".lock").exists()
     # the XDMF series, read back with meshio from another working directory
     reader = meshio.xdmf.TimeSeriesReader(str(out / "shell.xdmf"))
