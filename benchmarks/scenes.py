@@ -13,6 +13,7 @@ picture, the exact commands and the table of observables read from the runs'
     python benchmarks/scenes.py --only flat_angled sunflower_hinge
     python benchmarks/scenes.py --paper            # the case files as committed (12417 nodes; many hours)
     python benchmarks/scenes.py --report           # pictures and page from the runs already there
+    python benchmarks/scenes.py --paper --status   # where each run stands (runs nothing)
     python benchmarks/scenes.py --only flat_normal --nodes 300 --workdir results/smoke --page results/smoke/scenes.md
 
 A run whose folder holds a complete summary is not run again (sweeps skip their
@@ -141,6 +142,25 @@ def execute(label: str, args: list[str], folder: Path, env: dict, timeout: float
           flush=True)
     return {"task": label, "status": "complete" if proc.returncode == 0 else "failed", "action": "ran",
             "exit": proc.returncode, "wall": wall, "message": tail if proc.returncode else ""}
+
+
+def status(work: list[tuple[str, list[str], Path]]) -> list[str]:
+    """Where each run stands, from its folder's summary.json (``--status``: runs nothing)."""
+    lines = ["| run | status | steps | load reached | end | walks | wall (s) | code |", "|---|---|---|---|---|---|---|---|"]
+    done = 0
+    for label, _, folder in work:
+        s = C.read_summary(folder)
+        if s is None:
+            lines.append(f"| {label} | not started | | | | | | |")
+            continue
+        st = s.get("steps", [])
+        frames = (s.get("case") or {}).get("light", {}).get("keyframes") or [{}]
+        end = frames[-1].get("time")
+        done += s.get("status") == "complete"
+        lines.append(f"| {label} | {s.get('status')} | {len(st)} | {fmt(st[-1]['time'] if st else None, 4)} | "
+                     f"{fmt(end, 4)} | {sum(x.get('valley_walks', 0) for x in st)} | "
+                     f"{s.get('wall_time') or 0:.0f} | {digest_of(s) or '?'} |")
+    return [f"{done} of {len(work)} runs complete.", "", *lines]
 
 
 # --------------------------------------------------------------- observables
@@ -445,6 +465,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="+", choices=list(BY_NAME), help="These scenes only.")
     ap.add_argument("--jobs", type=int, default=1, help="Runs at a time (default 1).")
     ap.add_argument("--report", action="store_true", help="Run nothing: draw and write the page.")
+    ap.add_argument("--status", action="store_true", help="Run nothing: where each run stands.")
     ap.add_argument("--no-pictures", action="store_true", help="Write the tables only.")
     ap.add_argument("--timeout", type=float, default=12 * 3600, help="Per run, seconds.")
     ap.add_argument("--nodes", type=int, default=COARSE_NODES, help="mesh.nodes of the coarse runs.")
@@ -463,6 +484,9 @@ def main(argv=None) -> int:
     env.setdefault("MKL_NUM_THREADS", threads)
     env.setdefault("OMP_NUM_THREADS", threads)
     ran = []
+    if args.status:
+        print("\n".join(status([t for s in needed for t in tasks(s, args.paper)])))
+        return 0
     if not args.report:
         work = [t for s in needed for t in tasks(s, args.paper)]
         print(f"{len(work)} runs, {args.jobs} at a time", flush=True)
