@@ -48,7 +48,9 @@ PAGE = C.DOCS / "provenance.md"
 #: same states (to rounding) with more or fewer factorisations or iterations.
 EFFORT = {"factorizations", "newton_iterations", "shifted_iterations", "evaluations"}
 #: Keys that measure the machine or the clock, not the model (never compared).
-CLOCK_KEYS = {"wall_time", "started", "finished", "environment", "evaluation_seconds"}
+CLOCK_KEYS = {"wall_time", "started", "finished", "environment"}
+#: The kinds of floating-point difference (``_category``), in the order the report gives them.
+FLOAT_KINDS = ("state", "value", "eigen", "residual")
 
 #: docs page -> the results folders (relative to the repository root) it took numbers from,
 #: replayed by ``--plan``: on every page, members of every code version it quotes, the smallest
@@ -170,9 +172,9 @@ def compare(old: Path, new: Path) -> dict:
                                          float(np.max(np.abs(x.astype(float) - y.astype(float)))) / scale,
                                          _category(f"state.{k}", None, None)))
     diffs = out["diffs"]
-    worst = {}
+    worst = {}  # the largest relative difference of each floating-point kind
     for d in diffs:
-        if d[3] is not None:
+        if d[3] is not None and d[4] in FLOAT_KINDS:
             worst[d[4]] = max(worst.get(d[4], 0.0), d[3])
     discrete = [d for d in diffs if d[4] == "discrete"]
     path = [d for d in discrete if _key(d[0]) not in EFFORT]
@@ -197,8 +199,8 @@ RANK = {"bitwise": 0, "same path": 1, "same path, other work": 2, "different pat
 def replay(folder: Path, work: Path, nice: int, timeout: float, threads: list[int], sets=()) -> dict:
     """Rerun ``folder``'s resolved case on the current code and compare, at each thread count of
     ``threads`` in turn (into ``work/<name>_t<threads>``) until one reproduces it bitwise: PARDISO's
-    and the eigensolver's rounding depend on the thread count, which summary.json does not record.
-    The row kept is the closest rerun."""
+    and the eigensolver's rounding depend on the thread count. A run that recorded its count
+    (``environment.thread_env``) is rerun at that count first. The row kept is the closest rerun."""
     case = folder / "case.toml"
     if not case.exists():
         return {"folder": C.rel(folder), "reproduced": False, "error": "no case.toml"}
@@ -237,13 +239,13 @@ def describe(row: dict) -> str:
         return (f"bitwise the same: {row['values']} values ({row['steps'][0]} steps, "
                 f"{row['state_arrays']} state arrays)")
     where, worst = row["first_difference"], row["max_relative_difference"]
-    sizes = ", ".join(f"{k} {worst[k]:.1g}" for k in ("state", "value", "eigen", "residual") if k in worst)
+    sizes = ", ".join(f"{k} {worst[k]:.1g}" for k in FLOAT_KINDS if k in worst)
     if row["verdict"] == "same path":
         return (f"the same path; {row['differences']} of {row['values']} values differ in rounding "
                 f"(largest relative: {sizes or 'none'})")
     if row["verdict"] == "same path, other work":
         work = ", ".join(f"{k.replace('_', ' ')} {a} -> {b}" for k, (a, b) in row.get("effort", {}).items())
-        if not sizes:
+        if not worst:
             return f"every value bitwise the same but the work: {work} ({row['steps'][0]} steps)"
         return (f"the same path with other work ({work}); {row['differences']} of {row['values']} values "
                 f"differ, the rest in rounding (largest relative: {sizes or 'none'})")
@@ -265,8 +267,7 @@ def block(data: dict) -> str:
                      f"`{r.get('digest_old') or '?'}` | {r.get('threads', '')} | {r.get('rerun_wall_time', '')} | "
                      f"{describe(r)} |")
     same = sum(1 for r in rows if r.get("reproduced"))
-    work = sum(1 for r in rows if r.get("verdict") == "same path, other work" and not any(
-        k in (r.get("max_relative_difference") or {}) for k in ("state", "value", "eigen", "residual")))
+    work = sum(1 for r in rows if r.get("verdict") == "same path, other work" and not r["max_relative_difference"])
     lines += ["", f"{same} of {len(rows)} members reproduced bitwise"
               + (f", {work} more with every value bitwise the same but the work done" if work else "") + "."]
     return "\n".join(lines)
@@ -309,7 +310,7 @@ def main(argv=None) -> int:
         print(f"wrote the replay block of {C.rel(args.page)}")
         return 0
     todo = [(page, ROOT / f) for page, fs in PLAN.items() for f in fs] if args.plan else []
-    todo += [("", f.resolve() if not f.is_absolute() else f) for f in args.folders]
+    todo += [("", Path(os.path.abspath(f))) for f in args.folders]  # links not followed (C.rel)
     if not todo:
         ap.error("give run folders, or --plan")
     data = {**C.record("replay"), "threads": args.threads, "sets": args.sets, "rows": []}
