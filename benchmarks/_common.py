@@ -31,6 +31,19 @@ TINY_RUN_SET = ("mesh.nodes=200",
                 "light.keyframes=[{time=0.0,intensity=0.0,psi=0.0,theta=0.0},"
                 "{time=0.005,intensity=0.005,psi=0.0,theta=0.0}]")
 
+# ------------------------------------------------------------------ the paper's numbers
+#: Table 1 of the paper: the critical intensity of the flat disc and the spherical cap, by psi (deg).
+PAPER_TABLE1 = {
+    "flat": {0: 0.0325, 15: 0.0375, 30: 0.0375, 45: 0.0450, 60: 0.0625},
+    "cap": {0: 0.0575, 15: 0.0625, 30: 0.0650, 45: 0.0775, 60: 0.1100},
+}
+#: The step of the paper's intensity schedule (its Table 1 entries are multiples of it).
+PAPER_STEP = 0.0025
+#: Section 3.2.1: the simulated energy at I = 0.5 against the analytic cylinder's, relative gap.
+PAPER_ENERGY_GAP = 0.081
+#: The radius of curvature of the paper's spherical cap and cylindrical shell.
+PAPER_RADIUS = 10.025
+
 
 # ------------------------------------------------------------------ the machine and the code
 def machine_info() -> dict:

@@ -70,10 +70,10 @@ POISSON = KEYS_BY_PATH["material.poisson"].default
 BENDING = KEYS_BY_PATH["model.bending"].default
 THICKNESS, INTENSITY, RADIUS = 0.003, 0.5, 1.0
 CRITICAL_END = 0.15
-CRITICAL_STEP = 0.0025  # the paper's schedule step (as benchmarks/table1.py)
+CRITICAL_STEP = C.PAPER_STEP
 PATCH_THICKNESS, PATCH_RHO = 0.01, 2.0  # benchmarks/cylinder_patch.py
-PAPER_CRITICAL = 0.0325  # Table 1, flat disc, psi = 0
-PAPER_ENERGY_GAP = 0.081  # section 3.2.1: the simulated energy at I = 0.5 against the analytic cylinder's
+PAPER_CRITICAL = C.PAPER_TABLE1["flat"][0]
+PAPER_ENERGY_GAP = C.PAPER_ENERGY_GAP
 DEFAULT_CRITICAL = "1000,2000,3000,6000,12417,25000,50000"
 DEFAULT_I05 = "1000,2000,4000,8000,12417,25000,50000"
 DEFAULT_CYLINDER = "500,1000,2000,4000,8000,12417,25000,50000,100000,200000"
@@ -754,10 +754,11 @@ def banner(data, series) -> list[str]:
     kept = ""
     bs = C.RESULTS / "bending_schemes.json"
     if bs.exists():
-        d = json.loads(bs.read_text()).get("source_digest")
+        members = json.loads(bs.read_text()).get("members", {}).values()
+        d = ", ".join(f"`{x}`" for x in sorted({m["source_digest"] for m in members if m.get("source_digest")}))
         kept = (" The last section, \"The two bending schemes\", is written by `benchmarks/bending_schemes.py` "
-                f"(source digest `{d}`, `benchmarks/results/bending_schemes.json`) and is kept as it is when this "
-                "script rewrites the page.")
+                f"(its members' source digests {d}, `benchmarks/results/bending_schemes.json`) and is kept as it "
+                "is when this script rewrites the page.")
     return ["> **One code version.** The series from \"Summary\" to \"Caveats\" was measured on "
             f"`photoshell_cli` {code} (every member's `summary.json`, `environment.source_digest`), on the "
             f"built-in lattice disc meshes ([meshes.md](meshes.md)) up to {nmax:,} vertices, at nu = {POISSON:g} "

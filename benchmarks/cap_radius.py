@@ -30,10 +30,9 @@ from photoshell_cli.case.schema import KEYS_BY_PATH  # noqa: E402
 ROOT = C.ROOT
 OUT = C.RESULTS / "cap_radius.json"
 PAGE = C.DOCS / "validation.md"
-PAPER_CAP, PAPER_FLAT = 0.0575, 0.0325  # Table 1, psi = 0
-#: The paper's radius of curvature of the cap.
-PAPER_RADIUS = 10.025
-SCHEDULE = ["light.max_step=0.0025", "stability.stop=bifurcation"]
+PAPER_CAP, PAPER_FLAT = C.PAPER_TABLE1["cap"][0], C.PAPER_TABLE1["flat"][0]
+PAPER_RADIUS = C.PAPER_RADIUS
+SCHEDULE = [f"light.max_step={C.PAPER_STEP}", "stability.stop=bifurcation"]
 
 
 def ramp(end) -> str:
@@ -93,7 +92,7 @@ def block(data) -> str:
         moves = [abs(r["crossing"] - coarse[r["radius"]]["crossing"]) for r in rows if r["radius"] in coarse]
         if moves:
             lines += ["", f"From {min(sizes)} to {finest} vertices the crossings move by at most "
-                      f"{max(moves):.5f} ({max(moves) / 0.0025:.2f} of the schedule's step): the mesh does not "
+                      f"{max(moves):.5f} ({max(moves) / C.PAPER_STEP:.2f} of the schedule's step): the mesh does not "
                       "explain the cap's gap to the paper."]
     pts = [(math.log(r["radius"]), math.log(r["crossing"] - flat)) for r in rows if r["crossing"] > flat]
     if len(pts) >= 2:
@@ -103,7 +102,7 @@ def block(data) -> str:
         paper = next((r for r in rows if abs(r["radius"] - PAPER_RADIUS) < 1e-9), None)
         at_paper = "" if paper is None else (
             f" At {PAPER_RADIUS:g} the crossing is {paper['crossing']:.4f} and the first split "
-            f"{paper['first_split']:.4f}, {(paper['first_split'] - PAPER_CAP) / 0.0025:+.0f} schedule steps from the "
+            f"{paper['first_split']:.4f}, {(paper['first_split'] - PAPER_CAP) / C.PAPER_STEP:+.0f} schedule steps from the "
             f"paper's {PAPER_CAP}; the cap's extra light over the flat disc is {paper['crossing'] - flat:.4f} "
             f"against the paper's {PAPER_CAP - PAPER_FLAT:.4f}.")
         matched = radius_at(rows, flat, PAPER_CAP - PAPER_FLAT)

@@ -36,7 +36,7 @@ import _common as C  # noqa: E402
 
 from photoshell_cli.case.schema import KEYS_BY_PATH  # noqa: E402
 
-PAPER_GAP = 0.081
+PAPER_GAP = C.PAPER_ENERGY_GAP
 INTENSITY = 0.5
 NU = KEYS_BY_PATH["material.poisson"].default
 PAGE = C.DOCS / "validation.md"

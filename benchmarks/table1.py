@@ -35,13 +35,10 @@ import _common as C  # noqa: E402
 from photoshell_cli.case.schema import KEYS_BY_PATH  # noqa: E402
 
 ROOT = C.ROOT
-PAPER = {
-    "flat": {0: 0.0325, 15: 0.0375, 30: 0.0375, 45: 0.0450, 60: 0.0625},
-    "cap": {0: 0.0575, 15: 0.0625, 30: 0.0650, 45: 0.0775, 60: 0.1100},
-}
+PAPER = C.PAPER_TABLE1
 END = {"flat": 0.15, "cap": 0.25}
 BASE = {"flat": "cases/flat_normal.toml", "cap": "cases/spherical_cap.toml"}
-STEP = 0.0025  # the paper's schedule step
+STEP = C.PAPER_STEP
 #: The main table's Poisson's ratio: the schema's default (MODEL.md); the others go to a side table.
 MAIN_NU = KEYS_BY_PATH["material.poisson"].default
 #: The bending scheme of the members (``--bending``; the schema's default, the paper's, unless asked).
