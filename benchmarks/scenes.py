@@ -5,8 +5,9 @@ with ``photoshell run`` / ``photoshell sweep --index K`` (one process per run or
 sweep member, at ``nice -n 15``), draws them with ``photoshell render``
 (sweeps: one picture per member, tiled into one PNG), and writes, for each
 scene, the block of ``docs/scenes.md`` between its ``scene:NAME`` markers: the
-picture, the exact commands and the table of observables read from the runs'
-``summary.json``. Everything it measured also goes to ``RESULTS/scenes.json``.
+picture, the exact commands, the table of observables read from the runs'
+``summary.json`` and the numbers the page's prose discusses (``scene_findings.py``).
+Everything it measured also goes to ``RESULTS/scenes.json``.
 
     python benchmarks/scenes.py                    # every scene, coarse: mesh.nodes = 3000
     python benchmarks/scenes.py --jobs 2           # two runs at a time (one MKL thread each)
@@ -34,6 +35,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
+import scene_findings as F  # noqa: E402
 
 ROOT = C.ROOT
 #: The page, the folder of its pictures, the folder of the runs and the coarse runs' mesh.nodes
@@ -45,8 +47,6 @@ COARSE_NODES = 3000
 #: Largest GIF we commit (bytes); the movie is thinned with --every until it fits.
 GIF_LIMIT = 3_000_000
 NICE = 15
-#: Schedule times of the swivel's turn (cases/swivel_*.toml).
-TURN = (1.0, 2.8)
 
 
 @dataclass
@@ -224,7 +224,7 @@ def measure(scene: Scene, paper: bool) -> dict:
              "spherical_cap": (0.05, 0.1, 1.0), "spherical_dome": (0.1, 0.3, 1.0),
              "flat_normal": (0.025, 0.0375, 1.0)}.get(scene.name)
     if scene.name.startswith("swivel_"):
-        turn = [st for st in s["steps"] if TURN[0] <= st["time"] <= TURN[1] + 1e-9]
+        turn = F.turn(s)
         if turn:
             out["turn"] = turn_numbers(turn)
         times = (1.0, 1.45, 1.9, 2.35, 2.8, s["steps"][-1]["time"])
@@ -325,7 +325,14 @@ def table(measured: dict) -> list[str]:
     return lines
 
 
-def block(scene: Scene, paper: bool, measured: dict, pictures: list[str]) -> str:
+def runs_of(paper: bool) -> F.Runs:
+    """The scenes' summaries for the findings (scene_findings.py)."""
+    return F.Runs(lambda name: C.read_summary(out_dir(BY_NAME[name], paper)),
+                  lambda name: [(member_label(BY_NAME[name], m), C.read_summary(m.directory), m)
+                                for m in members(BY_NAME[name], paper)])
+
+
+def block(scene: Scene, paper: bool, measured: dict, pictures: list[str], findings=()) -> str:
     res = "at the paper's resolution: the case file as committed" if paper else (
         f"coarse: `mesh.nodes = {COARSE_NODES}`; the committed case file is at the paper's resolution")
     lines = []
@@ -348,6 +355,8 @@ def block(scene: Scene, paper: bool, measured: dict, pictures: list[str]) -> str
                   + f"; k1 {fmt(t['k1'][0])} to {fmt(t['k1'][1])}; normal tilt "
                   f"{fmt(t['normal_tilt_deg'][0], 2)} to {fmt(t['normal_tilt_deg'][1], 2)} deg; "
                   f"max |mean m.n| {fmt(t['max_abs_m_dot_n'])}."]
+    if findings:
+        lines += ["", *findings]
     walls = [r.get("wall") for r in measured["rows"] if isinstance(r.get("wall"), float)]
     verts = sorted({r.get("vertices") for r in measured["rows"] if r.get("vertices")})
     digests = sorted({r["digest"] for r in measured["rows"] if r.get("digest")})
@@ -495,10 +504,13 @@ def main(argv=None) -> int:
             for f in cf.as_completed(futures):
                 ran.append(f.result())
     results = {**C.record("scenes"), "paper_resolution": args.paper, "runs": ran, "scenes": {}}
+    runs = runs_of(args.paper)
     for scene in chosen:
         measured = measure(scene, args.paper)
         pics = [] if args.no_pictures else pictures(scene, args.paper)
-        text = block(scene, args.paper, measured, pics).replace("{every}", str(scene.labels.get("every", 1)))
+        found = F.lines(scene.name, runs, scene.sweep)
+        measured["findings"] = found[2:]
+        text = block(scene, args.paper, measured, pics, found).replace("{every}", str(scene.labels.get("every", 1)))
         C.splice(PAGE, f"scene:{scene.name}", text, source="benchmarks/scenes.py")
         results["scenes"][scene.name] = measured
         print(f"{scene.name}: {len(measured['rows'])} rows, pictures {pics}", flush=True)
