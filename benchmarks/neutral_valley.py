@@ -13,6 +13,10 @@ code version, with ``solver.valley_walks = 0`` (no walks) and with 8 (the defaul
 * ``flat_theta90``: the flat disc whose lamp turns from theta = 0 to 90 degrees at I = 1,
   1000 vertices (the theta = 90 member of cases/flat_theta_sweep.toml, coarse).
 
+From each run without walks the page also reads where the mesh holds the cone's axis and
+where it lets go (``pinning``: the orientation mode's eigenvalue at I = PIN_AT, the pinned
+state's fold, the jump toward the lamp), and compares the flat disc's hold on three meshes.
+
 A run still going after ``--limit`` seconds (default 1200) is stopped (SIGTERM: it ends after
 the step it is in, marked interrupted) and its row says how far it got.
 
@@ -27,7 +31,9 @@ docs/stability.md. Runs go to ``results/neutral_valley/NAME_WALKS``.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -96,7 +102,52 @@ def facts(name: str, walks: int, limit: float | None = None) -> dict:
             "valley_walks": sum(x.get("valley_walks", 0) for x in st),
             "axis_deg": last.get("axis_direction_deg"), "tracking_error_deg": last.get("tracking_error_deg"),
             "wall_time": s.get("wall_time"), "source_digest": s.get("environment", {}).get("source_digest"),
-            "command": C.shown(["photoshell", *arguments(name, walks, C.rel(top))])}
+            "command": C.shown(["photoshell", *arguments(name, walks, C.rel(top))]),
+            "vertices": s.get("mesh", {}).get("vertices"), **pinning(s)}
+
+
+def turned(a: float, b: float) -> float:
+    """The angle between two axis directions (degrees, lines mod 180)."""
+    return abs(((b - a) + 90.0) % 180.0 - 90.0)
+
+
+#: An axis that moves more than this in one step has jumped (degrees).
+JUMP = 10.0
+#: The intensity at which the mesh's hold on the axis is compared (past every scene's critical
+#: point, before every fold).
+PIN_AT = 0.075
+
+
+def pinning(summary: dict) -> dict:
+    """The mesh-pinned orientation of a buckled sheet, from its steps past the first critical
+    point: the softest eigenvalue (the orientation mode's: how firmly the mesh holds the axis)
+    and the next mode's at the step nearest I = PIN_AT before the fold; the first step where the softest
+    eigenvalue is negative (the pinned state's fold), with its axis; the first step whose axis
+    moved more than JUMP degrees (the jump toward the lamp), with the axis before and after."""
+    b = C.first(summary)
+    if b is None:
+        return {}
+    past = [x for x in summary.get("steps", []) if x["time"] > b["time"] and x.get("axis_direction_deg") is not None
+            and len(x.get("smallest_eigenvalues") or []) > 1]
+    if not past:
+        return {}
+    out = {"critical_intensity": b.get("intensity")}
+    jump = next((i for i in range(1, len(past)) if turned(past[i - 1]["axis_direction_deg"],
+                                                        past[i]["axis_direction_deg"]) > JUMP), None)
+    fold = next((x for x in past if x["smallest_eigenvalues"][0] < 0), None)
+    upto = past[:jump] if jump is not None else past
+    if fold is not None:
+        upto = [x for x in upto if x["time"] < fold["time"]] or upto
+    held = min(upto, key=lambda x: abs(x["intensity"] - PIN_AT))
+    out["pinning"] = {"intensity": held["intensity"], "eigenvalue": held["smallest_eigenvalues"][0],
+                      "next": held["smallest_eigenvalues"][1], "axis_deg": held["axis_direction_deg"]}
+    if fold is not None:
+        out["fold"] = {"intensity": fold["intensity"], "eigenvalue": fold["smallest_eigenvalues"][0],
+                       "axis_deg": fold["axis_direction_deg"]}
+    if jump is not None:
+        out["jump"] = {"intensity": past[jump]["intensity"], "from_deg": past[jump - 1]["axis_direction_deg"],
+                       "to_deg": past[jump]["axis_direction_deg"], "valley_walks": past[jump].get("valley_walks", 0)}
+    return out
 
 
 def fmt(x, spec=".4g"):
@@ -130,9 +181,64 @@ def block(data) -> str:
         lines += [f"* {k.replace('|', ', walks ')}: {m['reason']}"
                   + (f" (the limit: {m['limit']:.0f} s)" if m.get("status") == "interrupted" and m.get("limit") else "")
                   for k, m in failed]
+    lines += ["", *pinning_block(data)]
     lines += ["", "Commands:", "", "```sh", *[m["command"] for m in data["members"].values() if m.get("command")],
               "```"]
     return "\n".join(lines)
+
+
+#: One light on three meshes: the flat disc under the tilted lamp (psi = 30, theta = 0) as it
+#: rises to I = 1 (flat_theta90 shares flat_angled's ramp up to there), coarse to fine.
+MESH_SERIES = ("flat_theta90", "flat_angled_n3000", "flat_angled")
+NUMBER = {2: "two", 3: "three", 4: "four"}
+
+
+def pinning_block(data) -> list[str]:
+    """Where the mesh holds the cone's axis and where it lets go (``pinning`` of each scene's
+    run without walks; the jump from the run with walks where the other never made it)."""
+    lines = ["**What the valley is.** Past the critical point the cone's axis is held by the mesh, not by "
+             "the light: the softest eigenvalue (the orientation mode's) is far below the next mode's. As "
+             "the light grows its pull on the axis grows, the softest eigenvalue falls through zero (the "
+             "pinned state's fold) and the cone must turn a long way toward the lamp at one load: that turn "
+             "is the valley. From the runs above (without walks; the jump from the run with walks where "
+             "the run without never made it):", "",
+             "| scene | vertices | I_c | held: I, softest eigenvalue, next | fold: I, axis (deg) | "
+             "jump: I, axis from -> to (deg), by |", "|---|---|---|---|---|---|"]
+    rows = {}
+    for name, (_, _, _, what) in SCENES.items():
+        m0 = data["members"].get(f"{name}|0", {})
+        m8 = data["members"].get(f"{name}|{WALKS}", {})
+        if "pinning" not in m0:
+            continue
+        p, f = m0["pinning"], m0.get("fold")
+        j, by = (m0["jump"], "Newton") if "jump" in m0 else (m8.get("jump"), "a valley walk")
+        rows[name] = (m0, f, j)
+        lines.append(f"| {what} | {m0.get('vertices')} | {fmt(m0.get('critical_intensity'))} | "
+                     f"{fmt(p['intensity'])}, {fmt(p['eigenvalue'], '.2g')}, {fmt(p['next'], '.2g')} | "
+                     + (f"{fmt(f['intensity'])}, {fmt(f['axis_deg'], '.1f')} | " if f else "none | ")
+                     + (f"{fmt(j['intensity'])}, {fmt(j['from_deg'], '.1f')} -> {fmt(j['to_deg'], '.1f')}, {by} |"
+                        if j else "none |"))
+    series = [n for n in MESH_SERIES if n in rows]
+    if len(series) > 1:
+        ms = [rows[n][0] for n in series]
+        folds = [rows[n][1]["intensity"] if rows[n][1] else None for n in series]
+        orders = [math.log(a["pinning"]["eigenvalue"] / b["pinning"]["eigenvalue"]) / math.log(b["vertices"] / a["vertices"])
+                  for a, b in itertools.pairwise(ms)]
+        lines += ["", "On one light and " + f"{NUMBER.get(len(ms), len(ms))} meshes (" + ", ".join(f"{m['vertices']}" for m in ms)
+                  + " vertices: the flat disc under the tilted lamp, at I = "
+                  + ", ".join(fmt(m["pinning"]["intensity"], ".3g") for m in ms) + "), the mesh holds the axis "
+                  "with a softest eigenvalue of " + ", ".join(fmt(m["pinning"]["eigenvalue"], ".2g") for m in ms)
+                  + ", falling as N^-p with p = " + ", ".join(f"{p:.2f}" for p in orders)
+                  + " (p = 1 is h^2, h the mesh spacing), while the next mode's barely moves ("
+                  + ", ".join(fmt(m["pinning"]["next"], ".2g") for m in ms)
+                  + "). The hold is the discretisation's: it falls about as h^2 and extrapolates to zero, and on "
+                  "the continuum disc, whose orientation costs nothing but the light's pull, the light "
+                  "alone would pick the axis. The pinned state folds at I = "
+                  + ", ".join(fmt(x) for x in folds) + ", closer to the critical point on each finer mesh"
+                  + (", and the finest run without walks did not get past its fold (it stopped at I = "
+                     f"{fmt(ms[-1].get('last_intensity'))}, status {ms[-1]['status']})"
+                     if "jump" not in ms[-1] and ms[-1].get("status") != "complete" else "") + "."]
+    return lines
 
 
 def main(argv=None) -> int:
@@ -144,7 +250,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     names = args.only or list(SCENES)
     data = json.loads(OUT.read_text()) if OUT.exists() else {}
-    if not args.report:
+    if args.report:  # the facts again from the run folders that are there (fields added since)
+        for key, m in data.get("members", {}).items():
+            name, walks = key.split("|")
+            if facts(name, int(walks))["status"] != "missing":
+                data["members"][key] = facts(name, int(walks), m.get("limit"))
+    else:
         data.update(C.record("neutral_valley"))
         data.setdefault("members", {})
         for name in names:
