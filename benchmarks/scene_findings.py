@@ -104,8 +104,8 @@ def walk_sentence(s: dict) -> str | None:
     if not w:
         return None
     n = sum(x.get("valley_walks", 0) for _, x in w)
-    parts = [f"I = {g(x['intensity'])}: axis {d1(p.get('axis_direction_deg'))} -> {d1(x.get('axis_direction_deg'))}"
-             for p, x in w[:4]]
+    parts = [f"t = {g(x['time'])}, I = {g(x['intensity'])}: axis {d1(p.get('axis_direction_deg'))} -> "
+             f"{d1(x.get('axis_direction_deg'))}" for p, x in w[:4]]
     more = f", and {len(w) - 4} more steps" if len(w) > 4 else ""
     return (f"Valley walks (docs/stability.md, \"Neutral modes\"): {n} in {len(w)} step{'s' * (len(w) > 1)} "
             f"({'; '.join(parts)}{more}).")
@@ -406,8 +406,12 @@ def swivel(name: str, compare_ic=None, sweep: str | None = None) -> Callable[[Ru
                                f"degrees; the {sweep} member {lab}: {d1(x.get('axis_direction_deg'))}.")
         ret = C.first(s, "return")
         if ret:
-            out.append(f"On the way down it is a bowl again at I = {g(ret['intensity'], 4)} (`return` record, "
-                       f"hysteresis {g(ret.get('hysteresis'), 2)}).")
+            # the split on the way up: the record's own (since the hysteresis is in intensity), else
+            # the critical point's split crossing (older runs wrote a difference of schedule times)
+            rose = ret.get("rose_intensity", (C.first(s) or {}).get("split_intensity"))
+            out.append(f"On the way down it is a bowl again at I = {g(ret['intensity'], 4)} (`return` record); "
+                       + (f"it split on the way up at I = {g(rose, 4)}: hysteresis {g(rose - ret['intensity'], 2)} "
+                          "in I." if rose is not None else "no split recorded on the way up."))
         rest, end = s["steps"][0], at(s)
         out.append(f"Last step (I = {g(end['intensity'])}, status {s['status']}): k1 = {g(k1(end))}, k2 = {g(k2(end))}, "
                    f"mean m.n = {g(end['mean_m_dot_n'])}; at rest k1 = {g(k1(rest))}, k2 = {g(k2(rest))}.")

@@ -278,7 +278,8 @@ def describe_bifurcation(b: dict) -> str:
                 f"eigenvalues {lam[0]:.3g}, {lam[1]:.3g}; mode curls across {b['mode_direction_deg']:.1f} deg"
                 if len(lam) > 1 else f"critical point at I = {b['intensity']:.6g}")
     if kind == "return":
-        return f"back to a bowl at I = {b['intensity']:.6g} (hysteresis {b['hysteresis']})"
+        h = b.get("hysteresis")
+        return f"back to a bowl at I = {b['intensity']:.6g}" + ("" if h is None else f" (hysteresis {h:.3g} in I)")
     if kind == "fold":
         return (f"fold at I = {b['intensity']:.6g} (bracket {b['tolerance']:.1g} in time): smallest eigenvalue "
                 f"{b['smallest_eigenvalue']:.3g}")

@@ -665,6 +665,7 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
                     ev = evaluate(u, 2)
                     res = ev.residual
                     held = False
+                    watch = _below(watch, ev)
                     out.history.append((it, ev.energy, res, -1.0, factor.shift))
                     continue
                 try:  # the eigensolver replaced the shifted factorisation
@@ -743,6 +744,7 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
             ev = walked[1]
             res = best_res = ev.residual
             slow = stuck = 0
+            watch = _below(watch, ev)
             out.valley_walks += 1
             out.history.append((it, ev.energy, res, -2.0, factor.shift))
     if res <= tol:
@@ -750,6 +752,13 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
     if why := neutral():
         return finish(True, why)
     return finish(False, f"no convergence in {options.max_iterations} iterations (residual {res:.3g})")
+
+
+def _below(watch, ev):
+    """The pending watchdog after a move (a walk or a negative-curvature step) to ``ev``:
+    dropped when the move ended below the point the watchdog left, whose Armijo line would
+    otherwise judge the next step from the moved state and take it back there."""
+    return None if watch is not None and ev.energy <= watch[1].energy else watch
 
 
 def _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate):

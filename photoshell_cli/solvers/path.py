@@ -585,9 +585,10 @@ class Follower:
             up = last.split_time
             self.events.append(Return(
                 time=down if down is not None else state.t, step=index, step_time=state.t, asymmetry=asym,
-                hysteresis=None if up is None or down is None else float(up - down),
+                rose_time=up if down is not None else None,
                 note=f"the asymmetry falls below {split:g} at `time` (linear between the two steps): the "
-                     "state is symmetric again; `hysteresis` is the load at which it rose above it minus that"))
+                     "state is symmetric again; `hysteresis` is the intensity at which it rose above it on "
+                     "the way up (`rose_intensity`) minus `intensity`"))
             self.branch = "primary"
             self.symmetric.history.clear()
 

@@ -157,9 +157,18 @@ class Return(Record):
     step: int = 0
     step_time: float = math.nan
     asymmetry: float = math.nan
-    hysteresis: float | None = None
+    rose_time: float | None = None  # where the asymmetry rose above the split level on the way up
     note: str = ""
-    time_fields: ClassVar[tuple] = ("time", "step_time")
+    time_fields: ClassVar[tuple] = ("time", "step_time", "rose_time")
+
+    def to_dict(self, describe) -> dict:
+        """As :meth:`Record.to_dict`, with ``hysteresis``: the intensity at which the state
+        split on the way up minus the one at which it is symmetric again (in intensity, not
+        in schedule time: the way down comes later in time at the same intensities)."""
+        out = super().to_dict(describe)
+        if out.get("rose_intensity") is not None and out.get("intensity") is not None:
+            out["hysteresis"] = float(out["rose_intensity"] - out["intensity"])
+        return out
 
 
 @dataclass

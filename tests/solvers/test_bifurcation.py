@@ -197,6 +197,9 @@ def test_run_finds_refines_and_switches_at_the_bifurcation(tmp_path):
     assert prim[-1]["smallest_eigenvalues"][0] < prim[0]["smallest_eigenvalues"][0]
     ret = [b for b in s["bifurcations"] if b["kind"] == "return"]
     assert len(ret) == 1 and ret[0]["intensity"] < b["first_split_intensity"]
+    # in intensity: the split on the way up (t = I) minus the return on the way down (t = 0.1 - I)
+    assert ret[0]["hysteresis"] == pytest.approx(b["split_intensity"] - ret[0]["intensity"], abs=1e-15)
+    assert abs(ret[0]["hysteresis"]) < 0.005  # a supercritical pitchfork: none to speak of
     assert steps[-1]["branch"] == "primary"
 
 
@@ -224,3 +227,23 @@ def test_sign_minus_one_takes_the_perpendicular_branch(tmp_path):
     assert s["reason"].startswith("stopped after the first bifurcation")
     last = s["steps"][-1]
     assert last["anisotropy"] > 0.1 and last["time"] < 0.05  # stopped once visibly split
+
+
+def test_a_return_record_gives_its_hysteresis_in_intensity():
+    """A swivel's schedule: I rises 0 -> 1 over t in [0, 1], holds to t = 2.8 and falls back
+    to 0 at t = 3.8. The state split at t = 0.0358 on the way up (I = 0.0358) and is symmetric
+    again at t = 3.7647 (I = 0.0353): the hysteresis is 0.0358 - 0.0353 in intensity, not the
+    difference of the two schedule times (-3.73)."""
+    from photoshell_cli.solvers.records import Return
+
+    def describe(t):
+        i = t if t <= 1.0 else 1.0 if t <= 2.8 else 3.8 - t
+        return {"intensity": i, "psi": 30.0, "theta": 0.0}
+
+    r = Return(time=3.7647, step=119, step_time=3.7665, asymmetry=0.004, rose_time=0.0358).to_dict(describe)
+    assert r["rose_intensity"] == 0.0358
+    np.testing.assert_allclose(r["intensity"], 0.0353, rtol=1e-12)
+    np.testing.assert_allclose(r["hysteresis"], 0.0358 - 0.0353, rtol=1e-9)
+    assert r["rose_time"] == 0.0358 and r["time"] == 3.7647
+    # no split recorded on the way up: no hysteresis
+    assert "hysteresis" not in Return(time=3.7647, step=119, step_time=3.7665, asymmetry=0.004).to_dict(describe)

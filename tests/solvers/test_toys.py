@@ -155,6 +155,29 @@ def test_a_minimisation_walks_along_a_neutral_valley(turn):
     assert not crawled.converged and abs(np.arctan2(crawled.u[1], crawled.u[0]) - turn) > 0.1
 
 
+def test_a_pending_watchdog_does_not_undo_a_walk():
+    """The tilted hat with its forces measured against 100 (the valley's force a relative
+    1e-9, as on a shell): Newton's full steps along the valley overshoot, so the watchdog
+    takes one and waits a step to judge it. A walk made meanwhile lands near the minimum;
+    judging the next step against the point the watchdog left used to throw the walk away,
+    and eight walks ended short of the lamp, unconverged. Now the minimisation converges,
+    and within the angle its tolerance allows: a tangential force eps sin(error) at most
+    tol |force_scale|."""
+    from photoshell_cli.solvers import newton
+    from photoshell_cli.solvers.linear import make_solver
+    from photoshell_cli.solvers.spectrum import eigensolver_for
+
+    toy, turn, tol = TiltedHat(eps=1e-7, scale=100.0), 2.5, 1e-10
+    f = newton.Factor(make_solver("superlu", toy.pattern), toy.pattern)
+    r = newton.minimize(toy, toy.state(0.0), turn, f, options(newton_valley_walks=8, newton_tolerance=tol).newton,
+                        eigensolver=eigensolver_for(toy))
+    assert r.converged and 1 <= r.valley_walks < 8
+    allowed = np.arcsin(tol * np.linalg.norm(r.evaluation.force_scale) / toy.eps)
+    assert allowed < 0.2
+    assert abs(np.arctan2(r.u[1], r.u[0]) - turn) <= allowed
+    np.testing.assert_allclose(np.hypot(r.u[0], r.u[1]), toy.radius(), rtol=1e-6)
+
+
 def test_a_valley_walk_needs_a_force_along_the_valley():
     """On the valley's floor with the lamp at the state's own angle there is nothing to walk
     for: no walk, and the state is the minimum."""

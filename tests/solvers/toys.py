@@ -263,10 +263,17 @@ def follow(problem, u0, start, end, monitor=None, landings=(), **overrides):
 
 
 class TiltedHat(Toy):
+    """``E = k (x^2 + y^2 - 1)^2 / 4 - eps (x cos t + y sin t) + z^2 / 2``: a circular valley
+    of radius about 1, tilted toward the lamp's angle t. Its forces are measured against
+    ``|g| + scale`` (``scale`` = eps unless given): a large ``scale`` makes the valley's
+    force a small relative residual, as a shell's orientation force is against its
+    stretching forces."""
+
     n = 3
 
-    def __init__(self, k=1.0, eps=1e-7):
+    def __init__(self, k=1.0, eps=1e-7, scale=None):
         self.k, self.eps = float(k), float(eps)
+        self.scale = self.eps if scale is None else float(scale)
         super().__init__()
 
     def radius(self) -> float:
@@ -280,8 +287,8 @@ class TiltedHat(Toy):
 
     def evaluate(self, u, t, order=2):
         ev = super().evaluate(u, t, order)
-        if ev.gradient is not None:  # forces on the scale of the tilt, not of 1
-            ev.force_scale = np.abs(ev.gradient) + self.eps
+        if ev.gradient is not None:  # forces on the scale of the tilt (or of ``scale``), not of 1
+            ev.force_scale = np.abs(ev.gradient) + self.scale
         return ev
 
     def energy(self, u, t):
