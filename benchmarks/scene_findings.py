@@ -9,6 +9,7 @@ interpretation stays in the page's prose around the blocks.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 
@@ -111,6 +112,44 @@ def walk_sentence(s: dict) -> str | None:
             f"({'; '.join(parts)}{more}).")
 
 
+#: An axis that moves more than this in one step under a lamp that did not turn has jumped (degrees).
+JUMP = 10.0
+
+
+def jumps(s: dict) -> list[tuple[dict, dict]]:
+    """(step before, step) of each jump of the axis: more than JUMP degrees (mod 180) in one
+    step while the lamp's azimuth stayed put and both shapes had an axis (anisotropy above
+    the run's ``stability.split``): the mesh letting go of the axis, or taking it back."""
+    st = s["steps"]
+    shaped = split_level(s)
+    out = []
+    for a, b in itertools.pairwise(st):
+        x, y = a.get("axis_direction_deg"), b.get("axis_direction_deg")
+        if x is None or y is None or abs(a["theta"] - b["theta"]) > 1e-9 or min(a["anisotropy"], b["anisotropy"]) < shaped:
+            continue
+        if abs(((y - x) + 90.0) % 180.0 - 90.0) > JUMP:
+            out.append((a, b))
+    return out
+
+
+def split_level(s: dict) -> float:
+    """The run's ``stability.split`` (the anisotropy that makes a shape a split one; below it
+    a bowl's axis is noise), from its resolved case, else the schema's default."""
+    from photoshell_cli.case.schema import KEYS_BY_PATH
+
+    return ((s.get("case") or {}).get("stability") or {}).get("split", KEYS_BY_PATH["stability.split"].default)
+
+
+def jump_sentence(s: dict) -> str | None:
+    j = jumps(s)
+    if not j:
+        return None
+    way = {True: "rising", False: "falling"}
+    return ("The axis jumps (more than " + f"{JUMP:g} degrees in a step, the lamp's azimuth fixed): "
+            + "; ".join(f"at I = {g(b['intensity'])} ({way[b['intensity'] >= a['intensity']]} light) "
+                        f"{d1(a['axis_direction_deg'])} -> {d1(b['axis_direction_deg'])}" for a, b in j) + ".")
+
+
 def turn(s: dict) -> list[dict]:
     return [x for x in s["steps"] if TURN[0] <= x["time"] <= TURN[1] + 1e-9]
 
@@ -187,9 +226,9 @@ def flat_angled(runs: Runs) -> list[str]:
     if first is not None:
         out.append(f"Just past the critical point (I = {g(first['intensity'])}) the cone's axis is at "
                    f"{d1(first['axis_direction_deg'])} degrees (tracking error {d1(first.get('tracking_error_deg'))}).")
-    w = walk_sentence(s)
-    if w:
-        out.append(w)
+    for sentence in (jump_sentence(s), walk_sentence(s)):
+        if sentence:
+            out.append(sentence)
     track = [at(s, t) for t in (0.25, 0.5)] + [at(s)]
     out.append("Tracking error as the light grows: " + ", ".join(
         f"{d1(x.get('tracking_error_deg'))} at I = {g(x['intensity'], 2)}" for x in track) + " degrees.")
@@ -388,9 +427,9 @@ def swivel(name: str, compare_ic=None, sweep: str | None = None) -> Callable[[Ru
             label, other = compare_ic(runs) if compare_ic else ("", None)
             out.append(f"I_c = {g(ic, 4)}" + (f" ({label}, the same light and mesh: {g(other, 4)})"
                                               if other else "") + ".")
-        w = walk_sentence(s)
-        if w:
-            out.append(w)
+        for sentence in (jump_sentence(s), walk_sentence(s)):
+            if sentence:
+                out.append(sentence)
         tr = turn(s)
         if tr:
             a, b = tr[0], tr[-1]
