@@ -10,8 +10,7 @@ code version, with ``solver.valley_walks = 0`` (no walks) and with 8 (the defaul
   12417 vertices); ``flat_angled_n3000`` the same at 3000 vertices;
 * ``cap_psi30``: the spherical cap (the bowl) under light at psi = 30 degrees, 3000
   vertices (the psi = 30 member of cases/spherical_cap_psi.toml, coarse);
-* ``flat_theta90``: the flat disc whose lamp turns from theta = 0 to 90 degrees at I = 1,
-  1000 vertices (the theta = 90 member of cases/flat_theta_sweep.toml, coarse).
+* ``flat_angled_n1000``: cases/flat_angled.toml at 1000 vertices.
 
 From each run without walks the page also reads where the mesh holds the cone's axis and
 where it lets go (``pinning``: the orientation mode's eigenvalue at I = PIN_AT, the pinned
@@ -56,8 +55,8 @@ SCENES = {
                           "flat disc, tilted lamp (psi = 30), 3000 vertices"),
     "cap_psi30": ("cases/spherical_cap_psi.toml", 1, ["mesh.nodes=3000"],
                   "spherical cap (bowl), psi = 30, 3000 vertices"),
-    "flat_theta90": ("cases/flat_theta_sweep.toml", 3, ["mesh.nodes=1000"],
-                     "flat disc, lamp turned to theta = 90 at I = 1, 1000 vertices"),
+    "flat_angled_n1000": ("cases/flat_angled.toml", None, ["mesh.nodes=1000"],
+                          "flat disc, tilted lamp (psi = 30), 1000 vertices"),
 }
 
 
@@ -188,8 +187,8 @@ def block(data) -> str:
 
 
 #: One light on three meshes: the flat disc under the tilted lamp (psi = 30, theta = 0) as it
-#: rises to I = 1 (flat_theta90 shares flat_angled's ramp up to there), coarse to fine.
-MESH_SERIES = ("flat_theta90", "flat_angled_n3000", "flat_angled")
+#: rises to I = 1, coarse to fine.
+MESH_SERIES = ("flat_angled_n1000", "flat_angled_n3000", "flat_angled")
 NUMBER = {2: "two", 3: "three", 4: "four"}
 
 
@@ -250,12 +249,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     names = args.only or list(SCENES)
     data = json.loads(OUT.read_text()) if OUT.exists() else {}
-    if args.report:  # the facts again from the run folders that are there (fields added since)
-        for key, m in data.get("members", {}).items():
-            name, walks = key.split("|")
-            if facts(name, int(walks))["status"] != "missing":
-                data["members"][key] = facts(name, int(walks), m.get("limit"))
-    else:
+    if not args.report:
         data.update(C.record("neutral_valley"))
         data.setdefault("members", {})
         for name in names:
@@ -263,6 +257,11 @@ def main(argv=None) -> int:
                 run(name, walks, args.nice, args.limit)
                 data["members"][f"{name}|{walks}"] = facts(name, walks, args.limit)
                 C.save(OUT, data)
+    # every member's facts again from its run folder where it is there (fields added since it ran)
+    for key, m in data.get("members", {}).items():
+        name, walks = key.split("|")
+        if name in SCENES and facts(name, int(walks))["status"] != "missing":
+            data["members"][key] = facts(name, int(walks), m.get("limit"))
     C.splice(PAGE, "neutral_valley", block(data), "benchmarks/neutral_valley.py")
     print(block(data))
     return 0

@@ -147,6 +147,10 @@ def test_series_values():
         return [m.case.data["light"]["keyframes"][-1][key] for m in load_sweep(CASES / f"{name}.toml").members]
 
     assert values("flat_theta_sweep", "theta") == [0, 30, 60, 90]
+    # the paper's construction: each member ramps at its own theta (not turned at I = 1)
+    for m in load_sweep(CASES / "flat_theta_sweep.toml").members:
+        frames = m.case.data["light"]["keyframes"]
+        assert len({f["theta"] for f in frames}) == 1 and frames[-1]["intensity"] == 1.0
     assert values("flat_theta_sweep", "psi") == [30] * 4
     assert values("flat_psi_sweep", "psi") == [15, 30, 45, 60]  # MODEL.md's psi sweep, at I = 1
     assert values("cylindrical_shell_theta", "theta") == [0, 30, 60, 90]
