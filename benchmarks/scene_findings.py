@@ -174,6 +174,20 @@ def paper_steps(value: float | None, paper: float) -> str:
     return "the paper's value" if abs(n) < 0.05 else f"{n:+.1f} schedule steps from it"
 
 
+def col(last, key: str, how=g) -> str:
+    """One observable of every member's last step, listed (``last`` from :func:`last_steps`)."""
+    return listed([x.get(key) for _, _, x in last], how)
+
+
+def curv(last, which=0) -> str:
+    """k1 (``which`` 0) or k2 (1) of every member's last step, listed."""
+    return listed([x["mean_principal_curvatures"][which] for _, _, x in last])
+
+
+def degrees(v) -> str:
+    return f"{v:g}"
+
+
 def last_steps(runs: Runs, name: str) -> list[tuple[str, dict, dict]]:
     """(label, summary, last step) of a sweep's members that ran."""
     return [(lab, s, at(s)) for lab, s, _ in runs.complete_members(name)]
@@ -185,6 +199,17 @@ def param(runs: Runs, name: str, key: str) -> list:
 
 
 # ------------------------------------------------------------------ the scenes
+
+
+def over_members(name: str):
+    """A sweep's findings function, given ``last`` (:func:`last_steps`); none while no member
+    has finished."""
+    def wrap(f):
+        def findings(runs: Runs) -> list[str]:
+            last = last_steps(runs, name)
+            return f(runs, last) if last else []
+        return findings
+    return wrap
 
 
 def flat_normal(runs: Runs) -> list[str]:
@@ -238,35 +263,29 @@ def flat_angled(runs: Runs) -> list[str]:
     return out
 
 
-def flat_theta_sweep(runs: Runs) -> list[str]:
-    last = last_steps(runs, "flat_theta_sweep")
-    if not last:
-        return []
-    return [(f"theta = {listed([x['theta'] for _, _, x in last], lambda v: f'{v:g}')}: axis "
-            f"{listed([x.get('axis_direction_deg') for _, _, x in last], d1)} degrees, tracking error "
-            f"{listed([x.get('tracking_error_deg') for _, _, x in last], d1)} degrees; k1 "
+@over_members("flat_theta_sweep")
+def flat_theta_sweep(runs: Runs, last) -> list[str]:
+    return [(f"theta = {col(last, 'theta', degrees)}: axis "
+            f"{col(last, 'axis_direction_deg', d1)} degrees, tracking error "
+            f"{col(last, 'tracking_error_deg', d1)} degrees; k1 "
             f"{span([k1(x) for _, _, x in last])} in every member.")]
 
 
-def flat_psi_sweep(runs: Runs) -> list[str]:
-    last = last_steps(runs, "flat_psi_sweep")
-    if not last:
-        return []
+@over_members("flat_psi_sweep")
+def flat_psi_sweep(runs: Runs, last) -> list[str]:
     psi = [x["psi"] for _, _, x in last]
-    out = [(f"psi = {listed(psi, lambda v: f'{v:g}')}: k1 = {listed([k1(x) for _, _, x in last])}, rim height "
-           f"{listed([x.get('rim_height') for _, _, x in last])}; k1 / cos psi = "
+    out = [(f"psi = {listed(psi, degrees)}: k1 = {curv(last)}, rim height "
+           f"{col(last, 'rim_height')}; k1 / cos psi = "
            f"{listed([k1(x) / math.cos(math.radians(x['psi'])) for _, _, x in last])}."),
-           f"Tracking error {listed([x.get('tracking_error_deg') for _, _, x in last], d1)} degrees."]
+           f"Tracking error {col(last, 'tracking_error_deg', d1)} degrees."]
     ics = [critical(s) for _, s, _ in last]
     out.append(f"I_c = {listed(ics, lambda v: g(v, 4))} (Table 1: "
                f"{', '.join(str(C.PAPER_TABLE1['flat'].get(int(p), '—')) for p in psi)}).")
     return out
 
 
-def sunflower_hinge(runs: Runs) -> list[str]:
-    last = last_steps(runs, "sunflower_hinge")
-    if not last:
-        return []
+@over_members("sunflower_hinge")
+def sunflower_hinge(runs: Runs, last) -> list[str]:
     out = [f"{lab}: normal tilt {d1(x.get('normal_tilt_deg'))} degrees, k1 = {g(k1(x))}, mean m.n = "
            f"{g(x['mean_m_dot_n'])}" + (f", I_c = {g(critical(s), 4)}" if critical(s) else "")
            for lab, s, x in last]
@@ -343,37 +362,31 @@ def spherical_dome(runs: Runs) -> list[str]:
     return out
 
 
-def spherical_cap_psi(runs: Runs) -> list[str]:
-    last = last_steps(runs, "spherical_cap_psi")
-    if not last:
-        return []
+@over_members("spherical_cap_psi")
+def spherical_cap_psi(runs: Runs, last) -> list[str]:
     psi = [x["psi"] for _, _, x in last]
-    return [(f"psi = {listed(psi, lambda v: f'{v:g}')}: k1 = {listed([k1(x) for _, _, x in last])}, axis "
-            f"{listed([x.get('axis_direction_deg') for _, _, x in last], d1)} degrees, tracking error "
-            f"{listed([x.get('tracking_error_deg') for _, _, x in last], d1)}."),
+    return [(f"psi = {listed(psi, degrees)}: k1 = {curv(last)}, axis "
+            f"{col(last, 'axis_direction_deg', d1)} degrees, tracking error "
+            f"{col(last, 'tracking_error_deg', d1)}."),
             (f"I_c = {listed([critical(s) for _, s, _ in last], lambda v: g(v, 4))} (Table 1, the cap: "
             f"{', '.join(str(C.PAPER_TABLE1['cap'].get(int(p), '—')) for p in psi)}).")]
 
 
-def spherical_cap_theta(runs: Runs) -> list[str]:
-    last = last_steps(runs, "spherical_cap_theta")
-    if not last:
-        return []
+@over_members("spherical_cap_theta")
+def spherical_cap_theta(runs: Runs, last) -> list[str]:
     nwalk = [sum(x.get("valley_walks", 0) for x in s["steps"]) for _, s, _ in last]
-    return [(f"theta = {listed([x['theta'] for _, _, x in last], lambda v: f'{v:g}')}: axis "
-            f"{listed([x.get('axis_direction_deg') for _, _, x in last], d1)} degrees, tracking error "
-            f"{listed([x.get('tracking_error_deg') for _, _, x in last], d1)}; k1 {span([k1(x) for _, _, x in last])}; "
+    return [(f"theta = {col(last, 'theta', degrees)}: axis "
+            f"{col(last, 'axis_direction_deg', d1)} degrees, tracking error "
+            f"{col(last, 'tracking_error_deg', d1)}; k1 {span([k1(x) for _, _, x in last])}; "
             f"valley walks {listed(nwalk, str)}.")]
 
 
-def cylindrical_shell_theta(runs: Runs) -> list[str]:
-    last = last_steps(runs, "cylindrical_shell_theta")
-    if not last:
-        return []
-    out = [(f"theta = {listed([x['theta'] for _, _, x in last], lambda v: f'{v:g}')}: axis "
-           f"{listed([x.get('axis_direction_deg') for _, _, x in last], d1)} degrees (the reference cylinder's "
-           f"axis is 0), tracking error {listed([x.get('tracking_error_deg') for _, _, x in last], d1)}; k1 = "
-           f"{listed([k1(x) for _, _, x in last])}, rim height {listed([x.get('rim_height') for _, _, x in last])}.")]
+@over_members("cylindrical_shell_theta")
+def cylindrical_shell_theta(runs: Runs, last) -> list[str]:
+    out = [(f"theta = {col(last, 'theta', degrees)}: axis "
+           f"{col(last, 'axis_direction_deg', d1)} degrees (the reference cylinder's "
+           f"axis is 0), tracking error {col(last, 'tracking_error_deg', d1)}; k1 = "
+           f"{curv(last)}, rim height {col(last, 'rim_height')}.")]
     flat = runs.single("flat_angled")
     if flat is not None:
         f = at(flat)
@@ -382,18 +395,16 @@ def cylindrical_shell_theta(runs: Runs) -> list[str]:
     return out
 
 
-def cylindrical_shell_psi(runs: Runs) -> list[str]:
-    last = last_steps(runs, "cylindrical_shell_psi")
-    if not last:
-        return []
-    out = [(f"psi = {listed([x['psi'] for _, _, x in last], lambda v: f'{v:g}')}: axis "
-           f"{listed([x.get('axis_direction_deg') for _, _, x in last], d1)} degrees, k1 = "
-           f"{listed([k1(x) for _, _, x in last])}, rim height {listed([x.get('rim_height') for _, _, x in last])}.")]
+@over_members("cylindrical_shell_psi")
+def cylindrical_shell_psi(runs: Runs, last) -> list[str]:
+    out = [(f"psi = {col(last, 'psi', degrees)}: axis "
+           f"{col(last, 'axis_direction_deg', d1)} degrees, k1 = "
+           f"{curv(last)}, rim height {col(last, 'rim_height')}.")]
     flat = last_steps(runs, "flat_psi_sweep")
     if flat:
-        out.append(f"The flat disc's psi sweep (psi = {listed([x['psi'] for _, _, x in flat], lambda v: f'{v:g}')}): "
-                   f"k1 = {listed([k1(x) for _, _, x in flat])}, rim height "
-                   f"{listed([x.get('rim_height') for _, _, x in flat])}.")
+        out.append(f"The flat disc's psi sweep (psi = {col(flat, 'psi', degrees)}): "
+                   f"k1 = {curv(flat)}, rim height "
+                   f"{col(flat, 'rim_height')}.")
     return out
 
 
