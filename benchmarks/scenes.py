@@ -18,7 +18,11 @@ Everything it measured also goes to ``RESULTS/scenes.json``.
     python benchmarks/scenes.py --only flat_normal --nodes 300 --workdir results/smoke --page results/smoke/scenes.md
 
 A run whose folder holds a complete summary is not run again (sweeps skip their
-complete members themselves), so the script resumes after an interruption.
+complete members themselves), so the script resumes after an interruption. A run
+whose resolved case is that of a complete run of the set (less the output section:
+``flat_theta_sweep``'s theta = 0 member is ``flat_angled``) is copied from it, with
+``copied_from.json`` saying so: the same case on the same code gives the same run,
+bitwise, and ``photoshell sweep`` takes the copy as the member's result.
 Coarse runs go to ``results/scenes/coarse/NAME``, paper runs to
 ``results/scenes/paper/NAME`` (``--workdir`` moves ``results/scenes``).
 """
@@ -114,24 +118,73 @@ def members(scene: Scene, paper: bool):
     return load_sweep(scene.file, sets=overrides(scene, paper), directory=out_dir(scene, paper)).members
 
 
-def tasks(scene: Scene, paper: bool) -> list[tuple[str, list[str], Path]]:
-    """(label, photoshell arguments, folder) of each process the scene needs."""
+def tasks(scene: Scene, paper: bool) -> list[tuple[str, list[str], Path, object]]:
+    """(label, photoshell arguments, folder, resolved case) of each process the scene needs;
+    the case is a zero-argument function (read when it is needed: ``twin_of``)."""
+    from photoshell_cli.case.load import load_case
+
     sets = overrides(scene, paper)
     if not scene.sweep:
         folder = out_dir(scene, paper)
-        return [(scene.name, C.run_args(scene.file, folder, sets, extra=()), folder)]
+        return [(scene.name, C.run_args(scene.file, folder, sets, extra=()), folder,
+                 lambda: load_case(scene.file, sets))]
     out = []
     for m in members(scene, paper):
         args = ["sweep", str(scene.file), "-o", str(out_dir(scene, paper)), "--index", str(m.index), "-q",
                 *[x for o in sets for x in ("--set", o)]]
-        out.append((f"{scene.name}/{m.folder}", args, Path(m.directory)))
+        out.append((f"{scene.name}/{m.folder}", args, Path(m.directory), lambda m=m: m.case))
     return out
 
 
-def execute(label: str, args: list[str], folder: Path, env: dict, timeout: float) -> dict:
+#: The file a run folder copied from its twin holds (``twin_of``): where it came from.
+COPIED = "copied_from.json"
+
+
+def twin_of(label: str, case, work) -> Path | None:
+    """A complete run folder of the set whose resolved case is this task's (less its output
+    section: ``photoshell sweep``'s own test, so the sweep takes the copy as this member's
+    result). The same case on the same code gives the same run, bitwise (docs/provenance.md),
+    so the set copies it instead of running it again."""
+    from photoshell_cli.sweep.member import case_difference
+
+    for other, _, folder, _ in work:
+        s = C.read_summary(folder)
+        if other != label and s is not None and s.get("status") == "complete" and not (folder / COPIED).exists() \
+                and case_difference(folder, case) is None:
+            return Path(folder)
+    return None
+
+
+def copy_twin(label: str, twin: Path, folder: Path) -> dict:
+    import json
+    import shutil
+
+    folder = Path(folder)
+    if folder.exists():
+        shutil.rmtree(folder)
+    shutil.copytree(twin, folder, ignore=shutil.ignore_patterns(".lock", "render"))
+    (folder / COPIED).write_text(json.dumps({"from": C.rel(twin), "why": "the same resolved case"}) + "\n")
+    print(f"  {label}: the same case as {C.rel(twin)}: copied", flush=True)
+    return {"task": label, "status": "complete", "action": "copied", "from": C.rel(twin)}
+
+
+def copied_from(folder) -> str | None:
+    """Where a run folder of the set was copied from (``twin_of``), or None."""
+    import json
+
+    try:
+        return json.loads((Path(folder) / COPIED).read_text())["from"]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def execute(label: str, args: list[str], folder: Path, case, env: dict, timeout: float, work=()) -> dict:
     s = C.read_summary(folder)
     if s is not None and s.get("status") == "complete":
         return {"task": label, "status": "complete", "action": "skipped"}
+    twin = twin_of(label, case(), work) if s is None else None
+    if twin is not None:
+        return copy_twin(label, twin, folder)
     if args[0] == "run":  # a case: continue or replace what is there
         state = Path(folder) / "state.npz"
         args = args + (["--resume"] if s is not None and s.get("status") in ("interrupted", "running")
@@ -148,7 +201,7 @@ def status(work: list[tuple[str, list[str], Path]]) -> list[str]:
     """Where each run stands, from its folder's summary.json (``--status``: runs nothing)."""
     lines = ["| run | status | steps | load reached | end | walks | wall (s) | code |", "|---|---|---|---|---|---|---|---|"]
     done = 0
-    for label, _, folder in work:
+    for label, _, folder, _ in work:
         s = C.read_summary(folder)
         if s is None:
             lines.append(f"| {label} | not started | | | | | | |")
@@ -157,7 +210,8 @@ def status(work: list[tuple[str, list[str], Path]]) -> list[str]:
         frames = (s.get("case") or {}).get("light", {}).get("keyframes") or [{}]
         end = frames[-1].get("time")
         done += s.get("status") == "complete"
-        lines.append(f"| {label} | {s.get('status')} | {len(st)} | {fmt(st[-1]['time'] if st else None, 4)} | "
+        twin = copied_from(folder)
+        lines.append(f"| {label} | {s.get('status')}{f' (copy of {twin})' if twin else ''} | {len(st)} | {fmt(st[-1]['time'] if st else None, 4)} | "
                      f"{fmt(end, 4)} | {sum(x.get('valley_walks', 0) for x in st)} | "
                      f"{s.get('wall_time') or 0:.0f} | {digest_of(s) or '?'} |")
     return [f"{done} of {len(work)} runs complete.", "", *lines]
@@ -209,7 +263,8 @@ def measure(scene: Scene, paper: bool) -> dict:
                 row["status"] = "not run"
             else:
                 row.update(row_of(step_at(s, scene.picture_time)), status=s["status"], I_c=critical(s),
-                           vertices=s["mesh"]["vertices"], wall=s["wall_time"], digest=digest_of(s))
+                           vertices=s["mesh"]["vertices"], wall=s["wall_time"], digest=digest_of(s),
+                           copied_from=copied_from(m.directory))
                 if scene.name == "rectangle_director":
                     row["director"] = m.case.data["director"]["angle"]
             out["rows"].append(row)
@@ -357,12 +412,14 @@ def block(scene: Scene, paper: bool, measured: dict, pictures: list[str], findin
                   f"max |mean m.n| {fmt(t['max_abs_m_dot_n'])}."]
     if findings:
         lines += ["", *findings]
-    walls = [r.get("wall") for r in measured["rows"] if isinstance(r.get("wall"), float)]
+    walls = [r for r in measured["rows"] if isinstance(r.get("wall"), float)]
+    shown = [f"{r['wall']:.0f}" + (f" (the run of {r['copied_from']}, copied: the same case)" if r.get("copied_from")
+                                   else "") for r in walls]
     verts = sorted({r.get("vertices") for r in measured["rows"] if r.get("vertices")})
     digests = sorted({r["digest"] for r in measured["rows"] if r.get("digest")})
     if walls:
         lines += ["", f"Vertices: {', '.join(map(str, verts))}; wall time of the runs: "
-                  f"{', '.join(f'{w:.0f}' for w in walls)} s"
+                  f"{', '.join(shown)} s"
                   + (f"; code: source digest {', '.join(f'`{d}`' for d in digests)}" if digests else "") + "."]
     return "\n".join(lines) + "\n"
 
@@ -500,7 +557,7 @@ def main(argv=None) -> int:
         work = [t for s in needed for t in tasks(s, args.paper)]
         print(f"{len(work)} runs, {args.jobs} at a time", flush=True)
         with cf.ThreadPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
-            futures = [pool.submit(execute, *t, env, args.timeout) for t in work]
+            futures = [pool.submit(execute, *t, env, args.timeout, work) for t in work]
             for f in cf.as_completed(futures):
                 ran.append(f.result())
     results = {**C.record("scenes"), "paper_resolution": args.paper, "runs": ran, "scenes": {}}
