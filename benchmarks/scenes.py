@@ -140,7 +140,7 @@ def tasks(scene: Scene, paper: bool) -> list[tuple[str, list[str], Path, object]
 COPIED = "copied_from.json"
 
 
-def twin_of(label: str, case, work) -> Path | None:
+def twin_of(label: str, case, work) -> tuple[str, Path] | None:
     """A complete run folder of the set whose resolved case is this task's (less its output
     section: ``photoshell sweep``'s own test, so the sweep takes the copy as this member's
     result). The same case on the same code gives the same run, bitwise (docs/provenance.md),
@@ -151,25 +151,26 @@ def twin_of(label: str, case, work) -> Path | None:
         s = C.read_summary(folder)
         if other != label and s is not None and s.get("status") == "complete" and not (folder / COPIED).exists() \
                 and case_difference(folder, case) is None:
-            return Path(folder)
+            return other, Path(folder)
     return None
 
 
-def copy_twin(label: str, twin: Path, folder: Path) -> dict:
+def copy_twin(label: str, twin: tuple[str, Path], folder: Path) -> dict:
     import json
     import shutil
 
+    name, source = twin
     folder = Path(folder)
     if folder.exists():
         shutil.rmtree(folder)
-    shutil.copytree(twin, folder, ignore=shutil.ignore_patterns(".lock", "render"))
-    (folder / COPIED).write_text(json.dumps({"from": C.rel(twin), "why": "the same resolved case"}) + "\n")
-    print(f"  {label}: the same case as {C.rel(twin)}: copied", flush=True)
-    return {"task": label, "status": "complete", "action": "copied", "from": C.rel(twin)}
+    shutil.copytree(source, folder, ignore=shutil.ignore_patterns(".lock", "render"))
+    (folder / COPIED).write_text(json.dumps({"from": name, "why": "the same resolved case"}) + "\n")
+    print(f"  {label}: the same case as {name}: copied", flush=True)
+    return {"task": label, "status": "complete", "action": "copied", "from": name}
 
 
 def copied_from(folder) -> str | None:
-    """Where a run folder of the set was copied from (``twin_of``), or None."""
+    """The run of the set a run folder was copied from (its label, ``twin_of``), or None."""
     import json
 
     try:
