@@ -11,6 +11,7 @@ the energy.
 
     python benchmarks/probe_minimize.py results/neutral_valley/cap_psi30_walks8/001_psi=30 --dt 2e-5
     python benchmarks/probe_minimize.py RUN --walk --walks 3
+    python benchmarks/probe_minimize.py RUN --dt 0.005 --set solver.reuse=exact
 
 Copy the folder first if its run is still going: the script only reads it, but the run
 rewrites ``state.npz`` after every step. Nothing is written; the numbers depend on the code
@@ -30,15 +31,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402,F401  (the repository root on sys.path, as every script)
 
 
-def problem_at(folder: Path):
-    """``(problem, follower, options, u, t)`` of the run folder's case and last state."""
+def problem_at(folder: Path, sets=()):
+    """``(problem, follower, options, u, t)`` of the run folder's case (with ``sets``,
+    KEY=VALUE overrides as ``photoshell run --set``) and last state."""
     from photoshell_cli.case.load import Case, load_case
     from photoshell_cli.case.units import model_data
     from photoshell_cli.mesh.build import build_mesh
     from photoshell_cli.run import build_model, path_follower
     from photoshell_cli.shell.light import Schedule
 
-    case = load_case(folder / "case.toml")
+    case = load_case(folder / "case.toml", sets)
     case = Case(model_data(case.data), case.source)
     if case.data["light"].get("kinetics") is not None:
         raise SystemExit(f"{folder}: a kinetics run; this script minimises static problems only")
@@ -56,6 +58,8 @@ def main(argv=None) -> int:
     ap.add_argument("--dt", type=float, default=0.0, help="minimise at the state's time plus this (default 0)")
     ap.add_argument("--walk", action="store_true", help="call the valley walk itself instead of minimising")
     ap.add_argument("--walks", type=int, default=1, help="with --walk: walks in a row (default 1)")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key of the run's case (solver.* keys change the minimisation; repeatable)")
     args = ap.parse_args(argv)
     for name in ("case.toml", "state.npz"):
         if not (args.folder / name).exists():
@@ -63,7 +67,7 @@ def main(argv=None) -> int:
 
     from photoshell_cli.solvers import newton
 
-    problem, follower, options, u, t0 = problem_at(args.folder)
+    problem, follower, options, u, t0 = problem_at(args.folder, args.sets)
     t = t0 + args.dt
     factor, eig = follower.factor, follower.eigensolver
     print(f"{args.folder}: state at t = {t0:.10g}, minimised at t = {t:.10g}; {u.size} unknowns, "
