@@ -22,7 +22,8 @@ first place they differ.
 Each rerun is ``photoshell run FOLDER/case.toml -o WORKDIR/NAME_tTHREADS --overwrite -q``
 (``--nice``, default 10), so the folder's resolved case, with every key the
 earlier code knew and the current defaults for keys added since, is what runs.
-Results: ``benchmarks/results/replay.json`` (``--out``).
+Results: ``benchmarks/results/replay.json`` with ``--plan`` (docs/provenance.md's data);
+folders given alone write ``WORKDIR/replay.json`` instead (``--out`` for either).
 """
 
 from __future__ import annotations
@@ -281,7 +282,9 @@ def main(argv=None) -> int:
     ap.add_argument("--plan", action="store_true", help="The members of docs/provenance.md (PLAN).")
     ap.add_argument("--report", action="store_true", help="Run nothing: write the page block from --out.")
     ap.add_argument("--workdir", type=Path, default=WORK, help="Where the reruns go (default results/replay).")
-    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--out", type=Path, default=None,
+                    help=f"The results (default: {C.rel(OUT)} with --plan or --report, which back "
+                         "docs/provenance.md; WORKDIR/replay.json for folders given alone)")
     ap.add_argument("--page", type=Path, default=PAGE)
     ap.add_argument("--nice", type=int, default=10)
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
@@ -293,6 +296,8 @@ def main(argv=None) -> int:
                          "the run bitwise (default: the core count, what an unset environment gives, then 1). "
                          "PARDISO's and the eigensolver's rounding depend on it.")
     args = ap.parse_args(argv)
+    if args.out is None:  # folders replayed by hand must not overwrite the page's results
+        args.out = OUT if args.plan or args.report else Path(args.workdir) / "replay.json"
 
     if args.against is not None:
         if len(args.folders) != 1:
