@@ -214,7 +214,7 @@ def status(work: list[tuple[str, list[str], Path]]) -> list[str]:
         twin = copied_from(folder)
         lines.append(f"| {label} | {s.get('status')}{f' (copy of {twin})' if twin else ''} | {len(st)} | {fmt(st[-1]['time'] if st else None, 4)} | "
                      f"{fmt(end, 4)} | {sum(x.get('valley_walks', 0) for x in st)} | "
-                     f"{s.get('wall_time') or 0:.0f} | {digest_of(s) or '?'} |")
+                     f"{wall_of(s) or 0:.0f} | {digest_of(s) or '?'} |")
     return [f"{done} of {len(work)} runs complete.", "", *lines]
 
 
@@ -264,7 +264,7 @@ def measure(scene: Scene, paper: bool) -> dict:
                 row["status"] = "not run"
             else:
                 row.update(row_of(step_at(s, scene.picture_time)), status=s["status"], I_c=critical(s),
-                           vertices=s["mesh"]["vertices"], wall=s["wall_time"], digest=digest_of(s),
+                           vertices=s["mesh"]["vertices"], wall=wall_of(s), digest=digest_of(s),
                            copied_from=copied_from(m.directory))
                 if scene.name == "rectangle_director":
                     row["director"] = m.case.data["director"]["angle"]
@@ -274,7 +274,7 @@ def measure(scene: Scene, paper: bool) -> dict:
     if s is None:
         out["rows"].append({"member": scene.name, "status": "not run"})
         return out
-    base = {"status": s["status"], "I_c": critical(s), "vertices": s["mesh"]["vertices"], "wall": s["wall_time"],
+    base = {"status": s["status"], "I_c": critical(s), "vertices": s["mesh"]["vertices"], "wall": wall_of(s),
             "digest": digest_of(s)}
     times = {"flat_angled": (0.025, 0.0375, 1.0), "azimuthal_defect": (1.0, 2.0),
              "spherical_cap": (0.05, 0.1, 1.0), "spherical_dome": (0.1, 0.3, 1.0),
@@ -294,9 +294,16 @@ def measure(scene: Scene, paper: bool) -> dict:
         if o is not None:
             t = 1.0
             out["rows"].append({"member": f"{other}, t = {t:g}", **row_of(step_at(o, t)), "status": o["status"],
-                                "I_c": critical(o), "vertices": o["mesh"]["vertices"], "wall": o["wall_time"],
+                                "I_c": critical(o), "vertices": o["mesh"]["vertices"], "wall": wall_of(o),
                                 "digest": digest_of(o)})
     return out
+
+
+def wall_of(summary: dict) -> float | None:
+    """A run's wall time, the segments it resumed included (``photoshell sweep``'s own sum)."""
+    from photoshell_cli.sweep.member import run_wall_time
+
+    return run_wall_time(summary)
 
 
 def digest_of(summary: dict) -> str | None:

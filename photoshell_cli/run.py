@@ -203,7 +203,9 @@ class StepWriter:
         self.resume_time = t
         old = self.folder.previous_summary()
         self.summary["steps"] = [r for r in old.get("steps", []) if r["index"] <= index]
-        self.summary["wall_time_before_resume"] = float(old.get("wall_time", 0.0))
+        # every earlier segment: the one resumed and those it resumed itself
+        self.summary["wall_time_before_resume"] = float(old.get("wall_time", 0.0)) + \
+            float(old.get("wall_time_before_resume", 0.0))
         self.reported = len(self.follower.events)
         self._open_series().truncate(sum(1 for r in self.summary["steps"] if r.get("written")))
         return u, t, index

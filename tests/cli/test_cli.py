@@ -174,6 +174,28 @@ def test_interrupt_and_resume_match_an_uninterrupted_run(case_file, tmp_path, be
     assert [{k: s[k] for k in keys} for s in done["steps"]] == [{k: s[k] for k in keys} for s in full["steps"]]
 
 
+def test_a_run_resumed_twice_counts_every_segment_of_its_wall_time(case_file, tmp_path):
+    """Stopped at step 1, resumed and stopped at step 3, resumed to the end: the summary's
+    time before the last resume is both earlier segments (it used to be the last one only),
+    and the sweep's run wall time adds the last segment."""
+    from photoshell_cli.case import load_case
+    from photoshell_cli.run import run_case
+    from photoshell_cli.sweep.member import run_wall_time
+
+    case_file.write_text(CASE.replace("step = 0.02", "step = 0.005"))
+    case = load_case(case_file)
+    out = tmp_path / "r"
+    first = run_case(case, out, reporter=SigtermAtStep(1))
+    second = run_case(case, out, resume=True, reporter=SigtermAtStep(3))
+    assert first["status"] == second["status"] == "interrupted"
+    assert second["wall_time_before_resume"] == first["wall_time"]
+    done = run_case(case, out, resume=True)
+    assert done["status"] == "complete"
+    assert done["wall_time_before_resume"] == pytest.approx(first["wall_time"] + second["wall_time"], rel=1e-12)
+    assert run_wall_time(done) == pytest.approx(first["wall_time"] + second["wall_time"] + done["wall_time"],
+                                                rel=1e-12)
+
+
 def test_a_second_run_on_a_locked_folder_is_refused(case_file, tmp_path):
     """The folder's flock: refused while another process holds it; a killed holder
     leaves nothing stale behind (the kernel drops the lock with the process)."""
