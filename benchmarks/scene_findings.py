@@ -266,9 +266,23 @@ def flat_angled(runs: Runs) -> list[str]:
 @over_members("flat_theta_sweep")
 def flat_theta_sweep(runs: Runs, last) -> list[str]:
     return [(f"theta = {col(last, 'theta', degrees)}: axis "
-            f"{col(last, 'axis_direction_deg', d1)} degrees, tracking error "
-            f"{col(last, 'tracking_error_deg', d1)} degrees; k1 "
-            f"{span([k1(x) for _, _, x in last])} in every member.")]
+             f"{col(last, 'axis_direction_deg', d1)} degrees, tracking error "
+             f"{col(last, 'tracking_error_deg', d1)} degrees; k1 "
+             f"{span([k1(x) for _, _, x in last])} in every member."), *onsets(last)]
+
+
+def onsets(last) -> list[str]:
+    """Each member's axis just past its critical point, and its jumps on the way to I = 1."""
+    out = []
+    for _, s, x in last:
+        first = after_split(s)
+        if first is None:
+            continue
+        jumped = jump_sentence(s)
+        out.append(f"theta = {x['theta']:g}: the axis at {d1(first['axis_direction_deg'])} degrees just past the "
+                   f"critical point (I = {g(first['intensity'])})"
+                   + (f"; {jumped[0].lower()}{jumped[1:]}" if jumped else "; no jump."))
+    return out
 
 
 @over_members("flat_psi_sweep")
@@ -378,7 +392,7 @@ def spherical_cap_theta(runs: Runs, last) -> list[str]:
     return [(f"theta = {col(last, 'theta', degrees)}: axis "
             f"{col(last, 'axis_direction_deg', d1)} degrees, tracking error "
             f"{col(last, 'tracking_error_deg', d1)}; k1 {span([k1(x) for _, _, x in last])}; "
-            f"valley walks {listed(nwalk, str)}.")]
+            f"valley walks {listed(nwalk, str)}."), *onsets(last)]
 
 
 @over_members("cylindrical_shell_theta")
