@@ -12,6 +12,7 @@ the energy.
     python benchmarks/probe_minimize.py results/neutral_valley/cap_psi30_walks8/001_psi=30 --dt 2e-5
     python benchmarks/probe_minimize.py RUN --walk --walks 3
     python benchmarks/probe_minimize.py RUN --dt 0.005 --set solver.reuse=exact
+    python benchmarks/probe_minimize.py RUN --dt 0.005 --plain 6   # full steps, taken apart by eigenmode
 
 Copy the folder first if its run is still going: the script only reads it, but the run
 rewrites ``state.npz`` after every step. Nothing is written; the numbers depend on the code
@@ -28,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402,F401  (the repository root on sys.path, as every script)
+import _common as C  # noqa: F401  (the repository root on sys.path, as every script)
 
 
 def problem_at(folder: Path, sets=()):
@@ -52,12 +53,38 @@ def problem_at(folder: Path, sets=()):
     return problem, follower, options, np.array(state["u"]), float(state["time"])
 
 
+def plain(problem, follower, u, t, iterations: int, modes: int = 4) -> int:
+    """Full Newton steps from ``u``, each taken apart along the smallest eigenpairs (M-orthonormal):
+    where the step goes, and whether the energy along it is the quadratic model's."""
+    factor, eig = follower.factor, follower.eigensolver
+    M = problem.mass
+    print("iteration  residual  shift  |dx|  smallest eigenvalues  the step along their modes  "
+          "dE(1/2), dE(1) and the model's dE(1)")
+    for it in range(iterations):
+        ev = problem.evaluate(u, t, 2)
+        factor.definite(ev.hessian)
+        dx = -factor.solve(ev.gradient)
+        vals, vecs = eig(ev.hessian, factor, modes)
+        along = vecs.T @ (M * dx)
+        model = float(ev.gradient @ dx) / 2.0  # g.dx + dx.K.dx / 2 for the Newton step of K
+        de = [problem.evaluate(u + s * dx, t, 0).energy - ev.energy for s in (0.5, 1.0)]
+        print(f"{it:3d}  {ev.residual:.3g}  {factor.shift:.2g}  {np.linalg.norm(dx):.3g}  "
+              f"{np.array2string(np.asarray(vals), precision=2)}  {np.array2string(along, precision=2)}  "
+              f"{de[0]:.3g} {de[1]:.3g} ({model:.3g})", flush=True)
+        u = u + dx
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folder", type=Path, help="a run folder with case.toml and state.npz")
     ap.add_argument("--dt", type=float, default=0.0, help="minimise at the state's time plus this (default 0)")
     ap.add_argument("--walk", action="store_true", help="call the valley walk itself instead of minimising")
     ap.add_argument("--walks", type=int, default=1, help="with --walk: walks in a row (default 1)")
+    ap.add_argument("--plain", type=int, default=0, metavar="N",
+                    help="instead: N plain Newton iterations (full steps, no line search, no walks), each with "
+                         "the smallest eigenpairs, the step's components along them and the energy at half and "
+                         "the full step against the quadratic model's")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key of the run's case (solver.* keys change the minimisation; repeatable)")
     args = ap.parse_args(argv)
@@ -72,6 +99,8 @@ def main(argv=None) -> int:
     factor, eig = follower.factor, follower.eigensolver
     print(f"{args.folder}: state at t = {t0:.10g}, minimised at t = {t:.10g}; {u.size} unknowns, "
           f"tolerance {options.newton.tolerance:g}, valley_walks {options.newton.valley_walks}")
+    if args.plain:
+        return plain(problem, follower, u, t, args.plain)
     if not args.walk:
         t1 = time.perf_counter()
         r = newton.minimize(problem, u, t, factor, options.newton, eigensolver=eig)
