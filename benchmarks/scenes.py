@@ -579,8 +579,42 @@ def main(argv=None) -> int:
         C.splice(PAGE, f"scene:{scene.name}", text, source="benchmarks/scenes.py")
         results["scenes"][scene.name] = measured
         print(f"{scene.name}: {len(measured['rows'])} rows, pictures {pics}", flush=True)
+    if not args.only:
+        text, results["compute"] = compute(args.paper)
+        C.splice(PAGE, "scenes_compute", text, source="benchmarks/scenes.py")
     C.save(RUNS / ("paper" if args.paper else "coarse") / "scenes.json", results)
     return 0 if all(r["status"] == "complete" for r in ran) else 1
+
+
+def compute(paper: bool) -> tuple[str, dict]:
+    """What the whole set cost: the run wall time of its finished runs (every segment of a
+    resumed one; a copied twin not counted), per scene and in all, and the code versions."""
+    per, digests, machines, copies, unfinished, runs = {}, set(), set(), 0, 0, 0
+    for scene in SCENES:
+        for _, _, folder, _ in tasks(scene, paper):
+            s = C.read_summary(folder)
+            if s is None or s.get("status") not in ("complete", "failed"):
+                unfinished += 1
+                continue
+            if copied_from(folder):
+                copies += 1
+                continue
+            runs += 1
+            per[scene.name] = per.get(scene.name, 0.0) + (wall_of(s) or 0.0)
+            digests.add(digest_of(s) or "?")
+            env = s.get("environment", {})
+            threads = (env.get("thread_env") or {}).get("MKL_NUM_THREADS", "unset")
+            machines.add(f"{env.get('platform', '?')}, {env.get('cpus', '?')} cores, MKL_NUM_THREADS {threads}")
+    total = sum(per.values())
+    text = (f"**What the set cost.** {runs} runs, {total / 3600:.1f} h of run wall time in all "
+            f"({', '.join(f'{name} {w / 60:.0f} min' for name, w in per.items())})"
+            + (f"; {copies} more {'run was a copy' if copies == 1 else 'runs were copies'} of a twin (the same "
+               "case) and cost nothing" if copies else "")
+            + (f"; {unfinished} runs not finished" if unfinished else "")
+            + f". Code: source digest {', '.join(f'`{d}`' for d in sorted(digests))}. Machine (the runs' "
+            "`summary.json`): " + "; ".join(sorted(machines)) + ".")
+    return text, {"runs": runs, "copies": copies, "unfinished": unfinished, "seconds": total, "per_scene": per,
+                  "digests": sorted(digests), "machines": sorted(machines)}
 
 
 if __name__ == "__main__":
