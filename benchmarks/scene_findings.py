@@ -301,7 +301,7 @@ def flat_psi_sweep(runs: Runs, last) -> list[str]:
 @over_members("sunflower_hinge")
 def sunflower_hinge(runs: Runs, last) -> list[str]:
     out = [f"{lab}: normal tilt {d1(x.get('normal_tilt_deg'))} degrees, k1 = {g(k1(x))}, mean m.n = "
-           f"{g(x['mean_m_dot_n'])}" + (f", I_c = {g(critical(s), 4)}" if critical(s) else "")
+           f"{g(x['mean_m_dot_n'])}" + (f", I_c = {g(critical(s), 4)}" if critical(s) else "") + "."
            for lab, s, x in last]
     pinned = [(lab, s, x) for lab, s, x in last if "no springs" in lab]
     if pinned:
