@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -114,7 +115,7 @@ def main(argv=None):
     lines = [f"Measured by `python benchmarks/azimuthal_defect.py` on the runs of `cases/azimuthal_defect.toml` "
              f"and `cases/flat_normal.toml` ({d2['vertices']} vertices, source digest "
              + ", ".join(sorted({f'`{r["digest"]}`' for _, r in rows})) + f"; machine-independent numbers).", "",
-             f"![cross-sections](img/{args.picture.name})", "",
+             f"![cross-sections]({Path(os.path.relpath(args.picture.resolve(), args.page.resolve().parent)).as_posix()})", "",
              "| state | k1, k2 (area means) | H at the axis line (abs(s) < 0.1) | H, inner half | H, outer half | "
              "H at the rim (abs(s) > 0.9) | rim height, mean / largest |",
              "|---|---|---|---|---|---|---|"]
