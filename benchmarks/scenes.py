@@ -221,19 +221,6 @@ def status(work: list[tuple[str, list[str], Path]]) -> list[str]:
 # --------------------------------------------------------------- observables
 
 
-def step_at(summary: dict, t: float | None) -> dict:
-    """The step nearest schedule time ``t`` (the last one for None)."""
-    steps = summary["steps"]
-    if t is None:
-        return steps[-1]
-    return min(steps, key=lambda s: (abs(s["time"] - t), s["time"]))
-
-
-def critical(summary: dict) -> float | None:
-    b = C.first(summary)
-    return None if b is None else b.get("intensity")
-
-
 def row_of(step: dict) -> dict:
     k1, k2 = step["mean_principal_curvatures"]
     return {"I": step["intensity"], "psi": step["psi"], "theta": step["theta"], "k1": k1, "k2": k2,
@@ -263,7 +250,7 @@ def measure(scene: Scene, paper: bool) -> dict:
             if s is None:
                 row["status"] = "not run"
             else:
-                row.update(row_of(step_at(s, scene.picture_time)), status=s["status"], I_c=critical(s),
+                row.update(row_of(F.at(s, scene.picture_time)), status=s["status"], I_c=F.critical(s),
                            vertices=s["mesh"]["vertices"], wall=wall_of(s), digest=digest_of(s),
                            copied_from=copied_from(m.directory))
                 if scene.name == "rectangle_director":
@@ -274,7 +261,7 @@ def measure(scene: Scene, paper: bool) -> dict:
     if s is None:
         out["rows"].append({"member": scene.name, "status": "not run"})
         return out
-    base = {"status": s["status"], "I_c": critical(s), "vertices": s["mesh"]["vertices"], "wall": wall_of(s),
+    base = {"status": s["status"], "I_c": F.critical(s), "vertices": s["mesh"]["vertices"], "wall": wall_of(s),
             "digest": digest_of(s)}
     times = {"flat_angled": (0.025, 0.0375, 1.0), "azimuthal_defect": (1.0, 2.0),
              "spherical_cap": (0.05, 0.1, 1.0), "spherical_dome": (0.1, 0.3, 1.0),
@@ -285,7 +272,7 @@ def measure(scene: Scene, paper: bool) -> dict:
             out["turn"] = turn_numbers(turn)
         times = (1.0, 1.45, 1.9, 2.35, 2.8, s["steps"][-1]["time"])
     for i, t in enumerate(times or (None,)):
-        row = {"member": f"t = {step_at(s, t)['time']:.4g}", **row_of(step_at(s, t)), **base}
+        row = {"member": f"t = {F.at(s, t)['time']:.4g}", **row_of(F.at(s, t)), **base}
         if i:
             row.pop("wall")  # one wall time per run
         out["rows"].append(row)
@@ -293,8 +280,8 @@ def measure(scene: Scene, paper: bool) -> dict:
         o = C.read_summary(out_dir(BY_NAME[other], paper))
         if o is not None:
             t = 1.0
-            out["rows"].append({"member": f"{other}, t = {t:g}", **row_of(step_at(o, t)), "status": o["status"],
-                                "I_c": critical(o), "vertices": o["mesh"]["vertices"], "wall": wall_of(o),
+            out["rows"].append({"member": f"{other}, t = {t:g}", **row_of(F.at(o, t)), "status": o["status"],
+                                "I_c": F.critical(o), "vertices": o["mesh"]["vertices"], "wall": wall_of(o),
                                 "digest": digest_of(o)})
     return out
 
