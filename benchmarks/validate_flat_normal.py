@@ -176,8 +176,8 @@ def main(argv=None):
         "Regenerate:",
         "",
         "```bash",
-        "photoshell run cases/flat_normal.toml -o results/flat_normal --overwrite",
-        "python benchmarks/validate_flat_normal.py results/flat_normal",
+        f"photoshell run cases/flat_normal.toml -o {C.rel(args.run)} --overwrite",
+        f"python benchmarks/validate_flat_normal.py {C.rel(args.run)}",
         "```",
         "",
         f"Measured on: {C.machine_line(C.machine_info())}; photoshell {summary['photoshell_version']} "
