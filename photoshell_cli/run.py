@@ -114,13 +114,18 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
             try:
                 if u is None:
                     u = follower.initial(np.zeros(model.n_dofs), writer.on_step)
-                status = rf.INTERRUPTED if flag["stop"] else \
-                    follower.run(u, t, index, writer.on_step, should_stop=lambda: flag["stop"] is not None)
+                stop = lambda: flag["stop"] is not None or writer.short is not None  # noqa: E731
+                status = rf.INTERRUPTED if stop() else \
+                    follower.run(u, t, index, writer.on_step, should_stop=stop)
             except ConvergenceError as exc:
                 writer.finish(rf.FAILED, str(exc))
                 raise
-        reason = f"stopped by {flag['stop']} after step {summary['steps'][-1]['index']}" \
-            if status == rf.INTERRUPTED else follower.stopped
+        last = summary["steps"][-1]["index"]
+        if status == rf.INTERRUPTED and flag["stop"] is None:  # the disk: resumable, but an error
+            writer.finish(status, f"stopped after step {last}: {writer.short}")
+            raise OutputError(f"{writer.short}: stopped after step {last}; free some space, then continue "
+                              "(photoshell run --resume, or the same sweep again)")
+        reason = f"stopped by {flag['stop']} after step {last}" if status == rf.INTERRUPTED else follower.stopped
         return writer.finish(status, reason)
     finally:
         folder.release()
@@ -191,6 +196,9 @@ class StepWriter:
         self.series = None
         self.reported = 0
         self.resume_time = None
+        #: why the disk may not hold the next step (RunFolder.space_short), or None
+        self.short = None
+        self._series_step = 0  # the most a step has added to the series (bytes)
 
     def describe(self, t) -> dict:
         intensity, psi, theta = self.schedule.at(t)
@@ -235,6 +243,7 @@ class StepWriter:
         entry = rec.as_dict() | self.describe(rec.time) | step_observables(model, u, fields, light)
         last = rec.time >= self.schedule.end - LAST_STEP_RTOL * max(self.schedule.end - self.schedule.start, 1.0)
         entry["written"] = bool(rec.index % self.every == 0 or last)
+        before = self.folder.file_bytes()
         if entry["written"]:
             U = model.displacement(u)
             cells = dict(fields) | ({"director": model.director} if model.director is not None else {}) \
@@ -244,12 +253,20 @@ class StepWriter:
         self.folder.write_state(self.follower.state(), rec.index)
         self.summary["steps"].append(entry)
         self._write()
+        self._check_space(before)
         if self.reporter is not None:
             self.reporter.step(entry)
             for b in self.summary["bifurcations"][self.reported:]:
                 if hasattr(self.reporter, "event"):
                     self.reporter.event(describe_bifurcation(b))
             self.reported = len(self.summary["bifurcations"])
+
+    def _check_space(self, before: dict[str, int]) -> None:
+        """After a step: will the disk hold the next one? The series grows by a step; the
+        state and the summary are rewritten whole, through a temporary copy."""
+        after = self.folder.file_bytes()
+        self._series_step = max(self._series_step, after[rf.H5] + after[rf.XDMF] - before[rf.H5] - before[rf.XDMF])
+        self.short = self.folder.space_short(self._series_step + after[rf.STATE] + after[rf.SUMMARY])
 
     def _write(self):
         self.summary["bifurcations"] = [e.to_dict(self.describe) for e in self.follower.events]

@@ -115,3 +115,17 @@ def follower_for(model, keyframes, *, solver="superlu", monitor=True, overrides=
     problem = ShellProblem(model, schedule)
     return Follower(problem, make_solver(solver, problem.pattern), path_options(case), start=schedule.start,
                     end=schedule.end, landings=schedule.times, monitor=ShapeMonitor(model) if monitor else None)
+
+
+class FillingDisk:
+    """``shutil.disk_usage`` of a disk of ``capacity`` bytes that holds only the run folder
+    ``folder``: its free space falls as the run writes."""
+
+    def __init__(self, folder, capacity):
+        self.folder, self.capacity = folder, capacity
+
+    def __call__(self, path):
+        import shutil
+
+        used = sum(f.stat().st_size for f in self.folder.rglob("*") if f.is_file())
+        return shutil._ntuple_diskusage(self.capacity, used, max(self.capacity - used, 0))

@@ -167,6 +167,8 @@ def _run(sweep, members, *, jobs, scheduler, overwrite, quiet, whole) -> None:
         done[0] += 1
         if res.status == FAILED:
             typer.echo(f"photoshell: member {res.index} {res.folder} failed: {res.reason}", err=True)
+        elif res.status == INTERRUPTED and res.reason:
+            typer.echo(f"photoshell: member {res.index} {res.folder} interrupted: {res.reason}", err=True)
         elif res.status == "not run":
             log(f"[{done[0]}/{total}] member {res.index} {res.folder}: not run")
         else:

@@ -21,6 +21,11 @@ Lustre does so when mounted with ``-o flock``, and with ``-o localflock`` only
 processes on one node see it. Where the file system has no locks at all
 (``ENOLCK``, ``EOPNOTSUPP``) the folder is written unguarded, as before locks
 existed: a sweep never runs two processes on one member folder anyway.
+
+**The disk.** A run does not start on a disk with less than ``DISK_FLOOR`` free,
+and it stops cleanly between steps (status interrupted, resumable with
+``--resume``) once the space left is less than ``DISK_RESERVE_STEPS`` times what
+a step writes, rather than failing in the middle of a write when the disk fills.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import errno
 import json
 import os
 import platform
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +53,16 @@ STATE = "state.npz"
 LOCK = ".lock"
 #: Summary ``status`` values.
 RUNNING, COMPLETE, INTERRUPTED, FAILED = "running", "complete", "interrupted", "failed"
+
+
+#: The least free space a run starts with, and keeps (bytes).
+DISK_FLOOR = 64 * 2**20
+#: A run stops before a step once the disk holds fewer than this many steps' writes.
+DISK_RESERVE_STEPS = 3
+
+
+def megabytes(n: float) -> str:
+    return f"{n / 2**20:.0f} MB"
 
 
 def step_group(index: int) -> str:
@@ -134,10 +150,29 @@ class RunFolder:
                               "or --resume to continue it")
         if resume and not (self.dir / STATE).exists():
             raise OutputError(f"{self.dir}: nothing to resume (no {STATE}); run without --resume")
+        if (free := self.free_bytes()) < DISK_FLOOR:
+            raise OutputError(f"{self.dir}: only {megabytes(free)} free on its disk; a run needs "
+                              f"{megabytes(DISK_FLOOR)} to start")
         self.lock = FolderLock(self.dir, "another run is writing this folder").acquire()
 
     def release(self) -> None:
         self.lock.release()
+
+    def free_bytes(self) -> int:
+        return shutil.disk_usage(self.dir).free
+
+    def file_bytes(self) -> dict[str, int]:
+        """The sizes of the files a step writes (0 for one not there yet)."""
+        return {name: (self.dir / name).stat().st_size if (self.dir / name).exists() else 0
+                for name in (H5, XDMF, STATE, SUMMARY)}
+
+    def space_short(self, step_bytes: int) -> str | None:
+        """Why the disk may not hold the next step (module docstring), or None."""
+        free = self.free_bytes()
+        if free >= max(DISK_FLOOR, DISK_RESERVE_STEPS * step_bytes):
+            return None
+        return (f"{self.dir}: {megabytes(free)} left on its disk, where a step writes up to "
+                f"{megabytes(step_bytes)}")
 
     def write_case(self, data: dict) -> None:
         """The resolved case; on resume, first checked against the one the folder was run with."""

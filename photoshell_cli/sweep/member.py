@@ -229,6 +229,8 @@ def run_member(task: MemberTask, reporter=None) -> MemberResult:
             result.wall_time = run_wall_time(summary)
         except PhotoshellError as exc:
             result.reason = " ".join(str(exc).split())
+            if (read_json(directory / SUMMARY) or {}).get("status") == INTERRUPTED:  # a full disk: resumable
+                result.status = INTERRUPTED
         except Exception as exc:  # noqa: BLE001  (a bug must not stop the other members)
             result.reason = f"internal error: {type(exc).__name__}: {' '.join(str(exc).split())}"
             detail = traceback.format_exc()

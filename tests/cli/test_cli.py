@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import SigtermAtStep, small_case_text
+from helpers import FillingDisk, SigtermAtStep, small_case_text
 from typer.testing import CliRunner
 
 from photoshell_cli.cli.main import app
@@ -194,6 +194,55 @@ def test_a_run_resumed_twice_counts_every_segment_of_its_wall_time(case_file, tm
     assert done["wall_time_before_resume"] == pytest.approx(first["wall_time"] + second["wall_time"], rel=1e-12)
     assert run_wall_time(done) == pytest.approx(first["wall_time"] + second["wall_time"] + done["wall_time"],
                                                 rel=1e-12)
+
+
+def test_a_filling_disk_stops_the_run_cleanly_and_resume_finishes_it(case_file, tmp_path, monkeypatch):
+    """On a disk that can hold only part of the run, the run stops between steps (status
+    interrupted, every written file valid), says in one line what is short and how to go on,
+    exits 5, and --resume on a disk with room ends where an uninterrupted run ends."""
+    from photoshell_cli.output import run_folder as rf
+    from photoshell_cli.output.xdmf import read_series
+
+    case_file.write_text(CASE.replace("step = 0.02", "step = 0.005"))
+    full = tmp_path / "full"
+    assert _run("run", case_file, "-o", full, "-q").exit_code == 0
+    held = sum(f.stat().st_size for f in full.rglob("*") if f.is_file())
+    steps = len(json.loads((full / "summary.json").read_text())["steps"])
+    out = tmp_path / "part"
+    out.mkdir()
+    # room for the floor, and for about half the run's files beyond it
+    monkeypatch.setattr(rf.shutil, "disk_usage", FillingDisk(out, rf.DISK_FLOOR + held // 2))
+    res = _run("run", case_file, "-o", out, "-q")
+    assert res.exit_code == 5
+    line = res.output.strip()
+    assert len(line.splitlines()) == 1 and "left on its disk" in line and "--resume" in line, line
+    part = json.loads((out / "summary.json").read_text())
+    assert part["status"] == "interrupted" and "left on its disk" in part["reason"]
+    assert 1 < len(part["steps"]) < steps
+    assert len(read_series(out)) == len(part["steps"])
+    assert not (out / ".lock").exists()
+    monkeypatch.undo()
+    assert _run("run", case_file, "-o", out, "-q", "--resume").exit_code == 0
+    done = json.loads((out / "summary.json").read_text())
+    ref = json.loads((full / "summary.json").read_text())
+    assert done["status"] == "complete"
+    keys = ("time", "energy", "newton_iterations", "mean_principal_curvatures")
+    assert [{k: s[k] for k in keys} for s in done["steps"]] == [{k: s[k] for k in keys} for s in ref["steps"]]
+
+
+def test_a_run_does_not_start_on_a_full_disk(case_file, tmp_path, monkeypatch):
+    """Less than the floor free: one line naming the folder and the space, exit 5, and no
+    summary or series that could pass for a result."""
+    import shutil
+
+    from photoshell_cli.output import run_folder as rf
+
+    monkeypatch.setattr(rf.shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(10**12, 10**12 - 2**20, 2**20))
+    out = tmp_path / "full_disk"
+    res = _run("run", case_file, "-o", out, "-q")
+    assert res.exit_code == 5
+    assert str(out) in res.output and "1 MB free" in res.output and len(res.output.strip().splitlines()) == 1
+    assert not (out / "summary.json").exists() and not (out / "shell.xdmf").exists()
 
 
 def test_a_second_run_on_a_locked_folder_is_refused(case_file, tmp_path):

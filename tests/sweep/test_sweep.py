@@ -13,7 +13,7 @@ import sys
 import tomllib
 
 import pytest
-from helpers import SigtermAtStep, small_case_text
+from helpers import FillingDisk, SigtermAtStep, small_case_text
 from typer.testing import CliRunner
 
 from photoshell_cli.case.schema import toml_inline
@@ -308,6 +308,36 @@ mode = "zip"
     res = _run(path, "-o", out, "-q", "--index", "0", "--set", "solver.tolerance=1e-8",
                "--set", "solver.valley_walks=2")
     assert res.exit_code == 1 and "differs from this member's at solver.valley_walks" in res.output
+
+
+def test_a_filling_disk_stops_the_sweep_and_the_next_run_goes_on(folder, monkeypatch):
+    """The disk fills during member 0: it stops resumable (interrupted, its reason the
+    disk's), the serial sweep runs no further member and says so (exit 130); run again
+    with room, it resumes member 0 and runs member 1."""
+    from photoshell_cli.output import run_folder as rf
+
+    path = sweep_file(folder, """
+[parameters]
+"light.keyframes[*].psi" = [0, 20]
+""")
+    ref = folder / "ref"
+    assert runner.invoke(app, ["run", str(folder / "base.toml"), "-o", str(ref), "-q"]).exit_code == 0
+    held = sum(f.stat().st_size for f in ref.rglob("*") if f.is_file())
+    out = folder / "out"
+    out.mkdir()
+    monkeypatch.setattr(rf.shutil, "disk_usage", FillingDisk(out, rf.DISK_FLOOR + held // 2))
+    res = _run(path, "-o", out, "-q")
+    assert res.exit_code == 130, res.output
+    assert "left on its disk" in res.output and "sweep stopped" in res.output
+    first, second = load_sweep(path, directory=out).members
+    assert _summary(out / first.folder)["status"] == "interrupted"
+    assert json.loads((out / first.folder / "member.json").read_text())["status"] == "interrupted"
+    assert not (out / second.folder / "summary.json").exists()
+    monkeypatch.undo()
+    res = _run(path, "-o", out, "-q")
+    assert res.exit_code == 0, res.output
+    assert json.loads((out / first.folder / "member.json").read_text())["action"] == "resumed"
+    assert [_summary(out / m.folder)["status"] for m in (first, second)] == ["complete", "complete"]
 
 
 def test_local_pool_runs_members_in_parallel_and_warm(folder):
