@@ -597,7 +597,7 @@ def compute(paper: bool) -> tuple[str, dict]:
             f"({', '.join(f'{name} {w / 60:.0f} min' for name, w in per.items())})"
             + (f"; {copies} more {'run was a copy' if copies == 1 else 'runs were copies'} of a twin (the same "
                "case) and cost nothing" if copies else "")
-            + (f"; {unfinished} runs not finished" if unfinished else "")
+            + (f"; {unfinished} {'run' if unfinished == 1 else 'runs'} not finished (not counted)" if unfinished else "")
             + f". Code: source digest {', '.join(f'`{d}`' for d in sorted(digests))}. Machine (the runs' "
             "`summary.json`): " + "; ".join(sorted(machines)) + ".")
     return text, {"runs": runs, "copies": copies, "unfinished": unfinished, "seconds": total, "per_scene": per,
