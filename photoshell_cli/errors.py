@@ -48,3 +48,8 @@ class OutputError(PhotoshellError):
     """An output folder or file cannot be written (or must not be)."""
 
     exit_code = 5
+
+
+class DiskSpaceError(OutputError):
+    """The output folder's disk is (nearly) full: the run did not start, or stopped
+    cleanly between steps; it can be continued once there is room."""

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ._signals import stop_flag
-from .errors import CaseError, ConvergenceError, OutputError
+from .errors import CaseError, ConvergenceError, DiskSpaceError, OutputError
 from .mesh.build import build_mesh
 from .output import run_folder as rf
 
@@ -121,9 +121,9 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                 writer.finish(rf.FAILED, str(exc))
                 raise
         last = summary["steps"][-1]["index"]
-        if status == rf.INTERRUPTED and flag["stop"] is None:  # the disk: resumable, but an error
-            writer.finish(status, f"stopped after step {last}: {writer.short}")
-            raise OutputError(f"{writer.short}: stopped after step {last}; free some space, then continue "
+        if status == rf.INTERRUPTED and flag["stop"] is None and writer.short is not None:
+            writer.finish(status, f"stopped after step {last}: {writer.short}")  # resumable, but an error
+            raise DiskSpaceError(f"{writer.short}: stopped after step {last}; free some space, then continue "
                               "(photoshell run --resume, or the same sweep again)")
         reason = f"stopped by {flag['stop']} after step {last}" if status == rf.INTERRUPTED else follower.stopped
         return writer.finish(status, reason)
@@ -169,8 +169,8 @@ def open_folder(case, directory: Path, *, overwrite: bool, resume: bool) -> rf.R
         return rf.RunFolder(directory, overwrite=overwrite, resume=resume)
     except OutputError as exc:
         if Path(os.path.abspath(directory)) == case.output_directory():
-            raise OutputError(f"{case.source}: output.directory: {exc}") from None
-        raise OutputError(f"--output: {exc}") from None
+            raise type(exc)(f"{case.source}: output.directory: {exc}") from None
+        raise type(exc)(f"--output: {exc}") from None
 
 
 def linear_solver(case, pattern):

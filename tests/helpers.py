@@ -3,6 +3,7 @@ tests/ on the path)."""
 
 from __future__ import annotations
 
+from collections import namedtuple
 from pathlib import Path
 
 import numpy as np
@@ -117,6 +118,10 @@ def follower_for(model, keyframes, *, solver="superlu", monitor=True, overrides=
                     end=schedule.end, landings=schedule.times, monitor=ShapeMonitor(model) if monitor else None)
 
 
+#: what ``shutil.disk_usage`` returns
+DiskUsage = namedtuple("DiskUsage", "total used free")
+
+
 class FillingDisk:
     """``shutil.disk_usage`` of a disk of ``capacity`` bytes that holds only the run folder
     ``folder``: its free space falls as the run writes."""
@@ -125,7 +130,5 @@ class FillingDisk:
         self.folder, self.capacity = folder, capacity
 
     def __call__(self, path):
-        import shutil
-
         used = sum(f.stat().st_size for f in self.folder.rglob("*") if f.is_file())
-        return shutil._ntuple_diskusage(self.capacity, used, max(self.capacity - used, 0))
+        return DiskUsage(self.capacity, used, max(self.capacity - used, 0))

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..errors import OutputError
+from ..errors import DiskSpaceError, OutputError
 from .summary import write_json_atomic
 
 RESOLVED_CASE = "case.toml"
@@ -151,7 +151,7 @@ class RunFolder:
         if resume and not (self.dir / STATE).exists():
             raise OutputError(f"{self.dir}: nothing to resume (no {STATE}); run without --resume")
         if (free := self.free_bytes()) < DISK_FLOOR:
-            raise OutputError(f"{self.dir}: only {megabytes(free)} free on its disk; a run needs "
+            raise DiskSpaceError(f"{self.dir}: only {megabytes(free)} free on its disk; a run needs "
                               f"{megabytes(DISK_FLOOR)} to start")
         self.lock = FolderLock(self.dir, "another run is writing this folder").acquire()
 

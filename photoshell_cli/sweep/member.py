@@ -33,7 +33,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..case.load import Case
-from ..errors import PhotoshellError
+from ..errors import DiskSpaceError, PhotoshellError
 from ..output.run_folder import COMPLETE, FAILED, INTERRUPTED, RESOLVED_CASE, RUNNING, STATE, SUMMARY
 
 #: The sweep's own record in a member's run folder (beside the run's files).
@@ -229,7 +229,7 @@ def run_member(task: MemberTask, reporter=None) -> MemberResult:
             result.wall_time = run_wall_time(summary)
         except PhotoshellError as exc:
             result.reason = " ".join(str(exc).split())
-            if (read_json(directory / SUMMARY) or {}).get("status") == INTERRUPTED:  # a full disk: resumable
+            if isinstance(exc, DiskSpaceError):  # stopped (or not started) on a full disk: resumable
                 result.status = INTERRUPTED
         except Exception as exc:  # noqa: BLE001  (a bug must not stop the other members)
             result.reason = f"internal error: {type(exc).__name__}: {' '.join(str(exc).split())}"

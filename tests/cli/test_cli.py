@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import FillingDisk, SigtermAtStep, small_case_text
+from helpers import DiskUsage, FillingDisk, SigtermAtStep, small_case_text
 from typer.testing import CliRunner
 
 from photoshell_cli.cli.main import app
@@ -233,11 +233,9 @@ def test_a_filling_disk_stops_the_run_cleanly_and_resume_finishes_it(case_file, 
 def test_a_run_does_not_start_on_a_full_disk(case_file, tmp_path, monkeypatch):
     """Less than the floor free: one line naming the folder and the space, exit 5, and no
     summary or series that could pass for a result."""
-    import shutil
-
     from photoshell_cli.output import run_folder as rf
 
-    monkeypatch.setattr(rf.shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(10**12, 10**12 - 2**20, 2**20))
+    monkeypatch.setattr(rf.shutil, "disk_usage", lambda p: DiskUsage(10**12, 10**12 - 2**20, 2**20))
     out = tmp_path / "full_disk"
     res = _run("run", case_file, "-o", out, "-q")
     assert res.exit_code == 5
