@@ -137,5 +137,5 @@ class ShellProblem:
     def improve(self, u, t):
         if rigid.pin_of(self.model) is None:
             return u
-        moved, angle = rigid.best_rotation(self.model, u, self.light(t))
+        moved, angle = rigid.best_rotation(self.model, u, self.light(t), energy_floor=self.roundoff_energy)
         return moved if angle else u

@@ -51,10 +51,24 @@ def rotated(model, u_free, omega, pin) -> np.ndarray:
     return np.concatenate([(new - X[model.free_vertices]).ravel(), u_free[model.n_position_dofs:]])
 
 
-def best_rotation(model, u_free, light, *, max_iterations=50):
+class _AtFloor(Exception):
+    """The search reached the round-off floor of the energy at ``omega``: nothing is lower."""
+
+    def __init__(self, omega):
+        super().__init__()
+        self.omega = np.array(omega, dtype=float)
+
+
+def best_rotation(model, u_free, light, *, energy_floor=0.0, max_iterations=50):
     """The state rotated about the pin to the lowest energy (or ``u_free`` itself).
 
-    Returns ``(u, angle)``, ``angle`` the rotation applied in radians."""
+    The energy is a sum of non-negative terms, so a rotation whose energy is at
+    or below ``energy_floor`` (the round-off of a stress-free state) is a best
+    one: a state already there is returned as it is after one evaluation, and
+    the search stops at the first rotation that gets there. (Without the floor a
+    pinned sheet standing edge-on, step after step of a swivel, cost a full
+    search on its round-off torque: up to 50 evaluations a step.) Returns
+    ``(u, angle)``, ``angle`` the rotation applied in radians."""
     from scipy.optimize import minimize as scipy_minimize
 
     pin = pin_of(model)
@@ -73,12 +87,25 @@ def best_rotation(model, u_free, light, *, max_iterations=50):
         return ev.energy, np.sum(np.cross(r, g), axis=0)  # sum_i r_i x g_i = dE/domega
 
     e0, g0 = fun(np.zeros(3))
-    if not np.isfinite(e0) or not np.any(g0):
+    if not np.isfinite(e0) or e0 <= energy_floor or not np.any(g0):
         return u_free, 0.0
     scale = abs(e0) or 1.0
-    res = scipy_minimize(lambda w: tuple(v / scale for v in fun(w)), np.zeros(3), jac=True,
-                         method="BFGS", options={"maxiter": max_iterations, "gtol": ROTATION_GTOL})
-    angle = float(np.linalg.norm(res.x))
-    if not np.isfinite(res.fun) or res.fun >= 1.0 or angle < MIN_ANGLE:
+
+    def scaled(omega):
+        if not np.any(omega):
+            return 1.0, g0 / scale  # the start, evaluated above
+        e, g = fun(omega)
+        if e <= energy_floor:
+            raise _AtFloor(omega)
+        return e / scale, g / scale
+
+    try:
+        res = scipy_minimize(scaled, np.zeros(3), jac=True, method="BFGS",
+                             options={"maxiter": max_iterations, "gtol": ROTATION_GTOL})
+        omega, best = res.x, res.fun
+    except _AtFloor as stop:
+        omega, best = stop.omega, 0.0
+    angle = float(np.linalg.norm(omega))
+    if not np.isfinite(best) or best >= 1.0 or angle < MIN_ANGLE:
         return u_free, 0.0
-    return rotated(model, u_free, res.x, pin), angle
+    return rotated(model, u_free, omega, pin), angle

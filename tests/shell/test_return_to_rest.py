@@ -59,6 +59,49 @@ def test_a_pinned_sheet_stays_edge_on_all_the_way_down(tmp_path):
         assert st["residual"] <= 1e-9
 
 
+def test_an_edge_on_pinned_sheet_is_not_searched_for_a_rotation(small_disc, monkeypatch):
+    """A pinned sheet standing edge-on has only round-off energy: no rotation can lower it,
+    so the start is kept after one evaluation. Before, a BFGS search on the round-off
+    torque took up to 50 evaluations every step (79 % of the 12417-vertex pinned swivel)."""
+    import numpy as np
+
+    from photoshell_cli.shell import rigid
+    from photoshell_cli.shell.light import Schedule
+    from photoshell_cli.shell.problem import ShellProblem
+
+    model = make_model(small_disc, thickness=0.01, clamp=1)
+    p = ShellProblem(model, Schedule.from_keyframes([dict(time=0, intensity=0.05, psi=60, theta=0)]))
+    lit, pin = p.light(0.0), rigid.pin_of(model)
+    # the flat sheet turned rigidly about the pin until its normal is perpendicular to the light
+    z, d = np.array([0.0, 0.0, 1.0]), np.asarray(lit.direction, dtype=float)
+    k = np.cross(z, d)
+    alpha = np.arccos(z @ d / np.linalg.norm(d))
+    u = rigid.rotated(model, np.zeros(model.n_dofs), (alpha - np.pi / 2) * k / np.linalg.norm(k), pin)
+    assert np.max(np.abs(model.fields(u, lit)["m_dot_n"])) < 1e-12  # edge-on
+    assert model.evaluate(u, lit, 0).energy <= p.roundoff_energy  # nothing but round-off left
+
+    energies = []  # of every evaluation
+
+    def counted(self, *a, _evaluate=type(model).evaluate, **k):
+        ev = _evaluate(self, *a, **k)
+        energies.append(ev.energy)
+        return ev
+
+    monkeypatch.setattr(type(model), "evaluate", counted)
+    assert p.improve(u, 0.0) is u
+    assert len(energies) == 1
+    energies.clear()
+    rigid.best_rotation(model, u, lit)  # without the floor a search runs on the round-off
+    assert len(energies) > 1
+    # the flat sheet facing the lamp is turned edge-on, and the search stops on reaching the floor
+    energies.clear()
+    flat = np.zeros(model.n_dofs)
+    moved = p.improve(flat, 0.0)
+    assert moved is not flat
+    assert energies[-1] <= p.roundoff_energy and min(energies[:-1]) > p.roundoff_energy
+    assert abs(np.mean(model.fields(moved, lit)["m_dot_n"])) < 1e-9
+
+
 def test_the_light_energy_bound_bounds_the_reference_energy(small_disc):
     from photoshell_cli.shell.light import Schedule
     from photoshell_cli.shell.problem import ShellProblem
