@@ -57,9 +57,10 @@ FLOAT_KINDS = ("state", "value", "eigen", "residual")
 #: replayed by ``--plan``: on every page, members of every code version it quotes, the smallest
 #: of each kind (the larger members of a series run the same code paths on a finer mesh).
 PLAN = {
-    "validation.md (the flat disc, the analytic cylinder)": ["results/flat_normal"],
+    "validation.md (the flat disc, the analytic cylinder)": ["results/scenes/paper/flat_normal"],
     "validation.md (Table 1)": [f"results/table1/{g}_psi{p}_n3000_nu0.4{s}"
                                 for g, s in (("flat", ""), ("cap", "_down")) for p in (0, 30, 60)],
+    "validation.md (Table 1, mid-edge angles)": ["results/table1/flat_psi0_n3000_nu0.4_midedge_angle"],
     "validation.md (the cap's radius study)": ["results/cap_radius/cap_R10.025_n1000_nu0.4"],
     "accuracy.md (the main series)": ["results/accuracy_lattice/critical_n1000",
                                       "results/accuracy_lattice/i05_n1000"],

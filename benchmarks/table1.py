@@ -251,7 +251,7 @@ def reading(by, nodes_all, nus):
                        else f"it rises from {vert[0][1]:.4f} at psi = {vert[0][0]} to {vert[-1][1]:.4f} at "
                             f"psi = {vert[-1][0]}: nearly constant, but less so than the flat disc's")
             out.append(f"* **I_c cos psi** ({name}, {nodes_all[0]} vertices, nu = {MAIN_NU:g}, psi = "
-                       f"{', '.join(str(p) for p, _ in vert)}) stays within {min(v):.4f} .. {max(v):.4f} "
+                       f"{', '.join(str(p) for p, _ in vert)}) stays within {min(v):.5f} .. {max(v):.5f} "
                        f"({spread:.1f} %); {verdict}.")
     for nu in nus:
         for (g, sign), name in names.items():
