@@ -124,11 +124,12 @@ def main(argv=None):
         pair("simulation extrapolated / ansatz, continuum", ext["energy"], d["continuum"],
              f"both continuum ({ext['how']} to {ext['finest']:,} vertices, {ext['source']}; not shown to be "
              "asymptotic, docs/accuracy.md)")
-    angle = None
+    angle = angle_run = None
     if a.angle_run is not None:
         sa = C.read_summary(a.angle_run)
         if sa is not None and sa.get("status") == "complete":
             angle = step_at(sa, INTENSITY)
+            angle_run = {"digest": sa["environment"].get("source_digest"), "wall_time": sa["wall_time"]}
             imp = sa["case"]["stability"].get("imperfection", 0.0)
             pair(f"simulation with mid-edge angles ({sa['mesh']['vertices']}) / ansatz, continuum", angle["energy"],
                  d["continuum"], "the consistent scheme, about 0.2 % above its own limit here (docs/accuracy.md)"
@@ -136,7 +137,7 @@ def main(argv=None):
     nearest = min(rows, key=lambda r: abs(r["gap"] - PAPER_GAP))
     out = C.record("cylinder_gap") | {"poisson": nu, "thickness": t, "run": C.rel(a.run),
                                       "run_digest": s["environment"].get("source_digest"), "discrete_ansatz": d,
-                                      "extrapolated": ext, "rows": rows, "nearest": nearest["pair"]}
+                                      "extrapolated": ext, "rows": rows, "nearest": nearest["pair"], "angle_run": angle_run}
     C.save(OUT, out)
     lines = ["## The analytic cylinder's gap, like for like", "",
              f"The paper finds its simulated energy at I = 0.5 and its analytic cylinder's {100 * PAPER_GAP:.1f} % "
@@ -155,7 +156,10 @@ def main(argv=None):
               f"Regenerate: `python benchmarks/cylinder_gap.py {C.rel(a.run)}"
               + (f" --angle-run {C.rel(a.angle_run)}" if a.angle_run else "") + "` (seconds; the run is "
               f"`photoshell run cases/flat_normal.toml -o {C.rel(a.run)}`, source digest "
-              f"`{out['run_digest']}`). Machine: {C.machine_line(out['machine'])}."]
+              f"`{out['run_digest']}`"
+              + (f"; the mid-edge-angle run: source digest `{angle_run['digest']}`, "
+                 f"{angle_run['wall_time']:.0f} s of run wall time" if angle is not None else "")
+              + f"). Machine: {C.machine_line(out['machine'])}."]
     C.splice(PAGE, "cylinder_gap", "\n".join(lines), "benchmarks/cylinder_gap.py")
     print("\n".join(lines))
 

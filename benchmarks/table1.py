@@ -171,6 +171,8 @@ def report(results, machine, command=None):
     for r in results:
         lines.append(f"| {member_name(*r['key'])} | {r.get('vertices', '—')} | {r.get('steps', '—')} | "
                      f"{fmt(r.get('wall_time'), 0)} | {fmt(r.get('analysis_time'), 0)} | {r['status']} |")
+    total = sum(r.get("wall_time") or 0.0 for r in results)
+    lines += ["", f"In all: {len(results)} members, {total:,.0f} s of run wall time."]
     return "\n".join(lines) + "\n"
 
 
