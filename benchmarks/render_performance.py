@@ -143,7 +143,7 @@ def factorisation(eng, lin) -> list[str]:
 # ------------------------------------------------------------------ path.json
 #: A step's ``time_stability`` holds the eigenpairs and inertia, and at a critical point its whole
 #: refinement and branch switch, whose minimisations also add to ``time_assembly``,
-#: ``time_factorization`` and ``time_solve`` (solvers/path.py).
+#: ``time_factorization`` and ``time_solve`` (solvers/continuation/point.py).
 STABILITY_LABEL = "stability (with the critical point's refinement)"
 def time_rows(facts) -> list[str]:
     """Where a run's wall time went, from the step sums of its summary."""

@@ -50,7 +50,7 @@ def path_options(case):
     """The path follower's options from a resolved case (every default is the schema's)."""
     from .solvers.bifurcation import BifurcationOptions
     from .solvers.newton import NewtonOptions
-    from .solvers.path import PathOptions
+    from .solvers.continuation.options import PathOptions
 
     d = case.data
     s, L, st = d["solver"], d["light"], d["stability"]
@@ -141,7 +141,7 @@ def path_follower(case, model, schedule):
     if kinetics is None:
         from .shell.observables import ShapeMonitor
         from .shell.problem import ShellProblem
-        from .solvers.path import Follower
+        from .solvers.continuation.follower import Follower
 
         problem = ShellProblem(model, schedule)
         solver = linear_solver(case, problem.pattern)
@@ -250,7 +250,7 @@ class StepWriter:
                 | self.problem.cell_fields(history)
             points = {"displacement": U, "fixed": self.fixed} | model.vertex_fields(fields)
             self.series.write_step(rec.path_time, model.vertices + U, points, cells)
-        self.folder.write_state(self.follower.state(), rec.index)
+        self.folder.write_state(self.follower.state_arrays(), rec.index)
         self.summary["steps"].append(entry)
         self._write()
         self._check_space(before)

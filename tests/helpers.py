@@ -101,7 +101,7 @@ def observed_order(steps, errors):
 
 
 def follower_for(model, keyframes, *, solver="superlu", monitor=True, overrides=()):
-    """A :class:`~photoshell_cli.solvers.path.Follower` of ``model`` under ``keyframes``, with
+    """A :class:`~photoshell_cli.solvers.continuation.follower.Follower` of ``model`` under ``keyframes``, with
     the case schema's defaults for every option (``overrides``: ``"dotted.key=value"``)."""
     from photoshell_cli.case.load import Case, apply_overrides, validate
     from photoshell_cli.run import path_options
@@ -109,7 +109,7 @@ def follower_for(model, keyframes, *, solver="superlu", monitor=True, overrides=
     from photoshell_cli.shell.observables import ShapeMonitor
     from photoshell_cli.shell.problem import ShellProblem
     from photoshell_cli.solvers.linear import make_solver
-    from photoshell_cli.solvers.path import Follower
+    from photoshell_cli.solvers.continuation.follower import Follower
 
     schedule = Schedule.from_keyframes(keyframes)
     case = Case(validate(apply_overrides({"light": {"keyframes": list(keyframes)}}, overrides)), "<test>")

@@ -11,7 +11,7 @@ besides ``n``, ``pattern``, ``mass`` and ``size`` (:mod:`.problem`),
 ``advance(step, u1, t1)``   the history at ``t1`` once the step ended in ``u1``.
 
 :class:`Integrator` walks the schedule with the path follower's step control
-(:class:`~.path.PathOptions`: the step starts at ``step``, grows by ``grow``
+(:class:`~.continuation.steps.StepControl`: the step starts at ``step``, grows by ``grow``
 after an easy step up to ``max_step``, is halved when the step fails, down
 to ``min_step``; it lands on every landing point). Each step is Newton's
 corrector (:func:`.newton.solve`) from a predictor, the secant through the
@@ -34,17 +34,17 @@ import numpy as np
 from ..errors import ConvergenceError
 from . import records as rec_
 from . import spectrum as sp
-from .newton import Factor, minimize, solve
-from .path import (
-    ESCAPE_ATTEMPTS,
-    LANDING_EPS,
-    TIME_EPS,
-    PathOptions,
-    _json_default,
-    _jump,
-    escape_start,
-)
+from .continuation.options import PathOptions
+from .continuation.point import Accounts, escape_start, jump
+from .continuation.snap import ESCAPE_ATTEMPTS
+from .continuation.state import json_default
+from .continuation.steps import StepControl
+from .linear import Factor
+from .newton import minimize, solve
 from .records import Snap, StepRecord
+
+#: A time step that would end within this fraction of itself before a landing point ends on it.
+LANDING_STRETCH = 0.25
 
 
 class Integrator:
@@ -58,9 +58,11 @@ class Integrator:
         self.problem = problem
         self.options = options
         self.start, self.end = float(start), float(end)
-        self.span = max(abs(self.end - self.start), 1e-300)
-        self.landings = np.unique(np.asarray(list(landings) + [self.end], dtype=float))
+        self.steps = StepControl(options, start=start, end=end, landings=landings, grid=False,
+                                 stretch=LANDING_STRETCH, span_floor=1e-300)
         self.factor = Factor(solver, problem.pattern)
+        self.accounts = Accounts(self.factor, phases=("stability", "assembly", "factorization", "solve",
+                                                      "line_search"))
         self.eigensolver = sp.eigensolver_for(problem, options.eigensolver)
         self.events: list[rec_.Record] = []
         self.stopped = ""
@@ -71,19 +73,6 @@ class Integrator:
         self._previous = None      # (u, t) of the one before, on the same smooth piece
         self._vectors = None       # the last step's eigenvectors (the next analysis starts from them)
         self._result = None
-        self._reset_accounts()
-
-    # -- accounting ----------------------------------------------------------------
-    def _reset_accounts(self):
-        self._acc = dict.fromkeys(("time_stability", "time_assembly", "time_factorization", "time_solve",
-                                   "time_line_search"), 0.0)
-        self._acc["valley_walks"] = 0
-        self._count0 = self.factor.count
-
-    def _absorb(self, result):
-        for k, v in result.timings.items():
-            self._acc["time_" + k] += v
-        self._acc["valley_walks"] += getattr(result, "valley_walks", 0)
 
     # -- pieces --------------------------------------------------------------------
     def _prime(self):
@@ -95,14 +84,6 @@ class Integrator:
             self.factor.exact(ev.hessian)
         except (FloatingPointError, RuntimeError):
             pass
-        self.factor.valid = False
-
-    def _land(self, t, dt) -> float:
-        """``t + dt``, or the first landing point up to a little beyond it."""
-        t_next = t + dt
-        hits = self.landings[(self.landings > t + TIME_EPS * self.span)
-                             & (self.landings <= t_next + LANDING_EPS * self.span + 0.25 * dt)]
-        return float(hits[0]) if len(hits) else min(t_next, self.end)
 
     def _predict(self, t_next) -> np.ndarray:
         u, t = self._here
@@ -112,15 +93,13 @@ class Integrator:
         return u + (u - u0) * ((t_next - t) / (t - t0))
 
     def _minimize(self, step, u0, t):
-        self.factor.valid = False
         r = minimize(step, u0, t, self.factor, self.options.newton, eigensolver=self.eigensolver)
-        self._absorb(r)
+        self.accounts.absorb(r)
         return r
 
     def _correct(self, step, start, t_next):
-        self.factor.valid = False
         r = solve(step, start, t_next, self.factor, self.options.newton, eigensolver=self.eigensolver)
-        self._absorb(r)
+        self.accounts.absorb(r)
         if r.converged:
             return r
         r = self._minimize(step, start, t_next)
@@ -135,8 +114,8 @@ class Integrator:
         t0 = _time.perf_counter()
         ev = r.evaluation if r.hessian_fresh and r.evaluation.hessian is not None else step.evaluate(r.u, t, 2)
         spec = sp.analyse_or_inertia(step, r.u, t, ev.hessian, self.factor, o.eigenvalues, start=self._vectors,
-                                     method=o.eigensolver, state=("state", t))
-        self._acc["time_stability"] += _time.perf_counter() - t0
+                                     method=o.eigensolver, key=("state", t))
+        self.accounts.add("stability", _time.perf_counter() - t0)
         return spec
 
     def _escape(self, step, r, t, spec, index, wall0):
@@ -149,7 +128,7 @@ class Integrator:
                 break
             self.events.append(Snap(
                 time=t, step=index, from_time=t, energy_before=float(r.energy), energy_after=float(trial.energy),
-                energy_released=float(r.energy - trial.energy), jump=_jump(trial.u, r.u), how="minimisation",
+                energy_released=float(r.energy - trial.energy), jump=jump(trial.u, r.u), how="minimisation",
                 newton_iterations=int(trial.iterations), smallest_eigenvalue_before=spec.smallest,
                 wall_time=_time.perf_counter() - wall0,
                 note="the time step's equilibrium was unstable: left along its unstable mode to the minimum below"))
@@ -160,9 +139,8 @@ class Integrator:
 
     def _record(self, index, r, t, spec, cuts, wall0) -> StepRecord:
         return rec_.step_record(index, t, r, spec, cuts=cuts, branch=self.branch,
-                                wall_time=_time.perf_counter() - wall0,
-                                factorizations=self.factor.count - self._count0, path="time", path_time=t,
-                                **self._acc)
+                                wall_time=_time.perf_counter() - wall0, path="time", path_time=t,
+                                **self.accounts.record())
 
     def _complete(self, step, r, t, spec, index, cuts, wall0, on_step):
         """Commit a converged step: the history, the record, the next start."""
@@ -172,20 +150,20 @@ class Integrator:
         self.history = self.problem.advance(step, r.u, t)
         self._vectors = None if spec is None else spec.vectors
         self._result = r
-        on_landing = bool(np.any(np.abs(self.landings - t) <= TIME_EPS * self.span))
+        on_landing = self.steps.on_landing(t)
         # the secant through the last two states predicts the next, unless the schedule's rate
         # jumps here (a landing point) or the state jumped (a snap)
         self._previous = None if on_landing or snapped or self._here is None else self._here
         self._here = (r.u, t)
         on_step(self._record(index, r, t, spec, cuts, wall0), r.u)
-        self._reset_accounts()
+        self.accounts.reset()
         return r
 
     # -- the loop ------------------------------------------------------------------
     def initial(self, u0, on_step):
         """The state at ``start`` (step 0: the history's own, no time has passed)."""
         wall0 = _time.perf_counter()
-        self._reset_accounts()
+        self.accounts.reset()
         self._prime()
         step = self.problem.step(self.history, u0, self.start)
         r = self._minimize(step, u0, self.start)
@@ -201,21 +179,21 @@ class Integrator:
         o = self.options
         if self._here is None:
             self._here = (u, t)
-        while t < self.end - TIME_EPS * self.span:
+        while not self.steps.done(t):
             if should_stop():
                 return "interrupted"
             wall0 = _time.perf_counter()
-            self._reset_accounts()
+            self.accounts.reset()
             step = self.problem.step(self.history, u, t)
             dt, cuts = self.dt, 0
             while True:
-                t_next = self._land(t, dt)
+                t_next = self.steps.land(t, dt)
                 r = self._correct(step, self._predict(t_next), t_next)
                 if r.converged:
                     break
                 cuts += 1
                 dt = 0.5 * (t_next - t)
-                if cuts > o.max_cuts or dt < o.min_step:
+                if self.steps.exhausted(cuts, dt):
                     raise ConvergenceError(
                         f"Newton failed at step {index + 1} (time {t_next:.6g}) after {cuts - 1} step cuts: "
                         f"{r.reason}; try a smaller light.step or a larger solver.max_iterations",
@@ -225,12 +203,11 @@ class Integrator:
             index += 1
             r = self._complete(step, r, t_next, spec, index, cuts, wall0, on_step)
             u, t = r.u, t_next
-            easy = r.iterations <= o.easy_iterations and cuts == 0
-            self.dt = min(max(taken, dt) * o.grow, o.max_step) if easy else max(min(taken, dt), o.min_step)
+            self.dt = self.steps.after(taken, dt, r.iterations, cuts)
         return "complete"
 
     # -- resume ----------------------------------------------------------------------
-    def state(self) -> dict:
+    def state_arrays(self) -> dict:
         """Everything the next step needs (for state.npz)."""
         u, t = self._here
         out = {"u": u, "time": t, "history": self.history}
@@ -241,11 +218,11 @@ class Integrator:
         meta = {"branch": self.branch, "dt": self.dt,
                 "events": rec_.dump_events(self.events),
                 "result": {"iterations": int(self._result.iterations), "residual": float(self._result.residual)}}
-        out["meta"] = np.array(json.dumps(meta, default=_json_default))
+        out["meta"] = np.array(json.dumps(meta, default=json_default))
         return out
 
     def restore(self, data) -> tuple[np.ndarray, float]:
-        """Take up a :meth:`state` again; returns ``(u, t)``."""
+        """Take up a :meth:`state_arrays` again; returns ``(u, t)``."""
         meta = json.loads(str(data["meta"]))
         u, t = np.array(data["u"]), float(data["time"])
         self.history = np.array(data["history"])

@@ -40,6 +40,8 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
+import time
 
 import numpy as np
 
@@ -53,6 +55,8 @@ __all__ = [
     "CholmodSolver",
     "available_backends",
     "make_solver",
+    "Factor",
+    "bordered_solve",
 ]
 
 # Order of preference for "auto". cholmod is deliberately absent (SPD only).
@@ -555,3 +559,150 @@ def make_solver(name: str, pattern) -> LinearSolver:
         return _BACKENDS[key](pattern)
     avail = ", ".join(["auto", *available_backends()])
     raise BackendError(f"{name!r} is not available here; available: {avail}")
+
+
+# ----------------------------------------------------------------------------- Factor
+#: First Hessian shift of :meth:`Factor.definite`, relative to the mean |diagonal|.
+SHIFT_START = 1e-6
+#: Largest relative shift tried before giving up on a factorisation.
+SHIFT_MAX = 1e6
+#: Factor by which a shift grows until the shifted Hessian is positive definite.
+SHIFT_GROWTH = 10.0
+
+
+class Factor:
+    """The one factorisation a path's Newton iterations, analysis and tangents share.
+
+    It holds at most one factorised matrix, labelled by a ``key`` that whoever
+    factorised it chose (the path follower: ``("state", t)`` for the Hessian
+    of the equilibrium at ``t``). A caller that would reuse it asks
+    :meth:`holds` with the key it expects; every new factorisation replaces
+    the label (``None``: reusable by nobody), and a failed one leaves none. So
+    nobody invalidates by hand: work that factorises other matrices (a
+    shifted Hessian at another state, an eigen-solve's) simply leaves a label
+    no caller asks for.
+
+    ``shift`` is 0 when the factorisation is of the matrix itself (then
+    ``negative`` is its count of negative eigenvalues, or None when the backend
+    cannot tell), else the diagonal shift ``tau`` that made it positive definite.
+    ``shift_hint`` is where the next shifted factorisation starts.
+    """
+
+    def __init__(self, solver, pattern):
+        from .problem import diagonal_positions
+
+        self.solver = solver
+        self.diagonal = diagonal_positions(pattern)
+        self.shift = 0.0
+        self.negative = None
+        self.shift_hint = 0.0
+        self.count = 0
+        self.seconds = 0.0
+        self._key = None
+        self._held = False
+
+    @property
+    def key(self):
+        """The label of the factorisation held (None: none, or one nobody reuses)."""
+        return self._key if self._held else None
+
+    @property
+    def valid(self) -> bool:
+        """Does it hold a factorisation at all (labelled or not)?"""
+        return self._held
+
+    def holds(self, key) -> bool:
+        """Does it hold the factorisation labelled ``key`` (never for ``key = None``)?"""
+        return key is not None and self._held and self._key == key
+
+    def _try(self, data):
+        self.count += 1
+        t0 = time.perf_counter()
+        try:
+            self.solver.factorize(data)
+        except NotPositiveDefinite:
+            return False, None
+        except np.linalg.LinAlgError as exc:  # an exactly singular matrix (SuperLU)
+            raise FloatingPointError(str(exc)) from None
+        finally:
+            self.seconds += time.perf_counter() - t0
+        inertia = self.solver.inertia()
+        if inertia is None:
+            return True, None
+        return inertia[1] == 0 and inertia[2] == 0, int(inertia[1])
+
+    def _hold(self, shift, key):
+        self._held, self.shift, self._key = True, shift, key
+
+    def exact(self, data, key=None) -> int | None:
+        """Factorise the matrix itself; returns its negative eigenvalue count (or None)."""
+        self._held = False
+        ok, neg = self._try(data)
+        if neg is None and not ok:
+            raise FloatingPointError("the factorisation failed (the backend cannot factorise "
+                                     "an indefinite matrix)")
+        self.negative = neg
+        self._hold(0.0, key)
+        return neg
+
+    def definite(self, data, key=None) -> None:
+        """Factorise ``H``, or ``H + tau I`` with the smallest tried ``tau`` that makes it
+        positive definite. Raises FloatingPointError when no shift does."""
+        self._held = False
+        ok, neg = self._try(data)
+        self.negative = neg
+        if ok:
+            self._hold(0.0, key)
+            return
+        idx = self.diagonal
+        scale = float(np.mean(np.abs(data[idx]))) or 1.0
+        tau = max(SHIFT_START * scale, self.shift_hint)
+        shifted = data.copy()
+        while tau <= SHIFT_MAX * scale:
+            shifted[idx] = data[idx] + tau
+            ok, _ = self._try(shifted)
+            if ok:
+                self._hold(tau, key)
+                self.shift_hint = tau / SHIFT_GROWTH  # try a smaller shift first next time
+                return
+            tau *= SHIFT_GROWTH
+        raise FloatingPointError("no shift made the Hessian positive definite")
+
+    def hint_shift(self, tau: float) -> None:
+        """Start the next shifted factorisation at ``tau`` at least."""
+        self.shift_hint = max(self.shift_hint, tau)
+
+    def solve(self, rhs):
+        return self.solver.solve(rhs)
+
+
+#: Iterative-refinement sweeps of :func:`bordered_solve`, and the residual they aim at
+#: (relative to the right-hand side's scale).
+BORDER_REFINEMENTS = 3
+BORDER_RESIDUAL = 1e-10
+
+
+def bordered_solve(factor, matvec, b, c, d, rhs_u, rhs_t, *, scale, weight):
+    """Solve ``[A b; c^T d] [x; y] = [rhs_u; rhs_t]`` on the factorisation of ``A`` held.
+
+    Block elimination (Govaerts, *Numerical Methods for Bifurcations of Dynamical
+    Equilibria*, SIAM 2000, ch. 3): two solves per sweep, ``A p = rhs_u`` and
+    ``A q = b``, then ``y = (rhs_t - c.p) / (d - c.q)``. Where ``A`` is nearly
+    singular (at a fold) one sweep is not accurate: the bordered residual is
+    refined (``matvec(x) = A x``) while it is above ``BORDER_RESIDUAL * scale``,
+    with the border's row weighed by ``weight``. Returns ``(x, y)``."""
+    x = np.zeros_like(rhs_u)
+    y = 0.0
+    ru, rt = rhs_u, rhs_t
+    for _ in range(BORDER_REFINEMENTS + 1):
+        pq = factor.solve(np.column_stack([ru, b]))
+        p, q = pq[:, 0], -pq[:, 1]
+        den = float(c @ q) + d
+        step = (rt - float(c @ p)) / den if den != 0.0 else 0.0
+        x += p + q * step
+        y += step
+        ru = rhs_u - (matvec(x) + b * y)
+        rt = rhs_t - (float(c @ x) + d * y)
+        if math.hypot(float(np.linalg.norm(ru)), rt * weight) <= BORDER_RESIDUAL * scale:
+            break
+    return x, y

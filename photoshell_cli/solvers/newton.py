@@ -45,20 +45,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .linear import NotPositiveDefinite
-from .problem import diagonal_positions, hessian_matrix
+from .linear import Factor
+from .problem import hessian_matrix
 from .spectrum import NEUTRAL as NEUTRAL_SHIFT, neutral_mask
 
 #: Armijo sufficient-decrease constant.
 ARMIJO_C = 1e-4
 #: Backtracking halvings before the line search gives up.
 MAX_BACKTRACKS = 30
-#: First Hessian shift, relative to the mean |diagonal| of the Hessian.
-SHIFT_START = 1e-6
-#: Largest relative shift tried before giving up on a factorisation.
-SHIFT_MAX = 1e6
-#: Factor by which a shift grows until the shifted Hessian is positive definite.
-SHIFT_GROWTH = 10.0
 #: Energy differences below this (relative to the energy scale) are round-off.
 ENERGY_ROUNDOFF = 1e-11
 #: A held factorisation is kept (``reuse = "chord"``) while each step cuts the residual by this.
@@ -279,7 +273,6 @@ def valley_walk(problem, u, ev, factor, spectrum, tol, evaluate):
                 best = (s_star, got[0], got[1], float(d @ got[1].gradient))
             break
         s = s0 + 2.0 * (s - s0) if halvings else 2.0 * s
-    factor.valid = False  # the factorisation is of a shifted Hessian at another state
     return None if best is None else (best[1], best[2])
 
 
@@ -287,83 +280,6 @@ def valley_walk(problem, u, ev, factor, spectrum, tol, evaluate):
 MAX_DAMPED = 2
 #: A full step of :func:`solve` may raise the residual by up to this factor once (a watchdog).
 WATCHDOG_RISE = 1e3
-
-
-class Factor:
-    """A factorised Hessian that Newton iterations and the analysis may reuse.
-
-    ``shift`` is 0 when the factorisation is of the exact Hessian (then
-    ``negative`` is its count of negative eigenvalues, or None when the backend
-    cannot tell), else the diagonal shift ``tau`` that made it positive definite.
-    ``state`` is an opaque key of what it was factorised at (the caller's).
-    """
-
-    def __init__(self, solver, pattern):
-        self.solver = solver
-        self.diagonal = diagonal_positions(pattern)
-        self.valid = False
-        self.shift = 0.0
-        self.negative = None
-        self.state = None
-        self._next_shift = 0.0
-        self.count = 0
-        self.seconds = 0.0
-
-    def _try(self, data):
-        self.count += 1
-        t0 = time.perf_counter()
-        try:
-            self.solver.factorize(data)
-        except NotPositiveDefinite:
-            return False, None
-        except np.linalg.LinAlgError as exc:  # an exactly singular matrix (SuperLU)
-            raise FloatingPointError(str(exc)) from None
-        finally:
-            self.seconds += time.perf_counter() - t0
-        inertia = self.solver.inertia()
-        if inertia is None:
-            return True, None
-        return inertia[1] == 0 and inertia[2] == 0, int(inertia[1])
-
-    def exact(self, data, state=None) -> int | None:
-        """Factorise ``H`` itself; returns its negative eigenvalue count (or None)."""
-        self.valid = False
-        ok, neg = self._try(data)
-        if neg is None and not ok:
-            raise FloatingPointError("the factorisation failed (the backend cannot factorise "
-                                     "an indefinite matrix)")
-        self.valid, self.shift, self.negative, self.state = True, 0.0, neg, state
-        return neg
-
-    def definite(self, data, state=None) -> None:
-        """Factorise ``H``, or ``H + tau I`` with the smallest tried ``tau`` that makes it
-        positive definite. Raises FloatingPointError when no shift does."""
-        self.valid = False
-        ok, neg = self._try(data)
-        self.negative = neg
-        if ok:
-            self.valid, self.shift, self.state = True, 0.0, state
-            return
-        idx = self.diagonal
-        scale = float(np.mean(np.abs(data[idx]))) or 1.0
-        tau = max(SHIFT_START * scale, self._next_shift)
-        shifted = data.copy()
-        while tau <= SHIFT_MAX * scale:
-            shifted[idx] = data[idx] + tau
-            ok, _ = self._try(shifted)
-            if ok:
-                self.valid, self.shift, self.state = True, tau, state
-                self._next_shift = tau / SHIFT_GROWTH  # try a smaller shift first next time
-                return
-            tau *= SHIFT_GROWTH
-        raise FloatingPointError("no shift made the Hessian positive definite")
-
-    def hint_shift(self, tau: float) -> None:
-        """Start the next shifted factorisation at ``tau`` at least."""
-        self._next_shift = max(self._next_shift, tau)
-
-    def solve(self, rhs):
-        return self.solver.solve(rhs)
 
 
 @dataclass
@@ -425,8 +341,6 @@ def lowest_mode(problem, u, t, hessian, factor, eigensolver):
         vals, vecs = eigensolver(hessian, factor, 1)
     except Exception:  # noqa: BLE001 - no eigenpair: the shifted step works alone
         return None
-    finally:
-        factor.valid = False  # the caller holds no usable factorisation after this
     return float(vals[0]), vecs[:, 0]
 
 
@@ -455,7 +369,7 @@ def curvature_step(problem, u, t, ev, factor, eigensolver):
 
 
 def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterations=None,
-          improve=True, eigensolver=None) -> NewtonResult:
+          improve=True, eigensolver=None, held_key=None) -> NewtonResult:
     """Newton on the equilibrium ``g(u, t) = 0`` from ``u0``: the exact Hessian,
     whatever its inertia (factorised at every iterate, or as ``options.reuse``
     says), and the full step unless it fails to lower the residual (then halved). The corrector of the path following: from a good
@@ -487,7 +401,7 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
     reuse = options.reuse
     if reuse not in REUSE:
         raise ValueError(f"reuse must be one of {REUSE}, got {reuse!r}")
-    held = reuse == "first" and factor.valid   # the caller's factorisation serves the first step
+    held = reuse == "first" and factor.holds(held_key)   # the caller's factorisation serves the first step
     trial_order = 1 if reuse == "chord" else 2
     ev = evaluate(u, 1 if held else 2)
     res = ev.residual
@@ -569,11 +483,12 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
 
 
 def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensolver=None,
-             improve=True) -> NewtonResult:
+             improve=True, held_key=None) -> NewtonResult:
     """Minimise ``problem``'s energy at load ``t`` from ``u0``; returns a :class:`NewtonResult`.
 
-    ``factor`` is used (with ``options.reuse`` "first" or "chord", when it is
-    valid) and is left holding the last factorisation. ``eigensolver(hessian,
+    ``factor`` is left holding the last factorisation; with ``options.reuse``
+    "first" or "chord", the first iteration uses the one it holds when that is
+    labelled ``held_key`` (the caller's factorisation of the Hessian at ``u0``). ``eigensolver(hessian,
     factor, k)`` gives negative-curvature directions (without it none are
     taken). ``improve`` lets the problem move the start first
     (``problem.improve``, e.g. a rigid rotation of a pinned sheet).
@@ -608,7 +523,7 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
             return None
         if ev.hessian is None:
             ev = evaluate(u, 2)
-        next_shift = factor._next_shift
+        next_shift = factor.shift_hint
         ls.start()
         try:
             walked = valley_walk(problem, u, ev, factor, _smallest(ev, factor, eigensolver), tol, evaluate)
@@ -616,13 +531,13 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
             walked = None
         ls.stop("line_search")
         if walked is None:
-            factor._next_shift = next_shift  # nothing happened: the next shift as it was
+            factor.shift_hint = next_shift  # nothing happened: the next shift as it was
         return walked
 
     if improve and acc.improve():
-        factor.valid = False
+        held_key = None  # the start moved: the caller's factorisation is not of its Hessian
     u = out.u
-    held = factor.valid and reuse in ("first", "chord")
+    held = reuse in ("first", "chord") and factor.holds(held_key)
     fresh_order = 2 if reuse == "exact" or (reuse == "first") else 1
     ev = evaluate(u, 2 if not held else 1)
     res = ev.residual
@@ -676,7 +591,6 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
         dx = -factor.solve(ev.gradient)
         tm["solve"] += time.perf_counter() - t0
         if not np.all(np.isfinite(dx)):
-            factor.valid = False
             return finish(False, "the linear solve gave non-finite values")
         slope = float(ev.gradient @ dx)
         if slope >= 0.0 and not fresh:

@@ -285,12 +285,13 @@ def _diag(d):
     return sp.diags(d)
 
 
-def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", state=None) -> Spectrum:
+def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", key=None) -> Spectrum:
     """The inertia and ``k`` smallest eigenpairs at ``(u, t)`` from one factorisation.
 
     ``factor`` is left holding the factorisation of ``H`` itself (or of ``H +
     delta M`` when null modes exist, ``Spectrum.shift = delta``), which the
-    caller may reuse for its tangent and its next step."""
+    caller may reuse for its tangent and its next step, labelled ``key``
+    (:class:`.linear.Factor`)."""
     t0 = time.perf_counter()
     H = hessian_matrix(problem, hessian)
     null = null_modes(problem, u, t, H)
@@ -300,7 +301,7 @@ def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", s
     if shift:
         data = hessian.copy()
         data[factor.diagonal] += shift * problem.mass
-    negative = factor.exact(data, state=state)
+    negative = factor.exact(data, key=key)
     factor.shift = shift
     info = {}
     vals, vecs = np.empty(0), None
@@ -314,16 +315,15 @@ def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", s
 
 
 def analyse_or_inertia(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg",
-                       state=None) -> Spectrum | None:
+                       key=None) -> Spectrum | None:
     """:func:`analyse`, or the inertia alone when the eigensolver fails, or None when the
-    factorisation fails too (``factor`` is then left invalid)."""
+    factorisation fails too (``factor`` then holds none)."""
     try:
-        return analyse(problem, u, t, hessian, factor, k, start=start, method=method, state=state)
+        return analyse(problem, u, t, hessian, factor, k, start=start, method=method, key=key)
     except Exception:  # noqa: BLE001 - an eigensolver or factorisation failure: inertia only
         try:
-            return Spectrum(np.empty(0), None, factor.exact(hessian, state=state))
+            return Spectrum(np.empty(0), None, factor.exact(hessian, key=key))
         except (FloatingPointError, RuntimeError):
-            factor.valid = False
             return None
 
 

@@ -23,7 +23,7 @@ def problem(model, intensity=0.0, psi=0.0, theta=0.0, end=None):
 
 def factor(problem_, backend="superlu"):
     from photoshell_cli.solvers.linear import make_solver
-    from photoshell_cli.solvers.newton import Factor
+    from photoshell_cli.solvers.linear import Factor
 
     return Factor(make_solver(backend, problem_.pattern), problem_.pattern)
 

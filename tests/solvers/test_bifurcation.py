@@ -41,7 +41,7 @@ def test_constrained_tangent_keeps_the_held_amplitudes_and_is_the_derivative(sma
     spec = sp.analyse(p, u, t, p.evaluate(u, t, 2).hessian, f, 2)
     C = (spec.vectors * p.mass[:, None]).T
     c = C @ u
-    f.exact(p.evaluate(u, t, 2).hessian, state=t)
+    f.exact(p.evaluate(u, t, 2).hessian, key=t)
     z = constrained_tangent(p, u, t, f, C)
     assert np.max(np.abs(C @ z)) < 1e-10 * np.max(np.abs(C)) * np.max(np.abs(z))
     h = 1e-4

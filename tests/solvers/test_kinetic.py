@@ -111,7 +111,7 @@ def test_resume_from_the_state_continues_identically():
     full = integrate(Relaxing(), 1.0, 0.1)
     f, records, states, status = integrate(Relaxing(), 1.0, 0.1, stop_after=4)
     assert status == "interrupted"
-    state = dict(f.state())
+    state = dict(f.state_arrays())
     state["index"] = records[-1].index
     g, rest, rest_states, status = integrate(Relaxing(), 1.0, 0.1, state=state)
     assert status == "complete"

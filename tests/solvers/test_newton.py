@@ -95,7 +95,7 @@ def test_shifted_factorisation_of_an_indefinite_hessian():
     import scipy.sparse as sp
 
     from photoshell_cli.solvers.linear import make_solver
-    from photoshell_cli.solvers.newton import Factor
+    from photoshell_cli.solvers.linear import Factor
 
     A = sp.csr_matrix(np.diag([4.0, -1.0, 2.0, 3.0]) + 0.1 * np.eye(4, k=1) + 0.1 * np.eye(4, k=-1))
     f = Factor(make_solver("superlu", A), A)
@@ -114,7 +114,8 @@ def test_neutral_residual_removes_only_neutral_components():
     from toys import ShallowWell
 
     from photoshell_cli.solvers.linear import make_solver
-    from photoshell_cli.solvers.newton import Factor, neutral_residual
+    from photoshell_cli.solvers.linear import Factor
+    from photoshell_cli.solvers.newton import neutral_residual
     from photoshell_cli.solvers.spectrum import eigensolver_for
 
     class Forced(ShallowWell):

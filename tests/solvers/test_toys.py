@@ -137,14 +137,14 @@ def test_a_minimisation_walks_along_a_neutral_valley(turn):
     (rad): the valley's stiffness (1e-7 against 1 and 2 across it, neutral) is positive at
     1.5 and negative at 2.5. The minimiser reaches the exact minimum (angle ``turn``, radius
     rho) by walking along the valley; without the walk it crawls and stops short."""
-    from photoshell_cli.solvers import newton
+    from photoshell_cli.solvers import linear, newton
     from photoshell_cli.solvers.linear import make_solver
     from photoshell_cli.solvers.spectrum import eigensolver_for
 
     toy = TiltedHat(eps=1e-7)
 
     def run(**kw):
-        f = newton.Factor(make_solver("superlu", toy.pattern), toy.pattern)
+        f = linear.Factor(make_solver("superlu", toy.pattern), toy.pattern)
         return newton.minimize(toy, toy.state(0.0), turn, f, options(**kw).newton, eigensolver=eigensolver_for(toy))
 
     r = run(newton_valley_walks=8)
@@ -163,12 +163,12 @@ def test_a_pending_watchdog_does_not_undo_a_walk():
     and eight walks ended short of the lamp, unconverged. Now the minimisation converges,
     and within the angle its tolerance allows: a tangential force eps sin(error) at most
     tol |force_scale|."""
-    from photoshell_cli.solvers import newton
+    from photoshell_cli.solvers import linear, newton
     from photoshell_cli.solvers.linear import make_solver
     from photoshell_cli.solvers.spectrum import eigensolver_for
 
     toy, turn, tol = TiltedHat(eps=1e-7, scale=100.0), 2.5, 1e-10
-    f = newton.Factor(make_solver("superlu", toy.pattern), toy.pattern)
+    f = linear.Factor(make_solver("superlu", toy.pattern), toy.pattern)
     r = newton.minimize(toy, toy.state(0.0), turn, f, options(newton_valley_walks=8, newton_tolerance=tol).newton,
                         eigensolver=eigensolver_for(toy))
     assert r.converged and 1 <= r.valley_walks < 8
@@ -181,14 +181,14 @@ def test_a_pending_watchdog_does_not_undo_a_walk():
 def test_a_valley_walk_needs_a_force_along_the_valley():
     """On the valley's floor with the lamp at the state's own angle there is nothing to walk
     for: no walk, and the state is the minimum."""
-    from photoshell_cli.solvers import newton
+    from photoshell_cli.solvers import linear, newton
     from photoshell_cli.solvers.linear import make_solver
     from photoshell_cli.solvers.spectrum import eigensolver_for
 
     toy = TiltedHat(eps=1e-7)
     u = toy.state(0.7)
     ev = toy.evaluate(u, 0.7, 2)
-    f = newton.Factor(make_solver("superlu", toy.pattern), toy.pattern)
+    f = linear.Factor(make_solver("superlu", toy.pattern), toy.pattern)
     spectrum = eigensolver_for(toy)(ev.hessian, f, 3)
     assert newton.valley_walk(toy, u, ev, f, spectrum, 1e-9, lambda w, o: toy.evaluate(w, 0.7, o)) is None
 

@@ -222,7 +222,7 @@ def options(**overrides):
     from photoshell_cli.case.load import validate
     from photoshell_cli.solvers.bifurcation import BifurcationOptions
     from photoshell_cli.solvers.newton import NewtonOptions
-    from photoshell_cli.solvers.path import PathOptions
+    from photoshell_cli.solvers.continuation.options import PathOptions
 
     resolved = validate({"light": {"keyframes": [{"time": 0.0, "intensity": 0.0, "psi": 0.0, "theta": 0.0}]}})
     d = {f"{section}.{k}": v for section, table in resolved.items() for k, v in table.items()}
@@ -247,7 +247,7 @@ def options(**overrides):
 def follow(problem, u0, start, end, monitor=None, landings=(), **overrides):
     """Follow ``problem`` from ``u0`` at ``start`` to ``end``; returns (follower, steps, states)."""
     from photoshell_cli.solvers.linear import make_solver
-    from photoshell_cli.solvers.path import Follower
+    from photoshell_cli.solvers.continuation.follower import Follower
 
     f = Follower(problem, make_solver("superlu", problem.pattern), options(**overrides), start=start, end=end,
                  landings=landings, monitor=monitor)

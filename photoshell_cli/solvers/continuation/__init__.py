@@ -1,0 +1,6 @@
+"""Path following as a small toolkit: one module per concept, each importing only those
+below it (options, state, steps, point, arclength, events, snap, follower).
+
+:class:`~.follower.Follower` follows a problem's equilibria along its load;
+the time integrator (:mod:`..kinetic`) shares its step control and points.
+"""

@@ -1,0 +1,169 @@
+"""Events: what the follower watches for at every converged step, apart from what it does.
+
+An event observes a point (an :class:`Observation`: the point, the step it
+ends, and the monitor's asymmetry there) together with the follower's state,
+and returns an :class:`Outcome` or None: a record for summary.json, an action
+that responds (a function of :mod:`.snap` that returns the point the path
+goes on from), and a reason to stop once the step is written. The follower
+asks its events in order at every step; an action's point is what the next
+event observes. New physics arrives as a new event, not as a new branch in
+the loop.
+
+The events of the load path:
+
+* :class:`SymmetryBreaking`: the primary branch's critical point
+  (:class:`..bifurcation.SymmetricBranch`: trigger, symmetric branch,
+  refinement); the action switches branch (:func:`.snap.switch_branch`);
+* :class:`Saddle`: an unstable state off the primary branch; the action
+  leaves it along its unstable mode (:func:`.snap.escape_saddle`);
+* :class:`SplitAndReturn`: when the state first looks split (the asymmetry
+  above ``stability.split``) and when it is symmetric again (a
+  :class:`..records.Return`; the action watches the primary branch again);
+* :class:`StopAfterSplit`: ``stability.stop = "bifurcation"``;
+* :class:`Crossing`: a user's event, a scalar of the state crossing a value.
+
+Folds are watched for before a step, from the spectra's trend
+(:meth:`.steps.StepControl.fold_ahead`), since a load step must not be
+tried across one.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..records import Return
+from .state import FOLD_ALIGNMENT, Point, load_alignments
+
+
+@dataclass
+class Outcome:
+    """What an event found: a record, an action ``action(path, point) -> point``, a stop."""
+
+    record: object = None
+    action: Callable | None = None
+    stop: str = ""
+
+
+class Observation:
+    """A converged step as the events see it: ``point`` (replaced by each action), the
+    step's start ``t_prev`` and ``index``, and the monitor's asymmetry at the point."""
+
+    def __init__(self, point: Point, t_prev: float, index: int, monitor, analysed: bool):
+        self.point, self.t_prev, self.index = point, t_prev, index
+        self.monitor = monitor
+        #: the step's own spectrum had eigenvalues and a symmetric branch is watched
+        self.analysed = analysed
+        self._asym = None
+
+    @property
+    def asymmetry(self) -> float:
+        if self._asym is None or self._asym[0] is not self.point:
+            self._asym = (self.point, self.monitor.asymmetry(self.point.u))
+        return self._asym[1]
+
+
+def fold_mode(spec, gt, mass) -> tuple[float, float]:
+    """The eigenvalue and load alignment of a fold's mode: of the modes the load moves
+    (alignment above ``FOLD_ALIGNMENT``) the one whose eigenvalue is nearest zero, else
+    the eigenvalue nearest zero (near a fold its eigenvalue goes like the square root of
+    the load's distance to it, and may still exceed a soft mode the load does not move);
+    NaNs without eigenpairs."""
+    a = load_alignments(spec, gt, mass)
+    if not len(a):
+        return math.nan, math.nan
+    vals = np.abs(np.asarray(spec.eigenvalues[:len(a)]))
+    moved = a > FOLD_ALIGNMENT
+    j = int(np.argmin(np.where(moved, vals, np.inf))) if moved.any() else int(np.argmin(vals))
+    return float(spec.eigenvalues[j]), float(a[j])
+
+
+class SymmetryBreaking:
+    """The primary branch loses stability: locate its critical point and switch branch."""
+
+    def observe(self, obs: Observation, path) -> Outcome | None:
+        from .snap import switch_branch
+
+        if not obs.analysed or path.state.branch != "primary":
+            return None
+        sym, point = path.symmetric, obs.point
+        asym = obs.asymmetry
+        if not sym.triggered(point.spectrum, asym):
+            sym.remember(point.t, point.u, point.spectrum, asym)  # a candidate anchor
+            return None
+        t0 = _time.perf_counter()
+        found = sym.locate(point.t, obs.index)
+        path.accounts.add("stability", _time.perf_counter() - t0)
+        record, critical = found if found is not None else (None, None)
+        if critical is not None:
+            record.natural = {"curvature_direction_deg": obs.monitor.orientation(point.u)[0], "asymmetry": asym}
+        return Outcome(record, lambda p, pt: switch_branch(p, pt, record, critical))
+
+
+class Saddle:
+    """An unstable state where no symmetric branch explains it: leave it."""
+
+    def observe(self, obs: Observation, path) -> Outcome | None:
+        from .snap import escape_saddle
+
+        spec = obs.point.spectrum
+        if spec is not None and spec.unstable and (path.state.branch != "primary" or path.symmetric is None):
+            return Outcome(action=escape_saddle)
+        return None
+
+
+class SplitAndReturn:
+    """The state's asymmetry passes ``stability.split``: up (the first split state of the
+    last critical point's record) and down again (a :class:`..records.Return`)."""
+
+    def observe(self, obs: Observation, path) -> Outcome | None:
+        from .snap import back_to_primary
+
+        if not obs.analysed:
+            return None
+        st = path.state
+        asym = obs.asymmetry
+        point = obs.point
+        if st.branch == "primary":  # on the symmetric branch (SymmetryBreaking saw no trigger)
+            st.last_split = (point.t, asym)
+            return None
+        split = path.symmetric.options.split
+        last = next((e for e in reversed(st.events) if e.kind in ("loss_of_stability", "no_crossing")), None)
+        prev = st.last_split
+        st.last_split = (point.t, asym)
+        if last is not None and last.first_split_time is None and asym > split:
+            last.first_split_time, last.first_split_step = point.t, obs.index
+            last.split_time = _crossing(prev, st.last_split, split)
+        if last is not None and prev is not None and prev[1] >= split > asym:
+            down = _crossing(prev, st.last_split, split)
+            up = last.split_time
+            return Outcome(Return(
+                time=down if down is not None else point.t, step=obs.index, step_time=point.t, asymmetry=asym,
+                rose_time=up if down is not None else None,
+                note=f"the asymmetry falls below {split:g} at `time` (linear between the two steps): the "
+                     "state is symmetric again; `hysteresis` is the intensity at which it rose above it on "
+                     "the way up (`rose_intensity`) minus `intensity`"), back_to_primary)
+        return None
+
+
+class StopAfterSplit:
+    """``stability.stop = "bifurcation"``: the run ends once a state has split."""
+
+    REASON = "stopped after the first bifurcation (stability.stop = \"bifurcation\")"
+
+    def observe(self, obs: Observation, path) -> Outcome | None:
+        if any(getattr(e, "first_split_time", None) is not None for e in path.state.events):
+            return Outcome(stop=self.REASON)
+        return None
+
+
+def _crossing(a, b, level):
+    """Load at which the asymmetry passes ``level`` between two (t, asymmetry) states
+    (linear), or None."""
+    if a is None or b is None or (a[1] - level) * (b[1] - level) > 0 or a[1] == b[1]:
+        return None
+    return float(a[0] + (level - a[1]) * (b[0] - a[0]) / (b[1] - a[1]))
