@@ -95,6 +95,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
     from .shell.light import Schedule
 
     t_start = time.perf_counter()
+    watched(case)  # a bad event is the case's error, before anything is written
     folder = open_folder(case, directory, overwrite=overwrite, resume=resume)
     try:
         folder.write_case(case.data)
@@ -145,13 +146,85 @@ def path_follower(case, model, schedule):
 
         problem = ShellProblem(model, schedule)
         solver = linear_solver(case, problem.pattern)
-        return problem, Follower(problem, solver, options, monitor=ShapeMonitor(model), **span), solver, options
+        follower = Follower(problem, solver, options, monitor=ShapeMonitor(model),
+                            events=crossing_events(case, model, problem), **span)
+        return problem, follower, solver, options
     from .shell.kinetics import KineticShellProblem
     from .solvers.kinetic import Integrator
 
     problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"])
     solver = linear_solver(case, problem.pattern)
     return problem, Integrator(problem, solver, options, **span), solver, options
+
+
+#: The numbers of a step, besides the shape's (:data:`.shell.observables.STEP_SCALARS`), that
+#: an event may watch.
+LIGHT_SCALARS = ("intensity", "psi", "theta")
+
+
+def watched(case) -> list[tuple[dict, str, int | None]]:
+    """The case's ``[[events.crossing]]`` as ``(entry, name, index)``, each observable
+    checked (``name[index]`` for an entry of a list); a CaseError names the key."""
+    import re
+
+    from .case.load import format_value
+    from .shell.observables import STEP_LISTS, STEP_SCALARS
+
+    entries = case.data.get("events", {}).get("crossing", [])
+    if entries and "kinetics" in case.data["light"]:
+        raise CaseError("events are watched on the static path, not yet in a kinetic run ([light.kinetics])",
+                        file=case.source, key="events.crossing")
+    stability = case.data["stability"]
+    eigenvalues = stability["eigenvalues"] if case.data["solver"]["check_stability"] else 0
+    out = []
+    for i, entry in enumerate(entries):
+        text = entry["observable"]
+        m = re.fullmatch(r"([A-Za-z_]+)(?:\[(\d+)\])?", text)
+        name, index = (m.group(1), None if m.group(2) is None else int(m.group(2))) if m else (text, None)
+        if index is None:
+            ok = name in STEP_SCALARS or name in LIGHT_SCALARS or name == "energy"
+        elif name == "smallest_eigenvalues":
+            ok = index < eigenvalues
+        else:
+            ok = name in STEP_LISTS and index < STEP_LISTS[name]
+        if not m or not ok:
+            lists = [f"{k}[0..{n - 1}]" for k, n in STEP_LISTS.items()]
+            if eigenvalues:
+                lists.append(f"smallest_eigenvalues[0..{eigenvalues - 1}]")
+            raise CaseError(f"not a number a step records, got {format_value(text)}; one of "
+                            f"{', '.join((*STEP_SCALARS, *LIGHT_SCALARS, 'energy', *lists))}",
+                            file=case.source, key=f"events.crossing[{i}].observable")
+        out.append((entry, name, index))
+    return out
+
+
+def crossing_events(case, model, problem) -> list:
+    """The case's user events (:class:`.solvers.continuation.events.Crossing`), each measuring
+    its observable on a point of the path."""
+    from .shell.observables import step_observables
+    from .solvers.continuation.events import Crossing
+
+    def measure_of(name, index):
+        if name == "smallest_eigenvalues":
+            return lambda p: float(p.spectrum.eigenvalues[index]) if p.spectrum is not None and \
+                len(p.spectrum.eigenvalues) > index else float("nan")
+        if name == "energy":
+            return lambda p: float(p.result.evaluation.energy)
+        if name in LIGHT_SCALARS:
+            k = LIGHT_SCALARS.index(name)
+            return lambda p: float(problem.schedule.at(p.t)[k])
+
+        def shape(p):
+            light = problem.light(p.t)
+            value = step_observables(model, p.u, model.fields(p.u, light), light)[name]
+            value = value if index is None else value[index]
+            return float("nan") if value is None else float(value)
+        return shape
+
+    tolerance = case.data["stability"]["critical_tolerance"]
+    return [Crossing(e["name"], measure_of(name, index), e["value"], tolerance=tolerance, direction=e["direction"],
+                     stop=e["stop"], needs_spectrum=name == "smallest_eigenvalues", observable=e["observable"])
+            for e, name, index in watched(case)]
 
 
 def describe_kinetics(case) -> dict:
@@ -302,6 +375,10 @@ def describe_bifurcation(b: dict) -> str:
     if kind == "fold":
         return (f"fold at I = {b['intensity']:.6g} (bracket {b['tolerance']:.1g} in time): smallest eigenvalue "
                 f"{b['smallest_eigenvalue']:.3g}")
+    if kind == "crossing":
+        how = "" if b["located"] else " (between two steps)"
+        return (f"event {b['name']!r}: {b['observable']} {b['direction']} through {b['value']:g} at "
+                f"I = {b['intensity']:.6g}{how}" + ("; the run stops" if b["stop"] else ""))
     if kind == "snap":
         return (f"snap at I = {b['intensity']:.6g} (theta {b['theta']:.4g} deg, {b['how']}): largest jump "
                 f"{b['jump']:.3g}, energy {b['energy_before']:.4g} -> {b['energy_after']:.4g}")

@@ -250,6 +250,8 @@ def _convert(key: Key, v: Any, path: _Path, ctx: dict) -> Any:
         return _keys(_table(v, path, "an inline table"), path, schema.SPRINGS_KEYS, ctx)
     if t == "keyframes":
         return _keyframes(v, path, ctx)
+    if t == "crossings":
+        return _crossings(v, path, ctx)
     if t == "kinetics":
         return _keys(_table(v, path, "a table { tau, law }"), path, schema.KINETICS_KEYS, ctx)
     raise AssertionError(f"unknown schema type {t!r}")  # pragma: no cover
@@ -292,6 +294,20 @@ def _keyframes(v: Any, path: _Path, ctx: dict) -> list[dict]:
                 f"must be > the previous keyframe's time {out[-1]['time']!r} "
                 f"(times strictly increase), got {format_value(table['time'])}", (*here, "time"))
         out.append(kf)
+    return out
+
+
+def _crossings(v: Any, path: _Path, ctx: dict) -> list[dict]:
+    if not isinstance(v, list):
+        raise _Invalid(f"expected an array of tables {{ name, observable, value }}, got {format_value(v)}", path)
+    out: list[dict] = []
+    for i, entry in enumerate(v):
+        here = (*path, i)
+        event = _keys(_table(entry, here, "a table { name, observable, value }"), here, schema.CROSSING_KEYS, ctx)
+        if any(e["name"] == event["name"] for e in out):
+            raise _Invalid(f"must be unique among the events, got {format_value(event['name'])} twice",
+                           (*here, "name"))
+        out.append(event)
     return out
 
 
@@ -391,7 +407,7 @@ def _override_patterns() -> dict[str, Key | None]:
     out: dict[str, Key | None] = {s: None for s in schema.SECTIONS}
     for key in schema.KEYS:
         out[key.path] = key
-        if key.type == "keyframes":
+        if key.type in schema.ARRAY_TYPES:
             out[key.path + "[]"] = None
             for sub in schema.SUBKEYS[key.path]:
                 out[f"{key.path}[].{sub.name}"] = sub

@@ -55,6 +55,7 @@ TYPE_NAMES = {
     "clamp": "inline table",
     "springs": "inline table",
     "keyframes": "array of tables",
+    "crossings": "array of tables",
     "kinetics": "table",
 }
 
@@ -268,11 +269,14 @@ SECTIONS: dict[str, str] = {
     "stability": ("Smallest eigenvalues along the path, critical points of the symmetric "
                   "branch and branch switching (docs/stability.md). Used when "
                   "solver.check_stability is true."),
+    "events": ("What to watch for along the path besides its critical points: a scalar of the "
+               "state crossing a value, located and recorded, and optionally the end of the run. "
+               "The whole section is optional (see [Events](#events))."),
     "output": "Where and how often results are written.",
 }
 
 #: Sections that may be left out entirely (and are then absent from the resolved case).
-OPTIONAL_SECTIONS = frozenset({"units", "director"})
+OPTIONAL_SECTIONS = frozenset({"units", "director", "events"})
 
 KEYS: tuple[Key, ...] = (
     # units
@@ -481,6 +485,10 @@ KEYS: tuple[Key, ...] = (
         "R half its larger side (0: none).", ge(0)),
     Key("stability.imperfection_angle", "float", 0.0, "deg",
         "Direction x' of the imperfection in the x-y plane."),
+    # events
+    Key("events.crossing", "crossings", [], "",
+        "Scalars of the state to watch: each entry { name, observable, value, direction, stop } "
+        "(see [Events](#events)).", default_doc="none"),
     # output
     Key("output.directory", "str", "", "",
         'Output folder; "" means `results/<case file stem>`. A relative path is relative '
@@ -528,6 +536,24 @@ KINETICS_KEYS: tuple[Key, ...] = (
         "relaxation). kappa_eq = I (m . n) kappa0 on a lit element.", one_of(*KINETIC_LAWS)),
 )
 
+#: How a watched scalar may cross its value (``events.crossing[i].direction``).
+CROSSING_DIRECTIONS = ("up", "down", "either")
+
+CROSSING_KEYS: tuple[Key, ...] = (
+    Key("name", "str", REQUIRED, "", "A name for the event, unique in the case (non-empty): the record's `name`.",
+        _rule(lambda v: bool(v.strip()), "must be a non-empty name"), missing="a name for the event"),
+    Key("observable", "str", REQUIRED, "",
+        "The scalar to watch: a number a step records in summary.json (`rim_height`, "
+        "`axis_direction_deg`, `anisotropy`, `energy`, `intensity`, ...), or `key[i]` for entry `i` "
+        "of a list (`smallest_eigenvalues[0]`, `mean_principal_curvatures[1]`); docs/output.md lists "
+        "them. Checked when the run starts.", missing="a step key such as rim_height"),
+    Key("value", "float", REQUIRED, "", "The value whose crossing is the event.",
+        missing="the value whose crossing is the event"),
+    Key("direction", "str", "either", "",
+        '"up" (the observable rises through `value`), "down", or "either".', one_of(*CROSSING_DIRECTIONS)),
+    Key("stop", "bool", False, "", "End the run (complete) once the step past the crossing is written."),
+)
+
 _KF = "every keyframe needs time, intensity, psi and theta"
 
 KEYFRAME_KEYS: tuple[Key, ...] = (
@@ -550,9 +576,13 @@ SUBKEYS: dict[str, tuple[Key, ...]] = {
     "boundary.springs": SPRINGS_KEYS,
     "light.keyframes": KEYFRAME_KEYS,
     "light.kinetics": KINETICS_KEYS,
+    "events.crossing": CROSSING_KEYS,
 }
 
 KEYS_BY_PATH: dict[str, Key] = {k.path: k for k in KEYS}
+
+#: The types whose value is an array of tables of ``SUBKEYS`` (addressed as ``key[i].name``).
+ARRAY_TYPES = ("keyframes", "crossings")
 
 #: Keys of earlier versions: the loader names the new key instead of guessing.
 RENAMED: dict[str, str] = {
@@ -570,7 +600,7 @@ def dotted_keys() -> list[str]:
     out: list[str] = list(SECTIONS)
     for key in KEYS:
         out.append(key.path)
-        if key.type == "keyframes":
+        if key.type in ARRAY_TYPES:
             out += [f"{key.path}[0].{sub.name}" for sub in SUBKEYS[key.path]]
         elif key.path in SUBKEYS:
             out += [f"{key.path}.{sub.name}" for sub in SUBKEYS[key.path]]
@@ -759,6 +789,36 @@ def markdown() -> str:
         "",
     ]
     out += _table(KINETICS_KEYS, "light.kinetics.")
+    out += [
+        "",
+        "## Events",
+        "",
+        "`[[events.crossing]]` entries watch a scalar of the state along the path. Where it "
+        "crosses `value` between two steps, the crossing is located like a critical point "
+        "(equilibria solved between the two steps, to `stability.critical_tolerance` in "
+        "schedule time) and recorded in summary.json `bifurcations` as a record of kind "
+        "`crossing` (docs/output.md); with `stop = true` the run ends there, complete, once the "
+        "step past it is written. Across a branch switch, a snap or a fold the crossing is "
+        "interpolated between the two steps instead (`located = false`). Events are watched on "
+        "the static path (not yet in a kinetic run).",
+        "",
+        "```toml",
+        "[[events.crossing]]",
+        "name = \"rim up\"",
+        "observable = \"rim_height\"",
+        "value = 0.1",
+        "direction = \"up\"",
+        "stop = true",
+        "",
+        "[[events.crossing]]",
+        "name = \"unstable\"",
+        "observable = \"smallest_eigenvalues[0]\"",
+        "value = 0.0",
+        "direction = \"down\"",
+        "```",
+        "",
+    ]
+    out += _table(CROSSING_KEYS, "events.crossing[i].")
     out += [
         "",
         "## Overriding keys with `--set`",

@@ -129,6 +129,14 @@ def sheet_orientation(model, positions: np.ndarray, m: np.ndarray) -> dict:
             "light_theta_deg": theta}
 
 
+#: The numbers :func:`step_observables` gives (a user's event may watch them), and its
+#: lists with their lengths (watched as ``name[i]``).
+STEP_SCALARS = ("anisotropy", "curvature_direction_deg", "axis_direction_deg", "tracking_error_deg",
+                "max_displacement", "mean_m_dot_n", "normal_tilt_deg", "normal_tilt_toward_light_deg",
+                "rim_height")
+STEP_LISTS = {"mean_principal_curvatures": 2}
+
+
 def step_observables(model, u, fields, light) -> dict:
     """Per-step scalars of the summary (docs/output.md, docs/scenes.md).
 

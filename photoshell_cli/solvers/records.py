@@ -172,6 +172,27 @@ class Return(Record):
 
 
 @dataclass
+class Crossing(Record):
+    """A user's event (the case's ``[[events.crossing]]``): a scalar of the state
+    crossed a value between two steps, located to ``tolerance`` in ``t``."""
+
+    kind: ClassVar[str] = "crossing"
+    name: str = ""
+    observable: str = ""
+    value: float = math.nan
+    direction: str = ""              # "up" or "down": the way the observable crossed the value
+    time: float = math.nan
+    step: int = 0                    # the first step past the crossing
+    bracket_time: tuple = ()
+    tolerance: float = math.nan      # width of the bracket
+    located: bool = True             # False: interpolated between the two steps (not solved there)
+    stop: bool = False               # the run ended at this step because of it
+    evaluations: int = 0
+    wall_time: float = 0.0
+    time_fields: ClassVar[tuple] = ("time", "bracket_time")
+
+
+@dataclass
 class StepRecord:
     """What a completed step of the path reports (one entry of summary.json ``steps``)."""
 
@@ -228,7 +249,7 @@ def step_record(index, time, result, spectrum, *, cuts, branch, wall_time, facto
 
 
 #: Every event record by its ``kind`` (what a state file's events are read back as).
-KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Snap, Return)}
+KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Snap, Return, Crossing)}
 
 
 def dump_events(events) -> list[dict]:

@@ -207,3 +207,16 @@ def test_keys_of_a_run(small_case, tmp_path):
     last = steps[-1]
     assert last["rim_height"] > 0.0  # the edges curl up toward the lamp
     assert isinstance(last["normal_tilt_toward_light_deg"], float)
+
+
+def test_the_watchable_names_are_exactly_the_numbers_a_step_records(disc_mesh):
+    """STEP_SCALARS and STEP_LISTS (what a user's event may watch) are the keys
+    step_observables gives, so the one list cannot drift from the other."""
+    from photoshell_cli.shell.observables import STEP_LISTS, STEP_SCALARS
+
+    model = make_model(disc_mesh, clamp=5)
+    obs = observe(model, cylinder(model, 30.0, 0.5), psi=20.0, theta=10.0)
+    assert set(STEP_SCALARS) | set(STEP_LISTS) == set(obs)
+    for name, n in STEP_LISTS.items():
+        assert len(obs[name]) == n
+    assert all(isinstance(obs[k], float) for k in STEP_SCALARS)

@@ -244,13 +244,14 @@ def options(**overrides):
     return dataclasses.replace(base, **rest)
 
 
-def follow(problem, u0, start, end, monitor=None, landings=(), **overrides):
-    """Follow ``problem`` from ``u0`` at ``start`` to ``end``; returns (follower, steps, states)."""
+def follow(problem, u0, start, end, monitor=None, landings=(), events=(), **overrides):
+    """Follow ``problem`` from ``u0`` at ``start`` to ``end`` (watching ``events`` too);
+    returns (follower, steps, states)."""
     from photoshell_cli.solvers.linear import make_solver
     from photoshell_cli.solvers.continuation.follower import Follower
 
     f = Follower(problem, make_solver("superlu", problem.pattern), options(**overrides), start=start, end=end,
-                 landings=landings, monitor=monitor)
+                 landings=landings, monitor=monitor, events=events)
     steps, states = [], []
 
     def on_step(rec, u):

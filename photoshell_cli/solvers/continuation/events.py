@@ -167,3 +167,102 @@ def _crossing(a, b, level):
     if a is None or b is None or (a[1] - level) * (b[1] - level) > 0 or a[1] == b[1]:
         return None
     return float(a[0] + (level - a[1]) * (b[0] - a[0]) / (b[1] - a[1]))
+
+
+#: Evaluations of a crossing's position before its bracket stops where it is.
+MAX_CROSSING_EVALUATIONS = 30
+#: The ways a watched scalar may cross its value (``direction``).
+DIRECTIONS = ("up", "down", "either")
+
+
+class Crossing:
+    """A user's event: the scalar ``measure(point)`` crosses ``value`` between two steps.
+
+    The crossing is located like a critical point: Illinois regula falsi on
+    ``measure - value`` in ``t``, each evaluation an equilibrium solved at that
+    load (Newton from the Hermite cubic between the two steps, :mod:`.point`;
+    settled first when ``needs_spectrum``), until the bracket is below
+    ``tolerance``. Where the two steps are not one smooth piece of the path (a
+    branch switch, a snap, a fold between them) or a solve fails, the crossing is
+    interpolated linearly between the steps and recorded with ``located = False``.
+    ``direction`` is ``"up"``, ``"down"`` or ``"either"``; ``stop`` ends the run once
+    the step past it is written. The record is a :class:`..records.Crossing`."""
+
+    def __init__(self, name: str, measure: Callable, value: float, *, tolerance: float, direction: str = "either",
+                 stop: bool = False, needs_spectrum: bool = False, observable: str = ""):
+        if direction not in DIRECTIONS:
+            raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
+        self.name, self.measure, self.value = name, measure, float(value)
+        self.tolerance, self.direction, self.stop = tolerance, direction, stop
+        self.needs_spectrum, self.observable = needs_spectrum, observable or name
+        self._last = None   # (point, measure - value, branch) of the last step observed
+
+    def observe(self, obs: Observation, path) -> Outcome | None:
+        from ..records import Crossing as CrossingRecord
+
+        point, branch = obs.point, path.state.branch
+        f1 = float(self.measure(point)) - self.value
+        last, self._last = self._last, (point, f1, branch)
+        if last is None:
+            return None
+        p0, f0, branch0 = last
+        if not (math.isfinite(f0) and math.isfinite(f1)):
+            return None
+        up = f0 < 0.0 <= f1
+        if not (up or f0 > 0.0 >= f1) or self.direction == ("down" if up else "up"):
+            return None
+        clock = _time.perf_counter()
+        smooth = p0 is path.state.here and branch0 == branch and point.result is not None \
+            and point.t > p0.t and obs.t_prev == p0.t
+        t_c, bracket, located, n = self._locate(path, p0, f0, point, f1) if smooth else \
+            (_secant(p0.t, f0, point.t, f1), (p0.t, point.t), False, 0)
+        record = CrossingRecord(name=self.name, observable=self.observable, value=self.value,
+                                direction="up" if up else "down", time=float(t_c), step=obs.index,
+                                bracket_time=(float(bracket[0]), float(bracket[1])),
+                                tolerance=float(abs(bracket[1] - bracket[0])), located=located, stop=self.stop,
+                                evaluations=n, wall_time=_time.perf_counter() - clock)
+        stop = f"stopped at the event {self.name!r}: {self.observable} crossed {self.value:g}" if self.stop else ""
+        return Outcome(record, stop=stop)
+
+    def _locate(self, path, p0, f0, p1, f1):
+        """``(t, bracket, located, evaluations)`` of the crossing between two steps
+        (Illinois: an end kept twice in a row has its value halved)."""
+        from .point import hermite
+
+        corrector = path.corrector
+        h = p1.t - p0.t
+        both = p0.tangent is not None and p1.tangent is not None
+        a, fa, b, fb = p0.t, f0, p1.t, f1
+        kept = 0     # +1: the last two evaluations replaced b (a was kept), -1: replaced a
+        n = 0
+        while n < MAX_CROSSING_EVALUATIONS and b - a > self.tolerance:
+            t = _secant(a, fa, b, fb)
+            t = min(max(t, a + 0.01 * (b - a)), b - 0.01 * (b - a))
+            s = (t - p0.t) / h
+            start = hermite(s, h, p0.u, p0.tangent, p1.u, p1.tangent) if both else p0.u + s * (p1.u - p0.u)
+            r = corrector.correct(p0, start, t, minimise=False)
+            n += 1
+            if not r.converged:
+                return _secant(a, fa, b, fb), (a, b), False, n
+            pt = corrector.settle(r.u, t, r, p0) if self.needs_spectrum else Point(r.u, t, r, None, None)
+            f = float(self.measure(pt)) - self.value
+            if not math.isfinite(f):
+                return _secant(a, fa, b, fb), (a, b), False, n
+            if f == 0.0:
+                return t, (t, t), True, n
+            if (f > 0.0) == (fb > 0.0):
+                b, fb = t, f
+                if kept == 1:
+                    fa *= 0.5
+                kept = 1
+            else:
+                a, fa = t, f
+                if kept == -1:
+                    fb *= 0.5
+                kept = -1
+        return _secant(a, fa, b, fb), (a, b), True, n
+
+
+def _secant(t0, f0, t1, f1) -> float:
+    """Where the line through ``(t0, f0)`` and ``(t1, f1)`` is zero (the midpoint if flat)."""
+    return t0 + (t1 - t0) * f0 / (f0 - f1) if f0 != f1 else 0.5 * (t0 + t1)

@@ -1,0 +1,146 @@
+"""The continuation toolkit's pieces on problems with exact answers: the step control, the
+predictor's order, the events (each kind) and the state's round trip."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from photoshell_cli.solvers.continuation.events import Crossing
+from photoshell_cli.solvers.continuation.point import hermite
+from photoshell_cli.solvers.continuation.steps import StepControl
+from toys import Monitor, Pitchfork, follow
+
+TOL = 1e-6
+
+
+def _steps(**kw):
+    o = dict(step=0.1, min_step=1e-3, max_step=0.4, grow=2.0, easy_iterations=3, max_cuts=2)
+    o.update(kw)
+    return SimpleNamespace(**o)
+
+
+# -- step control ------------------------------------------------------------------------
+def test_a_step_lands_on_the_grid_and_on_a_keyframe():
+    s = StepControl(_steps(), start=0.0, end=1.0, landings=[0.35])
+    assert s.land(0.0, 0.1) == pytest.approx(0.1)
+    assert s.land(0.05, 0.1) == pytest.approx(0.1)         # the grid t0 + k step while dt <= step
+    assert s.land(0.3, 0.1) == 0.35                          # a keyframe on the way
+    assert s.land(0.35, 0.3) == pytest.approx(0.65)         # larger steps leave the grid
+    assert s.land(0.9, 0.3) == 1.0                           # and end on the end
+    assert s.land(0.35 - 0.3 - 5e-10, 0.3) == 0.35           # a step ending just short lands
+
+
+def test_a_time_step_stretches_to_a_keyframe_within_a_quarter_of_itself():
+    s = StepControl(_steps(), start=0.0, end=10.0, landings=[1.0], grid=False, stretch=0.25, span_floor=1e-300)
+    assert s.land(0.0, 0.85) == 1.0
+    assert s.land(0.0, 0.75) == pytest.approx(0.75)
+    assert s.land(0.0, 0.15) == pytest.approx(0.15)          # no grid
+
+
+def test_a_step_grows_after_an_easy_step_and_is_what_was_taken_after_a_hard_one():
+    s = StepControl(_steps(), start=0.0, end=1.0)
+    assert s.after(0.1, 0.1, 2, 0) == pytest.approx(0.2)     # easy: grown by `grow`
+    assert s.after(0.3, 0.3, 3, 0) == pytest.approx(0.4)     # never beyond max_step
+    assert s.after(0.05, 0.1, 5, 0) == pytest.approx(0.05)   # hard: what was taken
+    assert s.after(0.05, 0.05, 1, 1) == pytest.approx(0.05)  # a cut step does not grow
+    assert s.after(1e-4, 1e-4, 9, 0) == pytest.approx(1e-3)  # never below min_step
+    assert not s.exhausted(2, 0.01) and s.exhausted(3, 0.01) and s.exhausted(0, 1e-4)
+
+
+def test_a_step_is_held_to_half_the_load_in_which_an_eigenvalue_reaches_zero():
+    from photoshell_cli.solvers.continuation.state import Trend
+
+    s = StepControl(_steps(step=0.01, max_step=1.0), start=0.0, end=10.0)
+    trend, mass = Trend(), np.ones(2)
+    spec = lambda lam: SimpleNamespace(eigenvalues=np.array(lam, float), vectors=None)  # noqa: E731
+    assert s.limit(trend, mass, critical_seen=False) == 0.01   # nothing known: the schedule's step
+    trend.remember(0.0, spec([1.0, 2.0]))
+    trend.remember(0.1, spec([0.9, 2.0]))                     # falls by 1 per unit: zero in 0.9
+    assert s.limit(trend, mass, critical_seen=True) == pytest.approx(0.45)
+    assert s.limit(trend, mass, critical_seen=False) == 0.01   # falling before the first critical point
+    trend.remember(0.2, spec([0.9, 2.0]))                     # nothing falls
+    assert s.limit(trend, mass, critical_seen=False) == 1.0
+
+
+@pytest.mark.parametrize("previous, order", [(True, 3), (False, 1)])
+def test_the_predictor_is_third_order_with_two_points_and_first_with_one(previous, order):
+    """Predicting u = exp(t) one step of h past two equilibria (and their tangents): the
+    Hermite cubic's error falls like h^4, the tangent line's like h^2."""
+    from photoshell_cli.solvers.continuation.point import Corrector
+    from photoshell_cli.solvers.continuation.state import Point
+
+    c = Corrector.__new__(Corrector)
+    c.options = SimpleNamespace(predictor="tangent")
+    hs = np.array([0.04, 0.02, 0.01, 0.005])
+    errors = []
+    for h in hs:
+        here = Point(np.array([math.exp(h)]), h, None, None, np.array([math.exp(h)]))
+        prev = Point(np.array([1.0]), 0.0, None, None, np.array([1.0])) if previous else None
+        errors.append(abs(c.predict(here, prev, 2 * h)[0] - math.exp(2 * h)))
+    rate = np.polyfit(np.log(hs), np.log(errors), 1)[0]
+    assert rate == pytest.approx(order + 1, abs=0.1)
+
+
+def test_the_hermite_cubic_interpolates_a_cubic_exactly():
+    f, df = (lambda t: 2 * t**3 - t + 0.5), (lambda t: 6 * t**2 - 1)
+    for s in (-0.5, 0.3, 1.0, 1.7):
+        assert hermite(s, 0.4, f(1.0), df(1.0), f(1.4), df(1.4)) == pytest.approx(f(1.0 + 0.4 * s), rel=1e-12)
+
+
+# -- events --------------------------------------------------------------------------------
+# The fold and symmetry-breaking events on their own: tests/solvers/test_toys.py.
+def test_the_stop_after_split_event_ends_the_run_at_the_split_step():
+    f, steps, _ = follow(Pitchfork(), [0.0, 0.0], 0.0, 2.0, monitor=Monitor([0]), step=0.03, max_step=0.1,
+                         bifurcation_tolerance=TOL, stop_after_split=True)
+    loss = [e for e in f.events if e.kind == "loss_of_stability"]
+    assert len(loss) == 1 and abs(loss[0].time - 1.0) <= TOL
+    assert loss[0].first_split_time is not None
+    assert "bifurcation" in f.stopped
+    assert steps[-1].time == loss[0].first_split_time < 2.0   # the run ended at the split step
+
+
+def _pitchfork_crossing(measure, value, **kw):
+    ev = Crossing("watch", measure, value, tolerance=TOL, **kw)
+    f, steps, states = follow(Pitchfork(), [0.0, 0.0], 0.0, 2.0, monitor=Monitor([0]), step=0.03, max_step=0.1,
+                              bifurcation_tolerance=TOL, events=[ev])
+    return f, steps, [e for e in f.events if e.kind == "crossing"]
+
+
+def test_a_crossing_on_the_primary_branch_is_located_to_the_tolerance():
+    # on the primary branch y = t: y crosses 0.30123 at t = 0.30123 exactly
+    f, steps, rec = _pitchfork_crossing(lambda p: p.u[1], 0.30123, direction="up")
+    assert len(rec) == 1
+    r = rec[0]
+    assert r.located and r.direction == "up" and abs(r.time - 0.30123) <= TOL
+    assert r.bracket_time[0] - 1e-9 <= 0.30123 <= r.bracket_time[1] + 1e-9 and r.tolerance <= TOL
+    assert steps[-1].time == 2.0 and not f.stopped              # no stop asked for
+
+
+def test_a_crossing_on_the_secondary_branch_stops_the_run():
+    # past the pitchfork |x| = sqrt(2 (t - 1)): 0.5 at t = 1.125
+    f, steps, rec = _pitchfork_crossing(lambda p: abs(p.u[0]), 0.5, stop=True)
+    assert len(rec) == 1 and rec[0].located and abs(rec[0].time - 1.125) <= TOL
+    assert rec[0].stop and "watch" in f.stopped
+    assert steps[-2].time < 1.125 <= steps[-1].time < 2.0        # ended at the step past it
+
+
+def test_a_crossing_of_the_smallest_eigenvalue_needs_the_spectrum_and_finds_it():
+    # on the primary branch H = diag(1 - t, 1): the smallest eigenvalue 1 - t is 0.4 at t = 0.6
+    calls = []
+
+    def smallest(p):
+        calls.append(p.spectrum is not None)
+        return p.spectrum.eigenvalues[0]
+
+    _, _, rec = _pitchfork_crossing(smallest, 0.4, direction="down", needs_spectrum=True)
+    assert len(rec) == 1 and abs(rec[0].time - 0.6) <= TOL and rec[0].direction == "down"
+    assert all(calls)
+
+
+def test_a_crossing_the_wrong_way_is_not_an_event():
+    _, _, rec = _pitchfork_crossing(lambda p: p.u[1], 0.30123, direction="down")
+    assert rec == []
