@@ -142,10 +142,13 @@ class Integrator:
                                 wall_time=_time.perf_counter() - wall0, path="time", path_time=t,
                                 **self.accounts.record())
 
-    def _complete(self, step, r, t, spec, index, cuts, wall0, on_step):
-        """Commit a converged step: the history, the record, the next start."""
+    def _complete(self, step, r, t, spec, index, cuts, wall0, on_step, sizes=None):
+        """Commit a converged step: the history, the record, the next start, and (``sizes =
+        (taken, tried)``) the next step's size, before the step is handed on with the state."""
         events = len(self.events)
         r, spec = self._escape(step, r, t, spec, index, wall0)
+        if sizes is not None:
+            self.dt = self.steps.after(*sizes, r.iterations, cuts)
         snapped = len(self.events) > events
         self.history = self.problem.advance(step, r.u, t)
         self._vectors = None if spec is None else spec.vectors
@@ -201,9 +204,8 @@ class Integrator:
             taken = t_next - t
             spec = self._analyse(step, r, t_next)
             index += 1
-            r = self._complete(step, r, t_next, spec, index, cuts, wall0, on_step)
+            r = self._complete(step, r, t_next, spec, index, cuts, wall0, on_step, sizes=(taken, dt))
             u, t = r.u, t_next
-            self.dt = self.steps.after(taken, dt, r.iterations, cuts)
         return "complete"
 
     # -- resume ----------------------------------------------------------------------

@@ -144,3 +144,64 @@ def test_a_crossing_of_the_smallest_eigenvalue_needs_the_spectrum_and_finds_it()
 def test_a_crossing_the_wrong_way_is_not_an_event():
     _, _, rec = _pitchfork_crossing(lambda p: p.u[1], 0.30123, direction="down")
     assert rec == []
+
+
+# -- the state's round trip ----------------------------------------------------------------
+def _record_numbers(rec):
+    d = rec.as_dict()
+    return {k: v for k, v in d.items() if not k.startswith("time_") and k != "wall_time"}
+
+
+def _resumed_everywhere(make, u0, start, end, **overrides):
+    """Run once, keeping the state arrays each step hands on (through ``state.npz`` as a run
+    writes them); then resume from every step's and compare the rest, bitwise."""
+    import io
+
+    from toys import options
+    from photoshell_cli.solvers.linear import make_solver
+    from photoshell_cli.solvers.continuation.follower import Follower
+
+    def follower():
+        p = make()
+        return p, Follower(p, make_solver("superlu", p.pattern), options(**overrides), start=start, end=end,
+                           monitor=Monitor([0]))
+
+    _, f = follower()
+    recs, states, saved = [], [], []
+
+    def on_step(rec, u):
+        recs.append(_record_numbers(rec))
+        states.append(np.array(u))
+        buf = io.BytesIO()
+        np.savez(buf, **f.state_arrays())
+        saved.append(buf.getvalue())
+
+    f.run(f.initial(np.asarray(u0, float), on_step), start, 0, on_step)
+    def numbers(events):
+        return [{k: v for k, v in e.to_dict(lambda t: {"intensity": t}).items() if k != "wall_time"} for e in events]
+
+    events = numbers(f.events)
+    for k in range(len(recs) - 1):
+        _, g = follower()
+        more_recs, more_states = [], []
+        u, t = g.restore(np.load(io.BytesIO(saved[k])))
+        g.run(u, t, k, lambda rec, u: (more_recs.append(_record_numbers(rec)), more_states.append(np.array(u))))
+        assert more_recs == recs[k + 1:], f"resumed after step {k}"
+        for a, b in zip(more_states, states[k + 1:]):
+            assert np.array_equal(a, b), f"resumed after step {k}"
+        assert numbers(g.events) == events, f"resumed after step {k}"
+    return f
+
+
+def test_a_run_resumed_after_any_step_of_a_bifurcation_is_the_uninterrupted_run():
+    f = _resumed_everywhere(Pitchfork, [0.0, 0.0], 0.0, 1.6, step=0.03, max_step=0.1, bifurcation_tolerance=TOL)
+    assert [e.kind for e in f.events] == ["loss_of_stability"]
+
+
+def test_a_run_resumed_after_any_step_of_a_fold_is_the_uninterrupted_run():
+    from toys import DoubleWell
+
+    toy = DoubleWell()
+    f = _resumed_everywhere(DoubleWell, toy.state(-1.324717957244746), -1.0, 0.6, step=0.05, max_step=0.05,
+                            bifurcation_tolerance=TOL)
+    assert [e.kind for e in f.events] == ["fold", "snap"]

@@ -208,12 +208,14 @@ class Follower:
             smooth = st.branch == branch and point.result is r and not steps.on_landing(t_next)
             st.previous = here if smooth else None
             st.here = point
+            # the next step's size is part of the state the step hands on (a resume from it
+            # takes the step the uninterrupted run takes)
+            st.dt = steps.after(taken, dt, r.iterations, cuts)
             t = t_next
             index += 1
             self.emit(index, point, on_step, wall0, cuts)
             if self._stop_now():
                 return "complete"
-            st.dt = steps.after(taken, dt, r.iterations, cuts)
         return "complete"
 
     # -- resume ----------------------------------------------------------------------

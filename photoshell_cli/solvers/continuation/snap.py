@@ -288,8 +288,8 @@ def after_snap(path, snap, r, target, index, on_step, wall0):
     state = path.observe(state, target, index + 1)
     st.here = state
     st.previous = None
+    st.dt = path.options.step  # before the emit: the state it hands on holds it
     path.emit(index + 1, state, on_step, wall0)
-    st.dt = path.options.step
     return index + 1
 
 
