@@ -98,6 +98,7 @@ class Integrator:
         return r
 
     def _correct(self, step, start, t_next):
+        start = step.improve(start, t_next)  # once a step: Newton and the minimiser take it as it is
         r = solve(step, start, t_next, self.factor, self.options.newton, eigensolver=self.eigensolver)
         self.accounts.absorb(r)
         if r.converged:
@@ -169,7 +170,7 @@ class Integrator:
         self.accounts.reset()
         self._prime()
         step = self.problem.step(self.history, u0, self.start)
-        r = self._minimize(step, u0, self.start)
+        r = self._minimize(step, step.improve(u0, self.start), self.start)
         if not r.converged:
             raise ConvergenceError(f"Newton failed at the start: {r.reason}", step=0, time=self.start)
         spec = self._analyse(step, r, self.start)

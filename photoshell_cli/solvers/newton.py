@@ -98,16 +98,6 @@ class _Account:
         self.out.timings["assembly"] += time.perf_counter() - t0
         return ev
 
-    def improve(self) -> bool:
-        """Let the problem move the start (``problem.improve``); True when it moved."""
-        self.clock.start()
-        moved = self.problem.improve(self.out.u, self.t)
-        self.clock.stop("line_search")
-        if moved is self.out.u:
-            return False
-        self.out.u = np.asarray(moved, dtype=float)
-        return True
-
     def finish(self, converged, reason, residual, ev) -> NewtonResult:
         out = self.out
         out.converged, out.reason, out.residual = converged, reason, residual
@@ -369,7 +359,7 @@ def curvature_step(problem, u, t, ev, factor, eigensolver):
 
 
 def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterations=None,
-          improve=True, eigensolver=None, held_key=None) -> NewtonResult:
+          eigensolver=None, held_key=None) -> NewtonResult:
     """Newton on the equilibrium ``g(u, t) = 0`` from ``u0``: the exact Hessian,
     whatever its inertia (factorised at every iterate, or as ``options.reuse``
     says), and the full step unless it fails to lower the residual (then halved). The corrector of the path following: from a good
@@ -395,8 +385,6 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
         ev, neutral = _neutral_check(problem, u, ev, res, tol, factor, eigensolver, evaluate)
         return finish(True, neutral) if neutral else finish(False, reason)
 
-    if improve:
-        acc.improve()
     u = out.u
     reuse = options.reuse
     if reuse not in REUSE:
@@ -483,15 +471,15 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
 
 
 def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensolver=None,
-             improve=True, held_key=None) -> NewtonResult:
+             held_key=None) -> NewtonResult:
     """Minimise ``problem``'s energy at load ``t`` from ``u0``; returns a :class:`NewtonResult`.
 
     ``factor`` is left holding the last factorisation; with ``options.reuse``
     "first" or "chord", the first iteration uses the one it holds when that is
     labelled ``held_key`` (the caller's factorisation of the Hessian at ``u0``). ``eigensolver(hessian,
     factor, k)`` gives negative-curvature directions (without it none are
-    taken). ``improve`` lets the problem move the start first
-    (``problem.improve``, e.g. a rigid rotation of a pinned sheet).
+    taken). The start is taken as it is: a caller that wants the problem's better
+    start (``problem.improve``) asks for it once, before (:mod:`.continuation.point`).
     """
     acc = _Account(problem, u0, t, factor)
     out, ls, evaluate = acc.out, acc.clock, acc.evaluate
@@ -534,8 +522,6 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
             factor.shift_hint = next_shift  # nothing happened: the next shift as it was
         return walked
 
-    if improve and acc.improve():
-        held_key = None  # the start moved: the caller's factorisation is not of its Hessian
     u = out.u
     held = reuse in ("first", "chord") and factor.holds(held_key)
     fresh_order = 2 if reuse == "exact" or (reuse == "first") else 1

@@ -99,7 +99,7 @@ def test_pinned_sheet_turns_edge_on_and_keeps_two_null_modes(small_disc):
     f = factor(p)
     u = np.zeros(model.n_dofs)
     for t in np.linspace(0.1, 1.0, 10):
-        r = minimize(p, u, t, f, options())
+        r = minimize(p, p.improve(u, t), t, f, options())  # the rigid turn first, as the path asks for it
         assert r.converged
         u = r.u
     light = p.light(1.0)

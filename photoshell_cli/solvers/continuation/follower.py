@@ -129,7 +129,7 @@ class Follower:
         self.accounts.reset()
         self._prime()
         start = self.steps.start
-        r = self.corrector.minimize(u0, start)
+        r = self.corrector.minimize(self.corrector.improved(u0, start), start)
         if not r.converged:
             raise ConvergenceError(f"Newton failed at the first keyframe: {r.reason}", step=0, time=start)
         point = self.corrector.settle(r.u, start, r, self.state.here)

@@ -132,16 +132,27 @@ class Corrector:
         r = self.minimize(u0, t)
         return r if r.converged else None
 
+    def improved(self, base, t):
+        """The problem's better start at ``t`` from ``base`` (``problem.improve``: a pinned
+        sheet turned rigidly to the light), or ``base`` itself. The one place it is asked
+        for: once a step (Newton and the minimiser take their starts as they are)."""
+        t0 = _time.perf_counter()
+        moved = self.problem.improve(base, t)
+        self.accounts.add("line_search", _time.perf_counter() - t0)
+        return moved
+
     def correct(self, here: Point | None, start, t_next, *, minimise=True):
         """The equilibrium at ``t_next`` next to ``start`` (the predictor): Newton on
         ``g = 0`` (:func:`.newton.solve`), and a minimisation from the predictor if that
         fails and ``minimise``, then from the last equilibrium ``here``."""
-        if here is not None and start is not here.u:
-            moved = self.problem.improve(here.u, t_next)
-            if moved is not here.u:
-                # the problem moved the last equilibrium by a large motion of its own (a pinned
-                # sheet turned rigidly to the light): that, not the tangent, is the start
-                start = moved
+        base = start if here is None else here.u
+        moved = self.improved(base, t_next)
+        if moved is not base:
+            # the problem moved the last equilibrium by a large motion of its own (a pinned
+            # sheet turned rigidly to the light): that, not the tangent, is the start
+            start = here_u = moved
+        else:
+            here_u = None if here is None else here.u
         if self.options.predictor == "tangent":
             held = None if here is None else ("state", here.t)
             r = solve(self.problem, start, t_next, self.factor, self.options.newton, eigensolver=self.eigensolver,
@@ -150,8 +161,8 @@ class Corrector:
             if r.converged or not minimise:
                 return r
         r = self.minimize(start, t_next)
-        if not r.converged and here is not None and start is not here.u:
-            r = self.minimize(here.u, t_next)  # the last equilibrium, not the predictor
+        if not r.converged and here_u is not None and start is not here_u:
+            r = self.minimize(here_u, t_next)  # the last equilibrium, not the predictor
         return r
 
     # -- settle -----------------------------------------------------------------------
