@@ -2,12 +2,13 @@
 
 An event observes a point (an :class:`Observation`: the point, the step it
 ends, and the monitor's asymmetry there) together with the follower's state,
-and returns an :class:`Outcome` or None: a record for summary.json, an action
-that responds (a function of :mod:`.snap` that returns the point the path
-goes on from), and a reason to stop once the step is written. The follower
-asks its events in order at every step; an action's point is what the next
-event observes. New physics arrives as a new event, not as a new branch in
-the loop.
+and returns an :class:`Outcome` or None: a record for summary.json, the
+action that should respond (:class:`SwitchBranch`, :class:`EscapeSaddle`,
+:class:`BackToPrimary`: what to do, which :mod:`.snap` carries out, and which
+returns the point the path goes on from), and a reason to stop once the step
+is written. The follower asks its events in order at every step; an action's
+point is what the next event observes. New physics arrives as a new event
+(and, where it needs one, a new action), not as a new branch in the loop.
 
 The events of the load path:
 
@@ -40,12 +41,31 @@ from ..records import Return
 from .state import FOLD_ALIGNMENT, Point, load_alignments
 
 
+@dataclass(frozen=True)
+class SwitchBranch:
+    """Leave the primary branch at the critical point ``record`` (``critical``: what the
+    analysis left for the switch, or None)."""
+
+    record: object
+    critical: dict | None
+
+
+@dataclass(frozen=True)
+class EscapeSaddle:
+    """Leave an unstable state along its unstable mode."""
+
+
+@dataclass(frozen=True)
+class BackToPrimary:
+    """The state is symmetric again: watch the primary branch anew."""
+
+
 @dataclass
 class Outcome:
-    """What an event found: a record, an action ``action(path, point) -> point``, a stop."""
+    """What an event found: a record, the action that should respond, a reason to stop."""
 
     record: object = None
-    action: Callable | None = None
+    action: object = None
     stop: str = ""
 
 
@@ -86,8 +106,6 @@ class SymmetryBreaking:
     """The primary branch loses stability: locate its critical point and switch branch."""
 
     def observe(self, obs: Observation, path) -> Outcome | None:
-        from .snap import switch_branch
-
         if not obs.analysed or path.state.branch != "primary":
             return None
         sym, point = path.symmetric, obs.point
@@ -101,18 +119,16 @@ class SymmetryBreaking:
         record, critical = found if found is not None else (None, None)
         if critical is not None:
             record.natural = {"curvature_direction_deg": obs.monitor.orientation(point.u)[0], "asymmetry": asym}
-        return Outcome(record, lambda p, pt: switch_branch(p, pt, record, critical))
+        return Outcome(record, SwitchBranch(record, critical))
 
 
 class Saddle:
     """An unstable state where no symmetric branch explains it: leave it."""
 
     def observe(self, obs: Observation, path) -> Outcome | None:
-        from .snap import escape_saddle
-
         spec = obs.point.spectrum
         if spec is not None and spec.unstable and (path.state.branch != "primary" or path.symmetric is None):
-            return Outcome(action=escape_saddle)
+            return Outcome(action=EscapeSaddle())
         return None
 
 
@@ -121,8 +137,6 @@ class SplitAndReturn:
     last critical point's record) and down again (a :class:`..records.Return`)."""
 
     def observe(self, obs: Observation, path) -> Outcome | None:
-        from .snap import back_to_primary
-
         if not obs.analysed:
             return None
         st = path.state
@@ -146,7 +160,7 @@ class SplitAndReturn:
                 rose_time=up if down is not None else None,
                 note=f"the asymmetry falls below {split:g} at `time` (linear between the two steps): the "
                      "state is symmetric again; `hysteresis` is the intensity at which it rose above it on "
-                     "the way up (`rose_intensity`) minus `intensity`"), back_to_primary)
+                     "the way up (`rose_intensity`) minus `intensity`"), BackToPrimary())
         return None
 
 

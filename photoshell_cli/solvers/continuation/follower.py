@@ -88,7 +88,7 @@ class Follower:
             if out.record is not None:
                 st.events.append(out.record)
             if out.action is not None:
-                obs.point = out.action(self, obs.point)
+                obs.point = snap.respond(self, out.action, obs.point)
             if out.stop:
                 self._stop = out.stop
         return obs.point

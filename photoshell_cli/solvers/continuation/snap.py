@@ -1,7 +1,8 @@
 """The actions that respond to what the events observe (:mod:`.events`).
 
 Each action takes the follower (``path``: its problem, options, corrector,
-step control and :class:`~.state.PathState`) and changes the path:
+step control and :class:`~.state.PathState`) and changes the path;
+:func:`respond` carries out the action an event asked for:
 
 * :func:`switch_branch` leaves a located critical point along its mode
   (:meth:`..bifurcation.SymmetricBranch.switch`), :func:`back_to_primary`
@@ -40,7 +41,7 @@ from ..newton import NewtonOptions, minimize
 from ..records import Fold, Snap
 from . import arclength
 from .arclength import ARCLENGTH_CUTS, arc_tangent
-from .events import fold_mode
+from .events import BackToPrimary, EscapeSaddle, SwitchBranch, fold_mode
 from .point import escape_start, jump
 from .state import Point
 from .steps import FOLD_HORIZON, TIME_EPS, arclength_growth
@@ -57,6 +58,17 @@ SNAP_ITERATIONS = 20
 SNAP_PUSH = 1e-4
 #: Secant evaluations of a fold's position.
 MAX_FOLD_EVALUATIONS = 30
+
+
+def respond(path, action, point: Point) -> Point:
+    """Carry out an event's ``action`` on ``point``; returns the point the path goes on from."""
+    if isinstance(action, SwitchBranch):
+        return switch_branch(path, point, action.record, action.critical)
+    if isinstance(action, EscapeSaddle):
+        return escape_saddle(path, point)
+    if isinstance(action, BackToPrimary):
+        return back_to_primary(path, point)
+    raise TypeError(f"no response to {action!r}")
 
 
 def switch_branch(path, point: Point, record, critical) -> Point:
