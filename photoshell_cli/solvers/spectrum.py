@@ -88,6 +88,9 @@ class Spectrum:
     shift: float = 0.0                # the delta of H + delta M that was factorised
     info: dict = field(default_factory=dict)
     null: np.ndarray | None = None    # (n, null_modes) M-orthonormal basis of the null modes
+    #: per eigenpair, the share (of its M-norm squared) that lies in the problem's candidate
+    #: null space (``problem.null_space``: a pinned sheet's rigid rotations); None without one
+    rigid: np.ndarray | None = None
 
     @property
     def smallest(self) -> float | None:
@@ -126,6 +129,21 @@ def null_modes(problem, u, t, H) -> np.ndarray | None:
     if not keep.any():
         return None
     return R @ (Li.T @ W[:, keep])  # M-orthonormal columns
+
+
+def rigid_shares(problem, u, t, vecs) -> np.ndarray | None:
+    """For each column of ``vecs``, the share of its M-norm squared inside the span of the
+    problem's candidate null directions (``problem.null_space``), or None without any."""
+    if vecs is None or not vecs.shape[1]:
+        return None
+    R = problem.null_space(u, t)
+    if R is None or not R.shape[1]:
+        return None
+    mass = problem.mass
+    G = R.T @ (mass[:, None] * R)
+    C = R.T @ (mass[:, None] * vecs)
+    inside = np.sum(np.linalg.solve(G, C) * C, axis=0)
+    return inside / np.sum(vecs * vecs * mass[:, None], axis=0)
 
 
 def _fix_signs(vecs):
@@ -310,8 +328,9 @@ def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", k
                                          method=method, info=info)
         if negative is None:
             negative = int(np.sum(vals < -shift))
+    rigid = rigid_shares(problem, u, t, vecs)
     info["seconds"] = time.perf_counter() - t0
-    return Spectrum(vals, vecs, negative, m, shift, info, null)
+    return Spectrum(vals, vecs, negative, m, shift, info, null, rigid)
 
 
 def analyse_or_inertia(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg",
@@ -342,13 +361,26 @@ def mode_matching(previous: np.ndarray, current: np.ndarray, mass: np.ndarray) -
     return np.argmax(ov, axis=0)
 
 
-def zero_reach(t0: float, lam0: np.ndarray, t1: float, lam1: np.ndarray) -> float:
+#: An eigenvalue that changed by less than this fraction of itself over a step is not falling:
+#: a nearly neutral state's smallest eigenvalue drifts by up to 0.07 % a step with the
+#: lattice as a pinned sheet turns under the lamp (the swivel at 500 vertices), and a
+#: critical point the path must not step over approaches by several percent a step (the
+#: flat disc: 8 % a schedule step at I_c - 12 steps).
+FALL_NOISE = 0.005
+
+
+def zero_reach(t0: float, lam0: np.ndarray, t1: float, lam1: np.ndarray, *, noise: float = FALL_NOISE,
+               ignore: np.ndarray | None = None) -> float:
     """The load step beyond ``t1`` in which the smallest eigenvalues, extrapolated
-    linearly from ``t0`` (matched by order), first reach zero (inf if none falls)."""
+    linearly from ``t0`` (matched by order), first reach zero (inf if none falls by more
+    than ``noise`` of itself); ``ignore`` masks eigenvalues of ``lam1`` that do not count."""
     if t1 == t0 or len(lam0) != len(lam1) or not len(lam1):
         return math.inf
     slope = (lam1 - lam0) / (t1 - t0)
-    falling = (slope * math.copysign(1.0, t1 - t0) < 0.0) & (lam1 > 0.0)
+    falling = (slope * math.copysign(1.0, t1 - t0) < 0.0) & (lam1 > 0.0) \
+        & (np.abs(lam1 - lam0) > noise * np.maximum(np.abs(lam0), np.abs(lam1)))
+    if ignore is not None:
+        falling &= ~np.asarray(ignore, bool)
     if not falling.any():
         return math.inf
     return float(np.min(lam1[falling] / np.abs(slope[falling])))

@@ -53,10 +53,11 @@ def test_a_step_grows_after_an_easy_step_and_is_what_was_taken_after_a_hard_one(
 
 def test_a_step_is_held_to_half_the_load_in_which_an_eigenvalue_reaches_zero():
     from photoshell_cli.solvers.continuation.state import Trend
+    from photoshell_cli.solvers.spectrum import Spectrum
 
     s = StepControl(_steps(step=0.01, max_step=1.0), start=0.0, end=10.0)
     trend, mass = Trend(), np.ones(2)
-    spec = lambda lam: SimpleNamespace(eigenvalues=np.array(lam, float), vectors=None)  # noqa: E731
+    spec = lambda lam: Spectrum(np.array(lam, float), None, 0)  # noqa: E731
     assert s.limit(trend, mass, critical_seen=False) == 0.01   # nothing known: the schedule's step
     trend.remember(0.0, spec([1.0, 2.0]))
     trend.remember(0.1, spec([0.9, 2.0]))                     # falls by 1 per unit: zero in 0.9
@@ -64,6 +65,24 @@ def test_a_step_is_held_to_half_the_load_in_which_an_eigenvalue_reaches_zero():
     assert s.limit(trend, mass, critical_seen=False) == 0.01   # falling before the first critical point
     trend.remember(0.2, spec([0.9, 2.0]))                     # nothing falls
     assert s.limit(trend, mass, critical_seen=False) == 1.0
+    trend.remember(0.3, spec([0.9 * (1 - 1e-3), 2.0]))        # a drift below FALL_NOISE is no fall
+    assert s.limit(trend, mass, critical_seen=False) == 1.0
+
+
+def test_a_rigid_mode_falling_to_zero_does_not_hold_the_steps_back():
+    """A pinned sheet's rotation about the pin stiffens with the light and is free without it:
+    on the way down its eigenvalue falls to zero, which is no critical point."""
+    from photoshell_cli.solvers.continuation.state import Trend
+    from photoshell_cli.solvers.spectrum import Spectrum
+
+    s = StepControl(_steps(step=0.01, max_step=1.0), start=0.0, end=10.0)
+    trend, mass = Trend(), np.ones(2)
+    for t, lam in ((0.0, [1.0, 2.0]), (0.1, [0.8, 2.0])):
+        trend.remember(t, Spectrum(np.array(lam), None, 0, rigid=np.array([0.99, 0.0])))
+    assert s.limit(trend, mass, critical_seen=False) == 1.0
+    for t, lam in ((0.0, [1.0, 2.0]), (0.1, [0.8, 2.0])):
+        trend.remember(t, Spectrum(np.array(lam), None, 0, rigid=np.array([0.5, 0.0])))
+    assert s.limit(trend, mass, critical_seen=False) == 0.01  # half rigid: a mode like any other
 
 
 @pytest.mark.parametrize("previous, order", [(True, 3), (False, 1)])

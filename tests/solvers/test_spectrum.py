@@ -141,3 +141,21 @@ def test_zero_reach_extrapolates_the_falling_eigenvalues():
     assert zero_reach(0.0, np.array([2.0, 3.0]), 1.0, np.array([1.0, 3.5])) == pytest.approx(1.0)
     assert zero_reach(0.0, np.array([2.0, 3.0]), 1.0, np.array([2.5, 3.5])) == np.inf
     assert zero_reach(1.0, np.array([2.0]), 0.5, np.array([1.0])) == pytest.approx(0.5)  # going down in t
+
+
+def test_rigid_shares_are_one_for_a_rotation_about_the_pin_and_zero_off_it(small_disc):
+    import photoshell_cli.solvers.spectrum as sp
+
+    model = make_model(small_disc, thickness=0.01, clamp=1)
+    p = problem(model, 0.05, 30.0, 0.0)
+    u = np.zeros(model.n_dofs)
+    R = p.null_space(u, 0.0)
+    rng = np.random.default_rng(4)
+    w = rng.standard_normal(model.n_dofs)
+    G = R.T @ (p.mass[:, None] * R)
+    off = w - R @ np.linalg.solve(G, R.T @ (p.mass * w))      # M-orthogonal to every rotation
+    mixed = R[:, 0] / np.sqrt(R[:, 0] @ (p.mass * R[:, 0])) + off / np.sqrt(off @ (p.mass * off))
+    shares = sp.rigid_shares(p, u, 0.0, np.column_stack([R, off, mixed]))
+    np.testing.assert_allclose(shares, [1.0, 1.0, 1.0, 0.0, 0.5], atol=1e-10)
+    clamped = make_model(small_disc, thickness=0.01, clamp=5)
+    assert sp.rigid_shares(problem(clamped), np.zeros(clamped.n_dofs), 0.0, np.eye(clamped.n_dofs)[:, :2]) is None

@@ -22,6 +22,10 @@ import numpy as np
 from .. import records as rec_
 from .. import spectrum as sp
 
+#: A mode with at least this share of its M-norm in the problem's candidate null space (a
+#: pinned sheet's rigid rotation) that falls toward zero is a symmetry becoming exact as the
+#: light goes out, not a critical point: it does not hold the steps back.
+RIGID_SHARE = 0.9
 #: The smallest eigenvalue's mode is a fold's (not a symmetric bifurcation's) when its
 #: alignment with the load derivative, |v . dg/dt| / (||v||_M ||dg/dt||_{M^-1}), is above this.
 FOLD_ALIGNMENT = 1e-3
@@ -76,13 +80,14 @@ class Trend:
     fast the spectrum falls toward zero, which bounds the next step."""
 
     def __init__(self):
-        self.items: list[tuple[float, np.ndarray, np.ndarray | None]] = []
+        #: (t, eigenvalues, vectors, rigid shares or None) of the last two spectra
+        self.items: list[tuple] = []
 
     def remember(self, t, spec):
         if spec is None or not len(spec.eigenvalues):
             self.items.clear()
             return
-        self.items.append((t, np.asarray(spec.eigenvalues, float), spec.vectors))
+        self.items.append((t, np.asarray(spec.eigenvalues, float), spec.vectors, spec.rigid))
         del self.items[:-2]
 
     def clear(self):
@@ -93,7 +98,7 @@ class Trend:
         reordered to match the later modes (by M-overlap of the eigenvectors), or None."""
         if len(self.items) < 2:
             return None
-        (t0, l0, V0), (t1, l1, V1) = self.items
+        (t0, l0, V0, _), (t1, l1, V1, _) = self.items
         if len(l0) != len(l1):
             return None
         if V0 is not None and V1 is not None and V0.shape == V1.shape:
@@ -103,7 +108,10 @@ class Trend:
     def reach(self, mass) -> float:
         """The load beyond the last point at which an eigenvalue, extrapolated, reaches zero."""
         m = self.matched(mass)
-        return math.inf if m is None else sp.zero_reach(*m)
+        if m is None:
+            return math.inf
+        rigid = self.items[-1][3]
+        return sp.zero_reach(*m, ignore=None if rigid is None else np.asarray(rigid) >= RIGID_SHARE)
 
     def fold_reach(self, here: Point | None, mass) -> float:
         """The load beyond the last equilibrium at which a fold is expected: the smallest,
@@ -170,10 +178,14 @@ def to_arrays(state: PathState) -> dict:
         out[f"anchor{i}_eigenvalues"] = a.eigenvalues
         if a.vectors is not None:
             out[f"anchor{i}_vectors"] = a.vectors
-    for i, (tt, lam, vecs) in enumerate(state.trend.items):
+    for i, (tt, lam, vecs, rigid) in enumerate(state.trend.items):
         out[f"spectrum{i}"] = np.concatenate([[tt], lam])
         if vecs is not None and i == 0:
             out["spectrum0_vectors"] = vecs
+        if rigid is not None:
+            out[f"spectrum{i}_rigid"] = rigid
+    if spec is not None and spec.rigid is not None:
+        out["rigid"] = spec.rigid
     meta = {"branch": state.branch, "critical_seen": state.critical_seen, "dt": state.dt,
             "path_time": state.path_time, "last_time": state.last_time,
             "negative": None if spec is None else spec.negative,
@@ -201,10 +213,12 @@ def from_arrays(data, state: PathState, evaluate) -> PathState:
     if "eigenvalues" in data:
         spec = sp.Spectrum(np.array(data["eigenvalues"]),
                            np.array(data["eigenvectors"]) if "eigenvectors" in data else None,
-                           meta["negative"], meta["null_modes"], meta["shift"])
+                           meta["negative"], meta["null_modes"], meta["shift"],
+                           rigid=np.array(data["rigid"]) if "rigid" in data else None)
     state.trend.items = [(float(data[f"spectrum{i}"][0]), np.array(data[f"spectrum{i}"][1:]),
                           np.array(data["spectrum0_vectors"]) if i == 0 and "spectrum0_vectors" in data
-                          else (None if spec is None else spec.vectors))
+                          else (None if spec is None else spec.vectors),
+                          np.array(data[f"spectrum{i}_rigid"]) if f"spectrum{i}_rigid" in data else None)
                          for i in range(2) if f"spectrum{i}" in data]
     state.anchors[:] = [
         PrimaryState(a["time"], np.array(data[f"anchor{i}_u"]), np.array(data[f"anchor{i}_eigenvalues"]),
