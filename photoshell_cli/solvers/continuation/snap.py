@@ -170,30 +170,34 @@ def through_fold(path, index, on_step, wall0, failed=None):
         if fold is None and tau1[1] < 0.0 <= tau0[1]:
             fold = locate_fold(path, (u0, t0, tau0), w, ds, emitted)
             st.critical_seen = True
-        if emit:
-            emitted += 1
-            wall0 = path.emit(emitted, state, on_step, wall0, how="arclength")
         negative = None if state.spectrum is None else state.spectrum.negative
         stable = negative == 0
         if fold is not None and turned is None and tau1[1] > 0.0 >= tau0[1]:
             turned = t1
         if fold is not None and negative is not None and unstable_index is None and not stable:
             unstable_index = negative
+        # no fold after all (the load step failed for another reason), or back on a stable
+        # curve that runs forward: load steps resume
+        no_fold = fold is None and tau1[1] > 0.0 and stable and len(st.trend.items) > 0 \
+            and not path.steps.fold_like(st.trend, st.here, mass, st.dt)
+        back = fold is not None and turned is not None and stable
+        if emit:
+            if no_fold or back:
+                st.dt = o.step  # the step load stepping resumes with, before the state is handed on
+            emitted += 1
+            wall0 = path.emit(emitted, state, on_step, wall0, how="arclength")
         if turned is not None and negative is not None and unstable_index is not None \
                 and negative > unstable_index:
             # turned forward again at a second limit point, and more unstable than past the
             # first: the curve leads away from the stable states; the structure snaps
             break
-        if fold is None and tau1[1] > 0.0 and stable and len(st.trend.items) \
-                and not path.steps.fold_like(st.trend, st.here, mass, st.dt):
-            # no fold after all (the load step failed for another reason): load steps resume
+        if no_fold:
             if emit or failed is None:
                 st.dt = o.step
                 return emitted if emitted > index else resume_from(path, state, index, on_step, wall0)
             break
-        if fold is not None and turned is not None and stable:
+        if back:
             if emit:
-                st.dt = o.step
                 return emitted  # the curve runs forward and is stable again: load steps resume
             if t1 >= fold.time - TIME_EPS * path.steps.span:
                 return land_after_snap(path, (u0, t0), (u1, t1), fold, turned, index, on_step, wall0, clock)
