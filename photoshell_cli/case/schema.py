@@ -115,7 +115,7 @@ PATTERNS = ("uniform", "azimuthal", "radial", "defect", "file")
 #: The bending discretisations (``model.bending``): the paper's mid-edge average, and
 #: mid-edge angles (one extra unknown per edge; docs/accuracy.md).
 BENDING_SCHEMES = ("midedge_average", "midedge_angle")
-LINEAR_SOLVERS = ("auto", "pardiso", "superlu", "cholmod")
+LINEAR_SOLVERS = ("auto", "pardiso", "kvxopt", "superlu", "cholmod")
 #: ``light.intensity_unit``: the paper's non-dimensional I, or watts per square metre.
 INTENSITY_UNITS = ("nondimensional", "W/m2")
 #: ``light.kinetics.law``: photo-stationary relaxation, or the paper's pure accumulation.
@@ -412,8 +412,9 @@ KEYS: tuple[Key, ...] = (
         "where the valley is easy, or there is none, they cost factorisations (docs/stability.md, "
         "\"Neutral modes\").", ge(0)),
     Key("solver.linear", "str", "auto", "",
-        'Sparse factorisation: "auto", "pardiso", "superlu" or "cholmod" (whether it is '
-        "installed is checked by the solver).", one_of(*LINEAR_SOLVERS)),
+        'Sparse factorisation: "auto", "pardiso", "kvxopt", "superlu" or "cholmod" (whether it is '
+        'installed is checked by the solver; "auto" is pardiso, else kvxopt, else superlu).',
+        one_of(*LINEAR_SOLVERS)),
     Key("solver.line_search", "bool", True, "", "Backtracking line search in Newton's method."),
     Key("solver.reuse", "str", "exact", "",
         'When Newton factorises the Hessian: "first" (the first iteration of a step uses the '

@@ -23,17 +23,24 @@ Backends
 ``superlu``  SciPy's SuperLU (``splu``) in symmetric mode. Always available.
              SciPy exposes no way to reuse SuperLU's symbolic analysis, so every
              ``factorize`` redoes the ordering and the symbolic factorisation.
+``kvxopt``   CHOLMOD's supernodal Cholesky through ``kvxopt`` (wheels for Linux
+             x86-64 and aarch64 and macOS arm64: the fast path without MKL).
+             Symbolic analysis once; a positive definite matrix is factorised
+             by CHOLMOD (inertia ``(n, 0, 0)``, certified by the Cholesky
+             itself), one that is not by SuperLU as the ``superlu`` backend
+             does (inertia from its diagonal pivots).
 ``cholmod``  CHOLMOD via scikit-sparse, if importable. SPD only: raises
              :class:`NotPositiveDefinite` when the matrix is not positive
              definite (useful as a cheap definiteness test, useless as a
              Newton solver on an indefinite Hessian).
 
-``"auto"`` is ``pardiso`` when pypardiso imports and MKL loads, else
-``superlu``. CHOLMOD is never picked automatically because it cannot factorise
-the indefinite Hessians Newton meets near buckling.
+``"auto"`` is ``pardiso`` when pypardiso imports and MKL loads, else ``kvxopt``
+when kvxopt imports, else ``superlu``. CHOLMOD via scikit-sparse is never picked
+automatically because it cannot factorise the indefinite Hessians Newton meets
+near buckling.
 
-Heavy modules (scipy.sparse.linalg, pypardiso/MKL, sksparse) are imported only
-when a solver is built, never at import of this module.
+Heavy modules (scipy.sparse.linalg, pypardiso/MKL, sksparse, kvxopt) are
+imported only when a solver is built, never at import of this module.
 """
 
 from __future__ import annotations
@@ -51,12 +58,13 @@ __all__ = [
     "PardisoSolver",
     "SuperLUSolver",
     "CholmodSolver",
+    "KvxoptSolver",
     "available_backends",
     "make_solver",
 ]
 
 # Order of preference for "auto". cholmod is deliberately absent (SPD only).
-_AUTO_ORDER = ("pardiso", "superlu")
+_AUTO_ORDER = ("pardiso", "kvxopt", "superlu")
 
 
 class BackendError(ValueError):
@@ -516,8 +524,153 @@ class CholmodSolver(LinearSolver):
         self._ok = False
 
 
+# ----------------------------------------------------------------------------- kvxopt
+#: The ``kvxopt.cholmod.options`` this backend factorises with: CHOLMOD's supernodal
+#: LL^T (BLAS-3 on dense supernodes; its simplicial LDL^T is ~15 times slower on the
+#: shell's Hessian, benchmarks/bench_linear.py), the fill-reducing ordering CHOLMOD
+#: picks at the analysis, and no printing.
+KVXOPT_CHOLMOD_OPTIONS = {"supernodal": 2, "postorder": True, "print": 0}
+
+
+class KvxoptSolver(LinearSolver):
+    """CHOLMOD's supernodal Cholesky through ``kvxopt``, SuperLU where it fails.
+
+    kvxopt ships CHOLMOD (with OpenBLAS) as wheels for Linux x86-64, Linux
+    aarch64 and macOS arm64: the fast path where MKL (pypardiso) does not exist.
+
+    * ``cholmod.symbolic`` (ordering + symbolic factorisation) once, at the
+      first ``factorize``; later calls run ``cholmod.numeric`` only. The lower
+      triangle is gathered from the full pattern by one precomputed index
+      (``data[gather]`` is kvxopt's column-compressed value order).
+    * **Positive definite** ``H``: the Cholesky succeeds and the inertia is
+      ``(n, 0, 0)``, certified by the factorisation itself (every pivot positive).
+    * **Not positive definite** (the Cholesky breaks down at some column): the
+      same values are factorised by :class:`SuperLUSolver` (diagonal pivots),
+      which solves with the indefinite matrix and gives the inertia from the
+      signs of its pivots by Sylvester's law, or None when SuperLU had to pivot
+      off the diagonal (as the ``superlu`` backend). :attr:`n_fallbacks` counts
+      these factorisations. Newton meets indefinite Hessians only near and
+      past an instability (the bisection of a critical point, a shifted
+      minimisation), so most factorisations of a path take the fast branch.
+
+    kvxopt's ``cholmod.numeric`` reports the status of the *previous* CHOLMOD
+    call rather than its own (kvxopt 1.3.3), so its exceptions are ignored and
+    success is read from ``cholmod.diag``, which raises ValueError unless the
+    factor is a complete supernodal Cholesky factor (``L->minor == n``).
+    """
+
+    name = "kvxopt"
+
+    def __init__(self, pattern):
+        super().__init__(pattern)
+        import kvxopt
+        from kvxopt import cholmod
+
+        self._kvx, self._cholmod = kvxopt, cholmod
+        n, indptr, indices = self.n, self.indptr, self.indices
+        # full symmetric CSR == CSC of the same matrix: row ``rows[k]`` of the CSR
+        # is column ``rows[k]`` of the CSC, so the lower triangle is indices >= rows
+        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+        src = np.flatnonzero(indices >= rows)
+        # kvxopt sorts triplets into its own column-compressed order: build the
+        # matrix once with the triplets' positions as values to learn that order
+        # (1-based, so that no position is an explicit zero)
+        pos = kvxopt.matrix(np.arange(1, src.size + 1, dtype=np.float64))
+        self._A = kvxopt.spmatrix(pos, kvxopt.matrix(indices[src].astype(np.int64)),
+                                  kvxopt.matrix(rows[src]), (n, n))
+        order = np.asarray(self._A.V, dtype=np.float64).ravel().astype(np.int64) - 1
+        if order.size != src.size or not np.array_equal(np.sort(order), np.arange(src.size)):
+            raise RuntimeError("kvxopt changed the lower triangle's pattern")   # pragma: no cover
+        self._gather = src[order]
+        self._F = None
+        self._chol_ok = False
+        self._fallback: SuperLUSolver | None = None
+        self._use_fallback = False
+        self.n_fallbacks = 0
+
+    def _options(self):
+        opts = self._cholmod.options
+        saved = dict(opts)
+        opts.update(KVXOPT_CHOLMOD_OPTIONS)
+        return saved
+
+    def _restore(self, saved):
+        opts = self._cholmod.options
+        opts.clear()
+        opts.update(saved)
+
+    def _factorize(self, data):
+        self._chol_ok = False
+        self._use_fallback = False
+        self._A.V = self._kvx.matrix(data[self._gather])
+        saved = self._options()
+        try:
+            if self._F is None:
+                self._F = self._cholmod.symbolic(self._A, uplo="L")
+            try:
+                self._cholmod.numeric(self._A, self._F)
+            except (ArithmeticError, ValueError):
+                pass    # possibly a stale status (class docstring): checked below
+            try:
+                self._cholmod.diag(self._F)
+                self._chol_ok = True
+            except ValueError:   # the Cholesky broke down: not positive definite
+                self._chol_ok = False
+        finally:
+            self._restore(saved)
+        if not self._chol_ok:
+            if self._fallback is None:
+                self._fallback = SuperLUSolver(_csr_pattern(self))
+            self._fallback._factorize(data)
+            self._use_fallback = True
+            self.n_fallbacks += 1
+
+    def solve(self, rhs):
+        if self._use_fallback:
+            return self._fallback.solve(rhs)
+        if not self._chol_ok:
+            raise RuntimeError("factorize() must succeed before solve()")
+        b = self._check_rhs(rhs)
+        B = self._kvx.matrix(np.asfortranarray(b.reshape(self.n, -1), dtype=np.float64))
+        saved = self._options()
+        try:
+            self._cholmod.solve(self._F, B)
+        finally:
+            self._restore(saved)
+        return np.array(B, dtype=np.float64).reshape(b.shape)
+
+    def inertia(self):
+        if self._use_fallback:
+            return self._fallback.inertia()
+        return (self.n, 0, 0) if self._chol_ok else None
+
+    @property
+    def positive_definite(self) -> bool | None:
+        """Whether the last factorised matrix was positive definite (None before any)."""
+        if not (self._chol_ok or self._use_fallback):
+            return None
+        return self._chol_ok
+
+    def close(self):
+        self._F = None
+        self._chol_ok = False
+        self._use_fallback = False
+        if self._fallback is not None:
+            self._fallback.close()
+            self._fallback = None
+
+
+def _csr_pattern(solver: LinearSolver):
+    """The full symmetric pattern ``solver`` was built with (ones as values)."""
+    import scipy.sparse as sp
+
+    return sp.csr_matrix((np.ones(solver.nnz), solver.indices, solver.indptr),
+                         shape=(solver.n, solver.n))
+
+
 # ----------------------------------------------------------------------------- factory
-_BACKENDS = {"pardiso": PardisoSolver, "superlu": SuperLUSolver, "cholmod": CholmodSolver}
+_BACKENDS = {"pardiso": PardisoSolver, "kvxopt": KvxoptSolver, "superlu": SuperLUSolver,
+             "cholmod": CholmodSolver}
 
 
 @functools.lru_cache(maxsize=None)
@@ -529,6 +682,8 @@ def _backend_works(name: str) -> bool:
             import scipy.sparse.linalg  # noqa: F401
         elif name == "cholmod":
             import sksparse.cholmod  # noqa: F401
+        elif name == "kvxopt":
+            import kvxopt.cholmod  # noqa: F401
         else:
             return False
     except Exception:   # ImportError, OSError (MKL not loadable), ...
@@ -538,13 +693,13 @@ def _backend_works(name: str) -> bool:
 
 def available_backends() -> list[str]:
     """Backends usable in this environment, fastest first."""
-    return [name for name in ("pardiso", "cholmod", "superlu") if _backend_works(name)]
+    return [name for name in ("pardiso", "kvxopt", "cholmod", "superlu") if _backend_works(name)]
 
 
 def make_solver(name: str, pattern) -> LinearSolver:
-    """Build the solver ``name`` ("pardiso", "superlu", "cholmod" or "auto") for ``pattern``.
+    """Build the solver ``name`` ("pardiso", "kvxopt", "superlu", "cholmod" or "auto") for ``pattern``.
 
-    "auto" = pardiso if available, else superlu (never cholmod: SPD only).
+    "auto" = pardiso if available, else kvxopt, else superlu (never cholmod: SPD only).
     """
     key = str(name).lower()
     if key == "auto":

@@ -13,12 +13,15 @@ from photoshell_cli.solvers import linear
 from photoshell_cli.solvers.linear import BackendError, NotPositiveDefinite, available_backends, make_solver
 
 AVAILABLE = available_backends()
-ALL = ["pardiso", "superlu", "cholmod"]
+ALL = ["pardiso", "kvxopt", "superlu", "cholmod"]
 # the backends that handle symmetric indefinite matrices
-INDEFINITE = ["pardiso", "superlu"]
+INDEFINITE = ["pardiso", "kvxopt", "superlu"]
 
 
 def _skip_unless(name):
+    if name == "kvxopt":
+        # CI installs kvxopt (a default dependency): skipped only where it is not installed
+        pytest.importorskip("kvxopt.cholmod")
     if name not in AVAILABLE:
         reason = {
             "cholmod": "scikit-sparse (sksparse.cholmod) is not installed",
@@ -230,6 +233,116 @@ def test_cholmod_not_positive_definite():
         s.factorize(B.data)
 
 
+# ----------------------------------------------------------------------------- kvxopt
+def _kvxopt_solver(A):
+    pytest.importorskip("kvxopt.cholmod")
+    return make_solver("kvxopt", A)
+
+
+def test_kvxopt_spd_against_dense_solve():
+    """The Cholesky branch: solves equal numpy's dense ones (1-D and 2-D), inertia (n, 0, 0)."""
+    A = lap2d(9, 11)
+    s = _kvxopt_solver(A)
+    rng = np.random.default_rng(5)
+    dense = A.toarray()
+    for scale in (1.0, 3.0):        # refactorise with new values on the same pattern
+        B = _canon(A * scale)
+        s.factorize(B.data)
+        b = rng.standard_normal(A.shape[0])
+        X = rng.standard_normal((A.shape[0], 4))
+        np.testing.assert_allclose(s.solve(b), np.linalg.solve(scale * dense, b), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(s.solve(X), np.linalg.solve(scale * dense, X), rtol=1e-9, atol=1e-12)
+        assert s.solve(b).shape == b.shape and s.solve(X).shape == X.shape
+        assert s.inertia() == (A.shape[0], 0, 0) == eig_inertia(B)
+        assert s.positive_definite is True
+    assert s.n_fallbacks == 0
+
+
+def test_kvxopt_indefinite_against_dense():
+    """Not positive definite: the SuperLU branch solves and counts the negative eigenvalues,
+    and the next positive definite matrix goes back to the Cholesky."""
+    A = lap2d(12, 13)
+    n = A.shape[0]
+    w = np.linalg.eigvalsh(A.toarray())
+    s = _kvxopt_solver(A)
+    rng = np.random.default_rng(6)
+    for k in (0, 1, 7):
+        B = shifted(A, 0.5 * (w[k] + w[k + 1]))
+        s.factorize(B.data)
+        b = rng.standard_normal(n)
+        np.testing.assert_allclose(s.solve(b), np.linalg.solve(B.toarray(), b), rtol=1e-8, atol=1e-10)
+        assert s.inertia() == (n - k - 1, k + 1, 0) == eig_inertia(B)
+        assert s.positive_definite is False
+    assert s.n_fallbacks == 3
+    s.factorize(A.data)
+    assert s.positive_definite is True and s.inertia() == (n, 0, 0)
+    assert s.n_fallbacks == 3
+
+
+def test_kvxopt_status_of_previous_call_is_not_reported():
+    """kvxopt's numeric() reports the previous CHOLMOD status: alternating definite and
+    indefinite values must each be classified by their own factorisation."""
+    A = lap2d(8, 9)
+    n = A.shape[0]
+    w = np.linalg.eigvalsh(A.toarray())
+    B = shifted(A, 0.5 * (w[2] + w[3]))
+    s = _kvxopt_solver(A)
+    for M, pd in ((A, True), (B, False), (B, False), (A, True), (A, True), (B, False), (A, True)):
+        s.factorize(M.data)
+        assert s.positive_definite is pd
+        assert s.inertia() == ((n, 0, 0) if pd else (n - 3, 3, 0))
+        b = np.arange(n, dtype=float)
+        assert residual(M, s.solve(b), b) < 1e-10
+
+
+def test_kvxopt_nearly_singular_inertia():
+    """An eigenvalue 1e-10 ||A|| either side of zero: the Cholesky must fail (or succeed)
+    exactly as the dense eigenvalues say."""
+    A = lap2d(15, 16)
+    n = A.shape[0]
+    w = np.linalg.eigvalsh(A.toarray())
+    s = _kvxopt_solver(A)
+    for delta, n_neg in ((1e-10, 1), (-1e-10, 0)):
+        B = shifted(A, w[0] + delta * w[-1])
+        assert eig_inertia(B, rel_tol=1e-13) == (n - n_neg, n_neg, 0)
+        s.factorize(B.data)
+        assert s.inertia() == (n - n_neg, n_neg, 0), delta
+
+
+def test_kvxopt_lower_triangle_gather():
+    """An unsymmetric pattern order (random sparse SPD matrix): the gathered lower triangle
+    is the matrix's, so the solve matches the dense one."""
+    rng = np.random.default_rng(7)
+    R = sp.random(120, 120, density=0.05, random_state=rng)
+    A = _canon(R @ R.T + sp.eye(120))
+    s = _kvxopt_solver(A)
+    s.factorize(A.data)
+    b = rng.standard_normal(120)
+    np.testing.assert_allclose(s.solve(b), np.linalg.solve(A.toarray(), b), rtol=1e-9, atol=1e-12)
+    s.close()
+    with pytest.raises(RuntimeError):
+        s.solve(b)
+
+
+def test_kvxopt_restores_cholmod_options():
+    cholmod = pytest.importorskip("kvxopt.cholmod")
+    cholmod.options["supernodal"] = 0
+    try:
+        A = lap2d(5, 6)
+        s = make_solver("kvxopt", A)
+        s.factorize(A.data)
+        s.solve(np.ones(A.shape[0]))
+        assert cholmod.options == {"supernodal": 0}
+    finally:
+        cholmod.options.clear()
+
+
+def test_auto_prefers_kvxopt_without_pardiso(monkeypatch):
+    pytest.importorskip("kvxopt.cholmod")
+    monkeypatch.setattr(linear, "_backend_works", lambda name: name in ("kvxopt", "superlu"))
+    assert make_solver("auto", lap2d(4, 5)).name == "kvxopt"
+
+
 # ----------------------------------------------------------------------------- factory
 def test_unknown_backend_raises_backend_error():
     """The solver layer names the backend and the ones there are; the run names the case
@@ -252,7 +365,7 @@ def test_unavailable_backend_raises_backend_error(monkeypatch):
 def test_auto():
     A = lap2d(20, 21)
     s = make_solver("auto", A)
-    assert s.name == ("pardiso" if "pardiso" in AVAILABLE else "superlu")
+    assert s.name == next(b for b in ("pardiso", "kvxopt", "superlu") if b in AVAILABLE)
     s.factorize(A.data)
     b = np.ones(A.shape[0])
     assert residual(A, s.solve(b), b) < 1e-10
@@ -273,7 +386,7 @@ def test_bad_input():
 
 def test_no_heavy_imports_at_module_import():
     code = ("import sys, photoshell_cli.solvers.linear; "
-            "bad = [m for m in ('scipy.sparse.linalg', 'pypardiso', 'sksparse') if m in sys.modules]; "
+            "bad = [m for m in ('scipy.sparse.linalg', 'pypardiso', 'sksparse', 'kvxopt') if m in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
