@@ -20,8 +20,27 @@ MKL_NUM_THREADS in the subprocess and MKL_Set_Num_Threads) and without
 weighted matching. Writes ``benchmarks/results/linear.json`` and prints a
 markdown table.
 
+``--matrix shell`` measures the shell's own Hessian instead: ``cases/flat_normal.toml``
+on ``--nodes`` vertices, run (with the default backend) up to I = ``SHELL_INTENSITY``
+just below the bowl's loss of stability, or read from ``--state`` (a run folder's
+state.npz of that case). SPD matrices: H at that state and at the intensity one step
+lower. Indefinite ones ("past the bifurcation"): H - sigma I with sigma just above
+the smallest eigenvalue (one negative eigenvalue, below zero by SHELL_GAP_FRACTION
+of its gap to the second: tiny, like the critical eigenvalue the path follower
+meets past I_c) and just above the second (two negative); the eigenvalues come
+from a shift-invert Lanczos with SuperLU. (Newton continued past I_c from that
+state stays on a stable branch of the slightly asymmetric mesh, so the path's own
+indefinite Hessians are exercised by runs of the case instead:
+``photoshell run cases/flat_normal.toml --set solver.linear=kvxopt`` against
+``--set solver.linear=pardiso``, the same critical intensity.)
+
+Besides the backends of ``photoshell_cli.solvers.linear``, two candidates that are
+measured only: ``qdldl`` (LDL^T without pivoting, AMD ordering; inertia from the
+signs of D) and ``kvxopt-ldl`` (CHOLMOD's simplicial LDL^T through kvxopt, no
+pivoting; inertia from D). Each reports inertia None when it breaks down.
+
     python benchmarks/bench_linear.py [--nodes 12417] [--repeat 5] [--backends pardiso,cholmod,superlu]
-           [--out benchmarks/results/linear.json]
+           [--matrix synthetic|shell] [--state STATE.npz] [--out benchmarks/results/linear.json]
 """
 
 from __future__ import annotations
@@ -115,6 +134,155 @@ def _save_problem(path: Path, nodes: int):
     return info
 
 
+# ------------------------------------------------------------------ the shell's Hessian
+#: Intensity of the shell state (just below flat_normal's critical I_c ~ 0.0306).
+SHELL_INTENSITY = 0.030
+#: Schedule of the run that makes that state (the case's own up to I = 0.025).
+SHELL_KEYFRAMES = ("light.keyframes=[{time=0.0,intensity=0.0,psi=0.0,theta=0.0},"
+                   "{time=0.025,intensity=0.025,psi=0.0,theta=0.0},"
+                   "{time=0.030,intensity=0.030,psi=0.0,theta=0.0}]")
+#: Where between lambda_k and lambda_k+1 the shift of the indefinite matrices lies:
+#: lambda_k - sigma = -SHELL_GAP_FRACTION (lambda_k+1 - lambda_k), a tiny negative eigenvalue.
+SHELL_GAP_FRACTION = 0.01
+
+
+def _shell_state(nodes: int, state: Path | None, tmp: Path) -> Path:
+    """A state.npz of flat_normal on ``nodes`` vertices at SHELL_INTENSITY (run when not given)."""
+    if state is not None:
+        return state
+    out = tmp / "shell_run"
+    print(f"running flat_normal ({nodes} vertices) to I = {SHELL_INTENSITY} ...", file=sys.stderr)
+    C.run_photoshell(C.FLAT_NORMAL, out, [f"mesh.nodes={nodes}", SHELL_KEYFRAMES])
+    return out / "state.npz"
+
+
+def build_shell_problem(nodes: int, state_file: Path):
+    """The shell's Hessians (see the module doc): (arrays for the npz, info)."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import eigsh
+
+    from photoshell_cli.case import load_case
+    from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.run import build_model
+    from photoshell_cli.shell.light import Schedule
+    from photoshell_cli.shell.problem import ShellProblem
+
+    case = load_case(str(C.ROOT / C.FLAT_NORMAL), [f"mesh.nodes={nodes}"])
+    X, T = build_mesh(case)
+    model = build_model(case, X, T)
+    problem = ShellProblem(model, Schedule.from_keyframes(case.data["light"]["keyframes"]))
+    with np.load(state_file) as z:
+        u, t = z["u"], float(z["time"])
+    pattern = sp.csr_matrix(problem.pattern)
+    n = pattern.shape[0]
+    H0 = sp.csr_matrix((problem.evaluate(u, t, 2).hessian, pattern.indices, pattern.indptr), shape=(n, n))
+    H1 = problem.evaluate(u, t - C.PAPER_STEP, 2).hessian
+    lam = np.sort(eigsh(H0.tocsc(), k=3, sigma=0.0, which="LM", return_eigenvectors=False))
+    diag = np.flatnonzero(pattern.indices == np.repeat(np.arange(n), np.diff(pattern.indptr)))
+    if diag.size != n:
+        raise RuntimeError("the Hessian's pattern lacks diagonal entries")
+    arrays = {"indptr": pattern.indptr, "indices": pattern.indices, "spd0": H0.data, "spd1": H1}
+    sigmas = []
+    for k, name in ((0, "indef0"), (1, "indef1")):
+        sigma = lam[k] + SHELL_GAP_FRACTION * (lam[k + 1] - lam[k])
+        d = H0.data.copy()
+        d[diag] -= sigma
+        arrays[name] = d
+        sigmas.append(float(sigma))
+    info = dict(matrix="shell", vertices=int(len(X)), unknowns=int(n), state_intensity=t, smallest_eigenvalues=[float(x) for x in lam],
+                diagonal_max=float(np.abs(H0.data[diag]).max()), sigmas=sigmas,
+                expected_negative={"spd": 0, "indef": 1, "indef_alt": 2})
+    return arrays, info
+
+
+# ------------------------------------------------------------------ measured-only candidates
+class _QdldlCandidate:
+    """qdldl: LDL^T without pivoting (AMD). Solver() = ordering + symbolic + numeric; update() = numeric."""
+
+    name = "qdldl"
+
+    def __init__(self, pattern):
+        import qdldl
+
+        self._qdldl, self._pattern, self._s = qdldl, sp_csc(pattern), None
+
+    def factorize(self, data):
+        A = self._pattern.copy()
+        A.data = data
+        if self._s is None:
+            self._s = self._qdldl.Solver(A)
+        else:
+            self._s.update(A)
+
+    def solve(self, b):
+        return self._s.solve(b)
+
+    def inertia(self):
+        d = self._s.factors()[1]
+        if not np.all(np.isfinite(d)) or np.any(d == 0):
+            return None
+        neg = int(np.sum(d < 0))
+        return (d.size - neg, neg, 0)
+
+    def close(self):
+        self._s = None
+
+
+class _KvxoptLDLCandidate:
+    """CHOLMOD simplicial LDL^T (kvxopt, options['supernodal'] = 0): no pivoting, D's signs."""
+
+    name = "kvxopt-ldl"
+
+    def __init__(self, pattern):
+        import kvxopt
+        from kvxopt import cholmod
+
+        self._k, self._c = kvxopt, cholmod
+        self._n, self._F, self._full = pattern.shape[0], None, sp_csc(pattern)
+
+    def factorize(self, data):
+        import scipy.sparse as sp
+
+        A = self._full.copy()
+        A.data = data
+        low = sp.tril(A, format="coo")
+        K = self._k.spmatrix(low.data, low.row.astype(np.int64), low.col.astype(np.int64), (self._n, self._n))
+        self._c.options["supernodal"] = 0
+        if self._F is None:
+            self._F = self._c.symbolic(K, uplo="L")
+        try:
+            self._c.numeric(K, self._F)
+        except (ArithmeticError, ValueError):
+            pass   # kvxopt reports the previous call's status (see linear.KvxoptSolver)
+
+    def solve(self, b):
+        B = self._k.matrix(np.asfortranarray(b.reshape(self._n, -1)))
+        self._c.solve(self._F, B)
+        return np.array(B).reshape(b.shape)
+
+    def inertia(self):
+        d = self._k.matrix(1.0, (self._n, 1))
+        try:
+            self._c.solve(self._F, d, sys=6)
+        except ArithmeticError:    # broke down (zero pivot)
+            return None
+        d = 1.0 / np.asarray(d).ravel()
+        neg = int(np.sum(d < 0))
+        return (d.size - neg, neg, 0)
+
+    def close(self):
+        self._F = None
+
+
+CANDIDATES = {"qdldl": _QdldlCandidate, "kvxopt-ldl": _KvxoptLDLCandidate}
+
+
+def sp_csc(pattern):
+    import scipy.sparse as sp
+
+    return sp.csc_matrix((np.ones(pattern.nnz), pattern.indices, pattern.indptr), shape=pattern.shape)
+
+
 # ------------------------------------------------------------------ worker
 def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -134,7 +302,7 @@ def worker(args):
         if args.nomatching:
             kw["matching"] = False
     cls = {"pardiso": linear.PardisoSolver, "superlu": linear.SuperLUSolver,
-           "cholmod": linear.CholmodSolver}[args.backend]
+           "cholmod": linear.CholmodSolver, "kvxopt": linear.KvxoptSolver, **CANDIDATES}[args.backend]
     rng = np.random.default_rng(0)
     b = rng.standard_normal(n)
     A0 = sp.csr_matrix((z["spd0"], z["indices"], z["indptr"]), shape=(n, n))
@@ -164,6 +332,11 @@ def worker(args):
                              matching=bool(s._iparm[12]), mkl_threads=linear.get_mkl_threads())
             elif args.backend == "superlu":
                 extra = dict(nnz_factor=int(s._lu.L.nnz + s._lu.U.nnz - n))
+            elif args.backend == "kvxopt":
+                extra = dict(fallbacks=s.n_fallbacks)
+            # the inertia of the second matrix of the kind (d0 was factorised last)
+            s.factorize(d1)
+            inertia_alt = s.inertia()
             s.close()
             del s
         out[kind] = dict(first_factorize=statistics.median(t_first),
@@ -171,7 +344,7 @@ def worker(args):
                          solve=statistics.median(t_solve),
                          all_first=t_first, all_numeric=t_num, all_solve=t_solve,
                          residual=max(resid), inertia=list(inertia) if inertia else None,
-                         **extra)
+                         inertia_alt=list(inertia_alt) if inertia_alt else None, **extra)
     out["peak_rss_mb"] = round(_rss_mb(), 1)
     print(json.dumps(out))
 
@@ -183,6 +356,10 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--out", type=Path, default=C.RESULTS / "linear.json")
     ap.add_argument("--backends", default=None, help="comma list (default: all available)")
+    ap.add_argument("--matrix", choices=("synthetic", "shell"), default="synthetic",
+                    help="the bending-like test matrix, or the shell's Hessian (module doc)")
+    ap.add_argument("--state", type=Path, default=None,
+                    help="with --matrix shell: a state.npz of flat_normal on --nodes vertices")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--backend", help=argparse.SUPPRESS)
     ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
@@ -194,8 +371,11 @@ def main(argv=None):
 
     from photoshell_cli.solvers.linear import available_backends
 
-    avail = available_backends()
-    wanted = args.backends.split(",") if args.backends else ["pardiso", "cholmod", "superlu"]
+    import importlib.util
+
+    avail = available_backends() + [c for c, mod in (("qdldl", "qdldl"), ("kvxopt-ldl", "kvxopt"))
+                                    if importlib.util.find_spec(mod) is not None]
+    wanted = args.backends.split(",") if args.backends else ["pardiso", "kvxopt", "cholmod", "superlu"]
     configs = []
     for b in wanted:
         if b not in avail:
@@ -210,7 +390,14 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         prob = Path(tmp) / "problem.npz"
         t0 = time.perf_counter()
-        info = _save_problem(prob, args.nodes)
+        if args.matrix == "shell":
+            state = _shell_state(args.nodes, args.state, Path(tmp))
+            t0 = time.perf_counter()
+            arrays, info = build_shell_problem(args.nodes, state)
+            info["nnz"] = int(arrays["indices"].size)
+            np.savez(prob, **arrays)
+        else:
+            info = _save_problem(prob, args.nodes)
         info["build_seconds"] = round(time.perf_counter() - t0, 2)
         print(f"matrix: {info['unknowns']} unknowns, nnz {info['nnz']} "
               f"({info['vertices']} vertices), built in {info['build_seconds']} s", file=sys.stderr)
@@ -239,17 +426,18 @@ def main(argv=None):
     print(f"\n{info['unknowns']} unknowns, nnz {info['nnz']}; median of {args.repeat}; "
           f"{C.machine_line(report['machine'])}\n")
     print("| backend | matrix | first factorize (s) | numeric factorize (s) | solve (s) "
-          "| rel. residual | inertia (+,-,0) | nnz(factor) | peak RSS - baseline (MB) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| rel. residual | inertia (+,-,0) | inertia, 2nd matrix | nnz(factor) | peak RSS - baseline (MB) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in results:
         if "error" in r:
-            print(f"| {r['label']} | - | error | | | | | | |")
+            print(f"| {r['label']} | - | error | | | | | | | |")
             continue
         for kind in ("spd", "indef"):
             k = r[kind]
             inert = ",".join(map(str, k["inertia"])) if k["inertia"] else "n/a"
+            alt = ",".join(map(str, k["inertia_alt"])) if k.get("inertia_alt") else "n/a"
             print(f"| {r['label']} | {kind} | {k['first_factorize']:.3f} | {k['numeric_factorize']:.3f} "
-                  f"| {k['solve']:.4f} | {k['residual']:.1e} | {inert} | {k.get('nnz_factor', '')} "
+                  f"| {k['solve']:.4f} | {k['residual']:.1e} | {inert} | {alt} | {k.get('nnz_factor', '')} "
                   f"| {r['peak_rss_mb'] - r['baseline_rss_mb']:.0f} |")
     print(f"\nwritten {C.rel(args.out)}")
 
