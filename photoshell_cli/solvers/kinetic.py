@@ -218,7 +218,7 @@ class Integrator:
             out["previous_u"], out["previous_time"] = self._previous
         if self._vectors is not None:
             out["eigenvectors"] = self._vectors
-        meta = {"branch": self.branch, "dt": self.dt,
+        meta = {"branch": self.branch, "dt": self.dt, "shift_hint": self.factor.shift_hint,
                 "events": rec_.dump_events(self.events),
                 "result": {"iterations": int(self._result.iterations), "residual": float(self._result.residual)}}
         out["meta"] = np.array(json.dumps(meta, default=json_default))
@@ -235,5 +235,6 @@ class Integrator:
         self._vectors = np.array(data["eigenvectors"]) if "eigenvectors" in data else None
         self.events = rec_.load_events(meta["events"])
         self._prime()
+        self.factor.shift_hint = float(meta.get("shift_hint", 0.0))  # (none in an older state file)
         return u, t
 

@@ -113,3 +113,44 @@ def test_a_clean_stop_after_every_time_step_resumes_bitwise(tmp_path):
 
     _stopped_after_every_step(load_case(CASES / "kinetics_step.toml", ["mesh.nodes=200", "light.max_step=0.4"]),
                               tmp_path)
+
+
+def _next_step_after_a_resume(case, tmp_path, k):
+    """A run stopped cleanly after step ``k + 1``, and one stopped after step ``k``, resumed
+    and stopped after ``k + 1``: the same steps, bitwise (the step after a resume costs the
+    same factorisations too)."""
+    from photoshell_cli.run import run_case
+
+    ref = run_case(case, tmp_path / "ref", reporter=SigtermAtStep(k + 1))
+    run_case(case, tmp_path / "part", reporter=SigtermAtStep(k))
+    part = run_case(case, tmp_path / "part", resume=True, reporter=SigtermAtStep(k + 1))
+    assert ref["status"] == part["status"] == "interrupted"
+    assert [s["index"] for s in part["steps"]] == list(range(k + 2))
+    for x, y in zip(part["steps"], ref["steps"]):
+        assert _numbers(x) == _numbers(y), f"step {y['index']}"
+    assert _numbers(part["bifurcations"]) == _numbers(ref["bifurcations"])
+    return ref
+
+
+def test_a_stress_free_state_resumes_as_it_was_found(tmp_path):
+    """The pinned sheet (cases/swivel_flat_pinned.toml) is stress-free under normal light:
+    its next step starts from the state itself, not from its tangent. The state keeps why
+    Newton stopped, so the step after a resume is that one too (it used to take 153
+    factorisations where the uninterrupted run takes 1)."""
+    from photoshell_cli.case import load_case
+
+    ref = _next_step_after_a_resume(load_case(CASES / "swivel_flat_pinned.toml", ["mesh.nodes=300"]), tmp_path, 1)
+    assert ref["steps"][2]["factorizations"] == 1
+
+
+@pytest.mark.slow
+def test_the_snap_after_a_resume_starts_its_shifts_where_the_run_does(tmp_path):
+    """The dome (cases/spherical_dome.toml, 300 vertices) snaps at step 17, by a
+    minimisation through indefinite Hessians: its shifted factorisations start from the
+    shift the run carries from step to step, which the state keeps (a resume after step
+    16 used to start it again from the smallest and take one more factorisation)."""
+    from photoshell_cli.case import load_case
+
+    ref = _next_step_after_a_resume(load_case(CASES / "spherical_dome.toml", ["mesh.nodes=300"]), tmp_path, 16)
+    assert ref["steps"][17]["shifted_iterations"] > 0
+    assert [b["kind"] for b in ref["bifurcations"]] == ["fold", "snap"]

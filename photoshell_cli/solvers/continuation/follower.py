@@ -221,6 +221,7 @@ class Follower:
     # -- resume ----------------------------------------------------------------------
     def state_arrays(self) -> dict:
         """Everything the next step needs, as arrays and one JSON string (for state.npz)."""
+        self.state.shift_hint = self.factor.shift_hint
         return state_.to_arrays(self.state)
 
     def restore(self, data) -> tuple[np.ndarray, float]:
@@ -236,4 +237,5 @@ class Follower:
                 data_h = data_h.copy()
                 data_h[self.factor.diagonal] += spec.shift * self.problem.mass
             self.factor.exact(data_h, key=("state", here.t))
+        self.factor.shift_hint = st.shift_hint
         return here.u, here.t

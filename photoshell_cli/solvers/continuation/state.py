@@ -147,6 +147,9 @@ class PathState:
     events: list = field(default_factory=list)    # typed records (summary.json ``bifurcations``)
     trend: Trend = field(default_factory=Trend)
     anchors: list = field(default_factory=list)   # the symmetric branch's last states
+    #: where the next shifted factorisation starts (the shared Factor's ``shift_hint``,
+    #: carried from step to step)
+    shift_hint: float = 0.0
 
 
 def json_default(x):
@@ -192,8 +195,10 @@ def to_arrays(state: PathState) -> dict:
             "null_modes": 0 if spec is None else spec.null_modes, "shift": 0.0 if spec is None else spec.shift,
             "anchors": [{"time": a.time, "asymmetry": a.asymmetry} for a in state.anchors],
             "last_split": state.last_split,
-            "events": rec_.dump_events(state.events),
-            "result": {"iterations": int(h.result.iterations), "residual": float(h.result.residual)}}
+            "events": rec_.dump_events(state.events), "shift_hint": state.shift_hint,
+            "result": {"iterations": int(h.result.iterations), "residual": float(h.result.residual),
+                       # why Newton stopped: a "stress-free" state is its own next predictor
+                       "reason": getattr(h.result, "reason", "")}}
     out["meta"] = np.array(json.dumps(meta, default=json_default))
     return out
 
@@ -225,8 +230,10 @@ def from_arrays(data, state: PathState, evaluate) -> PathState:
                      np.array(data[f"anchor{i}_vectors"]) if f"anchor{i}_vectors" in data else None,
                      a["asymmetry"]) for i, a in enumerate(meta["anchors"])]
     state.events = rec_.load_events(meta["events"])
+    state.shift_hint = float(meta.get("shift_hint", 0.0))  # (a state file of an older version has none)
     ev = evaluate(u, t)
-    result = ArcResult(u, ev, meta["result"]["iterations"], meta["result"]["residual"], True, "")
+    result = ArcResult(u, ev, meta["result"]["iterations"], meta["result"]["residual"], True,
+                       meta["result"].get("reason", ""))
     tangent = np.array(data["tangent"]) if "tangent" in data else None
     gt = np.array(data["load_derivative"]) if "load_derivative" in data else None
     state.here = Point(u, t, result, spec, tangent, gt)
