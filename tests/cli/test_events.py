@@ -63,3 +63,33 @@ def test_an_event_can_be_given_with_set(tmp_path):
     assert out["bifurcations"][-1]["name"] == "half" and "half" in out["reason"]
     # 0.05 lies between the steps at 0.04 and 0.06: the run ends at 0.06
     assert [round(s["time"], 12) for s in out["steps"]] == [0.0, 0.02, 0.04, 0.06]
+
+
+def test_a_run_watching_an_event_resumes_to_the_same_crossing(tmp_path):
+    """Stopped cleanly before the crossing and resumed, the run finds the crossing the
+    uninterrupted one finds, bitwise (the event takes up the step the state holds)."""
+    from helpers import SigtermAtStep
+
+    from photoshell_cli.case import load_case
+    from photoshell_cli.run import run_case
+
+    case_path = tmp_path / "disc.toml"
+    case_path.write_text(small_case_text(nodes=150, step=0.02, end=0.2) + """
+[[events.crossing]]
+name = "light"
+observable = "intensity"
+value = 0.07
+stop = true
+""")
+    case = load_case(case_path)
+    full = run_case(case, tmp_path / "full")
+    part = run_case(case, tmp_path / "part", reporter=SigtermAtStep(3))
+    assert part["status"] == "interrupted" and part["bifurcations"] == []
+    done = run_case(case, tmp_path / "part", resume=True)
+
+    def numbers(records):
+        return [{k: v for k, v in r.items() if k != "wall_time"} for r in records]
+
+    assert numbers(done["bifurcations"]) == numbers(full["bifurcations"])
+    assert len(done["bifurcations"]) == 1 and done["bifurcations"][0]["step"] == 4
+    assert [s["time"] for s in done["steps"]] == [s["time"] for s in full["steps"]]

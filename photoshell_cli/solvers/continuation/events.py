@@ -73,9 +73,11 @@ class Observation:
     """A converged step as the events see it: ``point`` (replaced by each action), the
     step's start ``t_prev`` and ``index``, and the monitor's asymmetry at the point."""
 
-    def __init__(self, point: Point, t_prev: float, index: int, monitor, analysed: bool):
+    def __init__(self, point: Point, t_prev: float, index: int, monitor, analysed: bool, branch: str = ""):
         self.point, self.t_prev, self.index = point, t_prev, index
         self.monitor = monitor
+        #: the branch the path was on before this step's actions
+        self.branch = branch
         #: the step's own spectrum had eigenvalues and a symmetric branch is watched
         self.analysed = analysed
         self._asym = None
@@ -215,6 +217,10 @@ class Crossing:
         from ..records import Crossing as CrossingRecord
 
         point, branch = obs.point, path.state.branch
+        here = path.state.here
+        if self._last is None and here is not None and here is not point and here.result is not None:
+            # taken up from a state file: the last step is the one the state holds
+            self._last = (here, float(self.measure(here)) - self.value, obs.branch)
         f1 = float(self.measure(point)) - self.value
         last, self._last = self._last, (point, f1, branch)
         if last is None:

@@ -80,7 +80,7 @@ class Follower:
         st.trend.remember(point.t, point.spectrum)
         spec = point.spectrum
         analysed = spec is not None and len(spec.eigenvalues) > 0 and self.symmetric is not None
-        obs = Observation(point, t_prev, index, self.monitor, analysed)
+        obs = Observation(point, t_prev, index, self.monitor, analysed, st.branch)
         for event in self.watch:
             out = event.observe(obs, self)
             if out is None:
