@@ -19,12 +19,19 @@ Stages (each a fresh ``photoshell run`` process unless said otherwise):
              ``cases/table1_cap.toml``, 12417 vertices, 5 members each) with
              ``photoshell sweep ... --jobs 2``: the wall time of each sweep, and each
              member's critical intensity.
+``against``  ``cases/flat_normal.toml`` as written (``--against-nodes`` to change its mesh)
+             on this code and on the code of another source tree (``--against TREE``,
+             a checkout put first on ``PYTHONPATH``), in turn, ``--repeat`` pairs: each
+             pair's wall times and their ratio, the steps, factorisations and critical
+             intensity of each, and whether the two took the same steps to the same
+             numbers (bitwise). The like-for-like comparison with an earlier version.
 ``cnr``      one factorisation with MKL's reproducible mode (``MKL_CBWR=AUTO``, the
              default photoshell sets) and without it (``MKL_CBWR=OFF``): time and
              whether repeated factorisations give bitwise the same solve.
 
     python benchmarks/bench_path.py [--only run,default,reuse,eigen,threads,cnr]
            [--repeat 3] [--small 3000] [--out benchmarks/results/path.json]
+    python benchmarks/bench_path.py --only against --against TREE [--against-nodes N]
     python benchmarks/bench_path.py --worker-factorize STATE.npz CASE [SET ...]   (internal)
 
 Writes ``benchmarks/results/path.json``; ``python benchmarks/render_performance.py``
@@ -51,6 +58,8 @@ REFERENCE = {"poisson": 0.3, "critical_intensity": 0.034126, "mean_principal_cur
              "note": "the earlier code (commit aa6e989), cases/flat_normal.toml at nu = 0.3, 12417 vertices"}
 NU03 = "material.poisson=0.3"
 STAGES = ("run", "default", "reuse", "eigen", "threads", "cnr", "table1")
+#: Stages run only when asked for by name (they need an option).
+OPTIONAL_STAGES = ("against",)
 
 
 def _digest_steps(summary) -> list:
@@ -122,6 +131,28 @@ def stage_run(args, tmp):
             "runs": runs, "wall": C.summarize(walls), "factorization": fact,
             "wall_in_factorizations": statistics.median(walls) / fact["first"]["median"],
             "reproducible": all(d == digests[0] for d in digests[1:]), "repeats": len(digests)}
+
+
+def stage_against(args, tmp):
+    if args.against is None:
+        raise SystemExit("bench_path.py: the against stage needs --against TREE (a source tree of photoshell)")
+    tree = Path(args.against).resolve()
+    if not (tree / "photoshell_cli").is_dir():
+        raise SystemExit(f"bench_path.py: --against {tree}: no photoshell_cli/ there")
+    sets = [] if args.against_nodes is None else [f"mesh.nodes={args.against_nodes}"]
+    other = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+    pairs = []
+    for k in range(args.repeat):
+        wall_a, a = C.run_photoshell(CASE, tmp / f"this{k}", sets)
+        wall_b, b = C.run_photoshell(CASE, tmp / f"other{k}", sets, env=other)
+        pairs.append({"this": _run_facts(wall_a, a), "other": _run_facts(wall_b, b), "ratio": wall_a / wall_b,
+                      "same_numbers": _digest_steps(a) == _digest_steps(b),
+                      "other_digest": b.get("environment", {}).get("source_digest")})
+        print(f"  pair {k}: {wall_a:.1f} s against {wall_b:.1f} s", flush=True)
+    return {"command": C.shown(C.photoshell_command() + ["run", CASE, *[x for v in sets for x in ("--set", v)]]),
+            "against": str(tree), "pairs": pairs, "ratio": C.summarize([p["ratio"] for p in pairs]),
+            "wall_this": C.summarize([p["this"]["wall"] for p in pairs]),
+            "wall_other": C.summarize([p["other"]["wall"] for p in pairs])}
 
 
 def stage_default(args, tmp):
@@ -265,6 +296,9 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--small", type=int, default=3000)
     ap.add_argument("--out", type=Path, default=C.RESULTS / "path.json")
+    ap.add_argument("--against", type=Path, default=None,
+                    help="a source tree of an earlier photoshell for the 'against' stage")
+    ap.add_argument("--against-nodes", type=int, default=None, help="the against stage's mesh.nodes")
     args = ap.parse_args(argv)
     stages = [s for s in args.only.split(",") if s]
     data = json.loads(args.out.read_text()) if args.out.exists() else {}
