@@ -756,16 +756,6 @@ class Factor:
         self._key = None
         self._held = False
 
-    @property
-    def key(self):
-        """The label of the factorisation held (None: none, or one nobody reuses)."""
-        return self._key if self._held else None
-
-    @property
-    def valid(self) -> bool:
-        """Does it hold a factorisation at all (labelled or not)?"""
-        return self._held
-
     def holds(self, key) -> bool:
         """Does it hold the factorisation labelled ``key`` (never for ``key = None``)?"""
         return key is not None and self._held and self._key == key

@@ -37,7 +37,9 @@ from typing import Callable
 
 import numpy as np
 
+from ..records import Crossing as CrossingRecord
 from ..records import Return
+from .point import hermite
 from .state import FOLD_ALIGNMENT, Point, load_alignments
 
 
@@ -214,8 +216,6 @@ class Crossing:
         self._last = None   # (point, measure - value, branch) of the last step observed
 
     def observe(self, obs: Observation, path) -> Outcome | None:
-        from ..records import Crossing as CrossingRecord
-
         point, branch = obs.point, path.state.branch
         here = path.state.here
         if self._last is None and here is not None and here is not point and here.result is not None:
@@ -247,8 +247,6 @@ class Crossing:
     def _locate(self, path, p0, f0, p1, f1):
         """``(t, bracket, located, evaluations)`` of the crossing between two steps
         (Illinois: an end kept twice in a row has its value halved)."""
-        from .point import hermite
-
         corrector = path.corrector
         h = p1.t - p0.t
         both = p0.tangent is not None and p1.tangent is not None

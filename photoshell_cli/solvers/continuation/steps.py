@@ -64,9 +64,6 @@ class StepControl:
         """Is ``t`` the end of the path?"""
         return t >= self.end - TIME_EPS * self.span
 
-    def same(self, a: float, b: float) -> bool:
-        return abs(a - b) <= TIME_EPS * self.span
-
     def on_landing(self, t: float) -> bool:
         """Is ``t`` a landing point (the schedule's rate may jump there)?"""
         return bool(np.any(np.abs(self.landings - t) <= TIME_EPS * self.span))
