@@ -25,6 +25,17 @@ Stages (each a fresh ``photoshell run`` process unless said otherwise):
              pair's wall times and their ratio, the steps, factorisations and critical
              intensity of each, and whether the two took the same steps to the same
              numbers (bitwise). The like-for-like comparison with an earlier version.
+``sweeps``   the light-direction sweeps a turning cone must follow
+             (``cases/flat_psi_sweep.toml``, ``cases/flat_theta_sweep.toml``) at each of
+             ``--sweep-nodes`` with ``photoshell sweep ... --jobs 2``: each member's status,
+             wall time (and its ratio to the sweep's fastest) and the last step's angle
+             from the light's in-plane direction to the axis (``tracking_error_deg``).
+``plain``    a plain case, keyframes only (``flat_normal.toml``'s disc at 1000 vertices,
+             the intensity from 0 to 0.5 with no ``light.max_step``): steps, factorisations,
+             wall time and the critical intensity.
+``nomkl``    ``cases/flat_normal.toml`` as written with ``solver.linear = "kvxopt"`` (what
+             ``"auto"`` picks without pypardiso) and ``"pardiso"``, in turn, ``--repeat``
+             pairs: the ratio of the wall times and the two critical intensities.
 ``cnr``      one factorisation with MKL's reproducible mode (``MKL_CBWR=AUTO``, the
              default photoshell sets) and without it (``MKL_CBWR=OFF``): time and
              whether repeated factorisations give bitwise the same solve.
@@ -32,6 +43,7 @@ Stages (each a fresh ``photoshell run`` process unless said otherwise):
     python benchmarks/bench_path.py [--only run,default,reuse,eigen,threads,cnr]
            [--repeat 3] [--small 3000] [--out benchmarks/results/path.json]
     python benchmarks/bench_path.py --only against --against TREE [--against-nodes N]
+    python benchmarks/bench_path.py --only sweeps,plain,nomkl [--sweep-nodes 1500,3000]
     python benchmarks/bench_path.py --worker-factorize STATE.npz CASE [SET ...]   (internal)
 
 Writes ``benchmarks/results/path.json``; ``python benchmarks/render_performance.py``
@@ -59,7 +71,7 @@ REFERENCE = {"poisson": 0.3, "critical_intensity": 0.034126, "mean_principal_cur
 NU03 = "material.poisson=0.3"
 STAGES = ("run", "default", "reuse", "eigen", "threads", "cnr", "table1")
 #: Stages run only when asked for by name (they need an option).
-OPTIONAL_STAGES = ("against",)
+OPTIONAL_STAGES = ("against", "sweeps", "plain", "nomkl")
 
 
 def _digest_steps(summary) -> list:
@@ -283,6 +295,75 @@ def stage_table1(args, tmp):
     return out
 
 
+SWEEPS = ("cases/flat_psi_sweep.toml", "cases/flat_theta_sweep.toml")
+
+
+def _members(folder) -> list:
+    """Each member of a finished sweep folder: status, wall time, last step's tracking error."""
+    out = []
+    for d in sorted(x for x in folder.iterdir() if x.is_dir()):
+        f = d / "summary.json"
+        if not f.is_file():
+            out.append({"member": d.name, "status": "missing"})
+            continue
+        s = json.loads(f.read_text())
+        last = s["steps"][-1] if s.get("steps") else {}
+        out.append({"member": d.name, "status": s["status"], "reason": s.get("reason", ""),
+                    "wall_time": s["wall_time"], "steps": len(s.get("steps", [])),
+                    "last_intensity": last.get("intensity"), "tracking_error_deg": last.get("tracking_error_deg")})
+    return out
+
+
+def stage_sweeps(args, tmp):
+    """The psi and theta sweeps at each ``--sweep-nodes``, as a user runs them (``--jobs 2``)."""
+    out = {}
+    for nodes in [int(x) for x in args.sweep_nodes.split(",") if x]:
+        for sweep in SWEEPS:
+            folder = tmp / f"{Path(sweep).stem}_{nodes}"
+            argv = ["sweep", sweep, "--jobs", "2", "-o", str(folder), "--set", f"mesh.nodes={nodes}"]
+            wall, p = C.photoshell(argv)
+            members = _members(folder)
+            done = [m["wall_time"] for m in members if m["status"] == "complete"]
+            for m in members:
+                m["ratio_to_fastest"] = m["wall_time"] / min(done) if done and "wall_time" in m else None
+            out[f"{Path(sweep).stem}@{nodes}"] = {
+                "command": C.shown(["photoshell", *argv[:4], *argv[6:]]), "wall": wall, "exit_code": p.returncode,
+                "members": members}
+            print(f"  {sweep} at {nodes}: {wall:.0f} s, exit {p.returncode}", flush=True)
+    return out
+
+
+def stage_plain(args, tmp):
+    """A case a user writes first: the disc, two keyframes, ``light.max_step`` left alone."""
+    import tomllib
+
+    import tomli_w
+
+    base = tomllib.loads((C.ROOT / CASE).read_text())
+    for k in ("keyframes", "max_step"):
+        base["light"].pop(k, None)
+    base["mesh"]["nodes"] = 1000
+    base["light"]["keyframes"] = [{"time": 0.0, "intensity": 0.0, "psi": 0.0, "theta": 0.0},
+                                  {"time": 0.5, "intensity": 0.5, "psi": 0.0, "theta": 0.0}]
+    base.pop("output", None)
+    case = tmp / "plain.toml"
+    case.write_text(tomli_w.dumps(base))
+    wall, s = C.run_photoshell(str(case), tmp / "plain")
+    return {"case": base, "command": "photoshell run plain.toml (the case above)", **_run_facts(wall, s)}
+
+
+def stage_nomkl(args, tmp):
+    """flat_normal as written on kvxopt (auto's choice without pypardiso) and on PARDISO."""
+    pairs = []
+    for k in range(args.repeat):
+        wall_k, a = C.run_photoshell(CASE, tmp / f"kvxopt{k}", ["solver.linear=kvxopt"])
+        wall_p, b = C.run_photoshell(CASE, tmp / f"pardiso{k}", ["solver.linear=pardiso"])
+        pairs.append({"kvxopt": _run_facts(wall_k, a), "pardiso": _run_facts(wall_p, b), "ratio": wall_k / wall_p})
+        print(f"  pair {k}: kvxopt {wall_k:.1f} s, pardiso {wall_p:.1f} s", flush=True)
+    return {"command": C.shown(C.photoshell_command() + ["run", CASE, "--set", "solver.linear=kvxopt|pardiso"]),
+            "pairs": pairs, "ratio": C.summarize([p["ratio"] for p in pairs])}
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--worker-factorize"]:
@@ -299,6 +380,7 @@ def main(argv=None):
     ap.add_argument("--against", type=Path, default=None,
                     help="a source tree of an earlier photoshell for the 'against' stage")
     ap.add_argument("--against-nodes", type=int, default=None, help="the against stage's mesh.nodes")
+    ap.add_argument("--sweep-nodes", default="1500,3000", help="the sweeps stage's mesh.nodes, comma-separated")
     args = ap.parse_args(argv)
     stages = [s for s in args.only.split(",") if s]
     data = json.loads(args.out.read_text()) if args.out.exists() else {}

@@ -63,7 +63,8 @@ def path_options(case):
                        easy_iterations=s["easy_iterations"], max_cuts=s["max_cuts"], path=s["path"],
                        newton=newton, check_stability=s["check_stability"], eigenvalues=st["eigenvalues"],
                        eigensolver=s["eigensolver"], predictor=s["predictor"],
-                       stop_after_split=st["stop"] == "bifurcation", bifurcation=bif)
+                       stop_after_split=st["stop"] == "bifurcation", bifurcation=bif,
+                       every_step=st["every_step"])
 
 
 def imperfect(vertices, stability: dict) -> np.ndarray:

@@ -451,13 +451,18 @@ KEYS: tuple[Key, ...] = (
         "Threads of the assembly (>= 0; 0: one per core). The numbers do not depend on it "
         "(docs/performance.md). The factorisation's threads are MKL's (`MKL_NUM_THREADS`).", ge(0)),
     Key("solver.eigensolver", "str", "lobpcg", "",
-        'The smallest eigenpairs at every step: "lobpcg" (block iterations preconditioned by the '
+        'The smallest eigenpairs of a step: "lobpcg" (block iterations preconditioned by the '
         "factorisation, started from the last step's vectors) or \"lanczos\" (shift-invert Lanczos "
         "on the same factorisation).", one_of("lobpcg", "lanczos")),
     # stability
     Key("stability.eigenvalues", "int", 4, "",
-        "Smallest eigenvalues of H v = lambda M v (M the lumped mass) computed at every "
-        "converged step by shift-invert Lanczos (>= 0; 0: the inertia only).", ge(0)),
+        "Smallest eigenvalues of H v = lambda M v (M the lumped mass) computed at a converged "
+        "step (>= 0; 0: the inertia only; where they are left out: `every_step`).", ge(0)),
+    Key("stability.every_step", "bool", False, "",
+        "Compute the smallest eigenvalues at every step. By default, past the first critical "
+        "point a stable step at which the last two computed spectra put no eigenvalue near zero "
+        "(none reaches it within 4 `light.max_step`) records its inertia alone, as long as the "
+        "last computed spectrum is at most 2 `light.max_step` behind; a change of the inertia brings them back at once."),
     Key("stability.critical_tolerance", "float", 1e-5, "schedule time",
         "Width of the bracket to which a critical point or a fold is refined (> 0), in schedule "
         "time (on a ramp I = time, as in the paper's cases, the intensity bracket).", gt(0)),

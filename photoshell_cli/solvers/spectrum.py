@@ -91,6 +91,9 @@ class Spectrum:
     #: per eigenpair, the share (of its M-norm squared) that lies in the problem's candidate
     #: null space (``problem.null_space``: a pinned sheet's rigid rotations); None without one
     rigid: np.ndarray | None = None
+    #: the eigenpairs were left out by choice, the inertia alone computed (no crossing was
+    #: within reach: :meth:`..continuation.steps.StepControl.quiet`); not a failure
+    inertia_only: bool = False
 
     @property
     def smallest(self) -> float | None:
@@ -303,13 +306,15 @@ def _diag(d):
     return sp.diags(d)
 
 
-def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", key=None) -> Spectrum:
+def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", key=None,
+            enough=None) -> Spectrum:
     """The inertia and ``k`` smallest eigenpairs at ``(u, t)`` from one factorisation.
 
     ``factor`` is left holding the factorisation of ``H`` itself (or of ``H +
     delta M`` when null modes exist, ``Spectrum.shift = delta``), which the
     caller may reuse for its tangent and its next step, labelled ``key``
-    (:class:`.linear.Factor`)."""
+    (:class:`.linear.Factor`). ``enough(negative)``, when given and true of the
+    inertia, leaves the eigenpairs out (``Spectrum.inertia_only``)."""
     t0 = time.perf_counter()
     H = hessian_matrix(problem, hessian)
     null = null_modes(problem, u, t, H)
@@ -323,6 +328,9 @@ def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", k
     factor.shift = shift
     info = {}
     vals, vecs = np.empty(0), None
+    quiet = k > 0 and negative is not None and enough is not None and bool(enough(negative))
+    if quiet:
+        k = 0
     if k > 0:
         vals, vecs = smallest_eigenpairs(H, problem.mass, factor, k, shift=shift, null=null, start=start,
                                          method=method, info=info)
@@ -330,15 +338,15 @@ def analyse(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg", k
             negative = int(np.sum(vals < -shift))
     rigid = rigid_shares(problem, u, t, vecs)
     info["seconds"] = time.perf_counter() - t0
-    return Spectrum(vals, vecs, negative, m, shift, info, null, rigid)
+    return Spectrum(vals, vecs, negative, m, shift, info, null, rigid, inertia_only=quiet)
 
 
 def analyse_or_inertia(problem, u, t, hessian, factor, k, *, start=None, method="lobpcg",
-                       key=None) -> Spectrum | None:
+                       key=None, enough=None) -> Spectrum | None:
     """:func:`analyse`, or the inertia alone when the eigensolver fails, or None when the
     factorisation fails too (``factor`` then holds none)."""
     try:
-        return analyse(problem, u, t, hessian, factor, k, start=start, method=method, key=key)
+        return analyse(problem, u, t, hessian, factor, k, start=start, method=method, key=key, enough=enough)
     except Exception:  # noqa: BLE001 - an eigensolver or factorisation failure: inertia only
         try:
             return Spectrum(np.empty(0), None, factor.exact(hessian, key=key))

@@ -47,7 +47,7 @@ RESOLVED_EXAMPLE = {
         "max_cuts": 10, "grow": 1.5, "easy_iterations": 4, "threads": 0, "eigensolver": "lobpcg",
     },
     "stability": {
-        "eigenvalues": 4, "critical_tolerance": 1e-5, "detect": 0.02, "split": 0.1, "sign": 1,
+        "eigenvalues": 4, "every_step": False, "critical_tolerance": 1e-5, "detect": 0.02, "split": 0.1, "sign": 1,
         "switch": "mode", "refine": True, "stop": "never", "imperfection": 0.0,
         "imperfection_angle": 0.0,
     },

@@ -192,7 +192,13 @@ def test_run_finds_refines_and_switches_at_the_bifurcation(tmp_path):
     assert np.allclose(np.diff([r["time"] for r in prim]), 0.005)
     top = max(steps, key=lambda r: r["intensity"])
     assert top["branch"] == "secondary" and top["anisotropy"] > 0.1 and top["stable"]
-    assert all(r["smallest_eigenvalues"] and len(r["smallest_eigenvalues"]) == 4 for r in steps)
+    # every step has its 4 smallest eigenvalues, but a stable step of the secondary branch with
+    # none near zero may have its inertia alone (StepControl.quiet), and the primary never
+    for r in steps:
+        if r["smallest_eigenvalues"] is None:
+            assert r["branch"] == "secondary" and r["stable"] and r["negative_pivots"] == 0
+        else:
+            assert len(r["smallest_eigenvalues"]) == 4
     # the eigenvalue along the primary branch falls toward the critical point
     assert prim[-1]["smallest_eigenvalues"][0] < prim[0]["smallest_eigenvalues"][0]
     ret = [b for b in s["bifurcations"] if b["kind"] == "return"]

@@ -85,6 +85,34 @@ def test_a_rigid_mode_falling_to_zero_does_not_hold_the_steps_back():
     assert s.limit(trend, mass, critical_seen=False) == 0.01  # half rigid: a mode like any other
 
 
+def test_a_point_goes_without_eigenpairs_only_where_no_crossing_is_within_reach():
+    from photoshell_cli.solvers.continuation.state import Trend
+    from photoshell_cli.solvers.continuation.steps import QUIET_HORIZON, QUIET_SPAN
+    from photoshell_cli.solvers.spectrum import Spectrum
+
+    s = StepControl(_steps(step=0.01, max_step=0.1), start=0.0, end=10.0)
+    trend, mass = Trend(), np.ones(2)
+    spec = lambda lam: Spectrum(np.array(lam, float), None, 0)  # noqa: E731
+    trend.remember(0.0, spec([1.0, 2.0]))
+    assert not s.quiet(trend, mass, 0.1)                       # one spectrum: no trend yet
+    trend.remember(0.1, spec([1.1, 2.0]))                     # rising: no zero ahead
+    assert s.quiet(trend, mass, 0.2)
+    assert s.quiet(trend, mass, 0.1 + QUIET_SPAN * 0.1)       # the last computed is 2 max_step behind
+    assert not s.quiet(trend, mass, 0.1 + QUIET_SPAN * 0.1 + 1e-6)  # more: compute them again
+    # an inertia-only spectrum leaves the trend as it was
+    trend.remember(0.2, Spectrum(np.empty(0), None, 0, inertia_only=True))
+    assert [t for t, *_ in trend.items] == [0.0, 0.1]
+    # falling by 0.1 per unit from 0.1 at t = 0.2: the zero is 1.0 past t = 0.2
+    trend.remember(0.2, spec([0.1, 2.0]))
+    trend.remember(0.3, spec([0.09, 2.0]))                    # zero at 1.2, i.e. 0.9 past 0.3
+    assert trend.reach(mass) == pytest.approx(0.9)
+    assert trend.reach(mass, 0.4) == pytest.approx(0.8)        # from a later point
+    assert 0.8 > QUIET_HORIZON * 0.1 and s.quiet(trend, mass, 0.4)   # the zero beyond the horizon
+    trend.remember(0.4, spec([0.02, 2.0]))                     # zero at 0.4 + 0.02 / 0.7 = 0.4286
+    assert not s.quiet(trend, mass, 0.41)                      # within it
+    assert s.limit(trend, mass, critical_seen=True, t=0.41) == 0.01  # and the step is held back
+
+
 @pytest.mark.parametrize("previous, order", [(True, 3), (False, 1)])
 def test_the_predictor_is_third_order_with_two_points_and_first_with_one(previous, order):
     """Predicting u = exp(t) one step of h past two equilibria (and their tangents): the
@@ -108,6 +136,34 @@ def test_the_hermite_cubic_interpolates_a_cubic_exactly():
     f, df = (lambda t: 2 * t**3 - t + 0.5), (lambda t: 6 * t**2 - 1)
     for s in (-0.5, 0.3, 1.0, 1.7):
         assert hermite(s, 0.4, f(1.0), df(1.0), f(1.4), df(1.4)) == pytest.approx(f(1.0 + 0.4 * s), rel=1e-12)
+
+
+@pytest.mark.parametrize("every_step", [False, True])
+def test_past_the_pitchfork_a_stable_branch_computes_its_eigenpairs_every_two_largest_steps(every_step):
+    from photoshell_cli.solvers.continuation.steps import QUIET_SPAN
+
+    # the secondary branch x^2 = 2 (t - 1), y = 2 t - 1 has H = [[4 (t - 1), -x], [-x, 1]], whose
+    # smallest eigenvalue rises from 0 at t = 1: nothing to watch
+    _, steps, _ = follow(Pitchfork(), [0.0, 0.0], 0.0, 2.0, monitor=Monitor([0]), step=0.03, max_step=0.1,
+                         bifurcation_tolerance=TOL, every_step=every_step)
+    quiet = [r.smallest_eigenvalues is None for r in steps]
+    assert all(r.negative_pivots == 0 for r in steps)               # the inertia at every step
+    assert not any(q for q, r in zip(quiet, steps) if r.branch == "primary")
+    if every_step:
+        assert not any(quiet)
+        return
+    assert sum(quiet) >= 4
+    last = None
+    for q, r in zip(quiet, steps):      # at most 2 max_step from the last computed spectrum
+        if q:
+            assert r.time - last <= QUIET_SPAN * 0.1 + 1e-12
+        else:
+            last = r.time
+    for r in steps:                                                   # where computed, exact
+        if r.smallest_eigenvalues is not None and r.branch == "secondary" and r.time > 1.05:
+            a, x2 = 4 * (r.time - 1), 2 * (r.time - 1)
+            exact = 0.5 * (a + 1 - math.sqrt((a - 1) ** 2 + 4 * x2))
+            assert r.smallest_eigenvalues[0] == pytest.approx(exact, rel=1e-6)
 
 
 # -- events --------------------------------------------------------------------------------

@@ -240,7 +240,7 @@ def options(**overrides):
                        max_cuts=d["solver.max_cuts"], path=d["solver.path"], newton=newton,
                        check_stability=d["solver.check_stability"], eigenvalues=d["stability.eigenvalues"],
                        eigensolver=d["solver.eigensolver"], predictor=d["solver.predictor"],
-                       stop_after_split=False, bifurcation=bif)
+                       stop_after_split=False, bifurcation=bif, every_step=d["stability.every_step"])
     return dataclasses.replace(base, **rest)
 
 

@@ -7,7 +7,9 @@ One step is five moves, each owned by a module of this package:
    curve round it instead (:func:`.snap.through_fold`);
 2. **correct** the predicted state at that load (:mod:`.point`), cutting the
    step when the corrector fails;
-3. **settle** it: stability, eigenpairs and tangent on one factorisation;
+3. **settle** it: stability, eigenpairs and tangent on one factorisation
+   (the eigenpairs only where a crossing may be within reach: past the
+   first critical point the inertia alone watches the rest);
 4. **observe** it with the events (:mod:`.events`: symmetry breaking, a
    saddle, split and return, a stop, the user's crossings) and let their
    actions respond (:mod:`.snap`);
@@ -63,6 +65,10 @@ class Follower:
         if options.stop_after_split:
             self.watch.append(StopAfterSplit())
         self.watch.extend(events)
+        #: may a point go without eigenpairs where none is near zero (:meth:`_quiet`)? Not
+        #: when an event reads them at every point (a crossing of the smallest eigenvalue)
+        self._may_quiet = (options.check_stability and options.eigenvalues > 0 and not options.every_step
+                           and not any(getattr(e, "needs_spectrum", False) for e in events))
         #: why the path ended before ``end``, if it did
         self.stopped = ""
         self._stop = ""
@@ -104,6 +110,13 @@ class Follower:
         on_step(rec, point.u)
         self.accounts.reset()
         return _time.perf_counter()
+
+    def _quiet(self, t: float) -> bool:
+        """Past the first critical point (and off a watched symmetric branch), may the point
+        at ``t`` go without its eigenpairs (:meth:`.steps.StepControl.quiet`)?"""
+        st = self.state
+        return (self._may_quiet and st.critical_seen and (st.branch != "primary" or self.symmetric is None)
+                and self.steps.quiet(st.trend, self.problem.mass, t))
 
     def _stop_now(self) -> bool:
         if self._stop:
@@ -154,7 +167,7 @@ class Follower:
             self.accounts.reset()
             here = st.here
             # propose
-            dt = min(st.dt, steps.limit(st.trend, mass, st.critical_seen))
+            dt = min(st.dt, steps.limit(st.trend, mass, st.critical_seen, t))
             if steps.fold_ahead(st.trend, here, mass, dt, st.dt):
                 out = snap.through_fold(self, index, on_step, wall0)
                 if out is not None:
@@ -200,7 +213,7 @@ class Follower:
                 continue
             # settle, observe, emit
             taken = t_next - t
-            point = corrector.settle(r.u, t_next, r, st.here)
+            point = corrector.settle(r.u, t_next, r, st.here, quiet=self._quiet(t_next), warm=st.trend.vectors)
             branch = st.branch
             point = self.observe(point, t, index + 1)
             # the last two equilibria of one smooth piece of the path make the next predictor

@@ -27,3 +27,5 @@ class PathOptions:
     predictor: str   # "tangent" or "none" (each step starts from the last equilibrium)
     stop_after_split: bool
     bifurcation: BifurcationOptions
+    #: the eigenpairs at every point (else only where a crossing may be within reach)
+    every_step: bool = False

@@ -14,7 +14,8 @@
 * **Settle.** At the converged state one factorisation of the exact Hessian
   serves three purposes: its inertia is the state's stability
   (:mod:`.spectrum`), the same factorisation preconditions the warm-started
-  smallest eigenpairs, and one more solve gives the tangent
+  smallest eigenpairs (left out where the step control says no crossing is
+  within reach and the inertia agrees: ``quiet``), and one more solve gives the tangent
   ``du/dt = -H^-1 dg/dt`` (``problem.load_derivative``) from which the next
   step is predicted (Allgower & Georg, *Introduction to Numerical
   Continuation Methods*, SIAM 2003, ch. 2).
@@ -174,14 +175,15 @@ class Corrector:
         self.accounts.add("assembly", _time.perf_counter() - t0)
         return ev
 
-    def _analyse(self, u, t, ev, start) -> sp.Spectrum | None:
+    def _analyse(self, u, t, ev, start, enough=None) -> sp.Spectrum | None:
         """Factorise the exact Hessian at a converged state: inertia, smallest
-        eigenpairs (warm-started from ``start``), and the factorisation held for the tangent."""
+        eigenpairs (warm-started from ``start``; left out where ``enough`` holds of the
+        inertia), and the factorisation held for the tangent."""
         o = self.options
         t0 = _time.perf_counter()
         k = o.eigenvalues if o.check_stability else 0
         spec = sp.analyse_or_inertia(self.problem, u, t, ev.hessian, self.factor, k, start=start,
-                                     method=o.eigensolver, key=("state", t))
+                                     method=o.eigensolver, key=("state", t), enough=enough)
         self.accounts.add("stability", _time.perf_counter() - t0)
         return spec
 
@@ -197,13 +199,23 @@ class Corrector:
             return None, gt
         return z, gt
 
-    def settle(self, u, t, result, here: Point | None) -> Point:
+    def settle(self, u, t, result, here: Point | None, *, quiet=False, warm=None) -> Point:
         """Stability and tangent at a converged state (the eigenpairs warm-started from
-        ``here``'s)."""
+        ``here``'s, or from ``warm`` where ``here`` has none).
+
+        ``quiet``: no crossing is within reach (:meth:`.steps.StepControl.quiet`), so the
+        eigenpairs are left out if the inertia is ``here``'s and has no negative
+        eigenvalue; a changed inertia brings them back (the events need them)."""
         o = self.options
         ev = self._hessian_at(result, t)
         start = None if here is None or here.spectrum is None else here.spectrum.vectors
-        spec = self._analyse(u, t, ev, start) if (o.check_stability or o.predictor == "tangent") else None
+        if start is None:
+            start = warm
+        enough = None
+        if quiet and here is not None and here.spectrum is not None and here.spectrum.negative == 0:
+            def enough(negative):
+                return negative == 0
+        spec = self._analyse(u, t, ev, start, enough) if (o.check_stability or o.predictor == "tangent") else None
         if spec is not None and not o.check_stability:
             spec = sp.Spectrum(np.empty(0), None, spec.negative, spec.null_modes, spec.shift)
         z, gt = (None, None)

@@ -84,6 +84,8 @@ class Trend:
         self.items: list[tuple] = []
 
     def remember(self, t, spec):
+        if spec is not None and spec.inertia_only:
+            return  # eigenpairs left out by choice: the last two computed spectra stand
         if spec is None or not len(spec.eigenvalues):
             self.items.clear()
             return
@@ -105,13 +107,22 @@ class Trend:
             l0 = l0[sp.mode_matching(V0, V1, mass)]
         return t0, l0, t1, l1
 
-    def reach(self, mass) -> float:
-        """The load beyond the last point at which an eigenvalue, extrapolated, reaches zero."""
+    @property
+    def vectors(self):
+        """The modes of the last spectrum remembered (a warm start for the next), or None."""
+        return self.items[-1][2] if self.items else None
+
+    def reach(self, mass, t: float | None = None) -> float:
+        """The load beyond the last spectrum remembered (beyond ``t`` if given, at least 0)
+        at which an eigenvalue, extrapolated, reaches zero."""
         m = self.matched(mass)
         if m is None:
             return math.inf
         rigid = self.items[-1][3]
-        return sp.zero_reach(*m, ignore=None if rigid is None else np.asarray(rigid) >= RIGID_SHARE)
+        reach = sp.zero_reach(*m, ignore=None if rigid is None else np.asarray(rigid) >= RIGID_SHARE)
+        if t is not None and math.isfinite(reach):
+            reach = max(reach - abs(t - m[2]), 0.0)
+        return reach
 
     def fold_reach(self, here: Point | None, mass) -> float:
         """The load beyond the last equilibrium at which a fold is expected: the smallest,
@@ -183,8 +194,8 @@ def to_arrays(state: PathState) -> dict:
             out[f"anchor{i}_vectors"] = a.vectors
     for i, (tt, lam, vecs, rigid) in enumerate(state.trend.items):
         out[f"spectrum{i}"] = np.concatenate([[tt], lam])
-        if vecs is not None and i == 0:
-            out["spectrum0_vectors"] = vecs
+        if vecs is not None and (i == 0 or spec is None or vecs is not spec.vectors):
+            out[f"spectrum{i}_vectors"] = vecs  # the later one's are here's, unless here's left out
         if rigid is not None:
             out[f"spectrum{i}_rigid"] = rigid
     if spec is not None and spec.rigid is not None:
@@ -193,6 +204,7 @@ def to_arrays(state: PathState) -> dict:
             "path_time": state.path_time, "last_time": state.last_time,
             "negative": None if spec is None else spec.negative,
             "null_modes": 0 if spec is None else spec.null_modes, "shift": 0.0 if spec is None else spec.shift,
+            "inertia_only": spec is not None and spec.inertia_only,
             "anchors": [{"time": a.time, "asymmetry": a.asymmetry} for a in state.anchors],
             "last_split": state.last_split,
             "events": rec_.dump_events(state.events), "shift_hint": state.shift_hint,
@@ -219,9 +231,10 @@ def from_arrays(data, state: PathState, evaluate) -> PathState:
         spec = sp.Spectrum(np.array(data["eigenvalues"]),
                            np.array(data["eigenvectors"]) if "eigenvectors" in data else None,
                            meta["negative"], meta["null_modes"], meta["shift"],
-                           rigid=np.array(data["rigid"]) if "rigid" in data else None)
+                           rigid=np.array(data["rigid"]) if "rigid" in data else None,
+                           inertia_only=bool(meta.get("inertia_only", False)))
     state.trend.items = [(float(data[f"spectrum{i}"][0]), np.array(data[f"spectrum{i}"][1:]),
-                          np.array(data["spectrum0_vectors"]) if i == 0 and "spectrum0_vectors" in data
+                          np.array(data[f"spectrum{i}_vectors"]) if f"spectrum{i}_vectors" in data
                           else (None if spec is None else spec.vectors),
                           np.array(data[f"spectrum{i}_rigid"]) if f"spectrum{i}_rigid" in data else None)
                          for i in range(2) if f"spectrum{i}" in data]

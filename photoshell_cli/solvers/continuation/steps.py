@@ -13,7 +13,10 @@ Two variants, chosen at construction:
   eigenvalue is falling toward zero; afterwards (and while no eigenvalue
   falls) it may grow to ``max_step``. A step is held to half the load in
   which the smallest eigenvalues, extrapolated, would reach zero (never below
-  ``step``): a step must not jump over a critical point or a fold;
+  ``step``): a step must not jump over a critical point or a fold. Past the
+  first critical point, a point where no eigenvalue is within reach may go
+  without its eigenpairs (:meth:`StepControl.quiet`: the inertia of the
+  factorisation made anyway watches it);
 * **the time integrator** (``stretch = 0.25``): a step that would end within a
   quarter of itself before a landing point ends on it, instead of leaving a
   sliver of a step behind; there is no grid and no spectral limit (in time
@@ -37,6 +40,12 @@ LANDING_EPS = 1e-9
 GRID_EPS = 1e-9
 #: A fold is "near" when a mode the load moves is expected to reach zero within this many steps.
 FOLD_HORIZON = 4.0
+#: A point may go without eigenpairs (:meth:`StepControl.quiet`) when the spectra's trend
+#: puts no crossing within this many ``max_step`` beyond it...
+QUIET_HORIZON = 4.0
+#: ...and the last spectrum computed is at most this many ``max_step`` behind it (so a path
+#: at ``max_step`` computes them every third point, and the trend stays current).
+QUIET_SPAN = 2.0
 #: Growth of the arclength step by the corrector's iterations (more: ``ARCLENGTH_SHRINK``).
 ARCLENGTH_GROWTH = {0: 2.0, 1: 2.0, 2: 2.0, 3: 1.5, 4: 1.0}
 ARCLENGTH_SHRINK = 0.7
@@ -90,10 +99,11 @@ class StepControl:
         return min(t_next, self.end)
 
     # -- how long a step is -------------------------------------------------------------
-    def limit(self, trend, mass, critical_seen: bool) -> float:
-        """The longest next step of the load path (module doc) from the spectra's ``trend``."""
+    def limit(self, trend, mass, critical_seen: bool, t: float | None = None) -> float:
+        """The longest next step of the load path from ``t`` (module doc) from the spectra's
+        ``trend``."""
         o = self.options
-        reach = trend.reach(mass)
+        reach = trend.reach(mass, t)
         if critical_seen or (trend.items and not math.isfinite(reach)):
             limit = o.max_step
         else:
@@ -101,6 +111,18 @@ class StepControl:
         if math.isfinite(reach):
             limit = min(limit, max(0.5 * reach, o.step))
         return limit
+
+    def quiet(self, trend, mass, t: float) -> bool:
+        """May the point at ``t`` go without its eigenpairs (the inertia of its
+        factorisation alone, :meth:`.point.Corrector.settle`)? When the last two spectra
+        computed put no eigenvalue's zero within ``QUIET_HORIZON`` largest steps beyond
+        ``t``, and the later of them is at most ``QUIET_SPAN`` largest steps behind it."""
+        if len(trend.items) < 2:
+            return False
+        span = self.options.max_step
+        if abs(t - trend.items[-1][0]) > QUIET_SPAN * span * (1 + GRID_EPS):
+            return False
+        return trend.reach(mass, t) > QUIET_HORIZON * span
 
     def fold_like(self, trend, here, mass, dt: float) -> bool:
         """Is a fold near: a mode the load moves falling to zero within a few steps?"""
