@@ -130,6 +130,10 @@ LOAD_STEP = 0.0025
 KINETIC_STEP = 0.1
 #: The smallest step's default (``light.min_step``), in schedule time.
 MIN_STEP = 1e-6
+#: ``light.max_step``'s default on a load path, in ``light.step``s: where nothing is critical the
+#: step grows to this many of the schedule's (the plain 1000-vertex disc from 0 to 0.5: 31 steps
+#: instead of 200, the same critical intensity; docs/performance.md)
+MAX_STEP_FACTOR = 20
 
 
 def _shape(v: str, ctx: dict) -> str | None:
@@ -167,6 +171,13 @@ def _thickness(t: float, ctx: dict) -> str | None:
     if not t < size:
         return f"must be > 0 and < {what} ({size!r})"
     return None
+
+
+def _max_step_default(ctx: dict) -> float:
+    """``MAX_STEP_FACTOR`` steps on a load path (the paper's cases: 0.05 for 0.0025); ``step``
+    itself in a kinetic run (its time steps are the integrator's accuracy)."""
+    step = ctx["light"]["step"]
+    return step if ctx["light"].get("kinetics") is not None else MAX_STEP_FACTOR * step
 
 
 def _poisson(nu: float, ctx: dict) -> str | None:
@@ -398,9 +409,13 @@ KEYS: tuple[Key, ...] = (
     Key("light.min_step", "float", lambda ctx: min(MIN_STEP, ctx["light"]["step"]), "schedule time",
         "Smallest step before giving up (> 0, <= step).", _min_step,
         default_doc="1e-6 (`step` if smaller)"),
-    Key("light.max_step", "float", lambda ctx: ctx["light"]["step"], "schedule time",
-        "Largest step the adaptive control may grow to (>= step). Default: equal to `step` "
-        "(the resolved case holds the number).", _max_step, default_doc="= step"),
+    Key("light.max_step", "float", _max_step_default, "schedule time",
+        "Largest step the adaptive control may grow to (>= step). The step grows only where "
+        "nothing is critical: up to the first critical point it stays `step` while an eigenvalue "
+        "falls, and it is held to half the load in which one would reach zero "
+        "(docs/stability.md). Default: 20 `step` on a load path (0.05, as the paper's cases "
+        "set it); `step` in a kinetic run (the resolved case holds the number).", _max_step,
+        default_doc="20 step (step with kinetics)"),
     # solver
     Key("solver.tolerance", "float", 1e-9, "",
         "Convergence when the relative residual ||g|| / ||f_internal|| is below this "

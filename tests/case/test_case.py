@@ -39,7 +39,7 @@ RESOLVED_EXAMPLE = {
         "shadows": False,
         "step": 0.0025,
         "min_step": 1e-6,
-        "max_step": 0.0025,
+        "max_step": 0.05,
     },
     "solver": {
         "tolerance": 1e-9, "max_iterations": 30, "valley_walks": 8, "linear": "auto", "line_search": True,
@@ -459,3 +459,17 @@ def test_docs_command_and_example(tmp_path):
     assert EXAMPLE in result.stdout
     for key in schema.KEYS:
         assert f"`{key.name}`" in result.stdout
+
+
+KEYFRAMES = 'keyframes = [{ time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 }]\n'
+
+
+@pytest.mark.parametrize("light, expected", [
+    ("step = 0.004\n", 20 * 0.004),                              # a load path: 20 steps
+    ("step = 0.004\nmax_step = 0.01\n", 0.01),                   # as given
+    ("step = 0.5\n[light.kinetics]\ntau = 5.0\n", 0.5),           # a kinetic run: its own step
+])
+def test_the_largest_step_defaults_to_twenty_steps_on_a_load_path_only(tmp_path, light, expected):
+    case = tmp_path / "c.toml"
+    case.write_text("[light]\n" + KEYFRAMES + light)
+    assert load_case(case).get("light.max_step") == pytest.approx(expected)

@@ -192,11 +192,12 @@ def test_run_finds_refines_and_switches_at_the_bifurcation(tmp_path):
     assert np.allclose(np.diff([r["time"] for r in prim]), 0.005)
     top = max(steps, key=lambda r: r["intensity"])
     assert top["branch"] == "secondary" and top["anisotropy"] > 0.1 and top["stable"]
-    # every step has its 4 smallest eigenvalues, but a stable step of the secondary branch with
-    # none near zero may have its inertia alone (StepControl.quiet), and the primary never
+    # every step has its 4 smallest eigenvalues, but a stable step past the critical point with
+    # none near zero may have its inertia alone (StepControl.quiet; the step of the return is
+    # recorded on the primary branch it returned to)
     for r in steps:
         if r["smallest_eigenvalues"] is None:
-            assert r["branch"] == "secondary" and r["stable"] and r["negative_pivots"] == 0
+            assert r["time"] > b["time"] and r["stable"] and r["negative_pivots"] == 0
         else:
             assert len(r["smallest_eigenvalues"]) == 4
     # the eigenvalue along the primary branch falls toward the critical point

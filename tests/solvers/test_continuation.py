@@ -166,6 +166,25 @@ def test_past_the_pitchfork_a_stable_branch_computes_its_eigenpairs_every_two_la
             assert r.smallest_eigenvalues[0] == pytest.approx(exact, rel=1e-6)
 
 
+def test_a_return_is_seen_at_a_step_that_went_without_its_eigenpairs():
+    """Up through the pitchfork and down again: the asymmetry |x| / (1 + |x|) passes the
+    split 0.4 at |x| = 2/3, x^2 = 2 (mu - 1), on the way up and on the way down."""
+    from toys import UpAndDown
+
+    f, steps, _ = follow(UpAndDown(), [0.0, 0.0], 0.0, 2.4, monitor=Monitor([0]), landings=[1.5], step=0.03,
+                         max_step=0.1, bifurcation_tolerance=TOL, bifurcation_split=0.4)
+    kinds = [e.kind for e in f.events]
+    # (the perfect pitchfork's branch ends where it began: on the way down it meets mu = 1 as
+    # a fold, and the path snaps back to x = 0)
+    assert kinds[0] == "loss_of_stability" and kinds.count("return") == 1
+    ret = next(e for e in f.events if e.kind == "return")
+    quiet = [r.time for r in steps if r.smallest_eigenvalues is None]
+    assert ret.step_time in quiet                                   # seen at a step without eigenpairs
+    mu_split = 1.0 + (2 / 3) ** 2 / 2
+    before = max(r.time for r in steps if r.time < ret.step_time)
+    assert before <= 3.0 - mu_split <= ret.step_time                # the return between its two steps
+
+
 # -- events --------------------------------------------------------------------------------
 # The fold and symmetry-breaking events on their own: tests/solvers/test_toys.py.
 def test_the_stop_after_split_event_ends_the_run_at_the_split_step():

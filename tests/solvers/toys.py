@@ -82,6 +82,29 @@ class Pitchfork(Toy):
         return np.array([0.0, -1.0])
 
 
+class UpAndDown(Pitchfork):
+    """The pitchfork with its load ``mu`` ramped up to ``top`` at ``t = top`` and down again
+    (``mu = top - |t - top|``): up through the pitchfork at ``mu = 1`` and back to the
+    symmetric branch on the way down."""
+
+    top = 1.5
+
+    def _mu(self, t):
+        return self.top - abs(t - self.top)
+
+    def energy(self, u, t):
+        return super().energy(u, self._mu(t))
+
+    def gradient(self, u, t):
+        return super().gradient(u, self._mu(t))
+
+    def hessian(self, u, t):
+        return super().hessian(u, self._mu(t))
+
+    def load_gradient(self, u, t):
+        return (1.0 if t < self.top else -1.0) * super().load_gradient(u, self._mu(t))
+
+
 class Monitor:
     """Asymmetry of a toy: the size of its symmetry-breaking coordinates; the
     orientation of (x, y) as an angle mod 180."""

@@ -80,7 +80,8 @@ class Observation:
         self.monitor = monitor
         #: the branch the path was on before this step's actions
         self.branch = branch
-        #: the step's own spectrum had eigenvalues and a symmetric branch is watched
+        #: the step's stability was analysed (its eigenpairs computed, or left out by choice:
+        #: ``Spectrum.inertia_only``) and a symmetric branch is watched
         self.analysed = analysed
         self._asym = None
 

@@ -85,7 +85,8 @@ class Follower:
         st = self.state
         st.trend.remember(point.t, point.spectrum)
         spec = point.spectrum
-        analysed = spec is not None and len(spec.eigenvalues) > 0 and self.symmetric is not None
+        analysed = (spec is not None and (len(spec.eigenvalues) > 0 or spec.inertia_only)
+                    and self.symmetric is not None)
         obs = Observation(point, t_prev, index, self.monitor, analysed, st.branch)
         for event in self.watch:
             out = event.observe(obs, self)
