@@ -384,13 +384,18 @@ def main(argv=None):
     args = ap.parse_args(argv)
     stages = [s for s in args.only.split(",") if s]
     data = json.loads(args.out.read_text()) if args.out.exists() else {}
-    data.update(C.record("path", ["benchmarks/bench_path.py", *argv]))
+    header = C.record("path", ["benchmarks/bench_path.py", *argv])
+    data.update(header)
     with tempfile.TemporaryDirectory(prefix="bench_path_") as tmp:
         for name in stages:
             print(f"{name} ...", flush=True)
             t0 = time.perf_counter()
             data[name] = globals()[f"stage_{name}"](args, Path(tmp))
             data[name]["stage_seconds"] = time.perf_counter() - t0
+            # each stage says which invocation, code and load measured it (a file may hold
+            # stages of several invocations)
+            data[name]["measured"] = {k: header[k] for k in ("command", "timestamp", "git", "source_digest",
+                                                              "load_average_start")}
             C.save(args.out, data)
     print(f"wrote {C.shown([args.out])}")
 

@@ -192,6 +192,29 @@ def paper_run(path) -> list[str]:
     return out + time_rows(mid)
 
 
+def against(path) -> list[str]:
+    """The case as written on this code and on an earlier one, in pairs."""
+    r = path.get("against")
+    out = ["## Against the code before", ""]
+    if not r:
+        return out + missing("python benchmarks/bench_path.py --only against --against TREE")
+    out += [f"`{r['command']}` on this code and on the source tree `{r['against']}`, in turn, {len(r['pairs'])} "
+            f"pair(s): wall time ratio **{med(r['ratio']):.2f}** (median; this {f(med(r['wall_this']))} s, "
+            f"that {f(med(r['wall_other']))} s).", "",
+            "| | steps | factorisations | Newton per step | critical intensity |", "|---|---|---|---|---|"]
+    p = r["pairs"][0]
+    for side in ("this", "other"):
+        x = p[side]
+        ic = x["critical_intensity"]
+        out.append(f"| {side} | {x['steps']} | {x['totals']['factorizations']:.0f} | {x['newton_per_step']:.2f} | "
+                   f"{'none' if ic is None else f'{ic:.12g}'} |")
+    a, b = p["this"]["critical_intensity"], p["other"]["critical_intensity"]
+    same = "bitwise the same steps and numbers" if p["same_numbers"] else "not bitwise the same steps"
+    out += ["", f"The first pair: {same}"
+            + ("" if a is None or b is None else f"; the critical intensities {abs(a - b):.1e} apart") + ".", ""]
+    return out
+
+
 def default_run(path) -> list[str]:
     r = path.get("default")
     out = ["## The case as written", ""]
@@ -238,11 +261,16 @@ def cnr(path) -> list[str]:
     return out + [""]
 
 
-#: The path-following issue's targets for ``cases/flat_normal.toml`` on this 2-core machine.
-TARGET_WALL = 60.0
-TARGET_FACTORIZATIONS = 120.0
-TARGET_NEWTON, TARGET_FACT_PER_STEP = 3.0, 2.0
-TARGET_IC, TARGET_K = 1e-5, 1e-4
+#: The targets of the continuation round (issue "Continuation as a small toolkit") on this
+#: 2-core machine: ``cases/flat_normal.toml`` as written in at most this many seconds, with at
+#: most this many factorisations a step and this many units of one factorisation of its Hessian;
+TARGET_WALL, TARGET_FACT_PER_STEP, TARGET_UNITS = 60.0, 2.5, 150.0
+#: the plain case in at most this many steps; Table 1 (both rows, ``--jobs 2``) in this many s;
+TARGET_PLAIN_STEPS, TARGET_TABLE1 = 40, 480.0
+#: without pypardiso within this factor of PARDISO's wall time, the same I_c to this;
+TARGET_NOMKL, TARGET_SAME_IC = 1.5, 1e-6
+#: every sweep member complete, within this factor of its sweep's fastest, the axis this close.
+TARGET_SWEEP_RATIO, TARGET_AXIS_DEG = 3.0, 3.0
 #: For the many-core estimate: the assembly is coloured (it scales with the cores); MKL's
 #: PARDISO on a matrix of this size speeds up by at most this much, whatever the cores
 #: (an assumption, not measured here: this machine has 2).
@@ -253,44 +281,84 @@ def _yes(ok) -> str:
     return "—" if ok is None else ("met" if ok else "**not met**")
 
 
+def _mid(runs):
+    return sorted(runs, key=lambda x: x["wall"])[len(runs) // 2]
+
+
 def targets(path) -> list[str]:
-    """The targets against what the run and default stages measured."""
-    run, default = path.get("run"), path.get("default")
+    """The targets against what the default, run, plain, nomkl, sweeps and table1 stages measured."""
+    default, run = path.get("default"), path.get("run")
+    plain, nomkl, sweeps, t1 = path.get("plain"), path.get("nomkl"), path.get("sweeps"), path.get("table1")
     out = ["## Targets", ""]
-    if not run and not default:
-        return out + missing("python benchmarks/bench_path.py --only run,default")
+    if not any((default, run, plain, nomkl, sweeps, t1)):
+        return out + missing("python benchmarks/bench_path.py --only default,run,plain,nomkl,sweeps,table1")
     rows = ["| target | measured | |", "|---|---|---|"]
+    unit = None if not run else med(run["factorization"]["first"])
     if default:
         rows.append(f"| `cases/flat_normal.toml` as written in at most {TARGET_WALL:.0f} s | {f(default['wall'])} s "
                     f"| {_yes(default['wall'] <= TARGET_WALL)} |")
+        rows.append(f"| ... at most {TARGET_FACT_PER_STEP:g} factorisations a step | "
+                    f"{default['factorizations_per_step']:.2f} ({default['totals']['factorizations']:.0f} in "
+                    f"{default['steps']} steps) | {_yes(default['factorizations_per_step'] <= TARGET_FACT_PER_STEP)} |")
+        if unit:
+            units = default["wall"] / unit
+            rows.append(f"| ... at most {TARGET_UNITS:.0f} units of one factorisation of its Hessian "
+                        f"({f(unit)} s, the run stage's) | {units:.0f} | {_yes(units <= TARGET_UNITS)} |")
     if run:
-        mid = sorted(run["runs"], key=lambda x: x["wall"])[len(run["runs"]) // 2]
-        ref = run["reference"]
-        rows.append(f"| at most {TARGET_FACTORIZATIONS:.0f} factorisations of its own Hessian (nu = 0.3) | "
-                    f"{run['wall_in_factorizations']:.0f} | {_yes(run['wall_in_factorizations'] <= TARGET_FACTORIZATIONS)} |")
-        rows.append(f"| Newton iterations per step about {TARGET_NEWTON:g} | {mid['newton_per_step']:.2f} | "
-                    f"{_yes(mid['newton_per_step'] <= TARGET_NEWTON + 0.5)} |")
-        rows.append(f"| factorisations per step {TARGET_FACT_PER_STEP:g} or fewer | {mid['factorizations_per_step']:.2f} | "
-                    f"{_yes(mid['factorizations_per_step'] <= TARGET_FACT_PER_STEP)} |")
-        ic = mid["critical_intensity"]
-        if ic is not None:
-            rows.append(f"| I_c within {TARGET_IC:g} of {ref['critical_intensity']} | {ic:.7f} | "
-                        f"{_yes(abs(ic - ref['critical_intensity']) <= TARGET_IC)} |")
-        dk = max(abs(a - b) for a, b in zip(mid["mean_principal_curvatures_last"], ref["mean_principal_curvatures_I1"]))
-        rows.append(f"| I = 1 mean principal curvatures within {TARGET_K:g} | largest difference {dk:.1e} | "
-                    f"{_yes(dk <= TARGET_K)} |")
-        rows.append(f"| the same steps to the same numbers in repeated runs | {run['repeats']} runs: "
+        rows.append(f"| the same steps to the same numbers in repeated runs (nu = 0.3) | {run['repeats']} runs: "
                     f"{'bitwise equal' if run['reproducible'] else 'different'} | {_yes(run['reproducible'])} |")
-    t1 = path.get("table1")
+    if plain:
+        rows.append(f"| the plain case (1000 vertices, I from 0 to 0.5, keyframes only) in at most "
+                    f"{TARGET_PLAIN_STEPS} steps | {plain['steps']} steps, {f(plain['wall'])} s, "
+                    f"{plain['totals']['factorizations']:.0f} factorisations | {_yes(plain['steps'] <= TARGET_PLAIN_STEPS)} |")
+    if nomkl:
+        ratio = med(nomkl["ratio"])
+        ics = [(p["kvxopt"]["critical_intensity"], p["pardiso"]["critical_intensity"]) for p in nomkl["pairs"]]
+        dic = max(abs(a - b) for a, b in ics if a is not None and b is not None)
+        rows.append(f"| without pypardiso (kvxopt, `auto`'s choice then) within {TARGET_NOMKL:g} times PARDISO's "
+                    f"wall time | {ratio:.2f} ({len(nomkl['pairs'])} pair(s)) | {_yes(ratio <= TARGET_NOMKL)} |")
+        rows.append(f"| ... the same I_c to {TARGET_SAME_IC:g} | {dic:.1e} apart | {_yes(dic <= TARGET_SAME_IC)} |")
+    if sweeps:
+        for name, r in sweeps.items():
+            if not isinstance(r, dict) or "members" not in r:
+                continue
+            ms = r["members"]
+            done = all(m["status"] == "complete" for m in ms)
+            ratio = max((m["ratio_to_fastest"] or 0.0) for m in ms) if done else None
+            errs = [abs(m["tracking_error_deg"]) for m in ms if m.get("tracking_error_deg") is not None]
+            worst = max(errs) if errs else None
+            ok = done and ratio <= TARGET_SWEEP_RATIO and worst is not None and worst <= TARGET_AXIS_DEG
+            rows.append(f"| `{name}`: every member complete, within {TARGET_SWEEP_RATIO:g}x of the fastest, "
+                        f"the axis within {TARGET_AXIS_DEG:g} deg of the light | "
+                        f"{sum(m['status'] == 'complete' for m in ms)}/{len(ms)} complete"
+                        + ("" if ratio is None else f", slowest {ratio:.1f}x")
+                        + ("" if worst is None else f", axis up to {worst:.1f} deg") + f" | {_yes(ok)} |")
     if t1:
-        rows.append(f"| Table 1, both rows at 12417 vertices with `--jobs 2`, under 15 min | "
-                    f"{t1['wall_total'] / 60:.1f} min | {_yes(t1['wall_total'] <= 900.0)} |")
+        rows.append(f"| Table 1, both rows at 12417 vertices with `--jobs 2`, in at most {TARGET_TABLE1 / 60:.0f} min | "
+                    f"{t1['wall_total'] / 60:.1f} min | {_yes(t1['wall_total'] <= TARGET_TABLE1)} |")
     out += rows + [""]
+    if sweeps:
+        out += sweep_table(sweeps)
     if t1:
         out += table1(t1)
     if run:
-        out += many_cores(sorted(run["runs"], key=lambda x: x["wall"])[len(run["runs"]) // 2])
+        out += many_cores(_mid(run["runs"]))
     return out
+
+
+def sweep_table(sweeps) -> list[str]:
+    """Each sweep member: status, wall time, its ratio to the fastest, the axis from the light."""
+    out = ["| sweep | member | status | wall (s) | x fastest | steps | axis from the light (deg) |",
+           "|---|---|---|---|---|---|---|"]
+    for name, r in sweeps.items():
+        if not isinstance(r, dict) or "members" not in r:
+            continue
+        for m in r["members"]:
+            err, ratio = m.get("tracking_error_deg"), m.get("ratio_to_fastest")
+            out.append(f"| `{r['command']}` | {m['member']} | {m['status']} | {f(m.get('wall_time', float('nan')))} | "
+                       f"{'—' if ratio is None else f'{ratio:.1f}'} | {m.get('steps', '—')} | "
+                       f"{'—' if err is None else f'{err:.1f}'} |")
+    return out + [""]
 
 
 def _member(m) -> str:
@@ -328,13 +396,35 @@ def many_cores(facts) -> list[str]:
             f"{f(est[16], 2)} s.", ""]
 
 
+def stage_provenance(path) -> list[str]:
+    """Which invocation measured each stage of path.json, and whether they all ran one code."""
+    stages = {k: v["measured"] for k, v in path.items() if isinstance(v, dict) and "measured" in v}
+    if not stages:
+        return []
+    out = ["  Its stages, each with the invocation, time, commit and load it was measured at:"]
+    for name, m in stages.items():
+        git = m.get("git") or {}
+        dirty = " with uncommitted changes" if git.get("modified") else ""
+        load_avg = m.get("load_average_start")
+        out.append(f"  * `{name}`: `{m['command']}`, {m['timestamp']}, commit `{(git.get('commit') or '')[:10]}`{dirty}"
+                   + (f", load average {load_avg[0]:.1f}" if load_avg else "") + ".")
+    digests = {m.get("source_digest") for m in stages.values()}
+    old = [k for k, v in path.items() if isinstance(v, dict) and "stage_seconds" in v and "measured" not in v]
+    out.append("  " + ("All of them on one source (the same `photoshell_cli` digest)." if len(digests) == 1
+                       else f"**They ran on {len(digests)} different sources.**")
+               + ("" if not old else f" Stages of an earlier version of this script (no record of their own, "
+                  f"measured at the file's header or before): {', '.join(f'`{k}`' for k in old)}."))
+    return out
+
+
 def page(eng, lin, path) -> str:
     out = ["# Performance", "",
            "Measured by the scripts in `benchmarks/` (see benchmarks/README.md for what each stage does); this "
            "page is generated from their JSON by `python benchmarks/render_performance.py`. Times are medians "
            "unless stated; on a shared machine expect them to scatter by tens of percent.", "",
-           provenance("engine", eng), provenance("linear", lin), provenance("path", path), ""]
-    out += targets(path) + paper_run(path) + default_run(path)
+           provenance("engine", eng), provenance("linear", lin), provenance("path", path),
+           *stage_provenance(path), ""]
+    out += targets(path) + default_run(path) + against(path) + paper_run(path)
     out += startup(eng) + assembly(eng) + factorisation(eng, lin)
     out += variants(path, "reuse", "Factorisation reuse in Newton (`solver.reuse`)", "each value on the small mesh")
     out += variants(path, "eigen", "Eigensolver of the stability check (`solver.eigensolver`)",
