@@ -29,7 +29,9 @@ Stages (each a fresh ``photoshell run`` process unless said otherwise):
              (``cases/flat_psi_sweep.toml``, ``cases/flat_theta_sweep.toml``) at each of
              ``--sweep-nodes`` with ``photoshell sweep ... --jobs 2``: each member's status,
              wall time (and its ratio to the sweep's fastest) and the last step's angle
-             from the light's in-plane direction to the axis (``tracking_error_deg``).
+             from the light's in-plane direction to the axis (``tracking_error_deg``). A sweep
+             still running after ``--sweep-stop`` seconds is stopped (its running members
+             end ``interrupted``: a member that crawls).
 ``plain``    a plain case, keyframes only (``flat_normal.toml``'s disc at 1000 vertices,
              the intensity from 0 to 0.5 with no ``light.max_step``): steps, factorisations,
              wall time and the critical intensity.
@@ -91,7 +93,10 @@ def _run_facts(wall, s) -> dict:
             "critical_tolerance": None if loss is None else loss["tolerance"],
             "mean_principal_curvatures_last": last["mean_principal_curvatures"], "last_intensity": last["intensity"],
             "backend": s["solver"]["backend"], "free_unknowns": s["model"]["free_unknowns"],
-            "threads": s["model"].get("threads")}
+            "threads": s["model"].get("threads"),
+            # per step: load, Newton iterations, factorisations, whether the eigenpairs were computed
+            "per_step": [[x["time"], x["newton_iterations"], x["factorizations"], x["smallest_eigenvalues"] is not None]
+                         for x in s["steps"]]}
 
 
 def factorize_worker(state, case, sets):
@@ -321,14 +326,14 @@ def stage_sweeps(args, tmp):
         for sweep in SWEEPS:
             folder = tmp / f"{Path(sweep).stem}_{nodes}"
             argv = ["sweep", sweep, "--jobs", "2", "-o", str(folder), "--set", f"mesh.nodes={nodes}"]
-            wall, p = C.photoshell(argv)
+            wall, p = C.photoshell(argv, stop_after=args.sweep_stop)
             members = _members(folder)
             done = [m["wall_time"] for m in members if m["status"] == "complete"]
             for m in members:
                 m["ratio_to_fastest"] = m["wall_time"] / min(done) if done and "wall_time" in m else None
             out[f"{Path(sweep).stem}@{nodes}"] = {
                 "command": C.shown(["photoshell", *argv[:4], *argv[6:]]), "wall": wall, "exit_code": p.returncode,
-                "members": members}
+                "stopped_after": args.sweep_stop, "members": members}
             print(f"  {sweep} at {nodes}: {wall:.0f} s, exit {p.returncode}", flush=True)
     return out
 
@@ -381,6 +386,8 @@ def main(argv=None):
                     help="a source tree of an earlier photoshell for the 'against' stage")
     ap.add_argument("--against-nodes", type=int, default=None, help="the against stage's mesh.nodes")
     ap.add_argument("--sweep-nodes", default="1500,3000", help="the sweeps stage's mesh.nodes, comma-separated")
+    ap.add_argument("--sweep-stop", type=float, default=900.0,
+                    help="seconds after which a sweep is stopped (SIGTERM: its running members end interrupted)")
     args = ap.parse_args(argv)
     stages = [s for s in args.only.split(",") if s]
     data = json.loads(args.out.read_text()) if args.out.exists() else {}

@@ -336,13 +336,46 @@ def targets(path) -> list[str]:
     if t1:
         rows.append(f"| Table 1, both rows at 12417 vertices with `--jobs 2`, in at most {TARGET_TABLE1 / 60:.0f} min | "
                     f"{t1['wall_total'] / 60:.1f} min | {_yes(t1['wall_total'] <= TARGET_TABLE1)} |")
-    out += rows + [""]
+    out += rows + [""] + floor(path)
     if sweeps:
         out += sweep_table(sweeps)
     if t1:
         out += table1(t1)
     if run:
         out += many_cores(_mid(run["runs"]))
+    return out
+
+
+def floor(path) -> list[str]:
+    """Why the case as written costs what it costs: its factorisations by kind of step, and the
+    wall time that many Newton iterations cannot go below."""
+    d, run = path.get("default"), path.get("run")
+    if not d or "per_step" not in d:
+        return []
+    steps = d["per_step"]
+    n, tot = len(steps), d["totals"]
+    big = max(steps, key=lambda x: x[2])
+    rest = [x for x in steps if x is not big]
+    newton_rest = sum(x[1] for x in rest) / len(rest)
+    fact_rest = sum(x[2] for x in rest) / len(rest)
+    quiet = sum(1 for x in steps if not x[3])
+    per_it = (tot["time_assembly"] + tot["time_factorization"]) / max(tot["newton_iterations"], 1)
+    out = ["### Where the case as written stands", "",
+           f"Of its {tot['factorizations']:.0f} factorisations, {big[2]} are the one step at I = {big[0]:.4g} that "
+           f"locates the critical point (its {big[1]} Newton iterations, the constrained symmetric branch and the "
+           f"bisection's solves). The other {n - 1} steps take {newton_rest:.2f} Newton iterations and "
+           f"{fact_rest:.2f} factorisations each: one a Newton iteration (`solver.reuse = \"exact\"`: a factorisation "
+           "kept from the last step, `\"first\"` or `\"chord\"`, costs more iterations and cuts than it saves, "
+           "see the reuse section) and one for the settled state, whose inertia, eigenpairs and tangent share it. "
+           f"{quiet} of the {n} steps went without their eigenpairs (docs/stability.md, \"Where the eigenpairs are "
+           "left out\").", "",
+           f"At 2.5 factorisations a step a step may take 1.5 Newton iterations. The Hermite predictor's steps take "
+           f"{newton_rest:.1f}: the target asks for a corrector that converges in about half the iterations it "
+           f"takes now (a step that costs one factorisation would need a quasi-Newton or a chord corrector that "
+           f"converges as fast as the exact one, which the reuse variants measured here do not). One Newton "
+           f"iteration (its assembly and factorisation) costs {f(per_it)} s here, so the run's "
+           f"{tot['newton_iterations']:.0f} iterations alone take {f(per_it * tot['newton_iterations'])} s "
+           f"against the {TARGET_WALL:.0f} s target.", ""]
     return out
 
 
