@@ -209,7 +209,10 @@ def against(path) -> list[str]:
         out.append(f"| {side} | {x['steps']} | {x['totals']['factorizations']:.0f} | {x['newton_per_step']:.2f} | "
                    f"{'none' if ic is None else f'{ic:.12g}'} |")
     a, b = p["this"]["critical_intensity"], p["other"]["critical_intensity"]
-    same = "bitwise the same steps and numbers" if p["same_numbers"] else "not bitwise the same steps"
+    same = ("bitwise the same steps and numbers" if p["same_numbers"] else
+            "not bitwise the same step digest (each step's load, energy, Newton iterations, residual and "
+            "`smallest_eigenvalues`; the last is null where a step leaves its eigenpairs out, and a warm start "
+            "from older vectors moves the computed ones within the eigensolver's tolerance)")
     out += ["", f"The first pair: {same}"
             + ("" if a is None or b is None else f"; the critical intensities {abs(a - b):.1e} apart") + ".", ""]
     return out
@@ -391,7 +394,25 @@ def sweep_table(sweeps) -> list[str]:
             out.append(f"| `{r['command']}` | {m['member']} | {m['status']} | {f(m.get('wall_time', float('nan')))} | "
                        f"{'—' if ratio is None else f'{ratio:.1f}'} | {m.get('steps', '—')} | "
                        f"{'—' if err is None else f'{err:.1f}'} |")
-    return out + [""]
+    out.append("")
+    slow = [(name, m) for name, r in sweeps.items() if isinstance(r, dict) and "members" in r for m in r["members"]
+            if m["status"] != "complete" or (m.get("ratio_to_fastest") or 0.0) > TARGET_SWEEP_RATIO]
+    if slow:
+        stop = next((r.get("stopped_after") for r in sweeps.values() if isinstance(r, dict)), None)
+        out += [("A sweep still running after " + (f"{stop:.0f} s" if stop else "its time limit")
+                 + " is stopped (SIGTERM: its running members end `interrupted`, resumable). ")
+                + "The slow members: " + "; ".join(
+                    f"`{name}` {m['member']} ({m['status']}, " + (f"at I = {m['last_intensity']:.4g}, "
+                                                                  if m.get("last_intensity") is not None else "")
+                    + ("" if m.get("tracking_error_deg") is None else f"axis {m['tracking_error_deg']:.1f} deg from the light, ")
+                    + f"{m.get('steps', '?')} steps)" for name, m in slow) + ". "
+                + "Each crawls where its buckled cone must turn toward the lamp: the cone's orientation is a "
+                  "nearly neutral mode of the lattice mesh, of slightly negative eigenvalue, and the residual "
+                  "along it stays just above the tolerance, so Newton fails at step after step, the "
+                  "minimiser then accepts the state with that mode left neutral (docs/stability.md, \"Neutral "
+                  "modes\") and the step cannot grow. The cone does not turn in those steps; the valley walk, "
+                  "which would turn it, starts only above 100 times the tolerance.", ""]
+    return out
 
 
 def _member(m) -> str:
@@ -403,7 +424,7 @@ def table1(t1) -> list[str]:
     """The two Table 1 sweeps: wall time and each member's critical intensity."""
     out = ["| sweep | wall | members: critical intensity (wall time of the run) |", "|---|---|---|"]
     for r in t1.values():
-        if isinstance(r, dict):
+        if isinstance(r, dict) and "members" in r:
             out.append(f"| `{r['command']}` | {r['wall'] / 60:.1f} min | {', '.join(map(_member, r['members']))} |")
     return out + [""]
 
@@ -434,12 +455,16 @@ def stage_provenance(path) -> list[str]:
     stages = {k: v["measured"] for k, v in path.items() if isinstance(v, dict) and "measured" in v}
     if not stages:
         return []
-    out = ["  Its stages, each with the invocation, time, commit and load it was measured at:"]
+    out = ["  Its stages, by the invocation that measured them (time, commit, load at its start):"]
+    groups: dict = {}
     for name, m in stages.items():
         git = m.get("git") or {}
-        dirty = " with uncommitted changes" if git.get("modified") else ""
-        load_avg = m.get("load_average_start")
-        out.append(f"  * `{name}`: `{m['command']}`, {m['timestamp']}, commit `{(git.get('commit') or '')[:10]}`{dirty}"
+        key = (m["command"], m["timestamp"], (git.get("commit") or "")[:10], bool(git.get("modified")),
+               tuple(m.get("load_average_start") or ()))
+        groups.setdefault(key, []).append(name)
+    for (command, stamp, commit, dirty, load_avg), names in groups.items():
+        out.append(f"  * {', '.join(f'`{n}`' for n in names)}: `{command}`, {stamp}, commit `{commit}`"
+                   + (" with uncommitted changes" if dirty else "")
                    + (f", load average {load_avg[0]:.1f}" if load_avg else "") + ".")
     digests = {m.get("source_digest") for m in stages.values()}
     old = [k for k, v in path.items() if isinstance(v, dict) and "stage_seconds" in v and "measured" not in v]

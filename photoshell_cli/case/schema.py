@@ -131,8 +131,8 @@ KINETIC_STEP = 0.1
 #: The smallest step's default (``light.min_step``), in schedule time.
 MIN_STEP = 1e-6
 #: ``light.max_step``'s default on a load path, in ``light.step``s: where nothing is critical the
-#: step grows to this many of the schedule's (the plain 1000-vertex disc from 0 to 0.5: 31 steps
-#: instead of 200, the same critical intensity; docs/performance.md)
+#: step grows to this many of the schedule's (the plain 1000-vertex disc from 0 to 0.5 takes a
+#: seventh of the steps it took at ``step``; docs/performance.md)
 MAX_STEP_FACTOR = 20
 
 
