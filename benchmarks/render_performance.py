@@ -340,6 +340,19 @@ def targets(path) -> list[str]:
         rows.append(f"| Table 1, both rows at 12417 vertices with `--jobs 2`, in at most {TARGET_TABLE1 / 60:.0f} min | "
                     f"{t1['wall_total'] / 60:.1f} min | {_yes(t1['wall_total'] <= TARGET_TABLE1)} |")
     out += rows + [""] + floor(path)
+    if nomkl:
+        out += ["**Without pypardiso.** kvxopt's CHOLMOD factorises a positive definite Hessian about as fast as "
+                "PARDISO; an indefinite one (the steps around the critical point, the constrained branch, the "
+                "eigen-solves' shifted matrices) fails the Cholesky and falls back on SciPy's SuperLU, several "
+                "times slower (`python benchmarks/bench_linear.py --matrix shell`, "
+                "benchmarks/results/linear_shell.json). That fallback is the gap to the target.", ""]
+    if t1:
+        out += ["**Table 1.** Each member follows the symmetric path at the paper's schedule step "
+                "(`light.max_step = light.step`, as the rows set it) to its critical point, locates it and stops "
+                "at the split: the quiet eigenpairs and the larger default step do not apply before a critical "
+                "point, so nothing this round changed makes it cheaper, and its cost is the path's own, step "
+                "by step. Compare it with earlier pages only on the same machine (the provenance lines above).",
+                ""]
     if sweeps:
         out += sweep_table(sweeps)
     if t1:
