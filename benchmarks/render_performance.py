@@ -343,7 +343,7 @@ def targets(path) -> list[str]:
     if nomkl:
         out += ["**Without pypardiso.** kvxopt's CHOLMOD factorises a positive definite Hessian about as fast as "
                 "PARDISO; an indefinite one (the steps around the critical point, the constrained branch, the "
-                "eigen-solves' shifted matrices) fails the Cholesky and falls back on SciPy's SuperLU, several "
+                "minimiser's trial shifts) fails the Cholesky and falls back on SciPy's SuperLU, several "
                 "times slower (`python benchmarks/bench_linear.py --matrix shell`, "
                 "benchmarks/results/linear_shell.json). That fallback is the gap to the target.", ""]
     if t1:
@@ -385,7 +385,7 @@ def floor(path) -> list[str]:
            "see the reuse section) and one for the settled state, whose inertia, eigenpairs and tangent share it. "
            f"{quiet} of the {n} steps went without their eigenpairs (docs/stability.md, \"Where the eigenpairs are "
            "left out\").", "",
-           f"At 2.5 factorisations a step a step may take 1.5 Newton iterations. The Hermite predictor's steps take "
+           f"At 2.5 factorisations a step, a step may take 1.5 Newton iterations. The Hermite predictor's steps take "
            f"{newton_rest:.1f}: the target asks for a corrector that converges in about half the iterations it "
            f"takes now (a step that costs one factorisation would need a quasi-Newton or a chord corrector that "
            f"converges as fast as the exact one, which the reuse variants measured here do not). One Newton "
