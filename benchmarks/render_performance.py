@@ -145,6 +145,11 @@ def factorisation(eng, lin) -> list[str]:
 #: refinement and branch switch, whose minimisations also add to ``time_assembly``,
 #: ``time_factorization`` and ``time_solve`` (solvers/continuation/point.py).
 STABILITY_LABEL = "stability (with the critical point's refinement)"
+def _mid(runs):
+    """The median run (by wall time) of a list of run facts."""
+    return sorted(runs, key=lambda x: x["wall"])[len(runs) // 2]
+
+
 def time_rows(facts) -> list[str]:
     """Where a run's wall time went, from the step sums of its summary."""
     tot, wall = facts["totals"], facts["wall"]
@@ -174,7 +179,7 @@ def paper_run(path) -> list[str]:
         return out + missing("python benchmarks/bench_path.py --only run")
     ref = r["reference"]
     runs = r["runs"]
-    mid = sorted(runs, key=lambda x: x["wall"])[len(runs) // 2]
+    mid = _mid(runs)
     fact = r["factorization"]
     k1, k2 = mid["mean_principal_curvatures_last"]
     rk1, rk2 = ref["mean_principal_curvatures_I1"]
@@ -282,10 +287,6 @@ PARDISO_CEILING = 4.0
 
 def _yes(ok) -> str:
     return "—" if ok is None else ("met" if ok else "**not met**")
-
-
-def _mid(runs):
-    return sorted(runs, key=lambda x: x["wall"])[len(runs) // 2]
 
 
 def targets(path) -> list[str]:
