@@ -195,11 +195,13 @@ def _curvature(x, P, bbar, K0, Im, wk):
 
 
 @jit
-def curvature_gradient(x, nt, dnt, dnf, P, K0, Im, c1, c2, Ht, T, w, trT, J, g, n):
+def curvature_gradient(x, nt, dnt, dnf, P, K0, Im, c1, c2, Ht, T, w, trT, J, g, n, frozen):
     """The first derivatives shared by both schemes, over ``n`` element unknowns: the
     weights ``w = dW/dz`` (z = b11, b12, b22, s), ``J = dz/dx`` (4, n) from the edge
     normals' Jacobians ``dnt`` (3, 3, n) and the face normal's ``dnf`` (3, >= 9), and the
-    gradient ``g`` (n,). Returns the number of z components in use (3 or 4)."""
+    gradient ``g`` (n,); ``frozen``: the force at fixed ``s`` (the light's curvature a
+    state: ``g = sum_{m < 3} w_m J_m``, no torque ``w_s J_s``). Returns the number of z
+    components in use (3 or 4)."""
     nz = 4 if Im is not None else 3
     curvature_basis(P, K0, T)
     trH = Ht[0, 0] + Ht[1, 1]
@@ -236,20 +238,24 @@ def curvature_gradient(x, nt, dnt, dnf, P, K0, Im, c1, c2, Ht, T, w, trT, J, g, 
         for c in range(9):
             J[3, c] = Im[0] * dnf[0, c] + Im[1] * dnf[1, c] + Im[2] * dnf[2, c]
 
+    nf = 3 if frozen else nz
     for c in range(n):
         acc = 0.0
-        for m in range(nz):
+        for m in range(nf):
             acc += w[m] * J[m, c]
         g[c] = acc
     return nz
 
 
 @jit
-def curvature_hessian(x, dnt, c1, c2, T, trT, w, J, Q, QJ, nz, H, n, adjoint):
+def curvature_hessian(x, dnt, c1, c2, T, trT, w, J, Q, QJ, nz, H, n, adjoint, frozen):
     """The second derivatives shared by both schemes, over ``n`` element unknowns:
     ``H = J^T Q J`` plus the cross terms between the edge vectors and the edge normals
     (``b`` is bilinear in them); and the adjoint weights ``adjoint[k] = dW/d nt_k`` (3, 3)
-    that each scheme pushes through its normals' second derivatives."""
+    that each scheme pushes through its normals' second derivatives. ``frozen``: the
+    Jacobian of the force at fixed ``s`` with ``s`` then following the state, row ``a``
+    of ``J^T Q J`` summed over ``b``'s components only (``m < 3``; the columns keep ``s``'s
+    dependence on ``x``): not symmetric."""
     for m in range(4):
         for k in range(4):
             tTT = T[m, 0, 0] * T[k, 0, 0] + T[m, 0, 1] * T[k, 1, 0] + T[m, 1, 0] * T[k, 0, 1] \
@@ -261,13 +267,22 @@ def curvature_hessian(x, dnt, c1, c2, T, trT, w, J, Q, QJ, nz, H, n, adjoint):
             for k in range(nz):
                 acc += Q[m, k] * J[k, c]
             QJ[m, c] = acc
-    for a in range(n):
-        for b in range(a, n):
-            acc = 0.0
-            for m in range(nz):
-                acc += J[m, a] * QJ[m, b]
-            H[a, b] = acc
-            H[b, a] = acc
+    if frozen:
+        nr = 3 if nz > 3 else nz
+        for a in range(n):
+            for b in range(n):
+                acc = 0.0
+                for m in range(nr):
+                    acc += J[m, a] * QJ[m, b]
+                H[a, b] = acc
+    else:
+        for a in range(n):
+            for b in range(a, n):
+                acc = 0.0
+                for m in range(nz):
+                    acc += J[m, a] * QJ[m, b]
+                H[a, b] = acc
+                H[b, a] = acc
 
     # cross terms e <-> nt: X = de1^T R1 + de2^T R2, H += X + X^T
     for i in range(3):
@@ -297,7 +312,7 @@ def element_curvatures(x, interior, P, bbar, K0, Im, wk):
 
 
 @jit
-def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk):
+def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk, frozen=False):
     """Bending density ``W`` of one element; its gradient and Hessian.
 
     ``x`` (6, 3) stencil positions; ``interior`` (3,) flags of the edges
@@ -306,7 +321,9 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk):
     nu^2))``, ``c2 = Y / (2 (1 + nu))``, ``Im`` = intensity * m (3,) or None.
     ``order`` 0: value only; 1: also ``g`` (18,); 2: also ``H`` (18, 18).
     ``g`` and ``H`` are overwritten (not scaled by area or thickness); ``wk``
-    is the scratch from :func:`bending_work`.
+    is the scratch from :func:`bending_work`. ``frozen``: ``g`` is the force at fixed
+    ``s`` and ``H`` its Jacobian with ``s = I m . n_f`` following the state (the state
+    coupling, MODEL.md "The coupling"; not symmetric).
     """
     _edge_normals(x, interior, order, wk)
     _curvature(x, P, bbar, K0, Im, wk)
@@ -318,17 +335,17 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk):
     dnt = wk.dnt
     ds = wk.ds
     w = wk.w
-    nz = curvature_gradient(x, nt, dnt, wk.dnf, P, K0, Im, c1, c2, Ht, wk.T, w, wk.trT, wk.J, g, 18)
+    nz = curvature_gradient(x, nt, dnt, wk.dnf, P, K0, Im, c1, c2, Ht, wk.T, w, wk.trT, wk.J, g, 18, frozen)
     if order == 1:
         return W
     adjoint = wk.adjoint
-    curvature_hessian(x, dnt, c1, c2, wk.T, wk.trT, w, wk.J, wk.Q, wk.QJ, nz, H, 18, adjoint)
+    curvature_hessian(x, dnt, c1, c2, wk.T, wk.trT, w, wk.J, wk.Q, wk.QJ, nz, H, 18, adjoint, frozen)
 
     # second derivatives of the edge normals, weighted by the adjoint weights
     mu_f = wk.mu_f
     mu_g = wk.mu_g
     for i in range(3):
-        mu_f[i] = w[3] * Im[i] if Im is not None else 0.0
+        mu_f[i] = w[3] * Im[i] if Im is not None and not frozen else 0.0  # s's second derivative
     M = wk.M
     Mds = wk.Mds
     cols = wk.cols

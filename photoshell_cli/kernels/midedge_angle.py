@@ -230,11 +230,11 @@ def _add_rows(H, Ra, M, Rb, scale, symmetric):
 
 
 @jit
-def angle_element(x, theta, sigma, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk):
+def angle_element(x, theta, sigma, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk, frozen=False):
     """Bending density ``W`` of one element under mid-edge angles; gradient ``g`` (21,)
     and Hessian ``H`` (21, 21) for ``order`` 1 and 2 (overwritten, not scaled by area
     or thickness). Arguments as :func:`photoshell_cli.kernels.bending.bending_element`,
-    plus the three edge angles ``theta`` and orientations ``sigma``."""
+    plus the three edge angles ``theta`` and orientations ``sigma`` (``frozen`` as there)."""
     _normals(x, theta, sigma, interior, order, wk)
     _curvature(x, P, bbar, K0, Im, wk)
     Ht = wk.Ht
@@ -243,16 +243,17 @@ def angle_element(x, theta, sigma, interior, P, bbar, K0, c1, c2, Im, order, g, 
         return W
     dnt = wk.dnt
     w = wk.w
-    nz = curvature_gradient(x, wk.nt, dnt, wk.Nf, P, K0, Im, c1, c2, Ht, wk.T, w, wk.trT, wk.J, g, N_ELEMENT)
+    nz = curvature_gradient(x, wk.nt, dnt, wk.Nf, P, K0, Im, c1, c2, Ht, wk.T, w, wk.trT, wk.J, g, N_ELEMENT,
+                            frozen)
     if order == 1:
         return W
     adjoint = wk.adjoint
-    curvature_hessian(x, dnt, c1, c2, wk.T, wk.trT, w, wk.J, wk.Q, wk.QJ, nz, H, N_ELEMENT, adjoint)
+    curvature_hessian(x, dnt, c1, c2, wk.T, wk.trT, w, wk.J, wk.Q, wk.QJ, nz, H, N_ELEMENT, adjoint, frozen)
 
     # the adjoint weights on each nt_k through its second derivatives
     mu_f = wk.mu_f
     for i in range(3):
-        mu_f[i] = w[3] * Im[i] if Im is not None else 0.0
+        mu_f[i] = w[3] * Im[i] if Im is not None and not frozen else 0.0  # s's second derivative
     for k in range(3):
         _add_tan_normal_hessian(x, sigma, interior, k, adjoint[k], H, wk)
     add_normal_hessian(x[0], x[1], x[2], mu_f, H, 0, 1, 2, wk.normal)

@@ -343,6 +343,10 @@ def _scatter_angle(f, stencil, pat, coef, g, H, order, out, dof):
 STRETCHING = 1
 BENDING = 2
 ALL_TERMS = STRETCHING | BENDING
+#: Not a term: the light's curvature ``s = I m . n_f`` is held fixed in the gradient (the force
+#: at fixed photo-curvature) and follows the state in the Hessian, which is then the
+#: Jacobian of that force and not symmetric (the state coupling, MODEL.md "The coupling").
+FROZEN_LIGHT = 4
 
 
 @jit
@@ -382,32 +386,33 @@ def _face(f, X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms, out, 
         if v >= 0:
             for i in range(3):
                 x[s, i] = X[v, i] + U[v, i]
+    frozen = (terms & FROZEN_LIGHT) != 0
     if theta is not None:
-        _face_angle(f, x, theta, stencil, rest, mat, bbar, Im, pat, order, out, awk, th3, g21, H21, dof)
+        _face_angle(f, x, theta, stencil, rest, mat, bbar, Im, pat, order, out, awk, th3, g21, H21, dof, frozen)
         return
     if bbar is not None:
         W = bending_element(x, rest.interior[f], rest.P[f], bbar[f], rest.K0[f],
-                            mat.lame, mat.bending, Im, order, g18, H18, wk)
+                            mat.lame, mat.bending, Im, order, g18, H18, wk, frozen)
     else:
         W = bending_element(x, rest.interior[f], rest.P[f], None, rest.K0[f],
-                            mat.lame, mat.bending, Im, order, g18, H18, wk)
+                            mat.lame, mat.bending, Im, order, g18, H18, wk, frozen)
     _store_bending(f, W, wk.B, out)
     if order >= 1:
         _scatter(f, 6, stencil, pat.free, pat.block, pat.indptr, rest.bend_coef[f], g18, H18, order, out)
 
 
 @jit
-def _face_angle(f, x, theta, stencil, rest, mat, bbar, Im, pat, order, out, awk, th3, g21, H21, dof):
+def _face_angle(f, x, theta, stencil, rest, mat, bbar, Im, pat, order, out, awk, th3, g21, H21, dof, frozen):
     """The bending of face ``f`` under mid-edge angles (its stretching is done)."""
     first_angle = pat.indptr.shape[0] - 1 - theta.shape[0]  # the angles are the last unknowns
     for k in range(3):
         th3[k] = theta[pat.edge[f, k] - first_angle]
     if bbar is not None:
         W = angle_element(x, th3, pat.edge_sign[f], rest.interior[f], rest.P[f], bbar[f], rest.K0[f],
-                          mat.lame, mat.bending, Im, order, g21, H21, awk)
+                          mat.lame, mat.bending, Im, order, g21, H21, awk, frozen)
     else:
         W = angle_element(x, th3, pat.edge_sign[f], rest.interior[f], rest.P[f], None, rest.K0[f],
-                          mat.lame, mat.bending, Im, order, g21, H21, awk)
+                          mat.lame, mat.bending, Im, order, g21, H21, awk, frozen)
     _store_bending(f, W, awk.B, out)
     if order >= 1:
         _scatter_angle(f, stencil, pat, rest.bend_coef[f], g21, H21, order, out, dof)

@@ -257,7 +257,7 @@ class ShellModel:
                           self.pattern, order, out, self.threads, terms, theta)
         Es, Eb = assembly.face_energy(rest, out)
         Ek = 0.0
-        if len(self.spring_vertices) and terms == assembly.ALL_TERMS:
+        if len(self.spring_vertices) and (terms & assembly.ALL_TERMS) == assembly.ALL_TERMS:
             pat = self.pattern
             Ek = assembly.assemble_springs(U, self.spring_vertices, self.spring_stiffness, pat.free,
                                            pat.spring_block, pat.indptr, order, out)
@@ -298,9 +298,17 @@ class ShellModel:
         normal = np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]])
         return normal / np.linalg.norm(normal, axis=1)[:, None]
 
-    def evaluate(self, u_free: np.ndarray, light: Light = DARK, order: int = 2) -> Evaluation:
-        """Energy (and gradient for ``order >= 1``, Hessian data for ``order == 2``)."""
-        out, _, (Es, Eb, Ek) = self._assemble(u_free, light, order)
+    def evaluate(self, u_free: np.ndarray, light: Light = DARK, order: int = 2, *,
+                 frozen: bool = False) -> Evaluation:
+        """Energy (and gradient for ``order >= 1``, Hessian data for ``order == 2``).
+
+        ``frozen`` (the state coupling, MODEL.md "The coupling"): the gradient is the force
+        ``F = dE/dr`` at the photo-curvature fixed at its value ``kappa(r)``, and the
+        "Hessian" the exact Jacobian ``dF/dr`` with ``kappa`` following ``r``: the energy's
+        Hessian at fixed kappa plus ``(d^2E/dr dkappa)(dkappa/dr)``, not symmetric (data in
+        the same pattern). Without light it is the energy's."""
+        terms = assembly.ALL_TERMS | (assembly.FROZEN_LIGHT if frozen else 0)
+        out, _, (Es, Eb, Ek) = self._assemble(u_free, light, order, terms=terms)
         return Evaluation(
             energy=Es + Eb + Ek,
             gradient=out.gradient if order >= 1 else None,
