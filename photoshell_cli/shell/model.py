@@ -320,20 +320,23 @@ class ShellModel:
     def energy(self, u_free: np.ndarray, light: Light = DARK) -> float:
         return self.evaluate(u_free, light, order=0).energy
 
-    def light_derivative(self, u_free: np.ndarray, light: Light, rate: np.ndarray) -> np.ndarray:
+    def light_derivative(self, u_free: np.ndarray, light: Light, rate: np.ndarray, *,
+                         frozen: bool = False) -> np.ndarray:
         """``dg/ds`` of the gradient as ``I m`` moves along ``rate`` (3,): ``d(I m)/ds = rate``.
 
         The energy is quadratic in ``I m`` (it enters through ``s = I m . n_f``
         only, and the bending density is quadratic in ``s``), so the gradient is
         quadratic in it and the central difference over ``+-rate`` is exact
         (docs/derivation.md, "The load derivative"); only round-off remains. Only
-        the bending term depends on the light, so only it is assembled."""
+        the bending term depends on the light, so only it is assembled. ``frozen``: of
+        the state coupling's force (:meth:`evaluate`), which is linear in ``I m``."""
         rate = np.asarray(rate, dtype=float)
         if not np.any(rate):
             return np.zeros(self.n_dofs)
         base = light.intensity * light.direction
-        gp = self._assemble(u_free, light, 1, vector=base + rate, terms=assembly.BENDING)[0].gradient
-        gm = self._assemble(u_free, light, 1, vector=base - rate, terms=assembly.BENDING)[0].gradient
+        terms = assembly.BENDING | (assembly.FROZEN_LIGHT if frozen else 0)
+        gp = self._assemble(u_free, light, 1, vector=base + rate, terms=terms)[0].gradient
+        gm = self._assemble(u_free, light, 1, vector=base - rate, terms=terms)[0].gradient
         return 0.5 * (gp - gm)
 
     def hessian_matrix(self, data: np.ndarray):

@@ -45,6 +45,9 @@ LIGHT_BOUND_FACTOR = 10.0
 class ShellProblem:
     """A :class:`~.model.ShellModel` under a :class:`~.light.Schedule` (see module doc)."""
 
+    #: the equilibria are an energy's minima (the energy coupling)
+    potential = True
+
     def __init__(self, model, schedule: Schedule):
         self.model = model
         self.schedule = schedule
@@ -139,3 +142,38 @@ class ShellProblem:
             return u
         moved, angle = rigid.best_rotation(self.model, u, self.light(t), energy_floor=self.roundoff_energy)
         return moved if angle else u
+
+
+class StateShellProblem(ShellProblem):
+    """The shell under the state coupling (MODEL.md "The coupling"): no energy is
+    minimised; its equilibria are the zeros of the force at fixed photo-curvature,
+    ``F(u) = dE/du (u; kappa)`` with ``kappa = I (m . n_f(u)) K0``.
+
+    ``evaluate`` gives ``F`` in the gradient's place and its exact Jacobian ``dF/du``
+    (not symmetric) in the Hessian's (``potential`` is False: the solvers must factorise
+    it as a general matrix and cannot minimise); the energy it reports is ``E(u; kappa(u))``,
+    which is no potential of ``F``. :meth:`mechanical_hessian` is the energy's Hessian at
+    the photo-curvature held, whose inertia is the state's mechanical stability. A rigid
+    rotation changes no energy at fixed kappa, so there is no rotation to search for a
+    better start (:meth:`improve` is the identity)."""
+
+    potential = False
+
+    def evaluate(self, u, t, order=2):
+        return self.model.evaluate(u, self.light(t), order, frozen=True)
+
+    def load_derivative(self, u, t):
+        return self.model.light_derivative(u, self.light(t), self.schedule.vector_rate(t), frozen=True)
+
+    def held_light(self, u, t) -> Light:
+        """The light at ``t`` with the photo-curvature held at its value in state ``u``."""
+        light = self.light(t)
+        c = self.model.photo_factor(u, light)
+        return Light(light.intensity, light.direction, weight=np.zeros(len(c)), offset=c)
+
+    def mechanical_hessian(self, u, t):
+        """The energy's Hessian at ``u`` with the photo-curvature held (symmetric)."""
+        return self.model.evaluate(u, self.held_light(u, t), 2).hessian
+
+    def improve(self, u, t):
+        return u

@@ -72,3 +72,42 @@ def test_without_light_the_coupling_changes_nothing(model):
     b = model.evaluate(u, Light.of(0.0), 2)
     np.testing.assert_array_equal(a.gradient, b.gradient)
     np.testing.assert_allclose(a.hessian, b.hessian, rtol=0, atol=1e-14 * np.abs(b.hessian).max())
+
+
+def test_newton_on_the_jacobian_follows_the_state_coupled_equilibria():
+    """The light ramped from 0 to 1 in ten steps (psi = 30): Newton on the exact Jacobian with
+    a non-symmetric factorisation converges at every step, quadratically at the end. The
+    energy coupling's equilibrium at I = 1 is not one of them: the force at fixed
+    photo-curvature there is the torque's (MODEL.md measures 8.3e-4 on the 1000-vertex disc
+    at I = 0.5; this disc is thicker, its torque larger)."""
+    from photoshell_cli.shell.light import Schedule
+    from photoshell_cli.shell.problem import ShellProblem, StateShellProblem
+    from photoshell_cli.solvers.linear import Factor, make_solver
+    from photoshell_cli.solvers.newton import NewtonOptions, minimize, solve
+    from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
+
+    model = make_model(disc(1.0, 150), thickness=0.02, clamp=3)
+    sched = Schedule.from_keyframes([{"time": 0.0, "intensity": 0.0, "psi": 30.0, "theta": 0.0},
+                                     {"time": 1.0, "intensity": 1.0, "psi": 30.0, "theta": 0.0}])
+    opts = NewtonOptions(tolerance=1e-10, max_iterations=30, line_search=True, reuse="exact", valley_walks=0)
+    state = StateShellProblem(model, sched)
+    assert not state.potential and ShellProblem.potential
+    factor = Factor(make_unsymmetric_solver("superlu", state.pattern), state.pattern)
+    u = np.zeros(state.n)
+    for t in np.linspace(0.1, 1.0, 10):
+        r = solve(state, u, float(t), factor, opts)
+        assert r.converged and r.residual <= 1e-10, (t, r.reason)
+        assert r.iterations <= 12
+        u = r.u
+    res = [h[2] for h in r.history]
+    # quadratic at the end: the residual about squares (its constant is the curvature's
+    # over the Jacobian's scale), and each step's ratio falls
+    assert res[-1] <= 1e4 * res[-2] ** 2 and res[-1] / res[-2] < res[-2] / res[-3]
+    energy = ShellProblem(model, sched)
+    e = minimize(energy, u, 1.0, Factor(make_solver("superlu", energy.pattern), energy.pattern),
+                 NewtonOptions(tolerance=1e-10, max_iterations=60, line_search=True, reuse="exact", valley_walks=0))
+    assert e.converged and state.evaluate(e.u, 1.0, 1).residual > 1e-4
+    # the mechanical Hessian at the state's own photo-curvature: symmetric, positive definite
+    H = model.hessian_matrix(state.mechanical_hessian(u, 1.0))
+    assert abs(H - H.T).max() <= 1e-12 * abs(H).max()
+    assert np.linalg.eigvalsh(H.toarray()).min() > 0
