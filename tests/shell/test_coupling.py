@@ -94,11 +94,18 @@ def test_newton_on_the_jacobian_follows_the_state_coupled_equilibria():
     assert not state.potential and ShellProblem.potential
     factor = Factor(make_unsymmetric_solver("superlu", state.pattern), state.pattern)
     u = np.zeros(state.n)
+    negative = {}
     for t in np.linspace(0.1, 1.0, 10):
         r = solve(state, u, float(t), factor, opts)
         assert r.converged and r.residual <= 1e-10, (t, r.reason)
         assert r.iterations <= 12
         u = r.u
+        H = model.hessian_matrix(state.mechanical_hessian(u, float(t))).toarray()
+        negative[round(float(t), 1)] = int(np.sum(np.linalg.eigvalsh(H) < 0.0))
+    # the symmetric bowl is stable at fixed photo-curvature at first; past its buckling (a
+    # double eigenvalue of the isotropic disc) two modes are unstable, which Newton on F does
+    # not see (it follows the symmetric branch): the stability analysis must
+    assert negative[0.1] == negative[0.2] == 0 and negative[1.0] == 2
     res = [h[2] for h in r.history]
     # quadratic at the end: the residual about squares (its constant is the curvature's
     # over the Jacobian's scale), and each step's ratio falls
@@ -107,7 +114,17 @@ def test_newton_on_the_jacobian_follows_the_state_coupled_equilibria():
     e = minimize(energy, u, 1.0, Factor(make_solver("superlu", energy.pattern), energy.pattern),
                  NewtonOptions(tolerance=1e-10, max_iterations=60, line_search=True, reuse="exact", valley_walks=0))
     assert e.converged and state.evaluate(e.u, 1.0, 1).residual > 1e-4
-    # the mechanical Hessian at the state's own photo-curvature: symmetric, positive definite
+    # the mechanical Hessian is the derivative of the force with the photo-curvature held
+    held = state.held_light(u, 1.0)
     H = model.hessian_matrix(state.mechanical_hessian(u, 1.0))
     assert abs(H - H.T).max() <= 1e-12 * abs(H).max()
-    assert np.linalg.eigvalsh(H.toarray()).min() > 0
+    v = np.random.default_rng(5).normal(size=u.size)
+    exact = H @ v
+
+    def error(h):
+        fd = (model.evaluate(u + h * v, held, 1).gradient - model.evaluate(u - h * v, held, 1).gradient) / (2 * h)
+        return float(np.linalg.norm(fd - exact))
+
+    errors = np.array([error(h) for h in STEPS * 0.1])
+    assert observed_order(STEPS, errors) == pytest.approx(2.0, abs=0.25)
+    assert errors[-1] < 1e-6 * np.linalg.norm(exact)
