@@ -257,7 +257,7 @@ class ShellModel:
                           self.pattern, order, out, self.threads, terms, theta)
         Es, Eb = assembly.face_energy(rest, out)
         Ek = 0.0
-        if len(self.spring_vertices) and terms == assembly.ALL_TERMS:
+        if len(self.spring_vertices) and (terms & assembly.ALL_TERMS) == assembly.ALL_TERMS:
             pat = self.pattern
             Ek = assembly.assemble_springs(U, self.spring_vertices, self.spring_stiffness, pat.free,
                                            pat.spring_block, pat.indptr, order, out)
@@ -298,9 +298,17 @@ class ShellModel:
         normal = np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]])
         return normal / np.linalg.norm(normal, axis=1)[:, None]
 
-    def evaluate(self, u_free: np.ndarray, light: Light = DARK, order: int = 2) -> Evaluation:
-        """Energy (and gradient for ``order >= 1``, Hessian data for ``order == 2``)."""
-        out, _, (Es, Eb, Ek) = self._assemble(u_free, light, order)
+    def evaluate(self, u_free: np.ndarray, light: Light = DARK, order: int = 2, *,
+                 frozen: bool = False) -> Evaluation:
+        """Energy (and gradient for ``order >= 1``, Hessian data for ``order == 2``).
+
+        ``frozen`` (the state coupling, MODEL.md "The coupling"): the gradient is the force
+        ``F = dE/dr`` at the photo-curvature fixed at its value ``kappa(r)``, and the
+        "Hessian" the exact Jacobian ``dF/dr`` with ``kappa`` following ``r``: the energy's
+        Hessian at fixed kappa plus ``(d^2E/dr dkappa)(dkappa/dr)``, not symmetric (data in
+        the same pattern). Without light it is the energy's."""
+        terms = assembly.ALL_TERMS | (assembly.FROZEN_LIGHT if frozen else 0)
+        out, _, (Es, Eb, Ek) = self._assemble(u_free, light, order, terms=terms)
         return Evaluation(
             energy=Es + Eb + Ek,
             gradient=out.gradient if order >= 1 else None,
@@ -312,20 +320,23 @@ class ShellModel:
     def energy(self, u_free: np.ndarray, light: Light = DARK) -> float:
         return self.evaluate(u_free, light, order=0).energy
 
-    def light_derivative(self, u_free: np.ndarray, light: Light, rate: np.ndarray) -> np.ndarray:
+    def light_derivative(self, u_free: np.ndarray, light: Light, rate: np.ndarray, *,
+                         frozen: bool = False) -> np.ndarray:
         """``dg/ds`` of the gradient as ``I m`` moves along ``rate`` (3,): ``d(I m)/ds = rate``.
 
         The energy is quadratic in ``I m`` (it enters through ``s = I m . n_f``
         only, and the bending density is quadratic in ``s``), so the gradient is
         quadratic in it and the central difference over ``+-rate`` is exact
         (docs/derivation.md, "The load derivative"); only round-off remains. Only
-        the bending term depends on the light, so only it is assembled."""
+        the bending term depends on the light, so only it is assembled. ``frozen``: of
+        the state coupling's force (:meth:`evaluate`), which is linear in ``I m``."""
         rate = np.asarray(rate, dtype=float)
         if not np.any(rate):
             return np.zeros(self.n_dofs)
         base = light.intensity * light.direction
-        gp = self._assemble(u_free, light, 1, vector=base + rate, terms=assembly.BENDING)[0].gradient
-        gm = self._assemble(u_free, light, 1, vector=base - rate, terms=assembly.BENDING)[0].gradient
+        terms = assembly.BENDING | (assembly.FROZEN_LIGHT if frozen else 0)
+        gp = self._assemble(u_free, light, 1, vector=base + rate, terms=terms)[0].gradient
+        gm = self._assemble(u_free, light, 1, vector=base - rate, terms=terms)[0].gradient
         return 0.5 * (gp - gm)
 
     def hessian_matrix(self, data: np.ndarray):
