@@ -127,6 +127,31 @@ class Fold(Record):
 
 
 @dataclass
+class Hopf(Record):
+    """A complex pair of a steady state's growth rates crosses zero (solvers/relaxation.py):
+    the onset (``direction = "loss"``) or the end (``"gain"``) of an oscillation about it.
+
+    ``frequency`` is ``|Im lambda|`` at the crossing per unit of the problem's time (``omega
+    tau`` for the state-coupled shell); the critical mode (complex) is kept on the record as
+    ``mode`` (not serialised: the output writes it as a field)."""
+
+    kind: ClassVar[str] = "hopf"
+    time: float = math.nan
+    step: int = 0
+    bracket_time: tuple = ()
+    tolerance: float = math.nan
+    direction: str = ""
+    frequency: float = math.nan
+    growth_rate: float = math.nan        # Re lambda at ``time`` (zero to the bracket)
+    rates_below: list = field(default_factory=list)   # ``[re, im]`` of the leading rate at each end
+    rates_above: list = field(default_factory=list)
+    located: bool = True
+    evaluations: int = 0
+    wall_time: float = 0.0
+    time_fields: ClassVar[tuple] = ("time", "bracket_time")
+
+
+@dataclass
 class Snap(Record):
     """A jump at fixed load from an unstable (or vanished) state to a stable one."""
 
@@ -213,6 +238,11 @@ class StepRecord:
     neutral_modes: int = 0         # negative eigenvalues within spectrum.NEUTRAL of zero (not unstable)
     factorizations: int = 0
     valley_walks: int = 0          # walks along a neutral valley (newton.valley_walk) in the step
+    #: a non-potential problem's steady state: the leading growth rates of its relaxation
+    #: (``[re, im]`` pairs, per unit of the problem's time; for a shell ``1/tau``) and the
+    #: mechanical inertia's negative count (solvers/relaxation.py)
+    growth_rates: list | None = None
+    mechanical_negative: int | None = None
     path: str = "load"             # how the step was corrected: "load" (t fixed) or "arclength"
     path_time: float = 0.0         # the load travelled along the path: ``time`` while it only grows
     time_stability: float = 0.0
@@ -236,6 +266,7 @@ def step_record(index, time, result, spectrum, *, cuts, branch, wall_time, facto
     state), ``spectrum`` the state's :class:`~.spectrum.Spectrum` or None."""
     ev = result.evaluation
     neg = None if spectrum is None else spectrum.negative
+    rates = None if spectrum is None else spectrum.rates
     return StepRecord(
         index=index, time=time, energy=float(ev.energy), energy_parts=dict(ev.parts),
         newton_iterations=int(result.iterations), residual=float(result.residual), step_cuts=cuts,
@@ -244,12 +275,14 @@ def step_record(index, time, result, spectrum, *, cuts, branch, wall_time, facto
         smallest_eigenvalues=None if spectrum is None or not len(spectrum.eigenvalues)
         else [float(x) for x in spectrum.eigenvalues],
         null_modes=0 if spectrum is None else spectrum.null_modes,
+        growth_rates=None if rates is None else [[float(x.real), float(x.imag)] for x in rates.rates],
+        mechanical_negative=None if rates is None else rates.mechanical_negative,
         neutral_modes=0 if spectrum is None else spectrum.neutral,
         factorizations=factorizations, path=path, path_time=path_time, **accounts)
 
 
 #: Every event record by its ``kind`` (what a state file's events are read back as).
-KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Snap, Return, Crossing)}
+KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Hopf, Snap, Return, Crossing)}
 
 
 def dump_events(events) -> list[dict]:

@@ -94,6 +94,11 @@ class Spectrum:
     #: the eigenpairs were left out by choice, the inertia alone computed (no crossing was
     #: within reach: :meth:`..continuation.steps.StepControl.quiet`); not a failure
     inertia_only: bool = False
+    #: a non-potential problem's steady state: the growth rates of its relaxation
+    #: (:class:`.relaxation.Rates`); ``negative`` then counts its unstable directions
+    #: (the mechanical inertia's negatives and the growing rates), and there are no
+    #: ``eigenvalues``
+    rates: object = None
 
     @property
     def smallest(self) -> float | None:
@@ -111,6 +116,8 @@ class Spectrum:
     @property
     def unstable(self) -> int | None:
         """The negative eigenvalues that are not neutral (None when the inertia is unknown)."""
+        if self.rates is not None:
+            return self.rates.unstable
         return None if self.negative is None else self.negative - self.neutral
 
 

@@ -236,6 +236,81 @@ class DoublePitchfork(Toy):
         return np.array([0.0, 0.0, -1.0])
 
 
+class Steady(Toy):
+    """A non-potential toy (``potential`` False): ``F`` in the gradient's place, ``J = dF/du``
+    in the Hessian's, a relaxation ``du/ds = -F`` (``B = I``: ``relaxation``), and a
+    reported scalar ``|F|^2 / 2`` for the energy. Subclasses give ``n``, ``residual``,
+    ``jacobian`` and ``load_residual`` (dF/dt)."""
+
+    potential = False
+
+    def energy(self, u, t):
+        return 0.5 * float(np.sum(self.residual(u, t) ** 2))
+
+    def gradient(self, u, t):
+        return self.residual(u, t)
+
+    def hessian(self, u, t):
+        return self.jacobian(u, t)
+
+    def load_gradient(self, u, t):
+        return self.load_residual(u, t)
+
+    def relaxation(self, u, t):
+        return np.eye(self.n).ravel()
+
+
+class HopfToy(Steady):
+    """``du/ds = -F``, ``F = -[a w1 - omega w2 - w1 r^2, omega w1 + a w2 - w2 r^2]`` with
+    ``w = u - (t, 0)``, ``a = t - t_h``, ``r^2 = |w|^2``: the steady state ``u = (t, 0)`` has
+    the growth rates ``a +- i omega``; a (supercritical) Hopf point at ``t = t_h`` of
+    frequency ``omega``."""
+
+    n = 2
+
+    def __init__(self, t_h=0.3, omega=2.0):
+        self.t_h, self.omega = float(t_h), float(omega)
+        super().__init__()
+
+    def residual(self, u, t):
+        w1, w2 = u[0] - t, u[1]
+        a, om, r2 = t - self.t_h, self.omega, w1 * w1 + w2 * w2
+        return -np.array([a * w1 - om * w2 - w1 * r2, om * w1 + a * w2 - w2 * r2])
+
+    def jacobian(self, u, t):
+        w1, w2 = u[0] - t, u[1]
+        a, om, r2 = t - self.t_h, self.omega, w1 * w1 + w2 * w2
+        return -np.array([[a - r2 - 2 * w1 * w1, -om - 2 * w1 * w2],
+                          [om - 2 * w1 * w2, a - r2 - 2 * w2 * w2]])
+
+    def load_residual(self, u, t):
+        w1, w2 = u[0] - t, u[1]
+        # d/dt at fixed u: w1 moves by -1, a by +1
+        return -np.array([w1, w2]) + self.jacobian(u, t) @ np.array([-1.0, 0.0])
+
+
+class SteadyFold(Steady):
+    """``F = [u1^2 + 2 u1 + 1 + t - t_f + beta u2, u2]``: steady states ``u2 = 0``, ``u1 = -1
+    +- sqrt(t_f - t)``, growth rates ``-+2 sqrt(t_f - t)`` and ``-1`` (``J`` is not
+    symmetric); a fold of the steady states at ``t = t_f``, where the load moves the critical
+    mode (the left null vector ``(1, -beta)`` against ``dF/dt = (1, 0)``)."""
+
+    n = 2
+
+    def __init__(self, beta=0.5, t_f=0.93):
+        self.beta, self.t_f = float(beta), float(t_f)
+        super().__init__()
+
+    def residual(self, u, t):
+        return np.array([u[0] ** 2 + 2 * u[0] + 1.0 + t - self.t_f + self.beta * u[1], u[1]])
+
+    def jacobian(self, u, t):
+        return np.array([[2 * u[0] + 2.0, self.beta], [0.0, 1.0]])
+
+    def load_residual(self, u, t):
+        return np.array([1.0, 0.0])
+
+
 def options(**overrides):
     """Path options from the case schema's defaults (one owner of every default),
     with ``overrides`` (names of :class:`PathOptions`, ``NewtonOptions`` fields as
@@ -267,19 +342,29 @@ def options(**overrides):
     return dataclasses.replace(base, **rest)
 
 
-def follow(problem, u0, start, end, monitor=None, landings=(), events=(), **overrides):
+def follow(problem, u0, start, end, monitor=None, landings=(), events=(), on_step=None, **overrides):
     """Follow ``problem`` from ``u0`` at ``start`` to ``end`` (watching ``events`` too);
-    returns (follower, steps, states)."""
+    returns (follower, steps, states). ``on_step(rec, u)`` sees each step as it comes."""
     from photoshell_cli.solvers.linear import make_solver
     from photoshell_cli.solvers.continuation.follower import Follower
 
-    f = Follower(problem, make_solver("superlu", problem.pattern), options(**overrides), start=start, end=end,
-                 landings=landings, monitor=monitor, events=events)
+    extra = {}
+    solver = make_solver("superlu", problem.pattern)
+    if not getattr(problem, "potential", True):
+        from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
+
+        extra["mechanical_solver"], solver = solver, make_unsymmetric_solver("superlu", problem.pattern)
+    f = Follower(problem, solver, options(**overrides), start=start, end=end,
+                 landings=landings, monitor=monitor, events=events, **extra)
     steps, states = [], []
+
+    seen = on_step
 
     def on_step(rec, u):
         steps.append(rec)
         states.append(np.array(u))
+        if seen is not None:
+            seen(rec, u)
 
     u = f.initial(np.asarray(u0, float), on_step)
     f.run(u, start, 0, on_step)

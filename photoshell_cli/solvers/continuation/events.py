@@ -37,8 +37,9 @@ from typing import Callable
 
 import numpy as np
 
+from .. import relaxation as rx
 from ..records import Crossing as CrossingRecord
-from ..records import Return
+from ..records import Fold, Hopf, LossOfStability, Return
 from .point import hermite
 from .state import FOLD_ALIGNMENT, Point, load_alignments
 
@@ -215,6 +216,9 @@ class Crossing:
         self.tolerance, self.direction, self.stop = tolerance, direction, stop
         self.needs_spectrum, self.observable = needs_spectrum, observable or name
         self._last = None   # (point, measure - value, branch) of the last step observed
+        #: the bracket's ends as points after the last crossing located: ``(below, above)``
+        #: (the last evaluations on either side, or the two steps)
+        self.ends = (None, None)
 
     def observe(self, obs: Observation, path) -> Outcome | None:
         point, branch = obs.point, path.state.branch
@@ -233,6 +237,7 @@ class Crossing:
         if not (up or f0 > 0.0 >= f1) or self.direction == ("down" if up else "up"):
             return None
         clock = _time.perf_counter()
+        self.ends = (p0, point)
         smooth = p0 is path.state.here and branch0 == branch and point.result is not None \
             and point.t > p0.t and obs.t_prev == p0.t
         t_c, bracket, located, n = self._locate(path, p0, f0, point, f1) if smooth else \
@@ -268,18 +273,102 @@ class Crossing:
             if not math.isfinite(f):
                 return _secant(a, fa, b, fb), (a, b), False, n
             if f == 0.0:
+                self.ends = (pt, pt)
                 return t, (t, t), True, n
             if (f > 0.0) == (fb > 0.0):
                 b, fb = t, f
+                self.ends = (self.ends[0], pt)
                 if kept == 1:
                     fa *= 0.5
                 kept = 1
             else:
                 a, fa = t, f
+                self.ends = (pt, self.ends[1])
                 if kept == -1:
                     fb *= 0.5
                 kept = -1
         return _secant(a, fa, b, fb), (a, b), True, n
+
+
+def leading_growth(point) -> float:
+    """The largest real part among a steady state's computed growth rates (NaN without)."""
+    spec = point.spectrum
+    rates = None if spec is None else spec.rates
+    if rates is None or not len(rates.rates):
+        return math.nan
+    return float(np.max(np.real(rates.rates)))
+
+
+class RateCrossing:
+    """A steady state's leading growth rate crosses zero (solvers/relaxation.py): located as a
+    :class:`Crossing` of :func:`leading_growth` through 0 (each evaluation a steady state
+    solved and settled), then told apart at the bracket's end past the crossing:
+
+    * the crossing rate complex: a :class:`..records.Hopf` (its frequency, its mode);
+    * real, and the load moves its mode (the left null vector of ``J`` against ``dF/dt``,
+      above ``FOLD_ALIGNMENT``): a :class:`..records.Fold` of the steady states;
+    * real, and the load does not move it: a branch point, a
+      :class:`..records.LossOfStability` (or its gain)."""
+
+    def __init__(self, tolerance: float):
+        self.crossing = Crossing("growth rate", leading_growth, 0.0, tolerance=tolerance, needs_spectrum=True,
+                                 observable="leading growth rate")
+
+    def observe(self, obs: Observation, path) -> Outcome | None:
+        out = self.crossing.observe(obs, path)
+        if out is None:
+            return None
+        c = out.record
+        below, above = self.crossing.ends
+        loss = c.direction == "up"
+        near = above if above is not None else obs.point
+        rates = near.spectrum.rates
+        j = int(np.argmax(np.real(rates.rates)))
+        rate = complex(rates.rates[j])
+
+        def lead(p):
+            r = None if p is None or p.spectrum is None else p.spectrum.rates
+            if r is None or not len(r.rates):
+                return []
+            x = complex(r.rates[int(np.argmax(np.real(r.rates)))])
+            return [x.real, x.imag]
+
+        common = dict(time=c.time, step=c.step, bracket_time=c.bracket_time, tolerance=c.tolerance,
+                      evaluations=c.evaluations, wall_time=c.wall_time)
+        if not rx.is_real(rate):
+            rec = Hopf(direction="loss" if loss else "gain", frequency=abs(rate.imag), growth_rate=rate.real,
+                       rates_below=lead(below), rates_above=lead(above), located=c.located, **common)
+            rec.mode = rates.vectors[:, j] if rates.vectors is not None else None
+            return Outcome(rec)
+        align = _left_alignment(path, near)
+        if align > FOLD_ALIGNMENT:
+            return Outcome(Fold(smallest_eigenvalue=rate.real, load_alignment=align,
+                                energy=float(near.result.energy), **common))
+        ends = [x for x in (lead(below), lead(above)) if x]
+        return Outcome(LossOfStability(critical_eigenvalues=[rate.real], eigenvalues_below=lead(below)[:1],
+                                       eigenvalues_above=lead(above)[:1],
+                                       negative_above=None if near.spectrum is None else near.spectrum.negative,
+                                       first_crossing_step_eigenvalue=ends[-1][0] if ends else math.nan,
+                                       **common))
+
+
+#: Inverse iterations on ``J^T`` for the left null vector of a real crossing.
+LEFT_ITERATIONS = 3
+
+
+def _left_alignment(path, point) -> float:
+    """``|w . dF/dt| / (|w| |dF/dt|)`` with ``w`` the left vector of ``J`` nearest its null
+    space at ``point`` (inverse iteration on ``J^T``, on the factorisation held there): 0 at a
+    branch point, away from 0 at a fold. NaN when the factorisation is not held."""
+    factor = path.factor
+    gt = point.load_derivative
+    if gt is None or not factor.holds(("state", point.t)) or not np.any(gt):
+        return math.nan
+    w = np.random.default_rng(1).standard_normal(len(gt))
+    for _ in range(LEFT_ITERATIONS):
+        w = factor.solver.solve(w, transpose=True)
+        w /= np.linalg.norm(w)
+    return abs(float(w @ gt)) / float(np.linalg.norm(gt))
 
 
 def _secant(t0, f0, t1, f1) -> float:

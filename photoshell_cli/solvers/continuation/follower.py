@@ -32,10 +32,11 @@ from ..bifurcation import SymmetricBranch
 from ..linear import Factor
 from . import snap
 from . import state as state_
-from .events import Observation, Saddle, SplitAndReturn, StopAfterSplit, SymmetryBreaking
+from .events import Observation, RateCrossing, Saddle, SplitAndReturn, StopAfterSplit, SymmetryBreaking
 from .options import PathOptions
 from .point import Accounts, Corrector
 from .state import PathState, Point
+from .steady import SteadyCorrector
 from .steps import StepControl
 
 
@@ -46,28 +47,46 @@ class Follower:
     ``events`` are more events to watch (after the built-in ones)."""
 
     def __init__(self, problem, solver, options: PathOptions, *, start: float, end: float,
-                 landings=(), monitor=None, events=()):
+                 landings=(), monitor=None, events=(), mechanical_solver=None):
         self.problem = problem
         self.options = options
         self.monitor = monitor
         self.steps = StepControl(options, start=start, end=end, landings=landings)
         self.factor = Factor(solver, problem.pattern)
-        self.accounts = Accounts(self.factor)
-        self.corrector = Corrector(problem, self.factor, options, self.accounts)
+        potential = getattr(problem, "potential", True)
+        if potential:
+            self.accounts = Accounts(self.factor)
+            self.corrector = Corrector(problem, self.factor, options, self.accounts)
+        else:
+            # a non-potential problem: ``solver`` factorises its Jacobian (non-symmetric),
+            # ``mechanical_solver`` its relaxation matrix (symmetric: the mechanical inertia)
+            if mechanical_solver is None:
+                raise ValueError("a non-potential problem needs a mechanical_solver for its relaxation matrix")
+            mechanical = Factor(mechanical_solver, problem.pattern)
+            self.accounts = Accounts(self.factor, also=(mechanical,))
+            self.corrector = SteadyCorrector(problem, self.factor, options, self.accounts, mechanical)
         self.eigensolver = self.corrector.eigensolver
         self.state = PathState(dt=options.step)
         self.symmetric = None
-        if monitor is not None and options.check_stability and options.eigenvalues > 0:
+        if potential and monitor is not None and options.check_stability and options.eigenvalues > 0:
             self.symmetric = SymmetricBranch(problem, monitor, self.factor, options.newton, options.bifurcation,
                                              step=options.step, eigensolver=options.eigensolver)
             self.symmetric.history = self.state.anchors
-        self.watch = [SymmetryBreaking(), Saddle(), SplitAndReturn()]
+        # the built-in events: an energy's (symmetry breaking, saddles, split and return), or a
+        # steady state's (its growth rates crossing zero)
+        if potential:
+            self.watch = [SymmetryBreaking(), Saddle(), SplitAndReturn()]
+        else:
+            self.watch = [RateCrossing(options.bifurcation.tolerance)] \
+                if options.check_stability and options.eigenvalues > 0 else []
         if options.stop_after_split:
             self.watch.append(StopAfterSplit())
         self.watch.extend(events)
         #: may a point go without eigenpairs where none is near zero (:meth:`_quiet`)? Not
-        #: when an event reads them at every point (a crossing of the smallest eigenvalue)
-        self._may_quiet = (options.check_stability and options.eigenvalues > 0 and not options.every_step
+        #: when an event reads them at every point (a crossing of the smallest eigenvalue),
+        #: nor on a steady state's path (its rates are watched at every point)
+        self._may_quiet = (potential and options.check_stability and options.eigenvalues > 0
+                           and not options.every_step
                            and not any(getattr(e, "needs_spectrum", False) for e in events))
         #: why the path ended before ``end``, if it did
         self.stopped = ""

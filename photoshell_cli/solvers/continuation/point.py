@@ -67,14 +67,19 @@ def jump(a, b) -> float:
 class Accounts:
     """What a step cost: its factorisations and the wall time of each phase."""
 
-    def __init__(self, factor, phases=PHASES):
-        self.factor, self.phases = factor, phases
+    def __init__(self, factor, phases=PHASES, also=()):
+        self.factors = (factor, *also)   # every factorisation a step makes is counted
+        self.phases = phases
         self.reset()
+
+    @property
+    def _count(self) -> int:
+        return sum(f.count for f in self.factors)
 
     def reset(self):
         self.times = dict.fromkeys(self.phases, 0.0)
         self.valley_walks = 0
-        self._count0 = self.factor.count
+        self._count0 = self._count
 
     def add(self, phase: str, seconds: float):
         self.times[phase] += seconds
@@ -87,7 +92,7 @@ class Accounts:
 
     def record(self) -> dict:
         """The accounts as the step record's keyword arguments."""
-        return {"factorizations": self.factor.count - self._count0, "valley_walks": self.valley_walks,
+        return {"factorizations": self._count - self._count0, "valley_walks": self.valley_walks,
                 **{"time_" + k: v for k, v in self.times.items()}}
 
 
@@ -95,6 +100,9 @@ class Corrector:
     """Predicts, corrects and settles points of a problem's path (module doc), on one
     :class:`~..linear.Factor` whose factorisation of a settled point's Hessian is
     labelled ``("state", t)``."""
+
+    #: a state with no equilibrium near may snap down the energy (:func:`.snap.snap_by_minimisation`)
+    can_snap = True
 
     def __init__(self, problem, factor, options, accounts: Accounts):
         self.problem, self.factor, self.options, self.accounts = problem, factor, options, accounts

@@ -37,6 +37,7 @@ from dataclasses import fields
 
 import numpy as np
 
+from ...errors import ConvergenceError
 from ..newton import NewtonOptions, minimize
 from ..records import Fold, Snap
 from . import arclength
@@ -313,9 +314,16 @@ def snap_by_minimisation(path, index, on_step, wall0, clock, failed, fold=None):
     """Minimise from the last state on the branch (at a fold: the fold's state, pushed
     along the way the curve leaves it, just past the fold's load; else one schedule
     step beyond the last equilibrium): the energy only falls, so what it reaches is
-    a stable state the structure snaps to."""
+    a stable state the structure snaps to. A problem without an energy
+    (``corrector.can_snap`` False) has nothing to go down: its path ends here, with
+    the reason."""
     st = path.state
     o = path.options
+    if not path.corrector.can_snap:
+        where = f"the fold at load {fold.time:.6g}" if fold is not None else f"load {st.here.t:.6g}"
+        raise ConvergenceError(
+            f"the steady states end at {where}: the curve of steady states does not come back to a stable "
+            "one near it, and a non-potential problem has no energy to snap down by", step=index + 1, time=fold.time if fold is not None else st.here.t)
     if fold is not None:
         fs = st.fold_point
         u_from, t_from = fs.u, fs.t

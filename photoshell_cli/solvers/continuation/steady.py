@@ -1,0 +1,116 @@
+"""One point of a non-potential problem's path: its steady state, stability and tangent.
+
+A problem whose ``potential`` is False (:mod:`..problem`) has a residual ``F`` in
+the gradient's place and its Jacobian ``J`` (not symmetric) in the Hessian's,
+and no energy to go downhill on. :class:`SteadyCorrector` is the
+:class:`.point.Corrector` for it, with the same interface, so the follower,
+the arclength corrector and the fold's way round take it as they take the
+other:
+
+* **correct**: Newton on ``F = 0`` (:func:`..newton.solve`, whose line search
+  judges ``||F||``) from the predictor, then from the last steady state; there
+  is no minimiser to fall back on, and :meth:`minimize` is Newton too;
+* **settle**: one factorisation of ``J`` at the steady state gives the tangent
+  ``du/dt = -J^-1 dF/dt`` and is the shift-invert operator of the growth rates
+  (:mod:`..relaxation`); one factorisation of the relaxation matrix ``B``
+  (symmetric, on the second :class:`~..linear.Factor`) gives the mechanical
+  inertia. The point's :class:`~..spectrum.Spectrum` carries both
+  (``Spectrum.rates``), and its ``negative`` counts the unstable directions.
+"""
+
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+
+from .. import relaxation as rx
+from .. import spectrum as sp
+from ..newton import solve
+from .point import Corrector
+from .state import Point
+
+
+def decay_spectrum(rates: rx.Rates, mass) -> sp.Spectrum:
+    """The :class:`~..spectrum.Spectrum` of a steady state: its ``eigenvalues`` the decay
+    rates ``Re mu = -Re lambda`` (ascending: positive is stable; a potential problem's
+    eigenvalues of ``H v = lambda M v`` are the same for its own relaxation), its ``vectors``
+    the modes' real parts (M-normalised), so that the step control, the trend and the fold's
+    way round read a steady state's spectrum as they read an energy's; ``negative`` the
+    unstable directions, ``rates`` the rates themselves."""
+    vals = -np.real(rates.rates)
+    vecs = None
+    if rates.vectors is not None and rates.vectors.shape[1]:
+        vecs = np.real(rates.vectors).copy()
+        norm = np.sqrt(np.sum(vecs * vecs * mass[:, None], axis=0))
+        vecs /= np.where(norm > 0, norm, 1.0)
+    return sp.Spectrum(vals, vecs, rates.unstable, rates=rates)
+
+
+class SteadyCorrector(Corrector):
+    """The corrector of a non-potential problem (module doc). ``factor`` factorises ``J``
+    (a non-symmetric solver's), ``mechanical`` factorises ``B`` (a symmetric one's)."""
+
+    can_snap = False   # no energy to go down
+
+    def __init__(self, problem, factor, options, accounts, mechanical):
+        super().__init__(problem, factor, options, accounts)
+        self.mechanical = mechanical
+        self.eigensolver = None   # no energy: no negative-curvature steps, no neutral-mode check
+
+    # -- correct ----------------------------------------------------------------------
+    def minimize(self, u0, t, **kw):
+        """Newton on ``F = 0`` from ``u0`` (no energy to minimise)."""
+        r = solve(self.problem, u0, t, self.factor, self.options.newton, held_key=kw.get("held_key"))
+        self.accounts.absorb(r)
+        return r
+
+    def correct(self, here: Point | None, start, t_next, *, minimise=True):
+        """The steady state at ``t_next`` next to ``start``: Newton from the predictor, then
+        (``minimise``) from the last steady state ``here``."""
+        held = None if here is None else ("state", here.t)
+        r = self.minimize(start, t_next, held_key=held)
+        if not r.converged and minimise and here is not None and start is not here.u:
+            r = self.minimize(here.u, t_next)
+        return r
+
+    # -- settle -----------------------------------------------------------------------
+    def _mechanical(self, u, t, relaxation) -> int | None:
+        """The negative eigenvalues of ``B`` (its null modes, ``problem.null_space``, not
+        counted: :func:`..spectrum.analyse`), or None when it cannot be factorised."""
+        try:
+            return sp.analyse(self.problem, u, t, relaxation, self.mechanical, 0).negative
+        except (FloatingPointError, RuntimeError):
+            return None
+
+    def settle(self, u, t, result, here: Point | None, *, quiet=False, warm=None) -> Point:
+        """Tangent, mechanical inertia and growth rates at a converged steady state (the
+        Arnoldi iteration started from ``here``'s leading modes)."""
+        o = self.options
+        ev = self._hessian_at(result, t)
+        t0 = _time.perf_counter()
+        try:
+            self.factor.exact(ev.hessian, key=("state", t))
+        except (FloatingPointError, RuntimeError):
+            self.accounts.add("stability", _time.perf_counter() - t0)
+            return Point(u, t, result, None, None, None)
+        spec = None
+        if o.check_stability:
+            B = self.problem.relaxation(u, t)
+            neg = self._mechanical(u, t, B)
+            rates = None
+            if o.eigenvalues > 0:
+                before = None if here is None or here.spectrum is None else here.spectrum.rates
+                try:
+                    rates = rx.growth_rates(self.problem, ev.hessian, B, self.factor, o.eigenvalues,
+                                            start=rx.leading_mode_start(before), mechanical_negative=neg)
+                except Exception:  # noqa: BLE001 - ARPACK did not converge: the inertia alone
+                    rates = None
+            if rates is None:
+                rates = rx.Rates(np.empty(0, complex), None, 0.0, neg)
+            spec = decay_spectrum(rates, self.problem.mass)
+        self.accounts.add("stability", _time.perf_counter() - t0)
+        z, gt = (None, None)
+        if o.predictor == "tangent":
+            z, gt = self.tangent(u, t)
+        return Point(u, t, result, spec, z, gt)

@@ -1,0 +1,132 @@
+"""Stability of a steady state of a non-potential problem: the growth rates of its relaxation.
+
+A non-potential problem (``problem.potential`` False, :mod:`.problem`) has no
+energy whose Hessian judges its equilibria. Its steady states ``F(u; t) = 0``
+are the rest points of a relaxation the problem names by a symmetric matrix
+``B`` (``problem.relaxation(u, t)``, CSR data in the problem's pattern): near a
+steady state ``u*`` the linearised motion is
+
+    ``B du/ds = -J du``,  ``J = dF/du`` (not symmetric),
+
+in the problem's own time ``s``. For the state-coupled shell (MODEL.md
+"Photo-kinetics") ``B`` is the mechanical Hessian ``H`` at the photo-curvature
+held, ``J = H + (d^2E/dr dkappa)(dkappa_eq/dr)`` and ``s = t / tau``: the
+relaxation ``tau dkappa' = -kappa' + C r'`` with ``H r' = -(d^2E/dr dkappa) kappa'``
+gives ``tau H dr'/dt = -J r'`` (every mode of ``kappa'`` that moves no vertex decays
+at the rate ``1/tau`` and is stable).
+
+So a mode ``exp(lambda s) v`` solves the pencil ``J v = mu B v`` with ``lambda =
+-mu``; the steady state is stable when ``B`` is positive definite (the
+mechanical part: its inertia, from a factorisation) and every ``lambda`` has a
+negative real part. A real ``lambda`` crossing zero is a fold or a branch point
+of the steady states; a complex pair crossing is a Hopf point, with frequency
+``|Im lambda|`` (``omega tau`` for the shell).
+
+The ``k`` rates of smallest ``|mu|`` are computed by shift-invert Arnoldi
+(ARPACK, ``scipy.sparse.linalg.eigs``) on the operator ``J^-1 B``, whose
+eigenvalues are ``1 / mu``: one solve with the factorisation of ``J`` already
+made (for Newton and the tangent) and one product with ``B`` per Arnoldi
+vector. The pencil's eigenvalues gather at ``mu = 1`` (``lambda = -1``, the
+modes the coupling hardly moves); the critical ones leave that cluster toward
+zero, so those nearest zero are the ones that can cross. A crossing at ``|mu|``
+beyond the ``k``-th computed (``Rates.radius``) is not seen: a Hopf point of
+frequency ``|Im lambda| > radius``. Small problems (the toys of the tests) are
+solved densely.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .problem import hessian_matrix
+
+#: Problems up to this many unknowns are solved densely.
+DENSE_SIZE = 64
+#: Relative accuracy of the Arnoldi eigenvalues (of ``1 / mu``).
+ARNOLDI_TOLERANCE = 1e-8
+#: A rate whose imaginary part is below this times its modulus is real.
+REAL_RATE = 1e-6
+
+
+@dataclass
+class Rates:
+    """The leading growth rates of a steady state's relaxation (module doc)."""
+
+    #: complex growth rates ``lambda`` (per unit of the problem's time), largest real part first
+    rates: np.ndarray
+    #: (n, k) complex modes, unit 2-norm, or None
+    vectors: np.ndarray | None
+    #: the ``|mu| = |lambda|`` of the farthest rate computed: a crossing farther out is not seen
+    radius: float
+    #: negative eigenvalues of ``B`` (the mechanical inertia), or None when unknown
+    mechanical_negative: int | None
+
+    @property
+    def leading(self) -> complex | None:
+        return complex(self.rates[0]) if len(self.rates) else None
+
+    @property
+    def growing(self) -> int:
+        """How many computed rates have a positive real part."""
+        return int(np.sum(np.real(self.rates) > 0.0))
+
+    @property
+    def unstable(self) -> int | None:
+        """Unstable directions: the mechanical inertia's negatives plus the growing rates."""
+        if self.mechanical_negative is None:
+            return None
+        return self.mechanical_negative + self.growing
+
+
+def is_real(rate: complex) -> bool:
+    return abs(rate.imag) <= REAL_RATE * max(abs(rate), 1e-300)
+
+
+def growth_rates(problem, jacobian, relaxation, factor, k, *, start=None, mechanical_negative=None) -> Rates:
+    """The ``k`` growth rates of ``problem``'s relaxation nearest zero at a steady state.
+
+    ``jacobian`` and ``relaxation`` are the CSR data of ``J`` and ``B`` in
+    ``problem.pattern``; ``factor`` holds the factorisation of ``J`` (any object whose
+    ``solve(b)`` is ``J^-1 b``). ``start`` (n,) starts the Arnoldi iteration (the last
+    state's leading mode: the same modes come back in the same order)."""
+    n = problem.n
+    J = hessian_matrix(problem, jacobian)
+    B = hessian_matrix(problem, relaxation)
+    if n <= DENSE_SIZE:
+        import scipy.linalg as la
+
+        mu, V = la.eig(J.toarray(), B.toarray())
+        keep = np.isfinite(mu)
+        mu, V = mu[keep], V[:, keep]
+        order = np.argsort(np.abs(mu))[:k]
+        mu, V = mu[order], V[:, order]
+    else:
+        import scipy.sparse.linalg as sla
+
+        k = int(min(k, n - 2))
+        op = sla.LinearOperator((n, n), matvec=lambda x: factor.solve(B @ np.asarray(x).ravel()), dtype=float)
+        v0 = None
+        if start is not None:
+            v0 = np.real(np.asarray(start)).astype(float)
+            if not np.any(v0):
+                v0 = None
+        if v0 is None:
+            v0 = np.random.default_rng(0).standard_normal(n)  # a fixed start: the same state, the same modes
+        nu, V = sla.eigs(op, k=k, which="LM", v0=v0, tol=ARNOLDI_TOLERANCE, ncv=min(n, max(2 * k + 1, 20)))
+        mu = 1.0 / nu
+    rates = -mu
+    order = np.lexsort((np.imag(rates), -np.real(rates)))  # largest real part first, then by frequency
+    rates, V = rates[order], V[:, order]
+    V = V / np.linalg.norm(V, axis=0)
+    radius = float(np.max(np.abs(mu))) if len(mu) else math.inf
+    return Rates(rates, V, radius, mechanical_negative)
+
+
+def leading_mode_start(rates: Rates | None):
+    """A real start for the next Arnoldi iteration from ``rates``' modes (their sum), or None."""
+    if rates is None or rates.vectors is None or not rates.vectors.shape[1]:
+        return None
+    return np.real(rates.vectors).sum(axis=1) + np.imag(rates.vectors).sum(axis=1)
