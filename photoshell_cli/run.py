@@ -142,20 +142,32 @@ def path_follower(case, model, schedule):
     span = {"start": schedule.start, "end": schedule.end, "landings": schedule.times}
     if kinetics is None:
         from .shell.observables import ShapeMonitor
-        from .shell.problem import ShellProblem
+        from .shell.problem import ShellProblem, StateShellProblem
         from .solvers.continuation.follower import Follower
 
-        problem = ShellProblem(model, schedule)
-        solver = linear_solver(case, problem.pattern)
+        extra = {}
+        if case.data["model"]["coupling"] == "state":
+            # a non-potential problem: its Jacobian factorised as a general matrix, its
+            # mechanical Hessian (the stability) as a symmetric one
+            problem = StateShellProblem(model, schedule)
+            extra["mechanical_solver"] = linear_solver(case, problem.pattern)
+            solver = linear_solver(case, problem.pattern, unsymmetric=True)
+        else:
+            problem = ShellProblem(model, schedule)
+            solver = linear_solver(case, problem.pattern)
         follower = Follower(problem, solver, options, monitor=ShapeMonitor(model),
-                            events=crossing_events(case, model, problem), **span)
+                            events=crossing_events(case, model, problem), **span, **extra)
         return problem, follower, solver, options
     from .shell.kinetics import KineticShellProblem
     from .solvers.kinetic import Integrator
 
     problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"])
-    solver = linear_solver(case, problem.pattern)
-    return problem, Integrator(problem, solver, options, **span), solver, options
+    # each step is state-coupled (MODEL.md "Photo-kinetics"): its Jacobian factorised as a
+    # general matrix, its mechanical Hessian as a symmetric one
+    solver = linear_solver(case, problem.pattern, unsymmetric=True)
+    integrator = Integrator(problem, solver, options, mechanical_solver=linear_solver(case, problem.pattern),
+                            **span)
+    return problem, integrator, solver, options
 
 
 #: The numbers of a step, besides the shape's (:data:`.shell.observables.STEP_SCALARS`), that
@@ -247,12 +259,14 @@ def open_folder(case, directory: Path, *, overwrite: bool, resume: bool) -> rf.R
         raise type(exc)(f"--output: {exc}") from None
 
 
-def linear_solver(case, pattern):
-    """The case's sparse factorisation (``solver.linear``) on the Hessian's pattern."""
+def linear_solver(case, pattern, *, unsymmetric=False):
+    """The case's sparse factorisation (``solver.linear``) on the Hessian's pattern (of a
+    non-symmetric Jacobian with ``unsymmetric``)."""
     from .solvers.linear import BackendError, make_solver
+    from .solvers.unsymmetric import make_unsymmetric_solver
 
     try:
-        return make_solver(case.data["solver"]["linear"], pattern)
+        return (make_unsymmetric_solver if unsymmetric else make_solver)(case.data["solver"]["linear"], pattern)
     except BackendError as exc:
         raise CaseError(str(exc), file=case.source, key="solver.linear") from None
 

@@ -319,7 +319,9 @@ def _resolve(raw: Any, base_dir: Path, cli_paths: list[_Path]) -> dict:
     for name in table:
         if name not in schema.SECTIONS:
             raise _unknown((name,), schema.SECTIONS)
-    ctx: dict = {}
+    # the case as given, for a default or a check of an early key that depends on a later
+    # section (model.coupling on [light.kinetics]); removed before the case is returned
+    ctx: dict = {schema.GIVEN: table}
     for section in schema.SECTIONS:
         if section not in table and section in schema.OPTIONAL_SECTIONS:
             continue
@@ -332,6 +334,7 @@ def _resolve(raw: Any, base_dir: Path, cli_paths: list[_Path]) -> dict:
         out = ctx[section] = {}
         for key in keys:
             _fill(out, given, key, (section, key.name), ctx)
+    del ctx[schema.GIVEN]
     # One rule for every file a case names: relative to the case file's folder, or to
     # the current directory when the key came with --set; made absolute here, so the
     # resolved case (written to the run folder) finds it from anywhere.

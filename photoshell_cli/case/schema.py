@@ -119,6 +119,10 @@ BENDING_SCHEMES = ("midedge_average", "midedge_angle")
 LINEAR_SOLVERS = ("auto", "pardiso", "kvxopt", "superlu", "cholmod")
 #: ``light.intensity_unit``: the paper's non-dimensional I, or watts per square metre.
 INTENSITY_UNITS = ("nondimensional", "W/m2")
+#: ``model.coupling``: the photo-curvature in the energy (the paper's), or a state (MODEL.md).
+COUPLINGS = ("energy", "state")
+#: The key under which the resolver's context holds the case as given (while it resolves).
+GIVEN = "__given__"
 #: ``light.kinetics.law``: photo-stationary relaxation, or the paper's pure accumulation.
 KINETIC_LAWS = ("relax", "accumulate")
 #: The paper's material (its appendix, from Korner et al. 2020): photocompliance (m^2/W)
@@ -178,6 +182,25 @@ def _max_step_default(ctx: dict) -> float:
     itself in a kinetic run (its time steps are the integrator's accuracy)."""
     step = ctx["light"]["step"]
     return step if ctx["light"].get("kinetics") is not None else MAX_STEP_FACTOR * step
+
+
+def _kinetic(ctx: dict) -> bool:
+    """Does the case as given have ``[light.kinetics]`` (for a key resolved before [light])?"""
+    light = ctx.get(GIVEN, {}).get("light") if isinstance(ctx.get(GIVEN), dict) else None
+    return isinstance(light, dict) and "kinetics" in light
+
+
+def _coupling_default(ctx: dict) -> str:
+    return "state" if _kinetic(ctx) else "energy"
+
+
+def _coupling(v: str, ctx: dict) -> str | None:
+    if v not in COUPLINGS:
+        return "must be one of " + ", ".join(repr(c) for c in COUPLINGS)
+    if v == "energy" and _kinetic(ctx):
+        return Full('"energy" is the static model\'s; a kinetic run ([light.kinetics]) is state-coupled '
+                    '(MODEL.md "Photo-kinetics"): leave model.coupling out or set "state", got "energy"')
+    return None
 
 
 def _poisson(nu: float, ctx: dict) -> str | None:
@@ -353,6 +376,15 @@ KEYS: tuple[Key, ...] = (
         'faces\' normals; its error depends on the mesh\'s irregularity). "midedge_angle": each '
         "edge normal turned about its edge by an extra unknown angle, found with the positions "
         "(consistent on irregular meshes; docs/accuracy.md).", one_of(*BENDING_SCHEMES)),
+    Key("model.coupling", "str", _coupling_default, "",
+        '"energy": the paper\'s, the photo-curvature kappa = I (m . n_f) K0 is put into the energy '
+        "before it is minimised (its dependence on the positions is a torque toward the lamp). "
+        '"state": the photo-curvature is the state of the molecules; an equilibrium is the zero of '
+        "the force at fixed kappa with kappa = I (m . n_f) K0, a non-potential problem solved by "
+        "Newton on its non-symmetric Jacobian, whose stability is the mechanical inertia and the "
+        "growth rates of the photo-kinetic relaxation (docs/coupling.md). A kinetic run is "
+        'state-coupled: "energy" there is an error.', _coupling,
+        default_doc='"energy" ("state" with [light.kinetics])'),
     # director
     Key("director.pattern", "str", REQUIRED, "",
         'Director field: "uniform", "azimuthal" or "radial" (the +1 defects), "defect" (a point '

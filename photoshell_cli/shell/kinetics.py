@@ -9,14 +9,20 @@ same ``K0``, so one number per face holds it). The rate law, with ``s = I v
 * ``"accumulate"``: ``tau dc/dt = s`` (the paper's equation as written).
 
 A time step from ``t0`` to ``t1`` is backward Euler with ``h = (t1 - t0) / tau``:
-``c1 = A c0 + B s(r1)`` with ``(A, B) = (1 / (1 + h), h / (1 + h))`` or ``(1, h)``.
-Substituted into the energy, the step is a minimisation over ``r1`` of the
-model under a light whose per-face ``offset`` is ``A c0`` and ``weight`` is
-``B v`` (:class:`~.light.Light`): the same kernels, the same exact
-derivatives, the ``m . n_f`` dependence scaled by ``B``. ``tau -> 0`` gives
-``A -> 0``, ``B -> 1``: the static model. Shadows (``v``) are evaluated on
-the state at the start of the step (lagged, so the step's energy stays
-smooth) along the light's direction there.
+``c1 = A c0 + B s(r1)`` with ``(A, B) = (1 / (1 + h), h / (1 + h))`` or ``(1, h)``,
+together with the mechanical equilibrium ``dE/dr (r1; kappa1) = 0`` at the
+photo-curvature ``kappa1 = c1 K0`` held (MODEL.md "Photo-kinetics"). ``c1`` is
+eliminated: the step is the zero of the force ``F(r1) = dE/dr (r1; kappa1(r1))``
+taken at fixed ``kappa1``, which is the state coupling's force
+(:class:`~.problem.StateShellProblem`) under a light whose per-face ``offset`` is
+``A c0`` and ``weight`` is ``B v`` (:class:`~.light.Light`): the same kernels, the
+Jacobian exact and not symmetric. Under constant light its fixed point ``c = s(r)``,
+``F = 0`` is the state-coupled static equilibrium whatever ``dt``. (An earlier
+version substituted ``c1(r1)`` into the energy and minimised it: that kept the
+energy coupling's torque scaled by ``B``, and the steady state moved with ``dt``;
+it is withdrawn.) ``tau -> 0`` gives ``A -> 0``, ``B -> 1``: the static
+state-coupled model. Shadows (``v``) are evaluated on the state at the start of
+the step (lagged) along the light's direction there.
 
 :class:`KineticShellProblem` is the history protocol the time integrator
 (:mod:`..solvers.kinetic`) knows: ``initial_history()``, ``step(history, u0,
@@ -31,7 +37,7 @@ import numpy as np
 
 from ..case.schema import KINETIC_LAWS
 from .light import Light, Schedule
-from .problem import ShellProblem
+from .problem import ShellProblem, StateShellProblem
 
 RELAX, ACCUMULATE = KINETIC_LAWS
 
@@ -45,9 +51,13 @@ def euler_coefficients(h: float, law: str) -> tuple[float, float]:
     raise ValueError(f"law must be one of {KINETIC_LAWS}, not {law!r}")
 
 
-class StepProblem(ShellProblem):
-    """The minimisation of one backward-Euler step from ``(history, t0)``: its load
-    parameter ``t`` is the step's end time (any ``t >= t0``)."""
+class StepProblem(StateShellProblem):
+    """One backward-Euler step from ``(history, t0)`` (module doc): its load parameter ``t``
+    is the step's end time (any ``t >= t0``). A non-potential problem (``potential`` False):
+    ``evaluate`` gives the force at the step's photo-curvature held and its Jacobian;
+    :meth:`relaxation` the mechanical Hessian there (the state's stability at each instant);
+    :meth:`held` the potential problem of that photo-curvature held (what the sheet
+    minimises on the mechanical time scale when it snaps)."""
 
     def __init__(self, model, schedule: Schedule, tau: float, law: str, history: np.ndarray, t0: float):
         super().__init__(model, schedule)
@@ -66,10 +76,38 @@ class StepProblem(ShellProblem):
     def reference_energy(self, light: Light) -> float:
         return float(self.model.energy(np.zeros(self.n), light))  # the offset makes every light new
 
+    def held(self, u, t) -> "HeldProblem":
+        """The potential problem of the step's photo-curvature held at its value in ``u``."""
+        return HeldProblem(self.model, self.schedule, self.held_light(u, t))
+
+
+class HeldProblem(ShellProblem):
+    """The shell under one light whatever ``t`` (a photo-curvature held: ``Light.offset``):
+    the energy a mechanically unstable state goes down on the fast time scale."""
+
+    def __init__(self, model, schedule: Schedule, light: Light):
+        super().__init__(model, schedule)
+        self._light = light
+
+    def light(self, t: float) -> Light:
+        return self._light
+
+    def load_derivative(self, u, t):
+        return np.zeros(self.n)
+
+    def reference_energy(self, light: Light) -> float:
+        return float(self.model.energy(np.zeros(self.n), light))
+
+    def improve(self, u, t):
+        return u
+
 
 class KineticShellProblem:
     """A :class:`~.model.ShellModel` under a schedule in seconds, with photo-kinetics of
     relaxation time ``tau`` (s) and ``law``, and optional shadows (module doc)."""
+
+    #: each step is a non-potential problem (:class:`StepProblem`)
+    potential = False
 
     def __init__(self, model, schedule: Schedule, tau: float, law: str = RELAX, shadows: bool = False):
         euler_coefficients(0.0, law)  # checks the law

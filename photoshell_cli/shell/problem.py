@@ -175,5 +175,11 @@ class StateShellProblem(ShellProblem):
         """The energy's Hessian at ``u`` with the photo-curvature held (symmetric)."""
         return self.model.evaluate(u, self.held_light(u, t), 2).hessian
 
+    def relaxation(self, u, t):
+        """The relaxation matrix of the protocol (solvers/relaxation.py): the mechanical
+        Hessian, ``tau H dr'/dt = -J r'`` (MODEL.md "Photo-kinetics"), so the growth rates
+        are per ``1 / tau``."""
+        return self.mechanical_hessian(u, t)
+
     def improve(self, u, t):
         return u

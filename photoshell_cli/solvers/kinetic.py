@@ -1,4 +1,4 @@
-"""Time integration of a problem with a history: one minimisation per time step.
+"""Time integration of a problem with a history: one equilibrium per time step.
 
 A problem with a history (photo-kinetics: a state that lags the load) offers,
 besides ``n``, ``pattern``, ``mass`` and ``size`` (:mod:`.problem`),
@@ -6,9 +6,15 @@ besides ``n``, ``pattern``, ``mass`` and ``size`` (:mod:`.problem`),
 ``initial_history()``       the history at the start (opaque to this module: an array);
 ``step(history, u0, t0)``   the :class:`~.problem.Problem` of the time step that starts
                             from the state ``u0`` with ``history`` at ``t0``; its load
-                            parameter is the step's end time ``t1 > t0`` (backward
-                            Euler: the step's energy is minimised over ``u1``);
-``advance(step, u1, t1)``   the history at ``t1`` once the step ended in ``u1``.
+                            parameter is the step's end time ``t1 > t0``;
+``advance(step, u1, t1)``   the history at ``t1`` once the step ended in ``u1``;
+``potential``               (optional, True if absent) whether each step is an energy's
+                            minimisation, or a non-potential problem (:mod:`.problem`):
+                            the zero of a residual ``F`` with a non-symmetric Jacobian,
+                            whose ``relaxation(u, t)`` is the symmetric matrix whose
+                            inertia is the state's stability and whose ``held(u, t)`` is
+                            the potential problem a mechanically unstable state goes down
+                            on (photo-kinetics: the photo-curvature held).
 
 :class:`Integrator` walks the schedule with the path follower's step control
 (:class:`~.continuation.steps.StepControl`: the step starts at ``step``, grows by ``grow``
@@ -16,12 +22,15 @@ after an easy step up to ``max_step``, is halved when the step fails, down
 to ``min_step``; it lands on every landing point). Each step is Newton's
 corrector (:func:`.newton.solve`) from a predictor, the secant through the
 last two states (they are smooth in time, except across a landing point,
-where the last state is the start), and :func:`.newton.minimize` when that
-fails. At the converged state the factorised exact Hessian gives its
-stability as in the path following; an unstable state (the step's energy
-has a saddle there) is left along its unstable mode to the minimum below it
-and recorded as a :class:`~.records.Snap`. No critical point is refined: in
-time the state moves on by itself.
+where the last state is the start); for an energy, :func:`.newton.minimize`
+when that fails, for a residual Newton again from the last state. At the
+converged state the stability is the inertia and smallest eigenpairs of the
+step's Hessian (an energy) or of its relaxation matrix (a residual), on a
+symmetric factorisation; an unstable state is left along its unstable mode to
+the minimum below it (of the step's energy, or of the held problem's, from
+which Newton then finds the step's zero) and recorded as a
+:class:`~.records.Snap`. No critical point is refined: in time the state moves
+on by itself.
 """
 
 from __future__ import annotations
@@ -54,15 +63,24 @@ class Integrator:
     ``restore``, ``events``, ``stopped``), plus ``history``: the history of the
     last completed step."""
 
-    def __init__(self, problem, solver, options: PathOptions, *, start: float, end: float, landings=()):
+    def __init__(self, problem, solver, options: PathOptions, *, start: float, end: float, landings=(),
+                 mechanical_solver=None):
         self.problem = problem
         self.options = options
         self.start, self.end = float(start), float(end)
         self.steps = StepControl(options, start=start, end=end, landings=landings, grid=False,
                                  stretch=LANDING_STRETCH, span_floor=1e-300)
         self.factor = Factor(solver, problem.pattern)
+        #: each step an energy's minimisation, or a residual's zero (module doc)
+        self.potential = getattr(problem, "potential", True)
+        self.mechanical = self.factor
+        if not self.potential:
+            if mechanical_solver is None:
+                raise ValueError("a non-potential problem needs a mechanical_solver for its relaxation matrix")
+            self.mechanical = Factor(mechanical_solver, problem.pattern)
+        also = () if self.mechanical is self.factor else (self.mechanical,)
         self.accounts = Accounts(self.factor, phases=("stability", "assembly", "factorization", "solve",
-                                                      "line_search"))
+                                                      "line_search"), also=also)
         self.eigensolver = sp.eigensolver_for(problem, options.eigensolver)
         self.events: list[rec_.Record] = []
         self.stopped = ""
@@ -78,12 +96,16 @@ class Integrator:
     def _prime(self):
         """Factorise the step Hessian of the reference state first, as the path follower
         does: a run and its resume then see the same first matrix (PARDISO's ordering)."""
-        step = self.problem.step(self.problem.initial_history(), np.zeros(self.problem.n), self.start)
-        ev = step.evaluate(np.zeros(self.problem.n), self.start, 2)
-        try:
-            self.factor.exact(ev.hessian)
-        except (FloatingPointError, RuntimeError):
-            pass
+        zero = np.zeros(self.problem.n)
+        step = self.problem.step(self.problem.initial_history(), zero, self.start)
+        first = [(self.factor, step.evaluate(zero, self.start, 2).hessian)]
+        if not self.potential:
+            first.append((self.mechanical, step.relaxation(zero, self.start)))
+        for factor, data in first:
+            try:
+                factor.exact(data)
+            except (FloatingPointError, RuntimeError):
+                pass
 
     def _predict(self, t_next) -> np.ndarray:
         u, t = self._here
@@ -92,39 +114,68 @@ class Integrator:
         u0, t0 = self._previous
         return u + (u - u0) * ((t_next - t) / (t - t0))
 
+    def _solve(self, step, u0, t):
+        r = solve(step, u0, t, self.factor, self.options.newton,
+                  eigensolver=self.eigensolver if self.potential else None)
+        self.accounts.absorb(r)
+        return r
+
     def _minimize(self, step, u0, t):
+        """The step's equilibrium from ``u0``: its energy minimised, or (a residual) Newton."""
+        if not self.potential:
+            return self._solve(step, u0, t)
         r = minimize(step, u0, t, self.factor, self.options.newton, eigensolver=self.eigensolver)
         self.accounts.absorb(r)
         return r
 
     def _correct(self, step, start, t_next):
         start = step.improve(start, t_next)  # once a step: Newton and the minimiser take it as it is
-        r = solve(step, start, t_next, self.factor, self.options.newton, eigensolver=self.eigensolver)
-        self.accounts.absorb(r)
+        r = self._solve(step, start, t_next)
         if r.converged:
             return r
-        r = self._minimize(step, start, t_next)
+        if self.potential:
+            r = self._minimize(step, start, t_next)
         if not r.converged and start is not self._here[0]:
             r = self._minimize(step, self._here[0], t_next)
         return r
 
     def _analyse(self, step, r, t):
+        """The stability at a converged step: of the step's Hessian (an energy), or of its
+        relaxation matrix on the mechanical factorisation (a residual)."""
         o = self.options
         if not o.check_stability:
             return None
         t0 = _time.perf_counter()
-        ev = r.evaluation if r.hessian_fresh and r.evaluation.hessian is not None else step.evaluate(r.u, t, 2)
-        spec = sp.analyse_or_inertia(step, r.u, t, ev.hessian, self.factor, o.eigenvalues, start=self._vectors,
+        if self.potential:
+            ev = r.evaluation if r.hessian_fresh and r.evaluation.hessian is not None else step.evaluate(r.u, t, 2)
+            matrix = ev.hessian
+        else:
+            matrix = step.relaxation(r.u, t)
+        spec = sp.analyse_or_inertia(step, r.u, t, matrix, self.mechanical, o.eigenvalues, start=self._vectors,
                                      method=o.eigensolver, key=("state", t))
         self.accounts.add("stability", _time.perf_counter() - t0)
         return spec
+
+    def _leave(self, step, r, t, spec):
+        """The equilibrium below an unstable state, from its unstable mode: the step's energy
+        minimised, or (a residual) the held problem's, then Newton on the step from there."""
+        start = escape_start(self.problem, r.u, spec)
+        if self.potential:
+            return self._minimize(step, start, t)
+        held = step.held(r.u, t)
+        down = minimize(held, start, t, self.mechanical, self.options.newton,
+                        eigensolver=sp.eigensolver_for(held, self.options.eigensolver))
+        self.accounts.absorb(down)
+        if not down.converged:
+            return down
+        return self._solve(step, down.u, t)
 
     def _escape(self, step, r, t, spec, index, wall0):
         """Leave an unstable state along its unstable mode (recorded as a snap)."""
         for _ in range(ESCAPE_ATTEMPTS):
             if spec is None or not spec.unstable or spec.vectors is None or not spec.vectors.shape[1]:
                 break
-            trial = self._minimize(step, escape_start(self.problem, r.u, spec), t)
+            trial = self._leave(step, r, t, spec)
             if not trial.converged:
                 break
             self.events.append(Snap(

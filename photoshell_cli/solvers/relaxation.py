@@ -46,7 +46,7 @@ from .problem import hessian_matrix
 #: Problems up to this many unknowns are solved densely.
 DENSE_SIZE = 64
 #: Relative accuracy of the Arnoldi eigenvalues (of ``1 / mu``).
-ARNOLDI_TOLERANCE = 1e-8
+ARNOLDI_TOLERANCE = 1e-6
 #: A rate whose imaginary part is below this times its modulus is real.
 REAL_RATE = 1e-6
 

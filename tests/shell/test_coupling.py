@@ -128,3 +128,87 @@ def test_newton_on_the_jacobian_follows_the_state_coupled_equilibria():
     errors = np.array([error(h) for h in STEPS * 0.1])
     assert observed_order(STEPS, errors) == pytest.approx(2.0, abs=0.25)
     assert errors[-1] < 1e-6 * np.linalg.norm(exact)
+
+
+# --------------------------------------------------------------------------- kinetics
+def _kinetic_end(model, dt, end, intensity, psi):
+    """The state after holding constant light from ``t = 0`` to ``end`` (tau = 1) with time
+    steps ``dt``, and the size of the last step's change."""
+    from solvers.toys import options
+
+    from photoshell_cli.shell.kinetics import KineticShellProblem
+    from photoshell_cli.shell.light import Schedule
+    from photoshell_cli.solvers.kinetic import Integrator
+    from photoshell_cli.solvers.linear import make_solver
+    from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
+
+    light = {"intensity": intensity, "psi": psi, "theta": 0.0}
+    sched = Schedule.from_keyframes([{"time": 0.0, **light}, {"time": end, **light}])
+    kp = KineticShellProblem(model, sched, 1.0)
+    f = Integrator(kp, make_unsymmetric_solver("superlu", kp.pattern),
+                   options(step=dt, max_step=dt, check_stability=False), start=0.0, end=end, landings=[0.0, end],
+                   mechanical_solver=make_solver("superlu", kp.pattern))
+    states = []
+    u = f.initial(np.zeros(model.n_dofs), lambda rec, u: states.append(u))
+    f.run(u, 0.0, 0, lambda rec, u: states.append(u))
+    return states[-1], np.abs(states[-1] - states[-2]).max()
+
+
+def test_kinetic_steady_state_does_not_depend_on_the_time_step():
+    """The disc under constant slanted light (below the bowl's buckling), held until nothing
+    changes, at dt = 0.05 tau, tau and 5 tau: one steady state to 1e-8 relative, and it is
+    the static state-coupled equilibrium (Newton on F along a ramp of the same light); the
+    energy coupling's equilibrium is measurably elsewhere (its torque)."""
+    from solvers.toys import options
+
+    from photoshell_cli.shell.light import Schedule
+    from photoshell_cli.shell.problem import ShellProblem, StateShellProblem
+    from photoshell_cli.solvers.linear import Factor, make_solver
+    from photoshell_cli.solvers.newton import solve
+    from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
+
+    model = make_model(disc(1.0, 150), thickness=0.02, clamp=3)
+    I, psi = 0.03, 20.0
+    ends = {dt: end for dt, end in ((0.05, 25.0), (1.0, 60.0), (5.0, 200.0))}
+    got = {dt: _kinetic_end(model, dt, end, I, psi) for dt, end in ends.items()}
+    sched = Schedule.from_keyframes([{"time": 0.0, "intensity": 0.0, "psi": psi, "theta": 0.0},
+                                     {"time": 1.0, "intensity": I, "psi": psi, "theta": 0.0}])
+    static = {}
+    for name, cls, make in (("state", StateShellProblem, make_unsymmetric_solver), ("energy", ShellProblem, make_solver)):
+        p = cls(model, sched)
+        factor = Factor(make("superlu", p.pattern), p.pattern)
+        u = np.zeros(model.n_dofs)
+        for t in np.linspace(0.1, 1.0, 10):
+            r = solve(p, u, t, factor, options().newton)
+            assert r.converged
+            u = r.u
+        static[name] = u
+    ref = static["state"]
+    scale = np.linalg.norm(ref)
+    assert np.abs(ref).max() > 1e-2  # a bowl well off flat
+    for dt, (u, change) in got.items():
+        assert change < 1e-8 * np.abs(ref).max(), dt  # held until nothing changes
+        assert np.linalg.norm(u - ref) <= 1e-8 * scale, dt
+    assert np.linalg.norm(static["energy"] - ref) > 1e-4 * scale
+
+
+def test_both_couplings_run_from_the_command_line_option(tmp_path):
+    """``--set model.coupling=state`` runs the static path on the state coupling (a
+    non-symmetric backend, growth rates in every step) and ``=energy`` as before."""
+    from helpers import write_small_case
+
+    from photoshell_cli.case import load_case
+    from photoshell_cli.run import run_case
+
+    path = write_small_case(tmp_path, nodes=200, step=0.01, end=0.03, psi=30.0)
+    runs = {c: run_case(load_case(path, [f"model.coupling={c}"]), tmp_path / c) for c in ("energy", "state")}
+    for c, s in runs.items():
+        assert s["status"] == "complete"
+        assert s["case"]["model"]["coupling"] == c
+    st, en = runs["state"]["steps"], runs["energy"]["steps"]
+    assert all(r["growth_rates"] and r["mechanical_negative"] == 0 and r["stable"] for r in st)
+    assert all(r["growth_rates"] is None for r in en)
+    # under the same light the two couplings' bowls differ (the energy coupling's torque)
+    assert st[-1]["rim_height"] != pytest.approx(en[-1]["rim_height"], rel=1e-4)
+    # every rate of a stable bowl decays, at most at the rate 1 / tau of an uncoupled mode
+    assert all(-1.0 - 1e-6 <= g[0] < 0.0 for r in st for g in r["growth_rates"])

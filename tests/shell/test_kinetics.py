@@ -138,9 +138,12 @@ def _step(model, law, shadows=False, seed=0):
 
 
 @pytest.mark.parametrize("law", ["relax", "accumulate"])
-def test_step_energy_gradient_and_hessian_against_central_differences(model, law):
-    """The kinetic step's energy (a random history, a random visibility) at a random
-    state: gradient and Hessian-vector product against central differences, error ~ h^2."""
+def test_step_force_and_jacobian_against_central_differences(model, law):
+    """The kinetic step (a random history, a random visibility) at a random state: its force
+    is the energy's gradient at the step's photo-curvature held (central differences of the
+    energy under the held light, error ~ h^2), and its Jacobian (not symmetric) the force's
+    derivative with the photo-curvature following the state (central differences of the
+    force, error ~ h^2)."""
     step = _step(model, law)
     rng = np.random.default_rng(1)
     u = 0.02 * rng.normal(size=model.n_dofs)
@@ -148,20 +151,28 @@ def test_step_energy_gradient_and_hessian_against_central_differences(model, law
     v /= np.linalg.norm(v)
     t = 0.55
     steps = np.array([4e-3, 2e-3, 1e-3])
+    held = step.held_light(u, t)
 
     def energy(x):
-        return step.evaluate(x, t, 0).energy
+        return model.evaluate(x, held, 0).energy
 
-    def gradient(x):
-        return step.evaluate(x, t, 1).gradient
+    def force_at_held(x):
+        return model.evaluate(x, held, 1).gradient
 
-    err, exact = directional_errors(energy, gradient, u, v, steps)
+    err, exact = directional_errors(energy, force_at_held, u, v, steps)
     assert abs(exact) > 1e-6 and err[-1] < 1e-5 * abs(exact)
     assert 1.8 < observed_order(steps, err) < 2.2
-    H = model.hessian_matrix(step.evaluate(u, t, 2).hessian)
-    Hv = H @ v
-    errs = np.array([np.linalg.norm((gradient(u + h * v) - gradient(u - h * v)) / (2 * h) - Hv) for h in steps])
-    assert errs[-1] < 1e-5 * np.linalg.norm(Hv)
+    np.testing.assert_allclose(step.evaluate(u, t, 1).gradient, force_at_held(u), rtol=1e-10,
+                               atol=1e-12 * np.abs(force_at_held(u)).max())
+
+    def force(x):
+        return step.evaluate(x, t, 1).gradient
+
+    J = model.hessian_matrix(step.evaluate(u, t, 2).hessian)
+    assert abs(J - J.T).max() > 1e-6 * abs(J).max()  # the light's share makes it non-symmetric
+    Jv = J @ v
+    errs = np.array([np.linalg.norm((force(u + h * v) - force(u - h * v)) / (2 * h) - Jv) for h in steps])
+    assert errs[-1] < 1e-5 * np.linalg.norm(Jv)
     assert 1.8 < observed_order(steps, errs) < 2.2
 
 
@@ -224,9 +235,11 @@ def _run(tmp_path, name, text, overrides=()):
 
 def test_tau_to_zero_is_the_static_model(tmp_path):
     """tau = 1e-12 s against steps of 0.01 s: A = 1e-10, so each step's state is the
-    static equilibrium at the step's light (slanted light, below any buckling)."""
+    state-coupled static equilibrium at the step's light (slanted light, below any
+    buckling); and not the energy-coupled one, whose torque moves it measurably."""
     text = small_case_text(nodes=200, step=0.01, end=0.04, psi=30.0)
-    static = _run(tmp_path, "static", text)
+    energy = _run(tmp_path, "energy", text, ["light.max_step=0.01"])
+    static = _run(tmp_path, "static", text, ["model.coupling=state", "light.max_step=0.01"])
     kinetic = _run(tmp_path, "kinetic", text + KINETIC.format(tau=1e-12, law="relax"))
     assert [s["time"] for s in kinetic["steps"]] == pytest.approx([s["time"] for s in static["steps"]])
     from photoshell_cli.output.xdmf import read_series
@@ -237,6 +250,8 @@ def test_tau_to_zero_is_the_static_model(tmp_path):
     np.testing.assert_allclose(b["point_data"]["displacement"], a["point_data"]["displacement"],
                                atol=1e-7 * scale)
     assert kinetic["steps"][-1]["energy"] == pytest.approx(static["steps"][-1]["energy"], rel=1e-7)
+    c = read_series(tmp_path / "energy")[-1]["point_data"]["displacement"]
+    assert np.abs(c - a["point_data"]["displacement"]).max() > 1e-4 * scale
     np.testing.assert_allclose(b["cell_data"]["photo_curvature"],
                                b["cell_data"]["spontaneous_curvature"][:, 0], rtol=1e-12)  # isotropic: c = kappa_xx
 

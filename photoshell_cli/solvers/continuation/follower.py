@@ -150,11 +150,16 @@ class Follower:
         sparse solver fixes its ordering and scaling (PARDISO's matching) on the first
         matrix it sees, so a run and its resume see the same first matrix and take the
         same steps to the same numbers."""
-        ev = self.problem.evaluate(np.zeros(self.problem.n), self.steps.start, 2)
-        try:
-            self.factor.exact(ev.hessian)
-        except (FloatingPointError, RuntimeError):
-            pass
+        zero, start = np.zeros(self.problem.n), self.steps.start
+        first = [(self.factor, self.problem.evaluate(zero, start, 2).hessian)]
+        mechanical = getattr(self.corrector, "mechanical", None)
+        if mechanical is not None:  # a steady state's mechanical factorisation sees its first matrix too
+            first.append((mechanical, self.problem.relaxation(zero, start)))
+        for factor, data in first:
+            try:
+                factor.exact(data)
+            except (FloatingPointError, RuntimeError):
+                pass
 
     def initial(self, u0, on_step):
         """The equilibrium at ``start`` (step 0); returns it."""
