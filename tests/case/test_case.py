@@ -28,7 +28,7 @@ RESOLVED_EXAMPLE = {
     "mesh": {"nodes": 12417, "file": "", "rim_grading": 1.0},
     "material": {"thickness": 0.003, "young": 1.0, "poisson": 0.4, "photocompliance": 5.4e-5,
                  "penetration_depth": 0.56e-6},
-    "model": {"bending": "midedge_average"},
+    "model": {"bending": "midedge_average", "coupling": "energy"},
     "boundary": {"clamp": {"nearest": 5, "point": [0.0, 0.0]}},
     "light": {
         "keyframes": [

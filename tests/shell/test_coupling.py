@@ -212,3 +212,27 @@ def test_both_couplings_run_from_the_command_line_option(tmp_path):
     assert st[-1]["rim_height"] != pytest.approx(en[-1]["rim_height"], rel=1e-4)
     # every rate of a stable bowl decays, at most at the rate 1 / tau of an uncoupled mode
     assert all(-1.0 - 1e-6 <= g[0] < 0.0 for r in st for g in r["growth_rates"])
+
+
+def test_a_state_coupled_run_resumes_to_the_same_numbers(tmp_path):
+    """SIGTERM after step 2 of a state-coupled static run; --resume ends where an
+    uninterrupted run ends, bitwise, growth rates included (state.npz keeps them: the
+    next Arnoldi iteration starts from their modes)."""
+    from helpers import SigtermAtStep, write_small_case
+
+    from photoshell_cli.case import load_case
+    from photoshell_cli.output.xdmf import read_series
+    from photoshell_cli.run import run_case
+
+    path = write_small_case(tmp_path, nodes=200, step=0.01, end=0.05, psi=30.0)
+    case = load_case(path, ["model.coupling=state", "light.max_step=0.01"])
+    full = run_case(case, tmp_path / "full")
+    part = run_case(case, tmp_path / "part", reporter=SigtermAtStep(2))
+    assert part["status"] == "interrupted" and [s["index"] for s in part["steps"]] == [0, 1, 2]
+    done = run_case(case, tmp_path / "part", resume=True)
+    assert done["status"] == full["status"] == "complete" and len(full["steps"]) == 6
+    keys = ("time", "energy", "newton_iterations", "residual", "smallest_eigenvalues", "growth_rates",
+            "mechanical_negative", "stable")
+    assert [{k: s[k] for k in keys} for s in done["steps"]] == [{k: s[k] for k in keys} for s in full["steps"]]
+    for ga, gb in zip(read_series(tmp_path / "full"), read_series(tmp_path / "part")):
+        np.testing.assert_array_equal(ga["points"], gb["points"])

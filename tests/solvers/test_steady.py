@@ -134,6 +134,9 @@ def test_growth_rates_sparse_agree_with_dense():
 
     mu = la.eigvals(J, Bd)
     want = -mu[np.argsort(np.abs(mu))[:6]]
-    assert sorted(np.round(got.rates, 8), key=lambda z: (z.real, z.imag)) == \
-        pytest.approx(sorted(np.round(want, 8), key=lambda z: (z.real, z.imag)), abs=1e-7)
-    assert got.radius == pytest.approx(np.sort(np.abs(mu))[5], rel=1e-8)
+    # each rate to the Arnoldi tolerance (relative), matched to the dense one nearest it
+    tol = 10 * rx.ARNOLDI_TOLERANCE
+    for z in got.rates:
+        assert np.min(np.abs(want - z)) <= tol * abs(z)
+    assert len({int(np.argmin(np.abs(want - z))) for z in got.rates}) == 6
+    assert got.radius == pytest.approx(np.sort(np.abs(mu))[5], rel=tol)

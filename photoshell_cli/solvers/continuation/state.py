@@ -200,11 +200,18 @@ def to_arrays(state: PathState) -> dict:
             out[f"spectrum{i}_rigid"] = rigid
     if spec is not None and spec.rigid is not None:
         out["rigid"] = spec.rigid
+    rates = None if spec is None else spec.rates
+    if rates is not None:  # a steady state's growth rates (the next Arnoldi start is their modes)
+        out["rates"] = rates.rates
+        if rates.vectors is not None:
+            out["rate_vectors"] = rates.vectors
     meta = {"branch": state.branch, "critical_seen": state.critical_seen, "dt": state.dt,
             "path_time": state.path_time, "last_time": state.last_time,
             "negative": None if spec is None else spec.negative,
             "null_modes": 0 if spec is None else spec.null_modes, "shift": 0.0 if spec is None else spec.shift,
             "inertia_only": spec is not None and spec.inertia_only,
+            "rates": None if rates is None else {"radius": rates.radius,
+                                                 "mechanical_negative": rates.mechanical_negative},
             "anchors": [{"time": a.time, "asymmetry": a.asymmetry} for a in state.anchors],
             "last_split": state.last_split,
             "events": rec_.dump_events(state.events), "shift_hint": state.shift_hint,
@@ -233,6 +240,12 @@ def from_arrays(data, state: PathState, evaluate) -> PathState:
                            meta["negative"], meta["null_modes"], meta["shift"],
                            rigid=np.array(data["rigid"]) if "rigid" in data else None,
                            inertia_only=bool(meta.get("inertia_only", False)))
+        if meta.get("rates") is not None:
+            from ..relaxation import Rates
+
+            spec.rates = Rates(np.array(data["rates"]),
+                               np.array(data["rate_vectors"]) if "rate_vectors" in data else None,
+                               float(meta["rates"]["radius"]), meta["rates"]["mechanical_negative"])
     state.trend.items = [(float(data[f"spectrum{i}"][0]), np.array(data[f"spectrum{i}"][1:]),
                           np.array(data[f"spectrum{i}_vectors"]) if f"spectrum{i}_vectors" in data
                           else (None if spec is None else spec.vectors),
