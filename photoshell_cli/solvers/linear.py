@@ -700,18 +700,23 @@ def available_backends() -> list[str]:
     return [name for name in ("pardiso", "kvxopt", "cholmod", "superlu") if _backend_works(name)]
 
 
+def pick_backend(name: str, backends: dict, order) -> type | None:
+    """The class of backend ``name`` from ``backends`` if it works here ("auto": the first of
+    ``order`` that works), or None."""
+    key = str(name).lower()
+    if key == "auto":
+        return next((backends[c] for c in order if _backend_works(c)), None)
+    return backends[key] if key in backends and _backend_works(key) else None
+
+
 def make_solver(name: str, pattern) -> LinearSolver:
     """Build the solver ``name`` ("pardiso", "kvxopt", "superlu", "cholmod" or "auto") for ``pattern``.
 
     "auto" = pardiso if available, else kvxopt, else superlu (never cholmod: SPD only).
     """
-    key = str(name).lower()
-    if key == "auto":
-        for cand in _AUTO_ORDER:
-            if _backend_works(cand):
-                return _BACKENDS[cand](pattern)
-    elif key in _BACKENDS and _backend_works(key):
-        return _BACKENDS[key](pattern)
+    cls = pick_backend(name, _BACKENDS, _AUTO_ORDER)
+    if cls is not None:
+        return cls(pattern)
     avail = ", ".join(["auto", *available_backends()])
     raise BackendError(f"{name!r} is not available here; available: {avail}")
 

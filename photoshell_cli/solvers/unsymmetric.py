@@ -33,7 +33,7 @@ import ctypes
 
 import numpy as np
 
-from .linear import BackendError, LinearSolver, PardisoSolver, _backend_works
+from .linear import BackendError, LinearSolver, PardisoSolver, _backend_works, pick_backend
 
 
 class UnsymmetricSolver(LinearSolver):
@@ -149,13 +149,8 @@ def make_unsymmetric_solver(name: str, pattern) -> UnsymmetricSolver:
     (a backend of :mod:`.linear` without a non-symmetric mode, such as "kvxopt", gives
     SuperLU's)."""
     key = str(name).lower()
-    if key in ("kvxopt", "cholmod"):
-        key = "superlu"
-    if key == "auto":
-        for cand in _AUTO_ORDER:
-            if _backend_works(cand):
-                return _BACKENDS[cand](pattern)
-    elif key in _BACKENDS and _backend_works(key):
-        return _BACKENDS[key](pattern)
+    cls = pick_backend("superlu" if key in ("kvxopt", "cholmod") else key, _BACKENDS, _AUTO_ORDER)
+    if cls is not None:
+        return cls(pattern)
     raise BackendError(f"{name!r} has no non-symmetric solver here; available: auto, "
                        + ", ".join(k for k in _AUTO_ORDER if _backend_works(k)))
