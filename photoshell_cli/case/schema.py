@@ -195,8 +195,8 @@ def _coupling_default(ctx: dict) -> str:
 
 
 def _coupling(v: str, ctx: dict) -> str | None:
-    if v not in COUPLINGS:
-        return "must be one of " + ", ".join(repr(c) for c in COUPLINGS)
+    if (rule := one_of(*COUPLINGS)(v, ctx)) is not None:
+        return rule
     if v == "energy" and _kinetic(ctx):
         return Full('"energy" is the static model\'s; a kinetic run ([light.kinetics]) is state-coupled '
                     '(MODEL.md "Photo-kinetics"): leave model.coupling out or set "state", got "energy"')

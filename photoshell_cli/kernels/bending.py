@@ -267,21 +267,16 @@ def curvature_hessian(x, dnt, c1, c2, T, trT, w, J, Q, QJ, nz, H, n, adjoint, fr
             for k in range(nz):
                 acc += Q[m, k] * J[k, c]
             QJ[m, c] = acc
-    if frozen:
-        nr = 3 if nz > 3 else nz
-        for a in range(n):
-            for b in range(n):
-                acc = 0.0
-                for m in range(nr):
-                    acc += J[m, a] * QJ[m, b]
-                H[a, b] = acc
-    else:
-        for a in range(n):
-            for b in range(a, n):
-                acc = 0.0
-                for m in range(nz):
-                    acc += J[m, a] * QJ[m, b]
-                H[a, b] = acc
+    # rows over b's components only when frozen (then every entry: not symmetric), else the
+    # upper triangle mirrored
+    nr = (3 if nz > 3 else nz) if frozen else nz
+    for a in range(n):
+        for b in range(0 if frozen else a, n):
+            acc = 0.0
+            for m in range(nr):
+                acc += J[m, a] * QJ[m, b]
+            H[a, b] = acc
+            if not frozen:
                 H[b, a] = acc
 
     # cross terms e <-> nt: X = de1^T R1 + de2^T R2, H += X + X^T

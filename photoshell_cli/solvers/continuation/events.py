@@ -323,33 +323,29 @@ class RateCrossing:
         loss = c.direction == "up"
         near = above if above is not None else obs.point
         rates = near.spectrum.rates
-        j = int(np.argmax(np.real(rates.rates)))
-        rate = complex(rates.rates[j])
+        rate = rates.leading   # the rates come largest real part first
 
         def lead(p):
             r = None if p is None or p.spectrum is None else p.spectrum.rates
-            if r is None or not len(r.rates):
-                return []
-            x = complex(r.rates[int(np.argmax(np.real(r.rates)))])
-            return [x.real, x.imag]
+            x = None if r is None else r.leading
+            return [] if x is None else [x.real, x.imag]
 
+        lb, la = lead(below), lead(above)
         common = dict(time=c.time, step=c.step, bracket_time=c.bracket_time, tolerance=c.tolerance,
                       evaluations=c.evaluations, wall_time=c.wall_time)
         if not rx.is_real(rate):
             rec = Hopf(direction="loss" if loss else "gain", frequency=abs(rate.imag), growth_rate=rate.real,
-                       rates_below=lead(below), rates_above=lead(above), located=c.located, **common)
-            rec.mode = rates.vectors[:, j] if rates.vectors is not None else None
+                       rates_below=lb, rates_above=la, located=c.located, **common)
+            rec.mode = rates.vectors[:, 0] if rates.vectors is not None else None
             return Outcome(rec)
         align = _left_alignment(path, near)
         if align > FOLD_ALIGNMENT:
             return Outcome(Fold(smallest_eigenvalue=rate.real, load_alignment=align,
                                 energy=float(near.result.energy), **common))
-        ends = [x for x in (lead(below), lead(above)) if x]
-        return Outcome(LossOfStability(critical_eigenvalues=[rate.real], eigenvalues_below=lead(below)[:1],
-                                       eigenvalues_above=lead(above)[:1],
+        return Outcome(LossOfStability(critical_eigenvalues=[rate.real], eigenvalues_below=lb[:1],
+                                       eigenvalues_above=la[:1],
                                        negative_above=None if near.spectrum is None else near.spectrum.negative,
-                                       first_crossing_step_eigenvalue=ends[-1][0] if ends else math.nan,
-                                       **common))
+                                       first_crossing_step_eigenvalue=(la or lb or [math.nan])[0], **common))
 
 
 #: Inverse iterations on ``J^T`` for the left null vector of a real crossing.
