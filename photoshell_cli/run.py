@@ -287,6 +287,8 @@ class StepWriter:
         #: why the disk may not hold the next step (RunFolder.space_short), or None
         self.short = None
         self._series_step = 0  # the most a step has added to the series (bytes)
+        self.modes = None      # the critical modes' series, opened at the first mode
+        self._resumed = False
 
     def describe(self, t) -> dict:
         intensity, psi, theta = self.schedule.at(t)
@@ -304,7 +306,33 @@ class StepWriter:
             float(old.get("wall_time_before_resume", 0.0))
         self.reported = len(self.follower.events)
         self._open_series().truncate(sum(1 for r in self.summary["steps"] if r.get("written")))
+        self._resumed = True
+        kept = [e.mode_index for e in self.follower.events if getattr(e, "mode_index", None) is not None]
+        if kept:
+            self._open_modes().truncate(max(kept) + 1)
         return u, t, index
+
+    def _open_modes(self):
+        if self.modes is None:
+            self.modes = self.folder.modes(self.model.triangles, resume=self._resumed)
+        return self.modes
+
+    def _write_modes(self):
+        """Each new record with a critical mode (a Hopf point's) as a grid of the modes'
+        series: the state there, the mode's real and imaginary parts as vertex vectors
+        (the largest displacement of the two 1)."""
+        for e in self.follower.events:
+            mode, state = getattr(e, "mode", None), getattr(e, "state", None)
+            if mode is None or state is None or getattr(e, "mode_index", 0) is not None:
+                continue
+            series = self._open_modes()
+            m = self.model
+            re, im = m.displacement(np.real(mode)), m.displacement(np.imag(mode))
+            scale = max(float(np.max(np.linalg.norm(re, axis=1))), float(np.max(np.linalg.norm(im, axis=1))))
+            scale = scale if scale > 0 else 1.0
+            e.mode_index = series.n_steps
+            series.write_step(float(e.mode_index), m.vertices + m.displacement(state),
+                              {"mode_real": re / scale, "mode_imag": im / scale, "fixed": self.fixed})
 
     def _open_series(self):
         if self.series is None:
@@ -321,6 +349,8 @@ class StepWriter:
         if self.reporter is not None:
             self.reporter.stop()
         self.series.close()
+        if self.modes is not None:
+            self.modes.close()
 
     def on_step(self, rec, u):
         from .shell.observables import step_observables
@@ -338,6 +368,7 @@ class StepWriter:
                 | self.problem.cell_fields(history)
             points = {"displacement": U, "fixed": self.fixed} | model.vertex_fields(fields)
             self.series.write_step(rec.path_time, model.vertices + U, points, cells)
+        self._write_modes()
         self.folder.write_state(self.follower.state_arrays(), rec.index)
         self.summary["steps"].append(entry)
         self._write()

@@ -9,6 +9,9 @@ Every module that reads or writes a run's output folder (``photoshell run``,
     OUTDIR/shell.xdmf     the time series (output/xdmf.py), heavy data in
     OUTDIR/shell.h5       ``/topology`` and one group ``step_NNNNNN`` per step
     OUTDIR/state.npz      everything the path follower needs for the next step
+    OUTDIR/modes.xdmf     critical modes (a Hopf point's), one grid each: the state
+    OUTDIR/modes.h5       there and the mode's real and imaginary parts; written only
+                          when a run finds one
     OUTDIR/.lock          held (``flock``) while a process writes the folder
 
 **The lock.** One exclusive ``flock`` on ``.lock``, held while a run (or a
@@ -50,6 +53,7 @@ SERIES = "shell"
 XDMF = f"{SERIES}.xdmf"
 H5 = f"{SERIES}.h5"
 STATE = "state.npz"
+MODES = "modes"
 LOCK = ".lock"
 #: Summary ``status`` values.
 RUNNING, COMPLETE, INTERRUPTED, FAILED = "running", "complete", "interrupted", "failed"
@@ -192,6 +196,14 @@ class RunFolder:
         from .xdmf import XdmfTimeSeries
 
         return XdmfTimeSeries(self.dir, triangles, mode="a" if self.resume else "w", name=SERIES, lock=False)
+
+    def modes(self, triangles, *, resume: bool):
+        """The critical modes' series (module doc): new, or reopened when it exists and the
+        run is resumed; this folder's lock covers it."""
+        from .xdmf import XdmfTimeSeries
+
+        again = resume and (self.dir / f"{MODES}.h5").exists()
+        return XdmfTimeSeries(self.dir, triangles, mode="a" if again else "w", name=MODES, lock=False)
 
     def write_summary(self, summary: dict) -> None:
         write_json_atomic(self.dir / SUMMARY, summary)

@@ -76,31 +76,6 @@ class StepProblem(StateShellProblem):
     def reference_energy(self, light: Light) -> float:
         return float(self.model.energy(np.zeros(self.n), light))  # the offset makes every light new
 
-    def held(self, u, t) -> "HeldProblem":
-        """The potential problem of the step's photo-curvature held at its value in ``u``."""
-        return HeldProblem(self.model, self.schedule, self.held_light(u, t))
-
-
-class HeldProblem(ShellProblem):
-    """The shell under one light whatever ``t`` (a photo-curvature held: ``Light.offset``):
-    the energy a mechanically unstable state goes down on the fast time scale."""
-
-    def __init__(self, model, schedule: Schedule, light: Light):
-        super().__init__(model, schedule)
-        self._light = light
-
-    def light(self, t: float) -> Light:
-        return self._light
-
-    def load_derivative(self, u, t):
-        return np.zeros(self.n)
-
-    def reference_energy(self, light: Light) -> float:
-        return float(self.model.energy(np.zeros(self.n), light))
-
-    def improve(self, u, t):
-        return u
-
 
 class KineticShellProblem:
     """A :class:`~.model.ShellModel` under a schedule in seconds, with photo-kinetics of

@@ -155,15 +155,70 @@ class StateShellProblem(ShellProblem):
     which is no potential of ``F``. :meth:`mechanical_hessian` is the energy's Hessian at
     the photo-curvature held, whose inertia is the state's mechanical stability. A rigid
     rotation changes no energy at fixed kappa, so there is no rotation to search for a
-    better start (:meth:`improve` is the identity)."""
+    better start (:meth:`improve` is the identity).
+
+    **The gauge of a pinned sheet without springs.** At fixed kappa the energy does not
+    change under a rigid rotation about the pin, so the force has no moment about it:
+    ``R^T F = 0`` for every state, with ``R`` the three rotations
+    (:meth:`~ShellProblem.null_space`). Three of the equations follow from the others,
+    ``J^T`` has the rotations as its null space, and the steady states form a family, one
+    per orientation: the light sets none. The sheet keeps its orientation: three unknowns
+    (:attr:`gauge`, where the rotations are best resolved) are held at their values, their
+    rows and columns of ``J`` (and of the mechanical Hessian) become the identity times the
+    matrix's mean diagonal, and their residuals are left out (they vanish with the others').
+    The system is then square and regular, and the mechanical Hessian's inertia is that of
+    the sheet with its orientation held."""
 
     potential = False
 
+    @cached_property
+    def gauge(self) -> np.ndarray | None:
+        """The unknowns held (class doc), or None: three, chosen by a pivoted QR of the
+        rotations at the reference state (the best-conditioned 3 x 3 block)."""
+        R = super().null_space(np.zeros(self.n), 0.0)
+        if R is None:
+            return None
+        import scipy.linalg as sla
+
+        _, _, pivots = sla.qr(R.T, mode="economic", pivoting=True)
+        return np.sort(pivots[:R.shape[1]])
+
+    @cached_property
+    def _gauge_entries(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions in the pattern's data of the gauge's rows and columns, of its diagonal,
+        and of every diagonal entry."""
+        P = self.pattern
+        rows = np.repeat(np.arange(P.shape[0]), np.diff(P.indptr))
+        held = np.zeros(self.n, bool)
+        held[self.gauge] = True
+        on_diagonal = rows == P.indices
+        return (np.flatnonzero(held[rows] | held[P.indices]), np.flatnonzero(held[rows] & on_diagonal),
+                np.flatnonzero(on_diagonal))
+
+    def _gauged_matrix(self, data: np.ndarray) -> np.ndarray:
+        """``data`` with the gauge's rows and columns the identity times its mean diagonal."""
+        entries, diagonal, every = self._gauge_entries
+        scale = float(np.mean(np.abs(data[every])))
+        data[entries] = 0.0
+        data[diagonal] = scale
+        return data
+
+    def null_space(self, u, t):
+        return None if self.gauge is not None else super().null_space(u, t)
+
     def evaluate(self, u, t, order=2):
-        return self.model.evaluate(u, self.light(t), order, frozen=True)
+        ev = self.model.evaluate(u, self.light(t), order, frozen=True)
+        if self.gauge is not None and order >= 1:
+            ev.gradient[self.gauge] = 0.0
+            if ev.hessian is not None:
+                self._gauged_matrix(ev.hessian)
+        return ev
 
     def load_derivative(self, u, t):
-        return self.model.light_derivative(u, self.light(t), self.schedule.vector_rate(t), frozen=True)
+        out = self.model.light_derivative(u, self.light(t), self.schedule.vector_rate(t), frozen=True)
+        if self.gauge is not None:
+            out[self.gauge] = 0.0
+        return out
 
     def held_light(self, u, t) -> Light:
         """The light at ``t`` with the photo-curvature held at its value in state ``u``."""
@@ -172,14 +227,42 @@ class StateShellProblem(ShellProblem):
         return Light(light.intensity, light.direction, weight=np.zeros(len(c)), offset=c)
 
     def mechanical_hessian(self, u, t):
-        """The energy's Hessian at ``u`` with the photo-curvature held (symmetric)."""
-        return self.model.evaluate(u, self.held_light(u, t), 2).hessian
+        """The energy's Hessian at ``u`` with the photo-curvature held (symmetric; a pinned
+        sheet's orientation held, class doc)."""
+        data = self.model.evaluate(u, self.held_light(u, t), 2).hessian
+        return data if self.gauge is None else self._gauged_matrix(data)
 
     def relaxation(self, u, t):
         """The relaxation matrix of the protocol (solvers/relaxation.py): the mechanical
         Hessian, ``tau H dr'/dt = -J r'`` (MODEL.md "Photo-kinetics"), so the growth rates
         are per ``1 / tau``."""
         return self.mechanical_hessian(u, t)
+
+    def held(self, u, t) -> "HeldProblem":
+        """The potential problem of the photo-curvature held at its value in ``u`` (what the
+        sheet minimises on the mechanical time scale when it snaps)."""
+        return HeldProblem(self.model, self.schedule, self.held_light(u, t))
+
+    def improve(self, u, t):
+        return u
+
+
+class HeldProblem(ShellProblem):
+    """The shell under one light whatever ``t`` (a photo-curvature held: ``Light.offset``):
+    the energy a mechanically unstable state goes down on the fast time scale."""
+
+    def __init__(self, model, schedule: Schedule, light: Light):
+        super().__init__(model, schedule)
+        self._light = light
+
+    def light(self, t: float) -> Light:
+        return self._light
+
+    def load_derivative(self, u, t):
+        return np.zeros(self.n)
+
+    def reference_energy(self, light: Light) -> float:
+        return float(self.model.energy(np.zeros(self.n), light))
 
     def improve(self, u, t):
         return u

@@ -47,6 +47,7 @@ from .continuation.options import PathOptions
 from .continuation.point import Accounts, escape_start, jump
 from .continuation.snap import ESCAPE_ATTEMPTS
 from .continuation.state import json_default
+from .continuation.steady import held_descent
 from .continuation.steps import StepControl
 from .linear import Factor
 from .newton import minimize, solve
@@ -162,9 +163,8 @@ class Integrator:
         start = escape_start(self.problem, r.u, spec)
         if self.potential:
             return self._minimize(step, start, t)
-        held = step.held(r.u, t)
-        down = minimize(held, start, t, self.mechanical, self.options.newton,
-                        eigensolver=sp.eigensolver_for(held, self.options.eigensolver))
+        down, _ = held_descent(step, r.u, t, start, self.mechanical, self.options.newton,
+                               method=self.options.eigensolver)
         self.accounts.absorb(down)
         if not down.converged:
             return down

@@ -57,7 +57,9 @@ class Record:
 
 @dataclass
 class LossOfStability(Record):
-    """The symmetric branch's smallest eigenvalue crosses zero (docs/stability.md)."""
+    """The symmetric branch's smallest eigenvalue crosses zero (docs/stability.md); on a
+    steady state's path (``cause``) its mechanical matrix's smallest eigenvalue
+    (``"mechanical"``) or a real growth rate (``"growth_rate"``: a branch point)."""
 
     kind: ClassVar[str] = "loss_of_stability"
     time: float = math.nan
@@ -84,6 +86,7 @@ class LossOfStability(Record):
     first_split_time: float | None = None
     first_split_step: int | None = None
     split_time: float | None = None
+    cause: str | None = None
     time_fields: ClassVar[tuple] = ("time", "bracket_time", "anchor_time", "first_split_time", "split_time")
 
 
@@ -132,8 +135,9 @@ class Hopf(Record):
     the onset (``direction = "loss"``) or the end (``"gain"``) of an oscillation about it.
 
     ``frequency`` is ``|Im lambda|`` at the crossing per unit of the problem's time (``omega
-    tau`` for the state-coupled shell); the critical mode (complex) is kept on the record as
-    ``mode`` (not serialised: the output writes it as a field)."""
+    tau`` for the state-coupled shell); the critical mode (complex) and the state it is
+    taken at are kept on the record as ``mode`` and ``state`` (not serialised: the output
+    writes them as fields, ``mode_index`` the grid of the modes' series)."""
 
     kind: ClassVar[str] = "hopf"
     time: float = math.nan
@@ -148,6 +152,7 @@ class Hopf(Record):
     located: bool = True
     evaluations: int = 0
     wall_time: float = 0.0
+    mode_index: int | None = None
     time_fields: ClassVar[tuple] = ("time", "bracket_time")
 
 
@@ -243,6 +248,8 @@ class StepRecord:
     #: mechanical inertia's negative count (solvers/relaxation.py)
     growth_rates: list | None = None
     mechanical_negative: int | None = None
+    #: ... and the smallest eigenvalues of its mechanical matrix (``B v = beta M v``)
+    mechanical_eigenvalues: list | None = None
     path: str = "load"             # how the step was corrected: "load" (t fixed) or "arclength"
     path_time: float = 0.0         # the load travelled along the path: ``time`` while it only grows
     time_stability: float = 0.0
@@ -277,6 +284,8 @@ def step_record(index, time, result, spectrum, *, cuts, branch, wall_time, facto
         null_modes=0 if spectrum is None else spectrum.null_modes,
         growth_rates=None if rates is None else [[float(x.real), float(x.imag)] for x in rates.rates],
         mechanical_negative=None if rates is None else rates.mechanical_negative,
+        mechanical_eigenvalues=None if rates is None or rates.mechanical is None
+        else [float(x) for x in rates.mechanical],
         neutral_modes=0 if spectrum is None else spectrum.neutral,
         factorizations=factorizations, path=path, path_time=path_time, **accounts)
 

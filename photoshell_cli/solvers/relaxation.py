@@ -63,6 +63,10 @@ class Rates:
     radius: float
     #: negative eigenvalues of ``B`` (the mechanical inertia), or None when unknown
     mechanical_negative: int | None
+    #: the smallest eigenvalues of ``B v = beta M v`` (ascending), or None when not computed
+    mechanical: np.ndarray | None = None
+    #: their (n, k) modes, M-normalised (where a mechanically unstable state is left along)
+    mechanical_vectors: np.ndarray | None = None
 
     @property
     def leading(self) -> complex | None:

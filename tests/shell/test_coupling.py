@@ -236,3 +236,102 @@ def test_a_state_coupled_run_resumes_to_the_same_numbers(tmp_path):
     assert [{k: s[k] for k in keys} for s in done["steps"]] == [{k: s[k] for k in keys} for s in full["steps"]]
     for ga, gb in zip(read_series(tmp_path / "full"), read_series(tmp_path / "part")):
         np.testing.assert_array_equal(ga["points"], gb["points"])
+
+
+def test_a_pinned_sheet_feels_no_moment_and_keeps_its_orientation():
+    """Pinned at one vertex without springs: at fixed kappa the force has no moment about
+    the pin (``R^T F = 0`` at any state, to round-off), so the state problem holds three
+    unknowns (its gauge) and Newton on the rest converges; every one of the full force's
+    components then vanishes, the mechanical Hessian with the orientation held is positive
+    definite, and the sheet has not turned toward the slanted light (the energy coupling's
+    equilibrium has: its torque)."""
+    from solvers.toys import options
+
+    from photoshell_cli.shell.light import Schedule
+    from photoshell_cli.shell.problem import ShellProblem, StateShellProblem
+    from photoshell_cli.solvers.linear import Factor, make_solver
+    from photoshell_cli.solvers.newton import solve
+    from photoshell_cli.solvers.problem import hessian_matrix
+    from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
+
+    model = make_model(disc(1.0, 150), thickness=0.02, clamp=1)
+    sched = Schedule.from_keyframes([{"time": 0.0, "intensity": 0.0, "psi": 60.0, "theta": 0.0},
+                                     {"time": 1.0, "intensity": 0.5, "psi": 60.0, "theta": 0.0}])
+    p = StateShellProblem(model, sched)
+    assert p.gauge is not None and len(p.gauge) == 3
+    R = ShellProblem(model, sched).null_space(np.zeros(p.n), 0.0)
+    u = _state(model)
+    F = model.evaluate(u, sched.light(1.0), 1, frozen=True).gradient
+    moment = ShellProblem(model, sched).null_space(u, 1.0).T @ F
+    assert np.abs(moment).max() < 1e-10 * np.abs(F).max() * np.abs(R).max()
+    factor = Factor(make_unsymmetric_solver("superlu", p.pattern), p.pattern)
+    u = np.zeros(p.n)
+    for t in np.linspace(0.1, 1.0, 10):
+        r = solve(p, u, t, factor, options().newton)
+        assert r.converged, (t, r.reason)
+        u = r.u
+    full = model.evaluate(u, sched.light(1.0), 1, frozen=True)
+    assert np.abs(full.gradient).max() <= 1e-8 * np.abs(full.force_scale).max()
+    assert np.abs(u).max() > 1e-2  # it bent
+    np.testing.assert_allclose(u[p.gauge], 0.0, atol=1e-14)  # and kept its orientation
+    vals = np.linalg.eigvalsh(hessian_matrix(p, p.mechanical_hessian(u, 1.0)).toarray())
+    assert vals[0] > 0
+    # the energy coupling's pinned sheet turns edge-on: its mean m . n far below the state's
+    e = ShellProblem(model, sched)
+    fe = Factor(make_solver("superlu", e.pattern), e.pattern)
+    ue = np.zeros(p.n)
+    for t in np.linspace(0.1, 1.0, 10):
+        r = solve(e, e.improve(ue, t), t, fe, options().newton)
+        ue = r.u
+    mn = {k: abs(float(np.mean(model.face_normals(x) @ sched.light(1.0).direction))) for k, x in
+          (("state", u), ("energy", ue))}
+    assert mn["energy"] < 0.5 * mn["state"], mn
+
+
+def test_a_hopf_records_mode_is_written_as_fields(tmp_path, monkeypatch):
+    """A Hopf record's critical mode goes to modes.xdmf: one grid per record, at the state it
+    was found at, its real and imaginary parts as vertex vectors (the largest 1), and the
+    record names the grid (``mode_index``). No other run writes the file. (The record is
+    planted at step 2: a shell's own Hopf point needs the oscillation issue's scenes.)"""
+    from helpers import write_small_case
+
+    from photoshell_cli.case import load_case
+    from photoshell_cli.output.xdmf import read_series
+    from photoshell_cli.run import run_case
+    from photoshell_cli.solvers.continuation import events
+    from photoshell_cli.solvers.records import Hopf
+
+    path = write_small_case(tmp_path, nodes=200, step=0.01, end=0.03, psi=30.0)
+    case = load_case(path, ["model.coupling=state", "light.max_step=0.01"])
+    plain = run_case(case, tmp_path / "plain")
+    assert not (tmp_path / "plain" / "modes.xdmf").exists()
+    planted = {}
+
+    def observe(self, obs, path):
+        if obs.index != 2:
+            return None
+        rec = Hopf(time=obs.point.t, step=obs.index, direction="loss", frequency=2.0)
+        n = len(obs.point.u)
+        rec.mode = np.linspace(0, 1, n) + 1j * np.cos(np.arange(n))
+        rec.state = obs.point.u
+        planted.update(mode=rec.mode, state=rec.state)
+        return events.Outcome(rec)
+
+    monkeypatch.setattr(events.RateCrossing, "observe", observe)
+    s = run_case(case, tmp_path / "hopf")
+    assert s["status"] == plain["status"] == "complete"
+    [h] = [b for b in s["bifurcations"] if b["kind"] == "hopf"]
+    assert h["mode_index"] == 0
+    [grid] = read_series(tmp_path / "hopf", name="modes")
+    from photoshell_cli.case.units import model_data
+    from photoshell_cli.case.load import Case
+    from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.run import build_model
+
+    c = Case(model_data(case.data), case.source)
+    model = build_model(c, *build_mesh(c))
+    re, im = model.displacement(planted["mode"].real), model.displacement(planted["mode"].imag)
+    scale = max(np.linalg.norm(re, axis=1).max(), np.linalg.norm(im, axis=1).max())
+    np.testing.assert_allclose(grid["point_data"]["mode_real"], re / scale, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(grid["point_data"]["mode_imag"], im / scale, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(grid["points"], model.vertices + model.displacement(planted["state"]), atol=1e-14)

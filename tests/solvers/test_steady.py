@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from toys import HopfToy, SteadyFold, follow
+from toys import HeldPitchfork, HopfToy, SteadyFold, follow
 
 from photoshell_cli.solvers import relaxation as rx
 
@@ -140,3 +140,40 @@ def test_growth_rates_sparse_agree_with_dense():
         assert np.min(np.abs(want - z)) <= tol * abs(z)
     assert len({int(np.argmin(np.abs(want - z))) for z in got.rates}) == 6
     assert got.radius == pytest.approx(np.sort(np.abs(mu))[5], rel=tol)
+
+
+def test_mechanical_loss_located_and_left_to_the_stable_steady_state():
+    """HeldPitchfork (toys.py): the steady state x = 0 loses its mechanical stability at
+    t = a exactly; the crossing is located to the tolerance and recorded (cause
+    "mechanical"), the state is left down the held energy and relaxed to the stable branch
+    x^2 = (t - a)/(1 + t b), which the path then follows with its exact mechanical
+    eigenvalue and growth rates. (Newton on F alone returns to x = 0.)"""
+    toy = HeldPitchfork(a=1.0, b=0.5)
+    f, steps, states = follow(toy, [0.0, 0.0], 0.0, 2.0, step=0.1, max_step=0.1)
+    tol = f.options.bifurcation.tolerance
+    losses = [e for e in f.events if e.kind == "loss_of_stability"]
+    assert len(losses) == 1 and losses[0].cause == "mechanical"
+    assert abs(losses[0].time - 1.0) <= tol and losses[0].tolerance <= tol
+    assert losses[0].negative_above == 1
+    for rec, u in zip(steps, states):
+        t = rec.time
+        assert rec.mechanical_negative == 0 and rec.stable
+        if t < 1.0:
+            np.testing.assert_allclose(u, 0.0, atol=1e-12)
+            assert rec.mechanical_eigenvalues[0] == pytest.approx(1.0 - t, abs=1e-9)
+            continue
+        assert rec.branch == "secondary"
+        np.testing.assert_allclose(np.abs(u), toy.branch(t), rtol=1e-8, atol=1e-12)
+        beta = 2 * (t - 1.0) / (1 + 0.5 * t)
+        assert min(rec.mechanical_eigenvalues) == pytest.approx(min(beta, 1.0), rel=1e-6)  # the state to 1e-9
+        rates = sorted(g[0] for g in rec.growth_rates)
+        assert rates == pytest.approx(sorted([-(1 + 0.5 * t), -1.0]), rel=1e-8)
+    assert steps[-1].time == pytest.approx(2.0)
+    # Newton on F from the escape's start comes back to the unstable x = 0
+    from photoshell_cli.solvers.linear import Factor
+    from photoshell_cli.solvers.newton import solve
+    from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
+
+    factor = Factor(make_unsymmetric_solver("superlu", toy.pattern), toy.pattern)
+    r = solve(toy, np.array([1e-3, 0.0]), 1.5, factor, f.options.newton)
+    assert r.converged and abs(r.u[0]) < 1e-9

@@ -15,6 +15,13 @@ protocol of photoshell_cli.solvers.problem, and know nothing of shells).
   ``r^2 = x^2 + y^2``: a double eigenvalue ``1 - t`` at ``t_c = 1`` on the primary
   branch; for ``delta > 0`` the branches along the axes are the stable ones,
   ``x^2 = 2 (t - 1)`` (or ``y``), ``z = 2 t - 1``.
+* :class:`HeldPitchfork`: a non-potential toy with a state: ``E(u; kappa) = (a - kappa) x^2/2
+  + x^4/4 + y^2/2`` at fixed ``kappa``, the state ``kappa = t (1 - b x^2)``. Steady states
+  ``F = dE/du (u; kappa(u)) = 0``: ``x = 0`` for every ``t``, whose mechanical matrix ``B``
+  (``E``'s Hessian at ``kappa`` held) loses definiteness at ``t = a``; past it the stable
+  ``x^2 = (t - a) / (1 + t b)``, ``B = 2 (t - a) / (1 + t b)``, growth rates ``-(1 + t b)``
+  and ``-1``. Newton on ``F`` from next to ``x = 0`` comes back to ``x = 0``; the held
+  energy's minimum from there is ``x^2 = t - a``.
 * :class:`TiltedHat`: ``E = k (x^2 + y^2 - 1)^2 / 4 - eps (x cos t + y sin t) + z^2 / 2``: a
   circular valley tilted toward the angle ``t``. Its one minimum is at the angle ``t`` and
   the radius ``rho > 1`` of ``k rho (rho^2 - 1) = eps``; along the valley the stiffness is
@@ -417,3 +424,64 @@ class TiltedHat(Toy):
 
     def load_gradient(self, u, t):
         return np.array([self.eps * np.sin(t), -self.eps * np.cos(t), 0.0])
+
+
+class HeldPitchfork(Steady):
+    """The non-potential toy with a state of the module doc (``a``, ``b``)."""
+
+    n = 2
+
+    def __init__(self, a=1.0, b=0.5):
+        self.a, self.b = float(a), float(b)
+        super().__init__()
+
+    def kappa(self, u, t):
+        return t * (1.0 - self.b * u[0] ** 2)
+
+    def residual(self, u, t):
+        x, y = u
+        return np.array([(self.a - self.kappa(u, t)) * x + x**3, y])
+
+    def jacobian(self, u, t):
+        x = u[0]
+        c = 1.0 + t * self.b
+        return np.array([[self.a - t + 3 * c * x * x, 0.0], [0.0, 1.0]])
+
+    def load_residual(self, u, t):
+        x = u[0]
+        return np.array([-x + self.b * x**3, 0.0])
+
+    def relaxation(self, u, t):
+        x = u[0]
+        return np.array([[self.a - self.kappa(u, t) + 3 * x * x, 0.0], [0.0, 1.0]]).ravel()
+
+    def held(self, u, t):
+        return _HeldWell(self.a - self.kappa(u, t))
+
+    def branch(self, t):
+        """The stable steady state past ``t = a``."""
+        return np.array([np.sqrt((t - self.a) / (1.0 + t * self.b)), 0.0])
+
+
+class _HeldWell(Toy):
+    """``E = c x^2/2 + x^4/4 + y^2/2`` whatever ``t`` (:class:`HeldPitchfork`'s held energy)."""
+
+    n = 2
+
+    def __init__(self, c):
+        self.c = float(c)
+        super().__init__()
+
+    def energy(self, u, t):
+        x, y = u
+        return 0.5 * self.c * x * x + 0.25 * x**4 + 0.5 * y * y
+
+    def gradient(self, u, t):
+        x, y = u
+        return np.array([self.c * x + x**3, y])
+
+    def hessian(self, u, t):
+        return np.array([[self.c + 3 * u[0] ** 2, 0.0], [0.0, 1.0]])
+
+    def load_gradient(self, u, t):
+        return np.zeros(2)

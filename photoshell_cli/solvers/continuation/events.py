@@ -23,6 +23,11 @@ The events of the load path:
 * :class:`StopAfterSplit`: ``stability.stop = "bifurcation"``;
 * :class:`Crossing`: a user's event, a scalar of the state crossing a value.
 
+The events of a steady state's path (a non-potential problem, :mod:`.steady`):
+:class:`MechanicalLoss` (its mechanical matrix turns indefinite; :class:`Saddle`'s
+action then leaves the state), :class:`RateCrossing` (a growth rate of its
+relaxation crosses zero: a Hopf point, a fold, a branch point).
+
 Folds are watched for before a step, from the spectra's trend
 (:meth:`.steps.StepControl.fold_ahead`), since a load step must not be
 tried across one.
@@ -129,11 +134,16 @@ class SymmetryBreaking:
 
 
 class Saddle:
-    """An unstable state where no symmetric branch explains it: leave it."""
+    """An unstable state where no symmetric branch explains it: leave it. (A steady state is
+    left when its mechanical matrix is indefinite; a growing rate of its relaxation is the
+    slow motion's, which a steady state's path records and follows.)"""
 
     def observe(self, obs: Observation, path) -> Outcome | None:
         spec = obs.point.spectrum
-        if spec is not None and spec.unstable and (path.state.branch != "primary" or path.symmetric is None):
+        if spec is None:
+            return None
+        unstable = spec.unstable if spec.rates is None else spec.rates.mechanical_negative
+        if unstable and (path.state.branch != "primary" or path.symmetric is None):
             return Outcome(action=EscapeSaddle())
         return None
 
@@ -266,6 +276,9 @@ class Crossing:
             start = hermite(s, h, p0.u, p0.tangent, p1.u, p1.tangent) if both else p0.u + s * (p1.u - p0.u)
             r = corrector.correct(p0, start, t, minimise=False)
             n += 1
+            if not r.converged:  # from the bracket's nearer end instead (a state solved there)
+                near = min((e for e in self.ends if e is not None), key=lambda e: abs(e.t - t))
+                r = corrector.correct(p0, near.u, t, minimise=False)
             if not r.converged:
                 return _secant(a, fa, b, fb), (a, b), False, n
             pt = corrector.settle(r.u, t, r, p0) if self.needs_spectrum else Point(r.u, t, r, None, None)
@@ -291,12 +304,57 @@ class Crossing:
 
 
 def leading_growth(point) -> float:
-    """The largest real part among a steady state's computed growth rates (NaN without)."""
+    """The largest real part among a steady state's computed growth rates (NaN without, and
+    where the mechanical matrix is indefinite: the relaxation's rates assume a mechanical
+    minimum, and such a state is left on the fast time scale, :class:`MechanicalLoss`)."""
     spec = point.spectrum
     rates = None if spec is None else spec.rates
-    if rates is None or not len(rates.rates):
+    if rates is None or not len(rates.rates) or rates.mechanical_negative:
         return math.nan
     return float(np.max(np.real(rates.rates)))
+
+
+def mechanical_smallest(point) -> float:
+    """The smallest eigenvalue of a steady state's mechanical matrix (NaN when unknown)."""
+    spec = point.spectrum
+    rates = None if spec is None else spec.rates
+    if rates is None or rates.mechanical is None or not len(rates.mechanical):
+        return math.nan
+    return float(rates.mechanical[0])
+
+
+class MechanicalLoss:
+    """A steady state's mechanical matrix ``B`` (the shell's Hessian at the photo-curvature
+    held) loses positive definiteness: located as a :class:`Crossing` of
+    :func:`mechanical_smallest` down through 0 (each evaluation a steady state solved and
+    settled) and recorded as a :class:`..records.LossOfStability` of ``cause``
+    ``"mechanical"``. Past it the state is a saddle of the held energy, which
+    :class:`Saddle`'s action leaves (:meth:`.steady.SteadyCorrector.leave`)."""
+
+    def __init__(self, tolerance: float):
+        self.crossing = Crossing("mechanical stability", mechanical_smallest, 0.0, tolerance=tolerance,
+                                 direction="down", needs_spectrum=True, observable="smallest mechanical eigenvalue")
+
+    def observe(self, obs: Observation, path) -> Outcome | None:
+        out = self.crossing.observe(obs, path)
+        if out is None:
+            return None
+        c = out.record
+        below, above = self.crossing.ends
+
+        def values(p):
+            r = None if p is None or p.spectrum is None else p.spectrum.rates
+            return [] if r is None or r.mechanical is None else [float(x) for x in r.mechanical]
+
+        vb, va = values(below), values(above)
+        near = above if above is not None else obs.point
+        path.state.critical_seen = True
+        return Outcome(LossOfStability(
+            cause="mechanical", time=c.time, step=c.step, bracket_time=c.bracket_time, tolerance=c.tolerance,
+            evaluations=c.evaluations, wall_time=c.wall_time, critical_eigenvalues=va[:1] or vb[:1],
+            eigenvalues_below=vb, eigenvalues_above=va,
+            negative_above=None if near.spectrum is None else near.spectrum.rates.mechanical_negative,
+            first_crossing_step_eigenvalue=mechanical_smallest(obs.point)))
 
 
 class RateCrossing:
@@ -337,12 +395,13 @@ class RateCrossing:
             rec = Hopf(direction="loss" if loss else "gain", frequency=abs(rate.imag), growth_rate=rate.real,
                        rates_below=lb, rates_above=la, located=c.located, **common)
             rec.mode = rates.vectors[:, 0] if rates.vectors is not None else None
+            rec.state = near.u
             return Outcome(rec)
         align = _left_alignment(path, near)
         if align > FOLD_ALIGNMENT:
             return Outcome(Fold(smallest_eigenvalue=rate.real, load_alignment=align,
                                 energy=float(near.result.energy), **common))
-        return Outcome(LossOfStability(critical_eigenvalues=[rate.real], eigenvalues_below=lb[:1],
+        return Outcome(LossOfStability(cause="growth_rate", critical_eigenvalues=[rate.real], eigenvalues_below=lb[:1],
                                        eigenvalues_above=la[:1],
                                        negative_above=None if near.spectrum is None else near.spectrum.negative,
                                        first_crossing_step_eigenvalue=(la or lb or [math.nan])[0], **common))

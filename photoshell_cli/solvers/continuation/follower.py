@@ -32,7 +32,8 @@ from ..bifurcation import SymmetricBranch
 from ..linear import Factor
 from . import snap
 from . import state as state_
-from .events import Observation, RateCrossing, Saddle, SplitAndReturn, StopAfterSplit, SymmetryBreaking
+from .events import (MechanicalLoss, Observation, RateCrossing, Saddle, SplitAndReturn, StopAfterSplit,
+                     SymmetryBreaking)
 from .options import PathOptions
 from .point import Accounts, Corrector
 from .state import PathState, Point
@@ -76,9 +77,11 @@ class Follower:
         # steady state's (its growth rates crossing zero)
         if potential:
             self.watch = [SymmetryBreaking(), Saddle(), SplitAndReturn()]
+        elif options.check_stability and options.eigenvalues > 0:
+            tol = options.bifurcation.tolerance
+            self.watch = [MechanicalLoss(tol), RateCrossing(tol), Saddle()]
         else:
-            self.watch = [RateCrossing(options.bifurcation.tolerance)] \
-                if options.check_stability and options.eigenvalues > 0 else []
+            self.watch = []
         if options.stop_after_split:
             self.watch.append(StopAfterSplit())
         self.watch.extend(events)

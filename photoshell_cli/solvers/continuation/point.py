@@ -52,7 +52,12 @@ def hermite(s: float, h: float, p0, m0, p1, m1):
 def escape_start(problem, u, spectrum) -> np.ndarray:
     """``u`` moved along the spectrum's lowest mode by ``ESCAPE_AMPLITUDE`` of the problem's
     size (in the largest component): where a minimisation that leaves an unstable state starts."""
-    v = spectrum.vectors[:, 0]
+    return moved_along(problem, u, spectrum.vectors[:, 0])
+
+
+def moved_along(problem, u, v) -> np.ndarray:
+    """``u`` moved along the mode ``v`` by ``ESCAPE_AMPLITUDE`` of the problem's size (in the
+    largest component)."""
     return u + ESCAPE_AMPLITUDE * problem.size / max(float(np.max(np.abs(v))), 1e-300) * v
 
 
@@ -135,6 +140,14 @@ class Corrector:
         r = minimize(self.problem, u0, t, self.factor, self.options.newton, eigensolver=self.eigensolver, **kw)
         self.accounts.absorb(r)
         return r
+
+    def leave(self, point: Point):
+        """The equilibrium below an unstable ``point``, from its lowest mode (the energy
+        minimised), or None when the point is stable or has no mode to leave along."""
+        spec = point.spectrum
+        if spec is None or not spec.unstable or spec.vectors is None or not spec.vectors.shape[1]:
+            return None
+        return self.minimize(escape_start(self.problem, point.u, spec), point.t)
 
     def minimize_at(self, t, u0):
         """A converged minimisation from ``u0`` at ``t``, or None."""

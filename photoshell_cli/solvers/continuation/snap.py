@@ -103,14 +103,11 @@ def back_to_primary(path, point: Point) -> Point:
 
 
 def escape_saddle(path, state: Point) -> Point:
-    """Perturb along the unstable mode and minimise again."""
+    """Leave an unstable state along its unstable mode (:meth:`.point.Corrector.leave`)."""
     st = path.state
     for _ in range(ESCAPE_ATTEMPTS):
-        spec = state.spectrum
-        if spec is None or not spec.unstable or spec.vectors is None or not spec.vectors.shape[1]:
-            return state
-        trial = path.corrector.minimize(escape_start(path.problem, state.u, spec), state.t)
-        if not trial.converged:
+        trial = path.corrector.leave(state)
+        if trial is None or not trial.converged:
             return state
         st.branch = "secondary"
         state = path.corrector.settle(trial.u, state.t, trial, st.here)

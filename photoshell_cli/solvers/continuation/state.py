@@ -205,13 +205,16 @@ def to_arrays(state: PathState) -> dict:
         out["rates"] = rates.rates
         if rates.vectors is not None:
             out["rate_vectors"] = rates.vectors
+        if rates.mechanical_vectors is not None:
+            out["mechanical_vectors"] = rates.mechanical_vectors
     meta = {"branch": state.branch, "critical_seen": state.critical_seen, "dt": state.dt,
             "path_time": state.path_time, "last_time": state.last_time,
             "negative": None if spec is None else spec.negative,
             "null_modes": 0 if spec is None else spec.null_modes, "shift": 0.0 if spec is None else spec.shift,
             "inertia_only": spec is not None and spec.inertia_only,
-            "rates": None if rates is None else {"radius": rates.radius,
-                                                 "mechanical_negative": rates.mechanical_negative},
+            "rates": None if rates is None else {
+                "radius": rates.radius, "mechanical_negative": rates.mechanical_negative,
+                "mechanical": None if rates.mechanical is None else [float(x) for x in rates.mechanical]},
             "anchors": [{"time": a.time, "asymmetry": a.asymmetry} for a in state.anchors],
             "last_split": state.last_split,
             "events": rec_.dump_events(state.events), "shift_hint": state.shift_hint,
@@ -245,7 +248,11 @@ def from_arrays(data, state: PathState, evaluate) -> PathState:
 
             spec.rates = Rates(np.array(data["rates"]),
                                np.array(data["rate_vectors"]) if "rate_vectors" in data else None,
-                               float(meta["rates"]["radius"]), meta["rates"]["mechanical_negative"])
+                               float(meta["rates"]["radius"]), meta["rates"]["mechanical_negative"],
+                               mechanical=None if meta["rates"].get("mechanical") is None
+                               else np.array(meta["rates"]["mechanical"]),
+                               mechanical_vectors=np.array(data["mechanical_vectors"])
+                               if "mechanical_vectors" in data else None)
     state.trend.items = [(float(data[f"spectrum{i}"][0]), np.array(data[f"spectrum{i}"][1:]),
                           np.array(data[f"spectrum{i}_vectors"]) if f"spectrum{i}_vectors" in data
                           else (None if spec is None else spec.vectors),

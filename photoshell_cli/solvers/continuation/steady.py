@@ -14,8 +14,16 @@ other:
   ``du/dt = -J^-1 dF/dt`` and is the shift-invert operator of the growth rates
   (:mod:`..relaxation`); one factorisation of the relaxation matrix ``B``
   (symmetric, on the second :class:`~..linear.Factor`) gives the mechanical
-  inertia. The point's :class:`~..spectrum.Spectrum` carries both
-  (``Spectrum.rates``), and its ``negative`` counts the unstable directions.
+  inertia and its smallest eigenpairs. The point's :class:`~..spectrum.Spectrum`
+  carries both (``Spectrum.rates``), and its ``negative`` counts the unstable
+  directions;
+* **leave** a mechanically unstable steady state (``B`` indefinite: the problem
+  ``held(u, t)`` at the state's photo-curvature has a saddle there): on the fast
+  time scale the state goes down the held problem's energy from ``B``'s lowest
+  mode (:func:`held_descent`); the slow state then relaxes (the held problem of
+  the new state, minimised again, until the state stops moving), and Newton on
+  ``F`` settles it. Newton alone would come back to the unstable steady state it
+  started next to: it finds a zero of ``F``, not a stable one.
 """
 
 from __future__ import annotations
@@ -26,9 +34,40 @@ import numpy as np
 
 from .. import relaxation as rx
 from .. import spectrum as sp
-from ..newton import solve
-from .point import Corrector
+from ..newton import minimize, solve
+from .point import Corrector, jump, moved_along
 from .state import Point
+
+#: The mechanical matrix's smallest eigenpairs computed at each steady state (the buckling
+#: modes of a symmetric sheet come in pairs).
+MECHANICAL_MODES = 2
+#: Relaxations of the slow state after a mechanical escape (each the held problem minimised
+#: at the last state's photo-curvature), at most...
+MAX_RELAXATIONS = 30
+#: ...until one moves no vertex farther than this times the problem's size.
+RELAXED = 1e-6
+
+
+def held_descent(problem, u, t, start, factor, options, *, relaxations=0, method="lobpcg"):
+    """``(result, relaxations)``: the minimum of ``problem.held(u, t)`` (the potential
+    problem of the state ``u``'s photo-curvature held) from ``start``, on ``factor`` (a
+    symmetric solver's); then up to ``relaxations`` times the held problem of the minimum's
+    own photo-curvature, minimised again from it, until a minimisation moves no vertex
+    farther than ``RELAXED`` of the size (module doc). ``result`` is the last minimisation's
+    (not converged if one failed); ``relaxations`` how many were made."""
+    held = problem.held(u, t)
+    eig = sp.eigensolver_for(held, method)
+    r = minimize(held, start, t, factor, options, eigensolver=eig)
+    done = 0
+    while r.converged and done < relaxations:
+        held = problem.held(r.u, t)
+        nxt = minimize(held, r.u, t, factor, options, eigensolver=eig)
+        done += 1
+        moved = jump(nxt.u, r.u)
+        r = nxt
+        if moved <= RELAXED * problem.size:
+            break
+    return r, done
 
 
 def decay_spectrum(rates: rx.Rates, mass) -> sp.Spectrum:
@@ -75,13 +114,28 @@ class SteadyCorrector(Corrector):
         return r
 
     # -- settle -----------------------------------------------------------------------
-    def _mechanical(self, u, t, relaxation) -> int | None:
-        """The negative eigenvalues of ``B`` (its null modes, ``problem.null_space``, not
-        counted: :func:`..spectrum.analyse`), or None when it cannot be factorised."""
-        try:
-            return sp.analyse(self.problem, u, t, relaxation, self.mechanical, 0).negative
-        except (FloatingPointError, RuntimeError):
+    def _mechanical(self, u, t, relaxation, k, start=None) -> sp.Spectrum | None:
+        """The inertia of ``B`` (its null modes, ``problem.null_space``, not counted:
+        :func:`..spectrum.analyse`) and its ``k`` smallest eigenpairs, or None when it cannot
+        be factorised."""
+        return sp.analyse_or_inertia(self.problem, u, t, relaxation, self.mechanical, k, start=start,
+                                     method=self.options.eigensolver)
+
+    def leave(self, point: Point):
+        """The stable steady state below a mechanically unstable ``point`` (module doc), or
+        None when ``B`` is positive definite there or its modes are unknown."""
+        spec = point.spectrum
+        rates = None if spec is None else spec.rates
+        if rates is None or not rates.mechanical_negative or rates.mechanical_vectors is None:
             return None
+        u, t = point.u, point.t
+        start = moved_along(self.problem, u, rates.mechanical_vectors[:, 0])
+        down, _ = held_descent(self.problem, u, t, start, self.mechanical, self.options.newton,
+                               relaxations=MAX_RELAXATIONS, method=self.options.eigensolver)
+        self.accounts.absorb(down)
+        if not down.converged:
+            return down
+        return self.minimize(down.u, t)
 
     def settle(self, u, t, result, here: Point | None, *, quiet=False, warm=None) -> Point:
         """Tangent, mechanical inertia and growth rates at a converged steady state (the
@@ -97,10 +151,13 @@ class SteadyCorrector(Corrector):
         spec = None
         if o.check_stability:
             B = self.problem.relaxation(u, t)
-            neg = self._mechanical(u, t, B)
+            before = None if here is None or here.spectrum is None else here.spectrum.rates
+            warm = None if before is None else before.mechanical_vectors
+            k = MECHANICAL_MODES if o.eigenvalues > 0 else 0
+            mech = self._mechanical(u, t, B, k, start=warm)
+            neg = None if mech is None else mech.negative
             rates = None
             if o.eigenvalues > 0:
-                before = None if here is None or here.spectrum is None else here.spectrum.rates
                 try:
                     rates = rx.growth_rates(self.problem, ev.hessian, B, self.factor, o.eigenvalues,
                                             start=rx.leading_mode_start(before), mechanical_negative=neg)
@@ -108,6 +165,8 @@ class SteadyCorrector(Corrector):
                     rates = None
             if rates is None:
                 rates = rx.Rates(np.empty(0, complex), None, 0.0, neg)
+            if mech is not None and len(mech.eigenvalues):
+                rates.mechanical, rates.mechanical_vectors = mech.eigenvalues, mech.vectors
             spec = decay_spectrum(rates, self.problem.mass)
         self.accounts.add("stability", _time.perf_counter() - t0)
         z, gt = (None, None)
