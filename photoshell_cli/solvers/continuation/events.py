@@ -329,7 +329,9 @@ class MechanicalLoss:
     :func:`mechanical_smallest` down through 0 (each evaluation a steady state solved and
     settled) and recorded as a :class:`..records.LossOfStability` of ``cause``
     ``"mechanical"``. Past it the state is a saddle of the held energy, which
-    :class:`Saddle`'s action leaves (:meth:`.steady.SteadyCorrector.leave`)."""
+    :class:`Saddle`'s action leaves (:meth:`.steady.SteadyCorrector.leave`); the step it
+    leaves at is the record's first split state (``stability.stop = "bifurcation"`` stops
+    after it)."""
 
     def __init__(self, tolerance: float):
         self.crossing = Crossing("mechanical stability", mechanical_smallest, 0.0, tolerance=tolerance,
@@ -349,12 +351,14 @@ class MechanicalLoss:
         vb, va = values(below), values(above)
         near = above if above is not None else obs.point
         path.state.critical_seen = True
+        # the state leaves at this step (Saddle's action): it is the first split one
         return Outcome(LossOfStability(
             cause="mechanical", time=c.time, step=c.step, bracket_time=c.bracket_time, tolerance=c.tolerance,
             evaluations=c.evaluations, wall_time=c.wall_time, critical_eigenvalues=va[:1] or vb[:1],
             eigenvalues_below=vb, eigenvalues_above=va,
             negative_above=None if near.spectrum is None else near.spectrum.rates.mechanical_negative,
-            first_crossing_step_eigenvalue=mechanical_smallest(obs.point)))
+            first_crossing_step_eigenvalue=mechanical_smallest(obs.point),
+            first_split_time=obs.point.t, first_split_step=obs.index))
 
 
 class RateCrossing:

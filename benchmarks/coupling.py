@@ -1,0 +1,376 @@
+"""The paper's scenes under both couplings, side by side (docs/coupling.md).
+
+``model.coupling = "energy"`` is the paper's formulation (the photo-curvature
+``kappa(n_f)`` inside the energy, so its torque toward the lamp acts);
+``"state"`` is the material's (kappa a state, the sheet in mechanical
+equilibrium at kappa held: MODEL.md "The coupling"). Each scene runs under
+both, as ``photoshell`` subprocesses at ``nice -n 10``:
+
+1. ``flat_normal``: ``cases/flat_normal.toml`` as written (12417 vertices): the
+   critical intensity and the cylinder at I = 1; its two wall times are the
+   speed comparison of docs/performance.md (one invocation, one after the other);
+2. ``table1_flat``: the Table 1 flat row (I_c at psi = 0 ... 60), at 3000 vertices;
+3. ``sunflower_hinge``: the tilt toward a lamp at psi = 30 of the clamped disc, the
+   pinned disc on soft springs and the pinned disc, at 3000 vertices;
+4. ``swivel_flat_pinned``: the pinned sheet under a lamp at psi = 60 turning once
+   round (does it stand edge-on?), at 3000 vertices.
+
+Runs go to ``results/coupling/COUPLING/SCENE``; a folder holding a complete run of
+the same source digest is reused (``--rerun`` runs again). ``--report`` only
+draws and writes: ``benchmarks/results/coupling.json``, the block of
+``docs/coupling.md`` between its ``coupling:results`` markers, the block of
+``docs/performance.md`` between its ``coupling:speed`` markers, and
+``docs/img/coupling_*.png``.
+
+    python benchmarks/coupling.py                  # run what is missing, then report
+    python benchmarks/coupling.py --only table1_flat sunflower_hinge
+    python benchmarks/coupling.py --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+import scene_findings as F  # noqa: E402
+
+ROOT = C.ROOT
+RUNS = ROOT / "results" / "coupling"
+IMG = C.DOCS / "img"
+PAGE = C.DOCS / "coupling.md"
+PERF = C.DOCS / "performance.md"
+RESULTS = C.RESULTS / "coupling.json"
+NICE = 10
+COUPLINGS = ("energy", "state")
+#: the scenes: (case or sweep file, is a sweep, overrides besides model.coupling)
+SCENES = {
+    "flat_normal": ("cases/flat_normal.toml", False, ()),
+    "table1_flat": ("cases/table1_flat.toml", True, ("mesh.nodes=3000",)),
+    "sunflower_hinge": ("cases/sunflower_hinge.toml", True, ("mesh.nodes=3000",)),
+    "swivel_flat_pinned": ("cases/swivel_flat_pinned.toml", False, ("mesh.nodes=3000",)),
+}
+#: the paper's Table 1, flat row (MODEL.md)
+PAPER_TABLE1 = {0: 0.0325, 15: 0.0375, 30: 0.0375, 45: 0.0450, 60: 0.0625}
+#: the swivel's turn at I = 1 (schedule time) and the step drawn
+SWIVEL_DRAWN = 1.45
+
+
+def folder(coupling, scene) -> Path:
+    return RUNS / coupling / scene
+
+
+def sets(coupling, scene) -> list[str]:
+    return [f"model.coupling={coupling}", *SCENES[scene][2]]
+
+
+def fresh(path: Path, rerun: bool) -> dict | None:
+    s = C.complete_summary(path)
+    if s is None or rerun or s["environment"].get("source_digest") != C.source_digest():
+        return None
+    return s
+
+
+def members(path: Path) -> list[Path]:
+    return sorted(p.parent for p in Path(path).glob("*/summary.json"))
+
+
+def run_scene(scene: str, rerun: bool) -> None:
+    case, sweep, _ = SCENES[scene]
+    for coupling in COUPLINGS:
+        out = folder(coupling, scene)
+        if sweep:
+            got = members(out)
+            if got and not rerun and all(fresh(m, False) is not None for m in got):
+                print(f"  reuse {C.rel(out)}", flush=True)
+                continue
+            args = ["sweep", case, "-o", out, "--jobs", "1", "-q"] + [a for s in sets(coupling, scene)
+                                                                      for a in ("--set", s)]
+        else:
+            if fresh(out, rerun) is not None:
+                print(f"  reuse {C.rel(out)}", flush=True)
+                continue
+            args = C.run_args(case, out, sets(coupling, scene)) + ["-q"]
+        wall, p = C.photoshell(args, nice=NICE)
+        print(f"  {C.rel(out)}: exit {p.returncode} in {wall:.0f} s", flush=True)
+        if p.returncode != 0:
+            print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
+
+
+def command(scene: str, coupling: str) -> str:
+    case, sweep, _ = SCENES[scene]
+    out = C.rel(folder(coupling, scene))
+    extra = " ".join(f"--set {s}" for s in sets(coupling, scene))
+    return f"photoshell {'sweep' if sweep else 'run'} {case} -o {out} {extra}".strip()
+
+
+# --------------------------------------------------------------------------- measure
+def totals(s: dict) -> dict:
+    return {"wall_time": s["wall_time"], "steps": len(s["steps"]),
+            "factorizations": sum(x.get("factorizations", 0) for x in s["steps"])}
+
+
+def shape(step: dict) -> dict:
+    k1, k2 = step["mean_principal_curvatures"]
+    return {"intensity": step["intensity"], "k1": k1, "k2": k2, "anisotropy": step["anisotropy"],
+            "rim_height": step.get("rim_height"), "axis_deg": step.get("axis_direction_deg"),
+            "m_dot_n": step["mean_m_dot_n"], "tilt_deg": step.get("normal_tilt_deg"),
+            "toward_deg": step.get("normal_tilt_toward_light_deg")}
+
+
+def first_loss(s: dict) -> dict | None:
+    b = C.first(s)
+    if b is None:
+        return None
+    return {"intensity": b["intensity"], "tolerance": b["tolerance"], "cause": b.get("cause"),
+            "evaluations": b.get("evaluations")}
+
+
+def hinge_label(s: dict) -> str:
+    b = s["case"]["boundary"]
+    if b["clamp"].get("nearest", 0) > 1:
+        return "clamped (5 vertices)"
+    k = b.get("springs", {}).get("stiffness", 0.0)
+    return f"pinned, k = {k:g}" if k else "pinned, no springs"
+
+
+def measure() -> dict:
+    out: dict = {}
+    for scene, (_, sweep, _) in SCENES.items():
+        res = {}
+        for coupling in COUPLINGS:
+            path = folder(coupling, scene)
+            if sweep:
+                rows = []
+                for m in members(path):
+                    s = C.read_summary(m)
+                    if s is None or s["status"] != "complete":
+                        rows.append({"member": m.name, "status": None if s is None else s["status"]})
+                        continue
+                    row = {"member": m.name, "status": s["status"], "digest": s.get("environment", {}).get("source_digest"),
+                           "vertices": s["mesh"]["vertices"], "critical": first_loss(s), **totals(s),
+                           "last": shape(F.at(s))}
+                    if scene == "table1_flat":
+                        row["psi"] = s["steps"][-1]["psi"]
+                    if scene == "sunflower_hinge":
+                        row["label"] = hinge_label(s)
+                    rows.append(row)
+                res[coupling] = rows
+                continue
+            s = C.read_summary(path)
+            if s is None:
+                res[coupling] = {"status": None}
+                continue
+            r = {"status": s["status"], "digest": s.get("environment", {}).get("source_digest"), "vertices": s["mesh"]["vertices"],
+                 "critical": first_loss(s), **totals(s), "last": shape(F.at(s))}
+            if scene == "swivel_flat_pinned":
+                r["drawn"] = shape(F.at(s, SWIVEL_DRAWN))
+                turn = F.turn(s)
+                if turn:
+                    r["turn"] = {"m_dot_n": [min(x["mean_m_dot_n"] for x in turn),
+                                             max(x["mean_m_dot_n"] for x in turn)],
+                                 "tilt_deg": [min(x["normal_tilt_deg"] for x in turn),
+                                              max(x["normal_tilt_deg"] for x in turn)],
+                                 "steps": len(turn)}
+            res[coupling] = r
+        out[scene] = res
+    return out
+
+
+# --------------------------------------------------------------------------- draw
+def render(args) -> bool:
+    _, p = C.photoshell(["render", *map(str, args), "-q"], nice=NICE)
+    if p.returncode != 0:
+        print("   render failed:", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
+    return p.returncode == 0
+
+
+def tile(pictures: list[tuple[str, Path]], out: Path) -> None:
+    """The pictures side by side, each with its title."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.image as mpimg
+    import matplotlib.pyplot as plt
+
+    n = len(pictures)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.2))
+    for ax, (title, png) in zip(np.atleast_1d(axes), pictures):
+        ax.imshow(mpimg.imread(png))
+        ax.set_title(title, fontsize=10)
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def pictures(res: dict) -> dict:
+    """docs/img/coupling_*.png; returns the render commands by picture."""
+    IMG.mkdir(parents=True, exist_ok=True)
+    tmp = RUNS / "pictures"
+    tmp.mkdir(parents=True, exist_ok=True)
+    made = {}
+    # flat_normal at I = 1 and the pinned swivel mid-turn, under each coupling
+    for scene, when, name in (("flat_normal", None, "coupling_flat_normal.png"),
+                              ("swivel_flat_pinned", SWIVEL_DRAWN, "coupling_swivel_pinned.png")):
+        tiles, cmds = [], []
+        for coupling in COUPLINGS:
+            src = folder(coupling, scene)
+            if C.read_summary(src) is None:
+                continue
+            png = tmp / f"{scene}_{coupling}.png"
+            args = [src, "-o", png] + ([] if when is None else ["--time", when])
+            if render(args):
+                tiles.append((f'coupling = "{coupling}"', png))
+                cmds.append(C.shown(["photoshell", "render", *map(str, args)]))
+        if tiles:
+            tile(tiles, IMG / name)
+            made[name] = cmds
+    # the hinge: the clamped disc and the pinned one, each coupling
+    tiles, cmds = [], []
+    for coupling in COUPLINGS:
+        for m in members(folder(coupling, "sunflower_hinge")):
+            s = C.read_summary(m)
+            if s is None or hinge_label(s) not in ("clamped (5 vertices)", "pinned, no springs"):
+                continue
+            png = tmp / f"hinge_{coupling}_{m.name}.png"
+            if render([m, "-o", png]):
+                tiles.append((f"{coupling}: {hinge_label(s)}", png))
+                cmds.append(C.shown(["photoshell", "render", C.rel(m), "-o", C.rel(png)]))
+    if tiles:
+        tile(tiles, IMG / "coupling_hinge.png")
+        made["coupling_hinge.png"] = cmds
+    # Table 1: I_c against psi
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    psi = sorted(PAPER_TABLE1)
+    ax.plot(psi, [PAPER_TABLE1[p] for p in psi], "ks--", label="paper (to its step 0.0025)")
+    for coupling, mark in zip(COUPLINGS, "o^"):
+        rows = [r for r in res["table1_flat"].get(coupling, []) if r.get("critical")]
+        if rows:
+            ax.plot([r["psi"] for r in rows], [r["critical"]["intensity"] for r in rows], mark + "-",
+                    label=f'coupling = "{coupling}"')
+    ax.set_xlabel("psi (deg)")
+    ax.set_ylabel("critical intensity I_c")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(IMG / "coupling_table1.png", dpi=110)
+    plt.close(fig)
+    made["coupling_table1.png"] = []
+    return made
+
+
+# --------------------------------------------------------------------------- page
+def g(x, digits=4) -> str:
+    return "—" if x is None else f"{x:.{digits}g}"
+
+
+def ic(r) -> str:
+    c = None if r is None else r.get("critical")
+    return "none" if c is None else f"{c['intensity']:.5g} ± {c['tolerance']:.1g}"
+
+
+def page(res: dict, made: dict, machine: str) -> str:
+    L = [f"Measured by `python benchmarks/coupling.py` ({machine}); every run's source digest is in "
+         "`benchmarks/results/coupling.json`. Runs at `nice -n 10`, one after another.", ""]
+    fn = res["flat_normal"]
+    L += ["### flat_normal: the critical intensity and the cylinder at I = 1", "",
+          "![flat_normal at I = 1](img/coupling_flat_normal.png)", "",
+          "| coupling | I_c | k1 at I = 1 | k2 | anisotropy | rim height | steps | factorisations | wall (s) |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    for c in COUPLINGS:
+        r = fn.get(c, {})
+        if r.get("status") != "complete":
+            L.append(f"| {c} | not run | | | | | | | |")
+            continue
+        la = r["last"]
+        L.append(f"| {c} | {ic(r)} | {g(la['k1'])} | {g(la['k2'])} | {g(la['anisotropy'], 3)} | "
+                 f"{g(la['rim_height'])} | {r['steps']} | {r['factorizations']} | {r['wall_time']:.0f} |")
+    L += ["", "Commands: " + "; ".join(f"`{command('flat_normal', c)}`" for c in COUPLINGS), ""]
+    L += ["### Table 1, flat row: I_c against psi (3000 vertices)", "", "![Table 1](img/coupling_table1.png)", "",
+          "| psi | paper | energy | state |", "|---|---|---|---|"]
+    by = {c: {r.get("psi"): r for r in res["table1_flat"].get(c, [])} for c in COUPLINGS}
+    for p in sorted(PAPER_TABLE1):
+        L.append(f"| {p} | {PAPER_TABLE1[p]} | {ic(by['energy'].get(p))} | {ic(by['state'].get(p))} |")
+    L += ["", "Commands: " + "; ".join(f"`{command('table1_flat', c)}`" for c in COUPLINGS), ""]
+    L += ["### The sunflower hinge at psi = 30 (3000 vertices), at I = 1", "",
+          "![hinge](img/coupling_hinge.png)", "",
+          "| member | coupling | I_c | mean m.n | normal tilt (deg) | tilt toward the lamp (deg) | k1 | k2 |",
+          "|---|---|---|---|---|---|---|---|"]
+    for c in COUPLINGS:
+        for r in res["sunflower_hinge"].get(c, []):
+            if r.get("status") != "complete":
+                L.append(f"| {r['member']} | {c} | {r.get('status')} | | | | | |")
+                continue
+            la = r["last"]
+            L.append(f"| {r['label']} | {c} | {ic(r)} | {g(la['m_dot_n'], 3)} | {g(la['tilt_deg'], 3)} | "
+                     f"{g(la['toward_deg'], 3)} | {g(la['k1'], 3)} | {g(la['k2'], 3)} |")
+    L += ["", "Commands: " + "; ".join(f"`{command('sunflower_hinge', c)}`" for c in COUPLINGS), ""]
+    sw = res["swivel_flat_pinned"]
+    L += ["### The pinned swivel (3000 vertices): does the sheet stand edge-on?", "",
+          f"![pinned swivel at schedule time {SWIVEL_DRAWN}](img/coupling_swivel_pinned.png)", "",
+          "| coupling | status | mean m.n during the turn | normal tilt during the turn (deg) | steps | wall (s) |",
+          "|---|---|---|---|---|---|"]
+    for c in COUPLINGS:
+        r = sw.get(c, {})
+        t = r.get("turn")
+        if r.get("status") is None:
+            L.append(f"| {c} | not run | | | | |")
+            continue
+        mn = "—" if t is None else "{:.3g} … {:.3g}".format(*t["m_dot_n"])
+        tilt = "—" if t is None else "{:.3g} … {:.3g}".format(*t["tilt_deg"])
+        L.append(f"| {c} | {r['status']} | {mn} | {tilt} | {r.get('steps', '')} | {r.get('wall_time', 0):.0f} |")
+    L += ["", "Commands: " + "; ".join(f"`{command('swivel_flat_pinned', c)}`" for c in COUPLINGS), ""]
+    if made:
+        L += ["Pictures: " + "; ".join(f"`{x}`" for cmds in made.values() for x in cmds) + "."]
+    return "\n".join(L)
+
+
+def speed(res: dict, machine: str) -> str:
+    fn = res["flat_normal"]
+    e, s = fn.get("energy", {}), fn.get("state", {})
+    if e.get("status") != "complete" or s.get("status") != "complete":
+        return "The coupling comparison has not been run (`python benchmarks/coupling.py --only flat_normal`)."
+    ratio = s["wall_time"] / e["wall_time"]
+    return "\n".join([
+        f"`cases/flat_normal.toml` as written under each coupling, one run after the other in one invocation of "
+        f"`python benchmarks/coupling.py --only flat_normal` ({machine}, `nice -n 10`):", "",
+        "| coupling | wall (s) | steps | factorisations |", "|---|---|---|---|",
+        f"| energy | {e['wall_time']:.0f} | {e['steps']} | {e['factorizations']} |",
+        f"| state | {s['wall_time']:.0f} | {s['steps']} | {s['factorizations']} |", "",
+        f"The state coupling takes {ratio:.2f} times the energy coupling's wall time (one run each, so a "
+        "ratio of single runs on a shared machine)."])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="+", choices=list(SCENES), help="these scenes only")
+    ap.add_argument("--report", action="store_true", help="draw and write from the runs there")
+    ap.add_argument("--rerun", action="store_true", help="run again even where a complete run is reused")
+    a = ap.parse_args(argv)
+    if not a.report:
+        for scene in a.only or list(SCENES):
+            print(scene, flush=True)
+            run_scene(scene, a.rerun)
+    res = measure()
+    made = pictures(res)
+    info = C.record("coupling", sys.argv[1:] if argv is None else argv)
+    machine = C.machine_line(info["machine"])
+    C.save(RESULTS, info | {"results": res, "commands": {s: {c: command(s, c) for c in COUPLINGS} for s in SCENES}})
+    C.splice(PAGE, "coupling:results", page(res, made, machine), "benchmarks/coupling.py")
+    C.splice(PERF, "coupling:speed", speed(res, machine), "benchmarks/coupling.py")
+    print(f"wrote {C.rel(RESULTS)}, {C.rel(PAGE)}, {C.rel(PERF)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
