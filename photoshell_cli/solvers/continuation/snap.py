@@ -55,6 +55,16 @@ MAX_ARCLENGTH_STEPS = 400
 MAX_SNAP_STEPS = 20
 #: A snap by minimisation may take this many times ``solver.max_iterations``.
 SNAP_ITERATIONS = 20
+
+
+def snap_budget(newton: NewtonOptions) -> NewtonOptions:
+    """``newton`` with the iterations of a snap: a minimisation from an unstable state down to
+    the stable one below may take ``SNAP_ITERATIONS`` times ``solver.max_iterations``."""
+    longer = SNAP_ITERATIONS * newton.max_iterations
+    return NewtonOptions(**{**{f.name: getattr(newton, f.name) for f in fields(newton)},
+                            "max_iterations": longer, "max_curvature_steps": longer})
+
+
 #: Push off a fold's state along the curve's way, relative to the problem's size, before a snap.
 SNAP_PUSH = 1e-4
 #: Secant evaluations of a fold's position.
@@ -337,10 +347,8 @@ def snap_by_minimisation(path, index, on_step, wall0, clock, failed, fold=None):
         u_from, t_from = here.u, here.t
         t_target = min(here.t + o.step, path.steps.end)
         start = here.u
-    budget = NewtonOptions(**{**{f.name: getattr(o.newton, f.name) for f in fields(o.newton)},
-                              "max_iterations": SNAP_ITERATIONS * o.newton.max_iterations,
-                              "max_curvature_steps": SNAP_ITERATIONS * o.newton.max_iterations})
-    r = minimize(path.problem, start, t_target, path.factor, budget, eigensolver=path.corrector.eigensolver)
+    r = minimize(path.problem, start, t_target, path.factor, snap_budget(o.newton),
+                 eigensolver=path.corrector.eigensolver)
     path.accounts.absorb(r)
     if not r.converged:
         return None

@@ -36,6 +36,7 @@ from .. import relaxation as rx
 from .. import spectrum as sp
 from ..newton import minimize, solve
 from .point import Corrector, jump, moved_along
+from .snap import snap_budget
 from .state import Point
 
 #: The mechanical matrix's smallest eigenpairs computed at each steady state (the buckling
@@ -51,13 +52,13 @@ RELAXED = 1e-6
 def held_descent(problem, u, t, start, factor, options, *, relaxations=0, method="lobpcg"):
     """``(result, relaxations)``: the minimum of ``problem.held(u, t)`` (the potential
     problem of the state ``u``'s photo-curvature held) from ``start``, on ``factor`` (a
-    symmetric solver's); then up to ``relaxations`` times the held problem of the minimum's
+    symmetric solver's; a snap's budget of iterations, :func:`.snap.snap_budget`); then up to ``relaxations`` times the held problem of the minimum's
     own photo-curvature, minimised again from it, until a minimisation moves no vertex
     farther than ``RELAXED`` of the size (module doc). ``result`` is the last minimisation's
     (not converged if one failed); ``relaxations`` how many were made."""
     held = problem.held(u, t)
     eig = sp.eigensolver_for(held, method)
-    r = minimize(held, start, t, factor, options, eigensolver=eig)
+    r = minimize(held, start, t, factor, snap_budget(options), eigensolver=eig)
     done = 0
     while r.converged and done < relaxations:
         held = problem.held(r.u, t)
