@@ -166,7 +166,7 @@ def path_follower(case, model, schedule):
     # general matrix, its mechanical Hessian as a symmetric one
     solver = linear_solver(case, problem.pattern, unsymmetric=True)
     integrator = Integrator(problem, solver, options, mechanical_solver=linear_solver(case, problem.pattern),
-                            **span)
+                            scheme=kinetics["scheme"], tolerance=kinetics.get("tolerance"), **span)
     return problem, integrator, solver, options
 
 
@@ -244,7 +244,10 @@ def describe_kinetics(case) -> dict:
     """summary.json ``model.kinetics`` (empty for a static case)."""
     L = case.data["light"]
     k = L.get("kinetics")
-    return {} if k is None else {"kinetics": {"tau": k["tau"], "law": k["law"], "shadows": L["shadows"]}}
+    if k is None:
+        return {}
+    scheme = {"scheme": k["scheme"]} | ({"tolerance": k["tolerance"]} if "tolerance" in k else {})
+    return {"kinetics": {"tau": k["tau"], "law": k["law"], "shadows": L["shadows"]} | scheme}
 
 
 def open_folder(case, directory: Path, *, overwrite: bool, resume: bool) -> rf.RunFolder:

@@ -199,6 +199,12 @@ def _keys(table: dict, path: _Path, keys: tuple[Key, ...], ctx: dict) -> dict:
 def _fill(out: dict, table: dict, key: Key, path: _Path, ctx: dict) -> None:
     """Convert ``table[key.name]`` (or the default) into ``out[key.name]``."""
     name = key.name
+    if key.only_when is not None and out.get(key.only_when[0]) != key.only_when[1]:
+        other, needs = key.only_when
+        if name in table:
+            raise _Invalid(f"applies only when {format_key((*path[:-1], other))} = {format_value(needs)}, "
+                           f"got {format_value(table[name])} with {format_value(out.get(other))}", path)
+        return
     if name in table:
         raw, given = table[name], True
     elif key.default is REQUIRED:

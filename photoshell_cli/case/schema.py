@@ -82,6 +82,11 @@ class Key:
     #: ``(name, value)``, e.g. ``("pattern", "defect")``: missing when that key has that value.
     required_when: tuple[str, Any] | None = None
 
+    #: For a key that applies only when an earlier key of its table has a value: ``(name,
+    #: value)``, e.g. ``("scheme", "tr_bdf2")``. Otherwise it is absent from the resolved case,
+    #: and giving it is an error.
+    only_when: tuple[str, Any] | None = None
+
     @property
     def section(self) -> str:
         return self.path.split(".")[0]
@@ -125,6 +130,14 @@ COUPLINGS = ("energy", "state")
 GIVEN = "__given__"
 #: ``light.kinetics.law``: photo-stationary relaxation, or the paper's pure accumulation.
 KINETIC_LAWS = ("relax", "accumulate")
+#: ``light.kinetics.scheme``: adaptive TR-BDF2 (second order, error-controlled), or backward
+#: Euler at the fixed step ``light.step`` (first order).
+KINETIC_SCHEMES = ("tr_bdf2", "backward_euler")
+#: ``light.kinetics.tolerance``'s default: the local error of the photo-curvature per step
+#: relative to its scale. The step response of cases/kinetics_step.toml (3000 vertices) then
+#: follows its reference to about 1e-4 of the static rim height (docs/kinetics.md,
+#: benchmarks/kinetics_scheme.py).
+KINETIC_TOLERANCE = 1e-4
 #: The paper's material (its appendix, from Korner et al. 2020): photocompliance (m^2/W)
 #: and penetration depth (m).
 PAPER_PHOTOCOMPLIANCE, PAPER_PENETRATION_DEPTH = 5.4e-5, 0.56e-6
@@ -132,6 +145,10 @@ PAPER_PHOTOCOMPLIANCE, PAPER_PENETRATION_DEPTH = 5.4e-5, 0.56e-6
 LOAD_STEP = 0.0025
 #: The time step of a kinetic run (``light.step``'s default there), in units of ``tau``.
 KINETIC_STEP = 0.1
+#: ``light.max_step``'s default of an adaptive (TR-BDF2) kinetic run, in units of ``tau``: the
+#: error control picks the steps below it; Newton on a step much longer than ``tau`` starts far
+#: from its answer.
+KINETIC_MAX_STEP = 1.0
 #: The smallest step's default (``light.min_step``), in schedule time.
 MIN_STEP = 1e-6
 #: ``light.max_step``'s default on a load path, in ``light.step``s: where nothing is critical the
@@ -178,10 +195,16 @@ def _thickness(t: float, ctx: dict) -> str | None:
 
 
 def _max_step_default(ctx: dict) -> float:
-    """``MAX_STEP_FACTOR`` steps on a load path (the paper's cases: 0.05 for 0.0025); ``step``
-    itself in a kinetic run (its time steps are the integrator's accuracy)."""
+    """``MAX_STEP_FACTOR`` steps on a load path (the paper's cases: 0.05 for 0.0025); in a
+    kinetic run ``step`` itself under backward Euler (its time steps are its accuracy), and
+    ``KINETIC_MAX_STEP`` tau (at least ``step``) under TR-BDF2 (its error control sizes them)."""
     step = ctx["light"]["step"]
-    return step if ctx["light"].get("kinetics") is not None else MAX_STEP_FACTOR * step
+    kinetics = ctx["light"].get("kinetics")
+    if kinetics is None:
+        return MAX_STEP_FACTOR * step
+    if kinetics["scheme"] == "backward_euler":
+        return step
+    return max(step, KINETIC_MAX_STEP * kinetics["tau"])
 
 
 def _kinetic(ctx: dict) -> bool:
@@ -436,7 +459,9 @@ KEYS: tuple[Key, ...] = (
         "gets no light, evaluated on the state at the start of each time step. Needs "
         "[light.kinetics].", _shadows),
     Key("light.step", "float", _step_default, "schedule time",
-        "Nominal load step (> 0). Default 0.0025; in a kinetic run 0.1 tau (seconds).", gt(0),
+        "Nominal load step (> 0). Default 0.0025; in a kinetic run 0.1 tau (seconds): the "
+        "time step of backward Euler, the first step of TR-BDF2 (and its first after each "
+        "keyframe).", gt(0),
         default_doc="0.0025 (0.1 tau with kinetics)"),
     Key("light.min_step", "float", lambda ctx: min(MIN_STEP, ctx["light"]["step"]), "schedule time",
         "Smallest step before giving up (> 0, <= step).", _min_step,
@@ -446,8 +471,9 @@ KEYS: tuple[Key, ...] = (
         "nothing is critical: up to the first critical point it stays `step` while an eigenvalue "
         "falls, and it is held to half the load in which one would reach zero "
         "(docs/stability.md). Default: 20 `step` on a load path (0.05, as the paper's cases "
-        "set it); `step` in a kinetic run (the resolved case holds the number).", _max_step,
-        default_doc="20 step (step with kinetics)"),
+        "set it); in a kinetic run max(`step`, tau) under `light.kinetics.scheme = \"tr_bdf2\"`, "
+        "`step` under \"backward_euler\" (the resolved case holds the number).", _max_step,
+        default_doc="20 step (with kinetics: tau under tr_bdf2, step under backward_euler)"),
     # solver
     Key("solver.tolerance", "float", 1e-9, "",
         "Convergence when the relative residual ||g|| / ||f_internal|| is below this "
@@ -587,6 +613,21 @@ KINETICS_KEYS: tuple[Key, ...] = (
         '"relax": tau dkappa/dt = kappa_eq - kappa (photo-stationary relaxation, Korner et al. '
         '2020); "accumulate": tau dkappa/dt = kappa_eq (the paper\'s equation as written, no '
         "relaxation). kappa_eq = I (m . n) kappa0 on a lit element.", one_of(*KINETIC_LAWS)),
+    Key("scheme", "str", KINETIC_SCHEMES[0], "",
+        '"tr_bdf2": TR-BDF2 (a trapezoid stage to gamma dt, gamma = 2 - sqrt(2), then a BDF2 '
+        "stage to dt; second order, L-stable), each step's size chosen by its embedded error "
+        "estimate against `tolerance`, starting at `light.step` (again after each keyframe), "
+        'within `light.min_step` and `light.max_step`; "backward_euler": one backward-Euler '
+        "step of `light.step` (first order; halved only when Newton fails).",
+        one_of(*KINETIC_SCHEMES)),
+    Key("tolerance", "float", KINETIC_TOLERANCE, "",
+        'The error a "tr_bdf2" step may make (0 < tolerance < 1): the estimated local error of '
+        "the photo-curvature kappa per step, at its worst element, relative to its scale (the "
+        "schedule's largest I kappa0, or the largest |kappa| if that is larger); a step above "
+        "it is rejected and retried smaller. The default 1e-4 follows the step response of "
+        "cases/kinetics_step.toml to about 1e-4 of its static rim height (docs/kinetics.md). "
+        'Only with scheme = "tr_bdf2".', _tolerance, default_doc='`1e-4` (with "tr_bdf2")',
+        only_when=("scheme", KINETIC_SCHEMES[0])),
 )
 
 #: How a watched scalar may cross its value (``events.crossing[i].direction``).
@@ -827,12 +868,18 @@ def markdown() -> str:
         "",
         "`[light.kinetics]` makes each element's photo-curvature `kappa` a state that lags the "
         "light (MODEL.md, \"Photo-kinetics\"; docs/kinetics.md). Keyframe times, `light.step`, "
-        "`min_step` and `max_step` are then in seconds. Each time step is one backward-Euler "
-        "minimisation: `kappa_new = (kappa_old + (dt/tau) kappa_eq) / (1 + dt/tau)` for "
-        "\"relax\", `kappa_old + (dt/tau) kappa_eq` for \"accumulate\", with `kappa_eq = I v "
-        "(m . n) kappa0` at the new state (`v` = 0 for a shadowed element with "
-        "`light.shadows`). `kappa` starts at 0, is written to the XDMF as the cell field "
-        "`photo_curvature` (the factor of kappa0) and to `state.npz`.",
+        "`min_step` and `max_step` are then in seconds. Each time step holds the sheet in "
+        "mechanical equilibrium at the photo-curvature of the step's end, which follows the rate "
+        "law with the normals there (state-coupled). By default (`scheme = \"tr_bdf2\"`) a step "
+        "is two such implicit stages, a trapezoid one to `gamma dt` and a BDF2 one to `dt` "
+        "(second order), whose embedded error estimate sizes the next step against `tolerance`; "
+        "`scheme = \"backward_euler\"` takes steps of `light.step`: `kappa_new = (kappa_old + "
+        "(dt/tau) kappa_eq) / (1 + dt/tau)` for \"relax\", `kappa_old + (dt/tau) kappa_eq` for "
+        "\"accumulate\", with `kappa_eq = I v (m . n) kappa0` at the new state (`v` = 0 for a "
+        "shadowed element with `light.shadows`). Either way the steady state under constant light "
+        "is the state-coupled static equilibrium, whatever the step. `kappa` starts at 0, is "
+        "written to the XDMF as the cell field `photo_curvature` (the factor of kappa0) and to "
+        "`state.npz`.",
         "",
         "```toml",
         "[light.kinetics]",

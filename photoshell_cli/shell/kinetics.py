@@ -8,7 +8,7 @@ same ``K0``, so one number per face holds it). The rate law, with ``s = I v
 * ``"relax"``:      ``tau dc/dt = s - c``;
 * ``"accumulate"``: ``tau dc/dt = s`` (the paper's equation as written).
 
-A time step from ``t0`` to ``t1`` is backward Euler with ``h = (t1 - t0) / tau``:
+A backward-Euler time step from ``t0`` to ``t1``, with ``h = (t1 - t0) / tau``, is
 ``c1 = A c0 + B s(r1)`` with ``(A, B) = (1 / (1 + h), h / (1 + h))`` or ``(1, h)``,
 together with the mechanical equilibrium ``dE/dr (r1; kappa1) = 0`` at the
 photo-curvature ``kappa1 = c1 K0`` held (MODEL.md "Photo-kinetics"). ``c1`` is
@@ -24,11 +24,18 @@ it is withdrawn.) ``tau -> 0`` gives ``A -> 0``, ``B -> 1``: the static
 state-coupled model. Shadows (``v``) are evaluated on the state at the start of
 the step (lagged) along the light's direction there.
 
+A stage of a higher-order scheme (TR-BDF2, :mod:`..solvers.kinetic`) is the same
+problem with another known part: ``c = K + w dc/dt (c, r)`` at the stage's end, with
+``K`` and ``w`` (seconds) given by the integrator, is ``c = A K + B s(r)`` with the
+backward-Euler ``(A, B)`` of ``h = w / tau`` (:meth:`StepProblem.stage`).
+
 :class:`KineticShellProblem` is the history protocol the time integrator
 (:mod:`..solvers.kinetic`) knows: ``initial_history()``, ``step(history, u0,
 t0)`` (a :class:`~..solvers.problem.Problem` whose load parameter is the
-step's end time) and ``advance(step, u1, t1)``. The history is a (2, F)
-array: row 0 the state ``c``, row 1 the visibility the step that made it used.
+step's end time, which also offers the differential state ``c`` as ``state``,
+its ``rate``, ``stage`` and ``value``), ``advance(step, u1, t1)`` and
+``state_scale``. The history is a (2, F) array: row 0 the state ``c``, row 1
+the visibility the step that made it used.
 """
 
 from __future__ import annotations
@@ -59,16 +66,47 @@ class StepProblem(StateShellProblem):
     :meth:`held` the potential problem of that photo-curvature held (what the sheet
     minimises on the mechanical time scale when it snaps)."""
 
-    def __init__(self, model, schedule: Schedule, tau: float, law: str, history: np.ndarray, t0: float):
+    def __init__(self, model, schedule: Schedule, tau: float, law: str, history: np.ndarray, t0: float,
+                 known: np.ndarray | None = None, weight: float | None = None):
         super().__init__(model, schedule)
         self.tau, self.law, self.t0 = float(tau), law, float(t0)
         self.history = history
+        #: a stage's ``c = known + weight dc/dt`` (:meth:`stage`); None: backward Euler from t0
+        self.known, self.weight = known, weight
 
     def light(self, t: float) -> Light:
         I, psi, theta = self.schedule.at(t)
-        A, B = euler_coefficients(max(t - self.t0, 0.0) / self.tau, self.law)
+        if self.weight is None:
+            A, B = euler_coefficients(max(t - self.t0, 0.0) / self.tau, self.law)
+            known = self.history[0]
+        else:
+            A, B = euler_coefficients(self.weight / self.tau, self.law)
+            known = self.known
         base = Light.of(I, psi, theta)
-        return Light(base.intensity, base.direction, weight=B * self.history[1], offset=A * self.history[0])
+        return Light(base.intensity, base.direction, weight=B * self.history[1], offset=A * known)
+
+    # -- the stages of a higher-order scheme (module doc) ---------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """The differential state ``c`` at the step's start (F,)."""
+        return self.history[0]
+
+    def rate(self, c: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
+        """``dc/dt`` (per second) at the photo-curvature ``c``, the state ``u`` and time ``t``,
+        with the step's visibility: ``(s - c) / tau`` or ``s / tau``."""
+        base = self.schedule.light(t)
+        s = self.model.photo_factor(u, Light(base.intensity, base.direction, weight=self.history[1]))
+        return (s - c) / self.tau if self.law == RELAX else s / self.tau
+
+    def stage(self, known: np.ndarray, weight: float) -> "StepProblem":
+        """The implicit stage ``c = known + weight dc/dt (c, r)`` at its end (``weight`` in
+        seconds, >= 0), with this step's visibility: the same problem, another offset."""
+        return StepProblem(self.model, self.schedule, self.tau, self.law, self.history, self.t0,
+                           known=known, weight=float(weight))
+
+    def value(self, u: np.ndarray, t: float) -> np.ndarray:
+        """The photo-curvature ``c`` of the solution ``u`` at ``t`` (F,)."""
+        return self.model.photo_factor(u, self.light(t))
 
     def load_derivative(self, u, t):
         raise NotImplementedError("a kinetic step has no load tangent (the history changes with the step)")
@@ -117,6 +155,11 @@ class KineticShellProblem:
         self.tau, self.law, self.shadows = float(tau), law, bool(shadows)
         base = ShellProblem(model, schedule)
         self.n, self.pattern, self.size, self.mass = base.n, base.pattern, base.size, base.mass
+
+    @property
+    def state_scale(self) -> float:
+        """The scale of ``c``: the schedule's largest intensity (``c = I (m . n)`` at rest)."""
+        return float(np.max(np.abs(self.schedule.intensity)))
 
     def initial_history(self) -> np.ndarray:
         F = len(self.model.triangles)

@@ -8,6 +8,7 @@ besides ``n``, ``pattern``, ``mass`` and ``size`` (:mod:`.problem`),
                             from the state ``u0`` with ``history`` at ``t0``; its load
                             parameter is the step's end time ``t1 > t0``;
 ``advance(step, u1, t1)``   the history at ``t1`` once the step ended in ``u1``;
+``state_scale``             (TR-BDF2) the scale of the differential state, the error's unit;
 ``potential``               (optional, True if absent) whether each step is an energy's
                             minimisation, or a non-potential problem (:mod:`.problem`):
                             the zero of a residual ``F`` with a non-symmetric Jacobian,
@@ -15,6 +16,42 @@ besides ``n``, ``pattern``, ``mass`` and ``size`` (:mod:`.problem`),
                             inertia is the state's stability and whose ``held(u, t)`` is
                             the potential problem a mechanically unstable state goes down
                             on (photo-kinetics: the photo-curvature held).
+
+and, for the scheme ``"tr_bdf2"``, the step problem ``step(history, u0, t0)`` is also the
+owner of the differential state ``y`` (an array; photo-kinetics: the photo-curvature) and its
+rate law ``dy/dt = f(y, u, t)``:
+
+``step.state``              ``y0``, the differential state at the step's start;
+``step.rate(y, u, t)``      ``f`` at ``y``, the state ``u`` and time ``t``;
+``step.stage(known, w)``    the :class:`~.problem.Problem` of an implicit stage: its zero ``u``
+                            at its load parameter ``t`` (the stage's end time) makes
+                            ``y = known + w f(y, u, t)`` (``w`` in the problem's time units);
+                            ``advance(stage, u, t)`` is the history there;
+``stage.value(u, t)``       that ``y``.
+
+The integrator owns the scheme's coefficients (a fact of the method); the problem owns what
+``y`` is, how it moves, and how a stage problem holds it. **Backward Euler** (``scheme =
+"backward_euler"``) is the step problem itself at ``t1``: ``y1 = y0 + dt f1``. **TR-BDF2**
+(``"tr_bdf2"``; Bank et al. 1985, Hosea and Shampine 1996) is two such stages with the same
+implicit weight ``gamma dt / 2`` (:data:`GAMMA` ``= 2 - sqrt(2)``): a trapezoid stage to
+``t0 + gamma dt``, ``y_g = (y0 + (gamma dt / 2) f0) + (gamma dt / 2) f_g``, then a BDF2 stage
+to ``t1``, ``y1 = (BDF2_NEW y_g - BDF2_OLD y0) + BDF2_WEIGHT dt f1``: one-step, self-starting,
+second order and L-stable; a fixed point (``f = 0``) of the rates is a fixed point of both
+stages, whatever ``dt``. ``f0`` is evaluated at the start state (nothing is kept between steps:
+the history and a resume stay the backward-Euler ones). Its embedded estimate of the local
+error of ``y1`` is ``est = 2 k dt (f0 / gamma - f_g / (gamma (1 - gamma)) + f1 / (1 - gamma))``,
+``k =`` :data:`ERROR_CONSTANT`: ``k dt^3 y'''`` to leading order, which is ``y(t1) - y1``
+(tests/solvers/test_kinetic.py checks it on ``y' = -y``). Its size is ``error = max |est| /
+scale``, ``scale`` the larger of ``state_scale`` and the largest ``|y|`` at the step's ends.
+
+With a ``tolerance``, TR-BDF2 sizes its steps by the error (the standard controller): a step
+whose ``error <= tolerance`` is accepted and the next one is ``dt clamp(SAFETY (tolerance /
+error)^(1/3), SHRINK_LIMIT, GROW_LIMIT)`` (within ``min_step`` and ``max_step``); a larger one is
+rejected and tried again at that smaller size (an error still above ``tolerance`` below
+``min_step`` is a ConvergenceError). After a landing point (the schedule's rate may jump
+there) and after a snap the next step starts again at no more than ``step``. Without a
+tolerance its steps are sized as backward Euler's (below), which with ``max_step = step`` is a
+fixed step (the observed-order tests).
 
 :class:`Integrator` walks the schedule with the path follower's step control
 (:class:`~.continuation.steps.StepControl`: the step starts at ``step``, grows by ``grow``
@@ -35,7 +72,9 @@ on by itself.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import time as _time
 
 import numpy as np
@@ -54,6 +93,38 @@ from .records import Snap, StepRecord
 
 #: A time step that would end within this fraction of itself before a landing point ends on it.
 LANDING_STRETCH = 0.25
+#: The schemes of a time step (module doc).
+BACKWARD_EULER, TR_BDF2 = "backward_euler", "tr_bdf2"
+SCHEMES = (BACKWARD_EULER, TR_BDF2)
+#: TR-BDF2's stage fraction: the trapezoid stage ends at ``t0 + GAMMA dt``; with this value
+#: both stages have the implicit weight ``GAMMA dt / 2``, and the scheme is L-stable.
+GAMMA = 2.0 - math.sqrt(2.0)
+#: The BDF2 stage ``y1 = BDF2_NEW y_gamma - BDF2_OLD y0 + BDF2_WEIGHT dt f1``.
+BDF2_NEW = 1.0 / (GAMMA * (2.0 - GAMMA))
+BDF2_OLD = (1.0 - GAMMA) ** 2 / (GAMMA * (2.0 - GAMMA))
+BDF2_WEIGHT = (1.0 - GAMMA) / (2.0 - GAMMA)
+#: TR-BDF2's local error constant ``k``: ``y(t0 + dt) - y1 = k dt^3 y''' + O(dt^4)``.
+ERROR_CONSTANT = (-3.0 * GAMMA**2 + 4.0 * GAMMA - 2.0) / (12.0 * (2.0 - GAMMA))
+#: The order of the local error (the controller's exponent is its inverse).
+ERROR_ORDER = 3
+#: The error controller: the step it proposes is this fraction of the one the estimate
+#: allows, and changes by at least ``SHRINK_LIMIT`` and at most ``GROW_LIMIT`` times at once.
+SAFETY = 0.9
+SHRINK_LIMIT = 0.2
+GROW_LIMIT = 5.0
+
+
+def error_estimate(f0, f_gamma, f1, dt: float):
+    """TR-BDF2's embedded estimate of the local error of ``y1`` over a step ``dt`` from the
+    rates at its start, its trapezoid stage and its end (module doc)."""
+    return (2.0 * ERROR_CONSTANT * dt) * (f0 / GAMMA - f_gamma / (GAMMA * (1.0 - GAMMA)) + f1 / (1.0 - GAMMA))
+
+
+def step_factor(error: float, tolerance: float) -> float:
+    """The controller's factor on the step after one of ``error`` (module doc)."""
+    if error <= 0.0:
+        return GROW_LIMIT
+    return min(GROW_LIMIT, max(SHRINK_LIMIT, SAFETY * (tolerance / error) ** (1.0 / ERROR_ORDER)))
 
 
 class Integrator:
@@ -61,10 +132,16 @@ class Integrator:
 
     Its interface is the path follower's (``initial``, ``run``, ``state``,
     ``restore``, ``events``, ``stopped``), plus ``history``: the history of the
-    last completed step."""
+    last completed step. ``scheme`` is one of :data:`SCHEMES`; ``tolerance`` (TR-BDF2
+    only) turns its error control on."""
 
     def __init__(self, problem, solver, options: PathOptions, *, start: float, end: float, landings=(),
-                 mechanical_solver=None):
+                 mechanical_solver=None, scheme: str = BACKWARD_EULER, tolerance: float | None = None):
+        if scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, not {scheme!r}")
+        if tolerance is not None and not (scheme == TR_BDF2 and 0.0 < tolerance < 1.0):
+            raise ValueError(f"a tolerance in (0, 1) sizes TR-BDF2's steps, got {tolerance!r} for {scheme!r}")
+        self.scheme, self.tolerance = scheme, tolerance
         self.problem = problem
         self.options = options
         self.start, self.end = float(start), float(end)
@@ -189,19 +266,26 @@ class Integrator:
             spec = self._analyse(step, r, t)
         return r, spec
 
-    def _record(self, index, r, t, spec, cuts, wall0) -> StepRecord:
+    def _record(self, index, r, t, spec, cuts, wall0, error=None, rejected=0) -> StepRecord:
         return rec_.step_record(index, t, r, spec, cuts=cuts, branch=self.branch,
                                 wall_time=_time.perf_counter() - wall0, path="time", path_time=t,
+                                scheme=self.scheme, error_estimate=error, rejected_steps=rejected,
                                 **self.accounts.record())
 
-    def _complete(self, step, r, t, spec, index, cuts, wall0, on_step, sizes=None):
+    def _complete(self, step, r, t, spec, index, cuts, wall0, on_step, sizes=None, next_dt=None, error=None,
+                  rejected=0):
         """Commit a converged step: the history, the record, the next start, and (``sizes =
-        (taken, tried)``) the next step's size, before the step is handed on with the state."""
+        (taken, tried)``, or the error control's ``next_dt``) the next step's size, before the
+        step is handed on with the state."""
         events = len(self.events)
         r, spec = self._escape(step, r, t, spec, index, wall0)
+        snapped = len(self.events) > events
         if sizes is not None:
             self.dt = self.steps.after(*sizes, r.iterations, cuts)
-        snapped = len(self.events) > events
+        elif next_dt is not None:
+            # after a landing point (the schedule's rate may jump) or a snap: start again small
+            restart = snapped or self.steps.on_landing(t)
+            self.dt = min(next_dt, self.options.step) if restart else next_dt
         self.history = self.problem.advance(step, r.u, t)
         self._vectors = None if spec is None else spec.vectors
         self._result = r
@@ -210,7 +294,7 @@ class Integrator:
         # jumps here (a landing point) or the state jumped (a snap)
         self._previous = None if on_landing or snapped or self._here is None else self._here
         self._here = (r.u, t)
-        on_step(self._record(index, r, t, spec, cuts, wall0), r.u)
+        on_step(self._record(index, r, t, spec, cuts, wall0, error, rejected), r.u)
         self.accounts.reset()
         return r
 
@@ -240,6 +324,14 @@ class Integrator:
             wall0 = _time.perf_counter()
             self.accounts.reset()
             step = self.problem.step(self.history, u, t)
+            if self.scheme == TR_BDF2:
+                last, r, t_next, cuts, rejected, error, next_dt = self._tr_bdf2(step, u, t, index)
+                spec = self._analyse(last, r, t_next)
+                index += 1
+                r = self._complete(last, r, t_next, spec, index, cuts, wall0, on_step, next_dt=next_dt, error=error,
+                                   rejected=rejected)
+                u, t = r.u, t_next
+                continue
             dt, cuts = self.dt, 0
             while True:
                 t_next = self.steps.land(t, dt)
@@ -259,6 +351,56 @@ class Integrator:
             r = self._complete(step, r, t_next, spec, index, cuts, wall0, on_step, sizes=(taken, dt))
             u, t = r.u, t_next
         return "complete"
+
+    def _tr_bdf2(self, step, u, t, index):
+        """One accepted TR-BDF2 step from ``u`` at ``t`` (module doc): ``(last stage, its
+        result, t1, cuts, rejected tries, error, next step)``. A stage whose Newton fails
+        halves the step (a cut), an error above the tolerance shrinks it (a rejection)."""
+        o = self.options
+        y0 = step.state
+        f0 = step.rate(y0, u, t)
+        dt, cuts, rejected = self.dt, 0, 0
+        while True:
+            t_next = self.steps.land(t, dt)
+            taken = t_next - t
+            t_mid = t + GAMMA * taken
+            first = step.stage(y0 + (0.5 * GAMMA * taken) * f0, 0.5 * GAMMA * taken)
+            r = self._correct(first, self._predict(t_mid), t_mid)
+            if r.converged:
+                y_mid = first.value(r.u, t_mid)
+                f_mid = step.rate(y_mid, r.u, t_mid)
+                u_mid, iterations = r.u, r.iterations
+                last = step.stage(BDF2_NEW * y_mid - BDF2_OLD * y0, BDF2_WEIGHT * taken)
+                r = self._correct(last, u_mid + (u_mid - u) * ((t_next - t_mid) / (t_mid - t)), t_next)
+            if not r.converged:
+                cuts += 1
+                dt = 0.5 * taken
+                if self.steps.exhausted(cuts, dt):
+                    raise ConvergenceError(
+                        f"Newton failed at step {index + 1} (time {t_next:.6g}) after {cuts - 1} step cuts: "
+                        f"{r.reason}; try a smaller light.step or a larger solver.max_iterations",
+                        step=index + 1, time=t_next)
+                continue
+            r = dataclasses.replace(r, iterations=iterations + r.iterations)  # both stages'
+            y1 = last.value(r.u, t_next)
+            est = error_estimate(f0, f_mid, step.rate(y1, r.u, t_next), taken)
+            scale = max(float(self.problem.state_scale), float(np.abs(y0).max(initial=0.0)),
+                        float(np.abs(y1).max(initial=0.0))) or 1.0
+            error = float(np.abs(est).max(initial=0.0)) / scale
+            if self.tolerance is None:
+                return last, r, t_next, cuts, rejected, error, self.steps.after(taken, dt, r.iterations, cuts)
+            factor = step_factor(error, self.tolerance)
+            if error <= self.tolerance:
+                # a step cut short by a landing point says little about the next one's size
+                proposed = max(taken * factor, dt) if taken < dt else taken * factor
+                return last, r, t_next, cuts, rejected, error, min(max(proposed, o.min_step), o.max_step)
+            rejected += 1
+            dt = taken * factor
+            if dt < o.min_step:
+                raise ConvergenceError(
+                    f"the time step's error estimate {error:.3g} exceeds the tolerance {self.tolerance:.3g} at "
+                    f"step {index + 1} (time {t:.6g}) even at the smallest step; try a smaller light.min_step "
+                    "or a larger light.kinetics.tolerance", step=index + 1, time=t_next)
 
     # -- resume ----------------------------------------------------------------------
     def state_arrays(self) -> dict:

@@ -251,9 +251,19 @@ class StepRecord:
     time_solve: float = 0.0
     time_line_search: float = 0.0
     time_tangent: float = 0.0
+    #: a time step's scheme (``"backward_euler"``, ``"tr_bdf2"``; None on a load path, whose
+    #: records then leave out these three), its embedded estimate of the local error of the
+    #: differential state relative to its scale (None without one: at most the tolerance on
+    #: an accepted step), and the tries the error control rejected before it
+    scheme: str | None = None
+    error_estimate: float | None = None
+    rejected_steps: int = 0
 
     def as_dict(self) -> dict:
         d = asdict(self)
+        if d["scheme"] is None:
+            for k in ("scheme", "error_estimate", "rejected_steps"):
+                del d[k]
         parts = d.pop("energy_parts")
         for k, v in parts.items():
             d[f"{k}_energy" if not k.endswith("energy") else k] = v
