@@ -134,10 +134,11 @@ KINETIC_LAWS = ("relax", "accumulate")
 #: Euler at the fixed step ``light.step`` (first order).
 KINETIC_SCHEMES = ("tr_bdf2", "backward_euler")
 #: ``light.kinetics.tolerance``'s default: the local error of the photo-curvature per step
-#: relative to its scale. The step response of cases/kinetics_step.toml (3000 vertices) then
-#: follows its reference to about 1e-4 of the static rim height (docs/kinetics.md,
-#: benchmarks/kinetics_scheme.py).
-KINETIC_TOLERANCE = 1e-4
+#: relative to its scale. The global error of the rim height is a few times the tolerance to
+#: the power 2/3 (the relaxation damps what the steps leave behind): at this default the step
+#: response of cases/kinetics_step.toml follows its reference to below 1e-4 of the static rim
+#: height (8e-5 at 300 vertices, 3e-4 at a tolerance of 1e-4; benchmarks/kinetics_scheme.py).
+KINETIC_TOLERANCE = 1e-5
 #: The paper's material (its appendix, from Korner et al. 2020): photocompliance (m^2/W)
 #: and penetration depth (m).
 PAPER_PHOTOCOMPLIANCE, PAPER_PENETRATION_DEPTH = 5.4e-5, 0.56e-6
@@ -624,9 +625,10 @@ KINETICS_KEYS: tuple[Key, ...] = (
         'The error a "tr_bdf2" step may make (0 < tolerance < 1): the estimated local error of '
         "the photo-curvature kappa per step, at its worst element, relative to its scale (the "
         "schedule's largest I kappa0, or the largest |kappa| if that is larger); a step above "
-        "it is rejected and retried smaller. The default 1e-4 follows the step response of "
-        "cases/kinetics_step.toml to about 1e-4 of its static rim height (docs/kinetics.md). "
-        'Only with scheme = "tr_bdf2".', _tolerance, default_doc='`1e-4` (with "tr_bdf2")',
+        "it is rejected and retried smaller. The rim height's error is then a few tolerance^(2/3): "
+        "the default 1e-5 follows the step response of cases/kinetics_step.toml to below 1e-4 of "
+        "its static rim height (benchmarks/kinetics_scheme.py). "
+        'Only with scheme = "tr_bdf2".', _tolerance, default_doc='`1e-5` (with "tr_bdf2")',
         only_when=("scheme", KINETIC_SCHEMES[0])),
 )
 
