@@ -47,7 +47,8 @@ scale``, ``scale`` the larger of ``state_scale`` and the largest ``|y|`` at the 
 With a ``tolerance``, TR-BDF2 sizes its steps by the error (the standard controller): a step
 whose ``error <= tolerance`` is accepted and the next one is ``dt clamp(SAFETY (tolerance /
 error)^(1/3), SHRINK_LIMIT, GROW_LIMIT)`` (within ``min_step`` and ``max_step``); a larger one is
-rejected and tried again at that smaller size (an error still above ``tolerance`` below
+rejected and tried again at that smaller size (at most ``REJECT_LIMIT`` of it; an error
+still above ``tolerance`` below
 ``min_step`` is a ConvergenceError). After a landing point (the schedule's rate may jump
 there) and after a snap the next step starts again at no more than ``step``. Without a
 tolerance its steps are sized as backward Euler's (below), which with ``max_step = step`` is a
@@ -112,6 +113,9 @@ ERROR_ORDER = 3
 SAFETY = 0.9
 SHRINK_LIMIT = 0.2
 GROW_LIMIT = 5.0
+#: A rejected step is tried again at most this fraction of itself: below ``1 / (1 +
+#: LANDING_STRETCH)``, so that the retry cannot stretch back onto the landing point it ended on.
+REJECT_LIMIT = 0.7
 
 
 def error_estimate(f0, f_gamma, f1, dt: float):
@@ -395,7 +399,7 @@ class Integrator:
                 proposed = max(taken * factor, dt) if taken < dt else taken * factor
                 return last, r, t_next, cuts, rejected, error, min(max(proposed, o.min_step), o.max_step)
             rejected += 1
-            dt = taken * factor
+            dt = taken * min(factor, REJECT_LIMIT)
             if dt < o.min_step:
                 raise ConvergenceError(
                     f"the time step's error estimate {error:.3g} exceeds the tolerance {self.tolerance:.3g} at "

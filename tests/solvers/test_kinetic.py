@@ -9,9 +9,12 @@ c > 0: the integrator must leave it (a snap) for ``x = +-sqrt(c)``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from helpers import observed_order
 from toys import Toy, options
 
 from photoshell_cli.solvers.linear import make_solver
@@ -119,3 +122,190 @@ def test_resume_from_the_state_continues_identically():
     for a, b in zip(states + rest_states, full[2]):
         np.testing.assert_array_equal(a, b)
     assert [e.kind for e in g.events] == [e.kind for e in full[0].events]
+
+
+# --------------------------------------------------------------------------- TR-BDF2
+class RateStep(Toy):
+    """A step (or a stage) of ``tau dy/dt = g(t) - y`` (``g`` the forcing, independent of the
+    state): the minimisation of ``(x - y1)^2/2 + z^2/2``, so ``x = y1``. As a step, backward
+    Euler from ``y0`` at ``t0``; as a stage (``known``, ``weight``), ``y = known + weight dy/dt``."""
+
+    n = 2
+
+    def __init__(self, y0, t0, tau, forcing, known=None, weight=None):
+        self.y0, self.t0, self.tau, self.forcing = y0, t0, tau, forcing
+        self.known, self.weight = known, weight
+        super().__init__()
+
+    def y1(self, t):
+        if self.weight is None:
+            h, known = (t - self.t0) / self.tau, self.y0
+        else:
+            h, known = self.weight / self.tau, self.known[0]
+        return (known + h * self.forcing(t)) / (1 + h)
+
+    def energy(self, u, t):
+        return (u[0] - self.y1(t)) ** 2 / 2 + u[1] ** 2 / 2
+
+    def gradient(self, u, t):
+        return np.array([u[0] - self.y1(t), u[1]])
+
+    def hessian(self, u, t):
+        return np.eye(2)
+
+    # the TR-BDF2 protocol (solvers/kinetic.py)
+    @property
+    def state(self):
+        return np.array([self.y0])
+
+    def rate(self, y, u, t):
+        return (self.forcing(t) - y) / self.tau
+
+    def stage(self, known, weight):
+        return RateStep(self.y0, self.t0, self.tau, self.forcing, known, weight)
+
+    def value(self, u, t):
+        return np.array([self.y1(t)])
+
+
+class Forced:
+    """``tau dy/dt = g(t) - y`` from ``y = 0`` (the history is ``[y]``)."""
+
+    state_scale = 1.0
+
+    def __init__(self, forcing=lambda t: 1.0, tau=1.0):
+        self.forcing, self.tau = forcing, tau
+        self.n = 2
+        self.pattern = sp.csr_matrix(np.ones((2, 2)))
+        self.mass = np.ones(2)
+        self.size = 1.0
+
+    def initial_history(self):
+        return np.array([0.0])
+
+    def step(self, history, u0, t0):
+        return RateStep(float(history[0]), t0, self.tau, self.forcing)
+
+    def advance(self, step, u1, t1):
+        return np.array([step.y1(t1)])
+
+
+def tr_bdf2(problem, end, step, *, tolerance=None, max_step=None, landings=(), stop_after=None, state=None):
+    """Integrate ``problem`` with TR-BDF2 (fixed steps of ``step`` without a tolerance)."""
+    from photoshell_cli.solvers.kinetic import Integrator
+
+    f = Integrator(problem, make_solver("superlu", problem.pattern),
+                   options(step=step, max_step=max_step or step, check_stability=False), start=0.0, end=end,
+                   landings=[0.0, *landings, end], scheme="tr_bdf2", tolerance=tolerance)
+    records, states = [], []
+
+    def on_step(rec, u):
+        records.append(rec)
+        states.append(np.array(u))
+
+    if state is None:
+        u, t, index = f.initial(np.zeros(2), on_step), 0.0, 0
+    else:
+        (u, t), index = f.restore(state), state["index"]
+    count = {"n": 0}
+
+    def should_stop():
+        count["n"] += 1
+        return stop_after is not None and count["n"] > stop_after
+
+    return f, records, states, f.run(u, t, index, on_step, should_stop)
+
+
+def test_tr_bdf2_error_estimate_is_the_local_error_on_y_prime_minus_y():
+    """One step of y' = -y from y = 1: the embedded estimate is y(h) - y1 to leading order
+    (their ratio -> 1 like h), on the coefficients alone and through the integrator (whose
+    record holds |estimate| / scale of the step from y = 0 under tau y' = 1 - y: the same
+    error, scale 1)."""
+    from photoshell_cli.solvers.kinetic import BDF2_NEW, BDF2_OLD, BDF2_WEIGHT, GAMMA, error_estimate
+
+    hs = np.array([0.2, 0.1, 0.05, 0.025])
+    gaps = []
+    for h in hs:
+        f0 = -1.0
+        y_mid = (1.0 + 0.5 * GAMMA * h * f0) / (1 + 0.5 * GAMMA * h)
+        y1 = (BDF2_NEW * y_mid - BDF2_OLD) / (1 + BDF2_WEIGHT * h)
+        est = error_estimate(f0, -y_mid, -y1, h)
+        true = math.exp(-h) - y1
+        assert abs(true) > 1e-7
+        gaps.append(abs(est / true - 1))
+        _, records, states, _ = tr_bdf2(Forced(), h, h)
+        assert records[1].error_estimate == pytest.approx(abs(est), rel=1e-9)
+        assert abs((1 - math.exp(-h)) - states[1][0]) == pytest.approx(abs(true), rel=1e-9)
+    assert gaps[0] < 0.1 and 0.9 < observed_order(hs, np.array(gaps)) < 1.1
+
+
+def test_tr_bdf2_at_fixed_steps_is_second_order():
+    """tau y' = 1 - y to t = tau at dt = 0.2, 0.1, 0.05: the error falls like dt^2, and
+    it is below backward Euler's at the same step by far."""
+    steps = np.array([0.2, 0.1, 0.05])
+    errors = []
+    for dt in steps:
+        f, records, states, status = tr_bdf2(Forced(), 1.0, dt)
+        assert status == "complete" and len(records) == round(1 / dt) + 1
+        assert all(r.scheme == "tr_bdf2" and r.rejected_steps == 0 for r in records[1:])
+        errors.append(abs(f.history[0] - (1 - math.exp(-1.0))))
+    assert 1.9 < observed_order(steps, np.array(errors)) < 2.1
+    assert errors[-1] < 1e-2 * abs((1 - 1.05 ** -20) - (1 - math.exp(-1.0)))
+
+
+def test_the_error_control_rejects_a_step_over_a_jump_and_retries_it_smaller():
+    """The forcing jumps from 0 to 1 at t = 1.03 (not a landing point): a try that crosses
+    it is rejected and retried smaller, down to steps of a few thousandths across the jump
+    (before it the steps grew to the largest); every accepted step's error is within the
+    tolerance, and the run ends near the exact 1 - exp(-(2 - 1.03))."""
+    tol = 1e-4
+    f, records, states, status = tr_bdf2(Forced(lambda t: float(t >= 1.03)), 2.0, 0.05, tolerance=tol,
+                                         max_step=1.0)
+    assert status == "complete"
+    times = np.array([r.time for r in records])
+    sizes = np.diff(times)
+    rejected = [r for r in records if r.rejected_steps]
+    assert rejected and all(r.time < 1.1 for r in rejected)  # only tries that met the jump
+    across = int(np.searchsorted(times, 1.03))  # the step that ends past the jump
+    assert records[across].rejected_steps > 0 and sizes[across - 1] < 0.01
+    assert max(sizes[times[:-1] < 1.0]) >= 0.19  # it had grown (a try of 1.0 over the jump failed)
+    assert all(r.error_estimate <= tol for r in records[1:])
+    assert f.history[0] == pytest.approx(1 - math.exp(-(2 - 1.03)), abs=2e-3)
+
+
+def test_the_error_falls_with_the_tolerance_and_a_landing_restarts_small():
+    """Adaptive TR-BDF2 on tau y' = 1 - y to t = 3 (a landing point at 1.5): a smaller
+    tolerance gives a smaller error; after the landing point the step starts at ``step``."""
+    errors = []
+    for tol in (1e-3, 1e-5):
+        f, records, _, status = tr_bdf2(Forced(), 3.0, 0.05, tolerance=tol, max_step=1.0, landings=[1.5])
+        assert status == "complete"
+        errors.append(abs(f.history[0] - (1 - math.exp(-3.0))))
+        times = [r.time for r in records]
+        k = times.index(1.5)
+        assert times[k + 1] - 1.5 == pytest.approx(0.05) and max(np.diff(times[:k + 1])) > 0.08
+    assert errors[1] < 0.1 * errors[0]
+
+
+def test_tr_bdf2_resume_from_the_state_continues_identically():
+    full = tr_bdf2(Forced(), 3.0, 0.05, tolerance=1e-4, max_step=1.0)
+    f, records, states, status = tr_bdf2(Forced(), 3.0, 0.05, tolerance=1e-4, max_step=1.0, stop_after=4)
+    assert status == "interrupted"
+    state = dict(f.state_arrays())
+    state["index"] = records[-1].index
+    g, rest, rest_states, status = tr_bdf2(Forced(), 3.0, 0.05, tolerance=1e-4, max_step=1.0, state=state)
+    assert status == "complete"
+    assert [r.time for r in records + rest] == [r.time for r in full[1]]
+    assert [r.error_estimate for r in records + rest] == [r.error_estimate for r in full[1]]
+    for a, b in zip(states + rest_states, full[2]):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_integrator_checks_its_scheme():
+    from photoshell_cli.solvers.kinetic import Integrator
+
+    p = Forced()
+    for kw in ({"scheme": "rk4"}, {"scheme": "backward_euler", "tolerance": 1e-4},
+               {"scheme": "tr_bdf2", "tolerance": 0.0}):
+        with pytest.raises(ValueError):
+            Integrator(p, make_solver("superlu", p.pattern), options(), start=0.0, end=1.0, **kw)
