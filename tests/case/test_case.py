@@ -233,7 +233,7 @@ def test_missing_and_empty_keyframes(case_file):
         ("thickness = 0.003", "thicknes = 0.003", "material.thicknes", "material.thickness"),
         ("[material]", "[materal]", "materal", "material"),
         ("radius = 1.0", "thickness = 1.0", "geometry.thickness", "material.thickness"),
-        ("step = 0.0025", "tolerance = 1e-8", "light.tolerance", "'solver.tolerance'"),
+        ("step = 0.0025", "tolerance = 1e-8", "light.tolerance", "'light.kinetics.tolerance' or 'solver.tolerance'"),
         ("point = [0.0, 0.0] }", "piont = [0.0, 0.0] }", "boundary.clamp.piont", "boundary.clamp.point"),
         ("{ nearest = 5, point = [0.0, 0.0] }", "{ radis = 0.25 }", "boundary.clamp.radis",
          "boundary.clamp.radius"),
@@ -467,7 +467,9 @@ KEYFRAMES = 'keyframes = [{ time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 
 @pytest.mark.parametrize("light, expected", [
     ("step = 0.004\n", 20 * 0.004),                              # a load path: 20 steps
     ("step = 0.004\nmax_step = 0.01\n", 0.01),                   # as given
-    ("step = 0.5\n[light.kinetics]\ntau = 5.0\n", 0.5),           # a kinetic run: its own step
+    ("step = 0.5\n[light.kinetics]\ntau = 5.0\nscheme = \"backward_euler\"\n", 0.5),  # its own step
+    ("step = 0.5\n[light.kinetics]\ntau = 5.0\n", 5.0),           # adaptive TR-BDF2: up to tau
+    ("step = 8.0\n[light.kinetics]\ntau = 5.0\n", 8.0),           # ... and at least the step
 ])
 def test_the_largest_step_defaults_to_twenty_steps_on_a_load_path_only(tmp_path, light, expected):
     case = tmp_path / "c.toml"

@@ -131,9 +131,9 @@ def test_newton_on_the_jacobian_follows_the_state_coupled_equilibria():
 
 
 # --------------------------------------------------------------------------- kinetics
-def _kinetic_end(model, dt, end, intensity, psi):
-    """The state after holding constant light from ``t = 0`` to ``end`` (tau = 1) with time
-    steps ``dt``, and the size of the last step's change."""
+def _kinetic_end(model, dt, end, intensity, psi, scheme="backward_euler"):
+    """The state after holding constant light from ``t = 0`` to ``end`` (tau = 1) with fixed
+    time steps ``dt`` of ``scheme``, and the size of the last step's change."""
     from solvers.toys import options
 
     from photoshell_cli.shell.kinetics import KineticShellProblem
@@ -147,16 +147,17 @@ def _kinetic_end(model, dt, end, intensity, psi):
     kp = KineticShellProblem(model, sched, 1.0)
     f = Integrator(kp, make_unsymmetric_solver("superlu", kp.pattern),
                    options(step=dt, max_step=dt, check_stability=False), start=0.0, end=end, landings=[0.0, end],
-                   mechanical_solver=make_solver("superlu", kp.pattern))
+                   mechanical_solver=make_solver("superlu", kp.pattern), scheme=scheme)
     states = []
     u = f.initial(np.zeros(model.n_dofs), lambda rec, u: states.append(u))
     f.run(u, 0.0, 0, lambda rec, u: states.append(u))
     return states[-1], np.abs(states[-1] - states[-2]).max()
 
 
-def test_kinetic_steady_state_does_not_depend_on_the_time_step():
+@pytest.mark.parametrize("scheme", ["backward_euler", "tr_bdf2"])
+def test_kinetic_steady_state_does_not_depend_on_the_time_step(scheme):
     """The disc under constant slanted light (below the bowl's buckling), held until nothing
-    changes, at dt = 0.05 tau, tau and 5 tau: one steady state to 1e-8 relative, and it is
+    changes, at dt = 0.05 tau, tau and 5 tau, by either scheme: one steady state to 1e-8 relative, and it is
     the static state-coupled equilibrium (Newton on F along a ramp of the same light); the
     energy coupling's equilibrium is measurably elsewhere (its torque)."""
     from solvers.toys import options
@@ -170,7 +171,7 @@ def test_kinetic_steady_state_does_not_depend_on_the_time_step():
     model = make_model(disc(1.0, 150), thickness=0.02, clamp=3)
     I, psi = 0.03, 20.0
     ends = {dt: end for dt, end in ((0.05, 25.0), (1.0, 60.0), (5.0, 200.0))}
-    got = {dt: _kinetic_end(model, dt, end, I, psi) for dt, end in ends.items()}
+    got = {dt: _kinetic_end(model, dt, end, I, psi, scheme) for dt, end in ends.items()}
     sched = Schedule.from_keyframes([{"time": 0.0, "intensity": 0.0, "psi": psi, "theta": 0.0},
                                      {"time": 1.0, "intensity": I, "psi": psi, "theta": 0.0}])
     static = {}

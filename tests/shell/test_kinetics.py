@@ -240,7 +240,7 @@ def test_tau_to_zero_is_the_static_model(tmp_path):
     text = small_case_text(nodes=200, step=0.01, end=0.04, psi=30.0)
     energy = _run(tmp_path, "energy", text, ["light.max_step=0.01"])
     static = _run(tmp_path, "static", text, ["model.coupling=state", "light.max_step=0.01"])
-    kinetic = _run(tmp_path, "kinetic", text + KINETIC.format(tau=1e-12, law="relax"))
+    kinetic = _run(tmp_path, "kinetic", text + KINETIC.format(tau=1e-12, law="relax") + BACKWARD_EULER)
     assert [s["time"] for s in kinetic["steps"]] == pytest.approx([s["time"] for s in static["steps"]])
     from photoshell_cli.output.xdmf import read_series
 
@@ -255,6 +255,8 @@ def test_tau_to_zero_is_the_static_model(tmp_path):
     np.testing.assert_allclose(b["cell_data"]["photo_curvature"],
                                b["cell_data"]["spontaneous_curvature"][:, 0], rtol=1e-12)  # isotropic: c = kappa_xx
 
+
+BACKWARD_EULER = 'scheme = "backward_euler"\n'
 
 STEP_RESPONSE = """\
 [geometry]
@@ -285,7 +287,8 @@ def test_step_response_backward_euler_error_falls_like_dt(tmp_path):
     assert rim_static > 0
     errors, steps = [], [0.25, 0.125, 0.0625]
     for dt in steps:
-        s = _run(tmp_path, f"dt{dt}", STEP_RESPONSE.format(step=dt, I=I))
+        s = _run(tmp_path, f"dt{dt}", STEP_RESPONSE.format(step=dt, I=I) + BACKWARD_EULER)
+        assert {x["scheme"] for x in s["steps"]} == {"backward_euler"}
         last = s["steps"][-1]
         assert last["time"] == pytest.approx(1.0)
         n = round(1.0 / dt)
@@ -295,9 +298,89 @@ def test_step_response_backward_euler_error_falls_like_dt(tmp_path):
     assert 0.9 < observed_order(np.array(steps), np.array(errors)) < 1.1
 
 
-def test_a_kinetic_run_resumes_to_the_same_numbers(tmp_path):
+def _tr_bdf2_step_response(tmp_path, dt, I):
+    """The rim height at t = tau of the step response (STEP_RESPONSE) by TR-BDF2 at fixed
+    steps ``dt`` (the integrator with its error control off: steps of ``light.step``, as
+    ``light.max_step = light.step``), and the number of steps."""
+    from photoshell_cli.case import load_case
+    from photoshell_cli.case.load import Case
+    from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.run import build_model, linear_solver, path_options
+    from photoshell_cli.shell.observables import step_observables
+    from photoshell_cli.solvers.kinetic import Integrator
+
+    path = tmp_path / f"trbdf2_{dt}.toml"
+    path.write_text(STEP_RESPONSE.format(step=dt, I=I))
+    case = load_case(path, [f"light.max_step={dt!r}"])
+    model = build_model(case, *build_mesh(case))
+    schedule = Schedule.from_keyframes(case.data["light"]["keyframes"])
+    kp = KineticShellProblem(model, schedule, 1.0)
+    f = Integrator(kp, linear_solver(case, kp.pattern, unsymmetric=True), path_options(case), start=0.0, end=1.0,
+                   landings=schedule.times, mechanical_solver=linear_solver(case, kp.pattern), scheme="tr_bdf2")
+    records = []
+    u = f.initial(np.zeros(model.n_dofs), lambda rec, u: records.append(rec))
+    last = {}
+
+    def on_step(rec, u):
+        records.append(rec)
+        light = kp.output_light(rec.time, f.history)
+        last.update(step_observables(model, u, model.fields(u, light), light), time=rec.time)
+
+    assert f.run(u, 0.0, 0, on_step) == "complete"
+    assert {r.scheme for r in records[1:]} == {"tr_bdf2"}
+    return last, len(records) - 1
+
+
+def test_step_response_tr_bdf2_error_falls_like_dt_squared(tmp_path):
+    """The step response of test_step_response_backward_euler_error_falls_like_dt by TR-BDF2
+    at fixed steps dt = 0.25, 0.125, 0.0625 tau: the rim height at t = tau against the static
+    one times 1 - 1/e; its error falls like dt^2, and at dt = 0.0625 it is below backward
+    Euler's at that step by a factor of more than 30."""
+    I = 1e-4
+    static = _run(tmp_path, "static", STEP_RESPONSE.format(step=0.5, I=I).split("[light.kinetics]")[0])
+    rim_static = static["steps"][-1]["rim_height"]
+    steps = [0.25, 0.125, 0.0625]
+    errors = []
+    for dt in steps:
+        last, n = _tr_bdf2_step_response(tmp_path, dt, I)
+        assert last["time"] == pytest.approx(1.0) and n == round(1.0 / dt)
+        errors.append(abs(last["rim_height"] / rim_static - (1 - math.exp(-1.0))))
+    assert 1.8 < observed_order(np.array(steps), np.array(errors)) < 2.2
+    euler = abs((1 - 1.0625 ** -16) - (1 - math.exp(-1.0)))
+    assert errors[-1] < euler / 30
+
+
+def test_adaptive_tr_bdf2_is_more_accurate_in_fewer_steps(tmp_path):
+    """The step response to t = tau by adaptive TR-BDF2 (the default scheme) at tolerances
+    1e-3 and 1e-4: fewer steps than backward Euler at dt = 0.0625 tau, each more accurate,
+    and the error falls with the tolerance; each step records its scheme, an error within
+    the tolerance and its rejected tries."""
+    I = 1e-4
+    static = _run(tmp_path, "static", STEP_RESPONSE.format(step=0.5, I=I).split("[light.kinetics]")[0])
+    rim_static = static["steps"][-1]["rim_height"]
+
+    def error(s):
+        assert s["steps"][-1]["time"] == pytest.approx(1.0)
+        return abs(s["steps"][-1]["rim_height"] / rim_static - (1 - math.exp(-1.0)))
+
+    euler = _run(tmp_path, "euler", STEP_RESPONSE.format(step=0.0625, I=I) + BACKWARD_EULER)
+    got = {}
+    for tol in (1e-3, 1e-4):
+        s = _run(tmp_path, f"tol{tol}", STEP_RESPONSE.format(step=0.0625, I=I) + f"tolerance = {tol!r}\n")
+        steps = s["steps"][1:]
+        assert {x["scheme"] for x in steps} == {"tr_bdf2"}
+        assert all(0 <= x["error_estimate"] <= tol and x["rejected_steps"] >= 0 for x in steps)
+        assert s["model"]["kinetics"]["scheme"] == "tr_bdf2" and s["model"]["kinetics"]["tolerance"] == tol
+        got[tol] = (len(steps), error(s))
+    assert got[1e-3][0] < got[1e-4][0] < len(euler["steps"]) - 1
+    assert got[1e-4][1] < got[1e-3][1] < error(euler)
+
+
+@pytest.mark.parametrize("scheme", ["tr_bdf2", "backward_euler"])
+def test_a_kinetic_run_resumes_to_the_same_numbers(tmp_path, scheme):
     """SIGTERM after step 3 of a kinetic run with shadows (both rows of the history in
-    state.npz); --resume ends where an uninterrupted run ends, bitwise."""
+    state.npz), under either scheme; --resume ends where an uninterrupted run ends, bitwise
+    (TR-BDF2: the same adaptive steps and error estimates too)."""
     from photoshell_cli.case import load_case
     from photoshell_cli.output.xdmf import read_series
     from photoshell_cli.run import run_case
@@ -305,7 +388,7 @@ def test_a_kinetic_run_resumes_to_the_same_numbers(tmp_path):
     path = tmp_path / "k.toml"
     path.write_text(small_case_text(nodes=200, step=0.2, end=0.2, psi=40.0)
                     .replace("time = 0.2, intensity = 0.2", "time = 1.2, intensity = 0.3")
-                    + "shadows = true\n" + KINETIC.format(tau=0.5, law="relax"))
+                    + "shadows = true\n" + KINETIC.format(tau=0.5, law="relax") + f'scheme = "{scheme}"\n')
     case = load_case(path)
 
 
@@ -314,7 +397,8 @@ def test_a_kinetic_run_resumes_to_the_same_numbers(tmp_path):
     assert part["status"] == "interrupted" and [s["index"] for s in part["steps"]] == [0, 1, 2, 3]
     done = run_case(case, tmp_path / "part", resume=True)
     assert done["status"] == full["status"] == "complete"
-    keys = ("time", "energy", "newton_iterations", "residual", "smallest_eigenvalues")
+    keys = ("time", "energy", "newton_iterations", "residual", "smallest_eigenvalues", "scheme", "error_estimate",
+            "rejected_steps")
     assert [{k: s[k] for k in keys} for s in done["steps"]] == [{k: s[k] for k in keys} for s in full["steps"]]
     a, b = read_series(tmp_path / "full"), read_series(tmp_path / "part")
     assert len(a) == len(b) == len(full["steps"])
@@ -323,4 +407,5 @@ def test_a_kinetic_run_resumes_to_the_same_numbers(tmp_path):
         np.testing.assert_array_equal(ga["cell_data"]["photo_curvature"], gb["cell_data"]["photo_curvature"])
         np.testing.assert_array_equal(ga["cell_data"]["lit"], gb["cell_data"]["lit"])
     assert json.loads((tmp_path / "full" / "summary.json").read_text())["model"]["kinetics"] == \
-        {"tau": 0.5, "law": "relax", "shadows": True}
+        {"tau": 0.5, "law": "relax", "shadows": True, "scheme": scheme} | \
+        ({"tolerance": 1e-5} if scheme == "tr_bdf2" else {})
