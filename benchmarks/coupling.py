@@ -47,10 +47,19 @@ PERF = C.DOCS / "performance.md"
 RESULTS = C.RESULTS / "coupling.json"
 NICE = 10
 COUPLINGS = ("energy", "state")
+#: The split of Table 1's runs, the same event under both couplings: the anisotropy rising
+#: through stability.split's default 0.1 (the paper's "visibly split"), located to
+#: stability.critical_tolerance, and the run ends there. On a mesh the bowl's symmetry is
+#: imperfect, so a path in the paper's steps goes round the pitchfork without a crossing of
+#: the state coupling's mechanical eigenvalue; the energy coupling's symmetric-branch
+#: analysis (docs/stability.md) has no state-coupled counterpart yet.
+SPLIT = 0.1
+SPLIT_EVENT = ('events.crossing=[{name="split",observable="anisotropy",value=%g,direction="up",stop=true}]'
+               % SPLIT)
 #: the scenes: (case or sweep file, is a sweep, overrides besides model.coupling)
 SCENES = {
     "flat_normal": ("cases/flat_normal.toml", False, ()),
-    "table1_flat": ("cases/table1_flat.toml", True, ("mesh.nodes=3000",)),
+    "table1_flat": ("cases/table1_flat.toml", True, ("mesh.nodes=3000", "stability.stop=never", SPLIT_EVENT)),
     "sunflower_hinge": ("cases/sunflower_hinge.toml", True, ("mesh.nodes=3000",)),
     "swivel_flat_pinned": ("cases/swivel_flat_pinned.toml", False, ("mesh.nodes=3000",)),
 }
@@ -122,6 +131,12 @@ def shape(step: dict) -> dict:
             "toward_deg": step.get("normal_tilt_toward_light_deg")}
 
 
+def split(s: dict) -> dict | None:
+    """The split event's record (Table 1's runs), or None."""
+    b = next((x for x in s["bifurcations"] if x["kind"] == "crossing" and x["name"] == "split"), None)
+    return None if b is None else {"intensity": b["intensity"], "tolerance": b["tolerance"], "located": b["located"]}
+
+
 def first_loss(s: dict) -> dict | None:
     b = C.first(s)
     if b is None:
@@ -156,6 +171,7 @@ def measure() -> dict:
                            "last": shape(F.at(s))}
                     if scene == "table1_flat":
                         row["psi"] = s["steps"][-1]["psi"]
+                        row["split"] = split(s)
                     if scene == "sunflower_hinge":
                         row["label"] = hinge_label(s)
                     rows.append(row)
@@ -253,13 +269,17 @@ def pictures(res: dict) -> dict:
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     psi = sorted(PAPER_TABLE1)
     ax.plot(psi, [PAPER_TABLE1[p] for p in psi], "ks--", label="paper (to its step 0.0025)")
-    for coupling, mark in zip(COUPLINGS, "o^"):
-        rows = [r for r in res["table1_flat"].get(coupling, []) if r.get("critical")]
+    rows = [r for r in res["table1_flat"].get("energy", []) if r.get("critical")]
+    if rows:
+        ax.plot([r["psi"] for r in rows], [r["critical"]["intensity"] for r in rows], "o-",
+                label='energy: I_c (symmetric branch)')
+    for coupling, mark in zip(COUPLINGS, "v^"):
+        rows = [r for r in res["table1_flat"].get(coupling, []) if r.get("split")]
         if rows:
-            ax.plot([r["psi"] for r in rows], [r["critical"]["intensity"] for r in rows], mark + "-",
-                    label=f'coupling = "{coupling}"')
+            ax.plot([r["psi"] for r in rows], [r["split"]["intensity"] for r in rows], mark + ":",
+                    label=f'{coupling}: split (anisotropy {SPLIT:g})')
     ax.set_xlabel("psi (deg)")
-    ax.set_ylabel("critical intensity I_c")
+    ax.set_ylabel("intensity")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -276,6 +296,11 @@ def g(x, digits=4) -> str:
 
 def ic(r) -> str:
     c = None if r is None else r.get("critical")
+    return "none" if c is None else f"{c['intensity']:.5g} ± {c['tolerance']:.1g}"
+
+
+def sp(r) -> str:
+    c = None if r is None else r.get("split")
     return "none" if c is None else f"{c['intensity']:.5g} ± {c['tolerance']:.1g}"
 
 
@@ -297,10 +322,15 @@ def page(res: dict, made: dict, machine: str) -> str:
                  f"{g(la['rim_height'])} | {r['steps']} | {r['factorizations']} | {r['wall_time']:.0f} |")
     L += ["", "Commands: " + "; ".join(f"`{command('flat_normal', c)}`" for c in COUPLINGS), ""]
     L += ["### Table 1, flat row: I_c against psi (3000 vertices)", "", "![Table 1](img/coupling_table1.png)", "",
-          "| psi | paper | energy | state |", "|---|---|---|---|"]
+          f"`split`: where the anisotropy rises through {SPLIT:g} (the same event under both couplings, located). "
+          "`I_c`: the energy coupling's critical point of the symmetric branch; the state coupling's "
+          "mechanical loss where its path crossed one (\"none\": it went round the imperfect pitchfork).", "",
+          "| psi | paper | energy: I_c | energy: split | state: split | state: mechanical loss |",
+          "|---|---|---|---|---|---|"]
     by = {c: {r.get("psi"): r for r in res["table1_flat"].get(c, [])} for c in COUPLINGS}
     for p in sorted(PAPER_TABLE1):
-        L.append(f"| {p} | {PAPER_TABLE1[p]} | {ic(by['energy'].get(p))} | {ic(by['state'].get(p))} |")
+        e, st = by["energy"].get(p), by["state"].get(p)
+        L.append(f"| {p} | {PAPER_TABLE1[p]} | {ic(e)} | {sp(e)} | {sp(st)} | {ic(st)} |")
     L += ["", "Commands: " + "; ".join(f"`{command('table1_flat', c)}`" for c in COUPLINGS), ""]
     L += ["### The sunflower hinge at psi = 30 (3000 vertices), at I = 1", "",
           "![hinge](img/coupling_hinge.png)", "",
