@@ -315,6 +315,12 @@ def page(res, commands):
         f"{fit['rms_deg']:.1f} degrees): the cone follows with a time constant an order of magnitude longer than "
         f"the photo-curvature's own, so its steady lag is about atan(omega T) and it loses the lamp once omega T "
         f"nears 1.")
+    shadow_why = (" The shade is transient: a face curled past facing the lamp is lit from behind "
+                  "(m . n > 0), which drives it to curl back, so the curl stops where it no longer hangs over "
+                  "much of the strip. No oscillation appears in these configurations." if settles else "")
+    swivel_verdict = (": at omega tau = 0.31 it does not follow the lamp (section 2), where the paper's static "
+                      "swivel follows it at every step" if abs(sw["axis_turn_deg"]) < 0.1 * sw["lamp_turn_deg"]
+                      else "")
     compute = st["wall_time"] + res["static_wall_time"] + sum(r["wall_time"] for r in tr) + sh["wall_time"] \
         + res["shadow_psi60"]["wall_time"] + sw["wall_time"]
     text = f"""# Photo-kinetics: the light's effect in time
@@ -322,7 +328,12 @@ def page(res, commands):
 The paper writes the photo-curvature as a rate law, `tau dkappa/dt = alpha I (m.n) kappa0`, and
 then studies only its fixed-time limit. With `[light.kinetics]` photoshell follows the law in
 time (MODEL.md, "Photo-kinetics"): each element's photo-curvature `kappa = c kappa0` is a state,
-each time step is one backward-Euler minimisation with exact derivatives, and `light.shadows`
+and at every instant the sheet is in mechanical equilibrium at the photo-curvature it has (the
+state coupling, [coupling.md](coupling.md)): each time step solves the rate law and that
+equilibrium together, by Newton on their exact, non-symmetric Jacobian, so the steady state under
+constant light is the state-coupled static equilibrium whatever the step. The steps are adaptive
+TR-BDF2 (second order, an embedded error estimate held to `light.kinetics.tolerance`, default
+1e-5; `scheme = "backward_euler"` gives fixed first-order steps). `light.shadows`
 switches off the light on elements that the sheet itself hides from the lamp. The keys are in
 [cases.md](cases.md#kinetics); the XDMF gains the cell fields `photo_curvature` (c) and `lit`
 ([output.md](output.md)).
@@ -331,6 +342,7 @@ switches off the light on elements that the sheet itself hides from the lamp. Th
 [light.kinetics]
 tau = 1.0          # seconds; keyframe times and light.step are seconds too
 law = "relax"      # tau dc/dt = I v (m.n) - c; "accumulate": tau dc/dt = I v (m.n) (the paper's)
+# scheme = "tr_bdf2", tolerance = 1e-5 (the defaults)
 ```
 
 Regenerate every number and picture on this page (about {compute / 60:.0f} minutes of compute here):
@@ -347,19 +359,19 @@ figures of single runs on a busy machine.
 ## 1. Step response
 
 `{STEP_CASE}`: the clamped disc ({st['vertices']} vertices), light straight down at I = 1e-4
-switched on at t = 0 and off at t = {st['t_off']:g} s, tau = {st['tau']:g} s, dt = {st['dt']:g} s.
+switched on at t = 0 and off at t = {st['t_off']:g} s, tau = {st['tau']:g} s, first step {st['dt']:g} s,
+adaptive TR-BDF2 at the default tolerance.
 At this intensity the disc is linear (kappa R^2 / t = 0.03), so the rim height is the static
 rim height ({st['rim_static']:.4g} at I = 1e-4: `photoshell run {C.FLAT_NORMAL} --set {STATIC_SETS[0]} --set
 '{STATIC_SETS[1]}'`) times the photo-curvature's response.
 
 ![step response](img/kinetics_step.png)
 
-* rim height / static at t = tau: **{st['ratio_at_tau']:.4f}**; the linear response 1 - 1/e = 0.6321;
-  backward Euler's own value on these steps, 1 - (1 + dt/tau)^-(tau/dt), is {1 - (1 + st['dt'] / st['tau']) ** (-round(st['tau'] / st['dt'])):.4f}.
-* largest difference from backward Euler's solution of the linear law: {st['max_error_vs_backward_euler']:.1e}
-  (the disc's geometric nonlinearity); from the exact linear response: {st['max_error_vs_exact']:.3f}, backward
-  Euler's first-order error, which falls like dt (`tests/shell/test_kinetics.py::test_step_response_backward_euler_error_falls_like_dt`
-  measures the order: 1.0).
+* rim height / static at t = tau: **{st['ratio_at_tau']:.4f}**; the linear response 1 - 1/e = 0.6321.
+* largest difference from the exact linear response over the run: {st['max_error_vs_exact']:.1e} (the
+  scheme's error and the disc's geometric nonlinearity together). TR-BDF2's observed order is 2 and
+  backward Euler's 1 (`tests/shell/test_kinetics.py`); steps against accuracy for both schemes are in
+  [performance.md](performance.md#photo-kinetic-steps) (`python benchmarks/kinetics_scheme.py`).
 * {st['steps']} steps, {st['wall_time']:.0f} s. Plot of the run itself: `photoshell render results/kinetics/step --path --versus time`.
 
 ## 2. Tracking a turning lamp
@@ -385,16 +397,12 @@ omega tau = 0.1 the lag is the lamp's whole turn) beside the fitted follower's s
 one at all: above omega tau of about {stuck_above:g} its axis only wobbles about where it formed while the lamp
 goes round. {fit_text}
 
-The reason is in the law. In the static model (the paper's) the photo-curvature is `I (m.n) kappa0` of
-the current shape and its dependence on the normals is part of the energy: turning the cone toward the
-lamp lowers it at once, which is what makes the static sunflower follow its lamp at every step
-(docs/scenes.md). With kinetics the photo-curvature is a state: a step's energy feels that dependence only
-through backward Euler's weight `B = (dt/tau) / (1 + dt/tau)` (0.09 at dt = 0.1 tau, 0 in the limit
-dt -> 0), and the cone's orientation moves only as the curvature field re-forms around the new light
-direction. The in-plane light enters `m . n` through the sheet's tilt, a pattern with one lobe, while a
-cone's orientation is set by a two-lobed pattern of curvature, so the re-forming turns the cone slowly.
-The paper's sunflower tracks because its response is instantaneous; a material with a photo-response time
-tau tracks only lamps slower than the fitted time constant.
+The reason is in the coupling. In the paper's static model the photo-curvature `I (m.n) kappa0` of the
+current shape is part of the energy, so turning the cone toward the lamp lowers the energy at once (a
+torque no material exerts, [coupling.md](coupling.md)). With kinetics the photo-curvature is a state and
+the sheet is in equilibrium at it: there is no such torque, and the cone's orientation moves only as the
+curvature field re-forms around the new light direction, on the time scale tau and slower. A material
+with a photo-response time tau tracks only lamps slower than that.
 
 ## 3. Shadows under constant light
 
@@ -411,11 +419,7 @@ The strip curls up toward the lamp; while part of it hangs over the rest it shad
 |---|---|---|---|---|---|---|---|
 {shadow_rows}
 
-**What the model does:** in both it {verdict}. The shade is transient: a face
-curled past facing the lamp is lit from behind (m . n > 0), which drives it to curl back, so the curl
-stops where it no longer hangs over much of the strip, and the shaded faces are lit again. No
-oscillation appears in these configurations, and none was forced: the back-lit reversal of the model's
-`kappa = I (m . n) kappa0` is a negative feedback that acts before the lagged shade can.
+**What the model does:** in both it {verdict}.{shadow_why}
 
 ## 4. The paper's swivel in seconds and watts
 
@@ -430,8 +434,7 @@ the lamp in 20 s (omega tau = {2 * math.pi / 20:.2f}), off over 2 s, relaxing to
 ![the cone axis against the lamp](img/kinetics_swivel.png)
 
 * while the lamp turns {sw['lamp_turn_deg']:.0f} degrees, the cone's axis turns {sw['axis_turn_deg']:.1f} degrees
-  net and stays within a range of {sw['axis_range_deg']:.1f} degrees: at omega tau = 0.31 it does not follow
-  the lamp (section 2), where the paper's static swivel follows it at every step. At t = 32 s, 5 tau after the
+  net and stays within a range of {sw['axis_range_deg']:.1f} degrees{swivel_verdict}. At t = 32 s, 5 tau after the
   light went off, the largest displacement is {sw['final_max_displacement']:.2e} model lengths
   ({sw['final_max_displacement'] * 1e4:.2f} um at L = 1 cm).
 * {sw['steps']} steps, {sw['wall_time']:.0f} s.

@@ -17,9 +17,11 @@ The error is measured against two references, both recorded:
   nonlinearity and its own error) is interpolated linearly.
 
 Each run is a ``photoshell`` subprocess at ``nice -n 10``. It writes
-``benchmarks/results/kinetics_scheme.json``.
+``benchmarks/results/kinetics_scheme.json`` and the block of ``docs/performance.md``
+between its ``kinetics:scheme`` markers (``--report``: the block from the JSON alone).
 
     python benchmarks/kinetics_scheme.py
+    python benchmarks/kinetics_scheme.py --report
 """
 
 from __future__ import annotations
@@ -85,11 +87,37 @@ def measure(name, summary, wall, rim_static, reference, command) -> dict:
     }
 
 
+def report(data: dict) -> str:
+    """The block of docs/performance.md: the table of the runs."""
+    commit = data["git"].get("commit", "?")[:7]
+    L = [f"`python benchmarks/kinetics_scheme.py` ({C.machine_line(data['machine'])}; commit {commit}, source "
+         f"digest {data['source_digest']}; `nice -n 10`, a shared machine): `{data['case']}` as written (3000 "
+         "vertices, 0 to 10 s). The error is the largest over the rise (t <= 5 s) relative to the static rim "
+         f"height {data['rim_static']:.5g}, against TR-BDF2 at tolerance {data['reference']['tolerance']:g} "
+         f"(which departs from the linear response `1 - exp(-t/tau)` by at most "
+         f"{data['reference']['max_departure_from_linear']:.1e}). Steps exclude step 0.", "",
+         "| run | steps (rise) | rejected | factorisations | wall (s) | error |", "|---|---|---|---|---|---|"]
+    for r in data["runs"]:
+        L.append(f"| {r['name']} | {r['steps']} ({r['steps_rise']}) | {r['rejected_steps']} | {r['factorizations']} "
+                 f"| {r['wall_time']:.0f} | {r['max_error_vs_reference']:.1e} |")
+    L += ["", "The issue's goal: the step response to 1e-4 of the rim height in fewer steps than backward Euler "
+          "at dt = 0.05 tau. Wall times are single runs on a shared machine; the step and factorisation "
+          "counts are the machine-independent measure."]
+    return "\n".join(L)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="/tmp/photoshell_kinetics_scheme",
                     help="folder for the runs (outside the repository)")
+    ap.add_argument("--report", action="store_true", help="the performance.md block from the JSON only")
     a = ap.parse_args(argv)
+    if a.report:
+        import json
+
+        C.splice(C.DOCS / "performance.md", "kinetics:scheme", report(json.loads(RESULT.read_text())),
+                 "benchmarks/kinetics_scheme.py")
+        return 0
     out = Path(a.out)
     data = C.record("kinetics_scheme")
     print("static reference", flush=True)
@@ -118,7 +146,8 @@ def main(argv=None) -> int:
               f"(reference), {row['max_error_vs_linear']:.2e} (linear)", flush=True)
         C.save(RESULT, data)
     C.save(RESULT, data)
-    print(f"wrote {C.rel(RESULT)}")
+    C.splice(C.DOCS / "performance.md", "kinetics:scheme", report(data), "benchmarks/kinetics_scheme.py")
+    print(f"wrote {C.rel(RESULT)} and docs/performance.md")
     return 0 if all(math.isfinite(r["max_error_vs_reference"]) for r in data["runs"]) else 1
 
 
