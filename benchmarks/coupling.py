@@ -11,9 +11,9 @@ both, as ``photoshell`` subprocesses at ``nice -n 10``:
    speed comparison of docs/performance.md (one invocation, one after the other);
 2. ``table1_flat``: the Table 1 flat row (I_c at psi = 0 ... 60), at 3000 vertices;
 3. ``sunflower_hinge``: the tilt toward a lamp at psi = 30 of the clamped disc, the
-   pinned disc on soft springs and the pinned disc, at 3000 vertices;
-4. ``swivel_flat_pinned``: the pinned sheet under a lamp at psi = 60 turning once
-   round (does it stand edge-on?), at 3000 vertices.
+   pinned disc on springs of k = 3e-5 and the pinned disc, at 3000 vertices;
+4. ``swivel_flat_pinned``: the pinned sheet under a lamp at psi = 60, the light coming
+   on and a quarter of the lamp's turn (does it stand edge-on?), at 3000 vertices.
 
 Runs go to ``results/coupling/COUPLING/SCENE``; a folder holding a complete run of
 the same source digest is reused (``--rerun`` runs again). ``--report`` only
@@ -56,13 +56,20 @@ COUPLINGS = ("energy", "state")
 SPLIT = 0.1
 SPLIT_EVENT = ('events.crossing=[{name="split",observable="anisotropy",value=%g,direction="up",stop=true}]'
                % SPLIT)
+#: The swivel up to a quarter of its turn: I 0 -> 1 at theta = 0 (schedule time 0 -> 1), then
+#: theta 0 -> 90 at I = 1 (to 1.45, the case's rate of 10 degrees per 0.05).
+SWIVEL_QUARTER = ("light.keyframes=[{time=0.0,intensity=0.0,psi=60.0,theta=0.0},"
+                  "{time=1.0,intensity=1.0,psi=60.0,theta=0.0},{time=1.45,intensity=1.0,psi=60.0,theta=90.0}]")
 #: the scenes: (case or sweep file, is a sweep, overrides besides model.coupling)
 SCENES = {
     "flat_normal": ("cases/flat_normal.toml", False, ()),
     "table1_flat": ("cases/table1_flat.toml", True, ("mesh.nodes=3000", "stability.stop=never", SPLIT_EVENT)),
     "sunflower_hinge": ("cases/sunflower_hinge.toml", True, ("mesh.nodes=3000",)),
-    "swivel_flat_pinned": ("cases/swivel_flat_pinned.toml", False, ("mesh.nodes=3000",)),
+    "swivel_flat_pinned": ("cases/swivel_flat_pinned.toml", False, ("mesh.nodes=3000", SWIVEL_QUARTER)),
 }
+#: The hinge's members run: the clamped disc, the pinned disc on springs of k = 3e-5, the pinned
+#: disc without springs (``photoshell sweep --index``; the other three lie between these).
+HINGE_MEMBERS = (0, 2, 5)
 #: the paper's Table 1, flat row (MODEL.md)
 PAPER_TABLE1 = {0: 0.0325, 15: 0.0375, 30: 0.0375, 45: 0.0450, 60: 0.0625}
 #: the swivel's turn at I = 1 (schedule time) and the step drawn
@@ -93,12 +100,14 @@ def run_scene(scene: str, rerun: bool) -> None:
     for coupling in COUPLINGS:
         out = folder(coupling, scene)
         if sweep:
-            got = members(out)
-            if got and not rerun and all(fresh(m, False) is not None for m in got):
+            got = [m for m in members(out) if scene != "sunflower_hinge" or int(m.name.split("_")[0]) in HINGE_MEMBERS]
+            if len(got) == (len(HINGE_MEMBERS) if scene == "sunflower_hinge" else len(got)) and got and not rerun and all(fresh(m, False) is not None for m in got):
                 print(f"  reuse {C.rel(out)}", flush=True)
                 continue
             args = ["sweep", case, "-o", out, "--jobs", "1", "-q"] + [a for s in sets(coupling, scene)
                                                                       for a in ("--set", s)]
+            if scene == "sunflower_hinge":
+                args += [a for k in HINGE_MEMBERS for a in ("--index", str(k))]
         else:
             if fresh(out, rerun) is not None:
                 print(f"  reuse {C.rel(out)}", flush=True)
@@ -113,7 +122,9 @@ def run_scene(scene: str, rerun: bool) -> None:
 def command(scene: str, coupling: str) -> str:
     case, sweep, _ = SCENES[scene]
     out = C.rel(folder(coupling, scene))
-    extra = " ".join(f"--set {s}" for s in sets(coupling, scene))
+    extra = " ".join(f"--set '{s}'" if "[" in s else f"--set {s}" for s in sets(coupling, scene))
+    if scene == "sunflower_hinge":
+        extra += "".join(f" --index {k}" for k in HINGE_MEMBERS)
     return f"photoshell {'sweep' if sweep else 'run'} {case} -o {out} {extra}".strip()
 
 
@@ -162,6 +173,8 @@ def measure() -> dict:
             if sweep:
                 rows = []
                 for m in members(path):
+                    if scene == "sunflower_hinge" and int(m.name.split("_")[0]) not in HINGE_MEMBERS:
+                        continue
                     s = C.read_summary(m)
                     if s is None or s["status"] != "complete":
                         rows.append({"member": m.name, "status": None if s is None else s["status"]})
@@ -250,6 +263,8 @@ def pictures(res: dict) -> dict:
     tiles, cmds = [], []
     for coupling in COUPLINGS:
         for m in members(folder(coupling, "sunflower_hinge")):
+            if int(m.name.split("_")[0]) not in HINGE_MEMBERS:
+                continue
             s = C.read_summary(m)
             if s is None or hinge_label(s) not in ("clamped (5 vertices)", "pinned, no springs"):
                 continue
@@ -346,7 +361,7 @@ def page(res: dict, made: dict, machine: str) -> str:
                      f"{g(la['toward_deg'], 3)} | {g(la['k1'], 3)} | {g(la['k2'], 3)} |")
     L += ["", "Commands: " + "; ".join(f"`{command('sunflower_hinge', c)}`" for c in COUPLINGS), ""]
     sw = res["swivel_flat_pinned"]
-    L += ["### The pinned swivel (3000 vertices): does the sheet stand edge-on?", "",
+    L += ["### The pinned swivel (3000 vertices, to a quarter of the turn): does the sheet stand edge-on?", "",
           f"![pinned swivel at schedule time {SWIVEL_DRAWN}](img/coupling_swivel_pinned.png)", "",
           "| coupling | status | mean m.n during the turn | normal tilt during the turn (deg) | steps | wall (s) |",
           "|---|---|---|---|---|---|"]

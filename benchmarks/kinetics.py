@@ -50,6 +50,8 @@ STATIC_SETS = ("mesh.nodes=3000", "light.keyframes=[{time=0.0,intensity=1e-4,psi
 TURN_START = 6.0   # s: the lamp starts turning (kinetics_tracking.toml)
 #: members whose lamp turns at most this (omega tau) are fitted by a first-order follower
 FIT_OMEGA_TAU = 0.03
+#: the largest time constant the fit tries (s): one that runs to it fits no follower
+FIT_T_MAX = 1000.0
 #: the second shadow configuration: the same strip lit at psi = 60 from behind its clamp
 SHADOW_PSI60_SETS = ("light.keyframes=[{time=0.0,intensity=3.0,psi=60.0,theta=0.0},"
                      "{time=20.0,intensity=3.0,psi=60.0,theta=0.0}]",)
@@ -168,8 +170,10 @@ def first_order_fit(members):
     def cost(T):
         return sum(float(np.sum((np.array(m["axis_turn"]) - model(m, T)) ** 2)) for m in slow)
 
-    best = minimize_scalar(cost, bounds=(0.01, 1000.0), method="bounded", options={"xatol": 1e-4})
+    best = minimize_scalar(cost, bounds=(0.01, FIT_T_MAX), method="bounded", options={"xatol": 1e-4})
     T = float(best.x)
+    if T >= 0.99 * FIT_T_MAX:  # the fit ran to its bound: no first-order follower describes the runs
+        return None
     rms = math.sqrt(best.fun / sum(len(m["t"]) for m in slow))
     for m in slow:
         m["fit_final_lag_deg"] = float(m["lamp_turn_deg"] - model(m, T)[-1])
@@ -309,12 +313,33 @@ def page(res, commands):
     stuck = [r["omega_tau"] for r in tr if r["following"] < 0.1]
     stuck_above = min(stuck) if stuck else math.inf
     fit_caption = "; dotted: the first-order follower fitted to the slow members" if fit else ""
+    fit_lag_caption = " beside the fitted follower's steady lag" if fit else ""
     fit_text = "" if not fit else (
         f"A first-order follower `dpsi/dt = (theta - psi) / T`, fitted to the members with omega tau <= "
         f"{FIT_OMEGA_TAU:g}, gives **T = {fit['T']:.1f} s = {fit['T_over_tau']:.1f} tau** (rms misfit "
         f"{fit['rms_deg']:.1f} degrees): the cone follows with a time constant an order of magnitude longer than "
         f"the photo-curvature's own, so its steady lag is about atan(omega T) and it loses the lamp once omega T "
         f"nears 1.")
+    if all(r["following"] < 0.1 for r in tr):
+        track_text = (f"**What the model does.** The cone does not follow the lamp at any rate measured: at every "
+                      f"omega tau from {tr[0]['omega_tau']:g} up its axis turns less than a tenth of the lamp's turn "
+                      "(the fraction column) and only wobbles about where it formed, and no first-order follower "
+                      "fits the slow members (the fit runs to its bound).")
+    else:
+        track_text = (f"**What the model does.** The cone follows a slowly turning lamp, with a lag, and does not "
+                      f"follow a fast one at all: above omega tau of about {stuck_above:g} its axis only wobbles "
+                      "about where it formed while the lamp goes round. ") + fit_text
+    reason_text = (
+        "The reason is in the coupling. In the paper's static model the photo-curvature `I (m.n) kappa0` of the "
+        "current shape is part of the energy, so turning the cone toward the lamp lowers the energy at once (a "
+        "torque no material exerts, [coupling.md](coupling.md)). With kinetics the photo-curvature is a state "
+        "and the sheet is in equilibrium at it: there is no such torque, and the cone's orientation moves only "
+        "as the curvature field re-forms around the new light direction. "
+        + ("In these runs that drive does not turn the cone even at the slowest lamp: the light sets the "
+           "cone's orientation where it forms (coupling.md, the hinge), but the paper's sunflower following a "
+           "turning lamp is the energy coupling's torque."
+           if all(r["following"] < 0.1 for r in tr) else
+           "A material with a photo-response time tau tracks only lamps slower than that."))
     shadow_why = (" The shade is transient: a face curled past facing the lamp is lit from behind "
                   "(m . n > 0), which drives it to curl back, so the curl stops where it no longer hangs over "
                   "much of the strip. No oscillation appears in these configurations." if settles else "")
@@ -386,23 +411,15 @@ axis is a line, so mod 180 degrees).
 ![tracking](img/kinetics_tracking.png)
 
 *Left: the lamp's turn (dashed) and the cone axis's (solid){fit_caption}. Right: the fraction of the lamp's
-turn the axis made by the end, and the lag at the end (the slow members' have not quite settled; beyond
-omega tau = 0.1 the lag is the lamp's whole turn) beside the fitted follower's steady lag.*
+turn the axis made by the end, and the lag at the end{fit_lag_caption}.*
 
 | omega tau | lamp turn (deg) | axis turn (deg) | fraction | lag at the end (deg) | axis range (deg) | steps | wall (s) |
 |---|---|---|---|---|---|---|---|
 {rows}
 
-**What the model does.** The cone follows a slowly turning lamp, with a lag, and does not follow a fast
-one at all: above omega tau of about {stuck_above:g} its axis only wobbles about where it formed while the lamp
-goes round. {fit_text}
+{track_text}
 
-The reason is in the coupling. In the paper's static model the photo-curvature `I (m.n) kappa0` of the
-current shape is part of the energy, so turning the cone toward the lamp lowers the energy at once (a
-torque no material exerts, [coupling.md](coupling.md)). With kinetics the photo-curvature is a state and
-the sheet is in equilibrium at it: there is no such torque, and the cone's orientation moves only as the
-curvature field re-forms around the new light direction, on the time scale tau and slower. A material
-with a photo-response time tau tracks only lamps slower than that.
+{reason_text}
 
 ## 3. Shadows under constant light
 
