@@ -196,6 +196,9 @@ def measure() -> dict:
                 continue
             r = {"status": s["status"], "digest": s.get("environment", {}).get("source_digest"), "vertices": s["mesh"]["vertices"],
                  "critical": first_loss(s), **totals(s), "last": shape(F.at(s))}
+            r["hopf"] = [{k: b.get(k) for k in ("time", "intensity", "theta", "frequency", "growth_rate",
+                                                "direction", "tolerance", "located", "mode_index")}
+                         for b in s["bifurcations"] if b["kind"] == "hopf"]
             if scene == "swivel_flat_pinned":
                 r["drawn"] = shape(F.at(s, SWIVEL_DRAWN))
                 turn = F.turn(s)
@@ -227,8 +230,12 @@ def tile(pictures: list[tuple[str, Path]], out: Path) -> None:
     import matplotlib.pyplot as plt
 
     n = len(pictures)
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.2))
-    for ax, (title, png) in zip(np.atleast_1d(axes), pictures):
+    cols = min(n, 2)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(8.0 * cols, 2.6 * rows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    for ax, (title, png) in zip(axes.ravel(), pictures):
         ax.imshow(mpimg.imread(png))
         ax.set_title(title, fontsize=10)
         ax.axis("off")
@@ -374,6 +381,12 @@ def page(res: dict, made: dict, machine: str) -> str:
         mn = "—" if t is None else "{:.3g} … {:.3g}".format(*t["m_dot_n"])
         tilt = "—" if t is None else "{:.3g} … {:.3g}".format(*t["tilt_deg"])
         L.append(f"| {c} | {r['status']} | {mn} | {tilt} | {r.get('steps', '')} | {r.get('wall_time', 0):.0f} |")
+    for c in COUPLINGS:
+        for h in sw.get(c, {}).get("hopf", []):
+            L += ["", f"Hopf point (`{c}`): a complex pair of growth rates crosses zero ({h['direction']} of "
+                  f"stability) at schedule time {h['time']:.6g} ± {h['tolerance']:.1g} (I = {h['intensity']:.4g}, "
+                  f"theta = {h['theta']:.4g} deg), frequency omega tau = {h['frequency']:.4g}; its mode is grid "
+                  f"{h['mode_index']} of `{C.rel(folder(c, 'swivel_flat_pinned'))}/modes.xdmf`."]
     L += ["", "Commands: " + "; ".join(f"`{command('swivel_flat_pinned', c)}`" for c in COUPLINGS), ""]
     if made:
         L += ["Pictures: " + "; ".join(f"`{x}`" for cmds in made.values() for x in cmds) + "."]
