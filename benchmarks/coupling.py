@@ -91,8 +91,13 @@ def fresh(path: Path, rerun: bool) -> dict | None:
     return s
 
 
-def members(path: Path) -> list[Path]:
-    return sorted(p.parent for p in Path(path).glob("*/summary.json"))
+def members(path: Path, scene: str) -> list[Path]:
+    """The member folders of a sweep's run (those with a summary), of the members the scene
+    runs (``--index``: HINGE_MEMBERS for the hinge)."""
+    got = sorted(p.parent for p in Path(path).glob("*/summary.json"))
+    if scene == "sunflower_hinge":
+        got = [m for m in got if int(m.name.split("_")[0]) in HINGE_MEMBERS]
+    return got
 
 
 def run_scene(scene: str, rerun: bool) -> None:
@@ -100,8 +105,9 @@ def run_scene(scene: str, rerun: bool) -> None:
     for coupling in COUPLINGS:
         out = folder(coupling, scene)
         if sweep:
-            got = [m for m in members(out) if scene != "sunflower_hinge" or int(m.name.split("_")[0]) in HINGE_MEMBERS]
-            if len(got) == (len(HINGE_MEMBERS) if scene == "sunflower_hinge" else len(got)) and got and not rerun and all(fresh(m, False) is not None for m in got):
+            got = members(out, scene)
+            every = scene != "sunflower_hinge" or len(got) == len(HINGE_MEMBERS)
+            if got and every and not rerun and all(fresh(m, False) is not None for m in got):
                 print(f"  reuse {C.rel(out)}", flush=True)
                 continue
             args = ["sweep", case, "-o", out, "--jobs", "1", "-q"] + [a for s in sets(coupling, scene)
@@ -172,9 +178,7 @@ def measure() -> dict:
             path = folder(coupling, scene)
             if sweep:
                 rows = []
-                for m in members(path):
-                    if scene == "sunflower_hinge" and int(m.name.split("_")[0]) not in HINGE_MEMBERS:
-                        continue
+                for m in members(path, scene):
                     s = C.read_summary(m)
                     if s is None or s["status"] != "complete":
                         rows.append({"member": m.name, "status": None if s is None else s["status"]})
@@ -269,9 +273,7 @@ def pictures(res: dict) -> dict:
     # the hinge: the clamped disc and the pinned one, each coupling
     tiles, cmds = [], []
     for coupling in COUPLINGS:
-        for m in members(folder(coupling, "sunflower_hinge")):
-            if int(m.name.split("_")[0]) not in HINGE_MEMBERS:
-                continue
+        for m in members(folder(coupling, "sunflower_hinge"), "sunflower_hinge"):
             s = C.read_summary(m)
             if s is None or hinge_label(s) not in ("clamped (5 vertices)", "pinned, no springs"):
                 continue
@@ -326,6 +328,11 @@ def sp(r) -> str:
     return "none" if c is None else f"{c['intensity']:.5g} ± {c['tolerance']:.1g}"
 
 
+def commands_line(scene: str) -> list[str]:
+    """The page's line of a scene's commands, one per coupling."""
+    return ["", "Commands: " + "; ".join(f"`{command(scene, c)}`" for c in COUPLINGS), ""]
+
+
 def page(res: dict, made: dict, machine: str) -> str:
     L = [f"Measured by `python benchmarks/coupling.py` ({machine}); every run's source digest is in "
          "`benchmarks/results/coupling.json`. Runs at `nice -n 10`, one after another.", ""]
@@ -342,7 +349,7 @@ def page(res: dict, made: dict, machine: str) -> str:
         la = r["last"]
         L.append(f"| {c} | {ic(r)} | {g(la['k1'])} | {g(la['k2'])} | {g(la['anisotropy'], 3)} | "
                  f"{g(la['rim_height'])} | {r['steps']} | {r['factorizations']} | {r['wall_time']:.0f} |")
-    L += ["", "Commands: " + "; ".join(f"`{command('flat_normal', c)}`" for c in COUPLINGS), ""]
+    L += commands_line("flat_normal")
     L += ["### Table 1, flat row: I_c against psi (3000 vertices)", "", "![Table 1](img/coupling_table1.png)", "",
           f"`split`: where the anisotropy rises through {SPLIT:g} (the same event under both couplings, located). "
           "`I_c`: the energy coupling's critical point of the symmetric branch; the state coupling's "
@@ -353,7 +360,7 @@ def page(res: dict, made: dict, machine: str) -> str:
     for p in sorted(PAPER_TABLE1):
         e, st = by["energy"].get(p), by["state"].get(p)
         L.append(f"| {p} | {PAPER_TABLE1[p]} | {ic(e)} | {sp(e)} | {sp(st)} | {ic(st)} |")
-    L += ["", "Commands: " + "; ".join(f"`{command('table1_flat', c)}`" for c in COUPLINGS), ""]
+    L += commands_line("table1_flat")
     L += ["### The sunflower hinge at psi = 30 (3000 vertices), at I = 1", "",
           "![hinge](img/coupling_hinge.png)", "",
           "| member | coupling | I_c | mean m.n | normal tilt (deg) | tilt toward the lamp (deg) | k1 | k2 |",
@@ -366,7 +373,7 @@ def page(res: dict, made: dict, machine: str) -> str:
             la = r["last"]
             L.append(f"| {r['label']} | {c} | {ic(r)} | {g(la['m_dot_n'], 3)} | {g(la['tilt_deg'], 3)} | "
                      f"{g(la['toward_deg'], 3)} | {g(la['k1'], 3)} | {g(la['k2'], 3)} |")
-    L += ["", "Commands: " + "; ".join(f"`{command('sunflower_hinge', c)}`" for c in COUPLINGS), ""]
+    L += commands_line("sunflower_hinge")
     sw = res["swivel_flat_pinned"]
     L += ["### The pinned swivel (3000 vertices, to a quarter of the turn): does the sheet stand edge-on?", "",
           f"![pinned swivel at schedule time {SWIVEL_DRAWN}](img/coupling_swivel_pinned.png)", "",
@@ -387,7 +394,7 @@ def page(res: dict, made: dict, machine: str) -> str:
                   f"stability) at schedule time {h['time']:.6g} ± {h['tolerance']:.1g} (I = {h['intensity']:.4g}, "
                   f"theta = {h['theta']:.4g} deg), frequency omega tau = {h['frequency']:.4g}; its mode is grid "
                   f"{h['mode_index']} of `{C.rel(folder(c, 'swivel_flat_pinned'))}/modes.xdmf`."]
-    L += ["", "Commands: " + "; ".join(f"`{command('swivel_flat_pinned', c)}`" for c in COUPLINGS), ""]
+    L += commands_line("swivel_flat_pinned")
     if made:
         L += ["Pictures: " + "; ".join(f"`{x}`" for cmds in made.values() for x in cmds) + "."]
     return "\n".join(L)

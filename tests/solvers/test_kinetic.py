@@ -48,16 +48,22 @@ class Step(Toy):
         return np.array([[3 * x**2 - self.c1(t), 0.0], [0.0, 1.0]])
 
 
-class Relaxing:
+class _History:
+    """Two unknowns and a one-number history starting at 0 (the history protocol's rest)."""
+
+    n = 2
+    size = 1.0
+
     def __init__(self, tau=1.0):
         self.tau = tau
-        self.n = 2
         self.pattern = sp.csr_matrix(np.ones((2, 2)))
         self.mass = np.ones(2)
-        self.size = 1.0
 
     def initial_history(self):
         return np.array([0.0])
+
+
+class Relaxing(_History):
 
     def step(self, history, u0, t0):
         return Step(float(history[0]), t0, self.tau)
@@ -168,20 +174,14 @@ class RateStep(Toy):
         return np.array([self.y1(t)])
 
 
-class Forced:
+class Forced(_History):
     """``tau dy/dt = g(t) - y`` from ``y = 0`` (the history is ``[y]``)."""
 
     state_scale = 1.0
 
     def __init__(self, forcing=lambda t: 1.0, tau=1.0):
-        self.forcing, self.tau = forcing, tau
-        self.n = 2
-        self.pattern = sp.csr_matrix(np.ones((2, 2)))
-        self.mass = np.ones(2)
-        self.size = 1.0
-
-    def initial_history(self):
-        return np.array([0.0])
+        super().__init__(tau)
+        self.forcing = forcing
 
     def step(self, history, u0, t0):
         return RateStep(float(history[0]), t0, self.tau, self.forcing)
