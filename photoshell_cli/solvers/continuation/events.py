@@ -225,6 +225,8 @@ class Crossing:
         self.name, self.measure, self.value = name, measure, float(value)
         self.tolerance, self.direction, self.stop = tolerance, direction, stop
         self.needs_spectrum, self.observable = needs_spectrum, observable or name
+        #: Newton iterations of an evaluation at most (None: ``solver.max_iterations``)
+        self.budget = None
         self._last = None   # (point, measure - value, branch) of the last step observed
         #: the bracket's ends as points after the last crossing located: ``(below, above)``
         #: (the last evaluations on either side, or the two steps)
@@ -274,11 +276,12 @@ class Crossing:
             t = min(max(t, a + 0.01 * (b - a)), b - 0.01 * (b - a))
             s = (t - p0.t) / h
             start = hermite(s, h, p0.u, p0.tangent, p1.u, p1.tangent) if both else p0.u + s * (p1.u - p0.u)
-            r = corrector.correct(p0, start, t, minimise=False)
+            extra = {} if self.budget is None else {"budget": self.budget}
+            r = corrector.correct(p0, start, t, minimise=False, **extra)
             n += 1
             if not r.converged:  # from the bracket's nearer end instead (a state solved there)
                 near = min((e for e in self.ends if e is not None), key=lambda e: abs(e.t - t))
-                r = corrector.correct(p0, near.u, t, minimise=False)
+                r = corrector.correct(p0, near.u, t, minimise=False, **extra)
             if not r.converged:
                 return _secant(a, fa, b, fb), (a, b), False, n
             pt = corrector.settle(r.u, t, r, p0) if self.needs_spectrum else Point(r.u, t, r, None, None)
@@ -314,6 +317,10 @@ def leading_growth(point) -> float:
     return float(np.max(np.real(rates.rates)))
 
 
+#: Newton iterations of an evaluation locating a mechanical loss.
+LOCATE_ITERATIONS = 8
+
+
 def mechanical_smallest(point) -> float:
     """The smallest eigenvalue of a steady state's mechanical matrix (NaN when unknown)."""
     spec = point.spectrum
@@ -336,6 +343,9 @@ class MechanicalLoss:
     def __init__(self, tolerance: float):
         self.crossing = Crossing("mechanical stability", mechanical_smallest, 0.0, tolerance=tolerance,
                                  direction="down", needs_spectrum=True, observable="smallest mechanical eigenvalue")
+        # next to the critical point Newton on F converges slowly or not at all (the soft mode):
+        # an evaluation that has not converged in a few iterations ends the refinement there
+        self.crossing.budget = LOCATE_ITERATIONS
 
     def observe(self, obs: Observation, path) -> Outcome | None:
         out = self.crossing.observe(obs, path)

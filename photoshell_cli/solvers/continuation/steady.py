@@ -100,18 +100,20 @@ class SteadyCorrector(Corrector):
 
     # -- correct ----------------------------------------------------------------------
     def minimize(self, u0, t, **kw):
-        """Newton on ``F = 0`` from ``u0`` (no energy to minimise)."""
-        r = solve(self.problem, u0, t, self.factor, self.options.newton, held_key=kw.get("held_key"))
+        """Newton on ``F = 0`` from ``u0`` (no energy to minimise); ``budget`` iterations at
+        most (``solver.max_iterations`` without)."""
+        r = solve(self.problem, u0, t, self.factor, self.options.newton, held_key=kw.get("held_key"),
+                  max_iterations=kw.get("budget"))
         self.accounts.absorb(r)
         return r
 
-    def correct(self, here: Point | None, start, t_next, *, minimise=True):
+    def correct(self, here: Point | None, start, t_next, *, minimise=True, budget=None):
         """The steady state at ``t_next`` next to ``start``: Newton from the predictor, then
-        (``minimise``) from the last steady state ``here``."""
+        (``minimise``) from the last steady state ``here``; ``budget`` iterations each at most."""
         held = None if here is None else ("state", here.t)
-        r = self.minimize(start, t_next, held_key=held)
+        r = self.minimize(start, t_next, held_key=held, budget=budget)
         if not r.converged and minimise and here is not None and start is not here.u:
-            r = self.minimize(here.u, t_next)
+            r = self.minimize(here.u, t_next, budget=budget)
         return r
 
     # -- settle -----------------------------------------------------------------------
