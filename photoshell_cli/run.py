@@ -291,7 +291,6 @@ class StepWriter:
         self.short = None
         self._series_step = 0  # the most a step has added to the series (bytes)
         self.modes = None      # the critical modes' series, opened at the first mode
-        self._resumed = False
 
     def describe(self, t) -> dict:
         intensity, psi, theta = self.schedule.at(t)
@@ -309,7 +308,6 @@ class StepWriter:
             float(old.get("wall_time_before_resume", 0.0))
         self.reported = len(self.follower.events)
         self._open_series().truncate(sum(1 for r in self.summary["steps"] if r.get("written")))
-        self._resumed = True
         kept = [e.mode_index for e in self.follower.events if getattr(e, "mode_index", None) is not None]
         if kept:
             self._open_modes().truncate(max(kept) + 1)
@@ -317,7 +315,7 @@ class StepWriter:
 
     def _open_modes(self):
         if self.modes is None:
-            self.modes = self.folder.modes(self.model.triangles, resume=self._resumed)
+            self.modes = self.folder.modes(self.model.triangles, resume=self.resume_time is not None)
         return self.modes
 
     def _write_modes(self):

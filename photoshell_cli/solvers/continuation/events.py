@@ -306,12 +306,17 @@ class Crossing:
         return _secant(a, fa, b, fb), (a, b), True, n
 
 
+def rates_of(point):
+    """A steady state's :class:`..relaxation.Rates`, or None (no point, no spectrum, an energy's)."""
+    spec = None if point is None else point.spectrum
+    return None if spec is None else spec.rates
+
+
 def leading_growth(point) -> float:
     """The largest real part among a steady state's computed growth rates (NaN without, and
     where the mechanical matrix is indefinite: the relaxation's rates assume a mechanical
     minimum, and such a state is left on the fast time scale, :class:`MechanicalLoss`)."""
-    spec = point.spectrum
-    rates = None if spec is None else spec.rates
+    rates = rates_of(point)
     if rates is None or not len(rates.rates) or rates.mechanical_negative:
         return math.nan
     return float(np.max(np.real(rates.rates)))
@@ -323,8 +328,7 @@ LOCATE_ITERATIONS = 8
 
 def mechanical_smallest(point) -> float:
     """The smallest eigenvalue of a steady state's mechanical matrix (NaN when unknown)."""
-    spec = point.spectrum
-    rates = None if spec is None else spec.rates
+    rates = rates_of(point)
     if rates is None or rates.mechanical is None or not len(rates.mechanical):
         return math.nan
     return float(rates.mechanical[0])
@@ -355,7 +359,7 @@ class MechanicalLoss:
         below, above = self.crossing.ends
 
         def values(p):
-            r = None if p is None or p.spectrum is None else p.spectrum.rates
+            r = rates_of(p)
             return [] if r is None or r.mechanical is None else [float(x) for x in r.mechanical]
 
         vb, va = values(below), values(above)
@@ -398,7 +402,7 @@ class RateCrossing:
         rate = rates.leading   # the rates come largest real part first
 
         def lead(p):
-            r = None if p is None or p.spectrum is None else p.spectrum.rates
+            r = rates_of(p)
             x = None if r is None else r.leading
             return [] if x is None else [x.real, x.imag]
 
