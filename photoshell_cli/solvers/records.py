@@ -87,6 +87,8 @@ class LossOfStability(Record):
     first_split_step: int | None = None
     split_time: float | None = None
     cause: str | None = None
+    located: bool = True    # False: the bracket is the two steps' or a jump's (not refined to tolerance)
+    jump: bool = False      # the eigenvalue jumps inside the bracket: its ends lie on different branches
     time_fields: ClassVar[tuple] = ("time", "bracket_time", "anchor_time", "first_split_time", "split_time")
 
 
@@ -216,6 +218,7 @@ class Crossing(Record):
     bracket_time: tuple = ()
     tolerance: float = math.nan      # width of the bracket
     located: bool = True             # False: interpolated between the two steps (not solved there)
+    jump: bool = False               # the observable jumps inside the bracket (not a crossing)
     stop: bool = False               # the run ended at this step because of it
     evaluations: int = 0
     wall_time: float = 0.0

@@ -235,6 +235,34 @@ def test_a_crossing_of_the_smallest_eigenvalue_needs_the_spectrum_and_finds_it()
     assert all(calls)
 
 
+def test_a_measure_that_jumps_inside_the_bracket_is_a_jump_not_a_crossing():
+    # y = t on the primary branch; the measure y - 0.25 drops by 0.5 at y = 0.3: it never
+    # crosses 0, it jumps over it there (as a smallest eigenvalue does whose bracket's ends
+    # converged to different branches)
+    def measure(p):
+        y = p.u[1]
+        return y - 0.25 - (0.5 if y > 0.3 else 0.0)
+
+    _, _, rec = _pitchfork_crossing(measure, 0.0, direction="down")
+    assert len(rec) == 1
+    r = rec[0]
+    assert r.jump and not r.located
+    assert r.bracket_time[0] <= 0.3 <= r.bracket_time[1] and r.time == 0.5 * sum(r.bracket_time)
+    # stopped once the ends' values failed to shrink with the bracket, well before the cap
+    assert r.evaluations < 15 and r.tolerance > TOL
+
+
+def test_a_steep_smooth_crossing_is_located_not_called_a_jump():
+    # y - 0.3 scaled up fourfold past 0.29: continuous, its slope four times the steps'
+    def measure(p):
+        y = p.u[1] - 0.3
+        return y if y < -0.01 else 4.0 * y + 0.03
+
+    _, _, rec = _pitchfork_crossing(measure, 0.0, direction="up")
+    assert len(rec) == 1 and rec[0].located and not rec[0].jump
+    assert abs(rec[0].time - 0.2925) <= TOL
+
+
 def test_a_crossing_the_wrong_way_is_not_an_event():
     _, _, rec = _pitchfork_crossing(lambda p: p.u[1], 0.30123, direction="down")
     assert rec == []

@@ -201,6 +201,9 @@ def _crossing(a, b, level):
 
 #: Evaluations of a crossing's position before its bracket stops where it is.
 MAX_CROSSING_EVALUATIONS = 30
+#: A bracket whose ends' values fall this many times more steeply than the two steps' do
+#: holds a jump, not a crossing (its ends are on different branches).
+JUMP_SLOPE = 10.0
 #: The ways a watched scalar may cross its value (``direction``).
 DIRECTIONS = ("up", "down", "either")
 
@@ -215,6 +218,10 @@ class Crossing:
     ``tolerance``. Where the two steps are not one smooth piece of the path (a
     branch switch, a snap, a fold between them) or a solve fails, the crossing is
     interpolated linearly between the steps and recorded with ``located = False``.
+    Where the measure turns out to jump inside the bracket (its ends' values do not
+    shrink with it, :data:`JUMP_SLOPE`: the evaluations on either side converged to
+    different branches), the refinement stops and the record has ``jump = True``,
+    ``located = False`` and the bracket's midpoint.
     ``direction`` is ``"up"``, ``"down"`` or ``"either"``; ``stop`` ends the run once
     the step past it is written. The record is a :class:`..records.Crossing`."""
 
@@ -227,6 +234,8 @@ class Crossing:
         self.needs_spectrum, self.observable = needs_spectrum, observable or name
         #: Newton iterations of an evaluation at most (None: ``solver.max_iterations``)
         self.budget = None
+        #: an evaluation's settle computes the growth rates too (False: the inertia only)
+        self.needs_rates = True
         self._last = None   # (point, measure - value, branch) of the last step observed
         #: the bracket's ends as points after the last crossing located: ``(below, above)``
         #: (the last evaluations on either side, or the two steps)
@@ -252,23 +261,27 @@ class Crossing:
         self.ends = (p0, point)
         smooth = p0 is path.state.here and branch0 == branch and point.result is not None \
             and point.t > p0.t and obs.t_prev == p0.t
-        t_c, bracket, located, n = self._locate(path, p0, f0, point, f1) if smooth else \
-            (_secant(p0.t, f0, point.t, f1), (p0.t, point.t), False, 0)
+        t_c, bracket, located, n, jump = self._locate(path, p0, f0, point, f1) if smooth else \
+            (_secant(p0.t, f0, point.t, f1), (p0.t, point.t), False, 0, False)
         record = CrossingRecord(name=self.name, observable=self.observable, value=self.value,
                                 direction="up" if up else "down", time=float(t_c), step=obs.index,
                                 bracket_time=(float(bracket[0]), float(bracket[1])),
-                                tolerance=float(abs(bracket[1] - bracket[0])), located=located, stop=self.stop,
-                                evaluations=n, wall_time=_time.perf_counter() - clock)
+                                tolerance=float(abs(bracket[1] - bracket[0])), located=located, jump=jump,
+                                stop=self.stop, evaluations=n, wall_time=_time.perf_counter() - clock)
         stop = f"stopped at the event {self.name!r}: {self.observable} crossed {self.value:g}" if self.stop else ""
         return Outcome(record, stop=stop)
 
     def _locate(self, path, p0, f0, p1, f1):
-        """``(t, bracket, located, evaluations)`` of the crossing between two steps
+        """``(t, bracket, located, evaluations, jump)`` of the crossing between two steps
         (Illinois: an end kept twice in a row has its value halved)."""
         corrector = path.corrector
         h = p1.t - p0.t
         both = p0.tangent is not None and p1.tangent is not None
         a, fa, b, fb = p0.t, f0, p1.t, f1
+        raw = [f0, f1]   # the ends' values as measured (Illinois halves fa, fb)
+        steps_slope = (abs(f0) + abs(f1)) / h
+        extra = {} if self.budget is None else {"budget": self.budget}
+        settle = {} if self.needs_rates else {"rates": False}
         kept = 0     # +1: the last two evaluations replaced b (a was kept), -1: replaced a
         n = 0
         while n < MAX_CROSSING_EVALUATIONS and b - a > self.tolerance:
@@ -276,34 +289,35 @@ class Crossing:
             t = min(max(t, a + 0.01 * (b - a)), b - 0.01 * (b - a))
             s = (t - p0.t) / h
             start = hermite(s, h, p0.u, p0.tangent, p1.u, p1.tangent) if both else p0.u + s * (p1.u - p0.u)
-            extra = {} if self.budget is None else {"budget": self.budget}
             r = corrector.correct(p0, start, t, minimise=False, **extra)
             n += 1
             if not r.converged:  # from the bracket's nearer end instead (a state solved there)
                 near = min((e for e in self.ends if e is not None), key=lambda e: abs(e.t - t))
                 r = corrector.correct(p0, near.u, t, minimise=False, **extra)
             if not r.converged:
-                return _secant(a, fa, b, fb), (a, b), False, n
-            pt = corrector.settle(r.u, t, r, p0) if self.needs_spectrum else Point(r.u, t, r, None, None)
+                return _secant(a, fa, b, fb), (a, b), False, n, False
+            pt = corrector.settle(r.u, t, r, p0, **settle) if self.needs_spectrum else Point(r.u, t, r, None, None)
             f = float(self.measure(pt)) - self.value
             if not math.isfinite(f):
-                return _secant(a, fa, b, fb), (a, b), False, n
+                return _secant(a, fa, b, fb), (a, b), False, n, False
             if f == 0.0:
                 self.ends = (pt, pt)
-                return t, (t, t), True, n
+                return t, (t, t), True, n, False
             if (f > 0.0) == (fb > 0.0):
-                b, fb = t, f
+                b, fb, raw[1] = t, f, f
                 self.ends = (self.ends[0], pt)
                 if kept == 1:
                     fa *= 0.5
                 kept = 1
             else:
-                a, fa = t, f
+                a, fa, raw[0] = t, f, f
                 self.ends = (pt, self.ends[1])
                 if kept == -1:
                     fb *= 0.5
                 kept = -1
-        return _secant(a, fa, b, fb), (a, b), True, n
+            if (abs(raw[0]) + abs(raw[1])) / (b - a) > JUMP_SLOPE * steps_slope:
+                return 0.5 * (a + b), (a, b), False, n, True
+        return _secant(a, fa, b, fb), (a, b), True, n, False
 
 
 def rates_of(point):
@@ -350,7 +364,7 @@ class MechanicalLoss:
         # next to the critical point Newton on F converges slowly or not at all (the soft mode):
         # an evaluation that has not converged in a few iterations ends the refinement there
         self.crossing.budget = LOCATE_ITERATIONS
-
+        self.crossing.needs_rates = False   # the inertia decides it
     def observe(self, obs: Observation, path) -> Outcome | None:
         out = self.crossing.observe(obs, path)
         if out is None:
@@ -372,7 +386,7 @@ class MechanicalLoss:
             eigenvalues_below=vb, eigenvalues_above=va,
             negative_above=None if near.spectrum is None else near.spectrum.rates.mechanical_negative,
             first_crossing_step_eigenvalue=mechanical_smallest(obs.point),
-            first_split_time=obs.point.t, first_split_step=obs.index))
+            first_split_time=obs.point.t, first_split_step=obs.index, located=c.located, jump=c.jump))
 
 
 class RateCrossing:

@@ -220,9 +220,10 @@ class Corrector:
             return None, gt
         return z, gt
 
-    def settle(self, u, t, result, here: Point | None, *, quiet=False, warm=None) -> Point:
+    def settle(self, u, t, result, here: Point | None, *, quiet=False, warm=None, rates=True) -> Point:
         """Stability and tangent at a converged state (the eigenpairs warm-started from
-        ``here``'s, or from ``warm`` where ``here`` has none).
+        ``here``'s, or from ``warm`` where ``here`` has none); ``rates`` is a steady
+        corrector's (:meth:`.steady.SteadyCorrector.settle`): an energy has none.
 
         ``quiet``: no crossing is within reach (:meth:`.steps.StepControl.quiet`), so the
         eigenpairs are left out if the inertia is ``here``'s and has no negative

@@ -140,10 +140,10 @@ class SteadyCorrector(Corrector):
             return down
         return self.minimize(down.u, t)
 
-    def settle(self, u, t, result, here: Point | None, *, quiet=False, warm=None) -> Point:
-        """Tangent, mechanical inertia and growth rates at a converged steady state (the
-        Arnoldi iteration started from ``here``'s leading modes)."""
-        o = self.options
+    def settle(self, u, t, result, here: Point | None, *, quiet=False, warm=None, rates=True) -> Point:
+        """Tangent, mechanical inertia and (``rates``) growth rates at a converged steady
+        state (the Arnoldi iteration started from ``here``'s leading modes)."""
+        o, want_rates = self.options, rates
         ev = self._hessian_at(result, t)
         t0 = _time.perf_counter()
         try:
@@ -160,7 +160,7 @@ class SteadyCorrector(Corrector):
             mech = self._mechanical(u, t, B, k, start=warm)
             neg = None if mech is None else mech.negative
             rates = None
-            if o.eigenvalues > 0:
+            if o.eigenvalues > 0 and want_rates:
                 try:
                     rates = rx.growth_rates(self.problem, ev.hessian, B, self.factor, o.eigenvalues,
                                             start=rx.leading_mode_start(before), mechanical_negative=neg)
