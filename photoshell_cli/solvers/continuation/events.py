@@ -213,8 +213,9 @@ class Crossing:
 
     The crossing is located like a critical point: Illinois regula falsi on
     ``measure - value`` in ``t``, each evaluation an equilibrium solved at that
-    load (Newton from the Hermite cubic between the two steps, :mod:`.point`;
-    settled first when ``needs_spectrum``), until the bracket is below
+    load (Newton from the Hermite cubic between the two steps, :mod:`.point`, or,
+    once that has failed, from the bracket's nearer end; settled first when
+    ``needs_spectrum``), until the bracket is below
     ``tolerance``. Where the two steps are not one smooth piece of the path (a
     branch switch, a snap, a fold between them) or a solve fails, the crossing is
     interpolated linearly between the steps and recorded with ``located = False``.
@@ -284,14 +285,18 @@ class Crossing:
         settle = {} if self.needs_rates else {"rates": False}
         kept = 0     # +1: the last two evaluations replaced b (a was kept), -1: replaced a
         n = 0
+        interpolate = True   # start from the cubic between the steps (until it fails once)
         while n < MAX_CROSSING_EVALUATIONS and b - a > self.tolerance:
             t = _secant(a, fa, b, fb)
             t = min(max(t, a + 0.01 * (b - a)), b - 0.01 * (b - a))
-            s = (t - p0.t) / h
-            start = hermite(s, h, p0.u, p0.tangent, p1.u, p1.tangent) if both else p0.u + s * (p1.u - p0.u)
-            r = corrector.correct(p0, start, t, minimise=False, **extra)
             n += 1
-            if not r.converged:  # from the bracket's nearer end instead (a state solved there)
+            r = None
+            if interpolate:
+                s = (t - p0.t) / h
+                start = hermite(s, h, p0.u, p0.tangent, p1.u, p1.tangent) if both else p0.u + s * (p1.u - p0.u)
+                r = corrector.correct(p0, start, t, minimise=False, **extra)
+                interpolate = r.converged
+            if r is None or not r.converged:  # from the bracket's nearer end (a state solved there)
                 near = min((e for e in self.ends if e is not None), key=lambda e: abs(e.t - t))
                 r = corrector.correct(p0, near.u, t, minimise=False, **extra)
             if not r.converged:
