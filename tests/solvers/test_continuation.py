@@ -252,6 +252,21 @@ def test_a_measure_that_jumps_inside_the_bracket_is_a_jump_not_a_crossing():
     assert r.evaluations < 15 and r.tolerance > TOL
 
 
+def test_a_measure_levelling_off_on_one_side_of_a_jump_is_a_jump_early():
+    # a smallest eigenvalue on two branches: the stable one's levels off at 0.02 as y nears
+    # 0.32 (its lines reach zero beyond the bracket), the other's is -0.2 and more there
+    # (its lines reach zero before it): neither side points into the bracket
+    def measure(p):
+        y = p.u[1]
+        return 0.02 + 10.0 * (0.32 - y) ** 2 if y < 0.32 else -0.2 - (y - 0.32)
+
+    _, _, rec = _pitchfork_crossing(measure, 0.0, direction="down")
+    assert len(rec) == 1
+    r = rec[0]
+    assert r.jump and not r.located and r.bracket_time[0] <= 0.32 <= r.bracket_time[1]
+    assert r.evaluations <= 6
+
+
 def test_a_steep_smooth_crossing_is_located_not_called_a_jump():
     # y - 0.3 scaled up fourfold past 0.29: continuous, its slope four times the steps'
     def measure(p):

@@ -279,7 +279,7 @@ class Crossing:
         h = p1.t - p0.t
         both = p0.tangent is not None and p1.tangent is not None
         a, fa, b, fb = p0.t, f0, p1.t, f1
-        raw = [f0, f1]   # the ends' values as measured (Illinois halves fa, fb)
+        sides = ([(p0.t, f0)], [(p1.t, f1)])   # each side's values as measured (Illinois halves fa, fb)
         steps_slope = (abs(f0) + abs(f1)) / h
         extra = {} if self.budget is None else {"budget": self.budget}
         settle = {} if self.needs_rates else {"rates": False}
@@ -309,20 +309,45 @@ class Crossing:
                 self.ends = (pt, pt)
                 return t, (t, t), True, n, False
             if (f > 0.0) == (fb > 0.0):
-                b, fb, raw[1] = t, f, f
+                b, fb = t, f
+                sides[1].append((t, f))
                 self.ends = (self.ends[0], pt)
                 if kept == 1:
                     fa *= 0.5
                 kept = 1
             else:
-                a, fa, raw[0] = t, f, f
+                a, fa = t, f
+                sides[0].append((t, f))
                 self.ends = (pt, self.ends[1])
                 if kept == -1:
                     fb *= 0.5
                 kept = -1
-            if (abs(raw[0]) + abs(raw[1])) / (b - a) > JUMP_SLOPE * steps_slope:
+            if _jumps(sides, a, b, steps_slope):
                 return 0.5 * (a + b), (a, b), False, n, True
         return _secant(a, fa, b, fb), (a, b), True, n, False
+
+
+def _jumps(sides, a, b, steps_slope) -> bool:
+    """Does the measure jump inside the bracket ``[a, b]``, by its values measured on either
+    side (``sides``: ``(t, value)`` in order of evaluation)? Yes when the ends' values fall
+    :data:`JUMP_SLOPE` times more steeply than the steps' did, or when neither side's last
+    two values, extended as a line, reach zero within a bracket's width of it (a smooth
+    measure's reach it inside, or near: both lines tend to its tangent at the root)."""
+    fa, fb = sides[0][-1][1], sides[1][-1][1]
+    w = b - a
+    if (abs(fa) + abs(fb)) / w > JUMP_SLOPE * steps_slope:
+        return True
+
+    def root(side):
+        (t1, f1), (t2, f2) = side[-2], side[-1]
+        return None if f1 == f2 else t2 - f2 * (t2 - t1) / (f2 - f1)
+
+    if len(sides[0]) < 2 or len(sides[1]) < 2:
+        return False
+    def near(r):
+        return r is not None and a - w <= r <= b + w
+
+    return not near(root(sides[0])) and not near(root(sides[1]))
 
 
 def rates_of(point):
