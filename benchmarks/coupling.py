@@ -136,7 +136,7 @@ def command(scene: str, coupling: str) -> str:
 
 # --------------------------------------------------------------------------- measure
 def totals(s: dict) -> dict:
-    return {"wall_time": s["wall_time"], "steps": len(s["steps"]),
+    return {"wall_time": s["wall_time"], "cpu_time": s.get("cpu_time"), "steps": len(s["steps"]),
             "factorizations": sum(x.get("factorizations", 0) for x in s["steps"])}
 
 
@@ -159,7 +159,8 @@ def first_loss(s: dict) -> dict | None:
     if b is None:
         return None
     return {"intensity": b["intensity"], "tolerance": b["tolerance"], "cause": b.get("cause"),
-            "evaluations": b.get("evaluations")}
+            "evaluations": b.get("evaluations"), "jump": bool(b.get("jump", False)),
+            "bracket": b.get("bracket_intensity")}
 
 
 def hinge_label(s: dict) -> str:
@@ -319,8 +320,14 @@ def g(x, digits=4) -> str:
 
 
 def ic(r) -> str:
+    """A critical record's intensity to its tolerance, or where its eigenvalue jumped."""
     c = None if r is None else r.get("critical")
-    return "none" if c is None else f"{c['intensity']:.5g} ± {c['tolerance']:.1g}"
+    if c is None:
+        return "none"
+    if c.get("jump"):
+        lo, hi = c["bracket"]
+        return f"jump in [{lo:.5g}, {hi:.5g}]"
+    return f"{c['intensity']:.5g} ± {c['tolerance']:.1g}"
 
 
 def sp(r) -> str:
@@ -353,7 +360,8 @@ def page(res: dict, made: dict, machine: str) -> str:
     L += ["### Table 1, flat row: I_c against psi (3000 vertices)", "", "![Table 1](img/coupling_table1.png)", "",
           f"`split`: where the anisotropy rises through {SPLIT:g} (the same event under both couplings, located). "
           "`I_c`: the energy coupling's critical point of the symmetric branch; the state coupling's "
-          "mechanical loss where its path crossed one (\"none\": it went round the imperfect pitchfork).", "",
+          "mechanical loss where its path crossed one (\"none\": it went round the imperfect pitchfork; "
+          "\"jump\": its step landed on another branch, and the bracket is where that was seen).", "",
           "| psi | paper | energy: I_c | energy: split | state: split | state: mechanical loss |",
           "|---|---|---|---|---|---|"]
     by = {c: {r.get("psi"): r for r in res["table1_flat"].get(c, [])} for c in COUPLINGS}
@@ -406,14 +414,17 @@ def speed(res: dict, machine: str) -> str:
     if e.get("status") != "complete" or s.get("status") != "complete":
         return "The coupling comparison has not been run (`python benchmarks/coupling.py --only flat_normal`)."
     ratio = s["wall_time"] / e["wall_time"]
+    cpu = e.get("cpu_time") and s.get("cpu_time") and s["cpu_time"] / e["cpu_time"]
     return "\n".join([
         f"`cases/flat_normal.toml` as written under each coupling, one run after the other in one invocation of "
         f"`python benchmarks/coupling.py --only flat_normal` ({machine}, `nice -n 10`):", "",
-        "| coupling | wall (s) | steps | factorisations |", "|---|---|---|---|",
-        f"| energy | {e['wall_time']:.0f} | {e['steps']} | {e['factorizations']} |",
-        f"| state | {s['wall_time']:.0f} | {s['steps']} | {s['factorizations']} |", "",
-        f"The state coupling takes {ratio:.2f} times the energy coupling's wall time (one run each, so a "
-        "ratio of single runs on a shared machine)."])
+        "| coupling | wall (s) | CPU (s) | steps | factorisations |", "|---|---|---|---|---|",
+        f"| energy | {e['wall_time']:.0f} | {g(e.get('cpu_time'), 3)} | {e['steps']} | {e['factorizations']} |",
+        f"| state | {s['wall_time']:.0f} | {g(s.get('cpu_time'), 3)} | {s['steps']} | {s['factorizations']} |", "",
+        f"The state coupling takes {ratio:.2f} times the energy coupling's wall time"
+        + (f" and {cpu:.2f} times its CPU time (summary.json `cpu_time`: all the process's threads, less "
+           "sensitive than the wall time to other work on the machine)" if cpu else "")
+        + "; one run each, so ratios of single runs on a shared machine."])
 
 
 def main(argv=None) -> int:

@@ -95,7 +95,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
     from .mesh.quality import mesh_quality
     from .shell.light import Schedule
 
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     watched(case)  # a bad event is the case's error, before anything is written
     folder = open_folder(case, directory, overwrite=overwrite, resume=resume)
     try:
@@ -110,7 +110,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                                  model.describe() | describe_units(given.data) | describe_kinetics(case),
                                  mesh_quality(vertices, triangles), _plain(options), solver.name)
         writer = StepWriter(folder, model, problem, follower, summary, case.data["output"]["every"],
-                            reporter, t_start)
+                            reporter, t_start, cpu_start)
         u, t, index = writer.resume() if resume else (None, schedule.start, 0)
         with stop_flag() as flag, writer:
             try:
@@ -279,10 +279,11 @@ class StepWriter:
     last), the state for resume, the summary entry with its observables; and tells the
     reporter. As a context manager it closes the series (and stops the reporter)."""
 
-    def __init__(self, folder, model, problem, follower, summary, every, reporter, t_start):
+    def __init__(self, folder, model, problem, follower, summary, every, reporter, t_start, cpu_start=0.0):
         self.folder, self.model, self.problem, self.follower = folder, model, problem, follower
         self.schedule = problem.schedule
         self.summary, self.every, self.reporter, self.t_start = summary, int(every), reporter, t_start
+        self.cpu_start = cpu_start
         self.fixed = model.clamped.astype(np.int32)
         self.series = None
         self.reported = 0
@@ -304,8 +305,8 @@ class StepWriter:
         old = self.folder.previous_summary()
         self.summary["steps"] = [r for r in old.get("steps", []) if r["index"] <= index]
         # every earlier segment: the one resumed and those it resumed itself
-        self.summary["wall_time_before_resume"] = float(old.get("wall_time", 0.0)) + \
-            float(old.get("wall_time_before_resume", 0.0))
+        for k in ("wall_time", "cpu_time"):
+            self.summary[k + "_before_resume"] = float(old.get(k, 0.0)) + float(old.get(k + "_before_resume", 0.0))
         self.reported = len(self.follower.events)
         self._open_series().truncate(sum(1 for r in self.summary["steps"] if r.get("written")))
         kept = [e.mode_index for e in self.follower.events if getattr(e, "mode_index", None) is not None]
@@ -391,6 +392,7 @@ class StepWriter:
     def _write(self):
         self.summary["bifurcations"] = [e.to_dict(self.describe) for e in self.follower.events]
         self.summary["wall_time"] = time.perf_counter() - self.t_start
+        self.summary["cpu_time"] = time.process_time() - self.cpu_start
         self.folder.write_summary(self.summary)
 
     def finish(self, status: str, reason: str) -> dict:

@@ -262,6 +262,7 @@ def new_summary(case_file: str, case: dict, model: dict, mesh: dict, solver: dic
         "steps": [],
         "bifurcations": [],
         "wall_time": 0.0,
+        "cpu_time": 0.0,
     }
 
 

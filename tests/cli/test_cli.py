@@ -192,6 +192,9 @@ def test_a_run_resumed_twice_counts_every_segment_of_its_wall_time(case_file, tm
     done = run_case(case, out, resume=True)
     assert done["status"] == "complete"
     assert done["wall_time_before_resume"] == pytest.approx(first["wall_time"] + second["wall_time"], rel=1e-12)
+    # the CPU time likewise, each segment's its own (a run does work: more than nothing)
+    assert all(s["cpu_time"] > 0.0 for s in (first, second, done))
+    assert done["cpu_time_before_resume"] == pytest.approx(first["cpu_time"] + second["cpu_time"], rel=1e-12)
     assert run_wall_time(done) == pytest.approx(first["wall_time"] + second["wall_time"] + done["wall_time"],
                                                 rel=1e-12)
 
