@@ -100,6 +100,28 @@ def members(path: Path, scene: str) -> list[Path]:
     return got
 
 
+NICENESS = RUNS / "niceness.json"
+
+
+def remember_niceness(scene: str, coupling: str) -> None:
+    """The niceness a scene's run had (``NICE`` over this script's own), kept beside the runs."""
+    import json
+    import os
+
+    got = json.loads(NICENESS.read_text()) if NICENESS.is_file() else {}
+    got[f"{coupling}/{scene}"] = os.nice(0) + NICE
+    NICENESS.write_text(json.dumps(got, indent=1, sort_keys=True))
+
+
+def niceness(scene: str) -> str:
+    """``nice -n K`` of a scene's runs (both couplings'), as :func:`remember_niceness` kept it."""
+    import json
+
+    got = json.loads(NICENESS.read_text()) if NICENESS.is_file() else {}
+    values = sorted({got.get(f"{c}/{scene}", NICE) for c in COUPLINGS})
+    return " and ".join(f"`nice -n {v}`" for v in values)
+
+
 def run_scene(scene: str, rerun: bool) -> None:
     case, sweep, _ = SCENES[scene]
     for coupling in COUPLINGS:
@@ -120,6 +142,7 @@ def run_scene(scene: str, rerun: bool) -> None:
                 continue
             args = C.run_args(case, out, sets(coupling, scene)) + ["-q"]
         wall, p = C.photoshell(args, nice=NICE)
+        remember_niceness(scene, coupling)
         print(f"  {C.rel(out)}: exit {p.returncode} in {wall:.0f} s", flush=True)
         if p.returncode != 0:
             print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
@@ -342,7 +365,8 @@ def commands_line(scene: str) -> list[str]:
 
 def page(res: dict, made: dict, machine: str) -> str:
     L = [f"Measured by `python benchmarks/coupling.py` ({machine}); every run's source digest is in "
-         "`benchmarks/results/coupling.json`. Runs at `nice -n 10`, one after another.", ""]
+         "`benchmarks/results/coupling.json`. Runs one after another ("
+         + ", ".join(f"{sc}: {niceness(sc)}" for sc in SCENES) + ").", ""]
     fn = res["flat_normal"]
     L += ["### flat_normal: the critical intensity and the cylinder at I = 1", "",
           "![flat_normal at I = 1](img/coupling_flat_normal.png)", "",
@@ -417,7 +441,7 @@ def speed(res: dict, machine: str) -> str:
     cpu = e.get("cpu_time") and s.get("cpu_time") and s["cpu_time"] / e["cpu_time"]
     return "\n".join([
         f"`cases/flat_normal.toml` as written under each coupling, one run after the other in one invocation of "
-        f"`python benchmarks/coupling.py --only flat_normal` ({machine}, `nice -n 10`):", "",
+        f"`python benchmarks/coupling.py --only flat_normal` ({machine}, {niceness('flat_normal')}):", "",
         "| coupling | wall (s) | CPU (s) | steps | factorisations |", "|---|---|---|---|---|",
         f"| energy | {e['wall_time']:.0f} | {g(e.get('cpu_time'), 3)} | {e['steps']} | {e['factorizations']} |",
         f"| state | {s['wall_time']:.0f} | {g(s.get('cpu_time'), 3)} | {s['steps']} | {s['factorizations']} |", "",
