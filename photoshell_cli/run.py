@@ -4,7 +4,8 @@ The data flow of a run, one layer after the other: the case, its mesh
 (:mod:`.mesh.build`), the model (:mod:`.shell`), the path (:mod:`.solvers`),
 the outputs (:mod:`.output`). The solvers never write files; they hand every
 completed step to a :class:`StepWriter`, which flushes it at once into the run
-folder (:mod:`.output.run_folder` owns its layout, lock, state and summary).
+folder (:mod:`.output.layout` owns its layout and lock, :mod:`.output.run_folder` its
+state and summary).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 from ._signals import stop_flag
 from .errors import CaseError, ConvergenceError, DiskSpaceError, OutputError
 from .mesh.build import build_mesh
+from .output import layout
 from .output import run_folder as rf
 
 #: A step this close to the schedule's end (relative to its length) is its last: always written.
@@ -117,17 +119,17 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                 if u is None:
                     u = follower.initial(np.zeros(model.n_dofs), writer.on_step)
                 stop = lambda: flag["stop"] is not None or writer.short is not None  # noqa: E731
-                status = rf.INTERRUPTED if stop() else \
+                status = layout.INTERRUPTED if stop() else \
                     follower.run(u, t, index, writer.on_step, should_stop=stop)
             except ConvergenceError as exc:
-                writer.finish(rf.FAILED, str(exc))
+                writer.finish(layout.FAILED, str(exc))
                 raise
         last = summary["steps"][-1]["index"]
-        if status == rf.INTERRUPTED and flag["stop"] is None and writer.short is not None:
+        if status == layout.INTERRUPTED and flag["stop"] is None and writer.short is not None:
             writer.finish(status, f"stopped after step {last}: {writer.short}")  # resumable, but an error
             raise DiskSpaceError(f"{writer.short}: stopped after step {last}; free some space, then continue "
                               "(photoshell run --resume, or the same sweep again)")
-        reason = f"stopped by {flag['stop']} after step {last}" if status == rf.INTERRUPTED else follower.stopped
+        reason = f"stopped by {flag['stop']} after step {last}" if status == layout.INTERRUPTED else follower.stopped
         return writer.finish(status, reason)
     finally:
         folder.release()
@@ -386,8 +388,8 @@ class StepWriter:
         """After a step: will the disk hold the next one? The series grows by a step; the
         state and the summary are rewritten whole, through a temporary copy."""
         after = self.folder.file_bytes()
-        self._series_step = max(self._series_step, after[rf.H5] + after[rf.XDMF] - before[rf.H5] - before[rf.XDMF])
-        self.short = self.folder.space_short(self._series_step + after[rf.STATE] + after[rf.SUMMARY])
+        self._series_step = max(self._series_step, after[layout.H5] + after[layout.XDMF] - before[layout.H5] - before[layout.XDMF])
+        self.short = self.folder.space_short(self._series_step + after[layout.STATE] + after[layout.SUMMARY])
 
     def _write(self):
         self.summary["bifurcations"] = [e.to_dict(self.describe) for e in self.follower.events]
@@ -397,7 +399,7 @@ class StepWriter:
 
     def finish(self, status: str, reason: str) -> dict:
         self.summary["status"], self.summary["reason"] = status, reason
-        if status != rf.FAILED:
+        if status != layout.FAILED:
             self.summary["finished"] = rf.now()
         self._write()
         return self.summary

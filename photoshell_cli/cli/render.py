@@ -108,28 +108,28 @@ def _file_part(field: str) -> str:
 
 
 def _step(outdir, output, field, step, time, dpi):
-    from ..render.folder import RunFolder
+    from ..render.folder import field_spec, open_run
     from ..render.surface import DEFAULT_DPI, render_step
 
-    folder = RunFolder(outdir)
-    spec = folder.field(field)
-    chosen = folder.select(step=step, time=time)
+    run = open_run(outdir)
+    spec = field_spec(run, field)
+    chosen = run.select(step, time=time)
     target = output or outdir / "render" / f"step_{chosen.index:04d}_{_file_part(field)}.png"
-    typer.echo(render_step(folder, chosen, spec, target, dpi=dpi or DEFAULT_DPI))
+    typer.echo(render_step(run, chosen, spec, target, dpi=dpi or DEFAULT_DPI))
 
 
 def _movie(outdir, output, field, fps, every, dpi, quiet):
-    from ..render.folder import RunFolder
+    from ..render.folder import field_spec, open_run
     from ..render.movie import DEFAULT_DPI, check_movie_writer, render_movie
 
     target = output or outdir / "render" / "movie.gif"
-    folder = RunFolder(outdir)
+    run = open_run(outdir)
     check_movie_writer(target)
-    spec = folder.field(field)
-    total = len(folder.thinned(every))
+    spec = field_spec(run, field)
+    total = len(run.thinned(every))
     progress = FrameProgress(total) if not quiet and total >= PROGRESS_MIN_FRAMES else None
     try:
-        written = render_movie(folder, spec, target, fps=fps, every=every, dpi=dpi or DEFAULT_DPI,
+        written = render_movie(run, spec, target, fps=fps, every=every, dpi=dpi or DEFAULT_DPI,
                                on_frame=progress)
     finally:
         if progress is not None:
@@ -138,9 +138,9 @@ def _movie(outdir, output, field, fps, every, dpi, quiet):
 
 
 def _path(outdir, output, versus, dpi):
-    from ..render.folder import RunFolder
+    from ..render.folder import open_run
     from ..render.path import DEFAULT_DPI, render_path
 
-    folder = RunFolder(outdir, need_series=False)
-    typer.echo(render_path(folder, output or outdir / "render" / "path.png", versus=versus,
+    run = open_run(outdir, need_series=False)
+    typer.echo(render_path(run, output or outdir / "render" / "path.png", versus=versus,
                            dpi=dpi or DEFAULT_DPI))

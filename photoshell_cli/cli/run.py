@@ -60,7 +60,7 @@ def run_command(
     """Run a case along its light schedule; write shell.xdmf/.h5 and summary.json."""
     from ..case import load_case
     from ..errors import OutputError
-    from ..output.run_folder import INTERRUPTED
+    from ..output.layout import INTERRUPTED
     from ..run import run_case
 
     if overwrite and resume:

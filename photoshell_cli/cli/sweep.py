@@ -108,7 +108,7 @@ def sweep_command(
 
 
 def _list(sweep, members, shard_of) -> None:
-    from ..output.run_folder import COMPLETE
+    from ..output.layout import COMPLETE
     from ..sweep.collect import member_row
     from ..sweep.member import prior_state
 
@@ -146,7 +146,7 @@ def _collect(sweep) -> None:
 
 
 def _run(sweep, members, *, jobs, scheduler, overwrite, quiet, whole) -> None:
-    from ..output.run_folder import COMPLETE, FAILED, INTERRUPTED
+    from ..output.layout import COMPLETE, FAILED, INTERRUPTED
     from ..sweep import executors
     from ..sweep.member import MemberTask, prior_state, skipped_result
 

@@ -1,9 +1,22 @@
-"""Atomic file replacement shared by every writer of a run folder."""
+"""The one atomic file replacement of the package: every writer of a run folder (the
+summary, the XDMF, the state, a sweep's table) and every picture goes through
+:func:`replacing`.
+
+A file is written under a temporary name beside its final one,
+``.NAME.XXXXXXXX.tmpSUFFIX`` (the suffix kept, since matplotlib's writers and numpy's
+``savez`` pick the format from it), then renamed over it with ``os.replace``:
+readers see the old file or the new one, never a half-written one, and an
+interrupted writer leaves no file under the final name. The file gets the
+permissions of a normally created file (0666 less the umask), not mkstemp's 0600,
+so collaborators on a cluster can read results.
+"""
 
 from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -11,6 +24,15 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def fsync_file(path: Path) -> None:
+    """Make ``path``'s data durable."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def fsync_directory(path: Path) -> None:
@@ -25,29 +47,40 @@ def fsync_directory(path: Path) -> None:
         os.close(fd)
 
 
-def atomic_write_text(path: Path, text: str, *, fsync: bool = True) -> None:
-    """Write ``text`` to a temporary file beside ``path`` and rename it over.
+def temporaries(path: Path) -> list[Path]:
+    """The temporaries :func:`replacing` left beside ``path`` (a writer killed mid-write)."""
+    path = Path(path)
+    return sorted(path.parent.glob(f".{path.name}.*.tmp{path.suffix}"))
 
-    Readers see the old file or the new one, never a half-written one. The
-    file gets the permissions of a normally created file (0666 less the umask),
-    not mkstemp's 0600, so collaborators on a cluster can read results.
+
+@contextmanager
+def replacing(path: str | os.PathLike[str], *, fsync: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; once the body has written it, rename it over
+    ``path`` (the module's docstring). ``fsync=False`` skips the ``fsync`` of the file and
+    of its folder (the file still survives the death of the process, not a power cut).
+
+    An exception in the body (KeyboardInterrupt too) removes the temporary and leaves
+    ``path`` as it was; an ``OSError`` is the caller's to word.
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
+    tmp = Path(name)
     try:
-        os.fchmod(fd, 0o666 & ~_umask())
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            if fsync:
-                os.fsync(fh.fileno())
+        try:
+            os.fchmod(fd, 0o666 & ~_umask())
+        finally:
+            os.close(fd)
+        yield tmp
+        if fsync:
+            fsync_file(tmp)
         os.replace(tmp, path)
-        tmp = None
         if fsync:
             fsync_directory(path.parent)
     finally:
-        if tmp is not None:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
+        tmp.unlink(missing_ok=True)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str, *, fsync: bool = True) -> None:
+    """Replace ``path`` by ``text`` (UTF-8, ``\\n`` line ends) through :func:`replacing`."""
+    with replacing(path, fsync=fsync) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(text)

@@ -1,29 +1,8 @@
-"""The run folder: its layout, its one lock, its resume state and its summary.
+"""The run folder, written: checked, locked, its resume state, its summary and the disk.
 
-Every module that reads or writes a run's output folder (``photoshell run``,
-``sweep``, ``render``) takes the names from here::
-
-    OUTDIR/case.toml      the resolved case (every default filled in)
-    OUTDIR/summary.json   rewritten after every step; ``status`` running ->
-                          complete / interrupted / failed (docs/output.md)
-    OUTDIR/shell.xdmf     the time series (output/xdmf.py), heavy data in
-    OUTDIR/shell.h5       ``/topology`` and one group ``step_NNNNNN`` per step
-    OUTDIR/state.npz      everything the path follower needs for the next step
-    OUTDIR/modes.xdmf     critical modes (a Hopf point's), one grid each: the state
-    OUTDIR/modes.h5       there and the mode's real and imaginary parts; written only
-                          when a run finds one
-    OUTDIR/.lock          held (``flock``) while a process writes the folder
-
-**The lock.** One exclusive ``flock`` on ``.lock``, held while a run (or a
-stand-alone :class:`~photoshell_cli.output.xdmf.XdmfTimeSeries`) writes. The
-kernel drops it when the process ends, however it ends (a killed run leaves no
-stale lock to clean up), and it excludes other processes on the same host. On a
-shared file system it is as good as the file system's locks: NFS v4 and NFS v3
-with ``lockd`` turn ``flock`` into a byte-range lock seen by every client;
-Lustre does so when mounted with ``-o flock``, and with ``-o localflock`` only
-processes on one node see it. Where the file system has no locks at all
-(``ENOLCK``, ``EOPNOTSUPP``) the folder is written unguarded, as before locks
-existed: a sweep never runs two processes on one member folder anyway.
+The folder's layout and its lock are :mod:`.layout`'s (the names are imported from
+there); reading a folder is :mod:`.reader`'s. ``photoshell run`` writes through a
+:class:`RunFolder`; the time series itself is :mod:`.xdmf`'s.
 
 **The disk.** A run does not start on a disk with less than ``DISK_FLOOR`` free,
 and it stops cleanly between steps (status interrupted, resumable with
@@ -34,8 +13,6 @@ a step writes, rather than failing in the middle of a write when the disk fills.
 from __future__ import annotations
 
 import datetime as _dt
-import errno
-import json
 import os
 import platform
 import shutil
@@ -45,19 +22,10 @@ import numpy as np
 
 from .. import __version__
 from ..errors import DiskSpaceError, OutputError
+from .files import replacing
+from .layout import H5, MODES, RESOLVED_CASE, RUNNING, SERIES, STATE, SUMMARY, XDMF, FolderLock
+from .reader import read_json, read_npz
 from .summary import write_json_atomic
-
-RESOLVED_CASE = "case.toml"
-SUMMARY = "summary.json"
-SERIES = "shell"
-XDMF = f"{SERIES}.xdmf"
-H5 = f"{SERIES}.h5"
-STATE = "state.npz"
-MODES = "modes"
-LOCK = ".lock"
-#: Summary ``status`` values.
-RUNNING, COMPLETE, INTERRUPTED, FAILED = "running", "complete", "interrupted", "failed"
-
 
 #: The least free space a run starts with, and keeps (bytes).
 DISK_FLOOR = 64 * 2**20
@@ -67,71 +35,6 @@ DISK_RESERVE_STEPS = 3
 
 def megabytes(n: float) -> str:
     return f"{n / 2**20:.0f} MB"
-
-
-def step_group(index: int) -> str:
-    """The HDF5 group of series step ``index`` in ``shell.h5``."""
-    return f"step_{index:06d}"
-
-
-# ------------------------------------------------------------------ the lock
-class FolderLock:
-    """An exclusive ``flock`` on ``directory/.lock`` (see the module's docstring).
-
-    ``acquire()`` raises :class:`OutputError` with ``busy`` when another
-    process (or another lock object of this process) holds it."""
-
-    def __init__(self, directory: Path, busy: str):
-        self.path = Path(directory) / LOCK
-        self.busy = busy
-        self._fd: int | None = None
-
-    @property
-    def held(self) -> bool:
-        return self._fd is not None
-
-    def acquire(self) -> FolderLock:
-        try:
-            import fcntl
-        except ImportError:  # not POSIX: no guard
-            return self
-        while True:
-            try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-            except OSError as exc:
-                raise OutputError(f"{self.path.parent}: cannot create {LOCK} ({exc.strerror})") from None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as exc:
-                os.close(fd)
-                if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                    raise OutputError(f"{self.path.parent}: {self.busy}") from None
-                return self  # a file system without locks: unguarded (module docstring)
-            # the holder before us may have removed the file between our open and our lock
-            try:
-                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
-            except FileNotFoundError:
-                same = False
-            if same:
-                self._fd = fd
-                os.ftruncate(fd, 0)
-                os.write(fd, f"{os.getpid()}\n".encode())
-                return self
-            os.close(fd)
-
-    def release(self) -> None:
-        fd, self._fd = self._fd, None
-        if fd is not None:
-            try:
-                self.path.unlink(missing_ok=True)
-            finally:
-                os.close(fd)  # closing the descriptor releases the flock
-
-    def __enter__(self) -> FolderLock:
-        return self.acquire()
-
-    def __exit__(self, *exc) -> None:
-        self.release()
 
 
 # ------------------------------------------------------------------ the folder of a run
@@ -213,16 +116,12 @@ class RunFolder:
 
     def write_state(self, state: dict, index: int) -> None:
         """The follower's state after step ``index`` (everything the next step needs)."""
-        tmp = self.dir / (STATE + ".tmp.npz")
-        np.savez(tmp, index=index, **state)
-        os.replace(tmp, self.dir / STATE)
+        # not fsynced (as ever): a power cut may cost the state, never the summary or the series
+        with replacing(self.dir / STATE, fsync=False) as tmp:
+            np.savez(tmp, index=index, **state)
 
     def read_state(self) -> tuple[dict, int]:
-        try:
-            with np.load(self.dir / STATE) as z:
-                data = {k: z[k].copy() for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise OutputError(f"{self.dir / STATE}: cannot read the state to resume ({exc})") from None
+        data = read_npz(self.dir / STATE, "the state to resume")
         if "meta" not in data:
             raise OutputError(f"{self.dir / STATE}: written by an older photoshell; it cannot be resumed "
                               "(run again with --overwrite)")
@@ -232,13 +131,6 @@ class RunFolder:
 def _without_output(d: dict) -> dict:
     """The resolved case less what may differ between a run and its resume."""
     return {k: v for k, v in d.items() if k != "output"} | {"output": {"every": d["output"]["every"]}}
-
-
-def read_json(path: Path, what: str = "") -> dict:
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise OutputError(f"{path}: cannot read {what or 'it'} ({exc})") from None
 
 
 # ------------------------------------------------------------------ the summary

@@ -22,14 +22,14 @@ Decisions (see docs/output.md for the evidence):
   keeping the file open (ParaView, meshio's TimeSeriesReader, h5py) never
   makes the next step fail with "unable to lock file", and readers are never
   locked out either. Two writers are kept apart instead by the folder's
-  lock (:class:`~.run_folder.FolderLock`), held while the series is open
+  lock (:class:`~.layout.FolderLock`), held while the series is open
   (``lock=False`` when the caller holds it already, as a run does).
 * Only components that every reader understands are written: scalars
   (``AttributeType="Scalar"``) and 3-vectors (``"Vector"``). ParaView's legacy
   "XDMF Reader" fixes the component count from the attribute type (Vector = 3,
   anything else = 1), so a 2-component "Vector" would be read wrongly. An
   ``(k, 2)`` array ``name`` is therefore written as two scalars ``name_1`` and
-  ``name_2`` (columns 0 and 1); :func:`read_series` puts them back together.
+  ``name_2`` (columns 0 and 1); the reader (:mod:`.reader`) puts them back together.
 * Integer and boolean data are stored as int32 (``DataType="Int"
   Precision="4"``): the XDMF 3 library reads ``"UInt"`` as 32-bit whatever the
   precision, and meshio has no ``"UChar"``. Floating data is stored as float64.
@@ -49,32 +49,16 @@ import numpy as np
 
 from photoshell_cli.errors import OutputError
 
-from .files import atomic_write_text as _atomic_write_text
-from .run_folder import SERIES, FolderLock, step_group
+from .files import atomic_write_text, fsync_file, temporaries
+from .layout import (CELL_DATA, FORMAT_NAME, FORMAT_VERSION, POINT_DATA, SERIES, STEP_GROUP, TOPOLOGY,
+                     FolderLock, step_group)
+from .reader import read_series
 
 __all__ = ["XdmfTimeSeries", "read_series", "FORMAT_NAME", "FORMAT_VERSION"]
 
-FORMAT_NAME = "photoshell.xdmf-series"
-FORMAT_VERSION = 1
-
 _FIELD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _FILE_STEM = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
-_STEP_GROUP = re.compile(r"^step_(\d{6,})$")
 _INT32 = np.iinfo(np.int32)
-
-
-def _fsync_path(path: Path, *, directory: bool = False) -> None:
-    flags = os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0)
-    try:
-        fd = os.open(path, flags)
-    except OSError:
-        if directory:  # some platforms cannot open a directory; best effort
-            return
-        raise
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class _Field:
@@ -197,7 +181,7 @@ class XdmfTimeSeries:
                 yield f
                 f.flush()
             if self._fsync:
-                _fsync_path(self.h5_path)
+                fsync_file(self.h5_path)
         except OSError as exc:
             raise OutputError(f"{self.h5_path}: {failure}: {exc}") from exc
 
@@ -205,7 +189,7 @@ class XdmfTimeSeries:
     def _drop_steps_from(f, n: int) -> None:
         """Delete the step groups with index ``n`` or more."""
         for key in list(f.keys()):
-            m = _STEP_GROUP.match(key)
+            m = STEP_GROUP.match(key)
             if m and int(m.group(1)) >= n:
                 del f[key]
 
@@ -215,7 +199,7 @@ class XdmfTimeSeries:
             f.attrs["format"] = FORMAT_NAME
             f.attrs["format_version"] = FORMAT_VERSION
             f.attrs["n_steps"] = 0
-            f.create_dataset("topology", data=self._triangles)
+            f.create_dataset(TOPOLOGY, data=self._triangles)
         self._write_xdmf()
 
     def _reopen(self) -> None:
@@ -224,7 +208,7 @@ class XdmfTimeSeries:
                 raise OutputError(f"{p}: cannot resume the time series: the file does not exist")
         self._remove_stale_temporaries()
         with self._h5("a", "cannot reopen the time series") as f:
-            if f.attrs.get("format") != FORMAT_NAME or "topology" not in f:
+            if f.attrs.get("format") != FORMAT_NAME or TOPOLOGY not in f:
                 raise OutputError(
                     f"{self.h5_path}: not a photoshell time series (no '{FORMAT_NAME}' format tag or /topology)"
                 )
@@ -233,7 +217,7 @@ class XdmfTimeSeries:
                 raise OutputError(
                     f"{self.h5_path}: format version {version} is not supported (expected {FORMAT_VERSION})"
                 )
-            stored = f["topology"][()]
+            stored = f[TOPOLOGY][()]
             if stored.shape != self._triangles.shape or not np.array_equal(stored, self._triangles):
                 raise OutputError(
                     f"{self.h5_path}: cannot resume: the stored triangles ({stored.shape[0]}) "
@@ -265,7 +249,7 @@ class XdmfTimeSeries:
         self._write_xdmf()
 
     def _remove_stale_temporaries(self) -> None:
-        for p in self.directory.glob(f".{self.xdmf_path.name}.*.tmp"):
+        for p in temporaries(self.xdmf_path):
             try:
                 p.unlink()
             except OSError:
@@ -336,8 +320,8 @@ class XdmfTimeSeries:
         datasets: list[tuple[str, str, np.ndarray, dict[str, Any]]] = []
         seen: dict[str, str] = {}
         for kind, data, rows, label in (
-            ("point_data", point_data, n, "points"),
-            ("cell_data", cell_data, n_cells, "triangles"),
+            (POINT_DATA, point_data, n, "points"),
+            (CELL_DATA, cell_data, n_cells, "triangles"),
         ):
             for fname, value in (data or {}).items():
                 for h5name, arr, attrs in self._prepare_field(where, kind, fname, value, rows, label):
@@ -361,7 +345,7 @@ class XdmfTimeSeries:
                     g.attrs["step"] = index
                     g.create_dataset("points", data=pts)
                     subgroups = {
-                        kind: g.create_group(kind, track_order=True) for kind in ("point_data", "cell_data")
+                        kind: g.create_group(kind, track_order=True) for kind in (POINT_DATA, CELL_DATA)
                     }
                     for kind, h5name, arr, attrs in datasets:
                         ds = subgroups[kind].create_dataset(h5name, data=arr)
@@ -375,12 +359,12 @@ class XdmfTimeSeries:
                         del f[group_name]
                     raise
             if self._fsync:
-                _fsync_path(self.h5_path)
+                fsync_file(self.h5_path)
         except OSError as exc:
             raise OutputError(f"{where}: cannot write the HDF5 data: {exc}") from exc
 
         fields = [
-            _Field(h5name, "Node" if kind == "point_data" else "Cell",
+            _Field(h5name, "Node" if kind == POINT_DATA else "Cell",
                    f"/{group_name}/{kind}/{h5name}", arr.shape, arr.dtype.kind == "i")
             for kind, h5name, arr, _ in datasets
         ]
@@ -398,7 +382,7 @@ class XdmfTimeSeries:
     def _prepare_field(
         self, where: str, kind: str, fname: Any, value: Any, rows: int, label: str
     ) -> list[tuple[str, np.ndarray, dict[str, Any]]]:
-        what = "point data" if kind == "point_data" else "cell data"
+        what = "point data" if kind == POINT_DATA else "cell data"
         if not isinstance(fname, str) or not _FIELD_NAME.match(fname):
             raise OutputError(
                 f"{where}: {what} name {fname!r} is not allowed (a letter, then letters, digits or '_')"
@@ -470,7 +454,7 @@ class XdmfTimeSeries:
             grid, "Topology", TopologyType="Triangle",
             NumberOfElements=str(self._triangles.shape[0]), NodesPerElement="3",
         )
-        _data_item(topo, self._triangles.shape, True, 8, f"{h5}:/topology")
+        _data_item(topo, self._triangles.shape, True, 8, f"{h5}:/{TOPOLOGY}")
         geo = ET.SubElement(grid, "Geometry", GeometryType="XYZ")
         _data_item(geo, (n_points, 3), False, 8, f"{h5}:/{group}/points")
         for fld in fields:
@@ -495,7 +479,7 @@ class XdmfTimeSeries:
             "</Xdmf>\n"
         )
         try:
-            _atomic_write_text(self.xdmf_path, text, fsync=self._fsync)
+            atomic_write_text(self.xdmf_path, text, fsync=self._fsync)
         except OSError as exc:
             raise OutputError(f"{self.xdmf_path}: cannot write the XDMF file: {exc}") from exc
 
@@ -530,60 +514,9 @@ class XdmfTimeSeries:
 
 def _fields_from_group(g: "h5py.Group") -> list[_Field]:
     fields = []
-    for kind, center in (("point_data", "Node"), ("cell_data", "Cell")):
+    for kind, center in ((POINT_DATA, "Node"), (CELL_DATA, "Cell")):
         if kind not in g:
             continue
         for h5name, ds in g[kind].items():
             fields.append(_Field(h5name, center, ds.name, tuple(ds.shape), ds.dtype.kind in "iu"))
     return fields
-
-
-def _read_data_group(grp: "h5py.Group") -> dict[str, np.ndarray]:
-    out: dict[str, np.ndarray] = {}
-    parts: dict[str, dict[int, np.ndarray]] = {}
-    for h5name, ds in grp.items():
-        if "component_of" in ds.attrs:
-            base = ds.attrs["component_of"]
-            base = base.decode() if isinstance(base, bytes) else str(base)
-            parts.setdefault(base, {})[int(ds.attrs["component"])] = ds[()]
-            out.setdefault(base, None)  # keep the original order
-        else:
-            out[h5name] = ds[()]
-    for base, cols in parts.items():
-        out[base] = np.stack([cols[c] for c in sorted(cols)], axis=1)
-    return out
-
-
-def read_series(directory: str | os.PathLike[str], *, name: str = "shell") -> list[dict[str, Any]]:
-    """Read every completed step of ``directory/name.h5`` with h5py.
-
-    Returns one dict per step: ``step`` (int), ``time`` (float), ``points``
-    (n, 3), ``triangles`` (F, 3) (the same array for every step),
-    ``point_data`` and ``cell_data`` (name -> array, with split 2-component
-    fields joined back into (k, 2) arrays under their original name).
-    """
-    path = Path(directory) / f"{name}.h5"
-    if not path.is_file():
-        raise OutputError(f"{path}: cannot read the time series: the file does not exist")
-    try:
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != FORMAT_NAME:
-                raise OutputError(f"{path}: not a photoshell time series")
-            tri = f["topology"][()]
-            n = int(f.attrs.get("n_steps", 0))
-            steps = []
-            for i in range(n):
-                g = f[step_group(i)]
-                steps.append(
-                    {
-                        "step": i,
-                        "time": float(g.attrs["time"]),
-                        "points": g["points"][()],
-                        "triangles": tri,
-                        "point_data": _read_data_group(g["point_data"]) if "point_data" in g else {},
-                        "cell_data": _read_data_group(g["cell_data"]) if "cell_data" in g else {},
-                    }
-                )
-    except (OSError, KeyError) as exc:
-        raise OutputError(f"{path}: cannot read the time series: {exc}") from exc
-    return steps

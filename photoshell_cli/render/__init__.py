@@ -1,11 +1,11 @@
 """Pictures of a run folder without ParaView: one step, a movie, the load path.
 
-* :mod:`.folder` reads a run folder (``summary.json``, ``shell.h5``) one step
-  and one field at a time and matches the series' steps to the summary's;
+* :mod:`.folder` puts what a picture needs (``--field`` names, per-triangle values)
+  over the package's reader of a run folder (:mod:`photoshell_cli.output.reader`);
 * :mod:`.surface` draws the deformed surface of one step (isometric view and
   top view, colour bar, light arrow) into a figure it can update frame by frame;
 * :mod:`.movie` and :mod:`.path` write an animation and the load-path plot;
-* :mod:`.files` writes every picture atomically.
+* :mod:`.files` writes every picture atomically (through :mod:`photoshell_cli.output.files`).
 
 Only these modules import matplotlib, and only when a picture is made.
 """

@@ -1,13 +1,12 @@
-"""Atomic picture files and the one place that checks matplotlib is there."""
+"""Picture files written atomically, and the one place that checks matplotlib is there."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
 from ..errors import OutputError
+from ..output.files import replacing
 
 MISSING_MATPLOTLIB = "render needs matplotlib: pip install 'photoshell[render]'"
 
@@ -25,9 +24,10 @@ def require_matplotlib() -> None:
 def atomic_output(path):
     """Yield a temporary path beside ``path`` with the same suffix; rename it over ``path`` on success.
 
-    An interrupted or failed render leaves no file under the final name (and
-    removes its temporary), so a file that exists is complete. The temporary
-    keeps the suffix because matplotlib's writers pick the format from it.
+    The package's one atomic write (:func:`photoshell_cli.output.files.replacing`), with a
+    picture's errors: an interrupted or failed render leaves no file under the final name
+    (and removes its temporary), so a file that exists is complete; a renderer that
+    wrote nothing is an error.
     """
     path = Path(path)
     try:
@@ -35,22 +35,9 @@ def atomic_output(path):
     except OSError as exc:
         raise OutputError(f"{path.parent}: cannot create the folder ({exc.strerror})") from None
     try:
-        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot write ({exc.strerror})") from None
-    os.close(fd)
-    tmp = Path(name)
-    try:
-        yield tmp
-        if not tmp.is_file() or tmp.stat().st_size == 0:
-            raise OutputError(f"{path}: the renderer wrote nothing")
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)  # mkstemp's 0600 would hide pictures from collaborators
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        with replacing(path) as tmp:
+            yield tmp
+            if not tmp.is_file() or tmp.stat().st_size == 0:
+                raise OutputError(f"{path}: the renderer wrote nothing")
     except OSError as exc:
         raise OutputError(f"{path}: cannot write ({exc.strerror or exc})") from None
-    finally:
-        tmp.unlink(missing_ok=True)

@@ -15,7 +15,8 @@ import numpy as np
 
 from ..errors import OutputError
 from .files import atomic_output, require_matplotlib
-from .folder import FieldSpec, RunFolder
+from ..output.reader import Run
+from .folder import FieldSpec, read_step
 from .surface import (
     ColourRange,
     Frame,
@@ -45,7 +46,7 @@ def check_movie_writer(path: Path) -> None:
                               "install ffmpeg or write a GIF instead (-o movie.gif)")
 
 
-def render_movie(folder: RunFolder, spec: FieldSpec, out, *, fps: float = DEFAULT_FPS, every: int = 1,
+def render_movie(run: Run, spec: FieldSpec, out, *, fps: float = DEFAULT_FPS, every: int = 1,
                  dpi: int = DEFAULT_DPI, on_frame: Callable[[int, int], None] | None = None) -> Path:
     """Write an animation of every ``every``-th written step (and the last) to ``out``; return its path.
 
@@ -57,11 +58,11 @@ def render_movie(folder: RunFolder, spec: FieldSpec, out, *, fps: float = DEFAUL
         raise OutputError(f"--every must be at least 1, got {every}")
     if not fps > 0:
         raise OutputError(f"--fps must be positive, got {fps}")
-    frames = folder.thinned(every)
+    frames = run.thinned(every)
 
     boxes, stats, sizes = [], [], []
     for step in frames:
-        data = folder.read(step, spec)
+        data = read_step(run, step, spec)
         boxes.append((data.points.min(axis=0), data.points.max(axis=0)))
         stats.append(colour_stats(data.values))
         sizes.append(sheet_size(data.points))
@@ -76,7 +77,7 @@ def render_movie(folder: RunFolder, spec: FieldSpec, out, *, fps: float = DEFAUL
         writer = _writer(out, fps)
         with atomic_output(out) as tmp, writer.saving(fig.fig, str(tmp), dpi):
             for done, (step, light) in enumerate(zip(frames, lights), start=1):
-                data = folder.read(step, spec)
+                data = read_step(run, step, spec)
                 fig.draw(data, light, light_arrow(data.points, light, size))
                 writer.grab_frame()
                 if on_frame is not None:

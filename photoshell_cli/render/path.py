@@ -17,7 +17,8 @@ import numpy as np
 
 from ..errors import OutputError
 from .files import atomic_output, require_matplotlib
-from .folder import SUMMARY, RunFolder
+from ..output.layout import SUMMARY
+from ..output.reader import Run
 
 VERSUS = ("auto", "intensity", "time")
 FIGSIZE_PER_PANEL = (7.5, 2.6)
@@ -63,17 +64,17 @@ def choose_versus(steps: list[dict], versus: str) -> str:
     return "time"
 
 
-def render_path(folder: RunFolder, out, *, versus: str = "auto", dpi: int = DEFAULT_DPI) -> Path:
-    """Write the path plot of ``folder``'s summary to ``out`` (atomically); return its path."""
+def render_path(run: Run, out, *, versus: str = "auto", dpi: int = DEFAULT_DPI) -> Path:
+    """Write the path plot of ``run``'s summary to ``out`` (atomically); return its path."""
     require_matplotlib()
     import matplotlib.pyplot as plt
 
     out = Path(out)
-    steps = sorted(folder.steps, key=lambda s: _number(s.get("index")))
+    steps = sorted(run.steps, key=lambda s: _number(s.get("index")))
     xkey = choose_versus(steps, versus)
     x = _column(steps, xkey)
     if not np.any(np.isfinite(x)):
-        raise OutputError(f"{folder.dir / SUMMARY}: no step has a numeric {xkey!r}; try --versus "
+        raise OutputError(f"{run.dir / SUMMARY}: no step has a numeric {xkey!r}; try --versus "
                           f"{'time' if xkey == 'intensity' else 'intensity'}")
 
     panels = []  # (y label, [(series label, values)], symlog)
@@ -90,12 +91,12 @@ def render_path(folder: RunFolder, out, *, versus: str = "auto", dpi: int = DEFA
         panels.append(("smallest\neigenvalues",
                        [(rf"$\lambda_{{{j + 1}}}$", eig[:, j]) for j in range(eig.shape[1])], True))
     if not panels:
-        raise OutputError(f"{folder.dir / SUMMARY}: no step has rim_height, mean_principal_curvatures "
+        raise OutputError(f"{run.dir / SUMMARY}: no step has rim_height, mean_principal_curvatures "
                           "or smallest_eigenvalues; nothing to plot")
 
     unstable = np.array([s.get("stable") is False for s in steps])
     secondary = np.array([s.get("branch") == "secondary" for s in steps])
-    bifurcations = [b for b in folder.summary.get("bifurcations") or [] if isinstance(b, dict)]
+    bifurcations = [b for b in run.summary.get("bifurcations") or [] if isinstance(b, dict)]
 
     w, h = FIGSIZE_PER_PANEL
     fig, axes = plt.subplots(len(panels), 1, figsize=(w, 0.9 + h * len(panels)), sharex=True,
@@ -120,9 +121,9 @@ def render_path(folder: RunFolder, out, *, versus: str = "auto", dpi: int = DEFA
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8, loc="best")
         axes[-1, 0].set_xlabel(xkey)
-        case = folder.summary.get("case_file")
-        name = Path(case).stem if isinstance(case, str) else folder.dir.name
-        status = folder.summary.get("status")
+        case = run.summary.get("case_file")
+        name = Path(case).stem if isinstance(case, str) else run.dir.name
+        status = run.summary.get("status")
         fig.suptitle(f"{name}: load path ({len(steps)} steps" + (f", {status})" if status else ")"))
         fig.tight_layout()
         with atomic_output(out) as tmp:

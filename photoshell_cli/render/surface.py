@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .files import atomic_output, require_matplotlib
-from .folder import FieldSpec, RunFolder, StepData, WrittenStep
+from ..output.reader import Run, WrittenStep
+from .folder import FieldSpec, StepData, read_step
 
 #: Percentiles that bound the colour range: per-triangle curvatures of the
 #: mid-edge scheme scatter at the rim, and a few outliers would wash out the rest.
@@ -296,9 +297,9 @@ def _title(step: WrittenStep, light: Light | None) -> str:
 
 
 # ---------------------------------------------------------------------- one picture
-def render_step(folder: RunFolder, step: WrittenStep, spec: FieldSpec, out, *, dpi: int = DEFAULT_DPI):
+def render_step(run: Run, step: WrittenStep, spec: FieldSpec, out, *, dpi: int = DEFAULT_DPI):
     """Write a PNG of ``step`` coloured by ``spec`` to ``out`` (atomically); return its path."""
-    data = folder.read(step, spec)
+    data = read_step(run, step, spec)
     light = Light.of(step.entry)
     arrow = light_arrow(data.points, light, sheet_size(data.points))
     frame = Frame.around([(data.points.min(axis=0), data.points.max(axis=0))], [arrow])

@@ -24,7 +24,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ..output.run_folder import COMPLETE
+from ..output.layout import COMPLETE
 from .member import MEMBER_FILE, SUMMARY, read_json, run_wall_time
 from .spec import Member, Sweep
 

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from .._signals import stop_flag
 from ..errors import PhotoshellError
-from ..output.run_folder import FAILED, INTERRUPTED
+from ..output.layout import FAILED, INTERRUPTED
 from .member import MemberResult, MemberTask, run_member, warm_up
 
 OnResult = Callable[[MemberResult], None]

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import copy
 import datetime as _dt
-import json
 import os
 import socket
 import tempfile
@@ -33,8 +32,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..case.load import Case
-from ..errors import DiskSpaceError, PhotoshellError
-from ..output.run_folder import COMPLETE, FAILED, INTERRUPTED, RESOLVED_CASE, RUNNING, STATE, SUMMARY
+from ..errors import DiskSpaceError, OutputError, PhotoshellError
+from ..output import reader
+from ..output.layout import COMPLETE, FAILED, INTERRUPTED, RESOLVED_CASE, RUNNING, STATE, SUMMARY
 
 #: The sweep's own record in a member's run folder (beside the run's files).
 MEMBER_FILE = "member.json"
@@ -72,10 +72,11 @@ class MemberResult:
 
 
 def read_json(path: Path) -> dict | None:
-    """A JSON file's object, or None if it is missing or unreadable."""
+    """A JSON file's object (read by the run folder's reader), or None if it is missing or
+    unreadable."""
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, ValueError):
+        data = reader.read_json(path)
+    except OutputError:
         return None
     return data if isinstance(data, dict) else None
 
@@ -243,7 +244,6 @@ def run_member(task: MemberTask, reporter=None) -> MemberResult:
 
 def _write_record(directory: Path, task: MemberTask, result: MemberResult, started: str,
                   detail: str) -> None:
-    from ..errors import OutputError
     from ..output.summary import write_json_atomic
 
     if not directory.is_dir():

@@ -115,11 +115,11 @@ def test_step_and_time_pick_written_steps(run_copy):
 
 
 def test_time_picks_the_nearest_written_step(run_dir):
-    from photoshell_cli.render.folder import RunFolder
+    from photoshell_cli.output.reader import Run
 
-    folder = RunFolder(run_dir)
-    assert [folder.select(time=t).index for t in (-1.0, 0.015, 0.025, 9.0)] == [0, 0, 2, 2]
-    assert folder.select().index == 2 and folder.select(step=0).index == 0
+    run = Run(run_dir)
+    assert [run.select(time=t).index for t in (-1.0, 0.015, 0.025, 9.0)] == [0, 0, 2, 2]
+    assert run.select().index == 2 and run.select(0).index == 0
 
 
 def test_a_step_not_written_lists_the_nearest_written_ones(run_dir):
@@ -174,13 +174,12 @@ def test_missing_matplotlib_is_one_line(run_dir, tmp_path, monkeypatch):
 
 def test_series_step_not_yet_in_the_summary_is_skipped(run_copy):
     """A running run writes the series before the summary: the renderer uses what both hold."""
-    from photoshell_cli.render.folder import RunFolder
+    from photoshell_cli.output.reader import Run
 
     summary = json.loads((run_copy / "summary.json").read_text())
     summary["steps"] = summary["steps"][:2]
     (run_copy / "summary.json").write_text(json.dumps(summary))
-    folder = RunFolder(run_copy)
-    assert [w.index for w in folder.written] == [0]
+    assert [w.index for w in Run(run_copy).written] == [0]
     assert _written_path(_run("render", run_copy)).name == "step_0000_mean_curvature.png"
 
 
