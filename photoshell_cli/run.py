@@ -108,7 +108,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         model = build_model(case, vertices, triangles)
         schedule = Schedule.from_keyframes(case.data["light"]["keyframes"])
         problem, follower, solver, options = path_follower(case, model, schedule)
-        summary = rf.new_summary(str(Path(case.source).resolve()), given.data,
+        summary = rf.new_summary(str(given.file or given.source), given.data,
                                  model.describe() | describe_units(given.data) | describe_kinetics(case),
                                  mesh_quality(vertices, triangles), _plain(options), solver.name)
         writer = StepWriter(folder, model, problem, follower, summary, case.data["output"]["every"],

@@ -14,9 +14,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from .load import Case, apply_overrides, load_case, validate
+    from .load import Case, apply_overrides, load_case, load_case_data, validate
 
-__all__ = ["Case", "apply_overrides", "load_case", "validate"]
+__all__ = ["Case", "apply_overrides", "load_case", "load_case_data", "validate"]
 
 
 def __getattr__(name: str) -> Any:

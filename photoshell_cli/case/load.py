@@ -18,9 +18,10 @@ import math
 import os
 import re
 import tomllib
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from photoshell_cli.errors import CaseError
 
@@ -28,6 +29,8 @@ from . import schema
 from .schema import ABSENT, REQUIRED, Full, Key, toml_inline
 
 OVERRIDE_SOURCE = "--set"
+#: The ``source`` of a case given as a dict (:func:`load_case_data`): no file.
+DICT_SOURCE = "<dict>"
 
 _Path = tuple  # a key path: names (str) and list indices (int)
 _MISSING = object()
@@ -514,9 +517,25 @@ def _set(data: dict, path: _Path, value: Any, source: str) -> None:
             node = node[part]
 
 
-def _apply(raw: dict, overrides: Iterable[str], source: str) -> tuple[dict, list[_Path]]:
+def override_texts(overrides: Iterable[str] | Mapping[str, Any] | str, source: str = OVERRIDE_SOURCE) -> list[str]:
+    """``--set`` texts from overrides given as texts (``"mesh.nodes=300"``), one text, or a
+    mapping of dotted keys to values (``{"mesh.nodes": 300}``, a value written as TOML)."""
     if isinstance(overrides, str):
-        overrides = [overrides]
+        return [overrides]
+    if isinstance(overrides, Mapping):
+        texts = []
+        for key, value in overrides.items():
+            try:
+                texts.append(f"{key}={toml_inline(toml_data(value, (), source))}")
+            except TypeError:
+                raise CaseError(f"cannot be written as a TOML value, got {format_value(value)}",
+                                file=source, key=str(key)) from None
+        return texts
+    return list(overrides)
+
+
+def _apply(raw: dict, overrides: Iterable[str], source: str) -> tuple[dict, list[_Path]]:
+    overrides = override_texts(overrides, source)
     data = copy.deepcopy(raw)
     paths: list[_Path] = []
     for text in overrides:
@@ -562,6 +581,14 @@ class Case:
         return node
 
     @property
+    def file(self) -> Path | None:
+        """The case file, absolute; None for a case given as a dict (a ``source`` in angle
+        brackets, such as ``"<dict>"``)."""
+        if self.source.startswith("<") and self.source.endswith(">"):
+            return None
+        return Path(self.source).resolve()
+
+    @property
     def stem(self) -> str:
         return Path(self.source).stem
 
@@ -598,11 +625,46 @@ def load_case(path: str | os.PathLike, overrides: Iterable[str] = ()) -> Case:
     Raises CaseError (only) for any bad input. Errors in values given with
     ``--set`` are reported against ``--set``; everything else against ``path``.
     """
-    source = str(path)
-    raw = read_toml(path)
+    return _load(read_toml(path), overrides, str(path), Path(os.path.abspath(path)).parent)
+
+
+def load_case_data(raw: Any, overrides: Iterable[str] = (), *, source: str = DICT_SOURCE,
+                   base_dir: str | os.PathLike | None = None) -> Case:
+    """A case given as a dict of its tables (what ``tomllib`` makes of a case file), with
+    ``--set`` overrides, validated and resolved exactly as :func:`load_case` does a file's.
+
+    ``source`` names the case in error messages (``"<dict>: mesh.nodes: ..."``); a name in
+    angle brackets is no file (:attr:`Case.file`). A relative ``mesh.file`` or
+    ``director.file`` is taken from ``base_dir`` (default: the current directory). Tuples
+    and numpy scalars and arrays are read as the TOML arrays and numbers they stand for;
+    ``raw`` itself is not changed.
+    """
+    base = Path(os.path.abspath(base_dir)) if base_dir is not None else Path.cwd()
+    return _load(toml_data(raw, (), source), overrides, source, base)
+
+
+def _load(raw: dict, overrides: Iterable[str], source: str, base_dir: Path) -> Case:
     data, cli_paths = _apply(raw, overrides, OVERRIDE_SOURCE)
     try:
-        resolved = _resolve(data, Path(os.path.abspath(path)).parent, cli_paths)
+        resolved = _resolve(data, base_dir, cli_paths)
     except _Invalid as exc:
         raise _case_error(exc, source, cli_paths) from None
     return Case(resolved, source)
+
+
+def toml_data(v: Any, path: _Path, source: str) -> Any:
+    """``v`` with tuples as lists and numpy scalars and arrays as Python numbers and lists
+    (what a notebook hands in); every other value as it is, for validation to judge."""
+    if isinstance(v, Mapping):
+        out = {}
+        for k, x in v.items():
+            if not isinstance(k, str):
+                raise CaseError(f"keys of a case are strings, got {format_value(k)}", file=source,
+                                key=format_key(path) or None)
+            out[k] = toml_data(x, (*path, k), source)
+        return out
+    if isinstance(v, (list, tuple)):
+        return [toml_data(x, (*path, i), source) for i, x in enumerate(v)]
+    if type(v).__module__ == "numpy" and hasattr(v, "tolist"):
+        return toml_data(v.tolist(), path, source)
+    return v

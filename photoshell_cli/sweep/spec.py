@@ -31,7 +31,7 @@ import itertools
 import os
 import re
 import tomllib
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,14 +39,18 @@ from typing import Any
 from ..case import schema
 from ..case.schema import toml_inline
 from ..case.load import (
+    DICT_SOURCE,
     OVERRIDE_SOURCE,
     Case,
     apply_overrides,
     format_key,
     format_value,
     load_case,
+    load_case_data,
+    override_texts,
     read_toml,
     suggest,
+    toml_data,
 )
 from ..errors import CaseError
 
@@ -54,6 +58,7 @@ WILDCARD = "*"  #: a path element standing for every index of an array
 MODES = ("product", "zip")
 SWEEP_KEYS = ("base", "mode", "directory", "set", "parameters")
 PARAM_SOURCE = "--param"
+PARAMETERS_SOURCE = "parameters"  #: names the ``parameters`` of :func:`sweep_of_case` in errors
 MAX_FOLDER = 120  #: longer member folder names are shortened (with a digest)
 
 _Path = tuple  # names (str), indices (int) and WILDCARD
@@ -434,6 +439,56 @@ def load_sweep(path: str | os.PathLike, *, sets: Sequence[str] = (), params: Seq
     parameters += [_parameter(p, v, PARAM_SOURCE, key_text(p)) for p, v in cli_params]
     if zip_mode:
         mode = "zip"
+    return _members(source, str(base), functools.partial(load_case, base), base_raw, mode=mode,
+                   mode_key="mode" if "base" in table else "--zip", parameters=parameters,
+                   set_items=set_items, sets=sets,
+                   directory=directory if directory is not None else default_dir)
+
+
+def sweep_of_case(case: str | os.PathLike | Mapping, parameters: Mapping[str, Any], *,
+                  sets: Sequence[str] | Mapping[str, Any] = (), mode: str = "product",
+                  directory: str | os.PathLike | None = None, source: str = DICT_SOURCE) -> Sweep:
+    """A sweep of a case file, or of a case given as a dict (``source`` names it in
+    errors), over ``parameters``: a mapping of case keys (``[*]`` allowed) to the
+    members' values, a list (or array) or a table ``{label: value}``, as under a sweep
+    file's ``[parameters]``. ``sets`` are overrides of every member (texts as ``--set``,
+    or a mapping). A dict's sweep has no file to name its folder after: give ``directory``.
+    """
+    if isinstance(case, Mapping):
+        base_raw = toml_data(case, (), source)
+        base, load = source, functools.partial(load_case_data, base_raw, source=source)
+        if directory is None:
+            raise CaseError("a sweep of a case given as a dict needs a folder: give directory",
+                            file=source, key="directory")
+    else:
+        source = str(case)
+        base_raw = read_toml(case)
+        base, load = source, functools.partial(load_case, case)
+        directory = directory if directory is not None else os.path.join("results", Path(source).stem + "_sweep")
+    if mode not in MODES:
+        raise CaseError(f"must be one of {', '.join(repr(m) for m in MODES)}, got {format_value(mode)}",
+                        file=source, key="mode")
+    if not isinstance(parameters, Mapping):
+        raise CaseError(f"expected a table of case keys and their values, got {format_value(parameters)}",
+                        file=source, key="parameters")
+    params = []
+    for key, values in parameters.items():
+        path = parse_key(key)
+        if path is None:
+            raise CaseError("malformed key; expected names separated by '.', each optionally "
+                            "followed by [index] or [*], e.g. light.keyframes[*].psi",
+                            file=PARAMETERS_SOURCE, key=str(key))
+        if not _known(path):
+            raise CaseError(f"unknown case key; {_hint(key_text(path))}", file=PARAMETERS_SOURCE, key=str(key))
+        params.append(_parameter(path, toml_data(values, (), PARAMETERS_SOURCE), PARAMETERS_SOURCE, str(key)))
+    return _members(source, base, load, base_raw, mode=mode, mode_key="mode", parameters=params,
+                   set_items=[], sets=override_texts(sets), directory=directory)
+
+
+def _members(source: str, base: str, load, base_raw: dict, *, mode: str, mode_key: str,
+            parameters: list[Parameter], set_items: list, sets: Sequence[str],
+            directory: str | os.PathLike) -> Sweep:
+    """The members of a sweep: ``load(texts)`` loads the base case with a member's overrides."""
     if not parameters:
         raise CaseError("no parameters: give at least one under [parameters] (or with --param)",
                         file=source, key="parameters")
@@ -445,7 +500,7 @@ def load_sweep(path: str | os.PathLike, *, sets: Sequence[str] = (), params: Seq
     if mode == "zip" and len({len(p.values) for p in parameters}) > 1:
         counts = ", ".join(f"{p.key}: {len(p.values)}" for p in parameters)
         raise CaseError(f"\"zip\" needs the same number of values for every parameter, got "
-                        f"{counts}", file=source, key="mode" if "base" in table else "--zip")
+                        f"{counts}", file=source, key=mode_key)
     names = _names(parameters)
     parameters = [Parameter(p.key, p.path, p.values, p.labels, p.file, p.origin, n)
                   for p, n in zip(parameters, names)]
@@ -462,8 +517,7 @@ def load_sweep(path: str | os.PathLike, *, sets: Sequence[str] = (), params: Seq
     else:
         combos = list(itertools.product(*[range(len(p.values)) for p in parameters]))
     width = max(3, len(str(len(combos) - 1)))
-    out_dir = Path(os.path.abspath(os.path.expanduser(directory if directory is not None
-                                                      else default_dir)))
+    out_dir = Path(os.path.abspath(os.path.expanduser(directory)))
     order = sorted(range(len(parameters)), key=lambda k: len(parameters[k].path))
     members = []
     for index, combo in enumerate(combos):
@@ -480,7 +534,7 @@ def load_sweep(path: str | os.PathLike, *, sets: Sequence[str] = (), params: Seq
         member_dir = out_dir / folder
         ov.add(("output", "directory"), str(member_dir), source, "the member folder")
         try:
-            case = load_case(base, ov.texts)
+            case = load(ov.texts)
         except CaseError as exc:
             raise _member_error(exc, ov, folder) from None
         members.append(Member(
@@ -488,7 +542,7 @@ def load_sweep(path: str | os.PathLike, *, sets: Sequence[str] = (), params: Seq
             values={p.key: p.values[c] for p, c in zip(parameters, combo)},
             labels={p.key: lab for p, lab in zip(parameters, labels)},
             overrides=tuple(ov.texts), case=case))
-    return Sweep(source, str(base), mode, out_dir, tuple(parameters), tuple(members))
+    return Sweep(source, base, mode, out_dir, tuple(parameters), tuple(members))
 
 
 def _cli_parameter(text: str) -> tuple[_Path, list]:
