@@ -85,11 +85,13 @@ def imperfect(vertices, stability: dict) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- the run
-def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=None) -> dict:
+def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=None, should_stop=None) -> dict:
     """Run a loaded case into ``directory``; returns the final summary.
 
     ``reporter`` (optional) gets ``start(schedule, resume_time)``, ``step(entry)``,
-    ``event(line)`` and ``stop()`` calls for a progress display.
+    ``event(line)`` and ``stop()`` calls for a progress display. ``should_stop``
+    (optional), asked after every step, stops the run there when it returns true, as
+    Ctrl-C does: status interrupted, resumable, the reason "stopped by the caller".
     """
     from .case.load import Case
     from .case.units import describe as describe_units
@@ -115,10 +117,14 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                             reporter, t_start, cpu_start)
         u, t, index = writer.resume() if resume else (None, schedule.start, 0)
         with stop_flag() as flag, writer:
+            def stop():
+                if flag["stop"] is None and should_stop is not None and should_stop():
+                    flag["stop"] = "the caller"
+                return flag["stop"] is not None or writer.short is not None
+
             try:
                 if u is None:
                     u = follower.initial(np.zeros(model.n_dofs), writer.on_step)
-                stop = lambda: flag["stop"] is not None or writer.short is not None  # noqa: E731
                 status = layout.INTERRUPTED if stop() else \
                     follower.run(u, t, index, writer.on_step, should_stop=stop)
             except ConvergenceError as exc:

@@ -110,13 +110,13 @@ def sweep_command(
 def _list(sweep, members, shard_of) -> None:
     from ..output.layout import COMPLETE
     from ..sweep.collect import member_row
-    from ..sweep.member import prior_state
+    from ..sweep.member import NOT_RUN, prior_state
 
     keys = [p.key for p in sweep.parameters]
     rows = []
     for m in members:
         row = member_row(m, sweep)
-        status = "" if row["status"] == "not run" else row["status"]
+        status = "" if row["status"] == NOT_RUN else row["status"]
         if status == COMPLETE and prior_state(Path(m.directory), m.case) == "other":
             status = "complete (another case)"
         rows.append((m.index, m.folder, *[row[k] for k in keys], status))
@@ -146,59 +146,39 @@ def _collect(sweep) -> None:
 
 
 def _run(sweep, members, *, jobs, scheduler, overwrite, quiet, whole) -> None:
-    from ..output.layout import COMPLETE, FAILED, INTERRUPTED
-    from ..sweep import executors
-    from ..sweep.member import MemberTask, prior_state, skipped_result
-
-    tasks, results = [], {}
-    for m in members:  # complete members are skipped here, without a worker
-        task = MemberTask.of(m, overwrite)
-        if not overwrite and prior_state(Path(m.directory), m.case) == COMPLETE:
-            results[m.index] = skipped_result(task)
-        else:
-            tasks.append(task)
-    total, done = len(members), [len(results)]
+    from .. import api
+    from ..output.layout import FAILED, INTERRUPTED
+    from ..sweep.member import NOT_RUN
 
     def log(text: str) -> None:
         if not quiet:
             typer.echo(text, err=True)
 
-    def on_result(res) -> None:
-        done[0] += 1
+    def on_result(res, done, total) -> None:
         if res.status == FAILED:
             typer.echo(f"photoshell: member {res.index} {res.folder} failed: {res.reason}", err=True)
         elif res.status == INTERRUPTED and res.reason:
             typer.echo(f"photoshell: member {res.index} {res.folder} interrupted: {res.reason}", err=True)
-        elif res.status == "not run":
-            log(f"[{done[0]}/{total}] member {res.index} {res.folder}: not run")
+        elif res.status == NOT_RUN:
+            log(f"[{done}/{total}] member {res.index} {res.folder}: not run")
         else:
-            log(f"[{done[0]}/{total}] member {res.index} {res.folder}: {res.status}"
+            log(f"[{done}/{total}] member {res.index} {res.folder}: {res.status}"
                 f" ({res.action}, {_seconds(res.wall_time)} s)")
 
-    log(f"{sweep.source}: {total} of {len(sweep)} members, {len(results)} complete before, "
-        f"{len(tasks)} to run -> {sweep.directory}")
-    if tasks:
-        if scheduler:
-            ran = executors.run_dask(tasks, scheduler, jobs, on_result, log)
-        elif jobs > 1 and len(tasks) > 1:
-            ran = executors.run_local(tasks, min(jobs, len(tasks)), on_result, log)
-        else:
-            factory = None
-            if not quiet:
-                from .run import Progress
+    factory = None
+    if not quiet:
+        from ..progress import Progress
 
-                def factory(task):
-                    return Progress()
+        def factory(task):
+            return Progress()
 
-            ran = executors.run_serial(tasks, on_result, factory, log)
-        results.update((r.index, r) for r in ran)
-
-    ordered = [results[m.index] for m in members]
+    ordered = api.run_members(sweep, members, jobs=jobs, scheduler=scheduler, overwrite=overwrite,
+                              on_result=on_result, log=log, reporter=factory)
     rows = [(r.index, r.folder, r.status, r.action, _seconds(r.wall_time),
              _seconds(r.time_to_first_step)) for r in ordered]
     _print_table(f"{sweep.source}: {_members(len(ordered))} in {sweep.directory}", rows,
                  ("index", "folder", "status", "action", "wall time (s)", "first step (s)"))
-    stopped = [r for r in ordered if r.status in (INTERRUPTED, "not run")]
+    stopped = [r for r in ordered if r.status in (INTERRUPTED, NOT_RUN)]
     failed = [r for r in ordered if r.status == FAILED]
     if whole and not stopped:
         from ..sweep.collect import collect, write_collected

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..output.layout import COMPLETE
-from .member import MEMBER_FILE, SUMMARY, read_json, run_wall_time
+from .member import MEMBER_FILE, NOT_RUN, SUMMARY, read_json, run_wall_time
 from .spec import Member, Sweep
 
 CSV = "collected.csv"
@@ -89,7 +89,7 @@ def member_row(member: Member, sweep: Sweep) -> dict:
     elif summary is not None:
         row["status"], row["reason"] = summary.get("status"), summary.get("reason") or ""
     else:
-        row["status"], row["reason"] = "not run", ""
+        row["status"], row["reason"] = NOT_RUN, ""
     if record is not None:
         row["time_to_first_step"] = _number(record.get("time_to_first_step"))
         row["wall_time"] = _number(record.get("wall_time"))

@@ -33,7 +33,7 @@ from pathlib import Path
 from .._signals import stop_flag
 from ..errors import PhotoshellError
 from ..output.layout import FAILED, INTERRUPTED
-from .member import MemberResult, MemberTask, run_member, warm_up
+from .member import NOT_RUN, MemberResult, MemberTask, run_member, warm_up
 
 OnResult = Callable[[MemberResult], None]
 Log = Callable[[str], None]
@@ -50,7 +50,7 @@ def _quiet(_: str) -> None:
 
 
 def _not_run(task: MemberTask, reason: str = "not started (the sweep was stopped)") -> MemberResult:
-    return MemberResult(task.index, task.folder, "not run", "", reason)
+    return MemberResult(task.index, task.folder, NOT_RUN, "", reason)
 
 
 def _failed(task: MemberTask, reason: str) -> MemberResult:

@@ -38,6 +38,8 @@ from ..output.layout import COMPLETE, FAILED, INTERRUPTED, RESOLVED_CASE, RUNNIN
 
 #: The sweep's own record in a member's run folder (beside the run's files).
 MEMBER_FILE = "member.json"
+#: The status of a member a stopped sweep never started (besides a run's statuses).
+NOT_RUN = "not run"
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,7 @@ class MemberTask:
 class MemberResult:
     index: int
     folder: str
-    status: str  #: complete, interrupted, failed, or "not run"
+    status: str  #: complete, interrupted, failed, or NOT_RUN
     action: str  #: ran, resumed, skipped (complete before), or "" (not run)
     reason: str = ""
     wall_time: float | None = None  #: of the run (summed over resumes), s
