@@ -2,6 +2,17 @@
 
 Importing the package is cheap: numba, scipy and meshio are imported only by
 the modules that need them, so ``photoshell --help`` starts instantly.
+
+From Python: ``from photoshell_cli import api`` (docs/api.md). The functions stay in
+:mod:`photoshell_cli.api`, since ``photoshell_cli.run`` is the module that runs a case.
 """
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    if name == "api":  # ``import photoshell_cli; photoshell_cli.api.run(...)``
+        from . import api
+
+        return api
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
