@@ -12,7 +12,7 @@ __version__ = "0.1.0"
 
 def __getattr__(name: str):
     if name == "api":  # ``import photoshell_cli; photoshell_cli.api.run(...)``
-        from . import api
+        import importlib
 
-        return api
+        return importlib.import_module(f"{__name__}.api")
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

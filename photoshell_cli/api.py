@@ -204,7 +204,7 @@ def sweep(spec: CaseLike, parameters: Mapping[str, Any] | None = None, *, overri
     ``{"light.keyframes[*].psi": [0, 15, 30]}``. ``mode`` is ``"product"`` (every
     combination; a case's default) or ``"zip"`` (the k-th value of each; forced on a sweep
     file). ``overrides`` apply to every member; ``output`` is the sweep's folder (a
-    member's folder is a subfolder of it; a dict's sweep needs one). ``jobs`` > 1 runs
+    member's folder is a subfolder of it; the sweep of a dict or a :class:`Case` needs one). ``jobs`` > 1 runs
     members in local processes. Complete members are skipped unless ``overwrite``,
     interrupted ones resumed. ``on_result(result)`` follows each member that ran;
     ``quiet=False`` shows progress. Once every member has finished, ``collected.csv``,
@@ -215,7 +215,8 @@ def sweep(spec: CaseLike, parameters: Mapping[str, Any] | None = None, *, overri
     from .sweep.spec import load_sweep, sweep_of_case
 
     if mode not in (None, "product", "zip"):
-        raise CaseError(f"must be 'product' or 'zip', got {mode!r}", key="mode")
+        named = str(spec) if isinstance(spec, (str, os.PathLike)) else getattr(spec, "source", DICT_SOURCE)
+        raise CaseError(f"must be 'product' or 'zip', got {mode!r}", file=named, key="mode")
     if parameters is None:
         if not isinstance(spec, (str, os.PathLike)):
             raise CaseError("a sweep of a case given as a dict (or a Case) needs its parameters",

@@ -121,6 +121,20 @@ def test_a_callback_that_returns_true_stops_the_run_and_resume_completes_it(tmp_
     assert np.array_equal(resumed.positions(), whole.positions())
 
 
+def test_a_sweep_file_runs_once_and_is_skipped_when_run_again(tmp_path):
+    (tmp_path / "small.toml").write_text(small_case_text())
+    (tmp_path / "tilt.toml").write_text('base = "small.toml"\n[parameters]\n"light.keyframes[*].psi" = [0.0, 20.0]\n')
+    first = api.sweep(tmp_path / "tilt.toml", output=tmp_path / "tilt")
+    assert [(r.status, r.action) for r in first.results] == [("complete", "ran")] * 2
+    assert [m.folder for m, _ in first.runs()] == ["000_psi=0", "001_psi=20"]
+    assert [run.case["light"]["keyframes"][0]["psi"] for _, run in first.runs()] == [0.0, 20.0]
+    again = api.sweep(tmp_path / "tilt.toml", output=tmp_path / "tilt")
+    assert [(r.status, r.action) for r in again.results] == [("complete", "skipped")] * 2
+    assert again.table == first.table  # the same files, read again
+    with pytest.raises(CaseError, match=r"tilt\.toml: mode: must be 'product' or 'zip', got 'all'"):
+        api.sweep(tmp_path / "tilt.toml", mode="all")
+
+
 def test_importing_the_api_imports_no_solver():
     code = ("import sys; from photoshell_cli import api; "
             "assert not {'numba', 'scipy', 'h5py', 'meshio'} & set(sys.modules), sorted(sys.modules); print('ok')")

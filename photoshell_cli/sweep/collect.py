@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..output.layout import COMPLETE
-from .member import MEMBER_FILE, NOT_RUN, SUMMARY, read_json, run_wall_time
+from .member import MEMBER_FILE, NOT_RUN, SUMMARY, read_json_or_none, run_wall_time
 from .spec import Member, Sweep
 
 CSV = "collected.csv"
@@ -75,8 +75,8 @@ def _mtime(path: Path) -> float:
 def member_row(member: Member, sweep: Sweep) -> dict:
     """The collected row of one member (read defensively: any file may be missing)."""
     directory = Path(member.directory)
-    summary = read_json(directory / SUMMARY)
-    record = read_json(directory / MEMBER_FILE)
+    summary = read_json_or_none(directory / SUMMARY)
+    record = read_json_or_none(directory / MEMBER_FILE)
     row: dict = {"index": member.index, "folder": member.folder}
     for p in sweep.parameters:
         value = member.values[p.key]

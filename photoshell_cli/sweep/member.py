@@ -73,7 +73,7 @@ class MemberResult:
         return asdict(self)
 
 
-def read_json(path: Path) -> dict | None:
+def read_json_or_none(path: Path) -> dict | None:
     """A JSON file's object (read by the run folder's reader), or None if it is missing or
     unreadable."""
     try:
@@ -154,12 +154,12 @@ def prior_state(directory: Path, case: Case) -> str:
     process), or ``fresh``. A run that raised (its member.json, newer than its summary,
     says failed) starts again rather than resuming."""
     directory = Path(directory)
-    summary = read_json(directory / SUMMARY)
+    summary = read_json_or_none(directory / SUMMARY)
     status = summary.get("status") if summary else None
     if status == COMPLETE:
         return COMPLETE if case_difference(directory, case) is None else "other"
     if status in (INTERRUPTED, RUNNING) and (directory / STATE).exists():
-        record = read_json(directory / MEMBER_FILE)
+        record = read_json_or_none(directory / MEMBER_FILE)
         died = (status == RUNNING and record is not None and record.get("status") == FAILED
                 and _mtime(directory / MEMBER_FILE) >= _mtime(directory / SUMMARY))
         return "fresh" if died else "resumable"
@@ -175,8 +175,8 @@ def _mtime(path: Path) -> float:
 
 def skipped_result(task: MemberTask) -> MemberResult:
     """The result of a member found complete (no run)."""
-    summary = read_json(Path(task.directory) / SUMMARY) or {}
-    record = read_json(Path(task.directory) / MEMBER_FILE) or {}
+    summary = read_json_or_none(Path(task.directory) / SUMMARY) or {}
+    record = read_json_or_none(Path(task.directory) / MEMBER_FILE) or {}
     return MemberResult(task.index, task.folder, COMPLETE, "skipped", "",
                         run_wall_time(summary), record.get("time_to_first_step"))
 
