@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import copy
 import datetime as _dt
-import json
 import os
 import socket
 import tempfile
@@ -33,11 +32,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..case.load import Case
-from ..errors import DiskSpaceError, PhotoshellError
-from ..output.run_folder import COMPLETE, FAILED, INTERRUPTED, RESOLVED_CASE, RUNNING, STATE, SUMMARY
+from ..errors import DiskSpaceError, OutputError, PhotoshellError
+from ..output import reader
+from ..output.layout import COMPLETE, FAILED, INTERRUPTED, RESOLVED_CASE, RUNNING, STATE, SUMMARY
 
 #: The sweep's own record in a member's run folder (beside the run's files).
 MEMBER_FILE = "member.json"
+#: The status of a member a stopped sweep never started (besides a run's statuses).
+NOT_RUN = "not run"
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,7 @@ class MemberTask:
 class MemberResult:
     index: int
     folder: str
-    status: str  #: complete, interrupted, failed, or "not run"
+    status: str  #: complete, interrupted, failed, or NOT_RUN
     action: str  #: ran, resumed, skipped (complete before), or "" (not run)
     reason: str = ""
     wall_time: float | None = None  #: of the run (summed over resumes), s
@@ -71,11 +73,12 @@ class MemberResult:
         return asdict(self)
 
 
-def read_json(path: Path) -> dict | None:
-    """A JSON file's object, or None if it is missing or unreadable."""
+def read_json_or_none(path: Path) -> dict | None:
+    """A JSON file's object (read by the run folder's reader), or None if it is missing or
+    unreadable."""
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, ValueError):
+        data = reader.read_json(path)
+    except OutputError:
         return None
     return data if isinstance(data, dict) else None
 
@@ -151,12 +154,12 @@ def prior_state(directory: Path, case: Case) -> str:
     process), or ``fresh``. A run that raised (its member.json, newer than its summary,
     says failed) starts again rather than resuming."""
     directory = Path(directory)
-    summary = read_json(directory / SUMMARY)
+    summary = read_json_or_none(directory / SUMMARY)
     status = summary.get("status") if summary else None
     if status == COMPLETE:
         return COMPLETE if case_difference(directory, case) is None else "other"
     if status in (INTERRUPTED, RUNNING) and (directory / STATE).exists():
-        record = read_json(directory / MEMBER_FILE)
+        record = read_json_or_none(directory / MEMBER_FILE)
         died = (status == RUNNING and record is not None and record.get("status") == FAILED
                 and _mtime(directory / MEMBER_FILE) >= _mtime(directory / SUMMARY))
         return "fresh" if died else "resumable"
@@ -172,8 +175,8 @@ def _mtime(path: Path) -> float:
 
 def skipped_result(task: MemberTask) -> MemberResult:
     """The result of a member found complete (no run)."""
-    summary = read_json(Path(task.directory) / SUMMARY) or {}
-    record = read_json(Path(task.directory) / MEMBER_FILE) or {}
+    summary = read_json_or_none(Path(task.directory) / SUMMARY) or {}
+    record = read_json_or_none(Path(task.directory) / MEMBER_FILE) or {}
     return MemberResult(task.index, task.folder, COMPLETE, "skipped", "",
                         run_wall_time(summary), record.get("time_to_first_step"))
 
@@ -243,7 +246,6 @@ def run_member(task: MemberTask, reporter=None) -> MemberResult:
 
 def _write_record(directory: Path, task: MemberTask, result: MemberResult, started: str,
                   detail: str) -> None:
-    from ..errors import OutputError
     from ..output.summary import write_json_atomic
 
     if not directory.is_dir():
