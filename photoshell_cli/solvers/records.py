@@ -250,6 +250,9 @@ class StepRecord:
     #: (``[re, im]`` pairs, per unit of the problem's time; for a shell ``1/tau``) and the
     #: mechanical inertia's negative count (solvers/relaxation.py)
     growth_rates: list | None = None
+    #: False where the Arnoldi iteration stopped before every rate asked for converged
+    #: (``growth_rates`` then holds those that did; no growth-rate crossing is judged there)
+    growth_rates_converged: bool | None = None
     mechanical_negative: int | None = None
     #: ... and the smallest eigenvalues of its mechanical matrix (``B v = beta M v``)
     mechanical_eigenvalues: list | None = None
@@ -274,6 +277,8 @@ class StepRecord:
         if d["scheme"] is None:
             for k in ("scheme", "error_estimate", "rejected_steps"):
                 del d[k]
+        if d["growth_rates_converged"] is None:   # an energy's step: no rates
+            del d["growth_rates_converged"]
         parts = d.pop("energy_parts")
         for k, v in parts.items():
             d[f"{k}_energy" if not k.endswith("energy") else k] = v
@@ -296,6 +301,7 @@ def step_record(index, time, result, spectrum, *, cuts, branch, wall_time, facto
         else [float(x) for x in spectrum.eigenvalues],
         null_modes=0 if spectrum is None else spectrum.null_modes,
         growth_rates=None if rates is None else [[float(x.real), float(x.imag)] for x in rates.rates],
+        growth_rates_converged=None if rates is None else bool(rates.converged),
         mechanical_negative=None if rates is None else rates.mechanical_negative,
         mechanical_eigenvalues=None if rates is None or rates.mechanical is None
         else [float(x) for x in rates.mechanical],

@@ -47,6 +47,10 @@ from .problem import hessian_matrix
 DENSE_SIZE = 64
 #: Relative accuracy of the Arnoldi eigenvalues (of ``1 / mu``).
 ARNOLDI_TOLERANCE = 1e-6
+#: Restarts of the Arnoldi iteration at most (ARPACK's ``maxiter``; its default, ten times
+#: the unknowns, let a clustered spectrum take tens of thousands of solves): a state whose
+#: rates have not all converged by then keeps those that have, and says so (``converged``).
+ARNOLDI_RESTARTS = 30
 #: A rate whose imaginary part is below this times its modulus is real.
 REAL_RATE = 1e-6
 
@@ -67,6 +71,8 @@ class Rates:
     mechanical: np.ndarray | None = None
     #: their (n, k) modes, M-normalised (where a mechanically unstable state is left along)
     mechanical_vectors: np.ndarray | None = None
+    #: every rate asked for converged (False: ``rates`` holds the converged ones, maybe none)
+    converged: bool = True
 
     @property
     def leading(self) -> complex | None:
@@ -97,6 +103,7 @@ def growth_rates(problem, jacobian, relaxation, factor, k, *, start=None, mechan
     ``solve(b)`` is ``J^-1 b``). ``start`` (n,) starts the Arnoldi iteration (the last
     state's leading mode: the same modes come back in the same order)."""
     n = problem.n
+    converged = True
     J = hessian_matrix(problem, jacobian)
     B = hessian_matrix(problem, relaxation)
     if n <= DENSE_SIZE:
@@ -119,14 +126,20 @@ def growth_rates(problem, jacobian, relaxation, factor, k, *, start=None, mechan
                 v0 = None
         if v0 is None:
             v0 = np.random.default_rng(0).standard_normal(n)  # a fixed start: the same state, the same modes
-        nu, V = sla.eigs(op, k=k, which="LM", v0=v0, tol=ARNOLDI_TOLERANCE, ncv=min(n, max(2 * k + 1, 20)))
+        try:
+            nu, V = sla.eigs(op, k=k, which="LM", v0=v0, tol=ARNOLDI_TOLERANCE, ncv=min(n, max(2 * k + 1, 20)),
+                             maxiter=ARNOLDI_RESTARTS)
+        except sla.ArpackNoConvergence as exc:
+            nu, V, converged = exc.eigenvalues, exc.eigenvectors, False
+            if not len(nu):
+                return Rates(np.empty(0, complex), None, 0.0, mechanical_negative, converged=False)
         mu = 1.0 / nu
     rates = -mu
     order = np.lexsort((np.imag(rates), -np.real(rates)))  # largest real part first, then by frequency
     rates, V = rates[order], V[:, order]
     V = V / np.linalg.norm(V, axis=0)
     radius = float(np.max(np.abs(mu))) if len(mu) else math.inf
-    return Rates(rates, V, radius, mechanical_negative)
+    return Rates(rates, V, radius, mechanical_negative, converged=converged)
 
 
 def leading_mode_start(rates: Rates | None):

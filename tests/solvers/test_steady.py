@@ -109,6 +109,51 @@ def test_steady_fold_followed_round_and_recorded():
         assert rec.growth_rates[0][0] == pytest.approx(2 * math.sqrt(0.93 - rec.time), abs=1e-7)
 
 
+def _random_pencil(n=120):
+    import scipy.sparse as sps
+
+    from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
+
+    rng = np.random.default_rng(3)
+    A = sps.random(n, n, density=0.05, random_state=4).toarray()
+    J = np.eye(n) * 3.0 + A - 0.3 * A.T
+    Bd = np.diag(1.0 + rng.random(n))
+
+    class P:
+        pass
+
+    p = P()
+    p.n = n
+    p.pattern = sps.csr_matrix(np.ones((n, n)))
+    solver = make_unsymmetric_solver("superlu", p.pattern)
+    solver.factorize(J.ravel())
+    return p, J, Bd, solver
+
+
+def test_growth_rates_cut_short_keep_the_converged_ones_and_say_so(monkeypatch):
+    """One restart at most: the Arnoldi iteration stops before all rates converge; those it
+    returns are eigenvalues of the pencil, the set is marked unconverged, and no crossing of
+    the leading rate is judged on it."""
+    import scipy.linalg as la
+
+    from photoshell_cli.solvers.continuation.events import leading_growth
+    from photoshell_cli.solvers.continuation.steady import decay_spectrum
+    from photoshell_cli.solvers.continuation.state import Point
+
+    p, J, Bd, solver = _random_pencil()
+    full = rx.growth_rates(p, J.ravel(), Bd.ravel(), solver, 6)
+    assert full.converged and len(full.rates) == 6
+    monkeypatch.setattr(rx, "ARNOLDI_RESTARTS", 1)
+    cut = rx.growth_rates(p, J.ravel(), Bd.ravel(), solver, 6)
+    assert not cut.converged and len(cut.rates) < 6
+    mu = la.eigvals(J, Bd)
+    for z in cut.rates:
+        assert np.min(np.abs(-mu - z)) <= 10 * rx.ARNOLDI_TOLERANCE * abs(z)
+    point = Point(np.zeros(p.n), 0.0, None, decay_spectrum(cut, np.ones(p.n)), None)
+    assert np.isnan(leading_growth(point))
+    assert leading_growth(Point(np.zeros(p.n), 0.0, None, decay_spectrum(full, np.ones(p.n)), None)) < 0
+
+
 def test_growth_rates_sparse_agree_with_dense():
     """Shift-invert Arnoldi on a factorised J against the dense pencil, above the dense size."""
     import scipy.sparse as sps

@@ -214,6 +214,7 @@ def to_arrays(state: PathState) -> dict:
             "inertia_only": spec is not None and spec.inertia_only,
             "rates": None if rates is None else {
                 "radius": rates.radius, "mechanical_negative": rates.mechanical_negative,
+                "converged": bool(rates.converged),
                 "mechanical": None if rates.mechanical is None else [float(x) for x in rates.mechanical]},
             "anchors": [{"time": a.time, "asymmetry": a.asymmetry} for a in state.anchors],
             "last_split": state.last_split,
@@ -252,7 +253,8 @@ def from_arrays(data, state: PathState, evaluate) -> PathState:
                                mechanical=None if meta["rates"].get("mechanical") is None
                                else np.array(meta["rates"]["mechanical"]),
                                mechanical_vectors=np.array(data["mechanical_vectors"])
-                               if "mechanical_vectors" in data else None)
+                               if "mechanical_vectors" in data else None,
+                               converged=bool(meta["rates"].get("converged", True)))
     state.trend.items = [(float(data[f"spectrum{i}"][0]), np.array(data[f"spectrum{i}"][1:]),
                           np.array(data[f"spectrum{i}_vectors"]) if f"spectrum{i}_vectors" in data
                           else (None if spec is None else spec.vectors),

@@ -166,8 +166,8 @@ class SteadyCorrector(Corrector):
                                             start=rx.leading_mode_start(before), mechanical_negative=neg)
                 except Exception:  # noqa: BLE001 - ARPACK did not converge: the inertia alone
                     rates = None
-            if rates is None:
-                rates = rx.Rates(np.empty(0, complex), None, 0.0, neg)
+            if rates is None:   # none asked for (True), or ARPACK failed outright (False)
+                rates = rx.Rates(np.empty(0, complex), None, 0.0, neg, converged=not (o.eigenvalues > 0 and want_rates))
             if mech is not None and len(mech.eigenvalues):
                 rates.mechanical, rates.mechanical_vectors = mech.eigenvalues, mech.vectors
             spec = decay_spectrum(rates, self.problem.mass)
