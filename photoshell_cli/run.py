@@ -46,6 +46,18 @@ def build_model(case, vertices, triangles):
                       bending=d["model"]["bending"])
 
 
+def clamp_motion(case, model):
+    """The prescribed motion of the case's clamps (:class:`.shell.boundary.ClampMotion`) on
+    the model's regions, or None when no clamp moves."""
+    from .shell.boundary import ClampMotion, clamp_regions
+
+    clamp = case.data["boundary"]["clamp"]
+    regions = clamp if isinstance(clamp, list) else [clamp]
+    if not any("motion" in r for r in regions):
+        return None
+    return ClampMotion.of_case(clamp, clamp_regions(model.vertices, clamp, case.source))
+
+
 def path_options(case):
     """The path follower's options from a resolved case (every default is the schema's)."""
     from .solvers.bifurcation import BifurcationOptions
@@ -105,7 +117,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         vertices, triangles = build_mesh(case)
         model = build_model(case, vertices, triangles)
         schedule = Schedule.from_keyframes(case.data["light"]["keyframes"])
-        problem, follower, solver, options = path_follower(case, model, schedule)
+        problem, follower, solver, options = path_follower(case, model, schedule, clamp_motion(case, model))
         summary = rf.new_summary(str(Path(case.source).resolve()), given.data,
                                  model.describe() | describe_units(given.data) | describe_kinetics(case),
                                  mesh_quality(vertices, triangles), _plain(options), solver.name)
@@ -133,13 +145,19 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         folder.release()
 
 
-def path_follower(case, model, schedule):
+def path_follower(case, model, schedule, motion=None):
     """``(problem, follower, solver, options)``: the static model's path follower, or the
-    time integrator of a case with ``[light.kinetics]``."""
+    time integrator of a case with ``[light.kinetics]``. ``motion``: the clamps' prescribed
+    motion (static runs only; the schema refuses it with kinetics), whose keyframe times
+    inside the schedule are landing points as the light's are."""
     L = case.data["light"]
     options = path_options(case)
     kinetics = L.get("kinetics")
-    span = {"start": schedule.start, "end": schedule.end, "landings": schedule.times}
+    landings = schedule.times
+    if motion is not None:
+        inside = motion.times[(motion.times > schedule.start) & (motion.times < schedule.end)]
+        landings = np.unique(np.concatenate([schedule.times, inside]))
+    span = {"start": schedule.start, "end": schedule.end, "landings": landings}
     if kinetics is None:
         from .shell.observables import ShapeMonitor
         from .shell.problem import ShellProblem, StateShellProblem
@@ -149,11 +167,11 @@ def path_follower(case, model, schedule):
         if case.data["model"]["coupling"] == "state":
             # a non-potential problem: its Jacobian factorised as a general matrix, its
             # mechanical Hessian (the stability) as a symmetric one
-            problem = StateShellProblem(model, schedule)
+            problem = StateShellProblem(model, schedule, motion)
             extra["mechanical_solver"] = linear_solver(case, problem.pattern)
             solver = linear_solver(case, problem.pattern, unsymmetric=True)
         else:
-            problem = ShellProblem(model, schedule)
+            problem = ShellProblem(model, schedule, motion)
             solver = linear_solver(case, problem.pattern)
         follower = Follower(problem, solver, options, monitor=ShapeMonitor(model),
                             events=crossing_events(case, model, problem), **span, **extra)
@@ -228,8 +246,8 @@ def crossing_events(case, model, problem) -> list:
             return lambda p: float(problem.schedule.at(p.t)[k])
 
         def shape(p):
-            light = problem.light(p.t)
-            value = step_observables(model, p.u, model.fields(p.u, light), light)[name]
+            light, boundary = problem.light(p.t), problem.boundary(p.t)
+            value = step_observables(model, p.u, model.fields(p.u, light, boundary), light, boundary)[name]
             value = value if index is None else value[index]
             return float("nan") if value is None else float(value)
         return shape
@@ -332,7 +350,7 @@ class StepWriter:
             scale = max(float(np.max(np.linalg.norm(re, axis=1))), float(np.max(np.linalg.norm(im, axis=1))))
             scale = scale if scale > 0 else 1.0
             e.mode_index = series.n_steps
-            series.write_step(float(e.mode_index), m.vertices + m.displacement(state),
+            series.write_step(float(e.mode_index), m.vertices + m.displacement(state, self._boundary(getattr(e, "time", None))),
                               {"mode_real": re / scale, "mode_imag": im / scale, "fixed": self.fixed})
 
     def _open_series(self):
@@ -353,18 +371,25 @@ class StepWriter:
         if self.modes is not None:
             self.modes.close()
 
+    def _boundary(self, t):
+        """The clamped vertices' displacement at ``t`` (None: at rest; a kinetic run's clamps
+        never move)."""
+        boundary = getattr(self.problem, "boundary", None)
+        return None if boundary is None or t is None or not np.isfinite(t) else boundary(t)
+
     def on_step(self, rec, u):
         from .shell.observables import step_observables
 
         history = getattr(self.follower, "history", None)
         model, light = self.model, self.problem.output_light(rec.time, history)
-        fields = model.fields(u, light)
-        entry = rec.as_dict() | self.describe(rec.time) | step_observables(model, u, fields, light)
+        boundary = self._boundary(rec.time)
+        fields = model.fields(u, light, boundary)
+        entry = rec.as_dict() | self.describe(rec.time) | step_observables(model, u, fields, light, boundary)
         last = rec.time >= self.schedule.end - LAST_STEP_RTOL * max(self.schedule.end - self.schedule.start, 1.0)
         entry["written"] = bool(rec.index % self.every == 0 or last)
         before = self.folder.file_bytes()
         if entry["written"]:
-            U = model.displacement(u)
+            U = model.displacement(u, boundary)
             cells = dict(fields) | ({"director": model.director} if model.director is not None else {}) \
                 | self.problem.cell_fields(history)
             points = {"displacement": U, "fixed": self.fixed} | model.vertex_fields(fields)

@@ -252,6 +252,10 @@ def _convert(key: Key, v: Any, path: _Path, ctx: dict) -> Any:
         return _numbers(v, path, (4,), "[xmin, ymin, xmax, ymax] (4 numbers)")
     if t == "clamp":
         return _clamp(v, path, ctx)
+    if t == "motion":
+        return _motion(v, path, ctx)
+    if t == "displacement":
+        return _numbers(v, path, (2, 3), "[dx, dy] or [dx, dy, dz] (2 or 3 numbers)")
     if t == "springs":
         return _keys(_table(v, path, "an inline table"), path, schema.SPRINGS_KEYS, ctx)
     if t == "keyframes":
@@ -263,8 +267,19 @@ def _convert(key: Key, v: Any, path: _Path, ctx: dict) -> Any:
     raise AssertionError(f"unknown schema type {t!r}")  # pragma: no cover
 
 
-def _clamp(v: Any, path: _Path, ctx: dict) -> dict:
-    table = _table(v, path, "an inline table")
+def _clamp(v: Any, path: _Path, ctx: dict) -> dict | list[dict]:
+    """One clamp region (an inline table, resolved as a table: a case of one region reads as it
+    always did) or an array of regions (resolved as an array, each addressed ``clamp[i]``)."""
+    if isinstance(v, list):
+        if not v:
+            raise _Invalid("needs at least 1 region (an array of tables such as "
+                           "{ box = [-1.0, -0.1, -0.9, 0.1] }), got []", path)
+        return [_clamp_region(r, (*path, i), ctx) for i, r in enumerate(v)]
+    return _clamp_region(v, path, ctx)
+
+
+def _clamp_region(v: Any, path: _Path, ctx: dict) -> dict:
+    table = _table(v, path, "an inline table, or an array of inline tables")
     subkeys = {k.name: k for k in schema.CLAMP_KEYS}
     for name in table:
         if name not in subkeys:
@@ -299,6 +314,24 @@ def _keyframes(v: Any, path: _Path, ctx: dict) -> list[dict]:
             raise _Invalid(
                 f"must be > the previous keyframe's time {out[-1]['time']!r} "
                 f"(times strictly increase), got {format_value(table['time'])}", (*here, "time"))
+        out.append(kf)
+    return out
+
+
+def _motion(v: Any, path: _Path, ctx: dict) -> list[dict]:
+    what = "{ time, displacement }"
+    if not isinstance(v, list):
+        raise _Invalid(f"expected an array of tables {what}, got {format_value(v)}", path)
+    if not v:
+        raise _Invalid(f"needs at least 1 keyframe {what}, got []", path)
+    out: list[dict] = []
+    for i, frame in enumerate(v):
+        here = (*path, i)
+        kf = _keys(_table(frame, here, f"a table {what}"), here, schema.MOTION_KEYS, ctx)
+        if out and not kf["time"] > out[-1]["time"]:
+            raise _Invalid(
+                f"must be > the previous keyframe's time {out[-1]['time']!r} "
+                f"(times strictly increase), got {format_value(frame['time'])}", (*here, "time"))
         out.append(kf)
     return out
 
@@ -423,8 +456,16 @@ def _override_patterns() -> dict[str, Key | None]:
         elif key.path in schema.SUBKEYS:
             for sub in schema.SUBKEYS[key.path]:
                 out[f"{key.path}.{sub.name}"] = sub
+        if key.type == "clamp":  # an array of regions, each with its motion keyframes
+            out[key.path + "[]"] = None
+            for region in (key.path, key.path + "[]"):
+                for sub in schema.SUBKEYS[key.path]:
+                    out[f"{region}.{sub.name}"] = sub
+                out[f"{region}.motion[]"] = None
+                for sub in schema.MOTION_KEYS:
+                    out[f"{region}.motion[].{sub.name}"] = sub
     for pattern, key in list(out.items()):
-        if key is not None and key.type in ("xy", "point", "box"):
+        if key is not None and key.type in ("xy", "point", "box", "displacement"):
             out[pattern + "[]"] = None
     return out
 

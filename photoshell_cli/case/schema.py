@@ -52,7 +52,9 @@ TYPE_NAMES = {
     "xy": "[float, float]",
     "point": "[float, float] or [float, float, float]",
     "box": "[xmin, ymin, xmax, ymax]",
-    "clamp": "inline table",
+    "clamp": "inline table, or array of inline tables",
+    "motion": "array of tables",
+    "displacement": "[float, float] or [float, float, float]",
     "springs": "inline table",
     "keyframes": "array of tables",
     "crossings": "array of tables",
@@ -288,6 +290,13 @@ def _rim_grading(v: float, ctx: dict) -> str | None:
     return None
 
 
+def _motion(v: list, ctx: dict) -> str | None:
+    if _kinetic(ctx):
+        return Full("a clamp's motion is followed on the static path, not yet in a kinetic run "
+                    f"([light.kinetics]), got {len(v)} keyframe(s)")
+    return None
+
+
 def _box(b: list, ctx: dict) -> str | None:
     xmin, ymin, xmax, ymax = b
     return None if xmin < xmax and ymin < ymax else "needs xmin < xmax and ymin < ymax"
@@ -436,7 +445,9 @@ KEYS: tuple[Key, ...] = (
         missing="a .npy or .csv of one director per triangle", required_when=("pattern", "file")),
     # boundary
     Key("boundary.clamp", "clamp", {"nearest": 5, "point": [0.0, 0.0]}, "",
-        "Clamped vertices, in one of three forms (see [Clamp forms](#clamp-forms))."),
+        "Clamped vertices: one region in one of three forms, or an array of such regions (several "
+        "clamps, e.g. both ends of a strip), each optionally moved along the schedule (see "
+        "[Clamp forms](#clamp-forms), [Clamp motion](#clamp-motion))."),
     Key("boundary.springs", "springs", ABSENT, "",
         "Optional springs 1/2 k |r - R|^2 holding vertices near a point to their rest "
         "positions R (see [Springs](#springs)).", default_doc="none"),
@@ -589,13 +600,28 @@ CLAMP_KEYS: tuple[Key, ...] = (
     Key("center", "point", [0.0, 0.0], "L", "The centre [x, y] or [x, y, z]."),
     Key("box", "box", REQUIRED, "L", "Clamp every vertex inside the box (xmin < xmax, ymin < ymax).",
         _box),
+    Key("motion", "motion", ABSENT, "",
+        "Prescribed rigid translation of the region along the schedule: keyframes "
+        "{ time, displacement } (see [Clamp motion](#clamp-motion)). Without it the region "
+        "stays at its rest position. Not with [light.kinetics].", _motion, default_doc="none"),
+)
+
+_MOTION = "every motion keyframe needs time and displacement"
+
+MOTION_KEYS: tuple[Key, ...] = (
+    Key("time", "float", REQUIRED, "schedule time",
+        "Strictly increasing from one keyframe to the next (the clock of `light.keyframes`).",
+        missing=_MOTION),
+    Key("displacement", "displacement", REQUIRED, "L",
+        "The region's displacement [dx, dy] or [dx, dy, dz] from its rest position at `time`.",
+        missing=_MOTION),
 )
 
 #: Each clamp form: its distinguishing key first, then the keys it allows.
 CLAMP_FORMS: dict[str, tuple[str, ...]] = {
-    "nearest": ("nearest", "point"),
-    "radius": ("radius", "center"),
-    "box": ("box",),
+    "nearest": ("nearest", "point", "motion"),
+    "radius": ("radius", "center", "motion"),
+    "box": ("box", "motion"),
 }
 
 SPRINGS_KEYS: tuple[Key, ...] = (
@@ -669,6 +695,7 @@ KEYFRAME_KEYS: tuple[Key, ...] = (
 #: The keys of each inline table / array-of-tables key, by dotted path.
 SUBKEYS: dict[str, tuple[Key, ...]] = {
     "boundary.clamp": CLAMP_KEYS,
+    "boundary.clamp.motion": MOTION_KEYS,
     "boundary.springs": SPRINGS_KEYS,
     "light.keyframes": KEYFRAME_KEYS,
     "light.kinetics": KINETICS_KEYS,
@@ -700,6 +727,9 @@ def dotted_keys() -> list[str]:
             out += [f"{key.path}[0].{sub.name}" for sub in SUBKEYS[key.path]]
         elif key.path in SUBKEYS:
             out += [f"{key.path}.{sub.name}" for sub in SUBKEYS[key.path]]
+        if key.type == "clamp":  # one region, or an array of them; each with its motion
+            out += [f"{key.path}[0].{sub.name}" for sub in SUBKEYS[key.path]]
+            out += [f"{key.path}{i}.motion[0].{sub.name}" for i in ("", "[0]") for sub in MOTION_KEYS]
     return out
 
 

@@ -55,11 +55,14 @@ def _scale_lengths(table: dict, keys, factor: float) -> None:
         if key.unit == "L":
             v = table[name]
             table[name] = [x * factor for x in v] if isinstance(v, list) else v * factor
+        elif key.type == "clamp":  # one region or an array of them, each with its motion
+            regions = table[name] if isinstance(table[name], list) else [table[name]]
+            for region in regions:
+                _scale_lengths(region, schema.CLAMP_KEYS, factor)
+                for frame in region.get("motion", []):
+                    _scale_lengths(frame, schema.MOTION_KEYS, factor)
         elif key.path in schema.SUBKEYS and isinstance(table[name], dict):
-            sub = schema.SUBKEYS[key.path]
-            if key.type == "clamp":
-                sub = schema.CLAMP_KEYS
-            _scale_lengths(table[name], sub, factor)
+            _scale_lengths(table[name], schema.SUBKEYS[key.path], factor)
 
 
 def model_data(data: dict) -> dict:

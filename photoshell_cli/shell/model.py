@@ -221,23 +221,28 @@ class ShellModel:
         angles (mid-edge angle bending)."""
         return 3 * len(self.free_vertices)
 
-    def displacement(self, u_free: np.ndarray) -> np.ndarray:
-        """Full (N, 3) displacement from the free unknowns (clamped vertices: 0)."""
+    def displacement(self, u_free: np.ndarray, boundary: np.ndarray | None = None) -> np.ndarray:
+        """Full (N, 3) displacement from the free unknowns; the clamped vertices' is
+        ``boundary`` (n_clamped, 3), in the order of ``np.flatnonzero(clamped)``, or 0
+        (None: at rest). ``boundary`` is part of the load, like the light: every
+        evaluation takes it as an argument (docs/cases.md, "Clamp motion")."""
         U = np.zeros_like(self.vertices)
         U[self.free_vertices] = u_free[:self.n_position_dofs].reshape(-1, 3)
+        if boundary is not None:
+            U[self.clamped] = boundary
         return U
 
     def edge_angles(self, u_free: np.ndarray):
         """The edge angles in ``u_free`` (mid-edge angle bending), or None."""
         return u_free[self.n_position_dofs:] if self.bending == MIDEDGE_ANGLE else None
 
-    def positions(self, u_free: np.ndarray) -> np.ndarray:
-        return self.vertices + self.displacement(u_free)
+    def positions(self, u_free: np.ndarray, boundary: np.ndarray | None = None) -> np.ndarray:
+        return self.vertices + self.displacement(u_free, boundary)
 
     # -- evaluation --------------------------------------------------------------
     def _assemble(self, u_free, light: Light, order: int, *, curvature=False, vector=None,
-                  terms=assembly.ALL_TERMS):
-        U = self.displacement(u_free)
+                  terms=assembly.ALL_TERMS, boundary=None):
+        U = self.displacement(u_free, boundary)
         n = self.n_dofs
         F = len(self.triangles)
         out = assembly.Output(
@@ -286,29 +291,30 @@ class ShellModel:
         abar[:, 0, 1] = abar[:, 1, 0] = np.sum(E1 * E2, axis=1)
         return _frozen(np.matmul(abar, self.rest.K0))
 
-    def photo_factor(self, u_free: np.ndarray, light: Light) -> np.ndarray:
+    def photo_factor(self, u_free: np.ndarray, light: Light, boundary=None) -> np.ndarray:
         """The factor ``c`` of each face's spontaneous curvature ``c K0`` under ``light``
         (F,): ``I (m . n_f)``, or ``offset + weight I (m . n_f)`` for a kinetic step."""
-        return _photo_factor(self.face_normals(u_free) @ light.direction, light)
+        return _photo_factor(self.face_normals(u_free, boundary) @ light.direction, light)
 
-    def face_normals(self, u_free: np.ndarray) -> np.ndarray:
+    def face_normals(self, u_free: np.ndarray, boundary=None) -> np.ndarray:
         """Unit normals ``n_f`` (F, 3) of the current faces."""
-        r = self.positions(u_free)
+        r = self.positions(u_free, boundary)
         tri = self.triangles
         normal = np.cross(r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]])
         return normal / np.linalg.norm(normal, axis=1)[:, None]
 
     def evaluate(self, u_free: np.ndarray, light: Light = DARK, order: int = 2, *,
-                 frozen: bool = False) -> Evaluation:
+                 frozen: bool = False, boundary: np.ndarray | None = None) -> Evaluation:
         """Energy (and gradient for ``order >= 1``, Hessian data for ``order == 2``).
 
         ``frozen`` (the state coupling, MODEL.md "The coupling"): the gradient is the force
         ``F = dE/dr`` at the photo-curvature fixed at its value ``kappa(r)``, and the
         "Hessian" the exact Jacobian ``dF/dr`` with ``kappa`` following ``r``: the energy's
         Hessian at fixed kappa plus ``(d^2E/dr dkappa)(dkappa/dr)``, not symmetric (data in
-        the same pattern). Without light it is the energy's."""
+        the same pattern). Without light it is the energy's. ``boundary``: the clamped
+        vertices' displacement (:meth:`displacement`)."""
         terms = assembly.ALL_TERMS | (assembly.FROZEN_LIGHT if frozen else 0)
-        out, _, (Es, Eb, Ek) = self._assemble(u_free, light, order, terms=terms)
+        out, _, (Es, Eb, Ek) = self._assemble(u_free, light, order, terms=terms, boundary=boundary)
         return Evaluation(
             energy=Es + Eb + Ek,
             gradient=out.gradient if order >= 1 else None,
@@ -317,11 +323,11 @@ class ShellModel:
             parts={"stretching": Es, "bending": Eb, "springs": Ek},
         )
 
-    def energy(self, u_free: np.ndarray, light: Light = DARK) -> float:
-        return self.evaluate(u_free, light, order=0).energy
+    def energy(self, u_free: np.ndarray, light: Light = DARK, boundary=None) -> float:
+        return self.evaluate(u_free, light, order=0, boundary=boundary).energy
 
     def light_derivative(self, u_free: np.ndarray, light: Light, rate: np.ndarray, *,
-                         frozen: bool = False) -> np.ndarray:
+                         frozen: bool = False, boundary=None) -> np.ndarray:
         """``dg/ds`` of the gradient as ``I m`` moves along ``rate`` (3,): ``d(I m)/ds = rate``.
 
         The energy is quadratic in ``I m`` (it enters through ``s = I m . n_f``
@@ -335,9 +341,43 @@ class ShellModel:
             return np.zeros(self.n_dofs)
         base = light.intensity * light.direction
         terms = assembly.BENDING | (assembly.FROZEN_LIGHT if frozen else 0)
-        gp = self._assemble(u_free, light, 1, vector=base + rate, terms=terms)[0].gradient
-        gm = self._assemble(u_free, light, 1, vector=base - rate, terms=terms)[0].gradient
+        gp = self._assemble(u_free, light, 1, vector=base + rate, terms=terms, boundary=boundary)[0].gradient
+        gm = self._assemble(u_free, light, 1, vector=base - rate, terms=terms, boundary=boundary)[0].gradient
         return 0.5 * (gp - gm)
+
+    def boundary_derivative(self, u_free: np.ndarray, light: Light, boundary: np.ndarray,
+                            rate: np.ndarray, *, frozen: bool = False) -> np.ndarray:
+        """``dg/ds`` (n_dofs,) of the gradient (of the state coupling's force with
+        ``frozen``) as the clamped vertices move at ``rate`` (n_clamped, 3) from
+        ``boundary``: ``H[free, clamped] rate``, the block of the Hessian (the Jacobian)
+        that couples the free unknowns to the clamped vertices' coordinates. Exact: it is
+        read from the Hessian of the same energy with every vertex free
+        (:attr:`_unclamped`, built at the first call), at the same positions."""
+        rate = np.asarray(rate, dtype=float)
+        if not np.any(rate):
+            return np.zeros(self.n_dofs)
+        whole = self._unclamped
+        U = self.displacement(u_free, boundary)
+        theta = self.edge_angles(u_free)
+        u_all = U.ravel() if theta is None else np.concatenate([U.ravel(), theta])
+        H = whole.hessian_matrix(whole.evaluate(u_all, light, 2, frozen=frozen).hessian)
+        v = np.zeros(whole.n_dofs)
+        v[:whole.n_position_dofs].reshape(-1, 3)[self.clamped] = rate
+        Hv = H @ v
+        out = np.empty(self.n_dofs)
+        out[:self.n_position_dofs] = Hv[:whole.n_position_dofs].reshape(-1, 3)[self.free_vertices].ravel()
+        out[self.n_position_dofs:] = Hv[whole.n_position_dofs:]
+        return out
+
+    @cached_property
+    def _unclamped(self) -> "ShellModel":
+        """This model with no vertex clamped (its unknowns every vertex's coordinates, then
+        the same edge angles): the owner of the Hessian block :meth:`boundary_derivative`
+        reads."""
+        return ShellModel(self.vertices, self.triangles, self.thickness, self.young, self.poisson,
+                          np.zeros(len(self.vertices), bool), director=self.director,
+                          spring_vertices=self.spring_vertices, spring_stiffness=self.spring_stiffness,
+                          threads=self.threads, bending=self.bending)
 
     def hessian_matrix(self, data: np.ndarray):
         """The CSR matrix for Hessian ``data`` (scipy imported here only)."""
@@ -352,24 +392,24 @@ class ShellModel:
         return self.hessian_matrix(np.ones(len(self.pattern.indices)))
 
     # -- shape -------------------------------------------------------------------
-    def curvature_tensor(self, u_free: np.ndarray) -> np.ndarray:
+    def curvature_tensor(self, u_free: np.ndarray, boundary=None) -> np.ndarray:
         """Per-face curvature ``H = abar^-1 b`` (F, 2, 2) in the covariant basis."""
-        B = self._assemble(u_free, DARK, 0, curvature=True)[1]
+        B = self._assemble(u_free, DARK, 0, curvature=True, boundary=boundary)[1]
         return np.matmul(self.rest.P, B)
 
-    def mean_curvature_tensor(self, u_free: np.ndarray) -> np.ndarray:
+    def mean_curvature_tensor(self, u_free: np.ndarray, boundary=None) -> np.ndarray:
         """Area-averaged curvature tensor (xx, yy, xy) in the reference x-y frame."""
-        return self.area @ self.tensor_xy(self.curvature_tensor(u_free)) / self.area.sum()
+        return self.area @ self.tensor_xy(self.curvature_tensor(u_free, boundary)) / self.area.sum()
 
-    def fields(self, u_free: np.ndarray, light: Light = DARK) -> dict[str, np.ndarray]:
+    def fields(self, u_free: np.ndarray, light: Light = DARK, boundary=None) -> dict[str, np.ndarray]:
         """Per-face output fields at a state (see docs/output.md)."""
-        out, B, _ = self._assemble(u_free, light, 0, curvature=True)
+        out, B, _ = self._assemble(u_free, light, 0, curvature=True, boundary=boundary)
         Hc = np.matmul(self.rest.P, B)
         # principal curvatures: eigenvalues of abar^-1 b (similar to a symmetric matrix)
         tr = Hc[:, 0, 0] + Hc[:, 1, 1]
         det = Hc[:, 0, 0] * Hc[:, 1, 1] - Hc[:, 0, 1] * Hc[:, 1, 0]
         disc = np.sqrt(np.maximum(0.25 * tr**2 - det, 0.0))
-        m_dot_n = self.face_normals(u_free) @ light.direction
+        m_dot_n = self.face_normals(u_free, boundary) @ light.direction
         kappa = self.tensor_xy(_photo_factor(m_dot_n, light)[:, None, None] * self.rest.K0)
         return {
             "mean_curvature": 0.5 * tr,

@@ -137,7 +137,7 @@ STEP_SCALARS = ("anisotropy", "curvature_direction_deg", "axis_direction_deg", "
 STEP_LISTS = {"mean_principal_curvatures": 2}
 
 
-def step_observables(model, u, fields, light) -> dict:
+def step_observables(model, u, fields, light, boundary=None) -> dict:
     """Per-step scalars of the summary (docs/output.md, docs/scenes.md).
 
     ``mean_principal_curvatures`` are the principal values of the area-averaged
@@ -148,11 +148,12 @@ def step_observables(model, u, fields, light) -> dict:
     bowl has equal values). ``axis_direction_deg`` is the perpendicular
     direction, the axis of the cylinder or cone, and ``tracking_error_deg``
     the signed angle from the light's in-plane direction to it; the tilts and
-    ``rim_height`` are of the deformed sheet (:func:`sheet_orientation`)."""
+    ``rim_height`` are of the deformed sheet (:func:`sheet_orientation`), its clamped
+    vertices displaced by ``boundary`` (a clamp's motion) if given."""
     A = model.area
     c = A @ fields["curvature_tensor"] / A.sum()
     k1, k2, direction = principal(c)
-    U = model.displacement(u)
+    U = model.displacement(u, boundary)
     aniso = anisotropy(k1, k2, model.size)
     axis = (direction + 90.0) % 180.0
     out = {

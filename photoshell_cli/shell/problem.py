@@ -2,9 +2,13 @@
 
 :class:`ShellProblem` implements :class:`~photoshell_cli.solvers.problem.Problem`
 for a :class:`~.model.ShellModel` whose load parameter is the schedule's time:
-``evaluate(u, t)`` is the model under the light ``schedule.light(t)``, and the
-load derivative ``dg/dt`` is the gradient's derivative as ``I m`` moves at the
-schedule's rate. What else the solvers need of a shell is answered here:
+``evaluate(u, t)`` is the model under the light ``schedule.light(t)`` with its clamped
+vertices where the clamps' motion (:class:`~.boundary.ClampMotion`, optional) puts them
+at ``t``, and the load derivative ``dg/dt`` is the gradient's derivative as ``I m``
+moves at the schedule's rate and the clamps at theirs (exact: the light's part by the
+model's exact central difference, the clamps' by the Hessian block that couples the
+free unknowns to them). The load is ``(light(t), boundary(t))``; the model never holds
+it. What else the solvers need of a shell is answered here:
 
 * **metric**: the lumped area (a third of each triangle's reference area per
   vertex, for each of its three unknowns); an edge angle (mid-edge angle bending)
@@ -48,9 +52,11 @@ class ShellProblem:
     #: the equilibria are an energy's minima (the energy coupling)
     potential = True
 
-    def __init__(self, model, schedule: Schedule):
+    def __init__(self, model, schedule: Schedule, motion=None):
         self.model = model
         self.schedule = schedule
+        #: the clamps' prescribed motion (:class:`~.boundary.ClampMotion`), or None: at rest
+        self.motion = motion
         self.n = model.n_dofs
         self.pattern = model.hessian_pattern
         self.size = model.size
@@ -65,18 +71,33 @@ class ShellProblem:
     def light(self, t: float) -> Light:
         return self.schedule.light(t)
 
+    def boundary(self, t: float) -> np.ndarray | None:
+        """The clamped vertices' displacement (n_clamped, 3) at ``t``, or None (at rest)."""
+        return None if self.motion is None else self.motion.at(t)
+
+    def positions(self, u, t) -> np.ndarray:
+        """The vertices' positions (N, 3) of the state ``u`` at ``t`` (the clamps moved)."""
+        return self.model.positions(u, self.boundary(t))
+
     def evaluate(self, u, t, order=2):
-        return self.model.evaluate(u, self.light(t), order)
+        return self.model.evaluate(u, self.light(t), order, boundary=self.boundary(t))
 
     def load_derivative(self, u, t):
-        return self.model.light_derivative(u, self.light(t), self.schedule.vector_rate(t))
+        return self._load_derivative(u, t, frozen=False)
+
+    def _load_derivative(self, u, t, frozen):
+        light, boundary = self.light(t), self.boundary(t)
+        out = self.model.light_derivative(u, light, self.schedule.vector_rate(t), frozen=frozen, boundary=boundary)
+        if self.motion is not None:
+            out = out + self.model.boundary_derivative(u, light, boundary, self.motion.rate(t), frozen=frozen)
+        return out
 
     def null_space(self, u, t):
         m = self.model
         pin = rigid.pin_of(m)
         if pin is None or len(m.spring_vertices):
             return None
-        X = m.positions(u)
+        X = m.positions(u, self.boundary(t))
         r = X[m.free_vertices] - X[pin]
         out = np.zeros((m.n_dofs, 3))  # edge angles do not move in a rigid rotation
         for a in range(3):
@@ -140,7 +161,8 @@ class ShellProblem:
     def improve(self, u, t):
         if rigid.pin_of(self.model) is None:
             return u
-        moved, angle = rigid.best_rotation(self.model, u, self.light(t), energy_floor=self.roundoff_energy)
+        moved, angle = rigid.best_rotation(self.model, u, self.light(t), energy_floor=self.roundoff_energy,
+                                           boundary=self.boundary(t))
         return moved if angle else u
 
 
@@ -207,7 +229,7 @@ class StateShellProblem(ShellProblem):
         return None if self.gauge is not None else super().null_space(u, t)
 
     def evaluate(self, u, t, order=2):
-        ev = self.model.evaluate(u, self.light(t), order, frozen=True)
+        ev = self.model.evaluate(u, self.light(t), order, frozen=True, boundary=self.boundary(t))
         if self.gauge is not None and order >= 1:
             ev.gradient[self.gauge] = 0.0
             if ev.hessian is not None:
@@ -215,7 +237,7 @@ class StateShellProblem(ShellProblem):
         return ev
 
     def load_derivative(self, u, t):
-        out = self.model.light_derivative(u, self.light(t), self.schedule.vector_rate(t), frozen=True)
+        out = self._load_derivative(u, t, frozen=True)
         if self.gauge is not None:
             out[self.gauge] = 0.0
         return out
@@ -223,13 +245,13 @@ class StateShellProblem(ShellProblem):
     def held_light(self, u, t) -> Light:
         """The light at ``t`` with the photo-curvature held at its value in state ``u``."""
         light = self.light(t)
-        c = self.model.photo_factor(u, light)
+        c = self.model.photo_factor(u, light, self.boundary(t))
         return Light(light.intensity, light.direction, weight=np.zeros(len(c)), offset=c)
 
     def mechanical_hessian(self, u, t):
         """The energy's Hessian at ``u`` with the photo-curvature held (symmetric; a pinned
         sheet's orientation held, class doc)."""
-        data = self.model.evaluate(u, self.held_light(u, t), 2).hessian
+        data = self.model.evaluate(u, self.held_light(u, t), 2, boundary=self.boundary(t)).hessian
         return data if self.gauge is None else self._gauged_matrix(data)
 
     def relaxation(self, u, t):
@@ -241,7 +263,8 @@ class StateShellProblem(ShellProblem):
     def held(self, u, t) -> "HeldProblem":
         """The potential problem of the photo-curvature held at its value in ``u`` (what the
         sheet minimises on the mechanical time scale when it snaps)."""
-        return HeldProblem(self.model, self.schedule, self.held_light(u, t))
+        return HeldProblem(self.model, self.schedule, self.held_light(u, t),
+                           None if self.motion is None else HeldMotion(self.boundary(t)))
 
     def improve(self, u, t):
         return u
@@ -251,8 +274,8 @@ class HeldProblem(ShellProblem):
     """The shell under one light whatever ``t`` (a photo-curvature held: ``Light.offset``):
     the energy a mechanically unstable state goes down on the fast time scale."""
 
-    def __init__(self, model, schedule: Schedule, light: Light):
-        super().__init__(model, schedule)
+    def __init__(self, model, schedule: Schedule, light: Light, motion=None):
+        super().__init__(model, schedule, motion)
         self._light = light
 
     def light(self, t: float) -> Light:
@@ -266,3 +289,18 @@ class HeldProblem(ShellProblem):
 
     def improve(self, u, t):
         return u
+
+
+class HeldMotion:
+    """The clamps held where they are (a :class:`~.boundary.ClampMotion`'s protocol: ``at``,
+    ``rate``, ``times``): the boundary of a :class:`HeldProblem`."""
+
+    def __init__(self, boundary: np.ndarray):
+        self.boundary = np.asarray(boundary, dtype=float)
+        self.times = np.empty(0)
+
+    def at(self, t: float) -> np.ndarray:
+        return self.boundary
+
+    def rate(self, t: float, ahead: bool = True) -> np.ndarray:
+        return np.zeros_like(self.boundary)

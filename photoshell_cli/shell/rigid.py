@@ -40,10 +40,11 @@ def rotation_matrix(omega) -> np.ndarray:
     return np.eye(3) + np.sin(theta) * K + (1.0 - np.cos(theta)) * (K @ K)
 
 
-def rotated(model, u_free, omega, pin) -> np.ndarray:
-    """Free unknowns of the state ``u_free`` rotated rigidly by ``omega`` about the pin."""
+def rotated(model, u_free, omega, pin, boundary=None) -> np.ndarray:
+    """Free unknowns of the state ``u_free`` rotated rigidly by ``omega`` about the pin (at
+    its rest position plus ``boundary``, the clamped vertices' displacement, if given)."""
     X = model.vertices
-    cur = X + model.displacement(u_free)
+    cur = X + model.displacement(u_free, boundary)
     p = cur[pin]
     R = rotation_matrix(omega)
     new = p + (cur[model.free_vertices] - p) @ R.T
@@ -59,7 +60,7 @@ class _AtFloor(Exception):
         self.omega = np.array(omega, dtype=float)
 
 
-def best_rotation(model, u_free, light, *, energy_floor=0.0, max_iterations=50):
+def best_rotation(model, u_free, light, *, energy_floor=0.0, max_iterations=50, boundary=None):
     """The state rotated about the pin to the lowest energy (or ``u_free`` itself).
 
     The energy is a sum of non-negative terms, so a rotation whose energy is at
@@ -77,11 +78,11 @@ def best_rotation(model, u_free, light, *, energy_floor=0.0, max_iterations=50):
     X = model.vertices
 
     def fun(omega):
-        u = rotated(model, u_free, omega, pin)
-        ev = model.evaluate(u, light, 1)
+        u = rotated(model, u_free, omega, pin, boundary)
+        ev = model.evaluate(u, light, 1, boundary=boundary)
         if not np.isfinite(ev.energy):
             return np.inf, np.zeros(3)
-        cur = (X + model.displacement(u))
+        cur = (X + model.displacement(u, boundary))
         r = cur[model.free_vertices] - cur[pin]
         g = ev.gradient[:model.n_position_dofs].reshape(-1, 3)
         return ev.energy, np.sum(np.cross(r, g), axis=0)  # sum_i r_i x g_i = dE/domega
@@ -108,4 +109,4 @@ def best_rotation(model, u_free, light, *, energy_floor=0.0, max_iterations=50):
     angle = float(np.linalg.norm(omega))
     if not np.isfinite(best) or best >= 1.0 or angle < MIN_ANGLE:
         return u_free, 0.0
-    return rotated(model, u_free, omega, pin), angle
+    return rotated(model, u_free, omega, pin, boundary), angle
