@@ -274,12 +274,12 @@ def _clamp(v: Any, path: _Path, ctx: dict) -> dict | list[dict]:
         if not v:
             raise _Invalid("needs at least 1 region (an array of tables such as "
                            "{ box = [-1.0, -0.1, -0.9, 0.1] }), got []", path)
-        return [_clamp_region(r, (*path, i), ctx) for i, r in enumerate(v)]
-    return _clamp_region(v, path, ctx)
+        return [_clamp_region(_table(r, (*path, i), "an inline table"), (*path, i), ctx)
+                for i, r in enumerate(v)]
+    return _clamp_region(_table(v, path, "an inline table, or an array of inline tables"), path, ctx)
 
 
-def _clamp_region(v: Any, path: _Path, ctx: dict) -> dict:
-    table = _table(v, path, "an inline table, or an array of inline tables")
+def _clamp_region(table: dict, path: _Path, ctx: dict) -> dict:
     subkeys = {k.name: k for k in schema.CLAMP_KEYS}
     for name in table:
         if name not in subkeys:

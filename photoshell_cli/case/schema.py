@@ -862,8 +862,67 @@ def markdown() -> str:
         "To switch forms with `--set`, set the whole table: "
         "`--set 'boundary.clamp={ radius = 0.1 }'`.",
         "",
+        "Several clamped regions (both ends of a strip, say) are an array of such tables; the "
+        "clamped vertices are their union. A region addressed in a message or with `--set` is "
+        "`boundary.clamp[i]` (from 0); a single table means exactly what it always meant.",
+        "",
+        "```toml",
+        "[geometry]",
+        "shape = \"rectangle\"",
+        "width = 1.2",
+        "height = 0.1",
+        "[[boundary.clamp]]",
+        "box = [-0.6, -0.05, -0.5, 0.05]",
+        "[[boundary.clamp]]",
+        "box = [0.5, -0.05, 0.6, 0.05]",
+        "```",
+        "",
+        "(or inline, `clamp = [{ box = [...] }, { box = [...] }]`). Two regions may not share a "
+        "vertex; a region that selects no vertex, and regions that together select every vertex, "
+        "are errors naming the region (`boundary.clamp[1]`) or `boundary.clamp`.",
+        "",
     ]
     out += _table(CLAMP_KEYS, "boundary.clamp.")
+    out += [
+        "",
+        "## Clamp motion",
+        "",
+        "A region's `motion` moves it rigidly along the schedule: keyframes `{ time, displacement }` "
+        "in schedule time (the clock of `light.keyframes`), the displacement [dx, dy] or "
+        "[dx, dy, dz] of every vertex of the region from its rest position, linear between "
+        "keyframes, constant before the first and after the last. A region without `motion` stays "
+        "at rest. The ends of a strip pushed together by 0.002 in total, before the light comes on "
+        "at time 1:",
+        "",
+        "```toml",
+        "[[boundary.clamp]]",
+        "box = [-0.6, -0.05, -0.5, 0.05]",
+        "motion = [{ time = 0.0, displacement = [0.0, 0.0] }, { time = 1.0, displacement = [0.001, 0.0] }]",
+        "[[boundary.clamp]]",
+        "box = [0.5, -0.05, 0.6, 0.05]",
+        "motion = [{ time = 0.0, displacement = [0.0, 0.0] }, { time = 1.0, displacement = [-0.001, 0.0] }]",
+        "[light]",
+        "keyframes = [",
+        "  { time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 },",
+        "  { time = 1.0, intensity = 0.0, psi = 0.0, theta = 0.0 },",
+        "  { time = 1.5, intensity = 1.0, psi = 60.0, theta = 0.0 },",
+        "]",
+        "```",
+        "",
+        "The clamps' positions are part of the load, like the light: the model is the same "
+        "object at every step, and the state at schedule time t is the equilibrium of the free "
+        "vertices with the clamped ones where the motion puts them at t. The path follower's "
+        "load derivative (its tangent predictor, fold and arclength steps) includes the clamps' "
+        "rate exactly, and the motion's keyframe times inside the schedule are landing points of "
+        "the step control, as the light's are. Written states (`shell.xdmf`, summary.json's "
+        "observables) show the clamps moved. Both couplings (`model.coupling`) follow it; a "
+        "kinetic run ([light.kinetics]) does not yet (an error). The state at the schedule's "
+        "start is found from the reference shape, so a first keyframe far from zero is a "
+        "sudden jump of the clamp: start the motion at zero. docs/validation.md, \"Euler "
+        "buckling of a strip\", checks it against the exact buckling shortening.",
+        "",
+    ]
+    out += _table(MOTION_KEYS, "boundary.clamp.motion[i].")
     out += [
         "",
         "## Springs",
