@@ -173,7 +173,8 @@ def path_follower(case, model, schedule, motion=None):
         else:
             problem = ShellProblem(model, schedule, motion)
             solver = linear_solver(case, problem.pattern)
-        follower = Follower(problem, solver, options, monitor=ShapeMonitor(model),
+        follower = Follower(problem, solver, options,
+                            monitor=ShapeMonitor(model, None if motion is None else problem.boundary),
                             events=crossing_events(case, model, problem), **span, **extra)
         return problem, follower, solver, options
     from .shell.kinetics import KineticShellProblem

@@ -38,13 +38,13 @@ def anisotropy(k1: float, k2: float, size: float = 1.0) -> float:
     return 0.0 if s * size <= FLAT_CURVATURE else float(abs(k1 - k2) / s)
 
 
-def shape_of(model, u) -> dict:
+def shape_of(model, u, boundary=None) -> dict:
     """``k1, k2`` (mean principal curvatures), the direction of ``k1`` and the anisotropy."""
-    k1, k2, d = principal(model.mean_curvature_tensor(u))
+    k1, k2, d = principal(model.mean_curvature_tensor(u, boundary))
     return {"k1": k1, "k2": k2, "direction": d, "anisotropy": anisotropy(k1, k2, model.size)}
 
 
-def mode_orientation(model, u, v) -> tuple[float, float]:
+def mode_orientation(model, u, v, boundary=None) -> tuple[float, float]:
     """Dominant in-plane direction of the change ``v`` at state ``u``, in degrees
     (mod 180), and its anisotropy in [0, 1].
 
@@ -54,7 +54,8 @@ def mode_orientation(model, u, v) -> tuple[float, float]:
     cylinder's axis is perpendicular to it). A bowl's critical mode is a
     saddle (anisotropy 1), so ``-v`` curls across the perpendicular direction."""
     eps = MODE_DIFFERENCE * model.size / max(float(np.max(np.abs(v))), 1e-300)
-    d = (model.mean_curvature_tensor(u + eps * v) - model.mean_curvature_tensor(u - eps * v)) / (2 * eps)
+    d = (model.mean_curvature_tensor(u + eps * v, boundary)
+         - model.mean_curvature_tensor(u - eps * v, boundary)) / (2 * eps)
     K = np.array([[d[0], d[2]], [d[2], d[1]]])
     w, V = np.linalg.eigh(K)
     direction = float(np.degrees(np.arctan2(V[1, 1], V[0, 1])) % 180.0)
@@ -69,23 +70,31 @@ class ShapeMonitor:
     reference shape's mean principal curvatures: the anisotropy of a flat sheet's
     curvature, and for a curved shell one that stays small while the shell passes
     through flat on its symmetric branch (a dome flattening under the light), where
-    the plain anisotropy is 0 / 0."""
+    the plain anisotropy is 0 / 0.
 
-    def __init__(self, model):
+    ``boundary`` (optional): the clamped vertices' displacement at a load ``t``
+    (``ShellProblem.boundary``, a clamp's motion), so a state at ``t`` is measured with its
+    clamps where they are; without it (or with ``t`` None) they are at rest."""
+
+    def __init__(self, model, boundary=None):
         self.model = model
+        self._boundary = boundary
         k1, k2, _ = principal(model.mean_curvature_tensor(np.zeros(model.n_dofs)))
         self.reference = abs(k1) + abs(k2)
 
-    def asymmetry(self, u) -> float:
-        k1, k2, _ = principal(self.model.mean_curvature_tensor(u))
+    def boundary(self, t):
+        return None if self._boundary is None or t is None else self._boundary(t)
+
+    def asymmetry(self, u, t=None) -> float:
+        k1, k2, _ = principal(self.model.mean_curvature_tensor(u, self.boundary(t)))
         s = max(abs(k1) + abs(k2), self.reference)
         return 0.0 if s * self.model.size <= FLAT_CURVATURE else float(abs(k1 - k2) / s)
 
-    def orientation(self, u, v=None) -> tuple[float, float]:
+    def orientation(self, u, v=None, t=None) -> tuple[float, float]:
         if v is None:
-            s = shape_of(self.model, u)
+            s = shape_of(self.model, u, self.boundary(t))
             return s["direction"], s["anisotropy"]
-        return mode_orientation(self.model, u, v)
+        return mode_orientation(self.model, u, v, self.boundary(t))
 
 
 def axis_offset_deg(axis_deg: float, theta_deg: float) -> float:

@@ -345,7 +345,7 @@ class SymmetricBranch:
         l0, l1 = float(s_lo.eigenvalues[0]), float(s_hi.eigenvalues[0])
         t_c = t_lo + (t_hi - t_lo) * (l0 / (l0 - l1) if l0 != l1 else 0.5)
         v = s_hi.vectors[:, 0]
-        direction, mode_aniso = self.monitor.orientation(r_hi.u, v)
+        direction, mode_aniso = self.monitor.orientation(r_hi.u, v, t=t_hi)
         fscale = float(np.linalg.norm(r_hi.evaluation.force_scale)) or 1.0
         lam_c = s_lo.eigenvalues + (s_hi.eigenvalues - s_lo.eigenvalues) * (t_c - t_lo) / (t_hi - t_lo)
         rec = LossOfStability(
@@ -388,18 +388,18 @@ class SymmetricBranch:
         amp = float(np.linalg.norm(V.T @ (problem.mass * d)))  # M-norm of the path's mode content
         floor = SWITCH_AMPLITUDE * problem.size / max(float(np.max(np.abs(v))), 1e-300)
         amp = max(amp, floor)
-        plus = monitor.orientation(u_sym, v)[0]
+        plus = monitor.orientation(u_sym, v, t=t)[0]
         s = 1.0 if (plus < 90.0) == (self.options.sign > 0) else -1.0
         pushed = u_sym + s * amp * v
-        push_dir = monitor.orientation(u_sym, pushed - u_sym)[0]
+        push_dir = monitor.orientation(u_sym, pushed - u_sym, t=t)[0]
         result = minimize_at(t, pushed)
         if result is None:
             return None
-        direction = monitor.orientation(result.u)[0]
+        direction = monitor.orientation(result.u, t=t)[0]
         want = (0.0, 90.0) if self.options.sign > 0 else (90.0, 180.0)
         rec.branch_chosen = {
             "sign": self.options.sign, "push": s, "push_amplitude": amp, "push_direction_deg": float(push_dir),
-            "curvature_direction_deg": direction, "asymmetry": monitor.asymmetry(result.u),
+            "curvature_direction_deg": direction, "asymmetry": monitor.asymmetry(result.u, t=t),
             "as_requested": bool(want[0] <= direction < want[1]),
         }
         return t, result

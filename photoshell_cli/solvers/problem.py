@@ -29,9 +29,11 @@ A :class:`Problem` provides
 ``improve(u, t)``     a cheap better start before Newton (or ``u`` itself).
 
 A :class:`Monitor` tells the bifurcation analysis how far a state is from
-the symmetric branch: ``asymmetry(u)`` (0 on it, growing off it) and
-``orientation(u, v)``, the direction (degrees, mod 180) in which the
-direction ``v`` breaks the symmetry at ``u`` and how anisotropic that is.
+the symmetric branch: ``asymmetry(u, t)`` (0 on it, growing off it) and
+``orientation(u, v, t)``, the direction (degrees, mod 180) in which the
+direction ``v`` breaks the symmetry at ``u`` and how anisotropic that is
+(``t``, the load of the state ``u``, optional: a problem whose load moves its
+supports measures the state under it).
 """
 
 from __future__ import annotations
@@ -87,9 +89,10 @@ class Problem(Protocol):
 
 
 class Monitor(Protocol):
-    def asymmetry(self, u: np.ndarray) -> float: ...
+    def asymmetry(self, u: np.ndarray, t: float | None = None) -> float: ...
 
-    def orientation(self, u: np.ndarray, v: np.ndarray | None = None) -> tuple[float, float]: ...
+    def orientation(self, u: np.ndarray, v: np.ndarray | None = None,
+                    t: float | None = None) -> tuple[float, float]: ...
 
 
 def hessian_matrix(problem, data: np.ndarray):

@@ -119,11 +119,11 @@ class Monitor:
     def __init__(self, broken=(0,)):
         self.broken = list(broken)
 
-    def asymmetry(self, u):
+    def asymmetry(self, u, t=None):
         a = np.linalg.norm(np.asarray(u)[self.broken])
         return float(a / (1.0 + a))
 
-    def orientation(self, u, v=None):
+    def orientation(self, u, v=None, t=None):
         w = np.asarray(u if v is None else v)[self.broken]
         if len(w) == 1:
             return (0.0 if w[0] >= 0 else 90.0), 1.0

@@ -94,7 +94,7 @@ class Observation:
     @property
     def asymmetry(self) -> float:
         if self._asym is None or self._asym[0] is not self.point:
-            self._asym = (self.point, self.monitor.asymmetry(self.point.u))
+            self._asym = (self.point, self.monitor.asymmetry(self.point.u, t=self.point.t))
         return self._asym[1]
 
 
@@ -129,7 +129,7 @@ class SymmetryBreaking:
         path.accounts.add("stability", _time.perf_counter() - t0)
         record, critical = found if found is not None else (None, None)
         if critical is not None:
-            record.natural = {"curvature_direction_deg": obs.monitor.orientation(point.u)[0], "asymmetry": asym}
+            record.natural = {"curvature_direction_deg": obs.monitor.orientation(point.u, t=point.t)[0], "asymmetry": asym}
         return Outcome(record, SwitchBranch(record, critical))
 
 
