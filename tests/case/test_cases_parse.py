@@ -26,8 +26,9 @@ SCENES = ["flat_normal", "flat_angled", "flat_theta_sweep", "flat_psi_sweep", "s
           "spherical_cap_theta", "cylindrical_shell_theta", "cylindrical_shell_psi",
           "swivel_flat_clamped", "swivel_flat_pinned", "swivel_cap", "swivel_cylinder"]
 COARSE = ["mesh.nodes=200", "light.step=0.01", "light.max_step=0.01"]
-#: beyond the paper (docs/kinetics.md): run at a resolution their header states, not the paper's
-BEYOND = "kinetics_"
+#: beyond the paper (docs/kinetics.md; the buckled strip of docs/cases.md "Clamp motion"): run at a
+#: resolution their header states, not the paper's
+BEYOND = ("kinetics_", "strip_")
 
 
 def resolution_ok(path: Path, nodes: int) -> bool:
