@@ -207,3 +207,38 @@ def test_a_run_lands_on_the_motions_keyframes_and_shows_the_clamps_moved(tmp_pat
         assert np.allclose(U[right], moved, rtol=0, atol=1e-12), t
         assert np.allclose(st["points"][right], rest[right] + moved, rtol=0, atol=1e-12), t
         assert np.all(U[left] == 0.0)
+
+
+def test_with_units_the_regions_and_their_motion_are_lengths():
+    """[units] length = 0.01: a region's box and its motion's displacements are in metres,
+    divided into the model's unit; its times are not lengths."""
+    from photoshell_cli.case.load import validate
+    from photoshell_cli.case.units import model_data
+
+    raw = {"units": {"length": 0.01},
+           "geometry": {"shape": "rectangle", "width": 0.012, "height": 0.002},
+           "material": {"thickness": 1e-4},
+           "boundary": {"clamp": [{"box": [-0.007, -0.001, -0.005, 0.001],
+                                   "motion": [{"time": 0.5, "displacement": [0.0002, 0.0, 0.0001]}]},
+                                  {"nearest": 3, "point": [0.006, 0.0]}]},
+           "light": {"keyframes": [{"time": 0.0, "intensity": 0.0, "psi": 0.0, "theta": 0.0}]}}
+    clamp = model_data(validate(raw))["boundary"]["clamp"]
+    assert clamp[0]["box"] == pytest.approx([-0.7, -0.1, -0.5, 0.1])
+    assert clamp[0]["motion"][0]["displacement"] == pytest.approx([0.02, 0.0, 0.01])
+    assert clamp[0]["motion"][0]["time"] == 0.5
+    assert clamp[1]["point"] == pytest.approx([0.6, 0.0]) and clamp[1]["nearest"] == 3
+
+
+def test_set_addresses_a_region_and_its_motion():
+    from photoshell_cli.case.load import apply_overrides, validate
+
+    raw = {"boundary": {"clamp": _clamps(None, _frames((0.0, [0.0, 0.0]), (1.0, [-0.01, 0.0])))},
+           "light": {"keyframes": [{"time": 0.0, "intensity": 0.0, "psi": 0.0, "theta": 0.0}]}}
+    out = validate(apply_overrides(raw, ["boundary.clamp[1].motion[1].displacement[0]=-0.02",
+                                         "boundary.clamp[0].box[2]=-0.45",
+                                         "boundary.clamp[1].motion[2]={ time = 2.0, displacement = [0.0, 0.0] }"]))
+    clamp = out["boundary"]["clamp"]
+    assert clamp[0]["box"][2] == -0.45 and clamp[1]["motion"][1]["displacement"] == [-0.02, 0.0]
+    assert [f["time"] for f in clamp[1]["motion"]] == [0.0, 1.0, 2.0]
+    with pytest.raises(CaseError, match=r"boundary\.clamp\[1\]\.motoin: unknown key"):
+        apply_overrides(raw, ["boundary.clamp[1].motoin=[]"])
