@@ -148,8 +148,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
 def path_follower(case, model, schedule, motion=None):
     """``(problem, follower, solver, options)``: the static model's path follower, or the
     time integrator of a case with ``[light.kinetics]``. ``motion``: the clamps' prescribed
-    motion (static runs only; the schema refuses it with kinetics), whose keyframe times
-    inside the schedule are landing points as the light's are."""
+    motion, whose keyframe times inside the schedule are landing points as the light's are."""
     L = case.data["light"]
     options = path_options(case)
     kinetics = L.get("kinetics")
@@ -180,7 +179,7 @@ def path_follower(case, model, schedule, motion=None):
     from .shell.kinetics import KineticShellProblem
     from .solvers.kinetic import Integrator
 
-    problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"])
+    problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"], motion)
     # each step is state-coupled (MODEL.md "Photo-kinetics"): its Jacobian factorised as a
     # general matrix, its mechanical Hessian as a symmetric one
     solver = linear_solver(case, problem.pattern, unsymmetric=True)
@@ -373,8 +372,7 @@ class StepWriter:
             self.modes.close()
 
     def _boundary(self, t):
-        """The clamped vertices' displacement at ``t`` (None: at rest; a kinetic run's clamps
-        never move)."""
+        """The clamped vertices' displacement at ``t`` (None: at rest)."""
         boundary = getattr(self.problem, "boundary", None)
         return None if boundary is None or t is None or not np.isfinite(t) else boundary(t)
 

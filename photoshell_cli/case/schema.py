@@ -290,13 +290,6 @@ def _rim_grading(v: float, ctx: dict) -> str | None:
     return None
 
 
-def _motion(v: list, ctx: dict) -> str | None:
-    if _kinetic(ctx):
-        return Full("a clamp's motion is followed on the static path, not yet in a kinetic run "
-                    f"([light.kinetics]), got {len(v)} keyframe(s)")
-    return None
-
-
 def _box(b: list, ctx: dict) -> str | None:
     xmin, ymin, xmax, ymax = b
     return None if xmin < xmax and ymin < ymax else "needs xmin < xmax and ymin < ymax"
@@ -603,7 +596,7 @@ CLAMP_KEYS: tuple[Key, ...] = (
     Key("motion", "motion", ABSENT, "",
         "Prescribed rigid translation of the region along the schedule: keyframes "
         "{ time, displacement } (see [Clamp motion](#clamp-motion)). Without it the region "
-        "stays at its rest position. Not with [light.kinetics].", _motion, default_doc="none"),
+        "stays at its rest position.", default_doc="none"),
 )
 
 _MOTION = "every motion keyframe needs time and displacement"
@@ -915,8 +908,9 @@ def markdown() -> str:
         "load derivative (its tangent predictor, fold and arclength steps) includes the clamps' "
         "rate exactly, and the motion's keyframe times inside the schedule are landing points of "
         "the step control, as the light's are. Written states (`shell.xdmf`, summary.json's "
-        "observables) show the clamps moved. Both couplings (`model.coupling`) follow it; a "
-        "kinetic run ([light.kinetics]) does not yet (an error). The state at the schedule's "
+        "observables) show the clamps moved. Both couplings (`model.coupling`) follow it, and so "
+        "does a kinetic run ([light.kinetics]; its times in seconds), each time step with the "
+        "clamps where they are at its end. The state at the schedule's "
         "start is found from the reference shape, so a first keyframe far from zero is a "
         "sudden jump of the clamp: start the motion at zero. docs/validation.md, \"Euler "
         "buckling of a strip\", checks it against the exact buckling shortening.",

@@ -36,6 +36,11 @@ step's end time, which also offers the differential state ``c`` as ``state``,
 its ``rate``, ``stage`` and ``value``), ``advance(step, u1, t1)`` and
 ``state_scale``. The history is a (2, F) array: row 0 the state ``c``, row 1
 the visibility the step that made it used.
+
+A clamp's prescribed motion (:class:`~.boundary.ClampMotion`) is part of every step's
+load as it is of the static problem's: a step (and each stage) puts the clamped vertices
+where the motion says at its own time, and the visibility, the rate and the new state are
+measured with them there.
 """
 
 from __future__ import annotations
@@ -67,8 +72,8 @@ class StepProblem(StateShellProblem):
     minimises on the mechanical time scale when it snaps)."""
 
     def __init__(self, model, schedule: Schedule, tau: float, law: str, history: np.ndarray, t0: float,
-                 known: np.ndarray | None = None, weight: float | None = None):
-        super().__init__(model, schedule)
+                 known: np.ndarray | None = None, weight: float | None = None, motion=None):
+        super().__init__(model, schedule, motion)
         self.tau, self.law, self.t0 = float(tau), law, float(t0)
         self.history = history
         #: a stage's ``c = known + weight dc/dt`` (:meth:`stage`); None: backward Euler from t0
@@ -95,18 +100,19 @@ class StepProblem(StateShellProblem):
         """``dc/dt`` (per second) at the photo-curvature ``c``, the state ``u`` and time ``t``,
         with the step's visibility: ``(s - c) / tau`` or ``s / tau``."""
         base = self.schedule.light(t)
-        s = self.model.photo_factor(u, Light(base.intensity, base.direction, weight=self.history[1]))
+        s = self.model.photo_factor(u, Light(base.intensity, base.direction, weight=self.history[1]),
+                                    self.boundary(t))
         return (s - c) / self.tau if self.law == RELAX else s / self.tau
 
     def stage(self, known: np.ndarray, weight: float) -> "StepProblem":
         """The implicit stage ``c = known + weight dc/dt (c, r)`` at its end (``weight`` in
         seconds, >= 0), with this step's visibility: the same problem, another offset."""
         return StepProblem(self.model, self.schedule, self.tau, self.law, self.history, self.t0,
-                           known=known, weight=float(weight))
+                           known=known, weight=float(weight), motion=self.motion)
 
     def value(self, u: np.ndarray, t: float) -> np.ndarray:
         """The photo-curvature ``c`` of the solution ``u`` at ``t`` (F,)."""
-        return self.model.photo_factor(u, self.light(t))
+        return self.model.photo_factor(u, self.light(t), self.boundary(t))
 
     def load_derivative(self, u, t):
         raise NotImplementedError("a kinetic step has no load tangent (the history changes with the step)")
@@ -117,18 +123,23 @@ class StepProblem(StateShellProblem):
 
 class KineticShellProblem:
     """A :class:`~.model.ShellModel` under a schedule in seconds, with photo-kinetics of
-    relaxation time ``tau`` (s) and ``law``, and optional shadows (module doc)."""
+    relaxation time ``tau`` (s) and ``law``, optional shadows (module doc), and optionally
+    the clamps' prescribed motion (:class:`~.boundary.ClampMotion`, in seconds): every
+    step's problem puts the clamped vertices where it says at the step's time."""
 
     #: each step is a non-potential problem (:class:`StepProblem`)
     potential = False
 
-    def __init__(self, model, schedule: Schedule, tau: float, law: str = RELAX, shadows: bool = False):
+    def __init__(self, model, schedule: Schedule, tau: float, law: str = RELAX, shadows: bool = False,
+                 motion=None):
         euler_coefficients(0.0, law)  # checks the law
         if not tau > 0.0:
             raise ValueError(f"tau must be > 0, got {tau!r}")
         self.model, self.schedule = model, schedule
         self.tau, self.law, self.shadows = float(tau), law, bool(shadows)
-        base = ShellProblem(model, schedule)
+        self.motion = motion
+        base = ShellProblem(model, schedule, motion)
+        self.boundary = base.boundary  # the clamped vertices' displacement at t (None: at rest)
         self.n, self.pattern, self.size, self.mass = base.n, base.pattern, base.size, base.mass
 
     @property
@@ -146,7 +157,7 @@ class KineticShellProblem:
         from ..kernels.shadow import hidden_faces
 
         m = self.model
-        return 1.0 - hidden_faces(m.positions(u), m.triangles, self.schedule.light(t).direction,
+        return 1.0 - hidden_faces(m.positions(u, self.boundary(t)), m.triangles, self.schedule.light(t).direction,
                                   m.thickness).astype(float)
 
     def step(self, history: np.ndarray, u0: np.ndarray, t0: float) -> StepProblem:
@@ -154,11 +165,11 @@ class KineticShellProblem:
         h = history
         if self.shadows:
             h = np.stack([history[0], self.visibility(u0, t0)])
-        return StepProblem(self.model, self.schedule, self.tau, self.law, h, t0)
+        return StepProblem(self.model, self.schedule, self.tau, self.law, h, t0, motion=self.motion)
 
     def advance(self, step: StepProblem, u1: np.ndarray, t1: float) -> np.ndarray:
         """The history at ``t1`` after the step ``step`` ended in the state ``u1``."""
-        c1 = self.model.photo_factor(u1, step.light(t1))
+        c1 = self.model.photo_factor(u1, step.light(t1), self.boundary(t1))
         return np.stack([c1, step.history[1]])
 
     # -- what the output needs -------------------------------------------------------

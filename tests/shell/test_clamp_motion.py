@@ -242,3 +242,29 @@ def test_set_addresses_a_region_and_its_motion():
     assert [f["time"] for f in clamp[1]["motion"]] == [0.0, 1.0, 2.0]
     with pytest.raises(CaseError, match=r"boundary\.clamp\[1\]\.motoin: unknown key"):
         apply_overrides(raw, ["boundary.clamp[1].motoin=[]"])
+
+
+def test_a_kinetic_run_follows_the_clamps_like_the_static_one(tmp_path):
+    """Without light the photo-curvature stays 0 and each kinetic step is the mechanical
+    equilibrium with the clamps where the motion puts them at its end: the kinetic run's
+    states at the motion's keyframes are the static run's (to the solver's tolerance), and
+    it lands on those keyframes."""
+    from photoshell_cli.output.xdmf import read_series
+
+    motion = "[{ time = 0.3, displacement = [0.0, 0.0] }, { time = 0.6, displacement = [0.0, 0.02, 0.05] }]"
+    clamp = f"[{{ box = {LEFT} }}, {{ box = {RIGHT}, motion = {motion} }}]"
+    static = _run(_strip_case(tmp_path, clamp), tmp_path / "static")
+    kinetic_case = tmp_path / "kinetic"
+    kinetic_case.mkdir()
+    kinetic = _run(_strip_case(kinetic_case, clamp, "[light.kinetics]\ntau = 1.0\nscheme = \"backward_euler\""),
+                   tmp_path / "kinetic_out")
+    assert static["status"] == kinetic["status"] == "complete"
+    for s in (static, kinetic):
+        times = [st["time"] for st in s["steps"]]
+        assert 0.3 in times and 0.6 in times
+    a = {st["time"]: st for st in read_series(tmp_path / "static")}
+    b = {st["time"]: st for st in read_series(tmp_path / "kinetic_out")}
+    for t in (0.6, 1.0):
+        Ua, Ub = a[t]["point_data"]["displacement"], b[t]["point_data"]["displacement"]
+        assert np.max(np.abs(Ua)) > 0.04  # the clamp lifted the strip
+        assert np.max(np.abs(Ua - Ub)) < 1e-6 * np.max(np.abs(Ua)), t
