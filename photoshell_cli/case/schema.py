@@ -52,7 +52,9 @@ TYPE_NAMES = {
     "xy": "[float, float]",
     "point": "[float, float] or [float, float, float]",
     "box": "[xmin, ymin, xmax, ymax]",
-    "clamp": "inline table",
+    "clamp": "inline table, or array of inline tables",
+    "motion": "array of tables",
+    "displacement": "[float, float] or [float, float, float]",
     "springs": "inline table",
     "keyframes": "array of tables",
     "crossings": "array of tables",
@@ -436,7 +438,9 @@ KEYS: tuple[Key, ...] = (
         missing="a .npy or .csv of one director per triangle", required_when=("pattern", "file")),
     # boundary
     Key("boundary.clamp", "clamp", {"nearest": 5, "point": [0.0, 0.0]}, "",
-        "Clamped vertices, in one of three forms (see [Clamp forms](#clamp-forms))."),
+        "Clamped vertices: one region in one of three forms, or an array of such regions (several "
+        "clamps, e.g. both ends of a strip), each optionally moved along the schedule (see "
+        "[Clamp forms](#clamp-forms), [Clamp motion](#clamp-motion))."),
     Key("boundary.springs", "springs", ABSENT, "",
         "Optional springs 1/2 k |r - R|^2 holding vertices near a point to their rest "
         "positions R (see [Springs](#springs)).", default_doc="none"),
@@ -589,13 +593,28 @@ CLAMP_KEYS: tuple[Key, ...] = (
     Key("center", "point", [0.0, 0.0], "L", "The centre [x, y] or [x, y, z]."),
     Key("box", "box", REQUIRED, "L", "Clamp every vertex inside the box (xmin < xmax, ymin < ymax).",
         _box),
+    Key("motion", "motion", ABSENT, "",
+        "Prescribed rigid translation of the region along the schedule: keyframes "
+        "{ time, displacement } (see [Clamp motion](#clamp-motion)). Without it the region "
+        "stays at its rest position.", default_doc="none"),
+)
+
+_MOTION = "every motion keyframe needs time and displacement"
+
+MOTION_KEYS: tuple[Key, ...] = (
+    Key("time", "float", REQUIRED, "schedule time",
+        "Strictly increasing from one keyframe to the next (the clock of `light.keyframes`).",
+        missing=_MOTION),
+    Key("displacement", "displacement", REQUIRED, "L",
+        "The region's displacement [dx, dy] or [dx, dy, dz] from its rest position at `time`.",
+        missing=_MOTION),
 )
 
 #: Each clamp form: its distinguishing key first, then the keys it allows.
 CLAMP_FORMS: dict[str, tuple[str, ...]] = {
-    "nearest": ("nearest", "point"),
-    "radius": ("radius", "center"),
-    "box": ("box",),
+    "nearest": ("nearest", "point", "motion"),
+    "radius": ("radius", "center", "motion"),
+    "box": ("box", "motion"),
 }
 
 SPRINGS_KEYS: tuple[Key, ...] = (
@@ -669,6 +688,7 @@ KEYFRAME_KEYS: tuple[Key, ...] = (
 #: The keys of each inline table / array-of-tables key, by dotted path.
 SUBKEYS: dict[str, tuple[Key, ...]] = {
     "boundary.clamp": CLAMP_KEYS,
+    "boundary.clamp.motion": MOTION_KEYS,
     "boundary.springs": SPRINGS_KEYS,
     "light.keyframes": KEYFRAME_KEYS,
     "light.kinetics": KINETICS_KEYS,
@@ -700,6 +720,9 @@ def dotted_keys() -> list[str]:
             out += [f"{key.path}[0].{sub.name}" for sub in SUBKEYS[key.path]]
         elif key.path in SUBKEYS:
             out += [f"{key.path}.{sub.name}" for sub in SUBKEYS[key.path]]
+        if key.type == "clamp":  # one region, or an array of them; each with its motion
+            out += [f"{key.path}[0].{sub.name}" for sub in SUBKEYS[key.path]]
+            out += [f"{key.path}{i}.motion[0].{sub.name}" for i in ("", "[0]") for sub in MOTION_KEYS]
     return out
 
 
@@ -832,8 +855,68 @@ def markdown() -> str:
         "To switch forms with `--set`, set the whole table: "
         "`--set 'boundary.clamp={ radius = 0.1 }'`.",
         "",
+        "Several clamped regions (both ends of a strip, say) are an array of such tables; the "
+        "clamped vertices are their union. A region addressed in a message or with `--set` is "
+        "`boundary.clamp[i]` (from 0); a single table means exactly what it always meant.",
+        "",
+        "```toml",
+        "[geometry]",
+        "shape = \"rectangle\"",
+        "width = 1.2",
+        "height = 0.1",
+        "[[boundary.clamp]]",
+        "box = [-0.6, -0.05, -0.5, 0.05]",
+        "[[boundary.clamp]]",
+        "box = [0.5, -0.05, 0.6, 0.05]",
+        "```",
+        "",
+        "(or inline, `clamp = [{ box = [...] }, { box = [...] }]`). Two regions may not share a "
+        "vertex; a region that selects no vertex, and regions that together select every vertex, "
+        "are errors naming the region (`boundary.clamp[1]`) or `boundary.clamp`.",
+        "",
     ]
     out += _table(CLAMP_KEYS, "boundary.clamp.")
+    out += [
+        "",
+        "## Clamp motion",
+        "",
+        "A region's `motion` moves it rigidly along the schedule: keyframes `{ time, displacement }` "
+        "in schedule time (the clock of `light.keyframes`), the displacement [dx, dy] or "
+        "[dx, dy, dz] of every vertex of the region from its rest position, linear between "
+        "keyframes, constant before the first and after the last. A region without `motion` stays "
+        "at rest. The ends of a strip pushed together by 0.002 in total, before the light comes on "
+        "at time 1:",
+        "",
+        "```toml",
+        "[[boundary.clamp]]",
+        "box = [-0.6, -0.05, -0.5, 0.05]",
+        "motion = [{ time = 0.0, displacement = [0.0, 0.0] }, { time = 1.0, displacement = [0.001, 0.0] }]",
+        "[[boundary.clamp]]",
+        "box = [0.5, -0.05, 0.6, 0.05]",
+        "motion = [{ time = 0.0, displacement = [0.0, 0.0] }, { time = 1.0, displacement = [-0.001, 0.0] }]",
+        "[light]",
+        "keyframes = [",
+        "  { time = 0.0, intensity = 0.0, psi = 0.0, theta = 0.0 },",
+        "  { time = 1.0, intensity = 0.0, psi = 0.0, theta = 0.0 },",
+        "  { time = 1.5, intensity = 1.0, psi = 60.0, theta = 0.0 },",
+        "]",
+        "```",
+        "",
+        "The clamps' positions are part of the load, like the light: the model is the same "
+        "object at every step, and the state at schedule time t is the equilibrium of the free "
+        "vertices with the clamped ones where the motion puts them at t. The path follower's "
+        "load derivative (its tangent predictor, fold and arclength steps) includes the clamps' "
+        "rate exactly, and the motion's keyframe times inside the schedule are landing points of "
+        "the step control, as the light's are. Written states (`shell.xdmf`, summary.json's "
+        "observables) show the clamps moved. Both couplings (`model.coupling`) follow it, and so "
+        "does a kinetic run ([light.kinetics]; its times in seconds), each time step with the "
+        "clamps where they are at its end. The state at the schedule's "
+        "start is found from the reference shape, so a first keyframe far from zero is a "
+        "sudden jump of the clamp: start the motion at zero. docs/validation.md, \"Euler "
+        "buckling of a strip\", checks it against the exact buckling shortening.",
+        "",
+    ]
+    out += _table(MOTION_KEYS, "boundary.clamp.motion[i].")
     out += [
         "",
         "## Springs",
