@@ -131,27 +131,38 @@ def _random_pencil(n=120):
 
 
 def test_growth_rates_cut_short_keep_the_converged_ones_and_say_so(monkeypatch):
-    """One restart at most: the Arnoldi iteration stops before all rates converge; those it
-    returns are eigenvalues of the pencil, the set is marked unconverged, and no crossing of
-    the leading rate is judged on it."""
-    import scipy.linalg as la
+    """Two rates near zero and a crowd at -1 (as a sheet's relaxation has: the modes the
+    light does not couple relax at 1/tau), six rates asked for, one restart allowed: the two
+    near zero converge and are kept (exact), the set is marked unconverged, and the leading
+    rate is still judged on what converged."""
+    import scipy.sparse as sps
 
     from photoshell_cli.solvers.continuation.events import leading_growth
-    from photoshell_cli.solvers.continuation.steady import decay_spectrum
     from photoshell_cli.solvers.continuation.state import Point
+    from photoshell_cli.solvers.continuation.steady import decay_spectrum
+    from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
 
-    p, J, Bd, solver = _random_pencil()
-    full = rx.growth_rates(p, J.ravel(), Bd.ravel(), solver, 6)
-    assert full.converged and len(full.rates) == 6
+    n = 150
+    rng = np.random.default_rng(5)
+    mu = np.concatenate([[0.1, 0.25], 1.0 + 1e-3 * rng.standard_normal(n - 2)])   # J's, with B = I
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    J = Q @ np.diag(mu) @ Q.T
+    Bd = np.eye(n)
+
+    class P:
+        pass
+
+    p = P()
+    p.n = n
+    p.pattern = sps.csr_matrix(np.ones((n, n)))
+    solver = make_unsymmetric_solver("superlu", p.pattern)
+    solver.factorize(J.ravel())
     monkeypatch.setattr(rx, "ARNOLDI_RESTARTS", 1)
     cut = rx.growth_rates(p, J.ravel(), Bd.ravel(), solver, 6)
-    assert not cut.converged and len(cut.rates) < 6
-    mu = la.eigvals(J, Bd)
-    for z in cut.rates:
-        assert np.min(np.abs(-mu - z)) <= 10 * rx.ARNOLDI_TOLERANCE * abs(z)
-    point = Point(np.zeros(p.n), 0.0, None, decay_spectrum(cut, np.ones(p.n)), None)
-    assert np.isnan(leading_growth(point))
-    assert leading_growth(Point(np.zeros(p.n), 0.0, None, decay_spectrum(full, np.ones(p.n)), None)) < 0
+    assert not cut.converged
+    np.testing.assert_allclose(np.sort(np.real(cut.rates))[-2:], [-0.25, -0.1], rtol=1e-6)
+    point = Point(np.zeros(n), 0.0, None, decay_spectrum(cut, np.ones(n)), None)
+    assert leading_growth(point) == pytest.approx(-0.1, rel=1e-6)
 
 
 def test_growth_rates_sparse_agree_with_dense():

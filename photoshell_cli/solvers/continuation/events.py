@@ -357,12 +357,13 @@ def rates_of(point):
 
 
 def leading_growth(point) -> float:
-    """The largest real part among a steady state's computed growth rates (NaN without, where
-    they did not all converge, and where the mechanical matrix is indefinite: the
-    relaxation's rates assume a mechanical minimum, and such a state is left on the fast
-    time scale, :class:`MechanicalLoss`)."""
+    """The largest real part among a steady state's computed growth rates (NaN without, and
+    where the mechanical matrix is indefinite: the relaxation's rates assume a mechanical
+    minimum, and such a state is left on the fast time scale, :class:`MechanicalLoss`).
+    Rates cut short (``Rates.converged`` false) are those that converged, the nearest zero:
+    a crossing farther out than the farthest of them is not seen, as beyond ``radius``."""
     rates = rates_of(point)
-    if rates is None or not len(rates.rates) or rates.mechanical_negative or not rates.converged:
+    if rates is None or not len(rates.rates) or rates.mechanical_negative:
         return math.nan
     return float(np.max(np.real(rates.rates)))
 
