@@ -312,13 +312,17 @@ def _keyframes(v: Any, path: _Path, ctx: dict) -> list[dict]:
     for i, frame in enumerate(v):
         here = (*path, i)
         table = _table(frame, here, "a table { time, intensity, psi, theta }")
-        kf = _keys(table, here, schema.KEYFRAME_KEYS, ctx)
-        if out and not kf["time"] > out[-1]["time"]:
-            raise _Invalid(
-                f"must be > the previous keyframe's time {out[-1]['time']!r} "
-                f"(times strictly increase), got {format_value(table['time'])}", (*here, "time"))
-        out.append(kf)
+        out.append(_later(out, _keys(table, here, schema.KEYFRAME_KEYS, ctx), table, here))
     return out
+
+
+def _later(frames: list[dict], kf: dict, table: dict, here: _Path) -> dict:
+    """``kf``, a keyframe whose time must pass the last of ``frames``' (times strictly increase)."""
+    if frames and not kf["time"] > frames[-1]["time"]:
+        raise _Invalid(
+            f"must be > the previous keyframe's time {frames[-1]['time']!r} "
+            f"(times strictly increase), got {format_value(table['time'])}", (*here, "time"))
+    return kf
 
 
 def _motion(v: Any, path: _Path, ctx: dict) -> list[dict]:
@@ -330,12 +334,8 @@ def _motion(v: Any, path: _Path, ctx: dict) -> list[dict]:
     out: list[dict] = []
     for i, frame in enumerate(v):
         here = (*path, i)
-        kf = _keys(_table(frame, here, f"a table {what}"), here, schema.MOTION_KEYS, ctx)
-        if out and not kf["time"] > out[-1]["time"]:
-            raise _Invalid(
-                f"must be > the previous keyframe's time {out[-1]['time']!r} "
-                f"(times strictly increase), got {format_value(frame['time'])}", (*here, "time"))
-        out.append(kf)
+        table = _table(frame, here, f"a table {what}")
+        out.append(_later(out, _keys(table, here, schema.MOTION_KEYS, ctx), table, here))
     return out
 
 

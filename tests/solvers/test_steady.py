@@ -109,25 +109,22 @@ def test_steady_fold_followed_round_and_recorded():
         assert rec.growth_rates[0][0] == pytest.approx(2 * math.sqrt(0.93 - rec.time), abs=1e-7)
 
 
-def _random_pencil(n=120):
+def _dense_problem(J):
+    """A problem of ``J``'s size with a full pattern, and SuperLU's factorisation of ``J``."""
     import scipy.sparse as sps
 
     from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
 
-    rng = np.random.default_rng(3)
-    A = sps.random(n, n, density=0.05, random_state=4).toarray()
-    J = np.eye(n) * 3.0 + A - 0.3 * A.T
-    Bd = np.diag(1.0 + rng.random(n))
-
     class P:
         pass
 
+    n = len(J)
     p = P()
     p.n = n
     p.pattern = sps.csr_matrix(np.ones((n, n)))
     solver = make_unsymmetric_solver("superlu", p.pattern)
     solver.factorize(J.ravel())
-    return p, J, Bd, solver
+    return p, solver
 
 
 def test_growth_rates_cut_short_keep_the_converged_ones_and_say_so(monkeypatch):
@@ -135,12 +132,9 @@ def test_growth_rates_cut_short_keep_the_converged_ones_and_say_so(monkeypatch):
     light does not couple relax at 1/tau), six rates asked for, one restart allowed: the two
     near zero converge and are kept (exact), the set is marked unconverged, and the leading
     rate is still judged on what converged."""
-    import scipy.sparse as sps
-
     from photoshell_cli.solvers.continuation.events import leading_growth
     from photoshell_cli.solvers.continuation.state import Point
     from photoshell_cli.solvers.continuation.steady import decay_spectrum
-    from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
 
     n = 150
     rng = np.random.default_rng(5)
@@ -148,15 +142,7 @@ def test_growth_rates_cut_short_keep_the_converged_ones_and_say_so(monkeypatch):
     Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
     J = Q @ np.diag(mu) @ Q.T
     Bd = np.eye(n)
-
-    class P:
-        pass
-
-    p = P()
-    p.n = n
-    p.pattern = sps.csr_matrix(np.ones((n, n)))
-    solver = make_unsymmetric_solver("superlu", p.pattern)
-    solver.factorize(J.ravel())
+    p, solver = _dense_problem(J)
     monkeypatch.setattr(rx, "ARNOLDI_RESTARTS", 1)
     cut = rx.growth_rates(p, J.ravel(), Bd.ravel(), solver, 6)
     assert not cut.converged
@@ -167,27 +153,16 @@ def test_growth_rates_cut_short_keep_the_converged_ones_and_say_so(monkeypatch):
 
 def test_growth_rates_sparse_agree_with_dense():
     """Shift-invert Arnoldi on a factorised J against the dense pencil, above the dense size."""
+    import scipy.linalg as la
     import scipy.sparse as sps
-
-    from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
 
     rng = np.random.default_rng(3)
     n = 120
     A = sps.random(n, n, density=0.05, random_state=4).toarray()
     J = np.eye(n) * 3.0 + A - 0.3 * A.T
     Bd = np.diag(1.0 + rng.random(n))
-
-    class P:
-        pass
-
-    p = P()
-    p.n = n
-    p.pattern = sps.csr_matrix(np.ones((n, n)))
-    solver = make_unsymmetric_solver("superlu", p.pattern)
-    solver.factorize(J.ravel())
+    p, solver = _dense_problem(J)
     got = rx.growth_rates(p, J.ravel(), Bd.ravel(), solver, 6)
-    import scipy.linalg as la
-
     mu = la.eigvals(J, Bd)
     want = -mu[np.argsort(np.abs(mu))[:6]]
     # each rate to the Arnoldi tolerance (relative), matched to the dense one nearest it
