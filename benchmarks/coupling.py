@@ -30,6 +30,8 @@ draws and writes: ``benchmarks/results/coupling.json``, the block of
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 from pathlib import Path
 
@@ -105,9 +107,6 @@ NICENESS = RUNS / "niceness.json"
 
 def remember_niceness(scene: str, coupling: str) -> None:
     """The niceness a scene's run had (``NICE`` over this script's own), kept beside the runs."""
-    import json
-    import os
-
     got = json.loads(NICENESS.read_text()) if NICENESS.is_file() else {}
     got[f"{coupling}/{scene}"] = os.nice(0) + NICE
     NICENESS.write_text(json.dumps(got, indent=1, sort_keys=True))
@@ -115,8 +114,6 @@ def remember_niceness(scene: str, coupling: str) -> None:
 
 def niceness(scene: str) -> str:
     """``nice -n K`` of a scene's runs (both couplings'), as :func:`remember_niceness` kept it."""
-    import json
-
     got = json.loads(NICENESS.read_text()) if NICENESS.is_file() else {}
     values = sorted({got.get(f"{c}/{scene}", NICE) for c in COUPLINGS})
     return " and ".join(f"`nice -n {v}`" for v in values)

@@ -251,7 +251,7 @@ class StepRecord:
     #: mechanical inertia's negative count (solvers/relaxation.py)
     growth_rates: list | None = None
     #: False where the Arnoldi iteration stopped before every rate asked for converged
-    #: (``growth_rates`` then holds those that did; no growth-rate crossing is judged there)
+    #: (``growth_rates`` then holds those that did, the nearest zero)
     growth_rates_converged: bool | None = None
     mechanical_negative: int | None = None
     #: ... and the smallest eigenvalues of its mechanical matrix (``B v = beta M v``)

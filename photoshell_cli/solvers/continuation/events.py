@@ -227,16 +227,18 @@ class Crossing:
     the step past it is written. The record is a :class:`..records.Crossing`."""
 
     def __init__(self, name: str, measure: Callable, value: float, *, tolerance: float, direction: str = "either",
-                 stop: bool = False, needs_spectrum: bool = False, observable: str = ""):
+                 stop: bool = False, needs_spectrum: bool = False, observable: str = "",
+                 budget: int | None = None, needs_rates: bool = True):
         if direction not in DIRECTIONS:
             raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
         self.name, self.measure, self.value = name, measure, float(value)
         self.tolerance, self.direction, self.stop = tolerance, direction, stop
         self.needs_spectrum, self.observable = needs_spectrum, observable or name
-        #: Newton iterations of an evaluation at most (None: ``solver.max_iterations``)
-        self.budget = None
-        #: an evaluation's settle computes the growth rates too (False: the inertia only)
-        self.needs_rates = True
+        #: what an evaluation's corrector and settle are told: Newton iterations at most
+        #: (``budget``; ``solver.max_iterations`` without), and no growth rates (``needs_rates``
+        #: false: the inertia only); an energy's corrector is told neither
+        self._correct = {} if budget is None else {"budget": budget}
+        self._settle = {} if needs_rates else {"rates": False}
         self._last = None   # (point, measure - value, branch) of the last step observed
         #: the bracket's ends as points after the last crossing located: ``(below, above)``
         #: (the last evaluations on either side, or the two steps)
@@ -281,8 +283,6 @@ class Crossing:
         a, fa, b, fb = p0.t, f0, p1.t, f1
         sides = ([(p0.t, f0)], [(p1.t, f1)])   # each side's values as measured (Illinois halves fa, fb)
         steps_slope = (abs(f0) + abs(f1)) / h
-        extra = {} if self.budget is None else {"budget": self.budget}
-        settle = {} if self.needs_rates else {"rates": False}
         kept = 0     # +1: the last two evaluations replaced b (a was kept), -1: replaced a
         n = 0
         interpolate = True   # start from the cubic between the steps (until it fails once)
@@ -294,14 +294,14 @@ class Crossing:
             if interpolate:
                 s = (t - p0.t) / h
                 start = hermite(s, h, p0.u, p0.tangent, p1.u, p1.tangent) if both else p0.u + s * (p1.u - p0.u)
-                r = corrector.correct(p0, start, t, minimise=False, **extra)
+                r = corrector.correct(p0, start, t, minimise=False, **self._correct)
                 interpolate = r.converged
             if r is None or not r.converged:  # from the bracket's nearer end (a state solved there)
                 near = min((e for e in self.ends if e is not None), key=lambda e: abs(e.t - t))
-                r = corrector.correct(p0, near.u, t, minimise=False, **extra)
+                r = corrector.correct(p0, near.u, t, minimise=False, **self._correct)
             if not r.converged:
                 return _secant(a, fa, b, fb), (a, b), False, n, False
-            pt = corrector.settle(r.u, t, r, p0, **settle) if self.needs_spectrum else Point(r.u, t, r, None, None)
+            pt = corrector.settle(r.u, t, r, p0, **self._settle) if self.needs_spectrum else Point(r.u, t, r, None, None)
             f = float(self.measure(pt)) - self.value
             if not math.isfinite(f):
                 return _secant(a, fa, b, fb), (a, b), False, n, False
@@ -344,6 +344,7 @@ def _jumps(sides, a, b, steps_slope) -> bool:
 
     if len(sides[0]) < 2 or len(sides[1]) < 2:
         return False
+
     def near(r):
         return r is not None and a - w <= r <= b + w
 
@@ -391,12 +392,13 @@ class MechanicalLoss:
     after it)."""
 
     def __init__(self, tolerance: float):
-        self.crossing = Crossing("mechanical stability", mechanical_smallest, 0.0, tolerance=tolerance,
-                                 direction="down", needs_spectrum=True, observable="smallest mechanical eigenvalue")
         # next to the critical point Newton on F converges slowly or not at all (the soft mode):
-        # an evaluation that has not converged in a few iterations ends the refinement there
-        self.crossing.budget = LOCATE_ITERATIONS
-        self.crossing.needs_rates = False   # the inertia decides it
+        # an evaluation that has not converged in a few iterations ends the refinement there;
+        # the inertia decides it, so no growth rates
+        self.crossing = Crossing("mechanical stability", mechanical_smallest, 0.0, tolerance=tolerance,
+                                 direction="down", needs_spectrum=True, observable="smallest mechanical eigenvalue",
+                                 budget=LOCATE_ITERATIONS, needs_rates=False)
+
     def observe(self, obs: Observation, path) -> Outcome | None:
         out = self.crossing.observe(obs, path)
         if out is None:

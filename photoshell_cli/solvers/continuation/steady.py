@@ -143,7 +143,8 @@ class SteadyCorrector(Corrector):
     def settle(self, u, t, result, here: Point | None, *, quiet=False, warm=None, rates=True) -> Point:
         """Tangent, mechanical inertia and (``rates``) growth rates at a converged steady
         state (the Arnoldi iteration started from ``here``'s leading modes)."""
-        o, want_rates = self.options, rates
+        o = self.options
+        asked = o.eigenvalues > 0 and rates
         ev = self._hessian_at(result, t)
         t0 = _time.perf_counter()
         try:
@@ -160,14 +161,14 @@ class SteadyCorrector(Corrector):
             mech = self._mechanical(u, t, B, k, start=warm)
             neg = None if mech is None else mech.negative
             rates = None
-            if o.eigenvalues > 0 and want_rates:
+            if asked:
                 try:
                     rates = rx.growth_rates(self.problem, ev.hessian, B, self.factor, o.eigenvalues,
                                             start=rx.leading_mode_start(before), mechanical_negative=neg)
                 except Exception:  # noqa: BLE001 - ARPACK did not converge: the inertia alone
                     rates = None
             if rates is None:   # none asked for (True), or ARPACK failed outright (False)
-                rates = rx.Rates(np.empty(0, complex), None, 0.0, neg, converged=not (o.eigenvalues > 0 and want_rates))
+                rates = rx.Rates(np.empty(0, complex), None, 0.0, neg, converged=not asked)
             if mech is not None and len(mech.eigenvalues):
                 rates.mechanical, rates.mechanical_vectors = mech.eigenvalues, mech.vectors
             spec = decay_spectrum(rates, self.problem.mass)
