@@ -84,3 +84,114 @@ def test_two_parallel_discs_the_lower_is_hidden_under_the_upper():
     r = np.hypot(*X[T].mean(axis=1)[:, :2].T)
     assert np.array_equal(hidden[:len(T)], r < 0.5)
     assert not hidden[len(T):].any()
+
+
+# -- smooth shadows ----------------------------------------------------------------------
+from photoshell_cli.kernels.shadow import smooth_visibility  # noqa: E402
+
+
+def _quintic(s):
+    s = min(max(s, 0.0), 1.0)
+    return s ** 3 * (10 - 15 * s + 6 * s * s)
+
+
+def _two_discs(gap, tilt=0.0, n=1500, seed=None):
+    """The unit disc at z = 0 and a disc of radius 0.6 above it at height ``gap`` (tilted
+    about the y axis by ``tilt`` radians), as one triangulation."""
+    X, T = disc(1.0, n)
+    X = np.c_[X, np.zeros(len(X))] if X.shape[1] == 2 else X.copy()
+    Y, U = disc(0.6, n // 2)
+    Y = np.c_[Y, np.zeros(len(Y))] if Y.shape[1] == 2 else Y.copy()
+    c, s = math.cos(tilt), math.sin(tilt)
+    Y = Y @ np.array([[c, 0, -s], [0, 1, 0], [s, 0, c]]).T
+    Y[:, 2] += gap
+    return np.vstack([X, Y]), np.vstack([T, U + len(X)]), len(T)
+
+
+@pytest.mark.parametrize("psi,theta", [(0.0, 0.0), (30.0, 0.0), (60.0, 45.0), (120.0, 10.0)])
+def test_a_flat_sheet_is_fully_lit_smoothly(psi, theta):
+    X, T = disc(1.0, 2000)
+    X = np.c_[X, np.zeros(len(X))] if X.shape[1] == 2 else X
+    p, t = math.radians(psi), math.radians(theta)
+    V = smooth_visibility(X, T, [math.sin(p) * math.cos(t), math.sin(p) * math.sin(t), -math.cos(p)], 0.05)
+    assert np.all(V.v == 1.0) and np.all(V.shade == -1) and not V.gradient.any()
+
+
+@pytest.mark.parametrize("psi", [0.0, 35.0])
+def test_the_smooth_shadow_is_the_lagged_one_where_nothing_is_at_its_edge(psi):
+    """A gap of twice the width: every covered face of the lower disc is fully dark and
+    the rest fully lit, as the binary shadow has it, away from the shadow's rim."""
+    gap, width = 0.1, 0.05
+    X, T, lower = _two_discs(gap)
+    p = math.radians(psi)
+    m = [math.sin(p), 0.0, -math.cos(p)]
+    V = smooth_visibility(X, T, m, width)
+    hidden = hidden_faces(X, T, m)
+    c = X[T].mean(axis=1)
+    # the shadow is the upper disc moved by gap tan psi along x: keep clear of its rim
+    r = np.hypot(c[:, 0] - gap * math.tan(p), c[:, 1])
+    clear = np.abs(r - 0.6) > 0.08
+    assert np.array_equal(V.v[clear], 1.0 - hidden[clear].astype(float))
+    assert V.v[:lower][clear[:lower]].min() == 0.0 and V.v[lower:].min() == 1.0
+
+
+@pytest.mark.parametrize("psi", [0.0, 40.0])
+def test_inside_the_step_the_visibility_is_the_step_of_the_depth_along_the_beam(psi):
+    """A gap of half the width at normal light, and the beam slanted: the depth along
+    the beam is gap / cos psi, so a covered face's visibility is 1 - S(gap / (w cos psi))."""
+    gap, width = 0.02, 0.05
+    X, T, lower = _two_discs(gap)
+    p = math.radians(psi)
+    V = smooth_visibility(X, T, [math.sin(p), 0.0, -math.cos(p)], width)
+    covered = V.shade[:lower] >= 0
+    assert covered.sum() > 100
+    expected = 1.0 - _quintic(gap / (width * math.cos(p)))
+    np.testing.assert_allclose(V.v[:lower][covered], expected, rtol=0, atol=1e-12)
+    assert np.all(V.shade[covered.nonzero()[0]] >= lower)      # shaded by the upper disc
+
+
+def test_the_visibility_is_invariant_under_a_rigid_motion_of_sheet_and_beam():
+    X, T, _ = _two_discs(0.02, tilt=0.2)
+    m = np.array([0.3, 0.1, -1.0]) / math.sqrt(1.1)
+    a = 0.7
+    R = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    R = R @ np.array([[1, 0, 0], [0, math.cos(0.4), -math.sin(0.4)], [0, math.sin(0.4), math.cos(0.4)]])
+    V = smooth_visibility(X, T, m, 0.05)
+    W = smooth_visibility(X @ R.T + np.array([0.3, -2.0, 5.0]), T, R @ m, 0.05)
+    same = V.shade == W.shade     # a centroid exactly on a covering edge may pick either face
+    assert same.mean() > 0.99
+    np.testing.assert_allclose(W.v[same], V.v[same], atol=1e-12)
+    np.testing.assert_allclose(W.gradient[same], V.gradient[same] @ R.T, atol=1e-9)
+
+
+def _directional(X, T, m, width, dX, dm, eps):
+    Vp = smooth_visibility(X + eps * dX, T, m + eps * dm, width)
+    Vm = smooth_visibility(X - eps * dX, T, m - eps * dm, width)
+    keep = (Vp.shade == Vm.shade)
+    return (Vp.v - Vm.v) / (2 * eps), keep
+
+
+def test_the_visibility_gradient_is_exact_by_central_differences():
+    """On a tilted upper disc half a width above the lower, every covered face's v lies
+    inside the step: the directional derivative of v along a random motion of every vertex
+    and of the beam matches the gradient, the error falling like h^2."""
+    X, T, lower = _two_discs(0.025, tilt=0.15)
+    width = 0.05
+    m = np.array([0.2, -0.1, -1.0])
+    m /= np.linalg.norm(m)
+    rng = np.random.default_rng(3)
+    dX = rng.standard_normal(X.shape)
+    dm = rng.standard_normal(3)
+    dm -= (dm @ m) * m   # a motion of the unit vector
+    V = smooth_visibility(X, T, m, width)
+    inside = (V.v > 0.01) & (V.v < 0.99)
+    assert inside.sum() > 100
+    exact = np.einsum("frq,frq->f", V.gradient, dX[V.vertices]) + V.direction_gradient @ dm
+    errs = []
+    for eps in (1e-4, 5e-5, 2.5e-5):
+        fd, keep = _directional(X, T, m, width, dX, dm, eps)
+        sel = inside & keep
+        errs.append(np.max(np.abs(fd[sel] - exact[sel])) / np.max(np.abs(exact[sel])))
+    assert errs[-1] < 1e-5, errs
+    rates = [math.log2(errs[k] / errs[k + 1]) for k in range(2)]
+    assert all(1.8 < r < 2.2 for r in rates), (errs, rates)
