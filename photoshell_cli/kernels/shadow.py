@@ -125,24 +125,36 @@ def hidden_faces(points: np.ndarray, triangles: np.ndarray, direction: np.ndarra
 # ---------------------------------------------------------------------------------------
 # Smooth shadows
 #
-# A face's visibility is v = 1 - S(d / w): d is the depth by which its centroid c lies
-# below the shading sheet along the beam, measured on the covering face g (one that
-# shares no vertex with it and whose projection along m holds c's) as the distance along
-# -m from c to g's plane,
+# The ray from a face's centroid c back toward the lamp, c - s m (s > 0), crosses the
+# faces that share no vertex with it and whose projection along m holds c's projection;
+# each crossing g lies at the distance
 #
-#     d = ((c - x_u) . n) / (m . n),     n = (x_v - x_u) x (x_w - x_u),
+#     d_g = ((c - x_u) . n) / (m . n),     n = (x_v - x_u) x (x_w - x_u)
 #
-# (positive when g is upstream), w the width of the step (a length), and
-# S(s) = 6 s^5 - 15 s^4 + 10 s^3 on [0, 1] (0 below, 1 above: C^2). Of several
-# covering faces the one shading most decides. d is continuous across an edge two
-# covering faces share (both planes hold it), so v is continuous where the covering
-# face changes inside one layer; it is not smoothed across the free edge of the
-# shading layer, where the covering face ends (the shadow of an edge).
+# upstream of c (only d_g > 0 counts). Sorted from c outward, d_1 < d_2 < ... < d_K, they
+# pair up from c, (d_1, d_2), (d_3, d_4), ..., and an odd one out, d_K, stands alone. The
+# shading depth D is the largest of the pairs' chords d_{2j} - d_{2j-1} (how far the ray
+# runs through a fold of the sheet: a hump between the face and the lamp) and the lone
+# crossing's depth d_K (how far the face lies below a layer: a flap over it). The
+# visibility is v = 1 - S(D / w), w the step's width (a length), S(s) = 6 s^5 - 15 s^4 +
+# 10 s^3 on [0, 1] (0 below, 1 above: C^2).
 #
-# Derivatives (a = c - x_u, e1 = x_v - x_u, e2 = x_w - x_u, N = a . n, D = m . n):
+# Why the chord: where a ray grazes a fold (the edge of the shadow a hump casts), its two
+# crossings meet and vanish together, so the chord falls to 0 continuously and v rises to 1
+# smoothly; the depth to the first crossing stays finite up to the grazing ray and would
+# make the shadow's edge a jump that no derivative sees. A lone layer's free edge (a flap's)
+# is a jump in v in any case: a parallel beam draws it sharp. D is continuous where the
+# covering face changes inside one layer (two covering faces' planes share their edge).
+# With three or more layers over a face the pairing from c can change where an inner pair
+# vanishes: v may jump there.
+#
+# Derivatives of one crossing's d (a = c - x_u, e1 = x_v - x_u, e2 = x_w - x_u, D = m . n):
 #     dd/dc = n / D,  dd/de1 = (e2 x a - d e2 x m) / D,  dd/de2 = (a x e1 - d m x e1) / D,
 #     dd/dx_u = -n / D - dd/de1 - dd/de2,  dd/dm = -d n / D,
-# and c is the mean of the face's three vertices.
+# and c is the mean of the face's three vertices; a chord's are the difference of its two.
+
+#: Crossings kept per face (the nearest ones): more layers than this over one face are not seen.
+MAX_CROSSINGS = 16
 
 
 @jit
@@ -161,8 +173,54 @@ def _cross(a0, a1, a2, b0, b1, b2):
 
 
 @jit
+def _depth(X, tri, f, g, m):
+    """The distance ``d`` along ``-m`` from face ``f``'s centroid to face ``g``'s plane."""
+    a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
+    u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
+    n0, n1, n2 = _cross(X[vv, 0] - X[u, 0], X[vv, 1] - X[u, 1], X[vv, 2] - X[u, 2],
+                        X[w, 0] - X[u, 0], X[w, 1] - X[u, 1], X[w, 2] - X[u, 2])
+    D = m[0] * n0 + m[1] * n1 + m[2] * n2
+    cx = (X[a, 0] + X[b, 0] + X[c, 0]) / 3.0 - X[u, 0]
+    cy = (X[a, 1] + X[b, 1] + X[c, 1]) / 3.0 - X[u, 1]
+    cz = (X[a, 2] + X[b, 2] + X[c, 2]) / 3.0 - X[u, 2]
+    return (cx * n0 + cy * n1 + cz * n2) / D
+
+
+@jit
+def _add_depth_gradient(X, tri, f, g, m, d, scale, slot, dv, dvm):
+    """Add ``scale dd/dx`` of face ``f``'s crossing of ``g`` to ``dv[f]`` (the own vertices'
+    rows 0-2, ``g``'s rows ``slot``..``slot + 2``) and ``scale dd/dm`` to ``dvm[f]``."""
+    a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
+    u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
+    e10, e11, e12 = X[vv, 0] - X[u, 0], X[vv, 1] - X[u, 1], X[vv, 2] - X[u, 2]
+    e20, e21, e22 = X[w, 0] - X[u, 0], X[w, 1] - X[u, 1], X[w, 2] - X[u, 2]
+    n0, n1, n2 = _cross(e10, e11, e12, e20, e21, e22)
+    D = m[0] * n0 + m[1] * n1 + m[2] * n2
+    a0 = (X[a, 0] + X[b, 0] + X[c, 0]) / 3.0 - X[u, 0]
+    a1 = (X[a, 1] + X[b, 1] + X[c, 1]) / 3.0 - X[u, 1]
+    a2 = (X[a, 2] + X[b, 2] + X[c, 2]) / 3.0 - X[u, 2]
+    g1 = _cross(e20, e21, e22, a0, a1, a2)          # e2 x a
+    h1 = _cross(e20, e21, e22, m[0], m[1], m[2])    # e2 x m
+    g2 = _cross(a0, a1, a2, e10, e11, e12)          # a x e1
+    h2 = _cross(m[0], m[1], m[2], e10, e11, e12)    # m x e1
+    nn = (n0, n1, n2)
+    for q in range(3):
+        dc = nn[q] / D
+        de1 = (g1[q] - d * h1[q]) / D
+        de2 = (g2[q] - d * h2[q]) / D
+        for r in range(3):
+            dv[f, r, q] += scale * dc / 3.0
+        dv[f, slot, q] += scale * (-dc - de1 - de2)
+        dv[f, slot + 1, q] += scale * de1
+        dv[f, slot + 2, q] += scale * de2
+        dvm[f, q] += scale * (-d * nn[q] / D)
+
+
+@jit
 def _visible(X, P, tri, start, items, x0, y0, h, nx, ny, min_area, m, width, v, shade, dv, dvm):
     F = tri.shape[0]
+    ds = np.empty(MAX_CROSSINGS)
+    gs = np.empty(MAX_CROSSINGS, np.int64)
     for f in range(F):
         a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
         px = (P[a, 0] + P[b, 0] + P[c, 0]) / 3.0
@@ -170,7 +228,7 @@ def _visible(X, P, tri, start, items, x0, y0, h, nx, ny, min_area, m, width, v, 
         i = min(max(int((px - x0) / h), 0), nx - 1)
         j = min(max(int((py - y0) / h), 0), ny - 1)
         cell = i * ny + j
-        best, best_g, best_d = 0.0, -1, 0.0
+        K = 0
         for k in range(start[cell], start[cell + 1]):
             g = items[k]
             u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
@@ -186,68 +244,79 @@ def _visible(X, P, tri, start, items, x0, y0, h, nx, ny, min_area, m, width, v, 
             t = (x1 * ry - rx * y1) / det
             if s < 0.0 or t < 0.0 or s + t > 1.0:
                 continue
-            n0, n1, n2 = _cross(X[vv, 0] - X[u, 0], X[vv, 1] - X[u, 1], X[vv, 2] - X[u, 2],
-                                X[w, 0] - X[u, 0], X[w, 1] - X[u, 1], X[w, 2] - X[u, 2])
-            D = m[0] * n0 + m[1] * n1 + m[2] * n2
-            cx = (X[a, 0] + X[b, 0] + X[c, 0]) / 3.0 - X[u, 0]
-            cy = (X[a, 1] + X[b, 1] + X[c, 1]) / 3.0 - X[u, 1]
-            cz = (X[a, 2] + X[b, 2] + X[c, 2]) / 3.0 - X[u, 2]
-            d = (cx * n0 + cy * n1 + cz * n2) / D
-            S, _ = _smooth_step(d / width)
-            if S > best:
-                best, best_g, best_d = S, g, d
-        v[f] = 1.0 - best
-        shade[f] = best_g
-        for r in range(6):
+            d = _depth(X, tri, f, g, m)
+            if d <= 0.0:
+                continue
+            # insert in ascending order, keeping the nearest MAX_CROSSINGS
+            if K == MAX_CROSSINGS:
+                if d >= ds[K - 1]:
+                    continue
+                K -= 1
+            p = K
+            while p > 0 and ds[p - 1] > d:
+                ds[p] = ds[p - 1]
+                gs[p] = gs[p - 1]
+                p -= 1
+            ds[p] = d
+            gs[p] = g
+            K += 1
+        for r in range(9):
             for q in range(3):
                 dv[f, r, q] = 0.0
         for q in range(3):
             dvm[f, q] = 0.0
-        if best_g < 0:
+        shade[f, 0] = -1
+        shade[f, 1] = -1
+        if K == 0:
+            v[f] = 1.0
             continue
-        _, dS = _smooth_step(best_d / width)
+        best, near, far = -1.0, -1, -1
+        p = 0
+        while p + 1 < K:
+            if ds[p + 1] - ds[p] > best:
+                best, near, far = ds[p + 1] - ds[p], p, p + 1
+            p += 2
+        if K % 2 == 1 and ds[K - 1] > best:
+            best, near, far = ds[K - 1], K - 1, -1
+        S, dS = _smooth_step(best / width)
+        v[f] = 1.0 - S
+        shade[f, 0] = gs[near]
+        if far >= 0:
+            shade[f, 1] = gs[far]
         if dS == 0.0:
             continue
-        g = best_g
-        u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
-        e10, e11, e12 = X[vv, 0] - X[u, 0], X[vv, 1] - X[u, 1], X[vv, 2] - X[u, 2]
-        e20, e21, e22 = X[w, 0] - X[u, 0], X[w, 1] - X[u, 1], X[w, 2] - X[u, 2]
-        n0, n1, n2 = _cross(e10, e11, e12, e20, e21, e22)
-        D = m[0] * n0 + m[1] * n1 + m[2] * n2
-        a0 = (X[a, 0] + X[b, 0] + X[c, 0]) / 3.0 - X[u, 0]
-        a1 = (X[a, 1] + X[b, 1] + X[c, 1]) / 3.0 - X[u, 1]
-        a2 = (X[a, 2] + X[b, 2] + X[c, 2]) / 3.0 - X[u, 2]
-        d = best_d
-        g1 = _cross(e20, e21, e22, a0, a1, a2)          # e2 x a
-        h1 = _cross(e20, e21, e22, m[0], m[1], m[2])    # e2 x m
-        g2 = _cross(a0, a1, a2, e10, e11, e12)          # a x e1
-        h2 = _cross(m[0], m[1], m[2], e10, e11, e12)    # m x e1
-        scale = -dS / width   # dv/dd
-        nn = (n0, n1, n2)
-        for q in range(3):
-            dc = nn[q] / D
-            de1 = (g1[q] - d * h1[q]) / D
-            de2 = (g2[q] - d * h2[q]) / D
-            for r in range(3):
-                dv[f, r, q] = scale * dc / 3.0
-            dv[f, 3, q] = scale * (-dc - de1 - de2)
-            dv[f, 4, q] = scale * de1
-            dv[f, 5, q] = scale * de2
-            dvm[f, q] = scale * (-d * nn[q] / D)
+        scale = -dS / width   # dv/dD
+        if far < 0:
+            _add_depth_gradient(X, tri, f, gs[near], m, ds[near], scale, 3, dv, dvm)
+        else:
+            _add_depth_gradient(X, tri, f, gs[near], m, ds[near], -scale, 3, dv, dvm)
+            _add_depth_gradient(X, tri, f, gs[far], m, ds[far], scale, 6, dv, dvm)
 
 
 class Visibility:
     """The smooth visibility of every face (module notes above): ``v`` (F,) in [0, 1];
-    ``shade`` (F,) the covering face that decides it (-1: none); ``vertices`` (F, 6) the
-    face's three vertices then the covering face's (the face's own again where there is
-    none); ``gradient`` (F, 6, 3) ``dv/dx`` of those vertices; ``direction_gradient``
-    (F, 3) ``dv/dm`` at a fixed covering face."""
+    ``shade`` (F, 2) the crossings that decide it: the nearer one (or the lone layer's) and
+    the farther one of the chord (-1: none); ``vertices`` (F, 9) the face's three vertices,
+    then the deciding crossings' (a lone layer's first; the face's own again where there is
+    none); ``gradient`` (F, 9, 3) ``dv/dx`` of those vertices (rows 3-5: the lone layer's or
+    the chord's near face, rows 6-8: the chord's far face); ``direction_gradient`` (F, 3)
+    ``dv/dm`` at fixed crossings. ``penumbra`` are the faces whose ``v`` has a derivative."""
 
     __slots__ = ("v", "shade", "vertices", "gradient", "direction_gradient")
 
     def __init__(self, v, shade, vertices, gradient, direction_gradient):
         self.v, self.shade, self.vertices = v, shade, vertices
         self.gradient, self.direction_gradient = gradient, direction_gradient
+
+    @property
+    def covered(self) -> np.ndarray:
+        """(F,) bool: the faces some crossing shades (``v`` may still be 1 at depth 0)."""
+        return self.shade[:, 0] >= 0
+
+    @property
+    def penumbra(self) -> np.ndarray:
+        """Indices of the faces whose visibility moves with the positions (inside the step)."""
+        return np.flatnonzero(np.any(self.gradient != 0.0, axis=(1, 2)))
 
 
 def _beam_frame(direction):
@@ -263,7 +332,8 @@ def smooth_visibility(points: np.ndarray, triangles: np.ndarray, direction: np.n
                       width: float) -> Visibility:
     """The faces' smooth visibility under a beam along ``direction`` (a unit vector is not
     required: it is normalised, and ``direction_gradient`` is with respect to the unit
-    vector), the step ``width`` a length (> 0)."""
+    vector), the step ``width`` a length (> 0). O(F) for a sheet whose projection piles few
+    layers into one cell (the grid of :func:`hidden_faces`)."""
     if not width > 0.0:
         raise ValueError(f"width must be > 0, got {width!r}")
     m, p, q = _beam_frame(direction)
@@ -282,10 +352,11 @@ def smooth_visibility(points: np.ndarray, triangles: np.ndarray, direction: np.n
     ny = max(int((y1 - y0) / h) + 1, 1)
     start, items = _grid(P, tri, float(x0), float(y0), h, nx, ny)
     v = np.empty(F)
-    shade = np.empty(F, np.int64)
-    dv = np.empty((F, 6, 3))
+    shade = np.empty((F, 2), np.int64)
+    dv = np.empty((F, 9, 3))
     dvm = np.empty((F, 3))
     _visible(X, P, tri, start, items, float(x0), float(y0), h, nx, ny, EDGE_ON * mean, m, float(width),
              v, shade, dv, dvm)
-    cover = np.where(shade[:, None] >= 0, tri[np.maximum(shade, 0)], tri)
-    return Visibility(v, shade, np.concatenate([tri, cover], axis=1), dv, dvm)
+    first = np.where(shade[:, :1] >= 0, tri[np.maximum(shade[:, 0], 0)], tri)
+    second = np.where(shade[:, 1:] >= 0, tri[np.maximum(shade[:, 1], 0)], tri)
+    return Visibility(v, shade, np.concatenate([tri, first, second], axis=1), dv, dvm)

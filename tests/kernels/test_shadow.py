@@ -143,11 +143,11 @@ def test_inside_the_step_the_visibility_is_the_step_of_the_depth_along_the_beam(
     X, T, lower = _two_discs(gap)
     p = math.radians(psi)
     V = smooth_visibility(X, T, [math.sin(p), 0.0, -math.cos(p)], width)
-    covered = V.shade[:lower] >= 0
+    covered = V.covered[:lower]
     assert covered.sum() > 100
     expected = 1.0 - _quintic(gap / (width * math.cos(p)))
     np.testing.assert_allclose(V.v[:lower][covered], expected, rtol=0, atol=1e-12)
-    assert np.all(V.shade[covered.nonzero()[0]] >= lower)      # shaded by the upper disc
+    assert np.all(V.shade[covered.nonzero()[0], 0] >= lower)      # shaded by the upper disc
 
 
 def test_the_visibility_is_invariant_under_a_rigid_motion_of_sheet_and_beam():
@@ -158,7 +158,7 @@ def test_the_visibility_is_invariant_under_a_rigid_motion_of_sheet_and_beam():
     R = R @ np.array([[1, 0, 0], [0, math.cos(0.4), -math.sin(0.4)], [0, math.sin(0.4), math.cos(0.4)]])
     V = smooth_visibility(X, T, m, 0.05)
     W = smooth_visibility(X @ R.T + np.array([0.3, -2.0, 5.0]), T, R @ m, 0.05)
-    same = V.shade == W.shade     # a centroid exactly on a covering edge may pick either face
+    same = np.all(V.shade == W.shade, axis=1)    # a centroid exactly on a covering edge may pick either face
     assert same.mean() > 0.99
     np.testing.assert_allclose(W.v[same], V.v[same], atol=1e-12)
     np.testing.assert_allclose(W.gradient[same], V.gradient[same] @ R.T, atol=1e-9)
@@ -167,7 +167,7 @@ def test_the_visibility_is_invariant_under_a_rigid_motion_of_sheet_and_beam():
 def _directional(X, T, m, width, dX, dm, eps):
     Vp = smooth_visibility(X + eps * dX, T, m + eps * dm, width)
     Vm = smooth_visibility(X - eps * dX, T, m - eps * dm, width)
-    keep = (Vp.shade == Vm.shade)
+    keep = np.all(Vp.shade == Vm.shade, axis=1)
     return (Vp.v - Vm.v) / (2 * eps), keep
 
 
@@ -189,6 +189,70 @@ def test_the_visibility_gradient_is_exact_by_central_differences():
     exact = np.einsum("frq,frq->f", V.gradient, dX[V.vertices]) + V.direction_gradient @ dm
     errs = []
     for eps in (1e-4, 5e-5, 2.5e-5):
+        fd, keep = _directional(X, T, m, width, dX, dm, eps)
+        sel = inside & keep
+        errs.append(np.max(np.abs(fd[sel] - exact[sel])) / np.max(np.abs(exact[sel])))
+    assert errs[-1] < 1e-5, errs
+    rates = [math.log2(errs[k] / errs[k + 1]) for k in range(2)]
+    assert all(1.8 < r < 2.2 for r in rates), (errs, rates)
+
+
+def _tent(height=0.3, slope=1.0, h=0.05):
+    """A flat strip x in [-1.2, 1.8], y in [0, 0.5] with a ridge ``z = height - slope |x|``
+    over ``|x| < height / slope``; grid lines at the ridge and its feet keep every face planar."""
+    nx, ny = int(round(3.0 / h)), int(round(0.5 / h))
+    P, T = _grid(nx, ny, 3.0, 0.5)
+    x = P[:, 0] - 1.2
+    z = np.maximum(height - slope * np.abs(x), 0.0)
+    return np.c_[x, P[:, 1], z], T
+
+
+def _tent_chord(xc, height, slope, psi):
+    """The length along the beam of the ray from the base point ``xc`` through the ridge
+    (0 where it passes over the apex): the front face's crossing less the back face's."""
+    s, c = math.sin(psi), math.cos(psi)
+    if xc / math.tan(psi) >= height:
+        return 0.0
+    back = (height - slope * xc) / (c - slope * s)
+    front = (height + slope * xc) / (c + slope * s)
+    return front - back
+
+
+def test_a_ridge_shades_its_lee_by_the_chord_of_the_ray_through_it():
+    """The ridge's shadow on the flat strip behind it: each covered face's visibility is the
+    step of the ray's chord through the ridge, which falls to 0 at the grazing ray, so v
+    rises to 1 across the shadow's edge with no jump (the depth to the first crossing would
+    stay at the ridge's distance there)."""
+    height, slope, psi, width = 0.3, 1.0, math.radians(60.0), 0.1
+    X, T = _tent(height, slope)
+    V = smooth_visibility(X, T, [math.sin(psi), 0.0, -math.cos(psi)], width)
+    c = X[T].mean(axis=1)
+    base = (c[:, 2] == 0.0) & (c[:, 0] > height / slope + 0.06)
+    edge = height * math.tan(psi)
+    behind = base & (c[:, 0] < edge)
+    assert behind.sum() > 50
+    expected = np.array([1.0 - _quintic(_tent_chord(x, height, slope, psi) / width) for x in c[behind, 0]])
+    np.testing.assert_allclose(V.v[behind], expected, rtol=0, atol=1e-12)
+    assert np.all(V.shade[behind, 1] >= 0)          # two crossings: a chord
+    inside = behind & (V.v > 1e-3) & (V.v < 1 - 1e-3)
+    assert inside.sum() >= 10                        # a resolved penumbra at the shadow's edge
+    assert np.all(V.v[base & (c[:, 0] > edge)] == 1.0)
+
+
+def test_the_chord_gradient_is_exact_by_central_differences():
+    height, slope, psi, width = 0.3, 1.0, math.radians(60.0), 0.1
+    X, T = _tent(height, slope)
+    m = np.array([math.sin(psi), 0.0, -math.cos(psi)])
+    rng = np.random.default_rng(5)
+    dX = rng.standard_normal(X.shape)
+    dm = rng.standard_normal(3)
+    dm -= (dm @ m) * m
+    V = smooth_visibility(X, T, m, width)
+    inside = (V.v > 0.01) & (V.v < 0.99) & (V.shade[:, 1] >= 0)
+    assert inside.sum() >= 10
+    exact = np.einsum("frq,frq->f", V.gradient, dX[V.vertices]) + V.direction_gradient @ dm
+    errs = []
+    for eps in (4e-5, 2e-5, 1e-5):
         fd, keep = _directional(X, T, m, width, dX, dm, eps)
         sel = inside & keep
         errs.append(np.max(np.abs(fd[sel] - exact[sel])) / np.max(np.abs(exact[sel])))
