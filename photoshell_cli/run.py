@@ -123,7 +123,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         schedule = Schedule.from_keyframes(case.data["light"]["keyframes"])
         problem, follower, solver, options = path_follower(case, model, schedule, clamp_motion(case, model))
         summary = rf.new_summary(str(given.file or given.source), given.data,
-                                 model.describe() | describe_units(given.data) | describe_kinetics(case),
+                                 model.describe() | describe_units(given.data) | describe_kinetics(case) | describe_shadows(case),
                                  mesh_quality(vertices, triangles), _plain(options), solver.name)
         writer = StepWriter(folder, model, problem, follower, summary, case.data["output"]["every"],
                             reporter, t_start, cpu_start)
@@ -174,7 +174,12 @@ def path_follower(case, model, schedule, motion=None):
         if case.data["model"]["coupling"] == "state":
             # a non-potential problem: its Jacobian factorised as a general matrix, its
             # mechanical Hessian (the stability) as a symmetric one
-            problem = StateShellProblem(model, schedule, motion)
+            shadows = None
+            if L["shadows"] == "smooth":
+                from .shell.shading import SmoothShadows
+
+                shadows = SmoothShadows(model, L["shadow_width"])
+            problem = StateShellProblem(model, schedule, motion, shadows)
             extra["mechanical_solver"] = linear_solver(case, problem.pattern)
             solver = linear_solver(case, problem.pattern, unsymmetric=True)
         else:
@@ -187,7 +192,8 @@ def path_follower(case, model, schedule, motion=None):
     from .shell.kinetics import KineticShellProblem
     from .solvers.kinetic import Integrator
 
-    problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"], motion)
+    width = {"shadow_width": L["shadow_width"]} if L["shadows"] == "smooth" else {}
+    problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"], motion, **width)
     # each step is state-coupled (MODEL.md "Photo-kinetics"): its Jacobian factorised as a
     # general matrix, its mechanical Hessian as a symmetric one
     solver = linear_solver(case, problem.pattern, unsymmetric=True)
@@ -274,6 +280,15 @@ def describe_kinetics(case) -> dict:
         return {}
     scheme = {"scheme": k["scheme"]} | ({"tolerance": k["tolerance"]} if "tolerance" in k else {})
     return {"kinetics": {"tau": k["tau"], "law": k["law"], "shadows": L["shadows"]} | scheme}
+
+
+def describe_shadows(case) -> dict:
+    """summary.json ``model.shadows`` (empty without shadows): the mode and a smooth step's width."""
+    L = case.data["light"]
+    if L["shadows"] == "none":
+        return {}
+    width = {"shadow_width": L["shadow_width"]} if L["shadows"] == "smooth" else {}
+    return {"shadows": {"mode": L["shadows"]} | width}
 
 
 def open_folder(case, directory: Path, *, overwrite: bool, resume: bool) -> rf.RunFolder:

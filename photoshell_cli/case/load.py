@@ -175,6 +175,16 @@ def _boolean(v: Any, path: _Path) -> bool:
     return v
 
 
+def _shadow_mode(v: Any, path: _Path) -> str:
+    """``light.shadows``: a mode's name, or a boolean (``true`` is "lagged", the key's
+    meaning before it had modes)."""
+    if isinstance(v, bool):
+        return "lagged" if v else "none"
+    if not isinstance(v, str):
+        raise _Invalid(f"expected a string or true/false, got {format_value(v)}", path)
+    return v
+
+
 def _numbers(v: Any, path: _Path, sizes: tuple[int, ...], what: str) -> list[float]:
     if not isinstance(v, list) or len(v) not in sizes:
         raise _Invalid(f"expected {what}, got {format_value(v)}", path)
@@ -247,6 +257,8 @@ def _convert(key: Key, v: Any, path: _Path, ctx: dict) -> Any:
         return _string(v, path)
     if t == "bool":
         return _boolean(v, path)
+    if t == "shadows":
+        return _shadow_mode(v, path)
     if t == "xy":
         return _numbers(v, path, (2,), "[x, y] (2 numbers)")
     if t == "point":

@@ -59,6 +59,7 @@ TYPE_NAMES = {
     "keyframes": "array of tables",
     "crossings": "array of tables",
     "kinetics": "table",
+    "shadows": "string (or bool)",
 }
 
 
@@ -130,6 +131,11 @@ INTENSITY_UNITS = ("nondimensional", "W/m2")
 COUPLINGS = ("energy", "state")
 #: The key under which the resolver's context holds the case as given (while it resolves).
 GIVEN = "__given__"
+#: ``light.shadows``: none, binary and lagged a time step (kinetics only), or smooth at the
+#: state (state coupling: its derivatives are in the Jacobian). ``true`` reads as "lagged".
+SHADOW_MODES = ("none", "lagged", "smooth")
+#: ``light.shadow_width``'s default, in element sizes (docs/oscillation.md, "The shadow's width").
+DEFAULT_SHADOW_WIDTH = 2.0
 #: ``light.kinetics.law``: photo-stationary relaxation, or the paper's pure accumulation.
 KINETIC_LAWS = ("relax", "accumulate")
 #: ``light.kinetics.scheme``: adaptive TR-BDF2 (second order, error-controlled), or backward
@@ -247,10 +253,16 @@ def _intensity_unit(v: str, ctx: dict) -> str | None:
     return None
 
 
-def _shadows(v: bool, ctx: dict) -> str | None:
-    if v and ctx["light"].get("kinetics") is None:
-        return Full("true needs [light.kinetics] (a shadow is evaluated on the state at the start "
-                    "of each time step), got true")
+def _shadows(v: str, ctx: dict) -> str | None:
+    if (rule := one_of(*SHADOW_MODES)(v, ctx)) is not None:
+        return rule
+    if v == "lagged" and ctx["light"].get("kinetics") is None:
+        return Full('"lagged" (or true) needs [light.kinetics] (a shadow is evaluated on the state at '
+                    'the start of each time step); a static case takes "smooth" with model.coupling = '
+                    '"state", got "lagged"')
+    if v == "smooth" and ctx["model"]["coupling"] != "state":
+        return Full('"smooth" needs model.coupling = "state" (the visibility moves the photo-curvature, '
+                    'not the energy), got "smooth"')
     return None
 
 
@@ -459,10 +471,18 @@ KEYS: tuple[Key, ...] = (
         "light with relaxation time `tau`; keyframe times and the steps are then in seconds "
         "(see [Kinetics](#kinetics)). Without it the model is static (the paper's).",
         default_doc="none"),
-    Key("light.shadows", "bool", False, "",
-        "Self-shadowing: an element whose centroid another part of the sheet hides from the lamp "
-        "gets no light, evaluated on the state at the start of each time step. Needs "
-        "[light.kinetics].", _shadows),
+    Key("light.shadows", "shadows", "none", "",
+        'Self-shadowing. "lagged": an element whose centroid another part of the sheet hides '
+        "from the lamp gets no light, evaluated on the state at the start of each time step "
+        '(needs [light.kinetics]; `true` reads as "lagged", `false` as "none"). "smooth": the '
+        "visibility is a smooth step of how deep the centroid lies in the sheet's shade, on the "
+        "state itself, with its derivatives in the Jacobian, so steady states, growth rates and "
+        'Hopf points see it (needs model.coupling = "state"; static or kinetic; '
+        "docs/oscillation.md).", _shadows),
+    Key("light.shadow_width", "float", DEFAULT_SHADOW_WIDTH, "element sizes",
+        'Width of the smooth shadow\'s step (> 0), in typical edge lengths: the depth of shade '
+        "over which an element goes from lit to dark (docs/oscillation.md, \"The shadow's "
+        'width\").', gt(0), only_when=("shadows", "smooth")),
     Key("light.step", "float", _step_default, "schedule time",
         "Nominal load step (> 0). Default 0.0025; in a kinetic run 0.1 tau (seconds): the "
         "time step of backward Euler, the first step of TR-BDF2 (and its first after each "

@@ -21,8 +21,11 @@ Jacobian exact and not symmetric. Under constant light its fixed point ``c = s(r
 version substituted ``c1(r1)`` into the energy and minimised it: that kept the
 energy coupling's torque scaled by ``B``, and the steady state moved with ``dt``;
 it is withdrawn.) ``tau -> 0`` gives ``A -> 0``, ``B -> 1``: the static
-state-coupled model. Shadows (``v``) are evaluated on the state at the start of
-the step (lagged) along the light's direction there.
+state-coupled model. Shadows (``v``), ``shadows = "lagged"``, are evaluated on the state at
+the start of the step along the light's direction there: binary, and fixed through the
+step. ``"smooth"`` evaluates a smooth visibility on the state itself (:mod:`.shading`), with
+its derivatives in the Jacobian: the history's row 1 is then the visibility at the step's end,
+for the output only.
 
 A stage of a higher-order scheme (TR-BDF2, :mod:`..solvers.kinetic`) is the same
 problem with another known part: ``c = K + w dc/dt (c, r)`` at the stage's end, with
@@ -47,11 +50,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..case.schema import KINETIC_LAWS
+from ..case.schema import DEFAULT_SHADOW_WIDTH, KINETIC_LAWS, SHADOW_MODES
 from .light import Light, Schedule
 from .problem import ShellProblem, StateShellProblem
+from .shading import SmoothShadows
 
 RELAX, ACCUMULATE = KINETIC_LAWS
+NO_SHADOWS, LAGGED, SMOOTH = SHADOW_MODES
 
 
 def euler_coefficients(h: float, law: str) -> tuple[float, float]:
@@ -72,8 +77,8 @@ class StepProblem(StateShellProblem):
     minimises on the mechanical time scale when it snaps)."""
 
     def __init__(self, model, schedule: Schedule, tau: float, law: str, history: np.ndarray, t0: float,
-                 known: np.ndarray | None = None, weight: float | None = None, motion=None):
-        super().__init__(model, schedule, motion)
+                 known: np.ndarray | None = None, weight: float | None = None, motion=None, shadows=None):
+        super().__init__(model, schedule, motion, shadows)
         self.tau, self.law, self.t0 = float(tau), law, float(t0)
         self.history = history
         #: a stage's ``c = known + weight dc/dt`` (:meth:`stage`); None: backward Euler from t0
@@ -88,6 +93,7 @@ class StepProblem(StateShellProblem):
             A, B = euler_coefficients(self.weight / self.tau, self.law)
             known = self.known
         base = Light.of(I, psi, theta)
+        # the lagged visibility is the history's; a smooth one is the state's (evaluate)
         return Light(base.intensity, base.direction, weight=B * self.history[1], offset=A * known)
 
     # -- the stages of a higher-order scheme (module doc) ---------------------------------
@@ -100,19 +106,19 @@ class StepProblem(StateShellProblem):
         """``dc/dt`` (per second) at the photo-curvature ``c``, the state ``u`` and time ``t``,
         with the step's visibility: ``(s - c) / tau`` or ``s / tau``."""
         base = self.schedule.light(t)
-        s = self.model.photo_factor(u, Light(base.intensity, base.direction, weight=self.history[1]),
-                                    self.boundary(t))
+        lit = self.shaded_light(u, t, Light(base.intensity, base.direction, weight=self.history[1]))
+        s = self.model.photo_factor(u, lit, self.boundary(t))
         return (s - c) / self.tau if self.law == RELAX else s / self.tau
 
     def stage(self, known: np.ndarray, weight: float) -> "StepProblem":
         """The implicit stage ``c = known + weight dc/dt (c, r)`` at its end (``weight`` in
         seconds, >= 0), with this step's visibility: the same problem, another offset."""
         return StepProblem(self.model, self.schedule, self.tau, self.law, self.history, self.t0,
-                           known=known, weight=float(weight), motion=self.motion)
+                           known=known, weight=float(weight), motion=self.motion, shadows=self.shadows)
 
     def value(self, u: np.ndarray, t: float) -> np.ndarray:
         """The photo-curvature ``c`` of the solution ``u`` at ``t`` (F,)."""
-        return self.model.photo_factor(u, self.light(t), self.boundary(t))
+        return self.model.photo_factor(u, self.shaded_light(u, t), self.boundary(t))
 
     def load_derivative(self, u, t):
         raise NotImplementedError("a kinetic step has no load tangent (the history changes with the step)")
@@ -130,13 +136,17 @@ class KineticShellProblem:
     #: each step is a non-potential problem (:class:`StepProblem`)
     potential = False
 
-    def __init__(self, model, schedule: Schedule, tau: float, law: str = RELAX, shadows: bool = False,
-                 motion=None):
+    def __init__(self, model, schedule: Schedule, tau: float, law: str = RELAX, shadows: str = NO_SHADOWS,
+                 motion=None, shadow_width: float = DEFAULT_SHADOW_WIDTH):
         euler_coefficients(0.0, law)  # checks the law
         if not tau > 0.0:
             raise ValueError(f"tau must be > 0, got {tau!r}")
+        if shadows not in SHADOW_MODES:
+            raise ValueError(f"shadows must be one of {SHADOW_MODES}, not {shadows!r}")
         self.model, self.schedule = model, schedule
-        self.tau, self.law, self.shadows = float(tau), law, bool(shadows)
+        self.tau, self.law, self.shadows = float(tau), law, shadows
+        #: the smooth shade every step evaluates at its own state (None: lagged or none)
+        self.smooth = SmoothShadows(model, shadow_width) if shadows == SMOOTH else None
         self.motion = motion
         base = ShellProblem(model, schedule, motion)
         self.boundary = base.boundary  # the clamped vertices' displacement at t (None: at rest)
@@ -163,14 +173,22 @@ class KineticShellProblem:
     def step(self, history: np.ndarray, u0: np.ndarray, t0: float) -> StepProblem:
         """The problem of the step from the state ``u0`` with ``history`` at ``t0``."""
         h = history
-        if self.shadows:
+        if self.shadows == LAGGED:
             h = np.stack([history[0], self.visibility(u0, t0)])
-        return StepProblem(self.model, self.schedule, self.tau, self.law, h, t0, motion=self.motion)
+        elif self.smooth is not None:
+            h = np.stack([history[0], np.ones(len(history[0]))])   # the state's visibility instead
+        return StepProblem(self.model, self.schedule, self.tau, self.law, h, t0, motion=self.motion,
+                           shadows=self.smooth)
 
     def advance(self, step: StepProblem, u1: np.ndarray, t1: float) -> np.ndarray:
-        """The history at ``t1`` after the step ``step`` ended in the state ``u1``."""
-        c1 = self.model.photo_factor(u1, step.light(t1), self.boundary(t1))
-        return np.stack([c1, step.history[1]])
+        """The history at ``t1`` after the step ``step`` ended in the state ``u1`` (row 1:
+        the visibility the step used, a smooth one at ``u1``)."""
+        light = step.light(t1)
+        if self.smooth is None:
+            return np.stack([self.model.photo_factor(u1, light, self.boundary(t1)), step.history[1]])
+        vis = self.smooth.visibility(u1, light, self.boundary(t1))
+        c1 = self.model.photo_factor(u1, self.smooth.shaded(light, vis), self.boundary(t1))
+        return np.stack([c1, vis.v])
 
     # -- what the output needs -------------------------------------------------------
     def output_light(self, t: float, history: np.ndarray) -> Light:
@@ -180,6 +198,6 @@ class KineticShellProblem:
 
     def cell_fields(self, history: np.ndarray) -> dict:
         out = {"photo_curvature": np.array(history[0])}
-        if self.shadows:
+        if self.shadows != NO_SHADOWS:
             out["lit"] = np.array(history[1])
         return out

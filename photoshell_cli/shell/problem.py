@@ -193,6 +193,11 @@ class StateShellProblem(ShellProblem):
 
     potential = False
 
+    def __init__(self, model, schedule: Schedule, motion=None, shadows=None):
+        super().__init__(model, schedule, motion)
+        #: smooth self-shadowing (:class:`~.shading.SmoothShadows`), or None: every face lit
+        self.shadows = shadows
+
     @cached_property
     def gauge(self) -> np.ndarray | None:
         """The unknowns held (class doc), or None: three, chosen by a pivoted QR of the
@@ -228,13 +233,51 @@ class StateShellProblem(ShellProblem):
     def null_space(self, u, t):
         return None if self.gauge is not None else super().null_space(u, t)
 
+    def shaded_light(self, u, t, light: Light | None = None) -> Light:
+        """``light`` (the light at ``t``) with each face's weight times its visibility in
+        state ``u`` (itself without smooth shadows)."""
+        light = self.light(t) if light is None else light
+        if self.shadows is None:
+            return light
+        return self.shadows.shaded(light, self.shadows.visibility(u, light, self.boundary(t)))
+
     def evaluate(self, u, t, order=2):
-        ev = self.model.evaluate(u, self.light(t), order, frozen=True, boundary=self.boundary(t))
+        light, boundary = self.light(t), self.boundary(t)
+        vis = None
+        lit = light
+        if self.shadows is not None:
+            vis = self.shadows.visibility(u, light, boundary)
+            lit = self.shadows.shaded(light, vis)
+        ev = self.model.evaluate(u, lit, order, frozen=True, boundary=boundary)
+        if vis is not None and order >= 2:
+            ev.low_rank = self.shadows.coupling(u, light, vis, boundary)
         if self.gauge is not None and order >= 1:
             ev.gradient[self.gauge] = 0.0
             if ev.hessian is not None:
                 self._gauged_matrix(ev.hessian)
+            if ev.low_rank is not None:
+                for part in ev.low_rank:
+                    part[self.gauge] = 0.0
         return ev
+
+    def _load_derivative(self, u, t, frozen):
+        if self.shadows is None:
+            return super()._load_derivative(u, t, frozen)
+        from .light import direction_derivatives
+
+        light, boundary = self.light(t), self.boundary(t)
+        vis = self.shadows.visibility(u, light, boundary)
+        lit = self.shadows.shaded(light, vis)
+        out = self.model.light_derivative(u, lit, self.schedule.vector_rate(t), frozen=frozen, boundary=boundary)
+        rate = None
+        if self.motion is not None:
+            rate = self.motion.rate(t)
+            out = out + self.model.boundary_derivative(u, lit, boundary, rate, frozen=frozen)
+        _, psi, theta = self.schedule.at(t)
+        _, dpsi, dtheta = self.schedule.rates(t)
+        m_psi, m_theta = direction_derivatives(psi, theta)
+        extra = self.shadows.load(u, light, vis, boundary, dpsi * m_psi + dtheta * m_theta, rate)
+        return out if extra is None else out + extra
 
     def load_derivative(self, u, t):
         out = self._load_derivative(u, t, frozen=True)
@@ -244,7 +287,7 @@ class StateShellProblem(ShellProblem):
 
     def held_light(self, u, t) -> Light:
         """The light at ``t`` with the photo-curvature held at its value in state ``u``."""
-        light = self.light(t)
+        light = self.shaded_light(u, t)
         c = self.model.photo_factor(u, light, self.boundary(t))
         return Light(light.intensity, light.direction, weight=np.zeros(len(c)), offset=c)
 

@@ -746,6 +746,13 @@ class Factor:
     ``negative`` is its count of negative eigenvalues, or None when the backend
     cannot tell), else the diagonal shift ``tau`` that made it positive definite.
     ``shift_hint`` is where the next shifted factorisation starts.
+
+    A matrix with a part outside the pattern, ``J = A + U V^T`` (``low_rank = (U, V)``
+    to :meth:`exact`, (n, k)), is factorised as ``A`` and solved by the Woodbury
+    identity, ``J^-1 b = A^-1 b - W S^-1 V^T A^-1 b`` with ``W = A^-1 U`` and the
+    capacitance ``S = I + V^T W`` (k solves and a k x k LU once per factorisation;
+    Hager, SIAM Review 31, 1989). ``negative`` is then None (``A``'s inertia is not
+    ``J``'s).
     """
 
     def __init__(self, solver, pattern):
@@ -760,6 +767,7 @@ class Factor:
         self.seconds = 0.0
         self._key = None
         self._held = False
+        self._low = None
 
     def holds(self, key) -> bool:
         """Does it hold the factorisation labelled ``key`` (never for ``key = None``)?"""
@@ -784,13 +792,18 @@ class Factor:
     def _hold(self, shift, key):
         self._held, self.shift, self._key = True, shift, key
 
-    def exact(self, data, key=None) -> int | None:
-        """Factorise the matrix itself; returns its negative eigenvalue count (or None)."""
+    def exact(self, data, key=None, low_rank=None) -> int | None:
+        """Factorise the matrix itself (plus its ``low_rank`` part, class doc); returns its
+        negative eigenvalue count (or None)."""
         self._held = False
+        self._low = None
         ok, neg = self._try(data)
         if neg is None and not ok:
             raise FloatingPointError("the factorisation failed (the backend cannot factorise "
                                      "an indefinite matrix)")
+        if low_rank is not None and np.shape(low_rank[0])[1] > 0:
+            self._low = _Woodbury(self.solver, *low_rank)
+            neg = None
         self.negative = neg
         self._hold(0.0, key)
         return neg
@@ -799,6 +812,7 @@ class Factor:
         """Factorise ``H``, or ``H + tau I`` with the smallest tried ``tau`` that makes it
         positive definite. Raises FloatingPointError when no shift does."""
         self._held = False
+        self._low = None
         ok, neg = self._try(data)
         self.negative = neg
         if ok:
@@ -822,8 +836,39 @@ class Factor:
         """Start the next shifted factorisation at ``tau`` at least."""
         self.shift_hint = max(self.shift_hint, tau)
 
-    def solve(self, rhs):
+    def solve(self, rhs, transpose: bool = False):
+        """``J^-1 rhs`` (or ``J^-T rhs``) of the matrix held (a vector or an (n, m) block)."""
+        if self._low is not None:
+            return self._low.solve(rhs, transpose)
+        if transpose:
+            return self.solver.solve(rhs, transpose=True)
         return self.solver.solve(rhs)
+
+
+class _Woodbury:
+    """Solves with ``A + U V^T`` on the factorisation of ``A`` (:class:`Factor`)."""
+
+    def __init__(self, solver, U, V):
+        import scipy.linalg as sla
+
+        self.solver, self._sla = solver, sla
+        self.U = np.asarray(U.toarray() if hasattr(U, "toarray") else U, float)
+        self.V = np.asarray(V.toarray() if hasattr(V, "toarray") else V, float)
+        W = solver.solve(self.U)
+        self.W = W.reshape(self.U.shape)
+        S = np.eye(self.U.shape[1]) + self.V.T @ self.W
+        self.lu = sla.lu_factor(S)
+        self._Wt = None
+
+    def solve(self, rhs, transpose):
+        b = np.asarray(rhs, float)
+        if not transpose:
+            x = self.solver.solve(b)
+            return x - self.W @ self._sla.lu_solve(self.lu, self.V.T @ x)
+        if self._Wt is None:  # A^-T V, once, when a transposed solve is first asked for
+            self._Wt = self.solver.solve(self.V, transpose=True).reshape(self.V.shape)
+        x = self.solver.solve(b, transpose=True)
+        return x - self._Wt @ self._sla.lu_solve(self.lu, self.U.T @ x, trans=1)
 
 
 #: Iterative-refinement sweeps of :func:`bordered_solve`, and the residual they aim at

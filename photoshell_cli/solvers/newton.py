@@ -410,7 +410,7 @@ def solve(problem, u0, t, factor: Factor, options: NewtonOptions, *, max_iterati
             if not (np.all(np.isfinite(ev.gradient)) and np.all(np.isfinite(ev.hessian))):
                 return finish(False, "non-finite gradient or Hessian")
             try:
-                factor.exact(ev.hessian)
+                factor.exact(ev.hessian, low_rank=ev.low_rank)
             except (FloatingPointError, RuntimeError) as exc:
                 return finish(False, f"factorisation failed: {exc}")
         elif not np.all(np.isfinite(ev.gradient)):

@@ -53,6 +53,12 @@ class Evaluation:
     ``||g|| / ||force_scale||`` is free of the problem's units. ``hessian`` is
     the CSR data in the problem's ``pattern``. ``parts`` names the energy's
     parts (for records only).
+
+    ``low_rank`` (a non-potential problem's, optional): a pair ``(U, V)`` of (n, k)
+    arrays, the part of the Jacobian outside the pattern, ``J = hessian + U V^T`` (a
+    coupling between unknowns no stencil shares: a shadow's). The solvers factorise the
+    pattern's part and apply the rest by the Woodbury identity
+    (:meth:`.linear.Factor.exact`); None costs nothing.
     """
 
     energy: float
@@ -60,6 +66,7 @@ class Evaluation:
     force_scale: np.ndarray | None = None
     hessian: np.ndarray | None = None
     parts: dict = field(default_factory=dict)
+    low_rank: tuple | None = None
 
     @property
     def residual(self) -> float:
@@ -101,6 +108,25 @@ def hessian_matrix(problem, data: np.ndarray):
 
     p = problem.pattern
     return sp.csr_matrix((data, p.indices, p.indptr), shape=p.shape)
+
+
+def jacobian_operator(problem, data: np.ndarray, low_rank=None):
+    """``x -> J x`` of the Jacobian ``data`` in the pattern plus its ``low_rank`` part
+    (:class:`Evaluation`): a function of a vector or an (n, m) block."""
+    A = hessian_matrix(problem, data)
+    if low_rank is None:
+        return lambda x: A @ x
+    U, V = low_rank
+    return lambda x: A @ x + U @ (V.T @ x)
+
+
+def jacobian_dense(problem, data: np.ndarray, low_rank=None) -> np.ndarray:
+    """The dense Jacobian (small problems only)."""
+    J = hessian_matrix(problem, data).toarray()
+    if low_rank is not None:
+        U, V = low_rank
+        J = J + np.asarray(U) @ np.asarray(V).T
+    return J
 
 
 def diagonal_positions(pattern) -> np.ndarray:

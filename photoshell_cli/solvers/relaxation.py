@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .problem import hessian_matrix
+from .problem import hessian_matrix, jacobian_dense
 
 #: Problems up to this many unknowns are solved densely.
 DENSE_SIZE = 64
@@ -95,21 +95,21 @@ def is_real(rate: complex) -> bool:
     return abs(rate.imag) <= REAL_RATE * max(abs(rate), 1e-300)
 
 
-def growth_rates(problem, jacobian, relaxation, factor, k, *, start=None, mechanical_negative=None) -> Rates:
+def growth_rates(problem, jacobian, relaxation, factor, k, *, start=None, mechanical_negative=None,
+                 low_rank=None) -> Rates:
     """The ``k`` growth rates of ``problem``'s relaxation nearest zero at a steady state.
 
     ``jacobian`` and ``relaxation`` are the CSR data of ``J`` and ``B`` in
-    ``problem.pattern``; ``factor`` holds the factorisation of ``J`` (any object whose
-    ``solve(b)`` is ``J^-1 b``). ``start`` (n,) starts the Arnoldi iteration (the last
+    ``problem.pattern`` (``J`` plus its ``low_rank`` part, :class:`~.problem.Evaluation`);
+    ``factor`` holds the factorisation of ``J`` (any object whose ``solve(b)`` is ``J^-1 b``). ``start`` (n,) starts the Arnoldi iteration (the last
     state's leading mode: the same modes come back in the same order)."""
     n = problem.n
     converged = True
-    J = hessian_matrix(problem, jacobian)
     B = hessian_matrix(problem, relaxation)
     if n <= DENSE_SIZE:
         import scipy.linalg as la
 
-        mu, V = la.eig(J.toarray(), B.toarray())
+        mu, V = la.eig(jacobian_dense(problem, jacobian, low_rank), B.toarray())
         keep = np.isfinite(mu)
         mu, V = mu[keep], V[:, keep]
         order = np.argsort(np.abs(mu))[:k]

@@ -36,7 +36,7 @@ RESOLVED_EXAMPLE = {
             {"time": 1.0, "intensity": 1.0, "psi": 0.0, "theta": 0.0},
         ],
         "intensity_unit": "nondimensional",
-        "shadows": False,
+        "shadows": "none",
         "step": 0.0025,
         "min_step": 1e-6,
         "max_step": 0.05,

@@ -407,5 +407,5 @@ def test_a_kinetic_run_resumes_to_the_same_numbers(tmp_path, scheme):
         np.testing.assert_array_equal(ga["cell_data"]["photo_curvature"], gb["cell_data"]["photo_curvature"])
         np.testing.assert_array_equal(ga["cell_data"]["lit"], gb["cell_data"]["lit"])
     assert json.loads((tmp_path / "full" / "summary.json").read_text())["model"]["kinetics"] == \
-        {"tau": 0.5, "law": "relax", "shadows": True, "scheme": scheme} | \
+        {"tau": 0.5, "law": "relax", "shadows": "lagged", "scheme": scheme} | \
         ({"tolerance": 1e-5} if scheme == "tr_bdf2" else {})

@@ -71,3 +71,24 @@ def test_a_backend_without_a_non_symmetric_mode_gives_superlus():
     assert make_unsymmetric_solver("kvxopt", pattern).name == "superlu"
     with pytest.raises(ValueError, match="no non-symmetric solver"):
         make_unsymmetric_solver("nonsense", pattern)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_part_outside_the_pattern_is_solved_by_woodbury(backend):
+    """``J = A + U V^T`` (a coupling no stencil holds, rank 4) factorised as ``A``: solves
+    with ``J`` and ``J^T``, of a vector and a block, to round-off; the inertia is not
+    claimed; a later factorisation without the part forgets it."""
+    from photoshell_cli.solvers.linear import Factor
+
+    pattern, data, dense = _matrix()
+    rng = np.random.default_rng(2)
+    U, V = rng.normal(size=(len(dense), 4)), rng.normal(size=(len(dense), 4))
+    J = dense + U @ V.T
+    factor = Factor(make_unsymmetric_solver(backend, pattern), pattern)
+    assert factor.exact(data, low_rank=(U, V)) is None
+    b = rng.normal(size=(len(dense), 2))
+    np.testing.assert_allclose(J @ factor.solve(b[:, 0]), b[:, 0], atol=1e-11)
+    np.testing.assert_allclose(J @ factor.solve(b), b, atol=1e-11)
+    np.testing.assert_allclose(J.T @ factor.solve(b[:, 1], transpose=True), b[:, 1], atol=1e-11)
+    factor.exact(data)
+    np.testing.assert_allclose(dense @ factor.solve(b[:, 0]), b[:, 0], atol=1e-11)

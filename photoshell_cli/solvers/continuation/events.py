@@ -487,7 +487,7 @@ def _left_alignment(path, point) -> float:
         return math.nan
     w = np.random.default_rng(1).standard_normal(len(gt))
     for _ in range(LEFT_ITERATIONS):
-        w = factor.solver.solve(w, transpose=True)
+        w = factor.solve(w, transpose=True)
         w /= np.linalg.norm(w)
     return abs(float(w @ gt)) / float(np.linalg.norm(gt))
 

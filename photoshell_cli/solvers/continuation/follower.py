@@ -277,6 +277,6 @@ class Follower:
             if spec.shift:
                 data_h = data_h.copy()
                 data_h[self.factor.diagonal] += spec.shift * self.problem.mass
-            self.factor.exact(data_h, key=("state", here.t))
+            self.factor.exact(data_h, key=("state", here.t), low_rank=here.result.evaluation.low_rank)
         self.factor.shift_hint = st.shift_hint
         return here.u, here.t

@@ -148,7 +148,7 @@ class SteadyCorrector(Corrector):
         ev = self._hessian_at(result, t)
         t0 = _time.perf_counter()
         try:
-            self.factor.exact(ev.hessian, key=("state", t))
+            self.factor.exact(ev.hessian, key=("state", t), low_rank=ev.low_rank)
         except (FloatingPointError, RuntimeError):
             self.accounts.add("stability", _time.perf_counter() - t0)
             return Point(u, t, result, None, None, None)
@@ -164,7 +164,8 @@ class SteadyCorrector(Corrector):
             if asked:
                 try:
                     rates = rx.growth_rates(self.problem, ev.hessian, B, self.factor, o.eigenvalues,
-                                            start=rx.leading_mode_start(before), mechanical_negative=neg)
+                                            start=rx.leading_mode_start(before), mechanical_negative=neg,
+                                            low_rank=ev.low_rank)
                 except Exception:  # noqa: BLE001 - ARPACK did not converge: the inertia alone
                     rates = None
             if rates is None:   # none asked for (True), or ARPACK failed outright (False)
