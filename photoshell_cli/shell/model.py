@@ -296,6 +296,30 @@ class ShellModel:
         (F,): ``I (m . n_f)``, or ``offset + weight I (m . n_f)`` for a kinetic step."""
         return _photo_factor(self.face_normals(u_free, boundary) @ light.direction, light)
 
+    def photo_factor_derivative(self, u_free: np.ndarray, light: Light, boundary=None):
+        """``dc/du`` of :meth:`photo_factor` at its weights held (a sparse (F, n) CSR matrix):
+        ``c_f = offset_f + w_f I (m . n_f)`` moves with the face's normal only,
+        ``d(m . n) = P . (de1 x e2 + e1 x de2)``, ``P = (m - (m . n) n) / |e1 x e2|``."""
+        import scipy.sparse as sp
+
+        r = self.positions(u_free, boundary)
+        tri = self.triangles
+        e1, e2 = r[tri[:, 1]] - r[tri[:, 0]], r[tri[:, 2]] - r[tri[:, 0]]
+        N = np.cross(e1, e2)
+        length = np.linalg.norm(N, axis=1)
+        n = N / length[:, None]
+        m = np.asarray(light.direction, float)
+        P = (m[None, :] - (n @ m)[:, None] * n) / length[:, None]
+        scale = light.intensity * (1.0 if light.weight is None else np.asarray(light.weight, float))
+        g1 = np.cross(e2, P) * np.broadcast_to(scale, len(tri))[:, None]    # d/dx_1
+        g2 = np.cross(P, e1) * np.broadcast_to(scale, len(tri))[:, None]    # d/dx_2
+        grad = np.stack([-(g1 + g2), g1, g2], axis=1)                        # (F, 3 corners, 3)
+        fv = self.pattern.free[tri]                                          # (F, 3)
+        ok = fv >= 0
+        rows = np.repeat(np.repeat(np.arange(len(tri))[:, None], 3, axis=1)[ok], 3)
+        cols = (3 * fv[ok][:, None] + np.arange(3)).ravel()
+        return sp.csr_matrix((grad[ok].ravel(), (rows, cols)), shape=(len(tri), self.n_dofs))
+
     def face_normals(self, u_free: np.ndarray, boundary=None) -> np.ndarray:
         """Unit normals ``n_f`` (F, 3) of the current faces."""
         r = self.positions(u_free, boundary)

@@ -303,6 +303,33 @@ class StateShellProblem(ShellProblem):
         are per ``1 / tau``."""
         return self.mechanical_hessian(u, t)
 
+    def coupling(self, u, t):
+        """``(P, Q)`` with ``J = B + P Q`` exactly (the protocol's optional factorisation of the
+        Jacobian through the state, solvers/relaxation.py): ``P = dF/dc`` (n, F) the force's
+        derivative by each face's photo-curvature factor, ``Q = dc/du`` (F, n) the factor's
+        derivative by the state (its normals' and, with smooth shadows, its visibility's);
+        ``B`` is :meth:`relaxation`. Sparse; a pinned sheet's gauge rows of ``P`` and columns
+        of ``Q`` are zero (its rows and columns of ``J`` and ``B`` are the same identity)."""
+        light, boundary = self.light(t), self.boundary(t)
+        m = self.model
+        lit = light
+        Q = None
+        if self.shadows is not None:
+            vis = self.shadows.visibility(u, light, boundary)
+            lit = self.shadows.shaded(light, vis)
+            Q = self.shadows.factor_derivative(u, light, vis, boundary)
+        Qn = m.photo_factor_derivative(u, lit, boundary)
+        Q = Qn if Q is None else Qn + Q
+        P = m.photo_force(u, np.arange(len(m.triangles)), boundary)
+        if self.gauge is not None:
+            import scipy.sparse as sp
+
+            keep = np.ones(self.n)
+            keep[self.gauge] = 0.0
+            P = sp.diags(keep) @ P
+            Q = Q @ sp.diags(keep)
+        return P.tocsc(), Q.tocsr()
+
     def held(self, u, t) -> "HeldProblem":
         """The potential problem of the photo-curvature held at its value in ``u`` (what the
         sheet minimises on the mechanical time scale when it snaps)."""

@@ -93,6 +93,17 @@ class SmoothShadows:
         V, _ = self._rows(vis, faces)
         return np.asarray(U.toarray()), np.asarray(V.toarray())
 
+    def factor_derivative(self, u, light: Light, vis, boundary=None):
+        """The part of ``dc/du`` through the visibility, ``w_f I (m . n_f) dv_f/du`` (sparse
+        (F, n)), ``light`` before shading."""
+        m = self.model
+        faces = vis.penumbra
+        V, _ = self._rows(vis, faces)
+        mn = m.face_normals(u, boundary)[faces] @ light.direction if len(faces) else np.empty(0)
+        w = 1.0 if light.weight is None else np.asarray(light.weight)[faces]
+        scaled = (V @ sp.diags(light.intensity * w * mn)).T.tocoo()
+        return sp.csr_matrix((scaled.data, (faces[scaled.row], scaled.col)), shape=(len(m.triangles), m.n_dofs))
+
     def load(self, u, light: Light, vis, boundary, direction_rate, boundary_rate):
         """The load derivative's part through the shade (module doc): (n,), or None."""
         faces = vis.penumbra

@@ -32,6 +32,19 @@ zero, so those nearest zero are the ones that can cross. A crossing at ``|mu|``
 beyond the ``k``-th computed (``Rates.radius``) is not seen: a Hopf point of
 frequency ``|Im lambda| > radius``. Small problems (the toys of the tests) are
 solved densely.
+
+**Through the state.** Where the coupling is a state of ``m`` components (the shell's
+photo-curvature factor, one per face), the Jacobian is ``J = B + P Q`` exactly, with ``P``
+(n, m) the force's derivative by the state and ``Q`` (m, n) the state's by the unknowns
+(``problem.coupling(u, t)``, optional). Then ``J v = mu B v`` is ``(I + B^-1 P Q) v = mu v``:
+``n - m`` of its eigenvalues are exactly ``mu = 1`` (``lambda = -1``, the modes the state does
+not move), and the others are ``mu = 1 + nu`` with ``nu`` those of the ``m x m`` operator
+``Q B^-1 P`` (``v = B^-1 P y`` for its eigenvector ``y``). The leading rates are its
+eigenvalues of smallest real part (ARPACK ``which = "SR"``), one solve with ``B``'s
+factorisation per Arnoldi vector: no cluster at ``lambda = -1`` to crawl through (the
+shift-invert operator ``J^-1 B`` has the ``n - m`` eigenvalues 1 there, which stalled ARPACK on
+a lit strip), and the rates come largest real part first, so a rate beyond the ``k``
+computed is more stable than all of them.
 """
 
 from __future__ import annotations
@@ -96,12 +109,15 @@ def is_real(rate: complex) -> bool:
 
 
 def growth_rates(problem, jacobian, relaxation, factor, k, *, start=None, mechanical_negative=None,
-                 low_rank=None) -> Rates:
+                 low_rank=None, coupling=None, relaxation_factor=None) -> Rates:
     """The ``k`` growth rates of ``problem``'s relaxation nearest zero at a steady state.
 
     ``jacobian`` and ``relaxation`` are the CSR data of ``J`` and ``B`` in
     ``problem.pattern`` (``J`` plus its ``low_rank`` part, :class:`~.problem.Evaluation`);
-    ``factor`` holds the factorisation of ``J`` (any object whose ``solve(b)`` is ``J^-1 b``). ``start`` (n,) starts the Arnoldi iteration (the last
+    ``factor`` holds the factorisation of ``J`` (any object whose ``solve(b)`` is ``J^-1 b``).
+    With ``coupling = (P, Q)`` (``J = B + P Q``, the problem's ``coupling(u, t)``) and
+    ``relaxation_factor`` holding ``B``'s factorisation, the rates come from the reduced
+    operator ``Q B^-1 P`` instead (module doc, "Through the state"). ``start`` (n,) starts the Arnoldi iteration (the last
     state's leading mode: the same modes come back in the same order)."""
     n = problem.n
     converged = True
@@ -114,6 +130,8 @@ def growth_rates(problem, jacobian, relaxation, factor, k, *, start=None, mechan
         mu, V = mu[keep], V[:, keep]
         order = np.argsort(np.abs(mu))[:k]
         mu, V = mu[order], V[:, order]
+    elif coupling is not None:
+        return _reduced_rates(coupling, relaxation_factor, k, start, mechanical_negative)
     else:
         import scipy.sparse.linalg as sla
 
@@ -140,6 +158,46 @@ def growth_rates(problem, jacobian, relaxation, factor, k, *, start=None, mechan
     V = V / np.linalg.norm(V, axis=0)
     radius = float(np.max(np.abs(mu))) if len(mu) else math.inf
     return Rates(rates, V, radius, mechanical_negative, converged=converged)
+
+
+def _reduced_rates(coupling, factor, k, start, mechanical_negative) -> Rates:
+    """The ``k`` leading rates from the reduced operator ``Q B^-1 P`` (module doc)."""
+    import scipy.sparse.linalg as sla
+
+    P, Q = coupling
+    m = P.shape[1]
+    k = int(min(k, m - 2))
+
+    def apply(y):
+        y = np.asarray(y).ravel()
+        return Q @ factor.solve(P @ y)
+
+    op = sla.LinearOperator((m, m), matvec=apply, dtype=float)
+    v0 = None
+    if start is not None:
+        v0 = Q @ np.real(np.asarray(start)).astype(float)
+        if not np.any(v0):
+            v0 = None
+    if v0 is None:
+        v0 = np.random.default_rng(0).standard_normal(m)
+    converged = True
+    try:
+        nu, Y = sla.eigs(op, k=k, which="SR", v0=v0, tol=ARNOLDI_TOLERANCE, ncv=min(m, max(2 * k + 1, 20)),
+                         maxiter=ARNOLDI_RESTARTS)
+    except sla.ArpackNoConvergence as exc:
+        nu, Y, converged = exc.eigenvalues, exc.eigenvectors, False
+        if not len(nu):
+            return Rates(np.empty(0, complex), None, 0.0, mechanical_negative, converged=False)
+    PY = P @ Y
+    V = factor.solve(np.real(PY)) + 1j * factor.solve(np.imag(PY))   # the modes v = B^-1 P y
+    V = np.asarray(V).reshape(PY.shape)
+    mu = 1.0 + nu
+    rates = -mu
+    order = np.lexsort((np.imag(rates), -np.real(rates)))
+    rates, V = rates[order], V[:, order]
+    V = V / np.linalg.norm(V, axis=0)
+    return Rates(rates, V, float(np.max(np.abs(mu))) if len(mu) else math.inf, mechanical_negative,
+                 converged=converged)
 
 
 def leading_mode_start(rates: Rates | None):

@@ -132,3 +132,52 @@ def test_a_sheet_that_shades_nothing_is_the_unshaded_problem(strip):
     assert a.low_rank is None
     np.testing.assert_array_equal(a.gradient, b.gradient)
     np.testing.assert_array_equal(a.hessian, b.hessian)
+
+
+@pytest.mark.parametrize("shade", [False, True])
+def test_the_jacobian_is_the_relaxation_plus_the_coupling_through_the_state(strip, shade):
+    """``J = B + P Q`` exactly (``B`` the mechanical Hessian at the photo-curvature held,
+    ``P = dF/dc``, ``Q = dc/du``): what the growth rates' reduced eigenproblem rests on."""
+    model, u = strip
+    p = _problem(model) if shade else StateShellProblem(model, _problem(model).schedule)
+    ev = p.evaluate(u, 0.5, 2)
+    J = hessian_matrix(p, ev.hessian).toarray()
+    if ev.low_rank is not None:
+        J += ev.low_rank[0] @ ev.low_rank[1].T
+    P, Q = p.coupling(u, 0.5)
+    B = hessian_matrix(p, p.relaxation(u, 0.5)).toarray()
+    rebuilt = B + (P @ Q).toarray()
+    assert np.abs(J - B).max() > 1e-3 * np.abs(J).max()       # the coupling is not negligible
+    np.testing.assert_allclose(rebuilt, J, rtol=0, atol=1e-10 * np.abs(J).max())
+
+
+def test_the_reduced_growth_rates_are_the_pencils_leading_ones():
+    """The rates from ``Q B^-1 P`` (solvers/relaxation.py, "Through the state") are the
+    leading eigenvalues ``lambda = -mu`` of the dense pencil ``J v = mu B v``."""
+    import scipy.linalg as la
+
+    from photoshell_cli.solvers import relaxation as rx
+    from photoshell_cli.solvers.linear import Factor, make_solver
+
+    X, T = rectangle(4.0, 0.5, 160)
+    X = np.c_[X, np.zeros(len(X))] if X.shape[1] == 2 else X.copy()
+    X[:, 0] -= X[:, 0].min()
+    model = ShellModel(X, T, 0.05, 1.0, 0.3, X[:, 0] < 0.2)
+    x = model.vertices[model.free_vertices][:, 0]
+    U = np.zeros((len(x), 3))
+    U[:, 2] = 0.6 * np.sin(math.pi * np.clip(x - 1.0, 0.0, 2.0) / 2.0) ** 2
+    u = U.ravel()
+    p = _problem(model, width=1.5)
+    ev = p.evaluate(u, 0.5, 2)
+    J = hessian_matrix(p, ev.hessian).toarray()
+    if ev.low_rank is not None:
+        J += ev.low_rank[0] @ ev.low_rank[1].T
+    Bd = p.relaxation(u, 0.5)
+    mu = la.eig(J, hessian_matrix(p, Bd).toarray(), right=False)
+    dense = np.sort_complex(-mu)[::-1]
+    dense = dense[np.lexsort((dense.imag, -dense.real))][:4]
+    factor = Factor(make_solver("superlu", p.pattern), p.pattern)
+    factor.exact(Bd)
+    rates = rx.growth_rates(p, ev.hessian, Bd, None, 4, coupling=p.coupling(u, 0.5), relaxation_factor=factor)
+    assert rates.converged and abs(dense[0] + 1.0) > 1e-2          # the coupling moves the leading rate
+    np.testing.assert_allclose(np.sort(rates.rates.real)[::-1], np.sort(dense.real)[::-1], rtol=0, atol=1e-7)

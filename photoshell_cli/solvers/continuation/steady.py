@@ -122,7 +122,18 @@ class SteadyCorrector(Corrector):
         :func:`..spectrum.analyse`) and its ``k`` smallest eigenpairs, or None when it cannot
         be factorised."""
         return sp.analyse_or_inertia(self.problem, u, t, relaxation, self.mechanical, k, start=start,
-                                     method=self.options.eigensolver)
+                                     method=self.options.eigensolver, key=("relaxation", t))
+
+    def _reduced(self, u, t, relaxation) -> dict:
+        """The growth rates' reduced operator (:func:`..relaxation.growth_rates`, "Through the
+        state") where the problem offers ``coupling`` and is not solved densely: ``B``
+        factorised again only if the eigen-solve left another matrix on the factor."""
+        coupling = getattr(self.problem, "coupling", None)
+        if coupling is None or self.problem.n <= rx.DENSE_SIZE:
+            return {}
+        if not self.mechanical.holds(("relaxation", t)):
+            self.mechanical.exact(relaxation, key=("relaxation", t))
+        return {"coupling": coupling(u, t), "relaxation_factor": self.mechanical}
 
     def leave(self, point: Point):
         """The stable steady state below a mechanically unstable ``point`` (module doc), or
@@ -163,9 +174,10 @@ class SteadyCorrector(Corrector):
             rates = None
             if asked:
                 try:
+                    reduced = self._reduced(u, t, B)
                     rates = rx.growth_rates(self.problem, ev.hessian, B, self.factor, o.eigenvalues,
                                             start=rx.leading_mode_start(before), mechanical_negative=neg,
-                                            low_rank=ev.low_rank)
+                                            low_rank=ev.low_rank, **reduced)
                 except Exception:  # noqa: BLE001 - ARPACK did not converge: the inertia alone
                     rates = None
             if rates is None:   # none asked for (True), or ARPACK failed outright (False)
