@@ -126,12 +126,14 @@ def hidden_faces(points: np.ndarray, triangles: np.ndarray, direction: np.ndarra
 # Smooth shadows
 #
 # The ray from a face's centroid c back toward the lamp, c - s m (s > 0), crosses the
-# faces that share no vertex with it and whose projection along m holds c's projection;
+# other faces whose projection along m holds c's projection;
 # each crossing g lies at the distance
 #
 #     d_g = ((c - x_u) . n) / (m . n),     n = (x_v - x_u) x (x_w - x_u)
 #
-# upstream of c (only d_g > 0 counts). Sorted from c outward, d_1 < d_2 < ... < d_K, they
+# upstream of c (only d_g > DEPTH_FLOOR w counts: a neighbour's plane through c is no crossing).
+# Neighbours count: where the sheet turns edge-on to the beam (a fold's own silhouette) the
+# ray from c leaves through a face next to it, at a distance that falls to 0 with the slope. Sorted from c outward, d_1 < d_2 < ... < d_K, they
 # pair up from c, (d_1, d_2), (d_3, d_4), ..., and an odd one out, d_K, stands alone. The
 # shading depth D is the largest of the pairs' chords d_{2j} - d_{2j-1} (how far the ray
 # runs through a fold of the sheet: a hump between the face and the lamp) and the lone
@@ -153,6 +155,9 @@ def hidden_faces(points: np.ndarray, triangles: np.ndarray, direction: np.ndarra
 #     dd/dx_u = -n / D - dd/de1 - dd/de2,  dd/dm = -d n / D,
 # and c is the mean of the face's three vertices; a chord's are the difference of its two.
 
+#: Crossings nearer than this times the step's width are round-off (a neighbour whose plane
+#: holds c), not a layer.
+DEPTH_FLOOR = 1e-9
 #: Crossings kept per face (the nearest ones): more layers than this over one face are not seen.
 MAX_CROSSINGS = 16
 
@@ -231,9 +236,9 @@ def _visible(X, P, tri, start, items, x0, y0, h, nx, ny, min_area, m, width, v, 
         K = 0
         for k in range(start[cell], start[cell + 1]):
             g = items[k]
-            u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
-            if u == a or u == b or u == c or vv == a or vv == b or vv == c or w == a or w == b or w == c:
+            if g == f:
                 continue
+            u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
             x1, y1 = P[vv, 0] - P[u, 0], P[vv, 1] - P[u, 1]
             x2, y2 = P[w, 0] - P[u, 0], P[w, 1] - P[u, 1]
             det = x1 * y2 - x2 * y1
@@ -245,7 +250,7 @@ def _visible(X, P, tri, start, items, x0, y0, h, nx, ny, min_area, m, width, v, 
             if s < 0.0 or t < 0.0 or s + t > 1.0:
                 continue
             d = _depth(X, tri, f, g, m)
-            if d <= 0.0:
+            if d <= DEPTH_FLOOR * width:
                 continue
             # insert in ascending order, keeping the nearest MAX_CROSSINGS
             if K == MAX_CROSSINGS:

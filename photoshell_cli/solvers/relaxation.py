@@ -167,6 +167,8 @@ def _reduced_rates(coupling, factor, k, start, mechanical_negative) -> Rates:
     P, Q = coupling
     m = P.shape[1]
     k = int(min(k, m - 2))
+    if Q.nnz == 0 or P.nnz == 0:   # no coupling (no light): every rate is exactly -1
+        return Rates(-np.ones(max(k, 0), complex), None, 1.0, mechanical_negative)
 
     def apply(y):
         y = np.asarray(y).ravel()
