@@ -143,7 +143,19 @@ def sheet_orientation(model, positions: np.ndarray, m: np.ndarray) -> dict:
 STEP_SCALARS = ("anisotropy", "curvature_direction_deg", "axis_direction_deg", "tracking_error_deg",
                 "max_displacement", "mean_m_dot_n", "normal_tilt_deg", "normal_tilt_toward_light_deg",
                 "rim_height")
-STEP_LISTS = {"mean_principal_curvatures": 2}
+STEP_LISTS = {"mean_principal_curvatures": 2, "raised_centroid": 3}
+
+
+def raised_centroid(model, positions: np.ndarray) -> list[float]:
+    """The mean position of the sheet weighed by each face's area times its height above
+    the lowest vertex: where the sheet is raised (a buckled strip's crest moves with it, a
+    smooth function of the state, unlike the highest vertex). The reference centroid when
+    flat."""
+    c = positions[model.triangles].mean(axis=1)
+    w = model.area * (c[:, 2] - positions[:, 2].min())
+    if not np.any(w > 0.0):
+        w = model.area
+    return [float(x) for x in (w @ c) / w.sum()]
 
 
 def step_observables(model, u, fields, light, boundary=None) -> dict:
@@ -158,7 +170,8 @@ def step_observables(model, u, fields, light, boundary=None) -> dict:
     direction, the axis of the cylinder or cone, and ``tracking_error_deg``
     the signed angle from the light's in-plane direction to it; the tilts and
     ``rim_height`` are of the deformed sheet (:func:`sheet_orientation`), its clamped
-    vertices displaced by ``boundary`` (a clamp's motion) if given."""
+    vertices displaced by ``boundary`` (a clamp's motion) if given; ``raised_centroid``
+    (:func:`raised_centroid`) is where it is raised."""
     A = model.area
     c = A @ fields["curvature_tensor"] / A.sum()
     k1, k2, direction = principal(c)
@@ -179,4 +192,5 @@ def step_observables(model, u, fields, light, boundary=None) -> dict:
     if theta is not None and aniso >= TRACKING_ANISOTROPY:
         out["tracking_error_deg"] = axis_offset_deg(axis, theta)
     out.update(orientation)
+    out["raised_centroid"] = raised_centroid(model, model.vertices + U)
     return out

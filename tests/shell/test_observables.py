@@ -220,3 +220,23 @@ def test_the_watchable_names_are_exactly_the_numbers_a_step_records(disc_mesh):
     for name, n in STEP_LISTS.items():
         assert len(obs[name]) == n
     assert all(isinstance(obs[k], float) for k in STEP_SCALARS)
+
+
+def test_the_raised_centroid_sits_under_a_bump_and_follows_it():
+    """A Gaussian bump on a flat rectangle: the raised centroid is the bump's centre (its
+    weight is symmetric about it), and moves with it; flat, it is the area centroid."""
+    from photoshell_cli.mesh.generate import rectangle
+    from photoshell_cli.shell.model import ShellModel
+    from photoshell_cli.shell.observables import raised_centroid
+
+    X, T = rectangle(2.0, 0.5, 800)
+    X = np.c_[X, np.zeros(len(X))] if X.shape[1] == 2 else X.copy()
+    model = ShellModel(X, T, 0.01, 1.0, 0.3, np.zeros(len(X), bool))
+    A = model.area
+    flat = raised_centroid(model, X)
+    np.testing.assert_allclose(flat, (A @ X[T].mean(axis=1)) / A.sum(), atol=1e-12)
+    for x0 in (-0.3, 0.2):
+        Y = X.copy()
+        Y[:, 2] = np.exp(-((X[:, 0] - x0) ** 2 + X[:, 1] ** 2) / 0.01)
+        c = raised_centroid(model, Y)
+        assert abs(c[0] - x0) < 0.01 and abs(c[1]) < 0.01
