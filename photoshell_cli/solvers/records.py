@@ -159,6 +159,42 @@ class Hopf(Record):
 
 
 @dataclass
+class HopfCurve(Record):
+    """A Hopf point followed in a second parameter ``p`` of the problem's family
+    (solvers/continuation/hopf.py): one entry per point of the curve in each list, the start's
+    first. ``time`` is the Hopf point's load at each ``parameter``, ``frequency`` its ``omega``
+    (as :class:`Hopf`'s); ``residual`` the bordered system's ``|g| / ||J - i omega B||_1``,
+    ``state_residual`` the steady state's. The costs of each point (its failed tries
+    included): ``iterations`` (Newton on the load and the frequency), ``newton_iterations``
+    (the steady states'), ``factorizations`` (real), ``complex_factorizations``,
+    ``evaluations``, ``wall_times`` (s); ``cuts`` the halved p-steps before it. ``stop`` is why
+    the curve ended (``"end"``, ``"bogdanov_takens"``, ``"correction_failed"``,
+    ``"max_points"``) and ``note`` says it in words; at a Bogdanov-Takens point its estimate."""
+
+    kind: ClassVar[str] = "hopf_curve"
+    parameter: list = field(default_factory=list)
+    time: list = field(default_factory=list)
+    frequency: list = field(default_factory=list)
+    residual: list = field(default_factory=list)
+    state_residual: list = field(default_factory=list)
+    iterations: list = field(default_factory=list)
+    newton_iterations: list = field(default_factory=list)
+    factorizations: list = field(default_factory=list)
+    complex_factorizations: list = field(default_factory=list)
+    evaluations: list = field(default_factory=list)
+    wall_times: list = field(default_factory=list)
+    cuts: list = field(default_factory=list)
+    stop: str = ""
+    note: str = ""
+    bogdanov_takens_parameter: float | None = None
+    bogdanov_takens_time: float | None = None
+    total_factorizations: int = 0
+    total_complex_factorizations: int = 0
+    wall_time: float = 0.0
+    time_fields: ClassVar[tuple] = ("time", "bogdanov_takens_time")
+
+
+@dataclass
 class Snap(Record):
     """A jump at fixed load from an unstable (or vanished) state to a stable one."""
 
@@ -310,7 +346,7 @@ def step_record(index, time, result, spectrum, *, cuts, branch, wall_time, facto
 
 
 #: Every event record by its ``kind`` (what a state file's events are read back as).
-KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Hopf, Snap, Return, Crossing)}
+KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Hopf, HopfCurve, Snap, Return, Crossing)}
 
 
 def dump_events(events) -> list[dict]:

@@ -485,3 +485,175 @@ class _HeldWell(Toy):
 
     def load_gradient(self, u, t):
         return np.zeros(2)
+
+
+class DriftingHopf(Steady):
+    """A Hopf point that moves with a second parameter ``p``: the problem ``family(p)`` of
+    :mod:`photoshell_cli.solvers.continuation.hopf`.
+
+    ``n = 8`` unknowns, ``w = u - phi(t)`` with the steady state ``phi(t) = (t, sin t, t^2/2,
+    cos 2t, t^3/3, sin(3t)/3, exp(t/2), 1/(1 + t^2))``, and
+
+        ``F = B (L(u) + C) w + c w^3`` (``w^3`` componentwise),
+
+    ``B`` the relaxation matrix (tridiagonal, symmetric positive definite, not the identity).
+    The critical pair lives on the unknowns ``(0, n - 1)`` (:data:`CRITICAL`), the six others
+    are stable: ``L(u)`` is ``[[alpha, 1], [-kappa, alpha]]`` on the pair and ``diag(d)`` on the
+    others, with ``alpha = a + b p - psi(u)``, ``kappa = omega(p)^2 - gamma alpha`` and ``psi(u)
+    = u0 + u1 - sin u0`` (``psi(phi(t)) = t``: the Jacobian at the steady state moves with the
+    state, not with ``t`` at fixed ``u``); ``C = X Y^T`` couples the pair's equations to the
+    others (``J`` is not normal). At the steady state ``J = B (L + C)``, and ``J v = mu B v``
+    has the eigenvalues of ``L + C``, block triangular: ``mu = alpha +- i sqrt(kappa)`` and
+    ``d`` (positive: stable). So the state is stable for ``t < t_c(p) = a + b p`` and loses it
+    there in a Hopf point of frequency ``omega(p)`` (:meth:`frequency_squared`: ``omega0^2 (1 +
+    slope p)^2`` here).
+
+    ``low_rank``: the Jacobian is handed over as its part in a banded pattern (``|i - j| <=
+    2``) plus the rest, whose entries lie in the rows :data:`COUPLED` (the pair's and their
+    neighbours' through ``B``), as ``low_rank = (U, V)``: ``U`` those rows' unit vectors, ``V``
+    their entries outside the band (and a shift, :meth:`split`). The pair's own coupling is
+    outside the band: the pattern part alone has no Hopf point there. Else the full dense Jacobian in a dense pattern. Both
+    are the same problem."""
+
+    n = 8
+    CRITICAL = (0, 7)
+    EXTRA = (1, 2, 3, 4, 5, 6)
+    COUPLED = (0, 1, 6, 7)
+    BAND = 2
+    SHIFT = 3.0
+    D = np.array([1.5, 1.8, 2.0, 2.4, 3.0, 3.5])
+    CUBIC = 0.3
+    GAMMA = 0.5
+
+    def __init__(self, p=0.0, *, a=0.4, b=0.5, omega0=0.7, slope=0.3, low_rank=False):
+        self.p, self.a, self.b, self.omega0, self.slope = float(p), float(a), float(b), float(omega0), float(slope)
+        self.low_rank = bool(low_rank)
+        super().__init__()
+        n = self.n
+        i, j = np.indices((n, n))
+        self.band = np.abs(i - j) <= self.BAND
+        if self.low_rank:
+            self.pattern = sp.csr_matrix(self.band.astype(float))
+            self.pattern.sort_indices()
+        self.B = np.diag([2.0, 1.5, 2.5, 1.8, 2.2, 1.6, 2.4, 2.0]) + 0.4 * (np.eye(n, k=1) + np.eye(n, k=-1))
+        X = np.array([[0.6, -0.3], [0.2, 0.5]])
+        Y = np.array([[0.4, 0.1], [-0.2, 0.3], [0.5, -0.4], [0.1, 0.2], [-0.3, 0.6], [0.2, -0.1]])
+        self.C = np.zeros((n, n))
+        self.C[np.ix_(self.CRITICAL, self.EXTRA)] = X @ Y.T
+
+    # -- the closed forms -----------------------------------------------------------------
+    def hopf_time(self) -> float:
+        return self.a + self.b * self.p
+
+    def frequency_squared(self) -> float:
+        return (self.omega0 * (1.0 + self.slope * self.p)) ** 2
+
+    def frequency(self) -> float:
+        return float(np.sqrt(self.frequency_squared()))
+
+    def state(self, t) -> np.ndarray:
+        return np.array([t, np.sin(t), t * t / 2, np.cos(2 * t), t**3 / 3, np.sin(3 * t) / 3, np.exp(t / 2),
+                         1.0 / (1.0 + t * t)])
+
+    def state_rate(self, t) -> np.ndarray:
+        return np.array([1.0, np.cos(t), t, -2 * np.sin(2 * t), t * t, np.cos(3 * t), np.exp(t / 2) / 2,
+                         -2 * t / (1.0 + t * t) ** 2])
+
+    # -- the problem ------------------------------------------------------------------------
+    def _psi(self, u):
+        return u[0] + u[1] - np.sin(u[0]), np.array([1.0 - np.cos(u[0]), 1.0])
+
+    def alpha(self, psi):
+        """``alpha`` and ``d alpha / d psi`` (zero at the Hopf point, positive before it)."""
+        return self.hopf_time() - psi, -1.0
+
+    def _local(self, u):
+        """``L(u)`` and ``dL/dpsi``."""
+        psi, _ = self._psi(u)
+        alpha, dalpha = self.alpha(psi)
+        kappa = self.frequency_squared() - self.GAMMA * alpha
+        c0, c1 = self.CRITICAL
+        L = np.zeros((self.n, self.n))
+        L[self.EXTRA, self.EXTRA] = self.D
+        L[c0, c0] = L[c1, c1] = alpha
+        L[c0, c1], L[c1, c0] = 1.0, -kappa
+        dL = np.zeros((self.n, self.n))
+        dL[c0, c0] = dL[c1, c1] = dalpha
+        dL[c1, c0] = self.GAMMA * dalpha    # d(-kappa)/dpsi
+        return L, dL
+
+    def residual(self, u, t):
+        w = u - self.state(t)
+        L, _ = self._local(u)
+        return self.B @ ((L + self.C) @ w) + self.CUBIC * w**3
+
+    def jacobian(self, u, t):
+        w = u - self.state(t)
+        L, dL = self._local(u)
+        _, dpsi = self._psi(u)
+        J = self.B @ (L + self.C) + 3 * self.CUBIC * np.diag(w * w)
+        J[:, :2] += np.outer(self.B @ (dL @ w), dpsi)
+        return J
+
+    def load_residual(self, u, t):
+        w = u - self.state(t)
+        L, _ = self._local(u)
+        return -(self.B @ (L + self.C) + 3 * self.CUBIC * np.diag(w * w)) @ self.state_rate(t)
+
+    def relaxation(self, u, t):
+        return self._in_pattern(self.B)
+
+    def _in_pattern(self, M):
+        P = self.pattern
+        rows = np.repeat(np.arange(self.n), np.diff(P.indptr))
+        return np.asarray(M, float)[rows, P.indices]
+
+    def split(self, J):
+        """``(pattern data, (U, V))`` of a dense Jacobian of the low-rank variant: the band, and
+        :data:`SHIFT` on the coupled rows' diagonal (without it the band is singular at the Hopf
+        point, where the pair's columns hold only ``alpha B``), taken back in ``U V^T``."""
+        rows = list(self.COUPLED)
+        shift = np.zeros((self.n, self.n))
+        shift[rows, rows] = self.SHIFT
+        rest = np.where(self.band, 0.0, J) - shift
+        others = np.setdiff1d(np.arange(self.n), rows)
+        if np.any(rest[others]):
+            raise AssertionError("the Jacobian has entries outside the band in rows other than COUPLED")
+        return self._in_pattern(J + shift), (np.eye(self.n)[:, rows], rest[rows].T.copy())
+
+    def evaluate(self, u, t, order=2):
+        ev = super().evaluate(u, t, min(order, 1))
+        if order >= 2:
+            J = self.jacobian(np.asarray(u, float), t)
+            if self.low_rank:
+                ev.hessian, ev.low_rank = self.split(J)
+            else:
+                ev.hessian = self._in_pattern(J)
+        return ev
+
+
+class FadingHopf(DriftingHopf):
+    """:class:`DriftingHopf` whose frequency falls to zero at ``p = 1``: ``omega(p)^2 =
+    omega0^2 (1 - p)``. At ``p = 1`` the pair meets at zero in a Jordan block (``L``'s critical
+    block ``[[0, 1], [0, 0]]`` at ``t = t_c``): a Bogdanov-Takens point at ``(p, t) = (1, a +
+    b)``."""
+
+    def frequency_squared(self) -> float:
+        return self.omega0**2 * (1.0 - self.p)
+
+
+class FoldingHopf(DriftingHopf):
+    """:class:`DriftingHopf` whose Hopf curve folds in ``p``: ``alpha = (p_f - p) - (psi -
+    a)^2``, so that the steady state is stable for ``|t - a| < sqrt(p_f - p)`` and has a Hopf
+    point at either end (frequency ``omega(p)`` at both), ``t = a -+ sqrt(p_f - p)``
+    (:meth:`hopf_time`: the lower one); the two meet at ``p = p_f`` and there is none past it."""
+
+    def __init__(self, p=0.0, *, p_f=0.5, **kw):
+        self.p_f = float(p_f)
+        super().__init__(p, **kw)
+
+    def hopf_time(self) -> float:
+        return self.a - np.sqrt(self.p_f - self.p)
+
+    def alpha(self, psi):
+        return (self.p_f - self.p) - (psi - self.a) ** 2, -2.0 * (psi - self.a)

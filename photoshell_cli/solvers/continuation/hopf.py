@@ -1,0 +1,776 @@
+"""A Hopf point of a non-potential problem, located at a fixed second parameter and followed in it.
+
+A non-potential problem (``potential`` False, :mod:`..problem`) has steady states ``F(u; t) =
+0`` along its load ``t`` and near them the motion ``B du/ds = -J du`` (:mod:`..relaxation`):
+its modes ``exp(lambda s) v`` solve ``J v = mu B v``, ``lambda = -mu``. A Hopf point is a
+load ``t`` where a complex pair ``lambda = +-i omega`` crosses the imaginary axis: the matrix
+
+    ``A(t, omega) = J(u(t), t) - i omega B(u(t), t)``
+
+is singular, ``u(t)`` the steady state at ``t``. The path follower finds one along ``t``
+(:class:`.events.RateCrossing`, a :class:`..records.Hopf`); here it is located by Newton's
+method on the two real unknowns ``(t, omega)`` and followed in a second parameter ``p`` of
+the problem's family (``family(p)`` builds the problem: the model is immutable).
+
+**The minimally augmented system** (Govaerts, *Numerical Methods for Bifurcations of
+Dynamical Equilibria*, SIAM 2000, ch. 4; Kuznetsov, *Elements of Applied Bifurcation
+Theory*, 3rd ed., sec. 10.2; BifurcationKit.jl's Hopf problem is the same idea). With two
+borders ``b, c`` (complex, unit 2-norm) the bordered matrix and its solutions
+
+    ``M = [[A, b], [c^H, 0]]``,  ``M [v; g] = [0; 1]``,  ``[w^H, g] M = [0, 1]``
+
+define a complex scalar ``g(t, omega)`` (the same in both) that is zero exactly where ``A``
+is singular (``M`` stays regular there while ``c`` is not orthogonal to ``A``'s null vector
+nor ``b`` to its left one); ``v`` is then the critical mode (``A v = 0``, ``c^H v = 1``) and
+``w`` the adjoint one (``A^H w = 0``, ``b^H w = 1``). Differentiating ``M`` gives
+``dg = -w^H dA v``, so
+
+* ``dg/domega = i w^H B v``, exact;
+* ``dg/dt = -w^H (dA/dt) v``, with ``dA/dt`` the derivative along the steady states: ``J``
+  and ``B`` move with ``t`` and with the state, ``du/dt = -J^-1 dF/dt``
+  (``problem.load_derivative``). That would need the second derivatives of ``F``, which the
+  protocol has not; it is the central difference along the state's tangent,
+  ``(A(u + h du/dt, t + h) - A(u - h du/dt, t - h)) v / (2 h)``, ``h = time_difference
+  max(|t|, 1)``: its truncation error is ``h^2/6`` times the third derivative of ``A v``
+  along the tangent, its rounding about ``eps ||A|| / h`` (1e-8 and 1e-12 relative at the
+  default 1e-4). The states ``u +- h du/dt`` are not solved again: the difference of two
+  states off the curve by ``O(h^2)`` each is still ``O(h^2)`` off the derivative. The
+  difference only slows Newton's last step (its error is in the Jacobian, not in ``g``):
+  the point located is where ``g = 0`` to the tolerance.
+
+Newton on ``(Re g, Im g) = 0`` in ``(t, omega)``: each iteration solves the steady state at
+``t`` (:func:`..newton.solve`, from the tangent predictor ``u + dt du/dt``), factorises
+``J`` there (one real factorisation: the tangent), factorises ``A - U V^T`` (below) with
+SciPy's SuperLU in complex arithmetic (one complex factorisation), and solves ``A z = b``,
+``A^H y = c``: ``g = -1 / (c^H z)``, ``v = z / (c^H z)``, ``w = y / (b^H y)``. Block
+elimination is inverse iteration here: the directions of ``z`` and ``y`` are accurate however
+nearly singular ``A`` is, and ``g`` is the bordered system's of a matrix within rounding of
+``A``. The borders then become the last ``w`` and ``v`` (normalised: the best borders,
+Govaerts sec. 3.3); at a start they are found by :data:`INVERSE_ITERATIONS` of inverse
+iteration on ``A`` and ``A^H`` from the start's mode, or from a fixed random vector. The
+iteration has converged when its step is below ``tolerance`` relative (``omega`` to
+``|omega|``, ``t`` to ``max(|t|, 1)``); the point returned is the last one solved (its state,
+modes and ``g`` all at its ``(t, omega)``), within one step, so within the tolerance, of the
+root. It fails (:class:`~photoshell_cli.errors.ConvergenceError`, naming why) when a steady
+state cannot be solved, when ``omega`` falls through zero or to :data:`LOST_FREQUENCY` of its
+start (a real eigenvalue crosses there, a fold or a branch point, not a Hopf pair), or after
+``max_iterations``.
+
+**A low-rank part of the Jacobian.** An evaluation may carry ``low_rank = (U, V)``, real
+``(n, k)`` arrays: the Jacobian is ``hessian_matrix(problem, ev.hessian) + U V^T`` (a non-local
+coupling outside the pattern). Every solve with ``J`` (Newton's, the tangent's) and with
+``A`` applies it by the Woodbury identity on the factorisation of the pattern part ``S``:
+``(S + U V^T)^-1 r = S^-1 r - Z (I + V^T Z)^-1 V^T S^-1 r``, ``Z = S^-1 U`` (``k`` more solves
+per factorisation, a ``k x k`` dense system), and ``(S + U V^T)^-H`` with ``U`` and ``V``
+exchanged. (:func:`..newton.solve` does not read ``low_rank``: the state's Newton here is
+given a factor that applies it, :class:`WoodburyFactor`.)
+
+**Following in p** (natural-parameter continuation; Allgower & Georg, *Introduction to
+Numerical Continuation Methods*, SIAM 2003, ch. 1): from a start located at ``p0``, each
+point at ``p + h`` is corrected as above from the secant predictor through the last two
+points in ``(t, omega^2, u)`` (the first step from the start itself), with the last point's
+modes as borders. ``h`` is sized by the path follower's rule (:class:`.steps.StepControl`:
+grown by ``grow`` after an easy point, at most ``easy_iterations`` Newton iterations without
+a cut, up to ``max_step``; halved when the correction fails, down to ``min_step`` and at most
+``max_cuts`` times; landing on the range's end). A corrected point whose mode has turned
+away from the last one (``|c^H v| <`` :data:`MODE_OVERLAP`) jumped to another pair and is a
+failed correction.
+
+A **Bogdanov-Takens point** ends a Hopf curve: the pair meets at zero in a Jordan block
+and ``omega`` falls like ``sqrt(p_BT - p)``, while ``omega^2`` goes smoothly through zero
+(Kuznetsov sec. 8.4). Both derivatives of ``g`` vanish like ``omega`` there (``w^H B v -> 0``,
+the Jordan chain), so the curve is approached, not crossed: the steps are held so that the
+secant of ``omega^2`` predicts at least ``bt_approach^2`` of the last ``omega^2`` (``omega``
+halves per step at the default), and the curve stops with ``"bogdanov_takens"`` once
+``omega`` is below ``bt_frequency`` times the largest on the curve (or the approach would
+need a step below ``min_step``). The BT point is estimated by the root of that secant (exact
+where ``omega^2`` is linear in ``p``, else to the square of the last step) and ``t`` on the
+secant of ``t`` there. The other ends: ``"end"`` (the range's end reached), ``"correction_failed"``
+(no correction at the smallest step: a fold of the curve in ``p``, or a lost steady state),
+``"max_points"``.
+
+**Costs** (each point's, failed tries included, in :class:`HopfPoint`): per Newton iteration
+the state's Newton (its real factorisations; one or two iterations from the tangent predictor
+near convergence), one real factorisation of ``J`` for the tangent, one complex
+factorisation, ``2 + 2k`` complex solves (``k`` the low rank; a start's inverse iterations add
+``2 INVERSE_ITERATIONS``), three relaxation matrices and two evaluations besides the
+Newton's. A curve point from the secant predictor takes three to four iterations on the toys
+(tests/solvers/test_hopf_curve.py).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time as _time
+import weakref
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ...errors import ConvergenceError
+from ..linear import Factor
+from ..newton import NewtonOptions, solve
+from ..problem import hessian_matrix
+from ..records import HopfCurve
+from ..unsymmetric import make_unsymmetric_solver
+from .steps import StepControl
+
+#: Newton steps on ``(t, omega)`` below this (relative: module doc) end the iteration.
+TOLERANCE = 1e-10
+#: Newton iterations on ``(t, omega)`` at most.
+MAX_ITERATIONS = 12
+#: The step of the central difference of ``A`` along the state's tangent, times ``max(|t|, 1)``.
+TIME_DIFFERENCE = 1e-4
+#: Inverse iterations on ``A`` and ``A^H`` for a start's borders.
+INVERSE_ITERATIONS = 3
+#: A located frequency below this times its start's: a real eigenvalue crosses, not a pair.
+LOST_FREQUENCY = 1e-3
+#: A Newton step on ``(t, omega)`` (relative, as the tolerance) longer than this times the one
+#: before it fails the iteration: it does not contract (a bad start, no Hopf point near).
+CONTRACTION = 1.0
+#: Halvings of a Newton step on ``(t, omega)`` whose steady state cannot be solved.
+STATE_HALVINGS = 4
+#: A corrected point whose mode has ``|c^H v|`` below this against the last one has jumped.
+MODE_OVERLAP = 0.3
+#: A step may lower the predicted frequency to this fraction of the last one, at most.
+BT_APPROACH = 0.5
+#: The curve ends at a Bogdanov-Takens point once the frequency is below this fraction of
+#: the largest on the curve.
+BT_FREQUENCY = 1e-3
+#: Points of a curve at most.
+MAX_POINTS = 2000
+#: The p-step rule's defaults (the path follower's, solvers/continuation/steps.py).
+GROW, EASY_ITERATIONS, MAX_CUTS = 1.5, 4, 12
+#: The stop reasons of a curve (module doc).
+STOPS = ("end", "bogdanov_takens", "correction_failed", "max_points")
+
+
+@dataclass(frozen=True)
+class HopfOptions:
+    """How a Hopf point is located (module doc). ``newton`` is the steady state's Newton
+    (the case's ``[solver]``); ``solver`` the real non-symmetric backend
+    (:func:`..unsymmetric.make_unsymmetric_solver`)."""
+
+    newton: NewtonOptions
+    tolerance: float = TOLERANCE
+    max_iterations: int = MAX_ITERATIONS
+    time_difference: float = TIME_DIFFERENCE
+    solver: str = "superlu"
+
+
+@dataclass(frozen=True)
+class CurveOptions:
+    """How a Hopf point is followed in ``p`` (module doc): the p-steps (as the path
+    follower's, :class:`.steps.StepControl`) and the approach to a Bogdanov-Takens point."""
+
+    step: float
+    min_step: float
+    max_step: float
+    grow: float = GROW
+    easy_iterations: int = EASY_ITERATIONS
+    max_cuts: int = MAX_CUTS
+    bt_approach: float = BT_APPROACH
+    bt_frequency: float = BT_FREQUENCY
+    max_points: int = MAX_POINTS
+
+
+@dataclass
+class HopfStart:
+    """Where a Hopf point is sought: a load ``time``, a ``frequency`` ``omega > 0``, a state
+    near the steady state there, and optionally the critical mode (complex: of ``J - i omega
+    B`` or of its conjugate, whichever fits better)."""
+
+    time: float
+    frequency: float
+    state: np.ndarray
+    mode: np.ndarray | None = None
+
+    @classmethod
+    def from_record(cls, record) -> "HopfStart":
+        """The start a path's :class:`..records.Hopf` gives (its ``state`` and ``mode``, kept on
+        the record by :class:`.events.RateCrossing`, where it has them)."""
+        state = getattr(record, "state", None)
+        if state is None:
+            raise ValueError("the Hopf record holds no state (one read back from a file has none): "
+                             "give the steady state at its time")
+        return cls(float(record.time), abs(float(record.frequency)), np.asarray(state, float),
+                   getattr(record, "mode", None))
+
+
+@dataclass
+class HopfPoint:
+    """A located Hopf point, and what locating it cost."""
+
+    time: float
+    frequency: float
+    #: (n,) the steady state at ``time``, its tangent ``du/dt``
+    state: np.ndarray
+    tangent: np.ndarray
+    #: (n,) complex: the critical mode ``v`` (``(J - i omega B) v = 0``, unit 2-norm) and the
+    #: adjoint ``w`` (``(J - i omega B)^H w = 0``, unit 2-norm)
+    mode: np.ndarray
+    adjoint: np.ndarray
+    #: ``|g| / ||A||_1``: the bordered system's value against the matrix's scale
+    residual: float
+    #: the steady state's relative residual ``||F|| / ||force_scale||``
+    state_residual: float
+    #: Newton iterations on ``(t, omega)`` (each one complex factorisation), of the state's
+    #: Newton in all, real and complex factorisations, evaluations (``evaluate`` and
+    #: ``relaxation`` calls), wall time (s); a curve point's include its failed tries
+    iterations: int = 0
+    newton_iterations: int = 0
+    factorizations: int = 0
+    complex_factorizations: int = 0
+    evaluations: int = 0
+    wall_time: float = 0.0
+    #: the second parameter (on a curve), the failed tries before it, the p-step taken
+    parameter: float | None = None
+    cuts: int = 0
+    step: float = 0.0
+    #: ``(t, omega, |g| / ||A||_1)`` at each iteration
+    history: list = field(default_factory=list)
+
+    def costs(self) -> dict:
+        return {k: getattr(self, k) for k in ("iterations", "newton_iterations", "factorizations",
+                                              "complex_factorizations", "evaluations", "wall_time")}
+
+
+@dataclass
+class HopfCurveResult:
+    """A Hopf point followed in ``p``: its points (the start's first), why it stopped, and the
+    Bogdanov-Takens point it stopped at (``(p, t)``, None elsewhere)."""
+
+    points: list
+    stop: str
+    note: str
+    bogdanov_takens: tuple | None = None
+    wall_time: float = 0.0
+
+    @property
+    def parameters(self) -> np.ndarray:
+        return np.array([q.parameter for q in self.points])
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.array([q.time for q in self.points])
+
+    @property
+    def frequencies(self) -> np.ndarray:
+        return np.array([q.frequency for q in self.points])
+
+    def total(self, name: str):
+        """A cost summed over the points (:meth:`HopfPoint.costs`' names)."""
+        return sum(getattr(q, name) for q in self.points)
+
+    def record(self) -> HopfCurve:
+        """The curve as a :class:`..records.HopfCurve` (what the output layer writes)."""
+        pts = self.points
+        bt = self.bogdanov_takens
+        return HopfCurve(
+            parameter=[float(q.parameter) for q in pts], time=[float(q.time) for q in pts],
+            frequency=[float(q.frequency) for q in pts], residual=[float(q.residual) for q in pts],
+            state_residual=[float(q.state_residual) for q in pts], iterations=[q.iterations for q in pts],
+            newton_iterations=[q.newton_iterations for q in pts], factorizations=[q.factorizations for q in pts],
+            complex_factorizations=[q.complex_factorizations for q in pts],
+            evaluations=[q.evaluations for q in pts], wall_times=[float(q.wall_time) for q in pts],
+            cuts=[q.cuts for q in pts], stop=self.stop, note=self.note,
+            bogdanov_takens_parameter=None if bt is None else float(bt[0]),
+            bogdanov_takens_time=None if bt is None else float(bt[1]),
+            total_factorizations=int(self.total("factorizations")),
+            total_complex_factorizations=int(self.total("complex_factorizations")),
+            wall_time=float(self.wall_time))
+
+    def as_dict(self) -> dict:
+        """Plain JSON-safe dict of :meth:`record` (``kind`` ``"hopf_curve"``; no load's
+        description: :meth:`..records.Record.to_dict` adds that)."""
+        from ..records import _clean
+
+        rec = self.record()
+        return _clean({"kind": rec.kind, **asdict(rec)})
+
+
+# -- linear algebra --------------------------------------------------------------------------
+class _Woodbury:
+    """``(S + U V^T)^-1`` from a solve with ``S`` (module doc); ``solve_h`` (optional) solves
+    with ``S^H`` for ``(S + U V^T)^-H``."""
+
+    def __init__(self, solve, U, V, dtype, solve_h=None):
+        self.U, self.V = np.asarray(U, float), np.asarray(V, float)
+        k = self.U.shape[1]
+        self._solve, self._solve_h = solve, solve_h
+        self.Z = np.asarray(solve(self.U.astype(dtype)))
+        self.Z = self.Z.reshape(len(self.U), k)
+        self.cap = np.eye(k) + self.V.T @ self.Z
+        self.Zh = self.cap_h = None
+        if solve_h is not None:
+            self.Zh = np.asarray(solve_h(self.V.astype(dtype))).reshape(len(self.V), k)
+            self.cap_h = np.eye(k) + self.U.T @ self.Zh
+
+    def correct(self, x):
+        """``S^-1 r`` (``x``) to ``(S + U V^T)^-1 r``."""
+        return x - self.Z @ np.linalg.solve(self.cap, self.V.T @ x)
+
+    def correct_h(self, x):
+        """``S^-H r`` to ``(S + U V^T)^-H r``."""
+        return x - self.Zh @ np.linalg.solve(self.cap_h, self.U.T @ x)
+
+
+class WoodburyFactor:
+    """A :class:`..linear.Factor` (what :func:`..newton.solve` asks of one: ``exact``,
+    ``solve``, ``holds``, ``count``, ``seconds``) of ``J = S + U V^T``: it factorises the pattern
+    part ``S`` and applies the low-rank part of the evaluation that ``S`` came from by the
+    Woodbury identity. The evaluations are :class:`_Evaluations`', which hand it each
+    ``(U, V)`` with the array of its pattern part (:meth:`register`; held by weak reference:
+    an array no longer alive cannot be factorised)."""
+
+    def __init__(self, factor: Factor):
+        self.factor = factor
+        self._known: list[tuple[weakref.ref, tuple]] = []
+        self._w = None
+
+    @property
+    def count(self):
+        return self.factor.count
+
+    @property
+    def seconds(self):
+        return self.factor.seconds
+
+    def holds(self, key) -> bool:
+        return self.factor.holds(key)
+
+    def register(self, data, low_rank):
+        self._known = [(r, lr) for r, lr in self._known if r() is not None]
+        self._known.append((weakref.ref(data), low_rank))
+
+    def low_rank_of(self, data):
+        return next((lr for r, lr in self._known if r() is data), None)
+
+    def exact(self, data, key=None):
+        neg = self.factor.exact(data, key)
+        lr = self.low_rank_of(data)
+        self._w = None if lr is None else _Woodbury(self.factor.solve, lr[0], lr[1], float)
+        return neg
+
+    def solve(self, rhs):
+        x = self.factor.solve(rhs)
+        return x if self._w is None else self._w.correct(x)
+
+
+class _Evaluations:
+    """The problem as the state's Newton sees it: its evaluations counted, and each one's
+    ``low_rank`` handed to the :class:`WoodburyFactor` instead (so that no solver applies it
+    twice)."""
+
+    def __init__(self, problem, factor: WoodburyFactor):
+        self._problem, self._factor = problem, factor
+        self.count = 0
+
+    def __getattr__(self, name):
+        return getattr(self._problem, name)
+
+    def evaluate(self, u, t, order=2):
+        ev = self._problem.evaluate(u, t, order)
+        self.count += 1
+        lr = getattr(ev, "low_rank", None)
+        if lr is not None:
+            ev = copy.copy(ev)
+            ev.low_rank = None
+            if ev.hessian is not None:
+                self._factor.register(ev.hessian, lr)
+        return ev
+
+    def relaxation(self, u, t):
+        self.count += 1
+        return self._problem.relaxation(u, t)
+
+
+class ShiftedFactor:
+    """``A = J - i omega B`` factorised (``J`` its pattern part plus ``low_rank``'s ``U V^T``,
+    applied by the Woodbury identity): :meth:`solve` is ``A^-1 r``, :meth:`solve_h`
+    ``A^-H r``, :meth:`matvec` ``A x``. One complex SuperLU factorisation of the pattern part."""
+
+    def __init__(self, problem, jacobian, relaxation, omega: float, low_rank=None):
+        import scipy.sparse.linalg as sla
+
+        J = hessian_matrix(problem, jacobian)
+        B = hessian_matrix(problem, relaxation)
+        self.S = (J.astype(complex) - 1j * float(omega) * B).tocsc()
+        self.low_rank = low_rank
+        try:
+            self.lu = sla.splu(self.S)
+        except RuntimeError as exc:   # an exactly singular pattern part
+            raise FloatingPointError(f"SuperLU (complex): {exc}") from None
+        self._w = None
+        if low_rank is not None:
+            self._w = _Woodbury(self.lu.solve, low_rank[0], low_rank[1], complex,
+                                solve_h=lambda r: self.lu.solve(r, trans="H"))
+
+    def solve(self, r):
+        x = self.lu.solve(np.asarray(r, complex))
+        return x if self._w is None else self._w.correct(x)
+
+    def solve_h(self, r):
+        x = self.lu.solve(np.asarray(r, complex), trans="H")
+        return x if self._w is None else self._w.correct_h(x)
+
+    def matvec(self, x):
+        y = self.S @ x
+        if self.low_rank is not None:
+            U, V = self.low_rank
+            y = y + U @ (V.T @ x)
+        return y
+
+    def scale(self) -> float:
+        """``||A||_1`` (the low-rank part's by its bound ``max_j sum_i |U_i| . |V_j|``)."""
+        s = float(abs(self.S).sum(axis=0).max())
+        if self.low_rank is not None:
+            U, V = self.low_rank
+            s += float(np.max(np.abs(V) @ np.abs(U).sum(axis=0)))
+        return s
+
+
+def _normalised(x):
+    n = float(np.linalg.norm(x))
+    return x / n if n > 0.0 else x
+
+
+# -- locating a point -------------------------------------------------------------------------
+class _Failed(Exception):
+    """A correction failed (the caller raises or cuts the step)."""
+
+
+@dataclass
+class _Solved:
+    """One evaluation of the Hopf system at ``(t, omega)``."""
+
+    t: float
+    omega: float
+    u: np.ndarray
+    ut: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    g: complex
+    gt: complex
+    gw: complex
+    residual: float
+    state_residual: float
+
+
+class _Locator:
+    """Newton on ``(t, omega)`` for one problem (module doc), with its own factorisations and
+    counts."""
+
+    def __init__(self, problem, options: HopfOptions):
+        if getattr(problem, "potential", True):
+            raise ValueError("a Hopf point needs a non-potential problem (potential = False, with a "
+                             "relaxation matrix): an energy's equilibria have real growth rates")
+        self.problem, self.options = problem, options
+        solver = make_unsymmetric_solver(options.solver, problem.pattern)
+        self.factor = WoodburyFactor(Factor(solver, problem.pattern))
+        self.view = _Evaluations(problem, self.factor)
+        self.newton_iterations = 0
+        self.complex_factorizations = 0
+
+    # -- one evaluation --------------------------------------------------------------
+    def _state(self, u0, t):
+        r = solve(self.view, u0, t, self.factor, self.options.newton)
+        self.newton_iterations += r.iterations
+        if not r.converged:
+            raise _Failed(f"no steady state at load {t:.12g}: {r.reason}")
+        return r
+
+    def _evaluation(self, u, t):
+        """``(hessian data, low rank)`` at ``(u, t)``."""
+        ev = self.view.evaluate(u, t, 2)
+        return ev.hessian, self.factor.low_rank_of(ev.hessian)
+
+    def _shifted(self, jac, lr, relax, omega):
+        try:
+            op = ShiftedFactor(self.problem, jac, relax, omega, lr)
+        except FloatingPointError:
+            # exactly singular (a toy's exact Hopf point): a hair away from it
+            op = ShiftedFactor(self.problem, jac, relax, omega * (1.0 + 1e-13), lr)
+            self.complex_factorizations += 1
+        self.complex_factorizations += 1
+        return op
+
+    def evaluate(self, t, omega, u0, borders, mode=None) -> tuple[_Solved, tuple]:
+        """The Hopf system at ``(t, omega)`` from the state ``u0``; ``borders`` ``(b, c)`` or
+        None (a start's: by inverse iteration, from ``mode`` where given). Returns the
+        evaluation and the borders it used."""
+        r = self._state(u0, t)
+        u = r.u
+        ev = r.evaluation
+        jac = ev.hessian
+        if jac is None:
+            jac, lr = self._evaluation(u, t)
+        else:
+            lr = self.factor.low_rank_of(jac)
+        relax = self.view.relaxation(u, t)
+        try:
+            self.factor.exact(jac)
+        except (FloatingPointError, RuntimeError) as exc:
+            raise _Failed(f"the Jacobian at load {t:.12g} cannot be factorised: {exc}") from None
+        ut = -self.factor.solve(self.problem.load_derivative(u, t))
+        op = self._shifted(jac, lr, relax, omega)
+        if borders is None:
+            borders = self._start_borders(op, mode)
+        b, c = borders
+        z, y = op.solve(b), op.solve_h(c)
+        cz, by = np.vdot(c, z), np.vdot(b, y)
+        if cz == 0.0 or by == 0.0 or not (np.all(np.isfinite(z)) and np.all(np.isfinite(y))):
+            raise _Failed(f"the bordered system at load {t:.12g}, omega {omega:.12g} is singular")
+        g = -1.0 / cz
+        v, w = z / cz, y / by
+        B = hessian_matrix(self.problem, relax)
+        gw = 1j * np.vdot(w, B @ v)
+        # dA/dt v along the tangent (u + h u_t, t + h): central difference (module doc)
+        h = self.options.time_difference * max(abs(t), 1.0)
+        Av = []
+        for s in (1.0, -1.0):
+            us, ts = u + s * h * ut, t + s * h
+            jac_s, lr_s = self._evaluation(us, ts)
+            y_s = hessian_matrix(self.problem, jac_s) @ v - 1j * omega * (
+                hessian_matrix(self.problem, self.view.relaxation(us, ts)) @ v)
+            if lr_s is not None:
+                y_s = y_s + lr_s[0] @ (lr_s[1].T @ v)
+            Av.append(y_s)
+        gt = -np.vdot(w, (Av[0] - Av[1]) / (2.0 * h))
+        scale = op.scale()
+        return _Solved(t, omega, u, ut, v, w, complex(g), complex(gt), complex(gw),
+                       abs(g) / scale if scale > 0 else math.inf, float(r.residual)), borders
+
+    def _start_borders(self, op: ShiftedFactor, mode):
+        """``(b, c)`` at a start: inverse iteration on ``A`` (from ``mode`` or its conjugate,
+        whichever ``A`` maps to less, else a fixed random vector) and on ``A^H``."""
+        n = self.problem.n
+        rng = np.random.default_rng(0)
+        random = rng.standard_normal(n) + 1j * rng.standard_normal(n)
+        c = random
+        if mode is not None:
+            m = np.asarray(mode, complex)
+            if np.any(m):
+                c = min((m, np.conj(m)), key=lambda x: float(np.linalg.norm(op.matvec(x)) / np.linalg.norm(x)))
+        c = _normalised(c)
+        b = _normalised(np.conj(random[::-1]))
+        for _ in range(INVERSE_ITERATIONS):
+            c = _normalised(op.solve(c))
+            b = _normalised(op.solve_h(b))
+        if not (np.all(np.isfinite(b)) and np.all(np.isfinite(c))):
+            raise _Failed("inverse iteration for the borders gave non-finite values")
+        return b, c
+
+    # -- Newton on (t, omega) ----------------------------------------------------------
+    def locate(self, t, omega, u0, borders=None, mode=None) -> tuple[_Solved, int, list]:
+        """``(solved, iterations, history)`` of Newton on ``(t, omega)``; raises :class:`_Failed`."""
+        o = self.options
+        omega0 = float(omega)
+        if not omega0 > 0.0:
+            raise ValueError(f"a Hopf point's frequency must be positive, got {omega!r}")
+        history = []
+        last, last_size = None, math.inf   # (solved, step) of the last iterate solved, the step's size
+        halvings = 0
+        it = 0
+        u_start = np.asarray(u0, float)
+        while it < o.max_iterations:
+            it += 1
+            try:
+                e, borders = self.evaluate(t, omega, u_start, borders, mode)
+            except _Failed:
+                if last is None or halvings >= STATE_HALVINGS:
+                    raise
+                halvings += 1   # the state is lost at the new load: half the step from the last
+                prev, step = last
+                step = 0.5 * step
+                last, last_size = (prev, step), 0.5 * last_size
+                t, omega = prev.t + step[0], prev.omega + step[1]
+                u_start = prev.u + step[0] * prev.ut
+                continue
+            halvings = 0
+            history.append((e.t, e.omega, e.residual))
+            jac = np.array([[e.gt.real, e.gw.real], [e.gt.imag, e.gw.imag]])
+            try:
+                step = np.linalg.solve(jac, -np.array([e.g.real, e.g.imag]))
+            except np.linalg.LinAlgError:
+                raise _Failed(f"the Hopf system is singular at load {e.t:.12g}, omega {e.omega:.12g} "
+                              "(a Bogdanov-Takens point?)") from None
+            if not np.all(np.isfinite(step)):
+                raise _Failed(f"the Newton step at load {e.t:.12g} is not finite")
+            borders = (_normalised(e.w), _normalised(e.v))
+            size = max(abs(step[0]) / max(abs(e.t), 1.0), abs(step[1]) / abs(e.omega))
+            if last is not None and size > CONTRACTION * last_size:
+                raise _Failed(f"the Newton iteration does not contract at load {e.t:.12g}, omega {e.omega:.12g} "
+                              f"(a step of {size:.3g} after one of {last_size:.3g}, relative)")
+            if abs(step[0]) <= o.tolerance * max(abs(e.t), 1.0) and abs(step[1]) <= o.tolerance * abs(e.omega):
+                if e.omega < LOST_FREQUENCY * omega0:
+                    raise _Failed(f"the frequency fell to {e.omega:.3g} (from {omega0:.6g}): a real eigenvalue "
+                                  f"crosses zero at load {e.t:.12g} (a fold or a branch point), not a Hopf pair")
+                return e, it, history
+            if e.omega + step[1] <= 0.0:
+                raise _Failed(f"the frequency fell through zero (omega {e.omega:.6g}, step {step[1]:.3g} at load "
+                              f"{e.t:.12g}): no Hopf pair near the start (a real eigenvalue crossing is near)")
+            last, last_size = (e, step), size
+            t, omega = e.t + step[0], e.omega + step[1]
+            u_start = e.u + step[0] * e.ut
+        raise _Failed(f"no convergence in {o.max_iterations} iterations (last load {t:.12g}, omega {omega:.12g})")
+
+    def point(self, solved: _Solved, iterations, history, wall, evaluations0=0, factorizations0=0,
+              newton0=0, complex0=0) -> HopfPoint:
+        return HopfPoint(
+            time=float(solved.t), frequency=float(solved.omega), state=solved.u, tangent=solved.ut,
+            mode=_normalised(solved.v), adjoint=_normalised(solved.w), residual=float(solved.residual),
+            state_residual=solved.state_residual, iterations=iterations,
+            newton_iterations=self.newton_iterations - newton0,
+            factorizations=self.factor.count - factorizations0,
+            complex_factorizations=self.complex_factorizations - complex0,
+            evaluations=self.view.count - evaluations0, wall_time=wall, history=history)
+
+
+def locate_hopf(problem, start: HopfStart, options: HopfOptions) -> HopfPoint:
+    """The Hopf point of ``problem`` (non-potential) next to ``start``, by Newton on the
+    minimally augmented system (module doc). Raises
+    :class:`~photoshell_cli.errors.ConvergenceError` (with ``time``) when there is none to find
+    from there."""
+    clock = _time.perf_counter()
+    loc = _Locator(problem, options)
+    try:
+        solved, it, history = loc.locate(start.time, start.frequency, start.state, mode=start.mode)
+    except _Failed as exc:
+        raise ConvergenceError(f"no Hopf point found from load {start.time:.12g}, omega {start.frequency:.12g}: "
+                               f"{exc}", time=start.time) from None
+    return loc.point(solved, it, history, _time.perf_counter() - clock)
+
+
+# -- following in p ----------------------------------------------------------------------------
+def _secant(x1, x0, r):
+    return x1 + r * (x1 - x0)
+
+
+class _Costs:
+    """What the tries of one curve point cost, failed ones included."""
+
+    def __init__(self):
+        self.newton = self.factorizations = self.complex = self.evaluations = 0
+        self.clock = _time.perf_counter()
+
+    def add(self, loc: _Locator):
+        self.newton += loc.newton_iterations
+        self.factorizations += loc.factor.count
+        self.complex += loc.complex_factorizations
+        self.evaluations += loc.view.count
+
+    def onto(self, point: HopfPoint, *, add=False):
+        """Write the costs onto ``point`` (``add``: to what it holds)."""
+        keep = add
+        point.newton_iterations = self.newton + (point.newton_iterations if keep else 0)
+        point.factorizations = self.factorizations + (point.factorizations if keep else 0)
+        point.complex_factorizations = self.complex + (point.complex_factorizations if keep else 0)
+        point.evaluations = self.evaluations + (point.evaluations if keep else 0)
+        point.wall_time = _time.perf_counter() - self.clock + (point.wall_time if keep else 0.0)
+
+
+def follow_hopf(family, p_range: tuple, start: HopfStart, options: HopfOptions,
+                curve: CurveOptions) -> HopfCurveResult:
+    """Follow the Hopf point of ``family(p)`` from ``start`` (near a Hopf point at ``p =
+    p_range[0]``) toward ``p_range[1]`` (either way) by natural-parameter continuation (module
+    doc). The start is located first: :class:`~photoshell_cli.errors.ConvergenceError` when it
+    is not near a Hopf point. Later failures end the curve (its ``stop``, one of :data:`STOPS`,
+    and ``note``)."""
+    clock = _time.perf_counter()
+    p0, p1 = float(p_range[0]), float(p_range[1])
+    sign = 1.0 if p1 >= p0 else -1.0
+    span = abs(p1 - p0)
+    first = locate_hopf(family(p0), start, options)
+    first.parameter = p0
+    points = [first]
+    steps = StepControl(curve, start=0.0, end=span, grid=False, stretch=0.25, span_floor=max(span, 1e-300))
+    s, h = 0.0, curve.step
+    omega_max = first.frequency
+    stop, note, bt = "end", f"reached the end of the range at p = {p1:.12g}", None
+    while not steps.done(s):
+        if len(points) >= curve.max_points:
+            stop, note = "max_points", f"stopped after {curve.max_points} points (curve.max_points)"
+            break
+        last = points[-1]
+        prev = points[-2] if len(points) > 1 else None
+        borders = (last.adjoint, last.mode)
+        # omega^2 against the distance travelled in p: its secant's slope
+        slope = None if prev is None else \
+            (last.frequency**2 - prev.frequency**2) / (sign * (last.parameter - prev.parameter))
+        costs, cuts, why = _Costs(), 0, ""
+        while True:
+            dh = h
+            if slope is not None and slope < 0.0:
+                # the step that lowers the predicted omega to bt_approach of the last one
+                reach = (1.0 - curve.bt_approach**2) * last.frequency**2 / -slope
+                if reach < curve.min_step:
+                    why = "bt"
+                    break
+                dh = min(dh, reach)
+            s_next = steps.land(s, dh)
+            taken = s_next - s
+            p = p0 + sign * s_next
+            if prev is None:
+                t_pred, k_pred, u_pred = last.time, last.frequency**2, last.state
+            else:
+                r = taken / (sign * (last.parameter - prev.parameter))
+                t_pred = _secant(last.time, prev.time, r)
+                k_pred = _secant(last.frequency**2, prev.frequency**2, r)
+                u_pred = _secant(last.state, prev.state, r)
+            omega_pred = math.sqrt(max(k_pred, (curve.bt_approach * last.frequency) ** 2))
+            loc = _Locator(family(p), options)
+            try:
+                solved, it, history = loc.locate(t_pred, omega_pred, u_pred, borders=borders)
+                overlap = abs(np.vdot(borders[1], _normalised(solved.v)))
+                if overlap < MODE_OVERLAP:
+                    raise _Failed(f"the mode turned away from the last point's (overlap {overlap:.3g}): "
+                                  "the correction jumped to another pair")
+            except _Failed as exc:
+                costs.add(loc)
+                cuts += 1
+                h = 0.5 * dh
+                if steps.exhausted(cuts, h):
+                    why = str(exc)
+                    break
+                continue
+            costs.add(loc)
+            point = loc.point(solved, it, history, 0.0)
+            point.parameter, point.cuts, point.step = p, cuts, sign * taken
+            costs.onto(point)
+            break
+        if why:
+            costs.onto(last, add=True)   # the failed tries' costs: on the curve's last point
+            if why == "bt":
+                stop, bt = "bogdanov_takens", _bt_estimate(points)
+                note = (f"the frequency falls toward zero (omega {last.frequency:.3g}) and the approach needs a "
+                        f"p-step below the smallest ({curve.min_step:g}): a Bogdanov-Takens point near p = "
+                        f"{bt[0]:.12g}, load {bt[1]:.12g} (omega^2 extrapolated to zero)")
+            else:
+                stop = "correction_failed"
+                note = (f"no correction at p = {p:.12g} after {cuts} cuts (last step {dh:.3g}): {why} (a fold of "
+                        "the Hopf curve in p, or a lost steady state)")
+            break
+        points.append(point)
+        s = s_next
+        h = steps.after(taken, dh, it, cuts)
+        omega_max = max(omega_max, point.frequency)
+        if point.frequency < curve.bt_frequency * omega_max:
+            stop, bt = "bogdanov_takens", _bt_estimate(points)
+            note = (f"the frequency fell to {point.frequency:.3g}, below {curve.bt_frequency:g} of its largest "
+                    f"{omega_max:.6g}: a Bogdanov-Takens point near p = {bt[0]:.12g}, load {bt[1]:.12g} "
+                    "(omega^2 extrapolated to zero)")
+            break
+    return HopfCurveResult(points, stop, note, bt, _time.perf_counter() - clock)
+
+
+def _bt_estimate(points) -> tuple[float, float]:
+    """``(p, t)`` where the secant of ``omega^2`` through the last two points is zero, and the
+    secant of ``t`` there."""
+    a, b = points[-2], points[-1]
+    ka, kb = a.frequency**2, b.frequency**2
+    if kb == ka:
+        return float(b.parameter), float(b.time)
+    r = -kb / (kb - ka)
+    return (float(b.parameter + r * (b.parameter - a.parameter)), float(b.time + r * (b.time - a.time)))
