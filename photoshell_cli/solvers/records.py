@@ -193,6 +193,11 @@ class HopfCurve(Record):
     wall_time: float = 0.0
     time_fields: ClassVar[tuple] = ("time", "bogdanov_takens_time")
 
+    def as_dict(self) -> dict:
+        """The fields as a plain JSON-safe dict with the ``kind``, without the loads'
+        descriptions (:meth:`Record.to_dict` adds those)."""
+        return _clean({"kind": self.kind, **{f.name: getattr(self, f.name) for f in fields(self)}})
+
 
 @dataclass
 class Snap(Record):

@@ -27,6 +27,13 @@ protocol of photoshell_cli.solvers.problem, and know nothing of shells).
   the radius ``rho > 1`` of ``k rho (rho^2 - 1) = eps``; along the valley the stiffness is
   ``eps cos(phi - t) / rho``, a neutral mode for ``eps << k`` (a buckled cone's orientation
   on a nearly isotropic disc, the lamp's azimuth ``t``).
+* :class:`DriftingHopf`: a non-potential toy of 8 unknowns with a second parameter ``p`` (a
+  problem family): its steady state ``phi(t)`` (closed form) loses stability in a Hopf point
+  at ``t_c(p) = a + b p`` of frequency ``omega0 (1 + slope p)``; ``J`` is not normal, ``B`` is
+  not the identity, six extra modes are stable; ``low_rank`` hands the Jacobian over as a
+  banded part plus ``U V^T``. :class:`FadingHopf`: its frequency is ``omega0 sqrt(1 - p)``, a
+  Bogdanov-Takens point at ``p = 1``. :class:`FoldingHopf`: two Hopf points ``t = a -+
+  sqrt(p_f - p)`` meet at ``p_f`` (a fold of the Hopf curve in ``p``).
 """
 
 from __future__ import annotations
@@ -512,8 +519,8 @@ class DriftingHopf(Steady):
     2``) plus the rest, whose entries lie in the rows :data:`COUPLED` (the pair's and their
     neighbours' through ``B``), as ``low_rank = (U, V)``: ``U`` those rows' unit vectors, ``V``
     their entries outside the band (and a shift, :meth:`split`). The pair's own coupling is
-    outside the band: the pattern part alone has no Hopf point there. Else the full dense Jacobian in a dense pattern. Both
-    are the same problem."""
+    outside the band: the pattern part alone has no Hopf point there. Else the full dense
+    Jacobian in a dense pattern. Both are the same problem."""
 
     n = 8
     CRITICAL = (0, 7)

@@ -3,99 +3,118 @@
 A non-potential problem (``potential`` False, :mod:`..problem`) has steady states ``F(u; t) =
 0`` along its load ``t`` and near them the motion ``B du/ds = -J du`` (:mod:`..relaxation`):
 its modes ``exp(lambda s) v`` solve ``J v = mu B v``, ``lambda = -mu``. A Hopf point is a
-load ``t`` where a complex pair ``lambda = +-i omega`` crosses the imaginary axis: the matrix
+load where a complex pair ``lambda = +-i omega`` crosses the imaginary axis: there
 
     ``A(t, omega) = J(u(t), t) - i omega B(u(t), t)``
 
-is singular, ``u(t)`` the steady state at ``t``. The path follower finds one along ``t``
-(:class:`.events.RateCrossing`, a :class:`..records.Hopf`); here it is located by Newton's
-method on the two real unknowns ``(t, omega)`` and followed in a second parameter ``p`` of
-the problem's family (``family(p)`` builds the problem: the model is immutable).
+is singular, ``u(t)`` the steady state at ``t``. The path follower brackets one along ``t``
+(:class:`.events.RateCrossing`: a :class:`..records.Hopf`). Here it is located by Newton's
+method on the two real unknowns ``(t, omega)`` (:func:`locate_hopf`), and followed in a
+second parameter ``p`` of the problem's family (:func:`follow_hopf`; ``family(p)`` builds
+the problem: the model is immutable).
 
 **The minimally augmented system** (Govaerts, *Numerical Methods for Bifurcations of
-Dynamical Equilibria*, SIAM 2000, ch. 4; Kuznetsov, *Elements of Applied Bifurcation
-Theory*, 3rd ed., sec. 10.2; BifurcationKit.jl's Hopf problem is the same idea). With two
-borders ``b, c`` (complex, unit 2-norm) the bordered matrix and its solutions
+Dynamical Equilibria*, SIAM 2000, its bordered systems in ch. 3; Kuznetsov, *Elements of
+Applied Bifurcation Theory*, 3rd ed., ch. 10; BifurcationKit.jl's Hopf problem is built the
+same way). With two complex borders ``b, c`` of unit 2-norm, the bordered matrix and its two
+solutions
 
     ``M = [[A, b], [c^H, 0]]``,  ``M [v; g] = [0; 1]``,  ``[w^H, g] M = [0, 1]``
 
-define a complex scalar ``g(t, omega)`` (the same in both) that is zero exactly where ``A``
-is singular (``M`` stays regular there while ``c`` is not orthogonal to ``A``'s null vector
-nor ``b`` to its left one); ``v`` is then the critical mode (``A v = 0``, ``c^H v = 1``) and
-``w`` the adjoint one (``A^H w = 0``, ``b^H w = 1``). Differentiating ``M`` gives
-``dg = -w^H dA v``, so
+define a complex scalar ``g(t, omega)``, the same in both. It is zero exactly where ``A`` is
+singular: ``M`` stays regular there as long as ``c`` is not orthogonal to ``A``'s null vector
+and ``b`` is not orthogonal to its left one. ``v`` is then the critical mode (``A v = 0``,
+``c^H v = 1``) and ``w`` the adjoint (``A^H w = 0``, ``b^H w = 1``). Differentiating ``M``
+gives ``dg = -w^H dA v``, so
 
-* ``dg/domega = i w^H B v``, exact;
-* ``dg/dt = -w^H (dA/dt) v``, with ``dA/dt`` the derivative along the steady states: ``J``
-  and ``B`` move with ``t`` and with the state, ``du/dt = -J^-1 dF/dt``
-  (``problem.load_derivative``). That would need the second derivatives of ``F``, which the
-  protocol has not; it is the central difference along the state's tangent,
-  ``(A(u + h du/dt, t + h) - A(u - h du/dt, t - h)) v / (2 h)``, ``h = time_difference
-  max(|t|, 1)``: its truncation error is ``h^2/6`` times the third derivative of ``A v``
-  along the tangent, its rounding about ``eps ||A|| / h`` (1e-8 and 1e-12 relative at the
-  default 1e-4). The states ``u +- h du/dt`` are not solved again: the difference of two
-  states off the curve by ``O(h^2)`` each is still ``O(h^2)`` off the derivative. The
-  difference only slows Newton's last step (its error is in the Jacobian, not in ``g``):
-  the point located is where ``g = 0`` to the tolerance.
+* ``dg/domega = i w^H B v``, exactly;
+* ``dg/dt = -w^H (dA/dt) v``, where ``dA/dt`` is the derivative along the steady states:
+  ``J`` and ``B`` move with ``t`` and with the state, ``du/dt = -J^-1 dF/dt``
+  (``problem.load_derivative``). Computing it exactly would need the second derivatives of
+  ``F``, which the protocol does not give. Instead it is the central difference along the
+  state's tangent, ``(A(u + h du/dt, t + h) - A(u - h du/dt, t - h)) v / (2 h)`` with ``h =
+  time_difference max(|t|, 1)``. Its truncation error is ``h^2/6`` times the third
+  derivative of ``A v`` along the tangent, and its rounding error about ``eps ||A|| / h``
+  (1e-8 and 1e-12 relative at the default 1e-4). The states ``u +- h du/dt`` are not solved
+  again: each is off the steady states by ``O(h^2)``, and the difference of the two is still
+  within ``O(h^2)`` of the derivative. The difference enters only Newton's Jacobian, not
+  ``g``: it can slow the last step down, but it does not move the point located.
 
-Newton on ``(Re g, Im g) = 0`` in ``(t, omega)``: each iteration solves the steady state at
-``t`` (:func:`..newton.solve`, from the tangent predictor ``u + dt du/dt``), factorises
-``J`` there (one real factorisation: the tangent), factorises ``A - U V^T`` (below) with
-SciPy's SuperLU in complex arithmetic (one complex factorisation), and solves ``A z = b``,
-``A^H y = c``: ``g = -1 / (c^H z)``, ``v = z / (c^H z)``, ``w = y / (b^H y)``. Block
-elimination is inverse iteration here: the directions of ``z`` and ``y`` are accurate however
-nearly singular ``A`` is, and ``g`` is the bordered system's of a matrix within rounding of
-``A``. The borders then become the last ``w`` and ``v`` (normalised: the best borders,
-Govaerts sec. 3.3); at a start they are found by :data:`INVERSE_ITERATIONS` of inverse
-iteration on ``A`` and ``A^H`` from the start's mode, or from a fixed random vector. The
-iteration has converged when its step is below ``tolerance`` relative (``omega`` to
-``|omega|``, ``t`` to ``max(|t|, 1)``); the point returned is the last one solved (its state,
-modes and ``g`` all at its ``(t, omega)``), within one step, so within the tolerance, of the
-root. It fails (:class:`~photoshell_cli.errors.ConvergenceError`, naming why) when a steady
-state cannot be solved, when ``omega`` falls through zero or to :data:`LOST_FREQUENCY` of its
-start (a real eigenvalue crosses there, a fold or a branch point, not a Hopf pair), or after
-``max_iterations``.
+Each Newton iteration on ``(Re g, Im g) = 0`` solves the steady state at ``t``
+(:func:`..newton.solve`, from the tangent predictor ``u + dt du/dt``), factorises ``J``
+there (one real factorisation, for the tangent), and factorises the pattern part of ``A``
+with SciPy's SuperLU in complex arithmetic (one complex factorisation). It then solves ``A z
+= b`` and ``A^H y = c``, which give ``g = -1 / (c^H z)``, ``v = z / (c^H z)`` and ``w = y / (b^H
+y)``. This block elimination is inverse iteration: the directions of ``z`` and ``y`` are
+accurate however nearly singular ``A`` is, and ``g`` is the bordered system's value for a
+matrix within rounding of ``A``. The last ``w`` and ``v``, normalised, become the next borders
+(borders near the null vectors keep ``M`` well conditioned). At a start the borders come from
+:data:`INVERSE_ITERATIONS` of inverse iteration on ``A`` and ``A^H``, from the start's mode (or
+its conjugate, whichever fits) or else from a fixed random vector.
+
+The iteration has converged when its step is below ``tolerance``, relative: ``omega`` to
+``|omega|``, ``t`` to ``max(|t|, 1)``. It returns the last point solved, so that the state,
+the modes and ``g`` all belong to one ``(t, omega)``; that point is within one step of the
+root. The point is only as accurate as its steady state: the state's Newton stops anywhere
+below its tolerance, and near a Bogdanov-Takens point, where ``J`` is nearly singular, the
+state's error grows like ``1 / omega^2`` (tests/solvers/test_hopf_curve.py: 1e-10 with the
+default tolerance on a curve, 9e-7 at ``omega = 0.04`` next to a BT point, 1e-9 there with the
+tolerance at 1e-12).
+
+The iteration fails (:class:`~photoshell_cli.errors.ConvergenceError` from
+:func:`locate_hopf`, naming why) when a steady state cannot be solved (the step to that
+load is first halved up to :data:`STATE_HALVINGS` times), when a step is not shorter than
+the one before it (:data:`CONTRACTION`: no Hopf point within Newton's reach), when ``omega``
+falls through zero or ends below :data:`LOST_FREQUENCY` of its start (a real eigenvalue
+crosses there: a fold or a branch point, not a Hopf pair), or after ``max_iterations``.
 
 **A low-rank part of the Jacobian.** An evaluation may carry ``low_rank = (U, V)``, real
-``(n, k)`` arrays: the Jacobian is ``hessian_matrix(problem, ev.hessian) + U V^T`` (a non-local
-coupling outside the pattern). Every solve with ``J`` (Newton's, the tangent's) and with
-``A`` applies it by the Woodbury identity on the factorisation of the pattern part ``S``:
-``(S + U V^T)^-1 r = S^-1 r - Z (I + V^T Z)^-1 V^T S^-1 r``, ``Z = S^-1 U`` (``k`` more solves
-per factorisation, a ``k x k`` dense system), and ``(S + U V^T)^-H`` with ``U`` and ``V``
-exchanged. (:func:`..newton.solve` does not read ``low_rank``: the state's Newton here is
-given a factor that applies it, :class:`WoodburyFactor`.)
+``(n, k)`` arrays: the Jacobian is then ``hessian_matrix(problem, ev.hessian) + U V^T`` (a
+non-local coupling outside the pattern). Every solve with ``J`` (Newton's and the
+tangent's) and with ``A`` applies the low-rank part by the Woodbury identity on the
+factorisation of the pattern part ``S``:
 
-**Following in p** (natural-parameter continuation; Allgower & Georg, *Introduction to
-Numerical Continuation Methods*, SIAM 2003, ch. 1): from a start located at ``p0``, each
-point at ``p + h`` is corrected as above from the secant predictor through the last two
-points in ``(t, omega^2, u)`` (the first step from the start itself), with the last point's
-modes as borders. ``h`` is sized by the path follower's rule (:class:`.steps.StepControl`:
-grown by ``grow`` after an easy point, at most ``easy_iterations`` Newton iterations without
-a cut, up to ``max_step``; halved when the correction fails, down to ``min_step`` and at most
-``max_cuts`` times; landing on the range's end). A corrected point whose mode has turned
-away from the last one (``|c^H v| <`` :data:`MODE_OVERLAP`) jumped to another pair and is a
-failed correction.
+    ``(S + U V^T)^-1 r = S^-1 r - Z (I + V^T Z)^-1 V^T S^-1 r``,  ``Z = S^-1 U``
 
-A **Bogdanov-Takens point** ends a Hopf curve: the pair meets at zero in a Jordan block
-and ``omega`` falls like ``sqrt(p_BT - p)``, while ``omega^2`` goes smoothly through zero
-(Kuznetsov sec. 8.4). Both derivatives of ``g`` vanish like ``omega`` there (``w^H B v -> 0``,
-the Jordan chain), so the curve is approached, not crossed: the steps are held so that the
-secant of ``omega^2`` predicts at least ``bt_approach^2`` of the last ``omega^2`` (``omega``
-halves per step at the default), and the curve stops with ``"bogdanov_takens"`` once
-``omega`` is below ``bt_frequency`` times the largest on the curve (or the approach would
-need a step below ``min_step``). The BT point is estimated by the root of that secant (exact
-where ``omega^2`` is linear in ``p``, else to the square of the last step) and ``t`` on the
-secant of ``t`` there. The other ends: ``"end"`` (the range's end reached), ``"correction_failed"``
-(no correction at the smallest step: a fold of the curve in ``p``, or a lost steady state),
+(``k`` more solves per factorisation and a ``k x k`` dense system), and ``(S + U V^T)^-H`` is
+the same with ``U`` and ``V`` exchanged. The pattern part must be regular on its own, and the
+identity loses accuracy as ``S`` approaches singularity. :func:`..newton.solve` does not
+read ``low_rank``, so the state's Newton here is given a factor that applies it
+(:class:`WoodburyFactor`).
+
+**Following in p** is natural-parameter continuation (Allgower & Georg, *Introduction to
+Numerical Continuation Methods*, SIAM 2003, ch. 1). From a start located at ``p0``, the point
+at ``p + h`` is corrected as above. Its predictor is the secant through the last two points in
+``(t, omega^2, u)`` (for the first step, the start itself), and its borders are the last
+point's modes. ``h`` is sized by the path follower's rule (:class:`.steps.StepControl`): it
+grows by ``grow`` after an easy point (at most ``easy_iterations`` iterations, no cut) up to
+``max_step``; it is halved when the correction fails, down to ``min_step`` and at most
+``max_cuts`` times; and a step that ends within a quarter of itself of the range's end lands
+on it. A correction whose mode has turned away from the last one (``|c^H v| <``
+:data:`MODE_OVERLAP`) has jumped to another pair, and counts as failed.
+
+A **Bogdanov-Takens point** ends a Hopf curve: the pair meets at zero in a Jordan block. There
+``omega`` falls like ``sqrt(p_BT - p)`` while ``omega^2`` passes smoothly through zero
+(Kuznetsov sec. 8.4), and both derivatives of ``g`` vanish like ``omega`` (``w^H B v -> 0``:
+the Jordan chain). So the curve approaches the point without crossing it. Each step is held
+so that the secant of ``omega^2`` predicts at least ``bt_approach^2`` of the last ``omega^2``
+(at the default, ``omega`` halves per step). The curve stops with ``"bogdanov_takens"`` once
+``omega`` is below ``bt_frequency`` times the largest ``omega`` on the curve, or once the
+approach would need a step below ``min_step``. The BT point is estimated at the root of that
+secant, exact where ``omega^2`` is linear in ``p`` (else to the order of the last step
+squared), with ``t`` on the secant of ``t`` there. The other ends of a curve are ``"end"``
+(the range's end reached), ``"correction_failed"`` (no correction at the smallest step: a
+fold of the curve in ``p``, where two Hopf points meet, or a lost steady state) and
 ``"max_points"``.
 
-**Costs** (each point's, failed tries included, in :class:`HopfPoint`): per Newton iteration
-the state's Newton (its real factorisations; one or two iterations from the tangent predictor
-near convergence), one real factorisation of ``J`` for the tangent, one complex
-factorisation, ``2 + 2k`` complex solves (``k`` the low rank; a start's inverse iterations add
-``2 INVERSE_ITERATIONS``), three relaxation matrices and two evaluations besides the
-Newton's. A curve point from the secant predictor takes three to four iterations on the toys
-(tests/solvers/test_hopf_curve.py).
+**Costs** (each point's in :class:`HopfPoint`; a curve point's include its failed tries).
+Each Newton iteration costs the state's Newton (its real factorisations: one or two
+iterations from the tangent predictor), one real factorisation of ``J`` for the tangent,
+one complex factorisation, ``2 + 2k`` complex solves (a start's inverse iterations add ``2
+INVERSE_ITERATIONS``), three relaxation matrices and two evaluations besides the Newton's.
+On the toys a curve point from the secant predictor takes 3.1 iterations: 5.3 real and 3.1
+complex factorisations and 21 evaluations. Near a fold of the curve the failed tries raise
+this to 22 real and 10 complex factorisations.
 """
 
 from __future__ import annotations
@@ -104,7 +123,7 @@ import copy
 import math
 import time as _time
 import weakref
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -282,12 +301,8 @@ class HopfCurveResult:
             wall_time=float(self.wall_time))
 
     def as_dict(self) -> dict:
-        """Plain JSON-safe dict of :meth:`record` (``kind`` ``"hopf_curve"``; no load's
-        description: :meth:`..records.Record.to_dict` adds that)."""
-        from ..records import _clean
-
-        rec = self.record()
-        return _clean({"kind": rec.kind, **asdict(rec)})
+        """:meth:`record` as a plain JSON-safe dict (:meth:`..records.HopfCurve.as_dict`)."""
+        return self.record().as_dict()
 
 
 # -- linear algebra --------------------------------------------------------------------------
@@ -518,7 +533,11 @@ class _Locator:
         if borders is None:
             borders = self._start_borders(op, mode)
         b, c = borders
-        z, y = op.solve(b), op.solve_h(c)
+        try:
+            z, y = op.solve(b), op.solve_h(c)
+        except np.linalg.LinAlgError:   # the Woodbury capacitance is singular: so is A
+            raise _Failed(f"J - i omega B is singular to rounding at load {t:.12g}, omega {omega:.12g} "
+                          "(its low-rank part's capacitance)") from None
         cz, by = np.vdot(c, z), np.vdot(b, y)
         if cz == 0.0 or by == 0.0 or not (np.all(np.isfinite(z)) and np.all(np.isfinite(y))):
             raise _Failed(f"the bordered system at load {t:.12g}, omega {omega:.12g} is singular")
@@ -583,8 +602,8 @@ class _Locator:
                     raise
                 halvings += 1   # the state is lost at the new load: half the step from the last
                 prev, step = last
-                step = 0.5 * step
-                last, last_size = (prev, step), 0.5 * last_size
+                step = 0.5 * step   # the next step is judged against the full one (a damped step's)
+                last = (prev, step)
                 t, omega = prev.t + step[0], prev.omega + step[1]
                 u_start = prev.u + step[0] * prev.ut
                 continue
@@ -616,16 +635,14 @@ class _Locator:
             u_start = e.u + step[0] * e.ut
         raise _Failed(f"no convergence in {o.max_iterations} iterations (last load {t:.12g}, omega {omega:.12g})")
 
-    def point(self, solved: _Solved, iterations, history, wall, evaluations0=0, factorizations0=0,
-              newton0=0, complex0=0) -> HopfPoint:
+    def point(self, solved: _Solved, iterations, history, wall) -> HopfPoint:
+        """The :class:`HopfPoint` of ``solved``, with everything this locator spent."""
         return HopfPoint(
             time=float(solved.t), frequency=float(solved.omega), state=solved.u, tangent=solved.ut,
             mode=_normalised(solved.v), adjoint=_normalised(solved.w), residual=float(solved.residual),
-            state_residual=solved.state_residual, iterations=iterations,
-            newton_iterations=self.newton_iterations - newton0,
-            factorizations=self.factor.count - factorizations0,
-            complex_factorizations=self.complex_factorizations - complex0,
-            evaluations=self.view.count - evaluations0, wall_time=wall, history=history)
+            state_residual=solved.state_residual, iterations=iterations, newton_iterations=self.newton_iterations,
+            factorizations=self.factor.count, complex_factorizations=self.complex_factorizations,
+            evaluations=self.view.count, wall_time=wall, history=history)
 
 
 def locate_hopf(problem, start: HopfStart, options: HopfOptions) -> HopfPoint:
