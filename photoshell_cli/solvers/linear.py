@@ -802,7 +802,8 @@ class Factor:
             raise FloatingPointError("the factorisation failed (the backend cannot factorise "
                                      "an indefinite matrix)")
         if low_rank is not None and np.shape(low_rank[0])[1] > 0:
-            self._low = _Woodbury(self.solver, *low_rank)
+            solver = self.solver
+            self._low = Woodbury(solver.solve, *low_rank, solve_h=lambda b: solver.solve(b, transpose=True))
             neg = None
         self.negative = neg
         self._hold(0.0, key)
@@ -839,36 +840,39 @@ class Factor:
     def solve(self, rhs, transpose: bool = False):
         """``J^-1 rhs`` (or ``J^-T rhs``) of the matrix held (a vector or an (n, m) block)."""
         if self._low is not None:
-            return self._low.solve(rhs, transpose)
+            return self._low.solve_h(rhs) if transpose else self._low.solve(rhs)
         if transpose:
             return self.solver.solve(rhs, transpose=True)
         return self.solver.solve(rhs)
 
 
-class _Woodbury:
-    """Solves with ``A + U V^T`` on the factorisation of ``A`` (:class:`Factor`)."""
+class Woodbury:
+    """Solves with ``A + U V^T`` (``U``, ``V`` real (n, k)) from solves with ``A``: ``solve(b)``
+    is ``A^-1 b``, ``solve_h(b)`` (for the adjoint, optional) ``A^-H b`` (``A^-T b`` for a real
+    ``A``); ``dtype`` the solves' (complex for a shifted matrix). ``W = A^-1 U`` and the
+    capacitance ``S = I + V^T W`` once; ``A^-H V`` when an adjoint solve is first asked for
+    (``(A + U V^T)^-H`` has the capacitance ``S^H``)."""
 
-    def __init__(self, solver, U, V):
+    def __init__(self, solve, U, V, solve_h=None, dtype=float):
         import scipy.linalg as sla
 
-        self.solver, self._sla = solver, sla
+        self._sla, self._solve, self._solve_h, self.dtype = sla, solve, solve_h, dtype
         self.U = np.asarray(U.toarray() if hasattr(U, "toarray") else U, float)
         self.V = np.asarray(V.toarray() if hasattr(V, "toarray") else V, float)
-        W = solver.solve(self.U)
-        self.W = W.reshape(self.U.shape)
-        S = np.eye(self.U.shape[1]) + self.V.T @ self.W
-        self.lu = sla.lu_factor(S)
-        self._Wt = None
+        self.W = np.asarray(solve(self.U.astype(dtype))).reshape(self.U.shape)
+        self.capacitance = np.eye(self.U.shape[1]) + self.V.T @ self.W
+        self.lu = sla.lu_factor(self.capacitance)
+        self._Wh = None
 
-    def solve(self, rhs, transpose):
-        b = np.asarray(rhs, float)
-        if not transpose:
-            x = self.solver.solve(b)
-            return x - self.W @ self._sla.lu_solve(self.lu, self.V.T @ x)
-        if self._Wt is None:  # A^-T V, once, when a transposed solve is first asked for
-            self._Wt = self.solver.solve(self.V, transpose=True).reshape(self.V.shape)
-        x = self.solver.solve(b, transpose=True)
-        return x - self._Wt @ self._sla.lu_solve(self.lu, self.U.T @ x, trans=1)
+    def solve(self, rhs):
+        x = self._solve(rhs)
+        return x - self.W @ self._sla.lu_solve(self.lu, self.V.T @ x)
+
+    def solve_h(self, rhs):
+        if self._Wh is None:
+            self._Wh = np.asarray(self._solve_h(self.V.astype(self.dtype))).reshape(self.V.shape)
+        x = self._solve_h(rhs)
+        return x - self._Wh @ self._sla.lu_solve(self.lu, self.U.T @ x, trans=2)
 
 
 #: Iterative-refinement sweeps of :func:`bordered_solve`, and the residual they aim at
