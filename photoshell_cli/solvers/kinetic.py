@@ -69,6 +69,19 @@ the minimum below it (of the step's energy, or of the held problem's, from
 which Newton then finds the step's zero) and recorded as a
 :class:`~.records.Snap`. No critical point is refined: in time the state moves
 on by itself.
+
+**A fold.** Where the photo-curvature drifts a non-potential problem's mechanical equilibrium
+to a fold (its relaxation matrix ``B`` goes singular and the equilibrium ends), no time step
+past the fold has a zero near the last state, and halving the step only creeps toward it. When
+Newton fails from the predictor and from the last state, the held problem's energy (the step's
+photo-curvature at the last state held) is minimised from the last state: past the fold its
+minimum there is gone and the descent lands on the next one, the snap of the fast mechanical
+time scale, from which Newton finds the step's zero. Recorded as a :class:`~.records.Snap`
+(``how = "held minimisation"``); a step that snapped is taken whatever TR-BDF2's error estimate
+(it measures the jump of the state, not the scheme's error: the photo-curvature is continuous),
+and the next one starts again at ``step``. (A held minimum that moved less than
+:data:`FOLD_RATIO` times the last step's motion extrapolated, or :data:`FOLD_JUMP` of the size,
+is no snap: the step fails and is cut as before.)
 """
 
 from __future__ import annotations
@@ -92,6 +105,11 @@ from .continuation.steps import StepControl
 from .linear import Factor
 from .newton import minimize, solve
 from .records import Snap, StepRecord
+
+#: A held minimisation that moves no vertex farther than this times the size is no snap.
+FOLD_JUMP = 1e-4
+#: ...nor one that moves it less than this many times the last step's motion extrapolated.
+FOLD_RATIO = 10.0
 
 #: A time step that would end within this fraction of itself before a landing point ends on it.
 LANDING_STRETCH = 0.25
@@ -173,6 +191,7 @@ class Integrator:
         self._previous = None      # (u, t) of the one before, on the same smooth piece
         self._vectors = None       # the last step's eigenvectors (the next analysis starts from them)
         self._result = None
+        self._fold_snap = None     # a snap past a fold found by the last correction (_fold)
 
     # -- pieces --------------------------------------------------------------------
     def _prime(self):
@@ -219,6 +238,44 @@ class Integrator:
             r = self._minimize(step, start, t_next)
         if not r.converged and start is not self._here[0]:
             r = self._minimize(step, self._here[0], t_next)
+        if not r.converged and not self.potential:
+            r = self._fold(step, t_next) or r
+        return r
+
+    def _fold_threshold(self, t) -> float:
+        """How far a held minimisation must move the state to be a snap: ``FOLD_RATIO`` times
+        what the last step's motion extrapolates to over ``t - t_here``, and at least
+        ``FOLD_JUMP`` of the size (a big step moves the held minimum too: it is no snap)."""
+        floor = FOLD_JUMP * self.problem.size
+        if self._previous is None:
+            return floor
+        (u0, t0), (u1, t1) = self._previous, self._here
+        if t1 <= t0:
+            return floor
+        return max(floor, FOLD_RATIO * jump(u1, u0) * (t - t1) / (t1 - t0))
+
+    def _fold(self, step, t):
+        """Past a fold of the mechanical equilibrium (module doc, "A fold"): the held problem's
+        minimum from the last state, then Newton on the step from it; the step's result, with a
+        :class:`~.records.Snap` kept for :meth:`_complete`, or None (no snap: the held minimum
+        did not move, or a solve failed)."""
+        wall0 = _time.perf_counter()
+        u0 = self._here[0]
+        down, _ = held_descent(step, u0, t, u0, self.mechanical, self.options.newton,
+                               method=self.options.eigensolver)
+        self.accounts.absorb(down)
+        if not down.converged or jump(down.u, u0) <= self._fold_threshold(t):
+            return None
+        r = self._solve(step, down.u, t)
+        if not r.converged:
+            return None
+        before = float(self._result.energy) if self._result is not None else math.nan
+        self._fold_snap = Snap(
+            time=t, from_time=self._here[1], energy_before=before, energy_after=float(r.energy),
+            energy_released=before - float(r.energy), jump=jump(r.u, u0), how="held minimisation",
+            newton_iterations=int(down.iterations + r.iterations), wall_time=_time.perf_counter() - wall0,
+            note="no equilibrium of the time step near the last state (a fold of the mechanical equilibrium): "
+                 "the photo-curvature held, the sheet went down to the next minimum")
         return r
 
     def _analyse(self, step, r, t):
@@ -282,6 +339,10 @@ class Integrator:
         (taken, tried)``, or the error control's ``next_dt``) the next step's size, before the
         step is handed on with the state."""
         events = len(self.events)
+        if self._fold_snap is not None:
+            self.events.append(dataclasses.replace(self._fold_snap, step=index))
+            self._fold_snap = None
+            self.branch = "secondary"
         r, spec = self._escape(step, r, t, spec, index, wall0)
         snapped = len(self.events) > events
         if sizes is not None:
@@ -339,6 +400,7 @@ class Integrator:
             dt, cuts = self.dt, 0
             while True:
                 t_next = self.steps.land(t, dt)
+                self._fold_snap = None
                 r = self._correct(step, self._predict(t_next), t_next)
                 if r.converged:
                     break
@@ -368,6 +430,7 @@ class Integrator:
             t_next = self.steps.land(t, dt)
             taken = t_next - t
             t_mid = t + GAMMA * taken
+            self._fold_snap = None
             first = step.stage(y0 + (0.5 * GAMMA * taken) * f0, 0.5 * GAMMA * taken)
             r = self._correct(first, self._predict(t_mid), t_mid)
             if r.converged:
@@ -391,6 +454,10 @@ class Integrator:
             scale = max(float(self.problem.state_scale), float(np.abs(y0).max(initial=0.0)),
                         float(np.abs(y1).max(initial=0.0))) or 1.0
             error = float(np.abs(est).max(initial=0.0)) / scale
+            if self._fold_snap is not None:
+                # the state jumped: the estimate measures the jump, not the scheme; the photo-
+                # curvature itself is continuous. Taken, and the next step starts again small.
+                return last, r, t_next, cuts, rejected, error, o.step
             if self.tolerance is None:
                 return last, r, t_next, cuts, rejected, error, self.steps.after(taken, dt, r.iterations, cuts)
             factor = step_factor(error, self.tolerance)

@@ -309,3 +309,81 @@ def test_the_integrator_checks_its_scheme():
                {"scheme": "tr_bdf2", "tolerance": 0.0}):
         with pytest.raises(ValueError):
             Integrator(p, make_solver("superlu", p.pattern), options(), start=0.0, end=1.0, **kw)
+
+
+# --------------------------------------------------------------------------- a fold
+class FoldStep(Toy):
+    """A non-potential step: ``F = dE/du (u; c1)`` of ``E(x, z; c) = x^4/4 - x^2/2 - c x + z^2/2``
+    with backward Euler's ``c1 = (c0 + h)/(1 + h)`` (``tau dc/dt = 1 - c``, the state's own
+    rate independent of ``u``); ``B`` is ``E``'s Hessian, and ``held`` the energy at ``c1``."""
+
+    n = 2
+    potential = False
+
+    def __init__(self, c0, t0, tau):
+        self.c0, self.t0, self.tau = c0, t0, tau
+        super().__init__()
+
+    def c1(self, t):
+        h = (t - self.t0) / self.tau
+        return (self.c0 + h) / (1 + h)
+
+    def energy(self, u, t):
+        x, z = u
+        return x**4 / 4 - x**2 / 2 - self.c1(t) * x + z**2 / 2
+
+    def gradient(self, u, t):
+        x, z = u
+        return np.array([x**3 - x - self.c1(t), z])
+
+    def hessian(self, u, t):
+        return np.array([[3 * u[0] ** 2 - 1.0, 0.0], [0.0, 1.0]])
+
+    def relaxation(self, u, t):
+        return self.hessian(u, t).ravel()
+
+    def held(self, u, t):
+        held = FoldStep(self.c0, self.t0, self.tau)
+        held.potential = True
+        c = self.c1(t)
+        held.c1 = lambda t_: c
+        return held
+
+
+class Folding(_History):
+    """The left well's equilibrium, ``x^3 - x = c``, ends at the fold ``c_f = 2 / (3 sqrt 3)``
+    (``x = -1/sqrt 3``); past it the sheet's only equilibrium is the right well's."""
+
+    potential = False
+
+    def step(self, history, u0, t0):
+        return FoldStep(float(history[0]), t0, self.tau)
+
+    def advance(self, step, u1, t1):
+        return np.array([step.c1(t1)])
+
+
+def test_past_a_fold_of_the_mechanical_equilibrium_the_step_snaps_to_the_next_minimum():
+    """No step past the fold has a zero near the left well: the held energy's descent lands in
+    the right well at the first step with ``c_n > c_f`` (a snap, not a creep of ever smaller
+    steps toward the fold), on the right root of ``x^3 - x = c_n``; before it every step sits
+    on the left root."""
+    from photoshell_cli.solvers.kinetic import Integrator
+
+    h = 0.05
+    problem = Folding()
+    f = Integrator(problem, make_solver("superlu", problem.pattern), options(step=h, max_step=h),
+                   start=0.0, end=1.0, landings=[0.0, 1.0], mechanical_solver=make_solver("superlu", problem.pattern))
+    records, states = [], []
+    u = f.initial(np.array([-1.0, 0.0]), lambda rec, x: (records.append(rec), states.append(np.array(x))))
+    assert f.run(u, 0.0, 0, lambda rec, x: (records.append(rec), states.append(np.array(x)))) == "complete"
+    c_f = 2.0 / (3.0 * math.sqrt(3.0))
+    n_f = next(n for n in range(1, 40) if 1 - (1 + h) ** (-n) > c_f)
+    snaps = [e for e in f.events if e.kind == "snap"]
+    assert len(snaps) == 1 and snaps[0].time == pytest.approx(n_f * h) and snaps[0].how == "held minimisation"
+    for rec, x in zip(records, states):
+        c = 1 - (1 + h) ** (-round(rec.time / h))
+        roots = np.sort(np.roots([1.0, 0.0, -1.0, -c]).real[np.abs(np.roots([1.0, 0.0, -1.0, -c]).imag) < 1e-9])
+        expected = roots[0] if rec.time < n_f * h - 1e-12 else roots[-1]
+        assert x[0] == pytest.approx(expected, abs=1e-8)
+    assert len(records) == round(1.0 / h) + 1        # no creep: every step at the fixed size
