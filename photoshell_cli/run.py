@@ -139,6 +139,8 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                     u = follower.initial(np.zeros(model.n_dofs), writer.on_step)
                 status = layout.INTERRUPTED if stop() else \
                     follower.run(u, t, index, writer.on_step, should_stop=stop)
+                if status == layout.COMPLETE and case.data["stability"]["hopf_parameter"] != "none":
+                    hopf_curves(case, problem, follower, options, writer)
             except ConvergenceError as exc:
                 writer.finish(layout.FAILED, str(exc))
                 raise
@@ -151,6 +153,54 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         return writer.finish(status, reason)
     finally:
         folder.release()
+
+
+def hopf_family(problem, name: str):
+    """``p -> problem`` with every keyframe's angle ``name`` ("psi" or "theta") set to ``p``:
+    the family a Hopf point is followed in (the model and everything else the same)."""
+    import dataclasses
+
+    base = problem.schedule
+
+    def family(p):
+        schedule = dataclasses.replace(base, **{name: np.full_like(getattr(base, name), float(p))})
+        return type(problem)(problem.model, schedule, problem.motion, problem.shadows)
+
+    return family
+
+
+def hopf_curves(case, problem, follower, options, writer) -> None:
+    """Follow the path's first Hopf point (its onset) in ``stability.hopf_parameter`` over
+    ``stability.hopf_range``, both ways from the case's value, into one ``hopf_curve``
+    record (solvers/continuation/hopf.py); a path without one gets a note in its reason."""
+    from .solvers.continuation.hopf import CurveOptions, HopfCurveResult, HopfOptions, HopfStart, follow_hopf
+
+    st = case.data["stability"]
+    name, (a, b), step = st["hopf_parameter"], st["hopf_range"], st["hopf_step"]
+    found = [e for e in follower.events if e.kind == "hopf" and e.direction == "loss"
+             and getattr(e, "state", None) is not None]
+    if not found:
+        writer.note(f"stability.hopf_parameter = {name!r}: no Hopf point on the path to follow")
+        return
+    start = HopfStart.from_record(found[0])
+    own = float(getattr(problem.schedule, name)[0])
+    family = hopf_family(problem, name)
+    hopf = HopfOptions(newton=options.newton, solver=case.data["solver"]["linear"] if
+                       case.data["solver"]["linear"] in ("pardiso", "superlu") else "superlu")
+    curve = CurveOptions(step=step, min_step=step / 64, max_step=4 * step)
+    if writer.reporter is not None and hasattr(writer.reporter, "event"):
+        writer.reporter.event(f"following the Hopf point at I = {writer.describe(start.time)['intensity']:.6g} "
+                              f"in {name} over [{a:g}, {b:g}]")
+    ends = [end for end in (b, a) if end != own]
+    halves = [follow_hopf(family, (own, end), start, hopf, curve) for end in ends]
+    points = sorted({q.parameter: q for h in halves for q in h.points}.values(), key=lambda q: q.parameter)
+    bt = next((h.bogdanov_takens for h in halves if h.bogdanov_takens is not None), None)
+    merged = HopfCurveResult(
+        points, "; ".join(f"toward {end:g}: {h.stop}" for h, end in zip(halves, ends)),
+        "; ".join(h.note for h in halves), bt, float(sum(h.wall_time for h in halves))).record()
+    merged.parameter_name = f"light.{name}"
+    follower.events.append(merged)
+    writer.flush()
 
 
 def path_follower(case, model, schedule, motion=None):
@@ -328,6 +378,7 @@ class StepWriter:
         self.fixed = model.clamped.astype(np.int32)
         self.series = None
         self.reported = 0
+        self.notes: list[str] = []
         self.resume_time = None
         #: why the disk may not hold the next step (RunFolder.space_short), or None
         self.short = None
@@ -442,7 +493,17 @@ class StepWriter:
         self.summary["cpu_time"] = time.process_time() - self.cpu_start
         self.folder.write_summary(self.summary)
 
+    def note(self, text: str) -> None:
+        """A line the run's reason will end with (something asked for that did not happen)."""
+        self.notes.append(text)
+
+    def flush(self) -> None:
+        """Write the summary now (records added after the last step)."""
+        self._write()
+
     def finish(self, status: str, reason: str) -> dict:
+        if self.notes:
+            reason = "; ".join([reason, *self.notes]) if reason else "; ".join(self.notes)
         self.summary["status"], self.summary["reason"] = status, reason
         if status != layout.FAILED:
             self.summary["finished"] = rf.now()

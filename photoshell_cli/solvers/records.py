@@ -172,6 +172,8 @@ class HopfCurve(Record):
     ``"max_points"``) and ``note`` says it in words; at a Bogdanov-Takens point its estimate."""
 
     kind: ClassVar[str] = "hopf_curve"
+    #: what ``parameter`` is (``"light.psi"``: every keyframe's psi set to it)
+    parameter_name: str = ""
     parameter: list = field(default_factory=list)
     time: list = field(default_factory=list)
     frequency: list = field(default_factory=list)
