@@ -53,7 +53,9 @@ matrix within rounding of ``A``. The last ``w`` and ``v``, normalised, become th
 its conjugate, whichever fits) or else from a fixed random vector.
 
 The iteration has converged when its step is below ``tolerance``, relative: ``omega`` to
-``|omega|``, ``t`` to ``max(|t|, 1)``. It returns the last point solved, so that the state,
+``|omega|``, ``t`` to ``max(|t|, 1)``, or when a step stops falling after one below
+:data:`NOISE_FLOOR` (the steady states' own accuracy: a shell's Newton tolerance leaves ``g``
+noisy at about that level). It returns the last point solved, so that the state,
 the modes and ``g`` all belong to one ``(t, omega)``; that point is within one step of the
 root. The point is only as accurate as its steady state: the state's Newton stops anywhere
 below its tolerance, and near a Bogdanov-Takens point, where ``J`` is nearly singular, the
@@ -145,6 +147,9 @@ LOST_FREQUENCY = 1e-3
 #: A Newton step on ``(t, omega)`` (relative, as the tolerance) longer than this times the one
 #: before it fails the iteration: it does not contract (a bad start, no Hopf point near).
 CONTRACTION = 1.0
+#: ...unless the step before it was already below this (relative): the iteration has reached the
+#: accuracy of the steady states it solves (their Newton's tolerance), and is converged there.
+NOISE_FLOOR = 1e-7
 #: Halvings of a Newton step on ``(t, omega)`` whose steady state cannot be solved.
 STATE_HALVINGS = 4
 #: A corrected point whose mode has ``|c^H v|`` below this against the last one has jumped.
@@ -539,6 +544,9 @@ class _Locator:
             borders = (_normalised(e.w), _normalised(e.v))
             size = max(abs(step[0]) / max(abs(e.t), 1.0), abs(step[1]) / abs(e.omega))
             if last is not None and size > CONTRACTION * last_size:
+                if last_size <= NOISE_FLOOR:
+                    # the steps stopped falling at the steady states' own accuracy: converged there
+                    return e, it, history
                 raise _Failed(f"the Newton iteration does not contract at load {e.t:.12g}, omega {e.omega:.12g} "
                               f"(a step of {size:.3g} after one of {last_size:.3g}, relative)")
             if abs(step[0]) <= o.tolerance * max(abs(e.t), 1.0) and abs(step[1]) <= o.tolerance * abs(e.omega):
