@@ -199,6 +199,8 @@ def hopf_curves(case, problem, follower, options, writer) -> None:
         points, "; ".join(f"toward {end:g}: {h.stop}" for h, end in zip(halves, ends)),
         "; ".join(h.note for h in halves), bt, float(sum(h.wall_time for h in halves))).record()
     merged.parameter_name = f"light.{name}"
+    if writer.reporter is not None and hasattr(writer.reporter, "event"):
+        writer.reporter.event(describe_bifurcation(merged.to_dict(writer.describe)))
     follower.events.append(merged)
     writer.flush()
 
@@ -539,6 +541,14 @@ def describe_bifurcation(b: dict) -> str:
     if kind == "snap":
         return (f"snap at I = {b['intensity']:.6g} (theta {b['theta']:.4g} deg, {b['how']}): largest jump "
                 f"{b['jump']:.3g}, energy {b['energy_before']:.4g} -> {b['energy_after']:.4g}")
+    if kind == "hopf":
+        how = "" if b.get("located", True) else " (between two steps)"
+        return (f"Hopf point ({b['direction']}) at I = {b['intensity']:.6g}{how}: frequency "
+                f"{b['frequency']:.4g} per unit time of the relaxation")
+    if kind == "hopf_curve":
+        p = b.get("parameter") or []
+        span = f" over {b.get('parameter_name', 'p')} in [{min(p):.4g}, {max(p):.4g}]" if p else ""
+        return f"Hopf curve: {len(p)} points{span}; {b.get('stop', '')}"
     return f"{kind}: {b.get('note', '')}"
 
 
