@@ -226,6 +226,53 @@ class Crossing(Record):
 
 
 @dataclass
+class LimitCycle(Record):
+    """A time run under a constant load settled onto a periodic motion (solvers/cycles.py).
+
+    ``time`` is the step at which it was first found settled, ``last_time`` the latest step
+    it was measured at; ``period`` (the problem's time units) is the last cycle's, timed by
+    the upward crossings of ``observable`` through its mean; ``amplitudes`` the ``max - min``
+    of each observable over that cycle; ``cycles`` the cycles seen; ``settled`` whether the
+    last successive periods and amplitudes agree within the detector's tolerance, ``change``
+    their largest relative disagreement. The ``orbit_*`` fields, ``multipliers`` and
+    ``stable`` are the periodic orbit's by shooting (solvers/shooting.py; None when it did not
+    run): its period with ``orbit_steps`` steps of backward Euler a period, the nontrivial
+    Floquet multipliers of largest modulus (``[re, im]``), the trivial one (which would be 1
+    exactly on the continuous flow), the Newton iterations and the final residual."""
+
+    kind: ClassVar[str] = "limit_cycle"
+    time: float = math.nan
+    period: float = math.nan
+    amplitudes: dict = field(default_factory=dict)
+    cycles: int = 0
+    settled: bool = False
+    observable: str | None = None
+    change: float = math.nan
+    last_time: float = math.nan
+    orbit_period: float | None = None
+    orbit_steps: int | None = None
+    orbit_converged: bool | None = None
+    orbit_iterations: int | None = None
+    orbit_residual: float | None = None
+    multipliers: list | None = None
+    trivial_multiplier: list | None = None
+    stable: bool | None = None
+    time_fields: ClassVar[tuple] = ("time", "last_time")
+
+    def with_orbit(self, orbit) -> "LimitCycle":
+        """The record with the fields of a :class:`~.shooting.PeriodicOrbit` filled in."""
+        import dataclasses
+
+        pair = lambda z: [complex(z).real, complex(z).imag]  # noqa: E731
+        return dataclasses.replace(
+            self, orbit_period=float(orbit.period), orbit_steps=int(orbit.steps),
+            orbit_converged=bool(orbit.converged), orbit_iterations=int(orbit.iterations),
+            orbit_residual=float(orbit.residual), multipliers=[pair(z) for z in orbit.multipliers],
+            trivial_multiplier=None if orbit.trivial is None else pair(orbit.trivial),
+            stable=None if orbit.stable is None else bool(orbit.stable))
+
+
+@dataclass
 class StepRecord:
     """What a completed step of the path reports (one entry of summary.json ``steps``)."""
 
@@ -310,7 +357,7 @@ def step_record(index, time, result, spectrum, *, cuts, branch, wall_time, facto
 
 
 #: Every event record by its ``kind`` (what a state file's events are read back as).
-KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Hopf, Snap, Return, Crossing)}
+KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Hopf, Snap, Return, Crossing, LimitCycle)}
 
 
 def dump_events(events) -> list[dict]:

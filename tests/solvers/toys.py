@@ -31,6 +31,8 @@ protocol of photoshell_cli.solvers.problem, and know nothing of shells).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -485,3 +487,199 @@ class _HeldWell(Toy):
 
     def load_gradient(self, u, t):
         return np.zeros(2)
+
+
+class HopfStage(Toy):
+    """A time step (or an implicit stage) of :class:`HopfKinetic`: the zero ``u`` of the
+    force ``F(u) = dE/du (u; c)`` at the differential state ``c = A known + B s(u)`` held,
+    ``(A, B) = (1, h) / (1 + h)`` (``tau = 1``): ``c = known + w (s(u) - c)``, backward
+    Euler's ``c1 = c0 + dt dc/dt (c1)`` for ``known = c0``, ``w = dt``. As the step from ``c0``
+    at ``t0``, ``w = t - t0`` follows the load parameter ``t`` (the step's end time); as a
+    stage (``weight``) it is fixed. It speaks the TR-BDF2 protocol and the linearisation
+    ``sensitivity`` (solvers/kinetic.py)."""
+
+    potential = False
+
+    def __init__(self, kinetic, known, t0=0.0, weight=None):
+        self.kinetic, self.known, self.t0, self.weight = kinetic, np.asarray(known, float), float(t0), weight
+        self.n = kinetic.n
+        super().__init__()
+
+    def coefficients(self, t):
+        h = (t - self.t0) if self.weight is None else self.weight
+        h = max(float(h), 0.0)
+        return 1.0 / (1.0 + h), h / (1.0 + h)
+
+    def c(self, u, t):
+        A, B = self.coefficients(t)
+        return A * self.known + B * self.kinetic.s(u[:-1])
+
+    def residual(self, u, t):
+        return self.kinetic.force(u, self.c(u, t))
+
+    def energy(self, u, t):
+        return 0.5 * float(np.sum(self.residual(u, t) ** 2))
+
+    def gradient(self, u, t):
+        return self.residual(u, t)
+
+    def hessian(self, u, t):
+        _, B = self.coefficients(t)
+        J = self.kinetic.mechanical(u, self.c(u, t))
+        m = self.kinetic.m
+        J[:m, :m] -= B * self.kinetic.ds(u[:-1])   # dF/dc = -I on the first m rows
+        return J
+
+    def relaxation(self, u, t):
+        return self.kinetic.mechanical(u, self.c(u, t)).ravel()
+
+    def held(self, u, t):
+        return _HopfHeld(self.kinetic, self.c(u, t))
+
+    # the TR-BDF2 protocol and the linearisation (solvers/kinetic.py)
+    @property
+    def state(self):
+        return self.known
+
+    def rate(self, y, u, t):
+        return self.kinetic.s(u[:-1]) - y
+
+    def stage(self, known, weight):
+        return HopfStage(self.kinetic, known, self.t0, float(weight))
+
+    def value(self, u, t):
+        return self.c(u, t)
+
+    def sensitivity(self, u, t):
+        A, B = self.coefficients(t)
+        m, n = self.kinetic.m, self.kinetic.n
+        F_known = np.zeros((n, m))
+        F_known[:m] = -A * np.eye(m)
+        Y_u = np.zeros((m, n))
+        Y_u[:, :m] = B * self.kinetic.ds(u[:-1])
+        return F_known, Y_u, A * np.eye(m)
+
+
+class _HopfHeld(Toy):
+    """:class:`HopfKinetic`'s mechanical energy at ``c`` held."""
+
+    def __init__(self, kinetic, c):
+        self.kinetic, self.c, self.n = kinetic, c, kinetic.n
+        super().__init__()
+
+    def energy(self, u, t):
+        return self.kinetic.mechanical_energy(u, self.c)
+
+    def gradient(self, u, t):
+        return self.kinetic.force(u, self.c)
+
+    def hessian(self, u, t):
+        return self.kinetic.mechanical(u, self.c)
+
+    def load_gradient(self, u, t):
+        return np.zeros(self.n)
+
+
+class HopfKinetic:
+    """A problem with a history (solvers/kinetic.py) whose differential state ``c`` in R^m
+    (the history; m = 2 + len(decay)) relaxes as ``dc/dt = s(u) - c`` (``tau = 1``), ``u =
+    (w, z)`` (n = m + 1) in the mechanical equilibrium of ``E(u; c) = |w - c|^2/2 + (z -
+    |w|^2)^2/2`` at ``c`` held, so ``w = c``, ``z = |c|^2``. With ``s`` the complex ``(1 + mu
+    + i omega) q - |q|^2 q`` of ``q = w_1 + i w_2`` and ``(1 - lambda_j) w_j`` on the others,
+    the motion is the supercritical Hopf normal form
+
+        ``dq/dt = (mu + i omega) q - |q|^2 q``,   ``dc_j/dt = -lambda_j c_j``:
+
+    for ``mu < 0`` a focus (the rates ``mu +- i omega``), for ``mu > 0`` the stable cycle
+    ``|q| = sqrt(mu)`` of period ``2 pi / omega``, Floquet multipliers 1, ``exp(-2 mu T)`` and
+    ``exp(-lambda_j T)``.
+
+    Backward Euler at a fixed ``dt`` keeps the rotational symmetry, so its answers are closed
+    forms too. A run: ``q_k = q_{k+1} (1 - dt (mu - |q_{k+1}|^2 + i omega))`` turns by
+    ``arcsin(omega dt)`` a step on the circle ``|q|^2 = mu - (1 - sqrt(1 - omega^2 dt^2)) /
+    dt`` (its onset ``mu_dt`` where that is 0), and decays below it by ``|1 - dt (mu + i
+    omega)|^-1`` a step. An orbit of N steps a period (shooting): ``1 - dt a = cos(2 pi /
+    N)``, ``omega dt = sin(2 pi / N)`` with ``a = mu - |q|^2``, so ``T_N = N sin(2 pi / N) /
+    omega``, ``|q|^2 = mu - omega tan(pi / N)``, and the nontrivial multipliers ``(1 + 2 dt
+    |q|^2 cos(2 pi / N))^-N`` and ``(1 + lambda_j dt)^-N``."""
+
+    potential = False
+    size = 1.0
+    state_scale = 1.0
+
+    def __init__(self, mu, omega=2 * np.pi, decay=(), start=(0.1, 0.0)):
+        self.mu, self.omega = float(mu), float(omega)
+        self.decay = np.asarray(decay, float)
+        self.m = 2 + len(self.decay)
+        self.n = self.m + 1
+        self.start = np.zeros(self.m)
+        self.start[:len(start)] = start
+        self.pattern = sp.csr_matrix(np.ones((self.n, self.n)))
+        self.mass = np.ones(self.n)
+
+    # the model
+    def s(self, w):
+        x, y = w[0], w[1]
+        r2, a = x * x + y * y, 1.0 + self.mu
+        return np.concatenate([[a * x - self.omega * y - r2 * x, self.omega * x + a * y - r2 * y],
+                               (1.0 - self.decay) * w[2:]])
+
+    def ds(self, w):
+        x, y = w[0], w[1]
+        a = 1.0 + self.mu
+        D = np.diag(np.concatenate([[0.0, 0.0], 1.0 - self.decay]))
+        D[:2, :2] = [[a - 3 * x * x - y * y, -self.omega - 2 * x * y],
+                     [self.omega - 2 * x * y, a - x * x - 3 * y * y]]
+        return D
+
+    def mechanical_energy(self, u, c):
+        w, z = u[:-1], u[-1]
+        return 0.5 * float(np.sum((w - c) ** 2)) + 0.5 * (z - w @ w) ** 2
+
+    def force(self, u, c):
+        w, z = u[:-1], u[-1]
+        e = z - w @ w
+        return np.append((w - c) - 2.0 * e * w, e)
+
+    def mechanical(self, u, c):
+        w, z = u[:-1], u[-1]
+        e = z - w @ w
+        H = np.zeros((self.n, self.n))
+        H[:-1, :-1] = (1.0 - 2.0 * e) * np.eye(self.m) + 4.0 * np.outer(w, w)
+        H[:-1, -1] = H[-1, :-1] = -2.0 * w
+        H[-1, -1] = 1.0
+        return H
+
+    # the history protocol
+    def initial_history(self):
+        return self.start.copy()
+
+    def step(self, history, u0, t0):
+        return HopfStage(self, history, t0)
+
+    def advance(self, step, u1, t1):
+        return step.value(u1, t1)
+
+    # closed forms (class doc)
+    def run_radius(self, dt):
+        """The radius of backward Euler's cycle at the fixed step ``dt`` (NaN below its onset)."""
+        r2 = self.mu - self.run_onset(dt)
+        return math.sqrt(r2) if r2 > 0 else math.nan
+
+    def run_onset(self, dt):
+        return (1.0 - math.sqrt(1.0 - (self.omega * dt) ** 2)) / dt
+
+    def run_period(self, dt):
+        return 2 * math.pi * dt / math.asin(self.omega * dt)
+
+    def run_decay(self, dt):
+        """The per-unit-time decay rate of the amplitude of backward Euler's focus (mu < onset)."""
+        return -math.log(abs(1.0 - dt * complex(self.mu, self.omega))) / dt
+
+    def orbit(self, steps):
+        """``(T_N, |q|, multiplier)`` of backward Euler's orbit of ``steps`` steps a period."""
+        N = steps
+        T = N * math.sin(2 * math.pi / N) / self.omega
+        r2 = self.mu - self.omega * math.tan(math.pi / N)
+        dt = T / N
+        return T, math.sqrt(r2), (1.0 + 2.0 * dt * r2 * math.cos(2 * math.pi / N)) ** (-N)
