@@ -54,6 +54,7 @@ again if they stop agreeing). Costs: each step analyses the samples kept, at mos
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -76,6 +77,11 @@ MAX_SAMPLES = 4096
 #: A decaying oscillation's extrapolated limit amplitude (Aitken) below this fraction of its
 #: last amplitude goes to rest; above it, the motion is shrinking onto a cycle.
 REST_FRACTION = 0.5
+#: Passes of the crossings through the running mean over the last period (module doc).
+CROSSING_PASSES = 2
+#: Steps between two analyses at most (module doc: a cycle can only end where an observable
+#: rises through its mean, and each step checks that at once).
+JUDGE_EVERY = 16
 #: Two loads within this relative difference are the same (the load held constant).
 LOAD_RTOL = 1e-12
 
@@ -113,24 +119,39 @@ def _mean(t, x, a, b) -> float:
     return float(np.sum(0.5 * (xx[1:] + xx[:-1]) * np.diff(tt)) / (b - a))
 
 
-def _up_crossings(t, x, level) -> np.ndarray:
-    """The times at which ``x`` rises through ``level``, interpolated between the samples."""
-    below = x[:-1] < level
-    i = np.flatnonzero(below & (x[1:] >= level))
-    return t[i] + (level - x[i]) / (x[i + 1] - x[i]) * (t[i + 1] - t[i])
+def _integral(t, x, s):
+    """``int_{t_0}^{s} x`` of the piecewise linear function through ``(t, x)`` (``s`` an array
+    within ``[t_0, t_-1]``): exact."""
+    cumulative = np.concatenate([[0.0], np.cumsum(0.5 * (x[1:] + x[:-1]) * np.diff(t))])
+    k = np.clip(np.searchsorted(t, s, side="right") - 1, 0, len(t) - 2)
+    h = s - t[k]
+    slope = (x[k + 1] - x[k]) / (t[k + 1] - t[k])
+    return cumulative[k] + h * x[k] + 0.5 * h * h * slope
 
 
-def crossings(t, x) -> tuple[np.ndarray, float]:
-    """``(times, level)``: the upward crossings of ``x`` through its mean over its last cycle
-    (module doc)."""
+def running_mean(t, x, period) -> np.ndarray:
+    """The mean of ``x`` over the cycle before each sample, ``[t_i - period, t_i]`` (over the
+    first, ``[t_0, t_0 + period]``, before ``t_0 + period``)."""
+    s = np.clip(t, t[0] + period, t[-1])
+    return (_integral(t, x, s) - _integral(t, x, s - period)) / period
+
+
+def _up_crossings(t, d) -> np.ndarray:
+    """The times at which ``d`` rises through 0, interpolated between the samples."""
+    i = np.flatnonzero((d[:-1] < 0.0) & (d[1:] >= 0.0))
+    return t[i] - d[i] / (d[i + 1] - d[i]) * (t[i + 1] - t[i])
+
+
+def crossings(t, x) -> np.ndarray:
+    """The upward crossings of ``x`` through its mean over the last cycle (module doc)."""
     if len(t) < 3 or t[-1] <= t[0]:
-        return np.empty(0), math.nan
-    level = _mean(t, x, t[0], t[-1])
-    times = _up_crossings(t, x, level)
-    if len(times) >= 2:
-        level = _mean(t, x, times[-2], times[-1])
-        times = _up_crossings(t, x, level)
-    return times, level
+        return np.empty(0)
+    times = _up_crossings(t, x - _mean(t, x, t[0], t[-1]))
+    for _ in range(CROSSING_PASSES):
+        if len(times) < 2 or times[-1] - times[-2] > t[-1] - t[0]:
+            break
+        times = _up_crossings(t, x - running_mean(t, x, times[-1] - times[-2]))
+    return times
 
 
 def _vertex(t, x, j, sign) -> float:
@@ -191,6 +212,10 @@ class CycleDetector:
     def _restart(self):
         self._t: list[float] = []
         self._x: dict[str, list[float]] = {}
+        self._cum: dict[str, list[float]] = {}    # each observable's integral from the first sample
+        self._period: dict[str, float] = {}       # its last cycle's period at the last analysis
+        self._below: dict[str, bool] = {}         # below its running mean at the last sample?
+        self._since, self._pending = 0, False
         self._scale: dict[str, float] = {}
         self._record = None
         self._dropped = 0   # the lead's cycles trimmed away (counted in ``cycles``)
@@ -219,15 +244,43 @@ class CycleDetector:
         for name, value in values.items():
             v = math.nan if value is None else float(value)
             column = self._x.setdefault(name, [math.nan] * n)
+            self._cum.setdefault(name, [math.nan] * n)
             column.append(v)
             if math.isfinite(v):
                 self._scale[name] = max(self._scale.get(name, 0.0), abs(v))
-        for column in self._x.values():
+        for name, column in self._x.items():
             if len(column) == n:  # missing at this step
                 column.append(math.nan)
-        self.verdict = self._judge()
+            cum = self._cum[name]
+            cum.append(0.0 if n == 0 else cum[-1] + 0.5 * (column[-1] + column[-2]) * (time - self._t[-2]))
+        crossed = [self._rose(name) for name in self._x]  # every one: each keeps its side
+        self._since += 1
+        if any(crossed) or self._pending or self._since >= JUDGE_EVERY:
+            self.verdict = self._judge()
+            self._since, self._pending = 0, any(crossed)
         self._keep_record(time)
         return self.verdict
+
+    def _rose(self, name) -> bool:
+        """Has ``name`` just risen through its mean over the last cycle (the period of the last
+        analysis; the mean since the first sample before there is one)? Then a cycle may have
+        ended, and the samples are analysed again (``JUDGE_EVERY`` steps at the latest)."""
+        t, x, cum = self._t, self._x[name], self._cum[name]
+        if not (math.isfinite(cum[-1]) and len(t) > 1):
+            return False
+        period = self._period.get(name)
+        if period is None or t[-1] - t[0] < period:
+            mean = cum[-1] / (t[-1] - t[0])
+        else:
+            s = t[-1] - period
+            k = min(max(bisect.bisect_right(t, s) - 1, 0), len(t) - 2)
+            h = s - t[k]
+            at = cum[k] + h * x[k] + 0.5 * h * h * (x[k + 1] - x[k]) / (t[k + 1] - t[k])
+            mean = (cum[-1] - at) / period
+        below = x[-1] < mean
+        rose = self._below.get(name, False) and not below
+        self._below[name] = below
+        return rose
 
     # -- the analysis ----------------------------------------------------------------
     def _series(self, name):
@@ -241,7 +294,9 @@ class CycleDetector:
         out = {}
         for name in self._x:
             t, x = self._series(name)
-            times, _ = crossings(t, x)
+            times = crossings(t, x)
+            if len(times) >= 2:
+                self._period[name] = float(times[-1] - times[-2])
             if len(times) >= 3 and extent(t, x, times[-2], times[-1]) > self.floor * self._scale.get(name, 0.0):
                 out[name] = times
         return out
@@ -301,7 +356,9 @@ class CycleDetector:
             second = a3 - 2.0 * a2 + a1
             limit = float(a3 - (a3 - a2) ** 2 / second) if second != 0.0 else float(a3)
         tol = self.tolerance
-        if compared >= self.settle and change <= tol:
+        if compared < self.settle:
+            kind = OSCILLATING  # too few cycles to judge
+        elif change <= tol:
             kind = CYCLE
         elif np.all(ratios < 1.0 - tol) and not limit > REST_FRACTION * A[-1]:
             kind = DECAYING
@@ -330,8 +387,10 @@ class CycleDetector:
             start = max(len(t) - MAX_SAMPLES, 0)
         if start:
             del t[:start]
-            for column in self._x.values():
+            for name, column in self._x.items():
                 del column[:start]
+                x = np.asarray(column)
+                self._cum[name] = [0.0, *np.cumsum(0.5 * (x[1:] + x[:-1]) * np.diff(t))]
 
     def _keep_record(self, time):
         v = self.verdict

@@ -29,6 +29,40 @@ rate law ``dy/dt = f(y, u, t)``:
                             ``advance(stage, u, t)`` is the history there;
 ``stage.value(u, t)``       that ``y``.
 
+For shooting a periodic orbit under a constant load (:mod:`.shooting`) a stage problem also
+offers its linearisation (the step problem too: the backward-Euler stage ``known = state``,
+``w = t - t0``):
+
+``stage.sensitivity(u, t)`` at the stage's zero ``u`` at ``t``, ``(F_known, Y_u, Y_known)``:
+                            ``F_known = dF/dknown`` (n x m) at fixed ``u`` (``F`` the residual,
+                            ``evaluate(u, t).gradient``), ``Y_u = d value/du`` (m x n) and
+                            ``Y_known = d value/dknown`` (m x m) at fixed ``known``; each anything
+                            ``@`` applies to a vector (a dense or sparse matrix, a LinearOperator).
+
+With ``J`` the stage's Jacobian at ``u`` (its ``hessian``), a change ``dknown`` moves the zero by
+``du = -J^-1 F_known dknown`` and ``y`` by ``dy = Y_u du + Y_known dknown``: exact on the
+factorisation of ``J`` the step's Newton made. Its derivative in the weight ``w`` needs nothing
+more when, as the rate law states it, ``F`` depends on ``known`` and ``w`` only through ``y``
+(the equilibrium at ``y`` held): ``y = known + w f(y, u(y), t)`` gives ``dy/dw = (dy/dknown) f``,
+``f = (y - known) / w``.
+
+The photo-kinetic shell (:mod:`..shell.kinetics`; ``y = c``, one factor a face, F faces) has a
+stage's ``c = A known + B s(r)``, ``(A, B)`` the backward-Euler coefficients of ``h = w / tau``
+(``euler_coefficients``), ``s = I v (m . n_f)`` with the step's visibility ``v`` held, and the
+force ``F(r) = dE/dr (r; kappa = c K0)`` at ``c`` held. Its sensitivity is
+
+* ``F_known = (dF/dc) A`` (n x F): ``dF/dc`` the force's derivative in each face's factor at
+  fixed ``r`` (column ``f``: ``d^2E / dr dkappa_f`` applied to ``K0``; as many entries as the
+  face's bending stencil has unknowns), times the scalar ``A``;
+* ``Y_u = B ds/dr`` (F x n): each face's ``I v (m . dn_f/dr)``, nine entries a row (its three
+  vertices' free unknowns; none on a hidden face), times ``B``;
+* ``Y_known = A I`` (F x F);
+
+the two factors of the non-symmetric part the Jacobian already holds, ``J = dF/dr|_c + (dF/dc)
+B ds/dr``: a test of an implementation is that identity and central differences of ``F`` in
+``known`` and of ``value`` in ``u``. A clamp's prescribed motion enters none of them (it is
+the same at every step of a constant load).
+
 The integrator owns the scheme's coefficients (a fact of the method); the problem owns what
 ``y`` is, how it moves, and how a stage problem holds it. **Backward Euler** (``scheme =
 "backward_euler"``) is the step problem itself at ``t1``: ``y1 = y0 + dt f1``. **TR-BDF2**

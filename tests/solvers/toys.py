@@ -672,8 +672,9 @@ class HopfKinetic:
     def run_period(self, dt):
         return 2 * math.pi * dt / math.asin(self.omega * dt)
 
-    def run_decay(self, dt):
-        """The per-unit-time decay rate of the amplitude of backward Euler's focus (mu < onset)."""
+    def run_rate(self, dt):
+        """The growth rate (per unit time) of the amplitude of backward Euler's focus, its small
+        oscillations about ``q = 0``: negative below the onset."""
         return -math.log(abs(1.0 - dt * complex(self.mu, self.omega))) / dt
 
     def orbit(self, steps):
