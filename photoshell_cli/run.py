@@ -110,6 +110,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
     from .case.units import model_data
     from .mesh.quality import mesh_quality
     from .shell.light import Schedule
+    from .solvers.cycles import CycleDetector
 
     t_start, cpu_start = time.perf_counter(), time.process_time()
     watched(case)  # a bad event is the case's error, before anything is written
@@ -125,14 +126,16 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         summary = rf.new_summary(str(given.file or given.source), given.data,
                                  model.describe() | describe_units(given.data) | describe_kinetics(case),
                                  mesh_quality(vertices, triangles), _plain(options), solver.name)
+        kinetics = case.data["light"].get("kinetics")
         writer = StepWriter(folder, model, problem, follower, summary, case.data["output"]["every"],
-                            reporter, t_start, cpu_start)
+                            reporter, t_start, cpu_start, cycles=None if kinetics is None else CycleDetector(),
+                            stop_on_cycle=kinetics is not None and kinetics["limit_cycle"] == "stop")
         u, t, index = writer.resume() if resume else (None, schedule.start, 0)
         with stop_flag() as flag, writer:
             def stop():
                 if flag["stop"] is None and should_stop is not None and should_stop():
                     flag["stop"] = "the caller"
-                return flag["stop"] is not None or writer.short is not None
+                return flag["stop"] is not None or writer.short is not None or writer.cycle_stop
 
             try:
                 if u is None:
@@ -147,6 +150,9 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
             writer.finish(status, f"stopped after step {last}: {writer.short}")  # resumable, but an error
             raise DiskSpaceError(f"{writer.short}: stopped after step {last}; free some space, then continue "
                               "(photoshell run --resume, or the same sweep again)")
+        if status == layout.INTERRUPTED and flag["stop"] is None and writer.cycle_stop:
+            return writer.finish(layout.COMPLETE, f"stopped after step {last}: the motion settled onto a limit "
+                                 'cycle (light.kinetics.limit_cycle = "stop")')
         reason = f"stopped by {flag['stop']} after step {last}" if status == layout.INTERRUPTED else follower.stopped
         return writer.finish(status, reason)
     finally:
@@ -300,12 +306,32 @@ def linear_solver(case, pattern, *, unsymmetric=False):
         raise CaseError(str(exc), file=case.source, key="solver.linear") from None
 
 
+#: The step observables (shell/observables.py) a kinetic run's limit-cycle detector watches:
+#: the shape's scalars but its angles (taken mod 180 or 360, whose wrap would read as a jump),
+#: and the two principal curvatures.
+CYCLE_SCALARS = ("rim_height", "max_displacement", "anisotropy", "mean_m_dot_n", "normal_tilt_deg")
+
+
+def cycle_values(entry: dict) -> dict:
+    """A step's summary entry as the limit-cycle detector's observables (solvers/cycles.py)."""
+    out = {k: entry.get(k) for k in CYCLE_SCALARS}
+    for i, k in enumerate(entry.get("mean_principal_curvatures") or ()):
+        out[f"mean_principal_curvatures[{i}]"] = k
+    return out
+
+
 class StepWriter:
     """Writes each completed step at once: the series (every ``every``-th step and the
     last), the state for resume, the summary entry with its observables; and tells the
-    reporter. As a context manager it closes the series (and stops the reporter)."""
+    reporter. As a context manager it closes the series (and stops the reporter).
 
-    def __init__(self, folder, model, problem, follower, summary, every, reporter, t_start, cpu_start=0.0):
+    ``cycles`` (a kinetic run): the :class:`~.solvers.cycles.CycleDetector` each step's
+    observables are handed to, under the load of its time (the light and the clamps); its
+    limit cycles join the summary's ``bifurcations``; ``stop_on_cycle``: ``cycle_stop`` is
+    true once the cycle is settled."""
+
+    def __init__(self, folder, model, problem, follower, summary, every, reporter, t_start, cpu_start=0.0, *,
+                 cycles=None, stop_on_cycle=False):
         self.folder, self.model, self.problem, self.follower = folder, model, problem, follower
         self.schedule = problem.schedule
         self.summary, self.every, self.reporter, self.t_start = summary, int(every), reporter, t_start
@@ -318,6 +344,8 @@ class StepWriter:
         self.short = None
         self._series_step = 0  # the most a step has added to the series (bytes)
         self.modes = None      # the critical modes' series, opened at the first mode
+        self.cycles, self.stop_on_cycle = cycles, bool(stop_on_cycle)
+        self.reported_cycles = 0
 
     def describe(self, t) -> dict:
         intensity, psi, theta = self.schedule.at(t)
@@ -333,7 +361,10 @@ class StepWriter:
         # every earlier segment: the one resumed and those it resumed itself
         for k in ("wall_time", "cpu_time"):
             self.summary[k + "_before_resume"] = float(old.get(k, 0.0)) + float(old.get(k + "_before_resume", 0.0))
+        for entry in self.summary["steps"]:  # the detector sees the steps before again
+            self._watch(entry)
         self.reported = len(self.follower.events)
+        self.reported_cycles = 0 if self.cycles is None else len(self.cycles.records)
         self._open_series().truncate(sum(1 for r in self.summary["steps"] if r.get("written")))
         kept = [e.mode_index for e in self.follower.events if getattr(e, "mode_index", None) is not None]
         if kept:
@@ -385,6 +416,23 @@ class StepWriter:
         boundary = getattr(self.problem, "boundary", None)
         return None if boundary is None or t is None or not np.isfinite(t) else boundary(t)
 
+    def _watch(self, entry):
+        """Hand a step's observables to the limit-cycle detector, under the load of its time."""
+        if self.cycles is None:
+            return
+        t = entry["time"]
+        boundary = self._boundary(t)
+        load = np.concatenate([self.schedule.at(t), np.zeros(0) if boundary is None else np.ravel(boundary)])
+        self.cycles.observe(t, cycle_values(entry), load=load)
+
+    @property
+    def cycle_stop(self) -> bool:
+        """Should the run end here: its motion settled onto a limit cycle, and the case says stop?"""
+        return self.stop_on_cycle and self.cycles is not None and self.cycles.settled
+
+    def _events(self) -> list:
+        return [*self.follower.events, *(() if self.cycles is None else self.cycles.records)]
+
     def on_step(self, rec, u):
         from .shell.observables import step_observables
 
@@ -404,15 +452,20 @@ class StepWriter:
             self.series.write_step(rec.path_time, model.vertices + U, points, cells)
         self._write_modes()
         self.folder.write_state(self.follower.state_arrays(), rec.index)
+        self._watch(entry)
         self.summary["steps"].append(entry)
         self._write()
         self._check_space(before)
         if self.reporter is not None:
             self.reporter.step(entry)
-            for b in self.summary["bifurcations"][self.reported:]:
+            new = self.follower.events[self.reported:]
+            if self.cycles is not None:
+                new = [*new, *self.cycles.records[self.reported_cycles:]]
+                self.reported_cycles = len(self.cycles.records)
+            for e in new:
                 if hasattr(self.reporter, "event"):
-                    self.reporter.event(describe_bifurcation(b))
-            self.reported = len(self.summary["bifurcations"])
+                    self.reporter.event(describe_bifurcation(e.to_dict(self.describe)))
+            self.reported = len(self.follower.events)
 
     def _check_space(self, before: dict[str, int]) -> None:
         """After a step: will the disk hold the next one? The series grows by a step; the
@@ -422,7 +475,7 @@ class StepWriter:
         self.short = self.folder.space_short(self._series_step + after[layout.STATE] + after[layout.SUMMARY])
 
     def _write(self):
-        self.summary["bifurcations"] = [e.to_dict(self.describe) for e in self.follower.events]
+        self.summary["bifurcations"] = [e.to_dict(self.describe) for e in self._events()]
         self.summary["wall_time"] = time.perf_counter() - self.t_start
         self.summary["cpu_time"] = time.process_time() - self.cpu_start
         self.folder.write_summary(self.summary)
@@ -460,6 +513,9 @@ def describe_bifurcation(b: dict) -> str:
         how = "" if b["located"] else " (between two steps)"
         return (f"event {b['name']!r}: {b['observable']} {b['direction']} through {b['value']:g} at "
                 f"I = {b['intensity']:.6g}{how}" + ("; the run stops" if b["stop"] else ""))
+    if kind == "limit_cycle":
+        return (f"limit cycle at I = {b['intensity']:.6g}: period {b['period']:.6g}, timed by {b['observable']} "
+                f"(its amplitude {b['amplitudes'].get(b['observable'], float('nan')):.3g}), after {b['cycles']} cycles")
     if kind == "snap":
         return (f"snap at I = {b['intensity']:.6g} (theta {b['theta']:.4g} deg, {b['how']}): largest jump "
                 f"{b['jump']:.3g}, energy {b['energy_before']:.4g} -> {b['energy_after']:.4g}")

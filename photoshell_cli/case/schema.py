@@ -135,6 +135,9 @@ KINETIC_LAWS = ("relax", "accumulate")
 #: ``light.kinetics.scheme``: adaptive TR-BDF2 (second order, error-controlled), or backward
 #: Euler at the fixed step ``light.step`` (first order).
 KINETIC_SCHEMES = ("tr_bdf2", "backward_euler")
+#: ``light.kinetics.limit_cycle``: what a kinetic run does once its motion has settled onto a
+#: limit cycle (solvers/cycles.py): record it and go on, or record it and end there.
+LIMIT_CYCLE_ACTIONS = ("detect", "stop")
 #: ``light.kinetics.tolerance``'s default: the local error of the photo-curvature per step
 #: relative to its scale. The global error of the rim height is a few times the tolerance to
 #: the power 2/3 (the relaxation damps what the steps leave behind): at this default the step
@@ -649,6 +652,13 @@ KINETICS_KEYS: tuple[Key, ...] = (
         "its static rim height (benchmarks/kinetics_scheme.py). "
         'Only with scheme = "tr_bdf2".', _tolerance, default_doc='`1e-5` (with "tr_bdf2")',
         only_when=("scheme", KINETIC_SCHEMES[0])),
+    Key("limit_cycle", "str", LIMIT_CYCLE_ACTIONS[0], "",
+        "What the run does once its motion under a constant light has settled onto a limit cycle "
+        "(three successive cycles, timed by the upward crossings of a step observable through its "
+        "mean, whose periods and amplitudes agree within 1 %; docs/kinetics.md): \"detect\" records "
+        "it in summary.json `bifurcations` (kind `limit_cycle`: its period, each observable's "
+        "amplitude, the cycles seen; docs/stability.md) and goes on; \"stop\" also ends the run "
+        "there, complete.", one_of(*LIMIT_CYCLE_ACTIONS)),
 )
 
 #: How a watched scalar may cross its value (``events.crossing[i].direction``).
