@@ -655,9 +655,9 @@ KINETICS_KEYS: tuple[Key, ...] = (
     Key("limit_cycle", "str", LIMIT_CYCLE_ACTIONS[0], "",
         "What the run does once its motion under a constant light has settled onto a limit cycle "
         "(three successive cycles, timed by the upward crossings of a step observable through its "
-        "mean, whose periods and amplitudes agree within 1 %; docs/kinetics.md): \"detect\" records "
-        "it in summary.json `bifurcations` (kind `limit_cycle`: its period, each observable's "
-        "amplitude, the cycles seen; docs/stability.md) and goes on; \"stop\" also ends the run "
+        "mean, whose periods and amplitudes agree within 1 %): \"detect\" records it in "
+        "summary.json `bifurcations` (kind `limit_cycle`: its period, each observable's "
+        "amplitude, the cycles seen; docs/stability.md, \"Limit cycles of a kinetic run\") and goes on; \"stop\" also ends the run "
         "there, complete.", one_of(*LIMIT_CYCLE_ACTIONS)),
 )
 

@@ -6,18 +6,20 @@ there), and after each one it judges the latest cycles of the motion. It never s
 problem, and the integrator does not know it is watched.
 
 **The cycles of one observable** ``x(t)``, sampled at the steps and read as the piecewise
-linear function through them: its level ``L`` is its mean over the last cycle,
+linear function through them: its level is its mean over the last cycle, the running mean
 
-    ``L = 1/(c_2 - c_1) int_{c_1}^{c_2} x dt``,
+    ``m(t) = 1/P int_{t-P}^{t} x dt``   (``m = 1/P int_{t_0}^{t_0+P} x dt`` before ``t_0 + P``),
 
-``c_1 < c_2`` its last two upward crossings of ``L`` (found from the mean over the whole
-window first, then once again from the mean between the last two crossings of that). Every
-upward crossing of ``L`` is interpolated linearly between the two steps around it: where a
-smooth oscillation crosses its mean it has an inflection, so the interpolated time is
-third-order accurate in the step. A **cycle** is the stretch between two successive
-crossings, its **period** ``P_j = c_{j+1} - c_j``; the **amplitude** of any observable over a
-cycle is its ``max - min`` there, each extremum refined by the parabola through the sample
-and its two neighbours (second order in the step, against the samples' first).
+``P`` the last cycle's period (found from the crossings of the mean over the whole window
+first, then ``CROSSING_PASSES`` times from those of ``m``). Under a settled cycle ``m`` is
+the cycle's mean; under a geometric decay it shrinks with the oscillation, so the crossings
+keep their phase and the periods and the decay rate come out right, where a fixed level
+would drift through the shrinking cycles. Every upward crossing of ``m`` is interpolated
+linearly between the two steps around it: where a smooth oscillation crosses its mean it
+has an inflection, so the interpolated time is third-order accurate in the step. A
+**cycle** is the stretch between two successive crossings, its **period** ``P_j = c_{j+1} -
+c_j``; the **amplitude** of any observable over a cycle is its ``max - min`` there, each
+extremum refined by the parabola through the sample and its two neighbours.
 
 **The verdict** (:class:`Verdict`) is taken on the **lead** observable: the one given, or
 else, among those with two cycles or more whose last amplitude is above the floor, the one
@@ -26,18 +28,21 @@ symmetric shape that rises twice per turn, crosses its mean more often, never le
 among those within ``tolerance`` of it, the largest amplitude relative to its size. With
 ``A_j`` the lead's amplitudes and ``rho_j = A_{j+1} / A_j``:
 
-``"cycle"``        (settled) the last ``settle`` successive periods, and the amplitudes and means of
-                   every observable that oscillates (above the floor), agree within
-                   ``tolerance``, relatively: ``|P_{j+1} - P_j| <= tolerance P_{j+1}``;
-``"decaying"``     each of the last ``settle`` ratios (or the one there is) is below ``1 -
-                   tolerance``, toward rest: with three cycles or more, Aitken's
+``"cycle"``        (settled) over the last ``settle + 1`` cycles, successive periods agree
+                   within ``tolerance``, relatively (``|P_{j+1} - P_j| <= tolerance P_{j+1}``),
+                   and so do the amplitudes and the means (relative to the amplitude) of every
+                   observable that oscillates (two cycles of its own above its floor); every
+                   other observable is constant over the last cycle within ``tolerance`` of
+                   its largest ``|x|`` (one that drifts is not settled);
+``"decaying"``     each of the last ``settle`` ratios is below ``1 - tolerance``, toward rest: with three cycles or more, Aitken's
                    extrapolation of the amplitudes, ``A_inf = A_3 - (A_3 - A_2)^2 / (A_3 - 2
                    A_2 + A_1)``, is below ``REST_FRACTION A_3`` (a motion that shrinks onto a
                    cycle from outside has ``A_inf`` near its own amplitude, and is
                    ``"oscillating"``); its ``growth_rate`` ``ln(rho) / P`` is the leading
                    rate's real part;
 ``"growing"``      each ratio above ``1 + tolerance``;
-``"oscillating"``  any other motion with two cycles or more (not settled yet);
+``"oscillating"``  any other motion with two cycles or more (not settled yet), and any with
+                   fewer than ``settle + 1`` (too few to judge);
 ``"steady"``       no oscillation: fewer than two cycles above the floor (a steady
                    approach, an oscillation that died out below it, or one not begun yet).
 
@@ -48,8 +53,13 @@ A ``load`` that changes between two steps (the schedule ramps) starts the observ
 again: a cycle is a property of one constant load. The first ``"cycle"`` verdict of a
 stretch of constant load makes a :class:`~.records.LimitCycle` (``records``), its ``time``
 that step's; it is kept up to date with the later cycles of the stretch (``settled`` False
-again if they stop agreeing). Costs: each step analyses the samples kept, at most ``keep +
-1`` cycles of the lead (``MAX_SAMPLES`` steps while none is found), for every observable.
+again if they stop agreeing).
+
+Costs: a cycle can only end where an observable rises through its running mean, which each
+step checks for each observable in a few operations (the running integral is kept); only
+then, and every ``JUDGE_EVERY`` steps, are the samples analysed: at most ``keep + 1`` cycles
+of the lead (``MAX_SAMPLES`` steps while none is found), for every observable. On the
+tests' signals that is about 0.1 ms a step and an observable, against 1 ms analysing every step.
 """
 
 from __future__ import annotations
