@@ -307,8 +307,9 @@ def linear_solver(case, pattern, *, unsymmetric=False):
 
 
 #: The step observables (shell/observables.py) a kinetic run's limit-cycle detector watches:
-#: the shape's scalars but its angles (taken mod 180 or 360, whose wrap would read as a jump),
-#: and the two principal curvatures.
+#: the shape's scalars but its in-plane directions and the signed tilt toward the light (angles
+#: that wrap, which would read as a jump, or that a vertical light leaves undefined), and the
+#: two principal curvatures.
 CYCLE_SCALARS = ("rim_height", "max_displacement", "anisotropy", "mean_m_dot_n", "normal_tilt_deg")
 
 
@@ -514,8 +515,9 @@ def describe_bifurcation(b: dict) -> str:
         return (f"event {b['name']!r}: {b['observable']} {b['direction']} through {b['value']:g} at "
                 f"I = {b['intensity']:.6g}{how}" + ("; the run stops" if b["stop"] else ""))
     if kind == "limit_cycle":
+        amplitude = b["amplitudes"].get(b["observable"], float("nan"))
         return (f"limit cycle at I = {b['intensity']:.6g}: period {b['period']:.6g}, timed by {b['observable']} "
-                f"(its amplitude {b['amplitudes'].get(b['observable'], float('nan')):.3g}), after {b['cycles']} cycles")
+                f"(its amplitude {amplitude:.3g}), after {b['cycles']} cycles")
     if kind == "snap":
         return (f"snap at I = {b['intensity']:.6g} (theta {b['theta']:.4g} deg, {b['how']}): largest jump "
                 f"{b['jump']:.3g}, energy {b['energy_before']:.4g} -> {b['energy_after']:.4g}")

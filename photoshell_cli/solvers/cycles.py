@@ -34,12 +34,12 @@ among those within ``tolerance`` of it, the largest amplitude relative to its si
                    observable that oscillates (two cycles of its own above its floor); every
                    other observable is constant over the last cycle within ``tolerance`` of
                    its largest ``|x|`` (one that drifts is not settled);
-``"decaying"``     each of the last ``settle`` ratios is below ``1 - tolerance``, toward rest: with three cycles or more, Aitken's
-                   extrapolation of the amplitudes, ``A_inf = A_3 - (A_3 - A_2)^2 / (A_3 - 2
-                   A_2 + A_1)``, is below ``REST_FRACTION A_3`` (a motion that shrinks onto a
-                   cycle from outside has ``A_inf`` near its own amplitude, and is
-                   ``"oscillating"``); its ``growth_rate`` ``ln(rho) / P`` is the leading
-                   rate's real part;
+``"decaying"``     each of the last ``settle`` ratios is below ``1 - tolerance``, and toward
+                   rest: Aitken's extrapolation of the last three amplitudes, ``A_inf = A_3 -
+                   (A_3 - A_2)^2 / (A_3 - 2 A_2 + A_1)``, is below ``REST_FRACTION A_3`` (a
+                   motion that shrinks onto a cycle from outside has ``A_inf`` near its own
+                   amplitude, and is ``"oscillating"``); its ``growth_rate`` ``ln(rho) / P``
+                   is the leading rate's real part;
 ``"growing"``      each ratio above ``1 + tolerance``;
 ``"oscillating"``  any other motion with two cycles or more (not settled yet), and any with
                    fewer than ``settle + 1`` (too few to judge);
@@ -254,7 +254,7 @@ class CycleDetector:
         for name, value in values.items():
             v = math.nan if value is None else float(value)
             column = self._x.setdefault(name, [math.nan] * n)
-            self._cum.setdefault(name, [math.nan] * n)
+            self._cum.setdefault(name, [0.0] * n)
             column.append(v)
             if math.isfinite(v):
                 self._scale[name] = max(self._scale.get(name, 0.0), abs(v))
@@ -262,7 +262,11 @@ class CycleDetector:
             if len(column) == n:  # missing at this step
                 column.append(math.nan)
             cum = self._cum[name]
-            cum.append(0.0 if n == 0 else cum[-1] + 0.5 * (column[-1] + column[-2]) * (time - self._t[-2]))
+            if n == 0:
+                cum.append(0.0)
+            else:
+                piece = 0.5 * (column[-1] + column[-2]) * (time - self._t[-2])
+                cum.append(cum[-1] + (piece if math.isfinite(piece) else 0.0))  # a gap adds nothing
         crossed = [self._rose(name) for name in self._x]  # every one: each keeps its side
         self._since += 1
         if any(crossed) or self._pending or self._since >= JUDGE_EVERY:
@@ -276,8 +280,8 @@ class CycleDetector:
         analysis; the mean since the first sample before there is one)? Then a cycle may have
         ended, and the samples are analysed again (``JUDGE_EVERY`` steps at the latest)."""
         t, x, cum = self._t, self._x[name], self._cum[name]
-        if not (math.isfinite(cum[-1]) and len(t) > 1):
-            return False
+        if not (math.isfinite(x[-1]) and len(t) > 1):
+            return False  # (a gap in the samples: the analysis every JUDGE_EVERY steps sees it)
         period = self._period.get(name)
         if period is None or t[-1] - t[0] < period:
             mean = cum[-1] / (t[-1] - t[0])
@@ -400,7 +404,8 @@ class CycleDetector:
             for name, column in self._x.items():
                 del column[:start]
                 x = np.asarray(column)
-                self._cum[name] = [0.0, *np.cumsum(0.5 * (x[1:] + x[:-1]) * np.diff(t))]
+                pieces = 0.5 * (x[1:] + x[:-1]) * np.diff(t)
+                self._cum[name] = [0.0, *np.cumsum(np.where(np.isfinite(pieces), pieces, 0.0))]
 
     def _keep_record(self, time):
         v = self.verdict

@@ -281,12 +281,11 @@ class PeriodicOrbit:
     reason: str = ""
 
 
-def _residual(pmap, y, period, u0, p, anchor):
-    """``(G, relative |G|)`` at ``(y, period)``."""
-    yN = pmap(y, period, u0)
-    G = np.append(yN - y, p @ (y - anchor))
-    scale = max(float(np.max(np.abs(pmap.trajectory.y))), 1e-300)
-    return G, float(np.max(np.abs(G))) / scale
+def _gap(pmap, y, p, anchor):
+    """``(G, |G|_inf / max |y|)`` of the trajectory ``pmap`` holds, from ``y`` (module doc)."""
+    traj = pmap.trajectory
+    G = np.append(traj.y[-1] - y, p @ (y - anchor))
+    return G, float(np.max(np.abs(G))) / max(float(np.max(np.abs(traj.y))), 1e-300)
 
 
 def shoot(template, period: float, newton, *, u=None, t: float = 0.0, steps: int = STEPS,
@@ -315,8 +314,7 @@ def shoot(template, period: float, newton, *, u=None, t: float = 0.0, steps: int
     if not np.linalg.norm(p) > 0.0:
         raise ConvergenceError("the state does not move: no orbit passes through it (a steady state?)")
     p = p / np.linalg.norm(p)
-    G = np.append(pmap.trajectory.y[-1] - y, 0.0)  # on the section: the phase condition holds
-    res = float(np.max(np.abs(G))) / max(float(np.max(np.abs(pmap.trajectory.y))), 1e-300)
+    G, res = _gap(pmap, y, p, anchor)
     history, krylov, reason = [res], 0, ""
     m = len(y)
     iterations = 0
@@ -345,10 +343,11 @@ def shoot(template, period: float, newton, *, u=None, t: float = 0.0, steps: int
         norm = float(np.linalg.norm(G))
         for _ in range(HALVINGS + 1):
             try:
-                trial_G, trial_res = _residual(pmap, y + alpha * dy, T + alpha * dT, u0, p, anchor)
+                pmap(y + alpha * dy, T + alpha * dT, u0)
             except ConvergenceError:
                 alpha *= 0.5
                 continue
+            trial_G, trial_res = _gap(pmap, y + alpha * dy, p, anchor)
             if float(np.linalg.norm(trial_G)) < norm:
                 accepted = True
                 break

@@ -237,3 +237,17 @@ def test_tr_bdf2_cycles_are_the_flows_radius_and_frequency():
         assert r.amplitudes["c1"] / 2 == pytest.approx(math.sqrt(mu), rel=1e-3)
         radius.append(r.amplitudes["c1"] / 2)
     assert observed_order([0.2, 0.8], radius) == pytest.approx(0.5, abs=2e-3)
+
+
+def test_missing_values_and_a_late_observable_do_not_keep_a_cycle_from_settling():
+    """x misses every 7th step (None) and y appears only at t = 3: both are cosines of period 1,
+    and the cycle settles at it, y's amplitude 2 measured once it has its cycles."""
+    d = CycleDetector()
+    for i, t in enumerate(np.arange(0.0, 10.0, 0.01)):
+        values = {"x": None if i % 7 == 3 else math.cos(2 * math.pi * t)}
+        if t >= 3.0:
+            values["y"] = math.cos(2 * math.pi * t + 1.0)
+        d.observe(t, values)
+    v = d.verdict
+    assert v.kind == CYCLE and v.period == pytest.approx(1.0, rel=1e-5)
+    assert v.amplitudes["x"] == pytest.approx(2.0, rel=1e-3) and v.amplitudes["y"] == pytest.approx(2.0, rel=1e-4)
