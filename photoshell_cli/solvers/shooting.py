@@ -65,6 +65,11 @@ stable when every other multiplier is inside the unit circle. The discrete orbit
 multiplier is 1 only to the scheme's order in general (a backward-Euler map that keeps the
 flow's symmetry, as the test toy's, keeps it 1 exactly).
 
+Backward Euler only: a TR-BDF2 step (:mod:`.kinetic`) starts its trapezoid stage from the
+rate ``f_0 = f(y_0, u(y_0))``, whose derivative in ``y_0`` no stage linearisation gives (every
+later rate is a stage's exact ``(y - known) / w``); with the rate law's own linearisation in the
+protocol (``df/dy``, ``df/du``) the same sweep would carry it, for a second-order orbit.
+
 Costs of one shooting iteration: a trajectory (N Newton solves, each its own factorisations
 plus the one kept), then ``i`` GMRES iterations of N solves each; the multipliers another
 ``m`` (dense) or a few times ``k`` (Arnoldi) products. :attr:`PeriodicOrbit.counts` keeps
