@@ -1,0 +1,133 @@
+"""Self-sustained motion under constant light (docs/oscillation.md): the scenes' runs and
+the page's numbers and pictures.
+
+Scenes (each a case file, run as ``photoshell`` subprocesses at ``nice -n 10``):
+
+1. ``strip``: the buckled strip under a lamp at psi = 65 with smooth shadows
+   (cases/strip_waves.toml, kinetic, I = 8 held) and its steady states against the
+   intensity (cases/strip_waves_steady.toml, growth rates at every step), and the same
+   steady path at psi = 55 and 75: where the steady states end;
+2. ``cantilever``: cases/kinetics_cantilever.toml;
+3. ``sunflower``: cases/kinetics_sunflower.toml;
+4. ``swivel_hopf``: the pinned sheet of cases/swivel_flat_pinned.toml at 500 vertices under
+   the state coupling, I 0 -> 1 at psi = 60: its Hopf point followed in psi over [50, 70]
+   (``stability.hopf_parameter``), and ``swivel_grid``: kinetic runs of the same sheet at
+   constant I on a grid of (psi, I), each watched for a limit cycle, on the same plot.
+
+Runs go to ``results/oscillation/SCENE``; a folder holding a complete run of the same source
+digest is reused (``--rerun`` runs again). ``--report`` only draws and writes
+``benchmarks/results/oscillation.json``, the blocks of docs/oscillation.md between its
+``oscillation:*`` markers and docs/img/oscillation_*.png.
+
+    python benchmarks/oscillation.py                 # run what is missing, then report
+    python benchmarks/oscillation.py --only strip_time swivel_hopf
+    python benchmarks/oscillation.py --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+ROOT = C.ROOT
+RUNS = ROOT / "results" / "oscillation"
+IMG = C.DOCS / "img"
+PAGE = C.DOCS / "oscillation.md"
+RESULTS = C.RESULTS / "oscillation.json"
+NICE = 10
+
+SWIVEL = ("mesh.nodes=500", "model.coupling=state")
+SWIVEL_RAMP = ("light.keyframes=[{time=0.0,intensity=0.0,psi=60.0,theta=0.0},"
+               "{time=1.0,intensity=1.0,psi=60.0,theta=0.0}]")
+#: the grid of kinetic swivel runs: psi (deg) x the intensity held
+GRID_PSI = (50.0, 60.0, 70.0)
+GRID_I = (0.65, 0.95)
+GRID_END = 80.0
+
+
+def swivel_time(psi: float, intensity: float) -> tuple:
+    kf = (f"light.keyframes=[{{time=0.0,intensity=0.0,psi={psi},theta=0.0}},"
+          f"{{time=1.0,intensity={intensity},psi={psi},theta=0.0}},"
+          f"{{time={GRID_END},intensity={intensity},psi={psi},theta=0.0}}]")
+    return ("mesh.nodes=500", 'light.kinetics={tau=1.0,law="relax"}', "light.step=0.1", "light.max_step=0.5", kf)
+
+
+def steady_at(psi: float) -> tuple:
+    return (f"light.keyframes=[{{time=0.0,intensity=0.0,psi={psi},theta=0.0}},"
+            f"{{time=1.0,intensity=0.0,psi={psi},theta=0.0}},{{time=2.0,intensity=60.0,psi={psi},theta=0.0}}]",)
+
+
+#: name -> (case file, overrides)
+SCENES = {
+    "strip_time": ("cases/strip_waves.toml", ()),
+    "strip_time_I5": ("cases/strip_waves.toml", (
+        "light.keyframes=[{time=0.0,intensity=0.0,psi=65.0,theta=0.0},{time=1.0,intensity=0.0,psi=65.0,theta=0.0},"
+        "{time=1.5,intensity=5.0,psi=65.0,theta=0.0},{time=30.0,intensity=5.0,psi=65.0,theta=0.0}]",)),
+    "strip_steady": ("cases/strip_waves_steady.toml", ()),
+    "strip_steady_psi55": ("cases/strip_waves_steady.toml", steady_at(55.0)),
+    "strip_steady_psi75": ("cases/strip_waves_steady.toml", steady_at(75.0)),
+    "cantilever": ("cases/kinetics_cantilever.toml", ()),
+    "sunflower": ("cases/kinetics_sunflower.toml", ()),
+    "swivel_hopf": ("cases/swivel_flat_pinned.toml", SWIVEL + (SWIVEL_RAMP, "stability.hopf_parameter=psi",
+                                                              "stability.hopf_range=[50.0, 70.0]")),
+    **{f"swivel_grid_psi{int(p)}_I{i}": ("cases/swivel_flat_pinned.toml", swivel_time(p, i))
+       for p in GRID_PSI for i in GRID_I},
+}
+
+
+def folder(scene: str) -> Path:
+    return RUNS / scene
+
+
+def fresh(path: Path, rerun: bool) -> dict | None:
+    """The summary of a finished run of this source digest in ``path`` (complete or failed), or None."""
+    s = C.read_summary(path)
+    if rerun or s is None or s.get("status") not in ("complete", "failed"):
+        return None
+    return s if (s.get("source") or {}).get("digest", C.source_digest()) == C.source_digest() else None
+
+
+def command(scene: str) -> str:
+    case, sets = SCENES[scene]
+    extra = " ".join(f"--set '{s}'" if any(ch in s for ch in "[{ ") else f"--set {s}" for s in sets)
+    return f"photoshell run {case} -o {C.rel(folder(scene))} {extra}".strip()
+
+
+def run_scene(scene: str, rerun: bool) -> None:
+    out = folder(scene)
+    if fresh(out, rerun) is not None:
+        print(f"  reuse {C.rel(out)}", flush=True)
+        return
+    case, sets = SCENES[scene]
+    wall, p = C.photoshell(C.run_args(case, out, sets), nice=NICE)
+    print(f"  {C.rel(out)}: exit {p.returncode} in {wall:.0f} s", flush=True)
+    if p.returncode != 0:
+        print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
+    (out / "niceness.json").write_text(json.dumps({"nice": NICE, "wall_time": wall}))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="*", help="scenes to run (prefixes of their names)")
+    ap.add_argument("--rerun", action="store_true")
+    ap.add_argument("--report", action="store_true", help="only measure, draw and write")
+    args = ap.parse_args(argv)
+    if not args.report:
+        names = [s for s in SCENES if not args.only or any(s.startswith(o) for o in args.only)]
+        for s in names:
+            run_scene(s, args.rerun)
+    import oscillation_report as R  # noqa: E402
+
+    R.report(SCENES, folder, command)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
