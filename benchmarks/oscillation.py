@@ -91,7 +91,7 @@ def fresh(path: Path, rerun: bool) -> dict | None:
     s = C.read_summary(path)
     if rerun or s is None or s.get("status") not in ("complete", "failed"):
         return None
-    return s if (s.get("source") or {}).get("digest", C.source_digest()) == C.source_digest() else None
+    return s if (s.get("environment") or {}).get("source_digest") == C.source_digest() else None
 
 
 def command(scene: str) -> str:
