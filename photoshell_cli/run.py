@@ -129,7 +129,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         kinetics = case.data["light"].get("kinetics")
         writer = StepWriter(folder, model, problem, follower, summary, case.data["output"]["every"],
                             reporter, t_start, cpu_start, cycles=None if kinetics is None else CycleDetector(),
-                            stop_on_cycle=kinetics is not None and kinetics["limit_cycle"] == "stop")
+                            stop_on_cycle=kinetics is not None and kinetics["limit_cycle"] in ("stop", "shoot"))
         u, t, index = writer.resume() if resume else (None, schedule.start, 0)
         with stop_flag() as flag, writer:
             def stop():
@@ -153,8 +153,11 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
             raise DiskSpaceError(f"{writer.short}: stopped after step {last}; free some space, then continue "
                               "(photoshell run --resume, or the same sweep again)")
         if status == layout.INTERRUPTED and flag["stop"] is None and writer.cycle_stop:
+            action = case.data["light"]["kinetics"]["limit_cycle"]
+            if action == "shoot":
+                shoot_cycle(case, problem, follower, options, writer)
             return writer.finish(layout.COMPLETE, f"stopped after step {last}: the motion settled onto a limit "
-                                 'cycle (light.kinetics.limit_cycle = "stop")')
+                                 f'cycle (light.kinetics.limit_cycle = "{action}")')
         reason = f"stopped by {flag['stop']} after step {last}" if status == layout.INTERRUPTED else follower.stopped
         return writer.finish(status, reason)
     finally:
@@ -208,6 +211,32 @@ def hopf_curves(case, problem, follower, options, writer) -> None:
     if writer.reporter is not None and hasattr(writer.reporter, "event"):
         writer.reporter.event(describe_bifurcation(merged.to_dict(writer.describe)))
     follower.events.append(merged)
+    writer.flush()
+
+
+def shoot_cycle(case, problem, follower, options, writer) -> None:
+    """The periodic orbit through a kinetic run's last state by shooting (solvers/shooting.py),
+    from the settled cycle's period; its period, multipliers and costs fill in the last
+    ``limit_cycle`` record. A shooting that fails leaves the record as detected, with a note."""
+    from .case.schema import SHOOT_STEPS
+    from .solvers.shooting import shoot
+    from .solvers.unsymmetric import make_unsymmetric_solver
+
+    cycle = writer.cycles.records[-1]
+    u, t = follower._here
+    template = problem.step(follower.history, u, t)
+    backend = case.data["solver"]["linear"] if case.data["solver"]["linear"] in ("pardiso", "superlu") else "auto"
+    if writer.reporter is not None and hasattr(writer.reporter, "event"):
+        writer.reporter.event(f"shooting the periodic orbit of period {cycle.period:.6g} ({SHOOT_STEPS} steps)")
+    try:
+        orbit = shoot(template, cycle.period, options.newton, u=u, t=t, steps=SHOOT_STEPS,
+                      solver_factory=lambda: make_unsymmetric_solver(backend, problem.pattern))
+    except ConvergenceError as exc:
+        writer.note(f"shooting the limit cycle failed: {exc}")
+        return
+    writer.cycles.records[-1] = cycle.with_orbit(orbit)
+    if not orbit.converged:
+        writer.note(f"shooting the limit cycle did not converge: {orbit.reason}")
     writer.flush()
 
 

@@ -143,7 +143,9 @@ KINETIC_LAWS = ("relax", "accumulate")
 KINETIC_SCHEMES = ("tr_bdf2", "backward_euler")
 #: ``light.kinetics.limit_cycle``: what a kinetic run does once its motion has settled onto a
 #: limit cycle (solvers/cycles.py): record it and go on, or record it and end there.
-LIMIT_CYCLE_ACTIONS = ("detect", "stop")
+LIMIT_CYCLE_ACTIONS = ("detect", "stop", "shoot")
+#: Backward-Euler steps a period of the orbit ``"shoot"`` computes.
+SHOOT_STEPS = 64
 #: ``light.kinetics.tolerance``'s default: the local error of the photo-curvature per step
 #: relative to its scale. The global error of the rim height is a few times the tolerance to
 #: the power 2/3 (the relaxation damps what the steps leave behind): at this default the step
@@ -727,7 +729,10 @@ KINETICS_KEYS: tuple[Key, ...] = (
         "mean, whose periods and amplitudes agree within 1 %): \"detect\" records it in "
         "summary.json `bifurcations` (kind `limit_cycle`: its period, each observable's "
         "amplitude, the cycles seen; docs/stability.md, \"Limit cycles of a kinetic run\") and goes on; \"stop\" also ends the run "
-        "there, complete.", one_of(*LIMIT_CYCLE_ACTIONS)),
+        "there, complete; \"shoot\" ends it there and computes the periodic orbit through its last state by "
+        "shooting (64 backward-Euler steps a period, Newton on the period map with the monodromy of the "
+        "linearised steps), its period and Floquet multipliers (the record's `orbit_*`, `multipliers`, "
+        "`stable`; docs/oscillation.md).", one_of(*LIMIT_CYCLE_ACTIONS)),
 )
 
 #: How a watched scalar may cross its value (``events.crossing[i].direction``).

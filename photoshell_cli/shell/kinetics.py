@@ -84,14 +84,15 @@ class StepProblem(StateShellProblem):
         #: a stage's ``c = known + weight dc/dt`` (:meth:`stage`); None: backward Euler from t0
         self.known, self.weight = known, weight
 
+    def coefficients(self, t: float) -> tuple[float, float]:
+        """``(A, B)`` of this step (or stage) ending at ``t``: ``c = A known + B s``."""
+        h = max(t - self.t0, 0.0) if self.weight is None else self.weight
+        return euler_coefficients(h / self.tau, self.law)
+
     def light(self, t: float) -> Light:
         I, psi, theta = self.schedule.at(t)
-        if self.weight is None:
-            A, B = euler_coefficients(max(t - self.t0, 0.0) / self.tau, self.law)
-            known = self.history[0]
-        else:
-            A, B = euler_coefficients(self.weight / self.tau, self.law)
-            known = self.known
+        A, B = self.coefficients(t)
+        known = self.history[0] if self.weight is None else self.known
         base = Light.of(I, psi, theta)
         # the lagged visibility is the history's; a smooth one is the state's (evaluate)
         return Light(base.intensity, base.direction, weight=B * self.history[1], offset=A * known)
@@ -115,6 +116,17 @@ class StepProblem(StateShellProblem):
         seconds, >= 0), with this step's visibility: the same problem, another offset."""
         return StepProblem(self.model, self.schedule, self.tau, self.law, self.history, self.t0,
                            known=known, weight=float(weight), motion=self.motion, shadows=self.shadows)
+
+    def sensitivity(self, u: np.ndarray, t: float):
+        """``(F_known, Y_u, Y_known)`` of the stage at its zero ``u`` (solvers/kinetic.py, the
+        shooting protocol): ``dF/dknown = (dF/dc) A``, ``dvalue/du = dc/du`` (its normals' and a
+        smooth shade's part, ``B`` in the light's weight) and ``dvalue/dknown = A I``, from
+        :meth:`~.problem.StateShellProblem.coupling`."""
+        import scipy.sparse as sp
+
+        P, Q = self.coupling(u, t)
+        A, _ = self.coefficients(t)
+        return P * A, Q, sp.identity(P.shape[1], format="csr") * A
 
     def value(self, u: np.ndarray, t: float) -> np.ndarray:
         """The photo-curvature ``c`` of the solution ``u`` at ``t`` (F,)."""

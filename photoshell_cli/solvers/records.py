@@ -300,6 +300,8 @@ class LimitCycle(Record):
     multipliers: list | None = None
     trivial_multiplier: list | None = None
     stable: bool | None = None
+    #: what shooting cost: trajectories, Newton iterations, factorisations, monodromy products
+    orbit_costs: dict | None = None
     time_fields: ClassVar[tuple] = ("time", "last_time")
 
     def with_orbit(self, orbit) -> "LimitCycle":
@@ -312,7 +314,8 @@ class LimitCycle(Record):
             orbit_converged=bool(orbit.converged), orbit_iterations=int(orbit.iterations),
             orbit_residual=float(orbit.residual), multipliers=[pair(z) for z in orbit.multipliers],
             trivial_multiplier=None if orbit.trivial is None else pair(orbit.trivial),
-            stable=None if orbit.stable is None else bool(orbit.stable))
+            stable=None if orbit.stable is None else bool(orbit.stable),
+            orbit_costs={k: int(v) for k, v in (orbit.counts or {}).items()})
 
 
 @dataclass

@@ -293,6 +293,10 @@ def _gap(pmap, y, p, anchor):
     return G, float(np.max(np.abs(G))) / max(float(np.max(np.abs(traj.y))), 1e-300)
 
 
+#: A converged period below this fraction of the start's is a steady state found, not an orbit.
+COLLAPSED = 0.1
+
+
 def shoot(template, period: float, newton, *, u=None, t: float = 0.0, steps: int = STEPS,
           solver_factory=None, tolerance: float = TOLERANCE, max_iterations: int = MAX_ITERATIONS,
           multipliers: int = MULTIPLIERS, dense_size: int = DENSE_SIZE) -> PeriodicOrbit:
@@ -366,6 +370,11 @@ def shoot(template, period: float, newton, *, u=None, t: float = 0.0, steps: int
         converged = res <= tolerance
     if not converged and not reason:
         reason = f"no convergence in {max_iterations} iterations (residual {res:.3g})"
+    if converged and not T > COLLAPSED * T_ref:
+        # a steady state is a "periodic orbit" of every period: the iteration slid onto one
+        converged = False
+        reason = (f"the period collapsed to {T:.3g} from {T_ref:.6g}: the iteration found a steady state, "
+                  "not a periodic orbit")
     traj = pmap.trajectory
     orbit = PeriodicOrbit(y0=y, period=T, steps=steps, converged=converged, iterations=iterations, residual=res,
                           y=traj.y, u=traj.u, history=history, reason=reason)

@@ -112,3 +112,18 @@ def test_a_resumed_run_finds_the_same_cycle(tmp_path, oscillating):
 def test_the_relaxing_disc_has_no_limit_cycle(tmp_path):
     summary = run_module.run_case(_case(end=0.15), tmp_path / "out")
     assert summary["status"] == "complete" and not any(b["kind"] == "limit_cycle" for b in summary["bifurcations"])
+
+
+def test_limit_cycle_shoot_stops_and_shoots_from_the_last_state(tmp_path, oscillating):
+    """"shoot" ends the run at the settled cycle as "stop" does, then shoots the orbit through
+    the last state: the disc only relaxes toward rest (the oscillation is only in its
+    observable), so shooting finds no orbit, only the steady state (its period collapses), and
+    says so in the reason and the record."""
+    summary = run_module.run_case(_case(extra='limit_cycle = "shoot"'), tmp_path / "out")
+    assert summary["status"] == "complete"
+    assert 'light.kinetics.limit_cycle = "shoot"' in summary["reason"]
+    assert "shooting the limit cycle did not converge" in summary["reason"]
+    assert "found a steady state" in summary["reason"]
+    cycle = [b for b in summary["bifurcations"] if b["kind"] == "limit_cycle"][-1]
+    assert cycle["period"] == pytest.approx(PERIOD, rel=1e-3)
+    assert cycle["orbit_converged"] is False and cycle["orbit_steps"] == 64

@@ -181,3 +181,33 @@ def test_the_reduced_growth_rates_are_the_pencils_leading_ones():
     rates = rx.growth_rates(p, ev.hessian, Bd, None, 4, coupling=p.coupling(u, 0.5), relaxation_factor=factor)
     assert rates.converged and abs(dense[0] + 1.0) > 1e-2          # the coupling moves the leading rate
     np.testing.assert_allclose(np.sort(rates.rates.real)[::-1], np.sort(dense.real)[::-1], rtol=0, atol=1e-7)
+
+
+def test_a_kinetic_stages_sensitivity_is_its_derivatives_by_central_differences(strip):
+    """The shooting protocol's ``(F_known, Y_u, Y_known)`` of a smooth-shadowed stage: ``F``'s
+    derivative in the known part at fixed ``u`` (exact: ``F`` is affine in it), the value's in
+    ``u`` (falling like h^2) and in the known part."""
+    from photoshell_cli.shell.kinetics import KineticShellProblem
+
+    model, u = strip
+    schedule = _problem(model).schedule
+    kp = KineticShellProblem(model, schedule, 1.0, shadows="smooth", shadow_width=3.0)
+    F = len(model.triangles)
+    rng = np.random.default_rng(7)
+    known = 0.3 * rng.random(F)
+    stage = kp.step(kp.initial_history(), u, 0.2).stage(known, 0.15)
+    Fk, Yu, Yk = stage.sensitivity(u, 0.5)
+    dk = rng.standard_normal(F)
+    h = 1e-3
+    fd = (stage.stage(known + h * dk, 0.15).evaluate(u, 0.5, 1).gradient
+          - stage.stage(known - h * dk, 0.15).evaluate(u, 0.5, 1).gradient) / (2 * h)
+    np.testing.assert_allclose(Fk @ dk, fd, rtol=0, atol=1e-9 * np.abs(fd).max())
+    fdk = (stage.stage(known + h * dk, 0.15).value(u, 0.5) - stage.stage(known - h * dk, 0.15).value(u, 0.5)) / (2 * h)
+    np.testing.assert_allclose(Yk @ dk, fdk, rtol=0, atol=1e-12)
+    d = rng.standard_normal(u.size)
+    d /= np.linalg.norm(d)
+    exact = Yu @ d
+    errors = np.array([np.linalg.norm((stage.value(u + s * d, 0.5) - stage.value(u - s * d, 0.5)) / (2 * s) - exact)
+                       for s in STEPS])
+    assert observed_order(STEPS, errors) == pytest.approx(2.0, abs=0.3)
+    assert errors[-1] < 1e-6 * np.linalg.norm(exact)
