@@ -445,6 +445,35 @@ def assemble_faces(X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms,
               wk, x, du1, du2, g9, H9, g18, H18, awk, th3, g21, H21, dof)
 
 
+@jit
+def face_gradients(X, U, theta, stencil, rest, mat, bbar, Im, pat, faces, dofs, result, out):
+    """The bending gradient of each face of ``faces`` alone, on its unknowns ``dofs`` (k, m)
+    (-1: none), into ``result`` (k, m): each face scattered into ``out.gradient`` (zero on
+    entry, zero again on return) and read back (serial)."""
+    wk = bending_work()
+    x = np.zeros((6, 3))
+    du1 = np.empty(3)
+    du2 = np.empty(3)
+    g9 = np.zeros(9)
+    H9 = np.zeros((9, 9))
+    g18 = np.zeros(18)
+    H18 = np.zeros((18, 18))
+    awk = angle_work()
+    th3 = np.zeros(3)
+    g21 = np.zeros(N_ELEMENT)
+    H21 = np.zeros((N_ELEMENT, N_ELEMENT))
+    dof = np.zeros(N_ELEMENT, dtype=np.int64)
+    for j in range(faces.shape[0]):
+        _face(faces[j], X, U, theta, stencil, rest, mat, bbar, Im, pat, 1, BENDING, out,
+              wk, x, du1, du2, g9, H9, g18, H18, awk, th3, g21, H21, dof)
+        for s in range(dofs.shape[1]):
+            d = dofs[j, s]
+            if d >= 0:
+                result[j, s] = out.gradient[d]
+                out.gradient[d] = 0.0
+                out.force_scale[d] = 0.0
+
+
 def assemble(X, U, stencil, rest, mat, bbar, Im, pat, order, out, threads: int = 1,
              terms: int = ALL_TERMS, theta=None) -> None:
     """Every face, colour after colour; the chunks of a colour split among ``threads``

@@ -352,56 +352,44 @@ class ShellModel:
         derivative by each face's photo-curvature factor ``c_f`` (its spontaneous curvature
         ``c_f K0``) at the state ``u_free``, ``c`` held.
 
-        The force is affine in ``c`` (the bending energy is quadratic in the curvature), so
-        a column is exact as a difference of two forces. Faces whose bending stencils share
-        no vertex touch disjoint unknowns: they are coloured greedily and each colour costs
-        one bending assembly (the couplings of a face's ``c`` to its stencil's vertices and,
-        for mid-edge angle bending, its edges' angles, which share a vertex when they share
-        an edge)."""
+        The force is affine in ``c`` (the bending energy is quadratic in the curvature), so a
+        column is exact as a difference: each face's own bending gradient (on its stencil's
+        unknowns and, for mid-edge angle bending, its edges' angles) at ``c_f = 1`` less at
+        ``c_f = 0`` (:func:`.assembly.face_gradients`: O(len(faces)), not a whole assembly)."""
         import scipy.sparse as sp
 
-        faces = np.asarray(faces, dtype=np.int64)
+        faces = np.ascontiguousarray(faces, dtype=np.int64)
         n, F = self.n_dofs, len(self.triangles)
         if not len(faces):
             return sp.csc_matrix((n, 0))
-        stencil = self.stencil[faces]
-        colour = np.empty(len(faces), np.int64)
-        taken: dict[int, set] = {}
-        for j, st in enumerate(stencil):
-            used = set().union(*(taken.get(int(v), ()) for v in st if v >= 0))
-            c = 0
-            while c in used:
-                c += 1
-            colour[j] = c
-            for v in st:
-                if v >= 0:
-                    taken.setdefault(int(v), set()).add(c)
         pat = self.pattern
+        stencil = self.stencil[faces]
         fv = np.where(stencil >= 0, pat.free[np.maximum(stencil, 0)], -1)
         dofs = np.where(fv[:, :, None] >= 0, 3 * fv[:, :, None] + np.arange(3), -1).reshape(len(faces), -1)
         if len(pat.edge):
             dofs = np.concatenate([dofs, pat.edge[faces]], axis=1)
-        zero = np.zeros(F)
+        dofs = np.ascontiguousarray(dofs)
+        U = self.displacement(u_free, boundary)
+        theta = self.edge_angles(u_free)
+        if theta is not None:
+            theta = np.ascontiguousarray(theta, dtype=np.float64)
+        out = assembly.Output(gradient=np.zeros(n), force_scale=np.zeros(n), hessian=np.zeros(0),
+                              stretch_density=np.empty(F), bend_density=np.empty(F),
+                              curvature=np.empty((0, 2, 2)))
         direction = np.array([0.0, 0.0, -1.0])
-
-        def force(offset):
-            light = Light(1.0, direction, weight=zero, offset=offset)
-            return self._assemble(u_free, light, 1, terms=assembly.BENDING, boundary=boundary)[0].gradient
-
-        base = force(zero)
-        rows, cols, vals = [], [], []
-        for c in range(int(colour.max()) + 1):
-            members = np.flatnonzero(colour == c)
-            offset = np.zeros(F)
-            offset[faces[members]] = 1.0
-            diff = force(offset) - base
-            for j in members:
-                d = dofs[j][dofs[j] >= 0]
-                rows.append(d)
-                cols.append(np.full(len(d), j))
-                vals.append(diff[d])
-        return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                             shape=(n, len(faces)))
+        zero = np.zeros(F)
+        parts = []
+        for c in (1.0, 0.0):
+            light = Light(1.0, direction, weight=zero, offset=np.full(F, c))
+            rest, bbar = self._photo_rest(light)
+            result = np.zeros(dofs.shape)
+            assembly.face_gradients(self.vertices, U, theta, self.stencil, rest, self.material, bbar,
+                                    light.vector, pat, faces, dofs, result, out)
+            parts.append(result)
+        vals = parts[0] - parts[1]
+        keep = dofs >= 0
+        cols = np.broadcast_to(np.arange(len(faces))[:, None], dofs.shape)
+        return sp.csc_matrix((vals[keep], (dofs[keep], cols[keep])), shape=(n, len(faces)))
 
     def energy(self, u_free: np.ndarray, light: Light = DARK, boundary=None) -> float:
         return self.evaluate(u_free, light, order=0, boundary=boundary).energy

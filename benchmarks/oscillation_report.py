@@ -1,0 +1,367 @@
+"""The report half of benchmarks/oscillation.py: what the scenes' runs show, drawn and written
+into docs/oscillation.md (between its ``oscillation:*`` markers), docs/img/oscillation_*.png and
+benchmarks/results/oscillation.json. Nothing here runs photoshell."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+import _common as C
+
+IMG = C.DOCS / "img"
+PAGE = C.DOCS / "oscillation.md"
+RESULTS = C.RESULTS / "oscillation.json"
+SOURCE = "benchmarks/oscillation.py"
+
+
+def _run(path: Path):
+    from photoshell_cli.output.reader import Run
+
+    try:
+        return Run(path)
+    except Exception:  # noqa: BLE001 - a scene not run (yet): the page says so
+        return None
+
+
+def g(x, digits=4) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{digits}g}"
+
+
+def records(summary: dict, kind: str) -> list[dict]:
+    return [b for b in summary.get("bifurcations", []) if b.get("kind") == kind]
+
+
+def totals(summary: dict) -> dict:
+    st = summary.get("steps", [])
+    return {"status": summary.get("status"), "reason": summary.get("reason", ""), "steps": len(st),
+            "factorizations": int(sum(s.get("factorizations", 0) for s in st)),
+            "wall_time": summary.get("wall_time"), "cpu_time": summary.get("cpu_time"),
+            "digest": (summary.get("environment") or {}).get("source_digest")}
+
+
+# --------------------------------------------------------------------------- measure
+def time_run(run) -> dict:
+    """A kinetic run: its totals, snaps (with the buckle's side after each), limit cycles, and
+    the cost of its last period in factorisations."""
+    s = run.summary
+    out = totals(s)
+    t = run.series("time")
+    rc = run.series("raised_centroid")
+    out["series"] = {"time": t.tolist(), "x": rc[:, 0].tolist(), "z": rc[:, 2].tolist()}
+    snaps = []
+    for b in records(s, "snap"):
+        k = int(np.searchsorted(t, b["time"]))
+        after = rc[min(k, len(t) - 1), 2]
+        snaps.append({"time": b["time"], "how": b.get("how"), "jump": b.get("jump"),
+                      "side": "up" if after > 0 else "down"})
+    out["snaps"] = snaps
+    out["cycles"] = records(s, "limit_cycle")
+    if out["cycles"]:
+        c = out["cycles"][-1]
+        end = c.get("last_time", t[-1])
+        fact = run.series("factorizations")
+        inside = (t > end - c["period"]) & (t <= end)
+        out["period_cost"] = {"factorizations": int(np.nansum(fact[inside])), "steps": int(inside.sum()),
+                              "from": float(end - c["period"]), "to": float(end)}
+    last = s["steps"][-1] if s.get("steps") else {}
+    out["last"] = {k: last.get(k) for k in ("time", "intensity", "raised_centroid", "max_displacement",
+                                            "normal_tilt_toward_light_deg", "mean_m_dot_n")}
+    return out
+
+
+def steady_run(run) -> dict:
+    s = run.summary
+    out = totals(s)
+    st = s.get("steps", [])
+    lit = [e for e in st if e.get("intensity", 0) > 0 and e.get("growth_rates")]
+    out["rates"] = [{"intensity": e["intensity"], "leading": e["growth_rates"][0]} for e in lit]
+    out["folds"] = records(s, "fold")
+    out["hopf"] = records(s, "hopf")
+    out["hopf_curve"] = records(s, "hopf_curve")
+    out["last_intensity"] = st[-1]["intensity"] if st else None
+    out["converged_rates"] = sum(1 for e in lit if e.get("growth_rates_converged", True))
+    out["lit_steps"] = len(lit)
+    return out
+
+
+def measure(scenes: dict, folder) -> dict:
+    res = {}
+    for name in scenes:
+        run = _run(folder(name))
+        if run is None:
+            res[name] = {"status": "not run"}
+            continue
+        kinetic = bool((run.summary.get("model") or {}).get("kinetics"))
+        res[name] = time_run(run) if kinetic else steady_run(run)
+        res[name]["kinetic"] = kinetic
+    return res
+
+
+# --------------------------------------------------------------------------- draw
+def figure(n=1, height=2.6, width=6.4):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, 0.6 + height * n), layout="constrained")
+    return fig, fig.subplots(n, 1, squeeze=False)[:, 0]
+
+
+def draw_strip(res: dict, folder) -> Path | None:
+    runs = [(k, res[k]) for k in ("strip_time_I5", "strip_time") if res.get(k, {}).get("series")]
+    if not runs:
+        return None
+    fig, (ax1, ax2) = figure(2)
+    for name, r in runs:
+        s = r["series"]
+        label = f"I = {r['last']['intensity']:g}"
+        ax1.plot(s["time"], s["x"], label=label)
+        ax2.plot(s["time"], s["z"], label=label)
+        for sn in r["snaps"][1:]:
+            ax2.axvline(sn["time"], color="0.7", lw=0.6)
+    ax1.set_ylabel("raised centroid x")
+    ax2.set_ylabel("raised centroid z")
+    ax2.set_xlabel("time / tau")
+    ax1.legend(fontsize=8)
+    ax1.set_title("the buckled strip under a lamp at psi = 65 (grey: snaps)", fontsize=10)
+    out = IMG / "oscillation_strip.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def draw_profiles(res: dict, folder) -> Path | None:
+    """The strip's centre line (x, z) at moments of its last cycle (or its last steps)."""
+    r = res.get("strip_time", {})
+    if not r.get("series"):
+        return None
+    run = _run(folder("strip_time"))
+    t = np.array(r["series"]["time"])
+    written = run.written
+    tw = np.array([w.entry["time"] for w in written])
+    if r.get("cycles"):
+        c = r["cycles"][-1]
+        end = c.get("last_time", t[-1])
+        moments = np.linspace(end - c["period"], end, 7)[:-1]
+    else:
+        moments = np.linspace(max(t[-1] - 6.0, t[0]), t[-1], 6)
+    fig, (ax,) = figure(1, height=2.4)
+    X0 = run.positions(written[0])
+    mid = np.abs(X0[:, 1] - np.median(X0[:, 1])) < 0.3 * np.ptp(X0[:, 1]) / 2
+    cmap = __import__("matplotlib").colormaps["viridis"]
+    for j, m in enumerate(moments):
+        w = written[int(np.argmin(np.abs(tw - m)))]
+        X = run.positions(w)[mid]
+        order = np.argsort(X[:, 0])
+        ax.plot(X[order, 0], X[order, 2], ".", ms=2, color=cmap(j / max(len(moments) - 1, 1)),
+                label=f"t = {w.entry['time']:.2f}")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("z")
+    ax.legend(fontsize=6, ncol=3)
+    ax.set_title("centre line through " + ("one period" if r.get("cycles") else "the last steps")
+                 + " (lamp from the left, 25 deg above the horizon)", fontsize=9)
+    out = IMG / "oscillation_strip_profiles.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def draw_rates(res: dict) -> Path | None:
+    got = [(k, res[k]) for k in ("strip_steady_psi55", "strip_steady", "strip_steady_psi75")
+           if res.get(k, {}).get("rates")]
+    if not got:
+        return None
+    fig, (ax,) = figure(1)
+    for name, r in got:
+        psi = {"strip_steady_psi55": 55, "strip_steady": 65, "strip_steady_psi75": 75}[name]
+        I = [p["intensity"] for p in r["rates"]]
+        ax.plot(I, [p["leading"][0] for p in r["rates"]], "o-", ms=3, label=f"psi = {psi}")
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("intensity I")
+    ax.set_ylabel("leading growth rate (1/tau)")
+    ax.legend(fontsize=8)
+    ax.set_title("the lit strip's steady states, until they end", fontsize=10)
+    out = IMG / "oscillation_strip_rates.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def grid_points(res: dict) -> list[dict]:
+    out = []
+    for name, r in res.items():
+        if not name.startswith("swivel_grid") or r.get("status") == "not run":
+            continue
+        psi = float(name.split("_psi")[1].split("_I")[0])
+        intensity = float(name.split("_I")[1])
+        cyc = r.get("cycles") or []
+        out.append({"name": name, "psi": psi, "intensity": intensity, "status": r.get("status"),
+                    "cycle": bool(cyc and cyc[-1].get("settled")), "period": cyc[-1]["period"] if cyc else None,
+                    "amplitudes": cyc[-1].get("amplitudes") if cyc else None,
+                    "factorizations": r.get("factorizations"), "wall_time": r.get("wall_time"),
+                    "cpu_time": r.get("cpu_time"), "steps": r.get("steps")})
+    return sorted(out, key=lambda p: (p["psi"], p["intensity"]))
+
+
+def draw_boundary(res: dict) -> Path | None:
+    hc = (res.get("swivel_hopf") or {}).get("hopf_curve") or []
+    grid = grid_points(res)
+    if not hc and not grid:
+        return None
+    fig, (ax, ax2) = figure(2, height=2.4)
+    if hc:
+        c = hc[0]
+        ax.plot(c["parameter"], c["intensity"], "-", color="C3", label="Hopf curve (continued)")
+        ax2.plot(c["parameter"], c["frequency"], "-", color="C3")
+    for p in grid:
+        ax.plot(p["psi"], p["intensity"], "o" if p["cycle"] else "x", color="C0" if p["cycle"] else "0.3",
+                ms=7, mfc="none" if not p["cycle"] else "C0")
+    ax.plot([], [], "o", color="C0", label="time run: limit cycle")
+    ax.plot([], [], "x", color="0.3", label="time run: no cycle")
+    ax.set_ylabel("intensity I")
+    ax.legend(fontsize=7)
+    ax.set_title("pinned sheet, state coupling: where its steady state starts to oscillate", fontsize=10)
+    ax2.set_ylabel("omega tau at onset")
+    ax2.set_xlabel("psi (deg)")
+    out = IMG / "oscillation_boundary.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
+# --------------------------------------------------------------------------- write
+def cmd(command, scene) -> str:
+    return f"`{command(scene)}`"
+
+
+def strip_block(res, command, made) -> str:
+    L = []
+    for name in ("strip_steady_psi55", "strip_steady", "strip_steady_psi75"):
+        r = res.get(name, {})
+        psi = {"strip_steady_psi55": 55, "strip_steady": 65, "strip_steady_psi75": 75}[name]
+        if r.get("status") == "not run":
+            L.append(f"- psi = {psi}: not run.")
+            continue
+        lead = r["rates"][-1]["leading"] if r.get("rates") else None
+        end = ("a fold at I = " + g(r["folds"][0].get("intensity"), 5)) if r.get("folds") else \
+            (f"{r['status']}: {r['reason'][:160]}" if r["status"] != "complete" else "complete")
+        hopf = "none" if not r.get("hopf") else ", ".join(f"I = {g(h.get('intensity'))} (omega tau "
+                                                          f"{g(h.get('frequency'))})" for h in r["hopf"])
+        L.append(f"- **psi = {psi}**: the steady states end at I = {g(r.get('last_intensity'), 5)} ({end}); "
+                 f"Hopf points on the way: {hopf}; the leading growth rate at the last steady state "
+                 f"{g(lead[0] if lead else None, 3)} {'+-' if lead and lead[1] else ''}"
+                 f"{g(abs(lead[1]), 3) + 'i' if lead and lead[1] else ''}; rates converged at "
+                 f"{r['converged_rates']} of {r['lit_steps']} lit steps; {r['steps']} steps, "
+                 f"{r['factorizations']} factorisations, {g(r['wall_time'], 3)} s. {cmd(command, name)}")
+    if made.get("rates"):
+        L += ["", "![leading growth rate against intensity](img/oscillation_strip_rates.png)"]
+    L += ["", "| run | status | steps | snaps (time: side after) | limit cycle | factorisations | wall (s) |",
+          "|---|---|---|---|---|---|---|"]
+    for name in ("strip_time_I5", "strip_time"):
+        r = res.get(name, {})
+        if r.get("status") == "not run":
+            L.append(f"| {name} | not run | | | | | |")
+            continue
+        snaps = "; ".join(f"{g(s['time'], 4)}: {s['side']}" for s in r["snaps"][1:]) or "none"
+        cyc = r.get("cycles") or []
+        if cyc:
+            c = cyc[-1]
+            amp = c.get("amplitudes") or {}
+            main = amp.get(c.get("observable"), None)
+            cy = (f"period {g(c['period'], 4)} tau, {c['cycles']} cycles, {c.get('observable')} amplitude "
+                  f"{g(main, 3)}" + ("" if c.get("settled") else " (not settled)"))
+        else:
+            cy = "none"
+        L.append(f"| I = {g(r['last']['intensity'])} | {r['status']} | {r['steps']} | {snaps} | {cy} | "
+                 f"{r['factorizations']} | {g(r['wall_time'], 3)} |")
+    L.append("")
+    L.append("Commands: " + "; ".join(cmd(command, n) for n in ("strip_time_I5", "strip_time")) + ".")
+    r = res.get("strip_time", {})
+    if r.get("period_cost"):
+        pc = r["period_cost"]
+        L += ["", f"**One period's cost** (I = 8, 600 vertices, measured in the run): "
+                  f"{pc['factorizations']} factorisations of its own Jacobian over {pc['steps']} time steps, "
+                  f"from t = {g(pc['from'])} to {g(pc['to'])}."]
+    for key, alt in (("strip", "raised centroid against time"), ("profiles", "centre line through a period")):
+        if made.get(key):
+            L += ["", f"![{alt}](img/{made[key].name})"]
+    return "\n".join(L)
+
+
+def one_block(res, command, name, what) -> str:
+    r = res.get(name, {})
+    if r.get("status") == "not run":
+        return f"Not run yet: {cmd(command, name)}."
+    cyc = r.get("cycles") or []
+    la = r.get("last", {})
+    L = [f"- status {r['status']}, {r['steps']} steps to t = {g(la.get('time'))}, {r['factorizations']} "
+         f"factorisations, {g(r['wall_time'], 3)} s wall, {g(r['cpu_time'], 3)} s CPU. {cmd(command, name)}",
+         f"- snaps: {len(r['snaps'])} " + ("(" + "; ".join(f"t = {g(s['time'])}" for s in r["snaps"]) + ")"
+                                           if r["snaps"] else ""),
+         f"- limit cycle: " + ("none detected" if not cyc else "; ".join(
+             f"period {g(c['period'])} tau after {c['cycles']} cycles ({'settled' if c.get('settled') else 'not settled'})"
+             for c in cyc)),
+         f"- last step: raised centroid {', '.join(g(x, 3) for x in (la.get('raised_centroid') or []))}; "
+         f"tilt toward the lamp {g(la.get('normal_tilt_toward_light_deg'), 3)} deg; mean m.n "
+         f"{g(la.get('mean_m_dot_n'), 3)}"]
+    if what:
+        L.append(f"- {what}")
+    return "\n".join(L)
+
+
+def boundary_block(res, command, made) -> str:
+    hc = (res.get("swivel_hopf") or {}).get("hopf_curve") or []
+    grid = grid_points(res)
+    L = []
+    h = res.get("swivel_hopf", {})
+    if hc:
+        c = hc[0]
+        L += [f"The Hopf point of the path (psi = 60) followed in psi over [{g(min(c['parameter']))}, "
+              f"{g(max(c['parameter']))}]: {len(c['parameter'])} points, {c['total_factorizations']} real and "
+              f"{c['total_complex_factorizations']} complex factorisations, {g(c['wall_time'], 3)} s ({c['stop']}). "
+              f"{cmd(command, 'swivel_hopf')}", "",
+              "| psi | I at onset | omega tau |", "|---|---|---|"]
+        for k in range(0, len(c["parameter"]), max(1, len(c["parameter"]) // 8)):
+            L.append(f"| {g(c['parameter'][k])} | {g(c['intensity'][k], 5)} | {g(c['frequency'][k], 4)} |")
+        L.append(f"| {g(c['parameter'][-1])} | {g(c['intensity'][-1], 5)} | {g(c['frequency'][-1], 4)} |")
+    elif h.get("status") not in (None, "not run"):
+        L.append(f"The swivel's path: {h['status']} ({h.get('reason', '')[:200]}); no Hopf curve.")
+    if grid:
+        L += ["", "| psi | I held | limit cycle | period (tau) | steps | factorisations | wall (s) |",
+              "|---|---|---|---|---|---|---|"]
+        for p in grid:
+            L.append(f"| {g(p['psi'])} | {g(p['intensity'])} | {'yes' if p['cycle'] else 'no'} | {g(p['period'])} | "
+                     f"{p['steps']} | {p['factorizations']} | {g(p['wall_time'], 3)} |")
+        tot_f = sum(p["factorizations"] or 0 for p in grid)
+        tot_w = sum(p["wall_time"] or 0 for p in grid)
+        L += ["", f"**Cost.** The {len(grid)} time runs of the grid: {tot_f} factorisations, {g(tot_w, 3)} s wall. "
+                  + (f"The Hopf curve: {hc[0]['total_factorizations'] + hc[0]['total_complex_factorizations']} "
+                     f"factorisations (real and complex), {g(hc[0]['wall_time'], 3)} s, plus the path to its first point "
+                     f"({h['factorizations']} factorisations, {g(h['wall_time'], 3)} s in all)." if hc else ""),
+              "Commands of the grid: `python benchmarks/oscillation.py --only swivel_grid` (each member "
+              "`" + command(grid[0]["name"]) + "` with its psi and I)."]
+    if made.get("boundary"):
+        L += ["", "![the oscillation boundary](img/oscillation_boundary.png)"]
+    return "\n".join(L)
+
+
+def report(scenes: dict, folder, command) -> None:
+    res = measure(scenes, folder)
+    made = {}
+    try:
+        made = {k: v for k, v in (("strip", draw_strip(res, folder)), ("profiles", draw_profiles(res, folder)),
+                                  ("rates", draw_rates(res)), ("boundary", draw_boundary(res))) if v is not None}
+    except ImportError:
+        pass
+    machine = C.machine_info()
+    C.save(RESULTS, C.record("oscillation") | {"results": {k: {kk: vv for kk, vv in v.items() if kk != "series"}
+                                                           for k, v in res.items()}})
+    digests = sorted({v.get("digest") for v in res.values() if v.get("digest")})
+    C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)
+    C.splice(PAGE, "oscillation:cantilever", one_block(res, command, "cantilever", ""), SOURCE)
+    C.splice(PAGE, "oscillation:sunflower", one_block(res, command, "sunflower", ""), SOURCE)
+    C.splice(PAGE, "oscillation:boundary", boundary_block(res, command, made), SOURCE)
+    C.splice(PAGE, "oscillation:machine",
+             f"Measured by `python {SOURCE}` on {C.machine_line(machine)}, every run at `nice -n 10` on a "
+             f"shared machine (wall times are loaded; CPU times are in benchmarks/results/oscillation.json); "
+             f"source digest{'s' if len(digests) > 1 else ''} {', '.join(d[:12] for d in digests) or '-'}.", SOURCE)
