@@ -11,8 +11,9 @@ Scenes (each a case file, run as ``photoshell`` subprocesses at ``nice -n 10``):
 3. ``sunflower``: cases/kinetics_sunflower.toml;
 4. ``swivel_hopf``: the pinned sheet of cases/swivel_flat_pinned.toml at 500 vertices under
    the state coupling, I 0 -> 1 at psi = 60: its Hopf point followed in psi over [50, 70]
-   (``stability.hopf_parameter``), and ``swivel_grid``: kinetic runs of the same sheet at
-   constant I on a grid of (psi, I), each watched for a limit cycle, on the same plot.
+   (``stability.hopf_parameter``), and ``swivel_grid``: the sweep
+   cases/kinetics_swivel_onset_sweep.toml, kinetic runs of the same sheet at constant I on a
+   grid of (psi, I), each watched for a limit cycle, collected with ``--hopf`` over the curve.
 
 Runs go to ``results/oscillation/SCENE``; a folder holding a complete run of the same source
 digest is reused (``--rerun`` runs again). ``--report`` only draws and writes
@@ -46,17 +47,10 @@ NICE = 10
 SWIVEL = ("mesh.nodes=500", "model.coupling=state")
 SWIVEL_RAMP = ("light.keyframes=[{time=0.0,intensity=0.0,psi=60.0,theta=0.0},"
                "{time=1.0,intensity=1.0,psi=60.0,theta=0.0}]")
-#: the grid of kinetic swivel runs: psi (deg) x the intensity held
-GRID_PSI = (50.0, 60.0, 70.0)
-GRID_I = (0.65, 0.95)
-GRID_END = 80.0
-
-
-def swivel_time(psi: float, intensity: float) -> tuple:
-    kf = (f"light.keyframes=[{{time=0.0,intensity=0.0,psi={psi},theta=0.0}},"
-          f"{{time=1.0,intensity={intensity},psi={psi},theta=0.0}},"
-          f"{{time={GRID_END},intensity={intensity},psi={psi},theta=0.0}}]")
-    return ("mesh.nodes=500", 'light.kinetics={tau=1.0,law="relax"}', "light.step=0.1", "light.max_step=0.5", kf)
+#: the sweeps: name -> sweep file (the time-run grid around the Hopf curve)
+SWEEPS = {"swivel_grid": "cases/kinetics_swivel_onset_sweep.toml"}
+#: the run whose Hopf curve the grid is drawn over
+GRID_CURVE = "swivel_hopf"
 
 
 def steady_at(psi: float) -> tuple:
@@ -77,8 +71,6 @@ SCENES = {
     "sunflower": ("cases/kinetics_sunflower.toml", ()),
     "swivel_hopf": ("cases/swivel_flat_pinned.toml", SWIVEL + (SWIVEL_RAMP, "stability.hopf_parameter=psi",
                                                               "stability.hopf_range=[50.0, 70.0]")),
-    **{f"swivel_grid_psi{int(p)}_I{i}": ("cases/swivel_flat_pinned.toml", swivel_time(p, i))
-       for p in GRID_PSI for i in GRID_I},
 }
 
 
@@ -92,6 +84,24 @@ def fresh(path: Path, rerun: bool) -> dict | None:
     if rerun or s is None or s.get("status") not in ("complete", "failed"):
         return None
     return s if (s.get("environment") or {}).get("source_digest") == C.source_digest() else None
+
+
+def sweep_commands(name: str) -> list[str]:
+    out = C.rel(folder(name))
+    return [f"photoshell sweep {SWEEPS[name]} -o {out} --jobs 1",
+            f"photoshell sweep {SWEEPS[name]} -o {out} --collect --hopf {C.rel(folder(GRID_CURVE))}"]
+
+
+def run_sweep(name: str, rerun: bool) -> None:
+    out = folder(name)
+    args = ["sweep", SWEEPS[name], "-o", out, "--jobs", "1", "-q"] + (["--overwrite"] if rerun else [])
+    wall, p = C.photoshell(args, nice=NICE)
+    print(f"  {C.rel(out)}: exit {p.returncode} in {wall:.0f} s", flush=True)
+    if p.returncode != 0:
+        print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
+    if C.read_summary(folder(GRID_CURVE)) is not None:
+        wall, p = C.photoshell(["sweep", SWEEPS[name], "-o", out, "--collect", "--hopf", folder(GRID_CURVE)])
+        print(f"  collected {C.rel(out)}: exit {p.returncode}", flush=True)
 
 
 def command(scene: str) -> str:
@@ -123,9 +133,12 @@ def main(argv=None) -> int:
         names = [s for s in SCENES if not args.only or any(s.startswith(o) for o in args.only)]
         for s in names:
             run_scene(s, args.rerun)
+        for s in SWEEPS:
+            if not args.only or any(s.startswith(o) for o in args.only):
+                run_sweep(s, args.rerun)
     import oscillation_report as R  # noqa: E402
 
-    R.report(SCENES, folder, command)
+    R.report(SCENES, folder, command, sweep_commands("swivel_grid"))
     return 0
 
 

@@ -188,15 +188,24 @@ def draw_rates(res: dict) -> Path | None:
     return out
 
 
+def measure_grid(folder) -> dict:
+    """The time-run grid's members (a sweep's folders ``K_psi=P_intensity=I``)."""
+    out = {}
+    root = folder("swivel_grid")
+    for d in sorted(root.glob("*_psi=*_intensity=*")) if root.exists() else ():
+        run = _run(d)
+        if run is not None and run.summary.get("steps"):
+            out[d.name] = time_run(run)
+    return out
+
+
 def grid_points(res: dict) -> list[dict]:
     out = []
-    for name, r in res.items():
-        if not name.startswith("swivel_grid") or r.get("status") == "not run":
-            continue
-        psi = float(name.split("_psi")[1].split("_I")[0])
-        intensity = float(name.split("_I")[1])
+    for name, r in (res.get("swivel_grid") or {}).items():
+        psi = float(name.split("_psi=")[1].split("_")[0])
+        intensity = float(name.split("_intensity=")[1])
         cyc = r.get("cycles") or []
-        out.append({"name": name, "psi": psi, "intensity": intensity, "status": r.get("status"),
+        out.append({"name": name, "psi": psi, "complete": r.get("status") == "complete", "intensity": intensity, "status": r.get("status"),
                     "cycle": bool(cyc and cyc[-1].get("settled")), "period": cyc[-1]["period"] if cyc else None,
                     "amplitudes": cyc[-1].get("amplitudes") if cyc else None,
                     "factorizations": r.get("factorizations"), "wall_time": r.get("wall_time"),
@@ -309,7 +318,7 @@ def one_block(res, command, name, what) -> str:
     return "\n".join(L)
 
 
-def boundary_block(res, command, made) -> str:
+def boundary_block(res, command, made, grid_commands) -> str:
     hc = (res.get("swivel_hopf") or {}).get("hopf_curve") or []
     grid = grid_points(res)
     L = []
@@ -338,15 +347,15 @@ def boundary_block(res, command, made) -> str:
                   + (f"The Hopf curve: {hc[0]['total_factorizations'] + hc[0]['total_complex_factorizations']} "
                      f"factorisations (real and complex), {g(hc[0]['wall_time'], 3)} s, plus the path to its first point "
                      f"({h['factorizations']} factorisations, {g(h['wall_time'], 3)} s in all)." if hc else ""),
-              "Commands of the grid: `python benchmarks/oscillation.py --only swivel_grid` (each member "
-              "`" + command(grid[0]["name"]) + "` with its psi and I)."]
+              "Commands of the grid: " + "; ".join(f"`{c}`" for c in grid_commands) + "."]
     if made.get("boundary"):
         L += ["", "![the oscillation boundary](img/oscillation_boundary.png)"]
     return "\n".join(L)
 
 
-def report(scenes: dict, folder, command) -> None:
+def report(scenes: dict, folder, command, grid_commands=()) -> None:
     res = measure(scenes, folder)
+    res["swivel_grid"] = measure_grid(folder)
     made = {}
     try:
         made = {k: v for k, v in (("strip", draw_strip(res, folder)), ("profiles", draw_profiles(res, folder)),
@@ -354,13 +363,17 @@ def report(scenes: dict, folder, command) -> None:
     except ImportError:
         pass
     machine = C.machine_info()
-    C.save(RESULTS, C.record("oscillation") | {"results": {k: {kk: vv for kk, vv in v.items() if kk != "series"}
-                                                           for k, v in res.items()}})
-    digests = sorted({v.get("digest") for v in res.values() if v.get("digest")})
+    def plain(v):
+        return {kk: vv for kk, vv in v.items() if kk != "series"}
+
+    C.save(RESULTS, C.record("oscillation") | {"results": {
+        k: ({m: plain(x) for m, x in v.items()} if k == "swivel_grid" else plain(v)) for k, v in res.items()}})
+    digests = sorted({v.get("digest") for v in [*res.values(), *res["swivel_grid"].values()]
+                      if isinstance(v, dict) and v.get("digest")})
     C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)
     C.splice(PAGE, "oscillation:cantilever", one_block(res, command, "cantilever", ""), SOURCE)
     C.splice(PAGE, "oscillation:sunflower", one_block(res, command, "sunflower", ""), SOURCE)
-    C.splice(PAGE, "oscillation:boundary", boundary_block(res, command, made), SOURCE)
+    C.splice(PAGE, "oscillation:boundary", boundary_block(res, command, made, grid_commands), SOURCE)
     C.splice(PAGE, "oscillation:machine",
              f"Measured by `python {SOURCE}` on {C.machine_line(machine)}, every run at `nice -n 10` on a "
              f"shared machine (wall times are loaded; CPU times are in benchmarks/results/oscillation.json); "

@@ -31,6 +31,9 @@ from .spec import Member, Sweep
 CSV = "collected.csv"
 JSON = "collected.json"
 PNG = "collected.png"
+#: The oscillation map: the members in the plane of the two light parameters a Hopf curve lives
+#: in, marked by whether their time runs settled onto a limit cycle, and the curve over them.
+OSCILLATION_PNG = "collected_oscillation.png"
 
 #: The columns after ``index``, ``folder`` and the varied parameters.
 COLUMNS = (
@@ -41,6 +44,7 @@ COLUMNS = (
     "final_rim_height", "final_anisotropy", "final_energy", "final_stable",
     "bifurcation_kind", "bifurcation_intensity", "bifurcation_time", "bifurcation_psi", "bifurcation_theta",
     "critical_intensity", "backend",
+    "limit_cycle", "limit_cycle_period", "limit_cycle_cycles",
 )
 #: The step observables copied from the last step as ``final_<key>``.
 FINAL_OBSERVABLES = ("curvature_direction_deg", "axis_direction_deg", "tracking_error_deg", "rim_height",
@@ -121,6 +125,14 @@ def member_row(member: Member, sweep: Sweep) -> dict:
         loss = next((b for b in bifurcations if isinstance(b, dict) and b.get("kind") == "loss_of_stability"),
                     None)
         row["critical_intensity"] = None if loss is None else _number(loss.get("intensity"))
+        cycles = [b for b in bifurcations if isinstance(b, dict) and b.get("kind") == "limit_cycle"]
+        if cycles:
+            row["limit_cycle_period"] = _number(cycles[-1].get("period"))
+            row["limit_cycle_cycles"] = cycles[-1].get("cycles")
+    if (summary.get("model") or {}).get("kinetics") and row["status"] == COMPLETE:
+        settled = [b for b in (bifurcations or []) if isinstance(b, dict) and b.get("kind") == "limit_cycle"
+                   and b.get("settled")]
+        row["limit_cycle"] = bool(settled)
     return row
 
 
@@ -153,9 +165,66 @@ def csv_text(sweep: Sweep, rows: list[dict]) -> str:
     return out.getvalue()
 
 
-def write_collected(sweep: Sweep, rows: list[dict]) -> dict[str, Path]:
+def hopf_curve_of(run_dir: Path) -> dict:
+    """The ``hopf_curve`` record of the run in ``run_dir`` (OutputError naming the folder when
+    it has none)."""
+    from ..errors import OutputError
+
+    summary = read_json_or_none(Path(run_dir) / SUMMARY)
+    if summary is None:
+        raise OutputError(f"{run_dir}: no {SUMMARY} (a run folder with a hopf_curve record)")
+    for b in summary.get("bifurcations") or []:
+        if isinstance(b, dict) and b.get("kind") == "hopf_curve":
+            return b
+    raise OutputError(f"{run_dir}/{SUMMARY}: no hopf_curve record (stability.hopf_parameter)")
+
+
+def _light_parameter(sweep: Sweep, name: str):
+    """The sweep's parameter that sets every keyframe's ``name`` (``light.keyframes[*].psi``)."""
+    return next((p for p in sweep.parameters if p.key.startswith("light.keyframes") and p.key.endswith("." + name)),
+                None)
+
+
+def plot_oscillation(sweep: Sweep, rows: list[dict], curve: dict, path: Path) -> bool:
+    """The oscillation map (:data:`OSCILLATION_PNG`): each member at (its angle, its
+    intensity), filled where its time run settled onto a limit cycle and a cross where it did
+    not, and the Hopf curve (``curve``, a ``hopf_curve`` record whose parameter is the
+    sweep's angle) over them. False when matplotlib is missing or the sweep does not vary that
+    angle and the intensity."""
+    from ..errors import OutputError
+
+    angle = (curve.get("parameter_name") or "light.psi").split(".")[-1]
+    x, y = _light_parameter(sweep, angle), _light_parameter(sweep, "intensity")
+    if x is None or y is None:
+        raise OutputError(f"--hopf: the sweep varies no light.keyframes[*].{angle} and "
+                          "light.keyframes[*].intensity to draw the curve over")
+    try:
+        from matplotlib.figure import Figure
+    except ImportError:
+        return False
+    fig = Figure(figsize=(6.4, 4.2), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(curve["parameter"], curve["intensity"], "-", color="C3", label="Hopf curve")
+    for flag, style in ((True, dict(marker="o", color="C0", label="limit cycle")),
+                        (False, dict(marker="x", color="0.3", label="no limit cycle")),
+                        (None, dict(marker=".", color="0.7", label="not complete"))):
+        pts = [(_number(r[x.key]), _number(r[y.key])) for r in rows if r.get("limit_cycle") is flag]
+        pts = [p for p in pts if None not in p]
+        if pts:
+            ax.plot(*zip(*pts), linestyle="none", ms=7, **style)
+    ax.set_xlabel(x.key)
+    ax.set_ylabel(y.key)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{Path(sweep.source).name}: time runs and the Hopf curve", fontsize=10)
+    fig.savefig(path, dpi=120)
+    return True
+
+
+def write_collected(sweep: Sweep, rows: list[dict], hopf: Path | None = None) -> dict[str, Path]:
     """Write collected.csv, collected.json and (with matplotlib) collected.png into the
-    sweep's folder; returns the paths written, by kind."""
+    sweep's folder, and with ``hopf`` (a run folder holding a ``hopf_curve`` record) the
+    oscillation map; returns the paths written, by kind."""
     from ..errors import OutputError
     from ..output.files import atomic_write_text
     from ..output.summary import write_json_atomic
@@ -173,6 +242,8 @@ def write_collected(sweep: Sweep, rows: list[dict]) -> dict[str, Path]:
     written = {"csv": directory / CSV, "json": directory / JSON}
     if plot(sweep, rows, directory / PNG):
         written["png"] = directory / PNG
+    if hopf is not None and plot_oscillation(sweep, rows, hopf_curve_of(hopf), directory / OSCILLATION_PNG):
+        written["oscillation"] = directory / OSCILLATION_PNG
     return written
 
 

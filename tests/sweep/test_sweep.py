@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 import pytest
 from helpers import FillingDisk, SigtermAtStep, small_case_text
@@ -433,3 +434,45 @@ def test_collected_plot_draws_what_the_sweep_varies():
     assert "tracking error (deg)" not in labels  # no member has one
     varied = [row(ic, 0.0) for ic in (0.034, 0.036, 0.041)]
     assert [label for _, label in panels(varied)][0] == "critical intensity I_c"
+
+
+def test_collect_draws_a_hopf_curve_over_the_members_limit_cycles(folder):
+    """--collect --hopf RUN: each kinetic member's settled limit cycle (or none) in the table,
+    and the oscillation map drawn; a run without a hopf_curve record, and --hopf without
+    --collect, are one-line errors."""
+    path = sweep_file(folder, '[parameters]\n"light.keyframes[*].psi" = [50, 70]\n'
+                              '"light.keyframes[*].intensity" = [0.6, 0.9]\n')
+    out = folder / "c"
+    res = _run(path, "-o", out, "--list")
+    assert res.exit_code == 0, res.output
+    from photoshell_cli.sweep.spec import load_sweep
+
+    sweep = load_sweep(path, directory=out)
+    for m in sweep.members:
+        cycle = m.values["light.keyframes[*].intensity"] > 0.8
+        d = Path(m.directory)
+        d.mkdir(parents=True)
+        bif = [{"kind": "limit_cycle", "period": 12.5, "cycles": 4, "settled": True}] if cycle else []
+        (d / "summary.json").write_text(json.dumps({
+            "status": "complete", "reason": "", "wall_time": 1.0, "model": {"kinetics": {"tau": 1.0}},
+            "steps": [{"index": 0, "time": 1.0, "intensity": 0.9}], "bifurcations": bif}))
+    hopf = folder / "hopf"
+    hopf.mkdir()
+    (hopf / "summary.json").write_text(json.dumps({"bifurcations": [{
+        "kind": "hopf_curve", "parameter_name": "light.psi", "parameter": [50.0, 60.0, 70.0],
+        "intensity": [0.85, 0.77, 0.73], "frequency": [0.3, 0.45, 0.58]}]}))
+    res = _run(path, "-o", out, "--collect", "--hopf", str(hopf))
+    assert res.exit_code == 0, res.output
+    rows = _csv(out)
+    assert [r["limit_cycle"] for r in rows] == ["false", "true", "false", "true"]
+    assert rows[1]["limit_cycle_period"] == "12.5" and rows[0]["limit_cycle_period"] == ""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        assert (out / "collected_oscillation.png").stat().st_size > 1000
+    res = _run(path, "-o", out, "--collect", "--hopf", str(folder / "c"))
+    assert res.exit_code != 0 and "summary.json" in res.output and "Traceback" not in res.output
+    res = _run(path, "-o", out, "--hopf", str(hopf))
+    assert res.exit_code != 0 and "--hopf" in res.output and "needs --collect" in res.output
