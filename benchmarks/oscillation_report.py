@@ -102,6 +102,35 @@ def measure(scenes: dict, folder) -> dict:
     return res
 
 
+#: the smooth shadow's widths compared (element sizes) on the strip's last lit steady state
+WIDTHS = (0.5, 1.0, 2.0, 4.0, 8.0)
+
+
+def width_study(folder) -> dict | None:
+    """On the last written lit state of the strip's steady path (psi = 65): how many faces lie
+    in the penumbra and how much light the shade takes, against the step's width."""
+    from photoshell_cli.kernels.shadow import smooth_visibility
+    from photoshell_cli.shell.light import light_direction
+
+    run = _run(folder("strip_steady"))
+    if run is None:
+        return None
+    lit = [w for w in run.written if w.entry.get("intensity", 0) > 0]
+    if not lit:
+        return None
+    w = lit[-1]
+    X, T = run.positions(w), run.triangles
+    h = float(np.median(np.sqrt(2.0 * 0.5 * np.linalg.norm(np.cross(X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]),
+                                                           axis=1))))
+    m = light_direction(w.entry["psi"], w.entry["theta"])
+    rows = []
+    for k in WIDTHS:
+        V = smooth_visibility(X, T, m, k * h)
+        rows.append({"width": k, "penumbra": int(len(V.penumbra)), "dark": int((V.v < 1e-12).sum()),
+                     "shaded": float((1.0 - V.v).mean())})
+    return {"intensity": w.entry["intensity"], "faces": int(len(T)), "edge": h, "rows": rows}
+
+
 # --------------------------------------------------------------------------- draw
 def figure(n=1, height=2.6, width=6.4):
     from matplotlib.figure import Figure
@@ -245,6 +274,14 @@ def cmd(command, scene) -> str:
 
 def strip_block(res, command, made) -> str:
     L = []
+    ws = res.get("width_study")
+    if ws:
+        L += [f"**The shadow's width** on the last lit steady state of the path below (I = {g(ws['intensity'])}, "
+              f"{ws['faces']} faces, edge {g(ws['edge'], 3)}):", "",
+              "| `light.shadow_width` (element sizes) | faces in the penumbra | fully dark | light the shade takes (mean 1 - v) |",
+              "|---|---|---|---|"]
+        L += [f"| {g(r['width'])} | {r['penumbra']} | {r['dark']} | {g(r['shaded'], 4)} |" for r in ws["rows"]]
+        L.append("")
     for name in ("strip_steady_psi55", "strip_steady", "strip_steady_psi75"):
         r = res.get(name, {})
         psi = {"strip_steady_psi55": 55, "strip_steady": 65, "strip_steady_psi75": 75}[name]
@@ -356,6 +393,7 @@ def boundary_block(res, command, made, grid_commands) -> str:
 def report(scenes: dict, folder, command, grid_commands=()) -> None:
     res = measure(scenes, folder)
     res["swivel_grid"] = measure_grid(folder)
+    res["width_study"] = width_study(folder)
     made = {}
     try:
         made = {k: v for k, v in (("strip", draw_strip(res, folder)), ("profiles", draw_profiles(res, folder)),
@@ -364,7 +402,7 @@ def report(scenes: dict, folder, command, grid_commands=()) -> None:
         pass
     machine = C.machine_info()
     def plain(v):
-        return {kk: vv for kk, vv in v.items() if kk != "series"}
+        return {kk: vv for kk, vv in v.items() if kk != "series"} if isinstance(v, dict) else v
 
     C.save(RESULTS, C.record("oscillation") | {"results": {
         k: ({m: plain(x) for m, x in v.items()} if k == "swivel_grid" else plain(v)) for k, v in res.items()}})
