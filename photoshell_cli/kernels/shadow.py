@@ -148,7 +148,11 @@ def hidden_faces(points: np.ndarray, triangles: np.ndarray, direction: np.ndarra
 # is a jump in v in any case: a parallel beam draws it sharp. D is continuous where the
 # covering face changes inside one layer (two covering faces' planes share their edge).
 # With three or more layers over a face the pairing from c can change where an inner pair
-# vanishes: v may jump there.
+# vanishes: v may jump there. A lone layer's free edge (a flap's) would be a jump too; given
+# each vertex's distance delta to the sheet's boundary (a fixed field), a lone layer's shade
+# is S(d / w) S(delta_h / w), delta_h interpolated where the ray meets the layer (its
+# barycentric coordinates, the same in the beam's projection as on the layer's plane): the
+# shade fades to 0 over w toward the flap's edge, and v = 1 - S(d/w) S(delta_h/w).
 #
 # Derivatives of one crossing's d (a = c - x_u, e1 = x_v - x_u, e2 = x_w - x_u, D = m . n):
 #     dd/dc = n / D,  dd/de1 = (e2 x a - d e2 x m) / D,  dd/de2 = (a x e1 - d m x e1) / D,
@@ -222,7 +226,73 @@ def _add_depth_gradient(X, tri, f, g, m, d, scale, slot, dv, dvm):
 
 
 @jit
-def _visible(X, P, tri, start, items, x0, y0, h, nx, ny, min_area, m, width, v, shade, dv, dvm):
+def _add_edge_gradient(X, P, tri, f, g, m, pv, qv, d, edge, scale, dv, dvm):
+    """Add ``scale d(delta)/dx`` (rows 0-2 the own vertices, 3-5 ``g``'s) and ``scale
+    d(delta)/dm`` of ``delta``, the distance field ``edge`` interpolated at the point where
+    face ``f``'s ray meets ``g`` (its barycentric coordinates in the beam's projection, which
+    are those of the hit point on ``g``'s plane)."""
+    a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
+    u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
+    x1, y1 = P[vv, 0] - P[u, 0], P[vv, 1] - P[u, 1]
+    x2, y2 = P[w, 0] - P[u, 0], P[w, 1] - P[u, 1]
+    det = x1 * y2 - x2 * y1
+    rx = (P[a, 0] + P[b, 0] + P[c, 0]) / 3.0 - P[u, 0]
+    ry = (P[a, 1] + P[b, 1] + P[c, 1]) / 3.0 - P[u, 1]
+    s = (rx * y2 - x2 * ry) / det
+    t = (x1 * ry - rx * y1) / det
+    d1, d2 = edge[vv] - edge[u], edge[w] - edge[u]
+    # the 2-D gradients of delta = edge_u + s d1 + t d2 by r, e1 and e2 (projected)
+    grx = (d1 * y2 - d2 * y1) / det
+    gry = (-d1 * x2 + d2 * x1) / det
+    g1x = (d1 * (-s * y2) + d2 * (ry - t * y2)) / det
+    g1y = (d1 * (s * x2) + d2 * (-rx + t * x2)) / det
+    g2x = (d1 * (-ry + s * y1) + d2 * (t * y1)) / det
+    g2y = (d1 * (rx - s * x1) + d2 * (-t * x1)) / det
+    for q in range(3):
+        dr = grx * pv[q] + gry * qv[q]
+        de1 = g1x * pv[q] + g1y * qv[q]
+        de2 = g2x * pv[q] + g2y * qv[q]
+        for r in range(3):
+            dv[f, r, q] += scale * dr / 3.0
+        dv[f, 3, q] += scale * (-dr - de1 - de2)
+        dv[f, 4, q] += scale * de1
+        dv[f, 5, q] += scale * de2
+    # by m, at fixed vertices: s = (a - d m) . G1, t = (a - d m) . G2 (the dual basis of g's
+    # edges), d d/dm = -d n / D
+    e10, e11, e12 = X[vv, 0] - X[u, 0], X[vv, 1] - X[u, 1], X[vv, 2] - X[u, 2]
+    e20, e21, e22 = X[w, 0] - X[u, 0], X[w, 1] - X[u, 1], X[w, 2] - X[u, 2]
+    n0, n1, n2 = _cross(e10, e11, e12, e20, e21, e22)
+    N2 = n0 * n0 + n1 * n1 + n2 * n2
+    D = m[0] * n0 + m[1] * n1 + m[2] * n2
+    G1 = _cross(e20, e21, e22, n0, n1, n2)
+    G2 = _cross(n0, n1, n2, e10, e11, e12)
+    mG1 = (m[0] * G1[0] + m[1] * G1[1] + m[2] * G1[2]) / N2
+    mG2 = (m[0] * G2[0] + m[1] * G2[1] + m[2] * G2[2]) / N2
+    nn = (n0, n1, n2)
+    for q in range(3):
+        dsm = -d * G1[q] / N2 + mG1 * d * nn[q] / D
+        dtm = -d * G2[q] / N2 + mG2 * d * nn[q] / D
+        dvm[f, q] += scale * (d1 * dsm + d2 * dtm)
+    return edge[u] + s * d1 + t * d2
+
+
+@jit
+def _edge_value(P, tri, f, g, edge):
+    """``delta`` at the point where face ``f``'s ray meets ``g`` (see :func:`_add_edge_gradient`)."""
+    a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
+    u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
+    x1, y1 = P[vv, 0] - P[u, 0], P[vv, 1] - P[u, 1]
+    x2, y2 = P[w, 0] - P[u, 0], P[w, 1] - P[u, 1]
+    det = x1 * y2 - x2 * y1
+    rx = (P[a, 0] + P[b, 0] + P[c, 0]) / 3.0 - P[u, 0]
+    ry = (P[a, 1] + P[b, 1] + P[c, 1]) / 3.0 - P[u, 1]
+    s = (rx * y2 - x2 * ry) / det
+    t = (x1 * ry - rx * y1) / det
+    return edge[u] + s * (edge[vv] - edge[u]) + t * (edge[w] - edge[u])
+
+
+@jit
+def _visible(X, P, tri, start, items, x0, y0, h, nx, ny, min_area, m, pv, qv, width, edge, v, shade, dv, dvm):
     F = tri.shape[0]
     ds = np.empty(MAX_CROSSINGS)
     gs = np.empty(MAX_CROSSINGS, np.int64)
@@ -284,15 +354,23 @@ def _visible(X, P, tri, start, items, x0, y0, h, nx, ny, min_area, m, width, v, 
         if K % 2 == 1 and ds[K - 1] > best:
             best, near, far = ds[K - 1], K - 1, -1
         S, dS = _smooth_step(best / width)
-        v[f] = 1.0 - S
+        # a lone layer's free edge: the shade fades over ``width`` of the layer's distance to
+        # its boundary where the ray meets it (edge = None: a free edge's shadow is sharp)
+        E, dE = 1.0, 0.0
+        if far < 0 and edge.shape[0] > 0:
+            E, dE = _smooth_step(_edge_value(P, tri, f, gs[near], edge) / width)
+        v[f] = 1.0 - S * E
         shade[f, 0] = gs[near]
         if far >= 0:
             shade[f, 1] = gs[far]
-        if dS == 0.0:
+        if dS * E == 0.0 and S * dE == 0.0:
             continue
-        scale = -dS / width   # dv/dD
+        scale = -dS * E / width   # dv/dD
         if far < 0:
-            _add_depth_gradient(X, tri, f, gs[near], m, ds[near], scale, 3, dv, dvm)
+            if dS * E != 0.0:
+                _add_depth_gradient(X, tri, f, gs[near], m, ds[near], scale, 3, dv, dvm)
+            if S * dE != 0.0:
+                _add_edge_gradient(X, P, tri, f, gs[near], m, pv, qv, ds[near], edge, -S * dE / width, dv, dvm)
         else:
             _add_depth_gradient(X, tri, f, gs[near], m, ds[near], -scale, 3, dv, dvm)
             _add_depth_gradient(X, tri, f, gs[far], m, ds[far], scale, 6, dv, dvm)
@@ -324,6 +402,24 @@ class Visibility:
         return np.flatnonzero(np.any(self.gradient != 0.0, axis=(1, 2)))
 
 
+def boundary_distance(points: np.ndarray, triangles: np.ndarray, samples: int = 8) -> np.ndarray:
+    """Each vertex's distance to the mesh's boundary edges (N,), measured in ``points``' own
+    configuration (the reference, so the field is fixed), to within an edge over ``samples``."""
+    from scipy.spatial import cKDTree
+
+    from ..mesh.quality import boundary_edges
+
+    X = np.asarray(points, float)
+    E = boundary_edges(np.asarray(triangles, np.int64))
+    if not len(E):
+        return np.full(len(X), np.inf)
+    s = (np.arange(samples) + 0.5) / samples
+    pts = (X[E[:, 0], None, :] * (1.0 - s)[None, :, None] + X[E[:, 1], None, :] * s[None, :, None]).reshape(-1, 3)
+    pts = np.concatenate([pts, X[np.unique(E)]])
+    d, _ = cKDTree(pts).query(X)
+    return d
+
+
 def _beam_frame(direction):
     m = np.asarray(direction, float)
     m = m / np.linalg.norm(m)
@@ -334,11 +430,14 @@ def _beam_frame(direction):
 
 
 def smooth_visibility(points: np.ndarray, triangles: np.ndarray, direction: np.ndarray,
-                      width: float) -> Visibility:
+                      width: float, edge_distance: np.ndarray | None = None) -> Visibility:
     """The faces' smooth visibility under a beam along ``direction`` (a unit vector is not
     required: it is normalised, and ``direction_gradient`` is with respect to the unit
-    vector), the step ``width`` a length (> 0). O(F) for a sheet whose projection piles few
-    layers into one cell (the grid of :func:`hidden_faces`)."""
+    vector), the step ``width`` a length (> 0). ``edge_distance`` (N,), optional: each
+    vertex's distance to the sheet's boundary (a fixed field, :func:`boundary_distance`), so
+    that a lone layer's shade fades over ``width`` toward its free edge (module notes). O(F)
+    for a sheet whose projection piles few layers into one cell (the grid of
+    :func:`hidden_faces`)."""
     if not width > 0.0:
         raise ValueError(f"width must be > 0, got {width!r}")
     m, p, q = _beam_frame(direction)
@@ -360,8 +459,9 @@ def smooth_visibility(points: np.ndarray, triangles: np.ndarray, direction: np.n
     shade = np.empty((F, 2), np.int64)
     dv = np.empty((F, 9, 3))
     dvm = np.empty((F, 3))
-    _visible(X, P, tri, start, items, float(x0), float(y0), h, nx, ny, EDGE_ON * mean, m, float(width),
-             v, shade, dv, dvm)
+    edge = np.empty(0) if edge_distance is None else np.ascontiguousarray(edge_distance, dtype=float)
+    _visible(X, P, tri, start, items, float(x0), float(y0), h, nx, ny, EDGE_ON * mean, m, p, q, float(width),
+             edge, v, shade, dv, dvm)
     first = np.where(shade[:, :1] >= 0, tri[np.maximum(shade[:, 0], 0)], tri)
     second = np.where(shade[:, 1:] >= 0, tri[np.maximum(shade[:, 1], 0)], tri)
     return Visibility(v, shade, np.concatenate([tri, first, second], axis=1), dv, dvm)

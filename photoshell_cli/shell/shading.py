@@ -20,11 +20,17 @@ shades nothing, which then costs one visibility query per evaluation.
 The load derivative gains ``U (dv/dm . dm/dt + dv/dx_clamped . dx_clamped/dt)``: the light
 turning and the clamps moving move the shade too.
 
+A lone layer's free edge (a flap over the face) fades over the same width toward the edge
+(the vertices' fixed distance to the sheet's boundary, interpolated where the ray meets the
+layer), so that edge's shadow is a smooth step too, with its derivatives.
+
 The width is ``shadow_width`` element sizes (:attr:`~.model.ShellModel.edge_length`): the
 case's ``light.shadow_width`` (docs/cases.md).
 """
 
 from __future__ import annotations
+
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -46,12 +52,21 @@ class SmoothShadows:
         self._clamp_row = np.full(len(model.vertices), -1, np.int64)
         self._clamp_row[clamped] = np.arange(len(clamped))
 
+    @cached_property
+    def edge_distance(self) -> np.ndarray:
+        """Each vertex's distance to the sheet's boundary in the reference (a fixed field): a
+        flap's shade fades over the width toward its free edge (kernels/shadow.py)."""
+        from ..kernels.shadow import boundary_distance
+
+        return boundary_distance(self.model.vertices, self.model.triangles)
+
     def visibility(self, u, light: Light, boundary=None):
         """The :class:`~..kernels.shadow.Visibility` of the faces in state ``u``."""
         from ..kernels.shadow import smooth_visibility
 
         m = self.model
-        return smooth_visibility(m.positions(u, boundary), m.triangles, light.direction, self.width)
+        return smooth_visibility(m.positions(u, boundary), m.triangles, light.direction, self.width,
+                                 edge_distance=self.edge_distance)
 
     @staticmethod
     def shaded(light: Light, vis) -> Light:

@@ -259,3 +259,56 @@ def test_the_chord_gradient_is_exact_by_central_differences():
     assert errs[-1] < 1e-5, errs
     rates = [math.log2(errs[k] / errs[k + 1]) for k in range(2)]
     assert all(1.8 < r < 2.2 for r in rates), (errs, rates)
+
+
+def test_a_flaps_free_edge_casts_a_fading_shade_with_the_boundary_distance():
+    """The upper disc far above the lower (the depth step saturated): without the boundary
+    distance its rim's shadow is a jump; with it a covered face's visibility is 1 - S(delta /
+    w), delta the hit point's distance to the upper disc's rim (0.6 - r at normal light, to
+    the mesh's size), so it rises to 1 at the rim."""
+    from photoshell_cli.kernels.shadow import boundary_distance
+
+    gap, width = 0.2, 0.1
+    X, T, lower = _two_discs(gap, n=3000)
+    m = [0.0, 0.0, -1.0]
+    sharp = smooth_visibility(X, T, m, width)
+    delta = boundary_distance(X, T)
+    V = smooth_visibility(X, T, m, width, edge_distance=delta)
+    c = X[T].mean(axis=1)
+    r = np.hypot(c[:lower, 0], c[:lower, 1])
+    covered = V.covered[:lower]
+    assert set(np.unique(sharp.v[:lower][covered])) == {0.0}          # a jump at the rim
+    expected = np.array([1.0 - _quintic((0.6 - x) / width) for x in r[covered]])
+    assert np.max(np.abs(V.v[:lower][covered] - expected)) < 0.12
+    fading = covered & (V.v[:lower] > 0.05) & (V.v[:lower] < 0.95)
+    assert fading.sum() > 50 and np.all(r[fading] > 0.6 - width - 0.03)
+    assert np.all(V.v[lower:] == 1.0)
+
+
+def test_the_fading_edges_gradient_is_exact_by_central_differences():
+    from photoshell_cli.kernels.shadow import boundary_distance
+
+    X, T, lower = _two_discs(0.03, tilt=0.15)
+    width = 0.05
+    delta = boundary_distance(X, T)
+    m = np.array([0.2, -0.1, -1.0])
+    m /= np.linalg.norm(m)
+    rng = np.random.default_rng(9)
+    dX = rng.standard_normal(X.shape)
+    dm = rng.standard_normal(3)
+    dm -= (dm @ m) * m
+    V = smooth_visibility(X, T, m, width, edge_distance=delta)
+    sharp = smooth_visibility(X, T, m, width)
+    edge = (np.abs(V.v - sharp.v) > 1e-3) & (V.v > 0.01) & (V.v < 0.99)
+    assert edge.sum() > 20
+    exact = np.einsum("frq,frq->f", V.gradient, dX[V.vertices]) + V.direction_gradient @ dm
+    errs = []
+    for eps in (4e-5, 2e-5, 1e-5):
+        Vp = smooth_visibility(X + eps * dX, T, m + eps * dm, width, edge_distance=delta)
+        Vm = smooth_visibility(X - eps * dX, T, m - eps * dm, width, edge_distance=delta)
+        sel = edge & np.all(Vp.shade == Vm.shade, axis=1)
+        fd = (Vp.v - Vm.v) / (2 * eps)
+        errs.append(np.max(np.abs(fd[sel] - exact[sel])) / np.max(np.abs(exact[sel])))
+    assert errs[-1] < 1e-5, errs
+    rates = [math.log2(errs[k] / errs[k + 1]) for k in range(2)]
+    assert all(1.7 < r < 2.3 for r in rates), (errs, rates)
