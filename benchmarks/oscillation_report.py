@@ -15,6 +15,8 @@ IMG = C.DOCS / "img"
 PAGE = C.DOCS / "oscillation.md"
 RESULTS = C.RESULTS / "oscillation.json"
 SOURCE = "benchmarks/oscillation.py"
+#: the strip's time runs, by the intensity held (5, 6, 7 and the case's own 8)
+STRIP_TIMES = ("strip_time_I5", "strip_time_I6", "strip_time_I7", "strip_time")
 
 
 def _run(path: Path):
@@ -140,7 +142,7 @@ def figure(n=1, height=2.6, width=6.4):
 
 
 def draw_strip(res: dict, folder) -> Path | None:
-    runs = [(k, res[k]) for k in ("strip_time_I5", "strip_time") if res.get(k, {}).get("series")]
+    runs = [(k, res[k]) for k in STRIP_TIMES if res.get(k, {}).get("series")]
     if not runs:
         return None
     fig, (ax1, ax2) = figure(2)
@@ -303,7 +305,7 @@ def strip_block(res, command, made) -> str:
         L += ["", "![leading growth rate against intensity](img/oscillation_strip_rates.png)"]
     L += ["", "| run | status | steps | snaps (time: side after) | limit cycle | factorisations | wall (s) |",
           "|---|---|---|---|---|---|---|"]
-    for name in ("strip_time_I5", "strip_time"):
+    for name in STRIP_TIMES:
         r = res.get(name, {})
         if r.get("status") == "not run":
             L.append(f"| {name} | not run | | | | | |")
@@ -321,7 +323,7 @@ def strip_block(res, command, made) -> str:
         L.append(f"| I = {g(r['last']['intensity'])} | {r['status']} | {r['steps']} | {snaps} | {cy} | "
                  f"{r['factorizations']} | {g(r['wall_time'], 3)} |")
     L.append("")
-    L.append("Commands: " + "; ".join(cmd(command, n) for n in ("strip_time_I5", "strip_time")) + ".")
+    L.append("Commands: " + "; ".join(cmd(command, n) for n in STRIP_TIMES) + ".")
     r = res.get("strip_time", {})
     if r.get("period_cost"):
         pc = r["period_cost"]
