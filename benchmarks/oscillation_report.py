@@ -269,6 +269,38 @@ def draw_boundary(res: dict) -> Path | None:
     return out
 
 
+def render(res: dict, folder) -> dict:
+    """``photoshell render`` pictures: the strip coloured by its visibility at two moments of
+    its last cycle (or its last step), and a short movie; the cantilever and the sunflower at
+    their last step. Returns {name: (path, command)}."""
+    out = {}
+    jobs = []
+    r = res.get("strip_time", {})
+    if r.get("series"):
+        t = r["series"]["time"]
+        if r.get("cycles"):
+            c = r["cycles"][-1]
+            moments = [c["last_time"] - c["period"], c["last_time"] - 0.5 * c["period"]]
+        else:
+            moments = [t[-1]]
+        for k, m in enumerate(moments):
+            jobs.append((f"strip_lit_{k}", ["render", folder("strip_time"), "--time", f"{m:.6g}", "--field", "lit"],
+                         IMG / f"oscillation_strip_lit_{k}.png"))
+        jobs.append(("strip_movie", ["render", folder("strip_time"), "--movie", "--field", "lit", "--every", "20"],
+                     IMG / "oscillation_strip.gif"))
+    for name in ("cantilever", "sunflower"):
+        if res.get(name, {}).get("series"):
+            jobs.append((name, ["render", folder(name), "--field", "lit"], IMG / f"oscillation_{name}.png"))
+    for name, args, path in jobs:
+        wall, p = C.photoshell([*args, "-o", path])
+        if p.returncode == 0:
+            out[name] = (path, C.shown(["photoshell", *[C.rel(a) if isinstance(a, Path) else a for a in args],
+                                        "-o", C.rel(path)]))
+        else:
+            print(f"  render {name}: exit {p.returncode}: {(p.stderr.strip().splitlines() or ['?'])[-1]}")
+    return out
+
+
 # --------------------------------------------------------------------------- write
 def cmd(command, scene) -> str:
     return f"`{command(scene)}`"
@@ -333,10 +365,16 @@ def strip_block(res, command, made) -> str:
     for key, alt in (("strip", "raised centroid against time"), ("profiles", "centre line through a period")):
         if made.get(key):
             L += ["", f"![{alt}](img/{made[key].name})"]
+    pics = made.get("render", {})
+    shown = [k for k in ("strip_lit_0", "strip_lit_1", "strip_movie") if k in pics]
+    if shown:
+        L += ["", "The strip coloured by each face's visibility `lit` (`photoshell render`; "
+                  + "; ".join(f"`{pics[k][1]}`" for k in shown) + "):", ""]
+        L += [f"![{k}](img/{pics[k][0].name})" for k in shown]
     return "\n".join(L)
 
 
-def one_block(res, command, name, what) -> str:
+def one_block(res, command, name, what, pics=None) -> str:
     r = res.get(name, {})
     if r.get("status") == "not run":
         return f"Not run yet: {cmd(command, name)}."
@@ -354,6 +392,8 @@ def one_block(res, command, name, what) -> str:
          f"{g(la.get('mean_m_dot_n'), 3)}"]
     if what:
         L.append(f"- {what}")
+    if pics and name in pics:
+        L += ["", f"![{name} at its last step](img/{pics[name][0].name})", "", f"`{pics[name][1]}`"]
     return "\n".join(L)
 
 
@@ -402,6 +442,7 @@ def report(scenes: dict, folder, command, grid_commands=()) -> None:
                                   ("rates", draw_rates(res)), ("boundary", draw_boundary(res))) if v is not None}
     except ImportError:
         pass
+    made["render"] = render(res, folder)
     machine = C.machine_info()
     def plain(v):
         return {kk: vv for kk, vv in v.items() if kk != "series"} if isinstance(v, dict) else v
@@ -411,8 +452,8 @@ def report(scenes: dict, folder, command, grid_commands=()) -> None:
     digests = sorted({v.get("digest") for v in [*res.values(), *res["swivel_grid"].values()]
                       if isinstance(v, dict) and v.get("digest")})
     C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)
-    C.splice(PAGE, "oscillation:cantilever", one_block(res, command, "cantilever", ""), SOURCE)
-    C.splice(PAGE, "oscillation:sunflower", one_block(res, command, "sunflower", ""), SOURCE)
+    C.splice(PAGE, "oscillation:cantilever", one_block(res, command, "cantilever", "", made["render"]), SOURCE)
+    C.splice(PAGE, "oscillation:sunflower", one_block(res, command, "sunflower", "", made["render"]), SOURCE)
     C.splice(PAGE, "oscillation:boundary", boundary_block(res, command, made, grid_commands), SOURCE)
     C.splice(PAGE, "oscillation:machine",
              f"Measured by `python {SOURCE}` on {C.machine_line(machine)}, every run at `nice -n 10` on a "
