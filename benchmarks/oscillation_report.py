@@ -63,6 +63,9 @@ def time_run(run) -> dict:
                       "side": "up" if after > 0 else "down"})
     out["snaps"] = snaps
     out["cycles"] = records(s, "limit_cycle")
+    from photoshell_cli.sweep.collect import motion_of
+
+    out["motion"] = motion_of(s.get("steps", []))
     if out["cycles"]:
         c = out["cycles"][-1]
         end = c.get("last_time", t[-1])
@@ -236,7 +239,7 @@ def grid_points(res: dict) -> list[dict]:
         psi = float(name.split("_psi=")[1].split("_")[0])
         intensity = float(name.split("_intensity=")[1])
         cyc = r.get("cycles") or []
-        out.append({"name": name, "psi": psi, "complete": r.get("status") == "complete", "intensity": intensity, "status": r.get("status"),
+        out.append({"name": name, "psi": psi, "complete": r.get("status") == "complete", "motion": r.get("motion"), "intensity": intensity, "status": r.get("status"),
                     "cycle": bool(cyc and cyc[-1].get("settled")), "period": cyc[-1]["period"] if cyc else None,
                     "amplitudes": cyc[-1].get("amplitudes") if cyc else None,
                     "factorizations": r.get("factorizations"), "wall_time": r.get("wall_time"),
@@ -254,11 +257,18 @@ def draw_boundary(res: dict) -> Path | None:
         c = hc[0]
         ax.plot(c["parameter"], c["intensity"], "-", color="C3", label="Hopf curve (continued)")
         ax2.plot(c["parameter"], c["frequency"], "-", color="C3")
+    styles = {"cycle": dict(marker="o", color="C0", label="time run: limit cycle"),
+              "oscillating": dict(marker="o", color="C0", mfc="none", label="time run: oscillating, not settled"),
+              "growing": dict(marker="^", color="C1", mfc="none", label="time run: growing"),
+              "decaying": dict(marker="x", color="0.3", label="time run: decaying to rest"),
+              "steady": dict(marker="x", color="0.3", label="time run: at rest")}
+    seen = set()
     for p in grid:
-        ax.plot(p["psi"], p["intensity"], "o" if p["cycle"] else "x", color="C0" if p["cycle"] else "0.3",
-                ms=7, mfc="none" if not p["cycle"] else "C0")
-    ax.plot([], [], "o", color="C0", label="time run: limit cycle")
-    ax.plot([], [], "x", color="0.3", label="time run: no cycle")
+        st = dict(styles.get(p["motion"], dict(marker=".", color="0.7", label="not complete")))
+        if st["label"] in seen:
+            st.pop("label")
+        seen.add(st.get("label"))
+        ax.plot(p["psi"], p["intensity"], linestyle="none", ms=7, **st)
     ax.set_ylabel("intensity I")
     ax.legend(fontsize=7)
     ax.set_title("pinned sheet, state coupling: where its steady state starts to oscillate", fontsize=10)
@@ -352,7 +362,7 @@ def strip_block(res, command, made) -> str:
                   f"{g(main, 3)}" + ("" if c.get("settled") else " (not settled)"))
         else:
             cy = "none"
-        L.append(f"| I = {g(r['last']['intensity'])} | {r['status']} | {r['steps']} | {snaps} | {cy} | "
+        L.append(f"| I = {g(r['last']['intensity'])} | {r['status']} | {r['steps']} | {snaps} | {cy} ({r['motion']}) | "
                  f"{r['factorizations']} | {g(r['wall_time'], 3)} |")
     L.append("")
     L.append("Commands: " + "; ".join(cmd(command, n) for n in STRIP_TIMES) + ".")
@@ -415,10 +425,11 @@ def boundary_block(res, command, made, grid_commands) -> str:
     elif h.get("status") not in (None, "not run"):
         L.append(f"The swivel's path: {h['status']} ({h.get('reason', '')[:200]}); no Hopf curve.")
     if grid:
-        L += ["", "| psi | I held | limit cycle | period (tau) | steps | factorisations | wall (s) |",
+        L += ["", "| psi | I held | the motion at the end | limit cycle (period, tau) | steps | factorisations | wall (s) |",
               "|---|---|---|---|---|---|---|"]
         for p in grid:
-            L.append(f"| {g(p['psi'])} | {g(p['intensity'])} | {'yes' if p['cycle'] else 'no'} | {g(p['period'])} | "
+            L.append(f"| {g(p['psi'])} | {g(p['intensity'])} | {p['motion']} | "
+                     f"{'yes, ' + g(p['period']) if p['cycle'] else 'no'} | "
                      f"{p['steps']} | {p['factorizations']} | {g(p['wall_time'], 3)} |")
         tot_f = sum(p["factorizations"] or 0 for p in grid)
         tot_w = sum(p["wall_time"] or 0 for p in grid)

@@ -44,7 +44,7 @@ COLUMNS = (
     "final_rim_height", "final_anisotropy", "final_energy", "final_stable",
     "bifurcation_kind", "bifurcation_intensity", "bifurcation_time", "bifurcation_psi", "bifurcation_theta",
     "critical_intensity", "backend",
-    "limit_cycle", "limit_cycle_period", "limit_cycle_cycles",
+    "limit_cycle", "limit_cycle_period", "limit_cycle_cycles", "motion",
 )
 #: The step observables copied from the last step as ``final_<key>``.
 FINAL_OBSERVABLES = ("curvature_direction_deg", "axis_direction_deg", "tracking_error_deg", "rim_height",
@@ -133,7 +133,25 @@ def member_row(member: Member, sweep: Sweep) -> dict:
         settled = [b for b in (bifurcations or []) if isinstance(b, dict) and b.get("kind") == "limit_cycle"
                    and b.get("settled")]
         row["limit_cycle"] = bool(settled)
+        row["motion"] = motion_of(steps)
     return row
+
+
+def motion_of(steps: list[dict]) -> str:
+    """How a kinetic run's last light ends (the limit-cycle detector's verdict over its steps,
+    solvers/cycles.py): "cycle" (settled), "oscillating" (crossing on, not periodic within its
+    tolerance: still settling, or aperiodic), "growing", "decaying" or "steady"."""
+    from ..run import cycle_values
+    from ..solvers.cycles import CycleDetector
+
+    detector = CycleDetector()
+    verdict = None
+    for s in steps:
+        if s.get("time") is None:
+            continue
+        load = (s.get("intensity"), s.get("psi"), s.get("theta"))
+        verdict = detector.observe(float(s["time"]), cycle_values(s), load=load)
+    return "steady" if verdict is None else verdict.kind
 
 
 def collect(sweep: Sweep) -> list[dict]:
@@ -205,10 +223,15 @@ def plot_oscillation(sweep: Sweep, rows: list[dict], curve: dict, path: Path) ->
     fig = Figure(figsize=(6.4, 4.2), layout="constrained")
     ax = fig.subplots()
     ax.plot(curve["parameter"], curve["intensity"], "-", color="C3", label="Hopf curve")
-    for flag, style in ((True, dict(marker="o", color="C0", label="limit cycle")),
-                        (False, dict(marker="x", color="0.3", label="no limit cycle")),
-                        (None, dict(marker=".", color="0.7", label="not complete"))):
-        pts = [(_number(r[x.key]), _number(r[y.key])) for r in rows if r.get("limit_cycle") is flag]
+    kinds = {"cycle": dict(marker="o", color="C0", label="limit cycle"),
+             "oscillating": dict(marker="o", color="C0", mfc="none", label="oscillating, not settled"),
+             "growing": dict(marker="^", color="C1", mfc="none", label="growing oscillation"),
+             "decaying": dict(marker="x", color="0.3", label="decaying to rest"),
+             "steady": dict(marker="x", color="0.3", label="at rest"),
+             None: dict(marker=".", color="0.7", label="not complete")}
+    for kind, style in kinds.items():
+        pts = [(_number(r[x.key]), _number(r[y.key])) for r in rows
+               if (r.get("motion") if r.get("status") == COMPLETE else None) == kind]
         pts = [p for p in pts if None not in p]
         if pts:
             ax.plot(*zip(*pts), linestyle="none", ms=7, **style)

@@ -448,14 +448,20 @@ def test_collect_draws_a_hopf_curve_over_the_members_limit_cycles(folder):
     from photoshell_cli.sweep.spec import load_sweep
 
     sweep = load_sweep(path, directory=out)
+    import math
+
     for m in sweep.members:
         cycle = m.values["light.keyframes[*].intensity"] > 0.8
         d = Path(m.directory)
         d.mkdir(parents=True)
         bif = [{"kind": "limit_cycle", "period": 12.5, "cycles": 4, "settled": True}] if cycle else []
+        # the steps the detector reads again: a tilt swinging with period 12.5, or at rest
+        steps = [{"index": k, "time": 0.25 * k, "intensity": 0.9, "psi": 50.0, "theta": 0.0,
+                  "normal_tilt_deg": 12.0 + (2.0 * math.sin(2 * math.pi * 0.25 * k / 12.5) if cycle else 0.0)}
+                 for k in range(400)]
         (d / "summary.json").write_text(json.dumps({
             "status": "complete", "reason": "", "wall_time": 1.0, "model": {"kinetics": {"tau": 1.0}},
-            "steps": [{"index": 0, "time": 1.0, "intensity": 0.9}], "bifurcations": bif}))
+            "steps": steps, "bifurcations": bif}))
     hopf = folder / "hopf"
     hopf.mkdir()
     (hopf / "summary.json").write_text(json.dumps({"bifurcations": [{
@@ -466,6 +472,7 @@ def test_collect_draws_a_hopf_curve_over_the_members_limit_cycles(folder):
     rows = _csv(out)
     assert [r["limit_cycle"] for r in rows] == ["false", "true", "false", "true"]
     assert rows[1]["limit_cycle_period"] == "12.5" and rows[0]["limit_cycle_period"] == ""
+    assert [r["motion"] for r in rows] == ["steady", "cycle", "steady", "cycle"]
     try:
         import matplotlib  # noqa: F401
     except ImportError:
