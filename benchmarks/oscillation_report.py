@@ -239,7 +239,9 @@ def grid_points(res: dict) -> list[dict]:
         psi = float(name.split("_psi=")[1].split("_")[0])
         intensity = float(name.split("_intensity=")[1])
         cyc = r.get("cycles") or []
-        out.append({"name": name, "psi": psi, "complete": r.get("status") == "complete", "motion": r.get("motion"), "intensity": intensity, "status": r.get("status"),
+        complete = r.get("status") == "complete"
+        motion = r.get("motion") if complete else f"{r.get('status')} at t = {g((r.get('last') or {}).get('time'), 3)}"
+        out.append({"name": name, "psi": psi, "complete": complete, "motion": motion, "intensity": intensity, "status": r.get("status"),
                     "cycle": bool(cyc and cyc[-1].get("settled")), "period": cyc[-1]["period"] if cyc else None,
                     "amplitudes": cyc[-1].get("amplitudes") if cyc else None,
                     "factorizations": r.get("factorizations"), "wall_time": r.get("wall_time"),
