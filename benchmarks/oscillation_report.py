@@ -62,6 +62,19 @@ def time_run(run) -> dict:
         snaps.append({"time": b["time"], "how": b.get("how"), "jump": b.get("jump"),
                       "side": "up" if after > 0 else "down"})
     out["snaps"] = snaps
+    # the period from the snaps: the intervals between successive snaps to the same side (the
+    # first snap, the buckling in the dark, left out)
+    lit = snaps[1:]
+    same = [b["time"] - a["time"] for side in ("up", "down")
+            for a, b in zip([x for x in lit if x["side"] == side], [x for x in lit if x["side"] == side][1:])]
+    out["snap_periods"] = sorted(same)
+    if len(lit) >= 3:
+        a, b = lit[-3], lit[-1]
+        fact = run.series("factorizations")
+        inside = (t > a["time"]) & (t <= b["time"])
+        out["snap_period_cost"] = {"factorizations": int(np.nansum(fact[inside])), "steps": int(inside.sum()),
+                                   "from": float(a["time"]), "to": float(b["time"]),
+                                   "rejected": int(np.nansum(run.series("rejected_steps")[inside]))}
     out["cycles"] = records(s, "limit_cycle")
     from photoshell_cli.sweep.collect import motion_of
 
@@ -369,11 +382,16 @@ def strip_block(res, command, made) -> str:
     L.append("")
     L.append("Commands: " + "; ".join(cmd(command, n) for n in STRIP_TIMES) + ".")
     r = res.get("strip_time", {})
-    if r.get("period_cost"):
-        pc = r["period_cost"]
-        L += ["", f"**One period's cost** (I = 8, 600 vertices, measured in the run): "
-                  f"{pc['factorizations']} factorisations of its own Jacobian over {pc['steps']} time steps, "
-                  f"from t = {g(pc['from'])} to {g(pc['to'])}."]
+    if r.get("snap_periods"):
+        sp = r["snap_periods"]
+        L += ["", f"**The period from the snaps** (I = 8): successive snaps to the same side are "
+                  f"{', '.join(g(x, 4) for x in sp)} tau apart."]
+    pc = r.get("period_cost") or r.get("snap_period_cost")
+    if pc:
+        L += ["", f"**One period's cost** (I = 8, 600 vertices, measured in the run, t = {g(pc['from'])} to "
+                  f"{g(pc['to'])}): {pc['factorizations']} factorisations of its own Jacobian over {pc['steps']} "
+                  "time steps" + (f", {pc['rejected']} steps rejected by the error control and tried again smaller"
+                                  if pc.get("rejected") is not None else "") + "."]
     for key, alt in (("strip", "raised centroid against time"), ("profiles", "centre line through a period")):
         if made.get(key):
             L += ["", f"![{alt}](img/{made[key].name})"]
