@@ -64,7 +64,7 @@ SCENES = {
     **{f"strip_time_I{i}": ("cases/strip_waves.toml", (
         "light.keyframes=[{time=0.0,intensity=0.0,psi=65.0,theta=0.0},{time=1.0,intensity=0.0,psi=65.0,theta=0.0},"
         f"{{time=1.5,intensity={i}.0,psi=65.0,theta=0.0}},{{time=30.0,intensity={i}.0,psi=65.0,theta=0.0}}]",))
-       for i in (5, 6, 7)},
+       for i in (6,)},
     "strip_steady": ("cases/strip_waves_steady.toml", ()),
     "strip_steady_psi55": ("cases/strip_waves_steady.toml", steady_at(55.0)),
     "strip_steady_psi75": ("cases/strip_waves_steady.toml", steady_at(75.0)),

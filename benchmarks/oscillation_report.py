@@ -15,8 +15,8 @@ IMG = C.DOCS / "img"
 PAGE = C.DOCS / "oscillation.md"
 RESULTS = C.RESULTS / "oscillation.json"
 SOURCE = "benchmarks/oscillation.py"
-#: the strip's time runs, by the intensity held (5, 6, 7 and the case's own 8)
-STRIP_TIMES = ("strip_time_I5", "strip_time_I6", "strip_time_I7", "strip_time")
+#: the strip's time runs, by the intensity held: 6 (below the fold) and the case's own 8
+STRIP_TIMES = ("strip_time_I6", "strip_time")
 
 
 def _run(path: Path):
