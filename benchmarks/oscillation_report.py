@@ -89,7 +89,23 @@ def time_run(run) -> dict:
     last = s["steps"][-1] if s.get("steps") else {}
     out["last"] = {k: last.get(k) for k in ("time", "intensity", "raised_centroid", "max_displacement",
                                             "normal_tilt_toward_light_deg", "mean_m_dot_n")}
+    out["shade"] = shade_of(run)
     return out
+
+
+def shade_of(run) -> dict | None:
+    """The shade over a run's written steps (its cell field ``lit``): the largest fraction of
+    the faces not fully lit, when, and at the last step."""
+    if "lit" not in run.field_names:
+        return None
+    fr = []
+    for w in run.written:
+        v = np.asarray(run.field("lit", w))
+        fr.append((w.entry["time"], float(np.mean(v < 1.0)), float(np.mean(1.0 - v))))
+    if not fr:
+        return None
+    worst = max(fr, key=lambda x: x[1])
+    return {"most_faces": worst[1], "at": worst[0], "last_faces": fr[-1][1], "last_light_taken": fr[-1][2]}
 
 
 def steady_run(run) -> dict:
@@ -417,6 +433,10 @@ def one_block(res, command, name, what, pics=None) -> str:
          f"- limit cycle: " + ("none detected" if not cyc else "; ".join(
              f"period {g(c['period'])} tau after {c['cycles']} cycles ({'settled' if c.get('settled') else 'not settled'})"
              for c in cyc)),
+         (f"- the shade (faces not fully lit): at most {g(100 * r['shade']['most_faces'], 3)} % of the faces "
+          f"(t = {g(r['shade']['at'], 3)}), {g(100 * r['shade']['last_faces'], 3)} % at the last step"
+          if r.get("shade") else "- the shade: not written"),
+         f"- the motion at the end: {r.get('motion')}",
          f"- last step: raised centroid {', '.join(g(x, 3) for x in (la.get('raised_centroid') or []))}; "
          f"tilt toward the lamp {g(la.get('normal_tilt_toward_light_deg'), 3)} deg; mean m.n "
          f"{g(la.get('mean_m_dot_n'), 3)}"]
