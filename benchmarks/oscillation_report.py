@@ -96,7 +96,7 @@ def time_run(run) -> dict:
 def shade_of(run) -> dict | None:
     """The shade over a run's written steps (its cell field ``lit``): the largest fraction of
     the faces not fully lit, when, and at the last step."""
-    if "lit" not in run.field_names:
+    if "lit" not in run.field_names()["cell"]:
         return None
     fr = []
     for w in run.written:
