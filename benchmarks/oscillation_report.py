@@ -115,6 +115,7 @@ def steady_run(run) -> dict:
     lit = [e for e in st if e.get("intensity", 0) > 0 and e.get("growth_rates")]
     out["rates"] = [{"intensity": e["intensity"], "leading": e["growth_rates"][0]} for e in lit]
     out["folds"] = records(s, "fold")
+    out["losses"] = [b for b in records(s, "loss_of_stability") if (b.get("intensity") or 0.0) > 0.0]
     out["hopf"] = records(s, "hopf")
     out["hopf_curve"] = records(s, "hopf_curve")
     out["last_intensity"] = st[-1]["intensity"] if st else None
@@ -364,8 +365,14 @@ def strip_block(res, command, made) -> str:
             L.append(f"- psi = {psi}: not run.")
             continue
         lead = r["rates"][-1]["leading"] if r.get("rates") else None
-        end = ("a fold at I = " + g(r["folds"][0].get("intensity"), 5)) if r.get("folds") else \
-            (f"{r['status']}: {r['reason'][:160]}" if r["status"] != "complete" else "complete")
+        if r.get("folds"):
+            end = "a fold at I = " + g(r["folds"][0].get("intensity"), 5)
+        elif r.get("losses"):
+            b = r["losses"][0]
+            end = (f"a {b.get('cause', '')} loss of stability at I = {g(b.get('intensity'), 5)}, then the path "
+                   f"crawled past it and was stopped ({r['status']})")
+        else:
+            end = f"{r['status']}: {r['reason'][:160]}" if r["status"] != "complete" else "complete"
         hopf = "none" if not r.get("hopf") else ", ".join(f"I = {g(h.get('intensity'))} (omega tau "
                                                           f"{g(h.get('frequency'))})" for h in r["hopf"])
         L.append(f"- **psi = {psi}**: the steady states end at I = {g(r.get('last_intensity'), 5)} ({end}); "
