@@ -404,16 +404,20 @@ def linear_solver(case, pattern, *, unsymmetric=False):
 
 #: The step observables (shell/observables.py) a kinetic run's limit-cycle detector watches:
 #: the shape's scalars but its in-plane directions and the signed tilt toward the light (angles
-#: that wrap, which would read as a jump, or that a vertical light leaves undefined), and the
-#: two principal curvatures.
+#: that wrap, which would read as a jump, or that a vertical light leaves undefined), the two
+#: principal curvatures and the raised centroid's three coordinates (which tell a buckle up from
+#: one down: a snapping strip's anisotropy repeats twice a cycle).
 CYCLE_SCALARS = ("rim_height", "max_displacement", "anisotropy", "mean_m_dot_n", "normal_tilt_deg")
+#: The step lists the detector watches, entry by entry (``name[i]``).
+CYCLE_LISTS = ("mean_principal_curvatures", "raised_centroid")
 
 
 def cycle_values(entry: dict) -> dict:
     """A step's summary entry as the limit-cycle detector's observables (solvers/cycles.py)."""
     out = {k: entry.get(k) for k in CYCLE_SCALARS}
-    for i, k in enumerate(entry.get("mean_principal_curvatures") or ()):
-        out[f"mean_principal_curvatures[{i}]"] = k
+    for name in CYCLE_LISTS:
+        for i, k in enumerate(entry.get(name) or ()):
+            out[f"{name}[{i}]"] = k
     return out
 
 

@@ -127,3 +127,25 @@ def test_limit_cycle_shoot_stops_and_shoots_from_the_last_state(tmp_path, oscill
     cycle = [b for b in summary["bifurcations"] if b["kind"] == "limit_cycle"][-1]
     assert cycle["period"] == pytest.approx(PERIOD, rel=1e-3)
     assert cycle["orbit_converged"] is False and cycle["orbit_steps"] == 64
+
+
+def test_the_detector_times_a_snapping_buckle_by_where_it_is_raised():
+    """A buckle snapping up and down (the strip of docs/oscillation.md): its anisotropy repeats
+    twice a cycle with unequal halves, the raised centroid's height once. The detector, handed
+    ``run.cycle_values`` of each step, settles on the full period."""
+    from photoshell_cli.solvers.cycles import CycleDetector
+
+    period, up = 3.9, 1.84
+    detector = CycleDetector()
+    verdict = None
+    for k in range(4000):
+        t = 0.005 * k
+        phase = t % period
+        side = 1.0 if phase < up else -1.0
+        drift = phase / up if side > 0 else (phase - up) / (period - up)
+        entry = {"time": t, "anisotropy": 0.9 + 0.05 * drift, "rim_height": 0.0,
+                 "raised_centroid": [0.1 * side * drift, 0.0, 0.14 if side > 0 else -0.04]}
+        verdict = detector.observe(t, run_module.cycle_values(entry), load=(8.0, 65.0, 0.0))
+    assert detector.settled
+    assert verdict.period == pytest.approx(period, rel=1e-2)
+    assert verdict.observable.startswith("raised_centroid")
