@@ -194,8 +194,7 @@ def hopf_curves(case, problem, follower, options, writer) -> None:
     start = HopfStart.from_record(found[0])
     own = float(getattr(problem.schedule, name)[0])
     family = hopf_family(problem, name)
-    hopf = HopfOptions(newton=options.newton, solver=case.data["solver"]["linear"] if
-                       case.data["solver"]["linear"] in ("pardiso", "superlu") else "superlu")
+    hopf = HopfOptions(newton=options.newton, solver=linear_solver(case, problem.pattern, unsymmetric=True).name)
     curve = CurveOptions(step=step, min_step=step / 64, max_step=4 * step)
     if writer.reporter is not None and hasattr(writer.reporter, "event"):
         writer.reporter.event(f"following the Hopf point at I = {writer.describe(start.time)['intensity']:.6g} "
@@ -220,17 +219,15 @@ def shoot_cycle(case, problem, follower, options, writer) -> None:
     ``limit_cycle`` record. A shooting that fails leaves the record as detected, with a note."""
     from .case.schema import SHOOT_STEPS
     from .solvers.shooting import shoot
-    from .solvers.unsymmetric import make_unsymmetric_solver
 
     cycle = writer.cycles.records[-1]
-    u, t = follower._here
+    u, t = follower.here
     template = problem.step(follower.history, u, t)
-    backend = case.data["solver"]["linear"] if case.data["solver"]["linear"] in ("pardiso", "superlu") else "auto"
     if writer.reporter is not None and hasattr(writer.reporter, "event"):
         writer.reporter.event(f"shooting the periodic orbit of period {cycle.period:.6g} ({SHOOT_STEPS} steps)")
     try:
         orbit = shoot(template, cycle.period, options.newton, u=u, t=t, steps=SHOOT_STEPS,
-                      solver_factory=lambda: make_unsymmetric_solver(backend, problem.pattern))
+                      solver_factory=lambda: linear_solver(case, problem.pattern, unsymmetric=True))
     except ConvergenceError as exc:
         writer.note(f"shooting the limit cycle failed: {exc}")
         return

@@ -95,31 +95,37 @@ def hidden_faces(points: np.ndarray, triangles: np.ndarray, direction: np.ndarra
     """(F,) bool: the faces a beam along ``direction`` does not reach (module doc).
 
     ``tolerance`` (a length) is how far upstream a face must be to hide a centroid."""
-    m = np.asarray(direction, float)
-    m = m / np.linalg.norm(m)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(m[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    p = np.cross(m, helper)
-    p /= np.linalg.norm(p)
-    q = np.cross(m, p)
-    X = np.asarray(points, float)
-    tri = np.ascontiguousarray(triangles, dtype=np.int64)
-    P = np.ascontiguousarray(np.stack([X @ p, X @ q], axis=1))
-    depth = np.ascontiguousarray(X @ m)
-    x0, y0 = P.min(axis=0)
-    x1, y1 = P.max(axis=0)
-    F = len(tri)
-    e1, e2 = P[tri[:, 1]] - P[tri[:, 0]], P[tri[:, 2]] - P[tri[:, 0]]
-    area2 = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-    mean = float(area2.mean()) if F else 0.0
-    # cells of about an edge's projected length (at least the bounding box over sqrt(F))
-    side = max(x1 - x0, y1 - y0, 1e-300)
-    h = max(math.sqrt(mean), side / max(math.sqrt(F), 1.0), 1e-300)
-    nx = max(int((x1 - x0) / h) + 1, 1)
-    ny = max(int((y1 - y0) / h) + 1, 1)
-    start, items = _grid(P, tri, float(x0), float(y0), h, nx, ny)
-    out = np.zeros(F, dtype=np.bool_)
-    _hidden(P, depth, tri, start, items, float(x0), float(y0), h, nx, ny, EDGE_ON * mean, float(tolerance), out)
+    b = _Beam(points, triangles, direction)
+    out = np.zeros(len(b.tri), dtype=np.bool_)
+    _hidden(b.P, np.ascontiguousarray(b.X @ b.m), b.tri, *b.grid, b.min_area, float(tolerance), out)
     return out
+
+
+class _Beam:
+    """The sheet seen along the beam: the unit direction ``m`` and the projection plane's basis
+    ``p``, ``q``; the points ``X``, triangles ``tri`` and projected points ``P``; the uniform
+    grid of the faces' projected bounding boxes, cells of about an edge's projected length (at
+    least the bounding box over sqrt(F)), as ``grid = (start, items, x0, y0, h, nx, ny)``; and
+    ``min_area`` below which a projected face is edge-on (:data:`EDGE_ON` of the mean)."""
+
+    def __init__(self, points, triangles, direction):
+        self.m, self.p, self.q = _beam_frame(direction)
+        self.X = X = np.ascontiguousarray(points, dtype=float)
+        self.tri = tri = np.ascontiguousarray(triangles, dtype=np.int64)
+        self.P = P = np.ascontiguousarray(np.stack([X @ self.p, X @ self.q], axis=1))
+        x0, y0 = P.min(axis=0)
+        x1, y1 = P.max(axis=0)
+        F = len(tri)
+        e1, e2 = P[tri[:, 1]] - P[tri[:, 0]], P[tri[:, 2]] - P[tri[:, 0]]
+        area2 = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        mean = float(area2.mean()) if F else 0.0
+        side = max(x1 - x0, y1 - y0, 1e-300)
+        h = max(math.sqrt(mean), side / max(math.sqrt(F), 1.0), 1e-300)
+        nx = max(int((x1 - x0) / h) + 1, 1)
+        ny = max(int((y1 - y0) / h) + 1, 1)
+        start, items = _grid(P, tri, float(x0), float(y0), h, nx, ny)
+        self.grid = (start, items, float(x0), float(y0), h, nx, ny)
+        self.min_area = EDGE_ON * mean
 
 
 # ---------------------------------------------------------------------------------------
@@ -231,15 +237,8 @@ def _add_edge_gradient(X, P, tri, f, g, m, pv, qv, d, edge, scale, dv, dvm):
     d(delta)/dm`` of ``delta``, the distance field ``edge`` interpolated at the point where
     face ``f``'s ray meets ``g`` (its barycentric coordinates in the beam's projection, which
     are those of the hit point on ``g``'s plane)."""
-    a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
     u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
-    x1, y1 = P[vv, 0] - P[u, 0], P[vv, 1] - P[u, 1]
-    x2, y2 = P[w, 0] - P[u, 0], P[w, 1] - P[u, 1]
-    det = x1 * y2 - x2 * y1
-    rx = (P[a, 0] + P[b, 0] + P[c, 0]) / 3.0 - P[u, 0]
-    ry = (P[a, 1] + P[b, 1] + P[c, 1]) / 3.0 - P[u, 1]
-    s = (rx * y2 - x2 * ry) / det
-    t = (x1 * ry - rx * y1) / det
+    s, t, rx, ry, x1, y1, x2, y2, det = _hit(P, tri, f, g)
     d1, d2 = edge[vv] - edge[u], edge[w] - edge[u]
     # the 2-D gradients of delta = edge_u + s d1 + t d2 by r, e1 and e2 (projected)
     grx = (d1 * y2 - d2 * y1) / det
@@ -273,12 +272,13 @@ def _add_edge_gradient(X, P, tri, f, g, m, pv, qv, d, edge, scale, dv, dvm):
         dsm = -d * G1[q] / N2 + mG1 * d * nn[q] / D
         dtm = -d * G2[q] / N2 + mG2 * d * nn[q] / D
         dvm[f, q] += scale * (d1 * dsm + d2 * dtm)
-    return edge[u] + s * d1 + t * d2
 
 
 @jit
-def _edge_value(P, tri, f, g, edge):
-    """``delta`` at the point where face ``f``'s ray meets ``g`` (see :func:`_add_edge_gradient`)."""
+def _hit(P, tri, f, g):
+    """Where face ``f``'s ray meets ``g``, in the beam's projection: its barycentric ``(s, t)``
+    in ``g``, then ``r`` (the centroid from ``g``'s first vertex), ``g``'s edges ``e1``, ``e2``
+    and ``det = e1 x e2`` (all projected)."""
     a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
     u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
     x1, y1 = P[vv, 0] - P[u, 0], P[vv, 1] - P[u, 1]
@@ -286,8 +286,14 @@ def _edge_value(P, tri, f, g, edge):
     det = x1 * y2 - x2 * y1
     rx = (P[a, 0] + P[b, 0] + P[c, 0]) / 3.0 - P[u, 0]
     ry = (P[a, 1] + P[b, 1] + P[c, 1]) / 3.0 - P[u, 1]
-    s = (rx * y2 - x2 * ry) / det
-    t = (x1 * ry - rx * y1) / det
+    return (rx * y2 - x2 * ry) / det, (x1 * ry - rx * y1) / det, rx, ry, x1, y1, x2, y2, det
+
+
+@jit
+def _edge_value(P, tri, f, g, edge):
+    """``delta`` at the point where face ``f``'s ray meets ``g`` (see :func:`_add_edge_gradient`)."""
+    u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
+    s, t = _hit(P, tri, f, g)[:2]
     return edge[u] + s * (edge[vv] - edge[u]) + t * (edge[w] - edge[u])
 
 
@@ -440,28 +446,15 @@ def smooth_visibility(points: np.ndarray, triangles: np.ndarray, direction: np.n
     :func:`hidden_faces`)."""
     if not width > 0.0:
         raise ValueError(f"width must be > 0, got {width!r}")
-    m, p, q = _beam_frame(direction)
-    X = np.ascontiguousarray(points, dtype=float)
-    tri = np.ascontiguousarray(triangles, dtype=np.int64)
-    P = np.ascontiguousarray(np.stack([X @ p, X @ q], axis=1))
-    x0, y0 = P.min(axis=0)
-    x1, y1 = P.max(axis=0)
+    bm = _Beam(points, triangles, direction)
+    tri = bm.tri
     F = len(tri)
-    e1, e2 = P[tri[:, 1]] - P[tri[:, 0]], P[tri[:, 2]] - P[tri[:, 0]]
-    area2 = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-    mean = float(area2.mean()) if F else 0.0
-    side = max(x1 - x0, y1 - y0, 1e-300)
-    h = max(math.sqrt(mean), side / max(math.sqrt(F), 1.0), 1e-300)
-    nx = max(int((x1 - x0) / h) + 1, 1)
-    ny = max(int((y1 - y0) / h) + 1, 1)
-    start, items = _grid(P, tri, float(x0), float(y0), h, nx, ny)
     v = np.empty(F)
     shade = np.empty((F, 2), np.int64)
     dv = np.empty((F, 9, 3))
     dvm = np.empty((F, 3))
     edge = np.empty(0) if edge_distance is None else np.ascontiguousarray(edge_distance, dtype=float)
-    _visible(X, P, tri, start, items, float(x0), float(y0), h, nx, ny, EDGE_ON * mean, m, p, q, float(width),
-             edge, v, shade, dv, dvm)
+    _visible(bm.X, bm.P, tri, *bm.grid, bm.min_area, bm.m, bm.p, bm.q, float(width), edge, v, shade, dv, dvm)
     first = np.where(shade[:, :1] >= 0, tri[np.maximum(shade[:, 0], 0)], tri)
     second = np.where(shade[:, 1:] >= 0, tri[np.maximum(shade[:, 1], 0)], tri)
     return Visibility(v, shade, np.concatenate([tri, first, second], axis=1), dv, dvm)

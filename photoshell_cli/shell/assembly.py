@@ -419,6 +419,14 @@ def _face_angle(f, x, theta, stencil, rest, mat, bbar, Im, pat, order, out, awk,
 
 
 @jit
+def _face_workspace():
+    """The scratch arrays :func:`_face` works in (one set per serial loop over faces)."""
+    return (bending_work(), np.zeros((6, 3)), np.empty(3), np.empty(3), np.zeros(9), np.zeros((9, 9)),
+            np.zeros(18), np.zeros((18, 18)), angle_work(), np.zeros(3), np.zeros(N_ELEMENT),
+            np.zeros((N_ELEMENT, N_ELEMENT)), np.zeros(N_ELEMENT, dtype=np.int64))
+
+
+@jit
 def assemble_faces(X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms, out, lo, hi):
     """Stretching and bending of the faces of chunks ``lo`` to ``hi - 1`` (serial).
 
@@ -427,19 +435,7 @@ def assemble_faces(X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms,
     Returns nothing: the densities are in ``out`` and the energy is
     :func:`face_energy` of them. Threads may run it at once on ranges of one
     colour (it holds no lock: ``nogil``)."""
-    wk = bending_work()
-    x = np.zeros((6, 3))
-    du1 = np.empty(3)
-    du2 = np.empty(3)
-    g9 = np.zeros(9)
-    H9 = np.zeros((9, 9))
-    g18 = np.zeros(18)
-    H18 = np.zeros((18, 18))
-    awk = angle_work()
-    th3 = np.zeros(3)
-    g21 = np.zeros(N_ELEMENT)
-    H21 = np.zeros((N_ELEMENT, N_ELEMENT))
-    dof = np.zeros(N_ELEMENT, dtype=np.int64)
+    wk, x, du1, du2, g9, H9, g18, H18, awk, th3, g21, H21, dof = _face_workspace()
     for idx in range(pat.chunk_starts[lo], pat.chunk_starts[hi]):
         _face(pat.face_order[idx], X, U, theta, stencil, rest, mat, bbar, Im, pat, order, terms, out,
               wk, x, du1, du2, g9, H9, g18, H18, awk, th3, g21, H21, dof)
@@ -450,19 +446,7 @@ def face_gradients(X, U, theta, stencil, rest, mat, bbar, Im, pat, faces, dofs, 
     """The bending gradient of each face of ``faces`` alone, on its unknowns ``dofs`` (k, m)
     (-1: none), into ``result`` (k, m): each face scattered into ``out.gradient`` (zero on
     entry, zero again on return) and read back (serial)."""
-    wk = bending_work()
-    x = np.zeros((6, 3))
-    du1 = np.empty(3)
-    du2 = np.empty(3)
-    g9 = np.zeros(9)
-    H9 = np.zeros((9, 9))
-    g18 = np.zeros(18)
-    H18 = np.zeros((18, 18))
-    awk = angle_work()
-    th3 = np.zeros(3)
-    g21 = np.zeros(N_ELEMENT)
-    H21 = np.zeros((N_ELEMENT, N_ELEMENT))
-    dof = np.zeros(N_ELEMENT, dtype=np.int64)
+    wk, x, du1, du2, g9, H9, g18, H18, awk, th3, g21, H21, dof = _face_workspace()
     for j in range(faces.shape[0]):
         _face(faces[j], X, U, theta, stencil, rest, mat, bbar, Im, pat, 1, BENDING, out,
               wk, x, du1, du2, g9, H9, g18, H18, awk, th3, g21, H21, dof)

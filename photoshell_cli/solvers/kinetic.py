@@ -227,6 +227,11 @@ class Integrator:
         self._result = None
         self._fold_snap = None     # a snap past a fold found by the last correction (_fold)
 
+    @property
+    def here(self) -> tuple:
+        """``(u, t)`` of the last completed step."""
+        return self._here
+
     # -- pieces --------------------------------------------------------------------
     def _prime(self):
         """Factorise the step Hessian of the reference state first, as the path follower

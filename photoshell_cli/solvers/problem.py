@@ -110,16 +110,6 @@ def hessian_matrix(problem, data: np.ndarray):
     return sp.csr_matrix((data, p.indices, p.indptr), shape=p.shape)
 
 
-def jacobian_operator(problem, data: np.ndarray, low_rank=None):
-    """``x -> J x`` of the Jacobian ``data`` in the pattern plus its ``low_rank`` part
-    (:class:`Evaluation`): a function of a vector or an (n, m) block."""
-    A = hessian_matrix(problem, data)
-    if low_rank is None:
-        return lambda x: A @ x
-    U, V = low_rank
-    return lambda x: A @ x + U @ (V.T @ x)
-
-
 def jacobian_dense(problem, data: np.ndarray, low_rank=None) -> np.ndarray:
     """The dense Jacobian (small problems only)."""
     J = hessian_matrix(problem, data).toarray()

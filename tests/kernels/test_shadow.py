@@ -164,11 +164,31 @@ def test_the_visibility_is_invariant_under_a_rigid_motion_of_sheet_and_beam():
     np.testing.assert_allclose(W.gradient[same], V.gradient[same] @ R.T, atol=1e-9)
 
 
-def _directional(X, T, m, width, dX, dm, eps):
-    Vp = smooth_visibility(X + eps * dX, T, m + eps * dm, width)
-    Vm = smooth_visibility(X - eps * dX, T, m - eps * dm, width)
+def _directional(X, T, m, width, dX, dm, eps, edge_distance=None):
+    Vp = smooth_visibility(X + eps * dX, T, m + eps * dm, width, edge_distance=edge_distance)
+    Vm = smooth_visibility(X - eps * dX, T, m - eps * dm, width, edge_distance=edge_distance)
     keep = np.all(Vp.shade == Vm.shade, axis=1)
     return (Vp.v - Vm.v) / (2 * eps), keep
+
+
+def _motion(X, m, seed):
+    """A random motion of every vertex and of the unit beam direction."""
+    rng = np.random.default_rng(seed)
+    dX = rng.standard_normal(X.shape)
+    dm = rng.standard_normal(3)
+    return dX, dm - (dm @ m) * m
+
+
+def _gradient_errors(X, T, m, width, V, faces, dX, dm, steps, edge_distance=None):
+    """The largest relative error of ``V``'s directional derivative along ``(dX, dm)`` against
+    central differences of step ``steps`` on ``faces`` (where the crossings stay the same)."""
+    exact = np.einsum("frq,frq->f", V.gradient, dX[V.vertices]) + V.direction_gradient @ dm
+    errs = []
+    for eps in steps:
+        fd, keep = _directional(X, T, m, width, dX, dm, eps, edge_distance)
+        sel = faces & keep
+        errs.append(np.max(np.abs(fd[sel] - exact[sel])) / np.max(np.abs(exact[sel])))
+    return errs
 
 
 def test_the_visibility_gradient_is_exact_by_central_differences():
@@ -179,19 +199,11 @@ def test_the_visibility_gradient_is_exact_by_central_differences():
     width = 0.05
     m = np.array([0.2, -0.1, -1.0])
     m /= np.linalg.norm(m)
-    rng = np.random.default_rng(3)
-    dX = rng.standard_normal(X.shape)
-    dm = rng.standard_normal(3)
-    dm -= (dm @ m) * m   # a motion of the unit vector
+    dX, dm = _motion(X, m, 3)
     V = smooth_visibility(X, T, m, width)
     inside = (V.v > 0.01) & (V.v < 0.99)
     assert inside.sum() > 100
-    exact = np.einsum("frq,frq->f", V.gradient, dX[V.vertices]) + V.direction_gradient @ dm
-    errs = []
-    for eps in (1e-4, 5e-5, 2.5e-5):
-        fd, keep = _directional(X, T, m, width, dX, dm, eps)
-        sel = inside & keep
-        errs.append(np.max(np.abs(fd[sel] - exact[sel])) / np.max(np.abs(exact[sel])))
+    errs = _gradient_errors(X, T, m, width, V, inside, dX, dm, (1e-4, 5e-5, 2.5e-5))
     assert errs[-1] < 1e-5, errs
     rates = [math.log2(errs[k] / errs[k + 1]) for k in range(2)]
     assert all(1.8 < r < 2.2 for r in rates), (errs, rates)
@@ -243,19 +255,11 @@ def test_the_chord_gradient_is_exact_by_central_differences():
     height, slope, psi, width = 0.3, 1.0, math.radians(60.0), 0.1
     X, T = _tent(height, slope)
     m = np.array([math.sin(psi), 0.0, -math.cos(psi)])
-    rng = np.random.default_rng(5)
-    dX = rng.standard_normal(X.shape)
-    dm = rng.standard_normal(3)
-    dm -= (dm @ m) * m
+    dX, dm = _motion(X, m, 5)
     V = smooth_visibility(X, T, m, width)
     inside = (V.v > 0.01) & (V.v < 0.99) & (V.shade[:, 1] >= 0)
     assert inside.sum() >= 10
-    exact = np.einsum("frq,frq->f", V.gradient, dX[V.vertices]) + V.direction_gradient @ dm
-    errs = []
-    for eps in (4e-5, 2e-5, 1e-5):
-        fd, keep = _directional(X, T, m, width, dX, dm, eps)
-        sel = inside & keep
-        errs.append(np.max(np.abs(fd[sel] - exact[sel])) / np.max(np.abs(exact[sel])))
+    errs = _gradient_errors(X, T, m, width, V, inside, dX, dm, (4e-5, 2e-5, 1e-5))
     assert errs[-1] < 1e-5, errs
     rates = [math.log2(errs[k] / errs[k + 1]) for k in range(2)]
     assert all(1.8 < r < 2.2 for r in rates), (errs, rates)
@@ -293,22 +297,12 @@ def test_the_fading_edges_gradient_is_exact_by_central_differences():
     delta = boundary_distance(X, T)
     m = np.array([0.2, -0.1, -1.0])
     m /= np.linalg.norm(m)
-    rng = np.random.default_rng(9)
-    dX = rng.standard_normal(X.shape)
-    dm = rng.standard_normal(3)
-    dm -= (dm @ m) * m
+    dX, dm = _motion(X, m, 9)
     V = smooth_visibility(X, T, m, width, edge_distance=delta)
     sharp = smooth_visibility(X, T, m, width)
     edge = (np.abs(V.v - sharp.v) > 1e-3) & (V.v > 0.01) & (V.v < 0.99)
     assert edge.sum() > 20
-    exact = np.einsum("frq,frq->f", V.gradient, dX[V.vertices]) + V.direction_gradient @ dm
-    errs = []
-    for eps in (4e-5, 2e-5, 1e-5):
-        Vp = smooth_visibility(X + eps * dX, T, m + eps * dm, width, edge_distance=delta)
-        Vm = smooth_visibility(X - eps * dX, T, m - eps * dm, width, edge_distance=delta)
-        sel = edge & np.all(Vp.shade == Vm.shade, axis=1)
-        fd = (Vp.v - Vm.v) / (2 * eps)
-        errs.append(np.max(np.abs(fd[sel] - exact[sel])) / np.max(np.abs(exact[sel])))
+    errs = _gradient_errors(X, T, m, width, V, edge, dX, dm, (4e-5, 2e-5, 1e-5), edge_distance=delta)
     assert errs[-1] < 1e-5, errs
     rates = [math.log2(errs[k] / errs[k + 1]) for k in range(2)]
     assert all(1.7 < r < 2.3 for r in rates), (errs, rates)

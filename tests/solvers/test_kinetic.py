@@ -312,21 +312,12 @@ def test_the_integrator_checks_its_scheme():
 
 
 # --------------------------------------------------------------------------- a fold
-class FoldStep(Toy):
+class FoldStep(Step):
     """A non-potential step: ``F = dE/du (u; c1)`` of ``E(x, z; c) = x^4/4 - x^2/2 - c x + z^2/2``
-    with backward Euler's ``c1 = (c0 + h)/(1 + h)`` (``tau dc/dt = 1 - c``, the state's own
-    rate independent of ``u``); ``B`` is ``E``'s Hessian, and ``held`` the energy at ``c1``."""
+    with :class:`Step`'s backward-Euler ``c1`` (``tau dc/dt = 1 - c``, the state's own rate
+    independent of ``u``); ``B`` is ``E``'s Hessian, and ``held`` the energy at ``c1``."""
 
-    n = 2
     potential = False
-
-    def __init__(self, c0, t0, tau):
-        self.c0, self.t0, self.tau = c0, t0, tau
-        super().__init__()
-
-    def c1(self, t):
-        h = (t - self.t0) / self.tau
-        return (self.c0 + h) / (1 + h)
 
     def energy(self, u, t):
         x, z = u
