@@ -65,6 +65,10 @@ SCENES = {
         "light.keyframes=[{time=0.0,intensity=0.0,psi=65.0,theta=0.0},{time=1.0,intensity=0.0,psi=65.0,theta=0.0},"
         f"{{time=1.5,intensity={i}.0,psi=65.0,theta=0.0}},{{time=30.0,intensity={i}.0,psi=65.0,theta=0.0}}]",))
        for i in (6,)},
+    # one period at 3000 vertices (the speed item): to t = 7, past the second snap down
+    "strip_period_3000": ("cases/strip_waves.toml", ("mesh.nodes=3000", (
+        "light.keyframes=[{time=0.0,intensity=0.0,psi=65.0,theta=0.0},{time=1.0,intensity=0.0,psi=65.0,theta=0.0},"
+        "{time=1.5,intensity=8.0,psi=65.0,theta=0.0},{time=7.0,intensity=8.0,psi=65.0,theta=0.0}]"))),
     "strip_steady": ("cases/strip_waves_steady.toml", ()),
     "strip_steady_psi55": ("cases/strip_waves_steady.toml", steady_at(55.0)),
     "strip_steady_psi75": ("cases/strip_waves_steady.toml", steady_at(75.0)),
