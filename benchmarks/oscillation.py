@@ -11,9 +11,9 @@ Scenes (each a case file, run as ``photoshell`` subprocesses at ``nice -n 10``):
 3. ``sunflower``: cases/kinetics_sunflower.toml;
 4. ``swivel_hopf``: the pinned sheet of cases/swivel_flat_pinned.toml at 500 vertices under
    the state coupling, I 0 -> 1 at psi = 60: its Hopf point followed in psi over [50, 70]
-   (``stability.hopf_parameter``), and ``swivel_grid``: the sweep
+   (``stability.follow = "hopf"``), and ``swivel_grid``: the sweep
    cases/kinetics_swivel_onset_sweep.toml, kinetic runs of the same sheet at constant I on a
-   grid of (psi, I), each watched for a limit cycle, collected with ``--hopf`` over the curve.
+   grid of (psi, I), each watched for a limit cycle, collected with ``--curve`` over the curve.
 
 Runs go to ``results/oscillation/SCENE``; a folder holding a complete run of the same source
 digest is reused (``--rerun`` runs again). ``--report`` only draws and writes
@@ -55,7 +55,8 @@ GRID_CURVE = "swivel_hopf"
 
 def steady_at(psi: float) -> tuple:
     return (f"light.keyframes=[{{time=0.0,intensity=0.0,psi={psi},theta=0.0}},"
-            f"{{time=1.0,intensity=0.0,psi={psi},theta=0.0}},{{time=2.0,intensity=60.0,psi={psi},theta=0.0}}]",)
+            f"{{time=1.0,intensity=0.0,psi={psi},theta=0.0}},{{time=2.0,intensity=60.0,psi={psi},theta=0.0}}]",
+            "stability.follow=none")
 
 
 #: name -> (case file, overrides)
@@ -74,8 +75,8 @@ SCENES = {
     "strip_steady_psi75": ("cases/strip_waves_steady.toml", steady_at(75.0)),
     "cantilever": ("cases/kinetics_cantilever.toml", ()),
     "sunflower": ("cases/kinetics_sunflower.toml", ()),
-    "swivel_hopf": ("cases/swivel_flat_pinned.toml", SWIVEL + (SWIVEL_RAMP, "stability.hopf_parameter=psi",
-                                                              "stability.hopf_range=[50.0, 70.0]")),
+    "swivel_hopf": ("cases/swivel_flat_pinned.toml", SWIVEL + (SWIVEL_RAMP, "stability.follow=hopf",
+                                                              "stability.follow_range=[50.0, 70.0]")),
 }
 
 
@@ -94,7 +95,7 @@ def fresh(path: Path, rerun: bool) -> dict | None:
 def sweep_commands(name: str) -> list[str]:
     out = C.rel(folder(name))
     return [f"photoshell sweep {SWEEPS[name]} -o {out} --jobs 1",
-            f"photoshell sweep {SWEEPS[name]} -o {out} --collect --hopf {C.rel(folder(GRID_CURVE))}"]
+            f"photoshell sweep {SWEEPS[name]} -o {out} --collect --curve {C.rel(folder(GRID_CURVE))}"]
 
 
 def run_sweep(name: str, rerun: bool) -> None:
@@ -105,7 +106,7 @@ def run_sweep(name: str, rerun: bool) -> None:
     if p.returncode != 0:
         print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
     if C.read_summary(folder(GRID_CURVE)) is not None:
-        wall, p = C.photoshell(["sweep", SWEEPS[name], "-o", out, "--collect", "--hopf", folder(GRID_CURVE)])
+        wall, p = C.photoshell(["sweep", SWEEPS[name], "-o", out, "--collect", "--curve", folder(GRID_CURVE)])
         print(f"  collected {C.rel(out)}: exit {p.returncode}", flush=True)
 
 

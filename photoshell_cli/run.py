@@ -142,9 +142,13 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
                     u = follower.initial(np.zeros(model.n_dofs), writer.on_step)
                 status = layout.INTERRUPTED if stop() else \
                     follower.run(u, t, index, writer.on_step, should_stop=stop)
-                if status == layout.COMPLETE and case.data["stability"]["hopf_parameter"] != "none":
-                    hopf_curves(case, problem, follower, options, writer)
+                if status == layout.COMPLETE and case.data["stability"]["follow"] != "none":
+                    onset_curve(case, problem, follower, options, writer)
             except ConvergenceError as exc:
+                if case.data["stability"]["follow"] == "fold" and kinetics is None:
+                    # a non-potential path ends at its fold (no energy to snap down by): the
+                    # fold is followed all the same, the run still failed where it was asked
+                    onset_curve(case, problem, follower, options, writer)
                 writer.finish(layout.FAILED, str(exc))
                 raise
         last = summary["steps"][-1]["index"]
@@ -164,9 +168,9 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         folder.release()
 
 
-def hopf_family(problem, name: str):
+def angle_family(problem, name: str):
     """``p -> problem`` with every keyframe's angle ``name`` ("psi" or "theta") set to ``p``:
-    the family a Hopf point is followed in (the model and everything else the same)."""
+    the family an onset is followed in (the model and everything else the same)."""
     import dataclasses
 
     base = problem.schedule
@@ -178,34 +182,55 @@ def hopf_family(problem, name: str):
     return family
 
 
-def hopf_curves(case, problem, follower, options, writer) -> None:
-    """Follow the path's first Hopf point (its onset) in ``stability.hopf_parameter`` over
-    ``stability.hopf_range``, both ways from the case's value, into one ``hopf_curve``
-    record (solvers/continuation/hopf.py); a path without one gets a note in its reason."""
-    from .solvers.continuation.hopf import CurveOptions, HopfCurveResult, HopfOptions, HopfStart, follow_hopf
+#: ``stability.follow`` -> (the path's record kind, its words)
+ONSETS = {"hopf": ("hopf", "Hopf point"), "fold": ("fold", "fold")}
+
+
+def onset_curve(case, problem, follower, options, writer) -> None:
+    """Follow the path's first onset of the kind ``stability.follow`` (a Hopf point, its
+    first loss of stability; or a fold) in ``stability.follow_parameter`` over
+    ``stability.follow_range``, both ways from the case's value, into one ``hopf_curve`` or
+    ``fold_curve`` record (solvers/continuation/hopf.py, fold.py); a path without one gets a
+    note in its reason."""
+    from .solvers.continuation import fold as fd
+    from .solvers.continuation import hopf as hp
 
     st = case.data["stability"]
-    name, (a, b), step = st["hopf_parameter"], st["hopf_range"], st["hopf_step"]
-    found = [e for e in follower.events if e.kind == "hopf" and e.direction == "loss"
-             and getattr(e, "state", None) is not None]
+    what = st["follow"]
+    name, (a, b), step = st["follow_parameter"], st["follow_range"], st["follow_step"]
+    kind, words = ONSETS[what]
+    found = [e for e in follower.events if e.kind == kind and getattr(e, "state", None) is not None
+             and (kind != "hopf" or e.direction == "loss")]
     if not found:
-        writer.note(f"stability.hopf_parameter = {name!r}: no Hopf point on the path to follow")
+        writer.note(f"stability.follow = {what!r}: no {words} on the path to follow")
         return
-    start = HopfStart.from_record(found[0])
     own = float(getattr(problem.schedule, name)[0])
-    family = hopf_family(problem, name)
-    hopf = HopfOptions(newton=options.newton, solver=linear_solver(case, problem.pattern, unsymmetric=True).name)
-    curve = CurveOptions(step=step, min_step=step / 64, max_step=4 * step)
+    family = angle_family(problem, name)
+    backend = linear_solver(case, problem.pattern, unsymmetric=True).name
+    curve = hp.CurveOptions(step=step, min_step=step / 64, max_step=4 * step)
     if writer.reporter is not None and hasattr(writer.reporter, "event"):
-        writer.reporter.event(f"following the Hopf point at I = {writer.describe(start.time)['intensity']:.6g} "
+        writer.reporter.event(f"following the {words} at I = {writer.describe(found[0].time)['intensity']:.6g} "
                               f"in {name} over [{a:g}, {b:g}]")
     ends = [end for end in (b, a) if end != own]
-    halves = [follow_hopf(family, (own, end), start, hopf, curve) for end in ends]
+    try:
+        if what == "hopf":
+            start, opts = hp.HopfStart.from_record(found[0]), hp.HopfOptions(newton=options.newton, solver=backend)
+            halves = [hp.follow_hopf(family, (own, end), start, opts, curve) for end in ends]
+        else:
+            start, opts = fd.FoldStart.from_record(found[0]), fd.FoldOptions(newton=options.newton, solver=backend)
+            halves = [fd.follow_fold(family, (own, end), start, opts, curve) for end in ends]
+    except ConvergenceError as exc:
+        writer.note(f"stability.follow = {what!r}: the path's {words} could not be located again: {exc}")
+        return
     points = sorted({q.parameter: q for h in halves for q in h.points}.values(), key=lambda q: q.parameter)
-    bt = next((h.bogdanov_takens for h in halves if h.bogdanov_takens is not None), None)
-    merged = HopfCurveResult(
-        points, "; ".join(f"toward {end:g}: {h.stop}" for h, end in zip(halves, ends)),
-        "; ".join(h.note for h in halves), bt, float(sum(h.wall_time for h in halves))).record()
+    stop = "; ".join(f"toward {end:g}: {h.stop}" for h, end in zip(halves, ends))
+    note = "; ".join(h.note for h in halves)
+    wall = float(sum(h.wall_time for h in halves))
+    if what == "hopf":
+        bt = next((h.bogdanov_takens for h in halves if h.bogdanov_takens is not None), None)
+        merged = hp.HopfCurveResult(points, stop, note, bt, wall).record()
+    else:
+        merged = fd.FoldCurveResult(points, stop, note, wall).record()
     merged.parameter_name = f"light.{name}"
     if writer.reporter is not None and hasattr(writer.reporter, "event"):
         writer.reporter.event(describe_bifurcation(merged.to_dict(writer.describe)))
@@ -633,10 +658,10 @@ def describe_bifurcation(b: dict) -> str:
         how = "" if b.get("located", True) else " (between two steps)"
         return (f"Hopf point ({b['direction']}) at I = {b['intensity']:.6g}{how}: frequency "
                 f"{b['frequency']:.4g} per unit time of the relaxation")
-    if kind == "hopf_curve":
+    if kind in ("hopf_curve", "fold_curve"):
         p = b.get("parameter") or []
         span = f" over {b.get('parameter_name', 'p')} in [{min(p):.4g}, {max(p):.4g}]" if p else ""
-        return f"Hopf curve: {len(p)} points{span}; {b.get('stop', '')}"
+        return f"{'Hopf' if kind == 'hopf_curve' else 'fold'} curve: {len(p)} points{span}; {b.get('stop', '')}"
     return f"{kind}: {b.get('note', '')}"
 
 

@@ -271,20 +271,28 @@ def _shadows(v: str, ctx: dict) -> str | None:
     return None
 
 
-#: ``stability.hopf_parameter``: no curve, or the light's angle to follow a Hopf point in.
-HOPF_PARAMETERS = ("none", "psi", "theta")
-#: ``stability.hopf_step``'s default: the range in this many steps.
-HOPF_POINTS = 20
+#: ``stability.follow``: which onset on the path is followed in a second parameter.
+FOLLOW = ("none", "hopf", "fold")
+#: ``stability.follow_parameter``: the light's angle it is followed in.
+FOLLOW_PARAMETERS = ("psi", "theta")
+#: ``stability.follow_step``'s default: the range in this many steps.
+FOLLOW_POINTS = 20
 
 
-def _hopf_parameter(v: str, ctx: dict) -> str | None:
-    if (rule := one_of(*HOPF_PARAMETERS)(v, ctx)) is not None:
+def _follow(v: str, ctx: dict) -> str | None:
+    if (rule := one_of(*FOLLOW)(v, ctx)) is not None:
         return rule
-    if v == "none":
-        return None
-    if ctx["model"]["coupling"] != "state" or ctx["light"].get("kinetics") is not None:
-        return Full(f'"{v}" needs model.coupling = "state" and no [light.kinetics] (a Hopf point of the '
+    if v != "none" and (ctx["model"]["coupling"] != "state" or ctx["light"].get("kinetics") is not None):
+        return Full(f'"{v}" needs model.coupling = "state" and no [light.kinetics] (a {v} of the '
                     f'steady states), got "{v}"')
+    return None
+
+
+def _follow_parameter(v: str, ctx: dict) -> str | None:
+    if (rule := one_of(*FOLLOW_PARAMETERS)(v, ctx)) is not None:
+        return rule
+    if ctx["stability"]["follow"] == "none":
+        return None
     angles = {k[v] for k in ctx["light"]["keyframes"]}
     if len(angles) > 1:
         return Full(f'"{v}" needs the same {v} in every keyframe (the curve sets it), got "{v}" with '
@@ -292,15 +300,15 @@ def _hopf_parameter(v: str, ctx: dict) -> str | None:
     return None
 
 
-def _hopf_range_default(ctx: dict) -> list[float]:
-    return [-180.0, 180.0] if ctx["stability"]["hopf_parameter"] == "theta" else [0.0, 89.0]
+def _follow_range_default(ctx: dict) -> list[float]:
+    return [-180.0, 180.0] if ctx["stability"]["follow_parameter"] == "theta" else [0.0, 89.0]
 
 
-def _hopf_range(v: list, ctx: dict) -> str | None:
+def _follow_range(v: list, ctx: dict) -> str | None:
     if not v[0] < v[1]:
         return "must be [a, b] with a < b"
-    name = ctx["stability"]["hopf_parameter"]
-    if name != "none":
+    if ctx["stability"]["follow"] != "none":
+        name = ctx["stability"]["follow_parameter"]
         own = ctx["light"]["keyframes"][0][name]
         if not v[0] <= own <= v[1]:
             return f"must hold the case value {name} = {own!r}"
@@ -630,19 +638,23 @@ KEYS: tuple[Key, ...] = (
         "R half its larger side (0: none).", ge(0)),
     Key("stability.imperfection_angle", "float", 0.0, "deg",
         "Direction x' of the imperfection in the x-y plane."),
-    Key("stability.hopf_parameter", "str", "none", "",
-        'A second parameter in which a Hopf point found on the path is followed once the path is '
-        'done: "psi" or "theta" (every keyframe\'s angle set to it), or "none". The curve of the '
-        "Hopf point's load (intensity) and frequency against it is a `hopf_curve` record "
-        '(docs/oscillation.md). Needs model.coupling = "state" and a static case.', _hopf_parameter),
-    Key("stability.hopf_range", "xy", _hopf_range_default, "deg",
-        "The interval [a, b] of the second parameter the Hopf point is followed over, both ways "
-        "from the case's own value (which must lie in it).", _hopf_range,
+    Key("stability.follow", "str", "none", "",
+        'An onset found on the path to follow in a second parameter (`follow_parameter`) once the '
+        'path is done: "hopf" (its first Hopf point: a `hopf_curve` record of the load and the '
+        'frequency against the parameter), "fold" (its first fold, where the steady states end: a '
+        '`fold_curve` record of the load), or "none" (docs/oscillation.md). Needs model.coupling = '
+        '"state" and a static case.', _follow),
+    Key("stability.follow_parameter", "str", "psi", "",
+        'The second parameter of `follow`: "psi" or "theta" (every keyframe\'s angle set to it; the '
+        "case's keyframes must all have the same one).", _follow_parameter),
+    Key("stability.follow_range", "xy", _follow_range_default, "deg",
+        "The interval [a, b] of the second parameter the onset is followed over, both ways from the "
+        "case's own value (which must lie in it).", _follow_range,
         default_doc="[0, 89] for psi, [-180, 180] for theta"),
-    Key("stability.hopf_step", "float",
-        lambda ctx: (ctx["stability"]["hopf_range"][1] - ctx["stability"]["hopf_range"][0]) / HOPF_POINTS, "deg",
-        "First step of the curve in the second parameter (> 0); it grows after easy points up to "
-        "4 times this, and is halved where a point fails.", gt(0), default_doc="the range over 20"),
+    Key("stability.follow_step", "float",
+        lambda ctx: (ctx["stability"]["follow_range"][1] - ctx["stability"]["follow_range"][0]) / FOLLOW_POINTS,
+        "deg", "First step of the curve in the second parameter (> 0); it grows after easy points up "
+        "to 4 times this, and is halved where a point fails.", gt(0), default_doc="the range over 20"),
     # events
     Key("events.crossing", "crossings", [], "",
         "Scalars of the state to watch: each entry { name, observable, value, direction, stop } "

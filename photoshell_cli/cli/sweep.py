@@ -77,10 +77,10 @@ def sweep_command(
                                        "of each) instead of taking their product.")] = False,
     collect: Annotated[bool, typer.Option("--collect", help="Run nothing: gather the members' "
                                           "summaries into OUTDIR/collected.csv, .json, .png.")] = False,
-    hopf: Annotated[Path | None, typer.Option(
-        "--hopf", help="With --collect: a run folder whose summary holds a hopf_curve record; draw "
-        "it over the members' limit cycles in OUTDIR/collected_oscillation.png.", metavar="RUN",
-        show_default=False)] = None,
+    curve: Annotated[Path | None, typer.Option(
+        "--curve", "--hopf", help="With --collect: a run folder whose summary holds a hopf_curve or "
+        "fold_curve record (stability.follow); draw it over the members' limit cycles in "
+        "OUTDIR/collected_oscillation.png.", metavar="RUN", show_default=False)] = None,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Run the selected members "
                                             "again from the start, complete or not.")] = False,
     quiet: QuietOpt = False,
@@ -94,8 +94,8 @@ def sweep_command(
 
     if index and shard:
         raise CaseError("--index and --shard exclude each other", key="--shard")
-    if hopf is not None and not collect:
-        raise CaseError("draws over collected members: it needs --collect", key="--hopf")
+    if curve is not None and not collect:
+        raise CaseError("draws over collected members: it needs --collect", key="--curve")
     if collect and (index or shard or scheduler or overwrite or jobs != 1):
         raise CaseError("runs nothing: it takes no --index, --shard, --jobs, --scheduler or "
                         "--overwrite", key="--collect")
@@ -107,7 +107,7 @@ def sweep_command(
         _list(sweep, members, shard_of)
         return
     if collect:
-        _collect(sweep, hopf)
+        _collect(sweep, curve)
         return
     _run(sweep, members, jobs=jobs, scheduler=scheduler, overwrite=overwrite, quiet=quiet,
          whole=not (index or shard))
@@ -133,11 +133,11 @@ def _list(sweep, members, shard_of) -> None:
     _print_table(title, rows, ("index", "folder", *keys, "status"))
 
 
-def _collect(sweep, hopf=None) -> None:
+def _collect(sweep, curve=None) -> None:
     from ..sweep.collect import collect, write_collected
 
     rows = collect(sweep)
-    written = write_collected(sweep, rows, hopf)
+    written = write_collected(sweep, rows, curve)
 
     def fmt(v):
         return "" if v is None else f"{v:.5g}"

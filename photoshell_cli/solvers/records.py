@@ -202,6 +202,43 @@ class HopfCurve(Record):
 
 
 @dataclass
+class FoldCurve(Record):
+    """A fold of the steady states followed in a second parameter ``p`` of the problem's
+    family (solvers/continuation/fold.py): one entry per point of the curve in each list, the
+    start's first. ``time`` is the fold's load at each ``parameter``; ``residual`` the
+    bordered system's ``|g| / ||J||_1``, ``state_residual`` the state's; ``load_alignment``
+    ``|w . dF/dt| / (||w|| ||dF/dt||)`` (0 at a branch point, where the load does not move
+    the mode). The costs of each point (its failed tries included): ``iterations`` (Newton on the state and the load together),
+    ``factorizations``, ``evaluations``, ``wall_times`` (s); ``cuts`` the halved p-steps
+    before it. ``stop`` is why the curve ended (``"end"``, ``"correction_failed"``,
+    ``"max_points"``) and ``note`` says it in words."""
+
+    kind: ClassVar[str] = "fold_curve"
+    #: what ``parameter`` is (``"light.psi"``: every keyframe's psi set to it)
+    parameter_name: str = ""
+    parameter: list = field(default_factory=list)
+    time: list = field(default_factory=list)
+    residual: list = field(default_factory=list)
+    state_residual: list = field(default_factory=list)
+    load_alignment: list = field(default_factory=list)
+    iterations: list = field(default_factory=list)
+    factorizations: list = field(default_factory=list)
+    evaluations: list = field(default_factory=list)
+    wall_times: list = field(default_factory=list)
+    cuts: list = field(default_factory=list)
+    stop: str = ""
+    note: str = ""
+    total_factorizations: int = 0
+    wall_time: float = 0.0
+    time_fields: ClassVar[tuple] = ("time",)
+
+    def as_dict(self) -> dict:
+        """The fields as a plain JSON-safe dict with the ``kind``, without the loads'
+        descriptions (:meth:`Record.to_dict` adds those)."""
+        return _clean({"kind": self.kind, **{f.name: getattr(self, f.name) for f in fields(self)}})
+
+
+@dataclass
 class Snap(Record):
     """A jump at fixed load from an unstable (or vanished) state to a stable one."""
 
@@ -403,7 +440,7 @@ def step_record(index, time, result, spectrum, *, cuts, branch, wall_time, facto
 
 
 #: Every event record by its ``kind`` (what a state file's events are read back as).
-KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Hopf, HopfCurve, Snap, Return, Crossing,
+KINDS = {c.kind: c for c in (LossOfStability, NoCrossing, Fold, Hopf, HopfCurve, FoldCurve, Snap, Return, Crossing,
                                       LimitCycle)}
 
 

@@ -183,18 +183,22 @@ def csv_text(sweep: Sweep, rows: list[dict]) -> str:
     return out.getvalue()
 
 
-def hopf_curve_of(run_dir: Path) -> dict:
-    """The ``hopf_curve`` record of the run in ``run_dir`` (OutputError naming the folder when
-    it has none)."""
+#: The records a run folder may hold a curve of onsets in (``stability.follow``).
+CURVE_KINDS = {"hopf_curve": "Hopf curve", "fold_curve": "fold curve"}
+
+
+def onset_curve_of(run_dir: Path) -> dict:
+    """The ``hopf_curve`` or ``fold_curve`` record of the run in ``run_dir`` (the first;
+    OutputError naming the folder when it has none)."""
     from ..errors import OutputError
 
     summary = read_json_or_none(Path(run_dir) / SUMMARY)
     if summary is None:
-        raise OutputError(f"{run_dir}: no {SUMMARY} (a run folder with a hopf_curve record)")
+        raise OutputError(f"{run_dir}: no {SUMMARY} (a run folder with a hopf_curve or fold_curve record)")
     for b in summary.get("bifurcations") or []:
-        if isinstance(b, dict) and b.get("kind") == "hopf_curve":
+        if isinstance(b, dict) and b.get("kind") in CURVE_KINDS:
             return b
-    raise OutputError(f"{run_dir}/{SUMMARY}: no hopf_curve record (stability.hopf_parameter)")
+    raise OutputError(f"{run_dir}/{SUMMARY}: no hopf_curve or fold_curve record (stability.follow)")
 
 
 def _light_parameter(sweep: Sweep, name: str):
@@ -206,15 +210,15 @@ def _light_parameter(sweep: Sweep, name: str):
 def plot_oscillation(sweep: Sweep, rows: list[dict], curve: dict, path: Path) -> bool:
     """The oscillation map (:data:`OSCILLATION_PNG`): each member at (its angle, its
     intensity), filled where its time run settled onto a limit cycle and a cross where it did
-    not, and the Hopf curve (``curve``, a ``hopf_curve`` record whose parameter is the
-    sweep's angle) over them. False when matplotlib is missing or the sweep does not vary that
+    not, and the curve of onsets (``curve``, a ``hopf_curve`` or ``fold_curve`` record whose
+    parameter is the sweep's angle) over them. False when matplotlib is missing or the sweep does not vary that
     angle and the intensity."""
     from ..errors import OutputError
 
     angle = (curve.get("parameter_name") or "light.psi").split(".")[-1]
     x, y = _light_parameter(sweep, angle), _light_parameter(sweep, "intensity")
     if x is None or y is None:
-        raise OutputError(f"--hopf: the sweep varies no light.keyframes[*].{angle} and "
+        raise OutputError(f"--curve: the sweep varies no light.keyframes[*].{angle} and "
                           "light.keyframes[*].intensity to draw the curve over")
     try:
         from matplotlib.figure import Figure
@@ -222,7 +226,8 @@ def plot_oscillation(sweep: Sweep, rows: list[dict], curve: dict, path: Path) ->
         return False
     fig = Figure(figsize=(6.4, 4.2), layout="constrained")
     ax = fig.subplots()
-    ax.plot(curve["parameter"], curve["intensity"], "-", color="C3", label="Hopf curve")
+    label = CURVE_KINDS.get(curve.get("kind"), "curve")
+    ax.plot(curve["parameter"], curve["intensity"], "-", color="C3", label=label)
     kinds = {"cycle": dict(marker="o", color="C0", label="limit cycle"),
              "oscillating": dict(marker="o", color="C0", mfc="none", label="oscillating, not settled"),
              "growing": dict(marker="^", color="C1", mfc="none", label="growing oscillation"),
@@ -239,14 +244,14 @@ def plot_oscillation(sweep: Sweep, rows: list[dict], curve: dict, path: Path) ->
     ax.set_ylabel(y.key)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f"{Path(sweep.source).name}: time runs and the Hopf curve", fontsize=10)
+    ax.set_title(f"{Path(sweep.source).name}: time runs and the {label}", fontsize=10)
     fig.savefig(path, dpi=120)
     return True
 
 
-def write_collected(sweep: Sweep, rows: list[dict], hopf: Path | None = None) -> dict[str, Path]:
+def write_collected(sweep: Sweep, rows: list[dict], curve: Path | None = None) -> dict[str, Path]:
     """Write collected.csv, collected.json and (with matplotlib) collected.png into the
-    sweep's folder, and with ``hopf`` (a run folder holding a ``hopf_curve`` record) the
+    sweep's folder, and with ``curve`` (a run folder holding a ``hopf_curve`` or ``fold_curve`` record) the
     oscillation map; returns the paths written, by kind."""
     from ..errors import OutputError
     from ..output.files import atomic_write_text
@@ -265,7 +270,7 @@ def write_collected(sweep: Sweep, rows: list[dict], hopf: Path | None = None) ->
     written = {"csv": directory / CSV, "json": directory / JSON}
     if plot(sweep, rows, directory / PNG):
         written["png"] = directory / PNG
-    if hopf is not None and plot_oscillation(sweep, rows, hopf_curve_of(hopf), directory / OSCILLATION_PNG):
+    if curve is not None and plot_oscillation(sweep, rows, onset_curve_of(curve), directory / OSCILLATION_PNG):
         written["oscillation"] = directory / OSCILLATION_PNG
     return written
 

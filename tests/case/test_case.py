@@ -50,9 +50,10 @@ RESOLVED_EXAMPLE = {
         "eigenvalues": 4, "every_step": False, "critical_tolerance": 1e-5, "detect": 0.02, "split": 0.1, "sign": 1,
         "switch": "mode", "refine": True, "stop": "never", "imperfection": 0.0,
         "imperfection_angle": 0.0,
-        "hopf_parameter": "none",
-        "hopf_range": [0.0, 89.0],
-        "hopf_step": 4.45,
+        "follow": "none",
+        "follow_parameter": "psi",
+        "follow_range": [0.0, 89.0],
+        "follow_step": 4.45,
     },
     "output": {"directory": "", "every": 1},
 }

@@ -667,6 +667,150 @@ class FoldingHopf(DriftingHopf):
     def alpha(self, psi):
         return (self.p_f - self.p) - (psi - self.a) ** 2, -2.0 * (psi - self.a)
 
+class DriftingFold(Steady):
+    """A fold of the steady states that moves with a second parameter ``p``: the problem
+    ``family(p)`` of :mod:`photoshell_cli.solvers.continuation.fold`.
+
+    ``n = 6`` unknowns, ``w_k = u_k - q_k(p) u_0`` (``k = 1..5``) with ``q(p) = Q (1 + 0.2 p)``, and
+
+        ``F_0 = u_0^2 + t - t_f(p) + beta u_1 + beta3 u_3 + mu w_2 u_0 + kappa w_1^2``,
+        ``F_k = (A w)_k + gamma w_k^3``,
+
+    ``A`` lower triangular with a positive diagonal (``J`` is not symmetric). The steady
+    states are ``w = 0``, ``u_0^2 + c u_0 + t - t_f = 0`` with ``c = beta q_1 + beta3 q_3``: a
+    fold at ``t* = t_f(p) + c^2 / 4``, ``u_0* = -c / 2`` (:meth:`fold_time`, :meth:`fold_state`),
+    ``t_f(p) = a + b p + e p^2``, stable below it (growth rates ``-(2 u_0 + c)`` and ``A``'s).
+    The ``mu`` and ``kappa`` terms vanish on the steady states but not in ``J`` and its
+    derivatives: the fold's ``g_u`` must get them right.
+
+    ``low_rank``: the Jacobian is handed over as its part in a tridiagonal pattern, with
+    :data:`SHIFT` on row 0's diagonal, plus the rest as ``low_rank = (U, V)`` (as
+    :class:`DriftingHopf`'s)."""
+
+    n = 6
+    Q = np.array([0.5, -0.3, 0.8, 0.2, -0.6])
+    SHIFT = 3.0
+
+    def __init__(self, p=0.0, *, a=0.9, b=0.4, e=-0.3, beta=0.7, beta3=-0.4, mu=0.6, kappa=0.5, gamma=0.3,
+                 low_rank=False):
+        self.p, self.a, self.b, self.e = float(p), float(a), float(b), float(e)
+        self.beta, self.beta3, self.mu, self.kappa, self.gamma = beta, beta3, mu, kappa, gamma
+        self.low_rank = bool(low_rank)
+        super().__init__()
+        n = self.n
+        i, j = np.indices((n, n))
+        self.band = np.abs(i - j) <= 1
+        if self.low_rank:
+            self.pattern = sp.csr_matrix(self.band.astype(float))
+            self.pattern.sort_indices()
+        self.A = np.diag([1.5, 2.0, 1.2, 2.5, 1.8]) + np.tril(np.full((5, 5), 0.3), -1)
+        self.A[4, 1] = -0.5
+
+    # -- the closed forms -----------------------------------------------------------------
+    def q(self) -> np.ndarray:
+        return self.Q * (1.0 + 0.2 * self.p)
+
+    def c(self) -> float:
+        q = self.q()
+        return self.beta * q[0] + self.beta3 * q[2]
+
+    def fold_time(self) -> float:
+        return self.a + self.b * self.p + self.e * self.p**2 + self.c() ** 2 / 4.0
+
+    def state(self, u0) -> np.ndarray:
+        """The steady state (on ``w = 0``) with first unknown ``u0``."""
+        return np.concatenate([[u0], self.q() * u0])
+
+    def fold_state(self) -> np.ndarray:
+        return self.state(-self.c() / 2.0)
+
+    def stable_state(self, t) -> np.ndarray:
+        """The stable steady state at ``t`` below the fold."""
+        c = self.c()
+        return self.state((-c + np.sqrt(c * c - 4.0 * (t - self.fold_time() + c * c / 4.0))) / 2.0)
+
+    # -- the problem ------------------------------------------------------------------------
+    def _w(self, u):
+        return u[1:] - self.q() * u[0]
+
+    def residual(self, u, t):
+        w = self._w(u)
+        tf = self.a + self.b * self.p + self.e * self.p**2
+        f0 = u[0] ** 2 + t - tf + self.beta * u[1] + self.beta3 * u[3] + self.mu * w[1] * u[0] \
+            + self.kappa * w[0] ** 2
+        return np.concatenate([[f0], self.A @ w + self.gamma * w**3])
+
+    def jacobian(self, u, t):
+        n, q, w = self.n, self.q(), self._w(u)
+        dw = np.zeros((5, n))           # dw/du
+        dw[:, 0] = -q
+        dw[:, 1:] = np.eye(5)
+        J = np.zeros((n, n))
+        J[0] = self.mu * u[0] * dw[1] + 2 * self.kappa * w[0] * dw[0]
+        J[0, 0] += 2 * u[0] + self.mu * w[1]
+        J[0, 1] += self.beta
+        J[0, 3] += self.beta3
+        J[1:] = (self.A + np.diag(3 * self.gamma * w * w)) @ dw
+        return J
+
+    def load_residual(self, u, t):
+        return np.eye(self.n)[0]
+
+    def _in_pattern(self, M):
+        P = self.pattern
+        rows = np.repeat(np.arange(self.n), np.diff(P.indptr))
+        return np.asarray(M, float)[rows, P.indices]
+
+    def evaluate(self, u, t, order=2):
+        ev = super().evaluate(u, t, min(order, 1))
+        if order >= 2:
+            J = self.jacobian(np.asarray(u, float), t)
+            if self.low_rank:
+                shift = np.zeros((self.n, self.n))
+                shift[0, 0] = self.SHIFT
+                rest = np.where(self.band, 0.0, J) - shift
+                rows = np.flatnonzero(np.any(rest != 0.0, axis=1))
+                ev.hessian = self._in_pattern(J + shift)
+                ev.low_rank = (np.eye(self.n)[:, rows], rest[rows].T.copy())
+            else:
+                ev.hessian = self._in_pattern(J)
+        return ev
+
+
+class CuspFold(Steady):
+    """Two folds that meet in a cusp at ``p = 0``: ``F = [u_0^3 - p u_0 + t + 0.5 u_1, 2 u_1 -
+    u_0^2]``. The steady states have ``u_1 = u_0^2 / 2`` and ``t = p u_0 - u_0^3 - u_0^2 / 4``; for
+    the folds ``3 u_0^2 + u_0 / 2 - p = 0`` (:meth:`fold_u0`), two of them for ``p > -1/48``, meeting
+    at the cusp ``p = -1/48``, ``u_0 = -1/12``."""
+
+    n = 2
+    CUSP = -1.0 / 48.0
+
+    def __init__(self, p=0.5):
+        self.p = float(p)
+        super().__init__()
+
+    def fold_u0(self, sign=1.0) -> float:
+        return (-0.5 + sign * np.sqrt(0.25 + 12.0 * self.p)) / 6.0
+
+    def fold_time(self, sign=1.0) -> float:
+        u0 = self.fold_u0(sign)
+        return self.p * u0 - u0**3 - u0**2 / 4.0
+
+    def fold_state(self, sign=1.0) -> np.ndarray:
+        u0 = self.fold_u0(sign)
+        return np.array([u0, u0 * u0 / 2.0])
+
+    def residual(self, u, t):
+        return np.array([u[0] ** 3 - self.p * u[0] + t + 0.5 * u[1], 2.0 * u[1] - u[0] ** 2])
+
+    def jacobian(self, u, t):
+        return np.array([[3 * u[0] ** 2 - self.p, 0.5], [-2.0 * u[0], 2.0]])
+
+    def load_residual(self, u, t):
+        return np.array([1.0, 0.0])
+
+
 class HopfStage(Toy):
     """A time step (or an implicit stage) of :class:`HopfKinetic`: the zero ``u`` of the
     force ``F(u) = dE/du (u; c)`` at the differential state ``c = A known + B s(u)`` held,

@@ -436,10 +436,10 @@ def test_collected_plot_draws_what_the_sweep_varies():
     assert [label for _, label in panels(varied)][0] == "critical intensity I_c"
 
 
-def test_collect_draws_a_hopf_curve_over_the_members_limit_cycles(folder):
-    """--collect --hopf RUN: each kinetic member's settled limit cycle (or none) in the table,
-    and the oscillation map drawn; a run without a hopf_curve record, and --hopf without
-    --collect, are one-line errors."""
+def test_collect_draws_a_curve_of_onsets_over_the_members_limit_cycles(folder):
+    """--collect --curve RUN (or its alias --hopf): each kinetic member's settled limit cycle
+    (or none) in the table, and the oscillation map drawn under a hopf_curve or a fold_curve
+    record; a run without one, and --curve without --collect, are one-line errors."""
     path = sweep_file(folder, '[parameters]\n"light.keyframes[*].psi" = [50, 70]\n'
                               '"light.keyframes[*].intensity" = [0.6, 0.9]\n')
     out = folder / "c"
@@ -479,7 +479,15 @@ def test_collect_draws_a_hopf_curve_over_the_members_limit_cycles(folder):
         pass
     else:
         assert (out / "collected_oscillation.png").stat().st_size > 1000
-    res = _run(path, "-o", out, "--collect", "--hopf", str(folder / "c"))
+    res = _run(path, "-o", out, "--collect", "--curve", str(folder / "c"))
     assert res.exit_code != 0 and "summary.json" in res.output and "Traceback" not in res.output
-    res = _run(path, "-o", out, "--hopf", str(hopf))
-    assert res.exit_code != 0 and "--hopf" in res.output and "needs --collect" in res.output
+    res = _run(path, "-o", out, "--curve", str(hopf))
+    assert res.exit_code != 0 and "--curve" in res.output and "needs --collect" in res.output
+    # a fold curve (stability.follow = "fold") is drawn the same way, through --curve
+    fold = folder / "fold"
+    fold.mkdir()
+    (fold / "summary.json").write_text(json.dumps({"bifurcations": [{
+        "kind": "fold_curve", "parameter_name": "light.psi", "parameter": [50.0, 60.0, 70.0],
+        "intensity": [0.85, 0.77, 0.73]}]}))
+    res = _run(path, "-o", out, "--collect", "--curve", str(fold))
+    assert res.exit_code == 0, res.output

@@ -273,6 +273,8 @@ def locate_fold(path, before, w, ds_total, index) -> Fold:
                 load_alignment=alignment,
                 energy=float(path.problem.evaluate(best.u, best.t, 0).energy), evaluations=n,
                 wall_time=_time.perf_counter() - clock)
+    # the best point in the bracket, kept (not written): a fold curve starts from it
+    fold.state = best.u
     st.events.append(fold)
     st.fold_point = best
     st.here = hi_pt  # the arclength point after the fold goes on from where it was
