@@ -118,6 +118,7 @@ def steady_run(run) -> dict:
     out["losses"] = [b for b in records(s, "loss_of_stability") if (b.get("intensity") or 0.0) > 0.0]
     out["hopf"] = records(s, "hopf")
     out["hopf_curve"] = records(s, "hopf_curve")
+    out["fold_curve"] = records(s, "fold_curve")
     out["last_intensity"] = st[-1]["intensity"] if st else None
     out["converged_rates"] = sum(1 for e in lit if e.get("growth_rates_converged", True))
     out["lit_steps"] = len(lit)
@@ -311,6 +312,56 @@ def draw_boundary(res: dict) -> Path | None:
     return out
 
 
+def strip_boundary(res: dict) -> dict:
+    """What scene 4 draws for the strip: its fold curve (the case's own run follows its fold in
+    psi), the folds and the loss the paths at psi = 55, 65, 75 found, and the time runs at psi =
+    65 with their motion."""
+    fc = (res.get("strip_steady") or {}).get("fold_curve") or []
+    ends = []
+    for name, psi in (("strip_steady_psi55", 55.0), ("strip_steady", 65.0), ("strip_steady_psi75", 75.0)):
+        r = res.get(name) or {}
+        if r.get("folds"):
+            ends.append({"psi": psi, "intensity": r["folds"][0]["intensity"], "what": "fold"})
+        elif r.get("losses"):
+            ends.append({"psi": psi, "intensity": r["losses"][0]["intensity"], "what": "mechanical loss"})
+    runs = []
+    for name in STRIP_TIMES:
+        r = res.get(name) or {}
+        if r.get("last"):
+            runs.append({"psi": 65.0, "intensity": r["last"]["intensity"], "motion": r.get("motion"),
+                         "status": r.get("status"), "factorizations": r.get("factorizations"),
+                         "wall_time": r.get("wall_time"), "time": r["last"].get("time")})
+    return {"curve": fc[0] if fc else None, "ends": ends, "runs": runs}
+
+
+def draw_strip_boundary(res: dict) -> Path | None:
+    b = strip_boundary(res)
+    if b["curve"] is None:
+        return None
+    c = b["curve"]
+    fig, ax = figure(1, height=3.2)
+    ax.plot(c["parameter"], c["intensity"], "-", color="C3", label="fold curve (continued)")
+    for e in b["ends"]:
+        fold = e["what"] == "fold"
+        ax.plot(e["psi"], e["intensity"], linestyle="none", marker="s" if fold else "D", ms=7, mfc="none",
+                color="C2" if fold else "C4", label=f"path: {e['what']}")
+    styles = {"oscillating": dict(marker="o", color="C0", label="time run: snapping to and fro"),
+              "cycle": dict(marker="o", color="C0", label="time run: limit cycle"),
+              "steady": dict(marker="x", color="0.3", label="time run: at rest")}
+    for r in b["runs"]:
+        ax.plot(r["psi"], r["intensity"], linestyle="none", ms=8,
+                **styles.get(r["motion"], dict(marker=".", color="0.6", label=f"time run: {r['motion']}")))
+    handles, labels = ax.get_legend_handles_labels()
+    keep = dict(zip(labels, handles))
+    ax.legend(keep.values(), keep.keys(), fontsize=7)
+    ax.set_xlabel("psi (deg)")
+    ax.set_ylabel("intensity I")
+    ax.set_title("buckled strip: where its lit steady states end (above: no steady state)", fontsize=10)
+    out = IMG / "oscillation_strip_boundary.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
 def render(res: dict, folder) -> dict:
     """``photoshell render`` pictures: the strip coloured by its visibility at two moments of
     its last cycle (or its last step), and a short movie; the cantilever and the sunflower at
@@ -409,12 +460,22 @@ def strip_block(res, command, made) -> str:
         sp = r["snap_periods"]
         L += ["", f"**The period from the snaps** (I = 8): successive snaps to the same side are "
                   f"{', '.join(g(x, 4) for x in sp)} tau apart."]
-    pc = r.get("period_cost") or r.get("snap_period_cost")
-    if pc:
-        L += ["", f"**One period's cost** (I = 8, 600 vertices, measured in the run, t = {g(pc['from'])} to "
-                  f"{g(pc['to'])}): {pc['factorizations']} factorisations of its own Jacobian over {pc['steps']} "
-                  "time steps" + (f", {pc['rejected']} steps rejected by the error control and tried again smaller"
-                                  if pc.get("rejected") is not None else "") + "."]
+    for name, nodes in (("strip_time", 600), ("strip_period_3000", 3000)):
+        q = res.get(name) or {}
+        pc = q.get("period_cost") or q.get("snap_period_cost")
+        if pc:
+            L += ["", f"**One period's cost** (I = 8, {nodes} vertices, measured in the run, t = {g(pc['from'])} to "
+                      f"{g(pc['to'])}): {pc['factorizations']} factorisations of its own Jacobian over {pc['steps']} "
+                      "time steps" + (f", {pc['rejected']} steps rejected by the error control and tried again smaller"
+                                      if pc.get("rejected") is not None else "")
+                  + (f"; the run {q['status']}, {q['steps']} steps, {q['factorizations']} factorisations, "
+                     f"{g(q['wall_time'], 3)} s wall, {g(q['cpu_time'], 3)} s CPU. {cmd(command, name)}"
+                     if name != "strip_time" else ".")]
+        elif name != "strip_time" and q.get("status") not in (None, "not run"):
+            L += ["", f"**One period at {nodes} vertices**: the run is {q['status']} at t = "
+                      f"{g((q.get('last') or {}).get('time'), 4)} with {len(q.get('snaps') or [])} snaps, "
+                      f"{q['factorizations']} factorisations, {g(q['wall_time'], 3)} s wall: no whole period yet. "
+                      f"{cmd(command, name)}"]
     for key, alt in (("strip", "raised centroid against time"), ("profiles", "centre line through a period")):
         if made.get(key):
             L += ["", f"![{alt}](img/{made[key].name})"]
@@ -451,6 +512,39 @@ def one_block(res, command, name, what, pics=None) -> str:
         L.append(f"- {what}")
     if pics and name in pics:
         L += ["", f"![{name} at its last step](img/{pics[name][0].name})", "", f"`{pics[name][1]}`"]
+    return "\n".join(L)
+
+
+def strip_boundary_block(res, command, made) -> str:
+    b = strip_boundary(res)
+    c = b["curve"]
+    r = res.get("strip_steady") or {}
+    if c is None:
+        return (f"No fold curve: the strip's steady run is {r.get('status', 'not run')} "
+                f"({(r.get('reason') or '')[:200]}). {cmd(command, 'strip_steady')}")
+    p, inten = c["parameter"], c["intensity"]
+    L = [f"The fold of the path at psi = 65 followed in psi: {len(p)} points over [{g(min(p))}, {g(max(p))}], "
+         f"{c['total_factorizations']} factorisations, {g(c['wall_time'], 3)} s ({c['stop']}). The same run's path "
+         f"to its fold: {r.get('factorizations')} factorisations, {g(r.get('wall_time'), 3)} s in all. "
+         f"{cmd(command, 'strip_steady')}", "",
+         "| psi | I at the fold | iterations | factorisations | the state's residual |", "|---|---|---|---|---|"]
+    step = max(1, len(p) // 10)
+    for k in [*range(0, len(p), step), *([len(p) - 1] if (len(p) - 1) % step else [])]:
+        L.append(f"| {g(p[k])} | {g(inten[k], 5)} | {c['iterations'][k]} | {c['factorizations'][k]} | "
+                 f"{g(c['state_residual'][k], 2)} |")
+    if b["ends"]:
+        L += ["", "Where the paths at fixed psi ended (scene 1), against the curve at the same psi:", ""]
+        for e in b["ends"]:
+            at = float(np.interp(e["psi"], p, inten)) if min(p) <= e["psi"] <= max(p) else None
+            L.append(f"- psi = {g(e['psi'])}: {e['what']} at I = {g(e['intensity'], 5)}; the curve: "
+                     + ("outside its range" if at is None else f"I = {g(at, 5)} ({g(100 * (at - e['intensity']) / e['intensity'], 2)} %)"))
+    if b["runs"]:
+        tot = sum(x["factorizations"] or 0 for x in b["runs"])
+        L += ["", "The time runs at psi = 65 (scene 1): " + "; ".join(
+            f"I = {g(x['intensity'])}: {x['motion']} ({x['status']} at t = {g(x['time'], 4)})" for x in b["runs"])
+            + f"; {tot} factorisations between them."]
+    if made.get("strip_boundary"):
+        L += ["", "![the strip's oscillation boundary](img/oscillation_strip_boundary.png)"]
     return "\n".join(L)
 
 
@@ -497,7 +591,8 @@ def report(scenes: dict, folder, command, grid_commands=()) -> None:
     made = {}
     try:
         made = {k: v for k, v in (("strip", draw_strip(res, folder)), ("profiles", draw_profiles(res, folder)),
-                                  ("rates", draw_rates(res)), ("boundary", draw_boundary(res))) if v is not None}
+                                  ("rates", draw_rates(res)), ("boundary", draw_boundary(res)),
+                                  ("strip_boundary", draw_strip_boundary(res))) if v is not None}
     except ImportError:
         pass
     made["render"] = render(res, folder)
@@ -512,6 +607,7 @@ def report(scenes: dict, folder, command, grid_commands=()) -> None:
     C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)
     C.splice(PAGE, "oscillation:cantilever", one_block(res, command, "cantilever", "", made["render"]), SOURCE)
     C.splice(PAGE, "oscillation:sunflower", one_block(res, command, "sunflower", "", made["render"]), SOURCE)
+    C.splice(PAGE, "oscillation:strip_boundary", strip_boundary_block(res, command, made), SOURCE)
     C.splice(PAGE, "oscillation:boundary", boundary_block(res, command, made, grid_commands), SOURCE)
     C.splice(PAGE, "oscillation:machine",
              f"Measured by `python {SOURCE}` on {C.machine_line(machine)}, every run at `nice -n 10` on a "
