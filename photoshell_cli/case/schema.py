@@ -24,6 +24,17 @@ import sys
 from dataclasses import dataclass
 from typing import Any, Callable
 
+# the word lists and limits of the physics, owned by the layers that define them
+from ..mesh.generate import MIN_RIM_GRADING, SHAPES
+from ..shell.director import PATTERNS
+from ..shell.kinetics import KINETIC_LAWS
+from ..shell.model import BENDING_SCHEMES
+from ..shell.problem import COUPLINGS
+from ..shell.shading import DEFAULT_SHADOW_WIDTH, SHADOW_MODES
+from ..solvers.kinetic import KINETIC_SCHEMES
+from ..solvers.linear import LINEAR_BACKENDS
+from ..solvers.shooting import STEPS as SHOOT_STEPS
+
 
 class _Marker:
     def __init__(self, name: str):
@@ -119,33 +130,14 @@ def one_of(*choices: str) -> Check:
     return _rule(lambda v: v in choices, f"must be one of {allowed}")
 
 
-SHAPES = ("disc", "rectangle", "spherical_cap", "cylindrical_shell")
-PATTERNS = ("uniform", "azimuthal", "radial", "defect", "file")
-#: The bending discretisations (``model.bending``): the paper's mid-edge average, and
-#: mid-edge angles (one extra unknown per edge; docs/accuracy.md).
-BENDING_SCHEMES = ("midedge_average", "midedge_angle")
-LINEAR_SOLVERS = ("auto", "pardiso", "kvxopt", "superlu", "cholmod")
+LINEAR_SOLVERS = ("auto", *LINEAR_BACKENDS)
 #: ``light.intensity_unit``: the paper's non-dimensional I, or watts per square metre.
 INTENSITY_UNITS = ("nondimensional", "W/m2")
-#: ``model.coupling``: the photo-curvature in the energy (the paper's), or a state (MODEL.md).
-COUPLINGS = ("energy", "state")
 #: The key under which the resolver's context holds the case as given (while it resolves).
 GIVEN = "__given__"
-#: ``light.shadows``: none, binary and lagged a time step (kinetics only), or smooth at the
-#: state (state coupling: its derivatives are in the Jacobian). ``true`` reads as "lagged".
-SHADOW_MODES = ("none", "lagged", "smooth")
-#: ``light.shadow_width``'s default, in element sizes (docs/oscillation.md, "The shadow's width").
-DEFAULT_SHADOW_WIDTH = 2.0
-#: ``light.kinetics.law``: photo-stationary relaxation, or the paper's pure accumulation.
-KINETIC_LAWS = ("relax", "accumulate")
-#: ``light.kinetics.scheme``: adaptive TR-BDF2 (second order, error-controlled), or backward
-#: Euler at the fixed step ``light.step`` (first order).
-KINETIC_SCHEMES = ("tr_bdf2", "backward_euler")
 #: ``light.kinetics.limit_cycle``: what a kinetic run does once its motion has settled onto a
 #: limit cycle (solvers/cycles.py): record it and go on, or record it and end there.
 LIMIT_CYCLE_ACTIONS = ("detect", "stop", "shoot")
-#: Backward-Euler steps a period of the orbit ``"shoot"`` computes.
-SHOOT_STEPS = 64
 #: ``light.kinetics.tolerance``'s default: the local error of the photo-curvature per step
 #: relative to its scale. The global error of the rim height is a few times the tolerance to
 #: the power 2/3 (the relaxation damps what the steps leave behind): at this default the step
@@ -335,10 +327,6 @@ def _sign(v: int, ctx: dict) -> str | None:
 
 def _nodes(v: int, ctx: dict) -> str | None:
     return None if 20 <= v <= 5_000_000 else "must be between 20 and 5000000"
-
-
-#: The smallest ``mesh.rim_grading`` (the rim's radial spacing relative to the centre's).
-MIN_RIM_GRADING = 0.25
 
 
 def _rim_grading(v: float, ctx: dict) -> str | None:

@@ -70,11 +70,14 @@ import numbers
 
 import numpy as np
 
-from photoshell_cli.case.schema import MIN_RIM_GRADING
 from photoshell_cli.errors import MeshError
 
 __all__ = ["MIN_ANGLE_DEG", "cylindrical_shell", "disc", "rectangle", "spherical_cap"]
 
+#: The generated planforms and shells (``geometry.shape``): each a function of this module.
+SHAPES = ("disc", "rectangle", "spherical_cap", "cylindrical_shell")
+#: The smallest ``mesh.rim_grading`` (the rim's radial spacing relative to the centre's).
+MIN_RIM_GRADING = 0.25
 #: Smallest triangle angle (degrees) every generator guarantees (ungraded: ``rim_grading = 1``).
 MIN_ANGLE_DEG = 30.0
 #: The power ``m`` of the rim grading's radial map (its compression acts in the outer third).

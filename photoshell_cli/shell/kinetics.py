@@ -50,11 +50,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..case.schema import DEFAULT_SHADOW_WIDTH, KINETIC_LAWS, SHADOW_MODES
 from .light import Light, Schedule
 from .problem import ShellProblem, StateShellProblem
-from .shading import SmoothShadows
+from .shading import DEFAULT_SHADOW_WIDTH, SHADOW_MODES, SmoothShadows
 
+#: ``light.kinetics.law``: photo-stationary relaxation, or the paper's pure accumulation.
+KINETIC_LAWS = ("relax", "accumulate")
 RELAX, ACCUMULATE = KINETIC_LAWS
 NO_SHADOWS, LAGGED, SMOOTH = SHADOW_MODES
 

@@ -675,6 +675,8 @@ def _csr_pattern(solver: LinearSolver):
 # ----------------------------------------------------------------------------- factory
 _BACKENDS = {"pardiso": PardisoSolver, "kvxopt": KvxoptSolver, "superlu": SuperLUSolver,
              "cholmod": CholmodSolver}
+#: The backends by name (``solver.linear``, besides ``"auto"``).
+LINEAR_BACKENDS = tuple(_BACKENDS)
 
 
 @functools.lru_cache(maxsize=None)
