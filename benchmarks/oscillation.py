@@ -80,6 +80,13 @@ SCENES = {
 }
 
 
+#: scenes the benchmark stops after this many seconds of wall time (SIGTERM: the run ends
+#: after the step it is in, marked interrupted): the path at psi = 55 loses stability
+#: mechanically and then crawls (steps of 1e-5 in schedule time, some 700 factorisations
+#: each), which says all it has to say within this time
+STOP_AFTER = {"strip_steady_psi55": 400.0}
+
+
 def folder(scene: str) -> Path:
     return RUNS / scene
 
@@ -122,7 +129,7 @@ def run_scene(scene: str, rerun: bool) -> None:
         print(f"  reuse {C.rel(out)}", flush=True)
         return
     case, sets = SCENES[scene]
-    wall, p = C.photoshell(C.run_args(case, out, sets), nice=NICE)
+    wall, p = C.photoshell(C.run_args(case, out, sets), nice=NICE, stop_after=STOP_AFTER.get(scene))
     print(f"  {C.rel(out)}: exit {p.returncode} in {wall:.0f} s", flush=True)
     if p.returncode != 0:
         print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)

@@ -421,7 +421,8 @@ def strip_block(res, command, made) -> str:
         elif r.get("losses"):
             b = r["losses"][0]
             end = (f"a {b.get('cause', '')} loss of stability at I = {g(b.get('intensity'), 5)}, then the path "
-                   f"crawled past it and was stopped ({r['status']})")
+                   f"crawled past it and the benchmark stopped it after {g(r.get('wall_time'), 3)} s "
+                   f"({r['status']}: {r.get('reason', '')})")
         else:
             end = f"{r['status']}: {r['reason'][:160]}" if r["status"] != "complete" else "complete"
         hopf = "none" if not r.get("hopf") else ", ".join(f"I = {g(h.get('intensity'))} (omega tau "
