@@ -1153,7 +1153,8 @@ def summary_section(data, series):
               + ". The error at axis 0 splits into two parts:", ""]
         if m12:
             L += [f"* the **rim** triangles (those with a boundary edge, whose edge normal is the face normal, "
-                  f"MODEL.md): a boundary layer (order {p_rim:.2f}; {spct(m12['split']['rim'])} at 12417 vertices);",
+                  f"docs/derivation.md \"Bending\"): a boundary layer (order {p_rim:.2f}; "
+                  f"{spct(m12['split']['rim'])} at 12417 vertices);",
                   "* the **interior** triangles: the mid-edge average turns the mesh's local irregularity into a "
                   f"per-triangle curvature scatter (std / curvature {m12['patch']['curvature_scatter']:.3f} at "
                   f"12417, {big['patch']['curvature_scatter']:.3f} at {big['vertices']:,} vertices, order "
@@ -1213,7 +1214,7 @@ def notes_critical(data, series):
          f"from {within(q, q['order1']['q0'])} vertices on, of the second from "
          f"{within(q, q['order2']['q0'])} on. The paper's Table 1 value is {PAPER_CRITICAL}, the classical "
          f"natural-curvature estimate {classical_threshold(POISSON, THICKNESS):.4f} (benchmarks/table1.py, "
-         "MODEL.md).", ""]
+         "docs/validation.md).", ""]
     crit, i05 = data["critical"], data["i05"]
     diffs, rel = [], []
     for n, m in sorted(crit.items(), key=lambda kv: int(kv[0])):

@@ -352,7 +352,8 @@ def page(res, commands):
 
 The paper writes the photo-curvature as a rate law, `tau dkappa/dt = alpha I (m.n) kappa0`, and
 then studies only its fixed-time limit. With `[light.kinetics]` photoshell follows the law in
-time (MODEL.md, "Photo-kinetics"): each element's photo-curvature `kappa = c kappa0` is a state,
+time ([derivation.md](derivation.md#photo-kinetics-a-state-coupled-step)): each element's
+photo-curvature `kappa = c kappa0` is a state,
 and at every instant the sheet is in mechanical equilibrium at the photo-curvature it has (the
 state coupling, [coupling.md](coupling.md)): each time step solves the rate law and that
 equilibrium together, by Newton on their exact, non-symmetric Jacobian, so the steady state under

@@ -191,7 +191,7 @@ def classical(by, nodes_all, nus):
            "A free disc with uniform natural curvature kappa leaves the axisymmetric bowl at "
            "kappa R^2 / t = 8 / (1 + nu)^(3/2) (Mansfield 1962; Seffen & McMahon 2007) for the plate "
            "energy with membrane stiffness Y t. The threshold scales like the square root of bending over "
-           "membrane stiffness; this model's membrane term carries t/4 (MODEL.md, kept as the paper "
+           "membrane stiffness; this model's membrane term carries t/4 (docs/derivation.md, kept as the paper "
            "writes it), so here kappa_c R^2 / t = 16 / (1 + nu)^(3/2). Under light the natural "
            "curvature is I |m.n| (K0 = Id), so the threshold is an intensity, and under slanted light "
            "it applies to I_c cos psi. `benchmarks/table1.py: classical_threshold`, t = 0.003, R = 1.", "",

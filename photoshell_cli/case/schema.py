@@ -409,7 +409,8 @@ KEYS: tuple[Key, ...] = (
         'Rectangle size along y (> 0); used when shape = "rectangle".', gt(0)),
     Key("geometry.curvature_radius", "float", -10.025, "L",
         'Signed radius of curvature of "spherical_cap" and "cylindrical_shell" (nonzero): '
-        "< 0 a bowl or trough (edges up, toward a lamp above: the paper's cap, MODEL.md), "
+        "< 0 a bowl or trough (edges up, toward a lamp above: the paper's cap, as the project's "
+        "model notes fix it), "
         "> 0 a dome or ridge (the centre is the highest point). A cap needs "
         "|curvature_radius| > radius, a cylinder |curvature_radius| > radius / pi.", _curvature_radius),
     Key("geometry.axis", "float", 0.0, "deg",
@@ -436,7 +437,7 @@ KEYS: tuple[Key, ...] = (
     Key("material.poisson", "float", 0.4, "",
         "Poisson's ratio nu, in (-1, 0.5]; 0.5 (the incompressible limit) is allowed. The paper "
         "does not state it; 0.4 reproduces its Table 1 flat-disc row by its own criterion "
-        "(MODEL.md, docs/validation.md).", _poisson),
+        "(docs/validation.md).", _poisson),
     Key("material.photocompliance", "float", PAPER_PHOTOCOMPLIANCE, "m^2/W",
         "Photocompliance c_p (> 0; the paper's value, from Korner et al. 2020). With [units] "
         "it gives alpha = (12 c_p / t^3) |integral_{-t/2}^{t/2} exp(-(t/2 - z)/d) z dz| "
@@ -504,7 +505,7 @@ KEYS: tuple[Key, ...] = (
         "`units.length`; the paper's 1 cm disc: 1 = 515 W/m^2). \"W/m2\" needs [units].",
         _intensity_unit),
     Key("light.kinetics", "kinetics", ABSENT, "",
-        "Photo-kinetics (MODEL.md): each element's photo-curvature is a state that follows the "
+        "Photo-kinetics (docs/kinetics.md): each element's photo-curvature is a state that follows the "
         "light with relaxation time `tau`; keyframe times and the steps are then in seconds "
         "(see [Kinetics](#kinetics)). Without it the model is static (the paper's).",
         default_doc="none"),
@@ -1036,7 +1037,7 @@ def markdown() -> str:
         "## Kinetics",
         "",
         "`[light.kinetics]` makes each element's photo-curvature `kappa` a state that lags the "
-        "light (MODEL.md, \"Photo-kinetics\"; docs/kinetics.md). Keyframe times, `light.step`, "
+        "light (docs/kinetics.md; docs/derivation.md, \"Photo-kinetics\"). Keyframe times, `light.step`, "
         "`min_step` and `max_step` are then in seconds. Each time step holds the sheet in "
         "mechanical equilibrium at the photo-curvature of the step's end, which follows the rate "
         "law with the normals there (state-coupled). By default (`scheme = \"tr_bdf2\"`) a step "
