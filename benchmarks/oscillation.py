@@ -66,7 +66,8 @@ SCENES = {
         "light.keyframes=[{time=0.0,intensity=0.0,psi=65.0,theta=0.0},{time=1.0,intensity=0.0,psi=65.0,theta=0.0},"
         f"{{time=1.5,intensity={i}.0,psi=65.0,theta=0.0}},{{time=30.0,intensity={i}.0,psi=65.0,theta=0.0}}]",))
        for i in (6,)},
-    # one period at 3000 vertices (the speed item): to t = 7, past the second snap down
+    # the strip at 3000 vertices (the speed item): stopped at its first snap under the lamp
+    # (STOP_AT_SNAP), its cost to there against the 600-vertex run's over the same stretch
     "strip_period_3000": ("cases/strip_waves.toml", ("mesh.nodes=3000", (
         "light.keyframes=[{time=0.0,intensity=0.0,psi=65.0,theta=0.0},{time=1.0,intensity=0.0,psi=65.0,theta=0.0},"
         "{time=1.5,intensity=8.0,psi=65.0,theta=0.0},{time=7.0,intensity=8.0,psi=65.0,theta=0.0}]"))),
@@ -85,6 +86,18 @@ SCENES = {
 #: mechanically and then crawls (steps of 1e-5 in schedule time, some 700 factorisations
 #: each), which says all it has to say within this time
 STOP_AFTER = {"strip_steady_psi55": 400.0}
+#: scenes the benchmark stops (SIGTERM) once their run records a snap after this time: at 3000
+#: vertices one period of the strip costs more than a working session (docs/oscillation.md)
+STOP_AT_SNAP = {"strip_period_3000": 1.5}
+
+
+def snapped(scene: str):
+    """``stop_when`` for :func:`_common.photoshell`: has the scene's run snapped after its time?"""
+    def ask() -> bool:
+        s = C.read_summary(folder(scene)) or {}
+        return any(b.get("kind") == "snap" and b.get("time", 0.0) > STOP_AT_SNAP[scene]
+                   for b in s.get("bifurcations") or [])
+    return ask
 
 
 def folder(scene: str) -> Path:
@@ -129,7 +142,8 @@ def run_scene(scene: str, rerun: bool) -> None:
         print(f"  reuse {C.rel(out)}", flush=True)
         return
     case, sets = SCENES[scene]
-    wall, p = C.photoshell(C.run_args(case, out, sets), nice=NICE, stop_after=STOP_AFTER.get(scene))
+    wall, p = C.photoshell(C.run_args(case, out, sets), nice=NICE, stop_after=STOP_AFTER.get(scene),
+                           stop_when=snapped(scene) if scene in STOP_AT_SNAP else None)
     print(f"  {C.rel(out)}: exit {p.returncode} in {wall:.0f} s", flush=True)
     if p.returncode != 0:
         print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)

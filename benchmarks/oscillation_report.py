@@ -75,6 +75,13 @@ def time_run(run) -> dict:
         out["snap_period_cost"] = {"factorizations": int(np.nansum(fact[inside])), "steps": int(inside.sum()),
                                    "from": float(a["time"]), "to": float(b["time"]),
                                    "rejected": int(np.nansum(run.series("rejected_steps")[inside]))}
+    if lit:
+        # from the lamp's start to the first snap under it (the stretch a run at any resolution has)
+        fact = run.series("factorizations")
+        on = float(next((e["time"] for e in s.get("steps", []) if (e.get("intensity") or 0.0) > 0.0), t[0]))
+        inside = (t > on) & (t <= lit[0]["time"])
+        out["to_first_lit_snap"] = {"from": on, "to": float(lit[0]["time"]), "steps": int(inside.sum()),
+                                    "factorizations": int(np.nansum(fact[inside]))}
     out["cycles"] = records(s, "limit_cycle")
     from photoshell_cli.sweep.collect import motion_of
 
@@ -473,10 +480,23 @@ def strip_block(res, command, made) -> str:
                      f"{g(q['wall_time'], 3)} s wall, {g(q['cpu_time'], 3)} s CPU. {cmd(command, name)}"
                      if name != "strip_time" else ".")]
         elif name != "strip_time" and q.get("status") not in (None, "not run"):
-            L += ["", f"**One period at {nodes} vertices**: the run is {q['status']} at t = "
-                      f"{g((q.get('last') or {}).get('time'), 4)} with {len(q.get('snaps') or [])} snaps, "
-                      f"{q['factorizations']} factorisations, {g(q['wall_time'], 3)} s wall: no whole period yet. "
+            a, b = q.get("to_first_lit_snap"), r.get("to_first_lit_snap")
+            L += ["", f"**At {nodes} vertices** the run was stopped at its first snap under the lamp "
+                      f"({q['status']} at t = {g((q.get('last') or {}).get('time'), 4)}; {q['steps']} steps, "
+                      f"{q['factorizations']} factorisations, {g(q['wall_time'], 3)} s wall, {g(q['cpu_time'], 3)} s CPU). "
                       f"{cmd(command, name)}"]
+            if a and b and b["factorizations"]:
+                ratio = a["factorizations"] / b["factorizations"]
+                per = (q.get("cpu_time") or math.nan) / max(q["factorizations"], 1)
+                pc6 = r.get("period_cost") or r.get("snap_period_cost")
+                L += ["", f"From the lamp's start (t = {g(a['from'])}) to that snap (t = {g(a['to'], 4)}): "
+                          f"{a['factorizations']} factorisations over {a['steps']} steps, against "
+                          f"{b['factorizations']} over {b['steps']} steps at 600 vertices to its own first snap "
+                          f"(t = {g(b['to'], 4)}): {g(ratio, 3)} times as many."
+                      + (f" At that ratio one period at {nodes} vertices is an estimated {g(ratio * pc6['factorizations'], 2)} "
+                         f"factorisations, about {g(ratio * pc6['factorizations'] * per / 3600, 2)} hours of one core "
+                         f"of this machine at the run's {g(per, 2)} CPU s a factorisation (not measured to the end)."
+                         if pc6 else "")]
     for key, alt in (("strip", "raised centroid against time"), ("profiles", "centre line through a period")):
         if made.get(key):
             L += ["", f"![{alt}](img/{made[key].name})"]
