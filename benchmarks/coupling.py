@@ -3,7 +3,7 @@
 ``model.coupling = "energy"`` is the paper's formulation (the photo-curvature
 ``kappa(n_f)`` inside the energy, so its torque toward the lamp acts);
 ``"state"`` is the material's (kappa a state, the sheet in mechanical
-equilibrium at kappa held: MODEL.md "The coupling"). Each scene runs under
+equilibrium at kappa held: docs/coupling.md). Each scene runs under
 both, as ``photoshell`` subprocesses at ``nice -n 10``:
 
 1. ``flat_normal``: ``cases/flat_normal.toml`` as written (12417 vertices): the
@@ -72,7 +72,7 @@ SCENES = {
 #: The hinge's members run: the clamped disc, the pinned disc on springs of k = 3e-5, the pinned
 #: disc without springs (``photoshell sweep --index``; the other three lie between these).
 HINGE_MEMBERS = (0, 2, 5)
-#: the paper's Table 1, flat row (MODEL.md)
+#: the paper's Table 1, flat row (docs/derivation.md)
 PAPER_TABLE1 = {0: 0.0325, 15: 0.0375, 30: 0.0375, 45: 0.0450, 60: 0.0625}
 #: the swivel's turn at I = 1 (schedule time) and the step drawn
 SWIVEL_DRAWN = 1.45

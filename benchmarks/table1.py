@@ -39,7 +39,7 @@ PAPER = C.PAPER_TABLE1
 END = {"flat": 0.15, "cap": 0.25}
 BASE = {"flat": "cases/flat_normal.toml", "cap": "cases/spherical_cap.toml"}
 STEP = C.PAPER_STEP
-#: The main table's Poisson's ratio: the schema's default (MODEL.md); the others go to a side table.
+#: The main table's Poisson's ratio: the schema's default (docs/derivation.md); the others go to a side table.
 MAIN_NU = KEYS_BY_PATH["material.poisson"].default
 #: The bending scheme of the members (``--bending``; the schema's default, the paper's, unless asked).
 BENDING = {"scheme": KEYS_BY_PATH["model.bending"].default}

@@ -228,7 +228,7 @@ def _coupling(v: str, ctx: dict) -> str | None:
         return rule
     if v == "energy" and _kinetic(ctx):
         return Full('"energy" is the static model\'s; a kinetic run ([light.kinetics]) is state-coupled '
-                    '(MODEL.md "Photo-kinetics"): leave model.coupling out or set "state", got "energy"')
+                    '(docs/derivation.md "Photo-kinetics"): leave model.coupling out or set "state", got "energy"')
     return None
 
 

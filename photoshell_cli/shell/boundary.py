@@ -1,4 +1,4 @@
-"""Vertex selections for clamps and springs (MODEL.md, "Boundary conditions"), and the
+"""Vertex selections for clamps and springs (docs/cases.md "Boundary"), and the
 prescribed motion of the clamped regions.
 
 Ties in distance are broken deterministically: distances are compared after

@@ -30,7 +30,7 @@ MIDEDGE_AVERAGE, MIDEDGE_ANGLE = BENDING_SCHEMES
 
 
 def material_constants(young: float, poisson: float) -> assembly.Material:
-    """The three moduli of MODEL.md's energy."""
+    """The three moduli of the energy (docs/derivation.md)."""
     return assembly.Material(
         shear=young / (4.0 * (1.0 + poisson)),
         lame=young * poisson / (2.0 * (1.0 - poisson**2)),
@@ -333,7 +333,7 @@ class ShellModel:
                  frozen: bool = False, boundary: np.ndarray | None = None) -> Evaluation:
         """Energy (and gradient for ``order >= 1``, Hessian data for ``order == 2``).
 
-        ``frozen`` (the state coupling, MODEL.md "The coupling"): the gradient is the force
+        ``frozen`` (the state coupling, docs/coupling.md): the gradient is the force
         ``F = dE/dr`` at the photo-curvature fixed at its value ``kappa(r)``, and the
         "Hessian" the exact Jacobian ``dF/dr`` with ``kappa`` following ``r``: the energy's
         Hessian at fixed kappa plus ``(d^2E/dr dkappa)(dkappa/dr)``, not symmetric (data in

@@ -171,7 +171,7 @@ class ShellProblem:
 
 
 class StateShellProblem(ShellProblem):
-    """The shell under the state coupling (MODEL.md "The coupling"): no energy is
+    """The shell under the state coupling (docs/coupling.md): no energy is
     minimised; its equilibria are the zeros of the force at fixed photo-curvature,
     ``F(u) = dE/du (u; kappa)`` with ``kappa = I (m . n_f(u)) K0``.
 
@@ -303,7 +303,7 @@ class StateShellProblem(ShellProblem):
 
     def relaxation(self, u, t):
         """The relaxation matrix of the protocol (solvers/relaxation.py): the mechanical
-        Hessian, ``tau H dr'/dt = -J r'`` (MODEL.md "Photo-kinetics"), so the growth rates
+        Hessian, ``tau H dr'/dt = -J r'`` (docs/derivation.md "Photo-kinetics"), so the growth rates
         are per ``1 / tau``."""
         return self.mechanical_hessian(u, t)
 

@@ -19,7 +19,7 @@ from photoshell_cli.cli.main import app
 
 from helpers import CASES  # noqa: E402
 FILES = sorted(CASES.glob("*.toml"))
-#: the paper's scenes (MODEL.md), each must exist, with a comment naming the paper's figure;
+#: the paper's scenes (docs/derivation.md), each must exist, with a comment naming the paper's figure;
 #: docs/scenes.md shows each (benchmarks/scenes.py runs, draws and measures them)
 SCENES = ["flat_normal", "flat_angled", "flat_theta_sweep", "flat_psi_sweep", "sunflower_hinge",
           "azimuthal_defect", "rectangle_director", "spherical_cap", "spherical_cap_psi",
@@ -153,7 +153,7 @@ def test_series_values():
         frames = m.case.data["light"]["keyframes"]
         assert len({f["theta"] for f in frames}) == 1 and frames[-1]["intensity"] == 1.0
     assert values("flat_theta_sweep", "psi") == [30] * 4
-    assert values("flat_psi_sweep", "psi") == [15, 30, 45, 60]  # MODEL.md's psi sweep, at I = 1
+    assert values("flat_psi_sweep", "psi") == [15, 30, 45, 60]  # the model notes' psi sweep, at I = 1
     assert values("cylindrical_shell_theta", "theta") == [0, 30, 60, 90]
     assert values("cylindrical_shell_psi", "psi") == [15, 30, 45, 60]
     assert values("spherical_cap_theta", "theta") == [0, 30, 60, 90]

@@ -148,7 +148,7 @@ def test_cap_rejects_bad_arguments(args, text):
 @pytest.mark.parametrize("rc", [10.025, -10.025, 2.0])
 def test_model_reference_curvature_of_the_cap(rc):
     """bbar from the rest mesh: H = -1/Rc Id (a dome, rc > 0, with +z normals has
-    negative curvature in MODEL.md's sign convention), K = 1/Rc^2; zero energy
+    negative curvature in the sign convention of docs/derivation.md), K = 1/Rc^2; zero energy
     and force at rest."""
     v, t = spherical_cap(1.0, rc, NODES)
     model = flat_model(v, t)
