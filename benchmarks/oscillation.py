@@ -64,8 +64,9 @@ SCENES = {
     "strip_time": ("cases/strip_waves.toml", ()),
     **{f"strip_time_I{i}": ("cases/strip_waves.toml", (
         "light.keyframes=[{time=0.0,intensity=0.0,psi=65.0,theta=0.0},{time=1.0,intensity=0.0,psi=65.0,theta=0.0},"
-        f"{{time=1.5,intensity={i}.0,psi=65.0,theta=0.0}},{{time=30.0,intensity={i}.0,psi=65.0,theta=0.0}}]",))
-       for i in (6,)},
+        f"{{time=1.5,intensity={i}.0,psi=65.0,theta=0.0}},{{time={end},intensity={i}.0,psi=65.0,theta=0.0}}]",))
+       # below the fold: to 30 s (does it settle?); above it: to 7 s, a period of snaps after the first
+       for i, end in ((6, "30.0"), (7, "7.0"), (10, "7.0"))},
     # the strip at 3000 vertices (the speed item): stopped at its first snap under the lamp
     # (STOP_AT_SNAP), its cost to there against the 600-vertex run's over the same stretch
     "strip_period_3000": ("cases/strip_waves.toml", ("mesh.nodes=3000", (
