@@ -16,7 +16,7 @@ PAGE = C.DOCS / "oscillation.md"
 RESULTS = C.RESULTS / "oscillation.json"
 SOURCE = "benchmarks/oscillation.py"
 #: the strip's time runs, by the intensity held: 6 (below the fold) and the case's own 8
-STRIP_TIMES = ("strip_time_I6", "strip_time")
+STRIP_TIMES = ("strip_time_I6", "strip_time_I7", "strip_time", "strip_time_I10")
 
 
 def _run(path: Path):
@@ -468,6 +468,25 @@ def strip_block(res, command, made) -> str:
         sp = r["snap_periods"]
         L += ["", f"**The period from the snaps** (I = 8): successive snaps to the same side are "
                   f"{', '.join(g(x, 4) for x in sp)} tau apart."]
+    rows = []
+    for name in STRIP_TIMES:
+        q = res.get(name) or {}
+        lit = (q.get("snaps") or [])[1:]
+        if len(lit) < 2 or not q.get("series"):
+            continue
+        t, z, x = (np.asarray(q["series"][k]) for k in ("time", "z", "x"))
+        after = t >= lit[0]["time"]
+        half = np.diff([sn["time"] for sn in lit])
+        rows.append((q["last"]["intensity"], q.get("snap_periods") or [], half, float(np.ptp(z[after])),
+                     float(np.ptp(x[after])), len(lit)))
+    if rows:
+        L += ["", "**Period and amplitude against the intensity** (psi = 65; after the first snap under the "
+                  "lamp; the amplitude is the range of the raised centroid's height z, the drift its range in x):", "",
+              "| I | snaps | period (same side to same side, tau) | half periods (snap to snap, tau) | amplitude in z | drift in x |",
+              "|---|---|---|---|---|---|"]
+        for inten, per, half, az, ax_, n in sorted(rows):
+            L.append(f"| {g(inten)} | {n} | {', '.join(g(v, 4) for v in per) or '-'} | "
+                     f"{', '.join(g(v, 3) for v in half)} | {g(az, 3)} | {g(ax_, 3)} |")
     for name, nodes in (("strip_time", 600), ("strip_period_3000", 3000)):
         q = res.get(name) or {}
         pc = q.get("period_cost") or q.get("snap_period_cost")
