@@ -346,7 +346,7 @@ def draw_strip_boundary(res: dict) -> Path | None:
     if b["curve"] is None:
         return None
     c = b["curve"]
-    fig, ax = figure(1, height=3.2)
+    fig, (ax,) = figure(1, height=3.2)
     ax.plot(c["parameter"], c["intensity"], "-", color="C3", label="fold curve (continued)")
     for e in b["ends"]:
         fold = e["what"] == "fold"
