@@ -242,7 +242,7 @@ def shoot_cycle(case, problem, follower, options, writer) -> None:
     """The periodic orbit through a kinetic run's last state by shooting (solvers/shooting.py),
     from the settled cycle's period; its period, multipliers and costs fill in the last
     ``limit_cycle`` record. A shooting that fails leaves the record as detected, with a note."""
-    from .solvers.shooting import STEPS as SHOOT_STEPS
+    from .solvers.names import SHOOT_STEPS
     from .solvers.shooting import shoot
 
     cycle = writer.cycles.records[-1]

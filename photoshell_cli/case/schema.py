@@ -26,14 +26,9 @@ from typing import Any, Callable
 
 # the word lists and limits of the physics, owned by the layers that define them
 from ..mesh.generate import MIN_RIM_GRADING, SHAPES
-from ..shell.director import PATTERNS
-from ..shell.kinetics import KINETIC_LAWS
-from ..shell.model import BENDING_SCHEMES
-from ..shell.problem import COUPLINGS
-from ..shell.shading import DEFAULT_SHADOW_WIDTH, SHADOW_MODES
-from ..solvers.kinetic import KINETIC_SCHEMES
-from ..solvers.linear import LINEAR_BACKENDS
-from ..solvers.shooting import STEPS as SHOOT_STEPS
+from ..shell.names import (BENDING_SCHEMES, COUPLINGS, DEFAULT_SHADOW_WIDTH, KINETIC_LAWS, PATTERNS,
+                           SHADOW_MODES)
+from ..solvers.names import KINETIC_SCHEMES, LINEAR_BACKENDS, SHOOT_STEPS
 
 
 class _Marker:

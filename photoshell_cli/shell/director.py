@@ -29,9 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import CaseError
-
-#: The director patterns (``director.pattern``): :func:`director_field`'s.
-PATTERNS = ("uniform", "azimuthal", "radial", "defect", "file")
+from .names import PATTERNS
 
 #: A 3-vector from a file whose component in its triangle's plane is below this
 #: fraction of its length counts as normal to the sheet (no in-plane direction).

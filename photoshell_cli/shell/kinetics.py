@@ -52,10 +52,9 @@ import numpy as np
 
 from .light import Light, Schedule
 from .problem import ShellProblem, StateShellProblem
-from .shading import DEFAULT_SHADOW_WIDTH, SHADOW_MODES, SmoothShadows
+from .names import DEFAULT_SHADOW_WIDTH, KINETIC_LAWS, SHADOW_MODES
+from .shading import SmoothShadows
 
-#: ``light.kinetics.law``: photo-stationary relaxation, or the paper's pure accumulation.
-KINETIC_LAWS = ("relax", "accumulate")
 RELAX, ACCUMULATE = KINETIC_LAWS
 NO_SHADOWS, LAGGED, SMOOTH = SHADOW_MODES
 

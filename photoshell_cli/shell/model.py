@@ -19,13 +19,11 @@ from ..mesh.topology import bending_stencils, unique_edges
 from ..solvers.problem import Evaluation
 from . import assembly
 from .light import DARK, Light
+from .names import BENDING_SCHEMES
 
 #: A reference second fundamental form below this (relative to 1 / edge length)
 #: is treated as exactly flat, and the reference-curvature term is dropped.
 FLAT_REFERENCE_TOLERANCE = 1e-12
-#: The bending discretisations (``model.bending``): the paper's mid-edge average, and
-#: mid-edge angles (one extra unknown per edge; docs/accuracy.md).
-BENDING_SCHEMES = ("midedge_average", "midedge_angle")
 MIDEDGE_AVERAGE, MIDEDGE_ANGLE = BENDING_SCHEMES
 
 

@@ -38,10 +38,6 @@ import numpy as np
 from . import rigid
 from .light import Light, Schedule
 
-#: ``model.coupling``: the photo-curvature in the energy (the paper's, :class:`ShellProblem`),
-#: or a state (:class:`StateShellProblem`; docs/coupling.md).
-COUPLINGS = ("energy", "state")
-
 #: Round-off floor of the energy of a stress-free state, in units of the stretching energy
 #: ``Y t A`` of a strain ``eps L / h`` (the strain round-off in positions of size ``L``
 #: gives over edges of length ``h``).

@@ -37,12 +37,6 @@ import scipy.sparse as sp
 
 from .light import Light
 
-#: ``light.shadows``: none, binary and lagged a time step (kinetics only), or smooth at the
-#: state (state coupling: its derivatives are in the Jacobian). ``true`` reads as "lagged".
-SHADOW_MODES = ("none", "lagged", "smooth")
-#: ``light.shadow_width``'s default, in element sizes (docs/oscillation.md, "The shadow's width").
-DEFAULT_SHADOW_WIDTH = 2.0
-
 
 class SmoothShadows:
     """The smooth shade of ``model`` over a step ``width`` of ``elements`` element sizes."""

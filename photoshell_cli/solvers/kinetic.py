@@ -137,6 +137,7 @@ from .continuation.state import json_default
 from .continuation.steady import held_descent
 from .continuation.steps import StepControl
 from .linear import Factor
+from .names import KINETIC_SCHEMES
 from .newton import minimize, solve
 from .records import Snap, StepRecord
 
@@ -148,9 +149,6 @@ FOLD_RATIO = 10.0
 #: A time step that would end within this fraction of itself before a landing point ends on it.
 LANDING_STRETCH = 0.25
 #: The schemes of a time step (module doc).
-#: ``light.kinetics.scheme``: adaptive TR-BDF2 (second order, error-controlled), or backward
-#: Euler at the fixed step ``light.step`` (first order).
-KINETIC_SCHEMES = ("tr_bdf2", "backward_euler")
 TR_BDF2, BACKWARD_EULER = KINETIC_SCHEMES
 SCHEMES = (BACKWARD_EULER, TR_BDF2)
 #: TR-BDF2's stage fraction: the trapezoid stage ends at ``t0 + GAMMA dt``; with this value

@@ -52,6 +52,7 @@ import time
 
 import numpy as np
 
+from .names import LINEAR_BACKENDS
 
 __all__ = [
     "BackendError",
@@ -673,10 +674,7 @@ def _csr_pattern(solver: LinearSolver):
 
 
 # ----------------------------------------------------------------------------- factory
-_BACKENDS = {"pardiso": PardisoSolver, "kvxopt": KvxoptSolver, "superlu": SuperLUSolver,
-             "cholmod": CholmodSolver}
-#: The backends by name (``solver.linear``, besides ``"auto"``).
-LINEAR_BACKENDS = tuple(_BACKENDS)
+_BACKENDS = dict(zip(LINEAR_BACKENDS, (PardisoSolver, KvxoptSolver, SuperLUSolver, CholmodSolver)))
 
 
 @functools.lru_cache(maxsize=None)

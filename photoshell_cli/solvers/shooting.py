@@ -85,10 +85,11 @@ import numpy as np
 
 from ..errors import ConvergenceError
 from .linear import Factor
+from .names import SHOOT_STEPS
 from .newton import solve
 
 #: Backward-Euler steps a period, unless the caller says otherwise.
-STEPS = 64
+STEPS = SHOOT_STEPS
 #: The shooting converges when ``|P(y_0) - y_0|_inf`` is below this times the largest ``|y|``
 #: along the orbit (and the phase condition too).
 TOLERANCE = 1e-8
