@@ -748,11 +748,9 @@ class Factor:
     ``shift_hint`` is where the next shifted factorisation starts.
 
     A matrix with a part outside the pattern, ``J = A + U V^T`` (``low_rank = (U, V)``
-    to :meth:`exact`, (n, k)), is factorised as ``A`` and solved by the Woodbury
-    identity, ``J^-1 b = A^-1 b - W S^-1 V^T A^-1 b`` with ``W = A^-1 U`` and the
-    capacitance ``S = I + V^T W`` (k solves and a k x k LU once per factorisation;
-    Hager, SIAM Review 31, 1989). ``negative`` is then None (``A``'s inertia is not
-    ``J``'s).
+    to :meth:`exact`, (n, k)), is factorised as ``A`` and solved with it
+    (:class:`LowRank`: by GMRES preconditioned with ``A``, or by the Woodbury identity
+    where that is cheaper). ``negative`` is then None (``A``'s inertia is not ``J``'s).
     """
 
     def __init__(self, solver, pattern):
@@ -803,7 +801,7 @@ class Factor:
                                      "an indefinite matrix)")
         if low_rank is not None and np.shape(low_rank[0])[1] > 0:
             solver = self.solver
-            self._low = Woodbury(solver.solve, *low_rank, solve_h=lambda b: solver.solve(b, transpose=True))
+            self._low = LowRank(solver.solve, *low_rank, solve_h=lambda b: solver.solve(b, transpose=True))
             neg = None
         self.negative = neg
         self._hold(0.0, key)
@@ -844,6 +842,105 @@ class Factor:
         if transpose:
             return self.solver.solve(rhs, transpose=True)
         return self.solver.solve(rhs)
+
+
+#: A low-rank part of at most this many columns is applied by the Woodbury identity at once.
+LOW_RANK_DIRECT = 8
+#: GMRES on ``(A + U V^T) A^-1`` stops at this residual, relative to the right-hand side's.
+GMRES_TOLERANCE = 1e-12
+
+
+class LowRank:
+    """Solves with ``J = A + U V^T`` (``U``, ``V`` real (n, k)) from solves with ``A`` (its
+    factorisation), whichever way costs fewer of them.
+
+    * **GMRES** on ``J A^-1 y = b``, ``x = A^-1 y`` (right preconditioning by ``A``'s
+      factorisation: the residual GMRES minimises is ``J x``'s own). ``J A^-1 = I + U V^T A^-1``
+      is the identity but for a rank-``k`` part, so GMRES ends within ``k + 1`` iterations,
+      and much sooner when the part is small against ``A`` (a shade's is). Each iteration is
+      one solve with ``A`` and ``O(n k)``: ``J A^-1 q = q + U (V^T A^-1 q)`` needs no product
+      with ``A``. The directions ``A^-1 q`` are kept, so ``x`` costs no further solve.
+    * **The Woodbury identity** ``J^-1 b = A^-1 b - W S^-1 V^T A^-1 b``, ``W = A^-1 U``, ``S = I +
+      V^T W`` (Hager, SIAM Review 31, 1989): ``k`` solves and a ``k x k`` LU once, then one
+      solve each. It is used from the start when ``k <=`` :data:`LOW_RANK_DIRECT`, and
+      replaces GMRES once the solves GMRES has spent on this matrix reach ``k`` (what the
+      identity would have cost), or when a GMRES does not converge in ``k + 1`` iterations.
+
+    A Newton step solves once per factorisation: with a shade of ``k`` = 178 penumbra faces
+    (the strip at 1500 vertices, docs/oscillation.md) the identity spent 178 solves on each
+    one. ``solve_h`` is ``J^-T`` (``A^T + V U^T``, the same with ``U`` and ``V`` exchanged).
+    ``solves`` counts the solves with ``A`` spent, ``iterations`` GMRES's."""
+
+    def __init__(self, solve, U, V, solve_h=None):
+        self._solve, self._solve_h = solve, solve_h
+        self.U = np.asarray(U.toarray() if hasattr(U, "toarray") else U, float)
+        self.V = np.asarray(V.toarray() if hasattr(V, "toarray") else V, float)
+        self.k = self.U.shape[1]
+        self.solves = 0
+        self.iterations = 0
+        self._woodbury = None
+        if self.k <= LOW_RANK_DIRECT:
+            self._direct()
+
+    def _direct(self) -> Woodbury:
+        if self._woodbury is None:
+            self._woodbury = Woodbury(self._solve, self.U, self.V, solve_h=self._solve_h)
+            self.solves += self.k
+        return self._woodbury
+
+    def solve(self, rhs):
+        return self._apply(rhs, False)
+
+    def solve_h(self, rhs):
+        return self._apply(rhs, True)
+
+    def _apply(self, rhs, transpose):
+        rhs = np.asarray(rhs, float)
+        if rhs.ndim == 2:
+            return np.column_stack([self._apply(rhs[:, j], transpose) for j in range(rhs.shape[1])])
+        if self._woodbury is None and self.solves < self.k:
+            x = self._gmres(rhs, transpose)
+            if x is not None:
+                return x
+        w = self._direct()
+        self.solves += 1
+        return w.solve_h(rhs) if transpose else w.solve(rhs)
+
+    def _gmres(self, b, transpose):
+        """GMRES on ``J A^-1`` (class doc): ``x``, or None when it did not converge."""
+        solve = self._solve_h if transpose else self._solve
+        U, V = (self.V, self.U) if transpose else (self.U, self.V)
+        beta = float(np.linalg.norm(b))
+        if beta == 0.0:
+            return np.zeros_like(b)
+        m = self.k + 1
+        Q = np.empty((m + 1, b.size))
+        Z = np.empty((m, b.size))
+        H = np.zeros((m + 1, m))
+        Q[0] = b / beta
+        e1 = np.zeros(m + 1)
+        e1[0] = beta
+        for j in range(m):
+            z = np.asarray(solve(Q[j]), float).reshape(b.shape)
+            self.solves += 1
+            self.iterations += 1
+            Z[j] = z
+            w = Q[j] + U @ (V.T @ z)
+            for i in range(j + 1):          # modified Gram-Schmidt, twice (reorthogonalised)
+                h = Q[i] @ w
+                H[i, j] += h
+                w = w - h * Q[i]
+            for i in range(j + 1):
+                h = Q[i] @ w
+                H[i, j] += h
+                w = w - h * Q[i]
+            H[j + 1, j] = float(np.linalg.norm(w))
+            c, *_ = np.linalg.lstsq(H[: j + 2, : j + 1], e1[: j + 2], rcond=None)
+            residual = float(np.linalg.norm(H[: j + 2, : j + 1] @ c - e1[: j + 2]))
+            if residual <= GMRES_TOLERANCE * beta or H[j + 1, j] <= 1e-300:
+                return Z[: j + 1].T @ c
+            Q[j + 1] = w / H[j + 1, j]
+        return None
 
 
 class Woodbury:

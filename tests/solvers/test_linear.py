@@ -390,3 +390,69 @@ def test_no_heavy_imports_at_module_import():
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+# -- a low-rank part outside the pattern (Factor.exact(..., low_rank=(U, V))) ---------------
+def _low_rank_problem(n=80, k=30, scale=0.002, seed=4):
+    """A banded non-symmetric ``A`` (its pattern's data) and a rank-``k`` part ``U V^T`` of
+    size ``scale`` against it, with the dense ``J = A + U V^T``."""
+    rng = np.random.default_rng(seed)
+    A = sp.diags([rng.uniform(-1, 1, n - 2), rng.uniform(-1, 1, n - 1), rng.uniform(3, 4, n),
+                  rng.uniform(-1, 1, n - 1), rng.uniform(-1, 1, n - 2)], [-2, -1, 0, 1, 2]).tocsr()
+    A.sort_indices()
+    U = rng.standard_normal((n, k)) * scale
+    V = rng.standard_normal((n, k))
+    return A, U, V, A.toarray() + U @ V.T
+
+
+def _factor(A):
+    from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
+
+    pattern = A.copy()
+    pattern.data[:] = 1.0
+    return linear.Factor(make_unsymmetric_solver("superlu", pattern), pattern)
+
+
+def test_a_low_rank_part_is_solved_by_gmres_on_the_factorisation():
+    """k = 30: each solve (plain and transposed, a vector and a block) is J's to 1e-10, by
+    GMRES within k + 1 iterations and far fewer solves with A than the Woodbury identity's k;
+    after k solves spent it changes to the identity, which is exact too."""
+    A, U, V, J = _low_rank_problem()
+    f = _factor(A)
+    f.exact(A.data, low_rank=(U, V))
+    low = f._low
+    rng = np.random.default_rng(5)
+    b = rng.standard_normal(A.shape[0])
+    np.testing.assert_allclose(J @ f.solve(b), b, atol=1e-10)
+    first = low.solves
+    assert 1 <= first < low.k // 2 and low._woodbury is None
+    np.testing.assert_allclose(J.T @ f.solve(b, transpose=True), b, atol=1e-10)
+    B = rng.standard_normal((A.shape[0], 3))
+    np.testing.assert_allclose(J @ f.solve(B), B, atol=1e-10)
+    while low._woodbury is None:         # the identity takes over once GMRES has spent k solves
+        np.testing.assert_allclose(J @ f.solve(b), b, atol=1e-10)
+    spent = low.solves
+    np.testing.assert_allclose(J @ f.solve(b), b, atol=1e-10)
+    assert low.solves == spent + 1       # from then on one solve each
+
+
+def test_a_small_low_rank_part_takes_the_woodbury_identity_at_once():
+    A, U, V, J = _low_rank_problem(k=linear.LOW_RANK_DIRECT)
+    f = _factor(A)
+    f.exact(A.data, low_rank=(U, V))
+    assert f._low._woodbury is not None and f._low.solves == linear.LOW_RANK_DIRECT
+    b = np.arange(A.shape[0], dtype=float)
+    np.testing.assert_allclose(J @ f.solve(b), b, atol=1e-10)
+    np.testing.assert_allclose(J.T @ f.solve(b, transpose=True), b, atol=1e-10)
+
+
+def test_a_gmres_that_does_not_converge_falls_back_to_the_identity(monkeypatch):
+    """With the tolerance at 0 GMRES never stops early: after k + 1 iterations it gives up and
+    the Woodbury identity solves, exactly."""
+    monkeypatch.setattr(linear, "GMRES_TOLERANCE", 0.0)
+    A, U, V, J = _low_rank_problem(k=12)
+    f = _factor(A)
+    f.exact(A.data, low_rank=(U, V))
+    b = np.ones(A.shape[0])
+    np.testing.assert_allclose(J @ f.solve(b), b, atol=1e-10)
+    assert f._low._woodbury is not None and f._low.iterations == 13
