@@ -10,7 +10,6 @@ the repository root, with ``photoshell`` on PATH.
 from __future__ import annotations
 
 import json
-import math
 import os
 import platform
 import shlex
@@ -167,35 +166,24 @@ def shown(cmd: list) -> str:
     return shlex.join(out)
 
 
-#: How often (s) :func:`photoshell` asks its ``stop_when`` whether to stop the run.
-POLL = 10.0
-
-
 def photoshell(args, *, env=None, timeout=None, nice: int | None = None,
-               stop_after: float | None = None, stop_when=None) -> tuple[float, subprocess.CompletedProcess]:
+               stop_after: float | None = None) -> tuple[float, subprocess.CompletedProcess]:
     """``photoshell ARGS`` in a fresh process from the repository root (under ``nice -n NICE``
     when given): ``(wall seconds, the completed process)``, whatever its exit code. ``timeout``
     kills the process; ``stop_after`` (seconds) asks it to stop instead (SIGTERM: the run ends
-    after the step it is in, its folder marked interrupted and resumable), and so does
-    ``stop_when()`` returning True (asked every :data:`POLL` seconds)."""
+    after the step it is in, its folder marked interrupted and resumable)."""
     cmd = (["nice", "-n", str(nice)] if nice else []) + photoshell_command() + [str(a) for a in args]
     t0 = time.perf_counter()
-    if stop_after is None and stop_when is None:
+    if stop_after is None:
         p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env, timeout=timeout)
         return time.perf_counter() - t0, p
     with subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                           env=env) as proc:
-        deadline = math.inf if stop_after is None else t0 + stop_after
-        while True:
-            wait = min(POLL if stop_when is not None else math.inf, deadline - time.perf_counter())
-            try:
-                out, err = proc.communicate(timeout=max(wait, 0.0))
-                break
-            except subprocess.TimeoutExpired:
-                if time.perf_counter() >= deadline or (stop_when is not None and stop_when()):
-                    proc.terminate()
-                    out, err = proc.communicate(timeout=timeout)
-                    break
+        try:
+            out, err = proc.communicate(timeout=stop_after)
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+            out, err = proc.communicate(timeout=timeout)
     return time.perf_counter() - t0, subprocess.CompletedProcess(cmd, proc.returncode, out, err)
 
 

@@ -67,8 +67,8 @@ SCENES = {
         f"{{time=1.5,intensity={i}.0,psi=65.0,theta=0.0}},{{time={end},intensity={i}.0,psi=65.0,theta=0.0}}]",))
        # below the fold: to 30 s (does it settle?); above it: to 7 s, a period of snaps after the first
        for i, end in ((6, "30.0"), (7, "7.0"), (10, "7.0"))},
-    # the strip at 3000 vertices (the speed item): stopped at its first snap under the lamp
-    # (STOP_AT_SNAP), its cost to there against the 600-vertex run's over the same stretch
+    # the strip at 3000 vertices (the speed item): stopped after an hour (STOP_AFTER), its cost
+    # to there against the 600-vertex run's over the same stretch
     "strip_period_3000": ("cases/strip_waves.toml", ("mesh.nodes=3000", (
         "light.keyframes=[{time=0.0,intensity=0.0,psi=65.0,theta=0.0},{time=1.0,intensity=0.0,psi=65.0,theta=0.0},"
         "{time=1.5,intensity=8.0,psi=65.0,theta=0.0},{time=7.0,intensity=8.0,psi=65.0,theta=0.0}]"))),
@@ -86,19 +86,10 @@ SCENES = {
 #: after the step it is in, marked interrupted): the path at psi = 55 loses stability
 #: mechanically and then crawls (steps of 1e-5 in schedule time, some 700 factorisations
 #: each), which says all it has to say within this time
-STOP_AFTER = {"strip_steady_psi55": 400.0}
-#: scenes the benchmark stops (SIGTERM) once their run records a snap after this time: at 3000
-#: vertices one period of the strip costs more than a working session (docs/oscillation.md)
-STOP_AT_SNAP = {"strip_period_3000": 1.5}
-
-
-def snapped(scene: str):
-    """``stop_when`` for :func:`_common.photoshell`: has the scene's run snapped after its time?"""
-    def ask() -> bool:
-        s = C.read_summary(folder(scene)) or {}
-        return any(b.get("kind") == "snap" and b.get("time", 0.0) > STOP_AT_SNAP[scene]
-                   for b in s.get("bifurcations") or [])
-    return ask
+STOP_AFTER = {"strip_steady_psi55": 400.0,
+              # one period at 3000 vertices costs more than a working session (docs/oscillation.md):
+              # the run is stopped and its cost to there compared with the 600-vertex run's
+              "strip_period_3000": 3600.0}
 
 
 def folder(scene: str) -> Path:
@@ -143,8 +134,7 @@ def run_scene(scene: str, rerun: bool) -> None:
         print(f"  reuse {C.rel(out)}", flush=True)
         return
     case, sets = SCENES[scene]
-    wall, p = C.photoshell(C.run_args(case, out, sets), nice=NICE, stop_after=STOP_AFTER.get(scene),
-                           stop_when=snapped(scene) if scene in STOP_AT_SNAP else None)
+    wall, p = C.photoshell(C.run_args(case, out, sets), nice=NICE, stop_after=STOP_AFTER.get(scene))
     print(f"  {C.rel(out)}: exit {p.returncode} in {wall:.0f} s", flush=True)
     if p.returncode != 0:
         print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)

@@ -82,6 +82,10 @@ def time_run(run) -> dict:
         inside = (t > on) & (t <= lit[0]["time"])
         out["to_first_lit_snap"] = {"from": on, "to": float(lit[0]["time"]), "steps": int(inside.sum()),
                                     "factorizations": int(np.nansum(fact[inside]))}
+    fact_all = run.series("factorizations")
+    on = float(next((e["time"] for e in s.get("steps", []) if (e.get("intensity") or 0.0) > 0.0), t[0]))
+    out["lamp_on"] = on
+    out["window"] = {"time": t.tolist(), "factorizations": np.nan_to_num(fact_all).tolist()}
     out["cycles"] = records(s, "limit_cycle")
     from photoshell_cli.sweep.collect import motion_of
 
@@ -500,7 +504,15 @@ def strip_block(res, command, made) -> str:
                      if name != "strip_time" else ".")]
         elif name != "strip_time" and q.get("status") not in (None, "not run"):
             a, b = q.get("to_first_lit_snap"), r.get("to_first_lit_snap")
-            L += ["", f"**At {nodes} vertices** the run was stopped at its first snap under the lamp "
+            if a is None and q.get("window") and r.get("window"):
+                # no snap yet: the same stretch of both, from the lamp's start to where this run stopped
+                end = float(q["window"]["time"][-1])
+                def within(w, lo=q["lamp_on"], hi=end):
+                    tt, ff = np.asarray(w["time"]), np.asarray(w["factorizations"])
+                    inside = (tt > lo) & (tt <= hi)
+                    return {"from": lo, "to": hi, "steps": int(inside.sum()), "factorizations": int(ff[inside].sum())}
+                a, b = within(q["window"]), within(r["window"])
+            L += ["", f"**At {nodes} vertices** the run was stopped before a period "
                       f"({q['status']} at t = {g((q.get('last') or {}).get('time'), 4)}; {q['steps']} steps, "
                       f"{q['factorizations']} factorisations, {g(q['wall_time'], 3)} s wall, {g(q['cpu_time'], 3)} s CPU). "
                       f"{cmd(command, name)}"]
@@ -508,13 +520,15 @@ def strip_block(res, command, made) -> str:
                 ratio = a["factorizations"] / b["factorizations"]
                 per = (q.get("cpu_time") or math.nan) / max(q["factorizations"], 1)
                 pc6 = r.get("period_cost") or r.get("snap_period_cost")
-                L += ["", f"From the lamp's start (t = {g(a['from'])}) to that snap (t = {g(a['to'], 4)}): "
+                L += ["", f"From the first lit step (t = {g(a['from'])}) to t = {g(a['to'], 4)}: "
                           f"{a['factorizations']} factorisations over {a['steps']} steps, against "
-                          f"{b['factorizations']} over {b['steps']} steps at 600 vertices to its own first snap "
-                          f"(t = {g(b['to'], 4)}): {g(ratio, 3)} times as many."
+                          f"{b['factorizations']} over {b['steps']} steps at 600 vertices over "
+                          f"t = {g(b['from'])} to {g(b['to'], 4)}: {g(ratio, 3)} times as many."
                       + (f" At that ratio one period at {nodes} vertices is an estimated {g(ratio * pc6['factorizations'], 2)} "
                          f"factorisations, about {g(ratio * pc6['factorizations'] * per / 3600, 2)} hours of one core "
-                         f"of this machine at the run's {g(per, 2)} CPU s a factorisation (not measured to the end)."
+                         f"of this machine at the run's {g(per, 2)} CPU s a factorisation (an estimate from the early "
+                         f"lit stretch, not measured to the end; on the code of these runs, before GMRES took the "
+                         f"shade's part: benchmarks/low_rank.py)."
                          if pc6 else "")]
     for key, alt in (("strip", "raised centroid against time"), ("profiles", "centre line through a period")):
         if made.get(key):
@@ -638,7 +652,7 @@ def report(scenes: dict, folder, command, grid_commands=()) -> None:
     made["render"] = render(res, folder)
     machine = C.machine_info()
     def plain(v):
-        return {kk: vv for kk, vv in v.items() if kk != "series"} if isinstance(v, dict) else v
+        return {kk: vv for kk, vv in v.items() if kk not in ("series", "window")} if isinstance(v, dict) else v
 
     C.save(RESULTS, C.record("oscillation") | {"results": {
         k: ({m: plain(x) for m, x in v.items()} if k == "swivel_grid" else plain(v)) for k, v in res.items()}})
