@@ -105,7 +105,29 @@ def main(argv=None) -> int:
                                              "case": CASE, "sets": list(SETS), "nice": NICE,
                                              "runs": runs, "summary": summary})
     print(json.dumps(summary, indent=1))
+    C.splice(C.DOCS / "performance.md", "low_rank", block(runs, summary, args.repeats), "benchmarks/low_rank.py")
     return 0
+
+
+def block(runs: list[dict], summary: dict, repeats: int) -> str:
+    rows = ["| low-rank solves | wall (s, median) | CPU (s, median) | steps | factorisations | solves with A | "
+            "GMRES iterations (median, max) | k (median, max) | last mean principal curvatures |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for mode, name in (("woodbury", "Woodbury identity (before)"), ("gmres", "GMRES (now)")):
+        x = [r for r in runs if r["mode"] == mode][-1]
+        its = (f"{x['gmres_iterations_median']}, {x['gmres_iterations_max']}" if mode == "gmres" else "-")
+        curv = ", ".join(f"{c:.6g}" for c in (x["last"]["mean_principal_curvatures"] or []))
+        rows.append(f"| {name} | {summary[mode]['wall_time']['median']:.0f} | {summary[mode]['cpu_time']['median']:.0f} | "
+                    f"{x['steps']} | {x['factorizations']} | {x['solves']} | {its} | {x['k_median']}, {x['k_max']} | "
+                    f"{curv} |")
+    ratios = ", ".join(f"{r:.2f}" for r in summary["cpu_ratio_per_pair"])
+    m = C.machine_info()
+    return "\n".join([
+        f"`{CASE}` with `--set {SETS[0]}` and the keyframes to t = 1.6, {repeats} pair(s) of runs alternating in one "
+        f"invocation at `nice -n {NICE}` on {C.machine_line(m)}:", "", *rows, "",
+        f"CPU time of the identity over GMRES, pair by pair: {ratios}. The solves with `A` are counted in the run "
+        "(the identity: `k` per factorisation and one per solve); the steps and the last state agree to the "
+        "digits shown where the two solve the same systems to rounding."])
 
 
 if __name__ == "__main__":
