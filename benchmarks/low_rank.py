@@ -126,8 +126,7 @@ def block(runs: list[dict], summary: dict, repeats: int) -> str:
         f"`{CASE}` with `--set {SETS[0]}` and the keyframes to t = 1.6, {repeats} pair(s) of runs alternating in one "
         f"invocation at `nice -n {NICE}` on {C.machine_line(m)}:", "", *rows, "",
         f"CPU time of the identity over GMRES, pair by pair: {ratios}. The solves with `A` are counted in the run "
-        "(the identity: `k` per factorisation and one per solve); the steps and the last state agree to the "
-        "digits shown where the two solve the same systems to rounding."])
+        "(the identity: `k` per factorisation and one per solve)."])
 
 
 if __name__ == "__main__":
