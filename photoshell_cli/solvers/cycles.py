@@ -22,7 +22,8 @@ c_j``; the **amplitude** of any observable over a cycle is its ``max - min`` the
 extremum refined by the parabola through the sample and its two neighbours.
 
 **The verdict** (:class:`Verdict`) is taken on the **lead** observable: the one given, or
-else, among those with two cycles or more whose last amplitude is above the floor, the one
+else, among those with two cycles or more whose last amplitude is above the floor (and among
+them those whose last ``settle`` periods agree within the tolerance, where any do), the one
 with the longest recent period (a harmonic of the motion, such as the height of a
 symmetric shape that rises twice per turn, crosses its mean more often, never less) and,
 among those within ``tolerance`` of it, the largest amplitude relative to its size. With
@@ -46,8 +47,11 @@ among those within ``tolerance`` of it, the largest amplitude relative to its si
 ``"steady"``       no oscillation: fewer than two cycles above the floor (a steady
                    approach, an oscillation that died out below it, or one not begun yet).
 
-The **floor** of an observable is ``floor`` times its largest ``|x|`` since the detector
-started: below it a wobble is round-off of a constant.
+The **floor** of an observable is ``floor`` times its **scale**, the largest ``|x|`` since the
+detector started: below it a wobble is round-off of a constant. The components of one vector
+(``name[i]``) share a scale, their vector's largest component: a component that is zero by
+symmetry (the raised centroid's y on a strip symmetric about y = 0) is round-off, not an
+oscillation, though its own values wobble by 100 %.
 
 A ``load`` that changes between two steps (the schedule ramps) starts the observation
 again: a cycle is a property of one constant load. The first ``"cycle"`` verdict of a
@@ -297,6 +301,14 @@ class CycleDetector:
         return rose
 
     # -- the analysis ----------------------------------------------------------------
+    def _scale_of(self, name) -> float:
+        """``name``'s scale (module doc): its own largest ``|x|``, or its vector's (``name[i]``)."""
+        stem = name.partition("[")[0] if name.endswith("]") else None
+        if stem is None:
+            return self._scale.get(name, 0.0)
+        return max((v for k, v in self._scale.items() if k.partition("[")[0] == stem and k.endswith("]")),
+                   default=0.0)
+
     def _series(self, name):
         t, x = np.asarray(self._t), np.asarray(self._x[name])
         ok = np.isfinite(x)
@@ -311,7 +323,7 @@ class CycleDetector:
             times = crossings(t, x)
             if len(times) >= 2:
                 self._period[name] = float(times[-1] - times[-2])
-            if len(times) >= 3 and extent(t, x, times[-2], times[-1]) > self.floor * self._scale.get(name, 0.0):
+            if len(times) >= 3 and extent(t, x, times[-2], times[-1]) > self.floor * self._scale_of(name):
                 out[name] = times
         return out
 
@@ -323,13 +335,20 @@ class CycleDetector:
 
         def recent(name):
             return float(np.mean(np.diff(found[name])[-self.settle:]))
-        longest = max(recent(name) for name in found)
-        near = [name for name in found if recent(name) >= (1.0 - self.tolerance) * longest]
+
+        def regular(name):
+            p = np.diff(found[name])[-self.settle:]
+            return len(p) == self.settle and float(np.max(np.abs(np.diff(p)) / p[1:], initial=0.0)) <= self.tolerance
+        # the fundamental among the observables whose last periods agree (an observable that
+        # crosses its mean once or twice a cycle, by turns, has irregular periods), else among all
+        pool = [name for name in found if regular(name)] or list(found)
+        longest = max(recent(name) for name in pool)
+        near = [name for name in pool if recent(name) >= (1.0 - self.tolerance) * longest]
 
         def relative(name):
             t, x = self._series(name)
             times = found[name]
-            return extent(t, x, times[-2], times[-1]) / max(self._scale[name], 1e-300)
+            return extent(t, x, times[-2], times[-1]) / max(self._scale_of(name), 1e-300)
         return max(near, key=relative)
 
     def _judge(self) -> Verdict:
@@ -362,7 +381,7 @@ class CycleDetector:
                 change = max(change, float(np.max(np.abs(np.diff(a)) / a[1:])),
                              float(np.max(np.abs(np.diff(means)) / a[1:])))
             else:  # it does not: constant within the tolerance over the last cycle
-                change = max(change, float(a[-1]) / max(self._scale.get(name, 0.0), 1e-300))
+                change = max(change, float(a[-1]) / max(self._scale_of(name), 1e-300))
         ratios = A[span][1:] / A[span][:-1]
         limit = math.nan
         if n >= 3:

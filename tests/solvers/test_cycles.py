@@ -114,6 +114,31 @@ def test_the_lead_is_the_fundamental_not_a_harmonic():
         pytest.approx(0.5, rel=1e-5)
 
 
+def test_a_vector_component_zero_by_symmetry_is_round_off_not_a_cycle():
+    """A vector ``c[i]`` whose y component is rounding noise about 0 (1e-17, as the raised
+    centroid's on a strip symmetric about y = 0): by its own scale the noise is 100 %, by its
+    vector's it is nothing. The motion settles on x's period, the noise constant."""
+    rng = np.random.default_rng(2)
+    d = CycleDetector()
+    v = feed(d, np.arange(0.0, 8.0, 0.01), {"c[0]": lambda t: 0.1 * math.sin(2 * math.pi * t / 1.5),
+                                            "c[1]": lambda t: 1e-17 * rng.standard_normal(),
+                                            "c[2]": lambda t: 0.2})[-1]
+    assert v.kind == CYCLE and v.observable == "c[0]" and v.period == pytest.approx(1.5, rel=1e-4)
+
+
+def test_an_observable_whose_crossings_alternate_does_not_lead():
+    """``a`` crosses its mean once in one period of the motion and twice in the next (its
+    periods 2, 1, 1 by turns: irregular, and its recent mean the longest); ``z`` crosses once a
+    period 1.3 (regular). The regular one leads, and the cycle settles on its period."""
+    def a(t):
+        k = int(t // 2.6)
+        s = t - 2.6 * k
+        return math.sin(2 * math.pi * s / 2.6) if k % 2 else math.sin(2 * math.pi * s / 1.3)
+    d = CycleDetector(tolerance=0.05)
+    v = feed(d, np.arange(0.0, 30.0, 0.005), {"a": a, "z": lambda t: math.cos(2 * math.pi * t / 1.3)})[-1]
+    assert v.observable == "z" and v.period == pytest.approx(1.3, rel=1e-4)
+
+
 def test_a_change_of_load_starts_again_and_each_stretch_has_its_cycle():
     """Period 1 under the load 1 up to t = 10, then 0.7 under the load 2: two records."""
     d = CycleDetector()
