@@ -339,7 +339,10 @@ def strip_boundary(res: dict) -> dict:
     for name in STRIP_TIMES:
         r = res.get(name) or {}
         if r.get("last"):
-            runs.append({"psi": 65.0, "intensity": r["last"]["intensity"], "motion": r.get("motion"),
+            # a run that snapped under the lamp is snapping, whatever the detector has seen yet
+            snapped = len((r.get("snaps") or [])[1:])
+            runs.append({"psi": 65.0, "intensity": r["last"]["intensity"],
+                         "motion": f"snapping ({snapped} snaps)" if snapped else r.get("motion"),
                          "status": r.get("status"), "factorizations": r.get("factorizations"),
                          "wall_time": r.get("wall_time"), "time": r["last"].get("time")})
     return {"curve": fc[0] if fc else None, "ends": ends, "runs": runs}
@@ -356,12 +359,12 @@ def draw_strip_boundary(res: dict) -> Path | None:
         fold = e["what"] == "fold"
         ax.plot(e["psi"], e["intensity"], linestyle="none", marker="s" if fold else "D", ms=7, mfc="none",
                 color="C2" if fold else "C4", label=f"path: {e['what']}")
-    styles = {"oscillating": dict(marker="o", color="C0", label="time run: snapping to and fro"),
-              "cycle": dict(marker="o", color="C0", label="time run: limit cycle"),
+    styles = {"snapping": dict(marker="o", color="C0", label="time run: snapping to and fro"),
               "steady": dict(marker="x", color="0.3", label="time run: at rest")}
     for r in b["runs"]:
+        kind = "snapping" if str(r["motion"]).startswith("snapping") else r["motion"]
         ax.plot(r["psi"], r["intensity"], linestyle="none", ms=8,
-                **styles.get(r["motion"], dict(marker=".", color="0.6", label=f"time run: {r['motion']}")))
+                **styles.get(kind, dict(marker=".", color="0.6", label=f"time run: {r['motion']}")))
     handles, labels = ax.get_legend_handles_labels()
     keep = dict(zip(labels, handles))
     ax.legend(keep.values(), keep.keys(), fontsize=7)
