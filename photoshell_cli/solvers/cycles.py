@@ -45,7 +45,9 @@ among those within ``tolerance`` of it, the largest amplitude relative to its si
 ``"oscillating"``  any other motion with two cycles or more (not settled yet), and any with
                    fewer than ``settle + 1`` (too few to judge);
 ``"steady"``       no oscillation: fewer than two cycles above the floor (a steady
-                   approach, an oscillation that died out below it, or one not begun yet).
+                   approach, an oscillation that died out below it, or one not begun yet),
+                   or none for the last :data:`STALE` periods of the lead (a transient's
+                   ringing, at rest since).
 
 The **floor** of an observable is ``floor`` times its **scale**, the largest ``|x|`` since the
 detector started: below it a wobble is round-off of a constant. The components of one vector
@@ -96,6 +98,9 @@ CROSSING_PASSES = 2
 #: Steps between two analyses at most (module doc: a cycle can only end where an observable
 #: rises through its mean, and each step checks that at once).
 JUDGE_EVERY = 16
+#: A lead whose last crossing is this many of its periods before the last step oscillates no
+#: more: the verdict is steady (a transient's cycles, the motion at rest since).
+STALE = 3.0
 #: Two loads within this relative difference are the same (the load held constant).
 LOAD_RTOL = 1e-12
 
@@ -359,6 +364,11 @@ class CycleDetector:
             return Verdict(observable=self.observable)
         times = found[lead]
         periods = np.diff(times)
+        if self._t[-1] - times[-1] > STALE * periods[-1]:
+            # the lead has not crossed its mean for STALE of its periods: the oscillation seen is
+            # over (a snap's ringing, long since at rest), not going on
+            self._trim(None)
+            return Verdict(observable=self.observable)
         amplitudes = {}  # each observable's amplitude over each cycle of the lead
         for name in self._x:
             t, x = self._series(name)

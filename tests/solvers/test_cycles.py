@@ -139,6 +139,17 @@ def test_an_observable_whose_crossings_alternate_does_not_lead():
     assert v.observable == "z" and v.period == pytest.approx(1.3, rel=1e-4)
 
 
+def test_ringing_long_over_is_steady():
+    """Four cycles of ringing (period 1) and then rest for 20 periods: steady at the end, though
+    judged while it rang it was a cycle."""
+    def ring(t):
+        return math.sin(2 * math.pi * t) * (t < 4.5) + 0.1
+    d = CycleDetector()
+    v = feed(d, np.arange(0.0, 25.0, 0.01), {"x": ring})
+    assert v[-1].kind == STEADY
+    assert any(w.kind == CYCLE for w in v[:460])
+
+
 def test_a_change_of_load_starts_again_and_each_stretch_has_its_cycle():
     """Period 1 under the load 1 up to t = 10, then 0.7 under the load 2: two records."""
     d = CycleDetector()
