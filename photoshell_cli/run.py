@@ -228,9 +228,9 @@ def onset_curve(case, problem, follower, options, writer) -> None:
     wall = float(sum(h.wall_time for h in halves))
     if what == "hopf":
         bt = next((h.bogdanov_takens for h in halves if h.bogdanov_takens is not None), None)
-        merged = hp.HopfCurveResult(points, stop, note, bt, wall).record()
+        merged = hp.HopfCurveResult(points, stop, note, wall_time=wall, bogdanov_takens=bt).record()
     else:
-        merged = fd.FoldCurveResult(points, stop, note, wall).record()
+        merged = fd.FoldCurveResult(points, stop, note, wall_time=wall).record()
     merged.parameter_name = f"light.{name}"
     if writer.reporter is not None and hasattr(writer.reporter, "event"):
         writer.reporter.event(describe_bifurcation(merged.to_dict(writer.describe)))

@@ -54,6 +54,11 @@ class Record:
                     out[stem + key] = v
         return _clean(out)
 
+    def as_dict(self) -> dict:
+        """The fields as a plain JSON-safe dict with the ``kind``, without the loads'
+        descriptions (:meth:`Record.to_dict` adds those)."""
+        return _clean({"kind": self.kind, **{f.name: getattr(self, f.name) for f in fields(self)}})
+
 
 @dataclass
 class LossOfStability(Record):
@@ -195,11 +200,6 @@ class HopfCurve(Record):
     wall_time: float = 0.0
     time_fields: ClassVar[tuple] = ("time", "bogdanov_takens_time")
 
-    def as_dict(self) -> dict:
-        """The fields as a plain JSON-safe dict with the ``kind``, without the loads'
-        descriptions (:meth:`Record.to_dict` adds those)."""
-        return _clean({"kind": self.kind, **{f.name: getattr(self, f.name) for f in fields(self)}})
-
 
 @dataclass
 class FoldCurve(Record):
@@ -231,11 +231,6 @@ class FoldCurve(Record):
     total_factorizations: int = 0
     wall_time: float = 0.0
     time_fields: ClassVar[tuple] = ("time",)
-
-    def as_dict(self) -> dict:
-        """The fields as a plain JSON-safe dict with the ``kind``, without the loads'
-        descriptions (:meth:`Record.to_dict` adds those)."""
-        return _clean({"kind": self.kind, **{f.name: getattr(self, f.name) for f in fields(self)}})
 
 
 @dataclass

@@ -94,6 +94,8 @@ from ..newton import NewtonOptions
 from ..problem import hessian_matrix
 from ..records import FoldCurve
 from ..unsymmetric import make_unsymmetric_solver
+from .curves import CurveResult
+from .curves import normalised as _normalised
 from .hopf import CurveOptions
 from .steps import StepControl
 
@@ -189,25 +191,8 @@ class FoldPoint:
 
 
 @dataclass
-class FoldCurveResult:
-    """A fold followed in ``p``: its points (the start's first) and why it stopped."""
-
-    points: list
-    stop: str
-    note: str
-    wall_time: float = 0.0
-
-    @property
-    def parameters(self) -> np.ndarray:
-        return np.array([q.parameter for q in self.points])
-
-    @property
-    def times(self) -> np.ndarray:
-        return np.array([q.time for q in self.points])
-
-    def total(self, name: str):
-        """A cost summed over the points (:meth:`FoldPoint.costs`' names)."""
-        return sum(getattr(q, name) for q in self.points)
+class FoldCurveResult(CurveResult):
+    """A fold followed in ``p`` (:class:`.curves.CurveResult`)."""
 
     def record(self) -> FoldCurve:
         """The curve as a :class:`..records.FoldCurve` (what the output layer writes)."""
@@ -220,11 +205,6 @@ class FoldCurveResult:
             wall_times=[float(q.wall_time) for q in pts], cuts=[q.cuts for q in pts], stop=self.stop,
             note=self.note, total_factorizations=int(self.total("factorizations")),
             wall_time=float(self.wall_time))
-
-
-def _normalised(x):
-    n = float(np.linalg.norm(x))
-    return x / n if n > 0.0 else x
 
 
 class _Failed(Exception):
@@ -457,4 +437,4 @@ def follow_fold(family, p_range: tuple, start: FoldStart, options: FoldOptions,
         points.append(point)
         s = s_next
         h = steps.after(taken, dh, it, cuts)
-    return FoldCurveResult(points, stop, note, _time.perf_counter() - clock)
+    return FoldCurveResult(points, stop, note, wall_time=_time.perf_counter() - clock)

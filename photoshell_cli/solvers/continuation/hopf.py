@@ -132,6 +132,8 @@ from ..newton import NewtonOptions, solve
 from ..problem import hessian_matrix
 from ..records import HopfCurve
 from ..unsymmetric import make_unsymmetric_solver
+from .curves import CurveResult
+from .curves import normalised as _normalised
 from .steps import StepControl
 
 #: Newton steps on ``(t, omega)`` below this (relative: module doc) end the iteration.
@@ -258,31 +260,15 @@ class HopfPoint:
 
 
 @dataclass
-class HopfCurveResult:
-    """A Hopf point followed in ``p``: its points (the start's first), why it stopped, and the
-    Bogdanov-Takens point it stopped at (``(p, t)``, None elsewhere)."""
+class HopfCurveResult(CurveResult):
+    """A Hopf point followed in ``p`` (:class:`.curves.CurveResult`), and the Bogdanov-Takens
+    point it stopped at (``(p, t)``, None elsewhere)."""
 
-    points: list
-    stop: str
-    note: str
     bogdanov_takens: tuple | None = None
-    wall_time: float = 0.0
-
-    @property
-    def parameters(self) -> np.ndarray:
-        return np.array([q.parameter for q in self.points])
-
-    @property
-    def times(self) -> np.ndarray:
-        return np.array([q.time for q in self.points])
 
     @property
     def frequencies(self) -> np.ndarray:
         return np.array([q.frequency for q in self.points])
-
-    def total(self, name: str):
-        """A cost summed over the points (:meth:`HopfPoint.costs`' names)."""
-        return sum(getattr(q, name) for q in self.points)
 
     def record(self) -> HopfCurve:
         """The curve as a :class:`..records.HopfCurve` (what the output layer writes)."""
@@ -370,11 +356,6 @@ class ShiftedFactor:
             U, V = self.low_rank
             s += float(np.max(np.abs(V) @ np.abs(U).sum(axis=0)))
         return s
-
-
-def _normalised(x):
-    n = float(np.linalg.norm(x))
-    return x / n if n > 0.0 else x
 
 
 # -- locating a point -------------------------------------------------------------------------
@@ -706,7 +687,7 @@ def follow_hopf(family, p_range: tuple, start: HopfStart, options: HopfOptions,
                     f"{omega_max:.6g}: a Bogdanov-Takens point near p = {bt[0]:.12g}, load {bt[1]:.12g} "
                     "(omega^2 extrapolated to zero)")
             break
-    return HopfCurveResult(points, stop, note, bt, _time.perf_counter() - clock)
+    return HopfCurveResult(points, stop, note, wall_time=_time.perf_counter() - clock, bogdanov_takens=bt)
 
 
 def _bt_estimate(points) -> tuple[float, float]:
