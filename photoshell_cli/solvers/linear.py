@@ -914,17 +914,16 @@ class LowRank:
         if beta == 0.0:
             return np.zeros_like(b)
         m = self.k + 1
-        Q = np.empty((m + 1, b.size))
-        Z = np.empty((m, b.size))
+        # the basis grows with the iterations (a few, against the k + 1 it may need at most)
+        Q, Z = [b / beta], []
         H = np.zeros((m + 1, m))
-        Q[0] = b / beta
         e1 = np.zeros(m + 1)
         e1[0] = beta
         for j in range(m):
             z = np.asarray(solve(Q[j]), float).reshape(b.shape)
             self.solves += 1
             self.iterations += 1
-            Z[j] = z
+            Z.append(z)
             w = Q[j] + U @ (V.T @ z)
             for i in range(j + 1):          # modified Gram-Schmidt, twice (reorthogonalised)
                 h = Q[i] @ w
@@ -938,8 +937,8 @@ class LowRank:
             c, *_ = np.linalg.lstsq(H[: j + 2, : j + 1], e1[: j + 2], rcond=None)
             residual = float(np.linalg.norm(H[: j + 2, : j + 1] @ c - e1[: j + 2]))
             if residual <= GMRES_TOLERANCE * beta or H[j + 1, j] <= 1e-300:
-                return Z[: j + 1].T @ c
-            Q[j + 1] = w / H[j + 1, j]
+                return np.asarray(Z).T @ c
+            Q.append(w / H[j + 1, j])
         return None
 
 
