@@ -67,8 +67,8 @@ SCENES = {
         f"{{time=1.5,intensity={i}.0,psi=65.0,theta=0.0}},{{time={end},intensity={i}.0,psi=65.0,theta=0.0}}]",))
        # below the fold: to 30 s (does it settle?); above it: to 7 s, a period of snaps after the first
        for i, end in ((6, "30.0"), (7, "7.0"), (10, "7.0"))},
-    # the strip at 3000 vertices (the speed item): stopped after an hour (STOP_AFTER), its cost
-    # to there against the 600-vertex run's over the same stretch
+    # the strip at 3000 vertices (the speed item): run to t = 7, a period of snaps after the
+    # first, its cost against the 600-vertex run's over the same stretch
     "strip_period_3000": ("cases/strip_waves.toml", ("mesh.nodes=3000", (
         "light.keyframes=[{time=0.0,intensity=0.0,psi=65.0,theta=0.0},{time=1.0,intensity=0.0,psi=65.0,theta=0.0},"
         "{time=1.5,intensity=8.0,psi=65.0,theta=0.0},{time=7.0,intensity=8.0,psi=65.0,theta=0.0}]"))),
@@ -86,10 +86,7 @@ SCENES = {
 #: after the step it is in, marked interrupted): the path at psi = 55 loses stability
 #: mechanically and then crawls (steps of 1e-5 in schedule time, some 700 factorisations
 #: each), which says all it has to say within this time
-STOP_AFTER = {"strip_steady_psi55": 400.0,
-              # one period at 3000 vertices costs more than a working session (docs/oscillation.md):
-              # the run is stopped and its cost to there compared with the 600-vertex run's
-              "strip_period_3000": 3600.0}
+STOP_AFTER = {"strip_steady_psi55": 400.0}
 
 
 def folder(scene: str) -> Path:
