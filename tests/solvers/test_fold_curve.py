@@ -11,7 +11,7 @@ from toys import CuspFold, DriftingFold, Steady, options
 from photoshell_cli.errors import ConvergenceError
 from photoshell_cli.solvers import records
 from photoshell_cli.solvers.continuation import fold as fd
-from photoshell_cli.solvers.continuation.hopf import CurveOptions
+from photoshell_cli.solvers.continuation.curves import CurveOptions
 from photoshell_cli.solvers.problem import hessian_matrix
 
 #: What the tests ask of every point of a curve, in load and in state.

@@ -69,7 +69,7 @@ point at ``p + h`` is corrected from the secant through the last two points in `
 (the first step: from the start itself), with the last point's modes as its borders; ``h``
 grows by ``grow`` after an easy point up to ``max_step``, is halved when the correction fails
 (down to ``min_step``, at most ``max_cuts`` times), and lands on the range's end. A correction
-whose mode has turned away from the last one (``|c^T v| <`` :data:`MODE_OVERLAP`) has jumped
+whose mode has turned away from the last one (``|c^T v| <`` :data:`.curves.MODE_OVERLAP`) has jumped
 to another fold, and counts as failed. A **cusp** ends a fold curve: two folds meet and
 vanish (the states' curvature at the fold, ``w^T F_uu[v, v]``, goes to zero), and past it in
 ``p`` there is no fold to correct to: the curve stops with ``"correction_failed"``. The other ends
@@ -84,7 +84,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -94,10 +94,8 @@ from ..newton import NewtonOptions
 from ..problem import hessian_matrix
 from ..records import FoldCurve
 from ..unsymmetric import make_unsymmetric_solver
-from .curves import CurveResult
+from .curves import CurveOptions, CurvePoint, CurveResult, follow, secant
 from .curves import normalised as _normalised
-from .hopf import CurveOptions
-from .steps import StepControl
 
 #: Newton steps on ``(u, t)`` below this (relative: module doc) end the iteration.
 TOLERANCE = 1e-10
@@ -116,10 +114,6 @@ FREE_ITERATIONS = 3
 #: ...unless the step before it was already below this (relative): the iteration has reached the
 #: accuracy of the states it solves, and is converged there.
 NOISE_FLOOR = 1e-7
-#: A corrected point whose mode has ``|c^T v|`` below this against the last one has jumped.
-MODE_OVERLAP = 0.3
-#: Points of a curve at most.
-MAX_POINTS = 2000
 #: The stop reasons of a curve (module doc).
 STOPS = ("end", "correction_failed", "max_points")
 
@@ -157,37 +151,15 @@ class FoldStart:
         return cls(float(record.time), np.asarray(state, float), getattr(record, "mode", None))
 
 
-@dataclass
-class FoldPoint:
-    """A located fold, and what locating it cost."""
+@dataclass(kw_only=True)
+class FoldPoint(CurvePoint):
+    """A located fold, and what locating it cost (:class:`.curves.CurvePoint`: ``mode`` ``v``,
+    ``J v = 0``, and ``adjoint`` ``w``, ``J^T w = 0``; ``residual`` ``|g| / ||J||_1``;
+    ``iterations`` of Newton on ``(u, t)``; ``history`` ``(t, |g| / ||J||_1, state residual)``
+    at each iteration)."""
 
-    time: float
-    #: (n,) the state at the fold
-    state: np.ndarray
-    #: (n,) the critical mode ``v`` (``J v = 0``) and the adjoint ``w`` (``J^T w = 0``), unit 2-norm
-    mode: np.ndarray
-    adjoint: np.ndarray
-    #: ``|g| / ||J||_1``: the bordered system's value against the matrix's scale
-    residual: float
-    #: the state's relative residual ``||F|| / ||force_scale||``
-    state_residual: float
     #: ``|w^T dF/dt| / (||w|| ||dF/dt||)``: how much the load moves the mode (0 at a branch point)
     load_alignment: float = math.nan
-    #: Newton iterations on ``(u, t)``, real factorisations, evaluations, wall time (s); a curve
-    #: point's include its failed tries
-    iterations: int = 0
-    factorizations: int = 0
-    evaluations: int = 0
-    wall_time: float = 0.0
-    #: the second parameter (on a curve), the failed tries before it, the p-step taken
-    parameter: float | None = None
-    cuts: int = 0
-    step: float = 0.0
-    #: ``(t, |g| / ||J||_1, state residual)`` at each iteration
-    history: list = field(default_factory=list)
-
-    def costs(self) -> dict:
-        return {k: getattr(self, k) for k in ("iterations", "factorizations", "evaluations", "wall_time")}
 
 
 @dataclass
@@ -366,75 +338,49 @@ def locate_fold(problem, start: FoldStart, options: FoldOptions) -> FoldPoint:
     return loc.point(solved, it, history, _time.perf_counter() - clock)
 
 
+class _FoldCorrector:
+    """The fold as :func:`.curves.follow` corrects it (:class:`.curves.Corrector`)."""
+
+    kind = "fold"
+    failure_hint = "a cusp, where two folds meet and end, or a fold of the curve in p"
+
+    def __init__(self, options: FoldOptions):
+        self.options = options
+
+    def locate(self, problem, start: FoldStart) -> FoldPoint:
+        return locate_fold(problem, start, self.options)
+
+    def correct(self, problem, last, prev, r, borders):
+        if prev is None:
+            t_pred, u_pred = last.time, last.state
+        else:
+            t_pred, u_pred = secant(last.time, prev.time, r), secant(last.state, prev.state, r)
+        loc = _Locator(problem, self.options)
+        try:
+            solved, it, history = loc.locate(t_pred, u_pred, borders=borders)
+        except _Failed as exc:
+            return None, str(exc), {"factorizations": loc.factor.count, "evaluations": loc.evaluations}
+        point = loc.point(solved, it, history, 0.0)
+        return point, "", {"factorizations": point.factorizations, "evaluations": point.evaluations}
+
+    def reach(self, last, prev, sign) -> float:
+        return math.inf
+
+    def reach_stop(self, points):   # never: the reach is unbounded
+        raise AssertionError("a fold curve's steps have no reach")
+
+    def finished(self, points):
+        return None
+
+
 def follow_fold(family, p_range: tuple, start: FoldStart, options: FoldOptions,
                 curve: CurveOptions) -> FoldCurveResult:
     """Follow the fold of ``family(p)`` from ``start`` (near a fold at ``p = p_range[0]``)
-    toward ``p_range[1]`` (either way) by natural-parameter continuation (module doc). The
-    start is located first: :class:`~photoshell_cli.errors.ConvergenceError` when it is not
-    near a fold. Later failures end the curve (its ``stop``, one of :data:`STOPS`, and
-    ``note``). ``curve``'s Bogdanov-Takens fields are not used."""
+    toward ``p_range[1]`` (either way) by natural-parameter continuation (module doc,
+    :func:`.curves.follow`). The start is located first:
+    :class:`~photoshell_cli.errors.ConvergenceError` when it is not near a fold. Later failures
+    end the curve (its ``stop``, one of :data:`STOPS`, and ``note``). ``curve``'s
+    Bogdanov-Takens fields are not used."""
     clock = _time.perf_counter()
-    p0, p1 = float(p_range[0]), float(p_range[1])
-    sign = 1.0 if p1 >= p0 else -1.0
-    span = abs(p1 - p0)
-    first = locate_fold(family(p0), start, options)
-    first.parameter = p0
-    points = [first]
-    steps = StepControl(curve, start=0.0, end=span, grid=False, stretch=0.25, span_floor=max(span, 1e-300))
-    s, h = 0.0, curve.step
-    stop, note = "end", f"reached the end of the range at p = {p1:.12g}"
-    while not steps.done(s):
-        if len(points) >= curve.max_points:
-            stop, note = "max_points", f"stopped after {curve.max_points} points (curve.max_points)"
-            break
-        last = points[-1]
-        prev = points[-2] if len(points) > 1 else None
-        borders = (last.adjoint, last.mode)
-        tries_f = tries_e = cuts = 0
-        tries_clock = _time.perf_counter()
-        why, point = "", None
-        while True:
-            dh = h
-            s_next = steps.land(s, dh)
-            taken = s_next - s
-            p = p0 + sign * s_next
-            if prev is None:
-                t_pred, u_pred = last.time, last.state
-            else:
-                r = taken / (sign * (last.parameter - prev.parameter))
-                t_pred = last.time + r * (last.time - prev.time)
-                u_pred = last.state + r * (last.state - prev.state)
-            loc = _Locator(family(p), options)
-            try:
-                solved, it, history = loc.locate(t_pred, u_pred, borders=borders)
-                overlap = abs(float(borders[1] @ _normalised(solved.v)))
-                if overlap < MODE_OVERLAP:
-                    raise _Failed(f"the mode turned away from the last point's (overlap {overlap:.3g}): "
-                                  "the correction jumped to another fold")
-            except _Failed as exc:
-                tries_f += loc.factor.count
-                tries_e += loc.evaluations
-                cuts += 1
-                h = 0.5 * dh
-                if steps.exhausted(cuts, h):
-                    why = str(exc)
-                    break
-                continue
-            point = loc.point(solved, it, history, 0.0)
-            point.factorizations += tries_f
-            point.evaluations += tries_e
-            point.wall_time = _time.perf_counter() - tries_clock
-            point.parameter, point.cuts, point.step = p, cuts, sign * taken
-            break
-        if point is None:
-            last.factorizations += tries_f   # the failed tries' costs: on the curve's last point
-            last.evaluations += tries_e
-            last.wall_time += _time.perf_counter() - tries_clock
-            stop = "correction_failed"
-            note = (f"no correction at p = {p:.12g} after {cuts} cuts (last step {dh:.3g}): {why} (a cusp, "
-                    "where two folds meet and end, or a fold of the curve in p)")
-            break
-        points.append(point)
-        s = s_next
-        h = steps.after(taken, dh, it, cuts)
+    points, stop, note = follow(family, p_range, start, _FoldCorrector(options), curve)
     return FoldCurveResult(points, stop, note, wall_time=_time.perf_counter() - clock)

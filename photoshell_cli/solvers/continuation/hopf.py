@@ -92,7 +92,7 @@ grows by ``grow`` after an easy point (at most ``easy_iterations`` iterations, n
 ``max_step``; it is halved when the correction fails, down to ``min_step`` and at most
 ``max_cuts`` times; and a step that ends within a quarter of itself of the range's end lands
 on it. A correction whose mode has turned away from the last one (``|c^H v| <``
-:data:`MODE_OVERLAP`) has jumped to another pair, and counts as failed.
+:data:`.curves.MODE_OVERLAP`) has jumped to another pair, and counts as failed.
 
 A **Bogdanov-Takens point** ends a Hopf curve: the pair meets at zero in a Jordan block. There
 ``omega`` falls like ``sqrt(p_BT - p)`` while ``omega^2`` passes smoothly through zero
@@ -122,7 +122,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -132,9 +132,8 @@ from ..newton import NewtonOptions, solve
 from ..problem import hessian_matrix
 from ..records import HopfCurve
 from ..unsymmetric import make_unsymmetric_solver
-from .curves import CurveResult
+from .curves import CurveOptions, CurvePoint, CurveResult, follow, secant
 from .curves import normalised as _normalised
-from .steps import StepControl
 
 #: Newton steps on ``(t, omega)`` below this (relative: module doc) end the iteration.
 TOLERANCE = 1e-10
@@ -154,17 +153,6 @@ CONTRACTION = 1.0
 NOISE_FLOOR = 1e-7
 #: Halvings of a Newton step on ``(t, omega)`` whose steady state cannot be solved.
 STATE_HALVINGS = 4
-#: A corrected point whose mode has ``|c^H v|`` below this against the last one has jumped.
-MODE_OVERLAP = 0.3
-#: A step may lower the predicted frequency to this fraction of the last one, at most.
-BT_APPROACH = 0.5
-#: The curve ends at a Bogdanov-Takens point once the frequency is below this fraction of
-#: the largest on the curve.
-BT_FREQUENCY = 1e-3
-#: Points of a curve at most.
-MAX_POINTS = 2000
-#: The p-step rule's defaults (the path follower's, solvers/continuation/steps.py).
-GROW, EASY_ITERATIONS, MAX_CUTS = 1.5, 4, 12
 #: The stop reasons of a curve (module doc).
 STOPS = ("end", "bogdanov_takens", "correction_failed", "max_points")
 
@@ -180,22 +168,6 @@ class HopfOptions:
     max_iterations: int = MAX_ITERATIONS
     time_difference: float = TIME_DIFFERENCE
     solver: str = "superlu"
-
-
-@dataclass(frozen=True)
-class CurveOptions:
-    """How a Hopf point is followed in ``p`` (module doc): the p-steps (as the path
-    follower's, :class:`.steps.StepControl`) and the approach to a Bogdanov-Takens point."""
-
-    step: float
-    min_step: float
-    max_step: float
-    grow: float = GROW
-    easy_iterations: int = EASY_ITERATIONS
-    max_cuts: int = MAX_CUTS
-    bt_approach: float = BT_APPROACH
-    bt_frequency: float = BT_FREQUENCY
-    max_points: int = MAX_POINTS
 
 
 @dataclass
@@ -221,42 +193,23 @@ class HopfStart:
                    getattr(record, "mode", None))
 
 
-@dataclass
-class HopfPoint:
-    """A located Hopf point, and what locating it cost."""
+@dataclass(kw_only=True)
+class HopfPoint(CurvePoint):
+    """A located Hopf point, and what locating it cost (:class:`.curves.CurvePoint`: ``state``
+    the steady state at ``time``; ``mode`` complex, the critical mode ``v``, ``(J - i omega B)
+    v = 0``, and ``adjoint`` ``w``, ``(J - i omega B)^H w = 0``; ``residual`` ``|g| /
+    ||A||_1``; ``iterations`` of Newton on ``(t, omega)``, each one complex factorisation;
+    ``evaluations`` counts ``evaluate`` and ``relaxation`` calls; ``history`` ``(t, omega,
+    |g| / ||A||_1)`` at each iteration)."""
 
-    time: float
     frequency: float
-    #: (n,) the steady state at ``time``, its tangent ``du/dt``
-    state: np.ndarray
+    #: (n,) the steady state's tangent ``du/dt``
     tangent: np.ndarray
-    #: (n,) complex: the critical mode ``v`` (``(J - i omega B) v = 0``, unit 2-norm) and the
-    #: adjoint ``w`` (``(J - i omega B)^H w = 0``, unit 2-norm)
-    mode: np.ndarray
-    adjoint: np.ndarray
-    #: ``|g| / ||A||_1``: the bordered system's value against the matrix's scale
-    residual: float
-    #: the steady state's relative residual ``||F|| / ||force_scale||``
-    state_residual: float
-    #: Newton iterations on ``(t, omega)`` (each one complex factorisation), of the state's
-    #: Newton in all, real and complex factorisations, evaluations (``evaluate`` and
-    #: ``relaxation`` calls), wall time (s); a curve point's include its failed tries
-    iterations: int = 0
+    #: the state's Newton iterations in all, and the complex factorisations
     newton_iterations: int = 0
-    factorizations: int = 0
     complex_factorizations: int = 0
-    evaluations: int = 0
-    wall_time: float = 0.0
-    #: the second parameter (on a curve), the failed tries before it, the p-step taken
-    parameter: float | None = None
-    cuts: int = 0
-    step: float = 0.0
-    #: ``(t, omega, |g| / ||A||_1)`` at each iteration
-    history: list = field(default_factory=list)
 
-    def costs(self) -> dict:
-        return {k: getattr(self, k) for k in ("iterations", "newton_iterations", "factorizations",
-                                              "complex_factorizations", "evaluations", "wall_time")}
+    COSTS = ("newton_iterations", "factorizations", "complex_factorizations", "evaluations")
 
 
 @dataclass
@@ -569,125 +522,77 @@ def locate_hopf(problem, start: HopfStart, options: HopfOptions) -> HopfPoint:
 
 
 # -- following in p ----------------------------------------------------------------------------
-def _secant(x1, x0, r):
-    return x1 + r * (x1 - x0)
+class _HopfCorrector:
+    """The Hopf point as :func:`.curves.follow` corrects it (:class:`.curves.Corrector`): the
+    frequency is predicted as ``omega^2`` on the secant, and a step may not lower it below
+    ``bt_approach`` of the last one; the curve ends at a Bogdanov-Takens point (module doc)."""
 
+    kind = "pair"
+    failure_hint = "a fold of the Hopf curve in p, or a lost steady state"
 
-class _Costs:
-    """What the tries of one curve point cost, failed ones included."""
+    def __init__(self, options: HopfOptions, curve: CurveOptions):
+        self.options, self.curve = options, curve
+        self.bogdanov_takens = None
 
-    def __init__(self):
-        self.newton = self.factorizations = self.complex = self.evaluations = 0
-        self.clock = _time.perf_counter()
+    def locate(self, problem, start: HopfStart) -> HopfPoint:
+        return locate_hopf(problem, start, self.options)
 
-    def add(self, loc: _Locator):
-        self.newton += loc.newton_iterations
-        self.factorizations += loc.factor.count
-        self.complex += loc.complex_factorizations
-        self.evaluations += loc.view.count
+    def correct(self, problem, last, prev, r, borders):
+        if prev is None:
+            t_pred, k_pred, u_pred = last.time, last.frequency**2, last.state
+        else:
+            t_pred = secant(last.time, prev.time, r)
+            k_pred = secant(last.frequency**2, prev.frequency**2, r)
+            u_pred = secant(last.state, prev.state, r)
+        omega_pred = math.sqrt(max(k_pred, (self.curve.bt_approach * last.frequency) ** 2))
+        loc = _Locator(problem, self.options)
+        try:
+            solved, it, history = loc.locate(t_pred, omega_pred, u_pred, borders=borders)
+            point, why = loc.point(solved, it, history, 0.0), ""
+        except _Failed as exc:
+            point, why = None, str(exc)
+        return point, why, {"newton_iterations": loc.newton_iterations, "factorizations": loc.factor.count,
+                            "complex_factorizations": loc.complex_factorizations, "evaluations": loc.view.count}
 
-    def onto(self, point: HopfPoint, *, add=False):
-        """Write the costs onto ``point`` (``add``: to what it holds)."""
-        keep = add
-        point.newton_iterations = self.newton + (point.newton_iterations if keep else 0)
-        point.factorizations = self.factorizations + (point.factorizations if keep else 0)
-        point.complex_factorizations = self.complex + (point.complex_factorizations if keep else 0)
-        point.evaluations = self.evaluations + (point.evaluations if keep else 0)
-        point.wall_time = _time.perf_counter() - self.clock + (point.wall_time if keep else 0.0)
+    def reach(self, last, prev, sign) -> float:
+        """The step that lowers the predicted omega to ``bt_approach`` of the last one (the
+        secant of omega^2 against the distance travelled in p), where it falls."""
+        if prev is None:
+            return math.inf
+        slope = (last.frequency**2 - prev.frequency**2) / (sign * (last.parameter - prev.parameter))
+        return math.inf if slope >= 0.0 else (1.0 - self.curve.bt_approach**2) * last.frequency**2 / -slope
+
+    def reach_stop(self, points):
+        bt = self.bogdanov_takens = _bt_estimate(points)
+        return "bogdanov_takens", (
+            f"the frequency falls toward zero (omega {points[-1].frequency:.3g}) and the approach needs a "
+            f"p-step below the smallest ({self.curve.min_step:g}): a Bogdanov-Takens point near p = "
+            f"{bt[0]:.12g}, load {bt[1]:.12g} (omega^2 extrapolated to zero)")
+
+    def finished(self, points):
+        omega_max = max(q.frequency for q in points)
+        point = points[-1]
+        if point.frequency >= self.curve.bt_frequency * omega_max:
+            return None
+        bt = self.bogdanov_takens = _bt_estimate(points)
+        return "bogdanov_takens", (
+            f"the frequency fell to {point.frequency:.3g}, below {self.curve.bt_frequency:g} of its largest "
+            f"{omega_max:.6g}: a Bogdanov-Takens point near p = {bt[0]:.12g}, load {bt[1]:.12g} "
+            "(omega^2 extrapolated to zero)")
 
 
 def follow_hopf(family, p_range: tuple, start: HopfStart, options: HopfOptions,
                 curve: CurveOptions) -> HopfCurveResult:
     """Follow the Hopf point of ``family(p)`` from ``start`` (near a Hopf point at ``p =
     p_range[0]``) toward ``p_range[1]`` (either way) by natural-parameter continuation (module
-    doc). The start is located first: :class:`~photoshell_cli.errors.ConvergenceError` when it
-    is not near a Hopf point. Later failures end the curve (its ``stop``, one of :data:`STOPS`,
-    and ``note``)."""
+    doc, :func:`.curves.follow`). The start is located first:
+    :class:`~photoshell_cli.errors.ConvergenceError` when it is not near a Hopf point. Later
+    failures end the curve (its ``stop``, one of :data:`STOPS`, and ``note``)."""
     clock = _time.perf_counter()
-    p0, p1 = float(p_range[0]), float(p_range[1])
-    sign = 1.0 if p1 >= p0 else -1.0
-    span = abs(p1 - p0)
-    first = locate_hopf(family(p0), start, options)
-    first.parameter = p0
-    points = [first]
-    steps = StepControl(curve, start=0.0, end=span, grid=False, stretch=0.25, span_floor=max(span, 1e-300))
-    s, h = 0.0, curve.step
-    omega_max = first.frequency
-    stop, note, bt = "end", f"reached the end of the range at p = {p1:.12g}", None
-    while not steps.done(s):
-        if len(points) >= curve.max_points:
-            stop, note = "max_points", f"stopped after {curve.max_points} points (curve.max_points)"
-            break
-        last = points[-1]
-        prev = points[-2] if len(points) > 1 else None
-        borders = (last.adjoint, last.mode)
-        # omega^2 against the distance travelled in p: its secant's slope
-        slope = None if prev is None else \
-            (last.frequency**2 - prev.frequency**2) / (sign * (last.parameter - prev.parameter))
-        costs, cuts, why = _Costs(), 0, ""
-        while True:
-            dh = h
-            if slope is not None and slope < 0.0:
-                # the step that lowers the predicted omega to bt_approach of the last one
-                reach = (1.0 - curve.bt_approach**2) * last.frequency**2 / -slope
-                if reach < curve.min_step:
-                    why = "bt"
-                    break
-                dh = min(dh, reach)
-            s_next = steps.land(s, dh)
-            taken = s_next - s
-            p = p0 + sign * s_next
-            if prev is None:
-                t_pred, k_pred, u_pred = last.time, last.frequency**2, last.state
-            else:
-                r = taken / (sign * (last.parameter - prev.parameter))
-                t_pred = _secant(last.time, prev.time, r)
-                k_pred = _secant(last.frequency**2, prev.frequency**2, r)
-                u_pred = _secant(last.state, prev.state, r)
-            omega_pred = math.sqrt(max(k_pred, (curve.bt_approach * last.frequency) ** 2))
-            loc = _Locator(family(p), options)
-            try:
-                solved, it, history = loc.locate(t_pred, omega_pred, u_pred, borders=borders)
-                overlap = abs(np.vdot(borders[1], _normalised(solved.v)))
-                if overlap < MODE_OVERLAP:
-                    raise _Failed(f"the mode turned away from the last point's (overlap {overlap:.3g}): "
-                                  "the correction jumped to another pair")
-            except _Failed as exc:
-                costs.add(loc)
-                cuts += 1
-                h = 0.5 * dh
-                if steps.exhausted(cuts, h):
-                    why = str(exc)
-                    break
-                continue
-            costs.add(loc)
-            point = loc.point(solved, it, history, 0.0)
-            point.parameter, point.cuts, point.step = p, cuts, sign * taken
-            costs.onto(point)
-            break
-        if why:
-            costs.onto(last, add=True)   # the failed tries' costs: on the curve's last point
-            if why == "bt":
-                stop, bt = "bogdanov_takens", _bt_estimate(points)
-                note = (f"the frequency falls toward zero (omega {last.frequency:.3g}) and the approach needs a "
-                        f"p-step below the smallest ({curve.min_step:g}): a Bogdanov-Takens point near p = "
-                        f"{bt[0]:.12g}, load {bt[1]:.12g} (omega^2 extrapolated to zero)")
-            else:
-                stop = "correction_failed"
-                note = (f"no correction at p = {p:.12g} after {cuts} cuts (last step {dh:.3g}): {why} (a fold of "
-                        "the Hopf curve in p, or a lost steady state)")
-            break
-        points.append(point)
-        s = s_next
-        h = steps.after(taken, dh, it, cuts)
-        omega_max = max(omega_max, point.frequency)
-        if point.frequency < curve.bt_frequency * omega_max:
-            stop, bt = "bogdanov_takens", _bt_estimate(points)
-            note = (f"the frequency fell to {point.frequency:.3g}, below {curve.bt_frequency:g} of its largest "
-                    f"{omega_max:.6g}: a Bogdanov-Takens point near p = {bt[0]:.12g}, load {bt[1]:.12g} "
-                    "(omega^2 extrapolated to zero)")
-            break
-    return HopfCurveResult(points, stop, note, wall_time=_time.perf_counter() - clock, bogdanov_takens=bt)
+    corrector = _HopfCorrector(options, curve)
+    points, stop, note = follow(family, p_range, start, corrector, curve)
+    return HopfCurveResult(points, stop, note, wall_time=_time.perf_counter() - clock,
+                           bogdanov_takens=corrector.bogdanov_takens)
 
 
 def _bt_estimate(points) -> tuple[float, float]:
