@@ -58,6 +58,22 @@ def _grid(P, tri, x0, y0, h, nx, ny):
 
 
 @jit
+def _inside(P, u, v, w, px, py, min_area):
+    """``(inside, s, t)``: whether the projected point ``(px, py)`` lies in the projected
+    triangle ``(u, v, w)`` (one of area at most ``min_area`` holds nothing), and its barycentric
+    coordinates there."""
+    x1, y1 = P[v, 0] - P[u, 0], P[v, 1] - P[u, 1]
+    x2, y2 = P[w, 0] - P[u, 0], P[w, 1] - P[u, 1]
+    det = x1 * y2 - x2 * y1
+    if abs(det) <= min_area:
+        return False, 0.0, 0.0
+    rx, ry = px - P[u, 0], py - P[u, 1]
+    s = (rx * y2 - x2 * ry) / det
+    t = (x1 * ry - rx * y1) / det
+    return not (s < 0.0 or t < 0.0 or s + t > 1.0), s, t
+
+
+@jit
 def _hidden(P, depth, tri, start, items, x0, y0, h, nx, ny, min_area, tol, out):
     F = tri.shape[0]
     for f in range(F):
@@ -74,15 +90,8 @@ def _hidden(P, depth, tri, start, items, x0, y0, h, nx, ny, min_area, tol, out):
             u, v, w = tri[g, 0], tri[g, 1], tri[g, 2]
             if u == a or u == b or u == c or v == a or v == b or v == c or w == a or w == b or w == c:
                 continue
-            x1, y1 = P[v, 0] - P[u, 0], P[v, 1] - P[u, 1]
-            x2, y2 = P[w, 0] - P[u, 0], P[w, 1] - P[u, 1]
-            det = x1 * y2 - x2 * y1
-            if abs(det) <= min_area:
-                continue
-            rx, ry = px - P[u, 0], py - P[u, 1]
-            s = (rx * y2 - x2 * ry) / det
-            t = (x1 * ry - rx * y1) / det
-            if s < 0.0 or t < 0.0 or s + t > 1.0:
+            inside, s, t = _inside(P, u, v, w, px, py, min_area)
+            if not inside:
                 continue
             z = depth[u] + s * (depth[v] - depth[u]) + t * (depth[w] - depth[u])
             if z < pz - tol:
@@ -314,16 +323,7 @@ def _visible(X, P, tri, start, items, x0, y0, h, nx, ny, min_area, m, pv, qv, wi
             g = items[k]
             if g == f:
                 continue
-            u, vv, w = tri[g, 0], tri[g, 1], tri[g, 2]
-            x1, y1 = P[vv, 0] - P[u, 0], P[vv, 1] - P[u, 1]
-            x2, y2 = P[w, 0] - P[u, 0], P[w, 1] - P[u, 1]
-            det = x1 * y2 - x2 * y1
-            if abs(det) <= min_area:
-                continue
-            rx, ry = px - P[u, 0], py - P[u, 1]
-            s = (rx * y2 - x2 * ry) / det
-            t = (x1 * ry - rx * y1) / det
-            if s < 0.0 or t < 0.0 or s + t > 1.0:
+            if not _inside(P, tri[g, 0], tri[g, 1], tri[g, 2], px, py, min_area)[0]:
                 continue
             d = _depth(X, tri, f, g, m)
             if d <= DEPTH_FLOOR * width:

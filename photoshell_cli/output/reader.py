@@ -160,6 +160,25 @@ def read_series(directory: str | os.PathLike[str], *, name: str = SERIES) -> lis
     return steps
 
 
+def nonfinite_datasets(path: str | os.PathLike[str]) -> list[str]:
+    """The floating-point datasets of the HDF5 file ``path`` that hold a NaN or an infinity
+    (their names in the file; empty when every value is finite)."""
+    import h5py
+
+    bad: list[str] = []
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset) and obj.dtype.kind == "f" and not np.isfinite(obj[()]).all():
+            bad.append(name)
+
+    try:
+        with _open_h5(Path(path)) as f:
+            f.visititems(visit)
+    except (OSError, KeyError) as exc:
+        raise OutputError(f"{path}: cannot read: {exc}") from exc
+    return bad
+
+
 # ------------------------------------------------------------------ the run
 class StoredField(NamedTuple):
     """One dataset of a step: ``center`` (``"cell"``, ``"point"``), its name in ``shell.h5``,

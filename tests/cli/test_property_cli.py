@@ -30,7 +30,6 @@ import tempfile
 import warnings
 from pathlib import Path
 
-import numpy as np
 import pytest
 import tomli_w
 from hypothesis import HealthCheck, event, given, settings
@@ -38,6 +37,7 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from photoshell_cli.cli.main import app
+from photoshell_cli.output.reader import nonfinite_datasets
 from photoshell_cli.output.summary import find_nonfinite
 
 #: The documented exit codes of a failed run.
@@ -233,20 +233,6 @@ def _alarm(signum, frame):
     raise _Timeout("the run took too long")
 
 
-def _h5_nonfinite(path: Path) -> list[str]:
-    import h5py
-
-    bad = []
-
-    def visit(name, obj):
-        if isinstance(obj, h5py.Dataset) and obj.dtype.kind == "f" and not np.isfinite(obj[()]).all():
-            bad.append(name)
-
-    with h5py.File(path, "r", locking=False) as f:
-        f.visititems(visit)
-    return bad
-
-
 def _check_run(case: dict, what: list[str], folder: Path, timeout: int = RUN_TIMEOUT):
     path = folder / "m.toml"
     path.write_text(tomli_w.dumps(case))
@@ -277,7 +263,7 @@ def _check_run(case: dict, what: list[str], folder: Path, timeout: int = RUN_TIM
         assert res.stderr == "", context
         assert summary is not None and summary["status"] == "complete", context
         assert find_nonfinite(summary) == [], f"{context}\nnon-finite: {find_nonfinite(summary)}"
-        assert _h5_nonfinite(out / "shell.h5") == [], context
+        assert nonfinite_datasets(out / "shell.h5") == [], context
         return "complete"
     assert res.exit_code in EXIT_CODES, context
     lines = res.stderr.splitlines()

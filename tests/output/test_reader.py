@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from photoshell_cli.errors import OutputError
-from photoshell_cli.output.reader import Run
+from photoshell_cli.output.reader import Run, nonfinite_datasets
 from photoshell_cli.output.summary import write_json_atomic
 from photoshell_cli.output.xdmf import XdmfTimeSeries
 
@@ -103,3 +103,20 @@ def test_state_and_modes(folder):
     state = Run(folder).state()
     assert int(state["index"]) == 3 and np.array_equal(state["u"], np.arange(6.0))
     assert Run(folder).modes() == []  # no Hopf point was recorded
+
+
+def test_nonfinite_datasets_names_each_bad_float_dataset(tmp_path):
+    import h5py
+
+    path = tmp_path / "f.h5"
+    with h5py.File(path, "w") as f:
+        f["ok"] = np.ones(3)
+        f["ints"] = np.arange(3)
+        f["step_0/nan"] = np.array([1.0, np.nan])
+        f["step_0/inf"] = np.array([[np.inf, 0.0]])
+    assert sorted(nonfinite_datasets(path)) == ["step_0/inf", "step_0/nan"]
+    with h5py.File(path, "a") as f:
+        del f["step_0"]
+    assert nonfinite_datasets(path) == []
+    with pytest.raises(OutputError, match="missing.h5"):
+        nonfinite_datasets(tmp_path / "missing.h5")

@@ -369,6 +369,19 @@ def leading_growth(point) -> float:
     return float(np.max(np.real(rates.rates)))
 
 
+def _located(crossing, obs: Observation, path):
+    """``(record, below, above, common)`` once ``crossing`` has located its point at ``obs``
+    (``common``: the record's fields every point a crossing locates carries), else None."""
+    out = crossing.observe(obs, path)
+    if out is None:
+        return None
+    c = out.record
+    below, above = crossing.ends
+    common = dict(time=c.time, step=c.step, bracket_time=c.bracket_time, tolerance=c.tolerance,
+                  evaluations=c.evaluations, wall_time=c.wall_time)
+    return c, below, above, common
+
+
 #: Newton iterations of an evaluation locating a mechanical loss.
 LOCATE_ITERATIONS = 8
 
@@ -400,11 +413,10 @@ class MechanicalLoss:
                                  budget=LOCATE_ITERATIONS, needs_rates=False)
 
     def observe(self, obs: Observation, path) -> Outcome | None:
-        out = self.crossing.observe(obs, path)
-        if out is None:
+        located = _located(self.crossing, obs, path)
+        if located is None:
             return None
-        c = out.record
-        below, above = self.crossing.ends
+        c, below, above, common = located
 
         def values(p):
             r = rates_of(p)
@@ -415,8 +427,7 @@ class MechanicalLoss:
         path.state.critical_seen = True
         # the state leaves at this step (Saddle's action): it is the first split one
         return Outcome(LossOfStability(
-            cause="mechanical", time=c.time, step=c.step, bracket_time=c.bracket_time, tolerance=c.tolerance,
-            evaluations=c.evaluations, wall_time=c.wall_time, critical_eigenvalues=va[:1] or vb[:1],
+            cause="mechanical", **common, critical_eigenvalues=va[:1] or vb[:1],
             eigenvalues_below=vb, eigenvalues_above=va,
             negative_above=None if near.spectrum is None else near.spectrum.rates.mechanical_negative,
             first_crossing_step_eigenvalue=mechanical_smallest(obs.point),
@@ -439,11 +450,10 @@ class RateCrossing:
                                  observable="leading growth rate")
 
     def observe(self, obs: Observation, path) -> Outcome | None:
-        out = self.crossing.observe(obs, path)
-        if out is None:
+        located = _located(self.crossing, obs, path)
+        if located is None:
             return None
-        c = out.record
-        below, above = self.crossing.ends
+        c, below, above, common = located
         loss = c.direction == "up"
         near = above if above is not None else obs.point
         rates = near.spectrum.rates
@@ -455,8 +465,6 @@ class RateCrossing:
             return [] if x is None else [x.real, x.imag]
 
         lb, la = lead(below), lead(above)
-        common = dict(time=c.time, step=c.step, bracket_time=c.bracket_time, tolerance=c.tolerance,
-                      evaluations=c.evaluations, wall_time=c.wall_time)
         if not rx.is_real(rate):
             rec = Hopf(direction="loss" if loss else "gain", frequency=abs(rate.imag), growth_rate=rate.real,
                        rates_below=lb, rates_above=la, located=c.located, **common)
