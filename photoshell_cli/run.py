@@ -20,6 +20,7 @@ from .errors import CaseError, ConvergenceError, DiskSpaceError, OutputError
 from .mesh.build import build_mesh
 from .output import layout
 from .output import run_folder as rf
+from .solvers.records import CODES
 
 #: A step this close to the schedule's end (relative to its length) is its last: always written.
 LAST_STEP_RTOL = 1e-12
@@ -223,14 +224,18 @@ def onset_curve(case, problem, follower, options, writer) -> None:
         writer.note(f"stability.follow = {what!r}: the path's {words} could not be located again: {exc}")
         return
     points = sorted({q.parameter: q for h in halves for q in h.points}.values(), key=lambda q: q.parameter)
-    stop = "; ".join(f"toward {end:g}: {h.stop}" for h, end in zip(halves, ends))
+    parts = [(h.stop, end) for h, end in zip(halves, ends)]
     note = "; ".join(h.note for h in halves)
     wall = float(sum(h.wall_time for h in halves))
     if what == "hopf":
         bt = next((h.bogdanov_takens for h in halves if h.bogdanov_takens is not None), None)
-        merged = hp.HopfCurveResult(points, stop, note, wall_time=wall, bogdanov_takens=bt).record()
+        merged = hp.HopfCurveResult(points, halves[0].stop, note, wall_time=wall, parts=parts,
+                                    bogdanov_takens=bt).record()
     else:
-        merged = fd.FoldCurveResult(points, stop, note, wall_time=wall).record()
+        merged = fd.FoldCurveResult(points, halves[0].stop, note, wall_time=wall, parts=parts).record()
+    for h, end in zip(halves, ends):
+        if h.stop == "correction_failed":   # why, in words, for the reader of the run's reason
+            writer.note(f"the {words} curve toward {name} = {end:g}: {h.note}")
     merged.parameter_name = f"light.{name}"
     if writer.reporter is not None and hasattr(writer.reporter, "event"):
         writer.reporter.event(describe_bifurcation(merged.to_dict(writer.describe)))
@@ -661,7 +666,8 @@ def describe_bifurcation(b: dict) -> str:
     if kind in ("hopf_curve", "fold_curve"):
         p = b.get("parameter") or []
         span = f" over {b.get('parameter_name', 'p')} in [{min(p):.4g}, {max(p):.4g}]" if p else ""
-        return f"{'Hopf' if kind == 'hopf_curve' else 'fold'} curve: {len(p)} points{span}; {b.get('stop', '')}"
-    return f"{kind}: {b.get('note', '')}"
+        stops = ", ".join(f"toward {e:g}: {c}" for c, e in zip(b.get("stops", []), b.get("toward", [])))
+        return f"{'Hopf' if kind == 'hopf_curve' else 'fold'} curve: {len(p)} points{span}; {stops}"
+    return f"{kind}: {CODES.get(b.get('code', ''), '')}"
 
 

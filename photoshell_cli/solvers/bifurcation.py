@@ -47,7 +47,7 @@ import numpy as np
 
 from . import spectrum as sp
 from .newton import NewtonOptions
-from .records import LossOfStability, NoCrossing
+from .records import LossOfStability, NoCrossing, code
 
 #: Without a slope: modes whose eigenvalues lie within this relative gap of the smallest are held.
 PAIR_GAP = 0.25
@@ -310,8 +310,7 @@ class SymmetricBranch:
                 break
         if hi is None:
             rec = NoCrossing(step=step_index, followed_to_time=float(t_lo), modes_held=int(Phi.shape[1]),
-                             note=f"the symmetric branch held its {Phi.shape[1]} critical mode(s) stable "
-                                  "as far as it was followed (`followed_to_time`)",
+                             code=code("held_stable"),
                              evaluations=evaluations, wall_time=time.perf_counter() - clock)
             return rec, None
         t_hi, r_hi, spec_hi = hi

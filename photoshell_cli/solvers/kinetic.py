@@ -139,7 +139,7 @@ from .continuation.steps import StepControl
 from .linear import Factor
 from .names import KINETIC_SCHEMES
 from .newton import minimize, solve
-from .records import Snap, StepRecord
+from .records import Snap, StepRecord, code
 
 #: A held minimisation that moves no vertex farther than this times the size is no snap.
 FOLD_JUMP = 1e-4
@@ -314,8 +314,7 @@ class Integrator:
             time=t, from_time=self._here[1], energy_before=before, energy_after=float(r.energy),
             energy_released=before - float(r.energy), jump=jump(r.u, u0), how="held minimisation",
             newton_iterations=int(down.iterations + r.iterations), wall_time=_time.perf_counter() - wall0,
-            note="no equilibrium of the time step near the last state (a fold of the mechanical equilibrium): "
-                 "the photo-curvature held, the sheet went down to the next minimum")
+            code=code("held_no_equilibrium"))
         return r
 
     def _analyse(self, step, r, t):
@@ -361,7 +360,7 @@ class Integrator:
                 energy_released=float(r.energy - trial.energy), jump=jump(trial.u, r.u), how="minimisation",
                 newton_iterations=int(trial.iterations), smallest_eigenvalue_before=spec.smallest,
                 wall_time=_time.perf_counter() - wall0,
-                note="the time step's equilibrium was unstable: left along its unstable mode to the minimum below"))
+                code=code("unstable_step")))
             self.branch = "secondary"
             r = trial
             spec = self._analyse(step, r, t)

@@ -26,6 +26,42 @@ def _clean(x):
     return x
 
 
+#: The codes a record carries (``code``; a curve's ``stops``), and what each means: the one
+#: list of them (docs/output.md gives it to readers, tests/solvers/test_records.py holds the
+#: two together).
+CODES = {
+    # Snap.code: how the jump was found
+    "curve_restabilised": "the equilibrium curve past the fold was followed until it was stable again at the "
+                          "fold's load (`time`)",
+    "curve_not_restabilised": "the equilibrium curve past the fold did not come back to a stable state near its "
+                              "load: minimised from the fold's state just past it",
+    "no_equilibrium": "no equilibrium near the last state: minimised from it one schedule step beyond",
+    "held_no_equilibrium": "no equilibrium of the time step near the last state (a fold of the mechanical "
+                           "equilibrium): the photo-curvature held, the sheet went down to the next minimum",
+    "unstable_step": "the time step's equilibrium was unstable: left along its unstable mode to the minimum below",
+    # Return.code
+    "symmetric_again": "the asymmetry fell below `split_level` at `time` (linear between the two steps): the state "
+                       "is symmetric again",
+    # NoCrossing.code
+    "held_stable": "the symmetric branch held its `modes_held` critical modes stable as far as it was followed "
+                   "(`followed_to_time`)",
+    # HopfCurve.stops, FoldCurve.stops: why the curve ended toward each end of its range
+    "end": "the curve reached the end of its range",
+    "correction_failed": "no correction at the next p after the largest number of step cuts: a fold of the curve "
+                         "in p, a cusp (fold curves) or a lost steady state",
+    "max_points": "the curve stopped after its largest number of points",
+    "bogdanov_takens": "the Hopf frequency fell toward zero: a Bogdanov-Takens point, its estimate in "
+                       "`bogdanov_takens_parameter` and `bogdanov_takens_time`",
+}
+
+
+def code(name: str) -> str:
+    """``name``, checked against :data:`CODES` (a record never carries an unlisted code)."""
+    if name not in CODES:
+        raise ValueError(f"unknown record code {name!r}")
+    return name
+
+
 @dataclass
 class Record:
     """A bifurcation-type event on the path (summary.json ``bifurcations``)."""
@@ -105,7 +141,7 @@ class NoCrossing(Record):
     step: int = 0
     followed_to_time: float = math.nan
     modes_held: int = 0
-    note: str = ""
+    code: str = ""
     evaluations: int = 0
     wall_time: float = 0.0
     first_split_time: float | None = None
@@ -172,9 +208,10 @@ class HopfCurve(Record):
     ``state_residual`` the steady state's. The costs of each point (its failed tries
     included): ``iterations`` (Newton on the load and the frequency), ``newton_iterations``
     (the steady states'), ``factorizations`` (real), ``complex_factorizations``,
-    ``evaluations``, ``wall_times`` (s); ``cuts`` the halved p-steps before it. ``stop`` is why
-    the curve ended (``"end"``, ``"bogdanov_takens"``, ``"correction_failed"``,
-    ``"max_points"``) and ``note`` says it in words; at a Bogdanov-Takens point its estimate."""
+    ``evaluations``, ``wall_times`` (s); ``cuts`` the halved p-steps before it. ``stops`` says
+    why the curve ended toward each end of the range in ``toward`` (a code of :data:`CODES`:
+    ``"end"``, ``"bogdanov_takens"``, ``"correction_failed"``, ``"max_points"``); at a
+    Bogdanov-Takens point its estimate."""
 
     kind: ClassVar[str] = "hopf_curve"
     #: what ``parameter`` is (``"light.psi"``: every keyframe's psi set to it)
@@ -191,8 +228,8 @@ class HopfCurve(Record):
     evaluations: list = field(default_factory=list)
     wall_times: list = field(default_factory=list)
     cuts: list = field(default_factory=list)
-    stop: str = ""
-    note: str = ""
+    stops: list = field(default_factory=list)
+    toward: list = field(default_factory=list)
     bogdanov_takens_parameter: float | None = None
     bogdanov_takens_time: float | None = None
     total_factorizations: int = 0
@@ -208,10 +245,11 @@ class FoldCurve(Record):
     start's first. ``time`` is the fold's load at each ``parameter``; ``residual`` the
     bordered system's ``|g| / ||J||_1``, ``state_residual`` the state's; ``load_alignment``
     ``|w . dF/dt| / (||w|| ||dF/dt||)`` (0 at a branch point, where the load does not move
-    the mode). The costs of each point (its failed tries included): ``iterations`` (Newton on the state and the load together),
-    ``factorizations``, ``evaluations``, ``wall_times`` (s); ``cuts`` the halved p-steps
-    before it. ``stop`` is why the curve ended (``"end"``, ``"correction_failed"``,
-    ``"max_points"``) and ``note`` says it in words."""
+    the mode). The costs of each point (its failed tries included): ``iterations`` (Newton on
+    the state and the load together), ``factorizations``, ``evaluations``, ``wall_times`` (s);
+    ``cuts`` the halved p-steps before it. ``stops`` says why the curve ended toward each end
+    of the range in ``toward`` (a code of :data:`CODES`: ``"end"``, ``"correction_failed"``,
+    ``"max_points"``)."""
 
     kind: ClassVar[str] = "fold_curve"
     #: what ``parameter`` is (``"light.psi"``: every keyframe's psi set to it)
@@ -226,8 +264,8 @@ class FoldCurve(Record):
     evaluations: list = field(default_factory=list)
     wall_times: list = field(default_factory=list)
     cuts: list = field(default_factory=list)
-    stop: str = ""
-    note: str = ""
+    stops: list = field(default_factory=list)
+    toward: list = field(default_factory=list)
     total_factorizations: int = 0
     wall_time: float = 0.0
     time_fields: ClassVar[tuple] = ("time",)
@@ -251,7 +289,7 @@ class Snap(Record):
     newton_iterations: int = 0
     smallest_eigenvalue_before: float | None = None
     wall_time: float = 0.0
-    note: str = ""
+    code: str = ""                     # how the jump was found (:data:`CODES`)
     time_fields: ClassVar[tuple] = ("time", "from_time", "turned_at_time")
 
 
@@ -265,7 +303,8 @@ class Return(Record):
     step_time: float = math.nan
     asymmetry: float = math.nan
     rose_time: float | None = None  # where the asymmetry rose above the split level on the way up
-    note: str = ""
+    split_level: float = math.nan
+    code: str = ""
     time_fields: ClassVar[tuple] = ("time", "step_time", "rose_time")
 
     def to_dict(self, describe) -> dict:

@@ -33,7 +33,7 @@ def test_the_strips_fold_curve_meets_the_paths_fold(tmp_path):
     [fold] = [b for b in s["bifurcations"] if b["kind"] == "fold"]
     [curve] = [b for b in s["bifurcations"] if b["kind"] == "fold_curve"]
     assert curve["parameter_name"] == "light.psi"
-    assert curve["stop"] == "toward 70: end; toward 60: end", curve["note"]
+    assert curve["stops"] == ["end", "end"] and curve["toward"] == [70.0, 60.0], s.get("reason")
     p, inten = np.array(curve["parameter"]), np.array(curve["intensity"])
     assert p[0] == 60.0 and p[-1] == 70.0 and np.all(np.diff(p) > 0)
     k = int(np.flatnonzero(p == 65.0)[0])

@@ -98,7 +98,7 @@ def test_a_fold_curve_of_a_fold_moving_with_p(direction):
     steps = np.abs(np.diff(p))
     assert steps.max() <= 1.25 * 0.2 and steps[1] > steps[0]
     rec = res.record()
-    assert rec.kind == "fold_curve" and rec.stop == "end"
+    assert rec.kind == "fold_curve" and rec.stops == ["end"] and rec.toward == [p_range[1]]
     assert rec.total_factorizations == sum(q.factorizations for q in res.points)
 
 

@@ -292,7 +292,7 @@ def test_the_curves_record_and_its_dict():
     for name in ("parameter", "time", "frequency", "residual", "iterations", "factorizations",
                  "complex_factorizations", "wall_times", "cuts"):
         assert len(getattr(rec, name)) == n
-    assert rec.time == list(res.times) and rec.stop == "bogdanov_takens"
+    assert rec.time == list(res.times) and rec.stops == ["bogdanov_takens"] and rec.toward == [2.0]
     assert rec.total_complex_factorizations == sum(rec.complex_factorizations) == res.total("complex_factorizations")
     out = rec.to_dict(lambda t: {"intensity": 2.0 * t, "psi": 0.0, "theta": 0.0})
     assert out["kind"] == "hopf_curve"

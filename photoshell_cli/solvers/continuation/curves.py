@@ -17,6 +17,7 @@ end the curve are added to its last point.
 
 from __future__ import annotations
 
+import math
 import time as _time
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
@@ -108,6 +109,20 @@ class CurveResult:
     stop: str
     note: str
     wall_time: float = 0.0
+    #: the end of the range followed toward
+    toward_end: float = math.nan
+    #: a curve merged from several directions: ``(stop, toward_end)`` of each
+    parts: list = field(default_factory=list)
+
+    @property
+    def stops(self) -> list:
+        """Why the curve ended toward each end (codes: :data:`..records.CODES`)."""
+        return [s for s, _ in self.parts] if self.parts else [self.stop]
+
+    @property
+    def toward(self) -> list:
+        """The ends of :attr:`stops`."""
+        return [float(e) for _, e in self.parts] if self.parts else [float(self.toward_end)]
 
     @property
     def parameters(self) -> np.ndarray:

@@ -44,7 +44,7 @@ import numpy as np
 
 from .. import relaxation as rx
 from ..records import Crossing as CrossingRecord
-from ..records import Fold, Hopf, LossOfStability, Return
+from ..records import Fold, Hopf, LossOfStability, Return, code
 from .point import hermite
 from .state import FOLD_ALIGNMENT, Point, load_alignments
 
@@ -173,10 +173,8 @@ class SplitAndReturn:
             up = last.split_time
             return Outcome(Return(
                 time=down if down is not None else point.t, step=obs.index, step_time=point.t, asymmetry=asym,
-                rose_time=up if down is not None else None,
-                note=f"the asymmetry falls below {split:g} at `time` (linear between the two steps): the "
-                     "state is symmetric again; `hysteresis` is the intensity at which it rose above it on "
-                     "the way up (`rose_intensity`) minus `intensity`"), BackToPrimary())
+                rose_time=up if down is not None else None, split_level=float(split),
+                code=code("symmetric_again")), BackToPrimary())
         return None
 
 

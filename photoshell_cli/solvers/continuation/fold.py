@@ -174,8 +174,8 @@ class FoldCurveResult(CurveResult):
             residual=[float(q.residual) for q in pts], state_residual=[float(q.state_residual) for q in pts],
             load_alignment=[float(q.load_alignment) for q in pts], iterations=[q.iterations for q in pts],
             factorizations=[q.factorizations for q in pts], evaluations=[q.evaluations for q in pts],
-            wall_times=[float(q.wall_time) for q in pts], cuts=[q.cuts for q in pts], stop=self.stop,
-            note=self.note, total_factorizations=int(self.total("factorizations")),
+            wall_times=[float(q.wall_time) for q in pts], cuts=[q.cuts for q in pts], stops=list(self.stops),
+            toward=list(self.toward), total_factorizations=int(self.total("factorizations")),
             wall_time=float(self.wall_time))
 
 
@@ -383,4 +383,5 @@ def follow_fold(family, p_range: tuple, start: FoldStart, options: FoldOptions,
     Bogdanov-Takens fields are not used."""
     clock = _time.perf_counter()
     points, stop, note = follow(family, p_range, start, _FoldCorrector(options), curve)
-    return FoldCurveResult(points, stop, note, wall_time=_time.perf_counter() - clock)
+    return FoldCurveResult(points, stop, note, wall_time=_time.perf_counter() - clock,
+                           toward_end=float(p_range[1]))

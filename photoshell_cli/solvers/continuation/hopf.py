@@ -234,7 +234,7 @@ class HopfCurveResult(CurveResult):
             newton_iterations=[q.newton_iterations for q in pts], factorizations=[q.factorizations for q in pts],
             complex_factorizations=[q.complex_factorizations for q in pts],
             evaluations=[q.evaluations for q in pts], wall_times=[float(q.wall_time) for q in pts],
-            cuts=[q.cuts for q in pts], stop=self.stop, note=self.note,
+            cuts=[q.cuts for q in pts], stops=list(self.stops), toward=list(self.toward),
             bogdanov_takens_parameter=None if bt is None else float(bt[0]),
             bogdanov_takens_time=None if bt is None else float(bt[1]),
             total_factorizations=int(self.total("factorizations")),
@@ -592,7 +592,7 @@ def follow_hopf(family, p_range: tuple, start: HopfStart, options: HopfOptions,
     corrector = _HopfCorrector(options, curve)
     points, stop, note = follow(family, p_range, start, corrector, curve)
     return HopfCurveResult(points, stop, note, wall_time=_time.perf_counter() - clock,
-                           bogdanov_takens=corrector.bogdanov_takens)
+                           toward_end=float(p_range[1]), bogdanov_takens=corrector.bogdanov_takens)
 
 
 def _bt_estimate(points) -> tuple[float, float]:

@@ -39,7 +39,7 @@ import numpy as np
 
 from ...errors import ConvergenceError
 from ..newton import NewtonOptions, minimize
-from ..records import Fold, Snap
+from ..records import Fold, Snap, code
 from . import arclength
 from .arclength import ARCLENGTH_CUTS, arc_tangent
 from .events import BackToPrimary, EscapeSaddle, SwitchBranch, fold_mode
@@ -297,8 +297,7 @@ def land_after_snap(path, a, b, fold, turned, index, on_step, wall0, clock):
                 energy_after=float(r.energy), jump=jump(r.u, fs.u), how="arclength",
                 path_steps=0, turned_at_time=float(turned), newton_iterations=int(r.iterations),
                 smallest_eigenvalue_before=fold.smallest_eigenvalue, wall_time=_time.perf_counter() - clock,
-                note="followed the equilibrium curve past the fold until it was stable again at the "
-                     "fold's load (`time`); `jump` is the largest change of a vertex's displacement")
+                code=code("curve_restabilised"))
     snap.energy_released = snap.energy_before - snap.energy_after
     return after_snap(path, snap, r, target, index, on_step, wall0)
 
@@ -360,8 +359,5 @@ def snap_by_minimisation(path, index, on_step, wall0, clock, failed, fold=None):
                 jump=jump(r.u, u_from), how="minimisation", newton_iterations=int(r.iterations),
                 smallest_eigenvalue_before=None if fold is None else fold.smallest_eigenvalue,
                 wall_time=_time.perf_counter() - clock,
-                note=("the equilibrium curve past the fold did not come back to a stable state near its "
-                      "load: minimised from the fold's state just past it" if fold is not None else
-                      "no equilibrium near the last state: minimised from it one schedule step beyond")
-                + " (`time`); `jump` is the largest change of a vertex's displacement")
+                code=code("curve_not_restabilised") if fold is not None else code("no_equilibrium"))
     return after_snap(path, snap, r, t_target, index, on_step, wall0)
