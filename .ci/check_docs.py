@@ -1,4 +1,4 @@
-"""Check that the docs say only what exists: README.md and every docs/*.md.
+"""Check that the docs say only what exists: README.md and every page under docs/.
 
 CHANGELOG.md is history (it names what was, under the names it had then) and is
 not checked. Three things are checked, and each problem is printed as one line
@@ -6,7 +6,7 @@ not checked. Three things are checked, and each problem is printed as one line
 
     python .ci/check_docs.py                  # the problems, if any
     python .ci/check_docs.py --list           # and what was checked, per page
-    python .ci/check_docs.py docs/api.md      # one page
+    python .ci/check_docs.py docs/guide/api.md  # one page
     python .ci/check_docs.py --root TREE      # another tree (the tests' own)
 
 It needs only the standard library and photoshell's own dependencies (it imports
@@ -77,14 +77,14 @@ from pathlib import Path
 #: The repository's root (this file is ``.ci/check_docs.py``).
 ROOT = Path(__file__).resolve().parents[1]
 #: The pages checked, as globs under the root; CHANGELOG.md is history and is not.
-PAGES = ("README.md", "docs/*.md")
+PAGES = ("README.md", "docs/**/*.md")
 #: The top-level folders whose paths a page may name; ``results/`` (run outputs) is not one.
 TOP_FOLDERS = ("photoshell_cli", "tests", "cases", "docs", "benchmarks", ".ci", "studies")
 #: The top-level files a page may name by their bare name.
 TOP_FILES = ("README.md", "CHANGELOG.md", "pyproject.toml")
 #: What a reference to MODEL.md should say instead.
-MODEL_HINT = (" (the model notes live outside the repository: point at docs/derivation.md "
-              "or say \"the project's model notes\")")
+MODEL_HINT = (" (the model notes live outside the repository: point at docs/guide/model.md, "
+              "the model in the project's own words)")
 #: The subcommands whose first argument is a case (or sweep) file.
 CASE_COMMANDS = ("run", "sweep", "mesh")
 #: Words that may precede ``photoshell`` on a command line (``exec photoshell ...``).
@@ -728,7 +728,7 @@ def check(root: Path = ROOT, pages: list[Path] | None = None, cli: Cli | None = 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="check_docs.py", description=__doc__.split("\n\n")[0])
-    parser.add_argument("pages", nargs="*", type=Path, help="pages to check (default: README.md and docs/*.md)")
+    parser.add_argument("pages", nargs="*", type=Path, help="pages to check (default: README.md and every docs/**/*.md)")
     parser.add_argument("--root", type=Path, default=ROOT, help="the tree to check (default: this repository)")
     parser.add_argument("--list", action="store_true", help="also print what was checked, per page")
     args = parser.parse_args(argv)

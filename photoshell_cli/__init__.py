@@ -3,7 +3,7 @@
 Importing the package is cheap: numba, scipy and meshio are imported only by
 the modules that need them, so ``photoshell --help`` starts instantly.
 
-From Python: ``from photoshell_cli import api`` (docs/api.md). The functions stay in
+From Python: ``from photoshell_cli import api`` (docs/guide/api.md). The functions stay in
 :mod:`photoshell_cli.api`, since ``photoshell_cli.run`` is the module that runs a case.
 """
 

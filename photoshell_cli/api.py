@@ -1,4 +1,4 @@
-"""The Python API: load a case, run it, read the result, sweep (docs/api.md).
+"""The Python API: load a case, run it, read the result, sweep (docs/guide/api.md).
 
 >>> from photoshell_cli import api
 >>> case = api.load_case("cases/flat_normal.toml", {"mesh.nodes": 3000})  # doctest: +SKIP
@@ -109,7 +109,7 @@ def run(case: CaseLike, output: str | os.PathLike | None = None, *, overrides: O
     an existing result is refused unless ``overwrite`` (start again) or ``resume``
     (continue it from its last completed step). ``on_step(entry)`` is called after each
     completed step, once it is written, with its ``summary.json`` entry (a dict: ``index``,
-    ``time``, ``intensity``, ``rim_height``, ... docs/output.md); returning True stops
+    ``time``, ``intensity``, ``rim_height``, ... docs/guide/output.md); returning True stops
     the run there (status ``interrupted``, resumable), as Ctrl-C does. ``quiet=False``
     shows ``photoshell run``'s progress bar on stderr.
 
@@ -198,7 +198,7 @@ def sweep(spec: CaseLike, parameters: Mapping[str, Any] | None = None, *, overri
           on_result: Callable[[Any], Any] | None = None) -> SweepResult:
     """Run a sweep as ``photoshell sweep`` does and collect it.
 
-    ``spec`` is a sweep file (TOML with a ``base`` key, docs/sweeps.md), or, with
+    ``spec`` is a sweep file (TOML with a ``base`` key, docs/guide/sweeps.md), or, with
     ``parameters``, a case (a file, a dict, a :class:`Case`) whose ``parameters`` vary: a
     mapping of case keys (``[*]`` for every entry of an array) to the members' values,
     ``{"light.keyframes[*].psi": [0, 15, 30]}``. ``mode`` is ``"product"`` (every

@@ -303,7 +303,7 @@ def path_follower(case, model, schedule, motion=None):
 
     width = {"shadow_width": L["shadow_width"]} if L["shadows"] == "smooth" else {}
     problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"], motion, **width)
-    # each step is state-coupled (docs/derivation.md "Photo-kinetics"): its Jacobian factorised as a
+    # each step is state-coupled (docs/report/derivation.md "Photo-kinetics"): its Jacobian factorised as a
     # general matrix, its mechanical Hessian as a symmetric one
     solver = linear_solver(case, problem.pattern, unsymmetric=True)
     integrator = Integrator(problem, solver, options, mechanical_solver=linear_solver(case, problem.pattern),

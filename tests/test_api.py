@@ -1,4 +1,4 @@
-"""The Python API (photoshell_cli/api.py): the guide's example as it stands in docs/api.md,
+"""The Python API (photoshell_cli/api.py): the guide's example as it stands in docs/guide/api.md,
 a case from a dict against the same case from a file, a callback that stops a run."""
 
 from __future__ import annotations
@@ -14,13 +14,13 @@ from helpers import REPO, small_case_text
 from photoshell_cli import api
 from photoshell_cli.errors import CaseError
 
-GUIDE = REPO / "docs" / "api.md"
+GUIDE = REPO / "docs" / "guide" / "api.md"
 
 
 def guide_code() -> str:
     """The page's ```python blocks, in order (the page's example is their concatenation)."""
     blocks = re.findall(r"^```python\n(.*?)^```", GUIDE.read_text(), re.S | re.M)
-    assert len(blocks) >= 4, "docs/api.md lost its example"
+    assert len(blocks) >= 4, "docs/guide/api.md lost its example"
     return "\n".join(blocks)
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 #: The folders and files of the repository a page may name as a path.
 TOP = ("photoshell_cli/", "tests/", "benchmarks/", "cases/", "docs/", "studies/", ".ci/")
 TOP_FILES = ("README.md", "CHANGELOG.md", "pyproject.toml")

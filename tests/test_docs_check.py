@@ -67,7 +67,7 @@ def _tree(root: Path, guide: str = CLEAN_GUIDE) -> Path:
         "CHANGELOG.md": "# Changelog\n\n- [gone](nowhere.md), `cases/gone.toml`, MODEL.md\n",
         "docs/guide.md": guide,
         "docs/other.md": CLEAN_OTHER,
-        "docs/img/shape.png": "",
+        "docs/report/img/shape.png": "",
         "cases/flat.toml": "",
         "tests/test_x.py": "def test_one():\n    pass\n",
         "benchmarks/table.py": "",

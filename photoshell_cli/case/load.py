@@ -532,7 +532,7 @@ def _parse_override(text: Any, source: str) -> tuple[_Path, Any]:
         index = next((p for p in path if isinstance(p, int)), 0)
         candidates = [p.replace("[]", f"[{index}]") for p in _PATTERNS if not p.endswith("[]")]
         guess = suggest(format_key(path), candidates)
-        hint = f"did you mean {guess}?" if guess else "see docs/cases.md for the valid keys"
+        hint = f"did you mean {guess}?" if guess else "see docs/guide/cases.md for the valid keys"
         raise CaseError(f"unknown key; {hint}", file=source, key=format_key(path))
     return path, _parse_value(value_text, _PATTERNS[pattern])
 

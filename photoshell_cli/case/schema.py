@@ -3,7 +3,7 @@
 Every key a case file may hold is listed here once, with its type, default,
 unit, description and validator. :mod:`photoshell_cli.case.load` walks this
 table to validate a case and fill in defaults; ``python -m
-photoshell_cli.case.schema --markdown`` renders it as ``docs/cases.md``.
+photoshell_cli.case.schema --markdown`` renders it as ``docs/guide/cases.md``.
 
 The dotted key names are a public interface: batch scripts address them with
 ``--set dotted.key=value``. Keep them stable.
@@ -154,7 +154,7 @@ KINETIC_MAX_STEP = 1.0
 MIN_STEP = 1e-6
 #: ``light.max_step``'s default on a load path, in ``light.step``s: where nothing is critical the
 #: step grows to this many of the schedule's (the plain 1000-vertex disc from 0 to 0.5 takes a
-#: seventh of the steps it took at ``step``; docs/performance.md)
+#: seventh of the steps it took at ``step``; docs/report/performance.md)
 MAX_STEP_FACTOR = 20
 
 
@@ -223,7 +223,7 @@ def _coupling(v: str, ctx: dict) -> str | None:
         return rule
     if v == "energy" and _kinetic(ctx):
         return Full('"energy" is the static model\'s; a kinetic run ([light.kinetics]) is state-coupled '
-                    '(docs/derivation.md "Photo-kinetics"): leave model.coupling out or set "state", got "energy"')
+                    '(docs/report/derivation.md "Photo-kinetics"): leave model.coupling out or set "state", got "energy"')
     return None
 
 
@@ -371,7 +371,7 @@ SECTIONS: dict[str, str] = {
     "light": "The illumination schedule and the load stepping in schedule time.",
     "solver": "Newton's method and the adaptive load-step control.",
     "stability": ("Smallest eigenvalues along the path, critical points of the symmetric "
-                  "branch and branch switching (docs/stability.md). Used when "
+                  "branch and branch switching (docs/guide/stability.md). Used when "
                   "solver.check_stability is true."),
     "events": ("What to watch for along the path besides its critical points: a scalar of the "
                "state crossing a value, located and recorded, and optionally the end of the run. "
@@ -394,7 +394,7 @@ KEYS: tuple[Key, ...] = (
     # geometry
     Key("geometry.shape", "str", "disc", "",
         'Shape: "disc" or "rectangle" (flat), "spherical_cap" (a disc planform on a sphere) '
-        'or "cylindrical_shell" (a disc rolled onto a cylinder); see docs/meshes.md.', _shape),
+        'or "cylindrical_shell" (a disc rolled onto a cylinder); see docs/guide/meshes.md.', _shape),
     Key("geometry.radius", "float", 1.0, "L",
         'Disc radius (> 0); used when shape = "disc", "spherical_cap" (the rim\'s radius seen '
         'from above) or "cylindrical_shell" (the flat disc\'s radius, kept by the roll).', gt(0)),
@@ -423,7 +423,7 @@ KEYS: tuple[Key, ...] = (
         "Radial spacing of the built-in mesh at the free rim relative to its centre's (0.25 to 1; "
         "1: the uniform lattice). Below 1 the rim's edge layer (width about sqrt(thickness / "
         "curvature)) is resolved with fewer vertices; the disc-based shapes only (disc, "
-        "spherical_cap, cylindrical_shell), not with `file` (docs/meshes.md).", _rim_grading),
+        "spherical_cap, cylindrical_shell), not with `file` (docs/guide/meshes.md).", _rim_grading),
     # material
     Key("material.thickness", "float", 0.003, "L",
         "Shell thickness t (> 0, and smaller than the geometry size: the disc radius or the "
@@ -432,7 +432,7 @@ KEYS: tuple[Key, ...] = (
     Key("material.poisson", "float", 0.4, "",
         "Poisson's ratio nu, in (-1, 0.5]; 0.5 (the incompressible limit) is allowed. The paper "
         "does not state it; 0.4 reproduces its Table 1 flat-disc row by its own criterion "
-        "(docs/validation.md).", _poisson),
+        "(docs/report/validation.md).", _poisson),
     Key("material.photocompliance", "float", PAPER_PHOTOCOMPLIANCE, "m^2/W",
         "Photocompliance c_p (> 0; the paper's value, from Korner et al. 2020). With [units] "
         "it gives alpha = (12 c_p / t^3) |integral_{-t/2}^{t/2} exp(-(t/2 - z)/d) z dz| "
@@ -446,14 +446,14 @@ KEYS: tuple[Key, ...] = (
         '"midedge_average": the paper\'s bending scheme (each edge normal the average of its two '
         'faces\' normals; its error depends on the mesh\'s irregularity). "midedge_angle": each '
         "edge normal turned about its edge by an extra unknown angle, found with the positions "
-        "(consistent on irregular meshes; docs/accuracy.md).", one_of(*BENDING_SCHEMES)),
+        "(consistent on irregular meshes; docs/report/accuracy.md).", one_of(*BENDING_SCHEMES)),
     Key("model.coupling", "str", _coupling_default, "",
         '"energy": the paper\'s, the photo-curvature kappa = I (m . n_f) K0 is put into the energy '
         "before it is minimised (its dependence on the positions is a torque toward the lamp). "
         '"state": the photo-curvature is the state of the molecules; an equilibrium is the zero of '
         "the force at fixed kappa with kappa = I (m . n_f) K0, a non-potential problem solved by "
         "Newton on its non-symmetric Jacobian, whose stability is the mechanical inertia and the "
-        "growth rates of the photo-kinetic relaxation (docs/coupling.md). A kinetic run is "
+        "growth rates of the photo-kinetic relaxation (docs/guide/coupling.md). A kinetic run is "
         'state-coupled: "energy" there is an error.', _coupling,
         default_doc='"energy" ("state" with [light.kinetics])'),
     # director
@@ -500,7 +500,7 @@ KEYS: tuple[Key, ...] = (
         "`units.length`; the paper's 1 cm disc: 1 = 515 W/m^2). \"W/m2\" needs [units].",
         _intensity_unit),
     Key("light.kinetics", "kinetics", ABSENT, "",
-        "Photo-kinetics (docs/kinetics.md): each element's photo-curvature is a state that follows the "
+        "Photo-kinetics (docs/report/kinetics.md): each element's photo-curvature is a state that follows the "
         "light with relaxation time `tau`; keyframe times and the steps are then in seconds "
         "(see [Kinetics](#kinetics)). Without it the model is static (the paper's).",
         default_doc="none"),
@@ -511,10 +511,10 @@ KEYS: tuple[Key, ...] = (
         "visibility is a smooth step of how deep the centroid lies in the sheet's shade, on the "
         "state itself, with its derivatives in the Jacobian, so steady states, growth rates and "
         'Hopf points see it (needs model.coupling = "state"; static or kinetic; '
-        "docs/oscillation.md).", _shadows),
+        "docs/report/oscillation.md).", _shadows),
     Key("light.shadow_width", "float", DEFAULT_SHADOW_WIDTH, "element sizes",
         'Width of the smooth shadow\'s step (> 0), in typical edge lengths: the depth of shade '
-        "over which an element goes from lit to dark (docs/oscillation.md, \"The shadow's "
+        "over which an element goes from lit to dark (docs/report/oscillation.md, \"The shadow's "
         'width\").', gt(0), only_when=("shadows", "smooth")),
     Key("light.step", "float", _step_default, "schedule time",
         "Nominal load step (> 0). Default 0.0025; in a kinetic run 0.1 tau (seconds): the "
@@ -528,7 +528,7 @@ KEYS: tuple[Key, ...] = (
         "Largest step the adaptive control may grow to (>= step). The step grows only where "
         "nothing is critical: up to the first critical point it stays `step` while an eigenvalue "
         "falls, and it is held to half the load in which one would reach zero "
-        "(docs/stability.md). Default: 20 `step` on a load path (0.05, as the paper's cases "
+        "(docs/guide/stability.md). Default: 20 `step` on a load path (0.05, as the paper's cases "
         "set it); in a kinetic run max(`step`, tau) under `light.kinetics.scheme = \"tr_bdf2\"`, "
         "`step` under \"backward_euler\" (the resolved case holds the number).", _max_step,
         default_doc="20 step (with kinetics: tau under tr_bdf2, step under backward_euler)"),
@@ -544,7 +544,7 @@ KEYS: tuple[Key, ...] = (
         "buckled cone's orientation on a nearly isotropic sheet) carries a force follows the valley "
         "down instead of crawling along it. A minimisation that never stalls so is unchanged by "
         "them. On the paper's tilted lamp at 12417 vertices they turn a crawl into one step; "
-        "where the valley is easy, or there is none, they cost factorisations (docs/stability.md, "
+        "where the valley is easy, or there is none, they cost factorisations (docs/guide/stability.md, "
         "\"Neutral modes\").", ge(0)),
     Key("solver.linear", "str", "auto", "",
         'Sparse factorisation: "auto", "pardiso", "kvxopt", "superlu" or "cholmod" (whether it is '
@@ -555,7 +555,7 @@ KEYS: tuple[Key, ...] = (
         'When Newton factorises the Hessian: "first" (the first iteration of a step uses the '
         "factorisation of the last equilibrium, which the stability analysis made anyway, every "
         'later one its own), "exact" (a fresh factorisation at every iteration) or "chord" (the '
-        "held factorisation while each iteration cuts the residual fourfold; docs/performance.md "
+        "held factorisation while each iteration cuts the residual fourfold; docs/report/performance.md "
         "measures all three).", one_of("first", "exact", "chord")),
     Key("solver.check_stability", "bool", True, "",
         "Factorise the exact Hessian at every converged step: its inertia is the step's "
@@ -569,7 +569,7 @@ KEYS: tuple[Key, ...] = (
         'What happens at a fold (a limit point of the load): "load" (a lamp controls the '
         "intensity: the fold is recorded and the sheet snaps to the stable state at the same light, "
         'found by following the equilibrium curve round), or "arclength" (every state of the '
-        "equilibrium curve through the fold is a step, marked stable or not; docs/stability.md).",
+        "equilibrium curve through the fold is a step, marked stable or not; docs/guide/stability.md).",
         one_of("load", "arclength")),
     Key("solver.max_cuts", "int", 10, "",
         "Halvings of a failed load step before giving up (>= 0).", ge(0)),
@@ -580,7 +580,7 @@ KEYS: tuple[Key, ...] = (
         "and lets the next step grow (>= 0).", ge(0)),
     Key("solver.threads", "int", 0, "",
         "Threads of the assembly (>= 0; 0: one per core). The numbers do not depend on it "
-        "(docs/performance.md). The factorisation's threads are MKL's (`MKL_NUM_THREADS`).", ge(0)),
+        "(docs/report/performance.md). The factorisation's threads are MKL's (`MKL_NUM_THREADS`).", ge(0)),
     Key("solver.eigensolver", "str", "lobpcg", "",
         'The smallest eigenpairs of a step: "lobpcg" (block iterations preconditioned by the '
         "factorisation, started from the last step's vectors) or \"lanczos\" (shift-invert Lanczos "
@@ -626,7 +626,7 @@ KEYS: tuple[Key, ...] = (
         'An onset found on the path to follow in a second parameter (`follow_parameter`) once the '
         'path is done: "hopf" (its first Hopf point: a `hopf_curve` record of the load and the '
         'frequency against the parameter), "fold" (its first fold, where the steady states end: a '
-        '`fold_curve` record of the load), or "none" (docs/oscillation.md). Needs model.coupling = '
+        '`fold_curve` record of the load), or "none" (docs/report/oscillation.md). Needs model.coupling = '
         '"state" and a static case.', _follow),
     Key("stability.follow_parameter", "str", "psi", "",
         'The second parameter of `follow`: "psi" or "theta" (every keyframe\'s angle set to it; the '
@@ -724,11 +724,11 @@ KINETICS_KEYS: tuple[Key, ...] = (
         "(three successive cycles, timed by the upward crossings of a step observable through its "
         "mean, whose periods and amplitudes agree within 1 %): \"detect\" records it in "
         "summary.json `bifurcations` (kind `limit_cycle`: its period, each observable's "
-        "amplitude, the cycles seen; docs/stability.md, \"Limit cycles of a kinetic run\") and goes on; \"stop\" also ends the run "
+        "amplitude, the cycles seen; docs/guide/stability.md, \"Limit cycles of a kinetic run\") and goes on; \"stop\" also ends the run "
         "there, complete; \"shoot\" ends it there and computes the periodic orbit through its last state by "
         "shooting (64 backward-Euler steps a period, Newton on the period map with the monodromy of the "
         "linearised steps), its period and Floquet multipliers (the record's `orbit_*`, `multipliers`, "
-        "`stable`; docs/oscillation.md).", one_of(*LIMIT_CYCLE_ACTIONS)),
+        "`stable`; docs/report/oscillation.md).", one_of(*LIMIT_CYCLE_ACTIONS)),
 )
 
 #: How a watched scalar may cross its value (``events.crossing[i].direction``).
@@ -740,7 +740,7 @@ CROSSING_KEYS: tuple[Key, ...] = (
     Key("observable", "str", REQUIRED, "",
         "The scalar to watch: a number a step records in summary.json (`rim_height`, "
         "`axis_direction_deg`, `anisotropy`, `energy`, `intensity`, ...), or `key[i]` for entry `i` "
-        "of a list (`smallest_eigenvalues[0]`, `mean_principal_curvatures[1]`); docs/output.md lists "
+        "of a list (`smallest_eigenvalues[0]`, `mean_principal_curvatures[1]`); docs/guide/output.md lists "
         "them. Checked when the run starts.", missing="a step key such as rim_height"),
     Key("value", "float", REQUIRED, "", "The value whose crossing is the event.",
         missing="the value whose crossing is the event"),
@@ -882,11 +882,11 @@ def _table(keys: tuple[Key, ...], prefix: str = "") -> list[str]:
 
 
 def markdown() -> str:
-    """The text of ``docs/cases.md``."""
+    """The text of ``docs/guide/cases.md``."""
     out = [
         "# Case files",
         "",
-        "<!-- Generated by `python -m photoshell_cli.case.schema --markdown > docs/cases.md`;"
+        "<!-- Generated by `python -m photoshell_cli.case.schema --markdown > docs/guide/cases.md`;"
         " do not edit by hand. -->",
         "",
         "A photoshell run is described by a *case file* in [TOML](https://toml.io). Every key "
@@ -992,7 +992,7 @@ def markdown() -> str:
         "does a kinetic run ([light.kinetics]; its times in seconds), each time step with the "
         "clamps where they are at its end. The state at the schedule's "
         "start is found from the reference shape, so a first keyframe far from zero is a "
-        "sudden jump of the clamp: start the motion at zero. docs/validation.md, \"Euler "
+        "sudden jump of the clamp: start the motion at zero. docs/report/validation.md, \"Euler "
         "buckling of a strip\", checks it against the exact buckling shortening.",
         "",
     ]
@@ -1032,7 +1032,7 @@ def markdown() -> str:
         "## Kinetics",
         "",
         "`[light.kinetics]` makes each element's photo-curvature `kappa` a state that lags the "
-        "light (docs/kinetics.md; docs/derivation.md, \"Photo-kinetics\"). Keyframe times, `light.step`, "
+        "light (docs/report/kinetics.md; docs/report/derivation.md, \"Photo-kinetics\"). Keyframe times, `light.step`, "
         "`min_step` and `max_step` are then in seconds. Each time step holds the sheet in "
         "mechanical equilibrium at the photo-curvature of the step's end, which follows the rate "
         "law with the normals there (state-coupled). By default (`scheme = \"tr_bdf2\"`) a step "
@@ -1062,7 +1062,7 @@ def markdown() -> str:
         "crosses `value` between two steps, the crossing is located like a critical point "
         "(equilibria solved between the two steps, to `stability.critical_tolerance` in "
         "schedule time) and recorded in summary.json `bifurcations` as a record of kind "
-        "`crossing` (docs/output.md); with `stop = true` the run ends there, complete, once the "
+        "`crossing` (docs/guide/output.md); with `stop = true` the run ends there, complete, once the "
         "step past it is written. Across a branch switch, a snap or a fold the crossing is "
         "interpolated between the two steps instead (`located = false`). Events are watched on "
         "the static path (not yet in a kinetic run).",
@@ -1122,7 +1122,7 @@ def main(argv: list[str] | None = None) -> int:
     if argv == ["--markdown"]:
         sys.stdout.write(markdown())
         return 0
-    sys.stderr.write("usage: python -m photoshell_cli.case.schema --markdown > docs/cases.md\n")
+    sys.stderr.write("usage: python -m photoshell_cli.case.schema --markdown > docs/guide/cases.md\n")
     return 2
 
 

@@ -11,7 +11,7 @@ import typer
 from ._common import QuietOpt, SetOpt, error_boundary
 
 SweepArg = Annotated[Path, typer.Argument(
-    help="A sweep file (TOML with a 'base' key, see docs/sweeps.md), or a case file with --param.",
+    help="A sweep file (TOML with a 'base' key, see docs/guide/sweeps.md), or a case file with --param.",
     show_default=False)]
 
 
@@ -88,7 +88,7 @@ def sweep_command(
     """Run a parameter sweep: a base case expanded into members, each in its own folder.
 
     Members already complete are skipped and interrupted ones resumed, so the
-    same command (or array job) can be submitted again. See docs/sweeps.md."""
+    same command (or array job) can be submitted again. See docs/guide/sweeps.md."""
     from ..errors import CaseError
     from ..sweep.spec import load_sweep, parse_shard, select
 

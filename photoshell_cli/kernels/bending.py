@@ -6,7 +6,7 @@ Stencil (18 unknowns): ``x = [x_a, x_b, x_c, x_oa, x_ob, x_oc]`` as rows of a
 ``j`` of stencil slot ``slot``. Rows of missing (boundary) neighbours are
 ignored.
 
-The model (docs/derivation.md, docs/derivation.md "Bending"):
+The model (docs/report/derivation.md, docs/report/derivation.md "Bending"):
 
     b11 = 2 e1.(nt_b - nt_a),  b22 = 2 e2.(nt_c - nt_a),  b12 = -(e1 + e2).nt_a
     Ht  = P (b - bbar) + s K0,  s = I (m . n_f),  P = abar^-1
@@ -318,7 +318,7 @@ def bending_element(x, interior, P, bbar, K0, c1, c2, Im, order, g, H, wk, froze
     ``g`` and ``H`` are overwritten (not scaled by area or thickness); ``wk``
     is the scratch from :func:`bending_work`. ``frozen``: ``g`` is the force at fixed
     ``s`` and ``H`` its Jacobian with ``s = I m . n_f`` following the state (the state
-    coupling, docs/coupling.md; not symmetric).
+    coupling, docs/guide/coupling.md; not symmetric).
     """
     _edge_normals(x, interior, order, wk)
     _curvature(x, P, bbar, K0, Im, wk)

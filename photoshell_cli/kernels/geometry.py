@@ -2,7 +2,7 @@
 
 Everything here is a small numba function on fixed-size arrays that writes
 into caller-provided scratch (no allocation per element). The derivation of
-each formula is in ``docs/derivation.md`` (section "Unit normals").
+each formula is in ``docs/report/derivation.md`` (section "Unit normals").
 
 Conventions: a triangle ``(x0, x1, x2)`` has ``e1 = x1 - x0``, ``e2 = x2 - x0``
 and unnormalised normal ``c = e1 x e2``; its unknowns are ordered

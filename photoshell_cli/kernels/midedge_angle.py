@@ -28,7 +28,7 @@ face's own edge direction ``t``.
 The energy is the paper's ``W = c1 tr(Ht)^2 + c2 tr(Ht Ht)``,
 ``Ht = P (b - bbar) + s K0``, ``s = I m . n_f``, as in
 :mod:`photoshell_cli.kernels.bending`; the gradient and Hessian are exact
-(docs/derivation.md, "Mid-edge angles").
+(docs/report/derivation.md, "Mid-edge angles").
 """
 
 from __future__ import annotations

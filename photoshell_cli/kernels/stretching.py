@@ -10,7 +10,7 @@ the difference of two nearly equal first fundamental forms, and
       = mu [ (x - log1p(x)) - det(delta) / det(abar) ] + lame [x / (sqrt(1 + x) + 1)]^2
 
 with ``x = det g - 1 = (det a - det abar) / det abar`` evaluated from
-``delta`` (docs/derivation.md, "Stretching"). ``mu = Y / (4 (1 + nu))``,
+``delta`` (docs/report/derivation.md, "Stretching"). ``mu = Y / (4 (1 + nu))``,
 ``lame = Y nu / (2 (1 - nu^2))``. Its gradient in ``a``,
 ``G = a^-1 [mu delta P + lame (sqrt(J) - 1) sqrt(J) I]`` (``P = abar^-1``), is
 again free of cancellation.

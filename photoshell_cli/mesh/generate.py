@@ -6,7 +6,7 @@ edge direction along x, a vertex at the origin) in the interior, and a
 smoothed band along the boundary. The lattice has no seam: on it the paper's
 mid-edge bending scheme gives a uniformly bent sheet the same curvature on
 every triangle, where the concentric-ring layout of photoshell 0.1 left a
-radial seam wherever two rings' point counts changed (docs/meshes.md). Its
+radial seam wherever two rings' point counts changed (docs/guide/meshes.md). Its
 second-moment tensor of unit edge vectors is exactly I/2 (no preferred
 direction to second order). The points are triangulated by
 :class:`scipy.spatial.Delaunay`.
@@ -29,7 +29,7 @@ Guarantee: every triangle of a mesh returned by :func:`disc` or
 :func:`rectangle` has all its angles >= ``MIN_ANGLE_DEG`` = 30 degrees. This
 is checked on every mesh built (a :class:`~photoshell_cli.errors.MeshError`
 is raised rather than a worse mesh returned); the measured minima over a dense
-sweep of node counts are in ``docs/meshes.md`` (``benchmarks/mesh_quality.py``).
+sweep of node counts are in ``docs/guide/meshes.md`` (``benchmarks/mesh_quality.py``).
 
 **Rim grading** (``rim_grading = q < 1``, the disc and the shells made from it): the
 finished disc is mapped radially by ``r = F(rho) = (1 + a) rho - a rho^(m + 1)`` (``m`` =
@@ -38,7 +38,7 @@ is ``q`` times the centre's and the tangential one ``1 / (1 + a)`` times. A free
 boundary layer (width about ``sqrt(t / kappa)``) is then resolved with fewer vertices.
 ``F`` is increasing, so every triangle keeps its orientation; the rim's triangles are
 flattened radially, so the 30-degree guarantee holds only for ``q = 1`` (measured minima in
-docs/meshes.md). The lattice's symmetry and the absence of seams are kept (a smooth map).
+docs/guide/meshes.md). The lattice's symmetry and the absence of seams are kept (a smooth map).
 
 The curved shells are the disc mesh mapped onto the surface, so they keep
 its vertex count, numbering (vertex 0 is the centre, now the pole or a point
@@ -288,7 +288,7 @@ def _finish(points2d: np.ndarray, tri: np.ndarray, func: str):
     if not used.all():  # pragma: no cover - would be a generator bug
         raise MeshError(f"{func}: internal error, {int((~used).sum())} points left out")
     worst = float(_triangle_min_angles(points2d, tri).min())
-    if worst < MIN_ANGLE_DEG:  # pragma: no cover - never seen, see docs/meshes.md
+    if worst < MIN_ANGLE_DEG:  # pragma: no cover - never seen, see docs/guide/meshes.md
         raise MeshError(
             f"{func}: internal error, minimum angle {worst:.2f} deg is below the "
             f"guaranteed {MIN_ANGLE_DEG} deg; please report the arguments"
@@ -561,7 +561,7 @@ def _check_angles_3d(vertices: np.ndarray, tri: np.ndarray, func: str, floor: fl
         w = p[:, (i + 2) % 3] - p[:, i]
         a = np.degrees(np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.sum(u * w, axis=1)))
         worst = min(worst, float(a.min()))
-    if worst < floor:  # pragma: no cover - never seen, see docs/meshes.md
+    if worst < floor:  # pragma: no cover - never seen, see docs/guide/meshes.md
         raise MeshError(
             f"{func}: internal error, minimum angle {worst:.2f} deg is below the "
             f"guaranteed {floor:.4g} deg; please report the arguments"
@@ -583,7 +583,7 @@ def spherical_cap(radius: float, curvature_radius: float, nodes: int,
     (0.25 % for Rc = 10.025 R, 6.7 % for Rc = 2 R). An azimuthal
     equidistant or a vertical projection would instead stretch the rim
     triangles in one direction (by 4.7 % and 15 % at Rc = 2 R, changing
-    angles by up to 2.5 and 7.3 degrees; this map: 0.08; docs/meshes.md).
+    angles by up to 2.5 and 7.3 degrees; this map: 0.08; docs/guide/meshes.md).
 
     Parameters
     ----------

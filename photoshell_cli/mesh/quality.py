@@ -96,7 +96,7 @@ def boundary_loops(triangles) -> int:
 def neighbour_departure(triangles, values) -> tuple[np.ndarray, np.ndarray]:
     """``(departure, inner)``: for each triangle with three edge neighbours (``inner``,
     (F,) bool), its value minus the mean of its neighbours' (the local roughness of a
-    per-triangle field; docs/accuracy.md)."""
+    per-triangle field; docs/report/accuracy.md)."""
     T = np.asarray(triangles, dtype=np.int64)
     f = np.asarray(values, dtype=float)
     e = np.sort(T[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)

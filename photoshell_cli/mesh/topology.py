@@ -2,7 +2,7 @@
 
 The bending energy of a triangle (a, b, c) depends on the triangle and on the
 three vertices across its edges. Edge ``i`` of a triangle is the edge opposite
-its vertex ``i`` (docs/derivation.md), so the stencil of face ``f`` is
+its vertex ``i`` (docs/report/derivation.md), so the stencil of face ``f`` is
 
     stencil[f] = [a, b, c, o_a, o_b, o_c]
 

@@ -6,7 +6,7 @@ other::
 
     OUTDIR/case.toml      the resolved case (every default filled in)
     OUTDIR/summary.json   rewritten after every step; ``status`` running ->
-                          complete / interrupted / failed (docs/output.md)
+                          complete / interrupted / failed (docs/guide/output.md)
     OUTDIR/shell.xdmf     the time series (output/xdmf.py), heavy data in
     OUTDIR/shell.h5       ``/topology`` and one group ``step_NNNNNN`` per step
     OUTDIR/state.npz      everything the path follower needs for the next step

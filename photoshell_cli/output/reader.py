@@ -8,7 +8,7 @@
 (12417, 3)
 
 :class:`Run` opens a folder written by ``photoshell run`` (the layout of
-:mod:`.layout`, documented in docs/output.md) read-only:
+:mod:`.layout`, documented in docs/guide/output.md) read-only:
 
 * ``summary`` (the dict of ``summary.json``), ``status``, ``case`` (the resolved
   case), ``steps`` (one dict per completed step), ``records`` (the summary's
@@ -200,7 +200,7 @@ class Run:
             raise OutputError(f"{self.dir}: not a folder; give the output folder of a photoshell run")
         #: The dict of ``summary.json`` as it was when the folder was opened.
         self.summary: dict = read_summary(self.dir)
-        #: One dict per completed step (docs/output.md lists their keys).
+        #: One dict per completed step (docs/guide/output.md lists their keys).
         self.steps: list[dict] = [s for s in self.summary["steps"] if isinstance(s, dict) and "index" in s]
         self.h5_path = self.dir / H5
 
@@ -230,7 +230,7 @@ class Run:
     @property
     def records(self) -> list[dict]:
         """The summary's ``bifurcations``: critical points, returns, folds, Hopf points, snaps,
-        the case's events (``kind`` says which; docs/stability.md)."""
+        the case's events (``kind`` says which; docs/guide/stability.md)."""
         return [b for b in self.summary.get("bifurcations") or [] if isinstance(b, dict)]
 
     def step_keys(self) -> list[str]:
@@ -370,7 +370,7 @@ class Run:
     def field(self, name: str, step: int | WrittenStep | None = None, *,
               center: str | None = None) -> np.ndarray:
         """The field ``name`` of a written step as stored: ``(F,)`` or ``(F, k)`` for a
-        triangle's data, ``(n,)`` or ``(n, k)`` for a vertex's (docs/output.md, "Fields").
+        triangle's data, ``(n,)`` or ``(n, k)`` for a vertex's (docs/guide/output.md, "Fields").
 
         ``center`` is ``"cell"`` or ``"point"``; by default the cell field, or the point
         field when there is no cell field of that name (``mean_curvature`` is both:
@@ -406,7 +406,7 @@ class Run:
         return read_npz(path, "the state")
 
     def modes(self) -> list[dict[str, Any]]:
-        """The critical modes' series (a Hopf point's, docs/coupling.md) as :func:`read_series`
+        """The critical modes' series (a Hopf point's, docs/guide/coupling.md) as :func:`read_series`
         gives it; empty when the run recorded none."""
         if not (self.dir / f"{MODES}.h5").is_file():
             return []

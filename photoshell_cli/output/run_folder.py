@@ -139,7 +139,7 @@ def now() -> str:
 
 
 def new_summary(case_file: str, case: dict, model: dict, mesh: dict, solver: dict, backend: str) -> dict:
-    """A run's summary.json before its first step (the schema of docs/output.md)."""
+    """A run's summary.json before its first step (the schema of docs/guide/output.md)."""
     return {
         "photoshell_version": __version__,
         "status": RUNNING,
@@ -195,6 +195,6 @@ def environment(backend: str) -> dict:
         "dependencies": deps,
         "linear_solver": backend,
         "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR", ""),
-        # PARDISO's and the eigensolver's rounding depend on the thread count (docs/provenance.md)
+        # PARDISO's and the eigensolver's rounding depend on the thread count (docs/report/provenance.md)
         "thread_env": {k: os.environ[k] for k in THREAD_ENV if k in os.environ},
     }

@@ -10,7 +10,7 @@ Files, for ``XdmfTimeSeries(outdir, triangles)``::
     outdir/shell.xdmf   XML, one Uniform grid per step in a Temporal collection
     outdir/shell.h5     heavy data: /topology once, /step_NNNNNN/... per step
 
-Decisions (see docs/output.md for the evidence):
+Decisions (see docs/guide/output.md for the evidence):
 
 * Each step opens ``shell.h5``, writes, flushes and *closes* it (then fsyncs
   it). Opening costs about 0.2 ms, nothing next to a solver step, and a closed

@@ -20,7 +20,7 @@ from ..errors import OutputError
 from ..output.layout import SUMMARY
 from ..output.reader import Run, WrittenStep
 
-#: 3-component fields stored as a 2x2 tensor's (xx, yy, xy) (docs/output.md);
+#: 3-component fields stored as a 2x2 tensor's (xx, yy, xy) (docs/guide/output.md);
 #: every other 3-component field is a vector (x, y, z).
 TENSOR_FIELDS = frozenset({"curvature_tensor", "spontaneous_curvature"})
 TENSOR_COMPONENTS = ("xx", "yy", "xy")

@@ -345,7 +345,7 @@ BENDING = 2
 ALL_TERMS = STRETCHING | BENDING
 #: Not a term: the light's curvature ``s = I m . n_f`` is held fixed in the gradient (the force
 #: at fixed photo-curvature) and follows the state in the Hessian, which is then the
-#: Jacobian of that force and not symmetric (the state coupling, docs/coupling.md).
+#: Jacobian of that force and not symmetric (the state coupling, docs/guide/coupling.md).
 FROZEN_LIGHT = 4
 
 

@@ -1,10 +1,10 @@
-"""Vertex selections for clamps and springs (docs/cases.md "Boundary"), and the
+"""Vertex selections for clamps and springs (docs/guide/cases.md "Boundary"), and the
 prescribed motion of the clamped regions.
 
 Ties in distance are broken deterministically: distances are compared after
 rounding to 1e-9 of the mesh's size, then by vertex index (lower first). The
 clamp's own shape breaks the in-plane symmetry and can pick the cylinder's
-axis, so this rule is part of the model and documented in docs/cases.md.
+axis, so this rule is part of the model and documented in docs/guide/cases.md.
 
 ``boundary.clamp`` is one region (a table) or several (an array of tables): the
 clamped vertices are their union; two regions may not share a vertex, and a

@@ -1,4 +1,4 @@
-"""Photo-kinetics: the shell whose photo-curvature lags the light (docs/derivation.md).
+"""Photo-kinetics: the shell whose photo-curvature lags the light (docs/report/derivation.md).
 
 Each face's spontaneous curvature is ``kappa = c K0`` with a scalar state
 ``c`` per face (``kappa`` starts at 0, and every update adds multiples of the
@@ -11,7 +11,7 @@ same ``K0``, so one number per face holds it). The rate law, with ``s = I v
 A backward-Euler time step from ``t0`` to ``t1``, with ``h = (t1 - t0) / tau``, is
 ``c1 = A c0 + B s(r1)`` with ``(A, B) = (1 / (1 + h), h / (1 + h))`` or ``(1, h)``,
 together with the mechanical equilibrium ``dE/dr (r1; kappa1) = 0`` at the
-photo-curvature ``kappa1 = c1 K0`` held (docs/derivation.md "Photo-kinetics"). ``c1`` is
+photo-curvature ``kappa1 = c1 K0`` held (docs/report/derivation.md "Photo-kinetics"). ``c1`` is
 eliminated: the step is the zero of the force ``F(r1) = dE/dr (r1; kappa1(r1))``
 taken at fixed ``kappa1``, which is the state coupling's force
 (:class:`~.problem.StateShellProblem`) under a light whose per-face ``offset`` is

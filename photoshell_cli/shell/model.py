@@ -28,7 +28,7 @@ MIDEDGE_AVERAGE, MIDEDGE_ANGLE = BENDING_SCHEMES
 
 
 def material_constants(young: float, poisson: float) -> assembly.Material:
-    """The three moduli of the energy (docs/derivation.md)."""
+    """The three moduli of the energy (docs/report/derivation.md)."""
     return assembly.Material(
         shear=young / (4.0 * (1.0 + poisson)),
         lame=young * poisson / (2.0 * (1.0 - poisson**2)),
@@ -225,7 +225,7 @@ class ShellModel:
         """Full (N, 3) displacement from the free unknowns; the clamped vertices' is
         ``boundary`` (n_clamped, 3), in the order of ``np.flatnonzero(clamped)``, or 0
         (None: at rest). ``boundary`` is part of the load, like the light: every
-        evaluation takes it as an argument (docs/cases.md, "Clamp motion")."""
+        evaluation takes it as an argument (docs/guide/cases.md, "Clamp motion")."""
         U = np.zeros_like(self.vertices)
         U[self.free_vertices] = u_free[:self.n_position_dofs].reshape(-1, 3)
         if boundary is not None:
@@ -331,7 +331,7 @@ class ShellModel:
                  frozen: bool = False, boundary: np.ndarray | None = None) -> Evaluation:
         """Energy (and gradient for ``order >= 1``, Hessian data for ``order == 2``).
 
-        ``frozen`` (the state coupling, docs/coupling.md): the gradient is the force
+        ``frozen`` (the state coupling, docs/guide/coupling.md): the gradient is the force
         ``F = dE/dr`` at the photo-curvature fixed at its value ``kappa(r)``, and the
         "Hessian" the exact Jacobian ``dF/dr`` with ``kappa`` following ``r``: the energy's
         Hessian at fixed kappa plus ``(d^2E/dr dkappa)(dkappa/dr)``, not symmetric (data in
@@ -401,7 +401,7 @@ class ShellModel:
         The energy is quadratic in ``I m`` (it enters through ``s = I m . n_f``
         only, and the bending density is quadratic in ``s``), so the gradient is
         quadratic in it and the central difference over ``+-rate`` is exact
-        (docs/derivation.md, "The load derivative"); only round-off remains. Only
+        (docs/report/derivation.md, "The load derivative"); only round-off remains. Only
         the bending term depends on the light, so only it is assembled. ``frozen``: of
         the state coupling's force (:meth:`evaluate`), which is linear in ``I m``."""
         rate = np.asarray(rate, dtype=float)
@@ -470,7 +470,7 @@ class ShellModel:
         return self.area @ self.tensor_xy(self.curvature_tensor(u_free, boundary)) / self.area.sum()
 
     def fields(self, u_free: np.ndarray, light: Light = DARK, boundary=None) -> dict[str, np.ndarray]:
-        """Per-face output fields at a state (see docs/output.md)."""
+        """Per-face output fields at a state (see docs/guide/output.md)."""
         out, B, _ = self._assemble(u_free, light, 0, curvature=True, boundary=boundary)
         Hc = np.matmul(self.rest.P, B)
         # principal curvatures: eigenvalues of abar^-1 b (similar to a symmetric matrix)

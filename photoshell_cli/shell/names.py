@@ -9,10 +9,10 @@ numerics (numba, SciPy) behind it: reading and checking a case stays cheap
 from __future__ import annotations
 
 #: The bending discretisations (``model.bending``; shell/model.py): the paper's mid-edge
-#: average, and mid-edge angles (one extra unknown per edge; docs/accuracy.md).
+#: average, and mid-edge angles (one extra unknown per edge; docs/report/accuracy.md).
 BENDING_SCHEMES = ("midedge_average", "midedge_angle")
 #: ``model.coupling`` (shell/problem.py): the photo-curvature in the energy (the paper's,
-#: ``ShellProblem``), or a state (``StateShellProblem``; docs/coupling.md).
+#: ``ShellProblem``), or a state (``StateShellProblem``; docs/guide/coupling.md).
 COUPLINGS = ("energy", "state")
 #: The director patterns (``director.pattern``; shell/director.py).
 PATTERNS = ("uniform", "azimuthal", "radial", "defect", "file")
@@ -20,7 +20,7 @@ PATTERNS = ("uniform", "azimuthal", "radial", "defect", "file")
 #: step (kinetics only), or smooth at the state (state coupling: its derivatives are in the
 #: Jacobian). ``true`` reads as "lagged".
 SHADOW_MODES = ("none", "lagged", "smooth")
-#: ``light.shadow_width``'s default, in element sizes (docs/oscillation.md, "The shadow's width").
+#: ``light.shadow_width``'s default, in element sizes (docs/report/oscillation.md, "The shadow's width").
 DEFAULT_SHADOW_WIDTH = 2.0
 #: ``light.kinetics.law`` (shell/kinetics.py): photo-stationary relaxation, or the paper's pure
 #: accumulation.

@@ -159,7 +159,7 @@ def raised_centroid(model, positions: np.ndarray) -> list[float]:
 
 
 def step_observables(model, u, fields, light, boundary=None) -> dict:
-    """Per-step scalars of the summary (docs/output.md, docs/scenes.md).
+    """Per-step scalars of the summary (docs/guide/output.md, docs/report/scenes.md).
 
     ``mean_principal_curvatures`` are the principal values of the area-averaged
     curvature tensor (in the reference x-y frame), larger first, and

@@ -15,7 +15,7 @@ it. What else the solvers need of a shell is answered here:
   carries the rotary inertia of its area, ``t^2/12`` times a third of its
   faces' areas (a Mindlin plate's), so its modes lie far above the bending
   modes and the smallest eigenpairs are those of the positions with the
-  angles relaxed (docs/stability.md);
+  angles relaxed (docs/guide/stability.md);
 * **null space**: for a sheet held at a single vertex with no springs, the
   three rigid rotations about the pin (the solvers test which are free);
 * **global minimum**: the energy is a sum of non-negative terms, so a state
@@ -167,7 +167,7 @@ class ShellProblem:
 
 
 class StateShellProblem(ShellProblem):
-    """The shell under the state coupling (docs/coupling.md): no energy is
+    """The shell under the state coupling (docs/guide/coupling.md): no energy is
     minimised; its equilibria are the zeros of the force at fixed photo-curvature,
     ``F(u) = dE/du (u; kappa)`` with ``kappa = I (m . n_f(u)) K0``.
 
@@ -299,7 +299,7 @@ class StateShellProblem(ShellProblem):
 
     def relaxation(self, u, t):
         """The relaxation matrix of the protocol (solvers/relaxation.py): the mechanical
-        Hessian, ``tau H dr'/dt = -J r'`` (docs/derivation.md "Photo-kinetics"), so the growth rates
+        Hessian, ``tau H dr'/dt = -J r'`` (docs/report/derivation.md "Photo-kinetics"), so the growth rates
         are per ``1 / tau``."""
         return self.mechanical_hessian(u, t)
 

@@ -25,7 +25,7 @@ A lone layer's free edge (a flap over the face) fades over the same width toward
 layer), so that edge's shadow is a smooth step too, with its derivatives.
 
 The width is ``shadow_width`` element sizes (:attr:`~.model.ShellModel.edge_length`): the
-case's ``light.shadow_width`` (docs/cases.md).
+case's ``light.shadow_width`` (docs/guide/cases.md).
 """
 
 from __future__ import annotations

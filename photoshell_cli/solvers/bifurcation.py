@@ -71,7 +71,7 @@ MAX_REFINE_EVALUATIONS = 40
 
 @dataclass(frozen=True)
 class BifurcationOptions:
-    """The case's ``[stability]`` keys the analysis uses (docs/cases.md)."""
+    """The case's ``[stability]`` keys the analysis uses (docs/guide/cases.md)."""
 
     eigenvalues: int
     tolerance: float     # load bracket of a refined critical point

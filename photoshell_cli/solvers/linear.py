@@ -348,7 +348,7 @@ _PARDISO_ERRORS = {
 #: MKL's conditional numerical reproducibility branch, unless the user chose one
 #: (``MKL_CBWR``): with it, PARDISO's factorisation is bitwise the same from run to
 #: run on a fixed thread count (without it, two threads disagree in the last bits,
-#: and the adaptive steps of two runs of one case drift apart). docs/performance.md
+#: and the adaptive steps of two runs of one case drift apart). docs/report/performance.md
 #: measures what it costs.
 MKL_REPRODUCIBLE = "AUTO"
 
@@ -867,7 +867,7 @@ class LowRank:
       identity would have cost), or when a GMRES does not converge in ``k + 1`` iterations.
 
     A Newton step solves once per factorisation: with a shade of ``k`` = 178 penumbra faces
-    (the strip at 1500 vertices, docs/oscillation.md) the identity spent 178 solves on each
+    (the strip at 1500 vertices, docs/report/oscillation.md) the identity spent 178 solves on each
     one. ``solve_h`` is ``J^-T`` (``A^T + V U^T``, the same with ``U`` and ``V`` exchanged).
     ``solves`` counts the solves with ``A`` spent, ``iterations`` GMRES's."""
 

@@ -275,7 +275,7 @@ WATCHDOG_RISE = 1e3
 @dataclass
 class NewtonOptions:
     """How :func:`solve` and :func:`minimize` iterate (the case's ``[solver]``; its
-    defaults are the schema's, docs/cases.md)."""
+    defaults are the schema's, docs/guide/cases.md)."""
 
     tolerance: float
     max_iterations: int

@@ -62,7 +62,7 @@ class Record:
 
 @dataclass
 class LossOfStability(Record):
-    """The symmetric branch's smallest eigenvalue crosses zero (docs/stability.md); on a
+    """The symmetric branch's smallest eigenvalue crosses zero (docs/guide/stability.md); on a
     steady state's path (``cause``) its mechanical matrix's smallest eigenvalue
     (``"mechanical"``) or a real growth rate (``"growth_rate"``: a branch point)."""
 

@@ -8,7 +8,7 @@ steady state ``u*`` the linearised motion is
 
     ``B du/ds = -J du``,  ``J = dF/du`` (not symmetric),
 
-in the problem's own time ``s``. For the state-coupled shell (docs/derivation.md
+in the problem's own time ``s``. For the state-coupled shell (docs/report/derivation.md
 "Photo-kinetics") ``B`` is the mechanical Hessian ``H`` at the photo-curvature
 held, ``J = H + (d^2E/dr dkappa)(dkappa_eq/dr)`` and ``s = t / tau``: the
 relaxation ``tau dkappa' = -kappa' + C r'`` with ``H r' = -(d^2E/dr dkappa) kappa'``

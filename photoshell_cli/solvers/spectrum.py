@@ -19,7 +19,7 @@ negative-curvature steps alike.
   block solves when the start is good. ``"lanczos"``: shift-invert Lanczos
   (ARPACK through ``eigsh``) on the same factorisation, restarted from the
   sum of the previous vectors. LOBPCG falls back on Lanczos when it does not
-  converge. docs/performance.md measures both.
+  converge. docs/report/performance.md measures both.
 * **Null modes** (:func:`null_modes`): directions the problem offers as free
   (``problem.null_space``: a pinned sheet's rotations) whose Rayleigh
   quotient is at round-off are the null space; the eigenpairs are computed

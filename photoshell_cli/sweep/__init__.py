@@ -9,6 +9,6 @@
   or as tasks of a Dask cluster;
 * :mod:`.collect` gathers the members' summaries into one table.
 
-The format of sweep files is documented in ``docs/sweeps.md``; running on a
-cluster in ``docs/cluster.md``. Importing this package imports nothing heavy.
+The format of sweep files is documented in ``docs/guide/sweeps.md``; running on a
+cluster in ``docs/guide/cluster.md``. Importing this package imports nothing heavy.
 """

@@ -206,7 +206,7 @@ def _dask_client(scheduler: str, jobs: int | None, log: Log):
             import dask_jobqueue
         except ImportError:
             raise PhotoshellError(f"--scheduler {scheduler}: needs dask-jobqueue; install it with "
-                                  "pip install dask-jobqueue (see docs/cluster.md)") from None
+                                  "pip install dask-jobqueue (see docs/guide/cluster.md)") from None
         cluster = getattr(dask_jobqueue, JOBQUEUE[scheduler])()  # configured by dask's config
         cluster.scale(jobs or 1)
         log(f"dask: asked {scheduler} for {jobs or 1} workers")

@@ -1,4 +1,4 @@
-"""Sweep files: read, validate and expand into members (see docs/sweeps.md).
+"""Sweep files: read, validate and expand into members (see docs/guide/sweeps.md).
 
 A sweep file names a base case, overrides applied to every member, and the
 parameters that vary::
@@ -226,7 +226,7 @@ def _hint(key: str) -> str:
     """'did you mean ...?' for an unknown case key (``[*]`` kept as it was written)."""
     guess = suggest(key.replace("[*]", "[0]"), schema.dotted_keys())
     if not guess:
-        return "see docs/cases.md for the case keys"
+        return "see docs/guide/cases.md for the case keys"
     if "[*]" in key:
         guess = guess.replace("[0]", "[*]")
     return f"did you mean {guess}?"
@@ -433,7 +433,7 @@ def load_sweep(path: str | os.PathLike, *, sets: Sequence[str] = (), params: Seq
     else:
         if not cli_params:
             raise CaseError("not a sweep file (it has no 'base' key) and no --param given; "
-                            "see docs/sweeps.md", file=source)
+                            "see docs/guide/sweeps.md", file=source)
         base, base_raw, mode, set_items, parameters = Path(source), table, "product", [], []
         default_dir = os.path.join("results", Path(source).stem + "_sweep")
     parameters += [_parameter(p, v, PARAM_SOURCE, key_text(p)) for p, v in cli_params]

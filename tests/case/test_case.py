@@ -1,4 +1,4 @@
-"""Case files: loading, defaults, errors, --set overrides, docs/cases.md."""
+"""Case files: loading, defaults, errors, --set overrides, docs/guide/cases.md."""
 
 from __future__ import annotations
 
@@ -447,9 +447,9 @@ def test_random_overrides_apply_or_raise_case_error(pairs):
 
 
 def test_docs_are_up_to_date():
-    committed = (ROOT / "docs" / "cases.md").read_text(encoding="utf-8")
+    committed = (ROOT / "docs" / "guide" / "cases.md").read_text(encoding="utf-8")
     assert committed == schema.markdown(), (
-        "docs/cases.md is stale: run python -m photoshell_cli.case.schema --markdown > docs/cases.md"
+        "docs/guide/cases.md is stale: run python -m photoshell_cli.case.schema --markdown > docs/guide/cases.md"
     )
 
 

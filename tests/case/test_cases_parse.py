@@ -19,14 +19,14 @@ from photoshell_cli.cli.main import app
 
 from helpers import CASES  # noqa: E402
 FILES = sorted(CASES.glob("*.toml"))
-#: the paper's scenes (docs/derivation.md), each must exist, with a comment naming the paper's figure;
-#: docs/scenes.md shows each (benchmarks/scenes.py runs, draws and measures them)
+#: the paper's scenes (docs/report/derivation.md), each must exist, with a comment naming the paper's figure;
+#: docs/report/scenes.md shows each (benchmarks/scenes.py runs, draws and measures them)
 SCENES = ["flat_normal", "flat_angled", "flat_theta_sweep", "flat_psi_sweep", "sunflower_hinge",
           "azimuthal_defect", "rectangle_director", "spherical_cap", "spherical_cap_psi",
           "spherical_cap_theta", "cylindrical_shell_theta", "cylindrical_shell_psi",
           "swivel_flat_clamped", "swivel_flat_pinned", "swivel_cap", "swivel_cylinder"]
 COARSE = ["mesh.nodes=200", "light.step=0.01", "light.max_step=0.01"]
-#: beyond the paper (docs/kinetics.md; the buckled strip of docs/cases.md "Clamp motion"): run at a
+#: beyond the paper (docs/report/kinetics.md; the buckled strip of docs/guide/cases.md "Clamp motion"): run at a
 #: resolution their header states, not the paper's
 BEYOND = ("kinetics_", "strip_")
 

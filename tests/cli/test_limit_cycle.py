@@ -130,7 +130,7 @@ def test_limit_cycle_shoot_stops_and_shoots_from_the_last_state(tmp_path, oscill
 
 
 def test_the_detector_times_a_snapping_buckle_by_where_it_is_raised():
-    """A buckle snapping up and down (the strip of docs/oscillation.md): its anisotropy repeats
+    """A buckle snapping up and down (the strip of docs/report/oscillation.md): its anisotropy repeats
     twice a cycle with unequal halves, the raised centroid's height once. The detector, handed
     ``run.cycle_values`` of each step, settles on the full period."""
     from photoshell_cli.solvers.cycles import CycleDetector

@@ -1,4 +1,4 @@
-"""The element kernels alone, against the formulas of docs/derivation.md written out in numpy:
+"""The element kernels alone, against the formulas of docs/report/derivation.md written out in numpy:
 one triangle's stretching (9 unknowns) and one bending stencil (18 unknowns), their
 values, and their gradients and Hessians against central differences."""
 
@@ -15,7 +15,7 @@ MU, LAME, C2 = 1 / (4 * (1 + NU)), NU / (2 * (1 - NU**2)), 1 / (2 * (1 + NU))
 
 
 def _stretch_formula(R, r):
-    """W = mu (tr g - 2 - ln det g) + lame (sqrt(det g) - 1)^2, g = abar^-1 a (docs/derivation.md)."""
+    """W = mu (tr g - 2 - ln det g) + lame (sqrt(det g) - 1)^2, g = abar^-1 a (docs/report/derivation.md)."""
     E = np.stack([R[1] - R[0], R[2] - R[0]])
     e = np.stack([r[1] - r[0], r[2] - r[0]])
     g = np.linalg.solve(E @ E.T, e @ e.T)
@@ -39,7 +39,7 @@ def _unit(v):
 
 
 def _bend_formula(x, interior, P, bbar, K0, Im):
-    """The mid-edge bending density (docs/derivation.md) of the stencil ``x`` = [a, b, c, o_a, o_b, o_c]."""
+    """The mid-edge bending density (docs/report/derivation.md) of the stencil ``x`` = [a, b, c, o_a, o_b, o_c]."""
     a, b, c = x[:3]
     nf = _unit(np.cross(b - a, c - a))
     nt = []

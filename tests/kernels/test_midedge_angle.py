@@ -11,7 +11,7 @@ from test_elements import C2, LAME, _bend_formula, _fd_check, _stencil, _unit
 
 
 def _angle_formula(x, theta, sigma, interior, P, bbar, K0, Im):
-    """docs/derivation.md "Mid-edge angles": v = cos(th) nb + sin(th) (t x nb), nt = v / (v . n_f)."""
+    """docs/report/derivation.md "Mid-edge angles": v = cos(th) nb + sin(th) (t x nb), nt = v / (v . n_f)."""
     a, b, c = x[:3]
     nf = _unit(np.cross(b - a, c - a))
     nt = []

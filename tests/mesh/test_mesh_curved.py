@@ -76,7 +76,7 @@ def test_cap_count_angles_topology(rc, nodes):
         assert abs(len(v) - nodes) <= 0.01 * nodes
     q = mesh_quality(v, t)
     assert q["min_angle_deg"] >= MIN_ANGLE_DEG
-    if nodes >= 300:  # what is measured (docs/meshes.md); the guarantee is 30
+    if nodes >= 300:  # what is measured (docs/guide/meshes.md); the guarantee is 30
         assert q["min_angle_deg"] >= 39.0
     assert q["max_angle_deg"] < 120.0
     assert q["euler_characteristic"] == 1 and boundary_loops(t) == 1
@@ -148,7 +148,7 @@ def test_cap_rejects_bad_arguments(args, text):
 @pytest.mark.parametrize("rc", [10.025, -10.025, 2.0])
 def test_model_reference_curvature_of_the_cap(rc):
     """bbar from the rest mesh: H = -1/Rc Id (a dome, rc > 0, with +z normals has
-    negative curvature in the sign convention of docs/derivation.md), K = 1/Rc^2; zero energy
+    negative curvature in the sign convention of docs/report/derivation.md), K = 1/Rc^2; zero energy
     and force at rest."""
     v, t = spherical_cap(1.0, rc, NODES)
     model = flat_model(v, t)

@@ -1,4 +1,4 @@
-"""The state coupling's force and Jacobian (docs/coupling.md): the force at fixed
+"""The state coupling's force and Jacobian (docs/guide/coupling.md): the force at fixed
 photo-curvature, and its exact Jacobian with the photo-curvature following the state."""
 
 from __future__ import annotations

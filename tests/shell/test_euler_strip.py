@@ -1,10 +1,10 @@
 r"""A strip clamped at both ends, its ends pushed together: Euler buckling, exactly.
 
-**The critical shortening, from the model's own energy** (docs/derivation.md "Energy totals"; the
-derivation is also in docs/validation.md, "Euler buckling of a strip"). Per unit
+**The critical shortening, from the model's own energy** (docs/report/derivation.md "Energy totals"; the
+derivation is also in docs/report/validation.md, "Euler buckling of a strip"). Per unit
 reference area the energy is ``t/4 Ws(g) + t^3/12 Wb(Ht)``, with ``g = abar^-1 a`` and,
 without light or reference curvature, ``Ht = H = abar^-1 b``: the curvature itself (the
-mid-edge ``b`` of docs/derivation.md, with its factor 2, is the second fundamental form, not twice
+mid-edge ``b`` of docs/report/derivation.md, with its factor 2, is the second fundamental form, not twice
 it: a sphere of radius rho gives ``H = Id / rho``, tests/kernels/test_elements.py).
 
 Take Poisson's ratio ``nu = 0``. Then ``Ws = Y/4 (tr g - 2 - ln det g)`` and

@@ -1,4 +1,4 @@
-"""Photo-kinetics and physical units (docs/cases.md "Units" and docs/derivation.md "Photo-kinetics")."""
+"""Photo-kinetics and physical units (docs/guide/cases.md "Units" and docs/report/derivation.md "Photo-kinetics")."""
 
 from __future__ import annotations
 

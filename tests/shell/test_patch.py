@@ -123,7 +123,7 @@ def test_mean_curvature_tensor_of_a_bowl(disc_2000):
 
 def test_cylinder_energy_at_the_papers_resolution():
     """At 12417 nodes the built-in disc keeps the mid-edge scheme's cylinder
-    energy within 0.5 % at every axis angle (docs/meshes.md: without the ODT
+    energy within 0.5 % at every axis angle (docs/guide/meshes.md: without the ODT
     sweeps of the disc it was 2.2 %, and grew with refinement)."""
     from photoshell_cli.mesh.generate import disc
 

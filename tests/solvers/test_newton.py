@@ -10,7 +10,7 @@ from shell_fixtures import factor, options, problem
 
 
 def test_small_intensity_gives_a_bowl(small_disc):
-    """Below the critical intensity the minimiser is the bowl H = I Id (docs/derivation.md)."""
+    """Below the critical intensity the minimiser is the bowl H = I Id (docs/report/derivation.md)."""
     from photoshell_cli.solvers.newton import minimize
 
     model = make_model(small_disc, thickness=0.03, clamp=5)

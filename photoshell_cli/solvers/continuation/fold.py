@@ -4,7 +4,7 @@ A fold (a limit point) is a load ``t`` where the steady states ``F(u; t) = 0`` t
 Jacobian ``J = dF/du`` is singular there with a null vector ``v`` that the load moves
 (``w^T dF/dt != 0``, ``w`` the left null vector). Past it there is no steady state nearby: a
 structure held at a load beyond its fold snaps, and under a constant lamp it may snap to and
-fro (docs/oscillation.md, the strip). The path follower finds a fold on its path
+fro (docs/report/oscillation.md, the strip). The path follower finds a fold on its path
 (:func:`.snap.locate_fold`: a :class:`..records.Fold`). Here it is located by Newton's method
 on the state and the load together (:func:`locate_fold`), and followed in a second parameter
 ``p`` of the problem's family (:func:`follow_fold`; ``family(p)`` builds the problem: the
@@ -233,7 +233,7 @@ class _Locator:
     def __init__(self, problem, options: FoldOptions):
         if getattr(problem, "potential", True):
             raise ValueError("a fold curve needs a non-potential problem (potential = False): the "
-                             "energy coupling's folds are the path's own (docs/stability.md)")
+                             "energy coupling's folds are the path's own (docs/guide/stability.md)")
         self.problem, self.options = problem, options
         self.factor = Factor(make_unsymmetric_solver(options.solver, problem.pattern), problem.pattern)
         self.evaluations = 0

@@ -11,7 +11,7 @@ from ..newton import NewtonOptions
 @dataclass(frozen=True)
 class PathOptions:
     """How the path is followed (the case's ``[light]``, ``[solver]`` and ``[stability]``;
-    every default is the schema's, docs/cases.md)."""
+    every default is the schema's, docs/guide/cases.md)."""
 
     step: float
     min_step: float

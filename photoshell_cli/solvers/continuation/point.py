@@ -5,7 +5,7 @@
   jump or a landing point): the membrane of a thin shell makes a linear
   predictor's second-order error in the in-plane displacement expensive (its
   residual is larger than the last equilibrium's), the cubic's third-order
-  error is not (docs/performance.md).
+  error is not (docs/report/performance.md).
 * **Correct.** Newton at fixed ``t`` with the exact Hessian at every iterate
   (:func:`.newton.solve`; ``reuse = "chord"`` or ``"first"`` keep a
   factorisation instead). A corrector that fails falls back to the robust
