@@ -67,7 +67,8 @@ def _tree(root: Path, guide: str = CLEAN_GUIDE) -> Path:
         "CHANGELOG.md": "# Changelog\n\n- [gone](nowhere.md), `cases/gone.toml`, MODEL.md\n",
         "docs/guide.md": guide,
         "docs/other.md": CLEAN_OTHER,
-        "docs/report/img/shape.png": "",
+        "docs/part/nested.md": "# Nested\n\nA page of a part: back to [the guide](../guide.md) and [the start](../../README.md#quick-start).\n",
+        "docs/img/shape.png": "",
         "cases/flat.toml": "",
         "tests/test_x.py": "def test_one():\n    pass\n",
         "benchmarks/table.py": "",
@@ -85,7 +86,8 @@ def _problems(root: Path, cli) -> list[str]:
 def test_a_clean_tree_passes_and_everything_was_looked_at(tmp_path, cli):
     checker = check_docs.check(_tree(tmp_path), cli=cli)
     assert [str(p) for p in checker.problems] == []
-    assert sorted(checker.counts) == ["README.md", "docs/guide.md", "docs/other.md"]   # no CHANGELOG.md
+    # every page under docs/, in its parts' folders too; no CHANGELOG.md
+    assert sorted(checker.counts) == ["README.md", "docs/guide.md", "docs/other.md", "docs/part/nested.md"]
     guide = checker.counts["docs/guide.md"]
     assert (guide.links, guide.anchors) == (4, 2)
     # paths: the case twice, the test id and line, the brace pair, two commands' case files;
