@@ -153,7 +153,7 @@ def test_series_values():
         frames = m.case.data["light"]["keyframes"]
         assert len({f["theta"] for f in frames}) == 1 and frames[-1]["intensity"] == 1.0
     assert values("flat_theta_sweep", "psi") == [30] * 4
-    assert values("flat_psi_sweep", "psi") == [15, 30, 45, 60]  # the model notes' psi sweep, at I = 1
+    assert values("flat_psi_sweep", "psi") == [15, 30, 45, 60]  # the paper's psi sweep, at I = 1
     assert values("cylindrical_shell_theta", "theta") == [0, 30, 60, 90]
     assert values("cylindrical_shell_psi", "psi") == [15, 30, 45, 60]
     assert values("spherical_cap_theta", "theta") == [0, 30, 60, 90]

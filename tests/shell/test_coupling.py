@@ -78,7 +78,7 @@ def test_newton_on_the_jacobian_follows_the_state_coupled_equilibria():
     """The light ramped from 0 to 1 in ten steps (psi = 30): Newton on the exact Jacobian with
     a non-symmetric factorisation converges at every step, quadratically at the end. The
     energy coupling's equilibrium at I = 1 is not one of them: the force at fixed
-    photo-curvature there is the torque's (the model notes measure 8.3e-4 on the 1000-vertex disc
+    photo-curvature there is the torque's (8.3e-4 of the force scale on the 1000-vertex disc
     at I = 0.5; this disc is thicker, its torque larger)."""
     from photoshell_cli.shell.light import Schedule
     from photoshell_cli.shell.problem import ShellProblem, StateShellProblem
