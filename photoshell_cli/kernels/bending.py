@@ -6,7 +6,7 @@ Stencil (18 unknowns): ``x = [x_a, x_b, x_c, x_oa, x_ob, x_oc]`` as rows of a
 ``j`` of stencil slot ``slot``. Rows of missing (boundary) neighbours are
 ignored.
 
-The model (docs/report/derivation.md, docs/report/derivation.md "Bending"):
+The model (docs/guide/model.md, "The energy"; derived in docs/report/derivation.md, "Bending"):
 
     b11 = 2 e1.(nt_b - nt_a),  b22 = 2 e2.(nt_c - nt_a),  b12 = -(e1 + e2).nt_a
     Ht  = P (b - bbar) + s K0,  s = I (m . n_f),  P = abar^-1

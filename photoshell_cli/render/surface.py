@@ -11,7 +11,7 @@ The top view is a 2D ``tripcolor`` of the projected triangles drawn lowest
 first, which is what a camera looking down the -z axis sees and much faster
 than a second 3D axes. The light arrow comes from the lamp toward the sheet
 along the propagation direction m = (sin psi cos theta, sin psi sin theta,
--cos psi) (docs/report/derivation.md); the top view shows its horizontal part.
+-cos psi) (docs/guide/model.md); the top view shows its horizontal part.
 """
 
 from __future__ import annotations

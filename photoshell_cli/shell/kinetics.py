@@ -1,4 +1,4 @@
-"""Photo-kinetics: the shell whose photo-curvature lags the light (docs/report/derivation.md).
+"""Photo-kinetics: the shell whose photo-curvature lags the light (docs/guide/model.md).
 
 Each face's spontaneous curvature is ``kappa = c K0`` with a scalar state
 ``c`` per face (``kappa`` starts at 0, and every update adds multiples of the

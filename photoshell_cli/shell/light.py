@@ -1,7 +1,7 @@
 """The light: its direction, its state at one moment, and the schedule over time.
 
 A :class:`Light` is what one evaluation of the shell needs: the intensity and
-the propagation direction ``m`` (docs/report/derivation.md). A :class:`Schedule` is the case's
+the propagation direction ``m`` (docs/guide/model.md). A :class:`Schedule` is the case's
 keyframes of (time, intensity, psi, theta), linear between keyframes; it maps
 the path parameter (the schedule's time) to a light, and gives the rate at
 which ``I m`` changes along the segment ahead, which the tangent predictor of
