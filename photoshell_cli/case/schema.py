@@ -1117,7 +1117,37 @@ def markdown() -> str:
         "`python -m photoshell_cli.case.schema --markdown > docs/guide/cases.md`.",
         "",
     ]
-    return "\n".join(out)
+    return "\n".join(_wrap_prose("\n".join(out).split("\n")))
+
+
+#: The width the page's prose is wrapped to (tables and fenced blocks are left as they are).
+PROSE_WIDTH = 100
+#: A word of the prose: a run of characters and whole code spans, which are never broken.
+_TOKEN = re.compile(r"(?:[^\s`]|`[^`]*`)+|\S+")
+
+
+def _wrap_prose(lines: list[str]) -> list[str]:
+    """``lines`` with every prose line longer than :data:`PROSE_WIDTH` wrapped at spaces
+    outside code spans (a list item's continuation indented under its text); headings,
+    table rows and fenced blocks are kept as they are."""
+    out: list[str] = []
+    fenced = False
+    for line in lines:
+        if line.startswith("```"):
+            fenced = not fenced
+        if fenced or len(line) <= PROSE_WIDTH or line.startswith(("|", "#", "```")):
+            out.append(line)
+            continue
+        indent = "  " if line.startswith("- ") else ""
+        current = ""
+        for word in _TOKEN.findall(line):
+            if current and len(current) + 1 + len(word) > PROSE_WIDTH:
+                out.append(current)
+                current = indent + word
+            else:
+                current = f"{current} {word}" if current else word
+        out.append(current)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
