@@ -27,7 +27,7 @@ def _clean(x):
 
 
 #: The codes a record carries (``code``; a curve's ``stops``), and what each means: the one
-#: list of them (docs/output.md gives it to readers, tests/solvers/test_records.py holds the
+#: list of them (docs/guide/output.md gives it to readers, tests/solvers/test_records.py holds the
 #: two together).
 CODES = {
     # Snap.code: how the jump was found
@@ -98,7 +98,7 @@ class Record:
 
 @dataclass
 class LossOfStability(Record):
-    """The symmetric branch's smallest eigenvalue crosses zero (docs/stability.md); on a
+    """The symmetric branch's smallest eigenvalue crosses zero (docs/guide/stability.md); on a
     steady state's path (``cause``) its mechanical matrix's smallest eigenvalue
     (``"mechanical"``) or a real growth rate (``"growth_rate"``: a branch point)."""
 

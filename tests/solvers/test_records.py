@@ -1,5 +1,5 @@
 """The codes records carry (photoshell_cli/solvers/records.py ``CODES``): each one a record
-can carry is listed, each listed one is documented in docs/output.md, and an unlisted one is
+can carry is listed, each listed one is documented in docs/guide/output.md, and an unlisted one is
 refused."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from photoshell_cli.solvers import records
 from photoshell_cli.solvers.continuation import fold, hopf
 
 SOURCES = Path(records.__file__).parent
-OUTPUT_DOC = Path(__file__).resolve().parents[2] / "docs" / "output.md"
+OUTPUT_DOC = Path(__file__).resolve().parents[2] / "docs" / "guide" / "output.md"
 
 
 def test_every_code_the_solvers_set_is_listed():
@@ -28,7 +28,7 @@ def test_every_code_the_solvers_set_is_listed():
 def test_every_code_is_documented():
     text = OUTPUT_DOC.read_text()
     missing = [c for c in records.CODES if f"`{c}`" not in text]
-    assert not missing, f"docs/output.md does not list {missing}"
+    assert not missing, f"docs/guide/output.md does not list {missing}"
 
 
 def test_an_unlisted_code_is_refused():
