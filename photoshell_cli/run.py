@@ -49,6 +49,21 @@ def build_model(case, vertices, triangles):
                       bending=d["model"]["bending"])
 
 
+def kernel_key(case) -> tuple:
+    """What numba compiles for ``case``, read from the case alone (no mesh): the model's energy
+    terms (:func:`.shell.model.energy_terms`) and bending scheme, the coupling, the shadows and
+    whether the run is kinetic. Two cases with the same key use the same compiled kernels (a
+    mesh file counts as curved: only its vertices would tell)."""
+    from .mesh.generate import CURVED_SHAPES
+    from .shell.model import energy_terms
+
+    d = case.data
+    springs = d["boundary"].get("springs")
+    curved = bool(d["mesh"].get("file")) or d["geometry"]["shape"] in CURVED_SHAPES
+    terms = energy_terms(curved=curved, director="director" in d, springs=bool(springs and springs["stiffness"] > 0))
+    return (*terms, d["model"]["bending"], d["model"]["coupling"], d["light"]["shadows"], "kinetics" in d["light"])
+
+
 def clamp_motion(case, model):
     """The prescribed motion of the case's clamps (:class:`.shell.boundary.ClampMotion`) on
     the model's regions, or None when no clamp moves."""

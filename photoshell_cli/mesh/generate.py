@@ -76,6 +76,8 @@ __all__ = ["MIN_ANGLE_DEG", "cylindrical_shell", "disc", "rectangle", "spherical
 
 #: The generated planforms and shells (``geometry.shape``): each a function of this module.
 SHAPES = ("disc", "rectangle", "spherical_cap", "cylindrical_shell")
+#: the shapes whose reference surface is curved (a reference curvature term in the energy)
+CURVED_SHAPES = ("spherical_cap", "cylindrical_shell")
 #: The smallest ``mesh.rim_grading`` (the rim's radial spacing relative to the centre's).
 MIN_RIM_GRADING = 0.25
 #: Smallest triangle angle (degrees) every generator guarantees (ungraded: ``rim_grading = 1``).

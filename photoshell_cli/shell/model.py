@@ -72,6 +72,13 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def energy_terms(*, curved: bool, director: bool, springs: bool) -> list[str]:
+    """The energy terms of a model with a curved reference, a director field and springs
+    (or not): what its kernels are compiled for."""
+    return (["stretching", "bending", "light"] + ["reference_curvature"] * curved + ["director"] * director
+            + ["springs"] * springs)
+
+
 class ShellModel:
     """A shell on a triangle mesh with its boundary conditions (immutable).
 
@@ -152,15 +159,9 @@ class ShellModel:
 
     # -- description -------------------------------------------------------------
     def terms(self) -> list[str]:
-        """The energy terms this model assembles."""
-        out = ["stretching", "bending", "light"]
-        if self.bbar is not None:
-            out.append("reference_curvature")
-        if self.director is not None:
-            out.append("director")
-        if len(self.spring_vertices):
-            out.append("springs")
-        return out
+        """The energy terms this model assembles (:func:`energy_terms`)."""
+        return energy_terms(curved=self.bbar is not None, director=self.director is not None,
+                            springs=len(self.spring_vertices) > 0)
 
     def describe(self) -> dict:
         """The model as summary.json records it (``model``)."""

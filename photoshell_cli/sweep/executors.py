@@ -58,13 +58,12 @@ def _failed(task: MemberTask, reason: str) -> MemberResult:
 
 
 def warm_cases(tasks: Sequence[MemberTask]) -> list:
-    """One case per distinct set of energy terms among ``tasks`` (what numba specialises on)."""
+    """One case per distinct :func:`..run.kernel_key` among ``tasks`` (what numba specialises on)."""
+    from ..run import kernel_key
+
     seen: dict = {}
     for t in tasks:
-        d = t.case.data
-        springs = d["boundary"].get("springs")
-        key = ("director" in d, bool(springs and springs["stiffness"] > 0))
-        seen.setdefault(key, t.case)
+        seen.setdefault(kernel_key(t.case), t.case)
     return list(seen.values())
 
 

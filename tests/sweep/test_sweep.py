@@ -14,7 +14,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from helpers import FillingDisk, SigtermAtStep, small_case_text
+from helpers import REPO, FillingDisk, SigtermAtStep, small_case_text
 from typer.testing import CliRunner
 
 from photoshell_cli.case.schema import toml_inline
@@ -491,3 +491,32 @@ def test_collect_draws_a_curve_of_onsets_over_the_members_limit_cycles(folder):
         "intensity": [0.85, 0.77, 0.73]}]}))
     res = _run(path, "-o", out, "--collect", "--curve", str(fold))
     assert res.exit_code == 0, res.output
+
+
+@pytest.mark.parametrize("name", ["flat_normal", "spherical_cap", "azimuthal_defect", "cylindrical_shell", "kinetics_cantilever"])
+def test_kernel_key_names_the_terms_the_built_model_has(name):
+    """The warm-up's key is read from the case alone; its energy terms must be the ones the
+    model built on the case's mesh assembles (a coarse copy: the terms do not depend on it)."""
+    from photoshell_cli.case.load import load_case
+    from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.run import build_model, kernel_key
+
+    case = load_case(REPO / "cases" / f"{name}.toml", ["mesh.nodes=120"])
+    vertices, triangles = build_mesh(case)
+    model = build_model(case, vertices, triangles)
+    key = kernel_key(case)
+    assert list(key[:len(model.terms())]) == model.terms()
+    assert key[len(model.terms())] == model.bending
+
+
+def test_warm_cases_keeps_one_case_per_kernel_key():
+    from photoshell_cli.case.load import load_case
+    from photoshell_cli.sweep.executors import warm_cases
+    from photoshell_cli.sweep.member import MemberTask
+
+    flat = [load_case(REPO / "cases" / "flat_normal.toml", [f"material.poisson={v}"]) for v in (0.3, 0.4)]
+    other = [load_case(REPO / "cases" / "flat_normal.toml", ["model.bending=midedge_angle"]),
+             load_case(REPO / "cases" / "flat_normal.toml", ["model.coupling=state"])]
+    tasks = [MemberTask(i, f"m{i}", f"/tmp/m{i}", c) for i, c in enumerate(flat + other)]
+    kept = warm_cases(tasks)
+    assert len(kept) == 3 and kept[0] is flat[0]
