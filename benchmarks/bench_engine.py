@@ -19,7 +19,7 @@ re-implemented here). Stages (all on the ``cases/flat_normal.toml`` model with
 Newton steps and whole runs are ``bench_path.py``'s subject. Every timing is the
 median of ``--repeat`` runs (the samples are in the JSON).
 
-    python benchmarks/bench_engine.py [--nodes 12417] [--repeat 7]
+    python -m benchmarks.bench_engine [--nodes 12417] [--repeat 7]
            [--only startup,assembly,linear] [--backends pardiso,superlu]
            [--out benchmarks/results/engine.json]
 """
@@ -38,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from benchmarks import RESULTS
+from studies import lab as C
 
 CASE = C.FLAT_NORMAL
 STAGES = ("startup", "assembly", "linear")
@@ -117,7 +117,7 @@ def bench_startup(repeat):
     out = {"help_wall": C.summarize(help_wall), "python_bare_start": C.summarize(python_wall),
            "cli_main_imports": imported, "numba_imported_by_cli_main": imported["numba"]}
     with tempfile.TemporaryDirectory(prefix="bench_engine_") as tmp:
-        commands = {"evaluate": [sys.executable, __file__, "--worker-compile"],
+        commands = {"evaluate": [sys.executable, "-m", "benchmarks.bench_engine", "--worker-compile"],
                     "tiny_run": C.photoshell_command() + C.run_args(CASE, Path(tmp) / "tiny_run", C.TINY_RUN_SET)}
         for label, cmd in commands.items():
             for phase in ("cold", "warm"):
@@ -321,7 +321,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=12417)
     ap.add_argument("--repeat", type=int, default=7)
-    ap.add_argument("--out", type=Path, default=C.RESULTS / "engine.json")
+    ap.add_argument("--out", type=Path, default=RESULTS / "engine.json")
     ap.add_argument("--only", default=",".join(STAGES), help="comma list of stages to run")
     ap.add_argument("--backends", default="pardiso,superlu")
     ap.add_argument("--worker-compile", action="store_true", help=argparse.SUPPRESS)

@@ -39,7 +39,7 @@ measured only: ``qdldl`` (LDL^T without pivoting, AMD ordering; inertia from the
 signs of D) and ``kvxopt-ldl`` (CHOLMOD's simplicial LDL^T through kvxopt, no
 pivoting; inertia from D). Each reports inertia None when it breaks down.
 
-    python benchmarks/bench_linear.py [--nodes 12417] [--repeat 5] [--backends pardiso,cholmod,superlu]
+    python -m benchmarks.bench_linear [--nodes 12417] [--repeat 5] [--backends pardiso,cholmod,superlu]
            [--matrix synthetic|shell] [--state STATE.npz] [--out benchmarks/results/linear.json]
 """
 
@@ -58,8 +58,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from benchmarks import RESULTS
+from studies import lab as C
 
 
 # ------------------------------------------------------------------ test matrix
@@ -329,9 +329,9 @@ def worker(args):
             extra = {}
             if args.backend == "pardiso":
                 extra = dict(nnz_factor=s.nnz_factor, perturbed_pivots=s.n_perturbed_pivots,
-                             matching=bool(s._iparm[12]), mkl_threads=linear.get_mkl_threads())
+                             matching=s.matching, mkl_threads=linear.get_mkl_threads())
             elif args.backend == "superlu":
-                extra = dict(nnz_factor=int(s._lu.L.nnz + s._lu.U.nnz - n))
+                extra = dict(nnz_factor=s.nnz_factor)
             elif args.backend == "kvxopt":
                 extra = dict(fallbacks=s.n_fallbacks)
             # the inertia of the second matrix of the kind (d0 was factorised last)
@@ -354,7 +354,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=12417)
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--out", type=Path, default=C.RESULTS / "linear.json")
+    ap.add_argument("--out", type=Path, default=RESULTS / "linear.json")
     ap.add_argument("--backends", default=None, help="comma list (default: all available)")
     ap.add_argument("--matrix", choices=("synthetic", "shell"), default="synthetic",
                     help="the bending-like test matrix, or the shell's Hessian (module doc)")
@@ -406,7 +406,7 @@ def main(argv=None):
             label = backend + (f" ({threads} thr{', no matching' if nomatch else ''})"
                                if backend == "pardiso" else "")
             env = dict(os.environ, MKL_NUM_THREADS=str(threads), OMP_NUM_THREADS=str(threads))
-            cmd = [sys.executable, __file__, "--worker", "--backend", backend, "--threads",
+            cmd = [sys.executable, "-m", "benchmarks.bench_linear", "--worker", "--backend", backend, "--threads",
                    str(threads), "--problem", str(prob), "--repeat", str(args.repeat)]
             if nomatch:
                 cmd.append("--nomatching")

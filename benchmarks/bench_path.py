@@ -42,13 +42,13 @@ Stages (each a fresh ``photoshell run`` process unless said otherwise):
              default photoshell sets) and without it (``MKL_CBWR=OFF``): time and
              whether repeated factorisations give bitwise the same solve.
 
-    python benchmarks/bench_path.py [--only run,default,reuse,eigen,threads,cnr]
+    python -m benchmarks.bench_path [--only run,default,reuse,eigen,threads,cnr]
            [--repeat 3] [--small 3000] [--out benchmarks/results/path.json]
-    python benchmarks/bench_path.py --only against --against TREE [--against-nodes N]
-    python benchmarks/bench_path.py --only sweeps,plain,nomkl [--sweep-nodes 1500,3000]
-    python benchmarks/bench_path.py --worker-factorize STATE.npz CASE [SET ...]   (internal)
+    python -m benchmarks.bench_path --only against --against TREE [--against-nodes N]
+    python -m benchmarks.bench_path --only sweeps,plain,nomkl [--sweep-nodes 1500,3000]
+    python -m benchmarks.bench_path --worker-factorize STATE.npz CASE [SET ...]   (internal)
 
-Writes ``benchmarks/results/path.json``; ``python benchmarks/render_performance.py``
+Writes ``benchmarks/results/path.json``; ``python -m benchmarks.render_performance``
 turns it into docs/performance.md.
 """
 
@@ -64,10 +64,12 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from benchmarks import RESULTS
+from studies import lab as C
 
 CASE = "cases/flat_normal.toml"
+#: This script in a fresh interpreter (its ``--worker-*`` modes), run from the repository root.
+WORKER = (sys.executable, "-m", "benchmarks.bench_path")
 REFERENCE = {"poisson": 0.3, "critical_intensity": 0.034126, "mean_principal_curvatures_I1": [1.1727238, 0.0295497],
              "note": "the earlier code (commit aa6e989), cases/flat_normal.toml at nu = 0.3, 12417 vertices"}
 NU03 = "material.poisson=0.3"
@@ -140,7 +142,7 @@ def stage_run(args, tmp):
         runs.append(_run_facts(wall, s))
         digests.append(_digest_steps(s))
         print(f"  run {k}: {wall:.1f} s, {len(s['steps'])} steps", flush=True)
-    p = subprocess.run([sys.executable, __file__, "--worker-factorize", str(tmp / "run0" / "state.npz"), CASE, NU03],
+    p = subprocess.run([*WORKER, "--worker-factorize", str(tmp / "run0" / "state.npz"), CASE, NU03],
                        cwd=C.ROOT, capture_output=True, text=True, check=True)
     fact = json.loads(p.stdout.strip().splitlines()[-1])
     walls = [r["wall"] for r in runs]
@@ -226,7 +228,7 @@ def stage_threads(args, tmp):
     out = _variants("solver.threads", (1, 2), args, tmp)
     asm = {}
     for th in (1, 2):
-        p = subprocess.run([sys.executable, __file__, "--worker-assembly", str(th)], cwd=C.ROOT, capture_output=True,
+        p = subprocess.run([*WORKER, "--worker-assembly", str(th)], cwd=C.ROOT, capture_output=True,
                            text=True, check=True)
         asm[str(th)] = json.loads(p.stdout.strip().splitlines()[-1])
     out["assembly_12417"] = asm
@@ -269,7 +271,7 @@ def stage_cnr(args, tmp):
     out = {}
     for mode in ("AUTO", "OFF"):
         env = dict(os.environ, MKL_CBWR=mode)
-        p = subprocess.run([sys.executable, __file__, "--worker-cnr"], cwd=C.ROOT, capture_output=True, text=True,
+        p = subprocess.run([*WORKER, "--worker-cnr"], cwd=C.ROOT, capture_output=True, text=True,
                            env=env, check=True)
         out[mode] = json.loads(p.stdout.strip().splitlines()[-1])
     return out
@@ -289,7 +291,7 @@ def stage_table1(args, tmp):
             raise RuntimeError(f"{C.shown(['photoshell', *argv])} failed ({p.returncode}):\n{p.stderr[-3000:]}")
         members = []
         for d in sorted(x for x in folder.iterdir() if (x / "summary.json").is_file()):
-            s = json.loads((d / "summary.json").read_text())
+            s = C.read_summary(d)
             loss = C.first(s)
             members.append({"member": d.name, "status": s["status"], "wall_time": s["wall_time"],
                             "critical_intensity": None if loss is None else loss["intensity"]})
@@ -311,7 +313,7 @@ def _members(folder) -> list:
         if not f.is_file():
             out.append({"member": d.name, "status": "missing"})
             continue
-        s = json.loads(f.read_text())
+        s = C.read_summary(d)
         last = s["steps"][-1] if s.get("steps") else {}
         out.append({"member": d.name, "status": s["status"], "reason": s.get("reason", ""),
                     "wall_time": s["wall_time"], "steps": len(s.get("steps", [])),
@@ -381,7 +383,7 @@ def main(argv=None):
     ap.add_argument("--only", default=",".join(STAGES))
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--small", type=int, default=3000)
-    ap.add_argument("--out", type=Path, default=C.RESULTS / "path.json")
+    ap.add_argument("--out", type=Path, default=RESULTS / "path.json")
     ap.add_argument("--against", type=Path, default=None,
                     help="a source tree of an earlier photoshell for the 'against' stage")
     ap.add_argument("--against-nodes", type=int, default=None, help="the against stage's mesh.nodes")

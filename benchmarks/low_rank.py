@@ -10,8 +10,8 @@ default. The two alternate (A B A B ...) so that the machine's load falls on bot
 process counts its solves with the factorisation (the identity's ``k`` per factorisation, or
 GMRES's iterations) and GMRES's iterations, and reports them with the run's own counts.
 
-    python benchmarks/low_rank.py               # 2 pairs, writes benchmarks/results/low_rank.json
-    python benchmarks/low_rank.py --repeats 3
+    python -m benchmarks.low_rank               # 2 pairs, writes benchmarks/results/low_rank.json
+    python -m benchmarks.low_rank --repeats 3
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from benchmarks import RESULTS
+from studies import lab as C
 
-RESULTS = C.RESULTS / "low_rank.json"
+RESULT = RESULTS / "low_rank.json"
 CASE = "cases/strip_waves.toml"
 SETS = ("mesh.nodes=1500",
         "light.keyframes=[{time=0.0,intensity=0.0,psi=65.0,theta=0.0},{time=1.0,intensity=0.0,psi=65.0,theta=0.0},"
@@ -50,7 +50,7 @@ L.LowRank.__init__ = counted
 def report():
     print(json.dumps({"low_rank_factors": len(made), "k": sorted(m.k for m in made),
                       "solves": sum(m.solves for m in made), "gmres_iterations": [m.iterations for m in made],
-                      "identity_built": sum(m._woodbury is not None for m in made)}), file=sys.stderr)
+                      "identity_built": sum(m.identity_built for m in made)}), file=sys.stderr)
 atexit.register(report)
 from photoshell_cli.cli.main import main
 sys.argv = ["photoshell"] + sys.argv[2:]
@@ -101,7 +101,7 @@ def main(argv=None) -> int:
                          "cpu_time": C.summarize([x["cpu_time"] for x in mine])}
     pairs = [(a, b) for a, b in zip(runs[::2], runs[1::2])]
     summary["cpu_ratio_per_pair"] = [a["cpu_time"] / b["cpu_time"] for a, b in pairs]
-    C.save(RESULTS, C.record("low_rank") | {"command": f"python benchmarks/low_rank.py --repeats {args.repeats}",
+    C.save(RESULT, C.record("low_rank") | {"command": f"python -m benchmarks.low_rank --repeats {args.repeats}",
                                              "case": CASE, "sets": list(SETS), "nice": NICE,
                                              "runs": runs, "summary": summary})
     print(json.dumps(summary, indent=1))

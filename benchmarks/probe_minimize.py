@@ -9,10 +9,10 @@ negative-curvature step -1). With ``--walk`` it calls the valley walk itself fro
 ``--walks`` times, and prints how far each one moved the state and by how much it lowered
 the energy.
 
-    python benchmarks/probe_minimize.py results/neutral_valley/cap_psi30_walks8/001_psi=30 --dt 2e-5
-    python benchmarks/probe_minimize.py RUN --walk --walks 3
-    python benchmarks/probe_minimize.py RUN --dt 0.005 --set solver.reuse=exact
-    python benchmarks/probe_minimize.py RUN --dt 0.005 --plain 6   # full steps, taken apart by eigenmode
+    python -m benchmarks.probe_minimize results/neutral_valley/cap_psi30_walks8/001_psi=30 --dt 2e-5
+    python -m benchmarks.probe_minimize RUN --walk --walks 3
+    python -m benchmarks.probe_minimize RUN --dt 0.005 --set solver.reuse=exact
+    python -m benchmarks.probe_minimize RUN --dt 0.005 --plain 6   # full steps, taken apart by eigenmode
 
 Copy the folder first if its run is still going: the script only reads it, but the run
 rewrites ``state.npz`` after every step. Nothing is written; the numbers depend on the code
@@ -22,14 +22,10 @@ version (``photoshell_cli``) the script imports.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: F401  (the repository root on sys.path, as every script)
 
 
 def problem_at(folder: Path, sets=()):
@@ -112,7 +108,7 @@ def main(argv=None) -> int:
         return 0 if r.converged else 1
     for k in range(args.walks):
         ev = problem.evaluate(u, t, 2)
-        spectrum = newton._smallest(ev, factor, eig)
+        spectrum = newton.smallest_pairs(ev, factor, eig)
         calls = []
 
         def counted(w, order, _calls=calls):

@@ -1,14 +1,14 @@
 """Render docs/performance.md from the benchmark results in benchmarks/results/.
 
-    python benchmarks/bench_engine.py                         # -> results/engine.json
-    python benchmarks/bench_linear.py                         # -> results/linear.json
-    python benchmarks/bench_path.py                           # -> results/path.json
-    python benchmarks/render_performance.py                   # -> docs/performance.md
+    python -m benchmarks.bench_engine                         # -> results/engine.json
+    python -m benchmarks.bench_linear                         # -> results/linear.json
+    python -m benchmarks.bench_path                           # -> results/path.json
+    python -m benchmarks.render_performance                   # -> docs/performance.md
 
 Every number on the page is read from those JSON files; nothing is typed in. A
 file or a stage that is missing is written as "not measured".
 
-    python benchmarks/render_performance.py [--results benchmarks/results] [--out docs/performance.md]
+    python -m benchmarks.render_performance [--results benchmarks/results] [--out docs/performance.md]
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from benchmarks import RESULTS
+from studies import lab as C
 
 NOT_MEASURED = "not measured"
 
@@ -64,7 +64,7 @@ def startup(eng) -> list[str]:
     st = eng.get("startup")
     out = ["## Start-up", ""]
     if not st:
-        return out + missing("python benchmarks/bench_engine.py --only startup")
+        return out + missing("python -m benchmarks.bench_engine --only startup")
     out += ["| what | median (s) |", "|---|---|",
             f"| `photoshell --help` (fresh process; bare `python -c pass`: {f(med(st['python_bare_start']))}) | "
             f"{f(med(st['help_wall']))} |",
@@ -86,7 +86,7 @@ def startup(eng) -> list[str]:
 def assembly(eng) -> list[str]:
     a, mod = eng.get("assembly"), eng.get("model")
     if not a or not mod:
-        return ["## Assembly", ""] + missing("python benchmarks/bench_engine.py --only assembly")
+        return ["## Assembly", ""] + missing("python -m benchmarks.bench_engine --only assembly")
     parts = [k for k in a["order0"] if k not in ("evaluate", "other")]
     out = [f"## Assembly ({mod['vertices']} vertices, {mod['free_unknowns']} free unknowns, "
            f"Hessian nnz {mod['hessian_nnz']})", "",
@@ -118,14 +118,14 @@ def factorisation(eng, lin) -> list[str]:
         out.append("")
     else:
         out += ["## Sparse factorisation of the real Hessian", ""]
-        out += missing("python benchmarks/bench_engine.py --only linear")
+        out += missing("python -m benchmarks.bench_engine --only linear")
     out += ["PARDISO (symmetric indefinite, the analysis done once per mesh and reused) is the default "
             "(`solver.linear = \"auto\"`) wherever pypardiso installs; SuperLU (with `MMD_AT_PLUS_A`, no "
             "pivoting, symmetric mode) is the fallback and cannot reuse its analysis through SciPy. "
             "Both give the inertia that the stability check needs. CHOLMOD is supported when "
             "scikit-sparse is installed (positive definite matrices only).", ""]
     if not lin:
-        return out + ["The synthetic bending-like matrix: " + NOT_MEASURED + " (`python benchmarks/bench_linear.py`).",
+        return out + ["The synthetic bending-like matrix: " + NOT_MEASURED + " (`python -m benchmarks.bench_linear`).",
                       ""]
     out += [f"On the synthetic bending-like matrix of `bench_linear.py` ({lin['matrix']['unknowns']} unknowns):", "",
             "| backend | matrix | first | numeric | solve |", "|---|---|---|---|---|"]
@@ -176,7 +176,7 @@ def paper_run(path) -> list[str]:
     r = path.get("run")
     out = ["## The paper's run", ""]
     if not r:
-        return out + missing("python benchmarks/bench_path.py --only run")
+        return out + missing("python -m benchmarks.bench_path --only run")
     ref = r["reference"]
     runs = r["runs"]
     mid = _mid(runs)
@@ -202,7 +202,7 @@ def against(path) -> list[str]:
     r = path.get("against")
     out = ["## Against the code before", ""]
     if not r:
-        return out + missing("python benchmarks/bench_path.py --only against --against TREE")
+        return out + missing("python -m benchmarks.bench_path --only against --against TREE")
     out += [f"`{r['command']}` on this code and on the source tree `{r['against']}`, in turn, {len(r['pairs'])} "
             f"pair(s): wall time ratio **{med(r['ratio']):.2f}** (median; this {f(med(r['wall_this']))} s, "
             f"that {f(med(r['wall_other']))} s).", "",
@@ -227,7 +227,7 @@ def default_run(path) -> list[str]:
     r = path.get("default")
     out = ["## The case as written", ""]
     if not r:
-        return out + missing("python benchmarks/bench_path.py --only default")
+        return out + missing("python -m benchmarks.bench_path --only default")
     return out + [f"`{r['command']}`: **{f(r['wall'])} s**; {run_line(r)}.", ""] + time_rows(r)
 
 
@@ -235,7 +235,7 @@ def variants(path, key, title, what) -> list[str]:
     r = path.get(key)
     out = [f"## {title}", ""]
     if not r or not r.get("variants"):
-        return out + missing(f"python benchmarks/bench_path.py --only {key}")
+        return out + missing(f"python -m benchmarks.bench_path --only {key}")
     out += [f"`{r['command']}` ({what}):", "",
             "| value | wall (s) | steps | Newton / step | factorisations / step | critical intensity | status |",
             "|---|---|---|---|---|---|---|"]
@@ -259,7 +259,7 @@ def cnr(path) -> list[str]:
     r = path.get("cnr")
     out = ["## MKL's reproducible mode", ""]
     if not r:
-        return out + missing("python benchmarks/bench_path.py --only cnr")
+        return out + missing("python -m benchmarks.bench_path --only cnr")
     out += ["Numeric factorisation of flat_normal's Hessian at a fixed state by fresh PARDISO solvers, with "
             "`MKL_CBWR=AUTO` (MKL's reproducible mode, what photoshell sets) and `MKL_CBWR=OFF`; the solves of "
             "the repeats compared bitwise.", "",
@@ -295,7 +295,7 @@ def targets(path) -> list[str]:
     plain, nomkl, sweeps, t1 = path.get("plain"), path.get("nomkl"), path.get("sweeps"), path.get("table1")
     out = ["## Targets", ""]
     if not any((default, run, plain, nomkl, sweeps, t1)):
-        return out + missing("python benchmarks/bench_path.py --only default,run,plain,nomkl,sweeps,table1")
+        return out + missing("python -m benchmarks.bench_path --only default,run,plain,nomkl,sweeps,table1")
     rows = ["| target | measured | |", "|---|---|---|"]
     unit = None if not run else med(run["factorization"]["first"])
     if default:
@@ -345,7 +345,7 @@ def targets(path) -> list[str]:
         out += ["**Without pypardiso.** kvxopt's CHOLMOD factorises a positive definite Hessian about as fast as "
                 "PARDISO; an indefinite one (the steps around the critical point, the constrained branch, the "
                 "minimiser's trial shifts) fails the Cholesky and falls back on SciPy's SuperLU, several "
-                "times slower (`python benchmarks/bench_linear.py --matrix shell`, "
+                "times slower (`python -m benchmarks.bench_linear --matrix shell`, "
                 "benchmarks/results/linear_shell.json). That fallback is the gap to the target.", ""]
     if t1:
         out += ["**Table 1.** Each member follows the symmetric path at the paper's schedule step "
@@ -492,7 +492,7 @@ def stage_provenance(path) -> list[str]:
 def page(eng, lin, path) -> str:
     out = ["# Performance", "",
            "Measured by the scripts in `benchmarks/` (see benchmarks/README.md for what each stage does); this "
-           "page is generated from their JSON by `python benchmarks/render_performance.py`. Times are medians "
+           "page is generated from their JSON by `python -m benchmarks.render_performance`. Times are medians "
            "unless stated; on a shared machine expect them to scatter by tens of percent.", "",
            provenance("engine", eng), provenance("linear", lin), provenance("path", path),
            *stage_provenance(path), ""]
@@ -508,7 +508,7 @@ def page(eng, lin, path) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--results", type=Path, default=C.RESULTS, help="the folder of the JSON files")
+    ap.add_argument("--results", type=Path, default=RESULTS, help="the folder of the JSON files")
     ap.add_argument("--out", type=Path, default=C.DOCS / "performance.md")
     args = ap.parse_args(argv)
     text = page(load(args.results, "engine"), load(args.results, "linear"), load(args.results, "path"))

@@ -14,10 +14,10 @@ numbers a page took from it are the current code's numbers. Otherwise the report
 gives the number of differing values, the largest relative difference and the
 first place they differ.
 
-    python benchmarks/replay.py RUN_FOLDER [RUN_FOLDER ...]          # rerun each, compare
-    python benchmarks/replay.py A --against B                         # compare two finished folders
-    python benchmarks/replay.py --plan                                # the members of docs/provenance.md
-    python benchmarks/replay.py --plan --report                       # its page block from the results file
+    python -m benchmarks.replay RUN_FOLDER [RUN_FOLDER ...]          # rerun each, compare
+    python -m benchmarks.replay A --against B                         # compare two finished folders
+    python -m benchmarks.replay --plan                                # the members of docs/provenance.md
+    python -m benchmarks.replay --plan --report                       # its page block from the results file
 
 Each rerun is ``photoshell run FOLDER/case.toml -o WORKDIR/NAME_tTHREADS --overwrite -q``
 (``--nice``, default 10), so the folder's resolved case, with every key the
@@ -32,17 +32,16 @@ import argparse
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from benchmarks import RESULTS
+from studies import lab as C
 
 ROOT = C.ROOT
-OUT = C.RESULTS / "replay.json"
+OUT = RESULTS / "replay.json"
 WORK = ROOT / "results" / "replay"
 PAGE = C.DOCS / "provenance.md"
 #: Counts of the work done, not of the path taken: when only these differ, the two runs visited the

@@ -137,7 +137,7 @@ LIMIT_CYCLE_ACTIONS = ("detect", "stop", "shoot")
 #: relative to its scale. The global error of the rim height is a few times the tolerance to
 #: the power 2/3 (the relaxation damps what the steps leave behind): at this default the step
 #: response of cases/kinetics_step.toml follows its reference to below 1e-4 of the static rim
-#: height (8e-5 at 300 vertices, 3e-4 at a tolerance of 1e-4; benchmarks/kinetics_scheme.py).
+#: height (8e-5 at 300 vertices, 3e-4 at a tolerance of 1e-4; studies/kinetics_scheme.py).
 KINETIC_TOLERANCE = 1e-5
 #: The paper's material (its appendix, from Korner et al. 2020): photocompliance (m^2/W)
 #: and penetration depth (m).
@@ -716,7 +716,7 @@ KINETICS_KEYS: tuple[Key, ...] = (
         "schedule's largest I kappa0, or the largest |kappa| if that is larger); a step above "
         "it is rejected and retried smaller. The rim height's error is then a few tolerance^(2/3): "
         "the default 1e-5 follows the step response of cases/kinetics_step.toml to below 1e-4 of "
-        "its static rim height (benchmarks/kinetics_scheme.py). "
+        "its static rim height (studies/kinetics_scheme.py). "
         'Only with scheme = "tr_bdf2".', _tolerance, default_doc='`1e-5` (with "tr_bdf2")',
         only_when=("scheme", KINETIC_SCHEMES[0])),
     Key("limit_cycle", "str", LIMIT_CYCLE_ACTIONS[0], "",

@@ -29,7 +29,7 @@ Guarantee: every triangle of a mesh returned by :func:`disc` or
 :func:`rectangle` has all its angles >= ``MIN_ANGLE_DEG`` = 30 degrees. This
 is checked on every mesh built (a :class:`~photoshell_cli.errors.MeshError`
 is raised rather than a worse mesh returned); the measured minima over a dense
-sweep of node counts are in ``docs/meshes.md`` (``benchmarks/mesh_quality.py``).
+sweep of node counts are in ``docs/meshes.md`` (``studies/mesh_quality.py``).
 
 **Rim grading** (``rim_grading = q < 1``, the disc and the shells made from it): the
 finished disc is mapped radially by ``r = F(rho) = (1 + a) rho - a rho^(m + 1)`` (``m`` =

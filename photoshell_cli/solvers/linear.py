@@ -319,6 +319,11 @@ class PardisoSolver(LinearSolver):
     def nnz_factor(self) -> int:
         return int(self._iparm[17])
 
+    @property
+    def matching(self) -> bool:
+        """Whether PARDISO's weighted matching is on (``iparm[12]``; off after a fallback)."""
+        return bool(self._iparm[12])
+
     def close(self):
         if not self._closed and self._analysed:
             try:
@@ -421,6 +426,11 @@ class SuperLUSolver(LinearSolver):
         self._A = None
         self._norm_inf = 0.0
         self._inertia_cache: tuple[int, int, int] | None | bool = False
+
+    @property
+    def nnz_factor(self) -> int:
+        """Nonzeros of the factors L and U, the unit diagonal counted once (0 before a factorisation)."""
+        return 0 if self._lu is None else int(self._lu.L.nnz + self._lu.U.nnz - self.n)
 
     def _factorize(self, data):
         self._lu = None
@@ -881,6 +891,12 @@ class LowRank:
         self._woodbury = None
         if self.k <= LOW_RANK_DIRECT:
             self._direct()
+
+    @property
+    def identity_built(self) -> bool:
+        """Whether this factor solves through the Woodbury identity (built up front for a small
+        ``k``, or once GMRES needed ``k`` solves)."""
+        return self._woodbury is not None
 
     def _direct(self) -> Woodbury:
         if self._woodbury is None:

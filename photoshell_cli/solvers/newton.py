@@ -125,7 +125,7 @@ def neutral_residual(problem, ev, factor, eigensolver) -> tuple[float, int]:
     per iteration with ``lambda`` at round-off of the stiffness, so it cannot converge
     there; a state whose ``g_rest`` is below the tolerance is an equilibrium in every
     direction that costs energy."""
-    vals, vecs = _smallest(ev, factor, eigensolver)
+    vals, vecs = smallest_pairs(ev, factor, eigensolver)
     mask = neutral_mask(vals)
     if vecs is None or not mask.any():
         return ev.residual, 0
@@ -135,8 +135,9 @@ def neutral_residual(problem, ev, factor, eigensolver) -> tuple[float, int]:
     return (float(np.linalg.norm(g)) / scale if scale > 0.0 else math.inf), int(mask.sum())
 
 
-def _smallest(ev, factor, eigensolver):
-    """The smallest ``NEUTRAL_MODES`` eigenpairs at ``ev``, on a fresh factorisation."""
+def smallest_pairs(ev, factor, eigensolver):
+    """The smallest ``NEUTRAL_MODES`` eigenpairs ``(values, vectors)`` at ``ev``, on a fresh
+    factorisation of its Hessian: the ``spectrum`` that :func:`valley_walk` takes."""
     factor.definite(ev.hessian)
     return eigensolver(ev.hessian, factor, NEUTRAL_MODES)
 
@@ -514,7 +515,7 @@ def minimize(problem, u0, t, factor: Factor, options: NewtonOptions, *, eigensol
         next_shift = factor.shift_hint
         ls.start()
         try:
-            walked = valley_walk(problem, u, ev, factor, _smallest(ev, factor, eigensolver), tol, evaluate)
+            walked = valley_walk(problem, u, ev, factor, smallest_pairs(ev, factor, eigensolver), tol, evaluate)
         except (FloatingPointError, RuntimeError):
             walked = None
         ls.stop("line_search")

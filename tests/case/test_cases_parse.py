@@ -20,7 +20,7 @@ from photoshell_cli.cli.main import app
 from helpers import CASES  # noqa: E402
 FILES = sorted(CASES.glob("*.toml"))
 #: the paper's scenes (docs/derivation.md), each must exist, with a comment naming the paper's figure;
-#: docs/scenes.md shows each (benchmarks/scenes.py runs, draws and measures them)
+#: docs/scenes.md shows each (studies/scenes.py runs, draws and measures them)
 SCENES = ["flat_normal", "flat_angled", "flat_theta_sweep", "flat_psi_sweep", "sunflower_hinge",
           "azimuthal_defect", "rectangle_director", "spherical_cap", "spherical_cap_psi",
           "spherical_cap_theta", "cylindrical_shell_theta", "cylindrical_shell_psi",

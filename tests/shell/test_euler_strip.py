@@ -40,7 +40,7 @@ the mean x of the clamped vertices with a free neighbour in the right region min
 in the left one. (The boxes' nominal gap differs from it by about an edge length.)
 
 **Measured** (``Delta_c`` against the formula, ``L`` from the mesh; against the boxes'
-nominal gap L = 1 in brackets; benchmarks/euler_strip.py): 300 vertices -2.1 % (-3.5 %),
+nominal gap L = 1 in brackets; studies/euler_strip.py): 300 vertices -2.1 % (-3.5 %),
 750: -0.7 % (-2.5 %), 1500: +0.7 % (-0.4 %), 3000: -0.4 % (-1.2 %), 6000: +0.1 % (-0.2 %). The loss of stability is the follower's own ``loss_of_stability``
 record, its bracket refined to ``stability.critical_tolerance``."""
 

@@ -203,7 +203,9 @@ def test_pardiso_missing_diagonal_and_matching_fallback():
     A.eliminate_zeros()
     assert A.diagonal().nonzero()[0].size == 0 and A.nnz == 40
     s = make_solver("pardiso", A)
+    assert s.matching
     s.factorize(A.data)
+    assert not s.matching   # the analysis retried without weighted matching
     b = np.arange(40.0)
     assert residual(A, s.solve(b), b) < 1e-12
     assert s.inertia() == (20, 20, 0)
@@ -220,6 +222,21 @@ def test_superlu_inertia_none_when_off_diagonal_pivoting():
     b = np.arange(10.0)
     assert residual(A, s.solve(b), b) < 1e-12
     assert s.inertia() is None   # zero diagonal pivots -> row interchanges
+
+
+@pytest.mark.skipif("superlu" not in AVAILABLE, reason="scipy missing")
+def test_superlu_nnz_factor_counts_the_factors_without_fill():
+    """A diagonal matrix has no fill: L is its unit diagonal, U its diagonal, n entries in all;
+    a 2 x 2 dense block adds one entry below and one above."""
+    A = _canon(sp.diags(np.arange(1.0, 9.0)))
+    s = make_solver("superlu", A)
+    assert s.nnz_factor == 0
+    s.factorize(A.data)
+    assert s.nnz_factor == 8
+    B = _canon(sp.block_diag([np.array([[2.0, 1.0], [1.0, 3.0]]), sp.diags(np.arange(1.0, 7.0))]))
+    s = make_solver("superlu", B)
+    s.factorize(B.data)
+    assert s.nnz_factor == 10
 
 
 @pytest.mark.skipif("cholmod" not in AVAILABLE, reason="scikit-sparse (sksparse.cholmod) is not installed")
@@ -425,11 +442,11 @@ def test_a_low_rank_part_is_solved_by_gmres_on_the_factorisation():
     b = rng.standard_normal(A.shape[0])
     np.testing.assert_allclose(J @ f.solve(b), b, atol=1e-10)
     first = low.solves
-    assert 1 <= first < low.k // 2 and low._woodbury is None
+    assert 1 <= first < low.k // 2 and not low.identity_built
     np.testing.assert_allclose(J.T @ f.solve(b, transpose=True), b, atol=1e-10)
     B = rng.standard_normal((A.shape[0], 3))
     np.testing.assert_allclose(J @ f.solve(B), B, atol=1e-10)
-    while low._woodbury is None:         # the identity takes over once GMRES has spent k solves
+    while not low.identity_built:         # the identity takes over once GMRES has spent k solves
         np.testing.assert_allclose(J @ f.solve(b), b, atol=1e-10)
     spent = low.solves
     np.testing.assert_allclose(J @ f.solve(b), b, atol=1e-10)
@@ -440,7 +457,7 @@ def test_a_small_low_rank_part_takes_the_woodbury_identity_at_once():
     A, U, V, J = _low_rank_problem(k=linear.LOW_RANK_DIRECT)
     f = _factor(A)
     f.exact(A.data, low_rank=(U, V))
-    assert f._low._woodbury is not None and f._low.solves == linear.LOW_RANK_DIRECT
+    assert f._low.identity_built and f._low.solves == linear.LOW_RANK_DIRECT
     b = np.arange(A.shape[0], dtype=float)
     np.testing.assert_allclose(J @ f.solve(b), b, atol=1e-10)
     np.testing.assert_allclose(J.T @ f.solve(b, transpose=True), b, atol=1e-10)
@@ -455,4 +472,4 @@ def test_a_gmres_that_does_not_converge_falls_back_to_the_identity(monkeypatch):
     f.exact(A.data, low_rank=(U, V))
     b = np.ones(A.shape[0])
     np.testing.assert_allclose(J @ f.solve(b), b, atol=1e-10)
-    assert f._low._woodbury is not None and f._low.iterations == 13
+    assert f._low.identity_built and f._low.iterations == 13

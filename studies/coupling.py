@@ -17,14 +17,14 @@ both, as ``photoshell`` subprocesses at ``nice -n 10``:
 
 Runs go to ``results/coupling/COUPLING/SCENE``; a folder holding a complete run of
 the same source digest is reused (``--rerun`` runs again). ``--report`` only
-draws and writes: ``benchmarks/results/coupling.json``, the block of
+draws and writes: ``studies/results/coupling.json``, the block of
 ``docs/coupling.md`` between its ``coupling:results`` markers, the block of
 ``docs/performance.md`` between its ``coupling:speed`` markers, and
 ``docs/img/coupling_*.png``.
 
-    python benchmarks/coupling.py                  # run what is missing, then report
-    python benchmarks/coupling.py --only table1_flat sunflower_hinge
-    python benchmarks/coupling.py --report
+    python -m studies.coupling                  # run what is missing, then report
+    python -m studies.coupling --only table1_flat sunflower_hinge
+    python -m studies.coupling --report
 """
 
 from __future__ import annotations
@@ -35,11 +35,8 @@ import os
 import sys
 from pathlib import Path
 
-import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
-import scene_findings as F  # noqa: E402
+from studies import lab as C
+from studies import scene_findings as F
 
 ROOT = C.ROOT
 RUNS = ROOT / "results" / "coupling"
@@ -361,8 +358,8 @@ def commands_line(scene: str) -> list[str]:
 
 
 def page(res: dict, made: dict, machine: str) -> str:
-    L = [f"Measured by `python benchmarks/coupling.py` ({machine}); every run's source digest is in "
-         "`benchmarks/results/coupling.json`. Runs one after another ("
+    L = [f"Measured by `python -m studies.coupling` ({machine}); every run's source digest is in "
+         "`studies/results/coupling.json`. Runs one after another ("
          + ", ".join(f"{sc}: {niceness(sc)}" for sc in SCENES) + ").", ""]
     fn = res["flat_normal"]
     L += ["### flat_normal: the critical intensity and the cylinder at I = 1", "",
@@ -433,12 +430,12 @@ def speed(res: dict, machine: str) -> str:
     fn = res["flat_normal"]
     e, s = fn.get("energy", {}), fn.get("state", {})
     if e.get("status") != "complete" or s.get("status") != "complete":
-        return "The coupling comparison has not been run (`python benchmarks/coupling.py --only flat_normal`)."
+        return "The coupling comparison has not been run (`python -m studies.coupling --only flat_normal`)."
     ratio = s["wall_time"] / e["wall_time"]
     cpu = e.get("cpu_time") and s.get("cpu_time") and s["cpu_time"] / e["cpu_time"]
     return "\n".join([
         f"`cases/flat_normal.toml` as written under each coupling, one run after the other in one invocation of "
-        f"`python benchmarks/coupling.py --only flat_normal` ({machine}, {niceness('flat_normal')}):", "",
+        f"`python -m studies.coupling --only flat_normal` ({machine}, {niceness('flat_normal')}):", "",
         "| coupling | wall (s) | CPU (s) | steps | factorisations |", "|---|---|---|---|---|",
         f"| energy | {e['wall_time']:.0f} | {g(e.get('cpu_time'), 3)} | {e['steps']} | {e['factorizations']} |",
         f"| state | {s['wall_time']:.0f} | {g(s.get('cpu_time'), 3)} | {s['steps']} | {s['factorizations']} |", "",
@@ -463,8 +460,8 @@ def main(argv=None) -> int:
     info = C.record("coupling", sys.argv[1:] if argv is None else argv)
     machine = C.machine_line(info["machine"])
     C.save(RESULTS, info | {"results": res, "commands": {s: {c: command(s, c) for c in COUPLINGS} for s in SCENES}})
-    C.splice(PAGE, "coupling:results", page(res, made, machine), "benchmarks/coupling.py")
-    C.splice(PERF, "coupling:speed", speed(res, machine), "benchmarks/coupling.py")
+    C.splice(PAGE, "coupling:results", page(res, made, machine), "studies/coupling.py")
+    C.splice(PERF, "coupling:speed", speed(res, machine), "studies/coupling.py")
     print(f"wrote {C.rel(RESULTS)}, {C.rel(PAGE)}, {C.rel(PERF)}")
     return 0
 

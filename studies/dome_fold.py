@@ -8,25 +8,23 @@ intensity against the rim height (mean z of the rim minus that of the clamp):
 the arclength curve, stable parts solid and unstable parts dashed, with the
 load path's steps and its snap on top.
 
-    python benchmarks/dome_fold.py [--nodes 12417] [--work results/dome_fold] [--jobs 2]
-    python benchmarks/dome_fold.py --report            # redraw from the folders already run
+    python -m studies.dome_fold [--nodes 12417] [--work results/dome_fold] [--jobs 2]
+    python -m studies.dome_fold --report            # redraw from the folders already run
 
 ``--jobs 2`` runs the two side by side, each on one thread (``solver.threads = 1``,
 ``MKL_NUM_THREADS = 1``).
 
-Writes ``benchmarks/results/dome_fold.json``, ``docs/img/dome_fold.png`` and the
+Writes ``studies/results/dome_fold.json``, ``docs/img/dome_fold.png`` and the
 ``dome-fold`` block of ``docs/stability.md``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
 CASE = "cases/spherical_dome.toml"
 WAYS = {"load": [], "arclength": ["solver.path=arclength"]}
@@ -56,10 +54,12 @@ def run(args) -> dict:
 
 def facts(args) -> dict:
     """The records and the curve of each way, read from its summary.json."""
+    from photoshell_cli.output.reader import read_summary
+
     out = {}
     for way in WAYS:
         folder = Path(args.work) / way
-        s = json.loads((folder / "summary.json").read_text())
+        s = read_summary(folder)
         tot = C.step_totals(s)
         steps = s["steps"]
         out[way] = {
@@ -146,7 +146,7 @@ def report(data: dict) -> str:
     lines = [f"Measured on {C.machine_line(data['machine'])}; code {ways['load']['source_digest']} "
              f"(summary.json `environment.source_digest`), at `nice`"
              + (", the two runs side by side on one thread each" if data["jobs"] > 1 else "")
-             + f". `python benchmarks/dome_fold.py --nodes {data['nodes']} --jobs {data['jobs']}` reruns it.", "",
+             + f". `python -m studies.dome_fold --nodes {data['nodes']} --jobs {data['jobs']}` reruns it.", "",
              "| way | command | steps | Newton / step | factorisations / step | wall time |",
              "|---|---|---|---|---|---|"]
     for way, w in ways.items():
@@ -183,14 +183,14 @@ def main(argv=None):
     ap.add_argument("--report", action="store_true", help="only redraw from the folders already run")
     ap.add_argument("--out", type=Path, default=C.RESULTS / "dome_fold.json")
     args = ap.parse_args(argv)
-    data = C.record("dome_fold", ["benchmarks/dome_fold.py", *argv])
+    data = C.record("dome_fold", ["studies/dome_fold.py", *argv])
     data["nodes"], data["jobs"] = args.nodes, args.jobs
     if not args.report:
         data["runs"] = run(args)
     data["ways"] = facts(args)
     C.save(args.out, data)
     draw(data)
-    C.splice(PAGE, "dome-fold", report(data), "benchmarks/dome_fold.py")
+    C.splice(PAGE, "dome-fold", report(data), "studies/dome_fold.py")
     print(f"wrote {C.shown([args.out])}, {C.shown([FIGURE])} and the dome-fold block of {C.shown([PAGE])}")
 
 

@@ -2,7 +2,7 @@
 
     photoshell run cases/azimuthal_defect.toml -o results/scenes/paper/azimuthal_defect
     photoshell run cases/flat_normal.toml -o results/scenes/paper/flat_normal
-    python benchmarks/azimuthal_defect.py          # the two folders above (benchmarks/scenes.py --paper's)
+    python -m studies.azimuthal_defect          # the two folders above (studies/scenes.py --paper's)
 
 The paper (section 4.1): at I = 2 the defect's cylinder is less curved than the
 isotropic disc's at I = 1. For a +1 defect kappa0 = e_phi e_phi - 1/2 e_r e_r is a
@@ -28,13 +28,11 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
 ROOT = C.ROOT
 DEFECT = ROOT / "results" / "scenes" / "paper" / "azimuthal_defect"
@@ -48,7 +46,7 @@ BAND = 0.05
 def state(folder: Path, intensity: float) -> dict:
     """The written step at ``intensity`` and its summary entry."""
     from photoshell_cli.mesh.quality import boundary_edges
-    from photoshell_cli.output.xdmf import read_series
+    from photoshell_cli.output.reader import read_series
 
     s = C.read_summary(folder)
     if s is None:
@@ -112,7 +110,7 @@ def main(argv=None):
     fig.savefig(args.picture, dpi=110)
 
     d1, d2, iso = (r for _, r in rows)
-    lines = [f"Measured by `python benchmarks/azimuthal_defect.py` on the runs of `cases/azimuthal_defect.toml` "
+    lines = [f"Measured by `python -m studies.azimuthal_defect` on the runs of `cases/azimuthal_defect.toml` "
              f"and `cases/flat_normal.toml` ({d2['vertices']} vertices, source digest "
              + ", ".join(sorted({f'`{r["digest"]}`' for _, r in rows})) + f"; machine-independent numbers).", "",
              f"![cross-sections]({Path(os.path.relpath(args.picture.resolve(), args.page.resolve().parent)).as_posix()})", "",
@@ -129,7 +127,7 @@ def main(argv=None):
                                     ("the largest rim height", d2["rim_max"], iso["rim_max"])) if a < b]
     lines += ["", "The defect at I = 2 is less curved than the isotropic disc at I = 1 in "
               + (", ".join(less) if less else "none of these measures") + "."]
-    C.splice(args.page, "azimuthal_defect_comparison", "\n".join(lines), "benchmarks/azimuthal_defect.py")
+    C.splice(args.page, "azimuthal_defect_comparison", "\n".join(lines), "studies/azimuthal_defect.py")
     print("\n".join(lines))
 
 

@@ -16,11 +16,11 @@
 Each run is a ``photoshell`` subprocess at ``nice -n 10``; a folder under
 ``results/kinetics/`` that holds a complete run of the same source digest is reused
 (``--rerun`` runs everything again). ``--report`` rebuilds the page and the plots from
-the folders alone. It writes ``benchmarks/results/kinetics.json``,
+the folders alone. It writes ``studies/results/kinetics.json``,
 ``docs/kinetics.md`` and ``docs/img/kinetics_*.png`` / ``.gif``.
 
-    python benchmarks/kinetics.py            # run what is missing, then report
-    python benchmarks/kinetics.py --report   # plots and page only
+    python -m studies.kinetics            # run what is missing, then report
+    python -m studies.kinetics --report   # plots and page only
 """
 
 from __future__ import annotations
@@ -32,8 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
 ROOT = C.ROOT
 OUT = ROOT / "results" / "kinetics"
@@ -181,7 +180,7 @@ def first_order_fit(members):
 
 
 def shadow_series(s, folder):
-    from photoshell_cli.output.xdmf import read_series
+    from photoshell_cli.output.reader import read_series
 
     t, mdn = series(s, "mean_m_dot_n")
     lit, tip = [], []
@@ -374,8 +373,8 @@ law = "relax"      # tau dc/dt = I v (m.n) - c; "accumulate": tau dc/dt = I v (m
 Regenerate every number and picture on this page (about {compute / 60:.0f} minutes of compute here):
 
 ```sh
-python benchmarks/kinetics.py            # runs what is missing (nice 10), then writes this page
-python benchmarks/kinetics.py --report   # the page and the plots from the run folders only
+python -m studies.kinetics            # runs what is missing (nice 10), then writes this page
+python -m studies.kinetics --report   # the page and the plots from the run folders only
 ```
 
 Machine: {C.machine_line(res['machine'])}; shared with other jobs while these ran. Source digest
@@ -397,7 +396,7 @@ rim height ({st['rim_static']:.4g} at I = 1e-4: `photoshell run {C.FLAT_NORMAL} 
 * largest difference from the exact linear response over the run: {st['max_error_vs_exact']:.1e} (the
   scheme's error and the disc's geometric nonlinearity together). TR-BDF2's observed order is 2 and
   backward Euler's 1 (`tests/shell/test_kinetics.py`); steps against accuracy for both schemes are in
-  [performance.md](performance.md#photo-kinetic-steps) (`python benchmarks/kinetics_scheme.py`).
+  [performance.md](performance.md#photo-kinetic-steps) (`python -m studies.kinetics_scheme`).
 * {st['steps']} steps, {st['wall_time']:.0f} s. Plot of the run itself: `photoshell render results/kinetics/step --path --versus time`.
 
 ## 2. Tracking a turning lamp

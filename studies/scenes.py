@@ -9,13 +9,13 @@ picture, the exact commands, the table of observables read from the runs'
 ``summary.json`` and the numbers the page's prose discusses (``scene_findings.py``).
 Everything it measured also goes to ``RESULTS/scenes.json``.
 
-    python benchmarks/scenes.py                    # every scene, coarse: mesh.nodes = 3000
-    python benchmarks/scenes.py --jobs 2           # two runs at a time (one MKL thread each)
-    python benchmarks/scenes.py --only flat_angled sunflower_hinge
-    python benchmarks/scenes.py --paper            # the case files as committed (12417 nodes; many hours)
-    python benchmarks/scenes.py --report           # pictures and page from the runs already there
-    python benchmarks/scenes.py --paper --status   # where each run stands (runs nothing)
-    python benchmarks/scenes.py --only flat_normal --nodes 300 --workdir results/smoke --page results/smoke/scenes.md
+    python -m studies.scenes                    # every scene, coarse: mesh.nodes = 3000
+    python -m studies.scenes --jobs 2           # two runs at a time (one MKL thread each)
+    python -m studies.scenes --only flat_angled sunflower_hinge
+    python -m studies.scenes --paper            # the case files as committed (12417 nodes; many hours)
+    python -m studies.scenes --report           # pictures and page from the runs already there
+    python -m studies.scenes --paper --status   # where each run stands (runs nothing)
+    python -m studies.scenes --only flat_normal --nodes 300 --workdir results/smoke --page results/smoke/scenes.md
 
 A run whose folder holds a complete summary is not run again (sweeps skip their
 complete members themselves), so the script resumes after an interruption. A run
@@ -33,13 +33,11 @@ import argparse
 import concurrent.futures as cf
 import math
 import os
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
-import scene_findings as F  # noqa: E402
+from studies import lab as C
+from studies import scene_findings as F
 
 ROOT = C.ROOT
 #: The page, the folder of its pictures, the folder of the runs and the coarse runs' mesh.nodes
@@ -563,12 +561,12 @@ def main(argv=None) -> int:
         found = F.lines(scene.name, runs, scene.sweep)
         measured["findings"] = found[2:]
         text = block(scene, args.paper, measured, pics, found).replace("{every}", str(scene.labels.get("every", 1)))
-        C.splice(PAGE, f"scene:{scene.name}", text, source="benchmarks/scenes.py")
+        C.splice(PAGE, f"scene:{scene.name}", text, source="studies/scenes.py")
         results["scenes"][scene.name] = measured
         print(f"{scene.name}: {len(measured['rows'])} rows, pictures {pics}", flush=True)
     if not args.only:
         text, results["compute"] = compute(args.paper)
-        C.splice(PAGE, "scenes_compute", text, source="benchmarks/scenes.py")
+        C.splice(PAGE, "scenes_compute", text, source="studies/scenes.py")
     C.save(RUNS / ("paper" if args.paper else "coarse") / "scenes.json", results)
     return 0 if all(r["status"] == "complete" for r in ran) else 1
 

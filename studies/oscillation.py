@@ -17,25 +17,21 @@ Scenes (each a case file, run as ``photoshell`` subprocesses at ``nice -n 10``):
 
 Runs go to ``results/oscillation/SCENE``; a folder holding a complete run of the same source
 digest is reused (``--rerun`` runs again). ``--report`` only draws and writes
-``benchmarks/results/oscillation.json``, the blocks of docs/oscillation.md between its
+``studies/results/oscillation.json``, the blocks of docs/oscillation.md between its
 ``oscillation:*`` markers and docs/img/oscillation_*.png.
 
-    python benchmarks/oscillation.py                 # run what is missing, then report
-    python benchmarks/oscillation.py --only strip_time swivel_hopf
-    python benchmarks/oscillation.py --report
+    python -m studies.oscillation                 # run what is missing, then report
+    python -m studies.oscillation --only strip_time swivel_hopf
+    python -m studies.oscillation --report
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
-import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
 ROOT = C.ROOT
 RUNS = ROOT / "results" / "oscillation"
@@ -151,7 +147,7 @@ def main(argv=None) -> int:
         for s in SWEEPS:
             if not args.only or any(s.startswith(o) for o in args.only):
                 run_sweep(s, args.rerun)
-    import oscillation_report as R  # noqa: E402
+    from studies import oscillation_report as R
 
     R.report(SCENES, folder, command, sweep_commands("swivel_grid"))
     return 0

@@ -1,10 +1,12 @@
-"""What every benchmark script shares: the machine it ran on, the code it measured,
-running photoshell and reading what it wrote, and writing a generated block into
-a docs page.
+"""What every study and benchmark script shares: the machine it ran on, the code it
+measured, running photoshell and reading what it wrote (through
+:mod:`photoshell_cli.output.reader`), and writing a generated block into a docs page.
 
-Run the scripts from the repository root with photoshell installed
-(``pip install -e ".[fast,test]"``); every command they record is relative to
-the repository root, with ``photoshell`` on PATH.
+Run the scripts from the repository root as modules (``python -m studies.table1``,
+``python -m benchmarks.bench_path``) with photoshell installed
+(``pip install -e ".[fast,test]"``); every command they record is relative to the
+repository root, with ``photoshell`` on PATH. This module is the one owner of that
+framework: ``benchmarks/`` imports it, and it imports nothing of ``benchmarks/``.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
+#: The studies' results (the benchmarks' are ``benchmarks.RESULTS``).
 RESULTS = HERE / "results"
 DOCS = ROOT / "docs"
 #: The case most benchmarks measure.
@@ -104,11 +107,26 @@ def load_average() -> list[float]:
         return []
 
 
+def script_command(argv: list[str]) -> str:
+    """``argv`` (a script and its arguments) as the command that runs it from the repository
+    root: ``python -m studies.table1 ARGS`` for a module of the repository, else
+    ``python ARGS``."""
+    script = Path(argv[0]) if argv else None
+    if script is not None and script.suffix == ".py":
+        try:
+            module = (script if script.is_absolute() else ROOT / script).resolve().relative_to(ROOT)
+        except ValueError:
+            pass
+        else:
+            return shown(["python", "-m", ".".join(module.with_suffix("").parts), *argv[1:]])
+    return shown(["python", *argv])
+
+
 def record(benchmark: str, argv: list[str] | None = None) -> dict:
     """The header every results file starts with; ``argv`` (default ``sys.argv``) is the
     script and its arguments, recorded as run from the repository root."""
     argv = sys.argv if argv is None else argv
-    return {"benchmark": benchmark, "command": shown(["python", *argv]),
+    return {"benchmark": benchmark, "command": script_command(list(argv)),
             "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": machine_info(), "git": git_info(),
             "source_digest": source_digest(), "load_average_start": load_average()}
 
@@ -193,10 +211,14 @@ def run_args(case, out, sets=(), extra=("--overwrite",)) -> list[str]:
 
 
 def read_summary(folder) -> dict | None:
-    """``folder/summary.json``, or None when there is none (or it is not JSON)."""
+    """The summary of the run folder ``folder`` (:func:`photoshell_cli.output.reader.read_summary`),
+    or None when it has none (or an unreadable one)."""
+    from photoshell_cli.errors import OutputError
+    from photoshell_cli.output.reader import read_summary as read
+
     try:
-        return json.loads((Path(folder) / "summary.json").read_text())
-    except (OSError, ValueError):
+        return read(folder)
+    except OutputError:
         return None
 
 
@@ -213,7 +235,9 @@ def run_photoshell(case, out, sets=(), *, env=None, timeout=None, extra=()) -> t
     wall, p = photoshell(args, env=env, timeout=timeout)
     if p.returncode != 0:
         raise RuntimeError(f"{shown(['photoshell', *args])} failed ({p.returncode}):\n{p.stderr[-3000:]}")
-    return wall, json.loads((Path(out) / "summary.json").read_text())
+    from photoshell_cli.output.reader import read_summary as read
+
+    return wall, read(out)
 
 
 def warm_up(case=FLAT_NORMAL) -> float:

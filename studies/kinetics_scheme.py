@@ -17,24 +17,22 @@ The error is measured against two references, both recorded:
   nonlinearity and its own error) is interpolated linearly.
 
 Each run is a ``photoshell`` subprocess at ``nice -n 10``. It writes
-``benchmarks/results/kinetics_scheme.json`` and the block of ``docs/performance.md``
+``studies/results/kinetics_scheme.json`` and the block of ``docs/performance.md``
 between its ``kinetics:scheme`` markers (``--report``: the block from the JSON alone).
 
-    python benchmarks/kinetics_scheme.py
-    python benchmarks/kinetics_scheme.py --report
+    python -m studies.kinetics_scheme
+    python -m studies.kinetics_scheme --report
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
 CASE = "cases/kinetics_step.toml"
 STATIC_CASE = "cases/flat_normal.toml"
@@ -90,7 +88,7 @@ def measure(name, summary, wall, rim_static, reference, command) -> dict:
 def report(data: dict) -> str:
     """The block of docs/performance.md: the table of the runs."""
     commit = data["git"].get("commit", "?")[:7]
-    L = [f"`python benchmarks/kinetics_scheme.py` ({C.machine_line(data['machine'])}; commit {commit}, source "
+    L = [f"`python -m studies.kinetics_scheme` ({C.machine_line(data['machine'])}; commit {commit}, source "
          f"digest {data['source_digest']}; `nice -n 10`, a shared machine): `{data['case']}` as written (3000 "
          "vertices, 0 to 10 s). The error is the largest over the rise (t <= 5 s) relative to the static rim "
          f"height {data['rim_static']:.5g}, against TR-BDF2 at tolerance {data['reference']['tolerance']:g} "
@@ -116,7 +114,7 @@ def main(argv=None) -> int:
         import json
 
         C.splice(C.DOCS / "performance.md", "kinetics:scheme", report(json.loads(RESULT.read_text())),
-                 "benchmarks/kinetics_scheme.py")
+                 "studies/kinetics_scheme.py")
         return 0
     out = Path(a.out)
     data = C.record("kinetics_scheme")
@@ -146,7 +144,7 @@ def main(argv=None) -> int:
               f"(reference), {row['max_error_vs_linear']:.2e} (linear)", flush=True)
         C.save(RESULT, data)
     C.save(RESULT, data)
-    C.splice(C.DOCS / "performance.md", "kinetics:scheme", report(data), "benchmarks/kinetics_scheme.py")
+    C.splice(C.DOCS / "performance.md", "kinetics:scheme", report(data), "studies/kinetics_scheme.py")
     print(f"wrote {C.rel(RESULT)} and docs/performance.md")
     return 0 if all(math.isfinite(r["max_error_vs_reference"]) for r in data["runs"]) else 1
 

@@ -5,7 +5,7 @@ ratio x cap sign) with the overrides of ``cases/table1_flat.toml`` /
 ``cases/table1_cap.toml`` (the same members ``photoshell sweep`` expands), reads
 each member's ``summary.json`` and writes
 
-* ``benchmarks/results/table1.json``: every member's numbers (and the source digest of
+* ``studies/results/table1.json``: every member's numbers (and the source digest of
   the code that ran it);
 * the Table 1 section of ``docs/validation.md`` (between the ``table1`` markers).
 
@@ -13,10 +13,10 @@ A member whose folder already holds a complete summary is not run again, so
 the script resumes after an interruption and ``--report`` alone rebuilds the
 page from what is there.
 
-    python benchmarks/table1.py                              # everything (hours)
-    python benchmarks/table1.py --nodes 3000 --psi 0 30      # a subset
-    python benchmarks/table1.py --report                     # the page only
-    python benchmarks/table1.py --nodes 300 --psi 0 --geometry flat --workdir results/smoke \
+    python -m studies.table1                              # everything (hours)
+    python -m studies.table1 --nodes 3000 --psi 0 30      # a subset
+    python -m studies.table1 --report                     # the page only
+    python -m studies.table1 --nodes 300 --psi 0 --geometry flat --workdir results/smoke \
            --out results/smoke/table1.json --page results/smoke/validation.md   # a smoke test
 """
 
@@ -26,13 +26,11 @@ import argparse
 import itertools
 import json
 import math
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
-from photoshell_cli.case.schema import KEYS_BY_PATH  # noqa: E402
+from photoshell_cli.case.schema import KEYS_BY_PATH
 
 ROOT = C.ROOT
 PAPER = C.PAPER_TABLE1
@@ -98,7 +96,7 @@ def report(results, machine, command=None):
     digests = sorted({r["source_digest"] for r in results if r.get("source_digest")})
     scheme = "" if BENDING["scheme"] == KEYS_BY_PATH["model.bending"].default else f" ({BENDING['scheme']} bending)"
     lines = [f"## Table 1: critical intensities{scheme}", "",
-             "Regenerate: `" + (command or "python benchmarks/table1.py"
+             "Regenerate: `" + (command or "python -m studies.table1"
                                 + ("" if not scheme else f" --bending {BENDING['scheme']}"))
              + "` (runs every missing member, then writes this "
              "section; `--report` only rewrites it). Members: `cases/table1_flat.toml` and "
@@ -194,7 +192,7 @@ def classical(by, nodes_all, nus):
            "membrane stiffness; this model's membrane term carries t/4 (docs/derivation.md, kept as the paper "
            "writes it), so here kappa_c R^2 / t = 16 / (1 + nu)^(3/2). Under light the natural "
            "curvature is I |m.n| (K0 = Id), so the threshold is an intensity, and under slanted light "
-           "it applies to I_c cos psi. `benchmarks/table1.py: classical_threshold`, t = 0.003, R = 1.", "",
+           "it applies to I_c cos psi. `studies/table1.py: classical_threshold`, t = 0.003, R = 1.", "",
            "| nu | classical I_c | nodes | crossing, psi = 0 | ours / classical | I_c cos psi, psi = 15..60 / classical |",
            "|---|---|---|---|---|---|"]
     for nu in nus:
@@ -313,7 +311,7 @@ def main(argv=None):
     if args.merge:
         C.save(args.out, {**data, "members": members})
     C.splice(args.page, "table1" if args.bending == KEYS_BY_PATH["model.bending"].default else f"table1_{args.bending}",
-             report(members, machine, data.get("command")), source="benchmarks/table1.py")
+             report(members, machine, data.get("command")), source="studies/table1.py")
     print(f"wrote {C.rel(args.out)} and the Table 1 section of {C.rel(args.page)}")
 
 

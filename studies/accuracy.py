@@ -7,7 +7,7 @@ measures
 
 (a) the critical intensity (``bifurcations[0].intensity``; schedule I = 0 -> 0.15
     with ``light.max_step = 0.0025`` and ``stability.stop = "bifurcation"``, the
-    members of ``benchmarks/table1.py`` for psi = 0);
+    members of ``studies/table1.py`` for psi = 0);
 (b) the equilibrium at I = 0.5 (keyframes 0, 0.025, 0.0375, 0.5 like
     flat_normal): total energy, rim height (mean z of the boundary vertices
     minus mean z of the clamped ones) and the mean principal curvatures;
@@ -16,18 +16,18 @@ measures
     energy evaluation), against the closed-form continuum energy
     (``photoshell_cli.analytic.cylinder_ansatz``), split into the rim triangles
     (those with a boundary edge) and the interior ones; and the same split for
-    the unlit cylinder patch test of ``benchmarks/cylinder_patch.py``;
+    the unlit cylinder patch test of ``studies/cylinder_patch.py``;
 
 and compares every quantity with a reference: the closed form for (c); for (a)
 and (b) the Richardson extrapolation q(h) = q0 + C h^p through the three finest
 meshes (h = sqrt(area / vertices)) when its order p is plausible, otherwise a
 least-squares fit over all members (the page says which, and why). It writes
 
-* ``benchmarks/results/accuracy.json``: every member's numbers and the fits;
+* ``studies/results/accuracy.json``: every member's numbers and the fits;
 * ``docs/accuracy.md`` and ``docs/img/accuracy.png``.
 
 (a) and (b) are ``photoshell run`` subprocesses into ``results/accuracy_lattice/``
-(run them niced on a shared machine: ``nice -n 19 python benchmarks/accuracy.py
+(run them niced on a shared machine: ``nice -n 19 python -m studies.accuracy
 --threads 1``); before each one a tiny run fills the numba cache, so members run
 warm. Each member's record keeps the source digest its summary.json records
 (``environment.source_digest``). A member whose folder holds a complete summary is
@@ -35,14 +35,14 @@ reused when its resolved case has the member's keys (schedule, ``mesh.nodes``,
 ``material.poisson``, ``model.bending``), its model the series' Poisson ratio and
 scheme, and its mesh today's disc at that ``mesh.nodes`` (vertices, triangles and
 area: photoshell 0.1's ring meshes had the same vertex counts); for (a) the folders of
-``benchmarks/table1.py`` (``results/table1/flat_psi0_n{N}_nu{nu}``) are reused on the
+``studies/table1.py`` (``results/table1/flat_psi0_n{N}_nu{nu}``) are reused on the
 same terms. Records of the JSON from another Poisson ratio, scheme or mesh are dropped
 when it is loaded. ``--report`` rebuilds the page and the picture from the JSON alone;
-the page's sections after "Caveats" (``benchmarks/bending_schemes.py``'s) are kept.
+the page's sections after "Caveats" (``studies/bending_schemes.py``'s) are kept.
 
-    nice -n 19 python benchmarks/accuracy.py --threads 1     # run what is missing, then report
-    python benchmarks/accuracy.py --report                   # page and picture only
-    nice -n 19 python benchmarks/accuracy.py --critical-nodes 500,1000 --i05-nodes 500 --cylinder-nodes 500,1000
+    nice -n 19 python -m studies.accuracy --threads 1     # run what is missing, then report
+    python -m studies.accuracy --report                   # page and picture only
+    nice -n 19 python -m studies.accuracy --critical-nodes 500,1000 --i05-nodes 500 --cylinder-nodes 500,1000
 """
 
 from __future__ import annotations
@@ -53,12 +53,10 @@ import itertools
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
 from photoshell_cli.case.schema import KEYS_BY_PATH
 
@@ -71,7 +69,7 @@ BENDING = KEYS_BY_PATH["model.bending"].default
 THICKNESS, INTENSITY, RADIUS = 0.003, 0.5, 1.0
 CRITICAL_END = 0.15
 CRITICAL_STEP = C.PAPER_STEP
-PATCH_THICKNESS, PATCH_RHO = 0.01, 2.0  # benchmarks/cylinder_patch.py
+PATCH_THICKNESS, PATCH_RHO = 0.01, 2.0  # studies/cylinder_patch.py
 PAPER_CRITICAL = C.PAPER_TABLE1["flat"][0]
 PAPER_ENERGY_GAP = C.PAPER_ENERGY_GAP
 DEFAULT_CRITICAL = "1000,2000,3000,6000,12417,25000,50000"
@@ -226,7 +224,7 @@ def rim_height_from_series(folder):
     import numpy as np
 
     from photoshell_cli.mesh.quality import boundary_edges
-    from photoshell_cli.output.xdmf import read_series
+    from photoshell_cli.output.reader import read_series
 
     last = read_series(folder)[-1]
     z = last["points"][:, 2]
@@ -315,7 +313,7 @@ def cylinder_member(nodes, angles=(0.0, 45.0, 90.0), threads=0):
     split = {"rim": float((disc_tri[~interior] - exact_tri[~interior]).sum() / E),
              "interior": float((disc_tri[interior] - exact_tri[interior]).sum() / E),
              "polygon": float(exact_tri.sum() / E - 1.0), "rim_triangles": int((~interior).sum())}
-    # the unlit patch test (benchmarks/cylinder_patch.py): rho = 2, t = 0.01, axis along x
+    # the unlit patch test (studies/cylinder_patch.py): rho = 2, t = 0.01, axis along x
     patch = ShellModel(X, T, PATCH_THICKNESS, 1.0, POISSON, np.zeros(len(X), bool), threads=threads)
     rp = rolled_ansatz(X, 1.0 / PATCH_RHO, 0.0)
     fp = patch.fields((rp - X).ravel())
@@ -589,7 +587,7 @@ def report(data, args):
 
 
 #: The last section this script writes; the page's sections after it are written by others
-#: (``benchmarks/bending_schemes.py``: "The two bending schemes") and are kept as they are.
+#: (``studies/bending_schemes.py``: "The two bending schemes") and are kept as they are.
 LAST_HEADING = "## Caveats and what is left out"
 
 
@@ -692,7 +690,7 @@ def triple_orders(q) -> list[tuple[str, float | None]]:
 
 
 def regenerate_command(data) -> str:
-    cmd = data.get("command") or "python benchmarks/accuracy.py"
+    cmd = data.get("command") or "python -m studies.accuracy"
     nice = data.get("niceness")
     return (f"nice -n {nice} " if nice else "nice -n 19 ") + cmd
 
@@ -756,8 +754,8 @@ def banner(data, series) -> list[str]:
     if bs.exists():
         members = json.loads(bs.read_text()).get("members", {}).values()
         d = ", ".join(f"`{x}`" for x in sorted({m["source_digest"] for m in members if m.get("source_digest")}))
-        kept = (" The last section, \"The two bending schemes\", is written by `benchmarks/bending_schemes.py` "
-                f"(its members' source digests {d}, `benchmarks/results/bending_schemes.json`) and is kept as it "
+        kept = (" The last section, \"The two bending schemes\", is written by `studies/bending_schemes.py` "
+                f"(its members' source digests {d}, `studies/results/bending_schemes.json`) and is kept as it "
                 "is when this script rewrites the page.")
     return ["> **One code version.** The series from \"Summary\" to \"Caveats\" was measured on "
             f"`photoshell_cli` {code} (every member's `summary.json`, `environment.source_digest`), on the "
@@ -783,7 +781,7 @@ def markdown(data, series):
          f"* **(a)** the critical intensity I_c (`bifurcations[0].intensity`, {bracket_text(data)}, "
          f"[stability.md](stability.md)); schedule I = 0 -> {CRITICAL_END:g} with "
          f"`light.max_step = {CRITICAL_STEP:g}`, `stability.stop = \"bifurcation\"` (the psi = 0 members of "
-         "`benchmarks/table1.py`);",
+         "`studies/table1.py`);",
          "* **(b)** the equilibrium at I = 0.5 (keyframes 0, 0.025, 0.0375, 0.5 as in flat_normal, "
          "`light.max_step = 0.05`): total energy, rim height (mean z of the boundary vertices minus mean z "
          "of the clamped ones, from the last step of `shell.h5`) and the mean principal curvatures k1 >= k2 "
@@ -796,7 +794,7 @@ def markdown(data, series):
          f"Regenerate (the simulations below took {duration(sum(m['wall_time'] for m in simulations(data)))} "
          "of wall time in all; members with a complete "
          "summary are reused, `--report` only rewrites this page and the picture from the JSON):", "",
-         "```sh", regenerate_command(data), "python benchmarks/accuracy.py --report", "```",
+         "```sh", regenerate_command(data), "python -m studies.accuracy --report", "```",
          "",
          f"Machine: {C.machine_line(data['machine'])}"
          + (f" ({conditions_text(data)})" if conditions_text(data) else "")
@@ -944,7 +942,7 @@ def markdown(data, series):
               "axis 0 split into the triangles with a boundary edge and the others, each against the continuum "
               "density integrated over the same triangles (so the polygon's missing area, *polygon*, is not in "
               "either). *patch*: the same split for the unlit isometric cylinder of "
-              "`benchmarks/cylinder_patch.py` (rho = 2, t = 0.01, axis 0), and its curvature scatter.", "",
+              "`studies/cylinder_patch.py` (rho = 2, t = 0.01, axis 0), and its curvature scatter.", "",
               "| vertices | h | time (s) | axis 0 | axis 45 | axis 90 | rim | interior | polygon | patch total | "
               "patch rim | patch interior | scatter (std rho) |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -1016,7 +1014,7 @@ def caveats(data) -> list[str]:
                     key=lambda m: m["vertices"])
     if reused:
         L.append("* **Reused members**: the (a) members at " + ", ".join(f"{m['vertices']:,}" for m in reused)
-                 + " vertices are psi = 0 runs of `benchmarks/table1.py` (their folders are in the tables).")
+                 + " vertices are psi = 0 runs of `studies/table1.py` (their folders are in the tables).")
     failed = data.get("failed") or {}
     if failed:
         L.append("* **Members that did not complete** (left out of the tables and fits): "
@@ -1195,7 +1193,7 @@ def within(q, ref):
 
 
 def notes_critical(data, series):
-    from table1 import classical_threshold
+    from studies.table1 import classical_threshold
 
     by = {q["key"]: q for q in series}
     q = by.get("critical_intensity")
@@ -1213,7 +1211,7 @@ def notes_critical(data, series):
          f"{q['order1']['q0']:.5f} for p = 1, {q['order2']['q0']:.5f} for p = 2: within 1 % of the first "
          f"from {within(q, q['order1']['q0'])} vertices on, of the second from "
          f"{within(q, q['order2']['q0'])} on. The paper's Table 1 value is {PAPER_CRITICAL}, the classical "
-         f"natural-curvature estimate {classical_threshold(POISSON, THICKNESS):.4f} (benchmarks/table1.py, "
+         f"natural-curvature estimate {classical_threshold(POISSON, THICKNESS):.4f} (studies/table1.py, "
          "docs/validation.md).", ""]
     crit, i05 = data["critical"], data["i05"]
     diffs, rel = [], []
@@ -1366,7 +1364,7 @@ def main(argv=None):
     ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "accuracy_lattice",
                     help="the member folders (an earlier results/accuracy/ holds photoshell 0.1's ring-mesh series)")
     ap.add_argument("--reuse", type=Path, default=ROOT / "results" / "table1",
-                    help="folder of benchmarks/table1.py members, reused for (a)")
+                    help="folder of studies/table1.py members, reused for (a)")
     ap.add_argument("--out", type=Path, default=C.RESULTS / "accuracy.json")
     ap.add_argument("--docs", type=Path, default=C.DOCS, help="the docs folder (accuracy.md, img/)")
     ap.add_argument("--timeout", type=float, default=4 * 3600)

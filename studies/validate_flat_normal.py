@@ -1,7 +1,7 @@
 """Validate a run of cases/flat_normal.toml against the paper; write docs/validation.md.
 
     photoshell run cases/flat_normal.toml -o results/flat_normal
-    python benchmarks/validate_flat_normal.py results/flat_normal
+    python -m studies.validate_flat_normal results/flat_normal
 
 Checks (paper section 3.2, Figure "flat_normal", section 3.2.1): a bowl at
 I = 0.025 (equal principal curvatures), a cylinder at I = 1 (one principal
@@ -19,8 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
 #: The paper's gap between the simulated energy at I = 0.5 and the analytic cylinder's (section 3.2.1).
 PAPER_ENERGY_GAP = 0.081
@@ -51,7 +50,7 @@ def main(argv=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from photoshell_cli.output.xdmf import read_series
+    from photoshell_cli.output.reader import read_series
     from photoshell_cli.shell.analytic import cylinder_ansatz, cylinder_shape
 
     summary = C.read_summary(args.run)
@@ -177,7 +176,7 @@ def main(argv=None):
         "",
         "```bash",
         f"photoshell run cases/flat_normal.toml -o {C.rel(args.run)} --overwrite",
-        f"python benchmarks/validate_flat_normal.py {C.rel(args.run)}",
+        f"python -m studies.validate_flat_normal {C.rel(args.run)}",
         "```",
         "",
         f"Measured on: {C.machine_line(C.machine_info())}; photoshell {summary['photoshell_version']} "
@@ -222,7 +221,7 @@ def main(argv=None):
         "simulated cylinder's axis onto x), simulation against the analytic cylinder.*",
     ]
     text = "\n".join(lines)
-    C.splice(args.docs / "validation.md", "flat_normal", text, source="benchmarks/validate_flat_normal.py")
+    C.splice(args.docs / "validation.md", "flat_normal", text, source="studies/validate_flat_normal.py")
     print(text)
 
 

@@ -1,6 +1,6 @@
 """Euler buckling of a clamped-clamped strip under refinement (not a timing).
 
-    python benchmarks/euler_strip.py [--nodes 300,750,1500,3000] [--poisson 0.0]
+    python -m studies.euler_strip [--nodes 300,750,1500,3000] [--poisson 0.0]
 
 Runs tests/shell/test_euler_strip.py's strip (1.2 x 0.1, t = 0.01, ends clamped over 0.1
 and pushed together by 0.002 along the schedule, no light) at each vertex count and
@@ -13,11 +13,22 @@ vertices, 0.02 above.
 from __future__ import annotations
 
 import argparse
-import sys
+import importlib.util
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from studies import lab as C
+
+#: The strip, its exact critical shortening and its discrete free length are the test's.
+STRIP_TEST = C.ROOT / "tests" / "shell" / "test_euler_strip.py"
+
+
+def strip_module():
+    """tests/shell/test_euler_strip.py as a module, loaded from its file."""
+    spec = importlib.util.spec_from_file_location("euler_strip_test", STRIP_TEST)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def main() -> None:
@@ -25,7 +36,7 @@ def main() -> None:
     ap.add_argument("--nodes", default="300,750,1500,3000")
     ap.add_argument("--poisson", type=float, default=0.0)
     args = ap.parse_args()
-    import shell.test_euler_strip as strip
+    strip = strip_module()
 
     if args.poisson != 0.0:  # off the exact case: the formula is then the narrow-strip limit
         strip.CASE = strip.CASE.replace("poisson = 0.0", f"poisson = {args.poisson!r}")
@@ -34,7 +45,7 @@ def main() -> None:
     for n in (int(x) for x in args.nodes.split(",")):
         with tempfile.TemporaryDirectory() as tmp:
             s, L = strip.buckle(Path(tmp), n, 0.05 if n <= 300 else 0.02)
-        loss = next(b for b in s["bifurcations"] if b["kind"] == "loss_of_stability")
+        loss = C.first(s)
         d = strip.SHORTENING * loss["time"]
         exact, nominal = strip.critical_shortening(L, strip.THICKNESS), strip.critical_shortening(strip.GAP, strip.THICKNESS)
         print(f"| {n} | {L:.4f} | {d:.4e} | {100 * (d / exact - 1):+.2f} % | {100 * (d / nominal - 1):+.2f} % | "

@@ -8,7 +8,7 @@ from what photoshell computes side by side, at the schema's Poisson ratio:
 
 * the simulation at I = 0.5 (a ``photoshell run`` of cases/flat_normal.toml, 12417
   vertices; total, and its bending part alone: the ansatz has no stretching);
-* the simulation extrapolated to the continuum (``benchmarks/results/accuracy.json``,
+* the simulation extrapolated to the continuum (``studies/results/accuracy.json``,
   when it holds the I = 0.5 series at this nu);
 * the same run with mid-edge angles (optional ``--angle-run``);
 * the ansatz in the continuum (``analytic.cylinder_ansatz``, closed form);
@@ -16,25 +16,23 @@ from what photoshell computes side by side, at the schema's Poisson ratio:
   energy, at the continuum optimum's curvature and re-optimised over its curvature.
 
 Writes the ``cylinder_gap`` block of docs/validation.md and
-``benchmarks/results/cylinder_gap.json``.
+``studies/results/cylinder_gap.json``.
 
     photoshell run cases/flat_normal.toml -o results/flat_normal
-    python benchmarks/cylinder_gap.py results/flat_normal [--angle-run DIR]
+    python -m studies.cylinder_gap results/flat_normal [--angle-run DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
-from photoshell_cli.case.schema import KEYS_BY_PATH  # noqa: E402
+from photoshell_cli.case.schema import KEYS_BY_PATH
 
 PAPER_GAP = C.PAPER_ENERGY_GAP
 INTENSITY = 0.5
@@ -75,7 +73,7 @@ def discrete_ansatz(nodes, thickness, poisson, bending="midedge_average"):
 
 
 def extrapolated(poisson):
-    """The I = 0.5 energy's reference from benchmarks/results/accuracy.json (docs/accuracy.md's
+    """The I = 0.5 energy's reference from studies/results/accuracy.json (docs/accuracy.md's
     main series), if its members are at ``poisson`` (None otherwise)."""
     path = C.RESULTS / "accuracy.json"
     if not path.exists():
@@ -153,14 +151,14 @@ def main(argv=None):
               f"The discrete ansatz's best curvature is {d['optimal_curvature']:.6f} against the continuum's "
               f"{d['continuum_curvature']:.6f}. No pair reaches 8.1 % at this nu; the paper's value may hold "
               "another nu (it gives none) or another energy split.", "",
-              f"Regenerate: `python benchmarks/cylinder_gap.py {C.rel(a.run)}"
+              f"Regenerate: `python -m studies.cylinder_gap {C.rel(a.run)}"
               + (f" --angle-run {C.rel(a.angle_run)}" if a.angle_run else "") + "` (seconds; the run is "
               f"`photoshell run cases/flat_normal.toml -o {C.rel(a.run)}`, source digest "
               f"`{out['run_digest']}`"
               + (f"; the mid-edge-angle run: source digest `{angle_run['digest']}`, "
                  f"{angle_run['wall_time']:.0f} s of run wall time" if angle is not None else "")
               + f"). Machine: {C.machine_line(out['machine'])}."]
-    C.splice(PAGE, "cylinder_gap", "\n".join(lines), "benchmarks/cylinder_gap.py")
+    C.splice(PAGE, "cylinder_gap", "\n".join(lines), "studies/cylinder_gap.py")
     print("\n".join(lines))
 
 

@@ -1,12 +1,12 @@
 """The two bending schemes side by side: the paper's mid-edge average and mid-edge angles
 (``model.bending``), on the built-in (lattice) discs and on a jittered family whose
 irregularity does not shrink with refinement. Writes the "bending schemes" section of
-docs/accuracy.md, its picture and ``benchmarks/results/bending_schemes.json``.
+docs/accuracy.md, its picture and ``studies/results/bending_schemes.json``.
 
-    nice -n 15 python benchmarks/bending_schemes.py                 # every member (hours)
-    python benchmarks/bending_schemes.py --kinds cylinder            # (c) only (minutes)
-    python benchmarks/bending_schemes.py --nodes 1000 3000           # a subset
-    python benchmarks/bending_schemes.py --report                    # the page from the JSON
+    nice -n 15 python -m studies.bending_schemes                 # every member (hours)
+    python -m studies.bending_schemes --kinds cylinder            # (c) only (minutes)
+    python -m studies.bending_schemes --nodes 1000 3000           # a subset
+    python -m studies.bending_schemes --report                    # the page from the JSON
 
 Per scheme, family and vertex count:
 
@@ -18,7 +18,7 @@ Per scheme, family and vertex count:
   to the field's mean);
 * **(c)** the analytic cylinder (the paper's ansatz at I = 0.5, rolled onto the mesh;
   edge angles relaxed with the positions held), split into rim and interior triangles as
-  in benchmarks/accuracy.py.
+  in studies/accuracy.py.
 
 A consistent scheme gives the same (a) and (b) on both mesh families at the same vertex
 count, up to its discretisation error: the page reports their difference (``--reference``
@@ -30,15 +30,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
-import accuracy as A  # noqa: E402
+from studies import lab as C
+from studies import accuracy as A
 
-from photoshell_cli.case.schema import BENDING_SCHEMES, KEYS_BY_PATH  # noqa: E402
+from photoshell_cli.case.schema import BENDING_SCHEMES, KEYS_BY_PATH
 
 ROOT = C.ROOT
 NU = KEYS_BY_PATH["material.poisson"].default
@@ -109,7 +107,7 @@ def roughness(folder, intensity: float) -> dict:
     import numpy as np
 
     from photoshell_cli.mesh.quality import neighbour_departure
-    from photoshell_cli.output.xdmf import read_series
+    from photoshell_cli.output.reader import read_series
 
     step = min(read_series(folder), key=lambda g: abs(g["time"] - intensity))
     H = np.asarray(step["cell_data"]["mean_curvature"]).ravel()
@@ -223,7 +221,7 @@ def report(data) -> str:
     lines = [f"Machine: {C.machine_line(data['machine'])}; every run at nice 15 while other jobs ran "
              "(the wall times are of a busy 2-core machine). Code: source digest "
              + ", ".join(f"`{d}`" for d in digests) + ". Regenerate: `nice -n 15 python "
-             "benchmarks/bending_schemes.py` (reuses complete members; `--report` rewrites only this "
+             "studies/bending_schemes.py` (reuses complete members; `--report` rewrites only this "
              "section). nu = " + f"{NU:g}" + "; the jittered family moves every interior vertex of the "
              f"built-in disc but the centre by up to {JITTER:g} spacings (uniform, seed 0).", "",
              "A consistent scheme gives the same answer on both mesh families at the same vertex count, "
@@ -275,7 +273,7 @@ def report(data) -> str:
 
 def against_reference(rows) -> list[str]:
     """(b) of both schemes on the lattice against the paper's scheme's extrapolated limit
-    (``benchmarks/results/accuracy.json``, docs/accuracy.md), and what 1 % costs each."""
+    (``studies/results/accuracy.json``, docs/accuracy.md), and what 1 % costs each."""
     import json
 
     path = C.RESULTS / "accuracy.json"
@@ -284,7 +282,7 @@ def against_reference(rows) -> list[str]:
     acc = json.loads(path.read_text())
     members = acc.get("i05", {})
     if not members or any(abs(float(m.get("poisson", -1)) - NU) > 1e-12 for m in members.values()):
-        return ["(b) against a reference: benchmarks/results/accuracy.json is not at nu = " f"{NU:g}; not shown."]
+        return ["(b) against a reference: studies/results/accuracy.json is not at nu = " f"{NU:g}; not shown."]
     out = ["**(b) against the continuum.** Each (b) quantity on the lattice against the reference of "
            "[the main series](#summary) (the paper's scheme extrapolated to h -> 0 from members up to "
            f"{max(int(n) for n in members):,} vertices; *how* says which fit). *1 % at*: the smallest member "
@@ -449,7 +447,7 @@ def k2_profile(nodes=(3000, 12417, 25000, 50000), scheme=BENDING_SCHEMES[1]) -> 
     value, summed by reference radius bands (each band's share of the mean k2)."""
     import numpy as np
 
-    from photoshell_cli.output.xdmf import read_series
+    from photoshell_cli.output.reader import read_series
 
     out = {}
     for n in nodes:
@@ -565,7 +563,7 @@ def main(argv=None):
             r = cylinder(scheme, family, n) if kind == "cylinder" else member(kind, scheme, family, n)
             data["members"][f"{kind}|{scheme}|{family}|{n}"] = r
             C.save(OUT, data)
-    C.splice(PAGE, SECTION, report(data), "benchmarks/bending_schemes.py")
+    C.splice(PAGE, SECTION, report(data), "studies/bending_schemes.py")
     plot(data, PICTURE)
     print(f"wrote {C.rel(OUT)}, {C.rel(PAGE)} and {C.rel(PICTURE)}")
 

@@ -1,5 +1,5 @@
 """What each scene of docs/scenes.md measured, in sentences: the numbers the page's prose
-discusses, written from the runs' ``summary.json`` by ``benchmarks/scenes.py`` into each
+discusses, written from the runs' ``summary.json`` by ``studies/scenes.py`` into each
 scene's generated block (under "Measured"), so that no number of the page is copied by hand.
 
 Each function takes a ``Runs`` (the scenes' summaries, read once) and returns the scene's
@@ -13,7 +13,7 @@ import itertools
 import math
 from collections.abc import Callable
 
-import _common as C
+from studies import lab as C
 
 #: Swivel schedule times: the turn at I = 1 (cases/swivel_*.toml).
 TURN = (1.0, 2.8)

@@ -1,10 +1,10 @@
 """Quality of the generated meshes: the numbers in docs/meshes.md.
 
-    python benchmarks/mesh_quality.py            # the table (disc and rectangle)
-    python benchmarks/mesh_quality.py --sweep    # + dense sweep behind MIN_ANGLE_DEG
-    python benchmarks/mesh_quality.py --curved   # + spherical cap / cylindrical shell sweep
-    python benchmarks/mesh_quality.py --nodes 100 300   # the table at these sizes only
-    python benchmarks/mesh_quality.py --grading  # + the rim-graded disc (mesh.rim_grading)
+    python -m studies.mesh_quality            # the table (disc and rectangle)
+    python -m studies.mesh_quality --sweep    # + dense sweep behind MIN_ANGLE_DEG
+    python -m studies.mesh_quality --curved   # + spherical cap / cylindrical shell sweep
+    python -m studies.mesh_quality --nodes 100 300   # the table at these sizes only
+    python -m studies.mesh_quality --grading  # + the rim-graded disc (mesh.rim_grading)
 
 Columns: nodes requested, vertices produced, min/max angle (degrees), the
 isotropy error max|sum(t t^T)/n - I/2| over unit edge vectors t (0 = no
@@ -18,23 +18,20 @@ scipy); the machine they were measured on is printed under the table.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
-from photoshell_cli.mesh.generate import (  # noqa: E402
+from photoshell_cli.mesh.generate import (
     MIN_ANGLE_DEG,
     cylindrical_shell,
     disc,
     rectangle,
     spherical_cap,
 )
-from photoshell_cli.mesh.quality import mesh_quality  # noqa: E402
+from photoshell_cli.mesh.quality import mesh_quality
 
 NODES = (100, 300, 1000, 3000, 12417, 50000)
 

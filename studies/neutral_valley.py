@@ -19,11 +19,11 @@ state's fold, the jump toward the lamp), and compares the flat disc's hold on th
 A run still going after ``--limit`` seconds (default 1200) is stopped (SIGTERM: it ends after
 the step it is in, marked interrupted) and its row says how far it got.
 
-    nice -n 10 python benchmarks/neutral_valley.py          # every run (about 1.5 h here)
-    python benchmarks/neutral_valley.py --only flat_angled  # one scene
-    python benchmarks/neutral_valley.py --report            # the page block from the JSON
+    nice -n 10 python -m studies.neutral_valley          # every run (about 1.5 h here)
+    python -m studies.neutral_valley --only flat_angled  # one scene
+    python -m studies.neutral_valley --report            # the page block from the JSON
 
-Writes ``benchmarks/results/neutral_valley.json`` and the ``neutral_valley`` block of
+Writes ``studies/results/neutral_valley.json`` and the ``neutral_valley`` block of
 docs/stability.md. Runs go to ``results/neutral_valley/NAME_WALKS``.
 """
 
@@ -36,8 +36,7 @@ import math
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
 ROOT = C.ROOT
 OUT = C.RESULTS / "neutral_valley.json"
@@ -155,7 +154,7 @@ def fmt(x, spec=".4g"):
 
 def block(data) -> str:
     digests = sorted({m.get("source_digest") for m in data["members"].values() if m.get("source_digest")})
-    lines = [f"`python benchmarks/neutral_valley.py`. Machine: {C.machine_line(data['machine'])}; code: source "
+    lines = [f"`python -m studies.neutral_valley`. Machine: {C.machine_line(data['machine'])}; code: source "
              "digest " + ", ".join(f"`{d}`" for d in digests) + ". Each scene twice on that code, without "
              f"walks (`solver.valley_walks = 0`) and with `solver.valley_walks = {WALKS}` (the default). A run "
              "still going after its limit was stopped there (status interrupted).", "",
@@ -262,7 +261,7 @@ def main(argv=None) -> int:
         name, walks = key.split("|")
         if name in SCENES and facts(name, int(walks))["status"] != "missing":
             data["members"][key] = facts(name, int(walks), m.get("limit"))
-    C.splice(PAGE, "neutral_valley", block(data), "benchmarks/neutral_valley.py")
+    C.splice(PAGE, "neutral_valley", block(data), "studies/neutral_valley.py")
     print(block(data))
     return 0
 

@@ -1,7 +1,7 @@
 """The cylinder isometry patch test under mesh refinement (not a timing).
 
-    python benchmarks/cylinder_patch.py [--nodes 1000,3000,12417,50000] [--angles 0,30,60,90]
-    python benchmarks/cylinder_patch.py --nodes 12417 --angles 0:180:15
+    python -m studies.cylinder_patch [--nodes 1000,3000,12417,50000] [--angles 0,30,60,90]
+    python -m studies.cylinder_patch --nodes 12417 --angles 0:180:15
 
 Rolls the built-in disc onto a cylinder of radius rho = 2 (an isometry) with
 its axis at several in-plane angles and compares the discrete bending energy

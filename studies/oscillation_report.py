@@ -1,6 +1,6 @@
-"""The report half of benchmarks/oscillation.py: what the scenes' runs show, drawn and written
+"""The report half of studies/oscillation.py: what the scenes' runs show, drawn and written
 into docs/oscillation.md (between its ``oscillation:*`` markers), docs/img/oscillation_*.png and
-benchmarks/results/oscillation.json. Nothing here runs photoshell."""
+studies/results/oscillation.json. Nothing here runs photoshell."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-import _common as C
+from studies import lab as C
 
 IMG = C.DOCS / "img"
 PAGE = C.DOCS / "oscillation.md"
 RESULTS = C.RESULTS / "oscillation.json"
-SOURCE = "benchmarks/oscillation.py"
+SOURCE = "studies/oscillation.py"
 #: the strip's time runs, by the intensity held: 6 (below the fold) and the case's own 8
 STRIP_TIMES = ("strip_time_I6", "strip_time_I7", "strip_time", "strip_time_I10")
 
@@ -668,5 +668,5 @@ def report(scenes: dict, folder, command, grid_commands=()) -> None:
     C.splice(PAGE, "oscillation:boundary", boundary_block(res, command, made, grid_commands), SOURCE)
     C.splice(PAGE, "oscillation:machine",
              f"Measured by `python {SOURCE}` on {C.machine_line(machine)}, every run at `nice -n 10` on a "
-             f"shared machine (wall times are loaded; CPU times are in benchmarks/results/oscillation.json); "
+             f"shared machine (wall times are loaded; CPU times are in studies/results/oscillation.json); "
              f"source digest{'s' if len(digests) > 1 else ''} {', '.join(d[:12] for d in digests) or '-'}.", SOURCE)

@@ -7,11 +7,11 @@ of curvature, and the flat disc on the same mesh (1000 vertices by default; Tabl
 shows how far that is from the 12417-vertex crossing), on one or more built-in
 meshes (``--nodes``) at the schema's default Poisson's ratio, and writes the block of
 docs/validation.md between the ``cap_radius`` markers and
-``benchmarks/results/cap_radius.json``.
+``studies/results/cap_radius.json``.
 
-    python benchmarks/cap_radius.py                  # 1000 and 3000 vertices, nu = the default
-    python benchmarks/cap_radius.py --radii 10.025 15 --nodes 3000 --poisson 0.3
-    python benchmarks/cap_radius.py --report         # the page block from the JSON only
+    python -m studies.cap_radius                  # 1000 and 3000 vertices, nu = the default
+    python -m studies.cap_radius --radii 10.025 15 --nodes 3000 --poisson 0.3
+    python -m studies.cap_radius --report         # the page block from the JSON only
 """
 
 from __future__ import annotations
@@ -19,13 +19,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
-from photoshell_cli.case.schema import KEYS_BY_PATH  # noqa: E402
+from photoshell_cli.case.schema import KEYS_BY_PATH
 
 ROOT = C.ROOT
 OUT = C.RESULTS / "cap_radius.json"
@@ -70,7 +68,7 @@ def block(data) -> str:
     digests = sorted({r["source_digest"] for r in every if r.get("source_digest")})
     wall = sum(r.get("wall_time", 0.0) for r in every) + sum(data.get("flat_wall_time", {}).values())
     lines = ["#### The cap's radius of curvature", "",
-             f"`{data.get('command', 'python benchmarks/cap_radius.py')}`: the bowl at psi = 0, "
+             f"`{data.get('command', 'python -m studies.cap_radius')}`: the bowl at psi = 0, "
              f"nu = {every[0]['poisson']:g}, on the built-in disc of " + " and ".join(map(str, sizes))
              + " vertices, ramped at the paper's step 0.0025 and refined to the crossing. Machine: "
              + (C.machine_line(data["machine"]) if "machine" in data else "not recorded")
@@ -146,7 +144,7 @@ def main(argv=None):
             C.save(args.out, data)
         C.save(args.out, data)
     text = block(data)
-    C.splice(args.page, "cap_radius", text, source="benchmarks/cap_radius.py")
+    C.splice(args.page, "cap_radius", text, source="studies/cap_radius.py")
     print(text)
 
 

@@ -1,10 +1,10 @@
 """Stiff and extreme cases through ``photoshell run``: converged or a clean stop, and finite outputs.
 
-    python benchmarks/robustness.py                       # the whole table; writes the JSON and docs/robustness.md
-    python benchmarks/robustness.py --quick               # coarse meshes: a smoke check of a few minutes
-    python benchmarks/robustness.py --only nu_0.5 pinned_k0   # rerun some rows, merged into the JSON
-    python benchmarks/robustness.py --render              # rewrite docs/robustness.md from the JSON only
-    python benchmarks/robustness.py --list                # the rows and what each runs
+    python -m studies.robustness                       # the whole table; writes the JSON and docs/robustness.md
+    python -m studies.robustness --quick               # coarse meshes: a smoke check of a few minutes
+    python -m studies.robustness --only nu_0.5 pinned_k0   # rerun some rows, merged into the JSON
+    python -m studies.robustness --render              # rewrite docs/robustness.md from the JSON only
+    python -m studies.robustness --list                # the rows and what each runs
 
 Every row is a case file written to a scratch folder and run as a subprocess,
 ``photoshell run CASE -o OUT -q``, with a timeout, so the exit code and stderr
@@ -35,16 +35,14 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from studies import lab as C
 
-from photoshell_cli.solvers.newton import NEUTRAL_STALL  # noqa: E402
+from photoshell_cli.solvers.newton import NEUTRAL_STALL
 
 ROOT = C.ROOT
 DEFAULT_OUT = C.RESULTS / "robustness.json"
@@ -217,20 +215,27 @@ def case_of(row: Row, quick: bool, scratch: Path) -> dict:
     return case
 
 
-def _h5_nonfinite(path: Path) -> list[str] | None:
-    import h5py
+def _h5_nonfinite(folder: Path) -> list[str] | None:
+    """The arrays of the run's series (``shell.h5``, read by the public reader) that hold a NaN
+    or an Inf, named by their HDF5 path; None when the run wrote no series."""
     import numpy as np
 
-    if not path.exists():
+    from photoshell_cli.errors import OutputError
+    from photoshell_cli.output.layout import CELL_DATA, H5, POINT_DATA, step_group
+    from photoshell_cli.output.reader import read_series
+
+    if not (folder / H5).exists():
         return None
+    try:
+        series = read_series(folder)
+    except OutputError as exc:
+        return [f"unreadable ({exc})"]
     bad = []
-
-    def visit(name, obj):
-        if isinstance(obj, h5py.Dataset) and obj.dtype.kind == "f" and not np.isfinite(obj[()]).all():
-            bad.append(name)
-
-    with h5py.File(path, "r", locking=False) as f:
-        f.visititems(visit)
+    for st in series:
+        arrays = {"points": st["points"], **{f"{POINT_DATA}/{k}": v for k, v in st["point_data"].items()},
+                  **{f"{CELL_DATA}/{k}": v for k, v in st["cell_data"].items()}}
+        bad += [f"{step_group(st['step'])}/{name}" for name, v in arrays.items()
+                if np.asarray(v).dtype.kind == "f" and not np.isfinite(v).all()]
     return bad
 
 
@@ -308,12 +313,14 @@ def run_row(row: Row, *, quick: bool, scratch: Path, timeout: float) -> dict:
     wall = time.perf_counter() - t0
     rec.update(exit_code=proc.returncode, wall_time=round(wall, 2), timed_out=timed_out,
                stderr=stderr.strip().splitlines()[-20:], stdout=stdout.strip().splitlines()[-5:])
-    summary_path = out / "summary.json"
+    from photoshell_cli.errors import OutputError
+    from photoshell_cli.output.reader import read_summary
+
     summary = None
-    if summary_path.exists():
+    if (out / "summary.json").exists():
         try:
-            summary = json.loads(summary_path.read_text())
-        except ValueError as exc:
+            summary = read_summary(out)
+        except OutputError as exc:
             rec["summary_error"] = str(exc)
     _analyse(rec, summary, out, stderr, timed_out, timeout)
     return rec
@@ -347,7 +354,7 @@ def _analyse(rec, summary, out, stderr, timed_out, timeout):
                 "mean_m_dot_n", "branch", "stable", "residual")}
         rec["summary_nonfinite"] = find_nonfinite(summary)
         rec["reason"] = summary.get("reason", "")
-    rec["h5_nonfinite"] = _h5_nonfinite(out / "shell.h5")
+    rec["h5_nonfinite"] = _h5_nonfinite(out)
 
     problems = []
     if "Traceback" in stderr:
@@ -428,7 +435,7 @@ def markdown(result: dict) -> str:
     m = result["machine"]
     rows = result["rows"]
     quick = result.get("quick", False)
-    cmd = "python benchmarks/robustness.py" + (" --quick" if quick else "")
+    cmd = "python -m studies.robustness" + (" --quick" if quick else "")
     # `git status --porcelain` lines ("XY path"; older results hold the paths), photoshell_cli's only
     modified = [ln[3:] if ln[2:3] == " " else ln for ln in result["git"]["modified"]]
     modified = [p for p in modified if p.startswith("photoshell_cli/")]
