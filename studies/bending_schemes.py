@@ -220,8 +220,8 @@ def report(data) -> str:
     present = sorted({int(k.split("|")[3]) for k in rows})
     lines = [f"Machine: {C.machine_line(data['machine'])}; every run at nice 15 while other jobs ran "
              "(the wall times are of a busy 2-core machine). Code: source digest "
-             + ", ".join(f"`{d}`" for d in digests) + ". Regenerate: `nice -n 15 python "
-             "studies/bending_schemes.py` (reuses complete members; `--report` rewrites only this "
+             + ", ".join(f"`{d}`" for d in digests) + ". Regenerate: `nice -n 15 python -m "
+             "studies.bending_schemes` (reuses complete members; `--report` rewrites only this "
              "section). nu = " + f"{NU:g}" + "; the jittered family moves every interior vertex of the "
              f"built-in disc but the centre by up to {JITTER:g} spacings (uniform, seed 0).", "",
              "A consistent scheme gives the same answer on both mesh families at the same vertex count, "
