@@ -667,6 +667,6 @@ def report(scenes: dict, folder, command, grid_commands=()) -> None:
     C.splice(PAGE, "oscillation:strip_boundary", strip_boundary_block(res, command, made), SOURCE)
     C.splice(PAGE, "oscillation:boundary", boundary_block(res, command, made, grid_commands), SOURCE)
     C.splice(PAGE, "oscillation:machine",
-             f"Measured by `python {SOURCE}` on {C.machine_line(machine)}, every run at `nice -n 10` on a "
+             f"Measured by `python -m studies.oscillation` on {C.machine_line(machine)}, every run at `nice -n 10` on a "
              f"shared machine (wall times are loaded; CPU times are in studies/results/oscillation.json); "
              f"source digest{'s' if len(digests) > 1 else ''} {', '.join(d[:12] for d in digests) or '-'}.", SOURCE)
