@@ -1,10 +1,11 @@
-"""What each scene of docs/scenes.md measured, in sentences: the numbers the page's prose
-discusses, written from the runs' ``summary.json`` by ``studies/scenes.py`` into each
-scene's generated block (under "Measured"), so that no number of the page is copied by hand.
+"""What each scene of docs/scenes.md measured, as numbers under short labels: written from the
+runs' summaries by ``studies/scenes.py`` into each scene's generated block (a two-column table
+after the scene's own tables), so that no number of the page is copied by hand.
 
 Each function takes a ``Runs`` (the scenes' summaries, read once) and returns the scene's
-findings, one markdown line each; a finding whose runs are missing is left out. The
-interpretation stays in the page's prose around the blocks.
+findings as rows ``(label, value)``, the value formatted as the page prints it; a finding
+whose runs are missing is left out. What the numbers mean is the page's prose around the
+blocks, written by hand.
 """
 
 from __future__ import annotations
@@ -12,6 +13,9 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable
+
+#: A finding: a short label and its value as the page prints it.
+Row = tuple[str, str]
 
 from studies import lab as C
 
@@ -100,16 +104,18 @@ def walks(s: dict) -> list[tuple[dict, dict]]:
     return [(st[i - 1], st[i]) for i in range(1, len(st)) if st[i].get("valley_walks")]
 
 
-def walk_sentence(s: dict) -> str | None:
+def walk_rows(s: dict) -> list[Row]:
+    """The valley walks (docs/stability.md, "Neutral modes"): how many, in how many steps, and
+    the first four steps' time, intensity and axis before and after (degrees)."""
     w = walks(s)
     if not w:
-        return None
+        return []
     n = sum(x.get("valley_walks", 0) for _, x in w)
-    parts = [f"t = {g(x['time'])}, I = {g(x['intensity'])}: axis {d1(p.get('axis_direction_deg'))} -> "
+    parts = [f"t = {g(x['time'])}, I = {g(x['intensity'])}: {d1(p.get('axis_direction_deg'))} -> "
              f"{d1(x.get('axis_direction_deg'))}" for p, x in w[:4]]
-    more = f", and {len(w) - 4} more steps" if len(w) > 4 else ""
-    return (f"Valley walks (docs/stability.md, \"Neutral modes\"): {n} in {len(w)} step{'s' * (len(w) > 1)} "
-            f"({'; '.join(parts)}{more}).")
+    more = f"; +{len(w) - 4} steps" if len(w) > 4 else ""
+    return [("valley walks (steps)", f"{n} ({len(w)})"),
+            ("valley walks: axis before -> after (deg)", "; ".join(parts) + more)]
 
 
 #: An axis that moves more than this in one step under a lamp that did not turn has jumped (degrees).
@@ -140,14 +146,16 @@ def split_level(s: dict) -> float:
     return ((s.get("case") or {}).get("stability") or {}).get("split", KEYS_BY_PATH["stability.split"].default)
 
 
-def jump_sentence(s: dict) -> str | None:
+def jump_rows(s: dict) -> list[Row]:
+    """The axis's jumps (more than JUMP degrees in a step, the lamp's azimuth fixed): the
+    intensity, whether the light was rising or falling, the axis before and after (degrees)."""
     j = jumps(s)
     if not j:
-        return None
+        return []
     way = {True: "rising", False: "falling"}
-    return ("The axis jumps (more than " + f"{JUMP:g} degrees in a step, the lamp's azimuth fixed): "
-            + "; ".join(f"at I = {g(b['intensity'])} ({way[b['intensity'] >= a['intensity']]} light) "
-                        f"{d1(a['axis_direction_deg'])} -> {d1(b['axis_direction_deg'])}" for a, b in j) + ".")
+    return [(f"axis jumps > {JUMP:g} deg: I (light), before -> after",
+             "; ".join(f"{g(b['intensity'])} ({way[b['intensity'] >= a['intensity']]}) "
+                       f"{d1(a['axis_direction_deg'])} -> {d1(b['axis_direction_deg'])}" for a, b in j))]
 
 
 def turn(s: dict) -> list[dict]:
@@ -167,11 +175,11 @@ def listed(values, how=g) -> str:
 
 
 def paper_steps(value: float | None, paper: float) -> str:
-    """The distance from the paper's value in its schedule steps."""
+    """The distance from the paper's value in its schedule steps (C.PAPER_STEP), to 0.1."""
     if value is None:
-        return ""
+        return "—"
     n = (value - paper) / C.PAPER_STEP
-    return "the paper's value" if abs(n) < 0.05 else f"{n:+.1f} schedule steps from it"
+    return "0" if abs(n) < 0.05 else f"{n:+.1f}"
 
 
 def col(last, key: str, how=g) -> str:
@@ -193,11 +201,6 @@ def last_steps(runs: Runs, name: str) -> list[tuple[str, dict, dict]]:
     return [(lab, s, at(s)) for lab, s, _ in runs.complete_members(name)]
 
 
-def param(runs: Runs, name: str, key: str) -> list:
-    """Each member's light parameter ``key`` (psi or theta) at its last step."""
-    return [x[key] for _, _, x in last_steps(runs, name)]
-
-
 # ------------------------------------------------------------------ the scenes
 
 
@@ -205,130 +208,128 @@ def over_members(name: str):
     """A sweep's findings function, given ``last`` (:func:`last_steps`); none while no member
     has finished."""
     def wrap(f):
-        def findings(runs: Runs) -> list[str]:
+        def findings(runs: Runs) -> list[Row]:
             last = last_steps(runs, name)
             return f(runs, last) if last else []
         return findings
     return wrap
 
 
-def flat_normal(runs: Runs) -> list[str]:
+def split_rows(s: dict, paper: float) -> list[Row]:
+    """The critical point against the paper's Table 1 entry ``paper``: I_c, the first split on
+    the run's schedule and its distance from the entry in the paper's schedule steps."""
+    split = C.first(s).get("first_split_time")
+    return [("I_c", g(critical(s), 4)), ("Table 1", f"{paper:g}"), ("first split on the schedule: I", g(split, 4)),
+            ("first split - Table 1 (schedule steps)", paper_steps(split, paper))]
+
+
+def state_rows(prefix: str, x: dict, keys=("k1", "k2", "anisotropy")) -> list[Row]:
+    """Observables of one step, each labelled ``prefix: name``."""
+    how = {"I": lambda y: g(y["intensity"]), "k1": lambda y: g(k1(y)), "k2": lambda y: g(k2(y)),
+           "anisotropy": lambda y: g(y["anisotropy"]), "axis (deg)": lambda y: d1(y.get("axis_direction_deg")),
+           "normal tilt (deg)": lambda y: d1(y.get("normal_tilt_deg")), "rim height": lambda y: g(y.get("rim_height")),
+           "mean m.n": lambda y: g(y["mean_m_dot_n"]),
+           "tracking error (deg)": lambda y: d1(y.get("tracking_error_deg"))}
+    return [(f"{prefix}: {k}", how[k](x)) for k in ("I", *keys)]
+
+
+def flat_normal(runs: Runs) -> list[Row]:
     s = runs.single("flat_normal")
     if s is None:
         return []
-    out = []
-    ic = critical(s)
-    if ic is not None:
-        paper = C.PAPER_TABLE1["flat"][0]
-        split = C.first(s).get("first_split_time")
-        out.append(f"Critical point I_c = {g(ic, 4)} (Table 1: {paper}; the first split on this schedule at "
-                   f"I = {g(split, 4)}, {paper_steps(split, paper)}).")
-    bowl = at(s, 0.025)
-    out.append(f"At I = {g(bowl['intensity'])}, before it, a bowl: k1 = {g(k1(bowl))}, k2 = {g(k2(bowl))}, "
-               f"anisotropy {g(bowl['anisotropy'], 2)}.")
-    end = at(s)
-    out.append(f"At I = {g(end['intensity'])}: a cylinder, k1 = {g(k1(end))}, k2 = {g(k2(end))}, anisotropy "
-               f"{g(end['anisotropy'])}, its axis at {d1(end.get('axis_direction_deg'))} degrees (vertical light: "
-               "the mesh picks it).")
+    out = split_rows(s, C.PAPER_TABLE1["flat"][0]) if critical(s) is not None else []
+    out += state_rows("bowl", at(s, 0.025), ("k1", "k2", "anisotropy"))
+    out += state_rows("last step", at(s), ("k1", "k2", "anisotropy", "axis (deg)"))
     return out
 
 
-def flat_angled(runs: Runs) -> list[str]:
+def flat_angled(runs: Runs) -> list[Row]:
     s, ref = runs.single("flat_angled"), runs.single("flat_normal")
     if s is None:
         return []
     out = []
     ic, ic0 = critical(s), critical(ref)
     if ic is not None:
-        psi, split = C.first(s)["psi"], C.first(s).get("first_split_time")
-        paper = C.PAPER_TABLE1["flat"][int(psi)]
-        line = (f"I_c = {g(ic, 4)} at psi = {psi:g} (Table 1: {paper}; the first split on this schedule at "
-                f"I = {g(split, 4)}, {paper_steps(split, paper)})"
-                + (f", against {g(ic0, 4)} under normal light (Table 1: {C.PAPER_TABLE1['flat'][0]})" if ic0 else "")
-                + f"; I_c cos psi = {g(ic * math.cos(math.radians(psi)), 4)}.")
-        out.append(line)
+        psi = C.first(s)["psi"]
+        out += [("psi (deg)", f"{psi:g}"), *split_rows(s, C.PAPER_TABLE1["flat"][int(psi)])]
+        if ic0:
+            out += [("I_c, normal light", g(ic0, 4)), ("Table 1, normal light", f"{C.PAPER_TABLE1['flat'][0]:g}")]
+        out.append(("I_c cos psi", g(ic * math.cos(math.radians(psi)), 4)))
     first = after_split(s)
     if first is not None:
-        out.append(f"Just past the critical point (I = {g(first['intensity'])}) the cone's axis is at "
-                   f"{d1(first['axis_direction_deg'])} degrees (tracking error {d1(first.get('tracking_error_deg'))}).")
-    for sentence in (jump_sentence(s), walk_sentence(s)):
-        if sentence:
-            out.append(sentence)
+        out += state_rows("first step past I_c", first, ("axis (deg)", "tracking error (deg)"))
+    out += jump_rows(s) + walk_rows(s)
     track = [at(s, t) for t in (0.25, 0.5)] + [at(s)]
-    out.append("Tracking error as the light grows: " + ", ".join(
-        f"{d1(x.get('tracking_error_deg'))} at I = {g(x['intensity'], 2)}" for x in track) + " degrees.")
-    end = at(s)
-    out.append(f"At I = {g(end['intensity'])}: k1 = {g(k1(end))}, axis {d1(end.get('axis_direction_deg'))} degrees, "
-               f"normal tilt {d1(end.get('normal_tilt_deg'))} degrees, rim height {g(end.get('rim_height'))}.")
+    out.append(("tracking error (deg) at I = " + ", ".join(g(x["intensity"], 2) for x in track),
+                listed([x.get("tracking_error_deg") for x in track], d1)))
+    out += state_rows("last step", at(s), ("k1", "axis (deg)", "normal tilt (deg)", "rim height"))
     return out
 
 
-@over_members("flat_theta_sweep")
-def flat_theta_sweep(runs: Runs, last) -> list[str]:
-    return [(f"theta = {col(last, 'theta', degrees)}: axis "
-             f"{col(last, 'axis_direction_deg', d1)} degrees, tracking error "
-             f"{col(last, 'tracking_error_deg', d1)} degrees; k1 "
-             f"{span([k1(x) for _, _, x in last])} in every member."), *onsets(last)]
-
-
-def onsets(last) -> list[str]:
+def onsets(last) -> list[Row]:
     """Each member's axis just past its critical point, and its jumps on the way to I = 1."""
     out = []
     for _, s, x in last:
         first = after_split(s)
         if first is None:
             continue
-        jumped = jump_sentence(s)
-        out.append(f"theta = {x['theta']:g}: the axis at {d1(first['axis_direction_deg'])} degrees just past the "
-                   f"critical point (I = {g(first['intensity'])})"
-                   + (f"; {jumped[0].lower()}{jumped[1:]}" if jumped else "; no jump."))
+        jumped = jump_rows(s)
+        out += [(f"theta = {x['theta']:g}: first step past I_c: I", g(first["intensity"])),
+                (f"theta = {x['theta']:g}: first step past I_c: axis (deg)", d1(first["axis_direction_deg"])),
+                (f"theta = {x['theta']:g}: {jumped[0][0] if jumped else 'axis jumps'}",
+                 jumped[0][1] if jumped else "none")]
     return out
+
+
+@over_members("flat_theta_sweep")
+def flat_theta_sweep(runs: Runs, last) -> list[Row]:
+    return [("theta (deg)", col(last, "theta", degrees)), ("axis (deg)", col(last, "axis_direction_deg", d1)),
+            ("tracking error (deg)", col(last, "tracking_error_deg", d1)),
+            ("k1, every member", span([k1(x) for _, _, x in last])), *onsets(last)]
 
 
 @over_members("flat_psi_sweep")
-def flat_psi_sweep(runs: Runs, last) -> list[str]:
+def flat_psi_sweep(runs: Runs, last) -> list[Row]:
     psi = [x["psi"] for _, _, x in last]
-    out = [(f"psi = {listed(psi, degrees)}: k1 = {curv(last)}, rim height "
-           f"{col(last, 'rim_height')}; k1 / cos psi = "
-           f"{listed([k1(x) / math.cos(math.radians(x['psi'])) for _, _, x in last])}."),
-           f"Tracking error {col(last, 'tracking_error_deg', d1)} degrees."]
-    ics = [critical(s) for _, s, _ in last]
-    out.append(f"I_c = {listed(ics, lambda v: g(v, 4))} (Table 1: "
-               f"{', '.join(str(C.PAPER_TABLE1['flat'].get(int(p), '—')) for p in psi)}).")
-    return out
+    return [("psi (deg)", listed(psi, degrees)), ("k1", curv(last)), ("rim height", col(last, "rim_height")),
+            ("k1 / cos psi", listed([k1(x) / math.cos(math.radians(x["psi"])) for _, _, x in last])),
+            ("tracking error (deg)", col(last, "tracking_error_deg", d1)),
+            ("I_c", listed([critical(s) for _, s, _ in last], lambda v: g(v, 4))),
+            ("Table 1", ", ".join(str(C.PAPER_TABLE1["flat"].get(int(p), "—")) for p in psi))]
 
 
 @over_members("sunflower_hinge")
-def sunflower_hinge(runs: Runs, last) -> list[str]:
-    out = [f"{lab}: normal tilt {d1(x.get('normal_tilt_deg'))} degrees, k1 = {g(k1(x))}, mean m.n = "
-           f"{g(x['mean_m_dot_n'])}" + (f", I_c = {g(critical(s), 4)}" if critical(s) else "") + "."
-           for lab, s, x in last]
+def sunflower_hinge(runs: Runs, last) -> list[Row]:
+    out = []
+    for lab, s, x in last:
+        out += [(f"{lab}: normal tilt (deg)", d1(x.get("normal_tilt_deg"))), (f"{lab}: k1", g(k1(x))),
+                (f"{lab}: mean m.n", g(x["mean_m_dot_n"]))]
+        if critical(s):
+            out.append((f"{lab}: I_c", g(critical(s), 4)))
     pinned = [(lab, s, x) for lab, s, x in last if "no springs" in lab]
     if pinned:
-        _lab, _s, x = pinned[0]
-        out.append(f"The pinned sheet at I = {g(x['intensity'])}: max |k| {g(max(abs(k1(x)), abs(k2(x))))}, "
-                   f"mean m.n {g(x['mean_m_dot_n'])}, turned by {d1(x.get('normal_tilt_deg'))} degrees "
-                   f"(90 - psi = {90 - x['psi']:g}).")
+        x = pinned[0][2]
+        out += [("pinned sheet: I", g(x["intensity"])), ("pinned sheet: max |k|", g(max(abs(k1(x)), abs(k2(x))))),
+                ("pinned sheet: normal tilt (deg)", d1(x.get("normal_tilt_deg"))),
+                ("pinned sheet: 90 - psi (deg)", f"{90 - x['psi']:g}")]
     return out
 
 
-def azimuthal_defect(runs: Runs) -> list[str]:
+def azimuthal_defect(runs: Runs) -> list[Row]:
     s, ref = runs.single("azimuthal_defect"), runs.single("flat_normal")
     if s is None:
         return []
-    out = [f"I_c = {g(critical(s), 4)}" + (f", against the isotropic disc's {g(critical(ref), 4)}" if ref else "")
-           + "."]
+    out = [("I_c", g(critical(s), 4))]
     one, two = at(s, 1.0), at(s)
     if ref is not None:
         r1 = at(ref, 1.0)
-        out.append(f"At I = 1: k1 = {g(k1(one))} (the isotropic disc: {g(k1(r1))}), rim height "
-                   f"{g(one.get('rim_height'))} ({g(r1.get('rim_height'))}).")
-        out.append(f"At I = {g(two['intensity'])}: k1 = {g(k1(two))}, k2 = {g(k2(two))}, rim height "
-                   f"{g(two.get('rim_height'))}, against the isotropic disc at I = 1.")
+        out += [("I_c, isotropic disc", g(critical(ref), 4)),
+                *state_rows("defect", one, ("k1", "rim height")), *state_rows("isotropic disc", r1, ("k1", "rim height")),
+                *state_rows("defect, last step", two, ("k1", "k2", "rim height"))]
     return out
 
 
-def rectangle_director(runs: Runs) -> list[str]:
+def rectangle_director(runs: Runs) -> list[Row]:
     rows = [(m.case.data["director"]["angle"], at(s)) for _, s, m in runs.complete_members("rectangle_director")]
     if not rows:
         return []
@@ -337,88 +338,83 @@ def rectangle_director(runs: Runs) -> list[str]:
         a = x.get("axis_direction_deg")
         return None if a is None else ((a - (angle + 90.0)) + 90.0) % 180.0 - 90.0
 
-    return [(f"Director {listed([a for a, _ in rows], lambda v: f'{v:g}')} degrees: bending axis "
-            f"{listed([x.get('axis_direction_deg') for _, x in rows], d1)}, off director + 90 by "
-            f"{listed([off(a, x) for a, x in rows], d1)} degrees; k1 = {listed([k1(x) for _, x in rows])}, "
-            f"k2 {span([k2(x) for _, x in rows], 2)}, at I = {g(rows[0][1]['intensity'])}.")]
+    return [("director (deg)", listed([a for a, _ in rows], lambda v: f"{v:g}")),
+            ("bending axis (deg)", listed([x.get("axis_direction_deg") for _, x in rows], d1)),
+            ("axis - (director + 90) (deg)", listed([off(a, x) for a, x in rows], d1)),
+            ("k1", listed([k1(x) for _, x in rows])), ("k2", span([k2(x) for _, x in rows], 2)),
+            ("I", g(rows[0][1]["intensity"]))]
 
 
-def spherical_cap(runs: Runs) -> list[str]:
+def spherical_cap(runs: Runs) -> list[Row]:
     s, ref = runs.single("spherical_cap"), runs.single("flat_normal")
     if s is None:
         return []
-    ic = critical(s)
-    out = [f"I_c = {g(ic, 4)}" + (f", the flat disc's {g(critical(ref), 4)}" if ref else "")
-           + f" (Table 1: {C.PAPER_TABLE1['cap'][0]} and {C.PAPER_TABLE1['flat'][0]})."]
+    out = [("I_c", g(critical(s), 4)), ("Table 1", f"{C.PAPER_TABLE1['cap'][0]:g}")]
+    if ref:
+        out += [("I_c, flat disc", g(critical(ref), 4)), ("Table 1, flat disc", f"{C.PAPER_TABLE1['flat'][0]:g}")]
     rest = s["steps"][0]
-    out.append(f"At rest k1 = k2 = {g(k1(rest))} (1 / {C.PAPER_RADIUS:g} = {g(1 / C.PAPER_RADIUS)}); "
-               + "; ".join(f"at I = {g(x['intensity'])} anisotropy {g(x['anisotropy'], 2)}, k1 = {g(k1(x))}"
-                           for x in (at(s, 0.05), at(s, 0.1), at(s))) + ".")
+    out += [("at rest: k1 = k2", g(k1(rest))), (f"1 / {C.PAPER_RADIUS:g}", g(1 / C.PAPER_RADIUS))]
+    for x in (at(s, 0.05), at(s, 0.1), at(s)):
+        out += [(f"I = {g(x['intensity'])}: anisotropy", g(x["anisotropy"], 2)), (f"I = {g(x['intensity'])}: k1", g(k1(x)))]
     return out
 
 
-def spherical_dome(runs: Runs) -> list[str]:
+def spherical_dome(runs: Runs) -> list[Row]:
     s = runs.single("spherical_dome")
     if s is None:
         return []
     out = []
     fold, snap = C.first(s, "fold"), C.first(s, "snap")
     if fold:
-        out.append(f"Fold at I = {g(fold['intensity'], 4)} (smallest eigenvalue {g(fold['smallest_eigenvalue'], 2)}).")
+        out += [("fold: I", g(fold["intensity"], 4)), ("fold: smallest eigenvalue", g(fold["smallest_eigenvalue"], 2))]
     if snap:
-        out.append(f"Snap through at I = {g(snap['intensity'], 4)} ({snap['how']}): largest jump of a vertex "
-                   f"{g(snap['jump'])}, energy {g(snap['energy_before'])} -> {g(snap['energy_after'])}.")
+        out += [("snap: I", g(snap["intensity"], 4)), ("snap: how", str(snap["how"])),
+                ("snap: largest jump of a vertex", g(snap["jump"])),
+                ("snap: energy before -> after", f"{g(snap['energy_before'])} -> {g(snap['energy_after'])}")]
     if not fold and not snap:
-        out.append("No fold or snap recorded.")
-    end = at(s)
-    out.append(f"At I = {g(end['intensity'])}: k1 = {g(k1(end))}, k2 = {g(k2(end))}, anisotropy "
-               f"{g(end['anisotropy'], 2)}.")
+        out.append(("fold or snap", "none"))
+    out += state_rows("last step", at(s), ("k1", "k2", "anisotropy"))
     return out
 
 
 @over_members("spherical_cap_psi")
-def spherical_cap_psi(runs: Runs, last) -> list[str]:
+def spherical_cap_psi(runs: Runs, last) -> list[Row]:
     psi = [x["psi"] for _, _, x in last]
-    return [(f"psi = {listed(psi, degrees)}: k1 = {curv(last)}, axis "
-            f"{col(last, 'axis_direction_deg', d1)} degrees, tracking error "
-            f"{col(last, 'tracking_error_deg', d1)}."),
-            (f"I_c = {listed([critical(s) for _, s, _ in last], lambda v: g(v, 4))} (Table 1, the cap: "
-            f"{', '.join(str(C.PAPER_TABLE1['cap'].get(int(p), '—')) for p in psi)}).")]
+    return [("psi (deg)", listed(psi, degrees)), ("k1", curv(last)), ("axis (deg)", col(last, "axis_direction_deg", d1)),
+            ("tracking error (deg)", col(last, "tracking_error_deg", d1)),
+            ("I_c", listed([critical(s) for _, s, _ in last], lambda v: g(v, 4))),
+            ("Table 1, the cap", ", ".join(str(C.PAPER_TABLE1["cap"].get(int(p), "—")) for p in psi))]
 
 
 @over_members("spherical_cap_theta")
-def spherical_cap_theta(runs: Runs, last) -> list[str]:
+def spherical_cap_theta(runs: Runs, last) -> list[Row]:
     nwalk = [sum(x.get("valley_walks", 0) for x in s["steps"]) for _, s, _ in last]
-    return [(f"theta = {col(last, 'theta', degrees)}: axis "
-            f"{col(last, 'axis_direction_deg', d1)} degrees, tracking error "
-            f"{col(last, 'tracking_error_deg', d1)}; k1 {span([k1(x) for _, _, x in last])}; "
-            f"valley walks {listed(nwalk, str)}."), *onsets(last)]
+    return [("theta (deg)", col(last, "theta", degrees)), ("axis (deg)", col(last, "axis_direction_deg", d1)),
+            ("tracking error (deg)", col(last, "tracking_error_deg", d1)),
+            ("k1, every member", span([k1(x) for _, _, x in last])), ("valley walks", listed(nwalk, str)),
+            *onsets(last)]
 
 
 @over_members("cylindrical_shell_theta")
-def cylindrical_shell_theta(runs: Runs, last) -> list[str]:
-    out = [(f"theta = {col(last, 'theta', degrees)}: axis "
-           f"{col(last, 'axis_direction_deg', d1)} degrees (the reference cylinder's "
-           f"axis is 0), tracking error {col(last, 'tracking_error_deg', d1)}; k1 = "
-           f"{curv(last)}, rim height {col(last, 'rim_height')}.")]
+def cylindrical_shell_theta(runs: Runs, last) -> list[Row]:
+    out = [("theta (deg)", col(last, "theta", degrees)), ("axis (deg; the reference cylinder's: 0)",
+                                                         col(last, "axis_direction_deg", d1)),
+           ("tracking error (deg)", col(last, "tracking_error_deg", d1)), ("k1", curv(last)),
+           ("rim height", col(last, "rim_height"))]
     flat = runs.single("flat_angled")
     if flat is not None:
-        f = at(flat)
-        out.append(f"The flat disc under the same light (flat_angled, I = {g(f['intensity'])}): k1 = {g(k1(f))}, "
-                   f"rim height {g(f.get('rim_height'))}.")
+        out += state_rows("flat_angled, last step", at(flat), ("k1", "rim height"))
     return out
 
 
 @over_members("cylindrical_shell_psi")
-def cylindrical_shell_psi(runs: Runs, last) -> list[str]:
-    out = [(f"psi = {col(last, 'psi', degrees)}: axis "
-           f"{col(last, 'axis_direction_deg', d1)} degrees, k1 = "
-           f"{curv(last)}, rim height {col(last, 'rim_height')}.")]
+def cylindrical_shell_psi(runs: Runs, last) -> list[Row]:
+    out = [("psi (deg)", col(last, "psi", degrees)), ("axis (deg)", col(last, "axis_direction_deg", d1)),
+           ("k1", curv(last)), ("rim height", col(last, "rim_height"))]
     flat = last_steps(runs, "flat_psi_sweep")
     if flat:
-        out.append(f"The flat disc's psi sweep (psi = {col(flat, 'psi', degrees)}): "
-                   f"k1 = {curv(flat)}, rim height "
-                   f"{col(flat, 'rim_height')}.")
+        out += [("flat_psi_sweep: psi (deg)", col(flat, "psi", degrees)), ("flat_psi_sweep: k1", curv(flat)),
+                ("flat_psi_sweep: rim height", col(flat, "rim_height"))]
     return out
 
 
@@ -436,59 +432,59 @@ def scene_critical(name: str) -> Callable[[Runs], tuple[str, float | None]]:
     return lambda runs: (name, critical(runs.single(name)))
 
 
-def swivel(name: str, compare_ic=None, sweep: str | None = None) -> Callable[[Runs], list[str]]:
+def swivel(name: str, compare_ic=None, sweep: str | None = None) -> Callable[[Runs], list[Row]]:
     """The findings of a swivel run: its critical point (against ``compare_ic(runs)``, a
     (label, I_c) of the same light on the same mesh), where the turn ends against where it
     began (and, with ``sweep``, the turn's axis at each of the sweep's fixed-theta members),
     the ramp down (its return record and last state against the rest state)."""
 
-    def findings(runs: Runs) -> list[str]:
+    def findings(runs: Runs) -> list[Row]:
         s = runs.single(name)
         if s is None:
             return []
         out = []
         ic = critical(s)
         if ic is not None:
+            out.append(("I_c", g(ic, 4)))
             label, other = compare_ic(runs) if compare_ic else ("", None)
-            out.append(f"I_c = {g(ic, 4)}" + (f" ({label}, the same light and mesh: {g(other, 4)})"
-                                              if other else "") + ".")
-        for sentence in (jump_sentence(s), walk_sentence(s)):
-            if sentence:
-                out.append(sentence)
+            if other:
+                out.append((f"I_c, {label} (same light and mesh)", g(other, 4)))
+        out += jump_rows(s) + walk_rows(s)
         tr = turn(s)
         if tr:
             a, b = tr[0], tr[-1]
             diffs = [abs(k1(a) - k1(b)), abs(k2(a) - k2(b)), abs(a["rim_height"] - b["rim_height"])]
-            out.append(f"The turn's first step (theta = {g(a['theta'])}) against its last (theta = {g(b['theta'])}): "
-                       f"k1 {g(k1(a), 5)} and {g(k1(b), 5)}, axis {d1(a.get('axis_direction_deg'))} and "
-                       f"{d1(b.get('axis_direction_deg'))} degrees; largest difference of k1, k2, rim height "
-                       f"{g(max(diffs), 2)}.")
+            out += [("turn, first -> last step: theta (deg)", f"{g(a['theta'])} -> {g(b['theta'])}"),
+                    ("turn, first -> last step: k1", f"{g(k1(a), 5)} -> {g(k1(b), 5)}"),
+                    ("turn, first -> last step: axis (deg)",
+                     f"{d1(a.get('axis_direction_deg'))} -> {d1(b.get('axis_direction_deg'))}"),
+                    ("turn, first vs last step: largest difference of k1, k2, rim height", g(max(diffs), 2))]
             if sweep:
                 for lab, _, x in last_steps(runs, sweep):
                     y = min(tr, key=lambda st: abs(((st["theta"] - x["theta"]) + 180) % 360 - 180))
-                    out.append(f"At theta = {g(y['theta'])} of the turn the axis is {d1(y.get('axis_direction_deg'))} "
-                               f"degrees; the {sweep} member {lab}: {d1(x.get('axis_direction_deg'))}.")
+                    out.append((f"axis (deg) at theta = {g(y['theta'])}: the turn, the {sweep} member {lab}",
+                                f"{d1(y.get('axis_direction_deg'))}, {d1(x.get('axis_direction_deg'))}"))
         ret = C.first(s, "return")
         if ret:
             # the split on the way up: the record's own (since the hysteresis is in intensity), else
             # the critical point's split crossing (older runs wrote a difference of schedule times)
             rose = ret.get("rose_intensity", (C.first(s) or {}).get("split_intensity"))
-            out.append(f"On the way down it is a bowl again at I = {g(ret['intensity'], 4)} (`return` record); "
-                       + (f"it split on the way up at I = {g(rose, 4)}: hysteresis {g(rose - ret['intensity'], 2)} "
-                          "in I." if rose is not None else "no split recorded on the way up."))
+            out += [("ramp down, a bowl again (`return`): I", g(ret["intensity"], 4)),
+                    ("ramp up, split: I", g(rose, 4)),
+                    ("hysteresis in I", "—" if rose is None else g(rose - ret["intensity"], 2))]
         rest, end = s["steps"][0], at(s)
-        out.append(f"Last step (I = {g(end['intensity'])}, status {s['status']}): k1 = {g(k1(end))}, k2 = {g(k2(end))}, "
-                   f"mean m.n = {g(end['mean_m_dot_n'])}; at rest k1 = {g(k1(rest))}, k2 = {g(k2(rest))}.")
+        out += [("status", s["status"]), *state_rows("last step", end, ("k1", "k2", "mean m.n")),
+                ("at rest: k1", g(k1(rest))), ("at rest: k2", g(k2(rest)))]
         every = s["steps"]
-        out.append(f"Over every step: |k1| up to {g(max(abs(k1(x)) for x in every))}, |mean m.n| up to "
-                   f"{g(max(abs(x['mean_m_dot_n']) for x in every))}, normal tilt "
-                   f"{span([x.get('normal_tilt_deg') for x in tr or every])} degrees over the turn.")
+        out += [("every step: max |k1|", g(max(abs(k1(x)) for x in every))),
+                ("every step: max |mean m.n|", g(max(abs(x["mean_m_dot_n"]) for x in every))),
+                ("normal tilt over the turn (deg)", span([x.get("normal_tilt_deg") for x in tr or every]))]
         return out
 
     return findings
 
 
-FINDINGS: dict[str, Callable[[Runs], list[str]]] = {
+FINDINGS: dict[str, Callable[[Runs], list[Row]]] = {
     "flat_normal": flat_normal,
     "flat_angled": flat_angled,
     "flat_theta_sweep": flat_theta_sweep,
@@ -509,14 +505,20 @@ FINDINGS: dict[str, Callable[[Runs], list[str]]] = {
 }
 
 
-def lines(name: str, runs: Runs, sweep: bool = False) -> list[str]:
-    """The scene's "Measured" paragraph for its block (none without findings); a sweep's
-    members that have not finished are counted, not measured."""
-    found = FINDINGS.get(name, lambda r: [])(runs)
-    if not found:
+def table(rows: list[Row], head: tuple[str, str] = ("measured", "value")) -> list[str]:
+    """``rows`` as a two-column markdown table (none for no rows); a ``|`` in a cell escaped."""
+    if not rows:
         return []
-    head = "**Measured** (from the runs' `summary.json`"
-    if sweep:
+    cell = lambda x: str(x).replace("|", "\\|")  # noqa: E731
+    return [f"| {head[0]} | {head[1]} |", "|---|---|", *[f"| {cell(a)} | {cell(b)} |" for a, b in rows]]
+
+
+def rows(name: str, runs: Runs, sweep: bool = False) -> list[Row]:
+    """The scene's findings (none without); a sweep's members that have not finished are
+    counted (a first row ``members finished``), not measured."""
+    found = FINDINGS.get(name, lambda r: [])(runs)
+    if found and sweep:
         n, done = len(runs.members(name)), len(runs.complete_members(name))
-        head += "" if done == n else f"; {done} of {n} members finished, the others not measured"
-    return [head + "):", "", *[f"- {x}" for x in found]]
+        if done != n:
+            found = [("members finished", f"{done} of {n}"), *found]
+    return found

@@ -558,9 +558,9 @@ def main(argv=None) -> int:
     for scene in chosen:
         measured = measure(scene, args.paper)
         pics = [] if args.no_pictures else pictures(scene, args.paper)
-        found = F.lines(scene.name, runs, scene.sweep)
-        measured["findings"] = found[2:]
-        text = block(scene, args.paper, measured, pics, found).replace("{every}", str(scene.labels.get("every", 1)))
+        found = F.rows(scene.name, runs, scene.sweep)
+        measured["findings"] = [list(r) for r in found]
+        text = block(scene, args.paper, measured, pics, F.table(found)).replace("{every}", str(scene.labels.get("every", 1)))
         C.splice(PAGE, f"scene:{scene.name}", text, source="studies/scenes.py")
         results["scenes"][scene.name] = measured
         print(f"{scene.name}: {len(measured['rows'])} rows, pictures {pics}", flush=True)
