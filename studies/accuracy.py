@@ -24,7 +24,8 @@ meshes (h = sqrt(area / vertices)) when its order p is plausible, otherwise a
 least-squares fit over all members (the page says which, and why). It writes
 
 * ``studies/results/accuracy.json``: every member's numbers and the fits;
-* ``docs/accuracy.md`` and ``docs/img/accuracy.png``.
+* the blocks ``accuracy:NAME`` of ``docs/accuracy.md`` (tables and numbers: :func:`blocks`;
+  the prose around them is the page's own) and ``docs/img/accuracy.png``.
 
 (a) and (b) are ``photoshell run`` subprocesses into ``results/accuracy_lattice/``
 (run them niced on a shared machine: ``nice -n 19 python -m studies.accuracy
@@ -37,11 +38,10 @@ scheme, and its mesh today's disc at that ``mesh.nodes`` (vertices, triangles an
 area: photoshell 0.1's ring meshes had the same vertex counts); for (a) the folders of
 ``studies/table1.py`` (``results/table1/flat_psi0_n{N}_nu{nu}``) are reused on the
 same terms. Records of the JSON from another Poisson ratio, scheme or mesh are dropped
-when it is loaded. ``--report`` rebuilds the page and the picture from the JSON alone;
-the page's sections after "Caveats" (``studies/bending_schemes.py``'s) are kept.
+when it is loaded. ``--report`` rewrites the blocks and the picture from the JSON alone.
 
     nice -n 19 python -m studies.accuracy --threads 1     # run what is missing, then report
-    python -m studies.accuracy --report                   # page and picture only
+    python -m studies.accuracy --report                   # blocks and picture only
     nice -n 19 python -m studies.accuracy --critical-nodes 500,1000 --i05-nodes 500 --cylinder-nodes 500,1000
 """
 
@@ -578,33 +578,10 @@ def report(data, args):
     C.save(args.out, data, measured=not args.report)
     plot(series, args.docs / "img" / "accuracy.png")
     page = args.docs / "accuracy.md"
-    new = markdown(data, series)
-    tail = kept_tail(page)
-    tmp = page.with_name(f".{page.name}.tmp")
-    tmp.write_text(new.rstrip("\n") + "\n\n" + tail if tail else new)
-    tmp.replace(page)
-    print(f"wrote {C.rel(args.out)}, {C.rel(page)} and {C.rel(args.docs / 'img' / 'accuracy.png')}")
-
-
-#: The last section this script writes; the page's sections after it are written by others
-#: (``studies/bending_schemes.py``: "The two bending schemes") and are kept as they are.
-LAST_HEADING = "## Caveats and what is left out"
-
-
-def kept_tail(page: Path) -> str:
-    """What follows this script's part of ``page``: from the first ``## `` heading after
-    LAST_HEADING to the end (other scripts' sections, their prose and their generated blocks).
-    A page without LAST_HEADING keeps its generated blocks (``<!-- NAME:begin`` ... ``:end -->``)."""
-    if not page.exists():
-        return ""
-    old = page.read_text()
-    i = old.find("\n" + LAST_HEADING + "\n")
-    if i >= 0:
-        j = old.find("\n## ", i + len(LAST_HEADING) + 2)
-        return "" if j < 0 else old[j + 1:]
-    import re
-
-    return "".join(m.group(0) for m in re.finditer(r"<!-- (\w+):begin.*?<!-- \1:end -->\n?", old, flags=re.DOTALL))
+    for name, text in blocks(data, series).items():
+        C.splice(page, f"accuracy:{name}", text, "studies/accuracy.py")
+    print(f"wrote {C.rel(args.out)}, the accuracy blocks of {C.rel(page)} and "
+          f"{C.rel(args.docs / 'img' / 'accuracy.png')}")
 
 
 def simulations(data) -> list[dict]:
@@ -615,22 +592,6 @@ def simulations(data) -> list[dict]:
 
 def duration(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h" if seconds >= 3600 else f"{seconds / 60:.0f} min"
-
-
-def bracket_text(data) -> str:
-    tol = [m["tolerance"] for m in data["critical"].values() if m.get("tolerance")]
-    return f"refined to {max(tol):.2g} on the symmetric branch" if tol else "refined on the symmetric branch"
-
-
-def conditions_text(data) -> str:
-    """How busy the machine was and at what niceness, as the results record it."""
-    parts = []
-    if data.get("load_average_start"):
-        parts.append(f"load average {data['load_average_start'][0]:.1f} at the start of the last invocation"
-                     + (f", {data['load_average_end'][0]:.1f} at its end" if data.get("load_average_end") else ""))
-    if data.get("niceness") is not None:
-        parts.append(f"niceness {data['niceness']}")
-    return "; ".join(parts)
 
 
 def time_law(members):
@@ -704,136 +665,169 @@ def compute_seconds(data) -> dict:
     return part
 
 
-def banner(data, series) -> list[str]:
-    """The block quote at the top: code version, machine, compute, and whether the references
-    of (a) and (b) are in their asymptotic range."""
+def pairwise_orders(h, err):
+    """Observed order between consecutive members: log(e_i / e_i+1) / log(h_i / h_i+1)."""
+    out = []
+    for i in range(len(h) - 1):
+        if err[i] > 0 and err[i + 1] > 0:
+            out.append(math.log(err[i] / err[i + 1]) / math.log(h[i] / h[i + 1]))
+        else:
+            out.append(None)
+    return out
+
+
+def within(q, ref):
+    """The coarsest member (vertices, as text) from which every finer one is within 1 % of ref."""
+    first = None
+    for m, x in sorted(zip(q["members"], q["values"]), key=lambda mx: -mx[0]["vertices"]):
+        if abs(x - ref) / abs(ref) < TOLERANCE_1PCT:
+            first = m["vertices"]
+        else:
+            break
+    return "no member" if first is None else f"{first:,}"
+
+
+def kv_table(rows, head=("item", "value")) -> list[str]:
+    """``rows`` (label, value) as a two-column table; a row whose value is None is left out."""
+    rows = [(a, b) for a, b in rows if b is not None]
+    return [f"| {head[0]} | {head[1]} |", "|---|---|", *[f"| {a} | {b} |" for a, b in rows], ""] if rows else []
+
+
+# --------------------------------------------------------------------------- the page's blocks
+def blocks(data, series) -> dict[str, str]:
+    """The generated blocks of docs/accuracy.md, by name (``accuracy:NAME``): tables and numbers;
+    the prose around them is the page's, written by hand."""
+    parts = {"provenance": provenance_block(data), "references": references_block(data),
+             "summary": summary_block(series), "convergence": convergence_block(data, series),
+             "orders": orders_block(series), "critical": critical_block(data, series),
+             "i05": i05_block(data, series), "cylinder": cylinder_block(data), "axis": axis_block(data),
+             "limits": limits_block(data)}
+    return {name: "\n".join(lines).strip() + "\n" for name, lines in parts.items() if lines}
+
+
+def provenance_block(data) -> list[str]:
+    """The code, the machine and the compute of the series; the commands that regenerate it."""
     sims = simulations(data)
     digests = sorted({m["source_digest"] for m in sims if m.get("source_digest")}
                      | {m["source_digest"] for m in data["cylinder"].values() if m.get("source_digest")})
-    code = (f"source digest `{digests[0]}`" if len(digests) == 1 else
-            "source digests " + ", ".join(f"`{d}`" for d in digests) if digests else "an unrecorded code version")
     m = data.get("machine") or {}
-    cpu = m.get("cpu", "?") if isinstance(m, dict) else str(m)
-    cores = m.get("cores", "?") if isinstance(m, dict) else "?"
-    threads = data.get("threads") or 0
     env = (m.get("thread_env") or {}) if isinstance(m, dict) else {}
-    how = (f"at niceness {data['niceness']}" if data.get("niceness") is not None else "")
-    how += (f", on {threads} thread{'s' if threads > 1 else ''} (`solver.threads = {threads}`"
-            + (", " + ", ".join(f"{k}={v}" for k, v in sorted(env.items())) if env else "") + ")"
-            if threads else "")
     t = compute_seconds(data)
-    nmax = max((m["vertices"] for m in sims), default=0)
-    words = []
-    for q in simulated_series(data):
+    load = data.get("load_average_start") or []
+    load_end = data.get("load_average_end") or []
+    unknown = [x for x in sims if not x.get("source_digest")]
+    return kv_table([
+        ("source digest (`photoshell_cli`)", ", ".join(f"`{d}`" for d in digests) or "not recorded"),
+        ("members without a source digest", len(unknown) or None),
+        ("machine", C.machine_line(data["machine"])),
+        ("niceness", data.get("niceness")),
+        ("`solver.threads`", data.get("threads") or None),
+        ("thread settings", ", ".join(f"{k}={v}" for k, v in sorted(env.items())) or None),
+        ("load average, start / end of the last invocation",
+         f"{load[0]:.1f} / {load_end[0]:.1f}" if load and load_end else (f"{load[0]:.1f} / —" if load else None)),
+        ("conditions", data.get("conditions") or None),
+        ("Poisson ratio; `model.bending`", f"{POISSON:g}; `{BENDING}`"),
+        ("largest simulated mesh (vertices)", f"{max((x['vertices'] for x in sims), default=0):,}"),
+        ("compute: (a) critical intensity (s)", f"{t['critical']:,.0f}"),
+        ("compute: (b) I = 0.5 (s)", f"{t['i05']:,.0f}"),
+        ("compute: the 2000-vertex checks (s)", f"{t['i05_other_branch'] + t['i05_other_axis']:,.0f}"),
+        ("compute: (c) analytic cylinder (s)", f"{t['cylinder']:,.0f}"),
+        ("compute: members that did not complete (s)", f"{t['failed']:,.0f}" if t["failed"] else None),
+        ("compute: total (warm-up runs not counted)", f"{t['total']:,.0f} s ({duration(t['total'])})"),
+        ("(a) bracket of the critical point", bracket(data)),
+        ("regenerate", f"`{regenerate_command(data)}`"),
+        ("regenerate from the JSON only", "`python -m studies.accuracy --report`"),
+    ])
+
+
+def bracket(data) -> str | None:
+    tol = [m["tolerance"] for m in data["critical"].values() if m.get("tolerance")]
+    return f"{max(tol):.2g}" if tol else None
+
+
+def references_block(data) -> list[str]:
+    """Whether each reference of (a) and (b) comes from its asymptotic range (the rule in the head)."""
+    qs = simulated_series(data)
+    if not qs:
+        return []
+    L = [f"| quantity | reference from | Richardson p, three finest | orders through consecutive triples, "
+         f"coarse to fine | p in [{SANE_ORDER[0]:g}, {SANE_ORDER[1]:g}] and settled within {100 * SETTLED:.0f} % |",
+         "|---|---|---|---|---|"]
+    for q in qs:
         r = q["richardson"]
-        tri = triple_orders(q)
-        orders = ", ".join(fmt(p, ".2f") if p is not None else "none" for _, p in tri)
-        through = "/".join(str(x["vertices"]) for x in q["members"][-3:])
-        if asymptotic(q):
-            words.append(f"{q['label']}: **asymptotic**, Richardson p = {r['p']:.2f} through {through} "
-                         f"(the orders through consecutive triples, coarse to fine: {orders}), used as the reference")
-        elif richardson_used(q):
-            words.append(f"{q['label']}: **not shown to be asymptotic**: Richardson p = {r['p']:.2f} through "
-                         f"{through} is used as the reference, but the order has not settled (consecutive "
-                         f"triples: {orders})")
+        orders = ", ".join(fmt(p, ".2f") if p is not None else "none" for _, p in triple_orders(q))
+        rich = fmt(r.get("p"), ".2f") if r.get("p") is not None else f"none ({r.get('why') or 'no usable order'})"
+        L.append(f"| {q['label']} | {q['reference_kind']} | {rich} | {orders} | "
+                 f"{'yes' if asymptotic(q) else 'no'} |")
+    return L + [""]
+
+
+def summary_block(series) -> list[str]:
+    """Per quantity: the observed orders, the reference, the error at the paper's mesh, 1 %."""
+    L = ["| quantity | asymptotic | Richardson p | power fit p | slope p | reference | from | error at 12417 "
+         "vertices | 1 % from (every finer member) | wall time there |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for q in series:
+        paper = next((e for m, e in zip(q["members"], q.get("signed_errors") or []) if m["vertices"] == 12417),
+                     None)
+        o = q.get("one_percent") or {}
+        if o.get("member"):
+            at, when = f"{o['member']:,}", f"{o['member_time']:.0f} s"
+        elif o.get("fitted_vertices") and o["fitted_vertices"] <= 4 * max(m["vertices"] for m in q["members"]):
+            at, when = f"~{o['fitted_vertices']:,.0f} (extrapolated)", f"~{o['fitted_time']:.0f} s (extrapolated)"
         else:
-            why = (f"p = {r['p']:.2f} outside [{SANE_ORDER[0]:g}, {SANE_ORDER[1]:g}]" if r.get("p") is not None
-                   else (r.get("why") or "no usable order"))
-            words.append(f"{q['label']}: **not asymptotic** (Richardson through {through}: {why}; consecutive "
-                         f"triples: {orders}); reference from the {q['reference_kind']}")
-    n_ok = sum(asymptotic(q) for q in simulated_series(data))
-    n_all = len(simulated_series(data))
-    verdict = ("all of them from the asymptotic range" if n_ok == n_all else
-               "none of them shown to come from the asymptotic range" if n_ok == 0 else
-               f"{n_ok} of the {n_all} from the asymptotic range, the others not shown to be")
-    verdict += (f" (the rule: a Richardson order in [{SANE_ORDER[0]:g}, {SANE_ORDER[1]:g}] through the three "
-                f"finest members, within {100 * SETTLED:.0f} % of the order through the triple one member "
-                "coarser)")
-    kept = ""
-    bs = C.RESULTS / "bending_schemes.json"
-    if bs.exists():
-        members = json.loads(bs.read_text()).get("members", {}).values()
-        d = ", ".join(f"`{x}`" for x in sorted({m["source_digest"] for m in members if m.get("source_digest")}))
-        kept = (" The last section, \"The two bending schemes\", is written by `studies/bending_schemes.py` "
-                f"(its members' source digests {d}, `studies/results/bending_schemes.json`) and is kept as it "
-                "is when this script rewrites the page.")
-    return ["> **One code version.** The series from \"Summary\" to \"Caveats\" was measured on "
-            f"`photoshell_cli` {code} (every member's `summary.json`, `environment.source_digest`), on the "
-            f"built-in lattice disc meshes ([meshes.md](meshes.md)) up to {nmax:,} vertices, at nu = {POISSON:g} "
-            f"(the case schema's default) with the paper's bending scheme (`model.bending = \"{BENDING}\"`). "
-            f"Machine: {cpu}, {cores} cores shared with another user's jobs; every member ran once {how}. "
-            + (f"{data['conditions']} " if data.get("conditions") else "") +
-            f"Compute: {duration(t['total'])} ({t['total']:,.0f} s), the sum of the members' wall times: "
-            f"(a) {t['critical']:,.0f} s, (b) {t['i05']:,.0f} s, the two 2000-vertex checks "
-            f"{t['i05_other_branch'] + t['i05_other_axis']:,.0f} s, (c) {t['cylinder']:,.0f} s"
-            + (f", members that did not complete {t['failed']:,.0f} s" if t["failed"] else "")
-            + "; the warm-up runs before each member are not counted.",
-            ">",
-            f"> **References of (a) and (b):** {verdict}. " + "; ".join(words) + "." + kept, ""]
+            at, when = "not within the series", "—"
+        rp = q["richardson"].get("p")
+        L.append(f"| {q['label']} | {'yes' if asymptotic(q) else 'no'} | {fmt(rp, '.2f') if rp is not None else 'none'} | "
+                 f"{fmt(q['power_fit'].get('p'), '.2f')} | {fmt(q['fit'].get('p'), '.2f')} | "
+                 f"{fmt(q['reference'], '.6g')} | {q['reference_kind']} | {spct(paper)} | {at} | {when} |")
+    return L + [""]
 
 
-def markdown(data, series):
-    by = {q["key"]: q for q in series}
-    L = ["# Accuracy against run time", ""] + banner(data, series) + [
-         f"How accurate the flat disc of `cases/flat_normal.toml` (t = {THICKNESS:g}, nu = {POISSON:g}, the 5 centre vertices "
-         "clamped, normal light) is on the built-in disc meshes ([meshes.md](meshes.md)), and what each "
-         "accuracy costs. Quantities:", "",
-         f"* **(a)** the critical intensity I_c (`bifurcations[0].intensity`, {bracket_text(data)}, "
-         f"[stability.md](stability.md)); schedule I = 0 -> {CRITICAL_END:g} with "
-         f"`light.max_step = {CRITICAL_STEP:g}`, `stability.stop = \"bifurcation\"` (the psi = 0 members of "
-         "`studies/table1.py`);",
-         "* **(b)** the equilibrium at I = 0.5 (keyframes 0, 0.025, 0.0375, 0.5 as in flat_normal, "
-         "`light.max_step = 0.05`): total energy, rim height (mean z of the boundary vertices minus mean z "
-         "of the clamped ones, from the last step of `shell.h5`) and the mean principal curvatures k1 >= k2 "
-         "(`mean_principal_curvatures`);",
-         "* **(c)** the analytic cylinder: the discrete bending energy of the mesh rolled onto the paper's "
-         "cylinder ansatz at its analytic optimum (I = 0.5, curvature "
-         f"{fmt(series and by.get('cylinder_energy', {}).get('members', [{}])[0].get('curvature'), '.6f')}; "
-         "one energy evaluation, no Newton), against the closed-form continuum energy "
-         "(`shell.analytic.cylinder_ansatz`).", "",
-         f"Regenerate (the simulations below took {duration(sum(m['wall_time'] for m in simulations(data)))} "
-         "of wall time in all; members with a complete "
-         "summary are reused, `--report` only rewrites this page and the picture from the JSON):", "",
-         "```sh", regenerate_command(data), "python -m studies.accuracy --report", "```",
-         "",
-         f"Machine: {C.machine_line(data['machine'])}"
-         + (f" ({conditions_text(data)})" if conditions_text(data) else "")
-         + ". Each member ran once; on a shared machine the wall times scatter, so compare members by their "
-         "order of magnitude"
-         + (f" (the same 2000-vertex path to I = 0.5 took {data['i05']['2000']['wall_time']:.0f} s and, with "
-            f"`stability.sign = -1`, {data['i05_other_branch']['2000']['wall_time']:.0f} s)"
-            if data["i05"].get("2000", {}).get("wall_time") and
-            data.get("i05_other_branch", {}).get("2000", {}).get("wall_time") else "")
-         + ". Every run was preceded by a tiny run that filled the numba cache, so no member "
-         "includes compilation (*set-up* below: wall time outside the load steps, i.e. start-up, mesh, model "
-         "and output).", "",
-         "**Reference and error.** h = sqrt(area / vertices). For each quantity q(h) = q0 + C h^p is fitted "
-         "exactly through the three finest members (Richardson): p is the observed order, q0 the reference "
-         f"of (a) and (b), when p lies in [{SANE_ORDER[0]:g}, {SANE_ORDER[1]:g}]; the sequence is taken to be "
-         f"in its asymptotic range only when that order is also within {100 * SETTLED:.0f} % of the order "
-         "through the three members before the finest (*order not settled* otherwise: the reference is then "
-         "Richardson's all the same, but not a certified one). Otherwise the sequence is "
-         "not in its asymptotic range and the reference is q0 of a least-squares fit of q0 + C h^p to every "
-         "member (*power fit*), or, if that order is outside the range too, of q0 + C h (*p = 1 fit*); the "
-         "tables say which, and show the raw values. (c) has an exact reference, the continuum energy. Errors "
-         "are |q - q0| / |q0|. The least-squares order (*slope*) is the slope of log error against log h over "
-         "all members.", "",
-         "![error against wall time](img/accuracy.png)", "",
-         "*Left: relative error against wall time, labelled with vertex counts (for (c) the time is mesh + "
-         "model + one energy evaluation). Right: the same errors against h with the least-squares slopes. "
-         "Dashed: 1 %.*", ""]
-    L += summary_section(data, series)
-    # fits table
-    L += ["## Observed orders and the 1 % resolution", "",
-          "*Richardson p*: the order through the three finest members. *power fit*: q0 + C h^p fitted by least "
-          "squares to every member (p, and the rms scatter of the members about the fit, relative to q0: the "
-          "mesh-to-mesh noise). *slope*: least-squares slope of log(error) against log(h), all members, "
-          "against the reference. *1 %*: the coarsest member from which every finer member is within 1 % of "
-          "the reference, and its wall time; *fitted*: where the slope line crosses 1 %, and the wall time "
-          "there from a power law fitted to the members' times.", "",
-          "| quantity | reference | from | monotone | Richardson p | power fit p (scatter) | slope p | 1 %: member | "
-          "its wall time | fitted N for 1 % | fitted time |",
-          "|---|---|---|---|---|---|---|---|---|---|---|"]
+def convergence_block(data, series) -> list[str]:
+    """(c) by parts at a few meshes: the error of the prescribed cylinder and of the unlit patch,
+    split into rim and interior triangles, the curvature scatter, and each part's order."""
+    cyl_m = sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
+    if not cyl_m:
+        return []
+    E = cyl_m[0]["continuum_energy"]
+    h = [m["h"] for m in cyl_m]
+    at = [m for m in cyl_m if m["vertices"] in (1000, 12417, 50000)]
+    if cyl_m[-1] not in at:
+        at.append(cyl_m[-1])
+    parts = {"lit cylinder, total (axis 0)": lambda m: m["energies"]["0"]["bending"] / E - 1,
+             "lit cylinder, rim": lambda m: m["split"]["rim"],
+             "lit cylinder, interior": lambda m: m["split"]["interior"],
+             "unlit patch, total": lambda m: m["patch"]["total"],
+             "unlit patch, rim": lambda m: m["patch"]["rim"],
+             "unlit patch, interior": lambda m: m["patch"]["interior"]}
+    L = ["| error against the continuum | " + " | ".join(f"{m['vertices']:,}" for m in at)
+         + " | order in h (least squares) | consecutive orders, min to max | falls at every refinement |",
+         "|---|" + "---|" * (len(at) + 3)]
+    for name, f in parts.items():
+        e = [f(m) for m in cyl_m]
+        po = [x for x in pairwise_orders(h, [abs(x) for x in e]) if x is not None]
+        falls = all(abs(b) < abs(a) for a, b in itertools.pairwise(e))
+        L.append(f"| {name} | " + " | ".join(spct(f(m)) for m in at)
+                 + f" | {fmt(slope_fit(h, [abs(x) for x in e])['p'], '.2f')} | "
+                 + (f"{min(po):.2f} to {max(po):.2f}" if po else "—") + f" | {'yes' if falls else 'no'} |")
+    sc = [m["patch"]["curvature_scatter"] for m in cyl_m]
+    L.append("| curvature scatter, std / curvature (not an error) | "
+             + " | ".join(f"{m['patch']['curvature_scatter']:.3f}" for m in at)
+             + f" | {fmt(slope_fit(h, sc)['p'], '.2f')} | — | — |")
+    fitted = (next((q for q in series if q["key"] == "cylinder_energy"), {}).get("one_percent") or {})
+    L.append("")
+    if fitted.get("fitted_vertices"):
+        L += kv_table([("lit cylinder: 1 % by the slope (vertices)", f"{fitted['fitted_vertices']:,.0f}")])
+    return L
+
+
+def orders_block(series) -> list[str]:
+    """The fits of every quantity, the orders through consecutive triples, the reference's
+    sensitivity to the assumed order, and for (c) both extrapolations against the exact value."""
+    L = ["| quantity | reference | from | monotone | Richardson p | power fit p (scatter) | slope p | 1 %: member | "
+         "its wall time | fitted N for 1 % | fitted time |",
+         "|---|---|---|---|---|---|---|---|---|---|---|"]
     for q in series:
         r, pf = q["richardson"], q["power_fit"]
         o = q.get("one_percent") or {}
@@ -854,23 +848,16 @@ def markdown(data, series):
                  f"{fmt(o.get('member_time'), '.0f')} s | {fitted} | {ftime} |")
     L.append("")
     sims = [q for q in series if q["key"] != "cylinder_energy" and len(q["members"]) >= 3]
-    if sims:
-        L += [("Is a sequence in its asymptotic range? The Richardson order through each three consecutive "
-               "members (their vertex counts in the column head): where it settles, the three-point fit can be "
-               "trusted; *none*: the three values are not monotone or imply no positive order."), ""]
-        groups = {}
-        for q in sims:
-            groups.setdefault(tuple(m["vertices"] for m in q["members"]), []).append(q)
-        for qs in groups.values():
-            heads = [name for name, _ in triple_orders(qs[0])]
-            L += ["| quantity | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
-            L += [f"| {q['label']} | " + " | ".join(fmt(p, ".2f") if p is not None else "none"
-                                                   for _, p in triple_orders(q)) + " |" for q in qs]
-            L.append("")
-    L += ["How much the reference depends on the assumed order: q0 from least-squares fits at a fixed order "
-          "p = 1 and p = 2 over all members, and the error of the paper's 12417-vertex mesh against each "
-          "(and against the reference above).", "",
-          "| quantity | q0 (p = 1) | q0 (p = 2) | 12417 vertices | error vs reference | vs p = 1 | vs p = 2 |",
+    groups = {}
+    for q in sims:
+        groups.setdefault(tuple(m["vertices"] for m in q["members"]), []).append(q)
+    for qs in groups.values():
+        heads = [name for name, _ in triple_orders(qs[0])]
+        L += ["| Richardson p through | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
+        L += [f"| {q['label']} | " + " | ".join(fmt(p, ".2f") if p is not None else "none"
+                                               for _, p in triple_orders(q)) + " |" for q in qs]
+        L.append("")
+    L += ["| quantity | q0 (p = 1) | q0 (p = 2) | 12417 vertices | error vs reference | vs p = 1 | vs p = 2 |",
           "|---|---|---|---|---|---|---|"]
     for q in series:
         paper = next((x for m, x in zip(q["members"], q["values"]) if m["vertices"] == 12417), None)
@@ -881,463 +868,231 @@ def markdown(data, series):
         L.append(f"| {q['label']} | {q['order1']['q0']:.6g} | {q['order2']['q0']:.6g} | {paper:.6g} | "
                  f"{spct(e[0])} | {spct(e[1])} | {spct(e[2])} |")
     L.append("")
-    cyl = by.get("cylinder_energy")
+    cyl = next((q for q in series if q["key"] == "cylinder_energy"), None)
     if cyl is not None:
         r, pf = cyl["richardson"], cyl["power_fit"]
-        L += ["For (c), where the exact value is known, the two extrapolations can be checked: Richardson through "
-              f"the three finest meshes gives p = {fmt(r.get('p'), '.2f')} and a limit "
-              f"{spct(r.get('q0_error'))} off the exact energy; the power fit over all members gives "
-              f"p = {fmt(pf.get('p'), '.2f')} and a limit {spct(pf.get('q0_error'))} off. "
-              + (f"The mesh-to-mesh noise of about {pct(axis_noise(cyl['members']), 2)} (the median spread over "
-                 "the axis angle at one mesh, table (c)) is enough to spoil a three-point fit when the error "
-                 "falls this slowly." if axis_noise(cyl["members"]) is not None else ""), ""]
-    # tables of members
-    crit = sorted(data["critical"].values(), key=lambda m: m["nodes"])
-    if crit:
-        q = by.get("critical_intensity")
-        errs = {m["vertices"]: e for m, e in zip(q["members"], q.get("signed_errors") or [])} if q else {}
-        i05 = data["i05"]
-        L += ["## (a) Critical intensity", "",
-              "| vertices | h | wall time (s) | set-up (s) | steps | I_c | error | I_c on the (b) path | folder |",
-              "|---|---|---|---|---|---|---|---|---|"]
-        rows = sorted([("a", m) for m in crit] + [("b", m) for k, m in i05.items() if k not in data["critical"]],
-                      key=lambda r: r[1]["vertices"])
-        for which, m in rows:
-            if which == "b":  # a (b) mesh without an (a) member: its I_c from the (b) path only
-                L.append(f"| {m['vertices']} | {m['h']:.4f} | — | — | — | not run | — | "
-                         f"{fmt(m.get('critical_intensity_on_the_way'), '.6f')} | |")
-                continue
-            ic = m.get("critical_intensity")
-            other = i05.get(str(m["nodes"]), {}).get("critical_intensity_on_the_way")
-            note = "" if ic is not None else "no crossing: " + "; ".join(
-                b.get("note") or b["kind"] for b in m.get("bifurcations", []))
-            L.append(f"| {m['vertices']} | {m['h']:.4f} | {m['wall_time']:.0f} | {m['outside_steps']:.1f} | "
-                     f"{m['steps']} | {fmt(ic, '.6f') if ic is not None else note} | "
-                     f"{spct(errs.get(m['vertices']), 3)} | {fmt(other, '.6f')} | `{m['folder']}` |")
-        L.append("")
-        L += notes_critical(data, series)
-    i05 = sorted(data["i05"].values(), key=lambda m: m["nodes"])
-    if i05:
-        errs = {k: {m["vertices"]: e for m, e in zip(by[k]["members"], by[k].get("signed_errors") or [])}
-                for k in ("energy", "rim_height", "k1", "k2") if k in by}
-        L += ["## (b) The cylinder at I = 0.5", "",
-              "| vertices | wall time (s) | set-up (s) | steps | energy | error | rim height | error | k1 | "
-              "error | k2 | error | curvature direction (deg) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for m in i05:
-            v = m["vertices"]
-            L.append(f"| {v} | {m['wall_time']:.0f} | {m['outside_steps']:.1f} | {m['steps']} | "
-                     f"{m['energy']:.5e} | {spct(errs.get('energy', {}).get(v))} | {m['rim_height']:.5f} | "
-                     f"{spct(errs.get('rim_height', {}).get(v))} | {m['k1']:.5f} | {spct(errs.get('k1', {}).get(v))} | "
-                     f"{m['k2']:.5f} | {spct(errs.get('k2', {}).get(v), 1)} | {m['curvature_direction_deg']:.1f} |")
-        L.append("")
-        L += notes_i05(data, series)
-    cyl_m = sorted(data["cylinder"].values(), key=lambda m: m["nodes"])
-    if cyl_m:
-        E = cyl_m[0]["continuum_energy"]
-        L += ["## (c) The analytic cylinder on the mesh", "",
-              f"Continuum energy of the ansatz at its optimum: {E:.6e} (closed form, "
-              "`shell.analytic.cylinder_ansatz`). *axis 0/45/90*: discrete bending energy with the cylinder's axis "
-              "at 0, 45 and 90 degrees from x, error against the continuum. *rim* and *interior*: the error at "
-              "axis 0 split into the triangles with a boundary edge and the others, each against the continuum "
-              "density integrated over the same triangles (so the polygon's missing area, *polygon*, is not in "
-              "either). *patch*: the same split for the unlit isometric cylinder of "
-              "`studies/cylinder_patch.py` (rho = 2, t = 0.01, axis 0), and its curvature scatter.", "",
-              "| vertices | h | time (s) | axis 0 | axis 45 | axis 90 | rim | interior | polygon | patch total | "
-              "patch rim | patch interior | scatter (std rho) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for m in cyl_m:
-            e = {a: m["energies"][a]["bending"] / E - 1 for a in m["energies"]}
-            sp, pa = m["split"], m["patch"]
-            L.append(f"| {m['vertices']} | {m['h']:.4f} | {m['wall_time']:.1f} | {spct(e['0'])} | {spct(e['45'])} | "
-                     f"{spct(e['90'])} | {spct(sp['rim'])} | {spct(sp['interior'])} | {spct(sp['polygon'], 3)} | "
-                     f"{spct(pa['total'])} | {spct(pa['rim'])} | {spct(pa['interior'])} | "
-                     f"{pa['curvature_scatter']:.3f} |")
-        L.append("")
-        L += cylinder_orders(cyl_m)
-    L += checks(data)
-    L += caveats(data)
-    return "\n".join(L) + "\n"
-
-
-def noise_text(data) -> str:
-    """Mesh-to-mesh noise, from (c): how far the consecutive orders of its rim part scatter."""
-    cyl_m = sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
-    po = [x for x in pairwise_orders([m["h"] for m in cyl_m], [abs(m["split"]["rim"]) for m in cyl_m])
-          if x is not None]
-    if len(po) < 3:
-        return ""
-    return (f" A likely reason: the mesh-to-mesh noise of the disc family. On the prescribed cylinder (c), whose "
-            f"reference is exact, the rim part's order between consecutive members ranges from {min(po):.2f} to "
-            f"{max(po):.2f} (its boundary triangles change from one vertex count to the next), and a "
-            "three-point fit through noisy members gives a noisy order.")
-
-
-def caveats(data) -> list[str]:
-    """What the members leave out and how far to trust them, from what the results record."""
-    sims = simulations(data)
-    L = ["## Caveats and what is left out", ""]
-    law = time_law(list(data["i05"].values()))
-    finest = max((m["vertices"] for m in sims), default=None)
-    if law is not None and finest is not None:
-        a, b = law
-        more = [n for n in (25000, 50000, 100000) if n > finest][:2]
-        guess = ", ".join(f"{n:,} vertices about {math.exp(b) * n ** a / 60:.0f} min" for n in more)
-        cheap = (f" (c) is cheap and goes to {max(m['vertices'] for m in data['cylinder'].values()):,} vertices."
-                 if data["cylinder"] else "")
-        L.append(f"* **No simulation beyond {finest:,} vertices.** The wall time of the (b) members grows like "
-                 f"N^{a:.2f}" + (f"; by that law a run to I = 0.5 would take at {guess} on this machine" if guess else "")
-                 + f".{cheap} "
-                 + ("Finer members would test that the references of (a) and (b) stay where they are."
-                    if all(asymptotic(q) for q in simulated_series(data)) else
-                    "None of the references of (a) and (b) is shown to be asymptotic (their orders through "
-                    "consecutive triples of members have not settled, see the banner): they are extrapolations, "
-                    "uncertain by about the spread of the p = 1 and p = 2 fits in the sensitivity table."
-                    if not any(asymptotic(q) for q in simulated_series(data)) else
-                    "Finer members are what the quantities of (a) and (b) not shown to be asymptotic need.")
-                 + noise_text(data))
-    L.append("* **Each member ran once**, on a machine shared with other jobs"
-             + (f" ({conditions_text(data)})" if conditions_text(data) else "")
-             + ": compare wall times by their order of magnitude"
-             + (" (the banner says how busy it was)" if data.get("conditions") else "")
-             + ". The numbers (values, errors, orders) do not depend on the load.")
-    digests = sorted({m["source_digest"] for m in sims if m.get("source_digest")})
-    unknown = [m for m in sims if not m.get("source_digest")]
-    if len(digests) > 1 or unknown:
-        L.append("* **Code versions.** The members ran on "
-                 + (f"{len(digests)} versions of `photoshell_cli` (source digests "
-                    + ", ".join(f"`{d}`" for d in digests) + ", each member's in the JSON)" if digests else
-                    "code whose version they do not record")
-                 + (f"; {len(unknown)} member(s) predate the source digest in `summary.json`" if unknown and digests
-                    else "") + ".")
-    reused = sorted((m for m in data["critical"].values() if "table1" in m.get("folder", "")),
-                    key=lambda m: m["vertices"])
-    if reused:
-        L.append("* **Reused members**: the (a) members at " + ", ".join(f"{m['vertices']:,}" for m in reused)
-                 + " vertices are psi = 0 runs of `studies/table1.py` (their folders are in the tables).")
-    failed = data.get("failed") or {}
-    if failed:
-        L.append("* **Members that did not complete** (left out of the tables and fits): "
-                 + "; ".join(f"{k} (`{f['folder']}`: {f['status']}" + (f", {f['reason']}" if f.get("reason") else "")
-                             + (f", {f['wall_time']:.0f} s" if f.get("wall_time") else "") + ")"
-                             for k, f in sorted(failed.items())) + ".")
-    L += ["* **References.** (c)'s reference is exact; those of (a) and (b) are extrapolations whose own "
-          "uncertainty is, by the (c) test, of the order of the differences between the finest members. The "
-          "1 % statements for (a) and (b) carry that uncertainty.", ""]
+        L += ["| (c), exact reference known | p | limit against the exact energy |", "|---|---|---|",
+              f"| Richardson, three finest | {fmt(r.get('p'), '.2f')} | {spct(r.get('q0_error'))} |",
+              f"| power fit, every member | {fmt(pf.get('p'), '.2f')} | {spct(pf.get('q0_error'))} |", ""]
+        noise = axis_noise(cyl["members"])
+        L += kv_table([("(c): median spread over the axis angle at one mesh", None if noise is None else pct(noise, 2))])
     return L
 
 
-def pairwise_orders(h, err):
-    """Observed order between consecutive members: log(e_i / e_i+1) / log(h_i / h_i+1)."""
-    out = []
-    for i in range(len(h) - 1):
-        if err[i] > 0 and err[i + 1] > 0:
-            out.append(math.log(err[i] / err[i + 1]) / math.log(h[i] / h[i + 1]))
-        else:
-            out.append(None)
-    return out
+def critical_block(data, series) -> list[str]:
+    """(a): every member, and the critical intensity against its references."""
+    from studies.table1 import classical_threshold
+
+    by = {q["key"]: q for q in series}
+    crit = sorted(data["critical"].values(), key=lambda m: m["nodes"])
+    if not crit:
+        return []
+    q = by.get("critical_intensity")
+    errs = {m["vertices"]: e for m, e in zip(q["members"], q.get("signed_errors") or [])} if q else {}
+    i05 = data["i05"]
+    L = ["| vertices | h | wall time (s) | set-up (s) | steps | I_c | error | I_c on the (b) path | difference | folder |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    rows = sorted([("a", m) for m in crit] + [("b", m) for k, m in i05.items() if k not in data["critical"]],
+                  key=lambda r: r[1]["vertices"])
+    for which, m in rows:
+        if which == "b":  # a (b) mesh without an (a) member: its I_c from the (b) path only
+            L.append(f"| {m['vertices']} | {m['h']:.4f} | — | — | — | not run | — | "
+                     f"{fmt(m.get('critical_intensity_on_the_way'), '.6f')} | — | |")
+            continue
+        ic = m.get("critical_intensity")
+        other = i05.get(str(m["nodes"]), {}).get("critical_intensity_on_the_way")
+        note = "" if ic is not None else "no crossing: " + "; ".join(
+            b.get("note") or b["kind"] for b in m.get("bifurcations", []))
+        diff = f"{abs(ic - other):.1e}" if ic is not None and other is not None else "—"
+        L.append(f"| {m['vertices']} | {m['h']:.4f} | {m['wall_time']:.0f} | {m['outside_steps']:.1f} | "
+                 f"{m['steps']} | {fmt(ic, '.6f') if ic is not None else note} | "
+                 f"{spct(errs.get(m['vertices']), 3)} | {fmt(other, '.6f')} | {diff} | `{m['folder']}` |")
+    L.append("")
+    if q is None:
+        return L
+    v = dict(zip([m["vertices"] for m in q["members"]], q["values"]))
+    lo, hi = min(v), max(v)
+    rel = [abs(m["critical_intensity"] - o) / m["critical_intensity"] for n, m in crit_pairs(data)
+           for o in [i05[n]["critical_intensity_on_the_way"]]]
+    held = sorted({m["modes_held"] for m in crit if m.get("critical_intensity") is not None
+                   and m.get("modes_held") is not None})
+    L += ["| I_c | value | 1 % from (vertices) |", "|---|---|---|",
+          f"| reference ({q['reference_kind']}) | {q['reference']:.5f} | {within(q, q['reference'])} |",
+          f"| least squares, p = 1 | {q['order1']['q0']:.5f} | {within(q, q['order1']['q0'])} |",
+          f"| least squares, p = 2 | {q['order2']['q0']:.5f} | {within(q, q['order2']['q0'])} |",
+          f"| the paper's Table 1 | {PAPER_CRITICAL} | — |",
+          f"| classical natural-curvature estimate (studies/table1.py) | {classical_threshold(POISSON, THICKNESS):.4f} | — |",
+          ""]
+    L += kv_table([(f"change from {lo:,} to {hi:,} vertices", f"{100 * (v[lo] - v[hi]) / v[hi]:+.1f} %"),
+                   ("(a) against the (b) path: largest relative difference", f"{max(rel):.1e}" if rel else None),
+                   ("modes held by the members that crossed", " or ".join(map(str, held)) if held else None)])
+    return L
 
 
-def cylinder_orders(cyl_m):
+def crit_pairs(data):
+    """(nodes, (a) member) of the meshes where (a) and the (b) path both found the critical point."""
+    i05 = data["i05"]
+    return [(n, m) for n, m in sorted(data["critical"].items(), key=lambda kv: int(kv[0]))
+            if m.get("critical_intensity") is not None
+            and i05.get(n, {}).get("critical_intensity_on_the_way") is not None]
+
+
+def i05_block(data, series) -> list[str]:
+    """(b): every member, the energy's gap to the analytic cylinder like for like, and where each
+    quantity is within 1 %."""
+    by = {q["key"]: q for q in series}
+    i05 = sorted(data["i05"].values(), key=lambda m: m["nodes"])
+    if not i05:
+        return []
+    errs = {k: {m["vertices"]: e for m, e in zip(by[k]["members"], by[k].get("signed_errors") or [])}
+            for k in ("energy", "rim_height", "k1", "k2") if k in by}
+    L = ["| vertices | wall time (s) | set-up (s) | steps | energy | error | rim height | error | k1 | "
+         "error | k2 | error | curvature direction (deg) |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for m in i05:
+        v = m["vertices"]
+        L.append(f"| {v} | {m['wall_time']:.0f} | {m['outside_steps']:.1f} | {m['steps']} | "
+                 f"{m['energy']:.5e} | {spct(errs.get('energy', {}).get(v))} | {m['rim_height']:.5f} | "
+                 f"{spct(errs.get('rim_height', {}).get(v))} | {m['k1']:.5f} | {spct(errs.get('k1', {}).get(v))} | "
+                 f"{m['k2']:.5f} | {spct(errs.get('k2', {}).get(v), 1)} | {m['curvature_direction_deg']:.1f} |")
+    L.append("")
+    e = by.get("energy")
+    cyl = {m["vertices"]: m for m in data["cylinder"].values()}
+    rows = []
+    if e is not None:
+        sim = dict(zip([m["vertices"] for m in e["members"]], e["values"]))
+        diffs = [b - a for a, b in itertools.pairwise(e["values"])]
+        rows.append(("energy converges from", "above" if all(d < 0 for d in diffs) else
+                     "below" if all(d > 0 for d in diffs) else "neither (not monotone)"))
+        if 12417 in sim and 12417 in cyl:
+            ans_c, ans_d = cyl[12417]["continuum_energy"], cyl[12417]["energies"]["0"]["bending"]
+            s12 = sim[12417]
+            rows += [("energy at 12417 vertices", f"{s12:.5e}"),
+                     ("against the reference at p = 2 / p = 1 / the reference",
+                      f"{spct((s12 - e['order2']['q0']) / e['order2']['q0'])} / "
+                      f"{spct((s12 - e['order1']['q0']) / e['order1']['q0'])} / "
+                      f"{spct(e['signed_errors'][[m['vertices'] for m in e['members']].index(12417)])}"),
+                     ("the paper's gap, analytic cylinder against the simulation", f"{100 * PAPER_ENERGY_GAP:.1f} %"),
+                     ("gap: continuum ansatz against the 12417-vertex simulation", f"{100 * (ans_c / s12 - 1):.1f} %"),
+                     ("gap: continuum ansatz against the extrapolated simulation",
+                      f"{100 * (ans_c / e['reference'] - 1):.1f} % ({ans_c:.4e} against {e['reference']:.5e})"),
+                     ("gap: both on the 12417-vertex mesh", f"{100 * (ans_d / s12 - 1):.1f} % (ansatz {ans_d:.4e})")]
+    for key in ("rim_height", "k1", "k2"):
+        q = by.get(key)
+        if q is None or q.get("errors") is None:
+            continue
+        rows.append((f"{q['label']}: 1 % from (vertices); monotone",
+                     f"{within(q, q['reference'])}; {'yes' if q.get('monotone') else 'no'}"))
+    k = by.get("k1"), by.get("k2")
+    if all(k):
+        rows.append(("k2 / k1 on the finest mesh", f"{k[1]['values'][-1] / k[0]['values'][-1]:.3f}"))
+    return L + kv_table(rows)
+
+
+def cylinder_block(data) -> list[str]:
+    """(c): every mesh, its error at three axis angles and by parts, and the orders between
+    consecutive members."""
+    cyl_m = sorted(data["cylinder"].values(), key=lambda m: m["nodes"])
+    if not cyl_m:
+        return []
     E = cyl_m[0]["continuum_energy"]
+    L = kv_table([("continuum energy of the ansatz at its optimum (closed form)", f"{E:.6e}"),
+                  ("its curvature", fmt(cyl_m[0].get("curvature"), ".6f"))])
+    L += ["| vertices | h | time (s) | axis 0 | axis 45 | axis 90 | rim | interior | polygon | patch total | "
+          "patch rim | patch interior | scatter (std rho) |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for m in cyl_m:
+        e = {a: m["energies"][a]["bending"] / E - 1 for a in m["energies"]}
+        sp, pa = m["split"], m["patch"]
+        L.append(f"| {m['vertices']} | {m['h']:.4f} | {m['wall_time']:.1f} | {spct(e['0'])} | {spct(e['45'])} | "
+                 f"{spct(e['90'])} | {spct(sp['rim'])} | {spct(sp['interior'])} | {spct(sp['polygon'], 3)} | "
+                 f"{spct(pa['total'])} | {spct(pa['rim'])} | {spct(pa['interior'])} | "
+                 f"{pa['curvature_scatter']:.3f} |")
+    L.append("")
     h = [m["h"] for m in cyl_m]
     parts = {"total (axis 0)": [m["energies"]["0"]["bending"] / E - 1 for m in cyl_m],
              "rim": [m["split"]["rim"] for m in cyl_m], "interior": [m["split"]["interior"] for m in cyl_m],
              "patch rim": [-m["patch"]["rim"] for m in cyl_m],
              "patch interior": [m["patch"]["interior"] for m in cyl_m]}
-    L = ["Observed order between consecutive members (log of the error ratio over log of the h ratio):", "",
-         "| part | " + " | ".join(f"{a['vertices']}->{b['vertices']}" for a, b in itertools.pairwise(cyl_m))
-         + " | least squares |",
-         "|---|" + "---|" * len(cyl_m)]
+    L += ["| order between | " + " | ".join(f"{a['vertices']}->{b['vertices']}" for a, b in itertools.pairwise(cyl_m))
+          + " | least squares |",
+          "|---|" + "---|" * len(cyl_m)]
     for name, e in parts.items():
         po = pairwise_orders(h, [abs(x) for x in e])
         ls = slope_fit(h, [abs(x) for x in e])["p"]
         L.append(f"| {name} | " + " | ".join(fmt(x, '.2f') for x in po) + f" | {fmt(ls, '.2f')} |")
-    L.append("")
-    return L
+    return L + [""]
 
 
-def checks(data):
-    L = []
+def axis_block(data) -> list[str]:
+    """The 2000-vertex checks of the cylinder's axis: the states, and how far they are apart."""
     base = data["i05"].get("2000")
-    other = data.get("i05_other_branch", {}).get("2000")
-    axis = data.get("i05_other_axis", {}).get("2000")
-    if base:
-        L += ["## Does the cylinder's axis matter?", ""] + notes_axis(data)
-        L += [
-              "| 2000 vertices | curvature direction (deg) | energy | rim height | k1 | k2 | wall time (s) |",
-              "|---|---|---|---|---|---|---|"]
-        for name, m in (("stability.sign = +1 (default)", base), ("stability.sign = -1", other),
-                        (f"saddle imperfection {AXIS_IMPERFECTION:g} at "
-                         f"{fmt(axis and axis.get('imperfection_angle'), 'g')} deg", axis)):
-            if m:
-                L.append(f"| {name} | {m['curvature_direction_deg']:.2f} | {m['energy']:.6e} | "
-                         f"{m['rim_height']:.6f} | {m['k1']:.6f} | {m['k2']:.6f} | {m['wall_time']:.0f} |")
-        L.append("")
-    return L
-
-
-def summary_section(data, series):
-    """The findings at the top of the page, with the numbers of this run."""
-    by = {q["key"]: q for q in series}
-    L = ["## Summary", "",
-         "| quantity | observed order p | reference | error at 12417 vertices (the paper's mesh) | 1 % reached at "
-         "(and every finer member) | wall time there |",
-         "|---|---|---|---|---|---|"]
-    for q in series:
-        paper = next((e for m, e in zip(q["members"], q.get("signed_errors") or []) if m["vertices"] == 12417),
-                     None)
-        o = q.get("one_percent") or {}
-        rp, pp = q["richardson"].get("p"), q["power_fit"].get("p")
-        parts = [f"Richardson {fmt(rp, '.2f') if rp is not None else 'none'}",
-                 f"power fit {fmt(pp, '.2f')}", f"slope {fmt(q['fit'].get('p'), '.2f')}"]
-        p_text = ("" if asymptotic(q) else "Richardson used, order not settled: " if richardson_used(q)
-                  else "not asymptotic: ") + "; ".join(parts)
-        if o.get("member"):
-            at = f"{o['member']:,} vertices"
-            when = f"{o['member_time']:.0f} s"
-        elif o.get("fitted_vertices") and o["fitted_vertices"] <= 4 * max(m["vertices"] for m in q["members"]):
-            at = f"~{o['fitted_vertices']:,.0f} vertices (extrapolated)"
-            when = f"~{o['fitted_time']:.0f} s (extrapolated)"
-        else:
-            at, when = "not within the series", "—"
-        L.append(f"| {q['label']} | {p_text} | {fmt(q['reference'], '.6g')} ({q['reference_kind']}) | "
-                 f"{spct(paper)} | {at} | {when} |")
-    L.append("")
-    words = []
-    for key, name in (("critical_intensity", "the critical intensity"), ("rim_height", "the rim height"),
-                      ("k1", "k1"), ("energy", "the energy at I = 0.5"), ("k2", "k2"),
-                      ("cylinder_energy", "the energy of the prescribed cylinder")):
-        q = by.get(key)
-        o = (q or {}).get("one_percent") or {}
-        if q is None:
-            continue
-        nmax = max(m["vertices"] for m in q["members"])
-        if o.get("member"):
-            words.append(f"{name} from {o['member']:,} vertices ({o['member_time']:.0f} s)")
-        elif o.get("fitted_vertices") and o["fitted_vertices"] <= 4 * nmax:
-            words.append(f"{name} at about {o['fitted_vertices']:,.0f} vertices by the fitted slope "
-                         f"(about {o['fitted_time']:.0f} s here)")
-        elif o.get("fitted_vertices"):
-            words.append(f"{name} beyond the series (about {o['fitted_vertices']:.1e} vertices by the slope)")
-        else:
-            words.append(f"{name} not within the series")
-    L += ["**1 % accuracy** (every finer member within 1 % of the reference): " + "; ".join(words) + ". "
-          "The 1 % statements of (a) and (b) are only as good as their references, which are extrapolations "
-          "of sequences that may not be in their asymptotic range (see the sensitivity table below); the wall "
-          "times are single runs on a shared machine.", ""]
-    cyl_m = sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
-    if cyl_m:
-        E = cyl_m[0]["continuum_energy"]
-        err = {m["vertices"]: m["energies"]["0"]["bending"] / E - 1 for m in cyl_m}
-        h = [m["h"] for m in cyl_m]
-        p_tot = by["cylinder_energy"]["fit"]["p"]
-        p_rim = slope_fit(h, [abs(m["split"]["rim"]) for m in cyl_m])["p"]
-        p_int = slope_fit(h, [abs(m["split"]["interior"]) for m in cyl_m])["p"]
-        p_sc = slope_fit(h, [m["patch"]["curvature_scatter"] for m in cyl_m])["p"]
-        big = cyl_m[-1]
-        m50 = next((m for m in cyl_m if m["vertices"] == 50000), None)
-        m12 = next((m for m in cyl_m if m["vertices"] == 12417), None)
-        po = [x for x in pairwise_orders(h, [abs(err[m["vertices"]]) for m in cyl_m]) if x is not None]
-        falling = all(abs(err[b["vertices"]]) < abs(err[a["vertices"]]) for a, b in itertools.pairwise(cyl_m))
-        verdict = (f"**The error falls at every refinement up to {big['vertices']:,} vertices**" if falling else
-                   f"**The error does not fall at every refinement up to {big['vertices']:,} vertices**")
-        L += ["### Does the paper's mid-edge-average bending converge on our meshes?", "",
-              verdict + ". The discrete bending energy of a prescribed smooth shape (the lit analytic cylinder, "
-              "(c)) is "
-              + ", ".join(f"{spct(err[n])} at {n:,}" for n in (1000, 12417, 50000, big["vertices"]) if n in err)
-              + f" vertices off the exact continuum value: order {p_tot:.2f} in h (N^-{p_tot / 2:.2f})"
-              + (f", the consecutive orders between {min(po):.2f} and {max(po):.2f}" if po else "")
-              + ". The error at axis 0 splits into two parts:", ""]
-        if m12:
-            L += [f"* the **rim** triangles (those with a boundary edge, whose edge normal is the face normal, "
-                  f"docs/derivation.md \"Bending\"): a boundary layer (order {p_rim:.2f}; "
-                  f"{spct(m12['split']['rim'])} at 12417 vertices);",
-                  "* the **interior** triangles: the mid-edge average turns the mesh's local irregularity into a "
-                  f"per-triangle curvature scatter (std / curvature {m12['patch']['curvature_scatter']:.3f} at "
-                  f"12417, {big['patch']['curvature_scatter']:.3f} at {big['vertices']:,} vertices, order "
-                  f"{p_sc:.2f}), and the energy pays its variance: order {p_int:.2f}, "
-                  f"{spct(m12['split']['interior'])} at 12417 vertices.", ""]
-        L += ["The interior part falls only as far as the mesh family grows locally more regular under "
-              "refinement; a family whose local irregularity does not shrink keeps its scatter and stalls at "
-              "a fixed error (docs/meshes.md).", ""]
-        if m12 and m50:
-            pr = [m["patch"]["rim"] for m in (m12, m50, big)]
-            pi = [m["patch"]["interior"] for m in (m12, m50, big)]
-            L += ["The unlit cylinder patch test of docs/meshes.md gives "
-                  f"{spct(m12['patch']['total'])} at 12417 and {spct(m50['patch']['total'])} at 50000 vertices. "
-                  f"Split the same way, its rim part is {spct(pr[1])} and its interior part {spct(pi[1])} at "
-                  f"50000 vertices, {spct(pr[2])} and {spct(pi[2])} at {big['vertices']:,} (total "
-                  f"{spct(big['patch']['total'])})"
-                  + ("; the two parts have opposite signs and partly cancel" if pr[1] * pi[1] < 0 else "")
-                  + (". With light the rim part has the other sign" if pr[1] * m50["split"]["rim"] < 0 else "")
-                  + ".", ""]
-        fitted = by["cylinder_energy"].get("one_percent", {}) or {}
-        if fitted.get("fitted_vertices"):
-            L += ["If this rate matters (1 % on a prescribed shape needs about "
-                  f"{fitted['fitted_vertices']:,.0f} vertices by the slope), the answer is a bending "
-                  "discretisation that is consistent on irregular meshes: `model.bending = \"midedge_angle\"` "
-                  "(the mid-edge angle formulation of Chen et al. 2018), measured in the last section.", ""]
-    return L
-
-
-def within(q, ref):
-    """The coarsest member (vertices, as text) from which every finer one is within 1 % of ref."""
-    first = None
-    for m, x in sorted(zip(q["members"], q["values"]), key=lambda mx: -mx[0]["vertices"]):
-        if abs(x - ref) / abs(ref) < TOLERANCE_1PCT:
-            first = m["vertices"]
-        else:
-            break
-    return "no member" if first is None else f"{first:,}"
-
-
-def notes_critical(data, series):
-    from studies.table1 import classical_threshold
-
-    by = {q["key"]: q for q in series}
-    q = by.get("critical_intensity")
-    if q is None:
-        return []
-    v = dict(zip([m["vertices"] for m in q["members"]], q["values"]))
-    lo, hi = min(v), max(v)
-    r = q["richardson"]
-    rich = (f"the Richardson fit through the three finest members gives p = {r['p']:.2f}" if r.get("p") is not None
-            else f"the Richardson fit through the three finest members has no usable order ({r.get('why', '')})")
-    slope = q["fit"].get("p")
-    L = [f"I_c changes by {100 * (v[lo] - v[hi]) / v[hi]:+.1f} % from {lo:,} to {hi:,} vertices"
-         + (f" (least-squares order {slope:.2f})" if slope is not None else "") + f"; {rich}. Reference: "
-         f"{q['reference_kind']}. With a least-squares fit at an assumed order it would be "
-         f"{q['order1']['q0']:.5f} for p = 1, {q['order2']['q0']:.5f} for p = 2: within 1 % of the first "
-         f"from {within(q, q['order1']['q0'])} vertices on, of the second from "
-         f"{within(q, q['order2']['q0'])} on. The paper's Table 1 value is {PAPER_CRITICAL}, the classical "
-         f"natural-curvature estimate {classical_threshold(POISSON, THICKNESS):.4f} (studies/table1.py, "
-         "docs/validation.md).", ""]
-    crit, i05 = data["critical"], data["i05"]
-    diffs, rel = [], []
-    for n, m in sorted(crit.items(), key=lambda kv: int(kv[0])):
-        other = i05.get(n, {}).get("critical_intensity_on_the_way")
-        if m.get("critical_intensity") is not None and other is not None:
-            diffs.append(f"{abs(m['critical_intensity'] - other):.1e} at {int(n):,}")
-            rel.append(abs(m["critical_intensity"] - other) / m["critical_intensity"])
-    if diffs:
-        L += ["The (b) runs refine the same critical point on their way to I = 0.5 from another anchor (their "
-              "steps grow before the bifurcation). The two agree to " + ", ".join(diffs) + " vertices: at worst "
-              f"{max(rel):.1e} relative, against the analysis's bracket ({bracket_text(data)}); the difference "
-              "is the anchor's, through the symmetric-branch constraint.", ""]
-    held = sorted({m["modes_held"] for m in crit.values() if m.get("critical_intensity") is not None
-                   and m.get("modes_held") is not None})
-    for m in (m for m in crit.values() if m.get("critical_intensity") is None):
-        other = i05.get(str(m["nodes"]), {}).get("critical_intensity_on_the_way")
-        L += [f"**No crossing at {m['vertices']:,} vertices.** This member (`{m['folder']}`) reports "
-              f"*{'; '.join(b.get('note') or b['kind'] for b in m.get('bifurcations', []))}* and so has no "
-              "critical intensity. Under normal light the critical modes are a near-double pair; holding only "
-              "one of them probably lets the constrained branch leave the bowl through the other one without "
-              "the unconstrained Hessian ever becoming indefinite"
-              + (f" (the members that found their crossing held {' or '.join(map(str, held))} modes)" if held else "")
-              + f". The (b) run on the same mesh, from another anchor, finds {fmt(other, '.6f')}. This is a "
-              "limitation of the stability analysis; the member is left out of the fits.", ""]
-    return L
-
-
-def notes_i05(data, series):
-    by = {q["key"]: q for q in series}
-    if "energy" not in by:
-        return []
-    L = []
-    e = by["energy"]
-    cyl = {m["vertices"]: m for m in data["cylinder"].values()}
-    sim = dict(zip([m["vertices"] for m in e["members"]], e["values"]))
-    if 12417 in sim and 12417 in cyl:
-        ans_c = cyl[12417]["continuum_energy"]
-        ans_d = cyl[12417]["energies"]["0"]["bending"]
-        rp = e["richardson"].get("p")
-        pc = (by.get("cylinder_energy") or {}).get("fit", {}).get("p")
-        diffs = [b - a for a, b in itertools.pairwise(e["values"])]
-        side = "above" if all(d < 0 for d in diffs) else "below" if all(d > 0 for d in diffs) else None
-        L += ["**Energy.** " + (f"The equilibrium's energy converges from {side}. " if side else "")
-              + "Its extrapolation is uncertain: "
-              "Richardson through the three finest members gives "
-              + (f"p = {rp:.2f}" if rp is not None else "no usable order") + ", the power fit over all "
-              f"p = {fmt(e['power_fit'].get('p'), '.2f')}"
-              + (f", and (c), whose error comes from the same discretisation, converges at p = {pc:.2f}" if pc else "")
-              + f". So at 12417 vertices ({sim[12417]:.5e}) the energy is "
-              f"{spct((sim[12417] - e['order2']['q0']) / e['order2']['q0'])} to "
-              f"{spct((sim[12417] - e['order1']['q0']) / e['order1']['q0'])} off (references at p = 2 and "
-              f"p = 1), {spct(e['signed_errors'][[m['vertices'] for m in e['members']].index(12417)])} against "
-              f"the reference {e['reference']:.5e}. "
-              "This matters for the paper's comparison of the simulation with the analytic cylinder "
-              f"(its gap: {100 * PAPER_ENERGY_GAP:.1f} %): a discrete energy against a continuum one gives "
-              f"{100 * (ans_c / sim[12417] - 1):.1f} % at 12417 vertices (docs/validation.md compares the same "
-              f"way). On equal footing the gap is {100 * (ans_c / e['reference'] - 1):.1f} % "
-              f"(continuum ansatz {ans_c:.4e} against the extrapolated simulation) or "
-              f"{100 * (ans_d / sim[12417] - 1):.1f} % (both on the 12417-vertex mesh: ansatz {ans_d:.4e}).", ""]
-    words = []
-    for key, name in (("rim_height", "Rim height"), ("k1", "k1"), ("k2", "k2")):
-        q = by.get(key)
-        if q is None or q.get("errors") is None:
-            continue
-        where = within(q, q["reference"])
-        words.append(f"**{name}** is within 1 % " + ("on every mesh" if where == f"{q['members'][0]['vertices']:,}"
-                                                     else f"from {where} vertices" if where != "no member"
-                                                     else "on no mesh of the series")
-                     + ("" if q.get("monotone") else " (the sequence is not monotone: mesh-to-mesh noise)") + ".")
-    k = by.get("k1"), by.get("k2")
-    if all(k):
-        words.append(f"k2/k1 is {k[1]['values'][-1] / k[0]['values'][-1]:.3f} at I = 0.5 on the finest mesh.")
-    if words:
-        L += [" ".join(words), ""]
-    return L
-
-
-def notes_axis(data):
-    base = data["i05"].get("2000")
-    other = data.get("i05_other_branch", {}).get("2000")
-    axis = data.get("i05_other_axis", {}).get("2000")
-    L = []
     if not base:
-        return L
-    dirs = ", ".join(f"{m['curvature_direction_deg']:.0f}" for m in sorted(data["i05"].values(),
-                                                                         key=lambda m: m["vertices"]))
+        return []
+    other = data.get("i05_other_branch", {}).get("2000")
+    axis = data.get("i05_other_axis", {}).get("2000")
+    L = ["| 2000 vertices | curvature direction (deg) | energy | rim height | k1 | k2 | wall time (s) |",
+         "|---|---|---|---|---|---|---|"]
+    for name, m in (("stability.sign = +1 (default)", base), ("stability.sign = -1", other),
+                    (f"saddle imperfection {AXIS_IMPERFECTION:g} at "
+                     f"{fmt(axis and axis.get('imperfection_angle'), 'g')} deg", axis)):
+        if m:
+            L.append(f"| {name} | {m['curvature_direction_deg']:.2f} | {m['energy']:.6e} | "
+                     f"{m['rim_height']:.6f} | {m['k1']:.6f} | {m['k2']:.6f} | {m['wall_time']:.0f} |")
+    L.append("")
+    rows = [("curvature direction of (b), coarse to fine (deg)",
+             ", ".join(f"{m['curvature_direction_deg']:.0f}" for m in sorted(data["i05"].values(),
+                                                                           key=lambda m: m["vertices"])))]
     cyl = [m for m in sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
            if m["vertices"] in (2000, 12417, 50000)]
-    L += [f"The cylinder's direction at I = 0.5 differs from mesh to mesh (curvature direction {dirs} degrees "
-          "in table (b)): the mesh picks it. Checks that the quantities do not depend on it:", ""]
-    if cyl:
-        L += ["* on one mesh the energy of the prescribed cylinder (c) changes by "
-              + ", ".join(f"{100 * (max(v) - min(v)) / min(v):.2f} %"
-                          for v in ([m["energies"][a]["bending"] for a in m["energies"]] for m in cyl))
-              + f" ({', '.join(str(m['vertices']) for m in cyl)} vertices) between the axis angles "
-              + ", ".join(cyl[0]["energies"]) + " degrees;"]
+    for m in cyl:
+        v = [m["energies"][a]["bending"] for a in m["energies"]]
+        rows.append((f"(c) at {m['vertices']} vertices: spread over the axis angles {', '.join(m['energies'])} deg",
+                     f"{100 * (max(v) - min(v)) / min(v):.2f} %"))
     if other:
-        same = abs(other["energy"] / base["energy"] - 1) < 1e-6
         asked = other.get("as_requested")
-        L += ["* `stability.sign = -1` at 2000 vertices (meant to take the other half of the pitchfork) landed "
-              + ("on the same state as +1" if same else "on another state than +1") + " (curvature direction "
-              f"{other['curvature_direction_deg']:.2f} against {base['curvature_direction_deg']:.2f} degrees, "
-              f"energies {abs(other['energy'] / base['energy'] - 1):.0e} apart); "
-              + ("its summary does not record whether the pushed state stayed where it was asked to go "
-                 "(`branch_chosen.as_requested`);" if asked is None
-                 else f"`branch_chosen.as_requested` = {str(asked).lower()};")]
+        rows += [("sign = -1 against +1: energies apart (relative)", f"{abs(other['energy'] / base['energy'] - 1):.0e}"),
+                 ("sign = -1: the same state as +1", "yes" if abs(other["energy"] / base["energy"] - 1) < 1e-6 else "no"),
+                 ("sign = -1: `branch_chosen.as_requested`", "not recorded" if asked is None else str(asked).lower())]
     if axis:
-        d = {k: axis[k] / base[k] - 1 for k in ("energy", "rim_height", "k1", "k2")}
         crit = next((m["critical_intensity"] for m in data["critical"].values()
                      if m["vertices"] == base["vertices"] and m.get("critical_intensity")), None)
-        share = f", {100 * 2 * axis['imperfection'] / crit:.1g} % of I_c" if crit else ""
-        turn = abs((axis["curvature_direction_deg"] - base["curvature_direction_deg"] + 90.0) % 180.0 - 90.0)
-        did = (f"degrees turned the cylinder to {axis['curvature_direction_deg']:.1f} degrees "
-               f"(from {base['curvature_direction_deg']:.1f}) on the same 2000-vertex mesh" if turn >= 20.0 else
-               f"degrees did **not** turn the cylinder: it stayed at {axis['curvature_direction_deg']:.1f} degrees "
-               f"(from {base['curvature_direction_deg']:.1f}: {turn:.1f} degrees apart) on the same 2000-vertex mesh, "
-               "whose own preference this imperfection does not overcome; so this check does not test the "
-               "axis here, and the differences below are the imperfection's alone")
-        L += [f"* a saddle imperfection of {axis['imperfection']:g} (`stability.imperfection`, a reference "
-              f"curvature of +-{2 * axis['imperfection']:g}{share}) at {axis['imperfection_angle']:g} "
-              f"{did}. Energy "
-              f"{spct(d['energy'], 3)}, rim height {spct(d['rim_height'], 3)}, k1 {spct(d['k1'], 3)}, "
-              f"k2 {spct(d['k2'], 2)}."]
-    L.append("")
-    return L
+        turned = abs((axis["curvature_direction_deg"] - base["curvature_direction_deg"] + 90.0) % 180.0 - 90.0)
+        d = {k: axis[k] / base[k] - 1 for k in ("energy", "rim_height", "k1", "k2")}
+        rows += [("imperfection: reference curvature", f"+-{2 * axis['imperfection']:g}"),
+                 ("imperfection: share of I_c", f"{100 * 2 * axis['imperfection'] / crit:.1g} %" if crit else None),
+                 ("imperfection: axis turned by (deg)", f"{turned:.1f}"),
+                 ("imperfection: energy, rim height, k1, k2 against +1",
+                  f"{spct(d['energy'], 3)}, {spct(d['rim_height'], 3)}, {spct(d['k1'], 3)}, {spct(d['k2'], 2)}")]
+    return L + kv_table(rows)
+
+
+def limits_block(data) -> list[str]:
+    """What the series leaves out, in numbers: the wall-time law and what finer members would
+    cost, the rim part's noisy orders, reused and failed members."""
+    sims = simulations(data)
+    rows = []
+    law = time_law(list(data["i05"].values()))
+    finest = max((m["vertices"] for m in sims), default=None)
+    if law is not None and finest is not None:
+        a, b = law
+        rows.append(("(b) wall time ~ N^a: a", f"{a:.2f}"))
+        for n in [n for n in (25000, 50000, 100000) if n > finest][:2]:
+            rows.append((f"(b) at {n:,} vertices by that law (min)", f"{math.exp(b) * n ** a / 60:.0f}"))
+    cyl_m = sorted(data["cylinder"].values(), key=lambda m: m["vertices"])
+    po = [x for x in pairwise_orders([m["h"] for m in cyl_m], [abs(m["split"]["rim"]) for m in cyl_m])
+          if x is not None]
+    if len(po) >= 3:
+        rows.append(("(c) rim part: orders between consecutive members", f"{min(po):.2f} to {max(po):.2f}"))
+    reused = sorted((m for m in data["critical"].values() if "table1" in m.get("folder", "")),
+                    key=lambda m: m["vertices"])
+    rows.append(("(a) members reused from studies/table1.py (vertices)",
+                 ", ".join(f"{m['vertices']:,}" for m in reused) or None))
+    for k, f in sorted((data.get("failed") or {}).items()):
+        rows.append((f"did not complete: {k}", f"`{f['folder']}`: {f['status']}"
+                     + (f", {f['reason']}" if f.get("reason") else "")
+                     + (f", {f['wall_time']:.0f} s" if f.get("wall_time") else "")))
+    return kv_table(rows)
 
 
 # --------------------------------------------------------------------------- main
@@ -1371,7 +1126,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=0,
                     help="solver.threads of the members and the assembly threads of (c) (0: photoshell's "
                          "default, one per core); the numbers do not depend on it")
-    ap.add_argument("--report", action="store_true", help="do not run; rebuild the page from --out")
+    ap.add_argument("--report", action="store_true", help="do not run; rewrite the blocks and the picture from --out")
     ap.add_argument("--conditions", default=None,
                     help="a sentence on the machine's conditions while the series ran (e.g. other users' load), "
                          "kept in the JSON and shown on the page; '' removes it")
