@@ -163,6 +163,7 @@ def build_shell_problem(nodes: int, state_file: Path):
 
     from photoshell_cli.case import load_case
     from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.output.reader import read_npz
     from photoshell_cli.run import build_model
     from photoshell_cli.shell.light import Schedule
     from photoshell_cli.shell.problem import ShellProblem
@@ -171,8 +172,8 @@ def build_shell_problem(nodes: int, state_file: Path):
     X, T = build_mesh(case)
     model = build_model(case, X, T)
     problem = ShellProblem(model, Schedule.from_keyframes(case.data["light"]["keyframes"]))
-    with np.load(state_file) as z:
-        u, t = z["u"], float(z["time"])
+    z = read_npz(state_file, "the state")
+    u, t = z["u"], float(z["time"])
     pattern = sp.csr_matrix(problem.pattern)
     n = pattern.shape[0]
     H0 = sp.csr_matrix((problem.evaluate(u, t, 2).hessian, pattern.indices, pattern.indptr), shape=(n, n))

@@ -105,10 +105,9 @@ def factorize_worker(state, case, sets):
     """Child process: the model of ``case``, the Hessian at the state's ``u`` and ``time``;
     three fresh PARDISO solvers, each timed for its first factorisation (analysis + numeric),
     and three numeric refactorisations. Prints JSON."""
-    import numpy as np
-
     from photoshell_cli.case import load_case
     from photoshell_cli.mesh.build import build_mesh
+    from photoshell_cli.output.reader import read_npz
     from photoshell_cli.run import build_model
     from photoshell_cli.shell.light import Schedule
     from photoshell_cli.shell.problem import ShellProblem
@@ -118,8 +117,8 @@ def factorize_worker(state, case, sets):
     X, T = build_mesh(c)
     model = build_model(c, X, T)
     problem = ShellProblem(model, Schedule.from_keyframes(c.data["light"]["keyframes"]))
-    with np.load(state) as z:
-        u, t = z["u"], float(z["time"])
+    z = read_npz(state, "the state")
+    u, t = z["u"], float(z["time"])
     ev = problem.evaluate(u, t, 2)
     first, numeric = [], []
     for _ in range(3):

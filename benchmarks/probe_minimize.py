@@ -45,7 +45,9 @@ def problem_at(folder: Path, sets=()):
     model = build_model(case, vertices, triangles)
     schedule = Schedule.from_keyframes(case.data["light"]["keyframes"])
     problem, follower, _, options = path_follower(case, model, schedule)
-    state = np.load(folder / "state.npz")
+    from photoshell_cli.output.reader import Run
+
+    state = Run(folder).state()
     return problem, follower, options, np.array(state["u"]), float(state["time"])
 
 

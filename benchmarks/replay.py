@@ -154,24 +154,26 @@ def compare(old: Path, new: Path) -> dict:
     arrays = 0
     fa, fb = Path(old) / "state.npz", Path(new) / "state.npz"
     if fa.exists() and fb.exists():
-        with np.load(fa, allow_pickle=False) as za, np.load(fb, allow_pickle=False) as zb:
-            for k in sorted(set(za.files) | set(zb.files)):
-                if k not in za.files or k not in zb.files:
-                    out["diffs"].append((f"state.{k}", "<absent>" if k not in za.files else "array",
-                                         "<absent>" if k not in zb.files else "array", None, "discrete"))
-                    continue
-                x, y = za[k], zb[k]
-                if x.dtype.kind not in "fiub":
-                    continue
-                arrays += 1
-                out["values"] += x.size
-                if x.shape != y.shape:
-                    out["diffs"].append((f"state.{k}[shape]", list(x.shape), list(y.shape), None, "discrete"))
-                elif not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
-                    scale = max(float(np.max(np.abs(x))), float(np.max(np.abs(y))), 1e-300)
-                    out["diffs"].append((f"state.{k}", "array", "array",
-                                         float(np.max(np.abs(x.astype(float) - y.astype(float)))) / scale,
-                                         _category(f"state.{k}", None, None)))
+        from photoshell_cli.output.reader import read_npz
+
+        za, zb = read_npz(fa, "the state"), read_npz(fb, "the state")
+        for k in sorted(set(za) | set(zb)):
+            if k not in za or k not in zb:
+                out["diffs"].append((f"state.{k}", "<absent>" if k not in za else "array",
+                                     "<absent>" if k not in zb else "array", None, "discrete"))
+                continue
+            x, y = za[k], zb[k]
+            if x.dtype.kind not in "fiub":
+                continue
+            arrays += 1
+            out["values"] += x.size
+            if x.shape != y.shape:
+                out["diffs"].append((f"state.{k}[shape]", list(x.shape), list(y.shape), None, "discrete"))
+            elif not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
+                scale = max(float(np.max(np.abs(x))), float(np.max(np.abs(y))), 1e-300)
+                out["diffs"].append((f"state.{k}", "array", "array",
+                                     float(np.max(np.abs(x.astype(float) - y.astype(float)))) / scale,
+                                     _category(f"state.{k}", None, None)))
     diffs = out["diffs"]
     worst = {}  # the largest relative difference of each floating-point kind
     for d in diffs:
