@@ -57,7 +57,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -147,7 +146,7 @@ def stage_run(args, tmp):
     walls = [r["wall"] for r in runs]
     return {"command": C.shown(C.photoshell_command() + ["run", CASE, "--set", NU03]), "reference": REFERENCE,
             "runs": runs, "wall": C.summarize(walls), "factorization": fact,
-            "wall_in_factorizations": statistics.median(walls) / fact["first"]["median"],
+            "wall_in_factorizations": C.summarize(walls)["median"] / fact["first"]["median"],
             "reproducible": all(d == digests[0] for d in digests[1:]), "repeats": len(digests)}
 
 
