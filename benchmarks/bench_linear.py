@@ -58,7 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import RESULTS
+from benchmarks import RESULTS, shell_problem
 from studies import lab as C
 
 
@@ -161,19 +161,7 @@ def build_shell_problem(nodes: int, state_file: Path):
     import scipy.sparse as sp
     from scipy.sparse.linalg import eigsh
 
-    from photoshell_cli.case import load_case
-    from photoshell_cli.mesh.build import build_mesh
-    from photoshell_cli.output.reader import read_npz
-    from photoshell_cli.run import build_model
-    from photoshell_cli.shell.light import Schedule
-    from photoshell_cli.shell.problem import ShellProblem
-
-    case = load_case(str(C.ROOT / C.FLAT_NORMAL), [f"mesh.nodes={nodes}"])
-    X, T = build_mesh(case)
-    model = build_model(case, X, T)
-    problem = ShellProblem(model, Schedule.from_keyframes(case.data["light"]["keyframes"]))
-    z = read_npz(state_file, "the state")
-    u, t = z["u"], float(z["time"])
+    problem, X, u, t = shell_problem(C.ROOT / C.FLAT_NORMAL, [f"mesh.nodes={nodes}"], state_file)
     pattern = sp.csr_matrix(problem.pattern)
     n = pattern.shape[0]
     H0 = sp.csr_matrix((problem.evaluate(u, t, 2).hessian, pattern.indices, pattern.indptr), shape=(n, n))

@@ -63,7 +63,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks import RESULTS
+from benchmarks import RESULTS, shell_problem
 from studies import lab as C
 
 CASE = "cases/flat_normal.toml"
@@ -104,20 +104,9 @@ def factorize_worker(state, case, sets):
     """Child process: the model of ``case``, the Hessian at the state's ``u`` and ``time``;
     three fresh PARDISO solvers, each timed for its first factorisation (analysis + numeric),
     and three numeric refactorisations. Prints JSON."""
-    from photoshell_cli.case import load_case
-    from photoshell_cli.mesh.build import build_mesh
-    from photoshell_cli.output.reader import read_npz
-    from photoshell_cli.run import build_model
-    from photoshell_cli.shell.light import Schedule
-    from photoshell_cli.shell.problem import ShellProblem
     from photoshell_cli.solvers.linear import make_solver
 
-    c = load_case(case, sets)
-    X, T = build_mesh(c)
-    model = build_model(c, X, T)
-    problem = ShellProblem(model, Schedule.from_keyframes(c.data["light"]["keyframes"]))
-    z = read_npz(state, "the state")
-    u, t = z["u"], float(z["time"])
+    problem, _, u, t = shell_problem(case, sets, state)
     ev = problem.evaluate(u, t, 2)
     first, numeric = [], []
     for _ in range(3):
