@@ -107,6 +107,24 @@ def test_shifted_factorisation_of_an_indefinite_hessian():
     np.testing.assert_allclose(B @ x, np.ones(4), atol=1e-12)
 
 
+def test_smallest_pairs_are_the_hessians_on_a_shifted_factorisation():
+    """E = -a x^2/2 + x^4/4 + (y - t)^2/2 at x = 0: the Hessian is diag(-a, 1), so the smallest
+    eigenpairs are -a along x and 1 along y, found on a factorisation shifted to be definite."""
+    from toys import ShallowWell
+
+    from photoshell_cli.solvers.linear import Factor, make_solver
+    from photoshell_cli.solvers.newton import smallest_pairs
+    from photoshell_cli.solvers.spectrum import eigensolver_for
+
+    p = ShallowWell(0.1)
+    ev = p.evaluate(np.array([0.0, 0.5]), 0.5, 2)
+    f = Factor(make_solver("superlu", p.pattern), p.pattern)
+    vals, vecs = smallest_pairs(ev, f, eigensolver_for(p))
+    np.testing.assert_allclose(vals, [-0.1, 1.0], atol=1e-12)
+    np.testing.assert_allclose(np.abs(vecs), np.eye(2), atol=1e-12)
+    assert f.shift > 0.1   # the factorisation was made definite first
+
+
 def test_neutral_residual_removes_only_neutral_components():
     """A force eps along x at x = 0 of E = -a x^2/2 + x^4/4 + eps x + (y - t)^2/2 + y eps: with
     a = 1e-9 (against 1 along y) x is a neutral mode and only the y force remains; with a = 0.1
