@@ -1,4 +1,4 @@
-"""Does the code as it is now reproduce runs written by earlier code versions? (docs/provenance.md)
+"""Does the code as it is now reproduce runs written by earlier code versions? (docs/report/provenance.md)
 
 The docs pages were measured over many stops, each page on the code of its day
 (summary.json ``environment.source_digest``). This script reruns finished run
@@ -14,15 +14,15 @@ numbers a page took from it are the current code's numbers. Otherwise the report
 gives the number of differing values, the largest relative difference and the
 first place they differ.
 
-    python benchmarks/replay.py RUN_FOLDER [RUN_FOLDER ...]          # rerun each, compare
-    python benchmarks/replay.py A --against B                         # compare two finished folders
-    python benchmarks/replay.py --plan                                # the members of docs/provenance.md
-    python benchmarks/replay.py --plan --report                       # its page block from the results file
+    python -m benchmarks.replay RUN_FOLDER [RUN_FOLDER ...]          # rerun each, compare
+    python -m benchmarks.replay A --against B                         # compare two finished folders
+    python -m benchmarks.replay --plan                                # the members of docs/report/provenance.md
+    python -m benchmarks.replay --plan --report                       # its page block from the results file
 
 Each rerun is ``photoshell run FOLDER/case.toml -o WORKDIR/NAME_tTHREADS --overwrite -q``
 (``--nice``, default 10), so the folder's resolved case, with every key the
 earlier code knew and the current defaults for keys added since, is what runs.
-Results: ``benchmarks/results/replay.json`` with ``--plan`` (docs/provenance.md's data);
+Results: ``benchmarks/results/replay.json`` with ``--plan`` (docs/report/provenance.md's data);
 folders given alone write ``WORKDIR/replay.json`` instead (``--out`` for either).
 """
 
@@ -32,19 +32,18 @@ import argparse
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from benchmarks import RESULTS
+from studies import lab as C
 
 ROOT = C.ROOT
-OUT = C.RESULTS / "replay.json"
+OUT = RESULTS / "replay.json"
 WORK = ROOT / "results" / "replay"
-PAGE = C.DOCS / "provenance.md"
+PAGE = C.REPORT / "provenance.md"
 #: Counts of the work done, not of the path taken: when only these differ, the two runs visited the
 #: same states (to rounding) with more or fewer factorisations or iterations.
 EFFORT = {"factorizations", "newton_iterations", "shifted_iterations", "evaluations"}
@@ -155,24 +154,26 @@ def compare(old: Path, new: Path) -> dict:
     arrays = 0
     fa, fb = Path(old) / "state.npz", Path(new) / "state.npz"
     if fa.exists() and fb.exists():
-        with np.load(fa, allow_pickle=False) as za, np.load(fb, allow_pickle=False) as zb:
-            for k in sorted(set(za.files) | set(zb.files)):
-                if k not in za.files or k not in zb.files:
-                    out["diffs"].append((f"state.{k}", "<absent>" if k not in za.files else "array",
-                                         "<absent>" if k not in zb.files else "array", None, "discrete"))
-                    continue
-                x, y = za[k], zb[k]
-                if x.dtype.kind not in "fiub":
-                    continue
-                arrays += 1
-                out["values"] += x.size
-                if x.shape != y.shape:
-                    out["diffs"].append((f"state.{k}[shape]", list(x.shape), list(y.shape), None, "discrete"))
-                elif not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
-                    scale = max(float(np.max(np.abs(x))), float(np.max(np.abs(y))), 1e-300)
-                    out["diffs"].append((f"state.{k}", "array", "array",
-                                         float(np.max(np.abs(x.astype(float) - y.astype(float)))) / scale,
-                                         _category(f"state.{k}", None, None)))
+        from photoshell_cli.output.reader import read_npz
+
+        za, zb = read_npz(fa, "the state"), read_npz(fb, "the state")
+        for k in sorted(set(za) | set(zb)):
+            if k not in za or k not in zb:
+                out["diffs"].append((f"state.{k}", "<absent>" if k not in za else "array",
+                                     "<absent>" if k not in zb else "array", None, "discrete"))
+                continue
+            x, y = za[k], zb[k]
+            if x.dtype.kind not in "fiub":
+                continue
+            arrays += 1
+            out["values"] += x.size
+            if x.shape != y.shape:
+                out["diffs"].append((f"state.{k}[shape]", list(x.shape), list(y.shape), None, "discrete"))
+            elif not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
+                scale = max(float(np.max(np.abs(x))), float(np.max(np.abs(y))), 1e-300)
+                out["diffs"].append((f"state.{k}", "array", "array",
+                                     float(np.max(np.abs(x.astype(float) - y.astype(float)))) / scale,
+                                     _category(f"state.{k}", None, None)))
     diffs = out["diffs"]
     worst = {}  # the largest relative difference of each floating-point kind
     for d in diffs:
@@ -280,12 +281,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folders", nargs="*", type=Path, help="Finished run folders to rerun and compare.")
     ap.add_argument("--against", type=Path, help="Compare the one folder given with this one; run nothing.")
-    ap.add_argument("--plan", action="store_true", help="The members of docs/provenance.md (PLAN).")
+    ap.add_argument("--plan", action="store_true", help="The members of docs/report/provenance.md (PLAN).")
     ap.add_argument("--report", action="store_true", help="Run nothing: write the page block from --out.")
     ap.add_argument("--workdir", type=Path, default=WORK, help="Where the reruns go (default results/replay).")
     ap.add_argument("--out", type=Path, default=None,
                     help=f"The results (default: {C.rel(OUT)} with --plan or --report, which back "
-                         "docs/provenance.md; WORKDIR/replay.json for folders given alone)")
+                         "docs/report/provenance.md; WORKDIR/replay.json for folders given alone)")
     ap.add_argument("--page", type=Path, default=PAGE)
     ap.add_argument("--nice", type=int, default=10)
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",

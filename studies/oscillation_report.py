@@ -1,0 +1,672 @@
+"""The report half of studies/oscillation.py: what the scenes' runs show, drawn and written
+into docs/report/oscillation.md (between its ``oscillation:*`` markers), docs/report/img/oscillation_*.png and
+studies/results/oscillation.json. Nothing here runs photoshell."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from studies import lab as C
+
+IMG = C.REPORT / "img"
+PAGE = C.REPORT / "oscillation.md"
+RESULTS = C.RESULTS / "oscillation.json"
+SOURCE = "studies/oscillation.py"
+#: the strip's time runs, by the intensity held: 6 (below the fold) and the case's own 8
+STRIP_TIMES = ("strip_time_I6", "strip_time_I7", "strip_time", "strip_time_I10")
+
+
+def _run(path: Path):
+    from photoshell_cli.output.reader import Run
+
+    try:
+        return Run(path)
+    except Exception:  # noqa: BLE001 - a scene not run (yet): the page says so
+        return None
+
+
+def g(x, digits=4) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{digits}g}"
+
+
+def records(summary: dict, kind: str) -> list[dict]:
+    return [b for b in summary.get("bifurcations", []) if b.get("kind") == kind]
+
+
+def totals(summary: dict) -> dict:
+    st = summary.get("steps", [])
+    return {"status": summary.get("status"), "reason": summary.get("reason", ""), "steps": len(st),
+            "factorizations": int(sum(s.get("factorizations", 0) for s in st)),
+            "wall_time": summary.get("wall_time"), "cpu_time": summary.get("cpu_time"),
+            "digest": (summary.get("environment") or {}).get("source_digest")}
+
+
+# --------------------------------------------------------------------------- measure
+def time_run(run) -> dict:
+    """A kinetic run: its totals, snaps (with the buckle's side after each), limit cycles, and
+    the cost of its last period in factorisations."""
+    s = run.summary
+    out = totals(s)
+    t = run.series("time")
+    rc = run.series("raised_centroid")
+    out["series"] = {"time": t.tolist(), "x": rc[:, 0].tolist(), "z": rc[:, 2].tolist()}
+    snaps = []
+    for b in records(s, "snap"):
+        k = int(np.searchsorted(t, b["time"]))
+        after = rc[min(k, len(t) - 1), 2]
+        snaps.append({"time": b["time"], "how": b.get("how"), "jump": b.get("jump"),
+                      "side": "up" if after > 0 else "down"})
+    out["snaps"] = snaps
+    # the period from the snaps: the intervals between successive snaps to the same side (the
+    # first snap, the buckling in the dark, left out)
+    lit = snaps[1:]
+    same = [b["time"] - a["time"] for side in ("up", "down")
+            for a, b in zip([x for x in lit if x["side"] == side], [x for x in lit if x["side"] == side][1:])]
+    out["snap_periods"] = sorted(same)
+    if len(lit) >= 3:
+        a, b = lit[-3], lit[-1]
+        fact = run.series("factorizations")
+        inside = (t > a["time"]) & (t <= b["time"])
+        out["snap_period_cost"] = {"factorizations": int(np.nansum(fact[inside])), "steps": int(inside.sum()),
+                                   "from": float(a["time"]), "to": float(b["time"]),
+                                   "rejected": int(np.nansum(run.series("rejected_steps")[inside]))}
+    if lit:
+        # from the lamp's start to the first snap under it (the stretch a run at any resolution has)
+        fact = run.series("factorizations")
+        on = float(next((e["time"] for e in s.get("steps", []) if (e.get("intensity") or 0.0) > 0.0), t[0]))
+        inside = (t > on) & (t <= lit[0]["time"])
+        out["to_first_lit_snap"] = {"from": on, "to": float(lit[0]["time"]), "steps": int(inside.sum()),
+                                    "factorizations": int(np.nansum(fact[inside]))}
+    fact_all = run.series("factorizations")
+    on = float(next((e["time"] for e in s.get("steps", []) if (e.get("intensity") or 0.0) > 0.0), t[0]))
+    out["lamp_on"] = on
+    out["window"] = {"time": t.tolist(), "factorizations": np.nan_to_num(fact_all).tolist()}
+    out["cycles"] = records(s, "limit_cycle")
+    from photoshell_cli.sweep.collect import motion_of
+
+    out["motion"] = motion_of(s.get("steps", []))
+    if out["cycles"]:
+        c = out["cycles"][-1]
+        end = c.get("last_time", t[-1])
+        fact = run.series("factorizations")
+        inside = (t > end - c["period"]) & (t <= end)
+        out["period_cost"] = {"factorizations": int(np.nansum(fact[inside])), "steps": int(inside.sum()),
+                              "from": float(end - c["period"]), "to": float(end)}
+    last = s["steps"][-1] if s.get("steps") else {}
+    out["last"] = {k: last.get(k) for k in ("time", "intensity", "raised_centroid", "max_displacement",
+                                            "normal_tilt_toward_light_deg", "mean_m_dot_n")}
+    out["shade"] = shade_of(run)
+    return out
+
+
+def shade_of(run) -> dict | None:
+    """The shade over a run's written steps (its cell field ``lit``): the largest fraction of
+    the faces not fully lit, when, and at the last step."""
+    if "lit" not in run.field_names()["cell"]:
+        return None
+    fr = []
+    for w in run.written:
+        v = np.asarray(run.field("lit", w))
+        fr.append((w.entry["time"], float(np.mean(v < 1.0)), float(np.mean(1.0 - v))))
+    if not fr:
+        return None
+    worst = max(fr, key=lambda x: x[1])
+    return {"most_faces": worst[1], "at": worst[0], "last_faces": fr[-1][1], "last_light_taken": fr[-1][2]}
+
+
+def steady_run(run) -> dict:
+    s = run.summary
+    out = totals(s)
+    st = s.get("steps", [])
+    lit = [e for e in st if e.get("intensity", 0) > 0 and e.get("growth_rates")]
+    out["rates"] = [{"intensity": e["intensity"], "leading": e["growth_rates"][0]} for e in lit]
+    out["folds"] = records(s, "fold")
+    out["losses"] = [b for b in records(s, "loss_of_stability") if (b.get("intensity") or 0.0) > 0.0]
+    out["hopf"] = records(s, "hopf")
+    out["hopf_curve"] = records(s, "hopf_curve")
+    out["fold_curve"] = records(s, "fold_curve")
+    out["last_intensity"] = st[-1]["intensity"] if st else None
+    out["converged_rates"] = sum(1 for e in lit if e.get("growth_rates_converged", True))
+    out["lit_steps"] = len(lit)
+    return out
+
+
+def measure(scenes: dict, folder) -> dict:
+    res = {}
+    for name in scenes:
+        run = _run(folder(name))
+        if run is None:
+            res[name] = {"status": "not run"}
+            continue
+        kinetic = bool((run.summary.get("model") or {}).get("kinetics"))
+        res[name] = time_run(run) if kinetic else steady_run(run)
+        res[name]["kinetic"] = kinetic
+    return res
+
+
+#: the smooth shadow's widths compared (element sizes) on the strip's last lit steady state
+WIDTHS = (0.5, 1.0, 2.0, 4.0, 8.0)
+
+
+def width_study(folder) -> dict | None:
+    """On the last written lit state of the strip's steady path (psi = 65): how many faces lie
+    in the penumbra and how much light the shade takes, against the step's width."""
+    from photoshell_cli.kernels.shadow import smooth_visibility
+    from photoshell_cli.shell.light import light_direction
+
+    run = _run(folder("strip_steady"))
+    if run is None:
+        return None
+    lit = [w for w in run.written if w.entry.get("intensity", 0) > 0]
+    if not lit:
+        return None
+    w = lit[-1]
+    X, T = run.positions(w), run.triangles
+    h = float(np.median(np.sqrt(2.0 * 0.5 * np.linalg.norm(np.cross(X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]),
+                                                           axis=1))))
+    m = light_direction(w.entry["psi"], w.entry["theta"])
+    rows = []
+    for k in WIDTHS:
+        V = smooth_visibility(X, T, m, k * h)
+        rows.append({"width": k, "penumbra": int(len(V.penumbra)), "dark": int((V.v < 1e-12).sum()),
+                     "shaded": float((1.0 - V.v).mean())})
+    return {"intensity": w.entry["intensity"], "faces": int(len(T)), "edge": h, "rows": rows}
+
+
+# --------------------------------------------------------------------------- draw
+def figure(n=1, height=2.6, width=6.4):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, 0.6 + height * n), layout="constrained")
+    return fig, fig.subplots(n, 1, squeeze=False)[:, 0]
+
+
+def draw_strip(res: dict, folder) -> Path | None:
+    runs = [(k, res[k]) for k in STRIP_TIMES if res.get(k, {}).get("series")]
+    if not runs:
+        return None
+    fig, (ax1, ax2) = figure(2)
+    for name, r in runs:
+        s = r["series"]
+        label = f"I = {r['last']['intensity']:g}"
+        ax1.plot(s["time"], s["x"], label=label)
+        ax2.plot(s["time"], s["z"], label=label)
+        for sn in r["snaps"][1:]:
+            ax2.axvline(sn["time"], color="0.7", lw=0.6)
+    ax1.set_ylabel("raised centroid x")
+    ax2.set_ylabel("raised centroid z")
+    ax2.set_xlabel("time / tau")
+    ax1.legend(fontsize=8)
+    ax1.set_title("the buckled strip under a lamp at psi = 65 (grey: snaps)", fontsize=10)
+    out = IMG / "oscillation_strip.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def draw_profiles(res: dict, folder) -> Path | None:
+    """The strip's centre line (x, z) at moments of its last cycle (or its last steps)."""
+    r = res.get("strip_time", {})
+    if not r.get("series"):
+        return None
+    run = _run(folder("strip_time"))
+    t = np.array(r["series"]["time"])
+    written = run.written
+    tw = np.array([w.entry["time"] for w in written])
+    if r.get("cycles"):
+        c = r["cycles"][-1]
+        end = c.get("last_time", t[-1])
+        moments = np.linspace(end - c["period"], end, 7)[:-1]
+    else:
+        moments = np.linspace(max(t[-1] - 6.0, t[0]), t[-1], 6)
+    fig, (ax,) = figure(1, height=2.4)
+    X0 = run.positions(written[0])
+    mid = np.abs(X0[:, 1] - np.median(X0[:, 1])) < 0.3 * np.ptp(X0[:, 1]) / 2
+    cmap = __import__("matplotlib").colormaps["viridis"]
+    for j, m in enumerate(moments):
+        w = written[int(np.argmin(np.abs(tw - m)))]
+        X = run.positions(w)[mid]
+        order = np.argsort(X[:, 0])
+        ax.plot(X[order, 0], X[order, 2], ".", ms=2, color=cmap(j / max(len(moments) - 1, 1)),
+                label=f"t = {w.entry['time']:.2f}")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("z")
+    ax.legend(fontsize=6, ncol=3)
+    ax.set_title("centre line through " + ("one period" if r.get("cycles") else "the last steps")
+                 + " (lamp from the left, 25 deg above the horizon)", fontsize=9)
+    out = IMG / "oscillation_strip_profiles.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def draw_rates(res: dict) -> Path | None:
+    got = [(k, res[k]) for k in ("strip_steady_psi55", "strip_steady", "strip_steady_psi75")
+           if res.get(k, {}).get("rates")]
+    if not got:
+        return None
+    fig, (ax,) = figure(1)
+    for name, r in got:
+        psi = {"strip_steady_psi55": 55, "strip_steady": 65, "strip_steady_psi75": 75}[name]
+        I = [p["intensity"] for p in r["rates"]]
+        ax.plot(I, [p["leading"][0] for p in r["rates"]], "o-", ms=3, label=f"psi = {psi}")
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("intensity I")
+    ax.set_ylabel("leading growth rate (1/tau)")
+    ax.legend(fontsize=8)
+    ax.set_title("the lit strip's steady states, until they end", fontsize=10)
+    out = IMG / "oscillation_strip_rates.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def measure_grid(folder) -> dict:
+    """The time-run grid's members (a sweep's folders ``K_psi=P_intensity=I``)."""
+    out = {}
+    root = folder("swivel_grid")
+    for d in sorted(root.glob("*_psi=*_intensity=*")) if root.exists() else ():
+        run = _run(d)
+        if run is not None and run.summary.get("steps"):
+            out[d.name] = time_run(run)
+    return out
+
+
+def grid_points(res: dict) -> list[dict]:
+    out = []
+    for name, r in (res.get("swivel_grid") or {}).items():
+        psi = float(name.split("_psi=")[1].split("_")[0])
+        intensity = float(name.split("_intensity=")[1])
+        cyc = r.get("cycles") or []
+        complete = r.get("status") == "complete"
+        motion = r.get("motion") if complete else f"{r.get('status')} at t = {g((r.get('last') or {}).get('time'), 3)}"
+        out.append({"name": name, "psi": psi, "complete": complete, "motion": motion, "intensity": intensity, "status": r.get("status"),
+                    "cycle": bool(cyc and cyc[-1].get("settled")), "period": cyc[-1]["period"] if cyc else None,
+                    "amplitudes": cyc[-1].get("amplitudes") if cyc else None,
+                    "factorizations": r.get("factorizations"), "wall_time": r.get("wall_time"),
+                    "cpu_time": r.get("cpu_time"), "steps": r.get("steps")})
+    return sorted(out, key=lambda p: (p["psi"], p["intensity"]))
+
+
+def draw_boundary(res: dict) -> Path | None:
+    hc = (res.get("swivel_hopf") or {}).get("hopf_curve") or []
+    grid = grid_points(res)
+    if not hc and not grid:
+        return None
+    fig, (ax, ax2) = figure(2, height=2.4)
+    if hc:
+        c = hc[0]
+        ax.plot(c["parameter"], c["intensity"], "-", color="C3", label="Hopf curve (continued)")
+        ax2.plot(c["parameter"], c["frequency"], "-", color="C3")
+    styles = {"cycle": dict(marker="o", color="C0", label="time run: limit cycle"),
+              "oscillating": dict(marker="o", color="C0", mfc="none", label="time run: oscillating, not settled"),
+              "growing": dict(marker="^", color="C1", mfc="none", label="time run: growing"),
+              "decaying": dict(marker="x", color="0.3", label="time run: decaying to rest"),
+              "steady": dict(marker="x", color="0.3", label="time run: at rest")}
+    seen = set()
+    for p in grid:
+        st = dict(styles.get(p["motion"], dict(marker=".", color="0.7", label="not complete")))
+        if st["label"] in seen:
+            st.pop("label")
+        seen.add(st.get("label"))
+        ax.plot(p["psi"], p["intensity"], linestyle="none", ms=7, **st)
+    ax.set_ylabel("intensity I")
+    ax.legend(fontsize=7)
+    ax.set_title("pinned sheet, state coupling: where its steady state starts to oscillate", fontsize=10)
+    ax2.set_ylabel("omega tau at onset")
+    ax2.set_xlabel("psi (deg)")
+    out = IMG / "oscillation_boundary.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def strip_boundary(res: dict) -> dict:
+    """What scene 4 draws for the strip: its fold curve (the case's own run follows its fold in
+    psi), the folds and the loss the paths at psi = 55, 65, 75 found, and the time runs at psi =
+    65 with their motion."""
+    fc = (res.get("strip_steady") or {}).get("fold_curve") or []
+    ends = []
+    for name, psi in (("strip_steady_psi55", 55.0), ("strip_steady", 65.0), ("strip_steady_psi75", 75.0)):
+        r = res.get(name) or {}
+        if r.get("folds"):
+            ends.append({"psi": psi, "intensity": r["folds"][0]["intensity"], "what": "fold"})
+        elif r.get("losses"):
+            ends.append({"psi": psi, "intensity": r["losses"][0]["intensity"], "what": "mechanical loss"})
+    runs = []
+    for name in STRIP_TIMES:
+        r = res.get(name) or {}
+        if r.get("last"):
+            # a run that snapped under the lamp is snapping, whatever the detector has seen yet
+            snapped = len((r.get("snaps") or [])[1:])
+            runs.append({"psi": 65.0, "intensity": r["last"]["intensity"],
+                         "motion": f"snapping ({snapped} snaps)" if snapped else r.get("motion"),
+                         "status": r.get("status"), "factorizations": r.get("factorizations"),
+                         "wall_time": r.get("wall_time"), "time": r["last"].get("time")})
+    return {"curve": fc[0] if fc else None, "ends": ends, "runs": runs}
+
+
+def draw_strip_boundary(res: dict) -> Path | None:
+    b = strip_boundary(res)
+    if b["curve"] is None:
+        return None
+    c = b["curve"]
+    fig, (ax,) = figure(1, height=3.2)
+    ax.plot(c["parameter"], c["intensity"], "-", color="C3", label="fold curve (continued)")
+    for e in b["ends"]:
+        fold = e["what"] == "fold"
+        ax.plot(e["psi"], e["intensity"], linestyle="none", marker="s" if fold else "D", ms=7, mfc="none",
+                color="C2" if fold else "C4", label=f"path: {e['what']}")
+    styles = {"snapping": dict(marker="o", color="C0", label="time run: snapping to and fro"),
+              "steady": dict(marker="x", color="0.3", label="time run: at rest")}
+    for r in b["runs"]:
+        kind = "snapping" if str(r["motion"]).startswith("snapping") else r["motion"]
+        ax.plot(r["psi"], r["intensity"], linestyle="none", ms=8,
+                **styles.get(kind, dict(marker=".", color="0.6", label=f"time run: {r['motion']}")))
+    handles, labels = ax.get_legend_handles_labels()
+    keep = dict(zip(labels, handles))
+    ax.legend(keep.values(), keep.keys(), fontsize=7)
+    ax.set_xlabel("psi (deg)")
+    ax.set_ylabel("intensity I")
+    ax.set_title("buckled strip: where its lit steady states end (above: no steady state)", fontsize=10)
+    out = IMG / "oscillation_strip_boundary.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def render(res: dict, folder) -> dict:
+    """``photoshell render`` pictures: the strip coloured by its visibility at two moments of
+    its last cycle (or its last step), and a short movie; the cantilever and the sunflower at
+    their last step. Returns {name: (path, command)}."""
+    out = {}
+    jobs = []
+    r = res.get("strip_time", {})
+    if r.get("series"):
+        t = r["series"]["time"]
+        if r.get("cycles"):
+            c = r["cycles"][-1]
+            moments = [c["last_time"] - c["period"], c["last_time"] - 0.5 * c["period"]]
+        else:
+            moments = [t[-1]]
+        for k, m in enumerate(moments):
+            jobs.append((f"strip_lit_{k}", ["render", folder("strip_time"), "--time", f"{m:.6g}", "--field", "lit"],
+                         IMG / f"oscillation_strip_lit_{k}.png"))
+        jobs.append(("strip_movie", ["render", folder("strip_time"), "--movie", "--field", "lit", "--every", "20"],
+                     IMG / "oscillation_strip.gif"))
+    for name in ("cantilever", "sunflower"):
+        if res.get(name, {}).get("series"):
+            jobs.append((name, ["render", folder(name), "--field", "lit"], IMG / f"oscillation_{name}.png"))
+    for name, args, path in jobs:
+        wall, p = C.photoshell([*args, "-o", path])
+        if p.returncode == 0:
+            out[name] = (path, C.shown(["photoshell", *[C.rel(a) if isinstance(a, Path) else a for a in args],
+                                        "-o", C.rel(path)]))
+        else:
+            print(f"  render {name}: exit {p.returncode}: {(p.stderr.strip().splitlines() or ['?'])[-1]}")
+    return out
+
+
+# --------------------------------------------------------------------------- write
+def cmd(command, scene) -> str:
+    return f"`{command(scene)}`"
+
+
+def strip_block(res, command, made) -> str:
+    L = []
+    ws = res.get("width_study")
+    if ws:
+        L += [f"**The shadow's width** on the last lit steady state of the path below (I = {g(ws['intensity'])}, "
+              f"{ws['faces']} faces, edge {g(ws['edge'], 3)}):", "",
+              "| `light.shadow_width` (element sizes) | faces in the penumbra | fully dark | light the shade takes (mean 1 - v) |",
+              "|---|---|---|---|"]
+        L += [f"| {g(r['width'])} | {r['penumbra']} | {r['dark']} | {g(r['shaded'], 4)} |" for r in ws["rows"]]
+        L.append("")
+    for name in ("strip_steady_psi55", "strip_steady", "strip_steady_psi75"):
+        r = res.get(name, {})
+        psi = {"strip_steady_psi55": 55, "strip_steady": 65, "strip_steady_psi75": 75}[name]
+        if r.get("status") == "not run":
+            L.append(f"- psi = {psi}: not run.")
+            continue
+        lead = r["rates"][-1]["leading"] if r.get("rates") else None
+        if r.get("folds"):
+            end = "a fold at I = " + g(r["folds"][0].get("intensity"), 5)
+        elif r.get("losses"):
+            b = r["losses"][0]
+            end = (f"a {b.get('cause', '')} loss of stability at I = {g(b.get('intensity'), 5)}, then the path "
+                   f"crawled past it and the benchmark stopped it after {g(r.get('wall_time'), 3)} s "
+                   f"({r['status']}: {r.get('reason', '')})")
+        else:
+            end = f"{r['status']}: {r['reason'][:160]}" if r["status"] != "complete" else "complete"
+        hopf = "none" if not r.get("hopf") else ", ".join(f"I = {g(h.get('intensity'))} (omega tau "
+                                                          f"{g(h.get('frequency'))})" for h in r["hopf"])
+        L.append(f"- **psi = {psi}**: the steady states end at I = {g(r.get('last_intensity'), 5)} ({end}); "
+                 f"Hopf points on the way: {hopf}; the leading growth rate at the last steady state "
+                 f"{g(lead[0] if lead else None, 3)} {'+-' if lead and lead[1] else ''}"
+                 f"{g(abs(lead[1]), 3) + 'i' if lead and lead[1] else ''}; rates converged at "
+                 f"{r['converged_rates']} of {r['lit_steps']} lit steps; {r['steps']} steps, "
+                 f"{r['factorizations']} factorisations, {g(r['wall_time'], 3)} s. {cmd(command, name)}")
+    if made.get("rates"):
+        L += ["", "![leading growth rate against intensity](img/oscillation_strip_rates.png)"]
+    L += ["", "| run | status | steps | snaps (time: side after) | limit cycle | factorisations | wall (s) |",
+          "|---|---|---|---|---|---|---|"]
+    for name in STRIP_TIMES:
+        r = res.get(name, {})
+        if r.get("status") == "not run":
+            L.append(f"| {name} | not run | | | | | |")
+            continue
+        snaps = "; ".join(f"{g(s['time'], 4)}: {s['side']}" for s in r["snaps"][1:]) or "none"
+        cyc = r.get("cycles") or []
+        if cyc:
+            c = cyc[-1]
+            amp = c.get("amplitudes") or {}
+            main = amp.get(c.get("observable"), None)
+            cy = (f"period {g(c['period'], 4)} tau, {c['cycles']} cycles, {c.get('observable')} amplitude "
+                  f"{g(main, 3)}" + ("" if c.get("settled") else " (not settled)"))
+        else:
+            cy = "none"
+        L.append(f"| I = {g(r['last']['intensity'])} | {r['status']} | {r['steps']} | {snaps} | {cy} ({r['motion']}) | "
+                 f"{r['factorizations']} | {g(r['wall_time'], 3)} |")
+    L.append("")
+    L.append("Commands: " + "; ".join(cmd(command, n) for n in STRIP_TIMES) + ".")
+    r = res.get("strip_time", {})
+    if r.get("snap_periods"):
+        sp = r["snap_periods"]
+        L += ["", f"**The period from the snaps** (I = 8): successive snaps to the same side are "
+                  f"{', '.join(g(x, 4) for x in sp)} tau apart."]
+    rows = []
+    for name in STRIP_TIMES:
+        q = res.get(name) or {}
+        lit = (q.get("snaps") or [])[1:]
+        if len(lit) < 2 or not q.get("series"):
+            continue
+        t, z, x = (np.asarray(q["series"][k]) for k in ("time", "z", "x"))
+        after = t >= lit[0]["time"]
+        half = np.diff([sn["time"] for sn in lit])
+        rows.append((q["last"]["intensity"], q.get("snap_periods") or [], half, float(np.ptp(z[after])),
+                     float(np.ptp(x[after])), len(lit)))
+    if rows:
+        L += ["", "**Period and amplitude against the intensity** (psi = 65; after the first snap under the "
+                  "lamp; the amplitude is the range of the raised centroid's height z, the drift its range in x):", "",
+              "| I | snaps | period (same side to same side, tau) | half periods (snap to snap, tau) | amplitude in z | drift in x |",
+              "|---|---|---|---|---|---|"]
+        for inten, per, half, az, ax_, n in sorted(rows):
+            L.append(f"| {g(inten)} | {n} | {', '.join(g(v, 4) for v in per) or '-'} | "
+                     f"{', '.join(g(v, 3) for v in half)} | {g(az, 3)} | {g(ax_, 3)} |")
+    for name, nodes in (("strip_time", 600), ("strip_period_3000", 3000)):
+        q = res.get(name) or {}
+        pc = q.get("period_cost") or q.get("snap_period_cost")
+        if pc:
+            L += ["", f"**One period's cost** (I = 8, {nodes} vertices, measured in the run, t = {g(pc['from'])} to "
+                      f"{g(pc['to'])}): {pc['factorizations']} factorisations of its own Jacobian over {pc['steps']} "
+                      "time steps" + (f", {pc['rejected']} steps rejected by the error control and tried again smaller"
+                                      if pc.get("rejected") is not None else "")
+                  + (f"; the run {q['status']}, {q['steps']} steps, {q['factorizations']} factorisations, "
+                     f"{g(q['wall_time'], 3)} s wall, {g(q['cpu_time'], 3)} s CPU. {cmd(command, name)}"
+                     if name != "strip_time" else ".")]
+        elif name != "strip_time" and q.get("status") not in (None, "not run"):
+            a, b = q.get("to_first_lit_snap"), r.get("to_first_lit_snap")
+            if a is None and q.get("window") and r.get("window"):
+                # no snap yet: the same stretch of both, from the lamp's start to where this run stopped
+                end = float(q["window"]["time"][-1])
+                def within(w, lo=q["lamp_on"], hi=end):
+                    tt, ff = np.asarray(w["time"]), np.asarray(w["factorizations"])
+                    inside = (tt > lo) & (tt <= hi)
+                    return {"from": lo, "to": hi, "steps": int(inside.sum()), "factorizations": int(ff[inside].sum())}
+                a, b = within(q["window"]), within(r["window"])
+            L += ["", f"**At {nodes} vertices** the run was stopped before a period "
+                      f"({q['status']} at t = {g((q.get('last') or {}).get('time'), 4)}; {q['steps']} steps, "
+                      f"{q['factorizations']} factorisations, {g(q['wall_time'], 3)} s wall, {g(q['cpu_time'], 3)} s CPU). "
+                      f"{cmd(command, name)}"]
+            if a and b and b["factorizations"]:
+                ratio = a["factorizations"] / b["factorizations"]
+                per = (q.get("cpu_time") or math.nan) / max(q["factorizations"], 1)
+                pc6 = r.get("period_cost") or r.get("snap_period_cost")
+                L += ["", f"From the first lit step (t = {g(a['from'])}) to t = {g(a['to'], 4)}: "
+                          f"{a['factorizations']} factorisations over {a['steps']} steps, against "
+                          f"{b['factorizations']} over {b['steps']} steps at 600 vertices over "
+                          f"t = {g(b['from'])} to {g(b['to'], 4)}: {g(ratio, 3)} times as many."
+                      + (f" At that ratio one period at {nodes} vertices is an estimated {g(ratio * pc6['factorizations'], 2)} "
+                         f"factorisations, about {g(ratio * pc6['factorizations'] * per / 3600, 2)} hours of one core "
+                         f"of this machine at the run's {g(per, 2)} CPU s a factorisation (an estimate from the early "
+                         f"lit stretch, not measured to the end; on the code of these runs, before GMRES took the "
+                         f"shade's part: benchmarks/low_rank.py)."
+                         if pc6 else "")]
+    for key, alt in (("strip", "raised centroid against time"), ("profiles", "centre line through a period")):
+        if made.get(key):
+            L += ["", f"![{alt}](img/{made[key].name})"]
+    pics = made.get("render", {})
+    shown = [k for k in ("strip_lit_0", "strip_lit_1", "strip_movie") if k in pics]
+    if shown:
+        L += ["", "The strip coloured by each face's visibility `lit` (`photoshell render`; "
+                  + "; ".join(f"`{pics[k][1]}`" for k in shown) + "):", ""]
+        L += [f"![{k}](img/{pics[k][0].name})" for k in shown]
+    return "\n".join(L)
+
+
+def one_block(res, command, name, what, pics=None) -> str:
+    r = res.get(name, {})
+    if r.get("status") == "not run":
+        return f"Not run yet: {cmd(command, name)}."
+    cyc = r.get("cycles") or []
+    la = r.get("last", {})
+    L = [f"- status {r['status']}, {r['steps']} steps to t = {g(la.get('time'))}, {r['factorizations']} "
+         f"factorisations, {g(r['wall_time'], 3)} s wall, {g(r['cpu_time'], 3)} s CPU. {cmd(command, name)}",
+         f"- snaps: {len(r['snaps'])} " + ("(" + "; ".join(f"t = {g(s['time'])}" for s in r["snaps"]) + ")"
+                                           if r["snaps"] else ""),
+         f"- limit cycle: " + ("none detected" if not cyc else "; ".join(
+             f"period {g(c['period'])} tau after {c['cycles']} cycles ({'settled' if c.get('settled') else 'not settled'})"
+             for c in cyc)),
+         (f"- the shade (faces not fully lit): at most {g(100 * r['shade']['most_faces'], 3)} % of the faces "
+          f"(t = {g(r['shade']['at'], 3)}), {g(100 * r['shade']['last_faces'], 3)} % at the last step"
+          if r.get("shade") else "- the shade: not written"),
+         f"- the motion at the end: {r.get('motion')}",
+         f"- last step: raised centroid {', '.join(g(x, 3) for x in (la.get('raised_centroid') or []))}; "
+         f"tilt toward the lamp {g(la.get('normal_tilt_toward_light_deg'), 3)} deg; mean m.n "
+         f"{g(la.get('mean_m_dot_n'), 3)}"]
+    if what:
+        L.append(f"- {what}")
+    if pics and name in pics:
+        L += ["", f"![{name} at its last step](img/{pics[name][0].name})", "", f"`{pics[name][1]}`"]
+    return "\n".join(L)
+
+
+def strip_boundary_block(res, command, made) -> str:
+    b = strip_boundary(res)
+    c = b["curve"]
+    r = res.get("strip_steady") or {}
+    if c is None:
+        return (f"No fold curve: the strip's steady run is {r.get('status', 'not run')} "
+                f"({(r.get('reason') or '')[:200]}). {cmd(command, 'strip_steady')}")
+    p, inten = c["parameter"], c["intensity"]
+    L = [f"The fold of the path at psi = 65 followed in psi: {len(p)} points over [{g(min(p))}, {g(max(p))}], "
+         f"{c['total_factorizations']} factorisations, {g(c['wall_time'], 3)} s ({c['stop']}). The same run's path "
+         f"to its fold: {r.get('factorizations')} factorisations, {g(r.get('wall_time'), 3)} s in all. "
+         f"{cmd(command, 'strip_steady')}", "",
+         "| psi | I at the fold | iterations | factorisations | the state's residual |", "|---|---|---|---|---|"]
+    step = max(1, len(p) // 10)
+    for k in [*range(0, len(p), step), *([len(p) - 1] if (len(p) - 1) % step else [])]:
+        L.append(f"| {g(p[k])} | {g(inten[k], 5)} | {c['iterations'][k]} | {c['factorizations'][k]} | "
+                 f"{g(c['state_residual'][k], 2)} |")
+    if b["ends"]:
+        L += ["", "Where the paths at fixed psi ended (scene 1), against the curve at the same psi:", ""]
+        for e in b["ends"]:
+            at = float(np.interp(e["psi"], p, inten)) if min(p) <= e["psi"] <= max(p) else None
+            L.append(f"- psi = {g(e['psi'])}: {e['what']} at I = {g(e['intensity'], 5)}; the curve: "
+                     + ("outside its range" if at is None else f"I = {g(at, 5)} ({g(100 * (at - e['intensity']) / e['intensity'], 2)} %)"))
+    if b["runs"]:
+        tot = sum(x["factorizations"] or 0 for x in b["runs"])
+        L += ["", "The time runs at psi = 65 (scene 1): " + "; ".join(
+            f"I = {g(x['intensity'])}: {x['motion']} ({x['status']} at t = {g(x['time'], 4)})" for x in b["runs"])
+            + f"; {tot} factorisations between them."]
+    if made.get("strip_boundary"):
+        L += ["", "![the strip's oscillation boundary](img/oscillation_strip_boundary.png)"]
+    return "\n".join(L)
+
+
+def boundary_block(res, command, made, grid_commands) -> str:
+    hc = (res.get("swivel_hopf") or {}).get("hopf_curve") or []
+    grid = grid_points(res)
+    L = []
+    h = res.get("swivel_hopf", {})
+    if hc:
+        c = hc[0]
+        L += [f"The Hopf point of the path (psi = 60) followed in psi over [{g(min(c['parameter']))}, "
+              f"{g(max(c['parameter']))}]: {len(c['parameter'])} points, {c['total_factorizations']} real and "
+              f"{c['total_complex_factorizations']} complex factorisations, {g(c['wall_time'], 3)} s ({c['stop']}). "
+              f"{cmd(command, 'swivel_hopf')}", "",
+              "| psi | I at onset | omega tau |", "|---|---|---|"]
+        for k in range(0, len(c["parameter"]), max(1, len(c["parameter"]) // 8)):
+            L.append(f"| {g(c['parameter'][k])} | {g(c['intensity'][k], 5)} | {g(c['frequency'][k], 4)} |")
+        L.append(f"| {g(c['parameter'][-1])} | {g(c['intensity'][-1], 5)} | {g(c['frequency'][-1], 4)} |")
+    elif h.get("status") not in (None, "not run"):
+        L.append(f"The swivel's path: {h['status']} ({h.get('reason', '')[:200]}); no Hopf curve.")
+    if grid:
+        L += ["", "| psi | I held | the motion at the end | limit cycle (period, tau) | steps | factorisations | wall (s) |",
+              "|---|---|---|---|---|---|---|"]
+        for p in grid:
+            L.append(f"| {g(p['psi'])} | {g(p['intensity'])} | {p['motion']} | "
+                     f"{'yes, ' + g(p['period']) if p['cycle'] else 'no'} | "
+                     f"{p['steps']} | {p['factorizations']} | {g(p['wall_time'], 3)} |")
+        tot_f = sum(p["factorizations"] or 0 for p in grid)
+        tot_w = sum(p["wall_time"] or 0 for p in grid)
+        L += ["", f"**Cost.** The {len(grid)} time runs of the grid: {tot_f} factorisations, {g(tot_w, 3)} s wall. "
+                  + (f"The Hopf curve: {hc[0]['total_factorizations'] + hc[0]['total_complex_factorizations']} "
+                     f"factorisations (real and complex), {g(hc[0]['wall_time'], 3)} s, plus the path to its first point "
+                     f"({h['factorizations']} factorisations, {g(h['wall_time'], 3)} s in all)." if hc else ""),
+              "Commands of the grid: " + "; ".join(f"`{c}`" for c in grid_commands) + "."]
+    if made.get("boundary"):
+        L += ["", "![the oscillation boundary](img/oscillation_boundary.png)"]
+    return "\n".join(L)
+
+
+def report(scenes: dict, folder, command, grid_commands=()) -> None:
+    res = measure(scenes, folder)
+    res["swivel_grid"] = measure_grid(folder)
+    res["width_study"] = width_study(folder)
+    made = {}
+    try:
+        made = {k: v for k, v in (("strip", draw_strip(res, folder)), ("profiles", draw_profiles(res, folder)),
+                                  ("rates", draw_rates(res)), ("boundary", draw_boundary(res)),
+                                  ("strip_boundary", draw_strip_boundary(res))) if v is not None}
+    except ImportError:
+        pass
+    made["render"] = render(res, folder)
+    machine = C.machine_info()
+    def plain(v):
+        return {kk: vv for kk, vv in v.items() if kk not in ("series", "window")} if isinstance(v, dict) else v
+
+    C.save(RESULTS, C.record("oscillation") | {"results": {
+        k: ({m: plain(x) for m, x in v.items()} if k == "swivel_grid" else plain(v)) for k, v in res.items()}})
+    digests = sorted({v.get("digest") for v in [*res.values(), *res["swivel_grid"].values()]
+                      if isinstance(v, dict) and v.get("digest")})
+    C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)
+    C.splice(PAGE, "oscillation:cantilever", one_block(res, command, "cantilever", "", made["render"]), SOURCE)
+    C.splice(PAGE, "oscillation:sunflower", one_block(res, command, "sunflower", "", made["render"]), SOURCE)
+    C.splice(PAGE, "oscillation:strip_boundary", strip_boundary_block(res, command, made), SOURCE)
+    C.splice(PAGE, "oscillation:boundary", boundary_block(res, command, made, grid_commands), SOURCE)
+    C.splice(PAGE, "oscillation:machine",
+             f"Measured by `python -m studies.oscillation` on {C.machine_line(machine)}, every run at `nice -n 10` on a "
+             f"shared machine (wall times are loaded; CPU times are in studies/results/oscillation.json); "
+             f"source digest{'s' if len(digests) > 1 else ''} {', '.join(d[:12] for d in digests) or '-'}.", SOURCE)
