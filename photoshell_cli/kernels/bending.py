@@ -248,6 +248,38 @@ def curvature_gradient(x, nt, dnt, dnf, P, K0, Im, c1, c2, Ht, T, w, trT, J, g, 
 
 
 @jit
+def spontaneous_curvature_derivative(Ht, T, trT, J, s, dK, c1, c2, n, frozen, dg):
+    """``dg`` (n,): the derivative of the gradient ``g`` of :func:`curvature_gradient` (left
+    in ``Ht``, ``T``, ``trT``, ``J`` by a call with light) by the element's unit spontaneous
+    curvature ``K0`` along ``dK`` (2, 2), at the unknowns held (a mixed second derivative,
+    for the adjoint of a design; docs/derivation.md "Bending").
+
+    ``K0`` enters twice: ``Ht = P (b - bbar) + s K0`` moves by ``s dK`` and the basis
+    ``T_3 = dHt/ds = K0`` by ``dK``; ``J = dz/dx`` does not move. So the weights move by
+    ``dw_m = 2 c1 tr(s dK) tr(T_m) + 2 c2 (s dK) : T_m^T``, and ``w_3`` also by
+    ``2 c1 tr(Ht) tr(dK) + 2 c2 Ht : dK^T``; ``dg = sum_m dw_m J_m`` over ``m < 4`` (``m < 3``
+    when ``frozen``: the state coupling's force, which has no ``w_3 J_3``). Exact: ``g`` is
+    affine in ``w`` and ``w`` is bilinear in ``(Ht, T)``."""
+    d00 = s * dK[0, 0]
+    d01 = s * dK[0, 1]
+    d10 = s * dK[1, 0]
+    d11 = s * dK[1, 1]
+    trd = d00 + d11
+    nr = 3 if frozen else 4
+    for c in range(n):
+        dg[c] = 0.0
+    for m in range(nr):
+        dw = 2.0 * c1 * trd * trT[m] + 2.0 * c2 * (d00 * T[m, 0, 0] + d01 * T[m, 1, 0] + d10 * T[m, 0, 1]
+                                                   + d11 * T[m, 1, 1])
+        if m == 3:
+            trH = Ht[0, 0] + Ht[1, 1]
+            dw += 2.0 * c1 * trH * (dK[0, 0] + dK[1, 1]) + 2.0 * c2 * (
+                Ht[0, 0] * dK[0, 0] + Ht[0, 1] * dK[1, 0] + Ht[1, 0] * dK[0, 1] + Ht[1, 1] * dK[1, 1])
+        for c in range(n):
+            dg[c] += dw * J[m, c]
+
+
+@jit
 def curvature_hessian(x, dnt, c1, c2, T, trT, w, J, Q, QJ, nz, H, n, adjoint, frozen):
     """The second derivatives shared by both schemes, over ``n`` element unknowns:
     ``H = J^T Q J`` plus the cross terms between the edge vectors and the edge normals

@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._numba import jit
-from ..kernels.bending import bending_element, bending_work
+from ..kernels.bending import bending_element, bending_work, spontaneous_curvature_derivative
 from ..kernels.midedge_angle import ANGLE0, N_ELEMENT, angle_element, angle_work
 from ..kernels.stretching import stretch_element
 
@@ -456,6 +456,54 @@ def face_gradients(X, U, theta, stencil, rest, mat, bbar, Im, pat, faces, dofs, 
                 result[j, s] = out.gradient[d]
                 out.gradient[d] = 0.0
                 out.force_scale[d] = 0.0
+
+
+@jit
+def face_spontaneous_derivatives(X, U, theta, stencil, rest, mat, bbar, Im, pat, frozen, dK, result):
+    """The derivative of each face's bending gradient by its unit spontaneous curvature
+    ``K0`` (``rest.K0``, as the light scales it) along ``dK[f, k]`` (F, k, 2, 2), at the
+    state held, into ``result[f, k]`` (F, k, m) over the face's element unknowns (m = 18, or
+    21 with the edge angles ``theta``; ``-1`` slots of the stencil hold nothing useful), times
+    its ``bend_coef`` (:func:`~..kernels.bending.spontaneous_curvature_derivative`). ``Im``
+    must be a light (without one ``K0`` does not enter the energy); ``frozen``: of the state
+    coupling's force. Serial, every face."""
+    wk, x, du1, du2, g9, H9, g18, H18, awk, th3, g21, H21, dof = _face_workspace()
+    dg = np.zeros(N_ELEMENT)
+    first_angle = 0
+    if theta is not None:
+        first_angle = pat.indptr.shape[0] - 1 - theta.shape[0]
+    for f in range(stencil.shape[0]):
+        for s in range(6):
+            v = stencil[f, s]
+            if v >= 0:
+                for i in range(3):
+                    x[s, i] = X[v, i] + U[v, i]
+        if theta is not None:
+            for k in range(3):
+                th3[k] = theta[pat.edge[f, k] - first_angle]
+            if bbar is not None:
+                angle_element(x, th3, pat.edge_sign[f], rest.interior[f], rest.P[f], bbar[f], rest.K0[f],
+                              mat.lame, mat.bending, Im, 1, g21, H21, awk, frozen)
+            else:
+                angle_element(x, th3, pat.edge_sign[f], rest.interior[f], rest.P[f], None, rest.K0[f],
+                              mat.lame, mat.bending, Im, 1, g21, H21, awk, frozen)
+            n = N_ELEMENT
+            Ht, T, trT, J, nf = awk.Ht, awk.T, awk.trT, awk.J, awk.nf
+        else:
+            if bbar is not None:
+                bending_element(x, rest.interior[f], rest.P[f], bbar[f], rest.K0[f], mat.lame, mat.bending, Im,
+                                1, g18, H18, wk, frozen)
+            else:
+                bending_element(x, rest.interior[f], rest.P[f], None, rest.K0[f], mat.lame, mat.bending, Im,
+                                1, g18, H18, wk, frozen)
+            n = ANGLE0
+            Ht, T, trT, J, nf = wk.Ht, wk.T, wk.trT, wk.J, wk.nf
+        s_f = Im[0] * nf[0] + Im[1] * nf[1] + Im[2] * nf[2]
+        coef = rest.bend_coef[f]
+        for k in range(dK.shape[1]):
+            spontaneous_curvature_derivative(Ht, T, trT, J, s_f, dK[f, k], mat.lame, mat.bending, n, frozen, dg)
+            for c in range(n):
+                result[f, k, c] = coef * dg[c]
 
 
 def assemble(X, U, stencil, rest, mat, bbar, Im, pat, order, out, threads: int = 1,

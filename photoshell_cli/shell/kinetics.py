@@ -155,6 +155,9 @@ class KineticShellProblem:
             raise ValueError(f"tau must be > 0, got {tau!r}")
         if shadows not in SHADOW_MODES:
             raise ValueError(f"shadows must be one of {SHADOW_MODES}, not {shadows!r}")
+        if getattr(schedule, "weight", None) is not None:
+            raise ValueError("a masked schedule (Schedule.weight) is static only: the kinetic "
+                             "steps set the light's weight themselves")
         self.model, self.schedule = model, schedule
         self.tau, self.law, self.shadows = float(tau), law, shadows
         #: the smooth shade every step evaluates at its own state (None: lagged or none)

@@ -61,12 +61,14 @@ DARK = Light(0.0, np.array([0.0, 0.0, -1.0]))
 
 @dataclass(frozen=True)
 class Schedule:
-    """Keyframes of the light; angles in degrees."""
+    """Keyframes of the light; angles in degrees. ``weight`` (F,) (optional): a projector's
+    mask, each face lit by ``I w_f`` (``0 <= w_f <= 1``) at every time; None costs nothing."""
 
     times: np.ndarray
     intensity: np.ndarray
     psi: np.ndarray
     theta: np.ndarray
+    weight: np.ndarray | None = None
 
     @classmethod
     def from_keyframes(cls, keyframes):
@@ -97,7 +99,15 @@ class Schedule:
         )
 
     def light(self, t: float) -> Light:
-        return Light.of(*self.at(t))
+        light = Light.of(*self.at(t))
+        return light if self.weight is None else light._replace(weight=self.weight)
+
+    def masked(self, weight) -> "Schedule":
+        """This schedule with the mask ``weight`` (F,) (None: none)."""
+        import dataclasses
+
+        w = None if weight is None else np.asarray(weight, dtype=float)
+        return dataclasses.replace(self, weight=w)
 
     def _segment(self, t: float, ahead: bool) -> int | None:
         """Index ``k`` of the segment ``[times[k], times[k+1]]`` holding ``t`` (the one

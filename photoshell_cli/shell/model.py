@@ -57,6 +57,25 @@ def unit_spontaneous_curvature(E1, E2, P, director):
     return np.einsum("fij,fjk->fik", P, M)
 
 
+def unit_spontaneous_curvature_derivative(E1, E2, P, director):
+    """``dK0/dphi`` per face (F, 2, 2): the derivative of :func:`unit_spontaneous_curvature`
+    as each face's director turns by ``phi`` about the reference normal ``n``.
+
+    ``d' = n x d = dperp`` and ``dperp' = n x dperp = -d``, so ``kappa0' = d dperp + dperp d
+    - 1/2 (-d dperp - dperp d) = 3/2 (d dperp + dperp d)`` and
+    ``dK0/dphi = 3/2 abar^-1 ([E_i . d][E_j . dperp] + [E_i . dperp][E_j . d])``."""
+    normal = np.cross(E1, E2)
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    d = director - np.sum(director * normal, axis=1)[:, None] * normal
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    dperp = np.cross(normal, d)
+    E = np.stack([E1, E2], axis=1)  # (F, 2, 3)
+    Ed = np.einsum("fik,fk->fi", E, d)
+    Ep = np.einsum("fik,fk->fi", E, dperp)
+    M = 1.5 * (np.einsum("fi,fj->fij", Ed, Ep) + np.einsum("fi,fj->fij", Ep, Ed))
+    return np.einsum("fij,fjk->fik", P, M)
+
+
 def _photo_factor(m_dot_n: np.ndarray, light: Light) -> np.ndarray:
     c = light.intensity * m_dot_n
     if light.weight is not None:
@@ -146,6 +165,21 @@ class ShellModel:
         h = float(np.median(np.sqrt(det_abar)) ** 0.5)  # typical edge length
         set_(self, "bbar", None if np.max(np.abs(B), initial=0.0) <= FLAT_REFERENCE_TOLERANCE * h
              else _frozen(B))
+
+    def with_director(self, director) -> "ShellModel":
+        """This model with another ``director`` (F, 3) (None: isotropic): only ``K0`` is
+        computed again; the mesh, the pattern and the colouring are shared (a design's
+        iterates change the director and nothing else)."""
+        new = object.__new__(ShellModel)
+        for name in self.__slots__:
+            if name != "__dict__":
+                object.__setattr__(new, name, getattr(self, name))
+        director = None if director is None else _frozen(np.asarray(director, dtype=np.float64))
+        rest = self.rest
+        K0 = _frozen(unit_spontaneous_curvature(rest.E1, rest.E2, rest.P, director))
+        object.__setattr__(new, "director", director)
+        object.__setattr__(new, "rest", rest._replace(K0=K0))
+        return new
 
     def __setattr__(self, name, value):
         raise AttributeError(f"ShellModel is immutable (tried to set {name!r})")
@@ -347,6 +381,54 @@ class ShellModel:
             parts={"stretching": Es, "bending": Eb, "springs": Ek},
         )
 
+    def element_dofs(self, faces=None) -> np.ndarray:
+        """The unknowns of each face's bending element (k, 18), or (k, 21) with the edge
+        angles of mid-edge angle bending, in the kernels' order (stencil slot by slot, three
+        coordinates each, then the angles); -1 where a slot is empty or clamped. ``faces``:
+        all (None) or those listed."""
+        pat = self.pattern
+        stencil = self.stencil if faces is None else self.stencil[np.asarray(faces, dtype=np.int64)]
+        fv = np.where(stencil >= 0, pat.free[np.maximum(stencil, 0)], -1)
+        dofs = np.where(fv[:, :, None] >= 0, 3 * fv[:, :, None] + np.arange(3), -1).reshape(len(stencil), -1)
+        if len(pat.edge):
+            dofs = np.concatenate([dofs, pat.edge if faces is None else pat.edge[faces]], axis=1)
+        return np.ascontiguousarray(dofs)
+
+    def spontaneous_force(self, u_free: np.ndarray, light: Light, directions, *, frozen: bool = False,
+                          boundary=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(values, dofs)``: the derivative of the force (the gradient; the state coupling's
+        force with ``frozen``) at the state ``u_free`` by each face's unit spontaneous
+        curvature ``K0`` along ``directions`` (F, k, 2, 2) (k directions per face), the state
+        and the light held. ``values`` (F, k, m) on the face's element unknowns ``dofs`` (F, m)
+        (:meth:`element_dofs`; -1: none). ``K0`` is the model's as ``light`` scales it (its
+        per-face ``weight``); a kinetic step's ``offset`` is refused (it folds ``K0`` into
+        the reference curvature too).
+
+        Only the bending of a face depends on its ``K0``, so a column is the face's own: one
+        pass of the bending kernels, exact
+        (:func:`~photoshell_cli.kernels.bending.spontaneous_curvature_derivative`). No light:
+        ``K0`` does not enter, every value is 0."""
+        if light.offset is not None:
+            raise ValueError("spontaneous_force takes a static light (no offset)")
+        dK = np.ascontiguousarray(directions, dtype=np.float64)
+        F = len(self.triangles)
+        if dK.ndim != 4 or dK.shape[0] != F or dK.shape[2:] != (2, 2):
+            raise ValueError(f"directions must be (F, k, 2, 2) with F = {F}, got {dK.shape}")
+        dofs = self.element_dofs()
+        values = np.zeros((F, dK.shape[1], dofs.shape[1]))
+        Im = light.vector
+        if Im is None or dK.shape[1] == 0:
+            return values, dofs
+        rest, bbar = self._photo_rest(light)
+        U = self.displacement(u_free, boundary)
+        theta = self.edge_angles(u_free)
+        if theta is not None:
+            theta = np.ascontiguousarray(theta, dtype=np.float64)
+        assembly.face_spontaneous_derivatives(self.vertices, U, theta, self.stencil, rest, self.material, bbar,
+                                              np.ascontiguousarray(Im, dtype=np.float64), self.pattern,
+                                              bool(frozen), dK, values)
+        return values, dofs
+
     def photo_force(self, u_free: np.ndarray, faces, boundary=None):
         """``dF/dc_f`` for the ``faces`` (a sparse (n, len(faces)) CSC matrix): the force's
         derivative by each face's photo-curvature factor ``c_f`` (its spontaneous curvature
@@ -363,12 +445,7 @@ class ShellModel:
         if not len(faces):
             return sp.csc_matrix((n, 0))
         pat = self.pattern
-        stencil = self.stencil[faces]
-        fv = np.where(stencil >= 0, pat.free[np.maximum(stencil, 0)], -1)
-        dofs = np.where(fv[:, :, None] >= 0, 3 * fv[:, :, None] + np.arange(3), -1).reshape(len(faces), -1)
-        if len(pat.edge):
-            dofs = np.concatenate([dofs, pat.edge[faces]], axis=1)
-        dofs = np.ascontiguousarray(dofs)
+        dofs = self.element_dofs(faces)
         U = self.displacement(u_free, boundary)
         theta = self.edge_angles(u_free)
         if theta is not None:

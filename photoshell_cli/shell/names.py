@@ -25,3 +25,6 @@ DEFAULT_SHADOW_WIDTH = 2.0
 #: ``light.kinetics.law`` (shell/kinetics.py): photo-stationary relaxation, or the paper's pure
 #: accumulation.
 KINETIC_LAWS = ("relax", "accumulate")
+#: The design variables, per face (shell/design.py): the director's angle in the sheet's plane,
+#: and the light's weight (a projector's mask ``I w``, ``0 <= w <= 1``).
+DESIGN_VARIABLES = ("director", "weight")

@@ -28,6 +28,19 @@ A :class:`Problem` provides
                       minimum (the problem knows a lower bound of its energy);
 ``improve(u, t)``     a cheap better start before Newton (or ``u`` itself).
 
+A :class:`DesignProblem` is a problem at ``m`` parameters ``p`` (a design's variables), for
+the adjoint gradient (:mod:`.adjoint`); besides the above it provides
+
+``parameters``        (m,) the values ``p`` it is at;
+``parameter_jacobian_T(u, t, lam)``  ``F_p^T lam`` (m,): the mixed derivative of the gradient
+                      (of the residual, for a non-potential problem) by the parameters at
+                      fixed ``u``, applied to ``lam`` (n,) so that ``F_p`` (n, m) is never formed;
+``parameter_jacobian(u, t, dp)``  ``F_p dp`` (n,): the same derivative along ``dp`` (m,)
+                      (a forward sensitivity, and a check of the above).
+
+A problem whose equilibria are no energy's minima says so with ``potential = False``: its
+"Hessian" is the Jacobian ``J = dF/du``, not symmetric, and the adjoint solves with ``J^T``.
+
 A :class:`Monitor` tells the bifurcation analysis how far a state is from
 the symmetric branch: ``asymmetry(u, t)`` (0 on it, growing off it) and
 ``orientation(u, v, t)``, the direction (degrees, mod 180) in which the
@@ -93,6 +106,14 @@ class Problem(Protocol):
     def is_global_minimum(self, energy: float, t: float, tolerance: float) -> bool: ...
 
     def improve(self, u: np.ndarray, t: float) -> np.ndarray: ...
+
+
+class DesignProblem(Problem, Protocol):
+    parameters: np.ndarray
+
+    def parameter_jacobian_T(self, u: np.ndarray, t: float, lam: np.ndarray) -> np.ndarray: ...
+
+    def parameter_jacobian(self, u: np.ndarray, t: float, dp: np.ndarray) -> np.ndarray: ...
 
 
 class Monitor(Protocol):
