@@ -21,8 +21,9 @@ holds (:class:`~.linear.Factor`). When it is labelled ``key`` (the path follower
 holds is taken as a near one (Newton's last factorisation is of the iterate before the
 converged state; a shifted Hessian): it preconditions iterative refinement against the
 exact ``J(u*)``, ``lambda += K^-T (g_u - J^T lambda)``, a solve and a product per sweep,
-until the residual is below ``tolerance`` of ``g_u``'s. Only when the sweeps stop
-converging (or nothing is held) is ``J(u*)`` factorised, and counted.
+until the residual is below ``tolerance`` of ``g_u``'s (or stops falling at round-off,
+:data:`ADJOINT_ROUNDOFF`). Only when the sweeps stall above round-off (or nothing is held)
+is ``J(u*)`` factorised, and counted.
 
 Nothing here knows what the unknowns or the parameters are.
 """
@@ -38,10 +39,16 @@ import numpy as np
 from .problem import hessian_matrix
 
 #: The adjoint residual ``||g_u - J^T lambda||`` aimed at, relative to ``||g_u||``.
-ADJOINT_TOLERANCE = 1e-11
-#: Refinement sweeps on a held factorisation before ``J`` is factorised itself.
+ADJOINT_TOLERANCE = 1e-10
+#: A refinement that stops gaining (a sweep cuts the residual by less than ``SWEEP_RATE``)
+#: below this residual is at the factorisation's round-off (a shell's Hessian is ill
+#: conditioned: PARDISO's solves stalled at 7e-11 on a 200-vertex disc's): accepted. Above it, the held
+#: matrix is too far from ``J``, which is then factorised; and if ``J``'s own factorisation
+#: stalls above it the solve fails.
+ADJOINT_ROUNDOFF = 1e-8
+#: Refinement sweeps on one factorisation at most.
 MAX_SWEEPS = 8
-#: A sweep must cut the residual by this factor, else the held matrix is too far from ``J``.
+#: A sweep that cuts the residual by less than this factor has stopped gaining.
 SWEEP_RATE = 0.5
 
 
@@ -97,7 +104,9 @@ def transpose_product(problem, evaluation):
 def adjoint_solve(problem, evaluation, rhs, factor, *, key=None, tolerance=ADJOINT_TOLERANCE,
                   max_sweeps=MAX_SWEEPS, timings=None):
     """``lambda`` with ``J^T lambda = rhs`` (module doc), ``J`` in ``evaluation`` at the
-    equilibrium; returns ``(lambda, solves, factorizations, residual)``."""
+    equilibrium; returns ``(lambda, solves, factorizations, residual)``. Raises
+    FloatingPointError when even ``J``'s own factorisation leaves a residual above
+    ``ADJOINT_ROUNDOFF``."""
     timings = {} if timings is None else timings
     transpose = not getattr(problem, "potential", True)
     product = transpose_product(problem, evaluation)
@@ -106,40 +115,43 @@ def adjoint_solve(problem, evaluation, rhs, factor, *, key=None, tolerance=ADJOI
         return np.zeros_like(rhs), 0, 0, 0.0
     solves = 0
 
-    def sweep_from(lam, sweeps):
-        """Refinement on whatever ``factor`` holds; ``(lambda, residual, converged)``."""
+    def refine(lam):
+        """Sweeps on whatever ``factor`` holds, from ``lam``: ``(lambda, residual, stalled)``."""
         nonlocal solves
         r = rhs - product(lam)
         res = float(np.linalg.norm(r)) / scale
-        for _ in range(sweeps):
+        for _ in range(max_sweeps):
             if res <= tolerance:
-                return lam, res, True
+                break
             t0 = time.perf_counter()
             step = factor.solve(r, transpose=True) if transpose else factor.solve(r)
             timings["solve"] = timings.get("solve", 0.0) + time.perf_counter() - t0
             solves += 1
             if not np.all(np.isfinite(step)):
-                return lam, res, False
+                return lam, res, True
             trial = lam + step
             r_trial = rhs - product(trial)
             res_trial = float(np.linalg.norm(r_trial)) / scale
-            if res_trial > SWEEP_RATE * res and res_trial > tolerance:
-                return (trial, res_trial, False) if res_trial < res else (lam, res, False)
-            lam, r, res = trial, r_trial, res_trial
-        return lam, res, res <= tolerance
+            gained = res_trial <= SWEEP_RATE * res
+            if res_trial < res:
+                lam, r, res = trial, r_trial, res_trial
+            if not gained:
+                return lam, res, True
+        return lam, res, res > tolerance
 
     lam = np.zeros_like(rhs)
+    res = np.inf
     try:
-        lam, res, ok = sweep_from(lam, max_sweeps)
+        lam, res, _ = refine(lam)
     except RuntimeError:   # nothing factorised yet
-        ok, res = False, np.inf
-    if ok:
+        pass
+    if res <= ADJOINT_ROUNDOFF:
         return lam, solves, 0, res
     t0 = time.perf_counter()
     factor.exact(evaluation.hessian, key=key, low_rank=evaluation.low_rank)
     timings["factorization"] = timings.get("factorization", 0.0) + time.perf_counter() - t0
-    lam, res, ok = sweep_from(lam if np.isfinite(res) else np.zeros_like(rhs), max_sweeps)
-    if not ok:
+    lam, res, _ = refine(lam if np.isfinite(res) and res < 1.0 else np.zeros_like(rhs))
+    if res > ADJOINT_ROUNDOFF:
         raise FloatingPointError(f"the adjoint solve did not converge (residual {res:.3g})")
     return lam, solves, 1, res
 
