@@ -252,7 +252,7 @@ def spontaneous_curvature_derivative(Ht, T, trT, J, s, dK, c1, c2, n, frozen, dg
     """``dg`` (n,): the derivative of the gradient ``g`` of :func:`curvature_gradient` (left
     in ``Ht``, ``T``, ``trT``, ``J`` by a call with light) by the element's unit spontaneous
     curvature ``K0`` along ``dK`` (2, 2), at the unknowns held (a mixed second derivative,
-    for the adjoint of a design; docs/derivation.md "Bending").
+    for the adjoint of a design; the derivation is this docstring).
 
     ``K0`` enters twice: ``Ht = P (b - bbar) + s K0`` moves by ``s dK`` and the basis
     ``T_3 = dHt/ds = K0`` by ``dK``; ``J = dz/dx`` does not move. So the weights move by

@@ -31,7 +31,7 @@ Nothing here knows what the unknowns or the parameters are.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -77,11 +77,11 @@ class AdjointResult:
     solves: int = 0
     factorizations: int = 0
     residual: float = 0.0
-    timings: dict = None
+    timings: dict = field(default_factory=dict)
 
     @property
     def seconds(self) -> float:
-        return float(sum(self.timings.values())) if self.timings else 0.0
+        return float(sum(self.timings.values()))
 
 
 def transpose_product(problem, evaluation):

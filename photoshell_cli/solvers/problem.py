@@ -41,6 +41,9 @@ the adjoint gradient (:mod:`.adjoint`); besides the above it provides
 A problem whose equilibria are no energy's minima says so with ``potential = False``: its
 "Hessian" is the Jacobian ``J = dF/du``, not symmetric, and the adjoint solves with ``J^T``.
 
+An :class:`Objective` is what a design measures at an equilibrium: ``evaluate(u, t, p)``
+gives an :class:`~.adjoint.ObjectiveValue` (the value, ``g_u`` (n,) and ``g_p`` (m,) or None).
+
 A :class:`Monitor` tells the bifurcation analysis how far a state is from
 the symmetric branch: ``asymmetry(u, t)`` (0 on it, growing off it) and
 ``orientation(u, v, t)``, the direction (degrees, mod 180) in which the
@@ -114,6 +117,10 @@ class DesignProblem(Problem, Protocol):
     def parameter_jacobian_T(self, u: np.ndarray, t: float, lam: np.ndarray) -> np.ndarray: ...
 
     def parameter_jacobian(self, u: np.ndarray, t: float, dp: np.ndarray) -> np.ndarray: ...
+
+
+class Objective(Protocol):
+    def evaluate(self, u: np.ndarray, t: float, p: np.ndarray | None = None): ...
 
 
 class Monitor(Protocol):
