@@ -20,8 +20,16 @@ under both couplings. Per mesh and coupling:
 Each is timed ``--repeat`` times; the medians and the ratios gradient / forward go to
 ``benchmarks/results/adjoint.json``.
 
+``--accuracy`` measures instead the gradient's error against central differences of the
+equilibrium (solved to 1e-13 at ``p +- h v`` from the same start, ``v`` random of rms 1 over
+the faces of one variable) at h = 2e-3 ... 2.5e-4, per coupling, variable and objective (the
+shape distance and the rim height), and the observed order; into
+``benchmarks/results/adjoint_accuracy.json``. tests/design/test_shell_gradients.py checks the
+same at every commit.
+
     python benchmarks/adjoint.py                     # 300 and 3000 vertices, 3 repeats
     python benchmarks/adjoint.py --nodes 300 --repeat 1
+    python benchmarks/adjoint.py --accuracy --nodes 300
 """
 
 from __future__ import annotations
@@ -69,15 +77,22 @@ def scene(nodes: int, coupling: str):
     return model, design, p, lambda problem: ShapeDistance(problem, target)
 
 
-def newton(problem, u0):
+#: The central differences' steps and the accuracy run's Newton tolerance.
+STEPS = (2e-3, 1e-3, 5e-4, 2.5e-4)
+EXACT_TOLERANCE = 1e-13
+#: Relative errors below this are the equilibria's round-off over 2 h: the order is fitted above.
+ROUNDOFF = 1e-10
+
+
+def newton(problem, u0, tolerance=TOLERANCE):
     from photoshell_cli.solvers.linear import Factor, make_solver
     from photoshell_cli.solvers.newton import NewtonOptions, minimize, solve
     from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
 
     make = make_solver if problem.potential else make_unsymmetric_solver
     factor = Factor(make("auto", problem.pattern), problem.pattern)
-    options = NewtonOptions(tolerance=TOLERANCE, max_iterations=MAX_ITERATIONS, line_search=True, reuse="exact",
-                            valley_walks=0)
+    options = NewtonOptions(tolerance=tolerance, max_iterations=max(MAX_ITERATIONS, 60), line_search=True,
+                            reuse="exact", valley_walks=0)
     t0 = time.perf_counter()
     r = (minimize if problem.potential else solve)(problem, u0, 0.0, factor, options)
     seconds = time.perf_counter() - t0
@@ -125,6 +140,63 @@ def measure(nodes: int, coupling: str, repeat: int) -> dict:
             "ratio_equilibrium_factor": med["gradient_equilibrium_factor"] / med["forward"]}
 
 
+def accuracy(nodes: int, coupling: str) -> list[dict]:
+    """The gradient's relative error against central differences (module doc)."""
+    from photoshell_cli.shell.design import DESIGN_VARIABLES, RimHeight
+    from photoshell_cli.solvers.adjoint import adjoint_gradient
+
+    model, design, p, shape = scene(nodes, coupling)
+    objectives = {"shape distance": shape, "rim height": RimHeight}
+    problem = design.problem(p)
+    r, factor, _ = newton(problem, np.zeros(problem.n), EXACT_TOLERANCE)
+    ev = r.evaluation if r.hessian_fresh else None
+    grads = {k: adjoint_gradient(problem, r.u, 0.0, o(problem), factor, evaluation=ev).gradient
+             for k, o in objectives.items()}
+    rows = []
+    for variable in DESIGN_VARIABLES:
+        v = np.zeros(design.m)
+        part = np.random.default_rng(21).normal(size=design.n_faces)
+        v[design.slice(variable)] = part / np.sqrt(np.mean(part**2))
+        # the mixed derivative alone, at the equilibrium (no solve): against the force's
+        exact = problem.parameter_jacobian(r.u, 0.0, v)
+        e = []
+        for h in STEPS:
+            fp = design.problem(p + h * v).evaluate(r.u, 0.0, 1).gradient
+            fm = design.problem(p - h * v).evaluate(r.u, 0.0, 1).gradient
+            e.append(float(np.linalg.norm((fp - fm) / (2 * h) - exact) / np.linalg.norm(exact)))
+        rows.append(_row(nodes, coupling, variable, "F_p (no solve)", e))
+        errors = {k: [] for k in objectives}
+        for h in STEPS:
+            values = []
+            for sign in (1.0, -1.0):
+                at = design.problem(p + sign * h * v)
+                ra, _, _ = newton(at, r.u, EXACT_TOLERANCE)
+                values.append({k: o(at).evaluate(ra.u, 0.0).value for k, o in objectives.items()})
+            for k in objectives:
+                exact = float(grads[k] @ v)
+                errors[k].append(abs((values[0][k] - values[1][k]) / (2 * h) - exact) / abs(exact))
+        rows.extend(_row(nodes, coupling, variable, k, e) for k, e in errors.items())
+    return rows
+
+
+def _row(nodes, coupling, variable, what, errors) -> dict:
+    e = np.array(errors)
+    above = e > ROUNDOFF
+    order = float(np.polyfit(np.log(np.array(STEPS)[above]), np.log(e[above]), 1)[0]) if above.sum() >= 2 else None
+    return {"nodes": nodes, "coupling": coupling, "variable": variable, "objective": what, "steps": list(STEPS),
+            "errors": e.tolist(), "order": order}
+
+
+def accuracy_table(rows) -> str:
+    lines = ["| coupling | variable | objective | " + " | ".join(f"h = {h:g}" for h in STEPS) + " | order |",
+             "|---|---|---|" + "---|" * len(STEPS) + "---|"]
+    for r in rows:
+        order = "round-off" if r["order"] is None else f"{r['order']:.2f}"
+        lines.append(f"| {r['coupling']} | {r['variable']} | {r['objective']} | "
+                     + " | ".join(f"{e:.1e}" for e in r["errors"]) + f" | {order} |")
+    return "\n".join(lines)
+
+
 def table(results) -> str:
     lines = ["| vertices | coupling | unknowns | parameters | forward (s) | Newton its | gradient on Newton's factor "
              "(s, solves) | gradient on the equilibrium's (s, solves) | ratio |",
@@ -145,14 +217,22 @@ def main(argv=None):
     ap.add_argument("--nodes", type=int, nargs="+", default=[300, 3000])
     ap.add_argument("--couplings", nargs="+", default=["energy", "state"])
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--accuracy", action="store_true", help="the gradient's error, not its cost")
+    ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
+    if args.accuracy:
+        data = C.record("adjoint_accuracy")
+        rows = [row for n in args.nodes for c in args.couplings for row in accuracy(n, c)]
+        data["results"] = rows
+        C.save(args.out or C.RESULTS / "adjoint_accuracy.json", data)
+        print(accuracy_table(rows))
+        return
     data = C.record("adjoint")
     for coupling in args.couplings:   # every kernel compiled (or loaded) before anything is timed
         measure(200, coupling, 1)
     results = [measure(n, c, args.repeat) for n in args.nodes for c in args.couplings]
     data["results"] = results
-    C.save(args.out, data)
+    C.save(args.out or RESULTS, data)
     print(table(results))
 
 

@@ -41,10 +41,10 @@ EXACT = 1e-6
 SCHEDULE = Schedule.from_keyframes([{"time": 0.0, "intensity": 0.4, "psi": 30.0, "theta": 20.0}])
 
 
-def _model(bending="midedge_average", nodes=300):
+def _model(bending="midedge_average", nodes=300, clamp=5):
     X, T = disc(1.0, nodes)
     clamped = np.zeros(len(X), bool)
-    clamped[nearest(X, [0.0, 0.0], 5)] = True
+    clamped[nearest(X, [0.0, 0.0], clamp)] = True
     c = X[T].mean(axis=1)
     a = 0.5 + 0.8 * c[:, 0]
     director = np.stack([np.cos(a), np.sin(a), np.zeros(len(a))], 1)
@@ -182,15 +182,23 @@ def test_without_light_nothing_depends_on_the_design(model):
 
 
 # -- the adjoint gradient ---------------------------------------------------------------------
+#: The scenes of the gradient test: the clamped disc under each coupling, and the disc pinned
+#: at its centre without springs under the state coupling (its orientation held by the
+#: problem's gauge: three unknowns whose rows are no equations).
+SCENES = {"energy": ("energy", 5), "state": ("state", 5), "state-pinned": ("state", 1)}
+
+
 @pytest.fixture(scope="module")
 def equilibria(model):
-    """Per coupling: the design, its values, the equilibrium and its factorisation."""
+    """Per scene: the model, the design, its values, the equilibrium and its factorisation."""
     out = {}
-    for coupling in COUPLINGS:
-        design, p = _design(model, coupling)
+    for scene, (coupling, clamp) in SCENES.items():
+        m = model if clamp == 5 else _model(clamp=clamp)
+        design, p = _design(m, coupling)
         problem = design.problem(p)
+        assert (getattr(problem, "gauge", None) is not None) == (clamp == 1)
         r, factor = _equilibrium(problem, np.zeros(problem.n))
-        out[coupling] = design, p, problem, r, factor
+        out[scene] = m, design, p, problem, r, factor
     return out
 
 
@@ -206,10 +214,10 @@ def _face_direction(design, variable, face):
     return e
 
 
-@pytest.mark.parametrize("coupling", ["energy", "state"])
+@pytest.mark.parametrize("scene", list(SCENES))
 @pytest.mark.parametrize("variable", [DIRECTOR, WEIGHT])
-def test_the_adjoint_gradient_is_the_central_difference_of_the_equilibrium(model, equilibria, coupling, variable):
-    design, p, problem, r, factor = equilibria[coupling]
+def test_the_adjoint_gradient_is_the_central_difference_of_the_equilibrium(equilibria, scene, variable):
+    model, design, p, problem, r, factor = equilibria[scene]
     objectives = _objectives(problem, model)
     grads = {}
     for name, obj in objectives.items():
