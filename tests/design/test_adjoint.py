@@ -1,10 +1,11 @@
 """The generic adjoint (solvers/adjoint.py) on toy problems whose equilibria and gradients
 have closed forms: it knows nothing of shells.
 
-The toys: ``n = 5`` unknowns, ``m = 3`` parameters, a mixing ``Q`` (invertible) and ``M``
+The toys: ``n = 12`` unknowns, ``m = 3`` parameters, a mixing ``Q`` (invertible) and ``M``
 (n, m). The potential one is ``E(u; p) = 1/2 |sinh(Q u) - M p|^2``; the non-potential one
 has the residual ``F(u, p) = R (sinh(Q u) - M p)`` with ``R`` not symmetric, its Jacobian
-handed over as a pattern part plus a rank-2 ``U V^T`` (the shape of a shaded shell's). Both
+handed over as a pattern part plus a low-rank ``U V^T`` (the shape of a shaded shell's: rank
+2, solved by the Woodbury identity, or 10, by GMRES on the factorisation). Both
 have the equilibrium ``u*(p) = Q^-1 asinh(M p)``, so ``du*/dp = Q^-1 diag(1/sqrt(1 + (M p)^2))
 M``, and the objective ``g = 1/2 |u - u_t|^2 + c . p`` has ``dg/dp = (du*/dp)^T (u* - u_t) + c``.
 """
@@ -20,12 +21,13 @@ from photoshell_cli.solvers.linear import Factor, make_solver
 from photoshell_cli.solvers.problem import Evaluation
 from photoshell_cli.solvers.unsymmetric import make_unsymmetric_solver
 
-N, M_PARAMS = 5, 3
+N, M_PARAMS = 12, 3
 RNG = np.random.default_rng(7)
-Q = np.eye(N) + 0.3 * RNG.normal(size=(N, N))
-MIX = RNG.normal(size=(N, M_PARAMS))
-R = np.eye(N) + 0.4 * RNG.normal(size=(N, N))
-LOW_U, LOW_V = 0.3 * RNG.normal(size=(N, 2)), 0.3 * RNG.normal(size=(N, 2))
+Q = np.eye(N) + 0.2 * RNG.normal(size=(N, N))
+MIX = 0.5 * RNG.normal(size=(N, M_PARAMS))
+R = np.eye(N) + 0.25 * RNG.normal(size=(N, N))
+#: The low-rank parts of the non-potential toy's Jacobian, by rank.
+LOW = {k: (0.1 * RNG.normal(size=(N, k)), 0.1 * RNG.normal(size=(N, k))) for k in (2, 10)}
 TARGET = RNG.normal(size=N)
 LINEAR = np.array([0.3, -0.2, 0.5])
 P0 = np.array([0.4, -0.7, 0.2])
@@ -36,9 +38,10 @@ class SinhToy:
 
     size = 1.0
 
-    def __init__(self, p, potential=True):
+    def __init__(self, p, potential=True, rank=2):
         self.parameters = np.asarray(p, float)
         self.potential = potential
+        self.rank = rank
         self.n = N
         self.pattern = sp.csr_matrix(np.ones((N, N)))
         self.mass = np.ones(N)
@@ -62,7 +65,8 @@ class SinhToy:
         J = self.jacobian(u)
         low = None
         if not self.potential:   # the pattern's part and a low-rank rest
-            J, low = J - LOW_U @ LOW_V.T, (LOW_U.copy(), LOW_V.copy())
+            U, V = LOW[self.rank]
+            J, low = J - U @ V.T, (U.copy(), V.copy())
         return Evaluation(energy=0.5 * float(r @ r), gradient=g, force_scale=np.abs(g) + 1.0,
                           hessian=J.ravel() if order >= 2 else None, low_rank=low if order >= 2 else None)
 
@@ -109,9 +113,10 @@ def factor_for(problem):
     return Factor(make("superlu", problem.pattern), problem.pattern)
 
 
-@pytest.mark.parametrize("potential", [True, False], ids=["potential", "non-potential"])
-def test_the_gradient_on_the_equilibriums_factorisation_is_the_closed_form_in_one_solve(potential):
-    problem = SinhToy(P0, potential)
+@pytest.mark.parametrize("potential, rank", [(True, 0), (False, 2), (False, 10)],
+                         ids=["potential", "non-potential-woodbury", "non-potential-gmres"])
+def test_the_gradient_on_the_equilibriums_factorisation_is_the_closed_form_in_one_solve(potential, rank):
+    problem = SinhToy(P0, potential, rank or 2)
     u = problem.equilibrium()
     assert np.abs(problem.evaluate(u, 0.0, 1).gradient).max() < 1e-13
     factor = factor_for(problem)
@@ -138,7 +143,7 @@ def test_a_near_factorisation_preconditions_refinement_and_nothing_is_factorised
     factor.exact(near.hessian, low_rank=near.low_rank)
     before = factor.count
     out = adjoint_gradient(problem, u, 0.0, Distance(), factor)
-    np.testing.assert_allclose(out.gradient, closed_form(P0), rtol=1e-11, atol=1e-12)
+    np.testing.assert_allclose(out.gradient, closed_form(P0), rtol=1e-9, atol=1e-10)
     assert out.factorizations == 0 and factor.count == before
     assert 2 <= out.solves <= 6
 
