@@ -46,7 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
 RESULTS = C.RESULTS / "adjoint.json"
-#: The forward solve's Newton: the case schema's defaults (docs/cases.md, ``[solver]``).
+#: The forward solve's Newton: the case schema's defaults (its ``[solver]`` table).
 TOLERANCE = 1e-9
 MAX_ITERATIONS = 30
 #: How far a design iteration moves the variables (rms per face: radians, weight).
