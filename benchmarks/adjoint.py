@@ -23,7 +23,7 @@ Each is timed ``--repeat`` times; the medians and the ratios gradient / forward 
 ``--accuracy`` measures instead the gradient's error against central differences of the
 equilibrium (solved to 1e-13 at ``p +- h v`` from the same start, ``v`` random of rms 1 over
 the faces of one variable) at h = 2e-3 ... 2.5e-4, per coupling, variable and objective (the
-shape distance and the rim height), and the observed order; into
+shape distance, the rim height and the mean m . n), and the observed order; into
 ``benchmarks/results/adjoint_accuracy.json``. tests/design/test_shell_gradients.py checks the
 same at every commit.
 
@@ -142,11 +142,11 @@ def measure(nodes: int, coupling: str, repeat: int) -> dict:
 
 def accuracy(nodes: int, coupling: str) -> list[dict]:
     """The gradient's relative error against central differences (module doc)."""
-    from photoshell_cli.shell.design import DESIGN_VARIABLES, RimHeight
+    from photoshell_cli.shell.design import DESIGN_VARIABLES, MeanMDotN, RimHeight
     from photoshell_cli.solvers.adjoint import adjoint_gradient
 
     model, design, p, shape = scene(nodes, coupling)
-    objectives = {"shape distance": shape, "rim height": RimHeight}
+    objectives = {"shape distance": shape, "rim height": RimHeight, "mean m.n": MeanMDotN}
     problem = design.problem(p)
     r, factor, _ = newton(problem, np.zeros(problem.n), EXACT_TOLERANCE)
     ev = r.evaluation if r.hessian_fresh else None

@@ -36,8 +36,9 @@ problem's ``gauge``); their residuals are not equations, so their rows of ``F_p`
 
 **Objectives** (the protocol of :mod:`..solvers.adjoint`: ``evaluate(u, t, p)`` gives an
 :class:`~..solvers.adjoint.ObjectiveValue`): :class:`ShapeDistance`
-``1/2 sum_v A_v |x_v - x*_v|^2`` (``A_v`` the lumped reference area) and :class:`RimHeight`
-(the summary's ``rim_height``).
+``1/2 sum_v A_v |x_v - x*_v|^2`` (``A_v`` the lumped reference area), :class:`RimHeight`
+(the summary's ``rim_height``, linear in the state) and :class:`MeanMDotN` (its
+``mean_m_dot_n``, through the normals).
 """
 
 from __future__ import annotations
@@ -267,3 +268,25 @@ class RimHeight:
             np.add.at(per_vertex[:, 2], rim, 1.0 / len(rim))
             np.add.at(per_vertex[:, 2], clamped, -1.0 / len(clamped))
         return ObjectiveValue(value, _state_gradient(self.problem, per_vertex))
+
+
+class MeanMDotN:
+    """The area-weighted mean of ``m . n_f`` over the faces (the summary's ``mean_m_dot_n``,
+    :func:`~.observables.step_observables`) under the light at ``t``: how squarely the sheet
+    faces the lamp (-1: face on). Its gradient is that of each face's normal
+    (:meth:`~.model.ShellModel.photo_factor_derivative` of a unit light)."""
+
+    def __init__(self, problem):
+        self.problem = problem
+
+    def evaluate(self, u, t, p=None) -> ObjectiveValue:
+        from .light import Light
+
+        model = self.problem.model
+        boundary = self.problem.boundary(t)
+        m = self.problem.light(t).direction
+        weights = model.area / model.area.sum()
+        value = float(weights @ (model.face_normals(u, boundary) @ m))
+        unit = Light(1.0, m)
+        gradient = model.photo_factor_derivative(u, unit, boundary).T @ weights
+        return ObjectiveValue(value, np.asarray(gradient).ravel())

@@ -5,8 +5,8 @@ mask, under an oblique light (so ``m . n`` varies and the energy coupling's torq
 
 * the mixed derivative ``F_p`` (the bending kernels' derivative by ``K0``) against central
   differences of the force at a fixed state, no solves;
-* the adjoint gradient of two objectives (the area-weighted distance to a target shape and the
-  rim height) against central differences of the equilibrium, solved at ``p +- h e`` from the
+* the adjoint gradient of three objectives (the area-weighted distance to a target shape, the
+  rim height and the mean ``m . n``) against central differences of the equilibrium, solved at ``p +- h e`` from the
   same start, for both variables and both couplings: relative error below 1e-6, falling like
   ``h^2``.
 """
@@ -19,8 +19,8 @@ from helpers import observed_order
 
 from photoshell_cli.mesh.generate import disc
 from photoshell_cli.shell.boundary import nearest
-from photoshell_cli.shell.design import (DIRECTOR, WEIGHT, RimHeight, ShapeDistance, ShellDesign, director_angles,
-                                         director_frame, director_from_angles)
+from photoshell_cli.shell.design import (DIRECTOR, WEIGHT, MeanMDotN, RimHeight, ShapeDistance, ShellDesign,
+                                         director_angles, director_frame, director_from_angles)
 from photoshell_cli.shell.light import Schedule
 from photoshell_cli.shell.model import ShellModel
 from photoshell_cli.shell.problem import ShellProblem, StateShellProblem
@@ -205,7 +205,7 @@ def equilibria(model):
 def _objectives(problem, model):
     X = model.vertices
     target = X + np.stack([np.zeros(len(X)), np.zeros(len(X)), 0.15 * (X[:, 0] ** 2 - X[:, 1] ** 2)], 1)
-    return {"shape": ShapeDistance(problem, target), "rim": RimHeight(problem)}
+    return {"shape": ShapeDistance(problem, target), "rim": RimHeight(problem), "m.n": MeanMDotN(problem)}
 
 
 def _face_direction(design, variable, face):
@@ -291,3 +291,14 @@ def test_the_path_followers_factorisation_serves_the_adjoint_in_one_solve(model,
     own = adjoint_gradient(problem, here.u, here.t, objective, _factor(problem))
     assert own.factorizations == 1
     np.testing.assert_allclose(out.gradient, own.gradient, rtol=0, atol=1e-9 * np.abs(own.gradient).max())
+
+
+def test_the_observable_objectives_are_the_summarys_numbers(model):
+    from photoshell_cli.shell.observables import step_observables
+
+    problem = ShellProblem(model, SCHEDULE)
+    u = _curled(model)
+    light = SCHEDULE.light(0.0)
+    summary = step_observables(model, u, model.fields(u, light), light)
+    assert RimHeight(problem).evaluate(u, 0.0).value == pytest.approx(summary["rim_height"], rel=1e-14)
+    assert MeanMDotN(problem).evaluate(u, 0.0).value == pytest.approx(summary["mean_m_dot_n"], rel=1e-14)
