@@ -23,7 +23,7 @@ converged state; a shifted Hessian): it preconditions iterative refinement again
 exact ``J(u*)``, ``lambda += K^-T (g_u - J^T lambda)``, a solve and a product per sweep,
 until the residual is below ``tolerance`` of ``g_u``'s (or stops falling at round-off,
 :data:`ADJOINT_ROUNDOFF`). Only when the sweeps stall above round-off (or nothing is held)
-is ``J(u*)`` factorised, and counted.
+is ``J(u*)`` factorised, and counted (the factor is then left holding it, labelled ``key``).
 
 Nothing here knows what the unknowns or the parameters are.
 """
