@@ -6,7 +6,8 @@ the paper's Table 1 cap (docs/report/validation.md). This script runs the bowl-s
 of curvature, and the flat disc on the same mesh (1000 vertices by default; Table 1
 shows how far that is from the 12417-vertex crossing), on one or more built-in
 meshes (``--nodes``) at the schema's default Poisson's ratio, and writes the block of
-docs/report/validation.md between the ``cap_radius`` markers and
+docs/report/validation.md between the ``cap_radius`` markers (tables and numbers; its provenance
+in the ``cap_radius:provenance`` block at the page's foot) and
 ``studies/results/cap_radius.json``.
 
     python -m studies.cap_radius                  # 1000 and 3000 vertices, nu = the default
@@ -61,55 +62,84 @@ def flat_crossing(nodes, poisson, workdir: Path) -> float:
     return C.first(s)["intensity"], s["wall_time"]
 
 
-def block(data) -> str:
-    every = data["members"]
-    flats = data["flat_crossing"]
+def findings(data) -> dict:
+    """What the rows show, as numbers: ``mesh_move`` (the largest change of a crossing between the
+    coarsest and the finest mesh; None on one mesh) and, on the finest mesh, ``exponent`` (the
+    least-squares slope of log(crossing - flat) against log(radius of curvature); None below two
+    rows), and at the paper's radius ``split_steps`` (the first split's distance from the paper's
+    entry, in schedule steps) and ``extra`` (crossing - flat), and ``matched`` (the radius whose
+    extra light is the paper's, :func:`radius_at`)."""
+    every, flats = data["members"], data["flat_crossing"]
     sizes = sorted(int(n) for n in flats)
-    digests = sorted({r["source_digest"] for r in every if r.get("source_digest")})
-    wall = sum(r.get("wall_time", 0.0) for r in every) + sum(data.get("flat_wall_time", {}).values())
-    lines = ["#### The cap's radius of curvature", "",
-             f"`{data.get('command', 'python -m studies.cap_radius')}`: the bowl at psi = 0, "
-             f"nu = {every[0]['poisson']:g}, on the built-in disc of " + " and ".join(map(str, sizes))
-             + " vertices, ramped at the paper's step 0.0025 and refined to the crossing. Machine: "
-             + (C.machine_line(data["machine"]) if "machine" in data else "not recorded")
-             + (f"; code: source digest {', '.join(f'`{d}`' for d in digests)}" if digests else "")
-             + (f"; {wall:.0f} s of run wall time" if wall else "") + ".", "",
-             "| radius of curvature | vertices | crossing | first split | crossing - flat | paper |",
-             "|---|---|---|---|---|---|"]
-    for n in sizes:
-        lines.append(f"| flat disc | {n} | {flats[str(n)]:.4f} | | | {PAPER_FLAT} |")
-    for r in sorted(every, key=lambda r: (r["radius"], r["nodes"])):
-        flat = flats[str(r["nodes"])]
-        lines.append(f"| {r['radius']:g} | {r['nodes']} | {r['crossing']:.4f} | {r['first_split']:.4f} | "
-                     f"{r['crossing'] - flat:.4f} | {PAPER_CAP if abs(r['radius'] - PAPER_RADIUS) < 1e-9 else ''} |")
     finest = max(sizes)
     rows = [r for r in every if r["nodes"] == finest]
     flat = flats[str(finest)]
+    out = {"finest": finest, "coarsest": min(sizes), "mesh_move": None, "exponent": None, "split_steps": None,
+           "extra": None, "paper_extra": PAPER_CAP - PAPER_FLAT,
+           "matched": radius_at(rows, flat, PAPER_CAP - PAPER_FLAT)}
     if len(sizes) > 1:
         coarse = {r["radius"]: r for r in every if r["nodes"] == min(sizes)}
         moves = [abs(r["crossing"] - coarse[r["radius"]]["crossing"]) for r in rows if r["radius"] in coarse]
-        if moves:
-            lines += ["", f"From {min(sizes)} to {finest} vertices the crossings move by at most "
-                      f"{max(moves):.5f} ({max(moves) / C.PAPER_STEP:.2f} of the schedule's step): the mesh does not "
-                      "explain the cap's gap to the paper."]
+        out["mesh_move"] = max(moves) if moves else None
     pts = [(math.log(r["radius"]), math.log(r["crossing"] - flat)) for r in rows if r["crossing"] > flat]
     if len(pts) >= 2:
-        n = len(pts)
-        mx, my = sum(p[0] for p in pts) / n, sum(p[1] for p in pts) / n
-        slope = sum((x - mx) * (y - my) for x, y in pts) / sum((x - mx) ** 2 for x, _ in pts)
-        paper = next((r for r in rows if abs(r["radius"] - PAPER_RADIUS) < 1e-9), None)
-        at_paper = "" if paper is None else (
-            f" At {PAPER_RADIUS:g} the crossing is {paper['crossing']:.4f} and the first split "
-            f"{paper['first_split']:.4f}, {(paper['first_split'] - PAPER_CAP) / C.PAPER_STEP:+.0f} schedule steps from the "
-            f"paper's {PAPER_CAP}; the cap's extra light over the flat disc is {paper['crossing'] - flat:.4f} "
-            f"against the paper's {PAPER_CAP - PAPER_FLAT:.4f}.")
-        matched = radius_at(rows, flat, PAPER_CAP - PAPER_FLAT)
-        lines += ["", f"At {finest} vertices the cap's extra light over the flat disc falls like "
-                  f"(radius of curvature)^{slope:.2f} (least squares over the rows).{at_paper}"
-                  + ("" if matched is None else
-                     f" The paper's extra light {PAPER_CAP - PAPER_FLAT:.4f} is this model's at a radius of curvature "
-                     f"of about {matched:.1f} (log-log interpolation between the neighbouring rows).")]
-    return "\n".join(lines)
+        mx, my = sum(p[0] for p in pts) / len(pts), sum(p[1] for p in pts) / len(pts)
+        out["exponent"] = sum((x - mx) * (y - my) for x, y in pts) / sum((x - mx) ** 2 for x, _ in pts)
+    paper = next((r for r in rows if abs(r["radius"] - PAPER_RADIUS) < 1e-9), None)
+    if paper is not None:
+        out["split_steps"] = round((paper["first_split"] - PAPER_CAP) / C.PAPER_STEP)
+        out["extra"] = paper["crossing"] - flat
+    return out
+
+
+def table(header, rows) -> str:
+    return "\n".join(["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
+                      *("| " + " | ".join(map(str, r)) + " |" for r in rows)])
+
+
+def block(data) -> str:
+    """The ``cap_radius`` block: every member, then what the rows show (:func:`findings`)."""
+    every, flats = data["members"], data["flat_crossing"]
+    rows = [["flat disc", n, f"{flats[str(n)]:.4f}", "", "", PAPER_FLAT] for n in sorted(int(n) for n in flats)]
+    for r in sorted(every, key=lambda r: (r["radius"], r["nodes"])):
+        flat = flats[str(r["nodes"])]
+        rows.append([f"{r['radius']:g}", r["nodes"], f"{r['crossing']:.4f}", f"{r['first_split']:.4f}",
+                     f"{r['crossing'] - flat:.4f}", PAPER_CAP if abs(r["radius"] - PAPER_RADIUS) < 1e-9 else ""])
+    out = [table(["radius of curvature", "vertices", "crossing", "first split", "crossing - flat", "paper"], rows)]
+    f = findings(data)
+    items = []
+    if f["mesh_move"] is not None:
+        items += [(f"largest change of a crossing, {f['coarsest']} -> {f['finest']} vertices", f"{f['mesh_move']:.5f}"),
+                  ("the same, in schedule steps", f"{f['mesh_move'] / C.PAPER_STEP:.2f}")]
+    if f["exponent"] is not None:
+        items.append((f"exponent of the radius of curvature in crossing - flat ({f['finest']} vertices)",
+                      f"{f['exponent']:.2f}"))
+    if f["split_steps"] is not None:
+        items += [(f"first split - paper at {PAPER_RADIUS:g} (schedule steps)", f"{f['split_steps']:+d}"),
+                  (f"crossing - flat at {PAPER_RADIUS:g} ({f['finest']} vertices)", f"{f['extra']:.4f}")]
+    items.append(("paper's cap - flat, psi = 0", f"{f['paper_extra']:.4f}"))
+    if f["matched"] is not None:
+        items.append(("radius of curvature at the paper's cap - flat (log-log interpolation)", f"{f['matched']:.1f}"))
+    out.append(table(["item", "value"], items))
+    return "\n\n".join(out)
+
+
+def provenance(data) -> str:
+    """The ``cap_radius:provenance`` block: the command, the machine, the code and the compute."""
+    every = data["members"]
+    digests = sorted({r["source_digest"] for r in every if r.get("source_digest")})
+    wall = sum(r.get("wall_time", 0.0) for r in every) + sum(data.get("flat_wall_time", {}).values())
+    command = data.get("command", "python -m studies.cap_radius")
+    items = [("regenerate (runs every missing member)", f"`{command}`"),
+             ("rewrite the block from the results file", "`python -m studies.cap_radius --report`"),
+             ("results file", f"`{C.rel(OUT)}`"),
+             ("machine", C.machine_line(data["machine"]) if "machine" in data else "not recorded"),
+             ("source digest (`photoshell_cli`, every member's)", ", ".join(f"`{d}`" for d in digests) or "—"),
+             ("Poisson's ratio", f"{every[0]['poisson']:g}"),
+             ("schedule step", f"{C.PAPER_STEP}"),
+             ("runs", len(every) + len(data.get("flat_wall_time", {}))),
+             ("run wall time, all runs (s)", f"{wall:.0f}")]
+    return table(["item", "value"], items)
 
 
 def radius_at(rows, flat, extra):
@@ -145,6 +175,7 @@ def main(argv=None):
         C.save(args.out, data)
     text = block(data)
     C.splice(args.page, "cap_radius", text, source="studies/cap_radius.py")
+    C.splice(args.page, "cap_radius:provenance", provenance(data), source="studies/cap_radius.py")
     print(text)
 
 

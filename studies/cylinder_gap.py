@@ -15,11 +15,13 @@ from what photoshell computes side by side, at the schema's Poisson ratio:
 * the ansatz rolled onto the same 12417-vertex mesh and evaluated by the same discrete
   energy, at the continuum optimum's curvature and re-optimised over its curvature.
 
-Writes the ``cylinder_gap`` block of docs/report/validation.md and
-``studies/results/cylinder_gap.json``.
+Writes ``studies/results/cylinder_gap.json`` and, from it, the ``cylinder_gap`` block of
+docs/report/validation.md (tables and numbers) and its ``cylinder_gap:provenance`` block at the
+page's foot; ``--report`` rewrites the blocks from the JSON alone.
 
     photoshell run cases/flat_normal.toml -o results/flat_normal
     python -m studies.cylinder_gap results/flat_normal [--angle-run DIR]
+    python -m studies.cylinder_gap --report
 """
 
 from __future__ import annotations
@@ -89,77 +91,115 @@ def extrapolated(poisson):
             "finest": max(int(n) for n in members)}
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("run", type=Path, help="output folder of photoshell run cases/flat_normal.toml")
-    ap.add_argument("--angle-run", type=Path, help="the same case with --set model.bending=midedge_angle")
-    a = ap.parse_args(argv)
-    s = C.read_summary(a.run)
+def sides(pair: str) -> tuple[str, str]:
+    """A row's pair, ``"simulation WHAT / ansatz WHERE"``, as its two short labels ``(WHAT, WHERE)``."""
+    sim, _, ans = pair.partition(" / ")
+    return sim.removeprefix("simulation").strip(), ans.removeprefix("ansatz").lstrip(", ").strip()
+
+
+def nearest(rows, target=PAPER_GAP) -> dict:
+    """The row whose gap comes nearest ``target``."""
+    return min(rows, key=lambda r: abs(r["gap"] - target))
+
+
+def table(header, rows) -> str:
+    return "\n".join(["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
+                      *("| " + " | ".join(map(str, r)) + " |" for r in rows)])
+
+
+def block(data) -> str:
+    """The ``cylinder_gap`` block from the results file: every pair, then the nearest to the paper's gap."""
+    rows = [[*sides(r["pair"]), f"{r['simulation']:.5e}", f"{r['ansatz']:.5e}", f"{100 * r['gap']:+.2f}"]
+            for r in data["rows"]]
+    near = nearest(data["rows"])
+    d = data["discrete_ansatz"]
+    what, where = sides(near["pair"])
+    items = [("the paper's gap (%)", f"{100 * PAPER_GAP:.1f}"), ("nearest: simulation", what),
+             ("nearest: ansatz", where), ("nearest: gap (%)", f"{100 * near['gap']:.2f}"),
+             ("nearest: from the paper's (points)", f"{100 * abs(near['gap'] - PAPER_GAP):.2f}"),
+             ("ansatz curvature, continuum optimum", f"{d['continuum_curvature']:.6f}"),
+             ("ansatz curvature, optimum on the mesh", f"{d['optimal_curvature']:.6f}"),
+             ("Poisson's ratio; thickness", f"{data['poisson']:g}; {data['thickness']:g}")]
+    return "\n\n".join([table(["simulation", "ansatz", "simulation energy", "ansatz energy",
+                                "ansatz / simulation - 1 (%)"], rows), table(["item", "value"], items)])
+
+
+def provenance(data) -> str:
+    """The ``cylinder_gap:provenance`` block: the commands, the runs' code, the machine."""
+    items = [("regenerate (seconds; reads the runs)", f"`{data['command']}`"),
+             ("rewrite the block from the results file", "`python -m studies.cylinder_gap --report`"),
+             ("results file", f"`{C.rel(OUT)}`"),
+             ("the run", f"`photoshell run cases/flat_normal.toml -o {data['run']}`"),
+             ("the run's source digest", f"`{data['run_digest']}`")]
+    if data.get("angle_run"):
+        a = data["angle_run"]
+        items += [("the mid-edge-angle run's source digest", f"`{a['digest']}`"),
+                  ("the mid-edge-angle run's wall time (s)", f"{a['wall_time']:.0f}")]
+        if a.get("imperfection"):
+            items.append(("the mid-edge-angle run's `stability.imperfection`", f"{a['imperfection']:g}"))
+    ext = data.get("extrapolated")
+    if ext:
+        items.append(("extrapolated energy", f"`{ext['source']}`, {ext['how']}, to {ext['finest']:,} vertices"))
+    items.append(("machine", C.machine_line(data["machine"])))
+    return table(["item", "value"], items)
+
+
+def compute(run: Path, angle_run: Path | None) -> dict:
+    """Every pair from the runs (and the discrete ansatz, seconds): the results file's content."""
+    s = C.read_summary(run)
     case = s["case"]
     nu, t = case["material"]["poisson"], case["material"]["thickness"]
     if abs(nu - NU) > 1e-12:
-        raise SystemExit(f"{a.run}: material.poisson is {nu}, not the schema's {NU}")
+        raise SystemExit(f"{run}: material.poisson is {nu}, not the schema's {NU}")
     sim = step_at(s, INTENSITY)
     d = discrete_ansatz(s["mesh"]["vertices"], t, nu)
     ext = extrapolated(nu)
     rows = []
 
-    def pair(name, e_sim, e_ans, note):
-        rows.append({"pair": name, "simulation": e_sim, "ansatz": e_ans, "gap": e_ans / e_sim - 1.0, "note": note})
+    def pair(name, e_sim, e_ans):
+        rows.append({"pair": name, "simulation": e_sim, "ansatz": e_ans, "gap": e_ans / e_sim - 1.0})
 
     n = s["mesh"]["vertices"]
-    pair(f"simulation total ({n}) / ansatz, continuum", sim["energy"], d["continuum"],
-         "the comparison the paper's sentence reads as (and docs/report/validation.md's top table)")
-    pair(f"simulation bending only ({n}) / ansatz, continuum", sim["bending_energy"], d["continuum"],
-         "the ansatz is isometric: it has no stretching energy")
-    pair(f"simulation total ({n}) / ansatz on the same mesh", sim["energy"], d["at_continuum_curvature"],
-         "both discrete, on one mesh, with one energy: the mesh's error cancels to first order")
+    pair(f"simulation total ({n}) / ansatz, continuum", sim["energy"], d["continuum"])
+    pair(f"simulation bending only ({n}) / ansatz, continuum", sim["bending_energy"], d["continuum"])
+    pair(f"simulation total ({n}) / ansatz on the same mesh", sim["energy"], d["at_continuum_curvature"])
     pair(f"simulation bending only ({n}) / ansatz on the same mesh", sim["bending_energy"],
-         d["at_continuum_curvature"], "bending against bending, both discrete on one mesh")
-    pair(f"simulation total ({n}) / ansatz on the same mesh, curvature re-optimised", sim["energy"], d["optimal"],
-         "the discrete ansatz's own best curvature")
+         d["at_continuum_curvature"])
+    pair(f"simulation total ({n}) / ansatz on the same mesh, curvature re-optimised", sim["energy"], d["optimal"])
     if ext is not None:
-        pair("simulation extrapolated / ansatz, continuum", ext["energy"], d["continuum"],
-             f"both continuum ({ext['how']} to {ext['finest']:,} vertices, {ext['source']}; not shown to be "
-             "asymptotic, docs/report/accuracy.md)")
-    angle = angle_run = None
-    if a.angle_run is not None:
-        sa = C.read_summary(a.angle_run)
+        pair("simulation extrapolated / ansatz, continuum", ext["energy"], d["continuum"])
+    angle = None
+    if angle_run is not None:
+        sa = C.read_summary(angle_run)
         if sa is not None and sa.get("status") == "complete":
-            angle = step_at(sa, INTENSITY)
-            angle_run = {"digest": sa["environment"].get("source_digest"), "wall_time": sa["wall_time"]}
-            imp = sa["case"]["stability"].get("imperfection", 0.0)
-            pair(f"simulation with mid-edge angles ({sa['mesh']['vertices']}) / ansatz, continuum", angle["energy"],
-                 d["continuum"], "the consistent scheme, about 0.2 % above its own limit here (docs/report/accuracy.md)"
-                 + (f"; saddle imperfection {imp:g}, which moves it by 0.01 %" if imp else ""))
-    nearest = min(rows, key=lambda r: abs(r["gap"] - PAPER_GAP))
-    out = C.record("cylinder_gap") | {"poisson": nu, "thickness": t, "run": C.rel(a.run),
-                                      "run_digest": s["environment"].get("source_digest"), "discrete_ansatz": d,
-                                      "extrapolated": ext, "rows": rows, "nearest": nearest["pair"], "angle_run": angle_run}
-    C.save(OUT, out)
-    lines = ["## The analytic cylinder's gap, like for like", "",
-             f"The paper finds its simulated energy at I = 0.5 and its analytic cylinder's {100 * PAPER_GAP:.1f} % "
-             f"apart. At nu = {nu:g} (t = {t:g}), every pair of energies photoshell computes, as ansatz / "
-             "simulation - 1 (how far the constrained shape's energy lies above the equilibrium's, the "
-             "top table's convention):", "",
-             "| pair | simulation | ansatz | gap | note |", "|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['pair']} | {r['simulation']:.5e} | {r['ansatz']:.5e} | {100 * r['gap']:+.2f} % | "
-                     f"{r['note']} |")
-    lines += ["", f"Nearest the paper's {100 * PAPER_GAP:.1f} %: **{nearest['pair']}**, "
-              f"{100 * nearest['gap']:.2f} % ({100 * abs(nearest['gap'] - PAPER_GAP):.2f} points away). "
-              f"The discrete ansatz's best curvature is {d['optimal_curvature']:.6f} against the continuum's "
-              f"{d['continuum_curvature']:.6f}. No pair reaches 8.1 % at this nu; the paper's value may hold "
-              "another nu (it gives none) or another energy split.", "",
-              f"Regenerate: `python -m studies.cylinder_gap {C.rel(a.run)}"
-              + (f" --angle-run {C.rel(a.angle_run)}" if a.angle_run else "") + "` (seconds; the run is "
-              f"`photoshell run cases/flat_normal.toml -o {C.rel(a.run)}`, source digest "
-              f"`{out['run_digest']}`"
-              + (f"; the mid-edge-angle run: source digest `{angle_run['digest']}`, "
-                 f"{angle_run['wall_time']:.0f} s of run wall time" if angle is not None else "")
-              + f"). Machine: {C.machine_line(out['machine'])}."]
-    C.splice(PAGE, "cylinder_gap", "\n".join(lines), "studies/cylinder_gap.py")
-    print("\n".join(lines))
+            angle = {"digest": sa["environment"].get("source_digest"), "wall_time": sa["wall_time"],
+                     "imperfection": sa["case"]["stability"].get("imperfection", 0.0)}
+            pair(f"simulation with mid-edge angles ({sa['mesh']['vertices']}) / ansatz, continuum",
+                 step_at(sa, INTENSITY)["energy"], d["continuum"])
+    return C.record("cylinder_gap") | {"poisson": nu, "thickness": t, "run": C.rel(run),
+                                       "run_digest": s["environment"].get("source_digest"), "discrete_ansatz": d,
+                                       "extrapolated": ext, "rows": rows, "nearest": nearest(rows)["pair"],
+                                       "angle_run": angle}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("run", type=Path, nargs="?", help="output folder of photoshell run cases/flat_normal.toml")
+    ap.add_argument("--angle-run", type=Path, help="the same case with --set model.bending=midedge_angle")
+    ap.add_argument("--report", action="store_true",
+                    help="read nothing but the results file: rewrite the page's blocks from it")
+    a = ap.parse_args(argv)
+    if a.report:
+        data = json.loads(OUT.read_text())
+    elif a.run is None:
+        ap.error("a run folder, or --report")
+    else:
+        data = compute(a.run, a.angle_run)
+        C.save(OUT, data)
+    text = block(data)
+    C.splice(PAGE, "cylinder_gap", text, "studies/cylinder_gap.py")
+    C.splice(PAGE, "cylinder_gap:provenance", provenance(data), "studies/cylinder_gap.py")
+    print(text)
 
 
 if __name__ == "__main__":

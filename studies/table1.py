@@ -7,7 +7,9 @@ each member's ``summary.json`` and writes
 
 * ``studies/results/table1.json``: every member's numbers (and the source digest of
   the code that ran it);
-* the Table 1 section of ``docs/report/validation.md`` (between the ``table1`` markers).
+* the blocks ``table1:NAME`` of ``docs/report/validation.md`` (``table1_SCHEME:NAME`` for another
+  bending scheme; :func:`blocks`): tables and numbers only, the page's prose around them written
+  by hand, the cost and provenance blocks at the page's foot.
 
 A member whose folder already holds a complete summary is not run again, so
 the script resumes after an interruption and ``--report`` alone rebuilds the
@@ -15,7 +17,7 @@ page from what is there.
 
     python -m studies.table1                              # everything (hours)
     python -m studies.table1 --nodes 3000 --psi 0 30      # a subset
-    python -m studies.table1 --report                     # the page only
+    python -m studies.table1 --report                     # the page's blocks only
     python -m studies.table1 --nodes 300 --psi 0 --geometry flat --workdir results/smoke \
            --out results/smoke/table1.json --page results/smoke/validation.md   # a smoke test
 """
@@ -39,6 +41,8 @@ BASE = {"flat": "cases/flat_normal.toml", "cap": "cases/spherical_cap.toml"}
 STEP = C.PAPER_STEP
 #: The main table's Poisson's ratio: the schema's default (docs/report/derivation.md); the others go to a side table.
 MAIN_NU = KEYS_BY_PATH["material.poisson"].default
+#: The results file of the default invocation.
+DEFAULT_OUT = C.RESULTS / "table1.json"
 #: The bending scheme of the members (``--bending``; the schema's default, the paper's, unless asked).
 BENDING = {"scheme": KEYS_BY_PATH["model.bending"].default}
 
@@ -89,89 +93,61 @@ def fmt(x, digits=4):
     return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
-def report(results, machine, command=None):
-    """The markdown section of docs/report/validation.md."""
-    tolerances = [r["tolerance"] for r in results if r.get("tolerance")]
-    refined = f", I_c refined to {max(tolerances):.2g} on the symmetric branch" if tolerances else ""
-    digests = sorted({r["source_digest"] for r in results if r.get("source_digest")})
-    scheme = "" if BENDING["scheme"] == KEYS_BY_PATH["model.bending"].default else f" ({BENDING['scheme']} bending)"
-    lines = [f"## Table 1: critical intensities{scheme}", "",
-             "Regenerate: `" + (command or "python -m studies.table1"
-                                + ("" if not scheme else f" --bending {BENDING['scheme']}"))
-             + "` (runs every missing member, then writes this "
-             "section; `--report` only rewrites it). Members: `cases/table1_flat.toml` and "
-             "`cases/table1_cap.toml` (each runnable with `photoshell sweep`), intensity ramped from 0 "
-             f"at the paper's step {STEP}{refined} (docs/guide/stability.md).", "",
-             f"Machine: {C.machine_line(machine)}."
-             + (f" Code: source digest {', '.join(f'`{d}`' for d in digests)} (summary.json "
-                "`environment.source_digest` of the members)." if digests else ""), "",
-             "*crossing*: the refined intensity at which the smallest eigenvalue of the symmetric branch "
-             "crosses zero. *split*: the first step of the schedule whose shape anisotropy "
-             "(k1 - k2)/(|k1| + |k2|) of the mean curvature tensor exceeds 10 %, the paper's criterion "
-             "(it judged the split by eye on the same schedule). *I_c cos psi*: the crossing's "
-             "vertical component.", ""]
-    by = {tuple(r["key"]): r for r in results}
-    nodes_all = sorted({r["key"][2] for r in results}, reverse=True)
-    for geometry, sign in (("flat", 1), ("cap", 1), ("cap", -1)):
-        rows = [r for r in results if r["key"][0] == geometry and r["key"][4] == sign and r["key"][3] == MAIN_NU]
-        if not rows:
-            continue
-        title = {"flat": "Flat disc", "cap": "Spherical cap"}[geometry]
-        if geometry == "cap":
-            title += " bulging toward the lamp (curvature_radius = +10.025)" if sign > 0 else \
-                " bulging away from the lamp (curvature_radius = -10.025)"
-        lines += [f"### {title}, nu = {MAIN_NU:g}", "",
-                  "| psi | paper | " + " | ".join(f"crossing ({n})" for n in nodes_all) + " | "
-                  + " | ".join(f"split ({n})" for n in nodes_all) + f" | I_c cos psi ({nodes_all[0]}) |"
-                  + f" split - paper, steps ({nodes_all[0]}) |",
-                  "|---|---|" + "---|" * (2 * len(nodes_all) + 2)]
-        for psi in (0, 15, 30, 45, 60):
-            cells = [str(psi), fmt(PAPER[geometry][psi])]
-            for n in nodes_all:
-                m = by.get((geometry, psi, n, MAIN_NU, sign), {})
-                none = m.get("status") == "complete" and m.get("crossing") is None
-                cell = fmt(m.get("crossing"))
-                if none:
-                    cell = "no crossing found*" if m.get("first_split") else f"none up to {END[geometry]}"
-                cells.append(cell)
-            for n in nodes_all:
-                cells.append(fmt(by.get((geometry, psi, n, MAIN_NU, sign), {}).get("first_split")))
-            top = by.get((geometry, psi, nodes_all[0], MAIN_NU, sign), {}).get("crossing")
-            cells.append(fmt(None if top is None else top * math.cos(math.radians(psi))))
-            split = by.get((geometry, psi, nodes_all[0], MAIN_NU, sign), {}).get("first_split")
-            cells.append("—" if split is None else f"{int(round((split - PAPER[geometry][psi]) / STEP)):+d}")
-            lines.append("| " + " | ".join(cells) + " |")
-        if any("no crossing found" in line for line in lines[-6:]):
-            lines.append("")
-            lines.append("\\* The path split, but the symmetric branch, with the critical modes the analysis "
-                         "held, stayed stable as far as it was followed (summary.json: a `no_crossing` record).")
-        lines.append("")
-    nus = sorted({r["key"][3] for r in results})
-    if len(nus) > 1:
-        lines += ["### Poisson's ratio", "",
-                  "| geometry | psi | nodes | " + " | ".join(f"crossing nu={nu:g}" for nu in nus) + " | "
-                  + " | ".join(f"split nu={nu:g}" for nu in nus) + " | paper |",
-                  "|---|---|---|" + "---|" * (2 * len(nus) + 1)]
-        keys = sorted({(r["key"][0], r["key"][1], r["key"][2], r["key"][4]) for r in results
-                       if r["key"][3] != MAIN_NU})
-        for g, psi, n, sign in keys:
-            cells = [g + ("" if g == "flat" else (" up" if sign > 0 else " down")), str(psi), str(n)]
-            cells += [fmt(by.get((g, psi, n, nu, sign), {}).get("crossing")) for nu in nus]
-            cells += [fmt(by.get((g, psi, n, nu, sign), {}).get("first_split")) for nu in nus]
-            cells.append(fmt(PAPER[g][psi]))
-            lines.append("| " + " | ".join(cells) + " |")
-        lines.append("")
-    lines += classical(by, nodes_all, nus)
-    lines += reading(by, nodes_all, nus)
-    lines += ["### Cost", "",
-              "| member | vertices | steps | wall time (s) | of which analysis (s) | status |",
-              "|---|---|---|---|---|---|"]
-    for r in results:
-        lines.append(f"| {member_name(*r['key'])} | {r.get('vertices', '—')} | {r.get('steps', '—')} | "
-                     f"{fmt(r.get('wall_time'), 0)} | {fmt(r.get('analysis_time'), 0)} | {r['status']} |")
-    total = sum(r.get("wall_time") or 0.0 for r in results)
-    lines += ["", f"In all: {len(results)} members, {total:,.0f} s of run wall time."]
-    return "\n".join(lines) + "\n"
+#: The geometries, by (geometry, cap sign): their blocks' names and the names the tables give them.
+#: The cap bulging away from the lamp (curvature_radius < 0) is the project's bowl.
+SHAPES = {("flat", 1): ("flat", "flat disc"), ("cap", -1): ("cap_down", "cap (bowl)"),
+          ("cap", 1): ("cap_up", "cap (dome)")}
+PSIS = (0, 15, 30, 45, 60)
+
+
+def table(header, rows) -> str:
+    """A markdown table: the header's cells, then one line per row."""
+    return "\n".join(["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
+                      *("| " + " | ".join(map(str, r)) + " |" for r in rows)])
+
+
+def crossing_cell(m, geometry) -> str:
+    """A member's crossing as the tables print it; a complete member without one says why."""
+    if m.get("status") == "complete" and m.get("crossing") is None:
+        return "split, no crossing" if m.get("first_split") else f"none up to {END[geometry]}"
+    return fmt(m.get("crossing"))
+
+
+def steps_from_paper(split, paper) -> int:
+    """How many steps of the paper's schedule a split lies after (+) or before (-) the paper's entry."""
+    return int(round((split - paper) / STEP))
+
+
+def main_table(by, geometry, sign, nodes_all) -> str:
+    """One geometry at the main Poisson's ratio: the paper, the crossings and splits per mesh,
+    the vertical component on the finest mesh, and the split's distance from the paper."""
+    top = nodes_all[0]
+    header = (["psi (deg)", "paper", "paper cos psi"] + [f"crossing ({n})" for n in nodes_all]
+              + [f"split ({n})" for n in nodes_all] + [f"I_c cos psi ({top})", f"split - paper, steps ({top})"])
+    rows = []
+    for psi in PSIS:
+        paper = PAPER[geometry][psi]
+        m = {n: by.get((geometry, psi, n, MAIN_NU, sign), {}) for n in nodes_all}
+        crossing, split = m[top].get("crossing"), m[top].get("first_split")
+        rows.append([psi, fmt(paper), fmt(paper * math.cos(math.radians(psi)))]
+                    + [crossing_cell(m[n], geometry) for n in nodes_all]
+                    + [fmt(m[n].get("first_split")) for n in nodes_all]
+                    + [fmt(None if crossing is None else crossing * math.cos(math.radians(psi))),
+                       "—" if split is None else f"{steps_from_paper(split, paper):+d}"])
+    return table(header, rows)
+
+
+def poisson_table(results, by, nus) -> str:
+    header = (["geometry", "psi (deg)", "vertices"] + [f"crossing nu={nu:g}" for nu in nus]
+              + [f"split nu={nu:g}" for nu in nus] + ["paper"])
+    keys = sorted({(r["key"][0], r["key"][1], r["key"][2], r["key"][4]) for r in results if r["key"][3] != MAIN_NU})
+    rows = []
+    for g, psi, n, sign in keys:
+        rows.append([g + ("" if g == "flat" else (" up" if sign > 0 else " down")), psi, n]
+                    + [fmt(by.get((g, psi, n, nu, sign), {}).get("crossing")) for nu in nus]
+                    + [fmt(by.get((g, psi, n, nu, sign), {}).get("first_split")) for nu in nus]
+                    + [fmt(PAPER[g][psi])])
+    return table(header, rows)
 
 
 def classical_threshold(nu, thickness=0.003, radius=1.0):
@@ -183,88 +159,181 @@ def classical_threshold(nu, thickness=0.003, radius=1.0):
     return 2.0 * 8.0 * thickness / ((1.0 + nu) ** 1.5 * radius**2)
 
 
-def classical(by, nodes_all, nus):
-    """Our crossings against the classical threshold."""
-    out = ["### Against the classical theory", "",
-           "A free disc with uniform natural curvature kappa leaves the axisymmetric bowl at "
-           "kappa R^2 / t = 8 / (1 + nu)^(3/2) (Mansfield 1962; Seffen & McMahon 2007) for the plate "
-           "energy with membrane stiffness Y t. The threshold scales like the square root of bending over "
-           "membrane stiffness; this model's membrane term carries t/4 (docs/report/derivation.md, kept as the paper "
-           "writes it), so here kappa_c R^2 / t = 16 / (1 + nu)^(3/2). Under light the natural "
-           "curvature is I |m.n| (K0 = Id), so the threshold is an intensity, and under slanted light "
-           "it applies to I_c cos psi. `studies/table1.py: classical_threshold`, t = 0.003, R = 1.", "",
-           "| nu | classical I_c | nodes | crossing, psi = 0 | ours / classical | I_c cos psi, psi = 15..60 / classical |",
-           "|---|---|---|---|---|---|"]
+def classical_rows(by, nodes_all, nus) -> list[list]:
+    """The flat disc's crossings against the classical threshold, one row per nu and mesh:
+    ``[nu, threshold, vertices, crossing at psi = 0, its ratio, (least, most) ratio of
+    I_c cos psi over psi = 15..60 or None]``."""
+    rows = []
     for nu in nus:
         ref = classical_threshold(nu)
         for n in nodes_all:
-            m = by.get(("flat", 0, n, nu, 1), {})
-            if m.get("crossing") is None:
+            c0 = by.get(("flat", 0, n, nu, 1), {}).get("crossing")
+            if c0 is None:
                 continue
             slanted = [by[("flat", p, n, nu, 1)]["crossing"] * math.cos(math.radians(p)) / ref
-                       for p in (15, 30, 45, 60) if by.get(("flat", p, n, nu, 1), {}).get("crossing")]
-            cell = f"{min(slanted):.3f} .. {max(slanted):.3f}" if slanted else "—"
-            out.append(f"| {nu:g} | {ref:.4f} | {n} | {m['crossing']:.4f} | {m['crossing'] / ref:.3f} | {cell} |")
-    ratios = [(nu, by[("flat", 0, n, nu, 1)]["crossing"] / classical_threshold(nu)) for nu in nus
-              for n in nodes_all if by.get(("flat", 0, n, nu, 1), {}).get("crossing") is not None]
-    if ratios:
-        r = [x for _, x in ratios]
-        per_nu = [max(x for v, x in ratios if v == nu) for nu in nus if any(v == nu for v, _ in ratios)]
-        grows = len(per_nu) > 1 and all(b > a for a, b in itertools.pairwise(per_nu))
-        psi0 = [by[("flat", 0, n, MAIN_NU, 1)]["crossing"] for n in nodes_all
-                if by.get(("flat", 0, n, MAIN_NU, 1), {}).get("crossing") is not None]
-        mesh = (f" The mesh does not explain it: the psi = 0 crossing at nu = {MAIN_NU:g} changes by "
-                f"{100 * (max(psi0) - min(psi0)) / min(psi0):.2f} % over {len(psi0)} meshes (above, and "
-                "docs/report/accuracy.md)." if len(psi0) > 1 else "")
-        out += ["", f"Our crossings lie {100 * (min(r) - 1):.1f} to {100 * (max(r) - 1):.1f} % above "
-                "the classical threshold" + (", and the gap grows with nu." if grows else ".") + mesh
-                + " Not settled here: the theory's free disc against our centre clamp, "
-                "its approximate (polynomial) deflection against the full solution, and its small-strain "
-                "plate against the finite strains of the model.", ""]
+                       for p in PSIS[1:] if by.get(("flat", p, n, nu, 1), {}).get("crossing")]
+            rows.append([nu, ref, n, c0, c0 / ref, (min(slanted), max(slanted)) if slanted else None])
+    return rows
+
+
+def classical_gap(by, nodes_all, nus) -> dict | None:
+    """What the classical table shows: the least and the most excess of the psi = 0 crossing over
+    the threshold (%), whether the excess grows with nu (each nu's largest against the next's),
+    and how much the psi = 0 crossing at the main nu changes over the meshes (%). None without rows."""
+    rows = classical_rows(by, nodes_all, nus)
+    if not rows:
+        return None
+    excess = [100 * (r[4] - 1) for r in rows]
+    per_nu = [max(100 * (r[4] - 1) for r in rows if r[0] == nu) for nu in nus if any(r[0] == nu for r in rows)]
+    psi0 = [r[3] for r in rows if r[0] == MAIN_NU]
+    return {"least": min(excess), "most": max(excess),
+            "grows_with_nu": len(per_nu) > 1 and all(b > a for a, b in itertools.pairwise(per_nu)),
+            "mesh_change": 100 * (max(psi0) - min(psi0)) / min(psi0) if len(psi0) > 1 else None,
+            "meshes": len(psi0)}
+
+
+def classical(by, nodes_all, nus) -> str:
+    """The classical table, then what it shows (:func:`classical_gap`)."""
+    rows = [[f"{nu:g}", f"{ref:.4f}", n, f"{c0:.4f}", f"{ratio:.3f}",
+             "—" if sl is None else f"{sl[0]:.3f} .. {sl[1]:.3f}"] for nu, ref, n, c0, ratio, sl in
+            classical_rows(by, nodes_all, nus)]
+    out = [table(["nu", "classical I_c", "vertices", "crossing, psi = 0", "ours / classical",
+                  "I_c cos psi / classical, psi = 15..60"], rows)]
+    gap = classical_gap(by, nodes_all, nus)
+    if gap is not None:
+        items = [("crossing above the classical threshold, least (%)", f"{gap['least']:.1f}"),
+                 ("crossing above the classical threshold, most (%)", f"{gap['most']:.1f}"),
+                 ("the excess grows with nu", "yes" if gap["grows_with_nu"] else "no")]
+        if gap["mesh_change"] is not None:
+            items += [(f"psi = 0 crossing at nu = {MAIN_NU:g}: change over the meshes (%)", f"{gap['mesh_change']:.2f}"),
+                      ("meshes", gap["meshes"])]
+        out.append(table(["item", "value"], items))
+    return "\n\n".join(out)
+
+
+def mesh_moves(by, nodes_all, geometry, sign) -> list[dict]:
+    """Between each pair of neighbouring meshes, the largest change of the crossing over the psi
+    at the main nu: ``{"coarse", "fine", "psi", "largest", "steps"}`` (steps of the schedule)."""
+    out = []
+    for fine, coarse in zip(nodes_all, nodes_all[1:]):
+        diffs = []
+        for p in PSIS:
+            a = by.get((geometry, p, fine, MAIN_NU, sign), {}).get("crossing")
+            b = by.get((geometry, p, coarse, MAIN_NU, sign), {}).get("crossing")
+            if a is not None and b is not None:
+                diffs.append(abs(a - b))
+        if diffs:
+            out.append({"coarse": coarse, "fine": fine, "psi": len(diffs), "largest": max(diffs),
+                        "steps": max(diffs) / STEP})
     return out
 
 
-def reading(by, nodes_all, nus):
-    """Sentences computed from the members: convergence, the cos psi law, Poisson's ratio."""
-    out = ["### Reading the table", ""]
-    psis = (0, 15, 30, 45, 60)
-    names = {("flat", 1): "flat disc", ("cap", -1): "cap (bowl)"}
+def vertical_component(by, nodes, geometry, sign) -> dict | None:
+    """I_c cos psi over the psi on one mesh at the main nu: its least, its most, their spread
+    (% of the least), and its values at the first and the last psi. None below two psi."""
+    vert = [(p, by[(geometry, p, nodes, MAIN_NU, sign)]["crossing"] * math.cos(math.radians(p))) for p in PSIS
+            if by.get((geometry, p, nodes, MAIN_NU, sign), {}).get("crossing") is not None]
+    if len(vert) < 2:
+        return None
+    v = [x for _, x in vert]
+    return {"psi": [p for p, _ in vert], "least": min(v), "most": max(v),
+            "spread": 100 * (max(v) - min(v)) / min(v), "first": vert[0], "last": vert[-1]}
 
-    def crossing(g, p, n, nu, sign):
-        return by.get((g, p, n, nu, sign), {}).get("crossing")
 
-    for (g, sign), name in names.items():
-        for fine, coarse in zip(nodes_all, nodes_all[1:]):
-            diffs = [abs(crossing(g, p, fine, MAIN_NU, sign) - crossing(g, p, coarse, MAIN_NU, sign)) for p in psis
-                     if crossing(g, p, fine, MAIN_NU, sign) is not None and crossing(g, p, coarse, MAIN_NU, sign) is not None]
-            if diffs:
-                out.append(f"* **Mesh convergence, {name}.** Between {coarse} and {fine} vertices the crossing "
-                           f"moves by at most {max(diffs):.5f} in intensity over {len(diffs)} psi, "
-                           f"{max(diffs) / STEP:.2f} of the schedule's step {STEP}.")
-    for (g, sign), name in names.items():
-        vert = [(p, crossing(g, p, nodes_all[0], MAIN_NU, sign) * math.cos(math.radians(p))) for p in psis
-                if crossing(g, p, nodes_all[0], MAIN_NU, sign) is not None]
-        if len(vert) >= 2:
-            v = [x for _, x in vert]
-            spread = 100 * (max(v) - min(v)) / min(v)
-            verdict = ("the paper's remark that the vertical component stays nearly constant holds" if spread < 2
-                       else f"it rises from {vert[0][1]:.4f} at psi = {vert[0][0]} to {vert[-1][1]:.4f} at "
-                            f"psi = {vert[-1][0]}: nearly constant, but less so than the flat disc's")
-            out.append(f"* **I_c cos psi** ({name}, {nodes_all[0]} vertices, nu = {MAIN_NU:g}, psi = "
-                       f"{', '.join(str(p) for p, _ in vert)}) stays within {min(v):.5f} .. {max(v):.5f} "
-                       f"({spread:.1f} %); {verdict}.")
-    for nu in nus:
-        for (g, sign), name in names.items():
-            rows = [(p, n) for p in psis for n in sorted({k[2] for k in by if k[0] == g and k[3] == nu})
-                    if by.get((g, p, n, nu, sign), {}).get("first_split") is not None]
-            if rows:
-                err = [(by[(g, p, n, nu, sign)]["first_split"] - PAPER[g][p]) / STEP for p, n in rows]
-                hits = sum(abs(e) < 0.5 for e in err)
-                within = sum(abs(e) < 1.5 for e in err)
-                out.append(f"* **nu = {nu:g}, {name}**: the first split step equals the paper's value in {hits} "
-                           f"of {len(rows)} members and is within one step in {within}; it is "
-                           f"{min(err):+.0f} to {max(err):+.0f} steps from the paper.")
-    return out + [""]
+def split_against_paper(by, geometry, sign, nu) -> dict | None:
+    """The first split of every member (psi x mesh) at ``nu`` against the paper's entry, in steps
+    of the schedule: how many members, how many on the paper's step, how many within one step,
+    the least and the most, and in how many members the crossing lies above the split. None when
+    no member has a split."""
+    members = [(k, r) for k, r in by.items()
+               if k[0] == geometry and k[4] == sign and k[3] == nu and r.get("first_split") is not None]
+    if not members:
+        return None
+    err = [steps_from_paper(r["first_split"], PAPER[geometry][k[1]]) for k, r in members]
+    return {"members": len(err), "on": sum(e == 0 for e in err), "within_one": sum(abs(e) <= 1 for e in err),
+            "least": min(err), "most": max(err),
+            "crossing_above": sum(r.get("crossing") is not None and r["crossing"] > r["first_split"]
+                                  for _, r in members)}
+
+
+def reading(by, nodes_all, nus) -> str:
+    """The tables' summaries: mesh convergence, the vertical component, the splits against the paper."""
+    shapes = [(g, sign, name) for (g, sign), (_, name) in SHAPES.items()
+              if any(k[0] == g and k[4] == sign for k in by)]
+    moves = [[name, f"{m['coarse']} -> {m['fine']}", m["psi"], f"{m['largest']:.5f}", f"{m['steps']:.2f}"]
+             for g, sign, name in shapes for m in mesh_moves(by, nodes_all, g, sign)]
+    vert = [(name, vertical_component(by, nodes_all[0], g, sign)) for g, sign, name in shapes]
+    vert = [[name, nodes_all[0], f"{MAIN_NU:g}", ", ".join(map(str, v["psi"])), f"{v['least']:.5f}",
+             f"{v['most']:.5f}", f"{v['spread']:.1f}"] for name, v in vert if v is not None]
+    splits = [(nu, name, split_against_paper(by, g, sign, nu)) for nu in nus for g, sign, name in shapes]
+    splits = [[f"{nu:g}", name, s["members"], s["on"], s["within_one"], f"{s['least']:+d}", f"{s['most']:+d}",
+               s["crossing_above"]] for nu, name, s in splits if s is not None]
+    out = []
+    if moves:
+        out.append(table(["geometry", "vertices", "psi compared", "largest change of the crossing",
+                          "in schedule steps"], moves))
+    if vert:
+        out.append(table(["geometry", "vertices", "nu", "psi (deg)", "I_c cos psi, least", "I_c cos psi, most",
+                          "spread (%)"], vert))
+    if splits:
+        out.append(table(["nu", "geometry", "members", "split on the paper's step", "within one step",
+                          "split - paper, least (steps)", "split - paper, most (steps)",
+                          "crossing above the split"], splits))
+    return "\n\n".join(out)
+
+
+def cost(results) -> str:
+    return table(["member", "vertices", "steps", "wall time (s)", "of which analysis (s)", "status"],
+                 [[member_name(*r["key"]), r.get("vertices", "—"), r.get("steps", "—"), fmt(r.get("wall_time"), 0),
+                   fmt(r.get("analysis_time"), 0), r["status"]] for r in results])
+
+
+def provenance(results, machine, command, out) -> str:
+    """Where the numbers come from: the commands, the results file, the machine, the code, the
+    refinement of the crossings and the compute."""
+    tolerances = [r["tolerance"] for r in results if r.get("tolerance")]
+    digests = sorted({r["source_digest"] for r in results if r.get("source_digest")})
+    scheme = "" if BENDING["scheme"] == KEYS_BY_PATH["model.bending"].default else f" --bending {BENDING['scheme']}"
+    rewrite = ("python -m studies.table1 --report" + scheme
+               + ("" if out is None or Path(out).resolve() == DEFAULT_OUT.resolve() else f" --out {C.rel(out)}"))
+    items = [("regenerate (runs every missing member)", f"`{command or 'python -m studies.table1' + scheme}`"),
+             ("rewrite the blocks from the results file", f"`{rewrite}`")]
+    if out is not None:
+        items.append(("results file", f"`{C.rel(out)}`"))
+    items += [("machine", C.machine_line(machine)),
+              ("source digest (`photoshell_cli`, every member's)", ", ".join(f"`{d}`" for d in digests) or "—"),
+              ("`model.bending`", f"`{BENDING['scheme']}`"),
+              ("schedule step", f"{STEP}")]
+    if tolerances:
+        items.append(("crossing refined to", f"{max(tolerances):.2g}"))
+    items += [("members", len(results)),
+              ("run wall time, all members (s)", f"{sum(r.get('wall_time') or 0.0 for r in results):,.0f}")]
+    return table(["item", "value"], items)
+
+
+def blocks(results, machine, command=None, out=None) -> dict[str, str]:
+    """The generated blocks of docs/report/validation.md, by name (the page's markers are
+    ``table1:NAME``, ``table1_SCHEME:NAME`` for another bending scheme): tables and numbers only.
+    ``flat``, ``cap_down`` (``cap_up``): each geometry at the main nu; ``poisson``: the other nu;
+    ``classical``: against the classical threshold; ``reading``: the tables' summaries; ``cost``
+    and ``provenance``: for the page's foot. A block without members is left out."""
+    by = {tuple(r["key"]): r for r in results}
+    nodes_all = sorted({r["key"][2] for r in results}, reverse=True)
+    nus = sorted({r["key"][3] for r in results})
+    out_blocks = {}
+    for (geometry, sign), (name, _) in SHAPES.items():
+        if any(k[0] == geometry and k[4] == sign and k[3] == MAIN_NU for k in by):
+            out_blocks[name] = main_table(by, geometry, sign, nodes_all)
+    if len(nus) > 1:
+        out_blocks["poisson"] = poisson_table(results, by, nus)
+    if classical_rows(by, nodes_all, nus):
+        out_blocks["classical"] = classical(by, nodes_all, nus)
+    text = reading(by, nodes_all, nus)
+    if text:
+        out_blocks["reading"] = text
+    out_blocks["cost"] = cost(results)
+    out_blocks["provenance"] = provenance(results, machine, command, out)
+    return out_blocks
 
 
 def main(argv=None):
@@ -275,9 +344,9 @@ def main(argv=None):
     ap.add_argument("--poisson", nargs="+", type=float, default=[MAIN_NU, 0.3, 0.5])
     ap.add_argument("--cap-sign", nargs="+", type=int, default=[1, -1], choices=[1, -1])
     ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "table1")
-    ap.add_argument("--out", type=Path, default=C.RESULTS / "table1.json")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--page", type=Path, default=C.REPORT / "validation.md",
-                    help="the page whose table1 section is written")
+                    help="the page whose table1 blocks are written")
     ap.add_argument("--timeout", type=float, default=3 * 3600)
     ap.add_argument("--report", action="store_true", help="Do not run; rebuild the page from --out.")
     ap.add_argument("--merge", nargs="*", type=Path, default=[],
@@ -310,9 +379,12 @@ def main(argv=None):
     machine = data.get("machine") or C.machine_info()
     if args.merge:
         C.save(args.out, {**data, "members": members})
-    C.splice(args.page, "table1" if args.bending == KEYS_BY_PATH["model.bending"].default else f"table1_{args.bending}",
-             report(members, machine, data.get("command")), source="studies/table1.py")
-    print(f"wrote {C.rel(args.out)} and the Table 1 section of {C.rel(args.page)}")
+    prefix = "table1" if args.bending == KEYS_BY_PATH["model.bending"].default else f"table1_{args.bending}"
+    made = blocks(members, machine, data.get("command"), args.out)
+    for name, text in made.items():
+        C.splice(args.page, f"{prefix}:{name}", text, source="studies/table1.py")
+    print(("" if args.report and not args.merge else f"wrote {C.rel(args.out)}; ")
+          + f"wrote the blocks {', '.join(f'{prefix}:{n}' for n in made)} of {C.rel(args.page)}")
 
 
 if __name__ == "__main__":

@@ -165,7 +165,7 @@ def main(argv=None):
     top = max(k["intensity"] for k in case["light"]["keyframes"])
     loss = C.first(summary)
     lines = [
-        "# Validation: the flat disc under normal light",
+        "## The flat disc under normal light",
         "",
         "The paper's section 3.2 (Figure \"flat_normal\") and the analytic cylinder of",
         f"section 3.2.1, from one run of `cases/{Path(summary['case_file']).name}` ({summary['mesh']['vertices']} vertices, "
