@@ -184,3 +184,31 @@ def test_the_cylinder_gap_block_from_a_results_file():
     committed = json.loads(cylinder_gap.OUT.read_text())
     assert_tables_only(cylinder_gap.block(committed), "cylinder_gap")
     assert_tables_only(cylinder_gap.provenance(committed), "cylinder_gap:provenance")
+
+
+def test_the_cylinder_gap_pairs_from_fabricated_runs(monkeypatch, tmp_path):
+    """compute() forms each pair as ansatz / simulation - 1 from the runs' I = 0.5 step."""
+    def summary(energy, bending, imperfection=0.0):
+        return {"status": "complete", "wall_time": 5.0, "mesh": {"vertices": 100},
+                "environment": {"source_digest": "abc"},
+                "case": {"material": {"poisson": cylinder_gap.NU, "thickness": 0.003},
+                         "stability": {"imperfection": imperfection}},
+                "steps": [{"intensity": 0.25, "energy": 1.0, "bending_energy": 1.0},
+                          {"intensity": 0.5, "energy": energy, "bending_energy": bending}]}
+
+    runs = {"main": summary(2.0, 1.6), "angle": summary(1.5, 1.5, 2e-5)}
+    monkeypatch.setattr(cylinder_gap.C, "read_summary", lambda folder: runs[folder.name])
+    monkeypatch.setattr(cylinder_gap, "discrete_ansatz", lambda n, t, nu: {
+        "vertices": n, "at_continuum_curvature": 2.4, "optimal": 2.2, "optimal_curvature": 0.69,
+        "continuum": 1.8, "continuum_curvature": 0.7})
+    monkeypatch.setattr(cylinder_gap, "extrapolated", lambda nu: None)
+    data = cylinder_gap.compute(tmp_path / "main", tmp_path / "angle")
+    gaps = {r["pair"]: r["gap"] for r in data["rows"]}
+    assert gaps["simulation total (100) / ansatz, continuum"] == pytest.approx(1.8 / 2.0 - 1)
+    assert gaps["simulation bending only (100) / ansatz on the same mesh"] == pytest.approx(2.4 / 1.6 - 1)
+    assert gaps["simulation total (100) / ansatz on the same mesh, curvature re-optimised"] == pytest.approx(0.1)
+    assert gaps["simulation with mid-edge angles (100) / ansatz, continuum"] == pytest.approx(0.2)
+    assert len(gaps) == 6                       # no extrapolated row without accuracy.json's series
+    # the re-optimised pair's 0.1 lies nearest the paper's 0.081 (the next nearest: 0.125)
+    assert data["nearest"] == "simulation total (100) / ansatz on the same mesh, curvature re-optimised"
+    assert data["angle_run"] == {"digest": "abc", "wall_time": 5.0, "imperfection": 2e-5}
