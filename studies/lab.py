@@ -286,6 +286,13 @@ def step_totals(summary: dict) -> dict:
 
 
 # ------------------------------------------------------------------ docs pages
+def kv_table(rows, head=("item", "value")) -> str:
+    """``rows`` of ``(label, value)`` as a two-column markdown table (a row whose value is None is
+    left out; "" when none is left)."""
+    rows = [(a, b) for a, b in rows if b is not None]
+    return "\n".join([f"| {head[0]} | {head[1]} |", "|---|---|", *[f"| {a} | {b} |" for a, b in rows]]) if rows else ""
+
+
 def splice(page: Path, name: str, text: str, source: str | None = None) -> None:
     """Put ``text`` between ``<!-- NAME:begin ... -->`` and ``<!-- NAME:end -->`` in ``page``
     (appended, with the markers, when the page has none); ``source`` names the script that

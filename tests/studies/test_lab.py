@@ -49,3 +49,9 @@ def test_step_totals_and_first_record():
     assert tot["wall_time"] == 0.5
     assert lab.first(s)["intensity"] == 0.1 and lab.first(s, "fold")["intensity"] == 0.2
     assert lab.first(s, "snap") is None
+
+
+def test_kv_table_leaves_out_rows_without_a_value():
+    assert lab.kv_table([("a", "1"), ("b", None), ("c", 2)], ("x", "y")) == \
+        "| x | y |\n|---|---|\n| a | 1 |\n| c | 2 |"
+    assert lab.kv_table([("a", None)]) == ""
