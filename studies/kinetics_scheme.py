@@ -17,8 +17,9 @@ The error is measured against two references, both recorded:
   nonlinearity and its own error) is interpolated linearly.
 
 Each run is a ``photoshell`` subprocess at ``nice -n 10``. It writes
-``studies/results/kinetics_scheme.json`` and the block of ``docs/report/performance.md``
-between its ``kinetics:scheme`` markers (``--report``: the block from the JSON alone).
+``studies/results/kinetics_scheme.json`` and two blocks of ``docs/report/performance.md``:
+``kinetics:scheme`` (the reference and the table of the runs) and, at the page's foot,
+``kinetics:scheme:provenance`` (``--report``: both from the JSON alone).
 
     python -m studies.kinetics_scheme
     python -m studies.kinetics_scheme --report
@@ -85,23 +86,41 @@ def measure(name, summary, wall, rim_static, reference, command) -> dict:
     }
 
 
+#: The block of docs/report/performance.md that holds the runs, and the one at the page's foot
+#: that holds their provenance.
+BLOCK, PROVENANCE_BLOCK = "kinetics:scheme", "kinetics:scheme:provenance"
+
+
 def report(data: dict) -> str:
-    """The block of docs/report/performance.md: the table of the runs."""
-    commit = data["git"].get("commit", "?")[:7]
-    L = [f"`python -m studies.kinetics_scheme` ({C.machine_line(data['machine'])}; commit {commit}, source "
-         f"digest {data['source_digest']}; `nice -n 10`, a shared machine): `{data['case']}` as written (3000 "
-         "vertices, 0 to 10 s). The error is the largest over the rise (t <= 5 s) relative to the static rim "
-         f"height {data['rim_static']:.5g}, against TR-BDF2 at tolerance {data['reference']['tolerance']:g} "
-         f"(which departs from the linear response `1 - exp(-t/tau)` by at most "
-         f"{data['reference']['max_departure_from_linear']:.1e}). Steps exclude step 0.", "",
+    """The block of docs/report/performance.md: the reference, then the table of the runs
+    (numbers only; the page's prose around it is written by hand)."""
+    ref = data["reference"]
+    L = [C.kv_table([("case", f"`{data['case']}`"), ("static rim height", f"{data['rim_static']:.5g}"),
+                     ("reference: TR-BDF2 tolerance", f"{ref['tolerance']:g}"),
+                     ("reference: largest departure from 1 - exp(-t/tau)", f"{ref['max_departure_from_linear']:.1e}"),
+                     ("rise (s)", f"0 to {RISE_END:g}")], ("quantity", "value")), "",
          "| run | steps (rise) | rejected | factorisations | wall (s) | error |", "|---|---|---|---|---|---|"]
     for r in data["runs"]:
         L.append(f"| {r['name']} | {r['steps']} ({r['steps_rise']}) | {r['rejected_steps']} | {r['factorizations']} "
                  f"| {r['wall_time']:.0f} | {r['max_error_vs_reference']:.1e} |")
-    L += ["", "The issue's goal: the step response to 1e-4 of the rim height in fewer steps than backward Euler "
-          "at dt = 0.05 tau. Wall times are single runs on a shared machine; the step and factorisation "
-          "counts are the machine-independent measure."]
     return "\n".join(L)
+
+
+def provenance(data: dict) -> str:
+    """The runs' code, machine, niceness and the commands that regenerate the block."""
+    return C.kv_table([
+        ("runs", "`python -m studies.kinetics_scheme`"),
+        ("block from the JSON only", "`python -m studies.kinetics_scheme --report`"),
+        ("commit", f"`{(data['git'].get('commit') or '?')[:7]}`"),
+        ("source digest (`photoshell_cli`)", f"`{data['source_digest']}`"),
+        ("machine", C.machine_line(data["machine"])),
+        ("niceness", f"{NICE} (a shared machine)")], ("kinetic steps", "value"))
+
+
+def write_blocks(data: dict) -> None:
+    page = C.REPORT / "performance.md"
+    C.splice(page, BLOCK, report(data), "studies/kinetics_scheme.py")
+    C.splice(page, PROVENANCE_BLOCK, provenance(data), "studies/kinetics_scheme.py")
 
 
 def main(argv=None) -> int:
@@ -113,8 +132,7 @@ def main(argv=None) -> int:
     if a.report:
         import json
 
-        C.splice(C.REPORT / "performance.md", "kinetics:scheme", report(json.loads(RESULT.read_text())),
-                 "studies/kinetics_scheme.py")
+        write_blocks(json.loads(RESULT.read_text()))
         return 0
     out = Path(a.out)
     data = C.record("kinetics_scheme")
@@ -144,7 +162,7 @@ def main(argv=None) -> int:
               f"(reference), {row['max_error_vs_linear']:.2e} (linear)", flush=True)
         C.save(RESULT, data)
     C.save(RESULT, data)
-    C.splice(C.REPORT / "performance.md", "kinetics:scheme", report(data), "studies/kinetics_scheme.py")
+    write_blocks(data)
     print(f"wrote {C.rel(RESULT)} and docs/report/performance.md")
     return 0 if all(math.isfinite(r["max_error_vs_reference"]) for r in data["runs"]) else 1
 
