@@ -215,19 +215,11 @@ QUANTITIES = (("critical", "critical_intensity", "(a) I_c"), ("i05", "energy", "
 
 
 def report(data) -> str:
+    """The ``bending_schemes`` block of docs/report/accuracy.md: tables under short labels, the
+    provenance table and the members' commands at its end (the prose is the page's)."""
     rows = data["members"]
-    digests = sorted({r.get("source_digest") for r in rows.values() if r.get("source_digest")})
     present = sorted({int(k.split("|")[3]) for k in rows})
-    lines = [f"Machine: {C.machine_line(data['machine'])}; every run at nice 15 while other jobs ran "
-             "(the wall times are of a busy 2-core machine). Code: source digest "
-             + ", ".join(f"`{d}`" for d in digests) + ". Regenerate: `nice -n 15 python -m "
-             "studies.bending_schemes` (reuses complete members; `--report` rewrites only this "
-             "section). nu = " + f"{NU:g}" + "; the jittered family moves every interior vertex of the "
-             f"built-in disc but the centre by up to {JITTER:g} spacings (uniform, seed 0).", "",
-             "A consistent scheme gives the same answer on both mesh families at the same vertex count, "
-             "up to its discretisation error; *jittered - lattice* is that difference, relative to the "
-             "lattice's value. (c) is against its closed form.", "",
-             "| scheme | vertices | quantity | lattice | jittered | jittered - lattice |",
+    lines = ["| scheme | vertices | quantity | lattice | jittered | jittered / lattice - 1 |",
              "|---|---|---|---|---|---|"]
     for scheme in BENDING_SCHEMES:
         for n in present:
@@ -246,7 +238,7 @@ def report(data) -> str:
             for fam in FAMILIES:
                 c = rows.get(f"cylinder|{scheme}|{fam}|{n}")
                 if c:
-                    lines.append(f"| {scheme} | {n} | (c) cylinder energy error (total / rim / interior), {fam} | "
+                    lines.append(f"| {scheme} | {n} | (c) cylinder energy error against the closed form (total / rim / interior), {fam} | "
                                  f"{100 * c['total']:+.2f} / {100 * c['rim']:+.2f} / {100 * c['interior']:+.3f} % | | |")
                 if c and c.get("exact"):
                     e = c["exact"]
@@ -260,15 +252,30 @@ def report(data) -> str:
     lines += ["", *against_reference(rows), *profile_lines(data.get("k2_profile", {})), *cylinder_orders(rows)]
     failed = [(k, r) for k, r in rows.items() if r.get("status") not in (None, "complete") and "command" in r]
     if failed:
-        lines += ["", "Members that did not complete: "
-                  + "; ".join(f"{k.replace('|', ' ')} ({r['status']})" for k, r in failed) + "."]
-    lines += ["", f"![error against wall time](img/{PICTURE.name})", "",
-              "*Each (b) quantity on the jittered family against the lattice's at the same vertex count, "
-              "against the wall time of the jittered run (labels: vertices).*", "", "Commands of the members:",
-              "", "```sh"]
+        lines += ["", "| member that did not complete | status |", "|---|---|",
+                  *[f"| {k.replace('|', ' ')} | {r['status']} |" for k, r in failed]]
+    lines += ["", f"![each (b) quantity, jittered / lattice - 1 at the same vertex count, against the wall time of "
+              f"the jittered run; labels: vertices](img/{PICTURE.name})", "", *provenance_lines(data),
+              "", "**Commands of the members**", "", "```sh"]
     lines += [r["command"] for r in rows.values() if r.get("command")]
     lines += ["```"]
     return "\n".join(lines)
+
+
+def provenance_lines(data) -> list[str]:
+    """The members' code, machine and niceness, the two mesh parameters and the commands that
+    regenerate the block, as a two-column table."""
+    digests = sorted({r.get("source_digest") for r in data["members"].values() if r.get("source_digest")})
+    return C.kv_table([
+        ("source digest (`photoshell_cli`)", ", ".join(f"`{d}`" for d in digests) or None),
+        ("machine", C.machine_line(data["machine"])),
+        ("niceness", "15 (a shared 2-core machine: the wall times are of a busy machine)"),
+        ("nu", f"{NU:g}"),
+        ("jittered family: interior vertices (but the centre) moved by up to (spacings)",
+         f"{JITTER:g} (uniform, seed 0)"),
+        ("regenerate (reuses complete members)", "`nice -n 15 python -m studies.bending_schemes`"),
+        ("this block from the JSON only", "`python -m studies.bending_schemes --report`")],
+        ("bending schemes: provenance", "value")).splitlines()
 
 
 def against_reference(rows) -> list[str]:
@@ -283,12 +290,12 @@ def against_reference(rows) -> list[str]:
     members = acc.get("i05", {})
     if not members or any(abs(float(m.get("poisson", -1)) - NU) > 1e-12 for m in members.values()):
         return ["(b) against a reference: studies/results/accuracy.json is not at nu = " f"{NU:g}; not shown."]
-    out = ["**(b) against the continuum.** Each (b) quantity on the lattice against the reference of "
-           "[the main series](#summary) (the paper's scheme extrapolated to h -> 0 from members up to "
-           f"{max(int(n) for n in members):,} vertices; *how* says which fit). *1 % at*: the smallest member "
-           "within 1 % and its wall time; for the paper's scheme also the main series' fitted estimate when "
-           "no member is.", "",
-           "| quantity | reference (how) | scheme | vertices: error (wall s) | 1 % at |", "|---|---|---|---|---|"]
+    out = ["**(b) against the continuum**", "",
+           C.kv_table([("reference", "[the main series](#summary): the paper's scheme extrapolated to h -> 0"),
+                       ("main series: largest member (vertices)", f"{max(int(n) for n in members):,}")],
+                      ("(b) against the continuum", "value")), "",
+           "| quantity | reference (how) | scheme | lattice, vertices: error (wall s) | smallest member within 1 % "
+           "(or the main series' fit) |", "|---|---|---|---|---|"]
     for kind, q, label in QUANTITIES:
         if kind != "i05":
             continue
@@ -311,10 +318,7 @@ def against_reference(rows) -> list[str]:
                 at = "not in this series"
             out.append(f"| {label} | {ref:.6g} ({a.get('reference_kind', '')}) | {scheme} | " + "; ".join(cells)
                        + f" | {at} |")
-    out += ["", "The main series' references are not shown to be asymptotic (docs/report/accuracy.md, above): the "
-            "paper's scheme's k2 at 50,000 vertices already lies above its fitted reference and is still "
-            "rising, so *1 % at* against it is not a certified accuracy.", ""]
-    return out + own_limits(rows, members)
+    return out + [""] + own_limits(rows, members)
 
 
 def series(rows, scheme, family, q=None, kind="i05"):
@@ -341,10 +345,11 @@ def own_limits(rows, members) -> list[str]:
     """(b) against mid-edge angles' own limit: the Richardson order of every three consecutive
     lattice members (settled when the last two agree), each member's error, and the
     rim-graded lattice's members of both schemes."""
-    out = ["**(b) against mid-edge angles' own limit**, Richardson through its three finest lattice members "
-           "(*orders*: the order through each three consecutive members, coarsest first; the limit is "
-           "asymptotic where they agree). *graded*: the lattice with `mesh.rim_grading = "
-           f"{RIM_GRADING:g}` (docs/guide/meshes.md), which resolves the free rim's edge layer.", "",
+    out = ["**(b) against mid-edge angles' own limit**", "",
+           C.kv_table([("limit", "Richardson through the three finest lattice members of mid-edge angles"),
+                       ("orders", "through each three consecutive lattice members, coarsest first"),
+                       ("graded", f"the lattice with `mesh.rim_grading = {RIM_GRADING:g}`")],
+                      ("own limit", "value")), "",
            "| quantity | angles' own limit | orders | angles on the lattice: error (wall s) | "
            "angles, graded: error (wall s) | paper's scheme, graded | paper's scheme at its finest |",
            "|---|---|---|---|---|---|---|"]
@@ -369,9 +374,9 @@ def own_limits(rows, members) -> list[str]:
         how = "" if p_ == p_ else " (finest member: its last changes are not monotone)"
         out.append(f"| {label} | {q0:.6g}{how} | {', '.join(orders)} | {cells(BENDING_SCHEMES[1], 'lattice')} | "
                    f"{cells(BENDING_SCHEMES[1], GRADED)} | {cells(BENDING_SCHEMES[0], GRADED)} | {paper} |")
-    out += ["", "**Every (b) quantity within 1 % of that limit**: the smallest member where all four are, "
-            "and its wall time (the paper's scheme on the lattice from the main series).", "",
-            "| scheme | mesh | every (b) quantity within 1 % at |", "|---|---|---|"]
+    out += ["", "**Every (b) quantity within 1 % of that limit**", "",
+            "| scheme | mesh (the paper's scheme on the lattice: the main series) | smallest member with every (b) "
+            "quantity within 1 %: vertices, wall time |", "|---|---|---|"]
     limits = {q: own_limit(rows, q) for kind, q, _ in QUANTITIES if kind == "i05"}
     if all(limits.values()):
         sources = {(BENDING_SCHEMES[1], "lattice"): None, (BENDING_SCHEMES[1], GRADED): None,
@@ -408,11 +413,7 @@ def richardson(points):
 
 def cylinder_orders(rows) -> list[str]:
     """(c)'s observed order between consecutive members, log(error ratio) / log(h ratio)."""
-    out = ["**(c), observed orders** between consecutive vertex counts (of |total|, |rim|, |interior|). "
-           "*relaxed*: the angles minimise the energy with the positions held, so the rim's angles make "
-           "a moment-free edge, which the ansatz is not; *ansatz normals*: every edge normal is the "
-           "cylinder's own normal at the edge's midpoint (`exact_angles`), the mesh's rendering of the "
-           "smooth surface with its normals.", "",
+    out = ["**(c), observed orders** between consecutive vertex counts", "",
            "| scheme | family | variant | vertices | order total | order rim | order interior |",
            "|---|---|---|---|---|---|---|"]
     for scheme in BENDING_SCHEMES:
@@ -474,19 +475,28 @@ def profile_lines(profile) -> list[str]:
     if len(profile) < 1:
         return []
     names = [f"{lo:g} - {hi:g}" for lo, hi in zip(PROFILE_EDGES, PROFILE_EDGES[1:])]
-    lines = ["**Where k2 lives** (`--k2-profile`): mid-edge angles on the lattice at I = 0.5, each band's "
-             "contribution to the mean k2 (the area-weighted per-triangle curvature along the k2 direction, "
-             "over the whole area), by reference radius.", "",
-             "| vertices | k2 | " + " | ".join(f"r {b}" for b in names) + " |", "|---|---|" + "---|" * len(names)]
+    lines = ["**Where k2 lives** (`--k2-profile`; mid-edge angles on the lattice at I = 0.5)", "",
+             "| vertices | k2 | " + " | ".join(f"r {b}: share of k2" for b in names) + " |",
+             "|---|---|" + "---|" * len(names)]
     for n, p in sorted(profile.items(), key=lambda kv: int(kv[0])):
         lines.append(f"| {n} | {p['k2']:.6f} | " + " | ".join(f"{x:+.6f}" for x in p["bands"]) + " |")
+    rises = k2_rises(profile)
+    if rises:
+        lines += ["", "| vertices, from -> to | rise of k2 | from r >= 0.8 | from r < 0.8 |", "|---|---|---|---|"]
+        lines += [f"| {n0} -> {n1} | {rise:.6f} | {outer:+.6f} | {inner:+.6f} |" for n0, n1, rise, outer, inner in rises]
+    return lines + [""]
+
+
+def k2_rises(profile) -> list[tuple[str, str, float, float, float]]:
+    """Between consecutive vertex counts of ``profile`` (:func:`k2_profile`): ``(from, to, the
+    rise of k2, the part of the bands' rise from r >= 0.8, the rest)``."""
     seq = sorted(profile.items(), key=lambda kv: int(kv[0]))
+    out = []
     for (n0, a), (n1, b) in zip(seq, seq[1:]):
         d = [y - x for x, y in zip(a["bands"], b["bands"])]
         outer = sum(x for x, lo in zip(d, PROFILE_EDGES) if lo >= 0.8)
-        lines += ["", f"From {n0} to {n1} vertices k2 rises by {b['k2'] - a['k2']:.6f}; the bands beyond r = 0.8 "
-                  f"give {outer:+.6f} of it, the rest {sum(d) - outer:+.6f}."]
-    return lines + [""]
+        out.append((n0, n1, b["k2"] - a["k2"], outer, sum(d) - outer))
+    return out
 
 
 def fmt(x):
