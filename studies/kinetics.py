@@ -15,9 +15,12 @@
 
 Each run is a ``photoshell`` subprocess at ``nice -n 10``; a folder under
 ``results/kinetics/`` that holds a complete run of the same source digest is reused
-(``--rerun`` runs everything again). ``--report`` rebuilds the page and the plots from
-the folders alone. It writes ``studies/results/kinetics.json``,
-``docs/report/kinetics.md`` and ``docs/report/img/kinetics_*.png`` / ``.gif``.
+(``--rerun`` runs everything again). ``--report`` rebuilds the page's blocks and the plots
+from the folders alone (it runs no photoshell, not even ``render``). It writes
+``studies/results/kinetics.json``, the blocks of ``docs/report/kinetics.md`` (its prose is
+written by hand around them: ``kinetics:step``, ``kinetics:tracking``, ``kinetics:shadow``,
+``kinetics:swivel``, ``kinetics:commands`` and, at its foot, ``kinetics:provenance``), and
+``docs/report/img/kinetics_*.png`` / ``.gif``.
 
     python -m studies.kinetics            # run what is missing, then report
     python -m studies.kinetics --report   # plots and page only
@@ -95,10 +98,12 @@ def run_sweep(sweep, folder, rerun=False):
     return [C.read_summary(m) for m in sweep_members(folder)]
 
 
-def render(args):
-    _, p = C.photoshell(["render", *map(str, args)], nice=NICE)
-    if p.returncode != 0:
-        print("   render failed:", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
+def render(args, run=True):
+    """The command ``photoshell render ARGS`` as the page shows it; run only when ``run``."""
+    if run:
+        _, p = C.photoshell(["render", *map(str, args)], nice=NICE)
+        if p.returncode != 0:
+            print("   render failed:", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
     return C.shown(["photoshell", "render", *map(str, args)])
 
 
@@ -295,174 +300,94 @@ def unwrap_axis(theta, axis):
 
 
 # --------------------------------------------------------------------------- page
+#: A strip whose tip moves by less than this over the second half of its run has settled.
+SETTLED = 1e-3
+#: A member whose axis turned less than this fraction of the lamp's turn did not follow it.
+FOLLOWS = 0.1
+
+
+def followers(tracking) -> int:
+    """How many members' axes turned at least FOLLOWS of their lamp's turn."""
+    return sum(1 for r in tracking if r["following"] >= FOLLOWS)
+
+
+def step_block(st) -> str:
+    return C.kv_table([
+        ("vertices", st["vertices"]), ("tau (s)", f"{st['tau']:g}"), ("light off at (s)", f"{st['t_off']:g}"),
+        ("first step (s)", f"{st['dt']:g}"), ("static rim height", f"{st['rim_static']:.4g}"),
+        ("rim height / static at t = tau", f"**{st['ratio_at_tau']:.4f}**"),
+        ("linear response at t = tau, 1 - 1/e", f"{1 - math.exp(-1):.4f}"),
+        ("largest difference from the linear response", f"{st['max_error_vs_exact']:.1e}"),
+        ("steps", st["steps"]), ("wall (s)", f"{st['wall_time']:.0f}")], ("step response", "value"))
+
+
+def tracking_block(tracking, fit) -> str:
+    tr = sorted(tracking, key=lambda r: r["omega_tau"])
+    head = C.kv_table([
+        ("vertices", tr[0]["vertices"]), ("the lamp starts turning at (s)", f"{TURN_START:g}"),
+        ("axis from the light's in-plane direction when the lamp starts (deg)", f"{tr[0]['offset_deg']:.1f}"),
+        (f"members whose axis turned at least {FOLLOWS:g} of the lamp's turn", f"{followers(tr)} of {len(tr)}"),
+        (f"first-order follower fitted to omega tau <= {FIT_OMEGA_TAU:g}",
+         "none (the fit runs to its bound)" if not fit else f"T = {fit['T']:.1f} s = {fit['T_over_tau']:.1f} tau"),
+        ("its rms misfit (deg)", f"{fit['rms_deg']:.1f}" if fit else None)], ("tracking", "value"))
+    rows = [f"| {r['omega_tau']:g} | {r['lamp_turn_deg']:.1f} | {r['axis_turn_deg']:.1f} | {r['following']:.3f} | "
+            f"{r['final_lag_deg']:.1f} | {r['axis_range_deg']:.1f} | {r['steps']} | {r['wall_time']:.0f} |" for r in tr]
+    return "\n".join([head, "", "| omega tau | lamp turn (deg) | axis turn (deg) | fraction | lag at the end (deg) | "
+                      "axis range (deg) | steps | wall (s) |", "|---|---|---|---|---|---|---|---|", *rows])
+
+
+def shadow_block(res) -> str:
+    rows = [f"| {name} | {r['min_lit_fraction']:.3f} | {r['min_lit_time']:.2f} | {r['final_lit_fraction']:.3f} | "
+            f"{r['final_tip_height']:.3f} | {r['late_tip_range']:.1e} | {'yes' if r['late_tip_range'] < SETTLED else 'no'} "
+            f"| {r['steps']} | {r['wall_time']:.0f} |"
+            for name, r in (("from above", res["shadow"]), ("psi = 60, behind the clamp", res["shadow_psi60"]))]
+    return "\n".join([C.kv_table([("vertices", res["shadow"]["vertices"])], ("shadows", "value")), "",
+                      "| light | smallest lit fraction | at t (s) | final lit fraction | final tip height | "
+                      f"tip range, second half | settled (range < {SETTLED:g}) | steps | wall (s) |",
+                      "|---|---|---|---|---|---|---|---|---|", *rows])
+
+
+def swivel_block(sw) -> str:
+    return C.kv_table([
+        ("vertices", sw["vertices"]), ("alpha (m/W)", f"{sw['alpha']:.4f}"),
+        ("intensity scale (W/m^2)", f"{sw['intensity_scale']:.1f}"), ("omega tau", f"{2 * math.pi / 20:.2f}"),
+        ("lamp turn (deg)", f"{sw['lamp_turn_deg']:.0f}"), ("axis turn, net (deg)", f"{sw['axis_turn_deg']:.1f}"),
+        ("axis range while the lamp turns (deg)", f"{sw['axis_range_deg']:.1f}"),
+        ("largest displacement at the end (model lengths)", f"{sw['final_max_displacement']:.2e}"),
+        ("the same at L = 1 cm (um)", f"{sw['final_max_displacement'] * 1e4:.2f}"),
+        ("steps", sw["steps"]), ("wall (s)", f"{sw['wall_time']:.0f}")], ("swivel", "value"))
+
+
+def compute_seconds(res) -> float:
+    """The wall time of every run behind the page (s)."""
+    return (res["step"]["wall_time"] + res["static_wall_time"] + sum(r["wall_time"] for r in res["tracking"])
+            + res["shadow"]["wall_time"] + res["shadow_psi60"]["wall_time"] + res["swivel"]["wall_time"])
+
+
+def provenance_block(res) -> str:
+    return C.kv_table([
+        ("source digest (`photoshell_cli`, every run's)", f"`{res['source_digest']}`"),
+        ("machine", C.machine_line(res["machine"]) + "; shared with other jobs while the runs ran"),
+        ("niceness", NICE), ("wall times", "whole-process figures of single runs on a busy machine"),
+        ("compute (min)", f"{compute_seconds(res) / 60:.0f}"),
+        ("regenerate (runs what is missing, then the page)", "`python -m studies.kinetics`"),
+        ("the page and the plots from the run folders only", "`python -m studies.kinetics --report`")],
+        ("kinetics", "value"))
+
+
+def blocks(res, commands) -> dict[str, str]:
+    """The generated blocks of docs/report/kinetics.md, by name: tables and numbers; the prose
+    around them is the page's, written by hand."""
+    return {"kinetics:step": step_block(res["step"]),
+            "kinetics:tracking": tracking_block(res["tracking"], res["tracking_fit"]),
+            "kinetics:shadow": shadow_block(res), "kinetics:swivel": swivel_block(res["swivel"]),
+            "kinetics:commands": "\n".join(["```sh", *commands, "```"]),
+            "kinetics:provenance": provenance_block(res)}
+
+
 def page(res, commands):
-    st, sh, sw = res["step"], res["shadow"], res["swivel"]
-    shadow_rows = "\n".join(
-        f"| {name} | {r['min_lit_fraction']:.3f} | {r['min_lit_time']:.2f} | {r['final_lit_fraction']:.3f} | "
-        f"{r['final_tip_height']:.3f} | {r['late_tip_range']:.1e} | {r['steps']} | {r['wall_time']:.0f} |"
-        for name, r in (("from above", res["shadow"]), ("psi = 60, behind the clamp", res["shadow_psi60"])))
-    settles = all(res[k]["late_tip_range"] < 1e-3 for k in ("shadow", "shadow_psi60"))
-    verdict = "settles (the tip moves by less than 1e-3 over the second half)" if settles else \
-        "keeps moving (see the tip range)"
-    tr = sorted(res["tracking"], key=lambda r: r["omega_tau"])
-    rows = "\n".join(f"| {r['omega_tau']:g} | {r['lamp_turn_deg']:.1f} | {r['axis_turn_deg']:.1f} | "
-                     f"{r['following']:.3f} | {r['final_lag_deg']:.1f} | {r['axis_range_deg']:.1f} | "
-                     f"{r['steps']} | {r['wall_time']:.0f} |" for r in tr)
-    fit = res["tracking_fit"]
-    stuck = [r["omega_tau"] for r in tr if r["following"] < 0.1]
-    stuck_above = min(stuck) if stuck else math.inf
-    fit_caption = "; dotted: the first-order follower fitted to the slow members" if fit else ""
-    fit_lag_caption = " beside the fitted follower's steady lag" if fit else ""
-    fit_text = "" if not fit else (
-        f"A first-order follower `dpsi/dt = (theta - psi) / T`, fitted to the members with omega tau <= "
-        f"{FIT_OMEGA_TAU:g}, gives **T = {fit['T']:.1f} s = {fit['T_over_tau']:.1f} tau** (rms misfit "
-        f"{fit['rms_deg']:.1f} degrees): the cone follows with a time constant an order of magnitude longer than "
-        f"the photo-curvature's own, so its steady lag is about atan(omega T) and it loses the lamp once omega T "
-        f"nears 1.")
-    if all(r["following"] < 0.1 for r in tr):
-        track_text = (f"**What the model does.** The cone does not follow the lamp at any rate measured: at every "
-                      f"omega tau from {tr[0]['omega_tau']:g} up its axis turns less than a tenth of the lamp's turn "
-                      "(the fraction column) and only wobbles about where it formed, and no first-order follower "
-                      "fits the slow members (the fit runs to its bound).")
-    else:
-        track_text = (f"**What the model does.** The cone follows a slowly turning lamp, with a lag, and does not "
-                      f"follow a fast one at all: above omega tau of about {stuck_above:g} its axis only wobbles "
-                      "about where it formed while the lamp goes round. ") + fit_text
-    reason_text = (
-        "The reason is in the coupling. In the paper's static model the photo-curvature `I (m.n) kappa0` of the "
-        "current shape is part of the energy, so turning the cone toward the lamp lowers the energy at once (a "
-        "torque no material exerts, [coupling.md](coupling.md)). With kinetics the photo-curvature is a state "
-        "and the sheet is in equilibrium at it: there is no such torque, and the cone's orientation moves only "
-        "as the curvature field re-forms around the new light direction. "
-        + ("In these runs that drive does not turn the cone even at the slowest lamp: the light sets the "
-           "cone's orientation where it forms (coupling.md, the hinge), but the paper's sunflower following a "
-           "turning lamp is the energy coupling's torque."
-           if all(r["following"] < 0.1 for r in tr) else
-           "A material with a photo-response time tau tracks only lamps slower than that."))
-    shadow_why = (" The shade is transient: a face curled past facing the lamp is lit from behind "
-                  "(m . n > 0), which drives it to curl back, so the curl stops where it no longer hangs over "
-                  "much of the strip. No oscillation appears in these configurations." if settles else "")
-    swivel_verdict = (": at omega tau = 0.31 it does not follow the lamp (section 2), where the paper's static "
-                      "swivel follows it at every step" if abs(sw["axis_turn_deg"]) < 0.1 * sw["lamp_turn_deg"]
-                      else "")
-    compute = st["wall_time"] + res["static_wall_time"] + sum(r["wall_time"] for r in tr) + sh["wall_time"] \
-        + res["shadow_psi60"]["wall_time"] + sw["wall_time"]
-    text = f"""# Photo-kinetics: the light's effect in time
-
-The paper writes the photo-curvature as a rate law, `tau dkappa/dt = alpha I (m.n) kappa0`, and
-then studies only its fixed-time limit. With `[light.kinetics]` photoshell follows the law in
-time ([derivation.md](derivation.md#photo-kinetics-a-state-coupled-step)): each element's
-photo-curvature `kappa = c kappa0` is a state,
-and at every instant the sheet is in mechanical equilibrium at the photo-curvature it has (the
-state coupling, [coupling.md](coupling.md)): each time step solves the rate law and that
-equilibrium together, by Newton on their exact, non-symmetric Jacobian, so the steady state under
-constant light is the state-coupled static equilibrium whatever the step. The steps are adaptive
-TR-BDF2 (second order, an embedded error estimate held to `light.kinetics.tolerance`, default
-1e-5; `scheme = "backward_euler"` gives fixed first-order steps). `light.shadows`
-switches off the light on elements that the sheet itself hides from the lamp. The keys are in
-[cases.md](cases.md#kinetics); the XDMF gains the cell fields `photo_curvature` (c) and `lit`
-([output.md](output.md)).
-
-```toml
-[light.kinetics]
-tau = 1.0          # seconds; keyframe times and light.step are seconds too
-law = "relax"      # tau dc/dt = I v (m.n) - c; "accumulate": tau dc/dt = I v (m.n) (the paper's)
-# scheme = "tr_bdf2", tolerance = 1e-5 (the defaults)
-```
-
-Regenerate every number and picture on this page (about {compute / 60:.0f} minutes of compute here):
-
-```sh
-python -m studies.kinetics            # runs what is missing (nice 10), then writes this page
-python -m studies.kinetics --report   # the page and the plots from the run folders only
-```
-
-Machine: {C.machine_line(res['machine'])}; shared with other jobs while these ran. Source digest
-{res['source_digest']} (every run's `environment.source_digest`). Wall times are whole-process
-figures of single runs on a busy machine.
-
-## 1. Step response
-
-`{STEP_CASE}`: the clamped disc ({st['vertices']} vertices), light straight down at I = 1e-4
-switched on at t = 0 and off at t = {st['t_off']:g} s, tau = {st['tau']:g} s, first step {st['dt']:g} s,
-adaptive TR-BDF2 at the default tolerance.
-At this intensity the disc is linear (kappa R^2 / t = 0.03), so the rim height is the static
-rim height ({st['rim_static']:.4g} at I = 1e-4: `photoshell run {C.FLAT_NORMAL} --set {STATIC_SETS[0]} --set
-'{STATIC_SETS[1]}'`) times the photo-curvature's response.
-
-![step response](img/kinetics_step.png)
-
-* rim height / static at t = tau: **{st['ratio_at_tau']:.4f}**; the linear response 1 - 1/e = 0.6321.
-* largest difference from the exact linear response over the run: {st['max_error_vs_exact']:.1e} (the
-  scheme's error and the disc's geometric nonlinearity together). TR-BDF2's observed order is 2 and
-  backward Euler's 1 (`tests/shell/test_kinetics.py`); steps against accuracy for both schemes are in
-  [performance.md](performance.md#photo-kinetic-steps) (`python -m studies.kinetics_scheme`).
-* {st['steps']} steps, {st['wall_time']:.0f} s. Plot of the run itself: `photoshell render results/kinetics/step --path --versus time`.
-
-## 2. Tracking a turning lamp
-
-`{TRACK_SWEEP}` and `{TRACK_SLOW_SWEEP}` (base `cases/kinetics_tracking.toml`): the clamped
-sunflower ({tr[0]['vertices']} vertices, psi = 30, I = 1, tau = 1 s). The light comes on over 1 s and is
-held until t = {TURN_START:g} s (the cone forms and settles, its axis {tr[0]['offset_deg']:.1f} degrees from the
-light's in-plane direction on this mesh); then the lamp turns in theta at omega, for 36 s in the slow
-members and 6 s in the others. The axis's turn is `axis_direction_deg` unwrapped since the lamp started (the
-axis is a line, so mod 180 degrees).
-
-![tracking](img/kinetics_tracking.png)
-
-*Left: the lamp's turn (dashed) and the cone axis's (solid){fit_caption}. Right: the fraction of the lamp's
-turn the axis made by the end, and the lag at the end{fit_lag_caption}.*
-
-| omega tau | lamp turn (deg) | axis turn (deg) | fraction | lag at the end (deg) | axis range (deg) | steps | wall (s) |
-|---|---|---|---|---|---|---|---|
-{rows}
-
-{track_text}
-
-{reason_text}
-
-## 3. Shadows under constant light
-
-`{SHADOW_CASE}`: a strip 2 x 0.4 ({sh['vertices']} vertices, director along x, clamped over its first 0.1)
-under constant light I = 3, tau = 1 s, shadows on: from straight above (the case file), and at psi = 60
-from behind the clamp (`--set '{SHADOW_PSI60_SETS[0]}'`), where the curl can hang back over the clamp.
-The strip curls up toward the lamp; while part of it hangs over the rest it shades it.
-
-![shadow time series](img/kinetics_shadow.png)
-
-![the strip at its most shaded moment (light from above), coloured by lit](img/kinetics_shadow_lit.png)
-
-| light | smallest lit fraction | at t (s) | final lit fraction | final tip height | tip range, second half | steps | wall (s) |
-|---|---|---|---|---|---|---|---|
-{shadow_rows}
-
-**What the model does:** in both it {verdict}.{shadow_why}
-
-## 4. The paper's swivel in seconds and watts
-
-`{SWIVEL_CASE}`: the paper's movie S2 written in physical units: the 1 cm disc (`[units] length = 0.01`,
-every length in metres), 30 um thick, Y = 1.5 MPa, the paper's c_p and d, light in W/m^2
-(`light.intensity_unit = "W/m2"`; summary.json records alpha = {sw['alpha']:.4f} m/W and the intensity scale
-{sw['intensity_scale']:.1f} W/m^2, the paper's 0.194 and 515). 515 W/m^2 over 2 s, held to 5 s, one turn of
-the lamp in 20 s (omega tau = {2 * math.pi / 20:.2f}), off over 2 s, relaxing to 32 s; tau = 1 s.
-
-![swivel movie](img/kinetics_swivel.gif)
-
-![the cone axis against the lamp](img/kinetics_swivel.png)
-
-* while the lamp turns {sw['lamp_turn_deg']:.0f} degrees, the cone's axis turns {sw['axis_turn_deg']:.1f} degrees
-  net and stays within a range of {sw['axis_range_deg']:.1f} degrees{swivel_verdict}. At t = 32 s, 5 tau after the
-  light went off, the largest displacement is {sw['final_max_displacement']:.2e} model lengths
-  ({sw['final_max_displacement'] * 1e4:.2f} um at L = 1 cm).
-* {sw['steps']} steps, {sw['wall_time']:.0f} s.
-
-## Commands behind the pictures
-
-```sh
-{chr(10).join(commands)}
-```
-"""
-    PAGE.write_text(text)
+    for name, text in blocks(res, commands).items():
+        C.splice(PAGE, name, text, "studies/kinetics.py")
 
 
 def swivel_summary(s):
@@ -515,7 +440,9 @@ def main(argv=None):
     res["swivel"] = swivel_summary(s["swivel"])
     res["source_digest"] = s["step"]["environment"].get("source_digest")
     plots(res)
-    commands = [f"photoshell run {STEP_CASE} -o results/kinetics/step",
+    commands = [C.shown(["photoshell", "run", C.FLAT_NORMAL, "-o", "results/kinetics/step_static",
+                         *[x for o in STATIC_SETS for x in ("--set", o)]]),
+                f"photoshell run {STEP_CASE} -o results/kinetics/step",
                 f"photoshell sweep {TRACK_SWEEP} -o results/kinetics/tracking --jobs 1",
                 f"photoshell sweep {TRACK_SLOW_SWEEP} -o results/kinetics/tracking_slow --jobs 1",
                 f"photoshell run {SHADOW_CASE} -o results/kinetics/shadow",
@@ -524,9 +451,9 @@ def main(argv=None):
                 f"photoshell run {SWIVEL_CASE} -o results/kinetics/swivel"]
     here = {k: f.relative_to(ROOT) for k, f in folders.items()}  # as the docs show them (cwd = ROOT)
     commands.append(render([here["shadow"], "--time", f"{res['shadow']['min_lit_time']:.4g}", "--field", "lit",
-                            "-o", IMG.relative_to(ROOT) / "kinetics_shadow_lit.png"]))
+                            "-o", IMG.relative_to(ROOT) / "kinetics_shadow_lit.png"], run=not a.report))
     commands.append(render([here["swivel"], "--movie", "--every", 8, "--fps", 8,
-                            "-o", IMG.relative_to(ROOT) / "kinetics_swivel.gif"]))
+                            "-o", IMG.relative_to(ROOT) / "kinetics_swivel.gif"], run=not a.report))
     page(res, commands)
     for k in ("step", "shadow", "shadow_psi60", "swivel"):
         for key in ("t", "ratio", "exact", "backward_euler", "lit_fraction", "tip_height", "mean_m_dot_n",

@@ -59,3 +59,59 @@ def test_the_bending_schemes_provenance_lists_every_digest_once():
     assert "| source digest (`photoshell_cli`) | `aaa`, `bbb` |" in text
     assert "| machine | a test machine |" in text
     assert "| nu | 0.4 |" in text
+
+
+def member(omega_tau, following, lamp=100.0):
+    return {"omega_tau": omega_tau, "lamp_turn_deg": lamp, "axis_turn_deg": following * lamp, "following": following,
+            "final_lag_deg": lamp * (1 - following), "axis_range_deg": 2.0, "steps": 50, "wall_time": 99.6,
+            "vertices": 2000, "offset_deg": 6.62}
+
+
+def test_the_tracking_block_counts_the_followers_and_sorts_by_rate():
+    from studies import kinetics
+
+    tr = [member(1.0, 0.02), member(0.01, 0.85), member(0.03, 0.1)]
+    assert kinetics.followers(tr) == 2          # 0.85 and 0.1 (at the threshold) follow
+    text = kinetics.tracking_block(tr, None)
+    assert "| members whose axis turned at least 0.1 of the lamp's turn | 2 of 3 |" in text
+    assert "none (the fit runs to its bound)" in text and "rms misfit" not in text
+    rows = [ln for ln in text.splitlines() if ln.startswith("| 0.0") or ln.startswith("| 1 ")]
+    assert [r.split(" | ")[0] for r in rows] == ["| 0.01", "| 0.03", "| 1"]
+    assert "| 0.01 | 100.0 | 85.0 | 0.850 | 15.0 | 2.0 | 50 | 100 |" in text
+    fitted = kinetics.tracking_block(tr, {"T": 12.34, "T_over_tau": 12.34, "rms_deg": 0.56})
+    assert "| first-order follower fitted to omega tau <= 0.03 | T = 12.3 s = 12.3 tau |" in fitted
+    assert "| its rms misfit (deg) | 0.6 |" in fitted
+
+
+def shadow(tip_range, wall=10.0):
+    return {"min_lit_fraction": 0.8, "min_lit_time": 1.243, "final_lit_fraction": 1.0, "final_tip_height": 1.63,
+            "late_tip_range": tip_range, "steps": 84, "wall_time": wall, "vertices": 2001}
+
+
+def test_a_strip_has_settled_when_its_tip_moves_less_than_the_threshold():
+    from studies import kinetics
+
+    text = kinetics.shadow_block({"shadow": shadow(3e-7), "shadow_psi60": shadow(2e-3)})
+    assert "| from above | 0.800 | 1.24 | 1.000 | 1.630 | 3.0e-07 | yes | 84 | 10 |" in text
+    assert "| psi = 60, behind the clamp | 0.800 | 1.24 | 1.000 | 1.630 | 2.0e-03 | no | 84 | 10 |" in text
+
+
+def test_the_pages_compute_is_the_sum_of_every_runs_wall_time():
+    from studies import kinetics
+
+    res = {"step": {"wall_time": 100.0}, "static_wall_time": 20.0,
+           "tracking": [{"wall_time": 300.0}, {"wall_time": 400.0}],
+           "shadow": {"wall_time": 50.0}, "shadow_psi60": {"wall_time": 60.0}, "swivel": {"wall_time": 70.0}}
+    assert kinetics.compute_seconds(res) == 1000.0
+
+
+def test_the_swivel_block_gives_the_displacement_in_micrometres_at_one_centimetre():
+    from studies import kinetics
+
+    sw = {"vertices": 2000, "alpha": 0.1940736, "intensity_scale": 515.268, "lamp_turn_deg": 360.0,
+          "axis_turn_deg": 3.83, "axis_range_deg": 8.07, "final_max_displacement": 1.2328e-3, "steps": 186,
+          "wall_time": 299.5}
+    text = kinetics.swivel_block(sw)
+    assert "| the same at L = 1 cm (um) | 12.33 |" in text      # 1.2328e-3 of 1 cm
+    assert "| omega tau | 0.31 |" in text                      # one turn in 20 s, tau = 1 s
+    assert "| alpha (m/W) | 0.1941 |" in text
