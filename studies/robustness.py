@@ -22,7 +22,9 @@ hang), a NaN or Inf written, or a ``complete`` that is not (exit code, last
 time short of the schedule's end, a step's residual above the tolerance).
 
 ``--only`` merges the rows it runs into the existing ``--out`` JSON (by label)
-and re-renders the markdown from the merged JSON.
+and rewrites the page's blocks from the merged JSON. The page, docs/report/robustness.md, is
+prose written by hand around the blocks this script splices in (``robustness:verdicts``,
+``:rows``, ``:events``, ``:stops``, ``:thickness`` and, at its foot, ``:provenance``).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import datetime as _dt
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -239,40 +242,67 @@ def _h5_nonfinite(folder: Path) -> list[str] | None:
     return bad
 
 
-def _solver_story(steps: list[dict], bifurcations=()) -> list[str]:
-    """What the solver did, in a few phrases, from the steps and bifurcations of summary.json."""
-    out = []
-    shifted = sum(s.get("shifted_iterations", 0) for s in steps)
-    if shifted:
-        out.append(f"{shifted} shifted iterations")
-    cut_steps = [s for s in steps if s.get("step_cuts")]
-    if cut_steps:
-        worst = max(cut_steps, key=lambda s: s["step_cuts"])
-        out.append(f"{sum(s['step_cuts'] for s in cut_steps)} step cuts in {len(cut_steps)} steps "
-                   f"(most {worst['step_cuts']} at I = {worst['intensity']:.4g})")
+def solver_events(steps: list[dict], bifurcations=()) -> dict:
+    """What the solver did, as numbers, from the steps and bifurcations of summary.json: shifted
+    (non-convex) iterations; the steps with cuts, their cuts, the most in one step and its I; the
+    I of the first step on the secondary branch; the steps that end unstable and their most
+    negative pivots; the most null modes; the steps with a neutral mode; the valley walks; the
+    snaps over a fold (I and theta of each, the count) and their largest jump."""
+    cut = [s for s in steps if s.get("step_cuts")]
+    worst = max(cut, key=lambda s: s["step_cuts"]) if cut else None
     switch = next((s for s in steps if s.get("branch") == "secondary"), None)
-    if switch is not None:
-        out.append(f"left a saddle to the secondary branch at I = {switch['intensity']:.4g}")
     unstable = [s for s in steps if s.get("negative_pivots")]
-    if unstable:
-        out.append(f"{len(unstable)} steps end unstable (up to {max(s['negative_pivots'] for s in unstable)} "
-                   "negative pivots)")
-    nulls = max((s.get("null_modes") or 0 for s in steps), default=0)
-    if nulls:
-        out.append(f"up to {nulls} null modes")
-    neutral = [s for s in steps if s.get("neutral_modes")]
-    if neutral:
-        out.append(f"{len(neutral)} steps with a neutral mode")
-    walks = sum(s.get("valley_walks", 0) for s in steps)
-    if walks:
-        out.append(f"{walks} walks along a neutral valley")
     snaps = [b for b in bifurcations if b.get("kind") == "snap"]
-    if snaps:
-        where = ", ".join(f"I = {b['intensity']:.4g}" + (f" theta = {b['theta']:.4g}" if b.get("theta") else "")
-                          for b in snaps[:3])
-        out.append(f"{len(snaps)} snap(s) over a fold ({where}{', ...' if len(snaps) > 3 else ''}; "
-                   f"largest jump {max(b['jump'] for b in snaps):.3g})")
-    return out
+    return {"shifted_iterations": sum(s.get("shifted_iterations", 0) for s in steps),
+            "cut_steps": len(cut), "step_cuts": sum(s["step_cuts"] for s in cut),
+            "most_cuts": worst["step_cuts"] if worst else 0, "most_cuts_at": worst["intensity"] if worst else None,
+            "secondary_at": switch["intensity"] if switch else None,
+            "unstable_steps": len(unstable), "negative_pivots": max((s["negative_pivots"] for s in unstable), default=0),
+            "null_modes": max((s.get("null_modes") or 0 for s in steps), default=0),
+            "neutral_steps": sum(1 for s in steps if s.get("neutral_modes")),
+            "valley_walks": sum(s.get("valley_walks", 0) for s in steps),
+            "snaps": len(snaps), "snaps_at": [[b["intensity"], b.get("theta") or 0.0] for b in snaps],
+            "largest_jump": max((b["jump"] for b in snaps), default=None)}
+
+
+#: The phrases the table's rows held before they held :func:`solver_events` (results files
+#: written then keep only these): a pattern per phrase and the events it gives.
+_STORY = [
+    (r"(\d+) shifted iterations", lambda m: {"shifted_iterations": int(m[1])}),
+    (r"(\d+) step cuts in (\d+) steps \(most (\d+) at I = ([^)]+)\)",
+     lambda m: {"step_cuts": int(m[1]), "cut_steps": int(m[2]), "most_cuts": int(m[3]), "most_cuts_at": float(m[4])}),
+    (r"left a saddle to the secondary branch at I = (\S+)", lambda m: {"secondary_at": float(m[1])}),
+    (r"(\d+) steps end unstable \(up to (\d+) negative pivots\)",
+     lambda m: {"unstable_steps": int(m[1]), "negative_pivots": int(m[2])}),
+    (r"up to (\d+) null modes", lambda m: {"null_modes": int(m[1])}),
+    (r"(\d+) steps with a neutral mode", lambda m: {"neutral_steps": int(m[1])}),
+    (r"(\d+) walks along a neutral valley", lambda m: {"valley_walks": int(m[1])}),
+    (r"(\d+) snap\(s\) over a fold \((.*); largest jump (\S+)\)",
+     lambda m: {"snaps": int(m[1]), "largest_jump": float(m[3]),
+                "snaps_at": [[float(a), float(b or 0.0)] for a, b in
+                             re.findall(r"I = ([-+0-9.e]+)(?: theta = ([-+0-9.e]+))?", m[2])]}),
+]
+
+
+def events_from_story(story: list[str]) -> dict:
+    """:func:`solver_events` of a row that holds only the phrases of an older results file."""
+    ev = solver_events([])
+    for phrase in story:
+        for pattern, read in _STORY:
+            m = re.fullmatch(pattern, phrase)
+            if m:
+                ev.update(read(m))
+                break
+        else:
+            raise ValueError(f"not a solver phrase of this script: {phrase!r}")
+    return ev
+
+
+def events(r: dict) -> dict:
+    """A row's solver events, from what its results file holds."""
+    if "solver_events" in r:
+        return r["solver_events"]
+    return events_from_story(r.get("solver_story", []))
 
 
 def run_row(row: Row, *, quick: bool, scratch: Path, timeout: float) -> dict:
@@ -346,7 +376,7 @@ def _analyse(rec, summary, out, stderr, timed_out, timeout):
         rec["max_factorizations_in_a_step"] = max((s.get("factorizations", 0) for s in steps), default=0)
         rec["factorizations"] = sum(s.get("factorizations", 0) for s in steps)
         rec["shifted_iterations"] = sum(s.get("shifted_iterations", 0) for s in steps)
-        rec["solver_story"] = _solver_story(steps, summary.get("bifurcations", []))
+        rec["solver_events"] = solver_events(steps, summary.get("bifurcations", []))
         if steps:
             last = steps[-1]
             rec["last_step"] = {k: last.get(k) for k in (
@@ -408,12 +438,7 @@ def _analyse(rec, summary, out, stderr, timed_out, timeout):
         rec["verdict"] = f"clean stop ({EXIT_CODES.get(code, code)})"
 
 
-# ------------------------------------------------------------------ markdown
-#: What the table showed when it was last run in full, written by hand after
-#: reading it (regenerating the page keeps these; revise them when rows change).
-NOTES: list[str] = []
-
-
+# ------------------------------------------------------------------ the page's blocks
 def _fmt_time(s):
     if s is None:
         return "-"
@@ -431,108 +456,129 @@ def _cell(text) -> str:
     return str(text).replace("|", "\\|").replace("\n", " ")
 
 
-def markdown(result: dict) -> str:
-    m = result["machine"]
+def verdict_counts(rows: list[dict]) -> dict[str, int]:
+    """How many rows have each verdict (its head: ``clean stop (convergence)`` counts as ``clean stop``)."""
+    counts: dict[str, int] = {}
+    for r in rows:
+        key = r.get("verdict", "?").split(":")[0].split(" (")[0]
+        counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
+def verdicts_block(result: dict) -> str:
+    rows = result["rows"]
+    return C.kv_table([*[(k, f"**{n}**") for k, n in verdict_counts(rows).items()], ("rows", len(rows)),
+                       ("timeout per row (s)", f"{result['timeout']:.0f}")], ("verdict", "rows"))
+
+
+def _finite(r: dict) -> str:
+    if "h5_nonfinite" not in r:
+        return "-"
+    bad = (r.get("summary_nonfinite") or []) + (r.get("h5_nonfinite") or [])
+    return "yes" if not bad and (r.get("status") is not None) else ("NO" if bad else "-")
+
+
+def rows_block(result: dict) -> str:
+    out = ["| case | what | schedule | vertices | verdict | steps | Newton | cuts | fact. | wall (s) | finite |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in result["rows"]:
+        out.append("| " + " | ".join(_cell(x) for x in (
+            f"`{r['label']}`", r["what"], r["schedule"], _vertices(r),
+            f"{r.get('verdict', '?')} (exit {r.get('exit_code')})", r.get("steps", "-"),
+            r.get("newton_iterations", "-"), r.get("step_cuts", "-"), r.get("max_factorizations_in_a_step", "-"),
+            _fmt_time(r.get("wall_time")), _finite(r))) + " |")
+    return "\n".join(out)
+
+
+def event_cells(ev: dict) -> list[str]:
+    """The solver-events table's cells of one row (— where nothing happened)."""
+    def g4(x):
+        return f"{x:.4g}"
+
+    snaps = "—"
+    if ev["snaps"]:
+        where = ", ".join(g4(i) + (f" (theta {g4(t)})" if t else "") for i, t in ev["snaps_at"][:3])
+        snaps = f"{ev['snaps']}: {where}{', ...' if ev['snaps'] > 3 else ''}; {ev['largest_jump']:.3g}"
+    return [str(ev["shifted_iterations"] or "—"),
+            f"{ev['step_cuts']} in {ev['cut_steps']} (most {ev['most_cuts']} at {g4(ev['most_cuts_at'])})"
+            if ev["cut_steps"] else "—",
+            g4(ev["secondary_at"]) if ev["secondary_at"] is not None else "—",
+            f"{ev['unstable_steps']} ({ev['negative_pivots']})" if ev["unstable_steps"] else "—",
+            str(ev["null_modes"] or "—"), str(ev["neutral_steps"] or "—"), str(ev["valley_walks"] or "—"), snaps]
+
+
+def events_block(result: dict) -> str:
+    out = ["| case | shifted iterations | step cuts in steps (most, at I) | secondary branch from I | "
+           "steps ending unstable (most negative pivots) | null modes (most) | steps with a neutral mode | "
+           "valley walks | snaps: I; largest jump | last step: I | k1, k2 | max displacement |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in result["rows"]:
+        last = r.get("last_step") or {}
+        k = last.get("mean_principal_curvatures")
+        d = last.get("max_displacement")
+        out.append("| " + " | ".join(_cell(x) for x in (
+            f"`{r['label']}`", *event_cells(events(r)),
+            f"{last['intensity']:.4g}" if last else "—",
+            f"{k[0]:.3g}, {k[1]:.3g}" if k else "—", f"{d:.3g}" if d is not None else "—")) + " |")
+    return "\n".join(out)
+
+
+def stops_block(result: dict) -> str:
+    stops = [r for r in result["rows"] if r.get("exit_code") not in (0, None) or r.get("verdict", "").startswith("BUG")]
+    out = ["| case | exit | verdict | what photoshell said |", "|---|---|---|---|"]
+    for r in stops:
+        msg = r.get("message") or (r.get("stderr") or ["(nothing on stderr)"])[-1]
+        out.append(f"| `{r['label']}` | {r.get('exit_code')} | {r.get('verdict')} | `{_cell(msg)}` |")
+    return "\n".join(out if stops else out + ["| none | | | |"])
+
+
+def thickness_block(result: dict) -> str:
+    """The thickness rows' ramps against each thickness's buckling intensity (I_c ~ t)."""
+    out = [C.kv_table([("I_c at t = 0.003", f"{I_C_0003:g}"),
+                       ("vertices", "1000 (--quick)" if result.get("quick") else "12417")], ("thickness rows", "value")),
+           "", "| t | ramp: I from 0 to | I_c ~ | ramp end / I_c |", "|---|---|---|---|"]
+    for t in THICKNESSES:
+        end = thickness_ramp(t)["keyframes"][-1]["intensity"]
+        i_c = I_C_0003 * t / 0.003
+        out.append(f"| {t:g} | {end:g} | {i_c:.2g} | {end / i_c:.1f} |")
+    return "\n".join(out)
+
+
+def provenance_block(result: dict) -> str:
     rows = result["rows"]
     quick = result.get("quick", False)
     cmd = "python -m studies.robustness" + (" --quick" if quick else "")
     # `git status --porcelain` lines ("XY path"; older results hold the paths), photoshell_cli's only
     modified = [ln[3:] if ln[2:3] == " " else ln for ln in result["git"]["modified"]]
     modified = [p for p in modified if p.startswith("photoshell_cli/")]
-    out = [
-        "# Robustness: stiff and extreme cases",
-        "",
-        f"<!-- Generated by `{cmd}` (rows rerun with `--only LABEL...` are merged in); do not edit by hand. -->",
-        "",
-        "Each row is a case run end to end as a user runs it, `photoshell run CASE -o OUT -q` in a subprocess "
-        f"with a timeout of {result['timeout']:.0f} s, on the flat disc of the paper (radius 1, t = 0.003, "
-        "nu = 0.3, the 5 centre vertices clamped, light straight down) unless the row says otherwise. "
-        "*steps* are the load steps after the initial state; *Newton* the iterations summed over the steps; "
-        "*cuts* the halvings of failed steps; *fact.* the most factorisations in one step; *wall* the "
-        "process's wall time. *finite* checks every number of `summary.json` (`find_nonfinite`) and every "
-        "float dataset of `shell.h5`.",
-        "",
-        f"Regenerate: `{cmd}` (writes `{result['out']}` and this page). Machine: {C.machine_line(m)}. "
-        f"Load average {result.get('load_average_start', result.get('load_start'))} at the start, "
-        f"{result.get('load_average_end', result.get('load_end'))} at the end; "
-        "timings on a shared machine scatter by tens of percent.",
-        "",
-        f"Code: commit `{result['git']['commit'][:10]}`"
-        + (f" with uncommitted changes in {', '.join('`' + p + '`' for p in modified)}" if modified else "")
-        + f"; run {result['started']} to {result['finished']}"
-        + (f", {sum(r.get('wall_time') or 0 for r in rows) / 60:.0f} min of row wall time." if rows else "."),
-        "",
-    ]
-    out += [f"Row `{r['label']}` was {r['rerun_note']}." for r in rows if r.get("rerun_note")]
-    if any(r.get("rerun_note") for r in rows):
-        out.append("")
     digests = {r.get("source_digest") for r in rows if r.get("source_digest")}
-    if len(digests) > 1:
-        out += [f"Other work was committed to `photoshell_cli/` while the table ran: its rows ran on "
-                f"{len(digests)} versions of the sources (each row's `source_digest` is in the JSON).", ""]
-    counts: dict[str, int] = {}
-    for r in rows:
-        key = r.get("verdict", "?").split(":")[0].split(" (")[0]
-        counts[key] = counts.get(key, 0) + 1
-    out += ["**" + ", ".join(f"{n} {k}" for k, n in counts.items()) + f"** out of {len(rows)} rows.", ""]
-    out += ["| case | what | schedule | vertices | verdict | steps | Newton | cuts | fact. | wall (s) | finite | "
-            "what the solver did |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        finite = "-"
-        if "h5_nonfinite" in r:
-            bad = (r.get("summary_nonfinite") or []) + (r.get("h5_nonfinite") or [])
-            finite = "yes" if not bad and (r.get("status") is not None) else ("NO" if bad else "-")
-        story = list(r.get("solver_story", []))
-        if r.get("last_step") and r.get("status") != "complete":
-            story.append(f"last equilibrium at I = {r['last_step']['intensity']:.4g}")
-        elif r.get("last_step"):
-            k1, k2 = r["last_step"].get("mean_principal_curvatures") or (math.nan, math.nan)
-            story.append(f"end: curvatures {k1:.3g}, {k2:.3g}, max displacement "
-                         f"{r['last_step'].get('max_displacement', math.nan):.3g}")
-        out.append("| " + " | ".join(_cell(x) for x in (
-            f"`{r['label']}`", r["what"], r["schedule"], _vertices(r),
-            f"{r.get('verdict', '?')} (exit {r.get('exit_code')})", r.get("steps", "-"),
-            r.get("newton_iterations", "-"), r.get("step_cuts", "-"), r.get("max_factorizations_in_a_step", "-"),
-            _fmt_time(r.get("wall_time")), finite, "; ".join(story) or "-")) + " |")
-    quick_n = N_QUICK
-    stops = [r for r in rows if r.get("exit_code") not in (0, None) or r.get("verdict", "").startswith("BUG")]
-    if stops:
-        out += ["", "## What the user saw when a row did not converge", ""]
-        for r in stops:
-            msg = r.get("message") or (r.get("stderr") or ["(nothing on stderr)"])[-1]
-            out.append(f"- `{r['label']}` (exit {r.get('exit_code')}, {r.get('verdict')}): `{_cell(msg)}`")
-    if NOTES and not quick:
-        out += ["", "## Notes", ""] + NOTES
-    out += [
-        "",
-        "## The rows",
-        "",
-        f"- *thickness*: {'1000 vertices (--quick)' if quick else 'the paper' + chr(39) + 's mesh (12417 vertices)'}, "
-        "flat_normal's step control (0.0025, growing to 0.05) on a ramp far past each thickness's buckle: "
-        + ", ".join(f"I 0 -> {thickness_ramp(t)['keyframes'][-1]['intensity']:g} for t = {t:g} "
-                    f"({thickness_ramp(t)['keyframes'][-1]['intensity'] / (I_C_0003 * t / 0.003):.1f} times I_c)"
-                    for t in THICKNESSES)
-        + f". I_c is the buckling intensity scaled from {I_C_0003} at t = 0.003 (I_c ~ t).",
-        f"- Every other row but the mesh-size rows has {quick_n if quick else N} vertices (coarse, to keep "
-        "the table short) and ramps I 0 -> 1 with step 0.0025 growing to 0.1 (the step grows 1.5 times "
-        "after an easy step), unless it says otherwise:",
-        "  - *intensity*: `intensity_10_then_0` ramps I to 10 (time 0 -> 10, max_step 0.5) and drops it "
-        "to 0 within one nominal step; `intensity_jump_0_to_1` asks for I = 1 in a single load step "
-        "(light.step = light.max_step = 1), so everything rests on the step cuts.",
-        "  - *pinned sheet*: the vertex nearest the centre is clamped and springs of stiffness k hold the 4 "
-        "vertices nearest to it (`boundary.springs`), light at psi = 30 (the sunflower scene); "
-        "`pinned_k0` has no springs, so the sheet may turn freely about its clamped vertex; "
-        "`angled_clamp5` is the same light on the usual 5-vertex clamp (the paper's angled scene).",
-        "  - *triangle shape*: a 2 x 1.3 rectangle, clamped within 0.25 of its centre; `aspect_20` is a "
-        "structured mesh of right triangles 20 times longer than tall, written with meshio and read "
-        "through `mesh.file`; `aspect_1` is the built-in rectangle mesh of about the same size.",
-        "  - *deep shell*: `geometry.shape = \"spherical_cap\"` / `\"cylindrical_shell\"` with "
-        "`geometry.curvature_radius = 2` (the paper's shells have 10.025), bulging toward the light.",
-        "- *mesh size*: 100 to 50,000 vertices on a short ramp I 0 -> 0.05 (through the buckle near 0.034), "
-        "step 0.005, max_step 0.01: the point is that each size converges, not the physics at I = 1.",
-        "",
-    ]
-    return "\n".join(out)
+    return C.kv_table([
+        ("regenerate", f"`{cmd}` (rows rerun with `--only LABEL...` are merged in)"),
+        ("the page's blocks from the JSON only", f"`{cmd} --render`"),
+        ("results file", f"`{result['out']}`"),
+        ("machine", C.machine_line(result["machine"])),
+        ("load average, start", str(result.get("load_average_start", result.get("load_start")))),
+        ("load average, end", str(result.get("load_average_end", result.get("load_end")))),
+        ("commit", f"`{result['git']['commit'][:10]}`"),
+        ("uncommitted changes in", ", ".join(f"`{p}`" for p in modified) or None),
+        ("versions of the sources the rows ran on (each row's `source_digest` is in the JSON)", len(digests)),
+        ("run", f"{result['started']} to {result['finished']}"),
+        ("row wall time (min)", f"{sum(r.get('wall_time') or 0 for r in rows) / 60:.0f}" if rows else None),
+        *[(f"row `{r['label']}`", r["rerun_note"]) for r in rows if r.get("rerun_note")]],
+        ("robustness", "value"))
+
+
+def blocks(result: dict) -> dict[str, str]:
+    """The generated blocks of docs/report/robustness.md, by name: tables and numbers; the prose
+    around them is the page's, written by hand."""
+    return {"robustness:verdicts": verdicts_block(result), "robustness:rows": rows_block(result),
+            "robustness:events": events_block(result), "robustness:stops": stops_block(result),
+            "robustness:thickness": thickness_block(result), "robustness:provenance": provenance_block(result)}
+
+
+def write_blocks(docs: Path, result: dict) -> None:
+    for name, text in blocks(result).items():
+        C.splice(docs, name, text, "studies/robustness.py")
 
 
 # ------------------------------------------------------------------ main
@@ -544,11 +590,11 @@ def main(argv=None) -> int:
                     help=f"the JSON (default {DEFAULT_OUT.relative_to(ROOT)}, with --quick "
                          f"{QUICK_OUT.relative_to(ROOT)})")
     ap.add_argument("--docs", type=Path, default=None,
-                    help=f"the markdown (default {DEFAULT_DOCS.relative_to(ROOT)}; none with --quick)")
+                    help=f"the page (default {DEFAULT_DOCS.relative_to(ROOT)}; none with --quick)")
     ap.add_argument("--scratch", type=Path, default=None, help="folder for the case files and outputs "
                     "(default: a temporary folder, removed afterwards)")
     ap.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per row")
-    ap.add_argument("--render", action="store_true", help="only rewrite the markdown from the JSON")
+    ap.add_argument("--render", action="store_true", help="only rewrite the page's blocks from the JSON")
     ap.add_argument("--list", action="store_true", help="list the rows")
     args = ap.parse_args(argv)
 
@@ -561,7 +607,7 @@ def main(argv=None) -> int:
     if args.render:
         result = json.loads(out.read_text())
         if docs:
-            docs.write_text(markdown(result))
+            write_blocks(docs, result)
             print(f"wrote {docs}")
         return 0
     unknown = [x for x in args.only or [] if x not in ROWS_BY_LABEL]
@@ -599,7 +645,7 @@ def main(argv=None) -> int:
             result["finished"] = _dt.datetime.now().isoformat(timespec="seconds")
             C.save(out, result)  # after every row: a partial table survives
             if docs:
-                docs.write_text(markdown(result))
+                write_blocks(docs, result)
     finally:
         if scratch_ctx:
             scratch_ctx.cleanup()

@@ -115,3 +115,65 @@ def test_the_swivel_block_gives_the_displacement_in_micrometres_at_one_centimetr
     assert "| the same at L = 1 cm (um) | 12.33 |" in text      # 1.2328e-3 of 1 cm
     assert "| omega tau | 0.31 |" in text                      # one turn in 20 s, tau = 1 s
     assert "| alpha (m/W) | 0.1941 |" in text
+
+
+def robustness_steps():
+    """Four load steps: two with cuts, a switch to the secondary branch, an unstable one."""
+    return [{"intensity": 0.0, "step_cuts": 0},
+            {"intensity": 0.04, "step_cuts": 1, "branch": "secondary", "shifted_iterations": 3},
+            {"intensity": 0.2, "step_cuts": 4, "negative_pivots": 2, "neutral_modes": 1, "null_modes": 1},
+            {"intensity": 0.3, "step_cuts": 0, "valley_walks": 2, "null_modes": 3, "shifted_iterations": 4}]
+
+
+def test_the_solver_events_count_what_the_steps_record():
+    from studies import robustness as R
+
+    snaps = [{"kind": "snap", "intensity": 0.41, "jump": 0.16}, {"kind": "fold", "intensity": 0.4},
+             {"kind": "snap", "intensity": 0.5, "theta": 30.0, "jump": 0.2}]
+    ev = R.solver_events(robustness_steps(), snaps)
+    assert ev["shifted_iterations"] == 7
+    assert (ev["cut_steps"], ev["step_cuts"], ev["most_cuts"], ev["most_cuts_at"]) == (2, 5, 4, 0.2)
+    assert ev["secondary_at"] == 0.04
+    assert (ev["unstable_steps"], ev["negative_pivots"]) == (1, 2)
+    assert (ev["null_modes"], ev["neutral_steps"], ev["valley_walks"]) == (3, 1, 2)
+    assert ev["snaps"] == 2 and ev["snaps_at"] == [[0.41, 0.0], [0.5, 30.0]] and ev["largest_jump"] == 0.2
+    cells = R.event_cells(ev)
+    assert cells[:4] == ["7", "5 in 2 (most 4 at 0.2)", "0.04", "1 (2)"]
+    assert cells[-1] == "2: 0.41, 0.5 (theta 30); 0.2"
+    # nothing happened: every cell is a dash
+    assert set(R.event_cells(R.solver_events([{"intensity": 0.0}]))) == {"—"}
+
+
+def test_an_older_results_files_phrases_give_the_same_events():
+    from studies import robustness as R
+
+    story = ["7 shifted iterations", "5 step cuts in 2 steps (most 4 at I = 0.2)",
+             "left a saddle to the secondary branch at I = 0.04", "1 steps end unstable (up to 2 negative pivots)",
+             "up to 3 null modes", "1 steps with a neutral mode", "2 walks along a neutral valley",
+             "2 snap(s) over a fold (I = 0.41, I = 0.5 theta = 30; largest jump 0.2)"]
+    snaps = [{"kind": "snap", "intensity": 0.41, "jump": 0.16}, {"kind": "snap", "intensity": 0.5, "theta": 30.0,
+                                                                 "jump": 0.2}]
+    assert R.events_from_story(story) == R.solver_events(robustness_steps(), snaps)
+    assert R.events({"solver_story": []}) == R.solver_events([])
+    with pytest.raises(ValueError):
+        R.events_from_story(["something else"])
+
+
+def test_the_verdicts_count_by_their_head():
+    from studies import robustness as R
+
+    rows = [{"verdict": "converged"}, {"verdict": "clean stop (convergence)"}, {"verdict": "converged"},
+            {"verdict": "BUG: a traceback on stderr"}, {"verdict": "clean stop (mesh)"}]
+    assert R.verdict_counts(rows) == {"converged": 2, "clean stop": 2, "BUG": 1}
+    text = R.verdicts_block({"rows": rows, "timeout": 1200.0})
+    assert "| converged | **2** |" in text and "| rows | 5 |" in text and "| timeout per row (s) | 1200 |" in text
+
+
+def test_the_thickness_ramps_go_far_past_each_buckle():
+    from studies import robustness as R
+
+    text = R.thickness_block({"quick": False})
+    # I_c = 0.0324 t / 0.003: 0.00108 at t = 1e-4, ramped to 0.008 (7.4 times); 0.54 at t = 0.05, to 1 (1.9 times)
+    assert "| 0.0001 | 0.008 | 0.0011 | 7.4 |" in text
+    assert "| 0.05 | 1 | 0.54 | 1.9 |" in text
+    assert "| 0.001 | 0.25 | 0.011 | 23.1 |" in text
