@@ -16,7 +16,8 @@
 Each run is a ``photoshell`` subprocess at ``nice -n 10``; a folder under
 ``results/kinetics/`` that holds a complete run of the same source digest is reused
 (``--rerun`` runs everything again). ``--report`` rebuilds the page's blocks and the plots
-from the folders alone (it runs no photoshell, not even ``render``). It writes
+from the folders alone (it runs no photoshell, not even ``render``, and keeps the results
+file's header: the machine and the code of the runs, not of the report). It writes
 ``studies/results/kinetics.json``, the blocks of ``docs/report/kinetics.md`` (its prose is
 written by hand around them: ``kinetics:step``, ``kinetics:tracking``, ``kinetics:shadow``,
 ``kinetics:swivel``, ``kinetics:commands`` and, at its foot, ``kinetics:provenance``), and
@@ -29,6 +30,7 @@ written by hand around them: ``kinetics:step``, ``kinetics:tracking``, ``kinetic
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from pathlib import Path
@@ -41,6 +43,9 @@ ROOT = C.ROOT
 OUT = ROOT / "results" / "kinetics"
 IMG = C.REPORT / "img"
 PAGE = C.REPORT / "kinetics.md"
+RESULT = C.RESULTS / "kinetics.json"
+#: The keys of the results file's header that ``--report`` keeps from the file it rewrites.
+HEADER = ("command", "timestamp", "machine", "git", "load_average_start", "load_average_end")
 NICE = 10
 STEP_CASE = "cases/kinetics_step.toml"
 TRACK_SWEEP = "cases/kinetics_tracking_sweep.toml"
@@ -430,6 +435,9 @@ def main(argv=None):
             run_sweep(TRACK_SLOW_SWEEP, folders["tracking_slow"], a.rerun)
     s = {k: C.read_summary(f) for k, f in folders.items() if not k.startswith("tracking")}
     res = C.record("kinetics", argv=[sys.argv[0], *(argv if argv is not None else sys.argv[1:])])
+    if a.report and RESULT.exists():  # the runs' header stays: the machine and code that ran them, not this report's
+        old = json.loads(RESULT.read_text())
+        res.update({k: old[k] for k in HEADER if k in old})
     res["step"] = step_response(s["step"], s["static"])
     res["static_wall_time"] = s["static"]["wall_time"]
     members = [C.read_summary(f) for k in ("tracking", "tracking_slow") for f in sweep_members(folders[k])]
@@ -462,7 +470,7 @@ def main(argv=None):
     for r in res["tracking"]:
         for key in ("t", "axis_turn", "lamp"):
             r.pop(key)
-    C.save(C.RESULTS / "kinetics.json", res, measured=not a.report)
+    C.save(RESULT, res, measured=not a.report)
     print(f"wrote {C.rel(PAGE)}")
 
 
