@@ -489,14 +489,10 @@ def stage_provenance(path) -> list[str]:
     return out
 
 
-def page(eng, lin, path) -> str:
-    out = ["# Performance", "",
-           "Measured by the scripts in `benchmarks/` (see benchmarks/README.md for what each stage does); this "
-           "page is generated from their JSON by `python -m benchmarks.render_performance`. Times are medians "
-           "unless stated; on a shared machine expect them to scatter by tens of percent.", "",
-           provenance("engine", eng), provenance("linear", lin), provenance("path", path),
-           *stage_provenance(path), ""]
-    out += targets(path) + default_run(path) + against(path) + paper_run(path)
+def measured(eng, lin, path) -> str:
+    """The block ``performance:measured`` of docs/report/performance.md: every table of the
+    engine's, the linear solvers' and the path's results."""
+    out = targets(path) + default_run(path) + against(path) + paper_run(path)
     out += startup(eng) + assembly(eng) + factorisation(eng, lin)
     out += variants(path, "reuse", "Factorisation reuse in Newton (`solver.reuse`)", "each value on the small mesh")
     out += variants(path, "eigen", "Eigensolver of the stability check (`solver.eigensolver`)",
@@ -506,16 +502,23 @@ def page(eng, lin, path) -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
+def provenance_block(eng, lin, path) -> str:
+    """The block ``performance:provenance`` (the page's foot): which invocation measured what."""
+    return "\n".join([provenance("engine", eng), provenance("linear", lin), provenance("path", path),
+                      *stage_provenance(path)])
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", type=Path, default=RESULTS, help="the folder of the JSON files")
     ap.add_argument("--out", type=Path, default=C.REPORT / "performance.md")
     args = ap.parse_args(argv)
-    text = page(load(args.results, "engine"), load(args.results, "linear"), load(args.results, "path"))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
-    print(text)
-    print(f"wrote {C.rel(args.out)}", file=sys.stderr)
+    results = load(args.results, "engine"), load(args.results, "linear"), load(args.results, "path")
+    # blocks of a hand-written page: the other scripts' blocks and the prose stay as they are
+    C.splice(args.out, "performance:measured", measured(*results), "benchmarks/render_performance.py")
+    C.splice(args.out, "performance:provenance", provenance_block(*results), "benchmarks/render_performance.py")
+    print(f"wrote the performance:measured and performance:provenance blocks of {C.rel(args.out)}",
+          file=sys.stderr)
 
 
 if __name__ == "__main__":
