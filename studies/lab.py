@@ -311,3 +311,19 @@ def splice(page: Path, name: str, text: str, source: str | None = None) -> None:
     tmp = page.with_name(f".{page.name}.tmp")
     tmp.write_text(new)
     tmp.replace(page)
+
+
+def markdown_table(head, rows) -> list[str]:
+    """``rows`` (sequences of cells, as long as ``head``) as the lines of a markdown table,
+    none for no rows; a cell is ``str()`` of its value, ``None`` shown as ``—``, a ``|`` escaped."""
+    rows = list(rows)
+    if not rows:
+        return []
+    def cell(x):
+        return "—" if x is None else str(x).replace("|", "\\|")
+    out = ["| " + " | ".join(map(cell, head)) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if len(r) != len(head):
+            raise ValueError(f"a row of {len(r)} cells under a head of {len(head)}: {r!r}")
+        out.append("| " + " | ".join(map(cell, r)) + " |")
+    return out

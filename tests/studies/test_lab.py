@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from studies import lab
 
 
@@ -55,3 +57,11 @@ def test_kv_table_leaves_out_rows_without_a_value():
     assert lab.kv_table([("a", "1"), ("b", None), ("c", 2)], ("x", "y")) == \
         "| x | y |\n|---|---|\n| a | 1 |\n| c | 2 |"
     assert lab.kv_table([("a", None)]) == ""
+
+
+def test_markdown_table_shows_none_as_a_dash_and_escapes_bars():
+    assert lab.markdown_table(("a", "b"), [(1, None), ("x|y", 2.5)]) == [
+        "| a | b |", "|---|---|", "| 1 | — |", "| x\\|y | 2.5 |"]
+    assert lab.markdown_table(("a",), []) == []
+    with pytest.raises(ValueError):
+        lab.markdown_table(("a", "b"), [(1,)])
