@@ -149,7 +149,7 @@ def main(argv=None) -> int:
                 run_sweep(s, args.rerun)
     from studies import oscillation_report as R
 
-    R.report(SCENES, folder, command, sweep_commands("swivel_grid"))
+    R.report(SCENES, folder, command, sweep_commands("swivel_grid"), NICE)
     return 0
 
 

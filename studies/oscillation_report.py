@@ -287,7 +287,7 @@ def grid_points(res: dict) -> list[dict]:
                     "cycle": bool(cyc and cyc[-1].get("settled")), "period": cyc[-1]["period"] if cyc else None,
                     "amplitudes": cyc[-1].get("amplitudes") if cyc else None,
                     "factorizations": r.get("factorizations"), "wall_time": r.get("wall_time"),
-                    "cpu_time": r.get("cpu_time"), "steps": r.get("steps")})
+                    "cpu_time": r.get("cpu_time"), "steps": r.get("steps"), "time": (r.get("last") or {}).get("time")})
     return sorted(out, key=lambda p: (p["psi"], p["intensity"]))
 
 
@@ -409,167 +409,212 @@ def render(res: dict, folder) -> dict:
 
 
 # --------------------------------------------------------------------------- write
-def cmd(command, scene) -> str:
-    return f"`{command(scene)}`"
+#: the steady paths of scene 1, by psi (deg)
+STEADY_PATHS = {"strip_steady_psi55": 55, "strip_steady": 65, "strip_steady_psi75": 75}
+table = C.markdown_table
+
+
+def rate(lead) -> str:
+    """A growth rate ``[re, im]`` as ``re`` or ``re ± |im|i``."""
+    if not lead:
+        return "-"
+    return g(lead[0], 3) + (f" ± {g(abs(lead[1]), 3)}i" if lead[1] else "")
+
+
+def path_end(r: dict) -> tuple[str, float | None]:
+    """How a steady path's steady states ended, and at which intensity: its first fold, else its
+    first mechanical (or other) loss of stability, else its status."""
+    if r.get("folds"):
+        return "fold", r["folds"][0].get("intensity")
+    if r.get("losses"):
+        b = r["losses"][0]
+        return f"{b.get('cause') or ''} loss of stability".strip(), b.get("intensity")
+    return str(r.get("status")), None
+
+
+def steady_rows(res: dict) -> list[tuple]:
+    """Scene 1's steady paths, one row each (psi 55, 65, 75)."""
+    out = []
+    for name, psi in STEADY_PATHS.items():
+        r = res.get(name) or {"status": "not run"}
+        if r.get("status") == "not run":
+            out.append((psi, "not run", *[""] * 9))
+            continue
+        how, at = path_end(r)
+        hopf = ", ".join(f"{g(h.get('intensity'))} ({g(h.get('frequency'))})" for h in r.get("hopf") or []) or "none"
+        lead = r["rates"][-1]["leading"] if r.get("rates") else None
+        out.append((psi, r["status"], g(r.get("last_intensity"), 5), how, g(at, 5), hopf, rate(lead),
+                    f"{r['converged_rates']} of {r['lit_steps']}", r["steps"], r["factorizations"],
+                    g(r["wall_time"], 3)))
+    return out
+
+
+def cycle_cell(cycles: list) -> str:
+    """The last limit-cycle record of a run, in a table cell."""
+    if not cycles:
+        return "none"
+    c = cycles[-1]
+    main = (c.get("amplitudes") or {}).get(c.get("observable"))
+    return (f"period {g(c['period'], 4)}, {c['cycles']} cycles, {c.get('observable')} amplitude {g(main, 3)}"
+            + ("" if c.get("settled") else ", not settled"))
+
+
+def period_amplitude(q: dict) -> tuple | None:
+    """After the first snap under the lamp (the first snap of all, in the dark, left out): the
+    intensity, the snaps, the periods (snap to the next snap to the same side), the half periods
+    (snap to snap), the range of the raised centroid's z (the amplitude) and of its x (the
+    drift). None for a run with fewer than two snaps under the lamp."""
+    lit = (q.get("snaps") or [])[1:]
+    if len(lit) < 2 or not q.get("series"):
+        return None
+    t, z, x = (np.asarray(q["series"][k]) for k in ("time", "z", "x"))
+    after = t >= lit[0]["time"]
+    half = np.diff([sn["time"] for sn in lit])
+    return (q["last"]["intensity"], len(lit), q.get("snap_periods") or [], half.tolist(), float(np.ptp(z[after])),
+            float(np.ptp(x[after])))
+
+
+def within(window: dict, lo: float, hi: float) -> dict:
+    """The steps and factorisations of a run's window (its steps' times and factorisations) over
+    ``lo < t <= hi``."""
+    tt, ff = np.asarray(window["time"]), np.asarray(window["factorizations"])
+    inside = (tt > lo) & (tt <= hi)
+    return {"from": lo, "to": hi, "steps": int(inside.sum()), "factorizations": int(ff[inside].sum())}
+
+
+def stretch_estimate(q: dict, r: dict) -> dict | None:
+    """A run ``q`` without a period of its own against the reference run ``r`` (the strip at 600
+    vertices) over the same stretch: from the lamp's start to the first snap under it in each, or,
+    before ``q`` has snapped, from ``q``'s lamp to where it stopped in both. With the reference's
+    period cost, the estimated factorisations of one period of ``q`` (the reference's times the
+    ratio) and, at ``q``'s CPU seconds a factorisation, its hours of CPU. None when a stretch is
+    missing or the reference's is empty."""
+    a, b = q.get("to_first_lit_snap"), r.get("to_first_lit_snap")
+    if a is None and q.get("window") and r.get("window"):
+        end = float(q["window"]["time"][-1])
+        a, b = within(q["window"], q["lamp_on"], end), within(r["window"], q["lamp_on"], end)
+    if not (a and b and b["factorizations"]):
+        return None
+    out = {"this": a, "reference": b, "ratio": a["factorizations"] / b["factorizations"],
+           "cpu_per_factorization": (q.get("cpu_time") or math.nan) / max(q.get("factorizations") or 0, 1)}
+    pc = r.get("period_cost") or r.get("snap_period_cost")
+    if pc:
+        out["period_factorizations"] = out["ratio"] * pc["factorizations"]
+        out["period_cpu_hours"] = out["period_factorizations"] * out["cpu_per_factorization"] / 3600
+    return out
 
 
 def strip_block(res, command, made) -> str:
     L = []
     ws = res.get("width_study")
     if ws:
-        L += [f"**The shadow's width** on the last lit steady state of the path below (I = {g(ws['intensity'])}, "
-              f"{ws['faces']} faces, edge {g(ws['edge'], 3)}):", "",
-              "| `light.shadow_width` (element sizes) | faces in the penumbra | fully dark | light the shade takes (mean 1 - v) |",
-              "|---|---|---|---|"]
-        L += [f"| {g(r['width'])} | {r['penumbra']} | {r['dark']} | {g(r['shaded'], 4)} |" for r in ws["rows"]]
-        L.append("")
-    for name in ("strip_steady_psi55", "strip_steady", "strip_steady_psi75"):
-        r = res.get(name, {})
-        psi = {"strip_steady_psi55": 55, "strip_steady": 65, "strip_steady_psi75": 75}[name]
-        if r.get("status") == "not run":
-            L.append(f"- psi = {psi}: not run.")
-            continue
-        lead = r["rates"][-1]["leading"] if r.get("rates") else None
-        if r.get("folds"):
-            end = "a fold at I = " + g(r["folds"][0].get("intensity"), 5)
-        elif r.get("losses"):
-            b = r["losses"][0]
-            end = (f"a {b.get('cause', '')} loss of stability at I = {g(b.get('intensity'), 5)}, then the path "
-                   f"crawled past it and the benchmark stopped it after {g(r.get('wall_time'), 3)} s "
-                   f"({r['status']}: {r.get('reason', '')})")
-        else:
-            end = f"{r['status']}: {r['reason'][:160]}" if r["status"] != "complete" else "complete"
-        hopf = "none" if not r.get("hopf") else ", ".join(f"I = {g(h.get('intensity'))} (omega tau "
-                                                          f"{g(h.get('frequency'))})" for h in r["hopf"])
-        L.append(f"- **psi = {psi}**: the steady states end at I = {g(r.get('last_intensity'), 5)} ({end}); "
-                 f"Hopf points on the way: {hopf}; the leading growth rate at the last steady state "
-                 f"{g(lead[0] if lead else None, 3)} {'+-' if lead and lead[1] else ''}"
-                 f"{g(abs(lead[1]), 3) + 'i' if lead and lead[1] else ''}; rates converged at "
-                 f"{r['converged_rates']} of {r['lit_steps']} lit steps; {r['steps']} steps, "
-                 f"{r['factorizations']} factorisations, {g(r['wall_time'], 3)} s. {cmd(command, name)}")
+        L += table(("the state measured", "value"), [("I", g(ws["intensity"])), ("faces", ws["faces"]),
+                                                     ("median edge", g(ws["edge"], 3))])
+        L += ["", *table(("`light.shadow_width` (element sizes)", "faces in the penumbra", "fully dark",
+                          "light the shade takes (mean 1 - v)"),
+                         [(g(r["width"]), r["penumbra"], r["dark"], g(r["shaded"], 4)) for r in ws["rows"]]), ""]
+    L += table(("psi (deg)", "status", "last steady state: I", "ended by", "at I", "Hopf points: I (omega tau)",
+                "leading growth rate at the last steady state", "rates converged (lit steps)", "steps",
+                "factorisations", "wall (s)"), steady_rows(res))
     if made.get("rates"):
         L += ["", "![leading growth rate against intensity](img/oscillation_strip_rates.png)"]
-    L += ["", "| run | status | steps | snaps (time: side after) | limit cycle | factorisations | wall (s) |",
-          "|---|---|---|---|---|---|---|"]
-    for name in STRIP_TIMES:
-        r = res.get(name, {})
-        if r.get("status") == "not run":
-            L.append(f"| {name} | not run | | | | | |")
-            continue
-        snaps = "; ".join(f"{g(s['time'], 4)}: {s['side']}" for s in r["snaps"][1:]) or "none"
-        cyc = r.get("cycles") or []
-        if cyc:
-            c = cyc[-1]
-            amp = c.get("amplitudes") or {}
-            main = amp.get(c.get("observable"), None)
-            cy = (f"period {g(c['period'], 4)} tau, {c['cycles']} cycles, {c.get('observable')} amplitude "
-                  f"{g(main, 3)}" + ("" if c.get("settled") else " (not settled)"))
-        else:
-            cy = "none"
-        L.append(f"| I = {g(r['last']['intensity'])} | {r['status']} | {r['steps']} | {snaps} | {cy} ({r['motion']}) | "
-                 f"{r['factorizations']} | {g(r['wall_time'], 3)} |")
-    L.append("")
-    L.append("Commands: " + "; ".join(cmd(command, n) for n in STRIP_TIMES) + ".")
-    r = res.get("strip_time", {})
-    if r.get("snap_periods"):
-        sp = r["snap_periods"]
-        L += ["", f"**The period from the snaps** (I = 8): successive snaps to the same side are "
-                  f"{', '.join(g(x, 4) for x in sp)} tau apart."]
     rows = []
     for name in STRIP_TIMES:
-        q = res.get(name) or {}
-        lit = (q.get("snaps") or [])[1:]
-        if len(lit) < 2 or not q.get("series"):
+        r = res.get(name, {})
+        if r.get("status") in (None, "not run"):
+            rows.append((name, "not run", *[""] * 7))
             continue
-        t, z, x = (np.asarray(q["series"][k]) for k in ("time", "z", "x"))
-        after = t >= lit[0]["time"]
-        half = np.diff([sn["time"] for sn in lit])
-        rows.append((q["last"]["intensity"], q.get("snap_periods") or [], half, float(np.ptp(z[after])),
-                     float(np.ptp(x[after])), len(lit)))
-    if rows:
-        L += ["", "**Period and amplitude against the intensity** (psi = 65; after the first snap under the "
-                  "lamp; the amplitude is the range of the raised centroid's height z, the drift its range in x):", "",
-              "| I | snaps | period (same side to same side, tau) | half periods (snap to snap, tau) | amplitude in z | drift in x |",
-              "|---|---|---|---|---|---|"]
-        for inten, per, half, az, ax_, n in sorted(rows):
-            L.append(f"| {g(inten)} | {n} | {', '.join(g(v, 4) for v in per) or '-'} | "
-                     f"{', '.join(g(v, 3) for v in half)} | {g(az, 3)} | {g(ax_, 3)} |")
+        snaps = "; ".join(f"{g(s['time'], 4)}: {s['side']}" for s in r["snaps"][1:]) or "none"
+        rows.append((g(r["last"]["intensity"]), r["status"], g(r["last"].get("time"), 4), r["steps"], snaps,
+                     cycle_cell(r.get("cycles")), r["motion"], r["factorizations"], g(r["wall_time"], 3)))
+    L += ["", *table(("I", "status", "t reached (tau)", "steps", "snaps under the lamp (t: side after)",
+                      "limit cycle", "motion at the end", "factorisations", "wall (s)"), rows)]
+    pa = sorted(filter(None, (period_amplitude(res.get(n) or {}) for n in STRIP_TIMES)))
+    L += ["", *table(("I", "snaps", "period (same side to same side, tau)", "half periods (snap to snap, tau)",
+                      "amplitude in z", "drift in x"),
+                     [(g(i), n, ", ".join(g(v, 4) for v in per) or "-", ", ".join(g(v, 3) for v in half),
+                       g(az, 3), g(ax_, 3)) for i, n, per, half, az, ax_ in pa])] if pa else []
+    r = res.get("strip_time", {})
+    costs = []
     for name, nodes in (("strip_time", 600), ("strip_period_3000", 3000)):
         q = res.get(name) or {}
         pc = q.get("period_cost") or q.get("snap_period_cost")
         if pc:
-            L += ["", f"**One period's cost** (I = 8, {nodes} vertices, measured in the run, t = {g(pc['from'])} to "
-                      f"{g(pc['to'])}): {pc['factorizations']} factorisations of its own Jacobian over {pc['steps']} "
-                      "time steps" + (f", {pc['rejected']} steps rejected by the error control and tried again smaller"
-                                      if pc.get("rejected") is not None else "")
-                  + (f"; the run {q['status']}, {q['steps']} steps, {q['factorizations']} factorisations, "
-                     f"{g(q['wall_time'], 3)} s wall, {g(q['cpu_time'], 3)} s CPU. {cmd(command, name)}"
-                     if name != "strip_time" else ".")]
-        elif name != "strip_time" and q.get("status") not in (None, "not run"):
-            a, b = q.get("to_first_lit_snap"), r.get("to_first_lit_snap")
-            if a is None and q.get("window") and r.get("window"):
-                # no snap yet: the same stretch of both, from the lamp's start to where this run stopped
-                end = float(q["window"]["time"][-1])
-                def within(w, lo=q["lamp_on"], hi=end):
-                    tt, ff = np.asarray(w["time"]), np.asarray(w["factorizations"])
-                    inside = (tt > lo) & (tt <= hi)
-                    return {"from": lo, "to": hi, "steps": int(inside.sum()), "factorizations": int(ff[inside].sum())}
-                a, b = within(q["window"]), within(r["window"])
-            L += ["", f"**At {nodes} vertices** the run was stopped before a period "
-                      f"({q['status']} at t = {g((q.get('last') or {}).get('time'), 4)}; {q['steps']} steps, "
-                      f"{q['factorizations']} factorisations, {g(q['wall_time'], 3)} s wall, {g(q['cpu_time'], 3)} s CPU). "
-                      f"{cmd(command, name)}"]
-            if a and b and b["factorizations"]:
-                ratio = a["factorizations"] / b["factorizations"]
-                per = (q.get("cpu_time") or math.nan) / max(q["factorizations"], 1)
-                pc6 = r.get("period_cost") or r.get("snap_period_cost")
-                L += ["", f"From the first lit step (t = {g(a['from'])}) to t = {g(a['to'], 4)}: "
-                          f"{a['factorizations']} factorisations over {a['steps']} steps, against "
-                          f"{b['factorizations']} over {b['steps']} steps at 600 vertices over "
-                          f"t = {g(b['from'])} to {g(b['to'], 4)}: {g(ratio, 3)} times as many."
-                      + (f" At that ratio one period at {nodes} vertices is an estimated {g(ratio * pc6['factorizations'], 2)} "
-                         f"factorisations, about {g(ratio * pc6['factorizations'] * per / 3600, 2)} hours of one core "
-                         f"of this machine at the run's {g(per, 2)} CPU s a factorisation (an estimate from the early "
-                         f"lit stretch, not measured to the end; on the code of these runs, before GMRES took the "
-                         f"shade's part: benchmarks/low_rank.py)."
-                         if pc6 else "")]
+            costs.append((nodes, g(pc["from"], 4), g(pc["to"], 4), pc["steps"], pc["factorizations"],
+                          pc.get("rejected")))
+    if costs:
+        L += ["", *table(("vertices", "period from t", "to t", "time steps", "factorisations", "steps rejected"),
+                         costs)]
+    q = res.get("strip_period_3000") or {}
+    if q.get("status") not in (None, "not run"):
+        L += ["", *table(("the run at 3000 vertices", "value"), [
+            ("status", q["status"]), ("t reached (tau)", g((q.get("last") or {}).get("time"), 4)),
+            ("steps", q["steps"]), ("factorisations", q["factorizations"]), ("wall (s)", g(q["wall_time"], 3)),
+            ("CPU (s)", g(q["cpu_time"], 3))])]
+        est = None if (q.get("period_cost") or q.get("snap_period_cost")) else stretch_estimate(q, r)
+        if est:
+            a, b = est["this"], est["reference"]
+            L += ["", *table(("the same stretch", "from t", "to t", "steps", "factorisations"),
+                             [(3000, g(a["from"], 4), g(a["to"], 4), a["steps"], a["factorizations"]),
+                              (600, g(b["from"], 4), g(b["to"], 4), b["steps"], b["factorizations"])])]
+            L += ["", *table(("3000 vertices against 600", "value"), [
+                ("factorisations over the stretch, ratio", g(est["ratio"], 3)),
+                ("CPU s a factorisation (3000 vertices)", g(est["cpu_per_factorization"], 2)),
+                *([("one period, estimated: factorisations", g(est["period_factorizations"], 2)),
+                   ("one period, estimated: CPU hours", g(est["period_cpu_hours"], 2))]
+                  if "period_factorizations" in est else [])])]
     for key, alt in (("strip", "raised centroid against time"), ("profiles", "centre line through a period")):
         if made.get(key):
             L += ["", f"![{alt}](img/{made[key].name})"]
     pics = made.get("render", {})
     shown = [k for k in ("strip_lit_0", "strip_lit_1", "strip_movie") if k in pics]
     if shown:
-        L += ["", "The strip coloured by each face's visibility `lit` (`photoshell render`; "
-                  + "; ".join(f"`{pics[k][1]}`" for k in shown) + "):", ""]
-        L += [f"![{k}](img/{pics[k][0].name})" for k in shown]
+        L += ["", *[f"![{k}](img/{pics[k][0].name})" for k in shown]]
     return "\n".join(L)
 
 
-def one_block(res, command, name, what, pics=None) -> str:
+def one_block(res, command, name, what="", pics=None) -> str:
     r = res.get(name, {})
-    if r.get("status") == "not run":
-        return f"Not run yet: {cmd(command, name)}."
+    if r.get("status") in (None, "not run"):
+        return "\n".join(table(("run", "status"), [(name, "not run")]))
     cyc = r.get("cycles") or []
     la = r.get("last", {})
-    L = [f"- status {r['status']}, {r['steps']} steps to t = {g(la.get('time'))}, {r['factorizations']} "
-         f"factorisations, {g(r['wall_time'], 3)} s wall, {g(r['cpu_time'], 3)} s CPU. {cmd(command, name)}",
-         f"- snaps: {len(r['snaps'])} " + ("(" + "; ".join(f"t = {g(s['time'])}" for s in r["snaps"]) + ")"
-                                           if r["snaps"] else ""),
-         f"- limit cycle: " + ("none detected" if not cyc else "; ".join(
-             f"period {g(c['period'])} tau after {c['cycles']} cycles ({'settled' if c.get('settled') else 'not settled'})"
-             for c in cyc)),
-         (f"- the shade (faces not fully lit): at most {g(100 * r['shade']['most_faces'], 3)} % of the faces "
-          f"(t = {g(r['shade']['at'], 3)}), {g(100 * r['shade']['last_faces'], 3)} % at the last step"
-          if r.get("shade") else "- the shade: not written"),
-         f"- the motion at the end: {r.get('motion')}",
-         f"- last step: raised centroid {', '.join(g(x, 3) for x in (la.get('raised_centroid') or []))}; "
-         f"tilt toward the lamp {g(la.get('normal_tilt_toward_light_deg'), 3)} deg; mean m.n "
-         f"{g(la.get('mean_m_dot_n'), 3)}"]
+    sh = r.get("shade")
+    rows = [("status", r["status"]), ("t reached (tau)", g(la.get("time"))), ("steps", r["steps"]),
+            ("factorisations", r["factorizations"]), ("wall (s)", g(r["wall_time"], 3)),
+            ("CPU (s)", g(r["cpu_time"], 3)), ("snaps", len(r["snaps"])),
+            ("snaps at t", ", ".join(g(s["time"]) for s in r["snaps"]) or "-"),
+            ("limit cycle", "none" if not cyc else "; ".join(
+                f"period {g(c['period'])} after {c['cycles']} cycles, "
+                + ("settled" if c.get("settled") else "not settled") for c in cyc)),
+            ("faces not fully lit, at most (%)", g(100 * sh["most_faces"], 3) if sh else "not written"),
+            ("faces not fully lit, at most: at t", g(sh["at"], 3) if sh else "-"),
+            ("faces not fully lit, last step (%)", g(100 * sh["last_faces"], 3) if sh else "not written"),
+            ("motion at the end", r.get("motion")),
+            ("last step: raised centroid", ", ".join(g(x, 3) for x in (la.get("raised_centroid") or [])) or "-"),
+            ("last step: tilt toward the lamp (deg)", g(la.get("normal_tilt_toward_light_deg"), 3)),
+            ("last step: mean m.n", g(la.get("mean_m_dot_n"), 3))]
     if what:
-        L.append(f"- {what}")
+        rows.append(("note", what))
+    L = table(("measured", "value"), rows)
     if pics and name in pics:
-        L += ["", f"![{name} at its last step](img/{pics[name][0].name})", "", f"`{pics[name][1]}`"]
+        L += ["", f"![{name} at its last step](img/{pics[name][0].name})"]
     return "\n".join(L)
+
+
+def curve_at(psi: float, parameter, intensity) -> float | None:
+    """A curve's intensity at ``psi`` (linear between its points), None outside its range."""
+    p, i = np.asarray(parameter, float), np.asarray(intensity, float)
+    order = np.argsort(p)
+    if not len(p) or not p.min() <= psi <= p.max():
+        return None
+    return float(np.interp(psi, p[order], i[order]))
+
+
+def sampled(n: int, every: int) -> list[int]:
+    """Indices ``0, every, 2 every, ...`` of ``n`` points, and the last once."""
+    step = max(1, every)
+    return [*range(0, n, step), *([n - 1] if n and (n - 1) % step else [])]
 
 
 def strip_boundary_block(res, command, made) -> str:
@@ -577,71 +622,104 @@ def strip_boundary_block(res, command, made) -> str:
     c = b["curve"]
     r = res.get("strip_steady") or {}
     if c is None:
-        return (f"No fold curve: the strip's steady run is {r.get('status', 'not run')} "
-                f"({(r.get('reason') or '')[:200]}). {cmd(command, 'strip_steady')}")
+        return "\n".join(table(("the steady run at psi = 65", "value"), [
+            ("status", r.get("status", "not run")), ("reason", (r.get("reason") or "")[:200] or "-"),
+            ("fold curve", "none")]))
     p, inten = c["parameter"], c["intensity"]
-    L = [f"The fold of the path at psi = 65 followed in psi: {len(p)} points over [{g(min(p))}, {g(max(p))}], "
-         f"{c['total_factorizations']} factorisations, {g(c['wall_time'], 3)} s ({c['stop']}). The same run's path "
-         f"to its fold: {r.get('factorizations')} factorisations, {g(r.get('wall_time'), 3)} s in all. "
-         f"{cmd(command, 'strip_steady')}", "",
-         "| psi | I at the fold | iterations | factorisations | the state's residual |", "|---|---|---|---|---|"]
-    step = max(1, len(p) // 10)
-    for k in [*range(0, len(p), step), *([len(p) - 1] if (len(p) - 1) % step else [])]:
-        L.append(f"| {g(p[k])} | {g(inten[k], 5)} | {c['iterations'][k]} | {c['factorizations'][k]} | "
-                 f"{g(c['state_residual'][k], 2)} |")
+    L = table(("the fold curve", "value"), [
+        ("points", len(p)), ("psi (deg)", f"{g(min(p))} to {g(max(p))}"),
+        ("factorisations", c["total_factorizations"]), ("wall (s)", g(c["wall_time"], 3)), ("stop", c["stop"]),
+        ("the run with its path: factorisations", r.get("factorizations")),
+        ("the run with its path: wall (s)", g(r.get("wall_time"), 3))])
+    L += ["", *table(("psi", "I at the fold", "iterations", "factorisations", "the state's residual"),
+                     [(g(p[k]), g(inten[k], 5), c["iterations"][k], c["factorizations"][k],
+                       g(c["state_residual"][k], 2)) for k in sampled(len(p), len(p) // 10)])]
     if b["ends"]:
-        L += ["", "Where the paths at fixed psi ended (scene 1), against the curve at the same psi:", ""]
+        rows = []
         for e in b["ends"]:
-            at = float(np.interp(e["psi"], p, inten)) if min(p) <= e["psi"] <= max(p) else None
-            L.append(f"- psi = {g(e['psi'])}: {e['what']} at I = {g(e['intensity'], 5)}; the curve: "
-                     + ("outside its range" if at is None else f"I = {g(at, 5)} ({g(100 * (at - e['intensity']) / e['intensity'], 2)} %)"))
+            at = curve_at(e["psi"], p, inten)
+            rows.append((g(e["psi"]), e["what"], g(e["intensity"], 5), "outside" if at is None else g(at, 5),
+                         "-" if at is None else g(100 * (at - e["intensity"]) / e["intensity"], 2)))
+        L += ["", *table(("psi", "the path at fixed psi ended by", "at I", "the curve at psi: I",
+                          "curve - path (%)"), rows)]
     if b["runs"]:
         tot = sum(x["factorizations"] or 0 for x in b["runs"])
-        L += ["", "The time runs at psi = 65 (scene 1): " + "; ".join(
-            f"I = {g(x['intensity'])}: {x['motion']} ({x['status']} at t = {g(x['time'], 4)})" for x in b["runs"])
-            + f"; {tot} factorisations between them."]
+        L += ["", *table(("time run at psi = 65: I", "motion", "status", "t reached (tau)", "factorisations"),
+                         [*[(g(x["intensity"]), x["motion"], x["status"], g(x["time"], 4), x["factorizations"])
+                            for x in b["runs"]], ("all", "", "", "", tot)])]
     if made.get("strip_boundary"):
         L += ["", "![the strip's oscillation boundary](img/oscillation_strip_boundary.png)"]
     return "\n".join(L)
 
 
-def boundary_block(res, command, made, grid_commands) -> str:
+def above_onset(psi: float, intensity: float, curve: dict | None) -> float | None:
+    """How far ``intensity`` lies above the Hopf curve's onset intensity at ``psi``, in percent
+    of it (negative below); None without a curve there."""
+    at = None if not curve else curve_at(psi, curve["parameter"], curve["intensity"])
+    return None if at is None else 100.0 * (intensity - at) / at
+
+
+def boundary_block(res, command, made, grid_commands=()) -> str:
     hc = (res.get("swivel_hopf") or {}).get("hopf_curve") or []
     grid = grid_points(res)
     L = []
     h = res.get("swivel_hopf", {})
     if hc:
         c = hc[0]
-        L += [f"The Hopf point of the path (psi = 60) followed in psi over [{g(min(c['parameter']))}, "
-              f"{g(max(c['parameter']))}]: {len(c['parameter'])} points, {c['total_factorizations']} real and "
-              f"{c['total_complex_factorizations']} complex factorisations, {g(c['wall_time'], 3)} s ({c['stop']}). "
-              f"{cmd(command, 'swivel_hopf')}", "",
-              "| psi | I at onset | omega tau |", "|---|---|---|"]
-        for k in range(0, len(c["parameter"]), max(1, len(c["parameter"]) // 8)):
-            L.append(f"| {g(c['parameter'][k])} | {g(c['intensity'][k], 5)} | {g(c['frequency'][k], 4)} |")
-        L.append(f"| {g(c['parameter'][-1])} | {g(c['intensity'][-1], 5)} | {g(c['frequency'][-1], 4)} |")
+        n = len(c["parameter"])
+        L += table(("the Hopf curve", "value"), [
+            ("points", n), ("psi (deg)", f"{g(min(c['parameter']))} to {g(max(c['parameter']))}"),
+            ("real factorisations", c["total_factorizations"]),
+            ("complex factorisations", c["total_complex_factorizations"]), ("wall (s)", g(c["wall_time"], 3)),
+            ("stop", c["stop"])])
+        L += ["", *table(("psi", "I at onset", "omega tau"),
+                         [(g(c["parameter"][k]), g(c["intensity"][k], 5), g(c["frequency"][k], 4))
+                          for k in sampled(n, n // 8)])]
     elif h.get("status") not in (None, "not run"):
-        L.append(f"The swivel's path: {h['status']} ({h.get('reason', '')[:200]}); no Hopf curve.")
+        L += table(("the swivel's path", "value"), [("status", h["status"]),
+                                                    ("reason", (h.get("reason") or "")[:200] or "-"),
+                                                    ("Hopf curve", "none")])
     if grid:
-        L += ["", "| psi | I held | the motion at the end | limit cycle (period, tau) | steps | factorisations | wall (s) |",
-              "|---|---|---|---|---|---|---|"]
-        for p in grid:
-            L.append(f"| {g(p['psi'])} | {g(p['intensity'])} | {p['motion']} | "
-                     f"{'yes, ' + g(p['period']) if p['cycle'] else 'no'} | "
-                     f"{p['steps']} | {p['factorizations']} | {g(p['wall_time'], 3)} |")
-        tot_f = sum(p["factorizations"] or 0 for p in grid)
-        tot_w = sum(p["wall_time"] or 0 for p in grid)
-        L += ["", f"**Cost.** The {len(grid)} time runs of the grid: {tot_f} factorisations, {g(tot_w, 3)} s wall. "
-                  + (f"The Hopf curve: {hc[0]['total_factorizations'] + hc[0]['total_complex_factorizations']} "
-                     f"factorisations (real and complex), {g(hc[0]['wall_time'], 3)} s, plus the path to its first point "
-                     f"({h['factorizations']} factorisations, {g(h['wall_time'], 3)} s in all)." if hc else ""),
-              "Commands of the grid: " + "; ".join(f"`{c}`" for c in grid_commands) + "."]
+        curve = hc[0] if hc else None
+        L += ["", *table(("psi", "I held", "I held above the onset (%)", "t reached (tau)", "motion at the end",
+                          "limit cycle (period, tau)", "steps", "factorisations", "wall (s)"),
+                         [(g(p["psi"]), g(p["intensity"]), g(above_onset(p["psi"], p["intensity"], curve), 2),
+                           g(p.get("time"), 4), p["motion"], "yes, " + g(p["period"]) if p["cycle"] else "no",
+                           p["steps"], p["factorizations"], g(p["wall_time"], 3)) for p in grid])]
+        L += ["", *table(("cost", "value"), [
+            ("grid: time runs", len(grid)), ("grid: factorisations", sum(p["factorizations"] or 0 for p in grid)),
+            ("grid: wall (s)", g(sum(p["wall_time"] or 0 for p in grid), 3)),
+            *([("Hopf curve: factorisations, real and complex",
+                hc[0]["total_factorizations"] + hc[0]["total_complex_factorizations"]),
+               ("Hopf curve: wall (s)", g(hc[0]["wall_time"], 3)),
+               ("the run with its path: factorisations", h.get("factorizations")),
+               ("the run with its path: wall (s)", g(h.get("wall_time"), 3))] if hc else [])])]
     if made.get("boundary"):
         L += ["", "![the oscillation boundary](img/oscillation_boundary.png)"]
     return "\n".join(L)
 
 
-def report(scenes: dict, folder, command, grid_commands=()) -> None:
+def provenance_block(res, scenes, command, grid_commands, made, machine: dict, nice: int) -> str:
+    """The page's provenance: the machine, the runs' niceness, and each run's code version and
+    command, then the commands of the grid and of the pictures."""
+    L = table(("what", "value"), [
+        ("regenerate (runs what is missing)", "`python -m studies.oscillation`"),
+        ("redraw from the run folders", "`python -m studies.oscillation --report`"),
+        ("machine", C.machine_line(machine)), ("niceness of the runs", f"`nice -n {nice}`"),
+        ("CPU times", "`studies/results/oscillation.json`")])
+    rows = [(name, ((res.get(name) or {}).get("digest") or "-")[:12], f"`{command(name)}`") for name in scenes]
+    digests = sorted({p.get("digest") for p in (res.get("swivel_grid") or {}).values() if p.get("digest")})
+    rows += [(f"swivel_grid ({len(res.get('swivel_grid') or {})} members)", ", ".join(d[:12] for d in digests) or "-",
+              "; ".join(f"`{c}`" for c in grid_commands))]
+    L += ["", *table(("run", "source digest", "command"), rows)]
+    pics = (made or {}).get("render", {})
+    if pics:
+        L += ["", *table(("picture", "command"), [(f"`img/{path.name}`", f"`{how}`") for path, how in pics.values()])]
+    return "\n".join(L)
+
+
+def report(scenes: dict, folder, command, grid_commands=(), nice: int = 10) -> None:
+    """Measure, draw and write; ``nice``: the niceness the runs were started at."""
     res = measure(scenes, folder)
     res["swivel_grid"] = measure_grid(folder)
     res["width_study"] = width_study(folder)
@@ -659,14 +737,10 @@ def report(scenes: dict, folder, command, grid_commands=()) -> None:
 
     C.save(RESULTS, C.record("oscillation") | {"results": {
         k: ({m: plain(x) for m, x in v.items()} if k == "swivel_grid" else plain(v)) for k, v in res.items()}})
-    digests = sorted({v.get("digest") for v in [*res.values(), *res["swivel_grid"].values()]
-                      if isinstance(v, dict) and v.get("digest")})
     C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)
     C.splice(PAGE, "oscillation:cantilever", one_block(res, command, "cantilever", "", made["render"]), SOURCE)
     C.splice(PAGE, "oscillation:sunflower", one_block(res, command, "sunflower", "", made["render"]), SOURCE)
     C.splice(PAGE, "oscillation:strip_boundary", strip_boundary_block(res, command, made), SOURCE)
     C.splice(PAGE, "oscillation:boundary", boundary_block(res, command, made, grid_commands), SOURCE)
-    C.splice(PAGE, "oscillation:machine",
-             f"Measured by `python -m studies.oscillation` on {C.machine_line(machine)}, every run at `nice -n 10` on a "
-             f"shared machine (wall times are loaded; CPU times are in studies/results/oscillation.json); "
-             f"source digest{'s' if len(digests) > 1 else ''} {', '.join(d[:12] for d in digests) or '-'}.", SOURCE)
+    C.splice(PAGE, "oscillation:provenance", provenance_block(res, scenes, command, grid_commands, made, machine, nice),
+             SOURCE)

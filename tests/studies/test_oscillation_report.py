@@ -1,0 +1,118 @@
+"""The tables of studies/oscillation_report.py on small fabricated runs: how a steady path
+ended, the period and amplitude after the first lit snap, the estimate of a period's cost from
+a shared stretch, a curve read at a psi, and which of scene 1's cost tables a run at 3000
+vertices gets while it runs and once it has a period."""
+
+from __future__ import annotations
+
+import pytest
+
+from studies import oscillation_report as R
+
+
+def test_a_rate_and_how_a_path_ended():
+    assert R.rate([-0.781, -1.87]) == "-0.781 ± 1.87i"
+    assert R.rate([0.0427, 0.0]) == "0.0427"
+    assert R.rate(None) == "-"
+    fold = {"folds": [{"intensity": 6.1}], "losses": [{"intensity": 5.0, "cause": "mechanical"}]}
+    assert R.path_end(fold) == ("fold", 6.1)                      # a fold first, whatever else
+    assert R.path_end({"losses": [{"intensity": 6.47, "cause": "mechanical"}]}) == (
+        "mechanical loss of stability", 6.47)
+    assert R.path_end({"status": "complete"}) == ("complete", None)
+
+
+def test_steady_rows_one_per_psi_and_not_run_kept():
+    res = {"strip_steady": {"status": "failed", "last_intensity": 6.09375, "folds": [{"intensity": 6.13514}],
+                            "hopf": [], "rates": [{"intensity": 6.0, "leading": [-0.5, 1.0]}],
+                            "converged_rates": 3, "lit_steps": 4, "steps": 26, "factorizations": 460,
+                            "wall_time": 335.2}}
+    rows = R.steady_rows(res)
+    assert [r[0] for r in rows] == [55, 65, 75]
+    assert rows[0][1] == "not run" and len(rows[0]) == 11
+    assert rows[1] == (65, "failed", "6.0938", "fold", "6.1351", "none", "-0.5 ± 1i", "3 of 4", 26, 460, "335")
+
+
+def test_period_and_amplitude_after_the_first_snap_under_the_lamp():
+    q = {"snaps": [{"time": 0.05, "side": "up"}, {"time": 2.0, "side": "down"}, {"time": 3.0, "side": "up"},
+                   {"time": 4.5, "side": "down"}, {"time": 5.0, "side": "up"}],
+         "snap_periods": [2.0, 2.5], "last": {"intensity": 8.0},
+         "series": {"time": [0, 1, 2, 3, 4, 5], "z": [0.9, 0.5, -0.1, 0.1, -0.1, 0.1],
+                    "x": [-1.0, 0.0, 0.0, 0.05, 0.1, 0.02]}}
+    i, n, per, half, amp, drift = R.period_amplitude(q)
+    assert (i, n, per) == (8.0, 4, [2.0, 2.5])
+    assert half == pytest.approx([1.0, 1.5, 0.5])
+    assert amp == pytest.approx(0.2)       # the dark buckle's 0.9 and the x of -1 lie before the lit snaps
+    assert drift == pytest.approx(0.1)
+    assert R.period_amplitude({**q, "snaps": q["snaps"][:2]}) is None
+
+
+def test_a_period_estimated_from_the_stretch_to_the_first_lit_snap():
+    q = {"to_first_lit_snap": {"from": 1.0, "to": 2.0, "steps": 30, "factorizations": 300},
+         "cpu_time": 600.0, "factorizations": 1200}
+    r = {"to_first_lit_snap": {"from": 1.0, "to": 1.9, "steps": 10, "factorizations": 100},
+         "period_cost": {"factorizations": 50}}
+    est = R.stretch_estimate(q, r)
+    assert est["ratio"] == pytest.approx(3.0)
+    assert est["cpu_per_factorization"] == pytest.approx(0.5)
+    assert est["period_factorizations"] == pytest.approx(150.0)
+    assert est["period_cpu_hours"] == pytest.approx(75.0 / 3600)
+    assert "period_factorizations" not in R.stretch_estimate(q, {**r, "period_cost": None})
+    assert R.stretch_estimate(q, {"to_first_lit_snap": {**r["to_first_lit_snap"], "factorizations": 0}}) is None
+
+
+def test_before_its_first_lit_snap_the_stretch_ends_where_the_run_stands():
+    q = {"window": {"time": [0.5, 1.0, 1.5, 2.0], "factorizations": [1, 2, 3, 4]}, "lamp_on": 1.0,
+         "cpu_time": 10.0, "factorizations": 10}
+    r = {"window": {"time": [1.0, 1.2, 1.8, 2.0, 2.5], "factorizations": [5, 1, 1, 1, 9]}}
+    est = R.stretch_estimate(q, r)
+    assert (est["this"]["steps"], est["this"]["factorizations"]) == (2, 7)        # t = 1.5, 2
+    assert (est["reference"]["steps"], est["reference"]["factorizations"]) == (3, 3)  # t = 1.2, 1.8, 2
+    assert est["ratio"] == pytest.approx(7 / 3)
+
+
+def test_a_curve_read_at_psi_and_an_intensity_above_its_onset():
+    curve = {"parameter": [70.0, 50.0, 60.0], "intensity": [0.7, 0.9, 0.8]}
+    assert R.curve_at(55.0, curve["parameter"], curve["intensity"]) == pytest.approx(0.85)
+    assert R.curve_at(80.0, curve["parameter"], curve["intensity"]) is None
+    assert R.above_onset(55.0, 0.935, curve) == pytest.approx(10.0)
+    assert R.above_onset(60.0, 0.6, curve) == pytest.approx(-25.0)
+    assert R.above_onset(60.0, 0.6, None) is None
+
+
+def test_sampled_points_end_with_the_last_once():
+    assert R.sampled(41, 5) == [0, 5, 10, 15, 20, 25, 30, 35, 40]
+    assert R.sampled(10, 4) == [0, 4, 8, 9]
+    assert R.sampled(3, 0) == [0, 1, 2]
+
+
+def strip_res(q3000: dict) -> dict:
+    r600 = {"status": "complete", "steps": 100, "factorizations": 900, "wall_time": 50.0, "motion": "oscillating",
+            "snaps": [], "last": {"intensity": 8.0, "time": 7.0},
+            "to_first_lit_snap": {"from": 1.0, "to": 2.7, "steps": 20, "factorizations": 100},
+            "snap_period_cost": {"from": 3.0, "to": 7.0, "steps": 40, "factorizations": 400, "rejected": 5}}
+    return {"strip_time": r600, "strip_period_3000": q3000}
+
+
+def test_the_3000_vertex_run_gets_an_estimate_while_it_has_no_period():
+    running = {"status": "running", "steps": 50, "factorizations": 500, "wall_time": 90.0, "cpu_time": 250.0,
+               "last": {"time": 2.9}, "to_first_lit_snap": {"from": 1.0, "to": 2.8, "steps": 40,
+                                                             "factorizations": 300}}
+    text = R.strip_block(strip_res(running), None, {})
+    assert "| status | running |" in text
+    assert "| 3000 vertices against 600 | value |" in text
+    assert "| factorisations over the stretch, ratio | 3 |" in text
+    assert "| one period, estimated: factorisations | 1.2e+03 |" in text      # 3 x 400
+    assert "| 600 | 3 | 7 | 40 | 400 | 5 |" in text
+    # its one row is the shared stretch's: no measured period of its own
+    assert [line for line in text.splitlines() if line.startswith("| 3000 |")] == ["| 3000 | 1 | 2.8 | 40 | 300 |"]
+
+
+def test_the_3000_vertex_run_with_a_period_gets_its_measured_cost():
+    done = {"status": "complete", "steps": 80, "factorizations": 900, "wall_time": 190.0, "cpu_time": 450.0,
+            "last": {"time": 7.0}, "snap_period_cost": {"from": 2.8, "to": 6.7, "steps": 60, "factorizations": 1300,
+                                                        "rejected": 9}}
+    text = R.strip_block(strip_res(done), None, {})
+    assert "| 3000 | 2.8 | 6.7 | 60 | 1300 | 9 |" in text
+    assert "estimated" not in text
+    assert "| status | complete |" in text
+    assert "| I | not run |" not in text and "| strip_time_I6 | not run |" in text
