@@ -18,13 +18,16 @@ both, as ``photoshell`` subprocesses at ``nice -n 10``:
 Runs go to ``results/coupling/COUPLING/SCENE``; a folder holding a complete run of
 the same source digest is reused (``--rerun`` runs again). ``--report`` only
 draws and writes: ``studies/results/coupling.json``, the block of
-``docs/guide/coupling.md`` between its ``coupling:results`` markers, the block of
+``docs/guide/coupling.md`` between its ``coupling:*`` markers (a table each, and the
+provenance block at its foot), the block of
 ``docs/report/performance.md`` between its ``coupling:speed`` markers, and
-``docs/guide/img/coupling_*.png``.
+``docs/guide/img/coupling_*.png``. ``--from-json`` only rewrites the blocks from
+``studies/results/coupling.json``: no run folder is read and no picture drawn.
 
     python -m studies.coupling                  # run what is missing, then report
     python -m studies.coupling --only table1_flat sunflower_hinge
     python -m studies.coupling --report
+    python -m studies.coupling --from-json
 """
 
 from __future__ import annotations
@@ -267,41 +270,45 @@ def tile(pictures: list[tuple[str, Path]], out: Path) -> None:
 
 
 def pictures(res: dict) -> dict:
-    """docs/guide/img/coupling_*.png; returns the render commands by picture."""
+    """docs/guide/img/coupling_*.png; returns the render commands by picture. The tiles are
+    rendered into a temporary folder (the run folders are only read); a command names its tile
+    by its file name."""
+    import tempfile
+
     IMG.mkdir(parents=True, exist_ok=True)
-    tmp = RUNS / "pictures"
-    tmp.mkdir(parents=True, exist_ok=True)
     made = {}
-    # flat_normal at I = 1 and the pinned swivel mid-turn, under each coupling
-    for scene, when, name in (("flat_normal", None, "coupling_flat_normal.png"),
-                              ("swivel_flat_pinned", SWIVEL_DRAWN, "coupling_swivel_pinned.png")):
+    with tempfile.TemporaryDirectory(prefix="photoshell_coupling_") as tmp:
+        tmp = Path(tmp)
+        # flat_normal at I = 1 and the pinned swivel mid-turn, under each coupling
+        for scene, when, name in (("flat_normal", None, "coupling_flat_normal.png"),
+                                  ("swivel_flat_pinned", SWIVEL_DRAWN, "coupling_swivel_pinned.png")):
+            tiles, cmds = [], []
+            for coupling in COUPLINGS:
+                src = folder(coupling, scene)
+                if C.read_summary(src) is None:
+                    continue
+                png = tmp / f"{scene}_{coupling}.png"
+                when_args = [] if when is None else ["--time", when]
+                if render([src, "-o", png, *when_args]):
+                    tiles.append((f'coupling = "{coupling}"', png))
+                    cmds.append(C.shown(["photoshell", "render", C.rel(src), "-o", png.name, *map(str, when_args)]))
+            if tiles:
+                tile(tiles, IMG / name)
+                made[name] = cmds
+        # the hinge: the clamped disc and the pinned one, each coupling
         tiles, cmds = [], []
         for coupling in COUPLINGS:
-            src = folder(coupling, scene)
-            if C.read_summary(src) is None:
-                continue
-            png = tmp / f"{scene}_{coupling}.png"
-            args = [src, "-o", png] + ([] if when is None else ["--time", when])
-            if render(args):
-                tiles.append((f'coupling = "{coupling}"', png))
-                cmds.append(C.shown(["photoshell", "render", *map(str, args)]))
+            for m in members(folder(coupling, "sunflower_hinge"), "sunflower_hinge"):
+                s = C.read_summary(m)
+                if s is None or hinge_label(s) not in ("clamped (5 vertices)", "pinned, no springs"):
+                    continue
+                png = tmp / f"hinge_{coupling}_{m.name}.png"
+                if render([m, "-o", png]):
+                    tiles.append((f"{coupling}: {hinge_label(s)}", png))
+                    cmds.append(C.shown(["photoshell", "render", C.rel(m), "-o", png.name]))
         if tiles:
-            tile(tiles, IMG / name)
-            made[name] = cmds
-    # the hinge: the clamped disc and the pinned one, each coupling
-    tiles, cmds = [], []
-    for coupling in COUPLINGS:
-        for m in members(folder(coupling, "sunflower_hinge"), "sunflower_hinge"):
-            s = C.read_summary(m)
-            if s is None or hinge_label(s) not in ("clamped (5 vertices)", "pinned, no springs"):
-                continue
-            png = tmp / f"hinge_{coupling}_{m.name}.png"
-            if render([m, "-o", png]):
-                tiles.append((f"{coupling}: {hinge_label(s)}", png))
-                cmds.append(C.shown(["photoshell", "render", C.rel(m), "-o", C.rel(png)]))
-    if tiles:
-        tile(tiles, IMG / "coupling_hinge.png")
-        made["coupling_hinge.png"] = cmds
+            tile(tiles, IMG / "coupling_hinge.png")
+            made["coupling_hinge.png"] = cmds
     # Table 1: I_c against psi
     import matplotlib
 
@@ -352,116 +359,179 @@ def sp(r) -> str:
     return "none" if c is None else f"{c['intensity']:.5g} ± {c['tolerance']:.1g}"
 
 
-def commands_line(scene: str) -> list[str]:
-    """The page's line of a scene's commands, one per coupling."""
-    return ["", "Commands: " + "; ".join(f"`{command(scene, c)}`" for c in COUPLINGS), ""]
+table = C.markdown_table
 
 
-def page(res: dict, made: dict, machine: str) -> str:
-    L = [f"Measured by `python -m studies.coupling` ({machine}); every run's source digest is in "
-         "`studies/results/coupling.json`. Runs one after another ("
-         + ", ".join(f"{sc}: {niceness(sc)}" for sc in SCENES) + ").", ""]
-    fn = res["flat_normal"]
-    L += ["### flat_normal: the critical intensity and the cylinder at I = 1", "",
-          "![flat_normal at I = 1](img/coupling_flat_normal.png)", "",
-          "| coupling | I_c | k1 at I = 1 | k2 | anisotropy | rim height | steps | factorisations | wall (s) |",
-          "|---|---|---|---|---|---|---|---|---|"]
+def flat_normal_block(res: dict) -> str:
+    rows = []
     for c in COUPLINGS:
-        r = fn.get(c, {})
+        r = res["flat_normal"].get(c, {})
         if r.get("status") != "complete":
-            L.append(f"| {c} | not run | | | | | | | |")
+            rows.append((c, "not run", *[""] * 7))
             continue
         la = r["last"]
-        L.append(f"| {c} | {ic(r)} | {g(la['k1'])} | {g(la['k2'])} | {g(la['anisotropy'], 3)} | "
-                 f"{g(la['rim_height'])} | {r['steps']} | {r['factorizations']} | {r['wall_time']:.0f} |")
-    L += commands_line("flat_normal")
-    L += ["### Table 1, flat row: I_c against psi (3000 vertices)", "", "![Table 1](img/coupling_table1.png)", "",
-          f"`split`: where the anisotropy rises through {SPLIT:g} (the same event under both couplings, located). "
-          "`I_c`: the energy coupling's critical point of the symmetric branch; the state coupling's "
-          "mechanical loss where its path crossed one (\"none\": it went round the imperfect pitchfork; "
-          "\"jump\": its step landed on another branch, and the bracket is where that was seen).", "",
-          "| psi | paper | energy: I_c | energy: split | state: split | state: mechanical loss |",
-          "|---|---|---|---|---|---|"]
+        rows.append((c, ic(r), g(la["k1"]), g(la["k2"]), g(la["anisotropy"], 3), g(la["rim_height"]), r["steps"],
+                     r["factorizations"], f"{r['wall_time']:.0f}"))
+    return "\n".join(["![flat_normal at I = 1](img/coupling_flat_normal.png)", "", *table(
+        ("coupling", "I_c", "k1 at I = 1", "k2", "anisotropy", "rim height", "steps", "factorisations", "wall (s)"),
+        rows)])
+
+
+def table1_block(res: dict) -> str:
     by = {c: {r.get("psi"): r for r in res["table1_flat"].get(c, [])} for c in COUPLINGS}
-    for p in sorted(PAPER_TABLE1):
-        e, st = by["energy"].get(p), by["state"].get(p)
-        L.append(f"| {p} | {PAPER_TABLE1[p]} | {ic(e)} | {sp(e)} | {sp(st)} | {ic(st)} |")
-    L += commands_line("table1_flat")
-    L += ["### The sunflower hinge at psi = 30 (3000 vertices), at I = 1", "",
-          "![hinge](img/coupling_hinge.png)", "",
-          "| member | coupling | I_c | mean m.n | normal tilt (deg) | tilt toward the lamp (deg) | k1 | k2 |",
-          "|---|---|---|---|---|---|---|---|"]
+    rows = [(p, PAPER_TABLE1[p], ic(by["energy"].get(p)), sp(by["energy"].get(p)), sp(by["state"].get(p)),
+             ic(by["state"].get(p))) for p in sorted(PAPER_TABLE1)]
+    return "\n".join(["![Table 1](img/coupling_table1.png)", "", *table(
+        ("psi", "paper", "energy: I_c", "energy: split", "state: split", "state: mechanical loss"), rows)])
+
+
+def hinge_block(res: dict) -> str:
+    rows = []
     for c in COUPLINGS:
         for r in res["sunflower_hinge"].get(c, []):
             if r.get("status") != "complete":
-                L.append(f"| {r['member']} | {c} | {r.get('status')} | | | | | |")
+                rows.append((r["member"], c, r.get("status"), *[""] * 5))
                 continue
             la = r["last"]
-            L.append(f"| {r['label']} | {c} | {ic(r)} | {g(la['m_dot_n'], 3)} | {g(la['tilt_deg'], 3)} | "
-                     f"{g(la['toward_deg'], 3)} | {g(la['k1'], 3)} | {g(la['k2'], 3)} |")
-    L += commands_line("sunflower_hinge")
+            rows.append((r["label"], c, ic(r), g(la["m_dot_n"], 3), g(la["tilt_deg"], 3), g(la["toward_deg"], 3),
+                         g(la["k1"], 3), g(la["k2"], 3)))
+    return "\n".join(["![hinge](img/coupling_hinge.png)", "", *table(
+        ("member", "coupling", "I_c", "mean m.n", "normal tilt (deg)", "tilt toward the lamp (deg)", "k1", "k2"), rows)])
+
+
+def swivel_block(res: dict) -> str:
     sw = res["swivel_flat_pinned"]
-    L += ["### The pinned swivel (3000 vertices, to a quarter of the turn): does the sheet stand edge-on?", "",
-          f"![pinned swivel at schedule time {SWIVEL_DRAWN}](img/coupling_swivel_pinned.png)", "",
-          "| coupling | status | mean m.n during the turn | normal tilt during the turn (deg) | steps | wall (s) |",
-          "|---|---|---|---|---|---|"]
+    rows = []
     for c in COUPLINGS:
         r = sw.get(c, {})
         t = r.get("turn")
         if r.get("status") is None:
-            L.append(f"| {c} | not run | | | | |")
+            rows.append((c, "not run", "", "", "", ""))
             continue
-        mn = "—" if t is None else "{:.3g} … {:.3g}".format(*t["m_dot_n"])
-        tilt = "—" if t is None else "{:.3g} … {:.3g}".format(*t["tilt_deg"])
-        L.append(f"| {c} | {r['status']} | {mn} | {tilt} | {r.get('steps', '')} | {r.get('wall_time', 0):.0f} |")
-    for c in COUPLINGS:
-        for h in sw.get(c, {}).get("hopf", []):
-            L += ["", f"Hopf point (`{c}`): a complex pair of growth rates crosses zero ({h['direction']} of "
-                  f"stability) at schedule time {h['time']:.6g} ± {h['tolerance']:.1g} (I = {h['intensity']:.4g}, "
-                  f"theta = {h['theta']:.4g} deg), frequency omega tau = {h['frequency']:.4g}; its mode is grid "
-                  f"{h['mode_index']} of `{C.rel(folder(c, 'swivel_flat_pinned'))}/modes.xdmf`."]
-    L += commands_line("swivel_flat_pinned")
-    if made:
-        L += ["Pictures: " + "; ".join(f"`{x}`" for cmds in made.values() for x in cmds) + "."]
+        rows.append((c, r["status"], "—" if t is None else "{:.3g} … {:.3g}".format(*t["m_dot_n"]),
+                     "—" if t is None else "{:.3g} … {:.3g}".format(*t["tilt_deg"]), r.get("steps", ""),
+                     f"{r.get('wall_time', 0):.0f}"))
+    L = [f"![pinned swivel at schedule time {SWIVEL_DRAWN}](img/coupling_swivel_pinned.png)", "", *table(
+        ("coupling", "status", "mean m.n during the turn", "normal tilt during the turn (deg)", "steps", "wall (s)"),
+        rows)]
+    hopf = [(c, h["direction"], f"{h['time']:.6g}", f"{h['tolerance']:.1g}", f"{h['intensity']:.4g}",
+             f"{h['theta']:.4g}", f"{h['frequency']:.4g}", h["mode_index"])
+            for c in COUPLINGS for h in sw.get(c, {}).get("hopf", [])]
+    if hopf:
+        L += ["", *table(("Hopf point: coupling", "of stability", "schedule time", "±", "I", "theta (deg)",
+                          "omega tau", "mode: grid of modes.xdmf"), hopf)]
     return "\n".join(L)
 
 
-def speed(res: dict, machine: str) -> str:
+def digests(res: dict) -> list[str]:
+    """The source digests of every run measured (the sweeps' members too), each once."""
+    got = set()
+    for scene in res.values():
+        for r in scene.values():
+            for x in (r if isinstance(r, list) else [r]):
+                if x.get("digest"):
+                    got.add(x["digest"])
+    return sorted(got)
+
+
+#: the pictures of the page: file -> (scene, schedule time drawn or None for the last step)
+PICTURES = {"coupling_flat_normal.png": ("flat_normal", None), "coupling_swivel_pinned.png": ("swivel_flat_pinned", SWIVEL_DRAWN)}
+#: the hinge members drawn (of HINGE_MEMBERS), by their label
+HINGE_DRAWN = ("clamped (5 vertices)", "pinned, no springs")
+
+
+def picture_rows(res: dict) -> list[tuple[str, str]]:
+    """The page's pictures and the ``photoshell render`` command of each tile (a run measured:
+    each coupling's run of the scene, the hinge's clamped and unsprung members), from the
+    measurements alone."""
+    rows = []
+    for name, (scene, when) in PICTURES.items():
+        for c in COUPLINGS:
+            if (res.get(scene) or {}).get(c, {}).get("status") is not None:
+                rows.append((name, ["render", C.rel(folder(c, scene)), "-o", f"{scene}_{c}.png",
+                                    *([] if when is None else ["--time", f"{when:g}"])]))
+    for c in COUPLINGS:
+        for r in (res.get("sunflower_hinge") or {}).get(c, []):
+            if r.get("status") == "complete" and r.get("label") in HINGE_DRAWN:
+                rows.append(("coupling_hinge.png", ["render", f"{C.rel(folder(c, 'sunflower_hinge'))}/{r['member']}",
+                                                    "-o", f"hinge_{c}_{r['member']}.png"]))
+    return [(f"`img/{name}`", f"`{C.shown(['photoshell', *args])}`") for name, args in rows]
+
+
+def provenance_block(res: dict, machine: str, nice: dict) -> str:
+    """The machine, the code versions and the niceness of the runs (``nice``: scene -> what
+    :func:`niceness` says), and every command."""
+    L = table(("what", "value"), [
+        ("regenerate (runs what is missing)", "`python -m studies.coupling`"),
+        ("redraw from the run folders", "`python -m studies.coupling --report`"),
+        ("rewrite the tables from studies/results/coupling.json", "`python -m studies.coupling --from-json`"),
+        ("machine", machine), ("source digests", ", ".join(f"`{d[:12]}`" for d in digests(res)) or "—"),
+        *[(f"niceness: {sc}", nice.get(sc, "—")) for sc in SCENES]])
+    L += ["", *table(("scene", "coupling", "command"),
+                     [(sc, c, f"`{command(sc, c)}`") for sc in SCENES for c in COUPLINGS])]
+    L += ["", *table(("picture", "render of a tile"), picture_rows(res))]
+    return "\n".join(L)
+
+
+#: the blocks of docs/guide/coupling.md: name -> what writes it
+BLOCKS = {"coupling:flat_normal": flat_normal_block, "coupling:table1": table1_block,
+          "coupling:hinge": hinge_block, "coupling:swivel": swivel_block}
+
+
+def speed_rows(res: dict) -> list[tuple] | None:
+    """The rows of the speed table: each coupling's wall, CPU, steps and factorisations, then
+    the state coupling's over the energy's. None while either run is missing."""
     fn = res["flat_normal"]
     e, s = fn.get("energy", {}), fn.get("state", {})
     if e.get("status") != "complete" or s.get("status") != "complete":
-        return "The coupling comparison has not been run (`python -m studies.coupling --only flat_normal`)."
-    ratio = s["wall_time"] / e["wall_time"]
+        return None
     cpu = e.get("cpu_time") and s.get("cpu_time") and s["cpu_time"] / e["cpu_time"]
-    return "\n".join([
-        f"`cases/flat_normal.toml` as written under each coupling, one run after the other in one invocation of "
-        f"`python -m studies.coupling --only flat_normal` ({machine}, {niceness('flat_normal')}):", "",
-        "| coupling | wall (s) | CPU (s) | steps | factorisations |", "|---|---|---|---|---|",
-        f"| energy | {e['wall_time']:.0f} | {g(e.get('cpu_time'), 3)} | {e['steps']} | {e['factorizations']} |",
-        f"| state | {s['wall_time']:.0f} | {g(s.get('cpu_time'), 3)} | {s['steps']} | {s['factorizations']} |", "",
-        f"The state coupling takes {ratio:.2f} times the energy coupling's wall time"
-        + (f" and {cpu:.2f} times its CPU time (summary.json `cpu_time`: all the process's threads, less "
-           "sensitive than the wall time to other work on the machine)" if cpu else "")
-        + "; one run each, so ratios of single runs on a shared machine."])
+    return [("energy", f"{e['wall_time']:.0f}", g(e.get("cpu_time"), 3), e["steps"], e["factorizations"]),
+            ("state", f"{s['wall_time']:.0f}", g(s.get("cpu_time"), 3), s["steps"], s["factorizations"]),
+            ("state / energy", f"{s['wall_time'] / e['wall_time']:.2f}", f"{cpu:.2f}" if cpu else "—",
+             f"{s['steps'] / e['steps']:.2f}", f"{s['factorizations'] / e['factorizations']:.2f}")]
+
+
+def speed(res: dict) -> str:
+    rows = speed_rows(res)
+    if rows is None:
+        return "\n".join(table(("coupling", "status"), [("energy and state", "not run")]))
+    return "\n".join(table(("coupling", "wall (s)", "CPU (s)", "steps", "factorisations"), rows))
+
+
+def write(res: dict, machine: str, nice: dict) -> None:
+    """The blocks of docs/guide/coupling.md and docs/report/performance.md."""
+    for name, block in BLOCKS.items():
+        C.splice(PAGE, name, block(res), "studies/coupling.py")
+    C.splice(PAGE, "coupling:provenance", provenance_block(res, machine, nice), "studies/coupling.py")
+    C.splice(PERF, "coupling:speed", speed(res), "studies/coupling.py")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="+", choices=list(SCENES), help="these scenes only")
     ap.add_argument("--report", action="store_true", help="draw and write from the runs there")
+    ap.add_argument("--from-json", action="store_true",
+                    help="only rewrite the blocks from studies/results/coupling.json (no run folder read, no picture drawn)")
     ap.add_argument("--rerun", action="store_true", help="run again even where a complete run is reused")
     a = ap.parse_args(argv)
+    if a.from_json:
+        saved = json.loads(RESULTS.read_text())
+        nice = saved.get("niceness") or {sc: niceness(sc) for sc in SCENES}
+        write(saved["results"], C.machine_line(saved["machine"]), nice)
+        print(f"wrote {C.rel(PAGE)}, {C.rel(PERF)} from {C.rel(RESULTS)}")
+        return 0
     if not a.report:
         for scene in a.only or list(SCENES):
             print(scene, flush=True)
             run_scene(scene, a.rerun)
     res = measure()
-    made = pictures(res)
-    info = C.record("coupling", sys.argv[1:] if argv is None else argv)
-    machine = C.machine_line(info["machine"])
-    C.save(RESULTS, info | {"results": res, "commands": {s: {c: command(s, c) for c in COUPLINGS} for s in SCENES}})
-    C.splice(PAGE, "coupling:results", page(res, made, machine), "studies/coupling.py")
-    C.splice(PERF, "coupling:speed", speed(res, machine), "studies/coupling.py")
+    pictures(res)
+    info = C.record("coupling", [__file__, *(sys.argv[1:] if argv is None else argv)])
+    nice = {sc: niceness(sc) for sc in SCENES}
+    C.save(RESULTS, info | {"results": res, "niceness": nice,
+                            "commands": {s: {c: command(s, c) for c in COUPLINGS} for s in SCENES}})
+    write(res, C.machine_line(info["machine"]), nice)
     print(f"wrote {C.rel(RESULTS)}, {C.rel(PAGE)}, {C.rel(PERF)}")
     return 0
 
