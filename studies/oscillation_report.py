@@ -1,6 +1,9 @@
 """The report half of studies/oscillation.py: what the scenes' runs show, drawn and written
 into docs/report/oscillation.md (between its ``oscillation:*`` markers), docs/report/img/oscillation_*.png and
-studies/results/oscillation.json. Nothing here runs photoshell."""
+studies/results/oscillation.json. The blocks hold tables and numbers only; what they mean is the
+page's prose around them, written by hand. The runs' commands, code versions and the machine go
+to one block at the page's foot (``oscillation:provenance``). Nothing here runs a scene: the
+run folders are read, and ``photoshell render`` draws the pictures."""
 
 from __future__ import annotations
 
