@@ -116,3 +116,19 @@ def test_the_3000_vertex_run_with_a_period_gets_its_measured_cost():
     assert "estimated" not in text
     assert "| status | complete |" in text
     assert "| I | not run |" not in text and "| strip_time_I6 | not run |" in text
+
+
+def test_the_grid_table_gives_each_run_against_the_onset_at_its_psi():
+    curve = {"parameter": [50.0, 60.0, 70.0], "intensity": [0.8, 0.75, 0.7], "frequency": [0.3, 0.4, 0.5],
+             "total_factorizations": 30, "total_complex_factorizations": 20, "wall_time": 12.0, "stop": "end"}
+    member = {"status": "complete", "cycles": [], "motion": "decaying", "factorizations": 100, "wall_time": 5.0,
+              "cpu_time": 4.0, "steps": 50, "last": {"time": 80.0}}
+    res = {"swivel_hopf": {"status": "complete", "hopf_curve": [curve], "factorizations": 90, "wall_time": 30.0},
+           "swivel_grid": {"000_psi=60_intensity=0.9": member,
+                           "001_psi=70_intensity=0.56": {**member, "motion": "growing"}}}
+    text = R.boundary_block(res, None, {})
+    assert "| 60 | 0.9 | 20 | 80 | decaying | no | 50 | 100 | 5 |" in text       # 0.9 / 0.75 - 1
+    assert "| 70 | 0.56 | -20 | 80 | growing | no | 50 | 100 | 5 |" in text      # 0.56 / 0.7 - 1
+    assert "| Hopf curve: factorisations, real and complex | 50 |" in text
+    assert "| grid: factorisations | 200 |" in text
+    assert text.count("| 70 | 0.7 | 0.5 |") == 1                                   # the last point once
