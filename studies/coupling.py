@@ -499,12 +499,24 @@ def speed(res: dict) -> str:
     return "\n".join(table(("coupling", "wall (s)", "CPU (s)", "steps", "factorisations"), rows))
 
 
+def speed_provenance(res: dict, machine: str, nice: dict) -> str:
+    """The speed table's provenance, for performance.md's foot."""
+    fn = {"flat_normal": res.get("flat_normal") or {}}
+    return "\n".join(table(("the two couplings", "value"), [
+        ("runs", "`python -m studies.coupling --only flat_normal`"),
+        ("block from the JSON only", "`python -m studies.coupling --from-json`"),
+        ("source digest (`photoshell_cli`)", ", ".join(f"`{d[:12]}`" for d in digests(fn)) or "—"),
+        ("machine", machine), ("niceness", nice.get("flat_normal", "—")),
+        *[(f"command: {c}", f"`{command('flat_normal', c)}`") for c in COUPLINGS]]))
+
+
 def write(res: dict, machine: str, nice: dict) -> None:
     """The blocks of docs/guide/coupling.md and docs/report/performance.md."""
     for name, block in BLOCKS.items():
         C.splice(PAGE, name, block(res), "studies/coupling.py")
     C.splice(PAGE, "coupling:provenance", provenance_block(res, machine, nice), "studies/coupling.py")
     C.splice(PERF, "coupling:speed", speed(res), "studies/coupling.py")
+    C.splice(PERF, "coupling:speed:provenance", speed_provenance(res, machine, nice), "studies/coupling.py")
 
 
 def main(argv=None) -> int:

@@ -51,3 +51,11 @@ def test_the_pictures_are_renders_of_the_runs_measured():
     assert rows[1][1] == ("`photoshell render results/coupling/state/swivel_flat_pinned -o "
                           "swivel_flat_pinned_state.png --time 1.45`")
     assert "000_boundary=v0" in rows[2][1]
+
+
+def test_the_speed_provenance_names_the_flat_disc_runs_code_only():
+    res = {"flat_normal": {"energy": run(digest="0123456789abcdef"), "state": run(digest="0123456789abcdef")},
+           "table1_flat": {"energy": [run(digest="ffff")]}}
+    text = K.speed_provenance(res, "a machine", {"flat_normal": "`nice -n 0`"})
+    assert "| source digest (`photoshell_cli`) | `0123456789ab` |" in text
+    assert "ffff" not in text and "| niceness | `nice -n 0` |" in text
