@@ -49,6 +49,20 @@ def build_model(case, vertices, triangles):
                       bending=d["model"]["bending"])
 
 
+def case_schedule(case, model):
+    """The case's light schedule (:class:`~.shell.light.Schedule`), with its ``light.mask``
+    read for the model's triangles when it has one."""
+    from .shell.light import Schedule
+
+    L = case.data["light"]
+    schedule = Schedule.from_keyframes(L["keyframes"])
+    if L.get("mask"):
+        from .shell.mask import read_mask
+
+        schedule = schedule.masked(read_mask(L["mask"], len(model.triangles), case.source))
+    return schedule
+
+
 def kernel_key(case) -> tuple:
     """What numba compiles for ``case``, read from the case alone (no mesh): the model's energy
     terms (:func:`.shell.model.energy_terms`) and bending scheme, the coupling, the shadows and
@@ -125,7 +139,6 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
     from .case.units import describe as describe_units
     from .case.units import model_data
     from .mesh.quality import mesh_quality
-    from .shell.light import Schedule
     from .solvers.cycles import CycleDetector
 
     t_start, cpu_start = time.perf_counter(), time.process_time()
@@ -137,7 +150,7 @@ def run_case(case, directory: Path, *, overwrite=False, resume=False, reporter=N
         case = Case(model_data(case.data), case.source)  # lengths and intensities in the model's units
         vertices, triangles = build_mesh(case)
         model = build_model(case, vertices, triangles)
-        schedule = Schedule.from_keyframes(case.data["light"]["keyframes"])
+        schedule = case_schedule(case, model)
         problem, follower, solver, options = path_follower(case, model, schedule, clamp_motion(case, model))
         summary = rf.new_summary(str(given.file or given.source), given.data,
                                  model.describe() | describe_units(given.data) | describe_kinetics(case) | describe_shadows(case),
@@ -295,28 +308,18 @@ def path_follower(case, model, schedule, motion=None):
         landings = np.unique(np.concatenate([schedule.times, inside]))
     span = {"start": schedule.start, "end": schedule.end, "landings": landings}
     if kinetics is None:
-        from .shell.observables import ShapeMonitor
         from .shell.problem import ShellProblem, StateShellProblem
-        from .solvers.continuation.follower import Follower
 
-        extra = {}
         if case.data["model"]["coupling"] == "state":
-            # a non-potential problem: its Jacobian factorised as a general matrix, its
-            # mechanical Hessian (the stability) as a symmetric one
             shadows = None
             if L["shadows"] == "smooth":
                 from .shell.shading import SmoothShadows
 
                 shadows = SmoothShadows(model, L["shadow_width"])
             problem = StateShellProblem(model, schedule, motion, shadows)
-            extra["mechanical_solver"] = linear_solver(case, problem.pattern)
-            solver = linear_solver(case, problem.pattern, unsymmetric=True)
         else:
             problem = ShellProblem(model, schedule, motion)
-            solver = linear_solver(case, problem.pattern)
-        follower = Follower(problem, solver, options,
-                            monitor=ShapeMonitor(model, None if motion is None else problem.boundary),
-                            events=crossing_events(case, model, problem), **span, **extra)
+        follower, solver = static_follower(case, model, problem, options)
         return problem, follower, solver, options
     from .shell.kinetics import KineticShellProblem
     from .solvers.kinetic import Integrator
@@ -329,6 +332,34 @@ def path_follower(case, model, schedule, motion=None):
     integrator = Integrator(problem, solver, options, mechanical_solver=linear_solver(case, problem.pattern),
                             scheme=kinetics["scheme"], tolerance=kinetics.get("tolerance"), **span)
     return problem, integrator, solver, options
+
+
+def static_follower(case, model, problem, options=None):
+    """``(follower, solver)``: the path follower of the static ``problem`` (a
+    :class:`~.shell.problem.ShellProblem` or :class:`~.shell.problem.StateShellProblem` of
+    ``model`` under the case's schedule) with the case's options, linear solvers, shape monitor
+    and events, from the schedule's start to its end."""
+    from .shell.observables import ShapeMonitor
+    from .solvers.continuation.follower import Follower
+
+    options = path_options(case) if options is None else options
+    schedule, motion = problem.schedule, problem.motion
+    landings = schedule.times
+    if motion is not None:
+        inside = motion.times[(motion.times > schedule.start) & (motion.times < schedule.end)]
+        landings = np.unique(np.concatenate([schedule.times, inside]))
+    extra = {}
+    if not problem.potential:
+        # a non-potential problem: its Jacobian factorised as a general matrix, its
+        # mechanical Hessian (the stability) as a symmetric one
+        extra["mechanical_solver"] = linear_solver(case, problem.pattern)
+        solver = linear_solver(case, problem.pattern, unsymmetric=True)
+    else:
+        solver = linear_solver(case, problem.pattern)
+    follower = Follower(problem, solver, options, start=schedule.start, end=schedule.end, landings=landings,
+                        monitor=ShapeMonitor(model, None if motion is None else problem.boundary),
+                        events=crossing_events(case, model, problem), **extra)
+    return follower, solver
 
 
 #: The numbers of a step, besides the shape's (:data:`.shell.observables.STEP_SCALARS`), that

@@ -2,7 +2,7 @@
 
 The result is a :class:`Case` whose ``data`` is the *resolved* case: a plain
 nested dict of builtins (``tomli_w`` can dump it) holding every default,
-``mesh.file`` absolute (or ``""``), ``director.file`` absolute (when given) and
+``mesh.file`` absolute (or ``""``), ``director.file`` and ``light.mask`` absolute (when given) and
 ``light.max_step`` as a number.
 
 Bad input of any kind raises :class:`~photoshell_cli.errors.CaseError` with a
@@ -405,6 +405,12 @@ def _resolve(raw: Any, base_dir: Path, cli_paths: list[_Path]) -> dict:
             # is built (photoshell_cli/director.py), as they need the mesh.
             key = ("director", "file")
             _readable(director["file"], raw, key, _from_cli(key, cli_paths))
+    light = ctx["light"]
+    if light.get("mask"):
+        raw = light["mask"]
+        _absolute(light, ("light", "mask"), base_dir, cli_paths)
+        # its rows are checked against the mesh's triangles when the mesh is built (shell/mask.py)
+        _readable(light["mask"], raw, ("light", "mask"), _from_cli(("light", "mask"), cli_paths))
     return ctx
 
 

@@ -345,6 +345,15 @@ def _charge(v: float, ctx: dict) -> str | None:
     return None
 
 
+def _mask_file(v: str, ctx: dict) -> str | None:
+    if ctx["light"].get("kinetics") is not None:
+        return Full("a mask lights the static model; a kinetic run ([light.kinetics]) takes none yet, "
+                    f"got {json.dumps(v)}")
+    if not v.lower().endswith((".npy", ".csv")):
+        return "must be a .npy or .csv file"
+    return None
+
+
 def _director_file(v: str, ctx: dict) -> str | None:
     if not v:
         return "must name a .npy or .csv file"
@@ -516,6 +525,13 @@ KEYS: tuple[Key, ...] = (
         'Width of the smooth shadow\'s step (> 0), in typical edge lengths: the depth of shade '
         "over which an element goes from lit to dark (docs/report/oscillation.md, \"The shadow's "
         'width\").', gt(0), only_when=("shadows", "smooth")),
+    Key("light.mask", "str", ABSENT, "",
+        "A projector's mask: a .npy or .csv file of one weight `w` per triangle in mesh order, "
+        "each face lit by `I w` at every time (0 <= w <= 1; `photoshell design` writes one). A "
+        "relative path is relative to the case file's folder (to the current directory when given "
+        "with `--set`), as for `mesh.file`. That the file exists is checked when the case is "
+        "loaded; its contents (one finite weight in [0, 1] per triangle) when the mesh is built. "
+        "Static runs only (not with [light.kinetics]).", _mask_file, default_doc="none"),
     Key("light.step", "float", _step_default, "schedule time",
         "Nominal load step (> 0). Default 0.0025; in a kinetic run 0.1 tau (seconds): the "
         "time step of backward Euler, the first step of TR-BDF2 (and its first after each "
