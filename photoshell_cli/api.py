@@ -12,7 +12,9 @@
 * :func:`read`: the reader (:class:`~photoshell_cli.output.reader.Run`) of a run folder:
   its steps as numpy arrays, its fields, its state;
 * :func:`sweep`: what ``photoshell sweep`` does, over a sweep file or a case and
-  parameters given as a dict; returns every member's result and reader.
+  parameters given as a dict; returns every member's result and reader;
+* :func:`design`: what ``photoshell design`` does with a design file; returns its
+  design.json record.
 
 The CLI's commands are a layer over these functions. Errors are the CLI's: a
 :class:`~photoshell_cli.errors.CaseError` (a bad case, key or value),
@@ -37,7 +39,7 @@ from .errors import CaseError, OutputError
 from .output.layout import COMPLETE, INTERRUPTED
 from .output.reader import Run
 
-__all__ = ["load_case", "run", "read", "sweep", "run_members", "SweepResult", "Case", "Run"]
+__all__ = ["load_case", "run", "read", "sweep", "run_members", "design", "SweepResult", "Case", "Run"]
 
 #: What :func:`load_case` takes as a case: a file's path, a dict of tables, or a loaded case.
 CaseLike = str | os.PathLike | Mapping | Case
@@ -246,3 +248,25 @@ def sweep(spec: CaseLike, parameters: Mapping[str, Any] | None = None, *, overri
     if not any(r.status in (INTERRUPTED, NOT_RUN) for r in results):
         write_collected(sw, table)
     return SweepResult(sw, tuple(results), tuple(table))
+
+
+# ------------------------------------------------------------------ designs
+def design(spec: str | os.PathLike, output: str | os.PathLike | None = None, *, overrides: Overrides = (),
+           overwrite: bool = False, log: Callable[[str], Any] | None = None,
+           should_stop: Callable[[], bool] | None = None) -> dict:
+    """Run the design file ``spec`` (docs/guide/design.md) into the folder ``output`` (default:
+    its ``design.directory``, else ``results/<design file name>``), as ``photoshell design``
+    does; returns the record written to ``design.json`` (status, stop reason, every
+    iteration's objective, parts, gradient norm and cost, the bifurcations crossed, the
+    best iteration).
+
+    ``overrides`` apply to the base case after the file's ``design.set``. An existing design
+    in ``output`` is refused unless ``overwrite``. ``log(line)`` gets a progress line per
+    iteration; ``should_stop()`` returning True ends the design there (status interrupted,
+    no designed case), as Ctrl-C does."""
+    from .design.loop import run_design
+    from .design.spec import load_design
+
+    loaded = load_design(spec, override_texts(overrides))
+    folder = Path(output) if output is not None else loaded.output_directory()
+    return run_design(loaded, folder, overwrite=overwrite, log=log, should_stop=should_stop)

@@ -308,17 +308,7 @@ def path_follower(case, model, schedule, motion=None):
         landings = np.unique(np.concatenate([schedule.times, inside]))
     span = {"start": schedule.start, "end": schedule.end, "landings": landings}
     if kinetics is None:
-        from .shell.problem import ShellProblem, StateShellProblem
-
-        if case.data["model"]["coupling"] == "state":
-            shadows = None
-            if L["shadows"] == "smooth":
-                from .shell.shading import SmoothShadows
-
-                shadows = SmoothShadows(model, L["shadow_width"])
-            problem = StateShellProblem(model, schedule, motion, shadows)
-        else:
-            problem = ShellProblem(model, schedule, motion)
+        problem = static_problem(case, model, schedule, motion)
         follower, solver = static_follower(case, model, problem, options)
         return problem, follower, solver, options
     from .shell.kinetics import KineticShellProblem
@@ -332,6 +322,23 @@ def path_follower(case, model, schedule, motion=None):
     integrator = Integrator(problem, solver, options, mechanical_solver=linear_solver(case, problem.pattern),
                             scheme=kinetics["scheme"], tolerance=kinetics.get("tolerance"), **span)
     return problem, integrator, solver, options
+
+
+def static_problem(case, model, schedule, motion=None):
+    """The static problem of a case without kinetics: a :class:`~.shell.problem.ShellProblem`
+    (``model.coupling = "energy"``) or a :class:`~.shell.problem.StateShellProblem` (with its
+    smooth shadows, if the case has them)."""
+    from .shell.problem import ShellProblem, StateShellProblem
+
+    L = case.data["light"]
+    if case.data["model"]["coupling"] == "state":
+        shadows = None
+        if L["shadows"] == "smooth":
+            from .shell.shading import SmoothShadows
+
+            shadows = SmoothShadows(model, L["shadow_width"])
+        return StateShellProblem(model, schedule, motion, shadows)
+    return ShellProblem(model, schedule, motion)
 
 
 def static_follower(case, model, problem, options=None):

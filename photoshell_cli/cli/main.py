@@ -6,6 +6,7 @@ from __future__ import annotations
 import typer
 
 from .. import __version__
+from .design import design_command
 from .mesh import mesh_command
 from .render import render_command
 from .run import run_command
@@ -22,6 +23,7 @@ app.command("mesh")(mesh_command)
 app.command("run")(run_command)
 app.command("sweep")(sweep_command)
 app.command("render")(render_command)
+app.command("design")(design_command)
 
 
 def _version(value: bool):

@@ -15,6 +15,16 @@ other::
                           when a run finds one
     OUTDIR/.lock          held (``flock``) while a process writes the folder
 
+A design's folder (``photoshell design``, :mod:`.design_folder`) holds instead::
+
+    OUTDIR/design.json    rewritten after every iteration; ``status`` as a run's
+    OUTDIR/iterates.xdmf  the shape at each iteration (a time series, its heavy
+    OUTDIR/iterates.h5    data beside it), the designed fields as cell data
+    OUTDIR/designed_case.toml   the best design as a case ``photoshell run`` takes,
+    OUTDIR/designed_director.npy  naming these two files (the designed director
+    OUTDIR/designed_mask.npy      per face, the designed light weight per face)
+    OUTDIR/.lock          as a run's
+
 **The lock.** One exclusive ``flock`` on ``.lock``, held while a run (or a
 stand-alone :class:`~photoshell_cli.output.xdmf.XdmfTimeSeries`) writes. The
 kernel drops it when the process ends, however it ends (a killed run leaves no
@@ -44,6 +54,11 @@ H5 = f"{SERIES}.h5"
 STATE = "state.npz"
 MODES = "modes"
 LOCK = ".lock"
+DESIGN = "design.json"
+ITERATES = "iterates"
+DESIGNED_CASE = "designed_case.toml"
+DESIGNED_DIRECTOR = "designed_director.npy"
+DESIGNED_MASK = "designed_mask.npy"
 #: Summary ``status`` values.
 RUNNING, COMPLETE, INTERRUPTED, FAILED = "running", "complete", "interrupted", "failed"
 

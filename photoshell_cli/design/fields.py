@@ -1,0 +1,189 @@
+"""A design's variables as the optimiser sees them: coefficients ``c`` of a basis per field,
+the face values ``p = B c`` the shell design (:class:`~..shell.design.ShellDesign`) takes, the
+chain rule ``dg/dc = B^T dg/dp``, the bounds, and the smoothness penalty.
+
+**Bases.** ``"face"``: one value per face (``B = I``). ``"polynomial"`` of total degree ``n``:
+the products ``P_i(xi) P_j(eta)``, ``i + j <= n``, of Legendre polynomials in the reference
+coordinates scaled to ``[-1, 1]`` over the sheet's bounding box, at each face's centroid; the
+first coefficient is the field's mean over the box. A field's start ``"base"`` (the base case's
+own field) is its area-weighted least-squares fit in the basis.
+
+**Bounds.** On a face basis, and on a polynomial of degree 0, the bounds of the values are
+bounds of the coefficients. On a higher polynomial they are the linear constraints
+``lo <= B c <= hi`` at every face (SLSQP's inequality constraints: :meth:`Fields.constraints`).
+
+**Smoothness** ``S(p) = s/2 sum_fields sum_e (l_e / d_e) (p_f - p_g)^2`` over the interior edges
+``e`` between faces ``f`` and ``g``, ``l_e`` the edge's length and ``d_e`` the distance between
+the two centroids: a discrete ``s/2 int |grad p|^2 dA``, the same on every mesh of a sheet.
+Its gradient ``dS/dp = s L p`` (``L`` the weighted graph Laplacian of the faces) is exact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..mesh.topology import unique_edges
+
+
+def legendre_basis(points: np.ndarray, degree: int) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """``(B, orders)``: the (k, K) products of Legendre polynomials ``P_i(x) P_j(y)``,
+    ``i + j <= degree``, at ``points`` (k, 2) in ``[-1, 1]^2``, and their ``(i, j)``."""
+    from numpy.polynomial import legendre
+
+    x, y = points[:, 0], points[:, 1]
+    px = [legendre.legval(x, np.eye(degree + 1)[i]) for i in range(degree + 1)]
+    py = [legendre.legval(y, np.eye(degree + 1)[i]) for i in range(degree + 1)]
+    orders = [(i, d - i) for d in range(degree + 1) for i in range(d, -1, -1)]
+    return np.stack([px[i] * py[j] for i, j in orders], axis=1), orders
+
+
+def scaled_centroids(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """The faces' centroids' x and y scaled to ``[-1, 1]`` over the reference's bounding box."""
+    lo, hi = vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)
+    c = vertices[triangles].mean(axis=1)[:, :2]
+    return 2.0 * (c - lo) / np.where(hi > lo, hi - lo, 1.0) - 1.0
+
+
+def face_adjacency(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(pairs, weights)``: the two faces (k, 2) of each interior edge and its weight
+    ``l_e / d_e`` (module doc)."""
+    edges, face_edges = unique_edges(triangles)
+    faces = np.repeat(np.arange(len(triangles)), 3)
+    order = np.argsort(face_edges.ravel(), kind="stable")
+    e_sorted = face_edges.ravel()[order]
+    interior = np.flatnonzero(e_sorted[1:] == e_sorted[:-1])
+    pairs = np.stack([faces[order][interior], faces[order][interior + 1]], axis=1)
+    e = e_sorted[interior]
+    length = np.linalg.norm(vertices[edges[e, 1]] - vertices[edges[e, 0]], axis=1)
+    c = vertices[triangles].mean(axis=1)
+    dist = np.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=1)
+    return pairs, length / dist
+
+
+class Field:
+    """One designed field (a :class:`~.spec.Variable`) on the mesh: its basis matrix ``B``
+    (F, K) (None: the face basis) and where its values sit in ``p`` (``target``, a slice)."""
+
+    def __init__(self, variable, vertices, triangles, target: slice):
+        self.variable = variable
+        self.target = target
+        F = len(triangles)
+        if variable.basis == "face":
+            self.B, self.orders, self.size = None, None, F
+        else:
+            self.B, self.orders = legendre_basis(scaled_centroids(vertices, triangles), variable.degree)
+            self.size = self.B.shape[1]
+
+    def values(self, c: np.ndarray) -> np.ndarray:
+        return c if self.B is None else self.B @ c
+
+    def pull(self, g: np.ndarray) -> np.ndarray:
+        """``B^T g``: a gradient by the face values as one by the coefficients."""
+        return g if self.B is None else self.B.T @ g
+
+    def fit(self, values: np.ndarray, area: np.ndarray) -> np.ndarray:
+        """The coefficients nearest ``values`` (F,) (area-weighted least squares)."""
+        if self.B is None:
+            return np.array(values, float)
+        s = np.sqrt(area)
+        return np.linalg.lstsq(s[:, None] * self.B, s * values, rcond=None)[0]
+
+    def constant(self, value: float) -> np.ndarray:
+        if self.B is None:
+            return np.full(self.size, float(value))
+        c = np.zeros(self.size)
+        c[0] = value   # P_0 P_0 = 1
+        return c
+
+    @property
+    def constrained(self) -> bool:
+        """Are the bounds constraints on the values (not bounds of the coefficients)?"""
+        return self.variable.bounds is not None and self.B is not None and self.variable.degree > 0
+
+
+class Fields:
+    """Every designed field of a design: ``c`` (the optimiser's vector, each field's
+    coefficients in the design file's order) to ``p`` (:class:`~..shell.design.ShellDesign`'s)
+    and back, the bounds, the constraints and the smoothness (module doc)."""
+
+    def __init__(self, variables, design, vertices, triangles, smoothness: float = 0.0):
+        self.design = design
+        self.fields = [Field(v, vertices, triangles, design.slice(v.variable)) for v in variables]
+        sizes = [f.size for f in self.fields]
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self.size = int(self.offsets[-1])
+        self.smoothness = float(smoothness)
+        self.pairs, self.edge_weights = face_adjacency(np.asarray(vertices, float), np.asarray(triangles))
+
+    def blocks(self, c):
+        for k, f in enumerate(self.fields):
+            yield f, c[self.offsets[k]:self.offsets[k + 1]]
+
+    def values(self, c) -> np.ndarray:
+        """``p`` (m,) of the coefficients ``c``."""
+        p = np.zeros(self.design.m)
+        for f, ck in self.blocks(np.asarray(c, float)):
+            p[f.target] = f.values(ck)
+        return p
+
+    def pull(self, g_p) -> np.ndarray:
+        """``dg/dc`` of ``dg/dp`` (m,)."""
+        return np.concatenate([f.pull(np.asarray(g_p)[f.target]) for f in self.fields])
+
+    def initial(self, base_p: np.ndarray, area: np.ndarray) -> np.ndarray:
+        """The start ``c``: each field's ``initial`` (a number, or "base": the fit of
+        ``base_p``'s values, the base case's own field)."""
+        parts = []
+        for f in self.fields:
+            v = f.variable
+            if v.initial == "base":
+                c = f.fit(base_p[f.target], area)
+            else:
+                c = f.constant(v.initial)
+            if v.bounds is not None and not f.constrained:
+                c = np.clip(c, *v.bounds)
+            parts.append(c)
+        return np.concatenate(parts)
+
+    def bounds(self) -> list[tuple[float | None, float | None]]:
+        """Per coefficient ``(lo, hi)`` (None: free), for SciPy."""
+        out = []
+        for f in self.fields:
+            b = f.variable.bounds
+            pair = (None, None) if b is None or f.constrained else (float(b[0]), float(b[1]))
+            out += [pair] * f.size
+        return out
+
+    def constraints(self) -> list[dict]:
+        """SciPy's linear inequality constraints ``B c - lo >= 0``, ``hi - B c >= 0`` of the
+        fields whose bounds are on their values (:attr:`Field.constrained`)."""
+        out = []
+        for k, f in enumerate(self.fields):
+            if not f.constrained:
+                continue
+            lo, hi = f.variable.bounds
+            a, b = self.offsets[k], self.offsets[k + 1]
+            J = np.zeros((f.B.shape[0], self.size))
+            J[:, a:b] = f.B
+            out.append({"type": "ineq", "fun": (lambda c, a=a, b=b, f=f, lo=lo: f.B @ c[a:b] - lo),
+                        "jac": (lambda c, J=J: J)})
+            out.append({"type": "ineq", "fun": (lambda c, a=a, b=b, f=f, hi=hi: hi - f.B @ c[a:b]),
+                        "jac": (lambda c, J=J: -J)})
+        return out
+
+    def penalty(self, p) -> tuple[float, np.ndarray]:
+        """``(S(p), dS/dp)`` (module doc)."""
+        grad = np.zeros(self.design.m)
+        if self.smoothness == 0.0:
+            return 0.0, grad
+        value = 0.0
+        i, j, w = self.pairs[:, 0], self.pairs[:, 1], self.edge_weights
+        for f in self.fields:
+            q = np.asarray(p)[f.target]
+            jump = q[i] - q[j]
+            value += 0.5 * self.smoothness * float(w @ (jump * jump))
+            g = np.zeros_like(q)
+            np.add.at(g, i, self.smoothness * w * jump)
+            np.add.at(g, j, -self.smoothness * w * jump)
+            grad[f.target] = g
+        return value, grad

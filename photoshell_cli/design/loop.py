@@ -1,0 +1,366 @@
+"""``photoshell design``: the optimisation loop of a static design (docs/guide/design.md).
+
+One evaluation of the objective at the coefficients ``c`` (:mod:`.fields`) is
+
+1. **a forward solve**: the first is the base case's path as ``photoshell run`` follows it
+   (:func:`..run.static_follower`), from the flat sheet to the schedule's final load, at the
+   start's design values; every later one is the path's corrector (Newton, then its
+   minimiser) at that final load from the equilibrium of the last *accepted* iterate, so
+   the design stays on one branch;
+2. **its stability**, settled as the path settles a point (:meth:`~..solvers.continuation.point.Corrector.settle`):
+   the inertia of the Hessian (the energy coupling) or of the mechanical Hessian (the state
+   coupling), on the factorisation it then holds of the equilibrium's Jacobian;
+3. **the gradient** by the adjoint (:func:`~..solvers.adjoint.adjoint_gradient`) on that
+   factorisation (one solve), pulled back through the basis (``dg/dc = B^T dg/dp``).
+
+SciPy's ``minimize`` (L-BFGS-B, or SLSQP with the fields' constraints) takes the value and
+the gradient together (``jac=True``); each of its iterations is an accepted iterate, recorded
+in design.json and the iterates' series and reported on a line. **A bifurcation crossed**
+between the last accepted iterate and an evaluation (the count of negative eigenvalues
+changed) is recorded, reported, and (``optimizer.on_bifurcation = "stop"``, the default) ends
+the design at the last iterate before it: its gradient is not differentiated through. The
+best accepted iterate becomes ``designed_case.toml``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._signals import stop_flag
+from ..errors import CaseError, ConvergenceError
+from ..output import layout
+from .objective import DesignObjective, target_positions
+from .spec import DesignSpec
+
+
+class _Stop(Exception):
+    """Ends the optimisation from inside SciPy's loop (``interrupted``: by a signal or the caller)."""
+
+    def __init__(self, reason: str, interrupted: bool = False):
+        super().__init__(reason)
+        self.reason, self.interrupted = reason, interrupted
+
+
+@dataclass
+class Evaluation:
+    """The objective at one ``c``: its value, parts, gradient (by ``c``), the equilibrium and
+    its stability (``negative``: the count of negative eigenvalues), and what it cost."""
+
+    index: int
+    c: np.ndarray
+    value: float
+    parts: dict
+    gradient: np.ndarray
+    u: np.ndarray
+    point: object
+    negative: int | None
+    positions: np.ndarray
+    cost: dict = field(default_factory=dict)
+
+
+def negative_count(spectrum, potential: bool) -> int | None:
+    """The stability's count of negative eigenvalues at a settled point: the Hessian's inertia
+    (the energy coupling), the mechanical Hessian's (the state coupling); None when unknown."""
+    if spectrum is None:
+        return None
+    if potential:
+        return spectrum.negative
+    rates = spectrum.rates
+    return None if rates is None else rates.mechanical_negative
+
+
+class DesignLoop:
+    """A design's model, fields, objective and solvers, and its evaluations (module doc).
+    ``log(line)`` gets the progress lines; ``should_stop()`` (asked at each evaluation) ends
+    the design as a signal does."""
+
+    def __init__(self, spec: DesignSpec, *, log=None, should_stop=None):
+        from ..case.load import Case
+        from ..case.units import model_data
+        from ..mesh.build import build_mesh
+        from ..run import build_model, case_schedule, clamp_motion, path_options, static_follower, static_problem
+        from ..shell.design import ShellDesign
+        from .fields import Fields
+
+        self.spec, self.log = spec, log or (lambda line: None)
+        self.should_stop = should_stop
+        given = spec.case
+        case = self.case = Case(model_data(given.data), given.source)
+        vertices, triangles = build_mesh(case)
+        model = self.model = build_model(case, vertices, triangles)
+        base = static_problem(case, model, case_schedule(case, model), clamp_motion(case, model))
+        self.potential = base.potential
+        self.options = dataclasses.replace(path_options(case), check_stability=True)
+        try:
+            self.design = ShellDesign(base, [v.variable for v in spec.variables])
+        except ValueError as exc:
+            raise CaseError(str(exc), file=spec.source, key="variables") from None
+        self.fields = Fields(spec.variables, self.design, model.vertices, model.triangles, spec.smoothness)
+        self.c0 = self.fields.initial(self.design.initial(), model.area)
+        length = float(given.data.get("units", {}).get("length", 1.0))
+        targets = {i: target_positions(term, model, spec.source, length)
+                   for i, term in enumerate(spec.objective) if term.kind == "shape"}
+        self.objective = DesignObjective(spec.objective, targets, self.fields)
+        start = self.design.problem(self.fields.values(self.c0))
+        self.follower, _ = static_follower(case, model, start.inner, self.options)
+        self.t_end = start.inner.schedule.end
+        self.evaluations: list[Evaluation] = []
+        self._by_c: dict[bytes, Evaluation] = {}
+        self.accepted: list[Evaluation] = []
+        self.bifurcations: list[dict] = []
+        self._pending: list[Evaluation] = []   # evaluated since the last accepted iterate
+
+    # -- the factorisations' counts ---------------------------------------------------
+    def _factorizations(self) -> int:
+        return sum(f.count for f in self.follower.accounts.factors)
+
+    def _corrector(self, problem):
+        from ..solvers.continuation.point import Corrector
+        from ..solvers.continuation.steady import SteadyCorrector
+
+        f = self.follower
+        if self.potential:
+            return Corrector(problem, f.factor, self.options, f.accounts)
+        return SteadyCorrector(problem, f.factor, self.options, f.accounts, f.corrector.mechanical)
+
+    # -- one evaluation ---------------------------------------------------------------
+    def _forward(self, problem):
+        """``(point, newton_iterations)``: the settled equilibrium of ``problem`` (a shell
+        problem at the design's values) at the final load (module doc)."""
+        if not self.evaluations:   # the base case's path
+            iterations = [0]
+
+            def on_step(rec, u):
+                iterations[0] += int(rec.newton_iterations)
+
+            f = self.follower
+            u = f.initial(np.zeros(problem.n), on_step)
+            status = f.run(u, f.steps.start, 0, on_step)
+            here = f.state.here
+            if status != "complete" or here is None or here.t != self.t_end:
+                raise ConvergenceError(f"the base case's path stopped before its final load ({f.stopped or status}); "
+                                       "a design starts from the path's end", time=None if here is None else here.t)
+            return here, iterations[0]
+        corrector = self._corrector(problem)
+        here = self.accepted[-1].point
+        r = corrector.correct(None, here.u, self.t_end)
+        if not r.converged:
+            raise _Stop(f"the forward solve failed at evaluation {len(self.evaluations)}: {r.reason}")
+        point = corrector.settle(r.u, self.t_end, r, here, quiet=True, rates=False)
+        return point, int(r.iterations)
+
+    def evaluate(self, c) -> Evaluation:
+        """The objective and its gradient at ``c`` (cached per ``c``)."""
+        from ..solvers.adjoint import adjoint_gradient
+
+        c = np.array(c, dtype=float)
+        key = c.tobytes()
+        if key in self._by_c:
+            return self._by_c[key]
+        if self.should_stop is not None and self.should_stop():
+            raise _Stop("stopped by the caller", interrupted=True)
+        t0, count0 = time.perf_counter(), self._factorizations()
+        designed = self.design.problem(self.fields.values(c))
+        point, iterations = self._forward(designed.inner)
+        objective = self.objective.at(designed)
+        r = point.result
+        fresh = r is not None and r.hessian_fresh and r.evaluation is not None and r.evaluation.hessian is not None
+        out = adjoint_gradient(designed, point.u, self.t_end, objective, self.follower.factor,
+                               key=("state", self.t_end), evaluation=r.evaluation if fresh else None)
+        gradient = self.fields.pull(out.gradient)
+        model = self.model
+        positions = model.vertices + model.displacement(point.u, designed.inner.boundary(self.t_end))
+        ev = Evaluation(len(self.evaluations), c, out.value, dict(objective.parts), gradient, point.u, point,
+                        negative_count(point.spectrum, self.potential), positions,
+                        {"newton_iterations": iterations, "factorizations": self._factorizations() - count0,
+                         "adjoint_solves": out.solves, "adjoint_factorizations": out.factorizations,
+                         "wall_time": time.perf_counter() - t0})
+        self.evaluations.append(ev)
+        self._by_c[key] = ev
+        self._pending.append(ev)
+        if not self.accepted:
+            return ev
+        before = self.accepted[-1].negative
+        if ev.negative is not None and before is not None and ev.negative != before:
+            record = {"evaluation": ev.index, "after_iteration": len(self.accepted) - 1,
+                      "negative_before": before, "negative_after": ev.negative,
+                      "objective_before": self.accepted[-1].value, "objective_after": ev.value,
+                      "action": self.spec.on_bifurcation}
+            self.bifurcations.append(record)
+            self.log(f"bifurcation crossed between iteration {record['after_iteration']} and evaluation {ev.index}: "
+                     f"{before} -> {ev.negative} negative eigenvalues"
+                     + ("; the design stops at the iterate before it" if self.spec.on_bifurcation == "stop" else
+                        "; the design goes on (its gradient is of the new branch)"))
+            if self.spec.on_bifurcation == "stop":
+                raise _Stop(f"a bifurcation was crossed after iteration {record['after_iteration']} "
+                            f"({before} -> {ev.negative} negative eigenvalues)")
+        return ev
+
+    def accept(self, c) -> Evaluation:
+        """Record ``c`` (evaluated) as the next iterate; returns its evaluation."""
+        ev = self.evaluate(c)
+        self.accepted.append(ev)
+        pending, self._pending = self._pending, []
+        ev.cost = ev.cost | {"evaluations": len(pending),
+                             **{k: type(ev.cost[k])(sum(p.cost[k] for p in pending) if pending else ev.cost[k])
+                                for k in ("newton_iterations", "factorizations", "adjoint_solves", "wall_time")}}
+        return ev
+
+    @property
+    def best(self) -> Evaluation | None:
+        return min(self.accepted, key=lambda e: e.value) if self.accepted else None
+
+
+def _variables_record(loop: DesignLoop) -> list[dict]:
+    out = []
+    for f in loop.fields.fields:
+        v = f.variable
+        scale = 180.0 / np.pi if v.kind == "director_angle" else 1.0
+        out.append({"kind": v.kind, "basis": v.basis, "degree": v.degree, "coefficients": f.size,
+                    "bounds": None if v.bounds is None else [b * scale for b in v.bounds],
+                    "initial": v.initial if v.initial == "base" else v.initial * scale})
+    return out
+
+
+def _objective_record(spec) -> list[dict]:
+    return [{"kind": t.kind, "label": t.label, "weight": t.weight}
+            | ({"target": t.target} if t.kind == "shape" else {"name": t.name, "value": t.value})
+            for t in spec.objective]
+
+
+def _cell_fields(loop: DesignLoop, c) -> dict:
+    """The designed fields at ``c`` per face, for the iterates' series."""
+    p = loop.fields.values(c)
+    out = {}
+    for f in loop.fields.fields:
+        values = p[f.target]
+        if f.variable.kind == "director_angle":
+            out["director_angle_deg"] = np.degrees(values)
+        else:
+            out["light_weight"] = values
+    return out
+
+
+def designed_case(loop: DesignLoop, best: Evaluation) -> tuple[dict, np.ndarray | None, np.ndarray | None]:
+    """The base case (its resolved tables) with the best design's fields as files:
+    ``(case, director (F, 3) or None, mask (F,) or None)``."""
+    from ..shell.design import DIRECTOR, WEIGHT, director_from_angles
+
+    design = loop.design
+    p = loop.fields.values(best.c)
+    data = copy.deepcopy(loop.spec.case.data)
+    data["output"]["directory"] = ""
+    director = mask = None
+    if DIRECTOR in design.variables:
+        director = director_from_angles(design.frame, p[design.slice(DIRECTOR)])
+        data["director"] = {"pattern": "file", "file": layout.DESIGNED_DIRECTOR}
+    if WEIGHT in design.variables:
+        mask = np.clip(p[design.slice(WEIGHT)], 0.0, 1.0)
+        data["light"]["mask"] = layout.DESIGNED_MASK
+    return data, director, mask
+
+
+def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should_stop=None) -> dict:
+    """Run the design ``spec`` into ``directory`` (module doc); returns design.json's record."""
+    from scipy.optimize import minimize
+
+    from .. import __version__
+    from ..output.design_folder import DesignFolder
+    from ..output.run_folder import now
+
+    log = log or (lambda line: None)
+    t_start = time.perf_counter()
+    folder = DesignFolder(directory, overwrite=overwrite)
+    series = None
+    record = {"photoshell_version": __version__, "status": layout.RUNNING, "stop_reason": "",
+              "design_file": spec.source, "base_case": spec.case.source, "started": now()}
+    try:
+        with stop_flag() as flag:
+            def stop():
+                return flag["stop"] is not None or (should_stop is not None and should_stop())
+
+            loop = DesignLoop(spec, log=log, should_stop=stop)
+            model = loop.model
+            record |= {"coupling": "energy" if loop.potential else "state",
+                       "mesh": {"vertices": len(model.vertices), "faces": len(model.triangles)},
+                       "final_load": loop.t_end, "variables": _variables_record(loop),
+                       "objective": _objective_record(spec), "smoothness": spec.smoothness,
+                       "optimizer": {"method": spec.method, "max_iterations": spec.max_iterations,
+                                     "tolerance": spec.tolerance, "on_bifurcation": spec.on_bifurcation},
+                       "coefficients": loop.fields.size, "iterations": [], "bifurcations": loop.bifurcations}
+            series = folder.series(model.triangles)
+            fixed = model.clamped.astype(np.int32)
+
+            def write():
+                best = loop.best
+                record["best"] = None if best is None else {"iteration": loop.accepted.index(best),
+                                                            "objective": best.value}
+                record["evaluations"] = len(loop.evaluations)
+                record["wall_time"] = time.perf_counter() - t_start
+                folder.write_design(record)
+
+            def iterate(c):
+                ev = loop.accept(c)
+                k = len(loop.accepted) - 1
+                entry = {"iteration": k, "evaluation": ev.index, "objective": ev.value, "parts": ev.parts,
+                         "gradient_norm": float(np.linalg.norm(ev.gradient)), "negative_eigenvalues": ev.negative,
+                         "cost": ev.cost, "wall_time": time.perf_counter() - t_start}
+                record["iterations"].append(entry)
+                series.write_step(float(k), ev.positions, {"displacement": ev.positions - model.vertices,
+                                                           "fixed": fixed}, _cell_fields(loop, c))
+                write()
+                cost = ev.cost
+                log(f"iteration {k}: objective {ev.value:.6g}, |gradient| {entry['gradient_norm']:.3g}, "
+                    f"negative eigenvalues {ev.negative}; {cost['evaluations']} evaluation(s), "
+                    f"{cost['newton_iterations']} Newton iterations, {cost['factorizations']} factorisations, "
+                    f"{cost['adjoint_solves']} adjoint solves, {cost['wall_time']:.2f} s")
+                if stop():
+                    raise _Stop(f"stopped by {flag['stop'] or 'the caller'} after iteration {k}", interrupted=True)
+
+            def fun(c):
+                ev = loop.evaluate(c)
+                return ev.value, ev.gradient
+
+            iterate(loop.c0)   # iteration 0: the start
+            kind = {"L-BFGS-B": {"ftol": spec.tolerance, "gtol": spec.tolerance},
+                    "SLSQP": {"ftol": spec.tolerance}}[spec.method]
+            extra = {"constraints": loop.fields.constraints()} if spec.method == "SLSQP" else {}
+            status = layout.COMPLETE
+            try:
+                res = minimize(fun, loop.c0, jac=True, method=spec.method, bounds=loop.fields.bounds(),
+                               callback=iterate, options={"maxiter": spec.max_iterations, **kind}, **extra)
+                reason = f"{spec.method}: {res.message}"
+                if not any(np.array_equal(e.c, res.x) for e in loop.accepted):
+                    iterate(res.x)   # the optimiser's answer, when its last step was no callback's
+            except _Stop as stop_:
+                reason = stop_.reason
+                status = layout.INTERRUPTED if stop_.interrupted else layout.COMPLETE
+            record["stop_reason"] = reason
+            best = loop.best
+            if status == layout.COMPLETE and best is not None:
+                case, director, mask = designed_case(loop, best)
+                folder.write_designed_case(case, director, mask)
+            record["status"] = status
+            record["finished"] = now()
+            write()
+            log(f"{status}: {reason}; best objective {best.value:.6g} at iteration {record['best']['iteration']}")
+            return record
+    except BaseException as exc:
+        if record["status"] == layout.RUNNING and "iterations" in record:
+            interrupted = isinstance(exc, KeyboardInterrupt)
+            record["status"] = layout.INTERRUPTED if interrupted else layout.FAILED
+            record["stop_reason"] = "interrupted" if interrupted else str(exc)
+            try:
+                folder.write_design(record)
+            except Exception:  # noqa: BLE001 - the original error matters more
+                pass
+        raise
+    finally:
+        if series is not None:
+            series.close()
+        folder.release()
