@@ -42,21 +42,22 @@ KINDS = {
     "director_angle": {"variable": "director", "unit": "deg", "bounds": None},
     "light_weight": {"variable": "weight", "unit": "", "bounds": (0.0, 1.0)},
 }
+#: A key that must be given.
+REQUIRED = object()
 BASES = ("face", "polynomial")
 OBJECTIVE_KINDS = ("shape", "observable")
 #: The observables an objective may aim at: those with an exact gradient (shell/design.py).
 OBSERVABLES = ("rim_height", "mean_m_dot_n")
 #: The analytic target surfaces and their parameters (required ones marked).
 SURFACES = {
-    "sphere": {"radius": "required"},
-    "cylinder": {"radius": "required", "axis": 0.0},
-    "saddle": {"a": "required", "angle": 0.0},
+    "sphere": {"radius": REQUIRED},
+    "cylinder": {"radius": REQUIRED, "axis": 0.0},
+    "saddle": {"a": REQUIRED, "angle": 0.0},
 }
 TARGET_FORMS = ("surface", "run", "file")
 METHODS = ("L-BFGS-B", "SLSQP")
 ON_BIFURCATION = ("stop", "continue")
 #: The tables of a design file and each one's keys with its default (REQUIRED: must be given).
-REQUIRED = object()
 DEFAULTS: dict[str, dict[str, Any]] = {
     "design": {"base": REQUIRED, "set": [], "directory": ""},
     "variables": {"kind": REQUIRED, "basis": "face", "degree": None, "bounds": None, "initial": "base"},
