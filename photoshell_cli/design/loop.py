@@ -4,9 +4,10 @@ One evaluation of the objective at the coefficients ``c`` (:mod:`.fields`) is
 
 1. **a forward solve**: the first is the base case's path as ``photoshell run`` follows it
    (:func:`..run.static_follower`), from the flat sheet to the schedule's final load, at the
-   start's design values; every later one is the path's corrector (Newton, then its
-   minimiser) at that final load from the equilibrium of the last *accepted* iterate, so
-   the design stays on one branch;
+   start's design values; every later one is Newton at that final load from the
+   equilibrium of the last *accepted* iterate (no minimiser, which could leave the branch),
+   continued along the straight line in ``c`` from that iterate where Newton fails from
+   it, so the design stays on one branch;
 2. **its stability**, settled as the path settles a point (:meth:`~..solvers.continuation.point.Corrector.settle`):
    the inertia of the Hessian (the energy coupling) or of the mechanical Hessian (the state
    coupling), on the factorisation it then holds of the equilibrium's Jacobian;
@@ -36,6 +37,13 @@ from ..errors import CaseError, ConvergenceError
 from ..output import layout
 from .objective import DesignObjective, target_positions
 from .spec import DesignSpec
+
+
+#: Halvings of a forward solve's step in the design before the design gives up.
+MAX_CUTS = 8
+#: A forward solve whose equilibrium, moved back by its first-order sensitivity, misses the
+#: start by more than this fraction of the step left the branch (:meth:`DesignLoop._jumped`).
+JUMP = 0.5
 
 
 class _Stop(Exception):
@@ -129,9 +137,12 @@ class DesignLoop:
         return SteadyCorrector(problem, f.factor, self.options, f.accounts, f.corrector.mechanical)
 
     # -- one evaluation ---------------------------------------------------------------
-    def _forward(self, problem):
-        """``(point, newton_iterations)``: the settled equilibrium of ``problem`` (a shell
-        problem at the design's values) at the final load (module doc)."""
+    def _forward(self, c, problem):
+        """``(point, newton_iterations)``: the settled equilibrium of ``problem`` (the shell
+        problem at the coefficients ``c``) at the final load (module doc): Newton from the
+        last accepted iterate's equilibrium, continued along the straight line in ``c`` from
+        that iterate's (its step halved, up to ``MAX_CUTS`` times, where Newton fails)."""
+        self._cuts = 0
         if not self.evaluations:   # the base case's path
             iterations = [0]
 
@@ -142,17 +153,65 @@ class DesignLoop:
             u = f.initial(np.zeros(problem.n), on_step)
             status = f.run(u, f.steps.start, 0, on_step)
             here = f.state.here
-            if status != "complete" or here is None or here.t != self.t_end:
+            if status != "complete" or here is None or abs(here.t - self.t_end) > 1e-12 * max(1.0, abs(self.t_end)):
                 raise ConvergenceError(f"the base case's path stopped before its final load ({f.stopped or status}); "
                                        "a design starts from the path's end", time=None if here is None else here.t)
             return here, iterations[0]
-        corrector = self._corrector(problem)
-        here = self.accepted[-1].point
-        r = corrector.correct(None, here.u, self.t_end)
-        if not r.converged:
-            raise _Stop(f"the forward solve failed at evaluation {len(self.evaluations)}: {r.reason}")
-        point = corrector.settle(r.u, self.t_end, r, here, quiet=True, rates=False)
-        return point, int(r.iterations)
+        previous = self.accepted[-1]
+        u, s, ds, cuts, iterations = previous.u, 0.0, 1.0, 0, 0
+        p_here = self.fields.values(previous.c)
+        while True:
+            s_next = min(1.0, s + ds)
+            p_next = self.fields.values(previous.c + s_next * (c - previous.c))
+            at = problem if s_next == 1.0 else self.design.problem(p_next)
+            corrector = self._corrector(at.inner)
+            r = self._newton(corrector, u)
+            iterations += int(r.iterations)
+            why = r.reason
+            if r.converged and not self._jumped(at, u, r.u, p_next - p_here):
+                u, s, p_here = r.u, s_next, p_next
+                if s == 1.0:
+                    break
+                continue
+            if r.converged:
+                why = "the equilibrium found is not the continuation of the last one (another branch)"
+            cuts += 1
+            ds *= 0.5
+            if cuts > MAX_CUTS:
+                raise _Stop(f"the forward solve failed at evaluation {len(self.evaluations)} after {cuts - 1} cuts "
+                            f"of the step in the design (at {s:.4g} of it): {why}")
+        point = corrector.settle(r.u, self.t_end, r, previous.point, quiet=True, rates=False)
+        self._cuts = cuts
+        return point, iterations
+
+    def _jumped(self, designed, u_before, u_after, dp) -> bool:
+        """Did Newton leave the branch? The equilibrium ``u_after`` at ``p + dp``, moved back by
+        its own first-order sensitivity (``u - du/dp dp``, ``du/dp = -J^-1 F_p``, one solve on
+        the factorisation Newton left, of its last iterate), should land near ``u_before``:
+        it misses by the step's second-order part on one smooth branch, by the whole step when
+        Newton went to another branch (``JUMP``)."""
+        mass = designed.inner.mass
+        step = u_after - u_before
+        size = float(np.sqrt(step @ (mass * step)))
+        if size == 0.0:
+            return False
+        back = self.follower.factor.solve(designed.parameter_jacobian(u_after, self.t_end, dp))
+        miss = u_after + back - u_before
+        if not np.all(np.isfinite(miss)):
+            return True
+        return float(np.sqrt(miss @ (mass * miss))) > JUMP * size
+
+    def _newton(self, corrector, u0):
+        """Newton on the equilibrium at the final load from ``u0`` (no minimiser: it could
+        leave the branch)."""
+        from ..solvers.newton import solve
+
+        if not self.potential:
+            return corrector.minimize(u0, self.t_end)   # a steady state's: Newton
+        r = solve(corrector.problem, u0, self.t_end, self.follower.factor, self.options.newton,
+                  eigensolver=corrector.eigensolver)
+        self.follower.accounts.absorb(r)
+        return r
 
     def evaluate(self, c) -> Evaluation:
         """The objective and its gradient at ``c`` (cached per ``c``)."""
@@ -166,7 +225,7 @@ class DesignLoop:
             raise _Stop("stopped by the caller", interrupted=True)
         t0, count0 = time.perf_counter(), self._factorizations()
         designed = self.design.problem(self.fields.values(c))
-        point, iterations = self._forward(designed.inner)
+        point, iterations = self._forward(c, designed)
         objective = self.objective.at(designed)
         r = point.result
         fresh = r is not None and r.hessian_fresh and r.evaluation is not None and r.evaluation.hessian is not None
@@ -179,6 +238,7 @@ class DesignLoop:
                         negative_count(point.spectrum, self.potential), positions,
                         {"newton_iterations": iterations, "factorizations": self._factorizations() - count0,
                          "adjoint_solves": out.solves, "adjoint_factorizations": out.factorizations,
+                         "step_cuts": self._cuts,
                          "wall_time": time.perf_counter() - t0})
         self.evaluations.append(ev)
         self._by_c[key] = ev
@@ -326,12 +386,12 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
                 ev = loop.evaluate(c)
                 return ev.value, ev.gradient
 
-            iterate(loop.c0)   # iteration 0: the start
             kind = {"L-BFGS-B": {"ftol": spec.tolerance, "gtol": spec.tolerance},
                     "SLSQP": {"ftol": spec.tolerance}}[spec.method]
             extra = {"constraints": loop.fields.constraints()} if spec.method == "SLSQP" else {}
             status = layout.COMPLETE
             try:
+                iterate(loop.c0)   # iteration 0: the start
                 res = minimize(fun, loop.c0, jac=True, method=spec.method, bounds=loop.fields.bounds(),
                                callback=iterate, options={"maxiter": spec.max_iterations, **kind}, **extra)
                 reason = f"{spec.method}: {res.message}"
@@ -348,7 +408,8 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
             record["status"] = status
             record["finished"] = now()
             write()
-            log(f"{status}: {reason}; best objective {best.value:.6g} at iteration {record['best']['iteration']}")
+            log(f"{status}: {reason}" + ("" if best is None else
+                                          f"; best objective {best.value:.6g} at iteration {record['best']['iteration']}"))
             return record
     except BaseException as exc:
         if record["status"] == layout.RUNNING and "iterations" in record:
