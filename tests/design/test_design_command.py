@@ -132,6 +132,37 @@ def test_a_design_refuses_to_overwrite_and_an_interrupted_one_says_so(analytic, 
     assert on_disk["status"] == "interrupted" and not (tmp_path / "stopped" / "designed_case.toml").exists()
 
 
+def test_slsqp_holds_a_polynomial_weight_in_its_bounds_at_every_face(analytic):
+    """A rim twice the base case's is out of reach (w <= 1 gives at most h(1)): the weight
+    (a polynomial of degree 1: its values at the faces bounded by SLSQP's constraints) rises
+    to 1 wherever it acts, and the rim to h(1)."""
+    folder, h1, *_ = analytic
+    design = _write(folder, "reach.toml", f"""\
+[design]
+base = "base.toml"
+[[variables]]
+kind = "light_weight"
+basis = "polynomial"
+degree = 1
+initial = 0.5
+[[objective]]
+kind = "observable"
+name = "rim_height"
+value = {2.0 * h1!r}
+weight = {1.0 / h1**2!r}
+[optimizer]
+method = "SLSQP"
+tolerance = 1e-14
+""")
+    record = api.design(design, folder / "reach")
+    assert record["status"] == "complete" and record["coefficients"] == 3
+    for step in read_series(folder / "reach", name="iterates"):
+        w = step["cell_data"]["light_weight"]
+        assert w.min() >= -1e-10 and w.max() <= 1.0 + 1e-10
+    best = record["iterations"][record["best"]["iteration"]]
+    assert abs(best["parts"]["rim_height_value"] - h1) < 1e-6 * h1
+
+
 # -- the gradient of the whole objective ----------------------------------------------------
 GRADIENT_DESIGN = """\
 [design]
