@@ -408,8 +408,8 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
             record["status"] = status
             record["finished"] = now()
             write()
-            log(f"{status}: {reason}" + ("" if best is None else
-                                          f"; best objective {best.value:.6g} at iteration {record['best']['iteration']}"))
+            tail = "" if best is None else f"; best objective {best.value:.6g} at iteration {record['best']['iteration']}"
+            log(f"{status}: {reason}{tail}")
             return record
     except BaseException as exc:
         if record["status"] == layout.RUNNING and "iterations" in record:

@@ -163,6 +163,37 @@ tolerance = 1e-14
     assert abs(best["parts"]["rim_height_value"] - h1) < 1e-6 * h1
 
 
+@pytest.mark.parametrize("coupling", ["energy", "state"])
+def test_a_designed_director_reproduces_under_either_coupling(tmp_path, coupling):
+    """A few iterations of a director pattern (an angle per face) toward a saddle: the designed
+    case (its director a file of one vector per face) ends at the best iterate's shape."""
+    _write(tmp_path, "base.toml", BASE.format(nodes=200, step=0.05, end=0.1, psi=30.0))
+    design = _write(tmp_path, "saddle.toml", f"""\
+[design]
+base = "base.toml"
+set = ["director.pattern=uniform", "director.angle=30.0", "model.coupling={coupling}"]
+[[variables]]
+kind = "director_angle"
+[[objective]]
+kind = "shape"
+target = {{ surface = "saddle", a = 0.02 }}
+weight = 100.0
+[smoothness]
+weight = 1e-4
+[optimizer]
+max_iterations = 4
+""")
+    record = api.design(design, tmp_path / "out")
+    assert record["status"] == "complete" and len(record["iterations"]) >= 3
+    objectives = [it["objective"] for it in record["iterations"]]
+    assert objectives[-1] < objectives[0]
+    result = CliRunner().invoke(app, ["run", str(tmp_path / "out" / "designed_case.toml"), "-o",
+                                      str(tmp_path / "again"), "-q"])
+    assert result.exit_code == 0, result.output
+    best = read_series(tmp_path / "out", name="iterates")[record["best"]["iteration"]]["points"]
+    assert float(np.max(np.abs(api.read(tmp_path / "again").positions() - best))) < 1e-8
+
+
 # -- the gradient of the whole objective ----------------------------------------------------
 GRADIENT_DESIGN = """\
 [design]
