@@ -194,6 +194,40 @@ max_iterations = 4
     assert float(np.max(np.abs(api.read(tmp_path / "again").positions() - best))) < 1e-8
 
 
+def test_a_known_design_is_a_zero_of_the_distance_to_its_run_and_to_its_mesh_file(tmp_path):
+    """The target of a shape term read from a run folder and from a mesh file of its final
+    state: at the run's own director the distance is zero (to round-off), off it not, and a
+    few iterations from 30 degrees off bring the director back toward it."""
+    from photoshell_cli.design.loop import DesignLoop
+    from photoshell_cli.design.spec import load_design
+    from photoshell_cli.mesh.io import write_mesh
+
+    _write(tmp_path, "base.toml", BASE.format(nodes=200, step=0.05, end=0.1, psi=0.0)
+           + "[director]\npattern = \"uniform\"\nangle = 45.0\n")
+    known = api.run(tmp_path / "base.toml", tmp_path / "known")
+    write_mesh(tmp_path / "known.vtu", known.positions(), known.triangles)
+    for target in ('{ run = "known" }', '{ file = "known.vtu" }'):
+        text = f"""\
+[design]
+base = "base.toml"
+[[variables]]
+kind = "director_angle"
+initial = INITIAL
+[[objective]]
+kind = "shape"
+target = {target}
+weight = 1e4
+[optimizer]
+max_iterations = 6
+"""
+        at_truth = DesignLoop(load_design(_write(tmp_path, "truth.toml", text.replace("INITIAL", "45.0"))))
+        assert at_truth.accept(at_truth.c0).value < 1e-18
+        record = api.design(_write(tmp_path, "recover.toml", text.replace("INITIAL", "15.0")), tmp_path / "out",
+                            overwrite=True)
+        objectives = [it["objective"] for it in record["iterations"]]
+        assert objectives[0] > 1e-3 and objectives[-1] < 1e-2 * objectives[0], objectives
+
+
 # -- the gradient of the whole objective ----------------------------------------------------
 GRADIENT_DESIGN = """\
 [design]
