@@ -15,7 +15,9 @@ bounds of the coefficients. On a higher polynomial they are the linear constrain
 **Smoothness** ``S(p) = s/2 sum_fields sum_e (l_e / d_e) (p_f - p_g)^2`` over the interior edges
 ``e`` between faces ``f`` and ``g``, ``l_e`` the edge's length and ``d_e`` the distance between
 the two centroids: a discrete ``s/2 int |grad p|^2 dA``, the same on every mesh of a sheet.
-Its gradient ``dS/dp = s L p`` (``L`` the weighted graph Laplacian of the faces) is exact.
+A director angle's jump counts as ``sin^2(p_f - p_g)`` in place of ``(p_f - p_g)^2`` (the same to
+leading order): the director is a line field, and angles a half turn apart are one director.
+Its gradient is exact.
 """
 
 from __future__ import annotations
@@ -181,9 +183,13 @@ class Fields:
         for f in self.fields:
             q = np.asarray(p)[f.target]
             jump = q[i] - q[j]
-            value += 0.5 * self.smoothness * float(w @ (jump * jump))
+            if f.variable.kind == "director_angle":   # a line field: d and -d are one director
+                term, slope = 0.25 * (1.0 - np.cos(2.0 * jump)), 0.5 * np.sin(2.0 * jump)
+            else:
+                term, slope = 0.5 * jump * jump, jump
+            value += self.smoothness * float(w @ term)
             g = np.zeros_like(q)
-            np.add.at(g, i, self.smoothness * w * jump)
-            np.add.at(g, j, -self.smoothness * w * jump)
+            np.add.at(g, i, self.smoothness * w * slope)
+            np.add.at(g, j, -self.smoothness * w * slope)
             grad[f.target] = g
         return value, grad

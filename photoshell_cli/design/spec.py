@@ -344,6 +344,9 @@ def load_design(path: str | os.PathLike, sets=()) -> DesignSpec:
     """Read and validate the design file ``path``; ``sets``: more overrides of the base case
     (after the file's ``design.set``). Raises CaseError only."""
     source = str(path)
+    if not os.path.isfile(path):
+        raise CaseError("cannot read the design file: " + ("it is a folder" if os.path.isdir(path) else "no such file"),
+                        file=source)
     raw = read_toml(path)
     try:
         return _validate(raw, source, Path(os.path.abspath(path)).parent, list(sets))

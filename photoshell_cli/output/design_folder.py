@@ -35,7 +35,7 @@ class DesignFolder:
         if existing and not overwrite:
             raise OutputError(f"{self.dir}: holds a previous design; pass --overwrite to replace it")
         self.lock = FolderLock(self.dir, "another design or run is writing this folder").acquire()
-        for name in (DESIGNED_CASE, DESIGNED_DIRECTOR, DESIGNED_MASK):   # a previous design's
+        for name in (DESIGN, DESIGNED_CASE, DESIGNED_DIRECTOR, DESIGNED_MASK):   # a previous design's
             (self.dir / name).unlink(missing_ok=True)
 
     def release(self) -> None:

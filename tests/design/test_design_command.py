@@ -255,7 +255,7 @@ weight = 0.01
 [optimizer]
 method = "SLSQP"
 """
-STEPS = np.array([4e-3, 2e-3, 1e-3])
+STEPS = np.array([1e-3, 5e-4, 2.5e-4])
 #: Relative errors below this are the equilibria's round-off over 2 h: the order is fitted above it.
 NOISE = 1e-8
 
