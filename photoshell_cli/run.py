@@ -302,11 +302,7 @@ def path_follower(case, model, schedule, motion=None):
     L = case.data["light"]
     options = path_options(case)
     kinetics = L.get("kinetics")
-    landings = schedule.times
-    if motion is not None:
-        inside = motion.times[(motion.times > schedule.start) & (motion.times < schedule.end)]
-        landings = np.unique(np.concatenate([schedule.times, inside]))
-    span = {"start": schedule.start, "end": schedule.end, "landings": landings}
+    span = {"start": schedule.start, "end": schedule.end, "landings": landing_points(schedule, motion)}
     if kinetics is None:
         problem = static_problem(case, model, schedule, motion)
         follower, solver = static_follower(case, model, problem, options)
@@ -322,6 +318,14 @@ def path_follower(case, model, schedule, motion=None):
     integrator = Integrator(problem, solver, options, mechanical_solver=linear_solver(case, problem.pattern),
                             scheme=kinetics["scheme"], tolerance=kinetics.get("tolerance"), **span)
     return problem, integrator, solver, options
+
+
+def landing_points(schedule, motion=None) -> np.ndarray:
+    """The loads a path lands on: the schedule's keyframe times and the clamps' motion's inside it."""
+    if motion is None:
+        return schedule.times
+    inside = motion.times[(motion.times > schedule.start) & (motion.times < schedule.end)]
+    return np.unique(np.concatenate([schedule.times, inside]))
 
 
 def static_problem(case, model, schedule, motion=None):
@@ -350,11 +354,8 @@ def static_follower(case, model, problem, options=None):
     from .solvers.continuation.follower import Follower
 
     options = path_options(case) if options is None else options
-    schedule, motion = problem.schedule, problem.motion
-    landings = schedule.times
-    if motion is not None:
-        inside = motion.times[(motion.times > schedule.start) & (motion.times < schedule.end)]
-        landings = np.unique(np.concatenate([schedule.times, inside]))
+    schedule = problem.schedule
+    landings = landing_points(schedule, problem.motion)
     extra = {}
     if not problem.potential:
         # a non-potential problem: its Jacobian factorised as a general matrix, its
@@ -364,7 +365,7 @@ def static_follower(case, model, problem, options=None):
     else:
         solver = linear_solver(case, problem.pattern)
     follower = Follower(problem, solver, options, start=schedule.start, end=schedule.end, landings=landings,
-                        monitor=ShapeMonitor(model, None if motion is None else problem.boundary),
+                        monitor=ShapeMonitor(model, None if problem.motion is None else problem.boundary),
                         events=crossing_events(case, model, problem), **extra)
     return follower, solver
 
