@@ -314,16 +314,23 @@ def union_jack(path, cells=14):
                     f.write("f %d %d %d\n" % face)
 
 
-def test_a_bifurcation_crossed_between_iterates_is_reported_and_stops_the_design(tmp_path):
+@pytest.mark.parametrize("coupling, action", [("energy", "stop"), ("state", "stop"), ("energy", "continue")])
+def test_a_bifurcation_crossed_between_iterates_is_reported(tmp_path, coupling, action):
     """The symmetric square's bowl loses stability between I w = 0.15 and 0.18 (measured: no
-    negative eigenvalue at w = 0.5 of I = 0.3, one at 0.6): the design starts at I w = 0.06
-    and asks for a rim the bowl cannot reach below it."""
+    negative eigenvalue at w = 0.5 of I = 0.3, one at 0.6; the mechanical Hessian's under the
+    state coupling): the design starts at I w = 0.06 and asks for a rim the bowl cannot reach
+    below it. ``on_bifurcation = "stop"`` ends the design at the iterate before the crossing;
+    "continue" records it and goes on."""
     union_jack(tmp_path / "square.obj")
     _write(tmp_path, "base.toml", BASE.format(nodes=200, step=0.05, end=0.3, psi=0.0)
            .replace("[mesh]\nnodes = 200", '[mesh]\nfile = "square.obj"'))
-    design = _write(tmp_path, "buckle.toml", """\
+    design = _write(tmp_path, "buckle.toml", f"""\
 [design]
 base = "base.toml"
+set = ["model.coupling={coupling}"]
+[optimizer]
+on_bifurcation = "{action}"
+max_iterations = 6
 [[variables]]
 kind = "light_weight"
 basis = "polynomial"
@@ -338,10 +345,15 @@ value = 1.0
     assert result.exit_code == 0, result.output
     assert "bifurcation crossed between iteration" in result.output, result.output
     record = json.loads((tmp_path / "out" / "design.json").read_text())
-    assert record["status"] == "complete" and record["stop_reason"].startswith("a bifurcation was crossed")
-    (crossing,) = record["bifurcations"]
+    assert record["status"] == "complete" and record["coupling"] == coupling
+    crossing = record["bifurcations"][0]
     assert crossing["negative_before"] == 0 and crossing["negative_after"] > 0
-    assert crossing["action"] == "stop"
-    # the best design is an iterate before it, on the stable branch
-    assert all(it["negative_eigenvalues"] == 0 for it in record["iterations"])
+    assert crossing["action"] == action
+    negatives = [it["negative_eigenvalues"] for it in record["iterations"]]
+    if action == "stop":
+        assert record["stop_reason"].startswith("a bifurcation was crossed")
+        assert all(n == 0 for n in negatives)   # the best design is an iterate before it
+    else:
+        assert not record["stop_reason"].startswith("a bifurcation")
+        assert any(n > 0 for n in negatives)    # the design went on, on the new branch
     assert (tmp_path / "out" / "designed_case.toml").exists()
