@@ -84,8 +84,8 @@ def negative_count(spectrum, potential: bool) -> int | None:
 
 class DesignLoop:
     """A design's model, fields, objective and solvers, and its evaluations (module doc).
-    ``log(line)`` gets the progress lines; ``should_stop()`` (asked at each evaluation) ends
-    the design as a signal does."""
+    ``log(line)`` gets the progress lines; ``should_stop()`` (asked at each evaluation), when it
+    returns a reason (a signal's name) or True, ends the design as a signal does."""
 
     def __init__(self, spec: DesignSpec, *, log=None, should_stop=None):
         from ..case.load import Case
@@ -221,8 +221,10 @@ class DesignLoop:
         key = c.tobytes()
         if key in self._by_c:
             return self._by_c[key]
-        if self.should_stop is not None and self.should_stop():
-            raise _Stop("stopped by the caller", interrupted=True)
+        why = None if self.should_stop is None else self.should_stop()
+        if why:
+            raise _Stop(f"stopped by {why if isinstance(why, str) else 'the caller'} at evaluation "
+                        f"{len(self.evaluations)}", interrupted=True)
         t0, count0 = time.perf_counter(), self._factorizations()
         designed = self.design.problem(self.fields.values(c))
         point, iterations = self._forward(c, designed)
@@ -342,7 +344,10 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
     try:
         with stop_flag() as flag:
             def stop():
-                return flag["stop"] is not None or (should_stop is not None and should_stop())
+                """Why the design should stop now (a signal's name, "the caller"), or None."""
+                if flag["stop"] is not None:
+                    return flag["stop"]
+                return "the caller" if should_stop is not None and should_stop() else None
 
             loop = DesignLoop(spec, log=log, should_stop=stop)
             model = loop.model
@@ -379,8 +384,9 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
                     f"negative eigenvalues {ev.negative}; {cost['evaluations']} evaluation(s), "
                     f"{cost['newton_iterations']} Newton iterations, {cost['factorizations']} factorisations, "
                     f"{cost['adjoint_solves']} adjoint solves, {cost['wall_time']:.2f} s")
-                if stop():
-                    raise _Stop(f"stopped by {flag['stop'] or 'the caller'} after iteration {k}", interrupted=True)
+                why = stop()
+                if why:
+                    raise _Stop(f"stopped by {why} after iteration {k}", interrupted=True)
 
             def fun(c):
                 ev = loop.evaluate(c)
