@@ -36,3 +36,26 @@ def test_an_invalid_design_gives_one_clear_line(path, tmp_path):
     where = "--set" if text.startswith("--set") else str(path)
     assert message.startswith(f"photoshell: error: {where}: "), message
     assert not (out / "design.json").exists()
+
+
+def test_a_bad_override_on_the_command_line_names_set(tmp_path):
+    design = tmp_path / "design.toml"
+    design.write_text(f"""[design]
+base = {str(INVALID.parent / "disc.toml")!r}
+[[variables]]
+kind = "light_weight"
+[[objective]]
+kind = "observable"
+name = "rim_height"
+value = 0.01
+""")
+    result = CliRunner().invoke(app, ["design", str(design), "-o", str(tmp_path / "out"), "-q",
+                                      "--set", "mesh.nodez=100"])
+    assert result.exit_code == 2
+    assert result.output.strip().startswith("photoshell: error: --set: mesh.nodez: unknown key"), result.output
+
+
+def test_a_missing_design_file_is_one_line(tmp_path):
+    result = CliRunner().invoke(app, ["design", str(tmp_path / "nothing.toml"), "-q"])
+    assert result.exit_code == 2
+    assert result.output.strip() == f"photoshell: error: {tmp_path / 'nothing.toml'}: cannot read the design file: no such file"
