@@ -9,13 +9,12 @@ end, each whole or not at all.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import OutputError
-from .files import atomic_write_text, replacing
+from .files import atomic_write_text, replacing, writable_folder
 from .layout import DESIGN, DESIGNED_CASE, DESIGNED_DIRECTOR, DESIGNED_MASK, ITERATES, FolderLock
 from .summary import write_json_atomic
 
@@ -24,13 +23,7 @@ class DesignFolder:
     """The output folder of one design, opened for writing (module doc)."""
 
     def __init__(self, directory, *, overwrite: bool):
-        self.dir = Path(directory)
-        try:
-            self.dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OutputError(f"{self.dir}: cannot create the output folder ({exc.strerror})") from None
-        if not os.access(self.dir, os.W_OK | os.X_OK):
-            raise OutputError(f"{self.dir}: the output folder is not writable")
+        self.dir = writable_folder(directory)
         existing = (self.dir / DESIGN).exists() or (self.dir / f"{ITERATES}.xdmf").exists()
         if existing and not overwrite:
             raise OutputError(f"{self.dir}: holds a previous design; pass --overwrite to replace it")

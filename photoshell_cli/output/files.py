@@ -19,6 +19,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from ..errors import OutputError
+
 
 def _umask() -> int:
     mask = os.umask(0)
@@ -84,3 +86,16 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, *, fsync: bool = 
     """Replace ``path`` by ``text`` (UTF-8, ``\\n`` line ends) through :func:`replacing`."""
     with replacing(path, fsync=fsync) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(text)
+
+
+def writable_folder(directory: str | os.PathLike[str]) -> Path:
+    """``directory`` as a :class:`~pathlib.Path`, created if need be and checked writable: an
+    output folder (a run's, a design's). Raises a one-line :class:`OutputError` otherwise."""
+    path = Path(directory)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot create the output folder ({exc.strerror})") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise OutputError(f"{path}: the output folder is not writable")
+    return path

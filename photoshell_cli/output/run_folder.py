@@ -22,7 +22,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import DiskSpaceError, OutputError
-from .files import replacing
+from .files import replacing, writable_folder
 from .layout import H5, MODES, RESOLVED_CASE, RUNNING, SERIES, STATE, SUMMARY, XDMF, FolderLock
 from .reader import read_json, read_npz
 from .summary import write_json_atomic
@@ -43,14 +43,8 @@ class RunFolder:
     writer of its summary, state and resolved case."""
 
     def __init__(self, directory: Path, *, overwrite: bool, resume: bool):
-        self.dir = Path(directory)
+        self.dir = writable_folder(directory)
         self.resume = resume
-        try:
-            self.dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OutputError(f"{self.dir}: cannot create the output folder ({exc.strerror})") from None
-        if not os.access(self.dir, os.W_OK | os.X_OK):
-            raise OutputError(f"{self.dir}: the output folder is not writable")
         existing = (self.dir / SUMMARY).exists() or (self.dir / XDMF).exists()
         if existing and not (overwrite or resume):
             raise OutputError(f"{self.dir}: holds a previous result; pass --overwrite to replace it "

@@ -45,16 +45,21 @@ def unit_spontaneous_curvature(E1, E2, P, director):
     n_faces = len(E1)
     if director is None:
         return np.broadcast_to(np.eye(2), (n_faces, 2, 2)).copy()
+    Ed, Ep = _director_components(E1, E2, director)
+    M = np.einsum("fi,fj->fij", Ed, Ed) - 0.5 * np.einsum("fi,fj->fij", Ep, Ep)
+    return np.einsum("fij,fjk->fik", P, M)
+
+
+def _director_components(E1, E2, director):
+    """``(E_i . d, E_i . dperp)`` per face (F, 2) each: the reference edges against the
+    director projected on each face's plane and its perpendicular there."""
     normal = np.cross(E1, E2)
     normal /= np.linalg.norm(normal, axis=1)[:, None]
     d = director - np.sum(director * normal, axis=1)[:, None] * normal
     d /= np.linalg.norm(d, axis=1)[:, None]
     dperp = np.cross(normal, d)
     E = np.stack([E1, E2], axis=1)  # (F, 2, 3)
-    Ed = np.einsum("fik,fk->fi", E, d)
-    Ep = np.einsum("fik,fk->fi", E, dperp)
-    M = np.einsum("fi,fj->fij", Ed, Ed) - 0.5 * np.einsum("fi,fj->fij", Ep, Ep)
-    return np.einsum("fij,fjk->fik", P, M)
+    return np.einsum("fik,fk->fi", E, d), np.einsum("fik,fk->fi", E, dperp)
 
 
 def unit_spontaneous_curvature_derivative(E1, E2, P, director):
@@ -64,14 +69,7 @@ def unit_spontaneous_curvature_derivative(E1, E2, P, director):
     ``d' = n x d = dperp`` and ``dperp' = n x dperp = -d``, so ``kappa0' = d dperp + dperp d
     - 1/2 (-d dperp - dperp d) = 3/2 (d dperp + dperp d)`` and
     ``dK0/dphi = 3/2 abar^-1 ([E_i . d][E_j . dperp] + [E_i . dperp][E_j . d])``."""
-    normal = np.cross(E1, E2)
-    normal /= np.linalg.norm(normal, axis=1)[:, None]
-    d = director - np.sum(director * normal, axis=1)[:, None] * normal
-    d /= np.linalg.norm(d, axis=1)[:, None]
-    dperp = np.cross(normal, d)
-    E = np.stack([E1, E2], axis=1)  # (F, 2, 3)
-    Ed = np.einsum("fik,fk->fi", E, d)
-    Ep = np.einsum("fik,fk->fi", E, dperp)
+    Ed, Ep = _director_components(E1, E2, director)
     M = 1.5 * (np.einsum("fi,fj->fij", Ed, Ep) + np.einsum("fi,fj->fij", Ep, Ed))
     return np.einsum("fij,fjk->fik", P, M)
 
