@@ -7,7 +7,7 @@ From Python: ``from photoshell_cli import api`` (docs/guide/api.md). The functio
 :mod:`photoshell_cli.api`, since ``photoshell_cli.run`` is the module that runs a case.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 
 def __getattr__(name: str):
