@@ -4,7 +4,7 @@ With ``[units] length = L`` (metres per model length) every key the schema
 gives the unit ``"L"`` is in metres and is divided by ``L``; a spring's
 stiffness (N/m with ``material.young`` in Pa) becomes ``k / L``, so that the
 model's energies are joules divided by ``L^3``. A mesh file's coordinates are
-in metres too (:func:`mesh_scale`). With ``light.intensity_unit = "W/m2"`` each
+in metres too (:func:`..mesh.build.mesh_scale`). With ``light.intensity_unit = "W/m2"`` each
 keyframe's intensity becomes the paper's ``I = alpha L I_phys``, where
 
     alpha = (12 c_p / t^3) |integral_{-t/2}^{t/2} exp(-(t/2 - z)/d) z dz|
@@ -94,12 +94,6 @@ def _alpha(data: dict) -> float:
 def intensity_scale(data: dict) -> float:
     """``I_bar = 1 / (alpha L)`` (W/m^2): the physical intensity of ``I = 1``."""
     return 1.0 / (_alpha(data) * float(data["units"]["length"]))
-
-
-def mesh_scale(data: dict) -> float:
-    """The factor a mesh file's coordinates are multiplied by (``1 / units.length``)."""
-    units = data.get("units")
-    return 1.0 if units is None else 1.0 / float(units["length"])
 
 
 def describe(data: dict) -> dict:

@@ -75,7 +75,8 @@ def mesh_command(
         except MeshError as exc:
             raise OutputError(f"--output: {exc}") from None
     from ..case.load import Case
-    from ..case.units import mesh_scale, model_data
+    from ..case.units import model_data
+    from ..mesh.build import mesh_scale
 
     loaded = load_case(case, list(set_ or []))
     vertices, triangles = build_mesh(Case(model_data(loaded.data), loaded.source))

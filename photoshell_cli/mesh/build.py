@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..case.units import mesh_scale
 from ..errors import CaseError, MeshError
 from . import generate
 from .io import read_mesh
+
+
+def mesh_scale(data: dict) -> float:
+    """The factor a mesh file's coordinates are multiplied by (``1 / units.length``: a file
+    in metres becomes a mesh in units of the case's length; 1 without ``[units]``)."""
+    units = data.get("units")
+    return 1.0 if units is None else 1.0 / float(units["length"])
 
 
 def _disc(g, m):
