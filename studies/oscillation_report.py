@@ -72,12 +72,18 @@ def time_run(run) -> dict:
             for a, b in zip([x for x in lit if x["side"] == side], [x for x in lit if x["side"] == side][1:])]
     out["snap_periods"] = sorted(same)
     if len(lit) >= 3:
-        a, b = lit[-3], lit[-1]
-        fact = run.series("factorizations")
-        inside = (t > a["time"]) & (t <= b["time"])
-        out["snap_period_cost"] = {"factorizations": int(np.nansum(fact[inside])), "steps": int(inside.sum()),
-                                   "from": float(a["time"]), "to": float(b["time"]),
-                                   "rejected": int(np.nansum(run.series("rejected_steps")[inside]))}
+        fact, rejected = run.series("factorizations"), run.series("rejected_steps")
+
+        def cost(a, b):
+            inside = (t > a["time"]) & (t <= b["time"])
+            return {"factorizations": int(np.nansum(fact[inside])), "steps": int(inside.sum()),
+                    "from": float(a["time"]), "to": float(b["time"]),
+                    "rejected": int(np.nansum(rejected[inside]))}
+
+        # the last period of snaps (the settled one), and the first under the lamp (the one a run
+        # at any resolution has first: the like-for-like comparison across meshes)
+        out["snap_period_cost"] = cost(lit[-3], lit[-1])
+        out["first_period_cost"] = cost(lit[0], lit[2])
     if lit:
         # from the lamp's start to the first snap under it (the stretch a run at any resolution has)
         fact = run.series("factorizations")
@@ -507,6 +513,32 @@ def stretch_estimate(q: dict, r: dict) -> dict | None:
     return out
 
 
+def first_period_comparison(res) -> list[tuple] | None:
+    """Rows of the first period of snaps under the lamp at 600 and at 3000 vertices (its time
+    span, time steps, factorisations, rejected steps, and CPU hours at each run's mean CPU
+    seconds a factorisation), or None unless both runs have one."""
+    a = (res.get("strip_time") or {}).get("first_period_cost")
+    b = (res.get("strip_period_3000") or {}).get("first_period_cost")
+    if not (a and b):
+        return None
+
+    def cpu_hours(run, cost):
+        per = (run.get("cpu_time") or math.nan) / max(run.get("factorizations") or 0, 1)
+        return cost["factorizations"] * per / 3600
+
+    ha, hb = cpu_hours(res["strip_time"], a), cpu_hours(res["strip_period_3000"], b)
+
+    def ratio(x, y):
+        return g(y / x, 3) if x else "-"
+
+    return [("from t to t (tau)", f"{g(a['from'], 4)} to {g(a['to'], 4)}", f"{g(b['from'], 4)} to {g(b['to'], 4)}",
+             ratio(a["to"] - a["from"], b["to"] - b["from"])),
+            ("time steps", a["steps"], b["steps"], ratio(a["steps"], b["steps"])),
+            ("factorisations", a["factorizations"], b["factorizations"], ratio(a["factorizations"], b["factorizations"])),
+            ("steps rejected", a["rejected"], b["rejected"], ratio(a["rejected"], b["rejected"])),
+            ("CPU hours (the run's mean CPU s a factorisation)", g(ha, 3), g(hb, 3), ratio(ha, hb))]
+
+
 def strip_block(res, command, made) -> str:
     L = []
     ws = res.get("width_study")
@@ -548,6 +580,10 @@ def strip_block(res, command, made) -> str:
     if costs:
         L += ["", *table(("vertices", "period from t", "to t", "time steps", "factorisations", "steps rejected"),
                          costs)]
+    first = first_period_comparison(res)
+    if first:
+        L += ["", *table(("the first period under the lamp", "600 vertices", "3000 vertices", "3000 against 600"),
+                         first)]
     q = res.get("strip_period_3000") or {}
     if q.get("status") not in (None, "not run"):
         L += ["", *table(("the run at 3000 vertices", "value"), [

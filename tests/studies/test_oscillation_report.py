@@ -132,3 +132,19 @@ def test_the_grid_table_gives_each_run_against_the_onset_at_its_psi():
     assert "| Hopf curve: factorisations, real and complex | 50 |" in text
     assert "| grid: factorisations | 200 |" in text
     assert text.count("| 70 | 0.7 | 0.5 |") == 1                                   # the last point once
+
+
+def test_the_first_period_under_the_lamp_compared_at_both_resolutions():
+    r600 = strip_res({})["strip_time"] | {"cpu_time": 90.0,     # 0.1 CPU s a factorisation
+                                          "first_period_cost": {"from": 2.7, "to": 6.6, "steps": 300,
+                                                                "factorizations": 1800, "rejected": 100}}
+    q = {"status": "complete", "steps": 1000, "factorizations": 2000, "wall_time": 900.0, "cpu_time": 1000.0,
+         "last": {"time": 7.0},                                   # 0.5 CPU s a factorisation
+         "snap_period_cost": {"from": 2.8, "to": 6.7, "steps": 900, "factorizations": 7200, "rejected": 300},
+         "first_period_cost": {"from": 2.8, "to": 6.7, "steps": 900, "factorizations": 7200, "rejected": 300}}
+    text = R.strip_block({"strip_time": r600, "strip_period_3000": q}, None, {})
+    assert "| time steps | 300 | 900 | 3 |" in text
+    assert "| factorisations | 1800 | 7200 | 4 |" in text
+    # 1800 x 0.1 s = 0.05 h against 7200 x 0.5 s = 1 h
+    assert "| CPU hours (the run's mean CPU s a factorisation) | 0.05 | 1 | 20 |" in text
+    assert R.first_period_comparison({"strip_time": r600, "strip_period_3000": {"status": "running"}}) is None
