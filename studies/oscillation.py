@@ -18,11 +18,14 @@ Scenes (each a case file, run as ``photoshell`` subprocesses at ``nice -n 10``):
 Runs go to ``results/oscillation/SCENE``; a folder holding a complete run of the same source
 digest is reused (``--rerun`` runs again). ``--report`` only draws and writes
 ``studies/results/oscillation.json``, the blocks of docs/report/oscillation.md between its
-``oscillation:*`` markers and docs/report/img/oscillation_*.png.
+``oscillation:*`` markers and docs/report/img/oscillation_*.png. ``--update SCENE ...`` measures
+only those scenes' folders again and keeps every other scene's results as the file has them (its
+folder need not exist), rewriting the blocks that show them with the pictures already drawn.
 
     python -m studies.oscillation                 # run what is missing, then report
     python -m studies.oscillation --only strip_time swivel_hopf
     python -m studies.oscillation --report
+    python -m studies.oscillation --update strip_period_3000   # one scene again, the rest as saved
 """
 
 from __future__ import annotations
@@ -139,7 +142,17 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", help="scenes to run (prefixes of their names)")
     ap.add_argument("--rerun", action="store_true")
     ap.add_argument("--report", action="store_true", help="only measure, draw and write")
+    ap.add_argument("--update", nargs="+", metavar="SCENE",
+                    help="measure only these scenes' folders again; the rest keep their saved results")
     args = ap.parse_args(argv)
+    if args.update:
+        from studies import oscillation_report as R
+
+        unknown = [s for s in args.update if s not in SCENES]
+        if unknown:
+            ap.error(f"--update: no scene {', '.join(unknown)} (scenes: {', '.join(SCENES)})")
+        R.update(args.update, SCENES, folder, command, sweep_commands("swivel_grid"), NICE)
+        return 0
     if not args.report:
         names = [s for s in SCENES if not args.only or any(s.startswith(o) for o in args.only)]
         for s in names:

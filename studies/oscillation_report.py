@@ -7,7 +7,9 @@ run folders are read, and ``photoshell render`` draws the pictures."""
 
 from __future__ import annotations
 
+import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +22,10 @@ RESULTS = C.RESULTS / "oscillation.json"
 SOURCE = "studies/oscillation.py"
 #: the strip's time runs, by the intensity held: 6 (below the fold) and the case's own 8
 STRIP_TIMES = ("strip_time_I6", "strip_time_I7", "strip_time", "strip_time_I10")
+#: the plots the report draws, by their key in its ``made``: their files under docs/report/img
+PLOTS = {"strip": "oscillation_strip.png", "profiles": "oscillation_strip_profiles.png",
+         "rates": "oscillation_strip_rates.png", "boundary": "oscillation_boundary.png",
+         "strip_boundary": "oscillation_strip_boundary.png"}
 
 
 def _run(path: Path):
@@ -212,7 +218,7 @@ def draw_strip(res: dict, folder) -> Path | None:
     ax2.set_xlabel("time / tau")
     ax1.legend(fontsize=8)
     ax1.set_title("the buckled strip under a lamp at psi = 65 (grey: snaps)", fontsize=10)
-    out = IMG / "oscillation_strip.png"
+    out = IMG / PLOTS["strip"]
     fig.savefig(out, dpi=110)
     return out
 
@@ -248,7 +254,7 @@ def draw_profiles(res: dict, folder) -> Path | None:
     ax.legend(fontsize=6, ncol=3)
     ax.set_title("centre line through " + ("one period" if r.get("cycles") else "the last steps")
                  + " (lamp from the left, 25 deg above the horizon)", fontsize=9)
-    out = IMG / "oscillation_strip_profiles.png"
+    out = IMG / PLOTS["profiles"]
     fig.savefig(out, dpi=110)
     return out
 
@@ -268,7 +274,7 @@ def draw_rates(res: dict) -> Path | None:
     ax.set_ylabel("leading growth rate (1/tau)")
     ax.legend(fontsize=8)
     ax.set_title("the lit strip's steady states, until they end", fontsize=10)
-    out = IMG / "oscillation_strip_rates.png"
+    out = IMG / PLOTS["rates"]
     fig.savefig(out, dpi=110)
     return out
 
@@ -327,7 +333,7 @@ def draw_boundary(res: dict) -> Path | None:
     ax.set_title("pinned sheet, state coupling: where its steady state starts to oscillate", fontsize=10)
     ax2.set_ylabel("omega tau at onset")
     ax2.set_xlabel("psi (deg)")
-    out = IMG / "oscillation_boundary.png"
+    out = IMG / PLOTS["boundary"]
     fig.savefig(out, dpi=110)
     return out
 
@@ -380,7 +386,7 @@ def draw_strip_boundary(res: dict) -> Path | None:
     ax.set_xlabel("psi (deg)")
     ax.set_ylabel("intensity I")
     ax.set_title("buckled strip: where its lit steady states end (above: no steady state)", fontsize=10)
-    out = IMG / "oscillation_strip_boundary.png"
+    out = IMG / PLOTS["strip_boundary"]
     fig.savefig(out, dpi=110)
     return out
 
@@ -757,6 +763,53 @@ def provenance_block(res, scenes, command, grid_commands, made, machine: dict, n
     return "\n".join(L)
 
 
+#: a picture's row in the provenance block: ``| `img/NAME` | `COMMAND` |``
+PICTURE_ROW = re.compile(r"^\| `img/([^`]+)` \| `(.+)` \|$")
+
+
+def pictures_on_page(page: Path | None = None) -> dict:
+    """What :func:`report` drew, as the page has it: ``{"strip": path, ...}`` for the plots
+    whose files exist and ``"render"``: ``{name: (path, command)}`` from the picture rows of the
+    provenance block (what :func:`update` keeps, drawing nothing)."""
+    made = {k: IMG / f for k, f in PLOTS.items() if (IMG / f).exists()}
+    page = PAGE if page is None else page
+    text = page.read_text() if page.exists() else ""
+    i = text.find("<!-- oscillation:provenance:begin")
+    rows = [PICTURE_ROW.match(line) for line in text[max(i, 0):].splitlines()] if i >= 0 else []
+    made["render"] = {}
+    for m in filter(None, rows):
+        name = m.group(1).removeprefix("oscillation_").rsplit(".", 1)[0]
+        made["render"]["strip_movie" if name == "strip" else name] = (IMG / m.group(1), m.group(2))
+    return made
+
+
+def update(names, scenes: dict, folder, command, grid_commands=(), nice: int = 10) -> None:
+    """Measure only the scenes ``names`` from their folders; every other scene keeps its results
+    from ``studies/results/oscillation.json`` (its run folder need not exist). Rewrites the blocks
+    that show the strip's time runs (``oscillation:strip``) and the provenance, with the pictures
+    the page already has; the file records which scenes were measured now."""
+    saved = json.loads(RESULTS.read_text())
+    fresh = measure({n: scenes[n] for n in names}, folder)
+    missing = [n for n, r in fresh.items() if r.get("status") == "not run"]
+    if missing:
+        raise SystemExit(f"studies.oscillation --update: no run in {', '.join(C.rel(folder(n)) for n in missing)}")
+    res = {**saved["results"], **{n: plain(r) for n, r in fresh.items()}}
+    made = pictures_on_page()
+    C.save(RESULTS, C.record("oscillation") | {
+        "measured_now": list(names),
+        "carried_over": {"from": saved.get("timestamp"), "git": saved.get("git"),
+                         "source_digest": saved.get("source_digest")},
+        "results": res})
+    C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)
+    C.splice(PAGE, "oscillation:provenance", provenance_block(res, scenes, command, grid_commands, made,
+                                                             C.machine_info(), nice), SOURCE)
+
+
+def plain(v):
+    """A measured result without its per-step series (what the results file keeps)."""
+    return {kk: vv for kk, vv in v.items() if kk not in ("series", "window")} if isinstance(v, dict) else v
+
+
 def report(scenes: dict, folder, command, grid_commands=(), nice: int = 10) -> None:
     """Measure, draw and write; ``nice``: the niceness the runs were started at."""
     res = measure(scenes, folder)
@@ -771,9 +824,6 @@ def report(scenes: dict, folder, command, grid_commands=(), nice: int = 10) -> N
         pass
     made["render"] = render(res, folder)
     machine = C.machine_info()
-    def plain(v):
-        return {kk: vv for kk, vv in v.items() if kk not in ("series", "window")} if isinstance(v, dict) else v
-
     C.save(RESULTS, C.record("oscillation") | {"results": {
         k: ({m: plain(x) for m, x in v.items()} if k == "swivel_grid" else plain(v)) for k, v in res.items()}})
     C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)

@@ -148,3 +148,59 @@ def test_the_first_period_under_the_lamp_compared_at_both_resolutions():
     # 1800 x 0.1 s = 0.05 h against 7200 x 0.5 s = 1 h
     assert "| CPU hours (the run's mean CPU s a factorisation) | 0.05 | 1 | 20 |" in text
     assert R.first_period_comparison({"strip_time": r600, "strip_period_3000": {"status": "running"}}) is None
+
+
+def test_an_update_measures_only_the_named_scene_and_keeps_the_rest_and_the_pictures(tmp_path, monkeypatch):
+    import json
+
+    img = tmp_path / "img"
+    img.mkdir()
+    (img / "oscillation_strip.png").write_bytes(b"png")
+    page = tmp_path / "oscillation.md"
+    page.write_text("# page\n\n<!-- oscillation:strip:begin (generated) -->\n\nTHE OLD BLOCK\n\n<!-- oscillation:strip:end -->\n"
+                    "\nhand prose\n\n<!-- oscillation:provenance:begin (generated) -->\n\n| picture | command |\n"
+                    "|---|---|\n| `img/oscillation_cantilever.png` | `photoshell render results/oscillation/cantilever"
+                    " --field lit -o docs/report/img/oscillation_cantilever.png` |\n\n<!-- oscillation:provenance:end -->\n")
+    saved = {"timestamp": "2026-12-20T10:00:00", "git": {"commit": "abc"}, "source_digest": "d0",
+             "results": {"strip_time": strip_res({})["strip_time"] | {"digest": "d0"},
+                         "strip_period_3000": {"status": "running", "digest": "d0"},
+                         "cantilever": {"status": "complete", "digest": "d0"}}}
+    results = tmp_path / "oscillation.json"
+    results.write_text(json.dumps(saved))
+    monkeypatch.setattr(R, "IMG", img)
+    monkeypatch.setattr(R, "PAGE", page)
+    monkeypatch.setattr(R, "RESULTS", results)
+    done = {"status": "interrupted", "steps": 80, "factorizations": 900, "wall_time": 190.0, "cpu_time": 450.0,
+            "digest": "d1", "last": {"time": 6.8}, "series": {"time": [0.0]}, "window": {"time": [0.0]},
+            "snap_period_cost": {"from": 2.8, "to": 6.7, "steps": 60, "factorizations": 1300, "rejected": 9}}
+    asked = []
+    monkeypatch.setattr(R, "measure", lambda scenes, folder: asked.append(sorted(scenes)) or {"strip_period_3000": done})
+    scenes = {"strip_time": None, "strip_period_3000": None, "cantilever": None}
+    R.update(["strip_period_3000"], scenes, lambda n: tmp_path / n, lambda n: f"photoshell run {n}.toml")
+    assert asked == [["strip_period_3000"]]
+    out = json.loads(results.read_text())
+    assert out["measured_now"] == ["strip_period_3000"]
+    assert out["carried_over"]["from"] == "2026-12-20T10:00:00"
+    assert out["results"]["cantilever"] == {"status": "complete", "digest": "d0"}          # kept as saved
+    assert out["results"]["strip_period_3000"]["status"] == "interrupted"
+    assert "series" not in out["results"]["strip_period_3000"]                            # per-step data left out
+    text = page.read_text()
+    assert "| 3000 | 2.8 | 6.7 | 60 | 1300 | 9 |" in text and "THE OLD BLOCK" not in text
+    assert "hand prose" in text
+    assert "![raised centroid against time](img/oscillation_strip.png)" in text            # the plot on disk
+    assert "| strip_period_3000 | d1 | `photoshell run strip_period_3000.toml` |" in text
+    assert "| cantilever | d0 |" in text
+    assert "`img/oscillation_cantilever.png`" in text                                     # its picture's row kept
+    assert "sunflower" not in text                                                        # none but the page's
+    with pytest.raises(SystemExit, match="no run in"):
+        monkeypatch.setattr(R, "measure", lambda scenes, folder: {"strip_period_3000": {"status": "not run"}})
+        R.update(["strip_period_3000"], scenes, lambda n: tmp_path / n, lambda n: n)
+
+
+def test_an_update_of_a_scene_the_study_has_not_is_refused(capsys):
+    from studies import oscillation as O
+
+    with pytest.raises(SystemExit) as e:
+        O.main(["--update", "strip_period_9000"])
+    assert e.value.code == 2
+    assert "no scene strip_period_9000" in capsys.readouterr().err
