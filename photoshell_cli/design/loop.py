@@ -333,7 +333,7 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
 
     from .. import __version__
     from ..output.design_folder import DesignFolder
-    from ..output.run_folder import now
+    from ..output.run_folder import environment, now
 
     log = log or (lambda line: None)
     t_start = time.perf_counter()
@@ -357,7 +357,8 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
                        "objective": _objective_record(spec), "smoothness": spec.smoothness,
                        "optimizer": {"method": spec.method, "max_iterations": spec.max_iterations,
                                      "tolerance": spec.tolerance, "on_bifurcation": spec.on_bifurcation},
-                       "coefficients": loop.fields.size, "iterations": [], "bifurcations": loop.bifurcations}
+                       "coefficients": loop.fields.size, "environment": environment(loop.follower.factor.solver.name),
+                       "iterations": [], "bifurcations": loop.bifurcations}
             series = folder.series(model.triangles)
             fixed = model.clamped.astype(np.int32)
 

@@ -33,9 +33,13 @@ def surface_target(vertices: np.ndarray, clamped: np.ndarray, spec: dict, length
     * ``cylinder`` of signed ``radius`` R, its axis at ``axis`` degrees from x: rolled onto it
       isometrically across the axis;
     * ``saddle`` ``z = a (x'^2 - y'^2)``, ``x'`` at ``angle`` degrees from x, each vertex lifted
-      vertically.
+      vertically;
+    * ``paraboloid`` ``z = (k1 x'^2 + k2 y'^2) / 2``, its curvatures at the clamp point ``k1``
+      along ``angle`` and ``k2`` across it, lifted vertically (an elliptic bowl when both have
+      one sign; the saddle is ``k1 = -k2 = 2a``).
 
-    ``length`` divides the radii (multiplies ``a``): a case with ``[units]`` gives them in metres."""
+    ``length`` divides the radii (multiplies ``a``, ``k1`` and ``k2``): a case with ``[units]``
+    gives them in metres."""
     X = np.asarray(vertices, float)
     x0 = X[np.asarray(clamped, bool)].mean(axis=0) if np.any(clamped) else X.mean(axis=0)
     d = X[:, :2] - x0[:2]
@@ -55,6 +59,10 @@ def surface_target(vertices: np.ndarray, clamped: np.ndarray, spec: dict, length
         R = spec["radius"] / length
         out[:, :2] = x0[:2] + along[:, None] * ea + (R * np.sin(across / R))[:, None] * ep
         out[:, 2] = X[:, 2] + R * (1.0 - np.cos(across / R))
+        return out
+    if kind == "paraboloid":
+        k1, k2 = spec["k1"] * length, spec["k2"] * length
+        out[:, 2] = X[:, 2] + 0.5 * (k1 * along**2 + k2 * across**2)
         return out
     a = spec["a"] * length
     out[:, 2] = X[:, 2] + a * (along**2 - across**2)

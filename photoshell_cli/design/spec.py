@@ -53,6 +53,7 @@ SURFACES = {
     "sphere": {"radius": REQUIRED},
     "cylinder": {"radius": REQUIRED, "axis": 0.0},
     "saddle": {"a": REQUIRED, "angle": 0.0},
+    "paraboloid": {"k1": REQUIRED, "k2": REQUIRED, "angle": 0.0},
 }
 TARGET_FORMS = ("surface", "run", "file")
 METHODS = ("L-BFGS-B", "SLSQP")

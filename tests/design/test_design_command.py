@@ -100,6 +100,11 @@ def test_the_uniform_weight_for_a_rim_height_is_the_closed_form(analytic):
     on_disk = json.loads((folder / "out" / "design.json").read_text())
     assert on_disk == json.loads(json.dumps(on_disk)) and on_disk["status"] == "complete"
     assert on_disk["stop_reason"].startswith("L-BFGS-B")
+    # what produced it, as a run's summary says: the code's digest and the linear solver
+    from photoshell_cli.output.run_folder import source_digest
+
+    assert on_disk["environment"]["source_digest"] == source_digest()
+    assert on_disk["environment"]["linear_solver"] in ("pardiso", "superlu", "cholmod", "kvxopt")
     for it in on_disk["iterations"]:
         assert set(it["cost"]) >= {"newton_iterations", "factorizations", "adjoint_solves", "wall_time",
                                    "evaluations"}
