@@ -358,6 +358,7 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
                        "optimizer": {"method": spec.method, "max_iterations": spec.max_iterations,
                                      "tolerance": spec.tolerance, "on_bifurcation": spec.on_bifurcation},
                        "coefficients": loop.fields.size, "iterations": [], "bifurcations": loop.bifurcations}
+            folder.write_targets(loop.objective.targets)
             series = folder.series(model.triangles)
             fixed = model.clamped.astype(np.int32)
 

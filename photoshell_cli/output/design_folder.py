@@ -1,10 +1,10 @@
-"""A design's output folder, written: checked, locked, its design.json, its iterates' series
-and the designed case (the layout is :mod:`.layout`'s).
+"""A design's output folder, written: checked, locked, its design.json, its shape targets, its
+iterates' series and the designed case (the layout is :mod:`.layout`'s).
 
 Every file goes through the atomic replacement of :mod:`.files`: design.json is rewritten
 after every iteration with ``status`` "running", and is marked "complete", "interrupted" or
-"failed" when the design ends; the designed case and its two arrays are written once, at the
-end, each whole or not at all.
+"failed" when the design ends; the targets are written once, before the first iteration, and
+the designed case and its two arrays once, at the end, each whole or not at all.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ import numpy as np
 
 from ..errors import OutputError
 from .files import atomic_write_text, replacing, writable_folder
-from .layout import DESIGN, DESIGNED_CASE, DESIGNED_DIRECTOR, DESIGNED_MASK, ITERATES, FolderLock
+from .layout import (DESIGN, DESIGNED_CASE, DESIGNED_DIRECTOR, DESIGNED_MASK, ITERATES, TARGETS, FolderLock,
+                     target_key)
 from .summary import write_json_atomic
 
 
@@ -28,7 +29,7 @@ class DesignFolder:
         if existing and not overwrite:
             raise OutputError(f"{self.dir}: holds a previous design; pass --overwrite to replace it")
         self.lock = FolderLock(self.dir, "another design or run is writing this folder").acquire()
-        for name in (DESIGN, DESIGNED_CASE, DESIGNED_DIRECTOR, DESIGNED_MASK):   # a previous design's
+        for name in (DESIGN, TARGETS, DESIGNED_CASE, DESIGNED_DIRECTOR, DESIGNED_MASK):   # a previous design's
             (self.dir / name).unlink(missing_ok=True)
 
     def release(self) -> None:
@@ -42,6 +43,16 @@ class DesignFolder:
 
     def write_design(self, record: dict) -> None:
         write_json_atomic(self.dir / DESIGN, record)
+
+    def write_targets(self, targets: dict[int, np.ndarray]) -> None:
+        """``targets.npz``: the target positions ``x*`` of each shape term (term index ->
+        ``(N, 3)``, in the model's units like the iterates' points), so that a reader compares
+        an iterate with what the design aimed at without resolving the target again (a run
+        folder or a mesh file may have changed since). Nothing is written without a target."""
+        if not targets:
+            return
+        with replacing(self.dir / TARGETS) as tmp:
+            np.savez(tmp, **{target_key(i): np.asarray(x, np.float64) for i, x in targets.items()})
 
     def write_designed_case(self, case: dict, director: np.ndarray | None, mask: np.ndarray | None) -> Path:
         """``designed_case.toml`` (``case``, a resolved case's tables, naming the arrays as

@@ -23,6 +23,9 @@ A design's folder (``photoshell design``, :mod:`.design_folder`) holds instead::
     OUTDIR/designed_case.toml   the best design as a case ``photoshell run`` takes,
     OUTDIR/designed_director.npy  naming these two files (the designed director
     OUTDIR/designed_mask.npy      per face, the designed light weight per face)
+    OUTDIR/targets.npz    the target x* of each shape term, written once, before the
+                          first iteration: one (N, 3) array per term, named by
+                          :func:`target_key` (absent when no term has a shape)
     OUTDIR/.lock          as a run's
 
 **The lock.** One exclusive ``flock`` on ``.lock``, held while a run (or a
@@ -59,6 +62,7 @@ ITERATES = "iterates"
 DESIGNED_CASE = "designed_case.toml"
 DESIGNED_DIRECTOR = "designed_director.npy"
 DESIGNED_MASK = "designed_mask.npy"
+TARGETS = "targets.npz"
 #: Summary ``status`` values.
 RUNNING, COMPLETE, INTERRUPTED, FAILED = "running", "complete", "interrupted", "failed"
 
@@ -70,6 +74,12 @@ TOPOLOGY = "topology"
 #: A step group's subgroups: one dataset per field, a vertex's or a triangle's.
 POINT_DATA, CELL_DATA = "point_data", "cell_data"
 STEP_GROUP = re.compile(r"^step_(\d{6,})$")
+
+
+def target_key(term: int) -> str:
+    """The array of ``targets.npz`` that holds the target of the design's objective term
+    ``term`` (its index in design.json's ``objective``)."""
+    return f"objective_{term}"
 
 
 def step_group(index: int) -> str:
