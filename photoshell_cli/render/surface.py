@@ -189,23 +189,8 @@ class SurfaceFigure:
         # A colour bar beside the top view's box as drawn (equal aspect), not its grid cell.
         cax = make_axes_locatable(self.top).append_axes("right", size="4%", pad=0.12)
 
-        self.iso.view_init(elev=ISO_ELEVATION_DEG, azim=ISO_AZIMUTH_DEG)
-        self.iso.set_xlim(frame.lo[0], frame.hi[0])
-        self.iso.set_ylim(frame.lo[1], frame.hi[1])
-        self.iso.set_zlim(frame.lo[2], frame.hi[2])
-        self.iso.set_box_aspect(tuple(frame.hi - frame.lo), zoom=1.1)
-        self.iso.set_xlabel("x")
-        self.iso.set_ylabel("y")
-        self.iso.set_title("isometric view (z up)", fontsize=10)
-        for axis in (self.iso.xaxis, self.iso.yaxis, self.iso.zaxis):
-            axis.pane.set_alpha(0.15)
-
-        self.top.set_xlim(frame.top_lo[0], frame.top_hi[0])
-        self.top.set_ylim(frame.top_lo[1], frame.top_hi[1])
-        self.top.set_aspect("equal")
-        self.top.set_xlabel("x")
-        self.top.set_ylabel("y")
-        self.top.set_title("top view (from +z)", fontsize=10)
+        setup_iso(self.iso, frame, "isometric view (z up)")
+        setup_top(self.top, frame.top_lo, frame.top_hi, "top view (from +z)")
 
         bar = self.fig.colorbar(ScalarMappable(self.norm, self.cmap), cax=cax, extend=colours.extend)
         bar.set_label(spec.label)
@@ -213,37 +198,13 @@ class SurfaceFigure:
 
     def draw(self, data: StepData, light: Light | None, arrow: Arrow | None) -> None:
         """Replace the surface, the arrow and the title by those of ``data``."""
-        from matplotlib.collections import LineCollection
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
         for artist in self._artists:
             artist.remove()
-        self._artists = []
         p, tri = data.points, data.triangles
-        rgba = self.cmap(self.norm(data.values))
-
-        corners = p[tri]  # (F, 3, 3)
-        normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
-        shade = SHADE_AMBIENT + (1.0 - SHADE_AMBIENT) * np.abs(normals @ SHADE_FROM)
-        shaded = rgba.copy()
-        shaded[:, :3] *= shade[:, None]
-        surface = Poly3DCollection(corners, facecolors=shaded, edgecolors="none", linewidths=0.0,
-                                   antialiaseds=False)
-        self.iso.add_collection3d(surface)
-        self._artists.append(surface)
-
-        order = np.argsort(corners[:, :, 2].mean(axis=1), kind="stable")  # lowest first
-        flat = self.top.tripcolor(p[:, 0], p[:, 1], tri[order], facecolors=data.values[order],
-                                  cmap=self.cmap, norm=self.norm, shading="flat",
-                                  edgecolors="none", antialiased=False)
-        self._artists.append(flat)
-
+        self._artists = [shaded_surface(self.iso, p, tri, self.cmap(self.norm(data.values))),
+                         top_surface(self.top, p, tri, data.values, self.cmap, self.norm)]
         if data.director is not None:
-            lines = LineCollection(_director_segments(p, tri, data.director), colors="k",
-                                   linewidths=0.8)
-            self.top.add_collection(lines)
-            self._artists.append(lines)
+            self._artists.append(director_lines(self.top, p, tri, data.director))
 
         if arrow is not None:
             d = arrow.tip - arrow.tail
@@ -265,6 +226,67 @@ class SurfaceFigure:
         import matplotlib.pyplot as plt
 
         plt.close(self.fig)
+
+
+# ---------------------------------------------------------------------- the pieces
+# Each panel of a picture is made of these; the design's picture (render/design.py) uses them too.
+def setup_iso(ax, frame: Frame, title: str) -> None:
+    """The isometric camera on the 3D axes ``ax``, its limits and equal aspect from ``frame``."""
+    ax.view_init(elev=ISO_ELEVATION_DEG, azim=ISO_AZIMUTH_DEG)
+    ax.set_xlim(frame.lo[0], frame.hi[0])
+    ax.set_ylim(frame.lo[1], frame.hi[1])
+    ax.set_zlim(frame.lo[2], frame.hi[2])
+    ax.set_box_aspect(tuple(frame.hi - frame.lo), zoom=1.1)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_title(title, fontsize=10)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.pane.set_alpha(0.15)
+
+
+def setup_top(ax, lo: np.ndarray, hi: np.ndarray, title: str) -> None:
+    """A top view on the 2D axes ``ax``: limits ``lo``..``hi`` (x, y), equal aspect."""
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_title(title, fontsize=10)
+
+
+def shaded_surface(ax, points: np.ndarray, triangles: np.ndarray, rgba: np.ndarray):
+    """The triangles in the colours ``rgba`` (F, 4) on the 3D axes ``ax``, each darkened by
+    how far it turns away from SHADE_FROM (relief); returns the artist."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    corners = points[triangles]  # (F, 3, 3)
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
+    shade = SHADE_AMBIENT + (1.0 - SHADE_AMBIENT) * np.abs(normals @ SHADE_FROM)
+    shaded = np.array(rgba, dtype=np.float64)
+    shaded[:, :3] *= shade[:, None]
+    surface = Poly3DCollection(corners, facecolors=shaded, edgecolors="none", linewidths=0.0,
+                               antialiaseds=False)
+    ax.add_collection3d(surface)
+    return surface
+
+
+def top_surface(ax, points: np.ndarray, triangles: np.ndarray, values: np.ndarray, cmap, norm):
+    """The triangles seen from +z on the 2D axes ``ax``, one colour per value, drawn lowest
+    first (what a camera looking down sees where the sheet overlaps itself); returns the artist."""
+    order = np.argsort(points[triangles][:, :, 2].mean(axis=1), kind="stable")  # lowest first
+    return ax.tripcolor(points[:, 0], points[:, 1], triangles[order], facecolors=values[order],
+                        cmap=cmap, norm=norm, shading="flat", edgecolors="none", antialiased=False)
+
+
+def director_lines(ax, points: np.ndarray, triangles: np.ndarray, director: np.ndarray):
+    """The director (F, 3) as short black segments on the top view ``ax`` (at most one per
+    cell of a DIRECTOR_GRID square grid); returns the artist."""
+    from matplotlib.collections import LineCollection
+
+    lines = LineCollection(_director_segments(points, triangles, director), colors="k", linewidths=0.8)
+    ax.add_collection(lines)
+    return lines
 
 
 def _director_segments(points, triangles, director) -> np.ndarray:
