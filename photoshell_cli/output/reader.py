@@ -42,6 +42,7 @@ import json
 import math
 import os
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -128,8 +129,10 @@ def _component_of(ds) -> str | None:
     return base.decode() if isinstance(base, bytes) else str(base)
 
 
-def read_series(directory: str | os.PathLike[str], *, name: str = SERIES) -> list[dict[str, Any]]:
-    """Every completed step of ``directory/name.h5`` at once.
+def read_series(directory: str | os.PathLike[str], *, name: str = SERIES,
+                steps: Sequence[int] | None = None) -> list[dict[str, Any]]:
+    """Every completed step of ``directory/name.h5`` at once, or only the series indices
+    ``steps`` (in that order; one not completed is an OutputError naming the file).
 
     Returns one dict per step: ``step`` (int), ``time`` (float), ``points``
     (n, 3), ``triangles`` (F, 3) (the same array for every step),
@@ -144,10 +147,15 @@ def read_series(directory: str | os.PathLike[str], *, name: str = SERIES) -> lis
             if f.attrs.get("format") != FORMAT_NAME:
                 raise OutputError(f"{path}: not a photoshell time series")
             tri = f[TOPOLOGY][()]
-            steps = []
-            for i in range(int(f.attrs.get("n_steps", 0))):
+            n = int(f.attrs.get("n_steps", 0))
+            wanted = range(n) if steps is None else [int(i) for i in steps]
+            missing = [i for i in wanted if not 0 <= i < n]
+            if missing:
+                raise OutputError(f"{path}: the series has no step {missing[0]} (it holds {n} completed)")
+            out = []
+            for i in wanted:
                 g = f[step_group(i)]
-                steps.append({
+                out.append({
                     "step": i,
                     "time": float(g.attrs["time"]),
                     "points": g["points"][()],
@@ -157,7 +165,7 @@ def read_series(directory: str | os.PathLike[str], *, name: str = SERIES) -> lis
                 })
     except (OSError, KeyError) as exc:
         raise OutputError(f"{path}: cannot read the time series: {exc}") from exc
-    return steps
+    return out
 
 
 def nonfinite_datasets(path: str | os.PathLike[str]) -> list[str]:
