@@ -40,6 +40,66 @@ def small_case_text(*, nodes=200, step=0.02, end=0.04, psi=0.0, theta=0.0, clamp
                              clamp=clamp) + extra
 
 
+#: The base case of the design tests: the isotropic disc (t = 0.02) clamped at its 5
+#: central vertices, the light ramped to ``{end}`` at ``psi``.
+DESIGN_BASE = """\
+[geometry]
+shape = "disc"
+[mesh]
+nodes = {nodes}
+[material]
+thickness = 0.02
+[solver]
+tolerance = 1e-12
+[light]
+step = {step}
+keyframes = [
+  {{ time = 0.0, intensity = 0.0, psi = {psi}, theta = 20.0 }},
+  {{ time = {end}, intensity = {end}, psi = {psi}, theta = 20.0 }},
+]
+"""
+
+
+def write_file(folder, name, text) -> Path:
+    """``text`` written to ``folder/name``; returns its path."""
+    path = Path(folder) / name
+    path.write_text(text)
+    return path
+
+
+def check_png(path, min_colours: int = 20, *, size: tuple[int, int] | None = None) -> np.ndarray:
+    """The picture at ``path``, checked to be an RGB(A) image (of ``size`` = (width, height)
+    pixels when given, else at least 400 x 200) with at least ``min_colours`` colours (not
+    blank); returns its pixels."""
+    import matplotlib.image
+
+    img = matplotlib.image.imread(path)
+    assert img.ndim == 3 and img.shape[2] in (3, 4), img.shape
+    if size is None:
+        assert img.shape[0] > 200 and img.shape[1] > 400, img.shape
+    else:
+        assert (img.shape[1], img.shape[0]) == tuple(size), img.shape
+    colours = np.unique(img.reshape(-1, img.shape[2]), axis=0)
+    assert len(colours) >= min_colours, len(colours)  # not a single colour, not blank
+    return img
+
+
+def written_path(result) -> Path:
+    """The file a successful command wrote: the last line it printed."""
+    assert result.exit_code == 0, result.output
+    return Path(result.output.strip().splitlines()[-1])
+
+
+def one_error_line(result, code=None) -> str:
+    """The one line ``photoshell: error: ...`` a failed command printed (and no traceback),
+    its exit code ``code`` when given (else any but 0)."""
+    assert result.exit_code != 0 if code is None else result.exit_code == code, result.output
+    lines = [ln for ln in result.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("photoshell: error:"), result.output
+    assert "Traceback" not in result.output
+    return lines[0]
+
+
 def write_small_case(folder, name="small.toml", **kw) -> Path:
     """The small case (:func:`small_case_text`'s keywords) written to ``folder/name``."""
     path = Path(folder) / name

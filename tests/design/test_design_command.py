@@ -21,41 +21,17 @@ import json
 
 import numpy as np
 import pytest
-from helpers import observed_order
+from helpers import DESIGN_BASE, observed_order, write_file
 from typer.testing import CliRunner
 
 from photoshell_cli import api
 from photoshell_cli.cli.main import app
 from photoshell_cli.output.reader import read_series
 
-#: The base case: the isotropic disc (t = 0.02, 200 vertices) clamped at its 5 central
-#: vertices, the light straight down ramped to ``{end}``.
-BASE = """\
-[geometry]
-shape = "disc"
-[mesh]
-nodes = {nodes}
-[material]
-thickness = 0.02
-[solver]
-tolerance = 1e-12
-[light]
-step = {step}
-keyframes = [
-  {{ time = 0.0, intensity = 0.0, psi = {psi}, theta = 20.0 }},
-  {{ time = {end}, intensity = {end}, psi = {psi}, theta = 20.0 }},
-]
-"""
 #: The analytic design's light: the bowl is linear in I w to 3e-11 here.
 SMALL_I = 1e-6
 #: The rim height aimed at, as a fraction of the base case's (w = 1).
 FRACTION = 0.3
-
-
-def _write(folder, name, text):
-    path = folder / name
-    path.write_text(text)
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -63,10 +39,10 @@ def analytic(tmp_path_factory):
     """The base case's run (w = 1) and the design of the uniform weight for FRACTION of its
     rim height."""
     folder = tmp_path_factory.mktemp("analytic")
-    _write(folder, "base.toml", BASE.format(nodes=200, step=SMALL_I, end=SMALL_I, psi=0.0))
+    write_file(folder, "base.toml", DESIGN_BASE.format(nodes=200, step=SMALL_I, end=SMALL_I, psi=0.0))
     h1 = api.run(folder / "base.toml", folder / "base").steps[-1]["rim_height"]
     target = FRACTION * h1
-    design = _write(folder, "bowl.toml", f"""\
+    design = write_file(folder, "bowl.toml", f"""\
 [design]
 base = "base.toml"
 [[variables]]
@@ -137,7 +113,7 @@ def test_slsqp_holds_a_polynomial_weight_in_its_bounds_at_every_face(analytic):
     (a polynomial of degree 1: its values at the faces bounded by SLSQP's constraints) rises
     to 1 wherever it acts, and the rim to h(1)."""
     folder, h1, *_ = analytic
-    design = _write(folder, "reach.toml", f"""\
+    design = write_file(folder, "reach.toml", f"""\
 [design]
 base = "base.toml"
 [[variables]]
@@ -167,8 +143,8 @@ tolerance = 1e-14
 def test_a_designed_director_reproduces_under_either_coupling(tmp_path, coupling):
     """A few iterations of a director pattern (an angle per face) toward a saddle: the designed
     case (its director a file of one vector per face) ends at the best iterate's shape."""
-    _write(tmp_path, "base.toml", BASE.format(nodes=200, step=0.05, end=0.1, psi=30.0))
-    design = _write(tmp_path, "saddle.toml", f"""\
+    write_file(tmp_path, "base.toml", DESIGN_BASE.format(nodes=200, step=0.05, end=0.1, psi=30.0))
+    design = write_file(tmp_path, "saddle.toml", f"""\
 [design]
 base = "base.toml"
 set = ["director.pattern=uniform", "director.angle=30.0", "model.coupling={coupling}"]
@@ -202,7 +178,7 @@ def test_a_known_design_is_a_zero_of_the_distance_to_its_run_and_to_its_mesh_fil
     from photoshell_cli.design.spec import load_design
     from photoshell_cli.mesh.io import write_mesh
 
-    _write(tmp_path, "base.toml", BASE.format(nodes=200, step=0.05, end=0.1, psi=0.0)
+    write_file(tmp_path, "base.toml", DESIGN_BASE.format(nodes=200, step=0.05, end=0.1, psi=0.0)
            + "[director]\npattern = \"uniform\"\nangle = 45.0\n")
     known = api.run(tmp_path / "base.toml", tmp_path / "known")
     write_mesh(tmp_path / "known.vtu", known.positions(), known.triangles)
@@ -220,9 +196,9 @@ weight = 1e4
 [optimizer]
 max_iterations = 6
 """
-        at_truth = DesignLoop(load_design(_write(tmp_path, "truth.toml", text.replace("INITIAL", "45.0"))))
+        at_truth = DesignLoop(load_design(write_file(tmp_path, "truth.toml", text.replace("INITIAL", "45.0"))))
         assert at_truth.accept(at_truth.c0).value < 1e-18
-        record = api.design(_write(tmp_path, "recover.toml", text.replace("INITIAL", "15.0")), tmp_path / "out",
+        record = api.design(write_file(tmp_path, "recover.toml", text.replace("INITIAL", "15.0")), tmp_path / "out",
                             overwrite=True)
         objectives = [it["objective"] for it in record["iterations"]]
         assert objectives[0] > 1e-3 and objectives[-1] < 1e-2 * objectives[0], objectives
@@ -265,9 +241,9 @@ def test_the_design_gradient_is_the_central_difference_of_the_design_objective(t
     from photoshell_cli.design.loop import DesignLoop
     from photoshell_cli.design.spec import load_design
 
-    _write(tmp_path, "base.toml", BASE.format(nodes=200, step=0.05, end=0.1, psi=30.0))
+    write_file(tmp_path, "base.toml", DESIGN_BASE.format(nodes=200, step=0.05, end=0.1, psi=30.0))
     more = ', "model.coupling=state"' if coupling == "state" else ""
-    spec = load_design(_write(tmp_path, "design.toml", GRADIENT_DESIGN.format(more=more)))
+    spec = load_design(write_file(tmp_path, "design.toml", GRADIENT_DESIGN.format(more=more)))
     loop = DesignLoop(spec)
     assert loop.fields.size == loop.design.n_faces + 6   # an angle per face, 6 Legendre products
     c0 = loop.c0 + 0.05 * np.random.default_rng(3).normal(size=loop.fields.size)
@@ -322,9 +298,9 @@ def test_a_bifurcation_crossed_between_iterates_is_reported(tmp_path, coupling, 
     below it. ``on_bifurcation = "stop"`` ends the design at the iterate before the crossing;
     "continue" records it and goes on."""
     union_jack(tmp_path / "square.obj")
-    _write(tmp_path, "base.toml", BASE.format(nodes=200, step=0.05, end=0.3, psi=0.0)
+    write_file(tmp_path, "base.toml", DESIGN_BASE.format(nodes=200, step=0.05, end=0.3, psi=0.0)
            .replace("[mesh]\nnodes = 200", '[mesh]\nfile = "square.obj"'))
-    design = _write(tmp_path, "buckle.toml", f"""\
+    design = write_file(tmp_path, "buckle.toml", f"""\
 [design]
 base = "base.toml"
 set = ["model.coupling={coupling}"]

@@ -6,11 +6,10 @@ import json
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import small_case_text
+from helpers import check_png, one_error_line, small_case_text, written_path
 from typer.testing import CliRunner
 
 from photoshell_cli.cli.main import app
@@ -57,30 +56,6 @@ def run_copy(run_dir, tmp_path):
     return dst
 
 
-def _written_path(res) -> Path:
-    assert res.exit_code == 0, res.output
-    return Path(res.output.strip().splitlines()[-1])
-
-
-def _check_png(path: Path, min_colours: int = 20):
-    import matplotlib.image
-
-    img = matplotlib.image.imread(path)
-    assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 400 and img.shape[2] in (3, 4)
-    colours = np.unique(img.reshape(-1, img.shape[2]), axis=0)
-    assert len(colours) >= min_colours  # not a single colour, not blank
-    return img
-
-
-def _one_error_line(res, code=None):
-    assert res.exit_code != 0 if code is None else res.exit_code == code, res.output
-    lines = [ln for ln in res.output.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("photoshell: error:"), res.output
-    assert "Traceback" not in res.output
-    return lines[0]
-
-
-# --------------------------------------------------------------------------- one step
 def test_help_imports_neither_matplotlib_nor_h5py():
     code = ("import sys; from photoshell_cli.cli.main import app; "
             "from typer.testing import CliRunner; r = CliRunner().invoke(app, ['render', '--help']); "
@@ -91,9 +66,9 @@ def test_help_imports_neither_matplotlib_nor_h5py():
 
 
 def test_png_of_the_last_written_step_by_default(run_copy):
-    path = _written_path(_run("render", run_copy))
+    path = written_path(_run("render", run_copy))
     assert path == run_copy / "render" / "step_0002_mean_curvature.png"
-    _check_png(path)
+    check_png(path)
     assert not list((run_copy / "render").glob(".*"))  # no temporary left behind
 
 
@@ -101,17 +76,17 @@ def test_png_of_the_last_written_step_by_default(run_copy):
                                    "displacement.z", "curvature_tensor.xy"])
 def test_png_of_each_kind_of_field(run_dir, tmp_path, field):
     out = tmp_path / f"{field}.png"
-    path = _written_path(_run("render", run_dir, "--field", field, "-o", out))
+    path = written_path(_run("render", run_dir, "--field", field, "-o", out))
     assert path == out
-    _check_png(out)
+    check_png(out)
 
 
 def test_step_and_time_pick_written_steps(run_copy):
     # written: t = 0 (step 0) and t = 0.04 (step 2); step 1 (t = 0.02) is not
-    path = _written_path(_run("render", run_copy, "--step", 0, "--field", "m_dot_n"))
+    path = written_path(_run("render", run_copy, "--step", 0, "--field", "m_dot_n"))
     assert path.name == "step_0000_m_dot_n.png"
-    _check_png(path)
-    assert _written_path(_run("render", run_copy, "--time", 0.025)).name == "step_0002_mean_curvature.png"
+    check_png(path)
+    assert written_path(_run("render", run_copy, "--time", 0.025)).name == "step_0002_mean_curvature.png"
 
 
 def test_time_picks_the_nearest_written_step(run_dir):
@@ -123,51 +98,51 @@ def test_time_picks_the_nearest_written_step(run_dir):
 
 
 def test_a_step_not_written_lists_the_nearest_written_ones(run_dir):
-    line = _one_error_line(_run("render", run_dir, "--step", 1), code=5)
+    line = one_error_line(_run("render", run_dir, "--step", 1), code=5)
     assert "step 1 was not written" in line and "0 (t=0)" in line and "2 (t=0.04)" in line
-    line = _one_error_line(_run("render", run_dir, "--step", 7), code=5)
+    line = one_error_line(_run("render", run_dir, "--step", 7), code=5)
     assert "no step 7" in line and "steps 0..2" in line
 
 
 def test_unknown_field_lists_the_available_ones(run_dir):
-    line = _one_error_line(_run("render", run_dir, "--field", "curvatur"), code=5)
+    line = one_error_line(_run("render", run_dir, "--field", "curvatur"), code=5)
     assert "'curvatur'" in line
     for name in ("mean_curvature", "m_dot_n", "principal_curvatures_2", "director", "curvature_tensor.xx"):
         assert name in line
-    line = _one_error_line(_run("render", run_dir, "--field", "curvature_tensor"), code=5)
+    line = one_error_line(_run("render", run_dir, "--field", "curvature_tensor"), code=5)
     assert "name one" in line
 
 
 def test_bad_folders_are_one_line_errors(run_dir, tmp_path):
-    assert "no such run folder" in _one_error_line(_run("render", tmp_path / "nope"), code=5)
+    assert "no such run folder" in one_error_line(_run("render", tmp_path / "nope"), code=5)
     empty = tmp_path / "empty"
     empty.mkdir()
-    assert "no summary.json" in _one_error_line(_run("render", empty), code=5)
+    assert "no summary.json" in one_error_line(_run("render", empty), code=5)
     summary_only = tmp_path / "summary_only"
     summary_only.mkdir()
     shutil.copy(run_dir / "summary.json", summary_only)
-    assert "no shell.xdmf" in _one_error_line(_run("render", summary_only), code=5)
+    assert "no shell.xdmf" in one_error_line(_run("render", summary_only), code=5)
     # ... but the path plot needs summary.json alone
-    _check_png(_written_path(_run("render", summary_only, "--path")), min_colours=5)
+    check_png(written_path(_run("render", summary_only, "--path")), min_colours=5)
     (summary_only / "summary.json").write_text("{not json")
-    assert "cannot read" in _one_error_line(_run("render", summary_only, "--path"), code=5)
+    assert "cannot read" in one_error_line(_run("render", summary_only, "--path"), code=5)
 
 
 def test_bad_options_are_one_line_errors(run_dir, tmp_path):
-    line = _one_error_line(_run("render", run_dir, "-o", tmp_path / "x.jpg"), code=5)
+    line = one_error_line(_run("render", run_dir, "-o", tmp_path / "x.jpg"), code=5)
     assert ".png" in line and ".gif" in line and "'.jpg'" in line
     assert not (tmp_path / "x.jpg").exists()
-    _one_error_line(_run("render", run_dir, "--step", 0, "--time", 0.0), code=2)
-    _one_error_line(_run("render", run_dir, "--path", "-o", tmp_path / "p.gif"), code=2)
-    _one_error_line(_run("render", run_dir, "--path", "--field", "m_dot_n"), code=2)
-    _one_error_line(_run("render", run_dir, "-o", tmp_path / "m.gif", "--step", 0), code=2)
+    one_error_line(_run("render", run_dir, "--step", 0, "--time", 0.0), code=2)
+    one_error_line(_run("render", run_dir, "--path", "-o", tmp_path / "p.gif"), code=2)
+    one_error_line(_run("render", run_dir, "--path", "--field", "m_dot_n"), code=2)
+    one_error_line(_run("render", run_dir, "-o", tmp_path / "m.gif", "--step", 0), code=2)
 
 
 def test_missing_matplotlib_is_one_line(run_dir, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # `import matplotlib` now fails
     for args in (["-o", tmp_path / "x.png"], ["--path", "-o", tmp_path / "p.png"],
                  ["-o", tmp_path / "m.gif"]):
-        line = _one_error_line(_run("render", run_dir, *args), code=5)
+        line = one_error_line(_run("render", run_dir, *args), code=5)
         assert "render needs matplotlib: pip install 'photoshell[render]'" in line
     assert not list(tmp_path.iterdir())
 
@@ -180,14 +155,14 @@ def test_series_step_not_yet_in_the_summary_is_skipped(run_copy):
     summary["steps"] = summary["steps"][:2]
     (run_copy / "summary.json").write_text(json.dumps(summary))
     assert [w.index for w in Run(run_copy).written] == [0]
-    assert _written_path(_run("render", run_copy)).name == "step_0000_mean_curvature.png"
+    assert written_path(_run("render", run_copy)).name == "step_0000_mean_curvature.png"
 
 
 # --------------------------------------------------------------------------- movies
 def test_gif_has_one_frame_per_written_step(run_copy):
     from PIL import Image
 
-    path = _written_path(_run("render", run_copy, "--movie", "--fps", 4, "--field", "m_dot_n"))
+    path = written_path(_run("render", run_copy, "--movie", "--fps", 4, "--field", "m_dot_n"))
     assert path == run_copy / "render" / "movie.gif"
     with Image.open(path) as im:
         assert im.n_frames == 2 and im.size[0] > 400
@@ -199,29 +174,29 @@ def test_gif_has_one_frame_per_written_step(run_copy):
 def test_every_thins_the_frames_but_keeps_the_last(run_dir, tmp_path):
     from PIL import Image
 
-    path = _written_path(_run("render", run_dir, "-o", tmp_path / "m.gif", "--every", 5, "--dpi", 40))
+    path = written_path(_run("render", run_dir, "-o", tmp_path / "m.gif", "--every", 5, "--dpi", 40))
     with Image.open(path) as im:
         assert im.n_frames == 2  # step 0, then the last
 
 
 def test_mp4_without_ffmpeg_says_so(run_dir, tmp_path, monkeypatch):
     monkeypatch.setenv("PATH", str(tmp_path))  # no ffmpeg here
-    line = _one_error_line(_run("render", run_dir, "-o", tmp_path / "m.mp4"), code=5)
+    line = one_error_line(_run("render", run_dir, "-o", tmp_path / "m.mp4"), code=5)
     assert "ffmpeg" in line and ".gif" in line
     assert not (tmp_path / "m.mp4").exists()
 
 
 @pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="ffmpeg is not on PATH")
 def test_mp4_with_ffmpeg(run_dir, tmp_path):
-    path = _written_path(_run("render", run_dir, "-o", tmp_path / "m.mp4", "--dpi", 40))
+    path = written_path(_run("render", run_dir, "-o", tmp_path / "m.mp4", "--dpi", 40))
     assert path.stat().st_size > 1000
 
 
 # --------------------------------------------------------------------------- path plot
 def test_path_plot_with_the_keys_that_exist_now(run_copy):
-    path = _written_path(_run("render", run_copy, "--path"))
+    path = written_path(_run("render", run_copy, "--path"))
     assert path == run_copy / "render" / "path.png"
-    _check_png(path, min_colours=5)
+    check_png(path, min_colours=5)
 
 
 def test_path_plot_reads_new_keys_defensively(run_copy, tmp_path):
@@ -236,8 +211,8 @@ def test_path_plot_reads_new_keys_defensively(run_copy, tmp_path):
                                {"kind": "no position"}, "not a dict"]
     (run_copy / "summary.json").write_text(json.dumps(summary))
     out = tmp_path / "path.png"
-    path = _written_path(_run("render", run_copy, "--path", "--versus", "time", "-o", out))
-    _check_png(path, min_colours=5)
+    path = written_path(_run("render", run_copy, "--path", "--versus", "time", "-o", out))
+    check_png(path, min_colours=5)
 
 
 def test_choose_versus():
