@@ -1,4 +1,5 @@
-"""``photoshell render OUTDIR [--step K | --time T] [--field NAME] [-o FILE] [--movie] [--path]``."""
+"""``photoshell render OUTDIR [--step K | --time T] [--field NAME] [-o FILE] [--movie] [--path]``,
+and ``photoshell render DESIGN_FOLDER [--iteration K] [-o FILE.png]``."""
 
 from __future__ import annotations
 
@@ -12,6 +13,9 @@ from ._common import QuietOpt, error_boundary
 
 PICTURE_SUFFIXES = (".png", ".gif", ".mp4")
 DEFAULT_FIELD = "mean_curvature"
+#: The defaults of the options only a run's pictures take (a design's picture refuses others).
+RUN_ONLY_DEFAULTS = {"step": None, "time": None, "field": None, "movie": False, "path": False,
+                     "versus": "auto", "fps": 5.0, "every": 1}
 #: A movie shorter than this shows no progress bar.
 PROGRESS_MIN_FRAMES = 10
 
@@ -48,7 +52,8 @@ def _usage(message: str):
 
 @error_boundary
 def render_command(
-    outdir: Annotated[Path, typer.Argument(help="The output folder of a run.", show_default=False)],
+    outdir: Annotated[Path, typer.Argument(help="The output folder of a run, or of a design "
+                      "(one holding design.json).", show_default=False)],
     step: Annotated[int | None, typer.Option("--step", help="Step index as in summary.json "
                     "steps[*].index (a written one). Default: the last written step.",
                     show_default=False)] = None,
@@ -66,21 +71,35 @@ def render_command(
     path: Annotated[bool, typer.Option("--path", help="The load path from summary.json: rim height, "
                     "mean principal curvatures, smallest eigenvalues against intensity (or time).")] = False,
     versus: Annotated[str, typer.Option("--versus", help="x axis of --path: auto, intensity or time "
-                      "(auto: intensity when it never decreases).")] = "auto",
-    fps: Annotated[float, typer.Option("--fps", help="Movie frames per second.")] = 5.0,
+                      "(auto: intensity when it never decreases).")] = RUN_ONLY_DEFAULTS["versus"],
+    fps: Annotated[float, typer.Option("--fps", help="Movie frames per second.")] = RUN_ONLY_DEFAULTS["fps"],
     every: Annotated[int, typer.Option("--every", help="Movie: every N-th written step (and the last).",
-                     min=1)] = 1,
+                     min=1)] = RUN_ONLY_DEFAULTS["every"],
+    iteration: Annotated[int | None, typer.Option("--iteration", help="A design's iteration, as in "
+                         "design.json iterations[*].iteration. Default: the best.", show_default=False)] = None,
     dpi: Annotated[int | None, typer.Option("--dpi", help="Resolution in dots per inch (default 120 "
                    "for a PNG, 80 for a movie).", min=20, max=600, show_default=False)] = None,
     quiet: QuietOpt = False,
 ):
-    """Draw a run without ParaView: a step (PNG), a movie (GIF/MP4) or the load path."""
+    """Draw a run without ParaView: a step (PNG), a movie (GIF/MP4) or the load path; or a
+    design: its fields, its shape against the target and its objective (PNG)."""
     from ..errors import OutputError
+    from ..output.design_reader import is_design_folder
 
     suffix = output.suffix.lower() if output is not None else None
     if suffix is not None and suffix not in PICTURE_SUFFIXES:
         raise OutputError(f"{output}: the picture must end in {', '.join(PICTURE_SUFFIXES)}, "
                           f"got {suffix or 'no suffix'!r}")
+    if is_design_folder(outdir):
+        given = _run_options_given(step=step, time=time, field=field, movie=movie, path=path,
+                                   versus=versus, fps=fps, every=every)
+        if given:
+            _usage(f"{outdir} is a design folder: it takes --iteration, -o and --dpi; drop {', '.join(given)}")
+        if suffix not in (None, ".png"):
+            _usage(f"a design's picture is a PNG, not {suffix}")
+        return _design(outdir, output, iteration, dpi)
+    if iteration is not None:
+        _usage(f"--iteration picks a design's iteration; {outdir} is not a design folder (no design.json)")
     if step is not None and time is not None:
         _usage("--step and --time exclude each other")
     if path and movie:
@@ -101,6 +120,11 @@ def render_command(
             _usage("a movie shows every written step; drop --step/--time (thin it with --every)")
         return _movie(outdir, output, field or DEFAULT_FIELD, fps, every, dpi, quiet)
     return _step(outdir, output, field or DEFAULT_FIELD, step, time, dpi)
+
+
+def _run_options_given(**options) -> list[str]:
+    """The options among ``options`` (the run-only ones) given a value other than their default."""
+    return [f"--{name}" for name, value in options.items() if value != RUN_ONLY_DEFAULTS[name]]
 
 
 def _file_part(field: str) -> str:
@@ -144,3 +168,13 @@ def _path(outdir, output, versus, dpi):
     run = open_run(outdir, need_series=False)
     typer.echo(render_path(run, output or outdir / "render" / "path.png", versus=versus,
                            dpi=dpi or DEFAULT_DPI))
+
+
+def _design(outdir, output, iteration, dpi):
+    from ..render.design import open_design, render_design
+    from ..render.surface import DEFAULT_DPI
+
+    design = open_design(outdir)
+    chosen = design.select(iteration)
+    target = output or outdir / "render" / f"iteration_{chosen:04d}.png"
+    typer.echo(render_design(design, target, iteration=chosen, dpi=dpi or DEFAULT_DPI))
