@@ -3,7 +3,7 @@
 >>> from photoshell_cli.output.design_reader import Design
 >>> design = Design("results/design_saddle")           # doctest: +SKIP
 >>> design.best, design.objectives()[:2]               # doctest: +SKIP
-(40, array([0.0128, 0.0101]))
+(40, array([0.01284123, 0.01118662]))
 >>> design.iterate().points.shape                      # doctest: +SKIP
 (300, 3)
 
