@@ -359,6 +359,7 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
                                      "tolerance": spec.tolerance, "on_bifurcation": spec.on_bifurcation},
                        "coefficients": loop.fields.size, "environment": environment(loop.follower.factor.solver.name),
                        "iterations": [], "bifurcations": loop.bifurcations}
+            folder.write_targets(loop.objective.targets)
             series = folder.series(model.triangles)
             fixed = model.clamped.astype(np.int32)
 
