@@ -1,0 +1,352 @@
+"""Inverse design's scenes at 3000 vertices (docs/report/design.md): each a design file under
+cases/designs/, run as a ``photoshell design`` subprocess at ``nice -n 10``.
+
+1. ``recover_director``: the shape of the disc whose director is uniform at 45 degrees
+   (cases/designs/known_director.toml, run first) as the target, from the director uniform at
+   20 degrees, an angle per face: the rms angle error and the shape's distance per iteration;
+2. ``saddle``: cases/designs/saddle.toml at 3000 vertices, a director per face for
+   ``z = 0.025 (x^2 - y^2)``: how far a director pattern gets, and the quadratic the designed
+   shape fits (its mean curvature is what a director cannot change: the page's argument);
+3. ``elliptic_bowl``: a light mask per face on the isotropic disc for an elliptic bowl of
+   aspect ratio 1.25 along 30 degrees: the fitted curvatures and axis against the target's.
+
+Designs go to ``results/design/SCENE``; a complete design of the same source digest is reused
+(``--rerun`` runs again). ``--report`` only measures and writes: ``studies/results/design.json``,
+the blocks of docs/report/design.md between its ``design:*`` markers and
+docs/report/img/design_*.png.
+
+    python -m studies.design                 # run what is missing, then report
+    python -m studies.design --only saddle
+    python -m studies.design --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from studies import lab as C
+
+ROOT = C.ROOT
+RUNS = ROOT / "results" / "design"
+IMG = C.REPORT / "img"
+PAGE = C.REPORT / "design.md"
+RESULTS = C.RESULTS / "design.json"
+SOURCE = "studies/design.py"
+NICE = 10
+NODES = 3000
+#: the known design of scene 1: its case (run before the design) and its director (degrees)
+KNOWN_CASE, KNOWN_ANGLE = "cases/designs/known_director.toml", 45.0
+#: name -> (design file, overrides of its base case)
+SCENES = {
+    "recover_director": ("cases/designs/recover_director.toml", ()),
+    "saddle": ("cases/designs/saddle.toml", (f"mesh.nodes={NODES}",)),
+    "elliptic_bowl": ("cases/designs/elliptic_bowl.toml", ()),
+}
+#: the issue's targets: the objective's fall (first over best) and iterations at most, the
+#: rms director error of scene 1 (degrees)
+FALL, ITERATIONS, ANGLE_RMS = 100.0, 50, 2.0
+
+
+def folder(name: str) -> Path:
+    return RUNS / name
+
+
+def design_args(name: str) -> list[str]:
+    path, sets = SCENES[name]
+    return ["design", path, "-o", C.rel(folder(name)), "-q", "--overwrite", *[x for s in sets for x in ("--set", s)]]
+
+
+def command(name: str) -> str:
+    return C.shown(["photoshell", *[a for a in design_args(name) if a not in ("-q", "--overwrite")]])
+
+
+def opened(name: str):
+    """The design folder of scene ``name`` (:class:`~photoshell_cli.output.design_reader.Design`),
+    or None when it has none."""
+    from photoshell_cli.errors import OutputError
+    from photoshell_cli.output.design_reader import Design
+
+    try:
+        return Design(folder(name))
+    except OutputError:
+        return None
+
+
+def fresh(name: str, rerun: bool) -> bool:
+    d = opened(name)
+    return (not rerun and d is not None and d.status == "complete"
+            and (d.record.get("environment") or {}).get("source_digest") == C.source_digest())
+
+
+def run(name: str, rerun: bool) -> None:
+    if name == "recover_director" and (rerun or C.complete_summary(ROOT / "results/design/known_director") is None):
+        wall, p = C.photoshell(C.run_args(KNOWN_CASE, ROOT / "results/design/known_director"), nice=NICE)
+        print(f"  known director: exit {p.returncode} in {wall:.0f} s", flush=True)
+    if fresh(name, rerun):
+        print(f"  reuse {C.rel(folder(name))}", flush=True)
+        return
+    wall, p = C.photoshell(design_args(name), nice=NICE)
+    print(f"  {C.rel(folder(name))}: exit {p.returncode} in {wall:.0f} s", flush=True)
+    if p.returncode != 0:
+        print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
+
+
+# --------------------------------------------------------------------------- measure
+def face_areas(X: np.ndarray, T: np.ndarray) -> np.ndarray:
+    return 0.5 * np.linalg.norm(np.cross(X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]), axis=1)
+
+
+def angle_error(deg: np.ndarray, truth: float) -> np.ndarray:
+    """Each face's director angle less ``truth``, in (-90, 90] degrees (a director and its
+    reverse are one)."""
+    return (np.asarray(deg, float) - truth + 90.0) % 180.0 - 90.0
+
+
+def quadratic_fit(reference: np.ndarray, positions: np.ndarray, centre=(0.0, 0.0)) -> dict:
+    """The least-squares quadric ``z = c + g.x + 1/2 x.K x`` of the heights over the reference
+    plane about ``centre``: its curvature matrix ``K``, principal curvatures (larger first), the
+    angle of the first (degrees from x, in [0, 180)), and the rms residual."""
+    x, y = reference[:, 0] - centre[0], reference[:, 1] - centre[1]
+    z = positions[:, 2] - reference[:, 2]
+    A = np.column_stack([np.ones_like(x), x, y, 0.5 * x * x, x * y, 0.5 * y * y])
+    c, *_ = np.linalg.lstsq(A, z, rcond=None)
+    K = np.array([[c[3], c[4]], [c[4], c[5]]])
+    vals, vecs = np.linalg.eigh(K)
+    k1, k2 = vals[1], vals[0]
+    angle = math.degrees(math.atan2(vecs[1, 1], vecs[0, 1])) % 180.0
+    return {"K": K.tolist(), "k1": float(k1), "k2": float(k2), "mean": float(0.5 * (k1 + k2)),
+            "angle": angle, "residual": float(np.sqrt(np.mean((A @ c - z) ** 2)))}
+
+
+def measure(name: str) -> dict:
+    """A design's record in numbers: per iteration its objective, and (scene 1) the rms angle
+    error (area-weighted) and the shape's rms distance to the target; its totals; the best
+    shape's fitted quadric; a designed mask's range."""
+    d = opened(name)
+    if d is None or not d.iterations:
+        return {"status": "not run"}
+    rec, its = d.record, d.iterations
+    objective = d.objectives()
+    out = {"status": d.status, "stop_reason": rec.get("stop_reason"), "iterations": len(its),
+           "evaluations": rec.get("evaluations"), "wall_time": rec.get("wall_time"),
+           "unknowns": int(rec.get("coefficients") or 0), "mesh": rec.get("mesh"),
+           "objective": objective.tolist(), "best": d.best, "fall": float(objective[0] / max(objective.min(), 1e-300)),
+           "factorizations": int(sum(it["cost"]["factorizations"] for it in its)),
+           "adjoint_solves": int(sum(it["cost"]["adjoint_solves"] for it in its)),
+           "later_iteration": {k: float(np.mean([it["cost"][k] for it in its[1:]])) if len(its) > 1 else None
+                               for k in ("newton_iterations", "factorizations", "adjoint_solves", "wall_time")},
+           "first_iteration": its[0]["cost"], "bifurcations": rec.get("bifurcations", []),
+           "source_digest": (rec.get("environment") or {}).get("source_digest")}
+    best = d.iterate()
+    area = face_areas(best.reference, best.triangles)
+    out["fit"] = quadratic_fit(best.reference, best.points)
+    if name == "recover_director":
+        shape = next(t for t in d.terms if t["kind"] == "shape")
+        rms, worst = [], []
+        for k in range(len(its)):
+            e = angle_error(d.iterate(k).fields["director_angle_deg"], KNOWN_ANGLE)
+            rms.append(float(np.sqrt(np.sum(area * e**2) / area.sum())))
+            worst.append(float(np.max(np.abs(e))))
+        out["angle_rms"], out["angle_max"] = rms, worst
+        # the shape term is w/2 sum_v A_v |x_v - x*_v|^2: its rms distance over the sheet
+        label = next(k for k in d.parts() if k.startswith("shape"))
+        out["distance_rms"] = [math.sqrt(2.0 * v / (shape["weight"] * area.sum())) for v in d.parts()[label]]
+    if "light_weight" in best.fields:
+        w = np.asarray(best.fields["light_weight"], float)
+        out["mask"] = {"min": float(w.min()), "max": float(w.max()), "mean": float(np.sum(area * w) / area.sum()),
+                       "at_bounds": float(np.mean((w < 1e-6) | (w > 1 - 1e-6)))}
+    return out
+
+
+# --------------------------------------------------------------------------- draw
+def draw_objectives(res: dict) -> Path | None:
+    """The objective (over its first value) against the iteration, every scene; scene 1's rms
+    director error beside it."""
+    try:
+        from matplotlib.figure import Figure
+    except ImportError:
+        return None
+    done = {k: r for k, r in res.items() if r.get("objective")}
+    if not done:
+        return None
+    fig = Figure(figsize=(9.0, 3.4), layout="constrained")
+    a, b = fig.subplots(1, 2)
+    for name, r in done.items():
+        y = np.asarray(r["objective"])
+        a.semilogy(np.arange(len(y)), y / y[0], label=name)
+    a.axhline(1.0 / FALL, color="0.5", lw=0.8, ls="--", label=f"1/{FALL:g}")
+    a.set(xlabel="iteration", ylabel="objective / its first value")
+    a.legend(fontsize=8)
+    r = done.get("recover_director")
+    if r and r.get("angle_rms"):
+        b.semilogy(r["angle_rms"], label="rms (area-weighted)")
+        b.semilogy(r["angle_max"], label="largest")
+        b.axhline(ANGLE_RMS, color="0.5", lw=0.8, ls="--", label=f"{ANGLE_RMS:g} degrees")
+        b.set(xlabel="iteration", ylabel="director error (degrees)", title="scene 1: the director recovered")
+        b.legend(fontsize=8)
+    out = IMG / "design_objectives.png"
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def render(res: dict) -> dict:
+    """``photoshell render`` of each design folder (its best iteration): {name: (path, command)}."""
+    out = {}
+    for name, r in res.items():
+        if r.get("status") in (None, "not run"):
+            continue
+        path = IMG / f"design_{name}.png"
+        args = ["render", folder(name), "--dpi", "80", "-o", path]
+        wall, p = C.photoshell(args)
+        if p.returncode == 0:
+            out[name] = (path, C.shown(["photoshell", *[C.rel(a) if isinstance(a, Path) else a for a in args]]))
+        else:
+            print(f"  render {name}: exit {p.returncode}: {(p.stderr.strip().splitlines() or ['?'])[-1]}")
+    return out
+
+
+# --------------------------------------------------------------------------- write
+table = C.markdown_table
+
+
+def g(x, digits=4) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{digits}g}"
+
+
+def met(r: dict) -> str:
+    """Whether a scene met the issue's target: a fall of FALL within ITERATIONS iterations."""
+    y = np.asarray(r["objective"])
+    within = y[: ITERATIONS + 1]
+    fall = y[0] / within.min()
+    return f"{'yes' if fall >= FALL else 'no'} ({g(fall, 3)} within {min(len(y) - 1, ITERATIONS)})"
+
+
+WHAT = {"recover_director": "director angle per face", "saddle": "director angle per face",
+        "elliptic_bowl": "light weight per face"}
+
+
+def scenes_block(res: dict) -> str:
+    rows = []
+    for name, r in res.items():
+        if r.get("status") in (None, "not run"):
+            rows.append((name, "not run", *[""] * 9))
+            continue
+        later = r["later_iteration"]
+        rows.append((name, f"{WHAT.get(name, '?')} ({r['unknowns']})", r["mesh"]["vertices"], r["iterations"] - 1,
+                     g(r["objective"][0]), g(min(r["objective"])), met(r), r["factorizations"], r["adjoint_solves"],
+                     g(r["wall_time"], 3),
+                     f"{g(later['newton_iterations'], 2)} / {g(later['factorizations'], 2)} / {g(later['wall_time'], 2)}"))
+    return "\n".join(table(("scene", "designed (unknowns)", "vertices", "iterations", "objective: first", "best",
+                            f"fell {FALL:g} times in at most {ITERATIONS} iterations",
+                            "factorisations", "adjoint solves", "wall (s)",
+                            "a later iteration: Newton iterations / factorisations / wall (s)"), rows))
+
+
+def sampled(n: int, every: int = 5) -> list[int]:
+    return sorted(set(range(0, n, every)) | {n - 1})
+
+
+def recover_block(res: dict) -> str:
+    r = res.get("recover_director") or {}
+    if not r.get("angle_rms"):
+        return "\n".join(table(("scene 1", "status"), [("recover_director", "not run")]))
+    rows = [(k, g(r["objective"][k]), g(r["distance_rms"][k], 3), g(r["angle_rms"][k], 3), g(r["angle_max"][k], 3))
+            for k in sampled(len(r["objective"]))]
+    best = r["best"]
+    L = table(("iteration", "objective", "shape: rms distance", "director: rms error (deg)", "largest (deg)"), rows)
+    L += ["", *table(("the best iteration", "value"), [
+        ("iteration", best), ("director: rms error (deg)", g(r["angle_rms"][best], 3)),
+        (f"within {ANGLE_RMS:g} degrees rms", "yes" if r["angle_rms"][best] <= ANGLE_RMS else "no"),
+        ("shape: rms distance", g(r["distance_rms"][best], 3))])]
+    return "\n".join(L)
+
+
+def fit_rows(fit: dict, label: str) -> tuple:
+    aspect = math.sqrt(fit["k1"] / fit["k2"]) if fit["k1"] * fit["k2"] > 0 else None
+    return (label, g(fit["k1"], 3), g(fit["k2"], 3), g(fit["mean"], 3), g(fit["angle"], 3), g(aspect, 3),
+            g(fit.get("residual"), 2))
+
+
+FIT_HEAD = ("shape", "k1", "k2", "mean curvature", "k1 along (deg from x)", "aspect sqrt(k1/k2)", "rms off the quadric")
+
+
+def saddle_block(res: dict, intensity: float = 0.1, a: float = 0.025) -> str:
+    r = res.get("saddle") or {}
+    if not r.get("fit"):
+        return "\n".join(table(("scene 2", "status"), [("saddle", "not run")]))
+    target = {"k1": 2 * a, "k2": -2 * a, "mean": 0.0, "angle": 0.0, "residual": 0.0}
+    return "\n".join(table(FIT_HEAD, [fit_rows(target, f"target z = {a:g} (x^2 - y^2)"),
+                                      fit_rows(r["fit"], f"designed (iteration {r['best']})"),
+                                      ("what every director gives, in the linear theory", "-", "-",
+                                       g(intensity / 4, 3), "-", "-", "-")]))
+
+
+def bowl_block(res: dict, k1=0.0125, k2=0.008, angle=30.0) -> str:
+    r = res.get("elliptic_bowl") or {}
+    if not r.get("fit"):
+        return "\n".join(table(("scene 3", "status"), [("elliptic_bowl", "not run")]))
+    L = table(FIT_HEAD, [fit_rows({"k1": k1, "k2": k2, "mean": (k1 + k2) / 2, "angle": angle, "residual": 0.0},
+                                  "target"),
+                         fit_rows(r["fit"], f"designed (iteration {r['best']})")])
+    m = r.get("mask") or {}
+    L += ["", *table(("the designed mask", "value"), [
+        ("weight: least, largest", f"{g(m.get('min'), 3)}, {g(m.get('max'), 3)}"),
+        ("weight: mean (area-weighted)", g(m.get("mean"), 3)),
+        ("faces at a bound (0 or 1)", f"{g(100 * m.get('at_bounds', math.nan), 3)} %")])]
+    return "\n".join(L)
+
+
+def provenance_block(res: dict, pics: dict, machine: dict) -> str:
+    L = table(("what", "value"), [
+        ("regenerate (runs what is missing)", "`python -m studies.design`"),
+        ("redraw from the design folders", "`python -m studies.design --report`"),
+        ("machine", C.machine_line(machine)), ("niceness of the designs", f"`nice -n {NICE}`"),
+        ("numbers", "`studies/results/design.json`")])
+    rows = [("known_director", "-", f"`photoshell run {KNOWN_CASE}`")]
+    rows += [(name, (r.get("source_digest") or "-")[:12], f"`{command(name)}`") for name, r in res.items()]
+    L += ["", *table(("design", "source digest", "command"), rows)]
+    if pics:
+        L += ["", *table(("picture", "command"), [(f"`img/{p.name}`", f"`{how}`") for p, how in pics.values()])]
+    return "\n".join(L)
+
+
+def report() -> None:
+    res = {name: measure(name) for name in SCENES}
+    made = draw_objectives(res)
+    pics = render(res)
+    C.save(RESULTS, C.record("design") | {"results": res})
+    C.splice(PAGE, "design:scenes", scenes_block(res) + (f"\n\n![objectives](img/{made.name})" if made else ""),
+             SOURCE)
+    C.splice(PAGE, "design:recover", recover_block(res) + _picture(pics, "recover_director"), SOURCE)
+    C.splice(PAGE, "design:saddle", saddle_block(res) + _picture(pics, "saddle"), SOURCE)
+    C.splice(PAGE, "design:bowl", bowl_block(res) + _picture(pics, "elliptic_bowl"), SOURCE)
+    C.splice(PAGE, "design:provenance", provenance_block(res, pics, C.machine_info()), SOURCE)
+
+
+def _picture(pics: dict, name: str) -> str:
+    return f"\n\n![{name}: the designed field, the shape against its target, the objective](img/{pics[name][0].name})" \
+        if name in pics else ""
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="*", help="scenes to run (prefixes of their names)")
+    ap.add_argument("--rerun", action="store_true")
+    ap.add_argument("--report", action="store_true", help="only measure, draw and write")
+    args = ap.parse_args(argv)
+    if not args.report:
+        for name in SCENES:
+            if not args.only or any(name.startswith(o) for o in args.only):
+                run(name, args.rerun)
+    report()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

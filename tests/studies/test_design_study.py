@@ -1,0 +1,70 @@
+"""The measures and tables of studies/design.py on fabricated designs: a director's angle
+error modulo a half turn, the quadric fitted to a shape (exact on a quadric), whether a scene
+met the issue's target, and the tables that say so."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from studies import design as D
+
+
+def test_a_director_and_its_reverse_are_one_angle():
+    e = D.angle_error(np.array([45.0, 225.0, 44.0, 134.0, -44.0, 136.0]), 45.0)
+    np.testing.assert_allclose(e, [0.0, 0.0, -1.0, 89.0, -89.0, -89.0])   # -44 = 136 - 180
+
+
+def test_the_fitted_quadric_of_a_quadric_is_exact():
+    rng = np.random.default_rng(3)
+    ref = np.column_stack([rng.uniform(-1, 1, 400), rng.uniform(-1, 1, 400), np.zeros(400)])
+    k1, k2, angle = 0.0125, 0.008, 30.0
+    c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+    xp, yp = ref[:, 0] * c + ref[:, 1] * s, -ref[:, 0] * s + ref[:, 1] * c
+    shape = ref.copy()
+    shape[:, 2] = 0.5 * (k1 * xp**2 + k2 * yp**2) + 0.01 * ref[:, 0] + 0.002
+    fit = D.quadratic_fit(ref, shape)
+    assert abs(fit["k1"] - k1) < 1e-12 and abs(fit["k2"] - k2) < 1e-12
+    assert abs(fit["angle"] - angle) < 1e-8 and fit["residual"] < 1e-14
+    assert abs(fit["mean"] - (k1 + k2) / 2) < 1e-12
+    saddle = ref.copy()
+    saddle[:, 2] = 0.025 * (ref[:, 0] ** 2 - ref[:, 1] ** 2)
+    fit = D.quadratic_fit(ref, saddle)
+    assert abs(fit["k1"] - 0.05) < 1e-12 and abs(fit["k2"] + 0.05) < 1e-12 and abs(fit["mean"]) < 1e-12
+    assert abs(fit["angle"]) < 1e-8 or abs(fit["angle"] - 180.0) < 1e-8
+
+
+def fabricated(objective, **more):
+    n = len(objective)
+    return {"status": "complete", "iterations": n, "unknowns": 5858, "mesh": {"vertices": 3000},
+            "objective": objective, "best": int(np.argmin(objective)), "factorizations": 300, "adjoint_solves": 60,
+            "wall_time": 120.0, "later_iteration": {"newton_iterations": 2.0, "factorizations": 3.0,
+                                                    "wall_time": 1.5}} | more
+
+
+def test_a_scene_meets_the_target_only_by_a_fall_within_the_iterations():
+    assert D.met(fabricated([1.0, 0.1, 0.005])).startswith("yes (200 within 2)")
+    assert D.met(fabricated([1.0, 0.5, 0.02])).startswith("no (50 within 2)")
+    late = [1.0] * 51 + [1e-4]                 # the fall comes at iteration 51: too late
+    assert D.met(fabricated(late)).startswith("no (1 within 50)")
+
+
+def test_the_tables_say_what_was_measured_and_what_was_not_run():
+    res = {"recover_director": fabricated([0.02, 1e-3, 1e-9], angle_rms=[25.0, 3.0, 0.03],
+                                          angle_max=[25.0, 9.0, 0.1], distance_rms=[0.02, 4e-3, 4e-6]),
+           "saddle": {"status": "not run"},
+           "elliptic_bowl": fabricated([4e-3, 2e-5], fit={"k1": 0.0124, "k2": 0.0081, "mean": 0.01025,
+                                                           "angle": 29.5, "residual": 1e-5},
+                                       mask={"min": 0.0, "max": 1.0, "mean": 0.51, "at_bounds": 0.12})}
+    text = D.scenes_block(res)
+    assert "| saddle | not run |" in text
+    assert "| recover_director | director angle per face (5858) | 3000 | 2 | 0.02 | 1e-09 | yes (2e+07 within 2) |" \
+        in text
+    rec = D.recover_block(res)
+    assert "| 2 | 1e-09 | 4e-06 | 0.03 | 0.1 |" in rec
+    assert "| within 2 degrees rms | yes |" in rec
+    assert "| saddle | not run |" in D.saddle_block(res)
+    bowl = D.bowl_block(res)
+    assert "| target | 0.0125 | 0.008 | 0.0103 | 30 | 1.25 | 0 |" in bowl
+    assert "| faces at a bound (0 or 1) | 12 % |" in bowl
