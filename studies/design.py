@@ -23,6 +23,7 @@ docs/report/img/design_*.png.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from pathlib import Path
 
@@ -122,6 +123,32 @@ def quadratic_fit(reference: np.ndarray, positions: np.ndarray, centre=(0.0, 0.0
             "angle": angle, "residual": float(np.sqrt(np.mean((A @ c - z) ** 2)))}
 
 
+def mean_curvature_average(reference: np.ndarray, positions: np.ndarray, triangles: np.ndarray) -> float:
+    """The mean curvature averaged over the sheet in the small-slope reading,
+    ``1/(2A) int tr grad grad z dA = 1/(2A) oint grad z . n ds``: the heights' gradient on each
+    face along the rim (the linear interpolant over the reference triangle) against the rim's
+    outward normal, summed over the rim's edges. It weighs the whole sheet, rim layers too,
+    where a fitted quadric sees only the bulk."""
+    T = np.asarray(triangles)
+    P, z = reference[:, :2], positions[:, 2] - reference[:, 2]
+    a, b, c = P[T[:, 0]], P[T[:, 1]], P[T[:, 2]]
+    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    za, zb, zc = z[T[:, 0]], z[T[:, 1]], z[T[:, 2]]
+    grad = np.column_stack([((zb - za) * (c[:, 1] - a[:, 1]) - (zc - za) * (b[:, 1] - a[:, 1])) / area2,
+                            ((zc - za) * (b[:, 0] - a[:, 0]) - (zb - za) * (c[:, 0] - a[:, 0])) / area2])
+    edges = np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]])
+    face = np.tile(np.arange(len(T)), 3)
+    key = np.sort(edges, axis=1) @ np.array([len(P) + 1, 1])
+    _, inverse, count = np.unique(key, return_inverse=True, return_counts=True)
+    rim = count[inverse] == 1
+    i, j, f = edges[rim, 0], edges[rim, 1], face[rim]
+    t = P[j] - P[i]
+    n = np.column_stack([t[:, 1], -t[:, 0]])                      # |n| = the edge's length
+    outward = np.einsum("ij,ij->i", n, 0.5 * (P[i] + P[j]) - P[T[f]].mean(axis=1))
+    n *= np.sign(outward)[:, None]
+    return float(np.einsum("ij,ij->i", grad[f], n).sum() / np.abs(area2).sum())
+
+
 def measure(name: str) -> dict:
     """A design's record in numbers: per iteration its objective, and (scene 1) the rms angle
     error (area-weighted) and the shape's rms distance to the target; its totals; the best
@@ -144,6 +171,13 @@ def measure(name: str) -> dict:
     best = d.iterate()
     area = face_areas(best.reference, best.triangles)
     out["fit"] = quadratic_fit(best.reference, best.points)
+    first = d.iterate(0)
+    out["first_fit"] = quadratic_fit(first.reference, first.points)
+    out["mean_curvature"] = {"first": mean_curvature_average(first.reference, first.points, first.triangles),
+                             "best": mean_curvature_average(best.reference, best.points, best.triangles)}
+    target = next(iter(d.targets().values()), None)
+    if target is not None:
+        out["mean_curvature"]["target"] = mean_curvature_average(best.reference, target, best.triangles)
     if name == "recover_director":
         shape = next(t for t in d.terms if t["kind"] == "shape")
         rms, worst = [], []
@@ -281,10 +315,15 @@ def saddle_block(res: dict, intensity: float = 0.1, a: float = 0.025) -> str:
     if not r.get("fit"):
         return "\n".join(table(("scene 2", "status"), [("saddle", "not run")]))
     target = {"k1": 2 * a, "k2": -2 * a, "mean": 0.0, "angle": 0.0, "residual": 0.0}
-    return "\n".join(table(FIT_HEAD, [fit_rows(target, f"target z = {a:g} (x^2 - y^2)"),
-                                      fit_rows(r["fit"], f"designed (iteration {r['best']})"),
-                                      ("what every director gives, in the linear theory", "-", "-",
-                                       g(intensity / 4, 3), "-", "-", "-")]))
+    L = table(FIT_HEAD, [fit_rows(target, f"target z = {a:g} (x^2 - y^2)"),
+                         fit_rows(r["first_fit"], "the start (iteration 0)"),
+                         fit_rows(r["fit"], f"designed (iteration {r['best']})")])
+    m = r["mean_curvature"]
+    L += ["", *table(("mean curvature averaged over the sheet, 1/(2A) oint grad z . n ds", "value"), [
+        ("target", g(m.get("target"), 3)), ("the start (iteration 0)", g(m["first"], 3)),
+        (f"designed (iteration {r['best']})", g(m["best"], 3)),
+        (f"every director pattern, in the linear theory: I / 4 at I = {intensity:g}", g(intensity / 4, 3))])]
+    return "\n".join(L)
 
 
 def bowl_block(res: dict, k1=0.0125, k2=0.008, angle=30.0) -> str:
@@ -299,6 +338,33 @@ def bowl_block(res: dict, k1=0.0125, k2=0.008, angle=30.0) -> str:
         ("weight: least, largest", f"{g(m.get('min'), 3)}, {g(m.get('max'), 3)}"),
         ("weight: mean (area-weighted)", g(m.get("mean"), 3)),
         ("faces at a bound (0 or 1)", f"{g(100 * m.get('at_bounds', math.nan), 3)} %")])]
+    return "\n".join(L)
+
+
+#: the adjoint gradient's cost against a forward solve (python -m benchmarks.adjoint) and the target
+ADJOINT = ROOT / "benchmarks" / "results" / "adjoint.json"
+GRADIENT_TARGET = 1.5
+
+
+def gradient_block(bench: dict | None) -> str:
+    """One row per mesh and coupling of the benchmark's medians: a forward solve (from the last
+    iterate's equilibrium), the gradient on the equilibrium's factorisation and on Newton's."""
+    if not bench:
+        return "\n".join(table(("benchmark", "status"), [("`python -m benchmarks.adjoint`", "not run")]))
+    rows = []
+    for r in bench["results"]:
+        sec = r["seconds"]
+        rows.append((r["nodes"], r["coupling"], r["unknowns"], r["parameters"], g(sec["forward"]["median"], 3),
+                     g(sec["gradient_equilibrium_factor"]["median"], 3), g(r["ratio_equilibrium_factor"], 2),
+                     g(r["ratio_newton_factor"], 2),
+                     "yes" if max(r["ratio_equilibrium_factor"], r["ratio_newton_factor"]) <= GRADIENT_TARGET else "no"))
+    L = table(("vertices", "coupling", "unknowns", "design values", "forward solve (s)", "gradient (s)",
+               "gradient / forward", "on Newton's factorisation: gradient / forward",
+               f"at most {GRADIENT_TARGET:g} forward solves"), rows)
+    L += ["", *table(("measured", "value"), [("command", f"`{bench.get('command', 'python -m benchmarks.adjoint')}`"),
+                                             ("machine", C.machine_line(bench.get("machine", {}))),
+                                             ("source digest", f"`{bench.get('source_digest', '-')}`"),
+                                             ("when", bench.get("timestamp", "-"))])]
     return "\n".join(L)
 
 
@@ -326,6 +392,8 @@ def report() -> None:
     C.splice(PAGE, "design:recover", recover_block(res) + _picture(pics, "recover_director"), SOURCE)
     C.splice(PAGE, "design:saddle", saddle_block(res) + _picture(pics, "saddle"), SOURCE)
     C.splice(PAGE, "design:bowl", bowl_block(res) + _picture(pics, "elliptic_bowl"), SOURCE)
+    bench = json.loads(ADJOINT.read_text()) if ADJOINT.exists() else None
+    C.splice(PAGE, "design:gradient", gradient_block(bench), SOURCE)
     C.splice(PAGE, "design:provenance", provenance_block(res, pics, C.machine_info()), SOURCE)
 
 

@@ -68,3 +68,33 @@ def test_the_tables_say_what_was_measured_and_what_was_not_run():
     bowl = D.bowl_block(res)
     assert "| target | 0.0125 | 0.008 | 0.0103 | 30 | 1.25 | 0 |" in bowl
     assert "| faces at a bound (0 or 1) | 12 % |" in bowl
+
+
+def disc(rings: int):
+    r = np.concatenate([[0.0], *[np.full(6 * k, k / rings) for k in range(1, rings + 1)]])
+    t = np.concatenate([[0.0], *[np.linspace(0, 2 * np.pi, 6 * k, endpoint=False) for k in range(1, rings + 1)]])
+    from scipy.spatial import Delaunay
+
+    ref = np.column_stack([r * np.cos(t), r * np.sin(t), np.zeros_like(r)])
+    return ref, Delaunay(ref[:, :2]).simplices
+
+
+def lifted(ref, z):
+    out = ref.copy()
+    out[:, 2] = z
+    return out
+
+
+def test_the_mean_curvature_averaged_over_a_disc_from_its_rim_slope():
+    """On triangulated discs: a paraboloid's (k1 + k2) / 2 to O(h) (the rim faces' gradient is
+    the slope at their centroids, a third of an element inside the rim), the error halving
+    with h; a saddle's zero and a plane's zero, whatever its tilt, to round-off."""
+    errors = []
+    for rings in (24, 48):
+        ref, T = disc(rings)
+        x, y = ref[:, 0], ref[:, 1]
+        bowl = D.mean_curvature_average(ref, lifted(ref, 0.5 * (0.0125 * x**2 + 0.008 * y**2)), T)
+        errors.append(abs(bowl - 0.01025) / 0.01025)
+        assert abs(D.mean_curvature_average(ref, lifted(ref, 0.025 * (x**2 - y**2)), T)) < 1e-4 * 0.05
+        assert abs(D.mean_curvature_average(ref, lifted(ref, 0.3 * x - 0.2 * y + 1.0), T)) < 1e-13
+    assert errors[0] < 0.03 and 1.7 < errors[0] / errors[1] < 2.3, errors
