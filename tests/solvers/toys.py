@@ -881,6 +881,97 @@ class HopfStage(Toy):
         Y_u[:, :m] = B * self.kinetic.ds(u[:-1])
         return F_known, Y_u, A * np.eye(m)
 
+    def parameter_sensitivity(self, u, t):
+        """``(F_p, Y_p)`` in the one parameter ``mu`` (solvers/kinetic_adjoint.py): ``ds/dmu``
+        is ``q``'s own ``(x, y)``, and ``F`` moves with ``c`` by ``dF/dc = -I``."""
+        _, B = self.coefficients(t)
+        m, n = self.kinetic.m, self.kinetic.n
+        Y_p = np.zeros((m, 1))
+        Y_p[:2, 0] = B * u[:2]
+        F_p = np.zeros((n, 1))
+        F_p[:m] = -Y_p
+        return F_p, Y_p
+
+
+class Charging:
+    """A problem with a history of one state and one parameter, for the discrete adjoint
+    (solvers/kinetic_adjoint.py): ``dc/dt = p (1 + w) - c`` (``tau = 1``), ``w = c`` the
+    equilibrium of ``(w - c)^2 / 2``. Backward Euler's step, ``c_k = A c_{k-1} + B p (1 +
+    c_k)`` with ``(A, B) = (1, h) / (1 + h)``, is the closed form ``c_k = (A c_{k-1} + B p) /
+    (1 - B p)``, and so is its derivative in ``p`` (:meth:`run`)."""
+
+    potential = False
+    size = 1.0
+    state_scale = 1.0
+    n = m = 1
+
+    def __init__(self, p):
+        self.p = float(p)
+        self.pattern = sp.csr_matrix(np.ones((1, 1)))
+        self.mass = np.ones(1)
+
+    def initial_history(self):
+        return np.zeros(1)
+
+    def step(self, history, u0, t0):
+        return ChargingStep(self, history, t0)
+
+    def advance(self, step, u1, t1):
+        return step.value(u1, t1)
+
+    def run(self, times):
+        """``(c_k, dc_k/dp)`` at every time of ``times`` (from ``c_0 = 0``), in closed form."""
+        c, dc, out = 0.0, 0.0, [(0.0, 0.0)]
+        for t0, t1 in zip(times[:-1], times[1:]):
+            h = t1 - t0
+            A, B = 1.0 / (1.0 + h), h / (1.0 + h)
+            c_new = (A * c + B * self.p) / (1.0 - B * self.p)
+            dc = (A * dc + B * (1.0 + c_new)) / (1.0 - B * self.p)
+            c = c_new
+            out.append((c, dc))
+        return np.array(out)
+
+
+class ChargingStep(Toy):
+    """A backward-Euler step of :class:`Charging` from ``known`` at ``t0``, to its load
+    parameter ``t``: the zero of ``F(w) = w - c(w)``, ``c = A known + B p (1 + w)``."""
+
+    potential = False
+
+    def __init__(self, kinetic, known, t0):
+        self.kinetic, self.known, self.t0, self.n = kinetic, np.asarray(known, float), float(t0), 1
+        super().__init__()
+
+    def coefficients(self, t):
+        h = max(float(t - self.t0), 0.0)
+        return 1.0 / (1.0 + h), h / (1.0 + h)
+
+    def value(self, u, t):
+        A, B = self.coefficients(t)
+        return A * self.known + B * self.kinetic.p * (1.0 + u)
+
+    def residual(self, u, t):
+        return u - self.value(u, t)
+
+    def energy(self, u, t):
+        return 0.5 * float(np.sum(self.residual(u, t) ** 2))
+
+    def gradient(self, u, t):
+        return self.residual(u, t)
+
+    def hessian(self, u, t):
+        _, B = self.coefficients(t)
+        return np.array([[1.0 - B * self.kinetic.p]])
+
+    def sensitivity(self, u, t):
+        A, B = self.coefficients(t)
+        return -A * np.eye(1), B * self.kinetic.p * np.eye(1), A * np.eye(1)
+
+    def parameter_sensitivity(self, u, t):
+        _, B = self.coefficients(t)
+        Y_p = B * (1.0 + u).reshape(1, 1)
+        return -Y_p, Y_p
+
 
 class _HopfHeld(Toy):
     """:class:`HopfKinetic`'s mechanical energy at ``c`` held."""
