@@ -128,6 +128,22 @@ class StepProblem(StateShellProblem):
         A, _ = self.coefficients(t)
         return P * A, Q, sp.identity(P.shape[1], format="csr") * A
 
+    def parameter_sensitivity(self, u: np.ndarray, t: float):
+        """``(F_p, Y_p)`` in the schedule's keyframe intensities (K of them) at the stage's zero
+        ``u`` (solvers/kinetic_adjoint.py): the photo-curvature ``c = A known + B I v (m . n_f)``
+        moves with the intensity at ``t`` by ``B v (m . n_f)`` (the value at a unit intensity
+        without the offset; a smooth shade depends on the geometry only), the intensity with
+        each keyframe's by the schedule's interpolation weight
+        (:meth:`~.light.Schedule.intensity_weights`), and the force with ``c`` by ``P = dF/dc``:
+        ``Y_p = y_I phi^T`` (F, K), ``F_p = P Y_p`` (n, K), dense."""
+        light = self.light(t)
+        unit = self.shaded_light(u, t, Light(1.0, light.direction, weight=light.weight))
+        y_I = np.asarray(self.model.photo_factor(u, unit, self.boundary(t)), float)
+        phi = self.schedule.intensity_weights(t)
+        Y_p = np.outer(y_I, phi)
+        P, _ = self.coupling(u, t)
+        return np.asarray(P @ Y_p), Y_p
+
     def value(self, u: np.ndarray, t: float) -> np.ndarray:
         """The photo-curvature ``c`` of the solution ``u`` at ``t`` (F,)."""
         return self.model.photo_factor(u, self.shaded_light(u, t), self.boundary(t))

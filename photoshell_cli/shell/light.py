@@ -98,6 +98,22 @@ class Schedule:
             float(np.interp(t, self.times, self.theta)),
         )
 
+    def intensity_weights(self, t: float) -> np.ndarray:
+        """``phi`` (K,) with the intensity at ``t`` the keyframes' ``phi @ intensity``: the
+        interpolation :meth:`at` makes (linear between keyframes, held beyond them), the
+        derivative of the intensity at ``t`` by each keyframe's."""
+        phi = np.zeros(len(self.times))
+        if len(self.times) == 1 or t <= self.times[0]:
+            phi[0] = 1.0
+        elif t >= self.times[-1]:
+            phi[-1] = 1.0
+        else:
+            k = int(np.searchsorted(self.times, t, side="right")) - 1
+            span = self.times[k + 1] - self.times[k]
+            a = (t - self.times[k]) / span if span > 0 else 1.0
+            phi[k], phi[k + 1] = 1.0 - a, a
+        return phi
+
     def light(self, t: float) -> Light:
         light = Light.of(*self.at(t))
         return light if self.weight is None else light._replace(weight=self.weight)

@@ -2,9 +2,11 @@
 history, by the discrete adjoint, backward through the steps from checkpoints.
 
 A problem with a history (:mod:`.kinetic`) is stepped on a given grid of times ``t_0 < t_1 <
-... < t_N``: step ``k`` is the zero ``u_k`` of the step problem ``problem.step(y_{k-1},
-u_{k-1}, t_{k-1})`` at its load parameter ``t_k``, and its differential state ``y_k =
-step.value(u_k, t_k)`` (backward Euler's ``y_k = y_{k-1} + dt f(y_k, u_k)``). The design
+... < t_N``: step ``k`` is the zero ``u_k`` of the step problem ``problem.step(h_{k-1},
+u_{k-1}, t_{k-1})`` at its load parameter ``t_k``, its differential state ``y_k =
+step.value(u_k, t_k)`` (backward Euler's ``y_k = y_{k-1} + dt f(y_k, u_k)``; ``y_0`` the
+first step's ``state``) and its history ``h_k = problem.advance(step, u_k, t_k)`` (``y_k``
+and what else the problem keeps: a lagged shade, held through a step). The design
 parameters ``p`` enter the steps (the light's schedule, say); ``y_0`` does not depend on them.
 An objective adds a term at every step, ``Phi = sum_k phi_k(u_k, y_k, p)`` (its quadrature
 weights inside the terms: a tracking error integrated over the schedule).
@@ -68,14 +70,13 @@ class KineticTerm:
 
 @dataclass
 class Tape:
-    """What the forward pass keeps: the step ``times`` (N + 1), the states ``u`` and ``y`` at
-    the checkpoints (``{k: (u_k, y_k)}``), the last step's ``u`` and ``y``, the objective's
-    value, and its counts (``newton_iterations``, ``factorizations``)."""
+    """What the forward pass keeps: the step ``times`` (N + 1), the states at the checkpoints
+    (``{k: (u_k, h_k, y_k)}``), the last step's (``last``), the objective's value, and its
+    counts (``newton_iterations``, ``factorizations``)."""
 
     times: np.ndarray
     checkpoints: dict
-    u: np.ndarray
-    y: np.ndarray
+    last: tuple
     value: float
     counts: dict = field(default_factory=dict)
 
@@ -97,15 +98,15 @@ class KineticGradient:
     held_states: int = 0
 
 
-def _step(problem, y, u, t0, t1, factor, newton):
-    """One backward-Euler step from ``(u, y)`` at ``t0`` to ``t1``, Newton from ``u``: ``(step
-    problem, u1, y1, Newton's result)``; a step Newton does not converge is a ConvergenceError
-    (a snap, say: the map is not differentiable there)."""
-    stage = problem.step(y, u, t0)
+def _step(problem, history, u, t0, t1, factor, newton):
+    """One backward-Euler step from ``(u, history)`` at ``t0`` to ``t1``, Newton from ``u``:
+    ``((u1, h1, y1), Newton's result)``; a step Newton does not converge is a
+    ConvergenceError (a snap, say: the map is not differentiable there)."""
+    stage = problem.step(history, u, t0)
     r = solve(stage, u, t1, factor, newton)
     if not r.converged:
         raise ConvergenceError(f"the step to t = {t1:.6g} did not converge: {r.reason}", time=t1)
-    return stage, r.u, np.asarray(stage.value(r.u, t1), float), r
+    return (r.u, problem.advance(stage, r.u, t1), np.asarray(stage.value(r.u, t1), float)), r
 
 
 def forward(problem, u0, times, objective, newton, factor: Factor, *, checkpoint: int = CHECKPOINT) -> Tape:
@@ -117,31 +118,32 @@ def forward(problem, u0, times, objective, newton, factor: Factor, *, checkpoint
         raise ValueError("times must rise strictly, at least two of them")
     if checkpoint < 1:
         raise ValueError(f"checkpoint must be >= 1, got {checkpoint!r}")
-    u, y = np.array(u0, float), np.array(problem.initial_history(), float)
-    value = float(objective.term(0, u, y, times[0]).value)
-    keep, iterations, count0 = {0: (u, y)}, 0, factor.count
+    u, h = np.array(u0, float), problem.initial_history()
+    state = (u, h, np.array(problem.step(h, u, times[0]).state, float))
+    value = float(objective.term(0, state[0], state[2], times[0]).value)
+    keep, iterations, count0 = {0: state}, 0, factor.count
     for k in range(1, len(times)):
-        _, u, y, r = _step(problem, y, u, times[k - 1], times[k], factor, newton)
+        state, r = _step(problem, state[1], state[0], times[k - 1], times[k], factor, newton)
         iterations += r.iterations
-        value += float(objective.term(k, u, y, times[k]).value)
+        value += float(objective.term(k, state[0], state[2], times[k]).value)
         if k % checkpoint == 0:
-            keep[k] = (u, y)
-    return Tape(times, keep, u, y, value, {"newton_iterations": iterations,
-                                           "factorizations": factor.count - count0})
+            keep[k] = state
+    return Tape(times, keep, state, value, {"newton_iterations": iterations,
+                                            "factorizations": factor.count - count0})
 
 
 def _rerun(problem, tape: Tape, start: int, end: int, newton, factor) -> list:
-    """The states ``(u_k, y_k)`` for ``k = start ... end`` from the checkpoint at ``start``."""
-    u, y = tape.checkpoints[start]
-    out = [(u, y)]
+    """The states ``(u_k, h_k, y_k)`` for ``k = start ... end`` from the checkpoint at
+    ``start``."""
+    out = [tape.checkpoints[start]]
     for k in range(start + 1, end + 1):
         if k in tape.checkpoints:
-            u, y = tape.checkpoints[k]
+            out.append(tape.checkpoints[k])
         elif k == tape.steps:
-            u, y = tape.u, tape.y
+            out.append(tape.last)
         else:
-            _, u, y, _ = _step(problem, y, u, tape.times[k - 1], tape.times[k], factor, newton)
-        out.append((u, y))
+            u, h, _ = out[-1]
+            out.append(_step(problem, h, u, tape.times[k - 1], tape.times[k], factor, newton)[0])
     return out
 
 
@@ -162,13 +164,13 @@ def gradient(problem, tape: Tape, objective, newton, factor: Factor, parameters:
         rerun += sum(1 for k in range(start + 1, end + 1) if k not in tape.checkpoints and k != tape.steps)
         held = max(held, len(tape.checkpoints) + len(states))
         for k in range(end, start, -1):
-            (u0, y0), (u1, y1) = states[k - start - 1], states[k - start]
+            (u0, h0, _), (u1, _, y1) = states[k - start - 1], states[k - start]
             t0, t1 = tape.times[k - 1], tape.times[k]
             term = objective.term(k, u1, y1, t1)
             yb = np.zeros_like(y1) if term.history_gradient is None else np.array(term.history_gradient, float)
             if ybar is not None:
                 yb += ybar
-            stage = problem.step(y0, u0, t0)
+            stage = problem.step(h0, u0, t0)
             F_known, Y_u, Y_known = stage.sensitivity(u1, t1)
             F_p, Y_p = stage.parameter_sensitivity(u1, t1)
             ub = _t(Y_u, yb)
@@ -182,7 +184,8 @@ def gradient(problem, tape: Tape, objective, newton, factor: Factor, parameters:
             if term.parameter_gradient is not None:
                 grad += np.asarray(term.parameter_gradient, float)
             ybar = _t(Y_known, yb) - _t(F_known, lam)
-    term0 = objective.term(0, *tape.checkpoints[0], tape.times[0])
+    u0, _, y0 = tape.checkpoints[0]
+    term0 = objective.term(0, u0, y0, tape.times[0])
     if term0.parameter_gradient is not None:
         grad += np.asarray(term0.parameter_gradient, float)
     return KineticGradient(tape.value, grad, rerun, solves, factorizations, held)

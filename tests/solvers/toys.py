@@ -946,6 +946,10 @@ class ChargingStep(Toy):
         h = max(float(t - self.t0), 0.0)
         return 1.0 / (1.0 + h), h / (1.0 + h)
 
+    @property
+    def state(self):
+        return self.known
+
     def value(self, u, t):
         A, B = self.coefficients(t)
         return A * self.known + B * self.kinetic.p * (1.0 + u)
