@@ -595,7 +595,9 @@ def strip_block(res, command, made) -> str:
         L += ["", *table(("the run at 3000 vertices", "value"), [
             ("status", q["status"]), ("t reached (tau)", g((q.get("last") or {}).get("time"), 4)),
             ("steps", q["steps"]), ("factorisations", q["factorizations"]), ("wall (s)", g(q["wall_time"], 3)),
-            ("CPU (s)", g(q["cpu_time"], 3))])]
+            ("CPU (s)", g(q["cpu_time"], 3)),
+            ("snaps under the lamp (t: side after)",
+             "; ".join(f"{g(x['time'], 4)}: {x['side']}" for x in (q.get("snaps") or [])[1:]) or "none")])]
         est = None if (q.get("period_cost") or q.get("snap_period_cost")) else stretch_estimate(q, r)
         if est:
             a, b = est["this"], est["reference"]

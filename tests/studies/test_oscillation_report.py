@@ -111,8 +111,10 @@ def test_the_3000_vertex_run_with_a_period_gets_its_measured_cost():
     done = {"status": "complete", "steps": 80, "factorizations": 900, "wall_time": 190.0, "cpu_time": 450.0,
             "last": {"time": 7.0}, "snap_period_cost": {"from": 2.8, "to": 6.7, "steps": 60, "factorizations": 1300,
                                                         "rejected": 9}}
-    text = R.strip_block(strip_res(done), None, {})
+    text = R.strip_block(strip_res(done | {"snaps": [{"time": 0.05, "side": "up"}, {"time": 2.81, "side": "down"},
+                                                      {"time": 4.738, "side": "up"}]}), None, {})
     assert "| 3000 | 2.8 | 6.7 | 60 | 1300 | 9 |" in text
+    assert "| snaps under the lamp (t: side after) | 2.81: down; 4.738: up |" in text   # the dark one left out
     assert "estimated" not in text
     assert "| status | complete |" in text
     assert "| I | not run |" not in text and "| strip_time_I6 | not run |" in text
