@@ -575,6 +575,27 @@ def strip_block(res, command, made) -> str:
                       "amplitude in z", "drift in x"),
                      [(g(i), n, ", ".join(g(v, 4) for v in per) or "-", ", ".join(g(v, 3) for v in half),
                        g(az, 3), g(ax_, 3)) for i, n, per, half, az, ax_ in pa])] if pa else []
+    for key, alt in (("strip", "raised centroid against time"), ("profiles", "centre line through a period")):
+        if made.get(key):
+            L += ["", f"![{alt}](img/{made[key].name})"]
+    pics = made.get("render", {})
+    shown = [k for k in ("strip_lit_0", "strip_lit_1", "strip_movie") if k in pics]
+    if shown:
+        L += ["", *[f"![{k}](img/{pics[k][0].name})" for k in shown]]
+    return "\n".join(L)
+
+
+#: the heads of the tables :func:`strip_3000_block` writes (an older page's strip block held them)
+TABLES_3000 = ("| vertices | period from t |", "| the first period under the lamp |", "| the run at 3000 vertices |",
+               "| the same stretch |", "| 3000 vertices against 600 |")
+
+
+def strip_3000_block(res) -> str:
+    """The strip at 3000 vertices: the cost of a period of snaps at both resolutions (each
+    run's own: the 600-vertex run's last, the 3000-vertex run's), the first period under the
+    lamp side by side when both runs have it, the run's totals and snaps, and, before it has a
+    period, the estimate from a shared stretch."""
+    L = []
     r = res.get("strip_time", {})
     costs = []
     for name, nodes in (("strip_time", 600), ("strip_period_3000", 3000)):
@@ -610,14 +631,36 @@ def strip_block(res, command, made) -> str:
                 *([("one period, estimated: factorisations", g(est["period_factorizations"], 2)),
                    ("one period, estimated: CPU hours", g(est["period_cpu_hours"], 2))]
                   if "period_factorizations" in est else [])])]
-    for key, alt in (("strip", "raised centroid against time"), ("profiles", "centre line through a period")):
-        if made.get(key):
-            L += ["", f"![{alt}](img/{made[key].name})"]
-    pics = made.get("render", {})
-    shown = [k for k in ("strip_lit_0", "strip_lit_1", "strip_movie") if k in pics]
-    if shown:
-        L += ["", *[f"![{k}](img/{pics[k][0].name})" for k in shown]]
-    return "\n".join(L)
+    return "\n".join(L).strip() or "\n".join(table(("the run at 3000 vertices", "status"),
+                                                   [("strip_period_3000", "not run")]))
+
+
+def without_tables(block: str, heads) -> str:
+    """``block`` (a page's generated text) without the tables whose head row starts with one
+    of ``heads``: what a block keeps of runs not measured again."""
+    out, skipping = [], False
+    for line in block.splitlines():
+        if line.startswith("|"):
+            if not skipping and any(line.startswith(h) for h in heads):
+                skipping = True
+            if skipping:
+                continue
+        else:
+            skipping = False
+        out.append(line)
+    text = "\n".join(out)
+    while "\n\n\n" in text:
+        text = text.replace("\n\n\n", "\n\n")
+    return text.strip()
+
+
+def block_text(page: Path, name: str) -> str | None:
+    """The text between ``<!-- NAME:begin ... -->`` and ``<!-- NAME:end -->`` of ``page``."""
+    text = page.read_text() if page.exists() else ""
+    i, j = text.find(f"<!-- {name}:begin"), text.find(f"<!-- {name}:end -->")
+    if i < 0 or j < i:
+        return None
+    return text[text.index("-->", i) + 3:j].strip()
 
 
 def one_block(res, command, name, what="", pics=None) -> str:
@@ -787,9 +830,12 @@ def pictures_on_page(page: Path | None = None) -> dict:
 
 def update(names, scenes: dict, folder, command, grid_commands=(), nice: int = 10) -> None:
     """Measure only the scenes ``names`` from their folders; every other scene keeps its results
-    from ``studies/results/oscillation.json`` (its run folder need not exist). Rewrites the blocks
-    that show the strip's time runs (``oscillation:strip``) and the provenance, with the pictures
-    the page already has; the file records which scenes were measured now."""
+    from ``studies/results/oscillation.json`` (its run folder need not exist). Rewrites the
+    3000-vertex strip's block (``oscillation:strip_3000``) and the provenance, with the pictures
+    the page already has, and the strip's time runs' block (``oscillation:strip``) when every
+    one of them has its series here; else that block keeps its tables as the page has them (less
+    the 3000-vertex ones, which have their own block). The file records which scenes were
+    measured now."""
     saved = json.loads(RESULTS.read_text())
     fresh = measure({n: scenes[n] for n in names}, folder)
     missing = [n for n, r in fresh.items() if r.get("status") == "not run"]
@@ -802,7 +848,13 @@ def update(names, scenes: dict, folder, command, grid_commands=(), nice: int = 1
         "carried_over": {"from": saved.get("timestamp"), "git": saved.get("git"),
                          "source_digest": saved.get("source_digest")},
         "results": res})
-    C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)
+    if all((res.get(n) or {}).get("series") for n in STRIP_TIMES):
+        C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)
+    else:   # the time runs' folders are not here: their tables stay as the page has them
+        old = block_text(PAGE, "oscillation:strip")
+        if old is not None:
+            C.splice(PAGE, "oscillation:strip", without_tables(old, TABLES_3000), SOURCE)
+    C.splice(PAGE, "oscillation:strip_3000", strip_3000_block(res), SOURCE)
     C.splice(PAGE, "oscillation:provenance", provenance_block(res, scenes, command, grid_commands, made,
                                                              C.machine_info(), nice), SOURCE)
 
@@ -829,6 +881,7 @@ def report(scenes: dict, folder, command, grid_commands=(), nice: int = 10) -> N
     C.save(RESULTS, C.record("oscillation") | {"results": {
         k: ({m: plain(x) for m, x in v.items()} if k == "swivel_grid" else plain(v)) for k, v in res.items()}})
     C.splice(PAGE, "oscillation:strip", strip_block(res, command, made), SOURCE)
+    C.splice(PAGE, "oscillation:strip_3000", strip_3000_block(res), SOURCE)
     C.splice(PAGE, "oscillation:cantilever", one_block(res, command, "cantilever", "", made["render"]), SOURCE)
     C.splice(PAGE, "oscillation:sunflower", one_block(res, command, "sunflower", "", made["render"]), SOURCE)
     C.splice(PAGE, "oscillation:strip_boundary", strip_boundary_block(res, command, made), SOURCE)

@@ -10,6 +10,11 @@ import pytest
 from studies import oscillation_report as R
 
 
+def both(res) -> str:
+    """The strip's two blocks as the page has them: its time runs, then the run at 3000 vertices."""
+    return R.strip_block(res, None, {}) + "\n\n" + R.strip_3000_block(res)
+
+
 def test_a_rate_and_how_a_path_ended():
     assert R.rate([-0.781, -1.87]) == "-0.781 ± 1.87i"
     assert R.rate([0.0427, 0.0]) == "0.0427"
@@ -97,7 +102,7 @@ def test_the_3000_vertex_run_gets_an_estimate_while_it_has_no_period():
     running = {"status": "running", "steps": 50, "factorizations": 500, "wall_time": 90.0, "cpu_time": 250.0,
                "last": {"time": 2.9}, "to_first_lit_snap": {"from": 1.0, "to": 2.8, "steps": 40,
                                                              "factorizations": 300}}
-    text = R.strip_block(strip_res(running), None, {})
+    text = both(strip_res(running))
     assert "| status | running |" in text
     assert "| 3000 vertices against 600 | value |" in text
     assert "| factorisations over the stretch, ratio | 3 |" in text
@@ -111,8 +116,8 @@ def test_the_3000_vertex_run_with_a_period_gets_its_measured_cost():
     done = {"status": "complete", "steps": 80, "factorizations": 900, "wall_time": 190.0, "cpu_time": 450.0,
             "last": {"time": 7.0}, "snap_period_cost": {"from": 2.8, "to": 6.7, "steps": 60, "factorizations": 1300,
                                                         "rejected": 9}}
-    text = R.strip_block(strip_res(done | {"snaps": [{"time": 0.05, "side": "up"}, {"time": 2.81, "side": "down"},
-                                                      {"time": 4.738, "side": "up"}]}), None, {})
+    text = both(strip_res(done | {"snaps": [{"time": 0.05, "side": "up"}, {"time": 2.81, "side": "down"},
+                                             {"time": 4.738, "side": "up"}]}))
     assert "| 3000 | 2.8 | 6.7 | 60 | 1300 | 9 |" in text
     assert "| snaps under the lamp (t: side after) | 2.81: down; 4.738: up |" in text   # the dark one left out
     assert "estimated" not in text
@@ -144,7 +149,7 @@ def test_the_first_period_under_the_lamp_compared_at_both_resolutions():
          "last": {"time": 7.0},                                   # 0.5 CPU s a factorisation
          "snap_period_cost": {"from": 2.8, "to": 6.7, "steps": 900, "factorizations": 7200, "rejected": 300},
          "first_period_cost": {"from": 2.8, "to": 6.7, "steps": 900, "factorizations": 7200, "rejected": 300}}
-    text = R.strip_block({"strip_time": r600, "strip_period_3000": q}, None, {})
+    text = both({"strip_time": r600, "strip_period_3000": q})
     assert "| time steps | 300 | 900 | 3 |" in text
     assert "| factorisations | 1800 | 7200 | 4 |" in text
     # 1800 x 0.1 s = 0.05 h against 7200 x 0.5 s = 1 h
@@ -159,7 +164,11 @@ def test_an_update_measures_only_the_named_scene_and_keeps_the_rest_and_the_pict
     img.mkdir()
     (img / "oscillation_strip.png").write_bytes(b"png")
     page = tmp_path / "oscillation.md"
-    page.write_text("# page\n\n<!-- oscillation:strip:begin (generated) -->\n\nTHE OLD BLOCK\n\n<!-- oscillation:strip:end -->\n"
+    page.write_text("# page\n\n<!-- oscillation:strip:begin (generated) -->\n\n| I | status |\n|---|---|\n"
+                    "| 8 | complete |\n\n| the run at 3000 vertices | value |\n|---|---|\n| status | running |\n\n"
+                    "![raised centroid against time](img/oscillation_strip.png)\n\n<!-- oscillation:strip:end -->\n"
+                    "\n<!-- oscillation:strip_3000:begin (generated) -->\n\nTHE OLD BLOCK\n\n"
+                    "<!-- oscillation:strip_3000:end -->\n"
                     "\nhand prose\n\n<!-- oscillation:provenance:begin (generated) -->\n\n| picture | command |\n"
                     "|---|---|\n| `img/oscillation_cantilever.png` | `photoshell render results/oscillation/cantilever"
                     " --field lit -o docs/report/img/oscillation_cantilever.png` |\n\n<!-- oscillation:provenance:end -->\n")
@@ -189,7 +198,10 @@ def test_an_update_measures_only_the_named_scene_and_keeps_the_rest_and_the_pict
     text = page.read_text()
     assert "| 3000 | 2.8 | 6.7 | 60 | 1300 | 9 |" in text and "THE OLD BLOCK" not in text
     assert "hand prose" in text
-    assert "![raised centroid against time](img/oscillation_strip.png)" in text            # the plot on disk
+    # the time runs' folders are gone: their block keeps its tables and pictures, less the 3000 one's
+    strip = R.block_text(page, "oscillation:strip")
+    assert "| 8 | complete |" in strip and "![raised centroid against time](img/oscillation_strip.png)" in strip
+    assert "| status | running |" not in text and "| status | interrupted |" in text
     assert "| strip_period_3000 | d1 | `photoshell run strip_period_3000.toml` |" in text
     assert "| cantilever | d0 |" in text
     assert "`img/oscillation_cantilever.png`" in text                                     # its picture's row kept
@@ -197,6 +209,13 @@ def test_an_update_measures_only_the_named_scene_and_keeps_the_rest_and_the_pict
     with pytest.raises(SystemExit, match="no run in"):
         monkeypatch.setattr(R, "measure", lambda scenes, folder: {"strip_period_3000": {"status": "not run"}})
         R.update(["strip_period_3000"], scenes, lambda n: tmp_path / n, lambda n: n)
+
+
+def test_a_block_without_the_tables_of_the_runs_measured_again():
+    block = ("| I | status |\n|---|---|\n| 8 | complete |\n\n| the same stretch | from t |\n|---|---|\n| 3000 | 1 |\n\n"
+             "![a plot](img/x.png)\n\n| vertices | period from t | to t |\n|---|---|---|\n| 600 | 10 | 14 |")
+    kept = R.without_tables(block, R.TABLES_3000)
+    assert kept == "| I | status |\n|---|---|\n| 8 | complete |\n\n![a plot](img/x.png)"
 
 
 def test_an_update_of_a_scene_the_study_has_not_is_refused(capsys):
