@@ -21,6 +21,8 @@ digest is reused (``--rerun`` runs again). ``--report`` only draws and writes
 ``oscillation:*`` markers and docs/report/img/oscillation_*.png. ``--update SCENE ...`` measures
 only those scenes' folders again and keeps every other scene's results as the file has them (its
 folder need not exist), rewriting the blocks that show them with the pictures already drawn.
+A run of some scenes (``--only``) on a machine that lacks the others' folders ends in that
+update, not in the full report (which would write the absent scenes as not run).
 
     python -m studies.oscillation                 # run what is missing, then report
     python -m studies.oscillation --only strip_time swivel_hopf
@@ -153,6 +155,9 @@ def main(argv=None) -> int:
             ap.error(f"--update: no scene {', '.join(unknown)} (scenes: {', '.join(SCENES)})")
         R.update(args.update, SCENES, folder, command, sweep_commands("swivel_grid"), NICE)
         return 0
+    from studies import oscillation_report as R
+
+    names = list(SCENES)
     if not args.report:
         names = [s for s in SCENES if not args.only or any(s.startswith(o) for o in args.only)]
         for s in names:
@@ -160,10 +165,21 @@ def main(argv=None) -> int:
         for s in SWEEPS:
             if not args.only or any(s.startswith(o) for o in args.only):
                 run_sweep(s, args.rerun)
-    from studies import oscillation_report as R
-
+        missing = absent(SCENES)
+        if missing and R.RESULTS.exists():
+            # the other scenes' folders are not here (another machine ran them): measure only
+            # what ran, and keep the rest as the results file has them
+            print(f"  no run folder for {', '.join(missing)}: updating {', '.join(names)} only", flush=True)
+            R.update([n for n in names if n not in missing], SCENES, folder, command, sweep_commands("swivel_grid"),
+                     NICE)
+            return 0
     R.report(SCENES, folder, command, sweep_commands("swivel_grid"), NICE)
     return 0
+
+
+def absent(scenes) -> list[str]:
+    """The scenes without a run folder holding a summary here."""
+    return [s for s in scenes if C.read_summary(folder(s)) is None]
 
 
 if __name__ == "__main__":

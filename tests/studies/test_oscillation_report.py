@@ -225,3 +225,17 @@ def test_an_update_of_a_scene_the_study_has_not_is_refused(capsys):
         O.main(["--update", "strip_period_9000"])
     assert e.value.code == 2
     assert "no scene strip_period_9000" in capsys.readouterr().err
+
+
+def test_the_scenes_without_a_folder_here(tmp_path, monkeypatch):
+    """What decides between the full report and an update after ``--only`` runs: the scenes
+    whose folders hold no summary."""
+    import json
+
+    from studies import oscillation as O
+
+    monkeypatch.setattr(O, "RUNS", tmp_path)
+    (tmp_path / "cantilever").mkdir()
+    (tmp_path / "cantilever" / "summary.json").write_text(json.dumps({"status": "complete", "steps": []}))
+    (tmp_path / "sunflower").mkdir()                          # a folder without a summary: absent
+    assert O.absent(["cantilever", "sunflower", "strip_time"]) == ["sunflower", "strip_time"]
