@@ -97,10 +97,6 @@ def run(name: str, rerun: bool) -> None:
 
 
 # --------------------------------------------------------------------------- measure
-def face_areas(X: np.ndarray, T: np.ndarray) -> np.ndarray:
-    return 0.5 * np.linalg.norm(np.cross(X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]), axis=1)
-
-
 def angle_error(deg: np.ndarray, truth: float) -> np.ndarray:
     """Each face's director angle less ``truth``, in (-90, 90] degrees (a director and its
     reverse are one)."""
@@ -149,6 +145,38 @@ def mean_curvature_average(reference: np.ndarray, positions: np.ndarray, triangl
     return float(np.einsum("ij,ij->i", grad[f], n).sum() / np.abs(area2).sum())
 
 
+def designed(variable: dict) -> str:
+    """A design.json variable in words: its kind and basis."""
+    kind = variable["kind"].replace("_", " ")
+    return f"{kind} per face" if variable["basis"] == "face" else f"{kind} on a polynomial of degree {variable['degree']}"
+
+
+def final_intensity(name: str, final_load) -> float | None:
+    """The intensity of scene ``name``'s light at the design's final load, from its design file
+    and overrides (the one place that says it); None when the file does not load here."""
+    from photoshell_cli.design.spec import load_design
+    from photoshell_cli.errors import CaseError
+    from photoshell_cli.shell.light import Schedule
+
+    path, sets = SCENES[name]
+    try:
+        keyframes = load_design(ROOT / path, sets).case.data["light"]["keyframes"]
+    except CaseError:
+        return None
+    return None if final_load is None else Schedule.from_keyframes(keyframes).at(final_load)[0]
+
+
+def target_quadric(target: dict) -> dict:
+    """The quadric of an analytic target surface as :func:`quadratic_fit` gives a shape's (its
+    residual 0): a saddle ``z = a (x'^2 - y'^2)`` has curvatures ``2a`` and ``-2a``, a
+    paraboloid its ``k1`` and ``k2``, both along ``angle``."""
+    if target["surface"] == "saddle":
+        k1, k2 = 2.0 * target["a"], -2.0 * target["a"]
+    else:
+        k1, k2 = target["k1"], target["k2"]
+    return {"k1": k1, "k2": k2, "mean": 0.5 * (k1 + k2), "angle": target.get("angle", 0.0), "residual": 0.0}
+
+
 def measure(name: str) -> dict:
     """A design's record in numbers: per iteration its objective, and (scene 1) the rms angle
     error (area-weighted) and the shape's rms distance to the target; its totals; the best
@@ -167,9 +195,12 @@ def measure(name: str) -> dict:
            "later_iteration": {k: float(np.mean([it["cost"][k] for it in its[1:]])) if len(its) > 1 else None
                                for k in ("newton_iterations", "factorizations", "adjoint_solves", "wall_time")},
            "first_iteration": its[0]["cost"], "bifurcations": rec.get("bifurcations", []),
-           "source_digest": (rec.get("environment") or {}).get("source_digest")}
+           "source_digest": (rec.get("environment") or {}).get("source_digest"),
+           "designed": ", ".join(designed(v) for v in rec.get("variables") or []),
+           "target": next((t["target"] for t in d.terms if t["kind"] == "shape"), None),
+           "intensity": final_intensity(name, rec.get("final_load"))}
     best = d.iterate()
-    area = face_areas(best.reference, best.triangles)
+    area = C.triangle_areas(best.reference, best.triangles)
     out["fit"] = quadratic_fit(best.reference, best.points)
     first = d.iterate(0)
     out["first_fit"] = quadratic_fit(first.reference, first.points)
@@ -187,8 +218,9 @@ def measure(name: str) -> dict:
             worst.append(float(np.max(np.abs(e))))
         out["angle_rms"], out["angle_max"] = rms, worst
         # the shape term is w/2 sum_v A_v |x_v - x*_v|^2: its rms distance over the sheet
-        label = next(k for k in d.parts() if k.startswith("shape"))
-        out["distance_rms"] = [math.sqrt(2.0 * v / (shape["weight"] * area.sum())) for v in d.parts()[label]]
+        parts = d.parts()
+        label = next(k for k in parts if k.startswith("shape"))
+        out["distance_rms"] = [math.sqrt(2.0 * v / (shape["weight"] * area.sum())) for v in parts[label]]
     if "light_weight" in best.fields:
         w = np.asarray(best.fields["light_weight"], float)
         out["mask"] = {"min": float(w.min()), "max": float(w.max()), "mean": float(np.sum(area * w) / area.sum()),
@@ -229,28 +261,15 @@ def draw_objectives(res: dict) -> Path | None:
 
 def render(res: dict) -> dict:
     """``photoshell render`` of each design folder (its best iteration): {name: (path, command)}."""
-    out = {}
-    for name, r in res.items():
-        if r.get("status") in (None, "not run"):
-            continue
-        path = IMG / f"design_{name}.png"
-        args = ["render", folder(name), "--dpi", "80", "-o", path]
-        wall, p = C.photoshell(args)
-        if p.returncode == 0:
-            out[name] = (path, C.shown(["photoshell", *[C.rel(a) if isinstance(a, Path) else a for a in args]]))
-        else:
-            print(f"  render {name}: exit {p.returncode}: {(p.stderr.strip().splitlines() or ['?'])[-1]}")
-    return out
+    return C.render_pictures([(name, ["render", folder(name), "--dpi", "80"], IMG / f"design_{name}.png")
+                              for name, r in res.items() if r.get("status") not in (None, "not run")])
 
 
 # --------------------------------------------------------------------------- write
 table = C.markdown_table
 
 
-def g(x, digits=4) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "-"
-    return f"{x:.{digits}g}"
+g = C.g
 
 
 def met(r: dict) -> str:
@@ -261,10 +280,6 @@ def met(r: dict) -> str:
     return f"{'yes' if fall >= FALL else 'no'} ({g(fall, 3)} within {min(len(y) - 1, ITERATIONS)})"
 
 
-WHAT = {"recover_director": "director angle per face", "saddle": "director angle per face",
-        "elliptic_bowl": "light weight per face"}
-
-
 def scenes_block(res: dict) -> str:
     rows = []
     for name, r in res.items():
@@ -272,7 +287,7 @@ def scenes_block(res: dict) -> str:
             rows.append((name, "not run", *[""] * 9))
             continue
         later = r["later_iteration"]
-        rows.append((name, f"{WHAT.get(name, '?')} ({r['unknowns']})", r["mesh"]["vertices"], r["iterations"] - 1,
+        rows.append((name, f"{r['designed']} ({r['unknowns']})", r["mesh"]["vertices"], r["iterations"] - 1,
                      g(r["objective"][0]), g(min(r["objective"])), met(r), r["factorizations"], r["adjoint_solves"],
                      g(r["wall_time"], 3),
                      f"{g(later['newton_iterations'], 2)} / {g(later['factorizations'], 2)} / {g(later['wall_time'], 2)}"))
@@ -282,16 +297,12 @@ def scenes_block(res: dict) -> str:
                             "a later iteration: Newton iterations / factorisations / wall (s)"), rows))
 
 
-def sampled(n: int, every: int = 5) -> list[int]:
-    return sorted(set(range(0, n, every)) | {n - 1})
-
-
 def recover_block(res: dict) -> str:
     r = res.get("recover_director") or {}
     if not r.get("angle_rms"):
         return "\n".join(table(("scene 1", "status"), [("recover_director", "not run")]))
     rows = [(k, g(r["objective"][k]), g(r["distance_rms"][k], 3), g(r["angle_rms"][k], 3), g(r["angle_max"][k], 3))
-            for k in sampled(len(r["objective"]))]
+            for k in C.sampled(len(r["objective"]), 5)]
     best = r["best"]
     L = table(("iteration", "objective", "shape: rms distance", "director: rms error (deg)", "largest (deg)"), rows)
     L += ["", *table(("the best iteration", "value"), [
@@ -310,12 +321,12 @@ def fit_rows(fit: dict, label: str) -> tuple:
 FIT_HEAD = ("shape", "k1", "k2", "mean curvature", "k1 along (deg from x)", "aspect sqrt(k1/k2)", "rms off the quadric")
 
 
-def saddle_block(res: dict, intensity: float = 0.1, a: float = 0.025) -> str:
+def saddle_block(res: dict) -> str:
     r = res.get("saddle") or {}
     if not r.get("fit"):
         return "\n".join(table(("scene 2", "status"), [("saddle", "not run")]))
-    target = {"k1": 2 * a, "k2": -2 * a, "mean": 0.0, "angle": 0.0, "residual": 0.0}
-    L = table(FIT_HEAD, [fit_rows(target, f"target z = {a:g} (x^2 - y^2)"),
+    intensity = r["intensity"]
+    L = table(FIT_HEAD, [fit_rows(target_quadric(r["target"]), f"target z = {r['target']['a']:g} (x^2 - y^2)"),
                          fit_rows(r["first_fit"], "the start (iteration 0)"),
                          fit_rows(r["fit"], f"designed (iteration {r['best']})")])
     m = r["mean_curvature"]
@@ -326,12 +337,11 @@ def saddle_block(res: dict, intensity: float = 0.1, a: float = 0.025) -> str:
     return "\n".join(L)
 
 
-def bowl_block(res: dict, k1=0.0125, k2=0.008, angle=30.0) -> str:
+def bowl_block(res: dict) -> str:
     r = res.get("elliptic_bowl") or {}
     if not r.get("fit"):
         return "\n".join(table(("scene 3", "status"), [("elliptic_bowl", "not run")]))
-    L = table(FIT_HEAD, [fit_rows({"k1": k1, "k2": k2, "mean": (k1 + k2) / 2, "angle": angle, "residual": 0.0},
-                                  "target"),
+    L = table(FIT_HEAD, [fit_rows(target_quadric(r["target"]), "target"),
                          fit_rows(r["fit"], f"designed (iteration {r['best']})")])
     m = r.get("mask") or {}
     L += ["", *table(("the designed mask", "value"), [

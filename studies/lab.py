@@ -12,6 +12,7 @@ framework: ``benchmarks/`` imports it, and it imports nothing of ``benchmarks/``
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import shlex
@@ -311,6 +312,39 @@ def splice(page: Path, name: str, text: str, source: str | None = None) -> None:
     tmp = page.with_name(f".{page.name}.tmp")
     tmp.write_text(new)
     tmp.replace(page)
+
+
+def g(x, digits=4) -> str:
+    """A number for a table: ``digits`` significant digits, ``-`` for None or a non-finite one."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{digits}g}"
+
+
+def sampled(n: int, every: int) -> list[int]:
+    """Indices ``0, every, 2 every, ...`` of ``n`` points, and the last once."""
+    step = max(1, every)
+    return [*range(0, n, step), *([n - 1] if n and (n - 1) % step else [])]
+
+
+def triangle_areas(X, T):
+    """The areas (F,) of the triangles ``T`` (F, 3) over the vertices ``X`` (n, 3)."""
+    import numpy as np
+
+    return 0.5 * np.linalg.norm(np.cross(X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]), axis=1)
+
+
+def render_pictures(jobs) -> dict:
+    """``photoshell ARGS -o PATH`` for each ``(name, ARGS, PATH)`` of ``jobs``: ``{name: (PATH,
+    the command as the docs show it)}``; a picture that fails is said on a line and left out."""
+    out = {}
+    for name, args, path in jobs:
+        _, p = photoshell([*args, "-o", path])
+        if p.returncode == 0:
+            out[name] = (path, shown(["photoshell", *args, "-o", path]))
+        else:
+            print(f"  {name}: exit {p.returncode}: {(p.stderr.strip().splitlines() or ['?'])[-1]}", flush=True)
+    return out
 
 
 def markdown_table(head, rows) -> list[str]:

@@ -37,10 +37,7 @@ def _run(path: Path):
         return None
 
 
-def g(x, digits=4) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "-"
-    return f"{x:.{digits}g}"
+g = C.g
 
 
 def records(summary: dict, kind: str) -> list[dict]:
@@ -182,8 +179,7 @@ def width_study(folder) -> dict | None:
         return None
     w = lit[-1]
     X, T = run.positions(w), run.triangles
-    h = float(np.median(np.sqrt(2.0 * 0.5 * np.linalg.norm(np.cross(X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]),
-                                                           axis=1))))
+    h = float(np.median(np.sqrt(2.0 * C.triangle_areas(X, T))))
     m = light_direction(w.entry["psi"], w.entry["theta"])
     rows = []
     for k in WIDTHS:
@@ -395,7 +391,6 @@ def render(res: dict, folder) -> dict:
     """``photoshell render`` pictures: the strip coloured by its visibility at two moments of
     its last cycle (or its last step), and a short movie; the cantilever and the sunflower at
     their last step. Returns {name: (path, command)}."""
-    out = {}
     jobs = []
     r = res.get("strip_time", {})
     if r.get("series"):
@@ -413,14 +408,7 @@ def render(res: dict, folder) -> dict:
     for name in ("cantilever", "sunflower"):
         if res.get(name, {}).get("series"):
             jobs.append((name, ["render", folder(name), "--field", "lit"], IMG / f"oscillation_{name}.png"))
-    for name, args, path in jobs:
-        wall, p = C.photoshell([*args, "-o", path])
-        if p.returncode == 0:
-            out[name] = (path, C.shown(["photoshell", *[C.rel(a) if isinstance(a, Path) else a for a in args],
-                                        "-o", C.rel(path)]))
-        else:
-            print(f"  render {name}: exit {p.returncode}: {(p.stderr.strip().splitlines() or ['?'])[-1]}")
-    return out
+    return C.render_pictures(jobs)
 
 
 # --------------------------------------------------------------------------- write
@@ -701,10 +689,7 @@ def curve_at(psi: float, parameter, intensity) -> float | None:
     return float(np.interp(psi, p[order], i[order]))
 
 
-def sampled(n: int, every: int) -> list[int]:
-    """Indices ``0, every, 2 every, ...`` of ``n`` points, and the last once."""
-    step = max(1, every)
-    return [*range(0, n, step), *([n - 1] if n and (n - 1) % step else [])]
+sampled = C.sampled
 
 
 def strip_boundary_block(res, command, made) -> str:
@@ -817,10 +802,8 @@ def pictures_on_page(page: Path | None = None) -> dict:
     whose files exist and ``"render"``: ``{name: (path, command)}`` from the picture rows of the
     provenance block (what :func:`update` keeps, drawing nothing)."""
     made = {k: IMG / f for k, f in PLOTS.items() if (IMG / f).exists()}
-    page = PAGE if page is None else page
-    text = page.read_text() if page.exists() else ""
-    i = text.find("<!-- oscillation:provenance:begin")
-    rows = [PICTURE_ROW.match(line) for line in text[max(i, 0):].splitlines()] if i >= 0 else []
+    block = block_text(PAGE if page is None else page, "oscillation:provenance") or ""
+    rows = [PICTURE_ROW.match(line) for line in block.splitlines()]
     made["render"] = {}
     for m in filter(None, rows):
         name = m.group(1).removeprefix("oscillation_").rsplit(".", 1)[0]

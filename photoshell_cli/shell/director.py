@@ -106,6 +106,18 @@ def read_director_file(path: Path) -> np.ndarray:
     return np.asarray(data, dtype=float)
 
 
+def read_face_file(path: Path, fail) -> np.ndarray:
+    """The array of a per-face file ``path`` (:func:`read_director_file`; one column read as
+    ``(F,)``); ``fail(reason)`` makes the error raised when it is missing or unreadable."""
+    if not path.is_file():
+        raise fail(f"no such file {str(path)!r}")
+    try:
+        data = read_director_file(path)
+    except ValueError as exc:
+        raise fail(str(exc)) from None
+    return data[:, 0] if data.ndim == 2 and data.shape[1] == 1 else data
+
+
 def file_director(vertices: np.ndarray, triangles: np.ndarray, spec: dict, source: str) -> np.ndarray:
     """(F, 3) unit directors read from ``director.file`` (one row per triangle, in mesh order)."""
     if not spec.get("file"):
@@ -113,14 +125,7 @@ def file_director(vertices: np.ndarray, triangles: np.ndarray, spec: dict, sourc
                         file=source, key="director.file")
     path = Path(spec["file"])  # absolute in a loaded case (case/load.py resolves it)
     F = len(triangles)
-    if not path.is_file():
-        raise _file_error(f"no such file {str(path)!r}", spec, source)
-    try:
-        data = read_director_file(path)
-    except ValueError as exc:
-        raise _file_error(str(exc), spec, source) from None
-    if data.ndim == 2 and data.shape[1] == 1:
-        data = data[:, 0]
+    data = read_face_file(path, lambda reason: _file_error(reason, spec, source))
     if data.ndim not in (1, 2) or (data.ndim == 2 and data.shape[1] not in (2, 3)):
         raise _file_error(f"must hold (F,) angles or (F, 2) or (F, 3) vectors, F = {F} triangles; "
                           f"it holds an array of shape {data.shape}", spec, source)

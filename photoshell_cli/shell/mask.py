@@ -2,7 +2,7 @@
 triangle, each face lit by ``I w_f`` (:attr:`~.light.Schedule.weight`).
 
 The file is a ``.npy`` or ``.csv`` of ``(F,)`` numbers in mesh order (the reader is the
-director file's, :func:`~.director.read_director_file`). The loader has made the path absolute
+director file's, :func:`~.director.read_face_file`). The loader has made the path absolute
 and checked that it can be read; the checks that need the mesh (one finite weight in [0, 1]
 per triangle) are made here, each a :class:`~..errors.CaseError` naming ``light.mask``.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import CaseError
-from .director import read_director_file
+from .director import read_face_file
 
 KEY = "light.mask"
 
@@ -25,15 +25,7 @@ def _error(message: str, file: str, source: str) -> CaseError:
 
 def read_mask(file: str, n_faces: int, source: str) -> np.ndarray:
     """The (F,) weights of the mask ``file`` for a mesh of ``n_faces`` triangles."""
-    path = Path(file)
-    if not path.is_file():
-        raise _error(f"no such file {str(path)!r}", file, source)
-    try:
-        data = read_director_file(path)
-    except ValueError as exc:
-        raise _error(str(exc), file, source) from None
-    if data.ndim == 2 and data.shape[1] == 1:
-        data = data[:, 0]
+    data = read_face_file(Path(file), lambda reason: _error(reason, file, source))
     if data.ndim != 1:
         raise _error(f"must hold (F,) weights, one per triangle (F = {n_faces}); it holds an array of "
                      f"shape {data.shape}", file, source)

@@ -132,10 +132,10 @@ def forward(problem, u0, times, objective, newton, factor: Factor, *, checkpoint
                                             "factorizations": factor.count - count0})
 
 
-def _rerun(problem, tape: Tape, start: int, end: int, newton, factor) -> list:
+def _rerun(problem, tape: Tape, start: int, end: int, newton, factor) -> tuple[list, int]:
     """The states ``(u_k, h_k, y_k)`` for ``k = start ... end`` from the checkpoint at
-    ``start``."""
-    out = [tape.checkpoints[start]]
+    ``start``, and how many of them were solved again (those the tape does not keep)."""
+    out, solved = [tape.checkpoints[start]], 0
     for k in range(start + 1, end + 1):
         if k in tape.checkpoints:
             out.append(tape.checkpoints[k])
@@ -144,7 +144,8 @@ def _rerun(problem, tape: Tape, start: int, end: int, newton, factor) -> list:
         else:
             u, h, _ = out[-1]
             out.append(_step(problem, h, u, tape.times[k - 1], tape.times[k], factor, newton)[0])
-    return out
+            solved += 1
+    return out, solved
 
 
 def _t(matrix, vector):
@@ -160,8 +161,8 @@ def gradient(problem, tape: Tape, objective, newton, factor: Factor, parameters:
     marks = sorted(set(tape.checkpoints) | {tape.steps})
     rerun = solves = factorizations = held = 0
     for start, end in reversed(list(zip(marks[:-1], marks[1:]))):
-        states = _rerun(problem, tape, start, end, newton, factor)
-        rerun += sum(1 for k in range(start + 1, end + 1) if k not in tape.checkpoints and k != tape.steps)
+        states, solved = _rerun(problem, tape, start, end, newton, factor)
+        rerun += solved
         held = max(held, len(tape.checkpoints) + len(states))
         for k in range(end, start, -1):
             (u0, h0, _), (u1, _, y1) = states[k - start - 1], states[k - start]

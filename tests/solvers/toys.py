@@ -811,7 +811,31 @@ class CuspFold(Steady):
         return np.array([1.0, 0.0])
 
 
-class HopfStage(Toy):
+class _RelaxationStep(Toy):
+    """What the backward-Euler step toys share: ``(A, B) = (1, h) / (1 + h)`` of ``c = A known +
+    B s`` (``tau = 1``; ``h`` the step from ``t0`` to the load parameter ``t``, or a stage's fixed
+    ``weight``), the residual's half square as the energy, the residual as the gradient."""
+
+    potential = False
+    weight = None
+
+    def coefficients(self, t):
+        h = (t - self.t0) if self.weight is None else self.weight
+        h = max(float(h), 0.0)
+        return 1.0 / (1.0 + h), h / (1.0 + h)
+
+    def energy(self, u, t):
+        return 0.5 * float(np.sum(self.residual(u, t) ** 2))
+
+    def gradient(self, u, t):
+        return self.residual(u, t)
+
+    @property
+    def state(self):
+        return self.known
+
+
+class HopfStage(_RelaxationStep):
     """A time step (or an implicit stage) of :class:`HopfKinetic`: the zero ``u`` of the
     force ``F(u) = dE/du (u; c)`` at the differential state ``c = A known + B s(u)`` held,
     ``(A, B) = (1, h) / (1 + h)`` (``tau = 1``): ``c = known + w (s(u) - c)``, backward
@@ -820,17 +844,10 @@ class HopfStage(Toy):
     stage (``weight``) it is fixed. It speaks the TR-BDF2 protocol and the linearisation
     ``sensitivity`` (solvers/kinetic.py)."""
 
-    potential = False
-
     def __init__(self, kinetic, known, t0=0.0, weight=None):
         self.kinetic, self.known, self.t0, self.weight = kinetic, np.asarray(known, float), float(t0), weight
         self.n = kinetic.n
         super().__init__()
-
-    def coefficients(self, t):
-        h = (t - self.t0) if self.weight is None else self.weight
-        h = max(float(h), 0.0)
-        return 1.0 / (1.0 + h), h / (1.0 + h)
 
     def c(self, u, t):
         A, B = self.coefficients(t)
@@ -838,12 +855,6 @@ class HopfStage(Toy):
 
     def residual(self, u, t):
         return self.kinetic.force(u, self.c(u, t))
-
-    def energy(self, u, t):
-        return 0.5 * float(np.sum(self.residual(u, t) ** 2))
-
-    def gradient(self, u, t):
-        return self.residual(u, t)
 
     def hessian(self, u, t):
         _, B = self.coefficients(t)
@@ -859,10 +870,6 @@ class HopfStage(Toy):
         return _HopfHeld(self.kinetic, self.c(u, t))
 
     # the TR-BDF2 protocol and the linearisation (solvers/kinetic.py)
-    @property
-    def state(self):
-        return self.known
-
     def rate(self, y, u, t):
         return self.kinetic.s(u[:-1]) - y
 
@@ -932,23 +939,13 @@ class Charging:
         return np.array(out)
 
 
-class ChargingStep(Toy):
+class ChargingStep(_RelaxationStep):
     """A backward-Euler step of :class:`Charging` from ``known`` at ``t0``, to its load
     parameter ``t``: the zero of ``F(w) = w - c(w)``, ``c = A known + B p (1 + w)``."""
-
-    potential = False
 
     def __init__(self, kinetic, known, t0):
         self.kinetic, self.known, self.t0, self.n = kinetic, np.asarray(known, float), float(t0), 1
         super().__init__()
-
-    def coefficients(self, t):
-        h = max(float(t - self.t0), 0.0)
-        return 1.0 / (1.0 + h), h / (1.0 + h)
-
-    @property
-    def state(self):
-        return self.known
 
     def value(self, u, t):
         A, B = self.coefficients(t)
@@ -956,12 +953,6 @@ class ChargingStep(Toy):
 
     def residual(self, u, t):
         return u - self.value(u, t)
-
-    def energy(self, u, t):
-        return 0.5 * float(np.sum(self.residual(u, t) ** 2))
-
-    def gradient(self, u, t):
-        return self.residual(u, t)
 
     def hessian(self, u, t):
         _, B = self.coefficients(t)

@@ -38,6 +38,7 @@ def test_the_fitted_quadric_of_a_quadric_is_exact():
 def fabricated(objective, **more):
     n = len(objective)
     return {"status": "complete", "iterations": n, "unknowns": 5858, "mesh": {"vertices": 3000},
+            "designed": "director angle per face",
             "objective": objective, "best": int(np.argmin(objective)), "factorizations": 300, "adjoint_solves": 60,
             "wall_time": 120.0, "later_iteration": {"newton_iterations": 2.0, "factorizations": 3.0,
                                                     "wall_time": 1.5}} | more
@@ -54,7 +55,9 @@ def test_the_tables_say_what_was_measured_and_what_was_not_run():
     res = {"recover_director": fabricated([0.02, 1e-3, 1e-9], angle_rms=[25.0, 3.0, 0.03],
                                           angle_max=[25.0, 9.0, 0.1], distance_rms=[0.02, 4e-3, 4e-6]),
            "saddle": {"status": "not run"},
-           "elliptic_bowl": fabricated([4e-3, 2e-5], fit={"k1": 0.0124, "k2": 0.0081, "mean": 0.01025,
+           "elliptic_bowl": fabricated([4e-3, 2e-5], target={"surface": "paraboloid", "k1": 0.0125, "k2": 0.008,
+                                                              "angle": 30.0},
+                                       fit={"k1": 0.0124, "k2": 0.0081, "mean": 0.01025,
                                                            "angle": 29.5, "residual": 1e-5},
                                        mask={"min": 0.0, "max": 1.0, "mean": 0.51, "at_bounds": 0.12})}
     text = D.scenes_block(res)
