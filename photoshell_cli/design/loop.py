@@ -82,7 +82,59 @@ def negative_count(spectrum, potential: bool) -> int | None:
     return None if rates is None else rates.mechanical_negative
 
 
-class DesignLoop:
+class Evaluations:
+    """What every design loop shares: its evaluations, cached per ``c``, the accepted iterates
+    (each one's cost the sum of the evaluations since the last), and the stop asked for. A loop
+    gives :meth:`_evaluate` (one new evaluation, its index ``len(self.evaluations)``)."""
+
+    #: the costs an accepted iterate sums over its evaluations
+    SUMMED = ("newton_iterations", "factorizations", "adjoint_solves", "wall_time")
+
+    def _start(self, spec, log, should_stop):
+        self.spec, self.log = spec, log or (lambda line: None)
+        self.should_stop = should_stop
+        self.evaluations: list[Evaluation] = []
+        self._by_c: dict[bytes, Evaluation] = {}
+        self.accepted: list[Evaluation] = []
+        self.bifurcations: list[dict] = []
+        self._pending: list[Evaluation] = []   # evaluated since the last accepted iterate
+
+    def evaluate(self, c) -> Evaluation:
+        """The objective and its gradient at ``c`` (cached per ``c``)."""
+        c = np.array(c, dtype=float)
+        key = c.tobytes()
+        if key in self._by_c:
+            return self._by_c[key]
+        why = None if self.should_stop is None else self.should_stop()
+        if why:
+            raise _Stop(f"stopped by {why if isinstance(why, str) else 'the caller'} at evaluation "
+                        f"{len(self.evaluations)}", interrupted=True)
+        ev = self._evaluate(c)
+        self.evaluations.append(ev)
+        self._by_c[key] = ev
+        self._pending.append(ev)
+        self._check(ev)
+        return ev
+
+    def _check(self, ev: Evaluation) -> None:
+        """What a loop watches between its iterates (nothing here)."""
+
+    def accept(self, c) -> Evaluation:
+        """Record ``c`` (evaluated) as the next iterate; returns its evaluation."""
+        ev = self.evaluate(c)
+        self.accepted.append(ev)
+        pending, self._pending = self._pending, []
+        ev.cost = ev.cost | {"evaluations": len(pending),
+                             **{k: type(ev.cost[k])(sum(p.cost[k] for p in pending) if pending else ev.cost[k])
+                                for k in self.SUMMED}}
+        return ev
+
+    @property
+    def best(self) -> Evaluation | None:
+        return min(self.accepted, key=lambda e: e.value) if self.accepted else None
+
+
+class DesignLoop(Evaluations):
     """A design's model, fields, objective and solvers, and its evaluations (module doc).
     ``log(line)`` gets the progress lines; ``should_stop()`` (asked at each evaluation), when it
     returns a reason (a signal's name) or True, ends the design as a signal does."""
@@ -95,8 +147,7 @@ class DesignLoop:
         from ..shell.design import ShellDesign
         from .fields import Fields
 
-        self.spec, self.log = spec, log or (lambda line: None)
-        self.should_stop = should_stop
+        self._start(spec, log, should_stop)
         given = spec.case
         case = self.case = Case(model_data(given.data), given.source)
         vertices, triangles = build_mesh(case)
@@ -117,11 +168,7 @@ class DesignLoop:
         start = self.design.problem(self.fields.values(self.c0))
         self.follower, _ = static_follower(case, model, start.inner, self.options)
         self.t_end = start.inner.schedule.end
-        self.evaluations: list[Evaluation] = []
-        self._by_c: dict[bytes, Evaluation] = {}
-        self.accepted: list[Evaluation] = []
-        self.bifurcations: list[dict] = []
-        self._pending: list[Evaluation] = []   # evaluated since the last accepted iterate
+        self.solver_name = self.follower.factor.solver.name
 
     # -- the factorisations' counts ---------------------------------------------------
     def _factorizations(self) -> int:
@@ -213,18 +260,9 @@ class DesignLoop:
         self.follower.accounts.absorb(r)
         return r
 
-    def evaluate(self, c) -> Evaluation:
-        """The objective and its gradient at ``c`` (cached per ``c``)."""
+    def _evaluate(self, c) -> Evaluation:
         from ..solvers.adjoint import adjoint_gradient
 
-        c = np.array(c, dtype=float)
-        key = c.tobytes()
-        if key in self._by_c:
-            return self._by_c[key]
-        why = None if self.should_stop is None else self.should_stop()
-        if why:
-            raise _Stop(f"stopped by {why if isinstance(why, str) else 'the caller'} at evaluation "
-                        f"{len(self.evaluations)}", interrupted=True)
         t0, count0 = time.perf_counter(), self._factorizations()
         designed = self.design.problem(self.fields.values(c))
         point, iterations = self._forward(c, designed)
@@ -236,17 +274,17 @@ class DesignLoop:
         gradient = self.fields.pull(out.gradient)
         model = self.model
         positions = model.vertices + model.displacement(point.u, designed.inner.boundary(self.t_end))
-        ev = Evaluation(len(self.evaluations), c, out.value, dict(objective.parts), gradient, point.u, point,
-                        negative_count(point.spectrum, self.potential), positions,
-                        {"newton_iterations": iterations, "factorizations": self._factorizations() - count0,
-                         "adjoint_solves": out.solves, "adjoint_factorizations": out.factorizations,
-                         "step_cuts": self._cuts,
-                         "wall_time": time.perf_counter() - t0})
-        self.evaluations.append(ev)
-        self._by_c[key] = ev
-        self._pending.append(ev)
+        return Evaluation(len(self.evaluations), c, out.value, dict(objective.parts), gradient, point.u, point,
+                          negative_count(point.spectrum, self.potential), positions,
+                          {"newton_iterations": iterations, "factorizations": self._factorizations() - count0,
+                           "adjoint_solves": out.solves, "adjoint_factorizations": out.factorizations,
+                           "step_cuts": self._cuts,
+                           "wall_time": time.perf_counter() - t0})
+
+    def _check(self, ev: Evaluation) -> None:
+        """A bifurcation crossed since the last accepted iterate (module doc)."""
         if not self.accepted:
-            return ev
+            return
         before = self.accepted[-1].negative
         if ev.negative is not None and before is not None and ev.negative != before:
             record = {"evaluation": ev.index, "after_iteration": len(self.accepted) - 1,
@@ -261,21 +299,22 @@ class DesignLoop:
             if self.spec.on_bifurcation == "stop":
                 raise _Stop(f"a bifurcation was crossed after iteration {record['after_iteration']} "
                             f"({before} -> {ev.negative} negative eigenvalues)")
-        return ev
 
-    def accept(self, c) -> Evaluation:
-        """Record ``c`` (evaluated) as the next iterate; returns its evaluation."""
-        ev = self.evaluate(c)
-        self.accepted.append(ev)
-        pending, self._pending = self._pending, []
-        ev.cost = ev.cost | {"evaluations": len(pending),
-                             **{k: type(ev.cost[k])(sum(p.cost[k] for p in pending) if pending else ev.cost[k])
-                                for k in ("newton_iterations", "factorizations", "adjoint_solves", "wall_time")}}
-        return ev
+    # -- what run_design writes -------------------------------------------------------
+    def describe(self) -> dict:
+        """design.json's entries of this loop: the coupling, the mesh, the final load, the variables."""
+        model = self.model
+        return {"coupling": "energy" if self.potential else "state",
+                "mesh": {"vertices": len(model.vertices), "faces": len(model.triangles)},
+                "final_load": self.t_end, "variables": _variables_record(self)}
 
-    @property
-    def best(self) -> Evaluation | None:
-        return min(self.accepted, key=lambda e: e.value) if self.accepted else None
+    def cell_fields(self, c) -> dict:
+        """The designed fields at ``c`` per face, for the iterates' series."""
+        return _cell_fields(self, c)
+
+    def designed_case(self, best: Evaluation):
+        """``(case, director or None, mask or None)`` of the best design (:func:`designed_case`)."""
+        return designed_case(self, best)
 
 
 def _variables_record(loop: DesignLoop) -> list[dict]:
@@ -292,6 +331,7 @@ def _variables_record(loop: DesignLoop) -> list[dict]:
 def _objective_record(spec) -> list[dict]:
     return [{"kind": t.kind, "label": t.label, "weight": t.weight}
             | ({"target": t.target} if t.kind == "shape" else {"name": t.name, "value": t.value})
+            | ({"window": None if t.window is None else list(t.window)} if t.kind == "tracking" else {})
             for t in spec.objective]
 
 
@@ -327,6 +367,16 @@ def designed_case(loop: DesignLoop, best: Evaluation) -> tuple[dict, np.ndarray 
     return data, director, mask
 
 
+def make_loop(spec: DesignSpec, *, log=None, should_stop=None):
+    """The loop of ``spec``: a kinetic design's (:class:`.kinetic.KineticDesignLoop`) when its
+    base case has ``[light.kinetics]``, a static one's (:class:`DesignLoop`) otherwise."""
+    if "kinetics" in spec.case.data["light"]:
+        from .kinetic import KineticDesignLoop
+
+        return KineticDesignLoop(spec, log=log, should_stop=should_stop)
+    return DesignLoop(spec, log=log, should_stop=should_stop)
+
+
 def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should_stop=None) -> dict:
     """Run the design ``spec`` into ``directory`` (module doc); returns design.json's record."""
     from scipy.optimize import minimize
@@ -349,15 +399,13 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
                     return flag["stop"]
                 return "the caller" if should_stop is not None and should_stop() else None
 
-            loop = DesignLoop(spec, log=log, should_stop=stop)
+            loop = make_loop(spec, log=log, should_stop=stop)
             model = loop.model
-            record |= {"coupling": "energy" if loop.potential else "state",
-                       "mesh": {"vertices": len(model.vertices), "faces": len(model.triangles)},
-                       "final_load": loop.t_end, "variables": _variables_record(loop),
+            record |= loop.describe() | {
                        "objective": _objective_record(spec), "smoothness": spec.smoothness,
                        "optimizer": {"method": spec.method, "max_iterations": spec.max_iterations,
                                      "tolerance": spec.tolerance, "on_bifurcation": spec.on_bifurcation},
-                       "coefficients": loop.fields.size, "environment": environment(loop.follower.factor.solver.name),
+                       "coefficients": loop.fields.size, "environment": environment(loop.solver_name),
                        "iterations": [], "bifurcations": loop.bifurcations}
             folder.write_targets(loop.objective.targets)
             series = folder.series(model.triangles)
@@ -379,11 +427,12 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
                          "cost": ev.cost, "wall_time": time.perf_counter() - t_start}
                 record["iterations"].append(entry)
                 series.write_step(float(k), ev.positions, {"displacement": ev.positions - model.vertices,
-                                                           "fixed": fixed}, _cell_fields(loop, c))
+                                                           "fixed": fixed}, loop.cell_fields(c))
                 write()
                 cost = ev.cost
-                log(f"iteration {k}: objective {ev.value:.6g}, |gradient| {entry['gradient_norm']:.3g}, "
-                    f"negative eigenvalues {ev.negative}; {cost['evaluations']} evaluation(s), "
+                stability = "" if ev.negative is None else f", negative eigenvalues {ev.negative}"
+                log(f"iteration {k}: objective {ev.value:.6g}, |gradient| {entry['gradient_norm']:.3g}"
+                    f"{stability}; {cost['evaluations']} evaluation(s), "
                     f"{cost['newton_iterations']} Newton iterations, {cost['factorizations']} factorisations, "
                     f"{cost['adjoint_solves']} adjoint solves, {cost['wall_time']:.2f} s")
                 why = stop()
@@ -411,7 +460,7 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
             record["stop_reason"] = reason
             best = loop.best
             if status == layout.COMPLETE and best is not None:
-                case, director, mask = designed_case(loop, best)
+                case, director, mask = loop.designed_case(best)
                 folder.write_designed_case(case, director, mask)
             record["status"] = status
             record["finished"] = now()

@@ -41,13 +41,20 @@ from ..errors import CaseError
 KINDS = {
     "director_angle": {"variable": "director", "unit": "deg", "bounds": None},
     "light_weight": {"variable": "weight", "unit": "", "bounds": (0.0, 1.0)},
+    "intensity": {"variable": "intensity", "unit": "intensity", "bounds": (0.0, math.inf)},
 }
+#: The kinds that are fields over the sheet (a basis, a static base case); the others are
+#: numbers of the light's schedule (a kinetic base case: :mod:`.kinetic`).
+FIELD_KINDS = ("director_angle", "light_weight")
 #: A key that must be given.
 REQUIRED = object()
 BASES = ("face", "polynomial")
-OBJECTIVE_KINDS = ("shape", "observable")
+OBJECTIVE_KINDS = ("shape", "observable", "tracking")
 #: The observables an objective may aim at: those with an exact gradient (shell/design.py).
 OBSERVABLES = ("rim_height", "mean_m_dot_n")
+#: What a tracking term integrates over a kinetic run's steps: the axis's misalignment with
+#: the lamp (no ``value``), or an observable's miss of its ``value``.
+TRACKED = ("axis", "mean_m_dot_n")
 #: The analytic target surfaces and their parameters (required ones marked).
 SURFACES = {
     "sphere": {"radius": REQUIRED},
@@ -61,8 +68,9 @@ ON_BIFURCATION = ("stop", "continue")
 #: The tables of a design file and each one's keys with its default (REQUIRED: must be given).
 DEFAULTS: dict[str, dict[str, Any]] = {
     "design": {"base": REQUIRED, "set": [], "directory": ""},
-    "variables": {"kind": REQUIRED, "basis": "face", "degree": None, "bounds": None, "initial": "base"},
-    "objective": {"kind": REQUIRED, "weight": 1.0, "target": None, "name": None, "value": None},
+    "variables": {"kind": REQUIRED, "basis": "face", "degree": None, "bounds": None, "initial": "base",
+                  "keyframes": None},
+    "objective": {"kind": REQUIRED, "weight": 1.0, "target": None, "name": None, "value": None, "window": None},
     "smoothness": {"weight": 0.0},
     "optimizer": {"method": "L-BFGS-B", "max_iterations": 50, "tolerance": 1e-8, "on_bifurcation": "stop"},
 }
@@ -73,9 +81,11 @@ MAX_DEGREE = 12
 
 @dataclass(frozen=True)
 class Variable:
-    """One designed field: ``kind`` (a :data:`KINDS` name), its ``basis`` (``degree`` for a
-    polynomial one), ``bounds`` in the model's units (radians for an angle; None: free) and
-    ``initial`` ("base", or a number in the model's units)."""
+    """One designed quantity: ``kind`` (a :data:`KINDS` name); for a field its ``basis``
+    (``degree`` for a polynomial one), for the schedule's intensities the ``keyframes``
+    designed (indices into the base case's, None: all); ``bounds`` in the model's units
+    (radians for an angle; None: free) and ``initial`` ("base", or a number in the model's
+    units)."""
 
     kind: str
     basis: str
@@ -83,16 +93,24 @@ class Variable:
     bounds: tuple[float, float] | None
     initial: Any
     key: str   #: ``variables[i]``, for messages
+    keyframes: tuple[int, ...] | None = None
 
     @property
     def variable(self) -> str:
         return KINDS[self.kind]["variable"]
 
+    @property
+    def field(self) -> bool:
+        """Is it a field over the sheet (not a number of the schedule)?"""
+        return self.kind in FIELD_KINDS
+
 
 @dataclass(frozen=True)
 class Term:
     """One objective term: ``kind`` "shape" (``target``: a dict with one of
-    :data:`TARGET_FORMS`, files absolute) or "observable" (``name``, ``value``); ``weight``."""
+    :data:`TARGET_FORMS`, files absolute), "observable" (``name``, ``value``) or "tracking"
+    (``name`` in :data:`TRACKED`, ``value`` for an observable, ``window`` (t0, t1) or None:
+    the whole schedule); ``weight``."""
 
     kind: str
     weight: float
@@ -100,12 +118,15 @@ class Term:
     name: str | None
     value: float | None
     key: str
+    window: tuple[float, float] | None = None
 
     @property
     def label(self) -> str:
         """The term's name among the objective's parts (design.json)."""
         if self.kind == "observable":
             return self.name
+        if self.kind == "tracking":
+            return f"tracking:{self.name}"
         form = next(iter(self.target))
         return f"shape:{self.target[form] if form == 'surface' else form}"
 
@@ -197,6 +218,12 @@ def _variable(i: int, raw, base_dir) -> Variable:
     path = ("variables", i)
     d = _keys(raw, path, DEFAULTS["variables"])
     kind = _choice(d["kind"], (*path, "kind"), tuple(KINDS))
+    field_kind = kind in FIELD_KINDS
+    for name, what in (("basis", "a field over the sheet"), ("degree", "a field over the sheet"),
+                       ("keyframes", "the schedule's intensities")):
+        if name in raw and (name == "keyframes") == field_kind:
+            only = 'kind = "intensity"' if name == "keyframes" else " or ".join(f'kind = "{k}"' for k in FIELD_KINDS)
+            raise _Invalid(f"applies only to {what} ({only}), got {format_value(raw[name])}", (*path, name))
     basis = _choice(d["basis"], (*path, "basis"), BASES)
     degree = d["degree"]
     if basis == "polynomial":
@@ -207,6 +234,15 @@ def _variable(i: int, raw, base_dir) -> Variable:
             raise _Invalid(f"must be an integer from 0 to {MAX_DEGREE}, got {format_value(degree)}", (*path, "degree"))
     elif degree is not None:
         raise _Invalid(f'applies only when basis = "polynomial", got {format_value(degree)}', (*path, "degree"))
+    keyframes = d["keyframes"]
+    if keyframes is not None:
+        if (not isinstance(keyframes, list) or not keyframes
+                or not all(isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in keyframes)):
+            raise _Invalid(f"expected a list of keyframe indices (integers >= 0, from 0), got {format_value(keyframes)}",
+                           (*path, "keyframes"))
+        if len(set(keyframes)) != len(keyframes):
+            raise _Invalid(f"lists a keyframe twice, got {format_value(keyframes)}", (*path, "keyframes"))
+        keyframes = tuple(sorted(keyframes))
     scale = math.pi / 180.0 if KINDS[kind]["unit"] == "deg" else 1.0
     bounds = d["bounds"]
     if bounds is None:
@@ -220,6 +256,8 @@ def _variable(i: int, raw, base_dir) -> Variable:
         if kind == "light_weight" and (lo < 0.0 or hi > 1.0):
             raise _Invalid(f"must lie within [0, 1] (a weight of the light), got {format_value(bounds)}",
                            (*path, "bounds"))
+        if kind == "intensity" and lo < 0.0:
+            raise _Invalid(f"must be >= 0 (an intensity), got {format_value(bounds)}", (*path, "bounds"))
         bounds = (lo * scale, hi * scale)
     initial = d["initial"]
     if initial != "base":
@@ -228,9 +266,10 @@ def _variable(i: int, raw, base_dir) -> Variable:
             raise _Invalid(f'expected a number or "base", got {format_value(d["initial"])}', (*path, "initial"))
         initial *= scale
         if bounds is not None and not bounds[0] <= initial <= bounds[1]:
-            raise _Invalid(f"must lie within the bounds {format_value(d['bounds'] or list(bounds))}, "
-                           f"got {format_value(d['initial'])}", (*path, "initial"))
-    return Variable(kind, basis, degree, bounds, initial, format_key(path))
+            within = (f"must be >= {format_value(bounds[0] / scale)}" if not math.isfinite(bounds[1])
+                      else f"must lie within the bounds {format_value(d['bounds'] or list(bounds))}")
+            raise _Invalid(f"{within}, got {format_value(d['initial'])}", (*path, "initial"))
+    return Variable(kind, basis, degree, bounds, initial, format_key(path), keyframes)
 
 
 def _target(raw, path, base_dir) -> dict:
@@ -264,18 +303,42 @@ def _term(i: int, raw, base_dir) -> Term:
     d = _keys(raw, path, DEFAULTS["objective"])
     kind = _choice(d["kind"], (*path, "kind"), OBJECTIVE_KINDS)
     weight = _number(d["weight"], (*path, "weight"), positive=True)
-    needs = {"shape": ("target",), "observable": ("name", "value")}[kind]
-    for name in ("target", "name", "value"):
+    needs = {"shape": ("target",), "observable": ("name", "value"), "tracking": ("name",)}[kind]
+    allowed = {"shape": ("target",), "observable": ("name", "value"), "tracking": ("name", "value", "window")}[kind]
+    for name in ("target", "name", "value", "window"):
         given = isinstance(raw, dict) and name in raw
         if name in needs and not given:
             raise _Invalid(f'required key is missing when kind = "{kind}"', (*path, name))
-        if name not in needs and given:
-            raise _Invalid(f'applies only when kind = "{"shape" if name == "target" else "observable"}", '
-                           f"got {format_value(raw[name])}", (*path, name))
+        if name not in allowed and given:
+            kinds = [k for k, keys in (("shape", ("target",)), ("observable", ("name", "value")),
+                                       ("tracking", ("name", "value", "window"))) if name in keys]
+            when = " or ".join(f'kind = "{k}"' for k in kinds)
+            raise _Invalid(f"applies only when {when}, got {format_value(raw[name])}", (*path, name))
     if kind == "shape":
         return Term(kind, weight, _target(d["target"], (*path, "target"), base_dir), None, None, format_key(path))
-    name = _choice(d["name"], (*path, "name"), OBSERVABLES)
-    return Term(kind, weight, None, name, _number(d["value"], (*path, "value")), format_key(path))
+    if kind == "observable":
+        name = _choice(d["name"], (*path, "name"), OBSERVABLES)
+        return Term(kind, weight, None, name, _number(d["value"], (*path, "value")), format_key(path))
+    name = _choice(d["name"], (*path, "name"), TRACKED)
+    value = None
+    if name == "axis":
+        if d["value"] is not None:
+            raise _Invalid(f'applies only to a tracked observable (the axis\'s error is its misalignment with the lamp), '
+                           f'got {format_value(d["value"])}', (*path, "value"))
+    elif d["value"] is None:
+        raise _Invalid(f'required key is missing when name = "{name}" (the value it tracks)', (*path, "value"))
+    else:
+        value = _number(d["value"], (*path, "value"))
+    window = d["window"]
+    if window is not None:
+        if not isinstance(window, list) or len(window) != 2:
+            raise _Invalid(f"expected [t0, t1] (2 times of the schedule), got {format_value(window)}",
+                           (*path, "window"))
+        t0, t1 = (_number(t, (*path, "window", j)) for j, t in enumerate(window))
+        if not t0 < t1:
+            raise _Invalid(f"needs t0 < t1, got {format_value(window)}", (*path, "window"))
+        window = (t0, t1)
+    return Term(kind, weight, None, name, value, format_key(path), window)
 
 
 def _array(table: dict, name: str) -> list:
@@ -325,15 +388,51 @@ def _validate(raw: dict, source: str, base_dir: Path, sets) -> DesignSpec:
                                ("optimizer", "method"))
     # the base case, with its overrides (its own errors name it, or --set)
     case = load_case(base, [*overrides, *sets])
-    if "kinetics" in case.data["light"]:
-        raise _Invalid("a design differentiates static equilibria; the base case has [light.kinetics], "
-                       f"got {format_value(design['base'])}", ("design", "base"))
-    for v in variables:
-        if v.kind == "director_angle" and "director" not in case.data:
-            raise _Invalid("a director is designed on a nematic sheet: the base case has no [director] "
-                           f"({design['base']}), got {format_value(v.kind)}", (*_parse(v.key), "kind"))
+    _check_base(case, variables, terms, weight, design["base"])
     return DesignSpec(source, case, variables, terms, weight, method, iters, tol, on_bif,
                       design["directory"], raw)
+
+
+def _check_base(case: Case, variables, terms, smoothness: float, base: str) -> None:
+    """What the base case must be for these variables and terms: a static one for fields over
+    the sheet, a kinetic one stepped by backward Euler for the schedule's intensities and the
+    tracking terms (:mod:`.kinetic`)."""
+    light = case.data["light"]
+    kinetics = light.get("kinetics")
+    for v in variables:
+        at = (*_parse(v.key), "kind")
+        if kinetics is not None and v.field:
+            raise _Invalid(f"a field over the sheet is designed on static equilibria; the base case has "
+                           f'[light.kinetics] ({base}): a kinetic design designs kind = "intensity", '
+                           f"got {format_value(v.kind)}", at)
+        if kinetics is None and not v.field:
+            raise _Invalid(f"the schedule's intensities are designed through a kinetic run; the base case "
+                           f"has no [light.kinetics] ({base}), got {format_value(v.kind)}", at)
+        if v.kind == "director_angle" and "director" not in case.data:
+            raise _Invalid("a director is designed on a nematic sheet: the base case has no [director] "
+                           f"({base}), got {format_value(v.kind)}", at)
+        if v.keyframes is not None and max(v.keyframes) >= len(light["keyframes"]):
+            raise _Invalid(f"the base case has {len(light['keyframes'])} keyframes (0 to "
+                           f"{len(light['keyframes']) - 1}), got {format_value(list(v.keyframes))}",
+                           (*_parse(v.key), "keyframes"))
+    for t in terms:
+        if t.kind == "tracking" and kinetics is None:
+            raise _Invalid(f"a tracking error is integrated over a kinetic run; the base case has no "
+                           f"[light.kinetics] ({base}), got {format_value(t.kind)}", (*_parse(t.key), "kind"))
+        if t.window is not None:
+            start, end = light["keyframes"][0]["time"], light["keyframes"][-1]["time"]
+            if t.window[1] <= start or t.window[0] >= end:
+                raise _Invalid(f"lies outside the schedule [{start:g}, {end:g}], got {format_value(list(t.window))}",
+                               (*_parse(t.key), "window"))
+    if kinetics is None:
+        return
+    if kinetics["scheme"] != "backward_euler" or light["max_step"] != light["step"]:
+        raise _Invalid('a kinetic design steps backward Euler on the fixed grid of light.step; the base case has '
+                       f'light.kinetics.scheme = "{kinetics["scheme"]}" and light.max_step = {light["max_step"]:g} '
+                       f'(set light.kinetics.scheme = "backward_euler"), got {format_value(base)}', ("design", "base"))
+    if smoothness > 0.0:
+        raise _Invalid(f"smooths a field over the sheet; a kinetic design has none, got {format_value(smoothness)}",
+                       ("smoothness", "weight"))
 
 
 def _parse(key: str) -> tuple:

@@ -290,3 +290,57 @@ class MeanMDotN:
         unit = Light(1.0, m)
         gradient = model.photo_factor_derivative(u, unit, boundary).T @ weights
         return ObjectiveValue(value, np.asarray(gradient).ravel())
+
+
+#: The deviatoric curvature (per length) below which :class:`AxisAlignment` treats a sheet as
+#: having no axis, times the sheet's size: ``|D|`` is read as ``sqrt(|D|^2 + (AXIS_FLOOR /
+#: size)^2)``, so a flat sheet's error is 1/2 (no alignment), smoothly.
+AXIS_FLOOR = 1e-3
+
+
+class AxisAlignment:
+    """How far the sheet's axis is from the lamp's in-plane direction: ``sin^2`` of the angle
+    between them (0 aligned, 1 across, 1/2 on average for a random one, and for a flat sheet).
+
+    The shape's quadric ``z ~ q0 + q1 x + q2 y + (K_xx x^2 + 2 K_xy x y + K_yy y^2) / 2`` is fitted
+    to the vertices' heights over their reference ``x, y`` (relative to the clamp point; least
+    squares weighted by the vertices' areas): linear in the state. Its larger principal
+    curvature's direction is ``phi``, with ``D = (K_xx - K_yy, 2 K_xy) = |D| (cos 2 phi, sin 2 phi)``,
+    and the axis is across it, ``phi + 90`` degrees (the summary's ``axis_direction_deg``, which
+    reads the mean curvature tensor instead). With ``theta`` the light's in-plane direction,
+    ``sin^2(axis - theta) = (1 + D . (cos 2 theta, sin 2 theta) / |D|) / 2``, ``|D|`` floored
+    smoothly (:data:`AXIS_FLOOR`). Under vertical light (no in-plane direction) the error is 0
+    with no gradient."""
+
+    def __init__(self, problem):
+        self.problem = problem
+        model = problem.model
+        X = model.vertices
+        clamped = np.asarray(model.clamped, bool)
+        x0 = X[clamped].mean(axis=0) if np.any(clamped) else X.mean(axis=0)
+        x, y = (X[:, 0] - x0[0]), (X[:, 1] - x0[1])
+        basis = np.stack([np.ones_like(x), x, y, 0.5 * x * x, x * y, 0.5 * y * y], axis=1)
+        s = np.sqrt(model.vertex_area)
+        #: ``(K_xx, K_xy, K_yy)`` of the heights ``z`` (N,) are ``fit @ z``
+        self.fit = np.linalg.pinv(s[:, None] * basis)[3:] * s[None, :]
+        self.floor = AXIS_FLOOR / model.size
+
+    def evaluate(self, u, t, p=None) -> ObjectiveValue:
+        from .observables import VERTICAL_LIGHT
+
+        m = self.problem.light(t).direction
+        horizontal = np.asarray(m, float)[:2]
+        if np.linalg.norm(horizontal) <= VERTICAL_LIGHT:
+            return ObjectiveValue(0.0, np.zeros(self.problem.n))
+        theta = np.arctan2(horizontal[1], horizontal[0])
+        z = self.problem.positions(u, t)[:, 2]
+        kxx, kxy, kyy = self.fit @ z
+        D = np.array([kxx - kyy, 2.0 * kxy])
+        size = float(np.sqrt(D @ D + self.floor**2))
+        e = np.array([np.cos(2.0 * theta), np.sin(2.0 * theta)])
+        value = 0.5 * (1.0 + float(D @ e) / size)
+        dD = 0.5 * (e / size - (D @ e) * D / size**3)     # d value / d D
+        dk = np.array([dD[0], 2.0 * dD[1], -dD[0]])        # by (K_xx, K_xy, K_yy)
+        per_vertex = np.zeros_like(self.problem.model.vertices)
+        per_vertex[:, 2] = dk @ self.fit
+        return ObjectiveValue(value, _state_gradient(self.problem, per_vertex))

@@ -98,12 +98,15 @@ class KineticGradient:
     held_states: int = 0
 
 
-def _step(problem, history, u, t0, t1, factor, newton):
-    """One backward-Euler step from ``(u, history)`` at ``t0`` to ``t1``, Newton from ``u``:
+def _step(problem, history, u, t0, t1, factor, newton, guess=None):
+    """One backward-Euler step from ``(u, history)`` at ``t0`` to ``t1``, Newton from
+    ``guess`` (a predictor; None: ``u``) and then, if that fails, from ``u``:
     ``((u1, h1, y1), Newton's result)``; a step Newton does not converge is a
     ConvergenceError (a snap, say: the map is not differentiable there)."""
     stage = problem.step(history, u, t0)
-    r = solve(stage, u, t1, factor, newton)
+    r = solve(stage, u if guess is None else guess, t1, factor, newton)
+    if not r.converged and guess is not None:
+        r = solve(stage, u, t1, factor, newton)
     if not r.converged:
         raise ConvergenceError(f"the step to t = {t1:.6g} did not converge: {r.reason}", time=t1)
     return (r.u, problem.advance(stage, r.u, t1), np.asarray(stage.value(r.u, t1), float)), r
@@ -143,7 +146,12 @@ def _rerun(problem, tape: Tape, start: int, end: int, newton, factor) -> tuple[l
             out.append(tape.last)
         else:
             u, h, _ = out[-1]
-            out.append(_step(problem, h, u, tape.times[k - 1], tape.times[k], factor, newton)[0])
+            t0, t1 = tape.times[k - 1], tape.times[k]
+            guess = None
+            if len(out) > 1:   # the secant through the last two states, as the forward run's predictor
+                before = out[-2][0]
+                guess = u + (t1 - t0) / (t0 - tape.times[k - 2]) * (u - before)
+            out.append(_step(problem, h, u, t0, t1, factor, newton, guess)[0])
             solved += 1
     return out, solved
 

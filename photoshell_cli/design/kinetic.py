@@ -1,0 +1,315 @@
+"""``photoshell design`` of a kinetic run: the light schedule's keyframe intensities that
+minimise an objective summed over the run's steps (docs/guide/design.md).
+
+One evaluation at the intensities ``c`` (in the base case's unit of intensity) is
+
+1. **the forward run**: the base case's kinetic run with those intensities, stepped by the
+   very integrator ``photoshell run`` steps it with (:func:`..run.path_follower`: backward Euler
+   with ``max_step = step``, landing on the keyframes, each step's stability settled), so that
+   ``designed_case.toml`` runs the same steps. It keeps its states (every one that fits
+   :data:`KEEP_BYTES`, else uniform checkpoints), and
+   the state of every step that **snapped** (its state lost stability and jumped: Newton from
+   the step's start would not find it again), and adds the objective's terms at every step.
+   A snap is differentiable as long as it stays at its step: each step's state is a regular
+   zero of its residual, whichever branch the jump chose. (A snap counts where it released
+   energy: the integrator's descent past what looked like a fold sometimes lands on the
+   continuation of the last state, at no energy released, which is no jump of the map.) Where the snaps change between
+   the last accepted iterate and an evaluation (one appears, vanishes or moves), the map
+   jumps: that is recorded as a static design's bifurcation is, and by default ends the
+   design at the iterate before it;
+2. **the gradient** by the discrete adjoint of the steps taken
+   (:func:`~..solvers.kinetic_adjoint.gradient`): backward from the last step, re-running the
+   stretches between checkpoints, one factorisation and one transposed solve a step, whatever
+   the number of keyframes; exact for the grid the forward run took (the grid moves with the
+   intensities only where a step's Newton count changes its size, a set of measure zero).
+
+The objective's terms (:class:`KineticObjective`): a ``tracking`` term adds
+``w dt_k e_k`` at each step ``k`` whose end lies in its ``window``, ``e_k`` the axis's
+misalignment with the lamp (:class:`~..shell.design.AxisAlignment`) or an observable's squared
+miss of its ``value``; a ``shape`` or ``observable`` term is the static one at the run's last
+state.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from ..errors import ConvergenceError
+from .loop import Evaluation, Evaluations, _Stop
+from .objective import target_positions
+from .spec import DesignSpec
+
+#: The memory the forward run may hold its states in (bytes): a run whose every state fits
+#: keeps them all (the backward pass re-runs nothing); a longer one keeps every
+#: ``sqrt(steps)``-th (uniform checkpoints: about ``2 sqrt(steps)`` states held at once, for
+#: one more solve of the steps between them).
+KEEP_BYTES = 2**30
+
+
+class Keyframes:
+    """The designed keyframe intensities as the optimiser sees them (the ``fields`` of a
+    static design): ``c`` is the designed keyframes' intensities in the base case's unit, the
+    model's are ``c / scale`` (``scale`` the intensity of ``I = 1`` in the case's unit)."""
+
+    def __init__(self, variable, base: np.ndarray, scale: float):
+        self.variable = variable
+        self.base = np.array(base, float)                   # the model's, every keyframe
+        self.index = np.arange(len(base)) if variable.keyframes is None else np.array(variable.keyframes)
+        self.scale = float(scale)
+        self.size = len(self.index)
+        self.fields = [self]
+
+    def intensities(self, c) -> np.ndarray:
+        """Every keyframe's intensity in the model's units at ``c``."""
+        out = self.base.copy()
+        out[self.index] = np.asarray(c, float) / self.scale
+        return out
+
+    def pull(self, g) -> np.ndarray:
+        """``dPhi/dc`` of ``dPhi/dI`` (every keyframe's, the model's units)."""
+        return np.asarray(g, float)[self.index] / self.scale
+
+    def initial(self) -> np.ndarray:
+        v = self.variable
+        c = self.base[self.index] * self.scale if v.initial == "base" else np.full(self.size, float(v.initial))
+        return np.clip(c, *v.bounds)
+
+    def bounds(self) -> list[tuple[float | None, float | None]]:
+        lo, hi = self.variable.bounds
+        return [(float(lo), float(hi) if np.isfinite(hi) else None)] * self.size
+
+    def constraints(self) -> list:
+        return []
+
+
+class KineticObjective:
+    """A design's terms summed over a kinetic run's steps (module doc), the
+    :mod:`~..solvers.kinetic_adjoint` objective protocol (``term(k, u, y, t)``). ``view``: the
+    static problem of the run's schedule (its light, clamps and positions at ``t``), which the
+    measures read; ``times``: the steps' ends, a list the forward run appends to as it goes
+    (step ``k``'s quadrature weight is ``t_k - t_{k-1}``). ``parts`` sums each term over the
+    steps."""
+
+    def __init__(self, terms, targets: dict, view, times: list, end: float):
+        from ..shell.design import AxisAlignment, MeanMDotN, ShapeDistance
+        from .objective import OBSERVABLE_CLASSES
+
+        self.terms, self.view, self.times, self.end = tuple(terms), view, times, float(end)
+        self.measures = []
+        for i, term in enumerate(self.terms):
+            if term.kind == "shape":
+                self.measures.append(ShapeDistance(view, targets[i]))
+            elif term.kind == "observable":
+                self.measures.append(OBSERVABLE_CLASSES[term.name](view))
+            else:
+                self.measures.append(AxisAlignment(view) if term.name == "axis" else MeanMDotN(view))
+        self._parts: dict[int, dict] = {}
+
+    def _inside(self, term, t: float) -> bool:
+        t0, t1 = term.window if term.window is not None else (-np.inf, np.inf)
+        return t0 < t <= t1
+
+    def term(self, k, u, y, t):
+        from ..solvers.kinetic_adjoint import KineticTerm
+
+        value, grad, parts = 0.0, np.zeros(self.view.n), {}
+        dt = self.times[k] - self.times[k - 1] if k > 0 else 0.0
+        last = abs(t - self.end) <= 1e-12 * max(1.0, abs(self.end))
+        for term, measure in zip(self.terms, self.measures):
+            if term.kind == "tracking":
+                weight = term.weight * dt
+                if not (weight > 0.0 and self._inside(term, t)):
+                    continue
+            elif not last:
+                continue
+            else:
+                weight = term.weight
+            out = measure.evaluate(u, t)
+            if term.kind == "shape" or (term.kind == "tracking" and term.name == "axis"):
+                part, g = weight * out.value, weight * np.asarray(out.state_gradient)
+            else:
+                miss = out.value - term.value
+                part, g = weight * miss * miss, 2.0 * weight * miss * np.asarray(out.state_gradient)
+            if term.kind == "observable":
+                parts[f"{term.label}_value"] = float(out.value)
+            parts[term.label] = parts.get(term.label, 0.0) + float(part)
+            value += part
+            grad += g
+        self._parts[k] = parts
+        return KineticTerm(float(value), grad)
+
+    @property
+    def parts(self) -> dict:
+        """Each term summed over the steps, an observable's value at the end, and a tracked
+        axis's rms misalignment over its window in degrees (``tracking:axis_rms_deg``:
+        ``asin sqrt(sum dt sin^2 / window)``)."""
+        out: dict[str, float] = {}
+        for k in sorted(self._parts):
+            for name, v in self._parts[k].items():
+                out[name] = v if name.endswith("_value") else out.get(name, 0.0) + v
+        times = np.asarray(self.times, float)
+        dt = np.diff(times, prepend=times[0])
+        for term in self.terms:
+            if term.kind == "tracking" and term.name == "axis" and term.label in out:
+                span = float(sum(d for d, t in zip(dt, times) if self._inside(term, t)))
+                mean = out[term.label] / (term.weight * span) if span > 0 else 0.0
+                out[f"{term.label}_rms_deg"] = float(np.degrees(np.arcsin(np.sqrt(np.clip(mean, 0.0, 1.0)))))
+        return out
+
+
+class KineticDesignLoop(Evaluations):
+    """A kinetic design's model, keyframes, objective and evaluations (module doc), with the
+    interface :func:`.loop.run_design` drives (``c0``, ``fields``, ``evaluate``, ``accept``,
+    ``best``, ``describe``, ``cell_fields``, ``designed_case``)."""
+
+    #: an evaluation's forward run reports no stability count (a snap ends the design instead)
+    potential = False
+
+    def __init__(self, spec: DesignSpec, *, log=None, should_stop=None):
+        from ..case.load import Case
+        from ..case.units import intensity_scale, model_data
+        from ..mesh.build import build_mesh
+        from ..run import build_model, case_schedule, clamp_motion, path_follower
+
+        self._start(spec, log, should_stop)
+        given = spec.case
+        case = self.case = Case(model_data(given.data), given.source)
+        vertices, triangles = build_mesh(case)
+        model = self.model = build_model(case, vertices, triangles)
+        self.schedule = case_schedule(case, model)
+        self.motion = clamp_motion(case, model)
+        scale = intensity_scale(given.data) if given.data["light"]["intensity_unit"] == "W/m2" else 1.0
+        self.fields = Keyframes(spec.variables[0], self.schedule.intensity, scale)
+        self.c0 = self.fields.initial()
+        length = float(given.data.get("units", {}).get("length", 1.0))
+        self.targets = {i: target_positions(term, model, spec.source, length)
+                        for i, term in enumerate(spec.objective) if term.kind == "shape"}
+        self.t_end = self.schedule.end
+        _, _, solver, options = path_follower(case, model, self.schedule, self.motion)
+        self.solver_name, self.newton = solver.name, options.newton
+        self.objective = self   # run_design writes ``objective.targets``
+
+    # -- one evaluation ---------------------------------------------------------------
+    def _run(self, c):
+        """The forward run at ``c`` (module doc): ``(problem, integrator, tape, objective)``; a
+        snap or a failed step is a ConvergenceError."""
+        from ..run import path_follower
+        from ..shell.problem import ShellProblem
+        from ..solvers.kinetic_adjoint import Tape
+        from ..solvers.records import Snap
+
+        schedule = dataclasses.replace(self.schedule, intensity=self.fields.intensities(c))
+        problem, integrator, _, _ = path_follower(self.case, self.model, schedule, self.motion)
+        times: list[float] = []
+        objective = KineticObjective(self.spec.objective, self.targets,
+                                     ShellProblem(self.model, schedule, self.motion), times, self.t_end)
+        kept, held, counts = {}, {}, {"newton_iterations": 0, "factorizations": 0, "value": 0.0}
+        every = self.checkpoint(problem)
+
+        snaps: list[float] = []
+        seen = [0]
+
+        def on_step(rec, u):
+            k, t = rec.index, float(rec.time)
+            times.append(t)
+            h = np.array(integrator.history)
+            held["last"] = (np.array(u), h, h[0])
+            new = [e for e in integrator.events[seen[0]:] if isinstance(e, Snap)]
+            seen[0] = len(integrator.events)
+            snapped = bool(new)
+            if any(e.energy_released > 0.0 for e in new):
+                snaps.append(t)
+            # a snapped step's state is kept: Newton from the step's start would not find it again
+            if k % every == 0 or snapped:
+                kept[k] = held["last"]
+            counts["value"] += objective.term(k, held["last"][0], h[0], t).value
+            counts["newton_iterations"] += int(rec.newton_iterations)
+            counts["factorizations"] += int(rec.factorizations)
+
+        u0 = integrator.initial(np.zeros(problem.n), on_step)
+        status = integrator.run(u0, self.schedule.start, 0, on_step)
+        if status != "complete":
+            raise ConvergenceError(f"the run stopped before its end ({integrator.stopped or status})")
+        value = counts.pop("value")
+        return problem, integrator, Tape(np.array(times), kept, held["last"], value, counts), objective, snaps
+
+    def checkpoint(self, problem) -> int:
+        """Steps between the states kept (:data:`KEEP_BYTES`), from the steps the schedule
+        asks for (its length over ``light.step``, one more per keyframe)."""
+        steps = (self.t_end - self.schedule.start) / self.case.data["light"]["step"] + len(self.schedule.times)
+        state = 8 * (problem.n + 3 * len(self.model.triangles))
+        return 1 if steps * state <= KEEP_BYTES else max(1, int(math.ceil(math.sqrt(steps))))
+
+    def _evaluate(self, c) -> Evaluation:
+        from ..solvers.kinetic_adjoint import gradient
+
+        t0 = time.perf_counter()
+        try:
+            problem, integrator, tape, objective, snaps = self._run(c)
+        except ConvergenceError as exc:
+            if not self.evaluations:
+                raise ConvergenceError(f"the base case's kinetic run cannot start the design: {exc}") from None
+            raise _Stop(f"evaluation {len(self.evaluations)}: {exc}; the design ends at its best iterate") from None
+        count0 = integrator.factor.count
+        out = gradient(problem, tape, objective, self.newton, integrator.factor, len(self.fields.base))
+        u = tape.last[0]
+        positions = self.model.positions(u, problem.boundary(self.t_end))
+        cost = {"newton_iterations": tape.counts["newton_iterations"],
+                "factorizations": tape.counts["factorizations"] + integrator.factor.count - count0,
+                "adjoint_solves": out.solves, "adjoint_factorizations": out.factorizations,
+                "steps": tape.steps, "snaps": len(snaps), "rerun_steps": out.rerun_steps,
+                "held_states": out.held_states,
+                "wall_time": time.perf_counter() - t0}
+        ev = Evaluation(len(self.evaluations), c, out.value, objective.parts, self.fields.pull(out.gradient),
+                        u, None, None, positions, cost)
+        ev.photo_curvature = np.array(tape.last[1][0])
+        ev.snaps = [round(t, 12) for t in snaps]
+        return ev
+
+    def _check(self, ev: Evaluation) -> None:
+        """A snap that appeared, vanished or moved to another step since the last accepted
+        iterate: the run's map jumps between them (module doc), recorded as a static design's
+        bifurcation is and acted on by ``optimizer.on_bifurcation``."""
+        if not self.accepted or ev.snaps == self.accepted[-1].snaps:
+            return
+        before = self.accepted[-1]
+        record = {"evaluation": ev.index, "after_iteration": len(self.accepted) - 1,
+                  "snaps_before": before.snaps, "snaps_after": ev.snaps,
+                  "objective_before": before.value, "objective_after": ev.value,
+                  "action": self.spec.on_bifurcation}
+        self.bifurcations.append(record)
+        self.log(f"the run's snaps changed between iteration {record['after_iteration']} and evaluation "
+                 f"{ev.index}: at t = {before.snaps or 'none'} -> {ev.snaps or 'none'}"
+                 + ("; the design stops at the iterate before it" if self.spec.on_bifurcation == "stop" else
+                    "; the design goes on"))
+        if self.spec.on_bifurcation == "stop":
+            raise _Stop(f"the run's snaps changed after iteration {record['after_iteration']} "
+                        f"({before.snaps or 'none'} -> {ev.snaps or 'none'})")
+
+    # -- what run_design writes -------------------------------------------------------
+    def describe(self) -> dict:
+        model, v = self.model, self.fields.variable
+        lo, hi = v.bounds
+        return {"coupling": "kinetic", "mesh": {"vertices": len(model.vertices), "faces": len(model.triangles)},
+                "final_load": self.t_end,
+                "variables": [{"kind": v.kind, "keyframes": [int(i) for i in self.fields.index],
+                               "times": [float(self.schedule.times[i]) for i in self.fields.index],
+                               "coefficients": self.fields.size,
+                               "bounds": [lo, hi if np.isfinite(hi) else None], "initial": v.initial}]}
+
+    def cell_fields(self, c) -> dict:
+        ev = self.evaluate(c)
+        return {"photo_curvature": ev.photo_curvature}
+
+    def designed_case(self, best: Evaluation):
+        """The base case (its resolved tables) with the best intensities in its keyframes."""
+        data = copy.deepcopy(self.spec.case.data)
+        data["output"]["directory"] = ""
+        for i, value in zip(self.fields.index, best.c):
+            data["light"]["keyframes"][int(i)]["intensity"] = float(value)
+        return data, None, None
