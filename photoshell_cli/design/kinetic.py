@@ -263,7 +263,7 @@ class KineticDesignLoop(Evaluations):
                 "factorizations": tape.counts["factorizations"] + integrator.factor.count - count0,
                 "adjoint_solves": out.solves, "adjoint_factorizations": out.factorizations,
                 "steps": tape.steps, "snaps": len(snaps), "rerun_steps": out.rerun_steps,
-                "held_states": out.held_states,
+                "held_states": out.held_states, "adjoint_residual": out.residual,
                 "wall_time": time.perf_counter() - t0}
         ev = Evaluation(len(self.evaluations), c, out.value, objective.parts, self.fields.pull(out.gradient),
                         u, None, None, positions, cost)

@@ -102,11 +102,11 @@ def transpose_product(problem, evaluation):
 
 
 def adjoint_solve(problem, evaluation, rhs, factor, *, key=None, tolerance=ADJOINT_TOLERANCE,
-                  max_sweeps=MAX_SWEEPS, timings=None):
+                  max_sweeps=MAX_SWEEPS, timings=None, roundoff=ADJOINT_ROUNDOFF):
     """``lambda`` with ``J^T lambda = rhs`` (module doc), ``J`` in ``evaluation`` at the
     equilibrium; returns ``(lambda, solves, factorizations, residual)``. Raises
     FloatingPointError when even ``J``'s own factorisation leaves a residual above
-    ``ADJOINT_ROUNDOFF``."""
+    ``roundoff`` (default ``ADJOINT_ROUNDOFF``)."""
     timings = {} if timings is None else timings
     transpose = not getattr(problem, "potential", True)
     product = transpose_product(problem, evaluation)
@@ -145,13 +145,13 @@ def adjoint_solve(problem, evaluation, rhs, factor, *, key=None, tolerance=ADJOI
         lam, res, _ = refine(lam)
     except RuntimeError:   # nothing factorised yet
         pass
-    if res <= ADJOINT_ROUNDOFF:
+    if res <= roundoff:
         return lam, solves, 0, res
     t0 = time.perf_counter()
     factor.exact(evaluation.hessian, key=key, low_rank=evaluation.low_rank)
     timings["factorization"] = timings.get("factorization", 0.0) + time.perf_counter() - t0
     lam, res, _ = refine(lam if np.isfinite(res) and res < 1.0 else np.zeros_like(rhs))
-    if res > ADJOINT_ROUNDOFF:
+    if res > roundoff:
         raise FloatingPointError(f"the adjoint solve did not converge (residual {res:.3g})")
     return lam, solves, 1, res
 

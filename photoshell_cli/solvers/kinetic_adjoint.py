@@ -55,6 +55,11 @@ from .newton import solve
 
 #: Steps between the states the forward pass keeps (module doc).
 CHECKPOINT = 32
+#: The largest relative residual of a step's transposed solve accepted: a thin sheet's step
+#: Jacobian, near a flat state with the light off, stalls its refinement near 1e-8 (a 600-vertex
+#: disc 0.003 thick: 1.0e-8 to 1.2e-8), above the static adjoint's bound; each step's residual
+#: enters the gradient once, and the largest is reported (``KineticGradient.residual``).
+STEP_ROUNDOFF = 1e-6
 
 
 @dataclass
@@ -96,6 +101,7 @@ class KineticGradient:
     solves: int = 0
     factorizations: int = 0
     held_states: int = 0
+    residual: float = 0.0   #: the largest relative residual of a step's transposed solve
 
 
 def _step(problem, history, u, t0, t1, factor, newton, guess=None):
@@ -168,6 +174,7 @@ def gradient(problem, tape: Tape, objective, newton, factor: Factor, parameters:
     ybar = None
     marks = sorted(set(tape.checkpoints) | {tape.steps})
     rerun = solves = factorizations = held = 0
+    residual = 0.0
     for start, end in reversed(list(zip(marks[:-1], marks[1:]))):
         states, solved = _rerun(problem, tape, start, end, newton, factor)
         rerun += solved
@@ -187,8 +194,9 @@ def gradient(problem, tape: Tape, objective, newton, factor: Factor, parameters:
                 ub = ub + np.asarray(term.state_gradient, float)
             ev = stage.evaluate(u1, t1, 2)
             factor.exact(ev.hessian, low_rank=ev.low_rank)
-            lam, n_solves, n_fact, _ = adjoint_solve(stage, ev, ub, factor)
+            lam, n_solves, n_fact, res = adjoint_solve(stage, ev, ub, factor, roundoff=STEP_ROUNDOFF)
             solves, factorizations = solves + n_solves, factorizations + 1 + n_fact
+            residual = max(residual, res)
             grad += _t(Y_p, yb) - _t(F_p, lam)
             if term.parameter_gradient is not None:
                 grad += np.asarray(term.parameter_gradient, float)
@@ -197,4 +205,4 @@ def gradient(problem, tape: Tape, objective, newton, factor: Factor, parameters:
     term0 = objective.term(0, u0, y0, tape.times[0])
     if term0.parameter_gradient is not None:
         grad += np.asarray(term0.parameter_gradient, float)
-    return KineticGradient(tape.value, grad, rerun, solves, factorizations, held)
+    return KineticGradient(tape.value, grad, rerun, solves, factorizations, held, residual)
