@@ -8,7 +8,11 @@ cases/designs/, run as a ``photoshell design`` subprocess at ``nice -n 10``.
    ``z = 0.025 (x^2 - y^2)``: how far a director pattern gets, and the quadratic the designed
    shape fits (its mean curvature is what a director cannot change: the page's argument);
 3. ``elliptic_bowl``: a light mask per face on the isotropic disc for an elliptic bowl of
-   aspect ratio 1.25 along 30 degrees: the fitted curvatures and axis against the target's.
+   aspect ratio 1.25 along 30 degrees: the fitted curvatures and axis against the target's;
+4. ``tracking``: the keyframe intensities of the sunflower's kinetic run while the lamp turns at
+   omega tau = 0.3: the axis's tracking error per iteration, and the summary's
+   ``tracking_error_deg`` of two runs, the base case (constant light, the design's start) and
+   the designed case.
 
 Designs go to ``results/design/SCENE``; a complete design of the same source digest is reused
 (``--rerun`` runs again). ``--report`` only measures and writes: ``studies/results/design.json``,
@@ -25,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +51,12 @@ SCENES = {
     "recover_director": ("cases/designs/recover_director.toml", ()),
     "saddle": ("cases/designs/saddle.toml", (f"mesh.nodes={NODES}",)),
     "elliptic_bowl": ("cases/designs/elliptic_bowl.toml", ()),
+    "tracking": ("cases/designs/tracking.toml", ()),
 }
+#: scene 4's runs under constant light (its base case) and under its designed schedule
+TRACKING_RUNS = {"constant": RUNS / "tracking_constant", "designed": RUNS / "tracking_designed"}
+#: scene 4's target: the designed tracking error at most this fraction of constant light's
+TRACKING_FRACTION = 0.5
 #: the issue's targets: the objective's fall (first over best) and iterations at most, the
 #: rms director error of scene 1 (degrees)
 FALL, ITERATIONS, ANGLE_RMS = 100.0, 50, 2.0
@@ -94,6 +104,25 @@ def run(name: str, rerun: bool) -> None:
     print(f"  {C.rel(folder(name))}: exit {p.returncode} in {wall:.0f} s", flush=True)
     if p.returncode != 0:
         print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
+    if name == "tracking" and p.returncode == 0:
+        run_tracking()
+
+
+def tracking_run_args(which: str) -> list[str]:
+    """``photoshell run`` of scene 4's base case (its design file's overrides: constant light)
+    or of its designed case."""
+    if which == "designed":
+        return C.run_args(C.rel(folder("tracking") / "designed_case.toml"), C.rel(TRACKING_RUNS[which]))
+    with open(ROOT / SCENES["tracking"][0], "rb") as f:
+        raw = tomllib.load(f)["design"]
+    base = C.rel((ROOT / SCENES["tracking"][0]).parent / raw["base"])
+    return C.run_args(base, C.rel(TRACKING_RUNS[which]), raw.get("set", []))
+
+
+def run_tracking() -> None:
+    for which in TRACKING_RUNS:
+        wall, p = C.photoshell(tracking_run_args(which), nice=NICE)
+        print(f"  {C.rel(TRACKING_RUNS[which])}: exit {p.returncode} in {wall:.0f} s", flush=True)
 
 
 # --------------------------------------------------------------------------- measure
@@ -148,6 +177,8 @@ def mean_curvature_average(reference: np.ndarray, positions: np.ndarray, triangl
 def designed(variable: dict) -> str:
     """A design.json variable in words: its kind and basis."""
     kind = variable["kind"].replace("_", " ")
+    if "keyframes" in variable:
+        return f"{kind} at keyframes {variable['keyframes'][0]} to {variable['keyframes'][-1]}"
     return f"{kind} per face" if variable["basis"] == "face" else f"{kind} on a polynomial of degree {variable['degree']}"
 
 
@@ -221,10 +252,52 @@ def measure(name: str) -> dict:
         parts = d.parts()
         label = next(k for k in parts if k.startswith("shape"))
         out["distance_rms"] = [math.sqrt(2.0 * v / (shape["weight"] * area.sum())) for v in parts[label]]
+    if name == "tracking":
+        out["tracking"] = tracking_measure(d)
     if "light_weight" in best.fields:
         w = np.asarray(best.fields["light_weight"], float)
         out["mask"] = {"min": float(w.min()), "max": float(w.max()), "mean": float(np.sum(area * w) / area.sum()),
                        "at_bounds": float(np.mean((w < 1e-6) | (w > 1 - 1e-6)))}
+    return out
+
+
+def run_tracking_error(folder_: Path, window) -> dict | None:
+    """A kinetic run's summary over the steps ending in ``window``: the rms of
+    ``tracking_error_deg`` (and how many steps had none: no axis), the lamp's turn and the
+    axis's (``axis_direction_deg`` unwrapped as a line, mod 180)."""
+    s = C.complete_summary(folder_)
+    if s is None:
+        return None
+    t0, t1 = window
+    steps = [x for x in s["steps"] if t0 < x["time"] <= t1 + 1e-9]
+    errors = np.array([x["tracking_error_deg"] for x in steps if x.get("tracking_error_deg") is not None], float)
+    axis = np.degrees(np.unwrap(np.radians(2.0 * np.array([x["axis_direction_deg"] for x in steps])))) / 2.0
+    return {"steps": len(steps), "without_axis": len(steps) - len(errors),
+            "rms_deg": float(np.sqrt(np.mean(errors**2))) if len(errors) else None,
+            "final_error_deg": steps[-1].get("tracking_error_deg") if steps else None,
+            "axis_turn_deg": float(axis[-1] - axis[0]) if len(axis) else None,
+            "snaps": sum(1 for e in s.get("bifurcations", []) if e.get("kind") == "snap" and e.get("energy_released", 0.0) > 0.0),
+            "wall_time": s.get("wall_time")}
+
+
+def tracking_measure(d) -> dict:
+    """Scene 4 in numbers: per iteration the axis's rms misalignment over the window (degrees),
+    the designed intensities (the case's), the snaps, and the two runs' summaries."""
+    import tomllib
+
+    its = d.iterations
+    term = next(t for t in d.terms if t["kind"] == "tracking")
+    window = term.get("window") or [-math.inf, math.inf]
+    label = f"tracking:{term['name']}"
+    out = {"rms_deg": [it["parts"].get(f"{label}_rms_deg") for it in its], "window": window,
+           "snaps": [it["cost"].get("snaps") for it in its],
+           "steps": its[0]["cost"].get("steps"), "variable": d.record["variables"][0]}
+    case = folder("tracking") / "designed_case.toml"
+    if case.exists():
+        with open(case, "rb") as f:
+            keyframes = tomllib.load(f)["light"]["keyframes"]
+        out["intensities"] = [keyframes[i]["intensity"] for i in out["variable"]["keyframes"]]
+    out["runs"] = {which: run_tracking_error(path, window) for which, path in TRACKING_RUNS.items()}
     return out
 
 
@@ -312,6 +385,35 @@ def recover_block(res: dict) -> str:
     return "\n".join(L)
 
 
+def tracking_block(res: dict) -> str:
+    r = res.get("tracking") or {}
+    k = r.get("tracking")
+    if not k:
+        return "\n".join(table(("scene 4", "status"), [("tracking", "not run")]))
+    best = r["best"]
+    first, low = r["objective"][0], r["objective"][best]
+    rows = [("constant light (iteration 0)", g(first, 4), g(k["rms_deg"][0], 3), k["snaps"][0]),
+            (f"designed (iteration {best})", g(low, 4), g(k["rms_deg"][best], 3), k["snaps"][best])]
+    L = table(("schedule", "tracking error: sum dt sin^2 over the turn", "its rms angle (deg)", "snaps"), rows)
+    L += ["", *table(("scene 4", "value"), [
+        ("the designed error over constant light's", g(low / first, 3)),
+        (f"at most {TRACKING_FRACTION:g} (the target)", "yes" if low / first <= TRACKING_FRACTION else "no"),
+        ("window (s)", f"{g(k['window'][0])} to {g(k['window'][1])}"),
+        ("steps of the run", k["steps"]),
+        ("designed intensities, keyframes " + ", ".join(map(str, k["variable"]["keyframes"])),
+         ", ".join(g(x, 3) for x in k.get("intensities", [])) or "-")])]
+    runs = k.get("runs") or {}
+    rows = []
+    for which, label in (("constant", "constant light"), ("designed", "designed schedule")):
+        x = runs.get(which)
+        rows.append((label, *(("not run",) + ("",) * 5 if x is None else
+                              (g(x["rms_deg"], 3), g(x["final_error_deg"], 3), g(x["axis_turn_deg"], 3),
+                               x["without_axis"], x["snaps"], g(x["wall_time"], 3)))))
+    L += ["", *table(("`photoshell run` (summary.json)", "rms tracking_error_deg over the turn",
+                      "at the end (deg)", "axis turn (deg)", "steps without an axis", "snaps", "wall (s)"), rows)]
+    return "\n".join(L)
+
+
 def fit_rows(fit: dict, label: str) -> tuple:
     aspect = math.sqrt(fit["k1"] / fit["k2"]) if fit["k1"] * fit["k2"] > 0 else None
     return (label, g(fit["k1"], 3), g(fit["k2"], 3), g(fit["mean"], 3), g(fit["angle"], 3), g(aspect, 3),
@@ -386,6 +488,8 @@ def provenance_block(res: dict, pics: dict, machine: dict) -> str:
         ("numbers", "`studies/results/design.json`")])
     rows = [("known_director", "-", f"`photoshell run {KNOWN_CASE}`")]
     rows += [(name, (r.get("source_digest") or "-")[:12], f"`{command(name)}`") for name, r in res.items()]
+    rows += [(f"tracking: {which}", "-", f"`{C.shown(['photoshell', *[a for a in tracking_run_args(which) if a not in ('-q', '--overwrite')]])}`")
+             for which in TRACKING_RUNS]
     L += ["", *table(("design", "source digest", "command"), rows)]
     if pics:
         L += ["", *table(("picture", "command"), [(f"`img/{p.name}`", f"`{how}`") for p, how in pics.values()])]
@@ -402,6 +506,7 @@ def report() -> None:
     C.splice(PAGE, "design:recover", recover_block(res) + _picture(pics, "recover_director"), SOURCE)
     C.splice(PAGE, "design:saddle", saddle_block(res) + _picture(pics, "saddle"), SOURCE)
     C.splice(PAGE, "design:bowl", bowl_block(res) + _picture(pics, "elliptic_bowl"), SOURCE)
+    C.splice(PAGE, "design:tracking", tracking_block(res) + _picture(pics, "tracking"), SOURCE)
     bench = json.loads(ADJOINT.read_text()) if ADJOINT.exists() else None
     C.splice(PAGE, "design:gradient", gradient_block(bench), SOURCE)
     C.splice(PAGE, "design:provenance", provenance_block(res, pics, C.machine_info()), SOURCE)

@@ -35,6 +35,16 @@ from .reader import read_json, read_npz, read_series
 __all__ = ["Design", "Iterate", "is_design_folder", "read_design"]
 
 
+#: The suffixes of design.json's parts that are measures of a term, not terms summed into the
+#: objective: an observable's value, a tracked axis's rms angle.
+MEASURES = ("_value", "_rms_deg")
+
+
+def is_term(part: str) -> bool:
+    """Is the part ``part`` of design.json's ``parts`` a term of the objective (or the smoothness)?"""
+    return not part.endswith(MEASURES)
+
+
 def is_design_folder(directory: str | os.PathLike[str]) -> bool:
     """Whether ``directory`` is the output folder of a design (it holds design.json)."""
     return (Path(directory) / DESIGN).is_file()
@@ -110,7 +120,8 @@ class Design:
 
     def parts(self) -> dict[str, np.ndarray]:
         """Each part of the objective over the iterations (design.json's ``parts``: a term's
-        label, an observable's ``NAME_value``, ``smoothness``), NaN where an iteration lacks it."""
+        label, an observable's ``NAME_value``, a tracked axis's ``NAME_rms_deg``,
+        ``smoothness``), NaN where an iteration lacks it; :func:`is_term` tells the terms."""
         names = dict.fromkeys(k for it in self.iterations for k in it.get("parts") or {})
         return {name: np.array([float((it.get("parts") or {}).get(name, np.nan)) for it in self.iterations])
                 for name in names}

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OutputError
-from ..output.design_reader import Design, Iterate
+from ..output.design_reader import Design, Iterate, is_term
 from ..output.layout import DESIGN, RUNNING
 from .files import atomic_output, require_matplotlib
 from .surface import (
@@ -39,7 +39,8 @@ from .surface import (
 #: The picture's size in inches: 1560 x 960 pixels at the default 120 dpi.
 FIGSIZE = (13.0, 8.0)
 #: The designed fields, in the order drawn: (cell field of iterates.xdmf, colour bar label).
-FIELDS = (("director_angle_deg", "director angle from x (deg)"), ("light_weight", "light weight"))
+FIELDS = (("director_angle_deg", "director angle from x (deg)"), ("light_weight", "light weight"),
+          ("photo_curvature", "photo-curvature at the run's end"))
 #: A target with more edges than this is drawn as points, at most this many.
 WIREFRAME_EDGES = 4000
 TARGET_POINTS = 2000
@@ -101,8 +102,11 @@ def _field_panel(fig, ax, it: Iterate, name: str, label: str) -> None:
     if name == "director_angle_deg":
         values = values % 180.0
         cmap, norm = colormaps["twilight"], Normalize(0.0, 180.0)
-    else:
+    elif name == "light_weight":
         cmap, norm = colormaps["gray"], Normalize(0.0, 1.0)
+    else:   # a kinetic design's photo-curvature: signed, about 0
+        top = float(np.max(np.abs(values))) or 1.0
+        cmap, norm = colormaps["RdBu_r"], Normalize(-top, top)
     lo, hi = ref[:, :2].min(axis=0), ref[:, :2].max(axis=0)
     pad = 0.03 * float(np.max(hi - lo) or 1.0)
     setup_top(ax, lo - pad, hi + pad, f"{name.replace('_deg', '')} (reference sheet)")
@@ -219,7 +223,8 @@ def _shape_title(design: Design, it: Iterate, with_target: bool, stretch: float)
             terms.append(f"{name} = {parts[f'{name}_value']:.4g}"
                          + (f" (aim {aim:.4g})" if isinstance(aim, (int, float)) else ""))
         elif name in parts:
-            terms.append(f"{name} {parts[name]:.3g}")
+            rms = parts.get(f"{name}_rms_deg")
+            terms.append(f"{name} {parts[name]:.3g}" + ("" if rms is None else f" (rms {rms:.3g} deg)"))
     if with_target:
         terms.append("the target x* in black")
     if stretch != 1.0:
@@ -235,7 +240,7 @@ def _objective_panel(ax, design: Design, chosen: int) -> None:
     values = design.objectives()
     k = np.arange(len(values))
     ax.plot(k, values, "o-", color="k", markersize=3.5, linewidth=1.4, label="objective")
-    parts = {name: v for name, v in design.parts().items() if not name.endswith("_value")}
+    parts = {name: v for name, v in design.parts().items() if is_term(name)}
     if len(parts) > 1:
         for name, v in parts.items():
             ax.plot(k, v, "-", linewidth=1.0, alpha=0.8, label=name)

@@ -24,7 +24,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import make_model, observed_order, write_file
+from helpers import check_png, make_model, observed_order, write_file
 from typer.testing import CliRunner
 
 from photoshell_cli import api
@@ -182,9 +182,9 @@ def test_the_design_finds_the_intensity_of_a_rim_height(analytic):
     assert designed == pytest.approx(FRACTION * SMALL_I, rel=1e-6)
 
 
-def test_the_designed_case_reproduces_the_designs_last_state(turning):
-    """Two iterations of the sunflower's tracking design; its designed case, run, takes the
-    design's steps (its snap among them) and ends at the best iterate's shape to 1e-8."""
+@pytest.fixture(scope="module")
+def tracked(turning):
+    """Two iterations of the sunflower's tracking design."""
     design = write_file(turning, "track.toml", """\
 [design]
 base = "base.toml"
@@ -201,7 +201,13 @@ max_iterations = 2
     out = turning / "track"
     result = CliRunner().invoke(app, ["design", str(design), "-o", str(out), "-q"])
     assert result.exit_code == 0, result.output
-    record = json.loads((out / "design.json").read_text())
+    return out, json.loads((out / "design.json").read_text())
+
+
+def test_the_designed_case_reproduces_the_designs_last_state(turning, tracked):
+    """Its designed case, run, takes the design's steps (its snap among them) and ends at the
+    best iterate's shape to 1e-8."""
+    out, record = tracked
     k = record["best"]["iteration"]
     assert k > 0 and record["iterations"][k]["objective"] < record["iterations"][0]["objective"]
     result = CliRunner().invoke(app, ["run", str(out / "designed_case.toml"), "-o", str(turning / "again"), "-q"])
@@ -211,6 +217,21 @@ max_iterations = 2
     best = read_series(out, name="iterates")[k]["points"]
     difference = float(np.max(np.abs(again.positions() - best)))
     assert difference < 1e-8, difference
+
+
+def test_a_kinetic_design_is_drawn_with_its_photo_curvature(tracked, tmp_path):
+    """``photoshell render`` of the folder: the run's last photo-curvature per face, the shape,
+    the objective (the axis's rms angle is a measure, not a term, and is not drawn as one)."""
+    out, record = tracked
+    picture = tmp_path / "track.png"
+    result = CliRunner().invoke(app, ["render", str(out), "-o", str(picture)])
+    assert result.exit_code == 0, result.output
+    check_png(picture)
+    from photoshell_cli.output.design_reader import Design, is_term
+
+    parts = Design(out).parts()
+    assert "tracking:axis_rms_deg" in parts and not is_term("tracking:axis_rms_deg") and is_term("tracking:axis")
+    assert "photo_curvature" in Design(out).iterate().fields
 
 
 def test_a_snap_that_moves_between_iterates_stops_the_design(tmp_path):
