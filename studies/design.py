@@ -99,6 +99,8 @@ def run(name: str, rerun: bool) -> None:
         print(f"  known director: exit {p.returncode} in {wall:.0f} s", flush=True)
     if fresh(name, rerun):
         print(f"  reuse {C.rel(folder(name))}", flush=True)
+        if name == "tracking" and any(C.complete_summary(f) is None for f in TRACKING_RUNS.values()):
+            run_tracking()
         return
     wall, p = C.photoshell(design_args(name), nice=NICE)
     print(f"  {C.rel(folder(name))}: exit {p.returncode} in {wall:.0f} s", flush=True)
@@ -345,12 +347,14 @@ table = C.markdown_table
 g = C.g
 
 
-def met(r: dict) -> str:
-    """Whether a scene met the issue's target: a fall of FALL within ITERATIONS iterations."""
+def met(r: dict, name: str = "") -> str:
+    """Whether a scene met the issue's target: a fall of FALL within ITERATIONS iterations
+    (scene 4: constant light's error at least halved, 1 / TRACKING_FRACTION)."""
     y = np.asarray(r["objective"])
     within = y[: ITERATIONS + 1]
     fall = y[0] / within.min()
-    return f"{'yes' if fall >= FALL else 'no'} ({g(fall, 3)} within {min(len(y) - 1, ITERATIONS)})"
+    aim = 1.0 / TRACKING_FRACTION if name == "tracking" else FALL
+    return f"{'yes' if fall >= aim else 'no'} ({g(fall, 3)} of {g(aim)} within {min(len(y) - 1, ITERATIONS)})"
 
 
 def scenes_block(res: dict) -> str:
@@ -361,11 +365,11 @@ def scenes_block(res: dict) -> str:
             continue
         later = r["later_iteration"]
         rows.append((name, f"{r['designed']} ({r['unknowns']})", r["mesh"]["vertices"], r["iterations"] - 1,
-                     g(r["objective"][0]), g(min(r["objective"])), met(r), r["factorizations"], r["adjoint_solves"],
+                     g(r["objective"][0]), g(min(r["objective"])), met(r, name), r["factorizations"], r["adjoint_solves"],
                      g(r["wall_time"], 3),
                      f"{g(later['newton_iterations'], 2)} / {g(later['factorizations'], 2)} / {g(later['wall_time'], 2)}"))
     return "\n".join(table(("scene", "designed (unknowns)", "vertices", "iterations", "objective: first", "best",
-                            f"fell {FALL:g} times in at most {ITERATIONS} iterations",
+                            f"fell as far as asked (first / best, of what is asked) in at most {ITERATIONS} iterations",
                             "factorisations", "adjoint solves", "wall (s)",
                             "a later iteration: Newton iterations / factorisations / wall (s)"), rows))
 

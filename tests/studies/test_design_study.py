@@ -45,10 +45,29 @@ def fabricated(objective, **more):
 
 
 def test_a_scene_meets_the_target_only_by_a_fall_within_the_iterations():
-    assert D.met(fabricated([1.0, 0.1, 0.005])).startswith("yes (200 within 2)")
-    assert D.met(fabricated([1.0, 0.5, 0.02])).startswith("no (50 within 2)")
+    assert D.met(fabricated([1.0, 0.1, 0.005])).startswith("yes (200 of 100 within 2)")
+    assert D.met(fabricated([1.0, 0.5, 0.02])).startswith("no (50 of 100 within 2)")
     late = [1.0] * 51 + [1e-4]                 # the fall comes at iteration 51: too late
-    assert D.met(fabricated(late)).startswith("no (1 within 50)")
+    assert D.met(fabricated(late)).startswith("no (1 of 100 within 50)")
+    # scene 4 asks for constant light's tracking error halved
+    assert D.met(fabricated([3.0, 2.0, 1.4]), "tracking").startswith("yes (2.14 of 2 within 2)")
+    assert D.met(fabricated([3.0, 2.0, 1.6]), "tracking").startswith("no (1.88 of 2 within 2)")
+
+
+def test_the_tracking_table_compares_the_design_with_constant_light():
+    runs = {"constant": {"rms_deg": 48.0, "final_error_deg": -80.0, "axis_turn_deg": 2.0, "without_axis": 0,
+                         "snaps": 1, "wall_time": 90.0}, "designed": None}
+    r = fabricated([3.0, 2.5, 1.2], tracking={"rms_deg": [48.0, 44.0, 30.0], "window": [6.0, 12.0],
+                                             "snaps": [1, 1, 2], "steps": 62,
+                                             "variable": {"keyframes": [2, 3]}, "intensities": [0.5, 2.0],
+                                             "runs": runs})
+    text = D.tracking_block({"tracking": r})
+    assert "| constant light (iteration 0) | 3 | 48 | 1 |" in text
+    assert "| designed (iteration 2) | 1.2 | 30 | 2 |" in text
+    assert "| the designed error over constant light's | 0.4 |" in text and "| at most 0.5 (the target) | yes |" in text
+    assert "| designed intensities, keyframes 2, 3 | 0.5, 2 |" in text
+    assert "| constant light | 48 | -80 | 2 | 0 | 1 | 90 |" in text and "| designed schedule | not run |" in text
+    assert "| tracking | not run |" in D.tracking_block({"tracking": {"status": "not run"}})
 
 
 def test_the_tables_say_what_was_measured_and_what_was_not_run():
@@ -62,7 +81,7 @@ def test_the_tables_say_what_was_measured_and_what_was_not_run():
                                        mask={"min": 0.0, "max": 1.0, "mean": 0.51, "at_bounds": 0.12})}
     text = D.scenes_block(res)
     assert "| saddle | not run |" in text
-    assert "| recover_director | director angle per face (5858) | 3000 | 2 | 0.02 | 1e-09 | yes (2e+07 within 2) |" \
+    assert "| recover_director | director angle per face (5858) | 3000 | 2 | 0.02 | 1e-09 | yes (2e+07 of 100 within 2) |" \
         in text
     rec = D.recover_block(res)
     assert "| 2 | 1e-09 | 4e-06 | 0.03 | 0.1 |" in rec
