@@ -1,7 +1,8 @@
 """Design files: read and validate (docs/guide/design.md).
 
 A design file names a base case, the variables (fields over the sheet with a basis, bounds
-and a start), the objective (a weighted sum of terms), a smoothness penalty and the
+and a start; or, on a kinetic base case, the schedule's keyframe intensities), the objective
+(a weighted sum of terms, a kinetic run's summed over its steps), a smoothness penalty and the
 optimiser's options::
 
     [design]
@@ -17,6 +18,16 @@ optimiser's options::
     value = 0.05
     [optimizer]
     method = "SLSQP"
+
+A kinetic one (docs/guide/design.md, "A kinetic design")::
+
+    [[variables]]
+    kind = "intensity"
+    keyframes = [2, 3, 4]                  # of the base case's light.keyframes
+    [[objective]]
+    kind = "tracking"
+    name = "axis"
+    window = [6.0, 12.0]
 
 Every default is :data:`DEFAULTS`' (or a variable kind's, :data:`KINDS`); every bad input is a
 :class:`~photoshell_cli.errors.CaseError` naming the design file (or the base case, or ``--set``),
