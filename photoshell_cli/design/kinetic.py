@@ -40,7 +40,7 @@ import time
 import numpy as np
 
 from ..errors import ConvergenceError
-from .loop import Evaluation, Evaluations, _Stop
+from .evaluations import Evaluation, Evaluations, Stop
 from .objective import target_positions
 from .spec import DesignSpec
 
@@ -254,7 +254,7 @@ class KineticDesignLoop(Evaluations):
         except ConvergenceError as exc:
             if not self.evaluations:
                 raise ConvergenceError(f"the base case's kinetic run cannot start the design: {exc}") from None
-            raise _Stop(f"evaluation {len(self.evaluations)}: {exc}; the design ends at its best iterate") from None
+            raise Stop(f"evaluation {len(self.evaluations)}: {exc}; the design ends at its best iterate") from None
         count0 = integrator.factor.count
         out = gradient(problem, tape, objective, self.newton, integrator.factor, len(self.fields.base))
         u = tape.last[0]
@@ -265,11 +265,9 @@ class KineticDesignLoop(Evaluations):
                 "steps": tape.steps, "snaps": len(snaps), "rerun_steps": out.rerun_steps,
                 "held_states": out.held_states, "adjoint_residual": out.residual,
                 "wall_time": time.perf_counter() - t0}
-        ev = Evaluation(len(self.evaluations), c, out.value, objective.parts, self.fields.pull(out.gradient),
-                        u, None, None, positions, cost)
-        ev.photo_curvature = np.array(tape.last[1][0])
-        ev.snaps = [round(t, 12) for t in snaps]
-        return ev
+        return Evaluation(len(self.evaluations), c, out.value, objective.parts, self.fields.pull(out.gradient),
+                          u, None, None, positions, cost, snaps=[round(t, 12) for t in snaps],
+                          cells={"photo_curvature": np.array(tape.last[1][0])})
 
     def _check(self, ev: Evaluation) -> None:
         """A snap that appeared, vanished or moved to another step since the last accepted
@@ -288,7 +286,7 @@ class KineticDesignLoop(Evaluations):
                  + ("; the design stops at the iterate before it" if self.spec.on_bifurcation == "stop" else
                     "; the design goes on"))
         if self.spec.on_bifurcation == "stop":
-            raise _Stop(f"the run's snaps changed after iteration {record['after_iteration']} "
+            raise Stop(f"the run's snaps changed after iteration {record['after_iteration']} "
                         f"({before.snaps or 'none'} -> {ev.snaps or 'none'})")
 
     # -- what run_design writes -------------------------------------------------------
@@ -303,8 +301,7 @@ class KineticDesignLoop(Evaluations):
                                "bounds": [lo, hi if np.isfinite(hi) else None], "initial": v.initial}]}
 
     def cell_fields(self, c) -> dict:
-        ev = self.evaluate(c)
-        return {"photo_curvature": ev.photo_curvature}
+        return dict(self.evaluate(c).cells)
 
     def designed_case(self, best: Evaluation):
         """The base case (its resolved tables) with the best intensities in its keyframes."""

@@ -28,13 +28,13 @@ from __future__ import annotations
 import copy
 import dataclasses
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from .._signals import stop_flag
 from ..errors import CaseError, ConvergenceError
 from ..output import layout
+from .evaluations import Evaluation, Evaluations, Stop
 from .objective import DesignObjective, target_positions
 from .spec import DesignSpec
 
@@ -46,31 +46,6 @@ MAX_CUTS = 8
 JUMP = 0.5
 
 
-class _Stop(Exception):
-    """Ends the optimisation from inside SciPy's loop (``interrupted``: by a signal or the caller)."""
-
-    def __init__(self, reason: str, interrupted: bool = False):
-        super().__init__(reason)
-        self.reason, self.interrupted = reason, interrupted
-
-
-@dataclass
-class Evaluation:
-    """The objective at one ``c``: its value, parts, gradient (by ``c``), the equilibrium and
-    its stability (``negative``: the count of negative eigenvalues), and what it cost."""
-
-    index: int
-    c: np.ndarray
-    value: float
-    parts: dict
-    gradient: np.ndarray
-    u: np.ndarray
-    point: object
-    negative: int | None
-    positions: np.ndarray
-    cost: dict = field(default_factory=dict)
-
-
 def negative_count(spectrum, potential: bool) -> int | None:
     """The stability's count of negative eigenvalues at a settled point: the Hessian's inertia
     (the energy coupling), the mechanical Hessian's (the state coupling); None when unknown."""
@@ -80,58 +55,6 @@ def negative_count(spectrum, potential: bool) -> int | None:
         return spectrum.negative
     rates = spectrum.rates
     return None if rates is None else rates.mechanical_negative
-
-
-class Evaluations:
-    """What every design loop shares: its evaluations, cached per ``c``, the accepted iterates
-    (each one's cost the sum of the evaluations since the last), and the stop asked for. A loop
-    gives :meth:`_evaluate` (one new evaluation, its index ``len(self.evaluations)``)."""
-
-    #: the costs an accepted iterate sums over its evaluations
-    SUMMED = ("newton_iterations", "factorizations", "adjoint_solves", "wall_time")
-
-    def _start(self, spec, log, should_stop):
-        self.spec, self.log = spec, log or (lambda line: None)
-        self.should_stop = should_stop
-        self.evaluations: list[Evaluation] = []
-        self._by_c: dict[bytes, Evaluation] = {}
-        self.accepted: list[Evaluation] = []
-        self.bifurcations: list[dict] = []
-        self._pending: list[Evaluation] = []   # evaluated since the last accepted iterate
-
-    def evaluate(self, c) -> Evaluation:
-        """The objective and its gradient at ``c`` (cached per ``c``)."""
-        c = np.array(c, dtype=float)
-        key = c.tobytes()
-        if key in self._by_c:
-            return self._by_c[key]
-        why = None if self.should_stop is None else self.should_stop()
-        if why:
-            raise _Stop(f"stopped by {why if isinstance(why, str) else 'the caller'} at evaluation "
-                        f"{len(self.evaluations)}", interrupted=True)
-        ev = self._evaluate(c)
-        self.evaluations.append(ev)
-        self._by_c[key] = ev
-        self._pending.append(ev)
-        self._check(ev)
-        return ev
-
-    def _check(self, ev: Evaluation) -> None:
-        """What a loop watches between its iterates (nothing here)."""
-
-    def accept(self, c) -> Evaluation:
-        """Record ``c`` (evaluated) as the next iterate; returns its evaluation."""
-        ev = self.evaluate(c)
-        self.accepted.append(ev)
-        pending, self._pending = self._pending, []
-        ev.cost = ev.cost | {"evaluations": len(pending),
-                             **{k: type(ev.cost[k])(sum(p.cost[k] for p in pending) if pending else ev.cost[k])
-                                for k in self.SUMMED}}
-        return ev
-
-    @property
-    def best(self) -> Evaluation | None:
-        return min(self.accepted, key=lambda e: e.value) if self.accepted else None
 
 
 class DesignLoop(Evaluations):
@@ -225,7 +148,7 @@ class DesignLoop(Evaluations):
             cuts += 1
             ds *= 0.5
             if cuts > MAX_CUTS:
-                raise _Stop(f"the forward solve failed at evaluation {len(self.evaluations)} after {cuts - 1} cuts "
+                raise Stop(f"the forward solve failed at evaluation {len(self.evaluations)} after {cuts - 1} cuts "
                             f"of the step in the design (at {s:.4g} of it): {why}")
         point = corrector.settle(r.u, self.t_end, r, previous.point, quiet=True, rates=False)
         self._cuts = cuts
@@ -297,7 +220,7 @@ class DesignLoop(Evaluations):
                      + ("; the design stops at the iterate before it" if self.spec.on_bifurcation == "stop" else
                         "; the design goes on (its gradient is of the new branch)"))
             if self.spec.on_bifurcation == "stop":
-                raise _Stop(f"a bifurcation was crossed after iteration {record['after_iteration']} "
+                raise Stop(f"a bifurcation was crossed after iteration {record['after_iteration']} "
                             f"({before} -> {ev.negative} negative eigenvalues)")
 
     # -- what run_design writes -------------------------------------------------------
@@ -437,7 +360,7 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
                     f"{cost['adjoint_solves']} adjoint solves, {cost['wall_time']:.2f} s")
                 why = stop()
                 if why:
-                    raise _Stop(f"stopped by {why} after iteration {k}", interrupted=True)
+                    raise Stop(f"stopped by {why} after iteration {k}", interrupted=True)
 
             def fun(c):
                 ev = loop.evaluate(c)
@@ -454,7 +377,7 @@ def run_design(spec: DesignSpec, directory, *, overwrite=False, log=None, should
                 reason = f"{spec.method}: {res.message}"
                 if not any(np.array_equal(e.c, res.x) for e in loop.accepted):
                     iterate(res.x)   # the optimiser's answer, when its last step was no callback's
-            except _Stop as stop_:
+            except Stop as stop_:
                 reason = stop_.reason
                 status = layout.INTERRUPTED if stop_.interrupted else layout.COMPLETE
             record["stop_reason"] = reason
