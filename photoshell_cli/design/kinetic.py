@@ -255,7 +255,7 @@ class KineticDesignLoop(Evaluations):
             if not self.evaluations:
                 raise ConvergenceError(f"the base case's kinetic run cannot start the design: {exc}") from None
             raise Stop(f"evaluation {len(self.evaluations)}: {exc}; the design ends at its best iterate") from None
-        count0 = integrator.factor.count
+        count0, t1 = integrator.factor.count, time.perf_counter()
         out = gradient(problem, tape, objective, self.newton, integrator.factor, len(self.fields.base))
         u = tape.last[0]
         positions = self.model.positions(u, problem.boundary(self.t_end))
@@ -264,6 +264,7 @@ class KineticDesignLoop(Evaluations):
                 "adjoint_solves": out.solves, "adjoint_factorizations": out.factorizations,
                 "steps": tape.steps, "snaps": len(snaps), "rerun_steps": out.rerun_steps,
                 "held_states": out.held_states, "adjoint_residual": out.residual,
+                "forward_time": t1 - t0, "gradient_time": time.perf_counter() - t1,
                 "wall_time": time.perf_counter() - t0}
         return Evaluation(len(self.evaluations), c, out.value, objective.parts, self.fields.pull(out.gradient),
                           u, None, None, positions, cost, snaps=[round(t, 12) for t in snaps],
