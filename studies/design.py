@@ -300,6 +300,16 @@ def tracking_measure(d) -> dict:
             keyframes = tomllib.load(f)["light"]["keyframes"]
         out["intensities"] = [keyframes[i]["intensity"] for i in out["variable"]["keyframes"]]
     out["runs"] = {which: run_tracking_error(path, window) for which, path in TRACKING_RUNS.items()}
+    # a gradient against a forward run: the design's own split of an evaluation's time where it
+    # has one, else its first evaluation's time less the constant-light run's (the same steps)
+    first = its[0]["cost"]
+    if first.get("forward_time"):
+        out["gradient_over_forward"] = first["gradient_time"] / first["forward_time"]
+        out["gradient_cost_from"] = "the design's split of its first evaluation"
+    elif (out["runs"].get("constant") or {}).get("wall_time"):
+        run_wall = out["runs"]["constant"]["wall_time"]
+        out["gradient_over_forward"] = (first["wall_time"] - run_wall) / run_wall
+        out["gradient_cost_from"] = "its first evaluation's time less the constant-light run's"
     return out
 
 
@@ -404,6 +414,7 @@ def tracking_block(res: dict) -> str:
         (f"at most {TRACKING_FRACTION:g} (the target)", "yes" if low / first <= TRACKING_FRACTION else "no"),
         ("window (s)", f"{g(k['window'][0])} to {g(k['window'][1])}"),
         ("steps of the run", k["steps"]),
+        ("a gradient, in forward runs (" + k.get("gradient_cost_from", "-") + ")", g(k.get("gradient_over_forward"), 2)),
         ("designed intensities, keyframes " + ", ".join(map(str, k["variable"]["keyframes"])),
          ", ".join(g(x, 3) for x in k.get("intensities", [])) or "-")])]
     runs = k.get("runs") or {}
