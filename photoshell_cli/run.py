@@ -311,13 +311,29 @@ def path_follower(case, model, schedule, motion=None):
     from .solvers.kinetic import Integrator
 
     width = {"shadow_width": L["shadow_width"]} if L["shadows"] == "smooth" else {}
-    problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"], motion, **width)
+    mask = None
+    if schedule.weight is not None:   # the kinetic steps light the faces by the mask themselves
+        mask, schedule = kinetic_mask(case, model, schedule, schedule.weight), schedule.masked(None)
+    problem = KineticShellProblem(model, schedule, kinetics["tau"], kinetics["law"], L["shadows"], motion,
+                                  mask=mask, **width)
     # each step is state-coupled (docs/report/derivation.md "Photo-kinetics"): its Jacobian factorised as a
     # general matrix, its mechanical Hessian as a symmetric one
     solver = linear_solver(case, problem.pattern, unsymmetric=True)
     integrator = Integrator(problem, solver, options, mechanical_solver=linear_solver(case, problem.pattern),
                             scheme=kinetics["scheme"], tolerance=kinetics.get("tolerance"), **span)
     return problem, integrator, solver, options
+
+
+def kinetic_mask(case, model, schedule, weight):
+    """A kinetic run's mask (:class:`~.shell.mask.TurningMask`) of the weights ``weight`` (F,),
+    turning with the lamp about the clamp point when ``light.mask_turns`` says so."""
+    from .shell.mask import TurningMask
+
+    X = model.vertices
+    clamped = np.asarray(model.clamped, bool)
+    centre = X[clamped].mean(axis=0) if np.any(clamped) else X.mean(axis=0)
+    return TurningMask(weight, X[model.triangles].mean(axis=1), centre, schedule,
+                       case.data["light"].get("mask_turns", False))
 
 
 def landing_points(schedule, motion=None) -> np.ndarray:

@@ -346,11 +346,14 @@ def _charge(v: float, ctx: dict) -> str | None:
 
 
 def _mask_file(v: str, ctx: dict) -> str | None:
-    if ctx["light"].get("kinetics") is not None:
-        return Full("a mask lights the static model; a kinetic run ([light.kinetics]) takes none yet, "
-                    f"got {json.dumps(v)}")
     if not v.lower().endswith((".npy", ".csv")):
         return "must be a .npy or .csv file"
+    return None
+
+
+def _mask_turns(v: bool, ctx: dict) -> str | None:
+    if v and ctx["light"].get("kinetics") is None:
+        return Full("a mask turns with the lamp in a kinetic run ([light.kinetics]) only, got true")
     return None
 
 
@@ -531,7 +534,13 @@ KEYS: tuple[Key, ...] = (
         "relative path is relative to the case file's folder (to the current directory when given "
         "with `--set`), as for `mesh.file`. That the file exists is checked when the case is "
         "loaded; its contents (one finite weight in [0, 1] per triangle) when the mesh is built. "
-        "Static runs only (not with [light.kinetics]).", _mask_file, default_doc="none"),
+        "In a kinetic run the weights at a step's start light the step.", _mask_file, default_doc="none"),
+    Key("light.mask_turns", "bool", ABSENT, "",
+        "The mask turns with the lamp (a kinetic run only): it is fixed in the lamp's frame and "
+        "turns about the clamp point by the lamp's in-plane turn since the schedule's start, each "
+        "face taking the weight of the face nearest its centroid turned back. Without "
+        "`light.mask` there is nothing to turn (a design of the mask sets one).", _mask_turns,
+        default_doc="false"),
     Key("light.step", "float", _step_default, "schedule time",
         "Nominal load step (> 0). Default 0.0025; in a kinetic run 0.1 tau (seconds): the "
         "time step of backward Euler, the first step of TR-BDF2 (and its first after each "

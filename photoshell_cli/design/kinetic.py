@@ -52,9 +52,9 @@ KEEP_BYTES = 2**30
 
 
 class Keyframes:
-    """The designed keyframe intensities as the optimiser sees them (the ``fields`` of a
-    static design): ``c`` is the designed keyframes' intensities in the base case's unit, the
-    model's are ``c / scale`` (``scale`` the intensity of ``I = 1`` in the case's unit)."""
+    """The designed keyframe intensities as the optimiser sees them: their coefficients are
+    the designed keyframes' intensities in the base case's unit, the model's are ``c / scale``
+    (``scale`` the intensity of ``I = 1`` in the case's unit)."""
 
     def __init__(self, variable, base: np.ndarray, scale: float):
         self.variable = variable
@@ -62,7 +62,6 @@ class Keyframes:
         self.index = np.arange(len(base)) if variable.keyframes is None else np.array(variable.keyframes)
         self.scale = float(scale)
         self.size = len(self.index)
-        self.fields = [self]
 
     def intensities(self, c) -> np.ndarray:
         """Every keyframe's intensity in the model's units at ``c``."""
@@ -83,8 +82,113 @@ class Keyframes:
         lo, hi = self.variable.bounds
         return [(float(lo), float(hi) if np.isfinite(hi) else None)] * self.size
 
-    def constraints(self) -> list:
-        return []
+    def record(self, schedule) -> dict:
+        lo, hi = self.variable.bounds
+        return {"kind": self.variable.kind, "keyframes": [int(i) for i in self.index],
+                "times": [float(schedule.times[i]) for i in self.index], "coefficients": self.size,
+                "bounds": [lo, hi if np.isfinite(hi) else None], "initial": self.variable.initial}
+
+
+class KineticVariables:
+    """A kinetic design's unknowns ``c``: the keyframe intensities (:class:`Keyframes`), then
+    the mask's coefficients (a :class:`~.fields.Field` of the light's weight over the faces,
+    which a turning mask turns with the lamp: ``light.mask_turns``), each where designed. The
+    run's parameters ``p`` are every keyframe's intensity (K) and, when the run has a mask, its
+    weight on every face (F): :meth:`pull` takes ``dPhi/dp`` to ``dPhi/dc``."""
+
+    def __init__(self, variables, schedule, scale: float, base_mask, vertices, triangles, area):
+        from .fields import Field
+
+        self.keyframes = self.mask = None
+        self.n_keyframes, self.n_faces = len(schedule.times), len(triangles)
+        self.base_mask = None if base_mask is None else np.asarray(base_mask, float)
+        self.fields = []
+        for v in variables:
+            if v.kind == "intensity":
+                self.keyframes = Keyframes(v, schedule.intensity, scale)
+                self.fields.append(self.keyframes)
+            else:
+                self.mask = Field(v, vertices, triangles, slice(0, len(triangles)))
+                self.fields.append(self.mask)
+        self.offsets = np.concatenate([[0], np.cumsum([f.size for f in self.fields])]).astype(int)
+        self.size = int(self.offsets[-1])
+        self._area = area
+
+    def _blocks(self, c):
+        return {id(f): np.asarray(c, float)[self.offsets[k]:self.offsets[k + 1]] for k, f in enumerate(self.fields)}
+
+    def intensities(self, c) -> np.ndarray | None:
+        """Every keyframe's intensity in the model's units (None: the schedule's own)."""
+        return None if self.keyframes is None else self.keyframes.intensities(self._blocks(c)[id(self.keyframes)])
+
+    def weights(self, c) -> np.ndarray | None:
+        """The mask's weight per face (None: the base case's own mask, or none)."""
+        if self.mask is None:
+            return self.base_mask
+        return self.mask.values(self._blocks(c)[id(self.mask)])
+
+    def pull(self, g, masked: bool) -> np.ndarray:
+        """``dPhi/dc`` of the run's ``dPhi/dp`` (``masked``: the run had a mask, so ``p`` holds its
+        weights after the intensities)."""
+        g = np.asarray(g, float)
+        out = []
+        for f in self.fields:
+            if f is self.keyframes:
+                out.append(f.pull(g[:self.n_keyframes]))
+            else:
+                if not masked:
+                    raise ValueError("the run had no mask to differentiate")
+                out.append(f.pull(g[self.n_keyframes:]))
+        return np.concatenate(out)
+
+    def initial(self) -> np.ndarray:
+        parts = []
+        for f in self.fields:
+            if f is self.keyframes:
+                parts.append(f.initial())
+                continue
+            v = f.variable
+            if v.initial == "base":
+                base = np.ones(self.n_faces) if self.base_mask is None else self.base_mask
+                c = f.fit(base, self._area)
+            else:
+                c = f.constant(v.initial)
+            parts.append(c if f.constrained else np.clip(c, *v.bounds))
+        return np.concatenate(parts)
+
+    def bounds(self) -> list:
+        out = []
+        for f in self.fields:
+            if f is self.keyframes:
+                out += f.bounds()
+            else:
+                b = f.variable.bounds
+                out += [(None, None) if f.constrained else (float(b[0]), float(b[1]))] * f.size
+        return out
+
+    def constraints(self) -> list[dict]:
+        """SLSQP's ``0 <= B c <= 1`` at every face of a polynomial mask (:meth:`.fields.Fields.constraints`)."""
+        if self.mask is None or not self.mask.constrained:
+            return []
+        k = self.fields.index(self.mask)
+        a, b = self.offsets[k], self.offsets[k + 1]
+        lo, hi = self.mask.variable.bounds
+        B = self.mask.B
+        J = np.zeros((B.shape[0], self.size))
+        J[:, a:b] = B
+        return [{"type": "ineq", "fun": lambda c: B @ c[a:b] - lo, "jac": lambda c: J},
+                {"type": "ineq", "fun": lambda c: hi - B @ c[a:b], "jac": lambda c: -J}]
+
+    def record(self, schedule) -> list[dict]:
+        out = []
+        for f in self.fields:
+            if f is self.keyframes:
+                out.append(f.record(schedule))
+            else:
+                v = f.variable
+                out.append({"kind": v.kind, "basis": v.basis, "degree": v.degree, "coefficients": f.size,
+                            "bounds": list(v.bounds), "initial": v.initial})
+        return out
 
 
 class KineticObjective:
@@ -184,7 +288,9 @@ class KineticDesignLoop(Evaluations):
         self.schedule = case_schedule(case, model)
         self.motion = clamp_motion(case, model)
         scale = intensity_scale(given.data) if given.data["light"]["intensity_unit"] == "W/m2" else 1.0
-        self.fields = Keyframes(spec.variables[0], self.schedule.intensity, scale)
+        base_mask, self.schedule = self.schedule.weight, self.schedule.masked(None)
+        self.fields = KineticVariables(spec.variables, self.schedule, scale, base_mask, model.vertices,
+                                       model.triangles, model.area)
         self.c0 = self.fields.initial()
         length = float(given.data.get("units", {}).get("length", 1.0))
         self.targets = {i: target_positions(term, model, spec.source, length)
@@ -203,8 +309,9 @@ class KineticDesignLoop(Evaluations):
         from ..solvers.kinetic_adjoint import Tape
         from ..solvers.records import Snap
 
-        schedule = dataclasses.replace(self.schedule, intensity=self.fields.intensities(c))
-        problem, integrator, _, _ = path_follower(self.case, self.model, schedule, self.motion)
+        intensities, weights = self.fields.intensities(c), self.fields.weights(c)
+        schedule = self.schedule if intensities is None else dataclasses.replace(self.schedule, intensity=intensities)
+        problem, integrator, _, _ = path_follower(self.case, self.model, schedule.masked(weights), self.motion)
         times: list[float] = []
         objective = KineticObjective(self.spec.objective, self.targets,
                                      ShellProblem(self.model, schedule, self.motion), times, self.t_end)
@@ -256,7 +363,9 @@ class KineticDesignLoop(Evaluations):
                 raise ConvergenceError(f"the base case's kinetic run cannot start the design: {exc}") from None
             raise Stop(f"evaluation {len(self.evaluations)}: {exc}; the design ends at its best iterate") from None
         count0, t1 = integrator.factor.count, time.perf_counter()
-        out = gradient(problem, tape, objective, self.newton, integrator.factor, len(self.fields.base))
+        masked = problem.mask is not None
+        parameters = self.fields.n_keyframes + (self.fields.n_faces if masked else 0)
+        out = gradient(problem, tape, objective, self.newton, integrator.factor, parameters)
         u = tape.last[0]
         positions = self.model.positions(u, problem.boundary(self.t_end))
         cost = {"newton_iterations": tape.counts["newton_iterations"],
@@ -266,9 +375,10 @@ class KineticDesignLoop(Evaluations):
                 "held_states": out.held_states, "adjoint_residual": out.residual,
                 "forward_time": t1 - t0, "gradient_time": time.perf_counter() - t1,
                 "wall_time": time.perf_counter() - t0}
-        return Evaluation(len(self.evaluations), c, out.value, objective.parts, self.fields.pull(out.gradient),
+        return Evaluation(len(self.evaluations), c, out.value, objective.parts, self.fields.pull(out.gradient, masked),
                           u, None, None, positions, cost, snaps=[round(t, 12) for t in snaps],
-                          cells={"photo_curvature": np.array(tape.last[1][0])})
+                          cells={"photo_curvature": np.array(tape.last[1][0])}
+                          | ({} if self.fields.mask is None else {"light_weight": self.fields.weights(c)}))
 
     def _check(self, ev: Evaluation) -> None:
         """A snap that appeared, vanished or moved to another step since the last accepted
@@ -292,22 +402,28 @@ class KineticDesignLoop(Evaluations):
 
     # -- what run_design writes -------------------------------------------------------
     def describe(self) -> dict:
-        model, v = self.model, self.fields.variable
-        lo, hi = v.bounds
+        model = self.model
         return {"coupling": "kinetic", "mesh": {"vertices": len(model.vertices), "faces": len(model.triangles)},
-                "final_load": self.t_end,
-                "variables": [{"kind": v.kind, "keyframes": [int(i) for i in self.fields.index],
-                               "times": [float(self.schedule.times[i]) for i in self.fields.index],
-                               "coefficients": self.fields.size,
-                               "bounds": [lo, hi if np.isfinite(hi) else None], "initial": v.initial}]}
+                "final_load": self.t_end, "variables": self.fields.record(self.schedule)}
 
     def cell_fields(self, c) -> dict:
         return dict(self.evaluate(c).cells)
 
     def designed_case(self, best: Evaluation):
-        """The base case (its resolved tables) with the best intensities in its keyframes."""
+        """The base case (its resolved tables) with the best intensities in its keyframes and
+        the best mask as ``designed_mask.npy`` (clipped to [0, 1], as a case's mask must be)."""
+        from ..output import layout
+
         data = copy.deepcopy(self.spec.case.data)
         data["output"]["directory"] = ""
-        for i, value in zip(self.fields.index, best.c):
-            data["light"]["keyframes"][int(i)]["intensity"] = float(value)
-        return data, None, None
+        keyframes = self.fields.keyframes
+        if keyframes is not None:
+            k = self.fields.fields.index(keyframes)
+            c = best.c[self.fields.offsets[k]:self.fields.offsets[k + 1]]
+            for i, value in zip(keyframes.index, c):
+                data["light"]["keyframes"][int(i)]["intensity"] = float(value)
+        mask = None
+        if self.fields.mask is not None:
+            mask = np.clip(self.fields.weights(best.c), 0.0, 1.0)
+            data["light"]["mask"] = layout.DESIGNED_MASK
+        return data, None, mask

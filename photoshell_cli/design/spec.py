@@ -412,10 +412,10 @@ def _check_base(case: Case, variables, terms, smoothness: float, base: str) -> N
     kinetics = light.get("kinetics")
     for v in variables:
         at = (*_parse(v.key), "kind")
-        if kinetics is not None and v.field:
-            raise _Invalid(f"a field over the sheet is designed on static equilibria; the base case has "
-                           f'[light.kinetics] ({base}): a kinetic design designs kind = "intensity", '
-                           f"got {format_value(v.kind)}", at)
+        if kinetics is not None and v.kind == "director_angle":
+            raise _Invalid(f"a director is designed on static equilibria; the base case has "
+                           f'[light.kinetics] ({base}): a kinetic design designs kind = "intensity" or '
+                           f'"light_weight", got {format_value(v.kind)}', at)
         if kinetics is None and not v.field:
             raise _Invalid(f"the schedule's intensities are designed through a kinetic run; the base case "
                            f"has no [light.kinetics] ({base}), got {format_value(v.kind)}", at)

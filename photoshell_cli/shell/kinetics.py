@@ -77,10 +77,15 @@ class StepProblem(StateShellProblem):
     minimises on the mechanical time scale when it snaps)."""
 
     def __init__(self, model, schedule: Schedule, tau: float, law: str, history: np.ndarray, t0: float,
-                 known: np.ndarray | None = None, weight: float | None = None, motion=None, shadows=None):
+                 known: np.ndarray | None = None, weight: float | None = None, motion=None, shadows=None,
+                 mask=None):
         super().__init__(model, schedule, motion, shadows)
         self.tau, self.law, self.t0 = float(tau), law, float(t0)
         self.history = history
+        #: the projector's mask (:class:`~.mask.TurningMask`) or None; its weights at ``t0``
+        #: light the step (held through it, as a lagged shade is)
+        self.mask = mask
+        self._lit = history[1] if mask is None else history[1] * mask.at(self.t0)
         #: a stage's ``c = known + weight dc/dt`` (:meth:`stage`); None: backward Euler from t0
         self.known, self.weight = known, weight
 
@@ -94,8 +99,9 @@ class StepProblem(StateShellProblem):
         A, B = self.coefficients(t)
         known = self.history[0] if self.weight is None else self.known
         base = Light.of(I, psi, theta)
-        # the lagged visibility is the history's; a smooth one is the state's (evaluate)
-        return Light(base.intensity, base.direction, weight=B * self.history[1], offset=A * known)
+        # the lagged visibility is the history's (times a mask's weights); a smooth one is the
+        # state's (evaluate)
+        return Light(base.intensity, base.direction, weight=B * self._lit, offset=A * known)
 
     # -- the stages of a higher-order scheme (module doc) ---------------------------------
     @property
@@ -107,7 +113,7 @@ class StepProblem(StateShellProblem):
         """``dc/dt`` (per second) at the photo-curvature ``c``, the state ``u`` and time ``t``,
         with the step's visibility: ``(s - c) / tau`` or ``s / tau``."""
         base = self.schedule.light(t)
-        lit = self.shaded_light(u, t, Light(base.intensity, base.direction, weight=self.history[1]))
+        lit = self.shaded_light(u, t, Light(base.intensity, base.direction, weight=self._lit))
         s = self.model.photo_factor(u, lit, self.boundary(t))
         return (s - c) / self.tau if self.law == RELAX else s / self.tau
 
@@ -115,7 +121,8 @@ class StepProblem(StateShellProblem):
         """The implicit stage ``c = known + weight dc/dt (c, r)`` at its end (``weight`` in
         seconds, >= 0), with this step's visibility: the same problem, another offset."""
         return StepProblem(self.model, self.schedule, self.tau, self.law, self.history, self.t0,
-                           known=known, weight=float(weight), motion=self.motion, shadows=self.shadows)
+                           known=known, weight=float(weight), motion=self.motion, shadows=self.shadows,
+                           mask=self.mask)
 
     def sensitivity(self, u: np.ndarray, t: float):
         """``(F_known, Y_u, Y_known)`` of the stage at its zero ``u`` (solvers/kinetic.py, the
@@ -144,6 +151,26 @@ class StepProblem(StateShellProblem):
         P, _ = self.coupling(u, t)
         return np.asarray(P @ Y_p), Y_p
 
+    def parameter_vjp(self, u: np.ndarray, t: float, ybar: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """``Y_p^T ybar - F_p^T lam`` (solvers/kinetic_adjoint.py) in the parameters ``p`` =
+        the keyframe intensities (K), then the mask's weights (F) when the step has a mask,
+        without forming ``F_p``: with ``z = ybar - P^T lam`` (``F_p = P Y_p``), the intensities'
+        part is ``phi (y_I . z)`` (:meth:`parameter_sensitivity`) and the weights'
+        ``S(t0)^T (I y_w z)``, ``y_w`` the unit photo-curvature without the mask (the weights
+        act at the step's start, :class:`~.mask.TurningMask`)."""
+        P, _ = self.coupling(u, t)
+        z = np.asarray(ybar, float) - np.asarray(P.T @ lam, float).ravel()
+        light = self.light(t)
+        unit = self.shaded_light(u, t, Light(1.0, light.direction, weight=light.weight))
+        y_I = np.asarray(self.model.photo_factor(u, unit, self.boundary(t)), float)
+        out = [self.schedule.intensity_weights(t) * float(y_I @ z)]
+        if self.mask is not None:
+            A, B = self.coefficients(t)
+            bare = self.shaded_light(u, t, Light(light.intensity, light.direction, weight=B * self.history[1]))
+            y_w = np.asarray(self.model.photo_factor(u, bare, self.boundary(t)), float)
+            out.append(self.mask.pull(self.t0, y_w * z))
+        return np.concatenate(out)
+
     def value(self, u: np.ndarray, t: float) -> np.ndarray:
         """The photo-curvature ``c`` of the solution ``u`` at ``t`` (F,)."""
         return self.model.photo_factor(u, self.shaded_light(u, t), self.boundary(t))
@@ -165,15 +192,17 @@ class KineticShellProblem:
     potential = False
 
     def __init__(self, model, schedule: Schedule, tau: float, law: str = RELAX, shadows: str = NO_SHADOWS,
-                 motion=None, shadow_width: float = DEFAULT_SHADOW_WIDTH):
+                 motion=None, shadow_width: float = DEFAULT_SHADOW_WIDTH, mask=None):
         euler_coefficients(0.0, law)  # checks the law
         if not tau > 0.0:
             raise ValueError(f"tau must be > 0, got {tau!r}")
         if shadows not in SHADOW_MODES:
             raise ValueError(f"shadows must be one of {SHADOW_MODES}, not {shadows!r}")
         if getattr(schedule, "weight", None) is not None:
-            raise ValueError("a masked schedule (Schedule.weight) is static only: the kinetic "
-                             "steps set the light's weight themselves")
+            raise ValueError("a kinetic run's mask is its own (mask=, a shell.mask.TurningMask), not the "
+                             "schedule's: the kinetic steps set the light's weight themselves")
+        #: the projector's mask (:class:`~.mask.TurningMask`), or None
+        self.mask = mask
         self.model, self.schedule = model, schedule
         self.tau, self.law, self.shadows = float(tau), law, shadows
         #: the smooth shade every step evaluates at its own state (None: lagged or none)
@@ -209,7 +238,7 @@ class KineticShellProblem:
         elif self.smooth is not None:
             h = np.stack([history[0], np.ones(len(history[0]))])   # the state's visibility instead
         return StepProblem(self.model, self.schedule, self.tau, self.law, h, t0, motion=self.motion,
-                           shadows=self.smooth)
+                           shadows=self.smooth, mask=self.mask)
 
     def advance(self, step: StepProblem, u1: np.ndarray, t1: float) -> np.ndarray:
         """The history at ``t1`` after the step ``step`` ended in the state ``u1`` (row 1:

@@ -13,8 +13,9 @@ weights inside the terms: a tracking error integrated over the schedule).
 
 With the linearisation a step offers (``step.sensitivity(u, t) = (F_known, Y_u, Y_known)``,
 :mod:`.kinetic`, and ``step.parameter_sensitivity(u, t) = (F_p, Y_p)``: the residual's and the
-value's derivatives in ``p`` at fixed ``u`` and ``known``), a change of the step's start and of
-``p`` moves it by
+value's derivatives in ``p`` at fixed ``u`` and ``known``; or, where ``p`` is large,
+``step.parameter_vjp(u, t, ybar, lambda) = Y_p^T ybar - F_p^T lambda`` without the matrices),
+a change of the step's start and of ``p`` moves it by
 
     ``J_k du_k = -F_known dy_{k-1} - F_p dp``,   ``dy_k = Y_u du_k + Y_known dy_{k-1} + Y_p dp``,
 
@@ -188,7 +189,6 @@ def gradient(problem, tape: Tape, objective, newton, factor: Factor, parameters:
                 yb += ybar
             stage = problem.step(h0, u0, t0)
             F_known, Y_u, Y_known = stage.sensitivity(u1, t1)
-            F_p, Y_p = stage.parameter_sensitivity(u1, t1)
             ub = _t(Y_u, yb)
             if term.state_gradient is not None:
                 ub = ub + np.asarray(term.state_gradient, float)
@@ -197,7 +197,11 @@ def gradient(problem, tape: Tape, objective, newton, factor: Factor, parameters:
             lam, n_solves, n_fact, res = adjoint_solve(stage, ev, ub, factor, roundoff=STEP_ROUNDOFF)
             solves, factorizations = solves + n_solves, factorizations + 1 + n_fact
             residual = max(residual, res)
-            grad += _t(Y_p, yb) - _t(F_p, lam)
+            if hasattr(stage, "parameter_vjp"):   # many parameters: the products, no F_p
+                grad += stage.parameter_vjp(u1, t1, yb, lam)
+            else:
+                F_p, Y_p = stage.parameter_sensitivity(u1, t1)
+                grad += _t(Y_p, yb) - _t(F_p, lam)
             if term.parameter_gradient is not None:
                 grad += np.asarray(term.parameter_gradient, float)
             ybar = _t(Y_known, yb) - _t(F_known, lam)

@@ -256,7 +256,7 @@ def test_unknown_key_suggestion(case_file, old, new, key, guess):
 
 def test_unknown_key_without_suggestion(case_file):
     message = error_of(case_file(EXAMPLE.replace("[light]", "[light]\nzzzzzz = 1", 1)))
-    assert "light.zzzzzz: unknown key; allowed here: keyframes, intensity_unit, kinetics, shadows, shadow_width, mask, step, min_step, max_step" in message
+    assert "light.zzzzzz: unknown key; allowed here: keyframes, intensity_unit, kinetics, shadows, shadow_width, mask, mask_turns, step, min_step, max_step" in message
 
 
 def test_malformed_toml(case_file):

@@ -122,6 +122,54 @@ target = { surface = "cylinder", radius = 2.0, axis = 30.0 }
     np.testing.assert_allclose(every.gradient, ev.gradient, rtol=1e-9, atol=1e-12 * np.linalg.norm(ev.gradient))
 
 
+@pytest.mark.parametrize("basis", ["face", "polynomial"])
+def test_the_gradient_in_a_turning_mask_is_the_central_difference_of_the_runs(turning, basis):
+    """A mask that turns with the lamp (``light.mask_turns``), per face or on a degree-3
+    polynomial, with the keyframes' intensities: the directional derivative along a random
+    direction of the coefficients against central differences of the runs."""
+    extra = 'basis = "polynomial"\ndegree = 3\n' if basis == "polynomial" else ""
+    path = write_file(turning, f"mask_{basis}.toml", f"""\
+[design]
+base = "base.toml"
+set = ["light.mask_turns=true"]
+[[variables]]
+kind = "light_weight"
+{extra}initial = 0.8
+[[variables]]
+kind = "intensity"
+keyframes = [2, 3]
+[[objective]]
+kind = "tracking"
+name = "axis"
+window = [2.0, 3.0]
+[[objective]]
+kind = "observable"
+name = "rim_height"
+value = 0.2
+[optimizer]
+method = "SLSQP"
+""")
+    loop = KineticDesignLoop(load_design(path))
+    rng = np.random.default_rng(5)
+    n_mask = loop.fields.fields[0].size
+    c0 = loop.c0.copy()
+    c0[:n_mask] += (0.1 if basis == "face" else 0.02) * rng.uniform(-1.0, 1.0, n_mask)
+    ev = loop.evaluate(c0)
+    assert ev.gradient.shape == (loop.fields.size,) and np.all(np.isfinite(ev.gradient))
+    assert "light_weight" in ev.cells
+    v = rng.normal(size=loop.fields.size)
+    v /= np.linalg.norm(v)
+    hs = np.array([2e-3, 1e-3, 5e-4]) / (1.0 if basis == "face" else 4.0)
+    gaps = []
+    for h in hs:
+        fd = (loop.evaluate(c0 + h * v).value - loop.evaluate(c0 - h * v).value) / (2 * h)
+        gaps.append(abs(fd - ev.gradient @ v) / np.linalg.norm(ev.gradient))
+    assert gaps[-1] < 1e-6, gaps
+    if gaps[0] > 1e-6:
+        assert observed_order(hs, gaps) == pytest.approx(2.0, abs=0.3), gaps
+    assert all(e.snaps == ev.snaps for e in loop.evaluations), [e.snaps for e in loop.evaluations]
+
+
 #: The analytic design's light: the bowl is linear in I to ~1e-10 here.
 SMALL_I = 1e-6
 #: The rim height aimed at, as a fraction of the base case's.
@@ -216,6 +264,38 @@ def test_the_designed_case_reproduces_the_designs_last_state(turning, tracked):
     assert len(again.steps) == record["iterations"][k]["cost"]["steps"] + 1 or k == 0
     best = read_series(out, name="iterates")[k]["points"]
     difference = float(np.max(np.abs(again.positions() - best)))
+    assert difference < 1e-8, difference
+
+
+def test_a_designed_turning_mask_reproduces(turning):
+    """Two iterations of a mask per face turning with the lamp: the designed case (the mask as
+    designed_mask.npy, ``light.mask_turns`` kept) ends at the best iterate's shape to 1e-8."""
+    design = write_file(turning, "mask_track.toml", """\
+[design]
+base = "base.toml"
+set = ["light.mask_turns=true"]
+[[variables]]
+kind = "light_weight"
+initial = 0.9
+[[objective]]
+kind = "tracking"
+name = "axis"
+window = [2.0, 3.0]
+[optimizer]
+max_iterations = 2
+on_bifurcation = "continue"
+""")
+    out = turning / "mask_track"
+    result = CliRunner().invoke(app, ["design", str(design), "-o", str(out), "-q"])
+    assert result.exit_code == 0, result.output
+    record = json.loads((out / "design.json").read_text())
+    k = record["best"]["iteration"]
+    assert k > 0 and (out / "designed_mask.npy").exists()
+    result = CliRunner().invoke(app, ["run", str(out / "designed_case.toml"), "-o", str(turning / "mask_again"), "-q"])
+    assert result.exit_code == 0, result.output
+    best = read_series(out, name="iterates")[k]
+    np.testing.assert_allclose(best["cell_data"]["light_weight"], np.load(out / "designed_mask.npy"), atol=1e-15)
+    difference = float(np.max(np.abs(api.read(turning / "mask_again").positions() - best["points"])))
     assert difference < 1e-8, difference
 
 
