@@ -9,10 +9,10 @@ cases/designs/, run as a ``photoshell design`` subprocess at ``nice -n 10``.
    shape fits (its mean curvature is what a director cannot change: the page's argument);
 3. ``elliptic_bowl``: a light mask per face on the isotropic disc for an elliptic bowl of
    aspect ratio 1.25 along 30 degrees: the fitted curvatures and axis against the target's;
-4. ``tracking``: the keyframe intensities of the sunflower's kinetic run while the lamp turns at
-   omega tau = 0.3: the axis's tracking error per iteration, and the summary's
-   ``tracking_error_deg`` of two runs, the base case (constant light, the design's start) and
-   the designed case.
+4. ``tracking`` and ``tracking_mask``: the keyframe intensities, and a projector's mask that
+   turns with the lamp, of the sunflower's kinetic run while the lamp turns at omega tau = 0.3:
+   the axis's tracking error per iteration, and the summary's ``tracking_error_deg`` of the
+   base case (constant light, both designs' start) and of each designed case.
 
 Designs go to ``results/design/SCENE``; a complete design of the same source digest is reused
 (``--rerun`` runs again). ``--report`` only measures and writes: ``studies/results/design.json``,
@@ -52,9 +52,12 @@ SCENES = {
     "saddle": ("cases/designs/saddle.toml", (f"mesh.nodes={NODES}",)),
     "elliptic_bowl": ("cases/designs/elliptic_bowl.toml", ()),
     "tracking": ("cases/designs/tracking.toml", ()),
+    "tracking_mask": ("cases/designs/tracking_mask.toml", ()),
 }
-#: scene 4's runs under constant light (its base case) and under its designed schedule
-TRACKING_RUNS = {"constant": RUNS / "tracking_constant", "designed": RUNS / "tracking_designed"}
+#: scene 4's designs, and its runs: under constant light (their base case) and under each
+#: designed case
+TRACKING = ("tracking", "tracking_mask")
+TRACKING_RUNS = {"constant": RUNS / "tracking_constant", **{name: RUNS / f"{name}_designed" for name in TRACKING}}
 #: scene 4's target: the designed tracking error at most this fraction of constant light's
 TRACKING_FRACTION = 0.5
 #: the issue's targets: the objective's fall (first over best) and iterations at most, the
@@ -99,30 +102,34 @@ def run(name: str, rerun: bool) -> None:
         print(f"  known director: exit {p.returncode} in {wall:.0f} s", flush=True)
     if fresh(name, rerun):
         print(f"  reuse {C.rel(folder(name))}", flush=True)
-        if name == "tracking" and any(C.complete_summary(f) is None for f in TRACKING_RUNS.values()):
-            run_tracking()
+        if name in TRACKING:
+            run_tracking(name)
         return
     wall, p = C.photoshell(design_args(name), nice=NICE)
     print(f"  {C.rel(folder(name))}: exit {p.returncode} in {wall:.0f} s", flush=True)
     if p.returncode != 0:
         print("   ", (p.stderr.strip().splitlines() or ["?"])[-1], flush=True)
-    if name == "tracking" and p.returncode == 0:
-        run_tracking()
+    if name in TRACKING and p.returncode == 0:
+        run_tracking(name, again=True)
 
 
 def tracking_run_args(which: str) -> list[str]:
-    """``photoshell run`` of scene 4's base case (its design file's overrides: constant light)
-    or of its designed case."""
-    if which == "designed":
-        return C.run_args(C.rel(folder("tracking") / "designed_case.toml"), C.rel(TRACKING_RUNS[which]))
+    """``photoshell run`` of scene 4's base case (the intensity design's file's overrides:
+    constant light) or of a design's designed case."""
+    if which != "constant":
+        return C.run_args(C.rel(folder(which) / "designed_case.toml"), C.rel(TRACKING_RUNS[which]))
     with open(ROOT / SCENES["tracking"][0], "rb") as f:
         raw = tomllib.load(f)["design"]
     base = C.rel((ROOT / SCENES["tracking"][0]).parent / raw["base"])
     return C.run_args(base, C.rel(TRACKING_RUNS[which]), raw.get("set", []))
 
 
-def run_tracking() -> None:
-    for which in TRACKING_RUNS:
+def run_tracking(name: str, again: bool = False) -> None:
+    """The constant-light run (when missing) and design ``name``'s designed case (when missing,
+    or ``again``: its design ran anew)."""
+    for which in ("constant", name):
+        if C.complete_summary(TRACKING_RUNS[which]) is not None and not (again and which == name):
+            continue
         wall, p = C.photoshell(tracking_run_args(which), nice=NICE)
         print(f"  {C.rel(TRACKING_RUNS[which])}: exit {p.returncode} in {wall:.0f} s", flush=True)
 
@@ -254,8 +261,8 @@ def measure(name: str) -> dict:
         parts = d.parts()
         label = next(k for k in parts if k.startswith("shape"))
         out["distance_rms"] = [math.sqrt(2.0 * v / (shape["weight"] * area.sum())) for v in parts[label]]
-    if name == "tracking":
-        out["tracking"] = tracking_measure(d)
+    if name in TRACKING:
+        out["tracking"] = tracking_measure(name, d)
     if "light_weight" in best.fields:
         w = np.asarray(best.fields["light_weight"], float)
         out["mask"] = {"min": float(w.min()), "max": float(w.max()), "mean": float(np.sum(area * w) / area.sum()),
@@ -282,7 +289,7 @@ def run_tracking_error(folder_: Path, window) -> dict | None:
             "wall_time": s.get("wall_time")}
 
 
-def tracking_measure(d) -> dict:
+def tracking_measure(name: str, d) -> dict:
     """Scene 4 in numbers: per iteration the axis's rms misalignment over the window (degrees),
     the designed intensities (the case's), the snaps, and the two runs' summaries."""
     import tomllib
@@ -294,19 +301,25 @@ def tracking_measure(d) -> dict:
     out = {"rms_deg": [it["parts"].get(f"{label}_rms_deg") for it in its], "window": window,
            "snaps": [it["cost"].get("snaps") for it in its],
            "steps": its[0]["cost"].get("steps"), "variable": d.record["variables"][0]}
-    case = folder("tracking") / "designed_case.toml"
-    if case.exists():
+    case = folder(name) / "designed_case.toml"
+    if case.exists() and "keyframes" in out["variable"]:
         with open(case, "rb") as f:
             keyframes = tomllib.load(f)["light"]["keyframes"]
         out["intensities"] = [keyframes[i]["intensity"] for i in out["variable"]["keyframes"]]
-    out["runs"] = {which: run_tracking_error(path, window) for which, path in TRACKING_RUNS.items()}
+    if "light_weight" in d.iterate().fields:
+        best = d.iterate()
+        w = np.asarray(best.fields["light_weight"], float)
+        area = C.triangle_areas(best.reference, best.triangles)
+        out["mask"] = {"mean": float(np.sum(area * w) / area.sum()), "dark": float(np.sum(area * (w < 0.05)) / area.sum()),
+                       "lit": float(np.sum(area * (w > 0.95)) / area.sum())}
+    out["runs"] = {which: run_tracking_error(TRACKING_RUNS[which], window) for which in ("constant", name)}
     # a gradient against a forward run: the design's own split of an evaluation's time where it
     # has one, else its first evaluation's time less the constant-light run's (the same steps)
     first = its[0]["cost"]
     if first.get("forward_time"):
         out["gradient_over_forward"] = first["gradient_time"] / first["forward_time"]
         out["gradient_cost_from"] = "the design's split of its first evaluation"
-    elif (out["runs"].get("constant") or {}).get("wall_time"):
+    elif (out["runs"].get("constant") or {}).get("wall_time") and name == "tracking":
         run_wall = out["runs"]["constant"]["wall_time"]
         out["gradient_over_forward"] = (first["wall_time"] - run_wall) / run_wall
         out["gradient_cost_from"] = "its first evaluation's time less the constant-light run's"
@@ -363,7 +376,7 @@ def met(r: dict, name: str = "") -> str:
     y = np.asarray(r["objective"])
     within = y[: ITERATIONS + 1]
     fall = y[0] / within.min()
-    aim = 1.0 / TRACKING_FRACTION if name == "tracking" else FALL
+    aim = 1.0 / TRACKING_FRACTION if name in TRACKING else FALL
     return f"{'yes' if fall >= aim else 'no'} ({g(fall, 3)} of {g(aim)} within {min(len(y) - 1, ITERATIONS)})"
 
 
@@ -400,27 +413,39 @@ def recover_block(res: dict) -> str:
 
 
 def tracking_block(res: dict) -> str:
-    r = res.get("tracking") or {}
-    k = r.get("tracking")
-    if not k:
-        return "\n".join(table(("scene 4", "status"), [("tracking", "not run")]))
-    best = r["best"]
-    first, low = r["objective"][0], r["objective"][best]
-    rows = [("constant light (iteration 0)", g(first, 4), g(k["rms_deg"][0], 3), k["snaps"][0]),
-            (f"designed (iteration {best})", g(low, 4), g(k["rms_deg"][best], 3), k["snaps"][best])]
-    L = table(("schedule", "tracking error: sum dt sin^2 over the turn", "its rms angle (deg)", "snaps"), rows)
-    L += ["", *table(("scene 4", "value"), [
-        ("the designed error over constant light's", g(low / first, 3)),
-        (f"at most {TRACKING_FRACTION:g} (the target)", "yes" if low / first <= TRACKING_FRACTION else "no"),
-        ("window (s)", f"{g(k['window'][0])} to {g(k['window'][1])}"),
-        ("steps of the run", k["steps"]),
-        ("a gradient, in forward runs (" + k.get("gradient_cost_from", "-") + ")", g(k.get("gradient_over_forward"), 2)),
-        ("designed intensities, keyframes " + ", ".join(map(str, k["variable"]["keyframes"])),
-         ", ".join(g(x, 3) for x in k.get("intensities", [])) or "-")])]
-    runs = k.get("runs") or {}
+    done = {name: res[name] for name in TRACKING if (res.get(name) or {}).get("tracking")}
+    if not done:
+        return "\n".join(table(("scene 4", "status"), [(name, "not run") for name in TRACKING]))
+    first = next(iter(done.values()))
+    k0 = first["tracking"]
+    rows = [("constant light (both designs' iteration 0)", g(first["objective"][0], 4), g(k0["rms_deg"][0], 3),
+             k0["snaps"][0], "", "")]
+    for name, r in done.items():
+        k, best = r["tracking"], r["best"]
+        low = r["objective"][best]
+        rows.append((f"{name} (iteration {best} of {r['iterations'] - 1})", g(low, 4), g(k["rms_deg"][best], 3),
+                     k["snaps"][best], g(low / r["objective"][0], 3),
+                     "yes" if low / r["objective"][0] <= TRACKING_FRACTION else "no"))
+    L = table(("schedule", "tracking error: sum dt sin^2 over the turn", "its rms angle (deg)", "snaps",
+               "over constant light's", f"at most {TRACKING_FRACTION:g} (the target)"), rows)
+    facts = [("window (s)", f"{g(k0['window'][0])} to {g(k0['window'][1])}"), ("steps of the run", k0["steps"])]
+    for name, r in done.items():
+        k = r["tracking"]
+        if k.get("intensities"):
+            facts.append((f"{name}: designed intensities, keyframes " + ", ".join(map(str, k["variable"]["keyframes"])),
+                          ", ".join(g(x, 3) for x in k["intensities"])))
+        if k.get("mask"):
+            m = k["mask"]
+            facts.append((f"{name}: the mask's mean weight; area dark (< 0.05), lit (> 0.95)",
+                          f"{g(m['mean'], 3)}; {g(100 * m['dark'], 3)} %, {g(100 * m['lit'], 3)} %"))
+        if k.get("gradient_over_forward") is not None:
+            facts.append((f"{name}: a gradient, in forward runs ({k['gradient_cost_from']})",
+                          g(k["gradient_over_forward"], 2)))
+    L += ["", *table(("scene 4", "value"), facts)]
+    runs = {"constant": k0["runs"].get("constant")} | {name: r["tracking"]["runs"].get(name) for name, r in done.items()}
     rows = []
-    for which, label in (("constant", "constant light"), ("designed", "designed schedule")):
-        x = runs.get(which)
+    for which, x in runs.items():
+        label = "constant light" if which == "constant" else f"{which}: designed case"
         rows.append((label, *(("not run",) + ("",) * 5 if x is None else
                               (g(x["rms_deg"], 3), g(x["final_error_deg"], 3), g(x["axis_turn_deg"], 3),
                                x["without_axis"], x["snaps"], g(x["wall_time"], 3)))))
@@ -521,7 +546,8 @@ def report() -> None:
     C.splice(PAGE, "design:recover", recover_block(res) + _picture(pics, "recover_director"), SOURCE)
     C.splice(PAGE, "design:saddle", saddle_block(res) + _picture(pics, "saddle"), SOURCE)
     C.splice(PAGE, "design:bowl", bowl_block(res) + _picture(pics, "elliptic_bowl"), SOURCE)
-    C.splice(PAGE, "design:tracking", tracking_block(res) + _picture(pics, "tracking"), SOURCE)
+    C.splice(PAGE, "design:tracking", tracking_block(res) + _picture(pics, "tracking")
+             + _picture(pics, "tracking_mask"), SOURCE)
     bench = json.loads(ADJOINT.read_text()) if ADJOINT.exists() else None
     C.splice(PAGE, "design:gradient", gradient_block(bench), SOURCE)
     C.splice(PAGE, "design:provenance", provenance_block(res, pics, C.machine_info()), SOURCE)

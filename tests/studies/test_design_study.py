@@ -51,22 +51,28 @@ def test_a_scene_meets_the_target_only_by_a_fall_within_the_iterations():
     assert D.met(fabricated(late)).startswith("no (1 of 100 within 50)")
     # scene 4 asks for constant light's tracking error halved
     assert D.met(fabricated([3.0, 2.0, 1.4]), "tracking").startswith("yes (2.14 of 2 within 2)")
-    assert D.met(fabricated([3.0, 2.0, 1.6]), "tracking").startswith("no (1.88 of 2 within 2)")
+    assert D.met(fabricated([3.0, 2.0, 1.6]), "tracking_mask").startswith("no (1.88 of 2 within 2)")
 
 
-def test_the_tracking_table_compares_the_design_with_constant_light():
-    runs = {"constant": {"rms_deg": 48.0, "final_error_deg": -80.0, "axis_turn_deg": 2.0, "without_axis": 0,
-                         "snaps": 1, "wall_time": 90.0}, "designed": None}
-    r = fabricated([3.0, 2.5, 1.2], tracking={"rms_deg": [48.0, 44.0, 30.0], "window": [6.0, 12.0],
-                                             "snaps": [1, 1, 2], "steps": 62,
-                                             "variable": {"keyframes": [2, 3]}, "intensities": [0.5, 2.0],
-                                             "runs": runs})
-    text = D.tracking_block({"tracking": r})
-    assert "| constant light (iteration 0) | 3 | 48 | 1 |" in text
-    assert "| designed (iteration 2) | 1.2 | 30 | 2 |" in text
-    assert "| the designed error over constant light's | 0.4 |" in text and "| at most 0.5 (the target) | yes |" in text
-    assert "| designed intensities, keyframes 2, 3 | 0.5, 2 |" in text
-    assert "| constant light | 48 | -80 | 2 | 0 | 1 | 90 |" in text and "| designed schedule | not run |" in text
+def test_the_tracking_table_compares_each_design_with_constant_light():
+    constant = {"rms_deg": 48.0, "final_error_deg": -80.0, "axis_turn_deg": 2.0, "without_axis": 0,
+                "snaps": 1, "wall_time": 90.0}
+    r = fabricated([3.0, 2.5, 1.2], iterations=3,
+                   tracking={"rms_deg": [48.0, 44.0, 30.0], "window": [6.0, 12.0], "snaps": [1, 1, 2], "steps": 62,
+                             "variable": {"keyframes": [2, 3]}, "intensities": [0.5, 2.0],
+                             "runs": {"constant": constant, "tracking": None}})
+    m = fabricated([3.0, 2.0], iterations=2,
+                   tracking={"rms_deg": [48.0, 35.0], "window": [6.0, 12.0], "snaps": [1, 1], "steps": 62,
+                             "variable": {"kind": "light_weight"}, "mask": {"mean": 0.4, "dark": 0.5, "lit": 0.3},
+                             "runs": {"constant": constant, "tracking_mask": dict(constant, rms_deg=20.0)}})
+    text = D.tracking_block({"tracking": r, "tracking_mask": m})
+    assert "| constant light (both designs' iteration 0) | 3 | 48 | 1 |  |  |" in text
+    assert "| tracking (iteration 2 of 2) | 1.2 | 30 | 2 | 0.4 | yes |" in text
+    assert "| tracking_mask (iteration 1 of 1) | 2 | 35 | 1 | 0.667 | no |" in text
+    assert "| tracking: designed intensities, keyframes 2, 3 | 0.5, 2 |" in text
+    assert "| tracking_mask: the mask's mean weight; area dark (< 0.05), lit (> 0.95) | 0.4; 50 %, 30 % |" in text
+    assert "| constant light | 48 | -80 | 2 | 0 | 1 | 90 |" in text
+    assert "| tracking: designed case | not run |" in text and "| tracking_mask: designed case | 20 | -80 |" in text
     assert "| tracking | not run |" in D.tracking_block({"tracking": {"status": "not run"}})
 
 
