@@ -75,6 +75,21 @@ class Evaluations:
     def _check(self, ev: Evaluation) -> None:
         """What a loop watches between its iterates (nothing here)."""
 
+    def _crossed(self, ev: Evaluation, details: dict, what: str, said: str) -> None:
+        """The map jumped between the last accepted iterate and ``ev`` (``details``: what
+        changed, for ``bifurcations``; ``what`` and ``said``: the jump in words, ``said`` with
+        its numbers): recorded, said, and (``optimizer.on_bifurcation = "stop"``) the end."""
+        k = len(self.accepted) - 1
+        record = {"evaluation": ev.index, "after_iteration": k, **details,
+                  "objective_before": self.accepted[-1].value, "objective_after": ev.value,
+                  "action": self.spec.on_bifurcation}
+        self.bifurcations.append(record)
+        stop = self.spec.on_bifurcation == "stop"
+        self.log(f"{what} between iteration {k} and evaluation {ev.index}: {said}"
+                 + ("; the design stops at the iterate before it" if stop else "; the design goes on"))
+        if stop:
+            raise Stop(f"{what} after iteration {k} ({said})")
+
     def accept(self, c) -> Evaluation:
         """Record ``c`` (evaluated) as the next iterate; returns its evaluation."""
         ev = self.evaluate(c)

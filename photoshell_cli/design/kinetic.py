@@ -386,19 +386,9 @@ class KineticDesignLoop(Evaluations):
         bifurcation is and acted on by ``optimizer.on_bifurcation``."""
         if not self.accepted or ev.snaps == self.accepted[-1].snaps:
             return
-        before = self.accepted[-1]
-        record = {"evaluation": ev.index, "after_iteration": len(self.accepted) - 1,
-                  "snaps_before": before.snaps, "snaps_after": ev.snaps,
-                  "objective_before": before.value, "objective_after": ev.value,
-                  "action": self.spec.on_bifurcation}
-        self.bifurcations.append(record)
-        self.log(f"the run's snaps changed between iteration {record['after_iteration']} and evaluation "
-                 f"{ev.index}: at t = {before.snaps or 'none'} -> {ev.snaps or 'none'}"
-                 + ("; the design stops at the iterate before it" if self.spec.on_bifurcation == "stop" else
-                    "; the design goes on"))
-        if self.spec.on_bifurcation == "stop":
-            raise Stop(f"the run's snaps changed after iteration {record['after_iteration']} "
-                        f"({before.snaps or 'none'} -> {ev.snaps or 'none'})")
+        before = self.accepted[-1].snaps
+        self._crossed(ev, {"snaps_before": before, "snaps_after": ev.snaps}, "the run's snaps changed",
+                     f"at t = {before or 'none'} -> {ev.snaps or 'none'}")
 
     # -- what run_design writes -------------------------------------------------------
     def describe(self) -> dict:

@@ -210,18 +210,8 @@ class DesignLoop(Evaluations):
             return
         before = self.accepted[-1].negative
         if ev.negative is not None and before is not None and ev.negative != before:
-            record = {"evaluation": ev.index, "after_iteration": len(self.accepted) - 1,
-                      "negative_before": before, "negative_after": ev.negative,
-                      "objective_before": self.accepted[-1].value, "objective_after": ev.value,
-                      "action": self.spec.on_bifurcation}
-            self.bifurcations.append(record)
-            self.log(f"bifurcation crossed between iteration {record['after_iteration']} and evaluation {ev.index}: "
-                     f"{before} -> {ev.negative} negative eigenvalues"
-                     + ("; the design stops at the iterate before it" if self.spec.on_bifurcation == "stop" else
-                        "; the design goes on (its gradient is of the new branch)"))
-            if self.spec.on_bifurcation == "stop":
-                raise Stop(f"a bifurcation was crossed after iteration {record['after_iteration']} "
-                            f"({before} -> {ev.negative} negative eigenvalues)")
+            self._crossed(ev, {"negative_before": before, "negative_after": ev.negative},
+                         "a bifurcation was crossed", f"{before} -> {ev.negative} negative eigenvalues")
 
     # -- what run_design writes -------------------------------------------------------
     def describe(self) -> dict:

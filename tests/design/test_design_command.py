@@ -324,7 +324,7 @@ value = 1.0
 """)
     result = CliRunner().invoke(app, ["design", str(design), "-o", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
-    assert "bifurcation crossed between iteration" in result.output, result.output
+    assert "a bifurcation was crossed between iteration" in result.output, result.output
     record = json.loads((tmp_path / "out" / "design.json").read_text())
     assert record["status"] == "complete" and record["coupling"] == coupling
     crossing = record["bifurcations"][0]
