@@ -47,6 +47,16 @@ class Evaluations:
     SUMMED = ("newton_iterations", "factorizations", "adjoint_solves", "wall_time")
 
     def _start(self, spec, log, should_stop):
+        """The design ``spec``'s base case in the model's units (``case``) and its model
+        (``model``), and no evaluation yet."""
+        from ..case.load import Case
+        from ..case.units import model_data
+        from ..mesh.build import build_mesh
+        from ..run import build_model
+
+        given = spec.case
+        self.case = Case(model_data(given.data), given.source)
+        self.model = build_model(self.case, *build_mesh(self.case))
         self.spec, self.log = spec, log or (lambda line: None)
         self.should_stop = should_stop
         self.evaluations: list[Evaluation] = []

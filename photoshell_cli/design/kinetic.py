@@ -271,20 +271,15 @@ class KineticDesignLoop(Evaluations):
     interface :func:`.loop.run_design` drives (``c0``, ``fields``, ``evaluate``, ``accept``,
     ``best``, ``describe``, ``cell_fields``, ``designed_case``)."""
 
-    #: an evaluation's forward run reports no stability count (a snap ends the design instead)
+    #: an evaluation reports no count of negative eigenvalues (its run's snaps are watched instead)
     potential = False
 
     def __init__(self, spec: DesignSpec, *, log=None, should_stop=None):
-        from ..case.load import Case
-        from ..case.units import intensity_scale, model_data
-        from ..mesh.build import build_mesh
-        from ..run import build_model, case_schedule, clamp_motion, path_follower
+        from ..case.units import intensity_scale
+        from ..run import case_schedule, clamp_motion, path_follower
 
         self._start(spec, log, should_stop)
-        given = spec.case
-        case = self.case = Case(model_data(given.data), given.source)
-        vertices, triangles = build_mesh(case)
-        model = self.model = build_model(case, vertices, triangles)
+        given, case, model = spec.case, self.case, self.model
         self.schedule = case_schedule(case, model)
         self.motion = clamp_motion(case, model)
         scale = intensity_scale(given.data) if given.data["light"]["intensity_unit"] == "W/m2" else 1.0

@@ -63,18 +63,12 @@ class DesignLoop(Evaluations):
     returns a reason (a signal's name) or True, ends the design as a signal does."""
 
     def __init__(self, spec: DesignSpec, *, log=None, should_stop=None):
-        from ..case.load import Case
-        from ..case.units import model_data
-        from ..mesh.build import build_mesh
-        from ..run import build_model, case_schedule, clamp_motion, path_options, static_follower, static_problem
+        from ..run import case_schedule, clamp_motion, path_options, static_follower, static_problem
         from ..shell.design import ShellDesign
         from .fields import Fields
 
         self._start(spec, log, should_stop)
-        given = spec.case
-        case = self.case = Case(model_data(given.data), given.source)
-        vertices, triangles = build_mesh(case)
-        model = self.model = build_model(case, vertices, triangles)
+        given, case, model = spec.case, self.case, self.model
         base = static_problem(case, model, case_schedule(case, model), clamp_motion(case, model))
         self.potential = base.potential
         self.options = dataclasses.replace(path_options(case), check_stability=True)
