@@ -281,7 +281,9 @@ def run_tracking_error(folder_: Path, window) -> dict | None:
     steps = [x for x in s["steps"] if t0 < x["time"] <= t1 + 1e-9]
     errors = np.array([x["tracking_error_deg"] for x in steps if x.get("tracking_error_deg") is not None], float)
     axis = np.degrees(np.unwrap(np.radians(2.0 * np.array([x["axis_direction_deg"] for x in steps])))) / 2.0
+    start = min(s["steps"], key=lambda x: abs(x["time"] - t0)) if math.isfinite(t0) else s["steps"][0]
     return {"steps": len(steps), "without_axis": len(steps) - len(errors),
+            "start_error_deg": start.get("tracking_error_deg"),
             "rms_deg": float(np.sqrt(np.mean(errors**2))) if len(errors) else None,
             "final_error_deg": steps[-1].get("tracking_error_deg") if steps else None,
             "axis_turn_deg": float(axis[-1] - axis[0]) if len(axis) else None,
@@ -313,16 +315,12 @@ def tracking_measure(name: str, d) -> dict:
         out["mask"] = {"mean": float(np.sum(area * w) / area.sum()), "dark": float(np.sum(area * (w < 0.05)) / area.sum()),
                        "lit": float(np.sum(area * (w > 0.95)) / area.sum())}
     out["runs"] = {which: run_tracking_error(TRACKING_RUNS[which], window) for which in ("constant", name)}
-    # a gradient against a forward run: the design's own split of an evaluation's time where it
-    # has one, else its first evaluation's time less the constant-light run's (the same steps)
+    # a gradient against a forward run: the design's own split of its first evaluation's time
+    # (a design run before the split was recorded has none)
     first = its[0]["cost"]
     if first.get("forward_time"):
         out["gradient_over_forward"] = first["gradient_time"] / first["forward_time"]
         out["gradient_cost_from"] = "the design's split of its first evaluation"
-    elif (out["runs"].get("constant") or {}).get("wall_time") and name == "tracking":
-        run_wall = out["runs"]["constant"]["wall_time"]
-        out["gradient_over_forward"] = (first["wall_time"] - run_wall) / run_wall
-        out["gradient_cost_from"] = "its first evaluation's time less the constant-light run's"
     return out
 
 
@@ -446,11 +444,12 @@ def tracking_block(res: dict) -> str:
     rows = []
     for which, x in runs.items():
         label = "constant light" if which == "constant" else f"{which}: designed case"
-        rows.append((label, *(("not run",) + ("",) * 5 if x is None else
-                              (g(x["rms_deg"], 3), g(x["final_error_deg"], 3), g(x["axis_turn_deg"], 3),
-                               x["without_axis"], x["snaps"], g(x["wall_time"], 3)))))
+        rows.append((label, *(("not run",) + ("",) * 6 if x is None else
+                              (g(x["rms_deg"], 3), g(x.get("start_error_deg"), 3), g(x["final_error_deg"], 3),
+                               g(x["axis_turn_deg"], 3), x["without_axis"], x["snaps"], g(x["wall_time"], 3)))))
     L += ["", *table(("`photoshell run` (summary.json)", "rms tracking_error_deg over the turn",
-                      "at the end (deg)", "axis turn (deg)", "steps without an axis", "snaps", "wall (s)"), rows)]
+                      "when the lamp starts turning (deg)", "at the end (deg)", "axis turn (deg)",
+                      "steps without an axis", "snaps", "wall (s)"), rows)]
     return "\n".join(L)
 
 
@@ -528,7 +527,8 @@ def provenance_block(res: dict, pics: dict, machine: dict) -> str:
         ("numbers", "`studies/results/design.json`")])
     rows = [("known_director", "-", f"`photoshell run {KNOWN_CASE}`")]
     rows += [(name, (r.get("source_digest") or "-")[:12], f"`{command(name)}`") for name, r in res.items()]
-    rows += [(f"tracking: {which}", "-", f"`{C.shown(['photoshell', *[a for a in tracking_run_args(which) if a not in ('-q', '--overwrite')]])}`")
+    rows += [("run: constant light" if which == "constant" else f"run: {which}'s designed case", "-",
+              f"`{C.shown(['photoshell', *[a for a in tracking_run_args(which) if a not in ('-q', '--overwrite')]])}`")
              for which in TRACKING_RUNS]
     L += ["", *table(("design", "source digest", "command"), rows)]
     if pics:

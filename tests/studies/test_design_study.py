@@ -55,7 +55,7 @@ def test_a_scene_meets_the_target_only_by_a_fall_within_the_iterations():
 
 
 def test_the_tracking_table_compares_each_design_with_constant_light():
-    constant = {"rms_deg": 48.0, "final_error_deg": -80.0, "axis_turn_deg": 2.0, "without_axis": 0,
+    constant = {"rms_deg": 48.0, "start_error_deg": 70.0, "final_error_deg": -80.0, "axis_turn_deg": 2.0, "without_axis": 0,
                 "snaps": 1, "wall_time": 90.0}
     r = fabricated([3.0, 2.5, 1.2], iterations=3,
                    tracking={"rms_deg": [48.0, 44.0, 30.0], "window": [6.0, 12.0], "snaps": [1, 1, 2], "steps": 62,
@@ -71,8 +71,8 @@ def test_the_tracking_table_compares_each_design_with_constant_light():
     assert "| tracking_mask (iteration 1 of 1) | 2 | 35 | 1 | 0.667 | no |" in text
     assert "| tracking: designed intensities, keyframes 2, 3 | 0.5, 2 |" in text
     assert "| tracking_mask: the mask's mean weight; area dark (< 0.05), lit (> 0.95) | 0.4; 50 %, 30 % |" in text
-    assert "| constant light | 48 | -80 | 2 | 0 | 1 | 90 |" in text
-    assert "| tracking: designed case | not run |" in text and "| tracking_mask: designed case | 20 | -80 |" in text
+    assert "| constant light | 48 | 70 | -80 | 2 | 0 | 1 | 90 |" in text
+    assert "| tracking: designed case | not run |" in text and "| tracking_mask: designed case | 20 | 70 | -80 |" in text
     assert "| tracking | not run |" in D.tracking_block({"tracking": {"status": "not run"}})
 
 
