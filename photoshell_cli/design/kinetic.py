@@ -1,33 +1,35 @@
-"""``photoshell design`` of a kinetic run: the light schedule's keyframe intensities that
-minimise an objective summed over the run's steps (docs/guide/design.md).
+"""``photoshell design`` of a kinetic run: the light schedule's keyframe intensities, and a
+projector's mask (held, or turning with the lamp), that minimise an objective summed over the
+run's steps (docs/guide/design.md, "A kinetic design").
 
-One evaluation at the intensities ``c`` (in the base case's unit of intensity) is
+One evaluation at the coefficients ``c`` (:class:`KineticVariables`) is
 
-1. **the forward run**: the base case's kinetic run with those intensities, stepped by the
-   very integrator ``photoshell run`` steps it with (:func:`..run.path_follower`: backward Euler
-   with ``max_step = step``, landing on the keyframes, each step's stability settled), so that
-   ``designed_case.toml`` runs the same steps. It keeps its states (every one that fits
-   :data:`KEEP_BYTES`, else uniform checkpoints), and
-   the state of every step that **snapped** (its state lost stability and jumped: Newton from
-   the step's start would not find it again), and adds the objective's terms at every step.
-   A snap is differentiable as long as it stays at its step: each step's state is a regular
-   zero of its residual, whichever branch the jump chose. (A snap counts where it released
-   energy: the integrator's descent past what looked like a fold sometimes lands on the
-   continuation of the last state, at no energy released, which is no jump of the map.) Where the snaps change between
-   the last accepted iterate and an evaluation (one appears, vanishes or moves), the map
-   jumps: that is recorded as a static design's bifurcation is, and by default ends the
-   design at the iterate before it;
+1. **the forward run**: the base case's kinetic run at those intensities and that mask,
+   stepped by the very integrator ``photoshell run`` steps it with
+   (:func:`..run.path_follower`: backward Euler with ``max_step = step``, landing on the
+   keyframes, each step's stability settled), so that ``designed_case.toml`` runs the same
+   steps. It adds the objective's terms at every step and keeps its states (every one that
+   fits :data:`KEEP_BYTES`, else uniform checkpoints), and always the state of a step that
+   **snapped** (it lost stability and jumped: Newton from the step's start would not find it
+   again);
 2. **the gradient** by the discrete adjoint of the steps taken
    (:func:`~..solvers.kinetic_adjoint.gradient`): backward from the last step, re-running the
-   stretches between checkpoints, one factorisation and one transposed solve a step, whatever
-   the number of keyframes; exact for the grid the forward run took (the grid moves with the
-   intensities only where a step's Newton count changes its size, a set of measure zero).
+   stretches between checkpoints, one factorisation and one transposed solve a step whatever
+   the number of parameters (the step's ``parameter_vjp``: no matrix in the mask's weights).
+   It is exact for the grid the forward run took; the grid moves with ``c`` only where a
+   step's Newton count changes its size, a set of measure zero.
 
-The objective's terms (:class:`KineticObjective`): a ``tracking`` term adds
-``w dt_k e_k`` at each step ``k`` whose end lies in its ``window``, ``e_k`` the axis's
-misalignment with the lamp (:class:`~..shell.design.AxisAlignment`) or an observable's squared
-miss of its ``value``; a ``shape`` or ``observable`` term is the static one at the run's last
-state.
+**Snaps.** A snap is differentiable while it stays at its step: each step's state is a regular
+zero of its residual, whichever branch the jump chose. A snap counts where it released energy
+(the integrator's descent past what looked like a fold sometimes lands back on the continuation
+of the last state, releasing none: no jump of the map). Where the snaps change between the last
+accepted iterate and an evaluation (one appears, vanishes or moves), the map jumps: that is
+recorded as a static design's bifurcation is (:meth:`.evaluations.Evaluations._crossed`).
+
+The objective's terms (:class:`KineticObjective`): a ``tracking`` term adds ``w dt_k e_k`` at
+each step ``k`` whose end lies in its ``window``, ``e_k`` the axis's misalignment with the lamp
+(:class:`~..shell.design.AxisAlignment`) or an observable's squared miss of its ``value``; a
+``shape`` or ``observable`` term is the static one at the run's last state.
 """
 
 from __future__ import annotations
