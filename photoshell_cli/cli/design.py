@@ -19,8 +19,8 @@ def design_command(
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing design.")] = False,
     quiet: QuietOpt = False,
 ):
-    """Optimise a design's fields for its objective; write design.json, iterates.xdmf and
-    designed_case.toml."""
+    """Optimise a design's fields (a director, a light mask) or a kinetic run's light schedule for
+    its objective; write design.json, iterates.xdmf and designed_case.toml."""
     from .. import api
     from ..output.layout import INTERRUPTED
 
