@@ -264,7 +264,7 @@ def design(spec: str | os.PathLike, output: str | os.PathLike | None = None, *, 
     in ``output`` is refused unless ``overwrite``. ``log(line)`` gets a progress line per
     iteration; ``should_stop()`` returning True ends the design there (status interrupted,
     no designed case), as Ctrl-C does."""
-    from .design.loop import run_design
+    from .design.driver import run_design
     from .design.spec import load_design
 
     loaded = load_design(spec, override_texts(overrides))

@@ -270,7 +270,7 @@ class KineticObjective:
 
 class KineticDesignLoop(Evaluations):
     """A kinetic design's model, keyframes, objective and evaluations (module doc), with the
-    interface :func:`.loop.run_design` drives (``c0``, ``fields``, ``evaluate``, ``accept``,
+    interface :func:`.driver.run_design` drives (``c0``, ``fields``, ``evaluate``, ``accept``,
     ``best``, ``describe``, ``cell_fields``, ``designed_case``)."""
 
     #: an evaluation reports no count of negative eigenvalues (its run's snaps are watched instead)
