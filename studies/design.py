@@ -217,6 +217,14 @@ def target_quadric(target: dict) -> dict:
     return {"k1": k1, "k2": k2, "mean": 0.5 * (k1 + k2), "angle": target.get("angle", 0.0), "residual": 0.0}
 
 
+def shown_target(target: dict | None) -> dict | None:
+    """A shape term's target as the record keeps it: a run's or a file's path relative to the
+    repository (design.json holds it absolute)."""
+    if target is None or "surface" in target:
+        return target
+    return {form: C.rel(path) for form, path in target.items()}
+
+
 def measure(name: str) -> dict:
     """A design's record in numbers: per iteration its objective, and (scene 1) the rms angle
     error (area-weighted) and the shape's rms distance to the target; its totals; the best
@@ -237,7 +245,7 @@ def measure(name: str) -> dict:
            "first_iteration": its[0]["cost"], "bifurcations": rec.get("bifurcations", []),
            "source_digest": (rec.get("environment") or {}).get("source_digest"),
            "designed": ", ".join(designed(v) for v in rec.get("variables") or []),
-           "target": next((t["target"] for t in d.terms if t["kind"] == "shape"), None),
+           "target": shown_target(next((t["target"] for t in d.terms if t["kind"] == "shape"), None)),
            "intensity": final_intensity(name, rec.get("final_load"))}
     best = d.iterate()
     area = C.triangle_areas(best.reference, best.triangles)

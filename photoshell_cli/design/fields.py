@@ -102,6 +102,52 @@ class Field:
         """Are the bounds constraints on the values (not bounds of the coefficients)?"""
         return self.variable.bounds is not None and self.B is not None and self.variable.degree > 0
 
+    def start(self, base: np.ndarray, area: np.ndarray) -> np.ndarray:
+        """The start coefficients: the variable's ``initial`` (a number, or "base": the fit of
+        the base case's own values ``base`` (F,)), within the bounds where they bound them."""
+        v = self.variable
+        c = self.fit(base, area) if v.initial == "base" else self.constant(v.initial)
+        return np.clip(c, *v.bounds) if v.bounds is not None and not self.constrained else c
+
+    def record(self) -> dict:
+        """design.json's entry of the field (an angle's bounds and start in degrees)."""
+        v = self.variable
+        scale = 180.0 / np.pi if v.kind == "director_angle" else 1.0
+        return {"kind": v.kind, "basis": v.basis, "degree": v.degree, "coefficients": self.size,
+                "bounds": None if v.bounds is None else [b * scale for b in v.bounds],
+                "initial": v.initial if v.initial == "base" else v.initial * scale}
+
+
+def coefficient_bounds(fields) -> list[tuple[float | None, float | None]]:
+    """Per coefficient of ``fields`` (each with ``variable.bounds``, ``constrained`` and
+    ``size``) ``(lo, hi)`` for SciPy, None where free (an infinite bound, or one on the values)."""
+    out = []
+    for f in fields:
+        b = f.variable.bounds
+        pair = (None, None) if b is None or f.constrained else \
+            tuple(float(x) if np.isfinite(x) else None for x in b)
+        out += [pair] * f.size
+    return out
+
+
+def value_constraints(fields, offsets, size: int) -> list[dict]:
+    """SciPy's linear inequality constraints ``B c - lo >= 0``, ``hi - B c >= 0`` of the
+    fields whose bounds are on their values (:attr:`Field.constrained`); ``fields[k]``'s
+    coefficients are ``c[offsets[k]:offsets[k + 1]]`` of ``size``."""
+    out = []
+    for k, f in enumerate(fields):
+        if not f.constrained:
+            continue
+        lo, hi = f.variable.bounds
+        a, b = offsets[k], offsets[k + 1]
+        J = np.zeros((f.B.shape[0], size))
+        J[:, a:b] = f.B
+        out.append({"type": "ineq", "fun": (lambda c, a=a, b=b, f=f, lo=lo: f.B @ c[a:b] - lo),
+                    "jac": (lambda c, J=J: J)})
+        out.append({"type": "ineq", "fun": (lambda c, a=a, b=b, f=f, hi=hi: hi - f.B @ c[a:b]),
+                    "jac": (lambda c, J=J: -J)})
+    return out
+
 
 class Fields:
     """Every designed field of a design: ``c`` (the optimiser's vector, each field's
@@ -135,43 +181,16 @@ class Fields:
     def initial(self, base_p: np.ndarray, area: np.ndarray) -> np.ndarray:
         """The start ``c``: each field's ``initial`` (a number, or "base": the fit of
         ``base_p``'s values, the base case's own field)."""
-        parts = []
-        for f in self.fields:
-            v = f.variable
-            if v.initial == "base":
-                c = f.fit(base_p[f.target], area)
-            else:
-                c = f.constant(v.initial)
-            if v.bounds is not None and not f.constrained:
-                c = np.clip(c, *v.bounds)
-            parts.append(c)
-        return np.concatenate(parts)
+        return np.concatenate([f.start(base_p[f.target], area) for f in self.fields])
 
     def bounds(self) -> list[tuple[float | None, float | None]]:
         """Per coefficient ``(lo, hi)`` (None: free), for SciPy."""
-        out = []
-        for f in self.fields:
-            b = f.variable.bounds
-            pair = (None, None) if b is None or f.constrained else (float(b[0]), float(b[1]))
-            out += [pair] * f.size
-        return out
+        return coefficient_bounds(self.fields)
 
     def constraints(self) -> list[dict]:
-        """SciPy's linear inequality constraints ``B c - lo >= 0``, ``hi - B c >= 0`` of the
-        fields whose bounds are on their values (:attr:`Field.constrained`)."""
-        out = []
-        for k, f in enumerate(self.fields):
-            if not f.constrained:
-                continue
-            lo, hi = f.variable.bounds
-            a, b = self.offsets[k], self.offsets[k + 1]
-            J = np.zeros((f.B.shape[0], self.size))
-            J[:, a:b] = f.B
-            out.append({"type": "ineq", "fun": (lambda c, a=a, b=b, f=f, lo=lo: f.B @ c[a:b] - lo),
-                        "jac": (lambda c, J=J: J)})
-            out.append({"type": "ineq", "fun": (lambda c, a=a, b=b, f=f, hi=hi: hi - f.B @ c[a:b]),
-                        "jac": (lambda c, J=J: -J)})
-        return out
+        """SciPy's linear inequality constraints of the fields whose bounds are on their values
+        (:func:`value_constraints`)."""
+        return value_constraints(self.fields, self.offsets, self.size)
 
     def penalty(self, p) -> tuple[float, np.ndarray]:
         """``(S(p), dS/dp)`` (module doc)."""

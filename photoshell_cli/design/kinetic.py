@@ -43,6 +43,7 @@ import numpy as np
 
 from ..errors import ConvergenceError
 from .evaluations import Evaluation, Evaluations, Stop
+from .fields import Field, coefficient_bounds, value_constraints
 from .objective import target_positions
 from .spec import DesignSpec
 
@@ -65,6 +66,9 @@ class Keyframes:
         self.scale = float(scale)
         self.size = len(self.index)
 
+    #: its bounds bound the coefficients (:func:`.fields.coefficient_bounds`)
+    constrained = False
+
     def intensities(self, c) -> np.ndarray:
         """Every keyframe's intensity in the model's units at ``c``."""
         out = self.base.copy()
@@ -79,10 +83,6 @@ class Keyframes:
         v = self.variable
         c = self.base[self.index] * self.scale if v.initial == "base" else np.full(self.size, float(v.initial))
         return np.clip(c, *v.bounds)
-
-    def bounds(self) -> list[tuple[float | None, float | None]]:
-        lo, hi = self.variable.bounds
-        return [(float(lo), float(hi) if np.isfinite(hi) else None)] * self.size
 
     def record(self, schedule) -> dict:
         lo, hi = self.variable.bounds
@@ -99,8 +99,6 @@ class KineticVariables:
     weight on every face (F): :meth:`pull` takes ``dPhi/dp`` to ``dPhi/dc``."""
 
     def __init__(self, variables, schedule, scale: float, base_mask, vertices, triangles, area):
-        from .fields import Field
-
         self.keyframes = self.mask = None
         self.n_keyframes, self.n_faces = len(schedule.times), len(triangles)
         self.base_mask = None if base_mask is None else np.asarray(base_mask, float)
@@ -144,53 +142,19 @@ class KineticVariables:
         return np.concatenate(out)
 
     def initial(self) -> np.ndarray:
-        parts = []
-        for f in self.fields:
-            if f is self.keyframes:
-                parts.append(f.initial())
-                continue
-            v = f.variable
-            if v.initial == "base":
-                base = np.ones(self.n_faces) if self.base_mask is None else self.base_mask
-                c = f.fit(base, self._area)
-            else:
-                c = f.constant(v.initial)
-            parts.append(c if f.constrained else np.clip(c, *v.bounds))
-        return np.concatenate(parts)
+        base = np.ones(self.n_faces) if self.base_mask is None else self.base_mask
+        return np.concatenate([f.initial() if f is self.keyframes else f.start(base, self._area)
+                               for f in self.fields])
 
     def bounds(self) -> list:
-        out = []
-        for f in self.fields:
-            if f is self.keyframes:
-                out += f.bounds()
-            else:
-                b = f.variable.bounds
-                out += [(None, None) if f.constrained else (float(b[0]), float(b[1]))] * f.size
-        return out
+        return coefficient_bounds(self.fields)
 
     def constraints(self) -> list[dict]:
-        """SLSQP's ``0 <= B c <= 1`` at every face of a polynomial mask (:meth:`.fields.Fields.constraints`)."""
-        if self.mask is None or not self.mask.constrained:
-            return []
-        k = self.fields.index(self.mask)
-        a, b = self.offsets[k], self.offsets[k + 1]
-        lo, hi = self.mask.variable.bounds
-        B = self.mask.B
-        J = np.zeros((B.shape[0], self.size))
-        J[:, a:b] = B
-        return [{"type": "ineq", "fun": lambda c: B @ c[a:b] - lo, "jac": lambda c: J},
-                {"type": "ineq", "fun": lambda c: hi - B @ c[a:b], "jac": lambda c: -J}]
+        """SLSQP's ``0 <= B c <= 1`` at every face of a polynomial mask (:func:`.fields.value_constraints`)."""
+        return value_constraints(self.fields, self.offsets, self.size)
 
     def record(self, schedule) -> list[dict]:
-        out = []
-        for f in self.fields:
-            if f is self.keyframes:
-                out.append(f.record(schedule))
-            else:
-                v = f.variable
-                out.append({"kind": v.kind, "basis": v.basis, "degree": v.degree, "coefficients": f.size,
-                            "bounds": list(v.bounds), "initial": v.initial})
-        return out
+        return [f.record(schedule) if f is self.keyframes else f.record() for f in self.fields]
 
 
 class KineticObjective:

@@ -210,7 +210,7 @@ class DesignLoop(Evaluations):
         model = self.model
         return {"coupling": "energy" if self.potential else "state",
                 "mesh": {"vertices": len(model.vertices), "faces": len(model.triangles)},
-                "final_load": self.t_end, "variables": _variables_record(self)}
+                "final_load": self.t_end, "variables": [f.record() for f in self.fields.fields]}
 
     def cell_fields(self, c) -> dict:
         """The designed fields at ``c`` per face, for the iterates' series."""
@@ -219,17 +219,6 @@ class DesignLoop(Evaluations):
     def designed_case(self, best: Evaluation):
         """``(case, director or None, mask or None)`` of the best design (:func:`designed_case`)."""
         return designed_case(self, best)
-
-
-def _variables_record(loop: DesignLoop) -> list[dict]:
-    out = []
-    for f in loop.fields.fields:
-        v = f.variable
-        scale = 180.0 / np.pi if v.kind == "director_angle" else 1.0
-        out.append({"kind": v.kind, "basis": v.basis, "degree": v.degree, "coefficients": f.size,
-                    "bounds": None if v.bounds is None else [b * scale for b in v.bounds],
-                    "initial": v.initial if v.initial == "base" else v.initial * scale})
-    return out
 
 
 def _cell_fields(loop: DesignLoop, c) -> dict:

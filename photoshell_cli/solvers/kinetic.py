@@ -185,23 +185,6 @@ def step_factor(error: float, tolerance: float) -> float:
     return min(GROW_LIMIT, max(SHRINK_LIMIT, SAFETY * (tolerance / error) ** (1.0 / ERROR_ORDER)))
 
 
-def step_control(options: PathOptions, start: float, end: float, landings=()) -> StepControl:
-    """The step control of a run in time: it lands on every landing point (module doc)."""
-    return StepControl(options, start=start, end=end, landings=landings, grid=False,
-                       stretch=LANDING_STRETCH, span_floor=1e-300)
-
-
-def fixed_steps(options: PathOptions, start: float, end: float, landings=()) -> np.ndarray:
-    """The times a backward-Euler run with ``max_step = step`` ends its steps at when no step
-    is cut: every ``step``, landing on the landing points as :class:`Integrator` does (the
-    grid of a kinetic design, design/kinetic.py)."""
-    steps = step_control(options, start, end, landings)
-    times = [float(start)]
-    while not steps.done(times[-1]):
-        times.append(steps.land(times[-1], options.step))
-    return np.array(times)
-
-
 class Integrator:
     """Integrates a problem with a history from ``start`` to ``end`` (module doc).
 
@@ -220,7 +203,8 @@ class Integrator:
         self.problem = problem
         self.options = options
         self.start, self.end = float(start), float(end)
-        self.steps = step_control(options, start, end, landings)
+        self.steps = StepControl(options, start=start, end=end, landings=landings, grid=False,
+                                 stretch=LANDING_STRETCH, span_floor=1e-300)
         self.factor = Factor(solver, problem.pattern)
         #: each step an energy's minimisation, or a residual's zero (module doc)
         self.potential = getattr(problem, "potential", True)
